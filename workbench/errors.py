@@ -1,0 +1,34 @@
+"""Exception hierarchy of the workbench.
+
+Every check of user input raises one of these, with a message that names the value
+received and what was expected. They subclass the built-in ``ValueError`` or
+``TypeError`` so callers that catch those keep working.
+"""
+
+
+class WorkbenchError(Exception):
+    """Base class of every error the workbench raises on purpose."""
+
+
+class ParameterError(WorkbenchError, ValueError):
+    """A parameter set or parameter file is invalid (unknown key, bad value, bad type)."""
+
+
+class DomainError(WorkbenchError, ValueError):
+    """A request lies outside the domain where the result exists (e.g. cos(alpha) = 0)."""
+
+
+class OptionError(WorkbenchError, ValueError):
+    """An unknown option or an option value that is not allowed."""
+
+
+class DataError(WorkbenchError, ValueError):
+    """A measurement file or data array is unusable (missing column, NaN, bad time axis)."""
+
+
+class InputTypeError(WorkbenchError, TypeError):
+    """An argument has the wrong type."""
+
+
+class SolverError(WorkbenchError, RuntimeError):
+    """A numerical solver failed or returned an inaccurate result."""

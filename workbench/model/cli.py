@@ -1,0 +1,28 @@
+"""``workbench params``: print the parameter set in force and write it as TOML."""
+
+from __future__ import annotations
+
+from workbench.clitools import add_params_arg, format_table, load
+
+
+def register(sub) -> None:
+    p = sub.add_parser("params", help="print the parameter set in force (units, sources)")
+    add_params_arg(p)
+    p.add_argument("--write", metavar="FILE", default=None,
+                   help="write the set as a TOML file to start a new rig from "
+                        "(refuses to overwrite an existing file)")
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    prm = load(args)
+    origin = prm.path or "built-in defaults"
+    print(f"Parameter set in force ({origin}); sha256 {prm.digest()[:16]}")
+    print(format_table(prm.table(), ["name", "value", "unit", "source", "meaning", "rationale"],
+                       {"meaning": 44, "rationale": 44}))
+    n_def = sum(1 for r in prm.table() if r["source"] == "default")
+    print(f"\n{n_def} of {len(prm.table())} values are built-in defaults.")
+    if args.write:
+        out = prm.save(args.write)
+        print(f"wrote {out}")
+    return 0

@@ -1,0 +1,106 @@
+"""Fast evaluation of a CasADi function on many points at once.
+
+A :class:`GridEvaluator` wraps ``f(x, p)`` with a scalar or vector first input and a
+parameter vector ``p``. It maps ``f`` over fixed-size chunks of points and evaluates
+them through CasADi's zero-copy buffers, so no per-point Python work and no
+DM conversion happen. When a C compiler is available the function is JIT-compiled
+once per process (set ``WORKBENCH_JIT=0`` to use CasADi's virtual machine instead);
+both paths compute the same expressions.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import warnings
+
+import casadi as ca
+import numpy as np
+
+CHUNK = 4096
+
+
+def jit_enabled() -> bool:
+    """Whether JIT compilation is requested and a C compiler is on the PATH."""
+    return os.environ.get("WORKBENCH_JIT", "1") != "0" and shutil.which("gcc") is not None
+
+
+class GridEvaluator:
+    """Evaluate ``f(x, p)`` for N values of ``x`` and one ``p``.
+
+    Parameters
+    ----------
+    f : casadi.Function
+        Two inputs: ``x`` of shape (n_x, 1) and ``p`` of shape (n_p, 1).
+    jit : bool, optional
+        Compile ``f`` to machine code (default: :func:`jit_enabled`).
+    """
+
+    def __init__(self, f: ca.Function, jit: bool | None = None):
+        self.f = f
+        self.jit = jit_enabled() if jit is None else jit
+        self._mapped = None
+
+    def _compiled(self) -> ca.Function:
+        if self._mapped is not None:
+            return self._mapped
+        f = self.f
+        if self.jit:
+            xs = [ca.SX.sym(f"i{i}", f.sparsity_in(i)) for i in range(f.n_in())]
+            ys = f(*xs)
+            ys = list(ys) if isinstance(ys, (tuple, list)) else [ys]
+            try:
+                f = ca.Function(f.name() + "_jit", xs, ys,
+                                {"jit": True, "compiler": "shell", "jit_cleanup": True,
+                                 "jit_options": {"flags": ["-O2"], "verbose": False}})
+            except RuntimeError as exc:  # no working compiler: same maths on the VM
+                warnings.warn(f"JIT compilation of {f.name()} failed, using CasADi's "
+                              f"virtual machine: {exc}", RuntimeWarning, stacklevel=3)
+                f = self.f
+        self._mapped = f.map(CHUNK, "serial")
+        return self._mapped
+
+    def __call__(self, x: np.ndarray, p: np.ndarray) -> list[np.ndarray]:
+        """Evaluate on all points.
+
+        Parameters
+        ----------
+        x : numpy.ndarray, shape (N,) or (N, n_x)
+        p : numpy.ndarray, shape (n_p,)
+
+        Returns
+        -------
+        list of numpy.ndarray, one per output, each of shape (N, rows, cols)
+        """
+        fm = self._compiled()
+        f = self.f
+        x = np.asarray(x, dtype=float)
+        n = x.shape[0]
+        nx = f.nnz_in(0)
+        xin = x.reshape(n, nx)
+        buf, run = fm.buffer()
+        xb = np.zeros(CHUNK * nx)
+        pb = np.tile(np.asarray(p, dtype=float).reshape(-1), CHUNK)
+        outs = [np.zeros(fm.nnz_out(i)) for i in range(fm.n_out())]
+        buf.set_arg(0, memoryview(xb))
+        buf.set_arg(1, memoryview(pb))
+        for i, o in enumerate(outs):
+            buf.set_res(i, memoryview(o))
+        shapes = [(f.size1_out(i), f.size2_out(i)) for i in range(f.n_out())]
+        dense = [f.sparsity_out(i).is_dense() for i in range(f.n_out())]
+        res = [np.zeros((n, r, c)) for r, c in shapes]
+        for start in range(0, n, CHUNK):
+            m = min(CHUNK, n - start)
+            xb[: m * nx] = xin[start:start + m].ravel()
+            run()
+            for i, (r, c) in enumerate(shapes):
+                if dense[i]:
+                    # column-major per point, points side by side: (r, CHUNK*c)
+                    blk = outs[i].reshape(CHUNK, c, r)[:m]
+                    res[i][start:start + m] = np.transpose(blk, (0, 2, 1))
+                else:
+                    sp_ = f.sparsity_out(i)
+                    rows, cols = sp_.get_triplet()
+                    blk = outs[i].reshape(CHUNK, sp_.nnz())[:m]
+                    res[i][start:start + m, rows, cols] = blk
+        return res

@@ -1,0 +1,511 @@
+"""Typed parameter set of the rig, its TOML format, validation and provenance.
+
+One format serves every command::
+
+    [plant]                 # physical rig: g, a, m, T1, rail_length, u_max, v_max
+    [design]                # s_R, s_O, swing-up gain and band, sample time, ...
+    [sim]                   # measurement noise and quantisation of the simulated rig
+    [effects.<name>]        # the physical effects in the model, e.g. the friction (2):
+                            # [effects.joint_viscous] b, [effects.joint_coulomb] m_R0, epsilon
+
+Keys a file leaves out take the defaults, except that a file which lists any
+``[effects.*]`` table defines the model's effects completely: no default effect is
+added behind the user's back. Every default value, its unit and the reason it was
+chosen live in :data:`FIELDS` below (the paper gives no numbers).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+import os
+import tempfile
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Mapping
+
+import numpy as np
+
+from workbench.errors import InputTypeError, ParameterError
+
+# Order of the numeric parameter vector ``p`` that every CasADi function takes.
+PARAM_NAMES: tuple[str, ...] = ("g", "a", "m", "T1", "s_R", "s_O", "k_E")
+
+
+@dataclass(frozen=True)
+class FieldSpec:
+    """Schema of one scalar parameter.
+
+    Attributes
+    ----------
+    section, key : str
+        TOML table and key.
+    default : float
+        Built-in default value.
+    unit : str
+        SI unit of the value.
+    check : str
+        One of ``"positive"``, ``"negative"``, ``"nonnegative"``, ``"any"``.
+    meaning : str
+        One line: what the value is.
+    rationale : str
+        Why the default was chosen (the paper gives no numbers).
+    """
+
+    section: str
+    key: str
+    default: float
+    unit: str
+    check: str
+    meaning: str
+    rationale: str
+
+
+FIELDS: tuple[FieldSpec, ...] = (
+    # --- plant -----------------------------------------------------------------
+    FieldSpec("plant", "g", 9.81, "m/s^2", "positive", "gravitational acceleration",
+              "standard gravity rounded as in most laboratory models"),
+    FieldSpec("plant", "a", 0.5, "m", "positive", "rod length (pivot to end mass)",
+              "typical laboratory pendulum of 0.3-0.6 m; 0.5 m gives an open-loop "
+              "unstable pole sqrt(g/a) = 4.4 rad/s"),
+    FieldSpec("plant", "m", 0.25, "kg", "positive", "end mass at the tip of the massless rod",
+              "a 250 g brass or steel tip mass, common on belt-driven rigs"),
+    FieldSpec("plant", "T1", 0.05, "s", "positive",
+              "time constant of the underlying carriage velocity loop (3)",
+              "a DC servo with toothed belt and a PI velocity loop closes at about "
+              "20 rad/s (T1 = 1/20 s)"),
+    FieldSpec("plant", "rail_length", 1.2, "m", "positive",
+              "usable rail length of the carriage (the carriage must stay within "
+              "+-rail_length/2 of the centre)",
+              "short desktop rail of 1.2 m, as on most commercial pendulum rigs"),
+    FieldSpec("plant", "u_max", 2.0, "m/s", "positive",
+              "limit of the commanded carriage velocity |u|",
+              "belt drives of this size reach about 2 m/s"),
+    FieldSpec("plant", "v_max", 15.0, "m/s^2", "positive",
+              "limit of the carriage acceleration used by the swing-up",
+              "about 1.5 g, below the slip limit of a toothed belt with a light carriage"),
+    # --- design ----------------------------------------------------------------
+    FieldSpec("design", "s_R", -6.0, "rad/s", "negative",
+              "fourfold closed-loop eigenvalue of the state feedback (14)",
+              "somewhat faster than the open-loop unstable pole 4.4 rad/s, slow enough "
+              "to keep the carriage on a short rail"),
+    FieldSpec("design", "s_O", -30.0, "rad/s", "negative",
+              "fivefold eigenvalue of the state and disturbance observer (28)",
+              "five times faster than s_R, the usual separation rule of thumb"),
+    FieldSpec("design", "k_E", 2.0, "1/s", "positive",
+              "gain of the energy-based swing-up law (44), normalised: "
+              "v = -k_E (E_tilde/E_up) (dE/dt)/(dv m), saturated at v_max",
+              "pumps the energy of a 0.5 m pendulum up in a few swings"),
+    FieldSpec("design", "swingup_band", 0.35, "rad", "positive",
+              "band |alpha| < swingup_band in which the swing-up hands over to the "
+              "tracking controller",
+              "about 20 degrees: inside it the gain k(alpha) is moderate"),
+    FieldSpec("design", "sample_time", 1e-3, "s", "positive",
+              "sample time of the digital controller and observer (zero-order hold)",
+              "1 kHz, as usual for such rigs"),
+    FieldSpec("design", "derivative_filter", 0.01, "s", "positive",
+              "time constant of the low-pass-filtered differentiation of the "
+              "disturbance estimate for (37)",
+              "a tenth of the disturbance's dominant time scale, above the sample time"),
+    # --- simulated measurements -----------------------------------------------
+    FieldSpec("sim", "noise_std_x", 1e-6, "m", "nonnegative",
+              "standard deviation of white measurement noise on x",
+              "the paper's value (Sect. 6)"),
+    FieldSpec("sim", "noise_std_alpha", 1e-6, "rad", "nonnegative",
+              "standard deviation of white measurement noise on alpha",
+              "the paper's value (Sect. 6)"),
+    FieldSpec("sim", "quant_x", 0.0, "m", "nonnegative",
+              "quantisation step of the position measurement (0: off)",
+              "off by default, as in the paper"),
+    FieldSpec("sim", "quant_alpha", 0.0, "rad", "nonnegative",
+              "quantisation step of the angle encoder (0: off)",
+              "off by default, as in the paper; a 10,000-line encoder has 1.57e-4 rad"),
+)
+
+SECTIONS: tuple[str, ...] = ("plant", "design", "sim")
+
+
+@dataclass(frozen=True)
+class EffectParamSpec:
+    """Schema of one parameter of a physical effect.
+
+    Attributes
+    ----------
+    name : str
+        Key inside the ``[effects.<effect>]`` table.
+    default : float
+        Value used when the effect is added without a value.
+    unit : str
+        SI unit.
+    lower, upper : float
+        Admissible interval (closed).
+    meaning : str
+        One line.
+    """
+
+    name: str
+    default: float
+    unit: str
+    lower: float
+    upper: float
+    meaning: str
+
+
+def _default_effects() -> dict[str, dict[str, float]]:
+    # The friction (2) of the simulation: b * alpha_dot + m_R0 * tanh(alpha_dot / eps).
+    return {
+        "joint_viscous": {"b": 2e-3},
+        "joint_coulomb": {"m_R0": 1e-2, "epsilon": 0.05},
+    }
+
+
+EFFECT_DEFAULT_RATIONALE = {
+    ("joint_viscous", "b"): "ball-bearing joint with 2e-3 N m s/rad, a damping time "
+                            "m a^2 / b = 31 s of the free swing",
+    ("joint_coulomb", "m_R0"): "dry friction of 0.01 N m, about 1 % of the gravity "
+                               "torque m g a = 1.2 N m",
+    ("joint_coulomb", "epsilon"): "smooth sign with 0.05 rad/s steepness (epsilon << 1 "
+                                  "as in (2))",
+}
+
+
+@dataclass
+class Parameters:
+    """The parameter set in force.
+
+    Attributes
+    ----------
+    plant, design, sim : dict of str to float
+        Scalar parameters by section (see :data:`FIELDS` for units).
+    effects : dict of str to dict of str to float
+        Physical effects in the model and their parameters.
+    source : dict of str to str
+        Where each value comes from, keyed ``"section.key"`` or
+        ``"effects.<name>.<key>"``: ``"default"`` or ``"file <path>"``.
+    path : str or None
+        The file the set was loaded from.
+    """
+
+    plant: dict[str, float]
+    design: dict[str, float]
+    sim: dict[str, float]
+    effects: dict[str, dict[str, float]]
+    source: dict[str, str] = field(default_factory=dict)
+    path: str | None = None
+
+    # -- construction ---------------------------------------------------------
+    @classmethod
+    def default(cls) -> "Parameters":
+        """The built-in default set, every value marked ``"default"``."""
+        secs: dict[str, dict[str, float]] = {s: {} for s in SECTIONS}
+        source = {}
+        for f in FIELDS:
+            secs[f.section][f.key] = float(f.default)
+            source[f"{f.section}.{f.key}"] = "default"
+        eff = _default_effects()
+        for name, vals in eff.items():
+            for k in vals:
+                source[f"effects.{name}.{k}"] = "default"
+        out = cls(plant=secs["plant"], design=secs["design"], sim=secs["sim"],
+                  effects=eff, source=source)
+        out.validate()
+        return out
+
+    @classmethod
+    def from_mapping(cls, data: Mapping[str, Any], origin: str = "mapping") -> "Parameters":
+        """Build and validate a set from a nested mapping (as read from TOML).
+
+        Parameters
+        ----------
+        data : mapping
+            ``{"plant": {...}, "design": {...}, "sim": {...}, "effects": {...}}``;
+            missing sections or keys take the defaults, except the effects (see module
+            docstring).
+        origin : str
+            Text recorded as the source of every given value.
+
+        Raises
+        ------
+        ParameterError
+            Unknown section or key, wrong type, or a value outside its range.
+        """
+        if not isinstance(data, Mapping):
+            raise InputTypeError(f"parameter data must be a mapping, got {type(data).__name__}")
+        out = cls.default()
+        known = set(SECTIONS) | {"effects"}
+        for sec in data:
+            if sec not in known:
+                raise ParameterError(
+                    f"unknown section [{sec}] in {origin}; expected one of "
+                    f"{sorted(known)}")
+        spec = {(f.section, f.key): f for f in FIELDS}
+        for sec in SECTIONS:
+            table = data.get(sec, {})
+            if not isinstance(table, Mapping):
+                raise ParameterError(f"[{sec}] in {origin} must be a table, got {table!r}")
+            for key, val in table.items():
+                if (sec, key) not in spec:
+                    raise ParameterError(
+                        f"unknown key {sec}.{key} = {val!r} in {origin}; known keys of "
+                        f"[{sec}]: {sorted(k for s, k in spec if s == sec)}")
+                getattr(out, sec)[key] = _as_float(f"{sec}.{key}", val)
+                out.source[f"{sec}.{key}"] = origin
+        if "effects" in data:
+            effects = data["effects"]
+            if not isinstance(effects, Mapping):
+                raise ParameterError(f"[effects] in {origin} must hold tables, got {effects!r}")
+            out.effects = {}
+            for k in [k for k in out.source if k.startswith("effects.")]:
+                del out.source[k]
+            for name, table in effects.items():
+                out.set_effect(name, table, origin=origin)
+        out.validate()
+        return out
+
+    @classmethod
+    def load(cls, path: str | os.PathLike) -> "Parameters":
+        """Read and validate a TOML parameter file.
+
+        Raises
+        ------
+        ParameterError
+            The file is missing, is not valid TOML, or fails validation.
+        """
+        p = Path(path)
+        if not p.is_file():
+            raise ParameterError(f"parameter file {str(p)!r} does not exist")
+        try:
+            data = tomllib.loads(p.read_text(encoding="utf-8"))
+        except tomllib.TOMLDecodeError as exc:
+            raise ParameterError(f"parameter file {str(p)!r} is not valid TOML: {exc}") from None
+        out = cls.from_mapping(data, origin=f"file {p}")
+        out.path = str(p)
+        return out
+
+    # -- effects ----------------------------------------------------------------
+    def set_effect(self, name: str, values: Mapping[str, Any] | None = None,
+                   origin: str = "user") -> None:
+        """Add (or replace) a physical effect with its parameters.
+
+        Missing parameters of the effect take the effect's defaults.
+
+        Raises
+        ------
+        ParameterError
+            Unknown effect, unknown parameter, bad type or value out of bounds.
+        """
+        from workbench.model.effects import get_effect
+
+        eff = get_effect(name)
+        values = {} if values is None else values
+        if not isinstance(values, Mapping):
+            raise ParameterError(f"[effects.{name}] must be a table, got {values!r}")
+        known = {ps.name: ps for ps in eff.params}
+        for key in values:
+            if key not in known:
+                raise ParameterError(
+                    f"unknown key effects.{name}.{key} = {values[key]!r}; "
+                    f"{name} has parameters {sorted(known)}")
+        table = {}
+        for ps in eff.params:
+            if ps.name in values:
+                table[ps.name] = _as_float(f"effects.{name}.{ps.name}", values[ps.name])
+                self.source[f"effects.{name}.{ps.name}"] = origin
+            else:
+                table[ps.name] = float(ps.default)
+                self.source[f"effects.{name}.{ps.name}"] = "default"
+        self.effects[name] = table
+        self._check_effect(name)
+
+    def without_effect(self, name: str) -> "Parameters":
+        """A copy without effect ``name`` (no error if it is absent)."""
+        out = self.copy()
+        out.effects.pop(name, None)
+        for k in [k for k in out.source if k.startswith(f"effects.{name}.")]:
+            del out.source[k]
+        return out
+
+    # -- validation -------------------------------------------------------------
+    def validate(self) -> None:
+        """Check every value against its schema.
+
+        Raises
+        ------
+        ParameterError
+            Naming the key and the value received and what was expected.
+        """
+        for f in FIELDS:
+            val = getattr(self, f.section).get(f.key)
+            name = f"{f.section}.{f.key}"
+            if val is None:
+                raise ParameterError(f"{name} is missing")
+            if not math.isfinite(val):
+                raise ParameterError(f"{name} = {val!r} [{f.unit}] must be finite")
+            bad = {"positive": val <= 0, "negative": val >= 0,
+                   "nonnegative": val < 0, "any": False}[f.check]
+            if bad:
+                raise ParameterError(
+                    f"{name} = {val!r} [{f.unit}] must be {f.check} ({f.meaning})")
+        for name in self.effects:
+            self._check_effect(name)
+        if self.design["sample_time"] >= self.plant["T1"]:
+            raise ParameterError(
+                f"design.sample_time = {self.design['sample_time']!r} s must be smaller "
+                f"than plant.T1 = {self.plant['T1']!r} s for the digital loop to track (3)")
+
+    def _check_effect(self, name: str) -> None:
+        from workbench.model.effects import get_effect
+
+        eff = get_effect(name)
+        for ps in eff.params:
+            val = self.effects[name].get(ps.name)
+            key = f"effects.{name}.{ps.name}"
+            if val is None:
+                raise ParameterError(f"{key} is missing")
+            if not (math.isfinite(val) and ps.lower <= val <= ps.upper):
+                raise ParameterError(
+                    f"{key} = {val!r} [{ps.unit}] must lie in [{ps.lower}, {ps.upper}] "
+                    f"({ps.meaning})")
+
+    # -- access -----------------------------------------------------------------
+    def vector(self) -> np.ndarray:
+        """The numeric parameter vector ``p`` in the order :data:`PARAM_NAMES`, shape (7,)."""
+        d = {**self.plant, **self.design}
+        return np.array([d[k] for k in PARAM_NAMES], dtype=float)
+
+    def copy(self) -> "Parameters":
+        return Parameters(plant=dict(self.plant), design=dict(self.design), sim=dict(self.sim),
+                          effects={k: dict(v) for k, v in self.effects.items()},
+                          source=dict(self.source), path=self.path)
+
+    def replace(self, **changes: float) -> "Parameters":
+        """A validated copy with scalar values changed, e.g. ``replace(s_R=-4.0)``.
+
+        Keys are looked up in ``plant``, ``design`` and ``sim``.
+        """
+        out = self.copy()
+        for key, val in changes.items():
+            for sec in SECTIONS:
+                if key in getattr(out, sec):
+                    getattr(out, sec)[key] = _as_float(f"{sec}.{key}", val)
+                    out.source[f"{sec}.{key}"] = "user"
+                    break
+            else:
+                raise ParameterError(f"unknown parameter {key!r} = {val!r}; known: "
+                                     f"{sorted(f.key for f in FIELDS)}")
+        out.validate()
+        return out
+
+    def to_mapping(self) -> dict[str, Any]:
+        """Nested dict in the TOML layout (sections, then ``effects``)."""
+        out: dict[str, Any] = {s: dict(getattr(self, s)) for s in SECTIONS}
+        out["effects"] = {k: dict(v) for k, v in self.effects.items()}
+        return out
+
+    def digest(self) -> str:
+        """SHA-256 of the canonical TOML text (identifies the set in reports)."""
+        return hashlib.sha256(self.to_toml(comments=False).encode()).hexdigest()
+
+    def to_toml(self, comments: bool = True) -> str:
+        """The set as TOML text, with units and meanings as comments."""
+        from workbench.model.effects import get_effect
+
+        lines = []
+        if comments:
+            lines += ["# Pendulum workbench parameter set (units in the comments).",
+                      "# Keys left out of a file take the built-in defaults; a file that",
+                      "# lists [effects.*] tables defines the model's effects completely.", ""]
+        for sec in SECTIONS:
+            lines.append(f"[{sec}]")
+            for f in FIELDS:
+                if f.section != sec:
+                    continue
+                val = getattr(self, sec)[f.key]
+                c = f"  # [{f.unit}] {f.meaning}" if comments else ""
+                lines.append(f"{f.key} = {_fmt(val)}{c}")
+            lines.append("")
+        for name, table in self.effects.items():
+            eff = get_effect(name)
+            lines.append(f"[effects.{name}]" + (f"  # {eff.meaning}" if comments else ""))
+            for ps in eff.params:
+                c = f"  # [{ps.unit}] {ps.meaning}" if comments else ""
+                lines.append(f"{ps.name} = {_fmt(table[ps.name])}{c}")
+            lines.append("")
+        return "\n".join(lines)
+
+    def save(self, path: str | os.PathLike, overwrite: bool = False) -> Path:
+        """Write the set as TOML, atomically.
+
+        Raises
+        ------
+        ParameterError
+            ``path`` exists and ``overwrite`` is false.
+        """
+        p = Path(path)
+        if p.exists() and not overwrite:
+            raise ParameterError(f"{str(p)!r} exists; refusing to overwrite it")
+        atomic_write_text(p, self.to_toml())
+        return p
+
+    def table(self) -> list[dict[str, str]]:
+        """Rows for a human-readable table: name, value, unit, source, meaning."""
+        from workbench.model.effects import get_effect
+
+        rows = []
+        for f in FIELDS:
+            key = f"{f.section}.{f.key}"
+            rows.append({"name": key, "value": _fmt(getattr(self, f.section)[f.key]),
+                         "unit": f.unit, "source": self.source.get(key, "default"),
+                         "meaning": f.meaning,
+                         "rationale": f.rationale if self.source.get(key) == "default" else ""})
+        for name, table in self.effects.items():
+            eff = get_effect(name)
+            for ps in eff.params:
+                key = f"effects.{name}.{ps.name}"
+                rows.append({"name": key, "value": _fmt(table[ps.name]), "unit": ps.unit,
+                             "source": self.source.get(key, "default"), "meaning": ps.meaning,
+                             "rationale": EFFECT_DEFAULT_RATIONALE.get((name, ps.name), "")
+                             if self.source.get(key) == "default" else ""})
+        return rows
+
+
+def _as_float(name: str, val: Any) -> float:
+    # bool is an int subclass: a 'true' in a parameter file is a typo, not 1.0
+    if isinstance(val, bool) or not isinstance(val, (int, float)):
+        raise ParameterError(f"{name} = {val!r} has type {type(val).__name__}; expected a number")
+    return float(val)
+
+
+def _fmt(val: float) -> str:
+    return repr(float(val))
+
+
+def atomic_write_text(path: str | os.PathLike, text: str) -> None:
+    """Write ``text`` to ``path`` through a temporary file and an atomic rename."""
+    atomic_write_bytes(path, text.encode("utf-8"))
+
+
+def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> None:
+    """Write ``data`` to ``path`` through a temporary file and an atomic rename."""
+    p = Path(path)
+    p.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=p.parent, prefix=f".{p.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(data)
+        os.replace(tmp, p)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def load_params(path: str | os.PathLike | None = None) -> Parameters:
+    """The set in ``path``, or the defaults when ``path`` is None."""
+    return Parameters.default() if path is None else Parameters.load(path)
+
+
+__all__ = ["Parameters", "FIELDS", "FieldSpec", "EffectParamSpec", "PARAM_NAMES",
+           "SECTIONS", "load_params", "atomic_write_text", "atomic_write_bytes"]
+
