@@ -6,7 +6,11 @@ paper's (2), split into its viscous and its dry (Coulomb, smoothed by tanh) part
 model-versus-measurement loop adds further effects to the same registry.
 
 A user adds an effect by subclassing :class:`Effect` and calling
-:func:`register_effect`.
+:func:`register_effect`, or, for a joint torque, by decorating one small function with
+:func:`joint_torque_effect`. Effects enter the model at one of the points in
+:data:`ENTRIES` (joint torque, nominal parameters, input path, input signal,
+measurement); :mod:`workbench.ident.model` assembles them into a simulation model.
+:func:`workbench.model.symbolic.plant_rhs` uses only the joint-torque effects.
 """
 
 from __future__ import annotations
@@ -20,32 +24,104 @@ from workbench.errors import ParameterError
 from workbench.model.params import EffectParamSpec
 
 
+# Entry points where an effect enters the model (see Effect):
+ENTRIES: tuple[str, ...] = ("joint_torque", "parameters", "command", "input_signal",
+                            "measurement")
+
+
 @dataclass(frozen=True)
 class Effect:
     """Base class of a physical effect.
 
-    Subclasses set the class attributes and override the hook(s) of their entry point.
-    Currently the entry point ``"joint_torque"`` is supported: the effect adds a torque
-    ``tau`` [N m] that opposes the pendulum motion in (1).
+    Subclasses set the class attributes and override the hook of their entry point:
+
+    ``"joint_torque"``
+        :meth:`joint_torque`: a torque ``tau`` [N m] that opposes the pendulum motion
+        in (1) (friction, drag).
+    ``"parameters"``
+        :meth:`modify_params`: the effect changes nominal parameters of (5), e.g. the
+        effective length (rod inertia) or the velocity-loop time constant.
+    ``"command"``
+        :meth:`command`: the input path between the commanded velocity ``u`` and the
+        velocity loop (3) (saturation, acceleration limit, extra loop dynamics with
+        ``n_states`` states of their own).
+    ``"input_signal"``
+        :meth:`shift`: a time shift of the input signal (dead time); applied to the
+        sampled input by the simulator, not inside the CasADi model.
+    ``"measurement"``
+        :meth:`measure`: the sensors (offsets, scale errors).
+
+    Class attributes used by the model-versus-measurement loop (all optional):
+    ``null`` (parameter values at which the effect vanishes), ``start`` (starting
+    guesses of a fit, default: the parameter defaults), ``quick`` (parameters fitted in
+    the quick ranking fit; the others stay at their start values), ``fit_lower`` /
+    ``fit_upper`` (bounds tighter than the admissible ones, for a well-posed fit),
+    ``needs`` (what the data must excite: ``"alpha"``, ``"input"``), ``identifiable``
+    (False with ``why_not`` when no data can reveal the effect).
     """
 
     name: ClassVar[str] = ""
     meaning: ClassVar[str] = ""
     entry: ClassVar[str] = "joint_torque"
     params: ClassVar[tuple[EffectParamSpec, ...]] = ()
+    null: ClassVar[dict[str, float]] = {}
+    start: ClassVar[dict[str, float]] = {}
+    quick: ClassVar[tuple[str, ...] | None] = None
+    fit_lower: ClassVar[dict[str, float]] = {}
+    fit_upper: ClassVar[dict[str, float]] = {}
+    n_states: ClassVar[int] = 0
+    needs: ClassVar[str] = "alpha"
+    identifiable: ClassVar[bool] = True
+    why_not: ClassVar[str] = ""
 
     def joint_torque(self, alpha: ca.SX, alpha_dot: ca.SX, theta: dict[str, ca.SX]) -> ca.SX:
         """Joint torque of the effect [N m] (positive opposes positive alpha_dot)."""
         return ca.SX(0)
+
+    def modify_params(self, p: dict[str, ca.SX], theta: dict[str, ca.SX]) -> dict[str, ca.SX]:
+        """Nominal parameters (``g, a, m, T1, ...`` by name) as the effect changes them."""
+        return p
+
+    def command(self, u: ca.SX, X: ca.SX, z: ca.SX, p: dict[str, ca.SX],
+                theta: dict[str, ca.SX]) -> tuple[ca.SX, ca.SX]:
+        """Input path: ``(u_eff, z_dot)``.
+
+        ``u_eff`` is the command that, put into the first-order loop (3), gives the
+        carriage acceleration the effect produces, ``(u_eff - x_dot)/T1``; ``z`` are the
+        effect's own ``n_states`` states and ``z_dot`` their derivatives.
+        """
+        return u, ca.SX(0, 1)
+
+    def measure(self, alpha: ca.SX, x: ca.SX, theta: dict[str, ca.SX]) -> tuple[ca.SX, ca.SX]:
+        """Measured ``(alpha, x)`` from the true ones."""
+        return alpha, x
+
+    def shift(self, theta: dict[str, float]) -> float:
+        """Time shift of the input signal [s] (entry ``"input_signal"``)."""
+        return 0.0
+
+    def explain(self, values: dict[str, float], evidence: dict[str, float]) -> str:
+        """One plain-language sentence: what the fitted effect means for these data."""
+        vals = ", ".join(f"{k} = {v:.4g}" for k, v in values.items())
+        return f"{self.meaning} ({vals})"
 
 
 class JointViscous(Effect):
     name = "joint_viscous"
     meaning = "viscous damping in the pendulum joint, tau = b * alpha_dot"
     params = (EffectParamSpec("b", 2e-3, "N m s/rad", 0.0, 10.0, "viscous friction coefficient"),)
+    null = {"b": 0.0}
+    start = {"b": 0.0}
 
     def joint_torque(self, alpha, alpha_dot, theta):
         return theta["b"] * alpha_dot
+
+    def explain(self, values, evidence):
+        J = evidence.get("J", float("nan"))
+        return (f"the residual acceleration falls with the angular velocity (slope "
+                f"{evidence.get('acc_slope', float('nan')):.3g} 1/s; fitted -b/(m a^2) = "
+                f"{-values['b'] / J:.3g} 1/s): viscous damping in the joint, "
+                f"b = {values['b']:.3g} N m s/rad")
 
 
 class JointCoulomb(Effect):
@@ -56,9 +132,270 @@ class JointCoulomb(Effect):
         EffectParamSpec("epsilon", 0.05, "rad/s", 1e-6, 10.0,
                         "steepness of the smoothed sign at alpha_dot = 0"),
     )
+    null = {"m_R0": 0.0}
+    start = {"m_R0": 0.0, "epsilon": 0.05}
+    quick = ("m_R0",)
+    # below a few mrad/s the smoothed sign makes the ODE too stiff for a fixed-step fit
+    fit_lower = {"epsilon": 5e-3}
 
     def joint_torque(self, alpha, alpha_dot, theta):
         return theta["m_R0"] * ca.tanh(alpha_dot / theta["epsilon"])
+
+    def explain(self, values, evidence):
+        J = evidence.get("J", float("nan"))
+        return (f"the residual acceleration jumps by {evidence.get('acc_jump', float('nan')):.3g}"
+                f" rad/s^2 across alpha_dot = 0 (fitted -2 m_R0/(m a^2) = "
+                f"{-2 * values['m_R0'] / J:.3g} rad/s^2): dry friction in the joint, "
+                f"m_R0 = {values['m_R0']:.3g} N m")
+
+
+class JointStribeck(Effect):
+    name = "joint_stribeck"
+    meaning = ("break-away (Stribeck) friction peak at low speed, tau = sqrt(2e) dF "
+               "exp(-(alpha_dot/v_St)^2) alpha_dot/v_St")
+    params = (
+        EffectParamSpec("dF", 5e-3, "N m", 0.0, 10.0,
+                        "break-away torque above the Coulomb level, F_brk - F_C"),
+        EffectParamSpec("v_St", 0.1, "rad/s", 1e-3, 10.0, "Stribeck velocity"),
+    )
+    null = {"dF": 0.0}
+    start = {"dF": 0.0, "v_St": 0.1}
+    quick = ("dF",)
+    fit_lower = {"v_St": 1e-2}
+
+    def joint_torque(self, alpha, alpha_dot, theta):
+        s = alpha_dot / theta["v_St"]
+        return ca.sqrt(2 * ca.exp(1)) * theta["dF"] * ca.exp(-s * s) * s
+
+    def explain(self, values, evidence):
+        return (f"extra friction concentrated at low angular velocity (peak "
+                f"{values['dF']:.3g} N m near |alpha_dot| = {values['v_St']:.3g} rad/s; "
+                f"residual acceleration jump at alpha_dot = 0: "
+                f"{evidence.get('acc_jump', float('nan')):.3g} rad/s^2): Stribeck "
+                f"(break-away) friction in the joint")
+
+
+class JointQuadraticDrag(Effect):
+    name = "joint_quadratic_drag"
+    meaning = "aerodynamic drag of the arm, tau = c alpha_dot |alpha_dot|"
+    params = (EffectParamSpec("c", 1e-3, "N m s^2/rad^2", 0.0, 10.0,
+                              "quadratic drag coefficient"),)
+    null = {"c": 0.0}
+    start = {"c": 0.0}
+
+    def joint_torque(self, alpha, alpha_dot, theta):
+        return theta["c"] * alpha_dot * ca.fabs(alpha_dot)
+
+    def explain(self, values, evidence):
+        return (f"damping that grows with the square of the angular velocity (fitted "
+                f"c = {values['c']:.3g} N m s^2): air drag on the arm")
+
+
+class InputDelay(Effect):
+    name = "input_delay"
+    meaning = "dead time between the velocity command and the carriage, u(t - d)"
+    entry = "input_signal"
+    needs = "input"
+    params = (EffectParamSpec("d", 0.01, "s", 0.0, 0.5, "dead time of the command"),)
+    null = {"d": 0.0}
+    start = {"d": 0.01}
+    fit_upper = {"d": 0.2}
+
+    def shift(self, theta):
+        return float(theta["d"])
+
+    def explain(self, values, evidence):
+        lag = evidence.get("xcorr_peak_lag_s")
+        where = (f"the residual-input cross-correlation peaks at lag {lag * 1e3:.3g} ms; "
+                 if lag is not None and lag == lag else "")
+        return (f"{where}the model responds {values['d'] * 1e3:.3g} ms too early: dead "
+                f"time in the command path")
+
+
+class ActuatorLag(Effect):
+    name = "actuator_lag"
+    meaning = "the velocity loop is slower or faster than (3) says: time constant r * T1"
+    entry = "parameters"
+    needs = "input"
+    params = (EffectParamSpec("r", 1.5, "1", 0.1, 10.0,
+                              "ratio of the true velocity-loop time constant to T1"),)
+    null = {"r": 1.0}
+    start = {"r": 1.0}
+
+    def modify_params(self, p, theta):
+        return {**p, "T1": p["T1"] * theta["r"]}
+
+    def explain(self, values, evidence):
+        return (f"the carriage follows the command with a time constant {values['r']:.3g} "
+                f"times T1: the velocity loop is {'slower' if values['r'] > 1 else 'faster'} "
+                f"than modelled (same as refitting T1)")
+
+
+class ActuatorSecondOrder(Effect):
+    name = "actuator_second_order"
+    meaning = ("second-order velocity loop, T1 T2 x''' + T1 x'' + x' = u (an extra pole "
+               "or a resonance of the drive)")
+    entry = "command"
+    needs = "input"
+    n_states = 1  # z = carriage acceleration
+    params = (EffectParamSpec("T2", 0.01, "s", 1e-3, 1.0,
+                              "second time constant of the velocity loop"),)
+    start = {"T2": 0.01}
+    fit_lower = {"T2": 2e-3}
+
+    def command(self, u, X, z, p, theta):
+        xdd = z[0]
+        zdot = ((u - X[3]) / p["T1"] - xdd) / theta["T2"]
+        # the equivalent command of (3) that gives the acceleration z
+        return X[3] + p["T1"] * xdd, zdot
+
+    def explain(self, values, evidence):
+        return (f"the carriage acceleration lags the command by a second time constant "
+                f"T2 = {values['T2'] * 1e3:.3g} ms: the velocity loop is of second order")
+
+
+class VelocitySaturation(Effect):
+    name = "velocity_saturation"
+    meaning = "the commanded velocity is clipped at +-v_sat by the drive"
+    entry = "command"
+    needs = "input"
+    params = (EffectParamSpec("v_sat", 1.0, "m/s", 1e-3, 100.0, "velocity limit"),)
+    null = {"v_sat": 100.0}
+
+    def command(self, u, X, z, p, theta):
+        return ca.fmin(ca.fmax(u, -theta["v_sat"]), theta["v_sat"]), ca.SX(0, 1)
+
+    def explain(self, values, evidence):
+        return (f"the carriage does not follow commands beyond +-{values['v_sat']:.3g} m/s: "
+                f"velocity saturation of the drive")
+
+
+class AccelerationLimit(Effect):
+    name = "acceleration_limit"
+    meaning = "the carriage acceleration of the velocity loop is limited to +-a_max"
+    entry = "command"
+    needs = "input"
+    params = (EffectParamSpec("a_max", 5.0, "m/s^2", 1e-2, 1000.0, "acceleration limit"),)
+    null = {"a_max": 1000.0}
+
+    def command(self, u, X, z, p, theta):
+        xdd = (u - X[3]) / p["T1"]
+        lim = ca.fmin(ca.fmax(xdd, -theta["a_max"]), theta["a_max"])
+        return X[3] + p["T1"] * lim, ca.SX(0, 1)
+
+    def explain(self, values, evidence):
+        return (f"the carriage acceleration saturates at +-{values['a_max']:.3g} m/s^2: "
+                f"current or acceleration limit of the drive")
+
+
+class RodInertia(Effect):
+    name = "rod_inertia"
+    meaning = ("the effective length J/(m_p l_c) of the real arm differs from a "
+               "(rod inertia): a_eff = r a, with m a^2 kept")
+    entry = "parameters"
+    params = (EffectParamSpec("r", 1.1, "1", 0.2, 5.0, "ratio a_eff / a"),)
+    null = {"r": 1.0}
+    start = {"r": 1.0}
+
+    def modify_params(self, p, theta):
+        # a physical pendulum moves like a point mass at a_eff; m a^2 (= J) stays
+        return {**p, "a": p["a"] * theta["r"], "m": p["m"] / theta["r"] ** 2}
+
+    def explain(self, values, evidence):
+        r = values["r"]
+        return (f"the swing period is off by {100 * (r ** 0.5 - 1):+.3g} %: the effective "
+                f"length is {r:.4g} a (rod inertia or the centre of mass elsewhere)")
+
+
+class AngleOffset(Effect):
+    name = "angle_offset"
+    meaning = "encoder zero offset, alpha_measured = alpha + d_alpha"
+    entry = "measurement"
+    params = (EffectParamSpec("d_alpha", 0.01, "rad", -0.5, 0.5, "angle offset"),)
+    null = {"d_alpha": 0.0}
+    start = {"d_alpha": 0.0}
+
+    def measure(self, alpha, x, theta):
+        return alpha + theta["d_alpha"], x
+
+    def explain(self, values, evidence):
+        return (f"a constant bias of {values['d_alpha']:.3g} rad in the measured angle "
+                f"(mean alpha residual {evidence.get('mean_resid_alpha', float('nan')):.3g} "
+                f"rad, asymmetric swing): encoder zero offset")
+
+
+class PositionOffset(Effect):
+    name = "position_offset"
+    meaning = "carriage position sensor offset, x_measured = x + d_x"
+    entry = "measurement"
+    params = (EffectParamSpec("d_x", 0.01, "m", -1.0, 1.0, "position offset"),)
+    null = {"d_x": 0.0}
+    start = {"d_x": 0.0}
+    identifiable = False
+    why_not = ("x enters (5) only through its derivatives: a constant offset of the "
+               "measured position equals a shift of the estimated x(0)")
+
+    def measure(self, alpha, x, theta):
+        return alpha, x + theta["d_x"]
+
+
+class AngleScale(Effect):
+    name = "angle_scale"
+    meaning = "encoder scale error, alpha_measured = k_alpha * alpha"
+    entry = "measurement"
+    params = (EffectParamSpec("k_alpha", 1.01, "1", 0.5, 2.0, "angle scale factor"),)
+    null = {"k_alpha": 1.0}
+    start = {"k_alpha": 1.0}
+
+    def measure(self, alpha, x, theta):
+        return theta["k_alpha"] * alpha, x
+
+    def explain(self, values, evidence):
+        return (f"the measured angle is {values['k_alpha']:.4g} times the true one: "
+                f"encoder scale (counts per revolution) error")
+
+
+class JointTorqueFunction(Effect):
+    """A joint-torque effect made from a plain function ``tau(alpha, alpha_dot, theta)``."""
+
+    def __init__(self, name, meaning, params, fn, null=None, start=None):
+        # instance attributes shadow the class defaults (frozen dataclass: use object)
+        object.__setattr__(self, "_fn", fn)
+        object.__setattr__(self, "name", name)
+        object.__setattr__(self, "meaning", meaning)
+        object.__setattr__(self, "params", tuple(params))
+        object.__setattr__(self, "null", dict(null or {}))
+        object.__setattr__(self, "start", dict(start or {}))
+
+    def joint_torque(self, alpha, alpha_dot, theta):
+        return self._fn(alpha, alpha_dot, theta)
+
+
+def joint_torque_effect(name: str, meaning: str, params, null=None, start=None):
+    """Decorator: register a joint-torque effect written as one small function.
+
+    Parameters
+    ----------
+    name, meaning : str
+        Effect name (new) and one-line physical meaning.
+    params : sequence of EffectParamSpec
+        Its parameters with units and bounds.
+    null, start : dict, optional
+        Parameter values where the effect vanishes; starting guesses of a fit.
+
+    Examples
+    --------
+    >>> from workbench.model.params import EffectParamSpec
+    >>> @joint_torque_effect("joint_cubic", "cubic damping, tau = c3 alpha_dot^3",
+    ...                      [EffectParamSpec("c3", 0.0, "N m s^3", 0.0, 1.0, "coefficient")],
+    ...                      null={"c3": 0.0})
+    ... def cubic(alpha, alpha_dot, theta):
+    ...     return theta["c3"] * alpha_dot ** 3
+    """
+    def wrap(fn):
+        register_effect(JointTorqueFunction(name, meaning, params, fn, null, start))
+        return fn
+    return wrap
 
 
 _REGISTRY: dict[str, Effect] = {}
@@ -70,6 +407,9 @@ def register_effect(effect: Effect) -> Effect:
         raise ParameterError(f"effect {effect!r} has no name")
     if effect.name in _REGISTRY and type(_REGISTRY[effect.name]) is not type(effect):
         raise ParameterError(f"an effect named {effect.name!r} is already registered")
+    if effect.entry not in ENTRIES:
+        raise ParameterError(f"effect {effect.name!r} has entry {effect.entry!r}; expected "
+                             f"one of {ENTRIES}")
     _REGISTRY[effect.name] = effect
     return effect
 
@@ -94,5 +434,7 @@ def effect_names() -> list[str]:
     return sorted(_REGISTRY)
 
 
-for _e in (JointViscous(), JointCoulomb()):
+for _e in (JointViscous(), JointCoulomb(), JointStribeck(), JointQuadraticDrag(),
+           InputDelay(), ActuatorLag(), ActuatorSecondOrder(), VelocitySaturation(),
+           AccelerationLimit(), RodInertia(), AngleOffset(), PositionOffset(), AngleScale()):
     register_effect(_e)

@@ -1,0 +1,58 @@
+"""Command line: params, gains, verify, audit."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from workbench.cli import main
+
+
+def test_params_prints_and_writes(tmp_path, capsys):
+    out = tmp_path / "rig.toml"
+    assert main(["params", "--write", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "plant.a" in text and "default" in text and "rationale" in text
+    assert main(["params", "--params", str(out)]) == 0
+    assert "0 of" in capsys.readouterr().out
+    assert main(["params", "--write", str(out)]) == 2        # refuses to overwrite
+    assert "refusing to overwrite" in capsys.readouterr().err
+
+
+def test_gains_json_layout(tmp_path):
+    f = tmp_path / "g.json"
+    assert main(["gains", "--alpha", "0.25", "--json", str(f)]) == 0
+    d = json.loads(f.read_text())
+    assert len(d["k_R"]) == 4 and len(d["k_V"]) == 4 and len(d["k_S"]) == 2
+    assert len(d["H_O"]) == 5 and all(len(r) == 2 for r in d["H_O"])
+    assert d["H_O_columns"] == ["alpha - alpha_hat", "x - x_hat"]
+    assert d["params"]["plant"]["a"] == 0.5
+
+
+@pytest.mark.parametrize("alpha", ["1.5707963267948966", "2.0", "-1.58"])
+def test_gains_out_of_range(alpha, capsys):
+    assert main(["gains", f"--alpha={alpha}"]) == 2
+    err = capsys.readouterr().err
+    assert "outside the design domain" in err and "Traceback" not in err
+
+
+def test_bad_params_file(tmp_path, capsys):
+    f = tmp_path / "bad.toml"
+    f.write_text("[design]\ns_R = 2.0\n")
+    assert main(["gains", "--alpha", "0", "--params", str(f)]) == 2
+    assert "design.s_R = 2.0" in capsys.readouterr().err
+
+
+def test_verify_and_audit_commands(tmp_path):
+    vj, aj = tmp_path / "v.json", tmp_path / "a.json"
+    assert main(["verify", "--points", "101", "--json", str(vj), "--plots", str(tmp_path / "p")]) == 0
+    v = json.loads(vj.read_text())
+    assert {c["name"] for c in v["checks"]} >= {"controller_poles", "controllability",
+                                                 "observer_poles", "feedforward", "compensation"}
+    assert (tmp_path / "p" / "pole_deviation.pdf").exists()
+    assert main(["audit", "--samples", "50", "--json", str(aj)]) == 0
+    a = json.loads(aj.read_text())
+    ids = {e["id"]: e for e in a["equations"]}
+    assert ids["16.kR4"]["status"] == "fails"
+    assert set(ids["44"]) >= {"id", "status", "evidence", "max_abs_error"}

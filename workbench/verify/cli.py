@@ -1,0 +1,78 @@
+"""``workbench verify`` and ``workbench audit``."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from workbench.clitools import add_params_arg, format_table, load, write_json
+
+
+def register(sub) -> None:
+    p = sub.add_parser("verify", help="pointwise python-control checks over |alpha| < pi/2")
+    add_params_arg(p)
+    p.add_argument("--points", type=int, default=2001,
+                   help="equally spaced grid points (plus alpha = 0 and points near the ends)")
+    p.add_argument("--tol", type=float, default=1e-6, help="relative tolerance of the checks")
+    p.add_argument("--json", metavar="FILE", default=None, help="write the results as JSON")
+    p.add_argument("--plots", metavar="DIR", default=None,
+                   help="write pole-deviation and controllability plots (PNG and PDF) here")
+    p.set_defaults(func=run_verify)
+
+    a = sub.add_parser("audit", help="check the paper's printed equations against the derivation")
+    add_params_arg(a)
+    a.add_argument("--samples", type=int, default=400,
+                   help="random (angle, parameter set) samples per formula")
+    a.add_argument("--seed", type=int, default=20240607, help="seed of the random samples")
+    a.add_argument("--json", metavar="FILE", default=None, help="write the audit as JSON")
+    a.set_defaults(func=run_audit)
+
+
+def run_verify(args) -> int:
+    from workbench.verify.pointwise import default_grid, plot_verification, verify
+
+    prm = load(args)
+    res = verify(prm, default_grid(args.points), tol=args.tol)
+    rows = []
+    for c in res.checks:
+        where = f"{c.worst_alpha:+.6f}"
+        deg = "" if c.degraded_from is None else f"|alpha| >= {c.degraded_from:.6f}"
+        rows.append({"check": c.name, "status": c.status, "worst": f"{c.worst:.3g}",
+                     "at alpha": where, "tol": f"{c.tolerance:g}", "exceeds tol at": deg,
+                     "what": c.what})
+    print(f"Pointwise verification on {res.alpha.size} angles in |alpha| < pi/2 "
+          f"(s_R = {prm.design['s_R']}, s_O = {prm.design['s_O']})")
+    print(format_table(rows, ["check", "status", "worst", "at alpha", "tol", "exceeds tol at", "what"],
+                       {"what": 60}))
+    for c in res.checks:
+        if c.why:
+            print(f"\n{c.name}: {c.why}.")
+        for k, v in c.extra.items():
+            print(f"  {c.name}.{k} = {v:.6g}" if isinstance(v, float) else f"  {c.name}.{k} = {v}")
+    if args.json:
+        print(f"wrote {write_json(args.json, res.to_dict())}")
+    if args.plots:
+        for f in plot_verification(res, Path(args.plots)):
+            print(f"wrote {f}")
+    return 0 if all(c.status != "fails" for c in res.checks) else 1
+
+
+def run_audit(args) -> int:
+    from workbench.verify.audit import audit
+
+    prm = load(args)
+    res = audit(prm, n_samples=args.samples, seed=args.seed)
+    rows = [{"eq.": e.id, "status": e.status,
+             "si reading": e.status_si_reading or "",
+             "dim.": {True: "ok", False: "BAD", None: ""}[e.dimensionally_consistent],
+             "checked": e.checked, "evidence": e.evidence, "corrected form": e.corrected}
+            for e in res.ordered()]
+    c = res.counts()
+    print(f"Audit of the printed equations: {c['fails']} fail, {c['holds']} hold as printed; "
+          f"{c['holds_si_reading']} of the failures hold when sin(alpha) is read as si(alpha). "
+          f"{res.n_samples} random samples, seed {res.seed}.")
+    print(format_table(rows, ["eq.", "status", "si reading", "dim.", "checked", "evidence",
+                              "corrected form"],
+                       {"checked": 30, "evidence": 60, "corrected form": 34}))
+    if args.json:
+        print(f"wrote {write_json(args.json, res.to_dict())}")
+    return 0
