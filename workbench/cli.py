@@ -34,7 +34,10 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"workbench {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for mod in COMMAND_MODULES:
-        if importlib.util.find_spec(mod) is None:  # sub-package without commands yet
+        try:
+            if importlib.util.find_spec(mod) is None:  # package without commands yet
+                continue
+        except ModuleNotFoundError:                    # the package itself is not there yet
             continue
         importlib.import_module(mod).register(sub)
     return parser
