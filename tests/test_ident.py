@@ -1,0 +1,186 @@
+"""Measurements, model and compare of the model-versus-measurement loop (issue 5)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import scipy.io as sio
+
+from workbench.errors import DataError, OptionError
+from workbench.ident import (compare, fit_percent, from_arrays, load_measurement, nrmse,
+                             pendulum_model, point_mass_equivalent)
+from workbench.ident.simulate import Simulator, multisine, shifted_input, synthetic_run
+from workbench.model.params import Parameters
+from workbench.model.symbolic import effect_vector
+
+
+def _write_csv(path, header, rows):
+    path.write_text(",".join(header) + "\n" + "\n".join(",".join(f"{v:.10g}" for v in r)
+                                                        for r in rows) + "\n")
+    return path
+
+
+@pytest.fixture
+def good_rows():
+    t = np.arange(200) * 1e-3
+    return np.column_stack([t, 0.1 * np.sin(t), 0.01 * t, np.pi - 0.1 * np.cos(3 * t)])
+
+
+# -- loader -------------------------------------------------------------------------------
+def test_csv_roundtrip_and_extra_columns(tmp_path, good_rows):
+    rows = np.column_stack([good_rows, np.ones(len(good_rows))])
+    p = _write_csv(tmp_path / "run.csv", ["t", "u", "x", "alpha", "temperature"], rows)
+    before = p.read_bytes()
+    m = load_measurement(p)
+    np.testing.assert_allclose(m.alpha, good_rows[:, 3], rtol=1e-9)
+    np.testing.assert_allclose(m.dt, 1e-3, rtol=1e-9)
+    assert m.outputs.shape == (200, 2) and m.inputs.shape == (200, 1)
+    assert p.read_bytes() == before  # never modified on disk
+
+
+def test_missing_column(tmp_path, good_rows):
+    p = _write_csv(tmp_path / "run.csv", ["t", "u", "x", "angle"], good_rows)
+    with pytest.raises(DataError, match=r"missing column\(s\) \['alpha'\]"):
+        load_measurement(p)
+
+
+def test_duplicated_column(tmp_path, good_rows):
+    p = _write_csv(tmp_path / "run.csv", ["t", "u", "alpha", "alpha"], good_rows)
+    with pytest.raises(DataError, match="duplicated column"):
+        load_measurement(p)
+    with pytest.raises(OptionError, match="twice"):
+        load_measurement(p, columns="t=t,alpha=alpha,alpha=u")
+
+
+def test_nan_and_time_checks(tmp_path, good_rows):
+    bad = good_rows.copy()
+    bad[17, 3] = np.nan
+    with pytest.raises(DataError, match="NaN/inf.*sample 17"):
+        load_measurement(_write_csv(tmp_path / "a.csv", ["t", "u", "x", "alpha"], bad))
+    bad = good_rows.copy()
+    bad[50, 0] = bad[49, 0]
+    with pytest.raises(DataError, match="not strictly increasing at sample 50"):
+        load_measurement(_write_csv(tmp_path / "b.csv", ["t", "u", "x", "alpha"], bad))
+    bad = good_rows.copy()
+    bad[100:, 0] += 0.0004  # one long interval
+    with pytest.raises(DataError, match="non-uniform sampling.*0.0014"):
+        load_measurement(_write_csv(tmp_path / "c.csv", ["t", "u", "x", "alpha"], bad))
+    m = load_measurement(tmp_path / "c.csv", resample=1e-3)
+    assert any("resampled" in n for n in m.notes)
+    np.testing.assert_allclose(np.diff(m.time), 1e-3, rtol=1e-6)
+
+
+def test_degrees_detected_and_converted(tmp_path, good_rows):
+    deg = good_rows.copy()
+    deg[:, 3] = np.rad2deg(deg[:, 3])
+    p = _write_csv(tmp_path / "d.csv", ["t", "u", "x", "alpha"], deg)
+    with pytest.raises(DataError, match="looks like degrees"):
+        load_measurement(p)
+    m = load_measurement(p, columns="t=t,u=u,x=x,alpha=alpha:deg")
+    np.testing.assert_allclose(m.alpha, good_rows[:, 3], rtol=1e-9)
+
+
+def test_mat_simulink_struct_and_free_swing(tmp_path):
+    t = 60 + np.arange(300) * 1e-4
+    th = np.pi + 0.05 * np.cos(8 * (t - 60))
+    sio.savemat(tmp_path / "r.mat", {"Theta1": {"time": t, "signals": {"values": th}}})
+    with pytest.raises(DataError, match="needs a column map"):
+        load_measurement(tmp_path / "r.mat")
+    with pytest.raises(DataError, match="no field 'value'"):
+        load_measurement(tmp_path / "r.mat", columns="t=Theta1.time,alpha=Theta1.signals.value")
+    m = load_measurement(tmp_path / "r.mat", columns="t=Theta1.time,alpha=Theta1.signals.values",
+                         time_range="60.01:60.02")
+    assert m.excited() == {"alpha": True, "x": False, "u": False}
+    assert not m.measured["x"] and any("free swing" in n for n in m.notes)
+    assert m.time[0] >= 60.01 - 1e-12 and m.time[-1] <= 60.02 + 1e-12
+
+
+def test_metrics_match_matlab_definition():
+    y = np.array([1.0, 2.0, 4.0, 3.0])
+    yh = np.array([1.5, 2.0, 3.0, 3.0])
+    e = np.linalg.norm(y - yh) / np.linalg.norm(y - y.mean())
+    np.testing.assert_allclose(fit_percent(y, yh), 100 * (1 - e))
+    np.testing.assert_allclose(nrmse(y, yh), e)
+
+
+# -- model --------------------------------------------------------------------------------
+def test_point_mass_equivalent_keeps_inertia_and_gravity_torque():
+    pm = point_mass_equivalent(0.14758, 0.14775, 1.0912e-4)
+    np.testing.assert_allclose(pm["m"] * pm["a"] ** 2, 0.14758 * 0.14775 ** 2 + 1.0912e-4)
+    np.testing.assert_allclose(pm["m"] * pm["a"], 0.14758 * 0.14775)
+
+
+def test_effects_at_null_values_leave_the_model_unchanged(params):
+    t, u = multisine(2.0, 1e-3, seed=3)
+    base = pendulum_model(list(params.effects))
+    x0 = [np.pi - 0.2, 0.1, 0.0, 0.0]
+    ref = Simulator(base, 1e-3).run(x0, u, params.vector(), effect_vector(params)).outputs
+    from workbench.model.effects import get_effect
+    for name in ("joint_stribeck", "joint_quadratic_drag", "input_delay", "actuator_lag",
+                 "velocity_saturation", "acceleration_limit", "rod_inertia", "angle_offset",
+                 "angle_scale", "position_offset"):
+        pr = params.copy()
+        pr.set_effect(name, get_effect(name).null)
+        mdl = pendulum_model(list(pr.effects))
+        out = Simulator(mdl, 1e-3).run(x0 + [0.0] * (mdl.nx - 4), u, pr.vector(),
+                                       effect_vector(pr)).outputs
+        np.testing.assert_allclose(out, ref, atol=1e-12, err_msg=name)
+
+
+def test_sensitivities_match_finite_differences(params):
+    t, u = multisine(1.0, 1e-3, seed=1)
+    pr = params.copy()
+    pr.set_effect("input_delay", {"d": 0.0137})
+    mdl = pendulum_model(list(pr.effects))
+    sim = Simulator(mdl, 1e-3)
+    th = np.array(effect_vector(pr))
+    x0 = [np.pi - 0.3, 0.2, 0.0, 0.1]
+    free = (("x0", 1), ("p", 3), ("theta", 1), ("theta", 3))
+    res = sim.run(x0, u, pr.vector(), th, free=free)
+    for j, (kind, i) in enumerate(free):
+        h = 1e-6
+        xx, pp, tt = np.array(x0, float), pr.vector(), th.copy()
+        {"x0": xx, "p": pp, "theta": tt}[kind][i] += h
+        fd = (sim.run(xx, u, pp, tt).outputs - sim.run(x0, u, pr.vector(), th).outputs) / h
+        np.testing.assert_allclose(res.sensitivities[:, :, j], fd, atol=1e-4 * (
+            1 + np.abs(fd).max()), err_msg=str((kind, i)))
+
+
+def test_shifted_input_interpolates_the_held_samples():
+    u = np.array([0.0, 1.0, 2.0, 3.0])
+    ud, dud = shifted_input(u, 0.1, 0.15)
+    np.testing.assert_allclose(ud, [0.0, 0.0, 0.5, 1.5])
+    np.testing.assert_allclose(dud, [0.0, 0.0, -10.0, -10.0])
+
+
+# -- compare ------------------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def hanging_run():
+    prm = Parameters.default()
+    t, u = multisine(12.0, 1e-3, seed=7)
+    return prm, synthetic_run(prm, t, u, [np.pi - 0.2, 0, 0, 0], seed=7)
+
+
+def test_compare_true_model_fits_and_reports_horizon(hanging_run):
+    prm, meas = hanging_run
+    c = compare(meas, prm)
+    assert c.horizon.kind == "simulation"
+    assert c.fit_percent["alpha"] > 99 and c.fit_percent["x"] > 99
+    assert "simulation" in c.horizon.describe()
+    bad = compare(meas, prm.without_effect("joint_coulomb"))
+    assert bad.fit_percent["alpha"] < c.fit_percent["alpha"] - 5
+
+
+def test_compare_prediction_horizon_override(hanging_run):
+    prm, meas = hanging_run
+    c = compare(meas, prm, horizon=50)
+    assert c.horizon.kind == "prediction" and c.horizon.k == 50
+    assert "50-step-ahead" in c.horizon.describe()
+    assert c.fit_percent["alpha"] > 95
+    with pytest.raises(OptionError, match="horizon"):
+        compare(meas, prm, horizon="forever")
+
+
+def test_from_arrays_checks_lengths():
+    with pytest.raises(DataError, match="has 9 samples"):
+        from_arrays(np.arange(10.0), np.zeros(9), np.zeros(10), np.zeros(10))

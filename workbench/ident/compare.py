@@ -1,0 +1,110 @@
+"""Compare a model with a measured run: fit percent per output as MATLAB ``compare``.
+
+``fit = 100 (1 - ||y - yhat|| / ||y - mean(y)||)`` [%] per output channel, from -inf to
+100; ``nrmse = ||y - yhat|| / ||y - mean(y)||`` (current MATLAB ``goodnessOfFit``
+convention: 0 is perfect). Every fit belongs to a horizon, which is always reported:
+pure simulation (infinite horizon) with the initial state estimated for stable
+experiments, k-step-ahead prediction for unstable or closed-loop runs.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from workbench.ident.measurements import Measurement
+from workbench.ident.problem import FitProblem, FitResult, Horizon, fit_percent, nrmse
+from workbench.model.params import Parameters
+
+__all__ = ["CompareResult", "compare", "fit_percent", "nrmse"]
+
+
+@dataclass
+class CompareResult:
+    """Measured against model outputs.
+
+    Attributes
+    ----------
+    time : numpy.ndarray, shape (N,)
+    outputs : numpy.ndarray, shape (N, ny)
+        Measured outputs (``alpha`` [rad], ``x`` [m]).
+    predicted : numpy.ndarray, shape (N, ny)
+        Model outputs on the horizon of :attr:`horizon`.
+    states : numpy.ndarray, shape (N, nx)
+        Model states.
+    output_names : tuple of str
+    fit_percent, nrmse : dict of str to float
+        Per excited output (an output that does not move is left out).
+    horizon : Horizon
+    x0 : numpy.ndarray
+        Initial state used (estimated in simulation mode).
+    excited : dict of str to bool
+    notes : list of str
+    fit : FitResult
+    """
+
+    time: np.ndarray
+    outputs: np.ndarray
+    predicted: np.ndarray
+    states: np.ndarray
+    output_names: tuple[str, ...]
+    fit_percent: dict[str, float]
+    nrmse: dict[str, float]
+    horizon: Horizon
+    x0: np.ndarray
+    excited: dict[str, bool]
+    notes: list[str] = field(default_factory=list)
+    fit: FitResult | None = None
+
+    @property
+    def residuals(self) -> np.ndarray:
+        """Measured minus model, shape (N, ny)."""
+        return self.outputs - self.predicted
+
+    def summary(self, dt: float | None = None) -> dict:
+        return {"fit_percent": dict(self.fit_percent), "nrmse": dict(self.nrmse),
+                "nrmse_convention": "||y - yhat|| / ||y - mean(y)|| (0 is perfect)",
+                "horizon": self.horizon.to_dict(dt), "x0": self.x0[:4].tolist(),
+                "excited": self.excited, "notes": list(self.notes)}
+
+
+def compare(meas: Measurement, params: Parameters, horizon=None, estimate_x0: bool = True,
+            effects=None, problem: FitProblem | None = None) -> CompareResult:
+    """Simulate (or predict) the model with the measured input and score it.
+
+    Parameters
+    ----------
+    meas : Measurement
+    params : Parameters
+        The model: nominal values and ``[effects.*]``.
+    horizon : None, "auto", "simulation", "prediction" or int k
+        None/"auto": simulation for stable runs, k-step prediction (k = 0.1 s) when
+        the pendulum spends time above the horizontal.
+    estimate_x0 : bool
+        Fit the initial state (simulation mode) by least squares; otherwise take it
+        from the smoothed measurements.
+
+    Returns
+    -------
+    CompareResult
+    """
+    prob = problem or FitProblem(meas, params, effects=effects, horizon=horizon)
+    names = prob.x0_names() if estimate_x0 else []
+    fr = prob.fit(names, max_nfev=30)
+    exc = meas.excited()
+    notes = []
+    if not exc["x"]:
+        notes.append("x is not excited (the carriage does not move): only alpha is compared")
+    return CompareResult(time=meas.time, outputs=meas.outputs, predicted=fr.outputs,
+                         states=fr.states, output_names=prob.model.output_names,
+                         fit_percent=fr.fit_percent, nrmse=fr.nrmse, horizon=prob.horizon,
+                         x0=fr.x0, excited=exc, notes=notes, fit=fr)
+
+
+def fit_table(fits: dict[str, float]) -> str:
+    return ", ".join(f"{k} {v:.2f} %" for k, v in fits.items())
+
+
+def _unused(y, yhat):  # keep the metric helpers importable from here
+    return fit_percent(y, yhat), nrmse(y, yhat)

@@ -1,0 +1,420 @@
+"""Measured runs: loading, checking and the :class:`Measurement` record.
+
+A run has a time axis ``t`` [s], the input ``u`` (commanded carriage velocity, m/s)
+and the outputs ``x`` (carriage position, m) and ``alpha`` (pendulum angle from the
+upright position, rad). Files are read, never written: every correction (unit
+conversion, unwrapping, resampling on request) happens in memory and is recorded in
+:attr:`Measurement.notes`.
+
+Formats
+-------
+CSV with a header line
+    Default columns ``t,u,x,alpha``; extra columns are allowed and ignored.
+MATLAB ``.mat`` (v5, read by :func:`scipy.io.loadmat`)
+    Variables and Simulink structs addressed by dotted paths, e.g.
+    ``Theta1.time`` and ``Theta1.signals.values``.
+
+Column map
+    ``"t=Theta1.time,alpha=Theta1.signals.values,u=0,x=0"``: each signal is a column
+    name (CSV), a dotted variable path (MAT) or a constant number; a ``:deg`` suffix
+    converts degrees to radians. A map that names ``t`` and ``alpha`` but not ``u`` or
+    ``x`` describes a free swing: the missing signals are zero (and noted).
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from workbench.errors import DataError, InputTypeError, OptionError
+
+SIGNALS: tuple[str, ...] = ("t", "u", "x", "alpha")
+UNITS = {"t": "s", "u": "m/s", "x": "m", "alpha": "rad"}
+# relative spread of the sample interval accepted as uniform
+UNIFORM_TOL = 1e-3
+
+
+@dataclass
+class Measurement:
+    """One measured run on a uniform time grid.
+
+    Attributes
+    ----------
+    time : numpy.ndarray, shape (N,)
+        Sample times [s], strictly increasing, uniform.
+    inputs : numpy.ndarray, shape (N, 1)
+        Commanded carriage velocity ``u`` [m/s].
+    outputs : numpy.ndarray, shape (N, 2)
+        Measured ``alpha`` [rad] (from upright) and ``x`` [m], in the order of
+        :attr:`output_names`.
+    input_names, output_names : tuple of str
+    units : dict of str to str
+    source : str
+        File (or ``"arrays"``) the run came from.
+    notes : list of str
+        Everything done to the data in memory, and facts such as "x not measured".
+    measured : dict of str to bool
+        Whether each signal came from the data (False: assumed zero).
+    """
+
+    time: np.ndarray
+    inputs: np.ndarray
+    outputs: np.ndarray
+    input_names: tuple[str, ...] = ("u",)
+    output_names: tuple[str, ...] = ("alpha", "x")
+    units: dict[str, str] = field(default_factory=lambda: dict(UNITS))
+    source: str = "arrays"
+    notes: list[str] = field(default_factory=list)
+    measured: dict[str, bool] = field(default_factory=lambda: {s: True for s in SIGNALS})
+
+    @property
+    def n(self) -> int:
+        """Number of samples N."""
+        return int(self.time.size)
+
+    @property
+    def dt(self) -> float:
+        """Sample interval [s]."""
+        return float((self.time[-1] - self.time[0]) / (self.n - 1))
+
+    @property
+    def alpha(self) -> np.ndarray:
+        return self.outputs[:, 0]
+
+    @property
+    def x(self) -> np.ndarray:
+        return self.outputs[:, 1]
+
+    @property
+    def u(self) -> np.ndarray:
+        return self.inputs[:, 0]
+
+    def excited(self) -> dict[str, bool]:
+        """Whether the carriage moves (``x``, ``u``) and the pendulum swings (``alpha``).
+
+        A free swing (carriage at rest) excites only alpha; its x channel carries no
+        information and is left out of fits.
+        """
+        def moves(v, tol):
+            return bool(np.ptp(v) > tol)
+        return {"alpha": moves(self.alpha, 1e-6),
+                "x": self.measured["x"] and moves(self.x, 1e-6),
+                "u": self.measured["u"] and moves(self.u, 1e-9)}
+
+    def window(self, t0: float, t1: float) -> "Measurement":
+        """The part with ``t0 <= t <= t1`` (a new record)."""
+        if not t0 < t1:
+            raise OptionError(f"time range {t0}:{t1} is empty; expected A < B")
+        sel = (self.time >= t0) & (self.time <= t1)
+        if sel.sum() < 10:
+            raise DataError(f"time range {t0}:{t1} s holds {int(sel.sum())} samples; the run "
+                            f"covers {self.time[0]:.6g}..{self.time[-1]:.6g} s")
+        return Measurement(self.time[sel].copy(), self.inputs[sel].copy(),
+                           self.outputs[sel].copy(), self.input_names, self.output_names,
+                           dict(self.units), self.source,
+                           self.notes + [f"time range {t0}:{t1} s selected"],
+                           dict(self.measured))
+
+    def summary(self) -> dict:
+        """Short description for reports and JSON."""
+        return {"source": self.source, "samples": self.n, "dt": self.dt,
+                "t_start": float(self.time[0]), "t_end": float(self.time[-1]),
+                "excited": self.excited(), "measured": dict(self.measured),
+                "notes": list(self.notes)}
+
+
+def parse_columns(spec: str | dict | None) -> dict[str, str] | None:
+    """Parse ``"t=time,alpha=Theta1.signals.values"`` into a dict.
+
+    Raises
+    ------
+    OptionError
+        Unknown signal name, a signal given twice or an entry without ``=``.
+    """
+    if spec is None:
+        return None
+    if isinstance(spec, dict):
+        items = list(spec.items())
+    elif isinstance(spec, str):
+        items = []
+        for part in spec.split(","):
+            part = part.strip()
+            if not part:
+                continue
+            if "=" not in part:
+                raise OptionError(f"column map entry {part!r} has no '='; expected e.g. "
+                                  f"'t=time,alpha=Theta1.signals.values'")
+            k, v = part.split("=", 1)
+            items.append((k.strip(), v.strip()))
+    else:
+        raise InputTypeError(f"columns must be a str or dict, got {type(spec).__name__}")
+    out: dict[str, str] = {}
+    for k, v in items:
+        if k not in SIGNALS:
+            raise OptionError(f"column map names signal {k!r}; expected one of {SIGNALS}")
+        if k in out:
+            raise OptionError(f"column map gives signal {k!r} twice ({out[k]!r}, {v!r})")
+        out[k] = str(v)
+    return out
+
+
+def _constant(src: str) -> float | None:
+    try:
+        return float(src)
+    except ValueError:
+        return None
+
+
+def _read_csv(path: Path) -> dict[str, np.ndarray]:
+    with open(path, newline="", encoding="utf-8") as fh:
+        reader = csv.reader(fh)
+        try:
+            header = [h.strip() for h in next(reader)]
+        except StopIteration:
+            raise DataError(f"{path}: the file is empty; expected a header line "
+                            f"such as 't,u,x,alpha'") from None
+        dup = sorted({h for h in header if header.count(h) > 1})
+        if dup:
+            raise DataError(f"{path}: duplicated column(s) {dup} in the header {header}")
+        rows = []
+        for i, row in enumerate(reader, start=2):
+            if not row or all(not c.strip() for c in row):
+                continue
+            if len(row) != len(header):
+                raise DataError(f"{path}: line {i} has {len(row)} fields, the header "
+                                f"{len(header)}")
+            rows.append(row)
+    if not rows:
+        raise DataError(f"{path}: no data rows below the header")
+    cols = {}
+    for j, h in enumerate(header):
+        try:
+            cols[h] = np.array([float(r[j]) for r in rows])
+        except ValueError:
+            cols[h] = None  # non-numeric column: an error only if it is used
+    return cols
+
+
+def _read_mat(path: Path):
+    import scipy.io as sio
+
+    try:
+        return sio.loadmat(str(path), squeeze_me=True, struct_as_record=False)
+    except (ValueError, NotImplementedError, OSError) as exc:
+        raise DataError(f"{path}: cannot read as a MATLAB v5 file: {exc}") from None
+
+
+def _mat_get(data, dotted: str, path: Path) -> np.ndarray:
+    parts = dotted.split(".")
+    if parts[0] not in data:
+        known = sorted(k for k in data if not k.startswith("__"))
+        raise DataError(f"{path}: no variable {parts[0]!r} (for {dotted!r}); variables: {known}")
+    obj = data[parts[0]]
+    for k, part in enumerate(parts[1:], start=1):
+        fields = getattr(obj, "_fieldnames", None)
+        if fields is None or part not in fields:
+            raise DataError(f"{path}: {'.'.join(parts[:k])} has no field {part!r} "
+                            f"(fields: {fields})")
+        obj = getattr(obj, part)
+    arr = np.asarray(obj, dtype=float) if not hasattr(obj, "_fieldnames") else None
+    if arr is None:
+        raise DataError(f"{path}: {dotted!r} is a struct with fields {obj._fieldnames}, "
+                        f"not a numeric array")
+    return arr
+
+
+def load_measurement(path: str | os.PathLike, columns: str | dict | None = None,
+                     time_range: str | tuple[float, float] | None = None,
+                     resample: float | None = None) -> Measurement:
+    """Read a measured run from CSV or MATLAB ``.mat`` and check it.
+
+    Parameters
+    ----------
+    path : path-like
+        ``.csv`` (or any text file with a header) or ``.mat``.
+    columns : str or dict, optional
+        Column map (see the module docstring). Required for ``.mat`` files.
+    time_range : str ``"A:B"`` or (float, float), optional
+        Keep ``A <= t <= B`` [s].
+    resample : float, optional
+        Sample interval [s] of a uniform grid to interpolate onto (only when asked;
+        a non-uniform time axis is an error otherwise).
+
+    Returns
+    -------
+    Measurement
+
+    Raises
+    ------
+    DataError
+        Missing file or column, duplicated column, NaN/inf, time not strictly
+        increasing, non-uniform sampling (with its spread), angles that look like
+        degrees.
+    """
+    p = Path(path)
+    if not p.is_file():
+        raise DataError(f"measurement file {str(p)!r} does not exist")
+    cmap = parse_columns(columns)
+    is_mat = p.suffix.lower() == ".mat"
+    if is_mat:
+        data = _read_mat(p)
+        if cmap is None:
+            known = sorted(k for k in data if not k.startswith("__"))
+            raise DataError(f"{p}: a .mat file needs a column map such as "
+                            f"--columns t=Theta1.time,alpha=Theta1.signals.values "
+                            f"(variables in the file: {known})")
+
+        def get(src):
+            return _mat_get(data, src, p)
+    else:
+        cols = _read_csv(p)
+
+        def get(src):
+            if src not in cols:
+                raise DataError(f"{p}: missing column {src!r}; columns in the file: "
+                                f"{sorted(cols)}")
+            if cols[src] is None:
+                raise DataError(f"{p}: column {src!r} is not numeric")
+            return cols[src]
+    notes: list[str] = []
+    measured = {}
+    if cmap is None:
+        missing = [s for s in SIGNALS if s not in cols]
+        if missing:
+            raise DataError(
+                f"{p}: missing column(s) {missing}; the file has {sorted(cols)}. Expected "
+                f"the header t,u,x,alpha (s, m/s, m, rad) or a column map; for a free "
+                f"swing without carriage data pass --columns t=...,alpha=...,u=0,x=0")
+        cmap = {s: s for s in SIGNALS}
+    for req in ("t", "alpha"):
+        if req not in cmap:
+            raise DataError(f"{p}: the column map {cmap} lacks {req!r}")
+    raw: dict[str, np.ndarray | float] = {}
+    for s in SIGNALS:
+        src = cmap.get(s)
+        if src is None:
+            raw[s] = 0.0
+            measured[s] = False
+            notes.append(f"{s} not in the data: taken as 0 (free swing, carriage at rest)")
+            continue
+        deg = src.endswith(":deg")
+        src_ = src[:-4] if deg else src
+        c = _constant(src_)
+        if c is not None:
+            if s in ("t", "alpha"):
+                raise DataError(f"{p}: {s} cannot be a constant ({src!r})")
+            raw[s] = c
+            measured[s] = False
+            notes.append(f"{s} = {c:g} (constant from the column map)")
+            continue
+        v = np.asarray(get(src_), dtype=float).reshape(-1)
+        if deg:
+            v = np.deg2rad(v)
+            notes.append(f"{s} converted from degrees ({src_})")
+        raw[s] = v
+        measured[s] = True
+    t = raw["t"]
+    n = t.size
+    for s in SIGNALS:
+        v = raw[s]
+        if isinstance(v, float):
+            raw[s] = np.full(n, v)
+        elif v.size != n:
+            raise DataError(f"{p}: {s} ({cmap[s]!r}) has {v.size} samples, t has {n}")
+    meas = from_arrays(raw["t"], raw["u"], raw["x"], raw["alpha"], source=str(p),
+                       notes=notes, measured=measured, resample=resample)
+    if time_range is not None:
+        t0, t1 = parse_time_range(time_range)
+        meas = meas.window(t0, t1)
+    return meas
+
+
+def parse_time_range(spec) -> tuple[float, float]:
+    """``"A:B"`` (either side may be empty) or a pair -> (A, B) [s]."""
+    if isinstance(spec, str):
+        if ":" not in spec:
+            raise OptionError(f"time range {spec!r} must look like A:B (seconds)")
+        a, b = spec.split(":", 1)
+        try:
+            return (float(a) if a.strip() else -math.inf, float(b) if b.strip() else math.inf)
+        except ValueError:
+            raise OptionError(f"time range {spec!r}: A and B must be numbers") from None
+    try:
+        a, b = spec
+        return float(a), float(b)
+    except (TypeError, ValueError):
+        raise OptionError(f"time range {spec!r} must be 'A:B' or a pair of numbers") from None
+
+
+def from_arrays(t, u, x, alpha, source: str = "arrays", notes=None, measured=None,
+                resample: float | None = None) -> Measurement:
+    """Build a checked :class:`Measurement` from arrays (shape (N,) each).
+
+    Raises
+    ------
+    DataError
+        As :func:`load_measurement`.
+    """
+    arrs = {}
+    for name, v in (("t", t), ("u", u), ("x", x), ("alpha", alpha)):
+        a = np.asarray(v, dtype=float).reshape(-1)
+        arrs[name] = a
+    n = arrs["t"].size
+    if n < 10:
+        raise DataError(f"{source}: {n} samples; at least 10 are needed")
+    for name, a in arrs.items():
+        if a.size != n:
+            raise DataError(f"{source}: {name} has {a.size} samples, t has {n}")
+        bad = ~np.isfinite(a)
+        if bad.any():
+            i = int(np.flatnonzero(bad)[0])
+            raise DataError(f"{source}: {name} has {int(bad.sum())} NaN/inf value(s), the "
+                            f"first at sample {i} (t = {arrs['t'][i] if name != 't' else 'n/a'})")
+    notes = list(notes or [])
+    t = arrs["t"]
+    dt = np.diff(t)
+    if np.any(dt <= 0):
+        i = int(np.flatnonzero(dt <= 0)[0])
+        raise DataError(f"{source}: time is not strictly increasing at sample {i + 1} "
+                        f"(t = {t[i]!r} then {t[i + 1]!r})")
+    med = float(np.median(dt))
+    spread = float((dt.max() - dt.min()) / med)
+    if spread > UNIFORM_TOL:
+        if resample is None:
+            raise DataError(
+                f"{source}: non-uniform sampling: the interval ranges from {dt.min():.6g} "
+                f"to {dt.max():.6g} s (median {med:.6g} s, spread {100 * spread:.3g} % of it, "
+                f"std {dt.std():.3g} s); pass resample=DT (--resample DT) to interpolate "
+                f"onto a uniform grid")
+    if resample is not None:
+        if not (isinstance(resample, (int, float)) and resample > 0):
+            raise OptionError(f"resample = {resample!r}; expected a positive interval [s]")
+        tn = np.arange(t[0], t[-1] + 0.5 * resample, resample)
+        tn = tn[tn <= t[-1]]
+        for name in ("u", "x", "alpha"):
+            arrs[name] = np.interp(tn, t, arrs[name])
+        notes.append(f"resampled (linear interpolation) from median dt {med:.6g} s "
+                     f"(spread {100 * spread:.3g} %) to dt {resample:g} s on request")
+        t = tn
+    al = arrs["alpha"]
+    jumps = np.abs(np.diff(al))
+    # wrapped angles (e.g. in [-pi, pi) while hanging) jump by ~2 pi: unwrap in memory
+    if np.any(jumps > 1.5 * np.pi) and np.all(np.abs(al) <= np.pi + 1e-9):
+        al = np.unwrap(al)
+        notes.append("alpha unwrapped in memory (the data wrap at +-pi)")
+    amax = float(np.max(np.abs(al)))
+    if amax > 4 * np.pi or (jumps.size and np.median(jumps) > 0.5):
+        raise DataError(
+            f"{source}: alpha looks like degrees (max |alpha| = {amax:.4g}, median step "
+            f"{float(np.median(jumps)):.3g}); expected radians from the upright position. "
+            f"Convert the file's column or map it with a ':deg' suffix, e.g. "
+            f"--columns alpha=angle:deg")
+    meas = Measurement(time=t, inputs=arrs["u"].reshape(-1, 1),
+                       outputs=np.column_stack([al, arrs["x"]]), source=source, notes=notes,
+                       measured=dict(measured or {s: True for s in SIGNALS}))
+    return meas

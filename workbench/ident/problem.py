@@ -1,0 +1,438 @@
+"""The fitting problem shared by compare, ranking and refit.
+
+A :class:`FitProblem` ties a :class:`~workbench.ident.measurements.Measurement`, a
+parameter set and a set of effects to a simulator, a horizon (simulation or k-step
+prediction) and per-channel weights. :meth:`FitProblem.fit` estimates any named
+quantities (initial state ``x0.<state>``, nominal parameters ``a``, ``T1``, ...,
+effect parameters ``<effect>.<param>``) by bounded nonlinear least squares
+(:func:`scipy.optimize.least_squares`, trust-region reflective) with the exact
+Jacobian from the simulator's forward sensitivities.
+
+Information criteria use the per-channel residual variances sigma_c^2:
+``V = sum_c N ln sigma_c^2``, ``BIC = V + n ln N``. Because residuals of a wrong model
+are strongly correlated, comparisons use an effective sample size
+``N_eff = N / tau`` with the integrated autocorrelation time
+``tau = 1 + 2 sum_{k=1}^{25} rho_k`` of the residual (>= 1).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.optimize import least_squares
+
+from workbench.errors import OptionError, ParameterError, SolverError
+from workbench.ident.measurements import Measurement
+from workbench.ident.model import pendulum_model
+from workbench.ident.simulate import Simulator, state_estimate
+from workbench.model.effects import get_effect
+from workbench.model.params import PARAM_NAMES, Parameters
+
+NOMINAL_FREE = ("g", "a", "m", "T1")
+NOMINAL_BOUNDS = {"g": (9.0, 10.5), "a": (1e-3, 10.0), "m": (1e-4, 100.0), "T1": (1e-3, 2.0)}
+TAU_LAGS = 25
+
+
+@dataclass
+class Horizon:
+    """How model outputs are computed: ``"simulation"`` (infinite horizon, initial state
+    estimated) or ``"prediction"`` (k-step ahead: restarted every ``k`` samples from
+    the state estimated from the measurements, so prediction horizons 1..k)."""
+
+    kind: str
+    k: int | None = None
+    chosen: str = "auto"
+    reason: str = ""
+
+    def describe(self, dt: float | None = None) -> str:
+        if self.kind == "simulation":
+            return "simulation (infinite horizon, initial state estimated)"
+        t = f" = {self.k * dt:g} s" if dt else ""
+        return (f"{self.k}-step-ahead prediction (restarted every {self.k} samples{t} from "
+                f"states estimated from the measurements; horizons 1..{self.k})")
+
+    def to_dict(self, dt=None) -> dict:
+        return {"kind": self.kind, "k": self.k, "chosen": self.chosen, "reason": self.reason,
+                "description": self.describe(dt)}
+
+
+def choose_horizon(meas: Measurement, horizon=None, k_default_s: float = 0.1) -> Horizon:
+    """Pick the horizon: simulation for stable experiments (pendulum below the horizontal
+    all the time: hanging, free swing), k-step prediction when the run spends time
+    above the horizontal (upright, balancing: the open-loop simulation diverges).
+
+    Parameters
+    ----------
+    horizon : None, "auto", "simulation", "prediction" or int
+        int k: k-step prediction; "prediction": k for ``k_default_s``.
+    """
+    k_def = max(2, int(round(k_default_s / meas.dt)))
+    if horizon is None or horizon == "auto":
+        up = float(np.mean(np.cos(meas.alpha) > 0))
+        if up > 0.02:
+            return Horizon("prediction", k_def, "auto",
+                           f"the pendulum is above the horizontal {100 * up:.3g} % of the run "
+                           f"(unstable or closed loop): open-loop simulation would diverge")
+        return Horizon("simulation", None, "auto",
+                       "the pendulum stays below the horizontal (stable experiment)")
+    if horizon == "simulation":
+        return Horizon("simulation", None, "user")
+    if horizon == "prediction":
+        return Horizon("prediction", k_def, "user")
+    if isinstance(horizon, (int, np.integer)) and not isinstance(horizon, bool):
+        if horizon < 1:
+            raise OptionError(f"prediction horizon k = {horizon!r}; expected k >= 1")
+        return Horizon("prediction", int(horizon), "user")
+    raise OptionError(f"horizon = {horizon!r}; expected None, 'auto', 'simulation', "
+                      f"'prediction' or an integer k")
+
+
+def fit_percent(y, yhat) -> float:
+    """MATLAB ``compare`` fit: ``100 (1 - ||y - yhat|| / ||y - mean(y)||)`` [%]."""
+    y = np.asarray(y, float)
+    den = np.linalg.norm(y - y.mean())
+    if den == 0:
+        return float("nan")
+    return float(100.0 * (1.0 - np.linalg.norm(y - np.asarray(yhat, float)) / den))
+
+
+def nrmse(y, yhat) -> float:
+    """NRMSE as current MATLAB ``goodnessOfFit``: ``||y - yhat|| / ||y - mean(y)||``
+    (0 is perfect; the fit percent is 100 (1 - NRMSE))."""
+    y = np.asarray(y, float)
+    den = np.linalg.norm(y - y.mean())
+    return float(np.linalg.norm(y - np.asarray(yhat, float)) / den) if den > 0 else float("nan")
+
+
+def autocorr_time(r: np.ndarray, lags: int = TAU_LAGS) -> float:
+    """Integrated autocorrelation time ``1 + 2 sum_{k=1}^{lags} rho_k`` (>= 1)."""
+    r = np.asarray(r, float) - np.mean(r)
+    n = r.size
+    c0 = float(r @ r)
+    if c0 == 0 or n <= lags + 1:
+        return 1.0
+    rho = np.array([float(r[:-k] @ r[k:]) / c0 for k in range(1, lags + 1)])
+    return float(max(1.0, 1.0 + 2.0 * rho.sum()))
+
+
+@dataclass
+class FitResult:
+    """Outcome of a least-squares fit.
+
+    Attributes
+    ----------
+    names : list of str
+        Free quantities (``x0.alpha``, ``T1``, ``joint_coulomb.m_R0``, ...).
+    values, stderr : numpy.ndarray, shape (n,)
+        Estimates and standard errors (from the Jacobian, inflated by the residual's
+        autocorrelation time ``tau``).
+    ci95 : numpy.ndarray, shape (n, 2)
+    corr : numpy.ndarray, shape (n, n)
+        Correlation of the estimates.
+    p, theta, x0 : numpy.ndarray
+        Full nominal vector, effect vector and initial state after the fit.
+    outputs, residuals : numpy.ndarray, shape (N, ny)
+        Model outputs and measured minus model.
+    states : numpy.ndarray, shape (N, nx)
+    sigma2 : dict of str to float
+        Residual variance per fitted channel.
+    fit_percent, nrmse : dict of str to float
+    V, bic, bic_eff : float
+        ``sum_c N ln sigma_c^2``, BIC and BIC with ``N_eff``.
+    tau, n_eff : float
+    n_params, n_samples : int
+    """
+
+    names: list[str]
+    values: np.ndarray
+    stderr: np.ndarray
+    ci95: np.ndarray
+    corr: np.ndarray
+    p: np.ndarray
+    theta: np.ndarray
+    x0: np.ndarray
+    outputs: np.ndarray
+    residuals: np.ndarray
+    states: np.ndarray
+    sigma2: dict[str, float]
+    fit_percent: dict[str, float]
+    nrmse: dict[str, float]
+    V: float
+    bic: float
+    tau: float
+    n_eff: float
+    n_params: int
+    n_samples: int
+    effects: tuple[str, ...] = ()
+    success: bool = True
+    message: str = ""
+    nfev: int = 0
+    jac: np.ndarray | None = field(default=None, repr=False)
+
+    def value(self, name: str) -> float:
+        return float(self.values[self.names.index(name)])
+
+    def parameters(self) -> dict[str, dict[str, float]]:
+        """Estimated quantities with standard errors and 95 % intervals."""
+        return {n: {"value": float(v), "stderr": float(s), "ci95": [float(a), float(b)]}
+                for n, v, s, (a, b) in zip(self.names, self.values, self.stderr, self.ci95)}
+
+
+class FitProblem:
+    """Measured run + model + horizon: residuals, Jacobians, fits.
+
+    Parameters
+    ----------
+    meas : Measurement
+    params : Parameters
+        Nominal values and the effects (and values) of the model.
+    effects : sequence of str, optional
+        Effects of the model (default: those in ``params``); effects not in ``params``
+        start at their ``start`` values.
+    horizon : Horizon or spec for :func:`choose_horizon`
+    weights : dict of str to float, optional
+        Scale [output unit] dividing each channel's residual (default: its std).
+    n_sub : int
+        Runge-Kutta sub-steps per sample.
+    """
+
+    def __init__(self, meas: Measurement, params: Parameters, effects=None, horizon=None,
+                 weights: dict[str, float] | None = None, n_sub: int = 1,
+                 theta_values: dict[str, dict[str, float]] | None = None):
+        self.meas = meas
+        self.params = params
+        self.effects = tuple(params.effects) if effects is None else tuple(effects)
+        self.model = pendulum_model(self.effects)
+        self.horizon = horizon if isinstance(horizon, Horizon) else choose_horizon(meas, horizon)
+        self.sim = Simulator(self.model, meas.dt, n_sub=n_sub)
+        exc = meas.excited()
+        self.channels = [i for i, nm in enumerate(self.model.output_names) if exc.get(nm)]
+        if not self.channels:
+            raise SolverError(f"{meas.source}: neither alpha nor x moves; nothing to compare")
+        self.channel_names = [self.model.output_names[i] for i in self.channels]
+        self.p0 = params.vector()
+        self.theta0 = np.zeros(len(self.model.theta_layout))
+        theta_values = theta_values or {}
+        for j, (en, pn) in enumerate(self.model.theta_layout):
+            eff = get_effect(en)
+            spec = {ps.name: ps for ps in eff.params}[pn]
+            if en in theta_values and pn in theta_values[en]:
+                self.theta0[j] = theta_values[en][pn]
+            elif en in params.effects:
+                self.theta0[j] = params.effects[en][pn]
+            else:
+                self.theta0[j] = eff.start.get(pn, eff.null.get(pn, spec.default))
+        self.xhat = state_estimate(meas, self.model)
+        self.x0_guess = self.xhat[0].copy()
+        if weights is None:
+            weights = {nm: max(float(np.std(meas.outputs[:, i])), 1e-9)
+                       for i, nm in zip(self.channels, self.channel_names)}
+        self.weights = dict(weights)
+        self._w = np.array([self.weights[nm] for nm in self.channel_names])
+        if self.horizon.kind == "prediction":
+            k = self.horizon.k
+            self.resets = (np.arange(meas.n) % k) == 0
+        else:
+            self.resets = None
+
+    # -- naming ------------------------------------------------------------------------
+    def all_free_names(self) -> list[str]:
+        x0 = [f"x0.{s}" for s in self.model.state_names[:4]]
+        th = [f"{e}.{p}" for e, p in self.model.theta_layout]
+        return x0 + list(NOMINAL_FREE) + th
+
+    def x0_names(self) -> list[str]:
+        if self.horizon.kind == "prediction":
+            return []
+        return [f"x0.{s}" for s in self.model.state_names[:4]]
+
+    def _decode(self, name: str) -> tuple[str, int]:
+        if name.startswith("x0."):
+            s = name[3:]
+            if s not in self.model.state_names:
+                raise ParameterError(f"unknown state {s!r} in {name!r}")
+            return ("x0", self.model.state_names.index(s))
+        if name in PARAM_NAMES:
+            if name not in NOMINAL_FREE:
+                raise ParameterError(f"{name!r} is a design parameter; only {NOMINAL_FREE} "
+                                     f"can be refitted")
+            return ("p", PARAM_NAMES.index(name))
+        if "." in name:
+            e, pn = name.split(".", 1)
+            return ("theta", self.model.theta_index(e, pn))
+        raise ParameterError(f"cannot refit {name!r}: expected one of {NOMINAL_FREE}, an "
+                             f"effect parameter '<effect>.<param>' of {list(self.effects)}, "
+                             f"or 'x0.<state>'")
+
+    def bounds(self, name: str) -> tuple[float, float]:
+        kind, i = self._decode(name)
+        if kind == "x0":
+            return (-np.inf, np.inf)
+        if kind == "p":
+            return NOMINAL_BOUNDS[name]
+        e, pn = self.model.theta_layout[i]
+        eff = get_effect(e)
+        spec = {ps.name: ps for ps in eff.params}[pn]
+        return (eff.fit_lower.get(pn, spec.lower), eff.fit_upper.get(pn, spec.upper))
+
+    def current(self, name: str, p=None, theta=None, x0=None) -> float:
+        kind, i = self._decode(name)
+        p = self.p0 if p is None else p
+        theta = self.theta0 if theta is None else theta
+        x0 = self.x0_guess if x0 is None else x0
+        return float({"x0": x0, "p": p, "theta": theta}[kind][i])
+
+    # -- evaluation --------------------------------------------------------------------
+    def _assemble(self, names, z, p=None, theta=None, x0=None):
+        p = (self.p0 if p is None else p).copy()
+        theta = (self.theta0 if theta is None else theta).copy()
+        x0 = (self.x0_guess if x0 is None else x0).copy()
+        for nm, v in zip(names, z):
+            kind, i = self._decode(nm)
+            {"x0": x0, "p": p, "theta": theta}[kind][i] = v
+        return p, theta, x0
+
+    def simulate(self, p=None, theta=None, x0=None, free=()):
+        p = self.p0 if p is None else p
+        theta = self.theta0 if theta is None else theta
+        x0 = self.x0_guess if x0 is None else x0
+        return self.sim.run(x0, self.meas.u, p, theta, free=free, resets=self.resets,
+                            xhat=self.xhat if self.resets is not None else None,
+                            time=self.meas.time)
+
+    def raw_residuals(self, outputs: np.ndarray) -> np.ndarray:
+        """Measured minus model, shape (N, ny) (all outputs)."""
+        return self.meas.outputs - outputs
+
+    def score(self, residuals: np.ndarray, n_params: int) -> dict[str, float]:
+        """V, BIC, tau, N_eff and BIC with N_eff for residuals of the fitted channels."""
+        n = self.meas.n
+        r = residuals[:, self.channels]
+        s2 = np.maximum(np.mean(r ** 2, axis=0), 1e-300)
+        V = float(n * np.sum(np.log(s2)))
+        tau = max(autocorr_time(r[:, j]) for j in range(r.shape[1]))
+        n_eff = n / tau
+        return {"V": V, "bic": V + n_params * np.log(n), "tau": tau, "n_eff": n_eff,
+                "sigma2": {nm: float(v) for nm, v in zip(self.channel_names, s2)}}
+
+    def evaluate(self, names=(), values=(), p=None, theta=None, x0=None) -> FitResult:
+        """A :class:`FitResult` for given values (no optimisation)."""
+        return self.fit(names, start=dict(zip(names, values)), p=p, theta=theta, x0=x0,
+                        max_nfev=0)
+
+    def fit(self, names, start: dict[str, float] | None = None, p=None, theta=None, x0=None,
+            max_nfev: int = 50, ftol: float = 1e-8) -> FitResult:
+        """Estimate the named quantities by bounded least squares.
+
+        Parameters
+        ----------
+        names : sequence of str
+            Free quantities; the rest keep the values of ``p``, ``theta``, ``x0``
+            (default: the problem's).
+        start : dict, optional
+            Starting values (default: current values).
+        max_nfev : int
+            Maximum number of function evaluations (0: evaluate only).
+
+        Returns
+        -------
+        FitResult
+        """
+        names = list(names)
+        start = start or {}
+        free = tuple(self._decode(nm) for nm in names)
+        lo = np.array([self.bounds(nm)[0] for nm in names], float)
+        hi = np.array([self.bounds(nm)[1] for nm in names], float)
+        z0 = np.array([start.get(nm, self.current(nm, p, theta, x0)) for nm in names], float)
+        z0 = np.clip(z0, lo, hi)
+        ch = self.channels
+        w = self._w
+        y = self.meas.outputs[:, ch]
+        cache = {}
+
+        def run(z):
+            key = z.tobytes()
+            if key not in cache:
+                cache.clear()
+                pp, tt, xx = self._assemble(names, z, p, theta, x0)
+                try:
+                    res = self.simulate(pp, tt, xx, free=free)
+                except SolverError:
+                    res = None
+                cache[key] = res
+            return cache[key]
+
+        big = 1e3
+
+        def fun(z):
+            res = run(z)
+            if res is None:
+                return np.full(y.size, big)
+            return ((y - res.outputs[:, ch]) / w).T.ravel()
+
+        def jac(z):
+            res = run(z)
+            if res is None:
+                return np.zeros((y.size, len(names)))
+            S = res.sensitivities[:, ch, :]              # (N, nch, nz)
+            return -(S / w[None, :, None]).transpose(1, 0, 2).reshape(-1, len(names))
+
+        success, message, nfev = True, "evaluated", 0
+        if names and max_nfev > 0:
+            try:
+                sol = least_squares(fun, z0, jac=jac, bounds=(lo, hi), method="trf",
+                                    x_scale="jac", max_nfev=max_nfev, ftol=ftol, xtol=1e-10,
+                                    gtol=1e-10)
+            except ValueError as exc:
+                raise SolverError(f"least squares failed for {names}: {exc}") from None
+            z = sol.x
+            success, message, nfev = bool(sol.status > 0), str(sol.message), int(sol.nfev)
+        else:
+            z = z0
+        pp, tt, xx = self._assemble(names, z, p, theta, x0)
+        res = self.simulate(pp, tt, xx, free=free if names else ())
+        resid = self.raw_residuals(res.outputs)
+        sc = self.score(resid, len(names))
+        nz = len(names)
+        if nz:
+            J = jac(z)
+            rw = fun(z)
+            dof = max(1, rw.size - nz)
+            s2w = float(rw @ rw) / dof
+            JtJ = J.T @ J
+            try:
+                cov = np.linalg.pinv(JtJ, rcond=1e-12) * s2w * sc["tau"]
+            except np.linalg.LinAlgError:
+                cov = np.full((nz, nz), np.nan)
+            se = np.sqrt(np.maximum(np.diag(cov), 0))
+            with np.errstate(invalid="ignore", divide="ignore"):
+                corr = cov / np.outer(se, se)
+        else:
+            J = None
+            se = np.zeros(0)
+            corr = np.zeros((0, 0))
+        fits = {nm: fit_percent(self.meas.outputs[:, i], res.outputs[:, i])
+                for i, nm in zip(ch, self.channel_names)}
+        nr = {nm: nrmse(self.meas.outputs[:, i], res.outputs[:, i])
+              for i, nm in zip(ch, self.channel_names)}
+        return FitResult(names=names, values=np.asarray(z, float), stderr=se,
+                         ci95=np.column_stack([z - 1.96 * se, z + 1.96 * se]) if nz
+                         else np.zeros((0, 2)),
+                         corr=corr, p=pp, theta=tt, x0=xx, outputs=res.outputs,
+                         residuals=resid, states=res.states, sigma2=sc["sigma2"],
+                         fit_percent=fits, nrmse=nr, V=sc["V"], bic=sc["bic"], tau=sc["tau"],
+                         n_eff=sc["n_eff"], n_params=nz, n_samples=self.meas.n,
+                         effects=self.effects, success=success, message=message, nfev=nfev,
+                         jac=J)
+
+    def params_with(self, fit: FitResult) -> Parameters:
+        """The parameter set with the fitted nominal and effect values."""
+        mapping = self.params.to_mapping()
+        for nm in NOMINAL_FREE:
+            mapping["plant"][nm] = float(fit.p[PARAM_NAMES.index(nm)])
+        eff = {}
+        for j, (en, pn) in enumerate(self.model.theta_layout):
+            eff.setdefault(en, {})[pn] = float(fit.theta[j])
+        mapping["effects"] = eff
+        return Parameters.from_mapping(mapping, origin="diagnose refit")

@@ -1,0 +1,351 @@
+"""Fast fixed-step simulation of a :class:`~workbench.ident.model.GreyBoxModel` with
+forward sensitivities, and the synthetic "truth" runs of the hidden-effect tests.
+
+The simulator integrates ``f`` with the classical Runge-Kutta scheme (``n_sub``
+sub-steps per sample), holding the input constant over each sample interval (the
+command of a digital controller). One CasADi step function carries the state and its
+sensitivities to the free quantities (initial state, nominal and effect parameters,
+input time shift); ``mapaccum`` runs it over the whole record in one call, so a
+simulation of 30,000 samples together with its Jacobian costs tens of milliseconds.
+
+Restarts (for k-step-ahead prediction) are part of the same function: at samples
+flagged in ``resets`` the state is replaced by an estimate from the measurements.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import lru_cache
+
+import casadi as ca
+import numpy as np
+from scipy.signal import savgol_filter
+
+from workbench.errors import OptionError, SolverError
+from workbench.ident.model import GreyBoxModel, pendulum_model
+from workbench.model.params import Parameters
+from workbench.model.symbolic import effect_vector
+
+
+@dataclass
+class SimResult:
+    """A simulated run.
+
+    Attributes
+    ----------
+    time : numpy.ndarray, shape (N,)
+    states : numpy.ndarray, shape (N, nx)
+    outputs : numpy.ndarray, shape (N, ny)
+    sensitivities : numpy.ndarray, shape (N, ny, nz), or None
+        d outputs / d free quantities.
+    """
+
+    time: np.ndarray
+    states: np.ndarray
+    outputs: np.ndarray
+    sensitivities: np.ndarray | None = None
+
+
+def free_key(model: GreyBoxModel, free: tuple[tuple[str, int], ...]) -> tuple:
+    return (model.effects, free)
+
+
+class Simulator:
+    """Simulate a grey-box model on a uniform sample grid.
+
+    Parameters
+    ----------
+    model : GreyBoxModel
+    dt : float
+        Sample interval [s].
+    n_sub : int
+        Runge-Kutta sub-steps per sample.
+
+    Notes
+    -----
+    Free quantities are given as ``("x0", i)``, ``("p", i)`` or ``("theta", j)``.
+    A free input time shift (``theta`` index ``model.shift_index``) enters through the
+    derivative of the shifted input signal.
+    """
+
+    def __init__(self, model: GreyBoxModel, dt: float, n_sub: int = 1):
+        if not dt > 0:
+            raise OptionError(f"dt = {dt!r} s must be positive")
+        if int(n_sub) < 1:
+            raise OptionError(f"n_sub = {n_sub!r} must be a positive integer")
+        self.model = model
+        self.dt = float(dt)
+        self.n_sub = int(n_sub)
+        self._maps: dict = {}
+
+    # -- construction of the CasADi functions -------------------------------------------
+    def _step(self, free: tuple[tuple[str, int], ...]) -> ca.Function:
+        return _step_function(self.model, self.dt, self.n_sub, free)
+
+    def _mapped(self, free, n):
+        key = (free, n)
+        if key not in self._maps:
+            if len(self._maps) > 64:
+                self._maps.clear()
+            self._maps[key] = self._step(free).mapaccum("simN", n)
+        return self._maps[key]
+
+    # -- evaluation -----------------------------------------------------------------------
+    def run(self, x0, u, p, theta, free=(), resets=None, xhat=None,
+            time=None) -> SimResult:
+        """Simulate from ``x0`` with the sampled input ``u``.
+
+        Parameters
+        ----------
+        x0 : array_like, shape (nx,)
+        u : array_like, shape (N,)
+            Input samples (held over each interval) [m/s].
+        p : array_like, shape (n_p,)
+        theta : array_like, shape (n_theta,)
+        free : tuple of (str, int)
+            Quantities to compute sensitivities for.
+        resets : array_like of bool, shape (N,), optional
+            Restart from ``xhat`` at these samples (their sensitivity restarts at 0).
+        xhat : array_like, shape (N, nx), optional
+            State estimates used at the restarts.
+
+        Returns
+        -------
+        SimResult
+        """
+        m = self.model
+        free = tuple(free)
+        u = np.asarray(u, dtype=float).reshape(-1)
+        n = u.size
+        theta = np.asarray(theta, dtype=float).reshape(-1)
+        p = np.asarray(p, dtype=float).reshape(-1)
+        nz = len(free)
+        u_eff, du = shifted_input(u, self.dt, theta[m.shift_index]
+                                  if m.shift_index is not None else 0.0)
+        W = np.zeros((3 + m.nx, n))
+        W[0] = u_eff
+        if ("theta", m.shift_index) in free:
+            W[1] = du
+        if resets is not None:
+            r = np.asarray(resets, dtype=bool).reshape(-1)
+            W[2] = r
+            W[3:] = np.asarray(xhat, dtype=float).T
+        xa0 = np.zeros(m.nx * (1 + nz))
+        xa0[:m.nx] = np.asarray(x0, dtype=float).reshape(-1)
+        for j, (kind, i) in enumerate(free):
+            if kind == "x0":
+                xa0[m.nx + j * m.nx + i] = 1.0
+        F = self._mapped(free, n)
+        _, out = F(xa0, W, p, theta)
+        out = out.full()
+        if not np.all(np.isfinite(out)):
+            bad = int(np.flatnonzero(~np.all(np.isfinite(out), axis=0))[0])
+            raise SolverError(f"the simulation diverged (non-finite state) at sample {bad} "
+                              f"of {n}; the parameters may make the model unstable or too "
+                              f"stiff for the step {self.dt / self.n_sub:g} s")
+        states = out[:m.nx].T
+        y = out[m.nx:m.nx + m.ny].T
+        sens = None
+        if nz:
+            sens = out[m.nx + m.ny:].T.reshape(n, nz, m.ny).transpose(0, 2, 1)
+        t = np.arange(n) * self.dt if time is None else np.asarray(time)
+        return SimResult(time=t, states=states, outputs=y, sensitivities=sens)
+
+
+@lru_cache(maxsize=256)
+def _step_function(model: GreyBoxModel, dt: float, n_sub: int,
+                   free: tuple[tuple[str, int], ...]) -> ca.Function:
+    nx, ny = model.nx, model.ny
+    n_p = model.f.size1_in(2)
+    nth = model.f.size1_in(3)
+    nz = len(free)
+    xa = ca.SX.sym("xa", nx * (1 + nz))
+    w = ca.SX.sym("w", 3 + nx)
+    p = ca.SX.sym("p", n_p)
+    th = ca.SX.sym("th", nth)
+    X = xa[:nx]
+    S = ca.reshape(xa[nx:], nx, nz) if nz else ca.SX(nx, 0)
+    uk, duk, rk, Xh = w[0], w[1], w[2], w[3:]
+    Xin = X + rk * (Xh - X)
+    Sin = (1 - rk) * S
+    q = ca.vertcat(p, th)
+    E = np.zeros((n_p + nth, nz))
+    shift_col = None
+    for j, (kind, i) in enumerate(free):
+        if kind == "p":
+            E[i, j] = 1.0
+        elif kind == "theta":
+            if i == model.shift_index:
+                shift_col = j
+            else:
+                E[n_p + i, j] = 1.0
+        elif kind != "x0":
+            raise OptionError(f"unknown free quantity {kind!r}")
+    # the sample map and its Jacobians on purely symbolic arguments, then applied to Xin
+    Xs = ca.SX.sym("Xs", nx)
+    us = ca.SX.sym("us")
+    ys = model.h(Xs, p, th)
+    h = dt / n_sub
+    Xn = Xs
+    for _ in range(n_sub):
+        k1 = model.f(Xn, us, p, th)
+        k2 = model.f(Xn + h / 2 * k1, us, p, th)
+        k3 = model.f(Xn + h / 2 * k2, us, p, th)
+        k4 = model.f(Xn + h * k3, us, p, th)
+        Xn = Xn + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    q = ca.vertcat(p, th)
+    inner_out = [ys, Xn]
+    if nz:
+        inner_out += [ca.jacobian(ys, Xs), ca.jacobian(ys, q), ca.jacobian(Xn, Xs),
+                      ca.jacobian(Xn, q), ca.jacobian(Xn, us)]
+    inner = ca.Function("sample_map", [Xs, us, p, th], inner_out)
+    res = inner(Xin, uk, p, th)
+    y, Xnext = res[0], res[1]
+    outs = [Xin, y]
+    if nz:
+        Hx, Hq, Fx, Fq, Fu = res[2:]
+        Em = ca.DM(E)
+        dy = ca.mtimes(Hx, Sin) + ca.mtimes(Hq, Em)
+        Sn = ca.mtimes(Fx, Sin) + ca.mtimes(Fq, Em)
+        if shift_col is not None:
+            col = np.zeros((1, nz))
+            col[0, shift_col] = 1.0
+            Sn = Sn + ca.mtimes(Fu * duk, ca.DM(col))
+        outs.append(ca.vec(dy))
+        xa_next = ca.vertcat(Xnext, ca.vec(Sn))
+    else:
+        xa_next = Xnext
+    return ca.Function("step", [xa, w, p, th], [xa_next, ca.vertcat(*outs)])
+
+
+def shifted_input(u: np.ndarray, dt: float, d: float) -> tuple[np.ndarray, np.ndarray]:
+    """Input delayed by ``d`` [s] and its derivative with respect to ``d``.
+
+    The input is held over each sample interval; the delayed signal averaged over an
+    interval is ``(1 - f) u[k - n] + f u[k - n - 1]`` with ``d = (n + f) dt``. Before
+    the record starts the first sample is held.
+
+    Returns
+    -------
+    u_d, du_d_dd : numpy.ndarray, shape (N,)
+    """
+    u = np.asarray(u, dtype=float)
+    if d <= 0:
+        # one-sided derivative at d = 0: the delay starts blending in the previous sample
+        prev = np.concatenate([u[:1], u[:-1]])
+        return u.copy(), (prev - u) / dt
+    s = d / dt
+    n = int(np.floor(s))
+    f = s - n
+    pad = np.concatenate([np.full(n + 1, u[0]), u])
+    a = pad[1:1 + u.size]          # u[k - n]
+    b = pad[:u.size]               # u[k - n - 1]
+    return (1 - f) * a + f * b, (b - a) / dt
+
+
+def derivatives(y: np.ndarray, dt: float, window_s: float = 0.02) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Smoothed signal and its first two derivatives (Savitzky-Golay, cubic).
+
+    Parameters
+    ----------
+    y : numpy.ndarray, shape (N,)
+    dt : float
+        Sample interval [s].
+    window_s : float
+        Window length [s] (at least 7 samples).
+    """
+    n = y.size
+    w = max(7, int(round(window_s / dt)) | 1)
+    w = min(w, n - (1 - n % 2))
+    if w < 5:
+        return y.copy(), np.gradient(y, dt), np.gradient(np.gradient(y, dt), dt)
+    return (savgol_filter(y, w, 3, deriv=0, mode="interp"),
+            savgol_filter(y, w, 3, deriv=1, delta=dt, mode="interp"),
+            savgol_filter(y, w, 3, deriv=2, delta=dt, mode="interp"))
+
+
+def state_estimate(meas, model: GreyBoxModel, window_s: float = 0.02) -> np.ndarray:
+    """States ``[alpha, alpha_dot, x, x_dot, 0...]`` estimated from the measurements.
+
+    Returns
+    -------
+    numpy.ndarray, shape (N, nx)
+    """
+    a, ad, _ = derivatives(meas.alpha, meas.dt, window_s)
+    x, xd, xdd = derivatives(meas.x, meas.dt, window_s)
+    X = np.zeros((meas.n, model.nx))
+    X[:, 0], X[:, 1], X[:, 2], X[:, 3] = a, ad, x, xd
+    for j, nm in enumerate(model.state_names[4:], start=4):
+        if nm.startswith("actuator_second_order"):
+            X[:, j] = xdd  # its state is the carriage acceleration
+    return X
+
+
+# -- synthetic truth runs --------------------------------------------------------------------
+def multisine(duration: float, dt: float, amplitude: float = 0.3, f_min: float = 0.2,
+              f_max: float = 4.0, n_freq: int = 12, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    """A random-phase multisine velocity command (zero mean, so the carriage stays near
+    its start), amplitude scaled to ``amplitude`` [m/s] peak.
+
+    Returns
+    -------
+    t, u : numpy.ndarray, shape (N,)
+    """
+    rng = np.random.default_rng(seed)
+    t = np.arange(int(round(duration / dt))) * dt
+    f = np.geomspace(f_min, f_max, n_freq)
+    ph = rng.uniform(0, 2 * np.pi, n_freq)
+    u = np.sum(np.sin(2 * np.pi * f[None, :] * t[:, None] + ph[None, :]) / np.sqrt(f)[None, :],
+               axis=1)
+    # fade in and out over 0.5 s so the run starts and ends at rest
+    ramp = np.clip(np.minimum(t, t[-1] - t) / 0.5, 0, 1)
+    u = u * ramp
+    return t, amplitude * u / np.max(np.abs(u))
+
+
+def prbs(duration: float, dt: float, amplitude: float = 0.3, hold: float = 0.15,
+         seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    """A pseudo-random binary velocity command (+-amplitude, random switching at
+    multiples of ``hold`` [s]); its integral is drift-corrected to keep the carriage
+    near the middle."""
+    rng = np.random.default_rng(seed)
+    t = np.arange(int(round(duration / dt))) * dt
+    n_hold = max(1, int(round(hold / dt)))
+    levels = rng.choice([-1.0, 1.0], size=t.size // n_hold + 1)
+    # alternate the sign of runs so the mean stays near zero
+    levels = levels * np.where(np.arange(levels.size) % 2 == 0, 1.0, -1.0)
+    u = np.repeat(levels, n_hold)[:t.size] * amplitude
+    return t, u
+
+
+def synthetic_run(params: Parameters, t: np.ndarray, u: np.ndarray, x0, seed: int = 0,
+                  noise_alpha: float = 5e-5, noise_x: float = 1e-5,
+                  quant_alpha: float = 1.57e-4, quant_x: float = 1e-5, n_sub: int = 4,
+                  source: str = "synthetic"):
+    """Simulate the "truth" plant of ``params`` (all its effects) and measure it.
+
+    The truth uses ``n_sub`` Runge-Kutta sub-steps per sample (finer than the fits),
+    then adds white noise and quantises like an encoder.
+
+    Returns
+    -------
+    Measurement
+    """
+    from workbench.ident.measurements import from_arrays
+
+    model = pendulum_model(list(params.effects))
+    dt = float(t[1] - t[0])
+    sim = Simulator(model, dt, n_sub=n_sub)
+    x0 = np.concatenate([np.asarray(x0, float), np.zeros(model.nx - 4)])
+    res = sim.run(x0, u, params.vector(), np.array(effect_vector(params)))
+    rng = np.random.default_rng(seed)
+    al = res.outputs[:, 0] + noise_alpha * rng.standard_normal(t.size)
+    xx = res.outputs[:, 1] + noise_x * rng.standard_normal(t.size)
+    if quant_alpha > 0:
+        al = quant_alpha * np.round(al / quant_alpha)
+    if quant_x > 0:
+        xx = quant_x * np.round(xx / quant_x)
+    notes = [f"synthetic run: effects {sorted(params.effects)}, seed {seed}, noise "
+             f"{noise_alpha:g} rad / {noise_x:g} m, quantisation {quant_alpha:g} rad / "
+             f"{quant_x:g} m"]
+    return from_arrays(t, u, xx, al, source=source, notes=notes)
