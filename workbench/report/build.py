@@ -1,0 +1,437 @@
+"""The design-review report: run every stage, typeset with Typst, write the PDF.
+
+Each stage computes its results through the workbench's Python API and returns a
+:class:`Section` (Typst source plus the numbers it quotes). A stage that fails in an
+expected way (a :class:`~workbench.errors.WorkbenchError`, for example an infeasible
+certificate) becomes a section that says so, and the title page lists it; any other
+exception aborts the report with a clear error and leaves an earlier PDF untouched
+(files are written atomically at the end).
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import io
+
+import subprocess
+import tempfile
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+
+from workbench import __version__
+from workbench.errors import OptionError, WorkbenchError
+from workbench.model.params import Parameters, atomic_write_bytes, atomic_write_text
+from workbench.report.typst_math import typst_math, typst_text as tt
+
+
+@dataclass
+class Section:
+    """One section of the report.
+
+    Attributes
+    ----------
+    title : str
+    body : str
+        Typst markup.
+    numbers : dict
+        Numbers the section quotes (for the title page and the JSON).
+    status : str
+        ``"ok"``, ``"failed"`` (expected failure, reported) or ``"skipped"``.
+    figures : list of str
+        File names of the figures it includes.
+    """
+
+    title: str
+    body: str
+    numbers: dict[str, Any] = field(default_factory=dict)
+    status: str = "ok"
+    figures: list[str] = field(default_factory=list)
+    seconds: float = 0.0
+
+
+@dataclass
+class ReportResult:
+    """What :func:`build_report` wrote.
+
+    Attributes
+    ----------
+    pdf : pathlib.Path
+    sections : list of Section
+    pages : int
+    title_numbers : dict
+    typst_source : str
+    """
+
+    pdf: Path
+    sections: list[Section]
+    pages: int
+    title_numbers: dict[str, Any]
+    typst_source: str
+    runtime_s: float
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"pdf": str(self.pdf), "pages": self.pages,
+                "sections": [{"title": s.title, "status": s.status, "figures": s.figures,
+                              "seconds": round(s.seconds, 3)} for s in self.sections],
+                "figures": [f for s in self.sections for f in s.figures],
+                "title_numbers": self.title_numbers, "runtime_s": self.runtime_s}
+
+
+class Context:
+    """Shared state of one report run: parameters, seed, build folder, progress."""
+
+    def __init__(self, params: Parameters, build: Path, seed: int, data: list[str],
+                 progress: Callable[[str], None] | None):
+        self.params = params
+        self.build = build
+        self.seed = seed
+        self.data = data
+        self.progress = progress or (lambda msg: None)
+        self.results: dict[str, Any] = {}
+
+    def figure(self, fig, name: str) -> str:
+        """Save a matplotlib figure as SVG into the build folder; return its file name."""
+        import matplotlib.pyplot as plt
+
+        buf = io.StringIO()
+        fig.savefig(buf, format="svg", bbox_inches="tight")
+        plt.close(fig)
+        (self.build / f"{name}.svg").write_text(buf.getvalue())
+        return f"{name}.svg"
+
+
+# --------------------------------------------------------------------- helpers
+def fmt(v: float, digits: int = 4) -> str:
+    """Number for the report text (plain, no Typst escapes needed)."""
+    if v is None:
+        return "n/a"
+    v = float(v)
+    if v == 0:
+        return "0"
+    if abs(v) >= 1e5 or abs(v) < 1e-3:
+        m, e = f"{v:.{digits - 1}e}".split("e")
+        return f"{m} × 10^{int(e)}"
+    return f"{v:.{digits}g}"
+
+
+def table(header: list[str], rows: list[list[str]], widths: list[str] | None = None,
+          size: str = "8pt") -> str:
+    """Typst table; cells are escaped plain text unless they start with '$'."""
+    cols = widths or ["auto"] * len(header)
+
+    def cell(c):
+        c = str(c)
+        return f"[{c}]" if c.startswith("$") else f"[{tt(c)}]"
+
+    head = ", ".join(f"[*{tt(h)}*]" for h in header)
+    body = ",\n  ".join(", ".join(cell(c) for c in r) for r in rows)
+    return (f"#text(size: {size})[#table(columns: ({', '.join(cols)}), align: left + top, "
+            f"inset: 3pt, stroke: 0.4pt + gray,\n  {head},\n  {body})]\n")
+
+
+def fig(name: str, width: str = "90%", caption: str = "") -> str:
+    cap = f", caption: [{tt(caption)}]" if caption else ""
+    return f'#figure(image("{name}", width: {width}){cap})\n'
+
+
+def eq(lhs: str, rhs_expr) -> str:
+    return f"$ {lhs} = {typst_math(rhs_expr)} $\n"
+
+
+# ---------------------------------------------------------------------- stages
+def stage_parameters(ctx: Context) -> Section:
+    rows = [[r["name"], r["value"], r["unit"], r["source"], r["meaning"] +
+             (f" (why: {r['rationale']})" if r["rationale"] else "")] for r in ctx.params.table()]
+    body = ("Values in force for this review, with their units and where each comes from. "
+            "The paper gives no numbers; defaults are chosen for a plausible laboratory rig.\n\n"
+            + table(["parameter", "value", "unit", "source", "meaning"], rows,
+                    ["auto", "auto", "auto", "auto", "1fr"], "7pt"))
+    return Section("Parameters", body, {"n_parameters": len(rows)})
+
+
+def stage_model(ctx: Context) -> Section:
+    import sympy as sp
+
+    from workbench.design import formula
+    from workbench.design.derive import H_O_ENTRIES, functions
+    from workbench.model.expr import sx_to_sympy, sympy_names
+    from workbench.model.params import PARAM_NAMES
+    from workbench.model.symbolic import nonlinear_rhs_expr, symbols
+
+    sym = symbols()
+    names, _si = sympy_names()
+    to_sp = {f"p_{i}": names[n] for i, n in enumerate(PARAM_NAMES)}
+    to_sp.update({k: names[k] for k in ("alpha", "alpha_dot", "x", "x_dot", "tau_R")})
+    to_sp["u"] = sp.Symbol("u")
+    f = nonlinear_rhs_expr(sym)
+    rows = [sx_to_sympy(f[i], to_sp) for i in range(4)]
+    lhs = ["dot(alpha)", "dot.double(alpha)", "dot(x)", "dot.double(x)"]
+    out = ["The model (5), as declared in CasADi (printed from the symbolic expression):\n"]
+    for l, r in zip(lhs, rows):
+        out.append(eq(l, r))
+    out.append("\nDerived by the program (coefficient comparison on the quasi-linear form (6); "
+               "printed from the derivation, with si(alpha) = sin(alpha)/alpha):\n")
+    for i in range(4):
+        out.append(eq(f'k_("R{i + 1}")', formula("k_R", (i, 0))))
+    for i in range(4):
+        out.append(eq(f'k_("V{i}")', formula("k_V", (i, 0))))
+    for i in range(2):
+        out.append(eq(f'k_("S{i}")', formula("k_S", (i, 0))))
+    for name, idx in H_O_ENTRIES.items():
+        out.append(eq(f'h_({name[1:]})', formula("H_O", idx)))
+    out.append(eq('det Q_S', formula("det_Q_S", (0, 0))))
+    # swing-up: energy and the law, from the CasADi functions
+    fe = functions()
+    X, p = sym.X, sym.p
+    v = __import__("casadi").SX.sym("v")
+    E, E_t = fe["energy"](X, p)
+    E_dot, dEdv = fe["energy_rate"](X, v, sym.tau_R, p)
+    _v, _u, v_law = fe["swingup"](X, p, __import__("casadi").SX.sym("v_max"))
+    to_sp["v"] = names["v"]
+    conv = lambda z: sp.factor(sp.simplify(sx_to_sympy(z, to_sp)))  # noqa: E731
+    out.append("\nEnergy (42), its derivative along (5) with the carriage acceleration v "
+               "(derived, the corrected (43)) and the swing-up law (the corrected (44)), "
+               "saturated at |v| <= v_max, with u = T_1 v + dot(x) (45):\n")
+    out.append(eq("E", conv(E)))
+    out.append(eq("dot(E)", conv(E_dot)))
+    out.append(eq("v", conv(v_law)))
+    out.append("With W = tilde(E)^2/2 and tau_R = 0 this law gives "
+               "$dot(W) = -k_E/(m E_\"up\") (tilde(E) partial dot(E) / partial v)^2 <= 0$: "
+               "the energy error never grows; saturation keeps the sign of v.\n")
+    return Section("Model and derived formulas", "".join(out))
+
+
+def stage_audit(ctx: Context) -> Section:
+    from workbench.verify.audit import audit
+
+    res = audit(ctx.params, seed=ctx.seed)
+    ctx.results["audit"] = res
+    c = res.counts()
+    rows = [[e.id, e.status + (f" (si: {e.status_si_reading})" if e.status_si_reading else ""),
+             e.checked, e.evidence, e.corrected] for e in res.ordered()]
+    body = (f"Each printed formula was evaluated at {res.n_samples} random angles and parameter "
+            f"sets (seed {res.seed}) and checked against the derivation, its purpose and its "
+            f"units. *{c['fails']}* items fail and *{c['holds']}* hold as printed; "
+            f"{c['holds_si_reading']} of the failures hold when sin(alpha) is read as si(alpha). "
+            "Failures first.\n\n"
+            + table(["eq.", "status", "checked", "evidence", "corrected form"], rows,
+                    ["auto", "auto", "1fr", "2fr", "1.3fr"], "6.5pt"))
+    return Section("Audit of the paper's equations", body,
+                   {"audit_fails": c["fails"], "audit_holds": c["holds"],
+                    "audit_holds_si_reading": c["holds_si_reading"]})
+
+
+def stage_verify(ctx: Context) -> Section:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from workbench.verify.pointwise import verify
+
+    res = verify(ctx.params)
+    ctx.results["verify"] = res
+    rows = [[c.name, c.status, f"{c.worst:.3g}", f"{c.worst_alpha:+.6f}",
+             "" if c.degraded_from is None else f"|alpha| >= {c.degraded_from:.6f}", c.what]
+            for c in res.checks]
+    al = res.alpha
+    f1, ax = plt.subplots(figsize=(7, 3.2))
+    ax.semilogy(al, np.maximum(res.controller_coeff_error, 1e-17), label="controller: coefficients")
+    ax.semilogy(al, res.controller_eig_deviation, label="controller: eigenvalues")
+    ax.semilogy(al, res.controller_eig_floor, "--", label="eigenvalue round-off floor")
+    ax.semilogy(al, np.maximum(res.observer_coeff_error, 1e-17), label="observer: coefficients")
+    ax.semilogy(al, res.observer_eig_deviation, label="observer: eigenvalues")
+    ax.set_xlabel("alpha [rad]")
+    ax.set_ylabel("relative deviation")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=7, ncol=2)
+    n1 = ctx.figure(f1, "verify_poles")
+    f2, ax = plt.subplots(figsize=(7, 3.2))
+    ax.semilogy(al, res.ctrb_cond, label="cond Q_S")
+    ax.semilogy(al, np.abs(res.det_Q_S), label="|det Q_S|")
+    ax.semilogy(al, res.obsv_cond, label="cond obsv(A_O, C)")
+    ax.set_xlabel("alpha [rad]")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=7)
+    n2 = ctx.figure(f2, "verify_ctrb")
+    ctrb = next(c for c in res.checks if c.name == "controllability")
+    body = (f"python-control checks at {al.size} angles over |alpha| < pi/2 (alpha = 0 and points "
+            "within 10^-6 of the ends included).\n\n"
+            + table(["check", "status", "worst", "at alpha", "exceeds tolerance", "what"], rows,
+                    ["auto", "auto", "auto", "auto", "auto", "1fr"], "7pt")
+            + f"\nThe controllability matrix has rank {ctrb.extra['min_rank']} everywhere; its "
+              f"condition number grows from {fmt(ctrb.extra['cond_at_zero'])} at alpha = 0 to "
+              f"{fmt(ctrb.extra['max_cond'])} at the ends, where cos(alpha) -> 0. "
+              f"{tt(ctrb.extra['paper_12'])}.\n\n"
+            + fig(n1, caption="Pole placement: relative deviation of the characteristic "
+                  "coefficients and of the eigenvalues (a multiple eigenvalue is moved by "
+                  "about (eps ||A||)^(1/4) by any eigensolver)")
+            + fig(n2, caption="Controllability and observability conditioning"))
+    worst = max(c.worst for c in res.checks if c.name in ("controller_poles", "observer_poles"))
+    return Section("Pointwise verification", body,
+                   {"verify_failing_checks": sum(c.status == "fails" for c in res.checks),
+                    "pole_coefficient_error_max": worst}, figures=[n1, n2])
+
+
+def stage_reproduction(ctx: Context, argv_hint: str) -> Section:
+    prm = ctx.params.path or "(built-in defaults)"
+    cmds = [
+        argv_hint,
+        f"workbench params {'--params ' + ctx.params.path if ctx.params.path else ''}",
+        f"workbench audit --seed {ctx.seed} --json audit.json",
+        "workbench verify --json verify.json --plots verify/",
+        "python benchmarks/bench_gains.py",
+    ]
+    body = (f"Parameter file: {tt(prm)}. Every figure and number in this report was computed by "
+            "the run that wrote it. To regenerate them:\n\n"
+            + "".join(f"```sh\n{c.strip()}\n```\n" for c in cmds))
+    return Section("Reproduction", body)
+
+
+DEFAULT_STAGES: list[tuple[str, Callable[[Context], Section]]] = [
+    ("parameters", stage_parameters),
+    ("model", stage_model),
+    ("audit", stage_audit),
+    ("verify", stage_verify),
+]
+
+
+def _git_commit() -> str:
+    try:
+        out = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True,
+                             text=True, timeout=5, cwd=Path(__file__).resolve().parent)
+        return out.stdout.strip() or "unknown"
+    except (OSError, subprocess.SubprocessError):
+        return "unknown"
+
+
+def _title_page(ctx: Context, sections: list[Section], numbers: dict[str, Any]) -> str:
+    prm = ctx.params
+    failed = [s for s in sections if s.status == "failed"]
+    verdict = []
+    if "audit_fails" in numbers:
+        verdict.append(f"The audit finds {numbers['audit_fails']} printed items that fail and "
+                       f"{numbers['audit_holds']} that hold as printed "
+                       f"({numbers['audit_holds_si_reading']} of the failures hold when sin is read as si).")
+    if "verify_failing_checks" in numbers:
+        verdict.append(f"Pointwise verification: {numbers['verify_failing_checks']} failing checks; "
+                       f"largest relative error of the placed characteristic polynomials "
+                       f"{fmt(numbers['pole_coefficient_error_max'], 3)}.")
+    for key, label in (("certified_alpha_max_controller", "controller"),
+                       ("certified_alpha_max_observer", "observer")):
+        if key in numbers:
+            verdict.append(f"Certified range of the {label}: |alpha| <= {fmt(numbers[key])} rad.")
+    if "reduction_percent" in numbers:
+        verdict.append(f"GP-based compensation changes the maximum tracking error by "
+                       f"{fmt(-numbers['reduction_percent'], 3)} % against observer-based "
+                       "compensation.")
+    if failed:
+        verdict.append("FAILED STAGES: " + "; ".join(f"{s.title} ({s.numbers.get('error', '')})"
+                                                   for s in failed) + ".")
+    rows = [["rig", prm.path or "built-in default parameter set"],
+            ["parameter set sha256", prm.digest()[:32]],
+            ["workbench version", __version__], ["git commit", _git_commit()],
+            ["date", numbers["date"]], ["seed", str(ctx.seed)]]
+    return ("#align(center)[#text(size: 18pt, weight: \"bold\")[Design review: inverted pendulum "
+            "on a velocity-controlled carriage]\n\n#text(size: 11pt)[Extended linearisation, "
+            "state and disturbance observer, GP-based disturbance compensation (Aschemann & "
+            "Tarín)]]\n#v(1em)\n"
+            + table(["item", "value"], rows, ["auto", "1fr"], "9pt")
+            + "#v(1em)\n*Verdict.* " + tt(" ".join(verdict)) + "\n#pagebreak()\n")
+
+
+def build_report(params: Parameters | None = None, out: str | Path = "reports/design-review.pdf",
+                 data: list[str] | None = None, seed: int = 1,
+                 stages: list[tuple[str, Callable[[Context], Section]]] | None = None,
+                 progress: Callable[[str], None] | None = None,
+                 argv_hint: str = "workbench report") -> ReportResult:
+    """Run the stages and write the PDF atomically.
+
+    Parameters
+    ----------
+    params : Parameters, optional
+        Rig to review (default set when omitted).
+    out : path
+        PDF to write (its folder is created).
+    data : list of str, optional
+        Measurement files for the model-versus-measurement pages.
+    seed : int
+        Seed of every random step (reported on the title page).
+    stages : list of (name, callable), optional
+        Stage functions; default :data:`DEFAULT_STAGES`.
+    progress : callable, optional
+        Called with a short message as each stage starts.
+
+    Raises
+    ------
+    OptionError
+        ``out`` does not end in ``.pdf``.
+    WorkbenchError
+        Typst failed to compile the document.
+    """
+    out = Path(out)
+    if out.suffix.lower() != ".pdf":
+        raise OptionError(f"report output {str(out)!r} must end in .pdf")
+    prm = Parameters.default() if params is None else params
+    t0 = time.perf_counter()
+    with tempfile.TemporaryDirectory(prefix="wb-report-") as tmp:
+        build = Path(tmp)
+        ctx = Context(prm, build, seed, list(data or []), progress)
+        sections: list[Section] = []
+        for name, fn in (stages if stages is not None else DEFAULT_STAGES):
+            ctx.progress(name)
+            ts = time.perf_counter()
+            try:
+                sec = fn(ctx)
+            except WorkbenchError as exc:
+                sec = Section(name.capitalize(), f"*This stage failed:* {tt(str(exc))}\n",
+                              {"error": str(exc)}, status="failed")
+            sec.seconds = time.perf_counter() - ts
+            sections.append(sec)
+        sections.append(stage_reproduction(ctx, argv_hint))
+        numbers: dict[str, Any] = {}
+        for s in sections:
+            numbers.update({k: v for k, v in s.numbers.items() if k != "error"})
+        numbers["date"] = _dt.datetime.now(_dt.timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
+        numbers["seed"] = seed
+        src = ["#set page(paper: \"a4\", margin: (x: 1.8cm, y: 2cm), numbering: \"1\")\n"
+               "#set text(size: 10pt)\n#set heading(numbering: \"1.\")\n"
+               "#set par(justify: true)\n"
+               "#show figure: set block(breakable: false)\n",
+               _title_page(ctx, sections, numbers),
+               "#outline(depth: 1)\n#pagebreak()\n"]
+        for s in sections:
+            src.append(f"= {tt(s.title)}\n{s.body}\n")
+        source = "".join(src)
+        (build / "report.typ").write_text(source)
+        ctx.progress("typesetting")
+        pdf = _compile(build / "report.typ", build)
+    atomic_write_bytes(out, pdf)
+    pages = count_pages(pdf)
+    return ReportResult(pdf=out, sections=sections, pages=pages, title_numbers=numbers,
+                        typst_source=source, runtime_s=time.perf_counter() - t0)
+
+
+def _compile(path: Path, root: Path) -> bytes:
+    import typst
+
+    try:
+        return typst.compile(str(path), root=str(root))
+    except Exception as exc:  # typst raises its own error types
+        raise WorkbenchError(f"Typst could not typeset the report: {exc}") from None
+
+
+def count_pages(pdf: bytes) -> int:
+    """Number of pages of a PDF (counts the /Type /Page objects, not /Pages or /PageLabel)."""
+    import re
+
+    return len(re.findall(rb"/Type\s*/Page(?![A-Za-z])", pdf))
+
+
+__all__ = ["Context", "ReportResult", "Section", "build_report", "DEFAULT_STAGES"]
+
+

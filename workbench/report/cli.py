@@ -1,0 +1,42 @@
+"""``workbench report``: the design-review PDF (the workbench's main job)."""
+
+from __future__ import annotations
+
+import sys
+import time
+
+from workbench.clitools import add_params_arg, load, write_json
+
+
+def register(sub) -> None:
+    p = sub.add_parser("report", help="write the design-review PDF (default reports/design-review.pdf)")
+    add_params_arg(p)
+    p.add_argument("--data", metavar="RUN", nargs="+", default=[],
+                   help="measurement file(s) for the model-versus-measurement pages")
+    p.add_argument("--out", metavar="PATH", default="reports/design-review.pdf", help="PDF to write")
+    p.add_argument("--json", metavar="FILE", default=None,
+                   help="write sections, page count, figures and title-page numbers as JSON")
+    p.add_argument("--seed", type=int, default=1, help="seed of every random step")
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    from workbench.report.build import build_report
+
+    prm = load(args)
+    t0 = time.perf_counter()
+
+    def progress(stage: str) -> None:
+        print(f"[{time.perf_counter() - t0:6.1f} s] {stage} ...", file=sys.stderr, flush=True)
+
+    cmd = "workbench report" + (f" --params {args.params}" if args.params else "") + \
+        (f" --data {' '.join(args.data)}" if args.data else "") + f" --seed {args.seed}"
+    res = build_report(prm, out=args.out, data=args.data, seed=args.seed, progress=progress,
+                       argv_hint=cmd)
+    failed = [s.title for s in res.sections if s.status == "failed"]
+    print(f"wrote {res.pdf} ({res.pages} pages, {res.runtime_s:.1f} s)")
+    if failed:
+        print(f"stages that failed (reported on the title page): {', '.join(failed)}")
+    if args.json:
+        print(f"wrote {write_json(args.json, res.to_dict())}")
+    return 0
