@@ -22,8 +22,11 @@ form; :func:`raw_functions` evaluates the raw one, and the tests check that both
 
 from __future__ import annotations
 
+import json
+import sys
 from dataclasses import dataclass
 from functools import lru_cache
+from pathlib import Path
 
 import casadi as ca
 import numpy as np
@@ -191,12 +194,41 @@ def _simplify(e: sp.Basic) -> sp.Basic:
     return sp.factor(e)
 
 
+def _cache_file() -> Path | None:
+    """Cache of the simplified derivation, keyed by the source of the derivation."""
+    import hashlib
+    import os
+
+    import workbench.model.expr as expr_mod
+    import workbench.model.symbolic as sym_mod
+
+    h = hashlib.sha256()
+    for mod in (sys.modules[__name__], sym_mod, expr_mod):
+        h.update(Path(mod.__file__).read_bytes())
+    h.update(sp.__version__.encode())
+    root = os.environ.get("WORKBENCH_CACHE") or os.path.join(
+        os.environ.get("XDG_CACHE_HOME") or os.path.expanduser("~/.cache"), "pendulum-workbench")
+    return Path(root) / f"derivation-{h.hexdigest()[:20]}.json"
+
+
 @lru_cache(maxsize=None)
 def compact_derivation() -> dict[str, sp.Matrix]:
     """SymPy matrices of the derived results, cancelled and factored.
 
-    Symbols: ``si_alpha`` and ``cos_alpha`` stand for si(alpha) and cos(alpha).
+    Symbols: ``si_alpha`` and ``cos_alpha`` stand for si(alpha) and cos(alpha). The
+    simplification takes a few seconds, so its result is cached on disk (keyed by a
+    hash of the derivation's source code; ``WORKBENCH_CACHE`` sets the folder). A
+    cache that cannot be read or written is ignored: the derivation is then redone.
     """
+    path = _cache_file()
+    names, _si = sympy_names()
+    local = {str(v): v for v in names.values()}
+    try:
+        data = json.loads(path.read_text())
+        return {k: sp.Matrix([[sp.sympify(c, locals=local) for c in row] for row in rows])
+                for k, rows in data.items()}
+    except (OSError, ValueError, TypeError, sp.SympifyError):
+        pass
     sym = symbols()
     to_sp, _ = _sympy_maps(sym)
     out = {}
@@ -205,6 +237,13 @@ def compact_derivation() -> dict[str, sp.Matrix]:
         for i in range(ex.size1()):
             rows.append([_simplify(sx_to_sympy(ex[i, j], to_sp)) for j in range(ex.size2())])
         out[name] = sp.Matrix(rows)
+    try:
+        from workbench.model.params import atomic_write_text
+
+        atomic_write_text(path, json.dumps({k: [[str(M[i, j]) for j in range(M.cols)]
+                                                for i in range(M.rows)] for k, M in out.items()}))
+    except OSError:
+        pass
     return out
 
 
