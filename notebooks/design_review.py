@@ -1,0 +1,78 @@
+# ---
+# jupyter:
+#   jupytext:
+#     text_representation:
+#       extension: .py
+#       format_name: percent
+#   kernelspec:
+#     display_name: Python 3
+#     language: python
+#     name: python3
+# ---
+
+# %% [markdown]
+# # Design review: inverted pendulum on a velocity-controlled carriage
+#
+# Derive, verify, certify and simulate the extended-linearisation design of
+# Aschemann and Tarín with the workbench's Python API. Every number below is computed
+# in this notebook.
+
+# %%
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt
+import numpy as np
+
+from workbench.design import formula, gains
+from workbench.model.params import Parameters
+
+params = Parameters.default()
+print(params.to_toml(comments=False))
+
+# %% [markdown]
+# ## Derivation
+# The gains are derived by the program from the symbolic CasADi model; here they are
+# printed in si(alpha) = sin(alpha)/alpha and cos(alpha).
+
+# %%
+for i in range(4):
+    print(f"k_R{i + 1} =", formula("k_R", (i, 0)))
+print("H_O =", formula("H_O"))
+
+# %%
+alpha = np.linspace(-1.5, 1.5, 601)
+g = gains(alpha, params)
+fig, ax = plt.subplots(1, 2, figsize=(10, 3.5))
+ax[0].plot(alpha, g.k_R, label=[f"k_R{i}" for i in range(1, 5)])
+ax[0].set_xlabel("alpha [rad]")
+ax[0].set_title("state feedback k_R(alpha)")
+ax[0].legend()
+ax[1].plot(alpha, g.k_V, label=[f"k_V{i}" for i in range(4)])
+ax[1].set_xlabel("alpha [rad]")
+ax[1].set_title("feedforward k_V(alpha)")
+ax[1].legend()
+plt.show()
+
+# %% [markdown]
+# ## Pointwise verification (python-control)
+
+# %%
+from workbench.verify.pointwise import verify
+
+res = verify(params)
+for c in res.checks:
+    print(f"{c.name:18s} {c.status:9s} worst {c.worst:.3g} at alpha = {c.worst_alpha:+.4f}")
+assert all(c.status != "fails" for c in res.checks)
+
+# %% [markdown]
+# ## Audit of the printed equations
+
+# %%
+from workbench.verify.audit import audit
+
+aud = audit(params)
+print(aud.counts())
+for e in aud.ordered():
+    if e.status == "fails":
+        print(f"({e.id}) {e.corrected}")
