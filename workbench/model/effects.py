@@ -100,6 +100,11 @@ class Effect:
         """Time shift of the input signal [s] (entry ``"input_signal"``)."""
         return 0.0
 
+    def starts(self, evidence: dict[str, float]) -> list[dict[str, float]]:
+        """Starting guesses of a fit (several for a multi-start), from data evidence
+        such as quantiles of |u| (keys ``u_abs_q50`` ...); default: ``start``."""
+        return [dict(self.start)]
+
     def explain(self, values: dict[str, float], evidence: dict[str, float]) -> str:
         """One plain-language sentence: what the fitted effect means for these data."""
         vals = ", ".join(f"{k} = {v:.4g}" for k, v in values.items())
@@ -204,6 +209,9 @@ class InputDelay(Effect):
     def shift(self, theta):
         return float(theta["d"])
 
+    def starts(self, evidence):
+        return [{"d": 0.004}, {"d": 0.03}]
+
     def explain(self, values, evidence):
         lag = evidence.get("xcorr_peak_lag_s")
         where = (f"the residual-input cross-correlation peaks at lag {lag * 1e3:.3g} ms; "
@@ -243,6 +251,9 @@ class ActuatorSecondOrder(Effect):
     start = {"T2": 0.01}
     fit_lower = {"T2": 2e-3}
 
+    def starts(self, evidence):
+        return [{"T2": 0.005}, {"T2": 0.03}]
+
     def command(self, u, X, z, p, theta):
         xdd = z[0]
         zdot = ((u - X[3]) / p["T1"] - xdd) / theta["T2"]
@@ -262,6 +273,11 @@ class VelocitySaturation(Effect):
     params = (EffectParamSpec("v_sat", 1.0, "m/s", 1e-3, 100.0, "velocity limit"),)
     null = {"v_sat": 100.0}
 
+    def starts(self, evidence):
+        q = [evidence.get(k) for k in ("u_abs_q95", "u_abs_q80")]
+        return [{"v_sat": max(float(v), 2e-3)} for v in q if v is not None and v > 0] or \
+            [{"v_sat": 1.0}]
+
     def command(self, u, X, z, p, theta):
         return ca.fmin(ca.fmax(u, -theta["v_sat"]), theta["v_sat"]), ca.SX(0, 1)
 
@@ -277,6 +293,11 @@ class AccelerationLimit(Effect):
     needs = "input"
     params = (EffectParamSpec("a_max", 5.0, "m/s^2", 1e-2, 1000.0, "acceleration limit"),)
     null = {"a_max": 1000.0}
+
+    def starts(self, evidence):
+        q = [evidence.get(k) for k in ("xdd_abs_q95", "xdd_abs_q80")]
+        return [{"a_max": max(float(v), 2e-2)} for v in q if v is not None and v > 0] or \
+            [{"a_max": 5.0}]
 
     def command(self, u, X, z, p, theta):
         xdd = (u - X[3]) / p["T1"]

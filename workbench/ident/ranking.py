@@ -1,0 +1,380 @@
+"""Which physical effect is missing: rank the candidates of the effect library.
+
+Every registered effect not yet in the model is added in turn and its parameters are
+refitted quickly (with the initial state and any nominal parameters the user frees),
+from one or a few starting guesses. The score is the change of the Bayesian
+information criterion computed with the effective sample size of the candidate's
+residual (see :mod:`workbench.ident.problem`)::
+
+    score = dV / tau + k ln(N / tau),   dV = sum_c N ln(sigma_c^2 / sigma_c0^2)
+
+(``k`` the candidate's number of fitted parameters, ``tau`` the integrated
+autocorrelation time of its residual); more negative is better. A candidate is
+*significant* when ``score < -10`` (very strong evidence on the BIC scale) and it
+lowers the residual variance by at least 1 % (geometric mean over the channels).
+When no candidate is significant the verdict is "nothing significant is missing".
+
+Candidates whose corrections of the model output are nearly parallel (correlation
+> 0.95) and whose scores are close cannot be told apart on the data; they are
+reported as collinear instead of picking one at random.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from workbench.errors import ParameterError, SolverError
+from workbench.ident.measurements import Measurement
+from workbench.ident.problem import FitProblem, FitResult
+from workbench.model.effects import effect_names, get_effect
+from workbench.model.params import Parameters
+
+SCORE_THRESHOLD = -10.0
+MIN_IMPROVEMENT = 0.01
+COLLINEAR_CORR = 0.95
+
+
+@dataclass
+class Candidate:
+    """One candidate effect after its quick refit.
+
+    Attributes
+    ----------
+    effect : str
+    status : str
+        ``"ranked"``, ``"not excited"``, ``"not identifiable"`` or ``"failed"``.
+    score : float
+        BIC change with the effective sample size (more negative is better).
+    delta_bic : float
+        Plain BIC change with N samples.
+    delta_fit_percent : float
+        Change of the fit percent, averaged over the fitted outputs.
+    delta_fit_by_output, fit_percent : dict of str to float
+    improvement : float
+        Relative reduction of the residual variance (geometric mean over channels).
+    parameters : dict
+        Fitted effect parameters: value, stderr, ci95, unit.
+    explanation : str
+    significant : bool
+    collinear_with : list of str
+    reason : str
+        Why a candidate was skipped or failed.
+    """
+
+    effect: str
+    status: str = "ranked"
+    score: float = float("nan")
+    delta_bic: float = float("nan")
+    delta_fit_percent: float = float("nan")
+    delta_fit_by_output: dict[str, float] = field(default_factory=dict)
+    fit_percent: dict[str, float] = field(default_factory=dict)
+    improvement: float = float("nan")
+    parameters: dict[str, dict] = field(default_factory=dict)
+    explanation: str = ""
+    significant: bool = False
+    collinear_with: list[str] = field(default_factory=list)
+    parameter_correlations: list[str] = field(default_factory=list)
+    reason: str = ""
+    fit: FitResult | None = field(default=None, repr=False)
+
+    def to_dict(self) -> dict:
+        return {"effect": self.effect, "status": self.status, "score": self.score,
+                "delta_bic": self.delta_bic, "delta_fit_percent": self.delta_fit_percent,
+                "delta_fit_by_output": self.delta_fit_by_output,
+                "fit_percent": self.fit_percent, "improvement": self.improvement,
+                "parameters": self.parameters, "explanation": self.explanation,
+                "significant": self.significant, "collinear_with": self.collinear_with,
+                "parameter_correlations": self.parameter_correlations, "reason": self.reason}
+
+
+@dataclass
+class Ranking:
+    """Candidates best first, the skipped ones, and the conclusion.
+
+    Attributes
+    ----------
+    base : FitResult
+        The model before any candidate (the reference of every score).
+    candidates : list of Candidate
+        Ranked, best (most negative score) first.
+    skipped : list of Candidate
+        Not excited, not identifiable or failed, with the reason.
+    significant : bool
+    reason : str
+    """
+
+    base: FitResult
+    candidates: list[Candidate]
+    skipped: list[Candidate]
+    significant: bool
+    reason: str
+    horizon: str = ""
+
+    @property
+    def best(self) -> Candidate | None:
+        return self.candidates[0] if self.candidates else None
+
+    def to_list(self) -> list[dict]:
+        return [c.to_dict() for c in self.candidates] + [c.to_dict() for c in self.skipped]
+
+    def table(self) -> str:
+        """A table a person can read (one line per candidate, best first)."""
+        from workbench.clitools import format_table
+
+        rows = []
+        for i, c in enumerate(self.candidates, 1):
+            pars = ", ".join(f"{k.split('.', 1)[1]}={v['value']:.4g}+-{1.96 * v['stderr']:.2g}"
+                             for k, v in c.parameters.items())
+            rows.append({"#": i, "effect": c.effect, "score": f"{c.score:.1f}",
+                         "dfit %": f"{c.delta_fit_percent:+.2f}",
+                         "sig": "yes" if c.significant else "no", "parameters": pars,
+                         "evidence": c.explanation if c.significant or i <= 3 else ""})
+        for c in self.skipped:
+            rows.append({"#": "-", "effect": c.effect, "score": "", "dfit %": "",
+                         "sig": c.status, "parameters": "", "evidence": c.reason})
+        out = format_table(rows, ["#", "effect", "score", "dfit %", "sig", "parameters",
+                                  "evidence"], {"parameters": 34, "evidence": 60})
+        return out + "\n" + self.reason
+
+
+def _effect_params(prob: FitProblem, effect: str, quick: bool) -> list[str]:
+    eff = get_effect(effect)
+    names = [ps.name for ps in eff.params]
+    if quick and eff.quick is not None:
+        names = [n for n in names if n in eff.quick]
+    return [f"{effect}.{n}" for n in names]
+
+
+def _param_report(fit: FitResult, effect: str) -> dict[str, dict]:
+    eff = get_effect(effect)
+    units = {ps.name: ps.unit for ps in eff.params}
+    out = {}
+    for nm, d in fit.parameters().items():
+        if nm.startswith(effect + "."):
+            out[nm] = {**d, "unit": units.get(nm.split(".", 1)[1], "")}
+    return out
+
+
+def fit_candidate(meas: Measurement, params: Parameters, base: FitResult, effect: str,
+                  weights: dict[str, float], horizon, refit=(), evidence=None,
+                  quick: bool = True, max_nfev: int = 25) -> tuple[FitResult, FitProblem]:
+    """Add ``effect`` to the model of ``params`` and refit its parameters.
+
+    Returns the best fit over the effect's starting guesses and its problem.
+    """
+    eff = get_effect(effect)
+    effects = tuple(params.effects) + (effect,)
+    prob = FitProblem(meas, params, effects=effects, horizon=horizon, weights=weights)
+    # start from the base fit's nominal values, effect values and initial state
+    theta = prob.theta0.copy()
+    for j, (en, pn) in enumerate(prob.model.theta_layout):
+        if en != effect:
+            theta[j] = base.theta[list(_layout_of(base, params)).index((en, pn))]
+    x0 = prob.x0_guess.copy()
+    x0[:4] = base.x0[:4]
+    names = prob.x0_names() + list(refit) + _effect_params(prob, effect, quick)
+    best = None
+    for st in eff.starts(evidence or {}):
+        start = {f"{effect}.{k}": v for k, v in st.items()}
+        th = theta.copy()
+        for k, v in st.items():
+            th[prob.model.theta_index(effect, k)] = v
+        try:
+            fr = prob.fit(names, start=start, p=base.p, theta=th, x0=x0, max_nfev=max_nfev)
+        except SolverError:
+            continue
+        if best is None or fr.V < best.V:
+            best = fr
+    if best is None:
+        raise SolverError(f"every fit of {effect} diverged")
+    return best, prob
+
+
+def _layout_of(fit: FitResult, params: Parameters):
+    from workbench.ident.model import pendulum_model
+    return pendulum_model(fit.effects).theta_layout
+
+
+def score_against(base: FitResult, fr: FitResult, k: int) -> dict[str, float]:
+    """Score of a candidate fit against the base fit (see module docstring)."""
+    dV = fr.V - base.V
+    tau = max(fr.tau, 1.0)
+    n = fr.n_samples
+    nch = max(1, len(fr.sigma2))
+    return {"score": float(dV / tau + k * np.log(n / tau)),
+            "delta_bic": float(dV + k * np.log(n)),
+            "improvement": float(1.0 - np.exp(dV / (n * nch)))}
+
+
+def applicable(effect: str, meas: Measurement, model_effects) -> tuple[bool, str, str]:
+    """Whether a candidate can be tested on these data: (ok, status, reason)."""
+    eff = get_effect(effect)
+    exc = meas.excited()
+    if not eff.identifiable:
+        return False, "not identifiable", eff.why_not
+    if eff.needs == "input" and not (exc["u"] and exc["x"]):
+        return False, "not excited", ("the carriage does not move in these data, so the "
+                                      "input path cannot be tested")
+    if eff.entry == "measurement" and effect == "position_offset" and not exc["x"]:
+        return False, "not excited", "x is not measured or constant"
+    return True, "", ""
+
+
+def rank_effects(meas: Measurement, params: Parameters, candidates=None, refit=(),
+                 horizon=None, base: FitResult | None = None,
+                 weights: dict[str, float] | None = None, evidence: dict | None = None,
+                 progress: bool = False, max_nfev: int = 25) -> Ranking:
+    """Rank the candidate effects by how much of the misfit each explains.
+
+    Parameters
+    ----------
+    meas : Measurement
+    params : Parameters
+        The current model (its effects are not candidates).
+    candidates : sequence of str, optional
+        Effects to try (default: every registered effect not in the model).
+    refit : sequence of str
+        Nominal parameters (``a``, ``T1``, ...) freed in every fit.
+    horizon : see :func:`~workbench.ident.problem.choose_horizon`
+    base : FitResult, optional
+        Fit of the current model (computed when not given).
+    weights : dict, optional
+        Channel weights (default: residual RMS of the base model).
+    evidence : dict, optional
+        Residual-analysis evidence for starting guesses and explanations.
+    progress : bool
+        Show a progress bar over the candidates (tqdm, on stderr).
+
+    Returns
+    -------
+    Ranking
+    """
+    from workbench.ident.residuals import residual_analysis
+
+    refit = list(refit)
+    if base is None or weights is None:
+        base, weights, prob0 = fit_base(meas, params, refit=refit, horizon=horizon)
+    else:
+        prob0 = FitProblem(meas, params, horizon=horizon, weights=weights)
+    if evidence is None:
+        evidence = residual_analysis(meas, problem=prob0, fit=base).evidence
+    if candidates is None:
+        candidates = [e for e in effect_names() if e not in params.effects]
+    else:
+        for c in candidates:
+            get_effect(c)
+            if c in params.effects:
+                raise ParameterError(f"candidate {c!r} is already in the model")
+    ranked, skipped = [], []
+    it = candidates
+    if progress:
+        from tqdm import tqdm
+        it = tqdm(candidates, desc="candidates", unit="effect", leave=False)
+    for c in it:
+        if progress:
+            it.set_postfix_str(c)
+        ok, status, why = applicable(c, meas, params.effects)
+        if not ok:
+            skipped.append(Candidate(effect=c, status=status, reason=why))
+            continue
+        try:
+            fr, prob = fit_candidate(meas, params, base, c, weights, prob0.horizon, refit,
+                                     evidence, quick=True, max_nfev=max_nfev)
+        except SolverError as exc:
+            skipped.append(Candidate(effect=c, status="failed", reason=str(exc)))
+            continue
+        k = len(_effect_params(prob, c, True))
+        sc = score_against(base, fr, k)
+        dfit = {nm: fr.fit_percent[nm] - base.fit_percent[nm] for nm in fr.fit_percent}
+        pars = _param_report(fr, c)
+        values = {nm.split(".", 1)[1]: float(fr.theta[prob.model.theta_index(c, nm.split(".", 1)[1])])
+                  for nm in [f"{c}.{ps.name}" for ps in get_effect(c).params]}
+        cand = Candidate(effect=c, score=sc["score"], delta_bic=sc["delta_bic"],
+                         delta_fit_percent=float(np.mean(list(dfit.values()))),
+                         delta_fit_by_output=dfit, fit_percent=dict(fr.fit_percent),
+                         improvement=sc["improvement"], parameters=pars,
+                         explanation=get_effect(c).explain(values, evidence),
+                         significant=bool(sc["score"] < SCORE_THRESHOLD
+                                          and sc["improvement"] >= MIN_IMPROVEMENT),
+                         fit=fr)
+        # strongly correlated estimates inside the candidate's fit
+        for i in range(len(fr.names)):
+            for j in range(i + 1, len(fr.names)):
+                cij = fr.corr[i, j]
+                if np.isfinite(cij) and abs(cij) > 0.99 and not (
+                        fr.names[i].startswith("x0.") and fr.names[j].startswith("x0.")):
+                    cand.parameter_correlations.append(
+                        f"{fr.names[i]} and {fr.names[j]} correlate at {cij:+.3f}")
+        ranked.append(cand)
+    ranked.sort(key=lambda c: c.score)
+    _collinearity(base, ranked, weights)
+    significant = bool(ranked and ranked[0].significant)
+    if significant:
+        top = ranked[0]
+        reason = (f"{top.effect} explains the misfit best (score {top.score:.1f} < "
+                  f"{SCORE_THRESHOLD:g}, residual variance -{100 * top.improvement:.1f} %): "
+                  f"{top.explanation}")
+        if top.collinear_with:
+            reason += (f". It cannot be told apart from {', '.join(top.collinear_with)} on "
+                       f"these data (their corrections of the output are collinear)")
+    else:
+        best = ranked[0] if ranked else None
+        reason = ("nothing significant is missing: no candidate improves the information "
+                  f"criterion by more than {-SCORE_THRESHOLD:g}")
+        if best is not None:
+            reason += (f" (best: {best.effect}, score {best.score:.1f}, residual variance "
+                       f"-{100 * max(best.improvement, 0):.2f} %)")
+    return Ranking(base=base, candidates=ranked, skipped=skipped, significant=significant,
+                   reason=reason, horizon=prob0.horizon.describe(meas.dt))
+
+
+def _collinearity(base: FitResult, ranked: list[Candidate], weights) -> None:
+    """Mark candidates whose output corrections are nearly parallel and scores close."""
+    imp = [c for c in ranked if c.score < 0 and c.fit is not None]
+    if len(imp) < 2:
+        return
+    ch = [i for i, nm in enumerate(("alpha", "x")) if nm in base.fit_percent]
+    w = np.array([weights[nm] for nm in ("alpha", "x") if nm in base.fit_percent])
+    vecs = {}
+    for c in imp:
+        d = (c.fit.outputs[:, ch] - base.outputs[:, ch]) / w
+        vecs[c.effect] = d.ravel()
+    for i, a in enumerate(imp):
+        for b in imp[i + 1:]:
+            va, vb = vecs[a.effect], vecs[b.effect]
+            den = np.linalg.norm(va) * np.linalg.norm(vb)
+            if den == 0:
+                continue
+            corr = float(va @ vb / den)
+            close = abs(a.score - b.score) <= max(10.0, 0.05 * abs(a.score))
+            if corr > COLLINEAR_CORR and close:
+                a.collinear_with.append(b.effect)
+                b.collinear_with.append(a.effect)
+
+
+def fit_base(meas: Measurement, params: Parameters, refit=(), horizon=None, max_nfev: int = 40):
+    """Fit the current model (initial state and freed nominal parameters) and derive
+    the channel weights (residual RMS, at least the noise level).
+
+    Returns
+    -------
+    fit : FitResult
+    weights : dict of str to float
+    problem : FitProblem
+    """
+    from workbench.ident.residuals import noise_level
+
+    prob = FitProblem(meas, params, horizon=horizon)
+    names = prob.x0_names() + list(refit)
+    fr = prob.fit(names, max_nfev=max_nfev)
+    # one reweighting step towards maximum likelihood of the multi-output model
+    weights = {}
+    for i, nm in zip(prob.channels, prob.channel_names):
+        rms = float(np.sqrt(np.mean(fr.residuals[:, i] ** 2)))
+        weights[nm] = max(rms, noise_level(meas.outputs[:, i]), 1e-12)
+    prob = FitProblem(meas, params, horizon=prob.horizon, weights=weights)
+    fr = prob.fit(names, start=dict(zip(names, fr.values)), p=fr.p, x0=fr.x0,
+                  max_nfev=max_nfev)
+    return fr, weights, prob
