@@ -1,0 +1,46 @@
+"""Stability certificates: common quadratic Lyapunov functions for (18) and (30).
+
+For the controller's closed loop A_R(alpha) = A - b k_R^T and the observer's error
+dynamics A_Ocl(alpha), over which range |alpha| <= alpha_max one constant P > 0 proves
+exponential stability for arbitrary (also fast) variation of alpha, with which decay
+rate, and where no common P exists. Certificates are JSON files that
+:func:`check_certificate` (``workbench check-certificate``) re-checks without an SDP
+solver.
+
+Python API
+----------
+:func:`certify` -> :class:`Certificate`; :func:`check_certificate` -> :class:`CheckResult`;
+:func:`paper_claim_check` -> :class:`PaperClaim`; :func:`range_map` -> :class:`RangeMap`;
+:func:`plot_certificate`, :func:`plot_range_map` (plotting only).
+
+Modules: :mod:`~workbench.certify.family` (affine families and the proofs between grid
+points), :mod:`~workbench.certify.lmi` (the SDPs), :mod:`~workbench.certify.check`
+(solver-free checks), :mod:`~workbench.certify.certificate` (search, bisection,
+certificates), :mod:`~workbench.certify.plots`, :mod:`~workbench.certify.cli`.
+"""
+
+from workbench.certify.certificate import (
+    Certificate, PaperClaim, RangeMap, certify, check_alpha_max, paper_claim_check, range_map,
+)
+from workbench.certify.check import CheckResult, check_certificate, verify_lyapunov
+from workbench.certify.family import SYSTEMS, make_family, system_family
+
+
+def plot_certificate(cert, path):
+    """One-page PDF of a certificate (see :func:`workbench.certify.plots.plot_certificate`)."""
+    from workbench.certify.plots import plot_certificate as _plot
+
+    return _plot(cert, path)
+
+
+def plot_range_map(maps, path):
+    """Figure of certified ranges (see :func:`workbench.certify.plots.plot_range_map`)."""
+    from workbench.certify.plots import plot_range_map as _plot
+
+    return _plot(maps, path)
+
+
+__all__ = ["Certificate", "CheckResult", "PaperClaim", "RangeMap", "SYSTEMS", "certify",
+           "check_alpha_max", "check_certificate", "make_family", "paper_claim_check",
+           "plot_certificate", "plot_range_map", "range_map", "system_family",
+           "verify_lyapunov"]

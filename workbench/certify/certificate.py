@@ -1,0 +1,796 @@
+"""Stability certificates: common quadratic Lyapunov functions over a range of alpha.
+
+For the controller's closed loop A_R(alpha) = A - b k_R^T (3.1, (17)-(18)) and the
+observer's error dynamics A_Ocl(alpha) (4.1, (30)-(31)), :func:`certify` searches a
+constant P > 0 with
+
+    A(alpha)^T P + P A(alpha) <= -2 gamma P    for every |alpha| <= alpha_max
+
+by an LMI (cvxpy, Clarabel; :mod:`workbench.certify.lmi`), turns the solver's P into a
+proof over the continuum of alpha by the method explained in
+:mod:`workbench.certify.family`, and accepts it only when the solver-free check of
+:mod:`workbench.certify.check` passes. V = x^T P x then proves exponential stability
+with decay rate gamma + margin for arbitrary (also fast) variation of alpha inside the
+range, since dV/dt = x^T (A^T P + P A) x holds at every instant whatever alpha(t) does.
+
+The largest range (bisection on alpha_max) and the largest decay rate for a range
+(bisection on gamma) re-solve one cvxpy problem per shape; an infeasible range is
+answered with the best margin found and, when the dual LMI succeeds, a proof that no
+common quadratic Lyapunov function exists.
+
+>>> from workbench.certify import certify
+>>> cert = certify("observer", alpha_max=1.0, gamma=1.0)
+>>> cert.status
+'certified'
+"""
+
+from __future__ import annotations
+
+import math
+import textwrap
+from dataclasses import dataclass, field
+from datetime import datetime, timezone
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from workbench.certify.check import (
+    CERTIFICATE_FORMAT, LyapunovCheck, canonical_digest, check_certificate, verify_lyapunov,
+    verify_nonexistence,
+)
+from workbench.certify.family import (
+    SYSTEMS, TOL_REL, AffineFamily, default_cells, discretise, power_of_two_scaling,
+    resolve_method, scale_matrices, system_family,
+)
+from workbench.errors import DomainError, InputTypeError, OptionError
+
+#: Open bound of the design domain [rad] (the gains divide by cos(alpha)).
+ALPHA_LIMIT = math.pi / 2
+#: Default bound on cond(P) in the scaled coordinates (normalisation of the SDP).
+DEFAULT_KAPPA = 1e5
+#: Bisection tolerances: alpha_max [rad], gamma [1/s].
+ALPHA_TOL = 1e-3
+GAMMA_TOL = 1e-3
+#: Smallest range tried when the bisection finds nothing [rad].
+ALPHA_MIN = 1e-3
+
+STATUSES = ("certified", "infeasible", "inaccurate", "solver_failure")
+
+METHOD_TEXT = {
+    "polytope": (
+        "polytopic embedding: A(alpha) = A0 + sum_k theta_k(alpha) A_k exactly with "
+        "theta_k = si^i cos^j; on each cell of [0, alpha_max] theta lies in a box bounded "
+        "rigorously (monotone monomials take their end values, rounded outwards); the LMI "
+        "is affine in theta, so holding at the box corners it holds on the box, hence for "
+        "every alpha of the cell; A is even in alpha"),
+    "grid-chord": (
+        "dense grid plus proven variation bound: on each cell [l, u] A(alpha) = "
+        "(1-s) A(l) + s A(u) - sum_k e_k A_k with chord errors |e_k| <= h^2/8 "
+        "max|theta_k''| of known sign (the monomials are convex or concave with monotone "
+        "|theta_k''|), so lambda_max(M(alpha)) <= max(lambda_max M(l), lambda_max M(u)) + "
+        "sum_k ebar_k tau_k with tau_k = max(0, lambda_max(-(W_k^T P + P W_k))); A is "
+        "even in alpha"),
+}
+
+
+# ----------------------------------------------------------------- results
+@dataclass
+class Certificate:
+    """A stability certificate, or the statement why none was found.
+
+    Attributes
+    ----------
+    system : str
+        ``"controller"`` (A_R) or ``"observer"`` (A_Ocl).
+    matrix : str
+        ``"A_R"`` or ``"A_Ocl"``.
+    states : tuple of str
+        State order of P.
+    alpha_max : float
+        Half-width of the range |alpha| <= alpha_max [rad].
+    P : numpy.ndarray or None, shape (n, n)
+        Lyapunov matrix (the best one found when not certified).
+    gamma : float
+        Decay rate [1/s] imposed in A^T P + P A <= -2 gamma P.
+    method : str
+        ``"polytope"`` or ``"grid-chord"``.
+    method_details : dict
+        ``grid`` (cell edges, rad), ``cells``, ``scaling`` (powers of two),
+        ``monomials``, ``description``, ``tolerance_rel``.
+    margin : float
+        Verified extra decay rate [1/s]: A^T P + P A <= -2 (gamma + margin) P; the best
+        margin found (negative) when not certified.
+    status : str
+        One of :data:`STATUSES`.
+    statement : str
+        The claim in words (or why there is none).
+    checks : list of dict
+        The independent checks run (name, passed, detail).
+    solver : dict
+        Solver name, status, kappa, normalised margin t, number of solves.
+    params : Parameters
+    cond_P : float
+        Condition number of P (original coordinates).
+    alpha : numpy.ndarray, shape (N,)
+        Angles [rad] of the eigenvalue curve (a little beyond the range).
+    max_eig : numpy.ndarray, shape (N,)
+        lambda_max(A^T P + P A + 2 gamma P) at ``alpha`` (original coordinates).
+    limit : dict
+        What bounds the result: ``alpha_nonexistence`` (rad) / ``gamma_nonexistence``
+        (1/s) when a dual certificate proves that no common P exists beyond, and
+        ``limited_by`` (``"lmi"`` or ``"domain"``).
+    history : list of dict
+        Every attempt of the bisections (alpha_max, gamma, status, margin).
+    timestamp : str
+        UTC time of the computation (ISO 8601).
+    workbench_version : str
+    """
+
+    system: str
+    matrix: str
+    states: tuple[str, ...]
+    alpha_max: float
+    P: np.ndarray | None
+    gamma: float
+    method: str
+    method_details: dict[str, Any]
+    margin: float
+    status: str
+    statement: str
+    checks: list[dict[str, Any]]
+    solver: dict[str, Any]
+    params: Any
+    cond_P: float
+    alpha: np.ndarray
+    max_eig: np.ndarray
+    limit: dict[str, Any] = field(default_factory=dict)
+    history: list[dict[str, Any]] = field(default_factory=list)
+    timestamp: str = ""
+    workbench_version: str = ""
+
+    @property
+    def ok(self) -> bool:
+        """True when the certificate is proven (status ``"certified"``)."""
+        return self.status == "certified"
+
+    @property
+    def decay_rate(self) -> float:
+        """Proven decay rate gamma + margin [1/s] (nan when not certified)."""
+        return self.gamma + self.margin if self.ok else math.nan
+
+    def to_dict(self) -> dict[str, Any]:
+        """The JSON layout of a certificate file (with its digest).
+
+        Raises
+        ------
+        OptionError
+            The certificate is not proven (nothing to write).
+        """
+        from workbench.clitools import to_jsonable
+
+        if not self.ok:
+            raise OptionError(f"no certificate to write: status {self.status!r}: {self.statement}")
+        d = {
+            "format": CERTIFICATE_FORMAT,
+            "system": self.system,
+            "matrix": self.matrix,
+            "states": list(self.states),
+            "alpha_max": float(self.alpha_max),
+            "alpha_max_deg": math.degrees(self.alpha_max),
+            "P": [[float(v) for v in row] for row in self.P],
+            "gamma": float(self.gamma),
+            "margin": float(self.margin),
+            "margin_units": "1/s",
+            "decay_rate": float(self.gamma + self.margin),
+            "cond_P": float(self.cond_P),
+            "statement": self.statement,
+            "method": to_jsonable(self.method_details) | {"name": self.method},
+            "solver": to_jsonable(self.solver),
+            "status": self.status,
+            "checks": to_jsonable(self.checks),
+            "limit": to_jsonable(self.limit),
+            "params": self.params.to_mapping(),
+            "params_digest": self.params.digest(),
+            "timestamp": self.timestamp,
+            "workbench_version": self.workbench_version,
+        }
+        d["digest"] = canonical_digest(d)
+        return d
+
+    def write(self, path) -> Path:
+        """Write the certificate as JSON, atomically, only if the independent check passes.
+
+        Raises
+        ------
+        OptionError
+            Not certified, the file exists (measurements are never overwritten), or the
+            independent check of the serialised file fails (the reasons are given).
+        """
+        import json
+
+        from workbench.model.params import atomic_write_text
+
+        p = Path(path)
+        if p.exists():
+            raise OptionError(f"{str(p)!r} exists; refusing to overwrite a certificate")
+        data = self.to_dict()
+        res = check_certificate(json.loads(json.dumps(data)))
+        if not res.ok:
+            raise OptionError("the independent check rejects the certificate, not written: "
+                              + "; ".join(res.reasons))
+        atomic_write_text(p, json.dumps(data, indent=2, allow_nan=False) + "\n")
+        return p
+
+    def summary(self) -> str:
+        """A few lines for the terminal."""
+        head = (f"{self.system} ({self.matrix}): {self.status}")
+        lines = [head] + ["  " + s for s in textwrap.wrap(self.statement, 94)]
+        if self.P is not None and self.ok:
+            lines.append(f"  method {self.method} ({self.method_details.get('cells')} cells), "
+                         f"gamma = {self.gamma:.6g} 1/s, margin = {self.margin:.3g} 1/s, "
+                         f"cond(P) = {self.cond_P:.3g}, solver {self.solver.get('status')}")
+        return "\n".join(lines)
+
+
+@dataclass
+class PaperClaim:
+    """The paper's stability claims checked: P = I for (18), a P_O for (31).
+
+    Attributes
+    ----------
+    system : str
+    alpha_max : float
+        Range |alpha| <= alpha_max [rad] of the claim.
+    identity_holds : bool
+        P = I is proven to work on the whole range (rigorous, same method as the
+        certificates); false means the claim fails (see ``worst_alpha``).
+    max_eig : float
+        Largest eigenvalue of A + A^T on the sample grid (units 1/s, mixed state units).
+    worst_alpha : float
+        Angle [rad] where it occurs.
+    alpha : numpy.ndarray, shape (N,)
+    eig_curve : numpy.ndarray, shape (N,)
+        lambda_max(A(alpha) + A(alpha)^T) at ``alpha``.
+    identity_check : LyapunovCheck
+    lmi : Certificate
+        A common P found by LMI (gamma = 0) for the same range, or the statement why not.
+    statement : str
+    """
+
+    system: str
+    alpha_max: float
+    identity_holds: bool
+    max_eig: float
+    worst_alpha: float
+    alpha: np.ndarray
+    eig_curve: np.ndarray
+    identity_check: LyapunovCheck
+    lmi: Certificate
+    statement: str
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"system": self.system, "alpha_max": self.alpha_max,
+                "identity_holds": self.identity_holds, "max_eig_A_plus_AT": self.max_eig,
+                "worst_alpha": self.worst_alpha, "lmi_status": self.lmi.status,
+                "lmi_P": None if self.lmi.P is None or not self.lmi.ok else self.lmi.P.tolist(),
+                "statement": self.statement}
+
+
+# ----------------------------------------------------------------- input checks
+def _check_system(system: Any) -> str:
+    if system not in SYSTEMS:
+        raise OptionError(f"unknown system {system!r}; expected one of {list(SYSTEMS)}")
+    return system
+
+
+def check_alpha_max(alpha_max: Any) -> float:
+    """Validate a range half-width: a finite number with 0 < alpha_max < pi/2 [rad].
+
+    Raises
+    ------
+    InputTypeError
+        Not a number.
+    DomainError
+        Not finite, <= 0, or at or beyond pi/2 (cos(alpha) = 0: gains singular).
+    """
+    if isinstance(alpha_max, bool) or not isinstance(alpha_max, (int, float, np.floating, np.integer)):
+        raise InputTypeError(f"alpha_max must be a number [rad], got {alpha_max!r}")
+    a = float(alpha_max)
+    if not math.isfinite(a):
+        raise DomainError(f"alpha_max = {alpha_max!r} is not finite")
+    if a <= 0:
+        raise DomainError(f"alpha_max = {a!r} rad must be > 0 (the range is |alpha| <= alpha_max)")
+    if a >= ALPHA_LIMIT:
+        raise DomainError(
+            f"alpha_max = {a!r} rad is outside the design domain |alpha| < pi/2 = "
+            f"{ALPHA_LIMIT:.6f} rad: at cos(alpha) = 0 the gains k_R1, k_R2 are singular")
+    return a
+
+
+def _check_gamma(gamma: Any) -> float:
+    if isinstance(gamma, bool) or not isinstance(gamma, (int, float, np.floating, np.integer)):
+        raise InputTypeError(f"gamma must be a number [1/s], got {gamma!r}")
+    g = float(gamma)
+    if not math.isfinite(g) or g < 0:
+        raise DomainError(f"gamma = {gamma!r} 1/s must be a finite number >= 0")
+    return g
+
+
+def _params(params):
+    from workbench.model.params import Parameters
+
+    if params is None:
+        return Parameters.default()
+    if not isinstance(params, Parameters):
+        raise InputTypeError(f"params must be a workbench Parameters set, got {type(params).__name__}")
+    return params
+
+
+# ----------------------------------------------------------------- the engine
+@dataclass
+class Attempt:
+    """One solve plus its independent check."""
+
+    alpha_max: float
+    gamma: float
+    status: str
+    P: np.ndarray | None
+    check: LyapunovCheck | None
+    edges: np.ndarray
+    scaling: np.ndarray
+    solver_status: str
+    t: float | None
+    message: str = ""
+
+    def record(self) -> dict[str, Any]:
+        return {"alpha_max": self.alpha_max, "gamma": self.gamma, "status": self.status,
+                "solver_status": self.solver_status,
+                "margin": None if self.check is None else self.check.margin}
+
+
+class Engine:
+    """Solve, check and bisect for one family; the SDP of each shape is built once.
+
+    Parameters
+    ----------
+    family : AffineFamily
+    method : {"auto", "polytope", "grid-chord"}
+    cells : int, optional
+        Cells of [0, alpha_max] (default :func:`default_cells`).
+    kappa : float
+        Bound on cond(P) in scaled coordinates (normalisation of the SDP).
+    naive : bool
+        Rebuild the cvxpy problem at every solve (benchmark baseline).
+    """
+
+    def __init__(self, family: AffineFamily, method: str = "auto", cells: int | None = None,
+                 kappa: float = DEFAULT_KAPPA, naive: bool = False):
+        self.family = family
+        self.method = resolve_method(family, method)
+        if cells is None:
+            cells = default_cells(family, self.method)
+        if isinstance(cells, bool) or not isinstance(cells, (int, np.integer)) or cells < 1:
+            raise OptionError(f"cells must be a positive integer, got {cells!r}")
+        self.cells = int(cells)
+        if not (isinstance(kappa, (int, float)) and math.isfinite(kappa) and kappa > 1):
+            raise OptionError(f"kappa must be a number > 1, got {kappa!r}")
+        self.kappa = float(kappa)
+        self.naive = naive
+        self.history: list[dict[str, Any]] = []
+        self.solves = 0
+
+    # -- one attempt ----------------------------------------------------------
+    def attempt(self, alpha_max: float, gamma: float) -> Attempt:
+        from workbench.certify.lmi import lyapunov_problem, normalised_data, solve_lmi_naive
+
+        fam = self.family
+        disc = discretise(fam, alpha_max, self.method, self.cells)
+        d = power_of_two_scaling(disc.V)
+        V, W, R, g = normalised_data(disc, d, gamma)
+        if self.method != "grid-chord":      # no remainder terms: corners are the samples
+            W, R = W[:0], R[:, :0]
+        if self.naive:
+            sol = solve_lmi_naive(V, W, R, g, self.kappa)
+        else:
+            sol = lyapunov_problem(fam.n, V.shape[0], W.shape[0], self.kappa).solve(V, W, R, g)
+        self.solves += 1
+        if sol.P is None or not np.all(np.isfinite(sol.P)):
+            at = Attempt(alpha_max, gamma, "solver_failure", None, None, disc.edges, d,
+                         sol.status, None, sol.message or "no finite P returned")
+        else:
+            P = sol.P / (d[:, None] * d[None, :])          # D^-1 P~ D^-1, exact
+            # the inequality is homogeneous in P: normalise to lambda_min(P) = 1 (P >= I)
+            lam0 = float(np.linalg.eigvalsh((P + P.T) / 2.0)[0])
+            P = P / lam0 if lam0 > 0 else P
+            P = (P + P.T) / 2.0
+            chk = verify_lyapunov(fam, P, alpha_max, gamma, self.method, disc.edges, d)
+            if chk.ok:
+                status = "certified"
+            elif sol.t is not None and sol.t > 0 and sol.status.startswith("optimal"):
+                status = "inaccurate"      # the solver claims a margin the check does not find
+            elif sol.status.startswith("optimal"):
+                status = "infeasible"
+            else:
+                status = "solver_failure"
+            at = Attempt(alpha_max, gamma, status, P, chk, disc.edges, d, sol.status, sol.t)
+        self.history.append(at.record())
+        return at
+
+    # -- dual -----------------------------------------------------------------
+    def nonexistence(self, alpha_max: float, gamma: float) -> bool:
+        """True when a dual certificate proves no common P for |alpha| <= alpha_max."""
+        from workbench.certify.lmi import nonexistence_problem
+
+        fam = self.family
+        m = max(self.cells + 1, 33)
+        alphas = np.linspace(0.0, alpha_max, m)
+        A = fam.evaluate(alphas)
+        d = power_of_two_scaling(A)
+        As = scale_matrices(A, d)
+        c = 1.0 / np.max(np.linalg.norm(As, 2, axis=(1, 2)))
+        Z, s, _st = nonexistence_problem(fam.n, m).solve(As * c, 2 * gamma * c)
+        self.solves += 1
+        if Z is None or s is None or not s > 0:
+            return False
+        return verify_nonexistence(fam, alphas, Z, gamma, d).ok
+
+    # -- bisections -------------------------------------------------------------
+    def maximal_range(self, gamma: float, tol: float = ALPHA_TOL, prove_limit: bool = True):
+        """Largest certified alpha_max at decay rate ``gamma`` (bisection to ``tol``).
+
+        Returns
+        -------
+        best : Attempt or None
+            The certified attempt at the largest range (None: nothing certified).
+        last : Attempt
+            The last failed attempt (for the statement), or ``best``.
+        limit : dict
+        """
+        lo, hi = 0.0, ALPHA_LIMIT
+        best, last = None, None
+        while hi - lo > tol:
+            mid = 0.5 * (lo + hi)
+            at = self.attempt(mid, gamma)
+            if at.status == "certified":
+                lo, best = mid, at
+            else:
+                hi, last = mid, at
+        if best is None:
+            at = self.attempt(min(ALPHA_MIN, tol), gamma)
+            if at.status == "certified":
+                best = at
+            else:
+                last = at
+        limit: dict[str, Any] = {"limited_by": "domain" if hi >= ALPHA_LIMIT else "lmi",
+                                 "bisection_bracket": [lo, hi], "tolerance": tol}
+        if prove_limit and hi < ALPHA_LIMIT:
+            limit["alpha_nonexistence"] = self._dual_bisect_alpha(lo, hi, gamma, tol)
+        return best, last or best, limit
+
+    def _dual_bisect_alpha(self, lo: float, hi: float, gamma: float, tol: float):
+        """Smallest alpha (to ``tol``) above ``lo`` where non-existence is proven, or None."""
+        a, step = hi, 4 * tol
+        while not self.nonexistence(a, gamma):
+            if a >= ALPHA_LIMIT - tol:
+                return None
+            lo, a = a, min(a + step, ALPHA_LIMIT - tol / 2)
+            step *= 2
+        while a - lo > tol:
+            mid = 0.5 * (lo + a)
+            if self.nonexistence(mid, gamma):
+                a = mid
+            else:
+                lo = mid
+        return a
+
+    def decay_rate(self, alpha_max: float, tol: float = GAMMA_TOL, prove_limit: bool = True):
+        """Largest certified gamma for |alpha| <= alpha_max (bisection to ``tol`` [1/s]).
+
+        The upper end of the bisection is the frozen-alpha bound
+        min_alpha (-max Re eig A(alpha)), which no common P can beat.
+        """
+        first = self.attempt(alpha_max, 0.0)
+        limit: dict[str, Any] = {}
+        if first.status != "certified":
+            if prove_limit and self.nonexistence(alpha_max, 0.0):
+                limit["alpha_nonexistence"] = alpha_max
+            return None, first, limit
+        grid = np.linspace(0.0, alpha_max, 65)
+        eig = np.linalg.eigvals(self.family.evaluate(grid))
+        frozen = float(np.min(-eig.real.max(axis=1)))
+        hi = frozen * 1.01 + tol
+        lo, best, last = 0.0, first, None
+        while hi - lo > tol:
+            mid = 0.5 * (lo + hi)
+            at = self.attempt(alpha_max, mid)
+            if at.status == "certified":
+                lo, best = mid, at
+            else:
+                hi, last = mid, at
+        limit.update({"frozen_alpha_bound": frozen, "bisection_bracket": [lo, hi],
+                      "tolerance": tol, "limited_by": "lmi"})
+        if prove_limit:
+            g = hi
+            if self.nonexistence(alpha_max, g):
+                top = g
+                while top - lo > tol:
+                    mid = 0.5 * (lo + top)
+                    if self.nonexistence(alpha_max, mid):
+                        top = mid
+                    else:
+                        lo = mid
+                limit["gamma_nonexistence"] = top
+            else:
+                limit["gamma_nonexistence"] = None
+        return best, last or best, limit
+
+
+# ----------------------------------------------------------------- assembling
+def _eigen_curve(family: AffineFamily, P: np.ndarray, gamma: float, alpha_max: float):
+    a_ext = min(1.25 * alpha_max, ALPHA_LIMIT - 1e-3)
+    alpha = np.linspace(-a_ext, a_ext, 241)
+    A = family.evaluate(alpha)
+    M = np.swapaxes(A, 1, 2) @ P + P @ A + 2 * gamma * P
+    return alpha, np.linalg.eigvalsh((M + np.swapaxes(M, 1, 2)) / 2)[:, -1]
+
+
+def _statement(system: str, matrix: str, at: Attempt, limit: dict) -> str:
+    a = at.alpha_max
+    rng = f"|alpha| <= {a:.4f} rad ({math.degrees(a):.2f} deg)"
+    if at.status == "certified":
+        c = at.check
+        lam = np.linalg.eigvalsh(at.P)
+        s = (f"V = x^T P x is a common quadratic Lyapunov function of the {system} "
+             f"{matrix}(alpha) for {rng}: A^T P + P A <= -2 (gamma + margin) P = "
+             f"-2 x {at.gamma + c.margin:.4g} P for every alpha in the range, so the {system} "
+             f"is exponentially stable for arbitrary (also fast) variation of alpha inside it, "
+             f"||x(t)|| <= {math.sqrt(lam[-1] / lam[0]):.4g} exp(-{at.gamma + c.margin:.4g} t) "
+             f"||x(0)||.")
+        if limit.get("alpha_nonexistence"):
+            s += (f" No common quadratic Lyapunov function exists for |alpha| <= "
+                  f"{limit['alpha_nonexistence']:.4f} rad (dual certificate).")
+        elif limit.get("limited_by") == "domain":
+            s += " The range is limited by the design domain |alpha| < pi/2, not by the LMI."
+        if limit.get("gamma_nonexistence"):
+            s += (f" No common P gives a decay rate above {limit['gamma_nonexistence']:.4g} 1/s "
+                  f"on this range (dual certificate).")
+        return s
+    margin = "n/a" if at.check is None or not math.isfinite(at.check.margin) else \
+        f"{at.check.margin:.4g} 1/s"
+    gam = f" with decay rate {at.gamma:.4g} 1/s" if at.gamma > 0 else ""
+    if at.status == "infeasible":
+        proof = limit.get("alpha_nonexistence")
+        if proof is not None and proof <= a:
+            return (f"no common quadratic Lyapunov function{gam} for {rng}: none exists "
+                    f"(proven by a dual certificate on the range); best margin found {margin}.")
+        return (f"no common quadratic Lyapunov function{gam} for {rng} was found (best margin "
+                f"found {margin}, cond(P) <= {limit.get('kappa', DEFAULT_KAPPA):.3g}); "
+                f"non-existence is not proven.")
+    if at.status == "inaccurate":
+        why = "; ".join(at.check.reasons) if at.check else at.message
+        return (f"inaccurate solve for {rng}: the solver (status {at.solver_status}) reported "
+                f"a positive margin t = {at.t:.3g} but the independent check rejects its P: "
+                f"{why}. No certificate.")
+    return (f"solver failure for {rng}: status {at.solver_status}"
+            + (f" ({at.message})" if at.message else "") + ". No certificate.")
+
+
+def _build(engine: Engine, system: str, at: Attempt, limit: dict, params) -> Certificate:
+    from workbench import __version__
+    import cvxpy as cp
+
+    fam = engine.family
+    chk = at.check
+    P = at.P
+    if P is not None:
+        alpha, max_eig = _eigen_curve(fam, P, at.gamma, at.alpha_max)
+        lam = np.linalg.eigvalsh(P)
+        cond = float(lam[-1] / lam[0]) if lam[0] > 0 else math.inf
+    else:
+        alpha, max_eig, cond = np.zeros(0), np.zeros(0), math.nan
+    limit = dict(limit)
+    limit.setdefault("kappa", engine.kappa)
+    return Certificate(
+        system=system, matrix=SYSTEMS[system][0], states=SYSTEMS[system][1],
+        alpha_max=float(at.alpha_max), P=P, gamma=float(at.gamma), method=engine.method,
+        method_details={"description": METHOD_TEXT[engine.method], "cells": engine.cells,
+                        "grid": [float(x) for x in at.edges],
+                        "scaling": [float(x) for x in at.scaling],
+                        "monomials": [list(m) for m in fam.monomials],
+                        "tolerance_rel": TOL_REL,
+                        "symmetry": "A(-alpha) = A(alpha): A depends on alpha through si "
+                                    "and cos only"},
+        margin=float(chk.margin) if chk is not None else math.nan,
+        status=at.status, statement=_statement(system, SYSTEMS[system][0], at, limit),
+        checks=list(chk.checks) if chk is not None else [],
+        solver={"name": "CLARABEL", "interface": f"cvxpy {cp.__version__}",
+                "status": at.solver_status, "t_normalised": at.t, "kappa": engine.kappa,
+                "solves": engine.solves, "problem": "built once per shape, re-solved"
+                if not engine.naive else "rebuilt per solve"},
+        params=params, cond_P=cond, alpha=alpha, max_eig=max_eig, limit=limit,
+        history=list(engine.history),
+        timestamp=datetime.now(timezone.utc).isoformat(timespec="seconds"),
+        workbench_version=__version__)
+
+
+def certify(system: str, params=None, alpha_max: float | None = None, maximize: bool = False,
+            gamma: float | None = None, *, method: str = "auto", cells: int | None = None,
+            kappa: float = DEFAULT_KAPPA, prove_limit: bool = True,
+            alpha_tol: float = ALPHA_TOL, gamma_tol: float = GAMMA_TOL) -> Certificate:
+    """Find and check a common quadratic Lyapunov function for a range of alpha.
+
+    Parameters
+    ----------
+    system : {"controller", "observer"}
+        A_R(alpha) = A - b k_R^T or the observer error matrix A_Ocl(alpha).
+    params : Parameters, optional
+        Default set when omitted.
+    alpha_max : float, optional
+        Range |alpha| <= alpha_max [rad], 0 < alpha_max < pi/2.
+    maximize : bool
+        Instead of ``alpha_max``: the largest certified range (bisection to
+        ``alpha_tol``) at decay rate ``gamma`` (default 0).
+    gamma : float, optional
+        Decay rate [1/s] to certify. With ``alpha_max`` and no ``gamma``: the largest
+        certified decay rate for that range (bisection to ``gamma_tol``).
+    method : {"auto", "polytope", "grid-chord"}
+        How the continuum of alpha is covered (see :mod:`workbench.certify.family`);
+        ``"auto"``: exact polytope for the observer (one monomial), grid-chord for the
+        controller.
+    cells : int, optional
+        Cells of [0, alpha_max].
+    kappa : float
+        Bound on cond(P) in the scaled coordinates (normalisation of the SDP).
+    prove_limit : bool
+        Also try to prove, by the dual LMI, where no common P exists.
+
+    Returns
+    -------
+    Certificate
+        ``status == "certified"`` only when the independent check passed; otherwise
+        the statement says why (infeasible with the best margin, inaccurate solve, or
+        solver failure) and nothing may be written.
+
+    Raises
+    ------
+    OptionError
+        Unknown system or method, both or neither of ``alpha_max`` and ``maximize``.
+    DomainError
+        ``alpha_max`` <= 0 or >= pi/2, or ``gamma`` < 0.
+    """
+    system = _check_system(system)
+    prm = _params(params)
+    if not isinstance(maximize, bool):
+        raise InputTypeError(f"maximize must be True or False, got {maximize!r}")
+    if maximize and alpha_max is not None:
+        raise OptionError(f"give either alpha_max (got {alpha_max!r}) or maximize=True, not both")
+    if not maximize and alpha_max is None:
+        raise OptionError("give alpha_max [rad] or maximize=True")
+    a = None if alpha_max is None else check_alpha_max(alpha_max)
+    g = None if gamma is None else _check_gamma(gamma)
+    engine = Engine(system_family(system, prm), method=method, cells=cells, kappa=kappa)
+    if maximize:
+        best, last, limit = engine.maximal_range(g or 0.0, tol=alpha_tol, prove_limit=prove_limit)
+        at = best if best is not None else last
+    elif g is None:
+        best, last, limit = engine.decay_rate(a, tol=gamma_tol, prove_limit=prove_limit)
+        at = best if best is not None else last
+    else:
+        at = engine.attempt(a, g)
+        limit = {}
+        if at.status == "infeasible" and prove_limit and engine.nonexistence(a, g):
+            limit["alpha_nonexistence"] = a
+    limit["kappa"] = engine.kappa
+    return _build(engine, system, at, limit, prm)
+
+
+def paper_claim_check(params=None, alpha_max: float = 1.0, system: str = "controller",
+                      points: int = 801, lmi: Certificate | None = None) -> PaperClaim:
+    """Check the paper's claims: (18) A_R + A_R^T < 0 (P = I) and a P_O for (30)-(31).
+
+    Parameters
+    ----------
+    params : Parameters, optional
+    alpha_max : float
+        Range |alpha| <= alpha_max [rad] of the claim (the paper gives none).
+    system : {"controller", "observer"}
+    points : int
+        Samples of the reported curve lambda_max(A + A^T) on [-alpha_max, alpha_max].
+    lmi : Certificate, optional
+        A certificate already computed for this system, parameters and range (else
+        :func:`certify` is called with gamma = 0).
+
+    Returns
+    -------
+    PaperClaim
+        ``identity_holds`` is a proof over the range (same method as the
+        certificates); when false the worst sampled angle is a counterexample.
+        ``lmi`` answers whether some other constant P works (the paper's P_O claim gives
+        no matrix; one is searched).
+    """
+    system = _check_system(system)
+    prm = _params(params)
+    a = check_alpha_max(alpha_max)
+    fam = system_family(system, prm)
+    alpha = np.linspace(-a, a, points)
+    A = fam.evaluate(alpha)
+    curve = np.linalg.eigvalsh(A + np.swapaxes(A, 1, 2))[:, -1]
+    k = int(np.argmax(curve))
+    method = resolve_method(fam, "auto")
+    cells = default_cells(fam, method)
+    edges = np.linspace(0.0, a, cells + 1)
+    edges[-1] = a
+    ident = verify_lyapunov(fam, np.eye(fam.n), a, 0.0, method, edges)
+    if lmi is None:
+        lmi = certify(system, prm, alpha_max=a, gamma=0.0)
+    name = "(18) A_R + A_R^T < 0" if system == "controller" else "P_O = I in (31)"
+    verdict = ("holds (proven on the whole range)" if ident.ok else
+               f"fails: lambda_max(A + A^T) = {curve[k]:.4g} > 0 at alpha = {alpha[k]:.4f} rad")
+    other = ("a common P found by LMI: " + lmi.statement if lmi.ok
+             else "no other constant P either: " + lmi.statement)
+    return PaperClaim(system=system, alpha_max=a, identity_holds=ident.ok, max_eig=float(curve[k]),
+                      worst_alpha=float(alpha[k]), alpha=alpha, eig_curve=curve,
+                      identity_check=ident, lmi=lmi,
+                      statement=f"Paper claim {name} for |alpha| <= {a:.4f} rad {verdict}. {other}")
+
+
+@dataclass
+class RangeMap:
+    """Certified range and decay rate against one design parameter.
+
+    Attributes
+    ----------
+    system : str
+    parameter : str
+        ``"s_R"`` or ``"s_O"`` [1/s].
+    values : numpy.ndarray, shape (M,)
+    alpha_max : numpy.ndarray, shape (M,)
+        Largest certified range [rad] (nan: none).
+    alpha_nonexistence : numpy.ndarray, shape (M,)
+        Range from which no common P exists (dual proof) [rad] (nan: not proven / none).
+    limited_by : list of str
+    gamma : numpy.ndarray, shape (M,)
+        Largest certified decay rate [1/s] at ``gamma_alpha``.
+    gamma_alpha : float
+        Range used for ``gamma`` [rad].
+    """
+
+    system: str
+    parameter: str
+    values: np.ndarray
+    alpha_max: np.ndarray
+    alpha_nonexistence: np.ndarray
+    limited_by: list[str]
+    gamma: np.ndarray
+    gamma_alpha: float
+
+
+def range_map(system: str, parameter: str, values, params=None,
+              gamma_alpha: float = 0.5, **kwargs) -> RangeMap:
+    """Certified alpha_max (and decay rate at ``gamma_alpha``) against s_R or s_O.
+
+    The SDP of each shape is built once and re-solved for every value.
+    """
+    system = _check_system(system)
+    if parameter not in ("s_R", "s_O"):
+        raise OptionError(f"parameter must be 's_R' or 's_O', got {parameter!r}")
+    prm = _params(params)
+    ga = check_alpha_max(gamma_alpha)
+    vals = np.asarray(values, dtype=float)
+    am, an, lb, gm = [], [], [], []
+    for v in vals:
+        p = prm.replace(**{parameter: float(v)})
+        c = certify(system, p, maximize=True, **kwargs)
+        am.append(c.alpha_max if c.ok else math.nan)
+        an.append(c.limit.get("alpha_nonexistence") or math.nan)
+        lb.append(c.limit.get("limited_by", ""))
+        d = certify(system, p, alpha_max=ga, prove_limit=False,
+                    **{k: v for k, v in kwargs.items() if k != "prove_limit"})
+        gm.append(d.gamma if d.ok else math.nan)
+    return RangeMap(system, parameter, vals, np.array(am), np.array(an), lb, np.array(gm), ga)
+
+
+__all__ = ["ALPHA_LIMIT", "Attempt", "Certificate", "DEFAULT_KAPPA", "Engine", "PaperClaim",
+           "RangeMap", "STATUSES", "certify", "check_alpha_max", "paper_claim_check",
+           "range_map"]

@@ -1,0 +1,153 @@
+"""Plots of certificates and range maps (matplotlib, Agg). Computing is elsewhere."""
+
+from __future__ import annotations
+
+import math
+import textwrap
+from pathlib import Path
+
+import numpy as np
+
+
+def _mpl():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _save(fig, path: Path) -> Path:
+    import io
+
+    from workbench.model.params import atomic_write_bytes
+
+    buf = io.BytesIO()
+    fmt = path.suffix.lstrip(".").lower() or "pdf"
+    fig.savefig(buf, format=fmt, dpi=150)
+    atomic_write_bytes(path, buf.getvalue())
+    return path
+
+
+def plot_certificate(cert, path) -> Path:
+    """One-page PDF (or PNG, by suffix) of a certificate.
+
+    Statement, range, gamma, margin, method, checks, the matrix P, and the largest
+    eigenvalue of A(alpha)^T P + P A(alpha) + 2 gamma P against alpha with the
+    certified range shaded.
+
+    Parameters
+    ----------
+    cert : Certificate
+        From :func:`workbench.certify.certify` (``status == "certified"``).
+    path : str or Path
+        Output file; written atomically.
+    """
+    from workbench.errors import OptionError
+
+    if not cert.ok or cert.P is None:
+        raise OptionError(f"no certificate to plot: status {cert.status!r}")
+    plt = _mpl()
+    p = Path(path)
+    fig = plt.figure(figsize=(8.27, 11.69))           # A4 portrait
+    fig.text(0.07, 0.965, f"Stability certificate: {cert.system} ({cert.matrix}(alpha))",
+             fontsize=14, weight="bold", va="top")
+    lines = textwrap.wrap(cert.statement, 100)
+    prm = cert.params
+    lines += [""]
+    lines += textwrap.wrap(
+        f"Range |alpha| <= {cert.alpha_max:.6f} rad ({math.degrees(cert.alpha_max):.3f} deg);"
+        f"  gamma = {cert.gamma:.6g} 1/s;  margin = {cert.margin:.4g} 1/s;"
+        f"  proven decay rate {cert.gamma + cert.margin:.6g} 1/s;  cond(P) = {cert.cond_P:.4g}", 100)
+    lines += textwrap.wrap(
+        f"Parameters: s_R = {prm.design['s_R']:g}, s_O = {prm.design['s_O']:g} 1/s, "
+        f"a = {prm.plant['a']:g} m, T1 = {prm.plant['T1']:g} s, g = {prm.plant['g']:g} m/s^2 "
+        f"(sha256 {prm.digest()[:12]})", 100)
+    lines += textwrap.wrap(
+        f"Solver: {cert.solver.get('name')} via {cert.solver.get('interface')}, status "
+        f"{cert.solver.get('status')}, kappa = {cert.solver.get('kappa'):.3g}; "
+        f"workbench {cert.workbench_version}, {cert.timestamp}", 100)
+    lines += [""]
+    lines += textwrap.wrap(f"Method ({cert.method}, {cert.method_details.get('cells')} cells): "
+                           + cert.method_details.get("description", ""), 100)
+    lines += ["", "Independent checks (no SDP solver):"]
+    for c in cert.checks:
+        lines += textwrap.wrap(f"[{'x' if c['passed'] else ' '}] {c['name']}: {c['detail']}", 100,
+                               subsequent_indent="    ")
+    fig.text(0.07, 0.935, "\n".join(lines), fontsize=7.2, va="top", family="monospace")
+    # P as a table
+    states = list(cert.states)
+    rows = [[f"{v: .5g}" for v in r] for r in cert.P]
+    ax_t = fig.add_axes([0.17, 0.36, 0.76, 0.14])
+    ax_t.axis("off")
+    ax_t.set_title("P (normalised to lambda_min(P) = 1; states " + ", ".join(states)
+                   + " in SI units)", fontsize=8.5, loc="left")
+    tab = ax_t.table(cellText=rows, rowLabels=states, colLabels=states, loc="center",
+                     cellLoc="right")
+    tab.auto_set_font_size(False)
+    tab.set_fontsize(7.5)
+    ax = fig.add_axes([0.14, 0.06, 0.80, 0.25])
+    ax.axvspan(-cert.alpha_max, cert.alpha_max, color="tab:green", alpha=0.12,
+               label="certified range")
+    ax.plot(cert.alpha, cert.max_eig, color="tab:blue",
+            label=r"$\lambda_{max}(A^T P + P A + 2\gamma P)$")
+    ax.axhline(0.0, color="k", lw=0.8)
+    inside = np.abs(cert.alpha) <= cert.alpha_max
+    lo = float(np.min(cert.max_eig[inside])) if inside.any() else -1.0
+    ax.set_ylim(1.15 * lo, -0.6 * lo)     # linear; the curve leaves upwards outside the range
+    ax.set_xlabel(r"$\alpha$ [rad]")
+    ax.set_ylabel("largest eigenvalue [units of P / s]")
+    ax.grid(True, alpha=0.3)
+    ax.legend(loc="lower center", fontsize=8)
+    ax.set_title("Lyapunov inequality along alpha (must stay < 0 in the shaded range)", fontsize=9)
+    out = _save(fig, p)
+    plt.close(fig)
+    return out
+
+
+def plot_range_map(maps, path) -> Path:
+    """Certified alpha_max (and decay rate) against s_R / s_O.
+
+    Parameters
+    ----------
+    maps : sequence of RangeMap
+        From :func:`workbench.certify.range_map`, one panel column each.
+    path : str or Path
+        PNG or PDF, by suffix.
+    """
+    plt = _mpl()
+    maps = list(maps)
+    fig, axes = plt.subplots(2, len(maps), figsize=(5.2 * len(maps), 7.2), squeeze=False)
+    for j, m in enumerate(maps):
+        x = -m.values
+        ax = axes[0, j]
+        ax.plot(x, m.alpha_max, "o-", color="tab:green", label="certified (common P)")
+        if np.any(np.isfinite(m.alpha_nonexistence)):
+            ax.plot(x, m.alpha_nonexistence, "s--", color="tab:red",
+                    label="no common P exists beyond (dual proof)")
+        ax.axhline(math.pi / 2, color="k", lw=0.8, ls=":", label="design domain pi/2")
+        ax.set_xscale("log")
+        ax.set_xlabel(f"-{m.parameter} [1/s]")
+        ax.set_ylabel(r"$\alpha_{max}$ [rad]")
+        ax.set_title(f"{m.system}: largest certified range", fontsize=10)
+        ax.grid(True, alpha=0.3, which="both")
+        ax.legend(fontsize=7)
+        ax = axes[1, j]
+        ax.plot(x, m.gamma, "o-", color="tab:blue", label="certified decay rate")
+        ax.plot(x, x, ":", color="gray", label=f"|{m.parameter}| (frozen-alpha bound)")
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+        ax.set_xlabel(f"-{m.parameter} [1/s]")
+        ax.set_ylabel(r"$\gamma_{max}$ [1/s]")
+        ax.set_title(f"{m.system}: largest decay rate on |alpha| <= {m.gamma_alpha:g} rad",
+                     fontsize=10)
+        ax.grid(True, alpha=0.3, which="both")
+        ax.legend(fontsize=7)
+    fig.tight_layout()
+    out = _save(fig, Path(path))
+    plt.close(fig)
+    return out
+
+
+__all__ = ["plot_certificate", "plot_range_map"]
