@@ -105,6 +105,3 @@ def compare(meas: Measurement, params: Parameters, horizon=None, estimate_x0: bo
 def fit_table(fits: dict[str, float]) -> str:
     return ", ".join(f"{k} {v:.2f} %" for k, v in fits.items())
 
-
-def _unused(y, yhat):  # keep the metric helpers importable from here
-    return fit_percent(y, yhat), nrmse(y, yhat)

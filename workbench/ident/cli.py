@@ -1,0 +1,112 @@
+"""``workbench diagnose``: model versus a measured run, what is missing, refit."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from workbench.clitools import add_params_arg, load, write_json
+from workbench.errors import OptionError
+
+
+def register(sub) -> None:
+    p = sub.add_parser(
+        "diagnose",
+        help="compare the model with a measured run, rank the missing physical effects, "
+             "add them and refit",
+        description="Compare the model with measurements (fit percent as MATLAB compare), "
+                    "show where it fails (residual tests), rank the candidate physical "
+                    "effects by how much of the misfit each explains (BIC), add effects and "
+                    "refit (--add, --auto).")
+    p.add_argument("data", metavar="DATA", help="measured run: CSV with header t,u,x,alpha "
+                   "(s, m/s, m, rad) or MATLAB .mat with --columns")
+    add_params_arg(p)
+    p.add_argument("--columns", metavar="MAP", default=None,
+                   help="column map, e.g. t=Theta1.time,alpha=Theta1.signals.values "
+                        "(':deg' converts degrees; a missing u or x means a free swing)")
+    p.add_argument("--time-range", metavar="A:B", default=None, help="use A <= t <= B [s]")
+    p.add_argument("--resample", metavar="DT", type=float, default=None,
+                   help="interpolate a non-uniform time axis onto a grid of step DT [s]")
+    p.add_argument("--add", metavar="EFFECT", nargs="+", default=[],
+                   help="effects to add to the model and refit")
+    p.add_argument("--auto", action="store_true",
+                   help="repeat: add the best significant candidate and refit, until nothing "
+                        "significant is missing")
+    p.add_argument("--max-steps", type=int, default=4, help="most effects --auto adds")
+    p.add_argument("--refit", metavar="NAMES", default="",
+                   help="nominal parameters to estimate too, comma separated (a,T1,g,m or "
+                        "<effect>.<param>)")
+    p.add_argument("--horizon", default="auto",
+                   help="'auto' (default), 'simulation' or an integer k (k-step prediction)")
+    p.add_argument("--candidates", metavar="EFFECT", nargs="+", default=None,
+                   help="restrict the ranking to these effects")
+    p.add_argument("--json", metavar="FILE", default=None, help="write the JSON report")
+    p.add_argument("--out", metavar="DIR", default=None,
+                   help="write figures and the improved parameter file (model.toml) here")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(func=run)
+
+
+def _horizon(spec: str):
+    if spec in ("auto", "simulation", "prediction"):
+        return spec
+    try:
+        return int(spec)
+    except ValueError:
+        raise OptionError(f"--horizon {spec!r}; expected auto, simulation, prediction or an "
+                          f"integer k") from None
+
+
+def run(args) -> int:
+    from workbench.ident.diagnose import diagnose
+    from workbench.ident.measurements import load_measurement
+
+    params = load(args)
+    meas = load_measurement(args.data, columns=args.columns, time_range=args.time_range,
+                            resample=args.resample)
+    refit = [s.strip() for s in args.refit.split(",") if s.strip()]
+    res = diagnose(meas, params, add=args.add, auto=args.auto, refit=refit,
+                   horizon=_horizon(args.horizon), max_steps=args.max_steps,
+                   candidates=args.candidates, progress=not args.no_progress)
+    s = meas.summary()
+    print(f"Measurement {s['source']}: {s['samples']} samples, dt {s['dt']:.6g} s, "
+          f"t = {s['t_start']:.6g}..{s['t_end']:.6g} s")
+    for n in s["notes"]:
+        print(f"  note: {n}")
+    print(f"Model: effects {list(params.effects)} ({params.path or 'built-in set'})")
+    print(f"Horizon: {res.horizon['description']} ({res.horizon['chosen']}"
+          f"{': ' + res.horizon['reason'] if res.horizon['reason'] else ''})")
+    init = res.initial.fit_percent
+    print("Initial fit: " + ", ".join(f"{k} {v:.2f} %" for k, v in init.items())
+          + ("" if meas.excited()["x"] else "   (x is not excited: the carriage does not move)"))
+    ra = res.initial_residuals
+    print("Where it fails (model as given):")
+    for nm, sm in ra.summary.items():
+        line = (f"  {nm}: residual RMS {sm['rms']:.3g} (noise {sm['noise_std']:.3g}); "
+                f"autocorrelation outside the 99 % band at {100 * sm['autocorr_outside_fraction']:.0f} "
+                f"% of lags; outside the noise band {100 * sm['time_outside_noise_band_fraction']:.0f} "
+                f"% of the time")
+        if "xcorr_peak" in sm:
+            line += (f"; input cross-correlation peak {sm['xcorr_peak']:+.3f} at lag "
+                     f"{sm['xcorr_peak_lag']} samples")
+        print(line)
+    print(f"  residual acceleration jump at alpha_dot = 0: {ra.equation_error['jump']:.3g} "
+          f"rad/s^2, slope {ra.equation_error['slope']:.3g} 1/s")
+    print("\nRanking of the candidate effects (model as given):")
+    print(res.ranking.table())
+    print("\nHistory:")
+    print(res.history_table())
+    v = res.verdict
+    print(f"\nVerdict: {'SIGNIFICANT: ' + ', '.join(v['missing']) if v['significant'] else 'nothing significant is missing'}")
+    print(f"  {v['reason']}")
+    print("Final fit: " + ", ".join(f"{k} {x:.2f} %" for k, x in res.final.fit_percent.items()))
+    if args.json:
+        print(f"wrote {write_json(args.json, res.to_json())}")
+    if args.out:
+        from workbench.ident.plots import plot_diagnosis
+
+        out = Path(args.out)
+        paths = plot_diagnosis(res, out)
+        pf = res.params_final.save(out / "model.toml", overwrite=True)
+        for p in list(paths.values()) + [pf]:
+            print(f"wrote {p}")
+    return 0

@@ -1,0 +1,174 @@
+"""Figures of the model-versus-measurement loop (computing lives elsewhere).
+
+Every function takes a result object and a path, draws with matplotlib's Agg backend
+and returns the path written.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from workbench.model.params import atomic_write_bytes
+
+UNIT = {"alpha": "rad", "x": "m"}
+
+
+def _save(fig, path) -> Path:
+    import io
+
+    import matplotlib.pyplot as plt
+
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=110, bbox_inches="tight")
+    plt.close(fig)
+    atomic_write_bytes(path, buf.getvalue())
+    return Path(path)
+
+
+def _plt():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def plot_compare(time, measured, fits: dict, path, output_names=("alpha", "x"),
+                 title: str = "") -> Path:
+    """Measured outputs against one or more model outputs.
+
+    Parameters
+    ----------
+    time : numpy.ndarray, shape (N,)
+    measured : numpy.ndarray, shape (N, ny)
+    fits : dict of label to (outputs (N, ny), fit_percent dict)
+    """
+    plt = _plt()
+    chans = [i for i, nm in enumerate(output_names)
+             if any(nm in fp for _, fp in fits.values())]
+    fig, axes = plt.subplots(2 * len(chans), 1, figsize=(10, 3.2 * len(chans)), sharex=True,
+                             squeeze=False)
+    for k, i in enumerate(chans):
+        nm = output_names[i]
+        ax, axr = axes[2 * k, 0], axes[2 * k + 1, 0]
+        ax.plot(time, measured[:, i], "k", lw=1.0, label="measured")
+        for label, (y, fp) in fits.items():
+            ax.plot(time, y[:, i], lw=0.9, label=f"{label}: fit {fp.get(nm, np.nan):.1f} %")
+            axr.plot(time, measured[:, i] - y[:, i], lw=0.7, label=label)
+        ax.set_ylabel(f"{nm} [{UNIT[nm]}]")
+        ax.legend(loc="upper right", fontsize=8)
+        axr.set_ylabel(f"residual {nm}")
+        axr.axhline(0, color="0.5", lw=0.5)
+    axes[-1, 0].set_xlabel("t [s]")
+    if title:
+        axes[0, 0].set_title(title, fontsize=10)
+    return _save(fig, path)
+
+
+def plot_residuals(ra, path, title: str = "") -> Path:
+    """Autocorrelation, residual-input cross-correlation (99 % bands), the residual
+    against alpha_dot and the residual acceleration against alpha_dot."""
+    plt = _plt()
+    fig, axes = plt.subplots(2, 2, figsize=(11, 7))
+    ax = axes[0, 0]
+    for nm, c in ra.autocorr.items():
+        ax.plot(ra.lags, c, "o-", ms=3, label=nm)
+    ax.axhspan(-ra.bound99, ra.bound99, color="0.85", label="99 % band")
+    ax.set_xlabel("lag [samples]")
+    ax.set_title("residual autocorrelation", fontsize=10)
+    ax.legend(fontsize=8)
+    ax = axes[0, 1]
+    if ra.xcorr:
+        for nm, c in ra.xcorr.items():
+            ax.plot(ra.xlags, c, "o-", ms=3, label=nm)
+        ax.axhspan(-ra.bound99, ra.bound99, color="0.85", label="99 % band")
+        ax.axvline(0, color="0.5", lw=0.5)
+        ax.set_title("residual-input cross-correlation (lag > 0: u leads)", fontsize=10)
+        ax.legend(fontsize=8)
+    else:
+        ax.text(0.5, 0.5, "input not excited", ha="center", va="center",
+                transform=ax.transAxes)
+    ax.set_xlabel("lag [samples]")
+    ax = axes[1, 0]
+    for nm, b in ra.binned.get("alpha_dot", {}).items():
+        if nm != "alpha":
+            continue
+        c = np.array(b["centers"])
+        ax.fill_between(c, b["lo"], b["hi"], alpha=0.3)
+        ax.plot(c, b["mean"], "o-", ms=3, label="alpha residual (bin mean, 99 % band)")
+    ax.axhline(0, color="0.5", lw=0.5)
+    ax.set_xlabel("alpha_dot [rad/s]")
+    ax.set_ylabel("residual [rad]")
+    ax.legend(fontsize=8)
+    ax = axes[1, 1]
+    b = ra.equation_error.get("binned_alpha_dot")
+    if b:
+        c = np.array(b["centers"])
+        ax.fill_between(c, b["lo"], b["hi"], alpha=0.3)
+        ax.plot(c, b["mean"], "o-", ms=3)
+    ax.axhline(0, color="0.5", lw=0.5)
+    ax.axvline(0, color="0.5", lw=0.5)
+    ax.set_xlabel("alpha_dot [rad/s]")
+    ax.set_ylabel("residual acceleration [rad/s^2]")
+    ax.set_title(f"equation error: jump {ra.equation_error['jump']:.3g} rad/s^2 at "
+                 f"alpha_dot = 0", fontsize=10)
+    if title:
+        fig.suptitle(title, fontsize=10)
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def plot_ranking(ranking, path) -> Path:
+    """Scores of the candidates (symmetric log scale; below the line: significant)."""
+    plt = _plt()
+    cands = ranking.candidates
+    fig, ax = plt.subplots(figsize=(8, 0.35 * max(len(cands), 3) + 1))
+    y = np.arange(len(cands))
+    sc = [c.score for c in cands]
+    ax.barh(y, sc, color=["tab:red" if c.significant else "tab:gray" for c in cands])
+    ax.set_yticks(y, [c.effect for c in cands])
+    ax.invert_yaxis()
+    ax.set_xscale("symlog", linthresh=10)
+    ax.axvline(-10, color="k", ls="--", lw=0.8)
+    ax.set_xlabel("score (BIC change with effective N; < -10 significant)")
+    return _save(fig, path)
+
+
+def plot_history(result, path) -> Path:
+    """Fit percent per output against the step of the loop."""
+    plt = _plt()
+    its = result.iterations
+    fig, ax = plt.subplots(figsize=(7, 4))
+    steps = [it["step"] for it in its]
+    for nm in its[0]["fit_percent"]:
+        ax.plot(steps, [it["fit_percent"].get(nm, np.nan) for it in its], "o-", label=nm)
+    ax.set_xticks(steps, [it["added"] or ("refit" if it.get("refit") else "given")
+                          for it in its], rotation=20, ha="right")
+    ax.set_ylabel("fit [%] (" + result.horizon["kind"] + ")")
+    ax.set_xlabel("step: effect added")
+    ax.grid(alpha=0.3)
+    ax.legend()
+    return _save(fig, path)
+
+
+def plot_diagnosis(result, out_dir) -> dict[str, Path]:
+    """All figures of a :class:`~workbench.ident.diagnose.DiagnoseResult`."""
+    out = Path(out_dir)
+    m = result.measurement
+    paths = {
+        "compare": plot_compare(m.time, m.outputs,
+                                {"as given": (result.initial.outputs, result.initial.fit_percent),
+                                 "final": (result.final.outputs, result.final.fit_percent)},
+                                out / "compare.png",
+                                title=f"{m.source}: {result.horizon['description']}"),
+        "residuals_initial": plot_residuals(result.initial_residuals,
+                                            out / "residuals_initial.png", "model as given"),
+        "residuals_final": plot_residuals(result.final_residuals, out / "residuals_final.png",
+                                          "final model"),
+        "ranking": plot_ranking(result.ranking, out / "ranking.png"),
+        "history": plot_history(result, out / "history.png"),
+    }
+    return paths
