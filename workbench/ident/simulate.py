@@ -349,3 +349,68 @@ def synthetic_run(params: Parameters, t: np.ndarray, u: np.ndarray, x0, seed: in
              f"{noise_alpha:g} rad / {noise_x:g} m, quantisation {quant_alpha:g} rad / "
              f"{quant_x:g} m"]
     return from_arrays(t, u, xx, al, source=source, notes=notes)
+
+
+# Two magnitudes (clear, subtle first) of every effect of the library for the
+# hidden-effect tests and the confusion analysis, for the default rig under the
+# multisine of :func:`hidden_case` (|u| <= 0.3 m/s).
+HIDDEN_MAGNITUDES: dict[str, tuple[dict[str, float], dict[str, float]]] = {
+    "joint_viscous": ({"b": 6e-3}, {"b": 2e-3}),
+    "joint_coulomb": ({"m_R0": 0.01, "epsilon": 0.05}, {"m_R0": 0.003, "epsilon": 0.05}),
+    "joint_stribeck": ({"dF": 0.015, "v_St": 0.1}, {"dF": 0.005, "v_St": 0.1}),
+    "joint_quadratic_drag": ({"c": 0.04}, {"c": 0.01}),
+    "input_delay": ({"d": 0.02}, {"d": 0.005}),
+    "actuator_lag": ({"r": 2.0}, {"r": 1.3}),
+    "actuator_second_order": ({"T2": 0.02}, {"T2": 0.006}),
+    "velocity_saturation": ({"v_sat": 0.18}, {"v_sat": 0.25}),
+    "acceleration_limit": ({"a_max": 0.8}, {"a_max": 1.2}),
+    "rod_inertia": ({"r": 1.1}, {"r": 1.03}),
+    "angle_offset": ({"d_alpha": 0.01}, {"d_alpha": 0.002}),
+    "position_offset": ({"d_x": 0.05}, {"d_x": 0.01}),
+    "angle_scale": ({"k_alpha": 1.02}, {"k_alpha": 1.005}),
+}
+
+
+def hidden_case(hidden, magnitude: int = 0, duration: float = 10.0, dt: float = 2e-3,
+                seed: int = 0, params: Parameters | None = None, u_kind: str = "multisine"):
+    """A hanging-pendulum run with effects hidden from the model.
+
+    Parameters
+    ----------
+    hidden : sequence of str
+        Effects in the truth but not in the returned model. The default set's friction
+        effects (``joint_viscous``, ``joint_coulomb``) are hidden by removing them from
+        the model; any other effect is added to the truth.
+    magnitude : int
+        0 (clear) or 1 (subtle), see :data:`HIDDEN_MAGNITUDES`; ``None`` for the
+        defaults of the default set.
+    duration, dt : float
+        Length and sample interval of the run [s].
+    seed : int
+        Seed of the input phases and of the measurement noise.
+    u_kind : str
+        ``"multisine"`` or ``"prbs"``.
+
+    Returns
+    -------
+    meas : Measurement
+    model : Parameters
+        The model handed to the loop (the hidden effects left out).
+    truth : Parameters
+    """
+    base = Parameters.default() if params is None else params
+    truth = base.copy()
+    model = base.copy()
+    for e in hidden:
+        vals = HIDDEN_MAGNITUDES[e][magnitude] if magnitude is not None else None
+        truth.set_effect(e, vals)
+        model = model.without_effect(e)
+    if u_kind == "multisine":
+        t, u = multisine(duration, dt, seed=seed)
+    elif u_kind == "prbs":
+        t, u = prbs(duration, dt, seed=seed)
+    else:
+        raise OptionError(f"u_kind = {u_kind!r}; expected 'multisine' or 'prbs'")
+    meas = synthetic_run(truth, t, u, [np.pi - 0.2, 0.0, 0.0, 0.0], seed=seed,
+                         source=f"synthetic (hidden: {', '.join(hidden) or 'none'})")
+    return meas, model, truth

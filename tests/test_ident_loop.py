@@ -1,0 +1,135 @@
+"""The loop on data with hidden effects, on noise-only data and on the real free swing."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from workbench.cli import main
+from workbench.ident.diagnose import diagnose
+from workbench.ident.measurements import load_measurement
+from workbench.ident.ranking import rank_effects
+from workbench.ident.refit import GreyBoxEstimator, refit
+from workbench.ident.simulate import hidden_case
+from workbench.model.effects import EffectParamSpec, effect_names, joint_torque_effect
+from workbench.model.params import Parameters
+from importlib.resources import files
+
+EXCERPT = files("workbench") / "data" / "multiarm_freeswing_excerpt.csv"
+AUTHORS = files("workbench") / "data" / "multiarm_freeswing_authors.toml"
+
+
+def test_hidden_dry_friction_ranked_first_and_fit_rises():
+    meas, model, truth = hidden_case(["joint_coulomb"], 0, duration=8.0, seed=1)
+    r = rank_effects(meas, model)
+    assert r.best.effect == "joint_coulomb" and r.significant
+    assert "dry friction" in r.best.explanation
+    m_R0 = r.best.parameters["joint_coulomb.m_R0"]
+    lo, hi = m_R0["ci95"]
+    assert lo < truth.effects["joint_coulomb"]["m_R0"] * 1.1 and hi > 0.9 * 0.01
+    rr = refit(meas, model, add=["joint_coulomb"])
+    assert rr.after.fit_percent["alpha"] > max(99.0, rr.before.fit_percent["alpha"] + 10)
+    np.testing.assert_allclose(rr.params.effects["joint_coulomb"]["m_R0"], 0.01, rtol=0.05)
+
+
+def test_hidden_input_delay_found():
+    meas, model, truth = hidden_case(["input_delay"], 0, duration=8.0, seed=2)
+    r = rank_effects(meas, model)
+    assert r.best.effect == "input_delay" and r.significant
+    np.testing.assert_allclose(r.best.parameters["input_delay.d"]["value"], 0.02, rtol=0.1)
+
+
+def test_two_hidden_effects_found_in_two_steps():
+    meas, model, truth = hidden_case(["joint_coulomb", "input_delay"], 0, duration=8.0, seed=3)
+    d = diagnose(meas, model, auto=True)
+    assert [it["added"] for it in d.iterations[1:]] == ["joint_coulomb", "input_delay"]
+    fits = [it["fit_percent"]["alpha"] for it in d.iterations]
+    assert fits[0] < fits[1] < fits[2] and fits[2] > 99
+    assert d.verdict["significant"] and set(d.verdict["missing"]) == {"joint_coulomb",
+                                                                     "input_delay"}
+    j = d.to_json()
+    for key in ("initial", "ranking", "iterations", "verdict", "final"):
+        assert key in j
+    assert set(j["ranking"][0]) >= {"effect", "score", "delta_fit_percent", "parameters",
+                                    "explanation"}
+
+
+@pytest.mark.parametrize("seed", [11, 12])
+def test_noise_only_data_nothing_significant(seed):
+    meas, model, truth = hidden_case([], None, duration=8.0, seed=seed)
+    r = rank_effects(meas, model)
+    assert not r.significant, r.table()
+    assert r.reason.startswith("nothing significant is missing")
+
+
+def test_user_effect_from_one_function_is_ranked():
+    name = "joint_cubic_test"
+    if name not in effect_names():
+        @joint_torque_effect(name, "cubic damping, tau = c3 alpha_dot^3",
+                             [EffectParamSpec("c3", 0.0, "N m s^3", 0.0, 1.0, "coefficient")],
+                             null={"c3": 0.0})
+        def cubic(alpha, alpha_dot, theta):
+            return theta["c3"] * alpha_dot ** 3
+    prm = Parameters.default()
+    prm.set_effect(name, {"c3": 0.0})
+    assert name in prm.to_toml()
+    meas, model, truth = hidden_case(["joint_coulomb"], 0, duration=4.0, seed=4)
+    r = rank_effects(meas, model, candidates=[name, "joint_coulomb"])
+    assert [c.effect for c in r.candidates][0] == "joint_coulomb"
+
+
+def test_estimator_follows_sklearn_conventions():
+    meas, model, truth = hidden_case(["joint_coulomb"], 0, duration=4.0, seed=5)
+    est = GreyBoxEstimator(model, add=["joint_coulomb"])
+    assert est.fit(meas) is est
+    assert est.fit_percent_["alpha"] > 99
+    assert "joint_coulomb" in est.params_.effects
+
+
+def _real_checks(d):
+    assert d.iterations[1]["added"] == "joint_coulomb"
+    assert d.final.fit_percent["alpha"] > d.initial.fit_percent["alpha"] + 40
+    assert "x" not in d.initial.fit_percent
+    assert "x is not excited" in d.to_json()["initial"]["note"]
+
+
+def test_real_free_swing_excerpt_dry_friction_found():
+    meas = load_measurement(EXCERPT, columns="t=t,alpha=alpha")
+    prm = Parameters.load(AUTHORS)
+    d = diagnose(meas, prm, auto=True, max_steps=2)
+    _real_checks(d)
+
+
+def test_real_free_swing_full_file(shared_dir):
+    path = shared_dir / "data" / "multiarm-single-freeswing" / "SingleDataFreeSwing_1_Dt_0_0001.mat"
+    before = path.read_bytes()
+    meas = load_measurement(path, columns="t=Theta1.time,alpha=Theta1.signals.values",
+                            time_range="60:66")
+    assert meas.dt == pytest.approx(1e-4, rel=1e-6)
+    prm = Parameters.load(AUTHORS)
+    r = rank_effects(meas, prm, candidates=["joint_coulomb", "joint_quadratic_drag",
+                                             "angle_offset"])
+    assert r.best.effect == "joint_coulomb" and r.significant
+    assert path.read_bytes() == before
+
+
+def test_cli_diagnose_writes_json_and_model(tmp_path, capsys):
+    meas, model, truth = hidden_case(["joint_coulomb"], 0, duration=4.0, seed=6)
+    csv = tmp_path / "run.csv"
+    np.savetxt(csv, np.column_stack([meas.time, meas.u, meas.x, meas.alpha]), delimiter=",",
+               header="t,u,x,alpha", comments="", fmt="%.10g")
+    pf = model.save(tmp_path / "model_in.toml")
+    rc = main(["diagnose", str(csv), "--params", str(pf), "--add", "joint_coulomb",
+               "--json", str(tmp_path / "d.json"), "--out", str(tmp_path / "out"),
+               "--no-progress", "--candidates", "joint_coulomb", "angle_offset"])
+    assert rc == 0
+    j = json.loads((tmp_path / "d.json").read_text())
+    assert j["iterations"][1]["added"] == "joint_coulomb"
+    assert j["final"]["fit_percent"]["alpha"] > j["initial"]["fit_percent"]["alpha"]
+    improved = Parameters.load(tmp_path / "out" / "model.toml")
+    assert "joint_coulomb" in improved.effects
+    assert (tmp_path / "out" / "history.png").stat().st_size > 0
+    out = capsys.readouterr().out
+    assert "Horizon: simulation" in out and "Verdict" in out
