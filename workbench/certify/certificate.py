@@ -47,8 +47,11 @@ from workbench.errors import DomainError, InputTypeError, OptionError
 
 #: Open bound of the design domain [rad] (the gains divide by cos(alpha)).
 ALPHA_LIMIT = math.pi / 2
-#: Default bound on cond(P) in the scaled coordinates (normalisation of the SDP).
-DEFAULT_KAPPA = 1e5
+#: Default bound on cond(P) in the scaled coordinates (normalisation of the SDP). Near the
+#: largest decay rate P becomes ill-conditioned; beyond 1e4 Clarabel reports numerical
+#: errors for the observer (benchmarks/bench_certify.py, --kappa), so 1e4 keeps the
+#: bisections reproducible.
+DEFAULT_KAPPA = 1e4
 #: Bisection tolerances: alpha_max [rad], gamma [1/s].
 ALPHA_TOL = 1e-3
 GAMMA_TOL = 1e-3
@@ -420,7 +423,7 @@ class Engine:
     # -- dual -----------------------------------------------------------------
     def nonexistence(self, alpha_max: float, gamma: float) -> bool:
         """True when a dual certificate proves no common P for |alpha| <= alpha_max."""
-        from workbench.certify.lmi import nonexistence_problem
+        from workbench.certify.lmi import NonexistenceLMI, nonexistence_problem
 
         fam = self.family
         m = max(self.cells + 1, 33)
@@ -429,7 +432,8 @@ class Engine:
         d = power_of_two_scaling(A)
         As = scale_matrices(A, d)
         c = 1.0 / np.max(np.linalg.norm(As, 2, axis=(1, 2)))
-        Z, s, _st = nonexistence_problem(fam.n, m).solve(As * c, 2 * gamma * c)
+        prob = NonexistenceLMI(fam.n, m) if self.naive else nonexistence_problem(fam.n, m)
+        Z, s, _st = prob.solve(As * c, 2 * gamma * c)
         self.solves += 1
         if Z is None or s is None or not s > 0:
             return False
@@ -508,8 +512,10 @@ class Engine:
                 lo, best = mid, at
             else:
                 hi, last = mid, at
+        # the bound cond(D P D) <= kappa is what stops the bisection when it is active
+        active = bool(best.check is not None and best.check.cond_P >= 0.98 * self.kappa)
         limit.update({"frozen_alpha_bound": frozen, "bisection_bracket": [lo, hi],
-                      "tolerance": tol, "limited_by": "lmi"})
+                      "tolerance": tol, "limited_by": "kappa" if active else "lmi"})
         if prove_limit:
             g = hi
             if self.nonexistence(alpha_max, g):
@@ -552,6 +558,11 @@ def _statement(system: str, matrix: str, at: Attempt, limit: dict) -> str:
                   f"{limit['alpha_nonexistence']:.4f} rad (dual certificate).")
         elif limit.get("limited_by") == "domain":
             s += " The range is limited by the design domain |alpha| < pi/2, not by the LMI."
+        if limit.get("limited_by") == "kappa":
+            s += (f" This is the largest decay rate with cond(D P D) <= kappa = "
+                  f"{limit.get('kappa', DEFAULT_KAPPA):.3g}; larger rates (up to the frozen-alpha "
+                  f"bound {limit.get('frozen_alpha_bound', math.nan):.4g} 1/s) would need a "
+                  f"worse-conditioned P.")
         if limit.get("gamma_nonexistence"):
             s += (f" No common P gives a decay rate above {limit['gamma_nonexistence']:.4g} 1/s "
                   f"on this range (dual certificate).")
@@ -565,7 +576,7 @@ def _statement(system: str, matrix: str, at: Attempt, limit: dict) -> str:
             return (f"no common quadratic Lyapunov function{gam} for {rng}: none exists "
                     f"(proven by a dual certificate on the range); best margin found {margin}.")
         return (f"no common quadratic Lyapunov function{gam} for {rng} was found (best margin "
-                f"found {margin}, cond(P) <= {limit.get('kappa', DEFAULT_KAPPA):.3g}); "
+                f"found {margin}, searched with cond(D P D) <= {limit.get('kappa', DEFAULT_KAPPA):.3g}); "
                 f"non-existence is not proven.")
     if at.status == "inaccurate":
         why = "; ".join(at.check.reasons) if at.check else at.message
