@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import os
 import shutil
+import tempfile
 import warnings
 
 import casadi as ca
@@ -52,7 +53,9 @@ class GridEvaluator:
             try:
                 f = ca.Function(f.name() + "_jit", xs, ys,
                                 {"jit": True, "compiler": "shell", "jit_cleanup": True,
-                                 "jit_options": {"flags": ["-O2"], "verbose": False}})
+                                 "jit_options": {"flags": ["-O2"], "verbose": False,
+                                                 # CasADi writes its objects to the cwd otherwise
+                                                 "directory": tempfile.gettempdir() + os.sep}})
             except RuntimeError as exc:  # no working compiler: same maths on the VM
                 warnings.warn(f"JIT compilation of {f.name()} failed, using CasADi's "
                               f"virtual machine: {exc}", RuntimeWarning, stacklevel=3)
