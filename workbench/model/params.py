@@ -108,6 +108,28 @@ FIELDS: tuple[FieldSpec, ...] = (
               "time constant of the low-pass-filtered differentiation of the "
               "disturbance estimate for (37)",
               "a tenth of the disturbance's dominant time scale, above the sample time"),
+    # swing-up on a finite rail (workbench.design.swingup; added by the simulation, issue 4)
+    FieldSpec("design", "swingup_energy_tol", 0.1, "-", "positive",
+              "hand-over needs |E - E_up| < swingup_energy_tol * E_up as well as the band",
+              "10 %: inside the band the pendulum then moves slowly enough to be caught"),
+    FieldSpec("design", "swingup_energy_margin", 0.1, "-", "nonnegative",
+              "the energy law aims at E_up (1 + margin) to overcome the joint friction",
+              "without it the default friction leaves a 7 % energy deficit and the pendulum "
+              "turns back 0.4 rad short of upright, outside the band"),
+    FieldSpec("design", "rail_omega", 0.8, "rad/s", "positive",
+              "natural frequency of the rail-keeping term -w^2 x - 2 z w x_dot of the swing-up",
+              "well below the swing frequency sqrt(g/a) = 4.4 rad/s, so the pumping keeps "
+              "~90 % of its rate (design.swingup.pumping_factor)"),
+    FieldSpec("design", "rail_zeta", 1.0, "-", "positive",
+              "damping ratio of the rail-keeping term of the swing-up",
+              "critically damped: the carriage returns without overshoot"),
+    FieldSpec("design", "kick_accel", 3.0, "m/s^2", "nonnegative",
+              "amplitude of the one-period sine kick that starts the swing-up from rest",
+              "at rest the energy law gives v = 0; 3 m/s^2 for 0.3 s moves the carriage "
+              "4 cm and sets the pendulum swinging at ~0.6 rad/s"),
+    FieldSpec("design", "kick_time", 0.3, "s", "positive",
+              "duration of the swing-up kick (one sine period, zero net velocity)",
+              "short against the swing period 1.4 s"),
     # --- simulated measurements -----------------------------------------------
     FieldSpec("sim", "noise_std_x", 1e-6, "m", "nonnegative",
               "standard deviation of white measurement noise on x",

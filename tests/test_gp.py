@@ -1,0 +1,160 @@
+"""GP learning of the friction term: recovery, CasADi export, extrapolation, bad input."""
+
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from workbench.errors import DataError, InputTypeError, OptionError, WorkbenchError
+from workbench.gp import (
+    ExtrapolationWarning, FrictionGP, loop_mean, observer_delay, train_gp, training_data,
+    true_friction,
+)
+from workbench.model.params import Parameters
+
+
+@pytest.fixture(scope="module")
+def prm():
+    return Parameters.default()
+
+
+@pytest.fixture(scope="module")
+def noisy_samples(prm):
+    rng = np.random.default_rng(0)
+    x = rng.uniform(-8, 8, 2000)
+    return x, true_friction(prm, x) + 0.01 * rng.standard_normal(x.size)
+
+
+@pytest.fixture(scope="module")
+def fitted(noisy_samples):
+    x, y = noisy_samples
+    return {k: FrictionGP(kernel=k, n_train=200, subsample="stratified").fit(x, y)
+            for k in ("se", "se+linear")}
+
+
+def test_true_friction_is_the_paper_formula(prm):
+    ad = np.array([-2.0, -0.01, 0.0, 0.3, 5.0])
+    b = prm.effects["joint_viscous"]["b"]
+    m0, eps = prm.effects["joint_coulomb"]["m_R0"], prm.effects["joint_coulomb"]["epsilon"]
+    tau = b * ad + m0 * np.tanh(ad / eps)          # (2), printed
+    np.testing.assert_allclose(true_friction(prm, ad),
+                               -tau / (prm.plant["m"] * prm.plant["a"] ** 2), rtol=1e-13)
+
+
+def test_gp_recovers_known_friction_curve(prm, fitted):
+    # stated tolerance: RMS error below 5 % of the curve's RMS (noise std 0.01 rad/s^2,
+    # a steep tanh step at 0 of width epsilon = 0.05 rad/s that a stationary SE kernel
+    # can only round off)
+    for gp in fitted.values():
+        e = gp.error_vs_true(prm)
+        assert e["rmse"] < 0.05 * e["true_rms"], (gp, e)
+    # away from the step the fit is close to the noise level
+    e = fitted["se"].error_vs_true(prm, lo=1.0, hi=7.5)
+    assert e["rmse"] < 0.01
+
+
+def test_gp_smooth_curve_recovered_to_noise_level(prm):
+    smooth = prm.copy()
+    smooth.set_effect("joint_coulomb", {"m_R0": 0.01, "epsilon": 0.5})
+    rng = np.random.default_rng(1)
+    x = rng.uniform(-8, 8, 1000)
+    y = true_friction(smooth, x) + 0.01 * rng.standard_normal(x.size)
+    gp = FrictionGP(n_train=200).fit(x, y)
+    e = gp.error_vs_true(smooth)
+    assert e["rmse"] < 0.006 and e["coverage_2sigma"] > 0.95
+    assert gp.hyperparameters_["noise_std"] == pytest.approx(0.01, rel=0.3)
+
+
+def test_casadi_export_matches_sklearn(fitted):
+    z = np.linspace(-12, 12, 97)
+    for gp in fitted.values():
+        mean_fn, var_fn = gp.casadi_functions()
+        mu, sd = gp.predict(z, return_std=True, warn=False)
+        mu_ca = np.array([float(mean_fn(v)) for v in z])
+        sd_ca = np.sqrt(np.array([float(var_fn(v)) for v in z]))
+        np.testing.assert_allclose(mu_ca, mu, atol=1e-6, rtol=0)
+        np.testing.assert_allclose(sd_ca, sd, atol=1e-6, rtol=0)
+
+
+def test_loop_form_matches_sklearn_with_padding(fitted):
+    z = np.linspace(-10, 10, 51)
+    for gp in fitted.values():
+        for n in (gp.n_train_, gp.n_train_ + 17):
+            f = loop_mean(n)
+            vec = gp.loop_vector(n)
+            got = np.array([float(f(v, vec)) for v in z])
+            np.testing.assert_allclose(got, gp.predict(z, warn=False), atol=1e-9, rtol=0)
+    with pytest.raises(OptionError, match="fewer than"):
+        fitted["se"].loop_vector(5)
+
+
+def test_far_extrapolation_warns_and_variance_rises(fitted):
+    gp = fitted["se"]
+    with pytest.warns(ExtrapolationWarning, match="length scales from the training"):
+        mu, sd = gp.predict([0.0, 40.0], return_std=True)
+    h = gp.hyperparameters_
+    prior = np.sqrt(h["signal_std"] ** 2 + h["noise_std"] ** 2)
+    assert sd[1] == pytest.approx(prior, rel=1e-3)     # back to the prior
+    assert sd[0] < 0.5 * prior
+    assert abs(mu[1]) < 1e-6                           # prior mean 0: no compensation
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        gp.predict([0.5, 3.0])                          # inside: no warning
+
+
+def test_training_data_from_swingup_and_delay(prm):
+    from workbench.sim import simulate_swingup
+
+    sw = simulate_swingup(prm, seed=0, duration=6.0)
+    X, y = training_data(sw)
+    n = int((sw.phase < 0.5).sum())
+    assert X.shape == (n,) and y.shape == (n,)
+    np.testing.assert_array_equal(X, sw.estimates[:n, 1])
+    Xd, yd = training_data(sw, delay=observer_delay(prm))
+    d = int(round(observer_delay(prm) / prm.design["sample_time"]))
+    np.testing.assert_array_equal(Xd, sw.estimates[:n - d, 1])
+    np.testing.assert_array_equal(yd, sw.estimates[d:n, 4])
+    gp = train_gp(sw, n_train=150)
+    assert gp.n_train_ == 150
+    # learning from the observer's lagged estimates: a looser tolerance (15 % of the
+    # curve's RMS) than from direct samples; the lag shows as hysteresis in the data
+    e = gp.error_vs_true(prm)
+    assert e["rmse"] < 0.15 * e["true_rms"]
+
+
+def test_bad_input_raises_clearly(prm, noisy_samples):
+    x, y = noisy_samples
+    with pytest.raises(OptionError, match="unknown kernel 'matern'"):
+        FrictionGP(kernel="matern").fit(x, y)
+    with pytest.raises(OptionError, match="n_train = 2"):
+        FrictionGP(n_train=2).fit(x, y)
+    with pytest.raises(OptionError, match="unknown subsample"):
+        FrictionGP(subsample="random").fit(x, y)
+    with pytest.raises(DataError, match="NaN"):
+        FrictionGP().fit(np.array([0.0, np.nan, 1.0, 2.0]), np.zeros(4))
+    with pytest.raises(DataError, match="shape"):
+        FrictionGP().fit(np.zeros((5, 2)), np.zeros(5))
+    with pytest.raises(WorkbenchError, match="not fitted"):
+        FrictionGP().predict([0.0])
+    with pytest.raises(InputTypeError, match="SimResult"):
+        train_gp({"alpha_dot": x})
+    with pytest.raises(InputTypeError, match="Parameters"):
+        true_friction({"m": 1}, [0.0])
+
+
+def test_export_refuses_unknown_kernel(noisy_samples):
+    from sklearn.gaussian_process import GaussianProcessRegressor
+    from sklearn.gaussian_process.kernels import Matern
+
+    from workbench.gp import exact_functions, loop_vector
+
+    x, y = noisy_samples
+    m = GaussianProcessRegressor(kernel=Matern(), optimizer=None).fit(x[:50, None], y[:50])
+    with pytest.raises(OptionError, match="cannot export kernel"):
+        exact_functions(m)
+    with pytest.raises(OptionError, match="outside the loop family"):
+        loop_vector(m)
+    assert isinstance(ca.Function, type)

@@ -1,0 +1,283 @@
+"""Closed-loop simulation: rig, observer runtime, swing-up, tracking, compensation modes."""
+
+from __future__ import annotations
+
+import math
+import warnings
+
+import numpy as np
+import pytest
+
+from workbench.design.derive import functions
+from workbench.design.swingup import pumping_factor, swingup_rail
+from workbench.errors import DomainError, InputTypeError, OptionError
+from workbench.model.params import Parameters
+from workbench.sim import (
+    MODES, Move, SimResult, loop_for, paper_trajectory, plan, simulate_swingup, track,
+)
+from workbench.sim.loop import SETTINGS_LAYOUT, ClosedLoop, settings_vector
+from workbench.sim.observer import observer_ode, observer_step
+from workbench.sim.planner import smoothstep
+from workbench.sim.rig import step_error
+
+
+@pytest.fixture(scope="module")
+def prm():
+    return Parameters.default()
+
+
+@pytest.fixture(scope="module")
+def swing(prm):
+    return simulate_swingup(prm, seed=0)
+
+
+def _no_friction(prm):
+    return prm.without_effect("joint_viscous").without_effect("joint_coulomb")
+
+
+# ------------------------------------------------------------------ observer
+def test_observer_matrices_finite_for_all_angles_and_error_poles_at_s_O(prm):
+    f = functions()
+    p = prm.vector()
+    C = np.zeros((2, 5))
+    C[0, 0] = C[1, 2] = 1
+    for al in np.linspace(-2 * math.pi, 2 * math.pi, 161):
+        H = f["H_O"](al, p).full()
+        A = f["A_O"](al, p).full()
+        assert np.all(np.isfinite(H)) and np.all(np.isfinite(A))
+        ev = np.linalg.eigvals(A - H @ C)
+        # five-fold eigenvalue s_O: a defective matrix's eigenvalues scatter ~ eps^(1/3)
+        np.testing.assert_allclose(ev.real, prm.design["s_O"], atol=0.05)
+
+
+def test_observer_step_is_the_exact_zoh_solution_of_the_observer_ode(prm):
+    from scipy.linalg import expm
+
+    p = prm.vector()
+    h = prm.design["sample_time"]
+    ode = observer_ode()
+    step = observer_step()
+    rng = np.random.default_rng(3)
+    for _ in range(5):
+        xh = rng.normal(size=5)
+        u, al, xm = rng.normal(), rng.uniform(-3, 3), rng.normal()
+        f = lambda z: ode(z, u, al, xm, p).full().ravel()  # noqa: E731
+        got = step(xh, u, al, xm, h, p).full().ravel()
+        # exact solution of the affine ODE xhat' = M xhat + d over the sample
+        d = f(np.zeros(5))
+        M = np.column_stack([f(e) - d for e in np.eye(5)])
+        aug = np.zeros((6, 6))
+        aug[:5, :5], aug[:5, 5] = M, d
+        exact = (expm(aug * h) @ np.append(xh, 1.0))[:5]
+        np.testing.assert_allclose(got, exact, rtol=1e-12, atol=1e-12 * np.abs(exact).max())
+
+
+# ------------------------------------------------------------------ swing-up
+def test_energy_law_is_zero_at_rest_so_a_kick_is_needed(prm):
+    q = np.array([prm.plant["v_max"], 0.8, 1.0, 0.0, 0.3, 0.0])
+    v, u, v_E, v_rail, v_kick = swingup_rail()([-math.pi, 0, 0, 0], 1.0, prm.vector(), q)
+    assert float(v) == 0.0 and float(v_E) == 0.0
+    res = simulate_swingup(prm, seed=0, duration=4.0, kick_accel=0.0)
+    assert res.status == "no_handover"
+    assert np.abs(res.states[:, 0] + math.pi).max() < 1e-4   # never left the bottom
+
+
+def test_swingup_rail_reduces_to_derived_law(prm):
+    # delta = 0, carriage at the centre at rest, after the kick: the derived law
+    q = np.array([prm.plant["v_max"], 0.8, 1.0, 3.0, 0.3, 0.0])
+    rng = np.random.default_rng(0)
+    for _ in range(10):
+        X = [rng.uniform(-4, 0), rng.uniform(-6, 6), 0.0, 0.0]
+        mine = swingup_rail()(X, 2.0, prm.vector(), q)
+        ref = functions()["swingup"](X, prm.vector(), prm.plant["v_max"])
+        np.testing.assert_allclose(float(mine[0]), float(ref[0]), rtol=1e-12, atol=1e-12)
+
+
+def test_pumping_factor_positive_above_rail_frequency():
+    for w in (0.9, 2.0, 4.43, 10.0):
+        assert pumping_factor(w, 0.8, 1.0) > 0
+    assert pumping_factor(0.5, 0.8, 1.0) < 0
+    assert pumping_factor(4.43, 0.8, 1.0) > 0.85
+
+
+def test_swingup_reaches_band_and_stays_on_rail(prm, swing):
+    assert swing.status == "ok", swing.message
+    ts = swing.info["t_switch"]
+    assert ts is not None and 0 < ts < 10
+    assert swing.info["max_abs_x"] < prm.plant["rail_length"] / 2
+    k = int(round(ts / prm.design["sample_time"]))
+    wrapped = swing.states[:, 0] - 2 * math.pi * np.round(swing.states[:, 0] / (2 * math.pi))
+    assert abs(wrapped[k]) < prm.design["swingup_band"]
+    # caught: it stays up (far inside the band) and returns to the centre
+    assert np.abs(wrapped[k:]).max() < prm.design["swingup_band"] + 0.05
+    assert abs(wrapped[-1]) < 0.05 and abs(swing.states[-1, 2]) < 0.05
+    # the energy law did the pumping; the rail term took out a little, the kick ~ nothing
+    e = swing.info["energy_input_J"]
+    assert e["v_E"] > 2 * abs(e["v_rail"]) and e["v_E"] > swing.info["E_up_J"]
+
+
+def test_handover_is_smooth(prm, swing):
+    assert not swing.info["handover_saturated"]
+    assert swing.info["handover_max_abs_u"] < prm.plant["u_max"]
+    # no jump: per-sample change at the hand-over of the order of the swing-up's own
+    assert swing.info["handover_max_du"] < 0.05
+    assert swing.info["handover_max_du"] < 10 * swing.info["swingup_max_du"]
+
+
+def test_rail_too_short_diverges_with_when_and_why(prm):
+    short = prm.replace(rail_length=0.3)
+    res = simulate_swingup(short, seed=0, duration=6.0)
+    assert res.status == "diverged"
+    assert "carriage left the rail" in res.message and "t = " in res.message
+    assert res.t_fail is not None and res.t_fail < 6.0
+    assert len(res.time) == int(round(res.t_fail / prm.design["sample_time"])) + 1
+    assert abs(res.states[-1, 2]) > 0.15 and np.abs(res.states[:-1, 2]).max() <= 0.15
+    assert np.all(np.isfinite(res.states))
+
+
+# ------------------------------------------------------------------ tracking
+def test_tracking_runs_and_fall_is_reported(prm):
+    res = track(prm, paper_trajectory(prm), "observer", seed=1, initial_state=[1.45, 3.0, 0, 0])
+    assert res.status == "diverged"
+    assert "pendulum fell" in res.message and "t = " in res.message
+    assert res.t_fail == pytest.approx(res.time[-1])
+    assert np.abs(res.states[-1, 0]) >= math.pi / 2 > np.abs(res.states[:-1, 0]).max()
+
+
+def test_oracle_compensation_removes_most_of_the_disturbance_effect(prm):
+    traj = paper_trajectory(prm)
+    clean = track(_no_friction(prm), traj, "none", seed=1)
+    none = track(prm, traj, "none", seed=1)
+    oracle = track(prm, traj, "oracle", seed=1)
+    effect_none = np.abs(none.outputs - clean.outputs).max()
+    effect_oracle = np.abs(oracle.outputs - clean.outputs).max()
+    assert effect_none > 5e-3                          # friction matters here (m)
+    assert effect_oracle < 0.2 * effect_none           # > 80 % of its effect removed
+    obs = track(prm, traj, "observer", seed=1)
+    assert obs.info["max_tracking_error"] < none.info["max_tracking_error"]
+
+
+def test_modes_share_one_code_path(prm, swing):
+    from workbench.gp import train_gp
+
+    gp = train_gp(swing, n_train=50)
+    loop = loop_for(tuple(prm.effects), gp.n_train_, 2)
+    runs = {m: track(prm, paper_trajectory(prm, speed=2.0), m, gp=gp, seed=2)
+            for m in ("none", "observer", "gp")}
+    assert loop_for(tuple(prm.effects), gp.n_train_, 2) is loop      # one cached object
+    assert {r.info["loop_id"] for r in runs.values()} == {id(loop.fn)}
+    # the settings differ only in the mode selector
+    qs = {m: settings_vector(prm, m) for m in MODES}
+    i = SETTINGS_LAYOUT.index("mode")
+    for m in MODES:
+        np.testing.assert_array_equal(np.delete(qs[m], i), np.delete(qs["none"], i))
+    # with the same noise the runs differ only through the compensation
+    assert np.array_equal(runs["none"].measurements[0], runs["gp"].measurements[0])
+    assert np.abs(runs["none"].record["u_dc"]).max() == 0.0
+    assert np.abs(runs["observer"].record["u_dc"]).max() > 0
+    np.testing.assert_allclose(runs["gp"].record["tau_used"], runs["gp"].record["tau_gp"])
+    np.testing.assert_allclose(runs["observer"].record["tau_used"], runs["observer"].estimates[:, 4])
+
+
+def test_chunking_and_noise_seed(prm):
+    traj = paper_trajectory(prm, speed=2.0)
+    a = track(prm, traj, "observer", seed=5)
+    b = track(prm, traj, "observer", seed=5)
+    c = track(prm, traj, "observer", seed=6)
+    assert a.status == "ok", a.message
+    np.testing.assert_array_equal(a.outputs, b.outputs)
+    assert not np.array_equal(a.measurements, c.measurements)
+    # a different chunk length gives the same run
+    loop = ClosedLoop(tuple(prm.effects), n_gp=0, n_sub=2, chunk=137)
+    from workbench.sim.experiment import _noise, _run
+
+    W = _noise(prm, 5, len(traj.time))
+    W[2:6] = traj.y_d.T
+    s0 = np.zeros(14)
+    s0[10], s0[12] = 1.0, -1e3
+    _S, R, k, _m, _q = _run(prm, loop, s0, W, "observer", np.zeros(3), {})
+    assert k is None
+    np.testing.assert_allclose(R[9], a.inputs, rtol=0, atol=1e-12)
+
+
+def test_quantisation_of_measurements(prm):
+    q = prm.replace(quant_alpha=1e-3, quant_x=1e-4)
+    res = track(q, paper_trajectory(q, speed=2.0), "observer", seed=0)
+    assert res.status == "ok"
+    np.testing.assert_allclose(res.measurements[:, 0] / 1e-3, np.round(res.measurements[:, 0] / 1e-3),
+                               atol=1e-6)
+    np.testing.assert_allclose(res.measurements[:, 1] / 1e-4, np.round(res.measurements[:, 1] / 1e-4),
+                               atol=1e-6)
+
+
+def test_plant_integration_converges(prm, swing):
+    se = step_error(prm, swing.states, swing.inputs, 2, n_check=60)
+    assert max(se["max_abs_error"].values()) < 1e-9
+    traj = paper_trajectory(prm, speed=2.0)
+    coarse = track(prm, traj, "observer", seed=0, n_sub=2)
+    fine = track(prm, traj, "observer", seed=0, n_sub=8)
+    assert np.abs(coarse.states - fine.states).max() < 1e-9
+
+
+# ------------------------------------------------------------------ planner
+def test_smoothstep_derivatives_and_ends():
+    tau = np.linspace(0, 1, 2001)
+    s = smoothstep(tau)
+    h = tau[1] - tau[0]
+    for j in range(3):
+        np.testing.assert_allclose(np.gradient(s[j], h)[5:-5], s[j + 1][5:-5], atol=2e-4 * 10 ** j)
+    for j in range(1, 4):
+        assert abs(s[j][0]) < 1e-12 and abs(s[j][-1]) < 1e-12
+    assert s[0][0] == 0 and abs(s[0][-1] - 1) < 1e-12
+
+
+def test_planner_rejects_bad_moves(prm):
+    with pytest.raises(DomainError, match="starts at"):
+        plan([Move(0.0, 1.0, 0.0, 0.1), Move(0.5, 1.0, 0.1, 0.0)], 3.0, 1e-3)
+    with pytest.raises(DomainError, match="amplitude"):
+        paper_trajectory(prm, amplitude=0.59)
+    with pytest.raises(DomainError, match="speed"):
+        paper_trajectory(prm, speed=0.0)
+
+
+# ------------------------------------------------------------------ bad input
+def test_bad_input_raises_clearly(prm, swing):
+    with pytest.raises(OptionError, match="unknown compensation mode 'kalman'"):
+        track(prm, compensation="kalman")
+    with pytest.raises(OptionError, match="needs a trained GP"):
+        track(prm, compensation="gp")
+    with pytest.raises(OptionError, match="seed = -1"):
+        track(prm, seed=-1)
+    with pytest.raises(InputTypeError, match="seed must be a non-negative integer"):
+        simulate_swingup(prm, seed=1.5)
+    with pytest.raises(InputTypeError, match="seed must be"):
+        track(prm, seed=True)
+    with pytest.raises(InputTypeError, match="trajectory must be a Trajectory"):
+        track(prm, trajectory=[0, 1, 2])
+    with pytest.raises(InputTypeError, match="gp must be a fitted FrictionGP"):
+        track(prm, compensation="gp", gp="my gp")
+    with pytest.raises(InputTypeError, match="params must be"):
+        track({"a": 1})
+    with pytest.raises(DomainError, match="initial_state"):
+        track(prm, initial_state=[0, 0])
+    with pytest.raises(OptionError, match="unknown loop setting"):
+        track(prm, kick_strength=1.0)
+
+
+def test_simresult_fields(swing):
+    assert isinstance(swing, SimResult)
+    n = len(swing.time)
+    assert swing.states.shape == (n, 4) and swing.inputs.shape == (n,)
+    assert swing.outputs.shape == (n,) and swing.estimates.shape == (n, 5)
+    assert swing.ok and "SimResult(" in repr(swing)
+
+
+def test_gp_extrapolation_warns_in_tracking(prm, swing):
+    from workbench.gp import ExtrapolationWarning, train_gp
+
+    # trained on the first 0.8 s only (tiny swings): a tracking run leaves that range
+    short = simulate_swingup(prm, seed=0, duration=0.8)
+    gp = train_gp(short, n_train=50)
+    with pytest.warns(ExtrapolationWarning, match="length scales outside"):
+        r = track(prm, paper_trajectory(prm, speed=2.0), "gp", gp=gp, seed=0)
+    assert r.info["gp_max_std"] > 0

@@ -1,0 +1,291 @@
+"""Gaussian-process model of the friction term tau_R(alpha_dot) (Sect. 5.1 and 6).
+
+:class:`FrictionGP` wraps scikit-learn's ``GaussianProcessRegressor`` with the
+squared-exponential kernel (40), ``ConstantKernel * RBF + WhiteKernel`` (sigma_f^2,
+length scale lambda, observation noise sigma_eps^2 of (39)), and a zero prior mean as
+in (39) (``normalize_y=False``). Hyperparameters maximise the log marginal likelihood
+(scikit-learn's L-BFGS-B with restarts from a seeded random generator). The inputs are
+the observer's estimates alpha_dot_hat and the targets its estimates tau_R_hat, as in
+Sect. 6. Optionally ``kernel="se+linear"`` adds a ``DotProduct`` term (a linear trend
+for the viscous part of (2)), reported beside the paper's kernel.
+
+The predictor is exported to CasADi (:meth:`FrictionGP.casadi_functions`) for the
+simulation loop. Far from the training inputs the SE kernel's variance returns to the
+prior sigma_f^2 and the mean to 0; :meth:`FrictionGP.predict` warns with
+:class:`ExtrapolationWarning` when a query lies more than ``extrapolation_margin``
+length scales outside the training inputs.
+"""
+
+from __future__ import annotations
+
+import warnings
+from typing import Any
+
+import numpy as np
+from threadpoolctl import threadpool_limits
+
+from workbench.errors import DataError, InputTypeError, OptionError
+
+KERNELS: tuple[str, ...] = ("se", "se+linear")
+SUBSAMPLING: tuple[str, ...] = ("time", "stratified")
+
+
+class ExtrapolationWarning(UserWarning):
+    """A GP prediction far outside the training inputs (large variance, mean -> 0)."""
+
+
+def make_kernel(name: str):
+    """The scikit-learn kernel for ``name`` in :data:`KERNELS` (initial values, bounds)."""
+    from sklearn.gaussian_process import kernels as K
+
+    se = K.ConstantKernel(0.1, (1e-6, 1e2)) * K.RBF(1.0, (1e-3, 1e2))
+    white = K.WhiteKernel(1e-4, (1e-12, 1e0))
+    if name == "se":
+        return se + white
+    if name == "se+linear":
+        return se + K.DotProduct(0.1, (1e-6, 1e1)) + white
+    raise OptionError(f"unknown kernel {name!r}; expected one of {list(KERNELS)}")
+
+
+class FrictionGP:
+    """GP regression of tau_R [rad/s^2] on alpha_dot [rad/s] (scikit-learn conventions).
+
+    Parameters
+    ----------
+    kernel : {"se", "se+linear"}
+        ``"se"`` is the paper's kernel (40) plus the observation noise of (39).
+    n_train : int
+        Training points kept from the data (subsampled when there are more).
+    subsample : {"time", "stratified"}
+        ``"time"``: evenly spaced in the data's order (time); ``"stratified"``: evenly
+        spaced in sorted input order (covers the input range uniformly).
+    n_restarts : int
+        Extra random restarts of the marginal-likelihood optimiser.
+    random_state : int
+        Seed of the restarts.
+    extrapolation_margin : float
+        Warn when a query is more than this many length scales outside the training
+        inputs.
+
+    Attributes
+    ----------
+    model_ : sklearn.gaussian_process.GaussianProcessRegressor
+    X_train_, y_train_ : numpy.ndarray, shapes (n, 1) and (n,)
+    n_train_ : int
+    hyperparameters_ : dict
+        ``signal_std`` sigma_f [rad/s^2], ``length_scale`` lambda [rad/s],
+        ``noise_std`` sigma_eps [rad/s^2] (and ``linear_sigma_0`` for "se+linear").
+    log_marginal_likelihood_ : float
+    input_range_ : (float, float)
+        Smallest and largest training input [rad/s].
+    """
+
+    def __init__(self, kernel: str = "se", n_train: int = 300, subsample: str = "time",
+                 n_restarts: int = 2, random_state: int = 0, extrapolation_margin: float = 1.0):
+        self.kernel = kernel
+        self.n_train = n_train
+        self.subsample = subsample
+        self.n_restarts = n_restarts
+        self.random_state = random_state
+        self.extrapolation_margin = extrapolation_margin
+
+    # ------------------------------------------------------------------ fit
+    def fit(self, X, y) -> "FrictionGP":
+        """Fit on inputs ``X`` (alpha_dot_hat, shape (N,) or (N, 1)) and targets ``y``.
+
+        Raises
+        ------
+        OptionError
+            Unknown kernel or subsampling.
+        DataError
+            Fewer than 3 points, shape mismatch or non-finite values.
+        """
+        from sklearn.gaussian_process import GaussianProcessRegressor
+
+        if self.subsample not in SUBSAMPLING:
+            raise OptionError(f"unknown subsample {self.subsample!r}; expected one of "
+                              f"{list(SUBSAMPLING)}")
+        kern = make_kernel(self.kernel)
+        if isinstance(self.n_train, bool) or not isinstance(self.n_train, (int, np.integer)) \
+                or self.n_train < 3:
+            raise OptionError(f"n_train = {self.n_train!r} must be an integer >= 3")
+        X = np.asarray(X, dtype=float)
+        y = np.asarray(y, dtype=float).reshape(-1)
+        if X.ndim == 1:
+            X = X[:, None]
+        if X.ndim != 2 or X.shape[1] != 1 or X.shape[0] != y.shape[0]:
+            raise DataError(f"X must have shape (N,) or (N, 1) matching y of shape ({y.shape[0]},); "
+                            f"got X {X.shape}")
+        if X.shape[0] < 3:
+            raise DataError(f"need at least 3 training points, got {X.shape[0]}")
+        if not (np.all(np.isfinite(X)) and np.all(np.isfinite(y))):
+            raise DataError("training data contain NaN or inf")
+        idx = self._subsample(X[:, 0])
+        Xt, yt = X[idx], y[idx]
+        gpr = GaussianProcessRegressor(kernel=kern, normalize_y=False, alpha=1e-10,
+                                       n_restarts_optimizer=int(self.n_restarts),
+                                       random_state=int(self.random_state))
+        with warnings.catch_warnings(), threadpool_limits(1):
+            # a bound hit during the optimiser's search shows in the reported values;
+            # one BLAS thread: for n ~ 300 threading only adds contention (100x slower
+            # Cholesky factorisations on a loaded 2-core machine)
+            warnings.filterwarnings("ignore", module="sklearn.gaussian_process")
+            gpr.fit(Xt, yt)
+        self.model_ = gpr
+        self.X_train_ = Xt
+        self.y_train_ = yt
+        self.n_train_ = int(len(idx))
+        self.log_marginal_likelihood_ = float(gpr.log_marginal_likelihood_value_)
+        self.input_range_ = (float(Xt.min()), float(Xt.max()))
+        self.hyperparameters_ = self._hyper()
+        self._sorted = np.sort(Xt[:, 0])
+        return self
+
+    def _subsample(self, x: np.ndarray) -> np.ndarray:
+        n = len(x)
+        k = min(int(self.n_train), n)
+        if self.subsample == "time":
+            return np.unique(np.linspace(0, n - 1, k).round().astype(int))
+        order = np.argsort(x, kind="stable")
+        return np.sort(order[np.unique(np.linspace(0, n - 1, k).round().astype(int))])
+
+    def _hyper(self) -> dict[str, float]:
+        from sklearn.gaussian_process import kernels as K
+
+        out: dict[str, float] = {}
+
+        def walk(k):
+            if isinstance(k, (K.Sum, K.Product)):
+                walk(k.k1)
+                walk(k.k2)
+            elif isinstance(k, K.ConstantKernel):
+                out["signal_std"] = float(np.sqrt(k.constant_value))
+            elif type(k) is K.RBF:
+                out["length_scale"] = float(np.ravel(k.length_scale)[0])
+            elif isinstance(k, K.WhiteKernel):
+                out["noise_std"] = float(np.sqrt(k.noise_level))
+            elif isinstance(k, K.DotProduct):
+                out["linear_sigma_0"] = float(k.sigma_0)
+
+        walk(self.model_.kernel_)
+        return out
+
+    def _check_fitted(self):
+        if not hasattr(self, "model_"):
+            from workbench.errors import WorkbenchError
+
+            raise WorkbenchError("this FrictionGP is not fitted yet; call fit(X, y) first")
+
+    # -------------------------------------------------------------- predict
+    def distance_outside(self, X) -> np.ndarray:
+        """Distance of each query to the nearest training input, in length scales."""
+        self._check_fitted()
+        x = np.asarray(X, dtype=float).reshape(-1)
+        s = self._sorted
+        i = np.clip(np.searchsorted(s, x), 1, len(s) - 1)
+        d = np.minimum(np.abs(x - s[i - 1]), np.abs(x - s[i]))
+        return d / self.hyperparameters_["length_scale"]
+
+    def predict(self, X, return_std: bool = False, warn: bool = True):
+        """Posterior mean (and standard deviation) of tau_R at ``X`` [rad/s].
+
+        The standard deviation is scikit-learn's: it includes the fitted observation
+        noise sigma_eps (WhiteKernel).
+
+        Warns
+        -----
+        ExtrapolationWarning
+            A query lies more than ``extrapolation_margin`` length scales from every
+            training input (the variance there rises towards sigma_f^2 + sigma_eps^2).
+        """
+        self._check_fitted()
+        x = np.asarray(X, dtype=float)
+        if x.ndim == 0:
+            x = x[None]
+        if x.ndim == 1:
+            x = x[:, None]
+        if not np.all(np.isfinite(x)):
+            raise DataError("prediction inputs contain NaN or inf")
+        if warn:
+            far = self.distance_outside(x[:, 0]) > self.extrapolation_margin
+            if far.any():
+                v = float(x[far, 0][np.argmax(np.abs(x[far, 0]))])
+                warnings.warn(
+                    f"GP asked to predict at alpha_dot = {v:.4g} rad/s, "
+                    f"{self.distance_outside([v])[0]:.3g} length scales from the training "
+                    f"inputs (range [{self.input_range_[0]:.4g}, {self.input_range_[1]:.4g}] "
+                    f"rad/s): the prediction is unreliable there ({int(far.sum())} of "
+                    f"{len(far)} queries; see the predictive std)",
+                    ExtrapolationWarning, stacklevel=2)
+        with threadpool_limits(1):
+            return self.model_.predict(x, return_std=return_std)
+
+    # --------------------------------------------------------------- export
+    def casadi_functions(self):
+        """Exact mean and variance as ``ca.Function`` (``z`` (1,) -> mu, var)."""
+        from workbench.gp.export import exact_functions
+
+        self._check_fitted()
+        return exact_functions(self.model_)
+
+    def loop_vector(self, n: int | None = None) -> np.ndarray:
+        """Parametric data of :func:`workbench.gp.export.loop_mean` (3 + 2 n,)."""
+        from workbench.gp.export import loop_vector
+
+        self._check_fitted()
+        return loop_vector(self.model_, n)
+
+    # ------------------------------------------------------------ accuracy
+    def error_vs_true(self, params, n_grid: int = 401, lo: float | None = None,
+                      hi: float | None = None) -> dict[str, Any]:
+        """Error of the mean against the true friction tau_R = -tau(alpha_dot)/(m a^2).
+
+        Evaluated on a grid over the training input range (or [lo, hi]).
+
+        Returns
+        -------
+        dict
+            ``rmse``, ``max_abs_error`` [rad/s^2], ``mean_pred_std`` (mean predicted std
+            over the grid), ``coverage_2sigma`` (fraction of grid points with
+            |error| < 2 std), ``range`` [rad/s], ``true_rms`` (RMS of the true curve).
+        """
+        self._check_fitted()
+        lo = self.input_range_[0] if lo is None else lo
+        hi = self.input_range_[1] if hi is None else hi
+        grid = np.linspace(lo, hi, n_grid)
+        true = true_friction(params, grid)
+        mu, sd = self.predict(grid, return_std=True, warn=False)
+        err = mu - true
+        return {"rmse": float(np.sqrt(np.mean(err ** 2))), "max_abs_error": float(np.abs(err).max()),
+                "mean_pred_std": float(sd.mean()),
+                "coverage_2sigma": float(np.mean(np.abs(err) < 2 * sd)),
+                "range": [float(lo), float(hi)], "true_rms": float(np.sqrt(np.mean(true ** 2)))}
+
+    def __repr__(self) -> str:
+        if hasattr(self, "model_"):
+            h = ", ".join(f"{k}={v:.4g}" for k, v in self.hyperparameters_.items())
+            return f"FrictionGP(kernel={self.kernel!r}, n_train={self.n_train_}, {h})"
+        return f"FrictionGP(kernel={self.kernel!r}, n_train={self.n_train!r}, unfitted)"
+
+
+def true_friction(params, alpha_dot) -> np.ndarray:
+    """The true tau_R(alpha_dot) = -tau/(m a^2) [rad/s^2] of a parameter set's effects.
+
+    Evaluates :func:`workbench.model.symbolic.joint_torque` (at alpha = 0; the built-in
+    effects do not depend on alpha).
+    """
+    from workbench.model import symbolic
+
+    if not hasattr(params, "effects"):
+        raise InputTypeError(f"params must be a Parameters set, got {type(params).__name__}")
+    jt = symbolic.joint_torque(tuple(params.effects))
+    theta = np.asarray(symbolic.effect_vector(params), dtype=float)
+    ad = np.asarray(alpha_dot, dtype=float).reshape(-1)
+    f = jt.map(len(ad))
+    tau = np.asarray(f(np.zeros((1, len(ad))), ad[None, :],
+                       np.tile(theta[:, None], (1, len(ad))))).reshape(-1)
+    m, a = params.plant["m"], params.plant["a"]
+    return -tau / (m * a ** 2)
+
+
+__all__ = ["ExtrapolationWarning", "FrictionGP", "KERNELS", "make_kernel", "true_friction"]

@@ -1,0 +1,218 @@
+"""CasADi export of a trained Gaussian process.
+
+Two forms:
+
+* :func:`kernel_expr` / ``FrictionGP.casadi_functions()``: the exact mean and variance
+  (41) of a fitted scikit-learn ``GaussianProcessRegressor`` as ``ca.Function`` objects,
+  built from its kernel tree (``ConstantKernel``, ``RBF``, ``WhiteKernel``,
+  ``DotProduct``, sums and products) and its training data, with the target
+  normalisation undone. They match ``predict(..., return_std=True)``.
+* :func:`loop_mean`: the same mean in a *parametric* form whose training data are an
+  input, ``mu(z) = c0 + c1 z + sum_i w_i exp(-(z - Z_i)^2 / (2 l^2))``. Every kernel of
+  the form ``C * RBF(l) [+ DotProduct(sigma_0)] [+ White]`` reduces to it (the
+  DotProduct part contributes sigma_0^2 sum alpha_i + z sum alpha_i Z_i). The
+  simulation loop uses this form, so one compiled step function serves any trained GP
+  (and a CasADi ``map`` can run GPs of different runs side by side).
+"""
+
+from __future__ import annotations
+
+from functools import lru_cache
+
+import casadi as ca
+import numpy as np
+
+from workbench.errors import OptionError
+
+
+def loop_layout(n: int) -> dict[str, slice]:
+    """Positions in the parametric GP vector of length 3 + 2 n."""
+    return {"c0": slice(0, 1), "c1": slice(1, 2), "inv2l2": slice(2, 3),
+            "w": slice(3, 3 + n), "Z": slice(3 + n, 3 + 2 * n)}
+
+
+@lru_cache(maxsize=None)
+def loop_mean(n: int) -> ca.Function:
+    """``gp_mean(z, gp) -> mu``: the parametric GP mean with ``n`` centres.
+
+    Parameters
+    ----------
+    n : int
+        Number of kernel centres (training points; unused centres get w_i = 0).
+
+    Notes
+    -----
+    ``gp`` = [c0, c1, 1/(2 l^2), w_1..w_n, Z_1..Z_n].
+    """
+    z = ca.SX.sym("z")
+    gp = ca.SX.sym("gp", 3 + 2 * n)
+    lay = loop_layout(n)
+    w, Z = gp[lay["w"]], gp[lay["Z"]]
+    mu = gp[0] + gp[1] * z
+    if n:
+        mu = mu + ca.dot(w, ca.exp(-((z - Z) ** 2) * gp[2]))
+    return ca.Function("gp_mean", [z, gp], [mu], ["z", "gp"], ["mu"])
+
+
+def _k(kernel, A: ca.SX, B: np.ndarray, same: bool):
+    """Kernel matrix k(A, B) as SX, A symbolic (1 x d rows), B numeric (n x d).
+
+    ``same`` is True only for the diagonal k(z, z) (where WhiteKernel contributes).
+    """
+    from sklearn.gaussian_process import kernels as K
+
+    if isinstance(kernel, K.Sum):
+        return _k(kernel.k1, A, B, same) + _k(kernel.k2, A, B, same)
+    if isinstance(kernel, K.Product):
+        return _k(kernel.k1, A, B, same) * _k(kernel.k2, A, B, same)
+    if isinstance(kernel, K.ConstantKernel):
+        return kernel.constant_value * ca.DM.ones(1, B.shape[0])
+    if isinstance(kernel, K.WhiteKernel):
+        return kernel.noise_level * ca.DM.ones(1, B.shape[0]) if same else ca.DM.zeros(1, B.shape[0])
+    if type(kernel) is K.RBF:
+        ls = np.broadcast_to(np.asarray(kernel.length_scale, dtype=float), (B.shape[1],))
+        d2 = 0
+        for j in range(B.shape[1]):
+            d2 = d2 + ((A[j] - ca.DM(B[:, j]).T) / ls[j]) ** 2
+        return ca.exp(-0.5 * d2)
+    if isinstance(kernel, K.DotProduct):
+        out = kernel.sigma_0 ** 2
+        for j in range(B.shape[1]):
+            out = out + A[j] * ca.DM(B[:, j]).T
+        return out * ca.DM.ones(1, B.shape[0])
+    raise OptionError(f"cannot export kernel {kernel!r} to CasADi; supported: sums and "
+                      "products of ConstantKernel, RBF, WhiteKernel, DotProduct")
+
+
+def kernel_expr(kernel, z: ca.SX, Z: np.ndarray) -> ca.SX:
+    """k(z, Z) for a symbolic input row ``z`` (d,) against training inputs ``Z`` (n, d)."""
+    return _k(kernel, z, np.asarray(Z, dtype=float), same=False)
+
+
+def exact_functions(model) -> tuple[ca.Function, ca.Function]:
+    """Mean and variance of a fitted ``GaussianProcessRegressor`` as ``ca.Function``.
+
+    Parameters
+    ----------
+    model : sklearn.gaussian_process.GaussianProcessRegressor
+        Fitted, with a scalar target.
+
+    Returns
+    -------
+    mean : ca.Function ``gp_mean_exact(z) -> mu`` (z of shape (d,))
+    var : ca.Function ``gp_var_exact(z) -> var``, the predictive variance as
+        ``predict(return_std=True)`` gives it (including the WhiteKernel noise level
+        if the kernel has one).
+    """
+    from scipy.linalg import solve_triangular
+
+    Z = np.asarray(model.X_train_, dtype=float)
+    d = Z.shape[1]
+    z = ca.SX.sym("z", d)
+    kstar = kernel_expr(model.kernel_, z, Z)                       # (1, n)
+    alpha = np.asarray(model.alpha_, dtype=float).reshape(-1)
+    ymean = float(np.ravel(model._y_train_mean)[0])
+    ystd = float(np.ravel(model._y_train_std)[0])
+    mu = ymean + ystd * ca.mtimes(kstar, ca.DM(alpha))
+    # as scikit-learn: V = L^-1 k(Z, z), var = k(z, z) - |V|^2 (better conditioned than
+    # forming K^-1)
+    Linv = solve_triangular(model.L_, np.eye(model.L_.shape[0]), lower=True)
+    V = ca.mtimes(ca.DM(Linv), kstar.T)
+    kzz = _diag(model.kernel_, z)       # k(z, z), WhiteKernel included as sklearn does
+    var = (kzz - ca.sumsqr(V)) * ystd ** 2
+    return (ca.Function("gp_mean_exact", [z], [mu], ["z"], ["mu"]),
+            ca.Function("gp_var_exact", [z], [ca.fmax(var, 0)], ["z"], ["var"]))
+
+
+def _diag(kernel, z):
+    from sklearn.gaussian_process import kernels as K
+
+    if isinstance(kernel, K.Sum):
+        return _diag(kernel.k1, z) + _diag(kernel.k2, z)
+    if isinstance(kernel, K.Product):
+        return _diag(kernel.k1, z) * _diag(kernel.k2, z)
+    if isinstance(kernel, K.ConstantKernel):
+        return ca.SX(kernel.constant_value)
+    if isinstance(kernel, K.WhiteKernel):
+        return ca.SX(kernel.noise_level)
+    if type(kernel) is K.RBF:
+        return ca.SX(1.0)
+    if isinstance(kernel, K.DotProduct):
+        return kernel.sigma_0 ** 2 + ca.dot(z, z)
+    raise OptionError(f"cannot export kernel {kernel!r} to CasADi")
+
+
+def loop_vector(model, n: int | None = None) -> np.ndarray:
+    """The parametric vector of :func:`loop_mean` for a fitted 1-D model.
+
+    Parameters
+    ----------
+    model : GaussianProcessRegressor
+        Fitted on 1-D inputs with a kernel ``C * RBF [+ DotProduct] [+ White]`` (in any
+        order of the sum).
+    n : int, optional
+        Number of centres of the loop function (>= number of training points; the
+        extra centres get zero weight). Default: the number of training points.
+
+    Raises
+    ------
+    OptionError
+        A kernel outside that family, or multi-dimensional inputs.
+    """
+    from sklearn.gaussian_process import kernels as K
+
+    Z = np.asarray(model.X_train_, dtype=float)
+    if Z.shape[1] != 1:
+        raise OptionError(f"the loop form needs 1-D inputs; the model has {Z.shape[1]}")
+    n_train = Z.shape[0]
+    n = n_train if n is None else int(n)
+    if n < n_train:
+        raise OptionError(f"n = {n} centres is fewer than the {n_train} training points")
+    terms = []
+
+    def flat(k):
+        if isinstance(k, K.Sum):
+            flat(k.k1)
+            flat(k.k2)
+        else:
+            terms.append(k)
+
+    flat(model.kernel_)
+    alpha = np.asarray(model.alpha_, dtype=float).reshape(-1)
+    ymean = float(np.ravel(model._y_train_mean)[0])
+    ystd = float(np.ravel(model._y_train_std)[0])
+    c0, c1, scale, inv2l2 = ymean, 0.0, None, 1.0
+    for t in terms:
+        if isinstance(t, K.WhiteKernel):
+            continue
+        if isinstance(t, K.DotProduct):
+            c0 += ystd * t.sigma_0 ** 2 * alpha.sum()
+            c1 += ystd * float(alpha @ Z[:, 0])
+            continue
+        if isinstance(t, K.Product):
+            parts = [t.k1, t.k2]
+            const = [q for q in parts if isinstance(q, K.ConstantKernel)]
+            rbf = [q for q in parts if type(q) is K.RBF]
+            if len(const) == 1 and len(rbf) == 1 and scale is None:
+                scale = const[0].constant_value
+                inv2l2 = 1.0 / (2.0 * float(np.ravel(rbf[0].length_scale)[0]) ** 2)
+                continue
+        if type(t) is K.RBF and scale is None:
+            scale = 1.0
+            inv2l2 = 1.0 / (2.0 * float(np.ravel(t.length_scale)[0]) ** 2)
+            continue
+        raise OptionError(f"kernel term {t!r} is outside the loop family "
+                          "C * RBF [+ DotProduct] [+ White]")
+    vec = np.zeros(3 + 2 * n)
+    lay = loop_layout(n)
+    vec[0], vec[1], vec[2] = c0, c1, inv2l2
+    if scale is not None:
+        vec[lay["w"]][:n_train] = ystd * scale * alpha
+        vec[lay["Z"]][:n_train] = Z[:, 0]
+    # padding centres sit at the first training input with zero weight
+    if n > n_train and n_train:
+        vec[lay["Z"]][n_train:] = Z[0, 0]
+    return vec
+
+
+__all__ = ["exact_functions", "kernel_expr", "loop_layout", "loop_mean", "loop_vector"]

@@ -1,0 +1,28 @@
+"""Closed-loop simulation of the rig and the paper's experiment (Sect. 5-6).
+
+Python API (stable, used by notebooks and the design-review report):
+
+``simulate_swingup(params, seed)`` -> SimResult
+    Energy-based swing-up from hanging rest, hand-over, return to the centre.
+``track(params, trajectory, compensation="none"|"observer"|"gp", gp=None, seed=0)`` -> SimResult
+    A tracking run; the three modes share one compiled step function.
+``workbench.gp.train_gp(swingup_result, n_train=300)`` -> FrictionGP
+``reproduce(params, seed)`` -> ReproduceResult
+    The whole experiment and its JSON summary (``.summary``).
+``sweep(...)`` -> SweepResult
+    Where the GP helps: friction, noise, s_O, trajectory speed, training size.
+``plot_*``
+    Figures corresponding to the paper's Figs. 3-7 and the sweep (separate from computing).
+"""
+
+from workbench.gp import FrictionGP, train_gp
+from workbench.sim.controller import MODES
+from workbench.sim.experiment import (
+    ReproduceResult, check_seed, integration_check, loop_for, reproduce, simulate_swingup, track,
+)
+from workbench.sim.loop import SimResult
+from workbench.sim.planner import Move, Trajectory, paper_trajectory, plan
+
+__all__ = ["FrictionGP", "MODES", "Move", "ReproduceResult", "SimResult", "Trajectory",
+           "check_seed", "integration_check", "loop_for", "paper_trajectory", "plan",
+           "reproduce", "simulate_swingup", "track", "train_gp"]

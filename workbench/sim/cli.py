@@ -1,0 +1,129 @@
+"""``workbench reproduce`` and ``workbench sweep``: the paper's experiment on the simulated rig."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from workbench.clitools import add_params_arg, format_table, load, write_json
+
+
+def register(sub) -> None:
+    p = sub.add_parser(
+        "reproduce",
+        help="swing-up, GP learning, GP- vs observer-based compensation (Sect. 5-6)",
+        description="Run the paper's experiment on the simulated rig: energy-based swing-up "
+                    "from hanging rest, GP learning from the observer's estimates, and the "
+                    "same trajectory tracked with no, observer-based and GP-based "
+                    "compensation. Writes the figures (Figs. 3-7), a comparison table and a "
+                    "JSON summary.")
+    add_params_arg(p)
+    p.add_argument("--seed", type=int, default=0, help="noise and optimiser seed (default 0)")
+    p.add_argument("--json", metavar="FILE", default=None,
+                   help="JSON summary (default OUT/reproduce.json)")
+    p.add_argument("--out", metavar="DIR", default="reports/reproduce",
+                   help="output directory for figures and table (default reports/reproduce)")
+    p.add_argument("--n-train", type=int, default=300, help="GP training points (default 300)")
+    p.add_argument("--no-figures", action="store_true", help="skip the figures")
+    p.add_argument("--no-integration-check", action="store_true",
+                   help="skip the finer-step and CVODES accuracy check")
+    p.set_defaults(func=run_reproduce)
+
+    s = sub.add_parser(
+        "sweep",
+        help="where does the GP help? friction, noise, s_O, speed, GP size, epsilon",
+        description="One-at-a-time sweep around the parameter set: for each point and seed a "
+                    "swing-up, a GP fit and three tracking runs. Writes a figure, a table "
+                    "and JSON.")
+    add_params_arg(s)
+    s.add_argument("--seed", type=int, default=0, help="first noise seed (default 0)")
+    s.add_argument("--seeds", type=int, default=3, help="seeds per point (default 3)")
+    s.add_argument("--dims", default=None,
+                   help="comma-separated dimensions (default all: friction_scale,noise_std,"
+                        "s_O,speed,n_train,epsilon)")
+    s.add_argument("--n-train", type=int, default=300, help="nominal GP size (default 300)")
+    s.add_argument("--out", metavar="DIR", default="reports/sweep",
+                   help="output directory (default reports/sweep)")
+    s.add_argument("--json", metavar="FILE", default=None,
+                   help="JSON rows (default OUT/sweep.json)")
+    s.add_argument("--no-progress", action="store_true", help="no progress bar")
+    s.set_defaults(func=run_sweep)
+
+
+def run_reproduce(args) -> int:
+    from workbench.sim.experiment import reproduce
+    from workbench.sim.plots import plot_all
+
+    prm = load(args)
+    out = Path(args.out)
+    res = reproduce(prm, seed=args.seed, n_train=args.n_train,
+                    check_integration=not args.no_integration_check)
+    sm = res.summary
+    rows = [{"compensation": m,
+             "max |y - y_d| [mm]": f"{1e3 * sm['max_tracking_error'][m]:.3f}",
+             "rms [mm]": f"{1e3 * sm['rms_tracking_error'][m]:.3f}",
+             "status": sm["status"][m]} for m in ("none", "observer", "gp")]
+    if "gp_alternative" in sm:
+        ga = sm["gp_alternative"]
+        rows.append({"compensation": f"gp ({ga['kernel']}, aligned {ga['delay_s']:.3g} s)",
+                     "max |y - y_d| [mm]": f"{1e3 * ga['max_tracking_error']:.3f}",
+                     "rms [mm]": f"{1e3 * ga['rms_tracking_error']:.3f}", "status": "ok"})
+    table = format_table(rows, ["compensation", "max |y - y_d| [mm]", "rms [mm]", "status"])
+    sw, g = sm["swingup"], sm["gp"]
+    lines = [
+        f"Reproduction of Sect. 6 (seed {sm['seed']}, params sha256 {sm['params_digest'][:16]})",
+        table,
+        f"GP vs observer, max error: {sm['reduction_percent']:+.1f} % "
+        f"(positive = GP better; the paper reports about +40 %)",
+        f"GP vs observer, RMS error: {sm['reduction_percent_rms']:+.1f} %",
+        f"swing-up: hand-over at {sw['time_s']} s, max |x| = {sw['max_abs_x']:.3f} m "
+        f"(rail half-length {sw['rail_half_length']:.3f} m), status {sw['status']}",
+        f"GP ({g['kernel']}): n_train = {g['n_train']} of {g['n_available']} samples, "
+        + ", ".join(f"{k} = {v:.4g}" for k, v in g["hyperparameters"].items())
+        + f"; rmse vs true tau_R = {g['rmse_vs_true']:.4g} rad/s^2 "
+          f"(true RMS {g['true_rms']:.4g}), mean predicted std {g['mean_predicted_std']:.4g}",
+    ]
+    for w in sm["warnings"]:
+        lines.append(f"warning: {w}")
+    if not args.no_figures:
+        figs = plot_all(res, out)
+        sm["figures"] = {k: str(v) for k, v in figs.items()}
+    from workbench.model.params import atomic_write_text
+
+    atomic_write_text(out / "comparison.txt", "\n".join(lines) + "\n")
+    sm["runtime_s"] = res.runtime_s
+    jpath = Path(args.json) if args.json else out / "reproduce.json"
+    write_json(jpath, sm)
+    print("\n".join(lines))
+    print(f"runtime {res.runtime_s:.2f} s; wrote {jpath}" + ("" if args.no_figures else f" and figures in {out}/"))
+    return 0
+
+
+def run_sweep(args) -> int:
+    from workbench.errors import OptionError
+    from workbench.model.params import atomic_write_text
+    from workbench.sim.plots import plot_sweep
+    from workbench.sim.sweep import DEFAULT_DIMS, sweep
+
+    prm = load(args)
+    dims = None
+    if args.dims:
+        names = [d.strip() for d in args.dims.split(",") if d.strip()]
+        bad = [d for d in names if d not in DEFAULT_DIMS]
+        if bad:
+            raise OptionError(f"unknown sweep dimension(s) {bad}; expected from {list(DEFAULT_DIMS)}")
+        dims = {d: DEFAULT_DIMS[d] for d in names}
+    res = sweep(prm, seed=args.seed, n_seeds=args.seeds, dims=dims, n_train=args.n_train,
+                progress=not args.no_progress)
+    out = Path(args.out)
+    fig = plot_sweep(res, out / "sweep.png")
+    table = res.table()
+    head = (f"Sweep (medians over seeds {res.seeds}); {res.n_runs} closed-loop runs in "
+            f"{res.runtime_s:.1f} s. 'GP vs obs' > 0: the GP-based compensation has the "
+            "smaller max tracking error.")
+    atomic_write_text(out / "sweep.txt", head + "\n" + table + "\n")
+    jpath = Path(args.json) if args.json else out / "sweep.json"
+    write_json(jpath, res.to_dict())
+    print(head)
+    print(table)
+    print(f"wrote {jpath}, {out / 'sweep.txt'} and {fig}")
+    return 0

@@ -1,0 +1,90 @@
+"""Compile CasADi functions to machine code once and cache the shared library.
+
+The closed-loop simulation evaluates one composed step function (plant, observer,
+controller, GP) many thousand times; CasADi's virtual machine is about 20-50 times
+slower than the generated C code. :func:`compiled` generates C code for a function,
+compiles it with ``gcc -O2`` into a cache directory keyed by a hash of the code, and
+loads it with :func:`casadi.external`. A second call (or a second process) with the
+same function reuses the library, so the compile cost (about a second) is paid once.
+
+Environment
+-----------
+``WORKBENCH_CACHE``
+    Cache directory (default ``~/.cache/workbench/casadi``).
+``WORKBENCH_JIT=0``
+    Do not compile; return the function itself (CasADi's virtual machine).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import shutil
+import subprocess
+import tempfile
+import warnings
+from pathlib import Path
+
+import casadi as ca
+
+_FLAGS = ("-O2", "-fPIC", "-shared", "-fno-math-errno")
+_MEMO: dict[str, ca.Function] = {}
+
+
+def cache_dir() -> Path:
+    """The directory holding compiled libraries (created on demand)."""
+    root = os.environ.get("WORKBENCH_CACHE")
+    p = Path(root) if root else Path.home() / ".cache" / "workbench" / "casadi"
+    p.mkdir(parents=True, exist_ok=True)
+    return p
+
+
+def compiler_available() -> bool:
+    """Whether compilation is requested (``WORKBENCH_JIT`` != 0) and gcc is on the PATH."""
+    return os.environ.get("WORKBENCH_JIT", "1") != "0" and shutil.which("gcc") is not None
+
+
+def compiled(f: ca.Function) -> ca.Function:
+    """The function ``f`` as compiled machine code (same inputs, outputs and names).
+
+    Parameters
+    ----------
+    f : casadi.Function
+        Any CasADi function that supports code generation.
+
+    Returns
+    -------
+    casadi.Function
+        An external function loaded from the cached shared library, or ``f`` itself
+        when no compiler is available (a :class:`RuntimeWarning` says so).
+    """
+    if not compiler_available():
+        return f
+    with tempfile.TemporaryDirectory(prefix="wb_cg_") as tmp:
+        cg = ca.CodeGenerator(f"{f.name()}.c", {"with_header": False})
+        cg.add(f)
+        src = Path(cg.generate(tmp + os.sep))
+        code = src.read_bytes()
+        key = hashlib.sha256(code + repr(_FLAGS).encode() + ca.__version__.encode()).hexdigest()[:20]
+        if key in _MEMO:
+            return _MEMO[key]
+        so = cache_dir() / f"{f.name()}_{key}.so"
+        if not so.exists():
+            out_tmp = so.with_name(f".{so.name}.{os.getpid()}.tmp")
+            try:
+                subprocess.run(["gcc", *_FLAGS, "-o", str(out_tmp), str(src), "-lm"],
+                               check=True, capture_output=True, text=True)
+                os.replace(out_tmp, so)   # atomic: concurrent processes never see half a file
+            except (subprocess.CalledProcessError, OSError) as exc:
+                msg = getattr(exc, "stderr", "") or str(exc)
+                warnings.warn(f"compiling {f.name()} failed, using CasADi's virtual machine "
+                              f"(slower): {msg[:500]}", RuntimeWarning, stacklevel=2)
+                if out_tmp.exists():
+                    out_tmp.unlink()
+                return f
+    ext = ca.external(f.name(), str(so))
+    _MEMO[key] = ext
+    return ext
+
+
+__all__ = ["compiled", "cache_dir", "compiler_available"]

@@ -1,0 +1,515 @@
+"""The paper's experiment (Sect. 5.2 and 6) on the simulated rig.
+
+* :func:`simulate_swingup`: energy-based swing-up from the hanging rest position with
+  the observer running, hand-over to the tracking controller, return to the centre.
+* :func:`workbench.gp.train_gp`: GP of tau_R_hat over alpha_dot_hat from that run.
+* :func:`track`: a tracking run with compensation ``"none"``, ``"observer"``, ``"gp"``
+  (or ``"oracle"``, the true tau_R, for tests), all through one compiled step function.
+* :func:`reproduce`: all of it, the comparison and the JSON summary.
+"""
+
+from __future__ import annotations
+
+import math
+import time as _time
+import warnings
+from dataclasses import dataclass, field
+from functools import lru_cache
+from typing import Any
+
+import numpy as np
+
+from workbench.errors import DomainError, InputTypeError, OptionError
+from workbench.model import symbolic
+from workbench.model.params import Parameters
+from workbench.sim.controller import MODES
+from workbench.sim.loop import (
+    RECORD_LAYOUT, SETTINGS_LAYOUT, STATE_LAYOUT, ClosedLoop, SimResult, settings_vector,
+)
+from workbench.sim.planner import Trajectory, paper_trajectory
+
+_RI = {n: i for i, n in enumerate(RECORD_LAYOUT)}
+
+
+# ----------------------------------------------------------------- helpers
+def check_seed(seed: Any) -> int:
+    """Validate a random seed: a non-negative integer.
+
+    Raises
+    ------
+    InputTypeError
+        Not an integer (a bool is refused).
+    OptionError
+        Negative or too large.
+    """
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)):
+        raise InputTypeError(f"seed must be a non-negative integer, got {seed!r} "
+                             f"({type(seed).__name__})")
+    if not 0 <= int(seed) < 2 ** 63:
+        raise OptionError(f"seed = {seed!r} must lie in [0, 2**63)")
+    return int(seed)
+
+
+def _params(params) -> Parameters:
+    if params is None:
+        return Parameters.default()
+    if not isinstance(params, Parameters):
+        raise InputTypeError(f"params must be a workbench Parameters set, got "
+                             f"{type(params).__name__}")
+    return params
+
+
+def _mode(compensation: Any) -> str:
+    if not isinstance(compensation, str) or compensation not in MODES:
+        raise OptionError(f"unknown compensation mode {compensation!r}; expected one of "
+                          f"{list(MODES)}")
+    return compensation
+
+
+@lru_cache(maxsize=None)
+def loop_for(effect_names: tuple[str, ...], n_gp: int, n_sub: int = 2) -> ClosedLoop:
+    """The (cached) compiled closed loop for a truth model and GP size.
+
+    Every compensation mode of a given truth model and GP size uses this one object
+    (the mode is an input of its step function).
+    """
+    return ClosedLoop(effect_names, n_gp=n_gp, n_sub=n_sub)
+
+
+def _gp_data(gp, compensation: str) -> tuple[int, np.ndarray]:
+    from workbench.gp import FrictionGP
+
+    if gp is None:
+        if compensation == "gp":
+            raise OptionError("compensation='gp' needs a trained GP: pass gp=train_gp(...)")
+        return 0, np.zeros(3)
+    if not isinstance(gp, FrictionGP) or not hasattr(gp, "model_"):
+        raise InputTypeError(f"gp must be a fitted FrictionGP, got {gp!r}")
+    return gp.n_train_, gp.loop_vector()
+
+
+def _noise(params: Parameters, seed: int, n: int) -> np.ndarray:
+    rng = np.random.default_rng(seed)
+    W = np.zeros((6, n))
+    W[0] = params.sim["noise_std_alpha"] * rng.standard_normal(n)
+    W[1] = params.sim["noise_std_x"] * rng.standard_normal(n)
+    return W
+
+
+def _result(params: Parameters, S: np.ndarray, R: np.ndarray, k_fail, msg: str, mode: str,
+            seed: int, info: dict) -> SimResult:
+    Ts = params.design["sample_time"]
+    n = R.shape[1]
+    rec = {name: R[i].copy() for i, name in enumerate(RECORD_LAYOUT)}
+    status, t_fail = "ok", None
+    if k_fail is not None:
+        status, t_fail = "diverged", k_fail * Ts
+    res = SimResult(
+        time=np.arange(n) * Ts, states=R[0:4].T.copy(), inputs=rec["u"], outputs=rec["y"],
+        reference=rec["y_ref"], estimates=R[4:9].T.copy(),
+        measurements=np.column_stack([rec["alpha_m"], rec["x_m"]]), record=rec,
+        phase=rec["phase"], mode=mode, status=status, message=msg or "completed",
+        t_fail=t_fail, seed=seed, params_digest=params.digest(), info=info)
+    res.info["final_loop_state"] = dict(zip(STATE_LAYOUT, S[:, -1].tolist())) if S.size else {}
+    return res
+
+
+def _run(params, loop: ClosedLoop, s0, W, mode, gpvec, settings, check_fall=True):
+    p = params.vector()
+    theta = np.asarray(symbolic.effect_vector(params), dtype=float)
+    q = settings_vector(params, mode, **settings)
+    S, R, k, msg = loop.run(s0, W, p, theta, q, gpvec, params.plant["rail_length"] / 2,
+                            check_fall)
+    return S, R, k, msg, dict(zip(SETTINGS_LAYOUT, q.tolist()))
+
+
+# --------------------------------------------------------------- swing-up
+def simulate_swingup(params: Parameters | None = None, seed: int = 0, duration: float = 12.0,
+                     compensation: str = "observer", gp=None, n_sub: int = 2,
+                     **settings: float) -> SimResult:
+    """Energy-based swing-up from alpha(0) = -pi, alpha_dot(0) = 0, then hand-over.
+
+    The swing-up law is :func:`workbench.design.swingup.swingup_rail` (derived energy
+    law aimed at E_up (1 + energy_margin), rail keeping, kick); the observer runs from
+    t = 0. At the hand-over the tracking controller takes over (blended over
+    blend_time) and brings the end mass back to y = 0 over return_time.
+
+    Parameters
+    ----------
+    params : Parameters, optional
+        Default set when omitted.
+    seed : int
+        Seed of the measurement noise.
+    duration : float
+        Simulated time [s].
+    compensation : str
+        Disturbance compensation used after the hand-over (``"observer"`` as in the
+        paper's learning phase; ``"none"``, ``"gp"``).
+    gp : FrictionGP, optional
+        Needed for ``compensation="gp"``.
+    n_sub : int
+        Plant RK4 sub-steps per sample.
+    **settings
+        Loop settings by name (:data:`~workbench.sim.loop.SETTINGS_LAYOUT`), e.g.
+        ``energy_margin=0.1``, ``rail_omega=0.8``, ``kick_accel=3.0``.
+
+    Returns
+    -------
+    SimResult
+        ``status`` is ``"ok"``, ``"no_handover"`` (never reached the band) or
+        ``"diverged"``; ``info["t_switch"]`` is the hand-over time [s].
+    """
+    prm = _params(params)
+    seed = check_seed(seed)
+    mode = _mode(compensation)
+    if not (np.isfinite(duration) and duration > 0):
+        raise DomainError(f"duration = {duration!r} s must be positive")
+    n_gp, gpvec = _gp_data(gp, mode)
+    loop = loop_for(tuple(prm.effects), n_gp, int(n_sub))
+    Ts = prm.design["sample_time"]
+    n = int(round(duration / Ts))
+    W = _noise(prm, seed, n)
+    s0 = np.zeros(len(STATE_LAYOUT))
+    s0[STATE_LAYOUT.index("alpha")] = -math.pi
+    s0[STATE_LAYOUT.index("alpha_hat")] = -math.pi
+    t0 = _time.perf_counter()
+    S, R, k, msg, q = _run(prm, loop, s0, W, mode, gpvec, settings)
+    res = _result(prm, S, R, k, msg, mode, seed, {"kind": "swingup", "n_sub": int(n_sub),
+                                                  "loop_settings": q, "loop_id": id(loop.fn)})
+    res.info["runtime_s"] = _time.perf_counter() - t0
+    _swingup_info(prm, res)
+    return res
+
+
+def _swingup_info(prm: Parameters, res: SimResult) -> None:
+    """Hand-over time, rail use, input at the hand-over and the energy budget."""
+    from workbench.design.derive import functions
+
+    sw = np.flatnonzero(res.record["switch"] > 0.5)
+    half = prm.plant["rail_length"] / 2
+    info = res.info
+    info["rail_half_length"] = half
+    info["max_abs_x"] = float(np.abs(res.states[:, 2]).max())
+    if len(sw) == 0:
+        info["t_switch"] = None
+        if res.status == "ok":
+            res.status = "no_handover"
+            res.message = (f"no hand-over within {res.time[-1] + res.time[1]:.3g} s: the "
+                           "pendulum never entered the band with the energy close to E_up")
+        pre = np.ones(len(res.time), bool)
+    else:
+        k = int(sw[0])
+        info["t_switch"] = float(res.time[k])
+        pre = np.arange(len(res.time)) < k
+        blend = info["loop_settings"]["blend_time"] + 0.05
+        win = (res.time >= res.time[k] - 0.01) & (res.time <= res.time[k] + blend)
+        du = np.abs(np.diff(res.inputs))
+        info["handover_max_du"] = float(du[win[1:]].max()) if win[1:].any() else 0.0
+        info["handover_max_abs_u"] = float(np.abs(res.inputs[win]).max())
+        info["handover_saturated"] = bool(np.abs(res.record["u_unsat"][win]).max()
+                                          > prm.plant["u_max"])
+        info["swingup_max_du"] = float(du[:max(k - 1, 1)].max())
+    info["max_abs_x_swingup"] = float(np.abs(res.states[pre, 2]).max())
+    info["max_abs_u_swingup"] = float(np.abs(res.inputs[pre]).max())
+    # energy budget of the swing-up: input through each part of the command
+    f = functions()["energy_rate"]
+    npre = int(pre.sum())
+    if npre > 1:
+        Ts = prm.design["sample_time"]
+        X = res.states[pre].T
+        _Edot, dEdv = f.map(npre)(X, np.zeros((1, npre)), np.zeros((1, npre)),
+                                  np.tile(prm.vector()[:, None], (1, npre)))
+        dEdv = np.asarray(dEdv).ravel()
+        parts = {k: float(np.sum(dEdv * res.record[k][pre]) * Ts)
+                 for k in ("v_E", "v_rail", "v_kick")}
+        info["energy_input_J"] = parts
+        info["E_up_J"] = prm.plant["m"] * prm.plant["g"] * prm.plant["a"]
+
+
+# --------------------------------------------------------------- tracking
+def track(params: Parameters | None = None, trajectory: Trajectory | None = None,
+          compensation: str = "none", gp=None, seed: int = 0, n_sub: int = 2,
+          initial_state=None, **settings: float) -> SimResult:
+    """Track a desired output trajectory from the upright rest position.
+
+    Parameters
+    ----------
+    params : Parameters, optional
+    trajectory : Trajectory, optional
+        Default :func:`~workbench.sim.planner.paper_trajectory` (12 s).
+    compensation : {"none", "observer", "gp", "oracle"}
+        Source of tau in (37): nothing, the observer's estimate, the GP prediction at the
+        estimated alpha_dot, or the true tau_R (an oracle, for tests).
+    gp : FrictionGP, optional
+        Needed for ``"gp"``; when given, every mode uses the same compiled loop.
+    seed : int
+        Seed of the measurement noise (same seed: same noise in every mode).
+    n_sub : int
+        Plant RK4 sub-steps per sample.
+    initial_state : array_like, shape (4,), optional
+        True initial state [alpha, alpha_dot, x, x_dot] (default: upright at rest at
+        y_d(0)); the observer starts from the measured alpha, x and zero rates.
+    **settings
+        Loop settings by name.
+
+    Returns
+    -------
+    SimResult
+        ``status`` ``"diverged"`` with ``message`` and ``t_fail`` if the pendulum fell,
+        the carriage left the rail or a value became non-finite; the data up to that
+        sample are kept.
+
+    Warns
+    -----
+    ExtrapolationWarning
+        With ``"gp"``, when the run drove alpha_dot_hat far outside the GP's training
+        inputs (``info["gp_max_std"]`` gives the largest predicted std).
+    """
+    prm = _params(params)
+    seed = check_seed(seed)
+    mode = _mode(compensation)
+    traj = paper_trajectory(prm) if trajectory is None else trajectory
+    if not isinstance(traj, Trajectory):
+        raise InputTypeError(f"trajectory must be a Trajectory, got {type(traj).__name__}")
+    Ts = prm.design["sample_time"]
+    if abs(traj.sample_time - Ts) > 1e-15:
+        raise DomainError(f"trajectory sample time {traj.sample_time!r} s differs from "
+                          f"design.sample_time = {Ts!r} s")
+    n_gp, gpvec = _gp_data(gp, mode)
+    loop = loop_for(tuple(prm.effects), n_gp, int(n_sub))
+    n = len(traj.time)
+    W = _noise(prm, seed, n)
+    W[2:6] = traj.y_d.T
+    s0 = np.zeros(len(STATE_LAYOUT))
+    X0 = np.array([0.0, 0.0, traj.y_d[0, 0], 0.0]) if initial_state is None else \
+        np.asarray(initial_state, dtype=float).reshape(-1)
+    if X0.shape != (4,) or not np.all(np.isfinite(X0)):
+        raise DomainError(f"initial_state must be 4 finite numbers, got {initial_state!r}")
+    s0[0:4] = X0
+    s0[4], s0[6] = X0[0], X0[2]
+    s0[STATE_LAYOUT.index("phase")] = 1.0
+    s0[STATE_LAYOUT.index("t_switch")] = -1e3     # hand-over blend long finished
+    t0 = _time.perf_counter()
+    S, R, k, msg, q = _run(prm, loop, s0, W, mode, gpvec, settings)
+    res = _result(prm, S, R, k, msg, mode, seed,
+                  {"kind": "tracking", "n_sub": int(n_sub), "speed": traj.speed,
+                   "loop_settings": q, "n_gp": n_gp, "loop_id": id(loop.fn)})
+    res.info["runtime_s"] = _time.perf_counter() - t0
+    e = res.tracking_error
+    res.info["max_tracking_error"] = float(np.abs(e).max())
+    res.info["rms_tracking_error"] = float(np.sqrt(np.mean(e ** 2)))
+    res.info["max_abs_x"] = float(np.abs(res.states[:, 2]).max())
+    res.info["max_abs_alpha"] = float(np.abs(res.states[:, 0]).max())
+    res.info["saturated_fraction"] = float(np.mean(np.abs(res.record["u_unsat"])
+                                                   > prm.plant["u_max"]))
+    if mode == "gp":
+        _gp_extrapolation(gp, res)
+    return res
+
+
+def _gp_extrapolation(gp, res: SimResult) -> None:
+    from workbench.gp import ExtrapolationWarning
+
+    ad = res.estimates[::10, 1]
+    _mu, sd = gp.predict(ad, return_std=True, warn=False)
+    dist = gp.distance_outside(ad)
+    res.info["gp_max_std"] = float(sd.max())
+    res.info["gp_max_distance_length_scales"] = float(dist.max())
+    if dist.max() > gp.extrapolation_margin:
+        k = int(np.argmax(dist))
+        warnings.warn(f"GP compensation at t = {res.time[::10][k]:.3f} s used "
+                      f"alpha_dot_hat = {ad[k]:.4g} rad/s, {dist[k]:.3g} length scales outside "
+                      f"the training inputs {gp.input_range_}; predicted std there "
+                      f"{sd[k]:.3g} rad/s^2", ExtrapolationWarning, stacklevel=2)
+
+
+# --------------------------------------------------------------- reproduce
+@dataclass
+class ReproduceResult:
+    """Everything :func:`reproduce` computed.
+
+    Attributes
+    ----------
+    summary : dict
+        The JSON summary (see :func:`reproduce`).
+    swingup : SimResult
+    gp : FrictionGP
+        The paper's kernel (40).
+    tracking : dict of str to SimResult
+        ``"none"``, ``"observer"``, ``"gp"`` on the same trajectory and noise.
+    trajectory : Trajectory
+    gp_alt : FrictionGP or None
+        The optional better kernel, reported beside the paper's.
+    tracking_alt : SimResult or None
+        GP compensation with ``gp_alt``.
+    params : Parameters
+    seed : int
+    runtime_s : float
+    """
+
+    summary: dict[str, Any]
+    swingup: SimResult
+    gp: Any
+    tracking: dict[str, SimResult]
+    trajectory: Trajectory
+    gp_alt: Any = None
+    tracking_alt: SimResult | None = None
+    params: Parameters | None = None
+    seed: int = 0
+    runtime_s: float = 0.0
+    extra: dict[str, Any] = field(default_factory=dict)
+
+
+def reproduce(params: Parameters | None = None, seed: int = 0, n_train: int = 300,
+              kernel: str = "se", alt_kernel: str | None = "se+linear",
+              alt_delay: float | str = "observer", trajectory: Trajectory | None = None, check_integration: bool = True) -> ReproduceResult:
+    """Run the paper's experiment: swing-up, GP learning, three tracking runs.
+
+    Parameters
+    ----------
+    params : Parameters, optional
+    seed : int
+        Seeds the swing-up noise (``seed``), the tracking noise (``seed + 1``, the same
+        for all modes) and the GP optimiser restarts (``seed``).
+    n_train : int
+        GP training points subsampled (evenly in time) from the swing-up.
+    kernel : str
+        The paper's ``"se"`` by default.
+    alt_kernel : str or None
+        An additional GP variant reported beside the paper's (None: skip): this kernel,
+        trained on pairs time-aligned by ``alt_delay``.
+    alt_delay : float or "observer"
+        Alignment [s] of the alternative's training pairs; ``"observer"`` uses the
+        observer's estimate lag 3/|s_O| (:func:`workbench.gp.observer_delay`).
+    trajectory : Trajectory, optional
+        Default the 12-s :func:`~workbench.sim.planner.paper_trajectory`.
+    check_integration : bool
+        Also rerun the GP tracking run with 4x finer plant steps and check sampled
+        steps against CVODES (reported under ``"integration"``).
+
+    Returns
+    -------
+    ReproduceResult
+        ``summary`` holds ``max_tracking_error`` and ``rms_tracking_error`` (mappings
+        ``"none"``, ``"observer"``, ``"gp"`` to metres), ``reduction_percent`` (GP
+        against observer, max error; ``reduction_percent_rms`` for the RMS),
+        ``swingup`` (``time_s``, ``max_abs_x``, ``rail_half_length``, ...), ``gp``
+        (``n_train``, ``hyperparameters``, ``rmse_vs_true``, ...), ``seed``,
+        ``runtime_s`` and more.
+    """
+    from workbench.gp import observer_delay, train_gp
+
+    t_start = _time.perf_counter()
+    prm = _params(params)
+    seed = check_seed(seed)
+    sw = simulate_swingup(prm, seed=seed)
+    if sw.status == "diverged":
+        raise DomainError(f"the swing-up run failed: {sw.message}")
+    gp = train_gp(sw, n_train=n_train, kernel=kernel, seed=seed)
+    traj = paper_trajectory(prm) if trajectory is None else trajectory
+    runs = {}
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        for mode in ("none", "observer", "gp"):
+            runs[mode] = track(prm, traj, compensation=mode, gp=gp, seed=seed + 1)
+    gp_alt = run_alt = None
+    if alt_kernel:
+        delay = observer_delay(prm) if alt_delay == "observer" else float(alt_delay)
+        gp_alt = train_gp(sw, n_train=n_train, kernel=alt_kernel, seed=seed, delay=delay)
+        with warnings.catch_warnings(record=True) as caught_alt:
+            warnings.simplefilter("always")
+            run_alt = track(prm, traj, compensation="gp", gp=gp_alt, seed=seed + 1)
+        caught = list(caught) + list(caught_alt)
+    mx = {m: r.info["max_tracking_error"] for m, r in runs.items()}
+    rms = {m: r.info["rms_tracking_error"] for m, r in runs.items()}
+    gerr = gp.error_vs_true(prm)
+    summary: dict[str, Any] = {
+        "max_tracking_error": mx,
+        "rms_tracking_error": rms,
+        "reduction_percent": 100.0 * (mx["observer"] - mx["gp"]) / mx["observer"],
+        "reduction_percent_rms": 100.0 * (rms["observer"] - rms["gp"]) / rms["observer"],
+        "reduction_percent_vs_none": {m: 100.0 * (mx["none"] - mx[m]) / mx["none"]
+                                      for m in ("observer", "gp")},
+        "paper_claim_percent": 40.0,
+        "status": {m: r.status for m, r in runs.items()},
+        "swingup": {
+            "time_s": sw.info["t_switch"],
+            "max_abs_x": sw.info["max_abs_x"],
+            "max_abs_x_swingup_phase": sw.info["max_abs_x_swingup"],
+            "rail_half_length": sw.info["rail_half_length"],
+            "status": sw.status,
+            "handover_max_du": sw.info.get("handover_max_du"),
+            "handover_saturated": sw.info.get("handover_saturated"),
+            "energy_input_J": sw.info.get("energy_input_J"),
+            "E_up_J": sw.info.get("E_up_J"),
+        },
+        "gp": {
+            "kernel": kernel,
+            "n_train": gp.n_train_,
+            "n_available": int((sw.phase < 0.5).sum()),
+            "hyperparameters": gp.hyperparameters_,
+            "log_marginal_likelihood": gp.log_marginal_likelihood_,
+            "rmse_vs_true": gerr["rmse"],
+            "max_abs_error_vs_true": gerr["max_abs_error"],
+            "mean_predicted_std": gerr["mean_pred_std"],
+            "coverage_2sigma": gerr["coverage_2sigma"],
+            "evaluated_on_range": gerr["range"],
+            "true_rms": gerr["true_rms"],
+            "tracking_max_std": runs["gp"].info.get("gp_max_std"),
+        },
+        "trajectory": {"duration_s": traj.duration, "speed": traj.speed,
+                       "moves": [vars(m) for m in traj.moves]},
+        "warnings": sorted({str(w.message) for w in caught}),
+        "seed": seed,
+        "params_digest": prm.digest(),
+    }
+    if gp_alt is not None:
+        ea = gp_alt.error_vs_true(prm)
+        summary["gp_alternative"] = {
+            "kernel": alt_kernel, "delay_s": delay, "n_train": gp_alt.n_train_,
+            "hyperparameters": gp_alt.hyperparameters_, "rmse_vs_true": ea["rmse"],
+            "max_abs_error_vs_true": ea["max_abs_error"],
+            "max_tracking_error": run_alt.info["max_tracking_error"],
+            "rms_tracking_error": run_alt.info["rms_tracking_error"],
+            "reduction_percent": 100.0 * (mx["observer"] - run_alt.info["max_tracking_error"])
+            / mx["observer"],
+        }
+    if check_integration:
+        summary["integration"] = integration_check(prm, runs["gp"], traj, gp, seed + 1)
+    runtime = _time.perf_counter() - t_start
+    summary["runtime_s"] = runtime
+    return ReproduceResult(summary=summary, swingup=sw, gp=gp, tracking=runs, trajectory=traj,
+                           gp_alt=gp_alt, tracking_alt=run_alt, params=prm, seed=seed,
+                           runtime_s=runtime)
+
+
+def integration_check(params: Parameters, run: SimResult, trajectory: Trajectory, gp,
+                      seed: int, factor: int = 4) -> dict[str, Any]:
+    """Accuracy of the plant integration for a tracking run.
+
+    Reruns the same run with ``factor`` times finer RK4 sub-steps and compares, and
+    checks 100 sampled steps against CVODES (tolerance 1e-12).
+
+    Returns
+    -------
+    dict
+        ``n_sub``, ``n_sub_fine``, ``max_state_diff`` (per state, over the run),
+        ``max_error_diff`` (difference of the max tracking error) [m],
+        ``cvodes_step_error`` (max abs error per state over the sampled steps).
+    """
+    from workbench.sim.rig import step_error
+
+    n_sub = int(run.info["n_sub"])
+    fine = track(params, trajectory, compensation=run.mode, gp=gp, seed=seed,
+                 n_sub=n_sub * factor)
+    n = min(len(fine.time), len(run.time))
+    diff = np.abs(fine.states[:n] - run.states[:n]).max(axis=0)
+    se = step_error(params, run.states, run.inputs, n_sub, n_check=100, seed=0)
+    return {"n_sub": n_sub, "n_sub_fine": n_sub * factor,
+            "max_state_diff": dict(zip(symbolic.STATE_NAMES, diff.tolist())),
+            "max_error_diff": abs(fine.info["max_tracking_error"] - run.info["max_tracking_error"]),
+            "cvodes_step_error": se["max_abs_error"]}
+
+
+__all__ = ["ReproduceResult", "check_seed", "integration_check", "loop_for", "reproduce",
+           "simulate_swingup", "track"]

@@ -1,0 +1,488 @@
+"""The closed loop as one CasADi step function, run with ``mapaccum`` in compiled chunks.
+
+One sample k of the digital loop (sample time Ts, zero-order hold):
+
+1. measure alpha_m, x_m from the true state with noise (input ``w``) and quantisation;
+2. wrap the angle into [-pi, pi) (the same 2 pi shift for alpha_m and alpha_hat, which
+   leaves the observer unchanged), schedule the gains on alpha_m clipped to alpha_clip;
+3. pick the disturbance source by ``mode`` (:data:`~workbench.sim.controller.MODES`) and
+   differentiate it with the low-pass filter;
+4. phase 0 (swing-up): u from :func:`~workbench.design.swingup.swingup_rail`; it hands
+   over to phase 1 (tracking) for good at the first sample with |alpha_m| < band and
+   |E_tilde| < E_tol E_up. At the hand-over the reference is offset to the current
+   output and returns to the planned y_d with the septic smoothstep over return_time,
+   so the feedforward does not jump, and the command is blended from the swing-up
+   law to the tracking law with the smoothstep over blend_time (bumpless transfer);
+5. saturate u at +-u_max, advance the plant (RK4 sub-steps, the truth) and the observer
+   (RK4 over the sample) with the held u.
+
+The same function object serves every compensation mode and both phases: ``mode`` and
+the initial phase are inputs. :class:`ClosedLoop` maps it over chunks of samples with
+``mapaccum``, compiles the chunk to C once (:func:`~workbench.sim.compile.compiled`) and
+checks each chunk for divergence, stopping at the first bad sample.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from functools import lru_cache
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+from workbench.design.derive import functions
+from workbench.design.swingup import SWINGUP_SETTINGS, swingup_rail
+from workbench.gp.export import loop_mean
+from workbench.model import symbolic
+from workbench.sim.compile import compiled
+from workbench.sim.controller import (
+    MODES, derivative_filter, select, tracking_law, wrap_angle,
+)
+from workbench.sim.observer import observer_step
+from workbench.sim.planner import smoothstep
+from workbench.sim.rig import plant_step, quantise
+
+#: Carried state of the loop (the mapaccum accumulator).
+STATE_LAYOUT: tuple[str, ...] = (
+    "alpha", "alpha_dot", "x", "x_dot",                                     # truth
+    "alpha_hat", "alpha_dot_hat", "x_hat", "x_dot_hat", "tau_hat",          # observer
+    "z_filter", "phase", "t", "t_switch", "y_offset")
+#: Per-sample inputs.
+INPUT_LAYOUT: tuple[str, ...] = ("noise_alpha", "noise_x", "y_d", "y_d1", "y_d2", "y_d3")
+#: Per-sample record (values at the sample instant t_k, before the update).
+RECORD_LAYOUT: tuple[str, ...] = STATE_LAYOUT[:9] + (
+    "u", "u_unsat", "y", "y_ref", "tau_true", "tau_gp", "tau_used", "dtau_used",
+    "u_fb", "u_ff", "u_dc", "alpha_m", "x_m", "E_tilde_rel", "phase", "v_E", "v_rail",
+    "v_kick", "switch")
+#: Loop settings vector (constant over a run).
+SETTINGS_LAYOUT: tuple[str, ...] = (
+    "Ts", "Tf", "u_max", "band", "E_tol", "return_time", "blend_time", "mode", "quant_alpha",
+    "quant_x", "alpha_clip") + SWINGUP_SETTINGS
+
+#: Scheduling angle limit: the gains divide by cos(alpha).
+ALPHA_CLIP = 1.5
+
+#: Loop settings that are not rig parameters (override per run by keyword):
+#: return_time [s], the smooth return of the reference from the hand-over output to the
+#: planned y_d (slow against 1/|s_R| so the feedforward stays small); blend_time [s], the
+#: bumpless blend from the swing-up to the tracking command (0.1 s spreads the
+#: 0.6 m/s difference of the default hand-over over 100 samples).
+LOOP_DEFAULTS = {"return_time": 3.0, "blend_time": 0.1}
+
+
+def _idx(layout, name):
+    return layout.index(name)
+
+
+@lru_cache(maxsize=None)
+def step_function(effect_names: tuple[str, ...], n_gp: int, n_sub: int = 2) -> ca.Function:
+    """``loop_step(s, w, p, theta, q, gp) -> (s_next, r)``: one sample of the closed loop.
+
+    Parameters
+    ----------
+    effect_names : tuple of str
+        Effects of the truth plant.
+    n_gp : int
+        Number of GP centres of the parametric GP input.
+    n_sub : int
+        RK4 sub-steps of the plant per sample.
+
+    Notes
+    -----
+    Shapes: s (14,) :data:`STATE_LAYOUT`, w (6,) :data:`INPUT_LAYOUT`, p (7,),
+    theta (n_theta,), q :data:`SETTINGS_LAYOUT`, gp (3 + 2 n_gp,); r
+    :data:`RECORD_LAYOUT`.
+    """
+    f = functions()
+    jt = symbolic.joint_torque(effect_names)
+    s = ca.SX.sym("s", len(STATE_LAYOUT))
+    w = ca.SX.sym("w", len(INPUT_LAYOUT))
+    p = ca.SX.sym("p", 7)
+    theta = ca.SX.sym("theta", jt.size1_in(2))
+    q = ca.SX.sym("q", len(SETTINGS_LAYOUT))
+    gp = ca.SX.sym("gp", 3 + 2 * n_gp)
+    Q = {n: q[i] for i, n in enumerate(SETTINGS_LAYOUT)}
+    S = {n: s[i] for i, n in enumerate(STATE_LAYOUT)}
+    a, m = p[1], p[2]
+
+    X = s[0:4]
+    xh = s[4:9]
+    t = S["t"]
+    phase = S["phase"]
+    # 1. measurement
+    alpha_m = quantise(X[0] + w[0], Q["quant_alpha"])
+    x_m = quantise(X[2] + w[1], Q["quant_x"])
+    # 2. wrapping and schedule
+    shift = alpha_m - wrap_angle(alpha_m)
+    al_w = alpha_m - shift
+    xh_w = ca.vertcat(xh[0] - shift, xh[1], xh[2], xh[3])
+    al_s = ca.fmin(ca.fmax(al_w, -Q["alpha_clip"]), Q["alpha_clip"])
+    # 3. disturbance sources and the filtered derivative
+    tau_true = -jt(X[0], X[1], theta) / (m * a ** 2)
+    tau_gp = loop_mean(n_gp)(xh[1], gp)
+    tau = select(Q["mode"], [0, xh[4], tau_gp, tau_true])
+    dtau, z_next = derivative_filter(tau, S["z_filter"], Q["Ts"], Q["Tf"])
+    # 4. hand-over test (energy from the estimates) and the two laws
+    E, E_tilde = f["energy"](xh_w[0:4], p)
+    E_up = m * p[0] * a
+    E_rel = E_tilde / E_up
+    go = ca.logic_and(ca.fabs(al_w) < Q["band"], ca.fabs(E_rel) < Q["E_tol"])
+    switch = ca.logic_and(phase < 0.5, go)
+    phase_n = ca.if_else(ca.logic_or(phase > 0.5, go), 1, 0)
+    y_m = x_m - a * ca.sin(al_w)
+    y_off = ca.if_else(switch, y_m - w[2], S["y_offset"])
+    t_sw = ca.if_else(switch, t, S["t_switch"])
+    tau_r = ca.fmin(ca.fmax((t - t_sw) / Q["return_time"], 0), 1)
+    sig = smoothstep(tau_r)
+    ref = ca.vertcat(w[2] + y_off * (1 - sig[0]),
+                     w[3] - y_off * sig[1] / Q["return_time"],
+                     w[4] - y_off * sig[2] / Q["return_time"] ** 2,
+                     w[5] - y_off * sig[3] / Q["return_time"] ** 3)
+    u_tr, u_fb, u_ff, u_dc = tracking_law()(xh_w[0:4], al_s, ref, tau, dtau, p)
+    sw_q = ca.vertcat(*[Q[n] for n in SWINGUP_SETTINGS])
+    _v, u_sw, v_E, v_rail, v_kick = swingup_rail()(xh_w[0:4], t, p, sw_q)
+    # bumpless hand-over: blend from the swing-up to the tracking command over blend_time
+    beta = smoothstep(ca.fmin(ca.fmax((t - t_sw) / ca.fmax(Q["blend_time"], Q["Ts"]), 0), 1))[0]
+    u_un = ca.if_else(phase_n > 0.5, u_sw + beta * (u_tr - u_sw), u_sw)
+    u = ca.fmin(ca.fmax(u_un, -Q["u_max"]), Q["u_max"])
+    # 5. plant (truth) and observer over the sample, u held
+    X_n = plant_step(effect_names, n_sub)(X, u, Q["Ts"], p, theta)
+    xh_n = observer_step()(xh, u, alpha_m, x_m, Q["Ts"], p)
+    s_next = ca.vertcat(X_n, xh_n, z_next, phase_n, t + Q["Ts"], t_sw, y_off)
+    y_true = symbolic.output()(X, p)
+    rec = ca.vertcat(X, xh, u, u_un, y_true, ref[0], tau_true, tau_gp, tau, dtau,
+                     u_fb, u_ff, u_dc, alpha_m, x_m, E_rel, phase_n, v_E, v_rail, v_kick,
+                     switch)
+    return ca.Function("loop_step", [s, w, p, theta, q, gp], [s_next, rec],
+                       ["s", "w", "p", "theta", "q", "gp"], ["s_next", "r"])
+
+
+@lru_cache(maxsize=None)
+def chunk_function(effect_names: tuple[str, ...], n_gp: int, n_sub: int, chunk: int,
+                   compile_: bool = True) -> ca.Function:
+    """``loop_chunk(s0, W, p, theta, q, gp) -> (S, R)``: ``chunk`` samples, compiled.
+
+    W is (6, chunk), S (14, chunk) the states after each sample, R (n_rec, chunk).
+    """
+    step = step_function(effect_names, n_gp, n_sub)
+    acc = step.mapaccum("loop_acc", chunk)
+    s0 = ca.MX.sym("s0", step.size1_in(0))
+    W = ca.MX.sym("W", step.size1_in(1), chunk)
+    ins = [ca.MX.sym(step.name_in(i), step.size1_in(i)) for i in range(2, 6)]
+    outs = acc(s0, W, *[ca.repmat(v, 1, chunk) for v in ins])
+    fn = ca.Function(f"loop_chunk_{chunk}", [s0, W, *ins], list(outs),
+                     ["s0", "W", "p", "theta", "q", "gp"], ["S", "R"])
+    return compiled(fn) if compile_ else fn
+
+
+# ---------------------------------------------------------------- results
+@dataclass
+class SimResult:
+    """A closed-loop run.
+
+    Attributes
+    ----------
+    time : numpy.ndarray, shape (N,)
+        Sample instants [s].
+    states : numpy.ndarray, shape (N, 4)
+        True plant state [alpha, alpha_dot, x, x_dot] at the sample instants.
+    inputs : numpy.ndarray, shape (N,)
+        Applied (saturated) velocity command u [m/s], held over each sample.
+    outputs : numpy.ndarray, shape (N,)
+        True controlled output y = x - a sin(alpha) [m].
+    reference : numpy.ndarray, shape (N,)
+        Desired output in force (planned y_d, plus the hand-over offset) [m].
+    estimates : numpy.ndarray, shape (N, 5)
+        Observer state [alpha, alpha_dot, x, x_dot, tau_R] (angle not wrapped).
+    measurements : numpy.ndarray, shape (N, 2)
+        Measured [alpha, x] (noise and quantisation included).
+    record : dict of str to numpy.ndarray
+        Every recorded signal of :data:`RECORD_LAYOUT` by name, shape (N,).
+    phase : numpy.ndarray, shape (N,)
+        0 swing-up, 1 tracking (after the sample's hand-over test).
+    mode : str
+        Compensation source (:data:`~workbench.sim.controller.MODES`).
+    status : str
+        ``"ok"`` or ``"diverged"``.
+    message : str
+        Human-readable outcome; for a diverged run when and why.
+    t_fail : float or None
+        Time of the first bad sample [s].
+    seed : int or None
+        Seed of the measurement noise.
+    params_digest : str
+        SHA-256 of the parameter set.
+    info : dict
+        Settings of the run (n_sub, sample time, ...).
+    """
+
+    time: np.ndarray
+    states: np.ndarray
+    inputs: np.ndarray
+    outputs: np.ndarray
+    reference: np.ndarray
+    estimates: np.ndarray
+    measurements: np.ndarray
+    record: dict[str, np.ndarray]
+    phase: np.ndarray
+    mode: str
+    status: str = "ok"
+    message: str = "completed"
+    t_fail: float | None = None
+    seed: int | None = None
+    params_digest: str = ""
+    info: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def ok(self) -> bool:
+        """True when the run completed without diverging."""
+        return self.status == "ok"
+
+    @property
+    def tracking_error(self) -> np.ndarray:
+        """y - y_ref [m], shape (N,)."""
+        return self.outputs - self.reference
+
+    def __repr__(self) -> str:  # keep notebooks readable
+        return (f"SimResult(mode={self.mode!r}, status={self.status!r}, "
+                f"N={len(self.time)}, t_end={self.time[-1] if len(self.time) else 0:.3f} s, "
+                f"message={self.message!r})")
+
+
+def _check_chunk(R: np.ndarray, t0: float, Ts: float, rail_half: float,
+                 check_fall: bool) -> tuple[int | None, str]:
+    """First bad sample in a chunk's record and the reason, or (None, "")."""
+    ri = {n: i for i, n in enumerate(RECORD_LAYOUT)}
+    bad_nan = ~np.all(np.isfinite(R), axis=0)
+    x = R[ri["x"]]
+    alpha = R[ri["alpha"]]
+    wrapped = alpha - 2 * math.pi * np.floor(alpha / (2 * math.pi) + 0.5)
+    bad_rail = np.abs(x) > rail_half
+    bad_fall = (R[ri["phase"]] > 0.5) & (np.abs(wrapped) >= math.pi / 2) if check_fall else \
+        np.zeros_like(bad_rail)
+    any_bad = bad_nan | bad_rail | bad_fall
+    if not any_bad.any():
+        return None, ""
+    k = int(np.argmax(any_bad))
+    t = t0 + k * Ts
+    if bad_nan[k]:
+        why = "a non-finite value (NaN/inf) appeared in the loop"
+    elif bad_rail[k]:
+        why = (f"the carriage left the rail: |x| = {abs(x[k]):.4g} m > rail half-length "
+               f"{rail_half:.4g} m")
+    else:
+        why = (f"the pendulum fell in tracking: |alpha| = {abs(wrapped[k]):.4g} rad >= pi/2 "
+               "(outside the design domain)")
+    return k, f"diverged at t = {t:.3f} s: {why}"
+
+
+class ClosedLoop:
+    """Runner of the closed loop for one truth model and GP size.
+
+    Parameters
+    ----------
+    effect_names : tuple of str
+        Effects of the truth plant.
+    n_gp : int
+        Centres of the GP input (0 when no GP is used).
+    n_sub : int
+        Plant RK4 sub-steps per sample.
+    chunk : int
+        Samples per compiled chunk (divergence is checked after each chunk).
+    compile_ : bool
+        Compile the chunk to C (False: CasADi's virtual machine).
+    """
+
+    def __init__(self, effect_names, n_gp: int = 0, n_sub: int = 2, chunk: int = 500,
+                 compile_: bool = True):
+        self.effect_names = tuple(effect_names)
+        self.n_gp = int(n_gp)
+        self.n_sub = int(n_sub)
+        self.chunk = int(chunk)
+        self.step = step_function(self.effect_names, self.n_gp, self.n_sub)
+        self.fn = chunk_function(self.effect_names, self.n_gp, self.n_sub, self.chunk, compile_)
+
+    def run(self, s0: np.ndarray, W: np.ndarray, p: np.ndarray, theta: np.ndarray,
+            q: np.ndarray, gp: np.ndarray, rail_half: float, check_fall: bool = True,
+            stop_on_divergence: bool = True) -> tuple[np.ndarray, np.ndarray, int | None, str]:
+        """Run N = W.shape[1] samples.
+
+        The compiled chunk function is called through CasADi's zero-copy buffers, so no
+        per-sample Python work and no DM conversion happen.
+
+        Returns
+        -------
+        S : (14, n) states after each sample; R : (n_rec, n) records; k_fail or None;
+        message. ``n`` = N, or the index of the first bad sample + 1 when diverged.
+        """
+        W = np.asarray(W, dtype=float)
+        N = W.shape[1]
+        C = self.chunk
+        Ts = float(q[SETTINGS_LAYOUT.index("Ts")])
+        nchunks = -(-N // C)
+        # chunk c occupies the contiguous block [c] (column-major (rows, C) per chunk)
+        Wb = np.zeros((nchunks, C, W.shape[0]))
+        Wb.reshape(nchunks * C, W.shape[0])[:N] = W.T
+        Sb = np.zeros((nchunks, C, len(STATE_LAYOUT)))
+        Rb = np.zeros((nchunks, C, len(RECORD_LAYOUT)))
+        s = np.array(s0, dtype=float)
+        consts = [np.ascontiguousarray(v, dtype=float).reshape(-1) for v in (p, theta, q, gp)]
+        buf, call = self.fn.buffer()
+        buf.set_arg(0, memoryview(s))
+        for i, v in enumerate(consts):
+            buf.set_arg(2 + i, memoryview(v))
+        k_fail, msg, n_done = None, "", N
+        for c in range(nchunks):
+            buf.set_arg(1, memoryview(Wb[c].reshape(-1)))
+            buf.set_res(0, memoryview(Sb[c].reshape(-1)))
+            buf.set_res(1, memoryview(Rb[c].reshape(-1)))
+            call()
+            n_here = min(C, N - c * C)
+            k, m = _check_chunk(Rb[c, :n_here].T, c * C * Ts, Ts, rail_half, check_fall)
+            if k is not None and stop_on_divergence:
+                k_fail, msg, n_done = c * C + k, m, c * C + k + 1
+                break
+            s[:] = Sb[c, C - 1]
+        S = Sb.reshape(nchunks * C, -1)[:n_done].T
+        R = Rb.reshape(nchunks * C, -1)[:n_done].T
+        return S, R, k_fail, msg
+
+
+class BatchRunner:
+    """Run many closed-loop runs of one loop side by side (CasADi ``map`` over threads).
+
+    All runs share the truth model's effect names, the GP size and the number of samples;
+    their parameters, settings, GPs, noise and initial states differ. Each chunk of
+    samples is evaluated for all runs at once by ``chunk.map(batch, "thread", n_threads)``.
+    A run that diverges is truncated at its first bad sample (its later samples are
+    computed but discarded); the batch stops early when every run has diverged.
+
+    Parameters
+    ----------
+    loop : ClosedLoop
+    batch : int
+        Runs per mapped call.
+    n_threads : int
+        Worker threads of the map.
+    """
+
+    def __init__(self, loop: ClosedLoop, batch: int = 16, n_threads: int = 2):
+        self.loop = loop
+        self.batch = int(batch)
+        self.n_threads = int(n_threads)
+        self.fn = loop.fn.map(self.batch, "thread", self.n_threads)
+
+    def run(self, specs, rail_half, check_fall: bool = True, keep=None):
+        """Run every spec.
+
+        Parameters
+        ----------
+        specs : list of dict
+            Keys ``s0`` (14,), ``W`` (6, N_i), ``p``, ``theta``, ``q``, ``gp``. Runs of
+            different lengths may share a batch (sort by length for efficiency).
+        rail_half : float or sequence of float
+            Rail half-length per run [m].
+        keep : sequence of str, optional
+            Record rows to return (default all).
+
+        Returns
+        -------
+        list of (R_kept, k_fail, message), R_kept of shape (n_keep, n_done).
+        """
+        keep_idx = [RECORD_LAYOUT.index(k) for k in (keep or RECORD_LAYOUT)]
+        out = []
+        halfs = np.broadcast_to(np.asarray(rail_half, dtype=float), (len(specs),))
+        for b0 in range(0, len(specs), self.batch):
+            grp = specs[b0:b0 + self.batch]
+            out.extend(self._run_group(grp, halfs[b0:b0 + self.batch], check_fall, keep_idx))
+        return out
+
+    def _run_group(self, grp, halfs, check_fall, keep_idx):
+        B, C = self.batch, self.loop.chunk
+        nr = len(grp)
+        lens = [np.asarray(sp["W"]).shape[1] for sp in grp]
+        N = max(lens)      # shorter runs are padded; their extra samples are discarded
+        Ts = float(grp[0]["q"][SETTINGS_LAYOUT.index("Ts")])
+        nchunks = -(-N // C)
+        pad = [grp[-1]] * (B - nr)      # unused slots repeat the last run
+        allr = list(grp) + pad
+        Wb = np.zeros((nchunks, B, C, len(INPUT_LAYOUT)))
+        for b, sp in enumerate(allr):
+            Wfull = np.zeros((nchunks * C, len(INPUT_LAYOUT)))
+            Wsp = np.asarray(sp["W"], dtype=float)
+            Wfull[:Wsp.shape[1]] = Wsp.T
+            Wb[:, b] = Wfull.reshape(nchunks, C, -1)
+        s = np.ascontiguousarray(np.stack([np.asarray(sp["s0"], float) for sp in allr]))
+        consts = [np.ascontiguousarray(np.stack([np.asarray(sp[k], float).reshape(-1)
+                                                 for sp in allr]))
+                  for k in ("p", "theta", "q", "gp")]
+        Sc = np.zeros((B, C, len(STATE_LAYOUT)))
+        Rb = np.zeros((nchunks, B, C, len(RECORD_LAYOUT)))
+        buf, call = self.fn.buffer()
+        buf.set_arg(0, memoryview(s.reshape(-1)))
+        for i, v in enumerate(consts):
+            buf.set_arg(2 + i, memoryview(v.reshape(-1)))
+        buf.set_res(0, memoryview(Sc.reshape(-1)))
+        fail = [None] * nr
+        for c in range(nchunks):
+            buf.set_arg(1, memoryview(Wb[c].reshape(-1)))
+            buf.set_res(1, memoryview(Rb[c].reshape(-1)))
+            call()
+            for b in range(nr):
+                n_here = min(C, lens[b] - c * C)
+                if fail[b] is None and n_here > 0:
+                    k, m = _check_chunk(Rb[c, b, :n_here].T, c * C * Ts, Ts, halfs[b], check_fall)
+                    if k is not None:
+                        fail[b] = (c * C + k, m)
+            s[:] = Sc[:, C - 1, :]
+            if all(f is not None or lens[b] <= (c + 1) * C for b, f in enumerate(fail)):
+                nchunks_done = c + 1
+                break
+        else:
+            nchunks_done = nchunks
+        res = []
+        for b in range(nr):
+            R = Rb[:nchunks_done, b].reshape(nchunks_done * C, -1)
+            n_done = lens[b] if fail[b] is None else fail[b][0] + 1
+            res.append((R[:n_done, keep_idx].T.copy(), None if fail[b] is None else fail[b][0],
+                        "" if fail[b] is None else fail[b][1]))
+        return res
+
+
+def settings_vector(params, mode: str, **overrides: float) -> np.ndarray:
+    """The loop settings :data:`SETTINGS_LAYOUT` from a parameter set.
+
+    Parameters
+    ----------
+    params : Parameters
+    mode : str
+        One of :data:`~workbench.sim.controller.MODES`.
+    **overrides
+        Values by name (e.g. ``E_tol=0.1``).
+    """
+    from workbench.errors import OptionError
+
+    if mode not in MODES:
+        raise OptionError(f"unknown compensation mode {mode!r}; expected one of {list(MODES)}")
+    d, pl, sm = params.design, params.plant, params.sim
+    vals = {
+        "Ts": d["sample_time"], "Tf": d["derivative_filter"], "u_max": pl["u_max"],
+        "band": d["swingup_band"], "E_tol": d["swingup_energy_tol"],
+        "return_time": LOOP_DEFAULTS["return_time"], "blend_time": LOOP_DEFAULTS["blend_time"],
+        "mode": float(MODES.index(mode)),
+        "quant_alpha": sm["quant_alpha"], "quant_x": sm["quant_x"], "alpha_clip": ALPHA_CLIP,
+        "v_max": pl["v_max"], "rail_omega": d["rail_omega"], "rail_zeta": d["rail_zeta"],
+        "kick_accel": d["kick_accel"], "kick_time": d["kick_time"],
+        "energy_margin": d["swingup_energy_margin"],
+    }
+    for k, v in overrides.items():
+        if k not in vals:
+            raise OptionError(f"unknown loop setting {k!r}; known: {sorted(vals)}")
+        vals[k] = float(v)
+    return np.array([vals[n] for n in SETTINGS_LAYOUT], dtype=float)
+
+
+__all__ = ["BatchRunner", "ClosedLoop", "INPUT_LAYOUT", "RECORD_LAYOUT", "SETTINGS_LAYOUT", "STATE_LAYOUT",
+           "SimResult", "chunk_function", "settings_vector", "step_function"]

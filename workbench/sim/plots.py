@@ -1,0 +1,216 @@
+"""Figures of the experiment, corresponding to the paper's Figs. 3-7, and of the sweep.
+
+Computing and plotting are separate: every function takes results and a file path,
+writes a PNG (matplotlib, Agg backend, atomic write) and returns the path.
+"""
+
+from __future__ import annotations
+
+import io
+from pathlib import Path
+
+import numpy as np
+
+from workbench.model.params import atomic_write_bytes
+
+_COLORS = {"none": "0.55", "observer": "tab:blue", "gp": "tab:red", "gp_alt": "tab:purple",
+           "oracle": "tab:green", "true": "k"}
+
+
+def _plt():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _save(fig, path) -> Path:
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=130, bbox_inches="tight")
+    _plt().close(fig)
+    p = Path(path)
+    atomic_write_bytes(p, buf.getvalue())
+    return p
+
+
+def plot_swingup(swingup, path, params=None) -> Path:
+    """Fig. 3: carriage position x(t) and pendulum angle alpha(t) during the swing-up."""
+    plt = _plt()
+    fig, ax = plt.subplots(3, 1, figsize=(7.5, 6.5), sharex=True)
+    t = swingup.time
+    half = swingup.info.get("rail_half_length")
+    ax[0].plot(t, swingup.states[:, 2], color="tab:blue", lw=1.2, label="x(t)")
+    if half:
+        for s in (-1, 1):
+            ax[0].axhline(s * half, color="k", ls="--", lw=0.8)
+        ax[0].text(t[0], half * 0.92, " rail end", va="top", fontsize=8)
+    ax[0].set_ylabel("x [m]")
+    ax[1].plot(t, swingup.states[:, 0], color="tab:red", lw=1.2, label="alpha(t)")
+    for k in range(-2, 1):
+        ax[1].axhline(2 * np.pi * k, color="0.7", lw=0.6)
+    ax[1].axhline(-np.pi, color="0.7", lw=0.6, ls=":")
+    ax[1].set_ylabel("alpha [rad]")
+    ax[2].plot(t, swingup.inputs, color="tab:green", lw=1.0, label="u (applied)")
+    ax[2].set_ylabel("u [m/s]")
+    ax[2].set_xlabel("t [s]")
+    ts = swingup.info.get("t_switch")
+    for a_ in ax:
+        if ts is not None:
+            a_.axvline(ts, color="k", lw=0.8, ls=":")
+        a_.grid(alpha=0.3)
+    title = "Energy-based swing-up (Fig. 3)"
+    if ts is not None:
+        title += f": hand-over at t = {ts:.3f} s, max |x| = {swingup.info['max_abs_x']:.3f} m"
+    ax[0].set_title(title, fontsize=10)
+    return _save(fig, path)
+
+
+def plot_gp(gp, swingup, path, params, gp_alt=None) -> Path:
+    """Fig. 4: true tau_R(alpha_dot), the training data and the learned GP (mean +- 2 std)."""
+    from workbench.gp import training_data, true_friction
+
+    plt = _plt()
+    X, y = training_data(swingup)
+    lo, hi = gp.input_range_
+    span = hi - lo
+    grid = np.linspace(lo - 0.3 * span, hi + 0.3 * span, 800)
+    mu, sd = gp.predict(grid, return_std=True, warn=False)
+    fig, ax = plt.subplots(2, 1, figsize=(7.5, 7), gridspec_kw={"height_ratios": [3, 2]})
+    for a_, zoom in ((ax[0], None), (ax[1], 1.0)):
+        a_.plot(X, y, ".", ms=1.5, color="0.75", label="observer estimates (all)")
+        a_.plot(gp.X_train_[:, 0], gp.y_train_, ".", ms=3, color="tab:orange",
+                label=f"training points (n = {gp.n_train_})")
+        a_.plot(grid, true_friction(params, grid), color="k", lw=1.5, label="true tau_R")
+        a_.plot(grid, mu, color=_COLORS["gp"], lw=1.5, label=f"GP mean ({gp.kernel})")
+        a_.fill_between(grid, mu - 2 * sd, mu + 2 * sd, color=_COLORS["gp"], alpha=0.15,
+                        label="GP mean +- 2 std")
+        if gp_alt is not None:
+            mu2 = gp_alt.predict(grid, warn=False)
+            a_.plot(grid, mu2, color=_COLORS["gp_alt"], lw=1.2, ls="--",
+                    label=f"GP mean ({gp_alt.kernel}, delay-aligned data)")
+        a_.axvspan(lo, hi, color="tab:green", alpha=0.05)
+        a_.set_ylabel("tau_R [rad/s^2]")
+        a_.grid(alpha=0.3)
+        if zoom:
+            a_.set_xlim(-zoom, zoom)
+            a_.set_title("zoom |alpha_dot| < 1 rad/s (the tracking range)", fontsize=9)
+    ax[0].set_title("Friction term and learned GP (Fig. 4); shaded band: training input "
+                    "range", fontsize=10)
+    ax[1].set_xlabel("alpha_dot [rad/s]")
+    ax[0].legend(fontsize=7, loc="upper right")
+    return _save(fig, path)
+
+
+def plot_disturbance_time(run, gp, path, title="") -> Path:
+    """Fig. 5: true tau_R, the observer's estimate and the GP prediction over time."""
+    plt = _plt()
+    t = run.time
+    mu = gp.predict(run.estimates[:, 1], warn=False)
+    fig, ax = plt.subplots(1, 1, figsize=(7.5, 3.6))
+    ax.plot(t, run.record["tau_true"], color="k", lw=1.4, label="tau_R (true)")
+    ax.plot(t, run.estimates[:, 4], color=_COLORS["observer"], lw=0.9,
+            label="tau_R,O (observer)")
+    ax.plot(t, mu, color=_COLORS["gp"], lw=1.1, ls="--", label="tau_R,GP (GP at alpha_dot_hat)")
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel("tau_R [rad/s^2]")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    ax.set_title(title or "Disturbance over time (Fig. 5)", fontsize=10)
+    return _save(fig, path)
+
+
+def plot_tracking(runs, path, mode="gp") -> Path:
+    """Fig. 6: desired and simulated output y(t) (the given mode) and the carriage."""
+    plt = _plt()
+    r = runs[mode]
+    fig, ax = plt.subplots(2, 1, figsize=(7.5, 5), sharex=True)
+    ax[0].plot(r.time, r.reference, color="k", lw=1.5, label="y_d (desired)")
+    ax[0].plot(r.time, r.outputs, color=_COLORS.get(mode, "tab:red"), lw=1.0, ls="--",
+               label=f"y (compensation: {mode})")
+    ax[0].set_ylabel("y [m]")
+    ax[0].legend(fontsize=8)
+    ax[0].grid(alpha=0.3)
+    ax[0].set_title("Tracking of the sideways trajectory (Fig. 6)", fontsize=10)
+    ax[1].plot(r.time, r.states[:, 0], color="tab:orange", lw=1.0, label="alpha")
+    ax[1].set_ylabel("alpha [rad]")
+    ax2 = ax[1].twinx()
+    ax2.plot(r.time, r.states[:, 2], color="tab:blue", lw=1.0, label="x")
+    ax2.set_ylabel("x [m]", color="tab:blue")
+    ax[1].set_xlabel("t [s]")
+    ax[1].grid(alpha=0.3)
+    return _save(fig, path)
+
+
+def plot_errors(runs, path, extra=None) -> Path:
+    """Fig. 7: tracking errors y - y_d of the compensation modes."""
+    plt = _plt()
+    fig, ax = plt.subplots(1, 1, figsize=(7.5, 3.8))
+    items = list(runs.items()) + (list(extra.items()) if extra else [])
+    for name, r in items:
+        e = r.tracking_error
+        ax.plot(r.time, 1e3 * e, lw=1.0, color=_COLORS.get(name, None),
+                ls=":" if name == "none" else "-",
+                label=f"{name}: max {1e3 * np.abs(e).max():.2f} mm, "
+                      f"rms {1e3 * np.sqrt(np.mean(e ** 2)):.2f} mm")
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel("y - y_d [mm]")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    ax.set_title("Tracking errors: observer- vs GP-based compensation (Fig. 7)", fontsize=10)
+    return _save(fig, path)
+
+
+def plot_all(result, out_dir) -> dict[str, Path]:
+    """All figures of a :class:`~workbench.sim.experiment.ReproduceResult` into ``out_dir``."""
+    out = Path(out_dir)
+    figs = {
+        "fig3_swingup": plot_swingup(result.swingup, out / "fig3_swingup.png"),
+        "fig4_gp": plot_gp(result.gp, result.swingup, out / "fig4_gp.png", result.params,
+                           result.gp_alt),
+        "fig5_disturbance": plot_disturbance_time(
+            result.swingup, result.gp, out / "fig5_disturbance.png",
+            "Disturbance during the swing-up run (Fig. 5)"),
+        "fig5b_disturbance_tracking": plot_disturbance_time(
+            result.tracking["gp"], result.gp, out / "fig5b_disturbance_tracking.png",
+            "Disturbance during the tracking run with GP compensation"),
+        "fig6_tracking": plot_tracking(result.tracking, out / "fig6_tracking.png"),
+        "fig7_errors": plot_errors(
+            result.tracking, out / "fig7_errors.png",
+            {"gp_alt": result.tracking_alt} if result.tracking_alt is not None else None),
+    }
+    return figs
+
+
+def plot_sweep(sweep_result, path) -> Path:
+    """Sweep figure: max tracking error per mode and GP-vs-observer reduction per dimension."""
+    plt = _plt()
+    dims = list(dict.fromkeys(r["dimension"] for r in sweep_result.rows))
+    fig, axes = plt.subplots(2, len(dims), figsize=(3.2 * len(dims), 5.8), squeeze=False)
+    for j, dim in enumerate(dims):
+        rows = [r for r in sweep_result.rows if r["dimension"] == dim]
+        vals = sorted({r["value"] for r in rows})
+        for mode in ("none", "observer", "gp"):
+            med = [np.nanmedian([r[f"max_{mode}"] for r in rows if r["value"] == v]) for v in vals]
+            axes[0, j].plot(vals, 1e3 * np.array(med), "o-", color=_COLORS[mode], label=mode, ms=4)
+        red = [np.nanmedian([r["reduction_percent"] for r in rows if r["value"] == v]) for v in vals]
+        axes[1, j].plot(vals, red, "s-", color="k", ms=4)
+        axes[1, j].axhline(0, color="0.5", lw=0.8)
+        axes[1, j].axhline(40, color="tab:red", lw=0.8, ls="--")
+        for a_ in axes[:, j]:
+            if sweep_result.log_scale.get(dim):
+                a_.set_xscale("log")
+            a_.grid(alpha=0.3)
+        axes[0, j].set_yscale("log")
+        axes[0, j].set_title(dim, fontsize=9)
+        axes[1, j].set_xlabel(sweep_result.units.get(dim, ""), fontsize=8)
+    axes[0, 0].set_ylabel("max |y - y_d| [mm]")
+    axes[1, 0].set_ylabel("GP vs observer: reduction [%]\n(dashed: paper's 40 %)")
+    axes[0, 0].legend(fontsize=7)
+    fig.suptitle("Sweep: where the GP-based compensation helps (median over seeds)", fontsize=10)
+    return _save(fig, path)
+
+
+__all__ = ["plot_all", "plot_disturbance_time", "plot_errors", "plot_gp", "plot_swingup",
+           "plot_sweep", "plot_tracking"]

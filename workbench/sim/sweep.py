@@ -1,0 +1,379 @@
+"""Sweep: where does the GP-based compensation help, and where not?
+
+One dimension at a time around the parameter set in force (the others at their
+nominal values), for several noise seeds:
+
+``friction_scale``  scale of the friction amplitudes (b and m_R0 of (2)) [-]
+``noise_std``       measurement noise std of alpha [rad] and x [m]
+``s_O``             observer eigenvalue [rad/s]
+``speed``           trajectory time-scale factor [-]
+``n_train``         GP training points [-]
+``epsilon``         steepness of the dry friction tanh(alpha_dot/epsilon) [rad/s]
+
+For every point and seed: a swing-up run (the learning phase), a GP fitted to its
+observer estimates, and three tracking runs (none, observer, GP) with the same noise.
+Runs of one kind are mapped over threads with :class:`~workbench.sim.loop.BatchRunner`;
+all GPs are padded to the largest training size so one compiled loop serves every run.
+"""
+
+from __future__ import annotations
+
+import math
+import time as _time
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from workbench.errors import DomainError, InputTypeError, OptionError
+from workbench.model import symbolic
+from workbench.model.params import Parameters
+from workbench.sim.experiment import check_seed
+from workbench.sim.loop import RECORD_LAYOUT, STATE_LAYOUT, BatchRunner, ClosedLoop, settings_vector
+from workbench.sim.planner import paper_trajectory
+
+DEFAULT_DIMS: dict[str, tuple[float, ...]] = {
+    "friction_scale": (0.25, 0.5, 1.0, 2.0, 4.0),
+    "noise_std": (1e-7, 1e-6, 1e-5, 1e-4, 1e-3),
+    "s_O": (-10.0, -20.0, -30.0, -50.0, -80.0),
+    "speed": (0.5, 0.75, 1.0, 1.5, 2.0),
+    "n_train": (25, 50, 100, 200, 400),
+    "epsilon": (0.01, 0.05, 0.2, 0.5, 1.0),
+}
+UNITS = {"friction_scale": "friction scale [-]", "noise_std": "noise std [rad, m]",
+         "s_O": "s_O [rad/s]", "speed": "trajectory speed [-]", "n_train": "GP points [-]",
+         "epsilon": "epsilon [rad/s]"}
+LOG_SCALE = {"friction_scale": True, "noise_std": True, "n_train": True, "epsilon": True}
+_KEEP = ("y", "y_ref", "alpha_dot_hat", "tau_hat", "phase", "switch", "x")
+
+
+@dataclass
+class SweepResult:
+    """Rows of the sweep and how they were made.
+
+    Attributes
+    ----------
+    rows : list of dict
+        One per (dimension, value, seed): ``max_none``, ``max_observer``, ``max_gp``,
+        ``rms_*`` [m], ``reduction_percent`` (GP vs observer, max error),
+        ``gp_rmse`` [rad/s^2] against the true friction, ``t_switch`` [s],
+        ``status`` (``"ok"`` or what failed).
+    dims : dict of str to tuple
+    seeds : list of int
+    n_runs : int
+        Closed-loop runs simulated.
+    runtime_s : float
+    """
+
+    rows: list[dict[str, Any]]
+    dims: dict[str, tuple]
+    seeds: list[int]
+    n_runs: int
+    runtime_s: float
+    params_digest: str = ""
+    units: dict[str, str] = field(default_factory=lambda: dict(UNITS))
+    log_scale: dict[str, bool] = field(default_factory=lambda: dict(LOG_SCALE))
+
+    def summary_rows(self) -> list[dict[str, Any]]:
+        """Median over seeds per (dimension, value), formatted for a table."""
+        out = []
+        for dim in self.dims:
+            for v in self.dims[dim]:
+                rs = [r for r in self.rows if r["dimension"] == dim and r["value"] == v]
+                if not rs:
+                    continue
+
+                def med(k):
+                    vals = [r[k] for r in rs if r[k] is not None and np.isfinite(r[k])]
+                    return float(np.median(vals)) if vals else float("nan")
+
+                out.append({
+                    "dimension": dim, "value": f"{v:g}",
+                    "max none [mm]": f"{1e3 * med('max_none'):.3f}",
+                    "max obs [mm]": f"{1e3 * med('max_observer'):.3f}",
+                    "max GP [mm]": f"{1e3 * med('max_gp'):.3f}",
+                    "GP vs obs [%]": f"{med('reduction_percent'):+.1f}",
+                    "GP rmse [rad/s^2]": f"{med('gp_rmse'):.4f}",
+                    "ok": f"{sum(r['status'] == 'ok' for r in rs)}/{len(rs)}",
+                })
+        return out
+
+    def table(self) -> str:
+        """Plain-text table (medians over seeds)."""
+        from workbench.clitools import format_table
+
+        rows = self.summary_rows()
+        cols = list(rows[0]) if rows else []
+        return format_table(rows, cols)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"rows": self.rows, "summary": self.summary_rows(),
+                "dims": {k: list(v) for k, v in self.dims.items()}, "seeds": self.seeds,
+                "n_runs": self.n_runs, "runtime_s": self.runtime_s,
+                "params_digest": self.params_digest}
+
+
+def _scale_friction(prm: Parameters, k: float) -> Parameters:
+    out = prm.copy()
+    amp = {"joint_viscous": "b", "joint_coulomb": "m_R0"}
+    for name, key in amp.items():
+        if name in out.effects:
+            vals = dict(out.effects[name])
+            vals[key] = vals[key] * k
+            out.set_effect(name, vals)
+    return out
+
+
+def _variant(prm: Parameters, dim: str, value: float) -> tuple[Parameters, float, int | None]:
+    """Parameter set, trajectory speed and GP size for one sweep point."""
+    speed, n_train = 1.0, None
+    if dim == "friction_scale":
+        prm = _scale_friction(prm, value)
+    elif dim == "noise_std":
+        prm = prm.replace(noise_std_x=value, noise_std_alpha=value)
+    elif dim == "s_O":
+        prm = prm.replace(s_O=value)
+    elif dim == "speed":
+        speed = float(value)
+    elif dim == "n_train":
+        n_train = int(value)
+    elif dim == "epsilon":
+        prm = prm.copy()
+        if "joint_coulomb" not in prm.effects:
+            raise DomainError("the epsilon sweep needs the joint_coulomb effect in the model")
+        vals = dict(prm.effects["joint_coulomb"])
+        vals["epsilon"] = float(value)
+        prm.set_effect("joint_coulomb", vals)
+    else:
+        raise OptionError(f"unknown sweep dimension {dim!r}; expected one of {list(DEFAULT_DIMS)}")
+    return prm, speed, n_train
+
+
+def sweep(params: Parameters | None = None, seed: int = 0, n_seeds: int = 3,
+          dims: dict[str, Any] | None = None, n_train: int = 300, swingup_duration: float = 10.0,
+          batch: int = 16, n_threads: int = 2, progress: bool = True) -> SweepResult:
+    """Run the one-at-a-time sweep.
+
+    Parameters
+    ----------
+    params : Parameters, optional
+        Nominal set (default set when omitted).
+    seed : int
+        First noise seed; seeds ``seed .. seed + n_seeds - 1`` are used.
+    n_seeds : int
+        Seeds per point (medians are reported).
+    dims : dict, optional
+        Dimension name -> values (subset of :data:`DEFAULT_DIMS`; default all).
+    n_train : int
+        Nominal GP size.
+    swingup_duration : float
+        Length of each learning run [s].
+    batch, n_threads : int
+        Runs per mapped call and its threads.
+    progress : bool
+        Show a tqdm progress bar.
+
+    Returns
+    -------
+    SweepResult
+    """
+    from tqdm.auto import tqdm
+
+    from workbench.gp import FrictionGP, true_friction
+
+    t0 = _time.perf_counter()
+    prm0 = Parameters.default() if params is None else params
+    if not isinstance(prm0, Parameters):
+        raise InputTypeError(f"params must be a Parameters set, got {type(prm0).__name__}")
+    seed = check_seed(seed)
+    if isinstance(n_seeds, bool) or not isinstance(n_seeds, int) or n_seeds < 1:
+        raise OptionError(f"n_seeds = {n_seeds!r} must be a positive integer")
+    dims = dict(DEFAULT_DIMS if dims is None else dims)
+    for d, vals in dims.items():
+        if d not in DEFAULT_DIMS:
+            raise OptionError(f"unknown sweep dimension {d!r}; expected one of {list(DEFAULT_DIMS)}")
+        dims[d] = tuple(float(v) for v in vals)
+        if not dims[d]:
+            raise OptionError(f"sweep dimension {d!r} has no values")
+    seeds = list(range(seed, seed + n_seeds))
+    points = [(d, v) for d in dims for v in dims[d]]
+    variants = {pt: _variant(prm0, *pt) for pt in points}
+    names = tuple(prm0.effects)
+    for prm, _s, _n in variants.values():
+        if tuple(prm.effects) != names:
+            raise DomainError("all sweep points must share the truth model's effects")
+    n_gp = max([n_train] + [n for _p, _s, n in variants.values() if n])
+    loop = ClosedLoop(names, n_gp=n_gp)
+    runner = BatchRunner(loop, batch=batch, n_threads=n_threads)
+    # ---- stage 1: learning (swing-up) runs, one per distinct parameter set and seed
+    sw_keys, sw_specs, sw_half = [], [], []
+    key_of = {}
+    for pt in points:
+        prm, _speed, _n = variants[pt]
+        key = prm.digest()
+        key_of[pt] = key
+        for s in seeds:
+            if (key, s) in sw_keys:
+                continue
+            sw_keys.append((key, s))
+            sw_specs.append(_swingup_spec(prm, s, swingup_duration, n_gp))
+            sw_half.append(prm.plant["rail_length"] / 2)
+    bar = tqdm(total=len(sw_specs) + 3 * len(points) * len(seeds), desc="sweep runs",
+               unit="run", disable=not progress, leave=False)
+    sw_out = {}
+    for i0 in range(0, len(sw_specs), batch):
+        res = runner.run(sw_specs[i0:i0 + batch], sw_half[i0:i0 + batch], keep=_KEEP)
+        sw_out.update(zip(sw_keys[i0:i0 + batch], res))
+        bar.update(len(res))
+    ki = {k: i for i, k in enumerate(_KEEP)}
+
+    # ---- stage 2: GPs, one per learning run and training size
+    gps, gp_info = {}, {}
+    for pt in points:
+        prm, _speed, n_pt = variants[pt]
+        n_here = n_pt or n_train
+        for s in seeds:
+            gkey = (key_of[pt], s, n_here)
+            if gkey in gps:
+                continue
+            R, k, msg = sw_out[(key_of[pt], s)]
+            sel = R[ki["phase"]] < 0.5
+            info = {"t_switch": None, "swingup_status": "ok" if k is None else "diverged",
+                    "swingup_message": msg}
+            sw_idx = np.flatnonzero(R[ki["switch"]] > 0.5)
+            if len(sw_idx):
+                info["t_switch"] = float(sw_idx[0] * prm.design["sample_time"])
+            elif k is None:
+                info["swingup_status"] = "no_handover"
+            if sel.sum() < 3:
+                gps[gkey], gp_info[gkey] = None, {**info, "gp_rmse": float("nan")}
+                continue
+            gp = FrictionGP(n_train=n_here, n_restarts=0, random_state=s).fit(
+                R[ki["alpha_dot_hat"], sel], R[ki["tau_hat"], sel])
+            gps[gkey] = gp
+            gp_info[gkey] = {**info, "gp_rmse": gp.error_vs_true(prm)["rmse"]}
+
+    # ---- stage 3: tracking runs
+    tr_specs, tr_half, tr_index = [], [], []
+    for pt in points:
+        prm, speed, n_pt = variants[pt]
+        traj = paper_trajectory(prm, speed=speed)
+        n_here = n_pt or n_train
+        for s in seeds:
+            gp = gps[(key_of[pt], s, n_here)]
+            gvec = gp.loop_vector(n_gp) if gp is not None else _zero_gp(n_gp)
+            for mode in ("none", "observer", "gp"):
+                if mode == "gp" and gp is None:
+                    continue
+                tr_specs.append(_track_spec(prm, traj, s + 1, mode, gvec))
+                tr_half.append(prm.plant["rail_length"] / 2)
+                tr_index.append((pt, s, mode))
+    tr_out = {}
+    for i0 in range(0, len(tr_specs), batch):
+        res = runner.run(tr_specs[i0:i0 + batch], tr_half[i0:i0 + batch], keep=_KEEP)
+        for idx, r in zip(tr_index[i0:i0 + batch], res):
+            tr_out[idx] = r
+        bar.update(len(res))
+    bar.close()
+
+    rows = []
+    for pt in points:
+        prm, speed, n_pt = variants[pt]
+        n_here = n_pt or n_train
+        for s in seeds:
+            info = gp_info[(key_of[pt], s, n_here)]
+            row: dict[str, Any] = {"dimension": pt[0], "value": pt[1], "seed": s,
+                                   "n_train": n_here, "speed": speed,
+                                   "t_switch": info["t_switch"], "gp_rmse": info["gp_rmse"],
+                                   "swingup_status": info["swingup_status"]}
+            status = []
+            for mode in ("none", "observer", "gp"):
+                r = tr_out.get((pt, s, mode))
+                if r is None:
+                    row[f"max_{mode}"] = row[f"rms_{mode}"] = float("nan")
+                    status.append(f"{mode}: not run")
+                    continue
+                R, k, msg = r
+                e = R[ki["y"]] - R[ki["y_ref"]]
+                if k is not None:
+                    status.append(f"{mode}: {msg}")
+                    row[f"max_{mode}"] = row[f"rms_{mode}"] = float("nan")
+                else:
+                    row[f"max_{mode}"] = float(np.abs(e).max())
+                    row[f"rms_{mode}"] = float(np.sqrt(np.mean(e ** 2)))
+            mo, mg = row["max_observer"], row["max_gp"]
+            row["reduction_percent"] = 100.0 * (mo - mg) / mo if np.isfinite(mo) and np.isfinite(mg) \
+                else float("nan")
+            row["status"] = "ok" if not status else "; ".join(status)
+            rows.append(row)
+    return SweepResult(rows=rows, dims=dims, seeds=seeds, n_runs=len(sw_specs) + len(tr_specs),
+                       runtime_s=_time.perf_counter() - t0, params_digest=prm0.digest())
+
+
+def _zero_gp(n: int) -> np.ndarray:
+    v = np.zeros(3 + 2 * n)
+    v[2] = 1.0
+    return v
+
+
+def _noise(prm: Parameters, seed: int, n: int) -> np.ndarray:
+    from workbench.sim.experiment import _noise as noise
+
+    return noise(prm, seed, n)
+
+
+def _swingup_spec(prm: Parameters, seed: int, duration: float, n_gp: int) -> dict:
+    n = int(round(duration / prm.design["sample_time"]))
+    s0 = np.zeros(len(STATE_LAYOUT))
+    s0[STATE_LAYOUT.index("alpha")] = -math.pi
+    s0[STATE_LAYOUT.index("alpha_hat")] = -math.pi
+    return {"s0": s0, "W": _noise(prm, seed, n), "p": prm.vector(),
+            "theta": np.asarray(symbolic.effect_vector(prm), float),
+            "q": settings_vector(prm, "observer"), "gp": _zero_gp(n_gp)}
+
+
+def _track_spec(prm: Parameters, traj, seed: int, mode: str, gvec: np.ndarray) -> dict:
+    W = _noise(prm, seed, len(traj.time))
+    W[2:6] = traj.y_d.T
+    s0 = np.zeros(len(STATE_LAYOUT))
+    s0[2] = s0[6] = traj.y_d[0, 0]
+    s0[STATE_LAYOUT.index("phase")] = 1.0
+    s0[STATE_LAYOUT.index("t_switch")] = -1e3
+    return {"s0": s0, "W": W, "p": prm.vector(),
+            "theta": np.asarray(symbolic.effect_vector(prm), float),
+            "q": settings_vector(prm, mode), "gp": gvec}
+
+
+def tracking_batch(params: Parameters, n_runs: int, gp=None, seed: int = 0,
+                   modes=("none", "observer", "gp"), vary: float = 0.2, batch: int = 16,
+                   n_threads: int = 2) -> dict[str, Any]:
+    """Many 12-s tracking runs with randomly varied friction (for the speed benchmark).
+
+    Each run scales the friction amplitudes by a factor uniform in [1 - vary, 1 + vary]
+    (seeded) and cycles through ``modes``.
+
+    Returns
+    -------
+    dict
+        ``n_runs``, ``runtime_s``, ``max_errors`` (array), ``n_diverged``.
+    """
+    t0 = _time.perf_counter()
+    rng = np.random.default_rng(check_seed(seed))
+    n_gp = gp.n_train_ if gp is not None else 0
+    gvec = gp.loop_vector() if gp is not None else _zero_gp(0)
+    if gp is None:
+        modes = tuple(m for m in modes if m != "gp")
+    loop = ClosedLoop(tuple(params.effects), n_gp=n_gp)
+    runner = BatchRunner(loop, batch=batch, n_threads=n_threads)
+    traj = paper_trajectory(params)
+    specs = []
+    for i in range(n_runs):
+        prm = _scale_friction(params, float(rng.uniform(1 - vary, 1 + vary)))
+        specs.append(_track_spec(prm, traj, seed + i, modes[i % len(modes)], gvec))
+    out = runner.run(specs, params.plant["rail_length"] / 2, keep=("y", "y_ref"))
+    errs = np.array([np.abs(R[0] - R[1]).max() if k is None else np.nan for R, k, _m in out])
+    return {"n_runs": n_runs, "runtime_s": _time.perf_counter() - t0, "max_errors": errs,
+            "n_diverged": int(np.sum([k is not None for _R, k, _m in out]))}
+
+
+__all__ = ["DEFAULT_DIMS", "SweepResult", "sweep", "tracking_batch"]
