@@ -332,14 +332,14 @@ def test_solver_failure_and_inaccurate_solve_are_reported(monkeypatch, params):
 
     fam = system_family("controller", params)
 
-    def failing(self, V, W, R, g):
+    def failing(self, V, W, R, g, kappa):
         return lmi.LMISolution(None, None, "solver_error", "numerical trouble")
 
     monkeypatch.setattr(lmi.LyapunovLMI, "solve", failing)
     at = Engine(fam).attempt(0.5, 0.0)
     assert at.status == "solver_failure" and at.message == "numerical trouble"
 
-    def lying(self, V, W, R, g):                 # claims a margin with a useless P
+    def lying(self, V, W, R, g, kappa):          # claims a margin with a useless P
         return lmi.LMISolution(np.eye(4), 1.0, "optimal")
 
     monkeypatch.setattr(lmi.LyapunovLMI, "solve", lying)

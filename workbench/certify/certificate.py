@@ -122,7 +122,9 @@ class Certificate:
     limit : dict
         What bounds the result: ``alpha_nonexistence`` (rad) / ``gamma_nonexistence``
         (1/s) when a dual certificate proves that no common P exists beyond, and
-        ``limited_by`` (``"lmi"`` or ``"domain"``).
+        ``limited_by``: ``"lmi"`` (the LMI with the given cells), ``"kappa"`` (a larger
+        bound on cond(D P D) would help), ``"domain"`` (|alpha| < pi/2 reached) or
+        ``"conditioning"`` (nothing certified even for the smallest range).
     history : list of dict
         Every attempt of the bisections (alpha_max, gamma, status, margin).
     timestamp : str
@@ -348,6 +350,7 @@ class Attempt:
 
     def record(self) -> dict[str, Any]:
         return {"alpha_max": self.alpha_max, "gamma": self.gamma, "status": self.status,
+                "cells": int(self.edges.size - 1),
                 "solver_status": self.solver_status,
                 "margin": None if self.check is None else self.check.margin}
 
@@ -365,10 +368,15 @@ class Engine:
         Bound on cond(P) in scaled coordinates (normalisation of the SDP).
     naive : bool
         Rebuild the cvxpy problem at every solve (benchmark baseline).
+    max_cells : int, optional
+        The grid-chord method doubles the cells up to this number when an attempt fails
+        only because of the chord remainder (the LMI at the grid points alone is
+        feasible). Default: 2 x ``cells``.
     """
 
     def __init__(self, family: AffineFamily, method: str = "auto", cells: int | None = None,
-                 kappa: float = DEFAULT_KAPPA, naive: bool = False):
+                 kappa: float = DEFAULT_KAPPA, naive: bool = False,
+                 max_cells: int | None = None):
         self.family = family
         self.method = resolve_method(family, method)
         if cells is None:
@@ -380,24 +388,60 @@ class Engine:
             raise OptionError(f"kappa must be a number > 1, got {kappa!r}")
         self.kappa = float(kappa)
         self.naive = naive
+        # one doubling by default: 4x costs about twice the time for ~1e-3 rad more
+        self.max_cells = 2 * self.cells if max_cells is None else int(max_cells)
+        self.current_cells = self.cells
         self.history: list[dict[str, Any]] = []
         self.solves = 0
 
     # -- one attempt ----------------------------------------------------------
+    def _solve(self, V, W, R, g, kappa: float | None = None):
+        from workbench.certify.lmi import lyapunov_problem, solve_lmi_naive
+
+        self.solves += 1
+        kappa = self.kappa if kappa is None else kappa
+        if self.naive:
+            return solve_lmi_naive(V, W, R, g, kappa)
+        return lyapunov_problem(self.family.n, V.shape[0], W.shape[0]).solve(V, W, R, g, kappa)
+
+    def _feasible_with_larger_kappa(self, alpha_max: float, gamma: float, cells: int) -> bool:
+        """Does the solver find t > 0 when cond(D P D) may be 100 times larger? (a diagnosis)"""
+        from workbench.certify.lmi import normalised_data
+
+        disc = discretise(self.family, alpha_max, self.method, cells)
+        V, W, R, g = normalised_data(disc, power_of_two_scaling(disc.V), gamma)
+        if self.method != "grid-chord":
+            W, R = W[:0], R[:, :0]
+        t = self._solve(V, W, R, g, 100 * self.kappa).t
+        return t is not None and t > 0
+
     def attempt(self, alpha_max: float, gamma: float) -> Attempt:
-        from workbench.certify.lmi import lyapunov_problem, normalised_data, solve_lmi_naive
+        """Solve and check once; grid-chord refines the cells while only the remainder fails.
+
+        Within a bisection the cell count only grows (``self.current_cells``): the steps
+        after a refinement start from the refined grid instead of failing again first.
+        """
+        cells = self.current_cells
+        while True:
+            at, grid_t = self._attempt(alpha_max, gamma, cells)
+            if (at.status != "infeasible" or self.method != "grid-chord"
+                    or 2 * cells > self.max_cells or not (grid_t is not None and grid_t > 0)):
+                break
+            cells *= 2
+            self.current_cells = cells
+        self.history.append(at.record())
+        return at
+
+    def _attempt(self, alpha_max: float, gamma: float, cells: int) -> tuple[Attempt, float | None]:
+        from workbench.certify.lmi import normalised_data
 
         fam = self.family
-        disc = discretise(fam, alpha_max, self.method, self.cells)
+        disc = discretise(fam, alpha_max, self.method, cells)
         d = power_of_two_scaling(disc.V)
         V, W, R, g = normalised_data(disc, d, gamma)
         if self.method != "grid-chord":      # no remainder terms: corners are the samples
             W, R = W[:0], R[:, :0]
-        if self.naive:
-            sol = solve_lmi_naive(V, W, R, g, self.kappa)
-        else:
-            sol = lyapunov_problem(fam.n, V.shape[0], W.shape[0], self.kappa).solve(V, W, R, g)
-        self.solves += 1
+        sol = self._solve(V, W, R, g)
         if sol.P is None or not np.all(np.isfinite(sol.P)):
             at = Attempt(alpha_max, gamma, "solver_failure", None, None, disc.edges, d,
                          sol.status, None, sol.message or "no finite P returned")
@@ -417,8 +461,11 @@ class Engine:
             else:
                 status = "solver_failure"
             at = Attempt(alpha_max, gamma, status, P, chk, disc.edges, d, sol.status, sol.t)
-        self.history.append(at.record())
-        return at
+        grid_t = None
+        if at.status == "infeasible" and self.method == "grid-chord" and 2 * cells <= self.max_cells:
+            # is the LMI at the grid points alone feasible? (same problem, remainder off)
+            grid_t = self._solve(V, W, np.zeros_like(R), g).t
+        return at, grid_t
 
     # -- dual -----------------------------------------------------------------
     def nonexistence(self, alpha_max: float, gamma: float) -> bool:
@@ -453,6 +500,7 @@ class Engine:
         """
         lo, hi = 0.0, ALPHA_LIMIT
         best, last = None, None
+        self.current_cells = self.cells
         while hi - lo > tol:
             mid = 0.5 * (lo + hi)
             at = self.attempt(mid, gamma)
@@ -466,8 +514,16 @@ class Engine:
                 best = at
             else:
                 last = at
-        limit: dict[str, Any] = {"limited_by": "domain" if hi >= ALPHA_LIMIT else "lmi",
-                                 "bisection_bracket": [lo, hi], "tolerance": tol}
+        if hi >= ALPHA_LIMIT:
+            by = "domain"
+        elif self._feasible_with_larger_kappa(hi if best is not None else last.alpha_max, gamma,
+                                              int(last.edges.size - 1)):
+            by = "kappa"
+        elif best is None:
+            by = "conditioning"
+        else:
+            by = "lmi"
+        limit: dict[str, Any] = {"limited_by": by, "bisection_bracket": [lo, hi], "tolerance": tol}
         if prove_limit and hi < ALPHA_LIMIT:
             limit["alpha_nonexistence"] = self._dual_bisect_alpha(lo, hi, gamma, tol)
         return best, last or best, limit
@@ -494,6 +550,7 @@ class Engine:
         The upper end of the bisection is the frozen-alpha bound
         min_alpha (-max Re eig A(alpha)), which no common P can beat.
         """
+        self.current_cells = self.cells
         first = self.attempt(alpha_max, 0.0)
         limit: dict[str, Any] = {}
         if first.status != "certified":
@@ -512,8 +569,8 @@ class Engine:
                 lo, best = mid, at
             else:
                 hi, last = mid, at
-        # the bound cond(D P D) <= kappa is what stops the bisection when it is active
-        active = bool(best.check is not None and best.check.cond_P >= 0.98 * self.kappa)
+        # the bound cond(D P D) <= kappa is what stops the bisection when relaxing it helps
+        active = self._feasible_with_larger_kappa(alpha_max, hi, int(best.edges.size - 1))
         limit.update({"frozen_alpha_bound": frozen, "bisection_bracket": [lo, hi],
                       "tolerance": tol, "limited_by": "kappa" if active else "lmi"})
         if prove_limit:
@@ -558,11 +615,14 @@ def _statement(system: str, matrix: str, at: Attempt, limit: dict) -> str:
                   f"{limit['alpha_nonexistence']:.4f} rad (dual certificate).")
         elif limit.get("limited_by") == "domain":
             s += " The range is limited by the design domain |alpha| < pi/2, not by the LMI."
-        if limit.get("limited_by") == "kappa":
-            s += (f" This is the largest decay rate with cond(D P D) <= kappa = "
-                  f"{limit.get('kappa', DEFAULT_KAPPA):.3g}; larger rates (up to the frozen-alpha "
-                  f"bound {limit.get('frozen_alpha_bound', math.nan):.4g} 1/s) would need a "
-                  f"worse-conditioned P.")
+        kap = f"{limit.get('kappa', DEFAULT_KAPPA):.3g}"
+        if limit.get("limited_by") == "kappa" and "frozen_alpha_bound" in limit:
+            s += (f" This is the largest decay rate with cond(D P D) <= kappa = {kap}; larger "
+                  f"rates (up to the frozen-alpha bound {limit['frozen_alpha_bound']:.4g} 1/s) "
+                  f"would need a worse-conditioned P.")
+        elif limit.get("limited_by") == "kappa":
+            s += (f" The range is limited by the bound cond(D P D) <= kappa = {kap}: a "
+                  f"worse-conditioned P may certify a little more.")
         if limit.get("gamma_nonexistence"):
             s += (f" No common P gives a decay rate above {limit['gamma_nonexistence']:.4g} 1/s "
                   f"on this range (dual certificate).")
@@ -575,9 +635,16 @@ def _statement(system: str, matrix: str, at: Attempt, limit: dict) -> str:
         if proof is not None and proof <= a:
             return (f"no common quadratic Lyapunov function{gam} for {rng}: none exists "
                     f"(proven by a dual certificate on the range); best margin found {margin}.")
-        return (f"no common quadratic Lyapunov function{gam} for {rng} was found (best margin "
-                f"found {margin}, searched with cond(D P D) <= {limit.get('kappa', DEFAULT_KAPPA):.3g}); "
-                f"non-existence is not proven.")
+        s = (f"no common quadratic Lyapunov function{gam} for {rng} was found (best margin "
+             f"found {margin}, searched with cond(D P D) <= {limit.get('kappa', DEFAULT_KAPPA):.3g}); "
+             f"non-existence is not proven")
+        if limit.get("limited_by") == "conditioning":
+            s += ("; even the smallest range fails: the frozen closed loop is so far from "
+                  "normal (repeated eigenvalue) that any Lyapunov matrix is too ill-conditioned "
+                  "for a numerical proof")
+        elif proof is not None:
+            s += f" (it is for |alpha| <= {proof:.4f} rad, dual certificate)"
+        return s + "."
     if at.status == "inaccurate":
         why = "; ".join(at.check.reasons) if at.check else at.message
         return (f"inaccurate solve for {rng}: the solver (status {at.solver_status}) reported "
@@ -605,7 +672,7 @@ def _build(engine: Engine, system: str, at: Attempt, limit: dict, params) -> Cer
     return Certificate(
         system=system, matrix=SYSTEMS[system][0], states=SYSTEMS[system][1],
         alpha_max=float(at.alpha_max), P=P, gamma=float(at.gamma), method=engine.method,
-        method_details={"description": METHOD_TEXT[engine.method], "cells": engine.cells,
+        method_details={"description": METHOD_TEXT[engine.method], "cells": int(at.edges.size - 1),
                         "grid": [float(x) for x in at.edges],
                         "scaling": [float(x) for x in at.scaling],
                         "monomials": [list(m) for m in fam.monomials],

@@ -69,18 +69,16 @@ class LyapunovLMI:
     ----------
     n, m, K : int
         State dimension, number of sample matrices, number of monomials.
-    kappa : float
-        Bound on the condition number of P in the scaled coordinates.
     """
 
-    def __init__(self, n: int, m: int, K: int, kappa: float):
+    def __init__(self, n: int, m: int, K: int):
         self.shape = (n, m, K)
-        self.kappa = float(kappa)
         I = np.eye(n)
         self.V = [cp.Parameter((n, n), name=f"V{j}") for j in range(m)]
         self.W = [cp.Parameter((n, n), name=f"W{k}") for k in range(K)]
         self.R = cp.Parameter((m, K), nonneg=True, name="R") if K else None
         self.g = cp.Parameter(nonneg=True, name="g")
+        self.kappa = cp.Parameter(pos=True, name="kappa")
         self.P = cp.Variable((n, n), symmetric=True, name="P")
         self.t = cp.Variable(name="t")
         cons = [self.P >> I, self.P << self.kappa * I]
@@ -95,8 +93,8 @@ class LyapunovLMI:
             cons.append(lhs << -self.t * I)
         self.problem = cp.Problem(cp.Maximize(self.t), cons)
 
-    def solve(self, V, W, R, g) -> LMISolution:
-        """Set the data (normalised, scaled) and solve with Clarabel."""
+    def solve(self, V, W, R, g, kappa: float) -> LMISolution:
+        """Set the data (normalised, scaled) and the bound on cond(P); solve with Clarabel."""
         for par, val in zip(self.V, V):
             par.value = val
         for par, val in zip(self.W, W):
@@ -104,6 +102,7 @@ class LyapunovLMI:
         if self.R is not None:
             self.R.value = np.asarray(R)
         self.g.value = float(g)
+        self.kappa.value = float(kappa)
         return _run(self.problem, self.P, self.t)
 
 
@@ -184,9 +183,9 @@ class NonexistenceLMI:
 
 
 @lru_cache(maxsize=32)
-def lyapunov_problem(n: int, m: int, K: int, kappa: float) -> LyapunovLMI:
+def lyapunov_problem(n: int, m: int, K: int) -> LyapunovLMI:
     """The cached :class:`LyapunovLMI` of a shape (built once per process)."""
-    return LyapunovLMI(n, m, K, kappa)
+    return LyapunovLMI(n, m, K)
 
 
 @lru_cache(maxsize=32)
