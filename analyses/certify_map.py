@@ -2,7 +2,8 @@
 
 For every value the largest range with a common quadratic Lyapunov function is found by
 bisection (to 1e-3 rad, gamma = 0), the range from which a dual certificate proves that
-none exists, and the largest certified decay rate on |alpha| <= --gamma-alpha. All other
+none exists, and the largest certified decay rate on |alpha| <= --gamma-fraction x
+alpha_max (bisection to 1e-3 1/s, cond(D P D) <= 1e4). All other
 parameters are the default set (or --params). Each cvxpy problem is built once per
 shape and re-solved for every value.
 
@@ -10,7 +11,7 @@ Writes (never overwriting; a numbered name is used if a file exists):
   reports/certify_map.png, reports/certify_map.pdf  the figure
   reports/certify_map.json                          the numbers
 
-Run: python analyses/certify_map.py [--params FILE] [--gamma-alpha 0.5]
+Run: python analyses/certify_map.py [--params FILE] [--gamma-fraction 0.5]
      [--s-R -1 -2 ...] [--s-O -5 -10 ...] [--out reports]
 """
 
@@ -37,8 +38,8 @@ def _unique(path: Path) -> Path:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--params", metavar="FILE", default=None)
-    ap.add_argument("--gamma-alpha", type=float, default=0.5,
-                    help="range |alpha| <= X [rad] of the decay-rate column")
+    ap.add_argument("--gamma-fraction", type=float, default=0.5,
+                    help="decay rates on |alpha| <= this fraction of the certified range")
     ap.add_argument("--s-R", type=float, nargs="+", default=S_R, dest="s_R")
     ap.add_argument("--s-O", type=float, nargs="+", default=S_O, dest="s_O")
     ap.add_argument("--out", default="reports")
@@ -50,27 +51,26 @@ def main() -> None:
 
     prm = load_params(args.params)
     t0 = time.perf_counter()
-    maps = [range_map("controller", "s_R", args.s_R, prm, gamma_alpha=args.gamma_alpha),
-            range_map("observer", "s_O", args.s_O, prm, gamma_alpha=args.gamma_alpha)]
+    maps = [range_map("controller", "s_R", args.s_R, prm, gamma_fraction=args.gamma_fraction),
+            range_map("observer", "s_O", args.s_O, prm, gamma_fraction=args.gamma_fraction)]
     elapsed = time.perf_counter() - t0
     for m in maps:
         print(f"{m.system}: certified alpha_max against {m.parameter} "
-              f"(decay rate on |alpha| <= {m.gamma_alpha:g} rad)")
-        print(f"  {m.parameter:>7s}  alpha_max [rad]  [deg]   no CQLF from [rad]  limited by  "
-              f"gamma_max [1/s]")
-        for v, a, n, lb, g in zip(m.values, m.alpha_max, m.alpha_nonexistence, m.limited_by,
-                                  m.gamma):
+              f"(decay rate on |alpha| <= {m.gamma_fraction:g} alpha_max)")
+        print(f"  {m.parameter:>7s}  alpha_max [rad]  [deg]   no CQLF from [rad]    limited by  "
+              f"decay on [rad]  gamma_max [1/s]")
+        for v, a, n, lb, g, ga in zip(m.values, m.alpha_max, m.alpha_nonexistence, m.limited_by,
+                                      m.gamma, m.gamma_alpha):
             nn = "-" if math.isnan(n) else f"{n:.4f}"
-            print(f"  {v:7.2f}  {a:15.4f}  {math.degrees(a):6.2f}   {nn:>18s}  {lb:>10s}  {g:12.4f}")
+            print(f"  {v:7.2f}  {a:15.4f}  {math.degrees(a):6.2f}   {nn:>18s}  {lb:>12s}  "
+                  f"{ga:14.4f}  {g:15.4f}")
     print(f"computed in {elapsed:.1f} s")
     out = Path(args.out)
     fig = plot_range_map(maps, _unique(out / "certify_map.png"))
     pdf = plot_range_map(maps, _unique(out / "certify_map.pdf"))
     data = {"params": prm.to_mapping(), "params_digest": prm.digest(),
-            "gamma_alpha": args.gamma_alpha, "seconds": elapsed,
-            "maps": [{"system": m.system, "parameter": m.parameter, "values": m.values,
-                      "alpha_max": m.alpha_max, "alpha_nonexistence": m.alpha_nonexistence,
-                      "limited_by": m.limited_by, "gamma": m.gamma} for m in maps]}
+            "gamma_fraction": args.gamma_fraction, "seconds": elapsed,
+            "maps": [m.to_dict() for m in maps]}
     js = write_json(_unique(out / "certify_map.json"), data)
     print(f"wrote {fig}\nwrote {pdf}\nwrote {js}")
 

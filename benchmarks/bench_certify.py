@@ -22,13 +22,18 @@ import argparse
 import time
 
 
+def _cells(eng) -> str:
+    used = max(h["cells"] for h in eng.history)
+    return f"{eng.cells}" + (f", refined to {used}" if used > eng.cells else "")
+
+
 def run(families, naive: bool, decay_alpha: float, kappa: float) -> tuple[float, dict]:
     from workbench.certify.certificate import Engine
 
     out = {}
     t0 = time.perf_counter()
     for name, fam in families.items():
-        eng = Engine(fam, naive=naive, kappa=kappa)
+        eng = Engine(fam, naive=naive, kappa=kappa)  # fresh engine: no state carried over
         best, _last, limit = eng.maximal_range(0.0)
         dbest, _dl, dlimit = eng.decay_rate(decay_alpha, prove_limit=False)
         out[name] = {"alpha_max": best.alpha_max if best else float("nan"),
@@ -36,7 +41,8 @@ def run(families, naive: bool, decay_alpha: float, kappa: float) -> tuple[float,
                      "limited_by": limit["limited_by"],
                      "gamma": dbest.gamma if dbest else float("nan"),
                      "frozen_bound": dlimit.get("frozen_alpha_bound"),
-                     "decay_limited_by": dlimit.get("limited_by"), "solves": eng.solves, "method": eng.method, "cells": eng.cells}
+                     "decay_limited_by": dlimit.get("limited_by"), "solves": eng.solves,
+                     "method": eng.method, "cells": _cells(eng)}
     return time.perf_counter() - t0, out
 
 

@@ -828,10 +828,12 @@ class RangeMap:
     alpha_nonexistence : numpy.ndarray, shape (M,)
         Range from which no common P exists (dual proof) [rad] (nan: not proven / none).
     limited_by : list of str
+        What ends each range bisection (see :attr:`Certificate.limit`).
     gamma : numpy.ndarray, shape (M,)
-        Largest certified decay rate [1/s] at ``gamma_alpha``.
-    gamma_alpha : float
-        Range used for ``gamma`` [rad].
+        Largest certified decay rate [1/s] on |alpha| <= ``gamma_alpha``.
+    gamma_alpha : numpy.ndarray, shape (M,)
+        Range used for ``gamma`` [rad]: ``gamma_fraction`` x ``alpha_max``.
+    gamma_fraction : float
     """
 
     system: str
@@ -841,32 +843,59 @@ class RangeMap:
     alpha_nonexistence: np.ndarray
     limited_by: list[str]
     gamma: np.ndarray
-    gamma_alpha: float
+    gamma_alpha: np.ndarray
+    gamma_fraction: float
+
+    def to_dict(self) -> dict[str, Any]:
+        return {k: getattr(self, k) for k in ("system", "parameter", "values", "alpha_max",
+                                              "alpha_nonexistence", "limited_by", "gamma",
+                                              "gamma_alpha", "gamma_fraction")}
 
 
 def range_map(system: str, parameter: str, values, params=None,
-              gamma_alpha: float = 0.5, **kwargs) -> RangeMap:
-    """Certified alpha_max (and decay rate at ``gamma_alpha``) against s_R or s_O.
+              gamma_fraction: float = 0.5, **kwargs) -> RangeMap:
+    """Certified alpha_max, and the decay rate on a fraction of it, against s_R or s_O.
+
+    Parameters
+    ----------
+    system : {"controller", "observer"}
+    parameter : {"s_R", "s_O"}
+    values : array_like, shape (M,)
+        Values of the parameter [1/s] (negative).
+    params : Parameters, optional
+        The other parameters (default set).
+    gamma_fraction : float
+        The decay rate is certified on |alpha| <= gamma_fraction x alpha_max.
+    **kwargs
+        Passed to :func:`certify` (``cells``, ``kappa``, ...).
 
     The SDP of each shape is built once and re-solved for every value.
     """
     system = _check_system(system)
     if parameter not in ("s_R", "s_O"):
         raise OptionError(f"parameter must be 's_R' or 's_O', got {parameter!r}")
+    if not (isinstance(gamma_fraction, (int, float)) and 0 < gamma_fraction <= 1):
+        raise OptionError(f"gamma_fraction must lie in (0, 1], got {gamma_fraction!r}")
     prm = _params(params)
-    ga = check_alpha_max(gamma_alpha)
     vals = np.asarray(values, dtype=float)
-    am, an, lb, gm = [], [], [], []
+    am, an, lb, gm, ga = [], [], [], [], []
+    kw = {k: v for k, v in kwargs.items() if k != "prove_limit"}
     for v in vals:
         p = prm.replace(**{parameter: float(v)})
         c = certify(system, p, maximize=True, **kwargs)
         am.append(c.alpha_max if c.ok else math.nan)
         an.append(c.limit.get("alpha_nonexistence") or math.nan)
         lb.append(c.limit.get("limited_by", ""))
-        d = certify(system, p, alpha_max=ga, prove_limit=False,
-                    **{k: v for k, v in kwargs.items() if k != "prove_limit"})
-        gm.append(d.gamma if d.ok else math.nan)
-    return RangeMap(system, parameter, vals, np.array(am), np.array(an), lb, np.array(gm), ga)
+        if c.ok:
+            a = gamma_fraction * c.alpha_max
+            d = certify(system, p, alpha_max=a, prove_limit=False, **kw)
+            gm.append(d.gamma if d.ok else math.nan)
+            ga.append(a)
+        else:
+            gm.append(math.nan)
+            ga.append(math.nan)
+    return RangeMap(system, parameter, vals, np.array(am), np.array(an), lb, np.array(gm),
+                    np.array(ga), float(gamma_fraction))
 
 
 __all__ = ["ALPHA_LIMIT", "Attempt", "Certificate", "DEFAULT_KAPPA", "Engine", "PaperClaim",

@@ -34,7 +34,8 @@ def register(sub) -> None:
                         "largest one with --alpha-max)")
     p.add_argument("--cells", type=int, default=None,
                    help="cells of [0, alpha_max] (default 64 for the controller's grid-chord "
-                        "method, 1 for the observer's exact polytope)")
+                        "method, doubled once when only the chord remainder fails; 1 for the "
+                        "observer's exact polytope)")
     p.add_argument("--kappa", type=float, default=None,
                    help="bound on cond(P) in the scaled coordinates (default 1e5)")
     p.add_argument("--json", metavar="FILE", default=None,

@@ -106,6 +106,14 @@ def plot_certificate(cert, path) -> Path:
     return out
 
 
+def _value_ticks(ax, x) -> None:
+    from matplotlib.ticker import NullFormatter
+
+    ax.set_xticks(list(x))
+    ax.set_xticklabels([f"{v:g}" for v in x], fontsize=7)
+    ax.xaxis.set_minor_formatter(NullFormatter())
+
+
 def plot_range_map(maps, path) -> Path:
     """Certified alpha_max (and decay rate) against s_R / s_O.
 
@@ -127,12 +135,21 @@ def plot_range_map(maps, path) -> Path:
             ax.plot(x, m.alpha_nonexistence, "s--", color="tab:red",
                     label="no common P exists beyond (dual proof)")
         ax.axhline(math.pi / 2, color="k", lw=0.8, ls=":", label="design domain pi/2")
+        for xi, yi, why in zip(x, m.alpha_max, m.limited_by):
+            if why in ("kappa", "conditioning"):
+                ok = np.isfinite(yi)
+                ax.annotate(f"limited by {why}" + ("" if ok else " (none certified)"),
+                            (xi, yi if ok else 0.08), textcoords="offset points",
+                            xytext=(4, -12 if ok else 0), fontsize=7, color="tab:green",
+                            ha="right")
+        ax.set_ylim(0.0, 1.7)
         ax.set_xscale("log")
         ax.set_xlabel(f"-{m.parameter} [1/s]")
         ax.set_ylabel(r"$\alpha_{max}$ [rad]")
         ax.set_title(f"{m.system}: largest certified range", fontsize=10)
+        _value_ticks(ax, x)
         ax.grid(True, alpha=0.3, which="both")
-        ax.legend(fontsize=7)
+        ax.legend(fontsize=7, loc="lower left")
         ax = axes[1, j]
         ax.plot(x, m.gamma, "o-", color="tab:blue", label="certified decay rate")
         ax.plot(x, x, ":", color="gray", label=f"|{m.parameter}| (frozen-alpha bound)")
@@ -140,8 +157,9 @@ def plot_range_map(maps, path) -> Path:
         ax.set_yscale("log")
         ax.set_xlabel(f"-{m.parameter} [1/s]")
         ax.set_ylabel(r"$\gamma_{max}$ [1/s]")
-        ax.set_title(f"{m.system}: largest decay rate on |alpha| <= {m.gamma_alpha:g} rad",
-                     fontsize=10)
+        ax.set_title(f"{m.system}: largest decay rate on |alpha| <= {m.gamma_fraction:g} "
+                     r"$\alpha_{max}$", fontsize=10)
+        _value_ticks(ax, x)
         ax.grid(True, alpha=0.3, which="both")
         ax.legend(fontsize=7)
     fig.tight_layout()
