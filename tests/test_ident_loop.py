@@ -133,3 +133,19 @@ def test_cli_diagnose_writes_json_and_model(tmp_path, capsys):
     assert (tmp_path / "out" / "history.png").stat().st_size > 0
     out = capsys.readouterr().out
     assert "Horizon: simulation" in out and "Verdict" in out
+
+
+def test_closed_loop_tracking_run_uses_prediction_and_finds_dry_friction():
+    experiment = pytest.importorskip("workbench.sim.experiment")
+    from workbench.ident.measurements import from_arrays
+
+    prm = Parameters.default().replace(quant_alpha=1.57e-4, noise_std_alpha=5e-5,
+                                       quant_x=1e-5, noise_std_x=1e-5)
+    run = experiment.track(prm, compensation="none", seed=3)
+    meas = from_arrays(run.time, run.inputs, run.measurements[:, 1], run.measurements[:, 0],
+                       source="closed-loop tracking (workbench.sim)")
+    cands = ["joint_coulomb", "angle_offset", "rod_inertia", "input_delay"]
+    r = rank_effects(meas, prm.without_effect("joint_coulomb"), candidates=cands)
+    assert "step-ahead prediction" in r.horizon
+    assert r.best.effect == "joint_coulomb" and r.significant
+    assert not rank_effects(meas, prm, candidates=cands[1:]).significant

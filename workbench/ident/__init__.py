@@ -22,3 +22,15 @@ from workbench.ident.compare import CompareResult, compare, fit_percent, nrmse
 __all__ = ["Measurement", "from_arrays", "load_measurement", "GreyBoxModel", "pendulum_model",
            "physical_pendulum_params", "point_mass_equivalent", "CompareResult", "compare",
            "fit_percent", "nrmse"]
+from workbench.ident.residuals import ResidualAnalysis, residual_analysis
+from workbench.ident.ranking import Candidate, Ranking, rank_effects
+from workbench.ident.refit import GreyBoxEstimator, RefitResult, refit
+from workbench.ident.diagnose import DiagnoseResult, diagnose
+from workbench.ident.plots import (plot_compare, plot_diagnosis, plot_history, plot_ranking,
+                                   plot_residuals)
+from workbench.ident.simulate import HIDDEN_MAGNITUDES, Simulator, hidden_case, synthetic_run
+
+__all__ += ["ResidualAnalysis", "residual_analysis", "Candidate", "Ranking", "rank_effects",
+            "GreyBoxEstimator", "RefitResult", "refit", "DiagnoseResult", "diagnose",
+            "plot_compare", "plot_diagnosis", "plot_history", "plot_ranking", "plot_residuals",
+            "HIDDEN_MAGNITUDES", "Simulator", "hidden_case", "synthetic_run"]

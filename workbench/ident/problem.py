@@ -276,6 +276,15 @@ class FitProblem:
         spec = {ps.name: ps for ps in eff.params}[pn]
         return (eff.fit_lower.get(pn, spec.lower), eff.fit_upper.get(pn, spec.upper))
 
+    def _nudge(self, name: str) -> float:
+        kind, i = self._decode(name)
+        if kind != "theta":
+            return 1e-9
+        e, pn = self.model.theta_layout[i]
+        spec = {ps.name: ps for ps in get_effect(e).params}[pn]
+        lo, hi = self.bounds(name)
+        return max(1e-3 * abs(spec.default), 1e-9 * (hi - lo), 1e-12)
+
     def current(self, name: str, p=None, theta=None, x0=None) -> float:
         kind, i = self._decode(name)
         p = self.p0 if p is None else p
@@ -346,6 +355,14 @@ class FitProblem:
         hi = np.array([self.bounds(nm)[1] for nm in names], float)
         z0 = np.array([start.get(nm, self.current(nm, p, theta, x0)) for nm in names], float)
         z0 = np.clip(z0, lo, hi)
+        # a start exactly on a bound stalls the trust-region-reflective scaling (its
+        # distance to the bound is zero): move it inwards by a small step
+        for j, nm in enumerate(names):
+            step = self._nudge(nm)
+            if z0[j] <= lo[j]:
+                z0[j] = min(lo[j] + step, 0.5 * (lo[j] + hi[j]))
+            elif z0[j] >= hi[j]:
+                z0[j] = max(hi[j] - step, 0.5 * (lo[j] + hi[j]))
         ch = self.channels
         w = self._w
         y = self.meas.outputs[:, ch]
