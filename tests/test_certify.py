@@ -214,6 +214,18 @@ def test_problem_is_built_once_and_resolved(params):
     assert after.misses == before.misses and after.hits == before.hits + 2
 
 
+def test_range_map_and_its_figure(tmp_path, params):
+    from workbench.certify import plot_range_map, range_map
+
+    m = range_map("observer", "s_O", [-10.0, -30.0], params)
+    assert m.limited_by == ["domain", "domain"]
+    assert np.all(m.alpha_max > math.pi / 2 - 2e-3)
+    assert np.all((m.gamma > 0) & (m.gamma < -m.values))     # below the frozen-alpha bound
+    assert m.gamma[1] > m.gamma[0]
+    png = plot_range_map([m], tmp_path / "map.png")
+    assert png.read_bytes()[:4] == b"\x89PNG"
+
+
 def test_paper_claim_identity_fails_for_the_controller(controller_cert, params):
     claim = paper_claim_check(params, 0.6, "controller", lmi=controller_cert)
     assert not claim.identity_holds and claim.max_eig > 0

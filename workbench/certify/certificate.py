@@ -253,7 +253,7 @@ class PaperClaim:
     max_eig : float
         Largest eigenvalue of A + A^T on the sample grid (units 1/s, mixed state units).
     worst_alpha : float
-        Angle [rad] where it occurs.
+        Angle [rad] (>= 0; A is even in alpha) where it occurs.
     alpha : numpy.ndarray, shape (N,)
     eig_curve : numpy.ndarray, shape (N,)
         lambda_max(A(alpha) + A(alpha)^T) at ``alpha``.
@@ -790,11 +790,13 @@ def paper_claim_check(params=None, alpha_max: float = 1.0, system: str = "contro
     system = _check_system(system)
     prm = _params(params)
     a = check_alpha_max(alpha_max)
+    if isinstance(points, bool) or not isinstance(points, (int, np.integer)) or points < 3:
+        raise OptionError(f"points must be an integer >= 3, got {points!r}")
     fam = system_family(system, prm)
     alpha = np.linspace(-a, a, points)
     A = fam.evaluate(alpha)
     curve = np.linalg.eigvalsh(A + np.swapaxes(A, 1, 2))[:, -1]
-    k = int(np.argmax(curve))
+    k = int(np.argmax(curve[points // 2:])) + points // 2      # A is even: report alpha >= 0
     method = resolve_method(fam, "auto")
     cells = default_cells(fam, method)
     edges = np.linspace(0.0, a, cells + 1)

@@ -184,7 +184,10 @@ def verify_lyapunov(family: AffineFamily, P, alpha_max: float, gamma: float, met
         A = scale_matrices(family.evaluate(e), d)
         M = np.swapaxes(A, 1, 2) @ Pt + Pt @ A + 2 * gamma * Pt
         tol = tol_rel * (2 * np.linalg.norm(A, axis=(1, 2)) * nP + 2 * gamma * nP)
-        lam = _lmax_sym(M) + tol
+        # the chord argument is about the affine form; add its measured distance from the
+        # CasADi values at the grid points (Weyl: |lambda change| <= 2 ||P|| ||dA||)
+        dA = np.linalg.norm(A - scale_matrices(family.affine(e), d), 2, axis=(1, 2))
+        lam = _lmax_sym(M) + tol + 2 * np.linalg.norm(Pt, 2) * dA
         ebar, sign = chord_error_bounds(family.monomials, e)
         W = scale_matrices(family.A * sign[:, None, None], d)
         MW = -(np.swapaxes(W, 1, 2) @ Pt + Pt @ W)
