@@ -119,6 +119,10 @@ class Certificate:
         Angles [rad] of the eigenvalue curve (a little beyond the range).
     max_eig : numpy.ndarray, shape (N,)
         lambda_max(A^T P + P A + 2 gamma P) at ``alpha`` (original coordinates).
+    local_rate : numpy.ndarray, shape (N,)
+        Local decay rate [1/s] of V at ``alpha``: -lambda_max(P^-1/2 (A^T P + P A) P^-1/2)/2,
+        the largest r with A^T P + P A <= -2 r P (coordinate-free; >= gamma + margin
+        inside the range).
     limit : dict
         What bounds the result: ``alpha_nonexistence`` (rad) / ``gamma_nonexistence``
         (1/s) when a dual certificate proves that no common P exists beyond, and
@@ -149,6 +153,7 @@ class Certificate:
     cond_P: float
     alpha: np.ndarray
     max_eig: np.ndarray
+    local_rate: np.ndarray = field(default_factory=lambda: np.zeros(0))
     limit: dict[str, Any] = field(default_factory=dict)
     history: list[dict[str, Any]] = field(default_factory=list)
     timestamp: str = ""
@@ -590,12 +595,24 @@ class Engine:
 
 
 # ----------------------------------------------------------------- assembling
-def _eigen_curve(family: AffineFamily, P: np.ndarray, gamma: float, alpha_max: float):
+def _eigen_curve(family: AffineFamily, P: np.ndarray, gamma: float, alpha_max: float,
+                 d: np.ndarray):
+    """lambda_max(A^T P + P A + 2 gamma P) and the local decay rate on a grid a bit beyond."""
     a_ext = min(1.25 * alpha_max, ALPHA_LIMIT - 1e-3)
     alpha = np.linspace(-a_ext, a_ext, 241)
     A = family.evaluate(alpha)
     M = np.swapaxes(A, 1, 2) @ P + P @ A + 2 * gamma * P
-    return alpha, np.linalg.eigvalsh((M + np.swapaxes(M, 1, 2)) / 2)[:, -1]
+    max_eig = np.linalg.eigvalsh((M + np.swapaxes(M, 1, 2)) / 2)[:, -1]
+    # the generalised eigenvalue in the scaled coordinates (exact congruence), where P is
+    # far better conditioned: L^-1 (D M D) L^-T with D P D = L L^T
+    Pt = P * d[:, None] * d[None, :]
+    L = np.linalg.cholesky(Pt)
+    At = scale_matrices(A, d)
+    Mt = np.swapaxes(At, 1, 2) @ Pt + Pt @ At
+    Li = np.linalg.inv(L)
+    G = Li @ Mt @ Li.T
+    rate = -np.linalg.eigvalsh((G + np.swapaxes(G, 1, 2)) / 2)[:, -1] / 2
+    return alpha, max_eig, rate
 
 
 def _statement(system: str, matrix: str, at: Attempt, limit: dict) -> str:
@@ -662,11 +679,11 @@ def _build(engine: Engine, system: str, at: Attempt, limit: dict, params) -> Cer
     chk = at.check
     P = at.P
     if P is not None:
-        alpha, max_eig = _eigen_curve(fam, P, at.gamma, at.alpha_max)
+        alpha, max_eig, rate = _eigen_curve(fam, P, at.gamma, at.alpha_max, at.scaling)
         lam = np.linalg.eigvalsh(P)
         cond = float(lam[-1] / lam[0]) if lam[0] > 0 else math.inf
     else:
-        alpha, max_eig, cond = np.zeros(0), np.zeros(0), math.nan
+        alpha, max_eig, rate, cond = np.zeros(0), np.zeros(0), np.zeros(0), math.nan
     limit = dict(limit)
     limit.setdefault("kappa", engine.kappa)
     return Certificate(
@@ -686,7 +703,7 @@ def _build(engine: Engine, system: str, at: Attempt, limit: dict, params) -> Cer
                 "status": at.solver_status, "t_normalised": at.t, "kappa": engine.kappa,
                 "solves": engine.solves, "problem": "built once per shape, re-solved"
                 if not engine.naive else "rebuilt per solve"},
-        params=params, cond_P=cond, alpha=alpha, max_eig=max_eig, limit=limit,
+        params=params, cond_P=cond, alpha=alpha, max_eig=max_eig, local_rate=rate, limit=limit,
         history=list(engine.history),
         timestamp=datetime.now(timezone.utc).isoformat(timespec="seconds"),
         workbench_version=__version__)

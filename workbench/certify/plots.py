@@ -79,7 +79,7 @@ def plot_certificate(cert, path) -> Path:
     # P as a table
     states = list(cert.states)
     rows = [[f"{v: .5g}" for v in r] for r in cert.P]
-    ax_t = fig.add_axes([0.17, 0.36, 0.76, 0.14])
+    ax_t = fig.add_axes([0.17, 0.45, 0.76, 0.13])
     ax_t.axis("off")
     ax_t.set_title("P (normalised to lambda_min(P) = 1; states " + ", ".join(states)
                    + " in SI units)", fontsize=8.5, loc="left")
@@ -87,20 +87,33 @@ def plot_certificate(cert, path) -> Path:
                      cellLoc="right")
     tab.auto_set_font_size(False)
     tab.set_fontsize(7.5)
-    ax = fig.add_axes([0.14, 0.06, 0.80, 0.25])
+    inside = np.abs(cert.alpha) <= cert.alpha_max
+    ax = fig.add_axes([0.14, 0.235, 0.80, 0.17])
     ax.axvspan(-cert.alpha_max, cert.alpha_max, color="tab:green", alpha=0.12,
                label="certified range")
     ax.plot(cert.alpha, cert.max_eig, color="tab:blue",
             label=r"$\lambda_{max}(A^T P + P A + 2\gamma P)$")
     ax.axhline(0.0, color="k", lw=0.8)
-    inside = np.abs(cert.alpha) <= cert.alpha_max
     lo = float(np.min(cert.max_eig[inside])) if inside.any() else -1.0
     ax.set_ylim(1.15 * lo, -0.6 * lo)     # linear; the curve leaves upwards outside the range
-    ax.set_xlabel(r"$\alpha$ [rad]")
-    ax.set_ylabel("largest eigenvalue [units of P / s]")
+    ax.set_ylabel("largest eigenvalue\n[units of P / s]", fontsize=8)
+    ax.tick_params(labelbottom=False)
     ax.grid(True, alpha=0.3)
-    ax.legend(loc="lower center", fontsize=8)
+    ax.legend(loc="upper center", fontsize=7, framealpha=0.9)
     ax.set_title("Lyapunov inequality along alpha (must stay < 0 in the shaded range)", fontsize=9)
+    ax2 = fig.add_axes([0.14, 0.05, 0.80, 0.17], sharex=ax)
+    ax2.axvspan(-cert.alpha_max, cert.alpha_max, color="tab:green", alpha=0.12)
+    ax2.plot(cert.alpha, cert.local_rate, color="tab:purple", zorder=3,
+             label="local decay rate of V: largest r with $A^T P + P A \\leq -2 r P$")
+    ax2.axhline(cert.gamma + cert.margin, color="tab:red", ls="--", lw=0.8, zorder=2,
+                label=f"proven decay rate {cert.gamma + cert.margin:.4g} 1/s")
+    ax2.axhline(0.0, color="k", lw=0.8)
+    r_in = cert.local_rate[inside] if inside.any() else np.array([1.0])
+    ax2.set_ylim(-0.25 * float(np.max(r_in)), 1.45 * float(np.max(r_in)))
+    ax2.set_xlabel(r"$\alpha$ [rad]")
+    ax2.set_ylabel("[1/s]", fontsize=8)
+    ax2.grid(True, alpha=0.3)
+    ax2.legend(loc="upper center", fontsize=7, framealpha=0.9, ncol=2)
     out = _save(fig, p)
     plt.close(fig)
     return out
