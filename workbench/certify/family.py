@@ -35,13 +35,20 @@ Two ways to cover the continuum are offered:
         lambda_max(M(alpha)) <= max(lambda_max M(l), lambda_max M(u)) + sum_k ebar_k tau_k,
 
     (convexity of lambda_max and Weyl's inequality). The check evaluates M at the grid
-    points with the exported CasADi function and adds the proven remainder.
+    points with the exported CasADi function, adds 2 ||P|| times the measured distance
+    between those values and the affine form there, and adds the proven remainder.
 
 Both arguments are carried out in coordinates z = D^-1 x with a diagonal scaling D of
 exact powers of two (so D^-1 A D and D P D are computed without rounding, and
 congruence preserves definiteness). Floating-point errors of forming M and of its
 eigenvalues (below n * 1e-16 * ||A|| ||P||) are covered by a relative tolerance of
 :data:`TOL_REL`, seven orders of magnitude larger.
+
+What the argument assumes: the symbolic identity above (exact algebra), the elementary
+monotonicity/convexity facts stated in :func:`monotonicity` and :func:`curvature_class`
+(also checked numerically by the tests), np.sin/np.cos within a few ulp, and a backward
+stable symmetric eigensolver. It is floating-point arithmetic with explicit margins, not
+interval arithmetic.
 
 The SDPs that search for P are in :mod:`workbench.certify.lmi`; this module and
 :mod:`workbench.certify.check` do not import cvxpy.
