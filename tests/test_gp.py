@@ -8,8 +8,8 @@ import pytest
 
 from workbench.errors import DataError, InputTypeError, OptionError, WorkbenchError
 from workbench.gp import (
-    ExtrapolationWarning, FrictionGP, loop_mean, observer_delay, train_gp, training_data,
-    true_friction,
+    DEFAULT_LOOP_FORM, ExtrapolationWarning, FrictionGP, chebyshev_vector, loop_function,
+    loop_mean, loop_vector, observer_delay, train_gp, training_data, true_friction,
 )
 from workbench.model.params import Parameters
 
@@ -87,6 +87,30 @@ def test_loop_form_matches_sklearn_with_padding(fitted):
             np.testing.assert_allclose(got, gp.predict(z, warn=False), atol=1e-9, rtol=0)
     with pytest.raises(OptionError, match="fewer than"):
         fitted["se"].loop_vector(5)
+
+
+def test_chebyshev_loop_form_matches_sklearn(fitted):
+    z = np.linspace(-40, 40, 4001)
+    for gp in fitted.values():
+        form, vec = gp.loop_data()
+        assert form == DEFAULT_LOOP_FORM
+        f = loop_function(form).map(z.size)
+        got = np.asarray(f(z[None, :], np.tile(vec[:, None], (1, z.size)))).ravel()
+        np.testing.assert_allclose(got, gp.predict(z, warn=False), atol=1e-8, rtol=0)
+
+
+def test_chebyshev_form_refuses_what_it_cannot_represent(noisy_samples):
+    from sklearn.gaussian_process import GaussianProcessRegressor
+    from sklearn.gaussian_process.kernels import RBF, ConstantKernel
+
+    x, y = noisy_samples
+    m = GaussianProcessRegressor(kernel=ConstantKernel(0.1) * RBF(0.002), optimizer=None,
+                                 alpha=1e-4).fit(x[:300, None], y[:300])
+    assert chebyshev_vector(m) is None          # the kernel-sum form is used instead
+    z = np.linspace(-8, 8, 101)
+    v = loop_vector(m)
+    got = np.array([float(loop_mean(300)(q, v)) for q in z])
+    np.testing.assert_allclose(got, m.predict(z[:, None]), atol=1e-9)
 
 
 def test_far_extrapolation_warns_and_variance_rises(fitted):

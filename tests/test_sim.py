@@ -161,10 +161,12 @@ def test_modes_share_one_code_path(prm, swing):
     from workbench.gp import train_gp
 
     gp = train_gp(swing, n_train=50)
-    loop = loop_for(tuple(prm.effects), gp.n_train_, 2)
+    form, _vec = gp.loop_data()
+    loop = loop_for(tuple(prm.effects), form, 2)
     runs = {m: track(prm, paper_trajectory(prm, speed=2.0), m, gp=gp, seed=2)
             for m in ("none", "observer", "gp")}
-    assert loop_for(tuple(prm.effects), gp.n_train_, 2) is loop      # one cached object
+    assert loop_for(tuple(prm.effects), form, 2) is loop      # one cached object
+    assert loop_for(tuple(prm.effects)) is loop               # the loop without a GP, too
     assert {r.info["loop_id"] for r in runs.values()} == {id(loop.fn)}
     # the settings differ only in the mode selector
     qs = {m: settings_vector(prm, m) for m in MODES}
@@ -188,14 +190,16 @@ def test_chunking_and_noise_seed(prm):
     np.testing.assert_array_equal(a.outputs, b.outputs)
     assert not np.array_equal(a.measurements, c.measurements)
     # a different chunk length gives the same run
-    loop = ClosedLoop(tuple(prm.effects), n_gp=0, n_sub=2, chunk=137)
+    loop = ClosedLoop(tuple(prm.effects), n_sub=2, chunk=137)
     from workbench.sim.experiment import _noise, _run
 
     W = _noise(prm, 5, len(traj.time))
     W[2:6] = traj.y_d.T
     s0 = np.zeros(14)
     s0[10], s0[12] = 1.0, -1e3
-    _S, R, k, _m, _q = _run(prm, loop, s0, W, "observer", np.zeros(3), {})
+    from workbench.gp.export import DEFAULT_LOOP_FORM, zero_loop_vector
+
+    _S, R, k, _m, _q = _run(prm, loop, s0, W, "observer", zero_loop_vector(DEFAULT_LOOP_FORM), {})
     assert k is None
     np.testing.assert_allclose(R[9], a.inputs, rtol=0, atol=1e-12)
 
@@ -281,3 +285,55 @@ def test_gp_extrapolation_warns_in_tracking(prm, swing):
     with pytest.warns(ExtrapolationWarning, match="length scales outside"):
         r = track(prm, paper_trajectory(prm, speed=2.0), "gp", gp=gp, seed=0)
     assert r.info["gp_max_std"] > 0
+
+
+# ------------------------------------------------------------------ CLI, sweep
+def test_cli_reproduce_writes_json_and_figures(tmp_path, capsys):
+    import json
+
+    from workbench.cli import main
+
+    out = tmp_path / "rep"
+    assert main(["reproduce", "--out", str(out), "--seed", "3", "--no-integration-check"]) == 0
+    d = json.loads((out / "reproduce.json").read_text())
+    for key in ("max_tracking_error", "rms_tracking_error"):
+        assert set(d[key]) >= {"none", "observer", "gp"}
+        assert all(v > 0 for v in d[key].values())
+    assert isinstance(d["reduction_percent"], float)
+    assert set(d["swingup"]) >= {"time_s", "max_abs_x", "rail_half_length"}
+    assert set(d["gp"]) >= {"n_train", "hyperparameters", "rmse_vs_true"}
+    assert d["seed"] == 3 and d["runtime_s"] > 0
+    assert d["swingup"]["max_abs_x"] < d["swingup"]["rail_half_length"]
+    for name in ("fig3_swingup", "fig4_gp", "fig5_disturbance", "fig6_tracking", "fig7_errors"):
+        assert (out / f"{name}.png").stat().st_size > 10_000
+    assert "GP vs observer" in capsys.readouterr().out
+
+
+def test_cli_bad_input(tmp_path, capsys):
+    from workbench.cli import main
+
+    assert main(["sweep", "--dims", "gravity", "--out", str(tmp_path)]) == 2
+    assert "unknown sweep dimension" in capsys.readouterr().err
+    assert main(["reproduce", "--seed", "-4", "--out", str(tmp_path)]) == 2
+    assert "seed = -4" in capsys.readouterr().err
+
+
+def test_small_sweep(prm):
+    from workbench.sim.sweep import sweep
+
+    res = sweep(prm, n_seeds=1, dims={"speed": (1.0, 2.0), "noise_std": (1e-6,)},
+                progress=False)
+    assert len(res.rows) == 3 and res.n_runs == 1 + 3 * 3
+    assert all(r["status"] == "ok" for r in res.rows)
+    r1 = [r for r in res.rows if r["dimension"] == "speed" and r["value"] == 1.0][0]
+    r0 = [r for r in res.rows if r["dimension"] == "noise_std"][0]
+    assert r1["max_gp"] == pytest.approx(r0["max_gp"])          # same nominal point
+    # the batched runs equal a single track() run
+    from workbench.gp import FrictionGP, training_data
+
+    sw = simulate_swingup(prm, seed=0, duration=10.0)
+    X, y = training_data(sw)
+    gp = FrictionGP(n_train=300, n_restarts=0, random_state=0).fit(X, y)
+    single = track(prm, paper_trajectory(prm), "gp", gp=gp, seed=1)
+    assert r1["max_gp"] == pytest.approx(single.info["max_tracking_error"], rel=1e-9)
+    assert "GP vs obs" in res.table()

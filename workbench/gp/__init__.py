@@ -14,7 +14,10 @@ from workbench.errors import DataError, InputTypeError
 from workbench.gp.estimator import (
     KERNELS, ExtrapolationWarning, FrictionGP, make_kernel, true_friction,
 )
-from workbench.gp.export import exact_functions, loop_mean, loop_vector
+from workbench.gp.export import (
+    DEFAULT_LOOP_FORM, chebyshev_vector, exact_functions, loop_function, loop_mean,
+    loop_mean_cheb, loop_vector, zero_loop_vector,
+)
 
 
 def observer_delay(params) -> float:
@@ -92,5 +95,6 @@ def train_gp(swingup_result, n_train: int = 300, kernel: str = "se", seed: int =
                       n_restarts=n_restarts, random_state=seed).fit(X, y)
 
 
-__all__ = ["ExtrapolationWarning", "FrictionGP", "KERNELS", "exact_functions", "loop_mean",
-           "loop_vector", "make_kernel", "observer_delay", "train_gp", "training_data", "true_friction"]
+__all__ = ["DEFAULT_LOOP_FORM", "ExtrapolationWarning", "FrictionGP", "KERNELS",
+           "chebyshev_vector", "exact_functions", "loop_function", "loop_mean", "loop_mean_cheb",
+           "loop_vector", "zero_loop_vector", "make_kernel", "observer_delay", "train_gp", "training_data", "true_friction"]

@@ -235,6 +235,36 @@ class FrictionGP:
         self._check_fitted()
         return loop_vector(self.model_, n)
 
+    def loop_data(self, form: tuple[str, int] | None = None) -> tuple[tuple[str, int], np.ndarray]:
+        """Loop form and vector for the simulation loop.
+
+        By default the Chebyshev form (:func:`workbench.gp.export.chebyshev_vector`,
+        within 1e-9 of ``predict``); when it cannot reach that tolerance, the exact
+        kernel-sum form ``("kernel", n_train_)``. A given ``form`` is honoured exactly.
+        """
+        from workbench.gp.export import DEFAULT_LOOP_FORM, chebyshev_vector, loop_vector
+
+        self._check_fitted()
+        if form is None or form == DEFAULT_LOOP_FORM:
+            if not hasattr(self, "_cheb"):
+                self._cheb = chebyshev_vector(self.model_)
+            if self._cheb is not None:
+                return DEFAULT_LOOP_FORM, self._cheb
+            if form is not None:
+                raise OptionError("the Chebyshev loop form cannot represent this GP to 1e-9; "
+                                  "use form=('kernel', n)")
+            return ("kernel", self.n_train_), loop_vector(self.model_)
+        kind, n = form
+        if kind == "kernel":
+            return ("kernel", int(n)), loop_vector(self.model_, int(n))
+        if kind == "cheb":
+            v = chebyshev_vector(self.model_, K=int(n))
+            if v is None:
+                raise OptionError(f"the Chebyshev loop form with {n} coefficients cannot "
+                                  "represent this GP to 1e-9")
+            return ("cheb", int(n)), v
+        raise OptionError(f"unknown GP loop form {form!r}")
+
     # ------------------------------------------------------------ accuracy
     def error_vs_true(self, params, n_grid: int = 401, lo: float | None = None,
                       hi: float | None = None) -> dict[str, Any]:

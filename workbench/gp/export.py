@@ -11,8 +11,16 @@ Two forms:
   input, ``mu(z) = c0 + c1 z + sum_i w_i exp(-(z - Z_i)^2 / (2 l^2))``. Every kernel of
   the form ``C * RBF(l) [+ DotProduct(sigma_0)] [+ White]`` reduces to it (the
   DotProduct part contributes sigma_0^2 sum alpha_i + z sum alpha_i Z_i). The
-  simulation loop uses this form, so one compiled step function serves any trained GP
-  (and a CasADi ``map`` can run GPs of different runs side by side).
+  kernel-sum form is exact; it costs one exp per training point and sample.
+* :func:`loop_mean_cheb`: the default form of the simulation loop. The input is 1-D,
+  so the mean's SE part is replaced by its Chebyshev interpolant on
+  [min Z - 8 l, max Z + 8 l] (outside, the SE part is below exp(-32) of its weights and
+  is taken as 0), evaluated by Clenshaw's recurrence: no exp at all, and the same
+  compiled step function serves every GP, whatever its size. :func:`chebyshev_vector`
+  picks the degree (up to :data:`CHEB_COEFFS` - 1) so that the interpolant deviates
+  from scikit-learn's ``predict`` by less than ``tol`` (default 1e-9 rad/s^2) on a
+  20,001-point grid, and returns None when it cannot (the loop then falls back to the
+  exact kernel-sum form).
 """
 
 from __future__ import annotations
@@ -52,6 +60,115 @@ def loop_mean(n: int) -> ca.Function:
     if n:
         mu = mu + ca.dot(w, ca.exp(-((z - Z) ** 2) * gp[2]))
     return ca.Function("gp_mean", [z, gp], [mu], ["z", "gp"], ["mu"])
+
+
+#: Number of Chebyshev coefficients of the loop form (degree <= CHEB_COEFFS - 1).
+CHEB_COEFFS = 384
+#: Layout of the Chebyshev loop vector: [a, b, c0, c1, coefficients...].
+CHEB_HEADER = 4
+
+
+@lru_cache(maxsize=None)
+def loop_mean_cheb(K: int = CHEB_COEFFS) -> ca.Function:
+    """``gp_mean_cheb(z, gp) -> mu``: linear part plus Chebyshev series of the SE part.
+
+    ``gp`` = [a, b, c0, c1, ch_0 .. ch_(K-1)]: mu = c0 + c1 z + sum_k ch_k T_k(t) for
+    t = (2 z - a - b)/(b - a) in [-1, 1], and mu = c0 + c1 z outside [a, b].
+    """
+    z = ca.SX.sym("z")
+    gp = ca.SX.sym("gp", CHEB_HEADER + K)
+    a, b, c0, c1 = gp[0], gp[1], gp[2], gp[3]
+    c = gp[CHEB_HEADER:]
+    t_raw = (2 * z - a - b) / (b - a)
+    t = ca.fmin(ca.fmax(t_raw, -1), 1)
+    b1, b2 = ca.SX(0), ca.SX(0)
+    for k in range(K - 1, 0, -1):               # Clenshaw
+        b1, b2 = c[k] + 2 * t * b1 - b2, b1
+    series = c[0] + t * b1 - b2
+    mu = c0 + c1 * z + ca.if_else(ca.fabs(t_raw) <= 1, series, 0)
+    return ca.Function("gp_mean_cheb", [z, gp], [mu], ["z", "gp"], ["mu"])
+
+
+def chebyshev_vector(model, tol: float = 1e-9, K: int = CHEB_COEFFS,
+                     margin: float = 8.0) -> np.ndarray | None:
+    """Chebyshev loop vector of a fitted 1-D model, or None if ``tol`` is not reached.
+
+    Parameters
+    ----------
+    model : GaussianProcessRegressor
+        Kernel in the loop family (see :func:`loop_vector`).
+    tol : float
+        Largest allowed |interpolant - predict| on a 20,001-point grid over the
+        interpolation interval and 2,000 points beyond it.
+    K : int
+        Number of coefficients of the loop function.
+    margin : float
+        Interval half-margin in length scales beyond the training inputs.
+    """
+    from numpy.polynomial import chebyshev as C
+    from threadpoolctl import threadpool_limits
+
+    with threadpool_limits(1):
+        return _chebyshev_vector(model, tol, K, margin, C)
+
+
+def _chebyshev_vector(model, tol, K, margin, C):
+    kv = loop_vector(model)                      # validates the kernel family
+    n = (kv.size - 3) // 2
+    c0, c1 = float(kv[0]), float(kv[1])
+    Z = np.asarray(model.X_train_, dtype=float)[:, 0]
+    ell = 1.0 / np.sqrt(2.0 * kv[2]) if kv[2] > 0 else 1.0
+    a, b = float(Z.min() - margin * ell), float(Z.max() + margin * ell)
+
+    def se_part(z):
+        z = np.asarray(z, dtype=float).reshape(-1)
+        return model.predict(z[:, None]) - c0 - c1 * z
+
+    out = np.zeros(CHEB_HEADER + K)
+    out[0:4] = a, b, c0, c1
+    if n == 0 or not np.any(kv[3:3 + n]):
+        return out
+    grid = np.linspace(a, b, 20001)
+    ref = se_part(grid)
+    outside = np.concatenate([np.linspace(a - 10 * ell, a, 1000), np.linspace(b, b + 10 * ell, 1000)])
+    if np.abs(se_part(outside)).max() > tol:
+        return None
+    deg = 32
+    while deg <= K - 1:
+        coef = C.chebinterpolate(lambda t: se_part(a + (t + 1) * (b - a) / 2), deg)
+        err = np.abs(C.chebval((2 * grid - a - b) / (b - a), coef) - ref).max()
+        if err < tol:
+            out[CHEB_HEADER:CHEB_HEADER + deg + 1] = coef
+            return out
+        deg = min(2 * deg, K - 1) if deg < K - 1 else K
+    return None
+
+
+#: The loop form used when nothing else is asked for.
+DEFAULT_LOOP_FORM: tuple[str, int] = ("cheb", CHEB_COEFFS)
+
+
+def loop_function(form: tuple[str, int]) -> ca.Function:
+    """The parametric mean ``(z, gp) -> mu`` of a loop form ``("cheb", K)`` or
+    ``("kernel", n)``."""
+    kind, n = form
+    if kind == "cheb":
+        return loop_mean_cheb(int(n))
+    if kind == "kernel":
+        return loop_mean(int(n))
+    raise OptionError(f"unknown GP loop form {form!r}; expected ('cheb', K) or ('kernel', n)")
+
+
+def zero_loop_vector(form: tuple[str, int]) -> np.ndarray:
+    """A loop vector whose mean is 0 everywhere (no GP)."""
+    kind, n = form
+    f = loop_function(form)
+    v = np.zeros(f.size1_in(1))
+    if kind == "cheb":
+        v[0], v[1] = -1.0, 1.0
+    else:
+        v[2] = 1.0
+    return v
 
 
 def _k(kernel, A: ca.SX, B: np.ndarray, same: bool):
@@ -215,4 +332,6 @@ def loop_vector(model, n: int | None = None) -> np.ndarray:
     return vec
 
 
-__all__ = ["exact_functions", "kernel_expr", "loop_layout", "loop_mean", "loop_vector"]
+__all__ = ["CHEB_COEFFS", "DEFAULT_LOOP_FORM", "chebyshev_vector", "loop_function",
+           "zero_loop_vector", "exact_functions", "kernel_expr", "loop_layout",
+           "loop_mean", "loop_mean_cheb", "loop_vector"]

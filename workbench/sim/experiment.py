@@ -20,6 +20,7 @@ from typing import Any
 import numpy as np
 
 from workbench.errors import DomainError, InputTypeError, OptionError
+from workbench.gp.export import DEFAULT_LOOP_FORM, zero_loop_vector
 from workbench.model import symbolic
 from workbench.model.params import Parameters
 from workbench.sim.controller import MODES
@@ -66,26 +67,31 @@ def _mode(compensation: Any) -> str:
     return compensation
 
 
-@lru_cache(maxsize=None)
-def loop_for(effect_names: tuple[str, ...], n_gp: int, n_sub: int = 2) -> ClosedLoop:
-    """The (cached) compiled closed loop for a truth model and GP size.
+def loop_for(effect_names, gp_form: tuple[str, int] = DEFAULT_LOOP_FORM,
+             n_sub: int = 2) -> ClosedLoop:
+    """The (cached) compiled closed loop for a truth model and GP loop form.
 
-    Every compensation mode of a given truth model and GP size uses this one object
-    (the mode is an input of its step function).
+    Every compensation mode of a truth model uses this one object (the mode is an input
+    of its step function); with the default Chebyshev form so does every GP.
     """
-    return ClosedLoop(effect_names, n_gp=n_gp, n_sub=n_sub)
+    return _loop_for(tuple(effect_names), (str(gp_form[0]), int(gp_form[1])), int(n_sub))
 
 
-def _gp_data(gp, compensation: str) -> tuple[int, np.ndarray]:
+@lru_cache(maxsize=None)
+def _loop_for(effect_names, gp_form, n_sub) -> ClosedLoop:
+    return ClosedLoop(effect_names, gp_form=gp_form, n_sub=n_sub)
+
+
+def _gp_data(gp, compensation: str) -> tuple[tuple[str, int], np.ndarray]:
     from workbench.gp import FrictionGP
 
     if gp is None:
         if compensation == "gp":
             raise OptionError("compensation='gp' needs a trained GP: pass gp=train_gp(...)")
-        return 0, np.zeros(3)
+        return DEFAULT_LOOP_FORM, zero_loop_vector(DEFAULT_LOOP_FORM)
     if not isinstance(gp, FrictionGP) or not hasattr(gp, "model_"):
         raise InputTypeError(f"gp must be a fitted FrictionGP, got {gp!r}")
-    return gp.n_train_, gp.loop_vector()
+    return gp.loop_data()
 
 
 def _noise(params: Parameters, seed: int, n: int) -> np.ndarray:
@@ -164,8 +170,8 @@ def simulate_swingup(params: Parameters | None = None, seed: int = 0, duration: 
     mode = _mode(compensation)
     if not (np.isfinite(duration) and duration > 0):
         raise DomainError(f"duration = {duration!r} s must be positive")
-    n_gp, gpvec = _gp_data(gp, mode)
-    loop = loop_for(tuple(prm.effects), n_gp, int(n_sub))
+    gp_form, gpvec = _gp_data(gp, mode)
+    loop = loop_for(tuple(prm.effects), gp_form, int(n_sub))
     Ts = prm.design["sample_time"]
     n = int(round(duration / Ts))
     W = _noise(prm, seed, n)
@@ -229,7 +235,7 @@ def _swingup_info(prm: Parameters, res: SimResult) -> None:
 # --------------------------------------------------------------- tracking
 def track(params: Parameters | None = None, trajectory: Trajectory | None = None,
           compensation: str = "none", gp=None, seed: int = 0, n_sub: int = 2,
-          initial_state=None, **settings: float) -> SimResult:
+          initial_state=None, loop: ClosedLoop | None = None, **settings: float) -> SimResult:
     """Track a desired output trajectory from the upright rest position.
 
     Parameters
@@ -249,6 +255,9 @@ def track(params: Parameters | None = None, trajectory: Trajectory | None = None
     initial_state : array_like, shape (4,), optional
         True initial state [alpha, alpha_dot, x, x_dot] (default: upright at rest at
         y_d(0)); the observer starts from the measured alpha, x and zero rates.
+    loop : ClosedLoop, optional
+        Use this loop (e.g. an uncompiled one) instead of the cached compiled
+        :func:`loop_for`; its GP form must match the GP's, and ``n_sub`` is the loop's.
     **settings
         Loop settings by name.
 
@@ -275,8 +284,14 @@ def track(params: Parameters | None = None, trajectory: Trajectory | None = None
     if abs(traj.sample_time - Ts) > 1e-15:
         raise DomainError(f"trajectory sample time {traj.sample_time!r} s differs from "
                           f"design.sample_time = {Ts!r} s")
-    n_gp, gpvec = _gp_data(gp, mode)
-    loop = loop_for(tuple(prm.effects), n_gp, int(n_sub))
+    gp_form, gpvec = _gp_data(gp, mode)
+    if loop is None:
+        loop = loop_for(tuple(prm.effects), gp_form, int(n_sub))
+    elif not isinstance(loop, ClosedLoop) or loop.gp_form != tuple(gp_form) \
+            or loop.effect_names != tuple(prm.effects):
+        raise OptionError(f"loop {loop!r} does not match the GP form {gp_form} and the "
+                          f"effects {tuple(prm.effects)}")
+    n_sub = loop.n_sub
     n = len(traj.time)
     W = _noise(prm, seed, n)
     W[2:6] = traj.y_d.T
@@ -293,7 +308,7 @@ def track(params: Parameters | None = None, trajectory: Trajectory | None = None
     S, R, k, msg, q = _run(prm, loop, s0, W, mode, gpvec, settings)
     res = _result(prm, S, R, k, msg, mode, seed,
                   {"kind": "tracking", "n_sub": int(n_sub), "speed": traj.speed,
-                   "loop_settings": q, "n_gp": n_gp, "loop_id": id(loop.fn)})
+                   "loop_settings": q, "gp_form": gp_form, "loop_id": id(loop.fn)})
     res.info["runtime_s"] = _time.perf_counter() - t0
     e = res.tracking_error
     res.info["max_tracking_error"] = float(np.abs(e).max())
@@ -310,17 +325,19 @@ def track(params: Parameters | None = None, trajectory: Trajectory | None = None
 def _gp_extrapolation(gp, res: SimResult) -> None:
     from workbench.gp import ExtrapolationWarning
 
-    ad = res.estimates[::10, 1]
-    _mu, sd = gp.predict(ad, return_std=True, warn=False)
+    ad = res.estimates[:, 1]
     dist = gp.distance_outside(ad)
+    k = int(np.argmax(dist))
+    # the predicted std on a coarse subsample plus the farthest point (cheap)
+    pts = np.append(ad[::max(1, len(ad) // 200)], ad[k])
+    _mu, sd = gp.predict(pts, return_std=True, warn=False)
     res.info["gp_max_std"] = float(sd.max())
-    res.info["gp_max_distance_length_scales"] = float(dist.max())
-    if dist.max() > gp.extrapolation_margin:
-        k = int(np.argmax(dist))
-        warnings.warn(f"GP compensation at t = {res.time[::10][k]:.3f} s used "
+    res.info["gp_max_distance_length_scales"] = float(dist[k])
+    if dist[k] > gp.extrapolation_margin:
+        warnings.warn(f"GP compensation at t = {res.time[k]:.3f} s used "
                       f"alpha_dot_hat = {ad[k]:.4g} rad/s, {dist[k]:.3g} length scales outside "
                       f"the training inputs {gp.input_range_}; predicted std there "
-                      f"{sd[k]:.3g} rad/s^2", ExtrapolationWarning, stacklevel=2)
+                      f"{sd[-1]:.3g} rad/s^2", ExtrapolationWarning, stacklevel=3)
 
 
 # --------------------------------------------------------------- reproduce
@@ -487,8 +504,9 @@ def integration_check(params: Parameters, run: SimResult, trajectory: Trajectory
                       seed: int, factor: int = 4) -> dict[str, Any]:
     """Accuracy of the plant integration for a tracking run.
 
-    Reruns the same run with ``factor`` times finer RK4 sub-steps and compares, and
-    checks 100 sampled steps against CVODES (tolerance 1e-12).
+    Reruns the same run with ``factor`` times finer RK4 sub-steps (on CasADi's virtual
+    machine, which needs no compilation) and compares, and checks 100 sampled steps
+    against CVODES (tolerance 1e-12).
 
     Returns
     -------
@@ -500,8 +518,11 @@ def integration_check(params: Parameters, run: SimResult, trajectory: Trajectory
     from workbench.sim.rig import step_error
 
     n_sub = int(run.info["n_sub"])
-    fine = track(params, trajectory, compensation=run.mode, gp=gp, seed=seed,
-                 n_sub=n_sub * factor)
+    form = tuple(run.info["gp_form"])
+    vm = ClosedLoop(tuple(params.effects), gp_form=form, n_sub=n_sub * factor, compile_=False)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")      # any extrapolation warning was given already
+        fine = track(params, trajectory, compensation=run.mode, gp=gp, seed=seed, loop=vm)
     n = min(len(fine.time), len(run.time))
     diff = np.abs(fine.states[:n] - run.states[:n]).max(axis=0)
     se = step_error(params, run.states, run.inputs, n_sub, n_check=100, seed=0)

@@ -17,9 +17,10 @@ One sample k of the digital loop (sample time Ts, zero-order hold):
    (RK4 over the sample) with the held u.
 
 The same function object serves every compensation mode and both phases: ``mode`` and
-the initial phase are inputs. :class:`ClosedLoop` maps it over chunks of samples with
-``mapaccum``, compiles the chunk to C once (:func:`~workbench.sim.compile.compiled`) and
-checks each chunk for divergence, stopping at the first bad sample.
+the initial phase are inputs. :class:`ClosedLoop` chains it over chunks of samples (an
+unrolled chain by default, or CasADi's ``mapaccum``), compiles the chunk to C once
+(:func:`~workbench.sim.compile.compiled`) and checks each chunk for divergence, stopping
+at the first bad sample.
 """
 
 from __future__ import annotations
@@ -34,7 +35,7 @@ import numpy as np
 
 from workbench.design.derive import functions
 from workbench.design.swingup import SWINGUP_SETTINGS, swingup_rail
-from workbench.gp.export import loop_mean
+from workbench.gp.export import DEFAULT_LOOP_FORM, loop_function
 from workbench.model import symbolic
 from workbench.sim.compile import compiled
 from workbench.sim.controller import (
@@ -77,22 +78,24 @@ def _idx(layout, name):
 
 
 @lru_cache(maxsize=None)
-def step_function(effect_names: tuple[str, ...], n_gp: int, n_sub: int = 2) -> ca.Function:
+def step_function(effect_names: tuple[str, ...], gp_form: tuple[str, int] = DEFAULT_LOOP_FORM,
+                  n_sub: int = 2) -> ca.Function:
     """``loop_step(s, w, p, theta, q, gp) -> (s_next, r)``: one sample of the closed loop.
 
     Parameters
     ----------
     effect_names : tuple of str
         Effects of the truth plant.
-    n_gp : int
-        Number of GP centres of the parametric GP input.
+    gp_form : (str, int)
+        Parametric form of the GP input (:func:`workbench.gp.export.loop_function`):
+        ``("cheb", K)`` (default) or ``("kernel", n)``.
     n_sub : int
         RK4 sub-steps of the plant per sample.
 
     Notes
     -----
     Shapes: s (14,) :data:`STATE_LAYOUT`, w (6,) :data:`INPUT_LAYOUT`, p (7,),
-    theta (n_theta,), q :data:`SETTINGS_LAYOUT`, gp (3 + 2 n_gp,); r
+    theta (n_theta,), q :data:`SETTINGS_LAYOUT`, gp (size of the form); r
     :data:`RECORD_LAYOUT`.
     """
     f = functions()
@@ -102,7 +105,8 @@ def step_function(effect_names: tuple[str, ...], n_gp: int, n_sub: int = 2) -> c
     p = ca.SX.sym("p", 7)
     theta = ca.SX.sym("theta", jt.size1_in(2))
     q = ca.SX.sym("q", len(SETTINGS_LAYOUT))
-    gp = ca.SX.sym("gp", 3 + 2 * n_gp)
+    gp_fn = loop_function(tuple(gp_form))
+    gp = ca.SX.sym("gp", gp_fn.size1_in(1))
     Q = {n: q[i] for i, n in enumerate(SETTINGS_LAYOUT)}
     S = {n: s[i] for i, n in enumerate(STATE_LAYOUT)}
     a, m = p[1], p[2]
@@ -121,7 +125,7 @@ def step_function(effect_names: tuple[str, ...], n_gp: int, n_sub: int = 2) -> c
     al_s = ca.fmin(ca.fmax(al_w, -Q["alpha_clip"]), Q["alpha_clip"])
     # 3. disturbance sources and the filtered derivative
     tau_true = -jt(X[0], X[1], theta) / (m * a ** 2)
-    tau_gp = loop_mean(n_gp)(xh[1], gp)
+    tau_gp = gp_fn(xh[1], gp)
     tau = select(Q["mode"], [0, xh[4], tau_gp, tau_true])
     dtau, z_next = derivative_filter(tau, S["z_filter"], Q["Ts"], Q["Tf"])
     # 4. hand-over test (energy from the estimates) and the two laws
@@ -159,20 +163,39 @@ def step_function(effect_names: tuple[str, ...], n_gp: int, n_sub: int = 2) -> c
                        ["s", "w", "p", "theta", "q", "gp"], ["s_next", "r"])
 
 
+#: How a chunk of samples is built: "unroll" (the chunk as one generated C function that
+#: calls the step ``chunk`` times with the constant inputs passed by reference) or
+#: "mapaccum" (CasADi's mapaccum; it repeats the constant inputs for every sample, so
+#: with the 388-entry GP vector it is 2-4 times slower; kept for comparison).
+CHUNK_METHODS: tuple[str, ...] = ("unroll", "mapaccum")
+
+
 @lru_cache(maxsize=None)
-def chunk_function(effect_names: tuple[str, ...], n_gp: int, n_sub: int, chunk: int,
-                   compile_: bool = True) -> ca.Function:
+def chunk_function(effect_names: tuple[str, ...], gp_form: tuple[str, int], n_sub: int, chunk: int,
+                   compile_: bool = True, method: str = "unroll") -> ca.Function:
     """``loop_chunk(s0, W, p, theta, q, gp) -> (S, R)``: ``chunk`` samples, compiled.
 
     W is (6, chunk), S (14, chunk) the states after each sample, R (n_rec, chunk).
     """
-    step = step_function(effect_names, n_gp, n_sub)
-    acc = step.mapaccum("loop_acc", chunk)
+    from workbench.errors import OptionError
+
+    step = step_function(effect_names, gp_form, n_sub)
     s0 = ca.MX.sym("s0", step.size1_in(0))
     W = ca.MX.sym("W", step.size1_in(1), chunk)
     ins = [ca.MX.sym(step.name_in(i), step.size1_in(i)) for i in range(2, 6)]
-    outs = acc(s0, W, *[ca.repmat(v, 1, chunk) for v in ins])
-    fn = ca.Function(f"loop_chunk_{chunk}", [s0, W, *ins], list(outs),
+    if method == "mapaccum":
+        acc = step.mapaccum("loop_acc", chunk)
+        outs = list(acc(s0, W, *[ca.repmat(v, 1, chunk) for v in ins]))
+    elif method == "unroll":
+        s, S, R = s0, [], []
+        for k in range(chunk):
+            s, r = step(s, W[:, k], *ins)
+            S.append(s)
+            R.append(r)
+        outs = [ca.horzcat(*S), ca.horzcat(*R)]
+    else:
+        raise OptionError(f"unknown chunk method {method!r}; expected one of {list(CHUNK_METHODS)}")
+    fn = ca.Function(f"loop_chunk_{method}_{chunk}", [s0, W, *ins], outs,
                      ["s0", "W", "p", "theta", "q", "gp"], ["S", "R"])
     return compiled(fn) if compile_ else fn
 
@@ -285,24 +308,32 @@ class ClosedLoop:
     ----------
     effect_names : tuple of str
         Effects of the truth plant.
-    n_gp : int
-        Centres of the GP input (0 when no GP is used).
+    gp_form : (str, int)
+        Parametric form of the GP input (default the Chebyshev form).
     n_sub : int
         Plant RK4 sub-steps per sample.
     chunk : int
         Samples per compiled chunk (divergence is checked after each chunk).
     compile_ : bool
         Compile the chunk to C (False: CasADi's virtual machine).
+    method : {"unroll", "mapaccum"}
+        How the chunk is built (:data:`CHUNK_METHODS`).
     """
 
-    def __init__(self, effect_names, n_gp: int = 0, n_sub: int = 2, chunk: int = 500,
-                 compile_: bool = True):
+    def __init__(self, effect_names, gp_form: tuple[str, int] = DEFAULT_LOOP_FORM, n_sub: int = 2,
+                 chunk: int = 250, compile_: bool = True, method: str = "unroll"):
         self.effect_names = tuple(effect_names)
-        self.n_gp = int(n_gp)
+        self.gp_form = (str(gp_form[0]), int(gp_form[1]))
         self.n_sub = int(n_sub)
         self.chunk = int(chunk)
-        self.step = step_function(self.effect_names, self.n_gp, self.n_sub)
-        self.fn = chunk_function(self.effect_names, self.n_gp, self.n_sub, self.chunk, compile_)
+        self.step = step_function(self.effect_names, self.gp_form, self.n_sub)
+        self.method = method
+        self.fn = chunk_function(self.effect_names, self.gp_form, self.n_sub, self.chunk, compile_,
+                                 method)
+
+    def __repr__(self) -> str:
+        return (f"ClosedLoop(effects={self.effect_names}, gp_form={self.gp_form}, "
+                f"n_sub={self.n_sub}, chunk={self.chunk}, method={self.method!r})")
 
     def run(self, s0: np.ndarray, W: np.ndarray, p: np.ndarray, theta: np.ndarray,
             q: np.ndarray, gp: np.ndarray, rail_half: float, check_fall: bool = True,

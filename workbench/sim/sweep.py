@@ -13,7 +13,7 @@ nominal values), for several noise seeds:
 For every point and seed: a swing-up run (the learning phase), a GP fitted to its
 observer estimates, and three tracking runs (none, observer, GP) with the same noise.
 Runs of one kind are mapped over threads with :class:`~workbench.sim.loop.BatchRunner`;
-all GPs are padded to the largest training size so one compiled loop serves every run.
+every GP enters in the Chebyshev loop form, so one compiled loop serves every run.
 """
 
 from __future__ import annotations
@@ -26,6 +26,7 @@ from typing import Any
 import numpy as np
 
 from workbench.errors import DomainError, InputTypeError, OptionError
+from workbench.gp.export import DEFAULT_LOOP_FORM, zero_loop_vector
 from workbench.model import symbolic
 from workbench.model.params import Parameters
 from workbench.sim.experiment import check_seed
@@ -202,9 +203,15 @@ def sweep(params: Parameters | None = None, seed: int = 0, n_seeds: int = 3,
     for prm, _s, _n in variants.values():
         if tuple(prm.effects) != names:
             raise DomainError("all sweep points must share the truth model's effects")
-    n_gp = max([n_train] + [n for _p, _s, n in variants.values() if n])
-    loop = ClosedLoop(names, n_gp=n_gp)
-    runner = BatchRunner(loop, batch=batch, n_threads=n_threads)
+    runners: dict = {}
+
+    def runner_for(form):
+        if form not in runners:
+            runners[form] = BatchRunner(ClosedLoop(names, gp_form=form), batch=batch,
+                                        n_threads=n_threads)
+        return runners[form]
+
+    runner = runner_for(DEFAULT_LOOP_FORM)
     # ---- stage 1: learning (swing-up) runs, one per distinct parameter set and seed
     sw_keys, sw_specs, sw_half = [], [], []
     key_of = {}
@@ -216,7 +223,7 @@ def sweep(params: Parameters | None = None, seed: int = 0, n_seeds: int = 3,
             if (key, s) in sw_keys:
                 continue
             sw_keys.append((key, s))
-            sw_specs.append(_swingup_spec(prm, s, swingup_duration, n_gp))
+            sw_specs.append(_swingup_spec(prm, s, swingup_duration))
             sw_half.append(prm.plant["rail_length"] / 2)
     bar = tqdm(total=len(sw_specs) + 3 * len(points) * len(seeds), desc="sweep runs",
                unit="run", disable=not progress, leave=False)
@@ -254,26 +261,34 @@ def sweep(params: Parameters | None = None, seed: int = 0, n_seeds: int = 3,
             gp_info[gkey] = {**info, "gp_rmse": gp.error_vs_true(prm)["rmse"]}
 
     # ---- stage 3: tracking runs
-    tr_specs, tr_half, tr_index = [], [], []
+    tr_specs, tr_half, tr_index, tr_form = [], [], [], []
     for pt in points:
         prm, speed, n_pt = variants[pt]
         traj = paper_trajectory(prm, speed=speed)
         n_here = n_pt or n_train
         for s in seeds:
             gp = gps[(key_of[pt], s, n_here)]
-            gvec = gp.loop_vector(n_gp) if gp is not None else _zero_gp(n_gp)
+            form, gvec = gp.loop_data() if gp is not None else \
+                (DEFAULT_LOOP_FORM, zero_loop_vector(DEFAULT_LOOP_FORM))
             for mode in ("none", "observer", "gp"):
                 if mode == "gp" and gp is None:
                     continue
                 tr_specs.append(_track_spec(prm, traj, s + 1, mode, gvec))
                 tr_half.append(prm.plant["rail_length"] / 2)
                 tr_index.append((pt, s, mode))
+                tr_form.append(form)
     tr_out = {}
-    for i0 in range(0, len(tr_specs), batch):
-        res = runner.run(tr_specs[i0:i0 + batch], tr_half[i0:i0 + batch], keep=_KEEP)
-        for idx, r in zip(tr_index[i0:i0 + batch], res):
-            tr_out[idx] = r
-        bar.update(len(res))
+    for form in dict.fromkeys(tr_form):
+        # runs of one form and similar length side by side
+        idx = sorted((i for i, f in enumerate(tr_form) if f == form),
+                     key=lambda i: tr_specs[i]["W"].shape[1])
+        for i0 in range(0, len(idx), batch):
+            grp = idx[i0:i0 + batch]
+            res = runner_for(form).run([tr_specs[i] for i in grp], [tr_half[i] for i in grp],
+                                       keep=_KEEP)
+            for i, r in zip(grp, res):
+                tr_out[tr_index[i]] = r
+            bar.update(len(res))
     bar.close()
 
     rows = []
@@ -310,26 +325,20 @@ def sweep(params: Parameters | None = None, seed: int = 0, n_seeds: int = 3,
                        runtime_s=_time.perf_counter() - t0, params_digest=prm0.digest())
 
 
-def _zero_gp(n: int) -> np.ndarray:
-    v = np.zeros(3 + 2 * n)
-    v[2] = 1.0
-    return v
-
-
 def _noise(prm: Parameters, seed: int, n: int) -> np.ndarray:
     from workbench.sim.experiment import _noise as noise
 
     return noise(prm, seed, n)
 
 
-def _swingup_spec(prm: Parameters, seed: int, duration: float, n_gp: int) -> dict:
+def _swingup_spec(prm: Parameters, seed: int, duration: float) -> dict:
     n = int(round(duration / prm.design["sample_time"]))
     s0 = np.zeros(len(STATE_LAYOUT))
     s0[STATE_LAYOUT.index("alpha")] = -math.pi
     s0[STATE_LAYOUT.index("alpha_hat")] = -math.pi
     return {"s0": s0, "W": _noise(prm, seed, n), "p": prm.vector(),
             "theta": np.asarray(symbolic.effect_vector(prm), float),
-            "q": settings_vector(prm, "observer"), "gp": _zero_gp(n_gp)}
+            "q": settings_vector(prm, "observer"), "gp": zero_loop_vector(DEFAULT_LOOP_FORM)}
 
 
 def _track_spec(prm: Parameters, traj, seed: int, mode: str, gvec: np.ndarray) -> dict:
@@ -359,11 +368,11 @@ def tracking_batch(params: Parameters, n_runs: int, gp=None, seed: int = 0,
     """
     t0 = _time.perf_counter()
     rng = np.random.default_rng(check_seed(seed))
-    n_gp = gp.n_train_ if gp is not None else 0
-    gvec = gp.loop_vector() if gp is not None else _zero_gp(0)
+    form, gvec = gp.loop_data() if gp is not None else \
+        (DEFAULT_LOOP_FORM, zero_loop_vector(DEFAULT_LOOP_FORM))
     if gp is None:
         modes = tuple(m for m in modes if m != "gp")
-    loop = ClosedLoop(tuple(params.effects), n_gp=n_gp)
+    loop = ClosedLoop(tuple(params.effects), gp_form=form)
     runner = BatchRunner(loop, batch=batch, n_threads=n_threads)
     traj = paper_trajectory(params)
     specs = []
