@@ -277,6 +277,72 @@ def stage_verify(ctx: Context) -> Section:
                     "pole_coefficient_error_max": worst}, figures=[n1, n2])
 
 
+def _matrix_typst(P: np.ndarray) -> str:
+    rows = "; ".join(", ".join(f"{v:.4g}".replace("e", " dot 10^(") + (")" if "e" in f"{v:.4g}" else "")
+                               for v in row) for row in P)
+    return f"$ P = mat({rows}) $\n"
+
+
+def stage_certificates(ctx: Context) -> Section:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from workbench.certify import certify, check_certificate
+
+    out, numbers, figs = [], {}, []
+    failed = []
+    for system in ("controller", "observer"):
+        cert = certify(system, ctx.params, maximize=True)
+        ctx.results[f"certificate_{system}"] = cert
+        out.append(f"== {system.capitalize()} ({cert.matrix})\n")
+        out.append(f"*Statement.* {tt(cert.statement)}\n\n")
+        if not cert.ok:
+            failed.append(system)
+            continue
+        chk = check_certificate(cert.to_dict())
+        numbers[f"certified_alpha_max_{system}"] = cert.alpha_max
+        numbers[f"decay_rate_{system}"] = cert.decay_rate
+        numbers[f"recheck_{system}"] = bool(chk.ok)
+        rows = [["range", f"|alpha| <= {cert.alpha_max:.4f} rad ({np.degrees(cert.alpha_max):.2f} deg)"],
+                ["decay rate gamma + margin", f"{cert.decay_rate:.4g} 1/s"],
+                ["method", f"{cert.method}: {cert.method_details.get('description', '')}"],
+                ["cond P", f"{cert.cond_P:.4g}"],
+                ["solver", f"{cert.solver.get('name')} ({cert.solver.get('status')}), "
+                           f"{cert.solver.get('solves')} solves, problem "
+                           f"{cert.solver.get('problem')}"],
+                ["re-checked independently (no SDP solver)",
+                 "yes: " + ("passed" if chk.ok else "REJECTED: " + "; ".join(chk.reasons))]]
+        out.append(table(["item", "value"], rows, ["auto", "1fr"], "8pt"))
+        out.append(_matrix_typst(np.asarray(cert.P)))
+        f, ax = plt.subplots(figsize=(7, 2.8))
+        ax.plot(cert.alpha, cert.max_eig)
+        ax.axhline(0, color="k", lw=0.6)
+        ax.axvspan(-cert.alpha_max, cert.alpha_max, color="tab:green", alpha=0.12,
+                   label="certified range")
+        ax.set_xlabel("alpha [rad]")
+        ax.set_ylabel("max eig(A^T P + P A + 2 gamma P)")
+        # symmetric log scale: the small negative values inside the range stay visible
+        ax.set_yscale("symlog", linthresh=max(1e-6, float(np.abs(cert.max_eig).min()) or 1e-6))
+        ax.grid(True, alpha=0.3)
+        ax.legend(fontsize=7)
+        name = ctx.figure(f, f"cert_{system}")
+        figs.append(name)
+        out.append(fig(name, caption=f"{system}: largest eigenvalue of the Lyapunov inequality "
+                                     "against alpha (negative inside the certified range)"))
+    from workbench.certify import paper_claim_check
+
+    claim = paper_claim_check(ctx.params, numbers.get("certified_alpha_max_controller", 0.5),
+                              "controller")
+    out.append(f"\n*The paper's claim (18), P = I:* {tt(getattr(claim, 'statement', str(claim)))}\n")
+    sec = Section("Stability certificates", "".join(out), numbers, figures=figs)
+    if failed:
+        sec.status = "failed"
+        sec.numbers["error"] = "no certificate for " + ", ".join(failed)
+    return sec
+
+
 def stage_reproduction(ctx: Context, argv_hint: str) -> Section:
     prm = ctx.params.path or "(built-in defaults)"
     cmds = [
@@ -284,6 +350,7 @@ def stage_reproduction(ctx: Context, argv_hint: str) -> Section:
         f"workbench params {'--params ' + ctx.params.path if ctx.params.path else ''}",
         f"workbench audit --seed {ctx.seed} --json audit.json",
         "workbench verify --json verify.json --plots verify/",
+        "workbench certify --system both --maximize --out certificates/",
         "python benchmarks/bench_gains.py",
     ]
     body = (f"Parameter file: {tt(prm)}. Every figure and number in this report was computed by "
@@ -297,6 +364,7 @@ DEFAULT_STAGES: list[tuple[str, Callable[[Context], Section]]] = [
     ("model", stage_model),
     ("audit", stage_audit),
     ("verify", stage_verify),
+    ("certificates", stage_certificates),
 ]
 
 
