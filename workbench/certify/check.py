@@ -160,8 +160,8 @@ def verify_lyapunov(family: AffineFamily, P, alpha_max: float, gamma: float, met
     if not _check(checks, reasons, "range covered", cover,
                   f"{e.size - 1} cells cover [0, {alpha_max!r}] (A is even in alpha)" if cover
                   else f"the cells must increase from 0 to alpha_max = {alpha_max!r} < pi/2; got "
-                  f"{e.size} edges from {e[0] if e.size else None!r} to "
-                  f"{e[-1] if e.size else None!r}"):
+                  f"{e.size} edges from {float(e[0]) if e.size else None!r} to "
+                  f"{float(e[-1]) if e.size else None!r}"):
         return fail
     derr = family.decomposition_error(np.concatenate([e, -e, np.linspace(0, alpha_max, 97)]))
     if not _check(checks, reasons, "affine decomposition", derr < 1e-10,

@@ -95,7 +95,7 @@ def run_certify(args) -> int:
         print(f"  paper claim {name} on |alpha| <= {claim_range:.4f} rad: "
               + ("holds (proven)" if claim.identity_holds else
                  f"FAILS, lambda_max(A + A^T) = {claim.max_eig:.4g} at |alpha| = "
-                 f"{claim.worst_alpha:.4f} rad"))
+                 f"{abs(claim.worst_alpha):.4f} rad"))
         entry["paper_claim"] = claim.to_dict()
         if cert.ok:
             stem = f"{system}_{stamp}_{prm.digest()[:8]}"
