@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import math
-import warnings
 
 import numpy as np
 import pytest
@@ -80,6 +79,17 @@ def test_energy_law_is_zero_at_rest_so_a_kick_is_needed(prm):
     res = simulate_swingup(prm, seed=0, duration=4.0, kick_accel=0.0)
     assert res.status == "no_handover"
     assert np.abs(res.states[:, 0] + math.pi).max() < 1e-4   # never left the bottom
+
+
+def test_without_energy_margin_friction_leaves_a_deficit(prm):
+    # the claim behind design.swingup_energy_margin: aimed at E_up exactly, the friction
+    # stops the pumping a few per cent short and the pendulum never enters the band
+    res = simulate_swingup(prm, seed=0, duration=12.0, energy_margin=0.0)
+    assert res.status == "no_handover"
+    late = res.record["E_tilde_rel"][res.time > 8.0]
+    assert -0.12 < late.mean() < -0.03
+    wrapped = res.states[:, 0] - 2 * math.pi * np.round(res.states[:, 0] / (2 * math.pi))
+    assert np.abs(wrapped[res.time > 8.0]).min() > prm.design["swingup_band"]
 
 
 def test_swingup_rail_reduces_to_derived_law(prm):

@@ -165,8 +165,8 @@ def step_function(effect_names: tuple[str, ...], gp_form: tuple[str, int] = DEFA
 
 #: How a chunk of samples is built: "unroll" (the chunk as one generated C function that
 #: calls the step ``chunk`` times with the constant inputs passed by reference) or
-#: "mapaccum" (CasADi's mapaccum; it repeats the constant inputs for every sample, so
-#: with the 388-entry GP vector it is 2-4 times slower; kept for comparison).
+#: "mapaccum" (CasADi's mapaccum; it repeats the constant inputs, among them the
+#: 388-entry GP vector, for every sample, which costs memory traffic; kept for comparison).
 CHUNK_METHODS: tuple[str, ...] = ("unroll", "mapaccum")
 
 

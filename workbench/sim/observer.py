@@ -12,7 +12,8 @@ xhat + Ts phi_1(M Ts) (M xhat + d), phi_1(X) = sum_j X^j / (j+1)!. The series is
 to degree :data:`TAYLOR_DEGREE` (Horner form); with all eigenvalues of M at s_O the
 truncation error is far below rounding for |s_O| Ts < 1 (tests compare with scipy's
 expm to 1e-12). A classical RK4 step would be the degree-4 truncation of the same series;
-with the defective five-fold eigenvalue its relative error reaches 1e-7 per sample.
+with the defective five-fold eigenvalue its relative error per sample is about 1e-7 on
+random states.
 
 Validity for all angles (the swing-up). The design domain |alpha| < pi/2 belongs to the
 *controller* gains (which divide by cos(alpha)); the observer's matrices contain only

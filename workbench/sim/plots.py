@@ -148,11 +148,12 @@ def plot_errors(runs, path, extra=None) -> Path:
     plt = _plt()
     fig, ax = plt.subplots(1, 1, figsize=(7.5, 3.8))
     items = list(runs.items()) + (list(extra.items()) if extra else [])
+    names = {"gp_alt": "gp (se+linear, delay-aligned)"}
     for name, r in items:
         e = r.tracking_error
         ax.plot(r.time, 1e3 * e, lw=1.0, color=_COLORS.get(name, None),
                 ls=":" if name == "none" else "-",
-                label=f"{name}: max {1e3 * np.abs(e).max():.2f} mm, "
+                label=f"{names.get(name, name)}: max {1e3 * np.abs(e).max():.2f} mm, "
                       f"rms {1e3 * np.sqrt(np.mean(e ** 2)):.2f} mm")
     ax.set_xlabel("t [s]")
     ax.set_ylabel("y - y_d [mm]")
@@ -198,11 +199,16 @@ def plot_sweep(sweep_result, path) -> Path:
         axes[1, j].plot(vals, red, "s-", color="k", ms=4)
         axes[1, j].axhline(0, color="0.5", lw=0.8)
         axes[1, j].axhline(40, color="tab:red", lw=0.8, ls="--")
+        from matplotlib.ticker import FixedLocator, NullLocator
+
         for a_ in axes[:, j]:
             if sweep_result.log_scale.get(dim):
                 a_.set_xscale("log")
+                a_.xaxis.set_minor_locator(NullLocator())
+            a_.xaxis.set_major_locator(FixedLocator(vals))
+            a_.set_xticklabels([f"{v:g}" for v in vals], fontsize=7, rotation=30)
             a_.grid(alpha=0.3)
-        axes[0, j].set_yscale("log")
+        axes[0, j].set_ylim(bottom=0)
         axes[0, j].set_title(dim, fontsize=9)
         axes[1, j].set_xlabel(sweep_result.units.get(dim, ""), fontsize=8)
     axes[0, 0].set_ylabel("max |y - y_d| [mm]")

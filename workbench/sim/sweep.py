@@ -30,7 +30,7 @@ from workbench.gp.export import DEFAULT_LOOP_FORM, zero_loop_vector
 from workbench.model import symbolic
 from workbench.model.params import Parameters
 from workbench.sim.experiment import check_seed
-from workbench.sim.loop import RECORD_LAYOUT, STATE_LAYOUT, BatchRunner, ClosedLoop, settings_vector
+from workbench.sim.loop import STATE_LAYOUT, BatchRunner, ClosedLoop, settings_vector
 from workbench.sim.planner import paper_trajectory
 
 DEFAULT_DIMS: dict[str, tuple[float, ...]] = {
@@ -180,7 +180,7 @@ def sweep(params: Parameters | None = None, seed: int = 0, n_seeds: int = 3,
     """
     from tqdm.auto import tqdm
 
-    from workbench.gp import FrictionGP, true_friction
+    from workbench.gp import FrictionGP
 
     t0 = _time.perf_counter()
     prm0 = Parameters.default() if params is None else params
