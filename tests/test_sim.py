@@ -154,6 +154,19 @@ def test_tracking_runs_and_fall_is_reported(prm):
     assert np.abs(res.states[-1, 0]) >= math.pi / 2 > np.abs(res.states[:-1, 0]).max()
 
 
+def test_nan_is_reported_with_time(prm):
+    from workbench.sim import Trajectory
+
+    traj = paper_trajectory(prm, speed=2.0)
+    yd = traj.y_d.copy()
+    yd[700, 2] = np.nan                      # a broken planner output at t = 0.7 s
+    bad = Trajectory(time=traj.time, y_d=yd, sample_time=traj.sample_time)
+    res = track(prm, bad, "none", seed=0)
+    assert res.status == "diverged" and "non-finite" in res.message
+    assert res.t_fail == pytest.approx(0.7) and "t = 0.700 s" in res.message
+    assert len(res.time) == 701 and np.all(np.isfinite(res.states[:700]))
+
+
 def test_oracle_compensation_removes_most_of_the_disturbance_effect(prm):
     traj = paper_trajectory(prm)
     clean = track(_no_friction(prm), traj, "none", seed=1)

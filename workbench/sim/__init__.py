@@ -12,7 +12,15 @@ Python API (stable, used by notebooks and the design-review report):
 ``sweep(...)`` -> SweepResult
     Where the GP helps: friction, noise, s_O, trajectory speed, training size.
 ``plot_*``
-    Figures corresponding to the paper's Figs. 3-7 and the sweep (separate from computing).
+    Figures corresponding to the paper's Figs. 3-7 and the sweep (separate from computing):
+    ``plot_swingup`` (Fig. 3), ``plot_gp`` (Fig. 4), ``plot_disturbance_time`` (Fig. 5),
+    ``plot_tracking`` (Fig. 6), ``plot_errors`` (Fig. 7), ``plot_all``, ``plot_sweep``.
+
+Example::
+
+    from workbench.sim import reproduce, plot_all
+    res = reproduce(seed=0)           # ReproduceResult; res.summary is the JSON
+    plot_all(res, "reports/reproduce")
 """
 
 from workbench.gp import FrictionGP, train_gp
@@ -22,7 +30,13 @@ from workbench.sim.experiment import (
 )
 from workbench.sim.loop import SimResult
 from workbench.sim.planner import Move, Trajectory, paper_trajectory, plan
+from workbench.sim.plots import (
+    plot_all, plot_disturbance_time, plot_errors, plot_gp, plot_swingup, plot_sweep, plot_tracking,
+)
+from workbench.sim.sweep import DEFAULT_DIMS, SweepResult, sweep, tracking_batch
 
-__all__ = ["FrictionGP", "MODES", "Move", "ReproduceResult", "SimResult", "Trajectory",
-           "check_seed", "integration_check", "loop_for", "paper_trajectory", "plan",
-           "reproduce", "simulate_swingup", "track", "train_gp"]
+__all__ = ["DEFAULT_DIMS", "FrictionGP", "MODES", "Move", "ReproduceResult", "SimResult",
+           "SweepResult", "Trajectory", "check_seed", "integration_check", "loop_for",
+           "paper_trajectory", "plan", "plot_all", "plot_disturbance_time", "plot_errors",
+           "plot_gp", "plot_swingup", "plot_sweep", "plot_tracking", "reproduce",
+           "simulate_swingup", "sweep", "track", "tracking_batch", "train_gp"]
