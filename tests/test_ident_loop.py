@@ -149,3 +149,12 @@ def test_closed_loop_tracking_run_uses_prediction_and_finds_dry_friction():
     assert "step-ahead prediction" in r.horizon
     assert r.best.effect == "joint_coulomb" and r.significant
     assert not rank_effects(meas, prm, candidates=cands[1:]).significant
+
+
+def test_collinear_parameters_reported():
+    # a slower velocity loop is the same as a larger T1: the fit must say so
+    meas, model, truth = hidden_case(["actuator_lag"], 0, duration=4.0, seed=8)
+    r = rank_effects(meas, model, candidates=["actuator_lag"], refit=["T1"])
+    c = r.candidates[0]
+    assert any("T1" in s and "actuator_lag.r" in s for s in c.parameter_correlations), \
+        c.parameter_correlations

@@ -127,10 +127,15 @@ class Ranking:
         for i, c in enumerate(self.candidates, 1):
             pars = ", ".join(f"{k.split('.', 1)[1]}={v['value']:.4g}+-{1.96 * v['stderr']:.2g}"
                              for k, v in c.parameters.items())
+            ev = c.explanation if c.significant or i <= 3 else ""
+            if c.collinear_with:
+                ev += f" [cannot be told apart from {', '.join(c.collinear_with)}]"
+            if c.parameter_correlations:
+                ev += " [collinear estimates: " + "; ".join(c.parameter_correlations) + "]"
             rows.append({"#": i, "effect": c.effect, "score": f"{c.score:.1f}",
                          "dfit %": f"{c.delta_fit_percent:+.2f}",
                          "sig": "yes" if c.significant else "no", "parameters": pars,
-                         "evidence": c.explanation if c.significant or i <= 3 else ""})
+                         "evidence": ev})
         for c in self.skipped:
             rows.append({"#": "-", "effect": c.effect, "score": "", "dfit %": "",
                          "sig": c.status, "parameters": "", "evidence": c.reason})
