@@ -158,7 +158,7 @@ def plot_errors(runs, path, extra=None) -> Path:
     ax.set_xlabel("t [s]")
     ax.set_ylabel("y - y_d [mm]")
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
+    ax.legend(fontsize=7.5, loc="upper center", bbox_to_anchor=(0.5, -0.16), ncol=2)
     ax.set_title("Tracking errors: observer- vs GP-based compensation (Fig. 7)", fontsize=10)
     return _save(fig, path)
 
