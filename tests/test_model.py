@@ -60,3 +60,12 @@ def test_plant_rhs_adds_the_friction_torque(params):
 def test_symbols_declared_once():
     assert symbols() is symbols()
     assert rhs() is rhs()
+
+
+def test_plant_rhs_refuses_effects_it_cannot_apply(params):
+    from workbench.errors import ParameterError
+
+    p = params.copy()
+    p.set_effect("input_delay")
+    with pytest.raises(ParameterError, match="'input_delay' enters at"):
+        plant_rhs(p.effects)

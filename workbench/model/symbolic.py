@@ -189,12 +189,28 @@ def _joint_torque_cached(names: tuple[str, ...]) -> ca.Function:
 
 
 def joint_torque(effect_names) -> ca.Function:
-    """``joint_torque(alpha, alpha_dot, theta) -> tau`` [N m] of the given effects."""
+    """``joint_torque(alpha, alpha_dot, theta) -> tau`` [N m] of the given effects.
+
+    ``theta`` holds the parameters of *all* the given effects (layout of
+    :func:`effect_vector_layout`); effects that do not act at the joint contribute no
+    torque here (their other entry points are applied by the grey-box models of
+    :mod:`workbench.ident`).
+    """
     return _joint_torque_cached(tuple(effect_names))
 
 
 @lru_cache(maxsize=None)
 def _plant_rhs_cached(names: tuple[str, ...]) -> ca.Function:
+    from workbench.errors import ParameterError
+    from workbench.model.effects import get_effect
+
+    other = [(n, get_effect(n).entry) for n in names if get_effect(n).entry != "joint_torque"]
+    if other:
+        # never drop an effect silently: the four-state rig has no place for these
+        raise ParameterError(
+            "plant_rhs applies joint-torque effects only; "
+            + ", ".join(f"{n!r} enters at {e!r}" for n, e in other)
+            + ": use workbench.ident.pendulum_model for models with these effects")
     s = symbols()
     tau_fn = _joint_torque_cached(names)
     theta = ca.SX.sym("theta", tau_fn.size1_in(2))
