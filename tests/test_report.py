@@ -76,3 +76,19 @@ def test_output_must_be_pdf(tmp_path):
 
     with pytest.raises(OptionError, match="must end in .pdf"):
         rb.build_report(out=tmp_path / "r.txt", stages=[])
+
+
+def test_data_pages(tmp_path):
+    from importlib.resources import files
+
+    from workbench.model.params import Parameters
+
+    data = files("workbench") / "data"
+    prm = Parameters.load(data / "multiarm_freeswing_authors.toml")
+    res = rb.build_report(prm, out=tmp_path / "d.pdf", data=[str(data / "multiarm_freeswing_excerpt.csv")],
+                          columns="t=t,alpha=alpha",
+                          stages=[("parameters", rb.stage_parameters), ("data", rb.stage_data)])
+    _, text = _text(res.pdf)
+    assert "Model versus measurements" in text and "joint_coulomb" in text
+    n = res.title_numbers
+    assert n["data1_fit_final"]["alpha"] > n["data1_fit_initial"]["alpha"]

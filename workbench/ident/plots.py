@@ -21,7 +21,9 @@ def _save(fig, path) -> Path:
     import matplotlib.pyplot as plt
 
     buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=110, bbox_inches="tight")
+    # the format follows the suffix: PNG for looking, SVG/PDF (vector) for the report
+    fmt = Path(path).suffix.lstrip(".").lower() or "png"
+    fig.savefig(buf, format=fmt, dpi=110, bbox_inches="tight")
     plt.close(fig)
     atomic_write_bytes(path, buf.getvalue())
     return Path(path)
@@ -154,21 +156,24 @@ def plot_history(result, path) -> Path:
     return _save(fig, path)
 
 
-def plot_diagnosis(result, out_dir) -> dict[str, Path]:
-    """All figures of a :class:`~workbench.ident.diagnose.DiagnoseResult`."""
+def plot_diagnosis(result, out_dir, suffix: str = ".png") -> dict[str, Path]:
+    """All figures of a :class:`~workbench.ident.diagnose.DiagnoseResult`.
+
+    ``suffix`` chooses the format (``".png"``, or ``".svg"``/``".pdf"`` for vector figures).
+    """
     out = Path(out_dir)
     m = result.measurement
     paths = {
         "compare": plot_compare(m.time, m.outputs,
                                 {"as given": (result.initial.outputs, result.initial.fit_percent),
                                  "final": (result.final.outputs, result.final.fit_percent)},
-                                out / "compare.png",
+                                out / f"compare{suffix}",
                                 title=f"{m.source}: {result.horizon['description']}"),
         "residuals_initial": plot_residuals(result.initial_residuals,
-                                            out / "residuals_initial.png", "model as given"),
-        "residuals_final": plot_residuals(result.final_residuals, out / "residuals_final.png",
+                                            out / f"residuals_initial{suffix}", "model as given"),
+        "residuals_final": plot_residuals(result.final_residuals, out / f"residuals_final{suffix}",
                                           "final model"),
-        "ranking": plot_ranking(result.ranking, out / "ranking.png"),
-        "history": plot_history(result, out / "history.png"),
+        "ranking": plot_ranking(result.ranking, out / f"ranking{suffix}"),
+        "history": plot_history(result, out / f"history{suffix}"),
     }
     return paths

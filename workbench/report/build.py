@@ -85,7 +85,11 @@ class Context:
     """Shared state of one report run: parameters, seed, build folder, progress."""
 
     def __init__(self, params: Parameters, build: Path, seed: int, data: list[str],
-                 progress: Callable[[str], None] | None):
+                 progress: Callable[[str], None] | None, columns: str | None = None):
+        from workbench.ident.measurements import parse_columns
+
+        self.columns_text = columns
+        self.columns = parse_columns(columns) if columns else None
         self.params = params
         self.build = build
         self.seed = seed
@@ -343,6 +347,124 @@ def stage_certificates(ctx: Context) -> Section:
     return sec
 
 
+def stage_simulation(ctx: Context) -> Section:
+    from workbench.sim import plot_all, plot_sweep, reproduce, sweep
+
+    res = reproduce(ctx.params, seed=ctx.seed)
+    ctx.results["reproduce"] = res
+    sm = res.summary
+    figs = plot_all(res, ctx.build, suffix=".svg")
+    mx, rms = sm["max_tracking_error"], sm["rms_tracking_error"]
+    rows = [[m, f"{1e3 * mx[m]:.3f}", f"{1e3 * rms[m]:.3f}"] for m in ("none", "observer", "gp")]
+    alt = sm.get("gp_alternative") or {}
+    if alt.get("max_tracking_error") is not None:
+        rows.append(["gp (alternative kernel, reported beside the paper's)",
+                     f"{1e3 * alt['max_tracking_error']:.3f}",
+                     f"{1e3 * alt['rms_tracking_error']:.3f}" if alt.get("rms_tracking_error")
+                     is not None else "n/a"])
+    su, gp = sm["swingup"], sm["gp"]
+    red = sm["reduction_percent"]
+    body = [f"The paper's experiment on the simulated rig (seed {ctx.seed}): energy-based swing-up "
+            f"from hanging rest, GP learned from that one run, then the same trajectory tracked "
+            f"with no compensation, with the observer's estimate and with the GP's prediction. "
+            f"The swing-up hands over at {su['time_s']:.3f} s with max |x| = "
+            f"{su['max_abs_x']:.3f} m on a rail of half-length {su['rail_half_length']:.3f} m. "
+            f"The GP ({gp['n_train']} training points) has an RMS error of "
+            f"{fmt(gp['rmse_vs_true'])} rad/s^2 against the true friction curve.\n\n",
+            table(["compensation", "max |y - y_d| [mm]", "RMS [mm]"], rows,
+                  ["1fr", "auto", "auto"], "8pt"),
+            f"\nGP against observer: the maximum tracking error changes by {-red:+.1f} % "
+            f"(the paper reports about -40 %, i.e. a reduction). "
+            + ("The GP does not reproduce the paper's improvement for this parameter set." if red < 0
+               else "") + "\n\n"]
+    for w in sm.get("warnings", [])[:5]:
+        body.append(f"- {tt(w)}\n")
+    caps = {"fig3_swingup": "Swing-up: x(t) and alpha(t) (paper Fig. 3)",
+            "fig4_gp": "Friction term tau_R(alpha_dot): true, training data and GP (Fig. 4)",
+            "fig5_disturbance": "Disturbance over time during the swing-up (Fig. 5)",
+            "fig5b_disturbance_tracking": "Disturbance during tracking with GP compensation",
+            "fig6_tracking": "Desired and simulated y(t) (Fig. 6)",
+            "fig7_errors": "Tracking errors, observer vs GP compensation (Fig. 7)"}
+    names = []
+    for key, path in figs.items():
+        names.append(Path(path).name)
+        body.append(fig(Path(path).name, "85%", caps.get(key, key)))
+    return Section("Simulation: GP-based vs observer-based compensation", "".join(body),
+                   {"reduction_percent": red, "max_error_observer_mm": 1e3 * mx["observer"],
+                    "max_error_gp_mm": 1e3 * mx["gp"], "swingup_time_s": su["time_s"]},
+                   figures=names)
+
+
+def stage_sweep(ctx: Context) -> Section:
+    from workbench.sim import DEFAULT_DIMS, plot_sweep, sweep
+
+    dims = dict(DEFAULT_DIMS)
+    skipped = []
+    if "joint_coulomb" not in ctx.params.effects:
+        dims.pop("epsilon")
+        skipped.append("epsilon (the model has no joint_coulomb effect)")
+    sw = sweep(ctx.params, seed=ctx.seed, n_seeds=1, dims=dims, progress=False)
+    sp_ = plot_sweep(sw, ctx.build / "sweep.svg")
+    srows = sw.summary_rows()
+    cols = list(srows[0]) if srows else []
+    body = (f"{sw.n_runs} closed-loop runs, one seed per point, {sw.runtime_s:.1f} s: where the "
+            "GP helps (positive GP vs obs) and where it does not. One parameter at a time is "
+            "varied around the reviewed set."
+            + (f" Not swept: {tt('; '.join(skipped))}." if skipped else "") + "\n\n"
+            + table(cols, [[r[c] for c in cols] for r in srows], None, "7pt")
+            + fig(sp_.name, "100%", "Sweep: median max tracking error per mode and "
+                                    "GP-vs-observer reduction per dimension"))
+    best = max((float(r["GP vs obs [%]"]) for r in srows), default=float("nan"))
+    return Section("Sweep: where the GP helps", body,
+                   {"sweep_runs": sw.n_runs, "sweep_best_reduction_percent": best},
+                   figures=[sp_.name])
+
+
+def stage_data(ctx: Context) -> Section:
+    from workbench.ident import diagnose, load_measurement, plot_diagnosis
+
+    body, numbers, names = [], {}, []
+    for k, path in enumerate(ctx.data):
+        ctx.progress(f"data {path}")
+        meas = load_measurement(path, columns=ctx.columns)
+        res = diagnose(meas, ctx.params, auto=True)
+        js = res.to_json()
+        sub = ctx.build / f"data{k}"
+        sub.mkdir()
+        figs = plot_diagnosis(res, sub, suffix=".svg")
+        fi, ff = js["initial"]["fit_percent"], js["final"]["fit_percent"]
+        out_names = ", ".join(f"{n}: {fi[n]:.2f} % -> {ff.get(n, float('nan')):.2f} %"
+                              for n in fi if fi[n] is not None)
+        body.append(f"== Run {k + 1}: {tt(str(path))}\n")
+        body.append(f"Horizon: {tt(js.get('horizon', {}).get('description', ''))}. "
+                    f"Fit before -> after: {tt(out_names)}. "
+                    + (tt(js["initial"].get("note", "")) + "\n\n"))
+        rk = [[r["effect"], f"{r['score']:.1f}" if r.get("score") is not None else "",
+               f"{r['delta_fit_percent']:+.2f}" if r.get("delta_fit_percent") is not None else "",
+               r.get("explanation", "")] for r in js["ranking"][:8]]
+        body.append("Ranking of the candidate effects (model as given; BIC change, negative is "
+                    "better):\n\n" + table(["effect", "score", "delta fit %", "evidence"], rk,
+                                            ["auto", "auto", "auto", "1fr"], "7pt"))
+        it = [[str(r.get("step", i)), ", ".join(r["added"]) if isinstance(r["added"], list)
+               else str(r["added"]), ", ".join(f"{n} {v:.2f} %" for n, v in r["fit_percent"].items()
+                                              if v is not None)]
+              for i, r in enumerate(js["iterations"])]
+        body.append("\nThe error falling step by step:\n\n"
+                    + table(["step", "added", "fit"], it, ["auto", "auto", "1fr"], "8pt"))
+        v = js["verdict"]
+        body.append(f"\n*Verdict:* {tt(v['reason'])}\n\n")
+        for key, p in figs.items():
+            rel = f"data{k}/{Path(p).name}"
+            names.append(rel)
+            body.append(fig(rel, "85%", f"{key.replace('_', ' ')}"))
+        body.append("Final parameter file:\n```toml\n" + res.params_final.to_toml(comments=False)
+                    + "\n```\n")
+        numbers[f"data{k + 1}_fit_initial"] = fi
+        numbers[f"data{k + 1}_fit_final"] = ff
+        numbers[f"data{k + 1}_missing"] = v.get("missing")
+    return Section("Model versus measurements", "".join(body), numbers, figures=names)
+
+
 def stage_reproduction(ctx: Context, argv_hint: str) -> Section:
     prm = ctx.params.path or "(built-in defaults)"
     cmds = [
@@ -351,6 +473,11 @@ def stage_reproduction(ctx: Context, argv_hint: str) -> Section:
         f"workbench audit --seed {ctx.seed} --json audit.json",
         "workbench verify --json verify.json --plots verify/",
         "workbench certify --system both --maximize --out certificates/",
+        f"workbench reproduce --seed {ctx.seed} --out reproduce/",
+        f"workbench sweep --seed {ctx.seed}",
+        *[f"workbench diagnose {d} --auto" + (f" --columns {ctx.columns_text}" if
+          ctx.columns_text else "") + (f" --params {ctx.params.path}" if ctx.params.path else "")
+          for d in ctx.data],
         "python benchmarks/bench_gains.py",
     ]
     body = (f"Parameter file: {tt(prm)}. Every figure and number in this report was computed by "
@@ -365,6 +492,8 @@ DEFAULT_STAGES: list[tuple[str, Callable[[Context], Section]]] = [
     ("audit", stage_audit),
     ("verify", stage_verify),
     ("certificates", stage_certificates),
+    ("simulation", stage_simulation),
+    ("sweep", stage_sweep),
 ]
 
 
@@ -395,8 +524,8 @@ def _title_page(ctx: Context, sections: list[Section], numbers: dict[str, Any]) 
             verdict.append(f"Certified range of the {label}: |alpha| <= {fmt(numbers[key])} rad.")
     if "reduction_percent" in numbers:
         verdict.append(f"GP-based compensation changes the maximum tracking error by "
-                       f"{fmt(-numbers['reduction_percent'], 3)} % against observer-based "
-                       "compensation.")
+                       f"{-numbers['reduction_percent']:+.1f} % against observer-based "
+                       "compensation (the paper reports about -40 %).")
     if failed:
         verdict.append("FAILED STAGES: " + "; ".join(f"{s.title} ({s.numbers.get('error', '')})"
                                                    for s in failed) + ".")
@@ -416,7 +545,7 @@ def build_report(params: Parameters | None = None, out: str | Path = "reports/de
                  data: list[str] | None = None, seed: int = 1,
                  stages: list[tuple[str, Callable[[Context], Section]]] | None = None,
                  progress: Callable[[str], None] | None = None,
-                 argv_hint: str = "workbench report") -> ReportResult:
+                 argv_hint: str = "workbench report", columns: str | None = None) -> ReportResult:
     """Run the stages and write the PDF atomically.
 
     Parameters
@@ -448,9 +577,12 @@ def build_report(params: Parameters | None = None, out: str | Path = "reports/de
     t0 = time.perf_counter()
     with tempfile.TemporaryDirectory(prefix="wb-report-") as tmp:
         build = Path(tmp)
-        ctx = Context(prm, build, seed, list(data or []), progress)
+        ctx = Context(prm, build, seed, list(data or []), progress, columns)
+        chosen = list(stages if stages is not None else DEFAULT_STAGES)
+        if ctx.data and stages is None:
+            chosen.append(("data", stage_data))
         sections: list[Section] = []
-        for name, fn in (stages if stages is not None else DEFAULT_STAGES):
+        for name, fn in chosen:
             ctx.progress(name)
             ts = time.perf_counter()
             try:

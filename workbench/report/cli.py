@@ -13,6 +13,8 @@ def register(sub) -> None:
     add_params_arg(p)
     p.add_argument("--data", metavar="RUN", nargs="+", default=[],
                    help="measurement file(s) for the model-versus-measurement pages")
+    p.add_argument("--columns", metavar="MAP", default=None,
+                   help="column map for the --data files, e.g. t=time,alpha=Theta1.signals.values")
     p.add_argument("--out", metavar="PATH", default="reports/design-review.pdf", help="PDF to write")
     p.add_argument("--json", metavar="FILE", default=None,
                    help="write sections, page count, figures and title-page numbers as JSON")
@@ -30,9 +32,10 @@ def run(args) -> int:
         print(f"[{time.perf_counter() - t0:6.1f} s] {stage} ...", file=sys.stderr, flush=True)
 
     cmd = "workbench report" + (f" --params {args.params}" if args.params else "") + \
-        (f" --data {' '.join(args.data)}" if args.data else "") + f" --seed {args.seed}"
+        (f" --data {' '.join(args.data)}" if args.data else "") + \
+        (f" --columns {args.columns}" if args.columns else "") + f" --seed {args.seed}"
     res = build_report(prm, out=args.out, data=args.data, seed=args.seed, progress=progress,
-                       argv_hint=cmd)
+                       argv_hint=cmd, columns=args.columns)
     failed = [s.title for s in res.sections if s.status == "failed"]
     print(f"wrote {res.pdf} ({res.pages} pages, {res.runtime_s:.1f} s)")
     if failed:

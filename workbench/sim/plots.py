@@ -28,7 +28,9 @@ def _plt():
 
 def _save(fig, path) -> Path:
     buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=130, bbox_inches="tight")
+    # the format follows the suffix: PNG for looking, SVG/PDF (vector) for the report
+    fmt = Path(path).suffix.lstrip(".").lower() or "png"
+    fig.savefig(buf, format=fmt, dpi=130, bbox_inches="tight")
     _plt().close(fig)
     p = Path(path)
     atomic_write_bytes(p, buf.getvalue())
@@ -163,22 +165,25 @@ def plot_errors(runs, path, extra=None) -> Path:
     return _save(fig, path)
 
 
-def plot_all(result, out_dir) -> dict[str, Path]:
-    """All figures of a :class:`~workbench.sim.experiment.ReproduceResult` into ``out_dir``."""
+def plot_all(result, out_dir, suffix: str = ".png") -> dict[str, Path]:
+    """All figures of a :class:`~workbench.sim.experiment.ReproduceResult` into ``out_dir``.
+
+    ``suffix`` chooses the format (``".png"``, or ``".svg"``/``".pdf"`` for vector figures).
+    """
     out = Path(out_dir)
     figs = {
-        "fig3_swingup": plot_swingup(result.swingup, out / "fig3_swingup.png"),
-        "fig4_gp": plot_gp(result.gp, result.swingup, out / "fig4_gp.png", result.params,
+        "fig3_swingup": plot_swingup(result.swingup, out / f"fig3_swingup{suffix}"),
+        "fig4_gp": plot_gp(result.gp, result.swingup, out / f"fig4_gp{suffix}", result.params,
                            result.gp_alt),
         "fig5_disturbance": plot_disturbance_time(
-            result.swingup, result.gp, out / "fig5_disturbance.png",
+            result.swingup, result.gp, out / f"fig5_disturbance{suffix}",
             "Disturbance during the swing-up run (Fig. 5)"),
         "fig5b_disturbance_tracking": plot_disturbance_time(
-            result.tracking["gp"], result.gp, out / "fig5b_disturbance_tracking.png",
+            result.tracking["gp"], result.gp, out / f"fig5b_disturbance_tracking{suffix}",
             "Disturbance during the tracking run with GP compensation"),
-        "fig6_tracking": plot_tracking(result.tracking, out / "fig6_tracking.png"),
+        "fig6_tracking": plot_tracking(result.tracking, out / f"fig6_tracking{suffix}"),
         "fig7_errors": plot_errors(
-            result.tracking, out / "fig7_errors.png",
+            result.tracking, out / f"fig7_errors{suffix}",
             {"gp_alt": result.tracking_alt} if result.tracking_alt is not None else None),
     }
     return figs
