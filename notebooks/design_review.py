@@ -76,3 +76,45 @@ print(aud.counts())
 for e in aud.ordered():
     if e.status == "fails":
         print(f"({e.id}) {e.corrected}")
+
+# %% [markdown]
+# ## Stability certificates (common quadratic Lyapunov functions, cvxpy + Clarabel)
+
+# %%
+from workbench.certify import certify, check_certificate
+
+for system in ("controller", "observer"):
+    cert = certify(system, params, maximize=True)
+    print(cert.summary())
+    print("independent re-check:", check_certificate(cert.to_dict()).ok)
+    plt.figure(figsize=(6, 2.5))
+    plt.plot(cert.alpha, cert.max_eig)
+    plt.axvspan(-cert.alpha_max, cert.alpha_max, alpha=0.15, color="g")
+    plt.yscale("symlog", linthresh=1e-3)
+    plt.title(f"{system}: max eig(A^T P + P A + 2 gamma P)")
+    plt.xlabel("alpha [rad]")
+    plt.show()
+
+# %% [markdown]
+# ## Simulation: swing-up, GP learning, GP- vs observer-based compensation
+
+# %%
+from workbench.sim import reproduce
+
+res = reproduce(params, seed=0)
+s = res.summary
+for mode in ("none", "observer", "gp"):
+    print(f"{mode:9s} max error {1e3 * s['max_tracking_error'][mode]:7.3f} mm, "
+          f"rms {1e3 * s['rms_tracking_error'][mode]:7.3f} mm")
+print(f"GP vs observer (max error): {s['reduction_percent']:+.1f} % reduction "
+      "(negative: the GP is worse); the paper reports about +40 %")
+
+# %%
+fig, ax = plt.subplots(figsize=(8, 3))
+for mode in ("observer", "gp"):
+    r = res.tracking[mode]
+    ax.plot(r.time, 1e3 * (r.outputs - r.reference), label=mode)
+ax.set_xlabel("t [s]")
+ax.set_ylabel("tracking error [mm]")
+ax.legend()
+plt.show()

@@ -19,8 +19,13 @@ def execute(path: Path, timeout: int = 600):
     return nb
 
 
-@pytest.mark.parametrize("name", ["design_review.py"])
+FREE_SWING = NB_DIR.parents[1] / "shared" / "data" / "multiarm-single-freeswing"
+
+
+@pytest.mark.parametrize("name", ["design_review.py", "hidden_effect.py", "free_swing.py"])
 def test_notebook_executes(name):
+    if name == "free_swing.py" and not FREE_SWING.is_dir():
+        pytest.skip(f"the real free swing is not present at {FREE_SWING}")
     nb = execute(NB_DIR / name)
     errors = [o for c in nb.cells if c.cell_type == "code" for o in c.get("outputs", [])
               if o.get("output_type") == "error"]

@@ -21,6 +21,12 @@ def register(sub) -> None:
     p.add_argument("--seed", type=int, default=1, help="seed of every random step")
     p.set_defaults(func=run)
 
+    n = sub.add_parser("notebooks", help="execute the notebooks and render them to HTML under reports/")
+    n.add_argument("--src", default="notebooks", help="folder of the notebooks (jupytext .py)")
+    n.add_argument("--out", default="reports/notebooks", help="folder for the HTML files")
+    n.add_argument("names", nargs="*", help="only these notebooks (file names)")
+    n.set_defaults(func=run_notebooks)
+
 
 def run(args) -> int:
     from workbench.report.build import build_report
@@ -42,4 +48,12 @@ def run(args) -> int:
         print(f"stages that failed (reported on the title page): {', '.join(failed)}")
     if args.json:
         print(f"wrote {write_json(args.json, res.to_dict())}")
+    return 0
+
+
+def run_notebooks(args) -> int:
+    from workbench.report.notebooks import render_notebooks
+
+    for f in render_notebooks(args.src, args.out, args.names or None):
+        print(f"wrote {f}")
     return 0
