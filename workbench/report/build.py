@@ -203,9 +203,9 @@ def stage_model(ctx: Context) -> Section:
     out.append(eq("E", conv(E)))
     out.append(eq("dot(E)", conv(E_dot)))
     out.append(eq("v", conv(v_law)))
-    out.append("With W = tilde(E)^2/2 and tau_R = 0 this law gives "
-               "$dot(W) = -k_E/(m E_\"up\") (tilde(E) partial dot(E) / partial v)^2 <= 0$: "
-               "the energy error never grows; saturation keeps the sign of v.\n")
+    out.append("With $W = tilde(E)^2 \\/ 2$ and $tau_R = 0$ this law gives "
+               "$dot(W) = -k_E/(m E_\"up\") (tilde(E) (partial dot(E))/(partial v))^2 <= 0$: "
+               "the energy error never grows; saturation keeps the sign of $v$.\n")
     return Section("Model and derived formulas", "".join(out))
 
 
