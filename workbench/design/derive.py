@@ -197,18 +197,16 @@ def _simplify(e: sp.Basic) -> sp.Basic:
 def _cache_file() -> Path | None:
     """Cache of the simplified derivation, keyed by the source of the derivation."""
     import hashlib
-    import os
 
     import workbench.model.expr as expr_mod
+    from workbench.model.compile import cache_root
     import workbench.model.symbolic as sym_mod
 
     h = hashlib.sha256()
     for mod in (sys.modules[__name__], sym_mod, expr_mod):
         h.update(Path(mod.__file__).read_bytes())
     h.update(sp.__version__.encode())
-    root = os.environ.get("WORKBENCH_CACHE") or os.path.join(
-        os.environ.get("XDG_CACHE_HOME") or os.path.expanduser("~/.cache"), "pendulum-workbench")
-    return Path(root) / f"derivation-{h.hexdigest()[:20]}.json"
+    return cache_root() / f"derivation-{h.hexdigest()[:20]}.json"
 
 
 @lru_cache(maxsize=None)

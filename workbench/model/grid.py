@@ -3,27 +3,25 @@
 A :class:`GridEvaluator` wraps ``f(x, p)`` with a scalar or vector first input and a
 parameter vector ``p``. It maps ``f`` over fixed-size chunks of points and evaluates
 them through CasADi's zero-copy buffers, so no per-point Python work and no
-DM conversion happen. When a C compiler is available the function is JIT-compiled
-once per process (set ``WORKBENCH_JIT=0`` to use CasADi's virtual machine instead);
-both paths compute the same expressions.
+DM conversion happen. When a C compiler is available the mapped function is compiled to
+machine code once and cached on disk (:mod:`workbench.model.compile`; set
+``WORKBENCH_JIT=0`` to use CasADi's virtual machine instead); both paths compute the
+same expressions.
 """
 
 from __future__ import annotations
 
-import os
-import shutil
-import tempfile
-import warnings
-
 import casadi as ca
 import numpy as np
+
+from workbench.model.compile import compiled, compiler_available
 
 CHUNK = 4096
 
 
 def jit_enabled() -> bool:
-    """Whether JIT compilation is requested and a C compiler is on the PATH."""
-    return os.environ.get("WORKBENCH_JIT", "1") != "0" and shutil.which("gcc") is not None
+    """Whether compilation is requested (``WORKBENCH_JIT`` != 0) and gcc is on the PATH."""
+    return compiler_available()
 
 
 class GridEvaluator:
@@ -43,24 +41,10 @@ class GridEvaluator:
         self._mapped = None
 
     def _compiled(self) -> ca.Function:
-        if self._mapped is not None:
-            return self._mapped
-        f = self.f
-        if self.jit:
-            xs = [ca.SX.sym(f"i{i}", f.sparsity_in(i)) for i in range(f.n_in())]
-            ys = f(*xs)
-            ys = list(ys) if isinstance(ys, (tuple, list)) else [ys]
-            try:
-                f = ca.Function(f.name() + "_jit", xs, ys,
-                                {"jit": True, "compiler": "shell", "jit_cleanup": True,
-                                 "jit_options": {"flags": ["-O2"], "verbose": False,
-                                                 # CasADi writes its objects to the cwd otherwise
-                                                 "directory": tempfile.gettempdir() + os.sep}})
-            except RuntimeError as exc:  # no working compiler: same maths on the VM
-                warnings.warn(f"JIT compilation of {f.name()} failed, using CasADi's "
-                              f"virtual machine: {exc}", RuntimeWarning, stacklevel=3)
-                f = self.f
-        self._mapped = f.map(CHUNK, "serial")
+        if self._mapped is None:
+            fm = self.f.map(CHUNK, "serial")
+            # machine code cached on disk (workbench.model.compile); the VM otherwise
+            self._mapped = compiled(fm) if self.jit else fm
         return self._mapped
 
     def __call__(self, x: np.ndarray, p: np.ndarray) -> list[np.ndarray]:

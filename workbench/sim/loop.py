@@ -19,7 +19,7 @@ One sample k of the digital loop (sample time Ts, zero-order hold):
 The same function object serves every compensation mode and both phases: ``mode`` and
 the initial phase are inputs. :class:`ClosedLoop` chains it over chunks of samples (an
 unrolled chain by default, or CasADi's ``mapaccum``), compiles the chunk to C once
-(:func:`~workbench.sim.compile.compiled`) and checks each chunk for divergence, stopping
+(:func:`~workbench.model.compile.compiled`) and checks each chunk for divergence, stopping
 at the first bad sample.
 """
 
@@ -37,7 +37,7 @@ from workbench.design.derive import functions
 from workbench.design.swingup import SWINGUP_SETTINGS, swingup_rail
 from workbench.gp.export import DEFAULT_LOOP_FORM, loop_function
 from workbench.model import symbolic
-from workbench.sim.compile import compiled
+from workbench.model.compile import compiled
 from workbench.sim.controller import (
     MODES, derivative_filter, select, tracking_law, wrap_angle,
 )

@@ -10,7 +10,8 @@ same function reuses the library, so the compile cost (about a second) is paid o
 Environment
 -----------
 ``WORKBENCH_CACHE``
-    Cache directory (default ``~/.cache/workbench/casadi``).
+    Cache directory (default ``~/.cache/pendulum-workbench``; the libraries go to its
+    ``casadi/`` sub-folder).
 ``WORKBENCH_JIT=0``
     Do not compile; return the function itself (CasADi's virtual machine).
 """
@@ -31,10 +32,16 @@ _FLAGS = ("-O2", "-fPIC", "-shared", "-fno-math-errno")
 _MEMO: dict[str, ca.Function] = {}
 
 
+def cache_root() -> Path:
+    """The workbench's cache folder: ``WORKBENCH_CACHE`` or ``~/.cache/pendulum-workbench``."""
+    root = os.environ.get("WORKBENCH_CACHE") or os.path.join(
+        os.environ.get("XDG_CACHE_HOME") or os.path.expanduser("~/.cache"), "pendulum-workbench")
+    return Path(root)
+
+
 def cache_dir() -> Path:
     """The directory holding compiled libraries (created on demand)."""
-    root = os.environ.get("WORKBENCH_CACHE")
-    p = Path(root) if root else Path.home() / ".cache" / "workbench" / "casadi"
+    p = cache_root() / "casadi"
     p.mkdir(parents=True, exist_ok=True)
     return p
 
