@@ -44,7 +44,11 @@ def test_title_page_numbers_match_json(report):
     n = meta["title_numbers"]
     assert f"finds {n['audit_fails']} printed items that fail" in title
     assert f"{n['audit_holds']} that hold" in title
-    assert f"seed {n['seed']}" in title.replace("\n", " ") or str(n["seed"]) in title
+    flat = " ".join(title.split())
+    assert str(n["seed"]) in flat
+    for system in ("controller", "observer"):
+        assert f"|alpha| <= {rb.fmt(n[f'certified_alpha_max_{system}'])} rad" in flat
+    assert f"by {-n['reduction_percent']:+.1f} %" in flat
 
 
 def test_failing_stage_is_reported_on_title_page(tmp_path):
