@@ -326,6 +326,10 @@ def _energy_functions(sym: Symbols) -> dict[str, ca.Function]:
     # Lyapunov design: with W = E_tilde^2 / 2 and E_dot affine in v,
     # v = -k_E (E_tilde / E_up) (dE_dot/dv) / m gives W_dot = -(k_E/(m E_up)) (E_tilde dE_dot/dv)^2
     # when tau_R = 0, i.e. the energy error never grows; saturating v keeps its sign.
+    # To zero (LaSalle): W_dot = 0 with E_tilde != 0 needs dE_dot/dv = m a cos(alpha)
+    # alpha_dot = 0 for all time, i.e. alpha_dot = 0 and alpha constant with sin(alpha) = 0:
+    # only the hanging rest (E_tilde = -2 m g a) remains, an unstable equilibrium of the
+    # closed loop, which is why the simulation starts the swing-up with a kick.
     v_law = -k_E * (E_tilde / E_up) * dEdot_dv / m
     v_sat = ca.fmin(ca.fmax(v_law, -v_max), v_max)
     u_law = T1 * v_sat + sym.x_dot

@@ -205,7 +205,10 @@ def stage_model(ctx: Context) -> Section:
     out.append(eq("v", conv(v_law)))
     out.append("With $W = tilde(E)^2 \\/ 2$ and $tau_R = 0$ this law gives "
                "$dot(W) = -k_E/(m E_\"up\") (tilde(E) (partial dot(E))/(partial v))^2 <= 0$: "
-               "the energy error never grows; saturation keeps the sign of $v$.\n")
+               "the energy error never grows; saturation keeps the sign of $v$. By LaSalle's "
+               "principle it tends to zero from every state except the hanging rest "
+               "(there $partial dot(E) \\/ partial v = 0$ while $tilde(E) = -2 m g a$), "
+               "so the simulated swing-up starts with a kick.\n")
     return Section("Model and derived formulas", "".join(out))
 
 
