@@ -75,7 +75,13 @@ def compiled(f: ca.Function) -> ca.Function:
         key = hashlib.sha256(code + repr(_FLAGS).encode() + ca.__version__.encode()).hexdigest()[:20]
         if key in _MEMO:
             return _MEMO[key]
-        so = cache_dir() / f"{f.name()}_{key}.so"
+        try:
+            so = cache_dir() / f"{f.name()}_{key}.so"
+        except OSError as exc:  # no writable cache folder: same maths on the VM
+            warnings.warn(f"cannot create the compile cache ({exc}); using CasADi's virtual "
+                          "machine (slower); set WORKBENCH_CACHE to a writable folder",
+                          RuntimeWarning, stacklevel=2)
+            return f
         if not so.exists():
             out_tmp = so.with_name(f".{so.name}.{os.getpid()}.tmp")
             try:
@@ -94,4 +100,4 @@ def compiled(f: ca.Function) -> ca.Function:
     return ext
 
 
-__all__ = ["compiled", "cache_dir", "compiler_available"]
+__all__ = ["cache_dir", "cache_root", "compiled", "compiler_available"]
