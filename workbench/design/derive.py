@@ -336,6 +336,7 @@ def _energy_functions(sym: Symbols) -> dict[str, ca.Function]:
     X, p, tau_R = sym.X, sym.p, sym.tau_R
     return {
         "energy": ca.Function("energy", [X, p], [E, E_tilde], ["X", "p"], ["E", "E_tilde"]),
+        "E_up": ca.Function("E_up", [p], [E_up], ["p"], ["E_up"]),
         "energy_rate": ca.Function("energy_rate", [X, v, tau_R, p], [E_dot, dEdot_dv],
                                    ["X", "v", "tau_R", "p"], ["E_dot", "dE_dot_dv"]),
         "swingup": ca.Function("swingup", [X, p, v_max], [v_sat, u_law, v_law],

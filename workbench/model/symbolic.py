@@ -12,6 +12,8 @@ Exported :class:`casadi.Function` objects (all built once and cached):
     loop (3).
 ``output(X, p) -> y``
     The controlled output (4), ``y = x - a sin(alpha)``.
+``disturbance_acceleration(tau, p) -> tau_R``
+    The joint torque as the disturbance acceleration of (5), ``tau_R = -tau/(m a^2)``.
 ``quasi_linear(alpha, p) -> (A, b, e, c)``
     The exact quasi-linear form (6)-(10): ``Xdot = A(alpha) X + b(alpha) u + e tau_R``
     and ``y = c(alpha)^T X``, with ``si(alpha) = sin(alpha)/alpha`` evaluated exactly at
@@ -163,6 +165,15 @@ def quasi_linear() -> ca.Function:
                        ["alpha", "p"], ["A", "b", "e", "c"])
 
 
+@lru_cache(maxsize=None)
+def disturbance_acceleration() -> ca.Function:
+    """``disturbance_acceleration(tau, p) -> tau_R``: tau_R = -tau / (m a^2) of (5) [rad/s^2]."""
+    s = symbols()
+    tau = ca.SX.sym("tau")
+    return ca.Function("disturbance_acceleration", [tau, s.p], [-tau / (s.m * s.a ** 2)],
+                       ["tau", "p"], ["tau_R"])
+
+
 def effect_vector_layout(effects: dict[str, dict[str, float]]) -> list[tuple[str, str]]:
     """Order of the effect-parameter vector ``theta``: (effect, parameter) pairs."""
     from workbench.model.effects import get_effect
@@ -215,7 +226,7 @@ def _plant_rhs_cached(names: tuple[str, ...]) -> ca.Function:
     tau_fn = _joint_torque_cached(names)
     theta = ca.SX.sym("theta", tau_fn.size1_in(2))
     tau = tau_fn(s.alpha, s.alpha_dot, theta)
-    xdot = rhs()(s.X, s.u, -tau / (s.m * s.a ** 2), s.p)
+    xdot = rhs()(s.X, s.u, disturbance_acceleration()(tau, s.p), s.p)
     return ca.Function("plant_rhs", [s.X, s.u, s.p, theta], [xdot],
                        ["X", "u", "p", "theta"], ["Xdot"])
 
