@@ -314,8 +314,8 @@ def true_friction(params, alpha_dot) -> np.ndarray:
     f = jt.map(len(ad))
     tau = np.asarray(f(np.zeros((1, len(ad))), ad[None, :],
                        np.tile(theta[:, None], (1, len(ad))))).reshape(-1)
-    m, a = params.plant["m"], params.plant["a"]
-    return -tau / (m * a ** 2)
+    tau_R = symbolic.disturbance_acceleration().map(len(ad))(tau[None, :], params.vector())
+    return np.asarray(tau_R).reshape(-1)
 
 
 __all__ = ["ExtrapolationWarning", "FrictionGP", "KERNELS", "make_kernel", "true_friction"]

@@ -229,7 +229,7 @@ def _swingup_info(prm: Parameters, res: SimResult) -> None:
         parts = {k: float(np.sum(dEdv * res.record[k][pre]) * Ts)
                  for k in ("v_E", "v_rail", "v_kick")}
         info["energy_input_J"] = parts
-        info["E_up_J"] = prm.plant["m"] * prm.plant["g"] * prm.plant["a"]
+        info["E_up_J"] = float(functions()["E_up"](prm.vector()))
 
 
 # --------------------------------------------------------------- tracking
@@ -254,7 +254,8 @@ def track(params: Parameters | None = None, trajectory: Trajectory | None = None
         Plant RK4 sub-steps per sample.
     initial_state : array_like, shape (4,), optional
         True initial state [alpha, alpha_dot, x, x_dot] (default: upright at rest at
-        y_d(0)); the observer starts from the measured alpha, x and zero rates.
+        y_d(0)); the observer starts from the true alpha(0) and x(0) (no measurement
+        noise) with zero rates and zero disturbance estimate.
     loop : ClosedLoop, optional
         Use this loop (e.g. an uncompiled one) instead of the cached compiled
         :func:`loop_for`; its GP form must match the GP's, and ``n_sub`` is the loop's.

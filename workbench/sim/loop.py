@@ -109,7 +109,6 @@ def step_function(effect_names: tuple[str, ...], gp_form: tuple[str, int] = DEFA
     gp = ca.SX.sym("gp", gp_fn.size1_in(1))
     Q = {n: q[i] for i, n in enumerate(SETTINGS_LAYOUT)}
     S = {n: s[i] for i, n in enumerate(STATE_LAYOUT)}
-    a, m = p[1], p[2]
 
     X = s[0:4]
     xh = s[4:9]
@@ -124,18 +123,18 @@ def step_function(effect_names: tuple[str, ...], gp_form: tuple[str, int] = DEFA
     xh_w = ca.vertcat(xh[0] - shift, xh[1], xh[2], xh[3])
     al_s = ca.fmin(ca.fmax(al_w, -Q["alpha_clip"]), Q["alpha_clip"])
     # 3. disturbance sources and the filtered derivative
-    tau_true = -jt(X[0], X[1], theta) / (m * a ** 2)
+    tau_true = symbolic.disturbance_acceleration()(jt(X[0], X[1], theta), p)
     tau_gp = gp_fn(xh[1], gp)
     tau = select(Q["mode"], [0, xh[4], tau_gp, tau_true])
     dtau, z_next = derivative_filter(tau, S["z_filter"], Q["Ts"], Q["Tf"])
     # 4. hand-over test (energy from the estimates) and the two laws
     E, E_tilde = f["energy"](xh_w[0:4], p)
-    E_up = m * p[0] * a
+    E_up = f["E_up"](p)
     E_rel = E_tilde / E_up
     go = ca.logic_and(ca.fabs(al_w) < Q["band"], ca.fabs(E_rel) < Q["E_tol"])
     switch = ca.logic_and(phase < 0.5, go)
     phase_n = ca.if_else(ca.logic_or(phase > 0.5, go), 1, 0)
-    y_m = x_m - a * ca.sin(al_w)
+    y_m = symbolic.output()(ca.vertcat(al_w, 0, x_m, 0), p)
     y_off = ca.if_else(switch, y_m - w[2], S["y_offset"])
     t_sw = ca.if_else(switch, t, S["t_switch"])
     tau_r = ca.fmin(ca.fmax((t - t_sw) / Q["return_time"], 0), 1)
