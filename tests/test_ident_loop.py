@@ -158,3 +158,23 @@ def test_collinear_parameters_reported():
     c = r.candidates[0]
     assert any("T1" in s and "actuator_lag.r" in s for s in c.parameter_correlations), \
         c.parameter_correlations
+
+
+def test_refit_keeps_the_start_when_the_refit_is_worse():
+    meas, model, truth = hidden_case(["joint_coulomb"], 0, duration=4.0, seed=4)
+    from workbench.ident.problem import FitProblem
+
+    prob = FitProblem(meas, model)
+    before = prob.fit(prob.x0_names(), max_nfev=40)
+    # a far-off start and a single evaluation: the refit cannot converge and is worse
+    rr = refit(meas, model, add=["joint_coulomb"], before=before, max_nfev=1,
+               start={"joint_coulomb.m_R0": 0.3})
+    assert not rr.success and not rr.attempt.success
+    assert rr.kept == "start" and rr.cost_attempt > rr.cost_before
+    assert any("kept the start" in n for n in rr.notes)
+    # the kept model is the start (the added effect at its null value, moved off the
+    # bound by the fit's nudge)
+    assert rr.params.effects["joint_coulomb"]["m_R0"] < 1e-4
+    assert rr.after.fit_percent["alpha"] >= before.fit_percent["alpha"] - 1e-6
+    good = refit(meas, model, add=["joint_coulomb"], before=before)
+    assert good.kept == "refit" and good.success and good.after is good.attempt

@@ -12,6 +12,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+import numpy as np
+
 from workbench.errors import ParameterError
 from workbench.ident.measurements import Measurement
 from workbench.ident.problem import FitProblem, FitResult
@@ -25,13 +27,27 @@ class RefitResult:
 
     Attributes
     ----------
-    before, after : FitResult
+    before : FitResult
+        Fit of the model as given.
+    after : FitResult
+        The kept fit: the refit (``kept == "refit"``) or, when the refit's weighted
+        cost is higher than the start's, the start (``kept == "start"``: the model
+        as given, with the added effects at their null values where they have them).
     added : list of str
         Effects added to the model.
     freed : list of str
         Nominal (or existing effect) parameters that were estimated too.
     params : Parameters
-        The improved parameter set (save with ``params.save(path)``).
+        The parameter set of :attr:`after` (save with ``params.save(path)``).
+    attempt : FitResult
+        The refit itself, whether kept or not.
+    kept : str
+        ``"refit"`` or ``"start"``.
+    success : bool
+        Whether the least-squares refit converged (False e.g. when ``max_nfev``
+        was reached); see ``attempt.message``.
+    cost_before, cost_attempt : float
+        Weighted cost ``sum_c sum_k (r_kc / w_c)^2`` of the start and of the refit.
     """
 
     before: FitResult
@@ -40,6 +56,11 @@ class RefitResult:
     freed: list[str]
     params: Parameters
     notes: list[str] = field(default_factory=list)
+    attempt: FitResult | None = None
+    kept: str = "refit"
+    success: bool = True
+    cost_before: float = float("nan")
+    cost_attempt: float = float("nan")
 
     def table(self) -> str:
         from workbench.clitools import format_table
@@ -112,10 +133,40 @@ def refit(meas: Measurement, params: Parameters, add=(), free=(), horizon=None,
             theta[j] = params.effects[en][pn]
     x0 = prob.x0_guess.copy()
     x0[:4] = before.x0[:4]
-    after = prob.fit(names, start=st, p=before.p, theta=theta, x0=x0, max_nfev=max_nfev)
+    attempt = prob.fit(names, start=st, p=before.p, theta=theta, x0=x0, max_nfev=max_nfev)
+    notes = []
+    if not attempt.success:
+        notes.append(f"the refit did not converge ({attempt.message}; {attempt.nfev} "
+                     f"evaluations of at most {max_nfev})")
     # keep the better of the refit and the start (a fit must not make things worse)
-    new_params = prob.params_with(after)
-    return RefitResult(before=before, after=after, added=add, freed=free, params=new_params)
+    c_before, c_attempt = _cost(prob, before), _cost(prob, attempt)
+    if c_attempt <= c_before:
+        return RefitResult(before=before, after=attempt, added=add, freed=free,
+                           params=prob.params_with(attempt), notes=notes, attempt=attempt,
+                           kept="refit", success=attempt.success, cost_before=c_before,
+                           cost_attempt=c_attempt)
+    notes.append(f"the refit raised the weighted cost from {c_before:.6g} to {c_attempt:.6g}: "
+                 f"kept the start")
+    kept_fit, kept_params = before, params
+    # the start expressed in the enlarged model: added effects at their null values
+    null = {f"{e}.{pn}": v for e in add for pn, v in get_effect(e).null.items()}
+    if add and all(any(f"{e}.{pn}" in null for pn in [ps.name for ps in get_effect(e).params])
+                   for e in add):
+        st0 = {nm: v for nm, v in zip(before.names, before.values) if nm in names}
+        st0.update(null)
+        cand = prob.evaluate(names, [st0.get(nm, prob.current(nm, before.p, theta, x0))
+                                     for nm in names], p=before.p, theta=theta, x0=x0)
+        if _cost(prob, cand) <= c_before * (1 + 1e-9) + 1e-12:
+            kept_fit, kept_params = cand, prob.params_with(cand)
+    return RefitResult(before=before, after=kept_fit, added=add, freed=free,
+                       params=kept_params, notes=notes, attempt=attempt, kept="start",
+                       success=attempt.success, cost_before=c_before, cost_attempt=c_attempt)
+
+
+def _cost(prob: FitProblem, fit: FitResult) -> float:
+    """Weighted least-squares cost of ``fit`` on the channels and weights of ``prob``."""
+    r = fit.residuals[:, prob.channels] / prob._w[None, :]
+    return float(np.sum(r ** 2))
 
 
 class GreyBoxEstimator:
