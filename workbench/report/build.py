@@ -266,8 +266,10 @@ def stage_verify(ctx: Context) -> Section:
     ax.legend(fontsize=7)
     n2 = ctx.figure(f2, "verify_ctrb")
     ctrb = next(c for c in res.checks if c.name == "controllability")
-    body = (f"python-control checks at {al.size} angles over |alpha| < pi/2 (alpha = 0 and points "
-            "within 10^-6 of the ends included).\n\n"
+    edge = float(np.pi / 2 - np.max(np.abs(al)))
+    body = (f"python-control checks at {al.size} angles over |alpha| < pi/2"
+            + (" (alpha = 0 included" if np.any(al == 0) else " (alpha = 0 not included")
+            + f"; the closest points lie {fmt(edge, 2)} rad from the ends).\n\n"
             + table(["check", "status", "worst", "at alpha", "exceeds tolerance", "what"], rows,
                     ["auto", "auto", "auto", "auto", "auto", "1fr"], "7pt")
             + f"\nThe controllability matrix has rank {ctrb.extra['min_rank']} everywhere; its "
@@ -340,9 +342,12 @@ def stage_certificates(ctx: Context) -> Section:
                                      "against alpha (negative inside the certified range)"))
     from workbench.certify import paper_claim_check
 
-    claim = paper_claim_check(ctx.params, numbers.get("certified_alpha_max_controller", 0.5),
-                              "controller")
-    out.append(f"\n*The paper's claim (18), P = I:* {tt(getattr(claim, 'statement', str(claim)))}\n")
+    # the claim is checked on the certified range; without one, on |alpha| <= 0.5 rad (said so)
+    claim_range = numbers.get("certified_alpha_max_controller")
+    note = "" if claim_range else " (no controller certificate: checked on |alpha| <= 0.5 rad)"
+    claim = paper_claim_check(ctx.params, claim_range or 0.5, "controller")
+    out.append(f"\n*The paper's claim (18), P = I{tt(note)}:* "
+               f"{tt(getattr(claim, 'statement', str(claim)))}\n")
     sec = Section("Stability certificates", "".join(out), numbers, figures=figs)
     if failed:
         sec.status = "failed"
@@ -376,10 +381,12 @@ def stage_simulation(ctx: Context) -> Section:
             f"{fmt(gp['rmse_vs_true'])} rad/s^2 against the true friction curve.\n\n",
             table(["compensation", "max |y - y_d| [mm]", "RMS [mm]"], rows,
                   ["1fr", "auto", "auto"], "8pt"),
-            f"\nGP against observer: the maximum tracking error changes by {-red:+.1f} % "
-            f"(the paper reports about -40 %, i.e. a reduction). "
-            + ("The GP does not reproduce the paper's improvement for this parameter set." if red < 0
-               else "") + "\n\n"]
+            (f"\nGP against observer: the maximum tracking error changes by {-red:+.1f} % "
+             f"(the paper reports about -40 %, i.e. a reduction). "
+             + ("The GP does not reproduce the paper's improvement for this parameter set."
+                if red < 0 else "") if red is not None else
+             "\n*No comparison:* a tracking run did not finish (see the warnings below), so "
+             "the GP-vs-observer reduction is not computed.") + "\n\n"]
     for w in sm.get("warnings", [])[:5]:
         body.append(f"- {tt(w)}\n")
     caps = {"fig3_swingup": "Swing-up: x(t) and alpha(t) (paper Fig. 3)",
@@ -392,10 +399,16 @@ def stage_simulation(ctx: Context) -> Section:
     for key, path in figs.items():
         names.append(Path(path).name)
         body.append(fig(Path(path).name, "85%", caps.get(key, key)))
-    return Section("Simulation: GP-based vs observer-based compensation", "".join(body),
-                   {"reduction_percent": red, "max_error_observer_mm": 1e3 * mx["observer"],
-                    "max_error_gp_mm": 1e3 * mx["gp"], "swingup_time_s": su["time_s"]},
-                   figures=names)
+    numbers = {"max_error_observer_mm": 1e3 * mx["observer"], "max_error_gp_mm": 1e3 * mx["gp"],
+               "swingup_time_s": su["time_s"]}
+    sec = Section("Simulation: GP-based vs observer-based compensation", "".join(body),
+                  numbers, figures=names)
+    if red is None:
+        sec.status = "failed"
+        sec.numbers["error"] = "; ".join(sm.get("warnings", [])[:2]) or "a tracking run failed"
+    else:
+        sec.numbers["reduction_percent"] = red
+    return sec
 
 
 def stage_sweep(ctx: Context) -> Section:
@@ -406,6 +419,7 @@ def stage_sweep(ctx: Context) -> Section:
     if "joint_coulomb" not in ctx.params.effects:
         dims.pop("epsilon")
         skipped.append("epsilon (the model has no joint_coulomb effect)")
+    ctx.results["sweep_dims"] = list(dims)
     sw = sweep(ctx.params, seed=ctx.seed, n_seeds=1, dims=dims, progress=False)
     sp_ = plot_sweep(sw, ctx.build / "sweep.svg")
     srows = sw.summary_rows()
@@ -470,17 +484,19 @@ def stage_data(ctx: Context) -> Section:
 
 def stage_reproduction(ctx: Context, argv_hint: str) -> Section:
     prm = ctx.params.path or "(built-in defaults)"
+    pa = f" --params {ctx.params.path}" if ctx.params.path else ""
+    sweep_dims = ctx.results.get("sweep_dims")
     cmds = [
         argv_hint,
-        f"workbench params {'--params ' + ctx.params.path if ctx.params.path else ''}",
-        f"workbench audit --seed {ctx.seed} --json audit.json",
-        "workbench verify --json verify.json --plots verify/",
-        "workbench certify --system both --maximize --out certificates/",
-        f"workbench reproduce --seed {ctx.seed} --out reproduce/",
-        f"workbench sweep --seed {ctx.seed}",
-        *[f"workbench diagnose {d} --auto" + (f" --columns {ctx.columns_text}" if
-          ctx.columns_text else "") + (f" --params {ctx.params.path}" if ctx.params.path else "")
-          for d in ctx.data],
+        f"workbench params{pa}",
+        f"workbench audit{pa} --seed {ctx.seed} --json audit.json",
+        f"workbench verify{pa} --json verify.json --plots verify/",
+        f"workbench certify{pa} --system both --maximize --out certificates/",
+        f"workbench reproduce{pa} --seed {ctx.seed} --out reproduce/",
+        f"workbench sweep{pa} --seed {ctx.seed} --seeds 1"
+        + (f" --dims {','.join(sweep_dims)}" if sweep_dims else ""),
+        *[f"workbench diagnose {d}{pa} --auto" + (f" --columns {ctx.columns_text}" if
+          ctx.columns_text else "") for d in ctx.data],
         "python benchmarks/bench_gains.py",
     ]
     body = (f"Parameter file: {tt(prm)}. Every figure and number in this report was computed by "

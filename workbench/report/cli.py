@@ -48,7 +48,7 @@ def run(args) -> int:
         print(f"stages that failed (reported on the title page): {', '.join(failed)}")
     if args.json:
         print(f"wrote {write_json(args.json, res.to_dict())}")
-    return 0
+    return 1 if failed else 0
 
 
 def run_notebooks(args) -> int:
