@@ -178,3 +178,25 @@ def test_refit_keeps_the_start_when_the_refit_is_worse():
     assert rr.after.fit_percent["alpha"] >= before.fit_percent["alpha"] - 1e-6
     good = refit(meas, model, add=["joint_coulomb"], before=before)
     assert good.kept == "refit" and good.success and good.after is good.attempt
+
+
+def test_cli_diagnose_never_overwrites_the_model_or_the_params_input(tmp_path, capsys):
+    from workbench.ident.cli import model_path
+
+    meas, model, truth = hidden_case(["joint_coulomb"], 0, duration=2.0, seed=6)
+    csv = tmp_path / "run.csv"
+    np.savetxt(csv, np.column_stack([meas.time, meas.u, meas.x, meas.alpha]), delimiter=",",
+               header="t,u,x,alpha", comments="", fmt="%.10g")
+    out = tmp_path / "out"
+    out.mkdir()
+    pf = model.save(out / "model.toml")  # the input lives where the result would go
+    before = pf.read_bytes()
+    rc = main(["diagnose", str(csv), "--params", str(pf), "--add", "joint_coulomb",
+               "--out", str(out), "--no-progress", "--candidates", "joint_coulomb"])
+    assert rc == 0
+    assert pf.read_bytes() == before
+    assert "joint_coulomb" in Parameters.load(out / "model-1.toml").effects
+    assert f"wrote {out / 'model-1.toml'}" in capsys.readouterr().out
+    assert model_path(out) == out / "model-2.toml"
+    assert model_path(tmp_path / "empty", avoid=tmp_path / "empty" / "model.toml") == \
+        tmp_path / "empty" / "model-1.toml"

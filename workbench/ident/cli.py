@@ -41,7 +41,8 @@ def register(sub) -> None:
                    help="restrict the ranking to these effects")
     p.add_argument("--json", metavar="FILE", default=None, help="write the JSON report")
     p.add_argument("--out", metavar="DIR", default=None,
-                   help="write figures and the improved parameter file (model.toml) here")
+                   help="write figures and the improved parameter file here (model.toml, or "
+                        "model-1.toml, ... if that exists: nothing is overwritten)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
 
@@ -54,6 +55,19 @@ def _horizon(spec: str):
     except ValueError:
         raise OptionError(f"--horizon {spec!r}; expected auto, simulation, prediction or an "
                           f"integer k") from None
+
+
+def model_path(out: Path, avoid=None) -> Path:
+    """A new file name for the improved model in ``out``: ``model.toml``, else
+    ``model-1.toml``, ``model-2.toml``, ...; never an existing file (earlier results
+    are kept) and never ``avoid`` (the ``--params`` input)."""
+    avoid = Path(avoid).resolve() if avoid else None
+    k = 0
+    while True:
+        cand = out / ("model.toml" if k == 0 else f"model-{k}.toml")
+        if not cand.exists() and cand.resolve() != avoid:
+            return cand
+        k += 1
 
 
 def run(args) -> int:
@@ -106,7 +120,7 @@ def run(args) -> int:
 
         out = Path(args.out)
         paths = plot_diagnosis(res, out)
-        pf = res.params_final.save(out / "model.toml", overwrite=True)
+        pf = res.params_final.save(model_path(out, avoid=getattr(args, "params", None)))
         for p in list(paths.values()) + [pf]:
             print(f"wrote {p}")
     return 0
