@@ -184,3 +184,24 @@ def test_compare_prediction_horizon_override(hanging_run):
 def test_from_arrays_checks_lengths():
     with pytest.raises(DataError, match="has 9 samples"):
         from_arrays(np.arange(10.0), np.zeros(9), np.zeros(10), np.zeros(10))
+
+
+def test_compare_with_problem_rejects_conflicting_arguments(hanging_run):
+    from workbench.ident.problem import FitProblem
+
+    prm, meas = hanging_run
+    prob = FitProblem(meas, prm, horizon="simulation")
+    c = compare(meas, problem=prob)
+    assert c.horizon.kind == "simulation" and c.fit_percent["alpha"] > 99
+    compare(meas, prm, horizon="simulation", effects=list(prm.effects), problem=prob)
+    with pytest.raises(OptionError, match="horizon 20"):
+        compare(meas, prm, horizon=20, problem=prob)
+    with pytest.raises(OptionError, match="params differ"):
+        compare(meas, prm.without_effect("joint_coulomb"), problem=prob)
+    with pytest.raises(OptionError, match=r"effects \['joint_viscous'\] differ"):
+        compare(meas, effects=["joint_viscous"], problem=prob)
+    other = from_arrays(meas.time, meas.u, meas.x, meas.alpha, source="other")
+    with pytest.raises(OptionError, match="not the problem's measurement"):
+        compare(other, problem=prob)
+    with pytest.raises(OptionError, match="needs params"):
+        compare(meas)

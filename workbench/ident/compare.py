@@ -13,8 +13,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from workbench.errors import OptionError
 from workbench.ident.measurements import Measurement
-from workbench.ident.problem import FitProblem, FitResult, Horizon, fit_percent, nrmse
+from workbench.ident.problem import (FitProblem, FitResult, Horizon, choose_horizon,
+                                     fit_percent, nrmse)
 from workbench.model.params import Parameters
 
 __all__ = ["CompareResult", "compare", "fit_percent", "nrmse"]
@@ -69,8 +71,9 @@ class CompareResult:
                 "excited": self.excited, "notes": list(self.notes)}
 
 
-def compare(meas: Measurement, params: Parameters, horizon=None, estimate_x0: bool = True,
-            effects=None, problem: FitProblem | None = None) -> CompareResult:
+def compare(meas: Measurement, params: Parameters | None = None, horizon=None,
+            estimate_x0: bool = True, effects=None,
+            problem: FitProblem | None = None) -> CompareResult:
     """Simulate (or predict) the model with the measured input and score it.
 
     Parameters
@@ -84,12 +87,29 @@ def compare(meas: Measurement, params: Parameters, horizon=None, estimate_x0: bo
     estimate_x0 : bool
         Fit the initial state (simulation mode) by least squares; otherwise take it
         from the smoothed measurements.
+    effects : sequence of str, optional
+        Effects of the model (default: those of ``params``).
+    problem : FitProblem, optional
+        A problem already built for this run; ``params``, ``effects`` and ``horizon``
+        may then be left out and must match it when given.
 
     Returns
     -------
     CompareResult
+
+    Raises
+    ------
+    OptionError
+        ``params`` missing without a ``problem``, or ``meas``, ``params``, ``effects``
+        or ``horizon`` in conflict with ``problem``.
     """
-    prob = problem or FitProblem(meas, params, effects=effects, horizon=horizon)
+    if problem is None:
+        if params is None:
+            raise OptionError("compare needs params (or a problem); got neither")
+        prob = FitProblem(meas, params, effects=effects, horizon=horizon)
+    else:
+        _check_matches(problem, meas, params, effects, horizon)
+        prob = problem
     names = prob.x0_names() if estimate_x0 else []
     fr = prob.fit(names, max_nfev=30)
     exc = meas.excited()
@@ -100,6 +120,27 @@ def compare(meas: Measurement, params: Parameters, horizon=None, estimate_x0: bo
                          states=fr.states, output_names=prob.model.output_names,
                          fit_percent=fr.fit_percent, nrmse=fr.nrmse, horizon=prob.horizon,
                          x0=fr.x0, excited=exc, notes=notes, fit=fr)
+
+
+def _check_matches(prob: FitProblem, meas, params, effects, horizon) -> None:
+    """Raise OptionError when arguments given next to ``problem`` disagree with it."""
+    bad = []
+    if meas is not prob.meas:
+        bad.append(f"meas {getattr(meas, 'source', meas)!r} is not the problem's measurement "
+                   f"{prob.meas.source!r}")
+    if params is not None and params is not prob.params and \
+            params.digest() != prob.params.digest():
+        bad.append("params differ from the problem's parameter set")
+    if effects is not None and tuple(effects) != prob.effects:
+        bad.append(f"effects {list(effects)} differ from the problem's {list(prob.effects)}")
+    if horizon is not None:
+        h = horizon if isinstance(horizon, Horizon) else choose_horizon(meas, horizon)
+        if (h.kind, h.k) != (prob.horizon.kind, prob.horizon.k):
+            bad.append(f"horizon {horizon!r} ({h.kind}, k = {h.k}) differs from the "
+                       f"problem's ({prob.horizon.kind}, k = {prob.horizon.k})")
+    if bad:
+        raise OptionError("compare(problem=...): " + "; ".join(bad)
+                          + "; pass only the problem, or arguments that match it")
 
 
 def fit_table(fits: dict[str, float]) -> str:
