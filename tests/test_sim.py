@@ -360,3 +360,53 @@ def test_small_sweep(prm):
     single = track(prm, paper_trajectory(prm), "gp", gp=gp, seed=1)
     assert r1["max_gp"] == pytest.approx(single.info["max_tracking_error"], rel=1e-9)
     assert "GP vs obs" in res.table()
+
+
+# ------------------------------------------------------------ review findings
+@pytest.mark.parametrize("bad", [0, -1, 2.5, True, "2"])
+def test_n_sub_and_chunk_must_be_integers_at_least_one(prm, bad):
+    from workbench.sim.rig import plant_step
+
+    with pytest.raises(OptionError, match=rf"n_sub = {bad!r} must be an integer >= 1"):
+        plant_step(tuple(prm.effects), bad)
+    with pytest.raises(OptionError, match=r"n_sub = .* must be an integer >= 1"):
+        ClosedLoop(tuple(prm.effects), n_sub=bad, compile_=False)
+    with pytest.raises(OptionError, match=r"chunk = .* must be an integer >= 1"):
+        ClosedLoop(tuple(prm.effects), chunk=bad, compile_=False)
+    with pytest.raises(OptionError, match=r"n_sub = .* must be an integer >= 1"):
+        track(prm, paper_trajectory(prm), "none", n_sub=bad)
+    with pytest.raises(OptionError, match=r"n_sub = .* must be an integer >= 1"):
+        simulate_swingup(prm, duration=1.0, n_sub=bad)
+
+
+def test_loop_setting_overrides_are_checked(prm):
+    with pytest.raises(OptionError, match="Ts = 0.01 cannot be overridden"):
+        settings_vector(prm, "none", Ts=0.01)
+    with pytest.raises(OptionError, match="mode = 2 cannot be overridden"):
+        settings_vector(prm, "none", mode=2)
+    with pytest.raises(OptionError, match="mode = 2 cannot be overridden"):
+        track(prm, paper_trajectory(prm), "none", mode=2)
+    with pytest.raises(OptionError, match="unknown loop setting 'gain'"):
+        settings_vector(prm, "none", gain=1.0)
+    for key, val in (("return_time", 0), ("blend_time", -1), ("E_tol", -5), ("band", 2.0),
+                     ("u_max", float("nan")), ("alpha_clip", 1.6)):
+        with pytest.raises(DomainError, match=rf"loop setting {key} = {val!r} must be"):
+            settings_vector(prm, "none", **{key: val})
+    with pytest.raises(InputTypeError, match="E_tol = 'big'"):
+        settings_vector(prm, "none", E_tol="big")
+    with pytest.raises(DomainError, match="return_time = 0"):
+        track(prm, paper_trajectory(prm), "none", return_time=0)
+    q = settings_vector(prm, "none", blend_time=0.0, E_tol=0.2)
+    assert q[SETTINGS_LAYOUT.index("E_tol")] == 0.2
+    assert q[SETTINGS_LAYOUT.index("blend_time")] == 0.0
+
+
+def test_very_short_swingup_is_refused_by_duration(prm):
+    Ts = prm.design["sample_time"]
+    for dur in (Ts / 4, Ts):
+        with pytest.raises(DomainError, match=rf"duration = {dur!r} s gives [01] sample"):
+            simulate_swingup(prm, duration=dur)
+    with pytest.raises(InputTypeError, match="duration = '1'"):
+        simulate_swingup(prm, duration="1")
+    res = simulate_swingup(prm, duration=2 * Ts)
+    assert len(res.time) == 2 and res.info["t_switch"] is None

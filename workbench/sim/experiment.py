@@ -74,7 +74,10 @@ def loop_for(effect_names, gp_form: tuple[str, int] = DEFAULT_LOOP_FORM,
     Every compensation mode of a truth model uses this one object (the mode is an input
     of its step function); with the default Chebyshev form so does every GP.
     """
-    return _loop_for(tuple(effect_names), (str(gp_form[0]), int(gp_form[1])), int(n_sub))
+    from workbench.sim.rig import check_count
+
+    return _loop_for(tuple(effect_names), (str(gp_form[0]), int(gp_form[1])),
+                     check_count(n_sub, "n_sub"))
 
 
 @lru_cache(maxsize=None)
@@ -130,6 +133,29 @@ def _run(params, loop: ClosedLoop, s0, W, mode, gpvec, settings, check_fall=True
 
 
 # --------------------------------------------------------------- swing-up
+def swingup_samples(duration: Any, Ts: float) -> int:
+    """Samples of a run of ``duration`` [s] at sample time ``Ts`` [s]: round(duration / Ts).
+
+    Raises
+    ------
+    InputTypeError
+        ``duration`` is not a real number.
+    DomainError
+        Fewer than 2 samples (the hand-over and energy statistics need at least two).
+    """
+    if isinstance(duration, bool) or not isinstance(duration, (int, float, np.integer,
+                                                                np.floating)):
+        raise InputTypeError(f"duration = {duration!r} must be a real number [s], got "
+                             f"{type(duration).__name__}")
+    if not (np.isfinite(duration) and duration > 0):
+        raise DomainError(f"duration = {duration!r} s must be positive")
+    n = int(round(float(duration) / Ts))
+    if n < 2:
+        raise DomainError(f"duration = {duration!r} s gives {n} sample(s) at the sample time "
+                          f"{Ts:g} s; at least 2 samples (duration >= {1.5 * Ts:g} s) are needed")
+    return n
+
+
 def simulate_swingup(params: Parameters | None = None, seed: int = 0, duration: float = 12.0,
                      compensation: str = "observer", gp=None, n_sub: int = 2,
                      **settings: float) -> SimResult:
@@ -147,16 +173,16 @@ def simulate_swingup(params: Parameters | None = None, seed: int = 0, duration: 
     seed : int
         Seed of the measurement noise.
     duration : float
-        Simulated time [s].
+        Simulated time [s]; at least 2 samples (DomainError otherwise).
     compensation : str
         Disturbance compensation used after the hand-over (``"observer"`` as in the
         paper's learning phase; ``"none"``, ``"gp"``).
     gp : FrictionGP, optional
         Needed for ``compensation="gp"``.
     n_sub : int
-        Plant RK4 sub-steps per sample.
+        Plant RK4 sub-steps per sample, an integer >= 1 (OptionError otherwise).
     **settings
-        Loop settings by name (:data:`~workbench.sim.loop.SETTINGS_LAYOUT`), e.g.
+        Loop settings by name (:data:`~workbench.sim.loop.OVERRIDE_RANGES`), e.g.
         ``energy_margin=0.1``, ``rail_omega=0.8``, ``kick_accel=3.0``.
 
     Returns
@@ -168,12 +194,10 @@ def simulate_swingup(params: Parameters | None = None, seed: int = 0, duration: 
     prm = _params(params)
     seed = check_seed(seed)
     mode = _mode(compensation)
-    if not (np.isfinite(duration) and duration > 0):
-        raise DomainError(f"duration = {duration!r} s must be positive")
-    gp_form, gpvec = _gp_data(gp, mode)
-    loop = loop_for(tuple(prm.effects), gp_form, int(n_sub))
     Ts = prm.design["sample_time"]
-    n = int(round(duration / Ts))
+    n = swingup_samples(duration, Ts)
+    gp_form, gpvec = _gp_data(gp, mode)
+    loop = loop_for(tuple(prm.effects), gp_form, n_sub)
     W = _noise(prm, seed, n)
     s0 = np.zeros(len(STATE_LAYOUT))
     s0[STATE_LAYOUT.index("alpha")] = -math.pi
@@ -251,7 +275,7 @@ def track(params: Parameters | None = None, trajectory: Trajectory | None = None
     seed : int
         Seed of the measurement noise (same seed: same noise in every mode).
     n_sub : int
-        Plant RK4 sub-steps per sample.
+        Plant RK4 sub-steps per sample, an integer >= 1 (OptionError otherwise).
     initial_state : array_like, shape (4,), optional
         True initial state [alpha, alpha_dot, x, x_dot] (default: upright at rest at
         y_d(0)); the observer starts from the true alpha(0) and x(0) (no measurement
@@ -260,7 +284,7 @@ def track(params: Parameters | None = None, trajectory: Trajectory | None = None
         Use this loop (e.g. an uncompiled one) instead of the cached compiled
         :func:`loop_for`; its GP form must match the GP's, and ``n_sub`` is the loop's.
     **settings
-        Loop settings by name.
+        Loop settings by name (:data:`~workbench.sim.loop.OVERRIDE_RANGES`).
 
     Returns
     -------
@@ -287,7 +311,7 @@ def track(params: Parameters | None = None, trajectory: Trajectory | None = None
                           f"design.sample_time = {Ts!r} s")
     gp_form, gpvec = _gp_data(gp, mode)
     if loop is None:
-        loop = loop_for(tuple(prm.effects), gp_form, int(n_sub))
+        loop = loop_for(tuple(prm.effects), gp_form, n_sub)
     elif not isinstance(loop, ClosedLoop) or loop.gp_form != tuple(gp_form) \
             or loop.effect_names != tuple(prm.effects):
         raise OptionError(f"loop {loop!r} does not match the GP form {gp_form} and the "

@@ -43,7 +43,7 @@ from workbench.sim.controller import (
 )
 from workbench.sim.observer import observer_step
 from workbench.sim.planner import smoothstep
-from workbench.sim.rig import plant_step, quantise
+from workbench.sim.rig import check_count, plant_step, quantise
 
 #: Carried state of the loop (the mapaccum accumulator).
 STATE_LAYOUT: tuple[str, ...] = (
@@ -77,7 +77,6 @@ def _idx(layout, name):
     return layout.index(name)
 
 
-@lru_cache(maxsize=None)
 def step_function(effect_names: tuple[str, ...], gp_form: tuple[str, int] = DEFAULT_LOOP_FORM,
                   n_sub: int = 2) -> ca.Function:
     """``loop_step(s, w, p, theta, q, gp) -> (s_next, r)``: one sample of the closed loop.
@@ -97,7 +96,17 @@ def step_function(effect_names: tuple[str, ...], gp_form: tuple[str, int] = DEFA
     Shapes: s (14,) :data:`STATE_LAYOUT`, w (6,) :data:`INPUT_LAYOUT`, p (7,),
     theta (n_theta,), q :data:`SETTINGS_LAYOUT`, gp (size of the form); r
     :data:`RECORD_LAYOUT`.
+
+    Raises
+    ------
+    OptionError
+        ``n_sub`` is not an integer >= 1.
     """
+    return _step_function(tuple(effect_names), tuple(gp_form), check_count(n_sub, "n_sub"))
+
+
+@lru_cache(maxsize=None)
+def _step_function(effect_names, gp_form, n_sub) -> ca.Function:
     f = functions()
     jt = symbolic.joint_torque(effect_names)
     s = ca.SX.sym("s", len(STATE_LAYOUT))
@@ -169,13 +178,23 @@ def step_function(effect_names: tuple[str, ...], gp_form: tuple[str, int] = DEFA
 CHUNK_METHODS: tuple[str, ...] = ("unroll", "mapaccum")
 
 
-@lru_cache(maxsize=None)
 def chunk_function(effect_names: tuple[str, ...], gp_form: tuple[str, int], n_sub: int, chunk: int,
                    compile_: bool = True, method: str = "unroll") -> ca.Function:
     """``loop_chunk(s0, W, p, theta, q, gp) -> (S, R)``: ``chunk`` samples, compiled.
 
     W is (6, chunk), S (14, chunk) the states after each sample, R (n_rec, chunk).
+
+    Raises
+    ------
+    OptionError
+        ``n_sub`` or ``chunk`` is not an integer >= 1, or an unknown ``method``.
     """
+    return _chunk_function(tuple(effect_names), tuple(gp_form), check_count(n_sub, "n_sub"),
+                           check_count(chunk, "chunk"), bool(compile_), method)
+
+
+@lru_cache(maxsize=None)
+def _chunk_function(effect_names, gp_form, n_sub, chunk, compile_, method) -> ca.Function:
     from workbench.errors import OptionError
 
     step = step_function(effect_names, gp_form, n_sub)
@@ -323,8 +342,8 @@ class ClosedLoop:
                  chunk: int = 250, compile_: bool = True, method: str = "unroll"):
         self.effect_names = tuple(effect_names)
         self.gp_form = (str(gp_form[0]), int(gp_form[1]))
-        self.n_sub = int(n_sub)
-        self.chunk = int(chunk)
+        self.n_sub = check_count(n_sub, "n_sub")
+        self.chunk = check_count(chunk, "chunk")
         self.step = step_function(self.effect_names, self.gp_form, self.n_sub)
         self.method = method
         self.fn = chunk_function(self.effect_names, self.gp_form, self.n_sub, self.chunk, compile_,
@@ -481,7 +500,39 @@ class BatchRunner:
         return res
 
 
-def settings_vector(params, mode: str, **overrides: float) -> np.ndarray:
+#: Range of each loop setting that may be overridden per run: "positive" (> 0),
+#: "nonnegative" (>= 0) or (lo, hi) for lo < value < hi. Ts and mode are not overridable:
+#: the sample time is the design's (the gains, the observer step and the trajectory use it)
+#: and the mode is the ``mode`` argument.
+OVERRIDE_RANGES: dict[str, Any] = {
+    "Tf": "positive", "u_max": "positive", "band": (0.0, math.pi / 2), "E_tol": "positive",
+    "return_time": "positive", "blend_time": "nonnegative", "quant_alpha": "nonnegative",
+    "quant_x": "nonnegative", "alpha_clip": (0.0, math.pi / 2), "v_max": "positive",
+    "rail_omega": "positive", "rail_zeta": "positive", "kick_accel": "nonnegative",
+    "kick_time": "positive", "energy_margin": "nonnegative",
+}
+
+
+def _check_override(key: str, value: Any) -> float:
+    from workbench.errors import DomainError, InputTypeError
+
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise InputTypeError(f"loop setting {key} = {value!r} must be a real number, got "
+                             f"{type(value).__name__}")
+    v = float(value)
+    rng = OVERRIDE_RANGES[key]
+    if rng == "positive":
+        ok, what = np.isfinite(v) and v > 0, "a finite number > 0"
+    elif rng == "nonnegative":
+        ok, what = np.isfinite(v) and v >= 0, "a finite number >= 0"
+    else:
+        ok, what = rng[0] < v < rng[1], f"in ({rng[0]:g}, {rng[1]:.6g})"
+    if not ok:
+        raise DomainError(f"loop setting {key} = {value!r} must be {what}")
+    return v
+
+
+def settings_vector(params, mode: str, /, **overrides: float) -> np.ndarray:
     """The loop settings :data:`SETTINGS_LAYOUT` from a parameter set.
 
     Parameters
@@ -490,7 +541,18 @@ def settings_vector(params, mode: str, **overrides: float) -> np.ndarray:
     mode : str
         One of :data:`~workbench.sim.controller.MODES`.
     **overrides
-        Values by name (e.g. ``E_tol=0.1``).
+        Values by name (e.g. ``E_tol=0.1``), any of :data:`OVERRIDE_RANGES` within its
+        range.
+
+    Raises
+    ------
+    OptionError
+        Unknown mode, unknown setting, or an attempt to override ``Ts`` (set
+        ``design.sample_time`` in the parameter set) or ``mode`` (the argument).
+    InputTypeError
+        A non-numeric override.
+    DomainError
+        An override outside its range (:data:`OVERRIDE_RANGES`), e.g. ``blend_time=-1``.
     """
     from workbench.errors import OptionError
 
@@ -508,11 +570,18 @@ def settings_vector(params, mode: str, **overrides: float) -> np.ndarray:
         "energy_margin": d["swingup_energy_margin"],
     }
     for k, v in overrides.items():
-        if k not in vals:
-            raise OptionError(f"unknown loop setting {k!r}; known: {sorted(vals)}")
-        vals[k] = float(v)
+        if k == "Ts":
+            raise OptionError(f"loop setting Ts = {v!r} cannot be overridden: the gains, the "
+                              "observer and the trajectory use design.sample_time; set it in "
+                              "the parameter set")
+        if k == "mode":
+            raise OptionError(f"loop setting mode = {v!r} cannot be overridden; pass the "
+                              "compensation mode as the mode argument")
+        if k not in OVERRIDE_RANGES:
+            raise OptionError(f"unknown loop setting {k!r}; known: {sorted(OVERRIDE_RANGES)}")
+        vals[k] = _check_override(k, v)
     return np.array([vals[n] for n in SETTINGS_LAYOUT], dtype=float)
 
 
-__all__ = ["BatchRunner", "ClosedLoop", "INPUT_LAYOUT", "RECORD_LAYOUT", "SETTINGS_LAYOUT", "STATE_LAYOUT",
+__all__ = ["BatchRunner", "ClosedLoop", "INPUT_LAYOUT", "RECORD_LAYOUT", "OVERRIDE_RANGES", "SETTINGS_LAYOUT", "STATE_LAYOUT",
            "SimResult", "chunk_function", "settings_vector", "step_function"]

@@ -19,10 +19,24 @@ from functools import lru_cache
 import casadi as ca
 import numpy as np
 
+from workbench.errors import OptionError
 from workbench.model import symbolic
 
 
-@lru_cache(maxsize=None)
+def check_count(value, name: str) -> int:
+    """Validate a count such as ``n_sub`` or ``chunk``: an integer >= 1.
+
+    Raises
+    ------
+    OptionError
+        Not an integer (a bool or a float is refused) or smaller than 1; zero sub-steps
+        or an empty chunk would freeze the plant without any error.
+    """
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+        raise OptionError(f"{name} = {value!r} must be an integer >= 1")
+    return int(value)
+
+
 def plant_step(effect_names: tuple[str, ...], n_sub: int) -> ca.Function:
     """``plant_step(X, u, h, p, theta) -> X_next``: ZOH step of the plant over ``h``.
 
@@ -31,8 +45,18 @@ def plant_step(effect_names: tuple[str, ...], n_sub: int) -> ca.Function:
     effect_names : tuple of str
         Effects of the truth model (``tuple(params.effects)``).
     n_sub : int
-        RK4 sub-steps per sample (each of length h / n_sub).
+        RK4 sub-steps per sample (each of length h / n_sub), an integer >= 1.
+
+    Raises
+    ------
+    OptionError
+        ``n_sub`` is not an integer >= 1.
     """
+    return _plant_step(tuple(effect_names), check_count(n_sub, "n_sub"))
+
+
+@lru_cache(maxsize=None)
+def _plant_step(effect_names: tuple[str, ...], n_sub: int) -> ca.Function:
     f = symbolic.plant_rhs(effect_names)
     X = ca.SX.sym("X", 4)
     u = ca.SX.sym("u")
@@ -80,6 +104,7 @@ def step_error(params, states: np.ndarray, inputs: np.ndarray, n_sub: int,
     """
     names = tuple(params.effects)
     Ts = params.design["sample_time"]
+    n_sub = check_count(n_sub, "n_sub")
     step = plant_step(names, n_sub)
     f = symbolic.plant_rhs(names)
     X = ca.SX.sym("X", 4)
@@ -105,4 +130,4 @@ def step_error(params, states: np.ndarray, inputs: np.ndarray, n_sub: int,
             "max_rel_error": float(rel.max()), "n_checked": int(len(idx)), "n_sub": int(n_sub)}
 
 
-__all__ = ["plant_step", "quantise", "step_error"]
+__all__ = ["check_count", "plant_step", "quantise", "step_error"]

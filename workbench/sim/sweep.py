@@ -332,7 +332,9 @@ def _noise(prm: Parameters, seed: int, n: int) -> np.ndarray:
 
 
 def _swingup_spec(prm: Parameters, seed: int, duration: float) -> dict:
-    n = int(round(duration / prm.design["sample_time"]))
+    from workbench.sim.experiment import swingup_samples
+
+    n = swingup_samples(duration, prm.design["sample_time"])
     s0 = np.zeros(len(STATE_LAYOUT))
     s0[STATE_LAYOUT.index("alpha")] = -math.pi
     s0[STATE_LAYOUT.index("alpha_hat")] = -math.pi
