@@ -205,3 +205,20 @@ def test_compare_with_problem_rejects_conflicting_arguments(hanging_run):
         compare(other, problem=prob)
     with pytest.raises(OptionError, match="needs params"):
         compare(meas)
+
+
+def test_fit_problem_checks_start_and_weights_keys(hanging_run):
+    from workbench.ident.problem import FitProblem
+
+    prm, meas = hanging_run
+    prob = FitProblem(meas, prm, horizon="simulation")
+    with pytest.raises(OptionError, match=r"start values for \['T1'\].*estimated quantities"):
+        prob.fit(["x0.alpha"], start={"T1": 0.1}, max_nfev=0)
+    with pytest.raises(OptionError, match=r"missing \['x'\].*fitted channels \['alpha', 'x'\]"):
+        FitProblem(meas, prm, weights={"alpha": 1e-3})
+    with pytest.raises(OptionError, match=r"unexpected \['beta'\]"):
+        FitProblem(meas, prm, weights={"alpha": 1e-3, "x": 1e-3, "beta": 1.0})
+    with pytest.raises(OptionError, match=r"weights\['x'\] = -1"):
+        FitProblem(meas, prm, weights={"alpha": 1e-3, "x": -1.0})
+    ok = FitProblem(meas, prm, weights={"alpha": 2e-3, "x": 1e-3})
+    np.testing.assert_allclose(ok._w, [2e-3, 1e-3])

@@ -179,6 +179,31 @@ class FitResult:
                 for n, v, s, (a, b) in zip(self.names, self.values, self.stderr, self.ci95)}
 
 
+def _check_weights(weights, channels, outputs) -> None:
+    """Weights must name exactly the fitted channels, each a positive finite scale."""
+    if not isinstance(weights, dict):
+        raise OptionError(f"weights = {weights!r}; expected a dict of channel name to scale")
+    missing = [c for c in channels if c not in weights]
+    extra = [k for k in weights if k not in channels]
+    if missing or extra:
+        why = []
+        if missing:
+            why.append(f"missing {missing}")
+        if extra:
+            unexcited = [k for k in extra if k in outputs]
+            why.append(f"unexpected {extra}"
+                       + (f" ({unexcited} not excited in this run, so not fitted)"
+                          if unexcited else ""))
+        raise OptionError(f"weights keys {list(weights)}: {', '.join(why)}; expected exactly "
+                          f"the fitted channels {list(channels)}")
+    for c in channels:
+        v = weights[c]
+        if not (isinstance(v, (int, float, np.floating, np.integer)) and np.isfinite(v)
+                and v > 0):
+            raise OptionError(f"weights[{c!r}] = {v!r}; expected a positive finite scale "
+                              f"[output unit]")
+
+
 class FitProblem:
     """Measured run + model + horizon: residuals, Jacobians, fits.
 
@@ -228,7 +253,9 @@ class FitProblem:
         if weights is None:
             weights = {nm: max(float(np.std(meas.outputs[:, i])), 1e-9)
                        for i, nm in zip(self.channels, self.channel_names)}
-        self.weights = dict(weights)
+        else:
+            _check_weights(weights, self.channel_names, self.model.output_names)
+        self.weights = {nm: float(weights[nm]) for nm in self.channel_names}
         self._w = np.array([self.weights[nm] for nm in self.channel_names])
         if self.horizon.kind == "prediction":
             k = self.horizon.k
@@ -351,6 +378,10 @@ class FitProblem:
         names = list(names)
         start = start or {}
         free = tuple(self._decode(nm) for nm in names)
+        extra = [k for k in start if k not in names]
+        if extra:
+            raise OptionError(f"start values for {extra}, which are not estimated; the "
+                              f"estimated quantities are {names}")
         lo = np.array([self.bounds(nm)[0] for nm in names], float)
         hi = np.array([self.bounds(nm)[1] for nm in names], float)
         z0 = np.array([start.get(nm, self.current(nm, p, theta, x0)) for nm in names], float)

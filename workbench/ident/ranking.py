@@ -182,7 +182,8 @@ def fit_candidate(meas: Measurement, params: Parameters, base: FitResult, effect
     names = prob.x0_names() + list(refit) + _effect_params(prob, effect, quick)
     best = None
     for st in eff.starts(evidence or {}):
-        start = {f"{effect}.{k}": v for k, v in st.items()}
+        # parameters outside the quick fit keep their start through ``th``
+        start = {f"{effect}.{k}": v for k, v in st.items() if f"{effect}.{k}" in names}
         th = theta.copy()
         for k, v in st.items():
             th[prob.model.theta_index(effect, k)] = v
