@@ -222,3 +222,19 @@ def test_fit_problem_checks_start_and_weights_keys(hanging_run):
         FitProblem(meas, prm, weights={"alpha": 1e-3, "x": -1.0})
     ok = FitProblem(meas, prm, weights={"alpha": 2e-3, "x": 1e-3})
     np.testing.assert_allclose(ok._w, [2e-3, 1e-3])
+
+
+def test_prbs_is_drift_free_and_keeps_the_carriage_on_the_rail(params):
+    from workbench.ident.simulate import prbs
+
+    dt, amp, hold = 1e-2, 0.3, 0.15
+    t, u = prbs(100.0, dt, amplitude=amp, hold=hold, seed=3)
+    assert t.size == u.size == 10000
+    np.testing.assert_allclose(np.abs(u), amp)
+    assert np.mean(u[:-1] != u[1:]) > 0.2 * dt / hold   # still switches randomly
+    disp = np.cumsum(u) * dt
+    assert np.max(np.abs(disp)) <= amp * hold * (1 + 1e-9)
+    meas = synthetic_run(params, t, u, [np.pi - 0.2, 0, 0, 0], seed=3, n_sub=2)
+    assert np.max(np.abs(meas.x)) < 0.5 * params.plant["rail_length"]
+    t2, u2 = prbs(100.0, dt, seed=4)
+    assert not np.array_equal(u, u2)

@@ -305,15 +305,21 @@ def multisine(duration: float, dt: float, amplitude: float = 0.3, f_min: float =
 
 def prbs(duration: float, dt: float, amplitude: float = 0.3, hold: float = 0.15,
          seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
-    """A pseudo-random binary velocity command (+-amplitude, random switching at
-    multiples of ``hold`` [s]); its integral is drift-corrected to keep the carriage
-    near the middle."""
+    """A pseudo-random binary velocity command (+-``amplitude`` [m/s], switching at
+    multiples of ``hold`` [s]), drift-free: every random level is followed by its
+    negative for the same ``hold``, so the commanded displacement returns to zero every
+    ``2 hold`` and stays within ``amplitude * hold`` [m] of the start.
+
+    Returns
+    -------
+    t, u : numpy.ndarray, shape (N,)
+    """
     rng = np.random.default_rng(seed)
     t = np.arange(int(round(duration / dt))) * dt
     n_hold = max(1, int(round(hold / dt)))
-    levels = rng.choice([-1.0, 1.0], size=t.size // n_hold + 1)
-    # alternate the sign of runs so the mean stays near zero
-    levels = levels * np.where(np.arange(levels.size) % 2 == 0, 1.0, -1.0)
+    first = rng.choice([-1.0, 1.0], size=t.size // (2 * n_hold) + 1)
+    # (level, -level) pairs: the integral of each pair is zero (no drift of the carriage)
+    levels = np.column_stack([first, -first]).ravel()
     u = np.repeat(levels, n_hold)[:t.size] * amplitude
     return t, u
 
