@@ -238,3 +238,24 @@ def test_prbs_is_drift_free_and_keeps_the_carriage_on_the_rail(params):
     assert np.max(np.abs(meas.x)) < 0.5 * params.plant["rail_length"]
     t2, u2 = prbs(100.0, dt, seed=4)
     assert not np.array_equal(u, u2)
+
+
+def test_hidden_case_checks_its_inputs():
+    from workbench.errors import InputTypeError, ParameterError
+    from workbench.ident.simulate import hidden_case
+
+    with pytest.raises(ParameterError, match=r"'joint_magic'.*expected one of \[.*"
+                                             r"'joint_coulomb'"):
+        hidden_case(["joint_magic"], 0, duration=0.2)
+    for bad in (2, -1, True, "0"):
+        with pytest.raises(OptionError, match=rf"magnitude = {bad!r}; expected 0"):
+            hidden_case(["joint_coulomb"], bad, duration=0.2)
+    with pytest.raises(InputTypeError, match="sequence of effect names"):
+        hidden_case("joint_coulomb", 0, duration=0.2)
+    with pytest.raises(ParameterError, match="only once"):
+        hidden_case(["joint_coulomb", "joint_coulomb"], 0, duration=0.2)
+    with pytest.raises(OptionError, match="u_kind"):
+        hidden_case(["joint_coulomb"], 0, duration=0.2, u_kind="step")
+    meas, model, truth = hidden_case(["joint_coulomb"], 1, duration=0.2)
+    assert "joint_coulomb" not in model.effects
+    assert truth.effects["joint_coulomb"]["m_R0"] == 0.003

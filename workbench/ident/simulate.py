@@ -21,7 +21,7 @@ import casadi as ca
 import numpy as np
 from scipy.signal import savgol_filter
 
-from workbench.errors import OptionError, SolverError
+from workbench.errors import InputTypeError, OptionError, ParameterError, SolverError
 from workbench.ident.model import GreyBoxModel, pendulum_model
 from workbench.model.params import Parameters
 from workbench.model.symbolic import effect_vector
@@ -377,14 +377,15 @@ HIDDEN_MAGNITUDES: dict[str, tuple[dict[str, float], dict[str, float]]] = {
 }
 
 
-def hidden_case(hidden, magnitude: int = 0, duration: float = 10.0, dt: float = 2e-3,
+def hidden_case(hidden, magnitude: int | None = 0, duration: float = 10.0, dt: float = 2e-3,
                 seed: int = 0, params: Parameters | None = None, u_kind: str = "multisine"):
     """A hanging-pendulum run with effects hidden from the model.
 
     Parameters
     ----------
     hidden : sequence of str
-        Effects in the truth but not in the returned model. The default set's friction
+        Effects in the truth but not in the returned model (keys of
+        :data:`HIDDEN_MAGNITUDES`). The default set's friction
         effects (``joint_viscous``, ``joint_coulomb``) are hidden by removing them from
         the model; any other effect is added to the truth.
     magnitude : int
@@ -403,7 +404,29 @@ def hidden_case(hidden, magnitude: int = 0, duration: float = 10.0, dt: float = 
     model : Parameters
         The model handed to the loop (the hidden effects left out).
     truth : Parameters
+
+    Raises
+    ------
+    ParameterError
+        An effect without hidden-case magnitudes, or one named twice.
+    OptionError
+        ``magnitude`` not 0, 1 or None; ``u_kind`` unknown.
+    InputTypeError
+        ``hidden`` is a single string instead of a sequence.
     """
+    if isinstance(hidden, str):
+        raise InputTypeError(f"hidden = {hidden!r}; expected a sequence of effect names, "
+                             f"e.g. [{hidden!r}]")
+    hidden = list(hidden)
+    if magnitude is not None and (isinstance(magnitude, bool) or magnitude not in (0, 1)):
+        raise OptionError(f"magnitude = {magnitude!r}; expected 0 (clear), 1 (subtle) or "
+                          f"None (the default set's values)")
+    for e in hidden:
+        if e not in HIDDEN_MAGNITUDES:
+            raise ParameterError(f"hidden effect {e!r} has no hidden-case magnitudes; "
+                                 f"expected one of {sorted(HIDDEN_MAGNITUDES)}")
+    if len(set(hidden)) != len(hidden):
+        raise ParameterError(f"hidden = {hidden}; each effect may be hidden only once")
     base = Parameters.default() if params is None else params
     truth = base.copy()
     model = base.copy()
