@@ -259,3 +259,16 @@ def test_hidden_case_checks_its_inputs():
     meas, model, truth = hidden_case(["joint_coulomb"], 1, duration=0.2)
     assert "joint_coulomb" not in model.effects
     assert truth.effects["joint_coulomb"]["m_R0"] == 0.003
+
+
+def test_fit_result_reports_bic_with_effective_sample_size(hanging_run):
+    from workbench.ident.problem import FitProblem
+
+    prm, meas = hanging_run
+    prob = FitProblem(meas, prm.without_effect("joint_coulomb"), horizon="simulation")
+    fr = prob.fit(prob.x0_names(), max_nfev=20)
+    assert fr.tau > 1.5  # a wrong model: correlated residual, N_eff well below N
+    np.testing.assert_allclose(fr.n_eff, fr.n_samples / fr.tau)
+    np.testing.assert_allclose(fr.bic_eff, fr.V / fr.tau + fr.n_params * np.log(fr.n_eff))
+    np.testing.assert_allclose(fr.bic, fr.V + fr.n_params * np.log(fr.n_samples))
+    assert fr.bic_eff != fr.bic

@@ -12,7 +12,8 @@ Information criteria use the per-channel residual variances sigma_c^2:
 ``V = sum_c N ln sigma_c^2``, ``BIC = V + n ln N``. Because residuals of a wrong model
 are strongly correlated, comparisons use an effective sample size
 ``N_eff = N / tau`` with the integrated autocorrelation time
-``tau = 1 + 2 sum_{k=1}^{25} rho_k`` of the residual (>= 1).
+``tau = 1 + 2 sum_{k=1}^{25} rho_k`` of the residual (>= 1):
+``BIC_eff = V / tau + n ln N_eff``.
 """
 
 from __future__ import annotations
@@ -139,8 +140,12 @@ class FitResult:
         Residual variance per fitted channel.
     fit_percent, nrmse : dict of str to float
     V, bic, bic_eff : float
-        ``sum_c N ln sigma_c^2``, BIC and BIC with ``N_eff``.
+        ``V = sum_c N ln sigma_c^2``, ``bic = V + n ln N`` and the BIC with the
+        effective sample size, ``bic_eff = V / tau + n ln N_eff`` (the ranking's
+        score is the difference of these between a candidate and the base fit).
     tau, n_eff : float
+        Integrated autocorrelation time of the residual (largest over the channels)
+        and ``N_eff = N / tau``.
     n_params, n_samples : int
     """
 
@@ -160,6 +165,7 @@ class FitResult:
     nrmse: dict[str, float]
     V: float
     bic: float
+    bic_eff: float
     tau: float
     n_eff: float
     n_params: int
@@ -349,7 +355,8 @@ class FitProblem:
         V = float(n * np.sum(np.log(s2)))
         tau = max(autocorr_time(r[:, j]) for j in range(r.shape[1]))
         n_eff = n / tau
-        return {"V": V, "bic": V + n_params * np.log(n), "tau": tau, "n_eff": n_eff,
+        return {"V": V, "bic": V + n_params * np.log(n),
+                "bic_eff": V / tau + n_params * np.log(n_eff), "tau": tau, "n_eff": n_eff,
                 "sigma2": {nm: float(v) for nm, v in zip(self.channel_names, s2)}}
 
     def evaluate(self, names=(), values=(), p=None, theta=None, x0=None) -> FitResult:
@@ -469,7 +476,8 @@ class FitProblem:
                          else np.zeros((0, 2)),
                          corr=corr, p=pp, theta=tt, x0=xx, outputs=res.outputs,
                          residuals=resid, states=res.states, sigma2=sc["sigma2"],
-                         fit_percent=fits, nrmse=nr, V=sc["V"], bic=sc["bic"], tau=sc["tau"],
+                         fit_percent=fits, nrmse=nr, V=sc["V"], bic=sc["bic"],
+                         bic_eff=sc["bic_eff"], tau=sc["tau"],
                          n_eff=sc["n_eff"], n_params=nz, n_samples=self.meas.n,
                          effects=self.effects, success=success, message=message, nfev=nfev,
                          jac=J)
