@@ -182,3 +182,35 @@ def test_export_refuses_unknown_kernel(noisy_samples):
     with pytest.raises(OptionError, match="outside the loop family"):
         loop_vector(m)
     assert isinstance(ca.Function, type)
+
+
+def test_hyperparameters_at_a_bound_are_recorded(fitted):
+    x = np.linspace(-3, 3, 60)
+    gp = FrictionGP(n_restarts=0).fit(x, 0.1 * np.sin(x))      # noiseless: noise -> 0
+    assert gp.at_bounds_ == ["noise_std"]
+    assert gp.at_bounds_detail_["noise_std"]["side"] == "lower"
+    assert "noise_std" in gp.bound_warning() and "lower bound" in gp.bound_warning()
+    assert any("close to the specified lower bound" in w for w in gp.fit_warnings_)
+    assert fitted["se"].at_bounds_ == [] and fitted["se"].bound_warning() is None
+
+
+def test_gp_settings_are_checked(noisy_samples, prm):
+    from workbench.errors import DomainError
+    from workbench.sim import simulate_swingup
+
+    x, y = noisy_samples
+    with pytest.raises(InputTypeError, match="random_state = None"):
+        FrictionGP(random_state=None).fit(x, y)
+    with pytest.raises(InputTypeError, match="n_restarts = 1.5"):
+        FrictionGP(n_restarts=1.5).fit(x, y)
+    with pytest.raises(OptionError, match="n_restarts = -1"):
+        FrictionGP(n_restarts=-1).fit(x, y)
+    with pytest.raises(InputTypeError, match="extrapolation_margin = 'far'"):
+        FrictionGP(extrapolation_margin="far").fit(x, y)
+    with pytest.raises(DomainError, match="extrapolation_margin = -1"):
+        FrictionGP(extrapolation_margin=-1).fit(x, y)
+    sw = simulate_swingup(prm, seed=0, duration=1.0)
+    with pytest.raises(InputTypeError, match="delay = 'observer'"):
+        training_data(sw, delay="observer")
+    with pytest.raises(InputTypeError, match="delay = None"):
+        train_gp(sw, delay=None)

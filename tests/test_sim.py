@@ -410,3 +410,50 @@ def test_very_short_swingup_is_refused_by_duration(prm):
         simulate_swingup(prm, duration="1")
     res = simulate_swingup(prm, duration=2 * Ts)
     assert len(res.time) == 2 and res.info["t_switch"] is None
+
+
+def _diverging_track(monkeypatch, which):
+    """Make the tracking runs selected by ``which(compensation, gp)`` report a divergence."""
+    from workbench.sim import experiment
+
+    orig = experiment.track
+
+    def fake(*args, **kw):
+        res = orig(*args, **kw)
+        comp = kw.get("compensation", args[2] if len(args) > 2 else "none")
+        if which(comp, kw.get("gp")):
+            res.status, res.message, res.t_fail = "diverged", "diverged at t = 1.000 s: test", 1.0
+        return res
+
+    monkeypatch.setattr(experiment, "track", fake)
+
+
+def test_headline_comparison_is_withheld_when_a_tracking_run_failed(monkeypatch):
+    from workbench.sim import reproduce
+
+    _diverging_track(monkeypatch, lambda comp, gp: comp == "observer")
+    sm = reproduce(seed=0, n_train=100, alt_kernel=None, check_integration=False).summary
+    assert sm["reduction_percent"] is None and sm["reduction_percent_rms"] is None
+    assert sm["reduction_percent_vs_none"] is None
+    assert any("observer diverged" in w and "reduction_percent = None" in w
+               for w in sm["warnings"])
+    assert sm["status_by_mode"]["observer"]["status"] == "diverged"
+    assert sm["status_by_mode"]["gp"]["status"] == "ok"
+    assert sm["status_by_mode"]["none"]["max_tracking_error"] == sm["max_tracking_error"]["none"]
+
+
+def test_cli_prints_the_alternative_gp_status(monkeypatch, tmp_path, capsys):
+    import json
+
+    from workbench.cli import main
+
+    _diverging_track(monkeypatch, lambda comp, gp: comp == "gp" and gp.kernel == "se+linear")
+    out = tmp_path / "rep"
+    assert main(["reproduce", "--out", str(out), "--n-train", "100", "--no-figures",
+                 "--no-integration-check"]) == 0
+    d = json.loads((out / "reproduce.json").read_text())
+    assert d["gp_alternative"]["status"] == "diverged"
+    assert d["gp_alternative"]["reduction_percent"] is None
+    assert isinstance(d["reduction_percent"], float)       # the paper's comparison stands
+    row = [ln for ln in capsys.readouterr().out.splitlines() if ln.startswith("gp (se+linear")]
+    assert len(row) == 1 and row[0].rstrip().endswith("diverged")

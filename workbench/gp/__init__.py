@@ -45,7 +45,7 @@ def training_data(swingup_result, delay: float = 0.0) -> tuple[np.ndarray, np.nd
     Raises
     ------
     InputTypeError
-        Not a :class:`~workbench.sim.loop.SimResult`.
+        Not a :class:`~workbench.sim.loop.SimResult`, or a non-numeric ``delay``.
     DataError
         The run has no swing-up phase.
     """
@@ -55,6 +55,9 @@ def training_data(swingup_result, delay: float = 0.0) -> tuple[np.ndarray, np.nd
         raise InputTypeError(f"expected a SimResult of simulate_swingup, got "
                              f"{type(swingup_result).__name__}")
     sel = swingup_result.phase < 0.5
+    if isinstance(delay, bool) or not isinstance(delay, (int, float, np.integer, np.floating)):
+        raise InputTypeError(f"delay = {delay!r} must be a real number [s], got "
+                             f"{type(delay).__name__}")
     if not (np.isfinite(delay) and delay >= 0):
         raise DataError(f"delay = {delay!r} s must be a non-negative number")
     Ts = float(swingup_result.time[1] - swingup_result.time[0]) if len(swingup_result.time) > 1 else 1.0

@@ -30,6 +30,14 @@ KERNELS: tuple[str, ...] = ("se", "se+linear")
 SUBSAMPLING: tuple[str, ...] = ("time", "stratified")
 
 
+#: Relative distance to a search bound under which a fitted hyperparameter counts as at the
+#: bound (1 %, i.e. |log(value / bound)| < log(1.01)).
+BOUND_TOL = 0.01
+#: scikit-learn's kernel parameter -> the name in ``FrictionGP.hyperparameters_``.
+_HYPER_NAMES = {"constant_value": "signal_std", "length_scale": "length_scale",
+                "noise_level": "noise_std", "sigma_0": "linear_sigma_0"}
+
+
 class ExtrapolationWarning(UserWarning):
     """A GP prediction far outside the training inputs (large variance, mean -> 0)."""
 
@@ -60,12 +68,13 @@ class FrictionGP:
         ``"time"``: evenly spaced in the data's order (time); ``"stratified"``: evenly
         spaced in sorted input order (covers the input range uniformly).
     n_restarts : int
-        Extra random restarts of the marginal-likelihood optimiser.
+        Extra random restarts of the marginal-likelihood optimiser (integer >= 0).
     random_state : int
-        Seed of the restarts.
+        Seed of the restarts (integer >= 0; None is refused so that every fit is
+        reproducible from its reported seed).
     extrapolation_margin : float
         Warn when a query is more than this many length scales outside the training
-        inputs.
+        inputs (finite, >= 0).
 
     Attributes
     ----------
@@ -78,6 +87,15 @@ class FrictionGP:
     log_marginal_likelihood_ : float
     input_range_ : (float, float)
         Smallest and largest training input [rad/s].
+    at_bounds_ : list of str
+        Names (as in ``hyperparameters_``) of the fitted hyperparameters that lie at or
+        within :data:`BOUND_TOL` (relative) of a bound of the optimiser's search box: the
+        optimum there is a bound, not a maximum of the likelihood.
+    at_bounds_detail_ : dict
+        For each of ``at_bounds_``: ``side`` ("lower"/"upper"), ``bound`` and ``value``
+        (scikit-learn's parameter: variance for signal and noise) and its ``sklearn_name``.
+    fit_warnings_ : list of str
+        Warnings scikit-learn raised during the fit (kept, not shown).
     """
 
     def __init__(self, kernel: str = "se", n_train: int = 300, subsample: str = "time",
@@ -109,6 +127,7 @@ class FrictionGP:
         if isinstance(self.n_train, bool) or not isinstance(self.n_train, (int, np.integer)) \
                 or self.n_train < 3:
             raise OptionError(f"n_train = {self.n_train!r} must be an integer >= 3")
+        self._check_settings()
         X = np.asarray(X, dtype=float)
         y = np.asarray(y, dtype=float).reshape(-1)
         if X.ndim == 1:
@@ -125,12 +144,14 @@ class FrictionGP:
         gpr = GaussianProcessRegressor(kernel=kern, normalize_y=False, alpha=1e-10,
                                        n_restarts_optimizer=int(self.n_restarts),
                                        random_state=int(self.random_state))
-        with warnings.catch_warnings(), threadpool_limits(1):
-            # a bound hit during the optimiser's search shows in the reported values;
+        with warnings.catch_warnings(record=True) as caught, threadpool_limits(1):
+            # sklearn's warnings are kept in fit_warnings_ and the bound hits of the
+            # result in at_bounds_ (reported by the callers) instead of being printed;
             # one BLAS thread: for n ~ 300 threading only adds contention (100x slower
             # Cholesky factorisations on a loaded 2-core machine)
-            warnings.filterwarnings("ignore", module="sklearn.gaussian_process")
+            warnings.simplefilter("always")
             gpr.fit(Xt, yt)
+        self.fit_warnings_ = sorted({str(w.message) for w in caught})
         self.model_ = gpr
         self.X_train_ = Xt
         self.y_train_ = yt
@@ -138,8 +159,54 @@ class FrictionGP:
         self.log_marginal_likelihood_ = float(gpr.log_marginal_likelihood_value_)
         self.input_range_ = (float(Xt.min()), float(Xt.max()))
         self.hyperparameters_ = self._hyper()
+        self.at_bounds_detail_ = self._bound_hits()
+        self.at_bounds_ = list(self.at_bounds_detail_)
         self._sorted = np.sort(Xt[:, 0])
         return self
+
+    def _check_settings(self) -> None:
+        from workbench.errors import DomainError
+
+        for name in ("n_restarts", "random_state"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, np.integer)):
+                raise InputTypeError(f"{name} = {v!r} must be a non-negative integer, got "
+                                     f"{type(v).__name__}")
+            if not 0 <= int(v) < 2 ** 32:
+                raise OptionError(f"{name} = {v!r} must lie in [0, 2**32)")
+        m = self.extrapolation_margin
+        if isinstance(m, bool) or not isinstance(m, (int, float, np.integer, np.floating)):
+            raise InputTypeError(f"extrapolation_margin = {m!r} must be a real number of "
+                                 f"length scales, got {type(m).__name__}")
+        if not (np.isfinite(m) and m >= 0):
+            raise DomainError(f"extrapolation_margin = {m!r} must be a finite number >= 0")
+
+    def _bound_hits(self) -> dict[str, dict[str, Any]]:
+        """Fitted hyperparameters at (within BOUND_TOL of) a bound of the search box."""
+        kern = self.model_.kernel_
+        out: dict[str, dict[str, Any]] = {}
+        theta = np.asarray(kern.theta)      # log values, in kern.hyperparameters order
+        bounds = np.asarray(kern.bounds)    # log bounds, shape (n_theta, 2)
+        free = [h for h in kern.hyperparameters if not h.fixed]
+        tol = np.log1p(BOUND_TOL)
+        for h, t, (lo, hi) in zip(free, theta, bounds):
+            short = h.name.split("__")[-1]
+            name = _HYPER_NAMES.get(short, h.name)
+            for side, b in (("lower", lo), ("upper", hi)):
+                if abs(t - b) < tol:
+                    out[name] = {"side": side, "bound": float(np.exp(b)),
+                                 "value": float(np.exp(t)), "sklearn_name": h.name}
+        return out
+
+    def bound_warning(self) -> str | None:
+        """A message naming the hyperparameters at a search bound, or None."""
+        self._check_fitted()
+        if not self.at_bounds_:
+            return None
+        parts = [f"{n} ({d['sklearn_name']} = {d['value']:.3g} at the {d['side']} bound "
+                 f"{d['bound']:.3g})" for n, d in self.at_bounds_detail_.items()]
+        return (f"GP ({self.kernel}) hyperparameter(s) at a bound of the optimiser's search: "
+                + "; ".join(parts) + " - the likelihood optimum lies outside the box")
 
     def _subsample(self, x: np.ndarray) -> np.ndarray:
         n = len(x)
@@ -318,4 +385,4 @@ def true_friction(params, alpha_dot) -> np.ndarray:
     return np.asarray(tau_R).reshape(-1)
 
 
-__all__ = ["ExtrapolationWarning", "FrictionGP", "KERNELS", "make_kernel", "true_friction"]
+__all__ = ["BOUND_TOL", "ExtrapolationWarning", "FrictionGP", "KERNELS", "make_kernel", "true_friction"]

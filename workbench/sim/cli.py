@@ -49,6 +49,12 @@ def register(sub) -> None:
     s.set_defaults(func=run_sweep)
 
 
+def _percent(value) -> str:
+    """A reduction in percent, or why there is none (a tracking run did not complete)."""
+    return "n/a (a tracking run did not complete; see the warnings)" if value is None \
+        else f"{value:+.1f} %"
+
+
 def run_reproduce(args) -> int:
     from workbench.sim.experiment import reproduce
     from workbench.sim.plots import plot_all
@@ -66,15 +72,16 @@ def run_reproduce(args) -> int:
         ga = sm["gp_alternative"]
         rows.append({"compensation": f"gp ({ga['kernel']}, aligned {ga['delay_s']:.3g} s)",
                      "max |y - y_d| [mm]": f"{1e3 * ga['max_tracking_error']:.3f}",
-                     "rms [mm]": f"{1e3 * ga['rms_tracking_error']:.3f}", "status": "ok"})
+                     "rms [mm]": f"{1e3 * ga['rms_tracking_error']:.3f}",
+                     "status": ga["status"]})
     table = format_table(rows, ["compensation", "max |y - y_d| [mm]", "rms [mm]", "status"])
     sw, g = sm["swingup"], sm["gp"]
     lines = [
         f"Reproduction of Sect. 6 (seed {sm['seed']}, params sha256 {sm['params_digest'][:16]})",
         table,
-        f"GP vs observer, max error: {sm['reduction_percent']:+.1f} % "
+        f"GP vs observer, max error: {_percent(sm['reduction_percent'])} "
         f"(positive = GP better; the paper reports about +40 %)",
-        f"GP vs observer, RMS error: {sm['reduction_percent_rms']:+.1f} %",
+        f"GP vs observer, RMS error: {_percent(sm['reduction_percent_rms'])}",
         f"swing-up: hand-over at {sw['time_s']} s, max |x| = {sw['max_abs_x']:.3f} m "
         f"(rail half-length {sw['rail_half_length']:.3f} m), status {sw['status']}",
         f"GP ({g['kernel']}): n_train = {g['n_train']} of {g['n_available']} samples, "

@@ -434,7 +434,11 @@ def reproduce(params: Parameters | None = None, seed: int = 0, n_train: int = 30
     ReproduceResult
         ``summary`` holds ``max_tracking_error`` and ``rms_tracking_error`` (mappings
         ``"none"``, ``"observer"``, ``"gp"`` to metres), ``reduction_percent`` (GP
-        against observer, max error; ``reduction_percent_rms`` for the RMS),
+        against observer, max error; ``reduction_percent_rms`` for the RMS; all three
+        reductions are None when any tracking run did not complete, with the reason
+        in ``warnings``), ``status_by_mode`` (per mode ``status``, ``message``,
+        ``t_fail`` and the errors, measured up to the failure for a diverged run),
+        ``warnings`` (also the GP hyperparameters at a search bound, ``gp.at_bounds``),
         ``swingup`` (``time_s``, ``max_abs_x``, ``rail_half_length``, ...), ``gp``
         (``n_train``, ``hyperparameters``, ``rmse_vs_true``, ...), ``seed``,
         ``runtime_s`` and more.
@@ -465,15 +469,31 @@ def reproduce(params: Parameters | None = None, seed: int = 0, n_train: int = 30
     mx = {m: r.info["max_tracking_error"] for m, r in runs.items()}
     rms = {m: r.info["rms_tracking_error"] for m, r in runs.items()}
     gerr = gp.error_vs_true(prm)
+    notes = {str(w.message) for w in caught}
+    failed = {m: r for m, r in runs.items() if r.status != "ok"}
+    if failed:
+        # an error measured up to a divergence is not comparable with a completed run's
+        notes.add("no headline comparison (reduction_percent = None): tracking run(s) "
+                  + "; ".join(f"{m} {r.status}: {r.message}" for m, r in failed.items()))
+        red = red_rms = red_none = None
+    else:
+        red = 100.0 * (mx["observer"] - mx["gp"]) / mx["observer"]
+        red_rms = 100.0 * (rms["observer"] - rms["gp"]) / rms["observer"]
+        red_none = {m: 100.0 * (mx["none"] - mx[m]) / mx["none"] for m in ("observer", "gp")}
+    for g in (gp, gp_alt):
+        if g is not None and g.bound_warning():
+            notes.add(g.bound_warning())
     summary: dict[str, Any] = {
         "max_tracking_error": mx,
         "rms_tracking_error": rms,
-        "reduction_percent": 100.0 * (mx["observer"] - mx["gp"]) / mx["observer"],
-        "reduction_percent_rms": 100.0 * (rms["observer"] - rms["gp"]) / rms["observer"],
-        "reduction_percent_vs_none": {m: 100.0 * (mx["none"] - mx[m]) / mx["none"]
-                                      for m in ("observer", "gp")},
+        "reduction_percent": red,
+        "reduction_percent_rms": red_rms,
+        "reduction_percent_vs_none": red_none,
         "paper_claim_percent": 40.0,
         "status": {m: r.status for m, r in runs.items()},
+        "status_by_mode": {m: {"status": r.status, "message": r.message, "t_fail": r.t_fail,
+                               "max_tracking_error": mx[m], "rms_tracking_error": rms[m]}
+                           for m, r in runs.items()},
         "swingup": {
             "time_s": sw.info["t_switch"],
             "max_abs_x": sw.info["max_abs_x"],
@@ -490,6 +510,7 @@ def reproduce(params: Parameters | None = None, seed: int = 0, n_train: int = 30
             "n_train": gp.n_train_,
             "n_available": int((sw.phase < 0.5).sum()),
             "hyperparameters": gp.hyperparameters_,
+            "at_bounds": gp.at_bounds_,
             "log_marginal_likelihood": gp.log_marginal_likelihood_,
             "rmse_vs_true": gerr["rmse"],
             "max_abs_error_vs_true": gerr["max_abs_error"],
@@ -501,21 +522,27 @@ def reproduce(params: Parameters | None = None, seed: int = 0, n_train: int = 30
         },
         "trajectory": {"duration_s": traj.duration, "speed": traj.speed,
                        "moves": [vars(m) for m in traj.moves]},
-        "warnings": sorted({str(w.message) for w in caught}),
         "seed": seed,
         "params_digest": prm.digest(),
     }
     if gp_alt is not None:
         ea = gp_alt.error_vs_true(prm)
+        alt_ok = run_alt.status == "ok" and runs["observer"].status == "ok"
+        if run_alt.status != "ok":
+            notes.add(f"alternative GP ({alt_kernel}) tracking run {run_alt.status}: "
+                      f"{run_alt.message}; its reduction_percent = None")
         summary["gp_alternative"] = {
             "kernel": alt_kernel, "delay_s": delay, "n_train": gp_alt.n_train_,
-            "hyperparameters": gp_alt.hyperparameters_, "rmse_vs_true": ea["rmse"],
+            "hyperparameters": gp_alt.hyperparameters_, "at_bounds": gp_alt.at_bounds_,
+            "rmse_vs_true": ea["rmse"],
             "max_abs_error_vs_true": ea["max_abs_error"],
             "max_tracking_error": run_alt.info["max_tracking_error"],
             "rms_tracking_error": run_alt.info["rms_tracking_error"],
+            "status": run_alt.status, "message": run_alt.message,
             "reduction_percent": 100.0 * (mx["observer"] - run_alt.info["max_tracking_error"])
-            / mx["observer"],
+            / mx["observer"] if alt_ok else None,
         }
+    summary["warnings"] = sorted(notes)
     if check_integration:
         summary["integration"] = integration_check(prm, runs["gp"], traj, gp, seed + 1)
     runtime = _time.perf_counter() - t_start
