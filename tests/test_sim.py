@@ -457,3 +457,42 @@ def test_cli_prints_the_alternative_gp_status(monkeypatch, tmp_path, capsys):
     assert isinstance(d["reduction_percent"], float)       # the paper's comparison stands
     row = [ln for ln in capsys.readouterr().out.splitlines() if ln.startswith("gp (se+linear")]
     assert len(row) == 1 and row[0].rstrip().endswith("diverged")
+
+
+def test_sweep_values_are_checked(prm):
+    from workbench.sim.sweep import sweep
+
+    with pytest.raises(OptionError, match="value 'fast' is not a finite number"):
+        sweep(prm, n_seeds=1, dims={"speed": (1.0, "fast")}, progress=False)
+    with pytest.raises(OptionError, match="'n_train': value 25.5 must be an integer"):
+        sweep(prm, n_seeds=1, dims={"n_train": (25.5,)}, progress=False)
+    with pytest.raises(OptionError, match="needs a sequence of numbers, got 2.0"):
+        sweep(prm, n_seeds=1, dims={"speed": 2.0}, progress=False)
+    with pytest.raises(OptionError, match="n_train = 10.5"):
+        sweep(prm, n_seeds=1, dims={"speed": (1.0,)}, n_train=10.5, progress=False)
+
+
+def test_sweep_skips_the_gp_after_a_failed_swingup(prm):
+    from workbench.sim.sweep import sweep
+
+    # 1 s is far too short to swing up: no hand-over, so no GP may be learned from it
+    res = sweep(prm, n_seeds=1, dims={"speed": (1.0,)}, swingup_duration=1.0, progress=False)
+    (row,) = res.rows
+    assert row["swingup_status"] == "no_handover"
+    assert row["status"].startswith("swing-up no_handover")
+    assert "gp: not run (swing-up no_handover)" in row["status"]
+    assert np.isnan(row["max_gp"]) and np.isnan(row["gp_rmse"])
+    assert np.isnan(row["reduction_percent"]) and np.isfinite(row["max_observer"])
+    assert res.n_runs == 1 + 2
+
+
+def test_tracking_batch_reports_seed_and_friction_factors(prm):
+    from workbench.sim.sweep import tracking_batch
+
+    a = tracking_batch(prm, 2, seed=4, modes=("none",), vary=0.2, batch=2)
+    b = tracking_batch(prm, 2, seed=4, modes=("none",), vary=0.2, batch=2)
+    assert a["seed"] == 4 and a["modes"] == ["none", "none"]
+    assert a["friction_factors"].shape == (2,)
+    assert np.all(np.abs(a["friction_factors"] - 1) <= 0.2)
+    np.testing.assert_array_equal(a["friction_factors"], b["friction_factors"])
+    np.testing.assert_allclose(a["max_errors"], b["max_errors"], rtol=0, atol=0)

@@ -58,7 +58,9 @@ class SweepResult:
         One per (dimension, value, seed): ``max_none``, ``max_observer``, ``max_gp``,
         ``rms_*`` [m], ``reduction_percent`` (GP vs observer, max error),
         ``gp_rmse`` [rad/s^2] against the true friction, ``t_switch`` [s],
-        ``status`` (``"ok"`` or what failed).
+        ``swingup_status``, ``status`` (``"ok"`` or what failed, the swing-up
+        included: after a swing-up that diverged or never handed over no GP is
+        trained and the GP errors are NaN).
     dims : dict of str to tuple
     seeds : list of int
     n_runs : int
@@ -150,6 +152,24 @@ def _variant(prm: Parameters, dim: str, value: float) -> tuple[Parameters, float
     return prm, speed, n_train
 
 
+def _check_values(dim: str, vals: Any) -> tuple[float, ...]:
+    """The values of one sweep dimension as floats; OptionError naming a bad one."""
+    if isinstance(vals, (str, bytes)) or not hasattr(vals, "__iter__"):
+        raise OptionError(f"sweep dimension {dim!r} needs a sequence of numbers, got {vals!r}")
+    out = []
+    for v in vals:
+        if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)) \
+                or not np.isfinite(v):
+            raise OptionError(f"sweep dimension {dim!r}: value {v!r} is not a finite number")
+        if dim == "n_train" and (float(v) != int(v) or v < 3):
+            # int() would silently truncate 25.5 to 25
+            raise OptionError(f"sweep dimension 'n_train': value {v!r} must be an integer >= 3")
+        out.append(float(v))
+    if not out:
+        raise OptionError(f"sweep dimension {dim!r} has no values")
+    return tuple(out)
+
+
 def sweep(params: Parameters | None = None, seed: int = 0, n_seeds: int = 3,
           dims: dict[str, Any] | None = None, n_train: int = 300, swingup_duration: float = 10.0,
           batch: int = 16, n_threads: int = 2, progress: bool = True) -> SweepResult:
@@ -189,13 +209,13 @@ def sweep(params: Parameters | None = None, seed: int = 0, n_seeds: int = 3,
     seed = check_seed(seed)
     if isinstance(n_seeds, bool) or not isinstance(n_seeds, int) or n_seeds < 1:
         raise OptionError(f"n_seeds = {n_seeds!r} must be a positive integer")
+    if isinstance(n_train, bool) or not isinstance(n_train, (int, np.integer)) or n_train < 3:
+        raise OptionError(f"n_train = {n_train!r} must be an integer >= 3")
     dims = dict(DEFAULT_DIMS if dims is None else dims)
     for d, vals in dims.items():
         if d not in DEFAULT_DIMS:
             raise OptionError(f"unknown sweep dimension {d!r}; expected one of {list(DEFAULT_DIMS)}")
-        dims[d] = tuple(float(v) for v in vals)
-        if not dims[d]:
-            raise OptionError(f"sweep dimension {d!r} has no values")
+        dims[d] = _check_values(d, vals)
     seeds = list(range(seed, seed + n_seeds))
     points = [(d, v) for d in dims for v in dims[d]]
     variants = {pt: _variant(prm0, *pt) for pt in points}
@@ -252,8 +272,17 @@ def sweep(params: Parameters | None = None, seed: int = 0, n_seeds: int = 3,
                 info["t_switch"] = float(sw_idx[0] * prm.design["sample_time"])
             elif k is None:
                 info["swingup_status"] = "no_handover"
+                info["swingup_message"] = (f"no hand-over within {swingup_duration:g} s")
+            # the paper learns from a completed swing-up only: no GP from a failed one
+            if info["swingup_status"] != "ok":
+                gps[gkey], gp_info[gkey] = None, {
+                    **info, "gp_rmse": float("nan"),
+                    "gp_skipped": f"not run (swing-up {info['swingup_status']})"}
+                continue
             if sel.sum() < 3:
-                gps[gkey], gp_info[gkey] = None, {**info, "gp_rmse": float("nan")}
+                gps[gkey], gp_info[gkey] = None, {
+                    **info, "gp_rmse": float("nan"),
+                    "gp_skipped": f"not run ({int(sel.sum())} swing-up samples)"}
                 continue
             gp = FrictionGP(n_train=n_here, n_restarts=0, random_state=s).fit(
                 R[ki["alpha_dot_hat"], sel], R[ki["tau_hat"], sel])
@@ -302,11 +331,13 @@ def sweep(params: Parameters | None = None, seed: int = 0, n_seeds: int = 3,
                                    "t_switch": info["t_switch"], "gp_rmse": info["gp_rmse"],
                                    "swingup_status": info["swingup_status"]}
             status = []
+            if info["swingup_status"] != "ok":
+                status.append(f"swing-up {info['swingup_status']}: {info['swingup_message']}")
             for mode in ("none", "observer", "gp"):
                 r = tr_out.get((pt, s, mode))
                 if r is None:
                     row[f"max_{mode}"] = row[f"rms_{mode}"] = float("nan")
-                    status.append(f"{mode}: not run")
+                    status.append(f"{mode}: {info.get('gp_skipped', 'not run')}")
                     continue
                 R, k, msg = r
                 e = R[ki["y"]] - R[ki["y_ref"]]
@@ -366,10 +397,16 @@ def tracking_batch(params: Parameters, n_runs: int, gp=None, seed: int = 0,
     Returns
     -------
     dict
-        ``n_runs``, ``runtime_s``, ``max_errors`` (array), ``n_diverged``.
+        ``n_runs``, ``runtime_s``, ``max_errors`` (array) [m], ``n_diverged``, ``seed``
+        (of the friction factors; run i has noise seed ``seed + i``),
+        ``friction_factors`` (array, per run) and ``modes`` (per run).
     """
+    from workbench.sim.rig import check_count
+
     t0 = _time.perf_counter()
-    rng = np.random.default_rng(check_seed(seed))
+    seed = check_seed(seed)
+    n_runs = check_count(n_runs, "n_runs")
+    rng = np.random.default_rng(seed)
     form, gvec = gp.loop_data() if gp is not None else \
         (DEFAULT_LOOP_FORM, zero_loop_vector(DEFAULT_LOOP_FORM))
     if gp is None:
@@ -377,14 +414,17 @@ def tracking_batch(params: Parameters, n_runs: int, gp=None, seed: int = 0,
     loop = ClosedLoop(tuple(params.effects), gp_form=form)
     runner = BatchRunner(loop, batch=batch, n_threads=n_threads)
     traj = paper_trajectory(params)
-    specs = []
+    specs, factors, run_modes = [], [], []
     for i in range(n_runs):
-        prm = _scale_friction(params, float(rng.uniform(1 - vary, 1 + vary)))
-        specs.append(_track_spec(prm, traj, seed + i, modes[i % len(modes)], gvec))
+        factors.append(float(rng.uniform(1 - vary, 1 + vary)))
+        run_modes.append(modes[i % len(modes)])
+        prm = _scale_friction(params, factors[-1])
+        specs.append(_track_spec(prm, traj, seed + i, run_modes[-1], gvec))
     out = runner.run(specs, params.plant["rail_length"] / 2, keep=("y", "y_ref"))
     errs = np.array([np.abs(R[0] - R[1]).max() if k is None else np.nan for R, k, _m in out])
     return {"n_runs": n_runs, "runtime_s": _time.perf_counter() - t0, "max_errors": errs,
-            "n_diverged": int(np.sum([k is not None for _R, k, _m in out]))}
+            "n_diverged": int(np.sum([k is not None for _R, k, _m in out])), "seed": seed,
+            "friction_factors": np.array(factors), "modes": run_modes}
 
 
 __all__ = ["DEFAULT_DIMS", "SweepResult", "sweep", "tracking_batch"]
