@@ -127,6 +127,7 @@ def test_cli_diagnose_writes_json_and_model(tmp_path, capsys):
     assert rc == 0
     j = json.loads((tmp_path / "d.json").read_text())
     assert j["iterations"][1]["added"] == "joint_coulomb"
+    assert j["iterations"][1]["kept"] == "refit" and j["iterations"][1]["converged"] is True
     assert j["final"]["fit_percent"]["alpha"] > j["initial"]["fit_percent"]["alpha"]
     improved = Parameters.load(tmp_path / "out" / "model.toml")
     assert "joint_coulomb" in improved.effects

@@ -39,7 +39,9 @@ class DiagnoseResult:
     rankings : list of Ranking
         One per step of the loop (the last one says what is left).
     iterations : list of dict
-        ``step``, ``added``, ``fit_percent``, ``parameters``, ``score``.
+        ``step``, ``added``, ``fit_percent``, ``parameters``, ``score``; for an added
+        effect also ``kept`` (``"refit"`` or ``"start"``), ``converged`` and ``notes``
+        (see :class:`~workbench.ident.refit.RefitResult`).
     verdict : dict
         ``missing``, ``significant``, ``reason``.
     final : FitResult
@@ -193,7 +195,10 @@ def diagnose(meas: Measurement, params: Parameters, add=(), auto: bool = False, 
                            "fit_percent": dict(rr.after.fit_percent),
                            "parameters": _param_dict(rr.after, effect, refit),
                            "score": sc["score"], "significant": sig,
-                           "improvement": sc["improvement"]})
+                           "improvement": sc["improvement"],
+                           # whether the refit converged and was kept (else the start)
+                           "kept": rr.kept, "converged": rr.success,
+                           "notes": list(rr.notes)})
         p_new = FitProblem(meas, cur_params, horizon=hz, weights=weights)
         evidence = residual_analysis(meas, problem=p_new, fit=cur_fit).evidence
 
