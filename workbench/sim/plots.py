@@ -189,6 +189,13 @@ def plot_all(result, out_dir, suffix: str = ".png") -> dict[str, Path]:
     return figs
 
 
+def _median(values) -> float:
+    """Median of the finite values; NaN (a gap in the curve) when a point has none."""
+    v = np.asarray([x for x in values if x is not None], dtype=float)
+    v = v[np.isfinite(v)]
+    return float(np.median(v)) if v.size else float("nan")
+
+
 def plot_sweep(sweep_result, path) -> Path:
     """Sweep figure: max tracking error per mode and GP-vs-observer reduction per dimension."""
     plt = _plt()
@@ -198,9 +205,9 @@ def plot_sweep(sweep_result, path) -> Path:
         rows = [r for r in sweep_result.rows if r["dimension"] == dim]
         vals = sorted({r["value"] for r in rows})
         for mode in ("none", "observer", "gp"):
-            med = [np.nanmedian([r[f"max_{mode}"] for r in rows if r["value"] == v]) for v in vals]
+            med = [_median([r[f"max_{mode}"] for r in rows if r["value"] == v]) for v in vals]
             axes[0, j].plot(vals, 1e3 * np.array(med), "o-", color=_COLORS[mode], label=mode, ms=4)
-        red = [np.nanmedian([r["reduction_percent"] for r in rows if r["value"] == v]) for v in vals]
+        red = [_median([r["reduction_percent"] for r in rows if r["value"] == v]) for v in vals]
         axes[1, j].plot(vals, red, "s-", color="k", ms=4)
         axes[1, j].axhline(0, color="0.5", lw=0.8)
         axes[1, j].axhline(40, color="tab:red", lw=0.8, ls="--")
