@@ -21,7 +21,7 @@ import numpy as np
 from workbench.design.derive import (
     ANGLE_FUNCTIONS, H_O_COLUMNS, H_O_ENTRIES, OBSERVER_STATES, formula, functions,
 )
-from workbench.errors import DomainError, InputTypeError
+from workbench.errors import DomainError, InputTypeError, OptionError
 from workbench.model.grid import GridEvaluator
 from workbench.model.params import Parameters
 
@@ -99,21 +99,16 @@ def evaluate(name: str, alpha: Any, params: Parameters | None = None,
     -------
     numpy.ndarray, shape (N, rows, cols)
     """
-    from workbench.errors import OptionError
-
     if name not in ANGLE_FUNCTIONS:
         raise OptionError(f"unknown derived function {name!r}; expected one of {list(ANGLE_FUNCTIONS)}")
     arr = check_alpha(alpha, limit)
-    return _eval_grid(name, arr, _params(params).vector())[0]
+    return _evaluator(name)(arr, _params(params).vector())[0]
 
 
 @lru_cache(maxsize=None)
 def _evaluator(name: str) -> GridEvaluator:
+    """One (compiled) grid evaluator per derived function, built on first use."""
     return GridEvaluator(functions()[name])
-
-
-def _eval_grid(name: str, alpha: np.ndarray, p: np.ndarray) -> list[np.ndarray]:
-    return _evaluator(name)(alpha, p)
 
 
 @dataclass(frozen=True)
@@ -176,7 +171,7 @@ def gains(alpha: Any, params: Parameters | None = None) -> GainSet:
     """
     prm = _params(params)
     arr = check_alpha(alpha)
-    k_R, k_V, k_S, H_O = _eval_grid("gains", arr, prm.vector())
+    k_R, k_V, k_S, H_O = _evaluator("gains")(arr, prm.vector())
     return GainSet(alpha=arr, k_R=k_R[:, :, 0], k_V=k_V[:, :, 0], k_S=k_S[:, :, 0],
                    H_O=H_O, params=prm)
 

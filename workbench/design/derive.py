@@ -181,7 +181,7 @@ def _sympy_maps(sym: Symbols):
     names, _si = sympy_names()
     to_sp = {f"p_{i}": names[n] for i, n in enumerate(PARAM_NAMES)}
     to_sp.update({k: names[k] for k in ("si_alpha", "cos_alpha", "alpha", "alpha_dot",
-                                         "x", "x_dot", "v", "tau_R")})
+                                         "x", "x_dot", "v", "tau_R", "u")})
     to_sx = {names[n]: sym.p[i] for i, n in enumerate(PARAM_NAMES)}
     to_sx.update({names["si_alpha"]: sym.S, names["cos_alpha"]: sym.C,
                   names["alpha"]: sym.alpha, names["alpha_dot"]: sym.alpha_dot,
@@ -194,7 +194,7 @@ def _simplify(e: sp.Basic) -> sp.Basic:
     return sp.factor(e)
 
 
-def _cache_file() -> Path | None:
+def _cache_file() -> Path:
     """Cache of the simplified derivation, keyed by the source of the derivation."""
     import hashlib
 
@@ -270,9 +270,36 @@ def formula(name: str, index: tuple[int, int] | int | None = None) -> sp.Basic:
     names, si = sympy_names()
     M = compact_derivation()[name]
     rep = {names["si_alpha"]: si(names["alpha"]), names["cos_alpha"]: sp.cos(names["alpha"])}
-    if index is None:
-        return M.subs(rep)
-    return M[index].subs(rep) if isinstance(index, tuple) else M[index].subs(rep)
+    return M.subs(rep) if index is None else M[index].subs(rep)
+
+
+@lru_cache(maxsize=None)
+def model_formulas() -> dict[str, object]:
+    """Readable SymPy forms of the model and of the energy functions, for printing.
+
+    Returns
+    -------
+    dict
+        ``"rhs"``: the four rows of (5) (list); ``"E"``: the energy (42); ``"E_dot"``:
+        its derivative along (5) with carriage acceleration ``v`` (the corrected (43));
+        ``"v"``: the unsaturated swing-up law (the corrected (44)).
+    """
+    from workbench.model.symbolic import nonlinear_rhs_expr
+
+    sym = symbols()
+    to_sp, _ = _sympy_maps(sym)
+    fe = functions()
+    v = ca.SX.sym("v")
+    E, _E_tilde = fe["energy"](sym.X, sym.p)
+    E_dot, _dEdv = fe["energy_rate"](sym.X, v, sym.tau_R, sym.p)
+    _v, _u, v_law = fe["swingup"](sym.X, sym.p, ca.SX.sym("v_max"))
+    f = nonlinear_rhs_expr(sym)
+
+    def conv(z):
+        return sp.factor(sp.simplify(sx_to_sympy(z, to_sp)))
+
+    return {"rhs": [sx_to_sympy(f[i], to_sp) for i in range(f.numel())],
+            "E": conv(E), "E_dot": conv(E_dot), "v": conv(v_law)}
 
 
 # ------------------------------------------------------------ exported functions

@@ -9,15 +9,12 @@ the compact and the raw derivation agree numerically.
 
 from __future__ import annotations
 
-import math
 from fractions import Fraction
 from functools import lru_cache
 
 import casadi as ca
 import numpy as np
 import sympy as sp
-
-from workbench.errors import DomainError
 
 
 def charpoly_coeffs(M: ca.SX, s: ca.SX) -> list[ca.SX]:
@@ -204,12 +201,6 @@ def sympy_names():
         "alpha": alpha, "alpha_dot": sp.Symbol("alpha_dot", real=True),
         "x": sp.Symbol("x", real=True), "x_dot": sp.Symbol("x_dot", real=True),
         "v": sp.Symbol("v", real=True), "tau_R": sp.Symbol("tau_R", real=True),
+        "u": sp.Symbol("u", real=True),
     }
     return names, si
-
-
-def finite_or_raise(name: str, values, where: str) -> None:
-    """Raise :class:`DomainError` if ``values`` has a non-finite entry."""
-    for v in (values if hasattr(values, "__iter__") else [values]):
-        if not math.isfinite(float(v)):
-            raise DomainError(f"{name} is not finite {where}")

@@ -19,11 +19,6 @@ from workbench.model.compile import compiled, compiler_available
 CHUNK = 4096
 
 
-def jit_enabled() -> bool:
-    """Whether compilation is requested (``WORKBENCH_JIT`` != 0) and gcc is on the PATH."""
-    return compiler_available()
-
-
 class GridEvaluator:
     """Evaluate ``f(x, p)`` for N values of ``x`` and one ``p``.
 
@@ -32,12 +27,12 @@ class GridEvaluator:
     f : casadi.Function
         Two inputs: ``x`` of shape (n_x, 1) and ``p`` of shape (n_p, 1).
     jit : bool, optional
-        Compile ``f`` to machine code (default: :func:`jit_enabled`).
+        Compile ``f`` to machine code (default: :func:`~workbench.model.compile.compiler_available`).
     """
 
     def __init__(self, f: ca.Function, jit: bool | None = None):
         self.f = f
-        self.jit = jit_enabled() if jit is None else jit
+        self.jit = compiler_available() if jit is None else jit
         self._mapped = None
 
     def _compiled(self) -> ca.Function:

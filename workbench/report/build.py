@@ -24,7 +24,7 @@ import numpy as np
 
 from workbench import __version__
 from workbench.errors import OptionError, WorkbenchError
-from workbench.model.params import Parameters, atomic_write_bytes, atomic_write_text
+from workbench.model.params import Parameters, atomic_write_bytes
 from workbench.report.typst_math import typst_math, typst_text as tt
 
 
@@ -158,24 +158,13 @@ def stage_parameters(ctx: Context) -> Section:
 
 
 def stage_model(ctx: Context) -> Section:
-    import sympy as sp
-
     from workbench.design import formula
-    from workbench.design.derive import H_O_ENTRIES, functions
-    from workbench.model.expr import sx_to_sympy, sympy_names
-    from workbench.model.params import PARAM_NAMES
-    from workbench.model.symbolic import nonlinear_rhs_expr, symbols
+    from workbench.design.derive import H_O_ENTRIES, model_formulas
 
-    sym = symbols()
-    names, _si = sympy_names()
-    to_sp = {f"p_{i}": names[n] for i, n in enumerate(PARAM_NAMES)}
-    to_sp.update({k: names[k] for k in ("alpha", "alpha_dot", "x", "x_dot", "tau_R")})
-    to_sp["u"] = sp.Symbol("u")
-    f = nonlinear_rhs_expr(sym)
-    rows = [sx_to_sympy(f[i], to_sp) for i in range(4)]
+    mf = model_formulas()
     lhs = ["dot(alpha)", "dot.double(alpha)", "dot(x)", "dot.double(x)"]
     out = ["The model (5), as declared in CasADi (printed from the symbolic expression):\n"]
-    for l, r in zip(lhs, rows):
+    for l, r in zip(lhs, mf["rhs"]):
         out.append(eq(l, r))
     out.append("\nDerived by the program (coefficient comparison on the quasi-linear form (6); "
                "printed from the derivation, with si(alpha) = sin(alpha)/alpha):\n")
@@ -188,21 +177,12 @@ def stage_model(ctx: Context) -> Section:
     for name, idx in H_O_ENTRIES.items():
         out.append(eq(f'h_({name[1:]})', formula("H_O", idx)))
     out.append(eq('det Q_S', formula("det_Q_S", (0, 0))))
-    # swing-up: energy and the law, from the CasADi functions
-    fe = functions()
-    X, p = sym.X, sym.p
-    v = __import__("casadi").SX.sym("v")
-    E, E_t = fe["energy"](X, p)
-    E_dot, dEdv = fe["energy_rate"](X, v, sym.tau_R, p)
-    _v, _u, v_law = fe["swingup"](X, p, __import__("casadi").SX.sym("v_max"))
-    to_sp["v"] = names["v"]
-    conv = lambda z: sp.factor(sp.simplify(sx_to_sympy(z, to_sp)))  # noqa: E731
     out.append("\nEnergy (42), its derivative along (5) with the carriage acceleration v "
                "(derived, the corrected (43)) and the swing-up law (the corrected (44)), "
                "saturated at |v| <= v_max, with u = T_1 v + dot(x) (45):\n")
-    out.append(eq("E", conv(E)))
-    out.append(eq("dot(E)", conv(E_dot)))
-    out.append(eq("v", conv(v_law)))
+    out.append(eq("E", mf["E"]))
+    out.append(eq("dot(E)", mf["E_dot"]))
+    out.append(eq("v", mf["v"]))
     out.append("With $W = tilde(E)^2 \\/ 2$ and $tau_R = 0$ this law gives "
                "$dot(W) = -k_E/(m E_\"up\") (tilde(E) (partial dot(E))/(partial v))^2 <= 0$: "
                "the energy error never grows; saturation keeps the sign of $v$. By LaSalle's "
@@ -286,9 +266,14 @@ def stage_verify(ctx: Context) -> Section:
                     "pole_coefficient_error_max": worst}, figures=[n1, n2])
 
 
+def _number_typst(v: float) -> str:
+    """A number as Typst math: 4 significant digits, powers of ten written out."""
+    mant, _, exp = f"{v:.4g}".partition("e")
+    return f"{mant} dot 10^({int(exp)})" if exp else mant
+
+
 def _matrix_typst(P: np.ndarray) -> str:
-    rows = "; ".join(", ".join(f"{v:.4g}".replace("e", " dot 10^(") + (")" if "e" in f"{v:.4g}" else "")
-                               for v in row) for row in P)
+    rows = "; ".join(", ".join(_number_typst(v) for v in row) for row in P)
     return f"$ P = mat({rows}) $\n"
 
 
@@ -356,7 +341,7 @@ def stage_certificates(ctx: Context) -> Section:
 
 
 def stage_simulation(ctx: Context) -> Section:
-    from workbench.sim import plot_all, plot_sweep, reproduce, sweep
+    from workbench.sim import plot_all, reproduce
 
     res = reproduce(ctx.params, seed=ctx.seed)
     ctx.results["reproduce"] = res
