@@ -98,6 +98,9 @@ def test_audit_verdicts(audit_result):
     assert st["44"].status == "fails"
     assert st["45"].status == "holds" and st["42"].status == "holds"
     assert st["12"].status == "fails" and st["12"].status_si_reading == "holds"
+    for k in ("25", "26", "40"):
+        assert st[k].status == "fails" and st[k].corrected, k
+    assert "k_R4" in st["16"].evidence and "k_R1" not in st["16"].evidence
     failures_first = [e.status for e in audit_result.ordered()]
     assert failures_first == sorted(failures_first, key=lambda s: s != "fails")
 
@@ -119,3 +122,23 @@ def test_audit_other_parameter_set(rng):
 def test_audit_bad_options():
     with pytest.raises(OptionError, match="n_samples = 3"):
         audit(n_samples=3)
+
+
+def test_audit_verdicts_are_computed_not_typed_in(monkeypatch):
+    # corrected transcriptions of the items whose print is wrong must turn them to "holds"
+    import numpy as np
+
+    fixed = dict(P.PRINTED)
+    fixed["26.A21"] = lambda c: c.g / c.a * np.sinc(c.alpha / np.pi)     # (g/a) si(alpha)
+    fixed["40"] = lambda n_z, n_train: n_z
+    fixed["29.h11"] = lambda c: -P.p29_h11(c)
+    fixed["29.h21"] = lambda c: 3 * c.s_O ** 2 + c.g * np.sinc(c.alpha / np.pi) / c.a
+    fixed["29.h32"] = lambda c: -(2 * c.s_O * c.T1 + 1) / c.T1
+    fixed["29.h42"] = lambda c: (c.s_O * c.T1 + 1) ** 2 / c.T1 ** 2
+    fixed["29.h51"] = lambda c: -P.p29_h51(c)
+    monkeypatch.setattr(P, "P26_ERROR_ORDER", ("alpha", "x"))
+    monkeypatch.setattr(P, "P25_Y_ORDER", ("alpha", "x"))
+    res = {e.id: e for e in audit(n_samples=50, printed=fixed).entries}
+    for eid in ("25", "26", "28", "40", "29.h11", "29.h21", "29.h51"):
+        assert res[eid].status == "holds", (eid, res[eid].evidence)
+        assert res[eid].corrected == ""

@@ -24,7 +24,7 @@ from typing import Any, Callable
 import numpy as np
 
 from workbench.design import derive
-from workbench.design.derive import H_O_ENTRIES
+from workbench.design.derive import H_O_ENTRIES, model_formulas
 from workbench.errors import OptionError
 from workbench.model.params import PARAM_NAMES, Parameters
 from workbench.model.symbolic import output, quasi_linear, rhs, si
@@ -176,7 +176,7 @@ def _scaled(prm, state, lam, mu, kap):
     return out_p, out_s
 
 
-def _dimension_ok(fn: Callable, eid: str, alpha, prm, rng, reading) -> bool | None:
+def _dimension_ok(fn: Callable, eid: str, alpha, prm, reading) -> bool | None:
     if eid not in DIMS:
         return None
     lam, mu, kap = 2.3, 1.7, 1.9
@@ -207,9 +207,14 @@ def _compare(have: np.ndarray, want: np.ndarray) -> tuple[float, float, int]:
 
 
 def _pretty(name: str, index) -> str:
+    """A derived entry as text, e.g. for the corrected form of a failing formula."""
     import sympy as sp
 
-    return str(sp.simplify(derive.formula(name, index))).replace("**", "^")
+    return _pretty_sym(sp.simplify(derive.formula(name, index)))
+
+
+def _pretty_sym(expr) -> str:
+    return str(expr).replace("**", "^")
 
 
 # ------------------------------------------------------------------- the audit
@@ -262,13 +267,12 @@ def audit(params: Parameters | None = None, n_samples: int = 400, seed: int = 20
                                   np.random.default_rng(0), "printed"))
             if not np.all(np.isfinite(at0)):
                 ev += "; as printed it is singular at alpha = 0 (division by sin 0), where the derived gain is finite"
-        dim = _dimension_ok(fn, eid, alpha[5:60], {k: v[5:60] for k, v in prm.items()}, rng,
-                            "si")
+        dim = _dimension_ok(fn, eid, alpha[5:60], {k: v[5:60] for k, v in prm.items()}, "si")
         if dim is False:
             ev += "; dimensionally inconsistent"
         corrected = ""
         if st["printed"] == "fails":
-            corrected = (f"read sin(alpha) as si(alpha)" if uses_sin and st["si"] == "holds"
+            corrected = ("read sin(alpha) as si(alpha)" if uses_sin and st["si"] == "holds"
                          else f"{eid.split('.')[-1]} = {_pretty(name, index)}")
         entries.append(AuditEntry(
             id=eid, printed=P.PRINTED_TEXT.get(eid, ""), checked=what, status=st["printed"],
@@ -296,8 +300,8 @@ def audit(params: Parameters | None = None, n_samples: int = 400, seed: int = 20
         vs_derived(f"24.kV{i}", "k_V", (i, 0),
                    f"k_V{i} (in the derived k_R) vs the derived feedforward gain of (22)-(23)")
     # --- (25), (26)
-    entries.append(_check_25())
-    entries.append(_check_26(alpha, prm))
+    entries.append(_check_25(P.P25_C, P.P25_Y_ORDER))
+    entries.append(_check_26(T["26.A21"], ctx, alpha, prm))
     # --- (29), (28), (30)
     for name, (r, c) in H_O_ENTRIES.items():
         vs_derived(f"29.{name}", "H_O", (r, c), f"{name} vs the derived observer gain for (s - s_O)^5")
@@ -307,17 +311,31 @@ def audit(params: Parameters | None = None, n_samples: int = 400, seed: int = 20
     vs_derived("35", "k_S", (0, 0), "k_S0 (in the derived k_R) vs the gain derived from (34)")
     vs_derived("36", "k_S", (1, 0), "k_S1 (in the derived k_R) vs the gain derived from (34)")
     # --- (40)
-    entries.append(AuditEntry(
-        id="40", printed=P.PRINTED_TEXT["40"], checked="index range of the length scales",
-        status="fails",
-        evidence="Lambda must be n_z x n_z (one length scale per input dimension) for "
-                 "(z_i - z_j)^T Lambda^-1 (z_i - z_j) to be defined; the print indexes it "
-                 "by l, the number of training points",
-        corrected="Lambda = diag(lambda_1, ..., lambda_{n_z})"))
+    entries.append(_check_40(T["40"]))
     # --- (42)-(45)
-    entries += _check_energy(T, alpha, prm, rng, base)
+    entries += _check_energy(T, prm, rng)
     return AuditResult(entries=entries, seed=seed, n_samples=n_samples,
                        base_params=base.to_mapping())
+
+
+def _check_40(fn) -> AuditEntry:
+    # the paper's GP has one input (alpha_dot_hat), trained on a few hundred points
+    n_z, n_train = 1, 300
+    size = int(fn(n_z, n_train))
+    z = np.zeros(n_z)
+    try:
+        z @ np.diag(np.ones(size)) @ z
+        ok, why = size == n_z, ""
+    except ValueError as exc:
+        ok, why = False, f" (evaluating the quadratic form raises: {exc})"
+    return AuditEntry(
+        id="40", printed=P.PRINTED_TEXT["40"],
+        checked="size of Lambda in (z_i - z_j)^T Lambda^-1 (z_i - z_j) for n_z = 1 input and "
+                f"l = {n_train} training points",
+        status="holds" if ok else "fails",
+        evidence=(f"the print gives Lambda {size} x {size}, the inputs have n_z = {n_z}" + why
+                  + ("" if ok else ": one length scale per input dimension is needed")),
+        corrected="" if ok else "Lambda = diag(lambda_1, ..., lambda_{n_z})")
 
 
 def _finite(v):
@@ -361,14 +379,14 @@ def _check_12(fn, alpha, prm) -> AuditEntry:
         out[r] = (not mismatch.any(), mismatch)
     return AuditEntry(
         id="12", printed=P.PRINTED_TEXT["12"],
-        checked="zero set of det Q_S (derived: g^2 si^2 cos^2 / (T1^4 a^4)) vs the printed condition",
+        checked="zero set of the derived det Q_S vs the printed condition",
         status="holds" if out["printed"][0] else "fails",
         evidence=(f"det Q_S(0) = {det[0]:.6g} != 0 while cos(0) sin(0) = 0: the printed condition "
                   "wrongly excludes alpha = 0" if not out["printed"][0] else "zero sets agree")
         + ("; with si for sin the zero sets agree (cos(alpha) si(alpha) != 0)" if out["si"][0] else ""),
         status_si_reading="holds" if out["si"][0] else "fails",
-        corrected="det Q_S = g^2 si(alpha)^2 cos(alpha)^2 / (T1^4 a^4) != 0  <=>  cos(alpha) != 0 "
-                  "(si(alpha) != 0 for |alpha| < pi)" if not out["printed"][0] else "")
+        corrected=f"det Q_S = {_pretty('det_Q_S', (0, 0))} != 0, i.e. cos(alpha) si(alpha) != 0"
+                  if not out["printed"][0] else "")
 
 
 def _closed_loop_coeff_error(A, b, k, want):
@@ -401,20 +419,26 @@ def _check_poles_16(T, ctx, alpha, prm) -> AuditEntry:
         res[r] = _closed_loop_coeff_error(A, b, k, want)
     j = int(np.argmax(np.where(np.isfinite(res["si"]), res["si"], 0)))
     with np.errstate(all="ignore"):
-        k_si = np.array([T[f"16.kR{i}"](ctx["si"])[j] for i in range(1, 5)])
-    poles = np.linalg.eigvals(A[j] - np.outer(b[j], k_si))
+        k_si = np.column_stack([T[f"16.kR{i}"](ctx["si"]) for i in range(1, 5)])
+    poles = np.linalg.eigvals(A[j] - np.outer(b[j], k_si[j]))
     ok = {r: bool(np.all(res[r] <= 1e-8)) for r in res}
+    # which printed gains differ from the derived ones (sin read as si)
+    dev = np.max(np.abs(k_si - ctx["si"].kR) / np.maximum(np.abs(ctx["si"].kR), 1e-300), axis=0)
+    wrong = [i for i in range(4) if not dev[i] <= REL_TOL]
+    corrected = "; ".join(f"k_R{i + 1} = {_pretty('k_R', (i, 0))}" for i in wrong)
+    if not ok["printed"]:
+        corrected = (corrected + "; " if corrected else "") + "read sin(alpha) as si(alpha)"
     return AuditEntry(
         id="16", printed="(16) as a set", checked="do the printed k_R1..k_R4 place all four poles "
         "of A - b k^T at s_R (13)-(14)?", status="holds" if ok["printed"] else "fails",
         evidence=(f"reading sin as si, at alpha = {alpha[j]:.4g}, s_R = {prm['s_R'][j]:.4g}: poles "
                   f"{np.array2string(np.sort_complex(poles), precision=3)}; max rel. coefficient "
                   f"error {np.max(res['si'][np.isfinite(res['si'])]):.3g}"
-                  + ("" if ok["si"] else "; the sign of the s_R^3 term of k_R4 is wrong")),
+                  + (f"; differing from the derivation: "
+                     f"{', '.join(f'k_R{i + 1}' for i in wrong)}" if wrong else "")),
         status_si_reading="holds" if ok["si"] else "fails",
         max_rel_error=_finite(float(np.max(res["si"]))),
-        corrected="" if ok["printed"] else "k_R4 = (4 T1 a s_R^3 - g si(alpha)) / (g si(alpha)) "
-                                          "with si for sin in k_R1..k_R3")
+        corrected="" if ok["printed"] else corrected)
 
 
 def _check_18(base: Parameters) -> AuditEntry:
@@ -459,88 +483,103 @@ def _check_19(fn, ctx, alpha, prm) -> AuditEntry:
 
 def _check_20(alpha, prm) -> AuditEntry:
     nb = _derived("num_b", alpha, prm)[:, :, 0]
-    scale = np.abs(nb).max(axis=1)
-    b1 = np.abs(nb[:, 1]).max() / scale.max()
-    b3 = np.abs(nb[:, 3]).max() / scale.max()
+    scale = np.abs(nb).max()
+    b1 = np.abs(nb[:, 1]).max() / scale
+    b3 = np.abs(nb[:, 3]).max() / scale
     nb0 = _derived("num_b", np.array([0.0]), {k: v[:1] for k, v in prm.items()})[0, :, 0]
     ok = b3 < 1e-12
+    b2_zero_at_0 = abs(nb0[2]) < 1e-12 * scale
+    ev = (f"s^3 coefficient {b3:.2g} (relative): numerator of degree {2 if ok else 3}"
+          + ("; b1 vanishes identically (max |b1| relative " if b1 < 1e-12 else "; b1 != 0 (max |b1| relative ")
+          + f"{b1:.2g}); b2 = {_pretty('num_b', (2, 0))}, b2(0) = {nb0[2]:.2g}")
+    if b2_zero_at_0:
+        ev += ": at alpha = 0 the numerator is the constant b0 and the two transfer zeros go to infinity"
     return AuditEntry(
         id="20", printed=P.PRINTED_TEXT["20"],
         checked="degree of the numerator of c^T (sI - A + b k^T)^-1 b; denominator (s - s_R)^4",
-        status="holds" if ok else "fails",
-        evidence=f"s^3 coefficient {b3:.2g} (relative): numerator of degree 2 with b1 = 0 "
-                 f"(max |b1| relative {b1:.2g}); b2 = (1 - si cos)/T1 vanishes at alpha = 0 "
-                 f"(b2(0) = {nb0[2]:.2g}), so there the numerator is the constant b0 and the "
-                 "two transfer zeros go to infinity", max_abs_error=None)
+        status="holds" if ok else "fails", evidence=ev, max_abs_error=None)
 
 
-def _check_25() -> AuditEntry:
-    xo = np.array([0.3, -1.1, 0.7, 0.2, 0.05])  # alpha, alpha_dot, x, x_dot, tau_R
-    y = P.P25_C @ xo
-    ok = np.allclose(y, [xo[2], xo[0]])
+def _check_25(C: np.ndarray, labels: tuple[str, str]) -> AuditEntry:
+    states = ("alpha", "alpha_dot", "x", "x_dot", "tau_R")
+    xo = np.array([0.3, -1.1, 0.7, 0.2, 0.05])
+    y = C @ xo
+    want = np.array([xo[states.index(n)] for n in labels])
+    ok = bool(np.allclose(y, want))
+    picked = [states[int(np.argmax(row))] for row in C]
     return AuditEntry(
         id="25", printed=P.PRINTED_TEXT["25"],
-        checked="C x_o against the measurement vector [x, alpha] as labelled",
+        checked="C x_o against the measurement vector as labelled",
         status="holds" if ok else "fails",
-        evidence=f"C x_o = [{y[0]}, {y[1]}] = [alpha, x] for x_o = {xo.tolist()}, not [x, alpha]: "
-                 "the rows of C (or the labels) are swapped",
-        corrected="y = [alpha, x]^T with the printed C (the workbench's order), or swap C's rows")
+        evidence=f"C picks [{', '.join(picked)}] from x_o, the label says [{', '.join(labels)}]",
+        corrected="" if ok else f"y = [{', '.join(picked)}]^T with the printed C (the workbench's "
+                                "order), or swap C's rows")
 
 
-def _check_26(alpha, prm) -> AuditEntry:
-    # (a) A_O(2,1) printed g/a sin(alpha) in a quasi-linear form; (b) the error order.
-    j = 7
-    A_O = _derived("A_O", alpha[j:j + 1], {k: v[j:j + 1] for k, v in prm.items()})[0]
-    ga = prm["g"][j] / prm["a"][j]
-    printed_21 = ga * np.sin(alpha[j])
-    xo_alpha = alpha[j]
-    dev = abs(printed_21 * xo_alpha - ga * np.sin(alpha[j]))
-    # printed H_O column order [x - x_hat, alpha - alpha_hat]: is (A_O - H C) placeable?
-    H = _derived("H_O", alpha[j:j + 1], {k: v[j:j + 1] for k, v in prm.items()})[0]
-    C_printed_order = np.zeros((2, 5))
-    C_printed_order[0, 2] = C_printed_order[1, 0] = 1.0   # errors [x, alpha]
-    eig = np.linalg.eigvals(A_O - H @ C_printed_order)
+def _check_26(fn, ctx, alpha, prm) -> AuditEntry:
+    A_O = _derived("A_O", alpha, prm)
+    H = _derived("H_O", alpha, prm)
+    # (b) the printed order of the errors multiplying H_O's columns
+    states = ("alpha", "alpha_dot", "x", "x_dot", "tau_R")
+    C_pr = np.zeros((2, 5))
+    for col, name in enumerate(P.P26_ERROR_ORDER):
+        C_pr[col, states.index(name)] = 1.0
+    eig = np.array([np.linalg.eigvals(A_O[j] - H[j] @ C_pr) for j in range(alpha.size)])
+    pole_dev = float(np.max(np.abs(eig - prm["s_O"][:, None]) / np.abs(prm["s_O"])[:, None]))
+    order_ok = pole_dev < 1e-3      # generous: a fivefold root is moved by round-off
+    # (a) quasi-linear: A21 alpha must give the gravity term of (5), the derived A_O(2,1) alpha
+    res, dev = {}, {}
+    for r in ("printed", "si"):
+        d = np.abs(fn(ctx[r]) * alpha - A_O[:, 1, 0] * alpha)
+        dev[r] = float(d.max())
+        res[r] = dev[r] <= 1e-12 * float(np.abs(A_O[:, 1, 0] * alpha).max()) and order_ok
+    j = int(np.argmax(np.max(np.abs(eig - prm["s_O"][:, None]), axis=1)))
     return AuditEntry(
         id="26", printed=P.PRINTED_TEXT["26"],
         checked="A_O(2,1) in the quasi-linear sense, and which measurement error each column of "
                 "H_O multiplies",
-        status="fails",
-        evidence=f"(a) at alpha = {alpha[j]:.4g}: (g/a) sin(alpha) * alpha differs from (g/a) "
-                 f"sin(alpha) by {dev:.3g} rad/s^2 — A_O(2,1) must be (g/a) si(alpha) as in (6); "
-                 f"(b) with the printed error order [x - x_hat, alpha - alpha_hat] the derived gains "
-                 f"give observer eigenvalues {np.array2string(np.sort_complex(eig), precision=3)}, "
-                 "not s_O: (29) and (30) only make sense with column 1 multiplying the angle error",
-        max_abs_error=float(dev), status_si_reading="fails",
-        corrected="A_O(2,1) = (g/a) si(alpha); H_O [alpha - alpha_hat, x - x_hat]^T")
+        status="holds" if res["printed"] else "fails",
+        evidence=f"(a) max |A_O(2,1) alpha - (g/a) sin(alpha)| = {dev['printed']:.3g} rad/s^2 as "
+                 f"printed, {dev['si']:.3g} with si; (b) with the error order "
+                 f"[{', '.join(n + ' - ' + n + '_hat' for n in P.P26_ERROR_ORDER)}] the derived gains "
+                 f"give observer eigenvalues {np.array2string(np.sort_complex(eig[j]), precision=3)} "
+                 f"at alpha = {alpha[j]:.4g} (max relative distance to s_O {pole_dev:.2g})",
+        max_abs_error=dev["printed"], status_si_reading="holds" if res["si"] else "fails",
+        corrected="" if res["printed"] else
+        ("A_O(2,1) = (g/a) si(alpha); " if dev["printed"] > dev["si"] else "")
+        + ("" if order_ok else "H_O multiplies [alpha - alpha_hat, x - x_hat]^T"))
 
 
 def _check_28(T, ctx, alpha, prm) -> AuditEntry:
     A_O = _derived("A_O", alpha, prm)
     C = np.zeros((2, 5))
     C[0, 0] = C[1, 2] = 1.0
-    worst_re = {}
+    s_O = prm["s_O"][:, None]
+    eig, ok, max_re = {}, {}, {}
     for r in ("printed", "si"):
         H = np.zeros((alpha.size, 5, 2))
         for name, (i, c) in H_O_ENTRIES.items():
             H[:, i, c] = T[f"29.{name}"](ctx[r])
-        eig = np.array([np.linalg.eigvals(A_O[j] - H[j] @ C) for j in range(alpha.size)])
-        worst_re[r] = eig
-    eig = worst_re["si"]
-    # where do the printed gains put the poles? compare with -s_O
-    dev_minus = np.max(np.abs(np.sort(eig.real, axis=1) + prm["s_O"][:, None]) / np.abs(prm["s_O"])[:, None])
-    max_re = float(eig.real.max())
-    ok = max_re < 0 and np.max(np.abs(eig - prm["s_O"][:, None]) / np.abs(prm["s_O"])[:, None]) < 1e-3
+        eig[r] = np.array([np.linalg.eigvals(A_O[j] - H[j] @ C) for j in range(alpha.size)])
+        max_re[r] = float(eig[r].real.max())
+        ok[r] = bool(max_re[r] < 0 and np.max(np.abs(eig[r] - s_O) / np.abs(s_O)) < 1e-3)
+    e = eig["si"]
+    d_plus = float(np.max(np.abs(e - s_O) / np.abs(s_O)))
+    d_minus = float(np.max(np.abs(e + s_O) / np.abs(s_O)))
+    where = ("at s_O" if d_plus < 1e-3 else "at -s_O > 0: (29) solves (s + s_O)^5"
+             if d_minus < 1e-3 else "neither at s_O nor at -s_O")
+    corrected = "; ".join(f"{n} = {_pretty('H_O', idx)}" for n, idx in H_O_ENTRIES.items())
     return AuditEntry(
         id="28", printed=P.PRINTED_TEXT["28"],
         checked="eigenvalues of A_O - H_O C with the printed gains (29), angle error in column 1",
-        status="holds" if ok else "fails",
-        evidence=f"largest real part {max_re:.4g} 1/s with s_O < 0: the printed gains place the five "
-                 f"eigenvalues at -s_O > 0 (max relative distance to -s_O {dev_minus:.2g}, eigenvalue "
-                 "round-off of a multiple root included): the observer as printed is unstable; "
-                 "(29) is the solution for (s + s_O)^5",
-        status_si_reading="holds" if ok else "fails", max_abs_error=None,
-        corrected="h11 = -3 s_O, h21 = 3 s_O^2 + g si/a, h32 = -(2 s_O T1 + 1)/T1, "
-                  "h42 = (s_O T1 + 1)^2/T1^2, h51 = -s_O^3")
+        status="holds" if ok["printed"] else "fails",
+        evidence=f"largest real part {max_re['printed']:.4g} 1/s as printed, {max_re['si']:.4g} "
+                 f"with si; reading sin as si the eigenvalues lie {where} (max relative distance "
+                 f"to s_O {d_plus:.2g}, to -s_O {d_minus:.2g}, round-off of a multiple root "
+                 "included)" + ("; the observer as printed is unstable" if max_re["printed"] > 0
+                                else ""),
+        status_si_reading="holds" if ok["si"] else "fails", max_abs_error=None,
+        corrected="" if ok["printed"] else corrected)
 
 
 def _check_30(fn, ctx, alpha, prm) -> AuditEntry:
@@ -554,29 +593,32 @@ def _check_30(fn, ctx, alpha, prm) -> AuditEntry:
     Wg = _derived("A_Ocl", grid, one)
     varying = np.argwhere(np.ptp(Wg, axis=0) > 1e-12 * np.abs(Wg).max())
     only24 = varying.tolist() == [[1, 3]]
+    # the entries that differ from the derivation (relative to the matrix's scale)
+    diff = np.abs(np.nan_to_num(have - want, nan=np.inf)).max(axis=0) / np.abs(want).max()
+    bad = [(int(r), int(c)) for r, c in np.argwhere(diff > REL_TOL)]
+    listed = ", ".join(f"({r + 1},{c + 1})" for r, c in bad)
     return AuditEntry(
         id="30", printed=P.PRINTED_TEXT["30"],
         checked="printed A_O,cl vs the derived A_O - H_O C; which entries depend on alpha",
         status="fails" if rel > REL_TOL else "holds",
-        evidence=f"max rel. deviation {rel:.3g}: entries (1,1), (3,3), (4,3), (5,1) carry the sign "
-                 f"of s_O flipped, as in (29); the claim that only the (2,4) entry depends on alpha "
+        evidence=f"max rel. deviation {rel:.3g}" + (f" in the entries {listed}" if bad else "")
+                 + f"; the claim that only the (2,4) entry depends on alpha "
                  f"{'holds' if only24 else 'fails'}", max_abs_error=_finite(ab),
         max_rel_error=_finite(rel),
-        corrected="(1,1) = 3 s_O, (2,1) = -3 s_O^2, (3,3) = 2 s_O + 1/T1, (4,3) = -(s_O T1 + 1)^2/T1^2, "
-                  "(5,1) = s_O^3")
+        corrected="; ".join(f"({r + 1},{c + 1}) = {_pretty('A_Ocl', (r, c))}" for r, c in bad))
 
 
-def _check_energy(T, alpha, prm, rng, base) -> list[AuditEntry]:
+def _check_energy(T, prm, rng) -> list[AuditEntry]:
     from workbench.design import functions
 
     f = functions()
-    n = alpha.size
+    n = prm["g"].size
     st = _states(rng, n, prm)
     # alpha over the whole circle for the energy checks
     al = rng.uniform(-math.pi, math.pi, n)
     X = np.vstack([al, st["alpha_dot"], st["x"], st["x_dot"]])
     Pm = _pmatrix(prm)
-    E = np.array(f["energy"](X, Pm)[0]).ravel()
+    E, E_tilde = (np.array(z).ravel() for z in f["energy"](X, Pm))
     tau = np.zeros((1, n))
     E_dot, dEdv = (np.array(z).ravel() for z in f["energy_rate"](X, st["v"].reshape(1, -1), tau, Pm))
     c = P.Context(alpha=al, **st, g=prm["g"], a=prm["a"], m=prm["m"], T1=prm["T1"], s_R=prm["s_R"],
@@ -587,7 +629,7 @@ def _check_energy(T, alpha, prm, rng, base) -> list[AuditEntry]:
     e42 = np.abs(T["42"](c) - E).max()
     free = np.abs(np.array(f["energy_rate"](X, np.zeros((1, n)), tau, Pm)[0])).max()
     ok42 = e42 < 1e-12 * np.abs(E).max()
-    dim = _dimension_ok(T["42"], "42", al[:50], {k: v[:50] for k, v in prm.items()}, rng, "si")
+    dim = _dimension_ok(T["42"], "42", al[:50], {k: v[:50] for k, v in prm.items()}, "si")
     out.append(AuditEntry(
         id="42", printed=P.PRINTED_TEXT["42"],
         checked="energy of the pendulum subsystem; conserved when v = 0 and tau_R = 0",
@@ -597,20 +639,20 @@ def _check_energy(T, alpha, prm, rng, base) -> list[AuditEntry]:
     # (43)
     e43 = T["43"](c)
     err = np.abs(e43 - E_dot)
-    dim43 = _dimension_ok(T["43"], "43", al[:50], {k: v[:50] for k, v in prm.items()}, rng, "si")
+    dim43 = _dimension_ok(T["43"], "43", al[:50], {k: v[:50] for k, v in prm.items()}, "si")
     ok43 = err.max() < 1e-9 * np.abs(E_dot).max()
+    nz = np.abs(E_dot) > 1e-9 * np.abs(E_dot).max()
+    ratio = float(np.median(e43[nz] / E_dot[nz]))
     out.append(AuditEntry(
         id="43", printed=P.PRINTED_TEXT["43"],
         checked="dE/dt along (5) with x'' = v (derived by differentiating (42), tau_R = 0)",
         status="holds" if ok43 else "fails",
-        evidence=f"max |printed - derived| = {err.max():.3g} W; printed/derived = g = "
-                 f"{np.median(e43[np.abs(E_dot) > 1e-9] / E_dot[np.abs(E_dot) > 1e-9]):.4g} m/s^2: "
-                 "a spurious factor g" + ("; dimensionally inconsistent" if dim43 is False else "")
-                 + "; the friction adds m a^2 alpha_dot tau_R", max_abs_error=float(err.max()),
-        dimensionally_consistent=dim43,
-        corrected="dE/dt = m a cos(alpha) alpha_dot v + m a^2 alpha_dot tau_R" if not ok43 else ""))
+        evidence=f"max |printed - derived| = {err.max():.3g} W; median printed/derived = "
+                 f"{ratio:.4g} (g = {np.median(prm['g']):.4g} m/s^2)"
+                 + ("; dimensionally inconsistent" if dim43 is False else ""),
+        max_abs_error=float(err.max()), dimensionally_consistent=dim43,
+        corrected=f"dE/dt = {_pretty_sym(model_formulas()['E_dot'])}" if not ok43 else ""))
     # (44): sign of E_tilde * dE/dt under the printed law (with the derived dE/dt)
-    E_tilde = E - prm["m"] * prm["g"] * prm["a"]
     v44 = T["44"](c)
     Edot44 = dEdv * v44
     prod = E_tilde * Edot44
@@ -626,15 +668,15 @@ def _check_energy(T, alpha, prm, rng, base) -> list[AuditEntry]:
                   f"E_tilde dE/dt ~ -(cos(alpha) alpha_dot)^3 changes sign ({int(np.sum(prod > 0))} of "
                   f"{n} random states increase |E_tilde|)") if not ok44 else "E_tilde dE/dt <= 0 at all samples",
         max_abs_error=None,
-        corrected="v = -k_E (E_tilde/E_up) m a cos(alpha) alpha_dot / m (first power, not squared), "
-                  "saturated at v_max: then E_tilde dE/dt = -(k_E/(m E_up)) (E_tilde m a cos "
-                  "alpha_dot)^2 <= 0 (the workbench's swing-up law)" if not ok44 else ""))
+        corrected=f"v = {_pretty_sym(model_formulas()['v'])}, saturated at v_max (the workbench's "
+                  "law: v = -k_E (E_tilde/E_up) (dE_dot/dv)/m, so E_tilde dE/dt <= 0)"
+                  if not ok44 else ""))
     # (45)
     u = T["45"](c)
     Xdot = np.array(rhs()(X, u.reshape(1, -1), tau, Pm))
     e45 = np.abs(Xdot[3] - st["v"]).max()
     ok45 = e45 < 1e-9 * np.abs(st["v"]).max()
-    dim45 = _dimension_ok(T["45"], "45", al[:50], {k: v[:50] for k, v in prm.items()}, rng, "si")
+    dim45 = _dimension_ok(T["45"], "45", al[:50], {k: v[:50] for k, v in prm.items()}, "si")
     out.append(AuditEntry(
         id="45", printed=P.PRINTED_TEXT["45"], checked="u = T1 v + x_dot makes x'' = v in (3)",
         status="holds" if ok45 else "fails",

@@ -145,6 +145,16 @@ def p44_v(c):
     return -c.k_tilde * E_tilde * (c.m * c.g * c.a * np.cos(c.alpha) * c.alpha_dot) ** 2
 
 
+def p26_A21(c):
+    """(26): the (2,1) entry of A_O as printed, (g/a) sin(alpha)."""
+    return c.g / c.a * c.sn
+
+
+def p40_lambda_size(n_z: int, n_train: int) -> int:
+    """(40): Lambda = diag(lambda_1, ..., lambda_l), indexed by the training points l."""
+    return n_train
+
+
 def p45_u(c):
     return c.T1 * c.v + c.x_dot
 
@@ -172,6 +182,8 @@ P26_ERROR_ORDER = ("x", "alpha")
 #: audit notices a corrupted formula.
 PRINTED = {
     "12": p12_det_condition,
+    "26.A21": p26_A21,
+    "40": p40_lambda_size,
     "16.kR1": p16_kR1, "16.kR2": p16_kR2, "16.kR3": p16_kR3, "16.kR4": p16_kR4,
     "19": p19_c,
     "24.kV0": p24_kV0, "24.kV1": p24_kV1, "24.kV2": p24_kV2, "24.kV3": p24_kV3,
