@@ -67,8 +67,8 @@ FIELDS: tuple[FieldSpec, ...] = (
     FieldSpec("plant", "g", 9.81, "m/s^2", "positive", "gravitational acceleration",
               "standard gravity rounded as in most laboratory models"),
     FieldSpec("plant", "a", 0.5, "m", "positive", "rod length (pivot to end mass)",
-              "typical laboratory pendulum of 0.3-0.6 m; 0.5 m gives an open-loop "
-              "unstable pole sqrt(g/a) = 4.4 rad/s"),
+              "typical laboratory pendulum of 0.3-0.6 m; the open-loop unstable pole is "
+              "sqrt(g/a)"),
     FieldSpec("plant", "m", 0.25, "kg", "positive", "end mass at the tip of the massless rod",
               "a 250 g brass or steel tip mass, common on belt-driven rigs"),
     FieldSpec("plant", "T1", 0.05, "s", "positive",
@@ -88,7 +88,7 @@ FIELDS: tuple[FieldSpec, ...] = (
     # --- design ----------------------------------------------------------------
     FieldSpec("design", "s_R", -6.0, "rad/s", "negative",
               "fourfold closed-loop eigenvalue of the state feedback (14)",
-              "somewhat faster than the open-loop unstable pole 4.4 rad/s, slow enough "
+              "somewhat faster than the open-loop unstable pole sqrt(g/a), slow enough "
               "to keep the carriage on a short rail"),
     FieldSpec("design", "s_O", -30.0, "rad/s", "negative",
               "fivefold eigenvalue of the state and disturbance observer (28)",
@@ -118,8 +118,8 @@ FIELDS: tuple[FieldSpec, ...] = (
               "turns back 0.4 rad short of upright, outside the band"),
     FieldSpec("design", "rail_omega", 0.8, "rad/s", "positive",
               "natural frequency of the rail-keeping term -w^2 x - 2 z w x_dot of the swing-up",
-              "well below the swing frequency sqrt(g/a) = 4.4 rad/s, so the pumping keeps "
-              "~90 % of its rate (design.swingup.pumping_factor)"),
+              "well below the swing frequency sqrt(g/a), so the pumping keeps most of its "
+              "rate (the fraction is design.swingup.pumping_factor)"),
     FieldSpec("design", "rail_zeta", 1.0, "-", "positive",
               "damping ratio of the rail-keeping term of the swing-up",
               "critically damped: the carriage returns without overshoot"),
@@ -183,10 +183,9 @@ def _default_effects() -> dict[str, dict[str, float]]:
 
 
 EFFECT_DEFAULT_RATIONALE = {
-    ("joint_viscous", "b"): "ball-bearing joint with 2e-3 N m s/rad, a damping time "
-                            "m a^2 / b = 31 s of the free swing",
-    ("joint_coulomb", "m_R0"): "dry friction of 0.01 N m, about 1 % of the gravity "
-                               "torque m g a = 1.2 N m",
+    ("joint_viscous", "b"): "ball-bearing joint: the free swing decays over many "
+                            "periods (damping time m a^2 / b)",
+    ("joint_coulomb", "m_R0"): "dry friction of about 1 % of the gravity torque m g a",
     ("joint_coulomb", "epsilon"): "smooth sign with 0.05 rad/s steepness (epsilon << 1 "
                                   "as in (2))",
 }
