@@ -51,7 +51,7 @@ def main() -> None:
 
     # NumPy baseline: the same compact formulas, lambdified
     names, _si = sympy_names()
-    S, C, al = names["si_alpha"], names["cos_alpha"], names["alpha"]
+    S, C = names["si_alpha"], names["cos_alpha"]
     syms = [names[k] for k in PARAM_NAMES]
     exprs = []
     for key in ("k_R", "k_V", "k_S", "H_O"):

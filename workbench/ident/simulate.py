@@ -155,7 +155,7 @@ class Simulator:
 @lru_cache(maxsize=256)
 def _step_function(model: GreyBoxModel, dt: float, n_sub: int,
                    free: tuple[tuple[str, int], ...]) -> ca.Function:
-    nx, ny = model.nx, model.ny
+    nx = model.nx
     n_p = model.f.size1_in(2)
     nth = model.f.size1_in(3)
     nz = len(free)
