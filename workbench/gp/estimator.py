@@ -7,7 +7,10 @@ in (39) (``normalize_y=False``). Hyperparameters maximise the log marginal likel
 (scikit-learn's L-BFGS-B with restarts from a seeded random generator). The inputs are
 the observer's estimates alpha_dot_hat and the targets its estimates tau_R_hat, as in
 Sect. 6. Optionally ``kernel="se+linear"`` adds a ``DotProduct`` term (a linear trend
-for the viscous part of (2)), reported beside the paper's kernel.
+for the viscous part of (2)), and ``kernel="se+basis"`` the explicit basis
+[alpha_dot, tanh(alpha_dot/eps)] (viscous plus smoothed Coulomb friction) fitted jointly
+with the SE GP on the residual (:mod:`workbench.gp.basis`, Rasmussen and Williams
+Sect. 2.7), both reported beside the paper's kernel.
 
 The predictor is exported to CasADi (:meth:`FrictionGP.casadi_functions`) for the
 simulation loop. Far from the training inputs the SE kernel's variance returns to the
@@ -26,7 +29,7 @@ from threadpoolctl import threadpool_limits
 
 from workbench.errors import DataError, InputTypeError, OptionError
 
-KERNELS: tuple[str, ...] = ("se", "se+linear")
+KERNELS: tuple[str, ...] = ("se", "se+linear", "se+basis")
 SUBSAMPLING: tuple[str, ...] = ("time", "stratified")
 
 
@@ -52,6 +55,9 @@ def make_kernel(name: str):
         return se + white
     if name == "se+linear":
         return se + K.DotProduct(0.1, (1e-6, 1e1)) + white
+    if name == "se+basis":
+        raise OptionError("kernel 'se+basis' is an explicit-basis model "
+                          "(workbench.gp.basis.BasisGPModel), not a scikit-learn kernel")
     raise OptionError(f"unknown kernel {name!r}; expected one of {list(KERNELS)}")
 
 
@@ -123,7 +129,8 @@ class FrictionGP:
         if self.subsample not in SUBSAMPLING:
             raise OptionError(f"unknown subsample {self.subsample!r}; expected one of "
                               f"{list(SUBSAMPLING)}")
-        kern = make_kernel(self.kernel)
+        if self.kernel not in KERNELS:
+            raise OptionError(f"unknown kernel {self.kernel!r}; expected one of {list(KERNELS)}")
         if isinstance(self.n_train, bool) or not isinstance(self.n_train, (int, np.integer)) \
                 or self.n_train < 3:
             raise OptionError(f"n_train = {self.n_train!r} must be an integer >= 3")
@@ -141,9 +148,16 @@ class FrictionGP:
             raise DataError("training data contain NaN or inf")
         idx = self._subsample(X[:, 0])
         Xt, yt = X[idx], y[idx]
-        gpr = GaussianProcessRegressor(kernel=kern, normalize_y=False, alpha=1e-10,
-                                       n_restarts_optimizer=int(self.n_restarts),
-                                       random_state=int(self.random_state))
+        if self.kernel == "se+basis":
+            from workbench.gp.basis import BasisGPModel
+
+            gpr = BasisGPModel(n_restarts=int(self.n_restarts),
+                               random_state=int(self.random_state))
+        else:
+            gpr = GaussianProcessRegressor(kernel=make_kernel(self.kernel), normalize_y=False,
+                                           alpha=1e-10,
+                                           n_restarts_optimizer=int(self.n_restarts),
+                                           random_state=int(self.random_state))
         with warnings.catch_warnings(record=True) as caught, threadpool_limits(1):
             # sklearn's warnings are kept in fit_warnings_ and the bound hits of the
             # result in at_bounds_ (reported by the callers) instead of being printed;
@@ -183,6 +197,8 @@ class FrictionGP:
 
     def _bound_hits(self) -> dict[str, dict[str, Any]]:
         """Fitted hyperparameters at (within BOUND_TOL of) a bound of the search box."""
+        if self.kernel == "se+basis":
+            return self.model_.bound_hits(BOUND_TOL)
         kern = self.model_.kernel_
         out: dict[str, dict[str, Any]] = {}
         theta = np.asarray(kern.theta)      # log values, in kern.hyperparameters order
@@ -220,6 +236,11 @@ class FrictionGP:
         from sklearn.gaussian_process import kernels as K
 
         out: dict[str, float] = {}
+        if self.kernel == "se+basis":
+            out.update(self.model_.theta_)
+            out["viscous_coef"] = float(self.model_.beta_[0])
+            out["coulomb_coef"] = float(self.model_.beta_[1])
+            return out
 
         def walk(k):
             if isinstance(k, (K.Sum, K.Product)):
@@ -293,6 +314,8 @@ class FrictionGP:
         from workbench.gp.export import exact_functions
 
         self._check_fitted()
+        if self.kernel == "se+basis":
+            return _basis_exact_functions(self.model_)
         return exact_functions(self.model_)
 
     def loop_vector(self, n: int | None = None) -> np.ndarray:
@@ -312,6 +335,16 @@ class FrictionGP:
         from workbench.gp.export import DEFAULT_LOOP_FORM, chebyshev_vector, loop_vector
 
         self._check_fitted()
+        if self.kernel == "se+basis":
+            if form not in (None, DEFAULT_LOOP_FORM):
+                raise OptionError(f"the se+basis GP has only the Chebyshev loop form "
+                                  f"{DEFAULT_LOOP_FORM}, not {form!r}")
+            if not hasattr(self, "_cheb"):
+                self._cheb = _basis_cheb(self.model_)
+            if self._cheb is None:
+                raise OptionError("the Chebyshev loop form cannot represent this se+basis "
+                                  "GP to 1e-9")
+            return DEFAULT_LOOP_FORM, self._cheb
         if form is None or form == DEFAULT_LOOP_FORM:
             if not hasattr(self, "_cheb"):
                 self._cheb = chebyshev_vector(self.model_)
@@ -363,6 +396,44 @@ class FrictionGP:
             h = ", ".join(f"{k}={v:.4g}" for k, v in self.hyperparameters_.items())
             return f"FrictionGP(kernel={self.kernel!r}, n_train={self.n_train_}, {h})"
         return f"FrictionGP(kernel={self.kernel!r}, n_train={self.n_train!r}, unfitted)"
+
+
+def _basis_cheb(model):
+    """Chebyshev loop vector of a :class:`~workbench.gp.basis.BasisGPModel`."""
+    from threadpoolctl import threadpool_limits
+
+    from workbench.gp.export import chebyshev_from
+
+    th = model.theta_
+    head = (0.0, float(model.beta_[0]), float(model.beta_[1]), 1.0 / th["coulomb_eps"])
+    with threadpool_limits(1):
+        return chebyshev_from(model.residual_part, model.X_train_[:, 0], th["length_scale"],
+                              head)
+
+
+def _basis_exact_functions(model):
+    """Exact mean and variance of a BasisGPModel as ``ca.Function`` (z (1,) -> mu, var)."""
+    import casadi as ca
+    from scipy.linalg import cho_solve, solve_triangular
+
+    th = model.theta_
+    x = model.X_train_[:, 0]
+    n = len(x)
+    z = ca.SX.sym("z", 1)
+    sf2, ell, eps = th["signal_std"] ** 2, th["length_scale"], th["coulomb_eps"]
+    ks = sf2 * ca.exp(-0.5 * ((z - ca.DM(x).T) / ell) ** 2)              # (1, n)
+    hs = ca.vertcat(z, ca.tanh(z / eps))                                   # (2, 1)
+    mu = ca.dot(hs, ca.DM(model.beta_)) + ca.mtimes(ks, ca.DM(model.alpha_))
+    L = model._cf[0]
+    Linv = solve_triangular(L, np.eye(n), lower=True)
+    V = ca.mtimes(ca.DM(Linv), ks.T)
+    Hx = np.vstack([x, np.tanh(x / eps)])                                  # (2, n)
+    KiHt = cho_solve(model._cf, Hx.T)                                      # K^-1 H^T (n, 2)
+    Rm = hs - ca.mtimes(ca.DM(KiHt).T, ks.T)                               # (2, 1)
+    Ainv = cho_solve(model._ca, np.eye(2))
+    var = sf2 + th["noise_std"] ** 2 - ca.sumsqr(V) + ca.mtimes([Rm.T, ca.DM(Ainv), Rm])
+    return (ca.Function("gp_mean_exact", [z], [mu], ["z"], ["mu"]),
+            ca.Function("gp_var_exact", [z], [ca.fmax(var, 0)], ["z"], ["var"]))
 
 
 def true_friction(params, alpha_dot) -> np.ndarray:

@@ -12,8 +12,10 @@ Two forms:
   the form ``C * RBF(l) [+ DotProduct(sigma_0)] [+ White]`` reduces to it (the
   DotProduct part contributes sigma_0^2 sum alpha_i + z sum alpha_i Z_i). The
   kernel-sum form is exact; it costs one exp per training point and sample.
-* :func:`loop_mean_cheb`: the default form of the simulation loop. The input is 1-D,
-  so the mean's SE part is replaced by its Chebyshev interpolant on
+* :func:`loop_mean_cheb`: the default form of the simulation loop,
+  ``mu(z) = c0 + c1 z + c_c tanh(z / eps) + SE part`` (the tanh term carries the
+  explicit Coulomb basis of :mod:`workbench.gp.basis`; c_c = 0 for the other kernels).
+  The input is 1-D, so the mean's SE part is replaced by its Chebyshev interpolant on
   [min Z - 8 l, max Z + 8 l] (outside, the SE part is below exp(-32) of its weights and
   is taken as 0), evaluated by Clenshaw's recurrence: no exp at all, and the same
   compiled step function serves every GP, whatever its size. :func:`chebyshev_vector`
@@ -64,20 +66,21 @@ def loop_mean(n: int) -> ca.Function:
 
 #: Number of Chebyshev coefficients of the loop form (degree <= CHEB_COEFFS - 1).
 CHEB_COEFFS = 384
-#: Layout of the Chebyshev loop vector: [a, b, c0, c1, coefficients...].
-CHEB_HEADER = 4
+#: Layout of the Chebyshev loop vector: [a, b, c0, c1, c_c, 1/eps, coefficients...].
+CHEB_HEADER = 6
 
 
 @lru_cache(maxsize=None)
 def loop_mean_cheb(K: int = CHEB_COEFFS) -> ca.Function:
-    """``gp_mean_cheb(z, gp) -> mu``: linear part plus Chebyshev series of the SE part.
+    """``gp_mean_cheb(z, gp) -> mu``: basis part plus Chebyshev series of the SE part.
 
-    ``gp`` = [a, b, c0, c1, ch_0 .. ch_(K-1)]: mu = c0 + c1 z + sum_k ch_k T_k(t) for
-    t = (2 z - a - b)/(b - a) in [-1, 1], and mu = c0 + c1 z outside [a, b].
+    ``gp`` = [a, b, c0, c1, c_c, 1/eps, ch_0 .. ch_(K-1)]: mu = c0 + c1 z +
+    c_c tanh(z / eps) + sum_k ch_k T_k(t) for t = (2 z - a - b)/(b - a) in [-1, 1], and
+    without the series outside [a, b].
     """
     z = ca.SX.sym("z")
     gp = ca.SX.sym("gp", CHEB_HEADER + K)
-    a, b, c0, c1 = gp[0], gp[1], gp[2], gp[3]
+    a, b, c0, c1, cc, inv_eps = gp[0], gp[1], gp[2], gp[3], gp[4], gp[5]
     c = gp[CHEB_HEADER:]
     t_raw = (2 * z - a - b) / (b - a)
     t = ca.fmin(ca.fmax(t_raw, -1), 1)
@@ -85,7 +88,7 @@ def loop_mean_cheb(K: int = CHEB_COEFFS) -> ca.Function:
     for k in range(K - 1, 0, -1):               # Clenshaw
         b1, b2 = c[k] + 2 * t * b1 - b2, b1
     series = c[0] + t * b1 - b2
-    mu = c0 + c1 * z + ca.if_else(ca.fabs(t_raw) <= 1, series, 0)
+    mu = c0 + c1 * z + cc * ca.tanh(z * inv_eps) + ca.if_else(ca.fabs(t_raw) <= 1, series, 0)
     return ca.Function("gp_mean_cheb", [z, gp], [mu], ["z", "gp"], ["mu"])
 
 
@@ -105,28 +108,47 @@ def chebyshev_vector(model, tol: float = 1e-9, K: int = CHEB_COEFFS,
     margin : float
         Interval half-margin in length scales beyond the training inputs.
     """
-    from numpy.polynomial import chebyshev as C
     from threadpoolctl import threadpool_limits
 
     with threadpool_limits(1):
-        return _chebyshev_vector(model, tol, K, margin, C)
+        kv = loop_vector(model)                      # validates the kernel family
+        n = (kv.size - 3) // 2
+        c0, c1 = float(kv[0]), float(kv[1])
+        Z = np.asarray(model.X_train_, dtype=float)[:, 0]
+        ell = 1.0 / np.sqrt(2.0 * kv[2]) if kv[2] > 0 else 1.0
+
+        def se_part(z):
+            z = np.asarray(z, dtype=float).reshape(-1)
+            return model.predict(z[:, None]) - c0 - c1 * z
+
+        empty = n == 0 or not np.any(kv[3:3 + n])
+        return chebyshev_from(se_part, Z, ell, (c0, c1, 0.0, 1.0), tol, K, margin, empty)
 
 
-def _chebyshev_vector(model, tol, K, margin, C):
-    kv = loop_vector(model)                      # validates the kernel family
-    n = (kv.size - 3) // 2
-    c0, c1 = float(kv[0]), float(kv[1])
-    Z = np.asarray(model.X_train_, dtype=float)[:, 0]
-    ell = 1.0 / np.sqrt(2.0 * kv[2]) if kv[2] > 0 else 1.0
+def chebyshev_from(se_part, Z: np.ndarray, ell: float, head: tuple[float, float, float, float],
+                   tol: float = 1e-9, K: int = CHEB_COEFFS, margin: float = 8.0,
+                   empty: bool = False) -> np.ndarray | None:
+    """Chebyshev loop vector from a callable SE part (any model of the loop family).
+
+    Parameters
+    ----------
+    se_part : callable
+        z (N,) -> the mean minus its basis part c0 + c1 z + c_c tanh(z / eps) (N,); it
+        must vanish (below ``tol``) beyond ``margin`` length scales from ``Z``.
+    Z : array (n,)
+        Training inputs [rad/s].
+    ell : float
+        Length scale [rad/s].
+    head : (c0, c1, c_c, 1/eps)
+    empty : bool
+        The SE part is identically zero (no series needed).
+    """
+    from numpy.polynomial import chebyshev as C
+
     a, b = float(Z.min() - margin * ell), float(Z.max() + margin * ell)
-
-    def se_part(z):
-        z = np.asarray(z, dtype=float).reshape(-1)
-        return model.predict(z[:, None]) - c0 - c1 * z
-
     out = np.zeros(CHEB_HEADER + K)
-    out[0:4] = a, b, c0, c1
-    if n == 0 or not np.any(kv[3:3 + n]):
+    out[0:CHEB_HEADER] = (a, b) + tuple(float(h) for h in head)
+    if empty:
         return out
     grid = np.linspace(a, b, 20001)
     ref = se_part(grid)
@@ -165,7 +187,7 @@ def zero_loop_vector(form: tuple[str, int]) -> np.ndarray:
     f = loop_function(form)
     v = np.zeros(f.size1_in(1))
     if kind == "cheb":
-        v[0], v[1] = -1.0, 1.0
+        v[0], v[1], v[5] = -1.0, 1.0, 1.0
     else:
         v[2] = 1.0
     return v
@@ -332,6 +354,6 @@ def loop_vector(model, n: int | None = None) -> np.ndarray:
     return vec
 
 
-__all__ = ["CHEB_COEFFS", "DEFAULT_LOOP_FORM", "chebyshev_vector", "loop_function",
+__all__ = ["CHEB_COEFFS", "DEFAULT_LOOP_FORM", "chebyshev_from", "chebyshev_vector", "loop_function",
            "zero_loop_vector", "exact_functions", "kernel_expr", "loop_layout",
            "loop_mean", "loop_mean_cheb", "loop_vector"]
