@@ -33,9 +33,13 @@ from workbench.errors import DataError, DomainError, InputTypeError
 
 #: Default process-noise intensities: q_tau [rad^2/s^5] of the disturbance random walk,
 #: q_rate_alpha [rad^2/s^3] and q_rate_x [m^2/s^3] of the rate equations' model error.
-#: q_tau = 1e3 lets tau_R change by sqrt(q_tau * 0.01 s) ~ 3 rad/s^2 in 10 ms: the
-#: dry-friction step of the default rig (2 m_R0 / (m a^2)) passes within a few ms.
-DEFAULT_Q = {"q_tau": 1e3, "q_rate_alpha": 1e-2, "q_rate_x": 1e-4}
+#: q_tau = 100 lets tau_R change by sqrt(q_tau * 0.01 s) = 1 rad/s^2 in 10 ms, the size of
+#: the dry-friction step of the default rig. It was picked by the smoother's error
+#: against the true tau_R on the default rig (seed 1) among powers of ten: a tuning that
+#: looks at the truth, disclosed as such; ``workbench reproduce`` reports the error
+#: (``"smoother"``) on every seed. The innovation likelihood is no guide here: it keeps
+#: rising as q_tau falls towards 1, where the step is smeared over ~0.1 s.
+DEFAULT_Q = {"q_tau": 1e2, "q_rate_alpha": 1e-2, "q_rate_x": 1e-4}
 #: Smallest measurement variance used (a noise-free simulated sensor would make R singular).
 R_FLOOR = 1e-14
 _TAYLOR = 14

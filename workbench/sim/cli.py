@@ -26,6 +26,12 @@ def register(sub) -> None:
     p.add_argument("--no-figures", action="store_true", help="skip the figures")
     p.add_argument("--no-integration-check", action="store_true",
                    help="skip the finer-step and CVODES accuracy check")
+    p.add_argument("--ablation-seeds", type=int, default=1, metavar="N",
+                   help="seeds SEED..SEED+N-1 of the training-pipeline ablation (default 1; "
+                        "0 skips it)")
+    p.add_argument("--realistic-sensors", action="store_true",
+                   help="quantised encoder (1.57e-4 rad) and 1e-5 white noise on both "
+                        "measurements instead of the parameter set's sensors")
     p.set_defaults(func=run_reproduce)
 
     s = sub.add_parser(
@@ -59,10 +65,15 @@ def run_reproduce(args) -> int:
     from workbench.sim.experiment import reproduce
     from workbench.sim.plots import plot_all
 
+    from workbench.sim.experiment import ablation_table, realistic_sensors
+
     prm = load(args)
+    if args.realistic_sensors:
+        prm = realistic_sensors(prm)
     out = Path(args.out)
     res = reproduce(prm, seed=args.seed, n_train=args.n_train,
-                    check_integration=not args.no_integration_check)
+                    check_integration=not args.no_integration_check,
+                    ablation_seeds=args.ablation_seeds)
     sm = res.summary
     rows = [{"compensation": m,
              "max |y - y_d| [mm]": f"{1e3 * sm['max_tracking_error'][m]:.3f}",
@@ -89,6 +100,26 @@ def run_reproduce(args) -> int:
         + f"; rmse vs true tau_R = {g['rmse_vs_true']:.4g} rad/s^2 "
           f"(true RMS {g['true_rms']:.4g}), mean predicted std {g['mean_predicted_std']:.4g}",
     ]
+    if "ablation" in sm:
+        ad = sm["ablation_detail"]
+        rows = ablation_table({"ablation": sm["ablation"], "best_pipeline": sm["best_pipeline"],
+                               "ablation_spread": ad["ablation_spread"]})
+        lines += [f"Training-pipeline ablation, medians [25 %, 75 %] over seeds {ad['seeds']} "
+                  f"(GP rmse against the true friction over the training inputs):",
+                  format_table(rows, list(rows[0]))]
+        tg = ad["targets"]
+        if tg:
+            lines.append(
+                f"best pipeline {sm['best_pipeline']}: {tg['best_below_observer_percent']:+.1f} % "
+                f"below observer-based (target >= 40 %: {'met' if tg['met_below_observer'] else 'NOT met'}), "
+                f"{tg['best_above_oracle_percent']:+.1f} % above the oracle (target <= 25 %: "
+                f"{'met' if tg['met_near_oracle'] else 'NOT met'})")
+        smo = ad["smoother"]
+        if smo:
+            lines.append(f"smoother: tau_R rmse {smo['tau_rmse']:.4g} rad/s^2, lag "
+                         f"{1e3 * smo['tau_lag_s']:.3g} ms (observer estimate: rmse "
+                         f"{smo['observer_tau_rmse']:.4g} rad/s^2, lag "
+                         f"{1e3 * smo['observer_tau_lag_s']:.3g} ms); medians over the seeds")
     for w in sm["warnings"]:
         lines.append(f"warning: {w}")
     if not args.no_figures:

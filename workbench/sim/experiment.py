@@ -404,7 +404,9 @@ class ReproduceResult:
 
 def reproduce(params: Parameters | None = None, seed: int = 0, n_train: int = 300,
               kernel: str = "se", alt_kernel: str | None = "se+linear",
-              alt_delay: float | str = "observer", trajectory: Trajectory | None = None, check_integration: bool = True) -> ReproduceResult:
+              alt_delay: float | str = "observer", trajectory: Trajectory | None = None,
+              check_integration: bool = True, ablation_seeds: int = 1,
+              ablation_restarts: int = 0) -> ReproduceResult:
     """Run the paper's experiment: swing-up, GP learning, three tracking runs.
 
     Parameters
@@ -428,6 +430,11 @@ def reproduce(params: Parameters | None = None, seed: int = 0, n_train: int = 30
     check_integration : bool
         Also rerun the GP tracking run with 4x finer plant steps and check sampled
         steps against CVODES (reported under ``"integration"``).
+    ablation_seeds : int
+        Seeds ``seed .. seed + ablation_seeds - 1`` of the ablation (:func:`ablation`;
+        0 skips it).
+    ablation_restarts : int
+        Optimiser restarts of the ablation's GP fits.
 
     Returns
     -------
@@ -441,7 +448,11 @@ def reproduce(params: Parameters | None = None, seed: int = 0, n_train: int = 30
         ``warnings`` (also the GP hyperparameters at a search bound, ``gp.at_bounds``),
         ``swingup`` (``time_s``, ``max_abs_x``, ``rail_half_length``, ...), ``gp``
         (``n_train``, ``hyperparameters``, ``rmse_vs_true``, ...), ``seed``,
-        ``runtime_s`` and more.
+        ``runtime_s`` and more; with the ablation ``ablation`` (row -> medians of
+        ``max_tracking_error``, ``rms_tracking_error`` [m], ``gp_rmse_vs_true``
+        [rad/s^2]), ``best_pipeline``, ``reduction_percent_best`` (best pipeline against
+        the observer, medians over the ablation's seeds) and ``ablation_detail`` (spread,
+        per-seed values, targets, smoother error, bound hits, failures).
     """
     from workbench.gp import observer_delay, train_gp
 
@@ -542,6 +553,22 @@ def reproduce(params: Parameters | None = None, seed: int = 0, n_train: int = 30
             "reduction_percent": 100.0 * (mx["observer"] - run_alt.info["max_tracking_error"])
             / mx["observer"] if alt_ok else None,
         }
+    if isinstance(ablation_seeds, bool) or not isinstance(ablation_seeds, (int, np.integer)) \
+            or ablation_seeds < 0:
+        raise OptionError(f"ablation_seeds = {ablation_seeds!r} must be an integer >= 0")
+    if ablation_seeds:
+        ab = ablation(prm, seeds=range(seed, seed + int(ablation_seeds)), n_train=n_train,
+                      n_restarts=ablation_restarts, trajectory=traj)
+        summary["ablation"] = ab.pop("ablation")
+        summary["best_pipeline"] = ab.pop("best_pipeline")
+        summary["reduction_percent_best"] = ab.pop("reduction_percent_best")
+        summary["ablation_detail"] = ab
+        for f in ab["failed"]:
+            notes.add(f"ablation seed {f['seed']}, {f['row']}: {f['reason']}")
+        for row, hits in ab["at_bounds"].items():
+            if hits:
+                notes.add(f"ablation {row}: GP hyperparameter(s) at a search bound for seed(s) "
+                          + ", ".join(f"{k} ({', '.join(v)})" for k, v in hits.items()))
     summary["warnings"] = sorted(notes)
     if check_integration:
         summary["integration"] = integration_check(prm, runs["gp"], traj, gp, seed + 1)
@@ -550,6 +577,191 @@ def reproduce(params: Parameters | None = None, seed: int = 0, n_train: int = 30
     return ReproduceResult(summary=summary, swingup=sw, gp=gp, tracking=runs, trajectory=traj,
                            gp_alt=gp_alt, tracking_alt=run_alt, params=prm, seed=seed,
                            runtime_s=runtime)
+
+
+#: Training pipelines that learn from the logged swing-up, in ablation order: the paper as
+#: printed (simultaneous observer estimates, kernel (40)); pairs time-aligned by the
+#: observer's lag 3/|s_O|; targets from the fixed-interval smoother
+#: (:mod:`workbench.gp.smoother`), kernel (40); smoothed targets with the explicit
+#: viscous + Coulomb basis (:mod:`workbench.gp.basis`).
+PIPELINES: tuple[str, ...] = ("paper", "delay_aligned", "smoothed", "smoothed+basis")
+#: Rows of the ablation: the pipelines, then the references: kernel (40) fitted to the
+#: true friction at the swing-up's true alpha_dot (upper bound of learning), the oracle
+#: (true tau_R in (37)), observer-based and no compensation.
+ABLATION_ROWS: tuple[str, ...] = PIPELINES + ("true_curve", "oracle", "observer", "none")
+#: The realistic sensors of the issue: encoder quantisation [rad], white noise std of
+#: both measurements [rad, m].
+REALISTIC_SENSORS = {"quant_alpha": 1.57e-4, "noise_std_alpha": 1e-5, "noise_std_x": 1e-5}
+
+
+def realistic_sensors(params: Parameters | None = None) -> Parameters:
+    """The parameter set with :data:`REALISTIC_SENSORS` (quantised encoder, 1e-5 noise)."""
+    return _params(params).replace(**REALISTIC_SENSORS)
+
+
+def train_pipeline(swingup_result: SimResult, params: Parameters, pipeline: str,
+                   n_train: int = 300, seed: int = 0, n_restarts: int = 2, smoothed=None):
+    """Fit the GP of one training pipeline (:data:`PIPELINES` or ``"true_curve"``).
+
+    Parameters
+    ----------
+    swingup_result : SimResult
+        The logged swing-up.
+    params : Parameters
+        The parameter set of the run (the smoother's model and noise levels).
+    pipeline : str
+        One of :data:`PIPELINES`, or ``"true_curve"`` (kernel (40) on the true friction
+        at the true alpha_dot, from the simulation's record: an upper bound, not a
+        pipeline a rig can run).
+    n_train, seed, n_restarts
+        GP size, optimiser seed and restarts.
+    smoothed : SmootherResult, optional
+        Reuse this smoother run (otherwise computed for the smoothed pipelines).
+
+    Raises
+    ------
+    OptionError
+        Unknown pipeline.
+    """
+    from workbench.gp import FrictionGP, observer_delay, train_gp
+
+    if pipeline == "paper":
+        return train_gp(swingup_result, n_train=n_train, seed=seed, n_restarts=n_restarts)
+    if pipeline == "delay_aligned":
+        return train_gp(swingup_result, n_train=n_train, seed=seed, n_restarts=n_restarts,
+                        delay=observer_delay(params))
+    gp = FrictionGP(n_train=n_train, n_restarts=n_restarts, random_state=seed)
+    if pipeline in ("smoothed", "smoothed+basis"):
+        from workbench.gp.smoother import smooth_swingup
+
+        sm = smooth_swingup(swingup_result, params) if smoothed is None else smoothed
+        if pipeline == "smoothed+basis":
+            gp.kernel = "se+basis"
+        return gp.fit(sm.states[:, 1], sm.states[:, 4])
+    if pipeline == "true_curve":
+        sel = swingup_result.phase < 0.5
+        return gp.fit(swingup_result.states[sel, 1], swingup_result.record["tau_true"][sel])
+    raise OptionError(f"unknown training pipeline {pipeline!r}; expected one of "
+                      f"{list(PIPELINES) + ['true_curve']}")
+
+
+def ablation(params: Parameters | None = None, seeds=(0,), n_train: int = 300,
+             n_restarts: int = 0, trajectory: Trajectory | None = None) -> dict[str, Any]:
+    """What each ingredient of the GP pipeline does: every row of :data:`ABLATION_ROWS`.
+
+    Per seed s: a swing-up (noise seed s), the smoother over it, one GP per pipeline
+    (optimiser seed s, ``n_restarts`` restarts) and the true-curve GP, and tracking runs
+    of the same trajectory with the same noise (seed s + 1) for each GP, the oracle, the
+    observer and no compensation.
+
+    Returns
+    -------
+    dict
+        ``ablation``: row -> ``max_tracking_error``, ``rms_tracking_error`` [m] and
+        ``gp_rmse_vs_true`` [rad/s^2] (None for rows without a GP), medians over the
+        seeds whose runs completed; ``ablation_spread``: row -> metric -> [25 %, 75 %]
+        quantiles and [min, max]; ``ablation_per_seed``; ``best_pipeline`` (the pipeline
+        with the smallest median max error); ``reduction_percent_best`` (best pipeline
+        against the observer, medians); ``targets`` (the issue's two targets, measured);
+        ``smoother`` (median RMSE and lag of the smoothed tau_R and of the observer's
+        estimate against the truth); ``at_bounds`` (per pipeline, the hyperparameters at
+        a search bound, by seed); ``failed`` (seed, row, reason); ``seeds``,
+        ``n_restarts``, ``runtime_s``.
+    """
+    from workbench.gp.smoother import DEFAULT_Q, smooth_swingup
+
+    t0 = _time.perf_counter()
+    prm = _params(params)
+    if isinstance(seeds, (str, bytes)) or not hasattr(seeds, "__iter__"):
+        raise InputTypeError(f"seeds must be a sequence of integers, got {seeds!r}")
+    seeds = [check_seed(s) for s in seeds]
+    if not seeds:
+        raise OptionError("ablation needs at least one seed")
+    traj = paper_trajectory(prm) if trajectory is None else trajectory
+    per_seed: dict[str, list] = {r: [] for r in ABLATION_ROWS}
+    failed, bounds, sm_info = [], {r: {} for r in PIPELINES + ("true_curve",)}, []
+    for s in seeds:
+        sw = simulate_swingup(prm, seed=s)
+        if sw.status != "ok":
+            failed.append({"seed": s, "row": "all", "reason": f"swing-up {sw.status}: "
+                                                              f"{sw.message}"})
+            continue
+        sm = smooth_swingup(sw, prm)
+        sm_info.append(sm.info)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")      # extrapolation is reported by the std
+            for row in ABLATION_ROWS:
+                gp = None
+                if row in PIPELINES or row == "true_curve":
+                    gp = train_pipeline(sw, prm, row, n_train=n_train, seed=s,
+                                        n_restarts=n_restarts, smoothed=sm)
+                    if gp.at_bounds_:
+                        bounds[row][str(s)] = gp.at_bounds_
+                mode = "gp" if gp is not None else row
+                run = track(prm, traj, compensation=mode, gp=gp, seed=s + 1)
+                if run.status != "ok":
+                    failed.append({"seed": s, "row": row, "reason": run.message})
+                    continue
+                per_seed[row].append({
+                    "seed": s, "max_tracking_error": run.info["max_tracking_error"],
+                    "rms_tracking_error": run.info["rms_tracking_error"],
+                    "gp_rmse_vs_true": gp.error_vs_true(prm)["rmse"] if gp is not None else None})
+    metrics = ("max_tracking_error", "rms_tracking_error", "gp_rmse_vs_true")
+    table, spread = {}, {}
+    for row, vals in per_seed.items():
+        table[row], spread[row] = {}, {}
+        for m in metrics:
+            v = np.array([d[m] for d in vals if d[m] is not None], dtype=float)
+            table[row][m] = float(np.median(v)) if v.size else None
+            spread[row][m] = {"q25_q75": [float(np.quantile(v, 0.25)), float(np.quantile(v, 0.75))],
+                              "min_max": [float(v.min()), float(v.max())], "n": int(v.size)} \
+                if v.size else None
+    learned = [r for r in PIPELINES if table[r]["max_tracking_error"] is not None]
+    best = min(learned, key=lambda r: table[r]["max_tracking_error"]) if learned else None
+    obs = table["observer"]["max_tracking_error"]
+    orc = table["oracle"]["max_tracking_error"]
+    red_best = targets = None
+    if best is not None and obs and orc:
+        b = table[best]["max_tracking_error"]
+        red_best = 100.0 * (obs - b) / obs
+        above = 100.0 * (b - orc) / orc
+        targets = {"best_below_observer_percent": red_best, "target_below_observer_percent": 40.0,
+                   "met_below_observer": bool(red_best >= 40.0),
+                   "best_above_oracle_percent": above, "target_above_oracle_percent": 25.0,
+                   "met_near_oracle": bool(above <= 25.0)}
+    smoother = None
+    if sm_info:
+        keys = ("tau_rmse", "tau_lag_s", "observer_tau_rmse", "observer_tau_lag_s",
+                "alpha_dot_rmse", "observer_alpha_dot_rmse", "true_tau_rms")
+        smoother = {k: float(np.median([d[k] for d in sm_info])) for k in keys}
+        smoother["q"] = dict(DEFAULT_Q)
+    return {"ablation": table, "ablation_spread": spread, "ablation_per_seed": per_seed,
+            "best_pipeline": best, "reduction_percent_best": red_best, "targets": targets,
+            "smoother": smoother, "at_bounds": bounds, "failed": failed, "seeds": seeds,
+            "n_restarts": int(n_restarts), "n_train": int(n_train),
+            "sensors": {k: prm.sim[k] for k in ("quant_alpha", "quant_x", "noise_std_alpha",
+                                                 "noise_std_x")},
+            "runtime_s": _time.perf_counter() - t0}
+
+
+def ablation_table(ab: dict[str, Any]) -> list[dict[str, str]]:
+    """Rows of the ablation for a text or report table (medians, [25 %, 75 %] spread)."""
+    def cell(row, m, scale, fmt):
+        v, sp = ab["ablation"][row][m], ab["ablation_spread"][row][m]
+        if v is None:
+            return "-"
+        lo, hi = sp["q25_q75"]
+        return f"{scale * v:{fmt}} [{scale * lo:{fmt}}, {scale * hi:{fmt}}]"
+
+    out = []
+    for row in ab["ablation"]:
+        sp = ab["ablation_spread"][row]["max_tracking_error"]
+        out.append({"row": row + (" (best)" if row == ab["best_pipeline"] else ""),
+                    "max |e| [mm]": cell(row, "max_tracking_error", 1e3, ".2f"),
+                    "rms [mm]": cell(row, "rms_tracking_error", 1e3, ".2f"),
+                    "GP rmse [rad/s^2]": cell(row, "gp_rmse_vs_true", 1.0, ".4f"),
+                    "seeds": str(sp["n"] if sp else 0)})
+    return out
 
 
 def integration_check(params: Parameters, run: SimResult, trajectory: Trajectory, gp,
@@ -584,5 +796,6 @@ def integration_check(params: Parameters, run: SimResult, trajectory: Trajectory
             "cvodes_step_error": se["max_abs_error"]}
 
 
-__all__ = ["ReproduceResult", "check_seed", "integration_check", "loop_for", "reproduce",
-           "simulate_swingup", "track"]
+__all__ = ["ABLATION_ROWS", "PIPELINES", "REALISTIC_SENSORS", "ReproduceResult", "ablation",
+           "ablation_table", "check_seed", "integration_check", "loop_for", "realistic_sensors",
+           "reproduce", "simulate_swingup", "train_pipeline", "track"]
