@@ -214,3 +214,113 @@ def test_gp_settings_are_checked(noisy_samples, prm):
         training_data(sw, delay="observer")
     with pytest.raises(InputTypeError, match="delay = None"):
         train_gp(sw, delay=None)
+
+
+# ------------------------------------------------ smoother and explicit-basis GP
+def _short_model(prm, N=40, seed=0):
+    from workbench.gp.smoother import discretise
+
+    rng = np.random.default_rng(seed)
+    alpha_m = np.linspace(-3.0, -2.6, N)           # a swing-up-like stretch of angles
+    q = {"q_tau": 1e4, "q_rate_alpha": 1e2, "q_rate_x": 1e2}
+    Ad, Bd, Qd = discretise(prm, alpha_m, prm.design["sample_time"], q)
+    u = 0.3 * rng.standard_normal(N)
+    Y = np.column_stack([alpha_m, 0.01 * rng.standard_normal(N)])
+    R = np.diag([1e-6, 1e-6])
+    m0 = np.array([alpha_m[0], 0.0, 0.0, 0.0, 0.0])
+    P0 = np.diag([1e-4, 1.0, 1e-4, 1.0, 1.0])
+    return Ad, Bd, Qd, u, Y, R, m0, P0
+
+
+def test_rts_smoother_equals_the_batch_least_squares_solution(prm):
+    from workbench.gp.smoother import batch_solution, rts_smooth
+
+    args = _short_model(prm)
+    ms, Ps, mf, _ll = rts_smooth(*args)
+    ref = batch_solution(*args)
+    scale = np.abs(ref).max(axis=0) + 1e-12
+    np.testing.assert_allclose(ms / scale, ref / scale, atol=1e-7)
+    # the filter is causal: it differs from the smoother before the last sample
+    assert np.abs(mf[:-1, 4] - ms[:-1, 4]).max() > 1e-6
+    np.testing.assert_allclose(mf[-1], ms[-1])
+
+
+def test_discretisation_is_exact_zoh(prm):
+    from scipy.linalg import expm
+
+    from workbench.design.derive import functions
+    from workbench.gp.smoother import discretise
+
+    Ts = prm.design["sample_time"]
+    Ad, Bd, _Qd = discretise(prm, np.array([-2.0, 0.4]), Ts, {"q_tau": 1.0, "q_rate_alpha": 1.0,
+                                                              "q_rate_x": 1.0})
+    f = functions()
+    A = np.asarray(f["A_O"](0.4, prm.vector()))
+    b = np.asarray(f["b_O"](0.4, prm.vector())).ravel()
+    M = np.zeros((6, 6))
+    M[:5, :5], M[:5, 5] = A * Ts, b * Ts
+    E = expm(M)
+    np.testing.assert_allclose(Ad[1], E[:5, :5], atol=1e-13)
+    np.testing.assert_allclose(Bd[1], E[:5, 5], atol=1e-13)
+
+
+def test_smoother_bad_input(prm):
+    from workbench.errors import DomainError
+    from workbench.gp.smoother import smooth_swingup
+
+    with pytest.raises(InputTypeError, match="expected a SimResult"):
+        smooth_swingup([1, 2, 3], prm)
+    from workbench.sim import simulate_swingup
+
+    sw = simulate_swingup(prm, seed=0, duration=0.05)
+    with pytest.raises(DomainError, match="q_tau = -1"):
+        smooth_swingup(sw, prm, q={"q_tau": -1})
+    with pytest.raises(DomainError, match="unknown process-noise intensity 'q_x'"):
+        smooth_swingup(sw, prm, q={"q_x": 1.0})
+
+
+@pytest.fixture(scope="module")
+def basis_gp(prm, noisy_samples):
+    x, y = noisy_samples
+    return FrictionGP(kernel="se+basis", n_train=200, subsample="stratified").fit(x, y)
+
+
+def test_basis_gp_recovers_viscous_and_coulomb_parts(prm, basis_gp):
+    # tau_R = -(b z + m_R0 tanh(z/eps)) / (m a^2): the basis coefficients are these
+    h = basis_gp.hyperparameters_
+    ma2 = prm.plant["m"] * prm.plant["a"] ** 2
+    np.testing.assert_allclose(h["viscous_coef"], -prm.effects["joint_viscous"]["b"] / ma2,
+                               rtol=0.05)
+    np.testing.assert_allclose(h["coulomb_coef"], -prm.effects["joint_coulomb"]["m_R0"] / ma2,
+                               rtol=0.05)
+    assert h["coulomb_eps"] < 0.2       # a step: only ~2 of 200 points lie on it
+    # the SE kernel (40) alone, on the same data, is worse against the truth
+    se = FrictionGP(kernel="se", n_train=200, subsample="stratified").fit(*_samples(prm))
+    assert basis_gp.error_vs_true(prm)["rmse"] < se.error_vs_true(prm)["rmse"]
+
+
+def _samples(prm):
+    rng = np.random.default_rng(0)
+    x = rng.uniform(-8, 8, 2000)
+    return x, true_friction(prm, x) + 0.01 * rng.standard_normal(x.size)
+
+
+def test_basis_gp_exports_exactly_to_casadi_and_the_loop(basis_gp):
+    z = np.linspace(-9, 9, 61)
+    mu, sd = basis_gp.predict(z, return_std=True, warn=False)
+    fm, fv = basis_gp.casadi_functions()
+    np.testing.assert_allclose(np.asarray(fm.map(len(z))(z[None, :])).ravel(), mu, atol=1e-9)
+    np.testing.assert_allclose(np.sqrt(np.asarray(fv.map(len(z))(z[None, :])).ravel()), sd,
+                               rtol=1e-6, atol=1e-9)
+    form, vec = basis_gp.loop_data()
+    assert form == DEFAULT_LOOP_FORM
+    loop = np.asarray(loop_function(form).map(len(z))(z[None, :], np.tile(vec[:, None], (1, len(z)))))
+    np.testing.assert_allclose(loop.ravel(), mu, atol=basis_gp.loop_tolerance_ * 10)
+
+
+def test_basis_gp_flags_hyperparameters_at_bounds(prm):
+    # an exact line: no residual is left for the SE part, whose signal std runs to its bound
+    x = np.linspace(-5, 5, 100)
+    gp = FrictionGP(kernel="se+basis", n_train=100).fit(x, -0.05 * x)
+    assert "signal_std" in gp.at_bounds_
+    assert "signal_std" in gp.bound_warning()

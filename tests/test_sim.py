@@ -330,6 +330,17 @@ def test_cli_reproduce_writes_json_and_figures(tmp_path, capsys):
     for name in ("fig3_swingup", "fig4_gp", "fig5_disturbance", "fig6_tracking", "fig7_errors"):
         assert (out / f"{name}.png").stat().st_size > 10_000
     assert "GP vs observer" in capsys.readouterr().out
+    # the ablation (one seed by default): every row, in metres and rad/s^2
+    from workbench.sim.experiment import ABLATION_ROWS, PIPELINES
+
+    assert set(d["ablation"]) == set(ABLATION_ROWS)
+    for row, v in d["ablation"].items():
+        assert set(v) == {"max_tracking_error", "rms_tracking_error", "gp_rmse_vs_true"}
+        assert 0 < v["rms_tracking_error"] < v["max_tracking_error"] < 0.05
+        assert (v["gp_rmse_vs_true"] is None) == (row in ("oracle", "observer", "none"))
+    assert d["best_pipeline"] in PIPELINES
+    assert d["reduction_percent_best"] > d["reduction_percent"]
+    assert d["ablation_detail"]["seeds"] == [3]
 
 
 def test_cli_bad_input(tmp_path, capsys):
@@ -496,3 +507,32 @@ def test_tracking_batch_reports_seed_and_friction_factors(prm):
     assert np.all(np.abs(a["friction_factors"] - 1) <= 0.2)
     np.testing.assert_array_equal(a["friction_factors"], b["friction_factors"])
     np.testing.assert_allclose(a["max_errors"], b["max_errors"], rtol=0, atol=0)
+
+
+def test_best_pipeline_beats_the_papers_on_a_seeded_run(prm):
+    from workbench.sim.experiment import ablation
+
+    ab = ablation(prm, seeds=[1])
+    t = ab["ablation"]
+    best = ab["best_pipeline"]
+    assert best not in ("paper", "true_curve", "oracle")
+    assert t[best]["max_tracking_error"] < t["paper"]["max_tracking_error"]
+    assert t[best]["max_tracking_error"] < t["observer"]["max_tracking_error"]
+    # smoothed targets: smaller error and no lag against the true tau_R than the observer's
+    sm = ab["smoother"]
+    assert sm["tau_rmse"] < 0.5 * sm["observer_tau_rmse"]
+    assert abs(sm["tau_lag_s"]) < 0.25 * abs(sm["observer_tau_lag_s"])
+    assert ab["targets"]["best_below_observer_percent"] == pytest.approx(
+        100 * (1 - t[best]["max_tracking_error"] / t["observer"]["max_tracking_error"]))
+
+
+def test_ablation_and_pipeline_bad_input(prm, swing):
+    from workbench.sim import reproduce
+    from workbench.sim.experiment import ablation, train_pipeline
+
+    with pytest.raises(OptionError, match="unknown training pipeline 'magic'"):
+        train_pipeline(swing, prm, "magic")
+    with pytest.raises(OptionError, match="ablation_seeds = -1"):
+        reproduce(prm, ablation_seeds=-1)
+    with pytest.raises(InputTypeError, match="seeds must be a sequence"):
+        ablation(prm, seeds=3)

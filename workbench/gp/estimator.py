@@ -31,6 +31,8 @@ from workbench.errors import DataError, InputTypeError, OptionError
 
 KERNELS: tuple[str, ...] = ("se", "se+linear", "se+basis")
 SUBSAMPLING: tuple[str, ...] = ("time", "stratified")
+#: Tolerances [rad/s^2] tried in turn for the Chebyshev loop form of the se+basis GP.
+BASIS_LOOP_TOLERANCES: tuple[float, ...] = (1e-9, 1e-6, 1e-4)
 
 
 #: Relative distance to a search bound under which a fitted hyperparameter counts as at the
@@ -340,10 +342,10 @@ class FrictionGP:
                 raise OptionError(f"the se+basis GP has only the Chebyshev loop form "
                                   f"{DEFAULT_LOOP_FORM}, not {form!r}")
             if not hasattr(self, "_cheb"):
-                self._cheb = _basis_cheb(self.model_)
+                self._cheb, self.loop_tolerance_ = _basis_cheb(self.model_)
             if self._cheb is None:
                 raise OptionError("the Chebyshev loop form cannot represent this se+basis "
-                                  "GP to 1e-9")
+                                  f"GP to {BASIS_LOOP_TOLERANCES[-1]:g} rad/s^2")
             return DEFAULT_LOOP_FORM, self._cheb
         if form is None or form == DEFAULT_LOOP_FORM:
             if not hasattr(self, "_cheb"):
@@ -407,8 +409,15 @@ def _basis_cheb(model):
     th = model.theta_
     head = (0.0, float(model.beta_[0]), float(model.beta_[1]), 1.0 / th["coulomb_eps"])
     with threadpool_limits(1):
-        return chebyshev_from(model.residual_part, model.X_train_[:, 0], th["length_scale"],
-                              head)
+        # 1e-9 rad/s^2 as for the other kernels; a residual GP with a length scale the
+        # series cannot resolve gets the first looser tolerance it meets (recorded in
+        # loop_tolerance_; all far below the GP's error against the truth, ~1e-2)
+        for tol in BASIS_LOOP_TOLERANCES:
+            v = chebyshev_from(model.residual_part, model.X_train_[:, 0], th["length_scale"],
+                               head, tol=tol)
+            if v is not None:
+                return v, tol
+    return None, None
 
 
 def _basis_exact_functions(model):

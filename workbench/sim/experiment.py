@@ -459,6 +459,9 @@ def reproduce(params: Parameters | None = None, seed: int = 0, n_train: int = 30
     t_start = _time.perf_counter()
     prm = _params(params)
     seed = check_seed(seed)
+    if isinstance(ablation_seeds, bool) or not isinstance(ablation_seeds, (int, np.integer)) \
+            or ablation_seeds < 0:
+        raise OptionError(f"ablation_seeds = {ablation_seeds!r} must be an integer >= 0")
     sw = simulate_swingup(prm, seed=seed)
     if sw.status == "diverged":
         raise DomainError(f"the swing-up run failed: {sw.message}")
@@ -553,9 +556,6 @@ def reproduce(params: Parameters | None = None, seed: int = 0, n_train: int = 30
             "reduction_percent": 100.0 * (mx["observer"] - run_alt.info["max_tracking_error"])
             / mx["observer"] if alt_ok else None,
         }
-    if isinstance(ablation_seeds, bool) or not isinstance(ablation_seeds, (int, np.integer)) \
-            or ablation_seeds < 0:
-        raise OptionError(f"ablation_seeds = {ablation_seeds!r} must be an integer >= 0")
     if ablation_seeds:
         ab = ablation(prm, seeds=range(seed, seed + int(ablation_seeds)), n_train=n_train,
                       n_restarts=ablation_restarts, trajectory=traj)
