@@ -536,3 +536,21 @@ def test_ablation_and_pipeline_bad_input(prm, swing):
         reproduce(prm, ablation_seeds=-1)
     with pytest.raises(InputTypeError, match="seeds must be a sequence"):
         ablation(prm, seeds=3)
+
+
+def test_sweep_with_the_training_pipeline_as_a_dimension(prm, tmp_path):
+    from workbench.sim.plots import plot_sweep
+    from workbench.sim.sweep import sweep
+
+    res = sweep(prm, n_seeds=1, dims={"speed": (1.0,)}, progress=False,
+                pipelines=("paper", "smoothed+basis"))
+    (row,) = res.rows
+    assert row["max_gp"] == row["max_gp:paper"]
+    assert row["reduction_percent"] == row["reduction_percent:paper"]
+    assert row["max_gp:smoothed+basis"] < row["max_gp:paper"]
+    assert row["gp_rmse:smoothed+basis"] > 0
+    assert res.n_runs == 1 + 2 + 2
+    assert "smoothed+basis vs obs [%]" in res.summary_rows()[0]
+    assert plot_sweep(res, tmp_path / "s.png").stat().st_size > 10_000
+    with pytest.raises(OptionError, match="pipelines must be a non-empty sequence"):
+        sweep(prm, n_seeds=1, dims={"speed": (1.0,)}, progress=False, pipelines=("magic",))

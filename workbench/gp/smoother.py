@@ -229,6 +229,47 @@ def lag(estimate: np.ndarray, truth: np.ndarray, Ts: float, max_lag_s: float = 0
     return float(lags[keep][np.argmax(c[keep])] * Ts)
 
 
+def _check_q(q) -> dict[str, float]:
+    qq = dict(DEFAULT_Q)
+    for k, v in (q or {}).items():
+        if k not in DEFAULT_Q:
+            raise DomainError(f"unknown process-noise intensity {k!r}; expected one of "
+                              f"{list(DEFAULT_Q)}")
+        if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)) \
+                or not (np.isfinite(v) and v > 0):
+            raise DomainError(f"process-noise intensity {k} = {v!r} must be a positive "
+                              "finite number")
+        qq[k] = float(v)
+    return qq
+
+
+def smooth_record(alpha_m, x_m, u, params, q: dict[str, float] | None = None):
+    """The smoother on logged arrays: measurements alpha_m [rad], x_m [m], input u [m/s].
+
+    Returns
+    -------
+    states, std, filtered : arrays (N, 5); log_likelihood : float; q : dict
+    """
+    qq = _check_q(q)
+    al, xm, u = (np.asarray(v, float).reshape(-1) for v in (alpha_m, x_m, u))
+    if not (len(al) == len(xm) == len(u)):
+        raise DataError(f"alpha_m, x_m and u must have the same length, got {len(al)}, "
+                        f"{len(xm)}, {len(u)}")
+    if len(al) < 10:
+        raise DataError(f"the run has {len(al)} swing-up samples; the smoother needs at least 10")
+    if not (np.all(np.isfinite(al)) and np.all(np.isfinite(xm)) and np.all(np.isfinite(u))):
+        raise DataError("the logged measurements or inputs contain NaN or inf")
+    Ts = float(params.design["sample_time"])
+    Ad, Bd, Qd = discretise(params, al, Ts, qq)
+    R = measurement_covariance(params)
+    m0 = np.array([al[0], 0.0, xm[0], 0.0, 0.0])
+    # broad prior: the run may start anywhere, with an unknown rate and friction
+    P0 = np.diag([R[0, 0] + 1e-6, 1.0, R[1, 1] + 1e-6, 1.0, 1.0])
+    ms, Ps, mf, ll = rts_smooth(Ad, Bd, Qd, u, np.column_stack([al, xm]), R, m0, P0)
+    std = np.sqrt(np.maximum(np.einsum("kii->ki", Ps), 0.0))
+    return ms, std, mf, ll, qq
+
+
 def smooth_swingup(swingup_result, params, q: dict[str, float] | None = None) -> SmootherResult:
     """Fixed-interval smoother over the swing-up phase of a logged run.
 
@@ -261,31 +302,14 @@ def smooth_swingup(swingup_result, params, q: dict[str, float] | None = None) ->
     if not isinstance(swingup_result, SimResult):
         raise InputTypeError(f"expected a SimResult of simulate_swingup, got "
                              f"{type(swingup_result).__name__}")
-    qq = dict(DEFAULT_Q)
-    for k, v in (q or {}).items():
-        if k not in DEFAULT_Q:
-            raise DomainError(f"unknown process-noise intensity {k!r}; expected one of "
-                              f"{list(DEFAULT_Q)}")
-        if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)) \
-                or not (np.isfinite(v) and v > 0):
-            raise DomainError(f"process-noise intensity {k} = {v!r} must be a positive "
-                              "finite number")
-        qq[k] = float(v)
+    _check_q(q)
     t0 = _time.perf_counter()
     rec = swingup_result.record
     n = int(np.argmax(swingup_result.phase > 0.5)) if (swingup_result.phase > 0.5).any() \
         else len(swingup_result.time)
-    if n < 10:
-        raise DataError(f"the run has {n} swing-up samples; the smoother needs at least 10")
     Ts = float(params.design["sample_time"])
-    al, xm, u = rec["alpha_m"][:n], rec["x_m"][:n], rec["u"][:n]
-    Ad, Bd, Qd = discretise(params, al, Ts, qq)
-    R = measurement_covariance(params)
-    m0 = np.array([al[0], 0.0, xm[0], 0.0, 0.0])
-    # broad prior: the run may start anywhere, with an unknown rate and friction
-    P0 = np.diag([R[0, 0] + 1e-6, 1.0, R[1, 1] + 1e-6, 1.0, 1.0])
-    ms, Ps, mf, ll = rts_smooth(Ad, Bd, Qd, u, np.column_stack([al, xm]), R, m0, P0)
-    std = np.sqrt(np.maximum(np.einsum("kii->ki", Ps), 0.0))
+    ms, std, mf, ll, qq = smooth_record(rec["alpha_m"][:n], rec["x_m"][:n], rec["u"][:n],
+                                        params, q)
     info: dict[str, Any] = {"n_samples": n}
     if "tau_true" in rec:
         tt = rec["tau_true"][:n]
@@ -305,4 +329,4 @@ def smooth_swingup(swingup_result, params, q: dict[str, float] | None = None) ->
 
 
 __all__ = ["DEFAULT_Q", "R_FLOOR", "SmootherResult", "batch_solution", "discretise", "lag",
-           "measurement_covariance", "rts_smooth", "smooth_swingup"]
+           "measurement_covariance", "rts_smooth", "smooth_record", "smooth_swingup"]

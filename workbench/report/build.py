@@ -343,7 +343,7 @@ def stage_certificates(ctx: Context) -> Section:
 def stage_simulation(ctx: Context) -> Section:
     from workbench.sim import plot_all, reproduce
 
-    res = reproduce(ctx.params, seed=ctx.seed)
+    res = reproduce(ctx.params, seed=ctx.seed, ablation_seeds=REPORT_ABLATION_SEEDS)
     ctx.results["reproduce"] = res
     sm = res.summary
     figs = plot_all(res, ctx.build, suffix=".svg")
@@ -374,6 +374,7 @@ def stage_simulation(ctx: Context) -> Section:
              "the GP-vs-observer reduction is not computed.") + "\n\n"]
     for w in sm.get("warnings", [])[:5]:
         body.append(f"- {tt(w)}\n")
+    body.append(ablation_body(sm))
     caps = {"fig3_swingup": "Swing-up: x(t) and alpha(t) (paper Fig. 3)",
             "fig4_gp": "Friction term tau_R(alpha_dot): true, training data and GP (Fig. 4)",
             "fig5_disturbance": "Disturbance over time during the swing-up (Fig. 5)",
@@ -393,7 +394,51 @@ def stage_simulation(ctx: Context) -> Section:
         sec.numbers["error"] = "; ".join(sm.get("warnings", [])[:2]) or "a tracking run failed"
     else:
         sec.numbers["reduction_percent"] = red
+    if sm.get("reduction_percent_best") is not None:
+        sec.numbers["reduction_percent_best"] = sm["reduction_percent_best"]
+        sec.numbers["best_pipeline"] = sm["best_pipeline"]
     return sec
+
+
+#: Seeds of the training-pipeline ablation in the report.
+REPORT_ABLATION_SEEDS = 10
+
+
+def ablation_body(sm: dict) -> str:
+    """The ablation table and its verdicts (from ``reproduce``'s summary), or ""."""
+    from workbench.sim.experiment import ablation_table
+
+    if "ablation" not in sm:
+        return ""
+    ad = sm["ablation_detail"]
+    rows = ablation_table({"ablation": sm["ablation"], "best_pipeline": sm["best_pipeline"],
+                           "ablation_spread": ad["ablation_spread"]})
+    cols = list(rows[0])
+    text = [f"(medians and [25 %, 75 %] over {len(ad['seeds'])} seeds; GP RMSE against the "
+            "true friction over the training inputs). paper: simultaneous observer estimates, "
+            "kernel (40); delay_aligned: pairs shifted by the observer's lag 3/|s_O|; "
+            "smoothed: targets from a fixed-interval (RTS) smoother over the logged swing-up; "
+            "smoothed+basis: plus the explicit viscous + smoothed-Coulomb basis fitted jointly "
+            "with the GP (Rasmussen and Williams 2.7); true_curve: kernel (40) on the true "
+            "friction (upper bound); oracle: the true tau_R."]
+    tg, smo = ad.get("targets"), ad.get("smoother")
+    verdict = []
+    if tg:
+        verdict.append(
+            f"Best learned pipeline {sm['best_pipeline']}: "
+            f"{tg['best_below_observer_percent']:.1f} % below observer-based compensation "
+            f"(target 40 %: {'met' if tg['met_below_observer'] else 'NOT met'}), "
+            f"{tg['best_above_oracle_percent']:.1f} % above the oracle (target 25 %: "
+            f"{'met' if tg['met_near_oracle'] else 'NOT met'}).")
+    if smo:
+        verdict.append(
+            f"The smoother's tau_R has an RMS error of {fmt(smo['tau_rmse'])} rad/s^2 and a "
+            f"lag of {1e3 * smo['tau_lag_s']:.1f} ms against the truth; the observer's "
+            f"estimate {fmt(smo['observer_tau_rmse'])} rad/s^2 and "
+            f"{1e3 * smo['observer_tau_lag_s']:.1f} ms (medians).")
+    return (f"\n*{tt('What each ingredient of the learning does')}* {tt(text[0])}\n\n"
+            + table(cols, [[r[c] for c in cols] for r in rows], None, "7pt")
+            + f"\n{tt(' '.join(verdict))}\n\n")
 
 
 def stage_sweep(ctx: Context) -> Section:

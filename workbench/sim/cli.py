@@ -52,6 +52,9 @@ def register(sub) -> None:
     s.add_argument("--json", metavar="FILE", default=None,
                    help="JSON rows (default OUT/sweep.json)")
     s.add_argument("--no-progress", action="store_true", help="no progress bar")
+    s.add_argument("--pipelines", default="paper",
+                   help="comma-separated GP training pipelines, a dimension of their own "
+                        "(default paper; from paper,delay_aligned,smoothed,smoothed+basis)")
     s.set_defaults(func=run_sweep)
 
 
@@ -150,8 +153,9 @@ def run_sweep(args) -> int:
         if bad:
             raise OptionError(f"unknown sweep dimension(s) {bad}; expected from {list(DEFAULT_DIMS)}")
         dims = {d: DEFAULT_DIMS[d] for d in names}
+    pipelines = tuple(pl.strip() for pl in args.pipelines.split(",") if pl.strip())
     res = sweep(prm, seed=args.seed, n_seeds=args.seeds, dims=dims, n_train=args.n_train,
-                progress=not args.no_progress)
+                progress=not args.no_progress, pipelines=pipelines)
     out = Path(args.out)
     fig = plot_sweep(res, out / "sweep.png")
     table = res.table()

@@ -19,7 +19,7 @@ from typing import Any
 
 import numpy as np
 
-from workbench.errors import DomainError, InputTypeError, OptionError
+from workbench.errors import DataError, DomainError, InputTypeError, OptionError
 from workbench.gp.export import DEFAULT_LOOP_FORM, zero_loop_vector
 from workbench.model import symbolic
 from workbench.model.params import Parameters
@@ -599,6 +599,52 @@ def realistic_sensors(params: Parameters | None = None) -> Parameters:
     return _params(params).replace(**REALISTIC_SENSORS)
 
 
+def pipeline_data(pipeline: str, record, params: Parameters, smoothed=None):
+    """Training inputs, targets and kernel of one pipeline from a logged swing-up phase.
+
+    Parameters
+    ----------
+    pipeline : str
+        One of :data:`PIPELINES` or ``"true_curve"``.
+    record : mapping of str to array (N,)
+        The swing-up phase of the loop's record: ``alpha_dot_hat``, ``tau_hat`` (paper,
+        delay_aligned), ``alpha_m``, ``x_m``, ``u`` (smoothed pipelines), ``alpha_dot``,
+        ``tau_true`` (true_curve only).
+    params : Parameters
+    smoothed : array (N, 5), optional
+        Smoothed states to reuse.
+
+    Returns
+    -------
+    X, y : arrays (M,); kernel : str
+
+    Raises
+    ------
+    OptionError
+        Unknown pipeline.
+    """
+    from workbench.gp import observer_delay
+
+    if pipeline == "paper":
+        return np.asarray(record["alpha_dot_hat"]), np.asarray(record["tau_hat"]), "se"
+    if pipeline == "delay_aligned":
+        d = int(round(observer_delay(params) / params.design["sample_time"]))
+        X, y = np.asarray(record["alpha_dot_hat"]), np.asarray(record["tau_hat"])
+        if len(X) - d < 3:
+            raise DataError(f"{len(X)} swing-up samples are too few for a delay of {d} samples")
+        return X[:len(X) - d], y[d:], "se"
+    if pipeline in ("smoothed", "smoothed+basis"):
+        if smoothed is None:
+            from workbench.gp.smoother import smooth_record
+
+            smoothed = smooth_record(record["alpha_m"], record["x_m"], record["u"], params)[0]
+        return smoothed[:, 1], smoothed[:, 4], "se" if pipeline == "smoothed" else "se+basis"
+    if pipeline == "true_curve":
+        return np.asarray(record["alpha_dot"]), np.asarray(record["tau_true"]), "se"
+    raise OptionError(f"unknown training pipeline {pipeline!r}; expected one of "
+                      f"{list(PIPELINES) + ['true_curve']}")
+
+
 def train_pipeline(swingup_result: SimResult, params: Parameters, pipeline: str,
                    n_train: int = 300, seed: int = 0, n_restarts: int = 2, smoothed=None):
     """Fit the GP of one training pipeline (:data:`PIPELINES` or ``"true_curve"``).
@@ -622,27 +668,19 @@ def train_pipeline(swingup_result: SimResult, params: Parameters, pipeline: str,
     ------
     OptionError
         Unknown pipeline.
+    DataError
+        No swing-up phase to learn from.
     """
-    from workbench.gp import FrictionGP, observer_delay, train_gp
+    from workbench.gp import FrictionGP
 
-    if pipeline == "paper":
-        return train_gp(swingup_result, n_train=n_train, seed=seed, n_restarts=n_restarts)
-    if pipeline == "delay_aligned":
-        return train_gp(swingup_result, n_train=n_train, seed=seed, n_restarts=n_restarts,
-                        delay=observer_delay(params))
-    gp = FrictionGP(n_train=n_train, n_restarts=n_restarts, random_state=seed)
-    if pipeline in ("smoothed", "smoothed+basis"):
-        from workbench.gp.smoother import smooth_swingup
-
-        sm = smooth_swingup(swingup_result, params) if smoothed is None else smoothed
-        if pipeline == "smoothed+basis":
-            gp.kernel = "se+basis"
-        return gp.fit(sm.states[:, 1], sm.states[:, 4])
-    if pipeline == "true_curve":
-        sel = swingup_result.phase < 0.5
-        return gp.fit(swingup_result.states[sel, 1], swingup_result.record["tau_true"][sel])
-    raise OptionError(f"unknown training pipeline {pipeline!r}; expected one of "
-                      f"{list(PIPELINES) + ['true_curve']}")
+    sel = swingup_result.phase < 0.5
+    if sel.sum() < 10:
+        raise DataError(f"the run has {int(sel.sum())} swing-up samples, too few to learn from")
+    rec = {k: v[sel] for k, v in swingup_result.record.items()}
+    X, y, kernel = pipeline_data(pipeline, rec, params,
+                                 None if smoothed is None else smoothed.states)
+    return FrictionGP(kernel=kernel, n_train=n_train, n_restarts=n_restarts,
+                      random_state=seed).fit(X, y)
 
 
 def ablation(params: Parameters | None = None, seeds=(0,), n_train: int = 300,
@@ -797,5 +835,5 @@ def integration_check(params: Parameters, run: SimResult, trajectory: Trajectory
 
 
 __all__ = ["ABLATION_ROWS", "PIPELINES", "REALISTIC_SENSORS", "ReproduceResult", "ablation",
-           "ablation_table", "check_seed", "integration_check", "loop_for", "realistic_sensors",
+           "ablation_table", "check_seed", "pipeline_data", "integration_check", "loop_for", "realistic_sensors",
            "reproduce", "simulate_swingup", "train_pipeline", "track"]

@@ -207,8 +207,11 @@ def plot_sweep(sweep_result, path) -> Path:
         for mode in ("none", "observer", "gp"):
             med = [_median([r[f"max_{mode}"] for r in rows if r["value"] == v]) for v in vals]
             axes[0, j].plot(vals, 1e3 * np.array(med), "o-", color=_COLORS[mode], label=mode, ms=4)
-        red = [_median([r["reduction_percent"] for r in rows if r["value"] == v]) for v in vals]
-        axes[1, j].plot(vals, red, "s-", color="k", ms=4)
+        pls = tuple(getattr(sweep_result, "pipelines", ("paper",)))
+        for i, pl in enumerate(pls):
+            key = "reduction_percent" if len(pls) == 1 else f"reduction_percent:{pl}"
+            red = [_median([r[key] for r in rows if r["value"] == v]) for v in vals]
+            axes[1, j].plot(vals, red, "s-", color="k" if i == 0 else f"C{i}", ms=4, label=pl)
         axes[1, j].axhline(0, color="0.5", lw=0.8)
         axes[1, j].axhline(40, color="tab:red", lw=0.8, ls="--")
         from matplotlib.ticker import FixedLocator, NullLocator
@@ -226,6 +229,8 @@ def plot_sweep(sweep_result, path) -> Path:
     axes[0, 0].set_ylabel("max |y - y_d| [mm]")
     axes[1, 0].set_ylabel("GP vs observer: reduction [%]\n(dashed: paper's 40 %)")
     axes[0, 0].legend(fontsize=7)
+    if len(getattr(sweep_result, "pipelines", ())) > 1:
+        axes[1, 0].legend(fontsize=6, title="training pipeline", title_fontsize=6)
     fig.suptitle("Sweep: where the GP-based compensation helps (median over seeds)", fontsize=10)
     return _save(fig, path)
 

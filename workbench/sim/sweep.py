@@ -12,6 +12,10 @@ nominal values), for several noise seeds:
 
 For every point and seed: a swing-up run (the learning phase), a GP fitted to its
 observer estimates, and three tracking runs (none, observer, GP) with the same noise.
+``pipelines`` adds the training pipeline as a dimension of its own
+(:data:`~workbench.sim.experiment.PIPELINES`: paper, delay_aligned, smoothed,
+smoothed+basis): one GP and one GP tracking run per pipeline at every point, so each
+dimension shows where each ingredient matters.
 Runs of one kind are mapped over threads with :class:`~workbench.sim.loop.BatchRunner`;
 every GP enters in the Chebyshev loop form, so one compiled loop serves every run.
 """
@@ -45,7 +49,8 @@ UNITS = {"friction_scale": "friction scale [-]", "noise_std": "noise std [rad, m
          "s_O": "s_O [rad/s]", "speed": "trajectory speed [-]", "n_train": "GP points [-]",
          "epsilon": "epsilon [rad/s]"}
 LOG_SCALE = {"friction_scale": True, "noise_std": True, "n_train": True, "epsilon": True}
-_KEEP = ("y", "y_ref", "alpha_dot_hat", "tau_hat", "phase", "switch", "x")
+_KEEP = ("y", "y_ref", "alpha_dot_hat", "tau_hat", "phase", "switch", "x", "alpha_m", "x_m",
+         "u", "alpha_dot", "tau_true")
 
 
 @dataclass
@@ -60,7 +65,10 @@ class SweepResult:
         ``gp_rmse`` [rad/s^2] against the true friction, ``t_switch`` [s],
         ``swingup_status``, ``status`` (``"ok"`` or what failed, the swing-up
         included: after a swing-up that diverged or never handed over no GP is
-        trained and the GP errors are NaN).
+        trained and the GP errors are NaN). With several pipelines, also
+        ``max_gp:<pipeline>``, ``rms_gp:<pipeline>``, ``gp_rmse:<pipeline>`` and
+        ``reduction_percent:<pipeline>`` for each (the unsuffixed keys are the first
+        pipeline's).
     dims : dict of str to tuple
     seeds : list of int
     n_runs : int
@@ -76,6 +84,7 @@ class SweepResult:
     params_digest: str = ""
     units: dict[str, str] = field(default_factory=lambda: dict(UNITS))
     log_scale: dict[str, bool] = field(default_factory=lambda: dict(LOG_SCALE))
+    pipelines: tuple[str, ...] = ("paper",)
 
     def summary_rows(self) -> list[dict[str, Any]]:
         """Median over seeds per (dimension, value), formatted for a table."""
@@ -90,15 +99,18 @@ class SweepResult:
                     vals = [r[k] for r in rs if r[k] is not None and np.isfinite(r[k])]
                     return float(np.median(vals)) if vals else float("nan")
 
-                out.append({
+                row = {
                     "dimension": dim, "value": f"{v:g}",
                     "max none [mm]": f"{1e3 * med('max_none'):.3f}",
                     "max obs [mm]": f"{1e3 * med('max_observer'):.3f}",
                     "max GP [mm]": f"{1e3 * med('max_gp'):.3f}",
                     "GP vs obs [%]": f"{med('reduction_percent'):+.1f}",
                     "GP rmse [rad/s^2]": f"{med('gp_rmse'):.4f}",
-                    "ok": f"{sum(r['status'] == 'ok' for r in rs)}/{len(rs)}",
-                })
+                }
+                for pl in self.pipelines[1:]:
+                    row[f"{pl} vs obs [%]"] = f"{med('reduction_percent:' + pl):+.1f}"
+                row["ok"] = f"{sum(r['status'] == 'ok' for r in rs)}/{len(rs)}"
+                out.append(row)
         return out
 
     def table(self) -> str:
@@ -113,7 +125,7 @@ class SweepResult:
         return {"rows": self.rows, "summary": self.summary_rows(),
                 "dims": {k: list(v) for k, v in self.dims.items()}, "seeds": self.seeds,
                 "n_runs": self.n_runs, "runtime_s": self.runtime_s,
-                "params_digest": self.params_digest}
+                "params_digest": self.params_digest, "pipelines": list(self.pipelines)}
 
 
 def _scale_friction(prm: Parameters, k: float) -> Parameters:
@@ -172,7 +184,8 @@ def _check_values(dim: str, vals: Any) -> tuple[float, ...]:
 
 def sweep(params: Parameters | None = None, seed: int = 0, n_seeds: int = 3,
           dims: dict[str, Any] | None = None, n_train: int = 300, swingup_duration: float = 10.0,
-          batch: int = 16, n_threads: int = 2, progress: bool = True) -> SweepResult:
+          batch: int = 16, n_threads: int = 2, progress: bool = True,
+          pipelines=("paper",)) -> SweepResult:
     """Run the one-at-a-time sweep.
 
     Parameters
@@ -193,6 +206,9 @@ def sweep(params: Parameters | None = None, seed: int = 0, n_seeds: int = 3,
         Runs per mapped call and its threads.
     progress : bool
         Show a tqdm progress bar.
+    pipelines : sequence of str
+        Training pipelines (:data:`~workbench.sim.experiment.PIPELINES`); the first gives
+        the unsuffixed GP columns.
 
     Returns
     -------
@@ -211,6 +227,13 @@ def sweep(params: Parameters | None = None, seed: int = 0, n_seeds: int = 3,
         raise OptionError(f"n_seeds = {n_seeds!r} must be a positive integer")
     if isinstance(n_train, bool) or not isinstance(n_train, (int, np.integer)) or n_train < 3:
         raise OptionError(f"n_train = {n_train!r} must be an integer >= 3")
+    from workbench.sim.experiment import PIPELINES, pipeline_data
+
+    if isinstance(pipelines, str) or not hasattr(pipelines, "__iter__") \
+            or not list(pipelines) or any(pl not in PIPELINES for pl in pipelines):
+        raise OptionError(f"pipelines must be a non-empty sequence from {list(PIPELINES)}, "
+                          f"got {pipelines!r}")
+    pipelines = tuple(dict.fromkeys(pipelines))
     dims = dict(DEFAULT_DIMS if dims is None else dims)
     for d, vals in dims.items():
         if d not in DEFAULT_DIMS:
@@ -245,7 +268,8 @@ def sweep(params: Parameters | None = None, seed: int = 0, n_seeds: int = 3,
             sw_keys.append((key, s))
             sw_specs.append(_swingup_spec(prm, s, swingup_duration))
             sw_half.append(prm.plant["rail_length"] / 2)
-    bar = tqdm(total=len(sw_specs) + 3 * len(points) * len(seeds), desc="sweep runs",
+    bar = tqdm(total=len(sw_specs) + (2 + len(pipelines)) * len(points) * len(seeds),
+               desc="sweep runs",
                unit="run", disable=not progress, leave=False)
     sw_out = {}
     for i0 in range(0, len(sw_specs), batch):
@@ -254,14 +278,14 @@ def sweep(params: Parameters | None = None, seed: int = 0, n_seeds: int = 3,
         bar.update(len(res))
     ki = {k: i for i, k in enumerate(_KEEP)}
 
-    # ---- stage 2: GPs, one per learning run and training size
+    # ---- stage 2: GPs, one per learning run, training size and pipeline
     gps, gp_info = {}, {}
     for pt in points:
         prm, _speed, n_pt = variants[pt]
         n_here = n_pt or n_train
         for s in seeds:
             gkey = (key_of[pt], s, n_here)
-            if gkey in gps:
+            if gkey in gp_info:
                 continue
             R, k, msg = sw_out[(key_of[pt], s)]
             sel = R[ki["phase"]] < 0.5
@@ -274,20 +298,30 @@ def sweep(params: Parameters | None = None, seed: int = 0, n_seeds: int = 3,
                 info["swingup_status"] = "no_handover"
                 info["swingup_message"] = (f"no hand-over within {swingup_duration:g} s")
             # the paper learns from a completed swing-up only: no GP from a failed one
+            skip = None
             if info["swingup_status"] != "ok":
-                gps[gkey], gp_info[gkey] = None, {
-                    **info, "gp_rmse": float("nan"),
-                    "gp_skipped": f"not run (swing-up {info['swingup_status']})"}
+                skip = f"not run (swing-up {info['swingup_status']})"
+            elif sel.sum() < 10:
+                skip = f"not run ({int(sel.sum())} swing-up samples)"
+            if skip:
+                for pl in pipelines:
+                    gps[gkey + (pl,)] = None
+                    info["gp_rmse:" + pl] = float("nan")
+                gp_info[gkey] = {**info, "gp_rmse": float("nan"), "gp_skipped": skip}
                 continue
-            if sel.sum() < 3:
-                gps[gkey], gp_info[gkey] = None, {
-                    **info, "gp_rmse": float("nan"),
-                    "gp_skipped": f"not run ({int(sel.sum())} swing-up samples)"}
-                continue
-            gp = FrictionGP(n_train=n_here, n_restarts=0, random_state=s).fit(
-                R[ki["alpha_dot_hat"], sel], R[ki["tau_hat"], sel])
-            gps[gkey] = gp
-            gp_info[gkey] = {**info, "gp_rmse": gp.error_vs_true(prm)["rmse"]}
+            rec = {name: R[ki[name], sel] for name in _KEEP}
+            smoothed = None
+            if any(pl.startswith("smoothed") for pl in pipelines):
+                from workbench.gp.smoother import smooth_record
+
+                smoothed = smooth_record(rec["alpha_m"], rec["x_m"], rec["u"], prm)[0]
+            for pl in pipelines:
+                X, y, kernel = pipeline_data(pl, rec, prm, smoothed)
+                gp = FrictionGP(kernel=kernel, n_train=n_here, n_restarts=0,
+                                random_state=s).fit(X, y)
+                gps[gkey + (pl,)] = gp
+                info["gp_rmse:" + pl] = gp.error_vs_true(prm)["rmse"]
+            gp_info[gkey] = {**info, "gp_rmse": info["gp_rmse:" + pipelines[0]]}
 
     # ---- stage 3: tracking runs
     tr_specs, tr_half, tr_index, tr_form = [], [], [], []
@@ -296,13 +330,14 @@ def sweep(params: Parameters | None = None, seed: int = 0, n_seeds: int = 3,
         traj = paper_trajectory(prm, speed=speed)
         n_here = n_pt or n_train
         for s in seeds:
-            gp = gps[(key_of[pt], s, n_here)]
-            form, gvec = gp.loop_data() if gp is not None else \
-                (DEFAULT_LOOP_FORM, zero_loop_vector(DEFAULT_LOOP_FORM))
-            for mode in ("none", "observer", "gp"):
-                if mode == "gp" and gp is None:
+            runs = [("none", None), ("observer", None)] + [
+                ("gp:" + pl, gps[(key_of[pt], s, n_here, pl)]) for pl in pipelines]
+            for mode, gp in runs:
+                if mode.startswith("gp") and gp is None:
                     continue
-                tr_specs.append(_track_spec(prm, traj, s + 1, mode, gvec))
+                form, gvec = gp.loop_data() if gp is not None else \
+                    (DEFAULT_LOOP_FORM, zero_loop_vector(DEFAULT_LOOP_FORM))
+                tr_specs.append(_track_spec(prm, traj, s + 1, mode.split(":")[0], gvec))
                 tr_half.append(prm.plant["rail_length"] / 2)
                 tr_index.append((pt, s, mode))
                 tr_form.append(form)
@@ -333,27 +368,39 @@ def sweep(params: Parameters | None = None, seed: int = 0, n_seeds: int = 3,
             status = []
             if info["swingup_status"] != "ok":
                 status.append(f"swing-up {info['swingup_status']}: {info['swingup_message']}")
-            for mode in ("none", "observer", "gp"):
+            for mode in ("none", "observer") + tuple("gp:" + pl for pl in pipelines):
+                col = mode if len(pipelines) > 1 or not mode.startswith("gp") else "gp"
                 r = tr_out.get((pt, s, mode))
                 if r is None:
-                    row[f"max_{mode}"] = row[f"rms_{mode}"] = float("nan")
-                    status.append(f"{mode}: {info.get('gp_skipped', 'not run')}")
+                    row[f"max_{col}"] = row[f"rms_{col}"] = float("nan")
+                    status.append(f"{col}: {info.get('gp_skipped', 'not run')}")
                     continue
                 R, k, msg = r
                 e = R[ki["y"]] - R[ki["y_ref"]]
                 if k is not None:
-                    status.append(f"{mode}: {msg}")
-                    row[f"max_{mode}"] = row[f"rms_{mode}"] = float("nan")
+                    status.append(f"{col}: {msg}")
+                    row[f"max_{col}"] = row[f"rms_{col}"] = float("nan")
                 else:
-                    row[f"max_{mode}"] = float(np.abs(e).max())
-                    row[f"rms_{mode}"] = float(np.sqrt(np.mean(e ** 2)))
-            mo, mg = row["max_observer"], row["max_gp"]
-            row["reduction_percent"] = 100.0 * (mo - mg) / mo if np.isfinite(mo) and np.isfinite(mg) \
-                else float("nan")
+                    row[f"max_{col}"] = float(np.abs(e).max())
+                    row[f"rms_{col}"] = float(np.sqrt(np.mean(e ** 2)))
+            mo = row["max_observer"]
+            for pl in pipelines:
+                col = "gp:" + pl if len(pipelines) > 1 else "gp"
+                mg = row[f"max_{col}"]
+                red = 100.0 * (mo - mg) / mo if np.isfinite(mo) and np.isfinite(mg) \
+                    else float("nan")
+                if len(pipelines) > 1:
+                    row[f"reduction_percent:{pl}"] = red
+                    row[f"gp_rmse:{pl}"] = info.get("gp_rmse:" + pl, float("nan"))
+                if pl == pipelines[0]:
+                    row["reduction_percent"] = red
+                    if len(pipelines) > 1:
+                        row["max_gp"], row["rms_gp"] = row[f"max_{col}"], row[f"rms_{col}"]
             row["status"] = "ok" if not status else "; ".join(status)
             rows.append(row)
     return SweepResult(rows=rows, dims=dims, seeds=seeds, n_runs=len(sw_specs) + len(tr_specs),
-                       runtime_s=_time.perf_counter() - t0, params_digest=prm0.digest())
+                       runtime_s=_time.perf_counter() - t0, params_digest=prm0.digest(),
+                       pipelines=pipelines)
 
 
 def _noise(prm: Parameters, seed: int, n: int) -> np.ndarray:
