@@ -9,8 +9,13 @@ Measures, in this process:
 2. 1,000 closed-loop 12-s tracking runs (randomly varied friction, the three modes in
    turn, GP with 300 points) mapped over 2 threads;
 3. the whole ``workbench reproduce`` (swing-up, GP training, three tracking runs, the
-   alternative GP, the integration check, figures) in a fresh process, with a cold and a
-   warm compile cache.
+   alternative GP, the integration check, figures, the one-seed ablation) in a fresh
+   process, with a cold and a warm compile cache;
+4. the training-pipeline ablation: the RTS smoother over one swing-up (linear in the
+   run length) against the dense batch least-squares solution of the same problem on a
+   short stretch, and ``workbench reproduce --ablation-seeds 10`` in a fresh process
+   (target < 60 s), as a ratio against the per-step Python baseline for its 80
+   tracking runs.
 
 Run: ``/tmp/venv/bin/python benchmarks/bench_sim.py`` (add ``--quick`` for 200 batch runs).
 The baseline is the "obvious" implementation; it is a transcription of the model for
@@ -142,6 +147,25 @@ def main(argv=None) -> int:
           f"(target 1,000 runs < 120 s); {1e3 * t_batch / n_runs:.1f} ms per run; "
           f"ratio vs baseline {t_base * n_runs / t_batch:.0f}x; diverged {out['n_diverged']}")
 
+    # ---- smoother
+    from workbench.gp.smoother import batch_solution, discretise, rts_smooth, smooth_swingup
+    from workbench.gp.smoother import DEFAULT_Q, measurement_covariance
+
+    t_sm, sm = _best(lambda: smooth_swingup(sw, prm), repeat=3)
+    n_sw = sm.info["n_samples"]
+    print(f"RTS smoother over the swing-up ({n_sw} samples): {1e3 * t_sm:.0f} ms; tau_R rmse "
+          f"{sm.info['tau_rmse']:.4f} rad/s^2 (observer {sm.info['observer_tau_rmse']:.4f})")
+    n_short = 150
+    rec = sw.record
+    al, xm, u = rec["alpha_m"][:n_short], rec["x_m"][:n_short], rec["u"][:n_short]
+    Ad, Bd, Qd = discretise(prm, al, prm.design["sample_time"], DEFAULT_Q)
+    args_ = (Ad, Bd, Qd, u, np.column_stack([al, xm]), measurement_covariance(prm),
+             np.array([al[0], 0, xm[0], 0, 0]), np.diag([1e-6, 1, 1e-6, 1, 1]))
+    t_r, _o = _best(lambda: rts_smooth(*args_), repeat=3)
+    t_b, _o = _best(lambda: batch_solution(*args_), repeat=1)
+    print(f"  on {n_short} samples: RTS {1e3 * t_r:.1f} ms, dense batch least squares "
+          f"{1e3 * t_b:.0f} ms (ratio {t_b / t_r:.0f}x; the batch cost grows with N^3)")
+
     # ---- end to end
     if not args.no_reproduce:
         for label, cache in (("cold compile cache", tempfile.mkdtemp(prefix="wb_cache_")),
@@ -154,8 +178,17 @@ def main(argv=None) -> int:
             subprocess.run([sys.executable, "-m", "workbench.cli", "reproduce", "--out", outdir],
                            check=True, env=env, capture_output=True)
             t = time.perf_counter() - t0
-            print(f"workbench reproduce (fresh process, {label}, figures included): {t:.1f} s "
-                  f"(target < 20 s)")
+            print(f"workbench reproduce (fresh process, {label}, figures included, one-seed "
+                  f"ablation): {t:.1f} s (target < 20 s)")
+        outdir = tempfile.mkdtemp(prefix="wb_repro_")
+        t0 = time.perf_counter()
+        subprocess.run([sys.executable, "-m", "workbench.cli", "reproduce", "--out", outdir,
+                        "--ablation-seeds", "10"], check=True, capture_output=True)
+        t = time.perf_counter() - t0
+        print(f"workbench reproduce --ablation-seeds 10 (fresh process, warm cache, figures "
+              f"included): {t:.1f} s (target < 60 s); its 80 ablation tracking runs alone "
+              f"would take {80 * t_base:.0f} s with the baseline loop (ratio "
+              f"{80 * t_base / t:.1f}x for the whole command)")
     return 0
 
 
