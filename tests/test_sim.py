@@ -496,3 +496,98 @@ def test_tracking_batch_reports_seed_and_friction_factors(prm):
     assert np.all(np.abs(a["friction_factors"] - 1) <= 0.2)
     np.testing.assert_array_equal(a["friction_factors"], b["friction_factors"])
     np.testing.assert_allclose(a["max_errors"], b["max_errors"], rtol=0, atol=0)
+
+
+# ------------------------------------------------------- one plant (every entry point)
+def _with(prm, **effects):
+    out = prm.copy()
+    for name, vals in effects.items():
+        out.set_effect(name, vals)
+    return out
+
+
+def _open_loop(names, u, h, p, theta, n_sub=4):
+    from workbench.sim.rig import plant_step, rig_state_names
+
+    step = plant_step(tuple(names), n_sub)
+    X = np.zeros(len(rig_state_names(tuple(names))))
+    X[0] = 0.3
+    out = []
+    for uk in u:
+        X = step(X, uk, h, p, theta).full().ravel()
+        out.append(X[:4].copy())
+    return np.array(out)
+
+
+def test_rig_and_identification_share_one_plant_declaration():
+    from workbench.ident.model import pendulum_model
+    from workbench.model.plant import plant
+
+    names = ("joint_viscous", "actuator_second_order", "input_delay", "angle_offset")
+    assert pendulum_model(names).f is plant(names).f
+    assert pendulum_model(names).h is plant(names).h
+    assert pendulum_model(names).shift_index == plant(names).shift_index
+    assert plant(names).state_names[-1] == "actuator_second_order.z0"
+
+
+def test_rig_dead_time_is_the_exactly_shifted_zoh_input(prm):
+    # an integer dead time of 3 samples = the undelayed plant fed the input 3 samples late;
+    # 2.5 samples = the undelayed plant at half the sample time fed it 5 half-samples late
+    Ts = 1e-3
+    rng = np.random.default_rng(3)
+    u = rng.uniform(-0.3, 0.3, 60)
+    p = prm.vector()
+    ref_int = _open_loop((), np.concatenate([np.zeros(3), u[:-3]]), Ts, p, np.zeros(0))
+    got_int = _open_loop(("input_delay",), u, Ts, p, np.array([3 * Ts]))
+    np.testing.assert_allclose(got_int, ref_int, atol=1e-12)
+    u2 = np.repeat(u, 2)
+    ref_frac = _open_loop((), np.concatenate([np.zeros(5), u2[:-5]]), Ts / 2, p, np.zeros(0),
+                          n_sub=2)[1::2]
+    got_frac = _open_loop(("input_delay",), u, Ts, p, np.array([2.5 * Ts]))
+    np.testing.assert_allclose(got_frac, ref_frac, atol=1e-9)
+
+
+def test_rig_second_order_loop_lags_the_first_order_one(prm):
+    # a step command: the second-order loop starts from zero acceleration, so its
+    # carriage velocity trails (3)'s at first; both settle at the command
+    u = np.full(400, 0.2)
+    p = prm.vector()
+    first = _open_loop((), u, 1e-3, p, np.zeros(0))
+    second = _open_loop(("actuator_second_order",), u, 1e-3, p, np.array([0.02]))
+    assert np.all(second[:40, 3] < first[:40, 3])
+    np.testing.assert_allclose([first[-1, 3], second[-1, 3]], 0.2, atol=0.01)
+
+
+def test_closed_loop_truth_with_dead_time_second_order_and_sensor_effects(prm):
+    nominal = track(prm, compensation="none", seed=1)
+    truth = _with(prm, input_delay={"d": 0.003}, actuator_second_order={"T2": 0.003},
+                  angle_offset={"d_alpha": 0.01})
+    run = track(prm, compensation="none", seed=1, truth=truth)
+    assert run.ok and nominal.ok
+    # the sensors of the truth: the measured angle carries the encoder offset
+    np.testing.assert_allclose(np.median(run.measurements[:, 0] - run.states[:, 0]), 0.01,
+                               atol=1e-5)
+    # the controller still uses the nominal model, so the truth costs tracking accuracy
+    assert run.info["max_tracking_error"] > nominal.info["max_tracking_error"]
+    assert len(loop_for(tuple(truth.effects)).state_names) == 14 + 1 + 128
+
+
+def test_rig_refuses_a_dead_time_longer_than_its_buffer(prm):
+    truth = _with(prm, input_delay={"d": 0.2})
+    with pytest.raises(DomainError, match=r"effects.input_delay.d = 0.2 s.*below 0.128 s"):
+        track(prm, truth=truth)
+
+
+def test_reproduce_cli_accepts_dead_time_and_second_order_loop(tmp_path, prm):
+    from workbench.cli import main
+
+    f = tmp_path / "rig.toml"
+    f.write_text("[effects.joint_viscous]\nb = 2e-3\n[effects.input_delay]\nd = 0.002\n"
+                 "[effects.actuator_second_order]\nT2 = 0.002\n")
+    rc = main(["reproduce", "--params", str(f), "--out", str(tmp_path / "o"), "--no-figures",
+               "--no-integration-check", "--n-train", "100"])
+    assert rc == 0
+    import json
+
+    sm = json.loads((tmp_path / "o" / "reproduce.json").read_text())
+    assert set(sm["status"]) == {"none", "observer", "gp"} and sm["status"]["none"] == "ok"

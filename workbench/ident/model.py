@@ -5,8 +5,8 @@ A :class:`GreyBoxModel` is declared by a few CasADi functions: the state derivat
 inputs and outputs, the nominal parameters ``p`` and the effect parameters ``theta``
 (the points where effects enter). :func:`pendulum_model` declares the paper's pendulum
 on the velocity-controlled carriage (5) with any set of effects of
-:mod:`workbench.model.effects`, built on :func:`workbench.model.symbolic.rhs` and
-:func:`workbench.model.symbolic.joint_torque` (no second copy of the equations).
+:mod:`workbench.model.effects`; it wraps the one plant declaration
+:func:`workbench.model.plant.plant` that the simulated rig uses too.
 
 :func:`point_mass_equivalent` maps a physical pendulum (mass, centre-of-mass distance,
 inertia) onto the point-mass model through its effective length.
@@ -20,9 +20,8 @@ from functools import lru_cache
 import casadi as ca
 
 from workbench.errors import ParameterError
-from workbench.model.effects import get_effect
 from workbench.model.params import PARAM_NAMES, Parameters
-from workbench.model.symbolic import STATE_NAMES, joint_torque, rhs, symbols
+from workbench.model.plant import plant
 
 
 @dataclass(frozen=True)
@@ -93,50 +92,11 @@ def pendulum_model(effect_names) -> GreyBoxModel:
 
 @lru_cache(maxsize=None)
 def _pendulum_model(names: tuple[str, ...]) -> GreyBoxModel:
-    effs = [get_effect(n) for n in names]
-    s = symbols()
-    layout = tuple((n, ps.name) for n, e in zip(names, effs) for ps in e.params)
-    theta = ca.SX.sym("theta", len(layout))
-
-    def th(name):
-        return {pn: theta[i] for i, (en, pn) in enumerate(layout) if en == name}
-
-    n_extra = sum(e.n_states for e in effs)
-    z = ca.SX.sym("z", n_extra)
-    X4 = s.X
-    Xa = ca.vertcat(X4, z)
-    pd = {n: s.p[i] for i, n in enumerate(PARAM_NAMES)}
-    for n, e in zip(names, effs):
-        if e.entry == "parameters":
-            pd = e.modify_params(pd, th(n))
-    p_eff = ca.vertcat(*[pd[n] for n in PARAM_NAMES])
-    # joint torques through the shared symbolic function (it skips other entries)
-    tau = joint_torque(names)(s.alpha, s.alpha_dot, theta)
-    u_eff = s.u
-    zdots = []
-    k = 0
-    for n, e in zip(names, effs):
-        if e.entry == "command":
-            zk = z[k:k + e.n_states]
-            u_eff, zd = e.command(u_eff, X4, zk, pd, th(n))
-            zdots.append(zd)
-            k += e.n_states
-    xdot4 = rhs()(X4, u_eff, -tau / (pd["m"] * pd["a"] ** 2), p_eff)
-    xdot = ca.vertcat(xdot4, *zdots) if zdots else xdot4
-    al, xx = s.alpha, s.x
-    for n, e in zip(names, effs):
-        if e.entry == "measurement":
-            al, xx = e.measure(al, xx, th(n))
-    f = ca.Function("f", [Xa, s.u, s.p, theta], [xdot], ["X", "u", "p", "theta"], ["Xdot"])
-    h = ca.Function("h", [Xa, s.p, theta], [ca.vertcat(al, xx)], ["X", "p", "theta"], ["y"])
-    shift = [i for i, (en, pn) in enumerate(layout) if get_effect(en).entry == "input_signal"]
-    if len(shift) > 1:
-        raise ParameterError(f"at most one input time shift per model; got "
-                             f"{[layout[i] for i in shift]}")
-    extra_names = tuple(f"{n}.z{j}" for n, e in zip(names, effs) for j in range(e.n_states))
-    return GreyBoxModel(f=f, h=h, state_names=STATE_NAMES + extra_names, input_names=("u",),
+    # the one plant declaration (workbench.model.plant) serves the rig and identification
+    pl = plant(names)
+    return GreyBoxModel(f=pl.f, h=pl.h, state_names=pl.state_names, input_names=("u",),
                         output_names=("alpha", "x"), param_names=PARAM_NAMES,
-                        theta_layout=layout, shift_index=shift[0] if shift else None,
+                        theta_layout=pl.theta_layout, shift_index=pl.shift_index,
                         effects=names)
 
 

@@ -9,8 +9,9 @@ A user adds an effect by subclassing :class:`Effect` and calling
 :func:`register_effect`, or, for a joint torque, by decorating one small function with
 :func:`joint_torque_effect`. Effects enter the model at one of the points in
 :data:`ENTRIES` (joint torque, nominal parameters, input path, input signal,
-measurement); :mod:`workbench.ident.model` assembles them into a simulation model.
-:func:`workbench.model.symbolic.plant_rhs` uses only the joint-torque effects.
+measurement).
+:func:`workbench.model.plant.plant` assembles all of them into the one plant that the
+simulated rig and the identification share.
 """
 
 from __future__ import annotations

@@ -221,7 +221,7 @@ def _plant_rhs_cached(names: tuple[str, ...]) -> ca.Function:
         raise ParameterError(
             "plant_rhs applies joint-torque effects only; "
             + ", ".join(f"{n!r} enters at {e!r}" for n, e in other)
-            + ": use workbench.ident.pendulum_model for models with these effects")
+            + ": use workbench.model.plant.plant (every entry point) for these effects")
     s = symbols()
     tau_fn = _joint_torque_cached(names)
     theta = ca.SX.sym("theta", tau_fn.size1_in(2))

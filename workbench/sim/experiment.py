@@ -123,9 +123,11 @@ def _result(params: Parameters, S: np.ndarray, R: np.ndarray, k_fail, msg: str, 
     return res
 
 
-def _run(params, loop: ClosedLoop, s0, W, mode, gpvec, settings, check_fall=True):
+def _run(params, loop: ClosedLoop, s0, W, mode, gpvec, settings, check_fall=True, truth=None):
+    from workbench.sim.rig import plant_vector
+
     p = params.vector()
-    theta = np.asarray(symbolic.effect_vector(params), dtype=float)
+    theta = plant_vector(params if truth is None else truth)   # the rig's plant: the truth
     q = settings_vector(params, mode, **settings)
     S, R, k, msg = loop.run(s0, W, p, theta, q, gpvec, params.plant["rail_length"] / 2,
                             check_fall)
@@ -158,7 +160,7 @@ def swingup_samples(duration: Any, Ts: float) -> int:
 
 def simulate_swingup(params: Parameters | None = None, seed: int = 0, duration: float = 12.0,
                      compensation: str = "observer", gp=None, n_sub: int = 2,
-                     **settings: float) -> SimResult:
+                     truth: Parameters | None = None, **settings: float) -> SimResult:
     """Energy-based swing-up from alpha(0) = -pi, alpha_dot(0) = 0, then hand-over.
 
     The swing-up law is :func:`workbench.design.swingup.swingup_rail` (derived energy
@@ -181,6 +183,9 @@ def simulate_swingup(params: Parameters | None = None, seed: int = 0, duration: 
         Needed for ``compensation="gp"``.
     n_sub : int
         Plant RK4 sub-steps per sample, an integer >= 1 (OptionError otherwise).
+    truth : Parameters, optional
+        The simulated rig's plant (parameters and every effect) when it differs from the
+        design model ``params`` the controller and observer use (default: ``params``).
     **settings
         Loop settings by name (:data:`~workbench.sim.loop.OVERRIDE_RANGES`), e.g.
         ``energy_margin=0.1``, ``rail_omega=0.8``, ``kick_accel=3.0``.
@@ -197,13 +202,14 @@ def simulate_swingup(params: Parameters | None = None, seed: int = 0, duration: 
     Ts = prm.design["sample_time"]
     n = swingup_samples(duration, Ts)
     gp_form, gpvec = _gp_data(gp, mode)
-    loop = loop_for(tuple(prm.effects), gp_form, n_sub)
+    tru = prm if truth is None else _params(truth)
+    loop = loop_for(tuple(tru.effects), gp_form, n_sub)
     W = _noise(prm, seed, n)
     s0 = np.zeros(len(STATE_LAYOUT))
     s0[STATE_LAYOUT.index("alpha")] = -math.pi
     s0[STATE_LAYOUT.index("alpha_hat")] = -math.pi
     t0 = _time.perf_counter()
-    S, R, k, msg, q = _run(prm, loop, s0, W, mode, gpvec, settings)
+    S, R, k, msg, q = _run(prm, loop, s0, W, mode, gpvec, settings, truth=tru)
     res = _result(prm, S, R, k, msg, mode, seed, {"kind": "swingup", "n_sub": int(n_sub),
                                                   "loop_settings": q, "loop_id": id(loop.fn)})
     res.info["runtime_s"] = _time.perf_counter() - t0
@@ -259,7 +265,8 @@ def _swingup_info(prm: Parameters, res: SimResult) -> None:
 # --------------------------------------------------------------- tracking
 def track(params: Parameters | None = None, trajectory: Trajectory | None = None,
           compensation: str = "none", gp=None, seed: int = 0, n_sub: int = 2,
-          initial_state=None, loop: ClosedLoop | None = None, **settings: float) -> SimResult:
+          initial_state=None, loop: ClosedLoop | None = None, truth: Parameters | None = None,
+          **settings: float) -> SimResult:
     """Track a desired output trajectory from the upright rest position.
 
     Parameters
@@ -283,6 +290,9 @@ def track(params: Parameters | None = None, trajectory: Trajectory | None = None
     loop : ClosedLoop, optional
         Use this loop (e.g. an uncompiled one) instead of the cached compiled
         :func:`loop_for`; its GP form must match the GP's, and ``n_sub`` is the loop's.
+    truth : Parameters, optional
+        The simulated rig's plant when it differs from the design model ``params``
+        (default: ``params``).
     **settings
         Loop settings by name (:data:`~workbench.sim.loop.OVERRIDE_RANGES`).
 
@@ -310,12 +320,13 @@ def track(params: Parameters | None = None, trajectory: Trajectory | None = None
         raise DomainError(f"trajectory sample time {traj.sample_time!r} s differs from "
                           f"design.sample_time = {Ts!r} s")
     gp_form, gpvec = _gp_data(gp, mode)
+    tru = prm if truth is None else _params(truth)
     if loop is None:
-        loop = loop_for(tuple(prm.effects), gp_form, n_sub)
+        loop = loop_for(tuple(tru.effects), gp_form, n_sub)
     elif not isinstance(loop, ClosedLoop) or loop.gp_form != tuple(gp_form) \
-            or loop.effect_names != tuple(prm.effects):
+            or loop.effect_names != tuple(tru.effects):
         raise OptionError(f"loop {loop!r} does not match the GP form {gp_form} and the "
-                          f"effects {tuple(prm.effects)}")
+                          f"effects {tuple(tru.effects)}")
     n_sub = loop.n_sub
     n = len(traj.time)
     W = _noise(prm, seed, n)
@@ -330,7 +341,7 @@ def track(params: Parameters | None = None, trajectory: Trajectory | None = None
     s0[STATE_LAYOUT.index("phase")] = 1.0
     s0[STATE_LAYOUT.index("t_switch")] = -1e3     # hand-over blend long finished
     t0 = _time.perf_counter()
-    S, R, k, msg, q = _run(prm, loop, s0, W, mode, gpvec, settings)
+    S, R, k, msg, q = _run(prm, loop, s0, W, mode, gpvec, settings, truth=tru)
     res = _result(prm, S, R, k, msg, mode, seed,
                   {"kind": "tracking", "n_sub": int(n_sub), "speed": traj.speed,
                    "loop_settings": q, "gp_form": gp_form, "loop_id": id(loop.fn)})

@@ -43,9 +43,11 @@ from workbench.sim.controller import (
 )
 from workbench.sim.observer import observer_step
 from workbench.sim.planner import smoothstep
-from workbench.sim.rig import check_count, plant_step, quantise
+from workbench.model.plant import plant
+from workbench.sim.rig import DELAY_CAPACITY, check_count, plant_step, quantise, rig_state_names
 
-#: Carried state of the loop (the mapaccum accumulator).
+#: Carried state of the loop (the mapaccum accumulator). The truth plant's own states
+#: (effect states, the dead-time buffer; :func:`loop_state_names`) follow these 14.
 STATE_LAYOUT: tuple[str, ...] = (
     "alpha", "alpha_dot", "x", "x_dot",                                     # truth
     "alpha_hat", "alpha_dot_hat", "x_hat", "x_dot_hat", "tau_hat",          # observer
@@ -77,8 +79,15 @@ def _idx(layout, name):
     return layout.index(name)
 
 
+def loop_state_names(effect_names, delay_capacity: int = DELAY_CAPACITY) -> tuple[str, ...]:
+    """Names of the loop state: :data:`STATE_LAYOUT`, then the truth plant's extra states
+    (``truth.<name>``, :func:`workbench.sim.rig.rig_state_names` beyond the first 4)."""
+    extra = rig_state_names(effect_names, delay_capacity)[4:]
+    return STATE_LAYOUT + tuple(f"truth.{n}" for n in extra)
+
+
 def step_function(effect_names: tuple[str, ...], gp_form: tuple[str, int] = DEFAULT_LOOP_FORM,
-                  n_sub: int = 2) -> ca.Function:
+                  n_sub: int = 2, delay_capacity: int = DELAY_CAPACITY) -> ca.Function:
     """``loop_step(s, w, p, theta, q, gp) -> (s_next, r)``: one sample of the closed loop.
 
     Parameters
@@ -90,29 +99,37 @@ def step_function(effect_names: tuple[str, ...], gp_form: tuple[str, int] = DEFA
         ``("cheb", K)`` (default) or ``("kernel", n)``.
     n_sub : int
         RK4 sub-steps of the plant per sample.
+    delay_capacity : int
+        Past commands the rig keeps for a dead time (:func:`workbench.sim.rig.plant_step`).
 
     Notes
     -----
-    Shapes: s (14,) :data:`STATE_LAYOUT`, w (6,) :data:`INPUT_LAYOUT`, p (7,),
-    theta (n_theta,), q :data:`SETTINGS_LAYOUT`, gp (size of the form); r
-    :data:`RECORD_LAYOUT`.
+    Shapes: s :func:`loop_state_names` (14 plus the truth's extra states), w (6,)
+    :data:`INPUT_LAYOUT`, p (7,) the design parameters of the controller and the
+    observer, theta the truth plant's ``[p_true (7), effect parameters]``
+    (:func:`workbench.sim.rig.plant_vector`), q :data:`SETTINGS_LAYOUT`, gp (size of the
+    form); r :data:`RECORD_LAYOUT`. The plant is the truth (every effect); the
+    controller and the observer use the nominal model (5) with ``p``.
 
     Raises
     ------
     OptionError
         ``n_sub`` is not an integer >= 1.
     """
-    return _step_function(tuple(effect_names), tuple(gp_form), check_count(n_sub, "n_sub"))
+    return _step_function(tuple(effect_names), tuple(gp_form), check_count(n_sub, "n_sub"),
+                          check_count(delay_capacity, "delay_capacity"))
 
 
 @lru_cache(maxsize=None)
-def _step_function(effect_names, gp_form, n_sub) -> ca.Function:
+def _step_function(effect_names, gp_form, n_sub, delay_capacity) -> ca.Function:
     f = functions()
-    jt = symbolic.joint_torque(effect_names)
-    s = ca.SX.sym("s", len(STATE_LAYOUT))
+    pl = plant(effect_names)
+    n_s = len(loop_state_names(effect_names, delay_capacity))
+    s = ca.SX.sym("s", n_s)
     w = ca.SX.sym("w", len(INPUT_LAYOUT))
     p = ca.SX.sym("p", 7)
-    theta = ca.SX.sym("theta", jt.size1_in(2))
+    theta = ca.SX.sym("theta", 7 + pl.n_theta)
+    p_true, th_true = theta[:7], theta[7:]
     q = ca.SX.sym("q", len(SETTINGS_LAYOUT))
     gp_fn = loop_function(tuple(gp_form))
     gp = ca.SX.sym("gp", gp_fn.size1_in(1))
@@ -120,19 +137,21 @@ def _step_function(effect_names, gp_form, n_sub) -> ca.Function:
     S = {n: s[i] for i, n in enumerate(STATE_LAYOUT)}
 
     X = s[0:4]
+    X_rig = ca.vertcat(X, s[len(STATE_LAYOUT):])     # truth state incl. its extra states
     xh = s[4:9]
     t = S["t"]
     phase = S["phase"]
-    # 1. measurement
-    alpha_m = quantise(X[0] + w[0], Q["quant_alpha"])
-    x_m = quantise(X[2] + w[1], Q["quant_x"])
+    # 1. measurement (the truth's sensors, then noise and quantisation)
+    y_sens = pl.h(X_rig[:pl.nx], p_true, th_true)
+    alpha_m = quantise(y_sens[0] + w[0], Q["quant_alpha"])
+    x_m = quantise(y_sens[1] + w[1], Q["quant_x"])
     # 2. wrapping and schedule
     shift = alpha_m - wrap_angle(alpha_m)
     al_w = alpha_m - shift
     xh_w = ca.vertcat(xh[0] - shift, xh[1], xh[2], xh[3])
     al_s = ca.fmin(ca.fmax(al_w, -Q["alpha_clip"]), Q["alpha_clip"])
     # 3. disturbance sources and the filtered derivative
-    tau_true = symbolic.disturbance_acceleration()(jt(X[0], X[1], theta), p)
+    tau_true = pl.tau_R(X_rig[:pl.nx], p_true, th_true)
     tau_gp = gp_fn(xh[1], gp)
     tau = select(Q["mode"], [0, xh[4], tau_gp, tau_true])
     dtau, z_next = derivative_filter(tau, S["z_filter"], Q["Ts"], Q["Tf"])
@@ -160,10 +179,10 @@ def _step_function(effect_names, gp_form, n_sub) -> ca.Function:
     u_un = ca.if_else(phase_n > 0.5, u_sw + beta * (u_tr - u_sw), u_sw)
     u = ca.fmin(ca.fmax(u_un, -Q["u_max"]), Q["u_max"])
     # 5. plant (truth) and observer over the sample, u held
-    X_n = plant_step(effect_names, n_sub)(X, u, Q["Ts"], p, theta)
+    X_n = plant_step(effect_names, n_sub, delay_capacity)(X_rig, u, Q["Ts"], p_true, th_true)
     xh_n = observer_step()(xh, u, alpha_m, x_m, Q["Ts"], p)
-    s_next = ca.vertcat(X_n, xh_n, z_next, phase_n, t + Q["Ts"], t_sw, y_off)
-    y_true = symbolic.output()(X, p)
+    s_next = ca.vertcat(X_n[0:4], xh_n, z_next, phase_n, t + Q["Ts"], t_sw, y_off, X_n[4:])
+    y_true = symbolic.output()(X, p_true)
     rec = ca.vertcat(X, xh, u, u_un, y_true, ref[0], tau_true, tau_gp, tau, dtau,
                      u_fb, u_ff, u_dc, alpha_m, x_m, E_rel, phase_n, v_E, v_rail, v_kick,
                      switch)
@@ -179,10 +198,12 @@ CHUNK_METHODS: tuple[str, ...] = ("unroll", "mapaccum")
 
 
 def chunk_function(effect_names: tuple[str, ...], gp_form: tuple[str, int], n_sub: int, chunk: int,
-                   compile_: bool = True, method: str = "unroll") -> ca.Function:
+                   compile_: bool = True, method: str = "unroll",
+                   delay_capacity: int = DELAY_CAPACITY) -> ca.Function:
     """``loop_chunk(s0, W, p, theta, q, gp) -> (S, R)``: ``chunk`` samples, compiled.
 
-    W is (6, chunk), S (14, chunk) the states after each sample, R (n_rec, chunk).
+    W is (6, chunk), S (n_s, chunk) the states after each sample (n_s of
+    :func:`loop_state_names`), R (n_rec, chunk).
 
     Raises
     ------
@@ -190,14 +211,16 @@ def chunk_function(effect_names: tuple[str, ...], gp_form: tuple[str, int], n_su
         ``n_sub`` or ``chunk`` is not an integer >= 1, or an unknown ``method``.
     """
     return _chunk_function(tuple(effect_names), tuple(gp_form), check_count(n_sub, "n_sub"),
-                           check_count(chunk, "chunk"), bool(compile_), method)
+                           check_count(chunk, "chunk"), bool(compile_), method,
+                           check_count(delay_capacity, "delay_capacity"))
 
 
 @lru_cache(maxsize=None)
-def _chunk_function(effect_names, gp_form, n_sub, chunk, compile_, method) -> ca.Function:
+def _chunk_function(effect_names, gp_form, n_sub, chunk, compile_, method,
+                    delay_capacity) -> ca.Function:
     from workbench.errors import OptionError
 
-    step = step_function(effect_names, gp_form, n_sub)
+    step = step_function(effect_names, gp_form, n_sub, delay_capacity)
     s0 = ca.MX.sym("s0", step.size1_in(0))
     W = ca.MX.sym("W", step.size1_in(1), chunk)
     ins = [ca.MX.sym(step.name_in(i), step.size1_in(i)) for i in range(2, 6)]
@@ -336,18 +359,49 @@ class ClosedLoop:
         Compile the chunk to C (False: CasADi's virtual machine).
     method : {"unroll", "mapaccum"}
         How the chunk is built (:data:`CHUNK_METHODS`).
+    delay_capacity : int
+        Past commands the rig keeps for a dead time.
+
+    Attributes
+    ----------
+    state_names : tuple of str
+        :func:`loop_state_names`; an initial state of only the 14 entries of
+        :data:`STATE_LAYOUT` is extended with zeros (the truth's extra states at rest).
     """
 
     def __init__(self, effect_names, gp_form: tuple[str, int] = DEFAULT_LOOP_FORM, n_sub: int = 2,
-                 chunk: int = 250, compile_: bool = True, method: str = "unroll"):
+                 chunk: int = 250, compile_: bool = True, method: str = "unroll",
+                 delay_capacity: int = DELAY_CAPACITY):
         self.effect_names = tuple(effect_names)
         self.gp_form = (str(gp_form[0]), int(gp_form[1]))
         self.n_sub = check_count(n_sub, "n_sub")
         self.chunk = check_count(chunk, "chunk")
-        self.step = step_function(self.effect_names, self.gp_form, self.n_sub)
+        self.delay_capacity = check_count(delay_capacity, "delay_capacity")
+        self.state_names = loop_state_names(self.effect_names, self.delay_capacity)
+        self.step = step_function(self.effect_names, self.gp_form, self.n_sub,
+                                  self.delay_capacity)
         self.method = method
         self.fn = chunk_function(self.effect_names, self.gp_form, self.n_sub, self.chunk, compile_,
-                                 method)
+                                 method, self.delay_capacity)
+
+    def initial_state(self, s0) -> np.ndarray:
+        """``s0`` extended to the full loop state (the truth's extra states at 0).
+
+        Raises
+        ------
+        DomainError
+            ``s0`` has neither 14 entries nor the full length.
+        """
+        from workbench.errors import DomainError
+
+        s0 = np.asarray(s0, dtype=float).reshape(-1)
+        n = len(self.state_names)
+        if s0.size == n:
+            return s0.copy()
+        if s0.size != len(STATE_LAYOUT):
+            raise DomainError(f"initial loop state has {s0.size} entries; expected "
+                              f"{len(STATE_LAYOUT)} or {n} ({self.effect_names})")
+        return np.concatenate([s0, np.zeros(n - s0.size)])
 
     def __repr__(self) -> str:
         return (f"ClosedLoop(effects={self.effect_names}, gp_form={self.gp_form}, "
@@ -374,9 +428,9 @@ class ClosedLoop:
         # chunk c occupies the contiguous block [c] (column-major (rows, C) per chunk)
         Wb = np.zeros((nchunks, C, W.shape[0]))
         Wb.reshape(nchunks * C, W.shape[0])[:N] = W.T
-        Sb = np.zeros((nchunks, C, len(STATE_LAYOUT)))
+        s = self.initial_state(s0)
+        Sb = np.zeros((nchunks, C, s.size))
         Rb = np.zeros((nchunks, C, len(RECORD_LAYOUT)))
-        s = np.array(s0, dtype=float)
         consts = [np.ascontiguousarray(v, dtype=float).reshape(-1) for v in (p, theta, q, gp)]
         buf, call = self.fn.buffer()
         buf.set_arg(0, memoryview(s))
@@ -429,7 +483,8 @@ class BatchRunner:
         Parameters
         ----------
         specs : list of dict
-            Keys ``s0`` (14,), ``W`` (6, N_i), ``p``, ``theta``, ``q``, ``gp``. Runs of
+            Keys ``s0`` (14,), ``W`` (6, N_i), ``p``, ``theta`` (the truth's
+            :func:`~workbench.sim.rig.plant_vector`), ``q``, ``gp``. Runs of
             different lengths may share a batch (sort by length for efficiency).
         rail_half : float or sequence of float
             Rail half-length per run [m].
@@ -463,11 +518,11 @@ class BatchRunner:
             Wsp = np.asarray(sp["W"], dtype=float)
             Wfull[:Wsp.shape[1]] = Wsp.T
             Wb[:, b] = Wfull.reshape(nchunks, C, -1)
-        s = np.ascontiguousarray(np.stack([np.asarray(sp["s0"], float) for sp in allr]))
+        s = np.ascontiguousarray(np.stack([self.loop.initial_state(sp["s0"]) for sp in allr]))
         consts = [np.ascontiguousarray(np.stack([np.asarray(sp[k], float).reshape(-1)
                                                  for sp in allr]))
                   for k in ("p", "theta", "q", "gp")]
-        Sc = np.zeros((B, C, len(STATE_LAYOUT)))
+        Sc = np.zeros((B, C, s.shape[1]))
         Rb = np.zeros((nchunks, B, C, len(RECORD_LAYOUT)))
         buf, call = self.fn.buffer()
         buf.set_arg(0, memoryview(s.reshape(-1)))
@@ -583,5 +638,5 @@ def settings_vector(params, mode: str, /, **overrides: float) -> np.ndarray:
     return np.array([vals[n] for n in SETTINGS_LAYOUT], dtype=float)
 
 
-__all__ = ["BatchRunner", "ClosedLoop", "INPUT_LAYOUT", "RECORD_LAYOUT", "OVERRIDE_RANGES", "SETTINGS_LAYOUT", "STATE_LAYOUT",
+__all__ = ["BatchRunner", "ClosedLoop", "INPUT_LAYOUT", "loop_state_names", "RECORD_LAYOUT", "OVERRIDE_RANGES", "SETTINGS_LAYOUT", "STATE_LAYOUT",
            "SimResult", "chunk_function", "settings_vector", "step_function"]

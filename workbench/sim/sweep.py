@@ -31,6 +31,7 @@ from workbench.model import symbolic
 from workbench.model.params import Parameters
 from workbench.sim.experiment import check_seed
 from workbench.sim.loop import STATE_LAYOUT, BatchRunner, ClosedLoop, settings_vector
+from workbench.sim.rig import plant_vector
 from workbench.sim.planner import paper_trajectory
 
 DEFAULT_DIMS: dict[str, tuple[float, ...]] = {
@@ -370,7 +371,7 @@ def _swingup_spec(prm: Parameters, seed: int, duration: float) -> dict:
     s0[STATE_LAYOUT.index("alpha")] = -math.pi
     s0[STATE_LAYOUT.index("alpha_hat")] = -math.pi
     return {"s0": s0, "W": _noise(prm, seed, n), "p": prm.vector(),
-            "theta": np.asarray(symbolic.effect_vector(prm), float),
+            "theta": plant_vector(prm),
             "q": settings_vector(prm, "observer"), "gp": zero_loop_vector(DEFAULT_LOOP_FORM)}
 
 
@@ -382,7 +383,7 @@ def _track_spec(prm: Parameters, traj, seed: int, mode: str, gvec: np.ndarray) -
     s0[STATE_LAYOUT.index("phase")] = 1.0
     s0[STATE_LAYOUT.index("t_switch")] = -1e3
     return {"s0": s0, "W": W, "p": prm.vector(),
-            "theta": np.asarray(symbolic.effect_vector(prm), float),
+            "theta": plant_vector(prm),
             "q": settings_vector(prm, mode), "gp": gvec}
 
 
