@@ -21,6 +21,7 @@ COMMAND_MODULES = (
     "workbench.verify.cli",     # verify, audit
     "workbench.certify.cli",    # certify, check-certificate
     "workbench.sim.cli",        # reproduce, sweep
+    "workbench.robust.cli",     # robustness, montecarlo
     "workbench.ident.cli",      # diagnose
     "workbench.report.cli",     # report
 )

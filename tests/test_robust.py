@@ -1,0 +1,102 @@
+"""Robustness: linearised margins (python-control) and margins found in simulation."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import control as ct
+import numpy as np
+import pytest
+
+from workbench.errors import DomainError, OptionError
+from workbench.model.params import Parameters
+from workbench.robust.linear import (
+    closed_loop_stable, delay_margin, lag_margin, linear_delay_margins, loop_transfer,
+)
+
+
+@pytest.fixture(scope="module")
+def prm():
+    return Parameters.default()
+
+
+def test_delay_margin_of_an_integrator_is_quarter_period():
+    # L = k/s: crossover at k, phase margin 90 deg, delay margin (pi/2)/k
+    d = delay_margin(ct.tf([5.0], [1.0, 0.0]))
+    np.testing.assert_allclose(d["delay_margin_s"], math.pi / 2 / 5.0, rtol=1e-6)
+    np.testing.assert_allclose(d["crossover_rad_s"], 5.0, rtol=1e-6)
+
+
+def test_linearised_loops_have_the_designed_poles(prm):
+    s_R, s_O = prm.design["s_R"], prm.design["s_O"]
+    for alpha in (0.0, 0.5):
+        sf = ct.poles(ct.feedback(loop_transfer(alpha, prm, "state_feedback"), 1))
+        np.testing.assert_allclose(sf.real, s_R, atol=0.05)
+        ob = np.sort(ct.poles(ct.feedback(loop_transfer(alpha, prm, "observer"), 1)).real)
+        Tf = prm.design["derivative_filter"]
+        # separation: 4 at s_R, 5 at s_O, the derivative filter at -1/T_f
+        np.testing.assert_allclose(ob, np.sort([s_R] * 4 + [s_O] * 5 + [-1 / Tf]), atol=0.2)
+
+
+@pytest.mark.parametrize("loop", ["state_feedback", "none", "observer"])
+def test_delay_margin_separates_stable_from_unstable_with_a_pade_delay(prm, loop):
+    dm = delay_margin(loop_transfer(0.0, prm, loop))["delay_margin_s"]
+    for factor, stable in ((0.9, True), (1.1, False)):
+        num, den = ct.pade(factor * dm, 9)
+        L = ct.series(ct.tf(num, den), ct.ss2tf(loop_transfer(0.0, prm, loop)))
+        poles = ct.poles(ct.feedback(L, 1))
+        assert (np.max(poles.real) < 0) == stable, (loop, factor, np.max(poles.real))
+
+
+def test_lag_margin_is_the_stability_limit(prm):
+    lm = lag_margin(prm, "none", angles=(0.0,))
+    assert closed_loop_stable(0.0, prm, "none", 0.98 * lm["min"])
+    assert not closed_loop_stable(0.0, prm, "none", 1.02 * lm["min"])
+    # a compensating observer-based loop tolerates far less lag than state feedback
+    assert lag_margin(prm, "observer", angles=(0.0,))["min"] < lm["min"] \
+        < lag_margin(prm, "state_feedback", angles=(0.0,))["min"]
+
+
+def test_linearised_margins_refuse_the_singular_angle(prm):
+    with pytest.raises(DomainError, match="alpha = 1.6 rad"):
+        linear_delay_margins(prm, angles=(0.0, 1.6))
+    with pytest.raises(OptionError, match="'gp'"):
+        loop_transfer(0.0, prm, "gp")
+
+
+def test_simulated_dead_time_margin_agrees_with_the_linearisation(prm):
+    from workbench.robust import robustness
+
+    truth = prm.copy()
+    truth.set_effect("input_delay", {"d": 0.02})
+    sm = robustness(prm, truth, modes=("observer",), margins=("input_delay",),
+                    angles=(0.0,), rtol=0.05).summary
+    dm = sm["delay_margin_s"]
+    assert set(dm) == {"simulated", "linearised_state_feedback", "linearised_observer_based"}
+    sim = dm["simulated"]["observer"]
+    lin = dm["linearised_observer_based"]["observer"]["value"][0]
+    # the sampled loop loses about Ts/2 to the zero-order hold
+    assert 0.7 * lin < sim < 1.1 * lin
+    m = sm["margins"]["input_delay"]["observer"]
+    assert m["truth_inside"] is False and m["failed_at"] > m["tolerated"]
+    assert sm["tracking"]["truth"]["observer"]["status"] == "diverged"
+    assert sm["truth_differs"]
+
+
+def test_robustness_cli_writes_json_and_refuses_unknown_options(tmp_path, capsys):
+    from workbench.cli import main
+
+    truth = tmp_path / "truth.toml"
+    truth.write_text("[effects.joint_viscous]\nb = 2e-3\n[effects.actuator_second_order]\n"
+                     "T2 = 0.005\n")
+    assert main(["robustness", "--truth", str(truth), "--modes", "none", "--margins",
+                 "actuator_second_order", "--angles", "0", "--out", str(tmp_path / "r"),
+                 "--no-progress"]) == 0
+    sm = json.loads((tmp_path / "r" / "robustness.json").read_text())
+    assert "actuator_second_order" in sm["margins"] and "delay_margin_s" in sm
+    assert sm["margins"]["actuator_second_order"]["none"]["truth_inside"] is True
+    assert main(["robustness", "--modes", "gp", "--out", str(tmp_path / "x")]) == 2
+    assert "modes ['gp']" in capsys.readouterr().err
+    assert main(["robustness", "--margins", "wind", "--out", str(tmp_path / "x")]) == 2
+    assert "unknown margin(s) ['wind']" in capsys.readouterr().err

@@ -1,0 +1,314 @@
+"""Robustness of the design to the model error: truth against nominal, margins.
+
+:func:`robustness` compares the closed loop on the nominal plant (the parameter set the
+controller and observer are designed from, with its own effects) and on a truth plant
+(a parameter file, e.g. the one ``workbench diagnose`` writes): swing-up success,
+hand-over time, rail use, tracking errors. It then finds, for dead time, extra lag,
+dry friction, a velocity limit and parameter errors (and every other effect of the truth
+that :data:`MARGIN_SPECS` knows), the value the loop tolerates, one effect at a time on
+the nominal plant, by bisection in closed-loop simulation: the largest (or, for a
+limit, the smallest) value for which the 12-s tracking run neither diverges nor has a
+maximum tracking error above ``error_factor`` (2) times the nominal run's. For the dead
+time and the second-order lag it also gives the margins of the linearised loop
+(:mod:`workbench.robust.linear`), for the state-feedback and the observer-based loop.
+"""
+
+from __future__ import annotations
+
+import math
+import time as _time
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from workbench.errors import InputTypeError, OptionError
+from workbench.model.params import Parameters
+
+
+@dataclass(frozen=True)
+class MarginSpec:
+    """How to vary one quantity of the truth for a margin.
+
+    ``kind`` ``"effect"``: the effect ``name`` with parameter ``param`` set to the value;
+    ``"ratio"``: the plant parameter ``param`` multiplied by the value. The search runs
+    from ``good`` (the nominal value, tolerated) towards ``bad``.
+    """
+
+    name: str
+    param: str
+    kind: str
+    good: float
+    bad: float
+    unit: str
+    meaning: str
+
+
+#: The quantities the margins are found for (``key`` -> spec).
+MARGIN_SPECS: dict[str, MarginSpec] = {
+    "input_delay": MarginSpec("input_delay", "d", "effect", 0.0, 0.12, "s",
+                              "dead time of the command"),
+    "actuator_second_order": MarginSpec("actuator_second_order", "T2", "effect", 1e-3, 0.2, "s",
+                                        "second time constant of the velocity loop"),
+    "joint_coulomb": MarginSpec("joint_coulomb", "m_R0", "effect", 0.0, 0.5, "N m",
+                                "dry friction torque in the joint"),
+    "velocity_saturation": MarginSpec("velocity_saturation", "v_sat", "effect", 5.0, 0.01, "m/s",
+                                      "velocity limit of the drive"),
+    "a_ratio_up": MarginSpec("a", "a", "ratio", 1.0, 3.0, "x nominal",
+                             "true length / nominal length (longer)"),
+    "a_ratio_down": MarginSpec("a", "a", "ratio", 1.0, 0.3, "x nominal",
+                               "true length / nominal length (shorter)"),
+    "T1_ratio": MarginSpec("T1", "T1", "ratio", 1.0, 10.0, "x nominal",
+                           "true / nominal velocity-loop time constant"),
+}
+#: Margins always computed (the others when the truth has the effect).
+ALWAYS = ("input_delay", "actuator_second_order", "a_ratio_up", "a_ratio_down", "T1_ratio")
+
+
+@dataclass
+class RobustnessResult:
+    """What :func:`robustness` found; ``summary`` is the JSON of ``workbench robustness``."""
+
+    summary: dict[str, Any]
+    runs: dict[str, Any] = field(default_factory=dict)
+
+
+def _variant(base: Parameters, spec: MarginSpec, value: float) -> Parameters:
+    if spec.kind == "ratio":
+        return base.replace(**{spec.param: base.plant[spec.param] * value})
+    out = base.copy()
+    vals = dict(out.effects.get(spec.name, {}))
+    vals[spec.param] = value
+    out.set_effect(spec.name, vals)
+    return out
+
+
+def _check_params(x, name) -> Parameters:
+    if not isinstance(x, Parameters):
+        raise InputTypeError(f"{name} must be a workbench Parameters set, got "
+                             f"{type(x).__name__}")
+    return x
+
+
+def _run_metrics(nominal, truth, traj, mode, seed):
+    from workbench.sim.experiment import track
+
+    r = track(nominal, traj, compensation=mode, seed=seed, truth=truth)
+    return {"status": r.status, "message": r.message,
+            "max_tracking_error": r.info["max_tracking_error"],
+            "rms_tracking_error": r.info["rms_tracking_error"],
+            "max_abs_x": r.info["max_abs_x"]}
+
+
+def _swingup_metrics(nominal, truth, seed):
+    from workbench.sim.experiment import simulate_swingup
+
+    r = simulate_swingup(nominal, seed=seed, truth=truth)
+    return {"success": r.status == "ok" and r.info["t_switch"] is not None,
+            "status": r.status, "message": r.message, "handover_time_s": r.info["t_switch"],
+            "max_abs_x": r.info["max_abs_x"], "rail_half_length": r.info["rail_half_length"]}
+
+
+def find_margin(nominal: Parameters, spec: MarginSpec, mode: str, traj, seed: int,
+                reference_error: float, error_factor: float = 2.0, rtol: float = 0.02,
+                max_iter: int = 12) -> dict[str, Any]:
+    """The value of one quantity the loop tolerates, by bisection in simulation.
+
+    A value is tolerated when the tracking run on the nominal plant with that value
+    does not diverge and its maximum tracking error stays below ``error_factor`` times
+    ``reference_error``.
+
+    Returns
+    -------
+    dict
+        ``tolerated`` (the last tolerated value), ``failed_at`` (the first failing one
+        seen, None when even ``spec.bad`` is tolerated), ``failure`` (why it failed),
+        ``bounded`` (True when the search limit itself was tolerated), ``unit``,
+        ``evaluations``, ``method``.
+    """
+    def test(v):
+        m = _run_metrics(nominal, _variant(nominal, spec, v), traj, mode, seed)
+        if m["status"] != "ok":
+            return False, f"{m['status']}: {m['message']}"
+        if not m["max_tracking_error"] <= error_factor * reference_error:
+            return False, (f"max tracking error {1e3 * m['max_tracking_error']:.3g} mm > "
+                           f"{error_factor:g} x nominal {1e3 * reference_error:.3g} mm")
+        return True, ""
+
+    good, bad = spec.good, spec.bad
+    ok, why = test(bad)
+    n = 1
+    out = {"unit": spec.unit, "meaning": spec.meaning, "mode": mode,
+           "method": (f"bisection in closed-loop simulation (12-s tracking, compensation "
+                      f"{mode!r}, seed {seed}): tolerated = no divergence and max tracking "
+                      f"error <= {error_factor:g} x the nominal run's; relative tolerance "
+                      f"{rtol:g}")}
+    if ok:
+        return {**out, "tolerated": bad, "failed_at": None, "failure": None, "bounded": True,
+                "evaluations": n}
+    for _ in range(max_iter):
+        if abs(bad - good) <= rtol * max(abs(good), abs(bad)):
+            break
+        mid = 0.5 * (good + bad)
+        ok_m, why_m = test(mid)
+        n += 1
+        if ok_m:
+            good = mid
+        else:
+            bad, why = mid, why_m
+    return {**out, "tolerated": good, "failed_at": bad, "failure": why, "bounded": False,
+            "evaluations": n}
+
+
+def robustness(nominal: Parameters | None = None, truth: Parameters | None = None,
+               seed: int = 0, modes=("none", "observer"), margins=None,
+               angles=None, error_factor: float = 2.0, rtol: float = 0.02,
+               progress: bool = False) -> RobustnessResult:
+    """Swing-up and tracking with the truth against the nominal plant, and the margins.
+
+    Parameters
+    ----------
+    nominal : Parameters, optional
+        The design model (controller, observer) and the nominal plant (default set).
+    truth : Parameters, optional
+        The simulated rig's plant (default: ``nominal``).
+    seed : int
+        Noise seed of every run (the same for all, so differences come from the plant).
+    modes : sequence of {"none", "observer"}
+        Compensation modes analysed (the GP needs training data of its own).
+    margins : sequence of str, optional
+        Keys of :data:`MARGIN_SPECS` (default :data:`ALWAYS` plus the truth's effects that
+        are in :data:`MARGIN_SPECS`).
+    angles : sequence of float, optional
+        Frozen angles of the linearised margins (default
+        :data:`workbench.robust.linear.DEFAULT_ANGLES`).
+    error_factor, rtol : float
+        Failure criterion (error above ``error_factor`` x nominal) and the bisection's
+        relative tolerance.
+
+    Returns
+    -------
+    RobustnessResult
+        ``summary`` with ``nominal`` and ``truth`` (swing-up and tracking metrics per
+        mode), ``margins`` (per quantity and mode: tolerated value, how it was found,
+        the truth's value and whether it lies inside), ``delay_margin_s``
+        (``simulated``, ``linearised_state_feedback``, ``linearised_observer_based``),
+        ``lag_margin_T2_s`` (the same for the second time constant), ``agreement``
+        (words), ``seed``, ``runtime_s``.
+    """
+    from workbench.robust.linear import DEFAULT_ANGLES, lag_margin, linear_delay_margins
+    from workbench.sim.experiment import check_seed
+    from workbench.sim.planner import paper_trajectory
+
+    t0 = _time.perf_counter()
+    nom = Parameters.default() if nominal is None else _check_params(nominal, "nominal")
+    tru = nom if truth is None else _check_params(truth, "truth")
+    seed = check_seed(seed)
+    modes = tuple(modes)
+    bad = [m for m in modes if m not in ("none", "observer")]
+    if bad or not modes:
+        raise OptionError(f"modes {list(modes)}: expected a non-empty subset of "
+                          "['none', 'observer']")
+    if margins is None:
+        keys = list(ALWAYS) + [k for k in MARGIN_SPECS if k not in ALWAYS
+                               and MARGIN_SPECS[k].name in tru.effects]
+    else:
+        keys = list(margins)
+        unknown = [k for k in keys if k not in MARGIN_SPECS]
+        if unknown:
+            raise OptionError(f"unknown margin(s) {unknown}; expected from {list(MARGIN_SPECS)}")
+    angles = DEFAULT_ANGLES if angles is None else tuple(float(a) for a in angles)
+    traj = paper_trajectory(nom)
+    tracking = {"nominal": {}, "truth": {}}
+    for m in modes:
+        tracking["nominal"][m] = _run_metrics(nom, nom, traj, m, seed)
+        tracking["truth"][m] = _run_metrics(nom, tru, traj, m, seed)
+    swing = {"nominal": _swingup_metrics(nom, nom, seed), "truth": _swingup_metrics(nom, tru, seed)}
+    marg: dict[str, Any] = {}
+    it = [(k, m) for k in keys for m in modes]
+    if progress:
+        from tqdm import tqdm
+
+        it = tqdm(it, desc="margins", unit="search")
+    for k, m in it:
+        spec = MARGIN_SPECS[k]
+        ref = tracking["nominal"][m]
+        if ref["status"] != "ok":
+            marg.setdefault(k, {})[m] = {"tolerated": None, "failure":
+                                         f"the nominal run itself failed: {ref['message']}"}
+            continue
+        res = find_margin(nom, spec, m, traj, seed, ref["max_tracking_error"], error_factor,
+                          rtol)
+        tv = _truth_value(tru, nom, spec)
+        if tv is not None and res["tolerated"] is not None:
+            inc = spec.bad > spec.good
+            res["truth_value"] = tv
+            res["truth_inside"] = bool(tv <= res["tolerated"] if inc else tv >= res["tolerated"])
+        marg.setdefault(k, {})[m] = res
+    lin = linear_delay_margins(nom, angles)
+    Ts = nom.design["sample_time"]
+    sim_dm = {m: marg.get("input_delay", {}).get(m, {}).get("tolerated") for m in modes}
+    summary: dict[str, Any] = {
+        "nominal_digest": nom.digest(), "truth_digest": tru.digest(),
+        "truth_differs": nom.digest() != tru.digest(),
+        "truth_effects": {k: dict(v) for k, v in tru.effects.items()},
+        "swingup": swing, "tracking": tracking, "margins": marg,
+        "delay_margin_s": {
+            "simulated": sim_dm,
+            "linearised_state_feedback": _strip(lin["state_feedback"]),
+            "linearised_observer_based": {m: _strip(lin["observer_based"][m]) for m in modes},
+        },
+        "lag_margin_T2_s": {
+            "simulated": {m: marg.get("actuator_second_order", {}).get(m, {}).get("tolerated")
+                          for m in modes},
+            "linearised_state_feedback": lag_margin(nom, "state_feedback", angles),
+            "linearised_observer_based": {m: lag_margin(nom, m, angles) for m in modes},
+        },
+        "sample_time_s": Ts, "error_factor": error_factor, "seed": seed,
+    }
+    summary["agreement"] = _agreement(summary, modes, Ts)
+    summary["runtime_s"] = _time.perf_counter() - t0
+    return RobustnessResult(summary=summary)
+
+
+def _strip(tab: dict) -> dict:
+    return {"alpha": tab["alpha"], "value": tab["value"], "min": tab["min"],
+            "phase_margin_deg": [d["phase_margin_deg"] for d in tab["details"]],
+            "crossover_rad_s": [d["crossover_rad_s"] for d in tab["details"]]}
+
+
+def _truth_value(tru: Parameters, nom: Parameters, spec: MarginSpec):
+    if spec.kind == "ratio":
+        return tru.plant[spec.param] / nom.plant[spec.param]
+    if spec.name in tru.effects:
+        return tru.effects[spec.name][spec.param]
+    return None
+
+
+def _agreement(sm: dict, modes, Ts: float) -> list[str]:
+    """Sentences comparing the simulated with the linearised margins."""
+    out = []
+    for key, lab in (("delay_margin_s", "dead time"), ("lag_margin_T2_s", "second time constant T2")):
+        for m in modes:
+            s = sm[key]["simulated"].get(m)
+            lin = sm[key]["linearised_observer_based"][m]
+            lo = min(lin["value"]) if isinstance(lin, dict) else None
+            if s is None or lo is None:
+                continue
+            v = lin["value"][0]
+            rel = (s - v) / v if v else math.nan
+            extra = (f" The zero-order hold of the {Ts * 1e3:g} ms sampling adds about "
+                     f"{Ts * 5e2:g} ms of dead time that the continuous linearisation leaves "
+                     "out." if key == "delay_margin_s" else "")
+            out.append(
+                f"{lab}, compensation {m!r}: simulation tolerates {s:.4g} s, the linearised "
+                f"observer-based loop stays stable up to {v:.4g} s at alpha = 0 (smallest over "
+                f"the angles {lo:.4g} s); difference {100 * rel:+.0f} %.{extra} The simulated "
+                f"value judges a finite 12-s run (error at most doubled), so an oscillation "
+                f"that grows slowly just beyond the linear stability limit can still pass; the "
+                f"run also passes through several angles, with friction and saturation.")
+    return out
+
+
+__all__ = ["ALWAYS", "MARGIN_SPECS", "MarginSpec", "RobustnessResult", "find_margin",
+           "robustness"]
