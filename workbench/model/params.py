@@ -206,6 +206,9 @@ class Parameters:
         ``"effects.<name>.<key>"``: ``"default"`` or ``"file <path>"``.
     path : str or None
         The file the set was loaded from.
+    uncertainty : dict
+        The validated ``[uncertainty]`` table of the truth plant
+        (:mod:`workbench.model.uncertainty`), empty when the file has none.
     """
 
     plant: dict[str, float]
@@ -214,6 +217,7 @@ class Parameters:
     effects: dict[str, dict[str, float]]
     source: dict[str, str] = field(default_factory=dict)
     path: str | None = None
+    uncertainty: dict[str, dict[str, Any]] = field(default_factory=dict)
 
     # -- construction ---------------------------------------------------------
     @classmethod
@@ -254,7 +258,7 @@ class Parameters:
         if not isinstance(data, Mapping):
             raise InputTypeError(f"parameter data must be a mapping, got {type(data).__name__}")
         out = cls.default()
-        known = set(SECTIONS) | {"effects"}
+        known = set(SECTIONS) | {"effects", "uncertainty"}
         for sec in data:
             if sec not in known:
                 raise ParameterError(
@@ -282,6 +286,10 @@ class Parameters:
             for name, table in effects.items():
                 out.set_effect(name, table, origin=origin)
         out.validate()
+        if "uncertainty" in data:
+            from workbench.model.uncertainty import check_uncertainty
+
+            out.uncertainty = check_uncertainty(data["uncertainty"], out, origin)
         return out
 
     @classmethod
@@ -398,7 +406,8 @@ class Parameters:
     def copy(self) -> "Parameters":
         return Parameters(plant=dict(self.plant), design=dict(self.design), sim=dict(self.sim),
                           effects={k: dict(v) for k, v in self.effects.items()},
-                          source=dict(self.source), path=self.path)
+                          source=dict(self.source), path=self.path,
+                          uncertainty={k: dict(v) for k, v in self.uncertainty.items()})
 
     def replace(self, **changes: float) -> "Parameters":
         """A validated copy with scalar values changed, e.g. ``replace(s_R=-4.0)``.
@@ -453,6 +462,10 @@ class Parameters:
                 c = f"  # [{ps.unit}] {ps.meaning}" if comments else ""
                 lines.append(f"{ps.name} = {_fmt(table[ps.name])}{c}")
             lines.append("")
+        if self.uncertainty:
+            from workbench.model.uncertainty import to_toml_lines
+
+            lines += to_toml_lines(self.uncertainty)
         return "\n".join(lines)
 
     def save(self, path: str | os.PathLike, overwrite: bool = False) -> Path:

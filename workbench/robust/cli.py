@@ -35,6 +35,37 @@ def register(sub) -> None:
     r.add_argument("--no-progress", action="store_true", help="no progress bar")
     r.set_defaults(func=run_robustness)
 
+    m = sub.add_parser(
+        "montecarlo",
+        help="closed-loop runs with truth plants drawn from the [uncertainty] table",
+        description="Monte Carlo under parameter uncertainty: each run draws a truth plant "
+                    "from the parameter file's [uncertainty] table (seeded per run), swings "
+                    "up and tracks the paper's trajectory with the nominal controller. "
+                    "Prints the swing-up success rate with its confidence interval, the "
+                    "distributions of max tracking error and hand-over time and the worst "
+                    "runs (re-run one with --run I); writes JSON, a CSV of all runs and a "
+                    "figure.")
+    add_params_arg(m)
+    m.add_argument("--runs", type=int, default=200, help="number of runs (default 200)")
+    m.add_argument("--seed", type=int, default=0, help="study seed (default 0)")
+    m.add_argument("--mode", default="observer", help="compensation: none or observer "
+                   "(default observer)")
+    m.add_argument("--no-swingup", action="store_true", help="tracking runs only")
+    m.add_argument("--chunk", type=int, default=64, help="runs per task (default 64)")
+    m.add_argument("--workers", type=int, default=None,
+                   help="local Dask cluster of N worker processes (default: in this process)")
+    m.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                   help="an existing Dask scheduler, e.g. tcp://host:8786")
+    m.add_argument("--worst", type=int, default=5, help="worst runs listed (default 5)")
+    m.add_argument("--run", type=int, default=None, metavar="I",
+                   help="re-run run I of the study alone and print it (same seed and params)")
+    m.add_argument("--json", metavar="FILE", default=None,
+                   help="JSON summary (default OUT/montecarlo.json)")
+    m.add_argument("--out", metavar="DIR", default="reports/montecarlo",
+                   help="output directory (default reports/montecarlo)")
+    m.add_argument("--no-progress", action="store_true", help="no progress bar")
+    m.set_defaults(func=run_montecarlo)
+
 
 def _floats(text: str, what: str) -> list[float]:
     from workbench.errors import OptionError
@@ -111,3 +142,96 @@ def run_robustness(args) -> int:
     print(f"runtime {sm['runtime_s']:.1f} s; wrote {jpath}, {out / 'robustness.txt'} and "
           f"{out / 'delay_margins.png'}")
     return 0
+
+
+def _pct(rate: dict) -> str:
+    if rate["rate"] is None:
+        return "no runs"
+    return (f"{100 * rate['rate']:.1f} % ({rate['successes']} of {rate['n']}; 95 % CI "
+            f"{100 * rate['ci'][0]:.1f}-{100 * rate['ci'][1]:.1f} %)")
+
+
+def montecarlo_lines(sm: dict) -> list[str]:
+    """The plain-text summary of a Monte Carlo study."""
+    lines = [f"Monte Carlo: {sm['runs_completed']} of {sm['runs']} runs (seed {sm['seed']}, "
+             f"compensation {sm['mode']!r}, {sm['where']}) in {sm['runtime_s']:.1f} s "
+             f"({sm['runs_per_s']:.1f} runs/s)",
+             "uncertainty: " + ", ".join(
+                 f"{k} {v['dist']} " + (f"std {v['std']:g}" if v["dist"] == "normal"
+                                        else f"[{v['low']:g}, {v['high']:g}]")
+                 for k, v in sm["uncertainty"].items())]
+    if "swingup_success" in sm:
+        lines.append("swing-up success: " + _pct(sm["swingup_success"]))
+        h = sm["handover_time_s"]
+        if h.get("n"):
+            lines.append(f"hand-over time [s]: median {h['median']:.3f}, 5-95 % "
+                         f"{h['q05']:.3f}-{h['q95']:.3f}, max {h['max']:.3f}")
+    lines.append("tracking completed: " + _pct(sm["tracking_success"]))
+    e = sm["max_tracking_error"]
+    if e.get("n"):
+        lines.append(f"max tracking error [mm]: median {1e3 * e['median']:.3f}, 5-95 % "
+                     f"{1e3 * e['q05']:.3f}-{1e3 * e['q95']:.3f}, max {1e3 * e['max']:.3f}")
+    rows = [{"run": w["run"], "tracking": w["tracking_status"],
+             "max |e| [mm]": "-" if w["max_tracking_error"] is None
+             else f"{1e3 * w['max_tracking_error']:.3f}",
+             "swing-up": "" if "swingup_success" not in w else
+             ("ok" if w["swingup_success"] else w["swingup_message"]),
+             "parameters": ", ".join(f"{k} = {v:.5g}" for k, v in w["params"].items())}
+            for w in sm["worst"]]
+    if rows:
+        lines.append("worst runs (re-run one with --run I):")
+        lines.append(format_table(rows, ["run", "tracking", "max |e| [mm]", "swing-up",
+                                         "parameters"], {"swing-up": 40}))
+    for i, f in sm["failed_tasks"].items():
+        lines.append(f"FAILED task {i} (runs {f['runs'][0]}-{f['runs'][1]}): {f['error']}")
+    return lines
+
+
+def _write_runs_csv(path: Path, runs: list[dict]) -> None:
+    import csv
+    import io
+
+    from workbench.model.params import atomic_write_text
+
+    keys = sorted({k for r in runs for k in r["params"]})
+    cols = ["run", "tracking_status", "max_tracking_error", "rms_tracking_error",
+            "swingup_success", "handover_time_s"]
+    buf = io.StringIO()
+    w = csv.writer(buf)
+    w.writerow(cols + keys + ["noise_seed_swingup", "noise_seed_tracking"])
+    for r in runs:
+        w.writerow([r.get(c) for c in cols] + [r["params"][k] for k in keys] + r["noise_seeds"])
+    atomic_write_text(path, buf.getvalue())
+
+
+def run_montecarlo(args) -> int:
+    from workbench.robust.montecarlo import montecarlo, plot_montecarlo, rerun
+
+    prm = load(args)
+    if args.run is not None:
+        from workbench.sim.experiment import check_seed
+
+        truth, sw, tr = rerun(prm, check_seed(args.seed), args.run, args.mode)
+        print(f"run {args.run} of seed {args.seed}: truth " + ", ".join(
+            f"{k} = {v:.6g}" for k, v in truth.plant.items() if k in ("g", "a", "m", "T1"))
+            + "; effects " + str(truth.effects))
+        print(f"swing-up: {sw.status} ({sw.message}), hand-over at {sw.info['t_switch']} s")
+        print(f"tracking: {tr.status} ({tr.message}), max |e| = "
+              f"{1e3 * tr.info['max_tracking_error']:.3f} mm")
+        return 0
+    res = montecarlo(prm, runs=args.runs, seed=args.seed, mode=args.mode,
+                     swingup=not args.no_swingup, chunk=args.chunk, workers=args.workers,
+                     scheduler=args.scheduler, n_worst=args.worst,
+                     progress=not args.no_progress)
+    sm = res.summary
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    lines = montecarlo_lines(sm)
+    _write_runs_csv(out / "runs.csv", res.runs)
+    fig = plot_montecarlo(res)
+    fig.savefig(out / "montecarlo.png", dpi=120)
+    jpath = Path(args.json) if args.json else out / "montecarlo.json"
+    write_json(jpath, sm)
+    print("\n".join(lines))
+    print(f"wrote {jpath}, {out / 'runs.csv'} and {out / 'montecarlo.png'}")
+    return 1 if sm["failed_tasks"] else 0

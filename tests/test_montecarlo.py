@@ -1,0 +1,126 @@
+"""Monte Carlo under parameter uncertainty: the [uncertainty] table, seeding, Dask."""
+
+from __future__ import annotations
+
+import json
+import tomllib
+
+import numpy as np
+import pytest
+
+from workbench.errors import OptionError, ParameterError
+from workbench.model.params import Parameters
+
+UNC = """
+[uncertainty]
+a = {normal = 0.01}
+T1 = {uniform = [0.045, 0.055]}
+[uncertainty.joint_coulomb]
+m_R0 = {normal = 0.002}
+"""
+
+
+@pytest.fixture(scope="module")
+def prm():
+    return Parameters.from_mapping(tomllib.loads(UNC))
+
+
+def test_uncertainty_table_is_read_validated_and_written_back(prm):
+    assert prm.uncertainty["a"] == {"dist": "normal", "std": 0.01}
+    assert prm.uncertainty["joint_coulomb.m_R0"]["std"] == 0.002
+    again = Parameters.from_mapping(tomllib.loads(prm.to_toml()))
+    assert again.uncertainty == prm.uncertainty and again.digest() == prm.digest()
+    assert Parameters.default().digest() == Parameters.from_mapping({}).digest()
+
+
+@pytest.mark.parametrize("table, match", [
+    ("a = {normal = -0.01}", r"uncertainty.a: normal spread -0.01 is negative"),
+    ("T1 = {uniform = [0.06, 0.04]}", r"uniform = \[0.06, 0.04\] has a negative spread"),
+    ("wind = {normal = 0.1}", r"unknown uncertain parameter 'wind'"),
+    ("a = {gamma = 1.0}", r"unknown distribution 'gamma'"),
+    ("[uncertainty.joint_coulomb]\nmu = {normal = 0.1}", r"joint_coulomb has no parameter 'mu'"),
+    ("T1 = {uniform = [-0.01, 0.06]}", r"leaves the admissible range of T1"),
+])
+def test_bad_uncertainty_gives_a_clear_error(table, match):
+    with pytest.raises(ParameterError, match=match):
+        Parameters.from_mapping(tomllib.loads("[uncertainty]\n" + table))
+
+
+def test_draws_stay_in_range_and_are_seeded_per_run(prm):
+    from workbench.model.uncertainty import sample
+    from workbench.robust.montecarlo import run_seeds
+
+    vals = [sample(prm, prm.uncertainty, run_seeds(0, i)[0])[1] for i in range(300)]
+    T1 = np.array([v["T1"] for v in vals])
+    assert T1.min() >= 0.045 and T1.max() <= 0.055
+    m = np.array([v["joint_coulomb.m_R0"] for v in vals])
+    assert m.min() >= 0.0                     # truncated normal: no negative friction
+    np.testing.assert_allclose(np.std([v["a"] for v in vals]), 0.01, rtol=0.15)
+    assert sample(prm, prm.uncertainty, run_seeds(0, 7)[0])[1] == vals[7]
+
+
+def test_results_do_not_depend_on_chunks_and_a_run_can_be_rerun(prm):
+    from workbench.robust.montecarlo import montecarlo, rerun
+
+    a = montecarlo(prm, runs=6, seed=2, chunk=6, batch=6)
+    b = montecarlo(prm, runs=6, seed=2, chunk=4, batch=3)
+    assert a.runs == b.runs
+    sm = a.summary
+    assert 0 <= sm["swingup_success"]["ci"][0] <= sm["swingup_success"]["rate"] \
+        <= sm["swingup_success"]["ci"][1] <= 1
+    w = a.runs[3]
+    _truth, sw, tr = rerun(prm, 2, 3)
+    assert tr.status == w["tracking_status"]
+    if tr.ok:
+        np.testing.assert_allclose(tr.info["max_tracking_error"], w["max_tracking_error"],
+                                   rtol=1e-12)
+    assert sw.info["t_switch"] == w["handover_time_s"]
+
+
+def test_montecarlo_refuses_a_set_without_uncertainty_and_bad_options(prm):
+    from workbench.robust.montecarlo import montecarlo
+
+    with pytest.raises(ParameterError, match=r"no \[uncertainty\] table"):
+        montecarlo(Parameters.default(), runs=2)
+    with pytest.raises(OptionError, match="mode 'gp'"):
+        montecarlo(prm, runs=2, mode="gp")
+    with pytest.raises(OptionError, match="runs = 0"):
+        montecarlo(prm, runs=0)
+
+
+def test_unreachable_scheduler_is_one_clear_error(prm):
+    from workbench.parallel import SchedulerError, map_tasks
+
+    with pytest.raises(SchedulerError, match=r"cannot reach the Dask scheduler at "
+                                             r"'tcp://127.0.0.1:9' within 1 s"):
+        map_tasks(abs, [1], scheduler="tcp://127.0.0.1:9", timeout=1)
+    with pytest.raises(OptionError, match="scheduler = 'localhost'"):
+        map_tasks(abs, [1], scheduler="localhost")
+    with pytest.raises(OptionError, match="workers = 0"):
+        map_tasks(abs, [1], workers=0)
+
+
+def test_local_dask_cluster_gives_the_single_process_results(prm):
+    from workbench.robust.montecarlo import montecarlo
+
+    one = montecarlo(prm, runs=6, seed=5, chunk=2, swingup=False)
+    two = montecarlo(prm, runs=6, seed=5, chunk=3, swingup=False, workers=2)
+    assert two.summary["where"] == "local cluster, 2 workers"
+    assert one.runs == two.runs
+
+
+def test_montecarlo_cli_writes_json_csv_and_figure(tmp_path, capsys):
+    from workbench.cli import main
+
+    f = tmp_path / "unc.toml"
+    f.write_text(UNC)
+    assert main(["montecarlo", "--params", str(f), "--runs", "3", "--out", str(tmp_path / "m"),
+                 "--no-progress"]) == 0
+    sm = json.loads((tmp_path / "m" / "montecarlo.json").read_text())
+    assert sm["runs_completed"] == 3 and len(sm["worst"]) == 3
+    assert (tmp_path / "m" / "runs.csv").read_text().count("\n") == 4
+    assert "swing-up success" in capsys.readouterr().out
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[uncertainty]\na = {normal = -1.0}\n")
+    assert main(["montecarlo", "--params", str(bad), "--runs", "2"]) == 2
+    assert "negative" in capsys.readouterr().err

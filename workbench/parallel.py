@@ -1,0 +1,176 @@
+"""Run independent tasks in this process or on Dask (``dask.distributed``).
+
+:func:`map_tasks` applies a function to a list of tasks (each usually a chunk of runs,
+so that scheduling overhead stays small) and returns the results in task order:
+
+* ``workers=None`` and no ``scheduler``: in this process, one task after the other;
+* ``workers=N``: on a local Dask cluster of N single-threaded worker processes, started
+  for the call and closed after it;
+* ``scheduler="tcp://host:8786"``: on an existing Dask cluster.
+
+A task must be a pure function of its arguments (seeded inside), so the results do not
+depend on where or in which order tasks run. A task that raises (or whose worker dies
+after Dask's retries) does not lose the others: :class:`TaskReport` lists the finished
+results and the failures with their messages.
+"""
+
+from __future__ import annotations
+
+import time as _time
+from dataclasses import dataclass, field
+from typing import Any, Callable, Sequence
+
+from workbench.errors import OptionError, WorkbenchError
+
+
+class SchedulerError(WorkbenchError, RuntimeError):
+    """The Dask scheduler cannot be reached or the cluster cannot be started."""
+
+
+@dataclass
+class TaskReport:
+    """Outcome of :func:`map_tasks`.
+
+    Attributes
+    ----------
+    results : list
+        Per task its result, or None when it failed.
+    errors : dict of int to str
+        Failed task index -> message.
+    where : str
+        ``"in-process"``, ``"local cluster, N workers"`` or the scheduler address.
+    n_workers : int
+    runtime_s : float
+    retries : int
+        Retries Dask was allowed per task (a worker that died is retried elsewhere).
+    """
+
+    results: list[Any]
+    errors: dict[int, str] = field(default_factory=dict)
+    where: str = "in-process"
+    n_workers: int = 1
+    runtime_s: float = 0.0
+    retries: int = 0
+
+    @property
+    def ok(self) -> bool:
+        return not self.errors
+
+
+def check_workers(workers) -> int | None:
+    """None (in-process) or an integer >= 1."""
+    if workers is None:
+        return None
+    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+        raise OptionError(f"workers = {workers!r} must be an integer >= 1 (or None: in-process)")
+    return workers
+
+
+def _client(workers, scheduler, timeout):
+    try:
+        from dask.distributed import Client, LocalCluster
+    except ImportError as exc:   # pragma: no cover - dask is a dependency
+        raise SchedulerError(f"dask.distributed is not installed ({exc}); "
+                             "pip install 'dask[distributed]'") from None
+    if scheduler is not None:
+        if not isinstance(scheduler, str) or "://" not in scheduler:
+            raise OptionError(f"scheduler = {scheduler!r}: expected an address such as "
+                              "'tcp://host:8786'")
+        try:
+            return Client(scheduler, timeout=timeout), None
+        except (OSError, TimeoutError) as exc:
+            raise SchedulerError(f"cannot reach the Dask scheduler at {scheduler!r} within "
+                                 f"{timeout:g} s: {exc}") from None
+    try:
+        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                               dashboard_address=None)
+        return Client(cluster), cluster
+    except Exception as exc:      # noqa: BLE001 - any start-up failure, said plainly
+        raise SchedulerError(f"cannot start a local Dask cluster with {workers} worker(s): "
+                             f"{exc}") from None
+
+
+def map_tasks(fn: Callable[[Any], Any], tasks: Sequence[Any], workers: int | None = None,
+              scheduler: str | None = None, progress: bool = False, desc: str = "tasks",
+              weights: Sequence[int] | None = None, retries: int = 2,
+              timeout: float = 10.0) -> TaskReport:
+    """``[fn(t) for t in tasks]``, in this process or on Dask.
+
+    Parameters
+    ----------
+    fn : callable
+        A module-level function (Dask pickles it by reference).
+    tasks : sequence
+        Its arguments, one per task.
+    workers : int, optional
+        Local cluster of this many worker processes (None without ``scheduler``:
+        in-process).
+    scheduler : str, optional
+        Address of an existing scheduler (``tcp://host:8786``); ``workers`` is then
+        ignored.
+    progress : bool
+        Show a tqdm progress bar (advancing by ``weights``, e.g. runs per task).
+    retries : int
+        Dask retries per task (a task whose worker died runs again elsewhere).
+    timeout : float
+        Seconds to wait for the scheduler.
+
+    Raises
+    ------
+    OptionError
+        Bad ``workers`` or ``scheduler``.
+    SchedulerError
+        The scheduler cannot be reached or the local cluster not started.
+    """
+    workers = check_workers(workers)
+    tasks = list(tasks)
+    w = list(weights) if weights is not None else [1] * len(tasks)
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=sum(w), desc=desc)
+    t0 = _time.perf_counter()
+    results: list[Any] = [None] * len(tasks)
+    errors: dict[int, str] = {}
+    try:
+        if workers is None and scheduler is None:
+            for i, t in enumerate(tasks):
+                try:
+                    results[i] = fn(t)
+                except WorkbenchError:
+                    raise
+                except Exception as exc:   # noqa: BLE001 - kept per task, reported
+                    errors[i] = f"{type(exc).__name__}: {exc}"
+                if bar is not None:
+                    bar.update(w[i])
+            return TaskReport(results, errors, "in-process", 1, _time.perf_counter() - t0, 0)
+        from dask.distributed import as_completed
+
+        client, cluster = _client(workers, scheduler, timeout)
+        try:
+            n_w = len(client.scheduler_info().get("workers", {})) or (workers or 0)
+            futs = client.map(fn, tasks, pure=False, retries=retries)
+            index = {f.key: i for i, f in enumerate(futs)}
+            for fut in as_completed(futs):
+                i = index[fut.key]
+                try:
+                    results[i] = fut.result()
+                except WorkbenchError:
+                    raise
+                except Exception as exc:   # noqa: BLE001 - kept per task, reported
+                    errors[i] = f"{type(exc).__name__}: {exc}"
+                if bar is not None:
+                    bar.update(w[i])
+            where = scheduler if scheduler is not None else f"local cluster, {workers} workers"
+            return TaskReport(results, errors, where, n_w, _time.perf_counter() - t0, retries)
+        finally:
+            client.close()
+            if cluster is not None:
+                cluster.close()
+    finally:
+        if bar is not None:
+            bar.close()
+
+
+__all__ = ["SchedulerError", "TaskReport", "check_workers", "map_tasks"]

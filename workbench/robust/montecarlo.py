@@ -1,0 +1,288 @@
+"""Monte Carlo under parameter uncertainty of the truth plant.
+
+Each run i draws a truth plant from the parameter set's ``[uncertainty]`` table
+(:mod:`workbench.model.uncertainty`) with the generator seeded by ``(seed, i)`` (numpy
+``SeedSequence``), which also gives the noise seeds of its swing-up and its tracking
+run; the controller and observer keep the set's nominal values. So run i is the same
+whatever the number of workers, the chunking or the scheduler, and any run can be
+re-run alone (:func:`rerun`).
+
+Runs are grouped in chunks (tasks of :func:`workbench.parallel.map_tasks`); each chunk
+runs its swing-ups and its tracking runs side by side with
+:class:`~workbench.sim.loop.BatchRunner` on the one compiled loop of the truth's effects
+(compiled once per process, from the shared cache).
+"""
+
+from __future__ import annotations
+
+import math
+import time as _time
+from dataclasses import dataclass, field
+from functools import lru_cache
+from typing import Any
+
+import numpy as np
+
+from workbench.errors import InputTypeError, OptionError, ParameterError
+from workbench.model.params import Parameters
+
+
+def run_seeds(seed: int, i: int) -> tuple[np.random.Generator, int, int]:
+    """Generator of run ``i``'s parameter draws and its swing-up and tracking noise seeds."""
+    rng = np.random.default_rng(np.random.SeedSequence([int(seed), int(i)]))
+    s_sw, s_tr = (int(v) for v in rng.integers(0, 2 ** 62, size=2))
+    return rng, s_sw, s_tr
+
+
+@lru_cache(maxsize=None)
+def _runner(effects: tuple[str, ...], batch: int, threads: int):
+    from workbench.sim.experiment import loop_for
+    from workbench.sim.loop import BatchRunner
+
+    return BatchRunner(loop_for(effects), batch=batch, n_threads=threads)
+
+
+def _specs(nominal: Parameters, truth: Parameters, s_sw: int, s_tr: int, mode: str, traj,
+           swingup: bool):
+    from workbench.gp.export import DEFAULT_LOOP_FORM, zero_loop_vector
+    from workbench.sim.experiment import _noise, swingup_samples
+    from workbench.sim.loop import STATE_LAYOUT, settings_vector
+    from workbench.sim.rig import plant_vector
+
+    p, th = nominal.vector(), plant_vector(truth)
+    gp = zero_loop_vector(DEFAULT_LOOP_FORM)
+    W = _noise(nominal, s_tr, len(traj.time))
+    W[2:6] = traj.y_d.T
+    s0 = np.zeros(len(STATE_LAYOUT))
+    s0[2] = s0[6] = traj.y_d[0, 0]
+    s0[STATE_LAYOUT.index("phase")] = 1.0
+    s0[STATE_LAYOUT.index("t_switch")] = -1e3
+    tr = {"s0": s0, "W": W, "p": p, "theta": th, "q": settings_vector(nominal, mode), "gp": gp}
+    if not swingup:
+        return tr, None
+    n = swingup_samples(12.0, nominal.design["sample_time"])
+    s1 = np.zeros(len(STATE_LAYOUT))
+    s1[STATE_LAYOUT.index("alpha")] = s1[STATE_LAYOUT.index("alpha_hat")] = -math.pi
+    sw = {"s0": s1, "W": _noise(nominal, s_sw, n), "p": p, "theta": th,
+          "q": settings_vector(nominal, mode), "gp": gp}
+    return tr, sw
+
+
+def run_chunk(task: dict) -> list[dict[str, Any]]:
+    """Runs ``task["indices"]`` of a Monte Carlo study (a pure function of ``task``).
+
+    ``task`` keys: ``params`` (the nominal set with its uncertainty), ``seed``,
+    ``indices``, ``mode``, ``swingup``, ``batch``, ``threads``.
+    """
+    from workbench.model.uncertainty import sample
+    from workbench.sim.planner import paper_trajectory
+
+    nom: Parameters = task["params"]
+    Ts = nom.design["sample_time"]
+    traj = paper_trajectory(nom)
+    runner = _runner(tuple(nom.effects), int(task["batch"]), int(task["threads"]))
+    half = nom.plant["rail_length"] / 2
+    rows, tr_specs, sw_specs = [], [], []
+    for i in task["indices"]:
+        rng, s_sw, s_tr = run_seeds(task["seed"], i)
+        truth, drawn = sample(nom, nom.uncertainty, rng)
+        tr, sw = _specs(nom, truth, s_sw, s_tr, task["mode"], traj, task["swingup"])
+        tr_specs.append(tr)
+        if sw is not None:
+            sw_specs.append(sw)
+        rows.append({"run": int(i), "params": drawn, "noise_seeds": [s_sw, s_tr]})
+    out = runner.run(tr_specs, half, keep=("y", "y_ref"))
+    for row, (R, k, msg) in zip(rows, out):
+        e = np.abs(R[0] - R[1])
+        row["tracking_status"] = "ok" if k is None else "diverged"
+        row["tracking_message"] = msg or "completed"
+        row["max_tracking_error"] = float(e.max()) if k is None else None
+        row["rms_tracking_error"] = float(np.sqrt(np.mean(e ** 2))) if k is None else None
+    if sw_specs:
+        out = runner.run(sw_specs, half, keep=("switch", "x"))
+        for row, (R, k, msg) in zip(rows, out):
+            sw_idx = np.flatnonzero(R[0] > 0.5)
+            t_sw = float(sw_idx[0] * Ts) if len(sw_idx) else None
+            row["swingup_success"] = bool(k is None and t_sw is not None)
+            row["handover_time_s"] = t_sw
+            row["swingup_max_abs_x"] = float(np.abs(R[1]).max())
+            row["swingup_message"] = msg or ("completed" if t_sw is not None else "no hand-over")
+    return rows
+
+
+@dataclass
+class MonteCarloResult:
+    """A Monte Carlo study; ``summary`` is the JSON of ``workbench montecarlo``."""
+
+    summary: dict[str, Any]
+    runs: list[dict[str, Any]] = field(default_factory=list)
+
+
+def _rate(k: int, n: int, level: float = 0.95) -> dict[str, Any]:
+    from scipy.stats import binomtest
+
+    if n == 0:
+        return {"successes": 0, "n": 0, "rate": None, "ci": None, "ci_level": level}
+    ci = binomtest(k, n).proportion_ci(confidence_level=level, method="exact")
+    return {"successes": int(k), "n": int(n), "rate": k / n, "ci": [float(ci.low), float(ci.high)],
+            "ci_level": level, "ci_method": "Clopper-Pearson (exact)"}
+
+
+def _dist(v) -> dict[str, Any]:
+    v = np.asarray([x for x in v if x is not None], float)
+    if v.size == 0:
+        return {"n": 0}
+    q = np.quantile(v, [0.05, 0.5, 0.95])
+    return {"n": int(v.size), "mean": float(v.mean()), "std": float(v.std()), "min": float(v.min()),
+            "q05": float(q[0]), "median": float(q[1]), "q95": float(q[2]), "max": float(v.max())}
+
+
+def _check_count(v, name, lo=1):
+    if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < lo:
+        raise OptionError(f"{name} = {v!r} must be an integer >= {lo}")
+    return int(v)
+
+
+def montecarlo(params: Parameters, runs: int = 200, seed: int = 0, mode: str = "observer",
+               swingup: bool = True, chunk: int = 64, batch: int = 16, threads: int = 1,
+               workers: int | None = None, scheduler: str | None = None, n_worst: int = 5,
+               progress: bool = False) -> MonteCarloResult:
+    """Closed-loop runs with truth plants drawn from ``params.uncertainty``.
+
+    Parameters
+    ----------
+    params : Parameters
+        Nominal set (controller, observer, nominal truth) with an ``[uncertainty]`` table.
+    runs : int
+        Number of runs.
+    seed : int
+        Study seed; run i is seeded by ``(seed, i)``.
+    mode : {"none", "observer"}
+        Compensation of the tracking runs and after the swing-up's hand-over.
+    swingup : bool
+        Also a 12-s swing-up per run (success, hand-over time); False: tracking only.
+    chunk : int
+        Runs per task; ``batch`` runs side by side per mapped call, on ``threads``
+        threads.
+    workers, scheduler
+        See :func:`workbench.parallel.map_tasks` (None: in this process).
+    n_worst : int
+        Worst runs listed (largest max tracking error, diverged first).
+
+    Returns
+    -------
+    MonteCarloResult
+        ``summary``: ``runs``, ``seed``, ``uncertainty``, ``swingup_success``
+        (rate with its 95 % confidence interval), ``tracking_success``,
+        ``handover_time_s`` and ``max_tracking_error`` distributions (quantiles),
+        ``worst`` (run index, drawn parameters, noise seeds, outcome), ``failed_tasks``,
+        ``runtime_s``, ``runs_per_s``, ``where``; ``runs`` one row per run.
+
+    Raises
+    ------
+    ParameterError
+        The set has no ``[uncertainty]`` table.
+    """
+    from workbench.parallel import map_tasks
+    from workbench.sim.experiment import check_seed
+
+    if not isinstance(params, Parameters):
+        raise InputTypeError(f"params must be a workbench Parameters set, got "
+                             f"{type(params).__name__}")
+    if not params.uncertainty:
+        raise ParameterError("the parameter set has no [uncertainty] table; add one, e.g. "
+                             "[uncertainty] a = {normal = 0.01}, T1 = {uniform = [0.04, 0.06]}")
+    seed = check_seed(seed)
+    runs = _check_count(runs, "runs")
+    chunk = _check_count(chunk, "chunk")
+    batch = _check_count(batch, "batch")
+    threads = _check_count(threads, "threads")
+    n_worst = _check_count(n_worst, "n_worst", 0)
+    if mode not in ("none", "observer"):
+        raise OptionError(f"mode {mode!r}: expected 'none' or 'observer' (the GP needs "
+                          "training data of its own)")
+    tasks = [{"params": params, "seed": seed, "indices": list(range(i, min(i + chunk, runs))),
+              "mode": mode, "swingup": bool(swingup), "batch": batch, "threads": threads}
+             for i in range(0, runs, chunk)]
+    t0 = _time.perf_counter()
+    rep = map_tasks(run_chunk, tasks, workers=workers, scheduler=scheduler, progress=progress,
+                    desc="runs", weights=[len(t["indices"]) for t in tasks])
+    rows = [r for res in rep.results if res is not None for r in res]
+    runtime = _time.perf_counter() - t0
+    failed = {str(i): {"runs": [tasks[i]["indices"][0], tasks[i]["indices"][-1]], "error": m}
+              for i, m in rep.errors.items()}
+    tr_ok = [r["tracking_status"] == "ok" for r in rows]
+
+    def badness(r):
+        return math.inf if r["max_tracking_error"] is None else r["max_tracking_error"]
+
+    worst = sorted(rows, key=lambda r: (-badness(r), r["run"]))[:n_worst]
+    summary: dict[str, Any] = {
+        "runs": runs, "runs_completed": len(rows), "seed": seed, "mode": mode,
+        "seeding": "run i: numpy SeedSequence([seed, i]) draws the parameters and the noise "
+                   "seeds of its swing-up and tracking run",
+        "uncertainty": params.uncertainty, "params_digest": params.digest(),
+        "tracking_success": _rate(sum(tr_ok), len(rows)),
+        "max_tracking_error": _dist(r["max_tracking_error"] for r in rows),
+        "rms_tracking_error": _dist(r["rms_tracking_error"] for r in rows),
+        "worst": worst, "failed_tasks": failed, "where": rep.where,
+        "n_workers": rep.n_workers, "chunk": chunk, "runtime_s": runtime,
+        "runs_per_s": len(rows) / runtime if runtime > 0 else None,
+    }
+    if swingup:
+        summary["swingup_success"] = _rate(sum(r["swingup_success"] for r in rows), len(rows))
+        summary["handover_time_s"] = _dist(r["handover_time_s"] for r in rows)
+    return MonteCarloResult(summary=summary, runs=sorted(rows, key=lambda r: r["run"]))
+
+
+def rerun(params: Parameters, seed: int, run: int, mode: str = "observer"):
+    """Re-run run ``run`` of a study alone with :func:`~workbench.sim.experiment.track`
+    and :func:`~workbench.sim.experiment.simulate_swingup` (for its figures).
+
+    Returns
+    -------
+    (Parameters, SimResult, SimResult)
+        The drawn truth, its swing-up and its tracking run.
+    """
+    from workbench.model.uncertainty import sample
+    from workbench.sim.experiment import simulate_swingup, track
+
+    rng, s_sw, s_tr = run_seeds(seed, _check_count(run, "run", 0))
+    truth, _d = sample(params, params.uncertainty, rng)
+    sw = simulate_swingup(params, seed=s_sw, compensation=mode, truth=truth)
+    tr = track(params, compensation=mode, seed=s_tr, truth=truth)
+    return truth, sw, tr
+
+
+def plot_montecarlo(result: MonteCarloResult, ax=None):
+    """Histograms of the max tracking error and (with swing-ups) the hand-over time.
+
+    ``ax``: one axes (the error histogram only) or a pair; returns the figure.
+    """
+    import matplotlib.pyplot as plt
+
+    sw = "handover_time_s" in result.summary
+    if ax is None:
+        fig, axes = plt.subplots(1, 2 if sw else 1, figsize=(9 if sw else 5, 3.4))
+        axes = np.atleast_1d(axes)
+    else:
+        axes = np.atleast_1d(ax)
+        fig = axes[0].figure
+    e = [1e3 * r["max_tracking_error"] for r in result.runs if r["max_tracking_error"] is not None]
+    axes[0].hist(e, bins=40)
+    axes[0].set_xlabel("max |y - y_d| [mm]")
+    axes[0].set_ylabel("runs")
+    axes[0].set_title(f"{len(e)} of {len(result.runs)} tracking runs completed", fontsize=9)
+    if sw and len(axes) > 1:
+        t = [r["handover_time_s"] for r in result.runs if r.get("handover_time_s") is not None]
+        axes[1].hist(t, bins=40)
+        axes[1].set_xlabel("hand-over time [s]")
+        s = result.summary["swingup_success"]
+        axes[1].set_title(f"swing-up success {100 * (s['rate'] or 0):.1f} % "
+                          f"(95 % CI {100 * s['ci'][0]:.1f}-{100 * s['ci'][1]:.1f} %)"
+                          if s["ci"] else "no runs", fontsize=9)
+    fig.tight_layout()
+    return fig
+
+
+__all__ = ["MonteCarloResult", "montecarlo", "plot_montecarlo", "rerun", "run_chunk", "run_seeds"]
