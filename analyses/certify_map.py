@@ -12,7 +12,11 @@ Writes (never overwriting; a numbered name is used if a file exists):
   reports/certify_map.json                          the numbers
 
 Run: python analyses/certify_map.py [--params FILE] [--gamma-fraction 0.5]
-     [--s-R -1 -2 ...] [--s-O -5 -10 ...] [--out reports]
+     [--s-R -1 -2 ...] [--s-O -5 -10 ...] [--out reports] [--workers N | --scheduler ADDR]
+
+With --workers N (a local Dask cluster) or --scheduler ADDRESS the values are split into
+tasks of --chunk values each (default: an equal share per worker), each a range_map of
+its values; without them every map is one task in this process, as before.
 """
 
 from __future__ import annotations
@@ -35,6 +39,27 @@ def _unique(path: Path) -> Path:
     return out
 
 
+def map_task(task: dict):
+    """One task: the range map of a chunk of values (a pure function of the task)."""
+    from workbench.certify import range_map
+
+    return range_map(task["system"], task["parameter"], task["values"], task["params"],
+                     gamma_fraction=task["gamma_fraction"])
+
+
+def _merge(parts):
+    import numpy as np
+
+    from workbench.certify import RangeMap
+
+    first = parts[0]
+    cat = {k: np.concatenate([getattr(p, k) for p in parts])
+           for k in ("values", "alpha_max", "alpha_nonexistence", "gamma", "gamma_alpha")}
+    return RangeMap(first.system, first.parameter, cat["values"], cat["alpha_max"],
+                    cat["alpha_nonexistence"], [x for p in parts for x in p.limited_by],
+                    cat["gamma"], cat["gamma_alpha"], first.gamma_fraction)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--params", metavar="FILE", default=None)
@@ -43,16 +68,31 @@ def main() -> None:
     ap.add_argument("--s-R", type=float, nargs="+", default=S_R, dest="s_R")
     ap.add_argument("--s-O", type=float, nargs="+", default=S_O, dest="s_O")
     ap.add_argument("--out", default="reports")
+    ap.add_argument("--workers", type=int, default=None,
+                    help="local Dask cluster of N worker processes (default: in this process)")
+    ap.add_argument("--scheduler", default=None, help="existing Dask scheduler address")
+    ap.add_argument("--chunk", type=int, default=None, help="values per task")
     args = ap.parse_args()
 
-    from workbench.certify import plot_range_map, range_map
+    from workbench.certify import plot_range_map
     from workbench.clitools import write_json
     from workbench.model.params import load_params
+    from workbench.parallel import map_tasks
 
     prm = load_params(args.params)
     t0 = time.perf_counter()
-    maps = [range_map("controller", "s_R", args.s_R, prm, gamma_fraction=args.gamma_fraction),
-            range_map("observer", "s_O", args.s_O, prm, gamma_fraction=args.gamma_fraction)]
+    remote = args.workers is not None or args.scheduler is not None
+    tasks = []
+    for system, par, vals in (("controller", "s_R", args.s_R), ("observer", "s_O", args.s_O)):
+        n = args.chunk or (math.ceil(len(vals) / (args.workers or 2)) if remote else len(vals))
+        tasks += [{"system": system, "parameter": par, "values": vals[i:i + n], "params": prm,
+                   "gamma_fraction": args.gamma_fraction} for i in range(0, len(vals), n)]
+    rep = map_tasks(map_task, tasks, workers=args.workers, scheduler=args.scheduler,
+                    progress=True, desc="range-map tasks")
+    if rep.errors:
+        raise SystemExit(f"certify_map: task(s) failed: {rep.errors}")
+    maps = [_merge([r for t, r in zip(tasks, rep.results) if t["system"] == s])
+            for s in ("controller", "observer")]
     elapsed = time.perf_counter() - t0
     for m in maps:
         print(f"{m.system}: certified alpha_max against {m.parameter} "
@@ -69,7 +109,7 @@ def main() -> None:
     fig = plot_range_map(maps, _unique(out / "certify_map.png"))
     pdf = plot_range_map(maps, _unique(out / "certify_map.pdf"))
     data = {"params": prm.to_mapping(), "params_digest": prm.digest(),
-            "gamma_fraction": args.gamma_fraction, "seconds": elapsed,
+            "gamma_fraction": args.gamma_fraction, "seconds": elapsed, "where": rep.where,
             "maps": [m.to_dict() for m in maps]}
     js = write_json(_unique(out / "certify_map.json"), data)
     print(f"wrote {fig}\nwrote {pdf}\nwrote {js}")

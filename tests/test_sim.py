@@ -591,3 +591,13 @@ def test_reproduce_cli_accepts_dead_time_and_second_order_loop(tmp_path, prm):
 
     sm = json.loads((tmp_path / "o" / "reproduce.json").read_text())
     assert set(sm["status"]) == {"none", "observer", "gp"} and sm["status"]["none"] == "ok"
+
+
+def test_sweep_on_a_local_dask_cluster_equals_the_single_process_run(prm):
+    from workbench.sim import sweep
+
+    kw = dict(n_seeds=1, dims={"speed": (1.0,)}, n_train=30, swingup_duration=6.0,
+              progress=False)
+    one = sweep(prm, **kw)
+    two = sweep(prm, workers=2, **kw)
+    assert repr(one.rows) == repr(two.rows)           # repr: NaN cells compare equal

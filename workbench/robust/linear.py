@@ -134,8 +134,7 @@ def closed_loop_stable(alpha: float, params, loop: str, T2: float = 0.0) -> bool
     A, b = plant_matrices(alpha, params)
     if T2 > 0:
         # states [alpha, alpha_dot, x, x_dot, x_ddot]: x_ddot' = ((u - x_dot)/T1 - x_ddot)/T2
-        T1 = params.plant["T1"]
-        g, a = params.plant["g"], params.plant["a"]
+        T1, a = params.plant["T1"], params.plant["a"]
         Aa = np.zeros((5, 5))
         Aa[0, 1] = 1
         Aa[1, 0] = A[1, 0]
@@ -146,7 +145,6 @@ def closed_loop_stable(alpha: float, params, loop: str, T2: float = 0.0) -> bool
         Aa[4, 4] = -1 / T2
         ba = np.zeros(5)
         ba[4] = 1 / (T1 * T2)
-        del g
         A, b = Aa, ba
     n = A.shape[0]
     Cm = np.zeros((2, n))

@@ -20,8 +20,6 @@ import time as _time
 from dataclasses import dataclass, field
 from typing import Any
 
-import numpy as np
-
 from workbench.errors import InputTypeError, OptionError
 from workbench.model.params import Parameters
 

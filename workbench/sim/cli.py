@@ -46,6 +46,10 @@ def register(sub) -> None:
     s.add_argument("--json", metavar="FILE", default=None,
                    help="JSON rows (default OUT/sweep.json)")
     s.add_argument("--no-progress", action="store_true", help="no progress bar")
+    s.add_argument("--workers", type=int, default=None,
+                   help="local Dask cluster of N worker processes (default: in this process)")
+    s.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                   help="an existing Dask scheduler, e.g. tcp://host:8786")
     s.set_defaults(func=run_sweep)
 
 
@@ -120,7 +124,7 @@ def run_sweep(args) -> int:
             raise OptionError(f"unknown sweep dimension(s) {bad}; expected from {list(DEFAULT_DIMS)}")
         dims = {d: DEFAULT_DIMS[d] for d in names}
     res = sweep(prm, seed=args.seed, n_seeds=args.seeds, dims=dims, n_train=args.n_train,
-                progress=not args.no_progress)
+                progress=not args.no_progress, workers=args.workers, scheduler=args.scheduler)
     out = Path(args.out)
     fig = plot_sweep(res, out / "sweep.png")
     table = res.table()

@@ -21,18 +21,18 @@ from __future__ import annotations
 import math
 import time as _time
 from dataclasses import dataclass, field
+from functools import lru_cache
 from typing import Any
 
 import numpy as np
 
 from workbench.errors import DomainError, InputTypeError, OptionError
 from workbench.gp.export import DEFAULT_LOOP_FORM, zero_loop_vector
-from workbench.model import symbolic
 from workbench.model.params import Parameters
 from workbench.sim.experiment import check_seed
 from workbench.sim.loop import STATE_LAYOUT, BatchRunner, ClosedLoop, settings_vector
-from workbench.sim.rig import plant_vector
 from workbench.sim.planner import paper_trajectory
+from workbench.sim.rig import plant_vector
 
 DEFAULT_DIMS: dict[str, tuple[float, ...]] = {
     "friction_scale": (0.25, 0.5, 1.0, 2.0, 4.0),
@@ -173,7 +173,8 @@ def _check_values(dim: str, vals: Any) -> tuple[float, ...]:
 
 def sweep(params: Parameters | None = None, seed: int = 0, n_seeds: int = 3,
           dims: dict[str, Any] | None = None, n_train: int = 300, swingup_duration: float = 10.0,
-          batch: int = 16, n_threads: int = 2, progress: bool = True) -> SweepResult:
+          batch: int = 16, n_threads: int = 2, progress: bool = True,
+          workers: int | None = None, scheduler: str | None = None) -> SweepResult:
     """Run the one-at-a-time sweep.
 
     Parameters
@@ -194,13 +195,16 @@ def sweep(params: Parameters | None = None, seed: int = 0, n_seeds: int = 3,
         Runs per mapped call and its threads.
     progress : bool
         Show a tqdm progress bar.
+    workers, scheduler
+        Run the swing-up and tracking batches as tasks on a local Dask cluster of
+        ``workers`` processes or on the scheduler at ``scheduler``
+        (:func:`workbench.parallel.map_tasks`; default in this process, ``n_threads``
+        threads per batch). The results do not depend on where the tasks run (tested).
 
     Returns
     -------
     SweepResult
     """
-    from tqdm.auto import tqdm
-
     from workbench.gp import FrictionGP
 
     t0 = _time.perf_counter()
@@ -224,15 +228,20 @@ def sweep(params: Parameters | None = None, seed: int = 0, n_seeds: int = 3,
     for prm, _s, _n in variants.values():
         if tuple(prm.effects) != names:
             raise DomainError("all sweep points must share the truth model's effects")
-    runners: dict = {}
+    from workbench.parallel import check_workers, map_tasks
 
-    def runner_for(form):
-        if form not in runners:
-            runners[form] = BatchRunner(ClosedLoop(names, gp_form=form), batch=batch,
-                                        n_threads=n_threads)
-        return runners[form]
+    remote = check_workers(workers) is not None or scheduler is not None
+    threads = 1 if remote else n_threads
 
-    runner = runner_for(DEFAULT_LOOP_FORM)
+    def run_groups(groups, desc):
+        """Each group (form, specs, halfs) as one task; results in group order."""
+        tasks = [{"effects": names, "form": f, "batch": batch, "threads": threads,
+                  "specs": sp, "half": h, "keep": _KEEP} for f, sp, h in groups]
+        rep = map_tasks(run_specs, tasks, workers=workers, scheduler=scheduler,
+                        progress=progress, desc=desc, weights=[len(t["specs"]) for t in tasks])
+        if rep.errors:
+            raise DomainError(f"sweep {desc}: task(s) failed: {rep.errors}")
+        return rep.results
     # ---- stage 1: learning (swing-up) runs, one per distinct parameter set and seed
     sw_keys, sw_specs, sw_half = [], [], []
     key_of = {}
@@ -246,13 +255,12 @@ def sweep(params: Parameters | None = None, seed: int = 0, n_seeds: int = 3,
             sw_keys.append((key, s))
             sw_specs.append(_swingup_spec(prm, s, swingup_duration))
             sw_half.append(prm.plant["rail_length"] / 2)
-    bar = tqdm(total=len(sw_specs) + 3 * len(points) * len(seeds), desc="sweep runs",
-               unit="run", disable=not progress, leave=False)
     sw_out = {}
-    for i0 in range(0, len(sw_specs), batch):
-        res = runner.run(sw_specs[i0:i0 + batch], sw_half[i0:i0 + batch], keep=_KEEP)
+    starts = range(0, len(sw_specs), batch)
+    for i0, res in zip(starts, run_groups([(DEFAULT_LOOP_FORM, sw_specs[i0:i0 + batch],
+                                            sw_half[i0:i0 + batch]) for i0 in starts],
+                                          "sweep swing-ups")):
         sw_out.update(zip(sw_keys[i0:i0 + batch], res))
-        bar.update(len(res))
     ki = {k: i for i, k in enumerate(_KEEP)}
 
     # ---- stage 2: GPs, one per learning run and training size
@@ -308,18 +316,17 @@ def sweep(params: Parameters | None = None, seed: int = 0, n_seeds: int = 3,
                 tr_index.append((pt, s, mode))
                 tr_form.append(form)
     tr_out = {}
+    grps = []
     for form in dict.fromkeys(tr_form):
         # runs of one form and similar length side by side
         idx = sorted((i for i, f in enumerate(tr_form) if f == form),
                      key=lambda i: tr_specs[i]["W"].shape[1])
-        for i0 in range(0, len(idx), batch):
-            grp = idx[i0:i0 + batch]
-            res = runner_for(form).run([tr_specs[i] for i in grp], [tr_half[i] for i in grp],
-                                       keep=_KEEP)
-            for i, r in zip(grp, res):
-                tr_out[tr_index[i]] = r
-            bar.update(len(res))
-    bar.close()
+        grps += [(form, idx[i0:i0 + batch]) for i0 in range(0, len(idx), batch)]
+    results = run_groups([(f, [tr_specs[i] for i in g], [tr_half[i] for i in g])
+                          for f, g in grps], "sweep tracking")
+    for (_f, g), res in zip(grps, results):
+        for i, r in zip(g, res):
+            tr_out[tr_index[i]] = r
 
     rows = []
     for pt in points:
@@ -355,6 +362,22 @@ def sweep(params: Parameters | None = None, seed: int = 0, n_seeds: int = 3,
             rows.append(row)
     return SweepResult(rows=rows, dims=dims, seeds=seeds, n_runs=len(sw_specs) + len(tr_specs),
                        runtime_s=_time.perf_counter() - t0, params_digest=prm0.digest())
+
+
+@lru_cache(maxsize=None)
+def _batch_runner(effects: tuple[str, ...], form: tuple, batch: int, threads: int) -> BatchRunner:
+    return BatchRunner(ClosedLoop(effects, gp_form=form), batch=batch, n_threads=threads)
+
+
+def run_specs(task: dict) -> list:
+    """One task of the sweep: a group of run specs on the (per-process cached) runner.
+
+    ``task`` keys ``effects``, ``form``, ``batch``, ``threads``, ``specs``, ``half``,
+    ``keep``; returns :meth:`BatchRunner.run`'s list.
+    """
+    runner = _batch_runner(tuple(task["effects"]), tuple(task["form"]), int(task["batch"]),
+                           int(task["threads"]))
+    return runner.run(task["specs"], task["half"], keep=task["keep"])
 
 
 def _noise(prm: Parameters, seed: int, n: int) -> np.ndarray:
