@@ -55,6 +55,10 @@ def register(sub) -> None:
     s.add_argument("--pipelines", default="paper",
                    help="comma-separated GP training pipelines, a dimension of their own "
                         "(default paper; from paper,delay_aligned,smoothed,smoothed+basis)")
+    s.add_argument("--workers", type=int, default=None,
+                   help="local Dask cluster of N worker processes (default: in this process)")
+    s.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                   help="an existing Dask scheduler, e.g. tcp://host:8786")
     s.set_defaults(func=run_sweep)
 
 
@@ -155,7 +159,8 @@ def run_sweep(args) -> int:
         dims = {d: DEFAULT_DIMS[d] for d in names}
     pipelines = tuple(pl.strip() for pl in args.pipelines.split(",") if pl.strip())
     res = sweep(prm, seed=args.seed, n_seeds=args.seeds, dims=dims, n_train=args.n_train,
-                progress=not args.no_progress, pipelines=pipelines)
+                progress=not args.no_progress, pipelines=pipelines, workers=args.workers,
+                scheduler=args.scheduler)
     out = Path(args.out)
     fig = plot_sweep(res, out / "sweep.png")
     table = res.table()

@@ -25,17 +25,18 @@ from __future__ import annotations
 import math
 import time as _time
 from dataclasses import dataclass, field
+from functools import lru_cache
 from typing import Any
 
 import numpy as np
 
 from workbench.errors import DomainError, InputTypeError, OptionError
 from workbench.gp.export import DEFAULT_LOOP_FORM, zero_loop_vector
-from workbench.model import symbolic
 from workbench.model.params import Parameters
 from workbench.sim.experiment import check_seed
 from workbench.sim.loop import STATE_LAYOUT, BatchRunner, ClosedLoop, settings_vector
 from workbench.sim.planner import paper_trajectory
+from workbench.sim.rig import plant_vector
 
 DEFAULT_DIMS: dict[str, tuple[float, ...]] = {
     "friction_scale": (0.25, 0.5, 1.0, 2.0, 4.0),
@@ -185,7 +186,8 @@ def _check_values(dim: str, vals: Any) -> tuple[float, ...]:
 def sweep(params: Parameters | None = None, seed: int = 0, n_seeds: int = 3,
           dims: dict[str, Any] | None = None, n_train: int = 300, swingup_duration: float = 10.0,
           batch: int = 16, n_threads: int = 2, progress: bool = True,
-          pipelines=("paper",)) -> SweepResult:
+          pipelines=("paper",), workers: int | None = None,
+          scheduler: str | None = None) -> SweepResult:
     """Run the one-at-a-time sweep.
 
     Parameters
@@ -209,13 +211,16 @@ def sweep(params: Parameters | None = None, seed: int = 0, n_seeds: int = 3,
     pipelines : sequence of str
         Training pipelines (:data:`~workbench.sim.experiment.PIPELINES`); the first gives
         the unsuffixed GP columns.
+    workers, scheduler
+        Run the swing-up and tracking batches as tasks on a local Dask cluster of
+        ``workers`` processes or on the scheduler at ``scheduler``
+        (:func:`workbench.parallel.map_tasks`; default in this process, ``n_threads``
+        threads per batch). The results do not depend on where the tasks run (tested).
 
     Returns
     -------
     SweepResult
     """
-    from tqdm.auto import tqdm
-
     from workbench.gp import FrictionGP
 
     t0 = _time.perf_counter()
@@ -246,15 +251,20 @@ def sweep(params: Parameters | None = None, seed: int = 0, n_seeds: int = 3,
     for prm, _s, _n in variants.values():
         if tuple(prm.effects) != names:
             raise DomainError("all sweep points must share the truth model's effects")
-    runners: dict = {}
+    from workbench.parallel import check_workers, map_tasks
 
-    def runner_for(form):
-        if form not in runners:
-            runners[form] = BatchRunner(ClosedLoop(names, gp_form=form), batch=batch,
-                                        n_threads=n_threads)
-        return runners[form]
+    remote = check_workers(workers) is not None or scheduler is not None
+    threads = 1 if remote else n_threads
 
-    runner = runner_for(DEFAULT_LOOP_FORM)
+    def run_groups(groups, desc):
+        """Each group (form, specs, halfs) as one task; results in group order."""
+        tasks = [{"effects": names, "form": f, "batch": batch, "threads": threads,
+                  "specs": sp, "half": h, "keep": _KEEP} for f, sp, h in groups]
+        rep = map_tasks(run_specs, tasks, workers=workers, scheduler=scheduler,
+                        progress=progress, desc=desc, weights=[len(t["specs"]) for t in tasks])
+        if rep.errors:
+            raise DomainError(f"sweep {desc}: task(s) failed: {rep.errors}")
+        return rep.results
     # ---- stage 1: learning (swing-up) runs, one per distinct parameter set and seed
     sw_keys, sw_specs, sw_half = [], [], []
     key_of = {}
@@ -268,14 +278,12 @@ def sweep(params: Parameters | None = None, seed: int = 0, n_seeds: int = 3,
             sw_keys.append((key, s))
             sw_specs.append(_swingup_spec(prm, s, swingup_duration))
             sw_half.append(prm.plant["rail_length"] / 2)
-    bar = tqdm(total=len(sw_specs) + (2 + len(pipelines)) * len(points) * len(seeds),
-               desc="sweep runs",
-               unit="run", disable=not progress, leave=False)
     sw_out = {}
-    for i0 in range(0, len(sw_specs), batch):
-        res = runner.run(sw_specs[i0:i0 + batch], sw_half[i0:i0 + batch], keep=_KEEP)
+    starts = range(0, len(sw_specs), batch)
+    for i0, res in zip(starts, run_groups([(DEFAULT_LOOP_FORM, sw_specs[i0:i0 + batch],
+                                            sw_half[i0:i0 + batch]) for i0 in starts],
+                                          "sweep swing-ups")):
         sw_out.update(zip(sw_keys[i0:i0 + batch], res))
-        bar.update(len(res))
     ki = {k: i for i, k in enumerate(_KEEP)}
 
     # ---- stage 2: GPs, one per learning run, training size and pipeline
@@ -342,18 +350,17 @@ def sweep(params: Parameters | None = None, seed: int = 0, n_seeds: int = 3,
                 tr_index.append((pt, s, mode))
                 tr_form.append(form)
     tr_out = {}
+    grps = []
     for form in dict.fromkeys(tr_form):
         # runs of one form and similar length side by side
         idx = sorted((i for i, f in enumerate(tr_form) if f == form),
                      key=lambda i: tr_specs[i]["W"].shape[1])
-        for i0 in range(0, len(idx), batch):
-            grp = idx[i0:i0 + batch]
-            res = runner_for(form).run([tr_specs[i] for i in grp], [tr_half[i] for i in grp],
-                                       keep=_KEEP)
-            for i, r in zip(grp, res):
-                tr_out[tr_index[i]] = r
-            bar.update(len(res))
-    bar.close()
+        grps += [(form, idx[i0:i0 + batch]) for i0 in range(0, len(idx), batch)]
+    results = run_groups([(f, [tr_specs[i] for i in g], [tr_half[i] for i in g])
+                          for f, g in grps], "sweep tracking")
+    for (_f, g), res in zip(grps, results):
+        for i, r in zip(g, res):
+            tr_out[tr_index[i]] = r
 
     rows = []
     for pt in points:
@@ -403,6 +410,22 @@ def sweep(params: Parameters | None = None, seed: int = 0, n_seeds: int = 3,
                        pipelines=pipelines)
 
 
+@lru_cache(maxsize=None)
+def _batch_runner(effects: tuple[str, ...], form: tuple, batch: int, threads: int) -> BatchRunner:
+    return BatchRunner(ClosedLoop(effects, gp_form=form), batch=batch, n_threads=threads)
+
+
+def run_specs(task: dict) -> list:
+    """One task of the sweep: a group of run specs on the (per-process cached) runner.
+
+    ``task`` keys ``effects``, ``form``, ``batch``, ``threads``, ``specs``, ``half``,
+    ``keep``; returns :meth:`BatchRunner.run`'s list.
+    """
+    runner = _batch_runner(tuple(task["effects"]), tuple(task["form"]), int(task["batch"]),
+                           int(task["threads"]))
+    return runner.run(task["specs"], task["half"], keep=task["keep"])
+
+
 def _noise(prm: Parameters, seed: int, n: int) -> np.ndarray:
     from workbench.sim.experiment import _noise as noise
 
@@ -417,7 +440,7 @@ def _swingup_spec(prm: Parameters, seed: int, duration: float) -> dict:
     s0[STATE_LAYOUT.index("alpha")] = -math.pi
     s0[STATE_LAYOUT.index("alpha_hat")] = -math.pi
     return {"s0": s0, "W": _noise(prm, seed, n), "p": prm.vector(),
-            "theta": np.asarray(symbolic.effect_vector(prm), float),
+            "theta": plant_vector(prm),
             "q": settings_vector(prm, "observer"), "gp": zero_loop_vector(DEFAULT_LOOP_FORM)}
 
 
@@ -429,7 +452,7 @@ def _track_spec(prm: Parameters, traj, seed: int, mode: str, gvec: np.ndarray) -
     s0[STATE_LAYOUT.index("phase")] = 1.0
     s0[STATE_LAYOUT.index("t_switch")] = -1e3
     return {"s0": s0, "W": W, "p": prm.vector(),
-            "theta": np.asarray(symbolic.effect_vector(prm), float),
+            "theta": plant_vector(prm),
             "q": settings_vector(prm, mode), "gp": gvec}
 
 

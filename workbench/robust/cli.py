@@ -1,0 +1,237 @@
+"""``workbench robustness`` (and ``workbench montecarlo``): the design against model error."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from workbench.clitools import add_params_arg, format_table, load, write_json
+
+
+def register(sub) -> None:
+    r = sub.add_parser(
+        "robustness",
+        help="the design against a truth plant: swing-up, tracking, margins",
+        description="Run the nominal design on the truth plant (a parameter file, e.g. the "
+                    "one `workbench diagnose` writes) against the nominal plant, and find "
+                    "how much dead time, extra lag, dry friction, velocity limit and "
+                    "parameter error the loop tolerates (bisection in simulation; dead time "
+                    "and lag also from the linearised loop with python-control).")
+    add_params_arg(r)
+    r.add_argument("--truth", metavar="FILE", default=None,
+                   help="TOML parameter file of the truth plant (default: --params)")
+    r.add_argument("--seed", type=int, default=0, help="noise seed (default 0)")
+    r.add_argument("--modes", default="none,observer",
+                   help="compensation modes, comma-separated (default none,observer)")
+    r.add_argument("--margins", default=None,
+                   help="comma-separated margins (default: dead time, lag, parameter errors "
+                        "and the truth's effects)")
+    r.add_argument("--angles", default=None,
+                   help="frozen angles of the linearised margins [rad], comma-separated "
+                        "(default 0,0.2,0.4,0.6)")
+    r.add_argument("--json", metavar="FILE", default=None,
+                   help="JSON summary (default OUT/robustness.json)")
+    r.add_argument("--out", metavar="DIR", default="reports/robustness",
+                   help="output directory (default reports/robustness)")
+    r.add_argument("--no-progress", action="store_true", help="no progress bar")
+    r.set_defaults(func=run_robustness)
+
+    m = sub.add_parser(
+        "montecarlo",
+        help="closed-loop runs with truth plants drawn from the [uncertainty] table",
+        description="Monte Carlo under parameter uncertainty: each run draws a truth plant "
+                    "from the parameter file's [uncertainty] table (seeded per run), swings "
+                    "up and tracks the paper's trajectory with the nominal controller. "
+                    "Prints the swing-up success rate with its confidence interval, the "
+                    "distributions of max tracking error and hand-over time and the worst "
+                    "runs (re-run one with --run I); writes JSON, a CSV of all runs and a "
+                    "figure.")
+    add_params_arg(m)
+    m.add_argument("--runs", type=int, default=200, help="number of runs (default 200)")
+    m.add_argument("--seed", type=int, default=0, help="study seed (default 0)")
+    m.add_argument("--mode", default="observer", help="compensation: none or observer "
+                   "(default observer)")
+    m.add_argument("--no-swingup", action="store_true", help="tracking runs only")
+    m.add_argument("--chunk", type=int, default=64, help="runs per task (default 64)")
+    m.add_argument("--workers", type=int, default=None,
+                   help="local Dask cluster of N worker processes (default: in this process)")
+    m.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                   help="an existing Dask scheduler, e.g. tcp://host:8786")
+    m.add_argument("--worst", type=int, default=5, help="worst runs listed (default 5)")
+    m.add_argument("--run", type=int, default=None, metavar="I",
+                   help="re-run run I of the study alone and print it (same seed and params)")
+    m.add_argument("--json", metavar="FILE", default=None,
+                   help="JSON summary (default OUT/montecarlo.json)")
+    m.add_argument("--out", metavar="DIR", default="reports/montecarlo",
+                   help="output directory (default reports/montecarlo)")
+    m.add_argument("--no-progress", action="store_true", help="no progress bar")
+    m.set_defaults(func=run_montecarlo)
+
+
+def _floats(text: str, what: str) -> list[float]:
+    from workbench.errors import OptionError
+
+    try:
+        return [float(t) for t in text.split(",") if t.strip()]
+    except ValueError:
+        raise OptionError(f"{what} = {text!r}: expected comma-separated numbers") from None
+
+
+def _names(text: str | None):
+    return None if text is None else [t.strip() for t in text.split(",") if t.strip()]
+
+
+def robustness_lines(sm: dict) -> list[str]:
+    """The plain-text summary of a robustness result."""
+    lines = ["Robustness of the design to the truth plant (seed %d)" % sm["seed"]]
+    sw = sm["swingup"]
+    rows = [{"plant": k, "swing-up": "ok" if v["success"] else v["status"],
+             "hand-over [s]": "-" if v["handover_time_s"] is None else f"{v['handover_time_s']:.3f}",
+             "max |x| [m]": f"{v['max_abs_x']:.3f}"} for k, v in sw.items()]
+    lines.append(format_table(rows, ["plant", "swing-up", "hand-over [s]", "max |x| [m]"]))
+    rows = []
+    for plant_, by_mode in sm["tracking"].items():
+        for m, v in by_mode.items():
+            rows.append({"plant": plant_, "compensation": m, "status": v["status"],
+                         "max |e| [mm]": f"{1e3 * v['max_tracking_error']:.3f}",
+                         "rms [mm]": f"{1e3 * v['rms_tracking_error']:.3f}"})
+    lines.append(format_table(rows, ["plant", "compensation", "status", "max |e| [mm]",
+                                     "rms [mm]"]))
+    rows = []
+    for k, by_mode in sm["margins"].items():
+        for m, v in by_mode.items():
+            tol = v.get("tolerated")
+            rows.append({"margin": k, "compensation": m,
+                         "tolerated": "-" if tol is None else
+                         f"{'>= ' if v.get('bounded') else ''}{tol:.4g} {v.get('unit', '')}",
+                         "truth": "" if "truth_value" not in v else
+                         f"{v['truth_value']:.4g} ({'inside' if v['truth_inside'] else 'OUTSIDE'})",
+                         "fails by": v.get("failure") or ""})
+    lines.append(format_table(rows, ["margin", "compensation", "tolerated", "truth", "fails by"],
+                              {"fails by": 60}))
+    dm = sm["delay_margin_s"]
+    lines.append("delay margin [ms]: simulated " + ", ".join(
+        f"{m} {1e3 * v:.3g}" for m, v in dm["simulated"].items() if v is not None)
+        + "; linearised state feedback min " + f"{1e3 * dm['linearised_state_feedback']['min']:.3g}"
+        + "; linearised observer based min " + ", ".join(
+            f"{m} {1e3 * t['min']:.3g}" for m, t in dm["linearised_observer_based"].items()))
+    lines.extend(sm["agreement"])
+    return lines
+
+
+def run_robustness(args) -> int:
+    from workbench.model.params import Parameters, atomic_write_text
+    from workbench.robust.plots import plot_delay_margins
+    from workbench.robust.robustness import robustness
+
+    nom = load(args)
+    truth = Parameters.load(args.truth) if args.truth else None
+    angles = _floats(args.angles, "--angles") if args.angles else None
+    res = robustness(nom, truth, seed=args.seed, modes=_names(args.modes),
+                     margins=_names(args.margins), angles=angles,
+                     progress=not args.no_progress)
+    sm = res.summary
+    out = Path(args.out)
+    lines = robustness_lines(sm)
+    fig = plot_delay_margins(sm)
+    out.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out / "delay_margins.png", dpi=120)
+    atomic_write_text(out / "robustness.txt", "\n".join(lines) + "\n")
+    jpath = Path(args.json) if args.json else out / "robustness.json"
+    write_json(jpath, sm)
+    print("\n".join(lines))
+    print(f"runtime {sm['runtime_s']:.1f} s; wrote {jpath}, {out / 'robustness.txt'} and "
+          f"{out / 'delay_margins.png'}")
+    return 0
+
+
+def _pct(rate: dict) -> str:
+    if rate["rate"] is None:
+        return "no runs"
+    return (f"{100 * rate['rate']:.1f} % ({rate['successes']} of {rate['n']}; 95 % CI "
+            f"{100 * rate['ci'][0]:.1f}-{100 * rate['ci'][1]:.1f} %)")
+
+
+def montecarlo_lines(sm: dict) -> list[str]:
+    """The plain-text summary of a Monte Carlo study."""
+    lines = [f"Monte Carlo: {sm['runs_completed']} of {sm['runs']} runs (seed {sm['seed']}, "
+             f"compensation {sm['mode']!r}, {sm['where']}) in {sm['runtime_s']:.1f} s "
+             f"({sm['runs_per_s']:.1f} runs/s)",
+             "uncertainty: " + ", ".join(
+                 f"{k} {v['dist']} " + (f"std {v['std']:g}" if v["dist"] == "normal"
+                                        else f"[{v['low']:g}, {v['high']:g}]")
+                 for k, v in sm["uncertainty"].items())]
+    if "swingup_success" in sm:
+        lines.append("swing-up success: " + _pct(sm["swingup_success"]))
+        h = sm["handover_time_s"]
+        if h.get("n"):
+            lines.append(f"hand-over time [s]: median {h['median']:.3f}, 5-95 % "
+                         f"{h['q05']:.3f}-{h['q95']:.3f}, max {h['max']:.3f}")
+    lines.append("tracking completed: " + _pct(sm["tracking_success"]))
+    e = sm["max_tracking_error"]
+    if e.get("n"):
+        lines.append(f"max tracking error [mm]: median {1e3 * e['median']:.3f}, 5-95 % "
+                     f"{1e3 * e['q05']:.3f}-{1e3 * e['q95']:.3f}, max {1e3 * e['max']:.3f}")
+    rows = [{"run": w["run"], "tracking": w["tracking_status"],
+             "max |e| [mm]": "-" if w["max_tracking_error"] is None
+             else f"{1e3 * w['max_tracking_error']:.3f}",
+             "swing-up": "" if "swingup_success" not in w else
+             ("ok" if w["swingup_success"] else w["swingup_message"]),
+             "parameters": ", ".join(f"{k} = {v:.5g}" for k, v in w["params"].items())}
+            for w in sm["worst"]]
+    if rows:
+        lines.append("worst runs (re-run one with --run I):")
+        lines.append(format_table(rows, ["run", "tracking", "max |e| [mm]", "swing-up",
+                                         "parameters"], {"swing-up": 40}))
+    for i, f in sm["failed_tasks"].items():
+        lines.append(f"FAILED task {i} (runs {f['runs'][0]}-{f['runs'][1]}): {f['error']}")
+    return lines
+
+
+def _write_runs_csv(path: Path, runs: list[dict]) -> None:
+    import csv
+    import io
+
+    from workbench.model.params import atomic_write_text
+
+    keys = sorted({k for r in runs for k in r["params"]})
+    cols = ["run", "tracking_status", "max_tracking_error", "rms_tracking_error",
+            "swingup_success", "handover_time_s"]
+    buf = io.StringIO()
+    w = csv.writer(buf)
+    w.writerow(cols + keys + ["noise_seed_swingup", "noise_seed_tracking"])
+    for r in runs:
+        w.writerow([r.get(c) for c in cols] + [r["params"][k] for k in keys] + r["noise_seeds"])
+    atomic_write_text(path, buf.getvalue())
+
+
+def run_montecarlo(args) -> int:
+    from workbench.robust.montecarlo import montecarlo, plot_montecarlo, rerun
+
+    prm = load(args)
+    if args.run is not None:
+        from workbench.sim.experiment import check_seed
+
+        truth, sw, tr = rerun(prm, check_seed(args.seed), args.run, args.mode)
+        print(f"run {args.run} of seed {args.seed}: truth " + ", ".join(
+            f"{k} = {v:.6g}" for k, v in truth.plant.items() if k in ("g", "a", "m", "T1"))
+            + "; effects " + str(truth.effects))
+        print(f"swing-up: {sw.status} ({sw.message}), hand-over at {sw.info['t_switch']} s")
+        print(f"tracking: {tr.status} ({tr.message}), max |e| = "
+              f"{1e3 * tr.info['max_tracking_error']:.3f} mm")
+        return 0
+    res = montecarlo(prm, runs=args.runs, seed=args.seed, mode=args.mode,
+                     swingup=not args.no_swingup, chunk=args.chunk, workers=args.workers,
+                     scheduler=args.scheduler, n_worst=args.worst,
+                     progress=not args.no_progress)
+    sm = res.summary
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    lines = montecarlo_lines(sm)
+    _write_runs_csv(out / "runs.csv", res.runs)
+    fig = plot_montecarlo(res)
+    fig.savefig(out / "montecarlo.png", dpi=120)
+    jpath = Path(args.json) if args.json else out / "montecarlo.json"
+    write_json(jpath, sm)
+    print("\n".join(lines))
+    print(f"wrote {jpath}, {out / 'runs.csv'} and {out / 'montecarlo.png'}")
+    return 1 if sm["failed_tasks"] else 0
