@@ -1,11 +1,28 @@
-"""Small helpers shared by the command modules (argument types, output files)."""
+"""Small helpers shared by the command modules (argument types, output files).
+
+The output-file rule of every command (README, "Output files"):
+
+* a command never writes over one of its inputs (``--params``, data files, the
+  certificate it checks), not even with ``--force``;
+* an output file that already exists is refused unless ``--force``; this holds for
+  files named on the command line (``--json``, ``--write``, ``report --out``) and for
+  the fixed-name files a command writes into its ``--out`` folder;
+* files into a folder are written to a hidden staging folder next to them and moved
+  into place only when the whole command succeeded (an interrupted or failed run
+  leaves the folder as it was);
+* names the command picks itself (certificates, ``model-<k>.toml``) are always new.
+"""
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
+import os
+import shutil
+import tempfile
 from pathlib import Path
-from typing import Any
+from typing import Any, Iterator
 
 import numpy as np
 
@@ -15,6 +32,122 @@ from workbench.model.params import Parameters, atomic_write_text
 def add_params_arg(p) -> None:
     p.add_argument("--params", metavar="FILE", default=None,
                    help="TOML parameter file (default: the built-in set)")
+
+
+def add_force_arg(p) -> None:
+    p.add_argument("--force", action="store_true",
+                   help="replace output files that exist (inputs are never replaced)")
+
+
+def input_paths(args) -> list[Path]:
+    """The files a command reads (``--params``, ``data``/``--data``, a checked ``file``)."""
+    out = []
+    for name in ("params", "data", "file"):
+        v = getattr(args, name, None)
+        for x in (v if isinstance(v, (list, tuple)) else [v]):
+            if x:
+                out.append(Path(x))
+    return out
+
+
+def _same(a: Path, b: Path) -> bool:
+    try:
+        if a.exists() and b.exists():
+            return os.path.samefile(a, b)
+    except OSError:
+        pass
+    return a.resolve() == b.resolve()
+
+
+def check_output_file(path, args, what: str = "output") -> Path:
+    """Apply the output-file rule to ``path`` before anything is computed.
+
+    Raises
+    ------
+    OptionError
+        ``path`` is one of the command's inputs, is a folder, lies in a folder that is
+        a file, or exists and ``--force`` was not given.
+    """
+    from workbench.errors import OptionError
+
+    p = Path(path)
+    for inp in input_paths(args):
+        if _same(p, inp):
+            raise OptionError(f"{what} {str(p)!r} is an input of this command; refusing to "
+                              f"write over it (choose another file name)")
+    if p.is_dir():
+        raise OptionError(f"{what} {str(p)!r} is a folder; expected a file name")
+    for parent in p.parents:
+        if parent.exists():
+            if not parent.is_dir():
+                raise OptionError(f"{what} {str(p)!r}: {str(parent)!r} is a file, not a folder")
+            break
+    if p.exists() and not getattr(args, "force", False):
+        raise OptionError(f"{what} {str(p)!r} exists; refusing to overwrite it (use --force "
+                          f"to replace it, or choose another name)")
+    return p
+
+
+def check_output_dir(path, what: str = "--out") -> Path:
+    """An output folder: must not be a file (nor lie in one)."""
+    from workbench.errors import OptionError
+
+    p = Path(path)
+    for q in (p, *p.parents):
+        if q.exists():
+            if not q.is_dir():
+                raise OptionError(f"{what} {str(p)!r}: {str(q)!r} is a file, not a folder")
+            break
+    return p
+
+
+class Staging:
+    """Files for ``out`` are written into ``self.path`` and moved into ``out`` at the end."""
+
+    def __init__(self, out: Path, path: Path):
+        self.out, self.path = out, path
+
+    def final(self, p) -> Path:
+        """Where the staged file ``p`` ends up."""
+        p = Path(p)
+        try:
+            return self.out / p.relative_to(self.path)
+        except ValueError:
+            return p
+
+
+@contextlib.contextmanager
+def staged(out, args) -> Iterator[Staging]:
+    """Write into a staging folder; on success move every file into ``out`` by the rule.
+
+    Nothing is moved when one target is an input or exists without ``--force`` (the
+    error names them); on any error, or Ctrl-C, the staging folder is removed.
+    """
+    from workbench.errors import OptionError
+
+    out = check_output_dir(out)
+    out.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=".workbench-staging-", dir=out))
+    try:
+        st = Staging(out, tmp)
+        yield st
+        files = sorted(f for f in tmp.rglob("*") if f.is_file())
+        targets = [st.final(f) for f in files]
+        inputs = input_paths(args)
+        clash = [str(t) for t in targets if any(_same(t, i) for i in inputs)]
+        if clash:
+            raise OptionError(f"the results would write over input(s) {clash}; nothing "
+                              f"written (choose another --out folder)")
+        exist = [str(t) for t in targets if t.exists()]
+        if exist and not getattr(args, "force", False):
+            raise OptionError(f"{len(exist)} output file(s) exist in {str(out)!r} (e.g. "
+                              f"{exist[0]!r}); nothing written (use --force to replace them, "
+                              f"or choose another --out folder)")
+        for f, t in zip(files, targets):
+            t.parent.mkdir(parents=True, exist_ok=True)
+            os.replace(f, t)
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
 
 
 def load(args) -> Parameters:

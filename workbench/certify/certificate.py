@@ -36,7 +36,8 @@ from typing import Any
 import numpy as np
 
 from workbench.certify.check import (
-    CERTIFICATE_FORMAT, LyapunovCheck, canonical_digest, check_certificate, verify_lyapunov,
+    CERTIFICATE_FORMAT, LyapunovCheck, canonical_digest, certified_statement, check_certificate,
+    SYMMETRY_TEXT, frozen_alpha_bound, verify_lyapunov,
     verify_nonexistence,
 )
 from workbench.certify.family import (
@@ -398,6 +399,8 @@ class Engine:
         self.current_cells = self.cells
         self.history: list[dict[str, Any]] = []
         self.solves = 0
+        #: verified dual certificates by (alpha_max, gamma), stored in the certificate's limit
+        self.proofs: dict[tuple[float, float], dict[str, Any]] = {}
 
     # -- one attempt ----------------------------------------------------------
     def _solve(self, V, W, R, g, kappa: float | None = None):
@@ -489,7 +492,12 @@ class Engine:
         self.solves += 1
         if Z is None or s is None or not s > 0:
             return False
-        return verify_nonexistence(fam, alphas, Z, gamma, d).ok
+        ok = verify_nonexistence(fam, alphas, Z, gamma, d).ok
+        if ok:
+            self.proofs[(float(alpha_max), float(gamma))] = {
+                "alpha": [float(v) for v in alphas], "Z": np.asarray(Z, dtype=float).tolist(),
+                "gamma": float(gamma), "scaling": [float(v) for v in d]}
+        return ok
 
     # -- bisections -------------------------------------------------------------
     def maximal_range(self, gamma: float, tol: float = ALPHA_TOL, prove_limit: bool = True):
@@ -530,7 +538,10 @@ class Engine:
             by = "lmi"
         limit: dict[str, Any] = {"limited_by": by, "bisection_bracket": [lo, hi], "tolerance": tol}
         if prove_limit and hi < ALPHA_LIMIT:
-            limit["alpha_nonexistence"] = self._dual_bisect_alpha(lo, hi, gamma, tol)
+            a_non = self._dual_bisect_alpha(lo, hi, gamma, tol)
+            limit["alpha_nonexistence"] = a_non
+            if a_non is not None:
+                limit["alpha_nonexistence_proof"] = self.proofs[(float(a_non), float(gamma))]
         return best, last or best, limit
 
     def _dual_bisect_alpha(self, lo: float, hi: float, gamma: float, tol: float):
@@ -562,9 +573,7 @@ class Engine:
             if prove_limit and self.nonexistence(alpha_max, 0.0):
                 limit["alpha_nonexistence"] = alpha_max
             return None, first, limit
-        grid = np.linspace(0.0, alpha_max, 65)
-        eig = np.linalg.eigvals(self.family.evaluate(grid))
-        frozen = float(np.min(-eig.real.max(axis=1)))
+        frozen = frozen_alpha_bound(self.family, alpha_max)
         hi = frozen * 1.01 + tol
         lo, best, last = 0.0, first, None
         while hi - lo > tol:
@@ -589,6 +598,7 @@ class Engine:
                     else:
                         lo = mid
                 limit["gamma_nonexistence"] = top
+                limit["gamma_nonexistence_proof"] = self.proofs[(float(alpha_max), float(top))]
             else:
                 limit["gamma_nonexistence"] = None
         return best, last or best, limit
@@ -619,31 +629,8 @@ def _statement(system: str, matrix: str, at: Attempt, limit: dict) -> str:
     a = at.alpha_max
     rng = f"|alpha| <= {a:.4f} rad ({math.degrees(a):.2f} deg)"
     if at.status == "certified":
-        c = at.check
-        lam = np.linalg.eigvalsh(at.P)
-        s = (f"V = x^T P x is a common quadratic Lyapunov function of the {system} "
-             f"{matrix}(alpha) for {rng}: A^T P + P A <= -2 (gamma + margin) P = "
-             f"-2 x {at.gamma + c.margin:.4g} P for every alpha in the range, so the {system} "
-             f"is exponentially stable for arbitrary (also fast) variation of alpha inside it, "
-             f"||x(t)|| <= {math.sqrt(lam[-1] / lam[0]):.4g} exp(-{at.gamma + c.margin:.4g} t) "
-             f"||x(0)||.")
-        if limit.get("alpha_nonexistence"):
-            s += (f" No common quadratic Lyapunov function exists for |alpha| <= "
-                  f"{limit['alpha_nonexistence']:.4f} rad (dual certificate).")
-        elif limit.get("limited_by") == "domain":
-            s += " The range is limited by the design domain |alpha| < pi/2, not by the LMI."
-        kap = f"{limit.get('kappa', DEFAULT_KAPPA):.3g}"
-        if limit.get("limited_by") == "kappa" and "frozen_alpha_bound" in limit:
-            s += (f" This is the largest decay rate with cond(D P D) <= kappa = {kap}; larger "
-                  f"rates (up to the frozen-alpha bound {limit['frozen_alpha_bound']:.4g} 1/s) "
-                  f"would need a worse-conditioned P.")
-        elif limit.get("limited_by") == "kappa":
-            s += (f" The range is limited by the bound cond(D P D) <= kappa = {kap}: a "
-                  f"worse-conditioned P may certify a little more.")
-        if limit.get("gamma_nonexistence"):
-            s += (f" No common P gives a decay rate above {limit['gamma_nonexistence']:.4g} 1/s "
-                  f"on this range (dual certificate).")
-        return s
+        # the checker re-derives this text from the file's values (check.certified_statement)
+        return certified_statement(system, matrix, a, at.gamma, at.check.margin, at.P, limit)
     margin = "n/a" if at.check is None or not math.isfinite(at.check.margin) else \
         f"{at.check.margin:.4g} 1/s"
     gam = f" with decay rate {at.gamma:.4g} 1/s" if at.gamma > 0 else ""
@@ -694,8 +681,7 @@ def _build(engine: Engine, system: str, at: Attempt, limit: dict, params) -> Cer
                         "scaling": [float(x) for x in at.scaling],
                         "monomials": [list(m) for m in fam.monomials],
                         "tolerance_rel": TOL_REL,
-                        "symmetry": "A(-alpha) = A(alpha): A depends on alpha through si "
-                                    "and cos only"},
+                        "symmetry": SYMMETRY_TEXT},
         margin=float(chk.margin) if chk is not None else math.nan,
         status=at.status, statement=_statement(system, SYSTEMS[system][0], at, limit),
         checks=list(chk.checks) if chk is not None else [],

@@ -42,7 +42,7 @@ CERTIFICATE_FORMAT = "workbench-stability-certificate/1"
 #: Keys every certificate file must have.
 REQUIRED_KEYS = ("format", "system", "matrix", "alpha_max", "P", "gamma", "params", "method",
                  "margin", "solver", "status", "checks", "timestamp", "workbench_version",
-                 "digest")
+                 "digest", "params_digest", "statement")
 CHECKABLE_METHODS = ("polytope", "grid-chord")
 
 
@@ -282,6 +282,80 @@ def canonical_digest(cert: Mapping[str, Any]) -> str:
     return hashlib.sha256(text.encode("utf-8")).hexdigest()
 
 
+#: Keys of a certificate file; any other key is rejected (it could claim what is not checked).
+KNOWN_KEYS = REQUIRED_KEYS + ("states", "alpha_max_deg", "margin_units", "decay_rate", "cond_P",
+                              "statement", "limit", "params_digest")
+#: Keys of ``method``, ``limit`` and ``solver`` that may appear.
+METHOD_KEYS = ("name", "description", "cells", "grid", "scaling", "monomials", "tolerance_rel",
+               "symmetry")
+LIMIT_KEYS = ("limited_by", "bisection_bracket", "tolerance", "kappa", "alpha_nonexistence",
+              "alpha_nonexistence_proof", "gamma_nonexistence", "gamma_nonexistence_proof",
+              "frozen_alpha_bound")
+LIMITED_BY = ("lmi", "kappa", "domain", "conditioning")
+#: Solver statuses under which a certified P may have been returned.
+SOLVER_OK = ("optimal", "optimal_inaccurate")
+SYMMETRY_TEXT = "A(-alpha) = A(alpha): A depends on alpha through si and cos only"
+#: What VALID does not vouch for: a record of how the certificate was found. The checker
+#: type-checks these fields and prints them as unverified.
+NOT_VOUCHED = (
+    "solver (name, interface, status, t_normalised, kappa, solves, problem: the search that "
+    "found P; the check does not use a solver)",
+    "limit.limited_by, limit.bisection_bracket, limit.tolerance, limit.kappa (what stopped "
+    "the search; the statement's sentence on it reports the search, not a proof)",
+    "the detail texts of 'checks' (the checker's own details are printed instead)",
+    "timestamp, workbench_version",
+)
+
+
+def _rel_close(a: Any, b: float, rtol: float) -> bool:
+    return _is_number(a) and abs(float(a) - b) <= rtol * max(abs(b), 1e-300)
+
+
+def certified_statement(system: str, matrix: str, alpha_max: float, gamma: float, margin: float,
+                        P, limit: Mapping[str, Any]) -> str:
+    """The claim of a certified range in words, built only from the certificate's values.
+
+    Used by :func:`workbench.certify.certify` to write the statement and by
+    :func:`check_certificate` to re-derive it, so a file whose words say more than its
+    numbers is rejected.
+    """
+    from workbench.certify.certificate import DEFAULT_KAPPA
+
+    a = alpha_max
+    rng = f"|alpha| <= {a:.4f} rad ({math.degrees(a):.2f} deg)"
+    lam = np.linalg.eigvalsh(np.asarray(P, dtype=float))
+    rate = gamma + margin
+    s = (f"V = x^T P x is a common quadratic Lyapunov function of the {system} "
+         f"{matrix}(alpha) for {rng}: A^T P + P A <= -2 (gamma + margin) P = "
+         f"-2 x {rate:.4g} P for every alpha in the range, so the {system} "
+         f"is exponentially stable for arbitrary (also fast) variation of alpha inside it, "
+         f"||x(t)|| <= {math.sqrt(lam[-1] / lam[0]):.4g} exp(-{rate:.4g} t) "
+         f"||x(0)||.")
+    if limit.get("alpha_nonexistence"):
+        s += (f" No common quadratic Lyapunov function exists for |alpha| <= "
+              f"{limit['alpha_nonexistence']:.4f} rad (dual certificate).")
+    elif limit.get("limited_by") == "domain":
+        s += " The range is limited by the design domain |alpha| < pi/2, not by the LMI."
+    kap = f"{limit.get('kappa', DEFAULT_KAPPA):.3g}"
+    if limit.get("limited_by") == "kappa" and "frozen_alpha_bound" in limit:
+        s += (f" This is the largest decay rate with cond(D P D) <= kappa = {kap}; larger "
+              f"rates (up to the frozen-alpha bound {limit['frozen_alpha_bound']:.4g} 1/s) "
+              f"would need a worse-conditioned P.")
+    elif limit.get("limited_by") == "kappa":
+        s += (f" The range is limited by the bound cond(D P D) <= kappa = {kap}: a "
+              f"worse-conditioned P may certify a little more.")
+    if limit.get("gamma_nonexistence"):
+        s += (f" No common P gives a decay rate above {limit['gamma_nonexistence']:.4g} 1/s "
+              f"on this range (dual certificate).")
+    return s
+
+
+def frozen_alpha_bound(family: AffineFamily, alpha_max: float) -> float:
+    """min over 65 angles in [0, alpha_max] of -max Re eig A(alpha) [1/s]: no common P beats it."""
+    eig = np.linalg.eigvals(family.evaluate(np.linspace(0.0, alpha_max, 65)))
+    return float(np.min(-eig.real.max(axis=1)))
+
+
 @dataclass
 class CheckResult:
     """Result of :func:`check_certificate`.
@@ -295,24 +369,51 @@ class CheckResult:
         The parsed file.
     lyapunov : LyapunovCheck or None
         The mathematical check, when the file was well-formed enough to run it.
+    verified : list of str
+        Every field that was re-derived and compared, with how (what VALID vouches for).
+    not_vouched : list of str
+        Fields VALID does not vouch for (records of the search).
+    params_digest : str or None
+        SHA-256 of the parameter set the certificate was proven for (recomputed).
+    plant : dict or None
+        The plant and design values of that set.
     """
 
     ok: bool
     reasons: list[str]
     certificate: dict[str, Any] | None = None
     lyapunov: LyapunovCheck | None = None
+    verified: list[str] = field(default_factory=list)
+    not_vouched: list[str] = field(default_factory=list)
+    params_digest: str | None = None
+    plant: dict[str, float] | None = None
 
     def summary(self) -> str:
         """One paragraph for the terminal."""
         if self.ok:
             c = self.certificate or {}
-            lc = self.lyapunov
             return (f"VALID: V = x^T P x proves exponential stability of the {c.get('system')} "
                     f"for every variation of alpha in |alpha| <= {c.get('alpha_max'):.6g} rad, "
-                    f"decay rate >= {c.get('gamma', 0) + (lc.margin if lc else 0):.6g} 1/s "
-                    f"(gamma = {c.get('gamma'):.6g}, margin {lc.margin if lc else float('nan'):.3g}); "
-                    f"method {c.get('method', {}).get('name')}, checked without an SDP solver.")
+                    f"decay rate >= {c.get('decay_rate'):.6g} 1/s "
+                    f"(gamma = {c.get('gamma'):.6g}, margin {c.get('margin'):.3g}; verified "
+                    f"margin {self.lyapunov.margin:.3g}); method {c.get('method', {}).get('name')}, "
+                    f"checked without an SDP solver.")
         return "REJECTED:\n" + "\n".join(f"  - {r}" for r in self.reasons)
+
+    def report(self) -> str:
+        """The summary, the parameter set, and what was verified and what not."""
+        lines = [self.summary()]
+        if self.params_digest:
+            lines.append(f"Parameter set: sha256 {self.params_digest}")
+            if self.plant:
+                lines.append("  " + ", ".join(f"{k} = {v:g}" for k, v in self.plant.items()))
+        if self.verified:
+            lines.append("Verified (re-derived and compared):")
+            lines += [f"  - {v}" for v in self.verified]
+        if self.ok and self.not_vouched:
+            lines.append("Not vouched for by VALID (record of the search, type-checked only):")
+            lines += [f"  - {v}" for v in self.not_vouched]
+        return "\n".join(lines)
 
 
 def _is_number(v: Any) -> bool:
@@ -324,33 +425,77 @@ def _load(source) -> tuple[dict | None, list[str]]:
         return dict(source), []
     if isinstance(source, (str, os.PathLike)):
         p = Path(source)
+        if p.is_dir():
+            return None, [f"certificate file {str(p)!r} is a directory"]
         if not p.is_file():
             return None, [f"certificate file {str(p)!r} does not exist"]
         try:
             data = json.loads(p.read_text(encoding="utf-8"))
-        except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        except (json.JSONDecodeError, UnicodeDecodeError, RecursionError) as exc:
             return None, [f"{str(p)!r} is not valid JSON: {exc}"]
+        except OSError as exc:
+            return None, [f"cannot read {str(p)!r}: {exc.strerror or exc}"]
         if not isinstance(data, dict):
             return None, [f"{str(p)!r} must hold a JSON object, got {type(data).__name__}"]
         return data, []
     return None, [f"expected a file path or a mapping, got {type(source).__name__}"]
 
 
-def check_certificate(source) -> CheckResult:
+def _check_dual(fam: AffineFamily, proof: Any, name: str, a_top: float, gamma_min: float,
+                reasons: list[str]) -> bool:
+    """Verify a stored dual certificate: samples in [0, a_top], its gamma >= gamma_min."""
+    if not isinstance(proof, Mapping) or set(proof) != {"alpha", "Z", "gamma", "scaling"}:
+        reasons.append(f"limit.{name} needs the dual certificate limit.{name}_proof "
+                       f"(alpha, Z, gamma, scaling); none is stored, so the claim is unproven")
+        return False
+    try:
+        al = np.asarray(proof["alpha"], dtype=float)
+        Z = np.asarray(proof["Z"], dtype=float)
+        sc = np.asarray(proof["scaling"], dtype=float)
+        g = proof["gamma"]
+    except (TypeError, ValueError):
+        reasons.append(f"limit.{name}_proof holds non-numeric data")
+        return False
+    m_, _ = np.frexp(sc) if sc.shape == (fam.n,) else (None, None)
+    if not (al.ndim == 1 and al.size >= 1 and np.all(np.isfinite(al)) and _is_number(g)
+            and sc.shape == (fam.n,) and np.all(sc > 0) and np.all(m_ == 0.5)):
+        reasons.append(f"limit.{name}_proof is malformed (alpha a list of angles, gamma a "
+                       f"number, scaling {fam.n} powers of two)")
+        return False
+    if not (np.all(al >= 0) and np.all(al <= a_top) and g >= gamma_min):
+        reasons.append(f"limit.{name}_proof is for angles in [{al.min():.6g}, {al.max():.6g}] rad "
+                       f"and gamma {g!r}; the claim needs angles in [0, {a_top!r}] and gamma >= "
+                       f"{gamma_min!r}")
+        return False
+    res = verify_nonexistence(fam, al, Z, float(g), sc)
+    if not res.ok:
+        reasons.append(f"limit.{name}: the dual certificate does not verify: "
+                       + "; ".join(res.reasons))
+    return res.ok
+
+
+def check_certificate(source, params=None) -> CheckResult:
     """Check a certificate file (or its parsed dict) independently, without an SDP solver.
+
+    Every field is either re-derived and compared (listed in ``verified``) or excluded
+    from what VALID vouches for (``not_vouched``: records of the search); unknown keys
+    are rejected.
 
     Parameters
     ----------
     source : str, os.PathLike or mapping
         Path of a JSON certificate written by :func:`workbench.certify.certify`
         (``workbench certify``), or the parsed mapping.
+    params : Parameters, optional
+        The rig the certificate must be for: rejected when its parameter set differs.
 
     Returns
     -------
     CheckResult
         ``ok`` is true only when the file is well formed, unmodified (digest), its
         parameter set is valid, and P > 0 and the Lyapunov inequality hold over the
-        stated range by the stated method, rebuilt from the parameters in the file.
+        stated range by the stated method, rebuilt from the parameters in the file, and
+        every descriptive field agrees with what was proven.
     """
     from workbench.errors import WorkbenchError
     from workbench.model.params import Parameters
@@ -358,51 +503,84 @@ def check_certificate(source) -> CheckResult:
     cert, reasons = _load(source)
     if cert is None:
         return CheckResult(False, reasons)
+    verified: list[str] = []
     fatal: list[str] = []
     missing = [k for k in REQUIRED_KEYS if k not in cert]
     if missing:
         fatal.append(f"missing key(s) {missing}")
+    unknown = sorted(str(k) for k in cert if k not in KNOWN_KEYS)
+    if unknown:
+        reasons.append(f"unknown key(s) {unknown}: a certificate holds only "
+                       f"{sorted(KNOWN_KEYS)}")
     if cert.get("format", CERTIFICATE_FORMAT) != CERTIFICATE_FORMAT:
         reasons.append(f"format {cert.get('format')!r} is not {CERTIFICATE_FORMAT!r}")
     system = cert.get("system")
-    if system not in SYSTEMS:
+    if not isinstance(system, str) or system not in SYSTEMS:
         fatal.append(f"system {system!r} must be one of {list(SYSTEMS)}")
-    elif "matrix" in cert and cert["matrix"] != SYSTEMS[system][0]:
-        reasons.append(f"matrix {cert['matrix']!r} does not belong to the {system} "
-                       f"(expected {SYSTEMS[system][0]!r})")
+        system = None
+    else:
+        if "matrix" in cert and cert["matrix"] != SYSTEMS[system][0]:
+            reasons.append(f"matrix {cert['matrix']!r} does not belong to the {system} "
+                           f"(expected {SYSTEMS[system][0]!r})")
+        if "states" in cert and cert["states"] != list(SYSTEMS[system][1]):
+            reasons.append(f"states {cert['states']!r} are not the {system}'s "
+                           f"{list(SYSTEMS[system][1])}")
     a_max = cert.get("alpha_max")
     if not _is_number(a_max):
         fatal.append(f"alpha_max must be a finite number, got {a_max!r}")
     elif not 0 < a_max < math.pi / 2:
         fatal.append(f"alpha_max = {a_max!r} rad must lie in (0, pi/2)")
+    elif "alpha_max_deg" in cert and not _rel_close(cert["alpha_max_deg"], math.degrees(a_max), 1e-12):
+        reasons.append(f"alpha_max_deg = {cert['alpha_max_deg']!r} is not degrees(alpha_max) = "
+                       f"{math.degrees(a_max)!r}")
     gamma = cert.get("gamma")
     if not _is_number(gamma) or gamma < 0:
         fatal.append(f"gamma must be a finite number >= 0, got {gamma!r}")
     P = cert.get("P")
-    n = len(SYSTEMS[system][1]) if system in SYSTEMS else None
+    n = len(SYSTEMS[system][1]) if system else None
     if not (isinstance(P, list) and all(isinstance(r, list) for r in P)
             and all(_is_number(v) for r in P for v in r)):
         fatal.append("P must be a nested list of finite numbers")
     elif n is not None and (len(P) != n or any(len(r) != n for r in P)):
         fatal.append(f"P must be {n}x{n} for the {system}, got {len(P)} rows")
+    margin = cert.get("margin")
+    if "margin" in cert and not _is_number(margin):
+        fatal.append(f"margin must be a finite number [1/s], got {margin!r}")
+    if "margin_units" in cert and cert["margin_units"] != "1/s":
+        reasons.append(f"margin_units {cert['margin_units']!r} is not '1/s'")
     method = cert.get("method")
     if not isinstance(method, dict):
         fatal.append(f"method must be an object with name, grid and scaling, got {method!r}")
         method = {}
     else:
+        bad_keys = sorted(str(k) for k in method if k not in METHOD_KEYS)
+        if bad_keys:
+            reasons.append(f"unknown key(s) in method: {bad_keys}")
         if method.get("name") not in CHECKABLE_METHODS:
             fatal.append(f"method name {method.get('name')!r} must be one of "
-                           f"{list(CHECKABLE_METHODS)}")
+                         f"{list(CHECKABLE_METHODS)}")
         for key in ("grid", "scaling"):
             v = method.get(key)
             if not (isinstance(v, list) and v and all(_is_number(x) for x in v)):
                 fatal.append(f"method.{key} must be a non-empty list of numbers, got {v!r}")
     if cert.get("status") != "certified":
         reasons.append(f"status is {cert.get('status')!r}, not 'certified'")
+    solver = cert.get("solver")
+    if not isinstance(solver, dict) or not isinstance(solver.get("status"), str):
+        reasons.append(f"solver must be an object with a status, got {solver!r}")
+    elif solver["status"] not in SOLVER_OK:
+        reasons.append(f"solver.status {solver['status']!r} contradicts a certificate: a P is "
+                       f"only returned with status {list(SOLVER_OK)}")
+    for key in ("timestamp", "workbench_version"):
+        if key in cert and not isinstance(cert[key], str):
+            reasons.append(f"{key} must be a string, got {cert[key]!r}")
     if "digest" in cert:
         try:
             if cert.get("digest") != canonical_digest(cert):
                 reasons.append("digest mismatch: the file was changed after it was written")
+            else:
+                verified.append("digest: SHA-256 of the canonical JSON (integrity only: anyone "
+                                "can recompute it, so every field is checked below)")
         except (TypeError, ValueError) as exc:
             fatal.append(f"the certificate is not plain JSON (NaN, inf or objects): {exc}")
     prm = None
@@ -413,22 +591,170 @@ def check_certificate(source) -> CheckResult:
             fatal.append(f"params: {exc}")
     elif "params" in cert:
         fatal.append(f"params must be an object in the TOML layout, got {type(cert['params']).__name__}")
+    pdig = plant = None
+    if prm is not None:
+        pdig = prm.digest()
+        plant = {**{k: float(v) for k, v in prm.plant.items()},
+                 "s_R": float(prm.design["s_R"]), "s_O": float(prm.design["s_O"])}
+        if cert.get("params_digest") != pdig:
+            reasons.append(f"params_digest {cert.get('params_digest')!r} is not the digest of "
+                           f"the parameter set in the file ({pdig})")
+        else:
+            verified.append(f"params_digest: the SHA-256 of the parameter set in the file")
+        if params is not None:
+            want = params.digest()
+            if want != pdig:
+                diff = [f"{sec}.{k}: certificate {getattr(prm, sec).get(k)!r}, given "
+                        f"{getattr(params, sec).get(k)!r}"
+                        for sec in ("plant", "design", "sim")
+                        for k in getattr(params, sec) if getattr(prm, sec).get(k) != getattr(params, sec)[k]]
+                if prm.effects != params.effects:
+                    diff.append(f"effects: certificate {sorted(prm.effects)}, given "
+                                f"{sorted(params.effects)}")
+                reasons.append(f"the certificate is for parameter set sha256 {pdig[:16]}, not "
+                               f"for the given {params.path or 'set'} (sha256 {want[:16]}): "
+                               + ("; ".join(diff[:6]) or "values differ"))
+            else:
+                verified.append(f"the parameter set is the given {params.path or 'set'}")
     reasons[:0] = fatal
     lyap = None
     if not fatal and prm is not None:
         try:
             fam = system_family(system, prm)
         except WorkbenchError as exc:
-            return CheckResult(False, reasons + [f"cannot rebuild A(alpha): {exc}"], cert)
-        lyap = verify_lyapunov(fam, np.array(P, dtype=float), float(a_max), float(gamma),
+            return CheckResult(False, reasons + [f"cannot rebuild A(alpha): {exc}"], cert,
+                               params_digest=pdig, plant=plant)
+        Pa = np.array(P, dtype=float)
+        lyap = verify_lyapunov(fam, Pa, float(a_max), float(gamma),
                                method["name"], method["grid"], method["scaling"])
         reasons.extend(lyap.reasons)
-        claimed = cert.get("margin")
-        if lyap.ok and _is_number(claimed) and claimed > lyap.margin * (1 + 1e-6) + 1e-12:
-            reasons.append(f"claimed margin {claimed!r} 1/s exceeds the verified {lyap.margin!r}")
-    return CheckResult(not reasons, reasons, cert, lyap)
+        if lyap.ok:
+            verified.append(f"P > 0 and A^T P + P A + 2 gamma P < 0 on |alpha| <= {a_max!r} rad "
+                            f"by the {method['name']} method on {len(method['grid']) - 1} cells, "
+                            f"A(alpha) rebuilt from the parameters (gamma = {gamma!r} 1/s, "
+                            f"verified margin {lyap.margin:.6g} 1/s)")
+        _check_fields(cert, fam, Pa, float(a_max), float(gamma), method, lyap, reasons, verified)
+    return CheckResult(not reasons, reasons, cert, lyap, verified if not reasons else verified,
+                       list(NOT_VOUCHED), pdig, plant)
 
 
-__all__ = ["CERTIFICATE_FORMAT", "CheckResult", "LyapunovCheck", "NonexistenceCheck",
+def _check_fields(cert, fam, Pa, a_max, gamma, method, lyap, reasons, verified) -> None:
+    """Compare every descriptive field with the values the Lyapunov check proved."""
+    from workbench.certify.certificate import METHOD_TEXT
+
+    n0 = len(reasons)
+    name = method["name"]
+    if method.get("cells", len(method["grid"]) - 1) != len(method["grid"]) - 1:
+        reasons.append(f"method.cells = {method.get('cells')!r} but the grid has "
+                       f"{len(method['grid']) - 1} cells")
+    if "description" in method and method["description"] != METHOD_TEXT.get(name):
+        reasons.append(f"method.description is not the text of the {name} method")
+    if "monomials" in method and method["monomials"] != [list(m) for m in fam.monomials]:
+        reasons.append(f"method.monomials {method['monomials']!r} are not the family's "
+                       f"{[list(m) for m in fam.monomials]}")
+    if "tolerance_rel" in method and method["tolerance_rel"] != TOL_REL:
+        reasons.append(f"method.tolerance_rel {method['tolerance_rel']!r} is not the checker's "
+                       f"{TOL_REL!r}")
+    if "symmetry" in method and method["symmetry"] != SYMMETRY_TEXT:
+        reasons.append("method.symmetry is not the workbench's text")
+    if len(reasons) == n0:
+        verified.append("method: cells = grid size, description, monomials, tolerance and "
+                        "symmetry are those of the method that was checked")
+    margin = cert.get("margin")
+    if lyap.ok and _is_number(margin):
+        n1 = len(reasons)
+        if margin > lyap.margin * (1 + 1e-6) + 1e-12:
+            reasons.append(f"claimed margin {margin!r} 1/s exceeds the verified {lyap.margin!r}")
+        if "decay_rate" in cert and not _rel_close(cert["decay_rate"], gamma + margin, 1e-12):
+            reasons.append(f"decay_rate = {cert['decay_rate']!r} 1/s is not gamma + margin = "
+                           f"{gamma + margin!r}")
+        if len(reasons) == n1:
+            verified.append(f"margin {margin:.6g} <= verified margin, decay_rate = gamma + margin "
+                            f"= {gamma + margin:.6g} 1/s")
+    lam = np.linalg.eigvalsh(Pa)
+    cond = float(lam[-1] / lam[0]) if lam[0] > 0 else math.inf
+    if "cond_P" in cert:
+        if _rel_close(cert["cond_P"], cond, 1e-6):
+            verified.append(f"cond_P = {cond:.6g} (eigenvalues of P)")
+        else:
+            reasons.append(f"cond_P = {cert['cond_P']!r} is not cond(P) = {cond!r}")
+    checks = cert.get("checks")
+    mine = [(c["name"], c["passed"]) for c in lyap.checks]
+    if not isinstance(checks, list) or not all(isinstance(c, Mapping) for c in checks):
+        reasons.append(f"checks must be a list of objects, got {checks!r}")
+    else:
+        theirs = [(c.get("name"), c.get("passed")) for c in checks]
+        if theirs != mine:
+            reasons.append(f"checks {theirs!r} are not the checks the checker ran ({mine!r})")
+        elif any(not isinstance(c.get("detail"), str) or set(c) != {"name", "passed", "detail"}
+                 for c in checks):
+            reasons.append("checks entries must hold exactly name, passed and a detail text")
+        else:
+            verified.append(f"checks: the same {len(mine)} checks, all passed, as the checker's")
+    limit = cert.get("limit", {})
+    if not isinstance(limit, Mapping):
+        reasons.append(f"limit must be an object, got {limit!r}")
+        return
+    n2 = len(reasons)
+    bad = sorted(str(k) for k in limit if k not in LIMIT_KEYS)
+    if bad:
+        reasons.append(f"unknown key(s) in limit: {bad}")
+    if limit.get("limited_by") not in (None,) + LIMITED_BY:
+        reasons.append(f"limit.limited_by {limit.get('limited_by')!r} is not one of {list(LIMITED_BY)}")
+    if "kappa" in limit and not (_is_number(limit["kappa"]) and limit["kappa"] > 1):
+        reasons.append(f"limit.kappa must be a number > 1, got {limit['kappa']!r}")
+    for key in ("tolerance",):
+        if key in limit and not (_is_number(limit[key]) and limit[key] > 0):
+            reasons.append(f"limit.{key} must be a positive number, got {limit[key]!r}")
+    br = limit.get("bisection_bracket")
+    if br is not None and not (isinstance(br, list) and len(br) == 2 and all(map(_is_number, br))):
+        reasons.append(f"limit.bisection_bracket must be two numbers, got {br!r}")
+    if "frozen_alpha_bound" in limit:
+        fb = frozen_alpha_bound(fam, a_max)
+        if _rel_close(limit["frozen_alpha_bound"], fb, 1e-9):
+            verified.append(f"limit.frozen_alpha_bound = {fb:.6g} 1/s (eigenvalues of A on the range)")
+        else:
+            reasons.append(f"limit.frozen_alpha_bound = {limit['frozen_alpha_bound']!r} is not "
+                           f"the recomputed {fb!r}")
+    an = limit.get("alpha_nonexistence")
+    if an is not None:
+        if not (_is_number(an) and a_max < an < math.pi / 2):
+            reasons.append(f"limit.alpha_nonexistence = {an!r} must be a number in "
+                           f"(alpha_max, pi/2) = ({a_max!r}, pi/2)")
+        elif _check_dual(fam, limit.get("alpha_nonexistence_proof"), "alpha_nonexistence",
+                         float(an), gamma, reasons):
+            verified.append(f"limit.alpha_nonexistence = {an:.6g} rad: the stored dual "
+                            f"certificate proves no common P for |alpha| <= {an:.6g}")
+    elif "alpha_nonexistence_proof" in limit:
+        reasons.append("limit.alpha_nonexistence_proof without limit.alpha_nonexistence")
+    gn = limit.get("gamma_nonexistence")
+    if gn is not None:
+        rate = gamma + (margin if _is_number(margin) else 0.0)
+        if not (_is_number(gn) and gn > rate):
+            reasons.append(f"limit.gamma_nonexistence = {gn!r} must be a number above the "
+                           f"certified decay rate {rate!r}")
+        elif _check_dual(fam, limit.get("gamma_nonexistence_proof"), "gamma_nonexistence",
+                         a_max, -math.inf, reasons):
+            g = limit["gamma_nonexistence_proof"]["gamma"]
+            if g > gn * (1 + 1e-12):
+                reasons.append(f"limit.gamma_nonexistence_proof is for gamma {g!r} > the "
+                               f"claimed {gn!r}")
+            else:
+                verified.append(f"limit.gamma_nonexistence = {gn:.6g} 1/s: the stored dual "
+                                f"certificate proves no common P with that decay rate")
+    elif "gamma_nonexistence_proof" in limit:
+        reasons.append("limit.gamma_nonexistence_proof without limit.gamma_nonexistence")
+    if len(reasons) == n2 and lyap.ok and _is_number(margin) and "statement" in cert:
+        want = certified_statement(cert["system"], SYSTEMS[cert["system"]][0], a_max, gamma,
+                                   float(margin), Pa, limit)
+        if cert["statement"] != want:
+            reasons.append("statement is not the statement re-derived from the verified values: "
+                           f"expected {want!r}")
+        else:
+            verified.append("statement: re-derived word for word from the verified values "
+                            "(range, decay rate, overshoot bound sqrt(cond P), dual limits)")
+
+
+__all__ = ["CERTIFICATE_FORMAT", "CheckResult", "certified_statement", "LyapunovCheck", "NonexistenceCheck",
            "REQUIRED_KEYS", "canonical_digest", "check_certificate", "verify_lyapunov",
            "verify_nonexistence"]

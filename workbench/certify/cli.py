@@ -5,7 +5,9 @@ from __future__ import annotations
 from datetime import datetime, timezone
 from pathlib import Path
 
-from workbench.clitools import add_params_arg, load, write_json
+from workbench.clitools import (
+    add_force_arg, add_params_arg, check_output_dir, check_output_file, load, write_json,
+)
 
 DEFAULT_OUT = Path("reports") / "certificates"
 
@@ -43,14 +45,20 @@ def register(sub) -> None:
     p.add_argument("--out", metavar="DIR", default=str(DEFAULT_OUT),
                    help=f"directory of the certificates and PDFs (default {DEFAULT_OUT})")
     p.add_argument("--no-pdf", action="store_true", help="do not write the PDF pages")
+    add_force_arg(p)
     p.set_defaults(func=run_certify)
 
     c = sub.add_parser("check-certificate",
                        help="re-check a certificate file without an SDP solver",
                        description="Rebuild A(alpha) from the parameters in the file and check "
                                    "P > 0 and the Lyapunov inequality over the range by the "
-                                   "stated method. Exit 0 when valid, 1 with the reasons when not.")
+                                   "stated method, and compare every descriptive field with "
+                                   "what was proven. Exit 0 when valid, 1 with the reasons "
+                                   "when not, 2 for a usage error.")
     c.add_argument("file", metavar="FILE", help="certificate JSON written by 'workbench certify'")
+    c.add_argument("--params", metavar="RIG", default=None,
+                   help="TOML parameter file of the rig: rejected unless the certificate was "
+                        "proven for exactly this parameter set")
     c.set_defaults(func=run_check)
 
 
@@ -67,6 +75,9 @@ def run_certify(args) -> int:
     from workbench.certify.certificate import DEFAULT_KAPPA, certify, paper_claim_check
     from workbench.certify.plots import plot_certificate
 
+    if args.json:
+        check_output_file(args.json, args, "--json")
+    check_output_dir(args.out)
     prm = load(args)
     systems = ["controller", "observer"] if args.system == "both" else [args.system]
     maximize = args.alpha_max is None
@@ -118,9 +129,11 @@ def run_certify(args) -> int:
 def run_check(args) -> int:
     from workbench.certify.check import check_certificate
 
-    res = check_certificate(args.file)
-    print(f"{args.file}: {res.summary()}")
+    rig = load(args) if args.params else None
+    res = check_certificate(args.file, params=rig)
+    print(f"{args.file}: {res.report()}")
     if res.lyapunov is not None:
+        print("Checks run by the checker:")
         for c in res.lyapunov.checks:
             print(f"  [{'ok' if c['passed'] else 'FAIL'}] {c['name']}: {c['detail']}")
     return 0 if res.ok else 1

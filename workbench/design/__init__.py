@@ -56,14 +56,32 @@ def check_alpha(alpha: Any, limit: float = ALPHA_LIMIT, name: str = "alpha") -> 
         A value is not finite or lies at or beyond the limit.
     """
     try:
-        arr = np.atleast_1d(np.asarray(alpha, dtype=float))
+        raw = np.asarray(alpha)
     except (TypeError, ValueError):
+        raw = np.asarray(None, dtype=object)
+    items = raw.ravel().tolist() if raw.dtype == object else []
+    if isinstance(alpha, (list, tuple)) and raw.dtype != object:
+        try:
+            mixed = np.asarray(alpha, dtype=object).ravel().tolist()
+        except (TypeError, ValueError):
+            mixed = []
+        if any(isinstance(v, (bool, np.bool_, complex, str)) for v in mixed):
+            raw, items = np.asarray(mixed, dtype=object), mixed
+    # bools, complex numbers and strings are not angles (numpy would convert them silently)
+    if raw.dtype.kind not in "iuf" and not (raw.dtype == object and items and all(
+            isinstance(v, (int, float, np.integer, np.floating))
+            and not isinstance(v, (bool, np.bool_)) for v in items)):
+        raise InputTypeError(f"{name} must be a number or an array of real numbers [rad], "
+                             f"got {alpha!r} ({raw.dtype.name})")
+    try:
+        arr = np.atleast_1d(np.asarray(raw, dtype=float))
+    except (TypeError, ValueError, OverflowError):
         raise InputTypeError(f"{name} must be a number or an array of numbers, got {alpha!r}") from None
     if arr.ndim != 1:
         raise DomainError(f"{name} must be a scalar or a 1-D array, got shape {arr.shape}")
     bad = ~np.isfinite(arr)
     if bad.any():
-        raise DomainError(f"{name} = {arr[bad][0]!r} is not finite")
+        raise DomainError(f"{name} = {float(arr[bad][0])!r} is not finite")
     out = np.abs(arr) >= limit
     if out.any():
         v = float(arr[out][0])
@@ -172,6 +190,11 @@ def gains(alpha: Any, params: Parameters | None = None) -> GainSet:
     prm = _params(params)
     arr = check_alpha(alpha)
     k_R, k_V, k_S, H_O = _evaluator("gains")(arr, prm.vector())
+    for nm, v in (("k_R", k_R), ("k_V", k_V), ("k_S", k_S), ("H_O", H_O)):
+        if not np.all(np.isfinite(v)):
+            i = int(np.argwhere(~np.isfinite(np.asarray(v).reshape(arr.size, -1)))[0][0])
+            raise DomainError(f"{nm} is not finite at alpha = {float(arr[i])!r} rad for this "
+                              f"parameter set (overflow; check the plant values)")
     return GainSet(alpha=arr, k_R=k_R[:, :, 0], k_V=k_V[:, :, 0], k_S=k_S[:, :, 0],
                    H_O=H_O, params=prm)
 

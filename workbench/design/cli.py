@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from workbench.clitools import add_params_arg, load, write_json
+from workbench.clitools import add_force_arg, add_params_arg, check_output_file, load, write_json
 
 
 def register(sub) -> None:
@@ -13,12 +13,15 @@ def register(sub) -> None:
     add_params_arg(p)
     p.add_argument("--json", metavar="FILE", default=None, help="write the gains as JSON")
     p.add_argument("--formulas", action="store_true", help="also print the derived formulas")
+    add_force_arg(p)
     p.set_defaults(func=run)
 
 
 def run(args) -> int:
     from workbench.design import formula, gains
 
+    if args.json:
+        check_output_file(args.json, args, "--json")
     prm = load(args)
     g = gains(args.alpha, prm)
     d = g.to_dict(0)

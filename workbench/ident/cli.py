@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from workbench.clitools import add_params_arg, load, write_json
+from workbench.clitools import add_force_arg, add_params_arg, check_output_dir, check_output_file, load, staged, write_json
 from workbench.errors import OptionError
 
 
@@ -44,6 +44,7 @@ def register(sub) -> None:
                    help="write figures and the improved parameter file here (model.toml, or "
                         "model-1.toml, ... if that exists: nothing is overwritten)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    add_force_arg(p)
     p.set_defaults(func=run)
 
 
@@ -74,6 +75,13 @@ def run(args) -> int:
     from workbench.ident.diagnose import diagnose
     from workbench.ident.measurements import load_measurement
 
+    if args.json:
+        check_output_file(args.json, args, "--json")
+    if args.out:
+        check_output_dir(args.out)
+    if len(set(args.add)) != len(args.add):
+        dup = sorted({e for e in args.add if args.add.count(e) > 1})
+        raise OptionError(f"--add names {dup} more than once; give each effect once")
     params = load(args)
     meas = load_measurement(args.data, columns=args.columns, time_range=args.time_range,
                             resample=args.resample)
@@ -119,8 +127,11 @@ def run(args) -> int:
         from workbench.ident.plots import plot_diagnosis
 
         out = Path(args.out)
-        paths = plot_diagnosis(res, out)
-        pf = res.params_final.save(model_path(out, avoid=getattr(args, "params", None)))
-        for p in list(paths.values()) + [pf]:
+        with staged(out, args) as st:
+            paths = plot_diagnosis(res, st.path)
+            name = model_path(out, avoid=getattr(args, "params", None)).name
+            pf = res.params_final.save(st.path / name)
+            written = [st.final(p) for p in list(paths.values()) + [pf]]
+        for p in written:
             print(f"wrote {p}")
     return 0

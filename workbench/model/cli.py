@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from workbench.clitools import add_params_arg, format_table, load
+from workbench.clitools import add_force_arg, add_params_arg, check_output_file, format_table, load
 
 
 def register(sub) -> None:
@@ -10,11 +10,14 @@ def register(sub) -> None:
     add_params_arg(p)
     p.add_argument("--write", metavar="FILE", default=None,
                    help="write the set as a TOML file to start a new rig from "
-                        "(refuses to overwrite an existing file)")
+                        "(refuses to overwrite an existing file unless --force)")
+    add_force_arg(p)
     p.set_defaults(func=run)
 
 
 def run(args) -> int:
+    if args.write:
+        check_output_file(args.write, args, "--write")
     prm = load(args)
     origin = prm.path or "built-in defaults"
     print(f"Parameter set in force ({origin}); sha256 {prm.digest()[:16]}")
@@ -23,6 +26,6 @@ def run(args) -> int:
     n_def = sum(1 for r in prm.table() if r["source"] == "default")
     print(f"\n{n_def} of {len(prm.table())} values are built-in defaults.")
     if args.write:
-        out = prm.save(args.write)
+        out = prm.save(args.write, overwrite=args.force)
         print(f"wrote {out}")
     return 0

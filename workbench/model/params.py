@@ -145,6 +145,23 @@ FIELDS: tuple[FieldSpec, ...] = (
               "off by default, as in the paper; a 10,000-line encoder has 1.57e-4 rad"),
 )
 
+#: Plausible physical range [lower, upper] of every scalar (units of :data:`FIELDS`). A value
+#: outside is refused: far outside it the derived gains overflow to inf/nan (a = 1e300) or
+#: the discretised loop is meaningless, and such a value is a typo, not a rig.
+PLAUSIBLE: dict[str, tuple[float, float]] = {
+    "plant.g": (1e-2, 1e3), "plant.a": (1e-3, 1e2), "plant.m": (1e-6, 1e4),
+    "plant.T1": (1e-6, 1e2), "plant.rail_length": (1e-3, 1e3), "plant.u_max": (1e-6, 1e3),
+    "plant.v_max": (1e-6, 1e5),
+    "design.s_R": (-1e4, -1e-6), "design.s_O": (-1e5, -1e-6), "design.k_E": (1e-6, 1e4),
+    "design.swingup_band": (1e-6, 1.5), "design.sample_time": (1e-7, 10.0),
+    "design.derivative_filter": (1e-7, 1e2), "design.swingup_energy_tol": (1e-6, 10.0),
+    "design.swingup_energy_margin": (0.0, 10.0), "design.rail_omega": (1e-6, 1e3),
+    "design.rail_zeta": (1e-6, 1e3), "design.kick_accel": (0.0, 1e5),
+    "design.kick_time": (1e-6, 1e3),
+    "sim.noise_std_x": (0.0, 1e3), "sim.noise_std_alpha": (0.0, 1e3),
+    "sim.quant_x": (0.0, 1e3), "sim.quant_alpha": (0.0, 1e3),
+}
+
 SECTIONS: tuple[str, ...] = ("plant", "design", "sim")
 
 
@@ -294,10 +311,16 @@ class Parameters:
             The file is missing, is not valid TOML, or fails validation.
         """
         p = Path(path)
+        if p.is_dir():
+            raise ParameterError(f"parameter file {str(p)!r} is a folder; expected a TOML file")
         if not p.is_file():
             raise ParameterError(f"parameter file {str(p)!r} does not exist")
         try:
-            data = tomllib.loads(p.read_text(encoding="utf-8"))
+            data = tomllib.loads(p.read_bytes().decode("utf-8-sig"))
+        except UnicodeDecodeError as exc:
+            raise ParameterError(f"parameter file {str(p)!r} is not UTF-8 text (byte "
+                                 f"{exc.object[exc.start]:#04x} at offset {exc.start}); expected "
+                                 f"a TOML file") from None
         except tomllib.TOMLDecodeError as exc:
             raise ParameterError(f"parameter file {str(p)!r} is not valid TOML: {exc}") from None
         out = cls.from_mapping(data, origin=f"file {p}")
@@ -368,6 +391,11 @@ class Parameters:
             if bad:
                 raise ParameterError(
                     f"{name} = {val!r} [{f.unit}] must be {f.check} ({f.meaning})")
+            lo, hi = PLAUSIBLE.get(name, (-1e12, 1e12))
+            if not lo <= val <= hi:
+                raise ParameterError(
+                    f"{name} = {val!r} [{f.unit}] is outside the plausible range "
+                    f"[{lo:g}, {hi:g}] {f.unit} ({f.meaning})")
         for name in self.effects:
             self._check_effect(name)
         if self.design["sample_time"] >= self.plant["T1"]:
@@ -493,9 +521,12 @@ class Parameters:
 
 def _as_float(name: str, val: Any) -> float:
     # bool is an int subclass: a 'true' in a parameter file is a typo, not 1.0
-    if isinstance(val, bool) or not isinstance(val, (int, float)):
+    if isinstance(val, (bool, np.bool_)) or not isinstance(val, (int, float, np.integer, np.floating)):
         raise ParameterError(f"{name} = {val!r} has type {type(val).__name__}; expected a number")
-    return float(val)
+    try:
+        return float(val)
+    except OverflowError:   # an integer beyond the float range (TOML allows 10**400)
+        raise ParameterError(f"{name} = {val!r} is too large; expected a number") from None
 
 
 def _fmt(val: float) -> str:

@@ -5,7 +5,7 @@ from __future__ import annotations
 import sys
 import time
 
-from workbench.clitools import add_params_arg, load, write_json
+from workbench.clitools import add_force_arg, add_params_arg, check_output_file, load, staged, write_json
 
 
 def register(sub) -> None:
@@ -19,18 +19,23 @@ def register(sub) -> None:
     p.add_argument("--json", metavar="FILE", default=None,
                    help="write sections, page count, figures and title-page numbers as JSON")
     p.add_argument("--seed", type=int, default=1, help="seed of every random step")
+    add_force_arg(p)
     p.set_defaults(func=run)
 
     n = sub.add_parser("notebooks", help="execute the notebooks and render them to HTML under reports/")
     n.add_argument("--src", default="notebooks", help="folder of the notebooks (jupytext .py)")
     n.add_argument("--out", default="reports/notebooks", help="folder for the HTML files")
     n.add_argument("names", nargs="*", help="only these notebooks (file names)")
+    add_force_arg(n)
     n.set_defaults(func=run_notebooks)
 
 
 def run(args) -> int:
     from workbench.report.build import build_report
 
+    check_output_file(args.out, args, "--out")
+    if args.json:
+        check_output_file(args.json, args, "--json")
     prm = load(args)
     t0 = time.perf_counter()
 
@@ -54,6 +59,10 @@ def run(args) -> int:
 def run_notebooks(args) -> int:
     from workbench.report.notebooks import render_notebooks
 
-    for f in render_notebooks(args.src, args.out, args.names or None):
+    from pathlib import Path
+
+    with staged(Path(args.out), args) as st:
+        written = [st.final(f) for f in render_notebooks(args.src, st.path, args.names or None)]
+    for f in written:
         print(f"wrote {f}")
     return 0

@@ -4,7 +4,10 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from workbench.clitools import add_params_arg, format_table, load, write_json
+from workbench.clitools import (
+    add_force_arg, add_params_arg, check_output_dir, check_output_file, format_table, load, staged,
+    write_json,
+)
 
 
 def register(sub) -> None:
@@ -26,6 +29,7 @@ def register(sub) -> None:
     p.add_argument("--no-figures", action="store_true", help="skip the figures")
     p.add_argument("--no-integration-check", action="store_true",
                    help="skip the finer-step and CVODES accuracy check")
+    add_force_arg(p)
     p.set_defaults(func=run_reproduce)
 
     s = sub.add_parser(
@@ -46,6 +50,7 @@ def register(sub) -> None:
     s.add_argument("--json", metavar="FILE", default=None,
                    help="JSON rows (default OUT/sweep.json)")
     s.add_argument("--no-progress", action="store_true", help="no progress bar")
+    add_force_arg(s)
     s.set_defaults(func=run_sweep)
 
 
@@ -59,8 +64,10 @@ def run_reproduce(args) -> int:
     from workbench.sim.experiment import reproduce
     from workbench.sim.plots import plot_all
 
+    out = check_output_dir(args.out)
+    if args.json:
+        check_output_file(args.json, args, "--json")
     prm = load(args)
-    out = Path(args.out)
     res = reproduce(prm, seed=args.seed, n_train=args.n_train,
                     check_integration=not args.no_integration_check)
     sm = res.summary
@@ -91,15 +98,16 @@ def run_reproduce(args) -> int:
     ]
     for w in sm["warnings"]:
         lines.append(f"warning: {w}")
-    if not args.no_figures:
-        figs = plot_all(res, out)
-        sm["figures"] = {k: str(v) for k, v in figs.items()}
     from workbench.model.params import atomic_write_text
 
-    atomic_write_text(out / "comparison.txt", "\n".join(lines) + "\n")
-    sm["runtime_s"] = res.runtime_s
-    jpath = Path(args.json) if args.json else out / "reproduce.json"
-    write_json(jpath, sm)
+    with staged(out, args) as st:
+        if not args.no_figures:
+            figs = plot_all(res, st.path)
+            sm["figures"] = {k: str(st.final(v)) for k, v in figs.items()}
+        atomic_write_text(st.path / "comparison.txt", "\n".join(lines) + "\n")
+        sm["runtime_s"] = res.runtime_s
+        jpath = Path(args.json) if args.json else out / "reproduce.json"
+        write_json(jpath if args.json else st.path / "reproduce.json", sm)
     print("\n".join(lines))
     print(f"runtime {res.runtime_s:.2f} s; wrote {jpath}" + ("" if args.no_figures else f" and figures in {out}/"))
     return 0
@@ -111,6 +119,9 @@ def run_sweep(args) -> int:
     from workbench.sim.plots import plot_sweep
     from workbench.sim.sweep import DEFAULT_DIMS, sweep
 
+    out = check_output_dir(args.out)
+    if args.json:
+        check_output_file(args.json, args, "--json")
     prm = load(args)
     dims = None
     if args.dims:
@@ -121,15 +132,15 @@ def run_sweep(args) -> int:
         dims = {d: DEFAULT_DIMS[d] for d in names}
     res = sweep(prm, seed=args.seed, n_seeds=args.seeds, dims=dims, n_train=args.n_train,
                 progress=not args.no_progress)
-    out = Path(args.out)
-    fig = plot_sweep(res, out / "sweep.png")
     table = res.table()
     head = (f"Sweep (medians over seeds {res.seeds}); {res.n_runs} closed-loop runs in "
             f"{res.runtime_s:.1f} s. 'GP vs obs' > 0: the GP-based compensation has the "
             "smaller max tracking error.")
-    atomic_write_text(out / "sweep.txt", head + "\n" + table + "\n")
-    jpath = Path(args.json) if args.json else out / "sweep.json"
-    write_json(jpath, res.to_dict())
+    with staged(out, args) as st:
+        fig = st.final(plot_sweep(res, st.path / "sweep.png"))
+        atomic_write_text(st.path / "sweep.txt", head + "\n" + table + "\n")
+        jpath = Path(args.json) if args.json else out / "sweep.json"
+        write_json(jpath if args.json else st.path / "sweep.json", res.to_dict())
     print(head)
     print(table)
     print(f"wrote {jpath}, {out / 'sweep.txt'} and {fig}")

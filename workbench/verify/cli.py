@@ -4,7 +4,14 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from workbench.clitools import add_params_arg, format_table, load, write_json
+from workbench.clitools import (
+    add_force_arg, add_params_arg, check_output_file, format_table, load, staged, write_json,
+)
+from workbench.errors import OptionError
+
+#: Largest --points / --samples accepted (memory and time grow linearly).
+MAX_POINTS = 1_000_000
+MAX_SAMPLES = 100_000
 
 
 def register(sub) -> None:
@@ -16,6 +23,7 @@ def register(sub) -> None:
     p.add_argument("--json", metavar="FILE", default=None, help="write the results as JSON")
     p.add_argument("--plots", metavar="DIR", default=None,
                    help="write pole-deviation and controllability plots (PNG and PDF) here")
+    add_force_arg(p)
     p.set_defaults(func=run_verify)
 
     a = sub.add_parser("audit", help="check the paper's printed equations against the derivation")
@@ -24,12 +32,19 @@ def register(sub) -> None:
                    help="random (angle, parameter set) samples per formula")
     a.add_argument("--seed", type=int, default=20240607, help="seed of the random samples")
     a.add_argument("--json", metavar="FILE", default=None, help="write the audit as JSON")
+    add_force_arg(a)
     a.set_defaults(func=run_audit)
 
 
 def run_verify(args) -> int:
     from workbench.verify.pointwise import default_grid, plot_verification, verify
 
+    if not 3 <= args.points <= MAX_POINTS:
+        raise OptionError(f"--points {args.points}; expected an integer in [3, {MAX_POINTS}]")
+    if not (args.tol > 0 and args.tol < 1):
+        raise OptionError(f"--tol {args.tol!r}; expected a relative tolerance in (0, 1)")
+    if args.json:
+        check_output_file(args.json, args, "--json")
     prm = load(args)
     res = verify(prm, default_grid(args.points), tol=args.tol)
     rows = []
@@ -51,7 +66,9 @@ def run_verify(args) -> int:
     if args.json:
         print(f"wrote {write_json(args.json, res.to_dict())}")
     if args.plots:
-        for f in plot_verification(res, Path(args.plots)):
+        with staged(Path(args.plots), args) as st:
+            written = [st.final(f) for f in plot_verification(res, st.path)]
+        for f in written:
             print(f"wrote {f}")
     return 0 if all(c.status != "fails" for c in res.checks) else 1
 
@@ -59,6 +76,10 @@ def run_verify(args) -> int:
 def run_audit(args) -> int:
     from workbench.verify.audit import audit
 
+    if not 1 <= args.samples <= MAX_SAMPLES:
+        raise OptionError(f"--samples {args.samples}; expected an integer in [1, {MAX_SAMPLES}]")
+    if args.json:
+        check_output_file(args.json, args, "--json")
     prm = load(args)
     res = audit(prm, n_samples=args.samples, seed=args.seed)
     rows = [{"eq.": e.id, "status": e.status,
