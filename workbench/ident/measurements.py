@@ -37,6 +37,55 @@ SIGNALS: tuple[str, ...] = ("t", "u", "x", "alpha")
 UNITS = {"t": "s", "u": "m/s", "x": "m", "alpha": "rad"}
 # relative spread of the sample interval accepted as uniform
 UNIFORM_TOL = 1e-3
+#: Smallest sample interval accepted [s]: below 10 us the record is either mislabelled
+#: (time not in seconds) or far finer than the pendulum's dynamics.
+MIN_DT = 1e-5
+#: Memory the diagnose loop needs per sample [bytes]. Measured: the free-swing excerpt
+#: grows from 179 MB (2000 samples) to 196 MB (7000) peak RSS, ~3.3 kB/sample; runs with
+#: u and x and the full candidate set reach ~9 kB/sample (1.15 M samples > 10 GB, issue
+#: 12). 10 kB is the conservative figure used for the estimate.
+BYTES_PER_SAMPLE = 10_000
+#: A measured |u| above this [m/s] is no carriage velocity (wrong unit or column).
+U_PLAUSIBLE = 100.0
+
+
+def memory_budget() -> int:
+    """Bytes the diagnose loop may use: ``WORKBENCH_MEMORY_GB``, else half the available RAM."""
+    env = os.environ.get("WORKBENCH_MEMORY_GB")
+    if env:
+        try:
+            return int(float(env) * 2 ** 30)
+        except ValueError:
+            raise OptionError(f"WORKBENCH_MEMORY_GB = {env!r}; expected a number of GB") from None
+    try:
+        with open("/proc/meminfo") as fh:
+            for line in fh:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024 // 2
+    except OSError:
+        pass
+    return 4 * 2 ** 30
+
+
+def check_memory(n: int, source: str, span: float | None = None, what: str = "the run") -> None:
+    """Refuse a run whose estimated memory (``n * BYTES_PER_SAMPLE``) exceeds the budget.
+
+    Raises
+    ------
+    DataError
+        Naming the number of samples, the estimate, the budget and the options that
+        shrink the run (``--time-range``, ``--resample`` with a coarser step).
+    """
+    need, budget = n * BYTES_PER_SAMPLE, memory_budget()
+    if need <= budget:
+        return
+    keep = max(budget // BYTES_PER_SAMPLE, 10)
+    hint = (f"; use --time-range A:B to keep at most {keep} samples"
+            + (f", or --resample DT with DT >= {span / (keep - 1):.3g} s" if span else "")
+            + " (WORKBENCH_MEMORY_GB raises the budget)")
+    raise DataError(f"{source}: {what} has {n} samples; diagnosing it needs about "
+                    f"{need / 2 ** 30:.3g} GB ({BYTES_PER_SAMPLE} bytes per sample), more than "
+                    f"the {budget / 2 ** 30:.3g} GB budget{hint}")
 
 
 @dataclass
@@ -170,8 +219,36 @@ def _constant(src: str) -> float | None:
         return None
 
 
+def _estimate_rows(path: Path) -> int:
+    """Rows of a text file estimated from its size and its first lines (no full read)."""
+    size = path.stat().st_size
+    with open(path, "rb") as fh:
+        head = fh.read(65536)
+    lines = head.count(b"\n")
+    if lines < 2:
+        return 1
+    return int(size / (len(head) / lines))
+
+
 def _read_csv(path: Path) -> dict[str, np.ndarray]:
-    with open(path, newline="", encoding="utf-8") as fh:
+    with open(path, "rb") as fh:
+        start = fh.read(4096)
+    if b"\x00" in start:
+        raise DataError(f"{path}: the file holds binary data (NUL bytes); expected a CSV text "
+                        f"file with a header such as 't,u,x,alpha', or a MATLAB .mat file")
+    check_memory(_estimate_rows(path), str(path), what="the file (estimated from its size)")
+    try:
+        return _parse_csv(path)
+    except UnicodeDecodeError as exc:
+        raise DataError(f"{path}: not UTF-8 text (byte {exc.object[exc.start]:#04x} at offset "
+                        f"{exc.start}); expected a CSV text file") from None
+    except csv.Error as exc:
+        raise DataError(f"{path}: not a readable CSV file: {exc}") from None
+
+
+def _parse_csv(path: Path) -> dict[str, np.ndarray]:
+    # utf-8-sig: a byte-order mark (spreadsheet export) is not part of the first name
+    with open(path, newline="", encoding="utf-8-sig") as fh:
         reader = csv.reader(fh)
         try:
             header = [h.strip() for h in next(reader)]
@@ -221,11 +298,21 @@ def _mat_get(data, dotted: str, path: Path) -> np.ndarray:
             raise DataError(f"{path}: {'.'.join(parts[:k])} has no field {part!r} "
                             f"(fields: {fields})")
         obj = getattr(obj, part)
-    arr = np.asarray(obj, dtype=float) if not hasattr(obj, "_fieldnames") else None
-    if arr is None:
+    if hasattr(obj, "_fieldnames"):
         raise DataError(f"{path}: {dotted!r} is a struct with fields {obj._fieldnames}, "
                         f"not a numeric array")
-    return arr
+    raw = np.asarray(obj)
+    if raw.dtype.kind == "c":
+        imag = float(np.max(np.abs(raw.imag))) if raw.size else 0.0
+        if imag > 0:
+            raise DataError(f"{path}: {dotted!r} holds complex values (largest |imaginary "
+                            f"part| {imag:.3g}); expected real samples")
+        raw = raw.real
+    if raw.dtype.kind not in "iufb":
+        raise DataError(f"{path}: {dotted!r} holds {raw.dtype.name} data "
+                        f"({'text' if raw.dtype.kind in 'US' else 'not numbers'}); expected a "
+                        f"numeric array")
+    return raw.astype(float)
 
 
 def load_measurement(path: str | os.PathLike, columns: str | dict | None = None,
@@ -257,6 +344,8 @@ def load_measurement(path: str | os.PathLike, columns: str | dict | None = None,
         degrees.
     """
     p = Path(path)
+    if p.is_dir():
+        raise DataError(f"measurement file {str(p)!r} is a folder; expected a CSV or .mat file")
     if not p.is_file():
         raise DataError(f"measurement file {str(p)!r} does not exist")
     cmap = parse_columns(columns)
@@ -362,9 +451,14 @@ def from_arrays(t, u, x, alpha, source: str = "arrays", notes=None, measured=Non
     """
     arrs = {}
     for name, v in (("t", t), ("u", u), ("x", x), ("alpha", alpha)):
-        a = np.asarray(v, dtype=float).reshape(-1)
-        arrs[name] = a
+        raw = np.asarray(v)
+        if raw.dtype.kind == "c":
+            raise DataError(f"{source}: {name} holds complex values; expected real samples")
+        if raw.dtype.kind not in "iufb":
+            raise DataError(f"{source}: {name} holds {raw.dtype.name} data; expected numbers")
+        arrs[name] = raw.astype(float).reshape(-1)
     n = arrs["t"].size
+    check_memory(n, source)
     if n < 10:
         raise DataError(f"{source}: {n} samples; at least 10 are needed")
     for name, a in arrs.items():
@@ -391,9 +485,23 @@ def from_arrays(t, u, x, alpha, source: str = "arrays", notes=None, measured=Non
                 f"to {dt.max():.6g} s (median {med:.6g} s, spread {100 * spread:.3g} % of it, "
                 f"std {dt.std():.3g} s); pass resample=DT (--resample DT) to interpolate "
                 f"onto a uniform grid")
+    if resample is None and med < MIN_DT:
+        raise DataError(f"{source}: sample interval {med:.3g} s is below {MIN_DT:g} s; is t in "
+                        f"seconds? (the pendulum needs no more than 100 kHz; --resample DT "
+                        f"interpolates onto a coarser grid)")
     if resample is not None:
-        if not (isinstance(resample, (int, float)) and resample > 0):
+        span = float(t[-1] - t[0])
+        if (isinstance(resample, bool) or not isinstance(resample, (int, float))
+                or not math.isfinite(resample) or resample <= 0):
             raise OptionError(f"resample = {resample!r}; expected a positive interval [s]")
+        if resample < MIN_DT:
+            raise OptionError(f"resample = {resample!r} s is below {MIN_DT:g} s; expected a "
+                              f"sample interval of the pendulum's time scale (e.g. 1e-3)")
+        n_new = int(span // resample) + 1
+        if n_new < 10:
+            raise OptionError(f"resample = {resample!r} s leaves {n_new} sample(s) of the "
+                              f"{span:.6g} s run; at least 10 are needed (DT <= {span / 9:.3g} s)")
+        check_memory(n_new, source, span, what=f"the run resampled at {resample:g} s")
         tn = np.arange(t[0], t[-1] + 0.5 * resample, resample)
         tn = tn[tn <= t[-1]]
         for name in ("u", "x", "alpha"):
@@ -414,7 +522,36 @@ def from_arrays(t, u, x, alpha, source: str = "arrays", notes=None, measured=Non
             f"{float(np.median(jumps)):.3g}); expected radians from the upright position. "
             f"Convert the file's column or map it with a ':deg' suffix, e.g. "
             f"--columns alpha=angle:deg")
+    _sanity(source, t, arrs["u"], arrs["x"], al, measured)
     meas = Measurement(time=t, inputs=arrs["u"].reshape(-1, 1),
                        outputs=np.column_stack([al, arrs["x"]]), source=source, notes=notes,
                        measured=dict(measured or {s: True for s in SIGNALS}))
     return meas
+
+
+def _sanity(source, t, u, x, alpha, measured) -> None:
+    """Refuse data whose verdict would be silently wrong (issue 12): implausible units,
+    an input that is not logged, an angle measured from the wrong position."""
+    measured = measured or {s: True for s in SIGNALS}
+    umax = float(np.max(np.abs(u))) if u.size else 0.0
+    if measured.get("u", True) and umax > U_PLAUSIBLE:
+        raise DataError(f"{source}: |u| reaches {umax:.4g} m/s, beyond any carriage velocity "
+                        f"(limit {U_PLAUSIBLE:g} m/s); expected the commanded velocity in m/s "
+                        f"(wrong column or unit?)")
+    x_moves = float(np.ptp(x)) if x.size else 0.0
+    if (measured.get("u", True) and measured.get("x", True) and float(np.ptp(u)) == 0.0
+            and float(u[0]) == 0.0 and x_moves > 1e-3):
+        raise DataError(f"{source}: u is 0 throughout while x moves by {x_moves:.3g} m; the "
+                        f"input is not logged in that column. Map the commanded velocity with "
+                        f"--columns u=..., or leave u out of the map for a free swing")
+    at_rest = not measured.get("x", True) or x_moves <= 1e-3
+    span = float(t[-1] - t[0])
+    if at_rest and span >= 2.0 and float(np.max(np.abs(alpha))) < 1.0:
+        crossings = int(np.count_nonzero(np.diff(np.signbit(alpha - np.mean(alpha)))))
+        if crossings >= 4:
+            raise DataError(
+                f"{source}: the carriage is at rest and alpha oscillates about "
+                f"{float(np.mean(alpha)):.3g} rad (|alpha| < 1 rad, {crossings // 2} swings in "
+                f"{span:.3g} s): a pendulum at rest swings about the hanging position, so the "
+                f"angle looks measured from hanging. The workbench measures alpha from "
+                f"upright (hanging = pi): add pi to the column")
