@@ -1,0 +1,333 @@
+"""Issue 12: bad and hostile inputs give one clean line and exit 2, never a traceback, never
+an overwritten input, never an out-of-memory run, never a certificate that says more than
+was proven."""
+
+from __future__ import annotations
+
+import copy
+import json
+import math
+
+import numpy as np
+import pytest
+
+from workbench.certify import certify, check_certificate
+from workbench.certify.check import NOT_VOUCHED, canonical_digest
+from workbench.cli import _join_negative_values, main
+from workbench.errors import DataError, DomainError, InputTypeError, OptionError, ParameterError
+from workbench.ident.measurements import from_arrays, load_measurement
+from workbench.model.params import Parameters
+
+
+# ----------------------------------------------------------------- fixtures
+@pytest.fixture(scope="module")
+def cert_dict():
+    cert = certify("observer", alpha_max=1.0, gamma=1.0, prove_limit=False)
+    assert cert.ok
+    return cert.to_dict()
+
+
+@pytest.fixture()
+def run_csv(tmp_path):
+    """A small driven run (u, x, alpha) in a CSV file."""
+    t = np.arange(0, 2.0, 1e-3)
+    u = 0.2 * np.sin(3 * t)
+    x = np.cumsum(u) * 1e-3
+    alpha = 0.05 * np.sin(5 * t) + 0.01 * np.cos(11 * t)
+    p = tmp_path / "run.csv"
+    np.savetxt(p, np.column_stack([t, u, x, alpha]), delimiter=",", header="t,u,x,alpha",
+               comments="", fmt="%.10g")
+    return p
+
+
+def _redigest(d):
+    d["digest"] = canonical_digest(d)
+    return d
+
+
+# ----------------------------------------------------------------- 1. certificate words
+@pytest.mark.parametrize("edit, match", [
+    (lambda d: d.__setitem__("statement", d["statement"].replace("1.0000 rad", "1.5000 rad")),
+     "statement is not the statement re-derived"),
+    (lambda d: d.__setitem__("alpha_max_deg", 85.0), "alpha_max_deg"),
+    (lambda d: d.__setitem__("decay_rate", 100.0), "decay_rate"),
+    (lambda d: d["limit"].__setitem__("alpha_nonexistence", 1.5), "dual certificate"),
+    (lambda d: d["limit"].__setitem__("gamma_nonexistence", 50.0), "dual certificate"),
+    (lambda d: d["checks"][0].__setitem__("passed", False), "checks"),
+    (lambda d: d["solver"].__setitem__("status", "infeasible"), "solver.status"),
+    (lambda d: d["method"].__setitem__("cells", 4096), "method.cells"),
+    (lambda d: d.__setitem__("margin", "x"), "margin must be a finite number"),
+    (lambda d: d.__setitem__("margin", 1e3), "exceeds the verified"),
+    (lambda d: d.__setitem__("params_digest", "0" * 64), "params_digest"),
+    (lambda d: d.pop("params_digest"), "missing key"),
+    (lambda d: d.__setitem__("cond_P", 1.0), "cond_P"),
+    (lambda d: d.__setitem__("proven_for", "every rig"), "unknown key"),
+    (lambda d: d.__setitem__("states", ["a", "b", "c", "d", "e"]), "states"),
+    (lambda d: d["method"].__setitem__("description", "by inspection"), "description"),
+])
+def test_descriptive_edits_are_rejected_even_with_a_fresh_digest(cert_dict, edit, match):
+    d = copy.deepcopy(cert_dict)
+    edit(d)
+    res = check_certificate(_redigest(d))
+    assert not res.ok
+    assert any(match in r for r in res.reasons), res.reasons
+
+
+def test_valid_certificate_lists_what_was_verified(cert_dict):
+    res = check_certificate(copy.deepcopy(cert_dict))
+    assert res.ok, res.reasons
+    text = res.report()
+    assert "statement: re-derived" in text and "params_digest" in text
+    assert res.params_digest == Parameters.default().digest()
+    assert "a = 0.5" in text and "Not vouched for" in text
+    assert len(res.not_vouched) == len(NOT_VOUCHED)
+
+
+def test_not_vouched_fields_do_not_change_the_verdict(cert_dict):
+    d = copy.deepcopy(cert_dict)
+    d["timestamp"] = "1999-01-01T00:00:00+00:00"
+    d["solver"]["solves"] = 12345
+    d["checks"][0]["detail"] = "edited"
+    res = check_certificate(_redigest(d))
+    assert res.ok, res.reasons
+
+
+def test_stored_dual_certificate_is_checked(cert_dict):
+    from workbench.certify.certificate import Engine
+    from workbench.certify.family import system_family
+
+    eng = Engine(system_family("observer", Parameters.default()), method="polytope")
+    assert eng.nonexistence(1.0, 40.0)                # far above any decay rate
+    proof = eng.proofs[(1.0, 40.0)]
+    d = copy.deepcopy(cert_dict)
+    d["limit"]["gamma_nonexistence"] = 40.0
+    d["limit"]["gamma_nonexistence_proof"] = proof
+    from workbench.certify.check import certified_statement
+
+    d["statement"] = certified_statement("observer", "A_Ocl", d["alpha_max"], d["gamma"],
+                                         d["margin"], d["P"], d["limit"])
+    res = check_certificate(_redigest(d))
+    assert res.ok, res.reasons
+    assert any("gamma_nonexistence" in v for v in res.verified)
+    bad = copy.deepcopy(d)
+    bad["limit"]["gamma_nonexistence_proof"]["Z"][0][0][0] = -1e6
+    assert not check_certificate(_redigest(bad)).ok
+    bad = copy.deepcopy(d)
+    bad["limit"]["gamma_nonexistence"] = 39.0            # below the proof's gamma
+    bad["statement"] = certified_statement("observer", "A_Ocl", d["alpha_max"], d["gamma"],
+                                           d["margin"], d["P"], bad["limit"])
+    assert not check_certificate(_redigest(bad)).ok
+
+
+def test_check_certificate_for_a_given_rig(cert_dict, tmp_path, capsys):
+    f = tmp_path / "c.json"
+    f.write_text(json.dumps(cert_dict))
+    rig = Parameters.default().save(tmp_path / "rig.toml")
+    other = Parameters.default().replace(a=0.4).save(tmp_path / "other.toml")
+    assert main(["check-certificate", str(f), "--params", str(rig)]) == 0
+    out = capsys.readouterr().out
+    assert "VALID" in out and f"sha256 {Parameters.default().digest()}" in out
+    assert main(["check-certificate", str(f), "--params", str(other)]) == 1
+    out = capsys.readouterr().out
+    assert "REJECTED" in out and "plant.a: certificate 0.5, given 0.4" in out
+
+
+# ----------------------------------------------------------------- 2. memory
+def test_resample_far_below_the_sample_interval_is_refused(run_csv):
+    with pytest.raises(OptionError, match="below 1e-05 s"):
+        load_measurement(run_csv, resample=1e-9)
+    with pytest.raises(OptionError, match="leaves 1 sample"):
+        load_measurement(run_csv, resample=10.0)
+    with pytest.raises(OptionError, match="positive interval"):
+        load_measurement(run_csv, resample=float("nan"))
+
+
+def test_memory_estimate_refuses_before_allocating(run_csv, monkeypatch):
+    monkeypatch.setenv("WORKBENCH_MEMORY_GB", "0.01")           # 10 MB: 1000 samples
+    with pytest.raises(DataError, match=r"needs about .* GB .*--time-range"):
+        load_measurement(run_csv)
+    t = np.arange(500) * 4e-3
+    with pytest.raises(DataError, match=r"resampled at 0.0001 s has 19960 samples.*--resample"):
+        from_arrays(t, np.zeros(500), np.zeros(500), 3.0 + 0.1 * np.sin(t), resample=1e-4)
+
+
+def test_cli_resample_1e_9_is_a_clean_error(run_csv, capsys):
+    assert main(["diagnose", str(run_csv), "--resample", "1e-9", "--no-progress"]) == 2
+    assert "resample = 1e-09 s is below" in capsys.readouterr().err
+
+
+# ----------------------------------------------------------------- 3. files overwritten
+@pytest.mark.parametrize("argv", [
+    ["diagnose", "{csv}", "--json", "{csv}"],
+    ["gains", "--alpha", "0.3", "--params", "{rig}", "--json", "{rig}"],
+    ["gains", "--alpha", "0.3", "--params", "{rig}", "--json", "{rig}", "--force"],
+    ["params", "--params", "{rig}", "--write", "{rig}", "--force"],
+    ["certify", "--alpha-max", "0.5", "--json", "{csv}"],
+    ["reproduce", "--params", "{rig}", "--json", "{rig}"],
+    ["verify", "--points", "11", "--json", "{csv}"],
+])
+def test_inputs_and_existing_files_are_never_overwritten(argv, run_csv, tmp_path, capsys):
+    rig = Parameters.default().save(tmp_path / "rig.toml")
+    before = {p: p.read_bytes() for p in (run_csv, rig)}
+    args = [a.format(csv=run_csv, rig=rig) for a in argv]
+    assert main(args) == 2
+    err = capsys.readouterr().err
+    assert ("input of this command" in err or "exists; refusing" in err), err
+    assert {p: p.read_bytes() for p in before} == before
+
+
+def test_out_folder_rule_staged_and_force(tmp_path, capsys):
+    out = tmp_path / "plots"
+    assert main(["verify", "--points", "11", "--plots", str(out)]) == 0
+    first = sorted(p.name for p in out.iterdir())
+    assert first and not any(n.startswith(".workbench-staging") for n in first)
+    stamp = {p: p.stat().st_mtime_ns for p in out.iterdir()}
+    capsys.readouterr()
+    assert main(["verify", "--points", "11", "--plots", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "exist in" in err and "--force" in err
+    assert {p: p.stat().st_mtime_ns for p in out.iterdir()} == stamp     # nothing touched
+    assert sorted(p.name for p in out.iterdir()) == first                # no staging left
+    assert main(["verify", "--points", "11", "--plots", str(out), "--force"]) == 0
+
+
+def test_out_folder_that_is_a_file_and_unwritable_paths(tmp_path, capsys):
+    f = tmp_path / "afile"
+    f.write_text("keep")
+    assert main(["verify", "--points", "11", "--plots", str(f)]) == 2
+    assert "is a file, not a folder" in capsys.readouterr().err
+    assert main(["gains", "--alpha", "0.3", "--json", str(f / "x.json")]) == 2
+    assert "is a file, not a folder" in capsys.readouterr().err
+    assert main(["gains", "--alpha", "0.3", "--json", "/proc/x.json"]) == 2
+    err = capsys.readouterr().err
+    assert "Traceback" not in err and err.count("\n") == 1
+    assert main(["gains", "--alpha", "0.3", "--json", str(tmp_path)]) == 2
+    assert "is a folder" in capsys.readouterr().err
+    assert f.read_text() == "keep"
+
+
+# ----------------------------------------------------------------- 4. tracebacks
+def test_unexpected_exception_is_a_short_please_report_line(monkeypatch, capsys):
+    import workbench.design as design
+
+    def boom(*a, **k):
+        raise ZeroDivisionError("x")
+    monkeypatch.setattr(design, "gains", boom)
+    assert main(["gains", "--alpha", "0.1"]) == 1
+    err = capsys.readouterr().err
+    assert "internal error: ZeroDivisionError" in err and "please report" in err
+    assert "Traceback" not in err
+
+
+def test_ctrl_c_is_one_line_exit_130(monkeypatch, capsys):
+    import workbench.design as design
+
+    def interrupt(*a, **k):
+        raise KeyboardInterrupt
+    monkeypatch.setattr(design, "gains", interrupt)
+    assert main(["gains", "--alpha", "0.1"]) == 130
+    assert "interrupted" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("content, match", [
+    (b"\xef\xbb\xbft,u,x,alpha\n" + b"".join(b"%g,0,0,%g\n" % (i * 1e-3, 3.0) for i in range(20)),
+     None),
+    (b"t,u,x,alpha\n0,\xff\xfe,0,0\n", "not UTF-8"),
+    (b"\x00\x01\x02binary\x00", "binary"),
+])
+def test_csv_encodings(tmp_path, content, match):
+    p = tmp_path / "f.csv"
+    p.write_bytes(content)
+    if match is None:
+        assert load_measurement(p).n == 20                 # the BOM is not part of "t"
+    else:
+        with pytest.raises(DataError, match=match):
+            load_measurement(p)
+
+
+def test_tiny_sample_interval_is_refused(tmp_path):
+    t = np.arange(100) * 1e-9
+    with pytest.raises(DataError, match="sample interval 1e-09 s is below"):
+        from_arrays(t, np.zeros(100), np.zeros(100), np.full(100, 3.0))
+
+
+def test_mat_strings_and_complex_values(tmp_path):
+    sio = pytest.importorskip("scipy.io")
+    p = tmp_path / "r.mat"
+    t = np.arange(50) * 1e-3
+    sio.savemat(p, {"t": t, "name": "run one", "a": t + 1j, "b": np.full(50, 3.0)})
+    with pytest.raises(DataError, match="text"):
+        load_measurement(p, columns="t=t,alpha=name")
+    with pytest.raises(DataError, match="complex values"):
+        load_measurement(p, columns="t=t,alpha=a")
+    assert load_measurement(p, columns="t=t,alpha=b").n == 50
+
+
+def test_toml_not_utf8_and_folder(tmp_path):
+    p = tmp_path / "rig.toml"
+    p.write_bytes(b"[plant]\na = \xff\n")
+    with pytest.raises(ParameterError, match="not UTF-8"):
+        Parameters.load(p)
+    with pytest.raises(ParameterError, match="is a folder"):
+        Parameters.load(tmp_path)
+    with pytest.raises(DataError, match="is a folder"):
+        load_measurement(tmp_path)
+
+
+# ----------------------------------------------------------------- 5. silent wrong results
+@pytest.mark.parametrize("value", [1e300, 1e6, -1.0, math.inf])
+def test_implausible_parameters(value):
+    with pytest.raises(ParameterError, match="plant.a"):
+        Parameters.default().replace(a=value)
+
+
+def test_huge_integer_in_toml(tmp_path):
+    p = tmp_path / "rig.toml"
+    p.write_text("[plant]\na = " + "9" * 400 + "\n")
+    with pytest.raises(ParameterError, match="plant.a"):
+        Parameters.load(p)
+
+
+@pytest.mark.parametrize("bad", [[True], True, 0.1 + 0.2j, [0.1, 1j], "0.3", [0.1, False]])
+def test_gains_reject_non_angles(bad):
+    from workbench.design import gains
+
+    with pytest.raises(InputTypeError, match="alpha must be a number"):
+        gains(bad)
+
+
+def test_verify_options(capsys):
+    assert main(["verify", "--tol", "-1"]) == 2
+    assert "--tol -1.0" in capsys.readouterr().err
+    assert main(["verify", "--points", "100000000"]) == 2
+    assert "--points 100000000" in capsys.readouterr().err
+
+
+def test_sanity_of_measurements():
+    t = np.arange(3000) * 1e-3
+    with pytest.raises(DataError, match="beyond any carriage velocity"):
+        from_arrays(t, np.full(3000, 1e6), np.zeros(3000), np.full(3000, 3.0))
+    with pytest.raises(DataError, match="u is 0 throughout while x moves"):
+        from_arrays(t, np.zeros(3000), 0.1 * np.sin(t), np.full(3000, 3.0))
+    with pytest.raises(DataError, match="measured from hanging"):
+        from_arrays(t, np.zeros(3000), np.zeros(3000), 0.3 * np.cos(4.4 * t),
+                    measured={"t": True, "u": False, "x": False, "alpha": True})
+
+
+# ----------------------------------------------------------------- 6. misleading messages
+def test_negative_values_without_equals(capsys):
+    assert _join_negative_values(["gains", "--alpha", "-inf"]) == ["gains", "--alpha=-inf"]
+    assert main(["gains", "--alpha", "-inf"]) == 2
+    assert "not finite" in capsys.readouterr().err
+    assert main(["gains", "--alpha", "-0.2"]) == 0
+    assert _join_negative_values(["diagnose", "f", "--time-range", "-5:-1"])[-1] == \
+        "--time-range=-5:-1"
+
+
+def test_duplicate_add_and_nan_messages(run_csv, capsys):
+    assert main(["diagnose", str(run_csv), "--add", "joint_coulomb", "joint_coulomb"]) == 2
+    assert "more than once" in capsys.readouterr().err
+    with pytest.raises(DomainError) as exc:
+        from workbench.design import gains
+        gains([0.1, float("nan")])
+    assert "np.float64" not in str(exc.value)
