@@ -4,6 +4,8 @@ The output-file rule of every command (README, "Output files"):
 
 * a command never writes over one of its inputs (``--params``, data files, the
   certificate it checks), not even with ``--force``;
+* an output never replaces a measurement file (``.csv``, ``.mat``), not even with
+  ``--force``;
 * an output file that already exists is refused unless ``--force``; this holds for
   files named on the command line (``--json``, ``--write``, ``report --out``) and for
   the fixed-name files a command writes into its ``--out`` folder;
@@ -32,6 +34,10 @@ from workbench.model.params import Parameters, atomic_write_text
 def add_params_arg(p) -> None:
     p.add_argument("--params", metavar="FILE", default=None,
                    help="TOML parameter file (default: the built-in set)")
+
+
+#: Files that are measurements: never written over.
+MEASUREMENT_SUFFIXES = (".csv", ".mat")
 
 
 def add_force_arg(p) -> None:
@@ -82,6 +88,9 @@ def check_output_file(path, args, what: str = "output") -> Path:
             if not parent.is_dir():
                 raise OptionError(f"{what} {str(p)!r}: {str(parent)!r} is a file, not a folder")
             break
+    if p.is_file() and p.suffix.lower() in MEASUREMENT_SUFFIXES:
+        raise OptionError(f"{what} {str(p)!r} is a measurement file; refusing to write over it "
+                          f"(even with --force)")
     if p.exists() and not getattr(args, "force", False):
         raise OptionError(f"{what} {str(p)!r} exists; refusing to overwrite it (use --force "
                           f"to replace it, or choose another name)")
@@ -138,6 +147,11 @@ def staged(out, args) -> Iterator[Staging]:
         if clash:
             raise OptionError(f"the results would write over input(s) {clash}; nothing "
                               f"written (choose another --out folder)")
+        clash = [str(t) for t in targets if t.is_file()
+                 and t.suffix.lower() in MEASUREMENT_SUFFIXES]
+        if clash:
+            raise OptionError(f"the results would write over measurement file(s) {clash}; "
+                              f"nothing written (choose another --out folder)")
         exist = [str(t) for t in targets if t.exists()]
         if exist and not getattr(args, "force", False):
             raise OptionError(f"{len(exist)} output file(s) exist in {str(out)!r} (e.g. "

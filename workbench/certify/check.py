@@ -282,7 +282,8 @@ def canonical_digest(cert: Mapping[str, Any]) -> str:
     return hashlib.sha256(text.encode("utf-8")).hexdigest()
 
 
-#: Keys of a certificate file; any other key is rejected (it could claim what is not checked).
+#: Keys of a certificate file: all are required, any other key is rejected (it could claim
+#: what is not checked).
 KNOWN_KEYS = REQUIRED_KEYS + ("states", "alpha_max_deg", "margin_units", "decay_rate", "cond_P",
                               "statement", "limit", "params_digest")
 #: Keys of ``method``, ``limit`` and ``solver`` that may appear.
@@ -505,7 +506,7 @@ def check_certificate(source, params=None) -> CheckResult:
         return CheckResult(False, reasons)
     verified: list[str] = []
     fatal: list[str] = []
-    missing = [k for k in REQUIRED_KEYS if k not in cert]
+    missing = [k for k in KNOWN_KEYS if k not in cert]
     if missing:
         fatal.append(f"missing key(s) {missing}")
     unknown = sorted(str(k) for k in cert if k not in KNOWN_KEYS)
@@ -556,6 +557,9 @@ def check_certificate(source, params=None) -> CheckResult:
         bad_keys = sorted(str(k) for k in method if k not in METHOD_KEYS)
         if bad_keys:
             reasons.append(f"unknown key(s) in method: {bad_keys}")
+        lacking = [k for k in METHOD_KEYS if k not in method]
+        if lacking:
+            reasons.append(f"method lacks key(s) {lacking}")
         if method.get("name") not in CHECKABLE_METHODS:
             fatal.append(f"method name {method.get('name')!r} must be one of "
                          f"{list(CHECKABLE_METHODS)}")
