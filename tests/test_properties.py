@@ -191,7 +191,7 @@ def valid_certificate():
 #: the checker re-proves (an edited P that still passes is a proven P; a lower margin
 #: claims less).
 UNVOUCHED = (("solver",), ("limit", "limited_by"), ("limit", "bisection_bracket"),
-             ("limit", "tolerance"), ("timestamp",), ("workbench_version",))
+             ("limit", "tolerance"), ("limit", "kappa"), ("timestamp",), ("workbench_version",))
 
 
 def _leaves(obj, path=()):
@@ -223,7 +223,13 @@ def _edit_is_harmless(orig, path, new) -> bool:
     if len(path) == 3 and path[0] == "checks" and path[2] == "detail":
         return True
     if path == ("margin",) and isinstance(new, (int, float)) and new <= _get(orig, path):
-        return True
+        return True     # claims less than was proven
+    if path[0] == "P" or path[:2] in (("limit", "alpha_nonexistence_proof"),
+                                       ("limit", "gamma_nonexistence_proof")):
+        return True     # the checker proved the edited P / dual certificate itself
+    if path in (("limit", "alpha_nonexistence"), ("limit", "gamma_nonexistence")) and \
+            isinstance(new, (int, float)) and new >= _get(orig, path):
+        return True     # a larger non-existence bound claims less, and the proof covers it
     return False
 
 
@@ -367,3 +373,19 @@ def test_random_command_lines(cli_files, data, capsys):
 @given(data=st.data())
 def test_random_command_lines_many(cli_files, data, capsys):
     _run_random_cli(cli_files, data, capsys)
+
+
+@pytest.fixture(scope="module")
+def maximal_certificate():
+    from workbench.certify import certify
+
+    cert = certify("controller", maximize=True)       # with the dual limit and its proof
+    assert cert.ok and cert.limit.get("alpha_nonexistence_proof")
+    return cert.to_dict()
+
+
+@pytest.mark.slow
+@SLOW
+@given(data=st.data())
+def test_random_edits_of_a_certificate_with_a_dual_limit(maximal_certificate, data):
+    _check_random_edit(maximal_certificate, data)

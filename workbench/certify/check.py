@@ -600,7 +600,10 @@ def check_certificate(source, params=None) -> CheckResult:
         pdig = prm.digest()
         plant = {**{k: float(v) for k, v in prm.plant.items()},
                  "s_R": float(prm.design["s_R"]), "s_O": float(prm.design["s_O"])}
-        if cert.get("params_digest") != pdig:
+        if cert["params"] != prm.to_mapping():
+            reasons.append("params must list every value of the set (the layout certify "
+                           "writes); values left to the defaults are not allowed")
+        elif cert.get("params_digest") != pdig:
             reasons.append(f"params_digest {cert.get('params_digest')!r} is not the digest of "
                            f"the parameter set in the file ({pdig})")
         else:
