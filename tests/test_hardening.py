@@ -165,6 +165,8 @@ def test_cli_resample_1e_9_is_a_clean_error(run_csv, capsys):
     ["certify", "--alpha-max", "0.5", "--json", "{csv}"],
     ["reproduce", "--params", "{rig}", "--json", "{rig}"],
     ["verify", "--points", "11", "--json", "{csv}"],
+    ["verify", "--points", "11", "--json", "{csv}", "--force"],
+    ["verify", "--points", "11", "--json", "{rig}"],
 ])
 def test_inputs_and_existing_files_are_never_overwritten(argv, run_csv, tmp_path, capsys):
     rig = Parameters.default().save(tmp_path / "rig.toml")
@@ -172,7 +174,8 @@ def test_inputs_and_existing_files_are_never_overwritten(argv, run_csv, tmp_path
     args = [a.format(csv=run_csv, rig=rig) for a in argv]
     assert main(args) == 2
     err = capsys.readouterr().err
-    assert ("input of this command" in err or "exists; refusing" in err), err
+    assert ("input of this command" in err or "exists; refusing" in err
+            or "is a measurement file" in err), err
     assert {p: p.read_bytes() for p in before} == before
 
 
