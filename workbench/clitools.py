@@ -110,6 +110,12 @@ def check_output_dir(path, what: str = "--out") -> Path:
     return p
 
 
+def check_outputs_free(out, names, args) -> None:
+    """Refuse early when fixed-name results ``names`` already exist in ``out``."""
+    for name in names:
+        check_output_file(Path(out) / name, args, "output")
+
+
 class Staging:
     """Files for ``out`` are written into ``self.path`` and moved into ``out`` at the end."""
 

@@ -4,8 +4,15 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from workbench.clitools import add_force_arg, add_params_arg, check_output_dir, check_output_file, load, staged, write_json
+from workbench.clitools import (
+    add_force_arg, add_params_arg, check_output_dir, check_output_file, check_outputs_free, load,
+    staged, write_json,
+)
 from workbench.errors import OptionError
+
+
+#: Figures written into --out (workbench.ident.plots.plot_diagnosis).
+FIGURES = ("compare", "residuals_initial", "residuals_final", "ranking", "history")
 
 
 def register(sub) -> None:
@@ -79,6 +86,7 @@ def run(args) -> int:
         check_output_file(args.json, args, "--json")
     if args.out:
         check_output_dir(args.out)
+        check_outputs_free(args.out, [f"{n}.png" for n in FIGURES], args)
     if len(set(args.add)) != len(args.add):
         dup = sorted({e for e in args.add if args.add.count(e) > 1})
         raise OptionError(f"--add names {dup} more than once; give each effect once")

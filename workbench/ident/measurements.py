@@ -49,8 +49,14 @@ BYTES_PER_SAMPLE = 10_000
 U_PLAUSIBLE = 100.0
 
 
+#: Default memory budget [bytes] (about 400 000 samples, 400 s at 1 kHz); the machine is
+#: shared, so half the available RAM is used when that is less.
+DEFAULT_BUDGET = 4 * 2 ** 30
+
+
 def memory_budget() -> int:
-    """Bytes the diagnose loop may use: ``WORKBENCH_MEMORY_GB``, else half the available RAM."""
+    """Bytes the diagnose loop may use: ``WORKBENCH_MEMORY_GB``, else min(4 GiB, half the
+    available RAM)."""
     env = os.environ.get("WORKBENCH_MEMORY_GB")
     if env:
         try:
@@ -61,10 +67,10 @@ def memory_budget() -> int:
         with open("/proc/meminfo") as fh:
             for line in fh:
                 if line.startswith("MemAvailable:"):
-                    return int(line.split()[1]) * 1024 // 2
+                    return min(int(line.split()[1]) * 1024 // 2, DEFAULT_BUDGET)
     except OSError:
         pass
-    return 4 * 2 ** 30
+    return DEFAULT_BUDGET
 
 
 def check_memory(n: int, source: str, span: float | None = None, what: str = "the run") -> None:
@@ -402,6 +408,12 @@ def load_measurement(path: str | os.PathLike, columns: str | dict | None = None,
             notes.append(f"{s} = {c:g} (constant from the column map)")
             continue
         v = np.asarray(get(src_), dtype=float).reshape(-1)
+        if deg and s == "alpha" and v.size and float(np.max(np.abs(v))) <= 2 * np.pi \
+                and float(np.median(np.abs(v))) > 2.5:
+            raise DataError(f"{p}: {src!r} asks for degrees, but the values look like radians "
+                            f"(median |alpha| {float(np.median(np.abs(v))):.3g}, max "
+                            f"{float(np.max(np.abs(v))):.3g}: about pi, a hanging pendulum "
+                            f"in rad); drop the ':deg' suffix")
         if deg:
             v = np.deg2rad(v)
             notes.append(f"{s} converted from degrees ({src_})")

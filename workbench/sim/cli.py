@@ -5,7 +5,8 @@ from __future__ import annotations
 from pathlib import Path
 
 from workbench.clitools import (
-    add_force_arg, add_params_arg, check_output_dir, check_output_file, format_table, load, staged,
+    add_force_arg, add_params_arg, check_output_dir, check_output_file, check_outputs_free,
+    format_table, load, staged,
     write_json,
 )
 
@@ -67,6 +68,8 @@ def run_reproduce(args) -> int:
     out = check_output_dir(args.out)
     if args.json:
         check_output_file(args.json, args, "--json")
+    # refuse before the long run, not only when moving the results into place
+    check_outputs_free(out, ["comparison.txt"] + ([] if args.json else ["reproduce.json"]), args)
     prm = load(args)
     res = reproduce(prm, seed=args.seed, n_train=args.n_train,
                     check_integration=not args.no_integration_check)
@@ -122,6 +125,8 @@ def run_sweep(args) -> int:
     out = check_output_dir(args.out)
     if args.json:
         check_output_file(args.json, args, "--json")
+    check_outputs_free(out, ["sweep.png", "sweep.txt"] + ([] if args.json else ["sweep.json"]),
+                       args)
     prm = load(args)
     dims = None
     if args.dims:
