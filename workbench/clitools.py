@@ -87,6 +87,7 @@ def check_output_file(path, args, what: str = "output") -> Path:
         if parent.exists():
             if not parent.is_dir():
                 raise OptionError(f"{what} {str(p)!r}: {str(parent)!r} is a file, not a folder")
+            _probe_writable(parent, p, what)
             break
     if p.is_file() and p.suffix.lower() in MEASUREMENT_SUFFIXES:
         raise OptionError(f"{what} {str(p)!r} is a measurement file; refusing to write over it "
@@ -106,8 +107,22 @@ def check_output_dir(path, what: str = "--out") -> Path:
         if q.exists():
             if not q.is_dir():
                 raise OptionError(f"{what} {str(p)!r}: {str(q)!r} is a file, not a folder")
+            _probe_writable(q, p, what)
             break
     return p
+
+
+def _probe_writable(folder: Path, target: Path, what: str) -> None:
+    """Fail before the computation when nothing can be written in ``folder``."""
+    from workbench.errors import OptionError
+
+    try:
+        fd, tmp = tempfile.mkstemp(dir=folder, prefix=".workbench-probe-")
+        os.close(fd)
+        os.unlink(tmp)
+    except OSError as exc:
+        raise OptionError(f"{what} {str(target)!r}: cannot write in {str(folder)!r} "
+                          f"({exc.strerror or exc})") from None
 
 
 def check_outputs_free(out, names, args) -> None:
@@ -132,7 +147,7 @@ class Staging:
 
 
 @contextlib.contextmanager
-def staged(out, args) -> Iterator[Staging]:
+def staged(out, args, what: str = "--out") -> Iterator[Staging]:
     """Write into a staging folder; on success move every file into ``out`` by the rule.
 
     Nothing is moved when one target is an input or exists without ``--force`` (the
@@ -140,7 +155,7 @@ def staged(out, args) -> Iterator[Staging]:
     """
     from workbench.errors import OptionError
 
-    out = check_output_dir(out)
+    out = check_output_dir(out, what)
     out.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=".workbench-staging-", dir=out))
     try:

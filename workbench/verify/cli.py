@@ -5,7 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from workbench.clitools import (
-    add_force_arg, add_params_arg, check_output_file, format_table, load, staged, write_json,
+    add_force_arg, add_params_arg, check_output_dir, check_output_file, format_table, load, staged, write_json,
 )
 from workbench.errors import OptionError
 
@@ -45,6 +45,8 @@ def run_verify(args) -> int:
         raise OptionError(f"--tol {args.tol!r}; expected a relative tolerance in (0, 1)")
     if args.json:
         check_output_file(args.json, args, "--json")
+    if args.plots:
+        check_output_dir(args.plots, "--plots")
     prm = load(args)
     res = verify(prm, default_grid(args.points), tol=args.tol)
     rows = []
@@ -66,7 +68,7 @@ def run_verify(args) -> int:
     if args.json:
         print(f"wrote {write_json(args.json, res.to_dict())}")
     if args.plots:
-        with staged(Path(args.plots), args) as st:
+        with staged(Path(args.plots), args, "--plots") as st:
             written = [st.final(f) for f in plot_verification(res, st.path)]
         for f in written:
             print(f"wrote {f}")
