@@ -4,7 +4,11 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from workbench.clitools import add_params_arg, format_table, load, write_json
+from workbench.clitools import (
+    add_force_arg, add_params_arg, check_output_dir, check_output_file, check_outputs_free,
+    format_table, load, staged,
+    write_json,
+)
 
 
 def register(sub) -> None:
@@ -32,6 +36,7 @@ def register(sub) -> None:
     p.add_argument("--realistic-sensors", action="store_true",
                    help="quantised encoder (1.57e-4 rad) and 1e-5 white noise on both "
                         "measurements instead of the parameter set's sensors")
+    add_force_arg(p)
     p.set_defaults(func=run_reproduce)
 
     s = sub.add_parser(
@@ -59,6 +64,7 @@ def register(sub) -> None:
                    help="local Dask cluster of N worker processes (default: in this process)")
     s.add_argument("--scheduler", default=None, metavar="ADDRESS",
                    help="an existing Dask scheduler, e.g. tcp://host:8786")
+    add_force_arg(s)
     s.set_defaults(func=run_sweep)
 
 
@@ -74,10 +80,14 @@ def run_reproduce(args) -> int:
 
     from workbench.sim.experiment import ablation_table, realistic_sensors
 
+    out = check_output_dir(args.out)
+    if args.json:
+        check_output_file(args.json, args, "--json")
+    # refuse before the long run, not only when moving the results into place
+    check_outputs_free(out, ["comparison.txt"] + ([] if args.json else ["reproduce.json"]), args)
     prm = load(args)
     if args.realistic_sensors:
         prm = realistic_sensors(prm)
-    out = Path(args.out)
     res = reproduce(prm, seed=args.seed, n_train=args.n_train,
                     check_integration=not args.no_integration_check,
                     ablation_seeds=args.ablation_seeds)
@@ -129,15 +139,16 @@ def run_reproduce(args) -> int:
                          f"{1e3 * smo['observer_tau_lag_s']:.3g} ms); medians over the seeds")
     for w in sm["warnings"]:
         lines.append(f"warning: {w}")
-    if not args.no_figures:
-        figs = plot_all(res, out)
-        sm["figures"] = {k: str(v) for k, v in figs.items()}
     from workbench.model.params import atomic_write_text
 
-    atomic_write_text(out / "comparison.txt", "\n".join(lines) + "\n")
-    sm["runtime_s"] = res.runtime_s
-    jpath = Path(args.json) if args.json else out / "reproduce.json"
-    write_json(jpath, sm)
+    with staged(out, args) as st:
+        if not args.no_figures:
+            figs = plot_all(res, st.path)
+            sm["figures"] = {k: str(st.final(v)) for k, v in figs.items()}
+        atomic_write_text(st.path / "comparison.txt", "\n".join(lines) + "\n")
+        sm["runtime_s"] = res.runtime_s
+        jpath = Path(args.json) if args.json else out / "reproduce.json"
+        write_json(jpath if args.json else st.path / "reproduce.json", sm)
     print("\n".join(lines))
     print(f"runtime {res.runtime_s:.2f} s; wrote {jpath}" + ("" if args.no_figures else f" and figures in {out}/"))
     return 0
@@ -149,6 +160,11 @@ def run_sweep(args) -> int:
     from workbench.sim.plots import plot_sweep
     from workbench.sim.sweep import DEFAULT_DIMS, sweep
 
+    out = check_output_dir(args.out)
+    if args.json:
+        check_output_file(args.json, args, "--json")
+    check_outputs_free(out, ["sweep.png", "sweep.txt"] + ([] if args.json else ["sweep.json"]),
+                       args)
     prm = load(args)
     dims = None
     if args.dims:
@@ -161,15 +177,15 @@ def run_sweep(args) -> int:
     res = sweep(prm, seed=args.seed, n_seeds=args.seeds, dims=dims, n_train=args.n_train,
                 progress=not args.no_progress, pipelines=pipelines, workers=args.workers,
                 scheduler=args.scheduler)
-    out = Path(args.out)
-    fig = plot_sweep(res, out / "sweep.png")
     table = res.table()
     head = (f"Sweep (medians over seeds {res.seeds}); {res.n_runs} closed-loop runs in "
             f"{res.runtime_s:.1f} s. 'GP vs obs' > 0: the GP-based compensation has the "
             "smaller max tracking error.")
-    atomic_write_text(out / "sweep.txt", head + "\n" + table + "\n")
-    jpath = Path(args.json) if args.json else out / "sweep.json"
-    write_json(jpath, res.to_dict())
+    with staged(out, args) as st:
+        fig = st.final(plot_sweep(res, st.path / "sweep.png"))
+        atomic_write_text(st.path / "sweep.txt", head + "\n" + table + "\n")
+        jpath = Path(args.json) if args.json else out / "sweep.json"
+        write_json(jpath if args.json else st.path / "sweep.json", res.to_dict())
     print(head)
     print(table)
     print(f"wrote {jpath}, {out / 'sweep.txt'} and {fig}")
