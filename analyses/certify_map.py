@@ -46,7 +46,7 @@ def main() -> None:
     args = ap.parse_args()
 
     from workbench.certify import plot_range_map, range_map
-    from workbench.clitools import write_json
+    from workbench.files import write_json
     from workbench.model.params import load_params
 
     prm = load_params(args.params)

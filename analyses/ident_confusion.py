@@ -19,7 +19,7 @@ from __future__ import annotations
 import argparse
 import time
 
-from workbench.clitools import format_table, write_json
+from workbench.files import format_table, write_json
 from workbench.ident.ranking import rank_effects
 from workbench.ident.simulate import HIDDEN_MAGNITUDES, hidden_case
 from workbench.model.effects import get_effect

@@ -17,7 +17,7 @@ import argparse
 from importlib.resources import files
 from pathlib import Path
 
-from workbench.clitools import write_json
+from workbench.files import write_json
 from workbench.ident.diagnose import diagnose
 from workbench.ident.measurements import load_measurement
 from workbench.ident.plots import plot_diagnosis

@@ -22,8 +22,8 @@ from pathlib import Path
 
 import numpy as np
 
-from workbench.clitools import format_table, write_json
-from workbench.model.params import Parameters, atomic_write_text
+from workbench.files import atomic_write_text, format_table, write_json
+from workbench.model.params import Parameters
 from workbench.sim import paper_trajectory, reproduce, simulate_swingup, track, train_gp
 from workbench.sim.plots import plot_all
 

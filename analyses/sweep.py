@@ -14,8 +14,8 @@ import argparse
 import sys
 from pathlib import Path
 
-from workbench.clitools import write_json
-from workbench.model.params import Parameters, atomic_write_text
+from workbench.files import atomic_write_text, write_json
+from workbench.model.params import Parameters
 from workbench.sim.plots import plot_sweep
 from workbench.sim.sweep import sweep
 

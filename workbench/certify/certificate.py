@@ -26,6 +26,7 @@ common quadratic Lyapunov function exists.
 
 from __future__ import annotations
 
+import json
 import math
 import textwrap
 from dataclasses import dataclass, field
@@ -44,6 +45,7 @@ from workbench.certify.family import (
     resolve_method, scale_matrices, system_family,
 )
 from workbench.errors import DomainError, InputTypeError, OptionError
+from workbench.files import atomic_write_text, to_jsonable
 
 #: Open bound of the design domain [rad] (the gains divide by cos(alpha)).
 ALPHA_LIMIT = math.pi / 2
@@ -177,8 +179,6 @@ class Certificate:
         OptionError
             The certificate is not proven (nothing to write).
         """
-        from workbench.clitools import to_jsonable
-
         if not self.ok:
             raise OptionError(f"no certificate to write: status {self.status!r}: {self.statement}")
         d = {
@@ -217,10 +217,6 @@ class Certificate:
             Not certified, the file exists (measurements are never overwritten), or the
             independent check of the serialised file fails (the reasons are given).
         """
-        import json
-
-        from workbench.model.params import atomic_write_text
-
         p = Path(path)
         if p.exists():
             raise OptionError(f"{str(p)!r} exists; refusing to overwrite a certificate")

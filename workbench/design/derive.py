@@ -39,6 +39,7 @@ from workbench.model.expr import (
     sympy_names, sympy_to_sx,
 )
 from workbench.model.params import PARAM_NAMES
+from workbench.files import atomic_write_text
 from workbench.model.symbolic import Symbols, quasi_linear_raw, substitute_angle, symbols
 
 # Measurement vector of the observer, in the column order of H_O: column 0 multiplies
@@ -236,8 +237,6 @@ def compact_derivation() -> dict[str, sp.Matrix]:
             rows.append([_simplify(sx_to_sympy(ex[i, j], to_sp)) for j in range(ex.size2())])
         out[name] = sp.Matrix(rows)
     try:
-        from workbench.model.params import atomic_write_text
-
         atomic_write_text(path, json.dumps({k: [[str(M[i, j]) for j in range(M.cols)]
                                                 for i in range(M.rows)] for k, M in out.items()}))
     except OSError:

@@ -12,6 +12,7 @@ import time
 from dataclasses import dataclass, field
 
 from workbench.errors import OptionError
+from workbench.files import format_table
 from workbench.ident.measurements import Measurement
 from workbench.ident.problem import FitProblem, FitResult
 from workbench.ident.ranking import (MIN_IMPROVEMENT, SCORE_THRESHOLD, Ranking, fit_base,
@@ -99,8 +100,6 @@ class DiagnoseResult:
 
     def history_table(self) -> str:
         """Step, effect added, fit per output, score: the error falling step by step."""
-        from workbench.clitools import format_table
-
         rows = []
         for it in self.iterations:
             label = it["added"] or ("refit " + ",".join(it["refit"]) if it.get("refit")

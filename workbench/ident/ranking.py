@@ -26,6 +26,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from workbench.errors import ParameterError, SolverError
+from workbench.files import format_table
 from workbench.ident.measurements import Measurement
 from workbench.ident.problem import FitProblem, FitResult
 from workbench.model.effects import effect_names, get_effect
@@ -121,8 +122,6 @@ class Ranking:
 
     def table(self) -> str:
         """A table a person can read (one line per candidate, best first)."""
-        from workbench.clitools import format_table
-
         rows = []
         for i, c in enumerate(self.candidates, 1):
             pars = ", ".join(f"{k.split('.', 1)[1]}={v['value']:.4g}+-{1.96 * v['stderr']:.2g}"

@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from workbench.errors import ParameterError
+from workbench.files import format_table
 from workbench.ident.measurements import Measurement
 from workbench.ident.problem import FitProblem, FitResult
 from workbench.model.effects import get_effect
@@ -63,8 +64,6 @@ class RefitResult:
     cost_attempt: float = float("nan")
 
     def table(self) -> str:
-        from workbench.clitools import format_table
-
         rows = [{"output": nm, "fit before %": f"{self.before.fit_percent[nm]:.2f}",
                  "fit after %": f"{self.after.fit_percent[nm]:.2f}",
                  "NRMSE before": f"{self.before.nrmse[nm]:.4g}",

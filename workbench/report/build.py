@@ -24,7 +24,8 @@ import numpy as np
 
 from workbench import __version__
 from workbench.errors import OptionError, WorkbenchError
-from workbench.model.params import Parameters, atomic_write_bytes
+from workbench.files import atomic_write_bytes
+from workbench.model.params import Parameters
 from workbench.report.typst_math import typst_math, typst_text as tt
 
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from workbench.errors import OptionError
-from workbench.model.params import atomic_write_text
+from workbench.files import atomic_write_text
 
 
 def render_notebooks(src: str | Path = "notebooks", out: str | Path = "reports/notebooks",

@@ -26,6 +26,7 @@ from typing import Any
 import numpy as np
 
 from workbench.errors import DomainError, InputTypeError, OptionError
+from workbench.files import format_table
 from workbench.gp.export import DEFAULT_LOOP_FORM, zero_loop_vector
 from workbench.model import symbolic
 from workbench.model.params import Parameters
@@ -103,8 +104,6 @@ class SweepResult:
 
     def table(self) -> str:
         """Plain-text table (medians over seeds)."""
-        from workbench.clitools import format_table
-
         rows = self.summary_rows()
         cols = list(rows[0]) if rows else []
         return format_table(rows, cols)
