@@ -46,7 +46,7 @@ def main() -> None:
     args = ap.parse_args()
 
     from workbench.certify import plot_range_map, range_map
-    from workbench.files import write_json
+    from workbench.files import save_figure, write_json
     from workbench.model.params import load_params
 
     prm = load_params(args.params)
@@ -66,8 +66,10 @@ def main() -> None:
                   f"{ga:14.4f}  {g:15.4f}")
     print(f"computed in {elapsed:.1f} s")
     out = Path(args.out)
-    fig = plot_range_map(maps, _unique(out / "certify_map.png"))
-    pdf = plot_range_map(maps, _unique(out / "certify_map.pdf"))
+    figure = plot_range_map(maps)
+    fig = save_figure(figure, _unique(out / "certify_map.png"), dpi=150, bbox_inches=None,
+                      close=False)
+    pdf = save_figure(figure, _unique(out / "certify_map.pdf"), dpi=150, bbox_inches=None)
     data = {"params": prm.to_mapping(), "params_digest": prm.digest(),
             "gamma_fraction": args.gamma_fraction, "seconds": elapsed,
             "maps": [m.to_dict() for m in maps]}

@@ -17,7 +17,7 @@ import argparse
 from importlib.resources import files
 from pathlib import Path
 
-from workbench.files import write_json
+from workbench.files import save_figures, write_json
 from workbench.ident.diagnose import diagnose
 from workbench.ident.measurements import load_measurement
 from workbench.ident.plots import plot_diagnosis
@@ -59,7 +59,7 @@ def main(argv=None) -> int:
     print(f"fit alpha before {d.initial.fit_percent['alpha']:.2f} %, after "
           f"{d.final.fit_percent['alpha']:.2f} %")
     out = Path(args.out)
-    paths = plot_diagnosis(d, out)
+    paths = save_figures(plot_diagnosis(d), out, dpi=110)
     d.params_final.save(out / "model.toml", overwrite=True)
     write_json(out.parent / "ident_freeswing.json", d.to_json())
     print(f"wrote {out.parent / 'ident_freeswing.json'} and {len(paths)} figures in {out}")

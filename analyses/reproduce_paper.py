@@ -22,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-from workbench.files import atomic_write_text, format_table, write_json
+from workbench.files import atomic_write_text, format_table, save_figures, write_json
 from workbench.model.params import Parameters
 from workbench.sim import paper_trajectory, reproduce, simulate_swingup, track, train_gp
 from workbench.sim.plots import plot_all
@@ -91,7 +91,7 @@ def main() -> int:
     atomic_write_text(OUT / "seeds.txt", head + "\n" + format_table(_fmt(rows), list(rows[0])) + "\n")
     write_json(OUT / "seeds.json", {"rows": rows, "summary": runs[0].summary,
                                     "headline": head})
-    plot_all(runs[0], OUT)
+    save_figures(plot_all(runs[0]), OUT)
     cond = conditions_study(prm)
     best = max(cond, key=lambda r: r["GP vs obs [%]"] if r["ok"] else -1e9)
     chead = ("Comparison on a grid of trajectory speed x dry-friction steepness epsilon "

@@ -14,7 +14,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from workbench.files import atomic_write_text, write_json
+from workbench.files import atomic_write_text, save_figure, write_json
 from workbench.model.params import Parameters
 from workbench.sim.plots import plot_sweep
 from workbench.sim.sweep import sweep
@@ -34,7 +34,7 @@ def main(argv=None) -> int:
     table = res.table()
     atomic_write_text(OUT / "sweep.txt", head + "\n" + table + "\n")
     write_json(OUT / "sweep.json", res.to_dict())
-    fig = plot_sweep(res, OUT / "sweep.png")
+    fig = save_figure(plot_sweep(res), OUT / "sweep.png")
     print(head)
     print(table)
     print(f"wrote {OUT / 'sweep.txt'}, {OUT / 'sweep.json'}, {fig}")

@@ -18,9 +18,6 @@
 # in this notebook.
 
 # %%
-import matplotlib
-
-matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
@@ -51,8 +48,7 @@ ax[0].legend()
 ax[1].plot(alpha, g.k_V, label=[f"k_V{i}" for i in range(4)])
 ax[1].set_xlabel("alpha [rad]")
 ax[1].set_title("feedforward k_V(alpha)")
-ax[1].legend()
-plt.show()
+ax[1].legend();
 
 # %% [markdown]
 # ## Pointwise verification (python-control)
@@ -64,6 +60,12 @@ res = verify(params)
 for c in res.checks:
     print(f"{c.name:18s} {c.status:9s} worst {c.worst:.3g} at alpha = {c.worst_alpha:+.4f}")
 assert all(c.status != "fails" for c in res.checks)
+
+# %%
+from workbench.verify.plots import plot_conditioning, plot_pole_deviation
+
+fig = plot_pole_deviation(res)
+fig = plot_conditioning(res)
 
 # %% [markdown]
 # ## Audit of the printed equations
@@ -81,19 +83,13 @@ for e in aud.ordered():
 # ## Stability certificates (common quadratic Lyapunov functions, cvxpy + Clarabel)
 
 # %%
-from workbench.certify import certify, check_certificate
+from workbench.certify import certify, check_certificate, plot_lyapunov
 
 for system in ("controller", "observer"):
     cert = certify(system, params, maximize=True)
     print(cert.summary())
     print("independent re-check:", check_certificate(cert.to_dict()).ok)
-    plt.figure(figsize=(6, 2.5))
-    plt.plot(cert.alpha, cert.max_eig)
-    plt.axvspan(-cert.alpha_max, cert.alpha_max, alpha=0.15, color="g")
-    plt.yscale("symlog", linthresh=1e-3)
-    plt.title(f"{system}: max eig(A^T P + P A + 2 gamma P)")
-    plt.xlabel("alpha [rad]")
-    plt.show()
+    fig = plot_lyapunov(cert)
 
 # %% [markdown]
 # ## Simulation: swing-up, GP learning, GP- vs observer-based compensation
@@ -109,12 +105,12 @@ for mode in ("none", "observer", "gp"):
 print(f"GP vs observer (max error): {s['reduction_percent']:+.1f} % reduction "
       "(negative: the GP is worse); the paper reports about +40 %")
 
+# %% [markdown]
+# The same figures as the report and `workbench reproduce` (Figs. 3-7 of the paper).
+
 # %%
-fig, ax = plt.subplots(figsize=(8, 3))
-for mode in ("observer", "gp"):
-    r = res.tracking[mode]
-    ax.plot(r.time, 1e3 * (r.outputs - r.reference), label=mode)
-ax.set_xlabel("t [s]")
-ax.set_ylabel("tracking error [mm]")
-ax.legend()
-plt.show()
+from workbench.sim import plot_errors, plot_gp, plot_swingup
+
+fig = plot_swingup(res.swingup)
+fig = plot_gp(res.gp, res.swingup, params, res.gp_alt)
+fig = plot_errors(res.tracking)

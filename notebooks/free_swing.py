@@ -21,13 +21,9 @@
 # %%
 from pathlib import Path
 
-import matplotlib
-
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt
 from importlib.resources import files
 
-from workbench.ident import diagnose, load_measurement
+from workbench.ident import diagnose, load_measurement, plot_compare, plot_history
 from workbench.model.params import Parameters
 
 DATA = Path.cwd().parent.parent / "shared" / "data" / "multiarm-single-freeswing" / \
@@ -47,12 +43,9 @@ print(result.verdict["reason"])
 
 # %%
 m = result.measurement
-plt.figure(figsize=(8, 3))
-plt.plot(m.time, m.outputs[:, 0], "k", lw=0.8, label="measured")
-plt.plot(m.time, result.initial.outputs[:, 0], label="authors' model")
-plt.plot(m.time, result.final.outputs[:, 0], label="after the loop")
-plt.xlabel("t [s]")
-plt.ylabel("alpha [rad]")
-plt.legend()
-plt.show()
+fig = plot_compare(m.time, m.outputs,
+                   {"authors' model": (result.initial.outputs, result.initial.fit_percent),
+                    "after the loop": (result.final.outputs, result.final.fit_percent)},
+                   title="free swing: measured and simulated alpha")
+fig = plot_history(result)
 print(result.params_final.to_toml(comments=False))

@@ -20,12 +20,8 @@
 # reproducible.
 
 # %%
-import matplotlib
-
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt
-
-from workbench.ident import compare, diagnose, hidden_case, rank_effects, residual_analysis
+from workbench.ident import (compare, diagnose, hidden_case, plot_history, plot_ranking,
+                             plot_residuals, rank_effects)
 
 SEED = 3
 meas, model, truth = hidden_case(["joint_coulomb"], magnitude=0, duration=10.0, seed=SEED)
@@ -47,6 +43,7 @@ print({k: round(v, 2) for k, v in cmp.fit_percent.items() if v is not None})
 ranking = rank_effects(meas, model)
 print(ranking.table())
 assert ranking.candidates[0].effect == "joint_coulomb"
+fig = plot_ranking(ranking)
 
 # %% [markdown]
 # ## Add it, refit, watch the error fall
@@ -55,8 +52,11 @@ assert ranking.candidates[0].effect == "joint_coulomb"
 result = diagnose(meas, model, auto=True)
 print(result.history_table())
 print(result.verdict["reason"])
-fits = [it["fit_percent"]["alpha"] for it in result.iterations]
-plt.plot(range(len(fits)), fits, "o-")
-plt.xlabel("step")
-plt.ylabel("fit alpha [%]")
-plt.show()
+fig = plot_history(result)
+
+# %% [markdown]
+# Residuals of the model as given and of the final model (whiteness, 99 % bands)
+
+# %%
+fig = plot_residuals(result.initial_residuals, "model as given")
+fig = plot_residuals(result.final_residuals, "final model")

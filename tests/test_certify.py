@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from workbench.certify import (
-    certify, check_certificate, make_family, paper_claim_check, plot_certificate,
+    certify, check_certificate, make_family, paper_claim_check, plot_certificate, plot_lyapunov,
     system_family, verify_lyapunov,
 )
 from workbench.certify.certificate import Engine
@@ -21,6 +21,7 @@ from workbench.certify.family import (
     chord_error_bounds, curvature_class, monotonicity, theta_box, theta_second_derivative,
     theta_values,
 )
+from workbench.files import save_figure
 from workbench.cli import main
 from workbench.errors import DomainError, InputTypeError, OptionError
 
@@ -187,8 +188,11 @@ def test_observer_certificate_and_its_pdf(observer_cert, tmp_path):
     c = observer_cert
     assert c.method == "polytope" and c.gamma == 1.0
     assert check_certificate(c.to_dict()).ok
-    pdf = plot_certificate(c, tmp_path / "o.pdf")
+    page = plot_certificate(c)
+    assert tuple(page.get_size_inches()) == pytest.approx((8.27, 11.69))
+    pdf = save_figure(page, tmp_path / "o.pdf", bbox_inches=None)
     assert pdf.read_bytes()[:4] == b"%PDF"
+    assert plot_lyapunov(c).axes[0].get_yscale() == "symlog"
 
 
 def test_range_beyond_the_maximum_is_refused(tmp_path):
@@ -222,7 +226,7 @@ def test_range_map_and_its_figure(tmp_path, params):
     assert np.all(m.alpha_max > math.pi / 2 - 2e-3)
     assert np.all((m.gamma > 0) & (m.gamma < -m.values))     # below the frozen-alpha bound
     assert m.gamma[1] > m.gamma[0]
-    png = plot_range_map([m], tmp_path / "map.png")
+    png = save_figure(plot_range_map([m]), tmp_path / "map.png")
     assert png.read_bytes()[:4] == b"\x89PNG"
 
 

@@ -12,7 +12,9 @@ from tests.conftest import random_params
 from workbench.errors import OptionError
 from workbench.verify import printed as P
 from workbench.verify.audit import audit
-from workbench.verify.pointwise import default_grid, plot_verification, verify
+from workbench.files import save_figure
+from workbench.verify.plots import plot_verification
+from workbench.verify.pointwise import default_grid, verify
 
 REQUIRED_IDS = ["6", "12", "16.kR1", "16.kR2", "16.kR3", "16.kR4", "24.kV0", "24.kV1",
                 "24.kV2", "24.kV3", "29.h11", "29.h21", "29.h32", "29.h42", "29.h51", "28",
@@ -44,9 +46,10 @@ def test_verify_all_checks_hold_or_degrade_at_ends(params, tmp_path):
     # the compensation is first order only: the s^2 term does not vanish
     comp = next(c for c in res.checks if c.name == "compensation")
     assert comp.extra["min_s2_term_rel"] > 1e-6
-    files = plot_verification(res, tmp_path)
-    assert {f.name for f in files} == {"pole_deviation.png", "pole_deviation.pdf",
-                                       "controllability.png", "controllability.pdf"}
+    figs = plot_verification(res)
+    assert set(figs) == {"pole_deviation", "controllability"}
+    assert all(len(f.axes) == 1 and f.axes[0].lines for f in figs.values())
+    assert save_figure(figs["pole_deviation"], tmp_path / "p.pdf").read_bytes()[:4] == b"%PDF"
     json.dumps(res.to_dict())
 
 

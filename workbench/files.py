@@ -183,5 +183,29 @@ def save_figure(fig, path: str | os.PathLike, dpi: int = 130, bbox_inches: str |
     return p
 
 
+def save_figures(figures: dict, out_dir: str | os.PathLike, suffix: str = ".png",
+                 dpi: int = 130) -> dict[str, Path]:
+    """Write a dict of figures (e.g. from ``plot_all``) as ``<out_dir>/<key><suffix>``.
+
+    Parameters
+    ----------
+    figures : dict of str to matplotlib.figure.Figure
+        Figures by file stem.
+    out_dir : str or path-like
+        Folder (created).
+    suffix : str
+        ``".png"``, or ``".svg"``/``".pdf"`` for vector figures.
+    dpi : int
+        Resolution of raster formats [dots per inch].
+
+    Returns
+    -------
+    dict of str to pathlib.Path
+        The files written, by the same keys.
+    """
+    out = Path(out_dir)
+    return {k: save_figure(f, out / f"{k}{suffix}", dpi=dpi) for k, f in figures.items()}
+
+
 __all__ = ["atomic_write_bytes", "atomic_write_text", "format_table", "save_figure",
-           "to_jsonable", "write_json"]
+           "save_figures", "to_jsonable", "write_json"]

@@ -11,7 +11,8 @@ Python API
 ----------
 :func:`certify` -> :class:`Certificate`; :func:`check_certificate` -> :class:`CheckResult`;
 :func:`paper_claim_check` -> :class:`PaperClaim`; :func:`range_map` -> :class:`RangeMap`;
-:func:`plot_certificate`, :func:`plot_range_map` (plotting only).
+:func:`plot_certificate`, :func:`plot_lyapunov`, :func:`plot_range_map` (plotting only;
+each returns a figure).
 
 Modules: :mod:`~workbench.certify.family` (affine families and the proofs between grid
 points), :mod:`~workbench.certify.lmi` (the SDPs), :mod:`~workbench.certify.check`
@@ -24,23 +25,10 @@ from workbench.certify.certificate import (
 )
 from workbench.certify.check import CheckResult, check_certificate, verify_lyapunov
 from workbench.certify.family import SYSTEMS, make_family, system_family
-
-
-def plot_certificate(cert, path):
-    """One-page PDF of a certificate (see :func:`workbench.certify.plots.plot_certificate`)."""
-    from workbench.certify.plots import plot_certificate as _plot
-
-    return _plot(cert, path)
-
-
-def plot_range_map(maps, path):
-    """Figure of certified ranges (see :func:`workbench.certify.plots.plot_range_map`)."""
-    from workbench.certify.plots import plot_range_map as _plot
-
-    return _plot(maps, path)
+from workbench.certify.plots import plot_certificate, plot_lyapunov, plot_range_map
 
 
 __all__ = ["Certificate", "CheckResult", "PaperClaim", "RangeMap", "SYSTEMS", "certify",
            "check_alpha_max", "check_certificate", "make_family", "paper_claim_check",
-           "plot_certificate", "plot_range_map", "range_map", "system_family",
+           "plot_certificate", "plot_lyapunov", "plot_range_map", "range_map", "system_family",
            "verify_lyapunov"]

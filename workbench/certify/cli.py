@@ -6,6 +6,7 @@ from datetime import datetime, timezone
 from pathlib import Path
 
 from workbench.clitools import add_params_arg, load, write_json
+from workbench.files import save_figure
 
 DEFAULT_OUT = Path("reports") / "certificates"
 
@@ -103,7 +104,8 @@ def run_certify(args) -> int:
             entry["certificate"] = str(f)
             print(f"  wrote {f}")
             if not args.no_pdf:
-                pdf = plot_certificate(cert, _unique(out, stem, ".pdf"))
+                pdf = save_figure(plot_certificate(cert), _unique(out, stem, ".pdf"), dpi=150,
+                                  bbox_inches=None)
                 entry["pdf"] = str(pdf)
                 print(f"  wrote {pdf}")
         else:

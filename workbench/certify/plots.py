@@ -1,37 +1,24 @@
-"""Plots of certificates and range maps (matplotlib, Agg). Computing is elsewhere."""
+"""Plots of certificates and range maps. Computing is elsewhere.
+
+Every function returns the figure it drew (python-control's convention, see
+:mod:`workbench.plotting`); none chooses a backend or writes a file. Save with
+:func:`workbench.files.save_figure` (the certificate page with ``bbox_inches=None`` to
+keep the A4 page).
+"""
 
 from __future__ import annotations
 
 import math
 import textwrap
-from pathlib import Path
 
 import numpy as np
 
-
-def _mpl():
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
+from workbench.errors import OptionError
+from workbench.plotting import axes_for
 
 
-def _save(fig, path: Path) -> Path:
-    import io
-
-    from workbench.model.params import atomic_write_bytes
-
-    buf = io.BytesIO()
-    fmt = path.suffix.lstrip(".").lower() or "pdf"
-    fig.savefig(buf, format=fmt, dpi=150)
-    atomic_write_bytes(path, buf.getvalue())
-    return path
-
-
-def plot_certificate(cert, path) -> Path:
-    """One-page PDF (or PNG, by suffix) of a certificate.
+def plot_certificate(cert):
+    """One A4 page of a certificate.
 
     Statement, range, gamma, margin, method, checks, the matrix P, and the largest
     eigenvalue of A(alpha)^T P + P A(alpha) + 2 gamma P against alpha with the
@@ -41,15 +28,21 @@ def plot_certificate(cert, path) -> Path:
     ----------
     cert : Certificate
         From :func:`workbench.certify.certify` (``status == "certified"``).
-    path : str or Path
-        Output file; written atomically.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        The page (8.27 x 11.69 in); save it with ``bbox_inches=None`` to keep the page.
+
+    Raises
+    ------
+    OptionError
+        The certificate is not proven (nothing to plot).
     """
-    from workbench.errors import OptionError
+    import matplotlib.pyplot as plt
 
     if not cert.ok or cert.P is None:
         raise OptionError(f"no certificate to plot: status {cert.status!r}")
-    plt = _mpl()
-    p = Path(path)
     fig = plt.figure(figsize=(8.27, 11.69))           # A4 portrait
     fig.text(0.07, 0.965, f"Stability certificate: {cert.system} ({cert.matrix}(alpha))",
              fontsize=14, weight="bold", va="top")
@@ -114,9 +107,45 @@ def plot_certificate(cert, path) -> Path:
     ax2.set_ylabel("[1/s]", fontsize=8)
     ax2.grid(True, alpha=0.3)
     ax2.legend(loc="upper center", fontsize=7, framealpha=0.9, ncol=2)
-    out = _save(fig, p)
-    plt.close(fig)
-    return out
+    return fig
+
+
+def plot_lyapunov(cert, ax=None):
+    """Largest eigenvalue of A(alpha)^T P + P A(alpha) + 2 gamma P against alpha.
+
+    Symmetric log scale, so the small negative values inside the certified range (shaded)
+    stay visible.
+
+    Parameters
+    ----------
+    cert : Certificate
+        From :func:`workbench.certify.certify` (``status == "certified"``).
+    ax : matplotlib Axes, optional
+        Where to draw; default a new figure.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+
+    Raises
+    ------
+    OptionError
+        The certificate is not proven (nothing to plot).
+    """
+    if not cert.ok or cert.P is None:
+        raise OptionError(f"no certificate to plot: status {cert.status!r}")
+    fig, ax = axes_for(ax, figsize=(7, 2.8))
+    ax.plot(cert.alpha, cert.max_eig)
+    ax.axhline(0, color="k", lw=0.6)
+    ax.axvspan(-cert.alpha_max, cert.alpha_max, color="tab:green", alpha=0.12,
+               label="certified range")
+    ax.set_xlabel("alpha [rad]")
+    ax.set_ylabel("max eig(A^T P + P A + 2 gamma P)")
+    ax.set_yscale("symlog", linthresh=max(1e-6, float(np.abs(cert.max_eig).min()) or 1e-6))
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=7)
+    ax.set_title(f"{cert.system}: Lyapunov inequality along alpha", fontsize=9)
+    return fig
 
 
 def _value_ticks(ax, x) -> None:
@@ -127,19 +156,22 @@ def _value_ticks(ax, x) -> None:
     ax.xaxis.set_minor_formatter(NullFormatter())
 
 
-def plot_range_map(maps, path) -> Path:
+def plot_range_map(maps, ax=None):
     """Certified alpha_max (and decay rate) against s_R / s_O.
 
     Parameters
     ----------
     maps : sequence of RangeMap
         From :func:`workbench.certify.range_map`, one panel column each.
-    path : str or Path
-        PNG or PDF, by suffix.
+    ax : 2 x len(maps) array of matplotlib Axes, optional
+        Where to draw; default a new figure.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
     """
-    plt = _mpl()
     maps = list(maps)
-    fig, axes = plt.subplots(2, len(maps), figsize=(5.2 * len(maps), 7.2), squeeze=False)
+    fig, axes = axes_for(ax, 2, len(maps), figsize=(5.2 * len(maps), 7.2), squeeze=False)
     for j, m in enumerate(maps):
         x = -m.values
         ax = axes[0, j]
@@ -176,9 +208,7 @@ def plot_range_map(maps, path) -> Path:
         ax.grid(True, alpha=0.3, which="both")
         ax.legend(fontsize=7)
     fig.tight_layout()
-    out = _save(fig, Path(path))
-    plt.close(fig)
-    return out
+    return fig
 
 
-__all__ = ["plot_certificate", "plot_range_map"]
+__all__ = ["plot_certificate", "plot_lyapunov", "plot_range_map"]

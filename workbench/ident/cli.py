@@ -5,6 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from workbench.clitools import add_params_arg, load, write_json
+from workbench.files import save_figures
 from workbench.errors import OptionError
 
 
@@ -119,7 +120,7 @@ def run(args) -> int:
         from workbench.ident.plots import plot_diagnosis
 
         out = Path(args.out)
-        paths = plot_diagnosis(res, out)
+        paths = save_figures(plot_diagnosis(res), out, dpi=110)
         pf = res.params_final.save(model_path(out, avoid=getattr(args, "params", None)))
         for p in list(paths.values()) + [pf]:
             print(f"wrote {p}")

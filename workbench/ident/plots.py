@@ -1,58 +1,47 @@
 """Figures of the model-versus-measurement loop (computing lives elsewhere).
 
-Every function takes a result object and a path, draws with matplotlib's Agg backend
-and returns the path written.
+Every function takes a result object and ``ax=None`` (python-control's convention, see
+:mod:`workbench.plotting`), draws and returns the figure; it never chooses a backend or
+writes a file. Save with :func:`workbench.files.save_figure` /
+:func:`workbench.files.save_figures`.
 """
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import numpy as np
 
-from workbench.model.params import atomic_write_bytes
+from workbench.plotting import axes_for
 
 UNIT = {"alpha": "rad", "x": "m"}
 
 
-def _save(fig, path) -> Path:
-    import io
-
-    import matplotlib.pyplot as plt
-
-    buf = io.BytesIO()
-    # the format follows the suffix: PNG for looking, SVG/PDF (vector) for the report
-    fmt = Path(path).suffix.lstrip(".").lower() or "png"
-    fig.savefig(buf, format=fmt, dpi=110, bbox_inches="tight")
-    plt.close(fig)
-    atomic_write_bytes(path, buf.getvalue())
-    return Path(path)
-
-
-def _plt():
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
-
-
-def plot_compare(time, measured, fits: dict, path, output_names=("alpha", "x"),
-                 title: str = "") -> Path:
-    """Measured outputs against one or more model outputs.
+def plot_compare(time, measured, fits: dict, output_names=("alpha", "x"), title: str = "",
+                 ax=None):
+    """Measured outputs against one or more model outputs, with the residuals.
 
     Parameters
     ----------
     time : numpy.ndarray, shape (N,)
+        Sample times [s].
     measured : numpy.ndarray, shape (N, ny)
-    fits : dict of label to (outputs (N, ny), fit_percent dict)
+        Measured outputs.
+    fits : dict of str to tuple
+        Label to (model outputs, shape (N, ny); fit percent by output name).
+    output_names : sequence of str
+        Names of the ny outputs (``"alpha"`` [rad], ``"x"`` [m]).
+    title : str
+        Title of the top axes.
+    ax : array of 2 * (number of fitted outputs) matplotlib Axes, optional
+        Where to draw (output, residual per fitted output); default a new figure.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
     """
-    plt = _plt()
     chans = [i for i, nm in enumerate(output_names)
              if any(nm in fp for _, fp in fits.values())]
-    fig, axes = plt.subplots(2 * len(chans), 1, figsize=(10, 3.2 * len(chans)), sharex=True,
-                             squeeze=False)
+    fig, axes = axes_for(ax, 2 * len(chans), 1, figsize=(10, 3.2 * len(chans)), sharex=True,
+                         squeeze=False)
     for k, i in enumerate(chans):
         nm = output_names[i]
         ax, axr = axes[2 * k, 0], axes[2 * k + 1, 0]
@@ -67,14 +56,27 @@ def plot_compare(time, measured, fits: dict, path, output_names=("alpha", "x"),
     axes[-1, 0].set_xlabel("t [s]")
     if title:
         axes[0, 0].set_title(title, fontsize=10)
-    return _save(fig, path)
+    return fig
 
 
-def plot_residuals(ra, path, title: str = "") -> Path:
-    """Autocorrelation, residual-input cross-correlation (99 % bands), the residual
-    against alpha_dot and the residual acceleration against alpha_dot."""
-    plt = _plt()
-    fig, axes = plt.subplots(2, 2, figsize=(11, 7))
+def plot_residuals(ra, title: str = "", ax=None):
+    """Residual autocorrelation and residual-input cross-correlation (99 % bands), the
+    residual against alpha_dot and the residual acceleration against alpha_dot.
+
+    Parameters
+    ----------
+    ra : ResidualAnalysis
+        From :func:`workbench.ident.residual_analysis`.
+    title : str
+        Title of the figure.
+    ax : 2 x 2 array of matplotlib Axes, optional
+        Where to draw; default a new figure.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    fig, axes = axes_for(ax, 2, 2, figsize=(11, 7))
     ax = axes[0, 0]
     for nm, c in ra.autocorr.items():
         ax.plot(ra.lags, c, "o-", ms=3, label=nm)
@@ -120,14 +122,25 @@ def plot_residuals(ra, path, title: str = "") -> Path:
     if title:
         fig.suptitle(title, fontsize=10)
     fig.tight_layout()
-    return _save(fig, path)
+    return fig
 
 
-def plot_ranking(ranking, path) -> Path:
-    """Scores of the candidates (symmetric log scale; below the line: significant)."""
-    plt = _plt()
+def plot_ranking(ranking, ax=None):
+    """Scores of the candidates (symmetric log scale; below the line: significant).
+
+    Parameters
+    ----------
+    ranking : Ranking
+        From :func:`workbench.ident.rank_effects`.
+    ax : matplotlib Axes, optional
+        Where to draw; default a new figure.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
     cands = ranking.candidates
-    fig, ax = plt.subplots(figsize=(8, 0.35 * max(len(cands), 3) + 1))
+    fig, ax = axes_for(ax, figsize=(8, 0.35 * max(len(cands), 3) + 1))
     y = np.arange(len(cands))
     sc = [c.score for c in cands]
     ax.barh(y, sc, color=["tab:red" if c.significant else "tab:gray" for c in cands])
@@ -136,14 +149,25 @@ def plot_ranking(ranking, path) -> Path:
     ax.set_xscale("symlog", linthresh=10)
     ax.axvline(-10, color="k", ls="--", lw=0.8)
     ax.set_xlabel("score (BIC change with effective N; < -10 significant)")
-    return _save(fig, path)
+    return fig
 
 
-def plot_history(result, path) -> Path:
-    """Fit percent per output against the step of the loop."""
-    plt = _plt()
+def plot_history(result, ax=None):
+    """Fit percent per output against the step of the loop.
+
+    Parameters
+    ----------
+    result : DiagnoseResult
+        From :func:`workbench.ident.diagnose`.
+    ax : matplotlib Axes, optional
+        Where to draw; default a new figure.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
     its = result.iterations
-    fig, ax = plt.subplots(figsize=(7, 4))
+    fig, ax = axes_for(ax, figsize=(7, 4))
     steps = [it["step"] for it in its]
     for nm in its[0]["fit_percent"]:
         ax.plot(steps, [it["fit_percent"].get(nm, np.nan) for it in its], "o-", label=nm)
@@ -153,27 +177,37 @@ def plot_history(result, path) -> Path:
     ax.set_xlabel("step: effect added")
     ax.grid(alpha=0.3)
     ax.legend()
-    return _save(fig, path)
+    return fig
 
 
-def plot_diagnosis(result, out_dir, suffix: str = ".png") -> dict[str, Path]:
-    """All figures of a :class:`~workbench.ident.diagnose.DiagnoseResult`.
+def plot_diagnosis(result) -> dict:
+    """All figures of a :class:`~workbench.ident.diagnose.DiagnoseResult`, by file stem.
 
-    ``suffix`` chooses the format (``".png"``, or ``".svg"``/``".pdf"`` for vector figures).
+    Save them with :func:`workbench.files.save_figures` (``suffix`` ``".png"``, or
+    ``".svg"``/``".pdf"`` for vector figures).
+
+    Parameters
+    ----------
+    result : DiagnoseResult
+        From :func:`workbench.ident.diagnose`.
+
+    Returns
+    -------
+    dict of str to matplotlib.figure.Figure
+        Keys ``compare``, ``residuals_initial``, ``residuals_final``, ``ranking``,
+        ``history``.
     """
-    out = Path(out_dir)
     m = result.measurement
-    paths = {
+    return {
         "compare": plot_compare(m.time, m.outputs,
                                 {"as given": (result.initial.outputs, result.initial.fit_percent),
                                  "final": (result.final.outputs, result.final.fit_percent)},
-                                out / f"compare{suffix}",
                                 title=f"{m.source}: {result.horizon['description']}"),
-        "residuals_initial": plot_residuals(result.initial_residuals,
-                                            out / f"residuals_initial{suffix}", "model as given"),
-        "residuals_final": plot_residuals(result.final_residuals, out / f"residuals_final{suffix}",
-                                          "final model"),
-        "ranking": plot_ranking(result.ranking, out / f"ranking{suffix}"),
-        "history": plot_history(result, out / f"history{suffix}"),
+        "residuals_initial": plot_residuals(result.initial_residuals, "model as given"),
+        "residuals_final": plot_residuals(result.final_residuals, "final model"),
+        "ranking": plot_ranking(result.ranking),
+        "history": plot_history(result),
     }
-    return paths
+
+
+__all__ = ["plot_compare", "plot_diagnosis", "plot_history", "plot_ranking", "plot_residuals"]

@@ -11,8 +11,7 @@ exception aborts the report with a clear error and leaves an earlier PDF untouch
 from __future__ import annotations
 
 import datetime as _dt
-import io
-
+import re
 import subprocess
 import tempfile
 import time
@@ -23,9 +22,18 @@ from typing import Any, Callable
 import numpy as np
 
 from workbench import __version__
+from workbench.certify import certify, check_certificate, paper_claim_check, plot_lyapunov
+from workbench.design import formula
+from workbench.design.derive import H_O_ENTRIES, model_formulas
 from workbench.errors import OptionError, WorkbenchError
-from workbench.files import atomic_write_bytes
+from workbench.files import atomic_write_bytes, save_figure, save_figures
+from workbench.ident import diagnose, load_measurement, plot_diagnosis
+from workbench.ident.measurements import parse_columns
 from workbench.model.params import Parameters
+from workbench.sim import DEFAULT_DIMS, plot_all, plot_sweep, reproduce, sweep
+from workbench.verify.audit import audit
+from workbench.verify.plots import plot_conditioning, plot_pole_deviation
+from workbench.verify.pointwise import verify
 from workbench.report.typst_math import typst_math, typst_text as tt
 
 
@@ -87,8 +95,6 @@ class Context:
 
     def __init__(self, params: Parameters, build: Path, seed: int, data: list[str],
                  progress: Callable[[str], None] | None, columns: str | None = None):
-        from workbench.ident.measurements import parse_columns
-
         self.columns_text = columns
         self.columns = parse_columns(columns) if columns else None
         self.params = params
@@ -100,13 +106,7 @@ class Context:
 
     def figure(self, fig, name: str) -> str:
         """Save a matplotlib figure as SVG into the build folder; return its file name."""
-        import matplotlib.pyplot as plt
-
-        buf = io.StringIO()
-        fig.savefig(buf, format="svg", bbox_inches="tight")
-        plt.close(fig)
-        (self.build / f"{name}.svg").write_text(buf.getvalue())
-        return f"{name}.svg"
+        return save_figure(fig, self.build / f"{name}.svg").name
 
 
 # --------------------------------------------------------------------- helpers
@@ -159,9 +159,6 @@ def stage_parameters(ctx: Context) -> Section:
 
 
 def stage_model(ctx: Context) -> Section:
-    from workbench.design import formula
-    from workbench.design.derive import H_O_ENTRIES, model_formulas
-
     mf = model_formulas()
     lhs = ["dot(alpha)", "dot.double(alpha)", "dot(x)", "dot.double(x)"]
     out = ["The model (5), as declared in CasADi (printed from the symbolic expression):\n"]
@@ -194,8 +191,6 @@ def stage_model(ctx: Context) -> Section:
 
 
 def stage_audit(ctx: Context) -> Section:
-    from workbench.verify.audit import audit
-
     res = audit(ctx.params, seed=ctx.seed)
     ctx.results["audit"] = res
     c = res.counts()
@@ -214,38 +209,14 @@ def stage_audit(ctx: Context) -> Section:
 
 
 def stage_verify(ctx: Context) -> Section:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    from workbench.verify.pointwise import verify
-
     res = verify(ctx.params)
     ctx.results["verify"] = res
     rows = [[c.name, c.status, f"{c.worst:.3g}", f"{c.worst_alpha:+.6f}",
              "" if c.degraded_from is None else f"|alpha| >= {c.degraded_from:.6f}", c.what]
             for c in res.checks]
     al = res.alpha
-    f1, ax = plt.subplots(figsize=(7, 3.2))
-    ax.semilogy(al, np.maximum(res.controller_coeff_error, 1e-17), label="controller: coefficients")
-    ax.semilogy(al, res.controller_eig_deviation, label="controller: eigenvalues")
-    ax.semilogy(al, res.controller_eig_floor, "--", label="eigenvalue round-off floor")
-    ax.semilogy(al, np.maximum(res.observer_coeff_error, 1e-17), label="observer: coefficients")
-    ax.semilogy(al, res.observer_eig_deviation, label="observer: eigenvalues")
-    ax.set_xlabel("alpha [rad]")
-    ax.set_ylabel("relative deviation")
-    ax.grid(True, which="both", alpha=0.3)
-    ax.legend(fontsize=7, ncol=2)
-    n1 = ctx.figure(f1, "verify_poles")
-    f2, ax = plt.subplots(figsize=(7, 3.2))
-    ax.semilogy(al, res.ctrb_cond, label="cond Q_S")
-    ax.semilogy(al, np.abs(res.det_Q_S), label="|det Q_S|")
-    ax.semilogy(al, res.obsv_cond, label="cond obsv(A_O, C)")
-    ax.set_xlabel("alpha [rad]")
-    ax.grid(True, which="both", alpha=0.3)
-    ax.legend(fontsize=7)
-    n2 = ctx.figure(f2, "verify_ctrb")
+    n1 = ctx.figure(plot_pole_deviation(res), "verify_poles")
+    n2 = ctx.figure(plot_conditioning(res), "verify_ctrb")
     ctrb = next(c for c in res.checks if c.name == "controllability")
     edge = float(np.pi / 2 - np.max(np.abs(al)))
     body = (f"python-control checks at {al.size} angles over |alpha| < pi/2"
@@ -279,13 +250,6 @@ def _matrix_typst(P: np.ndarray) -> str:
 
 
 def stage_certificates(ctx: Context) -> Section:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    from workbench.certify import certify, check_certificate
-
     out, numbers, figs = [], {}, []
     failed = []
     for system in ("controller", "observer"):
@@ -311,23 +275,10 @@ def stage_certificates(ctx: Context) -> Section:
                  "yes: " + ("passed" if chk.ok else "REJECTED: " + "; ".join(chk.reasons))]]
         out.append(table(["item", "value"], rows, ["auto", "1fr"], "8pt"))
         out.append(_matrix_typst(np.asarray(cert.P)))
-        f, ax = plt.subplots(figsize=(7, 2.8))
-        ax.plot(cert.alpha, cert.max_eig)
-        ax.axhline(0, color="k", lw=0.6)
-        ax.axvspan(-cert.alpha_max, cert.alpha_max, color="tab:green", alpha=0.12,
-                   label="certified range")
-        ax.set_xlabel("alpha [rad]")
-        ax.set_ylabel("max eig(A^T P + P A + 2 gamma P)")
-        # symmetric log scale: the small negative values inside the range stay visible
-        ax.set_yscale("symlog", linthresh=max(1e-6, float(np.abs(cert.max_eig).min()) or 1e-6))
-        ax.grid(True, alpha=0.3)
-        ax.legend(fontsize=7)
-        name = ctx.figure(f, f"cert_{system}")
+        name = ctx.figure(plot_lyapunov(cert), f"cert_{system}")
         figs.append(name)
         out.append(fig(name, caption=f"{system}: largest eigenvalue of the Lyapunov inequality "
                                      "against alpha (negative inside the certified range)"))
-    from workbench.certify import paper_claim_check
-
     # the claim is checked on the certified range; without one, on |alpha| <= 0.5 rad (said so)
     claim_range = numbers.get("certified_alpha_max_controller")
     note = "" if claim_range else " (no controller certificate: checked on |alpha| <= 0.5 rad)"
@@ -342,12 +293,10 @@ def stage_certificates(ctx: Context) -> Section:
 
 
 def stage_simulation(ctx: Context) -> Section:
-    from workbench.sim import plot_all, reproduce
-
     res = reproduce(ctx.params, seed=ctx.seed)
     ctx.results["reproduce"] = res
     sm = res.summary
-    figs = plot_all(res, ctx.build, suffix=".svg")
+    figs = save_figures(plot_all(res), ctx.build, suffix=".svg")
     mx, rms = sm["max_tracking_error"], sm["rms_tracking_error"]
     rows = [[m, f"{1e3 * mx[m]:.3f}", f"{1e3 * rms[m]:.3f}"] for m in ("none", "observer", "gp")]
     alt = sm.get("gp_alternative") or {}
@@ -398,8 +347,6 @@ def stage_simulation(ctx: Context) -> Section:
 
 
 def stage_sweep(ctx: Context) -> Section:
-    from workbench.sim import DEFAULT_DIMS, plot_sweep, sweep
-
     dims = dict(DEFAULT_DIMS)
     skipped = []
     if "joint_coulomb" not in ctx.params.effects:
@@ -407,7 +354,7 @@ def stage_sweep(ctx: Context) -> Section:
         skipped.append("epsilon (the model has no joint_coulomb effect)")
     ctx.results["sweep_dims"] = list(dims)
     sw = sweep(ctx.params, seed=ctx.seed, n_seeds=1, dims=dims, progress=False)
-    sp_ = plot_sweep(sw, ctx.build / "sweep.svg")
+    sp_ = save_figure(plot_sweep(sw), ctx.build / "sweep.svg")
     srows = sw.summary_rows()
     cols = list(srows[0]) if srows else []
     body = (f"{sw.n_runs} closed-loop runs, one seed per point, {sw.runtime_s:.1f} s: where the "
@@ -424,8 +371,6 @@ def stage_sweep(ctx: Context) -> Section:
 
 
 def stage_data(ctx: Context) -> Section:
-    from workbench.ident import diagnose, load_measurement, plot_diagnosis
-
     body, numbers, names = [], {}, []
     for k, path in enumerate(ctx.data):
         ctx.progress(f"data {path}")
@@ -434,7 +379,7 @@ def stage_data(ctx: Context) -> Section:
         js = res.to_json()
         sub = ctx.build / f"data{k}"
         sub.mkdir()
-        figs = plot_diagnosis(res, sub, suffix=".svg")
+        figs = save_figures(plot_diagnosis(res), sub, suffix=".svg", dpi=110)
         fi, ff = js["initial"]["fit_percent"], js["final"]["fit_percent"]
         out_names = ", ".join(f"{n}: {fi[n]:.2f} % -> {ff.get(n, float('nan')):.2f} %"
                               for n in fi if fi[n] is not None)
@@ -632,7 +577,6 @@ def _compile(path: Path, root: Path) -> bytes:
 
 def count_pages(pdf: bytes) -> int:
     """Number of pages of a PDF (counts the /Type /Page objects, not /Pages or /PageLabel)."""
-    import re
 
     return len(re.findall(rb"/Type\s*/Page(?![A-Za-z])", pdf))
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from workbench.clitools import add_params_arg, format_table, load, write_json
+from workbench.files import save_figure, save_figures
 
 
 def register(sub) -> None:
@@ -92,7 +93,7 @@ def run_reproduce(args) -> int:
     for w in sm["warnings"]:
         lines.append(f"warning: {w}")
     if not args.no_figures:
-        figs = plot_all(res, out)
+        figs = save_figures(plot_all(res), out)
         sm["figures"] = {k: str(v) for k, v in figs.items()}
     from workbench.model.params import atomic_write_text
 
@@ -122,7 +123,7 @@ def run_sweep(args) -> int:
     res = sweep(prm, seed=args.seed, n_seeds=args.seeds, dims=dims, n_train=args.n_train,
                 progress=not args.no_progress)
     out = Path(args.out)
-    fig = plot_sweep(res, out / "sweep.png")
+    fig = save_figure(plot_sweep(res), out / "sweep.png")
     table = res.table()
     head = (f"Sweep (medians over seeds {res.seeds}); {res.n_runs} closed-loop runs in "
             f"{res.runtime_s:.1f} s. 'GP vs obs' > 0: the GP-based compensation has the "

@@ -1,46 +1,38 @@
 """Figures of the experiment, corresponding to the paper's Figs. 3-7, and of the sweep.
 
-Computing and plotting are separate: every function takes results and a file path,
-writes a PNG (matplotlib, Agg backend, atomic write) and returns the path.
+Computing and plotting are separate: every function takes results and ``ax=None``
+(python-control's convention, see :mod:`workbench.plotting`), draws and returns the
+figure; it never chooses a backend or writes a file. Save with
+:func:`workbench.files.save_figure` (or :func:`workbench.files.save_figures` for the
+dict of :func:`plot_all`).
 """
 
 from __future__ import annotations
 
-import io
-from pathlib import Path
-
 import numpy as np
 
-from workbench.model.params import atomic_write_bytes
+from workbench.gp import training_data, true_friction
+from workbench.plotting import axes_for
 
 _COLORS = {"none": "0.55", "observer": "tab:blue", "gp": "tab:red", "gp_alt": "tab:purple",
            "oracle": "tab:green", "true": "k"}
 
 
-def _plt():
-    import matplotlib
+def plot_swingup(swingup, ax=None):
+    """Fig. 3: carriage position x(t) and pendulum angle alpha(t) during the swing-up.
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    Parameters
+    ----------
+    swingup : SimResult
+        From :func:`workbench.sim.simulate_swingup`.
+    ax : array of 3 matplotlib Axes, optional
+        Where to draw (x, alpha, u); default a new figure.
 
-    return plt
-
-
-def _save(fig, path) -> Path:
-    buf = io.BytesIO()
-    # the format follows the suffix: PNG for looking, SVG/PDF (vector) for the report
-    fmt = Path(path).suffix.lstrip(".").lower() or "png"
-    fig.savefig(buf, format=fmt, dpi=130, bbox_inches="tight")
-    _plt().close(fig)
-    p = Path(path)
-    atomic_write_bytes(p, buf.getvalue())
-    return p
-
-
-def plot_swingup(swingup, path, params=None) -> Path:
-    """Fig. 3: carriage position x(t) and pendulum angle alpha(t) during the swing-up."""
-    plt = _plt()
-    fig, ax = plt.subplots(3, 1, figsize=(7.5, 6.5), sharex=True)
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    fig, ax = axes_for(ax, 3, 1, figsize=(7.5, 6.5), sharex=True)
     t = swingup.time
     half = swingup.info.get("rail_half_length")
     ax[0].plot(t, swingup.states[:, 2], color="tab:blue", lw=1.2, label="x(t)")
@@ -66,20 +58,35 @@ def plot_swingup(swingup, path, params=None) -> Path:
     if ts is not None:
         title += f": hand-over at t = {ts:.3f} s, max |x| = {swingup.info['max_abs_x']:.3f} m"
     ax[0].set_title(title, fontsize=10)
-    return _save(fig, path)
+    return fig
 
 
-def plot_gp(gp, swingup, path, params, gp_alt=None) -> Path:
-    """Fig. 4: true tau_R(alpha_dot), the training data and the learned GP (mean +- 2 std)."""
-    from workbench.gp import training_data, true_friction
+def plot_gp(gp, swingup, params, gp_alt=None, ax=None):
+    """Fig. 4: true tau_R(alpha_dot), the training data and the learned GP (mean +- 2 std).
 
-    plt = _plt()
+    Parameters
+    ----------
+    gp : FrictionGP
+        Fitted (:func:`workbench.gp.train_gp`).
+    swingup : SimResult
+        The swing-up run it learned from.
+    params : Parameters
+        The rig (for the true friction curve).
+    gp_alt : FrictionGP, optional
+        A second GP drawn beside it (alternative kernel).
+    ax : array of 2 matplotlib Axes, optional
+        Where to draw (full range, zoom); default a new figure.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
     X, y = training_data(swingup)
     lo, hi = gp.input_range_
     span = hi - lo
     grid = np.linspace(lo - 0.3 * span, hi + 0.3 * span, 800)
     mu, sd = gp.predict(grid, return_std=True, warn=False)
-    fig, ax = plt.subplots(2, 1, figsize=(7.5, 7), gridspec_kw={"height_ratios": [3, 2]})
+    fig, ax = axes_for(ax, 2, 1, figsize=(7.5, 7), gridspec_kw={"height_ratios": [3, 2]})
     for a_, zoom in ((ax[0], None), (ax[1], 1.0)):
         a_.plot(X, y, ".", ms=1.5, color="0.75", label="observer estimates (all)")
         a_.plot(gp.X_train_[:, 0], gp.y_train_, ".", ms=3, color="tab:orange",
@@ -102,15 +109,30 @@ def plot_gp(gp, swingup, path, params, gp_alt=None) -> Path:
                     "range", fontsize=10)
     ax[1].set_xlabel("alpha_dot [rad/s]")
     ax[0].legend(fontsize=7, loc="upper right")
-    return _save(fig, path)
+    return fig
 
 
-def plot_disturbance_time(run, gp, path, title="") -> Path:
-    """Fig. 5: true tau_R, the observer's estimate and the GP prediction over time."""
-    plt = _plt()
+def plot_disturbance_time(run, gp, title="", ax=None):
+    """Fig. 5: true tau_R, the observer's estimate and the GP prediction over time.
+
+    Parameters
+    ----------
+    run : SimResult
+        A swing-up or tracking run.
+    gp : FrictionGP
+        Fitted; evaluated at the observer's alpha_dot estimate.
+    title : str
+        Axes title (default: the paper's figure).
+    ax : matplotlib Axes, optional
+        Where to draw; default a new figure.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
     t = run.time
     mu = gp.predict(run.estimates[:, 1], warn=False)
-    fig, ax = plt.subplots(1, 1, figsize=(7.5, 3.6))
+    fig, ax = axes_for(ax, 1, 1, figsize=(7.5, 3.6))
     ax.plot(t, run.record["tau_true"], color="k", lw=1.4, label="tau_R (true)")
     ax.plot(t, run.estimates[:, 4], color=_COLORS["observer"], lw=0.9,
             label="tau_R,O (observer)")
@@ -120,14 +142,27 @@ def plot_disturbance_time(run, gp, path, title="") -> Path:
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
     ax.set_title(title or "Disturbance over time (Fig. 5)", fontsize=10)
-    return _save(fig, path)
+    return fig
 
 
-def plot_tracking(runs, path, mode="gp") -> Path:
-    """Fig. 6: desired and simulated output y(t) (the given mode) and the carriage."""
-    plt = _plt()
+def plot_tracking(runs, mode="gp", ax=None):
+    """Fig. 6: desired and simulated output y(t) (the given mode) and the carriage.
+
+    Parameters
+    ----------
+    runs : dict of str to SimResult
+        Tracking runs by compensation mode.
+    mode : str
+        The mode drawn.
+    ax : array of 2 matplotlib Axes, optional
+        Where to draw (y, alpha and x); default a new figure.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
     r = runs[mode]
-    fig, ax = plt.subplots(2, 1, figsize=(7.5, 5), sharex=True)
+    fig, ax = axes_for(ax, 2, 1, figsize=(7.5, 5), sharex=True)
     ax[0].plot(r.time, r.reference, color="k", lw=1.5, label="y_d (desired)")
     ax[0].plot(r.time, r.outputs, color=_COLORS.get(mode, "tab:red"), lw=1.0, ls="--",
                label=f"y (compensation: {mode})")
@@ -142,13 +177,26 @@ def plot_tracking(runs, path, mode="gp") -> Path:
     ax2.set_ylabel("x [m]", color="tab:blue")
     ax[1].set_xlabel("t [s]")
     ax[1].grid(alpha=0.3)
-    return _save(fig, path)
+    return fig
 
 
-def plot_errors(runs, path, extra=None) -> Path:
-    """Fig. 7: tracking errors y - y_d of the compensation modes."""
-    plt = _plt()
-    fig, ax = plt.subplots(1, 1, figsize=(7.5, 3.8))
+def plot_errors(runs, extra=None, ax=None):
+    """Fig. 7: tracking errors y - y_d of the compensation modes.
+
+    Parameters
+    ----------
+    runs : dict of str to SimResult
+        Tracking runs by compensation mode.
+    extra : dict of str to SimResult, optional
+        Further runs drawn beside them (e.g. ``{"gp_alt": ...}``).
+    ax : matplotlib Axes, optional
+        Where to draw; default a new figure.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    fig, ax = axes_for(ax, 1, 1, figsize=(7.5, 3.8))
     items = list(runs.items()) + (list(extra.items()) if extra else [])
     names = {"gp_alt": "gp (se+linear, delay-aligned)"}
     for name, r in items:
@@ -162,31 +210,39 @@ def plot_errors(runs, path, extra=None) -> Path:
     ax.grid(alpha=0.3)
     ax.legend(fontsize=7.5, loc="upper center", bbox_to_anchor=(0.5, -0.16), ncol=2)
     ax.set_title("Tracking errors: observer- vs GP-based compensation (Fig. 7)", fontsize=10)
-    return _save(fig, path)
+    return fig
 
 
-def plot_all(result, out_dir, suffix: str = ".png") -> dict[str, Path]:
-    """All figures of a :class:`~workbench.sim.experiment.ReproduceResult` into ``out_dir``.
+def plot_all(result) -> dict:
+    """All figures of a :class:`~workbench.sim.experiment.ReproduceResult`, by file stem.
 
-    ``suffix`` chooses the format (``".png"``, or ``".svg"``/``".pdf"`` for vector figures).
+    Save them with :func:`workbench.files.save_figures` (``suffix`` ``".png"``, or
+    ``".svg"``/``".pdf"`` for vector figures).
+
+    Parameters
+    ----------
+    result : ReproduceResult
+        From :func:`workbench.sim.reproduce`.
+
+    Returns
+    -------
+    dict of str to matplotlib.figure.Figure
+        Keys ``fig3_swingup``, ``fig4_gp``, ``fig5_disturbance``,
+        ``fig5b_disturbance_tracking``, ``fig6_tracking``, ``fig7_errors``.
     """
-    out = Path(out_dir)
-    figs = {
-        "fig3_swingup": plot_swingup(result.swingup, out / f"fig3_swingup{suffix}"),
-        "fig4_gp": plot_gp(result.gp, result.swingup, out / f"fig4_gp{suffix}", result.params,
-                           result.gp_alt),
+    return {
+        "fig3_swingup": plot_swingup(result.swingup),
+        "fig4_gp": plot_gp(result.gp, result.swingup, result.params, result.gp_alt),
         "fig5_disturbance": plot_disturbance_time(
-            result.swingup, result.gp, out / f"fig5_disturbance{suffix}",
-            "Disturbance during the swing-up run (Fig. 5)"),
+            result.swingup, result.gp, "Disturbance during the swing-up run (Fig. 5)"),
         "fig5b_disturbance_tracking": plot_disturbance_time(
-            result.tracking["gp"], result.gp, out / f"fig5b_disturbance_tracking{suffix}",
+            result.tracking["gp"], result.gp,
             "Disturbance during the tracking run with GP compensation"),
-        "fig6_tracking": plot_tracking(result.tracking, out / f"fig6_tracking{suffix}"),
+        "fig6_tracking": plot_tracking(result.tracking),
         "fig7_errors": plot_errors(
-            result.tracking, out / f"fig7_errors{suffix}",
+            result.tracking,
             {"gp_alt": result.tracking_alt} if result.tracking_alt is not None else None),
     }
-    return figs
 
 
 def _median(values) -> float:
@@ -196,11 +252,24 @@ def _median(values) -> float:
     return float(np.median(v)) if v.size else float("nan")
 
 
-def plot_sweep(sweep_result, path) -> Path:
-    """Sweep figure: max tracking error per mode and GP-vs-observer reduction per dimension."""
-    plt = _plt()
+def plot_sweep(sweep_result, ax=None):
+    """Sweep figure: max tracking error per mode and GP-vs-observer reduction per dimension.
+
+    Parameters
+    ----------
+    sweep_result : SweepResult
+        From :func:`workbench.sim.sweep`.
+    ax : array of 2 x (number of dimensions) matplotlib Axes, optional
+        Where to draw; default a new figure.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    import matplotlib.ticker
+
     dims = list(dict.fromkeys(r["dimension"] for r in sweep_result.rows))
-    fig, axes = plt.subplots(2, len(dims), figsize=(3.2 * len(dims), 5.8), squeeze=False)
+    fig, axes = axes_for(ax, 2, len(dims), figsize=(3.2 * len(dims), 5.8), squeeze=False)
     for j, dim in enumerate(dims):
         rows = [r for r in sweep_result.rows if r["dimension"] == dim]
         vals = sorted({r["value"] for r in rows})
@@ -211,13 +280,11 @@ def plot_sweep(sweep_result, path) -> Path:
         axes[1, j].plot(vals, red, "s-", color="k", ms=4)
         axes[1, j].axhline(0, color="0.5", lw=0.8)
         axes[1, j].axhline(40, color="tab:red", lw=0.8, ls="--")
-        from matplotlib.ticker import FixedLocator, NullLocator
-
         for a_ in axes[:, j]:
             if sweep_result.log_scale.get(dim):
                 a_.set_xscale("log")
-                a_.xaxis.set_minor_locator(NullLocator())
-            a_.xaxis.set_major_locator(FixedLocator(vals))
+                a_.xaxis.set_minor_locator(matplotlib.ticker.NullLocator())
+            a_.xaxis.set_major_locator(matplotlib.ticker.FixedLocator(vals))
             a_.set_xticklabels([f"{v:g}" for v in vals], fontsize=7, rotation=30)
             a_.grid(alpha=0.3)
         axes[0, j].set_ylim(bottom=0)
@@ -227,7 +294,7 @@ def plot_sweep(sweep_result, path) -> Path:
     axes[1, 0].set_ylabel("GP vs observer: reduction [%]\n(dashed: paper's 40 %)")
     axes[0, 0].legend(fontsize=7)
     fig.suptitle("Sweep: where the GP-based compensation helps (median over seeds)", fontsize=10)
-    return _save(fig, path)
+    return fig
 
 
 __all__ = ["plot_all", "plot_disturbance_time", "plot_errors", "plot_gp", "plot_swingup",

@@ -5,6 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from workbench.clitools import add_params_arg, format_table, load, write_json
+from workbench.files import save_figure
 
 
 def register(sub) -> None:
@@ -28,7 +29,8 @@ def register(sub) -> None:
 
 
 def run_verify(args) -> int:
-    from workbench.verify.pointwise import default_grid, plot_verification, verify
+    from workbench.verify.plots import plot_verification
+    from workbench.verify.pointwise import default_grid, verify
 
     prm = load(args)
     res = verify(prm, default_grid(args.points), tol=args.tol)
@@ -51,8 +53,11 @@ def run_verify(args) -> int:
     if args.json:
         print(f"wrote {write_json(args.json, res.to_dict())}")
     if args.plots:
-        for f in plot_verification(res, Path(args.plots)):
-            print(f"wrote {f}")
+        for stem, figure in plot_verification(res).items():
+            for ext in (".png", ".pdf"):
+                f = save_figure(figure, Path(args.plots) / f"{stem}{ext}", dpi=150,
+                                close=ext == ".pdf")
+                print(f"wrote {f}")
     return 0 if all(c.status != "fails" for c in res.checks) else 1
 
 

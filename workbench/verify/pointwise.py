@@ -318,62 +318,6 @@ def verify(params: Parameters | None = None, alpha: np.ndarray | None = None,
         compensation_error=out["comp"], compensation_s2=out["comp2"], checks=checks, params=prm)
 
 
-def plot_verification(result: VerifyResult, directory) -> list:
-    """Write the pole-deviation and controllability-conditioning plots (PNG and PDF).
-
-    Returns
-    -------
-    list of pathlib.Path
-        The files written.
-    """
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    from pathlib import Path
-
-    from workbench.model.params import atomic_write_bytes
-
-    d = Path(directory)
-    d.mkdir(parents=True, exist_ok=True)
-    al = result.alpha
-    written = []
-
-    def save(fig, stem):
-        import io
-
-        for ext in ("png", "pdf"):
-            buf = io.BytesIO()
-            fig.savefig(buf, format=ext, dpi=150, bbox_inches="tight")
-            atomic_write_bytes(d / f"{stem}.{ext}", buf.getvalue())
-            written.append(d / f"{stem}.{ext}")
-        plt.close(fig)
-
-    fig, ax = plt.subplots(figsize=(7, 4))
-    ax.semilogy(al, np.maximum(result.controller_coeff_error, EPS / 10), label="controller: char. poly coefficients")
-    ax.semilogy(al, result.controller_eig_deviation, label="controller: max |lambda - s_R| / |s_R|")
-    ax.semilogy(al, result.controller_eig_floor, "--", label="eig round-off floor (eps||A_R||)^(1/4)/|s_R|")
-    ax.semilogy(al, np.maximum(result.observer_coeff_error, EPS / 10), label="observer: char. poly coefficients")
-    ax.semilogy(al, result.observer_eig_deviation, label="observer: max |lambda - s_O| / |s_O|")
-    ax.set_xlabel("alpha [rad]")
-    ax.set_ylabel("relative deviation")
-    ax.set_title("Pole placement over |alpha| < pi/2")
-    ax.grid(True, which="both", alpha=0.3)
-    ax.legend(fontsize=7)
-    save(fig, "pole_deviation")
-
-    fig, ax = plt.subplots(figsize=(7, 4))
-    ax.semilogy(al, result.ctrb_cond, label="cond(Q_S) (2-norm)")
-    ax.semilogy(al, np.abs(result.det_Q_S), label="|det Q_S|")
-    ax.semilogy(al, result.obsv_cond, label="cond(obsv(A_O, C))")
-    ax.set_xlabel("alpha [rad]")
-    ax.set_title("Controllability and observability over |alpha| < pi/2")
-    ax.grid(True, which="both", alpha=0.3)
-    ax.legend(fontsize=8)
-    save(fig, "controllability")
-    return written
-
-
-__all__ = ["CheckSummary", "VerifyResult", "default_grid", "plot_verification", "verify"]
+__all__ = ["CheckSummary", "VerifyResult", "default_grid", "verify"]
 
 
