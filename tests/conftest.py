@@ -1,14 +1,37 @@
-"""Shared fixtures."""
+"""Shared fixtures and the test run's environment."""
 
 from __future__ import annotations
 
 import os
+import shutil
+import tempfile
 from pathlib import Path
 
 import numpy as np
 import pytest
 
+from workbench.model import effects
 from workbench.model.params import Parameters
+
+# the compile and derivation caches of this run live in a temporary folder, never in the
+# user's ~/.cache; set before any test (and any CLI subprocess, which inherits it) runs
+_CACHE = tempfile.mkdtemp(prefix="workbench-test-cache-")
+os.environ["WORKBENCH_CACHE"] = _CACHE
+os.environ.setdefault("MPLBACKEND", "Agg")
+
+
+def pytest_unconfigure(config):
+    shutil.rmtree(_CACHE, ignore_errors=True)
+
+
+@pytest.fixture(autouse=True)
+def _restore_effect_registry():
+    """Effects a test registers are gone after it: later tests rank the same candidates
+    whatever the order."""
+    saved = dict(effects._REGISTRY)
+    yield
+    effects._REGISTRY.clear()
+    effects._REGISTRY.update(saved)
 
 SHARED = Path(__file__).resolve().parents[1].parent / "shared"
 
@@ -40,5 +63,3 @@ def shared_dir() -> Path:
         pytest.skip(f"../shared not present at {SHARED}")
     return SHARED
 
-
-os.environ.setdefault("MPLBACKEND", "Agg")

@@ -41,6 +41,7 @@ def test_hidden_input_delay_found():
     np.testing.assert_allclose(r.best.parameters["input_delay.d"]["value"], 0.02, rtol=0.1)
 
 
+@pytest.mark.slow     # about 13 s: two full diagnose loops
 def test_two_hidden_effects_found_in_two_steps():
     meas, model, truth = hidden_case(["joint_coulomb", "input_delay"], 0, duration=8.0, seed=3)
     d = diagnose(meas, model, auto=True)
@@ -66,12 +67,14 @@ def test_noise_only_data_nothing_significant(seed):
 
 def test_user_effect_from_one_function_is_ranked():
     name = "joint_cubic_test"
-    if name not in effect_names():
-        @joint_torque_effect(name, "cubic damping, tau = c3 alpha_dot^3",
-                             [EffectParamSpec("c3", 0.0, "N m s^3", 0.0, 1.0, "coefficient")],
-                             null={"c3": 0.0})
-        def cubic(alpha, alpha_dot, theta):
-            return theta["c3"] * alpha_dot ** 3
+    assert name not in effect_names()     # the conftest fixture restores the registry
+
+    @joint_torque_effect(name, "cubic damping, tau = c3 alpha_dot^3",
+                         [EffectParamSpec("c3", 0.0, "N m s^3", 0.0, 1.0, "coefficient")],
+                         null={"c3": 0.0})
+    def cubic(alpha, alpha_dot, theta):
+        return theta["c3"] * alpha_dot ** 3
+
     prm = Parameters.default()
     prm.set_effect(name, {"c3": 0.0})
     assert name in prm.to_toml()
@@ -102,6 +105,7 @@ def test_real_free_swing_excerpt_dry_friction_found():
     _real_checks(d)
 
 
+@pytest.mark.slow     # about 16 s: the whole 10 kHz record (the excerpt test is the default)
 def test_real_free_swing_full_file(shared_dir):
     path = shared_dir / "data" / "multiarm-single-freeswing" / "SingleDataFreeSwing_1_Dt_0_0001.mat"
     before = path.read_bytes()

@@ -1,9 +1,11 @@
 """Gaussian-process learning of the friction term from the swing-up (Sect. 5-6).
 
->>> from workbench.sim import simulate_swingup      # doctest: +SKIP
->>> from workbench.gp import train_gp               # doctest: +SKIP
->>> gp = train_gp(simulate_swingup(seed=0))         # doctest: +SKIP
->>> mu, sd = gp.predict([0.5, 1.0], return_std=True)  # doctest: +SKIP
+>>> from workbench.sim import simulate_swingup
+>>> from workbench.gp import train_gp
+>>> gp = train_gp(simulate_swingup(seed=0))
+>>> mu, sd = gp.predict([0.5, 1.0], return_std=True)
+>>> mu.shape, bool((sd > 0).all())
+((2,), True)
 """
 
 from __future__ import annotations
