@@ -10,6 +10,7 @@ import pytest
 from workbench.design.derive import functions
 from workbench.design.swingup import pumping_factor, swingup_rail
 from workbench.errors import DomainError, InputTypeError, OptionError
+from workbench.files import save_figure
 from workbench.model.params import Parameters
 from workbench.sim import (
     MODES, Move, SimResult, loop_for, paper_trajectory, plan, simulate_swingup, track,
@@ -551,7 +552,7 @@ def test_sweep_with_the_training_pipeline_as_a_dimension(prm, tmp_path):
     assert row["gp_rmse:smoothed+basis"] > 0
     assert res.n_runs == 1 + 2 + 2
     assert "smoothed+basis vs obs [%]" in res.summary_rows()[0]
-    assert plot_sweep(res, tmp_path / "s.png").stat().st_size > 10_000
+    assert save_figure(plot_sweep(res), tmp_path / "s.png").stat().st_size > 10_000
     with pytest.raises(OptionError, match="pipelines must be a non-empty sequence"):
         sweep(prm, n_seeds=1, dims={"speed": (1.0,)}, progress=False, pipelines=("magic",))
 

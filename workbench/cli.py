@@ -83,6 +83,8 @@ def main(argv: list[str] | None = None) -> int:
     (one line naming the value); 130 interrupted (Ctrl-C).
     """
     argv = _join_negative_values(list(sys.argv[1:] if argv is None else argv))
+    # a batch tool: figures are saved, never shown (the plot functions choose no backend)
+    os.environ.setdefault("MPLBACKEND", "Agg")
     parser = build_parser()
     args = parser.parse_args(argv)
     if not getattr(args, "func", None):

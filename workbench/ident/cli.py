@@ -8,6 +8,7 @@ from workbench.clitools import (
     add_force_arg, add_params_arg, check_output_dir, check_output_file, check_outputs_free, load,
     staged, write_json,
 )
+from workbench.files import save_figures
 from workbench.errors import OptionError
 
 
@@ -136,7 +137,7 @@ def run(args) -> int:
 
         out = Path(args.out)
         with staged(out, args) as st:
-            paths = plot_diagnosis(res, st.path)
+            paths = save_figures(plot_diagnosis(res), st.path, dpi=110)
             name = model_path(out, avoid=getattr(args, "params", None)).name
             pf = res.params_final.save(st.path / name)
             written = [st.final(p) for p in list(paths.values()) + [pf]]

@@ -9,6 +9,7 @@ from workbench.clitools import (
     format_table, load, staged,
     write_json,
 )
+from workbench.files import save_figure, save_figures
 
 
 def register(sub) -> None:
@@ -143,7 +144,7 @@ def run_reproduce(args) -> int:
 
     with staged(out, args) as st:
         if not args.no_figures:
-            figs = plot_all(res, st.path)
+            figs = save_figures(plot_all(res), st.path)
             sm["figures"] = {k: str(st.final(v)) for k, v in figs.items()}
         atomic_write_text(st.path / "comparison.txt", "\n".join(lines) + "\n")
         sm["runtime_s"] = res.runtime_s
@@ -182,7 +183,7 @@ def run_sweep(args) -> int:
             f"{res.runtime_s:.1f} s. 'GP vs obs' > 0: the GP-based compensation has the "
             "smaller max tracking error.")
     with staged(out, args) as st:
-        fig = st.final(plot_sweep(res, st.path / "sweep.png"))
+        fig = st.final(save_figure(plot_sweep(res), st.path / "sweep.png"))
         atomic_write_text(st.path / "sweep.txt", head + "\n" + table + "\n")
         jpath = Path(args.json) if args.json else out / "sweep.json"
         write_json(jpath if args.json else st.path / "sweep.json", res.to_dict())

@@ -31,6 +31,7 @@ from typing import Any
 import numpy as np
 
 from workbench.errors import DomainError, InputTypeError, OptionError
+from workbench.files import format_table
 from workbench.gp.export import DEFAULT_LOOP_FORM, zero_loop_vector
 from workbench.model.params import Parameters
 from workbench.sim.experiment import check_seed
@@ -116,8 +117,6 @@ class SweepResult:
 
     def table(self) -> str:
         """Plain-text table (medians over seeds)."""
-        from workbench.clitools import format_table
-
         rows = self.summary_rows()
         cols = list(rows[0]) if rows else []
         return format_table(rows, cols)

@@ -8,6 +8,7 @@ from workbench.clitools import (
     add_force_arg, add_params_arg, check_output_dir, check_output_file, format_table, load, staged, write_json,
 )
 from workbench.errors import OptionError
+from workbench.files import save_figure
 
 #: Largest --points / --samples accepted (memory and time grow linearly).
 MAX_POINTS = 1_000_000
@@ -37,7 +38,8 @@ def register(sub) -> None:
 
 
 def run_verify(args) -> int:
-    from workbench.verify.pointwise import default_grid, plot_verification, verify
+    from workbench.verify.plots import plot_verification
+    from workbench.verify.pointwise import default_grid, verify
 
     if not 3 <= args.points <= MAX_POINTS:
         raise OptionError(f"--points {args.points}; expected an integer in [3, {MAX_POINTS}]")
@@ -69,7 +71,11 @@ def run_verify(args) -> int:
         print(f"wrote {write_json(args.json, res.to_dict())}")
     if args.plots:
         with staged(Path(args.plots), args, "--plots") as st:
-            written = [st.final(f) for f in plot_verification(res, st.path)]
+            written = []
+            for stem, figure in plot_verification(res).items():
+                for ext in (".png", ".pdf"):
+                    written.append(st.final(save_figure(figure, st.path / f"{stem}{ext}",
+                                                        dpi=150, close=ext == ".pdf")))
         for f in written:
             print(f"wrote {f}")
     return 0 if all(c.status != "fails" for c in res.checks) else 1
