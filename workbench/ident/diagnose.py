@@ -11,7 +11,10 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass, field
 
-from workbench.errors import OptionError
+import numpy as np
+
+from workbench.errors import OptionError, SolverError
+from workbench.ident.confirm import HELDOUT_ALPHA, confirm, heldout_error, split
 from workbench.ident.measurements import Measurement
 from workbench.ident.problem import FitProblem, FitResult
 from workbench.ident.ranking import (MIN_IMPROVEMENT, SCORE_THRESHOLD, Ranking, fit_base,
@@ -39,9 +42,12 @@ class DiagnoseResult:
     rankings : list of Ranking
         One per step of the loop (the last one says what is left).
     iterations : list of dict
-        ``step``, ``added``, ``fit_percent``, ``parameters``, ``score``; for an added
-        effect also ``kept`` (``"refit"`` or ``"start"``), ``converged`` and ``notes``
-        (see :class:`~workbench.ident.refit.RefitResult`).
+        ``step``, ``added``, ``fit_percent``, ``heldout_error`` (mean weighted squared
+        error on the held-out blocks), ``parameters``, ``score``; for a tested effect
+        also ``candidate``, ``accepted``, ``heldout`` (before, after, p-value),
+        ``ci_excludes_null``, ``kept`` (``"refit"`` or ``"start"``), ``converged``,
+        ``why_not`` and ``notes`` (see :class:`~workbench.ident.refit.RefitResult`);
+        ``candidates``: per ranked candidate its held-out error before and after.
     verdict : dict
         ``missing``, ``significant``, ``reason``.
     final : FitResult
@@ -98,19 +104,30 @@ class DiagnoseResult:
         }
 
     def history_table(self) -> str:
-        """Step, effect added, fit per output, score: the error falling step by step."""
+        """Step, effect tested, accepted or not, the held-out error (the metric that
+        decides) and the fit per output: the error falling step by step."""
         from workbench.clitools import format_table
 
         rows = []
         for it in self.iterations:
-            label = it["added"] or ("refit " + ",".join(it["refit"]) if it.get("refit")
-                                    else "(model as given)")
-            rows.append({"step": it["step"], "added": label,
+            if it.get("candidate"):
+                label = it["candidate"] + ("" if it["accepted"] else
+                                           " (added on request)" if it.get("forced")
+                                           else " (rejected)")
+            else:
+                label = ("refit " + ",".join(it["refit"]) if it.get("refit")
+                         else "(model as given)")
+            rows.append({"step": it["step"], "effect": label,
+                         "held-out err": f"{it['heldout_error']:.4g}",
                          **{f"fit {k} %": f"{v:.2f}" for k, v in it["fit_percent"].items()},
-                         "score": "" if it["score"] is None else f"{it['score']:.1f}"})
-        cols = ["step", "added"] + [f"fit {k} %" for k in self.iterations[0]["fit_percent"]] + \
-            ["score"]
-        return format_table(rows, cols)
+                         "score": "" if it["score"] is None else f"{it['score']:.1f}",
+                         "p held-out": f"{it['heldout']['p_value']:.2g}" if "heldout" in it
+                         else ""})
+        cols = ["step", "effect", "held-out err"] + \
+            [f"fit {k} %" for k in self.iterations[0]["fit_percent"]] + ["score", "p held-out"]
+        notes = [f"step {it['step']}: {n}" for it in self.iterations for n in it.get("notes", [])
+                 if it.get("accepted")]
+        return format_table(rows, cols) + "".join("\n" + n for n in notes)
 
 
 def _param_dict(fit: FitResult, prefix_effect: str | None, freed) -> dict:
@@ -123,10 +140,38 @@ def _param_dict(fit: FitResult, prefix_effect: str | None, freed) -> dict:
     return out
 
 
+def ci_excludes_null(fit: FitResult, effect: str) -> tuple[bool, list[str]]:
+    """Whether every parameter of ``effect`` that has a null value has a 95 % interval
+    excluding it (and a finite standard error); the offending ones in words."""
+    eff = get_effect(effect)
+    bad = []
+    for pn, v0 in eff.null.items():
+        nm = f"{effect}.{pn}"
+        if nm not in fit.names:
+            continue
+        j = fit.names.index(nm)
+        lo, hi = fit.ci95[j]
+        if not (np.isfinite(lo) and np.isfinite(hi)) or lo <= v0 <= hi:
+            bad.append(f"{nm} = {fit.values[j]:.4g}, 95 % interval [{lo:.4g}, {hi:.4g}] "
+                       f"includes the null value {v0:g}")
+    return not bad, bad
+
+
 def diagnose(meas: Measurement, params: Parameters, add=(), auto: bool = False, refit=(),
              horizon=None, max_steps: int = 4, candidates=None,
-             progress: bool = False) -> DiagnoseResult:
+             progress: bool = False, refit_nfev: int = 80) -> DiagnoseResult:
     """Run the model-versus-measurement loop.
+
+    Every fit of the loop uses the training blocks of the run only; a candidate effect
+    is accepted when (i) its refit improves the information criterion on the training
+    blocks (score below ``SCORE_THRESHOLD`` and residual variance down by at least
+    ``MIN_IMPROVEMENT``), (ii) the refit converged, (iii) the 95 % interval of each of
+    its parameters excludes the value at which the effect vanishes, and (iv) it lowers
+    the error on the held-out blocks significantly
+    (:func:`workbench.ident.confirm.confirm`). With a k-step-prediction horizon the
+    initial state of every prediction window is estimated from that window (see
+    :meth:`~workbench.ident.problem.FitProblem._weighted`). After the loop the model
+    with the accepted effects is refitted on the whole run.
 
     Parameters
     ----------
@@ -134,10 +179,12 @@ def diagnose(meas: Measurement, params: Parameters, add=(), auto: bool = False, 
     params : Parameters
         The model to test (nominal values and ``[effects.*]``).
     add : sequence of str
-        Effects to add (and refit) before anything else, in this order.
+        Effects to add (and refit) before anything else, in this order (added even when
+        not confirmed; the history says whether they were).
     auto : bool
-        Repeat: rank, add the best candidate if it is significant, refit; until nothing
-        significant is missing or ``max_steps`` effects were added.
+        Repeat: rank, test the best candidate, add it if accepted; until nothing
+        significant is missing, a candidate is not confirmed, or ``max_steps`` effects
+        were added.
     refit : sequence of str
         Nominal parameters (``a``, ``T1``, ...) estimated in every fit.
     horizon : see :func:`~workbench.ident.problem.choose_horizon`
@@ -145,6 +192,8 @@ def diagnose(meas: Measurement, params: Parameters, add=(), auto: bool = False, 
         Effects the ranking considers (default: all registered, not in the model).
     progress : bool
         Progress bar over the candidates.
+    refit_nfev : int
+        Evaluations allowed to the refit of a step.
 
     Returns
     -------
@@ -152,120 +201,241 @@ def diagnose(meas: Measurement, params: Parameters, add=(), auto: bool = False, 
     """
     t_start = time.perf_counter()
     refit = list(refit)
-    if max_steps < 1:
-        raise OptionError(f"max_steps = {max_steps!r}; expected >= 1")
+    if isinstance(max_steps, bool) or not isinstance(max_steps, (int, np.integer)) \
+            or max_steps < 1:
+        raise OptionError(f"max_steps = {max_steps!r}; expected an integer >= 1")
     for e in add:
         get_effect(e)
-    # the model as given: only the initial state estimated
+    # the model as given: only the initial state estimated, on the whole run
     prob_given = FitProblem(meas, params, horizon=horizon)
     hz = prob_given.horizon
     initial_raw = prob_given.fit(prob_given.x0_names(), max_nfev=40)
-    # reference fit with the freed nominal parameters and ML channel weights
-    base, weights, prob0 = fit_base(meas, params, refit=refit, horizon=hz)
+    sp = split(meas.n, meas.dt, hz)
+    train = sp.train
+    # reference fit on the training blocks with the freed nominal parameters and ML
+    # channel weights
+    base, weights, prob0 = fit_base(meas, params, refit=refit, horizon=hz, mask=train)
+    ch, w = prob0.channels, prob0._w
     initial = prob0.evaluate(initial_raw.names, initial_raw.values)
     ra0 = residual_analysis(meas, problem=prob0, fit=initial)
+    given_train = base if not refit else prob0.fit(prob0.x0_names(), max_nfev=40)
     iterations = [{"step": 0, "added": None, "fit_percent": dict(initial.fit_percent),
-                   "parameters": {}, "score": None, "significant": None}]
+                   "heldout_error": heldout_error(given_train, ch, w, sp.test),
+                   "parameters": {}, "score": None, "significant": None,
+                   "accepted": None}]
     if refit:
         iterations.append({"step": 1, "added": None, "refit": list(refit),
                            "fit_percent": dict(base.fit_percent),
+                           "heldout_error": heldout_error(base, ch, w, sp.test),
                            "parameters": _param_dict(base, None, refit),
-                           "score": None, "significant": None})
+                           "score": None, "significant": None, "accepted": None})
     cur_params, cur_fit = params, base
     rankings: list[Ranking] = []
     added: list[str] = []
     found_significant: list[str] = []
+    rejected: list[dict] = []
     evidence = residual_analysis(meas, problem=prob0, fit=base).evidence
 
-    def step(effect: str, start: dict | None):
+    def cand_heldout(r: Ranking) -> list[dict]:
+        e0 = heldout_error(cur_fit, ch, w, sp.test)
+        return [{"effect": c.effect, "score": c.score, "heldout_before": e0,
+                 "heldout_after": heldout_error(c.fit, ch, w, sp.test)}
+                for c in r.candidates if c.fit is not None]
+
+    def step(effect: str, start: dict | None, forced: bool, commit: bool = True) -> dict:
         nonlocal cur_params, cur_fit, evidence
         # the effects added earlier are refitted together with the new one: their
         # estimates were biased by what was still missing
         earlier = [f"{e}.{ps.name}" for e in added for ps in get_effect(e).params]
         rr = refit_fn(meas, cur_params, add=[effect], free=refit + earlier, horizon=hz,
-                      weights=weights, start=start, before=cur_fit)
+                      weights=weights, start=start, before=cur_fit, mask=train,
+                      max_nfev=refit_nfev)
         k = len(get_effect(effect).params)
         sc = score_against(cur_fit, rr.after, k)
-        sig = bool(sc["score"] < SCORE_THRESHOLD and sc["improvement"] >= MIN_IMPROVEMENT)
-        cur_params, cur_fit = rr.params, rr.after
-        added.append(effect)
-        if sig:
-            found_significant.append(effect)
-        iterations.append({"step": len(iterations), "added": effect,
-                           "fit_percent": dict(rr.after.fit_percent),
-                           "parameters": _param_dict(rr.after, effect, refit),
-                           "score": sc["score"], "significant": sig,
-                           "improvement": sc["improvement"],
-                           # whether the refit converged and was kept (else the start)
-                           "kept": rr.kept, "converged": rr.success,
-                           "notes": list(rr.notes)})
-        p_new = FitProblem(meas, cur_params, horizon=hz, weights=weights)
-        evidence = residual_analysis(meas, problem=p_new, fit=cur_fit).evidence
+        in_sample = bool(sc["score"] < SCORE_THRESHOLD and sc["improvement"] >= MIN_IMPROVEMENT)
+        converged = bool(rr.success and rr.kept == "refit")
+        null_out, ci_bad = ci_excludes_null(rr.after, effect) if converged else (False, [])
+        ho = confirm(cur_fit, rr.after, ch, w, sp)
+        accepted = bool(in_sample and converged and null_out and ho["confirmed"])
+        why = []
+        if not in_sample:
+            why.append(f"the information criterion on the training blocks does not improve "
+                       f"enough (score {sc['score']:.1f}, needs < {SCORE_THRESHOLD:g}; "
+                       f"residual variance -{100 * max(sc['improvement'], 0):.2f} %, needs "
+                       f">= {100 * MIN_IMPROVEMENT:g} %)")
+        if not converged:
+            why.append("the refit did not converge" + (f" ({rr.attempt.message}; "
+                       f"{rr.attempt.nfev} evaluations of at most {refit_nfev})"
+                       if rr.attempt is not None else "") +
+                       ("; the start was kept" if rr.kept == "start" else ""))
+        why += ci_bad
+        if not ho["confirmed"]:
+            why.append(f"the held-out error does not fall significantly ({ho['before']:.4g} "
+                       f"-> {ho['after']:.4g}, one-sided p = {ho['p_value']:.2g} over "
+                       f"{ho['n_blocks']} held-out blocks, needs < {ho['alpha']:g})")
+        fell = {nm: (cur_fit.fit_percent[nm], rr.after.fit_percent[nm])
+                for nm in rr.after.fit_percent
+                if rr.after.fit_percent[nm] < cur_fit.fit_percent[nm] - 1e-9}
+        notes = list(rr.notes)
+        if accepted and fell:
+            notes.append("the held-out error (the deciding metric: weighted squared error of "
+                         "all fitted outputs on data the fit did not see) fell by "
+                         f"{-100 * ho['relative_change']:.2f} %, while the fit percent of "
+                         + ", ".join(f"{nm} went {a:.2f} -> {b:.2f} %"
+                                     for nm, (a, b) in fell.items())
+                         + ": the fit percent weighs one output alone over the whole run, the "
+                           "criterion balances the outputs by their noise level")
+        rec = {"step": len(iterations), "added": effect if (accepted or forced) and commit
+               else None, "candidate": effect, "accepted": accepted, "forced": forced,
+               "fit_percent": dict(rr.after.fit_percent),
+               "heldout_error": ho["after"], "heldout": ho,
+               "parameters": _param_dict(rr.after, effect, refit),
+               "score": sc["score"], "significant": accepted,
+               "improvement": sc["improvement"], "in_sample_significant": in_sample,
+               "ci_excludes_null": null_out,
+               # whether the refit converged and was kept (else the start)
+               "kept": rr.kept, "converged": converged,
+               "why_not": why, "notes": notes}
+        if commit:
+            iterations.append(rec)
+        if (accepted or forced) and commit:
+            cur_params, cur_fit = rr.params, rr.after
+            added.append(effect)
+            if accepted:
+                found_significant.append(effect)
+            p_new = FitProblem(meas, cur_params, horizon=hz, weights=weights, mask=train)
+            evidence = residual_analysis(meas, problem=p_new, fit=cur_fit).evidence
+        elif not accepted:
+            rejected.append(rec)
+        return rec
 
-    first = rank_effects(meas, params, candidates=candidates, refit=refit, horizon=hz,
-                         base=base, weights=weights, evidence=evidence, progress=progress)
+    def rank(prm):
+        cand = None if candidates is None else [c for c in candidates
+                                                if c not in prm.effects]
+        return rank_effects(meas, prm, candidates=cand, refit=refit, horizon=hz,
+                            base=cur_fit, weights=weights, evidence=evidence,
+                            progress=progress, mask=train)
+
+    first = rank(params)
     rankings.append(first)
+    iterations[-1]["candidates"] = cand_heldout(first)
     for e in add:
         start = None
         for c in rankings[-1].candidates:
             if c.effect == e:
                 start = {k: v["value"] for k, v in c.parameters.items()}
-        step(e, start)
+        step(e, start, forced=True)
     if add:
-        cand = None if candidates is None else [c for c in candidates
-                                                if c not in cur_params.effects]
-        rankings.append(rank_effects(meas, cur_params, candidates=cand, refit=refit,
-                                     horizon=hz, base=cur_fit, weights=weights,
-                                     evidence=evidence, progress=progress))
+        rankings.append(rank(cur_params))
+        iterations[-1]["candidates"] = cand_heldout(rankings[-1])
+    stop = ""
+    tested = None
     if auto:
         while len(added) < max_steps + len(add):
             r = rankings[-1]
             if not r.significant:
+                stop = r.reason
                 break
             best = r.best
-            step(best.effect, {k: v["value"] for k, v in best.parameters.items()})
-            cand = None if candidates is None else [c for c in candidates
-                                                    if c not in cur_params.effects]
-            rankings.append(rank_effects(meas, cur_params, candidates=cand, refit=refit,
-                                         horizon=hz, base=cur_fit, weights=weights,
-                                         evidence=evidence, progress=progress))
+            rec = step(best.effect, {k: v["value"] for k, v in best.parameters.items()},
+                       forced=False)
+            if not rec["accepted"]:
+                stop = (f"the best candidate, {best.effect}, was not accepted: "
+                        + "; ".join(rec["why_not"]))
+                break
+            rankings.append(rank(cur_params))
+            iterations[-1]["candidates"] = cand_heldout(rankings[-1])
+        else:
+            stop = f"stopped after max_steps = {max_steps} added effects"
+    elif rankings[-1].significant:
+        # without --auto the best candidate is tested (not added), so the verdict holds
+        best = rankings[-1].best
+        tested = step(best.effect, {k: v["value"] for k, v in best.parameters.items()},
+                      forced=False, commit=False)
     last = rankings[-1]
-    prob_f = FitProblem(meas, cur_params, horizon=hz, weights=weights)
-    ra_f = residual_analysis(meas, problem=prob_f, fit=cur_fit)
-    proposed = [last.best.effect] if (last.significant and last.best) else []
-    missing = list(dict.fromkeys(found_significant + [e for e in add if e not in
-                                                      found_significant] + proposed))
+    # the accepted model refitted on the whole run
+    final_fit, final_params, final_prob = _final_fit(meas, params, cur_params, cur_fit,
+                                                     added, refit, hz, weights, initial_raw)
+    ra_f = residual_analysis(meas, problem=final_prob, fit=final_fit)
+    proposed = []
+    if tested is not None and tested["accepted"]:
+        proposed = [tested["candidate"]]
+    elif auto and stop.startswith("stopped after") and last.significant and last.best:
+        proposed = [last.best.effect]
+    missing = list(dict.fromkeys(found_significant + proposed))
     significant = bool(found_significant or proposed)
-    if not significant:
-        reason = last.reason if not add else (
-            f"added {', '.join(add)} on request, but it did not improve the information "
-            f"criterion significantly; " + last.reason)
+    parts = []
+    if found_significant:
+        parts.append(f"found and added {', '.join(found_significant)} (fit "
+                     + ", ".join(f"{k} {initial.fit_percent[k]:.2f} -> "
+                                 f"{final_fit.fit_percent[k]:.2f} %"
+                                 for k in final_fit.fit_percent)
+                     + f"; held-out error {iterations[0]['heldout_error']:.4g} -> "
+                       f"{heldout_error(cur_fit, ch, w, sp.test):.4g})")
+    forced_only = [e for e in add if e not in found_significant]
+    if forced_only:
+        parts.append(f"added {', '.join(forced_only)} on request, but it was not confirmed")
+    if proposed:
+        c = last.best
+        parts.append(f"proposed: {c.effect} (score {c.score:.1f}, confirmed on held-out "
+                     f"data" + (")" if tested else " not yet tested)") + f": {c.explanation}"
+                     + (f"; collinear with {', '.join(c.collinear_with)}"
+                        if c.collinear_with else ""))
+    if tested is not None and not tested["accepted"]:
+        tail = (f"nothing significant is missing: the best candidate, "
+                f"{tested['candidate']}, was not confirmed: " + "; ".join(tested["why_not"]))
+    elif auto and stop.startswith("the best"):
+        tail = "nothing significant is missing: " + stop
+    elif auto and stop.startswith("stopped"):
+        tail = stop
+    elif not last.significant:
+        tail = last.reason
     else:
-        parts = []
-        if found_significant:
-            parts.append(f"found and added {', '.join(found_significant)} (fit "
-                         + ", ".join(f"{k} {initial.fit_percent[k]:.2f} -> "
-                                     f"{cur_fit.fit_percent[k]:.2f} %"
-                                     for k in cur_fit.fit_percent) + ")")
-        if proposed:
-            c = last.best
-            parts.append(f"proposed: {c.effect} (score {c.score:.1f}): {c.explanation}"
-                         + (f"; collinear with {', '.join(c.collinear_with)}"
-                            if c.collinear_with else ""))
-        if not last.significant:
-            parts.append("after that nothing significant is missing")
-        reason = "; ".join(parts)
+        tail = ""
+    if found_significant and tail.startswith("nothing"):
+        tail = "after that " + tail
+    parts.append(tail)
+    reason = "; ".join(p for p in parts if p)
     verdict = {"missing": missing, "significant": significant, "reason": reason,
                "added": added, "proposed": proposed,
-               "criterion": f"score = dV/tau + k ln(N/tau) < {SCORE_THRESHOLD:g} and residual "
-                            f"variance reduced by >= {100 * MIN_IMPROVEMENT:g} %"}
+               "rejected": [{"candidate": r["candidate"], "why_not": r["why_not"]}
+                            for r in rejected] + ([{"candidate": tested["candidate"],
+                                                    "why_not": tested["why_not"]}]
+                                                  if tested and not tested["accepted"]
+                                                  else []),
+               "criterion": f"on the training blocks score = dV/tau + k ln(N/tau) < "
+                            f"{SCORE_THRESHOLD:g} and residual variance reduced by >= "
+                            f"{100 * MIN_IMPROVEMENT:g} %; refit converged; 95 % intervals "
+                            f"exclude the null values; held-out error lower, one-sided "
+                            f"p < {HELDOUT_ALPHA:g} over the held-out blocks"}
     settings = {"add": list(add), "auto": bool(auto), "refit": refit, "max_steps": max_steps,
                 "weights": weights, "score_threshold": SCORE_THRESHOLD,
-                "min_improvement": MIN_IMPROVEMENT}
-    return DiagnoseResult(measurement=meas, params_initial=params, params_final=cur_params,
+                "min_improvement": MIN_IMPROVEMENT, "heldout_alpha": HELDOUT_ALPHA,
+                "split": sp.to_dict(meas.dt)}
+    if tested is not None:
+        settings["tested"] = tested
+    return DiagnoseResult(measurement=meas, params_initial=params, params_final=final_params,
                           horizon=hz.to_dict(meas.dt), initial=initial, initial_residuals=ra0,
                           ranking=first, rankings=rankings, iterations=iterations,
-                          verdict=verdict, final=cur_fit, final_residuals=ra_f,
+                          verdict=verdict, final=final_fit, final_residuals=ra_f,
                           settings=settings, timing_s=time.perf_counter() - t_start,
-                          problems={"initial": prob0, "final": prob_f})
+                          problems={"initial": prob0, "final": final_prob})
 
+
+def _final_fit(meas, params, cur_params, cur_fit, added, refit, hz, weights, initial_raw):
+    """The accepted model refitted on the whole run (its effects' parameters, the freed
+    nominal ones and the initial state); the training-block fit where that is better."""
+    prob = FitProblem(meas, cur_params, horizon=hz, weights=weights)
+    names = prob.x0_names() + list(refit) + [f"{e}.{ps.name}" for e in added
+                                             for ps in get_effect(e).params]
+    if not added and not refit:
+        fr = prob.evaluate(initial_raw.names, initial_raw.values)
+        return fr, cur_params, prob
+    st = {nm: v for nm, v in zip(cur_fit.names, cur_fit.values) if nm in names}
+    try:
+        fr = prob.fit(names, start=st, p=cur_fit.p, theta=cur_fit.theta, x0=cur_fit.x0,
+                      max_nfev=40)
+    except SolverError:  # the training-block fit stands
+        return prob.evaluate(cur_fit.names, cur_fit.values, p=cur_fit.p, theta=cur_fit.theta,
+                             x0=cur_fit.x0), cur_params, prob
+    return fr, prob.params_with(fr), prob

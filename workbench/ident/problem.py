@@ -58,25 +58,41 @@ class Horizon:
                 "description": self.describe(dt)}
 
 
-def choose_horizon(meas: Measurement, horizon=None, k_default_s: float = 0.1) -> Horizon:
-    """Pick the horizon: simulation for stable experiments (pendulum below the horizontal
-    all the time: hanging, free swing), k-step prediction when the run spends time
-    above the horizontal (upright, balancing: the open-loop simulation diverges).
+def choose_horizon(meas: Measurement, horizon=None, k_default_s: float = 0.1,
+                   diverges=None) -> Horizon:
+    """Pick the horizon: simulation when a simulation of the run stays with the
+    measurements (hanging, free swings, also those passing the horizontal), k-step
+    prediction when it diverges (upright, balancing: the open-loop simulation falls).
 
     Parameters
     ----------
     horizon : None, "auto", "simulation", "prediction" or int
         int k: k-step prediction; "prediction": k for ``k_default_s``.
+    diverges : callable, optional
+        ``diverges() -> (bool, str)``: whether the model's simulation of the run from
+        its estimated initial state diverges, and why (:class:`FitProblem` passes its
+        nominal simulation). Consulted only when the pendulum spends time above the
+        horizontal; without it such a run gets the prediction horizon.
     """
     k_def = max(2, int(round(k_default_s / meas.dt)))
     if horizon is None or horizon == "auto":
         up = float(np.mean(np.cos(meas.alpha) > 0))
-        if up > 0.02:
+        if up <= 0.02:
+            return Horizon("simulation", None, "auto",
+                           "the pendulum stays below the horizontal (stable experiment)")
+        if diverges is not None:
+            bad, why = diverges()
+            if not bad:
+                return Horizon("simulation", None, "auto",
+                               f"the pendulum is above the horizontal {100 * up:.3g} % of "
+                               f"the run, but the model's simulation of the run stays with "
+                               f"the measurements ({why})")
             return Horizon("prediction", k_def, "auto",
-                           f"the pendulum is above the horizontal {100 * up:.3g} % of the run "
-                           f"(unstable or closed loop): open-loop simulation would diverge")
-        return Horizon("simulation", None, "auto",
-                       "the pendulum stays below the horizontal (stable experiment)")
+                           f"the model's simulation of the run diverges ({why}): "
+                           f"k-step prediction")
+        return Horizon("prediction", k_def, "auto",
+                       f"the pendulum is above the horizontal {100 * up:.3g} % of the run "
+                       f"(unstable or closed loop): open-loop simulation would diverge")
     if horizon == "simulation":
         return Horizon("simulation", None, "user")
     if horizon == "prediction":
@@ -126,8 +142,9 @@ class FitResult:
     names : list of str
         Free quantities (``x0.alpha``, ``T1``, ``joint_coulomb.m_R0``, ...).
     values, stderr : numpy.ndarray, shape (n,)
-        Estimates and standard errors (from the Jacobian, inflated by the residual's
-        autocorrelation time ``tau``).
+        Estimates and standard errors (block-sandwich covariance over blocks of
+        0.2 s, so correlated residuals widen the intervals; at least the white-noise
+        value).
     ci95 : numpy.ndarray, shape (n, 2)
     corr : numpy.ndarray, shape (n, n)
         Correlation of the estimates.
@@ -230,18 +247,20 @@ class FitProblem:
 
     def __init__(self, meas: Measurement, params: Parameters, effects=None, horizon=None,
                  weights: dict[str, float] | None = None, n_sub: int = 1,
-                 theta_values: dict[str, dict[str, float]] | None = None):
+                 theta_values: dict[str, dict[str, float]] | None = None, mask=None):
         self.meas = meas
         self.params = params
         self.effects = tuple(params.effects) if effects is None else tuple(effects)
         self.model = pendulum_model(self.effects)
-        self.horizon = horizon if isinstance(horizon, Horizon) else choose_horizon(meas, horizon)
         self.sim = Simulator(self.model, meas.dt, n_sub=n_sub)
         exc = meas.excited()
         self.channels = [i for i, nm in enumerate(self.model.output_names) if exc.get(nm)]
         if not self.channels:
             raise SolverError(f"{meas.source}: neither alpha nor x moves; nothing to compare")
         self.channel_names = [self.model.output_names[i] for i in self.channels]
+        # a carriage that neither moves nor is commanded stays where it is: its states
+        # are not estimated (a free swing must not buy fit with an invented kick)
+        self.carriage_fixed = not (exc["x"] or exc["u"])
         self.p0 = params.vector()
         self.theta0 = np.zeros(len(self.model.theta_layout))
         theta_values = theta_values or {}
@@ -256,6 +275,10 @@ class FitProblem:
                 self.theta0[j] = eff.start.get(pn, eff.null.get(pn, spec.default))
         self.xhat = state_estimate(meas, self.model)
         self.x0_guess = self.xhat[0].copy()
+        if self.carriage_fixed:
+            self.x0_guess[3] = 0.0
+        self.horizon = horizon if isinstance(horizon, Horizon) else \
+            choose_horizon(meas, horizon, diverges=self._nominal_diverges)
         if weights is None:
             weights = {nm: max(float(np.std(meas.outputs[:, i])), 1e-9)
                        for i, nm in zip(self.channels, self.channel_names)}
@@ -268,6 +291,41 @@ class FitProblem:
             self.resets = (np.arange(meas.n) % k) == 0
         else:
             self.resets = None
+        if mask is None:
+            self.mask = np.ones(meas.n, dtype=bool)
+        else:
+            self.mask = np.asarray(mask, dtype=bool).reshape(-1)
+            if self.mask.shape != (meas.n,) or self.mask.sum() < 10:
+                raise OptionError(f"mask of shape {np.shape(mask)} with "
+                                  f"{int(self.mask.sum())} samples; expected {meas.n} "
+                                  f"booleans, at least 10 of them true")
+
+    def _nominal_diverges(self) -> tuple[bool, str]:
+        """Whether the nominal simulation of the run diverges: it leaves the measured
+        range, becomes non-finite, or its sensitivity to the initial angle grows
+        exponentially (by more than 20 times from the first to the second half of the
+        run, to above 100; a stable or swinging pendulum's grows at most linearly)."""
+        try:
+            res = self.sim.run(self.x0_guess, self.meas.u, self.p0, self.theta0,
+                               free=(("x0", 0),))
+        except SolverError:
+            return True, "non-finite state or sensitivity"
+        a_sim, a = res.outputs[:, 0], self.meas.alpha
+        lo, hi = float(a.min()), float(a.max())
+        out = (a_sim < lo - 0.5) | (a_sim > hi + 0.5)
+        if out.any():
+            k = int(np.flatnonzero(out)[0])
+            return True, (f"the simulated angle leaves the measured range "
+                          f"[{lo:.3g}, {hi:.3g}] rad by more than 0.5 rad at "
+                          f"t = {self.meas.time[k] - self.meas.time[0]:.3g} s")
+        S = np.abs(res.sensitivities[:, 0, 0])
+        h = S.size // 2
+        s1, s2 = float(S[:h].max()), float(S[h:].max())
+        if s2 > 100 and s2 > 20 * s1:
+            return True, (f"its sensitivity to the initial angle grows exponentially "
+                          f"({s1:.3g} in the first half of the run, {s2:.3g} in the second)")
+        return False, (f"simulated angle within 0.5 rad of the measured range, its "
+                       f"sensitivity to the initial angle at most {max(s1, s2):.3g}")
 
     # -- naming ------------------------------------------------------------------------
     def all_free_names(self) -> list[str]:
@@ -278,6 +336,8 @@ class FitProblem:
     def x0_names(self) -> list[str]:
         if self.horizon.kind == "prediction":
             return []
+        if self.carriage_fixed:
+            return [f"x0.{s}" for s in self.model.state_names[:2]]
         return [f"x0.{s}" for s in self.model.state_names[:4]]
 
     def _decode(self, name: str) -> tuple[str, int]:
@@ -349,8 +409,8 @@ class FitProblem:
 
     def score(self, residuals: np.ndarray, n_params: int) -> dict[str, float]:
         """V, BIC, tau, N_eff and BIC with N_eff for residuals of the fitted channels."""
-        n = self.meas.n
-        r = residuals[:, self.channels]
+        r = residuals[self.mask][:, self.channels]
+        n = r.shape[0]
         s2 = np.maximum(np.mean(r ** 2, axis=0), 1e-300)
         V = float(n * np.sum(np.log(s2)))
         tau = max(autocorr_time(r[:, j]) for j in range(r.shape[1]))
@@ -402,8 +462,12 @@ class FitProblem:
             elif z0[j] >= hi[j]:
                 z0[j] = max(hi[j] - step, 0.5 * (lo[j] + hi[j]))
         ch = self.channels
-        w = self._w
-        y = self.meas.outputs[:, ch]
+        nch = len(ch)
+        n = self.meas.n
+        nz = len(names)
+        prof = self.profiled()
+        fr_all = tuple(("xr", i) for i in prof) + free
+        m = self.mask.astype(float)[:, None]
         cache = {}
 
         def run(z):
@@ -412,28 +476,28 @@ class FitProblem:
                 cache.clear()
                 pp, tt, xx = self._assemble(names, z, p, theta, x0)
                 try:
-                    res = self.simulate(pp, tt, xx, free=free)
+                    res = self.simulate(pp, tt, xx, free=fr_all if (nz or prof) else ())
                 except SolverError:
                     res = None
-                cache[key] = res
+                cache[key] = None if res is None else (res, *self._weighted(res, len(prof)))
             return cache[key]
 
         big = 1e3
 
         def fun(z):
-            res = run(z)
-            if res is None:
-                return np.full(y.size, big)
-            return ((y - res.outputs[:, ch]) / w).T.ravel()
+            r = run(z)
+            if r is None:
+                return np.full(n * nch, big)
+            return (r[1] * m).ravel()
 
         def jac(z):
-            res = run(z)
-            if res is None:
-                return np.zeros((y.size, len(names)))
-            S = res.sensitivities[:, ch, :]              # (N, nch, nz)
-            return -(S / w[None, :, None]).transpose(1, 0, 2).reshape(-1, len(names))
+            r = run(z)
+            if r is None:
+                return np.zeros((n * nch, nz))
+            return (r[2] * m[:, :, None]).reshape(-1, nz)
 
         success, message, nfev = True, "evaluated", 0
+        z0 = np.asarray(z0, float)
         if names and max_nfev > 0:
             try:
                 sol = least_squares(fun, z0, jac=jac, bounds=(lo, hi), method="trf",
@@ -446,18 +510,23 @@ class FitProblem:
         else:
             z = z0
         pp, tt, xx = self._assemble(names, z, p, theta, x0)
-        res = self.simulate(pp, tt, xx, free=free if names else ())
+        r = run(z)
+        if r is None:
+            raise SolverError(f"the simulation diverged for {dict(zip(names, z))}")
+        res, Rw, Jw = r
         resid = self.raw_residuals(res.outputs)
-        sc = self.score(resid, len(names))
-        nz = len(names)
+        resid[:, ch] = Rw * self._w[None, :]
+        outputs = self.meas.outputs - resid
+        sc = self.score(resid, nz)
         if nz:
             J = jac(z)
             rw = fun(z)
-            dof = max(1, rw.size - nz)
+            dof = max(1, int(self.mask.sum()) * nch - nz - len(prof) * self.n_windows())
             s2w = float(rw @ rw) / dof
             JtJ = J.T @ J
             try:
-                cov = np.linalg.pinv(JtJ, rcond=1e-12) * s2w * sc["tau"]
+                bread = np.linalg.pinv(JtJ, rcond=1e-12)
+                cov = bread @ self._block_meat(J, rw, nz, s2w) @ bread
             except np.linalg.LinAlgError:
                 cov = np.full((nz, nz), np.nan)
             se = np.sqrt(np.maximum(np.diag(cov), 0))
@@ -467,20 +536,87 @@ class FitProblem:
             J = None
             se = np.zeros(0)
             corr = np.zeros((0, 0))
-        fits = {nm: fit_percent(self.meas.outputs[:, i], res.outputs[:, i])
+        fits = {nm: fit_percent(self.meas.outputs[:, i], outputs[:, i])
                 for i, nm in zip(ch, self.channel_names)}
-        nr = {nm: nrmse(self.meas.outputs[:, i], res.outputs[:, i])
+        nr = {nm: nrmse(self.meas.outputs[:, i], outputs[:, i])
               for i, nm in zip(ch, self.channel_names)}
         return FitResult(names=names, values=np.asarray(z, float), stderr=se,
                          ci95=np.column_stack([z - 1.96 * se, z + 1.96 * se]) if nz
                          else np.zeros((0, 2)),
-                         corr=corr, p=pp, theta=tt, x0=xx, outputs=res.outputs,
+                         corr=corr, p=pp, theta=tt, x0=xx, outputs=outputs,
                          residuals=resid, states=res.states, sigma2=sc["sigma2"],
                          fit_percent=fits, nrmse=nr, V=sc["V"], bic=sc["bic"],
                          bic_eff=sc["bic_eff"], tau=sc["tau"],
-                         n_eff=sc["n_eff"], n_params=nz, n_samples=self.meas.n,
+                         n_eff=sc["n_eff"], n_params=nz, n_samples=int(self.mask.sum()),
                          effects=self.effects, success=success, message=message, nfev=nfev,
                          jac=J)
+
+    def _block_meat(self, J, rw, nz, s2w, block_s: float = 0.2):
+        """Middle of the block-sandwich covariance ``B^-1 (sum_b g_b g_b^T) B^-1``:
+        ``g_b`` sums the score ``J^T r`` over blocks of ``block_s`` (whole prediction
+        windows), so residual correlation within a block is accounted for; never
+        below the white-noise value ``s2 J^T J`` scaled to the blocks in use."""
+        n = self.meas.n
+        nch = len(self.channels)
+        L = max(10, int(round(block_s / self.meas.dt)))
+        if self.resets is not None:
+            L = self.horizon.k * max(1, int(round(L / self.horizon.k)))
+        G = (J * rw[:, None]).reshape(n, nch, nz).sum(axis=1)
+        blk = np.arange(n) // L
+        used = np.unique(blk[self.mask])
+        gb = np.stack([np.bincount(blk, weights=G[:, j], minlength=blk.max() + 1)[used]
+                       for j in range(nz)], axis=1)
+        nb = gb.shape[0]
+        meat = gb.T @ gb * (nb / max(nb - nz, 1))
+        white = s2w * (J.T @ J)
+        # the larger of the two along every direction (a diagonal floor keeps it simple)
+        d = np.sqrt(np.maximum(np.diag(white), 0) / np.maximum(np.diag(meat), 1e-300))
+        scale = np.maximum(d, 1.0)
+        return meat * np.outer(scale, scale)
+
+    # -- the predictor ---------------------------------------------------------------
+    def profiled(self) -> tuple[int, ...]:
+        """States estimated afresh in every prediction window (none in simulation)."""
+        if self.horizon.kind != "prediction":
+            return ()
+        return (0, 1) if self.carriage_fixed else (0, 1, 2, 3)
+
+    def n_windows(self) -> int:
+        return 0 if self.resets is None else int(np.ceil(self.meas.n / self.horizon.k))
+
+    def _weighted(self, res, n_prof: int):
+        """Weighted residuals (N, nch) and their Jacobian (N, nch, nz) of the free
+        quantities; in prediction mode with each window's initial state profiled out
+        (variable projection): per window the residual and the Jacobian are projected
+        onto the complement of the window's sensitivity to its initial state, so the
+        error of the state estimate at the restart does not enter the criterion."""
+        ch = self.channels
+        w = self._w
+        R = (self.meas.outputs[:, ch] - res.outputs[:, ch]) / w[None, :]
+        n, nch = R.shape
+        S = res.sensitivities
+        nz = 0 if S is None else S.shape[2] - n_prof
+        J = np.zeros((n, nch, nz)) if S is None else -(S[:, ch, n_prof:] / w[None, :, None])
+        if not n_prof:
+            return R, J
+        k = self.horizon.k
+        nw = self.n_windows()
+        pad = nw * k - n
+        Sx = S[:, ch, :n_prof] / w[None, :, None]
+
+        def win(a, tail):
+            a = np.concatenate([a, np.zeros((pad,) + a.shape[1:])]) if pad else a
+            return a.reshape((nw, k * nch) + tail)
+
+        Rw, Xw, Jw = win(R, ()), win(Sx, (n_prof,)), win(J, (nz,))
+        U, sv, _ = np.linalg.svd(Xw, full_matrices=False)
+        keep = sv > 1e-9 * np.maximum(sv[:, :1], 1e-300)
+        U = U * keep[:, None, :]
+        Rp = Rw - np.einsum("wij,wj->wi", U, np.einsum("wij,wi->wj", U, Rw))
+        Jp = Jw - np.einsum("wij,wjz->wiz", U, np.einsum("wij,wiz->wjz", U, Jw))
+        Rp = Rp.reshape(nw * k, nch)[:n]
+        Jp = Jp.reshape(nw * k, nch, nz)[:n]
+        return Rp, Jp
 
     def params_with(self, fit: FitResult) -> Parameters:
         """The parameter set with the fitted nominal and effect values."""

@@ -164,14 +164,16 @@ def _param_report(fit: FitResult, effect: str) -> dict[str, dict]:
 
 def fit_candidate(meas: Measurement, params: Parameters, base: FitResult, effect: str,
                   weights: dict[str, float], horizon, refit=(), evidence=None,
-                  quick: bool = True, max_nfev: int = 25) -> tuple[FitResult, FitProblem]:
+                  quick: bool = True, max_nfev: int = 25,
+                  mask=None) -> tuple[FitResult, FitProblem]:
     """Add ``effect`` to the model of ``params`` and refit its parameters.
 
     Returns the best fit over the effect's starting guesses and its problem.
     """
     eff = get_effect(effect)
     effects = tuple(params.effects) + (effect,)
-    prob = FitProblem(meas, params, effects=effects, horizon=horizon, weights=weights)
+    prob = FitProblem(meas, params, effects=effects, horizon=horizon, weights=weights,
+                      mask=mask)
     # start from the base fit's nominal values, effect values and initial state
     theta = prob.theta0.copy()
     for j, (en, pn) in enumerate(prob.model.theta_layout):
@@ -231,7 +233,7 @@ def applicable(effect: str, meas: Measurement, model_effects) -> tuple[bool, str
 def rank_effects(meas: Measurement, params: Parameters, candidates=None, refit=(),
                  horizon=None, base: FitResult | None = None,
                  weights: dict[str, float] | None = None, evidence: dict | None = None,
-                 progress: bool = False, max_nfev: int = 25) -> Ranking:
+                 progress: bool = False, max_nfev: int = 25, mask=None) -> Ranking:
     """Rank the candidate effects by how much of the misfit each explains.
 
     Parameters
@@ -252,6 +254,9 @@ def rank_effects(meas: Measurement, params: Parameters, candidates=None, refit=(
         Residual-analysis evidence for starting guesses and explanations.
     progress : bool
         Show a progress bar over the candidates (tqdm, on stderr).
+    mask : array_like of bool, shape (N,), optional
+        Samples the fits use (default all; :func:`~workbench.ident.diagnose.diagnose`
+        passes its training part and keeps the rest for the held-out confirmation).
 
     Returns
     -------
@@ -261,9 +266,10 @@ def rank_effects(meas: Measurement, params: Parameters, candidates=None, refit=(
 
     refit = list(refit)
     if base is None or weights is None:
-        base, weights, prob0 = fit_base(meas, params, refit=refit, horizon=horizon)
+        base, weights, prob0 = fit_base(meas, params, refit=refit, horizon=horizon,
+                                        mask=mask)
     else:
-        prob0 = FitProblem(meas, params, horizon=horizon, weights=weights)
+        prob0 = FitProblem(meas, params, horizon=horizon, weights=weights, mask=mask)
     if evidence is None:
         evidence = residual_analysis(meas, problem=prob0, fit=base).evidence
     if candidates is None:
@@ -287,7 +293,7 @@ def rank_effects(meas: Measurement, params: Parameters, candidates=None, refit=(
             continue
         try:
             fr, prob = fit_candidate(meas, params, base, c, weights, prob0.horizon, refit,
-                                     evidence, quick=True, max_nfev=max_nfev)
+                                     evidence, quick=True, max_nfev=max_nfev, mask=mask)
         except SolverError as exc:
             skipped.append(Candidate(effect=c, status="failed", reason=str(exc)))
             continue
@@ -360,7 +366,8 @@ def _collinearity(base: FitResult, ranked: list[Candidate], weights) -> None:
                 b.collinear_with.append(a.effect)
 
 
-def fit_base(meas: Measurement, params: Parameters, refit=(), horizon=None, max_nfev: int = 40):
+def fit_base(meas: Measurement, params: Parameters, refit=(), horizon=None, max_nfev: int = 40,
+             mask=None):
     """Fit the current model (initial state and freed nominal parameters) and derive
     the channel weights (residual RMS, at least the noise level).
 
@@ -372,15 +379,15 @@ def fit_base(meas: Measurement, params: Parameters, refit=(), horizon=None, max_
     """
     from workbench.ident.residuals import noise_level
 
-    prob = FitProblem(meas, params, horizon=horizon)
+    prob = FitProblem(meas, params, horizon=horizon, mask=mask)
     names = prob.x0_names() + list(refit)
     fr = prob.fit(names, max_nfev=max_nfev)
     # one reweighting step towards maximum likelihood of the multi-output model
     weights = {}
     for i, nm in zip(prob.channels, prob.channel_names):
-        rms = float(np.sqrt(np.mean(fr.residuals[:, i] ** 2)))
+        rms = float(np.sqrt(np.mean(fr.residuals[prob.mask, i] ** 2)))
         weights[nm] = max(rms, noise_level(meas.outputs[:, i]), 1e-12)
-    prob = FitProblem(meas, params, horizon=prob.horizon, weights=weights)
+    prob = FitProblem(meas, params, horizon=prob.horizon, weights=weights, mask=mask)
     fr = prob.fit(names, start=dict(zip(names, fr.values)), p=fr.p, x0=fr.x0,
                   max_nfev=max_nfev)
     return fr, weights, prob

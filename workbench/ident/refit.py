@@ -82,7 +82,7 @@ class RefitResult:
 
 def refit(meas: Measurement, params: Parameters, add=(), free=(), horizon=None,
           weights: dict[str, float] | None = None, start: dict[str, float] | None = None,
-          before: FitResult | None = None, max_nfev: int = 60) -> RefitResult:
+          before: FitResult | None = None, max_nfev: int = 60, mask=None) -> RefitResult:
     """Add effects to the model and estimate their parameters (and freed ones).
 
     Parameters
@@ -103,6 +103,8 @@ def refit(meas: Measurement, params: Parameters, add=(), free=(), horizon=None,
     before : FitResult, optional
         Fit of the current model (computed with the initial state and ``free``
         estimated when not given).
+    mask : array_like of bool, shape (N,), optional
+        Samples the fit uses (default all).
 
     Returns
     -------
@@ -114,14 +116,14 @@ def refit(meas: Measurement, params: Parameters, add=(), free=(), horizon=None,
         if e in params.effects:
             raise ParameterError(f"effect {e!r} is already in the model; free its "
                                  f"parameters with --refit {e}.<param> instead")
-    prob0 = FitProblem(meas, params, horizon=horizon, weights=weights)
+    prob0 = FitProblem(meas, params, horizon=horizon, weights=weights, mask=mask)
     free = [f for f in free]
     free_existing = [f for f in free if "." not in f or f.split(".", 1)[0] in params.effects]
     if before is None:
         before = prob0.fit(prob0.x0_names() + free_existing, max_nfev=max_nfev)
     effects = tuple(params.effects) + tuple(add)
     prob = FitProblem(meas, params, effects=effects, horizon=prob0.horizon,
-                      weights=prob0.weights)
+                      weights=prob0.weights, mask=mask)
     names = prob.x0_names() + free + [f"{e}.{ps.name}" for e in add for ps in get_effect(e).params]
     names = list(dict.fromkeys(names))
     # starting values: the current fit for shared quantities, the start dict, defaults
@@ -165,7 +167,7 @@ def refit(meas: Measurement, params: Parameters, add=(), free=(), horizon=None,
 
 def _cost(prob: FitProblem, fit: FitResult) -> float:
     """Weighted least-squares cost of ``fit`` on the channels and weights of ``prob``."""
-    r = fit.residuals[:, prob.channels] / prob._w[None, :]
+    r = fit.residuals[prob.mask][:, prob.channels] / prob._w[None, :]
     return float(np.sum(r ** 2))
 
 

@@ -63,7 +63,8 @@ class Simulator:
 
     Notes
     -----
-    Free quantities are given as ``("x0", i)``, ``("p", i)`` or ``("theta", j)``.
+    Free quantities are given as ``("x0", i)``, ``("p", i)``, ``("theta", j)`` or
+    ``("xr", i)`` (state i at every restart, for predictors with estimated window states).
     A free input time shift (``theta`` index ``model.shift_index``) enters through the
     derivative of the shifted input signal.
     """
@@ -133,7 +134,7 @@ class Simulator:
         xa0 = np.zeros(m.nx * (1 + nz))
         xa0[:m.nx] = np.asarray(x0, dtype=float).reshape(-1)
         for j, (kind, i) in enumerate(free):
-            if kind == "x0":
+            if kind == "x0" or (kind == "xr" and resets is not None):
                 xa0[m.nx + j * m.nx + i] = 1.0
         F = self._mapped(free, n)
         _, out = F(xa0, W, p, theta)
@@ -167,9 +168,10 @@ def _step_function(model: GreyBoxModel, dt: float, n_sub: int,
     S = ca.reshape(xa[nx:], nx, nz) if nz else ca.SX(nx, 0)
     uk, duk, rk, Xh = w[0], w[1], w[2], w[3:]
     Xin = X + rk * (Xh - X)
-    Sin = (1 - rk) * S
-    q = ca.vertcat(p, th)
     E = np.zeros((n_p + nth, nz))
+    # ("xr", i): the state i at every restart (its sensitivity restarts at the unit
+    # vector, so a predictor can estimate each window's initial state)
+    Er = np.zeros((nx, nz))
     shift_col = None
     for j, (kind, i) in enumerate(free):
         if kind == "p":
@@ -179,8 +181,12 @@ def _step_function(model: GreyBoxModel, dt: float, n_sub: int,
                 shift_col = j
             else:
                 E[n_p + i, j] = 1.0
+        elif kind == "xr":
+            Er[i, j] = 1.0
         elif kind != "x0":
             raise OptionError(f"unknown free quantity {kind!r}")
+    Sin = (1 - rk) * S + (rk * ca.DM(Er) if nz and Er.any() else 0)
+    q = ca.vertcat(p, th)
     # the sample map and its Jacobians on purely symbolic arguments, then applied to Xin
     Xs = ca.SX.sym("Xs", nx)
     us = ca.SX.sym("us")

@@ -1,0 +1,240 @@
+"""Calibration of ``workbench diagnose --auto``: false-discovery and detection rates.
+
+Seeded truth runs of the four kinds of :mod:`workbench.ident.truth` (open-loop
+hanging under a rich input; free swing from a large angle without carriage motion;
+upright closed loop under the workbench's controller and observer, without and with
+observer-based compensation), each with its sensors drawn at random per run
+(encoder 1024..10000 counts per revolution, position resolution 1e-5 m, white noise,
+sample rate from ``--rates``, ``--min-s``..``--max-s`` s, at most ``--max-samples``
+samples).
+
+False discovery: on a run whose model is the truth (the default rig: viscous and dry
+joint friction), ``diagnose(auto=True)`` names anything as missing. Detection: one
+effect of the library hidden from the model (clear and subtle magnitudes of
+``HIDDEN_MAGNITUDES``; the closed-loop kinds only with joint-torque effects, the
+ones the simulated rig can carry), and the verdict's ``missing`` holds it (detected)
+or something else (a wrong finding). Rates with exact (Clopper-Pearson) 95 %
+intervals from :func:`scipy.stats.binomtest`.
+
+Run: ``python analyses/ident_calibration.py [--runs 60] [--det-runs 5] [--workers 2]
+[--seed 0] [--quick]``; writes ``reports/ident-calibration.json`` and
+``reports/ident-calibration.md`` (the table printed at the end).
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from pathlib import Path
+
+from scipy import stats
+
+from workbench.ident.truth import KINDS
+
+# effects hidden in the detection runs, per kind (excited by that kind of run)
+DETECT = {
+    "hanging": ("joint_coulomb", "input_delay", "joint_quadratic_drag", "actuator_lag",
+                "angle_offset", "rod_inertia"),
+    "freeswing": ("joint_coulomb", "joint_viscous", "joint_quadratic_drag", "rod_inertia"),
+    "upright_none": ("joint_coulomb", "joint_viscous", "joint_stribeck"),
+    "upright_observer": ("joint_coulomb", "joint_viscous", "joint_stribeck"),
+}
+
+
+def one(job: dict) -> dict:
+    """Run ``diagnose(auto=True)`` on one seeded run and record the verdict."""
+    from workbench.ident.diagnose import diagnose
+    from workbench.ident.truth import truth_run
+
+    t0 = time.perf_counter()
+    rec = dict(job)
+    try:
+        o = job["opts"]
+        meas, model, truth, s = truth_run(job["kind"], job["seed"], job["hidden"],
+                                          job["magnitude"] or 0, rates=o["rates"], min_s=o["min_s"],
+                                          max_s=o["max_s"], max_samples=o["max_samples"])
+        rec["sensors"] = s
+        rec["samples"] = int(meas.n)
+        d = diagnose(meas, model, auto=True, max_steps=job["opts"]["max_steps"])
+        rec.update(missing=list(d.verdict["missing"]), horizon=d.horizon["kind"],
+                   reason=d.verdict["reason"], status="ok")
+    except Exception as exc:  # noqa: BLE001 - a failed run is counted, never dropped
+        rec.update(status="error", error=f"{type(exc).__name__}: {exc}", missing=None)
+    rec.pop("opts")
+    rec["time_s"] = time.perf_counter() - t0
+    return rec
+
+
+def cp_interval(k: int, n: int) -> tuple[float, float]:
+    if n == 0:
+        return (float("nan"), float("nan"))
+    ci = stats.binomtest(k, n).proportion_ci(0.95, method="exact")
+    return (float(ci.low), float(ci.high))
+
+
+def summarise(records: list[dict]) -> list[dict]:
+    rows = []
+    for kind in KINDS:
+        null = [r for r in records if r["kind"] == kind and r["hidden"] is None]
+        ok = [r for r in null if r["status"] == "ok"]
+        if null:
+            k = sum(bool(r["missing"]) for r in ok)
+            lo, hi = cp_interval(k, len(ok))
+            rows.append({"kind": kind, "truth": "model = truth", "runs": len(ok),
+                         "errors": len(null) - len(ok), "rate": "false discovery",
+                         "count": k, "value": k / len(ok) if ok else float("nan"),
+                         "ci_low": lo, "ci_high": hi,
+                         "samples": _range([r["samples"] for r in ok]),
+                         "rates_hz": sorted({r["sensors"]["rate_hz"] for r in ok})})
+        for eff in DETECT[kind]:
+            for mag, name in ((0, "clear"), (1, "subtle")):
+                rs = [r for r in records if r["kind"] == kind and r["hidden"] == eff
+                      and r["magnitude"] == mag]
+                ok = [r for r in rs if r["status"] == "ok"]
+                if not rs:
+                    continue
+                k = sum(eff in r["missing"] for r in ok)
+                wrong = sum(any(m != eff for m in r["missing"]) for r in ok)
+                lo, hi = cp_interval(k, len(ok))
+                rows.append({"kind": kind, "truth": f"{eff} ({name})", "runs": len(ok),
+                             "errors": len(rs) - len(ok), "rate": "detection", "count": k,
+                             "value": k / len(ok) if ok else float("nan"), "ci_low": lo,
+                             "ci_high": hi, "other_named": wrong,
+                             "samples": _range([r["samples"] for r in ok]),
+                             "rates_hz": sorted({r["sensors"]["rate_hz"] for r in ok})})
+    return rows
+
+
+def _range(v):
+    return [int(min(v)), int(max(v))] if v else []
+
+
+def table(rows: list[dict]) -> str:
+    from workbench.clitools import format_table
+
+    out = []
+    for r in rows:
+        out.append({"kind": r["kind"], "truth": r["truth"], "rate": r["rate"],
+                    "k / n": f"{r['count']} / {r['runs']}",
+                    "rate %": f"{100 * r['value']:.1f}" if r["runs"] else "-",
+                    "95 % CI %": f"{100 * r['ci_low']:.1f}..{100 * r['ci_high']:.1f}"
+                    if r["runs"] else "-",
+                    "other named": str(r.get("other_named", "")),
+                    "errors": str(r["errors"]),
+                    "samples": "..".join(map(str, r["samples"]))})
+    return format_table(out, ["kind", "truth", "rate", "k / n", "rate %", "95 % CI %",
+                              "other named", "errors", "samples"])
+
+
+def main(argv=None) -> int:
+    from workbench.clitools import atomic_write_text, write_json
+
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--runs", type=int, default=60, help="null runs per kind")
+    ap.add_argument("--det-runs", type=int, default=5,
+                    help="runs per kind, hidden effect and magnitude")
+    ap.add_argument("--kinds", nargs="+", default=list(KINDS), choices=KINDS)
+    ap.add_argument("--rates", type=float, nargs="+", default=[200.0, 500.0, 1000.0],
+                    help="sample rates drawn from [Hz]")
+    ap.add_argument("--min-s", type=float, default=10.0, help="shortest run [s]")
+    ap.add_argument("--max-s", type=float, default=30.0, help="longest run [s]")
+    ap.add_argument("--max-samples", type=int, default=12000)
+    ap.add_argument("--max-steps", type=int, default=2, help="diagnose --auto steps")
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--quick", action="store_true",
+                    help="1 null run per kind, 1 detection run of one effect per magnitude, 4 s runs")
+    ap.add_argument("--budget-min", type=float, default=None,
+                    help="stop starting runs after this many minutes (the table then "
+                         "states the runs actually made)")
+    ap.add_argument("--out", default="reports/ident-calibration")
+    args = ap.parse_args(argv)
+    for nm in ("runs", "det_runs", "workers", "max_samples", "max_steps"):
+        v = getattr(args, nm)
+        if v < (1 if nm in ("workers", "max_samples", "max_steps") else 0):
+            ap.error(f"--{nm.replace('_', '-')} = {v}; expected a positive integer")
+    if args.quick:
+        args.runs, args.det_runs = 1, 1
+        args.rates, args.min_s, args.max_s, args.max_samples = [500.0], 4.0, 4.0, 2000
+    opts = {"rates": list(args.rates), "min_s": args.min_s, "max_s": args.max_s,
+            "max_samples": args.max_samples, "max_steps": args.max_steps}
+    null, det = [], []
+    for ki, kind in enumerate(args.kinds):
+        null.append([{"kind": kind, "hidden": None, "magnitude": None,
+                      "seed": args.seed * 1_000_000 + ki * 100_000 + i, "opts": opts}
+                     for i in range(args.runs)])
+        effs = DETECT[kind][:1] if args.quick else DETECT[kind]
+        for i in range(args.det_runs):
+            det.append([{"kind": kind, "hidden": eff, "magnitude": mag,
+                         "seed": args.seed * 1_000_000 + ki * 100_000 + 1000 * (ei + 1)
+                         + 100 * mag + i, "opts": opts}
+                        for ei, eff in enumerate(effs) for mag in (0, 1)])
+    # round-robin order (kinds interleaved, detection rounds spread over the null
+    # rounds), so a study cut short by --budget-min keeps every kind balanced
+    jobs = []
+    det_rounds = [[j for grp in det if grp and grp[0]["seed"] % 100 == i for j in grp]
+                  for i in range(args.det_runs)]
+    at = {int(round(r * args.runs / max(args.det_runs, 1))): r for r in range(args.det_runs)}
+    for i in range(max(args.runs, 1)):
+        if i in at:
+            jobs += det_rounds[at[i]]
+        jobs += [grp[i] for grp in null if i < len(grp)]
+    t0 = time.perf_counter()
+    records = []
+    budget = args.budget_min * 60 if args.budget_min else float("inf")
+    print(f"{len(jobs)} runs on {args.workers} worker(s), seed {args.seed}"
+          + (f", budget {args.budget_min:g} min" if args.budget_min else ""), flush=True)
+    if args.workers == 1:
+        for j in jobs:
+            if time.perf_counter() - t0 > budget:
+                break
+            records.append(one(j))
+            _progress(records[-1], len(records), len(jobs))
+    else:
+        with ProcessPoolExecutor(args.workers) as ex:
+            futs = [ex.submit(one, j) for j in jobs]
+            cut = False
+            for f in as_completed(futs):
+                if f.cancelled():
+                    continue
+                records.append(f.result())
+                _progress(records[-1], len(records), len(jobs))
+                if not cut and time.perf_counter() - t0 > budget:
+                    cut = True
+                    for g in futs:
+                        g.cancel()
+    cut_short = len(records) < len(jobs)
+    records.sort(key=lambda r: r["seed"])
+    rows = summarise(records)
+    txt = table(rows)
+    wall = time.perf_counter() - t0
+    planned = (f"planned {args.runs} null runs per kind and {args.det_runs} per hidden effect "
+               f"and magnitude" + (f", cut short by --budget-min {args.budget_min:g} after "
+                                   f"{len(records)} of {len(jobs)} runs: the k / n column "
+                                   f"gives the runs made" if cut_short else ""))
+    head = (f"diagnose --auto calibration (seed {args.seed}; {planned}; sample rates "
+            f"{', '.join(f'{r:g}' for r in args.rates)} Hz, {args.min_s:g}..{args.max_s:g} s, "
+            f"at most {args.max_samples} samples; {wall / 60:.1f} min on {args.workers} "
+            f"worker(s))")
+    print("\n" + head + "\n" + txt)
+    out = Path(args.out)
+    write_json(out.with_suffix(".json"), {"settings": {**vars(args), "opts": opts},
+                                          "wall_s": wall, "cut_short": cut_short,
+                                          "planned_runs": len(jobs), "rows": rows,
+                                          "runs": records})
+    md = out.with_suffix(".md")
+    atomic_write_text(md, head + "\n\n```\n" + txt + "\n```\n")
+    print(f"wrote {out.with_suffix('.json')} and {md}")
+    return 0
+
+
+def _progress(r, i, n):
+    what = "null" if r["hidden"] is None else f"{r['hidden']}[{r['magnitude']}]"
+    print(f"[{i}/{n}] {r['kind']:16s} {what:26s} seed {r['seed']}: "
+          f"{r['status']} missing={r['missing']} ({r['time_s']:.0f} s)"
+          + (f" {r.get('error', '')}" if r["status"] != "ok" else ""), flush=True)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

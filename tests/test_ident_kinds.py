@@ -1,0 +1,159 @@
+"""The diagnose verdict on every kind of run: upright closed loop, free swing, hanging;
+the predictor, the held-out confirmation and the physically honest fits."""
+
+from __future__ import annotations
+
+import importlib.util
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from workbench.errors import OptionError, ParameterError
+from workbench.ident.confirm import confirm, split
+from workbench.ident.diagnose import ci_excludes_null, diagnose
+from workbench.ident.problem import FitProblem, Horizon
+from workbench.ident.refit import refit
+from workbench.ident.simulate import hidden_case
+from workbench.ident.truth import truth_run
+
+ROOT = Path(__file__).resolve().parents[1]
+SHORT = {"rates": (500.0,), "min_s": 5.0, "max_s": 5.0, "max_samples": 2500}
+
+
+def test_upright_closed_loop_truth_nothing_missing():
+    meas, model, truth, s = truth_run("upright_none", 7, **SHORT)
+    d = diagnose(meas, model, auto=True)
+    assert d.horizon["kind"] == "prediction"
+    assert "diverges" in d.horizon["reason"]
+    assert d.verdict["missing"] == [] and not d.verdict["significant"], d.verdict["reason"]
+    assert d.verdict["reason"].startswith("nothing significant is missing")
+
+
+def test_predictor_does_not_see_the_error_of_the_restart_states():
+    meas, model, truth, s = truth_run("upright_none", 3, **SHORT)
+    prob = FitProblem(meas, model)
+    assert prob.horizon.kind == "prediction" and prob.profiled() == (0, 1, 2, 3)
+    clean = prob.evaluate()
+    # a biased velocity estimate at every restart: the window states are re-estimated,
+    # so the residual hardly changes (without that it would grow a lot)
+    prob.xhat[:, 1] += 0.05
+    biased = prob.evaluate()
+    np.testing.assert_allclose(biased.sigma2["alpha"], clean.sigma2["alpha"], rtol=0.05)
+
+
+def test_free_swing_passing_the_horizontal_is_simulated_with_the_carriage_fixed():
+    meas, model, truth, s = truth_run("freeswing", 5, **SHORT)
+    assert np.mean(np.cos(meas.alpha) > 0) > 0.02      # it does pass the horizontal
+    prob = FitProblem(meas, model)
+    assert prob.horizon.kind == "simulation", prob.horizon.reason
+    assert "stays with the measurements" in prob.horizon.reason
+    assert prob.carriage_fixed and prob.x0_names() == ["x0.alpha", "x0.alpha_dot"]
+    d = diagnose(meas, model, auto=True)
+    assert d.verdict["missing"] == [], d.verdict["reason"]
+    assert d.final.x0[2] == 0.0 and d.final.x0[3] == 0.0
+
+
+def test_hidden_dry_friction_in_free_swing_found_and_held_out_error_falls():
+    meas, model, truth, s = truth_run("freeswing", 8, hidden="joint_coulomb", **SHORT)
+    d = diagnose(meas, model, auto=True, max_steps=2)
+    assert d.verdict["missing"] == ["joint_coulomb"], d.verdict["reason"]
+    acc = [it for it in d.iterations if it.get("accepted")]
+    assert acc and all(it["heldout"]["confirmed"] and it["converged"] and
+                       it["ci_excludes_null"] for it in acc)
+    errs = [d.iterations[0]["heldout_error"]] + [it["heldout_error"] for it in acc]
+    assert all(b < a for a, b in zip(errs, errs[1:]))
+    # every candidate of every ranking has its held-out error before and after
+    cands = d.iterations[0]["candidates"]
+    assert {"effect", "heldout_before", "heldout_after"} <= set(cands[0])
+    j = d.to_json()
+    assert j["settings"]["split"]["test_samples"] > 0
+    assert "held-out err" in d.history_table()
+
+
+def test_effect_whose_interval_includes_the_null_is_not_significant():
+    meas, model, truth = hidden_case([], None, duration=4.0, seed=21)
+    rr = refit(meas, model, add=["joint_quadratic_drag"])
+    ok, why = ci_excludes_null(rr.after, "joint_quadratic_drag")
+    assert not ok and "includes the null value 0" in why[0]
+
+
+def test_split_keeps_prediction_windows_whole_and_refuses_short_runs():
+    sp = split(5000, 1e-3, Horizon("prediction", 100))
+    assert sp.block_len % 100 == 0
+    starts = np.flatnonzero(np.arange(5000) % 100 == 0)
+    for a in starts:
+        assert len(set(sp.train[a:a + 100])) == 1
+    assert sp.test.sum() > 0 and sp.train[0]
+    with pytest.raises(OptionError, match="too short for held-out confirmation"):
+        split(100, 1e-3, Horizon("simulation"))
+
+
+def test_confirm_checks_alpha_and_same_fit_is_not_confirmed():
+    meas, model = hidden_case([], None, duration=4.0, seed=22)[:2]
+    prob = FitProblem(meas, model)
+    fr = prob.evaluate()
+    sp = split(meas.n, meas.dt, prob.horizon)
+    with pytest.raises(OptionError, match="alpha = 2"):
+        confirm(fr, fr, prob.channels, prob._w, sp, alpha=2)
+    res = confirm(fr, fr, prob.channels, prob._w, sp)
+    assert not res["confirmed"] and res["p_value"] == 1.0
+
+
+def test_truth_run_checks_its_inputs():
+    with pytest.raises(OptionError, match="kind = 'sideways'"):
+        truth_run("sideways", 0)
+    with pytest.raises(ParameterError, match="joint-torque effects only"):
+        truth_run("upright_none", 0, hidden="input_delay")
+
+
+def _calibration():
+    spec = importlib.util.spec_from_file_location("ident_calibration",
+                                                  ROOT / "analyses" / "ident_calibration.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def test_calibration_quick_writes_rates_with_intervals(tmp_path, capsys):
+    cal = _calibration()
+    out = tmp_path / "cal"
+    assert cal.main(["--quick", "--workers", "1", "--kinds", "upright_none",
+                     "--out", str(out)]) == 0
+    import json
+
+    j = json.loads(out.with_suffix(".json").read_text())
+    rows = {(r["kind"], r["rate"], r["truth"]): r for r in j["rows"]}
+    fdr = rows[("upright_none", "false discovery", "model = truth")]
+    assert fdr["runs"] + fdr["errors"] == j["settings"]["runs"]
+    assert 0.0 <= fdr["ci_low"] <= fdr["value"] <= fdr["ci_high"] <= 1.0
+    assert "false discovery" in out.with_suffix(".md").read_text()
+    assert "95 % CI" in capsys.readouterr().out
+
+
+@pytest.mark.slow
+def test_calibration_quick_every_kind(tmp_path):
+    cal = _calibration()
+    assert cal.main(["--quick", "--workers", "1", "--out", str(tmp_path / "cal")]) == 0
+
+
+@pytest.mark.slow
+def test_issue_case_upright_1khz_4096_counts_nothing_missing():
+    from workbench.ident.measurements import from_arrays
+    from workbench.model.params import Parameters
+    from workbench.sim import paper_trajectory, track
+
+    prm = Parameters.default().replace(quant_alpha=2 * np.pi / 4096, noise_std_alpha=1e-4,
+                                       quant_x=1e-5, noise_std_x=1e-5)
+    res = track(prm, paper_trajectory(prm), compensation="none", seed=3)
+    meas = from_arrays(res.time, res.inputs, res.measurements[:, 1], res.measurements[:, 0])
+    d = diagnose(meas, prm, auto=True)
+    assert d.verdict["missing"] == [], d.verdict["reason"]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("kind", ["hanging", "upright_observer"])
+def test_other_kinds_truth_nothing_missing(kind):
+    meas, model, truth, s = truth_run(kind, 11, rates=(1000.0,), min_s=10.0, max_s=10.0)
+    d = diagnose(meas, model, auto=True)
+    assert d.verdict["missing"] == [], d.verdict["reason"]

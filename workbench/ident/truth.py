@@ -1,0 +1,131 @@
+"""Seeded truth runs of every kind a rig produces, for calibration and tests.
+
+``truth_run(kind, seed, hidden=None, magnitude=0, ...)`` draws the sensors at random
+(encoder counts per revolution log-uniform in [1024, 10000], position resolution
+1e-5 m, white noise of 1e-5..3e-4 rad and 1e-6..1e-5 m, a sample rate from ``rates``,
+a duration in [``min_s``, ``max_s``] s with at most ``max_samples`` samples) and
+simulates one run of the default rig (viscous and dry joint friction), with one
+library effect hidden from the model if asked:
+
+``hanging``
+    open-loop hanging pendulum under a rich velocity command (multisine or PRBS);
+``freeswing``
+    free swing from 1.6..2.4 rad from hanging (it passes the horizontal), no
+    carriage motion and no carriage position in the data;
+``upright_none``, ``upright_observer``
+    balancing and sideways moves under the workbench's own controller and observer
+    (:func:`workbench.sim.track`), without and with observer-based compensation; the
+    simulated rig carries joint-torque effects only.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from workbench.errors import OptionError, ParameterError, SolverError
+from workbench.model.effects import get_effect
+from workbench.model.params import Parameters
+
+KINDS = ("hanging", "freeswing", "upright_none", "upright_observer")
+
+
+def sensors(rng, rates, min_s, max_s, max_samples) -> dict:
+    counts = int(round(np.exp(rng.uniform(np.log(1024), np.log(10000)))))
+    fs = float(rng.choice(rates))
+    dur = float(min(rng.uniform(min_s, max_s), max_samples / fs))
+    return {"counts": counts, "quant_alpha": 2 * np.pi / counts, "quant_x": 1e-5,
+            "noise_alpha": float(np.exp(rng.uniform(np.log(1e-5), np.log(3e-4)))),
+            "noise_x": float(np.exp(rng.uniform(np.log(1e-6), np.log(1e-5)))),
+            "rate_hz": fs, "duration_s": dur}
+
+
+def truth_run(kind: str, seed: int, hidden: str | None = None, magnitude: int = 0,
+              rates=(200.0, 500.0, 1000.0), min_s: float = 10.0, max_s: float = 30.0,
+              max_samples: int = 12000):
+    """One seeded run of ``kind`` (see the module docstring).
+
+    Returns
+    -------
+    meas : Measurement
+    model : Parameters
+        The model handed to the loop (``hidden`` left out; the truth otherwise).
+    truth : Parameters
+    sensors : dict
+        What was drawn (counts, noise, rate, duration, input, ...).
+
+    Raises
+    ------
+    OptionError
+        Unknown kind or magnitude.
+    ParameterError
+        A hidden effect the kind's simulator cannot carry.
+    SolverError
+        The closed-loop run diverged.
+    """
+    if kind not in KINDS:
+        raise OptionError(f"kind = {kind!r}; expected one of {KINDS}")
+    if magnitude not in (0, 1):
+        raise OptionError(f"magnitude = {magnitude!r}; expected 0 (clear) or 1 (subtle)")
+    if hidden is not None and kind.startswith("upright") and \
+            get_effect(hidden).entry != "joint_torque":
+        raise ParameterError(f"hidden = {hidden!r}: the simulated closed-loop rig carries "
+                             f"joint-torque effects only")
+    from workbench.ident.measurements import from_arrays
+    from workbench.ident.simulate import HIDDEN_MAGNITUDES, multisine, prbs, synthetic_run
+    from workbench.model.params import Parameters
+
+    rng = np.random.default_rng(seed)
+    s = sensors(rng, rates, min_s, max_s, max_samples)
+    dt = 1.0 / s["rate_hz"]
+    base = Parameters.default()
+    mp = base.to_mapping()
+    mp["sim"].update(noise_std_alpha=s["noise_alpha"], noise_std_x=s["noise_x"],
+                     quant_alpha=s["quant_alpha"], quant_x=s["quant_x"])
+    mp["design"]["sample_time"] = dt
+    base = Parameters.from_mapping(mp, origin="calibration")
+    truth = base.copy()
+    model = base.copy()
+    if hidden is not None:
+        truth.set_effect(hidden, HIDDEN_MAGNITUDES[hidden][magnitude])
+        model = model.without_effect(hidden)
+    if kind in ("hanging", "freeswing"):
+        if kind == "hanging":
+            u_kind = str(rng.choice(["multisine", "prbs"]))
+            t, u = (multisine if u_kind == "multisine" else prbs)(
+                s["duration_s"], dt, seed=int(rng.integers(2 ** 31)))
+            x0 = [np.pi - rng.uniform(0.0, 0.3), 0.0, 0.0, 0.0]
+            s["input"] = u_kind
+        else:
+            t = np.arange(int(round(s["duration_s"] / dt))) * dt
+            u = np.zeros_like(t)
+            a0 = float(rng.uniform(1.6, 2.4))
+            x0 = [np.pi - a0, 0.0, 0.0, 0.0]
+            s["alpha0_from_hanging"] = a0
+        meas = synthetic_run(truth, t, u, x0, seed=int(rng.integers(2 ** 31)),
+                             noise_alpha=s["noise_alpha"], noise_x=s["noise_x"],
+                             quant_alpha=s["quant_alpha"], quant_x=s["quant_x"],
+                             source=f"{kind} seed {seed}")
+        if kind == "freeswing":
+            # no carriage position in the data (as in the real free swings)
+            meas = from_arrays(meas.time, meas.u, np.zeros(meas.n), meas.alpha,
+                               source=meas.source,
+                               measured={"t": True, "x": False, "u": False, "alpha": True})
+        return meas, model, truth, s
+    from workbench.sim import paper_trajectory, track
+
+    # the paper's task (1 s hold, then 11 s of moves at speed 1) fitted to the duration;
+    # no faster than 2 and smaller moves when fast, so the carriage stays on the rail
+    speed = min(2.0, 11.0 / max(s["duration_s"] - 1.0, 1.0))
+    amp = float(rng.uniform(0.1, 0.3)) * min(1.0, (1.5 / speed) ** 2)
+    traj = paper_trajectory(truth, speed=speed, amplitude=amp)
+    mode = "none" if kind == "upright_none" else "observer"
+    res = track(truth, traj, compensation=mode, seed=int(rng.integers(2 ** 31)))
+    s.update(amplitude_m=amp, speed=speed, compensation=mode, status=res.status)
+    if not res.ok:
+        raise SolverError(f"closed-loop run {res.status}: {res.message}")
+    meas = from_arrays(res.time, res.inputs, res.measurements[:, 1], res.measurements[:, 0],
+                       source=f"{kind} seed {seed}")
+    s["duration_s"] = float(res.time[-1])
+    return meas, model, truth, s
+
+
