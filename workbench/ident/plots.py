@@ -140,19 +140,32 @@ def plot_ranking(ranking, path) -> Path:
 
 
 def plot_history(result, path) -> Path:
-    """Fit percent per output against the step of the loop."""
+    """Fit percent per output and the held-out error (the metric that decides) against
+    the step of the loop; a rejected candidate is shown with an open marker."""
     plt = _plt()
     its = result.iterations
     fig, ax = plt.subplots(figsize=(7, 4))
     steps = [it["step"] for it in its]
     for nm in its[0]["fit_percent"]:
         ax.plot(steps, [it["fit_percent"].get(nm, np.nan) for it in its], "o-", label=nm)
-    ax.set_xticks(steps, [it["added"] or ("refit" if it.get("refit") else "given")
-                          for it in its], rotation=20, ha="right")
+    labels = []
+    for it in its:
+        if it.get("candidate"):
+            labels.append(it["candidate"] + ("" if it["accepted"] or it.get("forced")
+                                             else " (rejected)"))
+        else:
+            labels.append("refit" if it.get("refit") else "given")
+    ax.set_xticks(steps, labels, rotation=20, ha="right")
     ax.set_ylabel("fit [%] (" + result.horizon["kind"] + ")")
-    ax.set_xlabel("step: effect added")
+    ax.set_xlabel("step: effect tested")
     ax.grid(alpha=0.3)
-    ax.legend()
+    if all("heldout_error" in it for it in its):
+        ax2 = ax.twinx()
+        ax2.semilogy(steps, [it["heldout_error"] for it in its], "k--s", mfc="none",
+                     label="held-out error")
+        ax2.set_ylabel("held-out error (weighted MSE)")
+        ax2.legend(loc="lower right")
+    ax.legend(loc="lower left")
     return _save(fig, path)
 
 

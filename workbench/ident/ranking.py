@@ -307,7 +307,8 @@ def rank_effects(meas: Measurement, params: Parameters, candidates=None, refit=(
                          delta_fit_percent=float(np.mean(list(dfit.values()))),
                          delta_fit_by_output=dfit, fit_percent=dict(fr.fit_percent),
                          improvement=sc["improvement"], parameters=pars,
-                         explanation=get_effect(c).explain(values, evidence),
+                         explanation=get_effect(c).explain(values, evidence)
+                         + _consistency_note(c, values, evidence),
                          significant=bool(sc["score"] < SCORE_THRESHOLD
                                           and sc["improvement"] >= MIN_IMPROVEMENT),
                          fit=fr)
@@ -340,6 +341,28 @@ def rank_effects(meas: Measurement, params: Parameters, candidates=None, refit=(
                        f"-{100 * max(best.improvement, 0):.2f} %)")
     return Ranking(base=base, candidates=ranked, skipped=skipped, significant=significant,
                    reason=reason, horizon=prob0.horizon.describe(meas.dt))
+
+
+def _consistency_note(effect: str, values: dict, evidence: dict) -> str:
+    """A comment where an explanation quotes two numbers that disagree: the residual
+    acceleration jump of the model's equation error and the jump the fitted friction
+    makes (``-2 m_R0 / J`` for dry friction, ``-2 (m_R0 + dF) / J``-like for Stribeck)."""
+    J = evidence.get("J")
+    jump = evidence.get("acc_jump")
+    if not J or jump is None or not np.isfinite(jump):
+        return ""
+    if effect == "joint_coulomb":
+        fitted = -2.0 * values.get("m_R0", 0.0) / J
+    elif effect == "joint_stribeck":
+        fitted = -2.0 * values.get("dF", 0.0) / J
+    else:
+        return ""
+    if fitted == 0 or (np.sign(fitted) == np.sign(jump) and 0.5 <= jump / fitted <= 2.0):
+        return ""
+    return (f" [the residual jump ({jump:.3g} rad/s^2) and the fitted one ({fitted:.3g} "
+            f"rad/s^2) disagree: the residual jump is read off smoothed derivatives of the "
+            f"data and carries everything else the model misses, the fitted one is the "
+            f"effect alone; the fit and the held-out test decide, not the jump]")
 
 
 def _collinearity(base: FitResult, ranked: list[Candidate], weights) -> None:

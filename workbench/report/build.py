@@ -448,7 +448,8 @@ def stage_data(ctx: Context) -> Section:
                     "better):\n\n" + table(["effect", "score", "delta fit %", "evidence"], rk,
                                             ["auto", "auto", "auto", "1fr"], "7pt"))
         it = [[str(r.get("step", i)), ", ".join(r["added"]) if isinstance(r["added"], list)
-               else str(r["added"]), ", ".join(f"{n} {v:.2f} %" for n, v in r["fit_percent"].items()
+               else str(r["added"] or (f"{r['candidate']} (rejected)" if r.get("candidate")
+                                       else "(model as given)")), ", ".join(f"{n} {v:.2f} %" for n, v in r["fit_percent"].items()
                                               if v is not None)]
               for i, r in enumerate(js["iterations"])]
         body.append("\nThe error falling step by step:\n\n"
