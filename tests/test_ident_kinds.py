@@ -157,3 +157,57 @@ def test_other_kinds_truth_nothing_missing(kind):
     meas, model, truth, s = truth_run(kind, 11, rates=(1000.0,), min_s=10.0, max_s=10.0)
     d = diagnose(meas, model, auto=True)
     assert d.verdict["missing"] == [], d.verdict["reason"]
+
+
+def test_real_free_swing_shared_record_verdict(shared_dir):
+    from importlib.resources import files
+
+    from workbench.ident.measurements import load_measurement
+    from workbench.model.params import Parameters
+
+    path = shared_dir / "data" / "multiarm-single-freeswing" / \
+        "SingleDataFreeSwing_1_Dt_0_0001.mat"
+    if not path.is_file():
+        pytest.skip(f"{path} not present")
+    meas = load_measurement(path, columns="t=Theta1.time,alpha=Theta1.signals.values",
+                            time_range="60:64", resample=1e-3)
+    prm = Parameters.load(files("workbench") / "data" / "multiarm_freeswing_authors.toml")
+    d = diagnose(meas, prm, auto=True, max_steps=2,
+                 candidates=["joint_coulomb", "joint_quadratic_drag", "angle_offset"])
+    assert d.horizon["kind"] == "simulation"
+    assert d.problems["final"].carriage_fixed      # no x in the data: no invented kick
+    assert d.final.x0[2] == 0.0 and d.final.x0[3] == 0.0
+    assert "joint_coulomb" in d.verdict["missing"], d.verdict["reason"]
+    first = d.iterations[1]
+    assert first["candidate"] == "joint_coulomb" and first["accepted"]
+    assert first["heldout"]["after"] < first["heldout"]["before"]
+    assert first["converged"] and first["ci_excludes_null"]
+
+
+def test_effect_outside_the_library_named_with_what_remains():
+    import casadi as ca
+
+    from workbench.ident.simulate import multisine, synthetic_run
+    from workbench.model.effects import EffectParamSpec, effect_names, joint_torque_effect
+    from workbench.model.params import Parameters
+
+    name = "joint_cogging_test"
+    if name not in effect_names():
+        @joint_torque_effect(name, "cogging torque c sin(6 alpha)",
+                             [EffectParamSpec("c", 0.0, "N m", 0.0, 1.0, "amplitude")],
+                             null={"c": 0.0})
+        def cogging(alpha, alpha_dot, theta):
+            return theta["c"] * ca.sin(6 * alpha)
+    prm = Parameters.default()
+    truth = prm.copy()
+    truth.set_effect(name, {"c": 0.02})
+    t, u = multisine(5.0, 2e-3, seed=3)
+    meas = synthetic_run(truth, t, u, [np.pi - 0.3, 0, 0, 0], seed=3)
+    d = diagnose(meas, prm, auto=True, max_steps=1,
+                 candidates=["rod_inertia", "joint_quadratic_drag", "angle_offset"])
+    if d.verdict["missing"]:
+        # a library effect that explains part of the misfit is never named alone
+        assert d.verdict["unexplained"], d.verdict["reason"]
+        assert "explain only part of the misfit" in d.verdict["reason"]
+        assert "nothing significant is missing" not in d.verdict["reason"]
+    assert d.verdict["remaining"]["alpha"]["ratio_to_noise"] > 3

@@ -395,9 +395,29 @@ def diagnose(meas: Measurement, params: Parameters, add=(), auto: bool = False, 
     if found_significant and tail.startswith("nothing"):
         tail = "after that " + tail
     parts.append(tail)
+    # how much of the misfit is left after what was added (never name a library effect
+    # that only partly explains the misfit without saying so)
+    remaining = {nm: {"rms": sm["rms"], "noise_std": sm["noise_std"],
+                      "ratio_to_noise": sm["rms"] / max(sm["noise_std"], 1e-300)}
+                 for nm, sm in ra_f.summary.items()}
+    if found_significant or forced_only:
+        worst = max(remaining, key=lambda k: remaining[k]["ratio_to_noise"])
+        r = remaining[worst]["ratio_to_noise"]
+        rem = f"what remains: the {worst} residual RMS is {r:.3g} times its noise level"
+        if r > 3:
+            parts = [q.replace("nothing significant is missing",
+                               "no further library effect is significant") for q in parts]
+            rem += ("; the added effects explain only part of the misfit: something may be "
+                    "missing that the library does not name (see where the residual leaves "
+                    "its noise band and its binned plots against the states and the input; "
+                    "a user-defined effect is added with @joint_torque_effect or an Effect "
+                    "subclass)")
+        parts.append(rem)
     reason = "; ".join(p for p in parts if p)
     verdict = {"missing": missing, "significant": significant, "reason": reason,
-               "added": added, "proposed": proposed,
+               "added": added, "proposed": proposed, "remaining": remaining,
+               "unexplained": bool((found_significant or forced_only) and max(
+                   v["ratio_to_noise"] for v in remaining.values()) > 3),
                "rejected": [{"candidate": r["candidate"], "why_not": r["why_not"]}
                             for r in rejected] + ([{"candidate": tested["candidate"],
                                                     "why_not": tested["why_not"]}]
