@@ -324,3 +324,29 @@ def test_basis_gp_flags_hyperparameters_at_bounds(prm):
     gp = FrictionGP(kernel="se+basis", n_train=100).fit(x, -0.05 * x)
     assert "signal_std" in gp.at_bounds_
     assert "signal_std" in gp.bound_warning()
+
+
+def test_loop_blends_toward_the_observer_by_the_gp_variance(fitted):
+    from workbench.errors import DomainError
+    from workbench.gp.export import loop_compensation
+
+    gp = fitted["se"]
+    form, plain = gp.loop_data()
+    f = loop_compensation(form)
+    z = np.array([-7.0, 0.3, 6.5, 30.0])                       # the last far outside the data
+    mu = gp.predict(z, warn=False)
+    tau_obs = mu + 1.0
+    # no blending by default: the GP mean, whatever the observer says
+    np.testing.assert_allclose([float(f(zi, ti, plain)) for zi, ti in zip(z, tau_obs)], mu,
+                               atol=1e-8)
+    gp.blend_std = 0.05
+    try:
+        _form, vec = gp.loop_data()
+        w = gp.blend_weight(z)
+        got = np.array([float(f(zi, ti, vec)) for zi, ti in zip(z, tau_obs)])
+        np.testing.assert_allclose(got[:3], mu[:3] + w[:3], atol=5e-3)
+        assert w[:3].max() < 0.2 < 0.9 < got[3] - mu[3] <= 1.0     # far out: the observer
+    finally:
+        gp.blend_std = None
+    with pytest.raises(DomainError, match="blend_std = -1"):
+        FrictionGP(blend_std=-1).fit(np.linspace(0, 1, 10), np.zeros(10))

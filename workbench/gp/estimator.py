@@ -83,6 +83,11 @@ class FrictionGP:
     extrapolation_margin : float
         Warn when a query is more than this many length scales outside the training
         inputs (finite, >= 0).
+    blend_std : float or None
+        Standard deviation [rad/s^2] of the observer estimate's error. When given, the
+        loop's GP-based compensation blends toward the observer's estimate by the GP's
+        latent variance: tau = mu + w (tau_hat - mu), w = var / (var + blend_std^2)
+        (:func:`workbench.gp.export.loop_tau_cheb`). None: the GP mean alone (the paper).
 
     Attributes
     ----------
@@ -107,13 +112,15 @@ class FrictionGP:
     """
 
     def __init__(self, kernel: str = "se", n_train: int = 300, subsample: str = "time",
-                 n_restarts: int = 2, random_state: int = 0, extrapolation_margin: float = 1.0):
+                 n_restarts: int = 2, random_state: int = 0, extrapolation_margin: float = 1.0,
+                 blend_std: float | None = None):
         self.kernel = kernel
         self.n_train = n_train
         self.subsample = subsample
         self.n_restarts = n_restarts
         self.random_state = random_state
         self.extrapolation_margin = extrapolation_margin
+        self.blend_std = blend_std
 
     # ------------------------------------------------------------------ fit
     def fit(self, X, y) -> "FrictionGP":
@@ -196,6 +203,11 @@ class FrictionGP:
                                  f"length scales, got {type(m).__name__}")
         if not (np.isfinite(m) and m >= 0):
             raise DomainError(f"extrapolation_margin = {m!r} must be a finite number >= 0")
+        b = self.blend_std
+        if b is not None and (isinstance(b, bool) or not isinstance(
+                b, (int, float, np.integer, np.floating)) or not (np.isfinite(b) and b > 0)):
+            raise DomainError(f"blend_std = {b!r} must be None or a positive finite number "
+                              "[rad/s^2]")
 
     def _bound_hits(self) -> dict[str, dict[str, Any]]:
         """Fitted hyperparameters at (within BOUND_TOL of) a bound of the search box."""
@@ -346,12 +358,15 @@ class FrictionGP:
             if self._cheb is None:
                 raise OptionError("the Chebyshev loop form cannot represent this se+basis "
                                   f"GP to {BASIS_LOOP_TOLERANCES[-1]:g} rad/s^2")
-            return DEFAULT_LOOP_FORM, self._cheb
+            return DEFAULT_LOOP_FORM, self._blended(self._cheb)
         if form is None or form == DEFAULT_LOOP_FORM:
             if not hasattr(self, "_cheb"):
                 self._cheb = chebyshev_vector(self.model_)
             if self._cheb is not None:
-                return DEFAULT_LOOP_FORM, self._cheb
+                return DEFAULT_LOOP_FORM, self._blended(self._cheb)
+            if self.blend_std is not None:
+                raise OptionError("blending needs the Chebyshev loop form, which cannot "
+                                  "represent this GP to 1e-9")
             if form is not None:
                 raise OptionError("the Chebyshev loop form cannot represent this GP to 1e-9; "
                                   "use form=('kernel', n)")
@@ -366,6 +381,37 @@ class FrictionGP:
                                   "represent this GP to 1e-9")
             return ("cheb", int(n)), v
         raise OptionError(f"unknown GP loop form {form!r}")
+
+    def blend_weight(self, X) -> np.ndarray:
+        """The blending weight var / (var + blend_std^2) at ``X`` (latent GP variance)."""
+        self._check_fitted()
+        if self.blend_std is None:
+            return np.zeros(np.size(X))
+        _mu, sd = self.predict(X, return_std=True, warn=False)
+        var = np.maximum(sd ** 2 - self.hyperparameters_["noise_std"] ** 2, 0.0)
+        return var / (var + float(self.blend_std) ** 2)
+
+    def _blended(self, vec: np.ndarray) -> np.ndarray:
+        from workbench.gp.export import CHEB_COEFFS, CHEB_HEADER, blend_coefficients
+
+        if self.blend_std is None:
+            return vec
+        if getattr(self, "_blend_key", None) != self.blend_std:
+            v = vec.copy()
+            # the weight varies near the training inputs: its own interval, the inputs
+            # widened by min(3 length scales, half their span); outside, its edge maximum
+            lo, hi = self.input_range_
+            d = min(3 * self.hyperparameters_["length_scale"], 0.5 * (hi - lo))
+            a, b = lo - d, hi + d
+            coef = blend_coefficients(self.blend_weight, a, b)
+            if coef is None:
+                raise OptionError(f"the blending weight of this GP (blend_std = "
+                                  f"{self.blend_std!r}) has no 128-term Chebyshev series to 5e-3")
+            v[CHEB_HEADER + CHEB_COEFFS:] = coef
+            v[6] = float(self.blend_weight(np.array([a, b])).max())
+            v[7], v[8] = a, b
+            self._blend_vec, self._blend_key = v, self.blend_std
+        return self._blend_vec
 
     # ------------------------------------------------------------ accuracy
     def error_vs_true(self, params, n_grid: int = 401, lo: float | None = None,

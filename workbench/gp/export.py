@@ -66,30 +66,102 @@ def loop_mean(n: int) -> ca.Function:
 
 #: Number of Chebyshev coefficients of the loop form (degree <= CHEB_COEFFS - 1).
 CHEB_COEFFS = 384
-#: Layout of the Chebyshev loop vector: [a, b, c0, c1, c_c, 1/eps, coefficients...].
-CHEB_HEADER = 6
+#: Chebyshev coefficients of the blending weight (see :func:`loop_tau_cheb`).
+WEIGHT_COEFFS = 128
+#: Layout of the Chebyshev loop vector: [a, b, c0, c1, c_c, 1/eps, w_out, a_w, b_w,
+#: K mean coefficients, WEIGHT_COEFFS weight coefficients on [a_w, b_w]].
+CHEB_HEADER = 9
+
+
+def _clenshaw(c, t, K):
+    b1, b2 = ca.SX(0), ca.SX(0)
+    for k in range(K - 1, 0, -1):
+        b1, b2 = c[k] + 2 * t * b1 - b2, b1
+    return c[0] + t * b1 - b2
+
+
+def _cheb_parts(K: int):
+    z = ca.SX.sym("z")
+    gp = ca.SX.sym("gp", CHEB_HEADER + K + WEIGHT_COEFFS)
+    a, b, c0, c1, cc, inv_eps = gp[0], gp[1], gp[2], gp[3], gp[4], gp[5]
+    t_raw = (2 * z - a - b) / (b - a)
+    t = ca.fmin(ca.fmax(t_raw, -1), 1)
+    inside = ca.fabs(t_raw) <= 1
+    series = _clenshaw(gp[CHEB_HEADER:CHEB_HEADER + K], t, K)
+    mu = c0 + c1 * z + cc * ca.tanh(z * inv_eps) + ca.if_else(inside, series, 0)
+    return z, gp, t, inside, mu
 
 
 @lru_cache(maxsize=None)
 def loop_mean_cheb(K: int = CHEB_COEFFS) -> ca.Function:
     """``gp_mean_cheb(z, gp) -> mu``: basis part plus Chebyshev series of the SE part.
 
-    ``gp`` = [a, b, c0, c1, c_c, 1/eps, ch_0 .. ch_(K-1)]: mu = c0 + c1 z +
-    c_c tanh(z / eps) + sum_k ch_k T_k(t) for t = (2 z - a - b)/(b - a) in [-1, 1], and
-    without the series outside [a, b].
+    ``gp`` = [a, b, c0, c1, c_c, 1/eps, w_out, a_w, b_w, ch_0 .. ch_(K-1), weights]:
+    mu = c0 + c1 z + c_c tanh(z / eps) + sum_k ch_k T_k(t) for
+    t = (2 z - a - b)/(b - a) in [-1, 1], and without the series outside [a, b].
     """
-    z = ca.SX.sym("z")
-    gp = ca.SX.sym("gp", CHEB_HEADER + K)
-    a, b, c0, c1, cc, inv_eps = gp[0], gp[1], gp[2], gp[3], gp[4], gp[5]
-    c = gp[CHEB_HEADER:]
-    t_raw = (2 * z - a - b) / (b - a)
-    t = ca.fmin(ca.fmax(t_raw, -1), 1)
-    b1, b2 = ca.SX(0), ca.SX(0)
-    for k in range(K - 1, 0, -1):               # Clenshaw
-        b1, b2 = c[k] + 2 * t * b1 - b2, b1
-    series = c[0] + t * b1 - b2
-    mu = c0 + c1 * z + cc * ca.tanh(z * inv_eps) + ca.if_else(ca.fabs(t_raw) <= 1, series, 0)
+    z, gp, _t, _inside, mu = _cheb_parts(K)
     return ca.Function("gp_mean_cheb", [z, gp], [mu], ["z", "gp"], ["mu"])
+
+
+@lru_cache(maxsize=None)
+def loop_tau_cheb(K: int = CHEB_COEFFS) -> ca.Function:
+    """``gp_tau_cheb(z, tau_obs, gp) -> tau``: the GP mean blended toward the observer.
+
+    tau = mu + w (tau_obs - mu) with the weight w(z) in [0, 1] a Chebyshev series of
+    :data:`WEIGHT_COEFFS` coefficients on [a_w, b_w] (clipped to [0, 1]) and ``w_out``
+    outside. All weight entries zero (the default of every GP): tau = mu exactly.
+    """
+    z, gp, _t, _inside, mu = _cheb_parts(K)
+    tau_obs = ca.SX.sym("tau_obs")
+    aw, bw = gp[7], gp[8]
+    tw_raw = (2 * z - aw - bw) / (bw - aw)
+    tw = ca.fmin(ca.fmax(tw_raw, -1), 1)
+    cw = gp[CHEB_HEADER + K:]
+    w_in = ca.fmin(ca.fmax(_clenshaw(cw, tw, WEIGHT_COEFFS), 0), 1)
+    w = ca.if_else(ca.fabs(tw_raw) <= 1, w_in, gp[6])
+    return ca.Function("gp_tau_cheb", [z, tau_obs, gp], [mu + w * (tau_obs - mu)],
+                       ["z", "tau_obs", "gp"], ["tau"])
+
+
+@lru_cache(maxsize=None)
+def loop_tau_kernel(n: int) -> ca.Function:
+    """``gp_tau(z, tau_obs, gp) -> tau``: the kernel-sum mean (no blending)."""
+    m = loop_mean(n)
+    z, tau_obs = ca.SX.sym("z"), ca.SX.sym("tau_obs")
+    gp = ca.SX.sym("gp", m.size1_in(1))
+    return ca.Function("gp_tau", [z, tau_obs, gp], [m(z, gp)], ["z", "tau_obs", "gp"], ["tau"])
+
+
+def loop_compensation(form: tuple[str, int]) -> ca.Function:
+    """``(z, tau_obs, gp) -> tau``: what GP-based compensation feeds to (37).
+
+    ``z`` is alpha_dot_hat [rad/s], ``tau_obs`` the observer's estimate [rad/s^2]; the
+    Chebyshev form may blend toward it (:func:`loop_tau_cheb`).
+    """
+    kind, n = form
+    if kind == "cheb":
+        return loop_tau_cheb(int(n))
+    if kind == "kernel":
+        return loop_tau_kernel(int(n))
+    raise OptionError(f"unknown GP loop form {form!r}; expected ('cheb', K) or ('kernel', n)")
+
+
+def blend_coefficients(weight, a: float, b: float, tol: float = 5e-3) -> np.ndarray | None:
+    """Chebyshev coefficients (:data:`WEIGHT_COEFFS`) of a weight w(z) on [a, b], or None.
+
+    ``weight`` maps z (N,) to w (N,) in [0, 1]; None when the series misses it by more
+    than ``tol`` on a 4,001-point grid (5e-3: a weight error that moves tau by at most
+    0.5 % of |tau_hat - mu|; the explicit-basis GP's weight has a tanh-sharp feature at
+    alpha_dot = 0 that 128 terms resolve only to ~2e-3).
+    """
+    from numpy.polynomial import chebyshev as C
+
+    grid = np.linspace(a, b, 4001)
+    ref = weight(grid)
+    coef = C.chebinterpolate(lambda t: weight(a + (t + 1) * (b - a) / 2), WEIGHT_COEFFS - 1)
+    err = np.abs(np.clip(C.chebval((2 * grid - a - b) / (b - a), coef), 0, 1) - ref).max()
+    return coef if err < tol else None
 
 
 def chebyshev_vector(model, tol: float = 1e-9, K: int = CHEB_COEFFS,
@@ -151,12 +223,18 @@ def chebyshev_from(se_part, Z: np.ndarray, ell: float, head: tuple[float, float,
     head : (c0, c1, c_c, 1/eps)
     empty : bool
         The SE part is identically zero (no series needed).
+
+    Returns
+    -------
+    numpy.ndarray or None
+        The loop vector with zero blending weight (see :func:`loop_tau_cheb`).
     """
     from numpy.polynomial import chebyshev as C
 
     a, b = float(Z.min() - margin * ell), float(Z.max() + margin * ell)
-    out = np.zeros(CHEB_HEADER + K)
-    out[0:CHEB_HEADER] = (a, b) + tuple(float(h) for h in head)
+    out = np.zeros(CHEB_HEADER + K + WEIGHT_COEFFS)
+    out[0:6] = (a, b) + tuple(float(h) for h in head)
+    out[7], out[8] = -1.0, 1.0            # weight interval (weights zero: no blending)
     if empty:
         return out
     grid = np.linspace(a, b, 20001)
@@ -193,10 +271,10 @@ def loop_function(form: tuple[str, int]) -> ca.Function:
 def zero_loop_vector(form: tuple[str, int]) -> np.ndarray:
     """A loop vector whose mean is 0 everywhere (no GP)."""
     kind, n = form
-    f = loop_function(form)
-    v = np.zeros(f.size1_in(1))
+    f = loop_compensation(form)
+    v = np.zeros(f.size1_in(2))
     if kind == "cheb":
-        v[0], v[1], v[5] = -1.0, 1.0, 1.0
+        v[0], v[1], v[5], v[7], v[8] = -1.0, 1.0, 1.0, -1.0, 1.0
     else:
         v[2] = 1.0
     return v
@@ -363,6 +441,8 @@ def loop_vector(model, n: int | None = None) -> np.ndarray:
     return vec
 
 
-__all__ = ["CHEB_COEFFS", "DEFAULT_LOOP_FORM", "chebyshev_from", "chebyshev_vector", "loop_function",
+__all__ = ["CHEB_COEFFS", "DEFAULT_LOOP_FORM", "WEIGHT_COEFFS", "blend_coefficients",
+           "chebyshev_from", "chebyshev_vector", "loop_compensation", "loop_tau_cheb",
+           "loop_tau_kernel", "loop_function",
            "zero_loop_vector", "exact_functions", "kernel_expr", "loop_layout",
            "loop_mean", "loop_mean_cheb", "loop_vector"]

@@ -10,6 +10,7 @@
 
 from __future__ import annotations
 
+import copy
 import math
 import time as _time
 import warnings
@@ -584,7 +585,11 @@ def reproduce(params: Parameters | None = None, seed: int = 0, n_train: int = 30
 #: observer's lag 3/|s_O|; targets from the fixed-interval smoother
 #: (:mod:`workbench.gp.smoother`), kernel (40); smoothed targets with the explicit
 #: viscous + Coulomb basis (:mod:`workbench.gp.basis`).
-PIPELINES: tuple[str, ...] = ("paper", "delay_aligned", "smoothed", "smoothed+basis")
+#: smoothed+basis+blend: the same GP, its compensation blended toward the observer's
+#: estimate by the GP variance (weight var / (var + s^2), s the RMS difference of the
+#: observer's estimate and the smoothed tau_R over the swing-up: no truth used).
+PIPELINES: tuple[str, ...] = ("paper", "delay_aligned", "smoothed", "smoothed+basis",
+                              "smoothed+basis+blend")
 #: Rows of the ablation: the pipelines, then the references: kernel (40) fitted to the
 #: true friction at the swing-up's true alpha_dot (upper bound of learning), the oracle
 #: (true tau_R in (37)), observer-based and no compensation.
@@ -616,7 +621,8 @@ def pipeline_data(pipeline: str, record, params: Parameters, smoothed=None):
 
     Returns
     -------
-    X, y : arrays (M,); kernel : str
+    X, y : arrays (M,); options : dict
+        Keyword settings of :class:`~workbench.gp.FrictionGP` (``kernel``, ``blend_std``).
 
     Raises
     ------
@@ -626,21 +632,25 @@ def pipeline_data(pipeline: str, record, params: Parameters, smoothed=None):
     from workbench.gp import observer_delay
 
     if pipeline == "paper":
-        return np.asarray(record["alpha_dot_hat"]), np.asarray(record["tau_hat"]), "se"
+        return np.asarray(record["alpha_dot_hat"]), np.asarray(record["tau_hat"]), {"kernel": "se"}
     if pipeline == "delay_aligned":
         d = int(round(observer_delay(params) / params.design["sample_time"]))
         X, y = np.asarray(record["alpha_dot_hat"]), np.asarray(record["tau_hat"])
         if len(X) - d < 3:
             raise DataError(f"{len(X)} swing-up samples are too few for a delay of {d} samples")
-        return X[:len(X) - d], y[d:], "se"
-    if pipeline in ("smoothed", "smoothed+basis"):
+        return X[:len(X) - d], y[d:], {"kernel": "se"}
+    if pipeline in ("smoothed", "smoothed+basis", "smoothed+basis+blend"):
         if smoothed is None:
             from workbench.gp.smoother import smooth_record
 
             smoothed = smooth_record(record["alpha_m"], record["x_m"], record["u"], params)[0]
-        return smoothed[:, 1], smoothed[:, 4], "se" if pipeline == "smoothed" else "se+basis"
+        opts: dict[str, Any] = {"kernel": "se" if pipeline == "smoothed" else "se+basis"}
+        if pipeline.endswith("+blend"):
+            diff = np.asarray(record["tau_hat"]) - smoothed[:, 4]
+            opts["blend_std"] = max(float(np.sqrt(np.mean(diff ** 2))), 1e-9)
+        return smoothed[:, 1], smoothed[:, 4], opts
     if pipeline == "true_curve":
-        return np.asarray(record["alpha_dot"]), np.asarray(record["tau_true"]), "se"
+        return np.asarray(record["alpha_dot"]), np.asarray(record["tau_true"]), {"kernel": "se"}
     raise OptionError(f"unknown training pipeline {pipeline!r}; expected one of "
                       f"{list(PIPELINES) + ['true_curve']}")
 
@@ -677,10 +687,10 @@ def train_pipeline(swingup_result: SimResult, params: Parameters, pipeline: str,
     if sel.sum() < 10:
         raise DataError(f"the run has {int(sel.sum())} swing-up samples, too few to learn from")
     rec = {k: v[sel] for k, v in swingup_result.record.items()}
-    X, y, kernel = pipeline_data(pipeline, rec, params,
-                                 None if smoothed is None else smoothed.states)
-    return FrictionGP(kernel=kernel, n_train=n_train, n_restarts=n_restarts,
-                      random_state=seed).fit(X, y)
+    X, y, opts = pipeline_data(pipeline, rec, params,
+                               None if smoothed is None else smoothed.states)
+    return FrictionGP(n_train=n_train, n_restarts=n_restarts, random_state=seed,
+                      **opts).fit(X, y)
 
 
 def ablation(params: Parameters | None = None, seeds=(0,), n_train: int = 300,
@@ -726,13 +736,23 @@ def ablation(params: Parameters | None = None, seeds=(0,), n_train: int = 300,
             continue
         sm = smooth_swingup(sw, prm)
         sm_info.append(sm.info)
+        sel = sw.phase < 0.5
+        rec = {k: v[sel] for k, v in sw.record.items()}
+        fitted: dict[str, Any] = {}
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")      # extrapolation is reported by the std
             for row in ABLATION_ROWS:
                 gp = None
-                if row in PIPELINES or row == "true_curve":
+                if row.endswith("+blend") and row[:-len("+blend")] in fitted:
+                    # the same GP as without blending; only its compensation differs
+                    gp = copy.deepcopy(fitted[row[:-len("+blend")]])
+                    for cached in ("_cheb", "_blend_vec", "_blend_key"):
+                        gp.__dict__.pop(cached, None)
+                    gp.blend_std = pipeline_data(row, rec, prm, sm.states)[2]["blend_std"]
+                elif row in PIPELINES or row == "true_curve":
                     gp = train_pipeline(sw, prm, row, n_train=n_train, seed=s,
                                         n_restarts=n_restarts, smoothed=sm)
+                    fitted[row] = gp
                     if gp.at_bounds_:
                         bounds[row][str(s)] = gp.at_bounds_
                 mode = "gp" if gp is not None else row

@@ -35,7 +35,7 @@ import numpy as np
 
 from workbench.design.derive import functions
 from workbench.design.swingup import SWINGUP_SETTINGS, swingup_rail
-from workbench.gp.export import DEFAULT_LOOP_FORM, loop_function
+from workbench.gp.export import DEFAULT_LOOP_FORM, loop_compensation
 from workbench.model import symbolic
 from workbench.model.compile import compiled
 from workbench.sim.controller import (
@@ -114,8 +114,8 @@ def _step_function(effect_names, gp_form, n_sub) -> ca.Function:
     p = ca.SX.sym("p", 7)
     theta = ca.SX.sym("theta", jt.size1_in(2))
     q = ca.SX.sym("q", len(SETTINGS_LAYOUT))
-    gp_fn = loop_function(tuple(gp_form))
-    gp = ca.SX.sym("gp", gp_fn.size1_in(1))
+    gp_fn = loop_compensation(tuple(gp_form))
+    gp = ca.SX.sym("gp", gp_fn.size1_in(2))
     Q = {n: q[i] for i, n in enumerate(SETTINGS_LAYOUT)}
     S = {n: s[i] for i, n in enumerate(STATE_LAYOUT)}
 
@@ -133,7 +133,7 @@ def _step_function(effect_names, gp_form, n_sub) -> ca.Function:
     al_s = ca.fmin(ca.fmax(al_w, -Q["alpha_clip"]), Q["alpha_clip"])
     # 3. disturbance sources and the filtered derivative
     tau_true = symbolic.disturbance_acceleration()(jt(X[0], X[1], theta), p)
-    tau_gp = gp_fn(xh[1], gp)
+    tau_gp = gp_fn(xh[1], xh[4], gp)     # may blend toward tau_hat
     tau = select(Q["mode"], [0, xh[4], tau_gp, tau_true])
     dtau, z_next = derivative_filter(tau, S["z_filter"], Q["Ts"], Q["Tf"])
     # 4. hand-over test (energy from the estimates) and the two laws

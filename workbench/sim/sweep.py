@@ -316,9 +316,8 @@ def sweep(params: Parameters | None = None, seed: int = 0, n_seeds: int = 3,
 
                 smoothed = smooth_record(rec["alpha_m"], rec["x_m"], rec["u"], prm)[0]
             for pl in pipelines:
-                X, y, kernel = pipeline_data(pl, rec, prm, smoothed)
-                gp = FrictionGP(kernel=kernel, n_train=n_here, n_restarts=0,
-                                random_state=s).fit(X, y)
+                X, y, opts = pipeline_data(pl, rec, prm, smoothed)
+                gp = FrictionGP(n_train=n_here, n_restarts=0, random_state=s, **opts).fit(X, y)
                 gps[gkey + (pl,)] = gp
                 info["gp_rmse:" + pl] = gp.error_vs_true(prm)["rmse"]
             gp_info[gkey] = {**info, "gp_rmse": info["gp_rmse:" + pipelines[0]]}
