@@ -536,6 +536,17 @@ def test_ablation_and_pipeline_bad_input(prm, swing):
         reproduce(prm, ablation_seeds=-1)
     with pytest.raises(InputTypeError, match="seeds must be a sequence"):
         ablation(prm, seeds=3)
+    with pytest.raises(OptionError, match="n_jobs = 0"):
+        ablation(prm, seeds=[0], n_jobs=0)
+
+
+def test_ablation_workers_give_the_serial_result(prm):
+    from workbench.sim.experiment import ablation
+
+    a = ablation(prm, seeds=[0, 1], n_train=30, n_jobs=2)
+    b = ablation(prm, seeds=[0, 1], n_train=30, n_jobs=1)
+    assert a["ablation"] == b["ablation"] and a["ablation_per_seed"] == b["ablation_per_seed"]
+    assert a["seeds"] == [0, 1] and a["ablation_spread"]["paper"]["max_tracking_error"]["n"] == 2
 
 
 def test_sweep_with_the_training_pipeline_as_a_dimension(prm, tmp_path):

@@ -78,13 +78,14 @@ class BasisGPModel:
         K = sf ** 2 * _se(x, x, ell) + (sn ** 2 + 1e-10) * np.eye(n)
         cf = cho_factor(K, lower=True, check_finite=False)
         H = basis(x, eps)
-        KiHt = cho_solve(cf, H.T, check_finite=False)
+        # one solve for [H^T, y]; K^-1 r = K^-1 y - K^-1 H^T beta
+        sol = cho_solve(cf, np.column_stack([H.T, y]), check_finite=False)
+        KiHt, Kiy = sol[:, :-1], sol[:, -1]
         A = H @ KiHt
-        Kiy = cho_solve(cf, y, check_finite=False)
         ca_ = cho_factor(A, lower=True, check_finite=False)
         beta = cho_solve(ca_, H @ Kiy, check_finite=False)
         r = y - H.T @ beta
-        Kir = cho_solve(cf, r, check_finite=False)
+        Kir = Kiy - KiHt @ beta
         ll = (-0.5 * r @ Kir - np.log(np.diag(cf[0])).sum() - np.log(np.diag(ca_[0])).sum()
               - 0.5 * (n - H.shape[0]) * np.log(2 * np.pi))
         return ll, cf, ca_, beta, Kir

@@ -26,7 +26,8 @@ Example::
 from workbench.gp import FrictionGP, train_gp
 from workbench.sim.controller import MODES
 from workbench.sim.experiment import (
-    ReproduceResult, check_seed, integration_check, loop_for, reproduce, simulate_swingup, track,
+    PIPELINES, ReproduceResult, ablation, check_seed, integration_check, loop_for,
+    realistic_sensors, reproduce, simulate_swingup, track, train_pipeline,
 )
 from workbench.sim.loop import SimResult
 from workbench.sim.planner import Move, Trajectory, paper_trajectory, plan
@@ -35,7 +36,8 @@ from workbench.sim.plots import (
 )
 from workbench.sim.sweep import DEFAULT_DIMS, SweepResult, sweep, tracking_batch
 
-__all__ = ["DEFAULT_DIMS", "FrictionGP", "MODES", "Move", "ReproduceResult", "SimResult",
+__all__ = ["DEFAULT_DIMS", "FrictionGP", "MODES", "Move", "PIPELINES", "ReproduceResult",
+           "SimResult", "ablation", "realistic_sensors", "train_pipeline",
            "SweepResult", "Trajectory", "check_seed", "integration_check", "loop_for",
            "paper_trajectory", "plan", "plot_all", "plot_disturbance_time", "plot_errors",
            "plot_gp", "plot_swingup", "plot_sweep", "plot_tracking", "reproduce",

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import copy
 import math
+import multiprocessing as mp
 import time as _time
 import warnings
 from dataclasses import dataclass, field
@@ -693,14 +694,63 @@ def train_pipeline(swingup_result: SimResult, params: Parameters, pipeline: str,
                       **opts).fit(X, y)
 
 
+_ABLATION_ARGS: tuple | None = None
+
+
+def _ablation_seed(s: int) -> dict[str, Any]:
+    """One seed of :func:`ablation` (arguments in ``_ABLATION_ARGS``; runs in a worker)."""
+    from workbench.gp.smoother import smooth_swingup
+
+    prm, traj, n_train, n_restarts = _ABLATION_ARGS
+    out: dict[str, Any] = {"rows": {}, "failed": [], "bounds": {}, "smoother": None}
+    sw = simulate_swingup(prm, seed=s)
+    if sw.status != "ok":
+        out["failed"].append({"seed": s, "row": "all",
+                              "reason": f"swing-up {sw.status}: {sw.message}"})
+        return out
+    sm = smooth_swingup(sw, prm)
+    out["smoother"] = sm.info
+    sel = sw.phase < 0.5
+    rec = {k: v[sel] for k, v in sw.record.items()}
+    fitted: dict[str, Any] = {}
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")      # extrapolation is reported by the std
+        for row in ABLATION_ROWS:
+            gp = None
+            if row.endswith("+blend") and row[:-len("+blend")] in fitted:
+                # the same GP as without blending; only its compensation differs
+                gp = copy.deepcopy(fitted[row[:-len("+blend")]])
+                for cached in ("_cheb", "_blend_vec", "_blend_key"):
+                    gp.__dict__.pop(cached, None)
+                gp.blend_std = pipeline_data(row, rec, prm, sm.states)[2]["blend_std"]
+            elif row in PIPELINES or row == "true_curve":
+                gp = train_pipeline(sw, prm, row, n_train=n_train, seed=s,
+                                    n_restarts=n_restarts, smoothed=sm)
+                fitted[row] = gp
+                if gp.at_bounds_:
+                    out["bounds"][row] = list(gp.at_bounds_)
+            mode = "gp" if gp is not None else row
+            run = track(prm, traj, compensation=mode, gp=gp, seed=s + 1)
+            if run.status != "ok":
+                out["failed"].append({"seed": s, "row": row, "reason": run.message})
+                continue
+            out["rows"][row] = {
+                "seed": s, "max_tracking_error": run.info["max_tracking_error"],
+                "rms_tracking_error": run.info["rms_tracking_error"],
+                "gp_rmse_vs_true": gp.error_vs_true(prm)["rmse"] if gp is not None else None}
+    return out
+
+
 def ablation(params: Parameters | None = None, seeds=(0,), n_train: int = 300,
-             n_restarts: int = 0, trajectory: Trajectory | None = None) -> dict[str, Any]:
+             n_restarts: int = 0, trajectory: Trajectory | None = None,
+             n_jobs: int = 2) -> dict[str, Any]:
     """What each ingredient of the GP pipeline does: every row of :data:`ABLATION_ROWS`.
 
     Per seed s: a swing-up (noise seed s), the smoother over it, one GP per pipeline
     (optimiser seed s, ``n_restarts`` restarts) and the true-curve GP, and tracking runs
     of the same trajectory with the same noise (seed s + 1) for each GP, the oracle, the
-    observer and no compensation.
+    observer and no compensation. The seeds run in ``n_jobs`` forked worker processes
+    (serially for one seed, or where fork is unavailable); the results do not depend on it.
 
     Returns
     -------
@@ -716,7 +766,7 @@ def ablation(params: Parameters | None = None, seeds=(0,), n_train: int = 300,
         a search bound, by seed); ``failed`` (seed, row, reason); ``seeds``,
         ``n_restarts``, ``runtime_s``.
     """
-    from workbench.gp.smoother import DEFAULT_Q, smooth_swingup
+    from workbench.gp.smoother import DEFAULT_Q
 
     t0 = _time.perf_counter()
     prm = _params(params)
@@ -726,44 +776,31 @@ def ablation(params: Parameters | None = None, seeds=(0,), n_train: int = 300,
     if not seeds:
         raise OptionError("ablation needs at least one seed")
     traj = paper_trajectory(prm) if trajectory is None else trajectory
+    if isinstance(n_jobs, bool) or not isinstance(n_jobs, (int, np.integer)) or n_jobs < 1:
+        raise OptionError(f"n_jobs = {n_jobs!r} must be an integer >= 1")
+    jobs = min(int(n_jobs), len(seeds))
+    global _ABLATION_ARGS
+    _ABLATION_ARGS = (prm, traj, int(n_train), int(n_restarts))
+    try:
+        if jobs > 1 and "fork" in mp.get_all_start_methods():
+            # the seeds are independent: one forked worker per core (the compiled loop and
+            # the imports are inherited, nothing is re-initialised)
+            with mp.get_context("fork").Pool(jobs) as pool:
+                results = pool.map(_ablation_seed, seeds, chunksize=1)
+        else:
+            results = [_ablation_seed(s) for s in seeds]
+    finally:
+        _ABLATION_ARGS = None
     per_seed: dict[str, list] = {r: [] for r in ABLATION_ROWS}
     failed, bounds, sm_info = [], {r: {} for r in PIPELINES + ("true_curve",)}, []
-    for s in seeds:
-        sw = simulate_swingup(prm, seed=s)
-        if sw.status != "ok":
-            failed.append({"seed": s, "row": "all", "reason": f"swing-up {sw.status}: "
-                                                              f"{sw.message}"})
-            continue
-        sm = smooth_swingup(sw, prm)
-        sm_info.append(sm.info)
-        sel = sw.phase < 0.5
-        rec = {k: v[sel] for k, v in sw.record.items()}
-        fitted: dict[str, Any] = {}
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")      # extrapolation is reported by the std
-            for row in ABLATION_ROWS:
-                gp = None
-                if row.endswith("+blend") and row[:-len("+blend")] in fitted:
-                    # the same GP as without blending; only its compensation differs
-                    gp = copy.deepcopy(fitted[row[:-len("+blend")]])
-                    for cached in ("_cheb", "_blend_vec", "_blend_key"):
-                        gp.__dict__.pop(cached, None)
-                    gp.blend_std = pipeline_data(row, rec, prm, sm.states)[2]["blend_std"]
-                elif row in PIPELINES or row == "true_curve":
-                    gp = train_pipeline(sw, prm, row, n_train=n_train, seed=s,
-                                        n_restarts=n_restarts, smoothed=sm)
-                    fitted[row] = gp
-                    if gp.at_bounds_:
-                        bounds[row][str(s)] = gp.at_bounds_
-                mode = "gp" if gp is not None else row
-                run = track(prm, traj, compensation=mode, gp=gp, seed=s + 1)
-                if run.status != "ok":
-                    failed.append({"seed": s, "row": row, "reason": run.message})
-                    continue
-                per_seed[row].append({
-                    "seed": s, "max_tracking_error": run.info["max_tracking_error"],
-                    "rms_tracking_error": run.info["rms_tracking_error"],
-                    "gp_rmse_vs_true": gp.error_vs_true(prm)["rmse"] if gp is not None else None})
+    for s, res in zip(seeds, results):
+        failed += res["failed"]
+        if res["smoother"] is not None:
+            sm_info.append(res["smoother"])
+        for row, v in res["rows"].items():
+            per_seed[row].append(v)
+        for row, hits in res["bounds"].items():
+            bounds[row][str(s)] = hits
     metrics = ("max_tracking_error", "rms_tracking_error", "gp_rmse_vs_true")
     table, spread = {}, {}
     for row, vals in per_seed.items():
