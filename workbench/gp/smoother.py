@@ -33,13 +33,15 @@ from workbench.errors import DataError, DomainError, InputTypeError
 
 #: Default process-noise intensities: q_tau [rad^2/s^5] of the disturbance random walk,
 #: q_rate_alpha [rad^2/s^3] and q_rate_x [m^2/s^3] of the rate equations' model error.
-#: q_tau = 100 lets tau_R change by sqrt(q_tau * 0.01 s) = 1 rad/s^2 in 10 ms, the size of
-#: the dry-friction step of the default rig. It was picked by the smoother's error
-#: against the true tau_R on the default rig (seed 1) among powers of ten: a tuning that
-#: looks at the truth, disclosed as such; ``workbench reproduce`` reports the error
-#: (``"smoother"``) on every seed. The innovation likelihood is no guide here: it keeps
-#: rising as q_tau falls towards 1, where the step is smeared over ~0.1 s.
-DEFAULT_Q = {"q_tau": 1e2, "q_rate_alpha": 1e-2, "q_rate_x": 1e-4}
+#: Chosen without the truth, by the innovation likelihood: the maximum of
+#: :func:`likelihood_grid` over :data:`Q_GRID` on the swing-up of seed 0, for the default
+#: sensors and for the realistic ones alike (``python -m workbench.gp.smoother`` prints
+#: the grid). The maximum sits at the grid's small corner: the measured angle pins
+#: alpha_ddot, and hence tau_R, so tightly that the random-walk prior barely matters.
+DEFAULT_Q = {"q_tau": 0.1, "q_rate_alpha": 1e-6, "q_rate_x": 1e-6}
+#: Grid of :func:`likelihood_grid` (the choice of :data:`DEFAULT_Q`).
+Q_GRID = {"q_tau": (0.1, 1.0, 10.0, 100.0), "q_rate_alpha": (1e-6, 1e-4, 1e-2),
+          "q_rate_x": (1e-6, 1e-4)}
 #: Smallest measurement variance used (a noise-free simulated sensor would make R singular).
 R_FLOOR = 1e-14
 _TAYLOR = 14
@@ -328,5 +330,46 @@ def smooth_swingup(swingup_result, params, q: dict[str, float] | None = None) ->
                           log_likelihood=ll, q=qq, info=info)
 
 
-__all__ = ["DEFAULT_Q", "R_FLOOR", "SmootherResult", "batch_solution", "discretise", "lag",
+def likelihood_grid(swingup_result, params, grid: dict[str, tuple] | None = None):
+    """Log-likelihood of the measurements and error against the truth over a q grid.
+
+    Returns
+    -------
+    list of dict
+        Per grid point: the intensities, ``log_likelihood`` and ``tau_rmse`` (against the
+        simulated truth, for information; the choice uses the likelihood only), best
+        likelihood first.
+    """
+    import itertools
+
+    grid = dict(Q_GRID if grid is None else grid)
+    names = list(DEFAULT_Q)
+    out = []
+    for vals in itertools.product(*(grid.get(n, (DEFAULT_Q[n],)) for n in names)):
+        q = dict(zip(names, vals))
+        sm = smooth_swingup(swingup_result, params, q=q)
+        out.append({**q, "log_likelihood": sm.log_likelihood,
+                    "tau_rmse": sm.info.get("tau_rmse")})
+    return sorted(out, key=lambda d: -d["log_likelihood"])
+
+
+def _main() -> int:
+    from workbench.model.params import Parameters
+    from workbench.sim.experiment import realistic_sensors, simulate_swingup
+
+    for name, prm in (("default sensors", Parameters.default()),
+                      ("realistic sensors", realistic_sensors())):
+        rows = likelihood_grid(simulate_swingup(prm, seed=0), prm)
+        print(f"{name}, seed 0: q_tau q_rate_alpha q_rate_x  log-likelihood  tau_R rmse")
+        for r in rows:
+            print(f"  {r['q_tau']:8.3g} {r['q_rate_alpha']:8.3g} {r['q_rate_x']:8.3g} "
+                  f"{r['log_likelihood']:14.1f} {r['tau_rmse']:10.4f}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(_main())
+
+
+__all__ = ["DEFAULT_Q", "Q_GRID", "likelihood_grid", "R_FLOOR", "SmootherResult", "batch_solution", "discretise", "lag",
            "measurement_covariance", "rts_smooth", "smooth_record", "smooth_swingup"]
