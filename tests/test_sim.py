@@ -547,6 +547,7 @@ def test_ablation_workers_give_the_serial_result(prm):
     b = ablation(prm, seeds=[0, 1], n_train=30, n_jobs=1)
     assert a["ablation"] == b["ablation"] and a["ablation_per_seed"] == b["ablation_per_seed"]
     assert a["seeds"] == [0, 1] and a["ablation_spread"]["paper"]["max_tracking_error"]["n"] == 2
+    assert a["failed"] == b["failed"]        # a GP without a loop form is reported, not fatal
 
 
 def test_sweep_with_the_training_pipeline_as_a_dimension(prm, tmp_path):

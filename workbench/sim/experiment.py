@@ -729,6 +729,12 @@ def _ablation_seed(s: int) -> dict[str, Any]:
                 fitted[row] = gp
                 if gp.at_bounds_:
                     out["bounds"][row] = list(gp.at_bounds_)
+            if gp is not None:
+                try:
+                    gp.loop_data()
+                except OptionError as exc:      # no loop form for this GP: say so, go on
+                    out["failed"].append({"seed": s, "row": row, "reason": str(exc)})
+                    continue
             mode = "gp" if gp is not None else row
             run = track(prm, traj, compensation=mode, gp=gp, seed=s + 1)
             if run.status != "ok":

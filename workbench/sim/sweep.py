@@ -318,8 +318,13 @@ def sweep(params: Parameters | None = None, seed: int = 0, n_seeds: int = 3,
             for pl in pipelines:
                 X, y, opts = pipeline_data(pl, rec, prm, smoothed)
                 gp = FrictionGP(n_train=n_here, n_restarts=0, random_state=s, **opts).fit(X, y)
-                gps[gkey + (pl,)] = gp
                 info["gp_rmse:" + pl] = gp.error_vs_true(prm)["rmse"]
+                try:
+                    gp.loop_data()
+                except OptionError as exc:      # no loop form: no tracking run, say why
+                    gp = None
+                    info["gp_skipped:" + pl] = f"not run ({exc})"
+                gps[gkey + (pl,)] = gp
             gp_info[gkey] = {**info, "gp_rmse": info["gp_rmse:" + pipelines[0]]}
 
     # ---- stage 3: tracking runs
@@ -372,7 +377,8 @@ def sweep(params: Parameters | None = None, seed: int = 0, n_seeds: int = 3,
                 r = tr_out.get((pt, s, mode))
                 if r is None:
                     row[f"max_{col}"] = row[f"rms_{col}"] = float("nan")
-                    status.append(f"{col}: {info.get('gp_skipped', 'not run')}")
+                    why = info.get("gp_skipped:" + mode[3:], info.get("gp_skipped", "not run"))
+                    status.append(f"{col}: {why}")
                     continue
                 R, k, msg = r
                 e = R[ki["y"]] - R[ki["y_ref"]]
