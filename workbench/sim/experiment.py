@@ -10,7 +10,9 @@
 
 from __future__ import annotations
 
+import copy
 import math
+import multiprocessing as mp
 import time as _time
 import warnings
 from dataclasses import dataclass, field
@@ -595,7 +597,11 @@ def reproduce(params: Parameters | None = None, seed: int = 0, n_train: int = 30
 #: observer's lag 3/|s_O|; targets from the fixed-interval smoother
 #: (:mod:`workbench.gp.smoother`), kernel (40); smoothed targets with the explicit
 #: viscous + Coulomb basis (:mod:`workbench.gp.basis`).
-PIPELINES: tuple[str, ...] = ("paper", "delay_aligned", "smoothed", "smoothed+basis")
+#: smoothed+basis+blend: the same GP, its compensation blended toward the observer's
+#: estimate by the GP variance (weight var / (var + s^2), s the RMS difference of the
+#: observer's estimate and the smoothed tau_R over the swing-up: no truth used).
+PIPELINES: tuple[str, ...] = ("paper", "delay_aligned", "smoothed", "smoothed+basis",
+                              "smoothed+basis+blend")
 #: Rows of the ablation: the pipelines, then the references: kernel (40) fitted to the
 #: true friction at the swing-up's true alpha_dot (upper bound of learning), the oracle
 #: (true tau_R in (37)), observer-based and no compensation.
@@ -627,7 +633,8 @@ def pipeline_data(pipeline: str, record, params: Parameters, smoothed=None):
 
     Returns
     -------
-    X, y : arrays (M,); kernel : str
+    X, y : arrays (M,); options : dict
+        Keyword settings of :class:`~workbench.gp.FrictionGP` (``kernel``, ``blend_std``).
 
     Raises
     ------
@@ -637,21 +644,25 @@ def pipeline_data(pipeline: str, record, params: Parameters, smoothed=None):
     from workbench.gp import observer_delay
 
     if pipeline == "paper":
-        return np.asarray(record["alpha_dot_hat"]), np.asarray(record["tau_hat"]), "se"
+        return np.asarray(record["alpha_dot_hat"]), np.asarray(record["tau_hat"]), {"kernel": "se"}
     if pipeline == "delay_aligned":
         d = int(round(observer_delay(params) / params.design["sample_time"]))
         X, y = np.asarray(record["alpha_dot_hat"]), np.asarray(record["tau_hat"])
         if len(X) - d < 3:
             raise DataError(f"{len(X)} swing-up samples are too few for a delay of {d} samples")
-        return X[:len(X) - d], y[d:], "se"
-    if pipeline in ("smoothed", "smoothed+basis"):
+        return X[:len(X) - d], y[d:], {"kernel": "se"}
+    if pipeline in ("smoothed", "smoothed+basis", "smoothed+basis+blend"):
         if smoothed is None:
             from workbench.gp.smoother import smooth_record
 
             smoothed = smooth_record(record["alpha_m"], record["x_m"], record["u"], params)[0]
-        return smoothed[:, 1], smoothed[:, 4], "se" if pipeline == "smoothed" else "se+basis"
+        opts: dict[str, Any] = {"kernel": "se" if pipeline == "smoothed" else "se+basis"}
+        if pipeline.endswith("+blend"):
+            diff = np.asarray(record["tau_hat"]) - smoothed[:, 4]
+            opts["blend_std"] = max(float(np.sqrt(np.mean(diff ** 2))), 1e-9)
+        return smoothed[:, 1], smoothed[:, 4], opts
     if pipeline == "true_curve":
-        return np.asarray(record["alpha_dot"]), np.asarray(record["tau_true"]), "se"
+        return np.asarray(record["alpha_dot"]), np.asarray(record["tau_true"]), {"kernel": "se"}
     raise OptionError(f"unknown training pipeline {pipeline!r}; expected one of "
                       f"{list(PIPELINES) + ['true_curve']}")
 
@@ -688,20 +699,75 @@ def train_pipeline(swingup_result: SimResult, params: Parameters, pipeline: str,
     if sel.sum() < 10:
         raise DataError(f"the run has {int(sel.sum())} swing-up samples, too few to learn from")
     rec = {k: v[sel] for k, v in swingup_result.record.items()}
-    X, y, kernel = pipeline_data(pipeline, rec, params,
-                                 None if smoothed is None else smoothed.states)
-    return FrictionGP(kernel=kernel, n_train=n_train, n_restarts=n_restarts,
-                      random_state=seed).fit(X, y)
+    X, y, opts = pipeline_data(pipeline, rec, params,
+                               None if smoothed is None else smoothed.states)
+    return FrictionGP(n_train=n_train, n_restarts=n_restarts, random_state=seed,
+                      **opts).fit(X, y)
+
+
+_ABLATION_ARGS: tuple | None = None
+
+
+def _ablation_seed(s: int) -> dict[str, Any]:
+    """One seed of :func:`ablation` (arguments in ``_ABLATION_ARGS``; runs in a worker)."""
+    from workbench.gp.smoother import smooth_swingup
+
+    prm, traj, n_train, n_restarts = _ABLATION_ARGS
+    out: dict[str, Any] = {"rows": {}, "failed": [], "bounds": {}, "smoother": None}
+    sw = simulate_swingup(prm, seed=s)
+    if sw.status != "ok":
+        out["failed"].append({"seed": s, "row": "all",
+                              "reason": f"swing-up {sw.status}: {sw.message}"})
+        return out
+    sm = smooth_swingup(sw, prm)
+    out["smoother"] = sm.info
+    sel = sw.phase < 0.5
+    rec = {k: v[sel] for k, v in sw.record.items()}
+    fitted: dict[str, Any] = {}
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")      # extrapolation is reported by the std
+        for row in ABLATION_ROWS:
+            gp = None
+            if row.endswith("+blend") and row[:-len("+blend")] in fitted:
+                # the same GP as without blending; only its compensation differs
+                gp = copy.deepcopy(fitted[row[:-len("+blend")]])
+                for cached in ("_cheb", "_blend_vec", "_blend_key"):
+                    gp.__dict__.pop(cached, None)
+                gp.blend_std = pipeline_data(row, rec, prm, sm.states)[2]["blend_std"]
+            elif row in PIPELINES or row == "true_curve":
+                gp = train_pipeline(sw, prm, row, n_train=n_train, seed=s,
+                                    n_restarts=n_restarts, smoothed=sm)
+                fitted[row] = gp
+                if gp.at_bounds_:
+                    out["bounds"][row] = list(gp.at_bounds_)
+            if gp is not None:
+                try:
+                    gp.loop_data()
+                except OptionError as exc:      # no loop form for this GP: say so, go on
+                    out["failed"].append({"seed": s, "row": row, "reason": str(exc)})
+                    continue
+            mode = "gp" if gp is not None else row
+            run = track(prm, traj, compensation=mode, gp=gp, seed=s + 1)
+            if run.status != "ok":
+                out["failed"].append({"seed": s, "row": row, "reason": run.message})
+                continue
+            out["rows"][row] = {
+                "seed": s, "max_tracking_error": run.info["max_tracking_error"],
+                "rms_tracking_error": run.info["rms_tracking_error"],
+                "gp_rmse_vs_true": gp.error_vs_true(prm)["rmse"] if gp is not None else None}
+    return out
 
 
 def ablation(params: Parameters | None = None, seeds=(0,), n_train: int = 300,
-             n_restarts: int = 0, trajectory: Trajectory | None = None) -> dict[str, Any]:
+             n_restarts: int = 0, trajectory: Trajectory | None = None,
+             n_jobs: int = 2) -> dict[str, Any]:
     """What each ingredient of the GP pipeline does: every row of :data:`ABLATION_ROWS`.
 
     Per seed s: a swing-up (noise seed s), the smoother over it, one GP per pipeline
     (optimiser seed s, ``n_restarts`` restarts) and the true-curve GP, and tracking runs
     of the same trajectory with the same noise (seed s + 1) for each GP, the oracle, the
-    observer and no compensation.
+    observer and no compensation. The seeds run in ``n_jobs`` forked worker processes
+    (serially for one seed, or where fork is unavailable); the results do not depend on it.
 
     Returns
     -------
@@ -717,7 +783,7 @@ def ablation(params: Parameters | None = None, seeds=(0,), n_train: int = 300,
         a search bound, by seed); ``failed`` (seed, row, reason); ``seeds``,
         ``n_restarts``, ``runtime_s``.
     """
-    from workbench.gp.smoother import DEFAULT_Q, smooth_swingup
+    from workbench.gp.smoother import DEFAULT_Q
 
     t0 = _time.perf_counter()
     prm = _params(params)
@@ -727,34 +793,31 @@ def ablation(params: Parameters | None = None, seeds=(0,), n_train: int = 300,
     if not seeds:
         raise OptionError("ablation needs at least one seed")
     traj = paper_trajectory(prm) if trajectory is None else trajectory
+    if isinstance(n_jobs, bool) or not isinstance(n_jobs, (int, np.integer)) or n_jobs < 1:
+        raise OptionError(f"n_jobs = {n_jobs!r} must be an integer >= 1")
+    jobs = min(int(n_jobs), len(seeds))
+    global _ABLATION_ARGS
+    _ABLATION_ARGS = (prm, traj, int(n_train), int(n_restarts))
+    try:
+        if jobs > 1 and "fork" in mp.get_all_start_methods():
+            # the seeds are independent: one forked worker per core (the compiled loop and
+            # the imports are inherited, nothing is re-initialised)
+            with mp.get_context("fork").Pool(jobs) as pool:
+                results = pool.map(_ablation_seed, seeds, chunksize=1)
+        else:
+            results = [_ablation_seed(s) for s in seeds]
+    finally:
+        _ABLATION_ARGS = None
     per_seed: dict[str, list] = {r: [] for r in ABLATION_ROWS}
     failed, bounds, sm_info = [], {r: {} for r in PIPELINES + ("true_curve",)}, []
-    for s in seeds:
-        sw = simulate_swingup(prm, seed=s)
-        if sw.status != "ok":
-            failed.append({"seed": s, "row": "all", "reason": f"swing-up {sw.status}: "
-                                                              f"{sw.message}"})
-            continue
-        sm = smooth_swingup(sw, prm)
-        sm_info.append(sm.info)
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")      # extrapolation is reported by the std
-            for row in ABLATION_ROWS:
-                gp = None
-                if row in PIPELINES or row == "true_curve":
-                    gp = train_pipeline(sw, prm, row, n_train=n_train, seed=s,
-                                        n_restarts=n_restarts, smoothed=sm)
-                    if gp.at_bounds_:
-                        bounds[row][str(s)] = gp.at_bounds_
-                mode = "gp" if gp is not None else row
-                run = track(prm, traj, compensation=mode, gp=gp, seed=s + 1)
-                if run.status != "ok":
-                    failed.append({"seed": s, "row": row, "reason": run.message})
-                    continue
-                per_seed[row].append({
-                    "seed": s, "max_tracking_error": run.info["max_tracking_error"],
-                    "rms_tracking_error": run.info["rms_tracking_error"],
-                    "gp_rmse_vs_true": gp.error_vs_true(prm)["rmse"] if gp is not None else None})
+    for s, res in zip(seeds, results):
+        failed += res["failed"]
+        if res["smoother"] is not None:
+            sm_info.append(res["smoother"])
+        for row, v in res["rows"].items():
+            per_seed[row].append(v)
+        for row, hits in res["bounds"].items():
+            bounds[row][str(s)] = hits
     metrics = ("max_tracking_error", "rms_tracking_error", "gp_rmse_vs_true")
     table, spread = {}, {}
     for row, vals in per_seed.items():
