@@ -34,23 +34,30 @@ def run_seeds(seed: int, i: int) -> tuple[np.random.Generator, int, int]:
     return rng, s_sw, s_tr
 
 
+#: GP loop form of the Monte Carlo loop: the modes "none" and "observer" never use the GP,
+#: and the smallest Chebyshev form keeps the step about 3 times shorter than the
+#: 384-coefficient default (the selector adds an exact 0 for the unused source, so the
+#: runs equal :func:`~workbench.sim.experiment.track` with the default loop; tested).
+NO_GP_FORM: tuple[str, int] = ("cheb", 2)
+
+
 @lru_cache(maxsize=None)
 def _runner(effects: tuple[str, ...], batch: int, threads: int):
     from workbench.sim.experiment import loop_for
     from workbench.sim.loop import BatchRunner
 
-    return BatchRunner(loop_for(effects), batch=batch, n_threads=threads)
+    return BatchRunner(loop_for(effects, NO_GP_FORM), batch=batch, n_threads=threads)
 
 
 def _specs(nominal: Parameters, truth: Parameters, s_sw: int, s_tr: int, mode: str, traj,
            swingup: bool):
-    from workbench.gp.export import DEFAULT_LOOP_FORM, zero_loop_vector
+    from workbench.gp.export import zero_loop_vector
     from workbench.sim.experiment import _noise, swingup_samples
     from workbench.sim.loop import STATE_LAYOUT, settings_vector
     from workbench.sim.rig import plant_vector
 
     p, th = nominal.vector(), plant_vector(truth)
-    gp = zero_loop_vector(DEFAULT_LOOP_FORM)
+    gp = zero_loop_vector(NO_GP_FORM)
     W = _noise(nominal, s_tr, len(traj.time))
     W[2:6] = traj.y_d.T
     s0 = np.zeros(len(STATE_LAYOUT))

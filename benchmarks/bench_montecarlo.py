@@ -1,0 +1,68 @@
+"""Speed of the Monte Carlo study on Dask against the thread-based tracking_batch.
+
+Measures, in this process, 12-s closed-loop tracking runs (observer-based compensation):
+
+1. baseline: :func:`workbench.sim.sweep.tracking_batch` (the runs mapped over 2 threads in
+   this process, friction varied);
+2. :func:`workbench.robust.montecarlo.montecarlo` with parameter uncertainty (a, T1 and
+   the dry friction drawn per run, tracking only) in this process, and on a local Dask
+   cluster of 1 and of 2 worker processes (wall time including the cluster's start).
+
+Prints runs/s and the ratios against the baseline, and whether the issue's target holds
+(10,000 runs in under 3 minutes on 2 cores, extrapolated from the measured rate unless
+``--runs 10000``).
+
+Run: ``python benchmarks/bench_montecarlo.py [--runs N]`` (default 1000).
+"""
+
+from __future__ import annotations
+
+import argparse
+import tomllib
+
+from workbench.model.params import Parameters
+from workbench.robust.montecarlo import montecarlo
+from workbench.sim.sweep import tracking_batch
+
+UNC = """
+[uncertainty]
+a = {normal = 0.01}
+T1 = {uniform = [0.045, 0.055]}
+[uncertainty.joint_coulomb]
+m_R0 = {normal = 0.002}
+"""
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--runs", type=int, default=1000)
+    ap.add_argument("--chunk", type=int, default=64)
+    args = ap.parse_args()
+    n = args.runs
+    nominal = Parameters.default()
+    prm = Parameters.from_mapping(tomllib.loads(UNC))
+    tracking_batch(nominal, 16, modes=("observer",))          # compile / load once
+    montecarlo(prm, runs=16, swingup=False)
+    base = tracking_batch(nominal, n, modes=("observer",), n_threads=2)
+    r_base = n / base["runtime_s"]
+    print(f"baseline tracking_batch (2 threads, this process): {n} runs in "
+          f"{base['runtime_s']:.1f} s = {r_base:.1f} runs/s")
+    rates = {}
+    for label, kw in (("in-process", {}), ("1 Dask worker", {"workers": 1}),
+                      ("2 Dask workers", {"workers": 2})):
+        mc = montecarlo(prm, runs=n, seed=0, swingup=False, chunk=args.chunk, **kw)
+        sm = mc.summary
+        rates[label] = sm["runs_per_s"]
+        print(f"montecarlo {label:15s}: {sm['runs_completed']} runs in {sm['runtime_s']:.1f} s "
+              f"= {sm['runs_per_s']:.1f} runs/s, ratio to baseline {sm['runs_per_s'] / r_base:.2f}"
+              f" ({sm['tracking_success']['successes']} completed)")
+    r2 = rates["2 Dask workers"]
+    print(f"2 workers / 1 worker: {r2 / rates['1 Dask worker']:.2f}")
+    t10k = 10000 / r2
+    print(f"10,000 runs at {r2:.1f} runs/s on 2 workers: {t10k:.0f} s "
+          f"({'meets' if t10k < 180 else 'misses'} the 180-s target"
+          f"{'' if n >= 10000 else ', extrapolated'})")
+
+
+if __name__ == "__main__":
+    main()
