@@ -100,3 +100,28 @@ def test_robustness_cli_writes_json_and_refuses_unknown_options(tmp_path, capsys
     assert "modes ['gp']" in capsys.readouterr().err
     assert main(["robustness", "--margins", "wind", "--out", str(tmp_path / "x")]) == 2
     assert "unknown margin(s) ['wind']" in capsys.readouterr().err
+
+
+def test_lag_family_is_the_closed_loop_with_a_second_order_velocity_loop(prm):
+    from workbench.robust.augmented import lag_family
+
+    # stable well inside the linearised lag margin (about 87 ms), unstable beyond it
+    for T2, stable in ((0.01, True), (0.1, False)):
+        fam = lag_family(prm, T2)
+        for alpha in (0.0, 0.7):
+            A = fam.affine([alpha])[0]
+            assert (np.max(np.linalg.eigvals(A).real) < 0) == stable
+            assert closed_loop_stable(alpha, prm, "state_feedback", T2) == stable
+            np.testing.assert_allclose(A[4, 4], -1 / T2)
+            np.testing.assert_allclose(A[1, 4], np.cos(alpha) / prm.plant["a"], rtol=1e-12)
+    with pytest.raises(DomainError, match="T2 = -0.1 s"):
+        lag_family(prm, -0.1)
+
+
+@pytest.mark.slow
+def test_lag_certificate_range_shrinks_with_the_lag(prm):
+    from workbench.robust.augmented import lag_certificate
+
+    c = lag_certificate(prm, 0.003)
+    assert c["alpha_max_with_lag"] is not None and c["shrinks"] in (True, False)
+    assert c["alpha_max_with_lag"] <= c["alpha_max_nominal"] + 1e-2

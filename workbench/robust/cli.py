@@ -32,6 +32,9 @@ def register(sub) -> None:
                    help="JSON summary (default OUT/robustness.json)")
     r.add_argument("--out", metavar="DIR", default="reports/robustness",
                    help="output directory (default reports/robustness)")
+    r.add_argument("--certify-lag", action="store_true",
+                   help="with a truth second-order velocity loop: certify the augmented "
+                        "linear family and compare the certified range (slow, minutes)")
     r.add_argument("--no-progress", action="store_true", help="no progress bar")
     r.set_defaults(func=run_robustness)
 
@@ -115,6 +118,8 @@ def robustness_lines(sm: dict) -> list[str]:
         + "; linearised observer based min " + ", ".join(
             f"{m} {1e3 * t['min']:.3g}" for m, t in dm["linearised_observer_based"].items()))
     lines.extend(sm["agreement"])
+    if "lag_certificate" in sm:
+        lines.append("certificate: " + sm["lag_certificate"]["statement"])
     return lines
 
 
@@ -128,7 +133,7 @@ def run_robustness(args) -> int:
     angles = _floats(args.angles, "--angles") if args.angles else None
     res = robustness(nom, truth, seed=args.seed, modes=_names(args.modes),
                      margins=_names(args.margins), angles=angles,
-                     progress=not args.no_progress)
+                     progress=not args.no_progress, certify_lag=args.certify_lag)
     sm = res.summary
     out = Path(args.out)
     lines = robustness_lines(sm)

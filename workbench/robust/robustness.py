@@ -161,7 +161,7 @@ def find_margin(nominal: Parameters, spec: MarginSpec, mode: str, traj, seed: in
 def robustness(nominal: Parameters | None = None, truth: Parameters | None = None,
                seed: int = 0, modes=("none", "observer"), margins=None,
                angles=None, error_factor: float = 2.0, rtol: float = 0.02,
-               progress: bool = False) -> RobustnessResult:
+               progress: bool = False, certify_lag: bool = False) -> RobustnessResult:
     """Swing-up and tracking with the truth against the nominal plant, and the margins.
 
     Parameters
@@ -183,6 +183,10 @@ def robustness(nominal: Parameters | None = None, truth: Parameters | None = Non
     error_factor, rtol : float
         Failure criterion (error above ``error_factor`` x nominal) and the bisection's
         relative tolerance.
+    certify_lag : bool
+        When the truth has ``actuator_second_order``: certify the augmented linear
+        family (:func:`workbench.robust.augmented.lag_certificate`, slow) and say
+        whether the certified range shrinks (key ``lag_certificate``).
 
     Returns
     -------
@@ -264,6 +268,10 @@ def robustness(nominal: Parameters | None = None, truth: Parameters | None = Non
         },
         "sample_time_s": Ts, "error_factor": error_factor, "seed": seed,
     }
+    if certify_lag and "actuator_second_order" in tru.effects:
+        from workbench.robust.augmented import lag_certificate
+
+        summary["lag_certificate"] = lag_certificate(nom, tru.effects["actuator_second_order"]["T2"])
     summary["agreement"] = _agreement(summary, modes, Ts)
     summary["runtime_s"] = _time.perf_counter() - t0
     return RobustnessResult(summary=summary)
