@@ -96,3 +96,18 @@ def test_data_pages(tmp_path):
     assert "Model versus measurements" in text and "joint_coulomb" in text
     n = res.title_numbers
     assert n["data1_fit_final"]["alpha"] > n["data1_fit_initial"]["alpha"]
+
+
+def test_robustness_section_when_the_truth_differs_from_the_nominal(tmp_path):
+    from workbench.model.params import Parameters
+
+    prm = Parameters.default()
+    prm.set_effect("input_delay", {"d": 0.003})
+    stages = [("parameters", rb.stage_parameters), ("robustness", rb.stage_robustness)]
+    res = rb.build_report(prm, out=tmp_path / "r.pdf", stages=stages)
+    _, text = _text(res.pdf)
+    assert "Robustness to the truth model" in text and "input_delay" in text
+    assert res.title_numbers["delay_margin_simulated_s"]["observer"] > 0
+    # no truth beyond the nominal plant: no section
+    res2 = rb.build_report(Parameters.default(), out=tmp_path / "n.pdf", stages=stages)
+    assert [s.title for s in res2.sections if "Robustness" in s.title] == []

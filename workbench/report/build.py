@@ -464,7 +464,66 @@ def stage_data(ctx: Context) -> Section:
         numbers[f"data{k + 1}_fit_initial"] = fi
         numbers[f"data{k + 1}_fit_final"] = ff
         numbers[f"data{k + 1}_missing"] = v.get("missing")
+        ctx.results["truth"] = res.params_final      # the found model: the robustness truth
     return Section("Model versus measurements", "".join(body), numbers, figures=names)
+
+
+def _truth_pair(ctx: Context):
+    """(nominal, truth) when a truth model differs from the nominal one, else None.
+
+    The truth is the model found from ``--data``; without data, a set with effects beyond
+    the joint torques (dead time, lag, limits, sensors) is the truth and the same set
+    without those effects the nominal plant.
+    """
+    from workbench.model.effects import get_effect
+
+    if "truth" in ctx.results:
+        t = ctx.results["truth"]
+        return (ctx.params, t) if t.digest() != ctx.params.digest() else None
+    extra = [n for n in ctx.params.effects if get_effect(n).entry != "joint_torque"]
+    if not extra:
+        return None
+    nom = ctx.params
+    for n in extra:
+        nom = nom.without_effect(n)
+    return nom, ctx.params
+
+
+def stage_robustness(ctx: Context) -> Section:
+    """The design on the truth plant against the nominal one, and the margins."""
+    from workbench.robust import plot_delay_margins, robustness
+
+    nom, tru = _truth_pair(ctx)
+    sm = robustness(nom, tru, seed=ctx.seed).summary
+    fname = ctx.figure(plot_delay_margins(sm), "delay_margins")
+    rows = [[k, "ok" if v["success"] else v["status"],
+             "-" if v["handover_time_s"] is None else fmt(v["handover_time_s"]),
+             fmt(v["max_abs_x"])] for k, v in sm["swingup"].items()]
+    rows += [[f"{k}, tracking {m}", v["status"], "", fmt(1e3 * v["max_tracking_error"])]
+             for k, by in sm["tracking"].items() for m, v in by.items()]
+    mrows = [[k, m, "-" if v.get("tolerated") is None else
+              ("> " if v.get("bounded") else "") + f"{fmt(v['tolerated'])} {v.get('unit', '')}",
+              "" if "truth_value" not in v else
+              f"{fmt(v['truth_value'])} ({'inside' if v['truth_inside'] else 'outside'})"]
+             for k, by in sm["margins"].items() for m, v in by.items()]
+    eff = ", ".join(f"{n} ({', '.join(f'{k} = {fmt(x)}' for k, x in vals.items())})"
+                    for n, vals in sm["truth_effects"].items())
+    body = (f"The controller and observer are designed from the nominal model; the simulated "
+            f"rig is the truth plant with the effects {tt(eff)}. Reproduce with "
+            f"{tt('workbench robustness --params NOMINAL --truth TRUTH')}.\n\n"
+            + table(["plant / run", "status", "hand-over [s]", "max |x| [m] / max |e| [mm]"],
+                    rows, None, "8pt")
+            + "\nMargins, one quantity at a time on the nominal plant (bisection in "
+              "simulation: no divergence and the max tracking error at most doubled):\n\n"
+            + table(["quantity", "compensation", "tolerated", "truth"], mrows, None, "8pt")
+            + "".join(f"\n{tt(a)}\n" for a in sm["agreement"])
+            + fig(fname, "80%", "Delay margin: linearised loops over the angle and the "
+                                "simulated margins"))
+    dm = sm["delay_margin_s"]["simulated"]
+    return Section("Robustness to the truth model", body,
+                   {"delay_margin_simulated_s": dm,
+                    "truth_swingup_success": sm["swingup"]["truth"]["success"]},
+                   figures=[fname])
 
 
 def stage_reproduction(ctx: Context, argv_hint: str) -> Section:
@@ -585,8 +644,12 @@ def build_report(params: Parameters | None = None, out: str | Path = "reports/de
         chosen = list(stages if stages is not None else DEFAULT_STAGES)
         if ctx.data and stages is None:
             chosen.append(("data", stage_data))
+        if stages is None:
+            chosen.append(("robustness", stage_robustness))   # skipped without a truth
         sections: list[Section] = []
         for name, fn in chosen:
+            if fn is stage_robustness and _truth_pair(ctx) is None:
+                continue
             ctx.progress(name)
             ts = time.perf_counter()
             try:
