@@ -294,12 +294,11 @@ def run_case(case: Case, cwd: Path) -> tuple[str, int | None, str]:
     return "unexpected", rc, last
 
 
-def ctrl_c_case(f, cwd: Path) -> tuple[str, int | None, str]:
-    """SIGINT to a running ``workbench reproduce --out NEW``: exit 130, one line, no file."""
-    out = cwd / "interrupted"
-    p = subprocess.Popen([sys.executable, "-m", "workbench.cli", "reproduce", "--out", str(out)],
+def ctrl_c_case(argv: list[str], out: Path, cwd: Path, delay: float) -> tuple[str, int | None, str]:
+    """SIGINT to a running command after ``delay`` s: exit 130, one line, nothing in ``out``."""
+    p = subprocess.Popen([sys.executable, "-m", "workbench.cli", *argv],
                          cwd=cwd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    time.sleep(8.0)
+    time.sleep(delay)
     p.send_signal(signal.SIGINT)
     try:
         so, se = p.communicate(timeout=60)
@@ -332,10 +331,17 @@ def main(argv=None) -> int:
                             "seconds": round(time.perf_counter() - t0, 2)})
             print(f"{kind:11s} exit {rc!s:4s} {case.name}: {msg[:150]}", flush=True)
         if not a.quick:
-            kind, rc, msg = ctrl_c_case(f, d)
-            results.append({"case": "Ctrl-C during reproduce", "result": kind, "exit": rc,
-                            "message": msg})
-            print(f"{kind:11s} exit {rc!s:4s} Ctrl-C during reproduce: {msg[:150]}")
+            t = np.arange(0, 30, 1e-3)
+            u = 0.2 * np.sin(2 * t)
+            long = _csv(d / "long.csv", t, u, np.cumsum(u) * 1e-3, 0.02 * np.sin(5 * t))
+            for name, argv, out, delay in (
+                    ("reproduce", ["reproduce", "--out", str(d / "int1")], d / "int1", 8.0),
+                    ("diagnose --auto", ["diagnose", str(long), "--auto", "--no-progress",
+                                         "--out", str(d / "int2")], d / "int2", 8.0)):
+                kind, rc, msg = ctrl_c_case(argv, out, d, delay)
+                results.append({"case": f"Ctrl-C during {name}", "result": kind, "exit": rc,
+                                "message": msg})
+                print(f"{kind:11s} exit {rc!s:4s} Ctrl-C during {name}: {msg[:150]}")
     counts = {k: sum(r["result"] == k for r in results)
               for k in ("clean", "traceback", "overwritten", "accepted", "unexpected")}
     print(f"\n{len(results)} cases: " + ", ".join(f"{k} {v}" for k, v in counts.items()))

@@ -641,7 +641,7 @@ def check_certificate(source, params=None) -> CheckResult:
                             f"A(alpha) rebuilt from the parameters (gamma = {gamma!r} 1/s, "
                             f"verified margin {lyap.margin:.6g} 1/s)")
         _check_fields(cert, fam, Pa, float(a_max), float(gamma), method, lyap, reasons, verified)
-    return CheckResult(not reasons, reasons, cert, lyap, verified if not reasons else verified,
+    return CheckResult(not reasons, reasons, cert, lyap, verified,
                        list(NOT_VOUCHED), pdig, plant)
 
 
