@@ -334,3 +334,19 @@ def test_duplicate_add_and_nan_messages(run_csv, capsys):
         from workbench.design import gains
         gains([0.1, float("nan")])
     assert "np.float64" not in str(exc.value)
+
+
+def test_reproduce_where_every_tracking_run_diverged_exits_1(monkeypatch, tmp_path, capsys):
+    from workbench.sim import experiment
+
+    orig = experiment.track
+
+    def diverged(*args, **kw):
+        res = orig(*args, **kw)
+        res.status, res.message, res.t_fail = "diverged", "diverged at t = 1.000 s: test", 1.0
+        return res
+    monkeypatch.setattr(experiment, "track", diverged)
+    rc = main(["reproduce", "--out", str(tmp_path / "r"), "--n-train", "50", "--no-figures",
+               "--no-integration-check"])
+    assert rc == 1
+    assert "every tracking run failed" in capsys.readouterr().out

@@ -113,6 +113,11 @@ def run_reproduce(args) -> int:
         write_json(jpath if args.json else st.path / "reproduce.json", sm)
     print("\n".join(lines))
     print(f"runtime {res.runtime_s:.2f} s; wrote {jpath}" + ("" if args.no_figures else f" and figures in {out}/"))
+    failed = [m for m in ("none", "observer", "gp") if sm["status"][m] != "ok"]
+    if len(failed) == 3:   # nothing to compare: a negative result, not a success
+        states = ", ".join(f"{m}: {sm['status'][m]}" for m in failed)
+        print(f"every tracking run failed ({states}); the comparison has no result (exit 1)")
+        return 1
     return 0
 
 
