@@ -350,3 +350,11 @@ def test_reproduce_where_every_tracking_run_diverged_exits_1(monkeypatch, tmp_pa
                "--no-integration-check"])
     assert rc == 1
     assert "every tracking run failed" in capsys.readouterr().out
+
+
+def test_messages_name_plain_numbers():
+    t = np.arange(20) * 1e-3
+    t[5] = t[4]
+    with pytest.raises(DataError, match=r"t = 0.004 then 0.004\)") as exc:
+        from_arrays(t, np.zeros(20), np.zeros(20), np.full(20, 3.0))
+    assert "np.float64" not in str(exc.value)

@@ -487,7 +487,7 @@ def from_arrays(t, u, x, alpha, source: str = "arrays", notes=None, measured=Non
     if np.any(dt <= 0):
         i = int(np.flatnonzero(dt <= 0)[0])
         raise DataError(f"{source}: time is not strictly increasing at sample {i + 1} "
-                        f"(t = {t[i]!r} then {t[i + 1]!r})")
+                        f"(t = {float(t[i])!r} then {float(t[i + 1])!r})")
     med = float(np.median(dt))
     spread = float((dt.max() - dt.min()) / med)
     if spread > UNIFORM_TOL:
