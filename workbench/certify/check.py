@@ -498,6 +498,13 @@ def check_certificate(source, params=None) -> CheckResult:
         stated range by the stated method, rebuilt from the parameters in the file, and
         every descriptive field agrees with what was proven.
     """
+    # edited files may hold numbers whose products overflow: the checks then see inf/nan
+    # and fail, which is the answer; the floating-point warnings would only be noise
+    with np.errstate(all="ignore"):
+        return _check_certificate(source, params)
+
+
+def _check_certificate(source, params=None) -> CheckResult:
     from workbench.errors import WorkbenchError
     from workbench.model.params import Parameters
 
