@@ -40,11 +40,10 @@ UNIFORM_TOL = 1e-3
 #: Smallest sample interval accepted [s]: below 10 us the record is either mislabelled
 #: (time not in seconds) or far finer than the pendulum's dynamics.
 MIN_DT = 1e-5
-#: Memory the diagnose loop needs per sample [bytes]. Measured: the free-swing excerpt
-#: grows from 179 MB (2000 samples) to 196 MB (7000) peak RSS, ~3.3 kB/sample; runs with
-#: u and x and the full candidate set reach ~9 kB/sample (1.15 M samples > 10 GB, issue
-#: 12). 10 kB is the conservative figure used for the estimate.
-BYTES_PER_SAMPLE = 10_000
+#: Memory the diagnose loop needs per sample [bytes]. ``python benchmarks/mem_diagnose.py``
+#: measures the marginal peak RSS of ``diagnose --auto`` on driven runs of 5000 and 20000
+#: samples: 10.4 kB per sample (185 -> 334 MB); 12 kB leaves a margin.
+BYTES_PER_SAMPLE = 12_000
 #: A measured |u| above this [m/s] is no carriage velocity (wrong unit or column).
 U_PLAUSIBLE = 100.0
 
