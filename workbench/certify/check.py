@@ -498,6 +498,13 @@ def check_certificate(source, params=None) -> CheckResult:
         stated range by the stated method, rebuilt from the parameters in the file, and
         every descriptive field agrees with what was proven.
     """
+    # edited files may hold numbers whose products overflow: the checks then see inf/nan
+    # and fail, which is the answer; the floating-point warnings would only be noise
+    with np.errstate(all="ignore"):
+        return _check_certificate(source, params)
+
+
+def _check_certificate(source, params=None) -> CheckResult:
     from workbench.errors import WorkbenchError
     from workbench.model.params import Parameters
 
@@ -641,7 +648,7 @@ def check_certificate(source, params=None) -> CheckResult:
                             f"A(alpha) rebuilt from the parameters (gamma = {gamma!r} 1/s, "
                             f"verified margin {lyap.margin:.6g} 1/s)")
         _check_fields(cert, fam, Pa, float(a_max), float(gamma), method, lyap, reasons, verified)
-    return CheckResult(not reasons, reasons, cert, lyap, verified if not reasons else verified,
+    return CheckResult(not reasons, reasons, cert, lyap, verified,
                        list(NOT_VOUCHED), pdig, plant)
 
 
