@@ -36,16 +36,18 @@ from typing import Any
 
 import numpy as np
 
+from workbench import __version__
 from workbench.certify.check import (
     CERTIFICATE_FORMAT, LyapunovCheck, canonical_digest, check_certificate, verify_lyapunov,
     verify_nonexistence,
 )
 from workbench.certify.family import (
-    SYSTEMS, TOL_REL, AffineFamily, default_cells, discretise, power_of_two_scaling,
-    resolve_method, scale_matrices, system_family,
+    SYSTEMS, TOL_REL, AffineFamily, default_cells, discretise, power_of_two_scaling, resolve_method,
+    scale_matrices, system_family,
 )
 from workbench.errors import DomainError, InputTypeError, OptionError
 from workbench.files import atomic_write_text, to_jsonable
+from workbench.model.params import Parameters
 
 #: Open bound of the design domain [rad] (the gains divide by cos(alpha)).
 ALPHA_LIMIT = math.pi / 2
@@ -324,8 +326,6 @@ def _check_gamma(gamma: Any) -> float:
 
 
 def _params(params):
-    from workbench.model.params import Parameters
-
     if params is None:
         return Parameters.default()
     if not isinstance(params, Parameters):
@@ -668,7 +668,6 @@ def _statement(system: str, matrix: str, at: Attempt, limit: dict) -> str:
 
 
 def _build(engine: Engine, system: str, at: Attempt, limit: dict, params) -> Certificate:
-    from workbench import __version__
     import cvxpy as cp
 
     fam = engine.family

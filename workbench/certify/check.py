@@ -36,6 +36,8 @@ from workbench.certify.family import (
     SYSTEMS, TOL_REL, AffineFamily, box_corners, chord_error_bounds, scale_matrices, system_family,
     theta_box,
 )
+from workbench.errors import WorkbenchError
+from workbench.model.params import Parameters
 
 #: Value of the ``"format"`` key of a certificate file.
 CERTIFICATE_FORMAT = "workbench-stability-certificate/1"
@@ -352,9 +354,6 @@ def check_certificate(source) -> CheckResult:
         parameter set is valid, and P > 0 and the Lyapunov inequality hold over the
         stated range by the stated method, rebuilt from the parameters in the file.
     """
-    from workbench.errors import WorkbenchError
-    from workbench.model.params import Parameters
-
     cert, reasons = _load(source)
     if cert is None:
         return CheckResult(False, reasons)

@@ -64,8 +64,14 @@ from typing import Callable
 import casadi as ca
 import numpy as np
 import sympy as sp
+from scipy.linalg import matrix_balance
 
+from workbench.design import evaluate
+from workbench.design.derive import compact_derivation
 from workbench.errors import InputTypeError, OptionError, WorkbenchError
+from workbench.model.expr import sympy_names, sympy_to_sx
+from workbench.model.params import PARAM_NAMES, Parameters
+from workbench.model.symbolic import si_expr, symbols
 
 #: Systems that can be certified: name -> (derived matrix, state names).
 SYSTEMS: dict[str, tuple[str, tuple[str, ...]]] = {
@@ -161,8 +167,6 @@ def curvature_class(i: int, j: int) -> tuple[int, str]:
 
 @lru_cache(maxsize=None)
 def _second_derivative_fn(monomials: tuple[tuple[int, int], ...]) -> ca.Function:
-    from workbench.model.symbolic import si_expr
-
     al = ca.SX.sym("alpha")
     th = [si_expr(al) ** i * ca.cos(al) ** j for i, j in monomials]
     d2 = [ca.hessian(t, al)[0] for t in th]
@@ -321,11 +325,6 @@ def make_family(A0, A=(), monomials=(), name: str = "custom") -> AffineFamily:
 @lru_cache(maxsize=None)
 def _decomposition(matrix_name: str) -> tuple[tuple[tuple[int, int], ...], ca.Function]:
     """Monomials and a CasADi function p -> (A_0, A_1, ..., A_K) of a derived matrix."""
-    from workbench.design.derive import compact_derivation
-    from workbench.model.expr import sympy_names, sympy_to_sx
-    from workbench.model.params import PARAM_NAMES
-    from workbench.model.symbolic import symbols
-
     M = compact_derivation()[matrix_name]
     names, _si = sympy_names()
     S, C = names["si_alpha"], names["cos_alpha"]
@@ -380,9 +379,6 @@ def system_family(system: str, params=None) -> AffineFamily:
     WorkbenchError
         The decomposition does not reproduce the exported CasADi function.
     """
-    from workbench.design import evaluate
-    from workbench.model.params import Parameters
-
     if system not in SYSTEMS:
         raise OptionError(f"unknown system {system!r}; expected one of {list(SYSTEMS)}")
     prm = Parameters.default() if params is None else params
@@ -408,8 +404,6 @@ def power_of_two_scaling(A: np.ndarray) -> np.ndarray:
     In z = D^-1 x the matrices become D^-1 A D; with powers of two this and D P D are
     exact in floating point.
     """
-    from scipy.linalg import matrix_balance
-
     S = np.abs(np.asarray(A)).sum(axis=0)
     S = S + np.eye(S.shape[0]) * (1e-300 + 1e-12 * S.max())  # keep zero rows balanced
     _, (d, _perm) = matrix_balance(S, permute=False, separate=True)

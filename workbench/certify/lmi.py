@@ -20,6 +20,7 @@ the same problem from constants (the benchmark's baseline).
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
 from functools import lru_cache
 
@@ -107,8 +108,6 @@ class LyapunovLMI:
 
 
 def _run(problem: cp.Problem, P, t) -> LMISolution:
-    import warnings
-
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")  # the status says it; we check P ourselves
@@ -165,8 +164,6 @@ class NonexistenceLMI:
 
     def solve(self, V, g) -> tuple[np.ndarray | None, float | None, str]:
         """Return (Z of shape (m, n, n), s, status)."""
-        import warnings
-
         for par, val in zip(self.V, V):
             par.value = val
         self.g.value = float(g)

@@ -22,6 +22,7 @@ form; :func:`raw_functions` evaluates the raw one, and the tests check that both
 
 from __future__ import annotations
 
+import hashlib
 import json
 import sys
 from dataclasses import dataclass
@@ -34,13 +35,18 @@ import sympy as sp
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import connected_components
 
+import workbench.model.expr as expr_mod
+import workbench.model.symbolic as sym_mod
+from workbench.files import atomic_write_text
+from workbench.model.compile import cache_root
 from workbench.model.expr import (
-    charpoly_coeffs, poly_coeffs_ascending, poly_from_roots, solve_affine, sx_to_sympy,
-    sympy_names, sympy_to_sx,
+    charpoly_coeffs, poly_coeffs_ascending, poly_from_roots, solve_affine, sx_to_sympy, sympy_names,
+    sympy_to_sx,
 )
 from workbench.model.params import PARAM_NAMES
-from workbench.files import atomic_write_text
-from workbench.model.symbolic import Symbols, quasi_linear_raw, substitute_angle, symbols
+from workbench.model.symbolic import (
+    Symbols, nonlinear_rhs_expr, quasi_linear_raw, rhs, substitute_angle, symbols,
+)
 
 # Measurement vector of the observer, in the column order of H_O: column 0 multiplies
 # the angle error, column 1 the position error (the layout of (26) and (30)).
@@ -197,11 +203,7 @@ def _simplify(e: sp.Basic) -> sp.Basic:
 
 def _cache_file() -> Path:
     """Cache of the simplified derivation, keyed by the source of the derivation."""
-    import hashlib
 
-    import workbench.model.expr as expr_mod
-    from workbench.model.compile import cache_root
-    import workbench.model.symbolic as sym_mod
 
     h = hashlib.sha256()
     for mod in (sys.modules[__name__], sym_mod, expr_mod):
@@ -283,8 +285,6 @@ def model_formulas() -> dict[str, object]:
         its derivative along (5) with carriage acceleration ``v`` (the corrected (43));
         ``"v"``: the unsaturated swing-up law (the corrected (44)).
     """
-    from workbench.model.symbolic import nonlinear_rhs_expr
-
     sym = symbols()
     to_sp, _ = _sympy_maps(sym)
     fe = functions()
@@ -336,8 +336,6 @@ def raw_functions() -> dict[str, ca.Function]:
 
 # ------------------------------------------------------------ energy, swing-up
 def _energy_functions(sym: Symbols) -> dict[str, ca.Function]:
-    from workbench.model.symbolic import rhs
-
     m, a, g, T1, k_E = sym.m, sym.a, sym.g, sym.T1, sym.k_E
     v = ca.SX.sym("v")            # carriage acceleration
     v_max = ca.SX.sym("v_max")

@@ -17,8 +17,8 @@ from workbench.gp.estimator import (
     KERNELS, ExtrapolationWarning, FrictionGP, make_kernel, true_friction,
 )
 from workbench.gp.export import (
-    DEFAULT_LOOP_FORM, chebyshev_vector, exact_functions, loop_function, loop_mean,
-    loop_mean_cheb, loop_vector, zero_loop_vector,
+    DEFAULT_LOOP_FORM, chebyshev_vector, exact_functions, loop_function, loop_mean, loop_mean_cheb,
+    loop_vector, zero_loop_vector,
 )
 
 
@@ -40,6 +40,8 @@ def training_data(swingup_result, delay: float = 0.0) -> tuple[np.ndarray, np.nd
     Parameters
     ----------
     swingup_result : SimResult
+        A swing-up run (any object with ``time``, ``phase`` and ``estimates``, like
+        :class:`~workbench.sim.loop.SimResult`).
     delay : float
         Pair tau_R_hat(t) with alpha_dot_hat(t - delay) [s] (0: simultaneous estimates,
         as in the paper). ``observer_delay(params)`` compensates the estimate's lag.
@@ -47,13 +49,12 @@ def training_data(swingup_result, delay: float = 0.0) -> tuple[np.ndarray, np.nd
     Raises
     ------
     InputTypeError
-        Not a :class:`~workbench.sim.loop.SimResult`, or a non-numeric ``delay``.
+        Not a run (no ``time``, ``phase``, ``estimates``), or a non-numeric ``delay``.
     DataError
         The run has no swing-up phase.
     """
-    from workbench.sim.loop import SimResult
-
-    if not isinstance(swingup_result, SimResult):
+    # duck-typed: the GP sits below the simulation and does not import it
+    if not all(hasattr(swingup_result, k) for k in ("time", "phase", "estimates")):
         raise InputTypeError(f"expected a SimResult of simulate_swingup, got "
                              f"{type(swingup_result).__name__}")
     sel = swingup_result.phase < 0.5

@@ -24,7 +24,9 @@ from typing import Any
 import numpy as np
 from threadpoolctl import threadpool_limits
 
-from workbench.errors import DataError, InputTypeError, OptionError
+from workbench.errors import DataError, DomainError, InputTypeError, OptionError, WorkbenchError
+from workbench.gp.export import DEFAULT_LOOP_FORM, chebyshev_vector, exact_functions, loop_vector
+from workbench.model import symbolic
 
 KERNELS: tuple[str, ...] = ("se", "se+linear")
 SUBSAMPLING: tuple[str, ...] = ("time", "stratified")
@@ -165,8 +167,6 @@ class FrictionGP:
         return self
 
     def _check_settings(self) -> None:
-        from workbench.errors import DomainError
-
         for name in ("n_restarts", "random_state"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, np.integer)):
@@ -239,8 +239,6 @@ class FrictionGP:
 
     def _check_fitted(self):
         if not hasattr(self, "model_"):
-            from workbench.errors import WorkbenchError
-
             raise WorkbenchError("this FrictionGP is not fitted yet; call fit(X, y) first")
 
     # -------------------------------------------------------------- predict
@@ -290,15 +288,11 @@ class FrictionGP:
     # --------------------------------------------------------------- export
     def casadi_functions(self):
         """Exact mean and variance as ``ca.Function`` (``z`` (1,) -> mu, var)."""
-        from workbench.gp.export import exact_functions
-
         self._check_fitted()
         return exact_functions(self.model_)
 
     def loop_vector(self, n: int | None = None) -> np.ndarray:
         """Parametric data of :func:`workbench.gp.export.loop_mean` (3 + 2 n,)."""
-        from workbench.gp.export import loop_vector
-
         self._check_fitted()
         return loop_vector(self.model_, n)
 
@@ -309,8 +303,6 @@ class FrictionGP:
         within 1e-9 of ``predict``); when it cannot reach that tolerance, the exact
         kernel-sum form ``("kernel", n_train_)``. A given ``form`` is honoured exactly.
         """
-        from workbench.gp.export import DEFAULT_LOOP_FORM, chebyshev_vector, loop_vector
-
         self._check_fitted()
         if form is None or form == DEFAULT_LOOP_FORM:
             if not hasattr(self, "_cheb"):
@@ -371,8 +363,6 @@ def true_friction(params, alpha_dot) -> np.ndarray:
     Evaluates :func:`workbench.model.symbolic.joint_torque` (at alpha = 0; the built-in
     effects do not depend on alpha).
     """
-    from workbench.model import symbolic
-
     if not hasattr(params, "effects"):
         raise InputTypeError(f"params must be a Parameters set, got {type(params).__name__}")
     jt = symbolic.joint_torque(tuple(params.effects))

@@ -29,6 +29,9 @@ from functools import lru_cache
 
 import casadi as ca
 import numpy as np
+from numpy.polynomial import chebyshev as C
+from scipy.linalg import solve_triangular
+from threadpoolctl import threadpool_limits
 
 from workbench.errors import OptionError
 
@@ -105,9 +108,6 @@ def chebyshev_vector(model, tol: float = 1e-9, K: int = CHEB_COEFFS,
     margin : float
         Interval half-margin in length scales beyond the training inputs.
     """
-    from numpy.polynomial import chebyshev as C
-    from threadpoolctl import threadpool_limits
-
     with threadpool_limits(1):
         return _chebyshev_vector(model, tol, K, margin, C)
 
@@ -221,8 +221,6 @@ def exact_functions(model) -> tuple[ca.Function, ca.Function]:
         ``predict(return_std=True)`` gives it (including the WhiteKernel noise level
         if the kernel has one).
     """
-    from scipy.linalg import solve_triangular
-
     Z = np.asarray(model.X_train_, dtype=float)
     d = Z.shape[1]
     z = ca.SX.sym("z", d)

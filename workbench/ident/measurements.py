@@ -30,6 +30,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+import scipy.io as sio
 
 from workbench.errors import DataError, InputTypeError, OptionError
 
@@ -201,8 +202,6 @@ def _read_csv(path: Path) -> dict[str, np.ndarray]:
 
 
 def _read_mat(path: Path):
-    import scipy.io as sio
-
     try:
         return sio.loadmat(str(path), squeeze_me=True, struct_as_record=False)
     except (ValueError, NotImplementedError, OSError) as exc:

@@ -24,11 +24,14 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+from tqdm import tqdm
 
 from workbench.errors import ParameterError, SolverError
 from workbench.files import format_table
 from workbench.ident.measurements import Measurement
+from workbench.ident.model import pendulum_model
 from workbench.ident.problem import FitProblem, FitResult
+from workbench.ident.residuals import noise_level, residual_analysis
 from workbench.model.effects import effect_names, get_effect
 from workbench.model.params import Parameters
 
@@ -198,7 +201,6 @@ def fit_candidate(meas: Measurement, params: Parameters, base: FitResult, effect
 
 
 def _layout_of(fit: FitResult, params: Parameters):
-    from workbench.ident.model import pendulum_model
     return pendulum_model(fit.effects).theta_layout
 
 
@@ -256,8 +258,6 @@ def rank_effects(meas: Measurement, params: Parameters, candidates=None, refit=(
     -------
     Ranking
     """
-    from workbench.ident.residuals import residual_analysis
-
     refit = list(refit)
     if base is None or weights is None:
         base, weights, prob0 = fit_base(meas, params, refit=refit, horizon=horizon)
@@ -275,7 +275,6 @@ def rank_effects(meas: Measurement, params: Parameters, candidates=None, refit=(
     ranked, skipped = [], []
     it = candidates
     if progress:
-        from tqdm import tqdm
         it = tqdm(candidates, desc="candidates", unit="effect", leave=False)
     for c in it:
         if progress:
@@ -369,8 +368,6 @@ def fit_base(meas: Measurement, params: Parameters, refit=(), horizon=None, max_
     weights : dict of str to float
     problem : FitProblem
     """
-    from workbench.ident.residuals import noise_level
-
     prob = FitProblem(meas, params, horizon=horizon)
     names = prob.x0_names() + list(refit)
     fr = prob.fit(names, max_nfev=max_nfev)

@@ -16,6 +16,7 @@ import numpy as np
 
 from workbench.errors import ParameterError
 from workbench.files import format_table
+from workbench.ident.compare import compare
 from workbench.ident.measurements import Measurement
 from workbench.ident.problem import FitProblem, FitResult
 from workbench.model.effects import get_effect
@@ -204,7 +205,5 @@ class GreyBoxEstimator:
 
     def score(self, meas: Measurement) -> float:
         """Mean fit percent of the fitted model on ``meas`` (simulation)."""
-        from workbench.ident.compare import compare
-
         c = compare(meas, self.params_, horizon=self.horizon)
         return float(sum(c.fit_percent.values()) / len(c.fit_percent))

@@ -22,6 +22,7 @@ import numpy as np
 from scipy.signal import savgol_filter
 
 from workbench.errors import InputTypeError, OptionError, ParameterError, SolverError
+from workbench.ident.measurements import from_arrays
 from workbench.ident.model import GreyBoxModel, pendulum_model
 from workbench.model.params import Parameters
 from workbench.model.symbolic import effect_vector
@@ -337,8 +338,6 @@ def synthetic_run(params: Parameters, t: np.ndarray, u: np.ndarray, x0, seed: in
     -------
     Measurement
     """
-    from workbench.ident.measurements import from_arrays
-
     model = pendulum_model(list(params.effects))
     dt = float(t[1] - t[0])
     sim = Simulator(model, dt, n_sub=n_sub)

@@ -21,7 +21,32 @@ from typing import ClassVar
 import casadi as ca
 
 from workbench.errors import ParameterError
-from workbench.model.params import EffectParamSpec
+
+
+@dataclass(frozen=True)
+class EffectParamSpec:
+    """Schema of one parameter of a physical effect.
+
+    Attributes
+    ----------
+    name : str
+        Key inside the ``[effects.<effect>]`` table.
+    default : float
+        Value used when the effect is added without a value.
+    unit : str
+        SI unit.
+    lower, upper : float
+        Admissible interval (closed).
+    meaning : str
+        One line.
+    """
+
+    name: str
+    default: float
+    unit: str
+    lower: float
+    upper: float
+    meaning: str
 
 
 # Entry points where an effect enters the model (see Effect):
@@ -406,7 +431,7 @@ def joint_torque_effect(name: str, meaning: str, params, null=None, start=None):
 
     Examples
     --------
-    >>> from workbench.model.params import EffectParamSpec
+    >>> from workbench.model.effects import EffectParamSpec
     >>> @joint_torque_effect("joint_cubic", "cubic damping, tau = c3 alpha_dot^3",
     ...                      [EffectParamSpec("c3", 0.0, "N m s^3", 0.0, 1.0, "coefficient")],
     ...                      null={"c3": 0.0})

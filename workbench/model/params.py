@@ -28,6 +28,9 @@ import numpy as np
 
 from workbench.errors import InputTypeError, ParameterError
 from workbench.files import atomic_write_bytes, atomic_write_text  # noqa: F401  (old home)
+from workbench.model.effects import (  # noqa: F401  (EffectParamSpec: old home)
+    EffectParamSpec, get_effect,
+)
 
 # Order of the numeric parameter vector ``p`` that every CasADi function takes.
 PARAM_NAMES: tuple[str, ...] = ("g", "a", "m", "T1", "s_R", "s_O", "k_E")
@@ -146,32 +149,6 @@ FIELDS: tuple[FieldSpec, ...] = (
 )
 
 SECTIONS: tuple[str, ...] = ("plant", "design", "sim")
-
-
-@dataclass(frozen=True)
-class EffectParamSpec:
-    """Schema of one parameter of a physical effect.
-
-    Attributes
-    ----------
-    name : str
-        Key inside the ``[effects.<effect>]`` table.
-    default : float
-        Value used when the effect is added without a value.
-    unit : str
-        SI unit.
-    lower, upper : float
-        Admissible interval (closed).
-    meaning : str
-        One line.
-    """
-
-    name: str
-    default: float
-    unit: str
-    lower: float
-    upper: float
-    meaning: str
 
 
 def _default_effects() -> dict[str, dict[str, float]]:
@@ -316,8 +293,6 @@ class Parameters:
         ParameterError
             Unknown effect, unknown parameter, bad type or value out of bounds.
         """
-        from workbench.model.effects import get_effect
-
         eff = get_effect(name)
         values = {} if values is None else values
         if not isinstance(values, Mapping):
@@ -376,8 +351,6 @@ class Parameters:
                 f"than plant.T1 = {self.plant['T1']!r} s for the digital loop to track (3)")
 
     def _check_effect(self, name: str) -> None:
-        from workbench.model.effects import get_effect
-
         eff = get_effect(name)
         for ps in eff.params:
             val = self.effects[name].get(ps.name)
@@ -430,8 +403,6 @@ class Parameters:
 
     def to_toml(self, comments: bool = True) -> str:
         """The set as TOML text, with units and meanings as comments."""
-        from workbench.model.effects import get_effect
-
         lines = []
         if comments:
             lines += ["# Pendulum workbench parameter set (units in the comments).",
@@ -471,8 +442,6 @@ class Parameters:
 
     def table(self) -> list[dict[str, str]]:
         """Rows for a human-readable table: name, value, unit, source, meaning."""
-        from workbench.model.effects import get_effect
-
         rows = []
         for f in FIELDS:
             key = f"{f.section}.{f.key}"

@@ -33,6 +33,8 @@ from functools import lru_cache
 
 import casadi as ca
 
+from workbench.errors import ParameterError
+from workbench.model.effects import get_effect
 from workbench.model.params import PARAM_NAMES
 
 STATE_NAMES: tuple[str, ...] = ("alpha", "alpha_dot", "x", "x_dot")
@@ -176,15 +178,11 @@ def disturbance_acceleration() -> ca.Function:
 
 def effect_vector_layout(effects: dict[str, dict[str, float]]) -> list[tuple[str, str]]:
     """Order of the effect-parameter vector ``theta``: (effect, parameter) pairs."""
-    from workbench.model.effects import get_effect
-
     return [(name, ps.name) for name in effects for ps in get_effect(name).params]
 
 
 @lru_cache(maxsize=None)
 def _joint_torque_cached(names: tuple[str, ...]) -> ca.Function:
-    from workbench.model.effects import get_effect
-
     s = symbols()
     layout = [(n, ps.name) for n in names for ps in get_effect(n).params]
     theta = ca.SX.sym("theta", len(layout))
@@ -212,9 +210,6 @@ def joint_torque(effect_names) -> ca.Function:
 
 @lru_cache(maxsize=None)
 def _plant_rhs_cached(names: tuple[str, ...]) -> ca.Function:
-    from workbench.errors import ParameterError
-    from workbench.model.effects import get_effect
-
     other = [(n, get_effect(n).entry) for n in names if get_effect(n).entry != "joint_torque"]
     if other:
         # never drop an effect silently: the four-state rig has no place for these

@@ -5,7 +5,8 @@ from __future__ import annotations
 from pathlib import Path
 
 from workbench.clitools import add_params_arg, format_table, load, write_json
-from workbench.files import save_figure, save_figures
+from workbench.errors import OptionError
+from workbench.files import atomic_write_text, save_figure, save_figures
 
 
 def register(sub) -> None:
@@ -95,8 +96,6 @@ def run_reproduce(args) -> int:
     if not args.no_figures:
         figs = save_figures(plot_all(res), out)
         sm["figures"] = {k: str(v) for k, v in figs.items()}
-    from workbench.model.params import atomic_write_text
-
     atomic_write_text(out / "comparison.txt", "\n".join(lines) + "\n")
     sm["runtime_s"] = res.runtime_s
     jpath = Path(args.json) if args.json else out / "reproduce.json"
@@ -107,8 +106,6 @@ def run_reproduce(args) -> int:
 
 
 def run_sweep(args) -> int:
-    from workbench.errors import OptionError
-    from workbench.model.params import atomic_write_text
     from workbench.sim.plots import plot_sweep
     from workbench.sim.sweep import DEFAULT_DIMS, sweep
 

@@ -19,7 +19,9 @@ from typing import Any
 
 import numpy as np
 
+from workbench.design.derive import functions
 from workbench.errors import DomainError, InputTypeError, OptionError
+from workbench.gp import ExtrapolationWarning, FrictionGP, observer_delay, train_gp
 from workbench.gp.export import DEFAULT_LOOP_FORM, zero_loop_vector
 from workbench.model import symbolic
 from workbench.model.params import Parameters
@@ -28,6 +30,7 @@ from workbench.sim.loop import (
     RECORD_LAYOUT, SETTINGS_LAYOUT, STATE_LAYOUT, ClosedLoop, SimResult, settings_vector,
 )
 from workbench.sim.planner import Trajectory, paper_trajectory
+from workbench.sim.rig import check_count, step_error
 
 _RI = {n: i for i, n in enumerate(RECORD_LAYOUT)}
 
@@ -74,8 +77,6 @@ def loop_for(effect_names, gp_form: tuple[str, int] = DEFAULT_LOOP_FORM,
     Every compensation mode of a truth model uses this one object (the mode is an input
     of its step function); with the default Chebyshev form so does every GP.
     """
-    from workbench.sim.rig import check_count
-
     return _loop_for(tuple(effect_names), (str(gp_form[0]), int(gp_form[1])),
                      check_count(n_sub, "n_sub"))
 
@@ -86,8 +87,6 @@ def _loop_for(effect_names, gp_form, n_sub) -> ClosedLoop:
 
 
 def _gp_data(gp, compensation: str) -> tuple[tuple[str, int], np.ndarray]:
-    from workbench.gp import FrictionGP
-
     if gp is None:
         if compensation == "gp":
             raise OptionError("compensation='gp' needs a trained GP: pass gp=train_gp(...)")
@@ -213,8 +212,6 @@ def simulate_swingup(params: Parameters | None = None, seed: int = 0, duration: 
 
 def _swingup_info(prm: Parameters, res: SimResult) -> None:
     """Hand-over time, rail use, input at the hand-over and the energy budget."""
-    from workbench.design.derive import functions
-
     sw = np.flatnonzero(res.record["switch"] > 0.5)
     half = prm.plant["rail_length"] / 2
     info = res.info
@@ -348,8 +345,6 @@ def track(params: Parameters | None = None, trajectory: Trajectory | None = None
 
 
 def _gp_extrapolation(gp, res: SimResult) -> None:
-    from workbench.gp import ExtrapolationWarning
-
     ad = res.estimates[:, 1]
     dist = gp.distance_outside(ad)
     k = int(np.argmax(dist))
@@ -443,8 +438,6 @@ def reproduce(params: Parameters | None = None, seed: int = 0, n_train: int = 30
         (``n_train``, ``hyperparameters``, ``rmse_vs_true``, ...), ``seed``,
         ``runtime_s`` and more.
     """
-    from workbench.gp import observer_delay, train_gp
-
     t_start = _time.perf_counter()
     prm = _params(params)
     seed = check_seed(seed)
@@ -567,8 +560,6 @@ def integration_check(params: Parameters, run: SimResult, trajectory: Trajectory
         ``max_error_diff`` (difference of the max tracking error) [m],
         ``cvodes_step_error`` (max abs error per state over the sampled steps).
     """
-    from workbench.sim.rig import step_error
-
     n_sub = int(run.info["n_sub"])
     form = tuple(run.info["gp_form"])
     vm = ClosedLoop(tuple(params.effects), gp_form=form, n_sub=n_sub * factor, compile_=False)

@@ -35,12 +35,11 @@ import numpy as np
 
 from workbench.design.derive import functions
 from workbench.design.swingup import SWINGUP_SETTINGS, swingup_rail
+from workbench.errors import DomainError, InputTypeError, OptionError, SolverError
 from workbench.gp.export import DEFAULT_LOOP_FORM, loop_function
 from workbench.model import symbolic
 from workbench.model.compile import compiled
-from workbench.sim.controller import (
-    MODES, derivative_filter, select, tracking_law, wrap_angle,
-)
+from workbench.sim.controller import MODES, derivative_filter, select, tracking_law, wrap_angle
 from workbench.sim.observer import observer_step
 from workbench.sim.planner import smoothstep
 from workbench.sim.rig import check_count, plant_step, quantise
@@ -195,8 +194,6 @@ def chunk_function(effect_names: tuple[str, ...], gp_form: tuple[str, int], n_su
 
 @lru_cache(maxsize=None)
 def _chunk_function(effect_names, gp_form, n_sub, chunk, compile_, method) -> ca.Function:
-    from workbench.errors import OptionError
-
     step = step_function(effect_names, gp_form, n_sub)
     s0 = ca.MX.sym("s0", step.size1_in(0))
     W = ca.MX.sym("W", step.size1_in(1), chunk)
@@ -514,8 +511,6 @@ OVERRIDE_RANGES: dict[str, Any] = {
 
 
 def _check_override(key: str, value: Any) -> float:
-    from workbench.errors import DomainError, InputTypeError
-
     if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
         raise InputTypeError(f"loop setting {key} = {value!r} must be a real number, got "
                              f"{type(value).__name__}")
@@ -554,8 +549,6 @@ def settings_vector(params, mode: str, /, **overrides: float) -> np.ndarray:
     DomainError
         An override outside its range (:data:`OVERRIDE_RANGES`), e.g. ``blend_time=-1``.
     """
-    from workbench.errors import OptionError
-
     if mode not in MODES:
         raise OptionError(f"unknown compensation mode {mode!r}; expected one of {list(MODES)}")
     d, pl, sm = params.design, params.plant, params.sim

@@ -24,15 +24,18 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+from tqdm.auto import tqdm
 
 from workbench.errors import DomainError, InputTypeError, OptionError
 from workbench.files import format_table
+from workbench.gp import FrictionGP
 from workbench.gp.export import DEFAULT_LOOP_FORM, zero_loop_vector
 from workbench.model import symbolic
 from workbench.model.params import Parameters
-from workbench.sim.experiment import check_seed
+from workbench.sim.experiment import _noise as noise, check_seed, swingup_samples
 from workbench.sim.loop import STATE_LAYOUT, BatchRunner, ClosedLoop, settings_vector
 from workbench.sim.planner import paper_trajectory
+from workbench.sim.rig import check_count
 
 DEFAULT_DIMS: dict[str, tuple[float, ...]] = {
     "friction_scale": (0.25, 0.5, 1.0, 2.0, 4.0),
@@ -197,10 +200,6 @@ def sweep(params: Parameters | None = None, seed: int = 0, n_seeds: int = 3,
     -------
     SweepResult
     """
-    from tqdm.auto import tqdm
-
-    from workbench.gp import FrictionGP
-
     t0 = _time.perf_counter()
     prm0 = Parameters.default() if params is None else params
     if not isinstance(prm0, Parameters):
@@ -356,14 +355,10 @@ def sweep(params: Parameters | None = None, seed: int = 0, n_seeds: int = 3,
 
 
 def _noise(prm: Parameters, seed: int, n: int) -> np.ndarray:
-    from workbench.sim.experiment import _noise as noise
-
     return noise(prm, seed, n)
 
 
 def _swingup_spec(prm: Parameters, seed: int, duration: float) -> dict:
-    from workbench.sim.experiment import swingup_samples
-
     n = swingup_samples(duration, prm.design["sample_time"])
     s0 = np.zeros(len(STATE_LAYOUT))
     s0[STATE_LAYOUT.index("alpha")] = -math.pi
@@ -400,8 +395,6 @@ def tracking_batch(params: Parameters, n_runs: int, gp=None, seed: int = 0,
         (of the friction factors; run i has noise seed ``seed + i``),
         ``friction_factors`` (array, per run) and ``modes`` (per run).
     """
-    from workbench.sim.rig import check_count
-
     t0 = _time.perf_counter()
     seed = check_seed(seed)
     n_runs = check_count(n_runs, "n_runs")

@@ -23,7 +23,7 @@ from typing import Any, Callable
 
 import numpy as np
 
-from workbench.design import derive
+from workbench.design import derive, evaluate, functions
 from workbench.design.derive import H_O_ENTRIES, model_formulas
 from workbench.errors import OptionError
 from workbench.model.params import PARAM_NAMES, Parameters
@@ -442,8 +442,6 @@ def _check_poles_16(T, ctx, alpha, prm) -> AuditEntry:
 
 
 def _check_18(base: Parameters) -> AuditEntry:
-    from workbench.design import evaluate
-
     al = np.linspace(-(math.pi / 2 - 1e-3), math.pi / 2 - 1e-3, 1001)
     A_R = evaluate("A_R", al, base)
     lam = np.array([np.linalg.eigvalsh(M + M.T).max() for M in A_R])
@@ -609,8 +607,6 @@ def _check_30(fn, ctx, alpha, prm) -> AuditEntry:
 
 
 def _check_energy(T, prm, rng) -> list[AuditEntry]:
-    from workbench.design import functions
-
     f = functions()
     n = prm["g"].size
     st = _states(rng, n, prm)

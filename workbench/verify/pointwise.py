@@ -34,6 +34,7 @@ import numpy as np
 from workbench.design import ALPHA_LIMIT, evaluate, gains
 from workbench.errors import OptionError
 from workbench.model.params import Parameters
+from workbench.model.symbolic import quasi_linear
 
 EPS = np.finfo(float).eps
 
@@ -204,8 +205,6 @@ def verify(params: Parameters | None = None, alpha: np.ndarray | None = None,
     A_R = evaluate("A_R", al, prm)
     A_O = evaluate("A_O", al, prm)
     A_Ocl = evaluate("A_Ocl", al, prm)
-    from workbench.model.symbolic import quasi_linear
-
     p = prm.vector()
     C_O = np.zeros((2, 5))
     C_O[0, 0] = C_O[1, 2] = 1.0

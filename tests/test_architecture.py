@@ -1,0 +1,204 @@
+"""The import contract: no cycle, no upward import, no function-level import of cheap code.
+
+The allowed dependencies are read from the README's architecture section (the table
+"package | may import"), so the README and the imports cannot drift apart.
+"""
+
+from __future__ import annotations
+
+import ast
+import re
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+PKG = ROOT / "workbench"
+
+# below every package: leaf modules any layer may import
+BASE = {"workbench", "workbench.errors", "workbench.files", "workbench.plotting"}
+# above every package: the command layer (console script, argument helpers, each cli.py)
+COMMAND = {"workbench.cli", "workbench.clitools"}
+# third-party packages imported inside functions because they are heavy (import time
+# 0.3-1 s: sympy, cvxpy, matplotlib, scikit-learn, typst) or optional (the test extras)
+HEAVY = {"sympy", "cvxpy", "typst", "matplotlib", "sklearn", "jupytext", "nbclient",
+         "nbconvert"}
+# workbench modules that exist to carry a heavy dependency: the SDPs (cvxpy), imported
+# lazily so that the solver-free checker works without cvxpy
+CARRIERS = {"workbench.certify.lmi"}
+
+
+def modules() -> dict[str, Path]:
+    out = {}
+    for p in sorted(PKG.rglob("*.py")):
+        parts = list(p.relative_to(ROOT).with_suffix("").parts)
+        if parts[-1] == "__init__":
+            parts = parts[:-1]
+        out[".".join(parts)] = p
+    return out
+
+
+MODULES = modules()
+
+
+def is_command(mod: str) -> bool:
+    return mod in COMMAND or mod.endswith(".cli")
+
+
+def package(mod: str) -> str:
+    """``workbench.sim.loop`` -> ``sim``; base and command modules -> their own name."""
+    if mod in BASE or is_command(mod):
+        return mod
+    return mod.split(".")[1]
+
+
+def imports(path: Path, known=MODULES):
+    """(target, line, function-level?) for every import of ``path``; workbench targets
+    resolved to the module named (``from a import b``: ``a.b`` when that is a module)."""
+    tree = ast.parse(path.read_text())
+    top = {id(n) for n in tree.body}
+    for node in tree.body:          # imports under a top-level if/try are module-level too
+        if isinstance(node, (ast.If, ast.Try)):
+            top |= {id(n) for n in ast.walk(node)}
+    for n in ast.walk(tree):
+        if isinstance(n, ast.Import):
+            targets = [a.name for a in n.names]
+        elif isinstance(n, ast.ImportFrom) and n.level == 0 and n.module:
+            if n.module == "__future__":
+                continue
+            targets = [f"{n.module}.{a.name}" if f"{n.module}.{a.name}" in known else n.module
+                       for a in n.names]
+        else:
+            continue
+        for t in dict.fromkeys(targets):
+            yield t, n.lineno, id(n) not in top
+
+
+def graph(known=MODULES) -> dict[str, set[str]]:
+    g = {m: set() for m in known}
+    for m, p in known.items():
+        for t, _, _ in imports(p, known):
+            if t.split(".")[0] == "workbench" and t != m:
+                while t not in known:
+                    t = t.rpartition(".")[0]
+                if t != m:
+                    g[m].add(t)
+    return g
+
+
+def cycles(g: dict[str, set[str]]) -> list[list[str]]:
+    """Strongly connected components with more than one module (Tarjan)."""
+    index, low, stack, on, out = {}, {}, [], set(), []
+
+    def visit(v):
+        index[v] = low[v] = len(index)
+        stack.append(v)
+        on.add(v)
+        for w in sorted(g.get(v, ())):
+            if w not in index:
+                visit(w)
+                low[v] = min(low[v], low[w])
+            elif w in on:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            comp = []
+            while True:
+                w = stack.pop()
+                on.discard(w)
+                comp.append(w)
+                if w == v:
+                    break
+            if len(comp) > 1:
+                out.append(sorted(comp))
+
+    for v in sorted(g):
+        if v not in index:
+            visit(v)
+    return out
+
+
+def readme_layers() -> dict[str, set[str]]:
+    """The README's table ``| `pkg` | `dep`, `dep` |`` under "may import"."""
+    text = (ROOT / "README.md").read_text()
+    m = re.search(r"\| package \| may import[^\n]*\n\|[- |]+\n((?:\|[^\n]*\n)+)", text)
+    assert m, "README.md has no 'package | may import' table in its architecture section"
+    layers = {}
+    for row in m.group(1).strip().splitlines():
+        name, deps = [c.strip() for c in row.strip("|").split("|")[:2]]
+        layers[name.strip("`/").removeprefix("workbench/")] = set(re.findall(r"`(\w+)`", deps))
+    return layers
+
+
+def upward(g: dict[str, set[str]], layers: dict[str, set[str]]) -> list[str]:
+    bad = []
+    for m, deps in sorted(g.items()):
+        for d in sorted(deps):
+            if d in BASE:
+                continue
+            if is_command(d) and not is_command(m):
+                bad.append(f"{m} imports the command layer ({d})")
+                continue
+            if is_command(m) or m in BASE and d in BASE:
+                continue
+            if m in BASE:
+                bad.append(f"{m} (a leaf) imports {d}")
+                continue
+            pm, pd = package(m), package(d)
+            if pm != pd and pd not in layers.get(pm, set()):
+                bad.append(f"{m} imports {d}: {pm} may import {sorted(layers.get(pm, ()))}")
+    return bad
+
+
+def test_no_import_cycle():
+    assert cycles(graph()) == []
+
+
+def test_no_cycle_between_packages():
+    pkgs: dict[str, set[str]] = {}
+    for m, deps in graph().items():
+        if m in BASE or is_command(m):
+            continue
+        pkgs.setdefault(package(m), set()).update(
+            package(d) for d in deps if d not in BASE and not is_command(d))
+    assert cycles({k: v - {k} for k, v in pkgs.items()}) == []
+
+
+def test_no_upward_import():
+    layers = readme_layers()
+    assert set(layers) == {package(m) for m in MODULES if m not in BASE and not is_command(m)}
+    assert upward(graph(), layers) == []
+
+
+def test_function_level_imports_only_for_heavy_dependencies():
+    bad = []
+    for m, p in MODULES.items():
+        for t, line, local in imports(p):
+            if not local or t.split(".")[0] in HEAVY or t in CARRIERS:
+                continue
+            # a command module imports its own package's code when the command runs:
+            # `workbench --help` stays fast
+            if (m.endswith(".cli") and t.startswith("workbench.") and t not in BASE
+                    and package(t) == package(m.removesuffix(".cli") + ".x")):
+                continue
+            bad.append(f"{p.relative_to(ROOT)}:{line} imports {t} inside a function")
+    assert bad == []
+
+
+@pytest.mark.parametrize("edges, expected", [
+    ({"a": {"b"}, "b": {"a"}}, [["a", "b"]]),
+    ({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}, [["a", "b", "c"]]),
+    ({"a": {"b"}, "b": set()}, []),
+])
+def test_cycle_finder_finds_cycles(edges, expected):
+    assert cycles(edges) == expected
+
+
+def test_upward_imports_are_found():
+    layers = {"model": set(), "design": {"model"}, "sim": {"model", "design"}}
+    g = {"workbench.model.params": {"workbench.design.derive", "workbench.errors"},
+         "workbench.design.derive": {"workbench.model.params"},
+         "workbench.sim.sweep": {"workbench.clitools", "workbench.model.params"},
+         "workbench.sim.cli": {"workbench.clitools", "workbench.sim.sweep"}}
+    assert upward(g, layers) == [
+        "workbench.model.params imports workbench.design.derive: model may import []",
+        "workbench.sim.sweep imports the command layer (workbench.clitools)"]
