@@ -45,12 +45,12 @@ from workbench.certify.family import (
     SYSTEMS, TOL_REL, AffineFamily, default_cells, discretise, power_of_two_scaling, resolve_method,
     scale_matrices, system_family,
 )
+from workbench.design import ALPHA_LIMIT
 from workbench.errors import DomainError, InputTypeError, OptionError
 from workbench.files import atomic_write_text, to_jsonable
 from workbench.model.params import Parameters
 
 #: Open bound of the design domain [rad] (the gains divide by cos(alpha)).
-ALPHA_LIMIT = math.pi / 2
 #: Default bound on cond(P) in the scaled coordinates (normalisation of the SDP). Near the
 #: largest decay rate P becomes ill-conditioned; beyond 1e4 Clarabel reports numerical
 #: errors for the observer (benchmarks/bench_certify.py, --kappa), so 1e4 keeps the

@@ -44,8 +44,9 @@ from workbench.model.expr import (
     sympy_to_sx,
 )
 from workbench.model.params import PARAM_NAMES
-from workbench.model.symbolic import (
-    Symbols, nonlinear_rhs_expr, quasi_linear_raw, rhs, substitute_angle, symbols,
+from workbench.model.symbolic import (  # noqa: F401  (OBSERVER_STATES: re-exported)
+    OBSERVER_STATES, Symbols, nonlinear_rhs_expr, observer_measurement_matrix, quasi_linear_raw,
+    rhs, substitute_angle, symbols,
 )
 
 # Measurement vector of the observer, in the column order of H_O: column 0 multiplies
@@ -54,7 +55,6 @@ H_O_COLUMNS: tuple[str, str] = ("alpha - alpha_hat", "x - x_hat")
 H_O_ENTRIES: dict[str, tuple[int, int]] = {
     "h11": (0, 0), "h21": (1, 0), "h32": (2, 1), "h42": (3, 1), "h51": (4, 0),
 }
-OBSERVER_STATES: tuple[str, ...] = ("alpha", "alpha_dot", "x", "x_dot", "tau_R")
 
 
 @dataclass(frozen=True)
@@ -78,9 +78,9 @@ def _observer_matrices(sym: Symbols):
     A_O[:4, :4] = A
     A_O[:4, 4] = e           # tau_R enters like (6); disturbance model tau_R' = 0
     b_O = ca.vertcat(b, 0)
-    C_O = ca.SX(2, 5)
-    C_O[0, 0] = 1            # alpha
-    C_O[1, 2] = 1            # x
+    C_O = ca.SX(2, 5)         # sparse: the structural zeros stay out of the expressions
+    for r, c in zip(*np.nonzero(observer_measurement_matrix())):
+        C_O[int(r), int(c)] = 1
     return A_O, b_O, C_O
 
 

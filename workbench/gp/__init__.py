@@ -20,6 +20,7 @@ from workbench.gp.export import (
     DEFAULT_LOOP_FORM, chebyshev_vector, exact_functions, loop_function, loop_mean, loop_mean_cheb,
     loop_vector, zero_loop_vector,
 )
+from workbench.model.symbolic import OBSERVER_STATES
 
 
 def observer_delay(params) -> float:
@@ -70,7 +71,8 @@ def training_data(swingup_result, delay: float = 0.0) -> tuple[np.ndarray, np.nd
         raise DataError(f"the run has {n} swing-up samples, too few to learn from "
                         f"(with a delay of {d} samples)")
     est = swingup_result.estimates[:n]
-    return est[:n - d, 1].copy(), est[d:n, 4].copy()
+    i_ad, i_tau = OBSERVER_STATES.index("alpha_dot"), OBSERVER_STATES.index("tau_R")
+    return est[:n - d, i_ad].copy(), est[d:n, i_tau].copy()
 
 
 def train_gp(swingup_result, n_train: int = 300, kernel: str = "se", seed: int = 0,

@@ -22,7 +22,9 @@ import casadi as ca
 from workbench.errors import ParameterError
 from workbench.model.effects import get_effect
 from workbench.model.params import PARAM_NAMES, Parameters
-from workbench.model.symbolic import STATE_NAMES, joint_torque, rhs, symbols
+from workbench.model.symbolic import (
+    STATE_NAMES, disturbance_acceleration, joint_torque, rhs, symbols,
+)
 
 
 @dataclass(frozen=True)
@@ -121,7 +123,7 @@ def _pendulum_model(names: tuple[str, ...]) -> GreyBoxModel:
             u_eff, zd = e.command(u_eff, X4, zk, pd, th(n))
             zdots.append(zd)
             k += e.n_states
-    xdot4 = rhs()(X4, u_eff, -tau / (pd["m"] * pd["a"] ** 2), p_eff)
+    xdot4 = rhs()(X4, u_eff, disturbance_acceleration()(tau, p_eff), p_eff)
     xdot = ca.vertcat(xdot4, *zdots) if zdots else xdot4
     al, xx = s.alpha, s.x
     for n, e in zip(names, effs):

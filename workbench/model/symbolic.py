@@ -32,12 +32,18 @@ from dataclasses import dataclass
 from functools import lru_cache
 
 import casadi as ca
+import numpy as np
 
 from workbench.errors import ParameterError
 from workbench.model.effects import get_effect
 from workbench.model.params import PARAM_NAMES
 
 STATE_NAMES: tuple[str, ...] = ("alpha", "alpha_dot", "x", "x_dot")
+#: States of the combined state and disturbance observer (25): the plant states and the
+#: disturbance acceleration tau_R = -tau/(m a^2) of (5), modelled as constant.
+OBSERVER_STATES: tuple[str, ...] = STATE_NAMES + ("tau_R",)
+#: Measured states, in the row order of the observer's C_O (and the column order of H_O).
+MEASURED_STATES: tuple[str, str] = ("alpha", "x")
 STATE_UNITS: tuple[str, ...] = ("rad", "rad/s", "m", "m/s")
 
 # Below this |alpha| si uses its Taylor series (truncation error < 1e-26 there);
@@ -89,6 +95,19 @@ class Symbols:
     S: ca.SX  # placeholder for si(alpha) in the derivations
     C: ca.SX  # placeholder for cos(alpha) in the derivations
 
+
+
+def observer_measurement_matrix() -> np.ndarray:
+    """C_O of (25), shape (2, 5): picks :data:`MEASURED_STATES` from :data:`OBSERVER_STATES`.
+
+    >>> observer_measurement_matrix()
+    array([[1., 0., 0., 0., 0.],
+           [0., 0., 1., 0., 0.]])
+    """
+    C = np.zeros((len(MEASURED_STATES), len(OBSERVER_STATES)))
+    for row, name in enumerate(MEASURED_STATES):
+        C[row, OBSERVER_STATES.index(name)] = 1.0
+    return C
 
 @lru_cache(maxsize=None)
 def symbols() -> Symbols:

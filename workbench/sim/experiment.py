@@ -345,7 +345,7 @@ def track(params: Parameters | None = None, trajectory: Trajectory | None = None
 
 
 def _gp_extrapolation(gp, res: SimResult) -> None:
-    ad = res.estimates[:, 1]
+    ad = res.estimates[:, symbolic.OBSERVER_STATES.index("alpha_dot")]
     dist = gp.distance_outside(ad)
     k = int(np.argmax(dist))
     # the predicted std on a coarse subsample plus the farthest point (cheap)

@@ -39,6 +39,7 @@ from workbench.errors import DomainError, InputTypeError, OptionError, SolverErr
 from workbench.gp.export import DEFAULT_LOOP_FORM, loop_function
 from workbench.model import symbolic
 from workbench.model.compile import compiled
+from workbench.model.params import PARAM_NAMES
 from workbench.sim.controller import MODES, derivative_filter, select, tracking_law, wrap_angle
 from workbench.sim.observer import observer_step
 from workbench.sim.planner import smoothstep
@@ -92,7 +93,7 @@ def step_function(effect_names: tuple[str, ...], gp_form: tuple[str, int] = DEFA
 
     Notes
     -----
-    Shapes: s (14,) :data:`STATE_LAYOUT`, w (6,) :data:`INPUT_LAYOUT`, p (7,),
+    Shapes: s (14,) :data:`STATE_LAYOUT`, w (6,) :data:`INPUT_LAYOUT`, p (len(PARAM_NAMES),),
     theta (n_theta,), q :data:`SETTINGS_LAYOUT`, gp (size of the form); r
     :data:`RECORD_LAYOUT`.
 
@@ -110,7 +111,7 @@ def _step_function(effect_names, gp_form, n_sub) -> ca.Function:
     jt = symbolic.joint_torque(effect_names)
     s = ca.SX.sym("s", len(STATE_LAYOUT))
     w = ca.SX.sym("w", len(INPUT_LAYOUT))
-    p = ca.SX.sym("p", 7)
+    p = ca.SX.sym("p", len(PARAM_NAMES))
     theta = ca.SX.sym("theta", jt.size1_in(2))
     q = ca.SX.sym("q", len(SETTINGS_LAYOUT))
     gp_fn = loop_function(tuple(gp_form))

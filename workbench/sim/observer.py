@@ -38,6 +38,7 @@ from functools import lru_cache
 import casadi as ca
 
 from workbench.design.derive import functions
+from workbench.model.symbolic import observer_measurement_matrix
 
 
 @lru_cache(maxsize=None)
@@ -77,7 +78,7 @@ def observer_step() -> ca.Function:
     A_O, b_O, H_O = f["A_O"](al, p), f["b_O"](al, p), f["H_O"](al, p)
     drive = b_O * u + ca.mtimes(H_O, ca.vertcat(al, xm))
     # xhat' = M xhat + drive with M = A_O - H_O C (C picks alpha_hat and x_hat)
-    C = ca.DM([[1, 0, 0, 0, 0], [0, 0, 1, 0, 0]])
+    C = ca.DM(observer_measurement_matrix())
     M = A_O - ca.mtimes(H_O, C)
 
     r = ca.mtimes(M, xh) + drive

@@ -12,6 +12,7 @@ from __future__ import annotations
 import numpy as np
 
 from workbench.gp import training_data, true_friction
+from workbench.model.symbolic import OBSERVER_STATES
 from workbench.plotting import axes_for
 
 _COLORS = {"none": "0.55", "observer": "tab:blue", "gp": "tab:red", "gp_alt": "tab:purple",
@@ -131,10 +132,10 @@ def plot_disturbance_time(run, gp, title="", ax=None):
     matplotlib.figure.Figure
     """
     t = run.time
-    mu = gp.predict(run.estimates[:, 1], warn=False)
+    mu = gp.predict(run.estimates[:, OBSERVER_STATES.index("alpha_dot")], warn=False)
     fig, ax = axes_for(ax, 1, 1, figsize=(7.5, 3.6))
     ax.plot(t, run.record["tau_true"], color="k", lw=1.4, label="tau_R (true)")
-    ax.plot(t, run.estimates[:, 4], color=_COLORS["observer"], lw=0.9,
+    ax.plot(t, run.estimates[:, OBSERVER_STATES.index("tau_R")], color=_COLORS["observer"], lw=0.9,
             label="tau_R,O (observer)")
     ax.plot(t, mu, color=_COLORS["gp"], lw=1.1, ls="--", label="tau_R,GP (GP at alpha_dot_hat)")
     ax.set_xlabel("t [s]")

@@ -27,7 +27,9 @@ from workbench.design import derive, evaluate, functions
 from workbench.design.derive import H_O_ENTRIES, model_formulas
 from workbench.errors import OptionError
 from workbench.model.params import PARAM_NAMES, Parameters
-from workbench.model.symbolic import output, quasi_linear, rhs, si
+from workbench.model.symbolic import (
+    OBSERVER_STATES, observer_measurement_matrix, output, quasi_linear, rhs, si,
+)
 from workbench.verify import printed as P
 
 REL_TOL = 1e-9
@@ -499,7 +501,7 @@ def _check_20(alpha, prm) -> AuditEntry:
 
 
 def _check_25(C: np.ndarray, labels: tuple[str, str]) -> AuditEntry:
-    states = ("alpha", "alpha_dot", "x", "x_dot", "tau_R")
+    states = OBSERVER_STATES
     xo = np.array([0.3, -1.1, 0.7, 0.2, 0.05])
     y = C @ xo
     want = np.array([xo[states.index(n)] for n in labels])
@@ -518,7 +520,7 @@ def _check_26(fn, ctx, alpha, prm) -> AuditEntry:
     A_O = _derived("A_O", alpha, prm)
     H = _derived("H_O", alpha, prm)
     # (b) the printed order of the errors multiplying H_O's columns
-    states = ("alpha", "alpha_dot", "x", "x_dot", "tau_R")
+    states = OBSERVER_STATES
     C_pr = np.zeros((2, 5))
     for col, name in enumerate(P.P26_ERROR_ORDER):
         C_pr[col, states.index(name)] = 1.0
@@ -550,8 +552,7 @@ def _check_26(fn, ctx, alpha, prm) -> AuditEntry:
 
 def _check_28(T, ctx, alpha, prm) -> AuditEntry:
     A_O = _derived("A_O", alpha, prm)
-    C = np.zeros((2, 5))
-    C[0, 0] = C[1, 2] = 1.0
+    C = observer_measurement_matrix()
     s_O = prm["s_O"][:, None]
     eig, ok, max_re = {}, {}, {}
     for r in ("printed", "si"):

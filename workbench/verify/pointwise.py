@@ -34,7 +34,7 @@ import numpy as np
 from workbench.design import ALPHA_LIMIT, evaluate, gains
 from workbench.errors import OptionError
 from workbench.model.params import Parameters
-from workbench.model.symbolic import quasi_linear
+from workbench.model.symbolic import observer_measurement_matrix, quasi_linear
 
 EPS = np.finfo(float).eps
 
@@ -206,8 +206,7 @@ def verify(params: Parameters | None = None, alpha: np.ndarray | None = None,
     A_O = evaluate("A_O", al, prm)
     A_Ocl = evaluate("A_Ocl", al, prm)
     p = prm.vector()
-    C_O = np.zeros((2, 5))
-    C_O[0, 0] = C_O[1, 2] = 1.0
+    C_O = observer_measurement_matrix()
     s_R, s_O = prm.design["s_R"], prm.design["s_O"]
     want_R, want_O = _binom_coeffs(s_R, 4), _binom_coeffs(s_O, 5)
     det_derived = evaluate("det_Q_S", al, prm)[:, 0, 0]
