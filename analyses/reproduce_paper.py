@@ -11,7 +11,7 @@ Writes under ``reports/analyses/reproduce_paper/``:
   reduction appears;
 * the figures of seed 0 (``fig3_swingup.png`` ... ``fig7_errors.png``).
 
-Run: ``/tmp/venv/bin/python analyses/reproduce_paper.py`` (about a minute).
+Run: ``python analyses/reproduce_paper.py`` (about a minute).
 """
 
 from __future__ import annotations

@@ -5,7 +5,7 @@ measurement noise, s_O, trajectory speed, GP training size and the dry-friction
 steepness epsilon, 3 seeds each). Writes ``reports/sweep/sweep.png``, ``sweep.txt`` and
 ``sweep.json``.
 
-Run: ``/tmp/venv/bin/python analyses/sweep.py [--seeds N]``.
+Run: ``python analyses/sweep.py [--seeds N]``.
 """
 
 from __future__ import annotations

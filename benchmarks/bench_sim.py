@@ -12,7 +12,7 @@ Measures, in this process:
    alternative GP, the integration check, figures) in a fresh process, with a cold and a
    warm compile cache.
 
-Run: ``/tmp/venv/bin/python benchmarks/bench_sim.py`` (add ``--quick`` for 200 batch runs).
+Run: ``python benchmarks/bench_sim.py`` (add ``--quick`` for 200 batch runs).
 The baseline is the "obvious" implementation; it is a transcription of the model for
 comparison only (the product code never evaluates the model outside CasADi).
 """

@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import argparse
 import importlib
-import importlib.util
 import os
 import sys
 
@@ -35,11 +34,6 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"workbench {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for mod in COMMAND_MODULES:
-        try:
-            if importlib.util.find_spec(mod) is None:  # package without commands yet
-                continue
-        except ModuleNotFoundError:                    # the package itself is not there yet
-            continue
         importlib.import_module(mod).register(sub)
     return parser
 

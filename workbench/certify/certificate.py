@@ -216,7 +216,7 @@ class Certificate:
         Raises
         ------
         OptionError
-            Not certified, the file exists (measurements are never overwritten), or the
+            Not certified, the file exists (a certificate is never overwritten), or the
             independent check of the serialised file fails (the reasons are given).
         """
         p = Path(path)

@@ -62,8 +62,10 @@ def compiled(f: ca.Function) -> ca.Function:
     Returns
     -------
     casadi.Function
-        An external function loaded from the cached shared library, or ``f`` itself
-        when no compiler is available (a :class:`RuntimeWarning` says so).
+        An external function loaded from the cached shared library, or ``f`` itself:
+        silently when compilation is off (``WORKBENCH_JIT=0``) or gcc is not on the
+        PATH, with a :class:`RuntimeWarning` when the cache folder cannot be created
+        or compiling fails.
     """
     if not compiler_available():
         return f

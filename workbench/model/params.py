@@ -111,7 +111,7 @@ FIELDS: tuple[FieldSpec, ...] = (
               "time constant of the low-pass-filtered differentiation of the "
               "disturbance estimate for (37)",
               "a tenth of the disturbance's dominant time scale, above the sample time"),
-    # swing-up on a finite rail (workbench.design.swingup; added by the simulation, issue 4)
+    # swing-up on a finite rail (workbench.design.swingup)
     FieldSpec("design", "swingup_energy_tol", 0.1, "-", "positive",
               "hand-over needs |E - E_up| < swingup_energy_tol * E_up as well as the band",
               "10 %: inside the band the pendulum then moves slowly enough to be caught"),

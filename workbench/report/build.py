@@ -282,7 +282,10 @@ def stage_certificates(ctx: Context) -> Section:
     # the claim is checked on the certified range; without one, on |alpha| <= 0.5 rad (said so)
     claim_range = numbers.get("certified_alpha_max_controller")
     note = "" if claim_range else " (no controller certificate: checked on |alpha| <= 0.5 rad)"
-    claim = paper_claim_check(ctx.params, claim_range or 0.5, "controller")
+    ctrl = ctx.results.get("certificate_controller")
+    # the certificate at hand answers "does some other P work" (no second SDP search)
+    claim = paper_claim_check(ctx.params, claim_range or 0.5, "controller",
+                              lmi=ctrl if claim_range and ctrl.gamma == 0 else None)
     out.append(f"\n*The paper's claim (18), P = I{tt(note)}:* "
                f"{tt(getattr(claim, 'statement', str(claim)))}\n")
     sec = Section("Stability certificates", "".join(out), numbers, figures=figs)

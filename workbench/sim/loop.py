@@ -14,7 +14,8 @@ One sample k of the digital loop (sample time Ts, zero-order hold):
    so the feedforward does not jump, and the command is blended from the swing-up
    law to the tracking law with the smoothstep over blend_time (bumpless transfer);
 5. saturate u at +-u_max, advance the plant (RK4 sub-steps, the truth) and the observer
-   (RK4 over the sample) with the held u.
+   (exact zero-order-hold step over the sample, :mod:`workbench.sim.observer`) with the
+   held u.
 
 The same function object serves every compensation mode and both phases: ``mode`` and
 the initial phase are inputs. :class:`ClosedLoop` chains it over chunks of samples (an
