@@ -7,6 +7,9 @@ import json
 import pytest
 
 from workbench.cli import main
+from workbench.design import H_O_COLUMNS
+from workbench.model.params import Parameters
+from workbench.model.symbolic import MEASURED_STATES, OBSERVER_STATES, STATE_NAMES
 
 
 def test_params_prints_and_writes(tmp_path, capsys):
@@ -24,10 +27,12 @@ def test_gains_json_layout(tmp_path):
     f = tmp_path / "g.json"
     assert main(["gains", "--alpha", "0.25", "--json", str(f)]) == 0
     d = json.loads(f.read_text())
-    assert len(d["k_R"]) == 4 and len(d["k_V"]) == 4 and len(d["k_S"]) == 2
-    assert len(d["H_O"]) == 5 and all(len(r) == 2 for r in d["H_O"])
-    assert d["H_O_columns"] == ["alpha - alpha_hat", "x - x_hat"]
-    assert d["params"]["plant"]["a"] == 0.5
+    n = len(STATE_NAMES)
+    assert len(d["k_R"]) == n and len(d["k_V"]) == n and len(d["k_S"]) == 2
+    assert len(d["H_O"]) == len(OBSERVER_STATES)
+    assert all(len(r) == len(MEASURED_STATES) for r in d["H_O"])
+    assert d["H_O_columns"] == list(H_O_COLUMNS)
+    assert d["params"]["plant"]["a"] == Parameters.default().plant["a"]
 
 
 @pytest.mark.parametrize("alpha", ["1.5707963267948966", "2.0", "-1.58"])

@@ -9,7 +9,9 @@ import scipy.io as sio
 from workbench.errors import DataError, OptionError
 from workbench.ident import (compare, fit_percent, from_arrays, load_measurement, nrmse,
                              pendulum_model, point_mass_equivalent)
-from workbench.ident.simulate import Simulator, multisine, shifted_input, synthetic_run
+from workbench.ident.simulate import (
+    HIDDEN_MAGNITUDES, Simulator, multisine, shifted_input, synthetic_run,
+)
 from workbench.model.params import Parameters
 from workbench.model.symbolic import effect_vector
 
@@ -258,7 +260,7 @@ def test_hidden_case_checks_its_inputs():
         hidden_case(["joint_coulomb"], 0, duration=0.2, u_kind="step")
     meas, model, truth = hidden_case(["joint_coulomb"], 1, duration=0.2)
     assert "joint_coulomb" not in model.effects
-    assert truth.effects["joint_coulomb"]["m_R0"] == 0.003
+    assert truth.effects["joint_coulomb"]["m_R0"] == HIDDEN_MAGNITUDES["joint_coulomb"][1]["m_R0"]
 
 
 def test_fit_result_reports_bic_with_effective_sample_size(hanging_run):

@@ -28,17 +28,19 @@ def test_hidden_dry_friction_ranked_first_and_fit_rises():
     assert "dry friction" in r.best.explanation
     m_R0 = r.best.parameters["joint_coulomb.m_R0"]
     lo, hi = m_R0["ci95"]
-    assert lo < truth.effects["joint_coulomb"]["m_R0"] * 1.1 and hi > 0.9 * 0.01
+    true_m_R0 = truth.effects["joint_coulomb"]["m_R0"]
+    assert lo < true_m_R0 * 1.1 and hi > 0.9 * true_m_R0
     rr = refit(meas, model, add=["joint_coulomb"])
     assert rr.after.fit_percent["alpha"] > max(99.0, rr.before.fit_percent["alpha"] + 10)
-    np.testing.assert_allclose(rr.params.effects["joint_coulomb"]["m_R0"], 0.01, rtol=0.05)
+    np.testing.assert_allclose(rr.params.effects["joint_coulomb"]["m_R0"], true_m_R0, rtol=0.05)
 
 
 def test_hidden_input_delay_found():
     meas, model, truth = hidden_case(["input_delay"], 0, duration=8.0, seed=2)
     r = rank_effects(meas, model)
     assert r.best.effect == "input_delay" and r.significant
-    np.testing.assert_allclose(r.best.parameters["input_delay.d"]["value"], 0.02, rtol=0.1)
+    np.testing.assert_allclose(r.best.parameters["input_delay.d"]["value"],
+                               truth.effects["input_delay"]["d"], rtol=0.1)
 
 
 @pytest.mark.slow     # about 13 s: two full diagnose loops

@@ -10,6 +10,7 @@ import pytest
 
 from tests.conftest import random_params
 from workbench.errors import OptionError
+from workbench.model.symbolic import STATE_NAMES
 from workbench.verify import printed as P
 from workbench.verify.audit import audit
 from workbench.files import save_figure
@@ -41,7 +42,7 @@ def test_verify_all_checks_hold_or_degrade_at_ends(params, tmp_path):
     assert st["observability"] == "holds"
     assert st["controllability"] in ("holds", "degrades")
     ctrb = next(c for c in res.checks if c.name == "controllability")
-    assert ctrb.extra["min_rank"] == 4
+    assert ctrb.extra["min_rank"] == len(STATE_NAMES)
     assert ctrb.extra["det_Q_S_vs_derived_rel"] < 1e-9
     # the compensation is first order only: the s^2 term does not vanish
     comp = next(c for c in res.checks if c.name == "compensation")
