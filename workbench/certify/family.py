@@ -308,9 +308,18 @@ def make_family(A0, A=(), monomials=(), name: str = "custom") -> AffineFamily:
     Parameters
     ----------
     A0 : array_like, shape (n, n)
+        The constant part.
     A : array_like, shape (K, n, n)
+        The matrices multiplying theta_1(alpha), ..., theta_K(alpha).
     monomials : sequence of (int, int), length K
         theta_k = si(alpha)^i cos(alpha)^j; e.g. (0, -1) is 1/cos(alpha).
+    name : str
+        Name of the family (in statements and certificates).
+
+    Returns
+    -------
+    AffineFamily
+        States named ``x1`` ... ``xn``.
     """
     A0 = np.asarray(A0, dtype=float)
     if A0.ndim != 2 or A0.shape[0] != A0.shape[1]:

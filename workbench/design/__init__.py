@@ -43,6 +43,8 @@ def check_alpha(alpha: Any, limit: float = ALPHA_LIMIT, name: str = "alpha") -> 
         Angles [rad].
     limit : float
         Open bound on |alpha| [rad].
+    name : str
+        Name of the argument in error messages.
 
     Returns
     -------
@@ -94,6 +96,8 @@ def evaluate(name: str, alpha: Any, params: Parameters | None = None,
         Angles [rad], |alpha| < ``limit``.
     params : Parameters, optional
         Default set when omitted.
+    limit : float
+        Open bound on |alpha| [rad] (default the design domain, :data:`ALPHA_LIMIT`).
 
     Returns
     -------

@@ -515,6 +515,14 @@ def build_report(params: Parameters | None = None, out: str | Path = "reports/de
         Stage functions; default :data:`DEFAULT_STAGES`.
     progress : callable, optional
         Called with a short message as each stage starts.
+    argv_hint : str
+        The command line that reproduces the report (printed in its last section).
+    columns : str, optional
+        Column map of the ``data`` files (as ``workbench diagnose --columns``).
+
+    Returns
+    -------
+    ReportResult
 
     Raises
     ------
