@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import casadi as ca
 import numpy as np
@@ -69,3 +70,14 @@ def test_plant_rhs_refuses_effects_it_cannot_apply(params):
     p.set_effect("input_delay")
     with pytest.raises(ParameterError, match="'input_delay' enters at"):
         plant_rhs(p.effects)
+
+
+def test_the_test_run_compiles_into_a_temporary_cache():
+    # conftest points WORKBENCH_CACHE at a fresh temporary folder: never the user's ~/.cache
+    import tempfile
+
+    from workbench.model.compile import cache_root
+
+    root = cache_root().resolve()
+    assert root.is_relative_to(Path(tempfile.gettempdir()).resolve())
+    assert root.name.startswith("workbench-test-cache-")

@@ -15,12 +15,14 @@ Python API (stable, used by notebooks and the design-review report):
     Figures corresponding to the paper's Figs. 3-7 and the sweep (separate from computing):
     ``plot_swingup`` (Fig. 3), ``plot_gp`` (Fig. 4), ``plot_disturbance_time`` (Fig. 5),
     ``plot_tracking`` (Fig. 6), ``plot_errors`` (Fig. 7), ``plot_all``, ``plot_sweep``.
+    Each returns its figure (``plot_all`` a dict of them) and writes nothing.
 
 Example::
 
+    from workbench.files import save_figures
     from workbench.sim import reproduce, plot_all
     res = reproduce(seed=0)           # ReproduceResult; res.summary is the JSON
-    plot_all(res, "reports/reproduce")
+    save_figures(plot_all(res), "reports/reproduce")
 """
 
 from workbench.gp import FrictionGP, train_gp
