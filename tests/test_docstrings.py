@@ -9,6 +9,7 @@ when an entry of them is fixed, so they can only shrink.
 
 from __future__ import annotations
 
+import doctest
 import importlib
 import inspect
 import pkgutil
@@ -108,3 +109,12 @@ def test_tolerated_entry_still_fails(qual):
 
 def test_the_check_is_not_vacuous():
     assert sum(documented(fn.__doc__) is not None for _, _, fn in public_functions()) > 50
+
+
+def test_the_section_parser_example_runs():
+    runner = doctest.DocTestRunner(optionflags=doctest.NORMALIZE_WHITESPACE)
+    for t in doctest.DocTestFinder().find(documented, "documented",
+                                          globs={"documented": documented}):
+        runner.run(t)
+    res = runner.summarize(verbose=False)
+    assert res.attempted > 0 and res.failed == 0
