@@ -7,6 +7,7 @@ The allowed dependencies are read from the README's architecture section (the ta
 from __future__ import annotations
 
 import ast
+import importlib
 import re
 from pathlib import Path
 
@@ -202,3 +203,26 @@ def test_upward_imports_are_found():
     assert upward(g, layers) == [
         "workbench.model.params imports workbench.design.derive: model may import []",
         "workbench.sim.sweep imports the command layer (workbench.clitools)"]
+
+
+# modules without __all__ yet (files other sessions edit); a test fails when one gets it
+NO_ALL_TOLERATED = {
+    "workbench.ident.diagnose", "workbench.ident.measurements", "workbench.ident.model",
+    "workbench.ident.problem", "workbench.ident.ranking", "workbench.ident.refit",
+    "workbench.ident.residuals", "workbench.ident.simulate",
+}
+
+
+def test_every_module_declares_its_public_names():
+    missing, unknown = [], []
+    for m in MODULES:
+        if is_command(m) or m in ("workbench.report", "workbench.verify"):   # no API of their own
+            continue
+        mod = importlib.import_module(m)
+        names = getattr(mod, "__all__", None)
+        if names is None:
+            missing.append(m)
+            continue
+        unknown += [f"{m}.{n}" for n in names if not hasattr(mod, n)]
+    assert unknown == []
+    assert sorted(missing) == sorted(NO_ALL_TOLERATED)

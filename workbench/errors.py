@@ -32,3 +32,7 @@ class InputTypeError(WorkbenchError, TypeError):
 
 class SolverError(WorkbenchError, RuntimeError):
     """A numerical solver failed or returned an inaccurate result."""
+
+
+__all__ = ["DataError", "DomainError", "InputTypeError", "OptionError", "ParameterError",
+           "SolverError", "WorkbenchError"]

@@ -366,3 +366,8 @@ def _energy_functions(sym: Symbols) -> dict[str, ca.Function]:
         "swingup": ca.Function("swingup", [X, p, v_max], [v_sat, u_law, v_law],
                                ["X", "p", "v_max"], ["v", "u", "v_unsaturated"]),
     }
+
+
+__all__ = ["ANGLE_FUNCTIONS", "H_O_COLUMNS", "H_O_ENTRIES", "OBSERVER_STATES", "RawDerivation",
+           "compact_derivation", "formula", "functions", "model_formulas", "raw_derivation",
+           "raw_functions", "structural_blocks"]

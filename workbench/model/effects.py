@@ -484,3 +484,10 @@ for _e in (JointViscous(), JointCoulomb(), JointStribeck(), JointQuadraticDrag()
            InputDelay(), ActuatorLag(), ActuatorSecondOrder(), VelocitySaturation(),
            AccelerationLimit(), RodInertia(), AngleOffset(), PositionOffset(), AngleScale()):
     register_effect(_e)
+
+
+__all__ = ["AccelerationLimit", "ActuatorLag", "ActuatorSecondOrder", "AngleOffset", "AngleScale",
+           "ENTRIES", "Effect", "EffectParamSpec", "InputDelay", "JointCoulomb",
+           "JointQuadraticDrag", "JointStribeck", "JointTorqueFunction", "JointViscous",
+           "PositionOffset", "RodInertia", "VelocitySaturation", "effect_names", "get_effect",
+           "joint_torque_effect", "register_effect"]

@@ -204,3 +204,7 @@ def sympy_names():
         "u": sp.Symbol("u", real=True),
     }
     return names, si
+
+
+__all__ = ["charpoly_coeffs", "poly_coeffs_ascending", "poly_from_roots", "solve_affine",
+           "sx_to_sympy", "sympy_names", "sympy_to_sx"]

@@ -86,3 +86,6 @@ class GridEvaluator:
                     blk = outs[i].reshape(CHUNK, sp_.nnz())[:m]
                     res[i][start:start + m, rows, cols] = blk
         return res
+
+
+__all__ = ["CHUNK", "GridEvaluator"]

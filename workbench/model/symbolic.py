@@ -253,3 +253,10 @@ def plant_rhs(effect_names) -> ca.Function:
 def effect_vector(params) -> "list[float]":
     """The numeric ``theta`` of a :class:`~workbench.model.params.Parameters` set."""
     return [params.effects[n][k] for n, k in effect_vector_layout(params.effects)]
+
+
+__all__ = ["MEASURED_STATES", "OBSERVER_STATES", "SI_SWITCH", "STATE_NAMES", "STATE_UNITS",
+           "Symbols", "disturbance_acceleration", "effect_vector", "effect_vector_layout",
+           "joint_torque", "nonlinear_rhs_expr", "observer_measurement_matrix", "output",
+           "plant_rhs", "quasi_linear", "quasi_linear_raw", "rhs", "si", "si_expr",
+           "substitute_angle", "symbols"]

@@ -77,3 +77,6 @@ def typst_text(s: str) -> str:
     for ch in ("\\", "#", "$", "*", "_", "@", "<", ">", "[", "]", "`", "~"):
         out = out.replace(ch, "\\" + ch)
     return out
+
+
+__all__ = ["FUNCS", "SYMBOLS", "typst_math", "typst_text"]

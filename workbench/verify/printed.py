@@ -224,3 +224,10 @@ PRINTED_TEXT = {
     "44": "v = -k~ E_tilde [m g a cos(alpha) alpha_dot]^2",
     "45": "u = T1 v + x_dot",
 }
+
+
+__all__ = ["Context", "P25_C", "P25_Y_ORDER", "P26_ERROR_ORDER", "PRINTED", "PRINTED_TEXT",
+           "p12_det_condition", "p16_kR1", "p16_kR2", "p16_kR3", "p16_kR4", "p19_c", "p24_kV0",
+           "p24_kV1", "p24_kV2", "p24_kV3", "p26_A21", "p29_h11", "p29_h21", "p29_h32", "p29_h42",
+           "p29_h51", "p30_AOcl", "p35_kS0", "p36_kS1", "p40_lambda_size", "p42_E", "p43_Edot",
+           "p44_v", "p45_u"]
