@@ -17,7 +17,7 @@ Measures, in this process:
    (target < 60 s), as a ratio against the per-step Python baseline for its 80
    tracking runs.
 
-Run: ``/tmp/venv/bin/python benchmarks/bench_sim.py`` (add ``--quick`` for 200 batch runs).
+Run: ``python benchmarks/bench_sim.py`` (add ``--quick`` for 200 batch runs).
 The baseline is the "obvious" implementation; it is a transcription of the model for
 comparison only (the product code never evaluates the model outside CasADi).
 """

@@ -36,20 +36,22 @@ from typing import Any
 
 import numpy as np
 
+from workbench import __version__
 from workbench.certify.check import (
     CERTIFICATE_FORMAT, LyapunovCheck, canonical_digest, certified_statement, check_certificate,
     SYMMETRY_TEXT, frozen_alpha_bound, verify_lyapunov,
     verify_nonexistence,
 )
 from workbench.certify.family import (
-    SYSTEMS, TOL_REL, AffineFamily, default_cells, discretise, power_of_two_scaling,
-    resolve_method, scale_matrices, system_family,
+    SYSTEMS, TOL_REL, AffineFamily, default_cells, discretise, power_of_two_scaling, resolve_method,
+    scale_matrices, system_family,
 )
+from workbench.design import ALPHA_LIMIT
 from workbench.errors import DomainError, InputTypeError, OptionError
 from workbench.files import atomic_write_text, to_jsonable
+from workbench.model.params import Parameters
 
 #: Open bound of the design domain [rad] (the gains divide by cos(alpha)).
-ALPHA_LIMIT = math.pi / 2
 #: Default bound on cond(P) in the scaled coordinates (normalisation of the SDP). Near the
 #: largest decay rate P becomes ill-conditioned; beyond 1e4 Clarabel reports numerical
 #: errors for the observer (benchmarks/bench_certify.py, --kappa), so 1e4 keeps the
@@ -215,7 +217,7 @@ class Certificate:
         Raises
         ------
         OptionError
-            Not certified, the file exists (measurements are never overwritten), or the
+            Not certified, the file exists (a certificate is never overwritten), or the
             independent check of the serialised file fails (the reasons are given).
         """
         p = Path(path)
@@ -325,8 +327,6 @@ def _check_gamma(gamma: Any) -> float:
 
 
 def _params(params):
-    from workbench.model.params import Parameters
-
     if params is None:
         return Parameters.default()
     if not isinstance(params, Parameters):
@@ -655,7 +655,6 @@ def _statement(system: str, matrix: str, at: Attempt, limit: dict) -> str:
 
 
 def _build(engine: Engine, system: str, at: Attempt, limit: dict, params) -> Certificate:
-    from workbench import __version__
     import cvxpy as cp
 
     fam = engine.family

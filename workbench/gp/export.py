@@ -31,6 +31,9 @@ from functools import lru_cache
 
 import casadi as ca
 import numpy as np
+from numpy.polynomial import chebyshev as C
+from scipy.linalg import solve_triangular
+from threadpoolctl import threadpool_limits
 
 from workbench.errors import OptionError
 
@@ -155,8 +158,6 @@ def blend_coefficients(weight, a: float, b: float, tol: float = 5e-3) -> np.ndar
     0.5 % of |tau_hat - mu|; the explicit-basis GP's weight has a tanh-sharp feature at
     alpha_dot = 0 that 128 terms resolve only to ~2e-3).
     """
-    from numpy.polynomial import chebyshev as C
-
     grid = np.linspace(a, b, 4001)
     ref = weight(grid)
     coef = C.chebinterpolate(lambda t: weight(a + (t + 1) * (b - a) / 2), WEIGHT_COEFFS - 1)
@@ -180,8 +181,6 @@ def chebyshev_vector(model, tol: float = 1e-9, K: int = CHEB_COEFFS,
     margin : float
         Interval half-margin in length scales beyond the training inputs.
     """
-    from threadpoolctl import threadpool_limits
-
     with threadpool_limits(1):
         kv = loop_vector(model)                      # validates the kernel family
         n = (kv.size - 3) // 2
@@ -229,8 +228,6 @@ def chebyshev_from(se_part, Z: np.ndarray, ell: float, head: tuple[float, float,
     numpy.ndarray or None
         The loop vector with zero blending weight (see :func:`loop_tau_cheb`).
     """
-    from numpy.polynomial import chebyshev as C
-
     a, b = float(Z.min() - margin * ell), float(Z.max() + margin * ell)
     out = np.zeros(CHEB_HEADER + K + WEIGHT_COEFFS)
     out[0:6] = (a, b) + tuple(float(h) for h in head)
@@ -330,8 +327,6 @@ def exact_functions(model) -> tuple[ca.Function, ca.Function]:
         ``predict(return_std=True)`` gives it (including the WhiteKernel noise level
         if the kernel has one).
     """
-    from scipy.linalg import solve_triangular
-
     Z = np.asarray(model.X_train_, dtype=float)
     d = Z.shape[1]
     z = ca.SX.sym("z", d)

@@ -28,6 +28,9 @@ import numpy as np
 
 from workbench.errors import InputTypeError, ParameterError
 from workbench.files import atomic_write_bytes, atomic_write_text  # noqa: F401  (old home)
+from workbench.model.effects import (  # noqa: F401  (EffectParamSpec: old home)
+    EffectParamSpec, get_effect,
+)
 
 # Order of the numeric parameter vector ``p`` that every CasADi function takes.
 PARAM_NAMES: tuple[str, ...] = ("g", "a", "m", "T1", "s_R", "s_O", "k_E")
@@ -108,7 +111,7 @@ FIELDS: tuple[FieldSpec, ...] = (
               "time constant of the low-pass-filtered differentiation of the "
               "disturbance estimate for (37)",
               "a tenth of the disturbance's dominant time scale, above the sample time"),
-    # swing-up on a finite rail (workbench.design.swingup; added by the simulation, issue 4)
+    # swing-up on a finite rail (workbench.design.swingup)
     FieldSpec("design", "swingup_energy_tol", 0.1, "-", "positive",
               "hand-over needs |E - E_up| < swingup_energy_tol * E_up as well as the band",
               "10 %: inside the band the pendulum then moves slowly enough to be caught"),
@@ -163,32 +166,6 @@ PLAUSIBLE: dict[str, tuple[float, float]] = {
 }
 
 SECTIONS: tuple[str, ...] = ("plant", "design", "sim")
-
-
-@dataclass(frozen=True)
-class EffectParamSpec:
-    """Schema of one parameter of a physical effect.
-
-    Attributes
-    ----------
-    name : str
-        Key inside the ``[effects.<effect>]`` table.
-    default : float
-        Value used when the effect is added without a value.
-    unit : str
-        SI unit.
-    lower, upper : float
-        Admissible interval (closed).
-    meaning : str
-        One line.
-    """
-
-    name: str
-    default: float
-    unit: str
-    lower: float
-    upper: float
-    meaning: str
 
 
 def _default_effects() -> dict[str, dict[str, float]]:
@@ -347,8 +324,6 @@ class Parameters:
         ParameterError
             Unknown effect, unknown parameter, bad type or value out of bounds.
         """
-        from workbench.model.effects import get_effect
-
         eff = get_effect(name)
         values = {} if values is None else values
         if not isinstance(values, Mapping):
@@ -412,8 +387,6 @@ class Parameters:
                 f"than plant.T1 = {self.plant['T1']!r} s for the digital loop to track (3)")
 
     def _check_effect(self, name: str) -> None:
-        from workbench.model.effects import get_effect
-
         eff = get_effect(name)
         for ps in eff.params:
             val = self.effects[name].get(ps.name)
@@ -467,8 +440,6 @@ class Parameters:
 
     def to_toml(self, comments: bool = True) -> str:
         """The set as TOML text, with units and meanings as comments."""
-        from workbench.model.effects import get_effect
-
         lines = []
         if comments:
             lines += ["# Pendulum workbench parameter set (units in the comments).",
@@ -512,8 +483,6 @@ class Parameters:
 
     def table(self) -> list[dict[str, str]]:
         """Rows for a human-readable table: name, value, unit, source, meaning."""
-        from workbench.model.effects import get_effect
-
         rows = []
         for f in FIELDS:
             key = f"{f.section}.{f.key}"

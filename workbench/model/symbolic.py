@@ -32,10 +32,18 @@ from dataclasses import dataclass
 from functools import lru_cache
 
 import casadi as ca
+import numpy as np
 
+from workbench.errors import ParameterError
+from workbench.model.effects import get_effect
 from workbench.model.params import PARAM_NAMES
 
 STATE_NAMES: tuple[str, ...] = ("alpha", "alpha_dot", "x", "x_dot")
+#: States of the combined state and disturbance observer (25): the plant states and the
+#: disturbance acceleration tau_R = -tau/(m a^2) of (5), modelled as constant.
+OBSERVER_STATES: tuple[str, ...] = STATE_NAMES + ("tau_R",)
+#: Measured states, in the row order of the observer's C_O (and the column order of H_O).
+MEASURED_STATES: tuple[str, str] = ("alpha", "x")
 STATE_UNITS: tuple[str, ...] = ("rad", "rad/s", "m", "m/s")
 
 # Below this |alpha| si uses its Taylor series (truncation error < 1e-26 there);
@@ -87,6 +95,19 @@ class Symbols:
     S: ca.SX  # placeholder for si(alpha) in the derivations
     C: ca.SX  # placeholder for cos(alpha) in the derivations
 
+
+
+def observer_measurement_matrix() -> np.ndarray:
+    """C_O of (25), shape (2, 5): picks :data:`MEASURED_STATES` from :data:`OBSERVER_STATES`.
+
+    >>> observer_measurement_matrix()
+    array([[1., 0., 0., 0., 0.],
+           [0., 0., 1., 0., 0.]])
+    """
+    C = np.zeros((len(MEASURED_STATES), len(OBSERVER_STATES)))
+    for row, name in enumerate(MEASURED_STATES):
+        C[row, OBSERVER_STATES.index(name)] = 1.0
+    return C
 
 @lru_cache(maxsize=None)
 def symbols() -> Symbols:
@@ -176,15 +197,11 @@ def disturbance_acceleration() -> ca.Function:
 
 def effect_vector_layout(effects: dict[str, dict[str, float]]) -> list[tuple[str, str]]:
     """Order of the effect-parameter vector ``theta``: (effect, parameter) pairs."""
-    from workbench.model.effects import get_effect
-
     return [(name, ps.name) for name in effects for ps in get_effect(name).params]
 
 
 @lru_cache(maxsize=None)
 def _joint_torque_cached(names: tuple[str, ...]) -> ca.Function:
-    from workbench.model.effects import get_effect
-
     s = symbols()
     layout = [(n, ps.name) for n in names for ps in get_effect(n).params]
     theta = ca.SX.sym("theta", len(layout))
@@ -212,9 +229,6 @@ def joint_torque(effect_names) -> ca.Function:
 
 @lru_cache(maxsize=None)
 def _plant_rhs_cached(names: tuple[str, ...]) -> ca.Function:
-    from workbench.errors import ParameterError
-    from workbench.model.effects import get_effect
-
     other = [(n, get_effect(n).entry) for n in names if get_effect(n).entry != "joint_torque"]
     if other:
         # never drop an effect silently: the four-state rig has no place for these
@@ -239,3 +253,10 @@ def plant_rhs(effect_names) -> ca.Function:
 def effect_vector(params) -> "list[float]":
     """The numeric ``theta`` of a :class:`~workbench.model.params.Parameters` set."""
     return [params.effects[n][k] for n, k in effect_vector_layout(params.effects)]
+
+
+__all__ = ["MEASURED_STATES", "OBSERVER_STATES", "SI_SWITCH", "STATE_NAMES", "STATE_UNITS",
+           "Symbols", "disturbance_acceleration", "effect_vector", "effect_vector_layout",
+           "joint_torque", "nonlinear_rhs_expr", "observer_measurement_matrix", "output",
+           "plant_rhs", "quasi_linear", "quasi_linear_raw", "rhs", "si", "si_expr",
+           "substitute_angle", "symbols"]

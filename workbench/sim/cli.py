@@ -9,7 +9,8 @@ from workbench.clitools import (
     format_table, load, staged,
     write_json,
 )
-from workbench.files import save_figure, save_figures
+from workbench.errors import OptionError
+from workbench.files import atomic_write_text, save_figure, save_figures
 
 
 def register(sub) -> None:
@@ -140,8 +141,6 @@ def run_reproduce(args) -> int:
                          f"{1e3 * smo['observer_tau_lag_s']:.3g} ms); medians over the seeds")
     for w in sm["warnings"]:
         lines.append(f"warning: {w}")
-    from workbench.model.params import atomic_write_text
-
     with staged(out, args) as st:
         if not args.no_figures:
             figs = save_figures(plot_all(res), st.path)
@@ -161,8 +160,6 @@ def run_reproduce(args) -> int:
 
 
 def run_sweep(args) -> int:
-    from workbench.errors import OptionError
-    from workbench.model.params import atomic_write_text
     from workbench.sim.plots import plot_sweep
     from workbench.sim.sweep import DEFAULT_DIMS, sweep
 

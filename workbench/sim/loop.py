@@ -14,7 +14,8 @@ One sample k of the digital loop (sample time Ts, zero-order hold):
    so the feedforward does not jump, and the command is blended from the swing-up
    law to the tracking law with the smoothstep over blend_time (bumpless transfer);
 5. saturate u at +-u_max, advance the plant (RK4 sub-steps, the truth) and the observer
-   (RK4 over the sample) with the held u.
+   (exact zero-order-hold step over the sample, :mod:`workbench.sim.observer`) with the
+   held u.
 
 The same function object serves every compensation mode and both phases: ``mode`` and
 the initial phase are inputs. :class:`ClosedLoop` chains it over chunks of samples (an
@@ -35,12 +36,12 @@ import numpy as np
 
 from workbench.design.derive import functions
 from workbench.design.swingup import SWINGUP_SETTINGS, swingup_rail
+from workbench.errors import DomainError, InputTypeError, OptionError
 from workbench.gp.export import DEFAULT_LOOP_FORM, loop_compensation
 from workbench.model import symbolic
 from workbench.model.compile import compiled
-from workbench.sim.controller import (
-    MODES, derivative_filter, select, tracking_law, wrap_angle,
-)
+from workbench.model.params import PARAM_NAMES
+from workbench.sim.controller import MODES, derivative_filter, select, tracking_law, wrap_angle
 from workbench.sim.observer import observer_step
 from workbench.sim.planner import smoothstep
 from workbench.model.plant import plant
@@ -105,8 +106,8 @@ def step_function(effect_names: tuple[str, ...], gp_form: tuple[str, int] = DEFA
     Notes
     -----
     Shapes: s :func:`loop_state_names` (14 plus the truth's extra states), w (6,)
-    :data:`INPUT_LAYOUT`, p (7,) the design parameters of the controller and the
-    observer, theta the truth plant's ``[p_true (7), effect parameters]``
+    :data:`INPUT_LAYOUT`, p (len(PARAM_NAMES),) the design parameters of the controller and the
+    observer, theta the truth plant's ``[p_true (len(PARAM_NAMES)), effect parameters]``
     (:func:`workbench.sim.rig.plant_vector`), q :data:`SETTINGS_LAYOUT`, gp (size of the
     form); r :data:`RECORD_LAYOUT`. The plant is the truth (every effect); the
     controller and the observer use the nominal model (5) with ``p``.
@@ -127,9 +128,10 @@ def _step_function(effect_names, gp_form, n_sub, delay_capacity) -> ca.Function:
     n_s = len(loop_state_names(effect_names, delay_capacity))
     s = ca.SX.sym("s", n_s)
     w = ca.SX.sym("w", len(INPUT_LAYOUT))
-    p = ca.SX.sym("p", 7)
-    theta = ca.SX.sym("theta", 7 + pl.n_theta)
-    p_true, th_true = theta[:7], theta[7:]
+    n_p = len(PARAM_NAMES)
+    p = ca.SX.sym("p", n_p)
+    theta = ca.SX.sym("theta", n_p + pl.n_theta)
+    p_true, th_true = theta[:n_p], theta[n_p:]
     q = ca.SX.sym("q", len(SETTINGS_LAYOUT))
     gp_fn = loop_compensation(tuple(gp_form))
     gp = ca.SX.sym("gp", gp_fn.size1_in(2))
@@ -218,8 +220,6 @@ def chunk_function(effect_names: tuple[str, ...], gp_form: tuple[str, int], n_su
 @lru_cache(maxsize=None)
 def _chunk_function(effect_names, gp_form, n_sub, chunk, compile_, method,
                     delay_capacity) -> ca.Function:
-    from workbench.errors import OptionError
-
     step = step_function(effect_names, gp_form, n_sub, delay_capacity)
     s0 = ca.MX.sym("s0", step.size1_in(0))
     W = ca.MX.sym("W", step.size1_in(1), chunk)
@@ -569,8 +569,6 @@ OVERRIDE_RANGES: dict[str, Any] = {
 
 
 def _check_override(key: str, value: Any) -> float:
-    from workbench.errors import DomainError, InputTypeError
-
     if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
         raise InputTypeError(f"loop setting {key} = {value!r} must be a real number, got "
                              f"{type(value).__name__}")
@@ -609,8 +607,6 @@ def settings_vector(params, mode: str, /, **overrides: float) -> np.ndarray:
     DomainError
         An override outside its range (:data:`OVERRIDE_RANGES`), e.g. ``blend_time=-1``.
     """
-    from workbench.errors import OptionError
-
     if mode not in MODES:
         raise OptionError(f"unknown compensation mode {mode!r}; expected one of {list(MODES)}")
     d, pl, sm = params.design, params.plant, params.sim
