@@ -128,7 +128,7 @@ def table(rows: list[dict]) -> str:
 
 
 def main(argv=None) -> int:
-    from workbench.clitools import atomic_write_text, write_json
+    from workbench.files import atomic_write_text, write_json
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--runs", type=int, default=60, help="null runs per kind")

@@ -38,7 +38,7 @@ import numpy as np
 
 from workbench import __version__
 from workbench.certify.check import (
-    CERTIFICATE_FORMAT, LyapunovCheck, canonical_digest, certified_statement, check_certificate,
+    CERTIFICATE_FORMAT, DEFAULT_KAPPA, METHOD_TEXT, LyapunovCheck, canonical_digest, certified_statement, check_certificate,
     SYMMETRY_TEXT, frozen_alpha_bound, verify_lyapunov,
     verify_nonexistence,
 )
@@ -52,11 +52,6 @@ from workbench.files import atomic_write_text, to_jsonable
 from workbench.model.params import Parameters
 
 #: Open bound of the design domain [rad] (the gains divide by cos(alpha)).
-#: Default bound on cond(P) in the scaled coordinates (normalisation of the SDP). Near the
-#: largest decay rate P becomes ill-conditioned; beyond 1e4 Clarabel reports numerical
-#: errors for the observer (benchmarks/bench_certify.py, --kappa), so 1e4 keeps the
-#: bisections reproducible.
-DEFAULT_KAPPA = 1e4
 #: Bisection tolerances: alpha_max [rad], gamma [1/s].
 ALPHA_TOL = 1e-3
 GAMMA_TOL = 1e-3
@@ -65,21 +60,6 @@ ALPHA_MIN = 1e-3
 
 STATUSES = ("certified", "infeasible", "inaccurate", "solver_failure")
 
-METHOD_TEXT = {
-    "polytope": (
-        "polytopic embedding: A(alpha) = A0 + sum_k theta_k(alpha) A_k exactly with "
-        "theta_k = si^i cos^j; on each cell of [0, alpha_max] theta lies in a box bounded "
-        "rigorously (monotone monomials take their end values, rounded outwards); the LMI "
-        "is affine in theta, so holding at the box corners it holds on the box, hence for "
-        "every alpha of the cell; A is even in alpha"),
-    "grid-chord": (
-        "dense grid plus proven variation bound: on each cell [l, u] A(alpha) = "
-        "(1-s) A(l) + s A(u) - sum_k e_k A_k with chord errors |e_k| <= h^2/8 "
-        "max|theta_k''| of known sign (the monomials are convex or concave with monotone "
-        "|theta_k''|), so lambda_max(M(alpha)) <= max(lambda_max M(l), lambda_max M(u)) + "
-        "sum_k ebar_k tau_k with tau_k = max(0, lambda_max(-(W_k^T P + P W_k))); A is "
-        "even in alpha"),
-}
 
 
 # ----------------------------------------------------------------- results

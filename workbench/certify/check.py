@@ -84,6 +84,29 @@ class LyapunovCheck:
     cond_P: float
 
 
+#: Default bound on cond(P) in the scaled coordinates (normalisation of the SDP). Near the
+#: largest decay rate P becomes ill-conditioned; beyond 1e4 Clarabel reports numerical
+#: errors for the observer (benchmarks/bench_certify.py, --kappa), so 1e4 keeps the
+#: bisections reproducible.
+DEFAULT_KAPPA = 1e4
+
+METHOD_TEXT = {
+    "polytope": (
+        "polytopic embedding: A(alpha) = A0 + sum_k theta_k(alpha) A_k exactly with "
+        "theta_k = si^i cos^j; on each cell of [0, alpha_max] theta lies in a box bounded "
+        "rigorously (monotone monomials take their end values, rounded outwards); the LMI "
+        "is affine in theta, so holding at the box corners it holds on the box, hence for "
+        "every alpha of the cell; A is even in alpha"),
+    "grid-chord": (
+        "dense grid plus proven variation bound: on each cell [l, u] A(alpha) = "
+        "(1-s) A(l) + s A(u) - sum_k e_k A_k with chord errors |e_k| <= h^2/8 "
+        "max|theta_k''| of known sign (the monomials are convex or concave with monotone "
+        "|theta_k''|), so lambda_max(M(alpha)) <= max(lambda_max M(l), lambda_max M(u)) + "
+        "sum_k ebar_k tau_k with tau_k = max(0, lambda_max(-(W_k^T P + P W_k))); A is "
+        "even in alpha"),
+}
+
+
 def _check(checks: list, reasons: list, name: str, passed: bool, detail: str) -> bool:
     checks.append({"name": name, "passed": bool(passed), "detail": detail})
     if not passed:
@@ -322,8 +345,6 @@ def certified_statement(system: str, matrix: str, alpha_max: float, gamma: float
     :func:`check_certificate` to re-derive it, so a file whose words say more than its
     numbers is rejected.
     """
-    from workbench.certify.certificate import DEFAULT_KAPPA
-
     a = alpha_max
     rng = f"|alpha| <= {a:.4f} rad ({math.degrees(a):.2f} deg)"
     lam = np.linalg.eigvalsh(np.asarray(P, dtype=float))
@@ -653,8 +674,6 @@ def _check_certificate(source, params=None) -> CheckResult:
 
 def _check_fields(cert, fam, Pa, a_max, gamma, method, lyap, reasons, verified) -> None:
     """Compare every descriptive field with the values the Lyapunov check proved."""
-    from workbench.certify.certificate import METHOD_TEXT
-
     n0 = len(reasons)
     name = method["name"]
     if method.get("cells", len(method["grid"]) - 1) != len(method["grid"]) - 1:
