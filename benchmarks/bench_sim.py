@@ -14,8 +14,8 @@ Measures, in this process:
 4. the training-pipeline ablation: the RTS smoother over one swing-up (linear in the
    run length) against the dense batch least-squares solution of the same problem on a
    short stretch, and ``workbench reproduce --ablation-seeds 10`` in a fresh process
-   (target < 60 s), as a ratio against the per-step Python baseline for its 80
-   tracking runs.
+   (target < 60 s), as a ratio against the per-step Python baseline for its 90
+   ablation tracking runs.
 
 Run: ``/tmp/venv/bin/python benchmarks/bench_sim.py`` (add ``--quick`` for 200 batch runs).
 The baseline is the "obvious" implementation; it is a transcription of the model for
@@ -180,15 +180,19 @@ def main(argv=None) -> int:
             t = time.perf_counter() - t0
             print(f"workbench reproduce (fresh process, {label}, figures included, one-seed "
                   f"ablation): {t:.1f} s (target < 20 s)")
+        from workbench.sim.experiment import ABLATION_ROWS
+
         outdir = tempfile.mkdtemp(prefix="wb_repro_")
         t0 = time.perf_counter()
         subprocess.run([sys.executable, "-m", "workbench.cli", "reproduce", "--out", outdir,
                         "--ablation-seeds", "10"], check=True, capture_output=True)
         t = time.perf_counter() - t0
+        n_abl = 10 * len(ABLATION_ROWS)
         print(f"workbench reproduce --ablation-seeds 10 (fresh process, warm cache, figures "
-              f"included): {t:.1f} s (target < 60 s); its 80 ablation tracking runs alone "
-              f"would take {80 * t_base:.0f} s with the baseline loop (ratio "
-              f"{80 * t_base / t:.1f}x for the whole command)")
+              f"included): {t:.1f} s (target < 60 s); its {n_abl} ablation tracking runs "
+              f"alone would take {n_abl * t_base:.0f} s with the baseline loop (ratio "
+              f"{n_abl * t_base / t:.1f}x for the whole command); load average now "
+              f"{os.getloadavg()[0]:.2f}")
     return 0
 
 
