@@ -419,7 +419,9 @@ def ablation_body(sm: dict) -> str:
             "kernel (40); delay_aligned: pairs shifted by the observer's lag 3/|s_O|; "
             "smoothed: targets from a fixed-interval (RTS) smoother over the logged swing-up; "
             "smoothed+basis: plus the explicit viscous + smoothed-Coulomb basis fitted jointly "
-            "with the GP (Rasmussen and Williams 2.7); true_curve: kernel (40) on the true "
+            "with the GP (Rasmussen and Williams 2.7); smoothed+basis+blend: the same GP, its "
+            "compensation blended toward the observer's estimate by the GP variance (kept as "
+            "an option only: compare its row); true_curve: kernel (40) on the true "
             "friction (upper bound); oracle: the true tau_R."]
     tg, smo = ad.get("targets"), ad.get("smoother")
     verdict = []
