@@ -148,8 +148,8 @@ def main(argv=None) -> int:
           f"ratio vs baseline {t_base * n_runs / t_batch:.0f}x; diverged {out['n_diverged']}")
 
     # ---- smoother
-    from workbench.gp.smoother import batch_solution, discretise, rts_smooth, smooth_swingup
-    from workbench.gp.smoother import DEFAULT_Q, measurement_covariance
+    from workbench.sim.smoother import batch_solution, discretise, rts_smooth, smooth_swingup
+    from workbench.sim.smoother import DEFAULT_Q, measurement_covariance
 
     t_sm, sm = _best(lambda: smooth_swingup(sw, prm), repeat=3)
     n_sw = sm.info["n_samples"]

@@ -22,7 +22,7 @@ BASE = {"workbench", "workbench.errors", "workbench.files", "workbench.plotting"
 COMMAND = {"workbench.cli", "workbench.clitools"}
 # third-party packages imported inside functions because they are heavy (import time
 # 0.3-1 s: sympy, cvxpy, matplotlib, scikit-learn, typst) or optional (the test extras)
-HEAVY = {"sympy", "cvxpy", "typst", "matplotlib", "sklearn", "jupytext", "nbclient",
+HEAVY = {"sympy", "cvxpy", "typst", "matplotlib", "sklearn", "dask", "jupytext", "nbclient",
          "nbconvert"}
 # workbench modules that exist to carry a heavy dependency: the SDPs (cvxpy), imported
 # lazily so that the solver-free checker works without cvxpy

@@ -218,7 +218,7 @@ def test_gp_settings_are_checked(noisy_samples, prm):
 
 # ------------------------------------------------ smoother and explicit-basis GP
 def _short_model(prm, N=40, seed=0):
-    from workbench.gp.smoother import discretise
+    from workbench.sim.smoother import discretise
 
     rng = np.random.default_rng(seed)
     alpha_m = np.linspace(-3.0, -2.6, N)           # a swing-up-like stretch of angles
@@ -233,7 +233,7 @@ def _short_model(prm, N=40, seed=0):
 
 
 def test_rts_smoother_equals_the_batch_least_squares_solution(prm):
-    from workbench.gp.smoother import batch_solution, rts_smooth
+    from workbench.sim.smoother import batch_solution, rts_smooth
 
     args = _short_model(prm)
     ms, Ps, mf, _ll = rts_smooth(*args)
@@ -249,7 +249,7 @@ def test_discretisation_is_exact_zoh(prm):
     from scipy.linalg import expm
 
     from workbench.design.derive import functions
-    from workbench.gp.smoother import discretise
+    from workbench.sim.smoother import discretise
 
     Ts = prm.design["sample_time"]
     Ad, Bd, _Qd = discretise(prm, np.array([-2.0, 0.4]), Ts, {"q_tau": 1.0, "q_rate_alpha": 1.0,
@@ -266,7 +266,7 @@ def test_discretisation_is_exact_zoh(prm):
 
 def test_smoother_bad_input(prm):
     from workbench.errors import DomainError
-    from workbench.gp.smoother import smooth_swingup
+    from workbench.sim.smoother import smooth_swingup
 
     with pytest.raises(InputTypeError, match="expected a SimResult"):
         smooth_swingup([1, 2, 3], prm)

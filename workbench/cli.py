@@ -16,6 +16,7 @@ from pathlib import Path
 
 from workbench import __version__
 from workbench.errors import WorkbenchError
+import traceback
 
 COMMAND_MODULES = (
     "workbench.model.cli",      # params
@@ -104,8 +105,6 @@ def main(argv: list[str] | None = None) -> int:
               f"--resample with a larger step)", file=sys.stderr)
         return EXIT_USAGE
     except Exception as exc:  # noqa: BLE001 - anything else is a bug of ours
-        import traceback
-
         where = traceback.extract_tb(exc.__traceback__)[-1]
         print(f"{name}: internal error: {type(exc).__name__}: {str(exc)[:300]} "
               f"(at {Path(where.filename).name}:{where.lineno}). This is a bug; please report "

@@ -29,6 +29,7 @@ from typing import Iterator
 
 from workbench.files import format_table, to_jsonable, write_json
 from workbench.model.params import Parameters
+from workbench.errors import OptionError
 
 
 def add_params_arg(p) -> None:
@@ -74,8 +75,6 @@ def check_output_file(path, args, what: str = "output") -> Path:
         ``path`` is one of the command's inputs, is a folder, lies in a folder that is
         a file, or exists and ``--force`` was not given.
     """
-    from workbench.errors import OptionError
-
     p = Path(path)
     for inp in input_paths(args):
         if _same(p, inp):
@@ -100,8 +99,6 @@ def check_output_file(path, args, what: str = "output") -> Path:
 
 def check_output_dir(path, what: str = "--out") -> Path:
     """An output folder: must not be a file (nor lie in one)."""
-    from workbench.errors import OptionError
-
     p = Path(path)
     for q in (p, *p.parents):
         if q.exists():
@@ -114,8 +111,6 @@ def check_output_dir(path, what: str = "--out") -> Path:
 
 def _probe_writable(folder: Path, target: Path, what: str) -> None:
     """Fail before the computation when nothing can be written in ``folder``."""
-    from workbench.errors import OptionError
-
     try:
         fd, tmp = tempfile.mkstemp(dir=folder, prefix=".workbench-probe-")
         os.close(fd)
@@ -153,8 +148,6 @@ def staged(out, args, what: str = "--out") -> Iterator[Staging]:
     Nothing is moved when one target is an input or exists without ``--force`` (the
     error names them); on any error, or Ctrl-C, the staging folder is removed.
     """
-    from workbench.errors import OptionError
-
     out = check_output_dir(out, what)
     out.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=".workbench-staging-", dir=out))

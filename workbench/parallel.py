@@ -21,6 +21,7 @@ from dataclasses import dataclass, field
 from typing import Any, Callable, Sequence
 
 from workbench.errors import OptionError, WorkbenchError
+from tqdm import tqdm
 
 
 class SchedulerError(WorkbenchError, RuntimeError):
@@ -127,8 +128,6 @@ def map_tasks(fn: Callable[[Any], Any], tasks: Sequence[Any], workers: int | Non
     w = list(weights) if weights is not None else [1] * len(tasks)
     bar = None
     if progress:
-        from tqdm import tqdm
-
         bar = tqdm(total=sum(w), desc=desc)
     t0 = _time.perf_counter()
     results: list[Any] = [None] * len(tasks)

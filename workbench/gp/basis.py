@@ -26,6 +26,7 @@ from typing import Any
 
 import numpy as np
 from scipy.linalg import cho_factor, cho_solve, solve_triangular
+from scipy.optimize import minimize
 
 #: Search box of the hyperparameters (natural units): sigma_f [rad/s^2], lambda [rad/s],
 #: sigma_eps [rad/s^2], eps [rad/s].
@@ -98,8 +99,6 @@ class BasisGPModel:
 
     def fit(self, X, y) -> "BasisGPModel":
         """Fit on X (n, 1) [rad/s] and y (n,) [rad/s^2]; returns self."""
-        from scipy.optimize import minimize
-
         x = np.asarray(X, float).reshape(-1)
         y = np.asarray(y, float).reshape(-1)
         lo = np.log([BOUNDS[k][0] for k in _NAMES])

@@ -30,6 +30,10 @@ from threadpoolctl import threadpool_limits
 from workbench.errors import DataError, DomainError, InputTypeError, OptionError, WorkbenchError
 from workbench.gp.export import DEFAULT_LOOP_FORM, chebyshev_vector, exact_functions, loop_vector
 from workbench.model import symbolic
+import casadi as ca
+from scipy.linalg import cho_solve, solve_triangular
+from workbench.gp.export import CHEB_COEFFS, CHEB_HEADER, blend_coefficients, chebyshev_from
+from workbench.gp.basis import BasisGPModel
 
 KERNELS: tuple[str, ...] = ("se", "se+linear", "se+basis")
 SUBSAMPLING: tuple[str, ...] = ("time", "stratified")
@@ -160,8 +164,6 @@ class FrictionGP:
         idx = self._subsample(X[:, 0])
         Xt, yt = X[idx], y[idx]
         if self.kernel == "se+basis":
-            from workbench.gp.basis import BasisGPModel
-
             gpr = BasisGPModel(n_restarts=int(self.n_restarts),
                                random_state=int(self.random_state))
         else:
@@ -384,8 +386,6 @@ class FrictionGP:
         return var / (var + float(self.blend_std) ** 2)
 
     def _blended(self, vec: np.ndarray) -> np.ndarray:
-        from workbench.gp.export import CHEB_COEFFS, CHEB_HEADER, blend_coefficients
-
         if self.blend_std is None:
             return vec
         if getattr(self, "_blend_key", None) != self.blend_std:
@@ -440,10 +440,6 @@ class FrictionGP:
 
 def _basis_cheb(model):
     """Chebyshev loop vector of a :class:`~workbench.gp.basis.BasisGPModel`."""
-    from threadpoolctl import threadpool_limits
-
-    from workbench.gp.export import chebyshev_from
-
     th = model.theta_
     head = (0.0, float(model.beta_[0]), float(model.beta_[1]), 1.0 / th["coulomb_eps"])
     with threadpool_limits(1):
@@ -460,9 +456,6 @@ def _basis_cheb(model):
 
 def _basis_exact_functions(model):
     """Exact mean and variance of a BasisGPModel as ``ca.Function`` (z (1,) -> mu, var)."""
-    import casadi as ca
-    from scipy.linalg import cho_solve, solve_triangular
-
     th = model.theta_
     x = model.X_train_[:, 0]
     n = len(x)

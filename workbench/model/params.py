@@ -31,6 +31,7 @@ from workbench.files import atomic_write_bytes, atomic_write_text  # noqa: F401 
 from workbench.model.effects import (  # noqa: F401  (EffectParamSpec: old home)
     EffectParamSpec, get_effect,
 )
+from workbench.model.uncertainty import check_uncertainty, to_toml_lines
 
 # Order of the numeric parameter vector ``p`` that every CasADi function takes.
 PARAM_NAMES: tuple[str, ...] = ("g", "a", "m", "T1", "s_R", "s_O", "k_E")
@@ -281,8 +282,6 @@ class Parameters:
                 out.set_effect(name, table, origin=origin)
         out.validate()
         if "uncertainty" in data:
-            from workbench.model.uncertainty import check_uncertainty
-
             out.uncertainty = check_uncertainty(data["uncertainty"], out, origin)
         return out
 
@@ -462,8 +461,6 @@ class Parameters:
                 lines.append(f"{ps.name} = {_fmt(table[ps.name])}{c}")
             lines.append("")
         if self.uncertainty:
-            from workbench.model.uncertainty import to_toml_lines
-
             lines += to_toml_lines(self.uncertainty)
         return "\n".join(lines)
 

@@ -24,6 +24,7 @@ from typing import Any
 import numpy as np
 
 from workbench.errors import ParameterError
+from workbench.model.effects import get_effect
 
 #: Plant parameters that may be uncertain (they enter the truth plant).
 PLANT_KEYS: tuple[str, ...] = ("g", "a", "m", "T1")
@@ -42,8 +43,6 @@ def _number(name: str, v: Any) -> float:
 def _range(params, key: str) -> tuple[float, float]:
     """Admissible (lo, hi) of a plant key or an ``effect.param`` (open at 0 for plant)."""
     if "." in key:
-        from workbench.model.effects import get_effect
-
         en, pn = key.split(".", 1)
         ps = {p.name: p for p in get_effect(en).params}[pn]
         return float(ps.lower), float(ps.upper)

@@ -35,6 +35,9 @@ from workbench.verify.audit import audit
 from workbench.verify.plots import plot_conditioning, plot_pole_deviation
 from workbench.verify.pointwise import verify
 from workbench.report.typst_math import typst_math, typst_text as tt
+from workbench.model.effects import get_effect
+from workbench.robust import plot_delay_margins, robustness
+from workbench.sim.experiment import ablation_table
 
 
 @dataclass
@@ -359,8 +362,6 @@ REPORT_ABLATION_SEEDS = 10
 
 def ablation_body(sm: dict) -> str:
     """The ablation table and its verdicts (from ``reproduce``'s summary), or ""."""
-    from workbench.sim.experiment import ablation_table
-
     if "ablation" not in sm:
         return ""
     ad = sm["ablation_detail"]
@@ -472,8 +473,6 @@ def _truth_pair(ctx: Context):
     the joint torques (dead time, lag, limits, sensors) is the truth and the same set
     without those effects the nominal plant.
     """
-    from workbench.model.effects import get_effect
-
     if "truth" in ctx.results:
         t = ctx.results["truth"]
         return (ctx.params, t) if t.digest() != ctx.params.digest() else None
@@ -488,8 +487,6 @@ def _truth_pair(ctx: Context):
 
 def stage_robustness(ctx: Context) -> Section:
     """The design on the truth plant against the nominal one, and the margins."""
-    from workbench.robust import plot_delay_margins, robustness
-
     nom, tru = _truth_pair(ctx)
     sm = robustness(nom, tru, seed=ctx.seed).summary
     fname = ctx.figure(plot_delay_margins(sm), "delay_margins")

@@ -6,6 +6,7 @@ import sys
 import time
 
 from workbench.clitools import add_force_arg, add_params_arg, check_output_file, load, staged, write_json
+from pathlib import Path
 
 
 def register(sub) -> None:
@@ -58,8 +59,6 @@ def run(args) -> int:
 
 def run_notebooks(args) -> int:
     from workbench.report.notebooks import render_notebooks
-
-    from pathlib import Path
 
     with staged(Path(args.out), args) as st:
         written = [st.final(f) for f in render_notebooks(args.src, st.path, args.names or None)]

@@ -33,6 +33,8 @@ from workbench.sim.loop import (
 )
 from workbench.sim.planner import Trajectory, paper_trajectory
 from workbench.sim.rig import check_count, step_error
+from workbench.sim.rig import plant_vector
+from workbench.sim.smoother import DEFAULT_Q, smooth_swingup
 
 _RI = {n: i for i, n in enumerate(RECORD_LAYOUT)}
 
@@ -125,8 +127,6 @@ def _result(params: Parameters, S: np.ndarray, R: np.ndarray, k_fail, msg: str, 
 
 
 def _run(params, loop: ClosedLoop, s0, W, mode, gpvec, settings, check_fall=True, truth=None):
-    from workbench.sim.rig import plant_vector
-
     p = params.vector()
     theta = plant_vector(params if truth is None else truth)   # the rig's plant: the truth
     q = settings_vector(params, mode, **settings)
@@ -588,7 +588,7 @@ def reproduce(params: Parameters | None = None, seed: int = 0, n_train: int = 30
 #: Training pipelines that learn from the logged swing-up, in ablation order: the paper as
 #: printed (simultaneous observer estimates, kernel (40)); pairs time-aligned by the
 #: observer's lag 3/|s_O|; targets from the fixed-interval smoother
-#: (:mod:`workbench.gp.smoother`), kernel (40); smoothed targets with the explicit
+#: (:mod:`workbench.sim.smoother`), kernel (40); smoothed targets with the explicit
 #: viscous + Coulomb basis (:mod:`workbench.gp.basis`).
 #: smoothed+basis+blend: the same GP, its compensation blended toward the observer's
 #: estimate by the GP variance (weight var / (var + s^2), s the RMS difference of the
@@ -634,8 +634,6 @@ def pipeline_data(pipeline: str, record, params: Parameters, smoothed=None):
     OptionError
         Unknown pipeline.
     """
-    from workbench.gp import observer_delay
-
     if pipeline == "paper":
         return np.asarray(record["alpha_dot_hat"]), np.asarray(record["tau_hat"]), {"kernel": "se"}
     if pipeline == "delay_aligned":
@@ -646,7 +644,7 @@ def pipeline_data(pipeline: str, record, params: Parameters, smoothed=None):
         return X[:len(X) - d], y[d:], {"kernel": "se"}
     if pipeline in ("smoothed", "smoothed+basis", "smoothed+basis+blend"):
         if smoothed is None:
-            from workbench.gp.smoother import smooth_record
+            from workbench.sim.smoother import smooth_record
 
             smoothed = smooth_record(record["alpha_m"], record["x_m"], record["u"], params)[0]
         opts: dict[str, Any] = {"kernel": "se" if pipeline == "smoothed" else "se+basis"}
@@ -686,8 +684,6 @@ def train_pipeline(swingup_result: SimResult, params: Parameters, pipeline: str,
     DataError
         No swing-up phase to learn from.
     """
-    from workbench.gp import FrictionGP
-
     sel = swingup_result.phase < 0.5
     if sel.sum() < 10:
         raise DataError(f"the run has {int(sel.sum())} swing-up samples, too few to learn from")
@@ -703,8 +699,6 @@ _ABLATION_ARGS: tuple | None = None
 
 def _ablation_seed(s: int) -> dict[str, Any]:
     """One seed of :func:`ablation` (arguments in ``_ABLATION_ARGS``; runs in a worker)."""
-    from workbench.gp.smoother import smooth_swingup
-
     prm, traj, n_train, n_restarts = _ABLATION_ARGS
     out: dict[str, Any] = {"rows": {}, "failed": [], "bounds": {}, "smoother": None}
     sw = simulate_swingup(prm, seed=s)
@@ -776,8 +770,6 @@ def ablation(params: Parameters | None = None, seeds=(0,), n_train: int = 300,
         a search bound, by seed); ``failed`` (seed, row, reason); ``seeds``,
         ``n_restarts``, ``runtime_s``.
     """
-    from workbench.gp.smoother import DEFAULT_Q
-
     t0 = _time.perf_counter()
     prm = _params(params)
     if isinstance(seeds, (str, bytes)) or not hasattr(seeds, "__iter__"):

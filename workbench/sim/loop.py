@@ -392,8 +392,6 @@ class ClosedLoop:
         DomainError
             ``s0`` has neither 14 entries nor the full length.
         """
-        from workbench.errors import DomainError
-
         s0 = np.asarray(s0, dtype=float).reshape(-1)
         n = len(self.state_names)
         if s0.size == n:

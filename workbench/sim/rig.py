@@ -25,6 +25,7 @@ import numpy as np
 from workbench.errors import OptionError
 from workbench.model import symbolic
 from workbench.model.plant import plant
+from workbench.errors import DomainError
 
 
 def check_count(value, name: str) -> int:
@@ -137,8 +138,6 @@ def check_delay(params, delay_capacity: int = DELAY_CAPACITY) -> float:
     DomainError
         d >= delay_capacity * sample_time: the rig keeps too few past commands.
     """
-    from workbench.errors import DomainError
-
     pl = plant(tuple(params.effects))
     if pl.shift_index is None:
         return 0.0

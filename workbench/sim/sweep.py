@@ -39,6 +39,9 @@ from workbench.sim.experiment import _noise as noise, check_seed, swingup_sample
 from workbench.sim.loop import STATE_LAYOUT, BatchRunner, ClosedLoop, settings_vector
 from workbench.sim.planner import paper_trajectory
 from workbench.sim.rig import check_count, plant_vector
+from workbench.parallel import check_workers, map_tasks
+from workbench.sim.experiment import PIPELINES, pipeline_data
+from workbench.sim.smoother import smooth_record
 
 DEFAULT_DIMS: dict[str, tuple[float, ...]] = {
     "friction_scale": (0.25, 0.5, 1.0, 2.0, 4.0),
@@ -230,8 +233,6 @@ def sweep(params: Parameters | None = None, seed: int = 0, n_seeds: int = 3,
         raise OptionError(f"n_seeds = {n_seeds!r} must be a positive integer")
     if isinstance(n_train, bool) or not isinstance(n_train, (int, np.integer)) or n_train < 3:
         raise OptionError(f"n_train = {n_train!r} must be an integer >= 3")
-    from workbench.sim.experiment import PIPELINES, pipeline_data
-
     if isinstance(pipelines, str) or not hasattr(pipelines, "__iter__") \
             or not list(pipelines) or any(pl not in PIPELINES for pl in pipelines):
         raise OptionError(f"pipelines must be a non-empty sequence from {list(PIPELINES)}, "
@@ -249,8 +250,6 @@ def sweep(params: Parameters | None = None, seed: int = 0, n_seeds: int = 3,
     for prm, _s, _n in variants.values():
         if tuple(prm.effects) != names:
             raise DomainError("all sweep points must share the truth model's effects")
-    from workbench.parallel import check_workers, map_tasks
-
     remote = check_workers(workers) is not None or scheduler is not None
     threads = 1 if remote else n_threads
 
@@ -318,8 +317,6 @@ def sweep(params: Parameters | None = None, seed: int = 0, n_seeds: int = 3,
             rec = {name: R[ki[name], sel] for name in _KEEP}
             smoothed = None
             if any(pl.startswith("smoothed") for pl in pipelines):
-                from workbench.gp.smoother import smooth_record
-
                 smoothed = smooth_record(rec["alpha_m"], rec["x_m"], rec["u"], prm)[0]
             for pl in pipelines:
                 X, y, opts = pipeline_data(pl, rec, prm, smoothed)

@@ -24,18 +24,24 @@ least-squares system (for tests on short runs).
 
 from __future__ import annotations
 
+import itertools
+import time as _time
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+from scipy.signal import correlate, correlation_lags
 
+from workbench.design.derive import functions
 from workbench.errors import DataError, DomainError, InputTypeError
+from workbench.model.symbolic import observer_measurement_matrix
+from workbench.sim.loop import SimResult
 
 #: Default process-noise intensities: q_tau [rad^2/s^5] of the disturbance random walk,
 #: q_rate_alpha [rad^2/s^3] and q_rate_x [m^2/s^3] of the rate equations' model error.
 #: Chosen without the truth, by the innovation likelihood: the maximum of
 #: :func:`likelihood_grid` over :data:`Q_GRID` on the swing-up of seed 0, for the default
-#: sensors and for the realistic ones alike (``python -m workbench.gp.smoother`` prints
+#: sensors and for the realistic ones alike (``python analyses/smoother_q.py`` prints
 #: the grid). The maximum sits at the grid's small corner: the measured angle pins
 #: alpha_ddot, and hence tau_R, so tightly that the random-walk prior barely matters.
 DEFAULT_Q = {"q_tau": 0.1, "q_rate_alpha": 1e-6, "q_rate_x": 1e-6}
@@ -45,7 +51,7 @@ Q_GRID = {"q_tau": (0.1, 1.0, 10.0, 100.0), "q_rate_alpha": (1e-6, 1e-4, 1e-2),
 #: Smallest measurement variance used (a noise-free simulated sensor would make R singular).
 R_FLOOR = 1e-14
 _TAYLOR = 14
-_C = np.array([[1.0, 0, 0, 0, 0], [0, 0, 1.0, 0, 0]])
+_C = observer_measurement_matrix()
 
 
 def _expm_batch(M: np.ndarray) -> np.ndarray:
@@ -63,8 +69,6 @@ def discretise(params, alpha_m: np.ndarray, Ts: float, q: dict[str, float]):
 
     The schedule is frozen at ``alpha_m[k]`` over sample k (as the observer does).
     """
-    from workbench.design.derive import functions
-
     f = functions()
     N = len(alpha_m)
     p = np.tile(np.asarray(params.vector(), float)[:, None], (1, N))
@@ -221,8 +225,6 @@ def lag(estimate: np.ndarray, truth: np.ndarray, Ts: float, max_lag_s: float = 0
 
     Positive: the estimate lags. Both signals are de-meaned; lags within +-max_lag_s.
     """
-    from scipy.signal import correlate, correlation_lags
-
     a = np.asarray(estimate, float) - np.mean(estimate)
     b = np.asarray(truth, float) - np.mean(truth)
     c = correlate(a, b, mode="full", method="fft")
@@ -297,10 +299,6 @@ def smooth_swingup(swingup_result, params, q: dict[str, float] | None = None) ->
     DomainError
         A bad process-noise intensity, or an unknown name in ``q``.
     """
-    import time as _time
-
-    from workbench.sim.loop import SimResult
-
     if not isinstance(swingup_result, SimResult):
         raise InputTypeError(f"expected a SimResult of simulate_swingup, got "
                              f"{type(swingup_result).__name__}")
@@ -340,8 +338,6 @@ def likelihood_grid(swingup_result, params, grid: dict[str, tuple] | None = None
         simulated truth, for information; the choice uses the likelihood only), best
         likelihood first.
     """
-    import itertools
-
     grid = dict(Q_GRID if grid is None else grid)
     names = list(DEFAULT_Q)
     out = []
@@ -351,24 +347,6 @@ def likelihood_grid(swingup_result, params, grid: dict[str, tuple] | None = None
         out.append({**q, "log_likelihood": sm.log_likelihood,
                     "tau_rmse": sm.info.get("tau_rmse")})
     return sorted(out, key=lambda d: -d["log_likelihood"])
-
-
-def _main() -> int:
-    from workbench.model.params import Parameters
-    from workbench.sim.experiment import realistic_sensors, simulate_swingup
-
-    for name, prm in (("default sensors", Parameters.default()),
-                      ("realistic sensors", realistic_sensors())):
-        rows = likelihood_grid(simulate_swingup(prm, seed=0), prm)
-        print(f"{name}, seed 0: q_tau q_rate_alpha q_rate_x  log-likelihood  tau_R rmse")
-        for r in rows:
-            print(f"  {r['q_tau']:8.3g} {r['q_rate_alpha']:8.3g} {r['q_rate_x']:8.3g} "
-                  f"{r['log_likelihood']:14.1f} {r['tau_rmse']:10.4f}")
-    return 0
-
-
-if __name__ == "__main__":
-    raise SystemExit(_main())
 
 
 __all__ = ["DEFAULT_Q", "Q_GRID", "likelihood_grid", "R_FLOOR", "SmootherResult", "batch_solution", "discretise", "lag",
