@@ -220,6 +220,14 @@ def chebyshev_from(se_part, Z: np.ndarray, ell: float, head: tuple[float, float,
     ell : float
         Length scale [rad/s].
     head : (c0, c1, c_c, 1/eps)
+        The basis part's coefficients: offset [rad/s^2], viscous slope [1/s], Coulomb
+        level [rad/s^2] and the inverse smoothing width [s/rad].
+    tol : float
+        Largest accepted interpolation error of the series [rad/s^2].
+    K : int
+        Number of Chebyshev coefficients available in the loop vector.
+    margin : float
+        Interval half-margin beyond the training inputs [length scales].
     empty : bool
         The SE part is identically zero (no series needed).
 
