@@ -18,6 +18,8 @@ Run: ``python benchmarks/bench_montecarlo.py [--runs N]`` (default 1000).
 from __future__ import annotations
 
 import argparse
+import os
+import time
 import tomllib
 
 from workbench.model.params import Parameters
@@ -43,14 +45,24 @@ def main() -> None:
     prm = Parameters.from_mapping(tomllib.loads(UNC))
     tracking_batch(nominal, 16, modes=("observer",))          # compile / load once
     montecarlo(prm, runs=16, swingup=False)
+    c0 = time.process_time()
     base = tracking_batch(nominal, n, modes=("observer",), n_threads=2)
+    c_base = (time.process_time() - c0) / n
     r_base = n / base["runtime_s"]
     print(f"baseline tracking_batch (2 threads, this process): {n} runs in "
-          f"{base['runtime_s']:.1f} s = {r_base:.1f} runs/s")
+          f"{base['runtime_s']:.1f} s = {r_base:.1f} runs/s; CPU {1e3 * c_base:.1f} ms/run")
+    print(f"load average before the runs: {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores "
+          "(a loaded machine lowers every wall-clock rate)")
     rates = {}
     for label, kw in (("in-process", {}), ("1 Dask worker", {"workers": 1}),
                       ("2 Dask workers", {"workers": 2})):
+        c0 = time.process_time()
         mc = montecarlo(prm, runs=n, seed=0, swingup=False, chunk=args.chunk, **kw)
+        if not kw:
+            c_mc = (time.process_time() - c0) / n
+            print(f"montecarlo in-process CPU {1e3 * c_mc:.1f} ms/run, "
+                  f"{c_base / c_mc:.2f} x less than the baseline; 2 free cores would give "
+                  f"{2 / c_mc:.0f} runs/s, 10,000 runs in {10000 * c_mc / 2:.0f} s")
         sm = mc.summary
         rates[label] = sm["runs_per_s"]
         print(f"montecarlo {label:15s}: {sm['runs_completed']} runs in {sm['runtime_s']:.1f} s "
