@@ -593,6 +593,7 @@ def test_reproduce_cli_accepts_dead_time_and_second_order_loop(tmp_path, prm):
     assert set(sm["status"]) == {"none", "observer", "gp"} and sm["status"]["none"] == "ok"
 
 
+@pytest.mark.slow      # ~15 s (cluster start); test_montecarlo covers map_tasks on Dask by default
 def test_sweep_on_a_local_dask_cluster_equals_the_single_process_run(prm):
     from workbench.sim import sweep
 
