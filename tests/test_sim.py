@@ -602,3 +602,14 @@ def test_sweep_on_a_local_dask_cluster_equals_the_single_process_run(prm):
     one = sweep(prm, **kw)
     two = sweep(prm, workers=2, **kw)
     assert repr(one.rows) == repr(two.rows)           # repr: NaN cells compare equal
+
+
+def test_reproduce_with_20ms_dead_time_says_what_failed_and_where_to_look(tmp_path, capsys):
+    from workbench.cli import main
+
+    f = tmp_path / "rig.toml"
+    f.write_text("[effects.joint_viscous]\nb = 2e-3\n[effects.input_delay]\nd = 0.02\n")
+    assert main(["reproduce", "--params", str(f), "--out", str(tmp_path / "o"),
+                 "--no-figures"]) == 2
+    err = capsys.readouterr().err
+    assert "the swing-up run failed: diverged" in err and "workbench robustness" in err

@@ -461,7 +461,11 @@ def reproduce(params: Parameters | None = None, seed: int = 0, n_train: int = 30
     seed = check_seed(seed)
     sw = simulate_swingup(prm, seed=seed)
     if sw.status == "diverged":
-        raise DomainError(f"the swing-up run failed: {sw.message}")
+        raise DomainError(f"the swing-up run failed: {sw.message}"
+                          + ("; `workbench robustness --truth FILE` shows which effect of the "
+                             "truth plant the design does not tolerate and by how much"
+                             if any(e not in ("joint_viscous", "joint_coulomb")
+                                    for e in prm.effects) else ""))
     gp = train_gp(sw, n_train=n_train, kernel=kernel, seed=seed)
     traj = paper_trajectory(prm) if trajectory is None else trajectory
     runs = {}
