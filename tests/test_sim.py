@@ -613,3 +613,15 @@ def test_reproduce_with_20ms_dead_time_says_what_failed_and_where_to_look(tmp_pa
                  "--no-figures"]) == 2
     err = capsys.readouterr().err
     assert "the swing-up run failed: diverged" in err and "workbench robustness" in err
+
+
+def test_rig_parameter_effect_equals_the_changed_truth_parameter(prm):
+    # actuator_lag (entry "parameters", T1 -> r T1) in the truth = a truth with T1 r; the
+    # controller keeps the nominal T1 in both
+    lag = _with(prm, actuator_lag={"r": 1.05})
+    slow = prm.replace(T1=1.05 * prm.plant["T1"])
+    a = track(prm, compensation="observer", seed=2, truth=lag)
+    b = track(prm, compensation="observer", seed=2, truth=slow)
+    c = track(prm, compensation="observer", seed=2)
+    np.testing.assert_allclose(a.states, b.states, atol=1e-9)
+    assert np.abs(a.states - c.states).max() > 1e-4

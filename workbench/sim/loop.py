@@ -38,12 +38,12 @@ from workbench.design.swingup import SWINGUP_SETTINGS, swingup_rail
 from workbench.gp.export import DEFAULT_LOOP_FORM, loop_function
 from workbench.model import symbolic
 from workbench.model.compile import compiled
+from workbench.model.plant import plant
 from workbench.sim.controller import (
     MODES, derivative_filter, select, tracking_law, wrap_angle,
 )
 from workbench.sim.observer import observer_step
 from workbench.sim.planner import smoothstep
-from workbench.model.plant import plant
 from workbench.sim.rig import DELAY_CAPACITY, check_count, plant_step, quantise, rig_state_names
 
 #: Carried state of the loop (the mapaccum accumulator). The truth plant's own states
