@@ -664,6 +664,7 @@ def test_reproduce_cli_accepts_dead_time_and_second_order_loop(tmp_path, prm):
     assert set(sm["status"]) == {"none", "observer", "gp"} and sm["status"]["none"] == "ok"
 
 
+@pytest.mark.slow      # ~15 s (cluster start); test_montecarlo covers map_tasks on Dask by default
 def test_sweep_on_a_local_dask_cluster_equals_the_single_process_run(prm):
     from workbench.sim import sweep
 
@@ -672,3 +673,26 @@ def test_sweep_on_a_local_dask_cluster_equals_the_single_process_run(prm):
     one = sweep(prm, **kw)
     two = sweep(prm, workers=2, **kw)
     assert repr(one.rows) == repr(two.rows)           # repr: NaN cells compare equal
+
+
+def test_reproduce_with_20ms_dead_time_says_what_failed_and_where_to_look(tmp_path, capsys):
+    from workbench.cli import main
+
+    f = tmp_path / "rig.toml"
+    f.write_text("[effects.joint_viscous]\nb = 2e-3\n[effects.input_delay]\nd = 0.02\n")
+    assert main(["reproduce", "--params", str(f), "--out", str(tmp_path / "o"),
+                 "--no-figures"]) == 2
+    err = capsys.readouterr().err
+    assert "the swing-up run failed: diverged" in err and "workbench robustness" in err
+
+
+def test_rig_parameter_effect_equals_the_changed_truth_parameter(prm):
+    # actuator_lag (entry "parameters", T1 -> r T1) in the truth = a truth with T1 r; the
+    # controller keeps the nominal T1 in both
+    lag = _with(prm, actuator_lag={"r": 1.05})
+    slow = prm.replace(T1=1.05 * prm.plant["T1"])
+    a = track(prm, compensation="observer", seed=2, truth=lag)
+    b = track(prm, compensation="observer", seed=2, truth=slow)
+    c = track(prm, compensation="observer", seed=2)
+    np.testing.assert_allclose(a.states, b.states, atol=1e-9)
+    assert np.abs(a.states - c.states).max() > 1e-4
