@@ -211,3 +211,22 @@ def test_effect_outside_the_library_named_with_what_remains():
         assert "explain only part of the misfit" in d.verdict["reason"]
         assert "nothing significant is missing" not in d.verdict["reason"]
     assert d.verdict["remaining"]["alpha"]["ratio_to_noise"] > 3
+
+
+@pytest.mark.parametrize("key, factor, twin", [("a", 1.15, None), ("T1", 1.4, "actuator_lag")])
+def test_wrong_nominal_value_is_named_as_such(key, factor, twin):
+    from workbench.ident.simulate import multisine, synthetic_run
+    from workbench.model.params import Parameters
+
+    prm = Parameters.default()
+    truth = prm.replace(**{key: prm.plant[key] * factor})
+    t, u = multisine(4.0, 2e-3, seed=4)
+    meas = synthetic_run(truth, t, u, [np.pi - 0.2, 0, 0, 0], seed=4)
+    d = diagnose(meas, prm, auto=True, max_steps=1, parameters=True,
+                 candidates=["rod_inertia", "actuator_lag"])
+    assert d.verdict["missing"][0] == f"plant.{key}", d.verdict["reason"]
+    assert f"plant.{key} is off by +{100 * (factor - 1):.1f} %" in d.ranking.best.explanation
+    np.testing.assert_allclose(d.params_final.plant[key], truth.plant[key], rtol=0.01)
+    if twin:
+        assert twin in d.verdict["findings"][0]["cannot_be_told_apart_from"]
+        assert "one finding with" in d.verdict["reason"]

@@ -39,6 +39,9 @@ def register(sub) -> None:
                    help="'auto' (default), 'simulation' or an integer k (k-step prediction)")
     p.add_argument("--candidates", metavar="EFFECT", nargs="+", default=None,
                    help="restrict the ranking to these effects")
+    p.add_argument("--parameters", action="store_true",
+                   help="also test whether a nominal value (plant.a, plant.T1, the model's "
+                        "friction values) is off, on the same score as the effects")
     p.add_argument("--json", metavar="FILE", default=None, help="write the JSON report")
     p.add_argument("--out", metavar="DIR", default=None,
                    help="write figures and the improved parameter file here (model.toml, or "
@@ -80,7 +83,8 @@ def run(args) -> int:
     refit = [s.strip() for s in args.refit.split(",") if s.strip()]
     res = diagnose(meas, params, add=args.add, auto=args.auto, refit=refit,
                    horizon=_horizon(args.horizon), max_steps=args.max_steps,
-                   candidates=args.candidates, progress=not args.no_progress)
+                   candidates=args.candidates, progress=not args.no_progress,
+                   parameters=args.parameters)
     s = meas.summary()
     print(f"Measurement {s['source']}: {s['samples']} samples, dt {s['dt']:.6g} s, "
           f"t = {s['t_start']:.6g}..{s['t_end']:.6g} s")

@@ -18,7 +18,7 @@ from workbench.ident.confirm import HELDOUT_ALPHA, confirm, heldout_error, split
 from workbench.ident.measurements import Measurement
 from workbench.ident.problem import FitProblem, FitResult
 from workbench.ident.ranking import (MIN_IMPROVEMENT, SCORE_THRESHOLD, Ranking, fit_base,
-                                     rank_effects, score_against)
+                                     free_name, is_parameter, rank_effects, score_against)
 from workbench.ident.refit import refit as refit_fn
 from workbench.ident.residuals import ResidualAnalysis, residual_analysis
 from workbench.model.effects import get_effect
@@ -140,6 +140,22 @@ def _param_dict(fit: FitResult, prefix_effect: str | None, freed) -> dict:
     return out
 
 
+def _current_value(params: Parameters, candidate: str) -> float:
+    if candidate.startswith("plant."):
+        return float(params.plant[candidate.split(".", 1)[1]])
+    e, pn = candidate.split(".", 1)
+    return float(params.effects[e][pn])
+
+
+def _ci_excludes(fit: FitResult, name: str, v0: float, what: str) -> tuple[bool, list[str]]:
+    j = fit.names.index(name)
+    lo, hi = fit.ci95[j]
+    if not (np.isfinite(lo) and np.isfinite(hi)) or lo <= v0 <= hi:
+        return False, [f"{name} = {fit.values[j]:.4g}, 95 % interval [{lo:.4g}, {hi:.4g}] "
+                       f"includes {what}"]
+    return True, []
+
+
 def ci_excludes_null(fit: FitResult, effect: str) -> tuple[bool, list[str]]:
     """Whether every parameter of ``effect`` that has a null value has a 95 % interval
     excluding it (and a finite standard error); the offending ones in words."""
@@ -159,7 +175,8 @@ def ci_excludes_null(fit: FitResult, effect: str) -> tuple[bool, list[str]]:
 
 def diagnose(meas: Measurement, params: Parameters, add=(), auto: bool = False, refit=(),
              horizon=None, max_steps: int = 4, candidates=None,
-             progress: bool = False, refit_nfev: int = 80) -> DiagnoseResult:
+             progress: bool = False, refit_nfev: int = 80,
+             parameters: bool = False) -> DiagnoseResult:
     """Run the model-versus-measurement loop.
 
     Every fit of the loop uses the training blocks of the run only; a candidate effect
@@ -194,6 +211,12 @@ def diagnose(meas: Measurement, params: Parameters, add=(), auto: bool = False, 
         Progress bar over the candidates.
     refit_nfev : int
         Evaluations allowed to the refit of a step.
+    parameters : bool
+        Also consider refitting each nominal value the data can identify
+        (``plant.a``, ``plant.T1``, the model's effect values) on the same score and
+        tests; an accepted one is named ``"plant.<key>"`` (or ``"<effect>.<param>"``)
+        in the verdict and stays free in the later steps. Off by default: the
+        calibration table of the README covers the default candidate set only.
 
     Returns
     -------
@@ -234,6 +257,7 @@ def diagnose(meas: Measurement, params: Parameters, add=(), auto: bool = False, 
     added: list[str] = []
     found_significant: list[str] = []
     rejected: list[dict] = []
+    freed: list[str] = []          # nominal values found off and refitted from then on
     evidence = residual_analysis(meas, problem=prob0, fit=base).evidence
 
     def cand_heldout(r: Ranking) -> list[dict]:
@@ -246,15 +270,31 @@ def diagnose(meas: Measurement, params: Parameters, add=(), auto: bool = False, 
         nonlocal cur_params, cur_fit, evidence
         # the effects added earlier are refitted together with the new one: their
         # estimates were biased by what was still missing
-        earlier = [f"{e}.{ps.name}" for e in added for ps in get_effect(e).params]
-        rr = refit_fn(meas, cur_params, add=[effect], free=refit + earlier, horizon=hz,
-                      weights=weights, start=start, before=cur_fit, mask=train,
-                      max_nfev=refit_nfev)
-        k = len(get_effect(effect).params)
+        earlier = [f"{e}.{ps.name}" for e in added if e in cur_params.effects
+                   for ps in get_effect(e).params]
+        par = is_parameter(effect, cur_params)
+        if par:
+            fn = free_name(effect)
+            v0 = _current_value(cur_params, effect)
+            rr = refit_fn(meas, cur_params, add=[], free=refit + freed + earlier + [fn],
+                          horizon=hz, weights=weights,
+                          start={fn: start[effect]} if start and effect in start else None,
+                          before=cur_fit, mask=train, max_nfev=refit_nfev)
+            k = 1
+        else:
+            rr = refit_fn(meas, cur_params, add=[effect], free=refit + freed + earlier,
+                          horizon=hz, weights=weights, start=start, before=cur_fit,
+                          mask=train, max_nfev=refit_nfev)
+            k = len(get_effect(effect).params)
         sc = score_against(cur_fit, rr.after, k)
         in_sample = bool(sc["score"] < SCORE_THRESHOLD and sc["improvement"] >= MIN_IMPROVEMENT)
         converged = bool(rr.success and rr.kept == "refit")
-        null_out, ci_bad = ci_excludes_null(rr.after, effect) if converged else (False, [])
+        if not converged:
+            null_out, ci_bad = False, []
+        elif par:
+            null_out, ci_bad = _ci_excludes(rr.after, fn, v0, f"the given value {v0:.4g}")
+        else:
+            null_out, ci_bad = ci_excludes_null(rr.after, effect)
         ho = confirm(cur_fit, rr.after, ch, w, sp)
         accepted = bool(in_sample and converged and null_out and ho["confirmed"])
         why = []
@@ -289,7 +329,9 @@ def diagnose(meas: Measurement, params: Parameters, add=(), auto: bool = False, 
                else None, "candidate": effect, "accepted": accepted, "forced": forced,
                "fit_percent": dict(rr.after.fit_percent),
                "heldout_error": ho["after"], "heldout": ho,
-               "parameters": _param_dict(rr.after, effect, refit),
+               "parameters": (_param_dict(rr.after, None, [fn]) if par
+                              else _param_dict(rr.after, effect, refit)),
+               "kind": "parameter" if par else "effect",
                "score": sc["score"], "significant": accepted,
                "improvement": sc["improvement"], "in_sample_significant": in_sample,
                "ci_excludes_null": null_out,
@@ -301,6 +343,8 @@ def diagnose(meas: Measurement, params: Parameters, add=(), auto: bool = False, 
         if (accepted or forced) and commit:
             cur_params, cur_fit = rr.params, rr.after
             added.append(effect)
+            if par:
+                freed.append(fn)
             if accepted:
                 found_significant.append(effect)
             p_new = FitProblem(meas, cur_params, horizon=hz, weights=weights, mask=train)
@@ -312,9 +356,9 @@ def diagnose(meas: Measurement, params: Parameters, add=(), auto: bool = False, 
     def rank(prm):
         cand = None if candidates is None else [c for c in candidates
                                                 if c not in prm.effects]
-        return rank_effects(meas, prm, candidates=cand, refit=refit, horizon=hz,
+        return rank_effects(meas, prm, candidates=cand, refit=refit + freed, horizon=hz,
                             base=cur_fit, weights=weights, evidence=evidence,
-                            progress=progress, mask=train)
+                            progress=progress, mask=train, parameters=parameters)
 
     first = rank(params)
     rankings.append(first)
@@ -339,6 +383,7 @@ def diagnose(meas: Measurement, params: Parameters, add=(), auto: bool = False, 
             best = r.best
             rec = step(best.effect, {k: v["value"] for k, v in best.parameters.items()},
                        forced=False)
+            rec["collinear_with"] = list(best.collinear_with)
             if not rec["accepted"]:
                 stop = (f"the best candidate, {best.effect}, was not accepted: "
                         + "; ".join(rec["why_not"]))
@@ -355,7 +400,9 @@ def diagnose(meas: Measurement, params: Parameters, add=(), auto: bool = False, 
     last = rankings[-1]
     # the accepted model refitted on the whole run
     final_fit, final_params, final_prob = _final_fit(meas, params, cur_params, cur_fit,
-                                                     added, refit, hz, weights, initial_raw)
+                                                     [e for e in added
+                                                      if e in cur_params.effects],
+                                                     refit + freed, hz, weights, initial_raw)
     ra_f = residual_analysis(meas, problem=final_prob, fit=final_fit)
     proposed = []
     if tested is not None and tested["accepted"]:
@@ -365,8 +412,12 @@ def diagnose(meas: Measurement, params: Parameters, add=(), auto: bool = False, 
     missing = list(dict.fromkeys(found_significant + proposed))
     significant = bool(found_significant or proposed)
     parts = []
+    together = {it["candidate"]: it.get("collinear_with", []) for it in iterations
+                if it.get("accepted")}
+    named = [e + (f" (one finding with {', '.join(together[e])}: the data cannot tell them "
+                  f"apart)" if together.get(e) else "") for e in found_significant]
     if found_significant:
-        parts.append(f"found and added {', '.join(found_significant)} (fit "
+        parts.append(f"found and added {', '.join(named)} (fit "
                      + ", ".join(f"{k} {initial.fit_percent[k]:.2f} -> "
                                  f"{final_fit.fit_percent[k]:.2f} %"
                                  for k in final_fit.fit_percent)
@@ -416,6 +467,8 @@ def diagnose(meas: Measurement, params: Parameters, add=(), auto: bool = False, 
     reason = "; ".join(p for p in parts if p)
     verdict = {"missing": missing, "significant": significant, "reason": reason,
                "added": added, "proposed": proposed, "remaining": remaining,
+               "findings": [{"name": e, "cannot_be_told_apart_from": together.get(e, [])}
+                            for e in found_significant],
                "unexplained": bool((found_significant or forced_only) and max(
                    v["ratio_to_noise"] for v in remaining.values()) > 3),
                "rejected": [{"candidate": r["candidate"], "why_not": r["why_not"]}
@@ -429,6 +482,7 @@ def diagnose(meas: Measurement, params: Parameters, add=(), auto: bool = False, 
                             f"exclude the null values; held-out error lower, one-sided "
                             f"p < {HELDOUT_ALPHA:g} over the held-out blocks"}
     settings = {"add": list(add), "auto": bool(auto), "refit": refit, "max_steps": max_steps,
+                "parameters": bool(parameters),
                 "weights": weights, "score_threshold": SCORE_THRESHOLD,
                 "min_improvement": MIN_IMPROVEMENT, "heldout_alpha": HELDOUT_ALPHA,
                 "split": sp.to_dict(meas.dt)}

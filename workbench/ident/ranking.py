@@ -125,7 +125,7 @@ class Ranking:
 
         rows = []
         for i, c in enumerate(self.candidates, 1):
-            pars = ", ".join(f"{k.split('.', 1)[1]}={v['value']:.4g}+-{1.96 * v['stderr']:.2g}"
+            pars = ", ".join(f"{k.split('.', 1)[-1]}={v['value']:.4g}+-{1.96 * v['stderr']:.2g}"
                              for k, v in c.parameters.items())
             ev = c.explanation if c.significant or i <= 3 else ""
             if c.collinear_with:
@@ -230,10 +230,50 @@ def applicable(effect: str, meas: Measurement, model_effects) -> tuple[bool, str
     return True, "", ""
 
 
+def parameter_candidates(meas: Measurement, params: Parameters, refit=()) -> list[str]:
+    """Nominal values the data can identify, as candidates: ``plant.a``, ``plant.T1``
+    (only when the carriage moves: T1 acts through it) and the parameters of the
+    model's effects that have a null value (``joint_viscous.b``, ``joint_coulomb.m_R0``);
+    those freed in ``refit`` are left out."""
+    exc = meas.excited()
+    out = []
+    for k in ("a", "T1"):
+        if k in refit or (k == "T1" and not (exc["u"] and exc["x"])):
+            continue
+        out.append(f"plant.{k}")
+    for e in params.effects:
+        for pn in get_effect(e).null:
+            if f"{e}.{pn}" not in refit:
+                out.append(f"{e}.{pn}")
+    return out
+
+
+def free_name(candidate: str) -> str:
+    """The quantity a parameter candidate frees (``plant.a`` -> ``a``)."""
+    return candidate.split(".", 1)[1] if candidate.startswith("plant.") else candidate
+
+
+def is_parameter(candidate: str, params: Parameters) -> bool:
+    return candidate.startswith("plant.") or (
+        "." in candidate and candidate.split(".", 1)[0] in params.effects)
+
+
+def fit_parameter(meas: Measurement, params: Parameters, base: FitResult, name: str,
+                  weights: dict[str, float], horizon, refit=(), max_nfev: int = 25,
+                  mask=None) -> tuple[FitResult, FitProblem]:
+    """Refit one nominal value (``plant.a``) or model effect value on the base fit."""
+    prob = FitProblem(meas, params, horizon=horizon, weights=weights, mask=mask)
+    names = prob.x0_names() + list(refit) + [free_name(name)]
+    st = {nm: v for nm, v in zip(base.names, base.values) if nm in names}
+    return prob.fit(names, start=st, p=base.p, theta=base.theta, x0=base.x0,
+                    max_nfev=max_nfev), prob
+
+
 def rank_effects(meas: Measurement, params: Parameters, candidates=None, refit=(),
                  horizon=None, base: FitResult | None = None,
                  weights: dict[str, float] | None = None, evidence: dict | None = None,
-                 progress: bool = False, max_nfev: int = 25, mask=None) -> Ranking:
+                 progress: bool = False, max_nfev: int = 25, mask=None,
+                 parameters: bool = False) -> Ranking:
     """Rank the candidate effects by how much of the misfit each explains.
 
     Parameters
@@ -257,6 +297,9 @@ def rank_effects(meas: Measurement, params: Parameters, candidates=None, refit=(
     mask : array_like of bool, shape (N,), optional
         Samples the fits use (default all; :func:`~workbench.ident.diagnose.diagnose`
         passes its training part and keeps the rest for the held-out confirmation).
+    parameters : bool
+        Also rank refits of the nominal values (:func:`parameter_candidates`) on the
+        same score: "plant.a is off by ..." against "an effect is missing".
 
     Returns
     -------
@@ -280,6 +323,27 @@ def rank_effects(meas: Measurement, params: Parameters, candidates=None, refit=(
             if c in params.effects:
                 raise ParameterError(f"candidate {c!r} is already in the model")
     ranked, skipped = [], []
+    for c in (parameter_candidates(meas, params, refit) if parameters else []):
+        try:
+            fr, prob = fit_parameter(meas, params, base, c, weights, prob0.horizon, refit,
+                                     max_nfev=max_nfev, mask=mask)
+        except SolverError as exc:
+            skipped.append(Candidate(effect=c, status="failed", reason=str(exc)))
+            continue
+        sc = score_against(base, fr, 1)
+        dfit = {nm: fr.fit_percent[nm] - base.fit_percent[nm] for nm in fr.fit_percent}
+        fn = free_name(c)
+        v, v0 = fr.value(fn), prob.current(fn)
+        d = fr.parameters()[fn]
+        ranked.append(Candidate(
+            effect=c, score=sc["score"], delta_bic=sc["delta_bic"],
+            delta_fit_percent=float(np.mean(list(dfit.values()))), delta_fit_by_output=dfit,
+            fit_percent=dict(fr.fit_percent), improvement=sc["improvement"],
+            parameters={c: {**d, "unit": ""}},
+            explanation=(f"{c} is off by {100 * (v / v0 - 1):+.1f} % ({v:.4g} fitted against "
+                         f"{v0:.4g} given)") if v0 else f"{c} = {v:.4g} (given 0)",
+            significant=bool(sc["score"] < SCORE_THRESHOLD
+                             and sc["improvement"] >= MIN_IMPROVEMENT), fit=fr))
     it = candidates
     if progress:
         from tqdm import tqdm
