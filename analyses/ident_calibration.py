@@ -175,7 +175,10 @@ def main(argv=None) -> int:
     jobs = []
     det_rounds = [[j for grp in det if grp and grp[0]["seed"] % 100 == i for j in grp]
                   for i in range(args.det_runs)]
-    at = {int(round(r * args.runs / max(args.det_runs, 1))): r for r in range(args.det_runs)}
+    # the first detection round after a sixth of the null rounds: the false-discovery
+    # rate, the primary target, is measured first
+    at = {int(round((r + 1 / 6) * args.runs / max(args.det_runs, 1))): r
+          for r in range(args.det_runs)}
     for i in range(max(args.runs, 1)):
         if i in at:
             jobs += det_rounds[at[i]]

@@ -54,7 +54,10 @@ def main(argv=None) -> int:
     for it in d.iterations[1:]:
         pars = ", ".join(f"{k} = {v['value']:.4g} [{v['ci95'][0]:.4g}, {v['ci95'][1]:.4g}]"
                          for k, v in it["parameters"].items())
-        print(f"step {it['step']}: + {it['added']}: {pars}")
+        what = it.get("candidate") or "refit"
+        state = "accepted" if it.get("accepted") else "not accepted: " + "; ".join(
+            it.get("why_not", []))
+        print(f"step {it['step']}: {what}: {pars} ({state})")
     print(f"verdict: {d.verdict['reason']}")
     print(f"fit alpha before {d.initial.fit_percent['alpha']:.2f} %, after "
           f"{d.final.fit_percent['alpha']:.2f} %")
