@@ -3,8 +3,9 @@
 ``fit = 100 (1 - ||y - yhat|| / ||y - mean(y)||)`` [%] per output channel, from -inf to
 100; ``nrmse = ||y - yhat|| / ||y - mean(y)||`` (current MATLAB ``goodnessOfFit``
 convention: 0 is perfect). Every fit belongs to a horizon, which is always reported:
-pure simulation (infinite horizon) with the initial state estimated for stable
-experiments, k-step-ahead prediction for unstable or closed-loop runs.
+pure simulation (infinite horizon) with the initial state estimated when a simulation
+of the run stays with the measurements, k-step-ahead prediction when it diverges
+(upright, closed-loop runs).
 """
 
 from __future__ import annotations
@@ -82,8 +83,8 @@ def compare(meas: Measurement, params: Parameters | None = None, horizon=None,
     params : Parameters
         The model: nominal values and ``[effects.*]``.
     horizon : None, "auto", "simulation", "prediction" or int k
-        None/"auto": simulation for stable runs, k-step prediction (k = 0.1 s) when
-        the pendulum spends time above the horizontal.
+        None/"auto": simulation unless the model's simulation of the run diverges,
+        then k-step prediction (k = 0.1 s) with each window's initial state estimated.
     estimate_x0 : bool
         Fit the initial state (simulation mode) by least squares; otherwise take it
         from the smoothed measurements.

@@ -13,7 +13,13 @@ Information criteria use the per-channel residual variances sigma_c^2:
 are strongly correlated, comparisons use an effective sample size
 ``N_eff = N / tau`` with the integrated autocorrelation time
 ``tau = 1 + 2 sum_{k=1}^{25} rho_k`` of the residual (>= 1):
-``BIC_eff = V / tau + n ln N_eff``.
+``BIC_eff = V / tau + n ln N_eff``. Standard errors come from a block-sandwich
+covariance (blocks of 0.2 s), so correlated residuals widen the intervals.
+
+With a k-step-prediction horizon each window of k samples restarts from a state
+estimate whose error is profiled out: per window the residual is projected onto the
+complement of its sensitivity to the window's initial state (variable projection), so
+the criterion is a prediction error of the model, not of the state estimator.
 """
 
 from __future__ import annotations
@@ -50,8 +56,8 @@ class Horizon:
         if self.kind == "simulation":
             return "simulation (infinite horizon, initial state estimated)"
         t = f" = {self.k * dt:g} s" if dt else ""
-        return (f"{self.k}-step-ahead prediction (restarted every {self.k} samples{t} from "
-                f"states estimated from the measurements; horizons 1..{self.k})")
+        return (f"{self.k}-step-ahead prediction (restarted every {self.k} samples{t}, each "
+                f"window's initial state estimated from the window; horizons 1..{self.k})")
 
     def to_dict(self, dt=None) -> dict:
         return {"kind": self.kind, "k": self.k, "chosen": self.chosen, "reason": self.reason,
@@ -243,6 +249,15 @@ class FitProblem:
         Scale [output unit] dividing each channel's residual (default: its std).
     n_sub : int
         Runge-Kutta sub-steps per sample.
+    mask : array_like of bool, shape (N,), optional
+        Samples whose residuals the fit and the information criteria use (default
+        all); the outputs and fit percents are always computed for the whole run.
+
+    Notes
+    -----
+    With a prediction horizon the states ``alpha, alpha_dot, x, x_dot`` at every
+    restart are profiled out (:meth:`_weighted`); a carriage that neither moves nor is
+    commanded (free swing) keeps ``x, x_dot`` fixed.
     """
 
     def __init__(self, meas: Measurement, params: Parameters, effects=None, horizon=None,
