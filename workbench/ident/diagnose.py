@@ -20,7 +20,7 @@ from workbench.ident.problem import FitProblem, FitResult
 from workbench.ident.ranking import (MIN_IMPROVEMENT, SCORE_THRESHOLD, Ranking, fit_base,
                                      free_name, is_parameter, rank_effects, score_against)
 from workbench.ident.refit import refit as refit_fn
-from workbench.ident.residuals import ResidualAnalysis, residual_analysis
+from workbench.ident.residuals import ResidualAnalysis, noise_level, residual_analysis
 from workbench.model.effects import get_effect
 from workbench.model.params import Parameters
 
@@ -140,6 +140,9 @@ def _param_dict(fit: FitResult, prefix_effect: str | None, freed) -> dict:
     return out
 
 
+NOISE_RATIO = 1.5
+
+
 def _current_value(params: Parameters, candidate: str) -> float:
     if candidate.startswith("plant."):
         return float(params.plant[candidate.split(".", 1)[1]])
@@ -239,6 +242,8 @@ def diagnose(meas: Measurement, params: Parameters, add=(), auto: bool = False, 
     # channel weights
     base, weights, prob0 = fit_base(meas, params, refit=refit, horizon=hz, mask=train)
     ch, w = prob0.channels, prob0._w
+    noise = {nm: max(noise_level(meas.outputs[:, i]), 1e-15)
+             for i, nm in zip(ch, prob0.channel_names)}
     initial = prob0.evaluate(initial_raw.names, initial_raw.values)
     ra0 = residual_analysis(meas, problem=prob0, fit=initial)
     given_train = base if not refit else prob0.fit(prob0.x0_names(), max_nfev=40)
@@ -296,8 +301,17 @@ def diagnose(meas: Measurement, params: Parameters, add=(), auto: bool = False, 
         else:
             null_out, ci_bad = ci_excludes_null(rr.after, effect)
         ho = confirm(cur_fit, rr.after, ch, w, sp)
-        accepted = bool(in_sample and converged and null_out and ho["confirmed"])
+        # a residual at its noise level leaves nothing a candidate could explain: an
+        # "improvement" below the noise floor fits the quantisation, not the plant
+        ratio = {nm: float(np.sqrt(np.mean(cur_fit.residuals[train, i] ** 2)) / noise[nm])
+                 for i, nm in zip(ch, prob0.channel_names)}
+        above = any(v > NOISE_RATIO for v in ratio.values())
+        accepted = bool(in_sample and converged and null_out and ho["confirmed"] and above)
         why = []
+        if not above:
+            why.append("the residual of the current model is at its noise level ("
+                       + ", ".join(f"{nm} RMS {v:.3g} x the noise" for nm, v in ratio.items())
+                       + f", needs > {NOISE_RATIO:g} in one output): nothing left to explain")
         if not in_sample:
             why.append(f"the information criterion on the training blocks does not improve "
                        f"enough (score {sc['score']:.1f}, needs < {SCORE_THRESHOLD:g}; "
@@ -334,7 +348,7 @@ def diagnose(meas: Measurement, params: Parameters, add=(), auto: bool = False, 
                "kind": "parameter" if par else "effect",
                "score": sc["score"], "significant": accepted,
                "improvement": sc["improvement"], "in_sample_significant": in_sample,
-               "ci_excludes_null": null_out,
+               "ci_excludes_null": null_out, "residual_to_noise": ratio,
                # whether the refit converged and was kept (else the start)
                "kept": rr.kept, "converged": converged,
                "why_not": why, "notes": notes}
@@ -480,7 +494,9 @@ def diagnose(meas: Measurement, params: Parameters, add=(), auto: bool = False, 
                             f"{SCORE_THRESHOLD:g} and residual variance reduced by >= "
                             f"{100 * MIN_IMPROVEMENT:g} %; refit converged; 95 % intervals "
                             f"exclude the null values; held-out error lower, one-sided "
-                            f"p < {HELDOUT_ALPHA:g} over the held-out blocks"}
+                            f"p < {HELDOUT_ALPHA:g} over the held-out blocks; the current "
+                            f"residual RMS above {NOISE_RATIO:g} x the noise level in one "
+                            f"output"}
     settings = {"add": list(add), "auto": bool(auto), "refit": refit, "max_steps": max_steps,
                 "parameters": bool(parameters),
                 "weights": weights, "score_threshold": SCORE_THRESHOLD,

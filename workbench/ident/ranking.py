@@ -453,6 +453,9 @@ def _collinearity(base: FitResult, ranked: list[Candidate], weights) -> None:
                 b.collinear_with.append(a.effect)
 
 
+MAX_REWEIGHT = 5
+
+
 def fit_base(meas: Measurement, params: Parameters, refit=(), horizon=None, max_nfev: int = 40,
              mask=None):
     """Fit the current model (initial state and freed nominal parameters) and derive
@@ -469,12 +472,23 @@ def fit_base(meas: Measurement, params: Parameters, refit=(), horizon=None, max_
     prob = FitProblem(meas, params, horizon=horizon, mask=mask)
     names = prob.x0_names() + list(refit)
     fr = prob.fit(names, max_nfev=max_nfev)
-    # one reweighting step towards maximum likelihood of the multi-output model
-    weights = {}
-    for i, nm in zip(prob.channels, prob.channel_names):
-        rms = float(np.sqrt(np.mean(fr.residuals[prob.mask, i] ** 2)))
-        weights[nm] = max(rms, noise_level(meas.outputs[:, i]), 1e-12)
-    prob = FitProblem(meas, params, horizon=prob.horizon, weights=weights, mask=mask)
-    fr = prob.fit(names, start=dict(zip(names, fr.values)), p=fr.p, x0=fr.x0,
-                  max_nfev=max_nfev)
+    # reweighting towards maximum likelihood of the multi-output model: each channel's
+    # weight is its residual RMS (at least its noise level), repeated until the weights
+    # settle (a first fit with the outputs' spread as weights trades one channel's
+    # fit for the other's; with profiled window states that trade leaks the angle's
+    # noise into the position residual)
+    weights = None
+    for _ in range(MAX_REWEIGHT):
+        new = {}
+        for i, nm in zip(prob.channels, prob.channel_names):
+            rms = float(np.sqrt(np.mean(fr.residuals[prob.mask, i] ** 2)))
+            new[nm] = max(rms, noise_level(meas.outputs[:, i]), 1e-12)
+        settled = weights is not None and all(
+            abs(np.log(new[k] / weights[k])) < np.log(1.1) for k in new)
+        weights = new
+        if settled:
+            break
+        prob = FitProblem(meas, params, horizon=prob.horizon, weights=weights, mask=mask)
+        fr = prob.fit(names, start=dict(zip(names, fr.values)), p=fr.p, x0=fr.x0,
+                      max_nfev=max_nfev)
     return fr, weights, prob
