@@ -127,7 +127,7 @@ class Ranking:
         """A table a person can read (one line per candidate, best first)."""
         rows = []
         for i, c in enumerate(self.candidates, 1):
-            pars = ", ".join(f"{k.split('.', 1)[1]}={v['value']:.4g}+-{1.96 * v['stderr']:.2g}"
+            pars = ", ".join(f"{k.split('.', 1)[-1]}={v['value']:.4g}+-{1.96 * v['stderr']:.2g}"
                              for k, v in c.parameters.items())
             ev = c.explanation if c.significant or i <= 3 else ""
             if c.collinear_with:
@@ -231,10 +231,50 @@ def applicable(effect: str, meas: Measurement, model_effects) -> tuple[bool, str
     return True, "", ""
 
 
+def parameter_candidates(meas: Measurement, params: Parameters, refit=()) -> list[str]:
+    """Nominal values the data can identify, as candidates: ``plant.a``, ``plant.T1``
+    (only when the carriage moves: T1 acts through it) and the parameters of the
+    model's effects that have a null value (``joint_viscous.b``, ``joint_coulomb.m_R0``);
+    those freed in ``refit`` are left out."""
+    exc = meas.excited()
+    out = []
+    for k in ("a", "T1"):
+        if k in refit or (k == "T1" and not (exc["u"] and exc["x"])):
+            continue
+        out.append(f"plant.{k}")
+    for e in params.effects:
+        for pn in get_effect(e).null:
+            if f"{e}.{pn}" not in refit:
+                out.append(f"{e}.{pn}")
+    return out
+
+
+def free_name(candidate: str) -> str:
+    """The quantity a parameter candidate frees (``plant.a`` -> ``a``)."""
+    return candidate.split(".", 1)[1] if candidate.startswith("plant.") else candidate
+
+
+def is_parameter(candidate: str, params: Parameters) -> bool:
+    return candidate.startswith("plant.") or (
+        "." in candidate and candidate.split(".", 1)[0] in params.effects)
+
+
+def fit_parameter(meas: Measurement, params: Parameters, base: FitResult, name: str,
+                  weights: dict[str, float], horizon, refit=(), max_nfev: int = 25,
+                  mask=None) -> tuple[FitResult, FitProblem]:
+    """Refit one nominal value (``plant.a``) or model effect value on the base fit."""
+    prob = FitProblem(meas, params, horizon=horizon, weights=weights, mask=mask)
+    names = prob.x0_names() + list(refit) + [free_name(name)]
+    st = {nm: v for nm, v in zip(base.names, base.values) if nm in names}
+    return prob.fit(names, start=st, p=base.p, theta=base.theta, x0=base.x0,
+                    max_nfev=max_nfev), prob
+
+
 def rank_effects(meas: Measurement, params: Parameters, candidates=None, refit=(),
                  horizon=None, base: FitResult | None = None,
                  weights: dict[str, float] | None = None, evidence: dict | None = None,
-                 progress: bool = False, max_nfev: int = 25, mask=None) -> Ranking:
+                 progress: bool = False, max_nfev: int = 25, mask=None,
+                 parameters: bool = False) -> Ranking:
     """Rank the candidate effects by how much of the misfit each explains.
 
     Parameters
@@ -258,6 +298,9 @@ def rank_effects(meas: Measurement, params: Parameters, candidates=None, refit=(
     mask : array_like of bool, shape (N,), optional
         Samples the fits use (default all; :func:`~workbench.ident.diagnose.diagnose`
         passes its training part and keeps the rest for the held-out confirmation).
+    parameters : bool
+        Also rank refits of the nominal values (:func:`parameter_candidates`) on the
+        same score: "plant.a is off by ..." against "an effect is missing".
 
     Returns
     -------
@@ -279,6 +322,27 @@ def rank_effects(meas: Measurement, params: Parameters, candidates=None, refit=(
             if c in params.effects:
                 raise ParameterError(f"candidate {c!r} is already in the model")
     ranked, skipped = [], []
+    for c in (parameter_candidates(meas, params, refit) if parameters else []):
+        try:
+            fr, prob = fit_parameter(meas, params, base, c, weights, prob0.horizon, refit,
+                                     max_nfev=max_nfev, mask=mask)
+        except SolverError as exc:
+            skipped.append(Candidate(effect=c, status="failed", reason=str(exc)))
+            continue
+        sc = score_against(base, fr, 1)
+        dfit = {nm: fr.fit_percent[nm] - base.fit_percent[nm] for nm in fr.fit_percent}
+        fn = free_name(c)
+        v, v0 = fr.value(fn), prob.current(fn)
+        d = fr.parameters()[fn]
+        ranked.append(Candidate(
+            effect=c, score=sc["score"], delta_bic=sc["delta_bic"],
+            delta_fit_percent=float(np.mean(list(dfit.values()))), delta_fit_by_output=dfit,
+            fit_percent=dict(fr.fit_percent), improvement=sc["improvement"],
+            parameters={c: {**d, "unit": ""}},
+            explanation=(f"{c} is off by {100 * (v / v0 - 1):+.1f} % ({v:.4g} fitted against "
+                         f"{v0:.4g} given)") if v0 else f"{c} = {v:.4g} (given 0)",
+            significant=bool(sc["score"] < SCORE_THRESHOLD
+                             and sc["improvement"] >= MIN_IMPROVEMENT), fit=fr))
     it = candidates
     if progress:
         it = tqdm(candidates, desc="candidates", unit="effect", leave=False)
@@ -387,6 +451,9 @@ def _collinearity(base: FitResult, ranked: list[Candidate], weights) -> None:
                 b.collinear_with.append(a.effect)
 
 
+MAX_REWEIGHT = 5
+
+
 def fit_base(meas: Measurement, params: Parameters, refit=(), horizon=None, max_nfev: int = 40,
              mask=None):
     """Fit the current model (initial state and freed nominal parameters) and derive
@@ -401,12 +468,23 @@ def fit_base(meas: Measurement, params: Parameters, refit=(), horizon=None, max_
     prob = FitProblem(meas, params, horizon=horizon, mask=mask)
     names = prob.x0_names() + list(refit)
     fr = prob.fit(names, max_nfev=max_nfev)
-    # one reweighting step towards maximum likelihood of the multi-output model
-    weights = {}
-    for i, nm in zip(prob.channels, prob.channel_names):
-        rms = float(np.sqrt(np.mean(fr.residuals[prob.mask, i] ** 2)))
-        weights[nm] = max(rms, noise_level(meas.outputs[:, i]), 1e-12)
-    prob = FitProblem(meas, params, horizon=prob.horizon, weights=weights, mask=mask)
-    fr = prob.fit(names, start=dict(zip(names, fr.values)), p=fr.p, x0=fr.x0,
-                  max_nfev=max_nfev)
+    # reweighting towards maximum likelihood of the multi-output model: each channel's
+    # weight is its residual RMS (at least its noise level), repeated until the weights
+    # settle (a first fit with the outputs' spread as weights trades one channel's
+    # fit for the other's; with profiled window states that trade leaks the angle's
+    # noise into the position residual)
+    weights = None
+    for _ in range(MAX_REWEIGHT):
+        new = {}
+        for i, nm in zip(prob.channels, prob.channel_names):
+            rms = float(np.sqrt(np.mean(fr.residuals[prob.mask, i] ** 2)))
+            new[nm] = max(rms, noise_level(meas.outputs[:, i]), 1e-12)
+        settled = weights is not None and all(
+            abs(np.log(new[k] / weights[k])) < np.log(1.1) for k in new)
+        weights = new
+        if settled:
+            break
+        prob = FitProblem(meas, params, horizon=prob.horizon, weights=weights, mask=mask)
+        fr = prob.fit(names, start=dict(zip(names, fr.values)), p=fr.p, x0=fr.x0,
+                      max_nfev=max_nfev)
     return fr, weights, prob
