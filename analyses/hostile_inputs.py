@@ -91,6 +91,8 @@ def make_files(d: Path, quick: bool) -> dict[str, Path]:
     f["strings_mat"] = d / "strings.mat"
     sio.savemat(d / "complex.mat", {"t": t, "alpha": up + 0.5j})
     f["complex_mat"] = d / "complex.mat"
+    f["unc"] = d / "unc.toml"
+    f["unc"].write_text("[uncertainty]\na = {normal = 0.01}\n")
     f["afile"] = d / "afile.txt"
     f["afile"].write_text("an ordinary file\n")
     (d / "folder").mkdir()
@@ -235,6 +237,30 @@ def cases(f, certs, quick: bool) -> list[Case]:
         Case("verify --points 10**9", ["verify", "--points", "1000000000"]),
         Case("audit --samples 0", ["audit", "--samples", "0"]),
         Case("unknown option", ["gains", "--alpha", "0", "--zzz"]),
+        # robustness and montecarlo (issue 11's commands under issue 12's rules)
+        Case("montecarlo --runs 0", ["montecarlo", "--params", s["unc"], "--runs", "0"]),
+        Case("montecarlo --runs -3", ["montecarlo", "--params", s["unc"], "--runs", "-3"]),
+        Case("montecarlo --run out of range", ["montecarlo", "--params", s["unc"], "--runs", "3",
+                                               "--run", "3"]),
+        Case("montecarlo --run -1", ["montecarlo", "--params", s["unc"], "--run", "-1"]),
+        Case("montecarlo --mode gp", ["montecarlo", "--params", s["unc"], "--mode", "gp"]),
+        Case("montecarlo unreachable --scheduler",
+             ["montecarlo", "--params", s["unc"], "--runs", "2", "--no-progress", "--scheduler",
+              "tcp://127.0.0.1:9", "--out", str(f["folder"] / "mc")]),
+        Case("montecarlo --json over --params", ["montecarlo", "--params", s["unc"], "--json",
+                                                 s["unc"], "--force"], protect=[s["unc"]]),
+        Case("montecarlo --out an existing file", ["montecarlo", "--params", s["unc"], "--out",
+                                                   s["afile"]], protect=[s["afile"]]),
+        Case("robustness --truth missing file", ["robustness", "--truth", s["folder"] + "/no.toml"]),
+        Case("robustness --truth malformed TOML", ["robustness", "--truth", s["binary_toml"]]),
+        Case("robustness --truth a folder", ["robustness", "--truth", s["folder"]]),
+        Case("robustness --margins unknown", ["robustness", "--margins", "wind"]),
+        Case("robustness --modes unknown", ["robustness", "--modes", "gp"]),
+        Case("robustness --angles not numbers", ["robustness", "--angles", "0,x"]),
+        Case("robustness --json over --truth", ["robustness", "--truth", s["rig"], "--json",
+                                                s["rig"], "--force"], protect=[s["rig"]]),
+        Case("robustness --out an existing file", ["robustness", "--out", s["afile"]],
+             protect=[s["afile"]]),
         # fine inputs stay fine
         Case("diagnose BOM header (fine)", ["diagnose", s["bom"], "--no-progress", "--candidates",
                                             "angle_offset", "--max-steps", "1"], "ok",

@@ -7,6 +7,7 @@ from __future__ import annotations
 import copy
 import json
 import math
+import re
 
 import numpy as np
 import pytest
@@ -358,3 +359,88 @@ def test_messages_name_plain_numbers():
     with pytest.raises(DataError, match=r"t = 0.004 then 0.004\)") as exc:
         from_arrays(t, np.zeros(20), np.zeros(20), np.full(20, 3.0))
     assert "np.float64" not in str(exc.value)
+
+
+# ----------------------------------------------------------------- robustness, montecarlo
+UNC_TOML = "[uncertainty]\na = {normal = 0.01}\n"
+
+
+@pytest.mark.parametrize("argv, match", [
+    (["montecarlo", "--params", "{unc}", "--runs", "0"], "--runs = 0: expected an integer >= 1"),
+    (["montecarlo", "--params", "{unc}", "--runs", "-3"], "--runs = -3"),
+    (["montecarlo", "--params", "{unc}", "--runs", "3", "--run", "3"],
+     r"--run 3: expected a run index 0 <= I < --runs \(3\)"),
+    (["montecarlo", "--params", "{unc}", "--run", "-1"], "--run -1"),
+    (["montecarlo", "--params", "{unc}", "--mode", "gp"], "--mode 'gp'"),
+    (["montecarlo", "--params", "{unc}", "--workers", "0"], "--workers = 0"),
+    (["montecarlo", "--params", "{unc}", "--scheduler", "localhost"], "scheduler = 'localhost'"),
+    (["montecarlo", "--params", "{unc}", "--json", "{unc}"], "input of this command"),
+    (["robustness", "--truth", "{missing}"], "does not exist"),
+    (["robustness", "--truth", "{malformed}"], "is not valid TOML"),
+    (["robustness", "--margins", "wind"], r"unknown margin\(s\) \['wind'\]"),
+    (["robustness", "--modes", "gp,none"], r"modes \['gp', 'none'\]"),
+    (["robustness", "--modes", ","], "--modes ','"),
+    (["robustness", "--angles", "0,x"], "--angles = '0,x'"),
+    (["robustness", "--angles", "nan"], "finite"),
+    (["robustness", "--truth", "{unc}", "--json", "{unc}", "--force"], "input of this command"),
+    (["robustness", "--out", "{afile}"], "is a file, not a folder"),
+])
+def test_robust_commands_refuse_bad_input_with_one_line(argv, match, tmp_path, capsys):
+    unc = tmp_path / "unc.toml"
+    unc.write_text(UNC_TOML)
+    (tmp_path / "bad.toml").write_text("[plant\na =")
+    (tmp_path / "afile").write_text("keep")
+    args = [a.format(unc=unc, missing=tmp_path / "nope.toml", malformed=tmp_path / "bad.toml",
+                     afile=tmp_path / "afile") for a in argv]
+    if "--out" not in args:
+        args += ["--out", str(tmp_path / "out")]
+    assert main(args + ["--no-progress"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "Traceback" not in err, err
+    assert re.search(match, err), err
+    assert unc.read_text() == UNC_TOML and (tmp_path / "afile").read_text() == "keep"
+    assert not (tmp_path / "out").exists() or not any((tmp_path / "out").iterdir())
+
+
+def test_montecarlo_unreachable_scheduler_is_exit_2_and_writes_nothing(monkeypatch, tmp_path,
+                                                                       capsys):
+    import workbench.parallel as par
+
+    client = par._client
+    monkeypatch.setattr(par, "_client", lambda w, s, timeout: client(w, s, 1.0))
+    unc = tmp_path / "unc.toml"
+    unc.write_text(UNC_TOML)
+    out = tmp_path / "m"
+    assert main(["montecarlo", "--params", str(unc), "--runs", "2", "--scheduler",
+                 "tcp://127.0.0.1:9", "--out", str(out), "--no-progress"]) == 2
+    err = capsys.readouterr().err
+    assert "cannot reach the Dask scheduler at 'tcp://127.0.0.1:9'" in err and err.count("\n") == 1
+    assert not out.exists() or not any(out.iterdir())
+
+
+@pytest.mark.parametrize("argv, names", [
+    (["montecarlo", "--params", "{unc}", "--runs", "2", "--no-swingup", "--chunk", "2"],
+     ["montecarlo.json", "montecarlo.png", "runs.tsv"]),
+    (["robustness", "--modes", "none", "--margins", "input_delay", "--angles", "0"],
+     ["delay_margins.png", "robustness.json", "robustness.txt"]),
+])
+def test_robust_commands_follow_the_output_rule(argv, names, tmp_path, capsys):
+    unc = tmp_path / "unc.toml"
+    unc.write_text(UNC_TOML)
+    out = tmp_path / "out"
+    args = [a.format(unc=unc) for a in argv] + ["--out", str(out), "--no-progress"]
+    assert main(args) == 0
+    assert sorted(p.name for p in out.iterdir()) == names       # no staging folder left
+    stamp = {p: p.stat().st_mtime_ns for p in out.iterdir()}
+    capsys.readouterr()
+    assert main(args) == 2                                      # refused before the run
+    err = capsys.readouterr().err
+    assert "exists; refusing" in err and "--force" in err and err.count("\n") == 1
+    assert {p: p.stat().st_mtime_ns for p in out.iterdir()} == stamp
+    j = tmp_path / "s.json"
+    j.write_text("earlier")
+    assert main(args + ["--json", str(j)]) == 2                 # a named --json that exists
+    assert "exists; refusing" in capsys.readouterr().err and j.read_text() == "earlier"
+    assert main(args + ["--force"]) == 0
+    assert sorted(p.name for p in out.iterdir()) == names
+    assert {p: p.stat().st_mtime_ns for p in out.iterdir()} != stamp

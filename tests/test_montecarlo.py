@@ -118,7 +118,7 @@ def test_montecarlo_cli_writes_json_csv_and_figure(tmp_path, capsys):
                  "--no-progress"]) == 0
     sm = json.loads((tmp_path / "m" / "montecarlo.json").read_text())
     assert sm["runs_completed"] == 3 and len(sm["worst"]) == 3
-    assert (tmp_path / "m" / "runs.csv").read_text().count("\n") == 4
+    assert (tmp_path / "m" / "runs.tsv").read_text().count("\n") == 4
     assert "swing-up success" in capsys.readouterr().out
     bad = tmp_path / "bad.toml"
     bad.write_text("[uncertainty]\na = {normal = -1.0}\n")

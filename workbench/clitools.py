@@ -47,9 +47,10 @@ def add_force_arg(p) -> None:
 
 
 def input_paths(args) -> list[Path]:
-    """The files a command reads (``--params``, ``data``/``--data``, a checked ``file``)."""
+    """The files a command reads (``--params``, ``--truth``, ``data``/``--data``, a checked
+    ``file``)."""
     out = []
-    for name in ("params", "data", "file"):
+    for name in ("params", "truth", "data", "file"):
         v = getattr(args, name, None)
         for x in (v if isinstance(v, (list, tuple)) else [v]):
             if x:

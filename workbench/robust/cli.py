@@ -2,9 +2,18 @@
 
 from __future__ import annotations
 
+import csv
+import io
+import math
 from pathlib import Path
 
-from workbench.clitools import add_params_arg, format_table, load, write_json
+from workbench.clitools import (
+    add_force_arg, add_params_arg, check_output_dir, check_output_file, check_outputs_free,
+    format_table, load, staged, write_json,
+)
+from workbench.errors import OptionError
+from workbench.files import atomic_write_text, save_figure
+from workbench.model.params import Parameters
 
 
 def register(sub) -> None:
@@ -36,6 +45,7 @@ def register(sub) -> None:
                    help="with a truth second-order velocity loop: certify the augmented "
                         "linear family and compare the certified range (slow, minutes)")
     r.add_argument("--no-progress", action="store_true", help="no progress bar")
+    add_force_arg(r)
     r.set_defaults(func=run_robustness)
 
     m = sub.add_parser(
@@ -46,8 +56,8 @@ def register(sub) -> None:
                     "up and tracks the paper's trajectory with the nominal controller. "
                     "Prints the swing-up success rate with its confidence interval, the "
                     "distributions of max tracking error and hand-over time and the worst "
-                    "runs (re-run one with --run I); writes JSON, a CSV of all runs and a "
-                    "figure.")
+                    "runs (re-run one with --run I); writes JSON, a tab-separated table of all runs "
+                    "(runs.tsv) and a figure.")
     add_params_arg(m)
     m.add_argument("--runs", type=int, default=200, help="number of runs (default 200)")
     m.add_argument("--seed", type=int, default=0, help="study seed (default 0)")
@@ -67,20 +77,29 @@ def register(sub) -> None:
     m.add_argument("--out", metavar="DIR", default="reports/montecarlo",
                    help="output directory (default reports/montecarlo)")
     m.add_argument("--no-progress", action="store_true", help="no progress bar")
+    add_force_arg(m)
     m.set_defaults(func=run_montecarlo)
 
 
 def _floats(text: str, what: str) -> list[float]:
-    from workbench.errors import OptionError
-
     try:
-        return [float(t) for t in text.split(",") if t.strip()]
+        out = [float(t) for t in text.split(",") if t.strip()]
     except ValueError:
         raise OptionError(f"{what} = {text!r}: expected comma-separated numbers") from None
+    if not out or not all(math.isfinite(v) for v in out):
+        raise OptionError(f"{what} = {text!r}: expected comma-separated finite numbers")
+    return out
 
 
-def _names(text: str | None):
+def _names(text: str | None) -> list[str] | None:
+    """Comma-separated names (None: the default); the library checks them before any run."""
     return None if text is None else [t.strip() for t in text.split(",") if t.strip()]
+
+
+def _count(value: int, what: str, lo: int) -> int:
+    if value < lo:
+        raise OptionError(f"{what} = {value}: expected an integer >= {lo}")
+    return value
 
 
 def robustness_lines(sm: dict) -> list[str]:
@@ -124,28 +143,35 @@ def robustness_lines(sm: dict) -> list[str]:
 
 
 def run_robustness(args) -> int:
-    from workbench.model.params import Parameters, atomic_write_text
     from workbench.robust.plots import plot_delay_margins
     from workbench.robust.robustness import robustness
 
+    out = check_output_dir(args.out)
+    if args.json:
+        check_output_file(args.json, args, "--json")
+    # refuse before the long run, not only when moving the results into place
+    check_outputs_free(out, ["delay_margins.png", "robustness.txt"]
+                       + ([] if args.json else ["robustness.json"]), args)
     nom = load(args)
     truth = Parameters.load(args.truth) if args.truth else None
     angles = _floats(args.angles, "--angles") if args.angles else None
-    res = robustness(nom, truth, seed=args.seed, modes=_names(args.modes),
+    modes = _names(args.modes)
+    if not modes:
+        raise OptionError(f"--modes {args.modes!r}: expected comma-separated names from "
+                          "['none', 'observer']")
+    res = robustness(nom, truth, seed=args.seed, modes=modes,
                      margins=_names(args.margins), angles=angles,
                      progress=not args.no_progress, certify_lag=args.certify_lag)
     sm = res.summary
-    out = Path(args.out)
     lines = robustness_lines(sm)
-    fig = plot_delay_margins(sm)
-    out.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out / "delay_margins.png", dpi=120)
-    atomic_write_text(out / "robustness.txt", "\n".join(lines) + "\n")
     jpath = Path(args.json) if args.json else out / "robustness.json"
-    write_json(jpath, sm)
+    with staged(out, args) as st:
+        fig = st.final(save_figure(plot_delay_margins(sm), st.path / "delay_margins.png",
+                                   dpi=120))
+        atomic_write_text(st.path / "robustness.txt", "\n".join(lines) + "\n")
+        write_json(jpath if args.json else st.path / "robustness.json", sm)
     print("\n".join(lines))
-    print(f"runtime {sm['runtime_s']:.1f} s; wrote {jpath}, {out / 'robustness.txt'} and "
-          f"{out / 'delay_margins.png'}")
+    print(f"runtime {sm['runtime_s']:.1f} s; wrote {jpath}, {out / 'robustness.txt'} and {fig}")
     return 0
 
 
@@ -192,17 +218,13 @@ def montecarlo_lines(sm: dict) -> list[str]:
     return lines
 
 
-def _write_runs_csv(path: Path, runs: list[dict]) -> None:
-    import csv
-    import io
-
-    from workbench.model.params import atomic_write_text
-
+def _write_runs_table(path: Path, runs: list[dict]) -> None:
+    # tab-separated, not .csv: the output rule never replaces a .csv (a measurement file)
     keys = sorted({k for r in runs for k in r["params"]})
     cols = ["run", "tracking_status", "max_tracking_error", "rms_tracking_error",
             "swingup_success", "handover_time_s"]
     buf = io.StringIO()
-    w = csv.writer(buf)
+    w = csv.writer(buf, delimiter="\t", lineterminator="\n")
     w.writerow(cols + keys + ["noise_seed_swingup", "noise_seed_tracking"])
     for r in runs:
         w.writerow([r.get(c) for c in cols] + [r["params"][k] for k in keys] + r["noise_seeds"])
@@ -211,32 +233,51 @@ def _write_runs_csv(path: Path, runs: list[dict]) -> None:
 
 def run_montecarlo(args) -> int:
     from workbench.robust.montecarlo import montecarlo, plot_montecarlo, rerun
+    from workbench.sim.experiment import check_seed
 
-    prm = load(args)
+    runs = _count(args.runs, "--runs", 1)
+    _count(args.chunk, "--chunk", 1)
+    _count(args.worst, "--worst", 0)
+    if args.workers is not None:
+        _count(args.workers, "--workers", 1)
+    seed = check_seed(args.seed)
+    if args.mode not in ("none", "observer"):
+        raise OptionError(f"--mode {args.mode!r}: expected 'none' or 'observer' (the GP needs "
+                          "training data of its own)")
     if args.run is not None:
-        from workbench.sim.experiment import check_seed
-
-        truth, sw, tr = rerun(prm, check_seed(args.seed), args.run, args.mode)
-        print(f"run {args.run} of seed {args.seed}: truth " + ", ".join(
+        if not 0 <= args.run < runs:
+            raise OptionError(f"--run {args.run}: expected a run index 0 <= I < --runs "
+                              f"({runs}); give the study's --runs to re-run a later run")
+        prm = load(args)
+        if not prm.uncertainty:
+            raise OptionError("--run: the parameter set has no [uncertainty] table, so there "
+                              "is no study to re-run a run of")
+        truth, sw, tr = rerun(prm, seed, args.run, args.mode)
+        print(f"run {args.run} of seed {seed}: truth " + ", ".join(
             f"{k} = {v:.6g}" for k, v in truth.plant.items() if k in ("g", "a", "m", "T1"))
             + "; effects " + str(truth.effects))
         print(f"swing-up: {sw.status} ({sw.message}), hand-over at {sw.info['t_switch']} s")
         print(f"tracking: {tr.status} ({tr.message}), max |e| = "
               f"{1e3 * tr.info['max_tracking_error']:.3f} mm")
         return 0
-    res = montecarlo(prm, runs=args.runs, seed=args.seed, mode=args.mode,
+    out = check_output_dir(args.out)
+    if args.json:
+        check_output_file(args.json, args, "--json")
+    check_outputs_free(out, ["runs.tsv", "montecarlo.png"]
+                       + ([] if args.json else ["montecarlo.json"]), args)
+    prm = load(args)
+    res = montecarlo(prm, runs=runs, seed=seed, mode=args.mode,
                      swingup=not args.no_swingup, chunk=args.chunk, workers=args.workers,
                      scheduler=args.scheduler, n_worst=args.worst,
                      progress=not args.no_progress)
     sm = res.summary
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
     lines = montecarlo_lines(sm)
-    _write_runs_csv(out / "runs.csv", res.runs)
-    fig = plot_montecarlo(res)
-    fig.savefig(out / "montecarlo.png", dpi=120)
     jpath = Path(args.json) if args.json else out / "montecarlo.json"
-    write_json(jpath, sm)
+    # runs that finished are kept and written even when some tasks failed (exit 1 then)
+    with staged(out, args) as st:
+        _write_runs_table(st.path / "runs.tsv", res.runs)
+        fig = st.final(save_figure(plot_montecarlo(res), st.path / "montecarlo.png", dpi=120))
+        write_json(jpath if args.json else st.path / "montecarlo.json", sm)
     print("\n".join(lines))
-    print(f"wrote {jpath}, {out / 'runs.csv'} and {out / 'montecarlo.png'}")
+    print(f"wrote {jpath}, {out / 'runs.tsv'} and {fig}")
     return 1 if sm["failed_tasks"] else 0
