@@ -21,7 +21,9 @@ import workbench
 # modules where every public function with parameters has a Parameters section
 STRICT = ("workbench.files", "workbench.plotting", "workbench.report.notebooks",
           "workbench.sim.plots", "workbench.ident.plots", "workbench.certify.plots",
-          "workbench.verify.plots")
+          "workbench.verify.plots", "workbench.parallel", "workbench.model.plant",
+          "workbench.robust.augmented", "workbench.robust.cli", "workbench.robust.linear",
+          "workbench.robust.montecarlo", "workbench.robust.plots", "workbench.robust.robustness")
 
 # Parameters sections that do not match their signature yet (files other sessions edit)
 MISMATCH_TOLERATED = {

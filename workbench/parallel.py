@@ -59,7 +59,18 @@ class TaskReport:
 
 
 def check_workers(workers) -> int | None:
-    """None (in-process) or an integer >= 1."""
+    """None (in-process) or an integer >= 1.
+
+    Parameters
+    ----------
+    workers : int or None
+        Number of local worker processes.
+
+    Raises
+    ------
+    OptionError
+        Not None and not an integer >= 1.
+    """
     if workers is None:
         return None
     if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
@@ -111,10 +122,14 @@ def map_tasks(fn: Callable[[Any], Any], tasks: Sequence[Any], workers: int | Non
         ignored.
     progress : bool
         Show a tqdm progress bar (advancing by ``weights``, e.g. runs per task).
+    desc : str
+        Label of the progress bar.
+    weights : sequence of int, optional
+        Progress per task (default 1 each).
     retries : int
         Dask retries per task (a task whose worker died runs again elsewhere).
     timeout : float
-        Seconds to wait for the scheduler.
+        Time to wait for the scheduler [s].
 
     Raises
     ------

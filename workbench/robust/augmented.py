@@ -30,6 +30,13 @@ from workbench.errors import DomainError
 def lag_family(params, T2: float) -> AffineFamily:
     """The affine family of the state-feedback loop with a second-order velocity loop.
 
+    Parameters
+    ----------
+    params : Parameters
+        The design model (controller, observer and nominal plant).
+    T2 : float
+        Second time constant of the velocity loop [s], > 0.
+
     Raises
     ------
     DomainError
@@ -61,6 +68,15 @@ def lag_family(params, T2: float) -> AffineFamily:
 
 def lag_certificate(params, T2: float, tol: float = 1e-2) -> dict:
     """Largest range with a common quadratic Lyapunov function, with and without the lag.
+
+    Parameters
+    ----------
+    params : Parameters
+        The design model (controller, observer and nominal plant).
+    T2 : float
+        Second time constant of the velocity loop [s], > 0.
+    tol : float
+        Tolerance of the bisection over the range [rad].
 
     Returns
     -------

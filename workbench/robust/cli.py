@@ -17,6 +17,13 @@ from workbench.model.params import Parameters
 
 
 def register(sub) -> None:
+    """Add ``robustness`` and ``montecarlo`` to the console script.
+
+    Parameters
+    ----------
+    sub : argparse._SubParsersAction
+        The subcommand registry of ``workbench``.
+    """
     r = sub.add_parser(
         "robustness",
         help="the design against a truth plant: swing-up, tracking, margins",
@@ -103,7 +110,17 @@ def _count(value: int, what: str, lo: int) -> int:
 
 
 def robustness_lines(sm: dict) -> list[str]:
-    """The plain-text summary of a robustness result."""
+    """The plain-text summary of a robustness result.
+
+    Parameters
+    ----------
+    sm : dict
+        ``RobustnessResult.summary``.
+
+    Returns
+    -------
+    list of str
+    """
     lines = ["Robustness of the design to the truth plant (seed %d)" % sm["seed"]]
     sw = sm["swingup"]
     rows = [{"plant": k, "swing-up": "ok" if v["success"] else v["status"],
@@ -143,6 +160,18 @@ def robustness_lines(sm: dict) -> list[str]:
 
 
 def run_robustness(args) -> int:
+    """``workbench robustness``.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The parsed command line.
+
+    Returns
+    -------
+    int
+        The exit code (0).
+    """
     from workbench.robust.plots import plot_delay_margins
     from workbench.robust.robustness import robustness
 
@@ -183,7 +212,17 @@ def _pct(rate: dict) -> str:
 
 
 def montecarlo_lines(sm: dict) -> list[str]:
-    """The plain-text summary of a Monte Carlo study."""
+    """The plain-text summary of a Monte Carlo study.
+
+    Parameters
+    ----------
+    sm : dict
+        ``MonteCarloResult.summary``.
+
+    Returns
+    -------
+    list of str
+    """
     lines = [f"Monte Carlo: {sm['runs_completed']} of {sm['runs']} runs (seed {sm['seed']}, "
              f"compensation {sm['mode']!r}, {sm['where']}) in {sm['runtime_s']:.1f} s "
              f"({sm['runs_per_s']:.1f} runs/s)",
@@ -232,15 +271,27 @@ def _write_runs_table(path: Path, runs: list[dict]) -> None:
 
 
 def run_montecarlo(args) -> int:
+    """``workbench montecarlo``.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The parsed command line.
+
+    Returns
+    -------
+    int
+        The exit code: 0, or 1 when a task failed (its runs are missing; the others are
+        written).
+    """
     from workbench.robust.montecarlo import montecarlo, plot_montecarlo, rerun
-    from workbench.sim.experiment import check_seed
 
     runs = _count(args.runs, "--runs", 1)
     _count(args.chunk, "--chunk", 1)
     _count(args.worst, "--worst", 0)
     if args.workers is not None:
         _count(args.workers, "--workers", 1)
-    seed = check_seed(args.seed)
+    seed = args.seed      # checked by montecarlo() and rerun() before any run
     if args.mode not in ("none", "observer"):
         raise OptionError(f"--mode {args.mode!r}: expected 'none' or 'observer' (the GP needs "
                           "training data of its own)")

@@ -49,7 +49,20 @@ def _check_angle(alpha) -> float:
 
 
 def plant_matrices(alpha: float, params) -> tuple[np.ndarray, np.ndarray]:
-    """A(alpha) (4, 4) and b(alpha) (4,) of the design model (6)-(10) at a frozen angle."""
+    """A(alpha) (4, 4) and b(alpha) (4,) of the design model (6)-(10) at a frozen angle.
+
+    Parameters
+    ----------
+    alpha : float
+        Frozen pendulum angle [rad], |alpha| < pi/2.
+    params : Parameters
+        The design model (controller, observer and nominal plant).
+
+    Returns
+    -------
+    (numpy.ndarray, numpy.ndarray)
+        A [1/s, 1/s^2 entries as in (6)], shape (4, 4); b, shape (4,).
+    """
     A, b, _e, _c = symbolic.quasi_linear()(_check_angle(alpha), params.vector())
     return np.asarray(A.full()), np.asarray(b.full()).ravel()
 
@@ -58,6 +71,15 @@ def controller_ss(alpha: float, params, compensation: str = "observer") -> ct.St
     """The digital controller as a continuous system ``y = [alpha, x] -> u`` at alpha.
 
     States: the observer's 5 and the derivative filter's 1.
+
+    Parameters
+    ----------
+    alpha : float
+        Frozen pendulum angle [rad], |alpha| < pi/2.
+    params : Parameters
+        The design model (controller, observer and nominal plant).
+    compensation : {"none", "observer"}
+        Whether the observer's disturbance estimate is compensated.
     """
     if compensation not in ("none", "observer"):
         raise OptionError(f"compensation {compensation!r}: the linearised loop has "
@@ -92,6 +114,10 @@ def loop_transfer(alpha: float, params, loop: str = "observer") -> ct.StateSpace
 
     Parameters
     ----------
+    alpha : float
+        Frozen pendulum angle [rad], |alpha| < pi/2.
+    params : Parameters
+        The design model (controller, observer and nominal plant).
     loop : {"state_feedback", "none", "observer"}
         State feedback, or the observer-based loop without / with compensation.
     """
@@ -105,6 +131,11 @@ def loop_transfer(alpha: float, params, loop: str = "observer") -> ct.StateSpace
 
 def delay_margin(L: ct.StateSpace) -> dict[str, float]:
     """Delay margin [s] of ``1 + L`` from its phase margins at every gain crossover.
+
+    Parameters
+    ----------
+    L : control.StateSpace
+        Open-loop transfer (SISO), e.g. from :func:`loop_transfer`.
 
     Returns
     -------
@@ -130,7 +161,19 @@ def delay_margin(L: ct.StateSpace) -> dict[str, float]:
 
 def closed_loop_stable(alpha: float, params, loop: str, T2: float = 0.0) -> bool:
     """Whether the linearised closed loop is stable, optionally with a second-order
-    velocity loop ``T1 T2 x''' + T1 x'' + x' = u`` (``actuator_second_order``)."""
+    velocity loop ``T1 T2 x''' + T1 x'' + x' = u`` (``actuator_second_order``).
+
+    Parameters
+    ----------
+    alpha : float
+        Frozen pendulum angle [rad], |alpha| < pi/2.
+    params : Parameters
+        The design model (controller, observer and nominal plant).
+    loop : {"state_feedback", "none", "observer"}
+        State feedback, or the observer-based loop without / with compensation.
+    T2 : float
+        Second time constant of the velocity loop [s]; 0: first-order loop (none).
+    """
     A, b = plant_matrices(alpha, params)
     if T2 > 0:
         # states [alpha, alpha_dot, x, x_dot, x_ddot]: x_ddot' = ((u - x_dot)/T1 - x_ddot)/T2
@@ -166,6 +209,24 @@ def lag_margin(params, loop: str = "observer", angles=DEFAULT_ANGLES, upper: flo
 
     Bisection over T2 in (0, upper] at every angle; the result is the smallest over the
     angles (``upper`` when the loop is stable up to it).
+
+    Parameters
+    ----------
+    params : Parameters
+        The design model (controller, observer and nominal plant).
+    loop : {"state_feedback", "none", "observer"}
+        State feedback, or the observer-based loop without / with compensation.
+    angles : sequence of float
+        Frozen angles [rad].
+    upper : float
+        Upper end of the search [s].
+    rtol : float
+        Relative tolerance of the bisection [-].
+
+    Returns
+    -------
+    dict
+        ``alpha`` [rad], ``value`` (T2 per angle [s]), ``min`` [s].
     """
     vals = []
     for a in angles:
@@ -182,6 +243,13 @@ def lag_margin(params, loop: str = "observer", angles=DEFAULT_ANGLES, upper: flo
 
 def linear_delay_margins(params, angles=DEFAULT_ANGLES) -> dict:
     """Delay margins of the state-feedback and the observer-based loops at each angle.
+
+    Parameters
+    ----------
+    params : Parameters
+        The design model (controller, observer and nominal plant).
+    angles : sequence of float
+        Frozen angles [rad].
 
     Returns
     -------

@@ -22,13 +22,36 @@ from functools import lru_cache
 from typing import Any
 
 import numpy as np
+from scipy.stats import binomtest
 
 from workbench.errors import InputTypeError, OptionError, ParameterError
+from workbench.gp.export import zero_loop_vector
 from workbench.model.params import Parameters
+from workbench.model.uncertainty import sample
+from workbench.parallel import map_tasks
+from workbench.sim.experiment import _noise, check_seed, loop_for, simulate_swingup, \
+    swingup_samples, track
+from workbench.sim.loop import STATE_LAYOUT, BatchRunner, settings_vector
+from workbench.sim.planner import paper_trajectory
+from workbench.sim.rig import plant_vector
 
 
 def run_seeds(seed: int, i: int) -> tuple[np.random.Generator, int, int]:
-    """Generator of run ``i``'s parameter draws and its swing-up and tracking noise seeds."""
+    """Generator of run ``i``'s parameter draws and its swing-up and tracking noise seeds.
+
+    Parameters
+    ----------
+    seed : int
+        Study seed.
+    i : int
+        Run index.
+
+    Returns
+    -------
+    (numpy.random.Generator, int, int)
+        The run's generator (seeded by ``SeedSequence([seed, i])``) and the noise seeds of
+        its swing-up and tracking run.
+    """
     rng = np.random.default_rng(np.random.SeedSequence([int(seed), int(i)]))
     s_sw, s_tr = (int(v) for v in rng.integers(0, 2 ** 62, size=2))
     return rng, s_sw, s_tr
@@ -43,19 +66,11 @@ NO_GP_FORM: tuple[str, int] = ("cheb", 2)
 
 @lru_cache(maxsize=None)
 def _runner(effects: tuple[str, ...], batch: int, threads: int):
-    from workbench.sim.experiment import loop_for
-    from workbench.sim.loop import BatchRunner
-
     return BatchRunner(loop_for(effects, NO_GP_FORM), batch=batch, n_threads=threads)
 
 
 def _specs(nominal: Parameters, truth: Parameters, s_sw: int, s_tr: int, mode: str, traj,
            swingup: bool):
-    from workbench.gp.export import zero_loop_vector
-    from workbench.sim.experiment import _noise, swingup_samples
-    from workbench.sim.loop import STATE_LAYOUT, settings_vector
-    from workbench.sim.rig import plant_vector
-
     p, th = nominal.vector(), plant_vector(truth)
     gp = zero_loop_vector(NO_GP_FORM)
     W = _noise(nominal, s_tr, len(traj.time))
@@ -80,10 +95,19 @@ def run_chunk(task: dict) -> list[dict[str, Any]]:
 
     ``task`` keys: ``params`` (the nominal set with its uncertainty), ``seed``,
     ``indices``, ``mode``, ``swingup``, ``batch``, ``threads``.
-    """
-    from workbench.model.uncertainty import sample
-    from workbench.sim.planner import paper_trajectory
 
+    Parameters
+    ----------
+    task : dict
+        The chunk, as built by :func:`montecarlo`.
+
+    Returns
+    -------
+    list of dict
+        One row per run: ``run``, ``params`` (drawn values, SI units), ``noise_seeds``,
+        tracking outcome (``max_tracking_error`` [m] ...) and, with swing-ups, the
+        swing-up outcome (``handover_time_s`` [s] ...).
+    """
     nom: Parameters = task["params"]
     Ts = nom.design["sample_time"]
     traj = paper_trajectory(nom)
@@ -126,8 +150,6 @@ class MonteCarloResult:
 
 
 def _rate(k: int, n: int, level: float = 0.95) -> dict[str, Any]:
-    from scipy.stats import binomtest
-
     if n == 0:
         return {"successes": 0, "n": 0, "rate": None, "ci": None, "ci_level": level}
     ci = binomtest(k, n).proportion_ci(confidence_level=level, method="exact")
@@ -169,12 +191,17 @@ def montecarlo(params: Parameters, runs: int = 200, seed: int = 0, mode: str = "
     swingup : bool
         Also a 12-s swing-up per run (success, hand-over time); False: tracking only.
     chunk : int
-        Runs per task; ``batch`` runs side by side per mapped call, on ``threads``
-        threads.
+        Runs per task.
+    batch : int
+        Runs side by side per mapped call of the compiled loop.
+    threads : int
+        Threads of the mapped call.
     workers, scheduler
         See :func:`workbench.parallel.map_tasks` (None: in this process).
     n_worst : int
         Worst runs listed (largest max tracking error, diverged first).
+    progress : bool
+        Show a progress bar (advancing per run).
 
     Returns
     -------
@@ -190,9 +217,6 @@ def montecarlo(params: Parameters, runs: int = 200, seed: int = 0, mode: str = "
     ParameterError
         The set has no ``[uncertainty]`` table.
     """
-    from workbench.parallel import map_tasks
-    from workbench.sim.experiment import check_seed
-
     if not isinstance(params, Parameters):
         raise InputTypeError(f"params must be a workbench Parameters set, got "
                              f"{type(params).__name__}")
@@ -246,14 +270,28 @@ def rerun(params: Parameters, seed: int, run: int, mode: str = "observer"):
     """Re-run run ``run`` of a study alone with :func:`~workbench.sim.experiment.track`
     and :func:`~workbench.sim.experiment.simulate_swingup` (for its figures).
 
+    Parameters
+    ----------
+    params : Parameters
+        The study's nominal set with its ``[uncertainty]`` table.
+    seed : int
+        The study seed.
+    run : int
+        Index of the run (>= 0).
+    mode : {"none", "observer"}
+        Compensation, as in the study.
+
     Returns
     -------
     (Parameters, SimResult, SimResult)
         The drawn truth, its swing-up and its tracking run.
     """
-    from workbench.model.uncertainty import sample
-    from workbench.sim.experiment import simulate_swingup, track
-
+    seed = check_seed(seed)
+    if mode not in ("none", "observer"):
+        raise OptionError(f"mode {mode!r}: expected 'none' or 'observer'")
+    if not isinstance(params, Parameters):
+        raise InputTypeError(f"params must be a workbench Parameters set, got "
+                             f"{type(params).__name__}")
     rng, s_sw, s_tr = run_seeds(seed, _check_count(run, "run", 0))
     truth, _d = sample(params, params.uncertainty, rng)
     sw = simulate_swingup(params, seed=s_sw, compensation=mode, truth=truth)
@@ -264,7 +302,16 @@ def rerun(params: Parameters, seed: int, run: int, mode: str = "observer"):
 def plot_montecarlo(result: MonteCarloResult, ax=None):
     """Histograms of the max tracking error and (with swing-ups) the hand-over time.
 
-    ``ax``: one axes (the error histogram only) or a pair; returns the figure.
+    Parameters
+    ----------
+    result : MonteCarloResult
+        From :func:`montecarlo`.
+    ax : matplotlib.axes.Axes or pair of them, optional
+        One axes (the error histogram only) or a pair; None: a new figure.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
     """
     import matplotlib.pyplot as plt
 

@@ -20,8 +20,14 @@ import time as _time
 from dataclasses import dataclass, field
 from typing import Any
 
+from tqdm import tqdm
+
 from workbench.errors import InputTypeError, OptionError
 from workbench.model.params import Parameters
+from workbench.robust.augmented import lag_certificate
+from workbench.robust.linear import DEFAULT_ANGLES, lag_margin, linear_delay_margins
+from workbench.sim.experiment import check_seed, simulate_swingup, track
+from workbench.sim.planner import paper_trajectory
 
 
 @dataclass(frozen=True)
@@ -89,8 +95,6 @@ def _check_params(x, name) -> Parameters:
 
 
 def _run_metrics(nominal, truth, traj, mode, seed):
-    from workbench.sim.experiment import track
-
     r = track(nominal, traj, compensation=mode, seed=seed, truth=truth)
     return {"status": r.status, "message": r.message,
             "max_tracking_error": r.info["max_tracking_error"],
@@ -99,8 +103,6 @@ def _run_metrics(nominal, truth, traj, mode, seed):
 
 
 def _swingup_metrics(nominal, truth, seed):
-    from workbench.sim.experiment import simulate_swingup
-
     r = simulate_swingup(nominal, seed=seed, truth=truth)
     return {"success": r.status == "ok" and r.info["t_switch"] is not None,
             "status": r.status, "message": r.message, "handover_time_s": r.info["t_switch"],
@@ -115,6 +117,27 @@ def find_margin(nominal: Parameters, spec: MarginSpec, mode: str, traj, seed: in
     A value is tolerated when the tracking run on the nominal plant with that value
     does not diverge and its maximum tracking error stays below ``error_factor`` times
     ``reference_error``.
+
+    Parameters
+    ----------
+    nominal : Parameters
+        The design and the nominal plant the quantity is varied on.
+    spec : MarginSpec
+        The quantity (its unit is ``spec.unit``).
+    mode : {"none", "observer"}
+        Compensation of the tracking runs.
+    traj : Trajectory
+        Reference of the tracking runs.
+    seed : int
+        Noise seed of every run.
+    reference_error : float
+        Max tracking error of the nominal run [m].
+    error_factor : float
+        Tolerated error as a multiple of ``reference_error`` [-].
+    rtol : float
+        Relative tolerance of the bisection [-].
+    max_iter : int
+        Most bisection steps.
 
     Returns
     -------
@@ -182,7 +205,9 @@ def robustness(nominal: Parameters | None = None, truth: Parameters | None = Non
         :data:`workbench.robust.linear.DEFAULT_ANGLES`).
     error_factor, rtol : float
         Failure criterion (error above ``error_factor`` x nominal) and the bisection's
-        relative tolerance.
+        relative tolerance [-].
+    progress : bool
+        Show a progress bar over the margin searches.
     certify_lag : bool
         When the truth has ``actuator_second_order``: certify the augmented linear
         family (:func:`workbench.robust.augmented.lag_certificate`, slow) and say
@@ -198,10 +223,6 @@ def robustness(nominal: Parameters | None = None, truth: Parameters | None = Non
         ``lag_margin_T2_s`` (the same for the second time constant), ``agreement``
         (words), ``seed``, ``runtime_s``.
     """
-    from workbench.robust.linear import DEFAULT_ANGLES, lag_margin, linear_delay_margins
-    from workbench.sim.experiment import check_seed
-    from workbench.sim.planner import paper_trajectory
-
     t0 = _time.perf_counter()
     nom = Parameters.default() if nominal is None else _check_params(nominal, "nominal")
     tru = nom if truth is None else _check_params(truth, "truth")
@@ -229,8 +250,6 @@ def robustness(nominal: Parameters | None = None, truth: Parameters | None = Non
     marg: dict[str, Any] = {}
     it = [(k, m) for k in keys for m in modes]
     if progress:
-        from tqdm import tqdm
-
         it = tqdm(it, desc="margins", unit="search")
     for k, m in it:
         spec = MARGIN_SPECS[k]
@@ -269,8 +288,6 @@ def robustness(nominal: Parameters | None = None, truth: Parameters | None = Non
         "sample_time_s": Ts, "error_factor": error_factor, "seed": seed,
     }
     if certify_lag and "actuator_second_order" in tru.effects:
-        from workbench.robust.augmented import lag_certificate
-
         summary["lag_certificate"] = lag_certificate(nom, tru.effects["actuator_second_order"]["T2"])
     summary["agreement"] = _agreement(summary, modes, Ts)
     summary["runtime_s"] = _time.perf_counter() - t0

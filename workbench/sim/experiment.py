@@ -34,7 +34,7 @@ from workbench.sim.loop import (
 from workbench.sim.planner import Trajectory, paper_trajectory
 from workbench.sim.rig import check_count, step_error
 from workbench.sim.rig import plant_vector
-from workbench.sim.smoother import DEFAULT_Q, smooth_swingup
+from workbench.sim.smoother import DEFAULT_Q, smooth_record, smooth_swingup
 
 _RI = {n: i for i, n in enumerate(RECORD_LAYOUT)}
 
@@ -648,8 +648,6 @@ def pipeline_data(pipeline: str, record, params: Parameters, smoothed=None):
         return X[:len(X) - d], y[d:], {"kernel": "se"}
     if pipeline in ("smoothed", "smoothed+basis", "smoothed+basis+blend"):
         if smoothed is None:
-            from workbench.sim.smoother import smooth_record
-
             smoothed = smooth_record(record["alpha_m"], record["x_m"], record["u"], params)[0]
         opts: dict[str, Any] = {"kernel": "se" if pipeline == "smoothed" else "se+basis"}
         if pipeline.endswith("+blend"):
