@@ -353,6 +353,30 @@ def test_reproduce_where_every_tracking_run_diverged_exits_1(monkeypatch, tmp_pa
     assert "every tracking run failed" in capsys.readouterr().out
 
 
+def test_reproduce_on_a_truth_plant_the_design_fails_on_is_a_result_exit_1(tmp_path, capsys):
+    from workbench.sim.experiment import DesignFailed
+
+    prm = tmp_path / "d20.toml"
+    prm.write_text("[effects.input_delay]\nd = 0.02\n")     # 20 ms dead time: swing-up diverges
+    out = tmp_path / "r"
+    rc = main(["reproduce", "--params", str(prm), "--out", str(out), "--n-train", "50",
+               "--no-figures", "--no-integration-check", "--ablation-seeds", "0"])
+    cap = capsys.readouterr()
+    assert rc == 1, cap.err
+    assert cap.err == "" and "negative result (exit 1)" in cap.out
+    sm = json.loads((out / "reproduce.json").read_text())
+    assert sm["status"] == "failed" and sm["failed_stage"] == "swingup"
+    st = sm["stages"]
+    assert st["swingup"]["status"] == "diverged" and "left the rail" in st["swingup"]["reason"]
+    assert st["gp"]["status"] == st["tracking_gp"]["status"] == "skipped"
+    assert {"tracking_none", "tracking_observer", "ablation"} <= set(st)
+    assert all(v["status"] and v["reason"] for v in st.values())
+    assert "FAILED at the swingup stage" in (out / "comparison.txt").read_text()
+    assert sm["truth_effects"] == {"input_delay": {"d": 0.02}}
+    # the library says why, as a DomainError (the report lists it as a failed stage)
+    assert issubclass(DesignFailed, DomainError)
+
+
 def test_messages_name_plain_numbers():
     t = np.arange(20) * 1e-3
     t[5] = t[4]

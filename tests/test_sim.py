@@ -681,9 +681,9 @@ def test_reproduce_with_20ms_dead_time_says_what_failed_and_where_to_look(tmp_pa
     f = tmp_path / "rig.toml"
     f.write_text("[effects.joint_viscous]\nb = 2e-3\n[effects.input_delay]\nd = 0.02\n")
     assert main(["reproduce", "--params", str(f), "--out", str(tmp_path / "o"),
-                 "--no-figures"]) == 2
-    err = capsys.readouterr().err
-    assert "the swing-up run failed: diverged" in err and "workbench robustness" in err
+                 "--no-figures"]) == 1       # a negative result, not bad input
+    out = capsys.readouterr().out
+    assert "the swing-up run failed: diverged" in out and "workbench robustness" in out
 
 
 def test_rig_parameter_effect_equals_the_changed_truth_parameter(prm):

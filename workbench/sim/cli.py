@@ -80,7 +80,7 @@ def run_reproduce(args) -> int:
     from workbench.sim.experiment import reproduce
     from workbench.sim.plots import plot_all
 
-    from workbench.sim.experiment import ablation_table, realistic_sensors
+    from workbench.sim.experiment import DesignFailed, ablation_table, realistic_sensors
 
     out = check_output_dir(args.out)
     if args.json:
@@ -90,9 +90,12 @@ def run_reproduce(args) -> int:
     prm = load(args)
     if args.realistic_sensors:
         prm = realistic_sensors(prm)
-    res = reproduce(prm, seed=args.seed, n_train=args.n_train,
-                    check_integration=not args.no_integration_check,
-                    ablation_seeds=args.ablation_seeds)
+    try:
+        res = reproduce(prm, seed=args.seed, n_train=args.n_train,
+                        check_integration=not args.no_integration_check,
+                        ablation_seeds=args.ablation_seeds)
+    except DesignFailed as exc:     # the design fails on the truth plant: a result
+        return _write_failed(exc.summary, out, args)
     sm = res.summary
     rows = [{"compensation": m,
              "max |y - y_d| [mm]": f"{1e3 * sm['max_tracking_error'][m]:.3f}",
@@ -157,6 +160,26 @@ def run_reproduce(args) -> int:
         print(f"every tracking run failed ({states}); the comparison has no result (exit 1)")
         return 1
     return 0
+
+
+def _write_failed(sm: dict, out: Path, args) -> int:
+    """Write the JSON and the summary of an experiment the truth plant made fail; exit 1."""
+    rows = [{"stage": k, "status": v["status"], "reason": v["reason"],
+             "max |y - y_d| [mm]": "" if v.get("max_tracking_error") is None
+             else f"{1e3 * v['max_tracking_error']:.3f}"} for k, v in sm["stages"].items()]
+    lines = [f"Reproduction of Sect. 6 (seed {sm['seed']}, params sha256 "
+             f"{sm['params_digest'][:16]}): FAILED at the {sm['failed_stage']} stage on the "
+             f"truth plant (effects {sorted(sm['truth_effects'])})",
+             format_table(rows, ["stage", "status", "max |y - y_d| [mm]", "reason"],
+                          {"reason": 70}),
+             sm["reason"]]
+    with staged(out, args) as st:
+        atomic_write_text(st.path / "comparison.txt", "\n".join(lines) + "\n")
+        jpath = Path(args.json) if args.json else out / "reproduce.json"
+        write_json(jpath if args.json else st.path / "reproduce.json", sm)
+    print("\n".join(lines))
+    print(f"wrote {jpath}; the design fails on this plant: a negative result (exit 1)")
+    return 1
 
 
 def run_sweep(args) -> int:

@@ -374,6 +374,53 @@ def _gp_extrapolation(gp, res: SimResult) -> None:
 
 
 # --------------------------------------------------------------- reproduce
+class DesignFailed(DomainError):
+    """The nominal design fails on the truth plant of the parameter set: a (negative)
+    result, not bad input.
+
+    Attributes
+    ----------
+    summary : dict
+        ``status`` (``"failed"``), ``failed_stage``, ``reason``, ``stages`` (per stage of
+        the experiment its ``status`` and ``reason``, and for the tracking runs that do
+        not need the failed stage their errors [m]), ``seed``, ``params_digest``,
+        ``truth_effects``.
+    """
+
+    def __init__(self, message: str, summary: dict[str, Any]):
+        super().__init__(message)
+        self.summary = summary
+
+
+def _failed_swingup(prm: Parameters, sw: SimResult, seed: int, traj: Trajectory,
+                    ablation_seeds: int, message: str) -> DesignFailed:
+    """What is left of the experiment when the swing-up diverged on the truth plant.
+
+    The tracking runs without the GP start upright and need no swing-up, so they run;
+    the GP stages have no training data.
+    """
+    skip = "skipped: no training data (the swing-up diverged)"
+    stages: dict[str, Any] = {
+        "swingup": {"status": sw.status, "reason": sw.message, "t_fail": sw.t_fail,
+                    "max_abs_x": sw.info.get("max_abs_x"),
+                    "rail_half_length": sw.info.get("rail_half_length")},
+        "gp": {"status": "skipped", "reason": skip},
+    }
+    for mode in ("none", "observer"):
+        r = track(prm, traj, compensation=mode, seed=seed + 1)
+        stages[f"tracking_{mode}"] = {
+            "status": r.status, "reason": r.message, "t_fail": r.t_fail,
+            "max_tracking_error": r.info["max_tracking_error"],
+            "rms_tracking_error": r.info["rms_tracking_error"]}
+    stages["tracking_gp"] = {"status": "skipped", "reason": skip}
+    stages["ablation"] = {"status": "skipped", "reason": skip if ablation_seeds
+                          else "not requested (ablation_seeds = 0)"}
+    summary = {"status": "failed", "failed_stage": "swingup", "reason": message,
+               "stages": stages, "seed": seed, "params_digest": prm.digest(),
+               "truth_effects": {k: dict(v) for k, v in prm.effects.items()}}
+    return DesignFailed(message, summary)
+
+
 @dataclass
 class ReproduceResult:
     """Everything :func:`reproduce` computed.
@@ -444,6 +491,12 @@ def reproduce(params: Parameters | None = None, seed: int = 0, n_train: int = 30
     ablation_restarts : int
         Optimiser restarts of the ablation's GP fits.
 
+    Raises
+    ------
+    DesignFailed
+        The swing-up diverged on the truth plant (e.g. a dead time the design does not
+        tolerate); its ``summary`` gives the status and reason of every stage.
+
     Returns
     -------
     ReproduceResult
@@ -469,14 +522,15 @@ def reproduce(params: Parameters | None = None, seed: int = 0, n_train: int = 30
             or ablation_seeds < 0:
         raise OptionError(f"ablation_seeds = {ablation_seeds!r} must be an integer >= 0")
     sw = simulate_swingup(prm, seed=seed)
-    if sw.status == "diverged":
-        raise DomainError(f"the swing-up run failed: {sw.message}"
-                          + ("; `workbench robustness --truth FILE` shows which effect of the "
-                             "truth plant the design does not tolerate and by how much"
-                             if any(e not in ("joint_viscous", "joint_coulomb")
-                                    for e in prm.effects) else ""))
-    gp = train_gp(sw, n_train=n_train, kernel=kernel, seed=seed)
     traj = paper_trajectory(prm) if trajectory is None else trajectory
+    if sw.status == "diverged":
+        raise _failed_swingup(prm, sw, seed, traj, int(ablation_seeds), (
+            f"the swing-up run failed: {sw.message}"
+            + ("; `workbench robustness --truth FILE` shows which effect of the truth plant "
+               "the design does not tolerate and by how much"
+               if any(e not in ("joint_viscous", "joint_coulomb") for e in prm.effects)
+               else "")))
+    gp = train_gp(sw, n_train=n_train, kernel=kernel, seed=seed)
     runs = {}
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
@@ -893,6 +947,6 @@ def integration_check(params: Parameters, run: SimResult, trajectory: Trajectory
             "cvodes_step_error": se["max_abs_error"]}
 
 
-__all__ = ["ABLATION_ROWS", "PIPELINES", "REALISTIC_SENSORS", "ReproduceResult", "ablation",
+__all__ = ["ABLATION_ROWS", "DesignFailed", "PIPELINES", "REALISTIC_SENSORS", "ReproduceResult", "ablation",
            "ablation_table", "check_seed", "pipeline_data", "integration_check", "loop_for", "realistic_sensors",
            "reproduce", "simulate_swingup", "train_pipeline", "track"]
