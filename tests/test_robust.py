@@ -125,3 +125,77 @@ def test_lag_certificate_range_shrinks_with_the_lag(prm):
     c = lag_certificate(prm, 0.003)
     assert c["alpha_max_with_lag"] is not None and c["shrinks"] in (True, False)
     assert c["alpha_max_with_lag"] <= c["alpha_max_nominal"] + 1e-2
+
+
+# ------------------------------------------- issue 11, "Done means": a diagnose file end to end
+@pytest.fixture()
+def diagnosed(tmp_path):
+    """A parameter file as `workbench diagnose` writes it (Parameters.save of the found
+    model) with a dead time and a second-order velocity loop the design survives: 2 ms
+    each (3 ms of both together make the swing-up leave the rail)."""
+    p = Parameters.default()
+    p.set_effect("input_delay", {"d": 0.002})
+    p.set_effect("actuator_second_order", {"T2": 0.002})
+    return p.save(tmp_path / "model-1.toml")
+
+
+def test_diagnose_file_runs_through_reproduce(diagnosed, tmp_path, capsys):
+    from workbench.cli import main
+
+    out = tmp_path / "rep"
+    assert main(["reproduce", "--params", str(diagnosed), "--out", str(out), "--n-train", "50",
+                 "--no-figures", "--no-integration-check", "--ablation-seeds", "0"]) == 0
+    sm = json.loads((out / "reproduce.json").read_text())
+    assert sm["swingup"]["status"] == "ok" and sm["swingup"]["time_s"] is not None
+    assert set(sm["status"]) == {"none", "observer", "gp"}
+    assert {"max_tracking_error", "reduction_percent", "gp", "params_digest"} <= set(sm)
+    assert sm["params_digest"] == Parameters.load(diagnosed).digest()
+
+
+def test_diagnose_file_runs_through_robustness(diagnosed, tmp_path, capsys):
+    from workbench.cli import main
+
+    out = tmp_path / "rob"
+    assert main(["robustness", "--truth", str(diagnosed), "--modes", "none", "--margins",
+                 "input_delay,actuator_second_order", "--angles", "0", "--out", str(out),
+                 "--no-progress"]) == 0
+    sm = json.loads((out / "robustness.json").read_text())
+    assert set(sm["delay_margin_s"]) == {"simulated", "linearised_state_feedback",
+                                         "linearised_observer_based"}
+    assert sm["truth_differs"]
+    assert {"input_delay", "actuator_second_order"} <= set(sm["truth_effects"])
+    for k, v in (("input_delay", 0.002), ("actuator_second_order", 0.002)):
+        m = sm["margins"][k]["none"]
+        assert m["truth_value"] == v and m["truth_inside"] is True and m["method"]
+    assert sm["swingup"]["truth"]["success"] is True
+
+
+def test_diagnose_file_runs_through_montecarlo(diagnosed, tmp_path, capsys):
+    from workbench.cli import main
+
+    # diagnose writes no [uncertainty] table: montecarlo says so and how to add one ...
+    assert main(["montecarlo", "--params", str(diagnosed), "--runs", "2",
+                 "--out", str(tmp_path / "x"), "--no-progress"]) == 2
+    assert "no [uncertainty] table" in capsys.readouterr().err
+    # ... and runs once the user appends one
+    unc = tmp_path / "model-1-unc.toml"
+    unc.write_text(diagnosed.read_text() + "\n[uncertainty]\na = {normal = 0.01}\n")
+    out = tmp_path / "mc"
+    assert main(["montecarlo", "--params", str(unc), "--runs", "2", "--chunk", "2",
+                 "--out", str(out), "--no-progress"]) == 0
+    sm = json.loads((out / "montecarlo.json").read_text())
+    assert sm["runs_completed"] == 2 and sm["failed_tasks"] == {}
+    assert {"swingup_success", "tracking_success", "max_tracking_error", "handover_time_s",
+            "worst", "seed"} <= set(sm)
+
+
+@pytest.mark.slow      # the whole design review (minutes)
+def test_diagnose_file_runs_through_report(diagnosed, tmp_path, capsys):
+    from workbench.cli import main
+
+    pdf, js = tmp_path / "review.pdf", tmp_path / "review.json"
+    rc = main(["report", "--params", str(diagnosed), "--out", str(pdf), "--json", str(js)])
+    assert rc == 0, capsys.readouterr().out
+    rep = json.loads(js.read_text())
+    assert pdf.read_bytes()[:4] == b"%PDF"
+    assert "Robustness to the truth model" in json.dumps(rep)
