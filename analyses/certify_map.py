@@ -60,7 +60,7 @@ def _merge(parts):
                     cat["gamma"], cat["gamma_alpha"], first.gamma_fraction)
 
 
-def main() -> None:
+def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--params", metavar="FILE", default=None)
     ap.add_argument("--gamma-fraction", type=float, default=0.5,
@@ -72,7 +72,7 @@ def main() -> None:
                     help="local Dask cluster of N worker processes (default: in this process)")
     ap.add_argument("--scheduler", default=None, help="existing Dask scheduler address")
     ap.add_argument("--chunk", type=int, default=None, help="values per task")
-    args = ap.parse_args()
+    args = ap.parse_args(argv)
 
     from workbench.certify import plot_range_map
     from workbench.files import save_figure, write_json
@@ -89,10 +89,13 @@ def main() -> None:
                    "gamma_fraction": args.gamma_fraction} for i in range(0, len(vals), n)]
     rep = map_tasks(map_task, tasks, workers=args.workers, scheduler=args.scheduler,
                     progress=True, desc="range-map tasks")
-    if rep.errors:
-        raise SystemExit(f"certify_map: task(s) failed: {rep.errors}")
-    maps = [_merge([r for t, r in zip(tasks, rep.results) if t["system"] == s])
-            for s in ("controller", "observer")]
+    # a failed task loses its values only: the others are printed and written, exit 1
+    failed = [{"task": i, "system": tasks[i]["system"], "parameter": tasks[i]["parameter"],
+               "values": list(tasks[i]["values"]), "error": m}
+              for i, m in sorted(rep.errors.items())]
+    maps = [_merge(parts) for parts in
+            ([r for t, r in zip(tasks, rep.results) if t["system"] == s and r is not None]
+             for s in ("controller", "observer")) if parts]
     elapsed = time.perf_counter() - t0
     for m in maps:
         print(f"{m.system}: certified alpha_max against {m.parameter} "
@@ -112,10 +115,14 @@ def main() -> None:
     pdf = save_figure(figure, _unique(out / "certify_map.pdf"), dpi=150, bbox_inches=None)
     data = {"params": prm.to_mapping(), "params_digest": prm.digest(),
             "gamma_fraction": args.gamma_fraction, "seconds": elapsed, "where": rep.where,
-            "maps": [m.to_dict() for m in maps]}
+            "maps": [m.to_dict() for m in maps], "failed_tasks": failed}
     js = write_json(_unique(out / "certify_map.json"), data)
     print(f"wrote {fig}\nwrote {pdf}\nwrote {js}")
+    for f in failed:
+        print(f"FAILED task {f['task']} ({f['system']}, {f['parameter']} = {f['values']}): "
+              f"{f['error']}")
+    return 1 if failed else 0
 
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(main())

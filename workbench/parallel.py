@@ -11,7 +11,10 @@ so that scheduling overhead stays small) and returns the results in task order:
 A task must be a pure function of its arguments (seeded inside), so the results do not
 depend on where or in which order tasks run. A task that raises (or whose worker dies
 after Dask's retries) does not lose the others: :class:`TaskReport` lists the finished
-results and the failures with their messages.
+results and the failures with their messages. Only when every task failed with a
+:class:`~workbench.errors.WorkbenchError` (bad input common to all of them) is the
+first such error raised. Dask's own log lines (a dying worker, a lost task) are kept off
+stderr during the call; the report says what happened instead.
 """
 
 from __future__ import annotations
@@ -22,6 +25,8 @@ from typing import Any, Callable, Sequence
 
 from workbench.errors import OptionError, WorkbenchError
 from tqdm import tqdm
+import contextlib
+import logging
 
 
 class SchedulerError(WorkbenchError, RuntimeError):
@@ -43,7 +48,13 @@ class TaskReport:
     n_workers : int
     runtime_s : float
     retries : int
-        Retries Dask was allowed per task (a worker that died is retried elsewhere).
+        Re-runs the scheduler made, summed over tasks: a task whose worker died and that
+        was run again elsewhere (also a finished task whose result was lost with a dead
+        worker), or one that raised and was retried (0 in-process; -1 when the scheduler
+        could not say).
+    retries_allowed : int
+        Retries Dask was allowed per task after an exception; a task whose worker died
+        is re-run up to ``distributed.scheduler.allowed-failures`` times.
     """
 
     results: list[Any]
@@ -52,6 +63,7 @@ class TaskReport:
     n_workers: int = 1
     runtime_s: float = 0.0
     retries: int = 0
+    retries_allowed: int = 0
 
     @property
     def ok(self) -> bool:
@@ -78,13 +90,25 @@ def _client(workers, scheduler, timeout):
             raise OptionError(f"scheduler = {scheduler!r}: expected an address such as "
                               "'tcp://host:8786'")
         try:
-            return Client(scheduler, timeout=timeout), None
+            client = Client(scheduler, timeout=timeout)
         except (OSError, TimeoutError) as exc:
             raise SchedulerError(f"cannot reach the Dask scheduler at {scheduler!r} within "
                                  f"{timeout:g} s: {exc}") from None
+        except ValueError as exc:     # e.g. an unknown address scheme, from Dask
+            raise OptionError(f"scheduler = {scheduler!r}: {exc}; expected an address such "
+                              "as 'tcp://host:8786'") from None
+        try:
+            # a bare scheduler accepts tasks and never runs them: wait, then say so
+            client.wait_for_workers(1, timeout=timeout)
+        except (OSError, TimeoutError):
+            client.close()
+            raise SchedulerError(f"the Dask scheduler at {scheduler!r} has no workers (waited "
+                                 f"{timeout:g} s); start one with `dask worker {scheduler}`"
+                                 ) from None
+        return client, None
     try:
         cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                               dashboard_address=None)
+                               dashboard_address=None, silence_logs=logging.CRITICAL)
         return Client(cluster), cluster
     except Exception as exc:      # noqa: BLE001 - any start-up failure, said plainly
         raise SchedulerError(f"cannot start a local Dask cluster with {workers} worker(s): "
@@ -107,8 +131,8 @@ def map_tasks(fn: Callable[[Any], Any], tasks: Sequence[Any], workers: int | Non
         Local cluster of this many worker processes (None without ``scheduler``:
         in-process).
     scheduler : str, optional
-        Address of an existing scheduler (``tcp://host:8786``); ``workers`` is then
-        ignored.
+        Address of an existing scheduler (``tcp://host:8786``); not together with
+        ``workers``.
     progress : bool
         Show a tqdm progress bar (advancing by ``weights``, e.g. runs per task).
     retries : int
@@ -119,11 +143,17 @@ def map_tasks(fn: Callable[[Any], Any], tasks: Sequence[Any], workers: int | Non
     Raises
     ------
     OptionError
-        Bad ``workers`` or ``scheduler``.
+        Bad ``workers`` or ``scheduler``, or both given.
     SchedulerError
-        The scheduler cannot be reached or the local cluster not started.
+        The scheduler cannot be reached, has no workers, or the local cluster cannot be
+        started.
+    WorkbenchError
+        Every task failed with a WorkbenchError (the first one is raised).
     """
     workers = check_workers(workers)
+    if workers is not None and scheduler is not None:
+        raise OptionError(f"workers = {workers!r} and scheduler = {scheduler!r}: give one "
+                          "(workers start a local cluster; the scheduler has its own)")
     tasks = list(tasks)
     w = list(weights) if weights is not None else [1] * len(tasks)
     bar = None
@@ -132,44 +162,92 @@ def map_tasks(fn: Callable[[Any], Any], tasks: Sequence[Any], workers: int | Non
     t0 = _time.perf_counter()
     results: list[Any] = [None] * len(tasks)
     errors: dict[int, str] = {}
+    raised: dict[int, BaseException] = {}
+
+    def done(report: TaskReport) -> TaskReport:
+        if tasks and len(raised) == len(tasks) and all(
+                isinstance(e, WorkbenchError) for e in raised.values()):
+            raise raised[0]
+        return report
+
     try:
         if workers is None and scheduler is None:
             for i, t in enumerate(tasks):
                 try:
                     results[i] = fn(t)
-                except WorkbenchError:
-                    raise
                 except Exception as exc:   # noqa: BLE001 - kept per task, reported
                     errors[i] = f"{type(exc).__name__}: {exc}"
+                    raised[i] = exc
                 if bar is not None:
                     bar.update(w[i])
-            return TaskReport(results, errors, "in-process", 1, _time.perf_counter() - t0, 0)
+            return done(TaskReport(results, errors, "in-process", 1,
+                                   _time.perf_counter() - t0, 0, 0))
         from dask.distributed import as_completed
 
-        client, cluster = _client(workers, scheduler, timeout)
-        try:
-            n_w = len(client.scheduler_info().get("workers", {})) or (workers or 0)
-            futs = client.map(fn, tasks, pure=False, retries=retries)
-            index = {f.key: i for i, f in enumerate(futs)}
-            for fut in as_completed(futs):
-                i = index[fut.key]
-                try:
-                    results[i] = fut.result()
-                except WorkbenchError:
-                    raise
-                except Exception as exc:   # noqa: BLE001 - kept per task, reported
-                    errors[i] = f"{type(exc).__name__}: {exc}"
-                if bar is not None:
-                    bar.update(w[i])
-            where = scheduler if scheduler is not None else f"local cluster, {workers} workers"
-            return TaskReport(results, errors, where, n_w, _time.perf_counter() - t0, retries)
-        finally:
-            client.close()
-            if cluster is not None:
-                cluster.close()
+        with _quiet_dask():
+            client, cluster = _client(workers, scheduler, timeout)
+            try:
+                n_w = len(client.scheduler_info().get("workers", {})) or (workers or 0)
+                futs = client.map(fn, tasks, pure=False, retries=retries)
+                index = {f.key: i for i, f in enumerate(futs)}
+                for fut in as_completed(futs):
+                    i = index[fut.key]
+                    try:
+                        results[i] = fut.result()
+                    except Exception as exc:   # noqa: BLE001 - kept per task, reported
+                        errors[i] = f"{type(exc).__name__}: {exc}"
+                        raised[i] = exc
+                    if bar is not None:
+                        bar.update(w[i])
+                n_re = _retries_done(client, list(index), retries)
+                where = scheduler if scheduler is not None else f"local cluster, {workers} workers"
+                return done(TaskReport(results, errors, where, n_w, _time.perf_counter() - t0,
+                                       n_re, retries))
+            finally:
+                client.close()
+                if cluster is not None:
+                    cluster.close()
     finally:
         if bar is not None:
             bar.close()
+
+
+_DASK_LOGGERS = ("distributed", "distributed.scheduler", "distributed.nanny",
+                 "distributed.worker", "distributed.core", "distributed.client")
+
+
+@contextlib.contextmanager
+def _quiet_dask():
+    """Dask's loggers at CRITICAL for the call: its warnings about a dying worker are
+    reported in the TaskReport instead of as stderr lines."""
+    loggers = [logging.getLogger(n) for n in _DASK_LOGGERS]
+    levels = [lg.level for lg in loggers]
+    for lg in loggers:
+        lg.setLevel(logging.CRITICAL)
+    try:
+        yield
+    finally:
+        for lg, lv in zip(loggers, levels):
+            lg.setLevel(lv)
+
+
+def _retries_done(client, keys, allowed: int) -> int:
+    """Re-runs the scheduler made for ``keys`` (-1: unknown): runs again after a worker
+    was lost while running the task, plus retries used after an exception."""
+
+    def count(dask_scheduler, keys=keys, allowed=allowed):
+        n, lost_max = 0, int(dask_scheduler.allowed_failures)
+        for k in keys:
+            ts = dask_scheduler.tasks.get(k)
+            if ts is not None:
+                # a task is given up after more than allowed_failures lost workers
+                n += min(int(ts.suspicious), lost_max) + max(0, allowed - int(ts.retries or 0))
+        return n
+
+    try:
+        return int(client.run_on_scheduler(count))
+    except Exception:   # noqa: BLE001 - a scheduler that cannot run it: count unknown
+        return -1
 
 
 __all__ = ["SchedulerError", "TaskReport", "check_workers", "map_tasks"]

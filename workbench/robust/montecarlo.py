@@ -182,8 +182,9 @@ def montecarlo(params: Parameters, runs: int = 200, seed: int = 0, mode: str = "
         ``summary``: ``runs``, ``seed``, ``uncertainty``, ``swingup_success``
         (rate with its 95 % confidence interval), ``tracking_success``,
         ``handover_time_s`` and ``max_tracking_error`` distributions (quantiles),
-        ``worst`` (run index, drawn parameters, noise seeds, outcome), ``failed_tasks``,
-        ``runtime_s``, ``runs_per_s``, ``where``; ``runs`` one row per run.
+        ``worst`` (run index, drawn parameters, noise seeds, outcome), ``failed_tasks``
+        (kept apart: the finished runs are summarised), ``task_retries`` (re-runs Dask
+        made, :class:`~workbench.parallel.TaskReport`), ``runtime_s``, ``runs_per_s``, ``where``; ``runs`` one row per run.
 
     Raises
     ------
@@ -233,6 +234,7 @@ def montecarlo(params: Parameters, runs: int = 200, seed: int = 0, mode: str = "
         "max_tracking_error": _dist(r["max_tracking_error"] for r in rows),
         "rms_tracking_error": _dist(r["rms_tracking_error"] for r in rows),
         "worst": worst, "failed_tasks": failed, "where": rep.where,
+        "task_retries": rep.retries,
         "n_workers": rep.n_workers, "chunk": chunk, "runtime_s": runtime,
         "runs_per_s": len(rows) / runtime if runtime > 0 else None,
     }

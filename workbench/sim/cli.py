@@ -192,4 +192,6 @@ def run_sweep(args) -> int:
     print(head)
     print(table)
     print(f"wrote {jpath}, {out / 'sweep.txt'} and {fig}")
-    return 0
+    for f in res.failed_tasks:     # finished runs are kept above; the answer is incomplete
+        print(f"FAILED {f['stage']} task {f['task']} ({f['runs']} runs): {f['error']}")
+    return 1 if res.failed_tasks else 0

@@ -80,6 +80,9 @@ class SweepResult:
     n_runs : int
         Closed-loop runs simulated.
     runtime_s : float
+    failed_tasks : list of dict
+        Tasks that failed (``stage``, ``task``, ``runs``, ``error``); their runs are
+        NaN in ``rows`` with the reason in ``status``, the other runs are kept.
     """
 
     rows: list[dict[str, Any]]
@@ -91,6 +94,7 @@ class SweepResult:
     units: dict[str, str] = field(default_factory=lambda: dict(UNITS))
     log_scale: dict[str, bool] = field(default_factory=lambda: dict(LOG_SCALE))
     pipelines: tuple[str, ...] = ("paper",)
+    failed_tasks: list[dict[str, Any]] = field(default_factory=list)
 
     def summary_rows(self) -> list[dict[str, Any]]:
         """Median over seeds per (dimension, value), formatted for a table."""
@@ -129,7 +133,8 @@ class SweepResult:
         return {"rows": self.rows, "summary": self.summary_rows(),
                 "dims": {k: list(v) for k, v in self.dims.items()}, "seeds": self.seeds,
                 "n_runs": self.n_runs, "runtime_s": self.runtime_s,
-                "params_digest": self.params_digest, "pipelines": list(self.pipelines)}
+                "params_digest": self.params_digest, "pipelines": list(self.pipelines),
+                "failed_tasks": self.failed_tasks}
 
 
 def _scale_friction(prm: Parameters, k: float) -> Parameters:
@@ -253,14 +258,19 @@ def sweep(params: Parameters | None = None, seed: int = 0, n_seeds: int = 3,
     remote = check_workers(workers) is not None or scheduler is not None
     threads = 1 if remote else n_threads
 
+    failed: list[dict[str, Any]] = []
+
     def run_groups(groups, desc):
-        """Each group (form, specs, halfs) as one task; results in group order."""
+        """Each group (form, specs, halfs) as one task; results in group order, a failed
+        task's result a list of ``("task failed", message)`` (its runs), kept in ``failed``."""
         tasks = [{"effects": names, "form": f, "batch": batch, "threads": threads,
                   "specs": sp, "half": h, "keep": _KEEP} for f, sp, h in groups]
         rep = map_tasks(run_specs, tasks, workers=workers, scheduler=scheduler,
                         progress=progress, desc=desc, weights=[len(t["specs"]) for t in tasks])
-        if rep.errors:
-            raise DomainError(f"sweep {desc}: task(s) failed: {rep.errors}")
+        for i, msg in sorted(rep.errors.items()):
+            failed.append({"stage": desc, "task": i, "runs": len(tasks[i]["specs"]),
+                           "error": msg})
+            rep.results[i] = [("task failed", msg)] * len(tasks[i]["specs"])
         return rep.results
     # ---- stage 1: learning (swing-up) runs, one per distinct parameter set and seed
     sw_keys, sw_specs, sw_half = [], [], []
@@ -291,6 +301,15 @@ def sweep(params: Parameters | None = None, seed: int = 0, n_seeds: int = 3,
         for s in seeds:
             gkey = (key_of[pt], s, n_here)
             if gkey in gp_info:
+                continue
+            if isinstance(sw_out[(key_of[pt], s)][0], str):      # ("task failed", msg)
+                why = f"not run (swing-up task failed: {sw_out[(key_of[pt], s)][1]})"
+                for pl in pipelines:
+                    gps[gkey + (pl,)] = None
+                gp_info[gkey] = {"t_switch": None, "swingup_status": "task_failed",
+                                 "swingup_message": why, "gp_rmse": float("nan"),
+                                 "gp_skipped": why,
+                                 **{"gp_rmse:" + pl: float("nan") for pl in pipelines}}
                 continue
             R, k, msg = sw_out[(key_of[pt], s)]
             sel = R[ki["phase"]] < 0.5
@@ -382,6 +401,10 @@ def sweep(params: Parameters | None = None, seed: int = 0, n_seeds: int = 3,
                     why = info.get("gp_skipped:" + mode[3:], info.get("gp_skipped", "not run"))
                     status.append(f"{col}: {why}")
                     continue
+                if isinstance(r[0], str):       # ("task failed", msg)
+                    row[f"max_{col}"] = row[f"rms_{col}"] = float("nan")
+                    status.append(f"{col}: not run (task failed: {r[1]})")
+                    continue
                 R, k, msg = r
                 e = R[ki["y"]] - R[ki["y_ref"]]
                 if k is not None:
@@ -407,7 +430,7 @@ def sweep(params: Parameters | None = None, seed: int = 0, n_seeds: int = 3,
             rows.append(row)
     return SweepResult(rows=rows, dims=dims, seeds=seeds, n_runs=len(sw_specs) + len(tr_specs),
                        runtime_s=_time.perf_counter() - t0, params_digest=prm0.digest(),
-                       pipelines=pipelines)
+                       pipelines=pipelines, failed_tasks=failed)
 
 
 @lru_cache(maxsize=None)

@@ -1,0 +1,74 @@
+"""workbench.parallel: clear errors for bad schedulers, failed tasks keep the others."""
+
+from __future__ import annotations
+
+import pytest
+
+from workbench.errors import DomainError, OptionError
+from workbench.parallel import SchedulerError, map_tasks
+
+
+def _fails_on_one(t):
+    if t == 1:
+        raise DomainError(f"task {t} is out of range")
+    return 10 * t
+
+
+def _always_fails(t):
+    raise DomainError(f"bad input {t}")
+
+
+def test_unknown_address_scheme_is_an_option_error_naming_it():
+    with pytest.raises(OptionError, match=r"scheduler = 'foo://x': unknown address scheme"):
+        map_tasks(abs, [1], scheduler="foo://x", timeout=1)
+
+
+def test_workers_together_with_a_scheduler_is_refused():
+    with pytest.raises(OptionError, match=r"workers = 2 and scheduler = 'tcp://h:1': give one"):
+        map_tasks(abs, [1], workers=2, scheduler="tcp://h:1")
+
+
+def test_a_scheduler_without_workers_is_a_clear_error_not_a_hang():
+    from dask.distributed import LocalCluster
+
+    with LocalCluster(n_workers=0, processes=False, dashboard_address=None) as cluster:
+        addr = cluster.scheduler_address
+        with pytest.raises(SchedulerError, match=r"has no workers \(waited 1 s\)"):
+            map_tasks(abs, [1], scheduler=addr, timeout=1)
+
+
+def test_a_task_failing_with_a_workbench_error_keeps_the_finished_ones():
+    rep = map_tasks(_fails_on_one, [0, 1, 2])
+    assert rep.results == [0, None, 20]
+    assert rep.errors == {1: "DomainError: task 1 is out of range"}
+    assert not rep.ok
+    # every task failing the same way is bad input common to all: raised
+    with pytest.raises(DomainError, match="bad input 0"):
+        map_tasks(_always_fails, [0, 1])
+
+
+def test_a_dying_worker_is_reported_quietly_with_the_retries_that_happened(capfd, tmp_path):
+    import dask
+
+    log = str(tmp_path / "starts.txt")
+
+    def die_on_one(t, log=log):
+        import os
+
+        if t == 1:
+            with open(log, "a") as f:
+                f.write("start\n")
+            os._exit(3)
+        return t + 100
+
+    capfd.readouterr()
+    with dask.config.set({"distributed.scheduler.allowed-failures": 1}):
+        rep = map_tasks(die_on_one, [0, 1, 2], workers=2, timeout=30)
+    assert rep.results[0] == 100 and rep.results[2] == 102 and rep.results[1] is None
+    assert list(rep.errors) == [1] and "KilledWorker" in rep.errors[1]
+    starts = open(log).read().split()
+    assert len(starts) == 2               # allowed-failures = 1: run once more, then given up
+    # the re-run of task 1, plus any task whose result was lost with the dead worker
+    assert rep.retries >= len(starts) - 1
+    err = capfd.readouterr().err
+    assert "ERROR" not in err and "WARNING" not in err, err
