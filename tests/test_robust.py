@@ -125,3 +125,52 @@ def test_lag_certificate_range_shrinks_with_the_lag(prm):
     c = lag_certificate(prm, 0.003)
     assert c["alpha_max_with_lag"] is not None and c["shrinks"] in (True, False)
     assert c["alpha_max_with_lag"] <= c["alpha_max_nominal"] + 1e-2
+
+
+def test_find_margin_tests_the_start_value_first(prm):
+    from workbench.robust.robustness import MarginSpec, _run_metrics, find_margin
+    from workbench.sim.planner import paper_trajectory
+
+    traj = paper_trajectory(prm)
+    ref = _run_metrics(prm, prm, traj, "observer", 0)["max_tracking_error"]
+    # 80 ms of dead time is far beyond the loop's margin: no margin, not "0.08 tolerated"
+    spec = MarginSpec("input_delay", "d", "effect", 0.08, 0.12, "s", "dead time")
+    r = find_margin(prm, spec, "observer", traj, 0, ref)
+    assert r["tolerated"] is None and r["failed_at"] == 0.08 and r["evaluations"] == 1
+    assert r["failure"].startswith("not tolerated even at d = 0.08 s (the search's start)")
+
+
+def test_agreement_is_computed_from_the_numbers_and_names_the_angle():
+    from workbench.robust.robustness import _agreement
+
+    def sm(sim, lin, alpha):
+        tab = {"alpha": alpha, "value": lin}
+        return {"delay_margin_s": {"simulated": {"none": sim},
+                                   "linearised_observer_based": {"none": tab}},
+                "lag_margin_T2_s": {"simulated": {"none": None},
+                                    "linearised_observer_based": {"none": tab}}}
+
+    Ts = 1e-3
+    (ok,) = _agreement(sm(0.0125, [0.0128, 0.011], [0.2, 0.4]), ["none"], Ts)
+    assert "at alpha = 0.2 rad minus Ts/2 = 0.0005 s" in ok and "expected 0.0123 s" in ok
+    assert "agree within the band of +-0.001845 s" in ok
+    (more,) = _agreement(sm(0.0200, [0.0128], [0.0]), ["none"], Ts)
+    assert "DISAGREE: simulation tolerates 0.0077 s more" in more
+    (less,) = _agreement(sm(0.0050, [0.0128], [0.0]), ["none"], Ts)
+    assert "DISAGREE: simulation tolerates 0.0073 s less" in less
+
+
+def test_options_that_would_be_ignored_are_refused(prm, tmp_path, capsys):
+    from workbench.cli import main
+    from workbench.robust import robustness
+
+    with pytest.raises(OptionError, match="certify_lag needs a truth with the "
+                                          "actuator_second_order effect"):
+        robustness(prm, prm, certify_lag=True)
+    f = tmp_path / "unc.toml"
+    f.write_text("[uncertainty]\na = {normal = 0.01}\n")
+    assert main(["montecarlo", "--params", str(f), "--run", "1", "--no-swingup"]) == 2
+    assert "--no-swingup does not apply" in capsys.readouterr().err
+    assert main(["montecarlo", "--params", str(f), "--runs", "2", "--workers", "2",
+                 "--scheduler", "tcp://h:1", "--out", str(tmp_path / "m")]) == 2
+    assert "give one" in capsys.readouterr().err

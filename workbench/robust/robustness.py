@@ -114,15 +114,16 @@ def find_margin(nominal: Parameters, spec: MarginSpec, mode: str, traj, seed: in
 
     A value is tolerated when the tracking run on the nominal plant with that value
     does not diverge and its maximum tracking error stays below ``error_factor`` times
-    ``reference_error``.
+    ``reference_error``. The start value ``spec.good`` is tested first: a loop that
+    fails already there has no margin (``tolerated`` None), not one of ``spec.good``.
 
     Returns
     -------
     dict
-        ``tolerated`` (the last tolerated value), ``failed_at`` (the first failing one
-        seen, None when even ``spec.bad`` is tolerated), ``failure`` (why it failed),
-        ``bounded`` (True when the search limit itself was tolerated), ``unit``,
-        ``evaluations``, ``method``.
+        ``tolerated`` (the last tolerated value; None when not even ``spec.good`` is),
+        ``failed_at`` (the first failing one seen, None when even ``spec.bad`` is
+        tolerated), ``failure`` (why it failed), ``bounded`` (True when the search limit
+        itself was tolerated), ``unit``, ``evaluations``, ``method``.
     """
     def test(v):
         m = _run_metrics(nominal, _variant(nominal, spec, v), traj, mode, seed)
@@ -134,13 +135,18 @@ def find_margin(nominal: Parameters, spec: MarginSpec, mode: str, traj, seed: in
         return True, ""
 
     good, bad = spec.good, spec.bad
-    ok, why = test(bad)
-    n = 1
     out = {"unit": spec.unit, "meaning": spec.meaning, "mode": mode,
            "method": (f"bisection in closed-loop simulation (12-s tracking, compensation "
                       f"{mode!r}, seed {seed}): tolerated = no divergence and max tracking "
                       f"error <= {error_factor:g} x the nominal run's; relative tolerance "
                       f"{rtol:g}")}
+    ok, why = test(good)
+    if not ok:
+        return {**out, "tolerated": None, "failed_at": good, "bounded": False,
+                "failure": f"not tolerated even at {spec.param} = {good:g} {spec.unit} "
+                           f"(the search's start): {why}", "evaluations": 1}
+    ok, why = test(bad)
+    n = 2
     if ok:
         return {**out, "tolerated": bad, "failed_at": None, "failure": None, "bounded": True,
                 "evaluations": n}
@@ -219,6 +225,10 @@ def robustness(nominal: Parameters | None = None, truth: Parameters | None = Non
         unknown = [k for k in keys if k not in MARGIN_SPECS]
         if unknown:
             raise OptionError(f"unknown margin(s) {unknown}; expected from {list(MARGIN_SPECS)}")
+    if certify_lag and "actuator_second_order" not in tru.effects:
+        raise OptionError("certify_lag needs a truth with the actuator_second_order effect "
+                          f"(the truth's effects: {list(tru.effects) or 'none'}); add "
+                          "[effects.actuator_second_order] T2 = ... to the truth file")
     angles = DEFAULT_ANGLES if angles is None else tuple(float(a) for a in angles)
     traj = paper_trajectory(nom)
     tracking = {"nominal": {}, "truth": {}}
@@ -242,7 +252,9 @@ def robustness(nominal: Parameters | None = None, truth: Parameters | None = Non
         res = find_margin(nom, spec, m, traj, seed, ref["max_tracking_error"], error_factor,
                           rtol)
         tv = _truth_value(tru, nom, spec)
-        if tv is not None and res["tolerated"] is not None:
+        if tv is not None and res["tolerated"] is None:
+            res["truth_value"], res["truth_inside"] = tv, False
+        elif tv is not None:
             inc = spec.bad > spec.good
             res["truth_value"] = tv
             res["truth_inside"] = bool(tv <= res["tolerated"] if inc else tv >= res["tolerated"])
@@ -268,7 +280,7 @@ def robustness(nominal: Parameters | None = None, truth: Parameters | None = Non
         },
         "sample_time_s": Ts, "error_factor": error_factor, "seed": seed,
     }
-    if certify_lag and "actuator_second_order" in tru.effects:
+    if certify_lag:
         from workbench.robust.augmented import lag_certificate
 
         summary["lag_certificate"] = lag_certificate(nom, tru.effects["actuator_second_order"]["T2"])
@@ -291,28 +303,52 @@ def _truth_value(tru: Parameters, nom: Parameters, spec: MarginSpec):
     return None
 
 
-def _agreement(sm: dict, modes, Ts: float) -> list[str]:
-    """Sentences comparing the simulated with the linearised margins."""
+#: Band of agreement of a simulated and a linearised margin: +- this fraction of the
+#: expected value (the run passes through several angles, with friction and saturation,
+#: and judges a finite run; the bisection's own tolerance is 2 %).
+AGREEMENT_BAND = 0.15
+
+
+def _compare(s: float, expected: float, band: float) -> str:
+    """The verdict in words, from the numbers."""
+    d = s - expected
+    if abs(d) <= band:
+        return (f"agree within the band of +-{band:.4g} s (simulation {d:+.4g} s, "
+                f"{100 * d / expected:+.0f} %)")
+    if d > 0:
+        return (f"DISAGREE: simulation tolerates {d:.4g} s more than the linearised loop "
+                f"(band +-{band:.4g} s); the 12-s run judges a finite run (error at most "
+                "doubled), so an oscillation that grows slowly beyond the linear stability "
+                "limit can still pass")
+    return (f"DISAGREE: simulation tolerates {-d:.4g} s less than the linearised loop "
+            f"(band +-{band:.4g} s): the nonlinear loop (other angles on the trajectory, "
+            "friction, saturation, the doubled-error criterion) fails earlier")
+
+
+def _agreement(sm: dict, modes, Ts: float, band: float = AGREEMENT_BAND) -> list[str]:
+    """Sentences comparing the simulated with the linearised margins, verdict from the
+    numbers: the simulated dead time against the linearised one at the angle nearest 0
+    minus Ts/2 (the zero-order hold), the simulated T2 against the linearised one."""
     out = []
     for key, lab in (("delay_margin_s", "dead time"), ("lag_margin_T2_s", "second time constant T2")):
         for m in modes:
             s = sm[key]["simulated"].get(m)
             lin = sm[key]["linearised_observer_based"][m]
-            lo = min(lin["value"]) if isinstance(lin, dict) else None
-            if s is None or lo is None:
+            if s is None or not isinstance(lin, dict) or not lin.get("value"):
                 continue
-            v = lin["value"][0]
-            rel = (s - v) / v if v else math.nan
-            extra = (f" The zero-order hold of the {Ts * 1e3:g} ms sampling adds about "
-                     f"{Ts * 5e2:g} ms of dead time that the continuous linearisation leaves "
-                     "out." if key == "delay_margin_s" else "")
-            out.append(
-                f"{lab}, compensation {m!r}: simulation tolerates {s:.4g} s, the linearised "
-                f"observer-based loop stays stable up to {v:.4g} s at alpha = 0 (smallest over "
-                f"the angles {lo:.4g} s); difference {100 * rel:+.0f} %.{extra} The simulated "
-                f"value judges a finite 12-s run (error at most doubled), so an oscillation "
-                f"that grows slowly just beyond the linear stability limit can still pass; the "
-                f"run also passes through several angles, with friction and saturation.")
+            j = min(range(len(lin["alpha"])), key=lambda i: abs(lin["alpha"][i]))
+            a0, v = lin["alpha"][j], lin["value"][j]
+            if key == "delay_margin_s":
+                expected = v - Ts / 2
+                how = (f"{v:.4g} s at alpha = {a0:g} rad minus Ts/2 = {Ts / 2:.4g} s for the "
+                       f"zero-order hold: expected {expected:.4g} s")
+            else:
+                expected = v
+                how = f"{v:.4g} s at alpha = {a0:g} rad"
+            verdict = _compare(s, expected, band * abs(expected))
+            out.append(f"{lab}, compensation {m!r}: simulation tolerates {s:.4g} s; linearised "
+                       f"observer-based loop {how} (smallest over the angles "
+                       f"{min(lin['value']):.4g} s): {verdict}.")
     return out
 
 
