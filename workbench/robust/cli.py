@@ -299,6 +299,9 @@ def run_montecarlo(args) -> int:
         if not 0 <= args.run < runs:
             raise OptionError(f"--run {args.run}: expected a run index 0 <= I < --runs "
                               f"({runs}); give the study's --runs to re-run a later run")
+        if args.no_swingup:
+            raise OptionError("--run I re-runs the swing-up and the tracking run of run I; "
+                              "--no-swingup does not apply (leave it out)")
         prm = load(args)
         if not prm.uncertainty:
             raise OptionError("--run: the parameter set has no [uncertainty] table, so there "
