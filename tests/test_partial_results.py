@@ -63,7 +63,7 @@ def test_montecarlo_writes_the_finished_runs_and_exits_1_naming_the_failed_task(
     assert sm["runs_completed"] == 2
     assert sm["failed_tasks"] == {"0": {"runs": [0, 1],
                                         "error": "DomainError: simulated task failure"}}
-    assert (out / "runs.csv").read_text().count("\n") == 3     # header + runs 2, 3
+    assert (out / "runs.tsv").read_text().count("\n") == 3     # header + runs 2, 3
     assert "FAILED task 0 (runs 0-1): DomainError: simulated task failure" in \
         capsys.readouterr().out
     assert Parameters.from_mapping(tomllib.loads(UNC)).uncertainty
