@@ -409,3 +409,48 @@ def test_cli_bad_input(tmp_path, capsys):
     assert "not allowed with argument" in capsys.readouterr().err
     assert main(["check-certificate", str(tmp_path / "missing.json")]) == 1
     assert "does not exist" in capsys.readouterr().out
+
+
+def test_a_re_solved_sdp_does_not_depend_on_what_was_solved_before():
+    # cvxpy re-uses Clarabel's solver object across solves of a cached problem unless
+    # warm_start=False, and the bisections then depended (by ~1e-5 relative) on the values
+    # solved before in the process: maps differed between one task and chunks on workers
+    from workbench.certify import lmi, range_map
+
+    after = range_map("observer", "s_O", [-10.0, -20.0, -40.0])
+    lmi.lyapunov_problem.cache_clear()
+    lmi.nonexistence_problem.cache_clear()
+    fresh = range_map("observer", "s_O", [-40.0])
+    for k in ("alpha_max", "gamma", "gamma_alpha"):
+        assert getattr(after, k)[-1] == getattr(fresh, k)[0], k
+
+
+@pytest.mark.slow      # ~15-25 s: the start of a 2-worker local Dask cluster dominates
+def test_certify_map_tasks_give_identical_maps_in_process_and_on_a_local_cluster():
+    import importlib.util
+    from pathlib import Path
+
+    from workbench.model.params import Parameters
+    from workbench.parallel import map_tasks
+
+    # loaded from its file and not registered in sys.modules, so Dask's cloudpickle sends
+    # the task function to the workers by value
+    path = Path(__file__).resolve().parents[1] / "analyses" / "certify_map.py"
+    spec = importlib.util.spec_from_file_location("certify_map_under_test", path)
+    cm = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(cm)
+    prm = Parameters.default()
+    values = [-10.0, -20.0, -40.0]
+
+    def task(vals):
+        return {"system": "observer", "parameter": "s_O", "values": vals, "params": prm,
+                "gamma_fraction": 0.5}
+
+    # the script without --workers: one task per map in this process
+    one = map_tasks(cm.map_task, [task(values)])
+    # with --workers 2: chunks of values on the cluster, merged in task order
+    two = map_tasks(cm.map_task, [task(values[:2]), task(values[2:])], workers=2)
+    assert one.ok and two.ok and two.where == "local cluster, 2 workers"
+    a, b = one.results[0].to_dict(), cm._merge(two.results).to_dict()
+    assert repr(a) == repr(b)        # repr: identical floats, and NaN cells compare equal
+    assert len(a["values"]) == 3 and all(x > 0 for x in a["alpha_max"])

@@ -111,7 +111,9 @@ def _run(problem: cp.Problem, P, t) -> LMISolution:
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")  # the status says it; we check P ourselves
-            problem.solve(solver=cp.CLARABEL)
+            # warm_start=False: cvxpy would re-use Clarabel's solver object, and results
+            # then depend (~1e-5 relative) on what the process solved before
+            problem.solve(solver=cp.CLARABEL, warm_start=False)
     except cp.error.SolverError as exc:
         return LMISolution(None, None, "solver_error", str(exc).splitlines()[0] if str(exc) else "")
     status = str(problem.status)
@@ -170,7 +172,7 @@ class NonexistenceLMI:
         try:
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")
-                self.problem.solve(solver=cp.CLARABEL)
+                self.problem.solve(solver=cp.CLARABEL, warm_start=False)
         except cp.error.SolverError:
             return None, None, "solver_error"
         if self.s.value is None:
