@@ -404,6 +404,7 @@ UNC_TOML = "[uncertainty]\na = {normal = 0.01}\n"
     (["robustness", "--margins", "wind"], r"unknown margin\(s\) \['wind'\]"),
     (["robustness", "--modes", "gp,none"], r"modes \['gp', 'none'\]"),
     (["robustness", "--modes", ","], "--modes ','"),
+    (["robustness", "--margins", ","], "--margins ','"),
     (["robustness", "--angles", "0,x"], "--angles = '0,x'"),
     (["robustness", "--angles", "nan"], "finite"),
     (["robustness", "--truth", "{unc}", "--json", "{unc}", "--force"], "input of this command"),

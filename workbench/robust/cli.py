@@ -63,8 +63,8 @@ def register(sub) -> None:
                     "up and tracks the paper's trajectory with the nominal controller. "
                     "Prints the swing-up success rate with its confidence interval, the "
                     "distributions of max tracking error and hand-over time and the worst "
-                    "runs (re-run one with --run I); writes JSON, a tab-separated table of all runs "
-                    "(runs.tsv) and a figure.")
+                    "runs (re-run one with --run I); writes JSON, a tab-separated table "
+                    "of all runs (runs.tsv) and a figure.")
     add_params_arg(m)
     m.add_argument("--runs", type=int, default=200, help="number of runs (default 200)")
     m.add_argument("--seed", type=int, default=0, help="study seed (default 0)")
@@ -184,12 +184,14 @@ def run_robustness(args) -> int:
     nom = load(args)
     truth = Parameters.load(args.truth) if args.truth else None
     angles = _floats(args.angles, "--angles") if args.angles else None
-    modes = _names(args.modes)
+    modes, margins = _names(args.modes), _names(args.margins)
     if not modes:
         raise OptionError(f"--modes {args.modes!r}: expected comma-separated names from "
                           "['none', 'observer']")
-    res = robustness(nom, truth, seed=args.seed, modes=modes,
-                     margins=_names(args.margins), angles=angles,
+    if margins == []:
+        raise OptionError(f"--margins {args.margins!r}: expected comma-separated margin names "
+                          "(or leave the option out for the default set)")
+    res = robustness(nom, truth, seed=args.seed, modes=modes, margins=margins, angles=angles,
                      progress=not args.no_progress, certify_lag=args.certify_lag)
     sm = res.summary
     lines = robustness_lines(sm)
