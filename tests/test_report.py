@@ -49,6 +49,8 @@ def test_title_page_numbers_match_json(report):
     for system in ("controller", "observer"):
         assert f"|alpha| <= {rb.fmt(n[f'certified_alpha_max_{system}'])} rad" in flat
     assert f"by {-n['reduction_percent']:+.1f} %" in flat
+    assert f"(pipeline {n['best_pipeline']}," in flat
+    assert f"{-n['reduction_percent_best']:+.1f} %" in flat
 
 
 def test_failing_stage_is_reported_on_title_page(tmp_path):

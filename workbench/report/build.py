@@ -583,6 +583,10 @@ def _title_page(ctx: Context, sections: list[Section], numbers: dict[str, Any]) 
         verdict.append(f"GP-based compensation changes the maximum tracking error by "
                        f"{-numbers['reduction_percent']:+.1f} % against observer-based "
                        "compensation (the paper reports about -40 %).")
+    if numbers.get("reduction_percent_best") is not None:
+        verdict.append(f"Learned from the smoothed swing-up instead (pipeline "
+                       f"{numbers['best_pipeline']}, the best that learns from the logged run): "
+                       f"{-numbers['reduction_percent_best']:+.1f} %.")
     if failed:
         verdict.append("FAILED STAGES: " + "; ".join(f"{s.title} ({s.numbers.get('error', '')})"
                                                    for s in failed) + ".")
