@@ -174,3 +174,24 @@ def test_options_that_would_be_ignored_are_refused(prm, tmp_path, capsys):
     assert main(["montecarlo", "--params", str(f), "--runs", "2", "--workers", "2",
                  "--scheduler", "tcp://h:1", "--out", str(tmp_path / "m")]) == 2
     assert "give one" in capsys.readouterr().err
+
+
+def test_frozen_matrices_are_the_declared_plant_and_the_quasi_linear_model(prm):
+    from workbench.model.symbolic import observer_measurement_matrix
+    from workbench.robust.linear import frozen_matrices, plant_matrices
+
+    for alpha in (0.0, 0.3, -1.2):
+        A, b, C = frozen_matrices(alpha, prm)
+        A_q, b_q = plant_matrices(alpha, prm)
+        np.testing.assert_allclose(A, A_q, rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(b, b_q, rtol=1e-12)
+        np.testing.assert_allclose(C, observer_measurement_matrix()[:, :4])
+    # with the second-order velocity loop: T1 T2 x''' + T1 x'' + x' = u
+    T2, T1 = 0.01, prm.plant["T1"]
+    A, b, C = frozen_matrices(0.5, prm, ("actuator_second_order",), (T2,))
+    np.testing.assert_allclose(A[4, 3:], [-1 / (T1 * T2), -1 / T2], rtol=1e-12)
+    np.testing.assert_allclose(b, [0, 0, 0, 0, 1 / (T1 * T2)], atol=1e-12)
+    np.testing.assert_allclose(A[1, 4], np.cos(0.5) / prm.plant["a"], rtol=1e-12)
+    np.testing.assert_allclose(A[1, 0], plant_matrices(0.5, prm)[0][1, 0], rtol=1e-12)
+    with pytest.raises(DomainError, match="alpha = 1.6 rad"):
+        frozen_matrices(1.6, prm)

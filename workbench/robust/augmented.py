@@ -11,11 +11,12 @@ and ``u = -k_R^T X``, the closed loop is
 
 where ``a_R^T X = (u - x_dot)/T1`` is the fourth row of ``A_R``: the augmented family is
 affine in the same monomials as ``A_R`` plus ``si`` and ``cos``, built from the
-controller's family (no second derivation), and certified with the same engine. The
-standalone si(alpha) term has no curvature bound for the grid-chord covering, so both
-families, with and without the lag, are covered by the polytope method (box hull of the
-monomials per cell; more conservative than the grid-chord ranges of ``workbench
-certify``, and slow: about 2 minutes on a shared 2-core machine at tol = 0.01 rad).
+controller's family (no second derivation), and certified with the same engine; the
+pendulum rows (g/a, 1/a and the integrators) are read off the declared plant with the
+effect (:func:`workbench.robust.linear.frozen_matrices`). The standalone si(alpha) term
+has no curvature bound for the grid-chord covering, so both families, with and without
+the lag, are covered by the polytope method (box hull of the monomials per cell; more
+conservative than the grid-chord ranges of ``workbench certify``, and slower).
 """
 
 from __future__ import annotations
@@ -25,6 +26,7 @@ import numpy as np
 from workbench.certify.certificate import Engine
 from workbench.certify.family import AffineFamily, system_family
 from workbench.errors import DomainError
+from workbench.robust.linear import frozen_matrices
 
 
 def lag_family(params, T2: float) -> AffineFamily:
@@ -45,10 +47,20 @@ def lag_family(params, T2: float) -> AffineFamily:
     K = len(mons)
     A0 = np.zeros((5, 5))
     A = np.zeros((K, 5, 5))
-    g, a = params.plant["g"], params.plant["a"]
-    A0[0, 1] = A0[2, 3] = A0[3, 4] = 1.0
-    A[mons.index((1, 0)), 1, 0] = g / a
-    A[mons.index((0, 1)), 1, 4] = 1.0 / a
+    # the plant with the lag at alpha = 0 gives the coefficients of si and cos (both 1
+    # there); at a second angle the rows must be exactly those monomials times them
+    F0 = frozen_matrices(0.0, params, ("actuator_second_order",), (T2,))[0]
+    F1 = frozen_matrices(0.7, params, ("actuator_second_order",), (T2,))[0]
+    want = F0.copy()
+    want[1, 0] *= np.sin(0.7) / 0.7
+    want[1, 4] *= np.cos(0.7)
+    if not np.allclose(F1[:4], want[:4], rtol=1e-12, atol=1e-12) or np.any(F0[1, 1:4]):
+        raise DomainError("the plant with actuator_second_order is no longer of the form "
+                          "alpha_ddot = c_1 si(alpha) alpha + c_2 cos(alpha) x_ddot that "
+                          "lag_family assumes")
+    A0[[0, 2, 3]] = F0[[0, 2, 3]]
+    A[mons.index((1, 0)), 1, 0] = F0[1, 0]
+    A[mons.index((0, 1)), 1, 4] = F0[1, 4]
     A0[4, :4] = base.A0[3] / T2
     A0[4, 4] = -1.0 / T2
     for k in range(base.K):

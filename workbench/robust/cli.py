@@ -215,12 +215,9 @@ def run_montecarlo(args) -> int:
     prm = load(args)
     if args.run is not None:
         from workbench.sim.experiment import check_seed
-        from workbench.errors import OptionError
-        if args.no_swingup:
-            raise OptionError("--run I re-runs the swing-up and the tracking run of run I; "
-                              "--no-swingup does not apply (leave it out)")
 
-        truth, sw, tr = rerun(prm, check_seed(args.seed), args.run, args.mode)
+        truth, sw, tr = rerun(prm, check_seed(args.seed), args.run, args.mode,
+                              swingup=not args.no_swingup)
         print(f"run {args.run} of seed {args.seed}: truth " + ", ".join(
             f"{k} = {v:.6g}" for k, v in truth.plant.items() if k in ("g", "a", "m", "T1"))
             + "; effects " + str(truth.effects))

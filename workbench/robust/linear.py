@@ -34,10 +34,12 @@ import numpy as np
 from workbench.design.derive import functions
 from workbench.errors import DomainError, OptionError
 from workbench.model import symbolic
+import casadi as ca
+from workbench.model.plant import plant
+from workbench.sim.controller import derivative_filter, tracking_law
 
 #: Default frozen angles of the linearised analysis [rad].
 DEFAULT_ANGLES: tuple[float, ...] = (0.0, 0.2, 0.4, 0.6)
-_C = np.array([[1.0, 0, 0, 0], [0, 0, 1.0, 0]])
 
 
 def _check_angle(alpha) -> float:
@@ -54,6 +56,60 @@ def plant_matrices(alpha: float, params) -> tuple[np.ndarray, np.ndarray]:
     return np.asarray(A.full()), np.asarray(b.full()).ravel()
 
 
+def frozen_matrices(alpha: float, params, effects=(), theta=()
+                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A(alpha), b(alpha) and C of the plant with ``effects`` at a frozen angle.
+
+    The extended linearisation of :func:`workbench.model.plant.plant`'s ``f`` at
+    ``X0 = [alpha, 0, ...]``, ``u = 0``: the angle's column is ``f(X0, 0) / alpha`` (the
+    state-dependent coefficient, e.g. (g/a) si(alpha); at alpha = 0 its limit, the
+    Jacobian column), every other column and ``b`` the Jacobian; ``C`` the Jacobian of
+    the measurement ``h``. Without effects this is :func:`plant_matrices` (tested).
+
+    Parameters
+    ----------
+    alpha : float
+        Frozen angle [rad], |alpha| < pi/2.
+    params : Parameters
+        Nominal values.
+    effects : sequence of str
+        Effects of the plant (e.g. ``("actuator_second_order",)``).
+    theta : sequence of float
+        Their parameters in the plant's ``theta_layout`` order.
+
+    Returns
+    -------
+    (ndarray (nx, nx), ndarray (nx,), ndarray (2, nx))
+    """
+    a = _check_angle(alpha)
+    P = plant(tuple(effects))
+    X0 = np.zeros(P.nx)
+    X0[0] = a
+    fx, J, b, C = (np.asarray(v.full()) for v in
+                   _frozen_function(P)(X0, params.vector(), list(theta)))
+    A = J.copy()
+    if a != 0.0:
+        A[:, 0] = fx.ravel() / a
+    return A, b.ravel(), C
+
+
+_FROZEN: dict = {}
+
+
+def _frozen_function(P) -> ca.Function:
+    """``(X, p, theta) -> (f, df/dX, df/du, dh/dX)`` at ``u = 0``, built once per plant."""
+    if P.effects not in _FROZEN:
+        X = ca.SX.sym("X", P.nx)
+        u = ca.SX.sym("u")
+        p = ca.SX.sym("p", P.f.size1_in(2))
+        th = ca.SX.sym("theta", P.n_theta)
+        xdot = P.f(X, u, p, th)
+        outs = (xdot, ca.jacobian(xdot, X), ca.jacobian(xdot, u), ca.jacobian(P.h(X, p, th), X))
+        _FROZEN[P.effects] = ca.Function("frozen", [X, p, th],
+                                         [ca.substitute(e, u, 0) for e in outs])
+    return _FROZEN[P.effects]
+
+
 def controller_ss(alpha: float, params, compensation: str = "observer") -> ct.StateSpace:
     """The digital controller as a continuous system ``y = [alpha, x] -> u`` at alpha.
 
@@ -68,23 +124,30 @@ def controller_ss(alpha: float, params, compensation: str = "observer") -> ct.St
     A_O = np.asarray(f["A_O"](a, p).full())
     b_O = np.asarray(f["b_O"](a, p).full()).ravel()
     H_O = np.asarray(f["H_O"](a, p).full())
-    k_R, _k_V, k_S, _H = (np.asarray(v.full()).ravel() for v in f["gains"](a, p))
-    Tf = params.design["derivative_filter"]
-    c = 1.0 if compensation == "observer" else 0.0
-    CO = np.zeros((2, 5))
-    CO[0, 0] = CO[1, 2] = 1.0
-    # u = K_u [xhat; z]
-    K_u = np.zeros(6)
-    K_u[:4] = -k_R
-    K_u[4] = c * (k_S[0] + k_S[1] / Tf)
-    K_u[5] = -c * k_S[1] / Tf
+    K_u, z_row = _law_rows(a, p, params.design["sample_time"],
+                           params.design["derivative_filter"], compensation == "observer")
+    # observer (driven by its own u) and filter state z, both linear in [xhat; z]
     Ac = np.zeros((6, 6))
-    Ac[:5, :5] = A_O - H_O @ CO
-    Ac[5, 4], Ac[5, 5] = 1 / Tf, -1 / Tf
+    Ac[:5, :5] = A_O - H_O @ symbolic.observer_measurement_matrix()
+    Ac[5] = z_row
     Ac[:5, :] += np.outer(b_O, K_u)
     Bc = np.zeros((6, 2))
     Bc[:5] = H_O
     return ct.ss(Ac, Bc, K_u[None, :], np.zeros((1, 2)))
+
+
+def _law_rows(a: float, p, Ts: float, Tf: float, compensate: bool):
+    """``u = K_u [xhat; z]`` and ``z' = z_row [xhat; z]`` at a frozen angle, from the
+    simulated rig's tracking law and derivative filter (``y_d = 0``); without
+    compensation the law gets tau = dtau = 0."""
+    xz = ca.SX.sym("xz", 6)
+    # the filter's continuous form: z' = dtau = (tau - z)/T_f
+    dtau, _z_next = derivative_filter(xz[4], xz[5], Ts, Tf)
+    c = 1.0 if compensate else 0.0
+    u = tracking_law()(xz[:4], a, np.zeros(4), c * xz[4], c * dtau, p)[0]
+    rows = ca.Function("law_rows", [xz], [ca.jacobian(u, xz), ca.jacobian(dtau, xz)])
+    K_u, z_row = (np.asarray(v.full()).ravel() for v in rows(np.zeros(6)))
+    return K_u, z_row
 
 
 def loop_transfer(alpha: float, params, loop: str = "observer") -> ct.StateSpace:
@@ -99,7 +162,8 @@ def loop_transfer(alpha: float, params, loop: str = "observer") -> ct.StateSpace
     if loop == "state_feedback":
         k_R = np.asarray(functions()["gains"](_check_angle(alpha), params.vector())[0].full()).ravel()
         return ct.ss(A, b[:, None], k_R[None, :], 0)
-    P = ct.ss(A, b[:, None], _C, np.zeros((2, 1)))
+    C = frozen_matrices(alpha, params)[2]
+    P = ct.ss(A, b[:, None], C, np.zeros((2, 1)))
     return -ct.series(P, controller_ss(alpha, params, loop))
 
 
@@ -130,25 +194,13 @@ def delay_margin(L: ct.StateSpace) -> dict[str, float]:
 
 def closed_loop_stable(alpha: float, params, loop: str, T2: float = 0.0) -> bool:
     """Whether the linearised closed loop is stable, optionally with a second-order
-    velocity loop ``T1 T2 x''' + T1 x'' + x' = u`` (``actuator_second_order``)."""
-    A, b = plant_matrices(alpha, params)
+    velocity loop ``T1 T2 x''' + T1 x'' + x' = u`` (``actuator_second_order``, taken
+    from the declared plant by :func:`frozen_matrices`)."""
     if T2 > 0:
-        # states [alpha, alpha_dot, x, x_dot, x_ddot]: x_ddot' = ((u - x_dot)/T1 - x_ddot)/T2
-        T1, a = params.plant["T1"], params.plant["a"]
-        Aa = np.zeros((5, 5))
-        Aa[0, 1] = 1
-        Aa[1, 0] = A[1, 0]
-        Aa[1, 4] = math.cos(alpha) / a
-        Aa[2, 3] = 1
-        Aa[3, 4] = 1
-        Aa[4, 3] = -1 / (T1 * T2)
-        Aa[4, 4] = -1 / T2
-        ba = np.zeros(5)
-        ba[4] = 1 / (T1 * T2)
-        A, b = Aa, ba
+        A, b, Cm = frozen_matrices(alpha, params, ("actuator_second_order",), (T2,))
+    else:
+        A, b, Cm = frozen_matrices(alpha, params)
     n = A.shape[0]
-    Cm = np.zeros((2, n))
-    Cm[0, 0] = Cm[1, 2] = 1.0
     if loop == "state_feedback":
         k_R = np.asarray(functions()["gains"](_check_angle(alpha), params.vector())[0].full()).ravel()
         K = np.zeros(n)
@@ -199,5 +251,6 @@ def linear_delay_margins(params, angles=DEFAULT_ANGLES) -> dict:
             "observer_based": {m: table(m) for m in ("none", "observer")}}
 
 
-__all__ = ["DEFAULT_ANGLES", "closed_loop_stable", "controller_ss", "delay_margin", "lag_margin",
+__all__ = ["DEFAULT_ANGLES", "closed_loop_stable", "controller_ss", "delay_margin",
+           "frozen_matrices", "lag_margin",
            "linear_delay_margins", "loop_transfer", "plant_matrices"]

@@ -244,9 +244,24 @@ def montecarlo(params: Parameters, runs: int = 200, seed: int = 0, mode: str = "
     return MonteCarloResult(summary=summary, runs=sorted(rows, key=lambda r: r["run"]))
 
 
-def rerun(params: Parameters, seed: int, run: int, mode: str = "observer"):
+def rerun(params: Parameters, seed: int, run: int, mode: str = "observer",
+          swingup: bool = True):
     """Re-run run ``run`` of a study alone with :func:`~workbench.sim.experiment.track`
     and :func:`~workbench.sim.experiment.simulate_swingup` (for its figures).
+
+    Parameters
+    ----------
+    params : Parameters
+        The study's nominal set with its ``[uncertainty]`` table.
+    seed : int
+        The study's seed.
+    run : int
+        Index of the run (>= 0).
+    mode : {"none", "observer"}
+        Compensation, as in the study.
+    swingup : bool
+        Must be True: a re-run reproduces both runs of run ``run`` (False raises
+        OptionError, so that ``--run`` with ``--no-swingup`` is not silently ignored).
 
     Returns
     -------
@@ -256,6 +271,9 @@ def rerun(params: Parameters, seed: int, run: int, mode: str = "observer"):
     from workbench.model.uncertainty import sample
     from workbench.sim.experiment import simulate_swingup, track
 
+    if not swingup:
+        raise OptionError("--run I re-runs the swing-up and the tracking run of run I; "
+                          "--no-swingup does not apply (leave it out)")
     rng, s_sw, s_tr = run_seeds(seed, _check_count(run, "run", 0))
     truth, _d = sample(params, params.uncertainty, rng)
     sw = simulate_swingup(params, seed=s_sw, compensation=mode, truth=truth)
