@@ -55,6 +55,12 @@ def test_draws_stay_in_range_and_are_seeded_per_run(prm):
     assert T1.min() >= 0.045 and T1.max() <= 0.055
     m = np.array([v["joint_coulomb.m_R0"] for v in vals])
     assert m.min() >= 0.0                     # truncated normal: no negative friction
+    from workbench.robust.montecarlo import _drawn_spread
+
+    sp = _drawn_spread(prm, [{"params": v} for v in vals])
+    assert sp["joint_coulomb.m_R0"]["truncated_to"][0] == 0.0
+    assert "truncated to the admissible range" in sp["joint_coulomb.m_R0"]["note"]
+    np.testing.assert_allclose(sp["T1"]["std_drawn"], np.std(T1))
     np.testing.assert_allclose(np.std([v["a"] for v in vals]), 0.01, rtol=0.15)
     assert sample(prm, prm.uncertainty, run_seeds(0, 7)[0])[1] == vals[7]
 
@@ -68,12 +74,12 @@ def test_results_do_not_depend_on_chunks_and_a_run_can_be_rerun(prm):
     sm = a.summary
     assert 0 <= sm["swingup_success"]["ci"][0] <= sm["swingup_success"]["rate"] \
         <= sm["swingup_success"]["ci"][1] <= 1
-    w = a.runs[3]
-    _truth, sw, tr = rerun(prm, 2, 3)
-    assert tr.status == w["tracking_status"]
-    if tr.ok:
-        np.testing.assert_allclose(tr.info["max_tracking_error"], w["max_tracking_error"],
-                                   rtol=1e-12)
+    # a run that completed, so the comparison of its error always happens
+    w = next(r for r in a.runs if r["tracking_status"] == "ok")
+    _truth, sw, tr = rerun(prm, 2, w["run"])
+    assert tr.ok
+    np.testing.assert_allclose(tr.info["max_tracking_error"], w["max_tracking_error"],
+                               rtol=1e-12)
     assert sw.info["t_switch"] == w["handover_time_s"]
 
 

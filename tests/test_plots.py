@@ -55,3 +55,45 @@ def test_plots_choose_no_backend(verify_result, tmp_path):
     assert matplotlib.get_backend() == before
     paths = save_figures(figs, tmp_path, suffix=".svg")
     assert sorted(p.name for p in paths.values()) == ["controllability.svg", "pole_deviation.svg"]
+
+
+def _delay_summary():
+    tab = {"alpha": [0.0, 0.3], "value": [0.0128, 0.0125]}
+    return {"delay_margin_s": {"simulated": {"none": 0.0138},
+                               "linearised_state_feedback": {"alpha": [0.0, 0.3],
+                                                             "value": [0.05, 0.049]},
+                               "linearised_observer_based": {"none": tab}}}
+
+
+def _montecarlo_result():
+    from workbench.robust.montecarlo import MonteCarloResult
+
+    runs = [{"run": i, "max_tracking_error": 1e-3 * (1 + i), "handover_time_s": 2.0 + 0.1 * i}
+            for i in range(5)] + [{"run": 5, "max_tracking_error": None, "handover_time_s": None}]
+    sm = {"handover_time_s": {}, "swingup_success": {"rate": 5 / 6, "ci": [0.36, 0.99]}}
+    return MonteCarloResult(summary=sm, runs=runs)
+
+
+def test_robustness_plots_follow_the_convention(tmp_path):
+    from workbench.robust.plots import plot_delay_margins, plot_montecarlo
+
+    before = matplotlib.get_backend()
+    fig, (a, b, c) = plt.subplots(1, 3)
+    pars = (fig.subplotpars.left, fig.subplotpars.wspace)
+    assert plot_delay_margins(_delay_summary(), ax=a) is fig
+    assert plot_montecarlo(_montecarlo_result(), ax=[b, c]) is fig
+    assert all(x.has_data() for x in (a, b, c))
+    assert "5 of 6 tracking runs completed" in b.get_title()
+    assert "swing-up success 83.3 %" in c.get_title()
+    # the caller's figure keeps its layout (no tight_layout on it)
+    assert (fig.subplotpars.left, fig.subplotpars.wspace) == pars
+    plt.close(fig)
+    one = plot_montecarlo(_montecarlo_result())
+    assert len(one.axes) == 2 and plot_delay_margins(_delay_summary()).axes[0].has_data()
+    fig2, ax = plt.subplots()
+    assert plot_montecarlo(_montecarlo_result(), ax=ax) is fig2     # the error histogram only
+    with pytest.raises(OptionError, match="ax holds 3 axes"):
+        plot_montecarlo(_montecarlo_result(), ax=[ax, ax, ax])
+    assert matplotlib.get_backend() == before
+    assert list(tmp_path.iterdir()) == []
+    plt.close("all")

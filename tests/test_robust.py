@@ -123,8 +123,11 @@ def test_lag_certificate_range_shrinks_with_the_lag(prm):
     from workbench.robust.augmented import lag_certificate
 
     c = lag_certificate(prm, 0.003)
-    assert c["alpha_max_with_lag"] is not None and c["shrinks"] in (True, False)
+    assert c["alpha_max_with_lag"] is not None
     assert c["alpha_max_with_lag"] <= c["alpha_max_nominal"] + 1e-2
+    # the verdict follows the two ranges and the statement says it
+    assert c["shrinks"] is (c["alpha_max_with_lag"] < c["alpha_max_nominal"] - 1e-2)
+    assert ("does not shrink" in c["statement"]) is (not c["shrinks"])
 
 
 def test_find_margin_tests_the_start_value_first(prm):

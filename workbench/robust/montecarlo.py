@@ -25,6 +25,9 @@ import numpy as np
 
 from workbench.errors import InputTypeError, OptionError, ParameterError
 from workbench.model.params import Parameters
+from workbench.model.uncertainty import _range
+# the figure lives with the other plots; importable from here for older callers
+from workbench.robust.plots import plot_montecarlo  # noqa: F401
 
 
 def run_seeds(seed: int, i: int) -> tuple[np.random.Generator, int, int]:
@@ -144,6 +147,23 @@ def _dist(v) -> dict[str, Any]:
             "q05": float(q[0]), "median": float(q[1]), "q95": float(q[2]), "max": float(v.max())}
 
 
+def _drawn_spread(params: Parameters, rows) -> dict[str, Any]:
+    """Per uncertain key the spread actually drawn: a normal is truncated to the
+    admissible range by redrawing, so its std parameter is not the std of the draws."""
+    out = {}
+    for key, spec in sorted(params.uncertainty.items()):
+        v = np.asarray([r["params"][key] for r in rows], float)
+        lo, hi = _range(params, key)
+        d = {"std_drawn": float(v.std()) if v.size else None, "n": int(v.size)}
+        if spec["dist"] == "normal":
+            d.update(truncated_to=[lo, hi], note=(
+                f"normal with std {spec['std']:g} about the nominal value, truncated to the "
+                f"admissible range ({lo:g}, {hi:g}) by redrawing: 'std' is the untruncated "
+                "distribution's, std_drawn that of the values drawn"))
+        out[key] = d
+    return out
+
+
 def _check_count(v, name, lo=1):
     if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < lo:
         raise OptionError(f"{name} = {v!r} must be an integer >= {lo}")
@@ -182,7 +202,8 @@ def montecarlo(params: Parameters, runs: int = 200, seed: int = 0, mode: str = "
         ``summary``: ``runs``, ``seed``, ``uncertainty``, ``swingup_success``
         (rate with its 95 % confidence interval), ``tracking_success``,
         ``handover_time_s`` and ``max_tracking_error`` distributions (quantiles),
-        ``worst`` (run index, drawn parameters, noise seeds, outcome), ``failed_tasks``
+        ``uncertainty_drawn`` (per key the std of the drawn values and, for a truncated
+        normal, its range and a note), ``worst`` (run index, drawn parameters, noise seeds, outcome), ``failed_tasks``
         (kept apart: the finished runs are summarised), ``task_retries`` (re-runs Dask
         made, :class:`~workbench.parallel.TaskReport`), ``runtime_s``, ``runs_per_s``, ``where``; ``runs`` one row per run.
 
@@ -230,6 +251,7 @@ def montecarlo(params: Parameters, runs: int = 200, seed: int = 0, mode: str = "
         "seeding": "run i: numpy SeedSequence([seed, i]) draws the parameters and the noise "
                    "seeds of its swing-up and tracking run",
         "uncertainty": params.uncertainty, "params_digest": params.digest(),
+        "uncertainty_drawn": _drawn_spread(params, rows),
         "tracking_success": _rate(sum(tr_ok), len(rows)),
         "max_tracking_error": _dist(r["max_tracking_error"] for r in rows),
         "rms_tracking_error": _dist(r["rms_tracking_error"] for r in rows),
@@ -281,35 +303,4 @@ def rerun(params: Parameters, seed: int, run: int, mode: str = "observer",
     return truth, sw, tr
 
 
-def plot_montecarlo(result: MonteCarloResult, ax=None):
-    """Histograms of the max tracking error and (with swing-ups) the hand-over time.
-
-    ``ax``: one axes (the error histogram only) or a pair; returns the figure.
-    """
-    import matplotlib.pyplot as plt
-
-    sw = "handover_time_s" in result.summary
-    if ax is None:
-        fig, axes = plt.subplots(1, 2 if sw else 1, figsize=(9 if sw else 5, 3.4))
-        axes = np.atleast_1d(axes)
-    else:
-        axes = np.atleast_1d(ax)
-        fig = axes[0].figure
-    e = [1e3 * r["max_tracking_error"] for r in result.runs if r["max_tracking_error"] is not None]
-    axes[0].hist(e, bins=40)
-    axes[0].set_xlabel("max |y - y_d| [mm]")
-    axes[0].set_ylabel("runs")
-    axes[0].set_title(f"{len(e)} of {len(result.runs)} tracking runs completed", fontsize=9)
-    if sw and len(axes) > 1:
-        t = [r["handover_time_s"] for r in result.runs if r.get("handover_time_s") is not None]
-        axes[1].hist(t, bins=40)
-        axes[1].set_xlabel("hand-over time [s]")
-        s = result.summary["swingup_success"]
-        axes[1].set_title(f"swing-up success {100 * (s['rate'] or 0):.1f} % "
-                          f"(95 % CI {100 * s['ci'][0]:.1f}-{100 * s['ci'][1]:.1f} %)"
-                          if s["ci"] else "no runs", fontsize=9)
-    fig.tight_layout()
-    return fig
-
-
-__all__ = ["MonteCarloResult", "montecarlo", "plot_montecarlo", "rerun", "run_chunk", "run_seeds"]
+__all__ = ["MonteCarloResult", "montecarlo", "rerun", "run_chunk", "run_seeds"]

@@ -2,6 +2,10 @@
 
 from __future__ import annotations
 
+import numpy as np
+
+from workbench.plotting import axes_for
+
 
 def plot_delay_margins(summary: dict, ax=None):
     """Delay margin of the linearised loops over the angle, and the simulated margins.
@@ -40,4 +44,45 @@ def plot_delay_margins(summary: dict, ax=None):
     return fig
 
 
-__all__ = ["plot_delay_margins"]
+def plot_montecarlo(result, ax=None):
+    """Histograms of the max tracking error and (with swing-ups) the hand-over time.
+
+    Parameters
+    ----------
+    result : MonteCarloResult
+        From :func:`workbench.robust.montecarlo.montecarlo`.
+    ax : matplotlib.axes.Axes or pair of Axes, optional
+        One axes: the error histogram only; a pair: also the hand-over times (with
+        swing-ups). Default: a new figure with what the result has.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    sw = "handover_time_s" in result.summary
+    if ax is None:
+        n = 2 if sw else 1
+        fig, axes = axes_for(None, 1, n, figsize=(9 if sw else 5, 3.4), squeeze=False,
+                             layout="constrained")
+    else:
+        given = 1 if hasattr(ax, "hist") else np.asarray(ax, dtype=object).size
+        # one axes: the error histogram only; else exactly the axes the result needs
+        fig, axes = axes_for(ax, 1, 1 if given == 1 else (2 if sw else 1), squeeze=False)
+    axes = np.atleast_1d(np.asarray(axes, dtype=object)).reshape(-1)
+    e = [1e3 * r["max_tracking_error"] for r in result.runs if r["max_tracking_error"] is not None]
+    axes[0].hist(e, bins=40)
+    axes[0].set_xlabel("max |y - y_d| [mm]")
+    axes[0].set_ylabel("runs")
+    axes[0].set_title(f"{len(e)} of {len(result.runs)} tracking runs completed", fontsize=9)
+    if sw and len(axes) > 1:
+        t = [r["handover_time_s"] for r in result.runs if r.get("handover_time_s") is not None]
+        axes[1].hist(t, bins=40)
+        axes[1].set_xlabel("hand-over time [s]")
+        s = result.summary["swingup_success"]
+        axes[1].set_title(f"swing-up success {100 * (s['rate'] or 0):.1f} % "
+                          f"(95 % CI {100 * s['ci'][0]:.1f}-{100 * s['ci'][1]:.1f} %)"
+                          if s["ci"] else "no runs", fontsize=9)
+    return fig
+
+
+__all__ = ["plot_delay_margins", "plot_montecarlo"]
