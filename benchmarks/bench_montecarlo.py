@@ -3,12 +3,15 @@
 Measures, in this process, 12-s closed-loop tracking runs (observer-based compensation):
 
 1. baseline: :func:`workbench.sim.sweep.tracking_batch` (the runs mapped over 2 threads in
-   this process, friction varied);
+   this process, friction varied), once with the default 384-coefficient GP loop form and
+   once with the Monte Carlo's form (``NO_GP_FORM``, ("cheb", 2)): the ratio of the two
+   is what the smaller form alone gains per step;
 2. :func:`workbench.robust.montecarlo.montecarlo` with parameter uncertainty (a, T1 and
    the dry friction drawn per run, tracking only) in this process, and on a local Dask
    cluster of 1 and of 2 worker processes (wall time including the cluster's start).
 
-Prints runs/s and the ratios against the baseline, and whether the issue's target holds
+Prints runs/s and, labelled, the ratios against each baseline (the one at equal GP form is
+the gain of Dask and the chunked batches alone), and whether the issue's target holds
 (10,000 runs in under 3 minutes on 2 cores, extrapolated from the measured rate unless
 ``--runs 10000``).
 
@@ -23,7 +26,7 @@ import time
 import tomllib
 
 from workbench.model.params import Parameters
-from workbench.robust.montecarlo import montecarlo
+from workbench.robust.montecarlo import NO_GP_FORM, montecarlo
 from workbench.sim.sweep import tracking_batch
 
 UNC = """
@@ -44,13 +47,23 @@ def main() -> None:
     nominal = Parameters.default()
     prm = Parameters.from_mapping(tomllib.loads(UNC))
     tracking_batch(nominal, 16, modes=("observer",))          # compile / load once
+    tracking_batch(nominal, 16, modes=("observer",), gp_form=NO_GP_FORM)
     montecarlo(prm, runs=16, swingup=False)
     c0 = time.process_time()
     base = tracking_batch(nominal, n, modes=("observer",), n_threads=2)
     c_base = (time.process_time() - c0) / n
     r_base = n / base["runtime_s"]
-    print(f"baseline tracking_batch (2 threads, this process): {n} runs in "
-          f"{base['runtime_s']:.1f} s = {r_base:.1f} runs/s; CPU {1e3 * c_base:.1f} ms/run")
+    print(f"baseline tracking_batch, default GP form {base['gp_form']} (2 threads, this "
+          f"process): {n} runs in {base['runtime_s']:.1f} s = {r_base:.1f} runs/s; CPU "
+          f"{1e3 * c_base:.1f} ms/run")
+    c0 = time.process_time()
+    same = tracking_batch(nominal, n, modes=("observer",), n_threads=2, gp_form=NO_GP_FORM)
+    c_same = (time.process_time() - c0) / n
+    r_same = n / same["runtime_s"]
+    print(f"baseline tracking_batch, Monte Carlo GP form {same['gp_form']}: {n} runs in "
+          f"{same['runtime_s']:.1f} s = {r_same:.1f} runs/s; CPU {1e3 * c_same:.1f} ms/run")
+    print(f"GP form alone: CPU per run {c_base / c_same:.2f} x less, wall-clock rate "
+          f"{r_same / r_base:.2f} x (form {same['gp_form']} against {base['gp_form']})")
     print(f"load average before the runs: {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores "
           "(a loaded machine lowers every wall-clock rate)")
     rates = {}
@@ -61,12 +74,14 @@ def main() -> None:
         if not kw:
             c_mc = (time.process_time() - c0) / n
             print(f"montecarlo in-process CPU {1e3 * c_mc:.1f} ms/run, "
-                  f"{c_base / c_mc:.2f} x less than the baseline; 2 free cores would give "
+                  f"{c_base / c_mc:.2f} x less than the default-form baseline, "
+                  f"{c_same / c_mc:.2f} x less at equal GP form; 2 free cores would give "
                   f"{2 / c_mc:.0f} runs/s, 10,000 runs in {10000 * c_mc / 2:.0f} s")
         sm = mc.summary
         rates[label] = sm["runs_per_s"]
         print(f"montecarlo {label:15s}: {sm['runs_completed']} runs in {sm['runtime_s']:.1f} s "
-              f"= {sm['runs_per_s']:.1f} runs/s, ratio to baseline {sm['runs_per_s'] / r_base:.2f}"
+              f"= {sm['runs_per_s']:.1f} runs/s, ratio to the default-form baseline "
+              f"{sm['runs_per_s'] / r_base:.2f}, at equal GP form {sm['runs_per_s'] / r_same:.2f}"
               f" ({sm['tracking_success']['successes']} completed)")
     r2 = rates["2 Dask workers"]
     print(f"2 workers / 1 worker: {r2 / rates['1 Dask worker']:.2f}")

@@ -130,3 +130,14 @@ def test_montecarlo_cli_writes_json_csv_and_figure(tmp_path, capsys):
     bad.write_text("[uncertainty]\na = {normal = -1.0}\n")
     assert main(["montecarlo", "--params", str(bad), "--runs", "2"]) == 2
     assert "negative" in capsys.readouterr().err
+
+
+def test_the_monte_carlo_gp_form_changes_the_step_not_the_runs():
+    from workbench.robust.montecarlo import NO_GP_FORM
+    from workbench.sim.sweep import tracking_batch
+
+    prm = Parameters.default()
+    small = tracking_batch(prm, 2, modes=("none", "observer"), gp_form=NO_GP_FORM)
+    full = tracking_batch(prm, 2, modes=("none", "observer"))
+    assert small["gp_form"] == NO_GP_FORM and full["gp_form"] != NO_GP_FORM
+    np.testing.assert_array_equal(small["max_errors"], full["max_errors"])

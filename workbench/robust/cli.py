@@ -34,7 +34,7 @@ def register(sub) -> None:
                    help="output directory (default reports/robustness)")
     r.add_argument("--certify-lag", action="store_true",
                    help="with a truth second-order velocity loop: certify the augmented "
-                        "linear family and compare the certified range (slow, minutes)")
+                        "linear family and compare the certified range (slow)")
     r.add_argument("--no-progress", action="store_true", help="no progress bar")
     r.set_defaults(func=run_robustness)
 

@@ -38,9 +38,10 @@ def run_seeds(seed: int, i: int) -> tuple[np.random.Generator, int, int]:
 
 
 #: GP loop form of the Monte Carlo loop: the modes "none" and "observer" never use the GP,
-#: and the smallest Chebyshev form keeps the step about 3 times shorter than the
-#: 384-coefficient default (the selector adds an exact 0 for the unused source, so the
-#: runs equal :func:`~workbench.sim.experiment.track` with the default loop; tested).
+#: and the smallest Chebyshev form keeps the step shorter than the 384-coefficient
+#: default (``python benchmarks/bench_montecarlo.py`` prints the ratio; the selector adds
+#: an exact 0 for the unused source, so the runs equal
+#: :func:`~workbench.sim.experiment.track` with the default loop; tested).
 NO_GP_FORM: tuple[str, int] = ("cheb", 2)
 
 

@@ -477,25 +477,46 @@ def _track_spec(prm: Parameters, traj, seed: int, mode: str, gvec: np.ndarray) -
 
 def tracking_batch(params: Parameters, n_runs: int, gp=None, seed: int = 0,
                    modes=("none", "observer", "gp"), vary: float = 0.2, batch: int = 16,
-                   n_threads: int = 2) -> dict[str, Any]:
+                   n_threads: int = 2, gp_form: tuple | None = None) -> dict[str, Any]:
     """Many 12-s tracking runs with randomly varied friction (for the speed benchmark).
 
     Each run scales the friction amplitudes by a factor uniform in [1 - vary, 1 + vary]
     (seeded) and cycles through ``modes``.
+
+    Parameters
+    ----------
+    params : Parameters
+        Nominal set (truth and design).
+    n_runs : int
+        Number of runs.
+    gp : FrictionGP, optional
+        Fitted GP for the ``"gp"`` mode (without one that mode is left out).
+    seed : int
+        Seed of the friction factors; run i has noise seed ``seed + i``.
+    modes : sequence of str
+        Compensation modes, cycled over the runs.
+    vary : float
+        Relative spread of the friction factors.
+    batch, n_threads : int
+        Runs per mapped call and its threads.
+    gp_form : tuple, optional
+        Loop form of the GP when ``gp`` is None (default
+        :data:`~workbench.gp.export.DEFAULT_LOOP_FORM`); the unused GP source adds an
+        exact 0, so the runs do not depend on it, only the step time does.
 
     Returns
     -------
     dict
         ``n_runs``, ``runtime_s``, ``max_errors`` (array) [m], ``n_diverged``, ``seed``
         (of the friction factors; run i has noise seed ``seed + i``),
-        ``friction_factors`` (array, per run) and ``modes`` (per run).
+        ``friction_factors`` (array, per run), ``modes`` (per run) and ``gp_form``.
     """
     t0 = _time.perf_counter()
     seed = check_seed(seed)
     n_runs = check_count(n_runs, "n_runs")
     rng = np.random.default_rng(seed)
-    form, gvec = gp.loop_data() if gp is not None else \
-        (DEFAULT_LOOP_FORM, zero_loop_vector(DEFAULT_LOOP_FORM))
+    blank = DEFAULT_LOOP_FORM if gp_form is None else tuple(gp_form)
+    form, gvec = gp.loop_data() if gp is not None else (blank, zero_loop_vector(blank))
     if gp is None:
         modes = tuple(m for m in modes if m != "gp")
     loop = ClosedLoop(tuple(params.effects), gp_form=form)
@@ -511,7 +532,7 @@ def tracking_batch(params: Parameters, n_runs: int, gp=None, seed: int = 0,
     errs = np.array([np.abs(R[0] - R[1]).max() if k is None else np.nan for R, k, _m in out])
     return {"n_runs": n_runs, "runtime_s": _time.perf_counter() - t0, "max_errors": errs,
             "n_diverged": int(np.sum([k is not None for _R, k, _m in out])), "seed": seed,
-            "friction_factors": np.array(factors), "modes": run_modes}
+            "friction_factors": np.array(factors), "modes": run_modes, "gp_form": form}
 
 
 __all__ = ["DEFAULT_DIMS", "SweepResult", "sweep", "tracking_batch"]
