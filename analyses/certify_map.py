@@ -97,6 +97,12 @@ def main(argv=None) -> int:
             ([r for t, r in zip(tasks, rep.results) if t["system"] == s and r is not None]
              for s in ("controller", "observer")) if parts]
     elapsed = time.perf_counter() - t0
+    if not maps:
+        for f in failed:
+            print(f"FAILED task {f['task']} ({f['system']}, {f['parameter']} = {f['values']}): "
+                  f"{f['error']}")
+        print("certify_map: every task failed; nothing written")
+        return 1
     for m in maps:
         print(f"{m.system}: certified alpha_max against {m.parameter} "
               f"(decay rate on |alpha| <= {m.gamma_fraction:g} alpha_max)")

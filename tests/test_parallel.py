@@ -42,9 +42,10 @@ def test_a_task_failing_with_a_workbench_error_keeps_the_finished_ones():
     assert rep.results == [0, None, 20]
     assert rep.errors == {1: "DomainError: task 1 is out of range"}
     assert not rep.ok
-    # every task failing the same way is bad input common to all: raised
-    with pytest.raises(DomainError, match="bad input 0"):
-        map_tasks(_always_fails, [0, 1])
+    # every task failing: still reported, never raised (the caller says what failed)
+    rep = map_tasks(_always_fails, [0, 1])
+    assert rep.results == [None, None]
+    assert rep.errors == {0: "DomainError: bad input 0", 1: "DomainError: bad input 1"}
 
 
 def test_a_dying_worker_is_reported_quietly_with_the_retries_that_happened(capfd, tmp_path):

@@ -93,3 +93,26 @@ def test_certify_map_writes_the_finished_map_and_exits_1(tmp_path, monkeypatch, 
                                      "values": [-10.0],
                                      "error": "DomainError: simulated task failure"}]
     assert "FAILED task 1 (observer, s_O = [-10.0])" in capsys.readouterr().out
+
+
+def test_sweep_cli_writes_the_finished_runs_and_exits_1(tmp_path, monkeypatch, capsys):
+    import importlib
+
+    from workbench.cli import main
+
+    sw = importlib.import_module("workbench.sim.sweep")
+    real = sw.run_specs
+
+    def swingups_fail(task):
+        if task["specs"][0]["s0"][0] < -3.0:      # the swing-ups start hanging (alpha = -pi)
+            raise DomainError("simulated task failure")
+        return real(task)
+
+    monkeypatch.setattr(sw, "run_specs", swingups_fail)
+    out = tmp_path / "s"
+    assert main(["sweep", "--dims", "speed", "--seeds", "1", "--out", str(out),
+                 "--no-progress"]) == 1
+    data = json.loads((out / "sweep.json").read_text())
+    assert data["failed_tasks"][0]["stage"] == "sweep swing-ups"
+    assert all(np.isfinite(r["max_observer"]) for r in data["rows"])
+    assert "FAILED sweep swing-ups task 0" in capsys.readouterr().out

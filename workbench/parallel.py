@@ -11,9 +11,9 @@ so that scheduling overhead stays small) and returns the results in task order:
 A task must be a pure function of its arguments (seeded inside), so the results do not
 depend on where or in which order tasks run. A task that raises (or whose worker dies
 after Dask's retries) does not lose the others: :class:`TaskReport` lists the finished
-results and the failures with their messages. Only when every task failed with a
-:class:`~workbench.errors.WorkbenchError` (bad input common to all of them) is the
-first such error raised. Dask's own log lines (a dying worker, a lost task) are kept off
+results and the failures with their messages, whatever the exception (a
+:class:`~workbench.errors.WorkbenchError` included); the caller writes what finished and
+says what failed. Dask's own log lines (a dying worker, a lost task) are kept off
 stderr during the call; the report says what happened instead.
 """
 
@@ -147,8 +147,6 @@ def map_tasks(fn: Callable[[Any], Any], tasks: Sequence[Any], workers: int | Non
     SchedulerError
         The scheduler cannot be reached, has no workers, or the local cluster cannot be
         started.
-    WorkbenchError
-        Every task failed with a WorkbenchError (the first one is raised).
     """
     workers = check_workers(workers)
     if workers is not None and scheduler is not None:
@@ -162,14 +160,6 @@ def map_tasks(fn: Callable[[Any], Any], tasks: Sequence[Any], workers: int | Non
     t0 = _time.perf_counter()
     results: list[Any] = [None] * len(tasks)
     errors: dict[int, str] = {}
-    raised: dict[int, BaseException] = {}
-
-    def done(report: TaskReport) -> TaskReport:
-        if tasks and len(raised) == len(tasks) and all(
-                isinstance(e, WorkbenchError) for e in raised.values()):
-            raise raised[0]
-        return report
-
     try:
         if workers is None and scheduler is None:
             for i, t in enumerate(tasks):
@@ -177,11 +167,9 @@ def map_tasks(fn: Callable[[Any], Any], tasks: Sequence[Any], workers: int | Non
                     results[i] = fn(t)
                 except Exception as exc:   # noqa: BLE001 - kept per task, reported
                     errors[i] = f"{type(exc).__name__}: {exc}"
-                    raised[i] = exc
                 if bar is not None:
                     bar.update(w[i])
-            return done(TaskReport(results, errors, "in-process", 1,
-                                   _time.perf_counter() - t0, 0, 0))
+            return TaskReport(results, errors, "in-process", 1, _time.perf_counter() - t0, 0, 0)
         from dask.distributed import as_completed
 
         with _quiet_dask():
@@ -196,13 +184,12 @@ def map_tasks(fn: Callable[[Any], Any], tasks: Sequence[Any], workers: int | Non
                         results[i] = fut.result()
                     except Exception as exc:   # noqa: BLE001 - kept per task, reported
                         errors[i] = f"{type(exc).__name__}: {exc}"
-                        raised[i] = exc
                     if bar is not None:
                         bar.update(w[i])
                 n_re = _retries_done(client, list(index), retries)
                 where = scheduler if scheduler is not None else f"local cluster, {workers} workers"
-                return done(TaskReport(results, errors, where, n_w, _time.perf_counter() - t0,
-                                       n_re, retries))
+                return TaskReport(results, errors, where, n_w, _time.perf_counter() - t0,
+                                  n_re, retries)
             finally:
                 client.close()
                 if cluster is not None:
