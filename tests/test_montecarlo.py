@@ -125,7 +125,9 @@ def test_montecarlo_cli_writes_json_csv_and_figure(tmp_path, capsys):
     sm = json.loads((tmp_path / "m" / "montecarlo.json").read_text())
     assert sm["runs_completed"] == 3 and len(sm["worst"]) == 3
     assert (tmp_path / "m" / "runs.csv").read_text().count("\n") == 4
-    assert "swing-up success" in capsys.readouterr().out
+    printed = capsys.readouterr().out
+    assert "swing-up success" in printed and "a normal std 0.01 (truncated)" in printed
+    assert "truncated to the admissible range" in sm["uncertainty_drawn"]["a"]["note"]
     bad = tmp_path / "bad.toml"
     bad.write_text("[uncertainty]\na = {normal = -1.0}\n")
     assert main(["montecarlo", "--params", str(bad), "--runs", "2"]) == 2

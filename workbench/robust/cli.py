@@ -162,7 +162,7 @@ def montecarlo_lines(sm: dict) -> list[str]:
              f"compensation {sm['mode']!r}, {sm['where']}) in {sm['runtime_s']:.1f} s "
              f"({sm['runs_per_s']:.1f} runs/s)",
              "uncertainty: " + ", ".join(
-                 f"{k} {v['dist']} " + (f"std {v['std']:g}" if v["dist"] == "normal"
+                 f"{k} {v['dist']} " + (f"std {v['std']:g} (truncated)" if v["dist"] == "normal"
                                         else f"[{v['low']:g}, {v['high']:g}]")
                  for k, v in sm["uncertainty"].items())]
     if "swingup_success" in sm:

@@ -204,9 +204,11 @@ def montecarlo(params: Parameters, runs: int = 200, seed: int = 0, mode: str = "
         (rate with its 95 % confidence interval), ``tracking_success``,
         ``handover_time_s`` and ``max_tracking_error`` distributions (quantiles),
         ``uncertainty_drawn`` (per key the std of the drawn values and, for a truncated
-        normal, its range and a note), ``worst`` (run index, drawn parameters, noise seeds, outcome), ``failed_tasks``
-        (kept apart: the finished runs are summarised), ``task_retries`` (re-runs Dask
-        made, :class:`~workbench.parallel.TaskReport`), ``runtime_s``, ``runs_per_s``, ``where``; ``runs`` one row per run.
+        normal, its range and a note), ``worst`` (run index, drawn parameters, noise
+        seeds, outcome), ``failed_tasks`` (kept apart: the finished runs are
+        summarised), ``task_retries`` (re-runs Dask made,
+        :class:`~workbench.parallel.TaskReport`), ``runtime_s``, ``runs_per_s``,
+        ``where``; ``runs`` one row per run.
 
     Raises
     ------
