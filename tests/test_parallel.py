@@ -48,28 +48,43 @@ def test_a_task_failing_with_a_workbench_error_keeps_the_finished_ones():
     assert rep.errors == {0: "DomainError: bad input 0", 1: "DomainError: bad input 1"}
 
 
-def test_a_dying_worker_is_reported_quietly_with_the_retries_that_happened(capfd, tmp_path):
-    import dask
+DYING = """
+import json, sys
+import dask
+from workbench.parallel import map_tasks
 
-    log = str(tmp_path / "starts.txt")
+def die_on_one(t, log=sys.argv[1]):
+    import os
+    if t == 1:
+        with open(log, "a") as f:
+            f.write("start\\n")
+        os._exit(3)
+    return t + 100
 
-    def die_on_one(t, log=log):
-        import os
-
-        if t == 1:
-            with open(log, "a") as f:
-                f.write("start\n")
-            os._exit(3)
-        return t + 100
-
-    capfd.readouterr()
+if __name__ == "__main__":
     with dask.config.set({"distributed.scheduler.allowed-failures": 1}):
-        rep = map_tasks(die_on_one, [0, 1, 2], workers=2, timeout=30)
-    assert rep.results[0] == 100 and rep.results[2] == 102 and rep.results[1] is None
-    assert list(rep.errors) == [1] and "KilledWorker" in rep.errors[1]
-    starts = open(log).read().split()
+        rep = map_tasks(die_on_one, [0, 1, 2], workers=2, timeout=30, retries=0)
+    print(json.dumps({"results": rep.results, "errors": rep.errors, "retries": rep.retries}))
+"""
+
+
+def test_a_dying_worker_is_reported_quietly_with_the_retries_that_happened(tmp_path):
+    import json
+    import subprocess
+    import sys
+
+    # a fresh process: Dask's log handlers write to the stderr it had at import
+    script, log = tmp_path / "dying.py", tmp_path / "starts.txt"
+    script.write_text(DYING)
+    out = subprocess.run([sys.executable, str(script), str(log)], capture_output=True,
+                         text=True, timeout=300, cwd=tmp_path)
+    assert out.returncode == 0, out.stderr
+    rep = json.loads(out.stdout)
+    assert rep["results"] == [100, None, 102]
+    assert list(rep["errors"]) == ["1"] and "KilledWorker" in rep["errors"]["1"]
+    starts = log.read_text().split()
     assert len(starts) == 2               # allowed-failures = 1: run once more, then given up
-    # the re-run of task 1, plus any task whose result was lost with the dead worker
-    assert rep.retries >= len(starts) - 1
-    err = capfd.readouterr().err
-    assert "ERROR" not in err and "WARNING" not in err, err
+    # the re-run of task 1 (retries = 0 concerns exceptions only), plus any task whose
+    # result was lost with the dead worker
+    assert rep["retries"] >= len(starts) - 1
+    assert "ERROR" not in out.stderr and "WARNING" not in out.stderr, out.stderr
