@@ -55,6 +55,12 @@ def test_draws_stay_in_range_and_are_seeded_per_run(prm):
     assert T1.min() >= 0.045 and T1.max() <= 0.055
     m = np.array([v["joint_coulomb.m_R0"] for v in vals])
     assert m.min() >= 0.0                     # truncated normal: no negative friction
+    from workbench.robust.montecarlo import _drawn_spread
+
+    sp = _drawn_spread(prm, [{"params": v} for v in vals])
+    assert sp["joint_coulomb.m_R0"]["truncated_to"][0] == 0.0
+    assert "truncated to the admissible range" in sp["joint_coulomb.m_R0"]["note"]
+    np.testing.assert_allclose(sp["T1"]["std_drawn"], np.std(T1))
     np.testing.assert_allclose(np.std([v["a"] for v in vals]), 0.01, rtol=0.15)
     assert sample(prm, prm.uncertainty, run_seeds(0, 7)[0])[1] == vals[7]
 
@@ -68,12 +74,12 @@ def test_results_do_not_depend_on_chunks_and_a_run_can_be_rerun(prm):
     sm = a.summary
     assert 0 <= sm["swingup_success"]["ci"][0] <= sm["swingup_success"]["rate"] \
         <= sm["swingup_success"]["ci"][1] <= 1
-    w = a.runs[3]
-    _truth, sw, tr = rerun(prm, 2, 3)
-    assert tr.status == w["tracking_status"]
-    if tr.ok:
-        np.testing.assert_allclose(tr.info["max_tracking_error"], w["max_tracking_error"],
-                                   rtol=1e-12)
+    # a run that completed, so the comparison of its error always happens
+    w = next(r for r in a.runs if r["tracking_status"] == "ok")
+    _truth, sw, tr = rerun(prm, 2, w["run"])
+    assert tr.ok
+    np.testing.assert_allclose(tr.info["max_tracking_error"], w["max_tracking_error"],
+                               rtol=1e-12)
     assert sw.info["t_switch"] == w["handover_time_s"]
 
 
@@ -119,8 +125,21 @@ def test_montecarlo_cli_writes_json_csv_and_figure(tmp_path, capsys):
     sm = json.loads((tmp_path / "m" / "montecarlo.json").read_text())
     assert sm["runs_completed"] == 3 and len(sm["worst"]) == 3
     assert (tmp_path / "m" / "runs.tsv").read_text().count("\n") == 4
-    assert "swing-up success" in capsys.readouterr().out
+    printed = capsys.readouterr().out
+    assert "swing-up success" in printed and "a normal std 0.01 (truncated)" in printed
+    assert "truncated to the admissible range" in sm["uncertainty_drawn"]["a"]["note"]
     bad = tmp_path / "bad.toml"
     bad.write_text("[uncertainty]\na = {normal = -1.0}\n")
     assert main(["montecarlo", "--params", str(bad), "--runs", "2"]) == 2
     assert "negative" in capsys.readouterr().err
+
+
+def test_the_monte_carlo_gp_form_changes_the_step_not_the_runs():
+    from workbench.robust.montecarlo import NO_GP_FORM
+    from workbench.sim.sweep import tracking_batch
+
+    prm = Parameters.default()
+    small = tracking_batch(prm, 2, modes=("none", "observer"), gp_form=NO_GP_FORM)
+    full = tracking_batch(prm, 2, modes=("none", "observer"))
+    assert small["gp_form"] == NO_GP_FORM and full["gp_form"] != NO_GP_FORM
+    np.testing.assert_array_equal(small["max_errors"], full["max_errors"])

@@ -44,7 +44,7 @@ def test_title_page_numbers_match_json(report):
     n = meta["title_numbers"]
     assert f"finds {n['audit_fails']} printed items that fail" in title
     assert f"{n['audit_holds']} that hold" in title
-    flat = " ".join(title.split())
+    flat = " ".join(title.replace("\u2212", "-").split())    # Typst sets '-' as a minus sign
     assert str(n["seed"]) in flat
     for system in ("controller", "observer"):
         assert f"|alpha| <= {rb.fmt(n[f'certified_alpha_max_{system}'])} rad" in flat

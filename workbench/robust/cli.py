@@ -50,7 +50,7 @@ def register(sub) -> None:
                    help="output directory (default reports/robustness)")
     r.add_argument("--certify-lag", action="store_true",
                    help="with a truth second-order velocity loop: certify the augmented "
-                        "linear family and compare the certified range (slow, minutes)")
+                        "linear family and compare the certified range (slow)")
     r.add_argument("--no-progress", action="store_true", help="no progress bar")
     add_force_arg(r)
     r.set_defaults(func=run_robustness)
@@ -229,7 +229,7 @@ def montecarlo_lines(sm: dict) -> list[str]:
              f"compensation {sm['mode']!r}, {sm['where']}) in {sm['runtime_s']:.1f} s "
              f"({sm['runs_per_s']:.1f} runs/s)",
              "uncertainty: " + ", ".join(
-                 f"{k} {v['dist']} " + (f"std {v['std']:g}" if v["dist"] == "normal"
+                 f"{k} {v['dist']} " + (f"std {v['std']:g} (truncated)" if v["dist"] == "normal"
                                         else f"[{v['low']:g}, {v['high']:g}]")
                  for k, v in sm["uncertainty"].items())]
     if "swingup_success" in sm:
@@ -308,7 +308,7 @@ def run_montecarlo(args) -> int:
         if not prm.uncertainty:
             raise OptionError("--run: the parameter set has no [uncertainty] table, so there "
                               "is no study to re-run a run of")
-        truth, sw, tr = rerun(prm, seed, args.run, args.mode)
+        truth, sw, tr = rerun(prm, seed, args.run, args.mode, swingup=not args.no_swingup)
         print(f"run {args.run} of seed {seed}: truth " + ", ".join(
             f"{k} = {v:.6g}" for k, v in truth.plant.items() if k in ("g", "a", "m", "T1"))
             + "; effects " + str(truth.effects))
