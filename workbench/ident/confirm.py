@@ -123,3 +123,6 @@ def confirm(before: FitResult, after: FitResult, channels, weights: np.ndarray, 
             "t": t, "p_t": p_t, "blocks_improved": n_less, "p_sign": p_s,
             "p_value": pv, "n_blocks": int(db.size), "alpha": alpha,
             "confirmed": bool(pv < alpha and e_a < e_b)}
+
+
+__all__ = ["BLOCK_S", "HELDOUT_ALPHA", "MIN_BLOCKS", "Split", "confirm", "heldout_error", "split"]

@@ -25,6 +25,9 @@ import numpy as np
 from workbench.errors import OptionError, ParameterError, SolverError
 from workbench.model.effects import get_effect
 from workbench.model.params import Parameters
+from workbench.ident.measurements import from_arrays
+from workbench.ident.simulate import HIDDEN_MAGNITUDES, multisine, prbs, synthetic_run
+from workbench.sim import paper_trajectory, track
 
 KINDS = ("hanging", "freeswing", "upright_none", "upright_observer")
 
@@ -70,10 +73,6 @@ def truth_run(kind: str, seed: int, hidden: str | None = None, magnitude: int = 
             get_effect(hidden).entry != "joint_torque":
         raise ParameterError(f"hidden = {hidden!r}: the simulated closed-loop rig carries "
                              f"joint-torque effects only")
-    from workbench.ident.measurements import from_arrays
-    from workbench.ident.simulate import HIDDEN_MAGNITUDES, multisine, prbs, synthetic_run
-    from workbench.model.params import Parameters
-
     rng = np.random.default_rng(seed)
     s = sensors(rng, rates, min_s, max_s, max_samples)
     dt = 1.0 / s["rate_hz"]
@@ -111,8 +110,6 @@ def truth_run(kind: str, seed: int, hidden: str | None = None, magnitude: int = 
                                source=meas.source,
                                measured={"t": True, "x": False, "u": False, "alpha": True})
         return meas, model, truth, s
-    from workbench.sim import paper_trajectory, track
-
     # the paper's task (1 s hold, then 11 s of moves at speed 1) fitted to the duration;
     # no faster than 2 and smaller moves when fast, so the carriage stays on the rail
     speed = min(2.0, 11.0 / max(s["duration_s"] - 1.0, 1.0))
@@ -129,3 +126,6 @@ def truth_run(kind: str, seed: int, hidden: str | None = None, magnitude: int = 
     return meas, model, truth, s
 
 
+
+
+__all__ = ["KINDS", "sensors", "truth_run"]
