@@ -25,7 +25,6 @@ import contextlib
 import copy
 import io
 import json
-import math
 import os
 import signal
 import subprocess
@@ -322,8 +321,11 @@ def run_case(case: Case, cwd: Path) -> tuple[str, int | None, str]:
 
 def ctrl_c_case(argv: list[str], out: Path, cwd: Path, delay: float) -> tuple[str, int | None, str]:
     """SIGINT to a running command after ``delay`` s: exit 130, one line, nothing in ``out``."""
+    # a shell that starts this script in the background ignores SIGINT, and the child would
+    # inherit that: give the command the disposition it has when a user runs it
     p = subprocess.Popen([sys.executable, "-m", "workbench.cli", *argv],
-                         cwd=cwd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                         cwd=cwd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                         preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     time.sleep(delay)
     p.send_signal(signal.SIGINT)
     try:
@@ -361,7 +363,9 @@ def main(argv=None) -> int:
             u = 0.2 * np.sin(2 * t)
             long = _csv(d / "long.csv", t, u, np.cumsum(u) * 1e-3, 0.02 * np.sin(5 * t))
             for name, argv, out, delay in (
-                    ("reproduce", ["reproduce", "--out", str(d / "int1")], d / "int1", 8.0),
+                    # the 10-seed ablation keeps it running well past the signal (about 20 s)
+                    ("reproduce", ["reproduce", "--ablation-seeds", "10", "--out",
+                                   str(d / "int1")], d / "int1", 6.0),
                     ("diagnose --auto", ["diagnose", str(long), "--auto", "--no-progress",
                                          "--out", str(d / "int2")], d / "int2", 8.0)):
                 kind, rc, msg = ctrl_c_case(argv, out, d, delay)
