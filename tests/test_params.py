@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from workbench.errors import ParameterError
+from workbench.errors import OutputExistsError, ParameterError
 from workbench.model.params import FIELDS, PARAM_NAMES, Parameters
 
 
@@ -28,7 +28,7 @@ def test_toml_round_trip(tmp_path, params):
 
 def test_save_refuses_overwrite(tmp_path, params):
     path = params.save(tmp_path / "rig.toml")
-    with pytest.raises(ParameterError, match="refusing to overwrite"):
+    with pytest.raises(OutputExistsError, match="refusing to overwrite"):
         params.save(path)
 
 

@@ -29,7 +29,7 @@ from typing import Iterator
 
 from workbench.files import format_table, to_jsonable, write_json
 from workbench.model.params import Parameters
-from workbench.errors import OptionError
+from workbench.errors import OptionError, OutputExistsError
 
 
 def add_params_arg(p) -> None:
@@ -72,14 +72,16 @@ def check_output_file(path, args, what: str = "output") -> Path:
 
     Raises
     ------
+    OutputExistsError
+        ``path`` is one of the command's inputs or a measurement file, or exists and
+        ``--force`` was not given.
     OptionError
-        ``path`` is one of the command's inputs, is a folder, lies in a folder that is
-        a file, or exists and ``--force`` was not given.
+        ``path`` is a folder or lies in a folder that is a file.
     """
     p = Path(path)
     for inp in input_paths(args):
         if _same(p, inp):
-            raise OptionError(f"{what} {str(p)!r} is an input of this command; refusing to "
+            raise OutputExistsError(f"{what} {str(p)!r} is an input of this command; refusing to "
                               f"write over it (choose another file name)")
     if p.is_dir():
         raise OptionError(f"{what} {str(p)!r} is a folder; expected a file name")
@@ -90,10 +92,10 @@ def check_output_file(path, args, what: str = "output") -> Path:
             _probe_writable(parent, p, what)
             break
     if p.is_file() and p.suffix.lower() in MEASUREMENT_SUFFIXES:
-        raise OptionError(f"{what} {str(p)!r} is a measurement file; refusing to write over it "
+        raise OutputExistsError(f"{what} {str(p)!r} is a measurement file; refusing to write over it "
                           f"(even with --force)")
     if p.exists() and not getattr(args, "force", False):
-        raise OptionError(f"{what} {str(p)!r} exists; refusing to overwrite it (use --force "
+        raise OutputExistsError(f"{what} {str(p)!r} exists; refusing to overwrite it (use --force "
                           f"to replace it, or choose another name)")
     return p
 

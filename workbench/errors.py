@@ -22,8 +22,18 @@ class OptionError(WorkbenchError, ValueError):
     """An unknown option or an option value that is not allowed."""
 
 
+class OutputExistsError(OptionError):
+    """Refusing to write: the output exists (and overwriting was not asked for), or it is
+    an input of the command or a measurement file (never overwritten)."""
+
+
 class DataError(WorkbenchError, ValueError):
     """A measurement file or data array is unusable (missing column, NaN, bad time axis)."""
+
+
+class SimulationError(DomainError):
+    """A closed-loop run failed on the plant it was given (diverged, left the rail, a
+    swing-up that never reached the top): a negative result, not bad input."""
 
 
 class InputTypeError(WorkbenchError, TypeError):
@@ -34,5 +44,5 @@ class SolverError(WorkbenchError, RuntimeError):
     """A numerical solver failed or returned an inaccurate result."""
 
 
-__all__ = ["DataError", "DomainError", "InputTypeError", "OptionError", "ParameterError",
-           "SolverError", "WorkbenchError"]
+__all__ = ["DataError", "DomainError", "InputTypeError", "OptionError", "OutputExistsError",
+           "ParameterError", "SimulationError", "SolverError", "WorkbenchError"]

@@ -47,7 +47,7 @@ from workbench.certify.family import (
     scale_matrices, system_family,
 )
 from workbench.design import ALPHA_LIMIT
-from workbench.errors import DomainError, InputTypeError, OptionError
+from workbench.errors import DomainError, InputTypeError, OptionError, OutputExistsError
 from workbench.files import atomic_write_text, to_jsonable
 from workbench.model.params import Parameters
 
@@ -196,13 +196,15 @@ class Certificate:
 
         Raises
         ------
+        OutputExistsError
+            The file exists (a certificate is never overwritten).
         OptionError
-            Not certified, the file exists (a certificate is never overwritten), or the
-            independent check of the serialised file fails (the reasons are given).
+            Not certified, or the independent check of the serialised file fails (the
+            reasons are given).
         """
         p = Path(path)
         if p.exists():
-            raise OptionError(f"{str(p)!r} exists; refusing to overwrite a certificate")
+            raise OutputExistsError(f"{str(p)!r} exists; refusing to overwrite a certificate")
         data = self.to_dict()
         res = check_certificate(json.loads(json.dumps(data)))
         if not res.ok:

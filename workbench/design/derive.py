@@ -37,6 +37,7 @@ from scipy.sparse.csgraph import connected_components
 
 import workbench.model.expr as expr_mod
 import workbench.model.symbolic as sym_mod
+from workbench.errors import DomainError
 from workbench.files import atomic_write_text
 from workbench.model.compile import cache_root
 from workbench.model.expr import (
@@ -148,7 +149,7 @@ def raw_derivation() -> RawDerivation:
     for blk in structural_blocks(M):
         gains = [i for i, (r, _c) in enumerate(H_O_ENTRIES.values()) if r in blk]
         if len(gains) != len(blk):
-            raise ValueError(f"observer block {blk} has {len(gains)} gains for {len(blk)} "
+            raise DomainError(f"observer block {blk} has {len(gains)} gains for {len(blk)} "
                              "eigenvalues: the gain structure of (26) cannot place them")
         sub = M[blk, blk]
         have_b = ca.vertcat(*charpoly_coeffs(sub, s)[:len(blk)])

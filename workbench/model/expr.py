@@ -16,6 +16,8 @@ import casadi as ca
 import numpy as np
 import sympy as sp
 
+from workbench.errors import DomainError
+
 
 def charpoly_coeffs(M: ca.SX, s: ca.SX) -> list[ca.SX]:
     """Coefficients of det(s I - M), ascending powers of s (the s^n one is 1).
@@ -56,14 +58,14 @@ def solve_affine(eqs: ca.SX, unknowns: ca.SX, check_points: int = 5) -> ca.SX:
 
     Raises
     ------
-    ValueError
+    DomainError
         The system is not square, or the substituted solution leaves a residual
         (the equations were not affine after all).
     """
     zero = ca.SX.zeros(unknowns.shape)
     J0 = ca.substitute(ca.jacobian(eqs, unknowns), unknowns, zero)
     if J0.size1() != J0.size2():
-        raise ValueError(f"{J0.size1()} equations for {J0.size2()} unknowns")
+        raise DomainError(f"{J0.size1()} equations for {J0.size2()} unknowns")
     r = ca.substitute(eqs, unknowns, zero)
     sol = -ca.mtimes(ca.inv_minor(J0), r)
     free = ca.symvar(ca.vertcat(eqs, sol))
@@ -74,7 +76,7 @@ def solve_affine(eqs: ca.SX, unknowns: ca.SX, check_points: int = 5) -> ca.SX:
         val = rng.uniform(0.5, 2.0, len(free)) * rng.choice([-1, 1], len(free))
         res, scale = (np.abs(np.array(x, dtype=float)) for x in resid(val))
         if not np.all(np.isfinite(res)) or res.max() > 1e-8 * max(1.0, scale.max()):
-            raise ValueError(f"coefficient equations are not affine in the unknowns "
+            raise DomainError(f"coefficient equations are not affine in the unknowns "
                              f"(residual {res.max():.3g} at a random point)")
     return sol
 
@@ -138,7 +140,7 @@ def sx_to_sympy(expr: ca.SX, names: dict[str, sp.Basic]) -> sp.Basic:
             elif op in _BINARY:
                 out = _BINARY[op](conv(e.dep(0)), conv(e.dep(1)))
             else:
-                raise ValueError(f"cannot convert CasADi operation code {op} to SymPy")
+                raise DomainError(f"cannot convert CasADi operation code {op} to SymPy")
         memo[h] = out
         return out
 
@@ -180,7 +182,7 @@ def sympy_to_sx(expr: sp.Basic, symbols: dict[sp.Basic, ca.SX]) -> ca.SX:
             f = {sp.sin: ca.sin, sp.cos: ca.cos, sp.tanh: ca.tanh, sp.exp: ca.exp}[type(e)]
             out = f(conv(e.args[0]))
         else:
-            raise ValueError(f"cannot convert SymPy expression {e} to CasADi")
+            raise DomainError(f"cannot convert SymPy expression {e} to CasADi")
         memo[e] = out
         return out
 

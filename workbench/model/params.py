@@ -26,7 +26,7 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from workbench.errors import InputTypeError, ParameterError
+from workbench.errors import InputTypeError, OutputExistsError, ParameterError
 from workbench.files import atomic_write_bytes, atomic_write_text  # noqa: F401  (old home)
 from workbench.model.effects import (  # noqa: F401  (EffectParamSpec: old home)
     EffectParamSpec, get_effect,
@@ -469,12 +469,12 @@ class Parameters:
 
         Raises
         ------
-        ParameterError
+        OutputExistsError
             ``path`` exists and ``overwrite`` is false.
         """
         p = Path(path)
         if p.exists() and not overwrite:
-            raise ParameterError(f"{str(p)!r} exists; refusing to overwrite it")
+            raise OutputExistsError(f"{str(p)!r} exists; refusing to overwrite it")
         atomic_write_text(p, self.to_toml())
         return p
 

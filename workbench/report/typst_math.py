@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import sympy as sp
 
+from workbench.errors import DomainError
+
 # Typst spelling of the model's symbols (math mode).
 SYMBOLS = {
     "alpha": "alpha", "alpha_dot": "dot(alpha)", "x": "x", "x_dot": "dot(x)", "g": "g",
@@ -63,7 +65,7 @@ def _p(e) -> str:
         return f"{b}^({_p(ex)})" if not ex.is_Integer else f"{b}^{_p(ex)}"
     if isinstance(e, sp.Abs):
         return f"abs({_p(e.args[0])})"
-    raise ValueError(f"no Typst form for {e!r}")
+    raise DomainError(f"no Typst form for {e!r}")
 
 
 def _wrap_add(e) -> str:

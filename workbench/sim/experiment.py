@@ -22,7 +22,7 @@ from typing import Any
 import numpy as np
 
 from workbench.design.derive import functions
-from workbench.errors import DataError, DomainError, InputTypeError, OptionError
+from workbench.errors import DataError, DomainError, InputTypeError, OptionError, SimulationError
 from workbench.gp import ExtrapolationWarning, FrictionGP, observer_delay, train_gp
 from workbench.gp.export import DEFAULT_LOOP_FORM, zero_loop_vector
 from workbench.model import symbolic
@@ -374,7 +374,7 @@ def _gp_extrapolation(gp, res: SimResult) -> None:
 
 
 # --------------------------------------------------------------- reproduce
-class DesignFailed(DomainError):
+class DesignFailed(SimulationError):
     """The nominal design fails on the truth plant of the parameter set: a (negative)
     result, not bad input.
 
