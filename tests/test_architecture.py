@@ -17,7 +17,8 @@ ROOT = Path(__file__).resolve().parents[1]
 PKG = ROOT / "workbench"
 
 # below every package: leaf modules any layer may import
-BASE = {"workbench", "workbench.errors", "workbench.files", "workbench.plotting"}
+BASE = {"workbench", "workbench.errors", "workbench.files", "workbench.plotting",
+        "workbench.validate"}
 # above every package: the command layer (console script, argument helpers, each cli.py)
 COMMAND = {"workbench.cli", "workbench.clitools"}
 # third-party packages imported inside functions because they are heavy (import time
