@@ -50,6 +50,7 @@ from workbench.design import ALPHA_LIMIT
 from workbench.errors import DomainError, InputTypeError, OptionError, OutputExistsError
 from workbench.files import atomic_write_text, to_jsonable
 from workbench.model.params import Parameters
+from workbench.validate import check_params
 
 #: Open bound of the design domain [rad] (the gains divide by cos(alpha)).
 #: Bisection tolerances: alpha_max [rad], gamma [1/s].
@@ -309,11 +310,7 @@ def _check_gamma(gamma: Any) -> float:
 
 
 def _params(params):
-    if params is None:
-        return Parameters.default()
-    if not isinstance(params, Parameters):
-        raise InputTypeError(f"params must be a workbench Parameters set, got {type(params).__name__}")
-    return params
+    return check_params(params, Parameters)
 
 
 # ----------------------------------------------------------------- the engine

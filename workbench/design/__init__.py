@@ -24,6 +24,7 @@ from workbench.design.derive import (
 from workbench.errors import DomainError, InputTypeError, OptionError
 from workbench.model.grid import GridEvaluator
 from workbench.model.params import Parameters
+from workbench.validate import check_params
 
 #: Half-width of the design domain |alpha| < ALPHA_LIMIT [rad]: cos(alpha) = 0 at the ends.
 ALPHA_LIMIT = math.pi / 2
@@ -94,11 +95,7 @@ def check_alpha(alpha: Any, limit: float = ALPHA_LIMIT, name: str = "alpha") -> 
 
 
 def _params(params: Parameters | None) -> Parameters:
-    if params is None:
-        return Parameters.default()
-    if not isinstance(params, Parameters):
-        raise InputTypeError(f"params must be a workbench Parameters set, got {type(params).__name__}")
-    return params
+    return check_params(params, Parameters)
 
 
 def evaluate(name: str, alpha: Any, params: Parameters | None = None,

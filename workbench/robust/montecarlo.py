@@ -34,6 +34,7 @@ from workbench.sim.experiment import _noise, check_seed, loop_for, simulate_swin
 from workbench.sim.loop import STATE_LAYOUT, BatchRunner, settings_vector
 from workbench.sim.planner import paper_trajectory
 from workbench.sim.rig import plant_vector
+from workbench.validate import check_count
 from workbench.model.uncertainty import _range
 # the figure lives with the other plots; importable from here for older callers
 from workbench.robust.plots import plot_montecarlo  # noqa: F401
@@ -187,10 +188,7 @@ def _drawn_spread(params: Parameters, rows) -> dict[str, Any]:
     return out
 
 
-def _check_count(v, name, lo=1):
-    if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < lo:
-        raise OptionError(f"{name} = {v!r} must be an integer >= {lo}")
-    return int(v)
+_check_count = check_count
 
 
 def montecarlo(params: Parameters, runs: int = 200, seed: int = 0, mode: str = "observer",

@@ -32,39 +32,18 @@ from workbench.sim.loop import (
     RECORD_LAYOUT, SETTINGS_LAYOUT, STATE_LAYOUT, ClosedLoop, SimResult, settings_vector,
 )
 from workbench.sim.planner import Trajectory, paper_trajectory
-from workbench.sim.rig import check_count, step_error
+from workbench.sim.rig import step_error
 from workbench.sim.rig import plant_vector
 from workbench.sim.smoother import DEFAULT_Q, smooth_record, smooth_swingup
+from workbench.validate import (  # noqa: F401  (check_seed re-exported: sim.experiment)
+    check_count, check_params, check_seed)
 
 _RI = {n: i for i, n in enumerate(RECORD_LAYOUT)}
 
 
 # ----------------------------------------------------------------- helpers
-def check_seed(seed: Any) -> int:
-    """Validate a random seed: a non-negative integer.
-
-    Raises
-    ------
-    InputTypeError
-        Not an integer (a bool is refused).
-    OptionError
-        Negative or too large.
-    """
-    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)):
-        raise InputTypeError(f"seed must be a non-negative integer, got {seed!r} "
-                             f"({type(seed).__name__})")
-    if not 0 <= int(seed) < 2 ** 63:
-        raise OptionError(f"seed = {seed!r} must lie in [0, 2**63)")
-    return int(seed)
-
-
 def _params(params) -> Parameters:
-    if params is None:
-        return Parameters.default()
-    if not isinstance(params, Parameters):
-        raise InputTypeError(f"params must be a workbench Parameters set, got "
-                             f"{type(params).__name__}")
-    return params
+    return check_params(params, Parameters)
 
 
 def _mode(compensation: Any) -> str:

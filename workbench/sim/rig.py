@@ -22,24 +22,10 @@ from functools import lru_cache
 import casadi as ca
 import numpy as np
 
-from workbench.errors import OptionError
 from workbench.model import symbolic
 from workbench.model.plant import plant
 from workbench.errors import DomainError
-
-
-def check_count(value, name: str) -> int:
-    """Validate a count such as ``n_sub`` or ``chunk``: an integer >= 1.
-
-    Raises
-    ------
-    OptionError
-        Not an integer (a bool or a float is refused) or smaller than 1; zero sub-steps
-        or an empty chunk would freeze the plant without any error.
-    """
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
-        raise OptionError(f"{name} = {value!r} must be an integer >= 1")
-    return int(value)
+from workbench.validate import check_count  # noqa: F401  (re-exported: sim.rig.check_count)
 
 
 #: Samples of past commands the rig keeps for a dead time (entry ``"input_signal"``):
