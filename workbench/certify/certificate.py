@@ -50,7 +50,7 @@ from workbench.design import ALPHA_LIMIT
 from workbench.errors import DomainError, InputTypeError, OptionError, OutputExistsError
 from workbench.files import atomic_write_text, to_jsonable
 from workbench.model.params import Parameters
-from workbench.validate import check_params
+from workbench.validate import check_params, is_integer, is_real
 
 #: Open bound of the design domain [rad] (the gains divide by cos(alpha)).
 #: Bisection tolerances: alpha_max [rad], gamma [1/s].
@@ -286,7 +286,7 @@ def check_alpha_max(alpha_max: Any) -> float:
     DomainError
         Not finite, <= 0, or at or beyond pi/2 (cos(alpha) = 0: gains singular).
     """
-    if isinstance(alpha_max, bool) or not isinstance(alpha_max, (int, float, np.floating, np.integer)):
+    if not is_real(alpha_max):
         raise InputTypeError(f"alpha_max must be a number [rad], got {alpha_max!r}")
     a = float(alpha_max)
     if not math.isfinite(a):
@@ -301,7 +301,7 @@ def check_alpha_max(alpha_max: Any) -> float:
 
 
 def _check_gamma(gamma: Any) -> float:
-    if isinstance(gamma, bool) or not isinstance(gamma, (int, float, np.floating, np.integer)):
+    if not is_real(gamma):
         raise InputTypeError(f"gamma must be a number [1/s], got {gamma!r}")
     g = float(gamma)
     if not math.isfinite(g) or g < 0:
@@ -362,7 +362,7 @@ class Engine:
         self.method = resolve_method(family, method)
         if cells is None:
             cells = default_cells(family, self.method)
-        if isinstance(cells, bool) or not isinstance(cells, (int, np.integer)) or cells < 1:
+        if not is_integer(cells) or cells < 1:
             raise OptionError(f"cells must be a positive integer, got {cells!r}")
         self.cells = int(cells)
         if not (isinstance(kappa, (int, float)) and math.isfinite(kappa) and kappa > 1):
@@ -767,7 +767,7 @@ def paper_claim_check(params=None, alpha_max: float = 1.0, system: str = "contro
     system = _check_system(system)
     prm = _params(params)
     a = check_alpha_max(alpha_max)
-    if isinstance(points, bool) or not isinstance(points, (int, np.integer)) or points < 3:
+    if not is_integer(points) or points < 3:
         raise OptionError(f"points must be an integer >= 3, got {points!r}")
     fam = system_family(system, prm)
     alpha = np.linspace(-a, a, points)

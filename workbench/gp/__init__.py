@@ -21,6 +21,7 @@ from workbench.gp.export import (
     loop_vector, zero_loop_vector,
 )
 from workbench.model.symbolic import OBSERVER_STATES
+from workbench.validate import is_real
 
 
 def observer_delay(params) -> float:
@@ -59,7 +60,7 @@ def training_data(swingup_result, delay: float = 0.0) -> tuple[np.ndarray, np.nd
         raise InputTypeError(f"expected a SimResult of simulate_swingup, got "
                              f"{type(swingup_result).__name__}")
     sel = swingup_result.phase < 0.5
-    if isinstance(delay, bool) or not isinstance(delay, (int, float, np.integer, np.floating)):
+    if not is_real(delay):
         raise InputTypeError(f"delay = {delay!r} must be a real number [s], got "
                              f"{type(delay).__name__}")
     if not (np.isfinite(delay) and delay >= 0):

@@ -34,6 +34,7 @@ import casadi as ca
 from scipy.linalg import cho_solve, solve_triangular
 from workbench.gp.export import CHEB_COEFFS, CHEB_HEADER, blend_coefficients, chebyshev_from
 from workbench.gp.basis import BasisGPModel
+from workbench.validate import check_count, is_integer, is_real
 
 KERNELS: tuple[str, ...] = ("se", "se+linear", "se+basis")
 SUBSAMPLING: tuple[str, ...] = ("time", "stratified")
@@ -146,9 +147,7 @@ class FrictionGP:
                               f"{list(SUBSAMPLING)}")
         if self.kernel not in KERNELS:
             raise OptionError(f"unknown kernel {self.kernel!r}; expected one of {list(KERNELS)}")
-        if isinstance(self.n_train, bool) or not isinstance(self.n_train, (int, np.integer)) \
-                or self.n_train < 3:
-            raise OptionError(f"n_train = {self.n_train!r} must be an integer >= 3")
+        check_count(self.n_train, "n_train", lo=3)
         self._check_settings()
         X = np.asarray(X, dtype=float)
         y = np.asarray(y, dtype=float).reshape(-1)
@@ -194,20 +193,19 @@ class FrictionGP:
     def _check_settings(self) -> None:
         for name in ("n_restarts", "random_state"):
             v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, (int, np.integer)):
+            if not is_integer(v):
                 raise InputTypeError(f"{name} = {v!r} must be a non-negative integer, got "
                                      f"{type(v).__name__}")
             if not 0 <= int(v) < 2 ** 32:
                 raise OptionError(f"{name} = {v!r} must lie in [0, 2**32)")
         m = self.extrapolation_margin
-        if isinstance(m, bool) or not isinstance(m, (int, float, np.integer, np.floating)):
+        if not is_real(m):
             raise InputTypeError(f"extrapolation_margin = {m!r} must be a real number of "
                                  f"length scales, got {type(m).__name__}")
         if not (np.isfinite(m) and m >= 0):
             raise DomainError(f"extrapolation_margin = {m!r} must be a finite number >= 0")
         b = self.blend_std
-        if b is not None and (isinstance(b, bool) or not isinstance(
-                b, (int, float, np.integer, np.floating)) or not (np.isfinite(b) and b > 0)):
+        if b is not None and (not is_real(b) or not (np.isfinite(b) and b > 0)):
             raise DomainError(f"blend_std = {b!r} must be None or a positive finite number "
                               "[rad/s^2]")
 

@@ -24,6 +24,7 @@ from workbench.ident.refit import refit as refit_fn
 from workbench.ident.residuals import ResidualAnalysis, noise_level, residual_analysis
 from workbench.model.effects import get_effect
 from workbench.model.params import Parameters
+from workbench.validate import is_integer
 
 
 @dataclass
@@ -226,7 +227,7 @@ def diagnose(meas: Measurement, params: Parameters, add=(), auto: bool = False, 
     """
     t_start = time.perf_counter()
     refit = list(refit)
-    if isinstance(max_steps, bool) or not isinstance(max_steps, (int, np.integer)) \
+    if not is_integer(max_steps) \
             or max_steps < 1:
         raise OptionError(f"max_steps = {max_steps!r}; expected an integer >= 1")
     for e in add:

@@ -497,9 +497,7 @@ def reproduce(params: Parameters | None = None, seed: int = 0, n_train: int = 30
     t_start = _time.perf_counter()
     prm = _params(params)
     seed = check_seed(seed)
-    if isinstance(ablation_seeds, bool) or not isinstance(ablation_seeds, (int, np.integer)) \
-            or ablation_seeds < 0:
-        raise OptionError(f"ablation_seeds = {ablation_seeds!r} must be an integer >= 0")
+    check_count(ablation_seeds, "ablation_seeds", lo=0)
     sw = simulate_swingup(prm, seed=seed)
     traj = paper_trajectory(prm) if trajectory is None else trajectory
     if sw.status == "diverged":
@@ -813,8 +811,7 @@ def ablation(params: Parameters | None = None, seeds=(0,), n_train: int = 300,
     if not seeds:
         raise OptionError("ablation needs at least one seed")
     traj = paper_trajectory(prm) if trajectory is None else trajectory
-    if isinstance(n_jobs, bool) or not isinstance(n_jobs, (int, np.integer)) or n_jobs < 1:
-        raise OptionError(f"n_jobs = {n_jobs!r} must be an integer >= 1")
+    check_count(n_jobs, "n_jobs")
     jobs = min(int(n_jobs), len(seeds))
     global _ABLATION_ARGS
     _ABLATION_ARGS = (prm, traj, int(n_train), int(n_restarts))

@@ -45,7 +45,8 @@ from workbench.model.plant import plant
 from workbench.sim.controller import MODES, derivative_filter, select, tracking_law, wrap_angle
 from workbench.sim.observer import observer_step
 from workbench.sim.planner import smoothstep
-from workbench.sim.rig import DELAY_CAPACITY, check_count, plant_step, quantise, rig_state_names
+from workbench.sim.rig import DELAY_CAPACITY, plant_step, quantise, rig_state_names
+from workbench.validate import check_count, is_real
 
 #: Carried state of the loop (the mapaccum accumulator). The truth plant's own states
 #: (effect states, the dead-time buffer; :func:`loop_state_names`) follow these 14.
@@ -567,7 +568,7 @@ OVERRIDE_RANGES: dict[str, Any] = {
 
 
 def _check_override(key: str, value: Any) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+    if not is_real(value):
         raise InputTypeError(f"loop setting {key} = {value!r} must be a real number, got "
                              f"{type(value).__name__}")
     v = float(value)

@@ -36,6 +36,7 @@ from workbench.design.derive import functions
 from workbench.errors import DataError, DomainError, InputTypeError
 from workbench.model.symbolic import observer_measurement_matrix
 from workbench.sim.loop import SimResult
+from workbench.validate import is_real
 
 #: Default process-noise intensities: q_tau [rad^2/s^5] of the disturbance random walk,
 #: q_rate_alpha [rad^2/s^3] and q_rate_x [m^2/s^3] of the rate equations' model error.
@@ -239,7 +240,7 @@ def _check_q(q) -> dict[str, float]:
         if k not in DEFAULT_Q:
             raise DomainError(f"unknown process-noise intensity {k!r}; expected one of "
                               f"{list(DEFAULT_Q)}")
-        if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)) \
+        if not is_real(v) \
                 or not (np.isfinite(v) and v > 0):
             raise DomainError(f"process-noise intensity {k} = {v!r} must be a positive "
                               "finite number")

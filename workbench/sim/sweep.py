@@ -35,13 +35,14 @@ from workbench.files import format_table
 from workbench.gp import FrictionGP
 from workbench.gp.export import DEFAULT_LOOP_FORM, zero_loop_vector
 from workbench.model.params import Parameters
-from workbench.sim.experiment import _noise as noise, check_seed, swingup_samples
+from workbench.sim.experiment import _noise as noise, swingup_samples
 from workbench.sim.loop import STATE_LAYOUT, BatchRunner, ClosedLoop, settings_vector
 from workbench.sim.planner import paper_trajectory
-from workbench.sim.rig import check_count, plant_vector
+from workbench.sim.rig import plant_vector
 from workbench.parallel import check_workers, map_tasks
 from workbench.sim.experiment import PIPELINES, pipeline_data
 from workbench.sim.smoother import smooth_record
+from workbench.validate import check_count, check_seed, is_real
 
 DEFAULT_DIMS: dict[str, tuple[float, ...]] = {
     "friction_scale": (0.25, 0.5, 1.0, 2.0, 4.0),
@@ -179,7 +180,7 @@ def _check_values(dim: str, vals: Any) -> tuple[float, ...]:
         raise OptionError(f"sweep dimension {dim!r} needs a sequence of numbers, got {vals!r}")
     out = []
     for v in vals:
-        if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)) \
+        if not is_real(v) \
                 or not np.isfinite(v):
             raise OptionError(f"sweep dimension {dim!r}: value {v!r} is not a finite number")
         if dim == "n_train" and (float(v) != int(v) or v < 3):
@@ -236,8 +237,7 @@ def sweep(params: Parameters | None = None, seed: int = 0, n_seeds: int = 3,
     seed = check_seed(seed)
     if isinstance(n_seeds, bool) or not isinstance(n_seeds, int) or n_seeds < 1:
         raise OptionError(f"n_seeds = {n_seeds!r} must be a positive integer")
-    if isinstance(n_train, bool) or not isinstance(n_train, (int, np.integer)) or n_train < 3:
-        raise OptionError(f"n_train = {n_train!r} must be an integer >= 3")
+    check_count(n_train, "n_train", lo=3)
     if isinstance(pipelines, str) or not hasattr(pipelines, "__iter__") \
             or not list(pipelines) or any(pl not in PIPELINES for pl in pipelines):
         raise OptionError(f"pipelines must be a non-empty sequence from {list(PIPELINES)}, "
