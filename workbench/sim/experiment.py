@@ -36,7 +36,7 @@ from workbench.sim.rig import step_error
 from workbench.sim.rig import plant_vector
 from workbench.sim.smoother import DEFAULT_Q, smooth_record, smooth_swingup
 from workbench.validate import (  # noqa: F401  (check_seed re-exported: sim.experiment)
-    check_count, check_params, check_seed)
+    check_count, check_params, check_seed, is_real)
 
 _RI = {n: i for i, n in enumerate(RECORD_LAYOUT)}
 
@@ -125,8 +125,7 @@ def swingup_samples(duration: Any, Ts: float) -> int:
     DomainError
         Fewer than 2 samples (the hand-over and energy statistics need at least two).
     """
-    if isinstance(duration, bool) or not isinstance(duration, (int, float, np.integer,
-                                                                np.floating)):
+    if not is_real(duration):
         raise InputTypeError(f"duration = {duration!r} must be a real number [s], got "
                              f"{type(duration).__name__}")
     if not (np.isfinite(duration) and duration > 0):
