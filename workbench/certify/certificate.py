@@ -47,9 +47,10 @@ from workbench.certify.family import (
     scale_matrices, system_family,
 )
 from workbench.design import ALPHA_LIMIT
-from workbench.errors import DomainError, InputTypeError, OptionError
+from workbench.errors import DomainError, InputTypeError, OptionError, OutputExistsError
 from workbench.files import atomic_write_text, to_jsonable
 from workbench.model.params import Parameters
+from workbench.validate import check_params, is_integer, is_real
 
 #: Open bound of the design domain [rad] (the gains divide by cos(alpha)).
 #: Bisection tolerances: alpha_max [rad], gamma [1/s].
@@ -196,13 +197,15 @@ class Certificate:
 
         Raises
         ------
+        OutputExistsError
+            The file exists (a certificate is never overwritten).
         OptionError
-            Not certified, the file exists (a certificate is never overwritten), or the
-            independent check of the serialised file fails (the reasons are given).
+            Not certified, or the independent check of the serialised file fails (the
+            reasons are given).
         """
         p = Path(path)
         if p.exists():
-            raise OptionError(f"{str(p)!r} exists; refusing to overwrite a certificate")
+            raise OutputExistsError(f"{str(p)!r} exists; refusing to overwrite a certificate")
         data = self.to_dict()
         res = check_certificate(json.loads(json.dumps(data)))
         if not res.ok:
@@ -283,7 +286,7 @@ def check_alpha_max(alpha_max: Any) -> float:
     DomainError
         Not finite, <= 0, or at or beyond pi/2 (cos(alpha) = 0: gains singular).
     """
-    if isinstance(alpha_max, bool) or not isinstance(alpha_max, (int, float, np.floating, np.integer)):
+    if not is_real(alpha_max):
         raise InputTypeError(f"alpha_max must be a number [rad], got {alpha_max!r}")
     a = float(alpha_max)
     if not math.isfinite(a):
@@ -298,7 +301,7 @@ def check_alpha_max(alpha_max: Any) -> float:
 
 
 def _check_gamma(gamma: Any) -> float:
-    if isinstance(gamma, bool) or not isinstance(gamma, (int, float, np.floating, np.integer)):
+    if not is_real(gamma):
         raise InputTypeError(f"gamma must be a number [1/s], got {gamma!r}")
     g = float(gamma)
     if not math.isfinite(g) or g < 0:
@@ -307,11 +310,7 @@ def _check_gamma(gamma: Any) -> float:
 
 
 def _params(params):
-    if params is None:
-        return Parameters.default()
-    if not isinstance(params, Parameters):
-        raise InputTypeError(f"params must be a workbench Parameters set, got {type(params).__name__}")
-    return params
+    return check_params(params, Parameters)
 
 
 # ----------------------------------------------------------------- the engine
@@ -363,7 +362,7 @@ class Engine:
         self.method = resolve_method(family, method)
         if cells is None:
             cells = default_cells(family, self.method)
-        if isinstance(cells, bool) or not isinstance(cells, (int, np.integer)) or cells < 1:
+        if not is_integer(cells) or cells < 1:
             raise OptionError(f"cells must be a positive integer, got {cells!r}")
         self.cells = int(cells)
         if not (isinstance(kappa, (int, float)) and math.isfinite(kappa) and kappa > 1):
@@ -768,7 +767,7 @@ def paper_claim_check(params=None, alpha_max: float = 1.0, system: str = "contro
     system = _check_system(system)
     prm = _params(params)
     a = check_alpha_max(alpha_max)
-    if isinstance(points, bool) or not isinstance(points, (int, np.integer)) or points < 3:
+    if not is_integer(points) or points < 3:
         raise OptionError(f"points must be an integer >= 3, got {points!r}")
     fam = system_family(system, prm)
     alpha = np.linspace(-a, a, points)

@@ -22,7 +22,7 @@ from typing import Any
 import numpy as np
 
 from workbench.design.derive import functions
-from workbench.errors import DataError, DomainError, InputTypeError, OptionError
+from workbench.errors import DataError, DomainError, InputTypeError, OptionError, SimulationError
 from workbench.gp import ExtrapolationWarning, FrictionGP, observer_delay, train_gp
 from workbench.gp.export import DEFAULT_LOOP_FORM, zero_loop_vector
 from workbench.model import symbolic
@@ -32,39 +32,18 @@ from workbench.sim.loop import (
     RECORD_LAYOUT, SETTINGS_LAYOUT, STATE_LAYOUT, ClosedLoop, SimResult, settings_vector,
 )
 from workbench.sim.planner import Trajectory, paper_trajectory
-from workbench.sim.rig import check_count, step_error
+from workbench.sim.rig import step_error
 from workbench.sim.rig import plant_vector
 from workbench.sim.smoother import DEFAULT_Q, smooth_record, smooth_swingup
+from workbench.validate import (  # noqa: F401  (check_seed re-exported: sim.experiment)
+    check_count, check_params, check_seed, is_real)
 
 _RI = {n: i for i, n in enumerate(RECORD_LAYOUT)}
 
 
 # ----------------------------------------------------------------- helpers
-def check_seed(seed: Any) -> int:
-    """Validate a random seed: a non-negative integer.
-
-    Raises
-    ------
-    InputTypeError
-        Not an integer (a bool is refused).
-    OptionError
-        Negative or too large.
-    """
-    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)):
-        raise InputTypeError(f"seed must be a non-negative integer, got {seed!r} "
-                             f"({type(seed).__name__})")
-    if not 0 <= int(seed) < 2 ** 63:
-        raise OptionError(f"seed = {seed!r} must lie in [0, 2**63)")
-    return int(seed)
-
-
 def _params(params) -> Parameters:
-    if params is None:
-        return Parameters.default()
-    if not isinstance(params, Parameters):
-        raise InputTypeError(f"params must be a workbench Parameters set, got "
-                             f"{type(params).__name__}")
-    return params
+    return check_params(params, Parameters)
 
 
 def _mode(compensation: Any) -> str:
@@ -146,8 +125,7 @@ def swingup_samples(duration: Any, Ts: float) -> int:
     DomainError
         Fewer than 2 samples (the hand-over and energy statistics need at least two).
     """
-    if isinstance(duration, bool) or not isinstance(duration, (int, float, np.integer,
-                                                                np.floating)):
+    if not is_real(duration):
         raise InputTypeError(f"duration = {duration!r} must be a real number [s], got "
                              f"{type(duration).__name__}")
     if not (np.isfinite(duration) and duration > 0):
@@ -374,7 +352,7 @@ def _gp_extrapolation(gp, res: SimResult) -> None:
 
 
 # --------------------------------------------------------------- reproduce
-class DesignFailed(DomainError):
+class DesignFailed(SimulationError):
     """The nominal design fails on the truth plant of the parameter set: a (negative)
     result, not bad input.
 
@@ -518,9 +496,7 @@ def reproduce(params: Parameters | None = None, seed: int = 0, n_train: int = 30
     t_start = _time.perf_counter()
     prm = _params(params)
     seed = check_seed(seed)
-    if isinstance(ablation_seeds, bool) or not isinstance(ablation_seeds, (int, np.integer)) \
-            or ablation_seeds < 0:
-        raise OptionError(f"ablation_seeds = {ablation_seeds!r} must be an integer >= 0")
+    check_count(ablation_seeds, "ablation_seeds", lo=0)
     sw = simulate_swingup(prm, seed=seed)
     traj = paper_trajectory(prm) if trajectory is None else trajectory
     if sw.status == "diverged":
@@ -834,8 +810,7 @@ def ablation(params: Parameters | None = None, seeds=(0,), n_train: int = 300,
     if not seeds:
         raise OptionError("ablation needs at least one seed")
     traj = paper_trajectory(prm) if trajectory is None else trajectory
-    if isinstance(n_jobs, bool) or not isinstance(n_jobs, (int, np.integer)) or n_jobs < 1:
-        raise OptionError(f"n_jobs = {n_jobs!r} must be an integer >= 1")
+    check_count(n_jobs, "n_jobs")
     jobs = min(int(n_jobs), len(seeds))
     global _ABLATION_ARGS
     _ABLATION_ARGS = (prm, traj, int(n_train), int(n_restarts))
