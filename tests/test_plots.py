@@ -9,7 +9,7 @@ import matplotlib
 import matplotlib.pyplot as plt
 import pytest
 
-from workbench.errors import OptionError
+from workbench.errors import InputTypeError, OptionError
 from workbench.files import save_figure, save_figures
 from workbench.ident.plots import plot_ranking
 from workbench.plotting import axes_for
@@ -35,6 +35,9 @@ def test_axes_for_new_and_given():
     assert fig2 is fig and list(ax2) == list(ax)
     with pytest.raises(OptionError, match="ax holds 2 axes; this plot needs 4"):
         axes_for(ax, 2, 2)
+    with pytest.raises(InputTypeError, match="'sweep.png' .* is not a matplotlib Axes.*save_figure"):
+        axes_for("sweep.png")                     # the old plot_x(result, path) call
+    assert axes_for(ax[0])[1] is ax[0]
     plt.close(fig)
 
 

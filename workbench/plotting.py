@@ -12,7 +12,7 @@ from typing import Any
 
 import numpy as np
 
-from workbench.errors import OptionError
+from workbench.errors import InputTypeError, OptionError
 
 
 def axes_for(ax: Any, nrows: int = 1, ncols: int = 1, **subplots_kw: Any):
@@ -38,6 +38,9 @@ def axes_for(ax: Any, nrows: int = 1, ncols: int = 1, **subplots_kw: Any):
 
     Raises
     ------
+    InputTypeError
+        ``ax`` is not an Axes or an array of them (e.g. a file path: plot functions
+        write no file).
     OptionError
         ``ax`` holds a different number of axes than the plot needs.
     """
@@ -45,7 +48,17 @@ def axes_for(ax: Any, nrows: int = 1, ncols: int = 1, **subplots_kw: Any):
         import matplotlib.pyplot as plt
 
         return plt.subplots(nrows, ncols, **subplots_kw)
-    arr = np.asarray(ax, dtype=object)
+    if isinstance(ax, (list, tuple, np.ndarray)):
+        arr = np.asarray(ax, dtype=object)
+    else:                                  # one Axes (or a wrong value, reported below)
+        arr = np.empty(1, dtype=object)
+        arr[0] = ax
+    bad = [a for a in arr.reshape(-1) if not (hasattr(a, "figure") and hasattr(a, "plot"))]
+    if bad:
+        raise InputTypeError(
+            f"ax = {bad[0]!r} ({type(bad[0]).__name__}) is not a matplotlib Axes; plot "
+            "functions draw and return a figure and write no file: save it with "
+            "workbench.files.save_figure")
     if arr.size != nrows * ncols:
         raise OptionError(f"ax holds {arr.size} axes; this plot needs {nrows * ncols} "
                           f"({nrows} x {ncols})")
