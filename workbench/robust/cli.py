@@ -286,7 +286,8 @@ def run_montecarlo(args) -> int:
         The exit code: 0, or 1 when a task failed (its runs are missing; the others are
         written).
     """
-    from workbench.robust.montecarlo import montecarlo, plot_montecarlo, rerun
+    from workbench.robust.montecarlo import montecarlo, rerun
+    from workbench.robust.plots import plot_montecarlo
 
     runs = _count(args.runs, "--runs", 1)
     _count(args.chunk, "--chunk", 1)

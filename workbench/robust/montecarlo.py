@@ -25,19 +25,18 @@ import numpy as np
 from scipy.stats import binomtest
 
 from workbench.errors import InputTypeError, OptionError, ParameterError
+from workbench.validate import check_seed
 from workbench.gp.export import zero_loop_vector
 from workbench.model.params import Parameters
 from workbench.model.uncertainty import sample
 from workbench.parallel import map_tasks
-from workbench.sim.experiment import _noise, check_seed, loop_for, simulate_swingup, \
+from workbench.sim.experiment import _noise, loop_for, simulate_swingup, \
     swingup_samples, track
 from workbench.sim.loop import STATE_LAYOUT, BatchRunner, settings_vector
 from workbench.sim.planner import paper_trajectory
 from workbench.sim.rig import plant_vector
 from workbench.validate import check_count
 from workbench.model.uncertainty import _range
-# the figure lives with the other plots; importable from here for older callers
-from workbench.robust.plots import plot_montecarlo  # noqa: F401
 
 
 def run_seeds(seed: int, i: int) -> tuple[np.random.Generator, int, int]:

@@ -25,7 +25,8 @@ from workbench.errors import InputTypeError, OptionError
 from workbench.model.params import Parameters
 from workbench.robust.augmented import lag_certificate
 from workbench.robust.linear import DEFAULT_ANGLES, lag_margin, linear_delay_margins
-from workbench.sim.experiment import check_seed, simulate_swingup, track
+from workbench.sim.experiment import simulate_swingup, track
+from workbench.validate import check_seed
 from workbench.sim.planner import paper_trajectory
 
 
