@@ -11,10 +11,13 @@ samples).
 False discovery: on a run whose model is the truth (the default rig: viscous and dry
 joint friction), ``diagnose(auto=True)`` names anything as missing. Detection: one
 effect of the library hidden from the model (clear and subtle magnitudes of
-``HIDDEN_MAGNITUDES``; the closed-loop kinds only with joint-torque effects, the
-ones the simulated rig can carry), and the verdict's ``missing`` holds it (detected)
+``HIDDEN_MAGNITUDES``, on the closed-loop kinds ``CLOSED_LOOP_MAGNITUDES`` where the
+balancing loop would not survive those; every effect the kind of run excites, see
+``DETECT``), and the verdict's ``missing`` holds it (detected)
 or something else (a wrong finding). Rates with exact (Clopper-Pearson) 95 %
-intervals from :func:`scipy.stats.binomtest`.
+intervals from :func:`scipy.stats.binomtest`, and the one-sided 95 % bound that the
+targets are stated in (false discovery: upper bound at most 5 %; detection: rate at
+least 95 %, the lower bound shown).
 
 Run: ``python analyses/ident_calibration.py [--runs 60] [--det-runs 5] [--workers 2]
 [--seed 0] [--quick]``; writes ``reports/ident-calibration.json`` and
@@ -32,28 +35,49 @@ from scipy import stats
 
 from workbench.ident.truth import KINDS
 
-# effects hidden in the detection runs, per kind (excited by that kind of run)
+# effects hidden in the detection runs, per kind: those the kind of run excites.
+# position_offset is in none: a constant offset of x is indistinguishable from the
+# estimated initial carriage position in every kind. A free swing moves no carriage, so
+# no actuator or carriage effect; balancing moves the carriage but never reaches the
+# velocity or acceleration limits of the default task.
 DETECT = {
-    "hanging": ("joint_coulomb", "input_delay", "joint_quadratic_drag", "actuator_lag",
-                "angle_offset", "rod_inertia"),
-    "freeswing": ("joint_coulomb", "joint_viscous", "joint_quadratic_drag", "rod_inertia"),
-    "upright_none": ("joint_coulomb", "joint_viscous", "joint_stribeck"),
-    "upright_observer": ("joint_coulomb", "joint_viscous", "joint_stribeck"),
+    "hanging": ("joint_viscous", "joint_coulomb", "joint_stribeck", "joint_quadratic_drag",
+                "input_delay", "actuator_lag", "actuator_second_order",
+                "velocity_saturation", "acceleration_limit", "rod_inertia", "angle_offset",
+                "angle_scale"),
+    "freeswing": ("joint_viscous", "joint_coulomb", "joint_stribeck", "joint_quadratic_drag",
+                  "rod_inertia", "angle_offset", "angle_scale"),
+    "upright_none": ("joint_viscous", "joint_coulomb", "joint_stribeck", "input_delay",
+                     "actuator_lag", "actuator_second_order", "rod_inertia", "angle_offset"),
+    "upright_observer": ("joint_viscous", "joint_coulomb", "joint_stribeck", "input_delay",
+                         "actuator_lag", "actuator_second_order", "rod_inertia",
+                         "angle_offset"),
 }
+#: targets of the issue: false discovery at most 5 % (one-sided upper 95 % bound),
+#: detection at least 95 %
+FDR_BOUND, DETECTION_TARGET = 0.05, 0.95
 
 
 def one(job: dict) -> dict:
     """Run ``diagnose(auto=True)`` on one seeded run and record the verdict."""
+    from workbench.errors import SolverError
     from workbench.ident.diagnose import diagnose
     from workbench.ident.truth import truth_run
 
     t0 = time.perf_counter()
     rec = dict(job)
+    o = job["opts"]
     try:
-        o = job["opts"]
         meas, model, truth, s = truth_run(job["kind"], job["seed"], job["hidden"],
                                           job["magnitude"] or 0, rates=o["rates"], min_s=o["min_s"],
                                           max_s=o["max_s"], max_samples=o["max_samples"])
+    except SolverError as exc:
+        # the simulated rig lost the pendulum: there is no log to diagnose
+        rec.update(status="no log", error=str(exc), missing=None)
+        rec.pop("opts")
+        rec["time_s"] = time.perf_counter() - t0
+        return rec
+    try:
         rec["sensors"] = s
         rec["samples"] = int(meas.n)
         d = diagnose(meas, model, auto=True, max_steps=job["opts"]["max_steps"])
@@ -67,10 +91,21 @@ def one(job: dict) -> dict:
 
 
 def cp_interval(k: int, n: int) -> tuple[float, float]:
+    """Exact (Clopper-Pearson) two-sided 95 % interval of a rate k / n."""
     if n == 0:
         return (float("nan"), float("nan"))
     ci = stats.binomtest(k, n).proportion_ci(0.95, method="exact")
     return (float(ci.low), float(ci.high))
+
+
+def cp_bound(k: int, n: int, upper: bool) -> float:
+    """Exact one-sided 95 % bound of a rate k / n: the upper bound (false discovery;
+    0 in 60 gives 4.9 %) or the lower bound (detection)."""
+    if n == 0:
+        return float("nan")
+    if upper:
+        return 1.0 if k == n else float(stats.beta.ppf(0.95, k + 1, n - k))
+    return 0.0 if k == 0 else float(stats.beta.ppf(0.05, k, n - k + 1))
 
 
 def summarise(records: list[dict]) -> list[dict]:
@@ -81,10 +116,13 @@ def summarise(records: list[dict]) -> list[dict]:
         if null:
             k = sum(bool(r["missing"]) for r in ok)
             lo, hi = cp_interval(k, len(ok))
+            b = cp_bound(k, len(ok), upper=True)
             rows.append({"kind": kind, "truth": "model = truth", "runs": len(ok),
-                         "errors": len(null) - len(ok), "rate": "false discovery",
+                         "errors": _errors(null), "no_log": _no_log(null),
+                         "rate": "false discovery",
                          "count": k, "value": k / len(ok) if ok else float("nan"),
-                         "ci_low": lo, "ci_high": hi,
+                         "ci_low": lo, "ci_high": hi, "bound": b,
+                         "target_met": bool(ok) and b <= FDR_BOUND,
                          "samples": _range([r["samples"] for r in ok]),
                          "rates_hz": sorted({r["sensors"]["rate_hz"] for r in ok})})
         for eff in DETECT[kind]:
@@ -98,12 +136,23 @@ def summarise(records: list[dict]) -> list[dict]:
                 wrong = sum(any(m != eff for m in r["missing"]) for r in ok)
                 lo, hi = cp_interval(k, len(ok))
                 rows.append({"kind": kind, "truth": f"{eff} ({name})", "runs": len(ok),
-                             "errors": len(rs) - len(ok), "rate": "detection", "count": k,
+                             "errors": _errors(rs), "no_log": _no_log(rs),
+                             "rate": "detection", "count": k,
                              "value": k / len(ok) if ok else float("nan"), "ci_low": lo,
-                             "ci_high": hi, "other_named": wrong,
+                             "ci_high": hi, "bound": cp_bound(k, len(ok), upper=False),
+                             "target_met": bool(ok) and k / len(ok) >= DETECTION_TARGET,
+                             "other_named": wrong,
                              "samples": _range([r["samples"] for r in ok]),
                              "rates_hz": sorted({r["sensors"]["rate_hz"] for r in ok})})
     return rows
+
+
+def _errors(rs) -> int:
+    return sum(r["status"] == "error" for r in rs)
+
+
+def _no_log(rs) -> int:
+    return sum(r["status"] == "no log" for r in rs)
 
 
 def _range(v):
@@ -120,11 +169,18 @@ def table(rows: list[dict]) -> str:
                     "rate %": f"{100 * r['value']:.1f}" if r["runs"] else "-",
                     "95 % CI %": f"{100 * r['ci_low']:.1f}..{100 * r['ci_high']:.1f}"
                     if r["runs"] else "-",
+                    "bound %": (("<= " if r["rate"] == "false discovery" else ">= ")
+                                + f"{100 * r['bound']:.1f}") if r["runs"] else "-",
+                    "target": (("met" if r["target_met"] else "missed")
+                               + (" (point)" if r["rate"] == "detection" else ""))
+                    if r["runs"] else "-",
                     "other named": str(r.get("other_named", "")),
                     "errors": str(r["errors"]),
+                    "no log": str(r["no_log"]),
                     "samples": "..".join(map(str, r["samples"]))})
     return format_table(out, ["kind", "truth", "rate", "k / n", "rate %", "95 % CI %",
-                              "other named", "errors", "samples"])
+                              "bound %", "target", "other named", "errors", "no log",
+                              "samples"])
 
 
 def main(argv=None) -> int:

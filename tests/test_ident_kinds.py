@@ -15,7 +15,7 @@ from workbench.ident.diagnose import ci_excludes_null, diagnose
 from workbench.ident.problem import FitProblem, Horizon
 from workbench.ident.refit import refit
 from workbench.ident.simulate import hidden_case
-from workbench.ident.truth import truth_run
+from workbench.ident.truth import CLOSED_LOOP_MAGNITUDES, magnitude_values, truth_run
 
 ROOT = Path(__file__).resolve().parents[1]
 SHORT = {"rates": (500.0,), "min_s": 5.0, "max_s": 5.0, "max_samples": 2500}
@@ -103,8 +103,27 @@ def test_confirm_checks_alpha_and_same_fit_is_not_confirmed():
 def test_truth_run_checks_its_inputs():
     with pytest.raises(OptionError, match="kind = 'sideways'"):
         truth_run("sideways", 0)
-    with pytest.raises(ParameterError, match="joint-torque effects only"):
-        truth_run("upright_none", 0, hidden="input_delay")
+    with pytest.raises(ParameterError, match="unknown effect 'backlash'"):
+        truth_run("upright_none", 0, hidden="backlash")
+
+
+def test_closed_loop_magnitudes_keep_the_balancing_loop_alive():
+    # the open-loop clear actuator lag (a loop twice as slow) loses the pendulum
+    assert magnitude_values("hanging", "actuator_lag", 0) == {"r": 2.0}
+    assert magnitude_values("upright_none", "actuator_lag", 0) == CLOSED_LOOP_MAGNITUDES[
+        "upright_none"]["actuator_lag"][0]
+    meas, model, truth, s = truth_run("upright_none", 4, hidden="actuator_lag", **SHORT)
+    assert s["status"] == "ok" and truth.effects["actuator_lag"]["r"] == 1.3
+
+
+def test_dead_time_in_a_balancing_log_is_found():
+    # the one declared plant carries dead time in the closed-loop rig too
+    meas, model, truth, s = truth_run("upright_none", 2, hidden="input_delay", **SHORT)
+    d = diagnose(meas, model, auto=True, max_steps=2)
+    assert d.horizon["kind"] == "prediction"
+    assert d.verdict["missing"] == ["input_delay"], d.verdict["reason"]
+    acc = [it for it in d.iterations if it.get("accepted")]
+    assert acc[0]["heldout"]["confirmed"] and acc[0]["ci_excludes_null"]
 
 
 def _calibration():
@@ -125,7 +144,8 @@ def test_calibration_quick_writes_rates_with_intervals(tmp_path, capsys):
     j = json.loads(out.with_suffix(".json").read_text())
     rows = {(r["kind"], r["rate"], r["truth"]): r for r in j["rows"]}
     fdr = rows[("upright_none", "false discovery", "model = truth")]
-    assert fdr["runs"] + fdr["errors"] == j["settings"]["runs"]
+    assert fdr["runs"] + fdr["errors"] + fdr["no_log"] == j["settings"]["runs"]
+    assert fdr["bound"] >= fdr["value"] and isinstance(fdr["target_met"], bool)
     assert 0.0 <= fdr["ci_low"] <= fdr["value"] <= fdr["ci_high"] <= 1.0
     assert "false discovery" in out.with_suffix(".md").read_text()
     assert "95 % CI" in capsys.readouterr().out

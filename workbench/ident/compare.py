@@ -84,7 +84,9 @@ def compare(meas: Measurement, params: Parameters | None = None, horizon=None,
         The model: nominal values and ``[effects.*]``.
     horizon : None, "auto", "simulation", "prediction" or int k
         None/"auto": simulation unless the model's simulation of the run diverges,
-        then k-step prediction (k = 0.1 s) with each window's initial state estimated.
+        then k-step prediction (window of
+        :func:`~workbench.ident.problem.prediction_window_s`) with each window's initial
+        state estimated.
     estimate_x0 : bool
         Fit the initial state (simulation mode) by least squares; otherwise take it
         from the smoothed measurements.
@@ -135,7 +137,7 @@ def _check_matches(prob: FitProblem, meas, params, effects, horizon) -> None:
     if effects is not None and tuple(effects) != prob.effects:
         bad.append(f"effects {list(effects)} differ from the problem's {list(prob.effects)}")
     if horizon is not None:
-        h = horizon if isinstance(horizon, Horizon) else choose_horizon(meas, horizon)
+        h = horizon if isinstance(horizon, Horizon) else choose_horizon(meas, horizon, params=prob.params)
         if (h.kind, h.k) != (prob.horizon.kind, prob.horizon.k):
             bad.append(f"horizon {horizon!r} ({h.kind}, k = {h.k}) differs from the "
                        f"problem's ({prob.horizon.kind}, k = {prob.horizon.k})")

@@ -140,7 +140,7 @@ def _param_dict(fit: FitResult, prefix_effect: str | None, freed) -> dict:
     return out
 
 
-NOISE_RATIO = 1.5
+NOISE_RATIO = 1.1
 
 
 def _current_value(params: Parameters, candidate: str) -> float:

@@ -64,8 +64,27 @@ class Horizon:
                 "description": self.describe(dt)}
 
 
-def choose_horizon(meas: Measurement, horizon=None, k_default_s: float = 0.1,
-                   diverges=None) -> Horizon:
+#: the prediction window in time constants sqrt(a / g) of the upright pendulum's unstable
+#: mode (it grows e^1.5 = 4.5 times over a window): long enough that a missing torque
+#: shows as a drift of the prediction, short enough that the window's estimated initial
+#: state keeps the fit well conditioned
+HORIZON_TIME_CONSTANTS = 1.5
+#: bounds of the automatic prediction window [s]
+HORIZON_BOUNDS_S = (0.1, 1.0)
+
+
+def prediction_window_s(params=None) -> float:
+    """Length of the automatic k-step-prediction window [s]:
+    :data:`HORIZON_TIME_CONSTANTS` ``* sqrt(a / g)`` within :data:`HORIZON_BOUNDS_S`
+    (0.1 s without ``params``)."""
+    if params is None:
+        return HORIZON_BOUNDS_S[0]
+    tc = float(np.sqrt(params.plant["a"] / params.plant["g"]))
+    return float(np.clip(HORIZON_TIME_CONSTANTS * tc, *HORIZON_BOUNDS_S))
+
+
+def choose_horizon(meas: Measurement, horizon=None, k_default_s: float | None = None,
+                   diverges=None, params=None) -> Horizon:
     """Pick the horizon: simulation when a simulation of the run stays with the
     measurements (hanging, free swings, also those passing the horizontal), k-step
     prediction when it diverges (upright, balancing: the open-loop simulation falls).
@@ -74,12 +93,19 @@ def choose_horizon(meas: Measurement, horizon=None, k_default_s: float = 0.1,
     ----------
     horizon : None, "auto", "simulation", "prediction" or int
         int k: k-step prediction; "prediction": k for ``k_default_s``.
+    k_default_s : float, optional
+        Length of the prediction window [s] when ``horizon`` does not give k (default
+        :func:`prediction_window_s` of ``params``).
     diverges : callable, optional
         ``diverges() -> (bool, str)``: whether the model's simulation of the run from
         its estimated initial state diverges, and why (:class:`FitProblem` passes its
         nominal simulation). Consulted only when the pendulum spends time above the
         horizontal; without it such a run gets the prediction horizon.
+    params : Parameters, optional
+        The model, for the automatic window length.
     """
+    if k_default_s is None:
+        k_default_s = prediction_window_s(params)
     k_def = max(2, int(round(k_default_s / meas.dt)))
     if horizon is None or horizon == "auto":
         up = float(np.mean(np.cos(meas.alpha) > 0))
@@ -293,7 +319,7 @@ class FitProblem:
         if self.carriage_fixed:
             self.x0_guess[3] = 0.0
         self.horizon = horizon if isinstance(horizon, Horizon) else \
-            choose_horizon(meas, horizon, diverges=self._nominal_diverges)
+            choose_horizon(meas, horizon, diverges=self._nominal_diverges, params=params)
         if weights is None:
             weights = {nm: max(float(np.std(meas.outputs[:, i])), 1e-9)
                        for i, nm in zip(self.channels, self.channel_names)}

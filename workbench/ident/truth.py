@@ -15,7 +15,11 @@ library effect hidden from the model if asked:
 ``upright_none``, ``upright_observer``
     balancing and sideways moves under the workbench's own controller and observer
     (:func:`workbench.sim.track`), without and with observer-based compensation; the
-    simulated rig carries joint-torque effects only.
+    simulated rig is the one declared plant (:mod:`workbench.model.plant`), so it
+    carries every library effect. Where the open-loop "clear" magnitude of
+    :data:`~workbench.ident.simulate.HIDDEN_MAGNITUDES` makes the controller lose the
+    pendulum (a velocity loop twice as slow), :data:`CLOSED_LOOP_MAGNITUDES` gives the
+    magnitudes of the closed-loop kinds.
 """
 
 from __future__ import annotations
@@ -30,6 +34,30 @@ from workbench.ident.simulate import HIDDEN_MAGNITUDES, multisine, prbs, synthet
 from workbench.sim import paper_trajectory, track
 
 KINDS = ("hanging", "freeswing", "upright_none", "upright_observer")
+
+#: (clear, subtle) magnitudes per closed-loop kind where they differ from
+#: :data:`~workbench.ident.simulate.HIDDEN_MAGNITUDES`: the balancing loop must survive
+#: them. Observer-based compensation tolerates far less actuator dynamics than the
+#: uncompensated loop (5 ms of dead time already loses the pendulum at 200 Hz).
+CLOSED_LOOP_MAGNITUDES: dict[str, dict[str, tuple[dict[str, float], dict[str, float]]]] = {
+    "upright_none": {
+        "actuator_lag": ({"r": 1.3}, {"r": 1.15}),
+        "actuator_second_order": ({"T2": 0.01}, {"T2": 0.004}),
+    },
+    "upright_observer": {
+        "input_delay": ({"d": 0.003}, {"d": 0.0015}),
+        "actuator_lag": ({"r": 1.15}, {"r": 1.07}),
+        "actuator_second_order": ({"T2": 0.004}, {"T2": 0.002}),
+    },
+}
+
+
+def magnitude_values(kind: str, hidden: str, magnitude: int) -> dict[str, float]:
+    """The hidden effect's parameter values in a run of ``kind`` (0 clear, 1 subtle)."""
+    own = CLOSED_LOOP_MAGNITUDES.get(kind, {})
+    if hidden in own:
+        return dict(own[hidden][magnitude])
+    return dict(HIDDEN_MAGNITUDES[hidden][magnitude])
 
 
 def sensors(rng, rates, min_s, max_s, max_samples) -> dict:
@@ -61,7 +89,7 @@ def truth_run(kind: str, seed: int, hidden: str | None = None, magnitude: int = 
     OptionError
         Unknown kind or magnitude.
     ParameterError
-        A hidden effect the kind's simulator cannot carry.
+        An unknown hidden effect.
     SolverError
         The closed-loop run diverged.
     """
@@ -69,10 +97,8 @@ def truth_run(kind: str, seed: int, hidden: str | None = None, magnitude: int = 
         raise OptionError(f"kind = {kind!r}; expected one of {KINDS}")
     if magnitude not in (0, 1):
         raise OptionError(f"magnitude = {magnitude!r}; expected 0 (clear) or 1 (subtle)")
-    if hidden is not None and kind.startswith("upright") and \
-            get_effect(hidden).entry != "joint_torque":
-        raise ParameterError(f"hidden = {hidden!r}: the simulated closed-loop rig carries "
-                             f"joint-torque effects only")
+    if hidden is not None:
+        get_effect(hidden)
     rng = np.random.default_rng(seed)
     s = sensors(rng, rates, min_s, max_s, max_samples)
     dt = 1.0 / s["rate_hz"]
@@ -85,7 +111,7 @@ def truth_run(kind: str, seed: int, hidden: str | None = None, magnitude: int = 
     truth = base.copy()
     model = base.copy()
     if hidden is not None:
-        truth.set_effect(hidden, HIDDEN_MAGNITUDES[hidden][magnitude])
+        truth.set_effect(hidden, magnitude_values(kind, hidden, magnitude))
         model = model.without_effect(hidden)
     if kind in ("hanging", "freeswing"):
         if kind == "hanging":
@@ -128,4 +154,4 @@ def truth_run(kind: str, seed: int, hidden: str | None = None, magnitude: int = 
 
 
 
-__all__ = ["KINDS", "sensors", "truth_run"]
+__all__ = ["CLOSED_LOOP_MAGNITUDES", "KINDS", "magnitude_values", "sensors", "truth_run"]
