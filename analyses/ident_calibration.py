@@ -9,12 +9,17 @@ sample rate from ``--rates``, ``--min-s``..``--max-s`` s, at most ``--max-sample
 samples).
 
 False discovery: on a run whose model is the truth (the default rig: viscous and dry
-joint friction), ``diagnose(auto=True)`` names anything as missing. Detection: one
+joint friction), ``diagnose(auto=True)`` names anything as missing or claims a misfit
+the library does not explain ("unexplained"). Detection: one
 effect of the library hidden from the model (clear and subtle magnitudes of
 ``HIDDEN_MAGNITUDES``, on the closed-loop kinds ``CLOSED_LOOP_MAGNITUDES`` where the
 balancing loop would not survive those; every effect the kind of run excites, see
 ``DETECT``), and the verdict's ``missing`` holds it (detected)
-or something else (a wrong finding). Rates with exact (Clopper-Pearson) 95 %
+or something else (a wrong finding). Outside the library: one effect of
+:data:`workbench.ident.outside.OUTSIDE` in the truth (on the kinds that excite it), and
+the verdict says that something is missing the library does not name ("unexplained
+said"; "other named" counts the runs where library effects were named beside it, always
+with how much of the misfit remains). Rates with exact (Clopper-Pearson) 95 %
 intervals from :func:`scipy.stats.binomtest`, and the one-sided 95 % bound that the
 targets are stated in (false discovery: upper bound at most 5 %; detection: rate at
 least 95 %, the lower bound shown).
@@ -33,6 +38,7 @@ from pathlib import Path
 
 from scipy import stats
 
+from workbench.ident.outside import OUTSIDE
 from workbench.ident.truth import KINDS
 
 # effects hidden in the detection runs, per kind: those the kind of run excites.
@@ -70,7 +76,8 @@ def one(job: dict) -> dict:
     try:
         meas, model, truth, s = truth_run(job["kind"], job["seed"], job["hidden"],
                                           job["magnitude"] or 0, rates=o["rates"], min_s=o["min_s"],
-                                          max_s=o["max_s"], max_samples=o["max_samples"])
+                                          max_s=o["max_s"], max_samples=o["max_samples"],
+                                          outside=job.get("outside"))
     except SolverError as exc:
         # the simulated rig lost the pendulum: there is no log to diagnose
         rec.update(status="no log", error=str(exc), missing=None)
@@ -82,6 +89,7 @@ def one(job: dict) -> dict:
         rec["samples"] = int(meas.n)
         d = diagnose(meas, model, auto=True, max_steps=job["opts"]["max_steps"])
         rec.update(missing=list(d.verdict["missing"]), horizon=d.horizon["kind"],
+                   unexplained=bool(d.verdict["unexplained"]),
                    reason=d.verdict["reason"], status="ok")
     except Exception as exc:  # noqa: BLE001 - a failed run is counted, never dropped
         rec.update(status="error", error=f"{type(exc).__name__}: {exc}", missing=None)
@@ -111,10 +119,12 @@ def cp_bound(k: int, n: int, upper: bool) -> float:
 def summarise(records: list[dict]) -> list[dict]:
     rows = []
     for kind in KINDS:
-        null = [r for r in records if r["kind"] == kind and r["hidden"] is None]
+        null = [r for r in records if r["kind"] == kind and r["hidden"] is None
+                and not r.get("outside")]
         ok = [r for r in null if r["status"] == "ok"]
         if null:
-            k = sum(bool(r["missing"]) for r in ok)
+            # a false discovery: a library effect named, or an unexplained misfit claimed
+            k = sum(bool(r["missing"]) or bool(r.get("unexplained")) for r in ok)
             lo, hi = cp_interval(k, len(ok))
             b = cp_bound(k, len(ok), upper=True)
             rows.append({"kind": kind, "truth": "model = truth", "runs": len(ok),
@@ -144,6 +154,22 @@ def summarise(records: list[dict]) -> list[dict]:
                              "other_named": wrong,
                              "samples": _range([r["samples"] for r in ok]),
                              "rates_hz": sorted({r["sensors"]["rate_hz"] for r in ok})})
+        for name, (_, _, kinds) in OUTSIDE.items():
+            rs = [r for r in records if r["kind"] == kind and r.get("outside") == name]
+            if kind not in kinds or not rs:
+                continue
+            ok = [r for r in rs if r["status"] == "ok"]
+            k = sum(bool(r.get("unexplained")) for r in ok)
+            lo, hi = cp_interval(k, len(ok))
+            rows.append({"kind": kind, "truth": f"{name} (outside the library)",
+                         "runs": len(ok), "errors": _errors(rs), "no_log": _no_log(rs),
+                         "rate": "unexplained said", "count": k,
+                         "value": k / len(ok) if ok else float("nan"), "ci_low": lo,
+                         "ci_high": hi, "bound": cp_bound(k, len(ok), upper=False),
+                         "target_met": bool(ok) and k / len(ok) >= DETECTION_TARGET,
+                         "other_named": sum(bool(r["missing"]) for r in ok),
+                         "samples": _range([r["samples"] for r in ok]),
+                         "rates_hz": sorted({r["sensors"]["rate_hz"] for r in ok})})
     return rows
 
 
@@ -172,7 +198,7 @@ def table(rows: list[dict]) -> str:
                     "bound %": (("<= " if r["rate"] == "false discovery" else ">= ")
                                 + f"{100 * r['bound']:.1f}") if r["runs"] else "-",
                     "target": (("met" if r["target_met"] else "missed")
-                               + (" (point)" if r["rate"] == "detection" else ""))
+                               + (" (point)" if r["rate"] != "false discovery" else ""))
                     if r["runs"] else "-",
                     "other named": str(r.get("other_named", "")),
                     "errors": str(r["errors"]),
@@ -226,6 +252,12 @@ def main(argv=None) -> int:
                          "seed": args.seed * 1_000_000 + ki * 100_000 + 1000 * (ei + 1)
                          + 100 * mag + i, "opts": opts}
                         for ei, eff in enumerate(effs) for mag in (0, 1)])
+        outs = [n for n, (_, _, kinds) in OUTSIDE.items() if kind in kinds]
+        for i in range(args.det_runs if not args.quick else 0):
+            det.append([{"kind": kind, "hidden": None, "magnitude": None, "outside": n,
+                         "seed": args.seed * 1_000_000 + ki * 100_000 + 50_000
+                         + 1000 * (oi + 1) + i, "opts": opts}
+                        for oi, n in enumerate(outs)])
     # round-robin order (kinds interleaved, detection rounds spread over the null
     # rounds), so a study cut short by --budget-min keeps every kind balanced
     jobs = []
@@ -289,9 +321,11 @@ def main(argv=None) -> int:
 
 
 def _progress(r, i, n):
-    what = "null" if r["hidden"] is None else f"{r['hidden']}[{r['magnitude']}]"
+    what = (f"outside {r['outside']}" if r.get("outside") else
+            "null" if r["hidden"] is None else f"{r['hidden']}[{r['magnitude']}]")
     print(f"[{i}/{n}] {r['kind']:16s} {what:26s} seed {r['seed']}: "
-          f"{r['status']} missing={r['missing']} ({r['time_s']:.0f} s)"
+          f"{r['status']} missing={r['missing']}"
+          + (" unexplained" if r.get("unexplained") else "") + f" ({r['time_s']:.0f} s)"
           + (f" {r.get('error', '')}" if r["status"] != "ok" else ""), flush=True)
 
 

@@ -27,6 +27,7 @@ def test_upright_closed_loop_truth_nothing_missing():
     assert d.horizon["kind"] == "prediction"
     assert "diverges" in d.horizon["reason"]
     assert d.verdict["missing"] == [] and not d.verdict["significant"], d.verdict["reason"]
+    assert not d.verdict["unexplained"], d.verdict["reason"]
     assert d.verdict["reason"].startswith("nothing significant is missing")
 
 
@@ -204,33 +205,38 @@ def test_real_free_swing_shared_record_verdict(shared_dir):
     assert first["converged"] and first["ci_excludes_null"]
 
 
-def test_effect_outside_the_library_named_with_what_remains():
-    import casadi as ca
+@pytest.mark.parametrize("kind, outside", [("freeswing", "joint_cogging"),
+                                           ("upright_none", "carriage_ripple")])
+def test_effect_outside_the_library_is_said_with_what_remains(kind, outside):
+    from workbench.model.effects import effect_names
 
-    from workbench.ident.simulate import multisine, synthetic_run
-    from workbench.model.effects import EffectParamSpec, effect_names, joint_torque_effect
-    from workbench.model.params import Parameters
+    meas, model, truth, s = truth_run(kind, 1, outside=outside, **SHORT)
+    assert outside in truth.effects and outside not in effect_names()
+    d = diagnose(meas, model, auto=True, max_steps=2)
+    v = d.verdict
+    assert v["unexplained"], v["reason"]
+    assert "something is missing that the library does not name" in v["reason"]
+    assert "nothing significant is missing" not in v["reason"]
+    assert "Where:" in v["reason"] and "outside the noise band" in v["reason"]
+    if v["missing"]:
+        # a library effect that explains part of the misfit is named with what remains
+        assert "% remains" in v["reason"]
+        assert 0.0 <= v["unexplained_detail"]["explained"] < 1.0
+    assert v["unexplained_detail"]["ratio"] > 1.5
 
-    name = "joint_cogging_test"
-    if name not in effect_names():
-        @joint_torque_effect(name, "cogging torque c sin(6 alpha)",
-                             [EffectParamSpec("c", 0.0, "N m", 0.0, 1.0, "amplitude")],
-                             null={"c": 0.0})
-        def cogging(alpha, alpha_dot, theta):
-            return theta["c"] * ca.sin(6 * alpha)
-    prm = Parameters.default()
-    truth = prm.copy()
-    truth.set_effect(name, {"c": 0.02})
-    t, u = multisine(5.0, 2e-3, seed=3)
-    meas = synthetic_run(truth, t, u, [np.pi - 0.3, 0, 0, 0], seed=3)
-    d = diagnose(meas, prm, auto=True, max_steps=1,
-                 candidates=["rod_inertia", "joint_quadratic_drag", "angle_offset"])
-    if d.verdict["missing"]:
-        # a library effect that explains part of the misfit is never named alone
-        assert d.verdict["unexplained"], d.verdict["reason"]
-        assert "explain only part of the misfit" in d.verdict["reason"]
-        assert "nothing significant is missing" not in d.verdict["reason"]
-    assert d.verdict["remaining"]["alpha"]["ratio_to_noise"] > 3
+
+def test_registered_context_removes_the_effect_again():
+    from workbench.errors import ParameterError as PE
+    from workbench.ident.outside import OUTSIDE
+    from workbench.model.effects import effect_names, registered
+
+    eff = OUTSIDE["joint_cogging"][0]
+    with registered(eff):
+        assert "joint_cogging" in effect_names()
+        with pytest.raises(PE, match="'joint_cogging' is already registered"):
+            with registered(eff):
+                pass
+    assert "joint_cogging" not in effect_names()
 
 
 @pytest.mark.parametrize("key, factor, twin", [("a", 1.15, None), ("T1", 1.4, "actuator_lag")])

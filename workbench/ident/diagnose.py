@@ -141,6 +141,64 @@ def _param_dict(fit: FitResult, prefix_effect: str | None, freed) -> dict:
 
 
 NOISE_RATIO = 1.1
+#: a final residual above this many times its noise level, and not white or correlated
+#: with the input, is a misfit the library does not explain
+UNEXPLAINED_RATIO = 1.5
+
+
+def unexplained_misfit(initial: ResidualAnalysis, final: ResidualAnalysis) -> dict:
+    """Whether the final residual is a misfit rather than noise, and where it is.
+
+    A channel's residual is a misfit when its RMS is above :data:`UNEXPLAINED_RATIO`
+    times the channel's noise level and it is not white (more than 5 % of the
+    autocorrelation lags outside the 99 % band) or correlated with the input.
+
+    Returns
+    -------
+    dict
+        ``unexplained`` (bool), ``channel`` (the worst channel), ``ratio`` (its RMS over
+        its noise), ``explained`` (fraction of the worst channel's misfit variance beyond
+        the noise that the final model removed compared with the initial one, in [0, 1]),
+        ``why`` and ``where`` (sentences: the tests that fail; the first time windows
+        outside the noise band and the variables the binned residual depends on).
+    """
+    summ = final.summary
+    ratio = {nm: sm["rms"] / max(sm["noise_std"], 1e-300) for nm, sm in summ.items()}
+    worst = max(ratio, key=ratio.get)
+    bad = {nm: ratio[nm] > UNEXPLAINED_RATIO and (not summ[nm]["white"]
+                                                 or bool(summ[nm].get("xcorr_significant")))
+           for nm in summ}
+    sm = summ[worst]
+    why = [f"RMS {ratio[worst]:.3g} x the noise",
+           f"{100 * sm['autocorr_outside_fraction']:.0f} % of the autocorrelation lags "
+           f"outside the 99 % band"]
+    if sm.get("xcorr_significant"):
+        why.append(f"correlated with the input (peak {sm['xcorr_peak']:.2f} at lag "
+                   f"{sm['xcorr_peak_lag_s'] * 1e3:.0f} ms)")
+    r0 = initial.summary.get(worst, sm)
+    ex0 = max((r0["rms"] / max(r0["noise_std"], 1e-300)) ** 2 - 1.0, 0.0)
+    exf = max(ratio[worst] ** 2 - 1.0, 0.0)
+    explained = float(np.clip(1.0 - exf / ex0, 0.0, 1.0)) if ex0 > 0 else 0.0
+    wins = final.windows.get(worst, [])[:3]
+    where = [f"{100 * sm['time_outside_noise_band_fraction']:.0f} % of the run outside "
+             f"the noise band"
+             + (" (first: " + ", ".join(f"{a:.2f}..{b:.2f} s" for a, b, *_ in wins) + ")"
+                if wins else "")]
+    dep = []
+    for var, per in final.binned.items():
+        b = per.get(worst) if isinstance(per, dict) else None
+        if not b or not b.get("mean"):
+            continue
+        off = np.mean([(lo > 0) or (hi < 0) for lo, hi in zip(b["lo"], b["hi"])])
+        if off >= 0.3:
+            dep.append((float(off), var))
+    if dep:
+        where.append("the binned residual depends on " + ", ".join(
+            f"{v} ({100 * f:.0f} % of bins off zero)" for f, v in sorted(dep, reverse=True)))
+    return {"unexplained": bool(any(bad.values())), "channel": worst,
+            "ratio": float(ratio[worst]), "explained": explained,
+            "why": ", ".join(why), "where": "; ".join(where),
+            "channels": {nm: bool(v) for nm, v in bad.items()}}
 
 
 def _current_value(params: Parameters, candidate: str) -> float:
@@ -461,30 +519,36 @@ def diagnose(meas: Measurement, params: Parameters, add=(), auto: bool = False, 
         tail = "after that " + tail
     parts.append(tail)
     # how much of the misfit is left after what was added (never name a library effect
-    # that only partly explains the misfit without saying so)
+    # that only partly explains the misfit without saying so), and whether what is left
+    # is noise (never call a residual that is not noise "nothing missing")
     remaining = {nm: {"rms": sm["rms"], "noise_std": sm["noise_std"],
                       "ratio_to_noise": sm["rms"] / max(sm["noise_std"], 1e-300)}
                  for nm, sm in ra_f.summary.items()}
-    if found_significant or forced_only:
-        worst = max(remaining, key=lambda k: remaining[k]["ratio_to_noise"])
+    left = unexplained_misfit(ra0, ra_f)
+    if found_significant or forced_only or left["unexplained"]:
+        worst = left["channel"]
         r = remaining[worst]["ratio_to_noise"]
         rem = f"what remains: the {worst} residual RMS is {r:.3g} times its noise level"
-        if r > 3:
+        if left["unexplained"]:
             parts = [q.replace("nothing significant is missing",
-                               "no further library effect is significant") for q in parts]
-            rem += ("; the added effects explain only part of the misfit: something may be "
-                    "missing that the library does not name (see where the residual leaves "
-                    "its noise band and its binned plots against the states and the input; "
-                    "a user-defined effect is added with @joint_torque_effect or an Effect "
-                    "subclass)")
+                               "no library effect is significant" if not found_significant
+                               else "no further library effect is significant")
+                     for q in parts]
+            what = (f"the added effects explain {100 * left['explained']:.0f} % of the "
+                    f"{worst} misfit beyond the noise, {100 * (1 - left['explained']):.0f} % "
+                    f"remains" if found_significant or forced_only else
+                    "no library effect explains it")
+            rem += (f" and it is not noise ({left['why']}): {what}; something is missing "
+                    f"that the library does not name. Where: {left['where']}. Add it as a "
+                    f"user-defined effect (@joint_torque_effect, or an Effect subclass for "
+                    f"the input path or the sensors) and run diagnose --add with it")
         parts.append(rem)
     reason = "; ".join(p for p in parts if p)
     verdict = {"missing": missing, "significant": significant, "reason": reason,
                "added": added, "proposed": proposed, "remaining": remaining,
                "findings": [{"name": e, "cannot_be_told_apart_from": together.get(e, [])}
                             for e in found_significant],
-               "unexplained": bool((found_significant or forced_only) and max(
-                   v["ratio_to_noise"] for v in remaining.values()) > 3),
+               "unexplained": left["unexplained"], "unexplained_detail": left,
                "rejected": [{"candidate": r["candidate"], "why_not": r["why_not"]}
                             for r in rejected] + ([{"candidate": tested["candidate"],
                                                     "why_not": tested["why_not"]}]

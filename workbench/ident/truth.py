@@ -27,7 +27,8 @@ from __future__ import annotations
 import numpy as np
 
 from workbench.errors import OptionError, ParameterError, SolverError
-from workbench.model.effects import get_effect
+from workbench.ident.outside import outside_effect
+from workbench.model.effects import get_effect, registered
 from workbench.model.params import Parameters
 from workbench.ident.measurements import from_arrays
 from workbench.ident.simulate import HIDDEN_MAGNITUDES, multisine, prbs, synthetic_run
@@ -72,8 +73,29 @@ def sensors(rng, rates, min_s, max_s, max_samples) -> dict:
 
 def truth_run(kind: str, seed: int, hidden: str | None = None, magnitude: int = 0,
               rates=(200.0, 500.0, 1000.0), min_s: float = 10.0, max_s: float = 30.0,
-              max_samples: int = 12000):
+              max_samples: int = 12000, outside: str | None = None):
     """One seeded run of ``kind`` (see the module docstring).
+
+    Parameters
+    ----------
+    kind : str
+        One of :data:`KINDS`.
+    seed : int
+        Seeds the sensors, the input and the noise.
+    hidden : str, optional
+        A library effect in the truth but not in the model.
+    magnitude : int
+        0 (clear) or 1 (subtle) magnitude of ``hidden`` (:func:`magnitude_values`).
+    rates : sequence of float
+        Sample rates drawn from [Hz].
+    min_s, max_s : float
+        Range of the run's duration [s].
+    max_samples : int
+        At most this many samples (the duration is cut to it).
+    outside : str, optional
+        An effect the library does not have (:data:`workbench.ident.outside.OUTSIDE`),
+        in the truth only; registered for the simulation and removed again, so the
+        returned ``truth`` names an effect the library no longer knows.
 
     Returns
     -------
@@ -99,6 +121,15 @@ def truth_run(kind: str, seed: int, hidden: str | None = None, magnitude: int = 
         raise OptionError(f"magnitude = {magnitude!r}; expected 0 (clear) or 1 (subtle)")
     if hidden is not None:
         get_effect(hidden)
+    if outside is not None:
+        eff, values, _ = outside_effect(outside)
+        with registered(eff):
+            return _truth_run(kind, seed, hidden, magnitude, rates, min_s, max_s,
+                              max_samples, (outside, values))
+    return _truth_run(kind, seed, hidden, magnitude, rates, min_s, max_s, max_samples, None)
+
+
+def _truth_run(kind, seed, hidden, magnitude, rates, min_s, max_s, max_samples, outside):
     rng = np.random.default_rng(seed)
     s = sensors(rng, rates, min_s, max_s, max_samples)
     dt = 1.0 / s["rate_hz"]
@@ -113,6 +144,8 @@ def truth_run(kind: str, seed: int, hidden: str | None = None, magnitude: int = 
     if hidden is not None:
         truth.set_effect(hidden, magnitude_values(kind, hidden, magnitude))
         model = model.without_effect(hidden)
+    if outside is not None:
+        truth.set_effect(*outside)
     if kind in ("hanging", "freeswing"):
         if kind == "hanging":
             u_kind = str(rng.choice(["multisine", "prbs"]))

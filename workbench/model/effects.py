@@ -16,6 +16,7 @@ simulated rig and the identification share.
 
 from __future__ import annotations
 
+from contextlib import contextmanager
 from dataclasses import dataclass
 from typing import ClassVar
 
@@ -461,6 +462,44 @@ def register_effect(effect: Effect) -> Effect:
     return effect
 
 
+def unregister_effect(name: str) -> Effect:
+    """Remove an effect from the library and return it.
+
+    Raises
+    ------
+    ParameterError
+        No such effect.
+    """
+    eff = get_effect(name)
+    del _REGISTRY[name]
+    return eff
+
+
+@contextmanager
+def registered(*effects: Effect):
+    """Context in which ``effects`` are registered; on exit they are removed again (a
+    truth simulator can carry an effect the library does not have, and the library's
+    candidates stay what they were).
+
+    Raises
+    ------
+    ParameterError
+        One of them is already registered.
+    """
+    for e in effects:
+        if e.name in _REGISTRY:
+            raise ParameterError(f"effect {e.name!r} is already registered")
+    done = []
+    try:
+        for e in effects:
+            register_effect(e)
+            done.append(e.name)
+        yield effects
+    finally:
+        for n in done:
+            _REGISTRY.pop(n, None)
+
+
 def get_effect(name: str) -> Effect:
     """The registered effect called ``name``.
 
@@ -491,4 +530,4 @@ __all__ = ["AccelerationLimit", "ActuatorLag", "ActuatorSecondOrder", "AngleOffs
            "ENTRIES", "Effect", "EffectParamSpec", "InputDelay", "JointCoulomb",
            "JointQuadraticDrag", "JointStribeck", "JointTorqueFunction", "JointViscous",
            "PositionOffset", "RodInertia", "VelocitySaturation", "effect_names", "get_effect",
-           "joint_torque_effect", "register_effect"]
+           "joint_torque_effect", "register_effect", "registered", "unregister_effect"]
