@@ -38,6 +38,7 @@ from workbench.report.typst_math import typst_math, typst_text as tt
 from workbench.model.effects import get_effect
 from workbench.robust import plot_delay_margins, robustness
 from workbench.sim.experiment import ablation_table
+from workbench.status import StageStatus, Verdict
 
 
 @dataclass
@@ -51,8 +52,9 @@ class Section:
         Typst markup.
     numbers : dict
         Numbers the section quotes (for the title page and the JSON).
-    status : str
-        ``"ok"``, ``"failed"`` (expected failure, reported) or ``"skipped"``.
+    status : StageStatus
+        ``OK`` or ``FAILED`` (expected failure, reported); a stage that does not apply
+        (robustness without a truth plant) has no section.
     figures : list of str
         File names of the figures it includes.
     """
@@ -60,7 +62,7 @@ class Section:
     title: str
     body: str
     numbers: dict[str, Any] = field(default_factory=dict)
-    status: str = "ok"
+    status: StageStatus = StageStatus.OK
     figures: list[str] = field(default_factory=list)
     seconds: float = 0.0
 
@@ -201,13 +203,13 @@ def stage_audit(ctx: Context) -> Section:
              e.checked, e.evidence, e.corrected] for e in res.ordered()]
     body = (f"Each printed formula was evaluated at {res.n_samples} random angles and parameter "
             f"sets (seed {res.seed}) and checked against the derivation, its purpose and its "
-            f"units. *{c['fails']}* items fail and *{c['holds']}* hold as printed; "
+            f"units. *{c[Verdict.FAILS]}* items fail and *{c[Verdict.HOLDS]}* hold as printed; "
             f"{c['holds_si_reading']} of the failures hold when sin(alpha) is read as si(alpha). "
             "Failures first.\n\n"
             + table(["eq.", "status", "checked", "evidence", "corrected form"], rows,
                     ["auto", "auto", "1fr", "2fr", "1.3fr"], "6.5pt"))
     return Section("Audit of the paper's equations", body,
-                   {"audit_fails": c["fails"], "audit_holds": c["holds"],
+                   {"audit_fails": c[Verdict.FAILS], "audit_holds": c[Verdict.HOLDS],
                     "audit_holds_si_reading": c["holds_si_reading"]})
 
 
@@ -237,7 +239,7 @@ def stage_verify(ctx: Context) -> Section:
             + fig(n2, caption="Controllability and observability conditioning"))
     worst = max(c.worst for c in res.checks if c.name in ("controller_poles", "observer_poles"))
     return Section("Pointwise verification", body,
-                   {"verify_failing_checks": sum(c.status == "fails" for c in res.checks),
+                   {"verify_failing_checks": sum(c.status == Verdict.FAILS for c in res.checks),
                     "pole_coefficient_error_max": worst}, figures=[n1, n2])
 
 
@@ -293,7 +295,7 @@ def stage_certificates(ctx: Context) -> Section:
                f"{tt(getattr(claim, 'statement', str(claim)))}\n")
     sec = Section("Stability certificates", "".join(out), numbers, figures=figs)
     if failed:
-        sec.status = "failed"
+        sec.status = StageStatus.FAILED
         sec.numbers["error"] = "no certificate for " + ", ".join(failed)
     return sec
 
@@ -346,7 +348,7 @@ def stage_simulation(ctx: Context) -> Section:
     sec = Section("Simulation: GP-based vs observer-based compensation", "".join(body),
                   numbers, figures=names)
     if red is None:
-        sec.status = "failed"
+        sec.status = StageStatus.FAILED
         sec.numbers["error"] = "; ".join(sm.get("warnings", [])[:2]) or "a tracking run failed"
     else:
         sec.numbers["reduction_percent"] = red
@@ -565,7 +567,7 @@ def _git_commit() -> str:
 
 def _title_page(ctx: Context, sections: list[Section], numbers: dict[str, Any]) -> str:
     prm = ctx.params
-    failed = [s for s in sections if s.status == "failed"]
+    failed = [s for s in sections if s.status == StageStatus.FAILED]
     verdict = []
     if "audit_fails" in numbers:
         verdict.append(f"The audit finds {numbers['audit_fails']} printed items that fail and "
@@ -662,7 +664,7 @@ def build_report(params: Parameters | None = None, out: str | Path = "reports/de
                 sec = fn(ctx)
             except WorkbenchError as exc:
                 sec = Section(name.capitalize(), f"*This stage failed:* {tt(str(exc))}\n",
-                              {"error": str(exc)}, status="failed")
+                              {"error": str(exc)}, status=StageStatus.FAILED)
             sec.seconds = time.perf_counter() - ts
             sections.append(sec)
         sections.append(stage_reproduction(ctx, argv_hint))

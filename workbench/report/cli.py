@@ -6,6 +6,7 @@ import sys
 import time
 
 from workbench.clitools import add_force_arg, add_params_arg, check_output_file, load, staged, write_json
+from workbench.status import StageStatus
 from pathlib import Path
 
 
@@ -48,7 +49,7 @@ def run(args) -> int:
         (f" --columns {args.columns}" if args.columns else "") + f" --seed {args.seed}"
     res = build_report(prm, out=args.out, data=args.data, seed=args.seed, progress=progress,
                        argv_hint=cmd, columns=args.columns)
-    failed = [s.title for s in res.sections if s.status == "failed"]
+    failed = [s.title for s in res.sections if s.status == StageStatus.FAILED]
     print(f"wrote {res.pdf} ({res.pages} pages, {res.runtime_s:.1f} s)")
     if failed:
         print(f"stages that failed (reported on the title page): {', '.join(failed)}")

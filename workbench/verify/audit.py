@@ -30,6 +30,7 @@ from workbench.model.params import PARAM_NAMES, Parameters
 from workbench.model.symbolic import (
     OBSERVER_STATES, observer_measurement_matrix, output, quasi_linear, rhs, si,
 )
+from workbench.status import Verdict
 from workbench.verify import printed as P
 
 REL_TOL = 1e-9
@@ -59,15 +60,15 @@ class AuditEntry:
         The formula as printed.
     checked : str
         What was checked.
-    status : str
-        ``"holds"`` or ``"fails"`` for the formula as printed.
+    status : Verdict
+        ``HOLDS`` or ``FAILS`` for the formula as printed.
     evidence : str
         Largest error, a counterexample, or the argument.
     max_abs_error : float or None
         Largest absolute deviation from the derivation (as printed), None where no
         number applies.
     max_rel_error : float or None
-    status_si_reading : str or None
+    status_si_reading : Verdict or None
         Verdict when the printed sin(alpha) is read as si(alpha); None where the
         formula has no sin(alpha).
     dimensionally_consistent : bool or None
@@ -78,11 +79,11 @@ class AuditEntry:
     id: str
     printed: str
     checked: str
-    status: str
+    status: Verdict
     evidence: str
     max_abs_error: float | None = None
     max_rel_error: float | None = None
-    status_si_reading: str | None = None
+    status_si_reading: Verdict | None = None
     dimensionally_consistent: bool | None = None
     corrected: str = ""
 
@@ -106,13 +107,13 @@ class AuditResult:
     base_params: dict[str, Any] = field(default_factory=dict)
 
     def ordered(self) -> list[AuditEntry]:
-        return sorted(self.entries, key=lambda e: (e.status != "fails", _id_key(e.id)))
+        return sorted(self.entries, key=lambda e: (e.status != Verdict.FAILS, _id_key(e.id)))
 
     def counts(self) -> dict[str, int]:
-        return {"holds": sum(e.status == "holds" for e in self.entries),
-                "fails": sum(e.status == "fails" for e in self.entries),
-                "holds_si_reading": sum(e.status_si_reading == "holds" for e in self.entries
-                                        if e.status == "fails")}
+        return {Verdict.HOLDS: sum(e.status == Verdict.HOLDS for e in self.entries),
+                Verdict.FAILS: sum(e.status == Verdict.FAILS for e in self.entries),
+                "holds_si_reading": sum(e.status_si_reading == Verdict.HOLDS
+                                        for e in self.entries if e.status == Verdict.FAILS)}
 
     def to_dict(self) -> dict[str, Any]:
         return {"equations": [asdict(e) for e in self.ordered()], "counts": self.counts(),
@@ -259,7 +260,7 @@ def audit(params: Parameters | None = None, n_samples: int = 400, seed: int = 20
             with np.errstate(all="ignore"):
                 res[r] = _compare(fn(ctx[r])[:, None], want[:, None])
         uses_sin = not np.allclose(fn(ctx["printed"]), fn(ctx["si"]), rtol=0, atol=0, equal_nan=True)
-        st = {r: "holds" if res[r][1] <= REL_TOL else "fails" for r in res}
+        st = {r: Verdict.of(res[r][1] <= REL_TOL) for r in res}
         ab, rel, i = res["printed"]
         ev = (f"as printed: max rel. error {rel:.3g} (at alpha = {alpha[i]:.4g} rad)")
         if uses_sin:
@@ -273,8 +274,8 @@ def audit(params: Parameters | None = None, n_samples: int = 400, seed: int = 20
         if dim is False:
             ev += "; dimensionally inconsistent"
         corrected = ""
-        if st["printed"] == "fails":
-            corrected = ("read sin(alpha) as si(alpha)" if uses_sin and st["si"] == "holds"
+        if st["printed"] == Verdict.FAILS:
+            corrected = ("read sin(alpha) as si(alpha)" if uses_sin and st["si"] == Verdict.HOLDS
                          else f"{eid.split('.')[-1]} = {_pretty(name, index)}")
         entries.append(AuditEntry(
             id=eid, printed=P.PRINTED_TEXT.get(eid, ""), checked=what, status=st["printed"],
@@ -334,7 +335,7 @@ def _check_40(fn) -> AuditEntry:
         id="40", printed=P.PRINTED_TEXT["40"],
         checked="size of Lambda in (z_i - z_j)^T Lambda^-1 (z_i - z_j) for n_z = 1 input and "
                 f"l = {n_train} training points",
-        status="holds" if ok else "fails",
+        status=Verdict.of(ok),
         evidence=(f"the print gives Lambda {size} x {size}, the inputs have n_z = {n_z}" + why
                   + ("" if ok else ": one length scale per input dimension is needed")),
         corrected="" if ok else "Lambda = diag(lambda_1, ..., lambda_{n_z})")
@@ -364,7 +365,7 @@ def _check_quasi_linear(alpha, prm, rng) -> AuditEntry:
         id="6", printed=P.PRINTED_TEXT["6"] + "; (8): " + P.PRINTED_TEXT["8"],
         checked="A(alpha) x + b u + e tau_R and c^T x reproduce (5) and (4) at random states "
                 "(alpha = 1e-4, -1e-6, 0.01, +-1.5 included)",
-        status="holds" if ok else "fails",
+        status=Verdict.of(ok),
         evidence=f"max relative deviation {err:.3g} over {n} random states", max_abs_error=float(
             max(np.abs(f_ql - f_nl).max(), np.abs(y_ql - y_nl).max())), max_rel_error=float(err))
 
@@ -382,11 +383,11 @@ def _check_12(fn, alpha, prm) -> AuditEntry:
     return AuditEntry(
         id="12", printed=P.PRINTED_TEXT["12"],
         checked="zero set of the derived det Q_S vs the printed condition",
-        status="holds" if out["printed"][0] else "fails",
+        status=Verdict.of(out["printed"][0]),
         evidence=(f"det Q_S(0) = {det[0]:.6g} != 0 while cos(0) sin(0) = 0: the printed condition "
                   "wrongly excludes alpha = 0" if not out["printed"][0] else "zero sets agree")
         + ("; with si for sin the zero sets agree (cos(alpha) si(alpha) != 0)" if out["si"][0] else ""),
-        status_si_reading="holds" if out["si"][0] else "fails",
+        status_si_reading=Verdict.of(out["si"][0]),
         corrected=f"det Q_S = {_pretty('det_Q_S', (0, 0))} != 0, i.e. cos(alpha) si(alpha) != 0"
                   if not out["printed"][0] else "")
 
@@ -432,13 +433,13 @@ def _check_poles_16(T, ctx, alpha, prm) -> AuditEntry:
         corrected = (corrected + "; " if corrected else "") + "read sin(alpha) as si(alpha)"
     return AuditEntry(
         id="16", printed="(16) as a set", checked="do the printed k_R1..k_R4 place all four poles "
-        "of A - b k^T at s_R (13)-(14)?", status="holds" if ok["printed"] else "fails",
+        "of A - b k^T at s_R (13)-(14)?", status=Verdict.of(ok["printed"]),
         evidence=(f"reading sin as si, at alpha = {alpha[j]:.4g}, s_R = {prm['s_R'][j]:.4g}: poles "
                   f"{np.array2string(np.sort_complex(poles), precision=3)}; max rel. coefficient "
                   f"error {np.max(res['si'][np.isfinite(res['si'])]):.3g}"
                   + (f"; differing from the derivation: "
                      f"{', '.join(f'k_R{i + 1}' for i in wrong)}" if wrong else "")),
-        status_si_reading="holds" if ok["si"] else "fails",
+        status_si_reading=Verdict.of(ok["si"]),
         max_rel_error=_finite(float(np.max(res["si"]))),
         corrected="" if ok["printed"] else corrected)
 
@@ -452,7 +453,7 @@ def _check_18(base: Parameters) -> AuditEntry:
     return AuditEntry(
         id="18", printed=P.PRINTED_TEXT["18"],
         checked="largest eigenvalue of A_R + A_R^T over |alpha| < pi/2 (default parameters)",
-        status="holds" if ok else "fails",
+        status=Verdict.of(ok),
         evidence=f"max eigenvalue {lam.max():.4g} at alpha = {al[i]:.4g} rad; at alpha = 0: "
                  f"{lam[np.argmin(np.abs(al))]:.4g}" + ("" if ok else
                  ": P = I is no Lyapunov matrix for this closed loop"),
@@ -474,10 +475,10 @@ def _check_19(fn, ctx, alpha, prm) -> AuditEntry:
     ok = {r: res[r] < 1e-12 * max(1.0, np.abs(y).max()) for r in res}
     return AuditEntry(
         id="19", printed=P.PRINTED_TEXT["19"], checked="c^T(alpha) x reproduces y = x - a sin(alpha) (4)",
-        status="holds" if ok["printed"] else "fails",
+        status=Verdict.of(ok["printed"]),
         evidence=f"as printed: max |c^T x - y| = {res['printed']:.3g} m (it gives x - a alpha "
                  f"sin(alpha)); reading sin as si: {res['si']:.3g} m",
-        max_abs_error=res["printed"], status_si_reading="holds" if ok["si"] else "fails",
+        max_abs_error=res["printed"], status_si_reading=Verdict.of(ok["si"]),
         corrected="" if ok["printed"] else "c^T = [-a si(alpha), 0, 1, 0], as in (8)")
 
 
@@ -497,7 +498,7 @@ def _check_20(alpha, prm) -> AuditEntry:
     return AuditEntry(
         id="20", printed=P.PRINTED_TEXT["20"],
         checked="degree of the numerator of c^T (sI - A + b k^T)^-1 b; denominator (s - s_R)^4",
-        status="holds" if ok else "fails", evidence=ev, max_abs_error=None)
+        status=Verdict.of(ok), evidence=ev, max_abs_error=None)
 
 
 def _check_25(C: np.ndarray, labels: tuple[str, str]) -> AuditEntry:
@@ -510,7 +511,7 @@ def _check_25(C: np.ndarray, labels: tuple[str, str]) -> AuditEntry:
     return AuditEntry(
         id="25", printed=P.PRINTED_TEXT["25"],
         checked="C x_o against the measurement vector as labelled",
-        status="holds" if ok else "fails",
+        status=Verdict.of(ok),
         evidence=f"C picks [{', '.join(picked)}] from x_o, the label says [{', '.join(labels)}]",
         corrected="" if ok else f"y = [{', '.join(picked)}]^T with the printed C (the workbench's "
                                 "order), or swap C's rows")
@@ -538,13 +539,13 @@ def _check_26(fn, ctx, alpha, prm) -> AuditEntry:
         id="26", printed=P.PRINTED_TEXT["26"],
         checked="A_O(2,1) in the quasi-linear sense, and which measurement error each column of "
                 "H_O multiplies",
-        status="holds" if res["printed"] else "fails",
+        status=Verdict.of(res["printed"]),
         evidence=f"(a) max |A_O(2,1) alpha - (g/a) sin(alpha)| = {dev['printed']:.3g} rad/s^2 as "
                  f"printed, {dev['si']:.3g} with si; (b) with the error order "
                  f"[{', '.join(n + ' - ' + n + '_hat' for n in P.P26_ERROR_ORDER)}] the derived gains "
                  f"give observer eigenvalues {np.array2string(np.sort_complex(eig[j]), precision=3)} "
                  f"at alpha = {alpha[j]:.4g} (max relative distance to s_O {pole_dev:.2g})",
-        max_abs_error=dev["printed"], status_si_reading="holds" if res["si"] else "fails",
+        max_abs_error=dev["printed"], status_si_reading=Verdict.of(res["si"]),
         corrected="" if res["printed"] else
         ("A_O(2,1) = (g/a) si(alpha); " if dev["printed"] > dev["si"] else "")
         + ("" if order_ok else "H_O multiplies [alpha - alpha_hat, x - x_hat]^T"))
@@ -571,13 +572,13 @@ def _check_28(T, ctx, alpha, prm) -> AuditEntry:
     return AuditEntry(
         id="28", printed=P.PRINTED_TEXT["28"],
         checked="eigenvalues of A_O - H_O C with the printed gains (29), angle error in column 1",
-        status="holds" if ok["printed"] else "fails",
+        status=Verdict.of(ok["printed"]),
         evidence=f"largest real part {max_re['printed']:.4g} 1/s as printed, {max_re['si']:.4g} "
                  f"with si; reading sin as si the eigenvalues lie {where} (max relative distance "
                  f"to s_O {d_plus:.2g}, to -s_O {d_minus:.2g}, round-off of a multiple root "
                  "included)" + ("; the observer as printed is unstable" if max_re["printed"] > 0
                                 else ""),
-        status_si_reading="holds" if ok["si"] else "fails", max_abs_error=None,
+        status_si_reading=Verdict.of(ok["si"]), max_abs_error=None,
         corrected="" if ok["printed"] else corrected)
 
 
@@ -599,10 +600,10 @@ def _check_30(fn, ctx, alpha, prm) -> AuditEntry:
     return AuditEntry(
         id="30", printed=P.PRINTED_TEXT["30"],
         checked="printed A_O,cl vs the derived A_O - H_O C; which entries depend on alpha",
-        status="fails" if rel > REL_TOL else "holds",
+        status=Verdict.of(not rel > REL_TOL),
         evidence=f"max rel. deviation {rel:.3g}" + (f" in the entries {listed}" if bad else "")
                  + f"; the claim that only the (2,4) entry depends on alpha "
-                 f"{'holds' if only24 else 'fails'}", max_abs_error=_finite(ab),
+                 f"{Verdict.of(only24)}", max_abs_error=_finite(ab),
         max_rel_error=_finite(rel),
         corrected="; ".join(f"({r + 1},{c + 1}) = {_pretty('A_Ocl', (r, c))}" for r, c in bad))
 
@@ -630,7 +631,7 @@ def _check_energy(T, prm, rng) -> list[AuditEntry]:
     out.append(AuditEntry(
         id="42", printed=P.PRINTED_TEXT["42"],
         checked="energy of the pendulum subsystem; conserved when v = 0 and tau_R = 0",
-        status="holds" if ok42 and free < 1e-9 else "fails",
+        status=Verdict.of(ok42 and free < 1e-9),
         evidence=f"max |E_printed - E| = {e42:.3g} J; max |dE/dt| for v = 0, tau_R = 0: {free:.3g} W",
         max_abs_error=float(e42), dimensionally_consistent=dim))
     # (43)
@@ -643,7 +644,7 @@ def _check_energy(T, prm, rng) -> list[AuditEntry]:
     out.append(AuditEntry(
         id="43", printed=P.PRINTED_TEXT["43"],
         checked="dE/dt along (5) with x'' = v (derived by differentiating (42), tau_R = 0)",
-        status="holds" if ok43 else "fails",
+        status=Verdict.of(ok43),
         evidence=f"max |printed - derived| = {err.max():.3g} W; median printed/derived = "
                  f"{ratio:.4g} (g = {np.median(prm['g']):.4g} m/s^2)"
                  + ("; dimensionally inconsistent" if dim43 is False else ""),
@@ -658,7 +659,7 @@ def _check_energy(T, prm, rng) -> list[AuditEntry]:
     out.append(AuditEntry(
         id="44", printed=P.PRINTED_TEXT["44"],
         checked="does the printed law make the energy error non-increasing: E_tilde dE/dt <= 0?",
-        status="holds" if ok44 else "fails",
+        status=Verdict.of(ok44),
         evidence=(f"counterexample alpha = {al[j]:.4g} rad, alpha_dot = {st['alpha_dot'][j]:.4g} "
                   f"rad/s: E_tilde = {E_tilde[j]:.4g} J, E_tilde dE/dt = {prod[j]:.4g} > 0. With the "
                   "square, v has the sign of -E_tilde whatever the sign of cos(alpha) alpha_dot, so "
@@ -676,7 +677,7 @@ def _check_energy(T, prm, rng) -> list[AuditEntry]:
     dim45 = _dimension_ok(T["45"], "45", al[:50], {k: v[:50] for k, v in prm.items()}, "si")
     out.append(AuditEntry(
         id="45", printed=P.PRINTED_TEXT["45"], checked="u = T1 v + x_dot makes x'' = v in (3)",
-        status="holds" if ok45 else "fails",
+        status=Verdict.of(ok45),
         evidence=f"max |x'' - v| = {e45:.3g} m/s^2", max_abs_error=float(e45),
         dimensionally_consistent=dim45))
     return out

@@ -9,6 +9,7 @@ from workbench.clitools import (
 )
 from workbench.errors import OptionError
 from workbench.files import save_figure
+from workbench.status import Verdict
 
 #: Largest --points / --samples accepted (memory and time grow linearly).
 MAX_POINTS = 1_000_000
@@ -78,7 +79,7 @@ def run_verify(args) -> int:
                                                         dpi=150, close=ext == ".pdf")))
         for f in written:
             print(f"wrote {f}")
-    return 0 if all(c.status != "fails" for c in res.checks) else 1
+    return 0 if all(c.status != Verdict.FAILS for c in res.checks) else 1
 
 
 def run_audit(args) -> int:
@@ -96,7 +97,7 @@ def run_audit(args) -> int:
              "checked": e.checked, "evidence": e.evidence, "corrected form": e.corrected}
             for e in res.ordered()]
     c = res.counts()
-    print(f"Audit of the printed equations: {c['fails']} fail, {c['holds']} hold as printed; "
+    print(f"Audit of the printed equations: {c[Verdict.FAILS]} fail, {c[Verdict.HOLDS]} hold as printed; "
           f"{c['holds_si_reading']} of the failures hold when sin(alpha) is read as si(alpha). "
           f"{res.n_samples} random samples, seed {res.seed}.")
     print(format_table(rows, ["eq.", "status", "si reading", "dim.", "checked", "evidence",

@@ -35,6 +35,7 @@ from workbench.design import ALPHA_LIMIT, evaluate, gains
 from workbench.errors import OptionError
 from workbench.model.params import Parameters
 from workbench.model.symbolic import observer_measurement_matrix, quasi_linear
+from workbench.status import Verdict
 
 EPS = np.finfo(float).eps
 
@@ -97,9 +98,9 @@ class CheckSummary:
     name : str
     what : str
         What was checked.
-    status : str
-        ``"holds"`` (within tolerance everywhere), ``"degrades"`` (fails near the
-        ends only, where the cause is stated) or ``"fails"``.
+    status : Verdict
+        ``HOLDS`` (within tolerance everywhere), ``DEGRADES`` (fails near the
+        ends only, where the cause is stated) or ``FAILS``.
     worst : float
         Worst value of the check's measure; ``worst_alpha`` where [rad].
     tolerance : float
@@ -111,7 +112,7 @@ class CheckSummary:
 
     name: str
     what: str
-    status: str
+    status: Verdict
     worst: float
     worst_alpha: float
     tolerance: float
@@ -172,11 +173,11 @@ def _summary(name, what, alpha, measure, tol, why, extra=None) -> CheckSummary:
     bad = ~(measure <= tol)  # NaN counts as bad
     i = int(np.nanargmax(np.where(np.isfinite(measure), measure, np.inf)))
     if not bad.any():
-        status, start = "holds", None
+        status, start = Verdict.HOLDS, None
     else:
         start = float(np.min(np.abs(alpha[bad])))
         # exceeding the tolerance only close to the ends, where cos(alpha) -> 0
-        status = "degrades" if start > 1.0 else "fails"
+        status = Verdict.DEGRADES if start > 1.0 else Verdict.FAILS
     return CheckSummary(name=name, what=what, status=status, worst=float(measure[i]),
                         worst_alpha=float(alpha[i]), tolerance=tol, degraded_from=start,
                         why=why if bad.any() else "", extra=extra or {})
