@@ -28,7 +28,7 @@ def _cells(eng) -> str:
 
 
 def run(families, naive: bool, decay_alpha: float, kappa: float) -> tuple[float, dict]:
-    from workbench.certify.certificate import Engine
+    from workbench.certify.engine import Engine
 
     out = {}
     t0 = time.perf_counter()
@@ -55,7 +55,7 @@ def main() -> None:
     args = ap.parse_args()
 
     t0 = time.perf_counter()
-    from workbench.certify.certificate import DEFAULT_KAPPA
+    from workbench.certify.family import DEFAULT_KAPPA
     from workbench.certify.family import system_family
     from workbench.model.params import Parameters
 

@@ -15,7 +15,7 @@ from workbench.certify import (
     certify, check_certificate, make_family, paper_claim_check, plot_certificate, plot_lyapunov,
     system_family, verify_lyapunov,
 )
-from workbench.certify.certificate import Engine
+from workbench.certify.engine import Engine
 from workbench.certify.check import canonical_digest
 from workbench.certify.family import (
     chord_error_bounds, curvature_class, monotonicity, theta_box, theta_second_derivative,

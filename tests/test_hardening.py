@@ -94,7 +94,7 @@ def test_not_vouched_fields_do_not_change_the_verdict(cert_dict):
 
 
 def test_stored_dual_certificate_is_checked(cert_dict):
-    from workbench.certify.certificate import Engine
+    from workbench.certify.engine import Engine
     from workbench.certify.family import system_family
 
     eng = Engine(system_family("observer", Parameters.default()), method="polytope")
@@ -103,7 +103,7 @@ def test_stored_dual_certificate_is_checked(cert_dict):
     d = copy.deepcopy(cert_dict)
     d["limit"]["gamma_nonexistence"] = 40.0
     d["limit"]["gamma_nonexistence_proof"] = proof
-    from workbench.certify.check import certified_statement
+    from workbench.certify.text import certified_statement
 
     d["statement"] = certified_statement("observer", "A_Ocl", d["alpha_max"], d["gamma"],
                                          d["margin"], d["P"], d["limit"])

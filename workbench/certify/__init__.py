@@ -15,17 +15,20 @@ Python API
 each returns a figure).
 
 Modules: :mod:`~workbench.certify.family` (affine families and the proofs between grid
-points), :mod:`~workbench.certify.lmi` (the SDPs), :mod:`~workbench.certify.check`
-(solver-free checks), :mod:`~workbench.certify.certificate` (search, bisection,
-certificates), :mod:`~workbench.certify.plots`, :mod:`~workbench.certify.cli`.
+points), :mod:`~workbench.certify.text` (the words of certificates and statements),
+:mod:`~workbench.certify.check` (solver-free checks), :mod:`~workbench.certify.lmi` (the
+SDPs), :mod:`~workbench.certify.engine` (solve, check and bisect),
+:mod:`~workbench.certify.results` (the result dataclasses),
+:mod:`~workbench.certify.certificate` (the entry points), :mod:`~workbench.certify.plots`,
+:mod:`~workbench.certify.cli`. Statuses are the :class:`~workbench.status.CertificateStatus`
+and :class:`~workbench.status.LimitedBy` enums.
 """
 
-from workbench.certify.certificate import (
-    Certificate, PaperClaim, RangeMap, certify, check_alpha_max, paper_claim_check, range_map,
-)
+from workbench.certify.certificate import certify, check_alpha_max, paper_claim_check, range_map
 from workbench.certify.check import CheckResult, check_certificate, verify_lyapunov
 from workbench.certify.family import SYSTEMS, make_family, system_family
 from workbench.certify.plots import plot_certificate, plot_lyapunov, plot_range_map
+from workbench.certify.results import Certificate, PaperClaim, RangeMap
 
 
 __all__ = ["Certificate", "CheckResult", "PaperClaim", "RangeMap", "SYSTEMS", "certify",

@@ -36,8 +36,10 @@ from workbench.certify.family import (
     SYSTEMS, TOL_REL, AffineFamily, box_corners, chord_error_bounds, scale_matrices, system_family,
     theta_box,
 )
+from workbench.certify.text import METHOD_TEXT, SYMMETRY_TEXT, certified_statement
 from workbench.errors import WorkbenchError
 from workbench.model.params import Parameters
+from workbench.status import CertificateStatus, LimitedBy
 
 #: Value of the ``"format"`` key of a certificate file.
 CERTIFICATE_FORMAT = "workbench-stability-certificate/1"
@@ -82,29 +84,6 @@ class LyapunovCheck:
     worst_alpha: float
     cell_bounds: np.ndarray
     cond_P: float
-
-
-#: Default bound on cond(P) in the scaled coordinates (normalisation of the SDP). Near the
-#: largest decay rate P becomes ill-conditioned; beyond 1e4 Clarabel reports numerical
-#: errors for the observer (benchmarks/bench_certify.py, --kappa), so 1e4 keeps the
-#: bisections reproducible.
-DEFAULT_KAPPA = 1e4
-
-METHOD_TEXT = {
-    "polytope": (
-        "polytopic embedding: A(alpha) = A0 + sum_k theta_k(alpha) A_k exactly with "
-        "theta_k = si^i cos^j; on each cell of [0, alpha_max] theta lies in a box bounded "
-        "rigorously (monotone monomials take their end values, rounded outwards); the LMI "
-        "is affine in theta, so holding at the box corners it holds on the box, hence for "
-        "every alpha of the cell; A is even in alpha"),
-    "grid-chord": (
-        "dense grid plus proven variation bound: on each cell [l, u] A(alpha) = "
-        "(1-s) A(l) + s A(u) - sum_k e_k A_k with chord errors |e_k| <= h^2/8 "
-        "max|theta_k''| of known sign (the monomials are convex or concave with monotone "
-        "|theta_k''|), so lambda_max(M(alpha)) <= max(lambda_max M(l), lambda_max M(u)) + "
-        "sum_k ebar_k tau_k with tau_k = max(0, lambda_max(-(W_k^T P + P W_k))); A is "
-        "even in alpha"),
-}
 
 
 def _check(checks: list, reasons: list, name: str, passed: bool, detail: str) -> bool:
@@ -317,10 +296,10 @@ METHOD_KEYS = ("name", "description", "cells", "grid", "scaling", "monomials", "
 LIMIT_KEYS = ("limited_by", "bisection_bracket", "tolerance", "kappa", "alpha_nonexistence",
               "alpha_nonexistence_proof", "gamma_nonexistence", "gamma_nonexistence_proof",
               "frozen_alpha_bound")
-LIMITED_BY = ("lmi", "kappa", "domain", "conditioning")
+#: The values of ``limit.limited_by``.
+LIMITED_BY = tuple(v.value for v in LimitedBy)
 #: Solver statuses under which a certified P may have been returned.
 SOLVER_OK = ("optimal", "optimal_inaccurate")
-SYMMETRY_TEXT = "A(-alpha) = A(alpha): A depends on alpha through si and cos only"
 #: What VALID does not vouch for: a record of how the certificate was found. The checker
 #: type-checks these fields and prints them as unverified.
 NOT_VOUCHED = (
@@ -335,43 +314,6 @@ NOT_VOUCHED = (
 
 def _rel_close(a: Any, b: float, rtol: float) -> bool:
     return _is_number(a) and abs(float(a) - b) <= rtol * max(abs(b), 1e-300)
-
-
-def certified_statement(system: str, matrix: str, alpha_max: float, gamma: float, margin: float,
-                        P, limit: Mapping[str, Any]) -> str:
-    """The claim of a certified range in words, built only from the certificate's values.
-
-    Used by :func:`workbench.certify.certify` to write the statement and by
-    :func:`check_certificate` to re-derive it, so a file whose words say more than its
-    numbers is rejected.
-    """
-    a = alpha_max
-    rng = f"|alpha| <= {a:.4f} rad ({math.degrees(a):.2f} deg)"
-    lam = np.linalg.eigvalsh(np.asarray(P, dtype=float))
-    rate = gamma + margin
-    s = (f"V = x^T P x is a common quadratic Lyapunov function of the {system} "
-         f"{matrix}(alpha) for {rng}: A^T P + P A <= -2 (gamma + margin) P = "
-         f"-2 x {rate:.4g} P for every alpha in the range, so the {system} "
-         f"is exponentially stable for arbitrary (also fast) variation of alpha inside it, "
-         f"||x(t)|| <= {math.sqrt(lam[-1] / lam[0]):.4g} exp(-{rate:.4g} t) "
-         f"||x(0)||.")
-    if limit.get("alpha_nonexistence"):
-        s += (f" No common quadratic Lyapunov function exists for |alpha| <= "
-              f"{limit['alpha_nonexistence']:.4f} rad (dual certificate).")
-    elif limit.get("limited_by") == "domain":
-        s += " The range is limited by the design domain |alpha| < pi/2, not by the LMI."
-    kap = f"{limit.get('kappa', DEFAULT_KAPPA):.3g}"
-    if limit.get("limited_by") == "kappa" and "frozen_alpha_bound" in limit:
-        s += (f" This is the largest decay rate with cond(D P D) <= kappa = {kap}; larger "
-              f"rates (up to the frozen-alpha bound {limit['frozen_alpha_bound']:.4g} 1/s) "
-              f"would need a worse-conditioned P.")
-    elif limit.get("limited_by") == "kappa":
-        s += (f" The range is limited by the bound cond(D P D) <= kappa = {kap}: a "
-              f"worse-conditioned P may certify a little more.")
-    if limit.get("gamma_nonexistence"):
-        s += (f" No common P gives a decay rate above {limit['gamma_nonexistence']:.4g} 1/s "
-              f"on this range (dual certificate).")
-    return s
 
 
 def frozen_alpha_bound(family: AffineFamily, alpha_max: float) -> float:
@@ -594,8 +536,8 @@ def _check_certificate(source, params=None) -> CheckResult:
             v = method.get(key)
             if not (isinstance(v, list) and v and all(_is_number(x) for x in v)):
                 fatal.append(f"method.{key} must be a non-empty list of numbers, got {v!r}")
-    if cert.get("status") != "certified":
-        reasons.append(f"status is {cert.get('status')!r}, not 'certified'")
+    if cert.get("status") != CertificateStatus.CERTIFIED:
+        reasons.append(f"status is {cert.get('status')!r}, not {CertificateStatus.CERTIFIED.value!r}")
     solver = cert.get("solver")
     if not isinstance(solver, dict) or not isinstance(solver.get("status"), str):
         reasons.append(f"solver must be an object with a status, got {solver!r}")
@@ -787,6 +729,6 @@ def _check_fields(cert, fam, Pa, a_max, gamma, method, lyap, reasons, verified) 
                             "(range, decay rate, overshoot bound sqrt(cond P), dual limits)")
 
 
-__all__ = ["CERTIFICATE_FORMAT", "CheckResult", "certified_statement", "LyapunovCheck", "NonexistenceCheck",
+__all__ = ["CERTIFICATE_FORMAT", "CheckResult", "LyapunovCheck", "NonexistenceCheck",
            "REQUIRED_KEYS", "canonical_digest", "check_certificate", "verify_lyapunov",
            "verify_nonexistence"]

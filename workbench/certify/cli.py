@@ -73,7 +73,8 @@ def _unique(out: Path, stem: str, suffix: str) -> Path:
 
 
 def run_certify(args) -> int:
-    from workbench.certify.certificate import DEFAULT_KAPPA, certify, paper_claim_check
+    from workbench.certify.certificate import certify, paper_claim_check
+    from workbench.certify.family import DEFAULT_KAPPA
     from workbench.certify.plots import plot_certificate
 
     if args.json:

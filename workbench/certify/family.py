@@ -461,6 +461,13 @@ def resolve_method(family: AffineFamily, method: str) -> str:
     return "grid-chord"
 
 
+#: Default bound on cond(P) in the scaled coordinates (normalisation of the SDP). Near the
+#: largest decay rate P becomes ill-conditioned; beyond 1e4 Clarabel reports numerical
+#: errors for the observer (benchmarks/bench_certify.py, --kappa), so 1e4 keeps the
+#: bisections reproducible.
+DEFAULT_KAPPA = 1e4
+
+
 def default_cells(family: AffineFamily, method: str) -> int:
     """64 grid cells for grid-chord; one cell for an exact one-monomial polytope."""
     if method == "polytope":
@@ -487,7 +494,7 @@ def discretise(family: AffineFamily, alpha_max: float, method: str, cells: int) 
     return Discretisation(method, edges, V, R, W)
 
 
-__all__ = ["AffineFamily", "Discretisation", "METHODS", "SYSTEMS", "TOL_REL",
+__all__ = ["AffineFamily", "DEFAULT_KAPPA", "Discretisation", "METHODS", "SYSTEMS", "TOL_REL",
            "box_corners", "chord_error_bounds", "curvature_class", "default_cells", "discretise",
            "make_family", "monotonicity", "power_of_two_scaling", "resolve_method",
            "scale_matrices", "system_family", "theta_box", "theta_second_derivative",

@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from workbench.certify.certificate import Engine
+from workbench.certify.engine import Engine
 from workbench.certify.family import AffineFamily, system_family
 from workbench.errors import DomainError
 from workbench.robust.linear import frozen_matrices
