@@ -15,7 +15,7 @@ from workbench.certify import (
     certify, check_certificate, make_family, paper_claim_check, plot_certificate, plot_lyapunov,
     system_family, verify_lyapunov,
 )
-from workbench.certify.engine import Engine
+from workbench.certify.engine import Bracket, Engine, bisect
 from workbench.certify.check import canonical_digest
 from workbench.certify.family import (
     chord_error_bounds, curvature_class, monotonicity, theta_box, theta_second_derivative,
@@ -24,6 +24,7 @@ from workbench.certify.family import (
 from workbench.files import save_figure
 from workbench.cli import main
 from workbench.errors import DomainError, InputTypeError, OptionError
+from workbench.status import CertificateStatus, LimitedBy
 
 CONTROLLER_MONOMIALS = [(-1, -1), (-1, 0), (-1, 1), (0, -1), (1, -1)]
 ALL_MONOMIALS = CONTROLLER_MONOMIALS + [(0, 1)]
@@ -149,6 +150,7 @@ def test_maximal_range_of_a_family_with_known_answer(method):
     fam = _known_range_family()
     best, _last, limit = Engine(fam, method=method, cells=16).maximal_range(0.0)
     assert math.pi / 3 - 5e-3 <= best.alpha_max < math.pi / 3
+    assert best.status is CertificateStatus.CERTIFIED and type(limit["limited_by"]) is LimitedBy
     assert best.check.ok
     # The dual certificate excludes every P >= 0, P != 0 with A^T P + P A <= 0. Up to
     # theta = 2.5 the singular P = t t^T (t^T the second row of T^-1) satisfies that, so
@@ -157,6 +159,23 @@ def test_maximal_range_of_a_family_with_known_answer(method):
     # with a decay rate 0.5 the range is arccos(1 / 1.5)
     best, _last, _limit = Engine(fam, method=method, cells=16).maximal_range(0.5, prove_limit=False)
     assert math.acos(1 / 1.5) - 5e-3 <= best.alpha_max < math.acos(1 / 1.5)
+
+
+def test_bisect_brackets_a_threshold_and_keeps_the_results_at_its_ends():
+    calls = []
+
+    def probe(x):
+        calls.append(x)
+        return x * x <= 2.0
+
+    b = bisect(probe, 0.0, 2.0, 1e-9)
+    assert b.lo <= math.sqrt(2.0) < b.hi and b.hi - b.lo <= 1e-9
+    assert b.at_lo is True and b.at_hi is False
+    assert len(calls) == 31                      # 2 / 2^31 <= 1e-9 < 2 / 2^30
+    # an end never probed has no result; accept judges the probe's result
+    b = bisect(lambda x: x, 0.0, 1.0, 0.3, accept=lambda r: r > 2.0)
+    assert b == Bracket(0.0, 0.25, None, 0.25)
+    assert bisect(probe, 1.0, 1.5, 1.0) == Bracket(1.0, 1.5)
 
 
 def test_decay_rate_of_a_family_with_known_answer():
@@ -182,6 +201,15 @@ def test_controller_certificate_verifies_independently(controller_cert, tmp_path
     assert data["solver"]["name"] == "CLARABEL"
     with pytest.raises(OptionError, match="exists"):
         c.write(path)
+
+
+def test_statuses_are_typed_and_written_as_their_words(observer_cert, tmp_path):
+    c = observer_cert
+    assert c.status is CertificateStatus.CERTIFIED
+    assert {type(h["status"]) for h in c.history} == {CertificateStatus}
+    text = c.write(tmp_path / "o.json").read_text()
+    assert '"status": "certified"' in text
+    assert check_certificate(json.loads(text)).certificate["status"] == CertificateStatus.CERTIFIED
 
 
 def test_observer_certificate_and_its_pdf(observer_cert, tmp_path):

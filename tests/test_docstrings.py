@@ -23,14 +23,12 @@ STRICT = ("workbench.files", "workbench.plotting", "workbench.report.notebooks",
           "workbench.sim.plots", "workbench.ident.plots", "workbench.certify.plots",
           "workbench.verify.plots", "workbench.parallel", "workbench.model.plant",
           "workbench.robust.augmented", "workbench.robust.cli", "workbench.robust.linear",
-          "workbench.robust.montecarlo", "workbench.robust.plots", "workbench.robust.robustness")
+          "workbench.robust.montecarlo", "workbench.robust.plots", "workbench.robust.robustness",
+          "workbench.status", "workbench.certify.certificate", "workbench.certify.engine",
+          "workbench.certify.results", "workbench.certify.text", "workbench.certify.check")
 
 # Parameters sections that do not match their signature yet (files other sessions edit)
 MISMATCH_TOLERATED = {
-    "workbench.certify.certificate.certify",
-    "workbench.certify.certificate.range_map",
-    "workbench.certify.check.verify_lyapunov",
-    "workbench.certify.check.verify_nonexistence",
     "workbench.ident.diagnose.diagnose",
     "workbench.ident.problem.choose_horizon",
     "workbench.ident.ranking.rank_effects",

@@ -11,6 +11,7 @@ import pytest
 from tests.conftest import random_params
 from workbench.errors import OptionError
 from workbench.model.symbolic import STATE_NAMES
+from workbench.status import Verdict
 from workbench.verify import printed as P
 from workbench.verify.audit import audit
 from workbench.files import save_figure
@@ -35,6 +36,7 @@ def test_default_grid_covers_zero_and_ends():
 def test_verify_all_checks_hold_or_degrade_at_ends(params, tmp_path):
     res = verify(params, default_grid(201))
     st = {c.name: c.status for c in res.checks}
+    assert {type(v) for v in st.values()} == {Verdict}
     assert st["controller_poles"] == "holds"
     assert st["observer_poles"] == "holds"
     assert st["feedforward"] == "holds"
@@ -80,6 +82,7 @@ def audit_result():
 def test_audit_covers_required_equations(audit_result):
     ids = {e.id for e in audit_result.entries}
     assert set(REQUIRED_IDS) <= ids
+    assert {type(e.status) for e in audit_result.entries} == {Verdict}
     d = audit_result.to_dict()
     for e in d["equations"]:
         assert e["status"] in ("holds", "fails")

@@ -65,6 +65,15 @@ def _check_system(system: Any) -> str:
 def check_alpha_max(alpha_max: Any) -> float:
     """Validate a range half-width: a finite number with 0 < alpha_max < pi/2 [rad].
 
+    Parameters
+    ----------
+    alpha_max : object
+        The value to check [rad].
+
+    Returns
+    -------
+    float
+
     Raises
     ------
     InputTypeError
@@ -199,6 +208,10 @@ def certify(system: str, params=None, alpha_max: float | None = None, maximize: 
         Bound on cond(P) in the scaled coordinates (normalisation of the SDP).
     prove_limit : bool
         Also try to prove, by the dual LMI, where no common P exists.
+    alpha_tol : float
+        Tolerance of the bisection on alpha_max [rad] (with ``maximize``).
+    gamma_tol : float
+        Tolerance of the bisection on gamma [1/s] (with ``alpha_max`` and no ``gamma``).
 
     Returns
     -------
@@ -294,6 +307,8 @@ def range_map(system: str, parameter: str, values, params=None,
               gamma_fraction: float = 0.5, **kwargs) -> RangeMap:
     """Certified alpha_max, and the decay rate on a fraction of it, against s_R or s_O.
 
+    The SDP of each shape is built once and re-solved for every value.
+
     Parameters
     ----------
     system : {"controller", "observer"}
@@ -307,7 +322,9 @@ def range_map(system: str, parameter: str, values, params=None,
     **kwargs
         Passed to :func:`certify` (``cells``, ``kappa``, ...).
 
-    The SDP of each shape is built once and re-solved for every value.
+    Returns
+    -------
+    RangeMap
     """
     system = _check_system(system)
     if parameter not in ("s_R", "s_O"):

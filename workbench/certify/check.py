@@ -117,6 +117,9 @@ def verify_lyapunov(family: AffineFamily, P, alpha_max: float, gamma: float, met
     scaling : array_like, shape (n,), optional
         Powers of two d of the coordinates z = D^-1 x used for the arithmetic
         (all ones when omitted).
+    tol_rel : float
+        Relative tolerance of each eigenvalue test, times ||A|| ||P|| (default
+        :data:`~workbench.certify.family.TOL_REL`).
 
     Returns
     -------
@@ -254,6 +257,13 @@ def verify_nonexistence(family: AffineFamily, alpha, Z, gamma: float, scaling=No
     gamma : float
     scaling : array_like, shape (n,), optional
         Powers of two of the scaled coordinates.
+    tol_rel : float
+        Relative tolerance of the test, times sum 2 ||A|| ||Z|| (default
+        :data:`~workbench.certify.family.TOL_REL`).
+
+    Returns
+    -------
+    NonexistenceCheck
     """
     n = family.n
     d = np.ones(n) if scaling is None else np.asarray(scaling, dtype=float)
@@ -280,6 +290,16 @@ def canonical_digest(cert: Mapping[str, Any]) -> str:
 
     The digest detects edits after writing; it is integrity, not security. The
     mathematical check does not depend on it.
+
+    Parameters
+    ----------
+    cert : mapping
+        The certificate (a file's JSON object).
+
+    Returns
+    -------
+    str
+        64 hexadecimal digits.
     """
     body = {k: v for k, v in cert.items() if k != "digest"}
     text = json.dumps(body, sort_keys=True, separators=(",", ":"), allow_nan=False)
@@ -317,7 +337,19 @@ def _rel_close(a: Any, b: float, rtol: float) -> bool:
 
 
 def frozen_alpha_bound(family: AffineFamily, alpha_max: float) -> float:
-    """min over 65 angles in [0, alpha_max] of -max Re eig A(alpha) [1/s]: no common P beats it."""
+    """min over 65 angles in [0, alpha_max] of -max Re eig A(alpha) [1/s]: no common P beats it.
+
+    Parameters
+    ----------
+    family : AffineFamily
+    alpha_max : float
+        Range [rad].
+
+    Returns
+    -------
+    float
+        The bound on any common decay rate [1/s].
+    """
     eig = np.linalg.eigvals(family.evaluate(np.linspace(0.0, alpha_max, 65)))
     return float(np.min(-eig.real.max(axis=1)))
 

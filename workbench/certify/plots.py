@@ -15,6 +15,7 @@ import numpy as np
 
 from workbench.errors import OptionError
 from workbench.plotting import axes_for
+from workbench.status import LimitedBy
 
 
 def plot_certificate(cert):
@@ -27,7 +28,7 @@ def plot_certificate(cert):
     Parameters
     ----------
     cert : Certificate
-        From :func:`workbench.certify.certify` (``status == "certified"``).
+        From :func:`workbench.certify.certify` (``status == CertificateStatus.CERTIFIED``).
 
     Returns
     -------
@@ -119,7 +120,7 @@ def plot_lyapunov(cert, ax=None):
     Parameters
     ----------
     cert : Certificate
-        From :func:`workbench.certify.certify` (``status == "certified"``).
+        From :func:`workbench.certify.certify` (``status == CertificateStatus.CERTIFIED``).
     ax : matplotlib Axes, optional
         Where to draw; default a new figure.
 
@@ -181,7 +182,7 @@ def plot_range_map(maps, ax=None):
                     label="no common P exists beyond (dual proof)")
         ax.axhline(math.pi / 2, color="k", lw=0.8, ls=":", label="design domain pi/2")
         for xi, yi, why in zip(x, m.alpha_max, m.limited_by):
-            if why in ("kappa", "conditioning"):
+            if why in (LimitedBy.KAPPA, LimitedBy.CONDITIONING):
                 ok = np.isfinite(yi)
                 ax.annotate(f"limited by {why}" + ("" if ok else " (none certified)"),
                             (xi, yi if ok else 0.08), textcoords="offset points",
