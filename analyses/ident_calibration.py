@@ -19,7 +19,9 @@ or something else (a wrong finding). Outside the library: one effect of
 :data:`workbench.ident.outside.OUTSIDE` in the truth (on the kinds that excite it), and
 the verdict says that something is missing the library does not name ("unexplained
 said"; "other named" counts the runs where library effects were named beside it, always
-with how much of the misfit remains). Rates with exact (Clopper-Pearson) 95 %
+with how much of the misfit remains). Wrong nominal value: the truth's ``a`` or ``T1``
+is ``WRONG``'s factor times the model's, nothing else is off, and the verdict names
+``plant.<key>``. Rates with exact (Clopper-Pearson) 95 %
 intervals from :func:`scipy.stats.binomtest`, and the one-sided 95 % bound that the
 targets are stated in (false discovery: upper bound at most 5 %; detection: rate at
 least 95 %, the lower bound shown).
@@ -59,6 +61,14 @@ DETECT = {
                          "actuator_lag", "actuator_second_order", "rod_inertia",
                          "angle_offset"),
 }
+#: a wrong nominal value (the truth's is this factor times the model's), per kind where
+#: the run identifies it: the verdict must name ``plant.<key>``
+WRONG = {
+    "hanging": (("a", 1.15), ("T1", 1.4)),
+    "freeswing": (("a", 1.15),),
+    "upright_none": (("a", 1.15), ("T1", 1.4)),
+    "upright_observer": (("a", 1.15), ("T1", 1.4)),
+}
 #: targets of the issue: false discovery at most 5 % (one-sided upper 95 % bound),
 #: detection at least 95 %
 FDR_BOUND, DETECTION_TARGET = 0.05, 0.95
@@ -77,7 +87,9 @@ def one(job: dict) -> dict:
         meas, model, truth, s = truth_run(job["kind"], job["seed"], job["hidden"],
                                           job["magnitude"] or 0, rates=o["rates"], min_s=o["min_s"],
                                           max_s=o["max_s"], max_samples=o["max_samples"],
-                                          outside=job.get("outside"))
+                                          outside=job.get("outside"),
+                                          wrong=tuple(job["wrong"]) if job.get("wrong")
+                                          else None)
     except SolverError as exc:
         # the simulated rig lost the pendulum: there is no log to diagnose
         rec.update(status="no log", error=str(exc), missing=None)
@@ -120,7 +132,7 @@ def summarise(records: list[dict]) -> list[dict]:
     rows = []
     for kind in KINDS:
         null = [r for r in records if r["kind"] == kind and r["hidden"] is None
-                and not r.get("outside")]
+                and not r.get("outside") and not r.get("wrong")]
         ok = [r for r in null if r["status"] == "ok"]
         if null:
             # a false discovery: a library effect named, or an unexplained misfit claimed
@@ -154,6 +166,23 @@ def summarise(records: list[dict]) -> list[dict]:
                              "other_named": wrong,
                              "samples": _range([r["samples"] for r in ok]),
                              "rates_hz": sorted({r["sensors"]["rate_hz"] for r in ok})})
+        for key, factor in WRONG[kind]:
+            rs = [r for r in records if r["kind"] == kind and r.get("wrong") == [key, factor]]
+            if not rs:
+                continue
+            ok = [r for r in rs if r["status"] == "ok"]
+            k = sum(f"plant.{key}" in r["missing"] for r in ok)
+            lo, hi = cp_interval(k, len(ok))
+            rows.append({"kind": kind, "truth": f"plant.{key} off by {100 * (factor - 1):+.0f} %",
+                         "runs": len(ok), "errors": _errors(rs), "no_log": _no_log(rs),
+                         "rate": "detection", "count": k,
+                         "value": k / len(ok) if ok else float("nan"), "ci_low": lo,
+                         "ci_high": hi, "bound": cp_bound(k, len(ok), upper=False),
+                         "target_met": bool(ok) and k / len(ok) >= DETECTION_TARGET,
+                         "other_named": sum(any(m != f"plant.{key}" for m in r["missing"])
+                                            for r in ok),
+                         "samples": _range([r["samples"] for r in ok]),
+                         "rates_hz": sorted({r["sensors"]["rate_hz"] for r in ok})})
         for name, (_, _, kinds) in OUTSIDE.items():
             rs = [r for r in records if r["kind"] == kind and r.get("outside") == name]
             if kind not in kinds or not rs:
@@ -252,6 +281,12 @@ def main(argv=None) -> int:
                          "seed": args.seed * 1_000_000 + ki * 100_000 + 1000 * (ei + 1)
                          + 100 * mag + i, "opts": opts}
                         for ei, eff in enumerate(effs) for mag in (0, 1)])
+        for i in range(args.det_runs if not args.quick else 0):
+            det.append([{"kind": kind, "hidden": None, "magnitude": None,
+                         "wrong": [key, factor],
+                         "seed": args.seed * 1_000_000 + ki * 100_000 + 60_000
+                         + 1000 * (wi + 1) + i, "opts": opts}
+                        for wi, (key, factor) in enumerate(WRONG[kind])])
         outs = [n for n, (_, _, kinds) in OUTSIDE.items() if kind in kinds]
         for i in range(args.det_runs if not args.quick else 0):
             det.append([{"kind": kind, "hidden": None, "magnitude": None, "outside": n,
@@ -322,6 +357,7 @@ def main(argv=None) -> int:
 
 def _progress(r, i, n):
     what = (f"outside {r['outside']}" if r.get("outside") else
+            f"wrong {r['wrong'][0]} x{r['wrong'][1]:g}" if r.get("wrong") else
             "null" if r["hidden"] is None else f"{r['hidden']}[{r['magnitude']}]")
     print(f"[{i}/{n}] {r['kind']:16s} {what:26s} seed {r['seed']}: "
           f"{r['status']} missing={r['missing']}"

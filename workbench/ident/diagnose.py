@@ -141,6 +141,8 @@ def _param_dict(fit: FitResult, prefix_effect: str | None, freed) -> dict:
 
 
 NOISE_RATIO = 1.1
+#: significant candidates tested per step, best first, before the loop stops
+MAX_TRIES = 3
 #: a final residual above this many times its noise level, and not white or correlated
 #: with the input, is a misfit the library does not explain
 UNEXPLAINED_RATIO = 1.5
@@ -237,7 +239,7 @@ def ci_excludes_null(fit: FitResult, effect: str) -> tuple[bool, list[str]]:
 def diagnose(meas: Measurement, params: Parameters, add=(), auto: bool = False, refit=(),
              horizon=None, max_steps: int = 4, candidates=None,
              progress: bool = False, refit_nfev: int = 80,
-             parameters: bool = False) -> DiagnoseResult:
+             parameters: bool = True) -> DiagnoseResult:
     """Run the model-versus-measurement loop.
 
     Every fit of the loop uses the training blocks of the run only; a candidate effect
@@ -260,9 +262,10 @@ def diagnose(meas: Measurement, params: Parameters, add=(), auto: bool = False, 
         Effects to add (and refit) before anything else, in this order (added even when
         not confirmed; the history says whether they were).
     auto : bool
-        Repeat: rank, test the best candidate, add it if accepted; until nothing
-        significant is missing, a candidate is not confirmed, or ``max_steps`` effects
-        were added.
+        Repeat: rank, test the best candidate (and, when it is rejected, the next
+        significant ones, :data:`MAX_TRIES` in all), add the first accepted; until
+        nothing significant is missing, no tested candidate is accepted, or
+        ``max_steps`` effects were added.
     refit : sequence of str
         Nominal parameters (``a``, ``T1``, ...) estimated in every fit.
     horizon : see :func:`~workbench.ident.problem.choose_horizon`
@@ -275,9 +278,8 @@ def diagnose(meas: Measurement, params: Parameters, add=(), auto: bool = False, 
     parameters : bool
         Also consider refitting each nominal value the data can identify
         (``plant.a``, ``plant.T1``, the model's effect values) on the same score and
-        tests; an accepted one is named ``"plant.<key>"`` (or ``"<effect>.<param>"``)
-        in the verdict and stays free in the later steps. Off by default: the
-        calibration table of the README covers the default candidate set only.
+        tests (default); an accepted one is named ``"plant.<key>"`` (or
+        ``"<effect>.<param>"``) in the verdict and stays free in the later steps.
 
     Returns
     -------
@@ -452,13 +454,25 @@ def diagnose(meas: Measurement, params: Parameters, add=(), auto: bool = False, 
             if not r.significant:
                 stop = r.reason
                 break
-            best = r.best
-            rec = step(best.effect, {k: v["value"] for k, v in best.parameters.items()},
-                       forced=False)
-            rec["collinear_with"] = list(best.collinear_with)
+            # the best candidate first; when the held-out data or the tests reject it,
+            # the next significant ones (a refit of a nominal value can win the ranking
+            # by soaking up part of an effect it does not describe)
+            tries = [c for c in r.candidates if c.significant][:MAX_TRIES]
+            first_rec = None
+            for best in tries:
+                rec = step(best.effect, {k: v["value"] for k, v in best.parameters.items()},
+                           forced=False)
+                rec["collinear_with"] = list(best.collinear_with)
+                first_rec = first_rec or (best, rec)
+                if rec["accepted"] or not any(v > NOISE_RATIO for v in
+                                              rec["residual_to_noise"].values()):
+                    break          # accepted, or nothing above the noise to explain
             if not rec["accepted"]:
-                stop = (f"the best candidate, {best.effect}, was not accepted: "
-                        + "; ".join(rec["why_not"]))
+                b0, r0 = first_rec
+                stop = (f"the best candidate, {b0.effect}, was not accepted: "
+                        + "; ".join(r0["why_not"])
+                        + (f" (nor the next: {', '.join(c.effect for c in tries[1:])})"
+                           if len(tries) > 1 else ""))
                 break
             rankings.append(rank(cur_params))
             iterations[-1]["candidates"] = cand_heldout(rankings[-1])

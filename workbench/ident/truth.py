@@ -30,6 +30,7 @@ from workbench.errors import OptionError, ParameterError, SolverError
 from workbench.ident.outside import outside_effect
 from workbench.model.effects import get_effect, registered
 from workbench.model.params import Parameters
+from workbench.validate import is_real
 from workbench.ident.measurements import from_arrays
 from workbench.ident.simulate import HIDDEN_MAGNITUDES, multisine, prbs, synthetic_run
 from workbench.sim import paper_trajectory, track
@@ -73,7 +74,8 @@ def sensors(rng, rates, min_s, max_s, max_samples) -> dict:
 
 def truth_run(kind: str, seed: int, hidden: str | None = None, magnitude: int = 0,
               rates=(200.0, 500.0, 1000.0), min_s: float = 10.0, max_s: float = 30.0,
-              max_samples: int = 12000, outside: str | None = None):
+              max_samples: int = 12000, outside: str | None = None,
+              wrong: tuple[str, float] | None = None):
     """One seeded run of ``kind`` (see the module docstring).
 
     Parameters
@@ -96,6 +98,9 @@ def truth_run(kind: str, seed: int, hidden: str | None = None, magnitude: int = 
         An effect the library does not have (:data:`workbench.ident.outside.OUTSIDE`),
         in the truth only; registered for the simulation and removed again, so the
         returned ``truth`` names an effect the library no longer knows.
+    wrong : (str, float), optional
+        ``(key, factor)``: the truth's nominal value ``key`` (``"a"``, ``"T1"``, ...) is
+        ``factor`` times the model's (the model's value is off; nothing else is).
 
     Returns
     -------
@@ -121,15 +126,22 @@ def truth_run(kind: str, seed: int, hidden: str | None = None, magnitude: int = 
         raise OptionError(f"magnitude = {magnitude!r}; expected 0 (clear) or 1 (subtle)")
     if hidden is not None:
         get_effect(hidden)
+    if wrong is not None:
+        key, factor = wrong
+        if key not in Parameters.default().plant or not is_real(factor) or factor <= 0:
+            raise ParameterError(f"wrong = {wrong!r}; expected (a nominal key of "
+                                 f"{sorted(Parameters.default().plant)}, a factor > 0)")
     if outside is not None:
         eff, values, _ = outside_effect(outside)
         with registered(eff):
             return _truth_run(kind, seed, hidden, magnitude, rates, min_s, max_s,
-                              max_samples, (outside, values))
-    return _truth_run(kind, seed, hidden, magnitude, rates, min_s, max_s, max_samples, None)
+                              max_samples, (outside, values), wrong)
+    return _truth_run(kind, seed, hidden, magnitude, rates, min_s, max_s, max_samples, None,
+                      wrong)
 
 
-def _truth_run(kind, seed, hidden, magnitude, rates, min_s, max_s, max_samples, outside):
+def _truth_run(kind, seed, hidden, magnitude, rates, min_s, max_s, max_samples, outside,
+               wrong):
     rng = np.random.default_rng(seed)
     s = sensors(rng, rates, min_s, max_s, max_samples)
     dt = 1.0 / s["rate_hz"]
@@ -146,6 +158,8 @@ def _truth_run(kind, seed, hidden, magnitude, rates, min_s, max_s, max_samples, 
         model = model.without_effect(hidden)
     if outside is not None:
         truth.set_effect(*outside)
+    if wrong is not None:
+        truth = truth.replace(**{wrong[0]: truth.plant[wrong[0]] * float(wrong[1])})
     if kind in ("hanging", "freeswing"):
         if kind == "hanging":
             u_kind = str(rng.choice(["multisine", "prbs"]))
