@@ -215,17 +215,14 @@ def test_chunking_and_noise_seed(prm):
     assert not np.array_equal(a.measurements, c.measurements)
     # a different chunk length gives the same run
     loop = ClosedLoop(tuple(prm.effects), n_sub=2, chunk=137)
-    from workbench.sim.experiment import _noise, _run
-
-    W = _noise(prm, 5, len(traj.time))
-    W[2:6] = traj.y_d.T
-    s0 = np.zeros(14)
-    s0[10], s0[12] = 1.0, -1e3
     from workbench.gp.export import DEFAULT_LOOP_FORM, zero_loop_vector
+    from workbench.sim.loop import RECORD_LAYOUT
+    from workbench.sim.setup import tracking_setup
 
-    _S, R, k, _m, _q = _run(prm, loop, s0, W, "observer", zero_loop_vector(DEFAULT_LOOP_FORM), {})
+    su = tracking_setup(prm, traj, 5, "observer", zero_loop_vector(DEFAULT_LOOP_FORM))
+    _S, R, k, _m = loop.run(su.s0, su.W, su.p, su.theta, su.q, su.gp, prm.plant["rail_length"] / 2)
     assert k is None
-    np.testing.assert_allclose(R[9], a.inputs, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(R[RECORD_LAYOUT.index("u")], a.inputs, rtol=0, atol=1e-12)
 
 
 def test_quantisation_of_measurements(prm):

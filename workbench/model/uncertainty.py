@@ -40,8 +40,19 @@ def _number(name: str, v: Any) -> float:
     return v
 
 
-def _range(params, key: str) -> tuple[float, float]:
-    """Admissible (lo, hi) of a plant key or an ``effect.param`` (open at 0 for plant)."""
+def admissible_range(key: str) -> tuple[float, float]:
+    """Admissible (lo, hi) of an uncertain key: a plant key or an ``effect.param``.
+
+    Parameters
+    ----------
+    key : str
+        A plant key of :data:`PLANT_KEYS` (range (0, inf), open at 0) or
+        ``"<effect>.<param>"`` (the bounds of :class:`~workbench.model.params.EffectParamSpec`).
+
+    Returns
+    -------
+    (float, float)
+    """
     if "." in key:
         en, pn = key.split(".", 1)
         ps = {p.name: p for p in get_effect(en).params}[pn]
@@ -57,7 +68,7 @@ def _one(params, key: str, spec: Any) -> dict[str, Any]:
     if dist not in DISTRIBUTIONS:
         raise ParameterError(f"uncertainty.{key}: unknown distribution {dist!r}; expected one "
                              f"of {list(DISTRIBUTIONS)}")
-    lo, hi = _range(params, key)
+    lo, hi = admissible_range(key)
     if dist == "normal":
         sd = _number(f"{key}.normal", val)
         if sd < 0:
@@ -135,7 +146,7 @@ def sample(params, uncertainty: dict[str, dict[str, Any]], rng: np.random.Genera
     out = params.copy()
     drawn = {}
     for key in sorted(uncertainty):
-        lo, hi = _range(params, key)
+        lo, hi = admissible_range(key)
         if "." in key:
             en, pn = key.split(".", 1)
             v = _draw(rng, params.effects[en][pn], uncertainty[key], lo, hi, key)
@@ -167,4 +178,4 @@ def to_toml_lines(uncertainty: dict[str, dict[str, Any]]) -> list[str]:
     return lines + [""]
 
 
-__all__ = ["DISTRIBUTIONS", "PLANT_KEYS", "check_uncertainty", "sample", "to_toml_lines"]
+__all__ = ["DISTRIBUTIONS", "PLANT_KEYS", "admissible_range", "check_uncertainty", "sample", "to_toml_lines"]

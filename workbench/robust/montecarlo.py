@@ -30,13 +30,12 @@ from workbench.gp.export import zero_loop_vector
 from workbench.model.params import Parameters
 from workbench.model.uncertainty import sample
 from workbench.parallel import map_tasks
-from workbench.sim.experiment import _noise, loop_for, simulate_swingup, \
-    swingup_samples, track
-from workbench.sim.loop import STATE_LAYOUT, BatchRunner, settings_vector
+from workbench.sim.experiment import loop_for, simulate_swingup, swingup_samples, track
+from workbench.sim.loop import BatchRunner
 from workbench.sim.planner import paper_trajectory
-from workbench.sim.rig import plant_vector
+from workbench.sim.setup import swingup_setup, tracking_setup
 from workbench.validate import check_count
-from workbench.model.uncertainty import _range
+from workbench.model.uncertainty import admissible_range
 
 
 def run_seeds(seed: int, i: int) -> tuple[np.random.Generator, int, int]:
@@ -75,23 +74,12 @@ def _runner(effects: tuple[str, ...], batch: int, threads: int):
 
 def _specs(nominal: Parameters, truth: Parameters, s_sw: int, s_tr: int, mode: str, traj,
            swingup: bool):
-    p, th = nominal.vector(), plant_vector(truth)
     gp = zero_loop_vector(NO_GP_FORM)
-    W = _noise(nominal, s_tr, len(traj.time))
-    W[2:6] = traj.y_d.T
-    s0 = np.zeros(len(STATE_LAYOUT))
-    s0[2] = s0[6] = traj.y_d[0, 0]
-    s0[STATE_LAYOUT.index("phase")] = 1.0
-    s0[STATE_LAYOUT.index("t_switch")] = -1e3
-    tr = {"s0": s0, "W": W, "p": p, "theta": th, "q": settings_vector(nominal, mode), "gp": gp}
+    tr = tracking_setup(nominal, traj, s_tr, mode, gp, truth=truth).spec()
     if not swingup:
         return tr, None
     n = swingup_samples(12.0, nominal.design["sample_time"])
-    s1 = np.zeros(len(STATE_LAYOUT))
-    s1[STATE_LAYOUT.index("alpha")] = s1[STATE_LAYOUT.index("alpha_hat")] = -math.pi
-    sw = {"s0": s1, "W": _noise(nominal, s_sw, n), "p": p, "theta": th,
-          "q": settings_vector(nominal, mode), "gp": gp}
-    return tr, sw
+    return tr, swingup_setup(nominal, n, s_sw, mode, gp, truth=truth).spec()
 
 
 def run_chunk(task: dict) -> list[dict[str, Any]]:
@@ -176,7 +164,7 @@ def _drawn_spread(params: Parameters, rows) -> dict[str, Any]:
     out = {}
     for key, spec in sorted(params.uncertainty.items()):
         v = np.asarray([r["params"][key] for r in rows], float)
-        lo, hi = _range(params, key)
+        lo, hi = admissible_range(key)
         d = {"std_drawn": float(v.std()) if v.size else None, "n": int(v.size)}
         if spec["dist"] == "normal":
             d.update(truncated_to=[lo, hi], note=(

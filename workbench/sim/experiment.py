@@ -11,7 +11,6 @@
 from __future__ import annotations
 
 import copy
-import math
 import multiprocessing as mp
 import time as _time
 import warnings
@@ -29,11 +28,11 @@ from workbench.model import symbolic
 from workbench.model.params import Parameters
 from workbench.sim.controller import MODES
 from workbench.sim.loop import (
-    RECORD_LAYOUT, SETTINGS_LAYOUT, STATE_LAYOUT, ClosedLoop, SimResult, settings_vector,
+    RECORD_LAYOUT, S_OBSERVER, S_TRUTH, SETTINGS_LAYOUT, STATE_LAYOUT, ClosedLoop, SimResult,
 )
 from workbench.sim.planner import Trajectory, paper_trajectory
 from workbench.sim.rig import step_error
-from workbench.sim.rig import plant_vector
+from workbench.sim.setup import RunSetup, swingup_setup, tracking_setup
 from workbench.sim.smoother import DEFAULT_Q, smooth_record, smooth_swingup
 from workbench.validate import (  # noqa: F401  (check_seed re-exported: sim.experiment)
     check_count, check_params, check_seed, is_real)
@@ -79,14 +78,6 @@ def _gp_data(gp, compensation: str) -> tuple[tuple[str, int], np.ndarray]:
     return gp.loop_data()
 
 
-def _noise(params: Parameters, seed: int, n: int) -> np.ndarray:
-    rng = np.random.default_rng(seed)
-    W = np.zeros((6, n))
-    W[0] = params.sim["noise_std_alpha"] * rng.standard_normal(n)
-    W[1] = params.sim["noise_std_x"] * rng.standard_normal(n)
-    return W
-
-
 def _result(params: Parameters, S: np.ndarray, R: np.ndarray, k_fail, msg: str, mode: str,
             seed: int, info: dict) -> SimResult:
     Ts = params.design["sample_time"]
@@ -96,8 +87,8 @@ def _result(params: Parameters, S: np.ndarray, R: np.ndarray, k_fail, msg: str, 
     if k_fail is not None:
         status, t_fail = "diverged", k_fail * Ts
     res = SimResult(
-        time=np.arange(n) * Ts, states=R[0:4].T.copy(), inputs=rec["u"], outputs=rec["y"],
-        reference=rec["y_ref"], estimates=R[4:9].T.copy(),
+        time=np.arange(n) * Ts, states=R[S_TRUTH].T.copy(), inputs=rec["u"],
+        outputs=rec["y"], reference=rec["y_ref"], estimates=R[S_OBSERVER].T.copy(),
         measurements=np.column_stack([rec["alpha_m"], rec["x_m"]]), record=rec,
         phase=rec["phase"], mode=mode, status=status, message=msg or "completed",
         t_fail=t_fail, seed=seed, params_digest=params.digest(), info=info)
@@ -105,13 +96,12 @@ def _result(params: Parameters, S: np.ndarray, R: np.ndarray, k_fail, msg: str, 
     return res
 
 
-def _run(params, loop: ClosedLoop, s0, W, mode, gpvec, settings, check_fall=True, truth=None):
-    p = params.vector()
-    theta = plant_vector(params if truth is None else truth)   # the rig's plant: the truth
-    q = settings_vector(params, mode, **settings)
-    S, R, k, msg = loop.run(s0, W, p, theta, q, gpvec, params.plant["rail_length"] / 2,
-                            check_fall)
-    return S, R, k, msg, dict(zip(SETTINGS_LAYOUT, q.tolist()))
+def _run(params: Parameters, loop: ClosedLoop, setup: RunSetup, check_fall: bool = True):
+    """Run a set-up on ``loop``; the record, the outcome and the loop settings by name."""
+    su = setup
+    S, R, k, msg = loop.run(su.s0, su.W, su.p, su.theta, su.q, su.gp,
+                            params.plant["rail_length"] / 2, check_fall)
+    return S, R, k, msg, dict(zip(SETTINGS_LAYOUT, su.q.tolist()))
 
 
 # --------------------------------------------------------------- swing-up
@@ -183,12 +173,9 @@ def simulate_swingup(params: Parameters | None = None, seed: int = 0, duration: 
     gp_form, gpvec = _gp_data(gp, mode)
     tru = prm if truth is None else _params(truth)
     loop = loop_for(tuple(tru.effects), gp_form, n_sub)
-    W = _noise(prm, seed, n)
-    s0 = np.zeros(len(STATE_LAYOUT))
-    s0[STATE_LAYOUT.index("alpha")] = -math.pi
-    s0[STATE_LAYOUT.index("alpha_hat")] = -math.pi
+    setup = swingup_setup(prm, n, seed, mode, gpvec, truth=tru, settings=settings)
     t0 = _time.perf_counter()
-    S, R, k, msg, q = _run(prm, loop, s0, W, mode, gpvec, settings, truth=tru)
+    S, R, k, msg, q = _run(prm, loop, setup)
     res = _result(prm, S, R, k, msg, mode, seed, {"kind": "swingup", "n_sub": int(n_sub),
                                                   "loop_settings": q, "loop_id": id(loop.fn)})
     res.info["runtime_s"] = _time.perf_counter() - t0
@@ -305,20 +292,10 @@ def track(params: Parameters | None = None, trajectory: Trajectory | None = None
         raise OptionError(f"loop {loop!r} does not match the GP form {gp_form} and the "
                           f"effects {tuple(tru.effects)}")
     n_sub = loop.n_sub
-    n = len(traj.time)
-    W = _noise(prm, seed, n)
-    W[2:6] = traj.y_d.T
-    s0 = np.zeros(len(STATE_LAYOUT))
-    X0 = np.array([0.0, 0.0, traj.y_d[0, 0], 0.0]) if initial_state is None else \
-        np.asarray(initial_state, dtype=float).reshape(-1)
-    if X0.shape != (4,) or not np.all(np.isfinite(X0)):
-        raise DomainError(f"initial_state must be 4 finite numbers, got {initial_state!r}")
-    s0[0:4] = X0
-    s0[4], s0[6] = X0[0], X0[2]
-    s0[STATE_LAYOUT.index("phase")] = 1.0
-    s0[STATE_LAYOUT.index("t_switch")] = -1e3     # hand-over blend long finished
+    setup = tracking_setup(prm, traj, seed, mode, gpvec, truth=tru,
+                           initial_state=initial_state, settings=settings)
     t0 = _time.perf_counter()
-    S, R, k, msg, q = _run(prm, loop, s0, W, mode, gpvec, settings, truth=tru)
+    S, R, k, msg, q = _run(prm, loop, setup)
     res = _result(prm, S, R, k, msg, mode, seed,
                   {"kind": "tracking", "n_sub": int(n_sub), "speed": traj.speed,
                    "loop_settings": q, "gp_form": gp_form, "loop_id": id(loop.fn)})

@@ -48,23 +48,65 @@ from workbench.sim.planner import smoothstep
 from workbench.sim.rig import DELAY_CAPACITY, plant_step, quantise, rig_state_names
 from workbench.validate import check_count, is_real
 
+class Layout(tuple):
+    """The names of a vector's entries in order, with named slices.
+
+    A tuple of str (``len``, ``index``, iteration and slicing as for any tuple) that
+    also gives the slice of a run of named entries (:meth:`span`), so code indexes the
+    loop's vectors by name, never by a bare number.
+    """
+
+    __slots__ = ()
+
+    def span(self, first: str, last: str) -> slice:
+        """The slice from entry ``first`` through entry ``last`` (both included).
+
+        Parameters
+        ----------
+        first, last : str
+            Names of the first and the last entry.
+
+        Returns
+        -------
+        slice
+        """
+        return slice(self.index(first), self.index(last) + 1)
+
+
 #: Carried state of the loop (the mapaccum accumulator). The truth plant's own states
 #: (effect states, the dead-time buffer; :func:`loop_state_names`) follow these 14.
-STATE_LAYOUT: tuple[str, ...] = (
+STATE_LAYOUT: Layout = Layout((
     "alpha", "alpha_dot", "x", "x_dot",                                     # truth
     "alpha_hat", "alpha_dot_hat", "x_hat", "x_dot_hat", "tau_hat",          # observer
-    "z_filter", "phase", "t", "t_switch", "y_offset")
-#: Per-sample inputs.
-INPUT_LAYOUT: tuple[str, ...] = ("noise_alpha", "noise_x", "y_d", "y_d1", "y_d2", "y_d3")
+    "z_filter", "phase", "t", "t_switch", "y_offset"))
+#: Per-sample inputs (the rows of the exogenous-input matrix W).
+INPUT_LAYOUT: Layout = Layout(("noise_alpha", "noise_x", "y_d", "y_d1", "y_d2", "y_d3"))
 #: Per-sample record (values at the sample instant t_k, before the update).
-RECORD_LAYOUT: tuple[str, ...] = STATE_LAYOUT[:9] + (
+RECORD_LAYOUT: Layout = Layout(STATE_LAYOUT[:STATE_LAYOUT.index("tau_hat") + 1] + (
     "u", "u_unsat", "y", "y_ref", "tau_true", "tau_gp", "tau_used", "dtau_used",
     "u_fb", "u_ff", "u_dc", "alpha_m", "x_m", "E_tilde_rel", "phase", "v_E", "v_rail",
-    "v_kick", "switch")
+    "v_kick", "switch"))
 #: Loop settings vector (constant over a run).
-SETTINGS_LAYOUT: tuple[str, ...] = (
+SETTINGS_LAYOUT: Layout = Layout((
     "Ts", "Tf", "u_max", "band", "E_tol", "return_time", "blend_time", "mode", "quant_alpha",
-    "quant_x", "alpha_clip") + SWINGUP_SETTINGS
+    "quant_x", "alpha_clip") + SWINGUP_SETTINGS)
+#: Design parameter vector ``p`` of the controller and the observer (the loop's ``p``,
+#: :meth:`~workbench.model.params.Parameters.vector`).
+PARAM_LAYOUT: Layout = Layout(PARAM_NAMES)
+
+#: The truth's [alpha, alpha_dot, x, x_dot] in the loop state (and in the record).
+S_TRUTH: slice = STATE_LAYOUT.span("alpha", "x_dot")
+#: The observer's [alpha, alpha_dot, x, x_dot, tau_R] in the loop state (and the record).
+S_OBSERVER: slice = STATE_LAYOUT.span("alpha_hat", "tau_hat")
+#: The measurement-noise rows [alpha, x] of W.
+W_NOISE: slice = INPUT_LAYOUT.span("noise_alpha", "noise_x")
+#: The rows of W with the planned output y_d and its first three derivatives.
+W_REFERENCE: slice = INPUT_LAYOUT.span("y_d", "y_d3")
+#: The truth's nominal parameters in ``theta`` (:func:`~workbench.sim.rig.plant_vector`);
+#: its effect parameters follow (:data:`THETA_EFFECTS`).
+THETA_NOMINAL: slice = slice(0, len(PARAM_LAYOUT))
+#: The truth's effect parameters in ``theta``.
+THETA_EFFECTS: slice = slice(len(PARAM_LAYOUT), None)
 
 #: Scheduling angle limit: the gains divide by cos(alpha).
 ALPHA_CLIP = 1.5
@@ -75,10 +117,6 @@ ALPHA_CLIP = 1.5
 #: bumpless blend from the swing-up to the tracking command (0.1 s spreads the
 #: 0.6 m/s difference of the default hand-over over 100 samples).
 LOOP_DEFAULTS = {"return_time": 3.0, "blend_time": 0.1}
-
-
-def _idx(layout, name):
-    return layout.index(name)
 
 
 def loop_state_names(effect_names, delay_capacity: int = DELAY_CAPACITY) -> tuple[str, ...]:
@@ -107,10 +145,12 @@ def step_function(effect_names: tuple[str, ...], gp_form: tuple[str, int] = DEFA
     Notes
     -----
     Shapes: s :func:`loop_state_names` (14 plus the truth's extra states), w (6,)
-    :data:`INPUT_LAYOUT`, p (len(PARAM_NAMES),) the design parameters of the controller and the
-    observer, theta the truth plant's ``[p_true (len(PARAM_NAMES)), effect parameters]``
-    (:func:`workbench.sim.rig.plant_vector`), q :data:`SETTINGS_LAYOUT`, gp (size of the
-    form); r :data:`RECORD_LAYOUT`. The plant is the truth (every effect); the
+    :data:`INPUT_LAYOUT`, p (7,) :data:`PARAM_LAYOUT` the design parameters of the
+    controller and the observer, theta the truth plant's ``[p_true, effect parameters]``
+    (:data:`THETA_NOMINAL`, :data:`THETA_EFFECTS`; :func:`workbench.sim.rig.plant_vector`),
+    q :data:`SETTINGS_LAYOUT`, gp (size of the form); r :data:`RECORD_LAYOUT`. The
+    named slices :data:`S_TRUTH`, :data:`S_OBSERVER`, :data:`W_NOISE` and
+    :data:`W_REFERENCE` pick the parts of s, r and w; :mod:`workbench.sim.setup` fills them. The plant is the truth (every effect); the
     controller and the observer use the nominal model (5) with ``p``.
 
     Raises
@@ -129,25 +169,25 @@ def _step_function(effect_names, gp_form, n_sub, delay_capacity) -> ca.Function:
     n_s = len(loop_state_names(effect_names, delay_capacity))
     s = ca.SX.sym("s", n_s)
     w = ca.SX.sym("w", len(INPUT_LAYOUT))
-    n_p = len(PARAM_NAMES)
-    p = ca.SX.sym("p", n_p)
-    theta = ca.SX.sym("theta", n_p + pl.n_theta)
-    p_true, th_true = theta[:n_p], theta[n_p:]
+    p = ca.SX.sym("p", len(PARAM_LAYOUT))
+    theta = ca.SX.sym("theta", len(PARAM_LAYOUT) + pl.n_theta)
+    p_true, th_true = theta[THETA_NOMINAL], theta[THETA_EFFECTS]
     q = ca.SX.sym("q", len(SETTINGS_LAYOUT))
     gp_fn = loop_compensation(tuple(gp_form))
     gp = ca.SX.sym("gp", gp_fn.size1_in(2))
     Q = {n: q[i] for i, n in enumerate(SETTINGS_LAYOUT)}
     S = {n: s[i] for i, n in enumerate(STATE_LAYOUT)}
+    Wn = {n: w[i] for i, n in enumerate(INPUT_LAYOUT)}
 
-    X = s[0:4]
+    X = s[S_TRUTH]
     X_rig = ca.vertcat(X, s[len(STATE_LAYOUT):])     # truth state incl. its extra states
-    xh = s[4:9]
+    xh = s[S_OBSERVER]
     t = S["t"]
     phase = S["phase"]
     # 1. measurement (the truth's sensors, then noise and quantisation)
     y_sens = pl.h(X_rig[:pl.nx], p_true, th_true)
-    alpha_m = quantise(y_sens[0] + w[0], Q["quant_alpha"])
-    x_m = quantise(y_sens[1] + w[1], Q["quant_x"])
+    alpha_m = quantise(y_sens[0] + Wn["noise_alpha"], Q["quant_alpha"])
+    x_m = quantise(y_sens[1] + Wn["noise_x"], Q["quant_x"])
     # 2. wrapping and schedule
     shift = alpha_m - wrap_angle(alpha_m)
     al_w = alpha_m - shift
@@ -166,14 +206,14 @@ def _step_function(effect_names, gp_form, n_sub, delay_capacity) -> ca.Function:
     switch = ca.logic_and(phase < 0.5, go)
     phase_n = ca.if_else(ca.logic_or(phase > 0.5, go), 1, 0)
     y_m = symbolic.output()(ca.vertcat(al_w, 0, x_m, 0), p)
-    y_off = ca.if_else(switch, y_m - w[2], S["y_offset"])
+    y_off = ca.if_else(switch, y_m - Wn["y_d"], S["y_offset"])
     t_sw = ca.if_else(switch, t, S["t_switch"])
     tau_r = ca.fmin(ca.fmax((t - t_sw) / Q["return_time"], 0), 1)
     sig = smoothstep(tau_r)
-    ref = ca.vertcat(w[2] + y_off * (1 - sig[0]),
-                     w[3] - y_off * sig[1] / Q["return_time"],
-                     w[4] - y_off * sig[2] / Q["return_time"] ** 2,
-                     w[5] - y_off * sig[3] / Q["return_time"] ** 3)
+    ref = ca.vertcat(Wn["y_d"] + y_off * (1 - sig[0]),
+                     Wn["y_d1"] - y_off * sig[1] / Q["return_time"],
+                     Wn["y_d2"] - y_off * sig[2] / Q["return_time"] ** 2,
+                     Wn["y_d3"] - y_off * sig[3] / Q["return_time"] ** 3)
     u_tr, u_fb, u_ff, u_dc = tracking_law()(xh_w[0:4], al_s, ref, tau, dtau, p)
     sw_q = ca.vertcat(*[Q[n] for n in SWINGUP_SETTINGS])
     _v, u_sw, v_E, v_rail, v_kick = swingup_rail()(xh_w[0:4], t, p, sw_q)
@@ -184,7 +224,11 @@ def _step_function(effect_names, gp_form, n_sub, delay_capacity) -> ca.Function:
     # 5. plant (truth) and observer over the sample, u held
     X_n = plant_step(effect_names, n_sub, delay_capacity)(X_rig, u, Q["Ts"], p_true, th_true)
     xh_n = observer_step()(xh, u, alpha_m, x_m, Q["Ts"], p)
-    s_next = ca.vertcat(X_n[0:4], xh_n, z_next, phase_n, t + Q["Ts"], t_sw, y_off, X_n[4:])
+    n_truth = len(STATE_LAYOUT[S_TRUTH])     # the rig's state starts with the same four
+    nxt = {"z_filter": z_next, "phase": phase_n, "t": t + Q["Ts"], "t_switch": t_sw,
+           "y_offset": y_off}
+    s_next = ca.vertcat(X_n[:n_truth], xh_n,
+                        *[nxt[n] for n in STATE_LAYOUT[S_OBSERVER.stop:]], X_n[n_truth:])
     y_true = symbolic.output()(X, p_true)
     rec = ca.vertcat(X, xh, u, u_un, y_true, ref[0], tau_true, tau_gp, tau, dtau,
                      u_fb, u_ff, u_dc, alpha_m, x_m, E_rel, phase_n, v_E, v_rail, v_kick,
@@ -483,7 +527,8 @@ class BatchRunner:
         ----------
         specs : list of dict
             Keys ``s0`` (14,), ``W`` (6, N_i), ``p``, ``theta`` (the truth's
-            :func:`~workbench.sim.rig.plant_vector`), ``q``, ``gp``. Runs of
+            :func:`~workbench.sim.rig.plant_vector`), ``q``, ``gp``
+            (:meth:`workbench.sim.setup.RunSetup.spec`). Runs of
             different lengths may share a batch (sort by length for efficiency).
         rail_half : float or sequence of float
             Rail half-length per run [m].
@@ -633,5 +678,7 @@ def settings_vector(params, mode: str, /, **overrides: float) -> np.ndarray:
     return np.array([vals[n] for n in SETTINGS_LAYOUT], dtype=float)
 
 
-__all__ = ["BatchRunner", "ClosedLoop", "INPUT_LAYOUT", "loop_state_names", "RECORD_LAYOUT", "OVERRIDE_RANGES", "SETTINGS_LAYOUT", "STATE_LAYOUT",
-           "SimResult", "chunk_function", "settings_vector", "step_function"]
+__all__ = ["BatchRunner", "ClosedLoop", "INPUT_LAYOUT", "Layout", "loop_state_names",
+           "OVERRIDE_RANGES", "PARAM_LAYOUT", "RECORD_LAYOUT", "S_OBSERVER", "S_TRUTH",
+           "SETTINGS_LAYOUT", "STATE_LAYOUT", "THETA_EFFECTS", "THETA_NOMINAL", "W_NOISE",
+           "W_REFERENCE", "SimResult", "chunk_function", "settings_vector", "step_function"]

@@ -22,7 +22,6 @@ every GP enters in the Chebyshev loop form, so one compiled loop serves every ru
 
 from __future__ import annotations
 
-import math
 import time as _time
 from dataclasses import dataclass, field
 from functools import lru_cache
@@ -35,10 +34,10 @@ from workbench.files import format_table
 from workbench.gp import FrictionGP
 from workbench.gp.export import DEFAULT_LOOP_FORM, zero_loop_vector
 from workbench.model.params import Parameters
-from workbench.sim.experiment import _noise as noise, swingup_samples
-from workbench.sim.loop import STATE_LAYOUT, BatchRunner, ClosedLoop, settings_vector
+from workbench.sim.experiment import swingup_samples
+from workbench.sim.loop import BatchRunner, ClosedLoop
 from workbench.sim.planner import paper_trajectory
-from workbench.sim.rig import plant_vector
+from workbench.sim.setup import swingup_setup, tracking_setup
 from workbench.parallel import check_workers, map_tasks
 from workbench.sim.experiment import PIPELINES, pipeline_data
 from workbench.sim.smoother import smooth_record
@@ -449,30 +448,13 @@ def run_specs(task: dict) -> list:
     return runner.run(task["specs"], task["half"], keep=task["keep"])
 
 
-def _noise(prm: Parameters, seed: int, n: int) -> np.ndarray:
-    return noise(prm, seed, n)
-
-
 def _swingup_spec(prm: Parameters, seed: int, duration: float) -> dict:
     n = swingup_samples(duration, prm.design["sample_time"])
-    s0 = np.zeros(len(STATE_LAYOUT))
-    s0[STATE_LAYOUT.index("alpha")] = -math.pi
-    s0[STATE_LAYOUT.index("alpha_hat")] = -math.pi
-    return {"s0": s0, "W": _noise(prm, seed, n), "p": prm.vector(),
-            "theta": plant_vector(prm),
-            "q": settings_vector(prm, "observer"), "gp": zero_loop_vector(DEFAULT_LOOP_FORM)}
+    return swingup_setup(prm, n, seed, "observer", zero_loop_vector(DEFAULT_LOOP_FORM)).spec()
 
 
 def _track_spec(prm: Parameters, traj, seed: int, mode: str, gvec: np.ndarray) -> dict:
-    W = _noise(prm, seed, len(traj.time))
-    W[2:6] = traj.y_d.T
-    s0 = np.zeros(len(STATE_LAYOUT))
-    s0[2] = s0[6] = traj.y_d[0, 0]
-    s0[STATE_LAYOUT.index("phase")] = 1.0
-    s0[STATE_LAYOUT.index("t_switch")] = -1e3
-    return {"s0": s0, "W": W, "p": prm.vector(),
-            "theta": plant_vector(prm),
-            "q": settings_vector(prm, mode), "gp": gvec}
+    return tracking_setup(prm, traj, seed, mode, gvec).spec()
 
 
 def tracking_batch(params: Parameters, n_runs: int, gp=None, seed: int = 0,
