@@ -38,15 +38,15 @@ def seeds_study(prm: Parameters, seeds=range(5)):
         sm = r.summary
         rows.append({
             "seed": s,
-            "max none [mm]": 1e3 * sm["max_tracking_error"]["none"],
-            "max obs [mm]": 1e3 * sm["max_tracking_error"]["observer"],
-            "max GP [mm]": 1e3 * sm["max_tracking_error"]["gp"],
-            "GP vs obs max [%]": sm["reduction_percent"],
-            "GP vs obs rms [%]": sm["reduction_percent_rms"],
-            "alt GP vs obs [%]": sm["gp_alternative"]["reduction_percent"],
-            "GP rmse": sm["gp"]["rmse_vs_true"],
-            "hand-over [s]": sm["swingup"]["time_s"],
-            "max |x| [m]": sm["swingup"]["max_abs_x"],
+            "max none [mm]": 1e3 * sm.max_tracking_error["none"],
+            "max obs [mm]": 1e3 * sm.max_tracking_error["observer"],
+            "max GP [mm]": 1e3 * sm.max_tracking_error["gp"],
+            "GP vs obs max [%]": sm.reduction_percent,
+            "GP vs obs rms [%]": sm.reduction_percent_rms,
+            "alt GP vs obs [%]": sm.gp_alternative.reduction_percent,
+            "GP rmse": sm.gp.rmse_vs_true,
+            "hand-over [s]": sm.swingup.time_s,
+            "max |x| [m]": sm.swingup.max_abs_x,
         })
     return rows, runs
 
@@ -89,7 +89,7 @@ def main() -> int:
             f"reduction of the max tracking error {red.mean():+.1f} % (min {red.min():+.1f}, "
             f"max {red.max():+.1f}); the paper reports about +40 %.")
     atomic_write_text(OUT / "seeds.txt", head + "\n" + format_table(_fmt(rows), list(rows[0])) + "\n")
-    write_json(OUT / "seeds.json", {"rows": rows, "summary": runs[0].summary,
+    write_json(OUT / "seeds.json", {"rows": rows, "summary": runs[0].summary.to_dict(),
                                     "headline": head})
     save_figures(plot_all(runs[0]), OUT)
     cond = conditions_study(prm)

@@ -100,9 +100,9 @@ from workbench.sim import reproduce
 res = reproduce(params, seed=0)
 s = res.summary
 for mode in ("none", "observer", "gp"):
-    print(f"{mode:9s} max error {1e3 * s['max_tracking_error'][mode]:7.3f} mm, "
-          f"rms {1e3 * s['rms_tracking_error'][mode]:7.3f} mm")
-print(f"GP vs observer (max error): {s['reduction_percent']:+.1f} % reduction "
+    print(f"{mode:9s} max error {1e3 * s.max_tracking_error[mode]:7.3f} mm, "
+          f"rms {1e3 * s.rms_tracking_error[mode]:7.3f} mm")
+print(f"GP vs observer (max error): {s.reduction_percent:+.1f} % reduction "
       "(negative: the GP is worse); the paper reports about +40 %")
 
 # %% [markdown]

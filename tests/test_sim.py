@@ -442,13 +442,15 @@ def test_headline_comparison_is_withheld_when_a_tracking_run_failed(monkeypatch)
 
     _diverging_track(monkeypatch, lambda comp, gp: comp == "observer")
     sm = reproduce(seed=0, n_train=100, alt_kernel=None, check_integration=False).summary
-    assert sm["reduction_percent"] is None and sm["reduction_percent_rms"] is None
-    assert sm["reduction_percent_vs_none"] is None
+    assert sm.reduction_percent is None and sm.reduction_percent_rms is None
+    assert sm.reduction_percent_vs_none is None
     assert any("observer diverged" in w and "reduction_percent = None" in w
-               for w in sm["warnings"])
-    assert sm["status_by_mode"]["observer"]["status"] == "diverged"
-    assert sm["status_by_mode"]["gp"]["status"] == "ok"
-    assert sm["status_by_mode"]["none"]["max_tracking_error"] == sm["max_tracking_error"]["none"]
+               for w in sm.warnings)
+    d = sm.to_dict()      # the JSON keeps the per-mode outcome beside the error tables
+    assert d["status_by_mode"]["observer"]["status"] == "diverged"
+    assert d["status_by_mode"]["gp"]["status"] == "ok"
+    assert d["status_by_mode"]["none"]["max_tracking_error"] == d["max_tracking_error"]["none"]
+    assert sm.modes["observer"].status == "diverged"
 
 
 def test_cli_prints_the_alternative_gp_status(monkeypatch, tmp_path, capsys):
@@ -511,16 +513,16 @@ def test_best_pipeline_beats_the_papers_on_a_seeded_run(prm):
     from workbench.sim.experiment import ablation
 
     ab = ablation(prm, seeds=[1])
-    t = ab["ablation"]
-    best = ab["best_pipeline"]
+    t = ab.table
+    best = ab.best_pipeline
     assert best not in ("paper", "true_curve", "oracle")
     assert t[best]["max_tracking_error"] < t["paper"]["max_tracking_error"]
     assert t[best]["max_tracking_error"] < t["observer"]["max_tracking_error"]
     # smoothed targets: smaller error and no lag against the true tau_R than the observer's
-    sm = ab["smoother"]
-    assert sm["tau_rmse"] < 0.5 * sm["observer_tau_rmse"]
-    assert abs(sm["tau_lag_s"]) < 0.25 * abs(sm["observer_tau_lag_s"])
-    assert ab["targets"]["best_below_observer_percent"] == pytest.approx(
+    sm = ab.smoother
+    assert sm.tau_rmse < 0.5 * sm.observer_tau_rmse
+    assert abs(sm.tau_lag_s) < 0.25 * abs(sm.observer_tau_lag_s)
+    assert ab.targets.best_below_observer_percent == pytest.approx(
         100 * (1 - t[best]["max_tracking_error"] / t["observer"]["max_tracking_error"]))
 
 
@@ -543,9 +545,9 @@ def test_ablation_workers_give_the_serial_result(prm):
 
     a = ablation(prm, seeds=[0, 1], n_train=30, n_jobs=2)
     b = ablation(prm, seeds=[0, 1], n_train=30, n_jobs=1)
-    assert a["ablation"] == b["ablation"] and a["ablation_per_seed"] == b["ablation_per_seed"]
-    assert a["seeds"] == [0, 1] and a["ablation_spread"]["paper"]["max_tracking_error"]["n"] == 2
-    assert a["failed"] == b["failed"]        # a GP without a loop form is reported, not fatal
+    assert a.table == b.table and a.per_seed == b.per_seed
+    assert a.seeds == [0, 1] and a.spread["paper"]["max_tracking_error"]["n"] == 2
+    assert a.failed == b.failed        # a GP without a loop form is reported, not fatal
 
 
 def test_sweep_with_the_training_pipeline_as_a_dimension(prm, tmp_path):

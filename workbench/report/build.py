@@ -38,6 +38,7 @@ from workbench.report.typst_math import typst_math, typst_text as tt
 from workbench.model.effects import get_effect
 from workbench.robust import plot_delay_margins, robustness
 from workbench.sim.experiment import ablation_table
+from workbench.sim.results import COMPARED_MODES, AblationResult
 
 
 @dataclass
@@ -303,23 +304,23 @@ def stage_simulation(ctx: Context) -> Section:
     ctx.results["reproduce"] = res
     sm = res.summary
     figs = save_figures(plot_all(res), ctx.build, suffix=".svg")
-    mx, rms = sm["max_tracking_error"], sm["rms_tracking_error"]
-    rows = [[m, f"{1e3 * mx[m]:.3f}", f"{1e3 * rms[m]:.3f}"] for m in ("none", "observer", "gp")]
-    alt = sm.get("gp_alternative") or {}
-    if alt.get("max_tracking_error") is not None:
+    mx, rms = sm.max_tracking_error, sm.rms_tracking_error
+    rows = [[m, f"{1e3 * mx[m]:.3f}", f"{1e3 * rms[m]:.3f}"] for m in COMPARED_MODES]
+    alt = sm.gp_alternative
+    if alt is not None and alt.max_tracking_error is not None:
         rows.append(["gp (alternative kernel, reported beside the paper's)",
-                     f"{1e3 * alt['max_tracking_error']:.3f}",
-                     f"{1e3 * alt['rms_tracking_error']:.3f}" if alt.get("rms_tracking_error")
+                     f"{1e3 * alt.max_tracking_error:.3f}",
+                     f"{1e3 * alt.rms_tracking_error:.3f}" if alt.rms_tracking_error
                      is not None else "n/a"])
-    su, gp = sm["swingup"], sm["gp"]
-    red = sm["reduction_percent"]
+    su, gp = sm.swingup, sm.gp
+    red = sm.reduction_percent
     body = [f"The paper's experiment on the simulated rig (seed {ctx.seed}): energy-based swing-up "
             f"from hanging rest, GP learned from that one run, then the same trajectory tracked "
             f"with no compensation, with the observer's estimate and with the GP's prediction. "
-            f"The swing-up hands over at {su['time_s']:.3f} s with max |x| = "
-            f"{su['max_abs_x']:.3f} m on a rail of half-length {su['rail_half_length']:.3f} m. "
-            f"The GP ({gp['n_train']} training points) has an RMS error of "
-            f"{fmt(gp['rmse_vs_true'])} rad/s^2 against the true friction curve.\n\n",
+            f"The swing-up hands over at {su.time_s:.3f} s with max |x| = "
+            f"{su.max_abs_x:.3f} m on a rail of half-length {su.rail_half_length:.3f} m. "
+            f"The GP ({gp.n_train} training points) has an RMS error of "
+            f"{fmt(gp.rmse_vs_true)} rad/s^2 against the true friction curve.\n\n",
             table(["compensation", "max |y - y_d| [mm]", "RMS [mm]"], rows,
                   ["1fr", "auto", "auto"], "8pt"),
             (f"\nGP against observer: the maximum tracking error changes by {-red:+.1f} % "
@@ -328,9 +329,9 @@ def stage_simulation(ctx: Context) -> Section:
                 if red < 0 else "") if red is not None else
              "\n*No comparison:* a tracking run did not finish (see the warnings below), so "
              "the GP-vs-observer reduction is not computed.") + "\n\n"]
-    for w in sm.get("warnings", [])[:5]:
+    for w in sm.warnings[:5]:
         body.append(f"- {tt(w)}\n")
-    body.append(ablation_body(sm))
+    body.append(ablation_body(sm.ablation))
     caps = {"fig3_swingup": "Swing-up: x(t) and alpha(t) (paper Fig. 3)",
             "fig4_gp": "Friction term tau_R(alpha_dot): true, training data and GP (Fig. 4)",
             "fig5_disturbance": "Disturbance over time during the swing-up (Fig. 5)",
@@ -342,17 +343,17 @@ def stage_simulation(ctx: Context) -> Section:
         names.append(Path(path).name)
         body.append(fig(Path(path).name, "85%", caps.get(key, key)))
     numbers = {"max_error_observer_mm": 1e3 * mx["observer"], "max_error_gp_mm": 1e3 * mx["gp"],
-               "swingup_time_s": su["time_s"]}
+               "swingup_time_s": su.time_s}
     sec = Section("Simulation: GP-based vs observer-based compensation", "".join(body),
                   numbers, figures=names)
     if red is None:
         sec.status = "failed"
-        sec.numbers["error"] = "; ".join(sm.get("warnings", [])[:2]) or "a tracking run failed"
+        sec.numbers["error"] = "; ".join(sm.warnings[:2]) or "a tracking run failed"
     else:
         sec.numbers["reduction_percent"] = red
-    if sm.get("reduction_percent_best") is not None:
-        sec.numbers["reduction_percent_best"] = sm["reduction_percent_best"]
-        sec.numbers["best_pipeline"] = sm["best_pipeline"]
+    if sm.ablation is not None and sm.ablation.reduction_percent_best is not None:
+        sec.numbers["reduction_percent_best"] = sm.ablation.reduction_percent_best
+        sec.numbers["best_pipeline"] = sm.ablation.best_pipeline
     return sec
 
 
@@ -360,15 +361,13 @@ def stage_simulation(ctx: Context) -> Section:
 REPORT_ABLATION_SEEDS = 10
 
 
-def ablation_body(sm: dict) -> str:
-    """The ablation table and its verdicts (from ``reproduce``'s summary), or ""."""
-    if "ablation" not in sm:
+def ablation_body(ab: AblationResult | None) -> str:
+    """The ablation table and its verdicts (``reproduce``'s ``summary.ablation``), or ""."""
+    if ab is None:
         return ""
-    ad = sm["ablation_detail"]
-    rows = ablation_table({"ablation": sm["ablation"], "best_pipeline": sm["best_pipeline"],
-                           "ablation_spread": ad["ablation_spread"]})
+    rows = ablation_table(ab)
     cols = list(rows[0])
-    text = [f"(medians and [25 %, 75 %] over {len(ad['seeds'])} seeds; GP RMSE against the "
+    text = [f"(medians and [25 %, 75 %] over {len(ab.seeds)} seeds; GP RMSE against the "
             "true friction over the training inputs). paper: simultaneous observer estimates, "
             "kernel (40); delay_aligned: pairs shifted by the observer's lag 3/|s_O|; "
             "smoothed: targets from a fixed-interval (RTS) smoother over the logged swing-up; "
@@ -377,21 +376,21 @@ def ablation_body(sm: dict) -> str:
             "compensation blended toward the observer's estimate by the GP variance (kept as "
             "an option only: compare its row); true_curve: kernel (40) on the true "
             "friction (upper bound); oracle: the true tau_R."]
-    tg, smo = ad.get("targets"), ad.get("smoother")
+    tg, smo = ab.targets, ab.smoother
     verdict = []
     if tg:
         verdict.append(
-            f"Best learned pipeline {sm['best_pipeline']}: "
-            f"{tg['best_below_observer_percent']:.1f} % below observer-based compensation "
-            f"(target 40 %: {'met' if tg['met_below_observer'] else 'NOT met'}), "
-            f"{tg['best_above_oracle_percent']:.1f} % above the oracle (target 25 %: "
-            f"{'met' if tg['met_near_oracle'] else 'NOT met'}).")
+            f"Best learned pipeline {ab.best_pipeline}: "
+            f"{tg.best_below_observer_percent:.1f} % below observer-based compensation "
+            f"(target 40 %: {'met' if tg.met_below_observer else 'NOT met'}), "
+            f"{tg.best_above_oracle_percent:.1f} % above the oracle (target 25 %: "
+            f"{'met' if tg.met_near_oracle else 'NOT met'}).")
     if smo:
         verdict.append(
-            f"The smoother's tau_R has an RMS error of {fmt(smo['tau_rmse'])} rad/s^2 and a "
-            f"lag of {1e3 * smo['tau_lag_s']:.1f} ms against the truth; the observer's "
-            f"estimate {fmt(smo['observer_tau_rmse'])} rad/s^2 and "
-            f"{1e3 * smo['observer_tau_lag_s']:.1f} ms (medians).")
+            f"The smoother's tau_R has an RMS error of {fmt(smo.tau_rmse)} rad/s^2 and a "
+            f"lag of {1e3 * smo.tau_lag_s:.1f} ms against the truth; the observer's "
+            f"estimate {fmt(smo.observer_tau_rmse)} rad/s^2 and "
+            f"{1e3 * smo.observer_tau_lag_s:.1f} ms (medians).")
     return (f"\n*{tt('What each ingredient of the learning does')}* {tt(text[0])}\n\n"
             + table(cols, [[r[c] for c in cols] for r in rows], None, "7pt")
             + f"\n{tt(' '.join(verdict))}\n\n")

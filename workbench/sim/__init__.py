@@ -8,7 +8,7 @@ Python API (stable, used by notebooks and the design-review report):
     A tracking run; the three modes share one compiled step function.
 ``workbench.gp.train_gp(swingup_result, n_train=300)`` -> FrictionGP
 ``reproduce(params, seed)`` -> ReproduceResult
-    The whole experiment and its JSON summary (``.summary``).
+    The whole experiment; ``.summary`` the typed ReproduceSummary (``.to_dict()`` its JSON).
 ``sweep(...)`` -> SweepResult
     Where the GP helps: friction, noise, s_O, trajectory speed, training size.
 ``plot_*``
@@ -21,7 +21,7 @@ Example::
 
     from workbench.files import save_figures
     from workbench.sim import reproduce, plot_all
-    res = reproduce(seed=0)           # ReproduceResult; res.summary is the JSON
+    res = reproduce(seed=0)           # ReproduceResult; res.summary.to_dict() is the JSON
     save_figures(plot_all(res), "reports/reproduce")
 """
 
@@ -32,13 +32,14 @@ from workbench.sim.experiment import (
     realistic_sensors, reproduce, simulate_swingup, track, train_pipeline,
 )
 from workbench.sim.loop import SimResult
+from workbench.sim.results import AblationResult, ReproduceSummary
 from workbench.sim.planner import Move, Trajectory, paper_trajectory, plan
 from workbench.sim.plots import (
     plot_all, plot_disturbance_time, plot_errors, plot_gp, plot_swingup, plot_sweep, plot_tracking,
 )
 from workbench.sim.sweep import DEFAULT_DIMS, SweepResult, sweep, tracking_batch
 
-__all__ = ["DEFAULT_DIMS", "FrictionGP", "MODES", "Move", "PIPELINES", "ReproduceResult",
+__all__ = ["AblationResult", "DEFAULT_DIMS", "FrictionGP", "MODES", "Move", "PIPELINES", "ReproduceResult", "ReproduceSummary",
            "SimResult", "ablation", "realistic_sensors", "train_pipeline",
            "SweepResult", "Trajectory", "check_seed", "integration_check", "loop_for",
            "paper_trajectory", "plan", "plot_all", "plot_disturbance_time", "plot_errors",

@@ -81,6 +81,7 @@ def run_reproduce(args) -> int:
     from workbench.sim.plots import plot_all
 
     from workbench.sim.experiment import DesignFailed, ablation_table, realistic_sensors
+    from workbench.sim.results import COMPARED_MODES
 
     out = check_output_dir(args.out)
     if args.json:
@@ -97,66 +98,67 @@ def run_reproduce(args) -> int:
     except DesignFailed as exc:     # the design fails on the truth plant: a result
         return _write_failed(exc.summary, out, args)
     sm = res.summary
+    mx, rms, status = sm.max_tracking_error, sm.rms_tracking_error, sm.status
     rows = [{"compensation": m,
-             "max |y - y_d| [mm]": f"{1e3 * sm['max_tracking_error'][m]:.3f}",
-             "rms [mm]": f"{1e3 * sm['rms_tracking_error'][m]:.3f}",
-             "status": sm["status"][m]} for m in ("none", "observer", "gp")]
-    if "gp_alternative" in sm:
-        ga = sm["gp_alternative"]
-        rows.append({"compensation": f"gp ({ga['kernel']}, aligned {ga['delay_s']:.3g} s)",
-                     "max |y - y_d| [mm]": f"{1e3 * ga['max_tracking_error']:.3f}",
-                     "rms [mm]": f"{1e3 * ga['rms_tracking_error']:.3f}",
-                     "status": ga["status"]})
+             "max |y - y_d| [mm]": f"{1e3 * mx[m]:.3f}",
+             "rms [mm]": f"{1e3 * rms[m]:.3f}",
+             "status": status[m]} for m in COMPARED_MODES]
+    ga = sm.gp_alternative
+    if ga is not None:
+        rows.append({"compensation": f"gp ({ga.kernel}, aligned {ga.delay_s:.3g} s)",
+                     "max |y - y_d| [mm]": f"{1e3 * ga.max_tracking_error:.3f}",
+                     "rms [mm]": f"{1e3 * ga.rms_tracking_error:.3f}",
+                     "status": ga.status})
     table = format_table(rows, ["compensation", "max |y - y_d| [mm]", "rms [mm]", "status"])
-    sw, g = sm["swingup"], sm["gp"]
+    sw, g = sm.swingup, sm.gp
     lines = [
-        f"Reproduction of Sect. 6 (seed {sm['seed']}, params sha256 {sm['params_digest'][:16]})",
+        f"Reproduction of Sect. 6 (seed {sm.seed}, params sha256 {sm.params_digest[:16]})",
         table,
-        f"GP vs observer, max error: {_percent(sm['reduction_percent'])} "
+        f"GP vs observer, max error: {_percent(sm.reduction_percent)} "
         f"(positive = GP better; the paper reports about +40 %)",
-        f"GP vs observer, RMS error: {_percent(sm['reduction_percent_rms'])}",
-        f"swing-up: hand-over at {sw['time_s']} s, max |x| = {sw['max_abs_x']:.3f} m "
-        f"(rail half-length {sw['rail_half_length']:.3f} m), status {sw['status']}",
-        f"GP ({g['kernel']}): n_train = {g['n_train']} of {g['n_available']} samples, "
-        + ", ".join(f"{k} = {v:.4g}" for k, v in g["hyperparameters"].items())
-        + f"; rmse vs true tau_R = {g['rmse_vs_true']:.4g} rad/s^2 "
-          f"(true RMS {g['true_rms']:.4g}), mean predicted std {g['mean_predicted_std']:.4g}",
+        f"GP vs observer, RMS error: {_percent(sm.reduction_percent_rms)}",
+        f"swing-up: hand-over at {sw.time_s} s, max |x| = {sw.max_abs_x:.3f} m "
+        f"(rail half-length {sw.rail_half_length:.3f} m), status {sw.status}",
+        f"GP ({g.kernel}): n_train = {g.n_train} of {g.n_available} samples, "
+        + ", ".join(f"{k} = {v:.4g}" for k, v in g.hyperparameters.items())
+        + f"; rmse vs true tau_R = {g.rmse_vs_true:.4g} rad/s^2 "
+          f"(true RMS {g.true_rms:.4g}), mean predicted std {g.mean_predicted_std:.4g}",
     ]
-    if "ablation" in sm:
-        ad = sm["ablation_detail"]
-        rows = ablation_table({"ablation": sm["ablation"], "best_pipeline": sm["best_pipeline"],
-                               "ablation_spread": ad["ablation_spread"]})
-        lines += [f"Training-pipeline ablation, medians [25 %, 75 %] over seeds {ad['seeds']} "
+    ab = sm.ablation
+    if ab is not None:
+        rows = ablation_table(ab)
+        lines += [f"Training-pipeline ablation, medians [25 %, 75 %] over seeds {ab.seeds} "
                   f"(GP rmse against the true friction over the training inputs):",
                   format_table(rows, list(rows[0]))]
-        tg = ad["targets"]
+        tg = ab.targets
         if tg:
             lines.append(
-                f"best pipeline {sm['best_pipeline']}: {tg['best_below_observer_percent']:+.1f} % "
-                f"below observer-based (target >= 40 %: {'met' if tg['met_below_observer'] else 'NOT met'}), "
-                f"{tg['best_above_oracle_percent']:+.1f} % above the oracle (target <= 25 %: "
-                f"{'met' if tg['met_near_oracle'] else 'NOT met'})")
-        smo = ad["smoother"]
+                f"best pipeline {ab.best_pipeline}: {tg.best_below_observer_percent:+.1f} % "
+                f"below observer-based (target >= 40 %: {'met' if tg.met_below_observer else 'NOT met'}), "
+                f"{tg.best_above_oracle_percent:+.1f} % above the oracle (target <= 25 %: "
+                f"{'met' if tg.met_near_oracle else 'NOT met'})")
+        smo = ab.smoother
         if smo:
-            lines.append(f"smoother: tau_R rmse {smo['tau_rmse']:.4g} rad/s^2, lag "
-                         f"{1e3 * smo['tau_lag_s']:.3g} ms (observer estimate: rmse "
-                         f"{smo['observer_tau_rmse']:.4g} rad/s^2, lag "
-                         f"{1e3 * smo['observer_tau_lag_s']:.3g} ms); medians over the seeds")
-    for w in sm["warnings"]:
+            lines.append(f"smoother: tau_R rmse {smo.tau_rmse:.4g} rad/s^2, lag "
+                         f"{1e3 * smo.tau_lag_s:.3g} ms (observer estimate: rmse "
+                         f"{smo.observer_tau_rmse:.4g} rad/s^2, lag "
+                         f"{1e3 * smo.observer_tau_lag_s:.3g} ms); medians over the seeds")
+    for w in sm.warnings:
         lines.append(f"warning: {w}")
+    data = sm.to_dict()
     with staged(out, args) as st:
         if not args.no_figures:
             figs = save_figures(plot_all(res), st.path)
-            sm["figures"] = {k: str(st.final(v)) for k, v in figs.items()}
+            data["figures"] = {k: str(st.final(v)) for k, v in figs.items()}
         atomic_write_text(st.path / "comparison.txt", "\n".join(lines) + "\n")
-        sm["runtime_s"] = res.runtime_s
+        data["runtime_s"] = res.runtime_s
         jpath = Path(args.json) if args.json else out / "reproduce.json"
-        write_json(jpath if args.json else st.path / "reproduce.json", sm)
+        write_json(jpath if args.json else st.path / "reproduce.json", data)
     print("\n".join(lines))
     print(f"runtime {res.runtime_s:.2f} s; wrote {jpath}" + ("" if args.no_figures else f" and figures in {out}/"))
-    failed = [m for m in ("none", "observer", "gp") if sm["status"][m] != "ok"]
-    if len(failed) == 3:   # nothing to compare: a negative result, not a success
-        states = ", ".join(f"{m}: {sm['status'][m]}" for m in failed)
+    failed = [m for m in COMPARED_MODES if status[m] != "ok"]
+    if len(failed) == len(COMPARED_MODES):   # nothing to compare: a negative result
+        states = ", ".join(f"{m}: {status[m]}" for m in failed)
         print(f"every tracking run failed ({states}); the comparison has no result (exit 1)")
         return 1
     return 0

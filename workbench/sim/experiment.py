@@ -31,6 +31,10 @@ from workbench.sim.loop import (
     RECORD_LAYOUT, S_OBSERVER, S_TRUTH, SETTINGS_LAYOUT, STATE_LAYOUT, ClosedLoop, SimResult,
 )
 from workbench.sim.planner import Trajectory, paper_trajectory
+from workbench.sim.results import (
+    COMPARED_MODES, AblationResult, AblationTargets, AlternativeGPSummary, GPSummary,
+    ModeOutcome, ReproduceSummary, SmootherSummary, SwingupSummary, TrajectorySummary,
+)
 from workbench.sim.rig import step_error
 from workbench.sim.setup import RunSetup, swingup_setup, tracking_setup
 from workbench.sim.smoother import DEFAULT_Q, smooth_record, smooth_swingup
@@ -382,8 +386,8 @@ class ReproduceResult:
 
     Attributes
     ----------
-    summary : dict
-        The JSON summary (see :func:`reproduce`).
+    summary : ReproduceSummary
+        The typed summary; ``summary.to_dict()`` is the JSON (see :func:`reproduce`).
     swingup : SimResult
     gp : FrictionGP
         The paper's kernel (40).
@@ -399,7 +403,7 @@ class ReproduceResult:
     runtime_s : float
     """
 
-    summary: dict[str, Any]
+    summary: ReproduceSummary
     swingup: SimResult
     gp: Any
     tracking: dict[str, SimResult]
@@ -418,6 +422,11 @@ def reproduce(params: Parameters | None = None, seed: int = 0, n_train: int = 30
               check_integration: bool = True, ablation_seeds: int = 1,
               ablation_restarts: int = 0) -> ReproduceResult:
     """Run the paper's experiment: swing-up, GP learning, three tracking runs.
+
+    The stages: the swing-up (:func:`simulate_swingup`), the GP fitted to it, the
+    comparison of the modes on one trajectory and noise (:func:`_compare_modes`), the
+    alternative kernel (:func:`_alternative`), the ablation (:func:`ablation`) and the
+    integration check (:func:`integration_check`).
 
     Parameters
     ----------
@@ -455,20 +464,21 @@ def reproduce(params: Parameters | None = None, seed: int = 0, n_train: int = 30
     Returns
     -------
     ReproduceResult
-        ``summary`` holds ``max_tracking_error`` and ``rms_tracking_error`` (mappings
-        ``"none"``, ``"observer"``, ``"gp"`` to metres), ``reduction_percent`` (GP
+        ``summary`` (:class:`~workbench.sim.results.ReproduceSummary`) holds ``modes``
+        (per mode ``status``, ``message``, ``t_fail`` and the errors, measured up to the
+        failure for a diverged run; ``max_tracking_error`` and ``rms_tracking_error``
+        map ``"none"``, ``"observer"``, ``"gp"`` to metres), ``reduction_percent`` (GP
         against observer, max error; ``reduction_percent_rms`` for the RMS; all three
-        reductions are None when any tracking run did not complete, with the reason
-        in ``warnings``), ``status_by_mode`` (per mode ``status``, ``message``,
-        ``t_fail`` and the errors, measured up to the failure for a diverged run),
-        ``warnings`` (also the GP hyperparameters at a search bound, ``gp.at_bounds``),
+        reductions are None when any tracking run did not complete, with the reason in
+        ``warnings``), ``warnings`` (also the GP hyperparameters at a search bound),
         ``swingup`` (``time_s``, ``max_abs_x``, ``rail_half_length``, ...), ``gp``
         (``n_train``, ``hyperparameters``, ``rmse_vs_true``, ...), ``seed``,
-        ``runtime_s`` and more; with the ablation ``ablation`` (row -> medians of
+        ``runtime_s`` and more; with the ablation ``ablation``
+        (:class:`~workbench.sim.results.AblationResult`: row -> medians of
         ``max_tracking_error``, ``rms_tracking_error`` [m], ``gp_rmse_vs_true``
-        [rad/s^2]), ``best_pipeline``, ``reduction_percent_best`` (best pipeline against
-        the observer, medians over the ablation's seeds) and ``ablation_detail`` (spread,
-        per-seed values, targets, smoother error, bound hits, failures).
+        [rad/s^2], ``best_pipeline``, ``reduction_percent_best`` (best pipeline against
+        the observer, medians over the ablation's seeds), spread, per-seed values,
+        targets, smoother error, bound hits, failures).
     """
     t_start = _time.perf_counter()
     prm = _params(params)
@@ -484,116 +494,111 @@ def reproduce(params: Parameters | None = None, seed: int = 0, n_train: int = 30
                if any(e not in ("joint_viscous", "joint_coulomb") for e in prm.effects)
                else "")))
     gp = train_gp(sw, n_train=n_train, kernel=kernel, seed=seed)
-    runs = {}
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always")
-        for mode in ("none", "observer", "gp"):
-            runs[mode] = track(prm, traj, compensation=mode, gp=gp, seed=seed + 1)
-    gp_alt = run_alt = None
+    runs, notes = _compare_modes(prm, traj, gp, seed)
+    gp_alt = run_alt = delay = None
     if alt_kernel:
-        delay = observer_delay(prm) if alt_delay == "observer" else float(alt_delay)
-        gp_alt = train_gp(sw, n_train=n_train, kernel=alt_kernel, seed=seed, delay=delay)
-        with warnings.catch_warnings(record=True) as caught_alt:
-            warnings.simplefilter("always")
-            run_alt = track(prm, traj, compensation="gp", gp=gp_alt, seed=seed + 1)
-        caught = list(caught) + list(caught_alt)
-    mx = {m: r.info["max_tracking_error"] for m, r in runs.items()}
-    rms = {m: r.info["rms_tracking_error"] for m, r in runs.items()}
-    gerr = gp.error_vs_true(prm)
-    notes = {str(w.message) for w in caught}
-    failed = {m: r for m, r in runs.items() if r.status != "ok"}
-    if failed:
-        # an error measured up to a divergence is not comparable with a completed run's
-        notes.add("no headline comparison (reduction_percent = None): tracking run(s) "
-                  + "; ".join(f"{m} {r.status}: {r.message}" for m, r in failed.items()))
-        red = red_rms = red_none = None
-    else:
-        red = 100.0 * (mx["observer"] - mx["gp"]) / mx["observer"]
-        red_rms = 100.0 * (rms["observer"] - rms["gp"]) / rms["observer"]
-        red_none = {m: 100.0 * (mx["none"] - mx[m]) / mx["none"] for m in ("observer", "gp")}
+        gp_alt, run_alt, delay, alt_notes = _alternative(prm, sw, traj, n_train, alt_kernel,
+                                                         alt_delay, seed)
+        notes |= alt_notes
+    modes = {m: ModeOutcome.of(r) for m, r in runs.items()}
+    red, red_rms, red_none = _reductions(modes, notes)
     for g in (gp, gp_alt):
         if g is not None and g.bound_warning():
             notes.add(g.bound_warning())
-    summary: dict[str, Any] = {
-        "max_tracking_error": mx,
-        "rms_tracking_error": rms,
-        "reduction_percent": red,
-        "reduction_percent_rms": red_rms,
-        "reduction_percent_vs_none": red_none,
-        "paper_claim_percent": 40.0,
-        "status": {m: r.status for m, r in runs.items()},
-        "status_by_mode": {m: {"status": r.status, "message": r.message, "t_fail": r.t_fail,
-                               "max_tracking_error": mx[m], "rms_tracking_error": rms[m]}
-                           for m, r in runs.items()},
-        "swingup": {
-            "time_s": sw.info["t_switch"],
-            "max_abs_x": sw.info["max_abs_x"],
-            "max_abs_x_swingup_phase": sw.info["max_abs_x_swingup"],
-            "rail_half_length": sw.info["rail_half_length"],
-            "status": sw.status,
-            "handover_max_du": sw.info.get("handover_max_du"),
-            "handover_saturated": sw.info.get("handover_saturated"),
-            "energy_input_J": sw.info.get("energy_input_J"),
-            "E_up_J": sw.info.get("E_up_J"),
-        },
-        "gp": {
-            "kernel": kernel,
-            "n_train": gp.n_train_,
-            "n_available": int((sw.phase < 0.5).sum()),
-            "hyperparameters": gp.hyperparameters_,
-            "at_bounds": gp.at_bounds_,
-            "log_marginal_likelihood": gp.log_marginal_likelihood_,
-            "rmse_vs_true": gerr["rmse"],
-            "max_abs_error_vs_true": gerr["max_abs_error"],
-            "mean_predicted_std": gerr["mean_pred_std"],
-            "coverage_2sigma": gerr["coverage_2sigma"],
-            "evaluated_on_range": gerr["range"],
-            "true_rms": gerr["true_rms"],
-            "tracking_max_std": runs["gp"].info.get("gp_max_std"),
-        },
-        "trajectory": {"duration_s": traj.duration, "speed": traj.speed,
-                       "moves": [vars(m) for m in traj.moves]},
-        "seed": seed,
-        "params_digest": prm.digest(),
-    }
+    summary = ReproduceSummary(
+        modes=modes, reduction_percent=red, reduction_percent_rms=red_rms,
+        reduction_percent_vs_none=red_none, swingup=SwingupSummary.of(sw),
+        gp=GPSummary.of(gp, kernel, int((sw.phase < 0.5).sum()), gp.error_vs_true(prm),
+                        runs["gp"]),
+        trajectory=TrajectorySummary.of(traj), seed=seed, params_digest=prm.digest())
     if gp_alt is not None:
-        ea = gp_alt.error_vs_true(prm)
-        alt_ok = run_alt.status == "ok" and runs["observer"].status == "ok"
-        if run_alt.status != "ok":
-            notes.add(f"alternative GP ({alt_kernel}) tracking run {run_alt.status}: "
-                      f"{run_alt.message}; its reduction_percent = None")
-        summary["gp_alternative"] = {
-            "kernel": alt_kernel, "delay_s": delay, "n_train": gp_alt.n_train_,
-            "hyperparameters": gp_alt.hyperparameters_, "at_bounds": gp_alt.at_bounds_,
-            "rmse_vs_true": ea["rmse"],
-            "max_abs_error_vs_true": ea["max_abs_error"],
-            "max_tracking_error": run_alt.info["max_tracking_error"],
-            "rms_tracking_error": run_alt.info["rms_tracking_error"],
-            "status": run_alt.status, "message": run_alt.message,
-            "reduction_percent": 100.0 * (mx["observer"] - run_alt.info["max_tracking_error"])
-            / mx["observer"] if alt_ok else None,
-        }
+        summary.gp_alternative = _alternative_summary(prm, gp_alt, run_alt, alt_kernel, delay,
+                                                      modes, notes)
     if ablation_seeds:
-        ab = ablation(prm, seeds=range(seed, seed + int(ablation_seeds)), n_train=n_train,
-                      n_restarts=ablation_restarts, trajectory=traj)
-        summary["ablation"] = ab.pop("ablation")
-        summary["best_pipeline"] = ab.pop("best_pipeline")
-        summary["reduction_percent_best"] = ab.pop("reduction_percent_best")
-        summary["ablation_detail"] = ab
-        for f in ab["failed"]:
-            notes.add(f"ablation seed {f['seed']}, {f['row']}: {f['reason']}")
-        for row, hits in ab["at_bounds"].items():
-            if hits:
-                notes.add(f"ablation {row}: GP hyperparameter(s) at a search bound for seed(s) "
-                          + ", ".join(f"{k} ({', '.join(v)})" for k, v in hits.items()))
-    summary["warnings"] = sorted(notes)
+        summary.ablation = ablation(prm, seeds=range(seed, seed + int(ablation_seeds)),
+                                    n_train=n_train, n_restarts=ablation_restarts,
+                                    trajectory=traj)
+        notes |= _ablation_notes(summary.ablation)
+    summary.warnings = sorted(notes)
     if check_integration:
-        summary["integration"] = integration_check(prm, runs["gp"], traj, gp, seed + 1)
+        summary.integration = integration_check(prm, runs["gp"], traj, gp, seed + 1)
     runtime = _time.perf_counter() - t_start
-    summary["runtime_s"] = runtime
+    summary.runtime_s = runtime
     return ReproduceResult(summary=summary, swingup=sw, gp=gp, tracking=runs, trajectory=traj,
                            gp_alt=gp_alt, tracking_alt=run_alt, params=prm, seed=seed,
                            runtime_s=runtime)
+
+
+def _compare_modes(prm: Parameters, traj: Trajectory, gp, seed: int
+                   ) -> tuple[dict[str, SimResult], set[str]]:
+    """The tracking runs of :data:`~workbench.sim.results.COMPARED_MODES` with the same
+    noise (seed + 1), and the warnings they gave."""
+    runs = {}
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        for mode in COMPARED_MODES:
+            runs[mode] = track(prm, traj, compensation=mode, gp=gp, seed=seed + 1)
+    return runs, {str(w.message) for w in caught}
+
+
+def _alternative(prm: Parameters, sw: SimResult, traj: Trajectory, n_train: int,
+                 alt_kernel: str, alt_delay: float | str, seed: int):
+    """The alternative GP (trained on time-aligned pairs), its tracking run, its alignment
+    [s] and the warnings of the run."""
+    delay = observer_delay(prm) if alt_delay == "observer" else float(alt_delay)
+    gp_alt = train_gp(sw, n_train=n_train, kernel=alt_kernel, seed=seed, delay=delay)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        run_alt = track(prm, traj, compensation="gp", gp=gp_alt, seed=seed + 1)
+    return gp_alt, run_alt, delay, {str(w.message) for w in caught}
+
+
+def _reductions(modes: dict[str, ModeOutcome], notes: set[str]):
+    """GP against observer (max and RMS error) and both against no compensation [%];
+    all None, with the reason added to ``notes``, when a tracking run did not complete."""
+    failed = {m: o for m, o in modes.items() if o.status != "ok"}
+    if failed:
+        # an error measured up to a divergence is not comparable with a completed run's
+        notes.add("no headline comparison (reduction_percent = None): tracking run(s) "
+                  + "; ".join(f"{m} {o.status}: {o.message}" for m, o in failed.items()))
+        return None, None, None
+    mx = {m: o.max_tracking_error for m, o in modes.items()}
+    rms = {m: o.rms_tracking_error for m, o in modes.items()}
+    red = 100.0 * (mx["observer"] - mx["gp"]) / mx["observer"]
+    red_rms = 100.0 * (rms["observer"] - rms["gp"]) / rms["observer"]
+    red_none = {m: 100.0 * (mx["none"] - mx[m]) / mx["none"] for m in ("observer", "gp")}
+    return red, red_rms, red_none
+
+
+def _alternative_summary(prm: Parameters, gp_alt, run_alt: SimResult, alt_kernel: str,
+                         delay: float, modes: dict[str, ModeOutcome],
+                         notes: set[str]) -> AlternativeGPSummary:
+    """The alternative kernel's summary; a note when its tracking run did not complete."""
+    ea = gp_alt.error_vs_true(prm)
+    alt_ok = run_alt.status == "ok" and modes["observer"].status == "ok"
+    if run_alt.status != "ok":
+        notes.add(f"alternative GP ({alt_kernel}) tracking run {run_alt.status}: "
+                  f"{run_alt.message}; its reduction_percent = None")
+    obs = modes["observer"].max_tracking_error
+    return AlternativeGPSummary(
+        kernel=alt_kernel, delay_s=delay, n_train=gp_alt.n_train_,
+        hyperparameters=gp_alt.hyperparameters_, at_bounds=gp_alt.at_bounds_,
+        rmse_vs_true=ea["rmse"], max_abs_error_vs_true=ea["max_abs_error"],
+        max_tracking_error=run_alt.info["max_tracking_error"],
+        rms_tracking_error=run_alt.info["rms_tracking_error"],
+        status=run_alt.status, message=run_alt.message,
+        reduction_percent=100.0 * (obs - run_alt.info["max_tracking_error"]) / obs
+        if alt_ok else None)
+
+
+def _ablation_notes(ab: AblationResult) -> set[str]:
+    """Warnings of the ablation: its failed rows and hyperparameters at a search bound."""
+    notes = {f"ablation seed {f['seed']}, {f['row']}: {f['reason']}" for f in ab.failed}
+    for row, hits in ab.at_bounds.items():
+        if hits:
+            notes.add(f"ablation {row}: GP hyperparameter(s) at a search bound for seed(s) "
+                      + ", ".join(f"{k} ({', '.join(v)})" for k, v in hits.items()))
+    return notes
 
 
 #: Training pipelines that learn from the logged swing-up, in ablation order: the paper as
@@ -756,7 +761,7 @@ def _ablation_seed(s: int) -> dict[str, Any]:
 
 def ablation(params: Parameters | None = None, seeds=(0,), n_train: int = 300,
              n_restarts: int = 0, trajectory: Trajectory | None = None,
-             n_jobs: int = 2) -> dict[str, Any]:
+             n_jobs: int = 2) -> AblationResult:
     """What each ingredient of the GP pipeline does: every row of :data:`ABLATION_ROWS`.
 
     Per seed s: a swing-up (noise seed s), the smoother over it, one GP per pipeline
@@ -767,17 +772,17 @@ def ablation(params: Parameters | None = None, seeds=(0,), n_train: int = 300,
 
     Returns
     -------
-    dict
-        ``ablation``: row -> ``max_tracking_error``, ``rms_tracking_error`` [m] and
+    AblationResult
+        ``table``: row -> ``max_tracking_error``, ``rms_tracking_error`` [m] and
         ``gp_rmse_vs_true`` [rad/s^2] (None for rows without a GP), medians over the
-        seeds whose runs completed; ``ablation_spread``: row -> metric -> [25 %, 75 %]
-        quantiles and [min, max]; ``ablation_per_seed``; ``best_pipeline`` (the pipeline
+        seeds whose runs completed; ``spread``: row -> metric -> [25 %, 75 %]
+        quantiles and [min, max]; ``per_seed``; ``best_pipeline`` (the pipeline
         with the smallest median max error); ``reduction_percent_best`` (best pipeline
         against the observer, medians); ``targets`` (the issue's two targets, measured);
         ``smoother`` (median RMSE and lag of the smoothed tau_R and of the observer's
         estimate against the truth); ``at_bounds`` (per pipeline, the hyperparameters at
         a search bound, by seed); ``failed`` (seed, row, reason); ``seeds``,
-        ``n_restarts``, ``runtime_s``.
+        ``n_restarts``, ``runtime_s``. ``to_dict()`` is its JSON.
     """
     t0 = _time.perf_counter()
     prm = _params(params)
@@ -830,38 +835,49 @@ def ablation(params: Parameters | None = None, seeds=(0,), n_train: int = 300,
         b = table[best]["max_tracking_error"]
         red_best = 100.0 * (obs - b) / obs
         above = 100.0 * (b - orc) / orc
-        targets = {"best_below_observer_percent": red_best, "target_below_observer_percent": 40.0,
-                   "met_below_observer": bool(red_best >= 40.0),
-                   "best_above_oracle_percent": above, "target_above_oracle_percent": 25.0,
-                   "met_near_oracle": bool(above <= 25.0)}
+        targets = AblationTargets(
+            best_below_observer_percent=red_best, target_below_observer_percent=40.0,
+            met_below_observer=bool(red_best >= 40.0), best_above_oracle_percent=above,
+            target_above_oracle_percent=25.0, met_near_oracle=bool(above <= 25.0))
     smoother = None
     if sm_info:
         keys = ("tau_rmse", "tau_lag_s", "observer_tau_rmse", "observer_tau_lag_s",
                 "alpha_dot_rmse", "observer_alpha_dot_rmse", "true_tau_rms")
-        smoother = {k: float(np.median([d[k] for d in sm_info])) for k in keys}
-        smoother["q"] = dict(DEFAULT_Q)
-    return {"ablation": table, "ablation_spread": spread, "ablation_per_seed": per_seed,
-            "best_pipeline": best, "reduction_percent_best": red_best, "targets": targets,
-            "smoother": smoother, "at_bounds": bounds, "failed": failed, "seeds": seeds,
-            "n_restarts": int(n_restarts), "n_train": int(n_train),
-            "sensors": {k: prm.sim[k] for k in ("quant_alpha", "quant_x", "noise_std_alpha",
-                                                 "noise_std_x")},
-            "runtime_s": _time.perf_counter() - t0}
+        smoother = SmootherSummary(**{k: float(np.median([d[k] for d in sm_info]))
+                                      for k in keys}, q=dict(DEFAULT_Q))
+    return AblationResult(
+        table=table, spread=spread, per_seed=per_seed, best_pipeline=best,
+        reduction_percent_best=red_best, targets=targets, smoother=smoother, at_bounds=bounds,
+        failed=failed, seeds=seeds, n_restarts=int(n_restarts), n_train=int(n_train),
+        sensors={k: prm.sim[k] for k in ("quant_alpha", "quant_x", "noise_std_alpha",
+                                         "noise_std_x")},
+        runtime_s=_time.perf_counter() - t0)
 
 
-def ablation_table(ab: dict[str, Any]) -> list[dict[str, str]]:
-    """Rows of the ablation for a text or report table (medians, [25 %, 75 %] spread)."""
+def ablation_table(ab: AblationResult) -> list[dict[str, str]]:
+    """Rows of the ablation for a text or report table (medians, [25 %, 75 %] spread).
+
+    Parameters
+    ----------
+    ab : AblationResult
+        Of :func:`ablation`.
+
+    Returns
+    -------
+    list of dict
+        Per row of the ablation its cells by column name.
+    """
     def cell(row, m, scale, fmt):
-        v, sp = ab["ablation"][row][m], ab["ablation_spread"][row][m]
+        v, sp = ab.table[row][m], ab.spread[row][m]
         if v is None:
             return "-"
         lo, hi = sp["q25_q75"]
         return f"{scale * v:{fmt}} [{scale * lo:{fmt}}, {scale * hi:{fmt}}]"
 
     out = []
-    for row in ab["ablation"]:
-        sp = ab["ablation_spread"][row]["max_tracking_error"]
-        out.append({"row": row + (" (best)" if row == ab["best_pipeline"] else ""),
+    for row in ab.table:
+        sp = ab.spread[row]["max_tracking_error"]
+        out.append({"row": row + (" (best)" if row == ab.best_pipeline else ""),
                     "max |e| [mm]": cell(row, "max_tracking_error", 1e3, ".2f"),
                     "rms [mm]": cell(row, "rms_tracking_error", 1e3, ".2f"),
                     "GP rmse [rad/s^2]": cell(row, "gp_rmse_vs_true", 1.0, ".4f"),
