@@ -55,6 +55,8 @@ UNITS = {"friction_scale": "friction scale [-]", "noise_std": "noise std [rad, m
          "s_O": "s_O [rad/s]", "speed": "trajectory speed [-]", "n_train": "GP points [-]",
          "epsilon": "epsilon [rad/s]"}
 LOG_SCALE = {"friction_scale": True, "noise_std": True, "n_train": True, "epsilon": True}
+#: The modes tracked without a GP at every point (the GP runs follow, one per pipeline).
+_MODES: tuple[str, ...] = ("none", "observer")
 _KEEP = ("y", "y_ref", "alpha_dot_hat", "tau_hat", "phase", "switch", "x", "alpha_m", "x_m",
          "u", "alpha_dot", "tau_true")
 
@@ -198,6 +200,10 @@ def sweep(params: Parameters | None = None, seed: int = 0, n_seeds: int = 3,
           scheduler: str | None = None) -> SweepResult:
     """Run the one-at-a-time sweep.
 
+    The stages: the learning runs (:func:`_learning_runs`), the GPs fitted to them
+    (:func:`_fit_gps`), the tracking runs (:func:`_tracking_runs`) and the rows
+    (:func:`_row`).
+
     Parameters
     ----------
     params : Parameters, optional
@@ -255,107 +261,153 @@ def sweep(params: Parameters | None = None, seed: int = 0, n_seeds: int = 3,
         if tuple(prm.effects) != names:
             raise DomainError("all sweep points must share the truth model's effects")
     remote = check_workers(workers) is not None or scheduler is not None
-    threads = 1 if remote else n_threads
+    tasks = _Tasks(names, batch, 1 if remote else n_threads, workers, scheduler, progress)
+    key_of = {pt: variants[pt][0].digest() for pt in points}
+    sw_out, n_sw = _learning_runs(points, variants, key_of, seeds, swingup_duration, tasks)
+    gps, gp_info = _fit_gps(points, variants, key_of, seeds, n_train, pipelines, sw_out,
+                            swingup_duration)
+    tr_out, n_tr = _tracking_runs(points, variants, key_of, seeds, n_train, pipelines, gps,
+                                  tasks)
+    rows = []
+    for pt in points:
+        _prm, speed, n_pt = variants[pt]
+        n_here = n_pt or n_train
+        for s in seeds:
+            runs = {m: tr_out[(pt, s, m)] for m in _MODES + tuple("gp:" + pl for pl in pipelines)
+                    if (pt, s, m) in tr_out}
+            rows.append(_row(pt, s, n_here, speed, gp_info[(key_of[pt], s, n_here)], runs,
+                             pipelines))
+    return SweepResult(rows=rows, dims=dims, seeds=seeds, n_runs=n_sw + n_tr,
+                       runtime_s=_time.perf_counter() - t0, params_digest=prm0.digest(),
+                       pipelines=pipelines, failed_tasks=tasks.failed)
 
-    failed: list[dict[str, Any]] = []
 
-    def run_groups(groups, desc):
-        """Each group (form, specs, halfs) as one task; results in group order, a failed
-        task's result a list of ``("task failed", message)`` (its runs), kept in ``failed``."""
-        tasks = [{"effects": names, "form": f, "batch": batch, "threads": threads,
-                  "specs": sp, "half": h, "keep": _KEEP} for f, sp, h in groups]
-        rep = map_tasks(run_specs, tasks, workers=workers, scheduler=scheduler,
-                        progress=progress, desc=desc, weights=[len(t["specs"]) for t in tasks])
+@dataclass
+class _Tasks:
+    """Runs groups of specs as tasks of :func:`workbench.parallel.map_tasks`; a failed
+    task's runs become ``("task failed", message)`` and the task is kept in ``failed``."""
+
+    effects: tuple[str, ...]
+    batch: int
+    threads: int
+    workers: int | None
+    scheduler: str | None
+    progress: bool
+    failed: list[dict[str, Any]] = field(default_factory=list)
+
+    def run(self, groups, desc: str) -> list:
+        """Each group (form, specs, halfs) as one task; the results in group order."""
+        tasks = [{"effects": self.effects, "form": f, "batch": self.batch,
+                  "threads": self.threads, "specs": sp, "half": h, "keep": _KEEP}
+                 for f, sp, h in groups]
+        rep = map_tasks(run_specs, tasks, workers=self.workers, scheduler=self.scheduler,
+                        progress=self.progress, desc=desc,
+                        weights=[len(t["specs"]) for t in tasks])
         for i, msg in sorted(rep.errors.items()):
-            failed.append({"stage": desc, "task": i, "runs": len(tasks[i]["specs"]),
-                           "error": msg})
+            self.failed.append({"stage": desc, "task": i, "runs": len(tasks[i]["specs"]),
+                                "error": msg})
             rep.results[i] = [("task failed", msg)] * len(tasks[i]["specs"])
         return rep.results
-    # ---- stage 1: learning (swing-up) runs, one per distinct parameter set and seed
+
+
+def _learning_runs(points, variants, key_of, seeds, duration: float, tasks: _Tasks):
+    """Stage 1: one swing-up per distinct parameter set and seed; (digest, seed) -> the
+    runner's result, and the number of runs."""
     sw_keys, sw_specs, sw_half = [], [], []
-    key_of = {}
     for pt in points:
-        prm, _speed, _n = variants[pt]
-        key = prm.digest()
-        key_of[pt] = key
+        prm = variants[pt][0]
         for s in seeds:
-            if (key, s) in sw_keys:
+            if (key_of[pt], s) in sw_keys:
                 continue
-            sw_keys.append((key, s))
-            sw_specs.append(_swingup_spec(prm, s, swingup_duration))
+            sw_keys.append((key_of[pt], s))
+            sw_specs.append(_swingup_spec(prm, s, duration))
             sw_half.append(prm.plant["rail_length"] / 2)
     sw_out = {}
-    starts = range(0, len(sw_specs), batch)
-    for i0, res in zip(starts, run_groups([(DEFAULT_LOOP_FORM, sw_specs[i0:i0 + batch],
-                                            sw_half[i0:i0 + batch]) for i0 in starts],
-                                          "sweep swing-ups")):
-        sw_out.update(zip(sw_keys[i0:i0 + batch], res))
-    ki = {k: i for i, k in enumerate(_KEEP)}
+    starts = range(0, len(sw_specs), tasks.batch)
+    groups = [(DEFAULT_LOOP_FORM, sw_specs[i0:i0 + tasks.batch], sw_half[i0:i0 + tasks.batch])
+              for i0 in starts]
+    for i0, res in zip(starts, tasks.run(groups, "sweep swing-ups")):
+        sw_out.update(zip(sw_keys[i0:i0 + tasks.batch], res))
+    return sw_out, len(sw_specs)
 
-    # ---- stage 2: GPs, one per learning run, training size and pipeline
+
+def _fit_gps(points, variants, key_of, seeds, n_train: int, pipelines, sw_out,
+             duration: float):
+    """Stage 2: the GPs, one per learning run, training size and pipeline (None where no
+    GP is trained or it has no loop form), and per (digest, seed, size) the learning
+    run's outcome and the GP errors."""
     gps, gp_info = {}, {}
     for pt in points:
         prm, _speed, n_pt = variants[pt]
         n_here = n_pt or n_train
         for s in seeds:
             gkey = (key_of[pt], s, n_here)
-            if gkey in gp_info:
-                continue
-            if isinstance(sw_out[(key_of[pt], s)][0], str):      # ("task failed", msg)
-                why = f"not run (swing-up task failed: {sw_out[(key_of[pt], s)][1]})"
-                for pl in pipelines:
-                    gps[gkey + (pl,)] = None
-                gp_info[gkey] = {"t_switch": None, "swingup_status": "task_failed",
-                                 "swingup_message": why, "gp_rmse": float("nan"),
-                                 "gp_skipped": why,
-                                 **{"gp_rmse:" + pl: float("nan") for pl in pipelines}}
-                continue
-            R, k, msg = sw_out[(key_of[pt], s)]
-            sel = R[ki["phase"]] < 0.5
-            info = {"t_switch": None, "swingup_status": "ok" if k is None else "diverged",
-                    "swingup_message": msg}
-            sw_idx = np.flatnonzero(R[ki["switch"]] > 0.5)
-            if len(sw_idx):
-                info["t_switch"] = float(sw_idx[0] * prm.design["sample_time"])
-            elif k is None:
-                info["swingup_status"] = "no_handover"
-                info["swingup_message"] = (f"no hand-over within {swingup_duration:g} s")
-            # the paper learns from a completed swing-up only: no GP from a failed one
-            skip = None
-            if info["swingup_status"] != "ok":
-                skip = f"not run (swing-up {info['swingup_status']})"
-            elif sel.sum() < 10:
-                skip = f"not run ({int(sel.sum())} swing-up samples)"
-            if skip:
-                for pl in pipelines:
-                    gps[gkey + (pl,)] = None
-                    info["gp_rmse:" + pl] = float("nan")
-                gp_info[gkey] = {**info, "gp_rmse": float("nan"), "gp_skipped": skip}
-                continue
-            rec = {name: R[ki[name], sel] for name in _KEEP}
-            smoothed = None
-            if any(pl.startswith("smoothed") for pl in pipelines):
-                smoothed = smooth_record(rec["alpha_m"], rec["x_m"], rec["u"], prm)[0]
-            for pl in pipelines:
-                X, y, opts = pipeline_data(pl, rec, prm, smoothed)
-                gp = FrictionGP(n_train=n_here, n_restarts=0, random_state=s, **opts).fit(X, y)
-                info["gp_rmse:" + pl] = gp.error_vs_true(prm)["rmse"]
-                try:
-                    gp.loop_data()
-                except OptionError as exc:      # no loop form: no tracking run, say why
-                    gp = None
-                    info["gp_skipped:" + pl] = f"not run ({exc})"
-                gps[gkey + (pl,)] = gp
-            gp_info[gkey] = {**info, "gp_rmse": info["gp_rmse:" + pipelines[0]]}
+            if gkey not in gp_info:
+                gp_info[gkey] = _fit_point(prm, s, n_here, pipelines, sw_out[(key_of[pt], s)],
+                                           duration, gps, gkey)
+    return gps, gp_info
 
-    # ---- stage 3: tracking runs
+
+def _fit_point(prm: Parameters, s: int, n_here: int, pipelines, out, duration: float, gps,
+               gkey) -> dict[str, Any]:
+    """The GPs of one learning run (into ``gps[gkey + (pipeline,)]``) and its info."""
+    if isinstance(out[0], str):      # ("task failed", msg)
+        why = f"not run (swing-up task failed: {out[1]})"
+        for pl in pipelines:
+            gps[gkey + (pl,)] = None
+        return {"t_switch": None, "swingup_status": "task_failed", "swingup_message": why,
+                "gp_rmse": float("nan"), "gp_skipped": why,
+                **{"gp_rmse:" + pl: float("nan") for pl in pipelines}}
+    ki = {k: i for i, k in enumerate(_KEEP)}
+    R, k, msg = out
+    sel = R[ki["phase"]] < 0.5
+    info = {"t_switch": None, "swingup_status": "ok" if k is None else "diverged",
+            "swingup_message": msg}
+    sw_idx = np.flatnonzero(R[ki["switch"]] > 0.5)
+    if len(sw_idx):
+        info["t_switch"] = float(sw_idx[0] * prm.design["sample_time"])
+    elif k is None:
+        info["swingup_status"] = "no_handover"
+        info["swingup_message"] = (f"no hand-over within {duration:g} s")
+    # the paper learns from a completed swing-up only: no GP from a failed one
+    skip = None
+    if info["swingup_status"] != "ok":
+        skip = f"not run (swing-up {info['swingup_status']})"
+    elif sel.sum() < 10:
+        skip = f"not run ({int(sel.sum())} swing-up samples)"
+    if skip:
+        for pl in pipelines:
+            gps[gkey + (pl,)] = None
+            info["gp_rmse:" + pl] = float("nan")
+        return {**info, "gp_rmse": float("nan"), "gp_skipped": skip}
+    rec = {name: R[ki[name], sel] for name in _KEEP}
+    smoothed = None
+    if any(pl.startswith("smoothed") for pl in pipelines):
+        smoothed = smooth_record(rec["alpha_m"], rec["x_m"], rec["u"], prm)[0]
+    for pl in pipelines:
+        X, y, opts = pipeline_data(pl, rec, prm, smoothed)
+        gp = FrictionGP(n_train=n_here, n_restarts=0, random_state=s, **opts).fit(X, y)
+        info["gp_rmse:" + pl] = gp.error_vs_true(prm)["rmse"]
+        try:
+            gp.loop_data()
+        except OptionError as exc:      # no loop form: no tracking run, say why
+            gp = None
+            info["gp_skipped:" + pl] = f"not run ({exc})"
+        gps[gkey + (pl,)] = gp
+    return {**info, "gp_rmse": info["gp_rmse:" + pipelines[0]]}
+
+
+def _tracking_runs(points, variants, key_of, seeds, n_train: int, pipelines, gps,
+                   tasks: _Tasks):
+    """Stage 3: the tracking runs (none, observer, one per pipeline with a GP);
+    (point, seed, mode) -> the runner's result, and the number of runs."""
     tr_specs, tr_half, tr_index, tr_form = [], [], [], []
     for pt in points:
         prm, speed, n_pt = variants[pt]
         traj = paper_trajectory(prm, speed=speed)
         n_here = n_pt or n_train
         for s in seeds:
-            runs = [("none", None), ("observer", None)] + [
+            runs = [(m, None) for m in _MODES] + [
                 ("gp:" + pl, gps[(key_of[pt], s, n_here, pl)]) for pl in pipelines]
             for mode, gp in runs:
                 if mode.startswith("gp") and gp is None:
@@ -366,70 +418,68 @@ def sweep(params: Parameters | None = None, seed: int = 0, n_seeds: int = 3,
                 tr_half.append(prm.plant["rail_length"] / 2)
                 tr_index.append((pt, s, mode))
                 tr_form.append(form)
-    tr_out = {}
     grps = []
     for form in dict.fromkeys(tr_form):
         # runs of one form and similar length side by side
         idx = sorted((i for i, f in enumerate(tr_form) if f == form),
                      key=lambda i: tr_specs[i]["W"].shape[1])
-        grps += [(form, idx[i0:i0 + batch]) for i0 in range(0, len(idx), batch)]
-    results = run_groups([(f, [tr_specs[i] for i in g], [tr_half[i] for i in g])
-                          for f, g in grps], "sweep tracking")
+        grps += [(form, idx[i0:i0 + tasks.batch]) for i0 in range(0, len(idx), tasks.batch)]
+    results = tasks.run([(f, [tr_specs[i] for i in g], [tr_half[i] for i in g])
+                         for f, g in grps], "sweep tracking")
+    tr_out = {}
     for (_f, g), res in zip(grps, results):
         for i, r in zip(g, res):
             tr_out[tr_index[i]] = r
+    return tr_out, len(tr_specs)
 
-    rows = []
-    for pt in points:
-        prm, speed, n_pt = variants[pt]
-        n_here = n_pt or n_train
-        for s in seeds:
-            info = gp_info[(key_of[pt], s, n_here)]
-            row: dict[str, Any] = {"dimension": pt[0], "value": pt[1], "seed": s,
-                                   "n_train": n_here, "speed": speed,
-                                   "t_switch": info["t_switch"], "gp_rmse": info["gp_rmse"],
-                                   "swingup_status": info["swingup_status"]}
-            status = []
-            if info["swingup_status"] != "ok":
-                status.append(f"swing-up {info['swingup_status']}: {info['swingup_message']}")
-            for mode in ("none", "observer") + tuple("gp:" + pl for pl in pipelines):
-                col = mode if len(pipelines) > 1 or not mode.startswith("gp") else "gp"
-                r = tr_out.get((pt, s, mode))
-                if r is None:
-                    row[f"max_{col}"] = row[f"rms_{col}"] = float("nan")
-                    why = info.get("gp_skipped:" + mode[3:], info.get("gp_skipped", "not run"))
-                    status.append(f"{col}: {why}")
-                    continue
-                if isinstance(r[0], str):       # ("task failed", msg)
-                    row[f"max_{col}"] = row[f"rms_{col}"] = float("nan")
-                    status.append(f"{col}: not run (task failed: {r[1]})")
-                    continue
-                R, k, msg = r
-                e = R[ki["y"]] - R[ki["y_ref"]]
-                if k is not None:
-                    status.append(f"{col}: {msg}")
-                    row[f"max_{col}"] = row[f"rms_{col}"] = float("nan")
-                else:
-                    row[f"max_{col}"] = float(np.abs(e).max())
-                    row[f"rms_{col}"] = float(np.sqrt(np.mean(e ** 2)))
-            mo = row["max_observer"]
-            for pl in pipelines:
-                col = "gp:" + pl if len(pipelines) > 1 else "gp"
-                mg = row[f"max_{col}"]
-                red = 100.0 * (mo - mg) / mo if np.isfinite(mo) and np.isfinite(mg) \
-                    else float("nan")
-                if len(pipelines) > 1:
-                    row[f"reduction_percent:{pl}"] = red
-                    row[f"gp_rmse:{pl}"] = info.get("gp_rmse:" + pl, float("nan"))
-                if pl == pipelines[0]:
-                    row["reduction_percent"] = red
-                    if len(pipelines) > 1:
-                        row["max_gp"], row["rms_gp"] = row[f"max_{col}"], row[f"rms_{col}"]
-            row["status"] = "ok" if not status else "; ".join(status)
-            rows.append(row)
-    return SweepResult(rows=rows, dims=dims, seeds=seeds, n_runs=len(sw_specs) + len(tr_specs),
-                       runtime_s=_time.perf_counter() - t0, params_digest=prm0.digest(),
-                       pipelines=pipelines, failed_tasks=failed)
+
+def _row(pt, s: int, n_here: int, speed: float, info: dict[str, Any], runs: dict[str, Any],
+         pipelines) -> dict[str, Any]:
+    """The row of one point and seed from its learning run's ``info`` and its tracking
+    runs by mode (``runs``; a mode without a run is missing)."""
+    ki = {k: i for i, k in enumerate(_KEEP)}
+    row: dict[str, Any] = {"dimension": pt[0], "value": pt[1], "seed": s,
+                           "n_train": n_here, "speed": speed,
+                           "t_switch": info["t_switch"], "gp_rmse": info["gp_rmse"],
+                           "swingup_status": info["swingup_status"]}
+    status = []
+    if info["swingup_status"] != "ok":
+        status.append(f"swing-up {info['swingup_status']}: {info['swingup_message']}")
+    for mode in _MODES + tuple("gp:" + pl for pl in pipelines):
+        col = mode if len(pipelines) > 1 or not mode.startswith("gp") else "gp"
+        r = runs.get(mode)
+        if r is None:
+            row[f"max_{col}"] = row[f"rms_{col}"] = float("nan")
+            why = info.get("gp_skipped:" + mode[3:], info.get("gp_skipped", "not run"))
+            status.append(f"{col}: {why}")
+            continue
+        if isinstance(r[0], str):       # ("task failed", msg)
+            row[f"max_{col}"] = row[f"rms_{col}"] = float("nan")
+            status.append(f"{col}: not run (task failed: {r[1]})")
+            continue
+        R, k, msg = r
+        e = R[ki["y"]] - R[ki["y_ref"]]
+        if k is not None:
+            status.append(f"{col}: {msg}")
+            row[f"max_{col}"] = row[f"rms_{col}"] = float("nan")
+        else:
+            row[f"max_{col}"] = float(np.abs(e).max())
+            row[f"rms_{col}"] = float(np.sqrt(np.mean(e ** 2)))
+    mo = row["max_observer"]
+    for pl in pipelines:
+        col = "gp:" + pl if len(pipelines) > 1 else "gp"
+        mg = row[f"max_{col}"]
+        red = 100.0 * (mo - mg) / mo if np.isfinite(mo) and np.isfinite(mg) \
+            else float("nan")
+        if len(pipelines) > 1:
+            row[f"reduction_percent:{pl}"] = red
+            row[f"gp_rmse:{pl}"] = info.get("gp_rmse:" + pl, float("nan"))
+        if pl == pipelines[0]:
+            row["reduction_percent"] = red
+            if len(pipelines) > 1:
+                row["max_gp"], row["rms_gp"] = row[f"max_{col}"], row[f"rms_{col}"]
+    row["status"] = "ok" if not status else "; ".join(status)
+    return row
 
 
 @lru_cache(maxsize=None)
