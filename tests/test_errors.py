@@ -13,7 +13,8 @@ from workbench.errors import (
     SimulationError, WorkbenchError)
 from workbench.model.params import Parameters
 from workbench.validate import (
-    check_count, check_finite, check_params, check_seed, is_integer, is_real)
+    check_count, check_finite, check_params, check_seed, check_type, is_integer, is_real,
+    is_sequence)
 
 
 # ----------------------------------------------------------------- the hierarchy
@@ -123,3 +124,20 @@ def test_check_params(params):
     assert check_params(None, Parameters).digest() == Parameters.default().digest()
     with pytest.raises(InputTypeError, match="params must be a workbench Parameters set, got dict"):
         check_params({"a": 1}, Parameters)
+
+
+def test_check_type_names_what_was_expected_and_received():
+    from workbench.sim import track
+
+    assert check_type(3, int, "n must be an int") == 3
+    with pytest.raises(InputTypeError, match=r"^n must be an int, got str$"):
+        check_type("3", int, "n must be an int")
+    with pytest.raises(InputTypeError, match="trajectory must be a Trajectory, got list"):
+        track(trajectory=[0.0, 1.0])
+
+
+@pytest.mark.parametrize("value, expected", [([1], True), ((1,), True), (range(2), True),
+                                             (np.arange(2), True), ("ab", False),
+                                             (b"ab", False), (3, False), (None, False)])
+def test_is_sequence(value, expected):
+    assert is_sequence(value) is expected

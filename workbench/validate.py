@@ -15,7 +15,8 @@ import numpy as np
 
 from workbench.errors import DomainError, InputTypeError, OptionError
 
-__all__ = ["check_count", "check_finite", "check_params", "check_seed", "is_integer", "is_real"]
+__all__ = ["check_count", "check_finite", "check_params", "check_seed", "check_type",
+           "is_integer", "is_real", "is_sequence"]
 
 T = TypeVar("T")
 
@@ -29,6 +30,39 @@ def is_real(value: Any) -> bool:
     """True for a Python or NumPy integer or float (finite or not), False for a bool."""
     return (isinstance(value, (int, float, np.integer, np.floating))
             and not isinstance(value, bool))
+
+
+def is_sequence(value: Any) -> bool:
+    """True for an iterable other than a string or bytes (a list, tuple, range, array)."""
+    return not isinstance(value, (str, bytes)) and hasattr(value, "__iter__")
+
+
+def check_type(value: Any, cls: type[T], what: str) -> T:
+    """Validate the type of an object argument.
+
+    Parameters
+    ----------
+    value : Any
+        The value received.
+    cls : type
+        The class expected (an instance of a subclass passes).
+    what : str
+        The start of the message, e.g. ``"trajectory must be a Trajectory"``; the type
+        received follows (``", got dict"``).
+
+    Returns
+    -------
+    object
+        ``value`` itself.
+
+    Raises
+    ------
+    InputTypeError
+        ``value`` is not a ``cls``.
+    """
+    if not isinstance(value, cls):
+        raise InputTypeError(f"{what}, got {type(value).__name__}")
+    return value
 
 
 def check_count(value: Any, name: str, lo: int = 1) -> int:
@@ -109,7 +143,4 @@ def check_params(params: Any, cls: type[T]) -> T:
     """
     if params is None:
         return cls.default()
-    if not isinstance(params, cls):
-        raise InputTypeError(f"params must be a workbench Parameters set, got "
-                             f"{type(params).__name__}")
-    return params
+    return check_type(params, cls, "params must be a workbench Parameters set")

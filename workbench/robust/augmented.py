@@ -27,6 +27,7 @@ from workbench.certify.certificate import Engine
 from workbench.certify.family import AffineFamily, system_family
 from workbench.errors import DomainError
 from workbench.robust.linear import frozen_matrices
+from workbench.validate import is_real
 
 
 def lag_family(params, T2: float) -> AffineFamily:
@@ -44,7 +45,7 @@ def lag_family(params, T2: float) -> AffineFamily:
     DomainError
         ``T2`` is not a positive number [s].
     """
-    if not (isinstance(T2, (int, float)) and np.isfinite(T2) and T2 > 0):
+    if not (is_real(T2) and np.isfinite(T2) and T2 > 0):
         raise DomainError(f"T2 = {T2!r} s must be a positive number")
     base = system_family("controller", params)
     mons = list(base.monomials)

@@ -24,7 +24,7 @@ from typing import Any
 import numpy as np
 from scipy.stats import binomtest
 
-from workbench.errors import InputTypeError, OptionError, ParameterError
+from workbench.errors import OptionError, ParameterError
 from workbench.validate import check_seed
 from workbench.gp.export import zero_loop_vector
 from workbench.model.params import Parameters
@@ -34,7 +34,7 @@ from workbench.sim.experiment import loop_for, simulate_swingup, swingup_samples
 from workbench.sim.loop import BatchRunner
 from workbench.sim.planner import paper_trajectory
 from workbench.sim.setup import swingup_setup, tracking_setup
-from workbench.validate import check_count
+from workbench.validate import check_count, check_type
 from workbench.model.uncertainty import admissible_range
 
 
@@ -227,9 +227,7 @@ def montecarlo(params: Parameters, runs: int = 200, seed: int = 0, mode: str = "
     ParameterError
         The set has no ``[uncertainty]`` table.
     """
-    if not isinstance(params, Parameters):
-        raise InputTypeError(f"params must be a workbench Parameters set, got "
-                             f"{type(params).__name__}")
+    check_type(params, Parameters, "params must be a workbench Parameters set")
     if not params.uncertainty:
         raise ParameterError("the parameter set has no [uncertainty] table; add one, e.g. "
                              "[uncertainty] a = {normal = 0.01}, T1 = {uniform = [0.04, 0.06]}")
@@ -305,9 +303,7 @@ def rerun(params: Parameters, seed: int, run: int, mode: str = "observer",
     seed = check_seed(seed)
     if mode not in ("none", "observer"):
         raise OptionError(f"mode {mode!r}: expected 'none' or 'observer'")
-    if not isinstance(params, Parameters):
-        raise InputTypeError(f"params must be a workbench Parameters set, got "
-                             f"{type(params).__name__}")
+    check_type(params, Parameters, "params must be a workbench Parameters set")
     if not swingup:
         raise OptionError("--run I re-runs the swing-up and the tracking run of run I; "
                           "--no-swingup does not apply (leave it out)")

@@ -21,12 +21,12 @@ from typing import Any
 
 from tqdm import tqdm
 
-from workbench.errors import InputTypeError, OptionError
+from workbench.errors import OptionError
 from workbench.model.params import Parameters
 from workbench.robust.augmented import lag_certificate
 from workbench.robust.linear import DEFAULT_ANGLES, lag_margin, linear_delay_margins
 from workbench.sim.experiment import simulate_swingup, track
-from workbench.validate import check_seed
+from workbench.validate import check_seed, check_type
 from workbench.sim.planner import paper_trajectory
 
 
@@ -88,10 +88,7 @@ def _variant(base: Parameters, spec: MarginSpec, value: float) -> Parameters:
 
 
 def _check_params(x, name) -> Parameters:
-    if not isinstance(x, Parameters):
-        raise InputTypeError(f"{name} must be a workbench Parameters set, got "
-                             f"{type(x).__name__}")
-    return x
+    return check_type(x, Parameters, f"{name} must be a workbench Parameters set")
 
 
 def _run_metrics(nominal, truth, traj, mode, seed):

@@ -39,7 +39,7 @@ from workbench.sim.rig import step_error
 from workbench.sim.setup import RunSetup, swingup_setup, tracking_setup
 from workbench.sim.smoother import DEFAULT_Q, smooth_record, smooth_swingup
 from workbench.validate import (  # noqa: F401  (check_seed re-exported: sim.experiment)
-    check_count, check_params, check_seed, is_real)
+    check_count, check_params, check_seed, check_type, is_real, is_sequence)
 
 _RI = {n: i for i, n in enumerate(RECORD_LAYOUT)}
 
@@ -281,8 +281,7 @@ def track(params: Parameters | None = None, trajectory: Trajectory | None = None
     seed = check_seed(seed)
     mode = _mode(compensation)
     traj = paper_trajectory(prm) if trajectory is None else trajectory
-    if not isinstance(traj, Trajectory):
-        raise InputTypeError(f"trajectory must be a Trajectory, got {type(traj).__name__}")
+    check_type(traj, Trajectory, "trajectory must be a Trajectory")
     Ts = prm.design["sample_time"]
     if abs(traj.sample_time - Ts) > 1e-15:
         raise DomainError(f"trajectory sample time {traj.sample_time!r} s differs from "
@@ -786,7 +785,7 @@ def ablation(params: Parameters | None = None, seeds=(0,), n_train: int = 300,
     """
     t0 = _time.perf_counter()
     prm = _params(params)
-    if isinstance(seeds, (str, bytes)) or not hasattr(seeds, "__iter__"):
+    if not is_sequence(seeds):
         raise InputTypeError(f"seeds must be a sequence of integers, got {seeds!r}")
     seeds = [check_seed(s) for s in seeds]
     if not seeds:

@@ -16,8 +16,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from workbench.errors import DomainError, InputTypeError
+from workbench.errors import DomainError
 from workbench.model.params import Parameters
+from workbench.validate import check_type
 
 
 def smoothstep(tau):
@@ -109,8 +110,7 @@ def plan(moves, duration: float, sample_time: float, y0: float = 0.0) -> Traject
     yd[:, 0] = y0
     last_end, last_y = 0.0, y0
     for mv in moves:
-        if not isinstance(mv, Move):
-            raise InputTypeError(f"moves must be Move objects, got {type(mv).__name__}")
+        check_type(mv, Move, "moves must be Move objects")
         if mv.duration <= 0:
             raise DomainError(f"move {mv} has duration {mv.duration!r} s; expected > 0")
         if mv.t_start < last_end - 1e-12:

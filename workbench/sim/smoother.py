@@ -33,10 +33,10 @@ import numpy as np
 from scipy.signal import correlate, correlation_lags
 
 from workbench.design.derive import functions
-from workbench.errors import DataError, DomainError, InputTypeError
+from workbench.errors import DataError, DomainError
 from workbench.model.symbolic import observer_measurement_matrix
 from workbench.sim.loop import SimResult
-from workbench.validate import is_real
+from workbench.validate import check_type, is_real
 
 #: Default process-noise intensities: q_tau [rad^2/s^5] of the disturbance random walk,
 #: q_rate_alpha [rad^2/s^3] and q_rate_x [m^2/s^3] of the rate equations' model error.
@@ -300,9 +300,7 @@ def smooth_swingup(swingup_result, params, q: dict[str, float] | None = None) ->
     DomainError
         A bad process-noise intensity, or an unknown name in ``q``.
     """
-    if not isinstance(swingup_result, SimResult):
-        raise InputTypeError(f"expected a SimResult of simulate_swingup, got "
-                             f"{type(swingup_result).__name__}")
+    check_type(swingup_result, SimResult, "expected a SimResult of simulate_swingup")
     _check_q(q)
     t0 = _time.perf_counter()
     rec = swingup_result.record

@@ -29,7 +29,7 @@ from typing import Any
 
 import numpy as np
 
-from workbench.errors import DomainError, InputTypeError, OptionError
+from workbench.errors import DomainError, OptionError
 from workbench.files import format_table
 from workbench.gp import FrictionGP
 from workbench.gp.export import DEFAULT_LOOP_FORM, zero_loop_vector
@@ -41,7 +41,9 @@ from workbench.sim.setup import swingup_setup, tracking_setup
 from workbench.parallel import check_workers, map_tasks
 from workbench.sim.experiment import PIPELINES, pipeline_data
 from workbench.sim.smoother import smooth_record
-from workbench.validate import check_count, check_seed, is_real
+from workbench.validate import (
+    check_count, check_seed, check_type, is_integer, is_real, is_sequence,
+)
 
 DEFAULT_DIMS: dict[str, tuple[float, ...]] = {
     "friction_scale": (0.25, 0.5, 1.0, 2.0, 4.0),
@@ -177,7 +179,7 @@ def _variant(prm: Parameters, dim: str, value: float) -> tuple[Parameters, float
 
 def _check_values(dim: str, vals: Any) -> tuple[float, ...]:
     """The values of one sweep dimension as floats; OptionError naming a bad one."""
-    if isinstance(vals, (str, bytes)) or not hasattr(vals, "__iter__"):
+    if not is_sequence(vals):
         raise OptionError(f"sweep dimension {dim!r} needs a sequence of numbers, got {vals!r}")
     out = []
     for v in vals:
@@ -237,14 +239,12 @@ def sweep(params: Parameters | None = None, seed: int = 0, n_seeds: int = 3,
     """
     t0 = _time.perf_counter()
     prm0 = Parameters.default() if params is None else params
-    if not isinstance(prm0, Parameters):
-        raise InputTypeError(f"params must be a Parameters set, got {type(prm0).__name__}")
+    check_type(prm0, Parameters, "params must be a Parameters set")
     seed = check_seed(seed)
-    if isinstance(n_seeds, bool) or not isinstance(n_seeds, int) or n_seeds < 1:
+    if not is_integer(n_seeds) or n_seeds < 1:
         raise OptionError(f"n_seeds = {n_seeds!r} must be a positive integer")
     check_count(n_train, "n_train", lo=3)
-    if isinstance(pipelines, str) or not hasattr(pipelines, "__iter__") \
-            or not list(pipelines) or any(pl not in PIPELINES for pl in pipelines):
+    if not is_sequence(pipelines) or not list(pipelines) or any(pl not in PIPELINES for pl in pipelines):
         raise OptionError(f"pipelines must be a non-empty sequence from {list(PIPELINES)}, "
                           f"got {pipelines!r}")
     pipelines = tuple(dict.fromkeys(pipelines))
