@@ -63,7 +63,9 @@ def test_diverging_swingup_raises_simulation_error():
     with pytest.raises(SimulationError, match="swing-up") as exc:
         reproduce(prm, n_train=50, ablation_seeds=0, check_integration=False,
                   alt_kernel=None)
-    assert exc.value.summary["failed_stage"] == "swingup"
+    assert exc.value.summary.failed_stage == "swingup"
+    assert exc.value.summary.to_dict()["stages"]["gp"] == {
+        "status": "skipped", "reason": "skipped: no training data (the swing-up diverged)"}
 
 
 # ----------------------------------------------------------------- workbench.validate

@@ -164,21 +164,22 @@ def run_reproduce(args) -> int:
     return 0
 
 
-def _write_failed(sm: dict, out: Path, args) -> int:
-    """Write the JSON and the summary of an experiment the truth plant made fail; exit 1."""
-    rows = [{"stage": k, "status": v["status"], "reason": v["reason"],
-             "max |y - y_d| [mm]": "" if v.get("max_tracking_error") is None
-             else f"{1e3 * v['max_tracking_error']:.3f}"} for k, v in sm["stages"].items()]
-    lines = [f"Reproduction of Sect. 6 (seed {sm['seed']}, params sha256 "
-             f"{sm['params_digest'][:16]}): FAILED at the {sm['failed_stage']} stage on the "
-             f"truth plant (effects {sorted(sm['truth_effects'])})",
+def _write_failed(sm, out: Path, args) -> int:
+    """Write the JSON and the summary of an experiment the truth plant made fail
+    (``sm`` a :class:`~workbench.sim.results.FailedSummary`); exit 1."""
+    rows = [{"stage": k, "status": v.status, "reason": v.reason,
+             "max |y - y_d| [mm]": "" if v.max_tracking_error is None
+             else f"{1e3 * v.max_tracking_error:.3f}"} for k, v in sm.stages.items()]
+    lines = [f"Reproduction of Sect. 6 (seed {sm.seed}, params sha256 "
+             f"{sm.params_digest[:16]}): FAILED at the {sm.failed_stage} stage on the "
+             f"truth plant (effects {sorted(sm.truth_effects)})",
              format_table(rows, ["stage", "status", "max |y - y_d| [mm]", "reason"],
                           {"reason": 70}),
-             sm["reason"]]
+             sm.reason]
     with staged(out, args) as st:
         atomic_write_text(st.path / "comparison.txt", "\n".join(lines) + "\n")
         jpath = Path(args.json) if args.json else out / "reproduce.json"
-        write_json(jpath if args.json else st.path / "reproduce.json", sm)
+        write_json(jpath if args.json else st.path / "reproduce.json", sm.to_dict())
     print("\n".join(lines))
     print(f"wrote {jpath}; the design fails on this plant: a negative result (exit 1)")
     return 1

@@ -32,8 +32,9 @@ from workbench.sim.loop import (
 )
 from workbench.sim.planner import Trajectory, paper_trajectory
 from workbench.sim.results import (
-    COMPARED_MODES, AblationResult, AblationTargets, AlternativeGPSummary, GPSummary,
-    ModeOutcome, ReproduceSummary, SmootherSummary, SwingupSummary, TrajectorySummary,
+    COMPARED_MODES, AblationResult, AblationTargets, AlternativeGPSummary, FailedSummary,
+    GPSummary, ModeOutcome, ReproduceSummary, SmootherSummary, StageOutcome, SwingupSummary,
+    TrajectorySummary,
 )
 from workbench.sim.rig import step_error
 from workbench.sim.setup import RunSetup, swingup_setup, tracking_setup
@@ -338,14 +339,14 @@ class DesignFailed(SimulationError):
 
     Attributes
     ----------
-    summary : dict
+    summary : FailedSummary
         ``status`` (``"failed"``), ``failed_stage``, ``reason``, ``stages`` (per stage of
         the experiment its ``status`` and ``reason``, and for the tracking runs that do
         not need the failed stage their errors [m]), ``seed``, ``params_digest``,
-        ``truth_effects``.
+        ``truth_effects``; ``to_dict()`` is the JSON.
     """
 
-    def __init__(self, message: str, summary: dict[str, Any]):
+    def __init__(self, message: str, summary: FailedSummary):
         super().__init__(message)
         self.summary = summary
 
@@ -358,24 +359,16 @@ def _failed_swingup(prm: Parameters, sw: SimResult, seed: int, traj: Trajectory,
     the GP stages have no training data.
     """
     skip = "skipped: no training data (the swing-up diverged)"
-    stages: dict[str, Any] = {
-        "swingup": {"status": sw.status, "reason": sw.message, "t_fail": sw.t_fail,
-                    "max_abs_x": sw.info.get("max_abs_x"),
-                    "rail_half_length": sw.info.get("rail_half_length")},
-        "gp": {"status": "skipped", "reason": skip},
-    }
+    stages = {"swingup": StageOutcome.of_swingup(sw), "gp": StageOutcome.skipped(skip)}
     for mode in ("none", "observer"):
         r = track(prm, traj, compensation=mode, seed=seed + 1)
-        stages[f"tracking_{mode}"] = {
-            "status": r.status, "reason": r.message, "t_fail": r.t_fail,
-            "max_tracking_error": r.info["max_tracking_error"],
-            "rms_tracking_error": r.info["rms_tracking_error"]}
-    stages["tracking_gp"] = {"status": "skipped", "reason": skip}
-    stages["ablation"] = {"status": "skipped", "reason": skip if ablation_seeds
-                          else "not requested (ablation_seeds = 0)"}
-    summary = {"status": "failed", "failed_stage": "swingup", "reason": message,
-               "stages": stages, "seed": seed, "params_digest": prm.digest(),
-               "truth_effects": {k: dict(v) for k, v in prm.effects.items()}}
+        stages[f"tracking_{mode}"] = StageOutcome.of_tracking(r)
+    stages["tracking_gp"] = StageOutcome.skipped(skip)
+    stages["ablation"] = StageOutcome.skipped(skip if ablation_seeds
+                                              else "not requested (ablation_seeds = 0)")
+    summary = FailedSummary(failed_stage="swingup", reason=message, stages=stages, seed=seed,
+                            params_digest=prm.digest(),
+                            truth_effects={k: dict(v) for k, v in prm.effects.items()})
     return DesignFailed(message, summary)
 
 

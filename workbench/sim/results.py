@@ -486,6 +486,131 @@ class ReproduceSummary:
         return d
 
 
+#: Fields of a stage's JSON beyond ``status`` and ``reason``, by kind of stage.
+_STAGE_FIELDS: dict[str, tuple[str, ...]] = {
+    "skipped": (),
+    "swingup": ("t_fail", "max_abs_x", "rail_half_length"),
+    "tracking": ("t_fail", "max_tracking_error", "rms_tracking_error"),
+}
+
+
+@dataclass
+class StageOutcome:
+    """Outcome of one stage of an experiment that failed on the truth plant.
+
+    Attributes
+    ----------
+    status : str
+        ``"ok"``, ``"diverged"``, ``"skipped"`` ...
+    reason : str
+    t_fail : float or None
+        Time of the first bad sample of a run [s].
+    max_abs_x, rail_half_length : float or None
+        Of the swing-up [m].
+    max_tracking_error, rms_tracking_error : float or None
+        Of a tracking run [m].
+    kind : {"skipped", "swingup", "tracking"}
+        Which of the fields the stage has (and its JSON shows).
+    """
+
+    status: str
+    reason: str
+    t_fail: float | None = None
+    max_abs_x: float | None = None
+    rail_half_length: float | None = None
+    max_tracking_error: float | None = None
+    rms_tracking_error: float | None = None
+    kind: str = "skipped"
+
+    @classmethod
+    def skipped(cls, reason: str) -> StageOutcome:
+        """A stage that did not run.
+
+        Parameters
+        ----------
+        reason : str
+
+        Returns
+        -------
+        StageOutcome
+        """
+        return cls(status="skipped", reason=reason)
+
+    @classmethod
+    def of_swingup(cls, sw: SimResult) -> StageOutcome:
+        """The swing-up stage.
+
+        Parameters
+        ----------
+        sw : SimResult
+
+        Returns
+        -------
+        StageOutcome
+        """
+        return cls(status=sw.status, reason=sw.message, t_fail=sw.t_fail,
+                   max_abs_x=sw.info.get("max_abs_x"),
+                   rail_half_length=sw.info.get("rail_half_length"), kind="swingup")
+
+    @classmethod
+    def of_tracking(cls, run: SimResult) -> StageOutcome:
+        """A tracking stage.
+
+        Parameters
+        ----------
+        run : SimResult
+
+        Returns
+        -------
+        StageOutcome
+        """
+        return cls(status=run.status, reason=run.message, t_fail=run.t_fail,
+                   max_tracking_error=run.info["max_tracking_error"],
+                   rms_tracking_error=run.info["rms_tracking_error"], kind="tracking")
+
+    def to_dict(self) -> dict[str, Any]:
+        """The JSON form: ``status``, ``reason`` and the fields of its kind."""
+        return {"status": self.status, "reason": self.reason,
+                **{k: getattr(self, k) for k in _STAGE_FIELDS[self.kind]}}
+
+
+@dataclass
+class FailedSummary:
+    """What is left of the experiment when a stage failed on the truth plant
+    (``reproduce.json`` of a failed run).
+
+    Attributes
+    ----------
+    failed_stage : str
+    reason : str
+    stages : dict of str to StageOutcome
+        Every stage of the experiment in order.
+    seed : int
+    params_digest : str
+    truth_effects : dict
+        The truth plant's effects and their parameters.
+    status : str
+        ``"failed"``.
+    """
+
+    failed_stage: str
+    reason: str
+    stages: dict[str, StageOutcome]
+    seed: int
+    params_digest: str
+    truth_effects: dict[str, dict[str, float]]
+    status: str = "failed"
+
+    def to_dict(self) -> dict[str, Any]:
+        """The JSON form."""
+        return {"status": self.status, "failed_stage": self.failed_stage,
+                "reason": self.reason,
+                "stages": {k: v.to_dict() for k, v in self.stages.items()},
+                "seed": self.seed, "params_digest": self.params_digest,
+                "truth_effects": self.truth_effects}
+
+
 __all__ = ["AblationResult", "AblationTargets", "AlternativeGPSummary", "COMPARED_MODES",
-           "GPSummary", "ModeOutcome", "PAPER_CLAIM_PERCENT", "ReproduceSummary",
-           "SmootherSummary", "SwingupSummary", "TrajectorySummary"]
+           "FailedSummary", "GPSummary", "ModeOutcome", "PAPER_CLAIM_PERCENT",
+           "ReproduceSummary", "SmootherSummary", "StageOutcome", "SwingupSummary",
+           "TrajectorySummary"]
