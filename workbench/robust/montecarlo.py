@@ -115,20 +115,20 @@ def run_chunk(task: dict) -> list[dict[str, Any]]:
             sw_specs.append(sw)
         rows.append({"run": int(i), "params": drawn, "noise_seeds": [s_sw, s_tr]})
     out = runner.run(tr_specs, half, keep=("y", "y_ref"))
-    for row, (R, k, msg) in zip(rows, out):
-        e = np.abs(R[0] - R[1])
+    for row, ((y, y_ref), k, msg) in zip(rows, out):
+        e = np.abs(y - y_ref)
         row["tracking_status"] = "ok" if k is None else "diverged"
         row["tracking_message"] = msg or "completed"
         row["max_tracking_error"] = float(e.max()) if k is None else None
         row["rms_tracking_error"] = float(np.sqrt(np.mean(e ** 2))) if k is None else None
     if sw_specs:
         out = runner.run(sw_specs, half, keep=("switch", "x"))
-        for row, (R, k, msg) in zip(rows, out):
-            sw_idx = np.flatnonzero(R[0] > 0.5)
+        for row, ((switch, x), k, msg) in zip(rows, out):
+            sw_idx = np.flatnonzero(switch > 0.5)
             t_sw = float(sw_idx[0] * Ts) if len(sw_idx) else None
             row["swingup_success"] = bool(k is None and t_sw is not None)
             row["handover_time_s"] = t_sw
-            row["swingup_max_abs_x"] = float(np.abs(R[1]).max())
+            row["swingup_max_abs_x"] = float(np.abs(x).max())
             row["swingup_message"] = msg or ("completed" if t_sw is not None else "no hand-over")
     return rows
 

@@ -786,18 +786,7 @@ def ablation(params: Parameters | None = None, seeds=(0,), n_train: int = 300,
     traj = paper_trajectory(prm) if trajectory is None else trajectory
     check_count(n_jobs, "n_jobs")
     jobs = min(int(n_jobs), len(seeds))
-    global _ABLATION_ARGS
-    _ABLATION_ARGS = (prm, traj, int(n_train), int(n_restarts))
-    try:
-        if jobs > 1 and "fork" in mp.get_all_start_methods():
-            # the seeds are independent: one forked worker per core (the compiled loop and
-            # the imports are inherited, nothing is re-initialised)
-            with mp.get_context("fork").Pool(jobs) as pool:
-                results = pool.map(_ablation_seed, seeds, chunksize=1)
-        else:
-            results = [_ablation_seed(s) for s in seeds]
-    finally:
-        _ABLATION_ARGS = None
+    results = _run_ablation_seeds(prm, traj, int(n_train), int(n_restarts), seeds, jobs)
     per_seed: dict[str, list] = {r: [] for r in ABLATION_ROWS}
     failed, bounds, sm_info = [], {r: {} for r in PIPELINES + ("true_curve",)}, []
     for s, res in zip(seeds, results):
@@ -808,6 +797,37 @@ def ablation(params: Parameters | None = None, seeds=(0,), n_train: int = 300,
             per_seed[row].append(v)
         for row, hits in res["bounds"].items():
             bounds[row][str(s)] = hits
+    table, spread = _ablation_medians(per_seed)
+    best, red_best, targets = _ablation_targets(table)
+    return AblationResult(
+        table=table, spread=spread, per_seed=per_seed, best_pipeline=best,
+        reduction_percent_best=red_best, targets=targets, smoother=_smoother_medians(sm_info),
+        at_bounds=bounds, failed=failed, seeds=seeds, n_restarts=int(n_restarts),
+        n_train=int(n_train),
+        sensors={k: prm.sim[k] for k in ("quant_alpha", "quant_x", "noise_std_alpha",
+                                         "noise_std_x")},
+        runtime_s=_time.perf_counter() - t0)
+
+
+def _run_ablation_seeds(prm: Parameters, traj: Trajectory, n_train: int, n_restarts: int,
+                        seeds: list[int], jobs: int) -> list[dict[str, Any]]:
+    """:func:`_ablation_seed` for every seed, in ``jobs`` forked workers when there are
+    more than one (and fork is available), else serially; results in seed order."""
+    global _ABLATION_ARGS
+    _ABLATION_ARGS = (prm, traj, n_train, n_restarts)
+    try:
+        if jobs > 1 and "fork" in mp.get_all_start_methods():
+            # the seeds are independent: one forked worker per core (the compiled loop and
+            # the imports are inherited, nothing is re-initialised)
+            with mp.get_context("fork").Pool(jobs) as pool:
+                return pool.map(_ablation_seed, seeds, chunksize=1)
+        return [_ablation_seed(s) for s in seeds]
+    finally:
+        _ABLATION_ARGS = None
+
+
+def _ablation_medians(per_seed: dict[str, list]):
+    """Per row and metric the median over the seeds and its spread (None without values)."""
     metrics = ("max_tracking_error", "rms_tracking_error", "gp_rmse_vs_true")
     table, spread = {}, {}
     for row, vals in per_seed.items():
@@ -818,6 +838,12 @@ def ablation(params: Parameters | None = None, seeds=(0,), n_train: int = 300,
             spread[row][m] = {"q25_q75": [float(np.quantile(v, 0.25)), float(np.quantile(v, 0.75))],
                               "min_max": [float(v.min()), float(v.max())], "n": int(v.size)} \
                 if v.size else None
+    return table, spread
+
+
+def _ablation_targets(table: dict[str, dict[str, float | None]]):
+    """The best learned pipeline, its reduction against the observer [%] and the issue's
+    two targets measured (None where a reference row has no value)."""
     learned = [r for r in PIPELINES if table[r]["max_tracking_error"] is not None]
     best = min(learned, key=lambda r: table[r]["max_tracking_error"]) if learned else None
     obs = table["observer"]["max_tracking_error"]
@@ -831,19 +857,17 @@ def ablation(params: Parameters | None = None, seeds=(0,), n_train: int = 300,
             best_below_observer_percent=red_best, target_below_observer_percent=40.0,
             met_below_observer=bool(red_best >= 40.0), best_above_oracle_percent=above,
             target_above_oracle_percent=25.0, met_near_oracle=bool(above <= 25.0))
-    smoother = None
-    if sm_info:
-        keys = ("tau_rmse", "tau_lag_s", "observer_tau_rmse", "observer_tau_lag_s",
-                "alpha_dot_rmse", "observer_alpha_dot_rmse", "true_tau_rms")
-        smoother = SmootherSummary(**{k: float(np.median([d[k] for d in sm_info]))
-                                      for k in keys}, q=dict(DEFAULT_Q))
-    return AblationResult(
-        table=table, spread=spread, per_seed=per_seed, best_pipeline=best,
-        reduction_percent_best=red_best, targets=targets, smoother=smoother, at_bounds=bounds,
-        failed=failed, seeds=seeds, n_restarts=int(n_restarts), n_train=int(n_train),
-        sensors={k: prm.sim[k] for k in ("quant_alpha", "quant_x", "noise_std_alpha",
-                                         "noise_std_x")},
-        runtime_s=_time.perf_counter() - t0)
+    return best, red_best, targets
+
+
+def _smoother_medians(sm_info: list[dict[str, Any]]) -> SmootherSummary | None:
+    """Medians over the seeds of the smoother's and the observer's errors."""
+    if not sm_info:
+        return None
+    keys = ("tau_rmse", "tau_lag_s", "observer_tau_rmse", "observer_tau_lag_s",
+            "alpha_dot_rmse", "observer_alpha_dot_rmse", "true_tau_rms")
+    return SmootherSummary(**{k: float(np.median([d[k] for d in sm_info])) for k in keys},
+                           q=dict(DEFAULT_Q))
 
 
 def ablation_table(ab: AblationResult) -> list[dict[str, str]]:

@@ -561,7 +561,8 @@ def tracking_batch(params: Parameters, n_runs: int, gp=None, seed: int = 0,
         prm = _scale_friction(params, factors[-1])
         specs.append(_track_spec(prm, traj, seed + i, run_modes[-1], gvec))
     out = runner.run(specs, params.plant["rail_length"] / 2, keep=("y", "y_ref"))
-    errs = np.array([np.abs(R[0] - R[1]).max() if k is None else np.nan for R, k, _m in out])
+    errs = np.array([np.abs(y - y_ref).max() if k is None else np.nan
+                     for (y, y_ref), k, _m in out])
     return {"n_runs": n_runs, "runtime_s": _time.perf_counter() - t0, "max_errors": errs,
             "n_diverged": int(np.sum([k is not None for _R, k, _m in out])), "seed": seed,
             "friction_factors": np.array(factors), "modes": run_modes, "gp_form": form}
