@@ -150,8 +150,9 @@ def step_function(effect_names: tuple[str, ...], gp_form: tuple[str, int] = DEFA
     (:data:`THETA_NOMINAL`, :data:`THETA_EFFECTS`; :func:`workbench.sim.rig.plant_vector`),
     q :data:`SETTINGS_LAYOUT`, gp (size of the form); r :data:`RECORD_LAYOUT`. The
     named slices :data:`S_TRUTH`, :data:`S_OBSERVER`, :data:`W_NOISE` and
-    :data:`W_REFERENCE` pick the parts of s, r and w; :mod:`workbench.sim.setup` fills them. The plant is the truth (every effect); the
-    controller and the observer use the nominal model (5) with ``p``.
+    :data:`W_REFERENCE` pick the parts of s, r and w; :mod:`workbench.sim.setup` fills
+    them. The plant is the truth (every effect); the controller and the observer use the
+    nominal model (5) with ``p``.
 
     Raises
     ------
