@@ -178,4 +178,5 @@ def to_toml_lines(uncertainty: dict[str, dict[str, Any]]) -> list[str]:
     return lines + [""]
 
 
-__all__ = ["DISTRIBUTIONS", "PLANT_KEYS", "admissible_range", "check_uncertainty", "sample", "to_toml_lines"]
+__all__ = ["DISTRIBUTIONS", "PLANT_KEYS", "admissible_range", "check_uncertainty", "sample",
+           "to_toml_lines"]

@@ -244,7 +244,8 @@ def sweep(params: Parameters | None = None, seed: int = 0, n_seeds: int = 3,
     if not is_integer(n_seeds) or n_seeds < 1:
         raise OptionError(f"n_seeds = {n_seeds!r} must be a positive integer")
     check_count(n_train, "n_train", lo=3)
-    if not is_sequence(pipelines) or not list(pipelines) or any(pl not in PIPELINES for pl in pipelines):
+    if not is_sequence(pipelines) or not list(pipelines) \
+            or any(pl not in PIPELINES for pl in pipelines):
         raise OptionError(f"pipelines must be a non-empty sequence from {list(PIPELINES)}, "
                           f"got {pipelines!r}")
     pipelines = tuple(dict.fromkeys(pipelines))
