@@ -24,19 +24,18 @@ from typing import Any
 import numpy as np
 from scipy.stats import binomtest
 
-from workbench.errors import InputTypeError, OptionError, ParameterError
+from workbench.errors import OptionError, ParameterError
 from workbench.validate import check_seed
 from workbench.gp.export import zero_loop_vector
 from workbench.model.params import Parameters
 from workbench.model.uncertainty import sample
 from workbench.parallel import map_tasks
-from workbench.sim.experiment import _noise, loop_for, simulate_swingup, \
-    swingup_samples, track
-from workbench.sim.loop import STATE_LAYOUT, BatchRunner, settings_vector
+from workbench.sim.experiment import loop_for, simulate_swingup, swingup_samples, track
+from workbench.sim.loop import BatchRunner
 from workbench.sim.planner import paper_trajectory
-from workbench.sim.rig import plant_vector
-from workbench.validate import check_count
-from workbench.model.uncertainty import _range
+from workbench.sim.setup import swingup_setup, tracking_setup
+from workbench.validate import check_count, check_type
+from workbench.model.uncertainty import admissible_range
 
 
 def run_seeds(seed: int, i: int) -> tuple[np.random.Generator, int, int]:
@@ -75,23 +74,12 @@ def _runner(effects: tuple[str, ...], batch: int, threads: int):
 
 def _specs(nominal: Parameters, truth: Parameters, s_sw: int, s_tr: int, mode: str, traj,
            swingup: bool):
-    p, th = nominal.vector(), plant_vector(truth)
     gp = zero_loop_vector(NO_GP_FORM)
-    W = _noise(nominal, s_tr, len(traj.time))
-    W[2:6] = traj.y_d.T
-    s0 = np.zeros(len(STATE_LAYOUT))
-    s0[2] = s0[6] = traj.y_d[0, 0]
-    s0[STATE_LAYOUT.index("phase")] = 1.0
-    s0[STATE_LAYOUT.index("t_switch")] = -1e3
-    tr = {"s0": s0, "W": W, "p": p, "theta": th, "q": settings_vector(nominal, mode), "gp": gp}
+    tr = tracking_setup(nominal, traj, s_tr, mode, gp, truth=truth).spec()
     if not swingup:
         return tr, None
     n = swingup_samples(12.0, nominal.design["sample_time"])
-    s1 = np.zeros(len(STATE_LAYOUT))
-    s1[STATE_LAYOUT.index("alpha")] = s1[STATE_LAYOUT.index("alpha_hat")] = -math.pi
-    sw = {"s0": s1, "W": _noise(nominal, s_sw, n), "p": p, "theta": th,
-          "q": settings_vector(nominal, mode), "gp": gp}
-    return tr, sw
+    return tr, swingup_setup(nominal, n, s_sw, mode, gp, truth=truth).spec()
 
 
 def run_chunk(task: dict) -> list[dict[str, Any]]:
@@ -127,20 +115,20 @@ def run_chunk(task: dict) -> list[dict[str, Any]]:
             sw_specs.append(sw)
         rows.append({"run": int(i), "params": drawn, "noise_seeds": [s_sw, s_tr]})
     out = runner.run(tr_specs, half, keep=("y", "y_ref"))
-    for row, (R, k, msg) in zip(rows, out):
-        e = np.abs(R[0] - R[1])
+    for row, ((y, y_ref), k, msg) in zip(rows, out):
+        e = np.abs(y - y_ref)
         row["tracking_status"] = "ok" if k is None else "diverged"
         row["tracking_message"] = msg or "completed"
         row["max_tracking_error"] = float(e.max()) if k is None else None
         row["rms_tracking_error"] = float(np.sqrt(np.mean(e ** 2))) if k is None else None
     if sw_specs:
         out = runner.run(sw_specs, half, keep=("switch", "x"))
-        for row, (R, k, msg) in zip(rows, out):
-            sw_idx = np.flatnonzero(R[0] > 0.5)
+        for row, ((switch, x), k, msg) in zip(rows, out):
+            sw_idx = np.flatnonzero(switch > 0.5)
             t_sw = float(sw_idx[0] * Ts) if len(sw_idx) else None
             row["swingup_success"] = bool(k is None and t_sw is not None)
             row["handover_time_s"] = t_sw
-            row["swingup_max_abs_x"] = float(np.abs(R[1]).max())
+            row["swingup_max_abs_x"] = float(np.abs(x).max())
             row["swingup_message"] = msg or ("completed" if t_sw is not None else "no hand-over")
     return rows
 
@@ -176,7 +164,7 @@ def _drawn_spread(params: Parameters, rows) -> dict[str, Any]:
     out = {}
     for key, spec in sorted(params.uncertainty.items()):
         v = np.asarray([r["params"][key] for r in rows], float)
-        lo, hi = _range(params, key)
+        lo, hi = admissible_range(key)
         d = {"std_drawn": float(v.std()) if v.size else None, "n": int(v.size)}
         if spec["dist"] == "normal":
             d.update(truncated_to=[lo, hi], note=(
@@ -239,9 +227,7 @@ def montecarlo(params: Parameters, runs: int = 200, seed: int = 0, mode: str = "
     ParameterError
         The set has no ``[uncertainty]`` table.
     """
-    if not isinstance(params, Parameters):
-        raise InputTypeError(f"params must be a workbench Parameters set, got "
-                             f"{type(params).__name__}")
+    check_type(params, Parameters, "params must be a workbench Parameters set")
     if not params.uncertainty:
         raise ParameterError("the parameter set has no [uncertainty] table; add one, e.g. "
                              "[uncertainty] a = {normal = 0.01}, T1 = {uniform = [0.04, 0.06]}")
@@ -317,9 +303,7 @@ def rerun(params: Parameters, seed: int, run: int, mode: str = "observer",
     seed = check_seed(seed)
     if mode not in ("none", "observer"):
         raise OptionError(f"mode {mode!r}: expected 'none' or 'observer'")
-    if not isinstance(params, Parameters):
-        raise InputTypeError(f"params must be a workbench Parameters set, got "
-                             f"{type(params).__name__}")
+    check_type(params, Parameters, "params must be a workbench Parameters set")
     if not swingup:
         raise OptionError("--run I re-runs the swing-up and the tracking run of run I; "
                           "--no-swingup does not apply (leave it out)")

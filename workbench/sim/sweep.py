@@ -22,7 +22,6 @@ every GP enters in the Chebyshev loop form, so one compiled loop serves every ru
 
 from __future__ import annotations
 
-import math
 import time as _time
 from dataclasses import dataclass, field
 from functools import lru_cache
@@ -30,19 +29,21 @@ from typing import Any
 
 import numpy as np
 
-from workbench.errors import DomainError, InputTypeError, OptionError
+from workbench.errors import DomainError, OptionError
 from workbench.files import format_table
 from workbench.gp import FrictionGP
 from workbench.gp.export import DEFAULT_LOOP_FORM, zero_loop_vector
 from workbench.model.params import Parameters
-from workbench.sim.experiment import _noise as noise, swingup_samples
-from workbench.sim.loop import STATE_LAYOUT, BatchRunner, ClosedLoop, settings_vector
+from workbench.sim.experiment import swingup_samples
+from workbench.sim.loop import BatchRunner, ClosedLoop
 from workbench.sim.planner import paper_trajectory
-from workbench.sim.rig import plant_vector
+from workbench.sim.setup import swingup_setup, tracking_setup
 from workbench.parallel import check_workers, map_tasks
 from workbench.sim.experiment import PIPELINES, pipeline_data
 from workbench.sim.smoother import smooth_record
-from workbench.validate import check_count, check_seed, is_real
+from workbench.validate import (
+    check_count, check_seed, check_type, is_integer, is_real, is_sequence,
+)
 
 DEFAULT_DIMS: dict[str, tuple[float, ...]] = {
     "friction_scale": (0.25, 0.5, 1.0, 2.0, 4.0),
@@ -56,6 +57,8 @@ UNITS = {"friction_scale": "friction scale [-]", "noise_std": "noise std [rad, m
          "s_O": "s_O [rad/s]", "speed": "trajectory speed [-]", "n_train": "GP points [-]",
          "epsilon": "epsilon [rad/s]"}
 LOG_SCALE = {"friction_scale": True, "noise_std": True, "n_train": True, "epsilon": True}
+#: The modes tracked without a GP at every point (the GP runs follow, one per pipeline).
+_MODES: tuple[str, ...] = ("none", "observer")
 _KEEP = ("y", "y_ref", "alpha_dot_hat", "tau_hat", "phase", "switch", "x", "alpha_m", "x_m",
          "u", "alpha_dot", "tau_true")
 
@@ -176,7 +179,7 @@ def _variant(prm: Parameters, dim: str, value: float) -> tuple[Parameters, float
 
 def _check_values(dim: str, vals: Any) -> tuple[float, ...]:
     """The values of one sweep dimension as floats; OptionError naming a bad one."""
-    if isinstance(vals, (str, bytes)) or not hasattr(vals, "__iter__"):
+    if not is_sequence(vals):
         raise OptionError(f"sweep dimension {dim!r} needs a sequence of numbers, got {vals!r}")
     out = []
     for v in vals:
@@ -198,6 +201,10 @@ def sweep(params: Parameters | None = None, seed: int = 0, n_seeds: int = 3,
           pipelines=("paper",), workers: int | None = None,
           scheduler: str | None = None) -> SweepResult:
     """Run the one-at-a-time sweep.
+
+    The stages: the learning runs (:func:`_learning_runs`), the GPs fitted to them
+    (:func:`_fit_gps`), the tracking runs (:func:`_tracking_runs`) and the rows
+    (:func:`_row`).
 
     Parameters
     ----------
@@ -232,14 +239,13 @@ def sweep(params: Parameters | None = None, seed: int = 0, n_seeds: int = 3,
     """
     t0 = _time.perf_counter()
     prm0 = Parameters.default() if params is None else params
-    if not isinstance(prm0, Parameters):
-        raise InputTypeError(f"params must be a Parameters set, got {type(prm0).__name__}")
+    check_type(prm0, Parameters, "params must be a Parameters set")
     seed = check_seed(seed)
-    if isinstance(n_seeds, bool) or not isinstance(n_seeds, int) or n_seeds < 1:
+    if not is_integer(n_seeds) or n_seeds < 1:
         raise OptionError(f"n_seeds = {n_seeds!r} must be a positive integer")
     check_count(n_train, "n_train", lo=3)
-    if isinstance(pipelines, str) or not hasattr(pipelines, "__iter__") \
-            or not list(pipelines) or any(pl not in PIPELINES for pl in pipelines):
+    if not is_sequence(pipelines) or not list(pipelines) \
+            or any(pl not in PIPELINES for pl in pipelines):
         raise OptionError(f"pipelines must be a non-empty sequence from {list(PIPELINES)}, "
                           f"got {pipelines!r}")
     pipelines = tuple(dict.fromkeys(pipelines))
@@ -256,107 +262,153 @@ def sweep(params: Parameters | None = None, seed: int = 0, n_seeds: int = 3,
         if tuple(prm.effects) != names:
             raise DomainError("all sweep points must share the truth model's effects")
     remote = check_workers(workers) is not None or scheduler is not None
-    threads = 1 if remote else n_threads
+    tasks = _Tasks(names, batch, 1 if remote else n_threads, workers, scheduler, progress)
+    key_of = {pt: variants[pt][0].digest() for pt in points}
+    sw_out, n_sw = _learning_runs(points, variants, key_of, seeds, swingup_duration, tasks)
+    gps, gp_info = _fit_gps(points, variants, key_of, seeds, n_train, pipelines, sw_out,
+                            swingup_duration)
+    tr_out, n_tr = _tracking_runs(points, variants, key_of, seeds, n_train, pipelines, gps,
+                                  tasks)
+    rows = []
+    for pt in points:
+        _prm, speed, n_pt = variants[pt]
+        n_here = n_pt or n_train
+        for s in seeds:
+            runs = {m: tr_out[(pt, s, m)] for m in _MODES + tuple("gp:" + pl for pl in pipelines)
+                    if (pt, s, m) in tr_out}
+            rows.append(_row(pt, s, n_here, speed, gp_info[(key_of[pt], s, n_here)], runs,
+                             pipelines))
+    return SweepResult(rows=rows, dims=dims, seeds=seeds, n_runs=n_sw + n_tr,
+                       runtime_s=_time.perf_counter() - t0, params_digest=prm0.digest(),
+                       pipelines=pipelines, failed_tasks=tasks.failed)
 
-    failed: list[dict[str, Any]] = []
 
-    def run_groups(groups, desc):
-        """Each group (form, specs, halfs) as one task; results in group order, a failed
-        task's result a list of ``("task failed", message)`` (its runs), kept in ``failed``."""
-        tasks = [{"effects": names, "form": f, "batch": batch, "threads": threads,
-                  "specs": sp, "half": h, "keep": _KEEP} for f, sp, h in groups]
-        rep = map_tasks(run_specs, tasks, workers=workers, scheduler=scheduler,
-                        progress=progress, desc=desc, weights=[len(t["specs"]) for t in tasks])
+@dataclass
+class _Tasks:
+    """Runs groups of specs as tasks of :func:`workbench.parallel.map_tasks`; a failed
+    task's runs become ``("task failed", message)`` and the task is kept in ``failed``."""
+
+    effects: tuple[str, ...]
+    batch: int
+    threads: int
+    workers: int | None
+    scheduler: str | None
+    progress: bool
+    failed: list[dict[str, Any]] = field(default_factory=list)
+
+    def run(self, groups, desc: str) -> list:
+        """Each group (form, specs, halfs) as one task; the results in group order."""
+        tasks = [{"effects": self.effects, "form": f, "batch": self.batch,
+                  "threads": self.threads, "specs": sp, "half": h, "keep": _KEEP}
+                 for f, sp, h in groups]
+        rep = map_tasks(run_specs, tasks, workers=self.workers, scheduler=self.scheduler,
+                        progress=self.progress, desc=desc,
+                        weights=[len(t["specs"]) for t in tasks])
         for i, msg in sorted(rep.errors.items()):
-            failed.append({"stage": desc, "task": i, "runs": len(tasks[i]["specs"]),
-                           "error": msg})
+            self.failed.append({"stage": desc, "task": i, "runs": len(tasks[i]["specs"]),
+                                "error": msg})
             rep.results[i] = [("task failed", msg)] * len(tasks[i]["specs"])
         return rep.results
-    # ---- stage 1: learning (swing-up) runs, one per distinct parameter set and seed
+
+
+def _learning_runs(points, variants, key_of, seeds, duration: float, tasks: _Tasks):
+    """Stage 1: one swing-up per distinct parameter set and seed; (digest, seed) -> the
+    runner's result, and the number of runs."""
     sw_keys, sw_specs, sw_half = [], [], []
-    key_of = {}
     for pt in points:
-        prm, _speed, _n = variants[pt]
-        key = prm.digest()
-        key_of[pt] = key
+        prm = variants[pt][0]
         for s in seeds:
-            if (key, s) in sw_keys:
+            if (key_of[pt], s) in sw_keys:
                 continue
-            sw_keys.append((key, s))
-            sw_specs.append(_swingup_spec(prm, s, swingup_duration))
+            sw_keys.append((key_of[pt], s))
+            sw_specs.append(_swingup_spec(prm, s, duration))
             sw_half.append(prm.plant["rail_length"] / 2)
     sw_out = {}
-    starts = range(0, len(sw_specs), batch)
-    for i0, res in zip(starts, run_groups([(DEFAULT_LOOP_FORM, sw_specs[i0:i0 + batch],
-                                            sw_half[i0:i0 + batch]) for i0 in starts],
-                                          "sweep swing-ups")):
-        sw_out.update(zip(sw_keys[i0:i0 + batch], res))
-    ki = {k: i for i, k in enumerate(_KEEP)}
+    starts = range(0, len(sw_specs), tasks.batch)
+    groups = [(DEFAULT_LOOP_FORM, sw_specs[i0:i0 + tasks.batch], sw_half[i0:i0 + tasks.batch])
+              for i0 in starts]
+    for i0, res in zip(starts, tasks.run(groups, "sweep swing-ups")):
+        sw_out.update(zip(sw_keys[i0:i0 + tasks.batch], res))
+    return sw_out, len(sw_specs)
 
-    # ---- stage 2: GPs, one per learning run, training size and pipeline
+
+def _fit_gps(points, variants, key_of, seeds, n_train: int, pipelines, sw_out,
+             duration: float):
+    """Stage 2: the GPs, one per learning run, training size and pipeline (None where no
+    GP is trained or it has no loop form), and per (digest, seed, size) the learning
+    run's outcome and the GP errors."""
     gps, gp_info = {}, {}
     for pt in points:
         prm, _speed, n_pt = variants[pt]
         n_here = n_pt or n_train
         for s in seeds:
             gkey = (key_of[pt], s, n_here)
-            if gkey in gp_info:
-                continue
-            if isinstance(sw_out[(key_of[pt], s)][0], str):      # ("task failed", msg)
-                why = f"not run (swing-up task failed: {sw_out[(key_of[pt], s)][1]})"
-                for pl in pipelines:
-                    gps[gkey + (pl,)] = None
-                gp_info[gkey] = {"t_switch": None, "swingup_status": "task_failed",
-                                 "swingup_message": why, "gp_rmse": float("nan"),
-                                 "gp_skipped": why,
-                                 **{"gp_rmse:" + pl: float("nan") for pl in pipelines}}
-                continue
-            R, k, msg = sw_out[(key_of[pt], s)]
-            sel = R[ki["phase"]] < 0.5
-            info = {"t_switch": None, "swingup_status": "ok" if k is None else "diverged",
-                    "swingup_message": msg}
-            sw_idx = np.flatnonzero(R[ki["switch"]] > 0.5)
-            if len(sw_idx):
-                info["t_switch"] = float(sw_idx[0] * prm.design["sample_time"])
-            elif k is None:
-                info["swingup_status"] = "no_handover"
-                info["swingup_message"] = (f"no hand-over within {swingup_duration:g} s")
-            # the paper learns from a completed swing-up only: no GP from a failed one
-            skip = None
-            if info["swingup_status"] != "ok":
-                skip = f"not run (swing-up {info['swingup_status']})"
-            elif sel.sum() < 10:
-                skip = f"not run ({int(sel.sum())} swing-up samples)"
-            if skip:
-                for pl in pipelines:
-                    gps[gkey + (pl,)] = None
-                    info["gp_rmse:" + pl] = float("nan")
-                gp_info[gkey] = {**info, "gp_rmse": float("nan"), "gp_skipped": skip}
-                continue
-            rec = {name: R[ki[name], sel] for name in _KEEP}
-            smoothed = None
-            if any(pl.startswith("smoothed") for pl in pipelines):
-                smoothed = smooth_record(rec["alpha_m"], rec["x_m"], rec["u"], prm)[0]
-            for pl in pipelines:
-                X, y, opts = pipeline_data(pl, rec, prm, smoothed)
-                gp = FrictionGP(n_train=n_here, n_restarts=0, random_state=s, **opts).fit(X, y)
-                info["gp_rmse:" + pl] = gp.error_vs_true(prm)["rmse"]
-                try:
-                    gp.loop_data()
-                except OptionError as exc:      # no loop form: no tracking run, say why
-                    gp = None
-                    info["gp_skipped:" + pl] = f"not run ({exc})"
-                gps[gkey + (pl,)] = gp
-            gp_info[gkey] = {**info, "gp_rmse": info["gp_rmse:" + pipelines[0]]}
+            if gkey not in gp_info:
+                gp_info[gkey] = _fit_point(prm, s, n_here, pipelines, sw_out[(key_of[pt], s)],
+                                           duration, gps, gkey)
+    return gps, gp_info
 
-    # ---- stage 3: tracking runs
+
+def _fit_point(prm: Parameters, s: int, n_here: int, pipelines, out, duration: float, gps,
+               gkey) -> dict[str, Any]:
+    """The GPs of one learning run (into ``gps[gkey + (pipeline,)]``) and its info."""
+    if isinstance(out[0], str):      # ("task failed", msg)
+        why = f"not run (swing-up task failed: {out[1]})"
+        for pl in pipelines:
+            gps[gkey + (pl,)] = None
+        return {"t_switch": None, "swingup_status": "task_failed", "swingup_message": why,
+                "gp_rmse": float("nan"), "gp_skipped": why,
+                **{"gp_rmse:" + pl: float("nan") for pl in pipelines}}
+    ki = {k: i for i, k in enumerate(_KEEP)}
+    R, k, msg = out
+    sel = R[ki["phase"]] < 0.5
+    info = {"t_switch": None, "swingup_status": "ok" if k is None else "diverged",
+            "swingup_message": msg}
+    sw_idx = np.flatnonzero(R[ki["switch"]] > 0.5)
+    if len(sw_idx):
+        info["t_switch"] = float(sw_idx[0] * prm.design["sample_time"])
+    elif k is None:
+        info["swingup_status"] = "no_handover"
+        info["swingup_message"] = (f"no hand-over within {duration:g} s")
+    # the paper learns from a completed swing-up only: no GP from a failed one
+    skip = None
+    if info["swingup_status"] != "ok":
+        skip = f"not run (swing-up {info['swingup_status']})"
+    elif sel.sum() < 10:
+        skip = f"not run ({int(sel.sum())} swing-up samples)"
+    if skip:
+        for pl in pipelines:
+            gps[gkey + (pl,)] = None
+            info["gp_rmse:" + pl] = float("nan")
+        return {**info, "gp_rmse": float("nan"), "gp_skipped": skip}
+    rec = {name: R[ki[name], sel] for name in _KEEP}
+    smoothed = None
+    if any(pl.startswith("smoothed") for pl in pipelines):
+        smoothed = smooth_record(rec["alpha_m"], rec["x_m"], rec["u"], prm)[0]
+    for pl in pipelines:
+        X, y, opts = pipeline_data(pl, rec, prm, smoothed)
+        gp = FrictionGP(n_train=n_here, n_restarts=0, random_state=s, **opts).fit(X, y)
+        info["gp_rmse:" + pl] = gp.error_vs_true(prm)["rmse"]
+        try:
+            gp.loop_data()
+        except OptionError as exc:      # no loop form: no tracking run, say why
+            gp = None
+            info["gp_skipped:" + pl] = f"not run ({exc})"
+        gps[gkey + (pl,)] = gp
+    return {**info, "gp_rmse": info["gp_rmse:" + pipelines[0]]}
+
+
+def _tracking_runs(points, variants, key_of, seeds, n_train: int, pipelines, gps,
+                   tasks: _Tasks):
+    """Stage 3: the tracking runs (none, observer, one per pipeline with a GP);
+    (point, seed, mode) -> the runner's result, and the number of runs."""
     tr_specs, tr_half, tr_index, tr_form = [], [], [], []
     for pt in points:
         prm, speed, n_pt = variants[pt]
         traj = paper_trajectory(prm, speed=speed)
         n_here = n_pt or n_train
         for s in seeds:
-            runs = [("none", None), ("observer", None)] + [
+            runs = [(m, None) for m in _MODES] + [
                 ("gp:" + pl, gps[(key_of[pt], s, n_here, pl)]) for pl in pipelines]
             for mode, gp in runs:
                 if mode.startswith("gp") and gp is None:
@@ -367,70 +419,68 @@ def sweep(params: Parameters | None = None, seed: int = 0, n_seeds: int = 3,
                 tr_half.append(prm.plant["rail_length"] / 2)
                 tr_index.append((pt, s, mode))
                 tr_form.append(form)
-    tr_out = {}
     grps = []
     for form in dict.fromkeys(tr_form):
         # runs of one form and similar length side by side
         idx = sorted((i for i, f in enumerate(tr_form) if f == form),
                      key=lambda i: tr_specs[i]["W"].shape[1])
-        grps += [(form, idx[i0:i0 + batch]) for i0 in range(0, len(idx), batch)]
-    results = run_groups([(f, [tr_specs[i] for i in g], [tr_half[i] for i in g])
-                          for f, g in grps], "sweep tracking")
+        grps += [(form, idx[i0:i0 + tasks.batch]) for i0 in range(0, len(idx), tasks.batch)]
+    results = tasks.run([(f, [tr_specs[i] for i in g], [tr_half[i] for i in g])
+                         for f, g in grps], "sweep tracking")
+    tr_out = {}
     for (_f, g), res in zip(grps, results):
         for i, r in zip(g, res):
             tr_out[tr_index[i]] = r
+    return tr_out, len(tr_specs)
 
-    rows = []
-    for pt in points:
-        prm, speed, n_pt = variants[pt]
-        n_here = n_pt or n_train
-        for s in seeds:
-            info = gp_info[(key_of[pt], s, n_here)]
-            row: dict[str, Any] = {"dimension": pt[0], "value": pt[1], "seed": s,
-                                   "n_train": n_here, "speed": speed,
-                                   "t_switch": info["t_switch"], "gp_rmse": info["gp_rmse"],
-                                   "swingup_status": info["swingup_status"]}
-            status = []
-            if info["swingup_status"] != "ok":
-                status.append(f"swing-up {info['swingup_status']}: {info['swingup_message']}")
-            for mode in ("none", "observer") + tuple("gp:" + pl for pl in pipelines):
-                col = mode if len(pipelines) > 1 or not mode.startswith("gp") else "gp"
-                r = tr_out.get((pt, s, mode))
-                if r is None:
-                    row[f"max_{col}"] = row[f"rms_{col}"] = float("nan")
-                    why = info.get("gp_skipped:" + mode[3:], info.get("gp_skipped", "not run"))
-                    status.append(f"{col}: {why}")
-                    continue
-                if isinstance(r[0], str):       # ("task failed", msg)
-                    row[f"max_{col}"] = row[f"rms_{col}"] = float("nan")
-                    status.append(f"{col}: not run (task failed: {r[1]})")
-                    continue
-                R, k, msg = r
-                e = R[ki["y"]] - R[ki["y_ref"]]
-                if k is not None:
-                    status.append(f"{col}: {msg}")
-                    row[f"max_{col}"] = row[f"rms_{col}"] = float("nan")
-                else:
-                    row[f"max_{col}"] = float(np.abs(e).max())
-                    row[f"rms_{col}"] = float(np.sqrt(np.mean(e ** 2)))
-            mo = row["max_observer"]
-            for pl in pipelines:
-                col = "gp:" + pl if len(pipelines) > 1 else "gp"
-                mg = row[f"max_{col}"]
-                red = 100.0 * (mo - mg) / mo if np.isfinite(mo) and np.isfinite(mg) \
-                    else float("nan")
-                if len(pipelines) > 1:
-                    row[f"reduction_percent:{pl}"] = red
-                    row[f"gp_rmse:{pl}"] = info.get("gp_rmse:" + pl, float("nan"))
-                if pl == pipelines[0]:
-                    row["reduction_percent"] = red
-                    if len(pipelines) > 1:
-                        row["max_gp"], row["rms_gp"] = row[f"max_{col}"], row[f"rms_{col}"]
-            row["status"] = "ok" if not status else "; ".join(status)
-            rows.append(row)
-    return SweepResult(rows=rows, dims=dims, seeds=seeds, n_runs=len(sw_specs) + len(tr_specs),
-                       runtime_s=_time.perf_counter() - t0, params_digest=prm0.digest(),
-                       pipelines=pipelines, failed_tasks=failed)
+
+def _row(pt, s: int, n_here: int, speed: float, info: dict[str, Any], runs: dict[str, Any],
+         pipelines) -> dict[str, Any]:
+    """The row of one point and seed from its learning run's ``info`` and its tracking
+    runs by mode (``runs``; a mode without a run is missing)."""
+    ki = {k: i for i, k in enumerate(_KEEP)}
+    row: dict[str, Any] = {"dimension": pt[0], "value": pt[1], "seed": s,
+                           "n_train": n_here, "speed": speed,
+                           "t_switch": info["t_switch"], "gp_rmse": info["gp_rmse"],
+                           "swingup_status": info["swingup_status"]}
+    status = []
+    if info["swingup_status"] != "ok":
+        status.append(f"swing-up {info['swingup_status']}: {info['swingup_message']}")
+    for mode in _MODES + tuple("gp:" + pl for pl in pipelines):
+        col = mode if len(pipelines) > 1 or not mode.startswith("gp") else "gp"
+        r = runs.get(mode)
+        if r is None:
+            row[f"max_{col}"] = row[f"rms_{col}"] = float("nan")
+            why = info.get("gp_skipped:" + mode[3:], info.get("gp_skipped", "not run"))
+            status.append(f"{col}: {why}")
+            continue
+        if isinstance(r[0], str):       # ("task failed", msg)
+            row[f"max_{col}"] = row[f"rms_{col}"] = float("nan")
+            status.append(f"{col}: not run (task failed: {r[1]})")
+            continue
+        R, k, msg = r
+        e = R[ki["y"]] - R[ki["y_ref"]]
+        if k is not None:
+            status.append(f"{col}: {msg}")
+            row[f"max_{col}"] = row[f"rms_{col}"] = float("nan")
+        else:
+            row[f"max_{col}"] = float(np.abs(e).max())
+            row[f"rms_{col}"] = float(np.sqrt(np.mean(e ** 2)))
+    mo = row["max_observer"]
+    for pl in pipelines:
+        col = "gp:" + pl if len(pipelines) > 1 else "gp"
+        mg = row[f"max_{col}"]
+        red = 100.0 * (mo - mg) / mo if np.isfinite(mo) and np.isfinite(mg) \
+            else float("nan")
+        if len(pipelines) > 1:
+            row[f"reduction_percent:{pl}"] = red
+            row[f"gp_rmse:{pl}"] = info.get("gp_rmse:" + pl, float("nan"))
+        if pl == pipelines[0]:
+            row["reduction_percent"] = red
+            if len(pipelines) > 1:
+                row["max_gp"], row["rms_gp"] = row[f"max_{col}"], row[f"rms_{col}"]
+    row["status"] = "ok" if not status else "; ".join(status)
+    return row
 
 
 @lru_cache(maxsize=None)
@@ -449,30 +499,13 @@ def run_specs(task: dict) -> list:
     return runner.run(task["specs"], task["half"], keep=task["keep"])
 
 
-def _noise(prm: Parameters, seed: int, n: int) -> np.ndarray:
-    return noise(prm, seed, n)
-
-
 def _swingup_spec(prm: Parameters, seed: int, duration: float) -> dict:
     n = swingup_samples(duration, prm.design["sample_time"])
-    s0 = np.zeros(len(STATE_LAYOUT))
-    s0[STATE_LAYOUT.index("alpha")] = -math.pi
-    s0[STATE_LAYOUT.index("alpha_hat")] = -math.pi
-    return {"s0": s0, "W": _noise(prm, seed, n), "p": prm.vector(),
-            "theta": plant_vector(prm),
-            "q": settings_vector(prm, "observer"), "gp": zero_loop_vector(DEFAULT_LOOP_FORM)}
+    return swingup_setup(prm, n, seed, "observer", zero_loop_vector(DEFAULT_LOOP_FORM)).spec()
 
 
 def _track_spec(prm: Parameters, traj, seed: int, mode: str, gvec: np.ndarray) -> dict:
-    W = _noise(prm, seed, len(traj.time))
-    W[2:6] = traj.y_d.T
-    s0 = np.zeros(len(STATE_LAYOUT))
-    s0[2] = s0[6] = traj.y_d[0, 0]
-    s0[STATE_LAYOUT.index("phase")] = 1.0
-    s0[STATE_LAYOUT.index("t_switch")] = -1e3
-    return {"s0": s0, "W": W, "p": prm.vector(),
-            "theta": plant_vector(prm),
-            "q": settings_vector(prm, mode), "gp": gvec}
+    return tracking_setup(prm, traj, seed, mode, gvec).spec()
 
 
 def tracking_batch(params: Parameters, n_runs: int, gp=None, seed: int = 0,
@@ -529,7 +562,8 @@ def tracking_batch(params: Parameters, n_runs: int, gp=None, seed: int = 0,
         prm = _scale_friction(params, factors[-1])
         specs.append(_track_spec(prm, traj, seed + i, run_modes[-1], gvec))
     out = runner.run(specs, params.plant["rail_length"] / 2, keep=("y", "y_ref"))
-    errs = np.array([np.abs(R[0] - R[1]).max() if k is None else np.nan for R, k, _m in out])
+    errs = np.array([np.abs(y - y_ref).max() if k is None else np.nan
+                     for (y, y_ref), k, _m in out])
     return {"n_runs": n_runs, "runtime_s": _time.perf_counter() - t0, "max_errors": errs,
             "n_diverged": int(np.sum([k is not None for _R, k, _m in out])), "seed": seed,
             "friction_factors": np.array(factors), "modes": run_modes, "gp_form": form}
