@@ -20,8 +20,9 @@ or something else (a wrong finding). Outside the library: one effect of
 the verdict says that something is missing the library does not name ("unexplained
 said"; "other named" counts the runs where library effects were named beside it, always
 with how much of the misfit remains). Wrong nominal value: the truth's ``a`` or ``T1``
-is ``WRONG``'s factor times the model's, nothing else is off, and the verdict names
-``plant.<key>``. Rates with exact (Clopper-Pearson) 95 %
+is ``WRONG``'s factor times the model's, nothing else is off, and the verdict of
+``diagnose(auto=True, parameters=True)`` names ``plant.<key>`` (these rows only run with
+the parameter candidates; the false-discovery rows measure the default set). Rates with exact (Clopper-Pearson) 95 %
 intervals from :func:`scipy.stats.binomtest`, and the one-sided 95 % bound that the
 targets are stated in (false discovery: upper bound at most 5 %; detection: rate at
 least 95 %, the lower bound shown).
@@ -99,7 +100,10 @@ def one(job: dict) -> dict:
     try:
         rec["sensors"] = s
         rec["samples"] = int(meas.n)
-        d = diagnose(meas, model, auto=True, max_steps=job["opts"]["max_steps"])
+        # the wrong-value rows test the --parameters candidates; every other row the
+        # default candidate set
+        d = diagnose(meas, model, auto=True, max_steps=job["opts"]["max_steps"],
+                     parameters=bool(job.get("wrong")))
         rec.update(missing=list(d.verdict["missing"]), horizon=d.horizon["kind"],
                    unexplained=bool(d.verdict["unexplained"]),
                    reason=d.verdict["reason"], status="ok")

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import argparse
 
 from pathlib import Path
 
@@ -49,10 +48,9 @@ def register(sub) -> None:
                    help="'auto' (default), 'simulation' or an integer k (k-step prediction)")
     p.add_argument("--candidates", metavar="EFFECT", nargs="+", default=None,
                    help="restrict the ranking to these effects")
-    p.add_argument("--parameters", action=argparse.BooleanOptionalAction, default=True,
+    p.add_argument("--parameters", action="store_true",
                    help="also test whether a nominal value (plant.a, plant.T1, the model's "
-                        "friction values) is off, on the same score as the effects "
-                        "(default; --no-parameters: effects only)")
+                        "friction values) is off, on the same score as the effects")
     p.add_argument("--json", metavar="FILE", default=None, help="write the JSON report")
     p.add_argument("--out", metavar="DIR", default=None,
                    help="write figures and the improved parameter file here (model.toml, or "

@@ -239,7 +239,7 @@ def ci_excludes_null(fit: FitResult, effect: str) -> tuple[bool, list[str]]:
 def diagnose(meas: Measurement, params: Parameters, add=(), auto: bool = False, refit=(),
              horizon=None, max_steps: int = 4, candidates=None,
              progress: bool = False, refit_nfev: int = 80,
-             parameters: bool = True) -> DiagnoseResult:
+             parameters: bool = False) -> DiagnoseResult:
     """Run the model-versus-measurement loop.
 
     Every fit of the loop uses the training blocks of the run only; a candidate effect
@@ -278,8 +278,10 @@ def diagnose(meas: Measurement, params: Parameters, add=(), auto: bool = False, 
     parameters : bool
         Also consider refitting each nominal value the data can identify
         (``plant.a``, ``plant.T1``, the model's effect values) on the same score and
-        tests (default); an accepted one is named ``"plant.<key>"`` (or
-        ``"<effect>.<param>"``) in the verdict and stays free in the later steps.
+        tests; an accepted one is named ``"plant.<key>"`` (or ``"<effect>.<param>"``)
+        in the verdict and stays free in the later steps. Off by default: the
+        false-discovery rows of the README's calibration table cover the default
+        candidate set; with it on the calibration measures only the wrong-value rows.
 
     Returns
     -------
