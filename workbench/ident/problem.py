@@ -27,6 +27,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+from scipy import signal
 from scipy.optimize import least_squares
 
 from workbench.errors import OptionError, ParameterError, SolverError
@@ -161,7 +162,9 @@ def autocorr_time(r: np.ndarray, lags: int = TAU_LAGS) -> float:
     c0 = float(r @ r)
     if c0 == 0 or n <= lags + 1:
         return 1.0
-    rho = np.array([float(r[:-k] @ r[k:]) / c0 for k in range(1, lags + 1)])
+    full = signal.correlate(r, r, mode="full", method="fft")
+    lag = signal.correlation_lags(n, n, mode="full")
+    rho = full[(lag >= 1) & (lag <= lags)] / c0
     return float(max(1.0, 1.0 + 2.0 * rho.sum()))
 
 

@@ -10,7 +10,7 @@ Definitions (as MATLAB ``resid`` and the team's validation notes):
   u(t-k) to y(t) is not described (dead time shows here); at negative k: feedback in
   the data.
 - Noise level of each measured channel from its third differences
-  (``std = 1.4826 MAD(diff3)/sqrt(20)``), at least the quantisation floor ``q/sqrt(12)``
+  (``std = 1.4826 MAD(diff3)/sqrt(20)``, :func:`scipy.stats.median_abs_deviation`), at least the quantisation floor ``q/sqrt(12)``
   of the smallest step in the data. The residual "leaves its noise band" where its
   moving RMS over ``window_s`` exceeds ``2.58`` noise standard deviations; those time
   windows are listed.
@@ -28,6 +28,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+from scipy import signal, stats
 
 from workbench.ident.compare import CompareResult, compare
 from workbench.ident.measurements import Measurement
@@ -108,7 +109,7 @@ class ResidualAnalysis:
 def noise_level(y: np.ndarray) -> float:
     """Measurement noise std of a sampled signal [its unit] (see module docstring)."""
     d3 = np.diff(y, 3)
-    mad = float(np.median(np.abs(d3 - np.median(d3)))) * 1.4826
+    mad = float(stats.median_abs_deviation(d3, scale="normal"))
     s = mad / np.sqrt(20.0)
     steps = np.diff(np.unique(np.round(y, 12)))
     q = float(np.min(steps)) if steps.size else 0.0
@@ -122,15 +123,13 @@ def correlation(e: np.ndarray, u: np.ndarray, lags: int) -> np.ndarray:
     e = e - e.mean()
     u = u - u.mean()
     den = np.sqrt(float(e @ e) * float(u @ u))
-    out = np.zeros(2 * lags + 1)
     if den == 0:
-        return out
-    n = e.size
-    for j, k in enumerate(range(-lags, lags + 1)):
-        if k >= 0:
-            out[j] = float(e[k:] @ u[:n - k]) / den
-        else:
-            out[j] = float(e[:n + k] @ u[-k:]) / den
+        return np.zeros(2 * lags + 1)
+    full = signal.correlate(e, u, mode="full", method="fft")
+    lag = signal.correlation_lags(e.size, u.size, mode="full")
+    out = np.zeros(2 * lags + 1)       # lags beyond the run's length stay 0
+    keep = np.abs(lag) <= lags
+    out[lag[keep] + lags] = full[keep] / den
     return out
 
 
