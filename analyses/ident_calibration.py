@@ -132,77 +132,56 @@ def cp_bound(k: int, n: int, upper: bool) -> float:
     return 0.0 if k == 0 else float(stats.beta.ppf(0.05, k, n - k + 1))
 
 
+def _row(kind: str, truth: str, rate: str, rs: list[dict], hit, other=None) -> dict:
+    """One table row over the runs ``rs``: ``hit(run)`` counts, ``other(run)`` flags a
+    run where something else was named; rates over the runs that made a verdict."""
+    ok = [r for r in rs if r["status"] == "ok"]
+    k = sum(bool(hit(r)) for r in ok)
+    lo, hi = cp_interval(k, len(ok))
+    fdr = rate == "false discovery"
+    b = cp_bound(k, len(ok), upper=fdr)
+    row = {"kind": kind, "truth": truth, "runs": len(ok), "errors": _errors(rs),
+           "no_log": _no_log(rs), "rate": rate, "count": k,
+           "value": k / len(ok) if ok else float("nan"), "ci_low": lo, "ci_high": hi,
+           "bound": b, "target_met": bool(ok) and (b <= FDR_BOUND if fdr else
+                                                   k / len(ok) >= DETECTION_TARGET)}
+    if other is not None:
+        row["other_named"] = sum(bool(other(r)) for r in ok)
+    row.update(samples=_range([r["samples"] for r in ok]),
+               rates_hz=sorted({r["sensors"]["rate_hz"] for r in ok}))
+    return row
+
+
 def summarise(records: list[dict]) -> list[dict]:
     rows = []
     for kind in KINDS:
-        null = [r for r in records if r["kind"] == kind and r["hidden"] is None
-                and not r.get("outside") and not r.get("wrong")]
-        ok = [r for r in null if r["status"] == "ok"]
+        mine = [r for r in records if r["kind"] == kind]
+        null = [r for r in mine if r["hidden"] is None and not r.get("outside")
+                and not r.get("wrong")]
         if null:
             # a false discovery: a library effect named, or an unexplained misfit claimed
-            k = sum(bool(r["missing"]) or bool(r.get("unexplained")) for r in ok)
-            lo, hi = cp_interval(k, len(ok))
-            b = cp_bound(k, len(ok), upper=True)
-            rows.append({"kind": kind, "truth": "model = truth", "runs": len(ok),
-                         "errors": _errors(null), "no_log": _no_log(null),
-                         "rate": "false discovery",
-                         "count": k, "value": k / len(ok) if ok else float("nan"),
-                         "ci_low": lo, "ci_high": hi, "bound": b,
-                         "target_met": bool(ok) and b <= FDR_BOUND,
-                         "samples": _range([r["samples"] for r in ok]),
-                         "rates_hz": sorted({r["sensors"]["rate_hz"] for r in ok})})
+            rows.append(_row(kind, "model = truth", "false discovery", null,
+                             lambda r: r["missing"] or r.get("unexplained")))
         for eff in DETECT[kind]:
             for mag, name in ((0, "clear"), (1, "subtle")):
-                rs = [r for r in records if r["kind"] == kind and r["hidden"] == eff
-                      and r["magnitude"] == mag]
-                ok = [r for r in rs if r["status"] == "ok"]
-                if not rs:
-                    continue
-                k = sum(eff in r["missing"] for r in ok)
-                wrong = sum(any(m != eff for m in r["missing"]) for r in ok)
-                lo, hi = cp_interval(k, len(ok))
-                rows.append({"kind": kind, "truth": f"{eff} ({name})", "runs": len(ok),
-                             "errors": _errors(rs), "no_log": _no_log(rs),
-                             "rate": "detection", "count": k,
-                             "value": k / len(ok) if ok else float("nan"), "ci_low": lo,
-                             "ci_high": hi, "bound": cp_bound(k, len(ok), upper=False),
-                             "target_met": bool(ok) and k / len(ok) >= DETECTION_TARGET,
-                             "other_named": wrong,
-                             "samples": _range([r["samples"] for r in ok]),
-                             "rates_hz": sorted({r["sensors"]["rate_hz"] for r in ok})})
+                rs = [r for r in mine if r["hidden"] == eff and r["magnitude"] == mag]
+                if rs:
+                    rows.append(_row(kind, f"{eff} ({name})", "detection", rs,
+                                     lambda r, e=eff: e in r["missing"],
+                                     lambda r, e=eff: any(m != e for m in r["missing"])))
         for key, factor in WRONG[kind]:
-            rs = [r for r in records if r["kind"] == kind and r.get("wrong") == [key, factor]]
-            if not rs:
-                continue
-            ok = [r for r in rs if r["status"] == "ok"]
-            k = sum(f"plant.{key}" in r["missing"] for r in ok)
-            lo, hi = cp_interval(k, len(ok))
-            rows.append({"kind": kind, "truth": f"plant.{key} off by {100 * (factor - 1):+.0f} %",
-                         "runs": len(ok), "errors": _errors(rs), "no_log": _no_log(rs),
-                         "rate": "detection", "count": k,
-                         "value": k / len(ok) if ok else float("nan"), "ci_low": lo,
-                         "ci_high": hi, "bound": cp_bound(k, len(ok), upper=False),
-                         "target_met": bool(ok) and k / len(ok) >= DETECTION_TARGET,
-                         "other_named": sum(any(m != f"plant.{key}" for m in r["missing"])
-                                            for r in ok),
-                         "samples": _range([r["samples"] for r in ok]),
-                         "rates_hz": sorted({r["sensors"]["rate_hz"] for r in ok})})
+            rs = [r for r in mine if r.get("wrong") == [key, factor]]
+            if rs:
+                pk = f"plant.{key}"
+                rows.append(_row(kind, f"{pk} off by {100 * (factor - 1):+.0f} %",
+                                 "detection", rs, lambda r, pk=pk: pk in r["missing"],
+                                 lambda r, pk=pk: any(m != pk for m in r["missing"])))
         for name, (_, _, kinds) in OUTSIDE.items():
-            rs = [r for r in records if r["kind"] == kind and r.get("outside") == name]
-            if kind not in kinds or not rs:
-                continue
-            ok = [r for r in rs if r["status"] == "ok"]
-            k = sum(bool(r.get("unexplained")) for r in ok)
-            lo, hi = cp_interval(k, len(ok))
-            rows.append({"kind": kind, "truth": f"{name} (outside the library)",
-                         "runs": len(ok), "errors": _errors(rs), "no_log": _no_log(rs),
-                         "rate": "unexplained said", "count": k,
-                         "value": k / len(ok) if ok else float("nan"), "ci_low": lo,
-                         "ci_high": hi, "bound": cp_bound(k, len(ok), upper=False),
-                         "target_met": bool(ok) and k / len(ok) >= DETECTION_TARGET,
-                         "other_named": sum(bool(r["missing"]) for r in ok),
-                         "samples": _range([r["samples"] for r in ok]),
-                         "rates_hz": sorted({r["sensors"]["rate_hz"] for r in ok})})
+            rs = [r for r in mine if r.get("outside") == name]
+            if kind in kinds and rs:
+                rows.append(_row(kind, f"{name} (outside the library)", "unexplained said",
+                                 rs, lambda r: r.get("unexplained"),
+                                 lambda r: r["missing"]))
     return rows
 
 
