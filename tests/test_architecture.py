@@ -207,11 +207,7 @@ def test_upward_imports_are_found():
 
 
 # modules without __all__ yet (files other sessions edit); a test fails when one gets it
-NO_ALL_TOLERATED = {
-    "workbench.ident.diagnose", "workbench.ident.measurements", "workbench.ident.model",
-    "workbench.ident.problem", "workbench.ident.ranking", "workbench.ident.refit",
-    "workbench.ident.residuals", "workbench.ident.simulate",
-}
+NO_ALL_TOLERATED = {"workbench.ident.measurements"}
 
 
 def test_every_module_declares_its_public_names():

@@ -609,3 +609,7 @@ def _final_fit(meas, params, cur_params, cur_fit, added, refit, hz, weights, ini
         return prob.evaluate(cur_fit.names, cur_fit.values, p=cur_fit.p, theta=cur_fit.theta,
                              x0=cur_fit.x0), cur_params, prob
     return fr, prob.params_with(fr), prob
+
+
+__all__ = ["DiagnoseResult", "MAX_TRIES", "NOISE_RATIO", "UNEXPLAINED_RATIO",
+           "ci_excludes_null", "diagnose", "unexplained_misfit"]

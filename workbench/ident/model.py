@@ -155,3 +155,7 @@ def physical_pendulum_params(m_p: float, l_c: float, inertia_cm: float, b: float
     mapping["plant"].update(a=pm["a"], m=pm["m"], g=g)
     mapping["effects"] = {} if b is None else {"joint_viscous": {"b": b}}
     return Parameters.from_mapping(mapping, origin="physical pendulum")
+
+
+__all__ = ["GreyBoxModel", "pendulum_model", "physical_pendulum_params",
+           "point_mass_equivalent"]

@@ -672,3 +672,8 @@ class FitProblem:
             eff.setdefault(en, {})[pn] = float(fit.theta[j])
         mapping["effects"] = eff
         return Parameters.from_mapping(mapping, origin="diagnose refit")
+
+
+__all__ = ["FitProblem", "FitResult", "HORIZON_BOUNDS_S", "HORIZON_TIME_CONSTANTS",
+           "Horizon", "NOMINAL_BOUNDS", "NOMINAL_FREE", "TAU_LAGS", "autocorr_time",
+           "choose_horizon", "fit_percent", "nrmse", "prediction_window_s"]

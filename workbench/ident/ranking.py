@@ -488,3 +488,9 @@ def fit_base(meas: Measurement, params: Parameters, refit=(), horizon=None, max_
         fr = prob.fit(names, start=dict(zip(names, fr.values)), p=fr.p, x0=fr.x0,
                       max_nfev=max_nfev)
     return fr, weights, prob
+
+
+__all__ = ["COLLINEAR_CORR", "Candidate", "MAX_REWEIGHT", "MIN_IMPROVEMENT", "Ranking",
+           "SCORE_THRESHOLD", "applicable", "fit_base", "fit_candidate", "fit_parameter",
+           "free_name", "is_parameter", "parameter_candidates", "rank_effects",
+           "score_against"]

@@ -209,3 +209,6 @@ class GreyBoxEstimator:
         """Mean fit percent of the fitted model on ``meas`` (simulation)."""
         c = compare(meas, self.params_, horizon=self.horizon)
         return float(sum(c.fit_percent.values()) / len(c.fit_percent))
+
+
+__all__ = ["GreyBoxEstimator", "RefitResult", "refit"]

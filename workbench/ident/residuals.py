@@ -297,3 +297,6 @@ def residual_analysis(meas: Measurement, params: Parameters | None = None,
                             xcorr=xc, bound99=float(bound), noise_std=noise, windows=wins,
                             binned=binned, equation_error=eq, evidence=evidence, summary=summ,
                             horizon=prob.horizon.describe(meas.dt), notes=notes)
+
+
+__all__ = ["ResidualAnalysis", "Z99", "correlation", "noise_level", "residual_analysis"]

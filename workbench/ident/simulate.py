@@ -448,3 +448,8 @@ def hidden_case(hidden, magnitude: int | None = 0, duration: float = 10.0, dt: f
     meas = synthetic_run(truth, t, u, [np.pi - 0.2, 0.0, 0.0, 0.0], seed=seed,
                          source=f"synthetic (hidden: {', '.join(hidden) or 'none'})")
     return meas, model, truth
+
+
+__all__ = ["HIDDEN_MAGNITUDES", "SimResult", "Simulator", "derivatives", "free_key",
+           "hidden_case", "multisine", "prbs", "shifted_input", "state_estimate",
+           "synthetic_run"]
