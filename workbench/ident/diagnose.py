@@ -236,6 +236,338 @@ def ci_excludes_null(fit: FitResult, effect: str) -> tuple[bool, list[str]]:
     return not bad, bad
 
 
+class _Loop:
+    """One run of the diagnose loop: the training split, the channel weights, the model
+    as it grows, and the record of every step (the state :func:`diagnose` works on)."""
+
+    def __init__(self, meas: Measurement, params: Parameters, refit: list[str], horizon,
+                 candidates, progress: bool, refit_nfev: int, parameters: bool) -> None:
+        self.meas, self.params, self.refit = meas, params, refit
+        self.candidates, self.progress = candidates, progress
+        self.refit_nfev, self.parameters = refit_nfev, parameters
+        # the model as given: only the initial state estimated, on the whole run
+        self.prob_given = FitProblem(self.meas, self.params, horizon=horizon)
+        self.hz = self.prob_given.horizon
+        self.initial_raw = self.prob_given.fit(self.prob_given.x0_names(), max_nfev=40)
+        self.sp = split(self.meas.n, self.meas.dt, self.hz)
+        self.train = self.sp.train
+        # reference fit on the training blocks with the freed nominal parameters and ML
+        # channel weights
+        self.base, self.weights, self.prob0 = fit_base(meas, params, refit=refit,
+                                                       horizon=self.hz, mask=self.train)
+        self.ch, self.w = self.prob0.channels, self.prob0._w
+        self.noise = {nm: max(noise_level(meas.outputs[:, i]), 1e-15)
+                      for i, nm in zip(self.ch, self.prob0.channel_names)}
+        self.initial = self.prob0.evaluate(self.initial_raw.names, self.initial_raw.values)
+        self.ra0 = residual_analysis(self.meas, problem=self.prob0, fit=self.initial)
+        self.given_train = (self.base if not refit
+                            else self.prob0.fit(self.prob0.x0_names(), max_nfev=40))
+        self.iterations = [{"step": 0, "added": None,
+                            "fit_percent": dict(self.initial.fit_percent),
+                            "heldout_error": self.heldout(self.given_train),
+                            "parameters": {}, "score": None, "significant": None,
+                            "accepted": None}]
+        if self.refit:
+            self.iterations.append({"step": 1, "added": None, "refit": list(self.refit),
+                                    "fit_percent": dict(self.base.fit_percent),
+                                    "heldout_error": self.heldout(self.base),
+                                    "parameters": _param_dict(self.base, None, self.refit),
+                                    "score": None, "significant": None, "accepted": None})
+        self.cur_params, self.cur_fit = self.params, self.base
+        self.rankings: list[Ranking] = []
+        self.added: list[str] = []
+        self.found_significant: list[str] = []
+        self.rejected: list[dict] = []
+        self.freed: list[str] = []     # nominal values found off and refitted from then on
+        self.evidence = residual_analysis(self.meas, problem=self.prob0, fit=self.base).evidence
+
+    def heldout(self, fit: FitResult) -> float:
+        """Weighted squared error of ``fit`` on the held-out blocks."""
+        return heldout_error(fit, self.ch, self.w, self.sp.test)
+
+    def cand_heldout(self, r: Ranking) -> list[dict]:
+        e0 = self.heldout(self.cur_fit)
+        return [{"effect": c.effect, "score": c.score, "heldout_before": e0,
+                 "heldout_after": self.heldout(c.fit)}
+                for c in r.candidates if c.fit is not None]
+
+    def step(self, effect: str, start: dict | None, forced: bool, commit: bool = True) -> dict:
+        # the effects added earlier are refitted together with the new one: their
+        # estimates were biased by what was still missing
+        earlier = [f"{e}.{ps.name}" for e in self.added if e in self.cur_params.effects
+                   for ps in get_effect(e).params]
+        par = is_parameter(effect, self.cur_params)
+        if par:
+            fn = free_name(effect)
+            v0 = _current_value(self.cur_params, effect)
+            rr = refit_fn(self.meas, self.cur_params, add=[],
+                          free=self.refit + self.freed + earlier + [fn],
+                          horizon=self.hz, weights=self.weights,
+                          start={fn: start[effect]} if start and effect in start else None,
+                          before=self.cur_fit, mask=self.train, max_nfev=self.refit_nfev)
+            k = 1
+        else:
+            rr = refit_fn(self.meas, self.cur_params, add=[effect],
+                          free=self.refit + self.freed + earlier,
+                          horizon=self.hz, weights=self.weights, start=start, before=self.cur_fit,
+                          mask=self.train, max_nfev=self.refit_nfev)
+            k = len(get_effect(effect).params)
+        sc = score_against(self.cur_fit, rr.after, k)
+        in_sample = bool(sc["score"] < SCORE_THRESHOLD and sc["improvement"] >= MIN_IMPROVEMENT)
+        converged = bool(rr.success and rr.kept == "refit")
+        if not converged:
+            null_out, ci_bad = False, []
+        elif par:
+            null_out, ci_bad = _ci_excludes(rr.after, fn, v0, f"the given value {v0:.4g}")
+        else:
+            null_out, ci_bad = ci_excludes_null(rr.after, effect)
+        ho = confirm(self.cur_fit, rr.after, self.ch, self.w, self.sp)
+        # a residual at its noise level leaves nothing a candidate could explain: an
+        # "improvement" below the noise floor fits the quantisation, not the plant
+        ratio = {nm: float(np.sqrt(np.mean(self.cur_fit.residuals[self.train, i] ** 2))
+                           / self.noise[nm])
+                 for i, nm in zip(self.ch, self.prob0.channel_names)}
+        above = any(v > NOISE_RATIO for v in ratio.values())
+        accepted = bool(in_sample and converged and null_out and ho["confirmed"] and above)
+        why = []
+        if not above:
+            why.append("the residual of the current model is at its noise level ("
+                       + ", ".join(f"{nm} RMS {v:.3g} x the noise" for nm, v in ratio.items())
+                       + f", needs > {NOISE_RATIO:g} in one output): nothing left to explain")
+        if not in_sample:
+            why.append(f"the information criterion on the training blocks does not improve "
+                       f"enough (score {sc['score']:.1f}, needs < {SCORE_THRESHOLD:g}; "
+                       f"residual variance -{100 * max(sc['improvement'], 0):.2f} %, needs "
+                       f">= {100 * MIN_IMPROVEMENT:g} %)")
+        if not converged:
+            why.append("the refit did not converge" + (f" ({rr.attempt.message}; "
+                       f"{rr.attempt.nfev} evaluations of at most {self.refit_nfev})"
+                       if rr.attempt is not None else "") +
+                       ("; the start was kept" if rr.kept == "start" else ""))
+        why += ci_bad
+        if not ho["confirmed"]:
+            why.append(f"the held-out error does not fall significantly ({ho['before']:.4g} "
+                       f"-> {ho['after']:.4g}, one-sided p = {ho['p_value']:.2g} over "
+                       f"{ho['n_blocks']} held-out blocks, needs < {ho['alpha']:g})")
+        fell = {nm: (self.cur_fit.fit_percent[nm], rr.after.fit_percent[nm])
+                for nm in rr.after.fit_percent
+                if rr.after.fit_percent[nm] < self.cur_fit.fit_percent[nm] - 1e-9}
+        notes = list(rr.notes)
+        if accepted and fell:
+            notes.append("the held-out error (the deciding metric: weighted squared error of "
+                         "all fitted outputs on data the fit did not see) fell by "
+                         f"{-100 * ho['relative_change']:.2f} %, while the fit percent of "
+                         + ", ".join(f"{nm} went {a:.2f} -> {b:.2f} %"
+                                     for nm, (a, b) in fell.items())
+                         + ": the fit percent weighs one output alone over the whole run, the "
+                           "criterion balances the outputs by their noise level")
+        rec = {"step": len(self.iterations), "added": effect if (accepted or forced) and commit
+               else None, "candidate": effect, "accepted": accepted, "forced": forced,
+               "fit_percent": dict(rr.after.fit_percent),
+               "heldout_error": ho["after"], "heldout": ho,
+               "parameters": (_param_dict(rr.after, None, [fn]) if par
+                              else _param_dict(rr.after, effect, self.refit)),
+               "kind": "parameter" if par else "effect",
+               "score": sc["score"], "significant": accepted,
+               "improvement": sc["improvement"], "in_sample_significant": in_sample,
+               "ci_excludes_null": null_out, "residual_to_noise": ratio,
+               # whether the refit converged and was kept (else the start)
+               "kept": rr.kept, "converged": converged,
+               "why_not": why, "notes": notes}
+        if commit:
+            self.iterations.append(rec)
+        if (accepted or forced) and commit:
+            self.cur_params, self.cur_fit = rr.params, rr.after
+            self.added.append(effect)
+            if par:
+                self.freed.append(fn)
+            if accepted:
+                self.found_significant.append(effect)
+            p_new = FitProblem(self.meas, self.cur_params, horizon=self.hz,
+                               weights=self.weights, mask=self.train)
+            self.evidence = residual_analysis(self.meas, problem=p_new, fit=self.cur_fit).evidence
+        elif not accepted:
+            self.rejected.append(rec)
+        return rec
+
+    def rank(self, prm: Parameters) -> Ranking:
+        cand = None if self.candidates is None else [c for c in self.candidates
+                                                if c not in prm.effects]
+        return rank_effects(self.meas, prm, candidates=cand, refit=self.refit + self.freed,
+                            horizon=self.hz,
+                            base=self.cur_fit, weights=self.weights, evidence=self.evidence,
+                            progress=self.progress, mask=self.train, parameters=self.parameters)
+
+    def run(self, add, auto: bool, max_steps: int) -> tuple[str, dict | None]:
+        """Rank, add the requested effects, then (``auto``) test and add candidates;
+        returns why the loop stopped and, without ``auto``, the tested best candidate."""
+        first = self.rank(self.params)
+        self.rankings.append(first)
+        self.iterations[-1]["candidates"] = self.cand_heldout(first)
+        for e in add:
+            start = None
+            for c in self.rankings[-1].candidates:
+                if c.effect == e:
+                    start = {k: v["value"] for k, v in c.parameters.items()}
+            self.step(e, start, forced=True)
+        if add:
+            self.rankings.append(self.rank(self.cur_params))
+            self.iterations[-1]["candidates"] = self.cand_heldout(self.rankings[-1])
+        stop = ""
+        tested = None
+        if auto:
+            while len(self.added) < max_steps + len(add):
+                r = self.rankings[-1]
+                if not r.significant:
+                    stop = r.reason
+                    break
+                # the best candidate first; when the held-out data or the tests reject it,
+                # the next significant ones (a refit of a nominal value can win the ranking
+                # by soaking up part of an effect it does not describe)
+                tries = [c for c in r.candidates if c.significant][:MAX_TRIES]
+                first_rec = None
+                for best in tries:
+                    rec = self.step(best.effect,
+                                    {k: v["value"] for k, v in best.parameters.items()},
+                                    forced=False)
+                    rec["collinear_with"] = list(best.collinear_with)
+                    first_rec = first_rec or (best, rec)
+                    if rec["accepted"] or not any(v > NOISE_RATIO for v in
+                                                  rec["residual_to_noise"].values()):
+                        break          # accepted, or nothing above the noise to explain
+                if not rec["accepted"]:
+                    b0, r0 = first_rec
+                    stop = (f"the best candidate, {b0.effect}, was not accepted: "
+                            + "; ".join(r0["why_not"])
+                            + (f" (nor the next: {', '.join(c.effect for c in tries[1:])})"
+                               if len(tries) > 1 else ""))
+                    break
+                self.rankings.append(self.rank(self.cur_params))
+                self.iterations[-1]["candidates"] = self.cand_heldout(self.rankings[-1])
+            else:
+                stop = f"stopped after max_steps = {max_steps} added effects"
+        elif self.rankings[-1].significant:
+            # without --auto the best candidate is tested (not added), so the verdict holds
+            best = self.rankings[-1].best
+            tested = self.step(best.effect, {k: v["value"] for k, v in best.parameters.items()},
+                               forced=False, commit=False)
+        return stop, tested
+
+    def result(self, add, auto: bool, max_steps: int, stop: str, tested: dict | None,
+               t_start: float) -> DiagnoseResult:
+        """The accepted model refitted on the whole run, and the verdict in words."""
+        last = self.rankings[-1]
+        # the accepted model refitted on the whole run
+        final_fit, final_params, final_prob = _final_fit(
+            self.meas, self.params, self.cur_params, self.cur_fit,
+            [e for e in self.added if e in self.cur_params.effects], self.refit + self.freed,
+            self.hz, self.weights, self.initial_raw)
+        ra_f = residual_analysis(self.meas, problem=final_prob, fit=final_fit)
+        proposed = []
+        if tested is not None and tested["accepted"]:
+            proposed = [tested["candidate"]]
+        elif auto and stop.startswith("stopped after") and last.significant and last.best:
+            proposed = [last.best.effect]
+        missing = list(dict.fromkeys(self.found_significant + proposed))
+        significant = bool(self.found_significant or proposed)
+        parts = []
+        together = {it["candidate"]: it.get("collinear_with", []) for it in self.iterations
+                    if it.get("accepted")}
+        named = [e + (f" (one finding with {', '.join(together[e])}: the data cannot tell them "
+                      f"apart)" if together.get(e) else "") for e in self.found_significant]
+        if self.found_significant:
+            parts.append(f"found and added {', '.join(named)} (fit "
+                         + ", ".join(f"{k} {self.initial.fit_percent[k]:.2f} -> "
+                                     f"{final_fit.fit_percent[k]:.2f} %"
+                                     for k in final_fit.fit_percent)
+                         + f"; held-out error {self.iterations[0]['heldout_error']:.4g} -> "
+                           f"{self.heldout(self.cur_fit):.4g})")
+        forced_only = [e for e in add if e not in self.found_significant]
+        if forced_only:
+            parts.append(f"added {', '.join(forced_only)} on request, but it was not confirmed")
+        if proposed:
+            c = last.best
+            parts.append(f"proposed: {c.effect} (score {c.score:.1f}, confirmed on held-out "
+                         f"data" + (")" if tested else " not yet tested)") + f": {c.explanation}"
+                         + (f"; collinear with {', '.join(c.collinear_with)}"
+                            if c.collinear_with else ""))
+        if tested is not None and not tested["accepted"]:
+            tail = (f"nothing significant is missing: the best candidate, "
+                    f"{tested['candidate']}, was not confirmed: " + "; ".join(tested["why_not"]))
+        elif auto and stop.startswith("the best"):
+            tail = "nothing significant is missing: " + stop
+        elif auto and stop.startswith("stopped"):
+            tail = stop
+        elif not last.significant:
+            tail = last.reason
+        else:
+            tail = ""
+        if self.found_significant and tail.startswith("nothing"):
+            tail = "after that " + tail
+        parts.append(tail)
+        # how much of the misfit is left after what was added (never name a library effect
+        # that only partly explains the misfit without saying so), and whether what is left
+        # is noise (never call a residual that is not noise "nothing missing")
+        remaining = {nm: {"rms": sm["rms"], "noise_std": sm["noise_std"],
+                          "ratio_to_noise": sm["rms"] / max(sm["noise_std"], 1e-300)}
+                     for nm, sm in ra_f.summary.items()}
+        left = unexplained_misfit(self.ra0, ra_f)
+        if self.found_significant or forced_only or left["unexplained"]:
+            worst = left["channel"]
+            r = remaining[worst]["ratio_to_noise"]
+            rem = f"what remains: the {worst} residual RMS is {r:.3g} times its noise level"
+            if left["unexplained"]:
+                parts = [q.replace("nothing significant is missing",
+                                   "no library effect is significant" if not self.found_significant
+                                   else "no further library effect is significant")
+                         for q in parts]
+                what = (f"the added effects explain {100 * left['explained']:.0f} % of the "
+                        f"{worst} misfit beyond the noise, {100 * (1 - left['explained']):.0f} % "
+                        f"remains" if self.found_significant or forced_only else
+                        "no library effect explains it")
+                rem += (f" and it is not noise ({left['why']}): {what}; something is missing "
+                        f"that the library does not name. Where: {left['where']}. Add it as a "
+                        f"user-defined effect (@joint_torque_effect, or an Effect subclass for "
+                        f"the input path or the sensors) and run diagnose --add with it")
+            parts.append(rem)
+        reason = "; ".join(p for p in parts if p)
+        verdict = {"missing": missing, "significant": significant, "reason": reason,
+                   "added": self.added, "proposed": proposed, "remaining": remaining,
+                   "findings": [{"name": e, "cannot_be_told_apart_from": together.get(e, [])}
+                                for e in self.found_significant],
+                   "unexplained": left["unexplained"], "unexplained_detail": left,
+                   "rejected": [{"candidate": r["candidate"], "why_not": r["why_not"]}
+                                for r in self.rejected] + ([{"candidate": tested["candidate"],
+                                                        "why_not": tested["why_not"]}]
+                                                      if tested and not tested["accepted"]
+                                                      else []),
+                   "criterion": f"on the training blocks score = dV/tau + k ln(N/tau) < "
+                                f"{SCORE_THRESHOLD:g} and residual variance reduced by >= "
+                                f"{100 * MIN_IMPROVEMENT:g} %; refit converged; 95 % intervals "
+                                f"exclude the null values; held-out error lower, one-sided "
+                                f"p < {HELDOUT_ALPHA:g} over the held-out blocks; the current "
+                                f"residual RMS above {NOISE_RATIO:g} x the noise level in one "
+                                f"output"}
+        settings = {"add": list(add), "auto": bool(auto), "refit": self.refit,
+                    "max_steps": max_steps,
+                    "parameters": bool(self.parameters),
+                    "weights": self.weights, "score_threshold": SCORE_THRESHOLD,
+                    "min_improvement": MIN_IMPROVEMENT, "heldout_alpha": HELDOUT_ALPHA,
+                    "split": self.sp.to_dict(self.meas.dt)}
+        if tested is not None:
+            settings["tested"] = tested
+        return DiagnoseResult(measurement=self.meas, params_initial=self.params,
+                              params_final=final_params,
+                              horizon=self.hz.to_dict(self.meas.dt), initial=self.initial,
+                              initial_residuals=self.ra0, ranking=self.rankings[0],
+                              rankings=self.rankings, iterations=self.iterations,
+                              verdict=verdict, final=final_fit, final_residuals=ra_f,
+                              settings=settings, timing_s=time.perf_counter() - t_start,
+                              problems={"initial": self.prob0, "final": final_prob})
+
+
+
+
 def diagnose(meas: Measurement, params: Parameters, add=(), auto: bool = False, refit=(),
              horizon=None, max_steps: int = 4, candidates=None,
              progress: bool = False, refit_nfev: int = 80,
@@ -294,302 +626,9 @@ def diagnose(meas: Measurement, params: Parameters, add=(), auto: bool = False, 
         raise OptionError(f"max_steps = {max_steps!r}; expected an integer >= 1")
     for e in add:
         get_effect(e)
-    # the model as given: only the initial state estimated, on the whole run
-    prob_given = FitProblem(meas, params, horizon=horizon)
-    hz = prob_given.horizon
-    initial_raw = prob_given.fit(prob_given.x0_names(), max_nfev=40)
-    sp = split(meas.n, meas.dt, hz)
-    train = sp.train
-    # reference fit on the training blocks with the freed nominal parameters and ML
-    # channel weights
-    base, weights, prob0 = fit_base(meas, params, refit=refit, horizon=hz, mask=train)
-    ch, w = prob0.channels, prob0._w
-    noise = {nm: max(noise_level(meas.outputs[:, i]), 1e-15)
-             for i, nm in zip(ch, prob0.channel_names)}
-    initial = prob0.evaluate(initial_raw.names, initial_raw.values)
-    ra0 = residual_analysis(meas, problem=prob0, fit=initial)
-    given_train = base if not refit else prob0.fit(prob0.x0_names(), max_nfev=40)
-    iterations = [{"step": 0, "added": None, "fit_percent": dict(initial.fit_percent),
-                   "heldout_error": heldout_error(given_train, ch, w, sp.test),
-                   "parameters": {}, "score": None, "significant": None,
-                   "accepted": None}]
-    if refit:
-        iterations.append({"step": 1, "added": None, "refit": list(refit),
-                           "fit_percent": dict(base.fit_percent),
-                           "heldout_error": heldout_error(base, ch, w, sp.test),
-                           "parameters": _param_dict(base, None, refit),
-                           "score": None, "significant": None, "accepted": None})
-    cur_params, cur_fit = params, base
-    rankings: list[Ranking] = []
-    added: list[str] = []
-    found_significant: list[str] = []
-    rejected: list[dict] = []
-    freed: list[str] = []          # nominal values found off and refitted from then on
-    evidence = residual_analysis(meas, problem=prob0, fit=base).evidence
-
-    def cand_heldout(r: Ranking) -> list[dict]:
-        e0 = heldout_error(cur_fit, ch, w, sp.test)
-        return [{"effect": c.effect, "score": c.score, "heldout_before": e0,
-                 "heldout_after": heldout_error(c.fit, ch, w, sp.test)}
-                for c in r.candidates if c.fit is not None]
-
-    def step(effect: str, start: dict | None, forced: bool, commit: bool = True) -> dict:
-        nonlocal cur_params, cur_fit, evidence
-        # the effects added earlier are refitted together with the new one: their
-        # estimates were biased by what was still missing
-        earlier = [f"{e}.{ps.name}" for e in added if e in cur_params.effects
-                   for ps in get_effect(e).params]
-        par = is_parameter(effect, cur_params)
-        if par:
-            fn = free_name(effect)
-            v0 = _current_value(cur_params, effect)
-            rr = refit_fn(meas, cur_params, add=[], free=refit + freed + earlier + [fn],
-                          horizon=hz, weights=weights,
-                          start={fn: start[effect]} if start and effect in start else None,
-                          before=cur_fit, mask=train, max_nfev=refit_nfev)
-            k = 1
-        else:
-            rr = refit_fn(meas, cur_params, add=[effect], free=refit + freed + earlier,
-                          horizon=hz, weights=weights, start=start, before=cur_fit,
-                          mask=train, max_nfev=refit_nfev)
-            k = len(get_effect(effect).params)
-        sc = score_against(cur_fit, rr.after, k)
-        in_sample = bool(sc["score"] < SCORE_THRESHOLD and sc["improvement"] >= MIN_IMPROVEMENT)
-        converged = bool(rr.success and rr.kept == "refit")
-        if not converged:
-            null_out, ci_bad = False, []
-        elif par:
-            null_out, ci_bad = _ci_excludes(rr.after, fn, v0, f"the given value {v0:.4g}")
-        else:
-            null_out, ci_bad = ci_excludes_null(rr.after, effect)
-        ho = confirm(cur_fit, rr.after, ch, w, sp)
-        # a residual at its noise level leaves nothing a candidate could explain: an
-        # "improvement" below the noise floor fits the quantisation, not the plant
-        ratio = {nm: float(np.sqrt(np.mean(cur_fit.residuals[train, i] ** 2)) / noise[nm])
-                 for i, nm in zip(ch, prob0.channel_names)}
-        above = any(v > NOISE_RATIO for v in ratio.values())
-        accepted = bool(in_sample and converged and null_out and ho["confirmed"] and above)
-        why = []
-        if not above:
-            why.append("the residual of the current model is at its noise level ("
-                       + ", ".join(f"{nm} RMS {v:.3g} x the noise" for nm, v in ratio.items())
-                       + f", needs > {NOISE_RATIO:g} in one output): nothing left to explain")
-        if not in_sample:
-            why.append(f"the information criterion on the training blocks does not improve "
-                       f"enough (score {sc['score']:.1f}, needs < {SCORE_THRESHOLD:g}; "
-                       f"residual variance -{100 * max(sc['improvement'], 0):.2f} %, needs "
-                       f">= {100 * MIN_IMPROVEMENT:g} %)")
-        if not converged:
-            why.append("the refit did not converge" + (f" ({rr.attempt.message}; "
-                       f"{rr.attempt.nfev} evaluations of at most {refit_nfev})"
-                       if rr.attempt is not None else "") +
-                       ("; the start was kept" if rr.kept == "start" else ""))
-        why += ci_bad
-        if not ho["confirmed"]:
-            why.append(f"the held-out error does not fall significantly ({ho['before']:.4g} "
-                       f"-> {ho['after']:.4g}, one-sided p = {ho['p_value']:.2g} over "
-                       f"{ho['n_blocks']} held-out blocks, needs < {ho['alpha']:g})")
-        fell = {nm: (cur_fit.fit_percent[nm], rr.after.fit_percent[nm])
-                for nm in rr.after.fit_percent
-                if rr.after.fit_percent[nm] < cur_fit.fit_percent[nm] - 1e-9}
-        notes = list(rr.notes)
-        if accepted and fell:
-            notes.append("the held-out error (the deciding metric: weighted squared error of "
-                         "all fitted outputs on data the fit did not see) fell by "
-                         f"{-100 * ho['relative_change']:.2f} %, while the fit percent of "
-                         + ", ".join(f"{nm} went {a:.2f} -> {b:.2f} %"
-                                     for nm, (a, b) in fell.items())
-                         + ": the fit percent weighs one output alone over the whole run, the "
-                           "criterion balances the outputs by their noise level")
-        rec = {"step": len(iterations), "added": effect if (accepted or forced) and commit
-               else None, "candidate": effect, "accepted": accepted, "forced": forced,
-               "fit_percent": dict(rr.after.fit_percent),
-               "heldout_error": ho["after"], "heldout": ho,
-               "parameters": (_param_dict(rr.after, None, [fn]) if par
-                              else _param_dict(rr.after, effect, refit)),
-               "kind": "parameter" if par else "effect",
-               "score": sc["score"], "significant": accepted,
-               "improvement": sc["improvement"], "in_sample_significant": in_sample,
-               "ci_excludes_null": null_out, "residual_to_noise": ratio,
-               # whether the refit converged and was kept (else the start)
-               "kept": rr.kept, "converged": converged,
-               "why_not": why, "notes": notes}
-        if commit:
-            iterations.append(rec)
-        if (accepted or forced) and commit:
-            cur_params, cur_fit = rr.params, rr.after
-            added.append(effect)
-            if par:
-                freed.append(fn)
-            if accepted:
-                found_significant.append(effect)
-            p_new = FitProblem(meas, cur_params, horizon=hz, weights=weights, mask=train)
-            evidence = residual_analysis(meas, problem=p_new, fit=cur_fit).evidence
-        elif not accepted:
-            rejected.append(rec)
-        return rec
-
-    def rank(prm):
-        cand = None if candidates is None else [c for c in candidates
-                                                if c not in prm.effects]
-        return rank_effects(meas, prm, candidates=cand, refit=refit + freed, horizon=hz,
-                            base=cur_fit, weights=weights, evidence=evidence,
-                            progress=progress, mask=train, parameters=parameters)
-
-    first = rank(params)
-    rankings.append(first)
-    iterations[-1]["candidates"] = cand_heldout(first)
-    for e in add:
-        start = None
-        for c in rankings[-1].candidates:
-            if c.effect == e:
-                start = {k: v["value"] for k, v in c.parameters.items()}
-        step(e, start, forced=True)
-    if add:
-        rankings.append(rank(cur_params))
-        iterations[-1]["candidates"] = cand_heldout(rankings[-1])
-    stop = ""
-    tested = None
-    if auto:
-        while len(added) < max_steps + len(add):
-            r = rankings[-1]
-            if not r.significant:
-                stop = r.reason
-                break
-            # the best candidate first; when the held-out data or the tests reject it,
-            # the next significant ones (a refit of a nominal value can win the ranking
-            # by soaking up part of an effect it does not describe)
-            tries = [c for c in r.candidates if c.significant][:MAX_TRIES]
-            first_rec = None
-            for best in tries:
-                rec = step(best.effect, {k: v["value"] for k, v in best.parameters.items()},
-                           forced=False)
-                rec["collinear_with"] = list(best.collinear_with)
-                first_rec = first_rec or (best, rec)
-                if rec["accepted"] or not any(v > NOISE_RATIO for v in
-                                              rec["residual_to_noise"].values()):
-                    break          # accepted, or nothing above the noise to explain
-            if not rec["accepted"]:
-                b0, r0 = first_rec
-                stop = (f"the best candidate, {b0.effect}, was not accepted: "
-                        + "; ".join(r0["why_not"])
-                        + (f" (nor the next: {', '.join(c.effect for c in tries[1:])})"
-                           if len(tries) > 1 else ""))
-                break
-            rankings.append(rank(cur_params))
-            iterations[-1]["candidates"] = cand_heldout(rankings[-1])
-        else:
-            stop = f"stopped after max_steps = {max_steps} added effects"
-    elif rankings[-1].significant:
-        # without --auto the best candidate is tested (not added), so the verdict holds
-        best = rankings[-1].best
-        tested = step(best.effect, {k: v["value"] for k, v in best.parameters.items()},
-                      forced=False, commit=False)
-    last = rankings[-1]
-    # the accepted model refitted on the whole run
-    final_fit, final_params, final_prob = _final_fit(meas, params, cur_params, cur_fit,
-                                                     [e for e in added
-                                                      if e in cur_params.effects],
-                                                     refit + freed, hz, weights, initial_raw)
-    ra_f = residual_analysis(meas, problem=final_prob, fit=final_fit)
-    proposed = []
-    if tested is not None and tested["accepted"]:
-        proposed = [tested["candidate"]]
-    elif auto and stop.startswith("stopped after") and last.significant and last.best:
-        proposed = [last.best.effect]
-    missing = list(dict.fromkeys(found_significant + proposed))
-    significant = bool(found_significant or proposed)
-    parts = []
-    together = {it["candidate"]: it.get("collinear_with", []) for it in iterations
-                if it.get("accepted")}
-    named = [e + (f" (one finding with {', '.join(together[e])}: the data cannot tell them "
-                  f"apart)" if together.get(e) else "") for e in found_significant]
-    if found_significant:
-        parts.append(f"found and added {', '.join(named)} (fit "
-                     + ", ".join(f"{k} {initial.fit_percent[k]:.2f} -> "
-                                 f"{final_fit.fit_percent[k]:.2f} %"
-                                 for k in final_fit.fit_percent)
-                     + f"; held-out error {iterations[0]['heldout_error']:.4g} -> "
-                       f"{heldout_error(cur_fit, ch, w, sp.test):.4g})")
-    forced_only = [e for e in add if e not in found_significant]
-    if forced_only:
-        parts.append(f"added {', '.join(forced_only)} on request, but it was not confirmed")
-    if proposed:
-        c = last.best
-        parts.append(f"proposed: {c.effect} (score {c.score:.1f}, confirmed on held-out "
-                     f"data" + (")" if tested else " not yet tested)") + f": {c.explanation}"
-                     + (f"; collinear with {', '.join(c.collinear_with)}"
-                        if c.collinear_with else ""))
-    if tested is not None and not tested["accepted"]:
-        tail = (f"nothing significant is missing: the best candidate, "
-                f"{tested['candidate']}, was not confirmed: " + "; ".join(tested["why_not"]))
-    elif auto and stop.startswith("the best"):
-        tail = "nothing significant is missing: " + stop
-    elif auto and stop.startswith("stopped"):
-        tail = stop
-    elif not last.significant:
-        tail = last.reason
-    else:
-        tail = ""
-    if found_significant and tail.startswith("nothing"):
-        tail = "after that " + tail
-    parts.append(tail)
-    # how much of the misfit is left after what was added (never name a library effect
-    # that only partly explains the misfit without saying so), and whether what is left
-    # is noise (never call a residual that is not noise "nothing missing")
-    remaining = {nm: {"rms": sm["rms"], "noise_std": sm["noise_std"],
-                      "ratio_to_noise": sm["rms"] / max(sm["noise_std"], 1e-300)}
-                 for nm, sm in ra_f.summary.items()}
-    left = unexplained_misfit(ra0, ra_f)
-    if found_significant or forced_only or left["unexplained"]:
-        worst = left["channel"]
-        r = remaining[worst]["ratio_to_noise"]
-        rem = f"what remains: the {worst} residual RMS is {r:.3g} times its noise level"
-        if left["unexplained"]:
-            parts = [q.replace("nothing significant is missing",
-                               "no library effect is significant" if not found_significant
-                               else "no further library effect is significant")
-                     for q in parts]
-            what = (f"the added effects explain {100 * left['explained']:.0f} % of the "
-                    f"{worst} misfit beyond the noise, {100 * (1 - left['explained']):.0f} % "
-                    f"remains" if found_significant or forced_only else
-                    "no library effect explains it")
-            rem += (f" and it is not noise ({left['why']}): {what}; something is missing "
-                    f"that the library does not name. Where: {left['where']}. Add it as a "
-                    f"user-defined effect (@joint_torque_effect, or an Effect subclass for "
-                    f"the input path or the sensors) and run diagnose --add with it")
-        parts.append(rem)
-    reason = "; ".join(p for p in parts if p)
-    verdict = {"missing": missing, "significant": significant, "reason": reason,
-               "added": added, "proposed": proposed, "remaining": remaining,
-               "findings": [{"name": e, "cannot_be_told_apart_from": together.get(e, [])}
-                            for e in found_significant],
-               "unexplained": left["unexplained"], "unexplained_detail": left,
-               "rejected": [{"candidate": r["candidate"], "why_not": r["why_not"]}
-                            for r in rejected] + ([{"candidate": tested["candidate"],
-                                                    "why_not": tested["why_not"]}]
-                                                  if tested and not tested["accepted"]
-                                                  else []),
-               "criterion": f"on the training blocks score = dV/tau + k ln(N/tau) < "
-                            f"{SCORE_THRESHOLD:g} and residual variance reduced by >= "
-                            f"{100 * MIN_IMPROVEMENT:g} %; refit converged; 95 % intervals "
-                            f"exclude the null values; held-out error lower, one-sided "
-                            f"p < {HELDOUT_ALPHA:g} over the held-out blocks; the current "
-                            f"residual RMS above {NOISE_RATIO:g} x the noise level in one "
-                            f"output"}
-    settings = {"add": list(add), "auto": bool(auto), "refit": refit, "max_steps": max_steps,
-                "parameters": bool(parameters),
-                "weights": weights, "score_threshold": SCORE_THRESHOLD,
-                "min_improvement": MIN_IMPROVEMENT, "heldout_alpha": HELDOUT_ALPHA,
-                "split": sp.to_dict(meas.dt)}
-    if tested is not None:
-        settings["tested"] = tested
-    return DiagnoseResult(measurement=meas, params_initial=params, params_final=final_params,
-                          horizon=hz.to_dict(meas.dt), initial=initial, initial_residuals=ra0,
-                          ranking=first, rankings=rankings, iterations=iterations,
-                          verdict=verdict, final=final_fit, final_residuals=ra_f,
-                          settings=settings, timing_s=time.perf_counter() - t_start,
-                          problems={"initial": prob0, "final": final_prob})
+    loop = _Loop(meas, params, refit, horizon, candidates, progress, refit_nfev, parameters)
+    stop, tested = loop.run(add, auto, max_steps)
+    return loop.result(add, auto, max_steps, stop, tested, t_start)
 
 
 def _final_fit(meas, params, cur_params, cur_fit, added, refit, hz, weights, initial_raw):
