@@ -146,14 +146,18 @@ MAX_TRIES = 3
 #: a final residual above this many times its noise level, and not white or correlated
 #: with the input, is a misfit the library does not explain
 UNEXPLAINED_RATIO = 1.5
+#: ... and outside its noise band over at least this fraction of the run (a transient
+#: of the initial-state estimate alone is not a missing effect)
+UNEXPLAINED_BAND_FRACTION = 0.05
 
 
 def unexplained_misfit(initial: ResidualAnalysis, final: ResidualAnalysis) -> dict:
     """Whether the final residual is a misfit rather than noise, and where it is.
 
     A channel's residual is a misfit when its RMS is above :data:`UNEXPLAINED_RATIO`
-    times the channel's noise level and it is not white (more than 5 % of the
-    autocorrelation lags outside the 99 % band) or correlated with the input.
+    times the channel's noise level, it leaves its noise band over at least
+    :data:`UNEXPLAINED_BAND_FRACTION` of the run, and it is not white (more than 5 % of
+    the autocorrelation lags outside the 99 % band) or correlated with the input.
 
     Returns
     -------
@@ -167,8 +171,9 @@ def unexplained_misfit(initial: ResidualAnalysis, final: ResidualAnalysis) -> di
     summ = final.summary
     ratio = {nm: sm["rms"] / max(sm["noise_std"], 1e-300) for nm, sm in summ.items()}
     worst = max(ratio, key=ratio.get)
-    bad = {nm: ratio[nm] > UNEXPLAINED_RATIO and (not summ[nm]["white"]
-                                                 or bool(summ[nm].get("xcorr_significant")))
+    bad = {nm: ratio[nm] > UNEXPLAINED_RATIO
+           and summ[nm]["time_outside_noise_band_fraction"] >= UNEXPLAINED_BAND_FRACTION
+           and (not summ[nm]["white"] or bool(summ[nm].get("xcorr_significant")))
            for nm in summ}
     sm = summ[worst]
     why = [f"RMS {ratio[worst]:.3g} x the noise",
@@ -650,5 +655,6 @@ def _final_fit(meas, params, cur_params, cur_fit, added, refit, hz, weights, ini
     return fr, prob.params_with(fr), prob
 
 
-__all__ = ["DiagnoseResult", "MAX_TRIES", "NOISE_RATIO", "UNEXPLAINED_RATIO",
+__all__ = ["DiagnoseResult", "MAX_TRIES", "NOISE_RATIO", "UNEXPLAINED_BAND_FRACTION",
+           "UNEXPLAINED_RATIO",
            "ci_excludes_null", "diagnose", "unexplained_misfit"]

@@ -10,7 +10,9 @@ Definitions (as MATLAB ``resid`` and the team's validation notes):
   u(t-k) to y(t) is not described (dead time shows here); at negative k: feedback in
   the data.
 - Noise level of each measured channel from its third differences
-  (``std = 1.4826 MAD(diff3)/sqrt(20)``, :func:`scipy.stats.median_abs_deviation`), at least the quantisation floor ``q/sqrt(12)``
+  (``std = 1.4826 MAD(diff3)/sqrt(20)``, :func:`scipy.stats.median_abs_deviation`; on
+  quantised data ``sqrt(pi/2)`` times the mean absolute deviation, the MAD of whole steps
+  being itself quantised), at least the quantisation floor ``q/sqrt(12)``
   of the smallest step in the data. The residual "leaves its noise band" where its
   moving RMS over ``window_s`` exceeds ``2.58`` noise standard deviations; those time
   windows are listed.
@@ -107,15 +109,26 @@ class ResidualAnalysis:
 
 
 def noise_level(y: np.ndarray) -> float:
-    """Measurement noise std of a sampled signal [its unit] (see module docstring)."""
+    """Measurement noise std of a sampled signal [its unit] (see module docstring).
+
+    On quantised data the third differences are whole multiples of the step ``q``, so
+    their median absolute deviation jumps between 0 and ``q``; there the mean absolute
+    deviation (continuous, ``sqrt(pi/2)`` times it for a Gaussian) estimates the noise
+    and the quantisation error together, and ``q/sqrt(12)`` is the floor.
+    """
     d3 = np.diff(y, 3)
-    mad = float(stats.median_abs_deviation(d3, scale="normal"))
-    s = mad / np.sqrt(20.0)
-    steps = np.diff(np.unique(np.round(y, 12)))
+    levels = np.unique(np.round(y, 12))
+    steps = np.diff(levels)
     q = float(np.min(steps)) if steps.size else 0.0
-    if q > 0 and np.unique(np.round(y, 12)).size < 0.5 * y.size:
-        s = max(s, q / np.sqrt(12.0))
-    return float(s)
+    # quantised: every sample on the grid of the smallest step (also a carriage that
+    # travels over more levels than there are samples)
+    quantised = q > 0 and bool(np.all(np.abs((y - levels[0]) / q
+                                             - np.round((y - levels[0]) / q)) < 1e-3))
+    if quantised:
+        dev = np.abs(d3 - np.median(d3))
+        s = float(np.sqrt(np.pi / 2) * np.mean(dev)) / np.sqrt(20.0)
+        return float(max(s, q / np.sqrt(12.0)))
+    return float(stats.median_abs_deviation(d3, scale="normal")) / np.sqrt(20.0)
 
 
 def correlation(e: np.ndarray, u: np.ndarray, lags: int) -> np.ndarray:
