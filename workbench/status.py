@@ -64,6 +64,26 @@ class StageStatus(StrEnum):
     FAILED = "failed"
 
 
+class RunStatus(StrEnum):
+    """Outcome of a closed-loop simulation run (:class:`~workbench.sim.loop.SimResult`
+    ``status``), of a stage of the paper's experiment and of the runs of the sweep and the
+    Monte Carlo study."""
+
+    #: The run completed (a swing-up also handed over to the tracking controller).
+    OK = "ok"
+    #: A swing-up that completed without entering the hand-over band.
+    NO_HANDOVER = "no_handover"
+    #: The run stopped at its first bad sample (pendulum fallen, rail end, non-finite).
+    DIVERGED = "diverged"
+    #: The task computing the run failed (a worker's error; the run has no outcome).
+    TASK_FAILED = "task_failed"
+    #: A stage of the experiment that did not run (it needs a stage that failed).
+    SKIPPED = "skipped"
+    #: The experiment as a whole: a stage failed on the truth plant
+    #: (:class:`~workbench.sim.experiment.DesignFailed`).
+    FAILED = "failed"
+
+
 class LimitedBy(StrEnum):
     """What ends a certificate's range or decay-rate bisection (``limit["limited_by"]``)."""
 
@@ -77,4 +97,4 @@ class LimitedBy(StrEnum):
     CONDITIONING = "conditioning"
 
 
-__all__ = ["CertificateStatus", "LimitedBy", "StageStatus", "Verdict"]
+__all__ = ["CertificateStatus", "LimitedBy", "RunStatus", "StageStatus", "Verdict"]

@@ -39,7 +39,7 @@ from workbench.model.effects import get_effect
 from workbench.robust import plot_delay_margins, robustness
 from workbench.sim.experiment import ablation_table
 from workbench.sim.results import COMPARED_MODES, AblationResult
-from workbench.status import StageStatus, Verdict
+from workbench.status import RunStatus, StageStatus, Verdict
 
 
 @dataclass
@@ -491,7 +491,7 @@ def stage_robustness(ctx: Context) -> Section:
     nom, tru = _truth_pair(ctx)
     sm = robustness(nom, tru, seed=ctx.seed).summary
     fname = ctx.figure(plot_delay_margins(sm), "delay_margins")
-    rows = [[k, "ok" if v["success"] else v["status"],
+    rows = [[k, RunStatus.OK if v["success"] else v["status"],
              "-" if v["handover_time_s"] is None else fmt(v["handover_time_s"]),
              fmt(v["max_abs_x"])] for k, v in sm["swingup"].items()]
     rows += [[f"{k}, tracking {m}", v["status"], "", fmt(1e3 * v["max_tracking_error"])]

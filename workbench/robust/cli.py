@@ -14,6 +14,7 @@ from workbench.clitools import (
 from workbench.errors import OptionError
 from workbench.files import atomic_write_text, save_figure
 from workbench.model.params import Parameters
+from workbench.status import RunStatus
 
 
 def register(sub) -> None:
@@ -123,7 +124,7 @@ def robustness_lines(sm: dict) -> list[str]:
     """
     lines = ["Robustness of the design to the truth plant (seed %d)" % sm["seed"]]
     sw = sm["swingup"]
-    rows = [{"plant": k, "swing-up": "ok" if v["success"] else v["status"],
+    rows = [{"plant": k, "swing-up": RunStatus.OK if v["success"] else v["status"],
              "hand-over [s]": "-" if v["handover_time_s"] is None else f"{v['handover_time_s']:.3f}",
              "max |x| [m]": f"{v['max_abs_x']:.3f}"} for k, v in sw.items()]
     lines.append(format_table(rows, ["plant", "swing-up", "hand-over [s]", "max |x| [m]"]))
@@ -247,7 +248,7 @@ def montecarlo_lines(sm: dict) -> list[str]:
              "max |e| [mm]": "-" if w["max_tracking_error"] is None
              else f"{1e3 * w['max_tracking_error']:.3f}",
              "swing-up": "" if "swingup_success" not in w else
-             ("ok" if w["swingup_success"] else w["swingup_message"]),
+             (RunStatus.OK if w["swingup_success"] else w["swingup_message"]),
              "parameters": ", ".join(f"{k} = {v:.5g}" for k, v in w["params"].items())}
             for w in sm["worst"]]
     if rows:

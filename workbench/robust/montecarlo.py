@@ -34,6 +34,7 @@ from workbench.sim.experiment import loop_for, simulate_swingup, swingup_samples
 from workbench.sim.loop import BatchRunner
 from workbench.sim.planner import paper_trajectory
 from workbench.sim.setup import swingup_setup, tracking_setup
+from workbench.status import RunStatus
 from workbench.validate import check_count, check_type
 from workbench.model.uncertainty import admissible_range
 
@@ -117,7 +118,7 @@ def run_chunk(task: dict) -> list[dict[str, Any]]:
     out = runner.run(tr_specs, half, keep=("y", "y_ref"))
     for row, ((y, y_ref), k, msg) in zip(rows, out):
         e = np.abs(y - y_ref)
-        row["tracking_status"] = "ok" if k is None else "diverged"
+        row["tracking_status"] = RunStatus.OK if k is None else RunStatus.DIVERGED
         row["tracking_message"] = msg or "completed"
         row["max_tracking_error"] = float(e.max()) if k is None else None
         row["rms_tracking_error"] = float(np.sqrt(np.mean(e ** 2))) if k is None else None
@@ -250,7 +251,7 @@ def montecarlo(params: Parameters, runs: int = 200, seed: int = 0, mode: str = "
     runtime = _time.perf_counter() - t0
     failed = {str(i): {"runs": [tasks[i]["indices"][0], tasks[i]["indices"][-1]], "error": m}
               for i, m in rep.errors.items()}
-    tr_ok = [r["tracking_status"] == "ok" for r in rows]
+    tr_ok = [r["tracking_status"] == RunStatus.OK for r in rows]
 
     def badness(r):
         return math.inf if r["max_tracking_error"] is None else r["max_tracking_error"]

@@ -28,6 +28,7 @@ from workbench.robust.linear import DEFAULT_ANGLES, lag_margin, linear_delay_mar
 from workbench.sim.experiment import simulate_swingup, track
 from workbench.validate import check_seed, check_type
 from workbench.sim.planner import paper_trajectory
+from workbench.status import RunStatus
 
 
 @dataclass(frozen=True)
@@ -101,7 +102,7 @@ def _run_metrics(nominal, truth, traj, mode, seed):
 
 def _swingup_metrics(nominal, truth, seed):
     r = simulate_swingup(nominal, seed=seed, truth=truth)
-    return {"success": r.status == "ok" and r.info["t_switch"] is not None,
+    return {"success": r.status == RunStatus.OK and r.info["t_switch"] is not None,
             "status": r.status, "message": r.message, "handover_time_s": r.info["t_switch"],
             "max_abs_x": r.info["max_abs_x"], "rail_half_length": r.info["rail_half_length"]}
 
@@ -147,7 +148,7 @@ def find_margin(nominal: Parameters, spec: MarginSpec, mode: str, traj, seed: in
     """
     def test(v):
         m = _run_metrics(nominal, _variant(nominal, spec, v), traj, mode, seed)
-        if m["status"] != "ok":
+        if m["status"] != RunStatus.OK:
             return False, f"{m['status']}: {m['message']}"
         if not m["max_tracking_error"] <= error_factor * reference_error:
             return False, (f"max tracking error {1e3 * m['max_tracking_error']:.3g} mm > "
@@ -261,7 +262,7 @@ def robustness(nominal: Parameters | None = None, truth: Parameters | None = Non
     for k, m in it:
         spec = MARGIN_SPECS[k]
         ref = tracking["nominal"][m]
-        if ref["status"] != "ok":
+        if ref["status"] != RunStatus.OK:
             marg.setdefault(k, {})[m] = {"tolerated": None, "failure":
                                          f"the nominal run itself failed: {ref['message']}"}
             continue

@@ -11,6 +11,7 @@ from workbench.clitools import (
 )
 from workbench.errors import OptionError
 from workbench.files import atomic_write_text, save_figure, save_figures
+from workbench.status import RunStatus
 
 
 def register(sub) -> None:
@@ -156,7 +157,7 @@ def run_reproduce(args) -> int:
         write_json(jpath if args.json else st.path / "reproduce.json", data)
     print("\n".join(lines))
     print(f"runtime {res.runtime_s:.2f} s; wrote {jpath}" + ("" if args.no_figures else f" and figures in {out}/"))
-    failed = [m for m in COMPARED_MODES if status[m] != "ok"]
+    failed = [m for m in COMPARED_MODES if status[m] != RunStatus.OK]
     if len(failed) == len(COMPARED_MODES):   # nothing to compare: a negative result
         states = ", ".join(f"{m}: {status[m]}" for m in failed)
         print(f"every tracking run failed ({states}); the comparison has no result (exit 1)")

@@ -39,6 +39,7 @@ from workbench.sim.results import (
 from workbench.sim.rig import step_error
 from workbench.sim.setup import RunSetup, swingup_setup, tracking_setup
 from workbench.sim.smoother import DEFAULT_Q, smooth_record, smooth_swingup
+from workbench.status import RunStatus
 from workbench.validate import (  # noqa: F401  (check_seed re-exported: sim.experiment)
     check_count, check_params, check_seed, check_type, is_real, is_sequence)
 
@@ -88,9 +89,9 @@ def _result(params: Parameters, S: np.ndarray, R: np.ndarray, k_fail, msg: str, 
     Ts = params.design["sample_time"]
     n = R.shape[1]
     rec = {name: R[i].copy() for i, name in enumerate(RECORD_LAYOUT)}
-    status, t_fail = "ok", None
+    status, t_fail = RunStatus.OK, None
     if k_fail is not None:
-        status, t_fail = "diverged", k_fail * Ts
+        status, t_fail = RunStatus.DIVERGED, k_fail * Ts
     res = SimResult(
         time=np.arange(n) * Ts, states=R[S_TRUTH].T.copy(), inputs=rec["u"],
         outputs=rec["y"], reference=rec["y_ref"], estimates=R[S_OBSERVER].T.copy(),
@@ -167,8 +168,8 @@ def simulate_swingup(params: Parameters | None = None, seed: int = 0, duration: 
     Returns
     -------
     SimResult
-        ``status`` is ``"ok"``, ``"no_handover"`` (never reached the band) or
-        ``"diverged"``; ``info["t_switch"]`` is the hand-over time [s].
+        ``status`` is ``RunStatus.OK``, ``NO_HANDOVER`` (never reached the band) or
+        ``DIVERGED``; ``info["t_switch"]`` is the hand-over time [s].
     """
     prm = _params(params)
     seed = check_seed(seed)
@@ -197,8 +198,8 @@ def _swingup_info(prm: Parameters, res: SimResult) -> None:
     info["max_abs_x"] = float(np.abs(res.states[:, 2]).max())
     if len(sw) == 0:
         info["t_switch"] = None
-        if res.status == "ok":
-            res.status = "no_handover"
+        if res.status == RunStatus.OK:
+            res.status = RunStatus.NO_HANDOVER
             res.message = (f"no hand-over within {res.time[-1] + res.time[1]:.3g} s: the "
                            "pendulum never entered the band with the energy close to E_up")
         pre = np.ones(len(res.time), bool)
@@ -268,7 +269,7 @@ def track(params: Parameters | None = None, trajectory: Trajectory | None = None
     Returns
     -------
     SimResult
-        ``status`` ``"diverged"`` with ``message`` and ``t_fail`` if the pendulum fell,
+        ``status`` ``RunStatus.DIVERGED`` with ``message`` and ``t_fail`` if the pendulum fell,
         the carriage left the rail or a value became non-finite; the data up to that
         sample are kept.
 
@@ -340,7 +341,7 @@ class DesignFailed(SimulationError):
     Attributes
     ----------
     summary : FailedSummary
-        ``status`` (``"failed"``), ``failed_stage``, ``reason``, ``stages`` (per stage of
+        ``status`` (``RunStatus.FAILED``), ``failed_stage``, ``reason``, ``stages`` (per stage of
         the experiment its ``status`` and ``reason``, and for the tracking runs that do
         not need the failed stage their errors [m]), ``seed``, ``params_digest``,
         ``truth_effects``; ``to_dict()`` is the JSON.
@@ -478,7 +479,7 @@ def reproduce(params: Parameters | None = None, seed: int = 0, n_train: int = 30
     check_count(ablation_seeds, "ablation_seeds", lo=0)
     sw = simulate_swingup(prm, seed=seed)
     traj = paper_trajectory(prm) if trajectory is None else trajectory
-    if sw.status == "diverged":
+    if sw.status == RunStatus.DIVERGED:
         raise _failed_swingup(prm, sw, seed, traj, int(ablation_seeds), (
             f"the swing-up run failed: {sw.message}"
             + ("; `workbench robustness --truth FILE` shows which effect of the truth plant "
@@ -548,7 +549,7 @@ def _alternative(prm: Parameters, sw: SimResult, traj: Trajectory, n_train: int,
 def _reductions(modes: dict[str, ModeOutcome], notes: set[str]):
     """GP against observer (max and RMS error) and both against no compensation [%];
     all None, with the reason added to ``notes``, when a tracking run did not complete."""
-    failed = {m: o for m, o in modes.items() if o.status != "ok"}
+    failed = {m: o for m, o in modes.items() if o.status != RunStatus.OK}
     if failed:
         # an error measured up to a divergence is not comparable with a completed run's
         notes.add("no headline comparison (reduction_percent = None): tracking run(s) "
@@ -567,8 +568,8 @@ def _alternative_summary(prm: Parameters, gp_alt, run_alt: SimResult, alt_kernel
                          notes: set[str]) -> AlternativeGPSummary:
     """The alternative kernel's summary; a note when its tracking run did not complete."""
     ea = gp_alt.error_vs_true(prm)
-    alt_ok = run_alt.status == "ok" and modes["observer"].status == "ok"
-    if run_alt.status != "ok":
+    alt_ok = run_alt.status == RunStatus.OK and modes["observer"].status == RunStatus.OK
+    if run_alt.status != RunStatus.OK:
         notes.add(f"alternative GP ({alt_kernel}) tracking run {run_alt.status}: "
                   f"{run_alt.message}; its reduction_percent = None")
     obs = modes["observer"].max_tracking_error
@@ -708,7 +709,7 @@ def _ablation_seed(s: int) -> dict[str, Any]:
     prm, traj, n_train, n_restarts = _ABLATION_ARGS
     out: dict[str, Any] = {"rows": {}, "failed": [], "bounds": {}, "smoother": None}
     sw = simulate_swingup(prm, seed=s)
-    if sw.status != "ok":
+    if sw.status != RunStatus.OK:
         out["failed"].append({"seed": s, "row": "all",
                               "reason": f"swing-up {sw.status}: {sw.message}"})
         return out
@@ -741,7 +742,7 @@ def _ablation_seed(s: int) -> dict[str, Any]:
                     continue
             mode = "gp" if gp is not None else row
             run = track(prm, traj, compensation=mode, gp=gp, seed=s + 1)
-            if run.status != "ok":
+            if run.status != RunStatus.OK:
                 out["failed"].append({"seed": s, "row": row, "reason": run.message})
                 continue
             out["rows"][row] = {

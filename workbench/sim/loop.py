@@ -46,6 +46,7 @@ from workbench.sim.controller import MODES, derivative_filter, select, tracking_
 from workbench.sim.observer import observer_step
 from workbench.sim.planner import smoothstep
 from workbench.sim.rig import DELAY_CAPACITY, plant_step, quantise, rig_state_names
+from workbench.status import RunStatus
 from workbench.validate import check_count, is_real
 
 class Layout(tuple):
@@ -314,8 +315,8 @@ class SimResult:
         0 swing-up, 1 tracking (after the sample's hand-over test).
     mode : str
         Compensation source (:data:`~workbench.sim.controller.MODES`).
-    status : str
-        ``"ok"`` or ``"diverged"``.
+    status : RunStatus
+        ``OK``, ``DIVERGED`` or, for a swing-up that never handed over, ``NO_HANDOVER``.
     message : str
         Human-readable outcome; for a diverged run when and why.
     t_fail : float or None
@@ -338,7 +339,7 @@ class SimResult:
     record: dict[str, np.ndarray]
     phase: np.ndarray
     mode: str
-    status: str = "ok"
+    status: RunStatus = RunStatus.OK
     message: str = "completed"
     t_fail: float | None = None
     seed: int | None = None
@@ -348,7 +349,7 @@ class SimResult:
     @property
     def ok(self) -> bool:
         """True when the run completed without diverging."""
-        return self.status == "ok"
+        return self.status == RunStatus.OK
 
     @property
     def tracking_error(self) -> np.ndarray:
@@ -356,7 +357,7 @@ class SimResult:
         return self.outputs - self.reference
 
     def __repr__(self) -> str:  # keep notebooks readable
-        return (f"SimResult(mode={self.mode!r}, status={self.status!r}, "
+        return (f"SimResult(mode={self.mode!r}, status={str(self.status)!r}, "
                 f"N={len(self.time)}, t_end={self.time[-1] if len(self.time) else 0:.3f} s, "
                 f"message={self.message!r})")
 

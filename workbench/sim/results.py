@@ -12,6 +12,7 @@ from typing import Any
 
 from workbench.sim.loop import SimResult
 from workbench.sim.planner import Trajectory
+from workbench.status import RunStatus
 
 #: The paper's reported reduction of the maximum tracking error, GP against observer [%].
 PAPER_CLAIM_PERCENT = 40.0
@@ -30,8 +31,8 @@ class ModeOutcome:
 
     Attributes
     ----------
-    status : str
-        ``"ok"`` or ``"diverged"``.
+    status : RunStatus
+        ``OK`` or ``DIVERGED``.
     message : str
     t_fail : float or None
         Time of the first bad sample [s].
@@ -39,7 +40,7 @@ class ModeOutcome:
         Over the run (up to the failure for a diverged run) [m].
     """
 
-    status: str
+    status: RunStatus
     message: str
     t_fail: float | None
     max_tracking_error: float
@@ -78,7 +79,7 @@ class SwingupSummary:
     max_abs_x, max_abs_x_swingup_phase, rail_half_length : float
         Carriage excursion over the run and before the hand-over, and the rail's
         half-length [m].
-    status : str
+    status : RunStatus
     handover_max_du : float or None
         Largest command step around the hand-over [m/s].
     handover_saturated : bool or None
@@ -92,7 +93,7 @@ class SwingupSummary:
     max_abs_x: float
     max_abs_x_swingup_phase: float
     rail_half_length: float
-    status: str
+    status: RunStatus
     handover_max_du: float | None = None
     handover_saturated: bool | None = None
     energy_input_J: dict[str, float] | None = None
@@ -210,8 +211,9 @@ class AlternativeGPSummary:
         [rad/s^2].
     max_tracking_error, rms_tracking_error : float
         [m].
-    status, message : str
+    status : RunStatus
         Of its tracking run.
+    message : str
     reduction_percent : float or None
         Against the observer, max error (None when a run did not complete).
     """
@@ -225,7 +227,7 @@ class AlternativeGPSummary:
     max_abs_error_vs_true: float
     max_tracking_error: float
     rms_tracking_error: float
-    status: str
+    status: RunStatus
     message: str
     reduction_percent: float | None
 
@@ -451,7 +453,7 @@ class ReproduceSummary:
         return {m: o.rms_tracking_error for m, o in self.modes.items()}
 
     @property
-    def status(self) -> dict[str, str]:
+    def status(self) -> dict[str, RunStatus]:
         """Mode -> status of its tracking run."""
         return {m: o.status for m, o in self.modes.items()}
 
@@ -500,8 +502,8 @@ class StageOutcome:
 
     Attributes
     ----------
-    status : str
-        ``"ok"``, ``"diverged"``, ``"skipped"`` ...
+    status : RunStatus
+        ``OK``, ``DIVERGED``, ``NO_HANDOVER`` (a run's) or ``SKIPPED``.
     reason : str
     t_fail : float or None
         Time of the first bad sample of a run [s].
@@ -513,7 +515,7 @@ class StageOutcome:
         Which of the fields the stage has (and its JSON shows).
     """
 
-    status: str
+    status: RunStatus
     reason: str
     t_fail: float | None = None
     max_abs_x: float | None = None
@@ -534,7 +536,7 @@ class StageOutcome:
         -------
         StageOutcome
         """
-        return cls(status="skipped", reason=reason)
+        return cls(status=RunStatus.SKIPPED, reason=reason)
 
     @classmethod
     def of_swingup(cls, sw: SimResult) -> StageOutcome:
@@ -589,8 +591,8 @@ class FailedSummary:
     params_digest : str
     truth_effects : dict
         The truth plant's effects and their parameters.
-    status : str
-        ``"failed"``.
+    status : RunStatus
+        ``FAILED``.
     """
 
     failed_stage: str
@@ -599,7 +601,7 @@ class FailedSummary:
     seed: int
     params_digest: str
     truth_effects: dict[str, dict[str, float]]
-    status: str = "failed"
+    status: RunStatus = RunStatus.FAILED
 
     def to_dict(self) -> dict[str, Any]:
         """The JSON form."""

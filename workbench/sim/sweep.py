@@ -41,6 +41,7 @@ from workbench.sim.setup import swingup_setup, tracking_setup
 from workbench.parallel import check_workers, map_tasks
 from workbench.sim.experiment import PIPELINES, pipeline_data
 from workbench.sim.smoother import smooth_record
+from workbench.status import RunStatus
 from workbench.validate import (
     check_count, check_seed, check_type, is_integer, is_real, is_sequence,
 )
@@ -73,7 +74,8 @@ class SweepResult:
         One per (dimension, value, seed): ``max_none``, ``max_observer``, ``max_gp``,
         ``rms_*`` [m], ``reduction_percent`` (GP vs observer, max error),
         ``gp_rmse`` [rad/s^2] against the true friction, ``t_switch`` [s],
-        ``swingup_status``, ``status`` (``"ok"`` or what failed, the swing-up
+        ``swingup_status`` (:class:`~workbench.status.RunStatus`), ``status``
+        (``RunStatus.OK`` or what failed, the swing-up
         included: after a swing-up that diverged or never handed over no GP is
         trained and the GP errors are NaN). With several pipelines, also
         ``max_gp:<pipeline>``, ``rms_gp:<pipeline>``, ``gp_rmse:<pipeline>`` and
@@ -123,7 +125,7 @@ class SweepResult:
                 }
                 for pl in self.pipelines[1:]:
                     row[f"{pl} vs obs [%]"] = f"{med('reduction_percent:' + pl):+.1f}"
-                row["ok"] = f"{sum(r['status'] == 'ok' for r in rs)}/{len(rs)}"
+                row["ok"] = f"{sum(r['status'] == RunStatus.OK for r in rs)}/{len(rs)}"
                 out.append(row)
         return out
 
@@ -356,23 +358,25 @@ def _fit_point(prm: Parameters, s: int, n_here: int, pipelines, out, duration: f
         why = f"not run (swing-up task failed: {out[1]})"
         for pl in pipelines:
             gps[gkey + (pl,)] = None
-        return {"t_switch": None, "swingup_status": "task_failed", "swingup_message": why,
+        return {"t_switch": None, "swingup_status": RunStatus.TASK_FAILED,
+                "swingup_message": why,
                 "gp_rmse": float("nan"), "gp_skipped": why,
                 **{"gp_rmse:" + pl: float("nan") for pl in pipelines}}
     ki = {k: i for i, k in enumerate(_KEEP)}
     R, k, msg = out
     sel = R[ki["phase"]] < 0.5
-    info = {"t_switch": None, "swingup_status": "ok" if k is None else "diverged",
+    info = {"t_switch": None,
+            "swingup_status": RunStatus.OK if k is None else RunStatus.DIVERGED,
             "swingup_message": msg}
     sw_idx = np.flatnonzero(R[ki["switch"]] > 0.5)
     if len(sw_idx):
         info["t_switch"] = float(sw_idx[0] * prm.design["sample_time"])
     elif k is None:
-        info["swingup_status"] = "no_handover"
+        info["swingup_status"] = RunStatus.NO_HANDOVER
         info["swingup_message"] = (f"no hand-over within {duration:g} s")
     # the paper learns from a completed swing-up only: no GP from a failed one
     skip = None
-    if info["swingup_status"] != "ok":
+    if info["swingup_status"] != RunStatus.OK:
         skip = f"not run (swing-up {info['swingup_status']})"
     elif sel.sum() < 10:
         skip = f"not run ({int(sel.sum())} swing-up samples)"
@@ -444,7 +448,7 @@ def _row(pt, s: int, n_here: int, speed: float, info: dict[str, Any], runs: dict
                            "t_switch": info["t_switch"], "gp_rmse": info["gp_rmse"],
                            "swingup_status": info["swingup_status"]}
     status = []
-    if info["swingup_status"] != "ok":
+    if info["swingup_status"] != RunStatus.OK:
         status.append(f"swing-up {info['swingup_status']}: {info['swingup_message']}")
     for mode in _MODES + tuple("gp:" + pl for pl in pipelines):
         col = mode if len(pipelines) > 1 or not mode.startswith("gp") else "gp"
@@ -479,7 +483,7 @@ def _row(pt, s: int, n_here: int, speed: float, info: dict[str, Any], runs: dict
             row["reduction_percent"] = red
             if len(pipelines) > 1:
                 row["max_gp"], row["rms_gp"] = row[f"max_{col}"], row[f"rms_{col}"]
-    row["status"] = "ok" if not status else "; ".join(status)
+    row["status"] = RunStatus.OK if not status else "; ".join(status)
     return row
 
 
