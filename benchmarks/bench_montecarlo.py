@@ -78,11 +78,11 @@ def main() -> None:
                   f"{c_same / c_mc:.2f} x less at equal GP form; 2 free cores would give "
                   f"{2 / c_mc:.0f} runs/s, 10,000 runs in {10000 * c_mc / 2:.0f} s")
         sm = mc.summary
-        rates[label] = sm["runs_per_s"]
-        print(f"montecarlo {label:15s}: {sm['runs_completed']} runs in {sm['runtime_s']:.1f} s "
-              f"= {sm['runs_per_s']:.1f} runs/s, ratio to the default-form baseline "
-              f"{sm['runs_per_s'] / r_base:.2f}, at equal GP form {sm['runs_per_s'] / r_same:.2f}"
-              f" ({sm['tracking_success']['successes']} completed)")
+        rates[label] = sm.runs_per_s
+        print(f"montecarlo {label:15s}: {sm.runs_completed} runs in {sm.runtime_s:.1f} s "
+              f"= {sm.runs_per_s:.1f} runs/s, ratio to the default-form baseline "
+              f"{sm.runs_per_s / r_base:.2f}, at equal GP form {sm.runs_per_s / r_same:.2f}"
+              f" ({sm.tracking_success.successes} completed)")
     r2 = rates["2 Dask workers"]
     print(f"2 workers / 1 worker: {r2 / rates['1 Dask worker']:.2f}")
     t10k = 10000 / r2

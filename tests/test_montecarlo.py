@@ -72,8 +72,8 @@ def test_results_do_not_depend_on_chunks_and_a_run_can_be_rerun(prm):
     b = montecarlo(prm, runs=6, seed=2, chunk=4, batch=3)
     assert a.runs == b.runs
     sm = a.summary
-    assert 0 <= sm["swingup_success"]["ci"][0] <= sm["swingup_success"]["rate"] \
-        <= sm["swingup_success"]["ci"][1] <= 1
+    assert 0 <= sm.swingup_success.ci[0] <= sm.swingup_success.rate \
+        <= sm.swingup_success.ci[1] <= 1
     # a run that completed, so the comparison of its error always happens
     w = next(r for r in a.runs if r["tracking_status"] == "ok")
     _truth, sw, tr = rerun(prm, 2, w["run"])
@@ -111,7 +111,7 @@ def test_local_dask_cluster_gives_the_single_process_results(prm):
 
     one = montecarlo(prm, runs=6, seed=5, chunk=2, swingup=False)
     two = montecarlo(prm, runs=6, seed=5, chunk=3, swingup=False, workers=2)
-    assert two.summary["where"] == "local cluster, 2 workers"
+    assert two.summary.where == "local cluster, 2 workers"
     assert one.runs == two.runs
 
 

@@ -61,19 +61,32 @@ def test_plots_choose_no_backend(verify_result, tmp_path):
 
 
 def _delay_summary():
-    tab = {"alpha": [0.0, 0.3], "value": [0.0128, 0.0125]}
-    return {"delay_margin_s": {"simulated": {"none": 0.0138},
-                               "linearised_state_feedback": {"alpha": [0.0, 0.3],
-                                                             "value": [0.05, 0.049]},
-                               "linearised_observer_based": {"none": tab}}}
+    from workbench.robust.results import LinearMargins, MarginsCompared, RobustnessSummary
+
+    tab = LinearMargins(alpha=[0.0, 0.3], value=[0.0128, 0.0125], min=0.0125)
+    sf = LinearMargins(alpha=[0.0, 0.3], value=[0.05, 0.049], min=0.049)
+    dm = MarginsCompared({"none": 0.0138}, sf, {"none": tab})
+    return RobustnessSummary(
+        nominal_digest="", truth_digest="", truth_differs=False, truth_effects={},
+        swingup={}, tracking={}, margins={}, delay_margin_s=dm,
+        lag_margin_T2_s=MarginsCompared({"none": None}, sf, {"none": tab}),
+        sample_time_s=1e-3, error_factor=2.0, seed=0)
 
 
 def _montecarlo_result():
     from workbench.robust.montecarlo import MonteCarloResult
+    from workbench.robust.results import Distribution, MonteCarloSummary, Rate
 
     runs = [{"run": i, "max_tracking_error": 1e-3 * (1 + i), "handover_time_s": 2.0 + 0.1 * i}
             for i in range(5)] + [{"run": 5, "max_tracking_error": None, "handover_time_s": None}]
-    sm = {"handover_time_s": {}, "swingup_success": {"rate": 5 / 6, "ci": [0.36, 0.99]}}
+    e = Distribution.of(r["max_tracking_error"] for r in runs)
+    sm = MonteCarloSummary(
+        runs=6, runs_completed=6, seed=0, mode="observer", seeding="", uncertainty={},
+        params_digest="", uncertainty_drawn={}, tracking_success=Rate.of(5, 6),
+        max_tracking_error=e, rms_tracking_error=e, worst=[], failed_tasks={}, where="",
+        task_retries={}, n_workers=None, chunk=6, runtime_s=1.0, runs_per_s=6.0,
+        swingup_success=Rate(successes=5, n=6, rate=5 / 6, ci=[0.36, 0.99], ci_level=0.95),
+        handover_time_s=Distribution.of(r["handover_time_s"] for r in runs))
     return MonteCarloResult(summary=sm, runs=runs)
 
 

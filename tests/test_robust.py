@@ -11,6 +11,7 @@ import pytest
 
 from workbench.errors import DomainError, OptionError
 from workbench.model.params import Parameters
+from workbench.status import RunStatus
 from workbench.robust.linear import (
     closed_loop_stable, delay_margin, lag_margin, linear_delay_margins, loop_transfer,
 )
@@ -72,16 +73,17 @@ def test_simulated_dead_time_margin_agrees_with_the_linearisation(prm):
     truth.set_effect("input_delay", {"d": 0.02})
     sm = robustness(prm, truth, modes=("observer",), margins=("input_delay",),
                     angles=(0.0,), rtol=0.05).summary
-    dm = sm["delay_margin_s"]
-    assert set(dm) == {"simulated", "linearised_state_feedback", "linearised_observer_based"}
-    sim = dm["simulated"]["observer"]
-    lin = dm["linearised_observer_based"]["observer"]["value"][0]
+    dm = sm.delay_margin_s
+    assert set(dm.to_dict()) == {"simulated", "linearised_state_feedback",
+                                 "linearised_observer_based"}
+    sim = dm.simulated["observer"]
+    lin = dm.linearised_observer_based["observer"].value[0]
     # the sampled loop loses about Ts/2 to the zero-order hold
     assert 0.7 * lin < sim < 1.1 * lin
-    m = sm["margins"]["input_delay"]["observer"]
-    assert m["truth_inside"] is False and m["failed_at"] > m["tolerated"]
-    assert sm["tracking"]["truth"]["observer"]["status"] == "diverged"
-    assert sm["truth_differs"]
+    m = sm.margins["input_delay"]["observer"]
+    assert m.truth_inside is False and m.failed_at > m.tolerated
+    assert sm.tracking["truth"]["observer"].status is RunStatus.DIVERGED
+    assert sm.truth_differs
 
 
 def test_robustness_cli_writes_json_and_refuses_unknown_options(tmp_path, capsys):
@@ -209,31 +211,33 @@ def test_find_margin_tests_the_start_value_first(prm):
     from workbench.sim.planner import paper_trajectory
 
     traj = paper_trajectory(prm)
-    ref = _run_metrics(prm, prm, traj, "observer", 0)["max_tracking_error"]
+    ref = _run_metrics(prm, prm, traj, "observer", 0).max_tracking_error
     # 80 ms of dead time is far beyond the loop's margin: no margin, not "0.08 tolerated"
     spec = MarginSpec("input_delay", "d", "effect", 0.08, 0.12, "s", "dead time")
     r = find_margin(prm, spec, "observer", traj, 0, ref)
-    assert r["tolerated"] is None and r["failed_at"] == 0.08 and r["evaluations"] == 1
-    assert r["failure"].startswith("not tolerated even at d = 0.08 s (the search's start)")
+    assert r.tolerated is None and r.failed_at == 0.08 and r.evaluations == 1
+    assert r.failure.startswith("not tolerated even at d = 0.08 s (the search's start)")
+    # the file's key order of a search that failed at its start
+    assert list(r.to_dict()) == ["unit", "meaning", "mode", "method", "tolerated",
+                                 "failed_at", "bounded", "failure", "evaluations"]
 
 
 def test_agreement_is_computed_from_the_numbers_and_names_the_angle():
+    from workbench.robust.results import LinearMargins, MarginsCompared
     from workbench.robust.robustness import _agreement
 
     def sm(sim, lin, alpha):
-        tab = {"alpha": alpha, "value": lin}
-        return {"delay_margin_s": {"simulated": {"none": sim},
-                                   "linearised_observer_based": {"none": tab}},
-                "lag_margin_T2_s": {"simulated": {"none": None},
-                                    "linearised_observer_based": {"none": tab}}}
+        tab = LinearMargins(alpha=alpha, value=lin, min=min(lin))
+        return (MarginsCompared({"none": sim}, tab, {"none": tab}),
+                MarginsCompared({"none": None}, tab, {"none": tab}))
 
     Ts = 1e-3
-    (ok,) = _agreement(sm(0.0125, [0.0128, 0.011], [0.2, 0.4]), ["none"], Ts)
+    (ok,) = _agreement(*sm(0.0125, [0.0128, 0.011], [0.2, 0.4]), ["none"], Ts)
     assert "at alpha = 0.2 rad minus Ts/2 = 0.0005 s" in ok and "expected 0.0123 s" in ok
     assert "agree within the band of +-0.001845 s" in ok
-    (more,) = _agreement(sm(0.0200, [0.0128], [0.0]), ["none"], Ts)
+    (more,) = _agreement(*sm(0.0200, [0.0128], [0.0]), ["none"], Ts)
     assert "DISAGREE: simulation tolerates 0.0077 s more" in more
-    (less,) = _agreement(sm(0.0050, [0.0128], [0.0]), ["none"], Ts)
+    (less,) = _agreement(*sm(0.0050, [0.0128], [0.0]), ["none"], Ts)
     assert "DISAGREE: simulation tolerates 0.0073 s less" in less
 
 

@@ -491,18 +491,18 @@ def stage_robustness(ctx: Context) -> Section:
     nom, tru = _truth_pair(ctx)
     sm = robustness(nom, tru, seed=ctx.seed).summary
     fname = ctx.figure(plot_delay_margins(sm), "delay_margins")
-    rows = [[k, RunStatus.OK if v["success"] else v["status"],
-             "-" if v["handover_time_s"] is None else fmt(v["handover_time_s"]),
-             fmt(v["max_abs_x"])] for k, v in sm["swingup"].items()]
-    rows += [[f"{k}, tracking {m}", v["status"], "", fmt(1e3 * v["max_tracking_error"])]
-             for k, by in sm["tracking"].items() for m, v in by.items()]
-    mrows = [[k, m, "-" if v.get("tolerated") is None else
-              ("> " if v.get("bounded") else "") + f"{fmt(v['tolerated'])} {v.get('unit', '')}",
-              "" if "truth_value" not in v else
-              f"{fmt(v['truth_value'])} ({'inside' if v['truth_inside'] else 'outside'})"]
-             for k, by in sm["margins"].items() for m, v in by.items()]
+    rows = [[k, RunStatus.OK if v.success else v.status,
+             "-" if v.handover_time_s is None else fmt(v.handover_time_s),
+             fmt(v.max_abs_x)] for k, v in sm.swingup.items()]
+    rows += [[f"{k}, tracking {m}", v.status, "", fmt(1e3 * v.max_tracking_error)]
+             for k, by in sm.tracking.items() for m, v in by.items()]
+    mrows = [[k, m, "-" if v.tolerated is None else
+              ("> " if v.bounded else "") + f"{fmt(v.tolerated)} {v.unit or ''}",
+              "" if v.truth_value is None else
+              f"{fmt(v.truth_value)} ({'inside' if v.truth_inside else 'outside'})"]
+             for k, by in sm.margins.items() for m, v in by.items()]
     eff = ", ".join(f"{n} ({', '.join(f'{k} = {fmt(x)}' for k, x in vals.items())})"
-                    for n, vals in sm["truth_effects"].items())
+                    for n, vals in sm.truth_effects.items())
     body = (f"The controller and observer are designed from the nominal model; the simulated "
             f"rig is the truth plant with the effects {tt(eff)}. Reproduce with "
             f"{tt('workbench robustness --params NOMINAL --truth TRUTH')}.\n\n"
@@ -511,13 +511,13 @@ def stage_robustness(ctx: Context) -> Section:
             + "\nMargins, one quantity at a time on the nominal plant (bisection in "
               "simulation: no divergence and the max tracking error at most doubled):\n\n"
             + table(["quantity", "compensation", "tolerated", "truth"], mrows, None, "8pt")
-            + "".join(f"\n{tt(a)}\n" for a in sm["agreement"])
+            + "".join(f"\n{tt(a)}\n" for a in sm.agreement)
             + fig(fname, "80%", "Delay margin: linearised loops over the angle and the "
                                 "simulated margins"))
-    dm = sm["delay_margin_s"]["simulated"]
+    dm = sm.delay_margin_s.simulated
     return Section("Robustness to the truth model", body,
                    {"delay_margin_simulated_s": dm,
-                    "truth_swingup_success": sm["swingup"]["truth"]["success"]},
+                    "truth_swingup_success": sm.swingup["truth"].success},
                    figures=[fname])
 
 

@@ -14,6 +14,7 @@ from workbench.clitools import (
 from workbench.errors import OptionError
 from workbench.files import atomic_write_text, save_figure
 from workbench.model.params import Parameters
+from workbench.robust.results import MonteCarloSummary, Rate, RobustnessSummary
 from workbench.status import RunStatus
 
 
@@ -110,53 +111,52 @@ def _count(value: int, what: str, lo: int) -> int:
     return value
 
 
-def robustness_lines(sm: dict) -> list[str]:
+def robustness_lines(sm: RobustnessSummary) -> list[str]:
     """The plain-text summary of a robustness result.
 
     Parameters
     ----------
-    sm : dict
+    sm : RobustnessSummary
         ``RobustnessResult.summary``.
 
     Returns
     -------
     list of str
     """
-    lines = ["Robustness of the design to the truth plant (seed %d)" % sm["seed"]]
-    sw = sm["swingup"]
-    rows = [{"plant": k, "swing-up": RunStatus.OK if v["success"] else v["status"],
-             "hand-over [s]": "-" if v["handover_time_s"] is None else f"{v['handover_time_s']:.3f}",
-             "max |x| [m]": f"{v['max_abs_x']:.3f}"} for k, v in sw.items()]
+    lines = ["Robustness of the design to the truth plant (seed %d)" % sm.seed]
+    rows = [{"plant": k, "swing-up": RunStatus.OK if v.success else v.status,
+             "hand-over [s]": "-" if v.handover_time_s is None else f"{v.handover_time_s:.3f}",
+             "max |x| [m]": f"{v.max_abs_x:.3f}"} for k, v in sm.swingup.items()]
     lines.append(format_table(rows, ["plant", "swing-up", "hand-over [s]", "max |x| [m]"]))
     rows = []
-    for plant_, by_mode in sm["tracking"].items():
+    for plant_, by_mode in sm.tracking.items():
         for m, v in by_mode.items():
-            rows.append({"plant": plant_, "compensation": m, "status": v["status"],
-                         "max |e| [mm]": f"{1e3 * v['max_tracking_error']:.3f}",
-                         "rms [mm]": f"{1e3 * v['rms_tracking_error']:.3f}"})
+            rows.append({"plant": plant_, "compensation": m, "status": v.status,
+                         "max |e| [mm]": f"{1e3 * v.max_tracking_error:.3f}",
+                         "rms [mm]": f"{1e3 * v.rms_tracking_error:.3f}"})
     lines.append(format_table(rows, ["plant", "compensation", "status", "max |e| [mm]",
                                      "rms [mm]"]))
     rows = []
-    for k, by_mode in sm["margins"].items():
+    for k, by_mode in sm.margins.items():
         for m, v in by_mode.items():
-            tol = v.get("tolerated")
+            tol = v.tolerated
             rows.append({"margin": k, "compensation": m,
                          "tolerated": "-" if tol is None else
-                         f"{'>= ' if v.get('bounded') else ''}{tol:.4g} {v.get('unit', '')}",
-                         "truth": "" if "truth_value" not in v else
-                         f"{v['truth_value']:.4g} ({'inside' if v['truth_inside'] else 'OUTSIDE'})",
-                         "fails by": v.get("failure") or ""})
+                         f"{'>= ' if v.bounded else ''}{tol:.4g} {v.unit or ''}",
+                         "truth": "" if v.truth_value is None else
+                         f"{v.truth_value:.4g} ({'inside' if v.truth_inside else 'OUTSIDE'})",
+                         "fails by": v.failure or ""})
     lines.append(format_table(rows, ["margin", "compensation", "tolerated", "truth", "fails by"],
                               {"fails by": 60}))
-    dm = sm["delay_margin_s"]
+    dm = sm.delay_margin_s
     lines.append("delay margin [ms]: simulated " + ", ".join(
-        f"{m} {1e3 * v:.3g}" for m, v in dm["simulated"].items() if v is not None)
-        + "; linearised state feedback min " + f"{1e3 * dm['linearised_state_feedback']['min']:.3g}"
+        f"{m} {1e3 * v:.3g}" for m, v in dm.simulated.items() if v is not None)
+        + "; linearised state feedback min " + f"{1e3 * dm.linearised_state_feedback.min:.3g}"
         + "; linearised observer based min " + ", ".join(
-            f"{m} {1e3 * t['min']:.3g}" for m, t in dm["linearised_observer_based"].items()))
-    lines.extend(sm["agreement"])
-    if "lag_certificate" in sm:
-        lines.append("certificate: " + sm["lag_certificate"]["statement"])
+            f"{m} {1e3 * t.min:.3g}" for m, t in dm.linearised_observer_based.items()))
+    lines.extend(sm.agreement)
+    if sm.lag_certificate is not None:
+        lines.append("certificate: " + sm.lag_certificate["statement"])
     return lines
 
 
@@ -201,61 +201,61 @@ def run_robustness(args) -> int:
         fig = st.final(save_figure(plot_delay_margins(sm), st.path / "delay_margins.png",
                                    dpi=120))
         atomic_write_text(st.path / "robustness.txt", "\n".join(lines) + "\n")
-        write_json(jpath if args.json else st.path / "robustness.json", sm)
+        write_json(jpath if args.json else st.path / "robustness.json", sm.to_dict())
     print("\n".join(lines))
-    print(f"runtime {sm['runtime_s']:.1f} s; wrote {jpath}, {out / 'robustness.txt'} and {fig}")
+    print(f"runtime {sm.runtime_s:.1f} s; wrote {jpath}, {out / 'robustness.txt'} and {fig}")
     return 0
 
 
-def _pct(rate: dict) -> str:
-    if rate["rate"] is None:
+def _pct(rate: Rate) -> str:
+    if rate.rate is None:
         return "no runs"
-    return (f"{100 * rate['rate']:.1f} % ({rate['successes']} of {rate['n']}; 95 % CI "
-            f"{100 * rate['ci'][0]:.1f}-{100 * rate['ci'][1]:.1f} %)")
+    return (f"{100 * rate.rate:.1f} % ({rate.successes} of {rate.n}; 95 % CI "
+            f"{100 * rate.ci[0]:.1f}-{100 * rate.ci[1]:.1f} %)")
 
 
-def montecarlo_lines(sm: dict) -> list[str]:
+def montecarlo_lines(sm: MonteCarloSummary) -> list[str]:
     """The plain-text summary of a Monte Carlo study.
 
     Parameters
     ----------
-    sm : dict
+    sm : MonteCarloSummary
         ``MonteCarloResult.summary``.
 
     Returns
     -------
     list of str
     """
-    lines = [f"Monte Carlo: {sm['runs_completed']} of {sm['runs']} runs (seed {sm['seed']}, "
-             f"compensation {sm['mode']!r}, {sm['where']}) in {sm['runtime_s']:.1f} s "
-             f"({sm['runs_per_s']:.1f} runs/s)",
+    lines = [f"Monte Carlo: {sm.runs_completed} of {sm.runs} runs (seed {sm.seed}, "
+             f"compensation {sm.mode!r}, {sm.where}) in {sm.runtime_s:.1f} s "
+             f"({sm.runs_per_s:.1f} runs/s)",
              "uncertainty: " + ", ".join(
                  f"{k} {v['dist']} " + (f"std {v['std']:g} (truncated)" if v["dist"] == "normal"
                                         else f"[{v['low']:g}, {v['high']:g}]")
-                 for k, v in sm["uncertainty"].items())]
-    if "swingup_success" in sm:
-        lines.append("swing-up success: " + _pct(sm["swingup_success"]))
-        h = sm["handover_time_s"]
-        if h.get("n"):
-            lines.append(f"hand-over time [s]: median {h['median']:.3f}, 5-95 % "
-                         f"{h['q05']:.3f}-{h['q95']:.3f}, max {h['max']:.3f}")
-    lines.append("tracking completed: " + _pct(sm["tracking_success"]))
-    e = sm["max_tracking_error"]
-    if e.get("n"):
-        lines.append(f"max tracking error [mm]: median {1e3 * e['median']:.3f}, 5-95 % "
-                     f"{1e3 * e['q05']:.3f}-{1e3 * e['q95']:.3f}, max {1e3 * e['max']:.3f}")
+                 for k, v in sm.uncertainty.items())]
+    if sm.swingup_success is not None:
+        lines.append("swing-up success: " + _pct(sm.swingup_success))
+        h = sm.handover_time_s
+        if h.n:
+            lines.append(f"hand-over time [s]: median {h.median:.3f}, 5-95 % "
+                         f"{h.q05:.3f}-{h.q95:.3f}, max {h.max:.3f}")
+    lines.append("tracking completed: " + _pct(sm.tracking_success))
+    e = sm.max_tracking_error
+    if e.n:
+        lines.append(f"max tracking error [mm]: median {1e3 * e.median:.3f}, 5-95 % "
+                     f"{1e3 * e.q05:.3f}-{1e3 * e.q95:.3f}, max {1e3 * e.max:.3f}")
     rows = [{"run": w["run"], "tracking": w["tracking_status"],
              "max |e| [mm]": "-" if w["max_tracking_error"] is None
              else f"{1e3 * w['max_tracking_error']:.3f}",
              "swing-up": "" if "swingup_success" not in w else
              (RunStatus.OK if w["swingup_success"] else w["swingup_message"]),
              "parameters": ", ".join(f"{k} = {v:.5g}" for k, v in w["params"].items())}
-            for w in sm["worst"]]
+            for w in sm.worst]
     if rows:
         lines.append("worst runs (re-run one with --run I):")
         lines.append(format_table(rows, ["run", "tracking", "max |e| [mm]", "swing-up",
                                          "parameters"], {"swing-up": 40}))
-    for i, f in sm["failed_tasks"].items():
+    for i, f in sm.failed_tasks.items():
         lines.append(f"FAILED task {i} (runs {f['runs'][0]}-{f['runs'][1]}): {f['error']}")
     return lines
 
@@ -335,7 +335,7 @@ def run_montecarlo(args) -> int:
     with staged(out, args) as st:
         _write_runs_table(st.path / "runs.tsv", res.runs)
         fig = st.final(save_figure(plot_montecarlo(res), st.path / "montecarlo.png", dpi=120))
-        write_json(jpath if args.json else st.path / "montecarlo.json", sm)
+        write_json(jpath if args.json else st.path / "montecarlo.json", sm.to_dict())
     print("\n".join(lines))
     print(f"wrote {jpath}, {out / 'runs.tsv'} and {fig}")
-    return 1 if sm["failed_tasks"] else 0
+    return 1 if sm.failed_tasks else 0

@@ -22,7 +22,6 @@ from functools import lru_cache
 from typing import Any
 
 import numpy as np
-from scipy.stats import binomtest
 
 from workbench.errors import OptionError, ParameterError
 from workbench.validate import check_seed
@@ -30,6 +29,7 @@ from workbench.gp.export import zero_loop_vector
 from workbench.model.params import Parameters
 from workbench.model.uncertainty import sample
 from workbench.parallel import map_tasks
+from workbench.robust.results import Distribution, MonteCarloSummary, Rate
 from workbench.sim.experiment import loop_for, simulate_swingup, swingup_samples, track
 from workbench.sim.loop import BatchRunner
 from workbench.sim.planner import paper_trajectory
@@ -136,27 +136,17 @@ def run_chunk(task: dict) -> list[dict[str, Any]]:
 
 @dataclass
 class MonteCarloResult:
-    """A Monte Carlo study; ``summary`` is the JSON of ``workbench montecarlo``."""
+    """A Monte Carlo study; ``summary.to_dict()`` is the JSON of ``workbench montecarlo``.
 
-    summary: dict[str, Any]
+    Attributes
+    ----------
+    summary : MonteCarloSummary
+    runs : list of dict
+        One row per run (:func:`run_chunk`), by run index.
+    """
+
+    summary: MonteCarloSummary
     runs: list[dict[str, Any]] = field(default_factory=list)
-
-
-def _rate(k: int, n: int, level: float = 0.95) -> dict[str, Any]:
-    if n == 0:
-        return {"successes": 0, "n": 0, "rate": None, "ci": None, "ci_level": level}
-    ci = binomtest(k, n).proportion_ci(confidence_level=level, method="exact")
-    return {"successes": int(k), "n": int(n), "rate": k / n, "ci": [float(ci.low), float(ci.high)],
-            "ci_level": level, "ci_method": "Clopper-Pearson (exact)"}
-
-
-def _dist(v) -> dict[str, Any]:
-    v = np.asarray([x for x in v if x is not None], float)
-    if v.size == 0:
-        return {"n": 0}
-    q = np.quantile(v, [0.05, 0.5, 0.95])
-    return {"n": int(v.size), "mean": float(v.mean()), "std": float(v.std()), "min": float(v.min()),
-            "q05": float(q[0]), "median": float(q[1]), "q95": float(q[2]), "max": float(v.max())}
 
 
 def _drawn_spread(params: Parameters, rows) -> dict[str, Any]:
@@ -213,7 +203,7 @@ def montecarlo(params: Parameters, runs: int = 200, seed: int = 0, mode: str = "
     Returns
     -------
     MonteCarloResult
-        ``summary``: ``runs``, ``seed``, ``uncertainty``, ``swingup_success``
+        ``summary`` (:class:`~workbench.robust.results.MonteCarloSummary`): ``runs``, ``seed``, ``uncertainty``, ``swingup_success``
         (rate with its 95 % confidence interval), ``tracking_success``,
         ``handover_time_s`` and ``max_tracking_error`` distributions (quantiles),
         ``uncertainty_drawn`` (per key the std of the drawn values and, for a truncated
@@ -257,23 +247,21 @@ def montecarlo(params: Parameters, runs: int = 200, seed: int = 0, mode: str = "
         return math.inf if r["max_tracking_error"] is None else r["max_tracking_error"]
 
     worst = sorted(rows, key=lambda r: (-badness(r), r["run"]))[:n_worst]
-    summary: dict[str, Any] = {
-        "runs": runs, "runs_completed": len(rows), "seed": seed, "mode": mode,
-        "seeding": "run i: numpy SeedSequence([seed, i]) draws the parameters and the noise "
-                   "seeds of its swing-up and tracking run",
-        "uncertainty": params.uncertainty, "params_digest": params.digest(),
-        "uncertainty_drawn": _drawn_spread(params, rows),
-        "tracking_success": _rate(sum(tr_ok), len(rows)),
-        "max_tracking_error": _dist(r["max_tracking_error"] for r in rows),
-        "rms_tracking_error": _dist(r["rms_tracking_error"] for r in rows),
-        "worst": worst, "failed_tasks": failed, "where": rep.where,
-        "task_retries": rep.retries,
-        "n_workers": rep.n_workers, "chunk": chunk, "runtime_s": runtime,
-        "runs_per_s": len(rows) / runtime if runtime > 0 else None,
-    }
+    summary = MonteCarloSummary(
+        runs=runs, runs_completed=len(rows), seed=seed, mode=mode,
+        seeding="run i: numpy SeedSequence([seed, i]) draws the parameters and the noise "
+                "seeds of its swing-up and tracking run",
+        uncertainty=params.uncertainty, params_digest=params.digest(),
+        uncertainty_drawn=_drawn_spread(params, rows),
+        tracking_success=Rate.of(sum(tr_ok), len(rows)),
+        max_tracking_error=Distribution.of(r["max_tracking_error"] for r in rows),
+        rms_tracking_error=Distribution.of(r["rms_tracking_error"] for r in rows),
+        worst=worst, failed_tasks=failed, where=rep.where, task_retries=rep.retries,
+        n_workers=rep.n_workers, chunk=chunk, runtime_s=runtime,
+        runs_per_s=len(rows) / runtime if runtime > 0 else None)
     if swingup:
-        summary["swingup_success"] = _rate(sum(r["swingup_success"] for r in rows), len(rows))
-        summary["handover_time_s"] = _dist(r["handover_time_s"] for r in rows)
+        summary.swingup_success = Rate.of(sum(r["swingup_success"] for r in rows), len(rows))
+        summary.handover_time_s = Distribution.of(r["handover_time_s"] for r in rows)
     return MonteCarloResult(summary=summary, runs=sorted(rows, key=lambda r: r["run"]))
 
 

@@ -5,14 +5,15 @@ from __future__ import annotations
 import numpy as np
 
 from workbench.plotting import axes_for
+from workbench.robust.results import RobustnessSummary
 
 
-def plot_delay_margins(summary: dict, ax=None):
+def plot_delay_margins(summary: RobustnessSummary, ax=None):
     """Delay margin of the linearised loops over the angle, and the simulated margins.
 
     Parameters
     ----------
-    summary : dict
+    summary : RobustnessSummary
         :attr:`RobustnessResult.summary`.
     ax : matplotlib.axes.Axes, optional
 
@@ -26,13 +27,13 @@ def plot_delay_margins(summary: dict, ax=None):
         fig, ax = plt.subplots(figsize=(6.4, 3.6))
     else:
         fig = ax.figure
-    dm = summary["delay_margin_s"]
-    sf = dm["linearised_state_feedback"]
-    ax.plot(sf["alpha"], [1e3 * v for v in sf["value"]], "o-", label="linearised, state feedback")
-    for m, tab in dm["linearised_observer_based"].items():
-        line, = ax.plot(tab["alpha"], [1e3 * v for v in tab["value"]], "s-",
+    dm = summary.delay_margin_s
+    sf = dm.linearised_state_feedback
+    ax.plot(sf.alpha, [1e3 * v for v in sf.value], "o-", label="linearised, state feedback")
+    for m, tab in dm.linearised_observer_based.items():
+        line, = ax.plot(tab.alpha, [1e3 * v for v in tab.value], "s-",
                         label=f"linearised, observer based ({m})")
-        s = dm["simulated"].get(m)
+        s = dm.simulated.get(m)
         if s is not None:
             ax.axhline(1e3 * s, ls="--", color=line.get_color(),
                        label=f"simulated, 12-s tracking ({m})")
@@ -59,7 +60,7 @@ def plot_montecarlo(result, ax=None):
     -------
     matplotlib.figure.Figure
     """
-    sw = "handover_time_s" in result.summary
+    sw = result.summary.handover_time_s is not None
     if ax is None:
         n = 2 if sw else 1
         fig, axes = axes_for(None, 1, n, figsize=(9 if sw else 5, 3.4), squeeze=False,
@@ -78,10 +79,10 @@ def plot_montecarlo(result, ax=None):
         t = [r["handover_time_s"] for r in result.runs if r.get("handover_time_s") is not None]
         axes[1].hist(t, bins=40)
         axes[1].set_xlabel("hand-over time [s]")
-        s = result.summary["swingup_success"]
-        axes[1].set_title(f"swing-up success {100 * (s['rate'] or 0):.1f} % "
-                          f"(95 % CI {100 * s['ci'][0]:.1f}-{100 * s['ci'][1]:.1f} %)"
-                          if s["ci"] else "no runs", fontsize=9)
+        s = result.summary.swingup_success
+        axes[1].set_title(f"swing-up success {100 * (s.rate or 0):.1f} % "
+                          f"(95 % CI {100 * s.ci[0]:.1f}-{100 * s.ci[1]:.1f} %)"
+                          if s.ci else "no runs", fontsize=9)
     return fig
 
 

@@ -25,6 +25,9 @@ from workbench.errors import OptionError
 from workbench.model.params import Parameters
 from workbench.robust.augmented import lag_certificate
 from workbench.robust.linear import DEFAULT_ANGLES, lag_margin, linear_delay_margins
+from workbench.robust.results import (
+    LinearMargins, Margin, MarginsCompared, RobustnessSummary, SwingupMetrics, TrackingMetrics,
+)
 from workbench.sim.experiment import simulate_swingup, track
 from workbench.validate import check_seed, check_type
 from workbench.sim.planner import paper_trajectory
@@ -72,9 +75,17 @@ ALWAYS = ("input_delay", "actuator_second_order", "a_ratio_up", "a_ratio_down", 
 
 @dataclass
 class RobustnessResult:
-    """What :func:`robustness` found; ``summary`` is the JSON of ``workbench robustness``."""
+    """What :func:`robustness` found; ``summary.to_dict()`` is the JSON of ``workbench
+    robustness``.
 
-    summary: dict[str, Any]
+    Attributes
+    ----------
+    summary : RobustnessSummary
+    runs : dict
+        Kept runs by name (none so far).
+    """
+
+    summary: RobustnessSummary
     runs: dict[str, Any] = field(default_factory=dict)
 
 
@@ -92,24 +103,25 @@ def _check_params(x, name) -> Parameters:
     return check_type(x, Parameters, f"{name} must be a workbench Parameters set")
 
 
-def _run_metrics(nominal, truth, traj, mode, seed):
+def _run_metrics(nominal, truth, traj, mode, seed) -> TrackingMetrics:
     r = track(nominal, traj, compensation=mode, seed=seed, truth=truth)
-    return {"status": r.status, "message": r.message,
-            "max_tracking_error": r.info["max_tracking_error"],
-            "rms_tracking_error": r.info["rms_tracking_error"],
-            "max_abs_x": r.info["max_abs_x"]}
+    return TrackingMetrics(status=r.status, message=r.message,
+                           max_tracking_error=r.info["max_tracking_error"],
+                           rms_tracking_error=r.info["rms_tracking_error"],
+                           max_abs_x=r.info["max_abs_x"])
 
 
-def _swingup_metrics(nominal, truth, seed):
+def _swingup_metrics(nominal, truth, seed) -> SwingupMetrics:
     r = simulate_swingup(nominal, seed=seed, truth=truth)
-    return {"success": r.status == RunStatus.OK and r.info["t_switch"] is not None,
-            "status": r.status, "message": r.message, "handover_time_s": r.info["t_switch"],
-            "max_abs_x": r.info["max_abs_x"], "rail_half_length": r.info["rail_half_length"]}
+    return SwingupMetrics(success=r.status == RunStatus.OK and r.info["t_switch"] is not None,
+                          status=r.status, message=r.message,
+                          handover_time_s=r.info["t_switch"], max_abs_x=r.info["max_abs_x"],
+                          rail_half_length=r.info["rail_half_length"])
 
 
 def find_margin(nominal: Parameters, spec: MarginSpec, mode: str, traj, seed: int,
                 reference_error: float, error_factor: float = 2.0, rtol: float = 0.02,
-                max_iter: int = 12) -> dict[str, Any]:
+                max_iter: int = 12) -> Margin:
     """The value of one quantity the loop tolerates, by bisection in simulation.
 
     A value is tolerated when the tracking run on the nominal plant with that value
@@ -140,7 +152,7 @@ def find_margin(nominal: Parameters, spec: MarginSpec, mode: str, traj, seed: in
 
     Returns
     -------
-    dict
+    Margin
         ``tolerated`` (the last tolerated value; None when not even ``spec.good`` is),
         ``failed_at`` (the first failing one seen, None when even ``spec.bad`` is
         tolerated), ``failure`` (why it failed), ``bounded`` (True when the search limit
@@ -148,10 +160,10 @@ def find_margin(nominal: Parameters, spec: MarginSpec, mode: str, traj, seed: in
     """
     def test(v):
         m = _run_metrics(nominal, _variant(nominal, spec, v), traj, mode, seed)
-        if m["status"] != RunStatus.OK:
-            return False, f"{m['status']}: {m['message']}"
-        if not m["max_tracking_error"] <= error_factor * reference_error:
-            return False, (f"max tracking error {1e3 * m['max_tracking_error']:.3g} mm > "
+        if m.status != RunStatus.OK:
+            return False, f"{m.status}: {m.message}"
+        if not m.max_tracking_error <= error_factor * reference_error:
+            return False, (f"max tracking error {1e3 * m.max_tracking_error:.3g} mm > "
                            f"{error_factor:g} x nominal {1e3 * reference_error:.3g} mm")
         return True, ""
 
@@ -163,14 +175,14 @@ def find_margin(nominal: Parameters, spec: MarginSpec, mode: str, traj, seed: in
                       f"{rtol:g}")}
     ok, why = test(good)
     if not ok:
-        return {**out, "tolerated": None, "failed_at": good, "bounded": False,
-                "failure": f"not tolerated even at {spec.param} = {good:g} {spec.unit} "
-                           f"(the search's start): {why}", "evaluations": 1}
+        return Margin(**out, tolerated=None, failed_at=good, bounded=False,
+                      failure=f"not tolerated even at {spec.param} = {good:g} {spec.unit} "
+                              f"(the search's start): {why}", evaluations=1)
     ok, why = test(bad)
     n = 2
     if ok:
-        return {**out, "tolerated": bad, "failed_at": None, "failure": None, "bounded": True,
-                "evaluations": n}
+        return Margin(**out, tolerated=bad, failed_at=None, failure=None, bounded=True,
+                      evaluations=n)
     for _ in range(max_iter):
         if abs(bad - good) <= rtol * max(abs(good), abs(bad)):
             break
@@ -181,8 +193,8 @@ def find_margin(nominal: Parameters, spec: MarginSpec, mode: str, traj, seed: in
             good = mid
         else:
             bad, why = mid, why_m
-    return {**out, "tolerated": good, "failed_at": bad, "failure": why, "bounded": False,
-            "evaluations": n}
+    return Margin(**out, tolerated=good, failed_at=bad, failure=why, bounded=False,
+                  evaluations=n)
 
 
 def robustness(nominal: Parameters | None = None, truth: Parameters | None = None,
@@ -220,7 +232,7 @@ def robustness(nominal: Parameters | None = None, truth: Parameters | None = Non
     Returns
     -------
     RobustnessResult
-        ``summary`` with ``nominal`` and ``truth`` (swing-up and tracking metrics per
+        ``summary`` (:class:`~workbench.robust.results.RobustnessSummary`) with ``nominal`` and ``truth`` (swing-up and tracking metrics per
         mode), ``margins`` (per quantity and mode: tolerated value, how it was found,
         the truth's value and whether it lies inside), ``delay_margin_s``
         (``simulated``, ``linearised_state_feedback``, ``linearised_observer_based``),
@@ -250,64 +262,59 @@ def robustness(nominal: Parameters | None = None, truth: Parameters | None = Non
                           "[effects.actuator_second_order] T2 = ... to the truth file")
     angles = DEFAULT_ANGLES if angles is None else tuple(float(a) for a in angles)
     traj = paper_trajectory(nom)
-    tracking = {"nominal": {}, "truth": {}}
+    tracking: dict[str, dict[str, TrackingMetrics]] = {"nominal": {}, "truth": {}}
     for m in modes:
         tracking["nominal"][m] = _run_metrics(nom, nom, traj, m, seed)
         tracking["truth"][m] = _run_metrics(nom, tru, traj, m, seed)
     swing = {"nominal": _swingup_metrics(nom, nom, seed), "truth": _swingup_metrics(nom, tru, seed)}
-    marg: dict[str, Any] = {}
+    marg: dict[str, dict[str, Margin]] = {}
     it = [(k, m) for k in keys for m in modes]
     if progress:
         it = tqdm(it, desc="margins", unit="search")
     for k, m in it:
         spec = MARGIN_SPECS[k]
         ref = tracking["nominal"][m]
-        if ref["status"] != RunStatus.OK:
-            marg.setdefault(k, {})[m] = {"tolerated": None, "failure":
-                                         f"the nominal run itself failed: {ref['message']}"}
+        if ref.status != RunStatus.OK:
+            marg.setdefault(k, {})[m] = Margin(
+                tolerated=None, failure=f"the nominal run itself failed: {ref.message}")
             continue
-        res = find_margin(nom, spec, m, traj, seed, ref["max_tracking_error"], error_factor,
-                          rtol)
+        res = find_margin(nom, spec, m, traj, seed, ref.max_tracking_error, error_factor, rtol)
         tv = _truth_value(tru, nom, spec)
-        if tv is not None and res["tolerated"] is None:
-            res["truth_value"], res["truth_inside"] = tv, False
+        if tv is not None and res.tolerated is None:
+            res.truth_value, res.truth_inside = tv, False
         elif tv is not None:
             inc = spec.bad > spec.good
-            res["truth_value"] = tv
-            res["truth_inside"] = bool(tv <= res["tolerated"] if inc else tv >= res["tolerated"])
+            res.truth_value = tv
+            res.truth_inside = bool(tv <= res.tolerated if inc else tv >= res.tolerated)
         marg.setdefault(k, {})[m] = res
     lin = linear_delay_margins(nom, angles)
     Ts = nom.design["sample_time"]
-    sim_dm = {m: marg.get("input_delay", {}).get(m, {}).get("tolerated") for m in modes}
-    summary: dict[str, Any] = {
-        "nominal_digest": nom.digest(), "truth_digest": tru.digest(),
-        "truth_differs": nom.digest() != tru.digest(),
-        "truth_effects": {k: dict(v) for k, v in tru.effects.items()},
-        "swingup": swing, "tracking": tracking, "margins": marg,
-        "delay_margin_s": {
-            "simulated": sim_dm,
-            "linearised_state_feedback": _strip(lin["state_feedback"]),
-            "linearised_observer_based": {m: _strip(lin["observer_based"][m]) for m in modes},
-        },
-        "lag_margin_T2_s": {
-            "simulated": {m: marg.get("actuator_second_order", {}).get(m, {}).get("tolerated")
-                          for m in modes},
-            "linearised_state_feedback": lag_margin(nom, "state_feedback", angles),
-            "linearised_observer_based": {m: lag_margin(nom, m, angles) for m in modes},
-        },
-        "sample_time_s": Ts, "error_factor": error_factor, "seed": seed,
-    }
+
+    def simulated(key):
+        return {m: marg[key][m].tolerated if m in marg.get(key, {}) else None for m in modes}
+
+    summary = RobustnessSummary(
+        nominal_digest=nom.digest(), truth_digest=tru.digest(),
+        truth_differs=nom.digest() != tru.digest(),
+        truth_effects={k: dict(v) for k, v in tru.effects.items()},
+        swingup=swing, tracking=tracking, margins=marg,
+        delay_margin_s=MarginsCompared(
+            simulated=simulated("input_delay"),
+            linearised_state_feedback=LinearMargins.of_delay(lin["state_feedback"]),
+            linearised_observer_based={m: LinearMargins.of_delay(lin["observer_based"][m])
+                                       for m in modes}),
+        lag_margin_T2_s=MarginsCompared(
+            simulated=simulated("actuator_second_order"),
+            linearised_state_feedback=LinearMargins.of_lag(
+                lag_margin(nom, "state_feedback", angles)),
+            linearised_observer_based={m: LinearMargins.of_lag(lag_margin(nom, m, angles))
+                                       for m in modes}),
+        sample_time_s=Ts, error_factor=error_factor, seed=seed)
     if certify_lag:
-        summary["lag_certificate"] = lag_certificate(nom, tru.effects["actuator_second_order"]["T2"])
-    summary["agreement"] = _agreement(summary, modes, Ts)
-    summary["runtime_s"] = _time.perf_counter() - t0
+        summary.lag_certificate = lag_certificate(nom, tru.effects["actuator_second_order"]["T2"])
+    summary.agreement = _agreement(summary.delay_margin_s, summary.lag_margin_T2_s, modes, Ts)
+    summary.runtime_s = _time.perf_counter() - t0
     return RobustnessResult(summary=summary)
-
-
-def _strip(tab: dict) -> dict:
-    return {"alpha": tab["alpha"], "value": tab["value"], "min": tab["min"],
-            "phase_margin_deg": [d["phase_margin_deg"] for d in tab["details"]],
-            "crossover_rad_s": [d["crossover_rad_s"] for d in tab["details"]]}
 
 
 def _truth_value(tru: Parameters, nom: Parameters, spec: MarginSpec):
@@ -340,20 +347,21 @@ def _compare(s: float, expected: float, band: float) -> str:
             "friction, saturation, the doubled-error criterion) fails earlier")
 
 
-def _agreement(sm: dict, modes, Ts: float, band: float = AGREEMENT_BAND) -> list[str]:
+def _agreement(delay: MarginsCompared, lag: MarginsCompared, modes, Ts: float,
+               band: float = AGREEMENT_BAND) -> list[str]:
     """Sentences comparing the simulated with the linearised margins, verdict from the
     numbers: the simulated dead time against the linearised one at the angle nearest 0
     minus Ts/2 (the zero-order hold), the simulated T2 against the linearised one."""
     out = []
-    for key, lab in (("delay_margin_s", "dead time"), ("lag_margin_T2_s", "second time constant T2")):
+    for cmp, lab in ((delay, "dead time"), (lag, "second time constant T2")):
         for m in modes:
-            s = sm[key]["simulated"].get(m)
-            lin = sm[key]["linearised_observer_based"][m]
-            if s is None or not isinstance(lin, dict) or not lin.get("value"):
+            s = cmp.simulated.get(m)
+            lin = cmp.linearised_observer_based[m]
+            if s is None or not lin.value:
                 continue
-            j = min(range(len(lin["alpha"])), key=lambda i: abs(lin["alpha"][i]))
-            a0, v = lin["alpha"][j], lin["value"][j]
-            if key == "delay_margin_s":
+            j = min(range(len(lin.alpha)), key=lambda i: abs(lin.alpha[i]))
+            a0, v = lin.alpha[j], lin.value[j]
+            if cmp is delay:
                 expected = v - Ts / 2
                 how = (f"{v:.4g} s at alpha = {a0:g} rad minus Ts/2 = {Ts / 2:.4g} s for the "
                        f"zero-order hold: expected {expected:.4g} s")
@@ -363,7 +371,7 @@ def _agreement(sm: dict, modes, Ts: float, band: float = AGREEMENT_BAND) -> list
             verdict = _compare(s, expected, band * abs(expected))
             out.append(f"{lab}, compensation {m!r}: simulation tolerates {s:.4g} s; linearised "
                        f"observer-based loop {how} (smallest over the angles "
-                       f"{min(lin['value']):.4g} s): {verdict}.")
+                       f"{min(lin.value):.4g} s): {verdict}.")
     return out
 
 
