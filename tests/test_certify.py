@@ -176,6 +176,11 @@ def test_bisect_brackets_a_threshold_and_keeps_the_results_at_its_ends():
     b = bisect(lambda x: x, 0.0, 1.0, 0.3, accept=lambda r: r > 2.0)
     assert b == Bracket(0.0, 0.25, None, 0.25)
     assert bisect(probe, 1.0, 1.5, 1.0) == Bracket(1.0, 1.5)
+    # a relative width: stops once hi - lo <= 1e-3 hi, not at the absolute 1e-9
+    calls.clear()
+    b = bisect(probe, 0.0, 2.0, 1e-9, rtol=1e-3)
+    assert b.lo <= math.sqrt(2.0) < b.hi and 1e-3 * b.hi / 2 < b.hi - b.lo <= 1e-3 * b.hi
+    assert len(calls) == 11                      # 2 / 2^11 <= 1e-3 sqrt(2) < 2 / 2^10
 
 
 def test_decay_rate_of_a_family_with_known_answer():

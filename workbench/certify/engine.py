@@ -60,7 +60,7 @@ class Bracket(Generic[T]):
 
 
 def bisect(probe: Callable[[float], T], lo: float, hi: float, tol: float,
-           accept: Callable[[T], bool] = bool) -> Bracket[T]:
+           accept: Callable[[T], bool] = bool, *, rtol: float = 0.0) -> Bracket[T]:
     """Bisect [lo, hi] to a width <= ``tol`` for a test that holds below a threshold.
 
     Parameters
@@ -73,6 +73,9 @@ def bisect(probe: Callable[[float], T], lo: float, hi: float, tol: float,
         Final width of the bracket.
     accept : callable
         ``accept(probe(x))`` is true when x passes (default: the result's truth value).
+    rtol : float
+        Relative width: with ``rtol > 0`` the bisection stops at a width
+        <= max(``tol``, ``rtol`` |hi|) (default 0: ``tol`` alone).
 
     Returns
     -------
@@ -86,7 +89,7 @@ def bisect(probe: Callable[[float], T], lo: float, hi: float, tol: float,
     (1.41421, True)
     """
     at_lo = at_hi = None
-    while hi - lo > tol:
+    while hi - lo > (max(tol, rtol * abs(hi)) if rtol else tol):
         mid = 0.5 * (lo + hi)
         res = probe(mid)
         if accept(res):

@@ -31,6 +31,7 @@ import math
 import control as ct
 import numpy as np
 
+from workbench.certify.engine import bisect
 from workbench.design.derive import functions
 from workbench.errors import DomainError, OptionError
 from workbench.model import symbolic
@@ -285,11 +286,9 @@ def lag_margin(params, loop: str = "observer", angles=DEFAULT_ANGLES, upper: flo
         if closed_loop_stable(a, params, loop, upper):
             vals.append(upper)
             continue
-        lo, hi = 0.0, upper
-        while hi - lo > rtol * max(hi, 1e-6):
-            mid = 0.5 * (lo + hi)
-            lo, hi = (mid, hi) if closed_loop_stable(a, params, loop, mid) else (lo, mid)
-        vals.append(lo)
+        # width <= max(rtol 1e-6, rtol hi) is rtol max(hi, 1e-6) exactly (rounding is monotone)
+        vals.append(bisect(lambda T2: closed_loop_stable(a, params, loop, T2), 0.0, upper,
+                           rtol * 1e-6, rtol=rtol).lo)
     return {"alpha": [float(a) for a in angles], "value": vals, "min": float(min(vals))}
 
 
