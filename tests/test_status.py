@@ -9,10 +9,12 @@ from pathlib import Path
 
 import pytest
 
-from workbench.status import CertificateStatus, LimitedBy, RunStatus, StageStatus, Verdict
+from workbench.status import (
+    CertificateStatus, LimitedBy, RankingStatus, RunStatus, StageStatus, Verdict,
+)
 
 PKG = Path(__file__).resolve().parents[1] / "workbench"
-ENUMS = (Verdict, CertificateStatus, LimitedBy, StageStatus, RunStatus)
+ENUMS = (Verdict, CertificateStatus, LimitedBy, StageStatus, RunStatus, RankingStatus)
 
 
 @pytest.mark.parametrize("enum", ENUMS)
@@ -39,7 +41,8 @@ def _bare_words(path: Path, words: set[str]) -> list[str]:
 
 
 def test_no_bare_status_words_in_the_package():
-    words = {m.value for e in (Verdict, CertificateStatus) for m in e}
+    # "failed" is a run status too (and a key): the run-status scan below covers it
+    words = {m.value for e in (Verdict, CertificateStatus, RankingStatus) for m in e} - {"failed"}
     bad = [b for p in sorted(PKG.rglob("*.py")) if p.name != "status.py"
            for b in _bare_words(p, words)]
     assert bad == []
@@ -84,9 +87,7 @@ def _run_status_words(source: str, where: str = "") -> list[str]:
 
 
 def test_no_bare_run_status_words_in_the_package():
-    # ident's ranking has a vocabulary of its own ("failed" among its words)
     bad = [b for p in sorted(PKG.rglob("*.py")) if p.name != "status.py"
-           and "ident" not in p.relative_to(PKG).parts
            for b in _run_status_words(p.read_text(), str(p.relative_to(PKG.parent)))]
     assert bad == []
 

@@ -84,6 +84,19 @@ class RunStatus(StrEnum):
     FAILED = "failed"
 
 
+class RankingStatus(StrEnum):
+    """Outcome of a candidate effect in the ranking of :mod:`workbench.ident.ranking`."""
+
+    #: Refitted and scored.
+    RANKED = "ranked"
+    #: The data do not excite what the effect acts on (e.g. the carriage never moves).
+    NOT_EXCITED = "not excited"
+    #: The effect cannot be identified from the measured outputs (the effect says why).
+    NOT_IDENTIFIABLE = "not identifiable"
+    #: Its refit failed (the reason is kept).
+    FAILED = "failed"
+
+
 class LimitedBy(StrEnum):
     """What ends a certificate's range or decay-rate bisection (``limit["limited_by"]``)."""
 
@@ -97,4 +110,5 @@ class LimitedBy(StrEnum):
     CONDITIONING = "conditioning"
 
 
-__all__ = ["CertificateStatus", "LimitedBy", "RunStatus", "StageStatus", "Verdict"]
+__all__ = ["CertificateStatus", "LimitedBy", "RankingStatus", "RunStatus", "StageStatus",
+           "Verdict"]

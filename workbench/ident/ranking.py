@@ -34,6 +34,7 @@ from workbench.ident.problem import FitProblem, FitResult
 from workbench.ident.residuals import noise_level, residual_analysis
 from workbench.model.effects import effect_names, get_effect
 from workbench.model.params import Parameters
+from workbench.status import RankingStatus
 
 SCORE_THRESHOLD = -10.0
 MIN_IMPROVEMENT = 0.01
@@ -47,8 +48,8 @@ class Candidate:
     Attributes
     ----------
     effect : str
-    status : str
-        ``"ranked"``, ``"not excited"``, ``"not identifiable"`` or ``"failed"``.
+    status : RankingStatus
+        ``RANKED``, ``NOT_EXCITED``, ``NOT_IDENTIFIABLE`` or ``FAILED``.
     score : float
         BIC change with the effective sample size (more negative is better).
     delta_bic : float
@@ -68,7 +69,7 @@ class Candidate:
     """
 
     effect: str
-    status: str = "ranked"
+    status: RankingStatus = RankingStatus.RANKED
     score: float = float("nan")
     delta_bic: float = float("nan")
     delta_fit_percent: float = float("nan")
@@ -217,17 +218,19 @@ def score_against(base: FitResult, fr: FitResult, k: int) -> dict[str, float]:
             "improvement": float(1.0 - np.exp(dV / (n * nch)))}
 
 
-def applicable(effect: str, meas: Measurement, model_effects) -> tuple[bool, str, str]:
-    """Whether a candidate can be tested on these data: (ok, status, reason)."""
+def applicable(effect: str, meas: Measurement, model_effects
+               ) -> tuple[bool, RankingStatus | str, str]:
+    """Whether a candidate can be tested on these data: (ok, status, reason); the status
+    is ``""`` when it can."""
     eff = get_effect(effect)
     exc = meas.excited()
     if not eff.identifiable:
-        return False, "not identifiable", eff.why_not
+        return False, RankingStatus.NOT_IDENTIFIABLE, eff.why_not
     if eff.needs == "input" and not (exc["u"] and exc["x"]):
-        return False, "not excited", ("the carriage does not move in these data, so the "
-                                      "input path cannot be tested")
+        return False, RankingStatus.NOT_EXCITED, ("the carriage does not move in these "
+                                                  "data, so the input path cannot be tested")
     if eff.entry == "measurement" and effect == "position_offset" and not exc["x"]:
-        return False, "not excited", "x is not measured or constant"
+        return False, RankingStatus.NOT_EXCITED, "x is not measured or constant"
     return True, "", ""
 
 
@@ -327,7 +330,7 @@ def rank_effects(meas: Measurement, params: Parameters, candidates=None, refit=(
             fr, prob = fit_parameter(meas, params, base, c, weights, prob0.horizon, refit,
                                      max_nfev=max_nfev, mask=mask)
         except SolverError as exc:
-            skipped.append(Candidate(effect=c, status="failed", reason=str(exc)))
+            skipped.append(Candidate(effect=c, status=RankingStatus.FAILED, reason=str(exc)))
             continue
         sc = score_against(base, fr, 1)
         dfit = {nm: fr.fit_percent[nm] - base.fit_percent[nm] for nm in fr.fit_percent}
@@ -357,7 +360,7 @@ def rank_effects(meas: Measurement, params: Parameters, candidates=None, refit=(
             fr, prob = fit_candidate(meas, params, base, c, weights, prob0.horizon, refit,
                                      evidence, quick=True, max_nfev=max_nfev, mask=mask)
         except SolverError as exc:
-            skipped.append(Candidate(effect=c, status="failed", reason=str(exc)))
+            skipped.append(Candidate(effect=c, status=RankingStatus.FAILED, reason=str(exc)))
             continue
         k = len(_effect_params(prob, c, True))
         sc = score_against(base, fr, k)
