@@ -29,12 +29,14 @@ least 95 %, the lower bound shown).
 
 Run: ``python analyses/ident_calibration.py [--runs 60] [--det-runs 5] [--workers 2]
 [--seed 0] [--quick]``; writes ``reports/ident-calibration.json`` and
-``reports/ident-calibration.md`` (the table printed at the end).
+``reports/ident-calibration.md`` (the table printed at the end). ``--from-json FILE
+--out OTHER`` makes the table again from an earlier study's runs without running any.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import time
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
@@ -147,6 +149,9 @@ def _row(kind: str, truth: str, rate: str, rs: list[dict], hit, other=None) -> d
                                                    k / len(ok) >= DETECTION_TARGET)}
     if other is not None:
         row["other_named"] = sum(bool(other(r)) for r in ok)
+    if rate == "detection":
+        # found, and yet an unexplained misfit claimed beside it
+        row["unexplained_too"] = sum(bool(hit(r)) and bool(r.get("unexplained")) for r in ok)
     row.update(samples=_range([r["samples"] for r in ok]),
                rates_hz=sorted({r["sensors"]["rate_hz"] for r in ok}))
     return row
@@ -213,17 +218,16 @@ def table(rows: list[dict]) -> str:
                                + (" (point)" if r["rate"] != "false discovery" else ""))
                     if r["runs"] else "-",
                     "other named": str(r.get("other_named", "")),
+                    "unexpl. too": str(r.get("unexplained_too", "")),
                     "errors": str(r["errors"]),
                     "no log": str(r["no_log"]),
                     "samples": "..".join(map(str, r["samples"]))})
     return format_table(out, ["kind", "truth", "rate", "k / n", "rate %", "95 % CI %",
-                              "bound %", "target", "other named", "errors", "no log",
-                              "samples"])
+                              "bound %", "target", "other named", "unexpl. too", "errors",
+                              "no log", "samples"])
 
 
 def main(argv=None) -> int:
-    from workbench.files import atomic_write_text, write_json
-
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--runs", type=int, default=60, help="null runs per kind")
     ap.add_argument("--det-runs", type=int, default=5,
@@ -243,7 +247,17 @@ def main(argv=None) -> int:
                     help="stop starting runs after this many minutes (the table then "
                          "states the runs actually made)")
     ap.add_argument("--out", default="reports/ident-calibration")
+    ap.add_argument("--from-json", metavar="FILE", default=None,
+                    help="make the table again from the runs of an earlier study's JSON "
+                         "(its settings; nothing is run)")
     args = ap.parse_args(argv)
+    if args.from_json:
+        if Path(args.out).with_suffix(".json").resolve() == Path(args.from_json).resolve():
+            ap.error(f"--out {args.out} would overwrite the study {args.from_json}; "
+                     f"expected another --out")
+        study = json.loads(Path(args.from_json).read_text())
+        study.pop("rows", None)
+        return _write(Path(args.out), study)
     for nm in ("runs", "det_runs", "workers", "max_samples", "max_steps"):
         v = getattr(args, nm)
         if v < (1 if nm in ("workers", "max_samples", "max_steps") else 0):
@@ -315,23 +329,33 @@ def main(argv=None) -> int:
                         g.cancel()
     cut_short = len(records) < len(jobs)
     records.sort(key=lambda r: r["seed"])
-    rows = summarise(records)
-    txt = table(rows)
     wall = time.perf_counter() - t0
-    planned = (f"planned {args.runs} null runs per kind and {args.det_runs} per hidden effect "
-               f"and magnitude" + (f", cut short by --budget-min {args.budget_min:g} after "
-                                   f"{len(records)} of {len(jobs)} runs: the k / n column "
-                                   f"gives the runs made" if cut_short else ""))
-    head = (f"diagnose --auto calibration (seed {args.seed}; {planned}; sample rates "
-            f"{', '.join(f'{r:g}' for r in args.rates)} Hz, {args.min_s:g}..{args.max_s:g} s, "
-            f"at most {args.max_samples} samples; {wall / 60:.1f} min on {args.workers} "
-            f"worker(s))")
+    return _write(Path(args.out), {"settings": {**vars(args), "opts": opts}, "wall_s": wall,
+                                   "cut_short": cut_short, "planned_runs": len(jobs),
+                                   "runs": records})
+
+
+def heading(study: dict) -> str:
+    """The table's first line: what was run, from a study's settings."""
+    a, runs = study["settings"], study["runs"]
+    planned = (f"planned {a['runs']} null runs per kind and {a['det_runs']} per hidden effect "
+               f"and magnitude" + (f", cut short by --budget-min {a['budget_min']:g} after "
+                                   f"{len(runs)} of {study['planned_runs']} runs: the k / n "
+                                   f"column gives the runs made" if study["cut_short"] else ""))
+    return (f"diagnose --auto calibration (seed {a['seed']}; {planned}; sample rates "
+            f"{', '.join(f'{r:g}' for r in a['rates'])} Hz, {a['min_s']:g}..{a['max_s']:g} s, "
+            f"at most {a['max_samples']} samples; {study['wall_s'] / 60:.1f} min on "
+            f"{a['workers']} worker(s))")
+
+
+def _write(out: Path, study: dict) -> int:
+    from workbench.files import atomic_write_text, write_json
+
+    rows = summarise(study["runs"])
+    txt = table(rows)
+    head = heading(study)
     print("\n" + head + "\n" + txt)
-    out = Path(args.out)
-    write_json(out.with_suffix(".json"), {"settings": {**vars(args), "opts": opts},
-                                          "wall_s": wall, "cut_short": cut_short,
-                                          "planned_runs": len(jobs), "rows": rows,
-                                          "runs": records})
+    write_json(out.with_suffix(".json"), {**study, "rows": rows})
     md = out.with_suffix(".md")
     atomic_write_text(md, head + "\n\n```\n" + txt + "\n```\n")
     print(f"wrote {out.with_suffix('.json')} and {md}")

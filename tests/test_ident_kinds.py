@@ -256,3 +256,27 @@ def test_wrong_nominal_value_is_named_as_such(key, factor, twin):
     if twin:
         assert twin in d.verdict["findings"][0]["cannot_be_told_apart_from"]
         assert "one finding with" in d.verdict["reason"]
+
+
+def test_calibration_table_made_again_from_a_study_json(tmp_path):
+    cal = _calibration()
+    runs = [{"kind": "freeswing", "hidden": None, "magnitude": None, "seed": 1, "status": "ok",
+             "missing": [], "unexplained": False, "samples": 100,
+             "sensors": {"rate_hz": 500.0}},
+            {"kind": "freeswing", "hidden": "joint_viscous", "magnitude": 0, "seed": 2,
+             "status": "ok", "missing": ["joint_viscous"], "unexplained": True,
+             "samples": 100, "sensors": {"rate_hz": 500.0}}]
+    study = {"settings": {"runs": 1, "det_runs": 1, "budget_min": None, "seed": 0,
+                          "rates": [500.0], "min_s": 4.0, "max_s": 4.0, "max_samples": 2000,
+                          "workers": 1},
+             "wall_s": 1.0, "cut_short": False, "planned_runs": 2, "runs": runs}
+    src = tmp_path / "study.json"
+    src.write_text(__import__("json").dumps(study))
+    with pytest.raises(SystemExit):
+        cal.main(["--from-json", str(src), "--out", str(tmp_path / "study")])
+    assert cal.main(["--from-json", str(src), "--out", str(tmp_path / "again")]) == 0
+    rows = {r["truth"]: r for r in __import__("json").loads(
+        (tmp_path / "again.json").read_text())["rows"]}
+    assert rows["model = truth"]["count"] == 0 and rows["model = truth"]["runs"] == 1
+    assert rows["joint_viscous (clear)"]["unexplained_too"] == 1
+    assert "unexpl. too" in (tmp_path / "again.md").read_text()
