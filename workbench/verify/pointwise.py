@@ -31,7 +31,7 @@ from typing import Any
 import control as ct
 import numpy as np
 
-from workbench.design import ALPHA_LIMIT, evaluate, gains
+from workbench.design import ALPHA_LIMIT, GainSet, evaluate, gains
 from workbench.errors import OptionError
 from workbench.model.params import Parameters
 from workbench.model.symbolic import observer_measurement_matrix, quasi_linear
@@ -183,6 +183,175 @@ def _summary(name, what, alpha, measure, tol, why, extra=None) -> CheckSummary:
                         why=why if bad.any() else "", extra=extra or {})
 
 
+_COS_WHY = ("cos(alpha) -> 0 near |alpha| = pi/2: the input vector b = [0, cos/(a T1), 0, "
+            "1/T1] loses its pendulum component, det Q_S ~ cos^2 -> 0 and k_R1, k_R2, "
+            "k_S grow like 1/cos(alpha), so round-off is amplified")
+
+
+@dataclass(frozen=True)
+class _Design:
+    """What every check reads: the grid, the derived matrices and gains on it."""
+
+    prm: Parameters
+    alpha: np.ndarray
+    G: GainSet
+    A_R: np.ndarray
+    A_O: np.ndarray
+    A_Ocl: np.ndarray
+    C_O: np.ndarray
+    s_R: float
+    s_O: float
+    want_R: np.ndarray
+    want_O: np.ndarray
+    det_derived: np.ndarray
+
+
+def _design(prm: Parameters, al: np.ndarray) -> _Design:
+    return _Design(prm=prm, alpha=al, G=gains(al, prm), A_R=evaluate("A_R", al, prm),
+                   A_O=evaluate("A_O", al, prm), A_Ocl=evaluate("A_Ocl", al, prm),
+                   C_O=observer_measurement_matrix(), s_R=prm.design["s_R"],
+                   s_O=prm.design["s_O"], want_R=_binom_coeffs(prm.design["s_R"], 4),
+                   want_O=_binom_coeffs(prm.design["s_O"], 5),
+                   det_derived=evaluate("det_Q_S", al, prm)[:, 0, 0])
+
+
+def _controller_point(d: _Design, j: int, b: np.ndarray, c: np.ndarray,
+                      out: dict[str, np.ndarray]) -> ct.TransferFunction:
+    """Poles and characteristic coefficients of A - b k^T at grid point j; its ss2tf."""
+    sys_R = ct.ss(d.A_R[j], b, c.T, 0)
+    poles = sys_R.poles()
+    out["c_eig"][j] = np.max(np.abs(poles - d.s_R)) / abs(d.s_R)
+    out["c_floor"][j] = (EPS * np.linalg.norm(d.A_R[j], 2)) ** 0.25 / abs(d.s_R)
+    tf_b = ct.ss2tf(sys_R)
+    den = np.atleast_1d(np.squeeze(tf_b.den[0][0]))
+    den = den / den[0]
+    out["c_coef"][j] = _rel_coeff_error(den, d.want_R)
+    return tf_b
+
+
+def _controllability_point(A: np.ndarray, b: np.ndarray, j: int,
+                           out: dict[str, np.ndarray]) -> None:
+    """Rank, condition number and determinant of Q_S (11), (12) at grid point j."""
+    Q = ct.ctrb(A, b)
+    out["ctrb_rank"][j] = np.linalg.matrix_rank(Q)
+    out["ctrb_cond"][j] = np.linalg.cond(Q)
+    out["det"][j] = np.linalg.det(Q)
+
+
+def _observer_point(d: _Design, j: int, out: dict[str, np.ndarray]) -> None:
+    """Poles and coefficients of A_O - H_O C, and obsv(A_O, C), at grid point j."""
+    sys_O = ct.ss(d.A_Ocl[j], np.zeros((5, 1)), d.C_O, np.zeros((2, 1)))
+    po = sys_O.poles()
+    out["o_eig"][j] = np.max(np.abs(po - d.s_O)) / abs(d.s_O)
+    out["o_floor"][j] = (EPS * np.linalg.norm(d.A_Ocl[j], 2)) ** (1 / 3) / abs(d.s_O)
+    co = np.poly(d.A_Ocl[j])
+    out["o_coef"][j] = _rel_coeff_error(co, d.want_O)
+    Ob = ct.obsv(d.A_O[j], d.C_O)
+    out["obsv_rank"][j] = np.linalg.matrix_rank(Ob)
+    out["obsv_cond"][j] = np.linalg.cond(Ob)
+
+
+def _feedforward_point(d: _Design, j: int, tf_b: ct.TransferFunction, out: dict[str, np.ndarray]) -> None:
+    """(22)-(23) at grid point j: numerator of G_b * K_V(s) vs N(s), i = 0..3."""
+    num_b = np.atleast_1d(np.squeeze(tf_b.num[0][0])) / tf_b.den[0][0][0]
+    kv = d.G.k_V[j]
+    num_ff = np.polymul(num_b, kv[::-1])           # descending
+    a_asc, bv_asc = d.want_R[::-1], num_ff[::-1]
+    bv_asc = np.concatenate([bv_asc, np.zeros(max(0, 4 - bv_asc.size))])
+    scale = np.array([np.abs(np.convolve(np.abs(num_b[::-1]), np.abs(kv)))[i]
+                      if i < len(num_b) + 3 else 0 for i in range(4)])
+    out["ff"][j] = float(np.max(np.abs(bv_asc[:4] - a_asc[:4]) /
+                                np.maximum(np.maximum(np.abs(a_asc[:4]), scale), 1e-300)))
+
+
+def _compensation_point(d: _Design, j: int, tf_b: ct.TransferFunction, e: np.ndarray, c: np.ndarray,
+                        out: dict[str, np.ndarray]) -> None:
+    """(34) at grid point j: G_b (k_S0 + k_S1 s) + G_e = 0 up to O(s^2)."""
+    G_b = ct.tf(tf_b.num[0][0], tf_b.den[0][0])
+    tf_e = ct.ss2tf(ct.ss(d.A_R[j], e, c.T, 0))
+    G_e = ct.tf(tf_e.num[0][0], tf_e.den[0][0])
+    H = G_b * ct.tf([d.G.k_S[j, 1], d.G.k_S[j, 0]], [1]) + G_e
+    nh = np.atleast_1d(np.squeeze(H.num[0][0]))[::-1]     # ascending
+    dh = np.atleast_1d(np.squeeze(H.den[0][0]))[::-1]
+    # Taylor coefficients of H at s = 0, made dimensionless with the closed-loop
+    # time scale 1/|s_R| and divided by |G_e(0)|, the effect being compensated
+    taylor = _taylor_ratio(nh, dh, 3)
+    ge0 = abs(tf_e.num[0][0][-1] / tf_e.den[0][0][-1])
+    out["comp"][j] = max(abs(taylor[0]), abs(taylor[1]) * abs(d.s_R)) / ge0
+    out["comp2"][j] = abs(taylor[2]) * d.s_R ** 2 / ge0
+
+
+def _measure(d: _Design) -> dict[str, np.ndarray]:
+    """Every check's measure at every grid point."""
+    M = d.alpha.size
+    out = {k: np.zeros(M) for k in (
+        "c_coef", "c_eig", "c_floor", "ctrb_rank", "ctrb_cond", "det", "o_coef", "o_eig",
+        "o_floor", "obsv_rank", "obsv_cond", "ff", "comp", "comp2")}
+    ql = quasi_linear()
+    p = d.prm.vector()
+    for j, a in enumerate(d.alpha):
+        A, b, e, c = (np.array(x, dtype=float) for x in ql(a, p))
+        tf_b = _controller_point(d, j, b, c, out)
+        _controllability_point(A, b, j, out)
+        _observer_point(d, j, out)
+        _feedforward_point(d, j, tf_b, out)
+        _compensation_point(d, j, tf_b, e, c, out)
+    return out
+
+
+def _controller_check(al: np.ndarray, out: dict[str, np.ndarray], tol: float) -> CheckSummary:
+    return _summary("controller_poles",
+                    "char. polynomial of A - b k^T vs (s - s_R)^4 (python-control ss2tf), relative",
+                    al, out["c_coef"], tol, _COS_WHY,
+                    {"max_eig_deviation_rel": float(out["c_eig"].max()),
+                     "max_eig_deviation_over_floor": float(np.max(out["c_eig"] / out["c_floor"]))})
+
+
+def _controllability_check(al: np.ndarray, out: dict[str, np.ndarray],
+                           det_derived: np.ndarray) -> CheckSummary:
+    i0 = int(np.argmin(np.abs(al)))
+    cond0 = float(out["ctrb_cond"][i0])
+    return _summary("controllability",
+                    "rank Q_S = 4 (ct.ctrb); cond(Q_S) relative to its value at alpha = 0, "
+                    "tolerance 100", al,
+                    np.where(out["ctrb_rank"] == 4, out["ctrb_cond"] / cond0, np.inf), 100.0,
+                    _COS_WHY,
+                    {"min_rank": int(out["ctrb_rank"].min()), "cond_at_zero": cond0,
+                     "max_cond": float(out["ctrb_cond"].max()),
+                     "det_Q_S_vs_derived_rel": float(np.max(np.abs(out["det"] - det_derived) /
+                                                            np.abs(det_derived))),
+                     "det_Q_S_at_zero": float(out["det"][i0]),
+                     "paper_12": "(12) as printed, cos(alpha) sin(alpha) != 0, predicts a "
+                                 "singular Q_S at alpha = 0; measured det Q_S(0) = "
+                                 f"{out['det'][i0]:.6g} != 0: the condition is cos(alpha) "
+                                 "si(alpha) != 0"})
+
+
+def _observer_check(al: np.ndarray, out: dict[str, np.ndarray], tol: float) -> CheckSummary:
+    return _summary("observer_poles",
+                    "char. polynomial of A_O - H_O C vs (s - s_O)^5, relative", al,
+                    out["o_coef"], tol, _COS_WHY,
+                    {"max_eig_deviation_rel": float(out["o_eig"].max())})
+
+
+def _observability_check(al: np.ndarray, out: dict[str, np.ndarray]) -> CheckSummary:
+    return _summary("observability", "rank obsv(A_O, C) = 5 (ct.obsv)", al,
+                    np.where(out["obsv_rank"] == 5, 0.0, np.inf), 0.5, "",
+                    {"max_cond": float(out["obsv_cond"].max())})
+
+
+def _feedforward_check(al: np.ndarray, out: dict[str, np.ndarray], tol: float) -> CheckSummary:
+    return _summary("feedforward", "a_i = b_Vi, i = 0..3 of (22)-(23), relative", al,
+                    out["ff"], tol, _COS_WHY)
+
+
+def _compensation_check(al: np.ndarray, out: dict[str, np.ndarray], tol: float) -> CheckSummary:
+    return _summary("compensation",
+                    "(34) G_b (k_S0 + k_S1 s) + G_e = O(s^2): |H(0)|, |H'(0)| relative to |G_e(0)|",
+                    al, out["comp"], tol, _COS_WHY,
+                    {"min_s2_term_rel": float(out["comp2"].min())})
+
+
 def verify(params: Parameters | None = None, alpha: np.ndarray | None = None,
            tol: float = 1e-6) -> VerifyResult:
     """Run every pointwise check.
@@ -202,115 +371,15 @@ def verify(params: Parameters | None = None, alpha: np.ndarray | None = None,
     """
     prm = Parameters.default() if params is None else params
     al = default_grid() if alpha is None else np.asarray(alpha, dtype=float)
-    G = gains(al, prm)
-    A_R = evaluate("A_R", al, prm)
-    A_O = evaluate("A_O", al, prm)
-    A_Ocl = evaluate("A_Ocl", al, prm)
-    p = prm.vector()
-    C_O = observer_measurement_matrix()
-    s_R, s_O = prm.design["s_R"], prm.design["s_O"]
-    want_R, want_O = _binom_coeffs(s_R, 4), _binom_coeffs(s_O, 5)
-    det_derived = evaluate("det_Q_S", al, prm)[:, 0, 0]
-
-    M = al.size
-    out = {k: np.zeros(M) for k in (
-        "c_coef", "c_eig", "c_floor", "ctrb_rank", "ctrb_cond", "det", "o_coef", "o_eig",
-        "o_floor", "obsv_rank", "obsv_cond", "ff", "comp", "comp2")}
-    ql = quasi_linear()
-    for j, a in enumerate(al):
-        A, b, e, c = (np.array(x, dtype=float) for x in ql(a, p))
-        # --- controller
-        sys_R = ct.ss(A_R[j], b, c.T, 0)
-        poles = sys_R.poles()
-        out["c_eig"][j] = np.max(np.abs(poles - s_R)) / abs(s_R)
-        out["c_floor"][j] = (EPS * np.linalg.norm(A_R[j], 2)) ** 0.25 / abs(s_R)
-        tf_b = ct.ss2tf(sys_R)
-        den = np.atleast_1d(np.squeeze(tf_b.den[0][0]))
-        den = den / den[0]
-        out["c_coef"][j] = _rel_coeff_error(den, want_R)
-        # --- controllability (11), (12)
-        Q = ct.ctrb(A, b)
-        out["ctrb_rank"][j] = np.linalg.matrix_rank(Q)
-        out["ctrb_cond"][j] = np.linalg.cond(Q)
-        out["det"][j] = np.linalg.det(Q)
-        # --- observer
-        sys_O = ct.ss(A_Ocl[j], np.zeros((5, 1)), C_O, np.zeros((2, 1)))
-        po = sys_O.poles()
-        out["o_eig"][j] = np.max(np.abs(po - s_O)) / abs(s_O)
-        out["o_floor"][j] = (EPS * np.linalg.norm(A_Ocl[j], 2)) ** (1 / 3) / abs(s_O)
-        co = np.poly(A_Ocl[j])
-        out["o_coef"][j] = _rel_coeff_error(co, want_O)
-        Ob = ct.obsv(A_O[j], C_O)
-        out["obsv_rank"][j] = np.linalg.matrix_rank(Ob)
-        out["obsv_cond"][j] = np.linalg.cond(Ob)
-        # --- feedforward (22)-(23): numerator of G_b * K_V(s) vs N(s), i = 0..3
-        num_b = np.atleast_1d(np.squeeze(tf_b.num[0][0])) / tf_b.den[0][0][0]
-        kv = G.k_V[j]
-        num_ff = np.polymul(num_b, kv[::-1])           # descending
-        a_asc, bv_asc = want_R[::-1], num_ff[::-1]
-        bv_asc = np.concatenate([bv_asc, np.zeros(max(0, 4 - bv_asc.size))])
-        scale = np.array([np.abs(np.convolve(np.abs(num_b[::-1]), np.abs(kv)))[i]
-                          if i < len(num_b) + 3 else 0 for i in range(4)])
-        out["ff"][j] = float(np.max(np.abs(bv_asc[:4] - a_asc[:4]) /
-                                    np.maximum(np.maximum(np.abs(a_asc[:4]), scale), 1e-300)))
-        # --- compensation (34): G_b (k_S0 + k_S1 s) + G_e = 0 up to O(s^2)
-        G_b = ct.tf(tf_b.num[0][0], tf_b.den[0][0])
-        tf_e = ct.ss2tf(ct.ss(A_R[j], e, c.T, 0))
-        G_e = ct.tf(tf_e.num[0][0], tf_e.den[0][0])
-        H = G_b * ct.tf([G.k_S[j, 1], G.k_S[j, 0]], [1]) + G_e
-        nh = np.atleast_1d(np.squeeze(H.num[0][0]))[::-1]     # ascending
-        dh = np.atleast_1d(np.squeeze(H.den[0][0]))[::-1]
-        # H(0) and H'(0) from the ascending coefficients, relative to the size of G_e
-        # Taylor coefficients of H at s = 0, made dimensionless with the closed-loop
-        # time scale 1/|s_R| and divided by |G_e(0)|, the effect being compensated
-        taylor = _taylor_ratio(nh, dh, 3)
-        ge0 = abs(tf_e.num[0][0][-1] / tf_e.den[0][0][-1])
-        out["comp"][j] = max(abs(taylor[0]), abs(taylor[1]) * abs(s_R)) / ge0
-        out["comp2"][j] = abs(taylor[2]) * s_R ** 2 / ge0
-
-    i0 = int(np.argmin(np.abs(al)))
-    cond0 = float(out["ctrb_cond"][i0])
-    cos_why = ("cos(alpha) -> 0 near |alpha| = pi/2: the input vector b = [0, cos/(a T1), 0, "
-               "1/T1] loses its pendulum component, det Q_S ~ cos^2 -> 0 and k_R1, k_R2, "
-               "k_S grow like 1/cos(alpha), so round-off is amplified")
-    checks = [
-        _summary("controller_poles",
-                 "char. polynomial of A - b k^T vs (s - s_R)^4 (python-control ss2tf), relative",
-                 al, out["c_coef"], tol, cos_why,
-                 {"max_eig_deviation_rel": float(out["c_eig"].max()),
-                  "max_eig_deviation_over_floor": float(np.max(out["c_eig"] / out["c_floor"]))}),
-        _summary("controllability",
-                 "rank Q_S = 4 (ct.ctrb); cond(Q_S) relative to its value at alpha = 0, "
-                 "tolerance 100", al,
-                 np.where(out["ctrb_rank"] == 4, out["ctrb_cond"] / cond0, np.inf), 100.0,
-                 cos_why,
-                 {"min_rank": int(out["ctrb_rank"].min()), "cond_at_zero": cond0,
-                  "max_cond": float(out["ctrb_cond"].max()),
-                  "det_Q_S_vs_derived_rel": float(np.max(np.abs(out["det"] - det_derived) /
-                                                         np.abs(det_derived))),
-                  "det_Q_S_at_zero": float(out["det"][i0]),
-                  "paper_12": "(12) as printed, cos(alpha) sin(alpha) != 0, predicts a "
-                              "singular Q_S at alpha = 0; measured det Q_S(0) = "
-                              f"{out['det'][i0]:.6g} != 0: the condition is cos(alpha) "
-                              "si(alpha) != 0"}),
-        _summary("observer_poles",
-                 "char. polynomial of A_O - H_O C vs (s - s_O)^5, relative", al,
-                 out["o_coef"], tol, cos_why,
-                 {"max_eig_deviation_rel": float(out["o_eig"].max())}),
-        _summary("observability", "rank obsv(A_O, C) = 5 (ct.obsv)", al,
-                 np.where(out["obsv_rank"] == 5, 0.0, np.inf), 0.5, "",
-                 {"max_cond": float(out["obsv_cond"].max())}),
-        _summary("feedforward", "a_i = b_Vi, i = 0..3 of (22)-(23), relative", al,
-                 out["ff"], tol, cos_why),
-        _summary("compensation",
-                 "(34) G_b (k_S0 + k_S1 s) + G_e = O(s^2): |H(0)|, |H'(0)| relative to |G_e(0)|",
-                 al, out["comp"], tol, cos_why,
-                 {"min_s2_term_rel": float(out["comp2"].min())}),
-    ]
+    d = _design(prm, al)
+    out = _measure(d)
+    checks = [_controller_check(al, out, tol), _controllability_check(al, out, d.det_derived),
+              _observer_check(al, out, tol), _observability_check(al, out),
+              _feedforward_check(al, out, tol), _compensation_check(al, out, tol)]
     return VerifyResult(
         alpha=al, controller_coeff_error=out["c_coef"], controller_eig_deviation=out["c_eig"],
         controller_eig_floor=out["c_floor"], ctrb_rank=out["ctrb_rank"],
-        ctrb_cond=out["ctrb_cond"], det_Q_S=out["det"], det_Q_S_derived=det_derived,
+        ctrb_cond=out["ctrb_cond"], det_Q_S=out["det"], det_Q_S_derived=d.det_derived,
         observer_coeff_error=out["o_coef"], observer_eig_deviation=out["o_eig"],
         observer_eig_floor=out["o_floor"], obsv_rank=out["obsv_rank"],
         obsv_cond=out["obsv_cond"], feedforward_error=out["ff"],
