@@ -49,7 +49,7 @@ def baseline_track(prm: Parameters, traj, seed: int, n_sub: int = 2):
     Ts, Tf = prm.design["sample_time"], prm.design["derivative_filter"]
     p = prm.vector()
     f = functions()
-    gains, A_O, b_O, H_O = f["gains"], f["A_O"], f["b_O"], f["H_O"]
+    gains, A_O, b_O, H_O = f.gains, f.A_O, f.b_O, f.H_O
 
     def rhs(X, u):        # (5) with tau_R = -(b alpha_dot + m_R0 tanh(alpha_dot/eps))/(m a^2)
         al, ad, _x, xd = X

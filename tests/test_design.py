@@ -10,7 +10,7 @@ import pytest
 
 from tests.conftest import random_params
 from workbench.design import ALPHA_LIMIT, evaluate, formula, functions, gains
-from workbench.design.derive import ANGLE_FUNCTIONS, raw_functions
+from workbench.design.derive import ANGLE_FUNCTIONS, AngleFunctions, DesignFunctions, raw_functions
 from workbench.errors import DomainError, InputTypeError, OptionError
 from workbench.model.symbolic import quasi_linear
 
@@ -59,6 +59,20 @@ def test_compact_equals_raw_derivation(rng):
                                            err_msg=f"{name} at alpha = {al}")
 
 
+def test_design_functions_are_typed_and_named():
+    f, raw = functions(), raw_functions()
+    assert isinstance(f, DesignFunctions) and type(raw) is AngleFunctions
+    assert AngleFunctions.names() == ANGLE_FUNCTIONS
+    assert DesignFunctions.names() == ANGLE_FUNCTIONS + ("gains", "energy", "E_up",
+                                                         "energy_rate", "swingup")
+    for name in DesignFunctions.names():       # each attribute is the function of its name
+        assert f[name] is getattr(f, name) and getattr(f, name).name() == name
+    with pytest.raises(OptionError, match="unknown derived function 'gains'"):
+        raw["gains"]
+    with pytest.raises(OptionError, match="unknown derived function 'k_r'; expected one of"):
+        f["k_r"]
+
+
 def test_gains_finite_and_smooth_at_zero(params):
     g = gains([-1e-9, 0.0, 1e-9], params)
     for arr in (g.k_R, g.k_V, g.k_S, g.H_O):
@@ -79,7 +93,7 @@ def test_known_closed_forms_at_zero(params):
 def test_grid_evaluation_matches_pointwise(params, rng):
     al = rng.uniform(-1.5, 1.5, 5000)
     g = gains(al, params)
-    f = functions()["gains"]
+    f = functions().gains
     for j in [0, 1, 4095, 4096, 4999]:
         k_R, k_V, k_S, H_O = (np.array(z, dtype=float) for z in f(al[j], params.vector()))
         np.testing.assert_allclose(g.k_R[j], k_R.ravel(), rtol=1e-14)
@@ -92,7 +106,7 @@ def test_vm_path_matches_jit(params, monkeypatch, rng):
     from workbench.model.grid import GridEvaluator
 
     al = rng.uniform(-1.5, 1.5, 100)
-    vm = GridEvaluator(functions()["gains"], jit=False)(al, params.vector())
+    vm = GridEvaluator(functions().gains, jit=False)(al, params.vector())
     np.testing.assert_allclose(vm[0][:, :, 0], gains(al, params).k_R, rtol=1e-13)
 
 
@@ -128,8 +142,8 @@ def test_swingup_law_never_increases_energy_error(params, rng):
     v_max = params.plant["v_max"]
     for _ in range(300):
         X = np.array([rng.uniform(-math.pi, math.pi), rng.uniform(-10, 10), 0.0, rng.normal()])
-        v, _u, _vu = (float(z) for z in f["swingup"](X, p, v_max))
-        _E, E_tilde = (float(z) for z in f["energy"](X, p))
-        E_dot = float(f["energy_rate"](X, v, 0.0, p)[0])
+        v, _u, _vu = (float(z) for z in f.swingup(X, p, v_max))
+        _E, E_tilde = (float(z) for z in f.energy(X, p))
+        E_dot = float(f.energy_rate(X, v, 0.0, p)[0])
         assert E_tilde * E_dot <= 1e-12 * abs(E_tilde) * (1 + abs(E_dot))
         assert abs(v) <= v_max

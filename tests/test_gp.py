@@ -255,8 +255,8 @@ def test_discretisation_is_exact_zoh(prm):
     Ad, Bd, _Qd = discretise(prm, np.array([-2.0, 0.4]), Ts, {"q_tau": 1.0, "q_rate_alpha": 1.0,
                                                               "q_rate_x": 1.0})
     f = functions()
-    A = np.asarray(f["A_O"](0.4, prm.vector()))
-    b = np.asarray(f["b_O"](0.4, prm.vector())).ravel()
+    A = np.asarray(f.A_O(0.4, prm.vector()))
+    b = np.asarray(f.b_O(0.4, prm.vector())).ravel()
     M = np.zeros((6, 6))
     M[:5, :5], M[:5, 5] = A * Ts, b * Ts
     E = expm(M)

@@ -42,8 +42,8 @@ def test_observer_matrices_finite_for_all_angles_and_error_poles_at_s_O(prm):
     C = np.zeros((2, 5))
     C[0, 0] = C[1, 2] = 1
     for al in np.linspace(-2 * math.pi, 2 * math.pi, 161):
-        H = f["H_O"](al, p).full()
-        A = f["A_O"](al, p).full()
+        H = f.H_O(al, p).full()
+        A = f.A_O(al, p).full()
         assert np.all(np.isfinite(H)) and np.all(np.isfinite(A))
         ev = np.linalg.eigvals(A - H @ C)
         # five-fold eigenvalue s_O: a defective matrix's eigenvalues scatter ~ eps^(1/3)
@@ -100,7 +100,7 @@ def test_swingup_rail_reduces_to_derived_law(prm):
     for _ in range(10):
         X = [rng.uniform(-4, 0), rng.uniform(-6, 6), 0.0, 0.0]
         mine = swingup_rail()(X, 2.0, prm.vector(), q)
-        ref = functions()["swingup"](X, prm.vector(), prm.plant["v_max"])
+        ref = functions().swingup(X, prm.vector(), prm.plant["v_max"])
         np.testing.assert_allclose(float(mine[0]), float(ref[0]), rtol=1e-12, atol=1e-12)
 
 

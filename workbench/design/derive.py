@@ -25,7 +25,7 @@ from __future__ import annotations
 import hashlib
 import json
 import sys
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from functools import lru_cache
 from pathlib import Path
 
@@ -37,7 +37,7 @@ from scipy.sparse.csgraph import connected_components
 
 import workbench.model.expr as expr_mod
 import workbench.model.symbolic as sym_mod
-from workbench.errors import DomainError
+from workbench.errors import DomainError, OptionError
 from workbench.files import atomic_write_text
 from workbench.model.compile import cache_root
 from workbench.model.expr import (
@@ -290,9 +290,9 @@ def model_formulas() -> dict[str, object]:
     to_sp, _ = _sympy_maps(sym)
     fe = functions()
     v = ca.SX.sym("v")
-    E, _E_tilde = fe["energy"](sym.X, sym.p)
-    E_dot, _dEdv = fe["energy_rate"](sym.X, v, sym.tau_R, sym.p)
-    _v, _u, v_law = fe["swingup"](sym.X, sym.p, ca.SX.sym("v_max"))
+    E, _E_tilde = fe.energy(sym.X, sym.p)
+    E_dot, _dEdv = fe.energy_rate(sym.X, v, sym.tau_R, sym.p)
+    _v, _u, v_law = fe.swingup(sym.X, sym.p, ca.SX.sym("v_max"))
     f = nonlinear_rhs_expr(sym)
 
     def conv(z):
@@ -303,15 +303,107 @@ def model_formulas() -> dict[str, object]:
 
 
 # ------------------------------------------------------------ exported functions
-ANGLE_FUNCTIONS = ("k_R", "k_V", "k_S", "H_O", "A_R", "A_O", "b_O", "A_Ocl", "Q_S",
-                   "det_Q_S", "den", "num_b", "num_e")
+@dataclass(frozen=True)
+class AngleFunctions:
+    """The derived functions ``f(alpha, p)`` of :data:`ANGLE_FUNCTIONS`, one attribute each.
+
+    Every attribute is a ``ca.Function`` with inputs ``alpha`` [rad] (scalar) and ``p``
+    (the parameter vector of :data:`~workbench.model.params.PARAM_NAMES`) and one output
+    named like the attribute.
+
+    Attributes
+    ----------
+    k_R : ca.Function
+        State-feedback gains (13)-(16), shape (1, 4).
+    k_V : ca.Function
+        Feedforward gains (21)-(24), shape (1, 4).
+    k_S : ca.Function
+        Compensation gains (34)-(36), shape (1, 2).
+    H_O : ca.Function
+        Observer gains (25)-(29), shape (5, 2), columns :data:`H_O_COLUMNS`.
+    A_R, A_O, b_O, A_Ocl, Q_S : ca.Function
+        Closed-loop matrix (17), observer model (25), its input vector, the observer's
+        error dynamics (30) and the controllability matrix (11).
+    det_Q_S, den, num_b, num_e : ca.Function
+        det Q_S (12) and the coefficients of the transfer functions (20), (32), (33).
+    """
+
+    k_R: ca.Function
+    k_V: ca.Function
+    k_S: ca.Function
+    H_O: ca.Function
+    A_R: ca.Function
+    A_O: ca.Function
+    b_O: ca.Function
+    A_Ocl: ca.Function
+    Q_S: ca.Function
+    det_Q_S: ca.Function
+    den: ca.Function
+    num_b: ca.Function
+    num_e: ca.Function
+
+    def __getitem__(self, name: str) -> ca.Function:
+        """The function called ``name``, for loops over :data:`ANGLE_FUNCTIONS`.
+
+        Parameters
+        ----------
+        name : str
+            One of :meth:`names`.
+
+        Returns
+        -------
+        ca.Function
+        """
+        if not isinstance(name, str) or name not in self.names():
+            raise OptionError(f"unknown derived function {name!r}; expected one of "
+                              f"{list(self.names())}")
+        return getattr(self, name)
+
+    @classmethod
+    def names(cls) -> tuple[str, ...]:
+        """The attribute names, in declaration order."""
+        return tuple(f.name for f in fields(cls))
+
+
+# the names of the derived functions of alpha, in the order of AngleFunctions
+ANGLE_FUNCTIONS: tuple[str, ...] = AngleFunctions.names()
+
+
+@dataclass(frozen=True)
+class DesignFunctions(AngleFunctions):
+    """Every exported function of the design: the angle functions and the energy laws.
+
+    Attributes
+    ----------
+    gains : ca.Function
+        ``gains(alpha, p) -> (k_R, k_V, k_S, H_O)`` in one call, for grid evaluation.
+    energy : ca.Function
+        ``energy(X, p) -> (E, E_tilde)``: the energy (42) [J] and its error E - E_up.
+    E_up : ca.Function
+        ``E_up(p)``: the energy of the upright rest [J].
+    energy_rate : ca.Function
+        ``energy_rate(X, v, tau_R, p) -> (E_dot, dE_dot_dv)``: (43) along (5) with
+        carriage acceleration v [m/s^2] and joint torque tau_R [N m].
+    swingup : ca.Function
+        ``swingup(X, p, v_max) -> (v, u, v_unsaturated)``: the swing-up law (44) with (45).
+    """
+
+    gains: ca.Function
+    energy: ca.Function
+    E_up: ca.Function
+    energy_rate: ca.Function
+    swingup: ca.Function
 
 
 @lru_cache(maxsize=None)
-def functions() -> dict[str, ca.Function]:
-    """Named ``ca.Function`` objects ``f(alpha, p)`` of the compact derivation.
+def functions() -> DesignFunctions:
+    """Named ``ca.Function`` objects of the compact derivation.
 
-    Plus ``"gains"(alpha, p) -> (k_R, k_V, k_S, H_O)`` for grid evaluation.
+    Returns
+    -------
+    DesignFunctions
+        The angle functions ``f(alpha, p)`` of :data:`ANGLE_FUNCTIONS`, ``gains(alpha,
+        p) -> (k_R, k_V, k_S, H_O)`` for grid evaluation, and the energy functions.
     """
     sym = symbols()
     out = {}
@@ -323,16 +415,21 @@ def functions() -> dict[str, ca.Function]:
     out["gains"] = ca.Function("gains", [sym.alpha, sym.p], g_out, ["alpha", "p"],
                                ["k_R", "k_V", "k_S", "H_O"])
     out.update(_energy_functions(sym))
-    return out
+    return DesignFunctions(**out)
 
 
 @lru_cache(maxsize=None)
-def raw_functions() -> dict[str, ca.Function]:
-    """The same functions as :func:`functions`, evaluating the raw derivation."""
+def raw_functions() -> AngleFunctions:
+    """The angle functions of :func:`functions`, evaluating the raw derivation.
+
+    Returns
+    -------
+    AngleFunctions
+    """
     sym = symbols()
     raw = raw_derivation().exprs
-    return {n: ca.Function(n, [sym.alpha, sym.p], [substitute_angle(raw[n], sym)],
-                           ["alpha", "p"], [n]) for n in ANGLE_FUNCTIONS}
+    return AngleFunctions(**{n: ca.Function(n, [sym.alpha, sym.p], [substitute_angle(raw[n], sym)],
+                                            ["alpha", "p"], [n]) for n in ANGLE_FUNCTIONS})
 
 
 # ------------------------------------------------------------ energy, swing-up
@@ -369,6 +466,6 @@ def _energy_functions(sym: Symbols) -> dict[str, ca.Function]:
     }
 
 
-__all__ = ["ANGLE_FUNCTIONS", "H_O_COLUMNS", "H_O_ENTRIES", "OBSERVER_STATES", "RawDerivation",
+__all__ = ["ANGLE_FUNCTIONS", "AngleFunctions", "DesignFunctions", "H_O_COLUMNS", "H_O_ENTRIES", "OBSERVER_STATES", "RawDerivation",
            "compact_derivation", "formula", "functions", "model_formulas", "raw_derivation",
            "raw_functions", "structural_blocks"]

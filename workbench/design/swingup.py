@@ -1,6 +1,6 @@
 """Swing-up for a finite rail: the derived energy law, a rail-keeping term and a kick.
 
-The derived energy law of :mod:`workbench.design.derive` (``functions()["swingup"]``),
+The derived energy law of :mod:`workbench.design.derive` (``functions().swingup``),
 
     v_E = -k_E (E_tilde / E_up) (dE_dot/dv) / m,   dE_dot/dv = m a cos(alpha) alpha_dot,
 
@@ -81,9 +81,9 @@ def swingup_rail() -> ca.Function:
     v_max, w_x, z_x, A_k, T_k, delta = (q[i] for i in range(len(SWINGUP_SETTINGS)))
     f = functions()
     # the derived (corrected) energy law, unsaturated (saturation acts on the sum), aimed
-    # at E_up (1 + delta): with delta = 0 it is exactly functions()["swingup"]'s law
-    _E, E_tilde = f["energy"](s.X, s.p)
-    dEdot_dv = f["energy_rate"](s.X, 0, 0, s.p)[1]
+    # at E_up (1 + delta): with delta = 0 it is exactly functions().swingup's law
+    _E, E_tilde = f.energy(s.X, s.p)
+    dEdot_dv = f.energy_rate(s.X, 0, 0, s.p)[1]
     E_up = s.m * s.g * s.a
     v_E = -s.k_E * (E_tilde / E_up - delta) * dEdot_dv / s.m
     v_rail = -w_x ** 2 * s.x - 2 * z_x * w_x * s.x_dot

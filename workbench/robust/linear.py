@@ -144,9 +144,9 @@ def controller_ss(alpha: float, params, compensation: str = "observer") -> ct.St
     a = _check_angle(alpha)
     f = functions()
     p = params.vector()
-    A_O = np.asarray(f["A_O"](a, p).full())
-    b_O = np.asarray(f["b_O"](a, p).full()).ravel()
-    H_O = np.asarray(f["H_O"](a, p).full())
+    A_O = np.asarray(f.A_O(a, p).full())
+    b_O = np.asarray(f.b_O(a, p).full()).ravel()
+    H_O = np.asarray(f.H_O(a, p).full())
     K_u, z_row = _law_rows(a, p, params.design["sample_time"],
                            params.design["derivative_filter"], compensation == "observer")
     # observer (driven by its own u) and filter state z, both linear in [xhat; z]
@@ -187,7 +187,7 @@ def loop_transfer(alpha: float, params, loop: str = "observer") -> ct.StateSpace
     """
     A, b = plant_matrices(alpha, params)
     if loop == "state_feedback":
-        k_R = np.asarray(functions()["gains"](_check_angle(alpha), params.vector())[0].full()).ravel()
+        k_R = np.asarray(functions().gains(_check_angle(alpha), params.vector())[0].full()).ravel()
         return ct.ss(A, b[:, None], k_R[None, :], 0)
     C = frozen_matrices(alpha, params)[2]
     P = ct.ss(A, b[:, None], C, np.zeros((2, 1)))
@@ -246,7 +246,7 @@ def closed_loop_stable(alpha: float, params, loop: str, T2: float = 0.0) -> bool
         A, b, Cm = frozen_matrices(alpha, params)
     n = A.shape[0]
     if loop == "state_feedback":
-        k_R = np.asarray(functions()["gains"](_check_angle(alpha), params.vector())[0].full()).ravel()
+        k_R = np.asarray(functions().gains(_check_angle(alpha), params.vector())[0].full()).ravel()
         K = np.zeros(n)
         K[:4] = k_R
         Acl = A - np.outer(b, K)

@@ -1,6 +1,6 @@
 """The digital controller: gain-scheduled tracking law, compensation selector, filter.
 
-Tracking law (Sect. 3 and 4.2), all gains from ``workbench.design.functions()["gains"]``
+Tracking law (Sect. 3 and 4.2), all gains from ``workbench.design.functions().gains``
 scheduled on the measured angle::
 
     u = -k_R(alpha)^T xhat + u_FF + u_DC
@@ -49,7 +49,7 @@ def tracking_law() -> ca.Function:
     tau, dtau : disturbance acceleration [rad/s^2] and its derivative [rad/s^3]
     p : (7,) parameter vector
     """
-    g = functions()["gains"]
+    g = functions().gains
     xh = ca.SX.sym("xhat", 4)
     al = ca.SX.sym("alpha_s")
     yd = ca.SX.sym("yd", 4)

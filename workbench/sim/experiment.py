@@ -218,7 +218,7 @@ def _swingup_info(prm: Parameters, res: SimResult) -> None:
     info["max_abs_x_swingup"] = float(np.abs(res.states[pre, 2]).max())
     info["max_abs_u_swingup"] = float(np.abs(res.inputs[pre]).max())
     # energy budget of the swing-up: input through each part of the command
-    f = functions()["energy_rate"]
+    f = functions().energy_rate
     npre = int(pre.sum())
     if npre > 1:
         Ts = prm.design["sample_time"]
@@ -229,7 +229,7 @@ def _swingup_info(prm: Parameters, res: SimResult) -> None:
         parts = {k: float(np.sum(dEdv * res.record[k][pre]) * Ts)
                  for k in ("v_E", "v_rail", "v_kick")}
         info["energy_input_J"] = parts
-        info["E_up_J"] = float(functions()["E_up"](prm.vector()))
+        info["E_up_J"] = float(functions().E_up(prm.vector()))
 
 
 # --------------------------------------------------------------- tracking

@@ -201,8 +201,8 @@ def _step_function(effect_names, gp_form, n_sub, delay_capacity) -> ca.Function:
     tau = select(Q["mode"], [0, xh[4], tau_gp, tau_true])
     dtau, z_next = derivative_filter(tau, S["z_filter"], Q["Ts"], Q["Tf"])
     # 4. hand-over test (energy from the estimates) and the two laws
-    E, E_tilde = f["energy"](xh_w[0:4], p)
-    E_up = f["E_up"](p)
+    E, E_tilde = f.energy(xh_w[0:4], p)
+    E_up = f.E_up(p)
     E_rel = E_tilde / E_up
     go = ca.logic_and(ca.fabs(al_w) < Q["band"], ca.fabs(E_rel) < Q["E_tol"])
     switch = ca.logic_and(phase < 0.5, go)

@@ -17,7 +17,7 @@ random states.
 
 Validity for all angles (the swing-up). The design domain |alpha| < pi/2 belongs to the
 *controller* gains (which divide by cos(alpha)); the observer's matrices contain only
-si(alpha) and cos(alpha), which are finite everywhere, and ``functions()["H_O"]`` is
+si(alpha) and cos(alpha), which are finite everywhere, and ``functions().H_O`` is
 finite for every alpha (checked on a grid over [-2 pi, 2 pi] in tests/test_sim.py). In
 the error coordinates e = x_O - xhat the A_O(2,1) term and the h21 gain combine to
 g si(alpha)/a - (3 s_O^2 + g si(alpha)/a) = -3 s_O^2 exactly, so the error dynamics are
@@ -49,10 +49,10 @@ def observer_ode() -> ca.Function:
     u = ca.SX.sym("u")
     al = ca.SX.sym("alpha_m")
     xm = ca.SX.sym("x_m")
-    p = ca.SX.sym("p", f["A_O"].size1_in(1))
-    A_O = f["A_O"](al, p)
-    b_O = f["b_O"](al, p)
-    H_O = f["H_O"](al, p)
+    p = ca.SX.sym("p", f.A_O.size1_in(1))
+    A_O = f.A_O(al, p)
+    b_O = f.b_O(al, p)
+    H_O = f.H_O(al, p)
     innov = ca.vertcat(al - xh[0], xm - xh[2])   # column 0: angle error (derived layout)
     rhs = ca.mtimes(A_O, xh) + b_O * u + ca.mtimes(H_O, innov)
     return ca.Function("observer_ode", [xh, u, al, xm, p], [rhs],
@@ -75,7 +75,7 @@ def observer_step() -> ca.Function:
     p = ca.SX.sym("p", ode.size1_in(4))
     # A_O, b_O, H_O are evaluated once: the schedule is frozen over the sample
     f = functions()
-    A_O, b_O, H_O = f["A_O"](al, p), f["b_O"](al, p), f["H_O"](al, p)
+    A_O, b_O, H_O = f.A_O(al, p), f.b_O(al, p), f.H_O(al, p)
     drive = b_O * u + ca.mtimes(H_O, ca.vertcat(al, xm))
     # xhat' = M xhat + drive with M = A_O - H_O C (C picks alpha_hat and x_hat)
     C = ca.DM(observer_measurement_matrix())

@@ -73,8 +73,8 @@ def discretise(params, alpha_m: np.ndarray, Ts: float, q: dict[str, float]):
     f = functions()
     N = len(alpha_m)
     p = np.tile(np.asarray(params.vector(), float)[:, None], (1, N))
-    A = np.asarray(f["A_O"].map(N)(alpha_m[None, :], p)).reshape(5, N, 5).transpose(1, 0, 2)
-    b = np.asarray(f["b_O"].map(N)(alpha_m[None, :], p)).reshape(5, N).T
+    A = np.asarray(f.A_O.map(N)(alpha_m[None, :], p)).reshape(5, N, 5).transpose(1, 0, 2)
+    b = np.asarray(f.b_O.map(N)(alpha_m[None, :], p)).reshape(5, N).T
     Qc = np.diag([0.0, q["q_rate_alpha"], 0.0, q["q_rate_x"], q["q_tau"]])
     # augmented [[A, b], [0, 0]] Ts gives A_d and B_d; Van Loan [[-A, Qc], [0, A^T]] Ts
     # gives Q_d = A_d (upper-right block)
