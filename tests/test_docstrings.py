@@ -5,6 +5,10 @@ Every public module-level function with a Parameters section must match its sign
 Functions without one are required to have it in the modules of STRICT (grown as modules
 are brought up to standard). The tolerance lists hold what is not fixed yet; a test fails
 when an entry of them is fixed, so they can only shrink.
+
+Annotations: every public module-level function (``lru_cache`` and ``contextmanager``
+ones included) of the packages and modules in ANNOTATED annotates each parameter and its
+return; the list can only grow.
 """
 
 from __future__ import annotations
@@ -26,6 +30,14 @@ STRICT = ("workbench.files", "workbench.plotting", "workbench.report.notebooks",
           "workbench.robust.montecarlo", "workbench.robust.plots", "workbench.robust.robustness",
           "workbench.status", "workbench.certify.certificate", "workbench.certify.engine",
           "workbench.certify.results", "workbench.certify.text", "workbench.certify.check")
+
+# packages and modules whose public functions annotate every parameter and the return
+# (workbench.ident is not in it yet: a calibration study runs on that code)
+ANNOTATED = ("workbench", "workbench.certify", "workbench.cli", "workbench.clitools",
+             "workbench.design", "workbench.errors", "workbench.files", "workbench.gp",
+             "workbench.model", "workbench.parallel", "workbench.plotting", "workbench.report",
+             "workbench.robust", "workbench.sim", "workbench.status", "workbench.validate",
+             "workbench.verify")
 
 # Parameters sections that do not match their signature yet (files other sessions edit)
 MISMATCH_TOLERATED = {
@@ -81,6 +93,37 @@ def public_functions():
                 yield f"{m}.{name}", m, fn
 
 
+def annotated(m: str) -> bool:
+    """Whether module ``m`` is under an entry of ANNOTATED (``workbench`` itself: its
+    ``__init__`` only)."""
+    return any(m == a or (a != "workbench" and m.startswith(a + ".")) for a in ANNOTATED)
+
+
+def all_public_functions():
+    """Like :func:`public_functions`, with decorated functions (``lru_cache``, ...) unwrapped."""
+    for m in sorted(x.name for x in pkgutil.walk_packages(workbench.__path__, "workbench.")):
+        mod = importlib.import_module(m)
+        for name, obj in sorted(vars(mod).items()):
+            fn = inspect.unwrap(obj) if callable(obj) else obj
+            if not name.startswith("_") and inspect.isfunction(fn) and fn.__module__ == m:
+                yield f"{m}.{name}", m, fn
+
+
+def missing_annotations(fn) -> list[str]:
+    """Parameters of ``fn`` without an annotation, plus ``"return"`` when it has none.
+
+    >>> def f(a: int, b, *args, c: float = 1.0, **kw) -> None: ...
+    >>> missing_annotations(f)
+    ['b', 'args', 'kw']
+    >>> def g(a: int): ...
+    >>> missing_annotations(g)
+    ['return']
+    """
+    sig = inspect.signature(fn)
+    out = [p.name for p in sig.parameters.values() if p.annotation is inspect.Parameter.empty]
+    return out + (["return"] if sig.return_annotation is inspect.Signature.empty else [])
+
+
 def problems() -> dict[str, str]:
     out = {}
     for qual, m, fn in public_functions():
@@ -111,10 +154,24 @@ def test_the_check_is_not_vacuous():
     assert sum(documented(fn.__doc__) is not None for _, _, fn in public_functions()) > 50
 
 
-def test_the_section_parser_example_runs():
+@pytest.mark.parametrize("helper", [documented, missing_annotations])
+def test_the_helpers_examples_run(helper):
     runner = doctest.DocTestRunner(optionflags=doctest.NORMALIZE_WHITESPACE)
-    for t in doctest.DocTestFinder().find(documented, "documented",
-                                          globs={"documented": documented}):
+    for t in doctest.DocTestFinder().find(helper, helper.__name__,
+                                          globs={helper.__name__: helper}):
         runner.run(t)
     res = runner.summarize(verbose=False)
     assert res.attempted > 0 and res.failed == 0
+
+
+def test_public_functions_are_annotated():
+    bad = {q: missing_annotations(fn) for q, m, fn in all_public_functions() if annotated(m)}
+    assert {q: v for q, v in bad.items() if v} == {}
+
+
+def test_the_annotation_check_is_not_vacuous():
+    checked = [q for q, m, _ in all_public_functions() if annotated(m)]
+    assert len(checked) > 250
+    assert "workbench.design.derive.functions" in checked      # an lru_cache function
+    assert "workbench.model.effects.registered" in checked     # a contextmanager
+    assert not annotated("workbench.ident.compare") and not annotated("workbench.identity")

@@ -20,19 +20,20 @@ The output-file rule of every command (README, "Output files"):
 
 from __future__ import annotations
 
+import argparse
 import contextlib
 import os
 import shutil
 import tempfile
 from pathlib import Path
-from typing import Iterator
+from typing import Iterable, Iterator
 
 from workbench.files import format_table, to_jsonable, write_json
 from workbench.model.params import Parameters
 from workbench.errors import OptionError, OutputExistsError
 
 
-def add_params_arg(p) -> None:
+def add_params_arg(p: argparse.ArgumentParser) -> None:
     p.add_argument("--params", metavar="FILE", default=None,
                    help="TOML parameter file (default: the built-in set)")
 
@@ -41,12 +42,12 @@ def add_params_arg(p) -> None:
 MEASUREMENT_SUFFIXES = (".csv", ".mat")
 
 
-def add_force_arg(p) -> None:
+def add_force_arg(p: argparse.ArgumentParser) -> None:
     p.add_argument("--force", action="store_true",
                    help="replace output files that exist (inputs are never replaced)")
 
 
-def input_paths(args) -> list[Path]:
+def input_paths(args: argparse.Namespace) -> list[Path]:
     """The files a command reads (``--params``, ``--truth``, ``data``/``--data``, a checked
     ``file``)."""
     out = []
@@ -67,7 +68,8 @@ def _same(a: Path, b: Path) -> bool:
     return a.resolve() == b.resolve()
 
 
-def check_output_file(path, args, what: str = "output") -> Path:
+def check_output_file(path: str | os.PathLike, args: argparse.Namespace,
+                      what: str = "output") -> Path:
     """Apply the output-file rule to ``path`` before anything is computed.
 
     Raises
@@ -100,7 +102,7 @@ def check_output_file(path, args, what: str = "output") -> Path:
     return p
 
 
-def check_output_dir(path, what: str = "--out") -> Path:
+def check_output_dir(path: str | os.PathLike, what: str = "--out") -> Path:
     """An output folder: must not be a file (nor lie in one)."""
     p = Path(path)
     for q in (p, *p.parents):
@@ -123,7 +125,8 @@ def _probe_writable(folder: Path, target: Path, what: str) -> None:
                           f"({exc.strerror or exc})") from None
 
 
-def check_outputs_free(out, names, args) -> None:
+def check_outputs_free(out: str | os.PathLike, names: Iterable[str],
+                       args: argparse.Namespace) -> None:
     """Refuse early when fixed-name results ``names`` already exist in ``out``."""
     for name in names:
         check_output_file(Path(out) / name, args, "output")
@@ -145,7 +148,8 @@ class Staging:
 
 
 @contextlib.contextmanager
-def staged(out, args, what: str = "--out") -> Iterator[Staging]:
+def staged(out: str | os.PathLike, args: argparse.Namespace,
+           what: str = "--out") -> Iterator[Staging]:
     """Write into a staging folder; on success move every file into ``out`` by the rule.
 
     Nothing is moved when one target is an input or exists without ``--force`` (the
@@ -181,7 +185,7 @@ def staged(out, args, what: str = "--out") -> Iterator[Staging]:
         shutil.rmtree(tmp, ignore_errors=True)
 
 
-def load(args) -> Parameters:
+def load(args: argparse.Namespace) -> Parameters:
     return Parameters.load(args.params) if getattr(args, "params", None) else Parameters.default()
 
 

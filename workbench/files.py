@@ -23,6 +23,10 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:      # annotations only
+    from matplotlib.figure import Figure
 
 
 def atomic_write_text(path: str | os.PathLike, text: str) -> None:
@@ -147,8 +151,8 @@ def format_table(rows: list[dict[str, Any]], columns: list[str],
     return "\n".join(lines)
 
 
-def save_figure(fig, path: str | os.PathLike, dpi: int = 130, bbox_inches: str | None = "tight",
-                close: bool = True) -> Path:
+def save_figure(fig: Figure, path: str | os.PathLike, dpi: int = 130,
+                bbox_inches: str | None = "tight", close: bool = True) -> Path:
     """Write a matplotlib figure atomically; the format follows the suffix (PNG default).
 
     The saving step the plot functions leave to their callers (CLI, report, scripts).

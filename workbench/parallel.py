@@ -70,7 +70,7 @@ class TaskReport:
         return not self.errors
 
 
-def check_workers(workers) -> int | None:
+def check_workers(workers: int | None) -> int | None:
     """None (in-process) or an integer >= 1.
 
     Parameters

@@ -13,9 +13,13 @@ from typing import Any
 import numpy as np
 
 from workbench.errors import InputTypeError, OptionError
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:      # annotations only
+    from matplotlib.figure import Figure
 
 
-def axes_for(ax: Any, nrows: int = 1, ncols: int = 1, **subplots_kw: Any):
+def axes_for(ax: Any, nrows: int = 1, ncols: int = 1, **subplots_kw: Any) -> tuple[Figure, Any]:
     """The figure and axes a plot function draws in.
 
     Parameters

@@ -53,6 +53,7 @@ from workbench.errors import DomainError, InputTypeError, OptionError
 from workbench.model.params import Parameters
 from workbench.status import CertificateStatus
 from workbench.validate import check_params, is_integer, is_real
+from numpy.typing import ArrayLike
 
 
 # ----------------------------------------------------------------- input checks
@@ -178,9 +179,9 @@ def _build(engine: Engine, system: str, at: Attempt, limit: dict, params) -> Cer
         workbench_version=__version__)
 
 
-def certify(system: str, params=None, alpha_max: float | None = None, maximize: bool = False,
-            gamma: float | None = None, *, method: str = "auto", cells: int | None = None,
-            kappa: float = DEFAULT_KAPPA, prove_limit: bool = True,
+def certify(system: str, params: Parameters | None = None, alpha_max: float | None = None,
+            maximize: bool = False, gamma: float | None = None, *, method: str = "auto",
+            cells: int | None = None, kappa: float = DEFAULT_KAPPA, prove_limit: bool = True,
             alpha_tol: float = ALPHA_TOL, gamma_tol: float = GAMMA_TOL) -> Certificate:
     """Find and check a common quadratic Lyapunov function for a range of alpha.
 
@@ -254,8 +255,9 @@ def certify(system: str, params=None, alpha_max: float | None = None, maximize: 
     return _build(engine, system, at, limit, prm)
 
 
-def paper_claim_check(params=None, alpha_max: float = 1.0, system: str = "controller",
-                      points: int = 801, lmi: Certificate | None = None) -> PaperClaim:
+def paper_claim_check(params: Parameters | None = None, alpha_max: float = 1.0,
+                      system: str = "controller", points: int = 801,
+                      lmi: Certificate | None = None) -> PaperClaim:
     """Check the paper's claims: (18) A_R + A_R^T < 0 (P = I) and a P_O for (30)-(31).
 
     Parameters
@@ -303,8 +305,8 @@ def paper_claim_check(params=None, alpha_max: float = 1.0, system: str = "contro
                                                       lmi.ok, lmi.statement))
 
 
-def range_map(system: str, parameter: str, values, params=None,
-              gamma_fraction: float = 0.5, **kwargs) -> RangeMap:
+def range_map(system: str, parameter: str, values: ArrayLike, params: Parameters | None = None,
+              gamma_fraction: float = 0.5, **kwargs: Any) -> RangeMap:
     """Certified alpha_max, and the decay rate on a fraction of it, against s_R or s_O.
 
     The SDP of each shape is built once and re-solved for every value.

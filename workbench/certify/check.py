@@ -40,6 +40,7 @@ from workbench.certify.text import METHOD_TEXT, SYMMETRY_TEXT, certified_stateme
 from workbench.errors import WorkbenchError
 from workbench.model.params import Parameters
 from workbench.status import CertificateStatus, LimitedBy
+from numpy.typing import ArrayLike
 
 #: Value of the ``"format"`` key of a certificate file.
 CERTIFICATE_FORMAT = "workbench-stability-certificate/1"
@@ -97,8 +98,9 @@ def _lmax_sym(M: np.ndarray) -> np.ndarray:
     return np.linalg.eigvalsh((M + np.swapaxes(M, -1, -2)) / 2.0)[..., -1]
 
 
-def verify_lyapunov(family: AffineFamily, P, alpha_max: float, gamma: float, method: str,
-                    edges, scaling=None, tol_rel: float = TOL_REL) -> LyapunovCheck:
+def verify_lyapunov(family: AffineFamily, P: ArrayLike, alpha_max: float, gamma: float, method: str,
+                    edges: ArrayLike, scaling: ArrayLike | None = None,
+                    tol_rel: float = TOL_REL) -> LyapunovCheck:
     """Check V = x^T P x against A(alpha) on |alpha| <= alpha_max without an SDP solver.
 
     Parameters
@@ -239,7 +241,8 @@ class NonexistenceCheck:
     reasons: list[str] = field(default_factory=list)
 
 
-def verify_nonexistence(family: AffineFamily, alpha, Z, gamma: float, scaling=None,
+def verify_nonexistence(family: AffineFamily, alpha: ArrayLike, Z: ArrayLike, gamma: float,
+                        scaling: ArrayLike | None = None,
                         tol_rel: float = TOL_REL) -> NonexistenceCheck:
     """Check a dual certificate that no common quadratic Lyapunov function exists.
 
@@ -472,7 +475,8 @@ def _check_dual(fam: AffineFamily, proof: Any, name: str, a_top: float, gamma_mi
     return res.ok
 
 
-def check_certificate(source, params=None) -> CheckResult:
+def check_certificate(source: str | os.PathLike | Mapping[str, Any],
+                      params: Parameters | None = None) -> CheckResult:
     """Check a certificate file (or its parsed dict) independently, without an SDP solver.
 
     Every field is either re-derived and compared (listed in ``verified``) or excluded

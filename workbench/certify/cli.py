@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import argparse
 from datetime import datetime, timezone
 from pathlib import Path
 
@@ -13,7 +14,7 @@ from workbench.files import save_figure
 DEFAULT_OUT = Path("reports") / "certificates"
 
 
-def register(sub) -> None:
+def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "certify",
         help="common quadratic Lyapunov certificates for the controller (18) and observer (30)",
@@ -72,7 +73,7 @@ def _unique(out: Path, stem: str, suffix: str) -> Path:
     return p
 
 
-def run_certify(args) -> int:
+def run_certify(args: argparse.Namespace) -> int:
     from workbench.certify.certificate import certify, paper_claim_check
     from workbench.certify.family import DEFAULT_KAPPA
     from workbench.certify.plots import plot_certificate
@@ -129,7 +130,7 @@ def run_certify(args) -> int:
     return code
 
 
-def run_check(args) -> int:
+def run_check(args: argparse.Namespace) -> int:
     from workbench.certify.check import check_certificate
 
     rig = load(args) if args.params else None

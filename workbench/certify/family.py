@@ -72,6 +72,8 @@ from workbench.errors import InputTypeError, OptionError, WorkbenchError
 from workbench.model.expr import sympy_names, sympy_to_sx
 from workbench.model.params import PARAM_NAMES, Parameters
 from workbench.model.symbolic import si_expr, symbols
+from collections.abc import Sequence
+from numpy.typing import ArrayLike
 
 #: Systems that can be certified: name -> (derived matrix, state names).
 SYSTEMS: dict[str, tuple[str, tuple[str, ...]]] = {
@@ -90,7 +92,7 @@ METHODS = ("auto", "polytope", "grid-chord")
 
 
 # ----------------------------------------------------------------- monomials
-def theta_values(monomials, alpha) -> np.ndarray:
+def theta_values(monomials: Sequence[tuple[int, int]], alpha: ArrayLike) -> np.ndarray:
     """theta_k(alpha) = si(alpha)^i cos(alpha)^j for each monomial (i, j).
 
     Parameters
@@ -173,7 +175,7 @@ def _second_derivative_fn(monomials: tuple[tuple[int, int], ...]) -> ca.Function
     return ca.Function("theta_dd", [al], [ca.vertcat(*d2)], ["alpha"], ["theta_dd"])
 
 
-def theta_second_derivative(monomials, alpha) -> np.ndarray:
+def theta_second_derivative(monomials: Sequence[tuple[int, int]], alpha: ArrayLike) -> np.ndarray:
     """theta_k''(alpha), shape (N, K), by CasADi's exact differentiation of si^i cos^j."""
     a = np.atleast_1d(np.asarray(alpha, dtype=float))
     mons = tuple((int(i), int(j)) for i, j in monomials)
@@ -183,7 +185,8 @@ def theta_second_derivative(monomials, alpha) -> np.ndarray:
     return out.reshape(len(mons), a.size).T
 
 
-def chord_error_bounds(monomials, edges) -> tuple[np.ndarray, np.ndarray]:
+def chord_error_bounds(monomials: Sequence[tuple[int, int]],
+                       edges: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
     """Proven bounds on the chord error of each theta_k on each cell.
 
     Parameters
@@ -219,7 +222,8 @@ def box_corners(K: int) -> np.ndarray:
     return np.array(list(itertools.product((False, True), repeat=K)), dtype=bool).reshape(2 ** K, K)
 
 
-def theta_box(monomials, edges) -> tuple[np.ndarray, np.ndarray]:
+def theta_box(monomials: Sequence[tuple[int, int]],
+              edges: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
     """Rigorous enclosure of theta_k on each cell, shape (C, K) each (lo, hi).
 
     Monotone monomials take their end values; others get interval arithmetic on
@@ -302,7 +306,8 @@ class AffineFamily:
         return float(np.max(np.abs(self.affine(a) - d)) / (1.0 + np.max(np.abs(d))))
 
 
-def make_family(A0, A=(), monomials=(), name: str = "custom") -> AffineFamily:
+def make_family(A0: ArrayLike, A: ArrayLike = (), monomials: Sequence[tuple[int, int]] = (),
+                name: str = "custom") -> AffineFamily:
     """An :class:`AffineFamily` from explicit matrices (tests, small examples).
 
     Parameters
@@ -372,7 +377,7 @@ def _decomposition(matrix_name: str) -> tuple[tuple[tuple[int, int], ...], ca.Fu
 _CHECK_ALPHA = np.linspace(-1.5, 1.5, 61)
 
 
-def system_family(system: str, params=None) -> AffineFamily:
+def system_family(system: str, params: Parameters | None = None) -> AffineFamily:
     """The affine family of the controller's A_R or the observer's A_Ocl.
 
     Parameters

@@ -123,7 +123,8 @@ def _run(problem: cp.Problem, P, t) -> LMISolution:
     return LMISolution((Pv + Pv.T) / 2.0, float(t.value), status)
 
 
-def solve_lmi_naive(V, W, R, g, kappa: float) -> LMISolution:
+def solve_lmi_naive(V: np.ndarray, W: np.ndarray, R: np.ndarray, g: float,
+                    kappa: float) -> LMISolution:
     """The same problem as :class:`LyapunovLMI`, rebuilt from constants (benchmark baseline)."""
     V, W, R = np.asarray(V), np.asarray(W), np.asarray(R)
     n = V.shape[1]
@@ -193,7 +194,8 @@ def nonexistence_problem(n: int, m: int) -> NonexistenceLMI:
     return NonexistenceLMI(n, m)
 
 
-def normalised_data(disc: Discretisation, d: np.ndarray, gamma: float):
+def normalised_data(disc: Discretisation, d: np.ndarray,
+                    gamma: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
     """(V, W, R, g) of the SDP in scaled coordinates, normalised to max ||V_j|| = 1."""
     return _normalise(disc, d, gamma)
 

@@ -16,9 +16,16 @@ import numpy as np
 from workbench.errors import OptionError
 from workbench.plotting import axes_for
 from workbench.status import LimitedBy
+from typing import TYPE_CHECKING
+from collections.abc import Sequence
+
+if TYPE_CHECKING:      # annotations only
+    from matplotlib.axes import Axes
+    from matplotlib.figure import Figure
+    from workbench.certify.results import Certificate, RangeMap
 
 
-def plot_certificate(cert):
+def plot_certificate(cert: Certificate) -> Figure:
     """One A4 page of a certificate.
 
     Statement, range, gamma, margin, method, checks, the matrix P, and the largest
@@ -111,7 +118,7 @@ def plot_certificate(cert):
     return fig
 
 
-def plot_lyapunov(cert, ax=None):
+def plot_lyapunov(cert: Certificate, ax: Axes | None = None) -> Figure:
     """Largest eigenvalue of A(alpha)^T P + P A(alpha) + 2 gamma P against alpha.
 
     Symmetric log scale, so the small negative values inside the certified range (shaded)
@@ -157,7 +164,8 @@ def _value_ticks(ax, x) -> None:
     ax.xaxis.set_minor_formatter(NullFormatter())
 
 
-def plot_range_map(maps, ax=None):
+def plot_range_map(maps: Sequence[RangeMap],
+                   ax: np.ndarray | Sequence[Axes] | None = None) -> Figure:
     """Certified alpha_max (and decay rate) against s_R / s_O.
 
     Parameters

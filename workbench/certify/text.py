@@ -18,6 +18,7 @@ import numpy as np
 
 from workbench.certify.family import DEFAULT_KAPPA
 from workbench.status import CertificateStatus, LimitedBy
+from numpy.typing import ArrayLike
 
 #: How each method covers the continuum of alpha (the ``method.description`` of a file).
 METHOD_TEXT = {
@@ -44,7 +45,7 @@ def _range(alpha_max: float) -> str:
 
 
 def certified_statement(system: str, matrix: str, alpha_max: float, gamma: float, margin: float,
-                        P, limit: Mapping[str, Any]) -> str:
+                        P: ArrayLike, limit: Mapping[str, Any]) -> str:
     """The claim of a certified range in words, built only from the certificate's values.
 
     Used by :func:`workbench.certify.certify` to write the statement and by

@@ -2,12 +2,13 @@
 
 from __future__ import annotations
 
+import argparse
 import numpy as np
 
 from workbench.clitools import add_force_arg, add_params_arg, check_output_file, load, write_json
 
 
-def register(sub) -> None:
+def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("gains", help="print k_R, k_V, k_S and H_O at one angle")
     p.add_argument("--alpha", type=float, required=True, help="pendulum angle [rad], |alpha| < pi/2")
     add_params_arg(p)
@@ -17,7 +18,7 @@ def register(sub) -> None:
     p.set_defaults(func=run)
 
 
-def run(args) -> int:
+def run(args: argparse.Namespace) -> int:
     from workbench.design import formula, gains
 
     if args.json:

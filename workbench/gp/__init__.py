@@ -22,9 +22,14 @@ from workbench.gp.export import (
 )
 from workbench.model.symbolic import OBSERVER_STATES
 from workbench.validate import is_real
+from typing import TYPE_CHECKING
+from typing import Any
+
+if TYPE_CHECKING:      # annotations only
+    from workbench.model.params import Parameters
 
 
-def observer_delay(params) -> float:
+def observer_delay(params: Parameters) -> float:
     """Low-frequency delay of the observer's disturbance estimate, 3/|s_O| [s].
 
     The pendulum block of the observer error dynamics has the characteristic polynomial
@@ -34,7 +39,7 @@ def observer_delay(params) -> float:
     return 3.0 / abs(params.design["s_O"])
 
 
-def training_data(swingup_result, delay: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+def training_data(swingup_result: Any, delay: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
     """Inputs and targets of Sect. 6 from a swing-up run: (alpha_dot_hat, tau_R_hat).
 
     Only the swing-up phase (before the hand-over) is used.
@@ -76,7 +81,7 @@ def training_data(swingup_result, delay: float = 0.0) -> tuple[np.ndarray, np.nd
     return est[:n - d, i_ad].copy(), est[d:n, i_tau].copy()
 
 
-def train_gp(swingup_result, n_train: int = 300, kernel: str = "se", seed: int = 0,
+def train_gp(swingup_result: Any, n_train: int = 300, kernel: str = "se", seed: int = 0,
              subsample: str = "time", n_restarts: int = 2, delay: float = 0.0) -> FrictionGP:
     """Fit a :class:`FrictionGP` to the observer's estimates of one swing-up run.
 

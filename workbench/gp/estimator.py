@@ -35,6 +35,12 @@ from scipy.linalg import cho_solve, solve_triangular
 from workbench.gp.export import CHEB_COEFFS, CHEB_HEADER, blend_coefficients, chebyshev_from
 from workbench.gp.basis import BasisGPModel
 from workbench.validate import check_count, is_integer, is_real
+from typing import TYPE_CHECKING
+from numpy.typing import ArrayLike
+
+if TYPE_CHECKING:      # annotations only
+    from sklearn.gaussian_process.kernels import Kernel
+    from workbench.model.params import Parameters
 
 KERNELS: tuple[str, ...] = ("se", "se+linear", "se+basis")
 SUBSAMPLING: tuple[str, ...] = ("time", "stratified")
@@ -54,7 +60,7 @@ class ExtrapolationWarning(UserWarning):
     """A GP prediction far outside the training inputs (large variance, mean -> 0)."""
 
 
-def make_kernel(name: str):
+def make_kernel(name: str) -> Kernel:
     """The scikit-learn kernel for ``name`` in :data:`KERNELS` (initial values, bounds)."""
     from sklearn.gaussian_process import kernels as K
 
@@ -474,7 +480,7 @@ def _basis_exact_functions(model):
             ca.Function("gp_var_exact", [z], [ca.fmax(var, 0)], ["z"], ["var"]))
 
 
-def true_friction(params, alpha_dot) -> np.ndarray:
+def true_friction(params: Parameters, alpha_dot: ArrayLike) -> np.ndarray:
     """The true tau_R(alpha_dot) = -tau/(m a^2) [rad/s^2] of a parameter set's effects.
 
     Evaluates :func:`workbench.model.symbolic.joint_torque` (at alpha = 0; the built-in

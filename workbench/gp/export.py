@@ -36,6 +36,12 @@ from scipy.linalg import solve_triangular
 from threadpoolctl import threadpool_limits
 
 from workbench.errors import OptionError
+from typing import TYPE_CHECKING
+from collections.abc import Callable
+
+if TYPE_CHECKING:      # annotations only
+    from sklearn.gaussian_process import GaussianProcessRegressor
+    from sklearn.gaussian_process.kernels import Kernel
 
 
 def loop_layout(n: int) -> dict[str, slice]:
@@ -150,7 +156,8 @@ def loop_compensation(form: tuple[str, int]) -> ca.Function:
     raise OptionError(f"unknown GP loop form {form!r}; expected ('cheb', K) or ('kernel', n)")
 
 
-def blend_coefficients(weight, a: float, b: float, tol: float = 5e-3) -> np.ndarray | None:
+def blend_coefficients(weight: Callable[[np.ndarray], np.ndarray], a: float, b: float,
+                       tol: float = 5e-3) -> np.ndarray | None:
     """Chebyshev coefficients (:data:`WEIGHT_COEFFS`) of a weight w(z) on [a, b], or None.
 
     ``weight`` maps z (N,) to w (N,) in [0, 1]; None when the series misses it by more
@@ -165,7 +172,7 @@ def blend_coefficients(weight, a: float, b: float, tol: float = 5e-3) -> np.ndar
     return coef if err < tol else None
 
 
-def chebyshev_vector(model, tol: float = 1e-9, K: int = CHEB_COEFFS,
+def chebyshev_vector(model: GaussianProcessRegressor, tol: float = 1e-9, K: int = CHEB_COEFFS,
                      margin: float = 8.0) -> np.ndarray | None:
     """Chebyshev loop vector of a fitted 1-D model, or None if ``tol`` is not reached.
 
@@ -205,9 +212,9 @@ def chebyshev_vector(model, tol: float = 1e-9, K: int = CHEB_COEFFS,
         return chebyshev_from(se_part, Z, ell, (c0, c1, 0.0, 1.0), tol, K, margin, empty)
 
 
-def chebyshev_from(se_part, Z: np.ndarray, ell: float, head: tuple[float, float, float, float],
-                   tol: float = 1e-9, K: int = CHEB_COEFFS, margin: float = 8.0,
-                   empty: bool = False) -> np.ndarray | None:
+def chebyshev_from(se_part: Callable[[np.ndarray], np.ndarray], Z: np.ndarray, ell: float,
+                   head: tuple[float, float, float, float], tol: float = 1e-9, K: int = CHEB_COEFFS,
+                   margin: float = 8.0, empty: bool = False) -> np.ndarray | None:
     """Chebyshev loop vector from a callable SE part (any model of the loop family).
 
     Parameters
@@ -315,12 +322,12 @@ def _k(kernel, A: ca.SX, B: np.ndarray, same: bool):
                       "products of ConstantKernel, RBF, WhiteKernel, DotProduct")
 
 
-def kernel_expr(kernel, z: ca.SX, Z: np.ndarray) -> ca.SX:
+def kernel_expr(kernel: Kernel, z: ca.SX, Z: np.ndarray) -> ca.SX:
     """k(z, Z) for a symbolic input row ``z`` (d,) against training inputs ``Z`` (n, d)."""
     return _k(kernel, z, np.asarray(Z, dtype=float), same=False)
 
 
-def exact_functions(model) -> tuple[ca.Function, ca.Function]:
+def exact_functions(model: GaussianProcessRegressor) -> tuple[ca.Function, ca.Function]:
     """Mean and variance of a fitted ``GaussianProcessRegressor`` as ``ca.Function``.
 
     Parameters
@@ -371,7 +378,7 @@ def _diag(kernel, z):
     raise OptionError(f"cannot export kernel {kernel!r} to CasADi")
 
 
-def loop_vector(model, n: int | None = None) -> np.ndarray:
+def loop_vector(model: GaussianProcessRegressor, n: int | None = None) -> np.ndarray:
     """The parametric vector of :func:`loop_mean` for a fitted 1-D model.
 
     Parameters

@@ -2,10 +2,11 @@
 
 from __future__ import annotations
 
+import argparse
 from workbench.clitools import add_force_arg, add_params_arg, check_output_file, format_table, load
 
 
-def register(sub) -> None:
+def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("params", help="print the parameter set in force (units, sources)")
     add_params_arg(p)
     p.add_argument("--write", metavar="FILE", default=None,
@@ -15,7 +16,7 @@ def register(sub) -> None:
     p.set_defaults(func=run)
 
 
-def run(args) -> int:
+def run(args: argparse.Namespace) -> int:
     if args.write:
         check_output_file(args.write, args, "--write")
     prm = load(args)

@@ -23,6 +23,8 @@ from typing import ClassVar
 import casadi as ca
 
 from workbench.errors import ParameterError
+from collections.abc import Callable, Iterator, Sequence
+from typing import Any
 
 
 @dataclass(frozen=True)
@@ -419,7 +421,9 @@ class JointTorqueFunction(Effect):
         return self._fn(alpha, alpha_dot, theta)
 
 
-def joint_torque_effect(name: str, meaning: str, params, null=None, start=None):
+def joint_torque_effect(name: str, meaning: str, params: Sequence[EffectParamSpec],
+                        null: dict[str, float] | None = None,
+                        start: dict[str, float] | None = None) -> Callable[[Callable[..., Any]], Callable[..., Any]]:
     """Decorator: register a joint-torque effect written as one small function.
 
     Parameters
@@ -476,7 +480,7 @@ def unregister_effect(name: str) -> Effect:
 
 
 @contextmanager
-def registered(*effects: Effect):
+def registered(*effects: Effect) -> Iterator[None]:
     """Context in which ``effects`` are registered; on exit they are removed again (a
     truth simulator can carry an effect the library does not have, and the library's
     candidates stay what they were).

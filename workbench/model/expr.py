@@ -190,7 +190,7 @@ def sympy_to_sx(expr: sp.Basic, symbols: dict[sp.Basic, ca.SX]) -> ca.SX:
 
 
 @lru_cache(maxsize=None)
-def sympy_names():
+def sympy_names() -> tuple[dict[str, sp.Symbol], type[sp.Function]]:
     """SymPy symbols matching the model's CasADi symbol names, for printing."""
     alpha = sp.Symbol("alpha", real=True)
     si = sp.Function("si")

@@ -37,6 +37,7 @@ from workbench.model.params import PARAM_NAMES
 from workbench.model.symbolic import (
     STATE_NAMES, disturbance_acceleration, joint_torque, rhs, symbols,
 )
+from collections.abc import Iterable
 
 
 @dataclass(frozen=True)
@@ -83,7 +84,7 @@ class Plant:
         return len(self.theta_layout)
 
 
-def plant(effect_names) -> Plant:
+def plant(effect_names: Iterable[str]) -> Plant:
     """The pendulum (5) with the given effects (cached per tuple of names).
 
     Parameters

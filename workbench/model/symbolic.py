@@ -37,6 +37,11 @@ import numpy as np
 from workbench.errors import ParameterError
 from workbench.model.effects import get_effect
 from workbench.model.params import PARAM_NAMES
+from typing import TYPE_CHECKING
+from collections.abc import Iterable
+
+if TYPE_CHECKING:      # annotations only
+    from workbench.model.params import Parameters
 
 STATE_NAMES: tuple[str, ...] = ("alpha", "alpha_dot", "x", "x_dot")
 #: States of the combined state and disturbance observer (25): the plant states and the
@@ -51,7 +56,7 @@ STATE_UNITS: tuple[str, ...] = ("rad", "rad/s", "m", "m/s")
 SI_SWITCH = 0.1
 
 
-def si_expr(alpha):
+def si_expr(alpha: ca.SX | ca.MX) -> ca.SX | ca.MX:
     """si(alpha) = sin(alpha)/alpha as a CasADi expression, exact at alpha = 0.
 
     Parameters
@@ -216,7 +221,7 @@ def _joint_torque_cached(names: tuple[str, ...]) -> ca.Function:
                        ["alpha", "alpha_dot", "theta"], ["tau"])
 
 
-def joint_torque(effect_names) -> ca.Function:
+def joint_torque(effect_names: Iterable[str]) -> ca.Function:
     """``joint_torque(alpha, alpha_dot, theta) -> tau`` [N m] of the given effects.
 
     ``theta`` holds the parameters of *all* the given effects (layout of
@@ -245,12 +250,12 @@ def _plant_rhs_cached(names: tuple[str, ...]) -> ca.Function:
                        ["X", "u", "p", "theta"], ["Xdot"])
 
 
-def plant_rhs(effect_names) -> ca.Function:
+def plant_rhs(effect_names: Iterable[str]) -> ca.Function:
     """``plant_rhs(X, u, p, theta) -> Xdot``: (5) with tau_R from the effects' torques."""
     return _plant_rhs_cached(tuple(effect_names))
 
 
-def effect_vector(params) -> "list[float]":
+def effect_vector(params: Parameters) -> "list[float]":
     """The numeric ``theta`` of a :class:`~workbench.model.params.Parameters` set."""
     return [params.effects[n][k] for n, k in effect_vector_layout(params.effects)]
 

@@ -87,7 +87,8 @@ def _one(params, key: str, spec: Any) -> dict[str, Any]:
     return {"dist": "uniform", "low": a, "high": b}
 
 
-def check_uncertainty(table: Any, params, origin: str = "mapping") -> dict[str, dict[str, Any]]:
+def check_uncertainty(table: Any, params: Any,
+                      origin: str = "mapping") -> dict[str, dict[str, Any]]:
     """Validate an ``[uncertainty]`` table against a parameter set.
 
     Returns
@@ -135,7 +136,8 @@ def _draw(rng: np.random.Generator, nominal: float, spec: dict, lo: float, hi: f
                          f"{spec['std']!r} all left the admissible range ({lo:g}, {hi:g})")
 
 
-def sample(params, uncertainty: dict[str, dict[str, Any]], rng: np.random.Generator):
+def sample(params: Any, uncertainty: dict[str, dict[str, Any]],
+           rng: np.random.Generator) -> tuple[Any, dict[str, float]]:
     """One truth parameter set drawn from the uncertainty (keys in sorted order).
 
     Returns

@@ -40,6 +40,10 @@ from workbench.robust import plot_delay_margins, robustness
 from workbench.sim.experiment import ablation_table
 from workbench.sim.results import COMPARED_MODES, AblationResult
 from workbench.status import RunStatus, StageStatus, Verdict
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:      # annotations only
+    import sympy as sp
 
 
 @dataclass
@@ -149,7 +153,7 @@ def fig(name: str, width: str = "90%", caption: str = "") -> str:
     return f'#figure(image("{name}", width: {width}){cap})\n'
 
 
-def eq(lhs: str, rhs_expr) -> str:
+def eq(lhs: str, rhs_expr: sp.Basic) -> str:
     return f"$ {lhs} = {typst_math(rhs_expr)} $\n"
 
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import argparse
 import sys
 import time
 
@@ -10,7 +11,7 @@ from workbench.status import StageStatus
 from pathlib import Path
 
 
-def register(sub) -> None:
+def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("report", help="write the design-review PDF (default reports/design-review.pdf)")
     add_params_arg(p)
     p.add_argument("--data", metavar="RUN", nargs="+", default=[],
@@ -32,7 +33,7 @@ def register(sub) -> None:
     n.set_defaults(func=run_notebooks)
 
 
-def run(args) -> int:
+def run(args: argparse.Namespace) -> int:
     from workbench.report.build import build_report
 
     check_output_file(args.out, args, "--out")
@@ -58,7 +59,7 @@ def run(args) -> int:
     return 1 if failed else 0
 
 
-def run_notebooks(args) -> int:
+def run_notebooks(args: argparse.Namespace) -> int:
     from workbench.report.notebooks import render_notebooks
 
     with staged(Path(args.out), args) as st:

@@ -7,13 +7,17 @@ from pathlib import Path
 
 from workbench.errors import OptionError
 from workbench.files import atomic_write_text
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:      # annotations only
+    from nbformat import NotebookNode
 
 # the kernel draws inline whatever backend the calling process uses (the CLI and the
 # tests use Agg): a notebook's figures must end up in its outputs
 INLINE_BACKEND = "module://matplotlib_inline.backend_inline"
 
 
-def execute_notebook(path: str | Path, timeout: int = 900):
+def execute_notebook(path: str | Path, timeout: int = 900) -> NotebookNode:
     """Execute one jupytext percent script in a fresh kernel, figures drawn inline.
 
     Parameters
@@ -44,7 +48,7 @@ def execute_notebook(path: str | Path, timeout: int = 900):
     return nb
 
 
-def count_images(nb) -> int:
+def count_images(nb: NotebookNode) -> int:
     """Number of image outputs (PNG, SVG or JPEG) in an executed notebook.
 
     Parameters

@@ -28,9 +28,13 @@ from workbench.certify.family import AffineFamily, system_family
 from workbench.errors import DomainError
 from workbench.robust.linear import frozen_matrices
 from workbench.validate import is_real
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:      # annotations only
+    from workbench.model.params import Parameters
 
 
-def lag_family(params, T2: float) -> AffineFamily:
+def lag_family(params: Parameters, T2: float) -> AffineFamily:
     """The affine family of the state-feedback loop with a second-order velocity loop.
 
     Parameters
@@ -79,7 +83,7 @@ def lag_family(params, T2: float) -> AffineFamily:
                         matrix_name="A_R with a second-order velocity loop")
 
 
-def lag_certificate(params, T2: float, tol: float = 1e-2) -> dict:
+def lag_certificate(params: Parameters, T2: float, tol: float = 1e-2) -> dict:
     """Largest range with a common quadratic Lyapunov function, with and without the lag.
 
     Parameters

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import argparse
 import csv
 import io
 import math
@@ -18,7 +19,7 @@ from workbench.robust.results import MonteCarloSummary, Rate, RobustnessSummary
 from workbench.status import RunStatus
 
 
-def register(sub) -> None:
+def register(sub: argparse._SubParsersAction) -> None:
     """Add ``robustness`` and ``montecarlo`` to the console script.
 
     Parameters
@@ -160,7 +161,7 @@ def robustness_lines(sm: RobustnessSummary) -> list[str]:
     return lines
 
 
-def run_robustness(args) -> int:
+def run_robustness(args: argparse.Namespace) -> int:
     """``workbench robustness``.
 
     Parameters
@@ -273,7 +274,7 @@ def _write_runs_table(path: Path, runs: list[dict]) -> None:
     atomic_write_text(path, buf.getvalue())
 
 
-def run_montecarlo(args) -> int:
+def run_montecarlo(args: argparse.Namespace) -> int:
     """``workbench montecarlo``.
 
     Parameters

@@ -38,6 +38,11 @@ from workbench.model import symbolic
 import casadi as ca
 from workbench.model.plant import plant
 from workbench.sim.controller import derivative_filter, tracking_law
+from typing import TYPE_CHECKING
+from collections.abc import Sequence
+
+if TYPE_CHECKING:      # annotations only
+    from workbench.model.params import Parameters
 
 #: Default frozen angles of the linearised analysis [rad].
 DEFAULT_ANGLES: tuple[float, ...] = (0.0, 0.2, 0.4, 0.6)
@@ -51,7 +56,7 @@ def _check_angle(alpha) -> float:
     return a
 
 
-def plant_matrices(alpha: float, params) -> tuple[np.ndarray, np.ndarray]:
+def plant_matrices(alpha: float, params: Parameters) -> tuple[np.ndarray, np.ndarray]:
     """A(alpha) (4, 4) and b(alpha) (4,) of the design model (6)-(10) at a frozen angle.
 
     Parameters
@@ -70,8 +75,8 @@ def plant_matrices(alpha: float, params) -> tuple[np.ndarray, np.ndarray]:
     return np.asarray(A.full()), np.asarray(b.full()).ravel()
 
 
-def frozen_matrices(alpha: float, params, effects=(), theta=()
-                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def frozen_matrices(alpha: float, params: Parameters, effects: Sequence[str] = (),
+                    theta: Sequence[float] = ()) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """A(alpha), b(alpha) and C of the plant with ``effects`` at a frozen angle.
 
     The extended linearisation of :func:`workbench.model.plant.plant`'s ``f`` at
@@ -124,7 +129,8 @@ def _frozen_function(P) -> ca.Function:
     return _FROZEN[P.effects]
 
 
-def controller_ss(alpha: float, params, compensation: str = "observer") -> ct.StateSpace:
+def controller_ss(alpha: float, params: Parameters,
+                  compensation: str = "observer") -> ct.StateSpace:
     """The digital controller as a continuous system ``y = [alpha, x] -> u`` at alpha.
 
     States: the observer's 5 and the derivative filter's 1.
@@ -173,7 +179,7 @@ def _law_rows(a: float, p, Ts: float, Tf: float, compensate: bool):
     return K_u, z_row
 
 
-def loop_transfer(alpha: float, params, loop: str = "observer") -> ct.StateSpace:
+def loop_transfer(alpha: float, params: Parameters, loop: str = "observer") -> ct.StateSpace:
     """Open-loop ``L(s)`` broken at the plant input, for ``1 + L = 0``.
 
     Parameters
@@ -224,7 +230,7 @@ def delay_margin(L: ct.StateSpace) -> dict[str, float]:
             "gain_margin": float(np.min(gmv)) if gmv.size else None}
 
 
-def closed_loop_stable(alpha: float, params, loop: str, T2: float = 0.0) -> bool:
+def closed_loop_stable(alpha: float, params: Parameters, loop: str, T2: float = 0.0) -> bool:
     """Whether the linearised closed loop is stable, optionally with a second-order
     velocity loop ``T1 T2 x''' + T1 x'' + x' = u`` (``actuator_second_order``, taken
     from the declared plant by :func:`frozen_matrices`).
@@ -256,8 +262,8 @@ def closed_loop_stable(alpha: float, params, loop: str, T2: float = 0.0) -> bool
     return bool(np.max(np.linalg.eigvals(Acl).real) < 0)
 
 
-def lag_margin(params, loop: str = "observer", angles=DEFAULT_ANGLES, upper: float = 1.0,
-               rtol: float = 1e-3) -> dict[str, float]:
+def lag_margin(params: Parameters, loop: str = "observer", angles: Sequence[float] = DEFAULT_ANGLES,
+               upper: float = 1.0, rtol: float = 1e-3) -> dict[str, float]:
     """Largest T2 [s] of a second-order velocity loop with a stable linearised loop.
 
     Bisection over T2 in (0, upper] at every angle; the result is the smallest over the
@@ -292,7 +298,7 @@ def lag_margin(params, loop: str = "observer", angles=DEFAULT_ANGLES, upper: flo
     return {"alpha": [float(a) for a in angles], "value": vals, "min": float(min(vals))}
 
 
-def linear_delay_margins(params, angles=DEFAULT_ANGLES) -> dict:
+def linear_delay_margins(params: Parameters, angles: Sequence[float] = DEFAULT_ANGLES) -> dict:
     """Delay margins of the state-feedback and the observer-based loops at each angle.
 
     Parameters

@@ -37,6 +37,10 @@ from workbench.sim.setup import swingup_setup, tracking_setup
 from workbench.status import RunStatus
 from workbench.validate import check_count, check_type
 from workbench.model.uncertainty import admissible_range
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:      # annotations only
+    from workbench.sim.loop import SimResult
 
 
 def run_seeds(seed: int, i: int) -> tuple[np.random.Generator, int, int]:
@@ -266,7 +270,7 @@ def montecarlo(params: Parameters, runs: int = 200, seed: int = 0, mode: str = "
 
 
 def rerun(params: Parameters, seed: int, run: int, mode: str = "observer",
-          swingup: bool = True):
+          swingup: bool = True) -> tuple[Parameters, SimResult, SimResult]:
     """Re-run run ``run`` of a study alone with :func:`~workbench.sim.experiment.track`
     and :func:`~workbench.sim.experiment.simulate_swingup` (for its figures).
 

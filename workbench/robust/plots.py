@@ -6,9 +6,16 @@ import numpy as np
 
 from workbench.plotting import axes_for
 from workbench.robust.results import RobustnessSummary
+from typing import TYPE_CHECKING
+from collections.abc import Sequence
+
+if TYPE_CHECKING:      # annotations only
+    from matplotlib.axes import Axes
+    from matplotlib.figure import Figure
+    from workbench.robust.montecarlo import MonteCarloResult
 
 
-def plot_delay_margins(summary: RobustnessSummary, ax=None):
+def plot_delay_margins(summary: RobustnessSummary, ax: Axes | None = None) -> Figure:
     """Delay margin of the linearised loops over the angle, and the simulated margins.
 
     Parameters
@@ -45,7 +52,7 @@ def plot_delay_margins(summary: RobustnessSummary, ax=None):
     return fig
 
 
-def plot_montecarlo(result, ax=None):
+def plot_montecarlo(result: MonteCarloResult, ax: Axes | Sequence[Axes] | None = None) -> Figure:
     """Histograms of the max tracking error and (with swing-ups) the hand-over time.
 
     Parameters

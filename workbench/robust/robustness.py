@@ -32,6 +32,11 @@ from workbench.sim.experiment import simulate_swingup, track
 from workbench.validate import check_seed, check_type
 from workbench.sim.planner import paper_trajectory
 from workbench.status import RunStatus
+from typing import TYPE_CHECKING
+from collections.abc import Sequence
+
+if TYPE_CHECKING:      # annotations only
+    from workbench.sim.planner import Trajectory
 
 
 @dataclass(frozen=True)
@@ -119,7 +124,7 @@ def _swingup_metrics(nominal, truth, seed) -> SwingupMetrics:
                           rail_half_length=r.info["rail_half_length"])
 
 
-def find_margin(nominal: Parameters, spec: MarginSpec, mode: str, traj, seed: int,
+def find_margin(nominal: Parameters, spec: MarginSpec, mode: str, traj: Trajectory, seed: int,
                 reference_error: float, error_factor: float = 2.0, rtol: float = 0.02,
                 max_iter: int = 12) -> Margin:
     """The value of one quantity the loop tolerates, by bisection in simulation.
@@ -197,9 +202,9 @@ def find_margin(nominal: Parameters, spec: MarginSpec, mode: str, traj, seed: in
                   evaluations=n)
 
 
-def robustness(nominal: Parameters | None = None, truth: Parameters | None = None,
-               seed: int = 0, modes=("none", "observer"), margins=None,
-               angles=None, error_factor: float = 2.0, rtol: float = 0.02,
+def robustness(nominal: Parameters | None = None, truth: Parameters | None = None, seed: int = 0,
+               modes: Sequence[str] = ("none", "observer"), margins: Sequence[str] | None = None,
+               angles: Sequence[float] | None = None, error_factor: float = 2.0, rtol: float = 0.02,
                progress: bool = False, certify_lag: bool = False) -> RobustnessResult:
     """Swing-up and tracking with the truth against the nominal plant, and the margins.
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import argparse
 from pathlib import Path
 
 from workbench.clitools import (
@@ -14,7 +15,7 @@ from workbench.files import atomic_write_text, save_figure, save_figures
 from workbench.status import RunStatus
 
 
-def register(sub) -> None:
+def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "reproduce",
         help="swing-up, GP learning, GP- vs observer-based compensation (Sect. 5-6)",
@@ -77,7 +78,7 @@ def _percent(value) -> str:
         else f"{value:+.1f} %"
 
 
-def run_reproduce(args) -> int:
+def run_reproduce(args: argparse.Namespace) -> int:
     from workbench.sim.experiment import reproduce
     from workbench.sim.plots import plot_all
 
@@ -186,7 +187,7 @@ def _write_failed(sm, out: Path, args) -> int:
     return 1
 
 
-def run_sweep(args) -> int:
+def run_sweep(args: argparse.Namespace) -> int:
     from workbench.sim.plots import plot_sweep
     from workbench.sim.sweep import DEFAULT_DIMS, sweep
 

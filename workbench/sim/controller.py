@@ -27,12 +27,17 @@ from functools import lru_cache
 import casadi as ca
 
 from workbench.design.derive import functions
+from typing import TYPE_CHECKING
+from collections.abc import Sequence
+
+if TYPE_CHECKING:      # annotations only
+    import numpy as np
 
 #: Compensation sources, in the order of the ``mode`` selector value.
 MODES: tuple[str, ...] = ("none", "observer", "gp", "oracle")
 
 
-def wrap_angle(alpha):
+def wrap_angle(alpha: ca.SX | np.ndarray | float) -> ca.SX | np.ndarray | float:
     """alpha wrapped into [-pi, pi) (SX or numpy): alpha - 2 pi round(alpha / (2 pi))."""
     return alpha - 2 * math.pi * ca.floor(alpha / (2 * math.pi) + 0.5)
 
@@ -66,7 +71,7 @@ def tracking_law() -> ca.Function:
                        ["u", "u_fb", "u_ff", "u_dc"])
 
 
-def select(mode, options):
+def select(mode: ca.SX, options: Sequence[ca.SX | float]) -> ca.SX:
     """The option whose index equals ``mode`` (SX); others never reach the value.
 
     ``if_else`` wraps each branch in if_else_zero, so a non-finite value in an option
@@ -78,7 +83,8 @@ def select(mode, options):
     return out
 
 
-def derivative_filter(tau, z, Ts, Tf):
+def derivative_filter(tau: ca.SX, z: ca.SX, Ts: ca.SX | float,
+                      Tf: ca.SX | float) -> tuple[ca.SX, ca.SX]:
     """Low-pass-filtered differentiation: returns (dtau, z_next) (SX)."""
     dtau = (tau - z) / Tf
     z_next = z + (1 - ca.exp(-Ts / Tf)) * (tau - z)

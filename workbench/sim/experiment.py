@@ -42,6 +42,12 @@ from workbench.sim.smoother import DEFAULT_Q, smooth_record, smooth_swingup
 from workbench.status import RunStatus
 from workbench.validate import (  # noqa: F401  (check_seed re-exported: sim.experiment)
     check_count, check_params, check_seed, check_type, is_real, is_sequence)
+from typing import TYPE_CHECKING
+from collections.abc import Iterable, Mapping, Sequence
+from numpy.typing import ArrayLike
+
+if TYPE_CHECKING:      # annotations only
+    from workbench.sim.smoother import SmootherResult
 
 _RI = {n: i for i, n in enumerate(RECORD_LAYOUT)}
 
@@ -58,7 +64,7 @@ def _mode(compensation: Any) -> str:
     return compensation
 
 
-def loop_for(effect_names, gp_form: tuple[str, int] = DEFAULT_LOOP_FORM,
+def loop_for(effect_names: Iterable[str], gp_form: tuple[str, int] = DEFAULT_LOOP_FORM,
              n_sub: int = 2) -> ClosedLoop:
     """The (cached) compiled closed loop for a truth model and GP loop form.
 
@@ -134,7 +140,7 @@ def swingup_samples(duration: Any, Ts: float) -> int:
 
 
 def simulate_swingup(params: Parameters | None = None, seed: int = 0, duration: float = 12.0,
-                     compensation: str = "observer", gp=None, n_sub: int = 2,
+                     compensation: str = "observer", gp: FrictionGP | None = None, n_sub: int = 2,
                      truth: Parameters | None = None, **settings: float) -> SimResult:
     """Energy-based swing-up from alpha(0) = -pi, alpha_dot(0) = 0, then hand-over.
 
@@ -234,9 +240,9 @@ def _swingup_info(prm: Parameters, res: SimResult) -> None:
 
 # --------------------------------------------------------------- tracking
 def track(params: Parameters | None = None, trajectory: Trajectory | None = None,
-          compensation: str = "none", gp=None, seed: int = 0, n_sub: int = 2,
-          initial_state=None, loop: ClosedLoop | None = None, truth: Parameters | None = None,
-          **settings: float) -> SimResult:
+          compensation: str = "none", gp: FrictionGP | None = None, seed: int = 0, n_sub: int = 2,
+          initial_state: ArrayLike | None = None, loop: ClosedLoop | None = None,
+          truth: Parameters | None = None, **settings: float) -> SimResult:
     """Track a desired output trajectory from the upright rest position.
 
     Parameters
@@ -618,7 +624,8 @@ def realistic_sensors(params: Parameters | None = None) -> Parameters:
     return _params(params).replace(**REALISTIC_SENSORS)
 
 
-def pipeline_data(pipeline: str, record, params: Parameters, smoothed=None):
+def pipeline_data(pipeline: str, record: Mapping[str, np.ndarray], params: Parameters,
+                  smoothed: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, dict[str, Any]]:
     """Training inputs, targets and kernel of one pipeline from a logged swing-up phase.
 
     Parameters
@@ -665,8 +672,9 @@ def pipeline_data(pipeline: str, record, params: Parameters, smoothed=None):
                       f"{list(PIPELINES) + ['true_curve']}")
 
 
-def train_pipeline(swingup_result: SimResult, params: Parameters, pipeline: str,
-                   n_train: int = 300, seed: int = 0, n_restarts: int = 2, smoothed=None):
+def train_pipeline(swingup_result: SimResult, params: Parameters, pipeline: str, n_train: int = 300,
+                   seed: int = 0, n_restarts: int = 2,
+                   smoothed: SmootherResult | None = None) -> FrictionGP:
     """Fit the GP of one training pipeline (:data:`PIPELINES` or ``"true_curve"``).
 
     Parameters
@@ -752,7 +760,7 @@ def _ablation_seed(s: int) -> dict[str, Any]:
     return out
 
 
-def ablation(params: Parameters | None = None, seeds=(0,), n_train: int = 300,
+def ablation(params: Parameters | None = None, seeds: Sequence[int] = (0,), n_train: int = 300,
              n_restarts: int = 0, trajectory: Trajectory | None = None,
              n_jobs: int = 2) -> AblationResult:
     """What each ingredient of the GP pipeline does: every row of :data:`ABLATION_ROWS`.
@@ -902,8 +910,8 @@ def ablation_table(ab: AblationResult) -> list[dict[str, str]]:
     return out
 
 
-def integration_check(params: Parameters, run: SimResult, trajectory: Trajectory, gp,
-                      seed: int, factor: int = 4) -> dict[str, Any]:
+def integration_check(params: Parameters, run: SimResult, trajectory: Trajectory,
+                      gp: FrictionGP | None, seed: int, factor: int = 4) -> dict[str, Any]:
     """Accuracy of the plant integration for a tracking run.
 
     Reruns the same run with ``factor`` times finer RK4 sub-steps (on CasADi's virtual

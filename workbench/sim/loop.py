@@ -48,6 +48,11 @@ from workbench.sim.planner import smoothstep
 from workbench.sim.rig import DELAY_CAPACITY, plant_step, quantise, rig_state_names
 from workbench.status import RunStatus
 from workbench.validate import check_count, is_real
+from typing import TYPE_CHECKING
+from collections.abc import Iterable
+
+if TYPE_CHECKING:      # annotations only
+    from workbench.model.params import Parameters
 
 class Layout(tuple):
     """The names of a vector's entries in order, with named slices.
@@ -120,7 +125,8 @@ ALPHA_CLIP = 1.5
 LOOP_DEFAULTS = {"return_time": 3.0, "blend_time": 0.1}
 
 
-def loop_state_names(effect_names, delay_capacity: int = DELAY_CAPACITY) -> tuple[str, ...]:
+def loop_state_names(effect_names: Iterable[str],
+                     delay_capacity: int = DELAY_CAPACITY) -> tuple[str, ...]:
     """Names of the loop state: :data:`STATE_LAYOUT`, then the truth plant's extra states
     (``truth.<name>``, :func:`workbench.sim.rig.rig_state_names` beyond the first 4)."""
     extra = rig_state_names(effect_names, delay_capacity)[4:]
@@ -631,7 +637,7 @@ def _check_override(key: str, value: Any) -> float:
     return v
 
 
-def settings_vector(params, mode: str, /, **overrides: float) -> np.ndarray:
+def settings_vector(params: Parameters, mode: str, /, **overrides: float) -> np.ndarray:
     """The loop settings :data:`SETTINGS_LAYOUT` from a parameter set.
 
     Parameters

@@ -19,9 +19,15 @@ import numpy as np
 from workbench.errors import DomainError
 from workbench.model.params import Parameters
 from workbench.validate import check_type
+from typing import TYPE_CHECKING
+from collections.abc import Sequence
+from typing import Any
+
+if TYPE_CHECKING:      # annotations only
+    import casadi as ca
 
 
-def smoothstep(tau):
+def smoothstep(tau: np.ndarray | ca.SX | float) -> tuple[Any, Any, Any, Any]:
     """sigma(tau) and its first three derivatives with respect to tau.
 
     Pure arithmetic, so it works on numpy arrays and on CasADi expressions alike; the
@@ -82,7 +88,7 @@ class Trajectory:
         return float(len(self.time) * self.sample_time)
 
 
-def plan(moves, duration: float, sample_time: float, y0: float = 0.0) -> Trajectory:
+def plan(moves: Sequence[Move], duration: float, sample_time: float, y0: float = 0.0) -> Trajectory:
     """Sample a sequence of non-overlapping rest-to-rest moves.
 
     Parameters

@@ -14,12 +14,23 @@ import numpy as np
 from workbench.gp import training_data, true_friction
 from workbench.model.symbolic import OBSERVER_STATES
 from workbench.plotting import axes_for
+from typing import TYPE_CHECKING
+from collections.abc import Mapping, Sequence
+
+if TYPE_CHECKING:      # annotations only
+    from matplotlib.axes import Axes
+    from matplotlib.figure import Figure
+    from workbench.gp import FrictionGP
+    from workbench.model.params import Parameters
+    from workbench.sim.experiment import ReproduceResult
+    from workbench.sim.loop import SimResult
+    from workbench.sim.sweep import SweepResult
 
 _COLORS = {"none": "0.55", "observer": "tab:blue", "gp": "tab:red", "gp_alt": "tab:purple",
            "oracle": "tab:green", "true": "k"}
 
 
-def plot_swingup(swingup, ax=None):
+def plot_swingup(swingup: SimResult, ax: np.ndarray | Sequence[Axes] | None = None) -> Figure:
     """Fig. 3: carriage position x(t) and pendulum angle alpha(t) during the swing-up.
 
     Parameters
@@ -62,7 +73,9 @@ def plot_swingup(swingup, ax=None):
     return fig
 
 
-def plot_gp(gp, swingup, params, gp_alt=None, ax=None):
+def plot_gp(gp: FrictionGP, swingup: SimResult, params: Parameters,
+            gp_alt: FrictionGP | None = None,
+            ax: np.ndarray | Sequence[Axes] | None = None) -> Figure:
     """Fig. 4: true tau_R(alpha_dot), the training data and the learned GP (mean +- 2 std).
 
     Parameters
@@ -113,7 +126,8 @@ def plot_gp(gp, swingup, params, gp_alt=None, ax=None):
     return fig
 
 
-def plot_disturbance_time(run, gp, title="", ax=None):
+def plot_disturbance_time(run: SimResult, gp: FrictionGP, title: str = "",
+                          ax: Axes | None = None) -> Figure:
     """Fig. 5: true tau_R, the observer's estimate and the GP prediction over time.
 
     Parameters
@@ -146,7 +160,8 @@ def plot_disturbance_time(run, gp, title="", ax=None):
     return fig
 
 
-def plot_tracking(runs, mode="gp", ax=None):
+def plot_tracking(runs: Mapping[str, SimResult], mode: str = "gp",
+                  ax: np.ndarray | Sequence[Axes] | None = None) -> Figure:
     """Fig. 6: desired and simulated output y(t) (the given mode) and the carriage.
 
     Parameters
@@ -181,7 +196,8 @@ def plot_tracking(runs, mode="gp", ax=None):
     return fig
 
 
-def plot_errors(runs, extra=None, ax=None):
+def plot_errors(runs: Mapping[str, SimResult], extra: Mapping[str, SimResult] | None = None,
+                ax: Axes | None = None) -> Figure:
     """Fig. 7: tracking errors y - y_d of the compensation modes.
 
     Parameters
@@ -214,7 +230,7 @@ def plot_errors(runs, extra=None, ax=None):
     return fig
 
 
-def plot_all(result) -> dict:
+def plot_all(result: ReproduceResult) -> dict[str, Figure]:
     """All figures of a :class:`~workbench.sim.experiment.ReproduceResult`, by file stem.
 
     Save them with :func:`workbench.files.save_figures` (``suffix`` ``".png"``, or
@@ -253,7 +269,7 @@ def _median(values) -> float:
     return float(np.median(v)) if v.size else float("nan")
 
 
-def plot_sweep(sweep_result, ax=None):
+def plot_sweep(sweep_result: SweepResult, ax: np.ndarray | Sequence[Axes] | None = None) -> Figure:
     """Sweep figure: max tracking error per mode and GP-vs-observer reduction per dimension.
 
     Parameters

@@ -26,6 +26,11 @@ from workbench.model import symbolic
 from workbench.model.plant import plant
 from workbench.errors import DomainError
 from workbench.validate import check_count  # noqa: F401  (re-exported: sim.rig.check_count)
+from typing import TYPE_CHECKING
+from collections.abc import Iterable
+
+if TYPE_CHECKING:      # annotations only
+    from workbench.model.params import Parameters
 
 
 #: Samples of past commands the rig keeps for a dead time (entry ``"input_signal"``):
@@ -33,7 +38,8 @@ from workbench.validate import check_count  # noqa: F401  (re-exported: sim.rig.
 DELAY_CAPACITY = 128
 
 
-def rig_state_names(effect_names, delay_capacity: int = DELAY_CAPACITY) -> tuple[str, ...]:
+def rig_state_names(effect_names: Iterable[str],
+                    delay_capacity: int = DELAY_CAPACITY) -> tuple[str, ...]:
     """Names of the rig's truth state: the plant's states, then the delay buffer.
 
     ``u_past.<j>`` is the command held ``j + 1`` samples ago (only when the plant has a
@@ -116,7 +122,7 @@ def _plant_step(effect_names: tuple[str, ...], n_sub: int, delay_capacity: int) 
                        ["X", "u", "h", "p", "theta"], ["X_next"])
 
 
-def check_delay(params, delay_capacity: int = DELAY_CAPACITY) -> float:
+def check_delay(params: Parameters, delay_capacity: int = DELAY_CAPACITY) -> float:
     """The dead time of a parameter set [s] (0 without one), checked against the buffer.
 
     Raises
@@ -137,7 +143,7 @@ def check_delay(params, delay_capacity: int = DELAY_CAPACITY) -> float:
     return d
 
 
-def plant_vector(truth) -> np.ndarray:
+def plant_vector(truth: Parameters) -> np.ndarray:
     """The rig's parameter vector of a truth parameter set: ``[p (7), theta]``.
 
     ``p`` are the truth's nominal parameters (:data:`~workbench.model.params.PARAM_NAMES`),
@@ -149,12 +155,12 @@ def plant_vector(truth) -> np.ndarray:
     return np.concatenate([truth.vector(), np.asarray(symbolic.effect_vector(truth), float)])
 
 
-def quantise(value, step):
+def quantise(value: ca.SX, step: ca.SX | float) -> ca.SX:
     """Round ``value`` to a multiple of ``step``; ``step`` = 0 leaves it unchanged (SX)."""
     return ca.if_else(step > 0, step * ca.floor(value / ca.fmax(step, 1e-300) + 0.5), value)
 
 
-def step_error(params, states: np.ndarray, inputs: np.ndarray, n_sub: int,
+def step_error(params: Parameters, states: np.ndarray, inputs: np.ndarray, n_sub: int,
                n_check: int = 200, seed: int = 0) -> dict[str, float]:
     """Local error of the RK4 ZOH step against CVODES (tolerance 1e-12) on sampled steps.
 

@@ -37,6 +37,10 @@ from workbench.errors import DataError, DomainError
 from workbench.model.symbolic import observer_measurement_matrix
 from workbench.sim.loop import SimResult
 from workbench.validate import check_type, is_real
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:      # annotations only
+    from workbench.model.params import Parameters
 
 #: Default process-noise intensities: q_tau [rad^2/s^5] of the disturbance random walk,
 #: q_rate_alpha [rad^2/s^3] and q_rate_x [m^2/s^3] of the rate equations' model error.
@@ -65,7 +69,8 @@ def _expm_batch(M: np.ndarray) -> np.ndarray:
     return out
 
 
-def discretise(params, alpha_m: np.ndarray, Ts: float, q: dict[str, float]):
+def discretise(params: Parameters, alpha_m: np.ndarray, Ts: float,
+               q: dict[str, float]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Per-sample A_d (N,5,5), B_d (N,5) and Q_d (N,5,5) of the observer's model.
 
     The schedule is frozen at ``alpha_m[k]`` over sample k (as the observer does).
@@ -93,14 +98,16 @@ def discretise(params, alpha_m: np.ndarray, Ts: float, q: dict[str, float]):
     return Ad, Bd, Qd
 
 
-def measurement_covariance(params) -> np.ndarray:
+def measurement_covariance(params: Parameters) -> np.ndarray:
     """R = diag(sigma_alpha^2 + q_alpha^2/12, sigma_x^2 + q_x^2/12), floored at R_FLOOR."""
     s = params.sim
     return np.diag([max(s["noise_std_alpha"] ** 2 + s["quant_alpha"] ** 2 / 12, R_FLOOR),
                     max(s["noise_std_x"] ** 2 + s["quant_x"] ** 2 / 12, R_FLOOR)])
 
 
-def rts_smooth(Ad, Bd, Qd, u, Y, R, m0, P0):
+def rts_smooth(Ad: np.ndarray, Bd: np.ndarray, Qd: np.ndarray, u: np.ndarray, Y: np.ndarray,
+               R: np.ndarray, m0: np.ndarray,
+               P0: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
     """Kalman filter forward, RTS backward, for x_{k+1} = Ad_k x_k + Bd_k u_k + w_k.
 
     Parameters
@@ -153,7 +160,8 @@ def rts_smooth(Ad, Bd, Qd, u, Y, R, m0, P0):
     return ms, Ps, mf, float(ll)
 
 
-def batch_solution(Ad, Bd, Qd, u, Y, R, m0, P0) -> np.ndarray:
+def batch_solution(Ad: np.ndarray, Bd: np.ndarray, Qd: np.ndarray, u: np.ndarray, Y: np.ndarray,
+                   R: np.ndarray, m0: np.ndarray, P0: np.ndarray) -> np.ndarray:
     """The smoothed means as one least-squares problem (dense; for short runs, tests).
 
     Minimises |x_0 - m0|^2_{P0^-1} + sum_k |x_{k+1} - Ad_k x_k - Bd_k u_k|^2_{Qd_k^-1}
@@ -248,7 +256,8 @@ def _check_q(q) -> dict[str, float]:
     return qq
 
 
-def smooth_record(alpha_m, x_m, u, params, q: dict[str, float] | None = None):
+def smooth_record(alpha_m: np.ndarray, x_m: np.ndarray, u: np.ndarray, params: Parameters,
+                  q: dict[str, float] | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray, float, dict[str, float]]:
     """The smoother on logged arrays: measurements alpha_m [rad], x_m [m], input u [m/s].
 
     Returns
@@ -275,7 +284,8 @@ def smooth_record(alpha_m, x_m, u, params, q: dict[str, float] | None = None):
     return ms, std, mf, ll, qq
 
 
-def smooth_swingup(swingup_result, params, q: dict[str, float] | None = None) -> SmootherResult:
+def smooth_swingup(swingup_result: SimResult, params: Parameters,
+                   q: dict[str, float] | None = None) -> SmootherResult:
     """Fixed-interval smoother over the swing-up phase of a logged run.
 
     Uses only what a rig logs: the applied input u, the measurements alpha_m, x_m (the
@@ -327,7 +337,8 @@ def smooth_swingup(swingup_result, params, q: dict[str, float] | None = None) ->
                           log_likelihood=ll, q=qq, info=info)
 
 
-def likelihood_grid(swingup_result, params, grid: dict[str, tuple] | None = None):
+def likelihood_grid(swingup_result: SimResult, params: Parameters,
+                    grid: dict[str, tuple] | None = None) -> list[dict[str, Any]]:
     """Log-likelihood of the measurements and error against the truth over a q grid.
 
     Returns

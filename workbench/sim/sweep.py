@@ -45,6 +45,7 @@ from workbench.status import RunStatus
 from workbench.validate import (
     check_count, check_seed, check_type, is_integer, is_real, is_sequence,
 )
+from collections.abc import Sequence
 
 DEFAULT_DIMS: dict[str, tuple[float, ...]] = {
     "friction_scale": (0.25, 0.5, 1.0, 2.0, 4.0),
@@ -200,7 +201,7 @@ def _check_values(dim: str, vals: Any) -> tuple[float, ...]:
 def sweep(params: Parameters | None = None, seed: int = 0, n_seeds: int = 3,
           dims: dict[str, Any] | None = None, n_train: int = 300, swingup_duration: float = 10.0,
           batch: int = 16, n_threads: int = 2, progress: bool = True,
-          pipelines=("paper",), workers: int | None = None,
+          pipelines: Sequence[str] = ("paper",), workers: int | None = None,
           scheduler: str | None = None) -> SweepResult:
     """Run the one-at-a-time sweep.
 
@@ -512,9 +513,10 @@ def _track_spec(prm: Parameters, traj, seed: int, mode: str, gvec: np.ndarray) -
     return tracking_setup(prm, traj, seed, mode, gvec).spec()
 
 
-def tracking_batch(params: Parameters, n_runs: int, gp=None, seed: int = 0,
-                   modes=("none", "observer", "gp"), vary: float = 0.2, batch: int = 16,
-                   n_threads: int = 2, gp_form: tuple | None = None) -> dict[str, Any]:
+def tracking_batch(params: Parameters, n_runs: int, gp: FrictionGP | None = None, seed: int = 0,
+                   modes: Sequence[str] = ("none", "observer", "gp"), vary: float = 0.2,
+                   batch: int = 16, n_threads: int = 2,
+                   gp_form: tuple | None = None) -> dict[str, Any]:
     """Many 12-s tracking runs with randomly varied friction (for the speed benchmark).
 
     Each run scales the friction amplitudes by a factor uniform in [1 - vary, 1 + vary]

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import argparse
 from pathlib import Path
 
 from workbench.clitools import (
@@ -16,7 +17,7 @@ MAX_POINTS = 1_000_000
 MAX_SAMPLES = 100_000
 
 
-def register(sub) -> None:
+def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("verify", help="pointwise python-control checks over |alpha| < pi/2")
     add_params_arg(p)
     p.add_argument("--points", type=int, default=2001,
@@ -38,7 +39,7 @@ def register(sub) -> None:
     a.set_defaults(func=run_audit)
 
 
-def run_verify(args) -> int:
+def run_verify(args: argparse.Namespace) -> int:
     from workbench.verify.plots import plot_verification
     from workbench.verify.pointwise import default_grid, verify
 
@@ -82,7 +83,7 @@ def run_verify(args) -> int:
     return 0 if all(c.status != Verdict.FAILS for c in res.checks) else 1
 
 
-def run_audit(args) -> int:
+def run_audit(args: argparse.Namespace) -> int:
     from workbench.verify.audit import audit
 
     if not 1 <= args.samples <= MAX_SAMPLES:

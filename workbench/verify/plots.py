@@ -11,9 +11,15 @@ import numpy as np
 
 from workbench.plotting import axes_for
 from workbench.verify.pointwise import EPS
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:      # annotations only
+    from matplotlib.axes import Axes
+    from matplotlib.figure import Figure
+    from workbench.verify.pointwise import VerifyResult
 
 
-def plot_pole_deviation(result, ax=None):
+def plot_pole_deviation(result: VerifyResult, ax: Axes | None = None) -> Figure:
     """Relative deviation of the placed poles and characteristic coefficients over alpha.
 
     Parameters
@@ -46,7 +52,7 @@ def plot_pole_deviation(result, ax=None):
     return fig
 
 
-def plot_conditioning(result, ax=None):
+def plot_conditioning(result: VerifyResult, ax: Axes | None = None) -> Figure:
     """Conditioning of the controllability matrix Q_S and of the observability matrix.
 
     Parameters
@@ -72,7 +78,7 @@ def plot_conditioning(result, ax=None):
     return fig
 
 
-def plot_verification(result) -> dict:
+def plot_verification(result: VerifyResult) -> dict[str, Figure]:
     """Both figures, by file stem (``pole_deviation``, ``controllability``).
 
     Parameters

@@ -52,61 +52,61 @@ def _kR(c: Context):
     return c.kR[:, 0], c.kR[:, 1], c.kR[:, 2], c.kR[:, 3]
 
 
-def p16_kR1(c):
+def p16_kR1(c: Context) -> np.ndarray:
     return c.T1 * (c.a ** 2 * c.s_R ** 4 + 6 * c.sn * c.g * c.a * c.s_R ** 2 + c.sn ** 2 * c.g ** 2) / (c.g * c.sn * c.cs)
 
 
-def p16_kR2(c):
+def p16_kR2(c: Context) -> np.ndarray:
     return -4 * c.a * c.T1 * c.s_R * (c.a * c.s_R ** 2 + c.g * c.sn) / (c.g * c.sn * c.cs)
 
 
-def p16_kR3(c):
+def p16_kR3(c: Context) -> np.ndarray:
     return -(c.s_R ** 4 * c.T1 * c.a) / (c.g * c.sn)
 
 
-def p16_kR4(c):
+def p16_kR4(c: Context) -> np.ndarray:
     return -(4 * c.s_R ** 3 * c.T1 * c.a + c.g * c.sn) / (c.g * c.sn)
 
 
-def p24_kV0(c):
+def p24_kV0(c: Context) -> np.ndarray:
     return _kR(c)[2]
 
 
-def p24_kV1(c):
+def p24_kV1(c: Context) -> np.ndarray:
     return _kR(c)[3] + 1
 
 
-def p24_kV2(c):
+def p24_kV2(c: Context) -> np.ndarray:
     k1, _k2, k3, _k4 = _kR(c)
     return -(c.sn * c.cs * k3 * c.a - c.g * c.sn * c.T1 + c.cs * k1) / (c.g * c.sn)
 
 
-def p24_kV3(c):
+def p24_kV3(c: Context) -> np.ndarray:
     _k1, k2, _k3, k4 = _kR(c)
     return -(c.cs * (c.sn * k4 * c.a + c.a * c.sn + k2)) / (c.g * c.sn)
 
 
-def p29_h11(c):
+def p29_h11(c: Context) -> np.ndarray:
     return 3 * c.s_O
 
 
-def p29_h21(c):
+def p29_h21(c: Context) -> np.ndarray:
     return (3 * c.a * c.s_O ** 2 + c.g * c.sn) / c.a
 
 
-def p29_h32(c):
+def p29_h32(c: Context) -> np.ndarray:
     return (2 * c.s_O * c.T1 - 1) / c.T1
 
 
-def p29_h42(c):
+def p29_h42(c: Context) -> np.ndarray:
     return (c.T1 ** 2 * c.s_O ** 2 - 2 * c.s_O * c.T1 + 1) / c.T1 ** 2
 
 
-def p29_h51(c):
+def p29_h51(c: Context) -> np.ndarray:
     return c.s_O ** 3
 
 
-def p30_AOcl(c):
+def p30_AOcl(c: Context) -> np.ndarray:
     n = c.alpha.size
     M = np.zeros((n, 5, 5))
     M[:, 0, 0] = -3 * c.s_O
@@ -122,30 +122,30 @@ def p30_AOcl(c):
     return M
 
 
-def p35_kS0(c):
+def p35_kS0(c: Context) -> np.ndarray:
     k1, _k2, k3, _k4 = _kR(c)
     return -(c.a * (c.sn * c.a * k3 + k1)) / (c.g * c.sn)
 
 
-def p36_kS1(c):
+def p36_kS1(c: Context) -> np.ndarray:
     _k1, k2, _k3, k4 = _kR(c)
     return -(c.a * (c.sn * c.a * k4 + c.a * c.sn + k2)) / (c.g * c.sn)
 
 
-def p42_E(c):
+def p42_E(c: Context) -> np.ndarray:
     return c.m * c.a ** 2 / 2 * c.alpha_dot ** 2 + c.m * c.g * c.a * np.cos(c.alpha)
 
 
-def p43_Edot(c):
+def p43_Edot(c: Context) -> np.ndarray:
     return c.m * c.g * c.a * np.cos(c.alpha) * c.alpha_dot * c.v
 
 
-def p44_v(c):
+def p44_v(c: Context) -> np.ndarray:
     E_tilde = p42_E(c) - c.m * c.g * c.a
     return -c.k_tilde * E_tilde * (c.m * c.g * c.a * np.cos(c.alpha) * c.alpha_dot) ** 2
 
 
-def p26_A21(c):
+def p26_A21(c: Context) -> np.ndarray:
     """(26): the (2,1) entry of A_O as printed, (g/a) sin(alpha)."""
     return c.g / c.a * c.sn
 
@@ -155,16 +155,16 @@ def p40_lambda_size(n_z: int, n_train: int) -> int:
     return n_train
 
 
-def p45_u(c):
+def p45_u(c: Context) -> np.ndarray:
     return c.T1 * c.v + c.x_dot
 
 
-def p12_det_condition(c):
+def p12_det_condition(c: Context) -> np.ndarray:
     """(12): the print says det Q_S != 0 exactly where cos(alpha) sin(alpha) != 0."""
     return c.cs * c.sn
 
 
-def p19_c(c):
+def p19_c(c: Context) -> np.ndarray:
     n = c.alpha.size
     out = np.zeros((n, 4))
     out[:, 0] = -c.a * c.sn
