@@ -20,10 +20,9 @@ import os
 import tempfile
 import textwrap
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:      # annotations only
     from matplotlib.figure import Figure

@@ -8,12 +8,11 @@ writes a file; saving is a separate step (:func:`workbench.files.save_figure`).
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from workbench.errors import InputTypeError, OptionError
-from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:      # annotations only
     from matplotlib.figure import Figure

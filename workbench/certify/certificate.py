@@ -36,6 +36,7 @@ from datetime import datetime, timezone
 from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from workbench import __version__
 from workbench.certify.check import verify_lyapunov
@@ -53,7 +54,6 @@ from workbench.errors import DomainError, InputTypeError, OptionError
 from workbench.model.params import Parameters
 from workbench.status import CertificateStatus
 from workbench.validate import check_params, is_integer, is_real
-from numpy.typing import ArrayLike
 
 
 # ----------------------------------------------------------------- input checks

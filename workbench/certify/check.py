@@ -31,6 +31,7 @@ from pathlib import Path
 from typing import Any, Mapping
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from workbench.certify.family import (
     SYSTEMS, TOL_REL, AffineFamily, box_corners, chord_error_bounds, scale_matrices, system_family,
@@ -40,7 +41,6 @@ from workbench.certify.text import METHOD_TEXT, SYMMETRY_TEXT, certified_stateme
 from workbench.errors import WorkbenchError
 from workbench.model.params import Parameters
 from workbench.status import CertificateStatus, LimitedBy
-from numpy.typing import ArrayLike
 
 #: Value of the ``"format"`` key of a certificate file.
 CERTIFICATE_FORMAT = "workbench-stability-certificate/1"

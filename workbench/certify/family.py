@@ -60,9 +60,11 @@ import itertools
 from dataclasses import dataclass, field
 from functools import lru_cache
 from typing import Callable
+from collections.abc import Sequence
 
 import casadi as ca
 import numpy as np
+from numpy.typing import ArrayLike
 import sympy as sp
 from scipy.linalg import matrix_balance
 
@@ -72,8 +74,6 @@ from workbench.errors import InputTypeError, OptionError, WorkbenchError
 from workbench.model.expr import sympy_names, sympy_to_sx
 from workbench.model.params import PARAM_NAMES, Parameters
 from workbench.model.symbolic import si_expr, symbols
-from collections.abc import Sequence
-from numpy.typing import ArrayLike
 
 #: Systems that can be certified: name -> (derived matrix, state names).
 SYSTEMS: dict[str, tuple[str, tuple[str, ...]]] = {

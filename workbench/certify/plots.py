@@ -10,14 +10,14 @@ from __future__ import annotations
 
 import math
 import textwrap
+from typing import TYPE_CHECKING
+from collections.abc import Sequence
 
 import numpy as np
 
 from workbench.errors import OptionError
 from workbench.plotting import axes_for
 from workbench.status import LimitedBy
-from typing import TYPE_CHECKING
-from collections.abc import Sequence
 
 if TYPE_CHECKING:      # annotations only
     from matplotlib.axes import Axes

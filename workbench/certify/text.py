@@ -15,10 +15,10 @@ import math
 from typing import Any, Mapping
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from workbench.certify.family import DEFAULT_KAPPA
 from workbench.status import CertificateStatus, LimitedBy
-from numpy.typing import ArrayLike
 
 #: How each method covers the continuum of alpha (the ``method.description`` of a file).
 METHOD_TEXT = {

@@ -10,6 +10,8 @@
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING, Any
+
 import numpy as np
 
 from workbench.errors import DataError, InputTypeError
@@ -22,8 +24,6 @@ from workbench.gp.export import (
 )
 from workbench.model.symbolic import OBSERVER_STATES
 from workbench.validate import is_real
-from typing import TYPE_CHECKING
-from typing import Any
 
 if TYPE_CHECKING:      # annotations only
     from workbench.model.params import Parameters

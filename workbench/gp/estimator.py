@@ -22,9 +22,10 @@ length scales outside the training inputs.
 from __future__ import annotations
 
 import warnings
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 from threadpoolctl import threadpool_limits
 
 from workbench.errors import DataError, DomainError, InputTypeError, OptionError, WorkbenchError
@@ -35,8 +36,6 @@ from scipy.linalg import cho_solve, solve_triangular
 from workbench.gp.export import CHEB_COEFFS, CHEB_HEADER, blend_coefficients, chebyshev_from
 from workbench.gp.basis import BasisGPModel
 from workbench.validate import check_count, is_integer, is_real
-from typing import TYPE_CHECKING
-from numpy.typing import ArrayLike
 
 if TYPE_CHECKING:      # annotations only
     from sklearn.gaussian_process.kernels import Kernel

@@ -28,6 +28,8 @@ Two forms:
 from __future__ import annotations
 
 from functools import lru_cache
+from typing import TYPE_CHECKING
+from collections.abc import Callable
 
 import casadi as ca
 import numpy as np
@@ -36,8 +38,6 @@ from scipy.linalg import solve_triangular
 from threadpoolctl import threadpool_limits
 
 from workbench.errors import OptionError
-from typing import TYPE_CHECKING
-from collections.abc import Callable
 
 if TYPE_CHECKING:      # annotations only
     from sklearn.gaussian_process import GaussianProcessRegressor

@@ -18,13 +18,12 @@ from __future__ import annotations
 
 from contextlib import contextmanager
 from dataclasses import dataclass
-from typing import ClassVar
+from typing import Any, ClassVar
+from collections.abc import Callable, Iterator, Sequence
 
 import casadi as ca
 
 from workbench.errors import ParameterError
-from collections.abc import Callable, Iterator, Sequence
-from typing import Any
 
 
 @dataclass(frozen=True)

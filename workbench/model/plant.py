@@ -28,6 +28,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from functools import lru_cache
+from collections.abc import Iterable
 
 import casadi as ca
 
@@ -37,7 +38,6 @@ from workbench.model.params import PARAM_NAMES
 from workbench.model.symbolic import (
     STATE_NAMES, disturbance_acceleration, joint_torque, rhs, symbols,
 )
-from collections.abc import Iterable
 
 
 @dataclass(frozen=True)

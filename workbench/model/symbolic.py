@@ -30,6 +30,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from functools import lru_cache
+from typing import TYPE_CHECKING
+from collections.abc import Iterable
 
 import casadi as ca
 import numpy as np
@@ -37,8 +39,6 @@ import numpy as np
 from workbench.errors import ParameterError
 from workbench.model.effects import get_effect
 from workbench.model.params import PARAM_NAMES
-from typing import TYPE_CHECKING
-from collections.abc import Iterable
 
 if TYPE_CHECKING:      # annotations only
     from workbench.model.params import Parameters

@@ -17,7 +17,7 @@ import tempfile
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable
+from typing import TYPE_CHECKING, Any, Callable
 
 import numpy as np
 
@@ -40,7 +40,6 @@ from workbench.robust import plot_delay_margins, robustness
 from workbench.sim.experiment import ablation_table
 from workbench.sim.results import COMPARED_MODES, AblationResult
 from workbench.status import RunStatus, StageStatus, Verdict
-from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:      # annotations only
     import sympy as sp

@@ -4,10 +4,10 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from workbench.errors import OptionError
 from workbench.files import atomic_write_text
-from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:      # annotations only
     from nbformat import NotebookNode

@@ -21,6 +21,8 @@ conservative than the grid-chord ranges of ``workbench certify``, and slower).
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 
 from workbench.certify.engine import Engine
@@ -28,7 +30,6 @@ from workbench.certify.family import AffineFamily, system_family
 from workbench.errors import DomainError
 from workbench.robust.linear import frozen_matrices
 from workbench.validate import is_real
-from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:      # annotations only
     from workbench.model.params import Parameters

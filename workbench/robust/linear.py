@@ -27,6 +27,8 @@ stable at every given angle.
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
+from collections.abc import Sequence
 
 import control as ct
 import numpy as np
@@ -38,8 +40,6 @@ from workbench.model import symbolic
 import casadi as ca
 from workbench.model.plant import plant
 from workbench.sim.controller import derivative_filter, tracking_law
-from typing import TYPE_CHECKING
-from collections.abc import Sequence
 
 if TYPE_CHECKING:      # annotations only
     from workbench.model.params import Parameters

@@ -19,7 +19,7 @@ import math
 import time as _time
 from dataclasses import dataclass, field
 from functools import lru_cache
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -37,7 +37,6 @@ from workbench.sim.setup import swingup_setup, tracking_setup
 from workbench.status import RunStatus
 from workbench.validate import check_count, check_type
 from workbench.model.uncertainty import admissible_range
-from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:      # annotations only
     from workbench.sim.loop import SimResult

@@ -2,12 +2,13 @@
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+from collections.abc import Sequence
+
 import numpy as np
 
 from workbench.plotting import axes_for
 from workbench.robust.results import RobustnessSummary
-from typing import TYPE_CHECKING
-from collections.abc import Sequence
 
 if TYPE_CHECKING:      # annotations only
     from matplotlib.axes import Axes

@@ -17,7 +17,8 @@ from __future__ import annotations
 
 import time as _time
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
+from collections.abc import Sequence
 
 from tqdm import tqdm
 
@@ -32,8 +33,6 @@ from workbench.sim.experiment import simulate_swingup, track
 from workbench.validate import check_seed, check_type
 from workbench.sim.planner import paper_trajectory
 from workbench.status import RunStatus
-from typing import TYPE_CHECKING
-from collections.abc import Sequence
 
 if TYPE_CHECKING:      # annotations only
     from workbench.sim.planner import Trajectory

@@ -23,12 +23,12 @@ from __future__ import annotations
 
 import math
 from functools import lru_cache
+from typing import TYPE_CHECKING
+from collections.abc import Sequence
 
 import casadi as ca
 
 from workbench.design.derive import functions
-from typing import TYPE_CHECKING
-from collections.abc import Sequence
 
 if TYPE_CHECKING:      # annotations only
     import numpy as np

@@ -16,9 +16,11 @@ import time as _time
 import warnings
 from dataclasses import dataclass, field
 from functools import lru_cache
-from typing import Any
+from typing import TYPE_CHECKING, Any
+from collections.abc import Iterable, Mapping, Sequence
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from workbench.design.derive import functions
 from workbench.errors import DataError, DomainError, InputTypeError, OptionError, SimulationError
@@ -42,9 +44,6 @@ from workbench.sim.smoother import DEFAULT_Q, smooth_record, smooth_swingup
 from workbench.status import RunStatus
 from workbench.validate import (  # noqa: F401  (check_seed re-exported: sim.experiment)
     check_count, check_params, check_seed, check_type, is_real, is_sequence)
-from typing import TYPE_CHECKING
-from collections.abc import Iterable, Mapping, Sequence
-from numpy.typing import ArrayLike
 
 if TYPE_CHECKING:      # annotations only
     from workbench.sim.smoother import SmootherResult

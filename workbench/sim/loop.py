@@ -29,7 +29,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 from functools import lru_cache
-from typing import Any
+from typing import TYPE_CHECKING, Any
+from collections.abc import Iterable
 
 import casadi as ca
 import numpy as np
@@ -48,8 +49,6 @@ from workbench.sim.planner import smoothstep
 from workbench.sim.rig import DELAY_CAPACITY, plant_step, quantise, rig_state_names
 from workbench.status import RunStatus
 from workbench.validate import check_count, is_real
-from typing import TYPE_CHECKING
-from collections.abc import Iterable
 
 if TYPE_CHECKING:      # annotations only
     from workbench.model.params import Parameters

@@ -13,15 +13,14 @@ controller does not use).
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any
+from collections.abc import Sequence
 
 import numpy as np
 
 from workbench.errors import DomainError
 from workbench.model.params import Parameters
 from workbench.validate import check_type
-from typing import TYPE_CHECKING
-from collections.abc import Sequence
-from typing import Any
 
 if TYPE_CHECKING:      # annotations only
     import casadi as ca

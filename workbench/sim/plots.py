@@ -9,13 +9,14 @@ dict of :func:`plot_all`).
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+from collections.abc import Mapping, Sequence
+
 import numpy as np
 
 from workbench.gp import training_data, true_friction
 from workbench.model.symbolic import OBSERVER_STATES
 from workbench.plotting import axes_for
-from typing import TYPE_CHECKING
-from collections.abc import Mapping, Sequence
 
 if TYPE_CHECKING:      # annotations only
     from matplotlib.axes import Axes

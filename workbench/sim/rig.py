@@ -18,6 +18,8 @@ optional quantisation to steps of quant_x, quant_alpha (0: off).
 from __future__ import annotations
 
 from functools import lru_cache
+from typing import TYPE_CHECKING
+from collections.abc import Iterable
 
 import casadi as ca
 import numpy as np
@@ -26,8 +28,6 @@ from workbench.model import symbolic
 from workbench.model.plant import plant
 from workbench.errors import DomainError
 from workbench.validate import check_count  # noqa: F401  (re-exported: sim.rig.check_count)
-from typing import TYPE_CHECKING
-from collections.abc import Iterable
 
 if TYPE_CHECKING:      # annotations only
     from workbench.model.params import Parameters

@@ -27,7 +27,7 @@ from __future__ import annotations
 import itertools
 import time as _time
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from scipy.signal import correlate, correlation_lags
@@ -37,7 +37,6 @@ from workbench.errors import DataError, DomainError
 from workbench.model.symbolic import observer_measurement_matrix
 from workbench.sim.loop import SimResult
 from workbench.validate import check_type, is_real
-from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:      # annotations only
     from workbench.model.params import Parameters

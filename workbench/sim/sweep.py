@@ -26,6 +26,7 @@ import time as _time
 from dataclasses import dataclass, field
 from functools import lru_cache
 from typing import Any
+from collections.abc import Sequence
 
 import numpy as np
 
@@ -45,7 +46,6 @@ from workbench.status import RunStatus
 from workbench.validate import (
     check_count, check_seed, check_type, is_integer, is_real, is_sequence,
 )
-from collections.abc import Sequence
 
 DEFAULT_DIMS: dict[str, tuple[float, ...]] = {
     "friction_scale": (0.25, 0.5, 1.0, 2.0, 4.0),

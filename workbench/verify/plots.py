@@ -7,11 +7,12 @@ figure; none chooses a backend or writes a file.
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 
 from workbench.plotting import axes_for
 from workbench.verify.pointwise import EPS
-from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:      # annotations only
     from matplotlib.axes import Axes
