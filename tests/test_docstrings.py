@@ -13,10 +13,14 @@ return; the list can only grow.
 
 from __future__ import annotations
 
+import ast
 import doctest
 import importlib
 import inspect
 import pkgutil
+import sys
+import typing
+from pathlib import Path
 
 import pytest
 
@@ -167,6 +171,27 @@ def test_the_helpers_examples_run(helper):
 def test_public_functions_are_annotated():
     bad = {q: missing_annotations(fn) for q, m, fn in all_public_functions() if annotated(m)}
     assert {q: v for q, v in bad.items() if v} == {}
+
+
+def annotation_namespace(m: str) -> dict:
+    """Globals of module ``m`` plus what its ``if TYPE_CHECKING:`` block imports."""
+    ns = dict(vars(sys.modules[m]))
+    for node in ast.parse(Path(sys.modules[m].__file__).read_text()).body:
+        if isinstance(node, ast.If) and ast.unparse(node.test) == "TYPE_CHECKING":
+            exec(compile(ast.Module(body=node.body, type_ignores=[]), m, "exec"), ns)
+    return ns
+
+
+def test_annotations_name_real_types():
+    bad, spaces = {}, {}
+    for q, m, fn in all_public_functions():
+        if annotated(m):
+            ns = spaces.setdefault(m, annotation_namespace(m))
+            try:
+                typing.get_type_hints(fn, globalns=ns)
+            except Exception as exc:       # an unknown name, a typo in a type expression
+                bad[q] = f"{type(exc).__name__}: {exc}"
+    assert bad == {}
 
 
 def test_the_annotation_check_is_not_vacuous():
