@@ -8,14 +8,17 @@ writes a file; saving is a separate step (:func:`workbench.files.save_figure`).
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from workbench.errors import InputTypeError, OptionError
 
+if TYPE_CHECKING:      # annotations only
+    from matplotlib.figure import Figure
 
-def axes_for(ax: Any, nrows: int = 1, ncols: int = 1, **subplots_kw: Any):
+
+def axes_for(ax: Any, nrows: int = 1, ncols: int = 1, **subplots_kw: Any) -> tuple[Figure, Any]:
     """The figure and axes a plot function draws in.
 
     Parameters

@@ -15,6 +15,7 @@ import math
 from typing import Any, Mapping
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from workbench.certify.family import DEFAULT_KAPPA
 from workbench.status import CertificateStatus, LimitedBy
@@ -44,7 +45,7 @@ def _range(alpha_max: float) -> str:
 
 
 def certified_statement(system: str, matrix: str, alpha_max: float, gamma: float, margin: float,
-                        P, limit: Mapping[str, Any]) -> str:
+                        P: ArrayLike, limit: Mapping[str, Any]) -> str:
     """The claim of a certified range in words, built only from the certificate's values.
 
     Used by :func:`workbench.certify.certify` to write the statement and by

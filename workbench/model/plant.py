@@ -28,6 +28,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from functools import lru_cache
+from collections.abc import Iterable
 
 import casadi as ca
 
@@ -83,7 +84,7 @@ class Plant:
         return len(self.theta_layout)
 
 
-def plant(effect_names) -> Plant:
+def plant(effect_names: Iterable[str]) -> Plant:
     """The pendulum (5) with the given effects (cached per tuple of names).
 
     Parameters

@@ -17,7 +17,7 @@ import tempfile
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable
+from typing import TYPE_CHECKING, Any, Callable
 
 import numpy as np
 
@@ -40,6 +40,9 @@ from workbench.robust import plot_delay_margins, robustness
 from workbench.sim.experiment import ablation_table
 from workbench.sim.results import COMPARED_MODES, AblationResult
 from workbench.status import RunStatus, StageStatus, Verdict
+
+if TYPE_CHECKING:      # annotations only
+    import sympy as sp
 
 
 @dataclass
@@ -149,7 +152,7 @@ def fig(name: str, width: str = "90%", caption: str = "") -> str:
     return f'#figure(image("{name}", width: {width}){cap})\n'
 
 
-def eq(lhs: str, rhs_expr) -> str:
+def eq(lhs: str, rhs_expr: sp.Basic) -> str:
     return f"$ {lhs} = {typst_math(rhs_expr)} $\n"
 
 

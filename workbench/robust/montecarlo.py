@@ -19,7 +19,7 @@ import math
 import time as _time
 from dataclasses import dataclass, field
 from functools import lru_cache
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -37,6 +37,9 @@ from workbench.sim.setup import swingup_setup, tracking_setup
 from workbench.status import RunStatus
 from workbench.validate import check_count, check_type
 from workbench.model.uncertainty import admissible_range
+
+if TYPE_CHECKING:      # annotations only
+    from workbench.sim.loop import SimResult
 
 
 def run_seeds(seed: int, i: int) -> tuple[np.random.Generator, int, int]:
@@ -266,7 +269,7 @@ def montecarlo(params: Parameters, runs: int = 200, seed: int = 0, mode: str = "
 
 
 def rerun(params: Parameters, seed: int, run: int, mode: str = "observer",
-          swingup: bool = True):
+          swingup: bool = True) -> tuple[Parameters, SimResult, SimResult]:
     """Re-run run ``run`` of a study alone with :func:`~workbench.sim.experiment.track`
     and :func:`~workbench.sim.experiment.simulate_swingup` (for its figures).
 

@@ -1,6 +1,6 @@
 """The digital controller: gain-scheduled tracking law, compensation selector, filter.
 
-Tracking law (Sect. 3 and 4.2), all gains from ``workbench.design.functions()["gains"]``
+Tracking law (Sect. 3 and 4.2), all gains from ``workbench.design.functions().gains``
 scheduled on the measured angle::
 
     u = -k_R(alpha)^T xhat + u_FF + u_DC
@@ -23,16 +23,21 @@ from __future__ import annotations
 
 import math
 from functools import lru_cache
+from typing import TYPE_CHECKING
+from collections.abc import Sequence
 
 import casadi as ca
 
 from workbench.design.derive import functions
 
+if TYPE_CHECKING:      # annotations only
+    import numpy as np
+
 #: Compensation sources, in the order of the ``mode`` selector value.
 MODES: tuple[str, ...] = ("none", "observer", "gp", "oracle")
 
 
-def wrap_angle(alpha):
+def wrap_angle(alpha: ca.SX | np.ndarray | float) -> ca.SX | np.ndarray | float:
     """alpha wrapped into [-pi, pi) (SX or numpy): alpha - 2 pi round(alpha / (2 pi))."""
     return alpha - 2 * math.pi * ca.floor(alpha / (2 * math.pi) + 0.5)
 
@@ -49,7 +54,7 @@ def tracking_law() -> ca.Function:
     tau, dtau : disturbance acceleration [rad/s^2] and its derivative [rad/s^3]
     p : (7,) parameter vector
     """
-    g = functions()["gains"]
+    g = functions().gains
     xh = ca.SX.sym("xhat", 4)
     al = ca.SX.sym("alpha_s")
     yd = ca.SX.sym("yd", 4)
@@ -66,7 +71,7 @@ def tracking_law() -> ca.Function:
                        ["u", "u_fb", "u_ff", "u_dc"])
 
 
-def select(mode, options):
+def select(mode: ca.SX, options: Sequence[ca.SX | float]) -> ca.SX:
     """The option whose index equals ``mode`` (SX); others never reach the value.
 
     ``if_else`` wraps each branch in if_else_zero, so a non-finite value in an option
@@ -78,7 +83,8 @@ def select(mode, options):
     return out
 
 
-def derivative_filter(tau, z, Ts, Tf):
+def derivative_filter(tau: ca.SX, z: ca.SX, Ts: ca.SX | float,
+                      Tf: ca.SX | float) -> tuple[ca.SX, ca.SX]:
     """Low-pass-filtered differentiation: returns (dtau, z_next) (SX)."""
     dtau = (tau - z) / Tf
     z_next = z + (1 - ca.exp(-Ts / Tf)) * (tau - z)

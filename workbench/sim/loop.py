@@ -29,7 +29,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 from functools import lru_cache
-from typing import Any
+from typing import TYPE_CHECKING, Any
+from collections.abc import Iterable
 
 import casadi as ca
 import numpy as np
@@ -48,6 +49,9 @@ from workbench.sim.planner import smoothstep
 from workbench.sim.rig import DELAY_CAPACITY, plant_step, quantise, rig_state_names
 from workbench.status import RunStatus
 from workbench.validate import check_count, is_real
+
+if TYPE_CHECKING:      # annotations only
+    from workbench.model.params import Parameters
 
 class Layout(tuple):
     """The names of a vector's entries in order, with named slices.
@@ -120,7 +124,8 @@ ALPHA_CLIP = 1.5
 LOOP_DEFAULTS = {"return_time": 3.0, "blend_time": 0.1}
 
 
-def loop_state_names(effect_names, delay_capacity: int = DELAY_CAPACITY) -> tuple[str, ...]:
+def loop_state_names(effect_names: Iterable[str],
+                     delay_capacity: int = DELAY_CAPACITY) -> tuple[str, ...]:
     """Names of the loop state: :data:`STATE_LAYOUT`, then the truth plant's extra states
     (``truth.<name>``, :func:`workbench.sim.rig.rig_state_names` beyond the first 4)."""
     extra = rig_state_names(effect_names, delay_capacity)[4:]
@@ -201,8 +206,8 @@ def _step_function(effect_names, gp_form, n_sub, delay_capacity) -> ca.Function:
     tau = select(Q["mode"], [0, xh[4], tau_gp, tau_true])
     dtau, z_next = derivative_filter(tau, S["z_filter"], Q["Ts"], Q["Tf"])
     # 4. hand-over test (energy from the estimates) and the two laws
-    E, E_tilde = f["energy"](xh_w[0:4], p)
-    E_up = f["E_up"](p)
+    E, E_tilde = f.energy(xh_w[0:4], p)
+    E_up = f.E_up(p)
     E_rel = E_tilde / E_up
     go = ca.logic_and(ca.fabs(al_w) < Q["band"], ca.fabs(E_rel) < Q["E_tol"])
     switch = ca.logic_and(phase < 0.5, go)
@@ -631,7 +636,7 @@ def _check_override(key: str, value: Any) -> float:
     return v
 
 
-def settings_vector(params, mode: str, /, **overrides: float) -> np.ndarray:
+def settings_vector(params: Parameters, mode: str, /, **overrides: float) -> np.ndarray:
     """The loop settings :data:`SETTINGS_LAYOUT` from a parameter set.
 
     Parameters
