@@ -5,8 +5,10 @@ The simulator integrates ``f`` with the classical Runge-Kutta scheme (``n_sub``
 sub-steps per sample), holding the input constant over each sample interval (the
 command of a digital controller). One CasADi step function carries the state and its
 sensitivities to the free quantities (initial state, nominal and effect parameters,
-input time shift); ``mapaccum`` runs it over the whole record in one call, so a
-simulation of 30,000 samples together with its Jacobian costs tens of milliseconds.
+input time shift); ``mapaccum`` runs it over chunks of :data:`CHUNK` samples, the state
+carried from chunk to chunk, so a simulation of 30,000 samples together with its
+Jacobian costs tens of milliseconds and the memory of a long run is only its results
+(a ``mapaccum`` over a whole 600,000-sample run takes 20 s and 1 GB to build).
 
 Restarts (for k-step-ahead prediction) are part of the same function: at samples
 flagged in ``resets`` the state is replaced by an estimate from the measurements.
@@ -26,6 +28,12 @@ from workbench.ident.measurements import from_arrays
 from workbench.ident.model import GreyBoxModel, pendulum_model
 from workbench.model.params import Parameters
 from workbench.model.symbolic import effect_vector
+
+
+#: Samples per call of the mapped step function: a ``mapaccum`` of 4096 steps takes
+#: 0.05 s and 1 MB to build (of 16384 steps 0.7 s and 8 MB; of a whole 600,000-sample run
+#: 20 s and 1 GB), and the calls' overhead is small against the integration.
+CHUNK = 4096
 
 
 @dataclass
@@ -92,6 +100,17 @@ class Simulator:
             self._maps[key] = self._step(free).mapaccum("simN", n)
         return self._maps[key]
 
+    def _chunks(self, free, xa0, W, p, theta):
+        """Run the step function over the columns of ``W`` in chunks of :data:`CHUNK`
+        samples, carrying the augmented state; yields (start, stop, outputs chunk)."""
+        n = W.shape[1]
+        xa = xa0
+        for i0 in range(0, n, CHUNK):
+            i1 = min(n, i0 + CHUNK)
+            acc, out = self._mapped(free, i1 - i0)(xa, W[:, i0:i1], p, theta)
+            xa = acc[:, -1]
+            yield i0, i1, out.full()
+
     # -- evaluation -----------------------------------------------------------------------
     def run(self, x0, u, p, theta, free=(), resets=None, xhat=None,
             time=None) -> SimResult:
@@ -137,19 +156,20 @@ class Simulator:
         for j, (kind, i) in enumerate(free):
             if kind == "x0" or (kind == "xr" and resets is not None):
                 xa0[m.nx + j * m.nx + i] = 1.0
-        F = self._mapped(free, n)
-        _, out = F(xa0, W, p, theta)
-        out = out.full()
-        if not np.all(np.isfinite(out)):
-            bad = int(np.flatnonzero(~np.all(np.isfinite(out), axis=0))[0])
-            raise SolverError(f"the simulation diverged (non-finite state) at sample {bad} "
-                              f"of {n}; the parameters may make the model unstable or too "
-                              f"stiff for the step {self.dt / self.n_sub:g} s")
-        states = out[:m.nx].T
-        y = out[m.nx:m.nx + m.ny].T
-        sens = None
-        if nz:
-            sens = out[m.nx + m.ny:].T.reshape(n, nz, m.ny).transpose(0, 2, 1)
+        # results written chunk by chunk into their final arrays (no full-length copy)
+        states = np.empty((n, m.nx))
+        y = np.empty((n, m.ny))
+        sens = np.empty((n, m.ny, nz)) if nz else None
+        for i0, i1, out in self._chunks(free, xa0, W, p, theta):
+            if not np.all(np.isfinite(out)):
+                bad = i0 + int(np.flatnonzero(~np.all(np.isfinite(out), axis=0))[0])
+                raise SolverError(f"the simulation diverged (non-finite state) at sample "
+                                  f"{bad} of {n}; the parameters may make the model unstable "
+                                  f"or too stiff for the step {self.dt / self.n_sub:g} s")
+            states[i0:i1] = out[:m.nx].T
+            y[i0:i1] = out[m.nx:m.nx + m.ny].T
+            if nz:
+                sens[i0:i1] = out[m.nx + m.ny:].T.reshape(i1 - i0, nz, m.ny).transpose(0, 2, 1)
         t = np.arange(n) * self.dt if time is None else np.asarray(time)
         return SimResult(time=t, states=states, outputs=y, sensitivities=sens)
 
