@@ -5,12 +5,24 @@ Targets (issue 5): compare < 2 s, ranking all candidates < 60 s, ``--auto`` < 3 
 simulation of the same model and input, calling the CasADi right-hand side point by
 point (what a straightforward implementation would do); ratios are times over it.
 
-Run: ``python benchmarks/bench_ident.py [--duration 30] [--dt 0.001]``.
+Memory (issue 9: a 10-minute log at 1 kHz in at most 2 GB): ``--memory`` runs each stage
+(building the run, compare, ranking, ``diagnose --auto``) in a fresh process, on the 30 s
+baseline run and on the long run (``--long 600``), and prints each stage's peak resident
+memory (``ru_maxrss`` of that process), the ratio long / baseline and the 2 GB target.
+The long run passes the size guard (:mod:`workbench.ident.size`) like any other.
+
+Run: ``python benchmarks/bench_ident.py [--duration 30] [--dt 0.001]``;
+``python benchmarks/bench_ident.py --memory [--long 600] [--skip-auto]``.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
+import os
+import resource
+import subprocess
+import sys
 import time
 
 import numpy as np
@@ -24,13 +36,79 @@ from workbench.ident.simulate import hidden_case
 from workbench.model.symbolic import effect_vector
 
 
+#: Peak-memory target of the long run (issue 9) [bytes].
+MEMORY_TARGET = 2 * 2 ** 30
+STAGES = ("run", "compare", "ranking", "auto")
+
+
+def _stage(stage: str, duration: float, dt: float, seed: int) -> dict:
+    """Run one stage in this (fresh) process; its peak RSS and wall time."""
+    t0 = time.perf_counter()
+    meas, model, _ = hidden_case(["joint_coulomb", "input_delay"], 0, duration=duration,
+                                 dt=dt, seed=seed)
+    info = {"samples_run": meas.n}
+    if stage == "compare":
+        compare(meas, model)
+    elif stage == "ranking":
+        rank_effects(meas, model)
+    elif stage == "auto":
+        d = diagnose(meas, model, auto=True)
+        info["added"] = [it["added"] for it in d.iterations[1:]]
+        info["samples_fitted"] = d.measurement.n
+    info["time_s"] = time.perf_counter() - t0
+    # ru_maxrss is in kB on Linux
+    info["peak_rss"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
+    return info
+
+
+def _run_stage(stage: str, duration: float, dt: float, seed: int) -> dict:
+    out = subprocess.run([sys.executable, __file__, "--stage", stage, "--duration",
+                          repr(duration), "--dt", repr(dt), "--seed", str(seed)],
+                         capture_output=True, text=True, env=dict(os.environ))
+    if out.returncode != 0:
+        return {"error": (out.stderr.strip().splitlines() or ["exit %d" % out.returncode])[-1]}
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def memory(args) -> int:
+    """Peak RSS per stage: baseline run against the long run."""
+    stages = [s for s in STAGES if not (args.skip_auto and s == "auto")]
+    print(f"peak resident memory per stage, each in a fresh process (hidden joint_coulomb + "
+          f"input_delay, seed {args.seed}, dt {args.dt:g} s); target for the long run "
+          f"{MEMORY_TARGET / 2 ** 30:g} GB")
+    print(f"\n{'stage':10s} {'baseline':>22s} {'long':>34s} {'ratio':>6s} {'target':>7s}")
+    for st in stages:
+        b = _run_stage(st, args.duration, args.dt, args.seed)
+        lg = _run_stage(st, args.long, args.dt, args.seed)
+        if "error" in b or "error" in lg:
+            print(f"{st:10s} error: {b.get('error') or lg.get('error')}", flush=True)
+            continue
+        n_fit = lg.get("samples_fitted", lg["samples_run"])
+        print(f"{st:10s} {b['peak_rss'] / 2 ** 20:8.0f} MB ({b['time_s']:6.1f} s) "
+              f"{lg['peak_rss'] / 2 ** 20:8.0f} MB ({lg['time_s']:6.1f} s, "
+              f"{n_fit:6d} samples) {lg['peak_rss'] / b['peak_rss']:6.2f} "
+              f"{'ok' if lg['peak_rss'] <= MEMORY_TARGET else 'OVER':>7s}"
+              + (f"  added {lg['added']}" if "added" in lg else ""), flush=True)
+    return 0
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--duration", type=float, default=30.0)
     ap.add_argument("--dt", type=float, default=1e-3)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--skip-auto", action="store_true")
+    ap.add_argument("--memory", action="store_true",
+                    help="peak RSS per stage, baseline (--duration) against --long")
+    ap.add_argument("--long", type=float, default=600.0,
+                    help="length of the long run for --memory [s] (default 600)")
+    ap.add_argument("--stage", choices=STAGES, default=None, help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
+    if args.stage:
+        print(json.dumps(_stage(args.stage, args.duration, args.dt, args.seed)))
+        return 0
+    if args.memory:
+        return memory(args)
     meas, model, truth = hidden_case(["joint_coulomb", "input_delay"], 0,
                                      duration=args.duration, dt=args.dt, seed=args.seed)
     print(f"run: {meas.n} samples ({args.duration:g} s at {1 / args.dt:g} Hz), hidden "

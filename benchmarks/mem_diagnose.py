@@ -2,8 +2,8 @@
 
 Writes two driven runs (u, x, alpha at 1 kHz) of different lengths, runs
 ``workbench diagnose RUN --auto`` on each in a fresh process and prints the peak resident
-memory and the marginal bytes per sample, next to the figure the loader's memory estimate
-uses (:data:`workbench.ident.measurements.BYTES_PER_SAMPLE`).
+memory and the marginal bytes per sample, next to the figure the size guard's memory estimate
+uses (:data:`workbench.ident.size.BYTES_PER_SAMPLE`).
 
 Usage::
 
@@ -36,7 +36,7 @@ def peak_rss_kb(argv: list[str]) -> tuple[int, float]:
 
 
 def main(argv=None) -> int:
-    from workbench.ident.measurements import BYTES_PER_SAMPLE
+    from workbench.ident.size import BYTES_PER_SAMPLE
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seconds", type=float, nargs=2, default=[5.0, 20.0],
@@ -57,7 +57,7 @@ def main(argv=None) -> int:
             print(f"{t.size:7d} samples: peak RSS {kb / 1024:.1f} MB, {sec:.1f} s", flush=True)
     (n0, k0, _), (n1, k1, _) = rows
     per = (k1 - k0) * 1024 / (n1 - n0)
-    print(f"marginal memory: {per:.0f} bytes per sample; the loader's estimate uses "
+    print(f"marginal memory: {per:.0f} bytes per sample; the size guard's estimate uses "
           f"{BYTES_PER_SAMPLE} bytes per sample")
     return 0
 

@@ -144,7 +144,7 @@ def test_resample_far_below_the_sample_interval_is_refused(run_csv):
 
 
 def test_memory_estimate_refuses_before_allocating(run_csv, monkeypatch):
-    monkeypatch.setenv("WORKBENCH_MEMORY_GB", "0.01")           # 10 MB: 1000 samples
+    monkeypatch.setenv("WORKBENCH_MEMORY_GB", "0.001")   # 1 MiB: 1048 rows to read
     with pytest.raises(DataError, match=r"needs about .* GB .*--time-range"):
         load_measurement(run_csv)
     t = np.arange(500) * 4e-3

@@ -51,6 +51,13 @@ def register(sub) -> None:
     p.add_argument("--parameters", action="store_true",
                    help="also test whether a nominal value (plant.a, plant.T1, the model's "
                         "friction values) is off, on the same score as the effects")
+    p.add_argument("--max-samples", metavar="N", type=int, default=None,
+                   help="size guard: a longer run is decimated (anti-alias filter, to no "
+                        "less than 200 Hz) or cut, and the output says so (default: from "
+                        "the memory budget)")
+    p.add_argument("--memory-gb", metavar="GB", type=float, default=None,
+                   help="memory budget the size guard derives its sample budget from "
+                        "(default WORKBENCH_MEMORY_GB, else min(2, half the free RAM))")
     p.add_argument("--json", metavar="FILE", default=None, help="write the JSON report")
     p.add_argument("--out", metavar="DIR", default=None,
                    help="write figures and the improved parameter file here (model.toml, or "
@@ -102,7 +109,10 @@ def run(args) -> int:
     res = diagnose(meas, params, add=args.add, auto=args.auto, refit=refit,
                    horizon=_horizon(args.horizon), max_steps=args.max_steps,
                    candidates=args.candidates, progress=not args.no_progress,
-                   parameters=args.parameters)
+                   parameters=args.parameters, max_samples=args.max_samples,
+                   memory_gb=args.memory_gb)
+    # the run as diagnosed (after the size guard, whose message is among the notes)
+    meas = res.measurement
     s = meas.summary()
     print(f"Measurement {s['source']}: {s['samples']} samples, dt {s['dt']:.6g} s, "
           f"t = {s['t_start']:.6g}..{s['t_end']:.6g} s")

@@ -22,6 +22,7 @@ from workbench.ident.ranking import (MIN_IMPROVEMENT, SCORE_THRESHOLD, Ranking, 
                                      free_name, is_parameter, rank_effects, score_against)
 from workbench.ident.refit import refit as refit_fn
 from workbench.ident.residuals import ResidualAnalysis, noise_level, residual_analysis
+from workbench.ident.size import fit_to_budget
 from workbench.model.effects import get_effect
 from workbench.model.params import Parameters
 from workbench.validate import is_integer
@@ -571,7 +572,7 @@ class _Loop:
 def diagnose(meas: Measurement, params: Parameters, add=(), auto: bool = False, refit=(),
              horizon=None, max_steps: int = 4, candidates=None,
              progress: bool = False, refit_nfev: int = 80,
-             parameters: bool = False) -> DiagnoseResult:
+             parameters: bool = False, max_samples=None, memory_gb=None) -> DiagnoseResult:
     """Run the model-versus-measurement loop.
 
     Every fit of the loop uses the training blocks of the run only; a candidate effect
@@ -614,12 +615,17 @@ def diagnose(meas: Measurement, params: Parameters, add=(), auto: bool = False, 
         in the verdict and stays free in the later steps. Off by default: the
         false-discovery rows of the README's calibration table cover the default
         candidate set; with it on the calibration measures only the wrong-value rows.
+    max_samples, memory_gb : optional
+        Size guard (:func:`workbench.ident.size.fit_to_budget`): a run longer than the
+        sample budget (default: derived from the memory budget) is decimated or cut
+        first; the measurement's notes and ``settings["size"]`` say what was done.
 
     Returns
     -------
     DiagnoseResult
     """
     t_start = time.perf_counter()
+    meas, size = fit_to_budget(meas, max_samples=max_samples, memory_gb=memory_gb)
     refit = list(refit)
     if not is_integer(max_steps) \
             or max_steps < 1:
@@ -628,7 +634,9 @@ def diagnose(meas: Measurement, params: Parameters, add=(), auto: bool = False, 
         get_effect(e)
     loop = _Loop(meas, params, refit, horizon, candidates, progress, refit_nfev, parameters)
     stop, tested = loop.run(add, auto, max_steps)
-    return loop.result(add, auto, max_steps, stop, tested, t_start)
+    res = loop.result(add, auto, max_steps, stop, tested, t_start)
+    res.settings["size"] = size.to_dict()
+    return res
 
 
 def _final_fit(meas, params, cur_params, cur_fit, added, refit, hz, weights, initial_raw):

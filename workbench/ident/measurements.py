@@ -33,6 +33,7 @@ import numpy as np
 import scipy.io as sio
 
 from workbench.errors import DataError, InputTypeError, OptionError
+from workbench.ident.size import LOAD_BYTES_PER_SAMPLE, memory_budget
 
 SIGNALS: tuple[str, ...] = ("t", "u", "x", "alpha")
 UNITS = {"t": "s", "u": "m/s", "x": "m", "alpha": "rad"}
@@ -41,40 +42,15 @@ UNIFORM_TOL = 1e-3
 #: Smallest sample interval accepted [s]: below 10 us the record is either mislabelled
 #: (time not in seconds) or far finer than the pendulum's dynamics.
 MIN_DT = 1e-5
-#: Memory the diagnose loop needs per sample [bytes]. ``python benchmarks/mem_diagnose.py``
-#: measures the marginal peak RSS of ``diagnose --auto`` on driven runs of 5000 and 20000
-#: samples: 10.4 kB per sample (185 -> 334 MB); 12 kB leaves a margin.
-BYTES_PER_SAMPLE = 12_000
 #: A measured |u| above this [m/s] is no carriage velocity (wrong unit or column).
 U_PLAUSIBLE = 100.0
 
 
-#: Default memory budget [bytes] (about 400 000 samples, 400 s at 1 kHz); the machine is
-#: shared, so half the available RAM is used when that is less.
-DEFAULT_BUDGET = 4 * 2 ** 30
-
-
-def memory_budget() -> int:
-    """Bytes the diagnose loop may use: ``WORKBENCH_MEMORY_GB``, else min(4 GiB, half the
-    available RAM)."""
-    env = os.environ.get("WORKBENCH_MEMORY_GB")
-    if env:
-        try:
-            return int(float(env) * 2 ** 30)
-        except ValueError:
-            raise OptionError(f"WORKBENCH_MEMORY_GB = {env!r}; expected a number of GB") from None
-    try:
-        with open("/proc/meminfo") as fh:
-            for line in fh:
-                if line.startswith("MemAvailable:"):
-                    return min(int(line.split()[1]) * 1024 // 2, DEFAULT_BUDGET)
-    except OSError:
-        pass
-    return DEFAULT_BUDGET
-
-
 def check_memory(n: int, source: str, span: float | None = None, what: str = "the run") -> None:
-    """Refuse a run whose estimated memory (``n * BYTES_PER_SAMPLE``) exceeds the budget.
+    """Refuse a run whose estimated memory to read and hold
+    (``n * LOAD_BYTES_PER_SAMPLE``) exceeds the budget
+    (:func:`workbench.ident.size.memory_budget`). A run that can be read but is too long
+    for the diagnose loop is decimated or cut there (:mod:`workbench.ident.size`).
 
     Raises
     ------
@@ -82,16 +58,16 @@ def check_memory(n: int, source: str, span: float | None = None, what: str = "th
         Naming the number of samples, the estimate, the budget and the options that
         shrink the run (``--time-range``, ``--resample`` with a coarser step).
     """
-    need, budget = n * BYTES_PER_SAMPLE, memory_budget()
+    need, budget = n * LOAD_BYTES_PER_SAMPLE, memory_budget()
     if need <= budget:
         return
-    keep = max(budget // BYTES_PER_SAMPLE, 10)
+    keep = max(budget // LOAD_BYTES_PER_SAMPLE, 10)
     hint = (f"; use --time-range A:B to keep at most {keep} samples"
             + (f", or --resample DT with DT >= {span / (keep - 1):.3g} s" if span else "")
             + " (WORKBENCH_MEMORY_GB raises the budget)")
-    raise DataError(f"{source}: {what} has {n} samples; diagnosing it needs about "
-                    f"{need / 2 ** 30:.3g} GB ({BYTES_PER_SAMPLE} bytes per sample), more than "
-                    f"the {budget / 2 ** 30:.3g} GB budget{hint}")
+    raise DataError(f"{source}: {what} has {n} samples; reading it needs about "
+                    f"{need / 2 ** 30:.3g} GB ({LOAD_BYTES_PER_SAMPLE} bytes per sample), "
+                    f"more than the {budget / 2 ** 30:.3g} GB budget{hint}")
 
 
 @dataclass

@@ -24,7 +24,7 @@ the criterion is a prediction error of the model, not of the state estimator.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 from scipy import signal
@@ -226,7 +226,6 @@ class FitResult:
     success: bool = True
     message: str = ""
     nfev: int = 0
-    jac: np.ndarray | None = field(default=None, repr=False)
 
     def value(self, name: str) -> float:
         return float(self.values[self.names.index(name)])
@@ -577,7 +576,6 @@ class FitProblem:
             with np.errstate(invalid="ignore", divide="ignore"):
                 corr = cov / np.outer(se, se)
         else:
-            J = None
             se = np.zeros(0)
             corr = np.zeros((0, 0))
         fits = {nm: fit_percent(self.meas.outputs[:, i], outputs[:, i])
@@ -592,8 +590,7 @@ class FitProblem:
                          fit_percent=fits, nrmse=nr, V=sc["V"], bic=sc["bic"],
                          bic_eff=sc["bic_eff"], tau=sc["tau"],
                          n_eff=sc["n_eff"], n_params=nz, n_samples=int(self.mask.sum()),
-                         effects=self.effects, success=success, message=message, nfev=nfev,
-                         jac=J)
+                         effects=self.effects, success=success, message=message, nfev=nfev)
 
     def _block_meat(self, J, rw, nz, s2w, block_s: float = 0.2):
         """Middle of the block-sandwich covariance ``B^-1 (sum_b g_b g_b^T) B^-1``:

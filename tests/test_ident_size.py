@@ -1,0 +1,120 @@
+"""The size guard of the diagnose loop (issue 9, speed and size): a run above the sample
+budget is decimated or cut, with a message saying exactly what was done."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from workbench.cli import main
+from workbench.errors import OptionError
+from workbench.ident.measurements import from_arrays
+from workbench.ident.size import (BASE_BYTES, BYTES_PER_SAMPLE, MIN_SAMPLES, fit_to_budget,
+                                  memory_budget, sample_budget)
+
+
+def _run(duration=10.0, dt=1e-3):
+    """A driven run: slow multisine input and angle well below the new Nyquist rates."""
+    t = np.arange(int(round(duration / dt))) * dt
+    u = 0.2 * np.sin(2 * np.pi * 0.7 * t) + 0.05 * np.sin(2 * np.pi * 3.1 * t)
+    x = np.cumsum(u) * dt
+    alpha = np.pi - 0.2 * np.cos(2 * np.pi * 1.3 * t) + 0.01 * np.sin(2 * np.pi * 7 * t)
+    return from_arrays(t, u, x, alpha, source="long run")
+
+
+def test_long_run_is_decimated_with_a_message():
+    meas = _run()                                  # 10 000 samples at 1 kHz
+    new, d = fit_to_budget(meas, max_samples=2500)
+    assert (d.action, d.factor, d.samples_before, d.samples_after) == ("decimated", 4, 10000,
+                                                                        2500)
+    # the rate as stated, the same span (within one new sample interval)
+    assert new.n == d.samples_after
+    np.testing.assert_allclose(1 / new.dt, d.rate_after_hz, rtol=1e-9)
+    np.testing.assert_allclose(d.rate_after_hz, 250.0)
+    assert new.time[0] == meas.time[0]
+    assert meas.time[-1] - new.time[-1] < new.dt
+    assert d.message in new.notes and meas.notes == new.notes[:-1]
+    for s in ("10000 samples at 1000 Hz", "2500 samples at 250 Hz", "decimated by 4",
+              "anti-alias", "budget of 2500"):
+        assert s in d.message
+    # content below the new Nyquist rate survives, also at the ends of the run
+    np.testing.assert_allclose(new.alpha, meas.alpha[::4], atol=1e-3)
+    np.testing.assert_allclose(new.u, meas.u[::4], atol=1e-3)
+    assert new.measured == meas.measured and new.source == meas.source
+
+
+def test_below_the_lowest_rate_the_run_is_cut():
+    meas = _run()
+    # 10 000 samples into 1000: decimating by 10 would leave 100 Hz; 5 (200 Hz) then cut
+    new, d = fit_to_budget(meas, max_samples=1000)
+    assert (d.action, d.factor, new.n) == ("decimated and cut", 5, 1000)
+    np.testing.assert_allclose(1 / new.dt, 200.0)
+    assert "cut to the first 1000 of 2000 samples" in d.message
+    assert "less than 200 Hz" in d.message
+    np.testing.assert_allclose(d.t_end - d.t_start, 999 / 200.0)
+    # a 200 Hz log is only cut (first samples kept as they are)
+    slow = _run(duration=20.0, dt=5e-3)
+    new, d = fit_to_budget(slow, max_samples=1500)
+    assert (d.action, d.factor, new.n) == ("cut", 1, 1500)
+    np.testing.assert_array_equal(new.outputs, slow.outputs[:1500])
+    assert "decimated" not in d.message and "cut to the first 1500 of 4000" in d.message
+
+
+def test_a_run_within_the_budget_is_left_alone():
+    meas = _run(duration=2.0)
+    new, d = fit_to_budget(meas, max_samples=2000)
+    assert new is meas and d.action == "none" and d.message == ""
+
+
+def test_sample_budget_follows_the_memory_budget(monkeypatch):
+    assert sample_budget(2.0) == (2 * 2 ** 30 - BASE_BYTES) // BYTES_PER_SAMPLE
+    assert sample_budget(0.01) == MIN_SAMPLES
+    monkeypatch.setenv("WORKBENCH_MEMORY_GB", "1.5")
+    assert memory_budget() == int(1.5 * 2 ** 30)
+    _, d = fit_to_budget(_run(duration=2.0), memory_gb=0.01)   # budget: MIN_SAMPLES
+    assert d.action == "decimated" and d.samples_after == 1000
+    assert "GiB of memory" in d.message
+
+
+@pytest.mark.parametrize("kw, match", [
+    ({"max_samples": 10}, r"max_samples = 10; expected an integer >= 1000"),
+    ({"max_samples": 2500.0}, r"max_samples = 2500.0; expected an integer"),
+    ({"max_samples": True}, r"max_samples = True; expected an integer"),
+    ({"max_samples": 2000, "memory_gb": 1.0}, r"give at most one of them"),
+    ({"memory_gb": -1.0}, r"memory_gb = -1.0; expected a positive number of GB"),
+    ({"memory_gb": "2"}, r"memory_gb = '2'; expected a positive number"),
+    ({"min_rate_hz": 0.0}, r"min_rate_hz = 0.0; expected a positive rate"),
+])
+def test_bad_options_are_refused(kw, match):
+    with pytest.raises(OptionError, match=match):
+        fit_to_budget(_run(duration=2.0), **kw)
+
+
+def test_bad_memory_variable_is_refused(monkeypatch):
+    monkeypatch.setenv("WORKBENCH_MEMORY_GB", "lots")
+    with pytest.raises(OptionError, match=r"WORKBENCH_MEMORY_GB = 'lots'; expected a number"):
+        sample_budget()
+    monkeypatch.setenv("WORKBENCH_MEMORY_GB", "0")
+    with pytest.raises(OptionError, match=r"WORKBENCH_MEMORY_GB = '0'; expected a positive"):
+        sample_budget()
+
+
+def test_cli_prints_and_json_records_the_guard(tmp_path, capsys):
+    meas = _run(duration=4.0)
+    f = tmp_path / "run.csv"
+    np.savetxt(f, np.column_stack([meas.time, meas.u, meas.x, meas.alpha]), delimiter=",",
+               header="t,u,x,alpha", comments="", fmt="%.10g")
+    out = tmp_path / "d.json"
+    assert main(["diagnose", str(f), "--max-samples", "2000", "--no-progress", "--candidates",
+                 "joint_coulomb", "--json", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "2000 samples, dt 0.002 s" in text
+    assert "note: size guard: the run has 4000 samples" in text
+    rep = json.loads(out.read_text())
+    assert rep["settings"]["size"]["action"] == "decimated"
+    assert rep["settings"]["size"]["samples_after"] == rep["measurement"]["samples"] == 2000
+    assert any(n.startswith("size guard:") for n in rep["measurement"]["notes"])
+    assert main(["diagnose", str(f), "--max-samples", "5", "--no-progress"]) == 2
+    assert "max_samples = 5; expected an integer >= 1000" in capsys.readouterr().err

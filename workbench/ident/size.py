@@ -1,0 +1,243 @@
+"""The size guard of the diagnose loop: a run too long for the memory budget is
+decimated or cut, and says so.
+
+The loop's peak memory grows linearly with the number of samples (simulations with
+forward sensitivities, Jacobians, residuals, the ranking's fits). :func:`sample_budget`
+turns a memory budget into the largest number of samples the whole loop may hold, from
+the measured cost per sample (:data:`BYTES_PER_SAMPLE`, :data:`BASE_BYTES`; measured by
+``python benchmarks/bench_ident.py --memory``). :func:`fit_to_budget` brings a longer run
+within it:
+
+1. **decimated** by an integer factor q with an anti-alias filter
+   (:func:`scipy.signal.decimate`, FIR, zero phase, applied alike to the input and the
+   outputs), as long as the new sample rate stays at least :data:`MIN_RATE_HZ` (well
+   above the pendulum's dynamics, a few Hz);
+2. else decimated as far as that rate allows and then **cut** to its first samples.
+
+Either way the record's notes and the returned :class:`SizeDecision` say exactly what was
+done (samples and rate before and after, the time span kept); nothing happens silently.
+The memory budget (:func:`memory_budget`) is also what the loader checks before it reads
+a file (:data:`LOAD_BYTES_PER_SAMPLE`).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import os
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.signal import decimate
+
+from workbench.errors import OptionError
+from workbench.validate import is_integer, is_real
+
+__all__ = ["BASE_BYTES", "BYTES_PER_SAMPLE", "DEFAULT_BUDGET", "LOAD_BYTES_PER_SAMPLE",
+           "MIN_RATE_HZ", "MIN_SAMPLES", "SizeDecision", "fit_to_budget", "memory_budget",
+           "sample_budget"]
+
+#: Default memory budget [bytes]: the 2 GB of issue 9 (half the available RAM when that is
+#: less, the machine being shared).
+DEFAULT_BUDGET = 2 * 2 ** 30
+#: Peak resident memory of the loop that does not grow with the run [bytes]: interpreter,
+#: NumPy, SciPy, CasADi and its compiled functions (``bench_ident.py --memory``: the 30 s
+#: run's ``diagnose --auto`` minus its per-sample part, rounded up).
+BASE_BYTES = 400 * 2 ** 20
+#: Marginal peak resident memory of ``diagnose --auto`` per sample [bytes]
+#: (``python benchmarks/bench_ident.py --memory``: the 600 s against the 30 s run), with
+#: a margin.
+BYTES_PER_SAMPLE = 2_500
+#: Memory to read a CSV file per row [bytes] (Python's parsed rows before they become
+#: arrays), which the loader checks before reading.
+LOAD_BYTES_PER_SAMPLE = 1_000
+#: Lowest sample rate a decimation may leave [Hz]: well above the pendulum's dynamics
+#: (swing frequency about 1 Hz, the actuator's and the friction's a few tens of Hz).
+MIN_RATE_HZ = 200.0
+#: Fewest samples a size guard may leave.
+MIN_SAMPLES = 1000
+
+
+def memory_budget(memory_gb=None) -> int:
+    """Bytes the diagnose loop may use.
+
+    Parameters
+    ----------
+    memory_gb : float, optional
+        Budget [GiB]; default ``WORKBENCH_MEMORY_GB``, else min(:data:`DEFAULT_BUDGET`,
+        half the available RAM).
+
+    Raises
+    ------
+    OptionError
+        ``memory_gb`` (or ``WORKBENCH_MEMORY_GB``) is not a positive number.
+    """
+    if memory_gb is None:
+        env = os.environ.get("WORKBENCH_MEMORY_GB")
+        if env:
+            try:
+                memory_gb = float(env)
+            except ValueError:
+                raise OptionError(f"WORKBENCH_MEMORY_GB = {env!r}; expected a number of "
+                                  f"GB") from None
+            if not (math.isfinite(memory_gb) and memory_gb > 0):
+                raise OptionError(f"WORKBENCH_MEMORY_GB = {env!r}; expected a positive "
+                                  f"number of GB")
+    if memory_gb is not None:
+        if not (is_real(memory_gb) and math.isfinite(memory_gb) and memory_gb > 0):
+            raise OptionError(f"memory_gb = {memory_gb!r}; expected a positive number of GB")
+        return int(float(memory_gb) * 2 ** 30)
+    try:
+        with open("/proc/meminfo") as fh:
+            for line in fh:
+                if line.startswith("MemAvailable:"):
+                    return min(int(line.split()[1]) * 1024 // 2, DEFAULT_BUDGET)
+    except OSError:
+        pass
+    return DEFAULT_BUDGET
+
+
+def sample_budget(memory_gb=None) -> int:
+    """Most samples the diagnose loop may hold within the budget:
+    ``(budget - BASE_BYTES) / BYTES_PER_SAMPLE`` (at least :data:`MIN_SAMPLES`).
+
+    Parameters
+    ----------
+    memory_gb : float, optional
+        Budget [GiB] (default :func:`memory_budget`).
+    """
+    return max(MIN_SAMPLES, (memory_budget(memory_gb) - BASE_BYTES) // BYTES_PER_SAMPLE)
+
+
+@dataclass
+class SizeDecision:
+    """What the size guard did to a run.
+
+    Attributes
+    ----------
+    action : str
+        ``"none"``, ``"decimated"``, ``"cut"`` or ``"decimated and cut"``.
+    samples_before, samples_after : int
+    rate_before_hz, rate_after_hz : float
+    factor : int
+        Decimation factor (1: not decimated).
+    t_start, t_end : float
+        Time span kept [s].
+    max_samples : int
+        The sample budget that applied.
+    message : str
+        One sentence saying what was done ("" when nothing was).
+    """
+
+    action: str
+    samples_before: int
+    samples_after: int
+    rate_before_hz: float
+    rate_after_hz: float
+    factor: int
+    t_start: float
+    t_end: float
+    max_samples: int
+    message: str = ""
+
+    def to_dict(self) -> dict:
+        """Plain types, for the JSON report."""
+        return dataclasses.asdict(self)
+
+
+def _check_options(max_samples, memory_gb, min_rate_hz) -> int:
+    if max_samples is not None and memory_gb is not None:
+        raise OptionError(f"max_samples = {max_samples!r} and memory_gb = {memory_gb!r}; "
+                          f"give at most one of them")
+    if max_samples is not None:
+        if not is_integer(max_samples) or max_samples < MIN_SAMPLES:
+            raise OptionError(f"max_samples = {max_samples!r}; expected an integer >= "
+                              f"{MIN_SAMPLES}")
+        budget = int(max_samples)
+    else:
+        budget = sample_budget(memory_gb)
+    if not (is_real(min_rate_hz) and math.isfinite(min_rate_hz) and min_rate_hz > 0):
+        raise OptionError(f"min_rate_hz = {min_rate_hz!r}; expected a positive rate [Hz]")
+    return budget
+
+
+def _decimate(v: np.ndarray, q: int) -> np.ndarray:
+    """Anti-alias filter and keep every q-th sample. The line through the first and the
+    last sample is taken out first (a zero-phase FIR filter with unit gain at DC passes a
+    line unchanged) so the filter's zero padding at the ends adds no transient."""
+    line = np.linspace(v[0], v[-1], v.size)
+    return decimate(v - line, q, ftype="fir", zero_phase=True) + line[::q]
+
+
+def fit_to_budget(meas, max_samples=None, memory_gb=None, min_rate_hz: float = MIN_RATE_HZ):
+    """The run within the sample budget: as given, decimated, or decimated and cut.
+
+    Parameters
+    ----------
+    meas : Measurement
+    max_samples : int, optional
+        Sample budget (at least :data:`MIN_SAMPLES`); default :func:`sample_budget`.
+    memory_gb : float, optional
+        Memory budget [GiB] the sample budget is derived from (instead of
+        ``max_samples``).
+    min_rate_hz : float
+        Lowest sample rate a decimation may leave [Hz].
+
+    Returns
+    -------
+    meas : Measurement
+        ``meas`` itself when it fits; else a new record (time, input and outputs
+        decimated by an integer factor q, ``time[::q]``; or its first ``max_samples``
+        samples) whose notes end with the decision's message.
+    decision : SizeDecision
+
+    Raises
+    ------
+    OptionError
+        Both ``max_samples`` and ``memory_gb`` given, ``max_samples`` not an integer
+        >= :data:`MIN_SAMPLES`, ``memory_gb`` or ``min_rate_hz`` not positive.
+    """
+    budget = _check_options(max_samples, memory_gb, min_rate_hz)
+    n, fs = meas.n, 1.0 / meas.dt
+    t0 = float(meas.time[0])
+    if n <= budget:
+        return meas, SizeDecision("none", n, n, fs, fs, 1, t0, float(meas.time[-1]), budget)
+    q_need = math.ceil(n / budget)
+    q_max = int(math.floor(fs / min_rate_hz * (1 + 1e-9)))
+    q = max(1, min(q_need, q_max))
+    # ceil(n / q) samples after decimation (time[::q])
+    t, u, y = meas.time, meas.inputs, meas.outputs
+    if q > 1:
+        t = t[::q].copy()
+        u = np.column_stack([_decimate(u[:, j], q) for j in range(u.shape[1])])
+        y = np.column_stack([_decimate(y[:, j], q) for j in range(y.shape[1])])
+    parts = []
+    if q > 1:
+        parts.append(f"decimated by {q} (anti-alias FIR filter, zero phase, "
+                     f"scipy.signal.decimate) from {n} samples at {fs:.6g} Hz to {t.size} "
+                     f"samples at {fs / q:.6g} Hz, the same span "
+                     f"{t0:.6g}..{float(t[-1]):.6g} s")
+    cut = t.size > budget
+    if cut:
+        keep = budget
+        parts.append(f"cut to the first {keep} of {t.size} samples (t = {t0:.6g}.."
+                     f"{float(t[keep - 1]):.6g} s of {t0:.6g}..{float(t[-1]):.6g} s)"
+                     + (f": decimating further would leave less than {min_rate_hz:g} Hz"
+                        if q_need > q else ""))
+        t, u, y = t[:keep].copy(), u[:keep].copy(), y[:keep].copy()
+    action = " and ".join((["decimated"] if q > 1 else []) + (["cut"] if cut else []))
+    msg = (f"size guard: the run has {n} samples, more than the budget of {budget} "
+           f"({'max_samples' if max_samples is not None else _budget_words(memory_gb)}); "
+           + "; then ".join(parts)
+           + "; use --time-range A:B to choose the part, or raise the budget "
+             "(--max-samples, --memory-gb, WORKBENCH_MEMORY_GB)")
+    new = dataclasses.replace(meas, time=t, inputs=u, outputs=y, notes=list(meas.notes) + [msg],
+                              measured=dict(meas.measured), units=dict(meas.units))
+    return new, SizeDecision(action, n, int(t.size), fs, fs / q, q, t0, float(t[-1]), budget,
+                             msg)
+
+
+def _budget_words(memory_gb) -> str:
+    b = memory_budget(memory_gb)
+    return (f"{b / 2 ** 30:.3g} GiB of memory at {BYTES_PER_SAMPLE} bytes per sample "
+            f"above {BASE_BYTES / 2 ** 20:.0f} MiB")
