@@ -186,8 +186,10 @@ class FitResult:
     p, theta, x0 : numpy.ndarray
         Full nominal vector, effect vector and initial state after the fit.
     outputs, residuals : numpy.ndarray, shape (N, ny)
-        Model outputs and measured minus model.
-    states : numpy.ndarray, shape (N, nx)
+        Model outputs and measured minus model (``outputs`` is None in the fits a
+        ranking keeps for its candidates, see :class:`~workbench.ident.ranking.Candidate`).
+    states : numpy.ndarray, shape (N, nx), or None
+        Model states (None in a ranking candidate's fit).
     sigma2 : dict of str to float
         Residual variance per fitted channel.
     fit_percent, nrmse : dict of str to float

@@ -21,7 +21,7 @@ reported as collinear instead of picking one at random.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 from tqdm import tqdm
@@ -65,6 +65,10 @@ class Candidate:
     collinear_with : list of str
     reason : str
         Why a candidate was skipped or failed.
+    fit : FitResult or None
+        The candidate's quick refit, kept without ``outputs`` and ``states`` (None):
+        on long runs a ranking holds many fits, and the residuals say everything the
+        loop uses (the outputs are the measurements minus them).
     """
 
     effect: str
@@ -342,7 +346,7 @@ def rank_effects(meas: Measurement, params: Parameters, candidates=None, refit=(
             explanation=(f"{c} is off by {100 * (v / v0 - 1):+.1f} % ({v:.4g} fitted against "
                          f"{v0:.4g} given)") if v0 else f"{c} = {v:.4g} (given 0)",
             significant=bool(sc["score"] < SCORE_THRESHOLD
-                             and sc["improvement"] >= MIN_IMPROVEMENT), fit=fr))
+                             and sc["improvement"] >= MIN_IMPROVEMENT), fit=_slim(fr)))
     it = candidates
     if progress:
         it = tqdm(candidates, desc="candidates", unit="effect", leave=False)
@@ -373,7 +377,7 @@ def rank_effects(meas: Measurement, params: Parameters, candidates=None, refit=(
                          + _consistency_note(c, values, evidence),
                          significant=bool(sc["score"] < SCORE_THRESHOLD
                                           and sc["improvement"] >= MIN_IMPROVEMENT),
-                         fit=fr)
+                         fit=_slim(fr))
         # strongly correlated estimates inside the candidate's fit
         for i in range(len(fr.names)):
             for j in range(i + 1, len(fr.names)):
@@ -427,6 +431,11 @@ def _consistency_note(effect: str, values: dict, evidence: dict) -> str:
             f"effect alone; the fit and the held-out test decide, not the jump]")
 
 
+def _slim(fit: FitResult) -> FitResult:
+    """The fit without its N-long ``outputs`` and ``states`` (see :class:`Candidate`)."""
+    return replace(fit, outputs=None, states=None)
+
+
 def _collinearity(base: FitResult, ranked: list[Candidate], weights) -> None:
     """Mark candidates whose output corrections are nearly parallel and scores close."""
     imp = [c for c in ranked if c.score < 0 and c.fit is not None]
@@ -436,7 +445,8 @@ def _collinearity(base: FitResult, ranked: list[Candidate], weights) -> None:
     w = np.array([weights[nm] for nm in ("alpha", "x") if nm in base.fit_percent])
     vecs = {}
     for c in imp:
-        d = (c.fit.outputs[:, ch] - base.outputs[:, ch]) / w
+        # the candidate's correction of the outputs: its residual change
+        d = (base.residuals[:, ch] - c.fit.residuals[:, ch]) / w
         vecs[c.effect] = d.ravel()
     for i, a in enumerate(imp):
         for b in imp[i + 1:]:

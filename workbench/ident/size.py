@@ -215,15 +215,15 @@ def fit_to_budget(meas, max_samples=None, memory_gb=None, min_rate_hz: float = M
     if q > 1:
         parts.append(f"decimated by {q} (anti-alias FIR filter, zero phase, "
                      f"scipy.signal.decimate) from {n} samples at {fs:.6g} Hz to {t.size} "
-                     f"samples at {fs / q:.6g} Hz, the same span "
-                     f"{t0:.6g}..{float(t[-1]):.6g} s")
+                     f"samples at {fs / q:.6g} Hz over t = {t0:.6g}..{float(t[-1]):.6g} s "
+                     f"(the run: {t0:.6g}..{float(meas.time[-1]):.6g} s)")
     cut = t.size > budget
     if cut:
         keep = budget
         parts.append(f"cut to the first {keep} of {t.size} samples (t = {t0:.6g}.."
                      f"{float(t[keep - 1]):.6g} s of {t0:.6g}..{float(t[-1]):.6g} s)"
-                     + (f": decimating further would leave less than {min_rate_hz:g} Hz"
-                        if q_need > q else ""))
+                     + (f": decimating {'further ' if q > 1 else ''}would leave less than "
+                        f"{min_rate_hz:g} Hz" if q_need > q else ""))
         t, u, y = t[:keep].copy(), u[:keep].copy(), y[:keep].copy()
     action = " and ".join((["decimated"] if q > 1 else []) + (["cut"] if cut else []))
     msg = (f"size guard: the run has {n} samples, more than the budget of {budget} "
@@ -240,4 +240,4 @@ def fit_to_budget(meas, max_samples=None, memory_gb=None, min_rate_hz: float = M
 def _budget_words(memory_gb) -> str:
     b = memory_budget(memory_gb)
     return (f"{b / 2 ** 30:.3g} GiB of memory at {BYTES_PER_SAMPLE} bytes per sample "
-            f"above {BASE_BYTES / 2 ** 20:.0f} MiB")
+            f"above {BASE_BYTES / 2 ** 20:.0f} MiB, at least {MIN_SAMPLES}")
