@@ -33,7 +33,7 @@ from scipy import signal, stats
 from workbench.ident.compare import CompareResult, compare
 from workbench.ident.measurements import Measurement
 from workbench.ident.problem import FitProblem, autocorr_time
-from workbench.ident.simulate import derivatives, shifted_input
+from workbench.ident.simulate import derivatives, map_columns, shifted_input
 from workbench.model.params import Parameters
 
 Z99 = 2.58
@@ -263,10 +263,9 @@ def residual_analysis(meas: Measurement, params: Parameters | None = None,
     if prob.model.shift_index is not None:
         d = float(fit.theta[prob.model.shift_index])
     u_eff, _ = shifted_input(meas.u, meas.dt, d)
-    fm = prob.model.f.map(n)
     Xs = Xe.copy()
     Xs[:, :4] = Xe[:, :4]
-    acc_model = np.asarray(fm(Xs.T, u_eff[None, :], fit.p, fit.theta))[1]
+    acc_model = map_columns(prob.model.f, n, Xs.T, u_eff[None, :], fit.p, fit.theta)[0][1]
     e_acc = add - acc_model
     ad = Xe[:, 1]
     # robust to the Savitzky-Golay edge effects: drop 1 % at both ends

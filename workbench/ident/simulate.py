@@ -245,6 +245,39 @@ def _step_function(model: GreyBoxModel, dt: float, n_sub: int,
     return ca.Function("step", [xa, w, p, th], [xa_next, ca.vertcat(*outs)])
 
 
+def map_columns(f: ca.Function, n: int, *args) -> list[np.ndarray]:
+    """Evaluate ``f`` on ``n`` columns, :data:`CHUNK` at a time.
+
+    Parameters
+    ----------
+    f : casadi.Function
+    n : int
+        Number of columns.
+    *args : numpy.ndarray
+        Inputs of ``f``; an input with ``n`` columns is sliced, any other is passed
+        to every column as it is.
+
+    Returns
+    -------
+    list of numpy.ndarray
+        Every output of ``f``, shape (size, n). (``f.map(n)`` over a whole 600,000-sample
+        run takes 4 s and 220 MB to build.)
+    """
+    outs = []
+    for i0 in range(0, n, CHUNK):
+        i1 = min(n, i0 + CHUNK)
+        sl = [a[:, i0:i1] if np.ndim(a) == 2 and np.shape(a)[1] == n else a for a in args]
+        res = _map_function(f, i1 - i0)(*sl)
+        res = res if isinstance(res, (list, tuple)) else [res]
+        outs.append([np.asarray(r) for r in res])
+    return [np.concatenate([o[k] for o in outs], axis=1) for k in range(len(outs[0]))]
+
+
+@lru_cache(maxsize=32)
+def _map_function(f: ca.Function, n: int) -> ca.Function:
+    return f.map(n)
+
+
 def shifted_input(u: np.ndarray, dt: float, d: float) -> tuple[np.ndarray, np.ndarray]:
     """Input delayed by ``d`` [s] and its derivative with respect to ``d``.
 
