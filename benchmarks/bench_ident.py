@@ -53,7 +53,8 @@ def _stage(stage: str, duration: float, dt: float, seed: int) -> dict:
         rank_effects(meas, model)
     elif stage == "auto":
         d = diagnose(meas, model, auto=True)
-        info["added"] = [it["added"] for it in d.iterations[1:]]
+        info["added"] = [it["added"] for it in d.iterations[1:] if it.get("added")]
+        info["size"] = d.settings["size"]["action"]
         info["samples_fitted"] = d.measurement.n
     info["time_s"] = time.perf_counter() - t0
     # ru_maxrss is in kB on Linux
@@ -76,7 +77,9 @@ def memory(args) -> int:
     print(f"peak resident memory per stage, each in a fresh process (hidden joint_coulomb + "
           f"input_delay, seed {args.seed}, dt {args.dt:g} s); target for the long run "
           f"{MEMORY_TARGET / 2 ** 30:g} GB")
-    print(f"\n{'stage':10s} {'baseline':>22s} {'long':>34s} {'ratio':>6s} {'target':>7s}")
+    print(f"\n{'stage':10s} {f'baseline {args.duration:g} s':>22s} "
+          f"{f'long {args.long:g} s (samples fitted)':>36s} {'long/base':>9s} "
+          f"{'<= 2 GB':>7s}")
     for st in stages:
         b = _run_stage(st, args.duration, args.dt, args.seed)
         lg = _run_stage(st, args.long, args.dt, args.seed)
@@ -85,10 +88,11 @@ def memory(args) -> int:
             continue
         n_fit = lg.get("samples_fitted", lg["samples_run"])
         print(f"{st:10s} {b['peak_rss'] / 2 ** 20:8.0f} MB ({b['time_s']:6.1f} s) "
-              f"{lg['peak_rss'] / 2 ** 20:8.0f} MB ({lg['time_s']:6.1f} s, "
-              f"{n_fit:6d} samples) {lg['peak_rss'] / b['peak_rss']:6.2f} "
+              f"{lg['peak_rss'] / 2 ** 20:10.0f} MB ({lg['time_s']:6.1f} s, {n_fit:7d}) "
+              f"{lg['peak_rss'] / b['peak_rss']:9.2f} "
               f"{'ok' if lg['peak_rss'] <= MEMORY_TARGET else 'OVER':>7s}"
-              + (f"  added {lg['added']}" if "added" in lg else ""), flush=True)
+              + (f"  added {lg['added']}, size guard: {lg['size']}" if "added" in lg else ""),
+              flush=True)
     return 0
 
 
