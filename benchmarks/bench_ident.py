@@ -6,7 +6,8 @@ simulation of the same model and input, calling the CasADi right-hand side point
 point (what a straightforward implementation would do); ratios are times over it.
 
 Memory (issue 9: a 10-minute log at 1 kHz in at most 2 GB): ``--memory`` runs each stage
-(building the run, compare, ranking, ``diagnose --auto``) in a fresh process, on the 30 s
+(reading the run from a CSV file, building the run, compare, ranking, ``diagnose
+--auto``) in a fresh process, on the 30 s
 baseline run and on the long run (``--long 600``), and prints each stage's peak resident
 memory (``ru_maxrss`` of that process), the ratio long / baseline and the 2 GB target.
 The long run passes the size guard (:mod:`workbench.ident.size`) like any other.
@@ -30,6 +31,7 @@ from scipy.integrate import solve_ivp
 
 from workbench.ident.compare import compare
 from workbench.ident.diagnose import diagnose
+from workbench.ident.measurements import load_measurement
 from workbench.ident.model import pendulum_model
 from workbench.ident.ranking import rank_effects
 from workbench.ident.simulate import hidden_case
@@ -39,11 +41,19 @@ from workbench.model.symbolic import effect_vector
 #: Peak-memory target of the long run (issue 9) [bytes].
 MEMORY_TARGET = 2 * 2 ** 30
 STAGES = ("run", "compare", "ranking", "auto")
+#: peak RSS per row of reading a CSV file of the run (grounds LOAD_BYTES_PER_SAMPLE)
+LOAD_STAGE = "load"
 
 
 def _stage(stage: str, duration: float, dt: float, seed: int) -> dict:
     """Run one stage in this (fresh) process; its peak RSS and wall time."""
     t0 = time.perf_counter()
+    if stage == LOAD_STAGE:
+        rss0 = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
+        meas = load_measurement(_csv_path(duration, dt, seed))
+        rss1 = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
+        return {"samples_run": meas.n, "time_s": time.perf_counter() - t0, "peak_rss": rss1,
+                "bytes_per_row": (rss1 - rss0) / meas.n}
     meas, model, _ = hidden_case(["joint_coulomb", "input_delay"], 0, duration=duration,
                                  dt=dt, seed=seed)
     info = {"samples_run": meas.n}
@@ -71,9 +81,31 @@ def _run_stage(stage: str, duration: float, dt: float, seed: int) -> dict:
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
+def _csv_path(duration, dt, seed) -> str:
+    return os.path.join(os.environ["BENCH_IDENT_TMP"], f"run-{duration:g}-{dt:g}-{seed}.csv")
+
+
+def _write_csv(duration, dt, seed) -> None:
+    meas, _, _ = hidden_case(["joint_coulomb", "input_delay"], 0, duration=duration, dt=dt,
+                             seed=seed)
+    np.savetxt(_csv_path(duration, dt, seed),
+               np.column_stack([meas.time, meas.u, meas.x, meas.alpha]), delimiter=",",
+               header="t,u,x,alpha", comments="", fmt="%.10g")
+
+
 def memory(args) -> int:
     """Peak RSS per stage: baseline run against the long run."""
-    stages = [s for s in STAGES if not (args.skip_auto and s == "auto")]
+    import tempfile
+
+    with tempfile.TemporaryDirectory() as tmp:
+        os.environ["BENCH_IDENT_TMP"] = tmp
+        for d in (args.duration, args.long):
+            _write_csv(d, args.dt, args.seed)
+        return _memory(args)
+
+
+def _memory(args) -> int:
+    stages = [LOAD_STAGE] + [s for s in STAGES if not (args.skip_auto and s == "auto")]
     print(f"peak resident memory per stage, each in a fresh process (hidden joint_coulomb + "
           f"input_delay, seed {args.seed}, dt {args.dt:g} s); target for the long run "
           f"{MEMORY_TARGET / 2 ** 30:g} GB")
@@ -91,8 +123,9 @@ def memory(args) -> int:
               f"{lg['peak_rss'] / 2 ** 20:10.0f} MB ({lg['time_s']:6.1f} s, {n_fit:7d}) "
               f"{lg['peak_rss'] / b['peak_rss']:9.2f} "
               f"{'ok' if lg['peak_rss'] <= MEMORY_TARGET else 'OVER':>7s}"
-              + (f"  added {lg['added']}, size guard: {lg['size']}" if "added" in lg else ""),
-              flush=True)
+              + (f"  added {lg['added']}, size guard: {lg['size']}" if "added" in lg else "")
+              + (f"  reading the CSV: {b['bytes_per_row']:.0f} / {lg['bytes_per_row']:.0f} "
+                 f"bytes per row" if st == LOAD_STAGE else ""), flush=True)
     return 0
 
 
@@ -106,7 +139,8 @@ def main(argv=None) -> int:
                     help="peak RSS per stage, baseline (--duration) against --long")
     ap.add_argument("--long", type=float, default=600.0,
                     help="length of the long run for --memory [s] (default 600)")
-    ap.add_argument("--stage", choices=STAGES, default=None, help=argparse.SUPPRESS)
+    ap.add_argument("--stage", choices=STAGES + (LOAD_STAGE,), default=None,
+                    help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     if args.stage:
         print(json.dumps(_stage(args.stage, args.duration, args.dt, args.seed)))
