@@ -207,7 +207,7 @@ def test_upward_imports_are_found():
 
 
 # modules without __all__ yet (files other sessions edit); a test fails when one gets it
-NO_ALL_TOLERATED = {"workbench.ident.measurements"}
+NO_ALL_TOLERATED: set[str] = set()
 
 
 def test_every_module_declares_its_public_names():

@@ -541,3 +541,8 @@ def _sanity(source, t, u, x, alpha, measured) -> None:
                 f"{span:.3g} s): a pendulum at rest swings about the hanging position, so the "
                 f"angle looks measured from hanging. The workbench measures alpha from "
                 f"upright (hanging = pi): add pi to the column")
+
+
+__all__ = ["MIN_DT", "Measurement", "SIGNALS", "UNIFORM_TOL", "UNITS", "U_PLAUSIBLE",
+           "check_memory", "from_arrays", "load_measurement", "parse_columns",
+           "parse_time_range"]

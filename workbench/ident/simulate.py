@@ -503,6 +503,6 @@ def hidden_case(hidden, magnitude: int | None = 0, duration: float = 10.0, dt: f
     return meas, model, truth
 
 
-__all__ = ["HIDDEN_MAGNITUDES", "SimResult", "Simulator", "derivatives", "free_key",
-           "hidden_case", "multisine", "prbs", "shifted_input", "state_estimate",
-           "synthetic_run"]
+__all__ = ["CHUNK", "HIDDEN_MAGNITUDES", "SimResult", "Simulator", "derivatives", "free_key",
+           "hidden_case", "map_columns", "multisine", "prbs", "shifted_input",
+           "state_estimate", "synthetic_run"]
