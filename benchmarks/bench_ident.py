@@ -10,7 +10,9 @@ Memory (issue 9: a 10-minute log at 1 kHz in at most 2 GB): ``--memory`` runs ea
 --auto``) in a fresh process, on the 30 s
 baseline run and on the long run (``--long 600``), and prints each stage's peak resident
 memory (``ru_maxrss`` of that process), the ratio long / baseline and the 2 GB target.
-The long run passes the size guard (:mod:`workbench.ident.size`) like any other.
+The long run passes the size guard (:mod:`workbench.ident.size`) like any other. On 2
+shared cores the long run's ranking and ``--auto`` take tens of minutes each
+(``--skip-auto`` leaves the latter out).
 
 Run: ``python benchmarks/bench_ident.py [--duration 30] [--dt 0.001]``;
 ``python benchmarks/bench_ident.py --memory [--long 600] [--skip-auto]``.
