@@ -42,15 +42,16 @@ __all__ = ["BASE_BYTES", "BYTES_PER_SAMPLE", "DEFAULT_BUDGET", "LOAD_BYTES_PER_S
 DEFAULT_BUDGET = 2 * 2 ** 30
 #: Peak resident memory of the loop that does not grow with the run [bytes]: interpreter,
 #: NumPy, SciPy, CasADi and its compiled functions. ``python benchmarks/bench_ident.py
-#: --memory``: ``diagnose --auto`` on the 30 s run at 1 kHz peaks at 214 MB, of which
-#: about 50 MB grow with the run; 400 MiB leaves a margin.
-BASE_BYTES = 400 * 2 ** 20
+#: --memory``: ``diagnose --auto`` on the 30 s run at 1 kHz peaks at 214 MiB, of which
+#: about 60 MiB grow with the run; 256 MiB leaves a margin.
+BASE_BYTES = 256 * 2 ** 20
 #: Marginal peak resident memory of ``diagnose --auto`` per sample [bytes]. ``python
-#: benchmarks/bench_ident.py --memory``: 1.6 kB per sample between the 30 s run (214 MB)
-#: and the 600 s run at 1 kHz (1.10 GB, its peak over the first 30 minutes of the loop on
-#: a shared machine); 2.5 kB leaves a margin, so that a 2 GiB budget holds 691,000
-#: samples (the 10-minute log at 1 kHz within it).
-BYTES_PER_SAMPLE = 2_500
+#: benchmarks/bench_ident.py --memory``: the ranking peaks at 186 MiB on the 30 s run and
+#: 972 MiB on the 600 s run at 1 kHz (1.4 kB per sample); ``diagnose --auto`` at 214 MiB
+#: and at least 1.30 GiB (its peak over the first 45 minutes of the loop on a shared
+#: machine, still rising with each ranking it keeps: 2.1 kB per sample). 2.8 kB leaves a
+#: margin and lets a 2 GiB budget hold 671,000 samples (the 10-minute log at 1 kHz).
+BYTES_PER_SAMPLE = 2_800
 #: Memory to read a CSV file per row [bytes] (Python's parsed rows before they become
 #: arrays), which the loader checks before reading. ``bench_ident.py --memory`` (stage
 #: ``load``): about 430 bytes per row of a 4-column file of 600,000 rows; 1 kB leaves
