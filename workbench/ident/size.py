@@ -48,9 +48,8 @@ BASE_BYTES = 256 * 2 ** 20
 #: Marginal peak resident memory of ``diagnose --auto`` per sample [bytes]. ``python
 #: benchmarks/bench_ident.py --memory``: the ranking peaks at 186 MiB on the 30 s run and
 #: 972 MiB on the 600 s run at 1 kHz (1.4 kB per sample); ``diagnose --auto`` at 214 MiB
-#: and at least 1.30 GiB (its peak over the first 45 minutes of the loop on a shared
-#: machine, still rising with each ranking it keeps: 2.1 kB per sample). 2.8 kB leaves a
-#: margin and lets a 2 GiB budget hold 671,000 samples (the 10-minute log at 1 kHz).
+#: and 1446 MiB (2.3 kB per sample; it keeps every ranking). 2.8 kB leaves a margin and
+#: lets a 2 GiB budget hold 671,000 samples (the 10-minute log at 1 kHz).
 BYTES_PER_SAMPLE = 2_800
 #: Memory to read a CSV file per row [bytes] (Python's parsed rows before they become
 #: arrays), which the loader checks before reading. ``bench_ident.py --memory`` (stage
