@@ -37,21 +37,14 @@ STRICT = ("workbench.files", "workbench.plotting", "workbench.report.notebooks",
 
 # packages and modules whose public functions annotate every parameter and the return
 # (workbench.ident is not in it yet: a calibration study runs on that code)
-ANNOTATED = ("workbench", "workbench.certify", "workbench.cli", "workbench.clitools",
+ANNOTATED = ("workbench", "workbench.certify", "workbench.cli", "workbench.clitools", "workbench.ident",
              "workbench.design", "workbench.errors", "workbench.files", "workbench.gp",
              "workbench.model", "workbench.parallel", "workbench.plotting", "workbench.report",
              "workbench.robust", "workbench.sim", "workbench.status", "workbench.validate",
              "workbench.verify")
 
 # Parameters sections that do not match their signature yet (files other sessions edit)
-MISMATCH_TOLERATED = {
-    "workbench.ident.diagnose.diagnose",
-    "workbench.ident.problem.choose_horizon",
-    "workbench.ident.ranking.rank_effects",
-    "workbench.ident.refit.refit",
-    "workbench.ident.simulate.hidden_case",
-    "workbench.sim.rig.step_error",
-}
+MISMATCH_TOLERATED: set[str] = set()
 
 
 def documented(doc: str | None) -> list[str] | None:
@@ -199,4 +192,4 @@ def test_the_annotation_check_is_not_vacuous():
     assert len(checked) > 250
     assert "workbench.design.derive.functions" in checked      # an lru_cache function
     assert "workbench.model.effects.registered" in checked     # a contextmanager
-    assert not annotated("workbench.ident.compare") and not annotated("workbench.identity")
+    assert annotated("workbench.ident.compare") and not annotated("workbench.identity")

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import argparse
+
 
 from pathlib import Path
 
@@ -17,7 +19,7 @@ from workbench.errors import OptionError
 FIGURES = ("compare", "residuals_initial", "residuals_final", "ranking", "history")
 
 
-def register(sub) -> None:
+def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "diagnose",
         help="compare the model with a measured run, rank the missing physical effects, "
@@ -77,7 +79,7 @@ def _horizon(spec: str):
                           f"integer k") from None
 
 
-def model_path(out: Path, avoid=None) -> Path:
+def model_path(out: Path, avoid: Path | None = None) -> Path:
     """A new file name for the improved model in ``out``: ``model.toml``, else
     ``model-1.toml``, ``model-2.toml``, ...; never an existing file (earlier results
     are kept) and never ``avoid`` (the ``--params`` input)."""
@@ -90,7 +92,7 @@ def model_path(out: Path, avoid=None) -> Path:
         k += 1
 
 
-def run(args) -> int:
+def run(args: argparse.Namespace) -> int:
     from workbench.ident.diagnose import diagnose
     from workbench.ident.measurements import load_measurement
 

@@ -10,6 +10,8 @@ of the run stays with the measurements, k-step-ahead prediction when it diverges
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -72,8 +74,9 @@ class CompareResult:
                 "excited": self.excited, "notes": list(self.notes)}
 
 
-def compare(meas: Measurement, params: Parameters | None = None, horizon=None,
-            estimate_x0: bool = True, effects=None,
+def compare(meas: Measurement, params: Parameters | None = None,
+            horizon: Horizon | str | int | None = None,
+            estimate_x0: bool = True, effects: Sequence[str] | None = None,
             problem: FitProblem | None = None) -> CompareResult:
     """Simulate (or predict) the model with the measured input and score it.
 

@@ -17,6 +17,8 @@ its level; a real effect lowers the error on every block that excites it.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 from dataclasses import dataclass
 
 import numpy as np
@@ -81,13 +83,15 @@ def split(n: int, dt: float, horizon: Horizon, block_s: float = BLOCK_S) -> Spli
     return Split(train=train, test=~train, block=block, block_len=L)
 
 
-def heldout_error(fit: FitResult, channels, weights: np.ndarray, mask: np.ndarray) -> float:
+def heldout_error(fit: FitResult, channels: Sequence[int], weights: np.ndarray,
+                  mask: np.ndarray) -> float:
     """Mean weighted squared residual on ``mask`` (per sample and channel)."""
     r = fit.residuals[mask][:, channels] / weights[None, :]
     return float(np.mean(r ** 2))
 
 
-def confirm(before: FitResult, after: FitResult, channels, weights: np.ndarray, sp: Split,
+def confirm(before: FitResult, after: FitResult, channels: Sequence[int], weights: np.ndarray,
+            sp: Split,
             alpha: float = HELDOUT_ALPHA) -> dict:
     """Held-out test of ``after`` against ``before``.
 

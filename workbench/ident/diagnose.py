@@ -8,6 +8,8 @@ objects the plot functions of :mod:`workbench.ident.plots` draw.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import time
 from dataclasses import dataclass, field
 
@@ -17,7 +19,7 @@ from workbench.errors import OptionError, SolverError
 from workbench.files import format_table
 from workbench.ident.confirm import HELDOUT_ALPHA, confirm, heldout_error, split
 from workbench.ident.measurements import Measurement
-from workbench.ident.problem import FitProblem, FitResult
+from workbench.ident.problem import FitProblem, FitResult, Horizon
 from workbench.ident.ranking import (MIN_IMPROVEMENT, SCORE_THRESHOLD, Ranking, fit_base,
                                      free_name, is_parameter, rank_effects, score_against)
 from workbench.ident.refit import refit as refit_fn
@@ -574,10 +576,13 @@ class _Loop:
 
 
 
-def diagnose(meas: Measurement, params: Parameters, add=(), auto: bool = False, refit=(),
-             horizon=None, max_steps: int = 4, candidates=None,
+def diagnose(meas: Measurement, params: Parameters, add: Sequence[str] = (),
+             auto: bool = False, refit: Sequence[str] = (),
+             horizon: Horizon | str | int | None = None, max_steps: int = 4,
+             candidates: Sequence[str] | None = None,
              progress: bool = False, refit_nfev: int = 80,
-             parameters: bool = False, max_samples=None, memory_gb=None) -> DiagnoseResult:
+             parameters: bool = False, max_samples: int | None = None,
+             memory_gb: float | None = None) -> DiagnoseResult:
     """Run the model-versus-measurement loop.
 
     Every fit of the loop uses the training blocks of the run only; a candidate effect
@@ -607,6 +612,8 @@ def diagnose(meas: Measurement, params: Parameters, add=(), auto: bool = False, 
     refit : sequence of str
         Nominal parameters (``a``, ``T1``, ...) estimated in every fit.
     horizon : see :func:`~workbench.ident.problem.choose_horizon`
+    max_steps : int
+        At most this many effects added by ``auto``.
     candidates : sequence of str, optional
         Effects the ranking considers (default: all registered, not in the model).
     progress : bool

@@ -23,6 +23,8 @@ Column map
 
 from __future__ import annotations
 
+from collections.abc import Mapping, Sequence
+
 import csv
 import math
 import os
@@ -30,6 +32,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+from numpy.typing import ArrayLike
 import scipy.io as sio
 
 from workbench.errors import DataError, InputTypeError, OptionError
@@ -409,7 +412,7 @@ def load_measurement(path: str | os.PathLike, columns: str | dict | None = None,
     return meas
 
 
-def parse_time_range(spec) -> tuple[float, float]:
+def parse_time_range(spec: str | Sequence[float]) -> tuple[float, float]:
     """``"A:B"`` (either side may be empty) or a pair -> (A, B) [s]."""
     if isinstance(spec, str):
         if ":" not in spec:
@@ -426,7 +429,9 @@ def parse_time_range(spec) -> tuple[float, float]:
         raise OptionError(f"time range {spec!r} must be 'A:B' or a pair of numbers") from None
 
 
-def from_arrays(t, u, x, alpha, source: str = "arrays", notes=None, measured=None,
+def from_arrays(t: ArrayLike, u: ArrayLike, x: ArrayLike, alpha: ArrayLike,
+                source: str = "arrays", notes: Sequence[str] | None = None,
+                measured: Mapping[str, bool] | None = None,
                 resample: float | None = None) -> Measurement:
     """Build a checked :class:`Measurement` from arrays (shape (N,) each).
 

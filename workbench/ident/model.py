@@ -14,6 +14,8 @@ inertia) onto the point-mass model through its effective length.
 
 from __future__ import annotations
 
+from collections.abc import Iterable
+
 from dataclasses import dataclass, field
 from functools import lru_cache
 
@@ -72,7 +74,7 @@ class GreyBoxModel:
                                  f"(effects {list(self.effects)})") from None
 
 
-def pendulum_model(effect_names) -> GreyBoxModel:
+def pendulum_model(effect_names: Iterable[str]) -> GreyBoxModel:
     """The pendulum (5) with the given effects, as a :class:`GreyBoxModel`.
 
     Parameters

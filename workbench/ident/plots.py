@@ -8,15 +8,26 @@ writes a file. Save with :func:`workbench.files.save_figure` /
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+from typing import TYPE_CHECKING
+
 import numpy as np
 
 from workbench.plotting import axes_for
 
+if TYPE_CHECKING:      # annotations only
+    from matplotlib.axes import Axes
+    from matplotlib.figure import Figure
+    from workbench.ident.diagnose import DiagnoseResult
+    from workbench.ident.ranking import Ranking
+    from workbench.ident.residuals import ResidualAnalysis
+
 UNIT = {"alpha": "rad", "x": "m"}
 
 
-def plot_compare(time, measured, fits: dict, output_names=("alpha", "x"), title: str = "",
-                 ax=None):
+def plot_compare(time: np.ndarray, measured: np.ndarray, fits: dict,
+                 output_names: Sequence[str] = ("alpha", "x"), title: str = "",
+                 ax: Axes | Sequence[Axes] | np.ndarray | None = None) -> Figure:
     """Measured outputs against one or more model outputs, with the residuals.
 
     Parameters
@@ -59,7 +70,8 @@ def plot_compare(time, measured, fits: dict, output_names=("alpha", "x"), title:
     return fig
 
 
-def plot_residuals(ra, title: str = "", ax=None):
+def plot_residuals(ra: ResidualAnalysis, title: str = "",
+                   ax: Sequence[Axes] | np.ndarray | None = None) -> Figure:
     """Residual autocorrelation and residual-input cross-correlation (99 % bands), the
     residual against alpha_dot and the residual acceleration against alpha_dot.
 
@@ -125,7 +137,7 @@ def plot_residuals(ra, title: str = "", ax=None):
     return fig
 
 
-def plot_ranking(ranking, ax=None):
+def plot_ranking(ranking: Ranking, ax: Axes | None = None) -> Figure:
     """Scores of the candidates (symmetric log scale; below the line: significant).
 
     Parameters
@@ -152,7 +164,8 @@ def plot_ranking(ranking, ax=None):
     return fig
 
 
-def plot_history(result, ax=None):
+def plot_history(result: DiagnoseResult,
+                 ax: Sequence[Axes] | np.ndarray | None = None) -> Figure:
     """Fit percent per output and the held-out error (the metric that decides) against
     the step of the loop; a rejected candidate is labelled "(rejected)".
 
@@ -193,7 +206,7 @@ def plot_history(result, ax=None):
     return fig
 
 
-def plot_diagnosis(result) -> dict:
+def plot_diagnosis(result: DiagnoseResult) -> dict[str, Figure]:
     """All figures of a :class:`~workbench.ident.diagnose.DiagnoseResult`, by file stem.
 
     Save them with :func:`workbench.files.save_figures` (``suffix`` ``".png"``, or

@@ -24,9 +24,12 @@ the criterion is a prediction error of the model, not of the state estimator.
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import ArrayLike
 from scipy import signal
 from scipy.optimize import least_squares
 
@@ -74,7 +77,7 @@ HORIZON_TIME_CONSTANTS = 1.5
 HORIZON_BOUNDS_S = (0.1, 1.0)
 
 
-def prediction_window_s(params=None) -> float:
+def prediction_window_s(params: Parameters | None = None) -> float:
     """Length of the automatic k-step-prediction window [s]:
     :data:`HORIZON_TIME_CONSTANTS` ``* sqrt(a / g)`` within :data:`HORIZON_BOUNDS_S`
     (0.1 s without ``params``)."""
@@ -84,14 +87,18 @@ def prediction_window_s(params=None) -> float:
     return float(np.clip(HORIZON_TIME_CONSTANTS * tc, *HORIZON_BOUNDS_S))
 
 
-def choose_horizon(meas: Measurement, horizon=None, k_default_s: float | None = None,
-                   diverges=None, params=None) -> Horizon:
+def choose_horizon(meas: Measurement, horizon: str | int | None = None,
+                   k_default_s: float | None = None,
+                   diverges: Callable[[], tuple[bool, str]] | None = None,
+                   params: Parameters | None = None) -> Horizon:
     """Pick the horizon: simulation when a simulation of the run stays with the
     measurements (hanging, free swings, also those passing the horizontal), k-step
     prediction when it diverges (upright, balancing: the open-loop simulation falls).
 
     Parameters
     ----------
+    meas : Measurement
+        The run (its sample interval and angle decide the default).
     horizon : None, "auto", "simulation", "prediction" or int
         int k: k-step prediction; "prediction": k for ``k_default_s``.
     k_default_s : float, optional
@@ -138,7 +145,7 @@ def choose_horizon(meas: Measurement, horizon=None, k_default_s: float | None = 
                       f"'prediction' or an integer k")
 
 
-def fit_percent(y, yhat) -> float:
+def fit_percent(y: ArrayLike, yhat: ArrayLike) -> float:
     """MATLAB ``compare`` fit: ``100 (1 - ||y - yhat|| / ||y - mean(y)||)`` [%]."""
     y = np.asarray(y, float)
     den = np.linalg.norm(y - y.mean())
@@ -147,7 +154,7 @@ def fit_percent(y, yhat) -> float:
     return float(100.0 * (1.0 - np.linalg.norm(y - np.asarray(yhat, float)) / den))
 
 
-def nrmse(y, yhat) -> float:
+def nrmse(y: ArrayLike, yhat: ArrayLike) -> float:
     """NRMSE as current MATLAB ``goodnessOfFit``: ``||y - yhat|| / ||y - mean(y)||``
     (0 is perfect; the fit percent is 100 (1 - NRMSE))."""
     y = np.asarray(y, float)

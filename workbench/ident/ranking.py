@@ -21,6 +21,8 @@ reported as collinear instead of picking one at random.
 
 from __future__ import annotations
 
+from collections.abc import Iterable, Sequence
+
 from dataclasses import dataclass, field, replace
 
 import numpy as np
@@ -30,7 +32,7 @@ from workbench.errors import ParameterError, SolverError
 from workbench.files import format_table
 from workbench.ident.measurements import Measurement
 from workbench.ident.model import pendulum_model
-from workbench.ident.problem import FitProblem, FitResult
+from workbench.ident.problem import FitProblem, FitResult, Horizon
 from workbench.ident.residuals import noise_level, residual_analysis
 from workbench.model.effects import effect_names, get_effect
 from workbench.model.params import Parameters
@@ -170,9 +172,10 @@ def _param_report(fit: FitResult, effect: str) -> dict[str, dict]:
 
 
 def fit_candidate(meas: Measurement, params: Parameters, base: FitResult, effect: str,
-                  weights: dict[str, float], horizon, refit=(), evidence=None,
+                  weights: dict[str, float], horizon: Horizon | str | int | None,
+                  refit: Sequence[str] = (), evidence: dict[str, float] | None = None,
                   quick: bool = True, max_nfev: int = 25,
-                  mask=None) -> tuple[FitResult, FitProblem]:
+                  mask: np.ndarray | None = None) -> tuple[FitResult, FitProblem]:
     """Add ``effect`` to the model of ``params`` and refit its parameters.
 
     Returns the best fit over the effect's starting guesses and its problem.
@@ -222,7 +225,7 @@ def score_against(base: FitResult, fr: FitResult, k: int) -> dict[str, float]:
             "improvement": float(1.0 - np.exp(dV / (n * nch)))}
 
 
-def applicable(effect: str, meas: Measurement, model_effects
+def applicable(effect: str, meas: Measurement, model_effects: Iterable[str]
                ) -> tuple[bool, RankingStatus | str, str]:
     """Whether a candidate can be tested on these data: (ok, status, reason); the status
     is ``""`` when it can."""
@@ -238,7 +241,8 @@ def applicable(effect: str, meas: Measurement, model_effects
     return True, "", ""
 
 
-def parameter_candidates(meas: Measurement, params: Parameters, refit=()) -> list[str]:
+def parameter_candidates(meas: Measurement, params: Parameters,
+                         refit: Sequence[str] = ()) -> list[str]:
     """Nominal values the data can identify, as candidates: ``plant.a``, ``plant.T1``
     (only when the carriage moves: T1 acts through it) and the parameters of the
     model's effects that have a null value (``joint_viscous.b``, ``joint_coulomb.m_R0``);
@@ -267,8 +271,9 @@ def is_parameter(candidate: str, params: Parameters) -> bool:
 
 
 def fit_parameter(meas: Measurement, params: Parameters, base: FitResult, name: str,
-                  weights: dict[str, float], horizon, refit=(), max_nfev: int = 25,
-                  mask=None) -> tuple[FitResult, FitProblem]:
+                  weights: dict[str, float], horizon: Horizon | str | int | None,
+                  refit: Sequence[str] = (), max_nfev: int = 25,
+                  mask: np.ndarray | None = None) -> tuple[FitResult, FitProblem]:
     """Refit one nominal value (``plant.a``) or model effect value on the base fit."""
     prob = FitProblem(meas, params, horizon=horizon, weights=weights, mask=mask)
     names = prob.x0_names() + list(refit) + [free_name(name)]
@@ -277,10 +282,11 @@ def fit_parameter(meas: Measurement, params: Parameters, base: FitResult, name: 
                     max_nfev=max_nfev), prob
 
 
-def rank_effects(meas: Measurement, params: Parameters, candidates=None, refit=(),
-                 horizon=None, base: FitResult | None = None,
+def rank_effects(meas: Measurement, params: Parameters,
+                 candidates: Sequence[str] | None = None, refit: Sequence[str] = (),
+                 horizon: Horizon | str | int | None = None, base: FitResult | None = None,
                  weights: dict[str, float] | None = None, evidence: dict | None = None,
-                 progress: bool = False, max_nfev: int = 25, mask=None,
+                 progress: bool = False, max_nfev: int = 25, mask: np.ndarray | None = None,
                  parameters: bool = False) -> Ranking:
     """Rank the candidate effects by how much of the misfit each explains.
 
@@ -302,6 +308,8 @@ def rank_effects(meas: Measurement, params: Parameters, candidates=None, refit=(
         Residual-analysis evidence for starting guesses and explanations.
     progress : bool
         Show a progress bar over the candidates (tqdm, on stderr).
+    max_nfev : int
+        Evaluations allowed to each candidate's quick fit.
     mask : array_like of bool, shape (N,), optional
         Samples the fits use (default all; :func:`~workbench.ident.diagnose.diagnose`
         passes its training part and keeps the rest for the held-out confirmation).
@@ -467,8 +475,9 @@ def _collinearity(base: FitResult, ranked: list[Candidate], weights) -> None:
 MAX_REWEIGHT = 5
 
 
-def fit_base(meas: Measurement, params: Parameters, refit=(), horizon=None, max_nfev: int = 40,
-             mask=None):
+def fit_base(meas: Measurement, params: Parameters, refit: Sequence[str] = (),
+             horizon: Horizon | str | int | None = None, max_nfev: int = 40,
+             mask: np.ndarray | None = None) -> tuple[FitResult, dict[str, float], FitProblem]:
     """Fit the current model (initial state and freed nominal parameters) and derive
     the channel weights (residual RMS, at least the noise level).
 

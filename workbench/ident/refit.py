@@ -10,6 +10,8 @@ shooting from measured states in prediction mode).
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -18,7 +20,7 @@ from workbench.errors import ParameterError
 from workbench.files import format_table
 from workbench.ident.compare import compare
 from workbench.ident.measurements import Measurement
-from workbench.ident.problem import FitProblem, FitResult
+from workbench.ident.problem import FitProblem, FitResult, Horizon
 from workbench.model.effects import get_effect
 from workbench.model.params import Parameters
 
@@ -80,9 +82,11 @@ class RefitResult:
         return out
 
 
-def refit(meas: Measurement, params: Parameters, add=(), free=(), horizon=None,
+def refit(meas: Measurement, params: Parameters, add: Sequence[str] = (),
+          free: Sequence[str] = (), horizon: Horizon | str | int | None = None,
           weights: dict[str, float] | None = None, start: dict[str, float] | None = None,
-          before: FitResult | None = None, max_nfev: int = 60, mask=None) -> RefitResult:
+          before: FitResult | None = None, max_nfev: int = 60,
+          mask: np.ndarray | None = None) -> RefitResult:
     """Add effects to the model and estimate their parameters (and freed ones).
 
     Parameters
@@ -103,6 +107,8 @@ def refit(meas: Measurement, params: Parameters, add=(), free=(), horizon=None,
     before : FitResult, optional
         Fit of the current model (computed with the initial state and ``free``
         estimated when not given).
+    max_nfev : int
+        Evaluations allowed to the refit.
     mask : array_like of bool, shape (N,), optional
         Samples the fit uses (default all).
 

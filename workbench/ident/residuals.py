@@ -34,7 +34,7 @@ from scipy import signal, stats
 
 from workbench.ident.compare import CompareResult, compare
 from workbench.ident.measurements import Measurement
-from workbench.ident.problem import FitProblem, autocorr_time
+from workbench.ident.problem import FitProblem, FitResult, autocorr_time
 from workbench.ident.simulate import derivatives, map_columns, shifted_input
 from workbench.model.params import Parameters
 
@@ -190,7 +190,7 @@ def _binned(v, r, bins, tau):
 
 def residual_analysis(meas: Measurement, params: Parameters | None = None,
                       compare_result: CompareResult | None = None, problem: FitProblem | None = None,
-                      fit=None, lags: int = 25, bins: int = 12,
+                      fit: FitResult | None = None, lags: int = 25, bins: int = 12,
                       window_s: float = 0.1) -> ResidualAnalysis:
     """Residual tests of a model on a measured run.
 

@@ -16,15 +16,18 @@ flagged in ``resets`` the state is replaced by an estimate from the measurements
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 from dataclasses import dataclass
 from functools import lru_cache
 
 import casadi as ca
 import numpy as np
+from numpy.typing import ArrayLike
 from scipy.signal import savgol_filter
 
 from workbench.errors import InputTypeError, OptionError, ParameterError, SolverError
-from workbench.ident.measurements import from_arrays
+from workbench.ident.measurements import Measurement, from_arrays
 from workbench.ident.model import GreyBoxModel, pendulum_model
 from workbench.model.params import Parameters
 from workbench.model.symbolic import effect_vector
@@ -245,7 +248,7 @@ def _step_function(model: GreyBoxModel, dt: float, n_sub: int,
     return ca.Function("step", [xa, w, p, th], [xa_next, ca.vertcat(*outs)])
 
 
-def map_columns(f: ca.Function, n: int, *args) -> list[np.ndarray]:
+def map_columns(f: ca.Function, n: int, *args: np.ndarray) -> list[np.ndarray]:
     """Evaluate ``f`` on ``n`` columns, :data:`CHUNK` at a time.
 
     Parameters
@@ -324,7 +327,8 @@ def derivatives(y: np.ndarray, dt: float, window_s: float = 0.02) -> tuple[np.nd
             savgol_filter(y, w, 3, deriv=2, delta=dt, mode="interp"))
 
 
-def state_estimate(meas, model: GreyBoxModel, window_s: float = 0.02) -> np.ndarray:
+def state_estimate(meas: Measurement, model: GreyBoxModel,
+                   window_s: float = 0.02) -> np.ndarray:
     """States ``[alpha, alpha_dot, x, x_dot, 0...]`` estimated from the measurements.
 
     Returns
@@ -384,10 +388,11 @@ def prbs(duration: float, dt: float, amplitude: float = 0.3, hold: float = 0.15,
     return t, u
 
 
-def synthetic_run(params: Parameters, t: np.ndarray, u: np.ndarray, x0, seed: int = 0,
+def synthetic_run(params: Parameters, t: np.ndarray, u: np.ndarray, x0: ArrayLike,
+                  seed: int = 0,
                   noise_alpha: float = 5e-5, noise_x: float = 1e-5,
                   quant_alpha: float = 1.57e-4, quant_x: float = 1e-5, n_sub: int = 4,
-                  source: str = "synthetic"):
+                  source: str = "synthetic") -> Measurement:
     """Simulate the "truth" plant of ``params`` (all its effects) and measure it.
 
     The truth uses ``n_sub`` Runge-Kutta sub-steps per sample (finer than the fits),
@@ -435,8 +440,9 @@ HIDDEN_MAGNITUDES: dict[str, tuple[dict[str, float], dict[str, float]]] = {
 }
 
 
-def hidden_case(hidden, magnitude: int | None = 0, duration: float = 10.0, dt: float = 2e-3,
-                seed: int = 0, params: Parameters | None = None, u_kind: str = "multisine"):
+def hidden_case(hidden: Sequence[str], magnitude: int | None = 0, duration: float = 10.0,
+                dt: float = 2e-3, seed: int = 0, params: Parameters | None = None,
+                u_kind: str = "multisine") -> tuple[Measurement, Parameters, Parameters]:
     """A hanging-pendulum run with effects hidden from the model.
 
     Parameters
@@ -453,6 +459,8 @@ def hidden_case(hidden, magnitude: int | None = 0, duration: float = 10.0, dt: f
         Length and sample interval of the run [s].
     seed : int
         Seed of the input phases and of the measurement noise.
+    params : Parameters, optional
+        The truth's starting set (default :meth:`Parameters.default`).
     u_kind : str
         ``"multisine"`` or ``"prbs"``.
 

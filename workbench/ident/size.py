@@ -26,6 +26,7 @@ import dataclasses
 import math
 import os
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from scipy.signal import decimate
@@ -63,7 +64,7 @@ MIN_RATE_HZ = 200.0
 MIN_SAMPLES = 1000
 
 
-def memory_budget(memory_gb=None) -> int:
+def memory_budget(memory_gb: float | None = None) -> int:
     """Bytes the diagnose loop may use.
 
     Parameters
@@ -102,7 +103,7 @@ def memory_budget(memory_gb=None) -> int:
     return DEFAULT_BUDGET
 
 
-def sample_budget(memory_gb=None) -> int:
+def sample_budget(memory_gb: float | None = None) -> int:
     """Most samples the diagnose loop may hold within the budget:
     ``(budget - BASE_BYTES) / BYTES_PER_SAMPLE`` (at least :data:`MIN_SAMPLES`).
 
@@ -174,7 +175,11 @@ def _decimate(v: np.ndarray, q: int) -> np.ndarray:
     return decimate(v - line, q, ftype="fir", zero_phase=True) + line[::q]
 
 
-def fit_to_budget(meas, max_samples=None, memory_gb=None, min_rate_hz: float = MIN_RATE_HZ):
+# meas is a workbench.ident.measurements.Measurement; that module imports this one (the
+# budget of its loader), so the type stays unnamed here
+def fit_to_budget(meas: Any, max_samples: int | None = None,
+                  memory_gb: float | None = None,
+                  min_rate_hz: float = MIN_RATE_HZ) -> tuple[Any, SizeDecision]:
     """The run within the sample budget: as given, decimated, or decimated and cut.
 
     Parameters

@@ -24,6 +24,8 @@ library effect hidden from the model if asked:
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 
 from workbench.errors import OptionError, ParameterError, SolverError
@@ -31,7 +33,7 @@ from workbench.ident.outside import outside_effect
 from workbench.model.effects import get_effect, registered
 from workbench.model.params import Parameters
 from workbench.validate import is_real
-from workbench.ident.measurements import from_arrays
+from workbench.ident.measurements import Measurement, from_arrays
 from workbench.ident.simulate import HIDDEN_MAGNITUDES, multisine, prbs, synthetic_run
 from workbench.sim import paper_trajectory, track
 
@@ -62,7 +64,8 @@ def magnitude_values(kind: str, hidden: str, magnitude: int) -> dict[str, float]
     return dict(HIDDEN_MAGNITUDES[hidden][magnitude])
 
 
-def sensors(rng, rates, min_s, max_s, max_samples) -> dict:
+def sensors(rng: np.random.Generator, rates: Sequence[float], min_s: float, max_s: float,
+            max_samples: int) -> dict:
     counts = int(round(np.exp(rng.uniform(np.log(1024), np.log(10000)))))
     fs = float(rng.choice(rates))
     dur = float(min(rng.uniform(min_s, max_s), max_samples / fs))
@@ -73,9 +76,10 @@ def sensors(rng, rates, min_s, max_s, max_samples) -> dict:
 
 
 def truth_run(kind: str, seed: int, hidden: str | None = None, magnitude: int = 0,
-              rates=(200.0, 500.0, 1000.0), min_s: float = 10.0, max_s: float = 30.0,
-              max_samples: int = 12000, outside: str | None = None,
-              wrong: tuple[str, float] | None = None):
+              rates: Sequence[float] = (200.0, 500.0, 1000.0), min_s: float = 10.0,
+              max_s: float = 30.0, max_samples: int = 12000, outside: str | None = None,
+              wrong: tuple[str, float] | None = None
+              ) -> tuple[Measurement, Parameters, Parameters, dict]:
     """One seeded run of ``kind`` (see the module docstring).
 
     Parameters

@@ -181,6 +181,8 @@ def step_error(params: Parameters, states: np.ndarray, inputs: np.ndarray, n_sub
         RK4 sub-steps per sample to check.
     n_check : int
         Number of randomly chosen samples (seeded by ``seed``).
+    seed : int
+        Seed of the choice of samples.
 
     Returns
     -------
