@@ -299,10 +299,16 @@ def main(argv=None) -> int:
     # rate, the primary target, is measured first
     at = {int(round((r + 1 / 6) * args.runs / max(args.det_runs, 1))): r
           for r in range(args.det_runs)}
+    placed = set()
     for i in range(max(args.runs, 1)):
         if i in at:
             jobs += det_rounds[at[i]]
+            placed.add(at[i])
         jobs += [grp[i] for grp in null if i < len(grp)]
+    # rounds that share a slot (few null runs, many detection rounds) come last
+    for r in range(args.det_runs):
+        if r not in placed:
+            jobs += det_rounds[r]
     t0 = time.perf_counter()
     records = []
     budget = args.budget_min * 60 if args.budget_min else float("inf")
