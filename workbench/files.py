@@ -13,6 +13,7 @@ s_R   -6.0
 
 from __future__ import annotations
 
+import dataclasses
 import io
 import json
 import math
@@ -94,6 +95,21 @@ def to_jsonable(obj: Any) -> Any:
     if isinstance(obj, np.bool_):
         return bool(obj)
     return obj
+
+
+def field_values(obj: Any) -> dict[str, Any]:
+    """The fields of a dataclass instance by name, in declaration order (values not
+    copied): the start of a result's ``to_dict()``.
+
+    Parameters
+    ----------
+    obj : dataclass instance
+
+    Returns
+    -------
+    dict
+    """
+    return {f.name: getattr(obj, f.name) for f in dataclasses.fields(obj)}
 
 
 def write_json(path: str | Path, data: Any) -> Path:
@@ -210,5 +226,5 @@ def save_figures(figures: dict, out_dir: str | os.PathLike, suffix: str = ".png"
     return {k: save_figure(f, out / f"{k}{suffix}", dpi=dpi) for k, f in figures.items()}
 
 
-__all__ = ["atomic_write_bytes", "atomic_write_text", "format_table", "save_figure",
-           "save_figures", "to_jsonable", "write_json"]
+__all__ = ["atomic_write_bytes", "atomic_write_text", "field_values", "format_table",
+           "save_figure", "save_figures", "to_jsonable", "write_json"]

@@ -8,18 +8,14 @@ of the JSON files).
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 from scipy.stats import binomtest
 
+from workbench.files import field_values
 from workbench.status import RunStatus
-
-
-def _shallow(obj) -> dict[str, Any]:
-    """The fields of a dataclass by name, in declaration order (values not copied)."""
-    return {f.name: getattr(obj, f.name) for f in fields(obj)}
 
 
 # ----------------------------------------------------------------- Monte Carlo
@@ -71,7 +67,7 @@ class Rate:
 
     def to_dict(self) -> dict[str, Any]:
         """The JSON form (no ``ci_method`` without runs)."""
-        d = _shallow(self)
+        d = field_values(self)
         if self.ci_method is None:
             del d["ci_method"]
         return d
@@ -120,7 +116,7 @@ class Distribution:
 
     def to_dict(self) -> dict[str, Any]:
         """The JSON form (``{"n": 0}`` without values)."""
-        return {"n": 0} if self.n == 0 else _shallow(self)
+        return {"n": 0} if self.n == 0 else field_values(self)
 
 
 @dataclass
@@ -188,7 +184,7 @@ class MonteCarloSummary:
 
     def to_dict(self) -> dict[str, Any]:
         """The JSON of ``workbench montecarlo``."""
-        d = _shallow(self)
+        d = field_values(self)
         for k in ("tracking_success", "max_tracking_error", "rms_tracking_error"):
             d[k] = d[k].to_dict()
         for k in ("swingup_success", "handover_time_s"):
@@ -225,7 +221,7 @@ class SwingupMetrics:
 
     def to_dict(self) -> dict[str, Any]:
         """The JSON form."""
-        return _shallow(self)
+        return field_values(self)
 
 
 @dataclass
@@ -250,7 +246,7 @@ class TrackingMetrics:
 
     def to_dict(self) -> dict[str, Any]:
         """The JSON form."""
-        return _shallow(self)
+        return field_values(self)
 
 
 @dataclass
@@ -366,7 +362,7 @@ class LinearMargins:
 
     def to_dict(self) -> dict[str, Any]:
         """The JSON form (a lag margin has no phase margins and crossovers)."""
-        d = _shallow(self)
+        d = field_values(self)
         if self.phase_margin_deg is None:
             del d["phase_margin_deg"], d["crossover_rad_s"]
         return d

@@ -7,22 +7,18 @@ reproduce`` writes (the key names and their order are those of the JSON files).
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field
 from typing import Any
 
 from workbench.sim.loop import SimResult
 from workbench.sim.planner import Trajectory
+from workbench.files import field_values
 from workbench.status import RunStatus
 
 #: The paper's reported reduction of the maximum tracking error, GP against observer [%].
 PAPER_CLAIM_PERCENT = 40.0
 #: The compensation modes of the experiment's comparison, in report order.
 COMPARED_MODES: tuple[str, ...] = ("none", "observer", "gp")
-
-
-def _shallow(obj) -> dict[str, Any]:
-    """The fields of a dataclass by name, in declaration order (values not copied)."""
-    return {f.name: getattr(obj, f.name) for f in fields(obj)}
 
 
 @dataclass
@@ -65,7 +61,7 @@ class ModeOutcome:
 
     def to_dict(self) -> dict[str, Any]:
         """The JSON form."""
-        return _shallow(self)
+        return field_values(self)
 
 
 @dataclass
@@ -121,7 +117,7 @@ class SwingupSummary:
 
     def to_dict(self) -> dict[str, Any]:
         """The JSON form."""
-        return _shallow(self)
+        return field_values(self)
 
 
 @dataclass
@@ -192,7 +188,7 @@ class GPSummary:
 
     def to_dict(self) -> dict[str, Any]:
         """The JSON form."""
-        return _shallow(self)
+        return field_values(self)
 
 
 @dataclass
@@ -233,7 +229,7 @@ class AlternativeGPSummary:
 
     def to_dict(self) -> dict[str, Any]:
         """The JSON form."""
-        return _shallow(self)
+        return field_values(self)
 
 
 @dataclass
@@ -270,7 +266,7 @@ class TrajectorySummary:
 
     def to_dict(self) -> dict[str, Any]:
         """The JSON form."""
-        return _shallow(self)
+        return field_values(self)
 
 
 @dataclass
@@ -298,7 +294,7 @@ class AblationTargets:
 
     def to_dict(self) -> dict[str, Any]:
         """The JSON form."""
-        return _shallow(self)
+        return field_values(self)
 
 
 @dataclass
@@ -329,7 +325,7 @@ class SmootherSummary:
 
     def to_dict(self) -> dict[str, Any]:
         """The JSON form."""
-        return _shallow(self)
+        return field_values(self)
 
 
 @dataclass
