@@ -84,7 +84,7 @@ def one(job: dict) -> dict:
     from workbench.ident.truth import truth_run
 
     t0 = time.perf_counter()
-    rec = dict(job)
+    rec = {k: v for k, v in job.items() if k != "opts"}
     o = job["opts"]
     try:
         meas, model, truth, s = truth_run(job["kind"], job["seed"], job["hidden"],
@@ -96,22 +96,19 @@ def one(job: dict) -> dict:
     except SolverError as exc:
         # the simulated rig lost the pendulum: there is no log to diagnose
         rec.update(status="no log", error=str(exc), missing=None)
-        rec.pop("opts")
-        rec["time_s"] = time.perf_counter() - t0
-        return rec
-    try:
-        rec["sensors"] = s
-        rec["samples"] = int(meas.n)
-        # the wrong-value rows test the --parameters candidates; every other row the
-        # default candidate set
-        d = diagnose(meas, model, auto=True, max_steps=job["opts"]["max_steps"],
-                     parameters=bool(job.get("wrong")))
-        rec.update(missing=list(d.verdict["missing"]), horizon=d.horizon["kind"],
-                   unexplained=bool(d.verdict["unexplained"]),
-                   reason=d.verdict["reason"], status="ok")
-    except Exception as exc:  # noqa: BLE001 - a failed run is counted, never dropped
-        rec.update(status="error", error=f"{type(exc).__name__}: {exc}", missing=None)
-    rec.pop("opts")
+    else:
+        try:
+            rec["sensors"] = s
+            rec["samples"] = int(meas.n)
+            # the wrong-value rows test the --parameters candidates; every other row the
+            # default candidate set
+            d = diagnose(meas, model, auto=True, max_steps=o["max_steps"],
+                         parameters=bool(job.get("wrong")))
+            rec.update(missing=list(d.verdict["missing"]), horizon=d.horizon["kind"],
+                       unexplained=bool(d.verdict["unexplained"]),
+                       reason=d.verdict["reason"], status="ok")
+        except Exception as exc:  # noqa: BLE001 - a failed run is counted, never dropped
+            rec.update(status="error", error=f"{type(exc).__name__}: {exc}", missing=None)
     rec["time_s"] = time.perf_counter() - t0
     return rec
 
@@ -203,7 +200,7 @@ def _range(v):
 
 
 def table(rows: list[dict]) -> str:
-    from workbench.clitools import format_table
+    from workbench.files import format_table
 
     out = []
     for r in rows:

@@ -106,6 +106,10 @@ def test_truth_run_checks_its_inputs():
         truth_run("sideways", 0)
     with pytest.raises(ParameterError, match="unknown effect 'backlash'"):
         truth_run("upright_none", 0, hidden="backlash")
+    with pytest.raises(ParameterError, match=r"wrong = \('rail', 1.1\); expected"):
+        truth_run("hanging", 0, wrong=("rail", 1.1))
+    with pytest.raises(ParameterError, match="outside effect = 'backlash'"):
+        truth_run("hanging", 0, outside="backlash")
 
 
 def test_closed_loop_magnitudes_keep_the_balancing_loop_alive():

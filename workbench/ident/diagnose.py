@@ -379,6 +379,7 @@ class _Loop:
                "score": sc["score"], "significant": accepted,
                "improvement": sc["improvement"], "in_sample_significant": in_sample,
                "ci_excludes_null": null_out, "residual_to_noise": ratio,
+               "above_noise_floor": above,
                # whether the refit converged and was kept (else the start)
                "kept": rr.kept, "converged": converged,
                "why_not": why, "notes": notes}
@@ -440,8 +441,7 @@ class _Loop:
                                     forced=False)
                     rec["collinear_with"] = list(best.collinear_with)
                     first_rec = first_rec or (best, rec)
-                    if rec["accepted"] or not any(v > NOISE_RATIO for v in
-                                                  rec["residual_to_noise"].values()):
+                    if rec["accepted"] or not rec["above_noise_floor"]:
                         break          # accepted, or nothing above the noise to explain
                 if not rec["accepted"]:
                     b0, r0 = first_rec

@@ -42,7 +42,7 @@ KINDS = ("hanging", "freeswing", "upright_none", "upright_observer")
 #: (clear, subtle) magnitudes per closed-loop kind where they differ from
 #: :data:`~workbench.ident.simulate.HIDDEN_MAGNITUDES`: the balancing loop must survive
 #: them. Observer-based compensation tolerates far less actuator dynamics than the
-#: uncompensated loop (5 ms of dead time already loses the pendulum at 200 Hz).
+#: uncompensated loop (runs it still loses are the "no log" column of the calibration).
 CLOSED_LOOP_MAGNITUDES: dict[str, dict[str, tuple[dict[str, float], dict[str, float]]]] = {
     "upright_none": {
         "actuator_lag": ({"r": 1.3}, {"r": 1.15}),
@@ -132,9 +132,10 @@ def truth_run(kind: str, seed: int, hidden: str | None = None, magnitude: int = 
         get_effect(hidden)
     if wrong is not None:
         key, factor = wrong
-        if key not in Parameters.default().plant or not is_real(factor) or factor <= 0:
-            raise ParameterError(f"wrong = {wrong!r}; expected (a nominal key of "
-                                 f"{sorted(Parameters.default().plant)}, a factor > 0)")
+        keys = sorted(Parameters.default().plant)
+        if key not in keys or not is_real(factor) or factor <= 0:
+            raise ParameterError(f"wrong = {wrong!r}; expected (a nominal key of {keys}, "
+                                 f"a factor > 0)")
     if outside is not None:
         eff, values, _ = outside_effect(outside)
         with registered(eff):
