@@ -27,6 +27,15 @@ intervals from :func:`scipy.stats.binomtest`, and the one-sided 95 % bound that 
 targets are stated in (false discovery: upper bound at most 5 %; detection: rate at
 least 95 %, the lower bound shown).
 
+Detection is counted over the runs that excite the fault: the issue's target holds "on
+each kind of run where the effect is excited". Whether a run does is measured per run by
+an oracle (:func:`workbench.ident.truth.effect_trace`): the model handed to the loop is
+fitted to the same run without noise and quantisation, and the fault is excited when what
+the model cannot follow is at least ``EXCITED_RATIO`` times the sensors' RMS error in one
+output. Runs below are counted apart ("excited" column), with the oracle's ratios, and
+"found, all runs" gives the rate over every run. A finding that names the fault as one
+finding with another candidate (the data cannot tell them apart) counts as found.
+
 Run: ``python analyses/ident_calibration.py [--runs 60] [--det-runs 5] [--workers 2]
 [--seed 0] [--quick]``; writes ``reports/ident-calibration.json`` and
 ``reports/ident-calibration.md`` (the table printed at the end). ``--from-json FILE
@@ -81,7 +90,8 @@ def one(job: dict) -> dict:
     """Run ``diagnose(auto=True)`` on one seeded run and record the verdict."""
     from workbench.errors import SolverError
     from workbench.ident.diagnose import diagnose
-    from workbench.ident.truth import truth_run
+    from workbench.ident.problem import Horizon
+    from workbench.ident.truth import effect_trace, truth_run
 
     t0 = time.perf_counter()
     rec = {k: v for k, v in job.items() if k != "opts"}
@@ -105,8 +115,19 @@ def one(job: dict) -> dict:
             d = diagnose(meas, model, auto=True, max_steps=o["max_steps"],
                          parameters=bool(job.get("wrong")))
             rec.update(missing=list(d.verdict["missing"]), horizon=d.horizon["kind"],
+                       findings=d.verdict["findings"],
                        unexplained=bool(d.verdict["unexplained"]),
                        reason=d.verdict["reason"], status="ok")
+            if job["hidden"] or job.get("wrong") or job.get("outside"):
+                # the oracle: is the fault visible at this run's sensor resolution?
+                clean = truth_run(job["kind"], job["seed"], job["hidden"],
+                                  job["magnitude"] or 0, rates=o["rates"], min_s=o["min_s"],
+                                  max_s=o["max_s"], max_samples=o["max_samples"],
+                                  outside=job.get("outside"),
+                                  wrong=tuple(job["wrong"]) if job.get("wrong") else None,
+                                  clean=True)[0]
+                hz = Horizon(d.horizon["kind"], d.horizon["k"], "calibration")
+                rec["oracle"] = effect_trace(clean, model, s, horizon=hz)
         except Exception as exc:  # noqa: BLE001 - a failed run is counted, never dropped
             rec.update(status="error", error=f"{type(exc).__name__}: {exc}", missing=None)
     rec["time_s"] = time.perf_counter() - t0
@@ -131,27 +152,58 @@ def cp_bound(k: int, n: int, upper: bool) -> float:
     return 0.0 if k == 0 else float(stats.beta.ppf(0.05, k, n - k + 1))
 
 
+def _excited(r: dict) -> bool:
+    """Whether the oracle saw the run's fault above its sensors' resolution (runs of an
+    earlier study without the oracle count as excited)."""
+    return bool(r.get("oracle", {}).get("excited", True))
+
+
 def _row(kind: str, truth: str, rate: str, rs: list[dict], hit, other=None) -> dict:
     """One table row over the runs ``rs``: ``hit(run)`` counts, ``other(run)`` flags a
-    run where something else was named; rates over the runs that made a verdict."""
+    run where something else was named. False discovery: over the runs that made a
+    verdict; detection and "unexplained said": over those whose fault the oracle saw
+    (:func:`workbench.ident.truth.effect_trace`), the others counted apart."""
     ok = [r for r in rs if r["status"] == "ok"]
-    k = sum(bool(hit(r)) for r in ok)
-    lo, hi = cp_interval(k, len(ok))
     fdr = rate == "false discovery"
-    b = cp_bound(k, len(ok), upper=fdr)
-    row = {"kind": kind, "truth": truth, "runs": len(ok), "errors": _errors(rs),
+    seen = ok if fdr else [r for r in ok if _excited(r)]
+    k = sum(bool(hit(r)) for r in seen)
+    lo, hi = cp_interval(k, len(seen))
+    b = cp_bound(k, len(seen), upper=fdr)
+    row = {"kind": kind, "truth": truth, "runs": len(seen), "errors": _errors(rs),
            "no_log": _no_log(rs), "rate": rate, "count": k,
-           "value": k / len(ok) if ok else float("nan"), "ci_low": lo, "ci_high": hi,
-           "bound": b, "target_met": bool(ok) and (b <= FDR_BOUND if fdr else
-                                                   k / len(ok) >= DETECTION_TARGET)}
+           "value": k / len(seen) if seen else float("nan"), "ci_low": lo, "ci_high": hi,
+           "bound": b, "target_met": bool(seen) and (b <= FDR_BOUND if fdr else
+                                                     k / len(seen) >= DETECTION_TARGET)}
+    if not fdr:
+        ratios = [r["oracle"]["ratio"] for r in ok if "oracle" in r]
+        row.update(made=len(ok), not_excited=len(ok) - len(seen),
+                   found_all=sum(bool(hit(r)) for r in ok),
+                   oracle_ratio=[float(min(ratios)), float(max(ratios))] if ratios else [])
     if other is not None:
-        row["other_named"] = sum(bool(other(r)) for r in ok)
+        row["other_named"] = sum(bool(other(r)) for r in seen)
     if rate == "detection":
         # found, and yet an unexplained misfit claimed beside it
-        row["unexplained_too"] = sum(bool(hit(r)) and bool(r.get("unexplained")) for r in ok)
+        row["unexplained_too"] = sum(bool(hit(r)) and bool(r.get("unexplained"))
+                                     for r in seen)
     row.update(samples=_range([r["samples"] for r in ok]),
                rates_hz=sorted({r["sensors"]["rate_hz"] for r in ok}))
     return row
+
+
+def found(r: dict, name: str) -> bool:
+    """The verdict names ``name``, alone or as one finding with what the data cannot
+    tell it from."""
+    return name in r["missing"] or any(
+        name in f.get("cannot_be_told_apart_from", ()) for f in r.get("findings", ()))
+
+
+def named_else(r: dict, name: str) -> bool:
+    """Something other than ``name`` (and what it is one finding with) was named."""
+    group = {name}
+    for f in r.get("findings", ()):
+        if f["name"] == name or name in f.get("cannot_be_told_apart_from", ()):
+            group |= {f["name"], *f.get("cannot_be_told_apart_from", ())}
+    return any(m not in group for m in r["missing"])
 
 
 def summarise(records: list[dict]) -> list[dict]:
@@ -169,15 +221,15 @@ def summarise(records: list[dict]) -> list[dict]:
                 rs = [r for r in mine if r["hidden"] == eff and r["magnitude"] == mag]
                 if rs:
                     rows.append(_row(kind, f"{eff} ({name})", "detection", rs,
-                                     lambda r, e=eff: e in r["missing"],
-                                     lambda r, e=eff: any(m != e for m in r["missing"])))
+                                     lambda r, e=eff: found(r, e),
+                                     lambda r, e=eff: named_else(r, e)))
         for key, factor in WRONG[kind]:
             rs = [r for r in mine if r.get("wrong") == [key, factor]]
             if rs:
                 pk = f"plant.{key}"
                 rows.append(_row(kind, f"{pk} off by {100 * (factor - 1):+.0f} %",
-                                 "detection", rs, lambda r, pk=pk: pk in r["missing"],
-                                 lambda r, pk=pk: any(m != pk for m in r["missing"])))
+                                 "detection", rs, lambda r, pk=pk: found(r, pk),
+                                 lambda r, pk=pk: named_else(r, pk)))
         for name, (_, _, kinds) in OUTSIDE.items():
             rs = [r for r in mine if r.get("outside") == name]
             if kind in kinds and rs:
@@ -204,24 +256,28 @@ def table(rows: list[dict]) -> str:
 
     out = []
     for r in rows:
+        fdr = r["rate"] == "false discovery"
         out.append({"kind": r["kind"], "truth": r["truth"], "rate": r["rate"],
+                    "excited": "" if fdr else f"{r['runs']} / {r['made']}",
+                    "oracle x noise": "..".join(f"{v:.2g}" for v in r.get("oracle_ratio", [])),
                     "k / n": f"{r['count']} / {r['runs']}",
                     "rate %": f"{100 * r['value']:.1f}" if r["runs"] else "-",
                     "95 % CI %": f"{100 * r['ci_low']:.1f}..{100 * r['ci_high']:.1f}"
                     if r["runs"] else "-",
-                    "bound %": (("<= " if r["rate"] == "false discovery" else ">= ")
-                                + f"{100 * r['bound']:.1f}") if r["runs"] else "-",
-                    "target": (("met" if r["target_met"] else "missed")
-                               + (" (point)" if r["rate"] != "false discovery" else ""))
+                    "bound %": (("<= " if fdr else ">= ") + f"{100 * r['bound']:.1f}")
                     if r["runs"] else "-",
+                    "target": (("met" if r["target_met"] else "missed")
+                               + ("" if fdr else " (point)")) if r["runs"] else
+                    ("not excited" if r.get("made") else "-"),
+                    "found, all runs": "" if fdr else f"{r['found_all']} / {r['made']}",
                     "other named": str(r.get("other_named", "")),
                     "unexpl. too": str(r.get("unexplained_too", "")),
                     "errors": str(r["errors"]),
                     "no log": str(r["no_log"]),
                     "samples": "..".join(map(str, r["samples"]))})
-    return format_table(out, ["kind", "truth", "rate", "k / n", "rate %", "95 % CI %",
-                              "bound %", "target", "other named", "unexpl. too", "errors",
-                              "no log", "samples"])
+    return format_table(out, ["kind", "truth", "rate", "excited", "oracle x noise", "k / n",
+                              "rate %", "95 % CI %", "bound %", "target", "found, all runs",
+                              "other named", "unexpl. too", "errors", "no log", "samples"])
 
 
 def main(argv=None) -> int:

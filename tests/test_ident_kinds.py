@@ -15,7 +15,8 @@ from workbench.ident.diagnose import ci_excludes_null, diagnose
 from workbench.ident.problem import FitProblem, Horizon
 from workbench.ident.refit import refit
 from workbench.ident.simulate import hidden_case
-from workbench.ident.truth import CLOSED_LOOP_MAGNITUDES, magnitude_values, truth_run
+from workbench.ident.truth import (CLOSED_LOOP_MAGNITUDES, EXCITED_RATIO, effect_trace,
+                                  magnitude_values, sensor_noise, truth_run)
 
 ROOT = Path(__file__).resolve().parents[1]
 SHORT = {"rates": (500.0,), "min_s": 5.0, "max_s": 5.0, "max_samples": 2500}
@@ -284,3 +285,52 @@ def test_calibration_table_made_again_from_a_study_json(tmp_path):
     assert rows["model = truth"]["count"] == 0 and rows["model = truth"]["runs"] == 1
     assert rows["joint_viscous (clear)"]["unexplained_too"] == 1
     assert "unexpl. too" in (tmp_path / "again.md").read_text()
+
+
+def test_oracle_sees_a_fault_above_the_sensors_and_not_below():
+    # the same run without noise: the model that is the truth follows it exactly
+    clean, model, truth, s = truth_run("hanging", 3, **SHORT, clean=True)
+    noisy = truth_run("hanging", 3, **SHORT)[0]
+    assert np.ptp(clean.alpha - noisy.alpha) > 0 and clean.n == noisy.n
+    null = effect_trace(clean, model, s)
+    assert null["ratio"] < 1e-3 and not null["excited"]
+    assert sensor_noise(s)["alpha"] >= s["quant_alpha"] / np.sqrt(12)
+    # dry friction under a rich input leaves a trace far above the encoder's resolution
+    clean, model, _, s = truth_run("hanging", 3, hidden="joint_coulomb", **SHORT, clean=True)
+    seen = effect_trace(clean, model, s)
+    assert seen["excited"] and seen["ratio"] > 5 * EXCITED_RATIO
+    # while balancing the joint barely moves: viscous friction stays below the encoder's
+    # resolution (the calibration counts such runs as not excited, apart)
+    clean, model, _, s = truth_run("upright_none", 3, hidden="joint_viscous", **SHORT,
+                                   clean=True)
+    below = effect_trace(clean, model, s)
+    assert below["horizon"] == "prediction" and not below["excited"]
+    # a sensor effect is in the clean closed-loop outputs too
+    clean, model, truth, s = truth_run("upright_none", 3, hidden="angle_offset", **SHORT,
+                                       clean=True)
+    off = truth.effects["angle_offset"]
+    np.testing.assert_allclose(np.mean(clean.alpha - truth_run(
+        "upright_none", 3, hidden=None, **SHORT, clean=True)[0].alpha), next(iter(off.values())),
+        rtol=0.5)
+
+
+def test_calibration_counts_detection_over_excited_runs_and_one_findings():
+    cal = _calibration()
+    base = {"kind": "hanging", "magnitude": 0, "status": "ok", "unexplained": False,
+            "samples": 100, "sensors": {"rate_hz": 500.0}}
+    runs = [{**base, "hidden": "angle_offset", "seed": 1, "missing": ["angle_scale"],
+             "findings": [{"name": "angle_scale",
+                           "cannot_be_told_apart_from": ["angle_offset"]}],
+             "oracle": {"ratio": 5.0, "excited": True}},
+            {**base, "hidden": "angle_offset", "seed": 2, "missing": ["angle_scale"],
+             "findings": [{"name": "angle_scale", "cannot_be_told_apart_from": []}],
+             "oracle": {"ratio": 3.0, "excited": True}},
+            {**base, "hidden": "angle_offset", "seed": 3, "missing": [], "findings": [],
+             "oracle": {"ratio": 0.2, "excited": False}}]
+    row = [r for r in cal.summarise(runs) if r["truth"] == "angle_offset (clear)"][0]
+    assert (row["count"], row["runs"], row["made"], row["not_excited"]) == (1, 2, 3, 1)
+    assert row["other_named"] == 1 and row["found_all"] == 1
+    assert row["oracle_ratio"] == [0.2, 5.0]
+    assert "not excited" not in cal.table([row]) and "2 / 3" in cal.table([row])
+    none = [r for r in cal.summarise(runs[2:]) if r["rate"] == "detection"][0]
+    assert none["runs"] == 0 and "not excited" in cal.table([none])

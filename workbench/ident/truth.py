@@ -32,8 +32,11 @@ from workbench.errors import OptionError, ParameterError, SolverError
 from workbench.ident.outside import outside_effect
 from workbench.model.effects import get_effect, registered
 from workbench.model.params import Parameters
+from workbench.model.symbolic import effect_vector
 from workbench.validate import is_real
 from workbench.ident.measurements import Measurement, from_arrays
+from workbench.ident.problem import Horizon
+from workbench.ident.model import pendulum_model
 from workbench.ident.simulate import HIDDEN_MAGNITUDES, multisine, prbs, synthetic_run
 from workbench.sim import paper_trajectory, track
 
@@ -78,7 +81,7 @@ def sensors(rng: np.random.Generator, rates: Sequence[float], min_s: float, max_
 def truth_run(kind: str, seed: int, hidden: str | None = None, magnitude: int = 0,
               rates: Sequence[float] = (200.0, 500.0, 1000.0), min_s: float = 10.0,
               max_s: float = 30.0, max_samples: int = 12000, outside: str | None = None,
-              wrong: tuple[str, float] | None = None
+              wrong: tuple[str, float] | None = None, clean: bool = False
               ) -> tuple[Measurement, Parameters, Parameters, dict]:
     """One seeded run of ``kind`` (see the module docstring).
 
@@ -105,6 +108,10 @@ def truth_run(kind: str, seed: int, hidden: str | None = None, magnitude: int = 
     wrong : (str, float), optional
         ``(key, factor)``: the truth's nominal value ``key`` (``"a"``, ``"T1"``, ...) is
         ``factor`` times the model's (the model's value is off; nothing else is).
+    clean : bool
+        Return the same run without noise and quantisation (the true outputs at the
+        sample instants; in a closed-loop run the controller still saw the noisy ones),
+        for :func:`effect_trace`.
 
     Returns
     -------
@@ -140,13 +147,13 @@ def truth_run(kind: str, seed: int, hidden: str | None = None, magnitude: int = 
         eff, values, _ = outside_effect(outside)
         with registered(eff):
             return _truth_run(kind, seed, hidden, magnitude, rates, min_s, max_s,
-                              max_samples, (outside, values), wrong)
+                              max_samples, (outside, values), wrong, bool(clean))
     return _truth_run(kind, seed, hidden, magnitude, rates, min_s, max_s, max_samples, None,
-                      wrong)
+                      wrong, bool(clean))
 
 
 def _truth_run(kind, seed, hidden, magnitude, rates, min_s, max_s, max_samples, outside,
-               wrong):
+               wrong, clean):
     rng = np.random.default_rng(seed)
     s = sensors(rng, rates, min_s, max_s, max_samples)
     dt = 1.0 / s["rate_hz"]
@@ -178,10 +185,11 @@ def _truth_run(kind, seed, hidden, magnitude, rates, min_s, max_s, max_samples, 
             a0 = float(rng.uniform(1.6, 2.4))
             x0 = [np.pi - a0, 0.0, 0.0, 0.0]
             s["alpha0_from_hanging"] = a0
-        meas = synthetic_run(truth, t, u, x0, seed=int(rng.integers(2 ** 31)),
-                             noise_alpha=s["noise_alpha"], noise_x=s["noise_x"],
-                             quant_alpha=s["quant_alpha"], quant_x=s["quant_x"],
-                             source=f"{kind} seed {seed}")
+        noise = (dict(noise_alpha=0.0, noise_x=0.0, quant_alpha=0.0, quant_x=0.0) if clean
+                 else dict(noise_alpha=s["noise_alpha"], noise_x=s["noise_x"],
+                           quant_alpha=s["quant_alpha"], quant_x=s["quant_x"]))
+        meas = synthetic_run(truth, t, u, x0, seed=int(rng.integers(2 ** 31)), **noise,
+                             source=f"{kind} seed {seed}" + (" (clean)" if clean else ""))
         if kind == "freeswing":
             # no carriage position in the data (as in the real free swings)
             meas = from_arrays(meas.time, meas.u, np.zeros(meas.n), meas.alpha,
@@ -198,12 +206,85 @@ def _truth_run(kind, seed, hidden, magnitude, rates, min_s, max_s, max_samples, 
     s.update(amplitude_m=amp, speed=speed, compensation=mode, status=res.status)
     if not res.ok:
         raise SolverError(f"closed-loop run {res.status}: {res.message}")
-    meas = from_arrays(res.time, res.inputs, res.measurements[:, 1], res.measurements[:, 0],
-                       source=f"{kind} seed {seed}")
+    if clean:
+        # the truth's sensors (offset, scale) on the true states, before noise and
+        # quantisation; sensor effects read only the first four states
+        pm = pendulum_model(list(truth.effects))
+        X = np.hstack([res.states, np.zeros((res.time.size, pm.nx - 4))])
+        y = np.asarray(pm.h.map(res.time.size)(X.T, truth.vector(),
+                                                np.array(effect_vector(truth))))
+        meas = from_arrays(res.time, res.inputs, y[1], y[0],
+                           source=f"{kind} seed {seed} (clean)")
+    else:
+        meas = from_arrays(res.time, res.inputs, res.measurements[:, 1],
+                           res.measurements[:, 0], source=f"{kind} seed {seed}")
     s["duration_s"] = float(res.time[-1])
     return meas, model, truth, s
 
 
 
 
-__all__ = ["CLOSED_LOOP_MAGNITUDES", "KINDS", "magnitude_values", "sensors", "truth_run"]
+def sensor_noise(s: dict) -> dict[str, float]:
+    """The RMS of a run's measurement error per output [rad, m]: white noise and the
+    quantisation's uniform error, ``sqrt(noise^2 + q^2 / 12)`` (``s`` as returned by
+    :func:`truth_run`)."""
+    return {"alpha": float(np.hypot(s["noise_alpha"], s["quant_alpha"] / np.sqrt(12))),
+            "x": float(np.hypot(s["noise_x"], s["quant_x"] / np.sqrt(12)))}
+
+
+#: an effect is excited in a run when the part of its trace that the nominal model cannot
+#: absorb is at least this many times the sensors' RMS error in one output
+EXCITED_RATIO = 1.0
+
+
+def effect_trace(clean: Measurement, model: Parameters, s: dict,
+                 horizon: Horizon | None = None) -> dict:
+    """The oracle: how visible a run's hidden fault is at its sensors' resolution.
+
+    The model handed to the loop (the fault left out) is fitted, as ``compare`` does (on
+    the horizon the loop used: initial state estimated in simulation, each window
+    restarted from the state estimate in prediction; each output weighted by its
+    sensor's RMS error, as a maximum-likelihood fit), to the same run *without* noise
+    and quantisation (``truth_run(..., clean=True)``). What it cannot follow is the
+    fault's trace that no estimated state absorbs; its RMS against the sensors' RMS error
+    (:func:`sensor_noise`) says whether the run can show the fault at all.
+
+    Parameters
+    ----------
+    clean : Measurement
+        The noise-free run.
+    model : Parameters
+        The model handed to the loop.
+    s : dict
+        The run's sensors (as returned by :func:`truth_run`).
+    horizon : Horizon, optional
+        The loop's horizon (default: chosen on ``clean``).
+
+    Returns
+    -------
+    dict
+        ``trace_rms`` and ``noise_rms`` per compared output [rad, m], ``ratio`` (their
+        largest ratio), ``excited`` (``ratio >= EXCITED_RATIO``) and the ``horizon`` kind.
+    """
+    from workbench.ident.compare import compare
+    from workbench.ident.problem import FitProblem
+
+    noise = sensor_noise(s)
+    exc = clean.excited()
+    # weighted by the sensors' error, as a maximum-likelihood fit: no output is given
+    # up to follow another
+    prob = FitProblem(clean, model, horizon=horizon,
+                      weights={nm: noise[nm] for nm in ("alpha", "x") if exc[nm]})
+    res = compare(clean, problem=prob)
+    names = [nm for nm in res.output_names if nm in res.fit_percent]
+    r = res.residuals
+    trace = {nm: float(np.sqrt(np.mean(r[:, res.output_names.index(nm)] ** 2)))
+             for nm in names}
+    ratio = max(trace[nm] / noise[nm] for nm in names)
+    return {"trace_rms": trace, "noise_rms": {nm: noise[nm] for nm in names},
+            "ratio": float(ratio), "excited": bool(ratio >= EXCITED_RATIO),
+            "horizon": res.horizon.kind}
+
+
+__all__ = ["CLOSED_LOOP_MAGNITUDES", "EXCITED_RATIO", "KINDS", "effect_trace",
+           "magnitude_values", "sensor_noise", "sensors", "truth_run"]
