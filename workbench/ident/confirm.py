@@ -8,11 +8,17 @@ window itself in both models).
 
 A candidate is confirmed when its weighted squared error on the held-out blocks is
 lower than the current model's, tested one-sided over the held-out blocks by a
-t-test on the per-block change (:func:`scipy.stats.ttest_1samp`) and a sign test
-(:func:`scipy.stats.binomtest`), Bonferroni-combined (``p = 2 min(p_t, p_sign)``): with a white residual under the current model
-(the model is the truth) the blocks are independent, and a parameter fitted to the
-training blocks' noise cannot lower the held-out error on average, so the test keeps
-its level; a real effect lowers the error on every block that excites it.
+t-test on the per-block change (:func:`scipy.stats.ttest_1samp`) and a Wilcoxon
+signed-rank test (:func:`scipy.stats.wilcoxon`), Bonferroni-combined
+(``p = 2 min(p_t, p_wilcoxon)``): with a white residual under the current model (the
+model is the truth) the blocks are independent, and a parameter fitted to the training
+blocks' noise cannot lower the held-out error on average, so the test keeps its level;
+a real effect lowers the error on every block that excites it. The signed-rank test
+replaced a sign test: a balancing log excites an actuator fault only while the carriage
+moves, and the hold phase's blocks, where neither model errs, changed by noise-sized
+amounts of either sign that the sign test counted as much as the large gains (the
+upright calibration run with seed 205000: 12 of 15 blocks much better, 3 worse by less
+than 1 % of the largest gain, sign test p = 0.018, signed-rank p = 0.0004).
 """
 
 from __future__ import annotations
@@ -118,13 +124,14 @@ def confirm(before: FitResult, after: FitResult, channels: Sequence[int], weight
     else:
         res = stats.ttest_1samp(db, 0.0, alternative="less")
         t, p_t = float(res.statistic), float(res.pvalue)
-        p_s = float(stats.binomtest(n_less, db.size, 0.5, alternative="greater").pvalue)
-    # Bonferroni over the two tests: the t-test sees a large mean gain, the sign test
-    # a gain on most blocks however unequal (a swing that decays)
+        p_s = float(stats.wilcoxon(db, alternative="less").pvalue)
+    # Bonferroni over the two tests: the t-test sees a large mean gain, the signed-rank
+    # test a gain on most blocks however unequal (a swing that decays, a log that moves
+    # the carriage only now and then)
     pv = min(1.0, 2.0 * min(p_t, p_s))
     return {"before": e_b, "after": e_a,
             "relative_change": float(e_a / e_b - 1.0) if e_b > 0 else float("nan"),
-            "t": t, "p_t": p_t, "blocks_improved": n_less, "p_sign": p_s,
+            "t": t, "p_t": p_t, "blocks_improved": n_less, "p_wilcoxon": p_s,
             "p_value": pv, "n_blocks": int(db.size), "alpha": alpha,
             "confirmed": bool(pv < alpha and e_a < e_b)}
 

@@ -20,8 +20,9 @@ from workbench.files import format_table
 from workbench.ident.confirm import HELDOUT_ALPHA, confirm, heldout_error, split
 from workbench.ident.measurements import Measurement
 from workbench.ident.problem import FitProblem, FitResult, Horizon
-from workbench.ident.ranking import (MIN_IMPROVEMENT, SCORE_THRESHOLD, Ranking, fit_base,
-                                     free_name, is_parameter, rank_effects, score_against)
+from workbench.ident.ranking import (MAX_REWEIGHT, MIN_IMPROVEMENT, SCORE_THRESHOLD, Ranking,
+                                     fit_base, free_name, is_parameter, rank_effects,
+                                     score_against)
 from workbench.ident.refit import refit as refit_fn
 from workbench.ident.residuals import ResidualAnalysis, noise_level, residual_analysis
 from workbench.ident.size import fit_to_budget
@@ -667,6 +668,24 @@ def _final_fit(meas, params, cur_params, cur_fit, added, refit, hz, weights, ini
     except SolverError:  # the training-block fit stands
         return prob.evaluate(cur_fit.names, cur_fit.values, p=cur_fit.p, theta=cur_fit.theta,
                              x0=cur_fit.x0), cur_params, prob
+    # the weights came from the nominal model's misfit: a channel that a missing effect
+    # spoilt (x under a slower velocity loop, 100 times its noise) kept a loose weight,
+    # and the prediction windows' estimated states then trade that channel for the other
+    # and leave it far above its noise. Maximum likelihood of the accepted model:
+    # reweight by its residuals (at least the noise level) until the weights settle.
+    for _ in range(MAX_REWEIGHT):
+        new = {nm: max(float(np.sqrt(np.mean(fr.residuals[:, i] ** 2))),
+                       noise_level(meas.outputs[:, i]), 1e-12)
+               for i, nm in zip(prob.channels, prob.channel_names)}
+        if all(abs(np.log(new[k] / prob.weights[k])) < np.log(1.1) for k in new):
+            break
+        try:
+            nprob = FitProblem(meas, cur_params, horizon=hz, weights=new)
+            nfr = nprob.fit(names, start=dict(zip(fr.names, fr.values)), p=fr.p,
+                            theta=fr.theta, x0=fr.x0, max_nfev=40)
+        except SolverError:  # the last fit stands
+            break
+        prob, fr = nprob, nfr
     return fr, prob.params_with(fr), prob
 
 
