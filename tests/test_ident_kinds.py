@@ -334,3 +334,23 @@ def test_calibration_counts_detection_over_excited_runs_and_one_findings():
     assert "not excited" not in cal.table([row]) and "2 / 3" in cal.table([row])
     none = [r for r in cal.summarise(runs[2:]) if r["rate"] == "detection"][0]
     assert none["runs"] == 0 and "not excited" in cal.table([none])
+
+
+def test_near_tied_candidates_are_tried_in_the_order_of_their_heldout_error():
+    from types import SimpleNamespace as NS
+
+    from workbench.ident.diagnose import near_tie_order
+
+    fits = {n: NS(err=e) for n, e in (("input_delay", 0.53), ("actuator_second_order", 0.39),
+                                      ("rod_inertia", 0.1))}
+    sig = [NS(effect="input_delay", score=-1081.1, fit=fits["input_delay"]),
+           NS(effect="actuator_second_order", score=-1077.0, fit=fits["actuator_second_order"]),
+           NS(effect="rod_inertia", score=-105.1, fit=fits["rod_inertia"])]
+    order, tie = near_tie_order(sig, lambda f: f.err)
+    # rod_inertia's held-out error is lowest, but its score is no tie: it stays last
+    assert [c.effect for c in order] == ["actuator_second_order", "input_delay", "rod_inertia"]
+    assert [c["effect"] for c in tie["candidates"]] == ["actuator_second_order", "input_delay"]
+    # already in held-out order, or clearly ahead: the score's order, no tie recorded
+    assert near_tie_order(sig[1:], lambda f: f.err)[1] is None
+    sig[1].score = -900.0
+    assert near_tie_order(sig, lambda f: f.err) == (sig, None)

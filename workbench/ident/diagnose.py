@@ -434,13 +434,17 @@ class _Loop:
                 # the best candidate first; when the held-out data or the tests reject it,
                 # the next significant ones (a refit of a nominal value can win the ranking
                 # by soaking up part of an effect it does not describe)
-                tries = [c for c in r.candidates if c.significant][:MAX_TRIES]
+                tries, tie = near_tie_order([c for c in r.candidates if c.significant],
+                                            self.heldout)
+                tries = tries[:MAX_TRIES]
                 first_rec = None
                 for best in tries:
                     rec = self.step(best.effect,
                                     {k: v["value"] for k, v in best.parameters.items()},
                                     forced=False)
                     rec["collinear_with"] = list(best.collinear_with)
+                    if tie:
+                        rec["near_tie"] = tie
                     first_rec = first_rec or (best, rec)
                     if rec["accepted"] or not rec["above_noise_floor"]:
                         break          # accepted, or nothing above the noise to explain
@@ -652,6 +656,49 @@ def diagnose(meas: Measurement, params: Parameters, add: Sequence[str] = (),
     return res
 
 
+#: candidates whose scores are within this fraction (at least ``NEAR_TIE_ABS``) of the
+#: best are a near tie: the training blocks cannot order them
+NEAR_TIE_REL, NEAR_TIE_ABS = 0.05, 10.0
+
+
+def near_tie_order(sig: list, heldout) -> tuple[list, dict | None]:
+    """The significant candidates in the order they are tried: by score, except that those
+    whose scores are a near tie with the best (within ``NEAR_TIE_REL`` of it, at least
+    ``NEAR_TIE_ABS``) are ordered by their error on the held-out blocks, lowest first (a
+    dead time and a second-order velocity loop scored -1081 and -1077 on one balancing log
+    whose truth was the second-order loop; on the held-out blocks the latter was better).
+
+    Parameters
+    ----------
+    sig : list of Candidate
+        Significant candidates, best score first.
+    heldout : callable
+        ``heldout(fit) -> float``, the held-out error of a candidate's fit.
+
+    Returns
+    -------
+    order : list of Candidate
+    tie : dict or None
+        When the order changed: the tied candidates with their scores and held-out errors.
+    """
+    if len(sig) < 2:
+        return list(sig), None
+    b = sig[0].score
+    tied = [c for c in sig if c.fit is not None
+            and c.score - b <= max(NEAR_TIE_ABS, NEAR_TIE_REL * abs(b))]
+    if len(tied) < 2:
+        return list(sig), None
+    err = {c.effect: heldout(c.fit) for c in tied}
+    by = sorted(tied, key=lambda c: err[c.effect])
+    if [c.effect for c in by] == [c.effect for c in tied]:
+        return list(sig), None
+    rest = [c for c in sig if c not in tied]
+    return by + rest, {"candidates": [{"effect": c.effect, "score": c.score,
+                                       "heldout_after": err[c.effect]} for c in by],
+                       "rule": f"scores within max({NEAR_TIE_ABS:g}, {100 * NEAR_TIE_REL:g} % "
+                               f"of the best): tried in the order of their held-out error"}
+
+
 def _final_fit(meas, params, cur_params, cur_fit, added, refit, hz, weights, initial_raw):
     """The accepted model refitted on the whole run (its effects' parameters, the freed
     nominal ones and the initial state); the training-block fit where that is better."""
@@ -689,6 +736,6 @@ def _final_fit(meas, params, cur_params, cur_fit, added, refit, hz, weights, ini
     return fr, prob.params_with(fr), prob
 
 
-__all__ = ["DiagnoseResult", "MAX_TRIES", "NOISE_RATIO", "UNEXPLAINED_BAND_FRACTION",
-           "UNEXPLAINED_RATIO",
-           "ci_excludes_null", "diagnose", "unexplained_misfit"]
+__all__ = ["DiagnoseResult", "MAX_TRIES", "NEAR_TIE_ABS", "NEAR_TIE_REL", "NOISE_RATIO",
+           "UNEXPLAINED_BAND_FRACTION", "UNEXPLAINED_RATIO", "ci_excludes_null", "diagnose",
+           "near_tie_order", "unexplained_misfit"]
