@@ -37,11 +37,12 @@ def test_long_run_is_decimated_with_a_message():
     assert meas.time[-1] - new.time[-1] < new.dt
     assert d.message in new.notes and meas.notes == new.notes[:-1]
     for s in ("10000 samples at 1000 Hz", "2500 samples at 250 Hz", "decimated by 4",
-              "anti-alias", "budget of 2500"):
+              "every 4th sample", "mean over each new sample interval", "budget of 2500"):
         assert s in d.message
-    # content below the new Nyquist rate survives, also at the ends of the run
-    np.testing.assert_allclose(new.alpha, meas.alpha[::4], atol=1e-3)
-    np.testing.assert_allclose(new.u, meas.u[::4], atol=1e-3)
+    # the outputs are sampled (the noise stays white, on the encoder grid); the held
+    # input is averaged over each new interval, so it moves the plant as before
+    np.testing.assert_array_equal(new.alpha, meas.alpha[::4])
+    np.testing.assert_allclose(new.u, meas.u.reshape(-1, 4).mean(axis=1), rtol=1e-12)
     assert new.measured == meas.measured and new.source == meas.source
 
 
@@ -118,3 +119,17 @@ def test_cli_prints_and_json_records_the_guard(tmp_path, capsys):
     assert any(n.startswith("size guard:") for n in rep["measurement"]["notes"])
     assert main(["diagnose", str(f), "--max-samples", "5", "--no-progress"]) == 2
     assert "max_samples = 5; expected an integer >= 1000" in capsys.readouterr().err
+
+
+def test_a_10khz_null_run_decimated_names_nothing():
+    # the size guard's decimation must not invent a fault: a held input averaged, the
+    # outputs sampled (an anti-alias filter sampled and held lagged the input by half a
+    # new sample interval, and an actuator effect was named)
+    from workbench.ident.diagnose import diagnose
+    from workbench.ident.truth import truth_run
+
+    meas, model, _, _ = truth_run("hanging", 424242, rates=(10000.0,), min_s=30, max_s=30,
+                                  max_samples=300000)
+    d = diagnose(meas, model, auto=True, max_steps=1, max_samples=4000)
+    assert d.settings["size"]["factor"] == 50
+    assert d.verdict["missing"] == [] and not d.verdict["unexplained"]

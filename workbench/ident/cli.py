@@ -54,7 +54,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="also test whether a nominal value (plant.a, plant.T1, the model's "
                         "friction values) is off, on the same score as the effects")
     p.add_argument("--max-samples", metavar="N", type=int, default=None,
-                   help="size guard: a longer run is decimated (anti-alias filter, to no "
+                   help="size guard: a longer run is decimated (to no "
                         "less than 200 Hz) or cut, and the output says so (default: from "
                         "the memory budget)")
     p.add_argument("--memory-gb", metavar="GB", type=float, default=None,

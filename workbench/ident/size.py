@@ -8,9 +8,11 @@ the measured cost per sample (:data:`BYTES_PER_SAMPLE`, :data:`BASE_BYTES`; meas
 ``python benchmarks/bench_ident.py --memory``). :func:`fit_to_budget` brings a longer run
 within it:
 
-1. **decimated** by an integer factor q with an anti-alias filter
-   (:func:`scipy.signal.decimate`, FIR, zero phase, applied alike to the input and the
-   outputs), as long as the new sample rate stays at least :data:`MIN_RATE_HZ` (well
+1. **decimated** by an integer factor q: the outputs by keeping every q-th sample (no
+   anti-alias filter: the pendulum's signals lie far below the new Nyquist frequency, and
+   unfiltered the noise stays white and on the encoder's grid, as the loop's noise level
+   and whiteness tests assume), the input, which the model holds between samples, by its
+   mean over each new sample interval; as long as the new sample rate stays at least :data:`MIN_RATE_HZ` (well
    above the pendulum's dynamics, a few Hz);
 2. else decimated as far as that rate allows and then **cut** to its first samples.
 
@@ -29,7 +31,6 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from scipy.signal import decimate
 
 from workbench.errors import OptionError
 from workbench.validate import is_integer, is_real
@@ -167,12 +168,14 @@ def _check_options(max_samples, memory_gb, min_rate_hz) -> int:
     return budget
 
 
-def _decimate(v: np.ndarray, q: int) -> np.ndarray:
-    """Anti-alias filter and keep every q-th sample. The line through the first and the
-    last sample is taken out first (a zero-phase FIR filter with unit gain at DC passes a
-    line unchanged) so the filter's zero padding at the ends adds no transient."""
-    line = np.linspace(v[0], v[-1], v.size)
-    return decimate(v - line, q, ftype="fir", zero_phase=True) + line[::q]
+def _hold_mean(v: np.ndarray, q: int) -> np.ndarray:
+    """The mean of every block of q samples (the last one may be shorter), the input that,
+    held over the new sample interval, moves the plant as the q held samples did. An
+    anti-alias filter sampled and held instead lags the input by half a new sample
+    interval: on a 10 kHz log decimated to 200 Hz a dead time of 2.5 ms that the rig does
+    not have, which diagnose named as an actuator effect."""
+    starts = np.arange(0, v.size, q)
+    return np.add.reduceat(v, starts) / np.diff(np.append(starts, v.size))
 
 
 # meas is a workbench.ident.measurements.Measurement; that module imports this one (the
@@ -219,12 +222,20 @@ def fit_to_budget(meas: Any, max_samples: int | None = None,
     t, u, y = meas.time, meas.inputs, meas.outputs
     if q > 1:
         t = t[::q].copy()
-        u = np.column_stack([_decimate(u[:, j], q) for j in range(u.shape[1])])
-        y = np.column_stack([_decimate(y[:, j], q) for j in range(y.shape[1])])
+        # the input is held between samples (the model's zero-order hold): its block
+        # means. The outputs: every q-th sample, unfiltered. The pendulum's signals lie far
+        # below the new Nyquist frequency (at least 100 Hz), so nothing of them aliases;
+        # the noise stays white and on the encoder's grid, as the loop's noise level and
+        # whiteness tests assume (an anti-alias filter coloured it: a 10 kHz null run
+        # decimated to 200 Hz was called unexplained)
+        u = np.column_stack([_hold_mean(u[:, j], q) for j in range(u.shape[1])])
+        y = y[::q].copy()
     parts = []
     if q > 1:
-        parts.append(f"decimated by {q} (anti-alias FIR filter, zero phase, "
-                     f"scipy.signal.decimate) from {n} samples at {fs:.6g} Hz to {t.size} "
+        parts.append(f"decimated by {q} (outputs: every {q}th sample, their noise kept "
+                     f"white and on the sensor grid, the signals far below the new "
+                     f"Nyquist frequency; input: its mean over each new sample "
+                     f"interval, as it is held) from {n} samples at {fs:.6g} Hz to {t.size} "
                      f"samples at {fs / q:.6g} Hz over t = {t0:.6g}..{float(t[-1]):.6g} s "
                      f"(the run: {t0:.6g}..{float(meas.time[-1]):.6g} s)")
     cut = t.size > budget
