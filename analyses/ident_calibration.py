@@ -81,6 +81,11 @@ WRONG = {
     "upright_none": (("a", 1.15), ("T1", 1.4)),
     "upright_observer": (("a", 1.15), ("T1", 1.4)),
 }
+#: the range rows: null runs at these sample rates [Hz] and durations [s], simulated at full
+#: rate (at most RANGE_MAX_SAMPLES samples, 60 s at 10 kHz) and brought within
+#: ``--max-samples`` by the loop's size guard (decimation to >= 200 Hz, then a cut)
+RANGE_RATES = (1000.0, 2000.0, 5000.0, 10000.0)
+RANGE_S, RANGE_MAX_SAMPLES = (10.0, 300.0), 600_000
 #: targets of the issue: false discovery at most 5 % (one-sided upper 95 % bound),
 #: detection at least 95 %
 FDR_BOUND, DETECTION_TARGET = 0.05, 0.95
@@ -96,6 +101,11 @@ def one(job: dict) -> dict:
     t0 = time.perf_counter()
     rec = {k: v for k, v in job.items() if k != "opts"}
     o = job["opts"]
+    if job.get("range"):
+        # the sensors' whole range: 1-10 kHz, up to 5 min, simulated at full rate; the
+        # loop's size guard brings the log within max_samples
+        o = {**o, "rates": list(RANGE_RATES), "min_s": RANGE_S[0], "max_s": RANGE_S[1],
+             "max_samples": RANGE_MAX_SAMPLES, "diagnose_samples": o["max_samples"]}
     try:
         meas, model, truth, s = truth_run(job["kind"], job["seed"], job["hidden"],
                                           job["magnitude"] or 0, rates=o["rates"], min_s=o["min_s"],
@@ -113,7 +123,12 @@ def one(job: dict) -> dict:
             # the wrong-value rows test the --parameters candidates; every other row the
             # default candidate set
             d = diagnose(meas, model, auto=True, max_steps=o["max_steps"],
-                         parameters=bool(job.get("wrong")))
+                         parameters=bool(job.get("wrong")),
+                         max_samples=o.get("diagnose_samples"))
+            if job.get("range"):
+                rec["size"] = {k: d.settings["size"][k] for k in
+                               ("action", "factor", "samples_before", "samples_after",
+                                "rate_after_hz")}
             rec.update(missing=list(d.verdict["missing"]), horizon=d.horizon["kind"],
                        findings=d.verdict["findings"],
                        unexplained=bool(d.verdict["unexplained"]),
@@ -211,10 +226,15 @@ def summarise(records: list[dict]) -> list[dict]:
     for kind in KINDS:
         mine = [r for r in records if r["kind"] == kind]
         null = [r for r in mine if r["hidden"] is None and not r.get("outside")
-                and not r.get("wrong")]
+                and not r.get("wrong") and not r.get("range")]
         if null:
             # a false discovery: a library effect named, or an unexplained misfit claimed
             rows.append(_row(kind, "model = truth", "false discovery", null,
+                             lambda r: r["missing"] or r.get("unexplained")))
+        wide = [r for r in mine if r.get("range")]
+        if wide:
+            rows.append(_row(kind, "model = truth, 1-10 kHz, 10 s-5 min (size guard)",
+                             "false discovery", wide,
                              lambda r: r["missing"] or r.get("unexplained")))
         for eff in DETECT[kind]:
             for mag, name in ((0, "clear"), (1, "subtle")):
@@ -292,6 +312,9 @@ def main(argv=None) -> int:
     ap.add_argument("--max-s", type=float, default=30.0, help="longest run [s]")
     ap.add_argument("--max-samples", type=int, default=12000)
     ap.add_argument("--max-steps", type=int, default=2, help="diagnose --auto steps")
+    ap.add_argument("--range-runs", type=int, default=0,
+                    help="null runs per kind over the sensors' whole range (1-10 kHz, "
+                         "10 s-5 min, brought within --max-samples by the size guard)")
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--quick", action="store_true",
@@ -311,7 +334,7 @@ def main(argv=None) -> int:
         study = json.loads(Path(args.from_json).read_text())
         study.pop("rows", None)
         return _write(Path(args.out), study)
-    for nm in ("runs", "det_runs", "workers", "max_samples", "max_steps"):
+    for nm in ("runs", "det_runs", "range_runs", "workers", "max_samples", "max_steps"):
         v = getattr(args, nm)
         if v < (1 if nm in ("workers", "max_samples", "max_steps") else 0):
             ap.error(f"--{nm.replace('_', '-')} = {v}; expected a positive integer")
@@ -337,6 +360,13 @@ def main(argv=None) -> int:
                          "seed": args.seed * 1_000_000 + ki * 100_000 + 60_000
                          + 1000 * (wi + 1) + i, "opts": opts}
                         for wi, (key, factor) in enumerate(WRONG[kind])])
+        # the range runs spread evenly over the kind's null runs
+        wide = [{"kind": kind, "hidden": None, "magnitude": None, "range": True,
+                 "seed": args.seed * 1_000_000 + ki * 100_000 + 70_000 + i, "opts": opts}
+                for i in range(args.range_runs)]
+        for i, job in enumerate(wide):
+            null[-1].insert(min(len(null[-1]), (i + 1) * (len(null[-1]) + 1)
+                                // (len(wide) + 1) + i), job)
         outs = [n for n, (_, _, kinds) in OUTSIDE.items() if kind in kinds]
         for i in range(args.det_runs if not args.quick else 0):
             det.append([{"kind": kind, "hidden": None, "magnitude": None, "outside": n,
@@ -353,7 +383,7 @@ def main(argv=None) -> int:
     at = {int(round((r + 1 / 6) * args.runs / max(args.det_runs, 1))): r
           for r in range(args.det_runs)}
     placed = set()
-    for i in range(max(args.runs, 1)):
+    for i in range(max([args.runs, 1] + [len(g) for g in null])):
         if i in at:
             jobs += det_rounds[at[i]]
             placed.add(at[i])
@@ -397,8 +427,12 @@ def main(argv=None) -> int:
 def heading(study: dict) -> str:
     """The table's first line: what was run, from a study's settings."""
     a, runs = study["settings"], study["runs"]
+    rr = ", ".join(f"{r:g}" for r in RANGE_RATES)
+    wide = (f", {a['range_runs']} null runs per kind over {rr} Hz and {RANGE_S[0]:g}..{RANGE_S[1]:g} s (at most {RANGE_MAX_SAMPLES} samples "
+            f"simulated, brought within {a['max_samples']} by the size guard)"
+            if a.get("range_runs") else "")
     planned = (f"planned {a['runs']} null runs per kind and {a['det_runs']} per hidden effect "
-               f"and magnitude" + (f", cut short by --budget-min {a['budget_min']:g} after "
+               f"and magnitude{wide}" + (f", cut short by --budget-min {a['budget_min']:g} after "
                                    f"{len(runs)} of {study['planned_runs']} runs: the k / n "
                                    f"column gives the runs made" if study["cut_short"] else ""))
     return (f"diagnose --auto calibration (seed {a['seed']}; {planned}; sample rates "
@@ -424,6 +458,7 @@ def _write(out: Path, study: dict) -> int:
 def _progress(r, i, n):
     what = (f"outside {r['outside']}" if r.get("outside") else
             f"wrong {r['wrong'][0]} x{r['wrong'][1]:g}" if r.get("wrong") else
+            "null (range)" if r.get("range") else
             "null" if r["hidden"] is None else f"{r['hidden']}[{r['magnitude']}]")
     print(f"[{i}/{n}] {r['kind']:16s} {what:26s} seed {r['seed']}: "
           f"{r['status']} missing={r['missing']}"

@@ -354,3 +354,15 @@ def test_near_tied_candidates_are_tried_in_the_order_of_their_heldout_error():
     assert near_tie_order(sig[1:], lambda f: f.err)[1] is None
     sig[1].score = -900.0
     assert near_tie_order(sig, lambda f: f.err) == (sig, None)
+
+
+def test_calibration_keeps_the_range_runs_apart():
+    cal = _calibration()
+    base = {"kind": "upright_none", "hidden": None, "magnitude": None, "status": "ok",
+            "unexplained": False, "samples": 600000, "sensors": {"rate_hz": 10000.0}}
+    runs = [{**base, "seed": 1, "missing": []},
+            {**base, "seed": 2, "missing": ["actuator_lag"], "range": True}]
+    rows = {r["truth"]: r for r in cal.summarise(runs)}
+    assert rows["model = truth"]["count"] == 0 and rows["model = truth"]["runs"] == 1
+    wide = rows["model = truth, 1-10 kHz, 10 s-5 min (size guard)"]
+    assert (wide["count"], wide["runs"], wide["rate"]) == (1, 1, "false discovery")
