@@ -189,6 +189,9 @@ def _row(kind: str, truth: str, rate: str, rs: list[dict], hit, other=None) -> d
            "value": k / len(seen) if seen else float("nan"), "ci_low": lo, "ci_high": hi,
            "bound": b, "target_met": bool(seen) and (b <= FDR_BOUND if fdr else
                                                      k / len(seen) >= DETECTION_TARGET)}
+    if "pooled" in truth:
+        # pooled rows test the target on the one-sided lower bound
+        row["target_met"] = bool(seen) and b >= DETECTION_TARGET
     if not fdr:
         ratios = [r["oracle"]["ratio"] for r in ok if "oracle" in r]
         row.update(made=len(ok), not_excited=len(ok) - len(seen),
@@ -243,6 +246,13 @@ def summarise(records: list[dict]) -> list[dict]:
                     rows.append(_row(kind, f"{eff} ({name})", "detection", rs,
                                      lambda r, e=eff: found(r, e),
                                      lambda r, e=eff: named_else(r, e)))
+        pooled = [r for r in mine if r["hidden"] in DETECT[kind]]
+        if pooled:
+            # every effect and magnitude together: the kind's detection rate with an
+            # interval narrow enough to test the target
+            rows.append(_row(kind, "every library effect (pooled)", "detection", pooled,
+                             lambda r: found(r, r["hidden"]),
+                             lambda r: named_else(r, r["hidden"])))
         for key, factor in WRONG[kind]:
             rs = [r for r in mine if r.get("wrong") == [key, factor]]
             if rs:
@@ -287,7 +297,8 @@ def table(rows: list[dict]) -> str:
                     "bound %": (("<= " if fdr else ">= ") + f"{100 * r['bound']:.1f}")
                     if r["runs"] else "-",
                     "target": (("met" if r["target_met"] else "missed")
-                               + ("" if fdr else " (point)")) if r["runs"] else
+                               + ("" if fdr or "pooled" in r["truth"] else " (point)"))
+                    if r["runs"] else
                     ("not excited" if r.get("made") else "-"),
                     "found, all runs": "" if fdr else f"{r['found_all']} / {r['made']}",
                     "other named": str(r.get("other_named", "")),

@@ -332,6 +332,9 @@ def test_calibration_counts_detection_over_excited_runs_and_one_findings():
     assert row["other_named"] == 1 and row["found_all"] == 1
     assert row["oracle_ratio"] == [0.2, 5.0]
     assert "not excited" not in cal.table([row]) and "2 / 3" in cal.table([row])
+    pooled = [r for r in cal.summarise(runs) if "pooled" in r["truth"]][0]
+    # pooled over the kind's effects, judged on the one-sided lower bound
+    assert (pooled["count"], pooled["runs"]) == (1, 2) and not pooled["target_met"]
     none = [r for r in cal.summarise(runs[2:]) if r["rate"] == "detection"][0]
     assert none["runs"] == 0 and "not excited" in cal.table([none])
 
