@@ -369,3 +369,12 @@ def test_calibration_keeps_the_range_runs_apart():
     assert rows["model = truth"]["count"] == 0 and rows["model = truth"]["runs"] == 1
     wide = rows["model = truth, 1-10 kHz, 10 s-5 min (size guard)"]
     assert (wide["count"], wide["runs"], wide["rate"]) == (1, 1, "false discovery")
+
+
+def test_explained_share_never_reads_all_or_nothing_unless_it_is():
+    from workbench.ident.diagnose import _share
+
+    assert _share(0.995) == ("99.5 %", "0.5 %")
+    assert _share(0.9999) == ("99.99 %", "0.01 %")
+    assert _share(0.98) == ("98 %", "2 %")
+    assert _share(1.0) == ("100 %", "0 %") and _share(0.0) == ("0 %", "100 %")

@@ -212,6 +212,17 @@ def unexplained_misfit(initial: ResidualAnalysis, final: ResidualAnalysis) -> di
             "channels": {nm: bool(v) for nm, v in bad.items()}}
 
 
+def _share(explained: float) -> tuple[str, str]:
+    """The explained and remaining shares in words, precise enough that neither reads 0 %
+    or 100 % unless it is (99.5 % explained is not "100 %, 0 % remains")."""
+    rest = 1.0 - explained
+    small = min(explained, rest)
+    if small <= 0:
+        return f"{100 * explained:.0f} %", f"{100 * rest:.0f} %"
+    dec = max(0, int(np.ceil(-np.log10(100 * small) - 1e-9))) if 100 * small < 1 else 0
+    return f"{100 * explained:.{dec}f} %", f"{100 * rest:.{dec}f} %"
+
+
 def _current_value(params: Parameters, candidate: str) -> float:
     if candidate.startswith("plant."):
         return float(params.plant[candidate.split(".", 1)[1]])
@@ -534,9 +545,13 @@ class _Loop:
                                    "no library effect is significant" if not self.found_significant
                                    else "no further library effect is significant")
                          for q in parts]
-                what = (f"the added effects explain {100 * left['explained']:.0f} % of the "
-                        f"{worst} misfit beyond the noise, {100 * (1 - left['explained']):.0f} % "
-                        f"remains" if self.found_significant or forced_only else
+                ex, rest = _share(left["explained"])
+                r0 = self.ra0.summary[worst]["rms"] / remaining[worst]["noise_std"]
+                what = (f"the added effects explain {ex} of the {worst} misfit beyond the "
+                        f"noise, {rest} remains"
+                        + (f" (of a misfit {r0:.3g} times the noise at the start: the rest "
+                           f"is still {r:.3g} times it)" if left["explained"] > 0.9 else "")
+                        if self.found_significant or forced_only else
                         "no library effect explains it")
                 rem += (f" and it is not noise ({left['why']}): {what}; something is missing "
                         f"that the library does not name. Where: {left['where']}. Add it as a "
