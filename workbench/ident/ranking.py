@@ -15,8 +15,10 @@ lowers the residual variance by at least 1 % (geometric mean over the channels).
 When no candidate is significant the verdict is "nothing significant is missing".
 
 Candidates whose corrections of the model output are nearly parallel (correlation
-> 0.95) and whose scores are close cannot be told apart on the data; they are
-reported as collinear instead of picking one at random.
+> 0.95) and whose fits the information criterion does not separate (compared with
+each other on one autocorrelation time, by at most ``-SCORE_THRESHOLD``) cannot be
+told apart on the data; they are reported as collinear instead of picking one at
+random.
 """
 
 from __future__ import annotations
@@ -447,8 +449,32 @@ def _slim(fit: FitResult) -> FitResult:
     return replace(fit, outputs=None, states=None)
 
 
+def _indistinct(a: Candidate, b: Candidate) -> bool:
+    """Whether the data prefer neither of two candidates: their fits' information
+    criterion, compared directly, differs by at most ``-SCORE_THRESHOLD``.
+
+    The two fits are compared on ``(V_a - V_b) / tau + (k_a - k_b) ln(N / tau)`` with
+    ``tau`` the larger of their residuals' autocorrelation times and ``k`` the fitted
+    parameters, not on their scores against the base: each score divides by its own
+    ``tau``, so two fits with the same residual can score hundreds apart when their
+    ``tau`` differ. Example: an angle offset and an angle scale error near the hanging
+    position, ``truth_run("hanging", 11100, "angle_offset", 1, rates=(200, 500),
+    max_samples=5000)`` ranked by ``diagnose(meas, model, auto=True)``: scores -3301 and
+    -2774 (``tau`` 1.0 and 1.19) for ``V`` changes of -3308.5 and -3301.1 (see
+    ``tests/test_ident_kinds.py::test_offset_and_scale_one_finding_when_close``).
+    """
+    fa, fb = a.fit, b.fit
+    tau = max(fa.tau, fb.tau, 1.0)
+    ka = len(a.parameters) or 1
+    kb = len(b.parameters) or 1
+    d = (fa.V - fb.V) / tau + (ka - kb) * np.log(fa.n_samples / tau)
+    return bool(abs(d) <= -SCORE_THRESHOLD)
+
+
 def _collinearity(base: FitResult, ranked: list[Candidate], weights) -> None:
-    """Mark candidates whose output corrections are nearly parallel and scores close."""
+    """Mark candidates whose output corrections are nearly parallel (correlation above
+    :data:`COLLINEAR_CORR`) and between whose fits the data do not decide
+    (:func:`_indistinct`)."""
     imp = [c for c in ranked if c.score < 0 and c.fit is not None]
     if len(imp) < 2:
         return
@@ -466,8 +492,7 @@ def _collinearity(base: FitResult, ranked: list[Candidate], weights) -> None:
             if den == 0:
                 continue
             corr = float(va @ vb / den)
-            close = abs(a.score - b.score) <= max(10.0, 0.05 * abs(a.score))
-            if corr > COLLINEAR_CORR and close:
+            if corr > COLLINEAR_CORR and _indistinct(a, b):
                 a.collinear_with.append(b.effect)
                 b.collinear_with.append(a.effect)
 
