@@ -24,7 +24,7 @@ the criterion is a prediction error of the model, not of the state estimator.
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 
 from dataclasses import dataclass
 
@@ -436,6 +436,43 @@ class FitProblem:
         theta = self.theta0 if theta is None else theta
         x0 = self.x0_guess if x0 is None else x0
         return float({"x0": x0, "p": p, "theta": theta}[kind][i])
+
+    def better_state(self, states: Sequence[np.ndarray], p: np.ndarray | None = None,
+                     theta: np.ndarray | None = None) -> np.ndarray:
+        """Of several initial states, the one whose simulation fits the data best.
+
+        A candidate's fit starts from the initial state of the current model's fit; when
+        that model is far off, its fitted initial state is too (a carriage velocity of
+        -3.7 m/s and a swing rate of 7 rad/s at rest, compensating a hidden acceleration
+        limit: ``truth_run("hanging", 9100, "acceleration_limit", 1, rates=(200, 500),
+        max_samples=5000)``), and the fit of the right effect stalls there. Fits start
+        from whichever of ``states`` (e.g. that state and :attr:`x0_guess`, the state
+        read off the measurements) has the lower cost ``V`` at the starting values.
+
+        Parameters
+        ----------
+        states : sequence of numpy.ndarray, each shape (nx,)
+        p : numpy.ndarray, shape (n_p,), optional
+        theta : numpy.ndarray, shape (n_theta,), optional
+            Nominal and effect values of the comparison (default: the problem's).
+
+        Returns
+        -------
+        numpy.ndarray, shape (nx,)
+            A copy of the best state (the first when every simulation diverges).
+        """
+        if not len(states):
+            raise OptionError("states is empty; expected at least one initial state")
+        best, cost = np.asarray(states[0], float), np.inf
+        for x in states:
+            x = np.asarray(x, float)
+            try:
+                v = self.evaluate(p=p, theta=theta, x0=x).V
+            except SolverError:
+                continue
+            if v < cost:
+                best, cost = x, v
+        return best.copy()
 
     # -- evaluation --------------------------------------------------------------------
     def _assemble(self, names, z, p=None, theta=None, x0=None):

@@ -201,8 +201,11 @@ def fit_candidate(meas: Measurement, params: Parameters, base: FitResult, effect
         th = theta.copy()
         for k, v in st.items():
             th[prob.model.theta_index(effect, k)] = v
+        # from the base fit's initial state, or the one read off the data where the
+        # base's is far off (FitProblem.better_state)
+        xs = prob.better_state([x0, prob.x0_guess], p=base.p, theta=th)
         try:
-            fr = prob.fit(names, start=start, p=base.p, theta=th, x0=x0, max_nfev=max_nfev)
+            fr = prob.fit(names, start=start, p=base.p, theta=th, x0=xs, max_nfev=max_nfev)
         except SolverError:
             continue
         if best is None or fr.V < best.V:

@@ -141,6 +141,17 @@ def refit(meas: Measurement, params: Parameters, add: Sequence[str] = (),
             theta[j] = params.effects[en][pn]
     x0 = prob.x0_guess.copy()
     x0[:4] = before.x0[:4]
+    if add:
+        # a new effect: start from the earlier fit's initial state or, where that one is
+        # far off, from the state read off the data (FitProblem.better_state)
+        th_st = theta.copy()
+        for nm, v in st.items():
+            kind, i = prob._decode(nm)
+            if kind == "theta":
+                th_st[i] = v
+        x0 = prob.better_state([x0, prob.x0_guess], p=before.p, theta=th_st)
+        st.update({nm: prob.current(nm, before.p, theta, x0) for nm in prob.x0_names()
+                   if nm in names})
     attempt = prob.fit(names, start=st, p=before.p, theta=theta, x0=x0, max_nfev=max_nfev)
     notes = []
     if not attempt.success:
