@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import importlib.util
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -13,9 +14,12 @@ from workbench.errors import OptionError, ParameterError
 from workbench.ident.confirm import confirm, split
 from workbench.ident.diagnose import ci_excludes_null, diagnose
 from workbench.ident.problem import FitProblem, Horizon
+from workbench.ident.ranking import (Candidate, _collinearity, fit_base, fit_candidate,
+                                     score_against)
 from workbench.ident.refit import refit
 from workbench.ident.simulate import hidden_case
-from workbench.ident.truth import CLOSED_LOOP_MAGNITUDES, magnitude_values, truth_run
+from workbench.ident.truth import (CLOSED_LOOP_MAGNITUDES, KIND_MAGNITUDES,
+                                   magnitude_values, truth_run)
 
 ROOT = Path(__file__).resolve().parents[1]
 SHORT = {"rates": (500.0,), "min_s": 5.0, "max_s": 5.0, "max_samples": 2500}
@@ -284,3 +288,102 @@ def test_calibration_table_made_again_from_a_study_json(tmp_path):
     assert rows["model = truth"]["count"] == 0 and rows["model = truth"]["runs"] == 1
     assert rows["joint_viscous (clear)"]["unexplained_too"] == 1
     assert "unexpl. too" in (tmp_path / "again.md").read_text()
+
+
+# -- the calibration's misses (per-kind magnitudes, one finding, the start state) ---------
+CAL = {"rates": (200.0, 500.0), "min_s": 10.0, "max_s": 30.0, "max_samples": 5000}
+
+
+def test_magnitude_values_per_kind_and_checks():
+    # a free swing has its own quadratic drag; the hanging run keeps the library's
+    assert magnitude_values("hanging", "joint_quadratic_drag", 0) == {"c": 0.04}
+    assert magnitude_values("freeswing", "joint_quadratic_drag", 0) == KIND_MAGNITUDES[
+        "freeswing"]["joint_quadratic_drag"][0]
+    assert magnitude_values("freeswing", "joint_viscous", 1) == {"b": 2e-3}
+    assert CLOSED_LOOP_MAGNITUDES["upright_none"] is KIND_MAGNITUDES["upright_none"]
+    with pytest.raises(OptionError, match="kind = 'sideways'"):
+        magnitude_values("sideways", "joint_viscous", 0)
+    with pytest.raises(OptionError, match="magnitude = 2; expected 0"):
+        magnitude_values("hanging", "joint_viscous", 2)
+    with pytest.raises(ParameterError, match="hidden = 'backlash' has no magnitudes"):
+        magnitude_values("hanging", "backlash", 0)
+
+
+@pytest.mark.parametrize("magnitude", [0, 1])
+def test_free_swing_quadratic_drag_found_at_its_own_magnitudes(magnitude):
+    # calibration seeds 104000 / 104100: the hanging run's c = 0.04 N m s^2 stopped the
+    # swing within seconds and was missed (an unexplained misfit instead)
+    seed = 100_000 + 4000 + 100 * magnitude
+    meas, model, truth, _ = truth_run("freeswing", seed, "joint_quadratic_drag", magnitude,
+                                      **CAL)
+    assert truth.effects["joint_quadratic_drag"]["c"] < 1e-3
+    d = diagnose(meas, model, auto=True, max_steps=2)
+    assert d.verdict["missing"] == ["joint_quadratic_drag"], d.verdict["reason"]
+    assert not d.verdict["unexplained"]
+
+
+def test_candidate_fit_starts_from_the_state_read_off_the_data():
+    # calibration seed 9100: the model without the hidden acceleration limit fits an
+    # absurd initial state (the carriage at -3.7 m/s); the limit's fit stalled there
+    meas, model, truth, _ = truth_run("hanging", 9100, "acceleration_limit", 1, **CAL)
+    base, w, prob = fit_base(meas, model)
+    assert abs(base.x0[3]) > 1.0
+    fr, p = fit_candidate(meas, model, base, "acceleration_limit", w, prob.horizon,
+                          evidence={"xdd_abs_q95": 1.3})
+    np.testing.assert_allclose(fr.value("acceleration_limit.a_max"), 1.2, rtol=0.02)
+    assert score_against(base, fr, 1)["score"] < -1000
+    # better_state picks the lower-cost state and refuses an empty list
+    bad = p.x0_guess.copy()
+    bad[3] = -3.7
+    np.testing.assert_array_equal(p.better_state([bad, p.x0_guess], theta=fr.theta),
+                                  p.x0_guess)
+    with pytest.raises(OptionError, match="states is empty"):
+        p.better_state([])
+
+
+@pytest.mark.slow      # about 12 s: a whole diagnose loop on 4811 samples
+def test_subtle_acceleration_limit_found_alone():
+    meas, model, truth, _ = truth_run("hanging", 9100, "acceleration_limit", 1, **CAL)
+    d = diagnose(meas, model, auto=True, max_steps=2)
+    assert d.verdict["missing"] == ["acceleration_limit"], d.verdict["reason"]
+    assert not d.verdict["unexplained"]
+
+
+def _cand(effect, V, tau, resid):
+    fit = SimpleNamespace(V=V, tau=tau, n_samples=resid.shape[0], residuals=resid)
+    return Candidate(effect=effect, score=V / tau + np.log(resid.shape[0] / tau),
+                     parameters={f"{effect}.p": {}}, fit=fit)
+
+
+def test_collinear_candidates_compared_on_one_tau():
+    # the numbers of calibration seed 11100 (angle_offset subtle): equal V to 7 in 3300,
+    # the scores 527 apart only because the autocorrelation times differ (1.0 and 1.19)
+    rng = np.random.default_rng(0)
+    r0 = rng.normal(size=(1823, 1))
+    base = SimpleNamespace(residuals=r0, fit_percent={"alpha": 90.0})
+    corr = 0.6 * r0 + 1e-3 * rng.normal(size=r0.shape)
+    a = _cand("angle_scale", -3308.5, 1.0, r0 - corr)
+    b = _cand("angle_offset", -3301.1, 1.187, r0 - corr * 1.001)
+    assert abs(a.score - b.score) > 500
+    _collinearity(base, [a, b], {"alpha": 1.0})
+    assert a.collinear_with == ["angle_offset"] and b.collinear_with == ["angle_scale"]
+    # the clear magnitude (seed 11000): V 240 apart, told apart although as parallel
+    a = _cand("angle_offset", -7517.6, 1.076, r0 - corr)
+    b = _cand("angle_scale", -7277.3, 5.567, r0 - corr * 1.001)
+    _collinearity(base, [a, b], {"alpha": 1.0})
+    assert a.collinear_with == [] and b.collinear_with == []
+
+
+@pytest.mark.slow      # about 15 s: two diagnose loops
+def test_offset_and_scale_one_finding_when_close():
+    # subtle offset near the hanging position: one finding naming both
+    meas, model, _, _ = truth_run("hanging", 11100, "angle_offset", 1, **CAL)
+    v = diagnose(meas, model, auto=True, max_steps=2).verdict
+    assert len(v["findings"]) == 1, v["reason"]
+    f = v["findings"][0]
+    assert {f["name"], *f["cannot_be_told_apart_from"]} == {"angle_offset", "angle_scale"}
+    assert "the data cannot tell them apart" in v["reason"]
+    # clear offset: found alone
+    meas, model, _, _ = truth_run("hanging", 11000, "angle_offset", 0, **CAL)
+    v = diagnose(meas, model, auto=True, max_steps=2).verdict
+    assert v["findings"] == [{"name": "angle_offset", "cannot_be_told_apart_from": []}]

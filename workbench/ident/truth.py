@@ -16,10 +16,12 @@ library effect hidden from the model if asked:
     balancing and sideways moves under the workbench's own controller and observer
     (:func:`workbench.sim.track`), without and with observer-based compensation; the
     simulated rig is the one declared plant (:mod:`workbench.model.plant`), so it
-    carries every library effect. Where the open-loop "clear" magnitude of
-    :data:`~workbench.ident.simulate.HIDDEN_MAGNITUDES` makes the controller lose the
-    pendulum (a velocity loop twice as slow), :data:`CLOSED_LOOP_MAGNITUDES` gives the
-    magnitudes of the closed-loop kinds.
+    carries every library effect.
+
+The hidden effect's magnitudes are :data:`~workbench.ident.simulate.HIDDEN_MAGNITUDES`
+except where :data:`KIND_MAGNITUDES` gives the kind its own (:func:`magnitude_values`):
+where the open-loop "clear" magnitude makes the controller lose the pendulum (a velocity
+loop twice as slow) and where it stops a free swing within seconds (quadratic drag).
 """
 
 from __future__ import annotations
@@ -39,11 +41,28 @@ from workbench.sim import paper_trajectory, track
 
 KINDS = ("hanging", "freeswing", "upright_none", "upright_observer")
 
-#: (clear, subtle) magnitudes per closed-loop kind where they differ from
-#: :data:`~workbench.ident.simulate.HIDDEN_MAGNITUDES`: the balancing loop must survive
-#: them. Observer-based compensation tolerates far less actuator dynamics than the
-#: uncompensated loop (runs it still loses are the "no log" column of the calibration).
-CLOSED_LOOP_MAGNITUDES: dict[str, dict[str, tuple[dict[str, float], dict[str, float]]]] = {
+#: (clear, subtle) magnitudes per kind of run where they differ from
+#: :data:`~workbench.ident.simulate.HIDDEN_MAGNITUDES` (made for the hanging run under a
+#: rich input). Closed-loop kinds: the balancing loop must survive them; observer-based
+#: compensation tolerates far less actuator dynamics than the uncompensated loop (runs
+#: it still loses are the "no log" column of the calibration). Free swing: the swing
+#: rate reaches 8.2 rad/s, so the hanging run's quadratic drag (c = 0.04 N m s^2)
+#: brakes a 2.4 rad swing to 0.65 rad within 3 s and 0.04 rad within 9 s (at 8.2 rad/s
+#: its torque c alpha_dot^2 = 2.7 N m exceeds the gravity torque m g a = 1.23 N m);
+#: c = 1e-4 N m s^2, the order of the air drag of a 0.5 m arm with an end mass, leaves
+#: 0.64 rad after 28 s against 0.76 rad without drag and a residual 44..103 times the
+#: noise level; c = 3e-6 leaves 1.7..3.9 times the noise, c = 1e-6 1.1..1.7 times (the
+#: noise floor of ``diagnose`` is 1.1): ``python analyses/freeswing_magnitudes.py``
+#: prints these numbers. Stribeck friction has no free-swing magnitudes: a free swing
+#: passes the low speeds where it acts only at its turning points, so even dF = 0.1 N m
+#: (ten times the dry friction of the default rig) leaves a residual 1.0..2.6 times the
+#: noise and the amplitude after 28 s 0.003 rad smaller (``python
+#: analyses/freeswing_magnitudes.py --effect joint_stribeck --values '{"dF": 0.1,
+#: "v_St": 0.1}' --seeds 103000 103001 103002 103100``).
+KIND_MAGNITUDES: dict[str, dict[str, tuple[dict[str, float], dict[str, float]]]] = {
+    "freeswing": {
+        "joint_quadratic_drag": ({"c": 1e-4}, {"c": 3e-6}),
+    },
     "upright_none": {
         "actuator_lag": ({"r": 1.3}, {"r": 1.15}),
         "actuator_second_order": ({"T2": 0.01}, {"T2": 0.004}),
@@ -55,12 +74,46 @@ CLOSED_LOOP_MAGNITUDES: dict[str, dict[str, tuple[dict[str, float], dict[str, fl
     },
 }
 
+#: the closed-loop part of :data:`KIND_MAGNITUDES` (the name these had first)
+CLOSED_LOOP_MAGNITUDES: dict[str, dict[str, tuple[dict[str, float], dict[str, float]]]] = {
+    k: KIND_MAGNITUDES[k] for k in ("upright_none", "upright_observer")}
+
 
 def magnitude_values(kind: str, hidden: str, magnitude: int) -> dict[str, float]:
-    """The hidden effect's parameter values in a run of ``kind`` (0 clear, 1 subtle)."""
-    own = CLOSED_LOOP_MAGNITUDES.get(kind, {})
+    """The hidden effect's parameter values in a run of ``kind``.
+
+    Parameters
+    ----------
+    kind : str
+        One of :data:`KINDS`.
+    hidden : str
+        A key of :data:`~workbench.ident.simulate.HIDDEN_MAGNITUDES`.
+    magnitude : int
+        0 (clear) or 1 (subtle).
+
+    Returns
+    -------
+    dict of str to float
+        :data:`KIND_MAGNITUDES` where it has the kind and effect, else
+        :data:`~workbench.ident.simulate.HIDDEN_MAGNITUDES`.
+
+    Raises
+    ------
+    OptionError
+        Unknown kind or magnitude.
+    ParameterError
+        An effect without magnitudes.
+    """
+    if kind not in KINDS:
+        raise OptionError(f"kind = {kind!r}; expected one of {KINDS}")
+    if isinstance(magnitude, bool) or magnitude not in (0, 1):
+        raise OptionError(f"magnitude = {magnitude!r}; expected 0 (clear) or 1 (subtle)")
+    own = KIND_MAGNITUDES.get(kind, {})
     if hidden in own:
         return dict(own[hidden][magnitude])
+    if hidden not in HIDDEN_MAGNITUDES:
+        raise ParameterError(f"hidden = {hidden!r} has no magnitudes; expected one of "
+                             f"{sorted(HIDDEN_MAGNITUDES)}")
     return dict(HIDDEN_MAGNITUDES[hidden][magnitude])
 
 
@@ -206,4 +259,5 @@ def _truth_run(kind, seed, hidden, magnitude, rates, min_s, max_s, max_samples, 
 
 
 
-__all__ = ["CLOSED_LOOP_MAGNITUDES", "KINDS", "magnitude_values", "sensors", "truth_run"]
+__all__ = ["CLOSED_LOOP_MAGNITUDES", "KIND_MAGNITUDES", "KINDS", "magnitude_values", "sensors",
+           "truth_run"]
