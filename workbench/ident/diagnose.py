@@ -679,7 +679,9 @@ NEAR_TIE_REL, NEAR_TIE_ABS = 0.05, 10.0
 def near_tie_order(sig: list, heldout) -> tuple[list, dict | None]:
     """The significant candidates in the order they are tried: by score, except that those
     whose scores are a near tie with the best (within ``NEAR_TIE_REL`` of it, at least
-    ``NEAR_TIE_ABS``) are ordered by their error on the held-out blocks, lowest first (a
+    ``NEAR_TIE_ABS``) are ordered by their error on the held-out blocks, lowest first;
+    candidates marked as one finding (``collinear_with``) move together, behind the best
+    scored of them (a
     dead time and a second-order velocity loop scored -1081 and -1077 on one balancing log
     whose truth was the second-order loop; on the held-out blocks the latter was better).
 
@@ -701,10 +703,20 @@ def near_tie_order(sig: list, heldout) -> tuple[list, dict | None]:
     b = sig[0].score
     tied = [c for c in sig if c.fit is not None
             and c.score - b <= max(NEAR_TIE_ABS, NEAR_TIE_REL * abs(b))]
-    if len(tied) < 2:
+    # candidates the data cannot tell apart are one finding: they stay behind the best of
+    # them in score order (a wrong T1 and an actuator lag: the nominal value is named)
+    groups: list[list] = []
+    for c in tied:
+        home = next((g for g in groups if c.effect in getattr(g[0], "collinear_with", ())),
+                    None)
+        if home is None:
+            groups.append([c])
+        else:
+            home.append(c)
+    if len(groups) < 2:
         return list(sig), None
     err = {c.effect: heldout(c.fit) for c in tied}
-    by = sorted(tied, key=lambda c: err[c.effect])
+    by = [c for g in sorted(groups, key=lambda g: err[g[0].effect]) for c in g]
     if [c.effect for c in by] == [c.effect for c in tied]:
         return list(sig), None
     rest = [c for c in sig if c not in tied]
