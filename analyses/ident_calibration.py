@@ -12,9 +12,10 @@ False discovery: on a run whose model is the truth (the default rig: viscous and
 joint friction), ``diagnose(auto=True)`` names anything as missing or claims a misfit
 the library does not explain ("unexplained"). Detection: one
 effect of the library hidden from the model (clear and subtle magnitudes of
-``HIDDEN_MAGNITUDES``, on the closed-loop kinds ``CLOSED_LOOP_MAGNITUDES`` where the
-balancing loop would not survive those; every effect the kind of run excites, see
-``DETECT``), and the verdict's ``missing`` holds it (detected)
+``HIDDEN_MAGNITUDES``, or ``KIND_MAGNITUDES`` of :mod:`workbench.ident.truth` where a
+kind needs its own: the balancing loop would not survive the open-loop ones, a free
+swing's quadratic drag is far stronger than a hanging run's; every effect the kind of run
+can excite, see ``DETECT``), and the verdict's ``missing`` holds it (detected)
 or something else (a wrong finding). Outside the library: one effect of
 :data:`workbench.ident.outside.OUTSIDE` in the truth (on the kinds that excite it), and
 the verdict says that something is missing the library does not name ("unexplained
