@@ -256,8 +256,8 @@ def test_wrong_nominal_value_is_named_as_such(key, factor, twin):
     truth = prm.replace(**{key: prm.plant[key] * factor})
     t, u = multisine(4.0, 2e-3, seed=4)
     meas = synthetic_run(truth, t, u, [np.pi - 0.2, 0, 0, 0], seed=4)
-    d = diagnose(meas, prm, auto=True, max_steps=1, parameters=True,
-                 candidates=["rod_inertia", "actuator_lag"])
+    # the nominal values are candidates by default
+    d = diagnose(meas, prm, auto=True, max_steps=1, candidates=["rod_inertia", "actuator_lag"])
     assert d.verdict["missing"][0] == f"plant.{key}", d.verdict["reason"]
     assert f"plant.{key} is off by +{100 * (factor - 1):.1f} %" in d.ranking.best.explanation
     np.testing.assert_allclose(d.params_final.plant[key], truth.plant[key], rtol=0.01)

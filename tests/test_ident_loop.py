@@ -138,6 +138,27 @@ def test_cli_diagnose_writes_json_and_model(tmp_path, capsys):
     improved = Parameters.load(tmp_path / "out" / "model.toml")
     assert "joint_coulomb" in improved.effects
     assert (tmp_path / "out" / "history.png").stat().st_size > 0
+    # the nominal values are candidates by default
+    assert j["settings"]["parameters"] is True
+    assert "plant.a" in [c["effect"] for c in j["ranking"]]
+
+
+def test_cli_diagnose_no_parameters_ranks_the_effects_only(tmp_path, capsys):
+    meas, model, truth = hidden_case(["joint_coulomb"], 0, duration=4.0, seed=6)
+    csv = tmp_path / "run.csv"
+    np.savetxt(csv, np.column_stack([meas.time, meas.u, meas.x, meas.alpha]), delimiter=",",
+               header="t,u,x,alpha", comments="", fmt="%.10g")
+    pf = model.save(tmp_path / "model_in.toml")
+    rc = main(["diagnose", str(csv), "--params", str(pf), "--no-parameters",
+               "--json", str(tmp_path / "d.json"), "--no-progress",
+               "--candidates", "joint_coulomb", "angle_offset"])
+    assert rc == 0
+    j = json.loads((tmp_path / "d.json").read_text())
+    assert j["settings"]["parameters"] is False
+    assert sorted(c["effect"] for c in j["ranking"]) == ["angle_offset", "joint_coulomb"]
+    with pytest.raises(SystemExit, match="2"):
+        main(["diagnose", str(csv), "--params", str(pf), "--parameters"])
+    assert "unrecognized arguments: --parameters" in capsys.readouterr().err
     out = capsys.readouterr().out
     assert "Horizon: simulation" in out and "Verdict" in out
 

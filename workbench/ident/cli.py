@@ -50,9 +50,10 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="'auto' (default), 'simulation' or an integer k (k-step prediction)")
     p.add_argument("--candidates", metavar="EFFECT", nargs="+", default=None,
                    help="restrict the ranking to these effects")
-    p.add_argument("--parameters", action="store_true",
-                   help="also test whether a nominal value (plant.a, plant.T1, the model's "
-                        "friction values) is off, on the same score as the effects")
+    p.add_argument("--no-parameters", action="store_true",
+                   help="do not test whether a nominal value (plant.a, plant.T1, the "
+                        "model's friction values) is off: rank the effects only (by default "
+                        "the nominal values compete on the same score as the effects)")
     p.add_argument("--max-samples", metavar="N", type=int, default=None,
                    help="size guard: a longer run is decimated (to no "
                         "less than 200 Hz) or cut, and the output says so (default: from "
@@ -111,7 +112,7 @@ def run(args: argparse.Namespace) -> int:
     res = diagnose(meas, params, add=args.add, auto=args.auto, refit=refit,
                    horizon=_horizon(args.horizon), max_steps=args.max_steps,
                    candidates=args.candidates, progress=not args.no_progress,
-                   parameters=args.parameters, max_samples=args.max_samples,
+                   parameters=not args.no_parameters, max_samples=args.max_samples,
                    memory_gb=args.memory_gb)
     # the run as diagnosed (after the size guard, whose message is among the notes)
     meas = res.measurement

@@ -601,7 +601,7 @@ def diagnose(meas: Measurement, params: Parameters, add: Sequence[str] = (),
              horizon: Horizon | str | int | None = None, max_steps: int = 4,
              candidates: Sequence[str] | None = None,
              progress: bool = False, refit_nfev: int = 80,
-             parameters: bool = False, max_samples: int | None = None,
+             parameters: bool = True, max_samples: int | None = None,
              memory_gb: float | None = None) -> DiagnoseResult:
     """Run the model-versus-measurement loop.
 
@@ -642,11 +642,12 @@ def diagnose(meas: Measurement, params: Parameters, add: Sequence[str] = (),
         Evaluations allowed to the refit of a step.
     parameters : bool
         Also consider refitting each nominal value the data can identify
-        (``plant.a``, ``plant.T1``, the model's effect values) on the same score and
-        tests; an accepted one is named ``"plant.<key>"`` (or ``"<effect>.<param>"``)
-        in the verdict and stays free in the later steps. Off by default: the
-        false-discovery rows of the README's calibration table cover the default
-        candidate set; with it on the calibration measures only the wrong-value rows.
+        (``plant.a``, ``plant.T1``, the model's effect values such as
+        ``joint_viscous.b``; :func:`~workbench.ident.ranking.parameter_candidates`) on
+        the same score and tests as the effects; an accepted one is named
+        ``"plant.<key>"`` (or ``"<effect>.<param>"``) in the verdict and stays free in
+        the later steps. On by default (``False``: effects only, the nominal values
+        taken as given).
     max_samples, memory_gb : optional
         Size guard (:func:`workbench.ident.size.fit_to_budget`): a run longer than the
         sample budget (default: derived from the memory budget) is decimated or cut

@@ -2,7 +2,9 @@
 
 Every registered effect not yet in the model is added in turn and its parameters are
 refitted quickly (with the initial state and any nominal parameters the user frees),
-from one or a few starting guesses. The score is the change of the Bayesian
+from one or a few starting guesses; by default each nominal value the data can identify
+(:func:`parameter_candidates`: ``plant.a``, ``plant.T1``, the model's friction values) is
+a candidate too, refitted alone on the same score. The score is the change of the Bayesian
 information criterion computed with the effective sample size of the candidate's
 residual (see :mod:`workbench.ident.problem`)::
 
@@ -292,7 +294,7 @@ def rank_effects(meas: Measurement, params: Parameters,
                  horizon: Horizon | str | int | None = None, base: FitResult | None = None,
                  weights: dict[str, float] | None = None, evidence: dict | None = None,
                  progress: bool = False, max_nfev: int = 25, mask: np.ndarray | None = None,
-                 parameters: bool = False) -> Ranking:
+                 parameters: bool = True) -> Ranking:
     """Rank the candidate effects by how much of the misfit each explains.
 
     Parameters
@@ -320,7 +322,8 @@ def rank_effects(meas: Measurement, params: Parameters,
         passes its training part and keeps the rest for the held-out confirmation).
     parameters : bool
         Also rank refits of the nominal values (:func:`parameter_candidates`) on the
-        same score: "plant.a is off by ..." against "an effect is missing".
+        same score: "plant.a is off by ..." against "an effect is missing" (default;
+        ``False`` ranks the effects only).
 
     Returns
     -------
