@@ -12,7 +12,7 @@ import pytest
 
 from workbench.errors import OptionError, ParameterError
 from workbench.ident.confirm import confirm, split
-from workbench.ident.diagnose import ci_excludes_null, diagnose
+from workbench.ident.diagnose import ONE_FINDING_MARGIN, ci_excludes_null, diagnose
 from workbench.ident.problem import FitProblem, Horizon
 from workbench.ident.ranking import (Candidate, _collinearity, fit_base, fit_candidate,
                                      score_against)
@@ -209,6 +209,17 @@ def test_real_free_swing_shared_record_verdict(shared_dir):
     assert "joint_coulomb" in d.verdict["missing"], d.verdict["reason"]
     first = d.iterations[1]
     assert first["candidate"] == "joint_coulomb" and first["accepted"]
+    # the given viscous coefficient is questioned (the nominal values are candidates by
+    # default): a larger one ranks first, and dry friction is one finding with it on the
+    # training blocks; dry friction leaves the lower held-out error (by more than
+    # ONE_FINDING_MARGIN), so it is tried first and named, the viscous one is not
+    assert d.ranking.best.effect == "joint_viscous.b"
+    assert "joint_viscous.b" not in d.verdict["missing"]
+    assert d.verdict["findings"][0]["name"] == "joint_coulomb"
+    assert "joint_viscous.b" in d.verdict["findings"][0]["cannot_be_told_apart_from"]
+    tie = first["near_tie"]["candidates"]
+    err = {c["effect"]: c["heldout_after"] for c in tie}
+    assert err["joint_coulomb"] < (1 - ONE_FINDING_MARGIN) * err["joint_viscous.b"]
     assert first["heldout"]["after"] < first["heldout"]["before"]
     assert first["converged"] and first["ci_excludes_null"]
 
@@ -358,9 +369,14 @@ def test_near_tied_candidates_are_tried_in_the_order_of_their_heldout_error():
     assert [c["effect"] for c in tie["candidates"]] == ["actuator_second_order", "input_delay"]
     # already in held-out order, or clearly ahead: the score's order, no tie recorded
     assert near_tie_order(sig[1:], lambda f: f.err)[1] is None
-    # one finding (the data cannot tell them apart): the best scored is named first
+    # one finding (the data cannot tell them apart): the best scored is named first,
+    # unless another leaves a held-out error lower by more than ONE_FINDING_MARGIN
     sig[0].collinear_with = ["actuator_second_order"]
+    order, tie = near_tie_order(sig, lambda f: f.err)
+    assert [c.effect for c in order] == ["actuator_second_order", "input_delay", "rod_inertia"]
+    fits["actuator_second_order"].err = 0.53 * (1 - ONE_FINDING_MARGIN / 2)
     assert near_tie_order(sig, lambda f: f.err) == (sig, None)
+    fits["actuator_second_order"].err = 0.39
     sig[0].collinear_with = []
     sig[1].score = -900.0
     assert near_tie_order(sig, lambda f: f.err) == (sig, None)
@@ -484,3 +500,17 @@ def test_offset_and_scale_one_finding_when_close():
     meas, model, _, _ = truth_run("hanging", 11000, "angle_offset", 0, **CAL)
     v = diagnose(meas, model, auto=True, max_steps=2).verdict
     assert v["findings"] == [{"name": "angle_offset", "cannot_be_told_apart_from": []}]
+
+
+def test_wrong_rod_length_in_a_free_swing_refitted_from_the_candidates_state():
+    # the base fit's initial state made up for the wrong rod length (alpha_dot 5 rad/s
+    # where the swing starts at rest); the refit of plant.a that started from it with the
+    # ranking's a fell into a worse minimum and kept the start (seed found in the
+    # false-discovery and wrong-value check of the default candidates)
+    meas, model, truth, s = truth_run("freeswing", 900101, rates=(200.0, 500.0), min_s=10.0,
+                                      max_s=30.0, max_samples=5000, wrong=("a", 1.15))
+    d = diagnose(meas, model, auto=True, max_steps=1)
+    assert d.verdict["missing"] == ["plant.a"], d.verdict["reason"]
+    step = d.iterations[1]
+    assert step["candidate"] == "plant.a" and step["kept"] == "refit" and step["accepted"]
+    np.testing.assert_allclose(d.params_final.plant["a"], truth.plant["a"], rtol=0.01)

@@ -138,6 +138,8 @@ def test_cli_diagnose_writes_json_and_model(tmp_path, capsys):
     improved = Parameters.load(tmp_path / "out" / "model.toml")
     assert "joint_coulomb" in improved.effects
     assert (tmp_path / "out" / "history.png").stat().st_size > 0
+    out = capsys.readouterr().out
+    assert "Horizon: simulation" in out and "Verdict" in out
     # the nominal values are candidates by default
     assert j["settings"]["parameters"] is True
     assert "plant.a" in [c["effect"] for c in j["ranking"]]
@@ -159,8 +161,6 @@ def test_cli_diagnose_no_parameters_ranks_the_effects_only(tmp_path, capsys):
     with pytest.raises(SystemExit, match="2"):
         main(["diagnose", str(csv), "--params", str(pf), "--parameters"])
     assert "unrecognized arguments: --parameters" in capsys.readouterr().err
-    out = capsys.readouterr().out
-    assert "Horizon: simulation" in out and "Verdict" in out
 
 
 def test_closed_loop_tracking_run_uses_prediction_and_finds_dry_friction():
@@ -183,7 +183,7 @@ def test_collinear_parameters_reported():
     # a slower velocity loop is the same as a larger T1: the fit must say so
     meas, model, truth = hidden_case(["actuator_lag"], 0, duration=4.0, seed=8)
     r = rank_effects(meas, model, candidates=["actuator_lag"], refit=["T1"])
-    c = r.candidates[0]
+    c = next(c for c in r.candidates if c.effect == "actuator_lag")
     assert any("T1" in s and "actuator_lag.r" in s for s in c.parameter_correlations), \
         c.parameter_correlations
 

@@ -20,9 +20,9 @@ from workbench.files import format_table
 from workbench.ident.confirm import HELDOUT_ALPHA, confirm, heldout_error, split
 from workbench.ident.measurements import Measurement
 from workbench.ident.problem import FitProblem, FitResult, Horizon
-from workbench.ident.ranking import (MAX_REWEIGHT, MIN_IMPROVEMENT, SCORE_THRESHOLD, Ranking,
-                                     fit_base, free_name, is_parameter, rank_effects,
-                                     score_against)
+from workbench.ident.ranking import (MAX_REWEIGHT, MIN_IMPROVEMENT, SCORE_THRESHOLD,
+                                     Candidate, Ranking, fit_base, free_name, is_parameter,
+                                     rank_effects, score_against)
 from workbench.ident.refit import refit as refit_fn
 from workbench.ident.residuals import ResidualAnalysis, noise_level, residual_analysis
 from workbench.ident.size import fit_to_budget
@@ -320,10 +320,12 @@ class _Loop:
         if par:
             fn = free_name(effect)
             v0 = _current_value(self.cur_params, effect)
+            st = dict(start or {})
+            if effect in st:
+                st[fn] = st.pop(effect)
             rr = refit_fn(self.meas, self.cur_params, add=[],
                           free=self.refit + self.freed + earlier + [fn],
-                          horizon=self.hz, weights=self.weights,
-                          start={fn: start[effect]} if start and effect in start else None,
+                          horizon=self.hz, weights=self.weights, start=st or None,
                           before=self.cur_fit, mask=self.train, max_nfev=self.refit_nfev)
             k = 1
         else:
@@ -407,9 +409,20 @@ class _Loop:
             p_new = FitProblem(self.meas, self.cur_params, horizon=self.hz,
                                weights=self.weights, mask=self.train)
             self.evidence = residual_analysis(self.meas, problem=p_new, fit=self.cur_fit).evidence
-        elif not accepted:
+        elif not accepted and commit:
             self.rejected.append(rec)
         return rec
+
+    @staticmethod
+    def start_of(c: Candidate) -> dict[str, float]:
+        """Where the refit of a ranked candidate starts: every value of its quick fit,
+        the initial state included (with a simulation horizon the current model's
+        initial state made up for what the candidate explains: a free swing refitted
+        with the right rod length from the wrong-length initial state fell into a worse
+        minimum and kept the start, see ``tests/test_ident_kinds.py``)."""
+        if c.fit is None:
+            return {k: v["value"] for k, v in c.parameters.items()}
+        return dict(zip(c.fit.names, (float(v) for v in c.fit.values)))
 
     def rank(self, prm: Parameters) -> Ranking:
         cand = None if self.candidates is None else [c for c in self.candidates
@@ -429,7 +442,7 @@ class _Loop:
             start = None
             for c in self.rankings[-1].candidates:
                 if c.effect == e:
-                    start = {k: v["value"] for k, v in c.parameters.items()}
+                    start = self.start_of(c)
             self.step(e, start, forced=True)
         if add:
             self.rankings.append(self.rank(self.cur_params))
@@ -450,9 +463,7 @@ class _Loop:
                 tries = tries[:MAX_TRIES]
                 first_rec = None
                 for best in tries:
-                    rec = self.step(best.effect,
-                                    {k: v["value"] for k, v in best.parameters.items()},
-                                    forced=False)
+                    rec = self.step(best.effect, self.start_of(best), forced=False)
                     rec["collinear_with"] = list(best.collinear_with)
                     if tie:
                         rec["near_tie"] = tie
@@ -473,8 +484,7 @@ class _Loop:
         elif self.rankings[-1].significant:
             # without --auto the best candidate is tested (not added), so the verdict holds
             best = self.rankings[-1].best
-            tested = self.step(best.effect, {k: v["value"] for k, v in best.parameters.items()},
-                               forced=False, commit=False)
+            tested = self.step(best.effect, self.start_of(best), forced=False, commit=False)
         return stop, tested
 
     def result(self, add, auto: bool, max_steps: int, stop: str, tested: dict | None,
@@ -487,6 +497,19 @@ class _Loop:
             [e for e in self.added if e in self.cur_params.effects], self.refit + self.freed,
             self.hz, self.weights, self.initial_raw)
         ra_f = residual_analysis(self.meas, problem=final_prob, fit=final_fit)
+        # a nominal value found off early can soak up part of what a later finding
+        # explains (a wrong T1 first read as a wrong a); when the final fit of the whole
+        # run puts it back within its 95 % interval of the given value it is not named
+        withdrawn = []
+        for e in list(self.found_significant):
+            fn = free_name(e)
+            if is_parameter(e, self.params) and fn in final_fit.names:
+                v0 = _current_value(self.params, e)
+                out, why = _ci_excludes(final_fit, fn, v0, f"the given value {v0:.4g}")
+                if not out:
+                    self.found_significant.remove(e)
+                    withdrawn.append(f"{e} was found off on the way, but the final fit of "
+                                     f"the whole run puts it back: {why[0]}; not named")
         proposed = []
         if tested is not None and tested["accepted"]:
             proposed = [tested["candidate"]]
@@ -506,6 +529,7 @@ class _Loop:
                                      for k in final_fit.fit_percent)
                          + f"; held-out error {self.iterations[0]['heldout_error']:.4g} -> "
                            f"{self.heldout(self.cur_fit):.4g})")
+        parts += withdrawn
         forced_only = [e for e in add if e not in self.found_significant]
         if forced_only:
             parts.append(f"added {', '.join(forced_only)} on request, but it was not confirmed")
@@ -675,14 +699,21 @@ def diagnose(meas: Measurement, params: Parameters, add: Sequence[str] = (),
 #: candidates whose scores are within this fraction (at least ``NEAR_TIE_ABS``) of the
 #: best are a near tie: the training blocks cannot order them
 NEAR_TIE_REL, NEAR_TIE_ABS = 0.05, 10.0
+#: within one finding (candidates the data cannot tell apart) the one whose held-out
+#: error is lower by more than this fraction goes first: on the real free swing a
+#: larger viscous coefficient and dry friction are one finding on the training blocks,
+#: and dry friction leaves the lower held-out error (the shared-record test of
+#: ``tests/test_ident_kinds.py``); a wrong T1 and an actuator lag leave the same
+ONE_FINDING_MARGIN = 0.1
 
 
 def near_tie_order(sig: list, heldout) -> tuple[list, dict | None]:
     """The significant candidates in the order they are tried: by score, except that those
     whose scores are a near tie with the best (within ``NEAR_TIE_REL`` of it, at least
     ``NEAR_TIE_ABS``) are ordered by their error on the held-out blocks, lowest first;
-    candidates marked as one finding (``collinear_with``) move together, behind the best
-    scored of them (a
+    candidates marked as one finding (``collinear_with``, also outside the band of scores)
+    move together, behind the best scored of them unless another leaves a held-out error
+    lower by more than :data:`ONE_FINDING_MARGIN` (a
     dead time and a second-order velocity loop scored -1081 and -1077 on one balancing log
     whose truth was the second-order loop; on the held-out blocks the latter was better).
 
@@ -702,10 +733,14 @@ def near_tie_order(sig: list, heldout) -> tuple[list, dict | None]:
     if len(sig) < 2:
         return list(sig), None
     b = sig[0].score
+    # the near ties, and what the best cannot be told apart from (one finding, whatever
+    # the gap of their scores against the base)
     tied = [c for c in sig if c.fit is not None
-            and c.score - b <= max(NEAR_TIE_ABS, NEAR_TIE_REL * abs(b))]
+            and (c.score - b <= max(NEAR_TIE_ABS, NEAR_TIE_REL * abs(b))
+                 or c.effect in getattr(sig[0], "collinear_with", ()))]
     # candidates the data cannot tell apart are one finding: they stay behind the best of
-    # them in score order (a wrong T1 and an actuator lag: the nominal value is named)
+    # them in score order (a wrong T1 and an actuator lag: the nominal value is named),
+    # unless one of them leaves a held-out error lower by more than ONE_FINDING_MARGIN
     groups: list[list] = []
     for c in tied:
         home = next((g for g in groups if c.effect in getattr(g[0], "collinear_with", ())),
@@ -714,9 +749,14 @@ def near_tie_order(sig: list, heldout) -> tuple[list, dict | None]:
             groups.append([c])
         else:
             home.append(c)
-    if len(groups) < 2:
+    if len(tied) < 2:
         return list(sig), None
     err = {c.effect: heldout(c.fit) for c in tied}
+    for g in groups:
+        low = min(g, key=lambda c: err[c.effect])
+        if err[low.effect] < (1.0 - ONE_FINDING_MARGIN) * err[g[0].effect]:
+            g.remove(low)
+            g.insert(0, low)
     by = [c for g in sorted(groups, key=lambda g: err[g[0].effect]) for c in g]
     if [c.effect for c in by] == [c.effect for c in tied]:
         return list(sig), None
@@ -724,7 +764,10 @@ def near_tie_order(sig: list, heldout) -> tuple[list, dict | None]:
     return by + rest, {"candidates": [{"effect": c.effect, "score": c.score,
                                        "heldout_after": err[c.effect]} for c in by],
                        "rule": f"scores within max({NEAR_TIE_ABS:g}, {100 * NEAR_TIE_REL:g} % "
-                               f"of the best): tried in the order of their held-out error"}
+                               f"of the best), and what the best cannot be told apart from: "
+                               f"tried in the order of their held-out error (within one "
+                               f"finding the best scored first unless another's is lower by "
+                               f"more than {100 * ONE_FINDING_MARGIN:g} %)"}
 
 
 def _final_fit(meas, params, cur_params, cur_fit, added, refit, hz, weights, initial_raw):
@@ -765,5 +808,5 @@ def _final_fit(meas, params, cur_params, cur_fit, added, refit, hz, weights, ini
 
 
 __all__ = ["DiagnoseResult", "MAX_TRIES", "NEAR_TIE_ABS", "NEAR_TIE_REL", "NOISE_RATIO",
-           "UNEXPLAINED_BAND_FRACTION", "UNEXPLAINED_RATIO", "ci_excludes_null", "diagnose",
-           "near_tie_order", "unexplained_misfit"]
+           "ONE_FINDING_MARGIN", "UNEXPLAINED_BAND_FRACTION", "UNEXPLAINED_RATIO",
+           "ci_excludes_null", "diagnose", "near_tie_order", "unexplained_misfit"]

@@ -20,7 +20,9 @@ Candidates whose corrections of the model output are nearly parallel (correlatio
 > 0.95) and whose fits the information criterion does not separate (compared with
 each other on one autocorrelation time, by at most ``-SCORE_THRESHOLD``) cannot be
 told apart on the data; they are reported as collinear instead of picking one at
-random.
+random. When the best candidate is an effect collinear with a significant refit of a
+given value (``actuator_lag`` and ``plant.T1``), the refit is ranked first: it adds
+nothing to the model.
 """
 
 from __future__ import annotations
@@ -408,6 +410,15 @@ def rank_effects(meas: Measurement, params: Parameters,
         ranked.append(cand)
     ranked.sort(key=lambda c: c.score)
     _collinearity(base, ranked, weights)
+    # of candidates the data cannot tell apart, a refit of a given value comes first: it
+    # explains the same misfit with nothing added to the model (actuator_lag and plant.T1
+    # reach the same score to the digit: which was first was the order of the loop)
+    if ranked and ranked[0].collinear_with and not is_parameter(ranked[0].effect, params):
+        twins = [c for c in ranked if c.effect in ranked[0].collinear_with
+                 and is_parameter(c.effect, params) and c.significant]
+        if twins:
+            ranked.remove(twins[0])
+            ranked.insert(0, twins[0])
     significant = bool(ranked and ranked[0].significant)
     if significant:
         top = ranked[0]
