@@ -47,9 +47,16 @@ def test_hidden_input_delay_found():
 def test_two_hidden_effects_found_in_two_steps():
     meas, model, truth = hidden_case(["joint_coulomb", "input_delay"], 0, duration=8.0, seed=3)
     d = diagnose(meas, model, auto=True)
-    assert [it["added"] for it in d.iterations[1:]] == ["joint_coulomb", "input_delay"]
+    added = [it["added"] for it in d.iterations[1:]]
+    # the given viscous coefficient is a candidate too and one finding with dry friction
+    # (held-out errors within ONE_FINDING_MARGIN): refitted first, it soaks up the dry
+    # friction until that is added, and the final fit puts it back at the given value
+    assert added == ["joint_viscous.b", "input_delay", "joint_coulomb"], added
+    assert "joint_viscous.b was found off on the way" in d.verdict["reason"]
+    np.testing.assert_allclose(d.params_final.effects["joint_viscous"]["b"],
+                               truth.effects["joint_viscous"]["b"], rtol=0.05)
     fits = [it["fit_percent"]["alpha"] for it in d.iterations]
-    assert fits[0] < fits[1] < fits[2] and fits[2] > 99
+    assert all(a < b for a, b in zip(fits, fits[1:])) and fits[-1] > 99
     assert d.verdict["significant"] and set(d.verdict["missing"]) == {"joint_coulomb",
                                                                      "input_delay"}
     j = d.to_json()

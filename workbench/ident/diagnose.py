@@ -8,7 +8,7 @@ objects the plot functions of :mod:`workbench.ident.plots` draw.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
 import time
 from dataclasses import dataclass, field
@@ -707,7 +707,8 @@ NEAR_TIE_REL, NEAR_TIE_ABS = 0.05, 10.0
 ONE_FINDING_MARGIN = 0.1
 
 
-def near_tie_order(sig: list, heldout) -> tuple[list, dict | None]:
+def near_tie_order(sig: list, heldout: Callable[[FitResult], float]
+                   ) -> tuple[list, dict | None]:
     """The significant candidates in the order they are tried: by score, except that those
     whose scores are a near tie with the best (within ``NEAR_TIE_REL`` of it, at least
     ``NEAR_TIE_ABS``) are ordered by their error on the held-out blocks, lowest first;
