@@ -21,10 +21,9 @@ or something else (a wrong finding). Outside the library: one effect of
 the verdict says that something is missing the library does not name ("unexplained
 said"; "other named" counts the runs where library effects were named beside it, always
 with how much of the misfit remains). Wrong nominal value: the truth's ``a`` or ``T1``
-is ``WRONG``'s factor times the model's, nothing else is off, and the verdict of
-``diagnose(auto=True, parameters=True)`` names ``plant.<key>`` (these rows only run with
-the parameter candidates; the false-discovery rows measure the default set). Rates with exact (Clopper-Pearson) 95 %
-intervals from :func:`scipy.stats.binomtest`, and the one-sided 95 % bound that the
+is ``WRONG``'s factor times the model's, nothing else is off, and the verdict names
+``plant.<key>``. Every row runs the default candidate set, the nominal values among them.
+Rates with exact (Clopper-Pearson) 95 % intervals from :func:`scipy.stats.binomtest`, and the one-sided 95 % bound that the
 targets are stated in (false discovery: upper bound at most 5 %; detection: rate at
 least 95 %, the lower bound shown).
 
@@ -121,10 +120,8 @@ def one(job: dict) -> dict:
         try:
             rec["sensors"] = s
             rec["samples"] = int(meas.n)
-            # the wrong-value rows test the --parameters candidates; every other row the
-            # default candidate set
+            # the default candidate set (library effects and nominal values) on every row
             d = diagnose(meas, model, auto=True, max_steps=o["max_steps"],
-                         parameters=bool(job.get("wrong")),
                          max_samples=o.get("diagnose_samples"))
             if job.get("range"):
                 rec["size"] = {k: d.settings["size"][k] for k in

@@ -37,7 +37,8 @@ from workbench.model.params import Parameters
 from workbench.model.symbolic import effect_vector
 from workbench.validate import is_real
 from workbench.ident.measurements import Measurement, from_arrays
-from workbench.ident.problem import Horizon
+from workbench.ident.compare import compare
+from workbench.ident.problem import FitProblem, Horizon
 from workbench.ident.model import pendulum_model
 from workbench.ident.simulate import HIDDEN_MAGNITUDES, multisine, prbs, synthetic_run
 from workbench.sim import paper_trajectory, track
@@ -319,9 +320,6 @@ def effect_trace(clean: Measurement, model: Parameters, s: dict,
         ``trace_rms`` and ``noise_rms`` per compared output [rad, m], ``ratio`` (their
         largest ratio), ``excited`` (``ratio >= EXCITED_RATIO``) and the ``horizon`` kind.
     """
-    from workbench.ident.compare import compare
-    from workbench.ident.problem import FitProblem
-
     noise = sensor_noise(s)
     exc = clean.excited()
     # weighted by the sensors' error, as a maximum-likelihood fit: no output is given
