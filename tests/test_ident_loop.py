@@ -128,12 +128,17 @@ def test_real_free_swing_full_file(shared_dir):
     assert path.read_bytes() == before
 
 
-def test_cli_diagnose_writes_json_and_model(tmp_path, capsys):
-    meas, model, truth = hidden_case(["joint_coulomb"], 0, duration=4.0, seed=6)
+def _cli_case(tmp_path):
+    """A 4 s hanging run with hidden dry friction as a CSV file, and its model file."""
+    meas, model, _ = hidden_case(["joint_coulomb"], 0, duration=4.0, seed=6)
     csv = tmp_path / "run.csv"
     np.savetxt(csv, np.column_stack([meas.time, meas.u, meas.x, meas.alpha]), delimiter=",",
                header="t,u,x,alpha", comments="", fmt="%.10g")
-    pf = model.save(tmp_path / "model_in.toml")
+    return csv, model.save(tmp_path / "model_in.toml")
+
+
+def test_cli_diagnose_writes_json_and_model(tmp_path, capsys):
+    csv, pf = _cli_case(tmp_path)
     rc = main(["diagnose", str(csv), "--params", str(pf), "--add", "joint_coulomb",
                "--json", str(tmp_path / "d.json"), "--out", str(tmp_path / "out"),
                "--no-progress", "--candidates", "joint_coulomb", "angle_offset"])
@@ -153,11 +158,7 @@ def test_cli_diagnose_writes_json_and_model(tmp_path, capsys):
 
 
 def test_cli_diagnose_no_parameters_ranks_the_effects_only(tmp_path, capsys):
-    meas, model, truth = hidden_case(["joint_coulomb"], 0, duration=4.0, seed=6)
-    csv = tmp_path / "run.csv"
-    np.savetxt(csv, np.column_stack([meas.time, meas.u, meas.x, meas.alpha]), delimiter=",",
-               header="t,u,x,alpha", comments="", fmt="%.10g")
-    pf = model.save(tmp_path / "model_in.toml")
+    csv, pf = _cli_case(tmp_path)
     rc = main(["diagnose", str(csv), "--params", str(pf), "--no-parameters",
                "--json", str(tmp_path / "d.json"), "--no-progress",
                "--candidates", "joint_coulomb", "angle_offset"])
