@@ -514,3 +514,17 @@ def test_wrong_rod_length_in_a_free_swing_refitted_from_the_candidates_state():
     step = d.iterations[1]
     assert step["candidate"] == "plant.a" and step["kept"] == "refit" and step["accepted"]
     np.testing.assert_allclose(d.params_final.plant["a"], truth.plant["a"], rtol=0.01)
+
+
+@pytest.mark.slow
+def test_after_an_actuator_finding_the_weights_are_reestimated():
+    # a second-order velocity loop leaves x 100 times its noise under the nominal model:
+    # with the nominal model's loose x weight kept, the next step set the dry friction to
+    # zero to "explain" what the window states traded away
+    meas, model, _, _ = truth_run("upright_none", 206000, "actuator_second_order", 0,
+                                  **{**CAL, "rates": (200.0, 500.0)})
+    d = diagnose(meas, model, auto=True, max_steps=2)
+    assert d.verdict["missing"] == ["actuator_second_order"]
+    step = d.iterations[1]
+    assert step["reweighted"]["weights"]["x"] < 0.1 * d.settings["weights_initial"]["x"]
+    assert "final weights" in d.history_table()

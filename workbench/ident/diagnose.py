@@ -123,14 +123,22 @@ class DiagnoseResult:
                          else "(model as given)")
             rows.append({"step": it["step"], "effect": label,
                          "held-out err": f"{it['heldout_error']:.4g}",
+                         "final weights": f"{it['heldout_error_final_weights']:.4g}"
+                         if "heldout_error_final_weights" in it else "",
                          **{f"fit {k} %": f"{v:.2f}" for k, v in it["fit_percent"].items()},
                          "score": "" if it["score"] is None else f"{it['score']:.1f}",
                          "p held-out": f"{it['heldout']['p_value']:.2g}" if "heldout" in it
                          else ""})
-        cols = ["step", "effect", "held-out err"] + \
+        rw = any("heldout_error_final_weights" in it for it in self.iterations)
+        cols = ["step", "effect", "held-out err"] + (["final weights"] if rw else []) + \
             [f"fit {k} %" for k in self.iterations[0]["fit_percent"]] + ["score", "p held-out"]
         notes = [f"step {it['step']}: {n}" for it in self.iterations for n in it.get("notes", [])
                  if it.get("accepted")]
+        notes += [f"step {it['step']}: channel weights re-estimated for the accepted model "
+                  f"(held-out error {it['reweighted']['heldout_error_before']:.4g} in the "
+                  f"old weights, {it['reweighted']['heldout_error']:.4g} in the new); the "
+                  f"\"final weights\" column gives every step's error in the last ones"
+                  for it in self.iterations if it.get("reweighted")]
         return format_table(rows, cols) + "".join("\n" + n for n in notes)
 
 
@@ -294,6 +302,9 @@ class _Loop:
                                     "parameters": _param_dict(self.base, None, self.refit),
                                     "score": None, "significant": None, "accepted": None})
         self.cur_params, self.cur_fit = self.params, self.base
+        # every step's fit, to give its held-out error in the final weights
+        self.step_fits: list[tuple[dict, FitResult]] = [(self.iterations[0],
+                                                         self.given_train)]
         self.rankings: list[Ranking] = []
         self.added: list[str] = []
         self.found_significant: list[str] = []
@@ -399,6 +410,7 @@ class _Loop:
                "why_not": why, "notes": notes}
         if commit:
             self.iterations.append(rec)
+            self.step_fits.append((rec, rr.after))
         if (accepted or forced) and commit:
             self.cur_params, self.cur_fit = rr.params, rr.after
             self.added.append(effect)
@@ -406,12 +418,60 @@ class _Loop:
                 self.freed.append(fn)
             if accepted:
                 self.found_significant.append(effect)
+            rw = self.reweight()
+            if rw is not None:
+                rec["reweighted"] = rw
+                self.step_fits[-1] = (rec, self.cur_fit)
             p_new = FitProblem(self.meas, self.cur_params, horizon=self.hz,
                                weights=self.weights, mask=self.train)
             self.evidence = residual_analysis(self.meas, problem=p_new, fit=self.cur_fit).evidence
         elif not accepted and commit:
             self.rejected.append(rec)
         return rec
+
+    def reweight(self) -> dict | None:
+        """Maximum-likelihood channel weights of the model just accepted.
+
+        The weights came from the nominal model's misfit: a channel that a missing effect
+        spoilt (x under a slower velocity loop, 100 times its noise) kept a loose weight,
+        the prediction windows' estimated states then traded it for the other channel,
+        and the next step found a nominal value that "explained" the trade (a balancing
+        log with a second-order velocity loop: T2 found, then the dry friction m_R0 set
+        to zero). Reweighted by the accepted model's residuals on the training blocks (at
+        least the noise level) and refitted until the weights settle; the held-out errors
+        of the steps after it are in the new weights (the history also gives every
+        step's error in the final weights).
+
+        Returns
+        -------
+        dict or None
+            The new ``weights`` and the held-out error before and after, or None when the
+            weights stayed within 10 %.
+        """
+        before = self.heldout(self.cur_fit)
+        changed = False
+        for _ in range(MAX_REWEIGHT):
+            new = {nm: max(float(np.sqrt(np.mean(self.cur_fit.residuals[self.train, i] ** 2))),
+                           self.noise[nm])
+                   for i, nm in zip(self.ch, self.prob0.channel_names)}
+            if all(abs(np.log(new[k] / self.weights[k])) < np.log(1.1) for k in new):
+                break
+            prob = FitProblem(self.meas, self.cur_params, horizon=self.hz, weights=new,
+                              mask=self.train)
+            names = list(self.cur_fit.names)
+            try:
+                fr = prob.fit(names, start=dict(zip(names, (float(v) for v in
+                                                            self.cur_fit.values))),
+                              p=self.cur_fit.p, theta=self.cur_fit.theta, x0=self.cur_fit.x0,
+                              max_nfev=40)
+            except SolverError:   # the fit in the old weights stands
+                break
+            self.weights, self.w, self.cur_fit = dict(new), prob._w, fr
+            changed = True
+        if not changed:
+            return None
+        return {"weights": dict(self.weights), "heldout_error_before": before,
+                "heldout_error": self.heldout(self.cur_fit)}
 
     @staticmethod
     def start_of(c: Candidate) -> dict[str, float]:
@@ -490,6 +550,11 @@ class _Loop:
     def result(self, add, auto: bool, max_steps: int, stop: str, tested: dict | None,
                t_start: float) -> DiagnoseResult:
         """The accepted model refitted on the whole run, and the verdict in words."""
+        if any("reweighted" in it for it in self.iterations):
+            # the steps' held-out errors were measured in the weights of their time: all
+            # of them again in the final weights, so the history compares like with like
+            for rec, fit in self.step_fits:
+                rec["heldout_error_final_weights"] = self.heldout(fit)
         last = self.rankings[-1]
         # the accepted model refitted on the whole run
         final_fit, final_params, final_prob = _final_fit(
@@ -527,8 +592,10 @@ class _Loop:
                          + ", ".join(f"{k} {self.initial.fit_percent[k]:.2f} -> "
                                      f"{final_fit.fit_percent[k]:.2f} %"
                                      for k in final_fit.fit_percent)
-                         + f"; held-out error {self.iterations[0]['heldout_error']:.4g} -> "
-                           f"{self.heldout(self.cur_fit):.4g})")
+                         + f"; held-out error {self.heldout(self.given_train):.4g} -> "
+                           f"{self.heldout(self.cur_fit):.4g}"
+                         + (" in the weights of the accepted model" if any(
+                             "reweighted" in it for it in self.iterations) else "") + ")")
         parts += withdrawn
         forced_only = [e for e in add if e not in self.found_significant]
         if forced_only:
@@ -603,7 +670,8 @@ class _Loop:
         settings = {"add": list(add), "auto": bool(auto), "refit": self.refit,
                     "max_steps": max_steps,
                     "parameters": bool(self.parameters),
-                    "weights": self.weights, "score_threshold": SCORE_THRESHOLD,
+                    "weights": self.weights, "weights_initial": dict(self.prob0.weights),
+                    "score_threshold": SCORE_THRESHOLD,
                     "min_improvement": MIN_IMPROVEMENT, "heldout_alpha": HELDOUT_ALPHA,
                     "split": self.sp.to_dict(self.meas.dt)}
         if tested is not None:
