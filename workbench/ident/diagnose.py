@@ -22,7 +22,8 @@ from workbench.ident.measurements import Measurement
 from workbench.ident.problem import FitProblem, FitResult, Horizon
 from workbench.ident.ranking import (MAX_REWEIGHT, MIN_IMPROVEMENT, SCORE_THRESHOLD,
                                      Candidate, Ranking, fit_base, free_name, is_parameter,
-                                     rank_effects, score_against)
+                                     ml_weights, rank_effects, score_against,
+                                     weights_settled)
 from workbench.ident.refit import refit as refit_fn
 from workbench.ident.residuals import ResidualAnalysis, noise_level, residual_analysis
 from workbench.ident.size import fit_to_budget
@@ -451,10 +452,8 @@ class _Loop:
         before = self.heldout(self.cur_fit)
         changed = False
         for _ in range(MAX_REWEIGHT):
-            new = {nm: max(float(np.sqrt(np.mean(self.cur_fit.residuals[self.train, i] ** 2))),
-                           self.noise[nm])
-                   for i, nm in zip(self.ch, self.prob0.channel_names)}
-            if all(abs(np.log(new[k] / self.weights[k])) < np.log(1.1) for k in new):
+            new = ml_weights(self.cur_fit, self.prob0, self.train)
+            if weights_settled(new, self.weights):
                 break
             prob = FitProblem(self.meas, self.cur_params, horizon=self.hz, weights=new,
                               mask=self.train)
@@ -861,10 +860,8 @@ def _final_fit(meas, params, cur_params, cur_fit, added, refit, hz, weights, ini
     # and leave it far above its noise. Maximum likelihood of the accepted model:
     # reweight by its residuals (at least the noise level) until the weights settle.
     for _ in range(MAX_REWEIGHT):
-        new = {nm: max(float(np.sqrt(np.mean(fr.residuals[:, i] ** 2))),
-                       noise_level(meas.outputs[:, i]), 1e-12)
-               for i, nm in zip(prob.channels, prob.channel_names)}
-        if all(abs(np.log(new[k] / prob.weights[k])) < np.log(1.1) for k in new):
+        new = ml_weights(fr, prob)
+        if weights_settled(new, prob.weights):
             break
         try:
             nprob = FitProblem(meas, cur_params, horizon=hz, weights=new)

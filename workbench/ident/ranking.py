@@ -517,6 +517,22 @@ def _collinearity(base: FitResult, ranked: list[Candidate], weights) -> None:
 MAX_REWEIGHT = 5
 
 
+def ml_weights(fit: FitResult, prob: FitProblem,
+               mask: np.ndarray | None = None) -> dict[str, float]:
+    """Channel weights of maximum likelihood for ``fit``: each fitted channel's residual
+    RMS over ``mask`` (default: the whole run), at least its noise level
+    (:func:`~workbench.ident.residuals.noise_level`) [rad, m]."""
+    m = slice(None) if mask is None else mask
+    return {nm: max(float(np.sqrt(np.mean(fit.residuals[m, i] ** 2))),
+                    noise_level(prob.meas.outputs[:, i]), 1e-12)
+            for i, nm in zip(prob.channels, prob.channel_names)}
+
+
+def weights_settled(new: dict[str, float], old: dict[str, float]) -> bool:
+    """Whether every channel weight changed by less than 10 %."""
+    return all(abs(np.log(new[k] / old[k])) < np.log(1.1) for k in new)
+
+
 def fit_base(meas: Measurement, params: Parameters, refit: Sequence[str] = (),
              horizon: Horizon | str | int | None = None, max_nfev: int = 40,
              mask: np.ndarray | None = None) -> tuple[FitResult, dict[str, float], FitProblem]:
@@ -539,12 +555,8 @@ def fit_base(meas: Measurement, params: Parameters, refit: Sequence[str] = (),
     # noise into the position residual)
     weights = None
     for _ in range(MAX_REWEIGHT):
-        new = {}
-        for i, nm in zip(prob.channels, prob.channel_names):
-            rms = float(np.sqrt(np.mean(fr.residuals[prob.mask, i] ** 2)))
-            new[nm] = max(rms, noise_level(meas.outputs[:, i]), 1e-12)
-        settled = weights is not None and all(
-            abs(np.log(new[k] / weights[k])) < np.log(1.1) for k in new)
+        new = ml_weights(fr, prob, prob.mask)
+        settled = weights is not None and weights_settled(new, weights)
         weights = new
         if settled:
             break
@@ -556,5 +568,5 @@ def fit_base(meas: Measurement, params: Parameters, refit: Sequence[str] = (),
 
 __all__ = ["COLLINEAR_CORR", "Candidate", "MAX_REWEIGHT", "MIN_IMPROVEMENT", "Ranking",
            "SCORE_THRESHOLD", "applicable", "fit_base", "fit_candidate", "fit_parameter",
-           "free_name", "is_parameter", "parameter_candidates", "rank_effects",
-           "score_against"]
+           "free_name", "is_parameter", "ml_weights", "parameter_candidates", "rank_effects",
+           "score_against", "weights_settled"]
