@@ -96,7 +96,7 @@ def one(job: dict) -> dict:
     from workbench.errors import SolverError
     from workbench.ident.diagnose import diagnose
     from workbench.ident.problem import Horizon
-    from workbench.ident.truth import effect_trace, truth_run
+    from workbench.ident.truth import effect_trace, truth_pair, truth_run
 
     t0 = time.perf_counter()
     rec = {k: v for k, v in job.items() if k != "opts"}
@@ -106,13 +106,18 @@ def one(job: dict) -> dict:
         # loop's size guard brings the log within max_samples
         o = {**o, "rates": list(RANGE_RATES), "min_s": RANGE_S[0], "max_s": RANGE_S[1],
              "max_samples": RANGE_MAX_SAMPLES, "diagnose_samples": o["max_samples"]}
+    faulty = bool(job["hidden"] or job.get("wrong") or job.get("outside"))
+    run = dict(rates=o["rates"], min_s=o["min_s"], max_s=o["max_s"],
+               max_samples=o["max_samples"], outside=job.get("outside"),
+               wrong=tuple(job["wrong"]) if job.get("wrong") else None)
+    clean = None
     try:
-        meas, model, truth, s = truth_run(job["kind"], job["seed"], job["hidden"],
-                                          job["magnitude"] or 0, rates=o["rates"], min_s=o["min_s"],
-                                          max_s=o["max_s"], max_samples=o["max_samples"],
-                                          outside=job.get("outside"),
-                                          wrong=tuple(job["wrong"]) if job.get("wrong")
-                                          else None)
+        if faulty:
+            # the noise-free twin for the oracle, from the same simulation
+            meas, clean, model, truth, s = truth_pair(job["kind"], job["seed"], job["hidden"],
+                                                      job["magnitude"] or 0, **run)
+        else:
+            meas, model, truth, s = truth_run(job["kind"], job["seed"], None, 0, **run)
     except SolverError as exc:
         # the simulated rig lost the pendulum: there is no log to diagnose
         rec.update(status="no log", error=str(exc), missing=None)
@@ -131,14 +136,8 @@ def one(job: dict) -> dict:
                        findings=d.verdict["findings"],
                        unexplained=bool(d.verdict["unexplained"]),
                        reason=d.verdict["reason"], status="ok")
-            if job["hidden"] or job.get("wrong") or job.get("outside"):
+            if faulty:
                 # the oracle: is the fault visible at this run's sensor resolution?
-                clean = truth_run(job["kind"], job["seed"], job["hidden"],
-                                  job["magnitude"] or 0, rates=o["rates"], min_s=o["min_s"],
-                                  max_s=o["max_s"], max_samples=o["max_samples"],
-                                  outside=job.get("outside"),
-                                  wrong=tuple(job["wrong"]) if job.get("wrong") else None,
-                                  clean=True)[0]
                 hz = Horizon(d.horizon["kind"], d.horizon["k"], "calibration")
                 rec["oracle"] = effect_trace(clean, model, s, horizon=hz)
         except Exception as exc:  # noqa: BLE001 - a failed run is counted, never dropped

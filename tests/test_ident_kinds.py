@@ -528,3 +528,17 @@ def test_after_an_actuator_finding_the_weights_are_reestimated():
     step = d.iterations[1]
     assert step["reweighted"]["weights"]["x"] < 0.1 * d.settings["weights_initial"]["x"]
     assert "final weights" in d.history_table()
+
+
+def test_truth_pair_is_the_run_and_its_noise_free_twin_from_one_simulation():
+    from workbench.ident.truth import truth_pair
+
+    for kind in ("hanging", "upright_none"):
+        meas, clean, model, truth, s = truth_pair(kind, 5, hidden="angle_offset", **SHORT)
+        alone = truth_run(kind, 5, hidden="angle_offset", **SHORT)
+        np.testing.assert_array_equal(meas.outputs, alone[0].outputs)
+        np.testing.assert_array_equal(
+            clean.outputs, truth_run(kind, 5, hidden="angle_offset", **SHORT,
+                                     clean=True)[0].outputs)
+        assert s == alone[3] and truth.effects == alone[2].effects
+        assert np.ptp(meas.alpha - clean.alpha) > 0

@@ -16,9 +16,12 @@ blocks' noise cannot lower the held-out error on average, so the test keeps its 
 a real effect lowers the error on every block that excites it. The signed-rank test
 replaced a sign test: a balancing log excites an actuator fault only while the carriage
 moves, and the hold phase's blocks, where neither model errs, changed by noise-sized
-amounts of either sign that the sign test counted as much as the large gains (the
-upright calibration run with seed 205000: 12 of 15 blocks much better, 3 worse by less
-than 1 % of the largest gain, sign test p = 0.018, signed-rank p = 0.0004).
+amounts of either sign that the sign test counted as much as the large gains (on commit
+539f11a, ``diagnose(auto=True)`` of ``truth_run("upright_none", 205000, "actuator_lag",
+0, rates=(200, 500), min_s=10, max_s=30, max_samples=5000)``: 12 of 15 blocks far
+better, 3 worse by less than 1 % of the largest gain, sign test p = 0.018, signed-rank
+p = 0.0004 on the same blocks; the JSON records ``blocks_improved`` and both p-values of
+every step).
 """
 
 from __future__ import annotations

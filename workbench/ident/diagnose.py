@@ -782,8 +782,10 @@ def near_tie_order(sig: list, heldout: Callable[[FitResult], float]
     candidates marked as one finding (``collinear_with``, also outside the band of scores)
     move together, behind the best scored of them unless another leaves a held-out error
     lower by more than :data:`ONE_FINDING_MARGIN` (a
-    dead time and a second-order velocity loop scored -1081 and -1077 on one balancing log
-    whose truth was the second-order loop; on the held-out blocks the latter was better).
+    dead time and a second-order velocity loop scored -1081 and -1077 on the balancing log
+    ``truth_run("upright_none", 206000, "actuator_second_order", 0, rates=(200, 500),
+    min_s=10, max_s=30, max_samples=5000)``, whose truth is the second-order loop: the
+    ranking table of its ``diagnose``; on the held-out blocks the latter was better).
 
     Parameters
     ----------

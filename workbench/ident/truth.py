@@ -165,7 +165,7 @@ def truth_run(kind: str, seed: int, hidden: str | None = None, magnitude: int = 
     clean : bool
         Return the same run without noise and quantisation (the true outputs at the
         sample instants; in a closed-loop run the controller still saw the noisy ones),
-        for :func:`effect_trace`.
+        for :func:`effect_trace` (:func:`truth_pair` gives both from one simulation).
 
     Returns
     -------
@@ -185,6 +185,35 @@ def truth_run(kind: str, seed: int, hidden: str | None = None, magnitude: int = 
     SolverError
         The closed-loop run diverged.
     """
+    want = ("clean",) if clean else ("noisy",)
+    out, model, truth, s = _checked_run(kind, seed, hidden, magnitude, rates, min_s, max_s,
+                                        max_samples, outside, wrong, want)
+    return out[want[0]], model, truth, s
+
+
+def truth_pair(kind: str, seed: int, hidden: str | None = None, magnitude: int = 0,
+               rates: Sequence[float] = (200.0, 500.0, 1000.0), min_s: float = 10.0,
+               max_s: float = 30.0, max_samples: int = 12000, outside: str | None = None,
+               wrong: tuple[str, float] | None = None
+               ) -> tuple[Measurement, Measurement, Parameters, Parameters, dict]:
+    """The run of :func:`truth_run` and the same run without noise and quantisation,
+    from one simulation of the rig (the oracle :func:`effect_trace` needs both).
+
+    Parameters are those of :func:`truth_run`.
+
+    Returns
+    -------
+    meas, clean : Measurement
+    model, truth : Parameters
+    sensors : dict
+    """
+    out, model, truth, s = _checked_run(kind, seed, hidden, magnitude, rates, min_s, max_s,
+                                        max_samples, outside, wrong, ("noisy", "clean"))
+    return out["noisy"], out["clean"], model, truth, s
+
+
+def _checked_run(kind, seed, hidden, magnitude, rates, min_s, max_s, max_samples, outside,
+                 wrong, want):
     if kind not in KINDS:
         raise OptionError(f"kind = {kind!r}; expected one of {KINDS}")
     if magnitude not in (0, 1):
@@ -201,13 +230,13 @@ def truth_run(kind: str, seed: int, hidden: str | None = None, magnitude: int = 
         eff, values, _ = outside_effect(outside)
         with registered(eff):
             return _truth_run(kind, seed, hidden, magnitude, rates, min_s, max_s,
-                              max_samples, (outside, values), wrong, bool(clean))
+                              max_samples, (outside, values), wrong, want)
     return _truth_run(kind, seed, hidden, magnitude, rates, min_s, max_s, max_samples, None,
-                      wrong, bool(clean))
+                      wrong, want)
 
 
 def _truth_run(kind, seed, hidden, magnitude, rates, min_s, max_s, max_samples, outside,
-               wrong, clean):
+               wrong, want):
     rng = np.random.default_rng(seed)
     s = sensors(rng, rates, min_s, max_s, max_samples)
     dt = 1.0 / s["rate_hz"]
@@ -239,17 +268,24 @@ def _truth_run(kind, seed, hidden, magnitude, rates, min_s, max_s, max_samples, 
             a0 = float(rng.uniform(1.6, 2.4))
             x0 = [np.pi - a0, 0.0, 0.0, 0.0]
             s["alpha0_from_hanging"] = a0
-        noise = (dict(noise_alpha=0.0, noise_x=0.0, quant_alpha=0.0, quant_x=0.0) if clean
-                 else dict(noise_alpha=s["noise_alpha"], noise_x=s["noise_x"],
-                           quant_alpha=s["quant_alpha"], quant_x=s["quant_x"]))
-        meas = synthetic_run(truth, t, u, x0, seed=int(rng.integers(2 ** 31)), **noise,
-                             source=f"{kind} seed {seed}" + (" (clean)" if clean else ""))
-        if kind == "freeswing":
-            # no carriage position in the data (as in the real free swings)
-            meas = from_arrays(meas.time, meas.u, np.zeros(meas.n), meas.alpha,
-                               source=meas.source,
-                               measured={"t": True, "x": False, "u": False, "alpha": True})
-        return meas, model, truth, s
+        noise_seed = int(rng.integers(2 ** 31))
+        out = {}
+        for w in want:
+            noise = (dict(noise_alpha=0.0, noise_x=0.0, quant_alpha=0.0, quant_x=0.0)
+                     if w == "clean" else
+                     dict(noise_alpha=s["noise_alpha"], noise_x=s["noise_x"],
+                          quant_alpha=s["quant_alpha"], quant_x=s["quant_x"]))
+            meas = synthetic_run(truth, t, u, x0, seed=noise_seed, **noise,
+                                 source=f"{kind} seed {seed}"
+                                 + (" (clean)" if w == "clean" else ""))
+            if kind == "freeswing":
+                # no carriage position in the data (as in the real free swings)
+                meas = from_arrays(meas.time, meas.u, np.zeros(meas.n), meas.alpha,
+                                   source=meas.source,
+                                   measured={"t": True, "x": False, "u": False,
+                                             "alpha": True})
+            out[w] = meas
+        return out, model, truth, s
     # the paper's task (1 s hold, then 11 s of moves at speed 1) fitted to the duration;
     # no faster than 2 and smaller moves when fast, so the carriage stays on the rail
     speed = min(2.0, 11.0 / max(s["duration_s"] - 1.0, 1.0))
@@ -260,20 +296,21 @@ def _truth_run(kind, seed, hidden, magnitude, rates, min_s, max_s, max_samples, 
     s.update(amplitude_m=amp, speed=speed, compensation=mode, status=res.status)
     if not res.ok:
         raise SolverError(f"closed-loop run {res.status}: {res.message}")
-    if clean:
+    out = {}
+    if "clean" in want:
         # the truth's sensors (offset, scale) on the true states, before noise and
         # quantisation; sensor effects read only the first four states
         pm = pendulum_model(list(truth.effects))
         X = np.hstack([res.states, np.zeros((res.time.size, pm.nx - 4))])
         y = np.asarray(pm.h.map(res.time.size)(X.T, truth.vector(),
                                                 np.array(effect_vector(truth))))
-        meas = from_arrays(res.time, res.inputs, y[1], y[0],
-                           source=f"{kind} seed {seed} (clean)")
-    else:
-        meas = from_arrays(res.time, res.inputs, res.measurements[:, 1],
-                           res.measurements[:, 0], source=f"{kind} seed {seed}")
+        out["clean"] = from_arrays(res.time, res.inputs, y[1], y[0],
+                                   source=f"{kind} seed {seed} (clean)")
+    if "noisy" in want:
+        out["noisy"] = from_arrays(res.time, res.inputs, res.measurements[:, 1],
+                                   res.measurements[:, 0], source=f"{kind} seed {seed}")
     s["duration_s"] = float(res.time[-1])
-    return meas, model, truth, s
+    return out, model, truth, s
 
 
 
@@ -338,4 +375,5 @@ def effect_trace(clean: Measurement, model: Parameters, s: dict,
 
 
 __all__ = ["CLOSED_LOOP_MAGNITUDES", "EXCITED_RATIO", "KIND_MAGNITUDES", "KINDS",
-           "effect_trace", "magnitude_values", "sensor_noise", "sensors", "truth_run"]
+           "effect_trace", "magnitude_values", "sensor_noise", "sensors", "truth_pair",
+           "truth_run"]
