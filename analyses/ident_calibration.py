@@ -33,11 +33,19 @@ an oracle (:func:`workbench.ident.truth.effect_trace`): the model handed to the 
 fitted to the same run without noise and quantisation, and the fault is excited when what
 the model cannot follow is at least ``EXCITED_RATIO`` times the sensors' RMS error in one
 output. Runs below are counted apart ("excited" column), with the oracle's ratios, and
-"found, all runs" gives the rate over every run. A finding that names the fault as one
-finding with another candidate (the data cannot tell them apart) counts as found.
+"found, all runs" gives the rate over every diagnosed run. ``--excited-runs N`` adds N
+rounds per kind, hidden effect and magnitude and wrong nominal value (not the rows outside
+the library, not the null rows; seeds continuing the ordinary rounds' pattern) in which the
+oracle comes first, on the horizon the loop chooses for the measured run, and
+``diagnose`` runs only where it finds the fault excited; the others are recorded as "not
+excited" (never an error), counted in the "excited" column only. The ordinary rounds
+diagnose every run, the oracle after. So the excited runs of the effects a kind seldom
+excites grow without diagnosing runs that cannot show the fault. A finding that names the
+fault as one finding with another candidate (the data cannot tell them apart) counts as
+found.
 
-Run: ``python analyses/ident_calibration.py [--runs 60] [--det-runs 5] [--workers 2]
-[--seed 0] [--quick]``; writes ``reports/ident-calibration.json`` and
+Run: ``python analyses/ident_calibration.py [--runs 60] [--det-runs 5] [--excited-runs 0]
+[--workers 2] [--seed 0] [--quick]``; writes ``reports/ident-calibration.json`` and
 ``reports/ident-calibration.md`` (the table printed at the end). ``--from-json FILE
 --out OTHER`` makes the table again from an earlier study's runs without running any.
 """
@@ -95,7 +103,7 @@ def one(job: dict) -> dict:
     """Run ``diagnose(auto=True)`` on one seeded run and record the verdict."""
     from workbench.errors import SolverError
     from workbench.ident.diagnose import diagnose
-    from workbench.ident.problem import Horizon
+    from workbench.ident.problem import FitProblem, Horizon
     from workbench.ident.truth import effect_trace, truth_pair, truth_run
 
     t0 = time.perf_counter()
@@ -125,6 +133,17 @@ def one(job: dict) -> dict:
         try:
             rec["sensors"] = s
             rec["samples"] = int(meas.n)
+            if job.get("excited_only"):
+                # an extra round: the oracle first, on the horizon the loop chooses (the
+                # call of diagnose's _Loop, on the run as measured: these runs are within
+                # the size guard's budget, so the loop gets them unchanged), and
+                # diagnose only where the fault is excited
+                hz = FitProblem(meas, model, horizon=None).horizon
+                rec["oracle"] = effect_trace(clean, model, s, horizon=hz)
+                if not rec["oracle"]["excited"]:
+                    rec.update(status="not excited", missing=None, horizon=hz.kind,
+                               time_s=time.perf_counter() - t0)
+                    return rec
             # the default candidate set (library effects and nominal values) on every row
             d = diagnose(meas, model, auto=True, max_steps=o["max_steps"],
                          max_samples=o.get("diagnose_samples"))
@@ -136,7 +155,7 @@ def one(job: dict) -> dict:
                        findings=d.verdict["findings"],
                        unexplained=bool(d.verdict["unexplained"]),
                        reason=d.verdict["reason"], status="ok")
-            if faulty:
+            if faulty and not job.get("excited_only"):
                 # the oracle: is the fault visible at this run's sensor resolution?
                 hz = Horizon(d.horizon["kind"], d.horizon["k"], "calibration")
                 rec["oracle"] = effect_trace(clean, model, s, horizon=hz)
@@ -174,10 +193,19 @@ def _row(kind: str, truth: str, rate: str, rs: list[dict], hit, other=None) -> d
     """One table row over the runs ``rs``: ``hit(run)`` counts, ``other(run)`` flags a
     run where something else was named. False discovery: over the runs that made a
     verdict; detection and "unexplained said": over those whose fault the oracle saw
-    (:func:`workbench.ident.truth.effect_trace`), the others counted apart."""
+    (:func:`workbench.ident.truth.effect_trace`), the others counted apart.
+
+    The "excited" count (``excited`` of ``judged``) is over every run the oracle judged:
+    the diagnosed runs and those of the extra rounds (``--excited-runs``) it found not
+    excited, which are never diagnosed. ``made`` (the runs diagnosed) is the base of
+    "found, all runs"; "other named" and "unexpl. too" are over the excited diagnosed
+    runs, as k / n."""
     ok = [r for r in rs if r["status"] == "ok"]
     fdr = rate == "false discovery"
     seen = ok if fdr else [r for r in ok if _excited(r)]
+    # every run with the oracle's judgement (runs of an earlier study without the oracle
+    # count as excited when diagnosed)
+    judged = ok + [r for r in rs if r["status"] != "ok" and "oracle" in r]
     k = sum(bool(hit(r)) for r in seen)
     lo, hi = cp_interval(k, len(seen))
     b = cp_bound(k, len(seen), upper=fdr)
@@ -190,8 +218,10 @@ def _row(kind: str, truth: str, rate: str, rs: list[dict], hit, other=None) -> d
         # pooled rows test the target on the one-sided lower bound
         row["target_met"] = bool(seen) and b >= DETECTION_TARGET
     if not fdr:
-        ratios = [r["oracle"]["ratio"] for r in ok if "oracle" in r]
-        row.update(made=len(ok), not_excited=len(ok) - len(seen),
+        ratios = [r["oracle"]["ratio"] for r in judged if "oracle" in r]
+        n_exc = sum(_excited(r) for r in judged)
+        row.update(judged=len(judged), excited=n_exc, not_excited=len(judged) - n_exc,
+                   made=len(ok),
                    found_all=sum(bool(hit(r)) for r in ok),
                    oracle_ratio=[float(min(ratios)), float(max(ratios))] if ratios else [])
     if other is not None:
@@ -200,8 +230,9 @@ def _row(kind: str, truth: str, rate: str, rs: list[dict], hit, other=None) -> d
         # found, and yet an unexplained misfit claimed beside it
         row["unexplained_too"] = sum(bool(hit(r)) and bool(r.get("unexplained"))
                                      for r in seen)
-    row.update(samples=_range([r["samples"] for r in ok]),
-               rates_hz=sorted({r["sensors"]["rate_hz"] for r in ok}))
+    drawn = ok + [r for r in rs if r["status"] == "not excited"]
+    row.update(samples=_range([r["samples"] for r in drawn]),
+               rates_hz=sorted({r["sensors"]["rate_hz"] for r in drawn}))
     return row
 
 
@@ -285,7 +316,8 @@ def table(rows: list[dict]) -> str:
     for r in rows:
         fdr = r["rate"] == "false discovery"
         out.append({"kind": r["kind"], "truth": r["truth"], "rate": r["rate"],
-                    "excited": "" if fdr else f"{r['runs']} / {r['made']}",
+                    "excited": "" if fdr else
+                    f"{r.get('excited', r['runs'])} / {r.get('judged', r['made'])}",
                     "oracle x noise": "..".join(f"{v:.2g}" for v in r.get("oracle_ratio", [])),
                     "k / n": f"{r['count']} / {r['runs']}",
                     "rate %": f"{100 * r['value']:.1f}" if r["runs"] else "-",
@@ -296,7 +328,7 @@ def table(rows: list[dict]) -> str:
                     "target": (("met" if r["target_met"] else "missed")
                                + ("" if fdr or "pooled" in r["truth"] else " (point)"))
                     if r["runs"] else
-                    ("not excited" if r.get("made") else "-"),
+                    ("not excited" if r.get("judged", r.get("made")) else "-"),
                     "found, all runs": "" if fdr else f"{r['found_all']} / {r['made']}",
                     "other named": str(r.get("other_named", "")),
                     "unexpl. too": str(r.get("unexplained_too", "")),
@@ -308,11 +340,97 @@ def table(rows: list[dict]) -> str:
                               "other named", "unexpl. too", "errors", "no log", "samples"])
 
 
+def _opts(args: argparse.Namespace) -> dict:
+    """The settings every run of the study shares."""
+    return {"rates": list(args.rates), "min_s": args.min_s, "max_s": args.max_s,
+            "max_samples": args.max_samples, "max_steps": args.max_steps}
+
+
+def plan(args: argparse.Namespace) -> list[dict]:
+    """The study's jobs in the order they are started.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The parsed options of :func:`main` (``--quick`` already applied).
+
+    Returns
+    -------
+    list of dict
+        One job per run (``kind``, ``hidden``, ``magnitude``, ``seed``, ``opts`` and the
+        row's marker: ``wrong``, ``outside``, ``range``, or ``excited_only`` for the extra
+        rounds of ``--excited-runs``). Round-robin: kinds interleaved, the ordinary
+        detection rounds spread over the null rounds, the extra rounds last, their runs
+        interleaved across kinds, so a study cut short by ``--budget-min`` keeps every
+        kind balanced.
+    """
+    opts = _opts(args)
+    extra = getattr(args, "excited_runs", 0)
+    null = []
+    # det[i]: detection round i over every kind (round det_runs.. : the extra rounds)
+    det = [[] for _ in range(args.det_runs + extra)]
+    for ki, kind in enumerate(args.kinds):
+        base = args.seed * 1_000_000 + ki * 100_000
+        null.append([{"kind": kind, "hidden": None, "magnitude": None,
+                      "seed": base + i, "opts": opts} for i in range(args.runs)])
+        effs = DETECT[kind][:1] if args.quick else DETECT[kind]
+        outs = [n for n, (_, _, kinds) in OUTSIDE.items() if kind in kinds]
+        for i in range(args.det_runs + extra):
+            mark = {"excited_only": True} if i >= args.det_runs else {}
+            grp = [{"kind": kind, "hidden": eff, "magnitude": mag,
+                    "seed": base + 1000 * (ei + 1) + 100 * mag + i, "opts": opts, **mark}
+                   for ei, eff in enumerate(effs) for mag in (0, 1)]
+            if not args.quick:
+                grp += [{"kind": kind, "hidden": None, "magnitude": None,
+                         "wrong": [key, factor],
+                         "seed": base + 60_000 + 1000 * (wi + 1) + i, "opts": opts, **mark}
+                        for wi, (key, factor) in enumerate(WRONG[kind])]
+            if not args.quick and i < args.det_runs:
+                # outside the library: the ordinary rounds only
+                grp += [{"kind": kind, "hidden": None, "magnitude": None, "outside": n,
+                         "seed": base + 50_000 + 1000 * (oi + 1) + i, "opts": opts}
+                        for oi, n in enumerate(outs)]
+            det[i].append(grp)
+        # the range runs spread evenly over the kind's null runs
+        wide = [{"kind": kind, "hidden": None, "magnitude": None, "range": True,
+                 "seed": base + 70_000 + i, "opts": opts}
+                for i in range(args.range_runs)]
+        for i, job in enumerate(wide):
+            null[-1].insert(min(len(null[-1]), (i + 1) * (len(null[-1]) + 1)
+                                // (len(wide) + 1) + i), job)
+    # the ordinary rounds: each kind's runs one after the other, the kinds in turn
+    det_rounds = [[j for grp in det[i] for j in grp] for i in range(args.det_runs)]
+    jobs = []
+    # the first detection round after a sixth of the null rounds: the false-discovery
+    # rate, the primary target, is measured first
+    at = {int(round((r + 1 / 6) * args.runs / max(args.det_runs, 1))): r
+          for r in range(args.det_runs)}
+    placed = set()
+    for i in range(max([args.runs, 1] + [len(g) for g in null])):
+        if i in at:
+            jobs += det_rounds[at[i]]
+            placed.add(at[i])
+        jobs += [grp[i] for grp in null if i < len(grp)]
+    # rounds that share a slot (few null runs, many detection rounds) come last
+    for r in range(args.det_runs):
+        if r not in placed:
+            jobs += det_rounds[r]
+    # the extra rounds after them, each with its runs interleaved across kinds
+    for grps in det[args.det_runs:]:
+        jobs += [g[j] for j in range(max(map(len, grps), default=0))
+                 for g in grps if j < len(g)]
+    return jobs
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--runs", type=int, default=60, help="null runs per kind")
     ap.add_argument("--det-runs", type=int, default=5,
                     help="runs per kind, hidden effect and magnitude")
+    ap.add_argument("--excited-runs", type=int, default=0,
+                    help="extra rounds per kind, hidden effect and magnitude and wrong "
+                         "nominal value, each run diagnosed only where the oracle finds "
+                         "the fault excited (the others recorded as not excited)")
     ap.add_argument("--kinds", nargs="+", default=list(KINDS), choices=KINDS)
     ap.add_argument("--rates", type=float, nargs="+", default=[200.0, 500.0, 1000.0],
                     help="sample rates drawn from [Hz]")
@@ -326,7 +444,8 @@ def main(argv=None) -> int:
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--quick", action="store_true",
-                    help="1 null run per kind, 1 detection run of one effect per magnitude, 4 s runs")
+                    help="1 null run per kind, 1 detection run of one effect per magnitude, 4 s runs, "
+                         "no extra rounds")
     ap.add_argument("--budget-min", type=float, default=None,
                     help="stop starting runs after this many minutes (the table then "
                          "states the runs actually made)")
@@ -342,64 +461,21 @@ def main(argv=None) -> int:
         study = json.loads(Path(args.from_json).read_text())
         study.pop("rows", None)
         return _write(Path(args.out), study)
-    for nm in ("runs", "det_runs", "range_runs", "workers", "max_samples", "max_steps"):
+    for nm in ("runs", "det_runs", "excited_runs", "range_runs", "workers", "max_samples", "max_steps"):
         v = getattr(args, nm)
         if v < (1 if nm in ("workers", "max_samples", "max_steps") else 0):
             ap.error(f"--{nm.replace('_', '-')} = {v}; expected a positive integer")
     if args.quick:
-        args.runs, args.det_runs = 1, 1
+        args.runs, args.det_runs, args.excited_runs = 1, 1, 0
         args.rates, args.min_s, args.max_s, args.max_samples = [500.0], 4.0, 4.0, 2000
-    opts = {"rates": list(args.rates), "min_s": args.min_s, "max_s": args.max_s,
-            "max_samples": args.max_samples, "max_steps": args.max_steps}
-    null, det = [], []
-    for ki, kind in enumerate(args.kinds):
-        null.append([{"kind": kind, "hidden": None, "magnitude": None,
-                      "seed": args.seed * 1_000_000 + ki * 100_000 + i, "opts": opts}
-                     for i in range(args.runs)])
-        effs = DETECT[kind][:1] if args.quick else DETECT[kind]
-        for i in range(args.det_runs):
-            det.append([{"kind": kind, "hidden": eff, "magnitude": mag,
-                         "seed": args.seed * 1_000_000 + ki * 100_000 + 1000 * (ei + 1)
-                         + 100 * mag + i, "opts": opts}
-                        for ei, eff in enumerate(effs) for mag in (0, 1)])
-        for i in range(args.det_runs if not args.quick else 0):
-            det.append([{"kind": kind, "hidden": None, "magnitude": None,
-                         "wrong": [key, factor],
-                         "seed": args.seed * 1_000_000 + ki * 100_000 + 60_000
-                         + 1000 * (wi + 1) + i, "opts": opts}
-                        for wi, (key, factor) in enumerate(WRONG[kind])])
-        # the range runs spread evenly over the kind's null runs
-        wide = [{"kind": kind, "hidden": None, "magnitude": None, "range": True,
-                 "seed": args.seed * 1_000_000 + ki * 100_000 + 70_000 + i, "opts": opts}
-                for i in range(args.range_runs)]
-        for i, job in enumerate(wide):
-            null[-1].insert(min(len(null[-1]), (i + 1) * (len(null[-1]) + 1)
-                                // (len(wide) + 1) + i), job)
-        outs = [n for n, (_, _, kinds) in OUTSIDE.items() if kind in kinds]
-        for i in range(args.det_runs if not args.quick else 0):
-            det.append([{"kind": kind, "hidden": None, "magnitude": None, "outside": n,
-                         "seed": args.seed * 1_000_000 + ki * 100_000 + 50_000
-                         + 1000 * (oi + 1) + i, "opts": opts}
-                        for oi, n in enumerate(outs)])
-    # round-robin order (kinds interleaved, detection rounds spread over the null
-    # rounds), so a study cut short by --budget-min keeps every kind balanced
-    jobs = []
-    det_rounds = [[j for grp in det if grp and grp[0]["seed"] % 100 == i for j in grp]
-                  for i in range(args.det_runs)]
-    # the first detection round after a sixth of the null rounds: the false-discovery
-    # rate, the primary target, is measured first
-    at = {int(round((r + 1 / 6) * args.runs / max(args.det_runs, 1))): r
-          for r in range(args.det_runs)}
-    placed = set()
-    for i in range(max([args.runs, 1] + [len(g) for g in null])):
-        if i in at:
-            jobs += det_rounds[at[i]]
-            placed.add(at[i])
-        jobs += [grp[i] for grp in null if i < len(grp)]
-    # rounds that share a slot (few null runs, many detection rounds) come last
-    for r in range(args.det_runs):
-        if r not in placed:
-            jobs += det_rounds[r]
+    jobs = plan(args)
+    seeds = [j["seed"] for j in jobs]
+    if len(set(seeds)) < len(seeds):
+        dup = sorted({x for x in seeds if seeds.count(x) > 1})
+        ap.error(f"--runs {args.runs}, --det-runs {args.det_runs}, --excited-runs "
+                 f"{args.excited_runs}, --range-runs {args.range_runs} give runs sharing "
+                 f"the seeds {dup[:5]}; expected --det-runs + --excited-runs <= 100, "
+                 f"--runs < 1000, --range-runs < 30000")
     t0 = time.perf_counter()
     records = []
     budget = args.budget_min * 60 if args.budget_min else float("inf")
@@ -427,7 +503,7 @@ def main(argv=None) -> int:
     cut_short = len(records) < len(jobs)
     records.sort(key=lambda r: r["seed"])
     wall = time.perf_counter() - t0
-    return _write(Path(args.out), {"settings": {**vars(args), "opts": opts}, "wall_s": wall,
+    return _write(Path(args.out), {"settings": {**vars(args), "opts": _opts(args)}, "wall_s": wall,
                                    "cut_short": cut_short, "planned_runs": len(jobs),
                                    "runs": records})
 
@@ -439,8 +515,12 @@ def heading(study: dict) -> str:
     wide = (f", {a['range_runs']} null runs per kind over {rr} Hz and {RANGE_S[0]:g}..{RANGE_S[1]:g} s (at most {RANGE_MAX_SAMPLES} samples "
             f"simulated, brought within {a['max_samples']} by the size guard)"
             if a.get("range_runs") else "")
+    extra = a.get("excited_runs", 0)
+    more = (f", plus up to {extra} more round{'s' if extra > 1 else ''} per hidden effect and "
+            f"magnitude and wrong nominal value diagnosed only where the oracle finds the "
+            f"fault excited (the excited column counts the runs it judged)" if extra else "")
     planned = (f"planned {a['runs']} null runs per kind and {a['det_runs']} per hidden effect "
-               f"and magnitude{wide}" + (f", cut short by --budget-min {a['budget_min']:g} after "
+               f"and magnitude{more}{wide}" + (f", cut short by --budget-min {a['budget_min']:g} after "
                                    f"{len(runs)} of {study['planned_runs']} runs: the k / n "
                                    f"column gives the runs made" if study["cut_short"] else ""))
     return (f"diagnose --auto calibration (seed {a['seed']}; {planned}; sample rates "
@@ -470,6 +550,8 @@ def _progress(r, i, n):
             "null" if r["hidden"] is None else f"{r['hidden']}[{r['magnitude']}]")
     print(f"[{i}/{n}] {r['kind']:16s} {what:26s} seed {r['seed']}: "
           f"{r['status']} missing={r['missing']}"
+          + (f" oracle x noise {r['oracle']['ratio']:.2g}" if r["status"] == "not excited"
+             else "")
           + (" unexplained" if r.get("unexplained") else "") + f" ({r['time_s']:.0f} s)"
           + (f" {r.get('error', '')}" if r["status"] != "ok" else ""), flush=True)
 

@@ -353,6 +353,109 @@ def test_calibration_counts_detection_over_excited_runs_and_one_findings():
     assert none["runs"] == 0 and "not excited" in cal.table([none])
 
 
+def test_calibration_counts_not_excited_extra_rounds_in_the_excited_column_only():
+    cal = _calibration()
+    base = {"kind": "upright_none", "hidden": "rod_inertia", "magnitude": 0,
+            "samples": 100, "sensors": {"rate_hz": 200.0}}
+    # an ordinary round (diagnosed, then judged), and three extra rounds: one excited and
+    # diagnosed, two the oracle found not excited (never diagnosed)
+    runs = [{**base, "seed": 1, "status": "ok", "missing": [], "findings": [],
+             "unexplained": False, "oracle": {"ratio": 0.3, "excited": False}},
+            {**base, "seed": 2, "status": "ok", "missing": ["rod_inertia"], "findings": [],
+             "unexplained": True, "excited_only": True,
+             "oracle": {"ratio": 4.0, "excited": True}},
+            {**base, "seed": 3, "status": "not excited", "missing": None,
+             "excited_only": True, "oracle": {"ratio": 0.1, "excited": False},
+             "samples": 50},
+            {**base, "seed": 4, "status": "not excited", "missing": None,
+             "excited_only": True, "oracle": {"ratio": 0.2, "excited": False}}]
+    rows = {r["truth"]: r for r in cal.summarise(runs)}
+    for row in (rows["rod_inertia (clear)"], rows["every library effect (pooled)"]):
+        assert (row["excited"], row["judged"], row["not_excited"]) == (1, 4, 3)
+        assert (row["count"], row["runs"], row["made"], row["found_all"]) == (1, 1, 2, 1)
+        assert (row["errors"], row["no_log"], row["unexplained_too"]) == (0, 0, 1)
+        assert row["oracle_ratio"] == [0.1, 4.0] and row["samples"] == [50, 100]
+    line = cal.table([rows["rod_inertia (clear)"]]).splitlines()[-1].split()
+    # excited 1 / 4, k / n 1 / 1, found, all runs 1 / 2
+    assert line[4:7] == ["1", "/", "4"] and line[8:11] == ["1", "/", "1"]
+    assert "1 / 2" in " ".join(line)
+    # every extra run not excited: no detection rate, the row says so
+    none = cal.summarise(runs[2:])[0]
+    assert (none["runs"], none["made"], none["judged"]) == (0, 0, 2)
+    assert "not excited" in cal.table([none])
+
+
+def _plan_args(**kw):
+    from argparse import Namespace
+
+    cal = _calibration()
+    a = dict(runs=3, det_runs=2, excited_runs=0, kinds=["freeswing", "upright_none"],
+             rates=[500.0], min_s=4.0, max_s=4.0, max_samples=2000, max_steps=2,
+             range_runs=1, seed=1, quick=False)
+    return cal, Namespace(**{**a, **kw})
+
+
+def test_calibration_plan_without_extra_rounds_is_the_study_as_before():
+    cal, args = _plan_args()
+    jobs = cal.plan(args)
+    # the order of the study before --excited-runs (seed 1; the kinds numbered as given:
+    # freeswing 0, upright_none 1); a detection round is 14 + 1 + 1 (freeswing) or
+    # 16 + 2 + 1 runs, placed before null rounds 0 and 2 (of 4: the range run is third)
+    fs, up = 1_000_000, 1_100_000
+    def rnd(base, n_eff, n_wrong, outs, i):
+        return ([base + 1000 * (e + 1) + 100 * m + i for e in range(n_eff) for m in (0, 1)]
+                + [base + 60_000 + 1000 * (w + 1) + i for w in range(n_wrong)]
+                + [base + 50_000 + 1000 * (o + 1) + i for o in range(outs)])
+    want = (rnd(fs, 7, 1, 1, 0) + rnd(up, 8, 2, 1, 0) + [fs, up, fs + 1, up + 1]
+            + rnd(fs, 7, 1, 1, 1) + rnd(up, 8, 2, 1, 1) + [fs + 70_000, up + 70_000, fs + 2,
+                                                            up + 2])
+    assert [j["seed"] for j in jobs] == want
+    assert not any("excited_only" in j for j in jobs)
+
+
+def test_calibration_plan_puts_extra_rounds_last_interleaved_with_fresh_seeds():
+    cal, args = _plan_args(excited_runs=2)
+    before = cal.plan(_plan_args()[1])
+    jobs = cal.plan(args)
+    assert jobs[:len(before)] == before
+    extra = jobs[len(before):]
+    assert all(j["excited_only"] for j in extra)
+    # per round and kind: every effect and magnitude and the wrong values, not outside
+    assert len(extra) == 2 * (7 * 2 + 1 + 8 * 2 + 2)
+    assert not any(j.get("outside") or (j["hidden"] is None and not j.get("wrong"))
+                   for j in extra)
+    assert {j["seed"] % 100 for j in extra} == {2, 3}
+    assert [j["kind"] for j in extra[:4]] == ["freeswing", "upright_none"] * 2
+    # a cut within a round leaves both kinds within a run of each other
+    for n in (7, 30):
+        cut = [j["kind"] for j in extra[:n]]
+        assert abs(cut.count("freeswing") - cut.count("upright_none")) <= 1
+    # seeds unique over every row up to 30 detection rounds
+    for d in (0, 2, 30):
+        _, a = _plan_args(kinds=list(cal.KINDS), runs=60, det_runs=d, excited_runs=30 - d,
+                          range_runs=30)
+        seeds = [j["seed"] for j in cal.plan(a)]
+        assert len(seeds) == len(set(seeds))
+
+
+def test_calibration_refuses_extra_rounds_whose_seeds_collide(tmp_path, monkeypatch, capsys):
+    cal = _calibration()
+
+    def run(job):
+        raise RuntimeError("the study started")
+
+    # a study that gets past the checks fails at once instead of running
+    monkeypatch.setattr(cal, "one", run)
+    for bad, said in ((["--det-runs", "50", "--excited-runs", "51"], "sharing the seeds"),
+                      (["--excited-runs", "-1"], "--excited-runs = -1")):
+        with pytest.raises(SystemExit):
+            cal.main(bad + ["--workers", "1", "--out", str(tmp_path / "c")])
+        assert said in capsys.readouterr().err
+    with pytest.raises(RuntimeError, match="started"):
+        cal.main(["--det-runs", "50", "--excited-runs", "50", "--workers", "1",
+                  "--out", str(tmp_path / "c")])
+
+
 def test_near_tied_candidates_are_tried_in_the_order_of_their_heldout_error():
     from types import SimpleNamespace as NS
 
