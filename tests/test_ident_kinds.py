@@ -438,6 +438,29 @@ def test_calibration_plan_puts_extra_rounds_last_interleaved_with_fresh_seeds():
         assert len(seeds) == len(set(seeds))
 
 
+@pytest.mark.parametrize("seed, hidden, excited", [
+    (7000, "rod_inertia", False),
+    pytest.param(2000, "joint_coulomb", True, marks=pytest.mark.slow)])
+def test_calibration_extra_round_judges_on_the_loops_horizon_before_diagnosing(seed, hidden,
+                                                                               excited):
+    cal = _calibration()
+    opts = {"rates": [200.0], "min_s": 10.0, "max_s": 10.0, "max_samples": 2000,
+            "max_steps": 2}
+    job = {"kind": "upright_none", "hidden": hidden, "magnitude": 0, "seed": seed,
+           "opts": opts}
+    # the ordinary round: diagnose, then the oracle on the horizon diagnose used
+    ordinary = cal.one(job)
+    extra = cal.one({**job, "excited_only": True})
+    assert ordinary["status"] == "ok" and extra["oracle"] == ordinary["oracle"]
+    assert extra["oracle"]["excited"] is excited
+    if excited:
+        assert extra["status"] == "ok" and extra["missing"] == ordinary["missing"]
+    else:
+        assert (extra["status"], extra["missing"]) == ("not excited", None)
+        assert "findings" not in extra and "error" not in extra
+        assert extra["samples"] == ordinary["samples"]
+
+
 def test_calibration_refuses_extra_rounds_whose_seeds_collide(tmp_path, monkeypatch, capsys):
     cal = _calibration()
 
