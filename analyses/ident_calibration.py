@@ -100,7 +100,9 @@ FDR_BOUND, DETECTION_TARGET = 0.05, 0.95
 
 
 def one(job: dict) -> dict:
-    """Run ``diagnose(auto=True)`` on one seeded run and record the verdict."""
+    """Run ``diagnose(auto=True)`` on one seeded run and record the verdict (a job of an
+    extra round, ``excited_only``: only where the oracle finds the fault excited, else
+    the record's status is "not excited", with the oracle and no verdict)."""
     from workbench.errors import SolverError
     from workbench.ident.diagnose import diagnose
     from workbench.ident.problem import FitProblem, Horizon
