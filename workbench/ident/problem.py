@@ -43,6 +43,9 @@ from workbench.model.params import PARAM_NAMES, Parameters
 NOMINAL_FREE = ("g", "a", "m", "T1")
 NOMINAL_BOUNDS = {"g": (9.0, 10.5), "a": (1e-3, 10.0), "m": (1e-4, 100.0), "T1": (1e-3, 2.0)}
 TAU_LAGS = 25
+#: Gauss-Newton passes that fit the prediction windows' restart states under the given
+#: model (:func:`restart_states`)
+RESTART_ITERATIONS = 3
 
 
 @dataclass
@@ -143,6 +146,95 @@ def choose_horizon(meas: Measurement, horizon: str | int | None = None,
         return Horizon("prediction", int(horizon), "user")
     raise OptionError(f"horizon = {horizon!r}; expected None, 'auto', 'simulation', "
                       f"'prediction' or an integer k")
+
+
+_RESTART_CACHE: dict[tuple, np.ndarray] = {}
+
+
+def restart_states(meas: Measurement, params: Parameters, k: int, weights: dict[str, float],
+                   profiled: Sequence[int], n_sub: int = 1,
+                   iterations: int = RESTART_ITERATIONS) -> np.ndarray:
+    """Each k-sample prediction window's initial state, fitted to the window under the
+    given model (Gauss-Newton per window from the differentiated measurements).
+
+    A fit profiles the windows' initial states out by a projection, which is exact only
+    to first order in the restart state's error. Differentiated noisy angles put that
+    error at several times the dry friction's smoothing width (alpha_dot at 200 Hz), and
+    the nonlinear remainder biases the fitted parameters: the refit of a true dry
+    friction went far below its value with an interval excluding it
+    (``python analyses/restart_bias.py`` measures it). Fitted once per run and model
+    (cached) and shared by every candidate's problem, whose effects start where the
+    given model's predictions are.
+
+    Parameters
+    ----------
+    meas : Measurement
+    params : Parameters
+        The model as given (its effects and values).
+    k : int
+        Window length [samples].
+    weights : dict of str to float
+        Scale of each compared output [rad, m].
+    profiled : sequence of int
+        The states estimated per window (0..3: alpha, alpha_dot, x, x_dot).
+    n_sub : int
+        Runge-Kutta sub-steps per sample.
+    iterations : int
+        Gauss-Newton passes (0: the differentiated measurements).
+
+    Returns
+    -------
+    numpy.ndarray, shape (ceil(N / k), len(profiled))
+    """
+    prof = tuple(int(i) for i in profiled)
+    names = sorted(weights)
+    key = (meas.n, meas.dt, hash(meas.outputs.tobytes()), hash(np.asarray(meas.u).tobytes()),
+           int(k), params.vector().tobytes(),
+           repr(sorted((e, sorted(v.items())) for e, v in params.effects.items())),
+           tuple((nm, float(weights[nm])) for nm in names), prof, int(n_sub), int(iterations))
+    hit = _RESTART_CACHE.get(key)
+    if hit is not None:
+        return hit.copy()
+    model = pendulum_model(tuple(params.effects))
+    sim = Simulator(model, meas.dt, n_sub=n_sub)
+    exc = meas.excited()
+    ch = [i for i, nm in enumerate(model.output_names) if exc.get(nm) and nm in weights]
+    w = np.array([weights[model.output_names[i]] for i in ch])
+    p = params.vector()
+    theta = np.array([params.effects[en].get(pn, {ps.name: ps for ps in get_effect(en).params}
+                                             [pn].default)
+                      for en, pn in model.theta_layout], float)
+    xhat = state_estimate(meas, model)
+    n = meas.n
+    resets = (np.arange(n) % k) == 0
+    starts = np.flatnonzero(resets)
+    nw = starts.size
+    pad = nw * k - n
+    free = tuple(("xr", i) for i in prof)
+    for _ in range(iterations):
+        try:
+            res = sim.run(xhat[0], meas.u, p, theta, free=free, resets=resets, xhat=xhat,
+                          time=meas.time)
+        except SolverError:
+            break  # a restart state made the model diverge: keep the last estimates
+        R = (meas.outputs[:, ch] - res.outputs[:, ch]) / w[None, :]
+        S = res.sensitivities[:, ch, :] / w[None, :, None]
+        if pad:
+            R = np.concatenate([R, np.zeros((pad, len(ch)))])
+            S = np.concatenate([S, np.zeros((pad, len(ch), len(prof)))])
+        U, sv, Vt = np.linalg.svd(S.reshape(nw, k * len(ch), len(prof)), full_matrices=False)
+        keep = sv > 1e-9 * np.maximum(sv[:, :1], 1e-300)
+        inv = np.where(keep, 1.0 / np.where(keep, sv, 1.0), 0.0)
+        # the per-window Gauss-Newton step pinv(S_w) r_w
+        step = np.einsum("wji,wj,wkj,wk->wi", Vt, inv, U, R.reshape(nw, k * len(ch)))
+        xhat[np.ix_(starts, prof)] += step
+        if not np.all(np.isfinite(step)) or np.max(np.abs(step)) < 1e-12:
+            break
+    out = xhat[np.ix_(starts, prof)]
+    if len(_RESTART_CACHE) >= 16:
+        _RESTART_CACHE.pop(next(iter(_RESTART_CACHE)))
+    _RESTART_CACHE[key] = out.copy()
+    return out
 
 
 def fit_percent(y: ArrayLike, yhat: ArrayLike) -> float:
@@ -289,6 +381,9 @@ class FitProblem:
     mask : array_like of bool, shape (N,), optional
         Samples whose residuals the fit and the information criteria use (default
         all); the outputs and fit percents are always computed for the whole run.
+    restart_iterations : int
+        Gauss-Newton passes fitting the prediction windows' restart states under
+        ``params`` (:func:`restart_states`; 0: the differentiated measurements).
 
     Notes
     -----
@@ -299,7 +394,12 @@ class FitProblem:
 
     def __init__(self, meas: Measurement, params: Parameters, effects=None, horizon=None,
                  weights: dict[str, float] | None = None, n_sub: int = 1,
-                 theta_values: dict[str, dict[str, float]] | None = None, mask=None):
+                 theta_values: dict[str, dict[str, float]] | None = None, mask=None,
+                 restart_iterations: int = RESTART_ITERATIONS):
+        if isinstance(restart_iterations, bool) or not isinstance(
+                restart_iterations, (int, np.integer)) or restart_iterations < 0:
+            raise OptionError(f"restart_iterations = {restart_iterations!r}; expected an "
+                              f"integer >= 0")
         self.meas = meas
         self.params = params
         self.effects = tuple(params.effects) if effects is None else tuple(effects)
@@ -341,6 +441,7 @@ class FitProblem:
         if self.horizon.kind == "prediction":
             k = self.horizon.k
             self.resets = (np.arange(meas.n) % k) == 0
+            self._refine_restarts(restart_iterations)
         else:
             self.resets = None
         if mask is None:
@@ -668,6 +769,17 @@ class FitProblem:
             return ()
         return (0, 1) if self.carriage_fixed else (0, 1, 2, 3)
 
+    def _refine_restarts(self, iterations: int) -> None:
+        """Restart each prediction window from the given model's least-squares initial
+        state of the window (:func:`restart_states`), not from the differentiated
+        measurements."""
+        prof = self.profiled()
+        if not prof:
+            return
+        st = restart_states(self.meas, self.params, self.horizon.k, self.weights,
+                            prof, self.sim.n_sub, iterations)
+        self.xhat[np.ix_(np.flatnonzero(self.resets), prof)] = st
+
     def n_windows(self) -> int:
         return 0 if self.resets is None else int(np.ceil(self.meas.n / self.horizon.k))
 
@@ -718,5 +830,6 @@ class FitProblem:
 
 
 __all__ = ["FitProblem", "FitResult", "HORIZON_BOUNDS_S", "HORIZON_TIME_CONSTANTS",
+           "RESTART_ITERATIONS",
            "Horizon", "NOMINAL_BOUNDS", "NOMINAL_FREE", "TAU_LAGS", "autocorr_time",
-           "choose_horizon", "fit_percent", "nrmse", "prediction_window_s"]
+           "choose_horizon", "fit_percent", "nrmse", "prediction_window_s", "restart_states"]

@@ -1,0 +1,97 @@
+"""Bias of refitted parameters on balancing runs whose model is the truth, with the
+prediction windows restarted from the differentiated measurements or from the given
+model's least-squares window states (:func:`workbench.ident.problem.restart_states`).
+
+On seeded null runs of the calibration (``upright_none`` and ``upright_observer`` of
+:mod:`workbench.ident.truth`, sensors drawn as in ``analyses/ident_calibration.py``), each
+of ``a`` and ``joint_coulomb.m_R0`` is refitted alone on the automatic k-step-prediction
+horizon, the outputs weighted by the sensors' RMS error. A refit without bias has
+``z = (value - truth) / stderr`` near N(0, 1): mean near 0, |z| > 1.96 in about 5 % of
+runs. ``drop`` is the fall of the criterion V (the score the ranking starts from).
+
+Run: ``python analyses/restart_bias.py [--runs 10] [--seed 0]``; writes
+``reports/restart-bias.md`` and ``.json``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+
+import numpy as np
+
+from workbench.files import atomic_write_text, write_json
+from workbench.ident.problem import RESTART_ITERATIONS, FitProblem
+from workbench.ident.truth import KINDS, sensor_noise, truth_run
+
+KINDS_UP = ("upright_none", "upright_observer")
+NAMES = ("a", "joint_coulomb.m_R0")
+
+
+def one(kind: str, seed: int, iterations: tuple[int, ...]) -> list[dict]:
+    meas, model, truth, s = truth_run(kind, seed, None, 0, rates=[200.0, 500.0],
+                                      min_s=10.0, max_s=30.0, max_samples=5000)
+    noise = sensor_noise(s)
+    out = []
+    for it in iterations:
+        prob = FitProblem(meas, model, weights={nm: noise[nm] for nm in ("alpha", "x")},
+                          restart_iterations=it)
+        f0 = prob.evaluate()
+        for nm in NAMES:
+            f = prob.fit([nm])
+            true = prob.current(nm)
+            z = float((f.values[0] - true) / f.stderr[0]) if f.stderr[0] > 0 else float("nan")
+            out.append({"kind": kind, "seed": seed, "counts": s["counts"],
+                        "rate_hz": s["rate_hz"], "iterations": it, "name": nm,
+                        "truth": float(true), "value": float(f.values[0]),
+                        "stderr": float(f.stderr[0]), "z": z, "drop": float(f0.V - f.V),
+                        "converged": bool(f.success)})
+    return out
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--runs", type=int, default=10, help="null runs per kind")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--out", default="reports/restart-bias")
+    args = ap.parse_args(argv)
+    if args.runs < 1:
+        ap.error(f"--runs {args.runs}; expected a positive integer")
+    its = (0, RESTART_ITERATIONS)
+    t0 = time.perf_counter()
+    rows = []
+    for kind in KINDS_UP:
+        ki = KINDS.index(kind)
+        for i in range(args.runs):
+            # the calibration's null-run seeds of this kind
+            rows += one(kind, args.seed * 1_000_000 + ki * 100_000 + i, its)
+            print(f"{kind} run {i + 1}/{args.runs}", flush=True)
+    lines = [f"Refits on null balancing runs (seed {args.seed}, {args.runs} runs per kind, "
+             f"{(time.perf_counter() - t0) / 60:.1f} min): restart states from the "
+             f"differentiated measurements (0 passes) or fitted under the model "
+             f"({RESTART_ITERATIONS} passes)", "",
+             "kind              quantity            passes  mean z   |z|>1.96  median drop  "
+             "max drop",
+             "----------------  ------------------  ------  -------  --------  -----------  "
+             "--------"]
+    for kind in KINDS_UP:
+        for nm in NAMES:
+            for it in its:
+                r = [x for x in rows if x["kind"] == kind and x["name"] == nm
+                     and x["iterations"] == it]
+                z = np.array([x["z"] for x in r])
+                d = np.array([x["drop"] for x in r])
+                lines.append(f"{kind:16s}  {nm:18s}  {it:6d}  {np.nanmean(z):7.2f}  "
+                             f"{int(np.sum(np.abs(z) > 1.96)):3d} / {len(r):<3d} "
+                             f"{np.median(d):11.1f}  {np.max(d):8.1f}")
+    txt = "\n".join(lines)
+    print(txt)
+    out = Path(args.out)
+    write_json(out.with_suffix(".json"), {"settings": vars(args), "rows": rows})
+    atomic_write_text(out.with_suffix(".md"), txt + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
