@@ -367,7 +367,8 @@ def plan(args: argparse.Namespace) -> list[dict]:
         kind balanced.
     """
     opts = _opts(args)
-    extra = getattr(args, "excited_runs", 0)
+    per = extra_rounds(getattr(args, "excited_runs", 0), args.kinds)
+    extra = max(per.values(), default=0)
     null = []
     # det[i]: detection round i over every kind (round det_runs.. : the extra rounds)
     det = [[] for _ in range(args.det_runs + extra)]
@@ -377,7 +378,7 @@ def plan(args: argparse.Namespace) -> list[dict]:
                       "seed": base + i, "opts": opts} for i in range(args.runs)])
         effs = DETECT[kind][:1] if args.quick else DETECT[kind]
         outs = [n for n, (_, _, kinds) in OUTSIDE.items() if kind in kinds]
-        for i in range(args.det_runs + extra):
+        for i in range(args.det_runs + per[kind]):
             mark = {"excited_only": True} if i >= args.det_runs else {}
             grp = [{"kind": kind, "hidden": eff, "magnitude": mag,
                     "seed": base + 1000 * (ei + 1) + 100 * mag + i, "opts": opts, **mark}
@@ -429,10 +430,11 @@ def main(argv=None) -> int:
     ap.add_argument("--runs", type=int, default=60, help="null runs per kind")
     ap.add_argument("--det-runs", type=int, default=5,
                     help="runs per kind, hidden effect and magnitude")
-    ap.add_argument("--excited-runs", type=int, default=0,
+    ap.add_argument("--excited-runs", nargs="+", default=["0"], metavar="N|KIND=N",
                     help="extra rounds per kind, hidden effect and magnitude and wrong "
                          "nominal value, each run diagnosed only where the oracle finds "
-                         "the fault excited (the others recorded as not excited)")
+                         "the fault excited (the others recorded as not excited); N for "
+                         "every kind or KIND=N per kind (kinds not named: 0)")
     ap.add_argument("--kinds", nargs="+", default=list(KINDS), choices=KINDS)
     ap.add_argument("--rates", type=float, nargs="+", default=[200.0, 500.0, 1000.0],
                     help="sample rates drawn from [Hz]")
@@ -463,12 +465,16 @@ def main(argv=None) -> int:
         study = json.loads(Path(args.from_json).read_text())
         study.pop("rows", None)
         return _write(Path(args.out), study)
-    for nm in ("runs", "det_runs", "excited_runs", "range_runs", "workers", "max_samples", "max_steps"):
+    try:
+        args.excited_runs = _parse_extra(args.excited_runs, args.kinds)
+    except ValueError as exc:
+        ap.error(str(exc))
+    for nm in ("runs", "det_runs", "range_runs", "workers", "max_samples", "max_steps"):
         v = getattr(args, nm)
         if v < (1 if nm in ("workers", "max_samples", "max_steps") else 0):
             ap.error(f"--{nm.replace('_', '-')} = {v}; expected a positive integer")
     if args.quick:
-        args.runs, args.det_runs, args.excited_runs = 1, 1, 0
+        args.runs, args.det_runs, args.excited_runs = 1, 1, {}
         args.rates, args.min_s, args.max_s, args.max_samples = [500.0], 4.0, 4.0, 2000
     jobs = plan(args)
     seeds = [j["seed"] for j in jobs]
@@ -510,6 +516,37 @@ def main(argv=None) -> int:
                                    "runs": records})
 
 
+def extra_rounds(spec, kinds) -> dict[str, int]:
+    """The extra rounds per kind from ``--excited-runs`` as stored in a study's settings:
+    an int for every kind (older studies) or a dict of kind to rounds."""
+    if isinstance(spec, dict):
+        return {k: int(spec.get(k, 0)) for k in kinds}
+    return {k: int(spec) for k in kinds}
+
+
+def _parse_extra(items: list[str], kinds: list[str]) -> dict[str, int]:
+    """``["8"]``, ``["hanging=1", "upright_none=8"]`` or ``["2", "hanging=0"]`` -> rounds
+    per kind: a bare N for every kind not named, KIND=N for that kind."""
+    default, named = 0, {}
+    for it in items:
+        kind, sep, n = it.rpartition("=")
+        if sep and kind not in kinds:
+            raise ValueError(f"--excited-runs {it!r}: kind {kind!r} is not among the "
+                             f"study's kinds {kinds}")
+        try:
+            v = int(n)
+        except ValueError:
+            raise ValueError(f"--excited-runs {it!r}; expected N or KIND=N with an "
+                             f"integer N >= 0") from None
+        if v < 0:
+            raise ValueError(f"--excited-runs {it!r}; expected N >= 0")
+        if sep:
+            named[kind] = v
+        else:
+            default = v
+    return {k: named.get(k, default) for k in kinds}
+
+
 def heading(study: dict) -> str:
     """The table's first line: what was run, from a study's settings."""
     a, runs = study["settings"], study["runs"]
@@ -517,10 +554,14 @@ def heading(study: dict) -> str:
     wide = (f", {a['range_runs']} null runs per kind over {rr} Hz and {RANGE_S[0]:g}..{RANGE_S[1]:g} s (at most {RANGE_MAX_SAMPLES} samples "
             f"simulated, brought within {a['max_samples']} by the size guard)"
             if a.get("range_runs") else "")
-    extra = a.get("excited_runs", 0)
-    more = (f", plus up to {extra} more round{'s' if extra > 1 else ''} per hidden effect and "
-            f"magnitude and wrong nominal value diagnosed only where the oracle finds the "
-            f"fault excited (the excited column counts the runs it judged)" if extra else "")
+    per = extra_rounds(a.get("excited_runs", 0), a.get("kinds", sorted({r["kind"] for r in runs})))
+    extra = max(per.values(), default=0)
+    split = ("" if len(set(per.values())) <= 1 else
+             " (" + ", ".join(f"{k} {v}" for k, v in per.items()) + ")")
+    more = (f", plus up to {extra} more round{'s' if extra > 1 else ''}{split} per hidden "
+            f"effect and magnitude and wrong nominal value diagnosed only where the oracle "
+            f"finds the fault excited (the excited column counts the runs it judged)"
+            if extra else "")
     planned = (f"planned {a['runs']} null runs per kind and {a['det_runs']} per hidden effect "
                f"and magnitude{more}{wide}" + (f", cut short by --budget-min {a['budget_min']:g} after "
                                    f"{len(runs)} of {study['planned_runs']} runs: the k / n "

@@ -27,6 +27,8 @@ from workbench.ident.truth import KINDS, sensor_noise, truth_run
 
 KINDS_UP = ("upright_none", "upright_observer")
 NAMES = ("a", "joint_coulomb.m_R0")
+#: encoders coarser than this many counts per revolution are tabulated apart
+COARSE = 4096
 
 
 def one(kind: str, seed: int, iterations: tuple[int, ...]) -> list[dict]:
@@ -70,21 +72,26 @@ def main(argv=None) -> int:
     lines = [f"Refits on null balancing runs (seed {args.seed}, {args.runs} runs per kind, "
              f"{(time.perf_counter() - t0) / 60:.1f} min): restart states from the "
              f"differentiated measurements (0 passes) or fitted under the model "
-             f"({RESTART_ITERATIONS} passes)", "",
-             "kind              quantity            passes  mean z   |z|>1.96  median drop  "
-             "max drop",
-             "----------------  ------------------  ------  -------  --------  -----------  "
-             "--------"]
+             f"({RESTART_ITERATIONS} passes); encoders below / from {COARSE} counts per "
+             f"revolution apart", "",
+             "kind              encoder  quantity            passes  runs  mean z   |z|>1.96  "
+             "median drop  max drop",
+             "----------------  -------  ------------------  ------  ----  -------  --------  "
+             "-----------  --------"]
     for kind in KINDS_UP:
-        for nm in NAMES:
-            for it in its:
-                r = [x for x in rows if x["kind"] == kind and x["name"] == nm
-                     and x["iterations"] == it]
-                z = np.array([x["z"] for x in r])
-                d = np.array([x["drop"] for x in r])
-                lines.append(f"{kind:16s}  {nm:18s}  {it:6d}  {np.nanmean(z):7.2f}  "
-                             f"{int(np.sum(np.abs(z) > 1.96)):3d} / {len(r):<3d} "
-                             f"{np.median(d):11.1f}  {np.max(d):8.1f}")
+        for enc, sel in ((f"< {COARSE}", lambda c: c < COARSE),
+                         (f">= {COARSE}", lambda c: c >= COARSE)):
+            for nm in NAMES:
+                for it in its:
+                    r = [x for x in rows if x["kind"] == kind and x["name"] == nm
+                         and x["iterations"] == it and sel(x["counts"])]
+                    if not r:
+                        continue
+                    z = np.array([x["z"] for x in r])
+                    d = np.array([x["drop"] for x in r])
+                    lines.append(f"{kind:16s}  {enc:7s}  {nm:18s}  {it:6d}  {len(r):4d}  "
+                                 f"{np.nanmean(z):7.2f}  {int(np.sum(np.abs(z) > 1.96)):8d}  "
+                                 f"{np.median(d):11.1f}  {np.max(d):8.1f}")
     txt = "\n".join(lines)
     print(txt)
     out = Path(args.out)

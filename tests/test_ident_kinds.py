@@ -438,6 +438,24 @@ def test_calibration_plan_puts_extra_rounds_last_interleaved_with_fresh_seeds():
         assert len(seeds) == len(set(seeds))
 
 
+def test_calibration_extra_rounds_per_kind():
+    cal, _ = _plan_args()
+    kinds = ["freeswing", "upright_none"]
+    assert cal._parse_extra(["3"], kinds) == {"freeswing": 3, "upright_none": 3}
+    assert cal._parse_extra(["upright_none=4", "1"], kinds) == {"freeswing": 1,
+                                                                 "upright_none": 4}
+    for bad, msg in ((["hanging=2"], "not among"), (["x"], "expected N or KIND=N"),
+                     (["freeswing=-1"], "expected N >= 0")):
+        with pytest.raises(ValueError, match=msg):
+            cal._parse_extra(bad, kinds)
+    _, args = _plan_args(excited_runs={"freeswing": 1, "upright_none": 3})
+    extra = [j for j in cal.plan(args) if j.get("excited_only")]
+    assert sum(j["kind"] == "freeswing" for j in extra) == 1 * (7 * 2 + 1)
+    assert sum(j["kind"] == "upright_none" for j in extra) == 3 * (8 * 2 + 2)
+    # an older study's settings (one int for every kind) still read
+    assert cal.extra_rounds(2, kinds) == {"freeswing": 2, "upright_none": 2}
+
+
 @pytest.mark.parametrize("seed, hidden, excited", [
     (7000, "rod_inertia", False),
     pytest.param(2000, "joint_coulomb", True, marks=pytest.mark.slow)])
@@ -470,7 +488,7 @@ def test_calibration_refuses_extra_rounds_whose_seeds_collide(tmp_path, monkeypa
     # a study that gets past the checks fails at once instead of running
     monkeypatch.setattr(cal, "one", run)
     for bad, said in ((["--det-runs", "50", "--excited-runs", "51"], "sharing the seeds"),
-                      (["--excited-runs", "-1"], "--excited-runs = -1")):
+                      (["--excited-runs", "-1"], "--excited-runs '-1'; expected N >= 0")):
         with pytest.raises(SystemExit):
             cal.main(bad + ["--workers", "1", "--out", str(tmp_path / "c")])
         assert said in capsys.readouterr().err
@@ -668,3 +686,62 @@ def test_truth_pair_is_the_run_and_its_noise_free_twin_from_one_simulation():
                                      clean=True)[0].outputs)
         assert s == alone[3] and truth.effects == alone[2].effects
         assert np.ptp(meas.alpha - clean.alpha) > 0
+
+
+# -- restart states of the prediction windows ------------------------------------------------
+@pytest.fixture(scope="module")
+def null_balancing_run():
+    # a calibration null run (8880 counts, 500 Hz): the model is the truth
+    from workbench.ident.truth import truth_run
+
+    return truth_run("upright_none", 200000, None, 0, rates=[200.0, 500.0], min_s=10.0,
+                     max_s=30.0, max_samples=5000)
+
+
+def test_fitted_restart_states_remove_the_dry_friction_bias(null_balancing_run):
+    from workbench.ident.problem import FitProblem
+    from workbench.ident.truth import sensor_noise
+
+    meas, model, truth, s = null_balancing_run
+    w = {nm: v for nm, v in sensor_noise(s).items()}
+    z = {}
+    for it in (0, 3):
+        prob = FitProblem(meas, model, weights=w, restart_iterations=it)
+        assert prob.horizon.kind == "prediction"
+        f = prob.fit(["joint_coulomb.m_R0"])
+        z[it] = (f.values[0] - model.effects["joint_coulomb"]["m_R0"]) / f.stderr[0]
+    # restarted from differentiated angles the refit sits over 3 standard errors low
+    # (analyses/restart_bias.py, seed 200000); from the fitted window states it does not
+    assert z[0] < -3.0
+    assert abs(z[3]) < 1.0
+
+
+def test_fitted_restart_states_follow_the_clean_run_better(null_balancing_run):
+    from workbench.ident.problem import restart_states
+    from workbench.ident.simulate import state_estimate
+    from workbench.ident.model import pendulum_model
+    from workbench.ident.truth import sensor_noise, truth_pair
+
+    meas, clean, model, truth, s = truth_pair("upright_none", 200000, None, 0,
+                                              rates=[200.0, 500.0], min_s=10.0, max_s=30.0,
+                                              max_samples=5000)
+    w = sensor_noise(s)
+    k = 68
+    st = restart_states(meas, truth, k, w, (0, 1, 2, 3))
+    raw = state_estimate(meas, pendulum_model(tuple(truth.effects)))[::k, :4]
+    # the true alpha_dot at the restarts: from the noise-free run's fitted states
+    ref = restart_states(clean, truth, k, w, (0, 1, 2, 3))
+    err_fit = np.sqrt(np.mean((st[:, 1] - ref[:, 1]) ** 2))
+    err_raw = np.sqrt(np.mean((raw[:, 1] - ref[:, 1]) ** 2))
+    assert st.shape == (int(np.ceil(meas.n / k)), 4)
+    assert err_fit < 0.5 * err_raw
+
+
+def test_restart_iterations_must_be_a_count(null_balancing_run):
+    from workbench.errors import OptionError
+    from workbench.ident.problem import FitProblem
+
+    meas, model, _, _ = null_balancing_run
+    for bad in (-1, 1.5, True):
+        with pytest.raises(OptionError, match="restart_iterations"):
+            FitProblem(meas, model, restart_iterations=bad)
