@@ -8,6 +8,10 @@ of ``a`` and ``joint_coulomb.m_R0`` is refitted alone on the automatic k-step-pr
 horizon, the outputs weighted by the sensors' RMS error. A refit without bias has
 ``z = (value - truth) / stderr`` near N(0, 1): mean near 0, |z| > 1.96 in about 5 % of
 runs. ``drop`` is the fall of the criterion V (the score the ranking starts from).
+"grad/fd off" counts the runs where the criterion's gradient from the sensitivities (what
+the fit steps along) is off its central difference by more than 1 % at the nominal
+values (:meth:`~workbench.ident.problem.FitProblem.gradient_check`); "min cos" is the
+smallest cosine between the two Jacobian columns.
 
 Run: ``python analyses/restart_bias.py [--runs 10] [--seed 0]``; writes
 ``reports/restart-bias.md`` and ``.json``.
@@ -41,6 +45,7 @@ def one(kind: str, seed: int, iterations: tuple[int, ...]) -> list[dict]:
                           restart_iterations=it)
         f0 = prob.evaluate()
         for nm in NAMES:
+            g = prob.gradient_check(nm)
             f = prob.fit([nm])
             true = prob.current(nm)
             z = float((f.values[0] - true) / f.stderr[0]) if f.stderr[0] > 0 else float("nan")
@@ -48,7 +53,10 @@ def one(kind: str, seed: int, iterations: tuple[int, ...]) -> list[dict]:
                         "rate_hz": s["rate_hz"], "iterations": it, "name": nm,
                         "truth": float(true), "value": float(f.values[0]),
                         "stderr": float(f.stderr[0]), "z": z, "drop": float(f0.V - f.V),
-                        "converged": bool(f.success)})
+                        "converged": bool(f.success),
+                        "grad_ratio": g["analytic"] / g["finite_difference"]
+                        if g["finite_difference"] else float("nan"),
+                        "grad_cosine": g["cosine"]})
     return out
 
 
@@ -75,9 +83,9 @@ def main(argv=None) -> int:
              f"({RESTART_ITERATIONS} passes); encoders below / from {COARSE} counts per "
              f"revolution apart", "",
              "kind              encoder  quantity            passes  runs  mean z   |z|>1.96  "
-             "median drop  max drop",
+             "median drop  max drop  grad/fd off  min cos",
              "----------------  -------  ------------------  ------  ----  -------  --------  "
-             "-----------  --------"]
+             "-----------  --------  -----------  -------"]
     for kind in KINDS_UP:
         for enc, sel in ((f"< {COARSE}", lambda c: c < COARSE),
                          (f">= {COARSE}", lambda c: c >= COARSE)):
@@ -89,9 +97,14 @@ def main(argv=None) -> int:
                         continue
                     z = np.array([x["z"] for x in r])
                     d = np.array([x["drop"] for x in r])
+                    # runs whose gradient from the sensitivities is off the finite
+                    # difference by more than 1 % (or of the other sign)
+                    off = sum(not abs(x["grad_ratio"] - 1) <= 0.01 for x in r)
+                    cos = min(x["grad_cosine"] for x in r)
                     lines.append(f"{kind:16s}  {enc:7s}  {nm:18s}  {it:6d}  {len(r):4d}  "
                                  f"{np.nanmean(z):7.2f}  {int(np.sum(np.abs(z) > 1.96)):8d}  "
-                                 f"{np.median(d):11.1f}  {np.max(d):8.1f}")
+                                 f"{np.median(d):11.1f}  {np.max(d):8.1f}  {off:11d}  "
+                                 f"{cos:7.4f}")
     txt = "\n".join(lines)
     print(txt)
     out = Path(args.out)

@@ -745,3 +745,24 @@ def test_restart_iterations_must_be_a_count(null_balancing_run):
     for bad in (-1, 1.5, True):
         with pytest.raises(OptionError, match="restart_iterations"):
             FitProblem(meas, model, restart_iterations=bad)
+
+
+def test_criterion_gradient_matches_finite_differences_once_restarts_are_fitted(
+        null_balancing_run):
+    from workbench.errors import OptionError
+    from workbench.ident.problem import FitProblem
+    from workbench.ident.truth import sensor_noise
+
+    meas, model, _, s = null_balancing_run
+    w = sensor_noise(s)
+    fitted = FitProblem(meas, model, weights=w)
+    raw = FitProblem(meas, model, weights=w, restart_iterations=0)
+    for nm in ("a", "joint_coulomb.m_R0"):
+        g = fitted.gradient_check(nm)
+        np.testing.assert_allclose(g["analytic"], g["finite_difference"], rtol=1e-3)
+        assert g["cosine"] > 0.999
+    # from the differentiated angles the first-order projection misleads the fit's steps
+    g = raw.gradient_check("a")
+    assert abs(g["analytic"] / g["finite_difference"] - 1) > 0.1
+    with pytest.raises(OptionError, match="rel_step"):
+        fitted.gradient_check("a", rel_step=0.5)

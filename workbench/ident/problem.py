@@ -739,6 +739,45 @@ class FitProblem:
                          n_eff=sc["n_eff"], n_params=nz, n_samples=int(self.mask.sum()),
                          effects=self.effects, success=success, message=message, nfev=nfev)
 
+    def gradient_check(self, name: str, rel_step: float = 1e-6) -> dict[str, float]:
+        """The criterion's gradient in one quantity, from the sensitivities the fit uses
+        and by central differences, at the problem's current values.
+
+        Parameters
+        ----------
+        name : str
+            A free quantity (``a``, ``joint_coulomb.m_R0``, ``x0.alpha``, ...).
+        rel_step : float
+            Difference step relative to the value (at least ``rel_step * 1e-3``).
+
+        Returns
+        -------
+        dict
+            ``analytic`` and ``finite_difference``: d(0.5 sum r_w^2)/d(name) of the
+            weighted (and, in prediction, projected) residuals r_w; ``cosine``: the cosine
+            between the two Jacobian columns (1: they agree).
+        """
+        if not (isinstance(rel_step, (int, float)) and 0 < rel_step < 1e-2):
+            raise OptionError(f"rel_step = {rel_step!r}; expected a float in (0, 0.01)")
+        kind, i = self._decode(name)
+        prof = self.profiled()
+        free = tuple(("xr", j) for j in prof) + ((kind, i),)
+
+        def weighted(v):
+            pp, tt, xx = self._assemble([name], [v])
+            return self._weighted(self.simulate(pp, tt, xx, free=free), len(prof))
+
+        v0 = self.current(name)
+        R, J = weighted(v0)
+        h = rel_step * max(abs(v0), 1e-3)
+        fd = (weighted(v0 + h)[0] - weighted(v0 - h)[0]) / (2 * h)
+        m = self.mask.astype(float)[:, None]
+        Ja, R = J[:, :, 0] * m, R * m
+        fd = fd * m
+        return {"analytic": float(np.sum(R * Ja)), "finite_difference": float(np.sum(R * fd)),
+                "cosine": float(np.sum(Ja * fd) / max(np.linalg.norm(Ja) * np.linalg.norm(fd),
+                                                      1e-300))}
+
     def _block_meat(self, J, rw, nz, s2w, block_s: float = 0.2):
         """Middle of the block-sandwich covariance ``B^-1 (sum_b g_b g_b^T) B^-1``:
         ``g_b`` sums the score ``J^T r`` over blocks of ``block_s`` (whole prediction
