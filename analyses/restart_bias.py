@@ -13,8 +13,12 @@ the fit steps along) is off its central difference by more than 1 % at the nomin
 values (:meth:`~workbench.ident.problem.FitProblem.gradient_check`); "min cos" is the
 smallest cosine between the two Jacobian columns.
 
-Run: ``python analyses/restart_bias.py [--runs 10] [--seed 0]``; writes
-``reports/restart-bias.md`` and ``.json``.
+``--white`` replaces the encoders' quantisation by white noise of the same RMS (what
+the grid does, apart from the noise level); ``--window-factor F`` makes the prediction
+windows F times the automatic length.
+
+Run: ``python analyses/restart_bias.py [--runs 10] [--seed 0] [--white]
+[--window-factor 1] [--out reports/restart-bias]``; writes ``OUT.md`` and ``OUT.json``.
 """
 
 from __future__ import annotations
@@ -35,14 +39,19 @@ NAMES = ("a", "joint_coulomb.m_R0")
 COARSE = 4096
 
 
-def one(kind: str, seed: int, iterations: tuple[int, ...]) -> list[dict]:
+def one(kind: str, seed: int, iterations: tuple[int, ...], quantise: bool = True,
+        window_factor: float = 1.0) -> list[dict]:
+    """Refits of :data:`NAMES` on one null run, per number of restart passes."""
     meas, model, truth, s = truth_run(kind, seed, None, 0, rates=[200.0, 500.0],
-                                      min_s=10.0, max_s=30.0, max_samples=5000)
+                                      min_s=10.0, max_s=30.0, max_samples=5000,
+                                      quantise=quantise)
     noise = sensor_noise(s)
+    w = {nm: noise[nm] for nm in ("alpha", "x")}
+    k = FitProblem(meas, model, weights=w, restart_iterations=0).horizon.k
+    k = max(2, int(round(window_factor * k)))
     out = []
     for it in iterations:
-        prob = FitProblem(meas, model, weights={nm: noise[nm] for nm in ("alpha", "x")},
-                          restart_iterations=it)
+        prob = FitProblem(meas, model, weights=w, horizon=k, restart_iterations=it)
         f0 = prob.evaluate()
         for nm in NAMES:
             g = prob.gradient_check(nm)
@@ -64,10 +73,16 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--runs", type=int, default=10, help="null runs per kind")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--white", action="store_true",
+                    help="the encoders' quantisation replaced by white noise of the same RMS")
+    ap.add_argument("--window-factor", type=float, default=1.0,
+                    help="prediction windows this many times the automatic length")
     ap.add_argument("--out", default="reports/restart-bias")
     args = ap.parse_args(argv)
     if args.runs < 1:
         ap.error(f"--runs {args.runs}; expected a positive integer")
+    if not 0.25 <= args.window_factor <= 4:
+        ap.error(f"--window-factor {args.window_factor}; expected 0.25..4")
     its = (0, RESTART_ITERATIONS)
     t0 = time.perf_counter()
     rows = []
@@ -75,13 +90,17 @@ def main(argv=None) -> int:
         ki = KINDS.index(kind)
         for i in range(args.runs):
             # the calibration's null-run seeds of this kind
-            rows += one(kind, args.seed * 1_000_000 + ki * 100_000 + i, its)
+            rows += one(kind, args.seed * 1_000_000 + ki * 100_000 + i, its,
+                        quantise=not args.white, window_factor=args.window_factor)
             print(f"{kind} run {i + 1}/{args.runs}", flush=True)
     lines = [f"Refits on null balancing runs (seed {args.seed}, {args.runs} runs per kind, "
              f"{(time.perf_counter() - t0) / 60:.1f} min): restart states from the "
              f"differentiated measurements (0 passes) or fitted under the model "
              f"({RESTART_ITERATIONS} passes); encoders below / from {COARSE} counts per "
-             f"revolution apart", "",
+             f"revolution apart"
+             + ("; quantisation replaced by white noise of the same RMS" if args.white else "")
+             + (f"; windows {args.window_factor:g} times the automatic length"
+                if args.window_factor != 1 else ""), "",
              "kind              encoder  quantity            passes  runs  mean z   |z|>1.96  "
              "median drop  max drop  grad/fd off  min cos",
              "----------------  -------  ------------------  ------  ----  -------  --------  "

@@ -766,3 +766,22 @@ def test_criterion_gradient_matches_finite_differences_once_restarts_are_fitted(
     assert abs(g["analytic"] / g["finite_difference"] - 1) > 0.1
     with pytest.raises(OptionError, match="rel_step"):
         fitted.gradient_check("a", rel_step=0.5)
+
+
+def test_truth_run_without_quantisation_keeps_the_error_rms():
+    from workbench.errors import OptionError
+    from workbench.ident.truth import sensor_noise
+
+    meas, _, _, s = truth_run("hanging", 3, **SHORT)
+    white, _, _, w = truth_run("hanging", 3, **SHORT, quantise=False)
+    np.testing.assert_allclose(sensor_noise(w)["alpha"], sensor_noise(s)["alpha"])
+    assert w["quant_alpha"] == 0.0 and w["quantised"] is False
+    # the quantised angle sits on the encoder grid, the white one does not
+    q = s["quant_alpha"]
+
+    def on_grid(a):
+        return np.allclose(a / q, np.round(a / q), atol=1e-6)
+
+    assert on_grid(meas.alpha) and not on_grid(white.alpha)
+    with pytest.raises(OptionError, match="quantise"):
+        truth_run("hanging", 3, **SHORT, quantise="no")

@@ -135,8 +135,8 @@ def sensors(rng: np.random.Generator, rates: Sequence[float], min_s: float, max_
 def truth_run(kind: str, seed: int, hidden: str | None = None, magnitude: int = 0,
               rates: Sequence[float] = (200.0, 500.0, 1000.0), min_s: float = 10.0,
               max_s: float = 30.0, max_samples: int = 12000, outside: str | None = None,
-              wrong: tuple[str, float] | None = None, clean: bool = False
-              ) -> tuple[Measurement, Parameters, Parameters, dict]:
+              wrong: tuple[str, float] | None = None, clean: bool = False,
+              quantise: bool = True) -> tuple[Measurement, Parameters, Parameters, dict]:
     """One seeded run of ``kind`` (see the module docstring).
 
     Parameters
@@ -166,6 +166,10 @@ def truth_run(kind: str, seed: int, hidden: str | None = None, magnitude: int = 
         Return the same run without noise and quantisation (the true outputs at the
         sample instants; in a closed-loop run the controller still saw the noisy ones),
         for :func:`effect_trace` (:func:`truth_pair` gives both from one simulation).
+    quantise : bool
+        False: the sensors' quantisation is replaced by white noise of the same RMS
+        (``q / sqrt(12)``, added to the drawn white noise), the same draws otherwise: to
+        tell what the encoder grid does from what the noise level does.
 
     Returns
     -------
@@ -187,14 +191,14 @@ def truth_run(kind: str, seed: int, hidden: str | None = None, magnitude: int = 
     """
     want = ("clean",) if clean else ("noisy",)
     out, model, truth, s = _checked_run(kind, seed, hidden, magnitude, rates, min_s, max_s,
-                                        max_samples, outside, wrong, want)
+                                        max_samples, outside, wrong, want, quantise)
     return out[want[0]], model, truth, s
 
 
 def truth_pair(kind: str, seed: int, hidden: str | None = None, magnitude: int = 0,
                rates: Sequence[float] = (200.0, 500.0, 1000.0), min_s: float = 10.0,
                max_s: float = 30.0, max_samples: int = 12000, outside: str | None = None,
-               wrong: tuple[str, float] | None = None
+               wrong: tuple[str, float] | None = None, quantise: bool = True
                ) -> tuple[Measurement, Measurement, Parameters, Parameters, dict]:
     """The run of :func:`truth_run` and the same run without noise and quantisation,
     from one simulation of the rig (the oracle :func:`effect_trace` needs both).
@@ -208,12 +212,15 @@ def truth_pair(kind: str, seed: int, hidden: str | None = None, magnitude: int =
     sensors : dict
     """
     out, model, truth, s = _checked_run(kind, seed, hidden, magnitude, rates, min_s, max_s,
-                                        max_samples, outside, wrong, ("noisy", "clean"))
+                                        max_samples, outside, wrong, ("noisy", "clean"),
+                                        quantise)
     return out["noisy"], out["clean"], model, truth, s
 
 
 def _checked_run(kind, seed, hidden, magnitude, rates, min_s, max_s, max_samples, outside,
-                 wrong, want):
+                 wrong, want, quantise=True):
+    if not isinstance(quantise, (bool, np.bool_)):
+        raise OptionError(f"quantise = {quantise!r}; expected True or False")
     if kind not in KINDS:
         raise OptionError(f"kind = {kind!r}; expected one of {KINDS}")
     if magnitude not in (0, 1):
@@ -230,15 +237,21 @@ def _checked_run(kind, seed, hidden, magnitude, rates, min_s, max_s, max_samples
         eff, values, _ = outside_effect(outside)
         with registered(eff):
             return _truth_run(kind, seed, hidden, magnitude, rates, min_s, max_s,
-                              max_samples, (outside, values), wrong, want)
+                              max_samples, (outside, values), wrong, want, quantise)
     return _truth_run(kind, seed, hidden, magnitude, rates, min_s, max_s, max_samples, None,
-                      wrong, want)
+                      wrong, want, quantise)
 
 
 def _truth_run(kind, seed, hidden, magnitude, rates, min_s, max_s, max_samples, outside,
-               wrong, want):
+               wrong, want, quantise=True):
     rng = np.random.default_rng(seed)
     s = sensors(rng, rates, min_s, max_s, max_samples)
+    if not quantise:
+        # the same error RMS, white: sensor_noise(s) is unchanged
+        for ch in ("alpha", "x"):
+            s[f"noise_{ch}"] = float(np.hypot(s[f"noise_{ch}"], s[f"quant_{ch}"] / np.sqrt(12)))
+            s[f"quant_{ch}"] = 0.0
+        s["quantised"] = False
     dt = 1.0 / s["rate_hz"]
     base = Parameters.default()
     mp = base.to_mapping()
