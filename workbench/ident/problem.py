@@ -24,6 +24,7 @@ the criterion is a prediction error of the model, not of the state estimator.
 
 from __future__ import annotations
 
+import hashlib
 from collections.abc import Callable, Sequence
 
 from dataclasses import dataclass
@@ -188,8 +189,12 @@ def restart_states(meas: Measurement, params: Parameters, k: int, weights: dict[
     """
     prof = tuple(int(i) for i in profiled)
     names = sorted(weights)
-    key = (meas.n, meas.dt, hash(meas.outputs.tobytes()), hash(np.asarray(meas.u).tobytes()),
-           int(k), params.vector().tobytes(),
+    # a digest of the data, not Python's 64-bit hash: a collision would hand one run's
+    # restart states to another
+    digest = hashlib.blake2b(np.ascontiguousarray(meas.outputs).tobytes()
+                             + np.ascontiguousarray(meas.u, dtype=float).tobytes(),
+                             digest_size=20).hexdigest()
+    key = (meas.n, meas.dt, digest, int(k), params.vector().tobytes(),
            repr(sorted((e, sorted(v.items())) for e, v in params.effects.items())),
            tuple((nm, float(weights[nm])) for nm in names), prof, int(n_sub), int(iterations))
     hit = _RESTART_CACHE.get(key)
