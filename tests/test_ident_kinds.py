@@ -785,3 +785,29 @@ def test_truth_run_without_quantisation_keeps_the_error_rms():
     assert on_grid(meas.alpha) and not on_grid(white.alpha)
     with pytest.raises(OptionError, match="quantise"):
         truth_run("hanging", 3, **SHORT, quantise="no")
+
+
+def test_restart_states_under_the_right_model_let_the_right_candidate_win():
+    # a rod inertia in the truth: with the restart states fitted under the nominal model
+    # (shared by the ranking's candidates) the refit of a fits better than the rod
+    # inertia's; under the truth the rod inertia reaches the truth's criterion
+    # (analyses/restart_sharing.py, seed 307001)
+    from workbench.ident.truth import sensor_noise
+
+    meas, model, truth, s = truth_run("upright_observer", 307001, "rod_inertia", 0,
+                                      rates=[200.0, 500.0], min_s=10.0, max_s=30.0,
+                                      max_samples=5000)
+    w = sensor_noise(s)
+    eff = tuple(model.effects) + ("rod_inertia",)
+    v_truth = FitProblem(meas, truth, weights=w).evaluate().V
+    V = {}
+    for under, rp in (("shared", None), ("truth", truth)):
+        fa = FitProblem(meas, model, weights=w, restart_params=rp).fit(["a"])
+        fr = FitProblem(meas, model, effects=eff, weights=w, restart_params=rp
+                        ).fit(["rod_inertia.r"])
+        V[under] = (fa.V, fr.V)
+    assert V["shared"][0] < V["shared"][1]
+    assert V["truth"][1] < V["truth"][0]
+    np.testing.assert_allclose(V["truth"][1], v_truth, atol=1.0)
+    with pytest.raises(OptionError, match="restart_params"):
+        FitProblem(meas, model, restart_params={"a": 0.5})

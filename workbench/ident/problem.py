@@ -389,6 +389,10 @@ class FitProblem:
     restart_iterations : int
         Gauss-Newton passes fitting the prediction windows' restart states under
         ``params`` (:func:`restart_states`; 0: the differentiated measurements).
+    restart_params : Parameters, optional
+        The model the restart states are fitted under (default ``params``: shared by
+        every candidate of a ranking, whose own fit may then lose to a near alternative;
+        ``python analyses/restart_sharing.py`` measures it).
 
     Notes
     -----
@@ -400,7 +404,12 @@ class FitProblem:
     def __init__(self, meas: Measurement, params: Parameters, effects=None, horizon=None,
                  weights: dict[str, float] | None = None, n_sub: int = 1,
                  theta_values: dict[str, dict[str, float]] | None = None, mask=None,
-                 restart_iterations: int = RESTART_ITERATIONS):
+                 restart_iterations: int = RESTART_ITERATIONS,
+                 restart_params: Parameters | None = None):
+        if restart_params is not None and not isinstance(restart_params, Parameters):
+            raise OptionError(f"restart_params = {type(restart_params).__name__}; expected "
+                              f"a Parameters or None")
+        self._restart_params = params if restart_params is None else restart_params
         if isinstance(restart_iterations, bool) or not isinstance(
                 restart_iterations, (int, np.integer)) or restart_iterations < 0:
             raise OptionError(f"restart_iterations = {restart_iterations!r}; expected an "
@@ -814,13 +823,13 @@ class FitProblem:
         return (0, 1) if self.carriage_fixed else (0, 1, 2, 3)
 
     def _refine_restarts(self, iterations: int) -> None:
-        """Restart each prediction window from the given model's least-squares initial
-        state of the window (:func:`restart_states`), not from the differentiated
-        measurements."""
+        """Restart each prediction window from the least-squares initial state of the
+        window under the given model (or ``restart_params``; :func:`restart_states`), not
+        from the differentiated measurements."""
         prof = self.profiled()
         if not prof:
             return
-        st = restart_states(self.meas, self.params, self.horizon.k, self.weights,
+        st = restart_states(self.meas, self._restart_params, self.horizon.k, self.weights,
                             prof, self.sim.n_sub, iterations)
         self.xhat[np.ix_(np.flatnonzero(self.resets), prof)] = st
 
