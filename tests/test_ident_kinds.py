@@ -811,3 +811,17 @@ def test_restart_states_under_the_right_model_let_the_right_candidate_win():
     np.testing.assert_allclose(V["truth"][1], v_truth, atol=1.0)
     with pytest.raises(OptionError, match="restart_params"):
         FitProblem(meas, model, restart_params={"a": 0.5})
+
+
+def test_a_short_run_says_a_longer_one_would_decide_not_that_the_library_lacks_it():
+    # a subtle extra lag on a 10 s balancing run: the T1 refit removes most of the misfit
+    # on the training blocks, but 15 held-out blocks do not confirm it (p = 0.011)
+    meas, model, _, _ = truth_run("upright_none", 205104, "actuator_lag", 1,
+                                  rates=[200.0, 500.0], min_s=10.0, max_s=30.0,
+                                  max_samples=5000)
+    d = diagnose(meas, model, auto=True, max_steps=2)
+    v = d.verdict
+    assert v["missing"] == [] and v["unexplained"]
+    assert "plant.T1 removes" in v["reason"]
+    assert "a longer run (more than 15 held-out blocks) would decide" in v["reason"]
+    assert "no library effect explains it" not in v["reason"]

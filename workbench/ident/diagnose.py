@@ -154,6 +154,10 @@ def _param_dict(fit: FitResult, prefix_effect: str | None, freed) -> dict:
 
 
 NOISE_RATIO = 1.1
+#: a candidate rejected only by the held-out test that removes at least this share of the
+#: residual variance on the training blocks is named in an "unexplained" verdict: the run
+#: was too short to decide (wording only; no decision depends on it)
+NEAR_MISS_SHARE = 0.5
 #: significant candidates tested per step, best first, before the loop stops
 MAX_TRIES = 3
 #: a final residual above this many times its noise level, and not white or correlated
@@ -643,10 +647,30 @@ class _Loop:
                            f"is still {r:.3g} times it)" if left["explained"] > 0.9 else "")
                         if self.found_significant or forced_only else
                         "no library effect explains it")
-                rem += (f" and it is not noise ({left['why']}): {what}; something is missing "
-                        f"that the library does not name. Where: {left['where']}. Add it as a "
-                        f"user-defined effect (@joint_torque_effect, or an Effect subclass for "
-                        f"the input path or the sensors) and run diagnose --add with it")
+                # a candidate that explains most of the misfit on the training blocks and
+                # failed only the held-out test: the run is too short to decide, which the
+                # words must not hide behind "the library does not name it"
+                near = [r for r in self.rejected + ([tested] if tested and not
+                                                    tested["accepted"] else [])
+                        if r.get("why_not") and r.get("improvement", 0) >= NEAR_MISS_SHARE
+                        and all(w.startswith("the held-out error") for w in r["why_not"])]
+                if near and not (self.found_significant or forced_only):
+                    c = near[0]  # the first tried: the best ranked of them
+                    rem += (f" and it is not noise ({left['why']}): no library effect is "
+                            f"confirmed on held-out data, though {c['candidate']} removes "
+                            f"{100 * c['improvement']:.3g} % of the residual variance on the "
+                            f"training blocks: a longer run (more than "
+                            f"{c['heldout']['n_blocks']} held-out blocks) would decide. If it "
+                            f"is still not confirmed, something is missing that the library "
+                            f"does not name. Where: {left['where']}. Add it as a user-defined "
+                            f"effect (@joint_torque_effect, or an Effect subclass for the input "
+                            f"path or the sensors) and run diagnose --add with it")
+                else:
+                    rem += (f" and it is not noise ({left['why']}): {what}; something is "
+                            f"missing that the library does not name. Where: {left['where']}. "
+                            f"Add it as a user-defined effect (@joint_torque_effect, or an "
+                            f"Effect subclass for the input path or the sensors) and run "
+                            f"diagnose --add with it")
             parts.append(rem)
         reason = "; ".join(p for p in parts if p)
         verdict = {"missing": missing, "significant": significant, "reason": reason,
@@ -875,6 +899,7 @@ def _final_fit(meas, params, cur_params, cur_fit, added, refit, hz, weights, ini
     return fr, prob.params_with(fr), prob
 
 
-__all__ = ["DiagnoseResult", "MAX_TRIES", "NEAR_TIE_ABS", "NEAR_TIE_REL", "NOISE_RATIO",
+__all__ = ["DiagnoseResult", "MAX_TRIES", "NEAR_MISS_SHARE", "NEAR_TIE_ABS", "NEAR_TIE_REL",
+           "NOISE_RATIO",
            "ONE_FINDING_MARGIN", "UNEXPLAINED_BAND_FRACTION", "UNEXPLAINED_RATIO",
            "ci_excludes_null", "diagnose", "near_tie_order", "unexplained_misfit"]
