@@ -36,7 +36,7 @@ from scipy.optimize import least_squares
 
 from workbench.errors import OptionError, ParameterError, SolverError
 from workbench.ident.measurements import Measurement
-from workbench.ident.model import pendulum_model
+from workbench.ident.model import GreyBoxModel, pendulum_model
 from workbench.ident.simulate import Simulator, state_estimate
 from workbench.model.effects import get_effect
 from workbench.model.params import PARAM_NAMES, Parameters
@@ -149,6 +149,29 @@ def choose_horizon(meas: Measurement, horizon: str | int | None = None,
                       f"'prediction' or an integer k")
 
 
+def theta_vector(model: GreyBoxModel, params: Parameters,
+                 theta_values: dict[str, dict[str, float]] | None = None) -> np.ndarray:
+    """The effect-parameter vector of ``model`` (its ``theta_layout``): ``theta_values``
+    where given, else the values in ``params``, else the effect's start value.
+
+    Returns
+    -------
+    numpy.ndarray, shape (len(model.theta_layout),)
+    """
+    theta_values = theta_values or {}
+    out = np.zeros(len(model.theta_layout))
+    for j, (en, pn) in enumerate(model.theta_layout):
+        eff = get_effect(en)
+        spec = {ps.name: ps for ps in eff.params}[pn]
+        if en in theta_values and pn in theta_values[en]:
+            out[j] = theta_values[en][pn]
+        elif en in params.effects:
+            out[j] = params.effects[en][pn]
+        else:
+            out[j] = eff.start.get(pn, eff.null.get(pn, spec.default))
+    return out
+
+
 _RESTART_CACHE: dict[tuple, np.ndarray] = {}
 
 
@@ -164,8 +187,11 @@ def restart_states(meas: Measurement, params: Parameters, k: int, weights: dict[
     the nonlinear remainder biases the fitted parameters: the refit of a true dry
     friction went far below its value with an interval excluding it
     (``python analyses/restart_bias.py`` measures it). Fitted once per run and model
-    (cached) and shared by every candidate's problem, whose effects start where the
-    given model's predictions are.
+    (cached) and shared by every candidate's problem built on the same ``params``; a
+    candidate whose fit moves far from that model keeps these states, which can let a
+    near alternative fit better than the right candidate (``python
+    analyses/restart_sharing.py``; ``FitProblem(restart_params=...)`` fits them under
+    another model).
 
     Parameters
     ----------
@@ -206,9 +232,7 @@ def restart_states(meas: Measurement, params: Parameters, k: int, weights: dict[
     ch = [i for i, nm in enumerate(model.output_names) if exc.get(nm) and nm in weights]
     w = np.array([weights[model.output_names[i]] for i in ch])
     p = params.vector()
-    theta = np.array([params.effects[en].get(pn, {ps.name: ps for ps in get_effect(en).params}
-                                             [pn].default)
-                      for en, pn in model.theta_layout], float)
+    theta = theta_vector(model, params)
     xhat = state_estimate(meas, model)
     n = meas.n
     resets = (np.arange(n) % k) == 0
@@ -428,17 +452,7 @@ class FitProblem:
         # are not estimated (a free swing must not buy fit with an invented kick)
         self.carriage_fixed = not (exc["x"] or exc["u"])
         self.p0 = params.vector()
-        self.theta0 = np.zeros(len(self.model.theta_layout))
-        theta_values = theta_values or {}
-        for j, (en, pn) in enumerate(self.model.theta_layout):
-            eff = get_effect(en)
-            spec = {ps.name: ps for ps in eff.params}[pn]
-            if en in theta_values and pn in theta_values[en]:
-                self.theta0[j] = theta_values[en][pn]
-            elif en in params.effects:
-                self.theta0[j] = params.effects[en][pn]
-            else:
-                self.theta0[j] = eff.start.get(pn, eff.null.get(pn, spec.default))
+        self.theta0 = theta_vector(self.model, params, theta_values)
         self.xhat = state_estimate(meas, self.model)
         self.x0_guess = self.xhat[0].copy()
         if self.carriage_fixed:
@@ -885,4 +899,5 @@ class FitProblem:
 __all__ = ["FitProblem", "FitResult", "HORIZON_BOUNDS_S", "HORIZON_TIME_CONSTANTS",
            "RESTART_ITERATIONS",
            "Horizon", "NOMINAL_BOUNDS", "NOMINAL_FREE", "TAU_LAGS", "autocorr_time",
-           "choose_horizon", "fit_percent", "nrmse", "prediction_window_s", "restart_states"]
+           "choose_horizon", "fit_percent", "nrmse", "prediction_window_s", "restart_states",
+           "theta_vector"]
