@@ -1,12 +1,14 @@
 """What sharing the restart states among a ranking's candidates costs the right one.
 
-The prediction windows of every candidate's fit restart from the states fitted under the
-model as given (:func:`workbench.ident.problem.restart_states`), the nominal model of the
-run. On a balancing run whose truth has a rod inertia (``rod_inertia`` clear, seeds of the
-calibration's detection rows), the refit of the rod inertia and the refit of the
-nominal ``a`` are compared on the criterion V (weights: the sensors' RMS error), with the
-restart states fitted under the nominal model (as the ranking does), under the truth, and
-under each candidate's own first fit (one alternation). The truth's V is the reference.
+Without alternation (``FitProblem(alternations=0)``) the prediction windows of every
+candidate's fit restart from the states fitted under the model as given
+(:func:`workbench.ident.problem.restart_states`), the nominal model of the run; by
+default each fit alternates once (:meth:`workbench.ident.problem.FitProblem.alternate`).
+On a balancing run whose truth has a rod inertia (``rod_inertia`` clear, seeds of the
+calibration's detection rows), the refit of the rod inertia and the refit of the nominal
+``a`` are compared on the criterion V (weights: the sensors' RMS error), with the restart
+states fitted under the nominal model (no alternation), under the truth, and under each
+candidate's own first fit (one alternation, the default). The truth's V is the reference.
 
 Run: ``python analyses/restart_sharing.py [--seeds 307000 307001 ...]``; writes
 ``reports/restart-sharing.md``.
@@ -31,18 +33,15 @@ def one(kind: str, seed: int) -> list[str]:
     eff = tuple(model.effects) + ("rod_inertia",)
     rows = []
     for under, rp in (("nominal model (shared)", None), ("truth", truth)):
-        fa = FitProblem(meas, model, weights=w, restart_params=rp).fit(["a"])
-        fr = FitProblem(meas, model, effects=eff, weights=w, restart_params=rp
-                        ).fit(["rod_inertia.r"])
+        fa = FitProblem(meas, model, weights=w, restart_params=rp, alternations=0).fit(["a"])
+        fr = FitProblem(meas, model, effects=eff, weights=w, restart_params=rp,
+                        alternations=0).fit(["rod_inertia.r"])
         rows.append((under, fa, fr))
-    # one alternation: the restart states fitted under each candidate's first fit
-    pa = FitProblem(meas, model, weights=w)
-    fa = pa.fit(["a"])
-    pr = FitProblem(meas, model, effects=eff, weights=w)
-    fr = pr.fit(["rod_inertia.r"])
-    fa2 = FitProblem(meas, model, weights=w, restart_params=pa.params_with(fa)).fit(["a"])
-    fr2 = FitProblem(meas, model, effects=eff, weights=w,
-                     restart_params=pr.params_with(fr)).fit(["rod_inertia.r"])
+    # one alternation (FitProblem.alternate, the default): the restart states fitted
+    # under each candidate's first fit, then the fit repeated
+    fa2 = FitProblem(meas, model, weights=w, alternations=1).fit(["a"])
+    fr2 = FitProblem(meas, model, effects=eff, weights=w, alternations=1
+                     ).fit(["rod_inertia.r"])
     rows.append(("each candidate's own first fit", fa2, fr2))
     out = []
     for under, fa, fr in rows:

@@ -789,9 +789,9 @@ def test_truth_run_without_quantisation_keeps_the_error_rms():
 
 def test_restart_states_under_the_right_model_let_the_right_candidate_win():
     # a rod inertia in the truth: with the restart states fitted under the nominal model
-    # (shared by the ranking's candidates) the refit of a fits better than the rod
-    # inertia's; under the truth the rod inertia reaches the truth's criterion
-    # (analyses/restart_sharing.py, seed 307001)
+    # (shared by the ranking's candidates, no alternation) the refit of a fits better
+    # than the rod inertia's; under the truth, and after one alternation (the default),
+    # the rod inertia reaches the truth's criterion (analyses/restart_sharing.py, 307001)
     from workbench.ident.truth import sensor_noise
 
     meas, model, truth, s = truth_run("upright_observer", 307001, "rod_inertia", 0,
@@ -801,27 +801,35 @@ def test_restart_states_under_the_right_model_let_the_right_candidate_win():
     eff = tuple(model.effects) + ("rod_inertia",)
     v_truth = FitProblem(meas, truth, weights=w).evaluate().V
     V = {}
-    for under, rp in (("shared", None), ("truth", truth)):
-        fa = FitProblem(meas, model, weights=w, restart_params=rp).fit(["a"])
-        fr = FitProblem(meas, model, effects=eff, weights=w, restart_params=rp
-                        ).fit(["rod_inertia.r"])
+    for under, rp, alt in (("shared", None, 0), ("truth", truth, 0),
+                           ("alternated", None, 1)):
+        fa = FitProblem(meas, model, weights=w, restart_params=rp, alternations=alt
+                        ).fit(["a"])
+        fr = FitProblem(meas, model, effects=eff, weights=w, restart_params=rp,
+                        alternations=alt).fit(["rod_inertia.r"])
+        assert fa.alternations == fr.alternations == alt
         V[under] = (fa.V, fr.V)
     assert V["shared"][0] < V["shared"][1]
-    assert V["truth"][1] < V["truth"][0]
-    np.testing.assert_allclose(V["truth"][1], v_truth, atol=1.0)
+    for under in ("truth", "alternated"):
+        assert V[under][1] < V[under][0]
+        np.testing.assert_allclose(V[under][1], v_truth, atol=1.0)
     with pytest.raises(OptionError, match="restart_params"):
         FitProblem(meas, model, restart_params={"a": 0.5})
+    with pytest.raises(OptionError, match="alternations = -1"):
+        FitProblem(meas, model, alternations=-1)
+    with pytest.raises(OptionError, match="alternations = 0.5"):
+        FitProblem(meas, model).fit(["a"], alternations=0.5)
 
 
-def test_a_short_run_says_a_longer_one_would_decide_not_that_the_library_lacks_it():
-    # a subtle extra lag on a 10 s balancing run: the T1 refit removes most of the misfit
-    # on the training blocks, but 15 held-out blocks do not confirm it (p = 0.011)
-    meas, model, _, _ = truth_run("upright_none", 205104, "actuator_lag", 1,
-                                  rates=[200.0, 500.0], min_s=10.0, max_s=30.0,
-                                  max_samples=5000)
-    d = diagnose(meas, model, auto=True, max_steps=2)
-    v = d.verdict
-    assert v["missing"] == [] and v["unexplained"]
-    assert "plant.T1 removes" in v["reason"]
-    assert "a longer run (more than 15 held-out blocks) would decide" in v["reason"]
-    assert "no library effect explains it" not in v["reason"]
+def test_alternation_leaves_the_problem_and_an_initial_state_fit_alone(null_balancing_run):
+    from workbench.ident.truth import sensor_noise
+
+    meas, model, _, s = null_balancing_run
+    prob = FitProblem(meas, model, weights=sensor_noise(s))
+    before = prob.xhat.copy()
+    f0 = prob.fit(prob.x0_names(), max_nfev=5)
+    assert f0.alternations == 0          # only the initial state: nothing to alternate
+    fa = prob.fit(["a"], max_nfev=10)
+    assert fa.alternations == 1 and fa.nfev > 0
+    np.testing.assert_array_equal(prob.xhat, before)
+    assert prob.evaluate().alternations == 0

@@ -24,6 +24,7 @@ the criterion is a prediction error of the model, not of the state estimator.
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 from collections.abc import Callable, Sequence
 
@@ -47,6 +48,10 @@ TAU_LAGS = 25
 #: Gauss-Newton passes that fit the prediction windows' restart states under the given
 #: model (:func:`restart_states`)
 RESTART_ITERATIONS = 3
+#: Alternations of a fit that frees more than the initial state: the restart states
+#: fitted again under the fit's own model, then the fit repeated from its result
+#: (:meth:`FitProblem.alternate`)
+ALTERNATIONS = 1
 
 
 @dataclass
@@ -356,6 +361,8 @@ class FitResult:
     success: bool = True
     message: str = ""
     nfev: int = 0
+    #: alternations of the restart states this fit went through (0: the problem's)
+    alternations: int = 0
 
     def value(self, name: str) -> float:
         return float(self.values[self.names.index(name)])
@@ -414,9 +421,13 @@ class FitProblem:
         Gauss-Newton passes fitting the prediction windows' restart states under
         ``params`` (:func:`restart_states`; 0: the differentiated measurements).
     restart_params : Parameters, optional
-        The model the restart states are fitted under (default ``params``: shared by
-        every candidate of a ranking, whose own fit may then lose to a near alternative;
-        ``python analyses/restart_sharing.py`` measures it).
+        The model the restart states are fitted under (default ``params``).
+    alternations : int
+        Default of :meth:`fit`'s ``alternations``: how often a fit that frees more than
+        the initial state refits the restart states under its own result and repeats
+        (:meth:`alternate`; 0: every fit keeps the states fitted under
+        ``restart_params``, where a candidate far from that model can lose to a near
+        alternative, ``python analyses/restart_sharing.py``).
 
     Notes
     -----
@@ -429,15 +440,17 @@ class FitProblem:
                  weights: dict[str, float] | None = None, n_sub: int = 1,
                  theta_values: dict[str, dict[str, float]] | None = None, mask=None,
                  restart_iterations: int = RESTART_ITERATIONS,
-                 restart_params: Parameters | None = None):
+                 restart_params: Parameters | None = None, alternations: int = ALTERNATIONS):
+        for nm, v in (("restart_iterations", restart_iterations),
+                      ("alternations", alternations)):
+            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 0:
+                raise OptionError(f"{nm} = {v!r}; expected an integer >= 0")
+        self.alternations = int(alternations)
+        self.restart_iterations = int(restart_iterations)
         if restart_params is not None and not isinstance(restart_params, Parameters):
             raise OptionError(f"restart_params = {type(restart_params).__name__}; expected "
                               f"a Parameters or None")
         self._restart_params = params if restart_params is None else restart_params
-        if isinstance(restart_iterations, bool) or not isinstance(
-                restart_iterations, (int, np.integer)) or restart_iterations < 0:
-            raise OptionError(f"restart_iterations = {restart_iterations!r}; expected an "
-                              f"integer >= 0")
         self.meas = meas
         self.params = params
         self.effects = tuple(params.effects) if effects is None else tuple(effects)
@@ -643,7 +656,8 @@ class FitProblem:
                         max_nfev=0)
 
     def fit(self, names, start: dict[str, float] | None = None, p=None, theta=None, x0=None,
-            max_nfev: int = 50, ftol: float = 1e-8) -> FitResult:
+            max_nfev: int = 50, ftol: float = 1e-8,
+            alternations: int | None = None) -> FitResult:
         """Estimate the named quantities by bounded least squares.
 
         Parameters
@@ -654,12 +668,69 @@ class FitProblem:
         start : dict, optional
             Starting values (default: current values).
         max_nfev : int
-            Maximum number of function evaluations (0: evaluate only).
+            Maximum number of function evaluations per pass (0: evaluate only).
+        alternations : int, optional
+            Passes of :meth:`alternate` after the fit (default: the problem's).
 
         Returns
         -------
         FitResult
         """
+        fr = self._solve(names, start, p, theta, x0, max_nfev, ftol)
+        alt = self.alternations if alternations is None else alternations
+        if isinstance(alt, bool) or not isinstance(alt, (int, np.integer)) or alt < 0:
+            raise OptionError(f"alternations = {alt!r}; expected an integer >= 0")
+        return self.alternate(fr, max_nfev=max_nfev, ftol=ftol, alternations=int(alt))
+
+    def alternate(self, fit: FitResult, max_nfev: int = 50, ftol: float = 1e-8,
+                  alternations: int = 1) -> FitResult:
+        """Refit the prediction windows' restart states under ``fit``'s own model and
+        repeat the fit from ``fit`` (``alternations`` times).
+
+        The restart states are fitted under the model the problem was built on. A fit
+        that moves far from it (a candidate effect, a refitted value) is then judged
+        with states that suit another model, and a near alternative can fit better than
+        the right candidate: a balancing run with a clear rod inertia named ``plant.a``
+        on 5 of 5 runs with shared states and the rod inertia on 5 of 5 after one
+        alternation (``python analyses/restart_sharing.py``). One alternation puts every
+        fit on states fitted under (nearly) its own model, as the given model's states
+        are under the given model.
+
+        Returns ``fit`` unchanged in simulation, when it frees only the initial state,
+        with ``max_nfev = 0``, or when the repeated fit diverges. The problem's own
+        restart states are left as they are.
+
+        Returns
+        -------
+        FitResult
+            With ``alternations`` set and ``nfev`` summed over the passes.
+        """
+        prof = self.profiled()
+        if (not prof or max_nfev <= 0 or alternations <= 0
+                or all(nm.startswith("x0.") for nm in fit.names)):
+            return fit
+        rows = np.flatnonzero(self.resets)
+        kept = self.xhat[np.ix_(rows, prof)].copy()
+        out, nfev = fit, fit.nfev
+        try:
+            for _ in range(alternations):
+                st = restart_states(self.meas, self.params_with(out), self.horizon.k,
+                                    self.weights, prof, self.sim.n_sub,
+                                    self.restart_iterations)
+                self.xhat[np.ix_(rows, prof)] = st
+                try:
+                    nxt = self._solve(out.names, dict(zip(out.names, out.values)), out.p,
+                                      out.theta, out.x0, max_nfev, ftol)
+                except SolverError:
+                    break  # the fit under the earlier states stands
+                nfev += nxt.nfev
+                out = dataclasses.replace(nxt, alternations=out.alternations + 1, nfev=nfev)
+        finally:
+            self.xhat[np.ix_(rows, prof)] = kept
+        return out
+
+    def _solve(self, names, start, p, theta, x0, max_nfev, ftol) -> FitResult:
+        """One bounded least-squares fit under the problem's current restart states."""
         names = list(names)
         start = start or {}
         free = tuple(self._decode(nm) for nm in names)
@@ -896,7 +967,7 @@ class FitProblem:
         return Parameters.from_mapping(mapping, origin="diagnose refit")
 
 
-__all__ = ["FitProblem", "FitResult", "HORIZON_BOUNDS_S", "HORIZON_TIME_CONSTANTS",
+__all__ = ["ALTERNATIONS", "FitProblem", "FitResult", "HORIZON_BOUNDS_S", "HORIZON_TIME_CONSTANTS",
            "RESTART_ITERATIONS",
            "Horizon", "NOMINAL_BOUNDS", "NOMINAL_FREE", "TAU_LAGS", "autocorr_time",
            "choose_horizon", "fit_percent", "nrmse", "prediction_window_s", "restart_states",

@@ -209,14 +209,16 @@ def fit_candidate(meas: Measurement, params: Parameters, base: FitResult, effect
         # base's is far off (FitProblem.better_state)
         xs = prob.better_state([x0, prob.x0_guess], p=base.p, theta=th)
         try:
-            fr = prob.fit(names, start=start, p=base.p, theta=th, x0=xs, max_nfev=max_nfev)
+            fr = prob.fit(names, start=start, p=base.p, theta=th, x0=xs, max_nfev=max_nfev,
+                          alternations=0)
         except SolverError:
             continue
         if best is None or fr.V < best.V:
             best = fr
     if best is None:
         raise SolverError(f"every fit of {effect} diverged")
-    return best, prob
+    # the best start's fit, on restart states fitted under its own model
+    return prob.alternate(best, max_nfev=max_nfev, alternations=prob.alternations), prob
 
 
 def _layout_of(fit: FitResult, params: Parameters):
