@@ -1,6 +1,8 @@
 """Bias of refitted parameters on balancing runs whose model is the truth, with the
 prediction windows restarted from the differentiated measurements or from the given
-model's least-squares window states (:func:`workbench.ident.problem.restart_states`).
+model's least-squares window states (:func:`workbench.ident.problem.restart_states`), and
+with or without one alternation (the states fitted again under the refit's own result,
+:meth:`workbench.ident.problem.FitProblem.alternate`).
 
 On seeded null runs of the calibration (``upright_none`` and ``upright_observer`` of
 :mod:`workbench.ident.truth`, sensors drawn as in ``analyses/ident_calibration.py``), each
@@ -30,7 +32,7 @@ from pathlib import Path
 import numpy as np
 
 from workbench.files import atomic_write_text, write_json
-from workbench.ident.problem import RESTART_ITERATIONS, FitProblem
+from workbench.ident.problem import ALTERNATIONS, RESTART_ITERATIONS, FitProblem
 from workbench.ident.truth import KINDS, sensor_noise, truth_run
 
 KINDS_UP = ("upright_none", "upright_observer")
@@ -39,9 +41,14 @@ NAMES = ("a", "joint_coulomb.m_R0")
 COARSE = 4096
 
 
-def one(kind: str, seed: int, iterations: tuple[int, ...], quantise: bool = True,
+#: (restart passes, alternations): the code before restart_states, before the
+#: alternation, and the default
+CONFIGS = ((0, 0), (RESTART_ITERATIONS, 0), (RESTART_ITERATIONS, ALTERNATIONS))
+
+
+def one(kind: str, seed: int, configs: tuple[tuple[int, int], ...], quantise: bool = True,
         window_factor: float = 1.0) -> list[dict]:
-    """Refits of :data:`NAMES` on one null run, per number of restart passes."""
+    """Refits of :data:`NAMES` on one null run, per (restart passes, alternations)."""
     meas, model, truth, s = truth_run(kind, seed, None, 0, rates=[200.0, 500.0],
                                       min_s=10.0, max_s=30.0, max_samples=5000,
                                       quantise=quantise)
@@ -50,8 +57,9 @@ def one(kind: str, seed: int, iterations: tuple[int, ...], quantise: bool = True
     k = FitProblem(meas, model, weights=w, restart_iterations=0).horizon.k
     k = max(2, int(round(window_factor * k)))
     out = []
-    for it in iterations:
-        prob = FitProblem(meas, model, weights=w, horizon=k, restart_iterations=it)
+    for it, alt in configs:
+        prob = FitProblem(meas, model, weights=w, horizon=k, restart_iterations=it,
+                          alternations=alt)
         f0 = prob.evaluate()
         for nm in NAMES:
             g = prob.gradient_check(nm)
@@ -59,7 +67,8 @@ def one(kind: str, seed: int, iterations: tuple[int, ...], quantise: bool = True
             true = prob.current(nm)
             z = float((f.values[0] - true) / f.stderr[0]) if f.stderr[0] > 0 else float("nan")
             out.append({"kind": kind, "seed": seed, "counts": s["counts"],
-                        "rate_hz": s["rate_hz"], "iterations": it, "name": nm,
+                        "rate_hz": s["rate_hz"], "iterations": it, "alternations": alt,
+                        "name": nm,
                         "truth": float(true), "value": float(f.values[0]),
                         "stderr": float(f.stderr[0]), "z": z, "drop": float(f0.V - f.V),
                         "converged": bool(f.success),
@@ -83,35 +92,35 @@ def main(argv=None) -> int:
         ap.error(f"--runs {args.runs}; expected a positive integer")
     if not 0.25 <= args.window_factor <= 4:
         ap.error(f"--window-factor {args.window_factor}; expected 0.25..4")
-    its = (0, RESTART_ITERATIONS)
     t0 = time.perf_counter()
     rows = []
     for kind in KINDS_UP:
         ki = KINDS.index(kind)
         for i in range(args.runs):
             # the calibration's null-run seeds of this kind
-            rows += one(kind, args.seed * 1_000_000 + ki * 100_000 + i, its,
+            rows += one(kind, args.seed * 1_000_000 + ki * 100_000 + i, CONFIGS,
                         quantise=not args.white, window_factor=args.window_factor)
             print(f"{kind} run {i + 1}/{args.runs}", flush=True)
     lines = [f"Refits on null balancing runs (seed {args.seed}, {args.runs} runs per kind, "
              f"{(time.perf_counter() - t0) / 60:.1f} min): restart states from the "
              f"differentiated measurements (0 passes) or fitted under the model "
-             f"({RESTART_ITERATIONS} passes); encoders below / from {COARSE} counts per "
-             f"revolution apart"
+             f"({RESTART_ITERATIONS} passes), without or with {ALTERNATIONS} alternation "
+             f"(alt); encoders below / from {COARSE} counts per revolution apart"
              + ("; quantisation replaced by white noise of the same RMS" if args.white else "")
              + (f"; windows {args.window_factor:g} times the automatic length"
                 if args.window_factor != 1 else ""), "",
-             "kind              encoder  quantity            passes  runs  mean z   |z|>1.96  "
-             "median drop  max drop  grad/fd off  min cos",
-             "----------------  -------  ------------------  ------  ----  -------  --------  "
-             "-----------  --------  -----------  -------"]
+             "kind              encoder  quantity            passes  alt  runs  mean z   "
+             "|z|>1.96  median drop  max drop  grad/fd off  min cos",
+             "----------------  -------  ------------------  ------  ---  ----  -------  "
+             "--------  -----------  --------  -----------  -------"]
     for kind in KINDS_UP:
         for enc, sel in ((f"< {COARSE}", lambda c: c < COARSE),
                          (f">= {COARSE}", lambda c: c >= COARSE)):
             for nm in NAMES:
-                for it in its:
+                for it, alt in CONFIGS:
                     r = [x for x in rows if x["kind"] == kind and x["name"] == nm
-                         and x["iterations"] == it and sel(x["counts"])]
+                         and x["iterations"] == it and x["alternations"] == alt
+                         and sel(x["counts"])]
                     if not r:
                         continue
                     z = np.array([x["z"] for x in r])
@@ -120,7 +129,8 @@ def main(argv=None) -> int:
                     # difference by more than 1 % (or of the other sign)
                     off = sum(not abs(x["grad_ratio"] - 1) <= 0.01 for x in r)
                     cos = min(x["grad_cosine"] for x in r)
-                    lines.append(f"{kind:16s}  {enc:7s}  {nm:18s}  {it:6d}  {len(r):4d}  "
+                    lines.append(f"{kind:16s}  {enc:7s}  {nm:18s}  {it:6d}  {alt:3d}  "
+                                 f"{len(r):4d}  "
                                  f"{np.nanmean(z):7.2f}  {int(np.sum(np.abs(z) > 1.96)):8d}  "
                                  f"{np.median(d):11.1f}  {np.max(d):8.1f}  {off:11d}  "
                                  f"{cos:7.4f}")

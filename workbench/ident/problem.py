@@ -192,11 +192,10 @@ def restart_states(meas: Measurement, params: Parameters, k: int, weights: dict[
     the nonlinear remainder biases the fitted parameters: the refit of a true dry
     friction went far below its value with an interval excluding it
     (``python analyses/restart_bias.py`` measures it). Fitted once per run and model
-    (cached) and shared by every candidate's problem built on the same ``params``; a
-    candidate whose fit moves far from that model keeps these states, which can let a
-    near alternative fit better than the right candidate (``python
-    analyses/restart_sharing.py``; ``FitProblem(restart_params=...)`` fits them under
-    another model).
+    (cached). A fit that moves far from ``params`` needs them fitted under its own
+    result, or a near alternative can fit better than the right candidate (``python
+    analyses/restart_sharing.py``): :meth:`FitProblem.alternate` does that, and
+    ``FitProblem(restart_params=...)`` fits them under another model.
 
     Parameters
     ----------
@@ -683,7 +682,8 @@ class FitProblem:
         return self.alternate(fr, max_nfev=max_nfev, ftol=ftol, alternations=int(alt))
 
     def alternate(self, fit: FitResult, max_nfev: int = 50, ftol: float = 1e-8,
-                  alternations: int = 1) -> FitResult:
+                  alternations: int = 1, weights: dict[str, float] | None = None
+                  ) -> FitResult:
         """Refit the prediction windows' restart states under ``fit``'s own model and
         repeat the fit from ``fit`` (``alternations`` times).
 
@@ -698,7 +698,23 @@ class FitProblem:
 
         Returns ``fit`` unchanged in simulation, when it frees only the initial state,
         with ``max_nfev = 0``, or when the repeated fit diverges. The problem's own
-        restart states are left as they are.
+        restart states and weights are left as they are.
+
+        Parameters
+        ----------
+        fit : FitResult
+            A fit of this problem.
+        max_nfev : int
+            Evaluations allowed to each repeated fit.
+        alternations : int
+            Passes.
+        weights : dict of str to float, optional
+            Channel weights [rad, m] of the repeated fits (default: the problem's). The
+            criterion V is free of the weights, but the least-squares path is not: a
+            ranking passes each candidate's maximum-likelihood weights, so that a
+            candidate which mends a channel the given model spoilt is fitted with that
+            channel's weight at its own (smaller) misfit, as the given model's fit is
+            at its own.
 
         Returns
         -------
@@ -711,6 +727,11 @@ class FitProblem:
             return fit
         rows = np.flatnonzero(self.resets)
         kept = self.xhat[np.ix_(rows, prof)].copy()
+        kept_w = (dict(self.weights), self._w)
+        if weights is not None:
+            _check_weights(weights, self.channel_names, self.model.output_names)
+            self.weights = {nm: float(weights[nm]) for nm in self.channel_names}
+            self._w = np.array([self.weights[nm] for nm in self.channel_names])
         out, nfev = fit, fit.nfev
         try:
             for _ in range(alternations):
@@ -727,6 +748,7 @@ class FitProblem:
                 out = dataclasses.replace(nxt, alternations=out.alternations + 1, nfev=nfev)
         finally:
             self.xhat[np.ix_(rows, prof)] = kept
+            self.weights, self._w = kept_w
         return out
 
     def _solve(self, names, start, p, theta, x0, max_nfev, ftol) -> FitResult:

@@ -217,8 +217,10 @@ def fit_candidate(meas: Measurement, params: Parameters, base: FitResult, effect
             best = fr
     if best is None:
         raise SolverError(f"every fit of {effect} diverged")
-    # the best start's fit, on restart states fitted under its own model
-    return prob.alternate(best, max_nfev=max_nfev, alternations=prob.alternations), prob
+    # the best start's fit, on restart states fitted under its own model and in its own
+    # maximum-likelihood weights
+    return prob.alternate(best, max_nfev=max_nfev, alternations=prob.alternations,
+                          weights=ml_weights(best, prob, prob.mask)), prob
 
 
 def _layout_of(fit: FitResult, params: Parameters):
@@ -289,8 +291,11 @@ def fit_parameter(meas: Measurement, params: Parameters, base: FitResult, name: 
     prob = FitProblem(meas, params, horizon=horizon, weights=weights, mask=mask)
     names = prob.x0_names() + list(refit) + [free_name(name)]
     st = {nm: v for nm, v in zip(base.names, base.values) if nm in names}
-    return prob.fit(names, start=st, p=base.p, theta=base.theta, x0=base.x0,
-                    max_nfev=max_nfev), prob
+    fr = prob.fit(names, start=st, p=base.p, theta=base.theta, x0=base.x0,
+                  max_nfev=max_nfev, alternations=0)
+    # as an effect's candidate (fit_candidate): own restart states, own ML weights
+    return prob.alternate(fr, max_nfev=max_nfev, alternations=prob.alternations,
+                          weights=ml_weights(fr, prob, prob.mask)), prob
 
 
 def rank_effects(meas: Measurement, params: Parameters,
