@@ -14,7 +14,13 @@ The long run passes the size guard (:mod:`workbench.ident.size`) like any other.
 shared cores the long run's ranking and ``--auto`` take tens of minutes each
 (``--skip-auto`` leaves the latter out).
 
-Run: ``python benchmarks/bench_ident.py [--duration 30] [--dt 0.001]``;
+``--kind upright_observer`` (or ``upright_none``) times the same stages on a balancing
+log of the same length and rate instead (:func:`workbench.ident.truth.truth_run`, a clear
+rod inertia hidden, sensors drawn by the seed): its fits use the k-step predictor with
+restart states and one alternation per candidate, the heavier case. The baseline stays
+the open-loop simulation (a reference unit of work, the same in every run).
+
+Run: ``python benchmarks/bench_ident.py [--duration 30] [--dt 0.001] [--kind hanging]``;
 ``python benchmarks/bench_ident.py --memory [--long 600] [--skip-auto]``.
 """
 
@@ -43,6 +49,8 @@ from workbench.model.symbolic import effect_vector
 #: Peak-memory target of the long run (issue 9) [bytes].
 MEMORY_TARGET = 2 * 2 ** 30
 STAGES = ("run", "compare", "ranking", "auto")
+#: run kinds of the speed table: the open-loop hidden case, or a balancing truth run
+KINDS = ("hanging", "upright_none", "upright_observer")
 #: peak RSS per row of reading a CSV file of the run (grounds LOAD_BYTES_PER_SAMPLE)
 LOAD_STAGE = "load"
 
@@ -141,6 +149,9 @@ def main(argv=None) -> int:
                     help="peak RSS per stage, baseline (--duration) against --long")
     ap.add_argument("--long", type=float, default=600.0,
                     help="length of the long run for --memory [s] (default 600)")
+    ap.add_argument("--kind", choices=KINDS, default="hanging",
+                    help="the run the speed table times (default: the open-loop hidden "
+                         "case; --memory uses that one only)")
     ap.add_argument("--stage", choices=STAGES + (LOAD_STAGE,), default=None,
                     help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
@@ -148,18 +159,34 @@ def main(argv=None) -> int:
         print(json.dumps(_stage(args.stage, args.duration, args.dt, args.seed)))
         return 0
     if args.memory:
+        if args.kind != "hanging":
+            ap.error(f"--kind {args.kind} with --memory; the memory table uses the "
+                     f"open-loop run only (--kind hanging)")
         return memory(args)
     meas, model, truth = hidden_case(["joint_coulomb", "input_delay"], 0,
                                      duration=args.duration, dt=args.dt, seed=args.seed)
-    print(f"run: {meas.n} samples ({args.duration:g} s at {1 / args.dt:g} Hz), hidden "
-          f"joint_coulomb + input_delay, seed {args.seed}")
+    if args.kind != "hanging":
+        from workbench.ident.truth import truth_run
+
+        base_meas, base_model = meas, model
+        meas, model, _, sens = truth_run(args.kind, args.seed, "rod_inertia", 0,
+                                         rates=[1 / args.dt], min_s=args.duration,
+                                         max_s=args.duration,
+                                         max_samples=int(round(args.duration / args.dt)) + 1)
+        print(f"run: {meas.n} samples ({meas.n * args.dt:g} s at {1 / args.dt:g} Hz), "
+              f"{args.kind}, hidden rod_inertia (clear), {sens['counts']} counts, seed "
+              f"{args.seed}")
+    else:
+        base_meas, base_model = meas, model
+        print(f"run: {meas.n} samples ({args.duration:g} s at {1 / args.dt:g} Hz), hidden "
+              f"joint_coulomb + input_delay, seed {args.seed}")
     # baseline: solve_ivp of the model as given
-    mdl = pendulum_model(list(model.effects))
+    mdl = pendulum_model(list(base_model.effects))
     f = mdl.f
-    p = model.vector()
-    th = np.array(effect_vector(model))
-    u = meas.u
-    t = meas.time - meas.time[0]
+    p = base_model.vector()
+    th = np.array(effect_vector(base_model))
+    u = base_meas.u
+    t = base_meas.time - base_meas.time[0]
 
     def rhs(tt, X):
         k = min(int(tt / args.dt), u.size - 1)

@@ -833,3 +833,34 @@ def test_alternation_leaves_the_problem_and_an_initial_state_fit_alone(null_bala
     assert fa.alternations == 1 and fa.nfev > 0
     np.testing.assert_array_equal(prob.xhat, before)
     assert prob.evaluate().alternations == 0
+
+
+def test_ranking_fits_each_candidate_in_its_own_weights():
+    # a second-order velocity loop on a balancing run (200 Hz, 1272 counts): in the given
+    # model's weights (x loose: the missing effect spoils it) a dead time looked as good
+    # and was named with T1; each candidate refitted in its own ML weights finds the loop
+    # (calibration seed 206007; the JSON of the study before FitProblem.alternate's
+    # weights named input_delay and plant.T1)
+    from workbench.ident.diagnose import diagnose
+
+    meas, model, _, _ = truth_run("upright_none", 206007, "actuator_second_order", 0,
+                                  rates=[200.0, 500.0], min_s=10.0, max_s=30.0,
+                                  max_samples=5000)
+    d = diagnose(meas, model, auto=True, max_steps=2)
+    assert d.verdict["missing"] == ["actuator_second_order"]
+
+
+def test_alternation_weights_are_checked_and_not_kept(null_balancing_run):
+    from workbench.ident.truth import sensor_noise
+
+    meas, model, _, s = null_balancing_run
+    w = sensor_noise(s)
+    prob = FitProblem(meas, model, weights=w)
+    f = prob.fit(["a"], max_nfev=10, alternations=0)
+    loose = {nm: 10 * v for nm, v in prob.weights.items()}
+    fa = prob.alternate(f, max_nfev=10, weights=loose)
+    assert fa.alternations == 1
+    assert prob.weights == {nm: float(w[nm]) for nm in prob.channel_names}
+    np.testing.assert_allclose(prob._w, [w[nm] for nm in prob.channel_names])
+    with pytest.raises(OptionError, match="missing"):
+        prob.alternate(f, weights={"alpha": 1.0})
