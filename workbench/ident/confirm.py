@@ -7,21 +7,24 @@ window lies entirely in one part (the window's initial state is estimated from t
 window itself in both models).
 
 A candidate is confirmed when its weighted squared error on the held-out blocks is
-lower than the current model's, tested one-sided over the held-out blocks by a
-t-test on the per-block change (:func:`scipy.stats.ttest_1samp`) and a Wilcoxon
-signed-rank test (:func:`scipy.stats.wilcoxon`), Bonferroni-combined
-(``p = 2 min(p_t, p_wilcoxon)``): with a white residual under the current model (the
-model is the truth) the blocks are independent, and a parameter fitted to the training
-blocks' noise cannot lower the held-out error on average, so the test keeps its level;
-a real effect lowers the error on every block that excites it. The signed-rank test
-replaced a sign test: a balancing log excites an actuator fault only while the carriage
-moves, and the hold phase's blocks, where neither model errs, changed by noise-sized
-amounts of either sign that the sign test counted as much as the large gains (on commit
-539f11a, ``diagnose(auto=True)`` of ``truth_run("upright_none", 205000, "actuator_lag",
-0, rates=(200, 500), min_s=10, max_s=30, max_samples=5000)``: 12 of 15 blocks far
-better, 3 worse by less than 1 % of the largest gain, sign test p = 0.018, signed-rank
-p = 0.0004 on the same blocks; the JSON records ``blocks_improved`` and both p-values of
-every step).
+lower than the current model's, tested one-sided over the held-out blocks by a sign-flip
+permutation test of the mean per-block change (:func:`scipy.stats.permutation_test`,
+exact over all 2^n sign patterns up to :data:`PERM_EXACT_BLOCKS` blocks, else
+:data:`PERM_RESAMPLES` random patterns from the seeded generator :data:`PERM_SEED`): with
+a white residual under the current model (the model is the truth) the blocks are
+independent and a parameter fitted to the training blocks' noise cannot lower the
+held-out error on average, so the per-block change is symmetric about zero and the test
+keeps its level exactly; a real effect lowers the error on every block that excites it.
+The t-test and the Wilcoxon signed-rank test are still recorded (``p_t``,
+``p_wilcoxon``). They decided before, Bonferroni-combined (``p = 2 min(p_t, p_w)``), which
+is conservative by up to a factor 2: on 10 s balancing runs (15 held-out blocks) a
+subtle extra lag and a 40 % wrong T1 were refused at p = 0.011 and 0.0067 (t 0.0061 and
+0.0052, signed-rank 0.0055 and 0.0034), the sign-flip test gives 0.0017 and 0.0016
+(``diagnose(auto=True, max_steps=2)`` of ``truth_run("upright_none", 205104,
+"actuator_lag", 1, rates=(200, 500), min_s=10, max_s=30, max_samples=5000)`` and of seed
+262005 with ``wrong=("T1", 1.4)``). The signed-rank test had replaced a sign test, which
+counted the hold phase's noise-sized changes as much as the large gains while the
+carriage moves; the sign-flip test weighs every block by its change, as the mean does.
 """
 
 from __future__ import annotations
@@ -39,6 +42,11 @@ from workbench.ident.problem import FitResult, Horizon
 HELDOUT_ALPHA = 0.005
 BLOCK_S = 0.2
 MIN_BLOCKS = 6
+#: the sign-flip test enumerates every sign pattern up to this many held-out blocks
+PERM_EXACT_BLOCKS = 16
+#: random sign patterns beyond that, from a generator seeded with PERM_SEED
+PERM_RESAMPLES = 2 ** PERM_EXACT_BLOCKS
+PERM_SEED = 0
 
 
 @dataclass
@@ -108,8 +116,10 @@ def confirm(before: FitResult, after: FitResult, channels: Sequence[int], weight
     -------
     dict
         ``before``, ``after`` (mean weighted squared error on the held-out blocks),
-        ``relative_change``, ``t``, ``p_value``, ``n_blocks``, ``alpha`` and
-        ``confirmed`` (``p_value < alpha`` and the error fell).
+        ``relative_change``, ``t``, ``p_t``, ``p_wilcoxon``, ``blocks_improved``,
+        ``p_value`` (the sign-flip test's, which decides) and ``test`` (how it was
+        computed), ``n_blocks``, ``alpha`` and ``confirmed`` (``p_value < alpha`` and
+        the error fell).
     """
     if not 0 < alpha < 1:
         raise OptionError(f"alpha = {alpha!r}; expected 0 < alpha < 1")
@@ -122,21 +132,29 @@ def confirm(before: FitResult, after: FitResult, channels: Sequence[int], weight
     e_b = heldout_error(before, channels, w, sp.test)
     e_a = heldout_error(after, channels, w, sp.test)
     n_less = int(np.sum(db < 0))
+    exact = db.size <= PERM_EXACT_BLOCKS
     if np.all(db == 0):
-        t, p_t, p_s = 0.0, 1.0, 1.0
+        t, p_t, p_s, pv = 0.0, 1.0, 1.0, 1.0
     else:
         res = stats.ttest_1samp(db, 0.0, alternative="less")
         t, p_t = float(res.statistic), float(res.pvalue)
         p_s = float(stats.wilcoxon(db, alternative="less").pvalue)
-    # Bonferroni over the two tests: the t-test sees a large mean gain, the signed-rank
-    # test a gain on most blocks however unequal (a swing that decays, a log that moves
-    # the carriage only now and then)
-    pv = min(1.0, 2.0 * min(p_t, p_s))
+        # the decision: sign flips of the per-block changes (exact up to
+        # PERM_EXACT_BLOCKS blocks; scipy's random p-value counts the observed pattern,
+        # so it never falls below 1 / (PERM_RESAMPLES + 1))
+        pv = float(stats.permutation_test(
+            (db,), np.mean, permutation_type="samples", alternative="less",
+            n_resamples=PERM_RESAMPLES, vectorized=True,
+            random_state=np.random.default_rng(PERM_SEED)).pvalue)
     return {"before": e_b, "after": e_a,
             "relative_change": float(e_a / e_b - 1.0) if e_b > 0 else float("nan"),
             "t": t, "p_t": p_t, "blocks_improved": n_less, "p_wilcoxon": p_s,
-            "p_value": pv, "n_blocks": int(db.size), "alpha": alpha,
+            "p_value": pv, "test": ("sign-flip permutation of the mean block change, "
+                                    + (f"exact over 2^{db.size} patterns" if exact else
+                                       f"{PERM_RESAMPLES} random patterns, seed {PERM_SEED}")),
+            "n_blocks": int(db.size), "alpha": alpha,
             "confirmed": bool(pv < alpha and e_a < e_b)}
 
 
-__all__ = ["BLOCK_S", "HELDOUT_ALPHA", "MIN_BLOCKS", "Split", "confirm", "heldout_error", "split"]
+__all__ = ["BLOCK_S", "HELDOUT_ALPHA", "MIN_BLOCKS", "PERM_EXACT_BLOCKS", "PERM_RESAMPLES",
+           "PERM_SEED", "Split", "confirm", "heldout_error", "split"]
