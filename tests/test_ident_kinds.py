@@ -105,6 +105,86 @@ def test_confirm_checks_alpha_and_same_fit_is_not_confirmed():
     assert not res["confirmed"] and res["p_value"] == 1.0
 
 
+def _blocks(changes, L=10):
+    """Fits and a split whose held-out blocks change the squared error by ``changes``."""
+    from workbench.ident.confirm import Split
+
+    nb = 2 * len(changes)
+    block = np.arange(nb * L) // L
+    before = np.ones((nb * L, 1))
+    after = before.copy()
+    for j, c in enumerate(changes):
+        rows = block == 2 * j + 1
+        after[rows, 0] = np.sqrt(1.0 + c / L)
+    sp = Split(train=block % 2 == 0, test=block % 2 == 1, block=block, block_len=L)
+    return SimpleNamespace(residuals=before), SimpleNamespace(residuals=after), sp
+
+
+def test_confirm_decides_by_the_exact_sign_flip_test():
+    from itertools import product
+
+    from workbench.ident.confirm import PERM_EXACT_BLOCKS
+
+    # ten blocks gain, two of them far more than the rest, five lose a little: the
+    # t-test loses power to the unequal gains, the signed-rank test weighs the small
+    # losses by rank; the sign-flip test weighs every block by its change
+    db = np.array([-4.0, -0.3, -0.2, -0.4, -0.15, -2.5, -0.25, -0.18, -0.22, -0.3,
+                   0.02, 0.01, 0.03, 0.015, 0.025])
+    before, after, sp = _blocks(db)
+    res = confirm(before, after, [0], np.ones(1), sp)
+    # every one of the 2^15 sign patterns, counted here independently of scipy
+    signs = np.array(list(product((-1.0, 1.0), repeat=db.size)))
+    means = signs @ np.abs(db) / db.size
+    exact = np.mean(means <= db.mean() + 1e-12)
+    np.testing.assert_allclose(res["p_value"], exact, rtol=1e-9)
+    assert res["test"].endswith(f"exact over 2^{db.size} patterns")
+    assert res["confirmed"] and res["p_value"] < 0.005
+    # the Bonferroni pair that decided before would have refused it
+    assert 2 * min(res["p_t"], res["p_wilcoxon"]) > res["p_value"]
+    # beyond PERM_EXACT_BLOCKS blocks: seeded random patterns, the same p every call
+    rng = np.random.default_rng(3)
+    big = rng.normal(-0.1, 1.0, PERM_EXACT_BLOCKS + 4)
+    b2, a2, sp2 = _blocks(big)
+    r1 = confirm(b2, a2, [0], np.ones(1), sp2)
+    r2 = confirm(b2, a2, [0], np.ones(1), sp2)
+    assert r1["p_value"] == r2["p_value"] and "random patterns, seed 0" in r1["test"]
+
+
+@pytest.fixture(scope="module")
+def short_lag_run():
+    # a calibration run: upright_none, a subtle extra lag, 10 s at 500 Hz (15 held-out
+    # blocks); refused by the Bonferroni pair of t and signed-rank tests (p = 0.011)
+    return truth_run("upright_none", 205104, "actuator_lag", 1, rates=[200.0, 500.0],
+                     min_s=10.0, max_s=30.0, max_samples=5000)
+
+
+def test_short_balancing_run_confirms_the_lag(short_lag_run):
+    meas, model, _, _ = short_lag_run
+    d = diagnose(meas, model, auto=True, max_steps=2)
+    # T1 and actuator_lag are one finding; the refit of the given value is named
+    assert d.verdict["missing"] == ["plant.T1"]
+    assert d.verdict["findings"][0]["cannot_be_told_apart_from"] == ["actuator_lag"]
+    ho = next(it for it in d.iterations[1:] if it.get("added") == "plant.T1")["heldout"]
+    # confirmed by the sign-flip test; the Bonferroni pair would have refused it
+    assert ho["p_value"] < ho["alpha"] <= 2 * min(ho["p_t"], ho["p_wilcoxon"])
+
+
+def test_held_out_near_miss_says_a_longer_run_would_decide(short_lag_run, monkeypatch):
+    # a stricter held-out level than the default: the T1 refit removes most of the
+    # misfit on the training blocks and fails only the held-out test, and the verdict
+    # must say so instead of hiding behind "the library does not name it"
+    import functools
+    import sys
+
+    dmod = sys.modules["workbench.ident.diagnose"]
+    monkeypatch.setattr(dmod, "confirm", functools.partial(confirm, alpha=1e-6))
+    meas, model, _, _ = short_lag_run
+    d = diagnose(meas, model, auto=True, max_steps=2)
+    assert d.verdict["missing"] == []
+    assert "plant.T1 removes" in d.verdict["reason"]
+    assert "a longer run (more than 15 held-out blocks) would decide" in d.verdict["reason"]
+
+
 def test_truth_run_checks_its_inputs():
     with pytest.raises(OptionError, match="kind = 'sideways'"):
         truth_run("sideways", 0)
