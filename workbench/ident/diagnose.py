@@ -379,7 +379,7 @@ class _Loop:
                        f">= {100 * MIN_IMPROVEMENT:g} %)")
         if not converged:
             why.append("the refit did not converge" + (f" ({rr.attempt.message}; "
-                       f"{rr.attempt.nfev} evaluations of at most {self.refit_nfev})"
+                       f"{rr.attempt.nfev} evaluations, at most {self.refit_nfev} per pass)"
                        if rr.attempt is not None else "") +
                        ("; the start was kept" if rr.kept == "start" else ""))
         why += ci_bad

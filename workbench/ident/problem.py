@@ -372,6 +372,13 @@ class FitResult:
                 for n, v, s, (a, b) in zip(self.names, self.values, self.stderr, self.ci95)}
 
 
+def _count(name: str, v) -> int:
+    """An option that counts passes: an integer >= 0 (not a bool)."""
+    if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 0:
+        raise OptionError(f"{name} = {v!r}; expected an integer >= 0")
+    return int(v)
+
+
 def _check_weights(weights, channels, outputs) -> None:
     """Weights must name exactly the fitted channels, each a positive finite scale."""
     if not isinstance(weights, dict):
@@ -440,12 +447,8 @@ class FitProblem:
                  theta_values: dict[str, dict[str, float]] | None = None, mask=None,
                  restart_iterations: int = RESTART_ITERATIONS,
                  restart_params: Parameters | None = None, alternations: int = ALTERNATIONS):
-        for nm, v in (("restart_iterations", restart_iterations),
-                      ("alternations", alternations)):
-            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 0:
-                raise OptionError(f"{nm} = {v!r}; expected an integer >= 0")
-        self.alternations = int(alternations)
-        self.restart_iterations = int(restart_iterations)
+        self.alternations = _count("alternations", alternations)
+        self.restart_iterations = _count("restart_iterations", restart_iterations)
         if restart_params is not None and not isinstance(restart_params, Parameters):
             raise OptionError(f"restart_params = {type(restart_params).__name__}; expected "
                               f"a Parameters or None")
@@ -675,11 +678,10 @@ class FitProblem:
         -------
         FitResult
         """
+        alt = self.alternations if alternations is None else _count("alternations",
+                                                                    alternations)
         fr = self._solve(names, start, p, theta, x0, max_nfev, ftol)
-        alt = self.alternations if alternations is None else alternations
-        if isinstance(alt, bool) or not isinstance(alt, (int, np.integer)) or alt < 0:
-            raise OptionError(f"alternations = {alt!r}; expected an integer >= 0")
-        return self.alternate(fr, max_nfev=max_nfev, ftol=ftol, alternations=int(alt))
+        return self.alternate(fr, max_nfev=max_nfev, ftol=ftol, alternations=alt)
 
     def alternate(self, fit: FitResult, max_nfev: int = 50, ftol: float = 1e-8,
                   alternations: int = 1, weights: dict[str, float] | None = None

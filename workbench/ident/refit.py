@@ -156,7 +156,7 @@ def refit(meas: Measurement, params: Parameters, add: Sequence[str] = (),
     notes = []
     if not attempt.success:
         notes.append(f"the refit did not converge ({attempt.message}; {attempt.nfev} "
-                     f"evaluations of at most {max_nfev})")
+                     f"evaluations, at most {max_nfev} per pass)")
     # keep the better of the refit and the start (a fit must not make things worse)
     c_before, c_attempt = _cost(prob, before), _cost(prob, attempt)
     if c_attempt <= c_before:
