@@ -165,10 +165,11 @@ def main(argv=None) -> int:
         return memory(args)
     meas, model, truth = hidden_case(["joint_coulomb", "input_delay"], 0,
                                      duration=args.duration, dt=args.dt, seed=args.seed)
+    # the baseline always simulates the open-loop run (the same unit of work per kind)
+    base_meas, base_model = meas, model
     if args.kind != "hanging":
         from workbench.ident.truth import truth_run
 
-        base_meas, base_model = meas, model
         meas, model, _, sens = truth_run(args.kind, args.seed, "rod_inertia", 0,
                                          rates=[1 / args.dt], min_s=args.duration,
                                          max_s=args.duration,
@@ -177,7 +178,6 @@ def main(argv=None) -> int:
               f"{args.kind}, hidden rod_inertia (clear), {sens['counts']} counts, seed "
               f"{args.seed}")
     else:
-        base_meas, base_model = meas, model
         print(f"run: {meas.n} samples ({args.duration:g} s at {1 / args.dt:g} Hz), hidden "
               f"joint_coulomb + input_delay, seed {args.seed}")
     # baseline: solve_ivp of the model as given

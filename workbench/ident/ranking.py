@@ -217,10 +217,15 @@ def fit_candidate(meas: Measurement, params: Parameters, base: FitResult, effect
             best = fr
     if best is None:
         raise SolverError(f"every fit of {effect} diverged")
-    # the best start's fit, on restart states fitted under its own model and in its own
-    # maximum-likelihood weights
-    return prob.alternate(best, max_nfev=max_nfev, alternations=prob.alternations,
-                          weights=ml_weights(best, prob, prob.mask)), prob
+    return _own(prob, best, max_nfev), prob
+
+
+def _own(prob: FitProblem, fit: FitResult, max_nfev: int) -> FitResult:
+    """A candidate's quick fit repeated on restart states fitted under its own model and
+    in its own maximum-likelihood weights (:meth:`FitProblem.alternate`), so that every
+    candidate, effect or nominal value, is scored as the base fit is: on its own terms."""
+    return prob.alternate(fit, max_nfev=max_nfev, alternations=prob.alternations,
+                          weights=ml_weights(fit, prob, prob.mask))
 
 
 def _layout_of(fit: FitResult, params: Parameters):
@@ -293,9 +298,7 @@ def fit_parameter(meas: Measurement, params: Parameters, base: FitResult, name: 
     st = {nm: v for nm, v in zip(base.names, base.values) if nm in names}
     fr = prob.fit(names, start=st, p=base.p, theta=base.theta, x0=base.x0,
                   max_nfev=max_nfev, alternations=0)
-    # as an effect's candidate (fit_candidate): own restart states, own ML weights
-    return prob.alternate(fr, max_nfev=max_nfev, alternations=prob.alternations,
-                          weights=ml_weights(fr, prob, prob.mask)), prob
+    return _own(prob, fr, max_nfev), prob
 
 
 def rank_effects(meas: Measurement, params: Parameters,
