@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import scipy.io as sio
 
-from workbench.errors import DataError, OptionError
+from workbench.errors import DataError, OptionError, ParameterError
 from workbench.ident import (compare, fit_percent, from_arrays, load_measurement, nrmse,
                              pendulum_model, point_mass_equivalent)
 from workbench.ident.simulate import (
@@ -146,6 +146,45 @@ def test_sensitivities_match_finite_differences(params):
         fd = (sim.run(xx, u, pp, tt).outputs - sim.run(x0, u, pr.vector(), th).outputs) / h
         np.testing.assert_allclose(res.sensitivities[:, :, j], fd, atol=1e-4 * (
             1 + np.abs(fd).max()), err_msg=str((kind, i)))
+
+
+def test_fitted_dead_time_switches_the_input_where_the_rig_does(params):
+    # a fractional dead time: the identification model splits each interval at the
+    # switching instant, as the rig does, so the two agree to the integration error;
+    # the input averaged over the interval (the former scheme) differs by far more
+    from workbench.sim.rig import plant_step, rig_state_names
+
+    pr = params.copy()
+    pr.set_effect("input_delay", {"d": 0.00237})
+    names = tuple(pr.effects)
+    rng = np.random.default_rng(5)
+    u = np.concatenate([[0.0], rng.uniform(-0.3, 0.3, 399)])   # rig: commands < t=0 are 0
+    p, th = pr.vector(), np.array(effect_vector(pr))
+    step = plant_step(names, 4)
+    X = np.zeros(len(rig_state_names(names)))
+    X[:4] = [np.pi - 0.3, 0.1, 0.0, 0.0]
+    rig = []
+    for uk in u:
+        rig.append(X[:4].copy())
+        X = step(X, uk, 1e-3, p, th).full().ravel()
+    rig = np.array(rig)
+    got = Simulator(pendulum_model(names), 1e-3, n_sub=4).run(rig[0], u, p, th).states
+    np.testing.assert_allclose(got, rig, atol=1e-10)
+    base = params.copy()
+    ud, _ = shifted_input(u, 1e-3, 0.00237)
+    avg = Simulator(pendulum_model(tuple(base.effects)), 1e-3, n_sub=4).run(
+        rig[0], ud, base.vector(), np.array(effect_vector(base))).states
+    assert np.abs(avg - rig).max() > 1e3 * np.abs(got - rig).max()
+
+
+def test_negative_dead_time_is_refused(params):
+    pr = params.copy()
+    pr.set_effect("input_delay", {"d": 0.01})
+    th = np.array(effect_vector(pr))
+    th[pendulum_model(tuple(pr.effects)).shift_index] = -1e-3
+    with pytest.raises(ParameterError, match="dead time d = -0.001 s"):
+        Simulator(pendulum_model(tuple(pr.effects)), 1e-3).run(
+            [np.pi, 0, 0, 0], np.zeros(10), pr.vector(), th)
 
 
 def test_shifted_input_interpolates_the_held_samples():

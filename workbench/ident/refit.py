@@ -24,6 +24,10 @@ from workbench.ident.problem import FitProblem, FitResult, Horizon
 from workbench.model.effects import get_effect
 from workbench.model.params import Parameters
 
+#: Relative rise of the weighted cost that a refit may show and still be kept: rounding
+#: (a refit that lands on the start's optimum may cost a few 1e-16 more).
+COST_RTOL = 1e-12
+
 
 @dataclass
 class RefitResult:
@@ -159,7 +163,9 @@ def refit(meas: Measurement, params: Parameters, add: Sequence[str] = (),
                      f"evaluations, at most {max_nfev} per pass)")
     # keep the better of the refit and the start (a fit must not make things worse)
     c_before, c_attempt = _cost(prob, before), _cost(prob, attempt)
-    if c_attempt <= c_before:
+    # a tie within rounding is no rise (a null effect refitted to 0 may cost 1e-16 more,
+    # and its interval, which includes 0, must be seen)
+    if c_attempt <= c_before * (1 + COST_RTOL):
         return RefitResult(before=before, after=attempt, added=add, freed=free,
                            params=prob.params_with(attempt), notes=notes, attempt=attempt,
                            kept="refit", success=attempt.success, cost_before=c_before,

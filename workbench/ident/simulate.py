@@ -77,8 +77,10 @@ class Simulator:
     -----
     Free quantities are given as ``("x0", i)``, ``("p", i)``, ``("theta", j)`` or
     ``("xr", i)`` (state i at every restart, for predictors with estimated window states).
-    A free input time shift (``theta`` index ``model.shift_index``) enters through the
-    derivative of the shifted input signal.
+    A dead time (``theta`` index ``model.shift_index``) switches the held input within
+    each sample interval at its exact instant (as a rig does); each part is integrated
+    by ``n_sub`` sub-steps, and the dead time's sensitivity is the derivative of that
+    step with respect to the switching instant.
     """
 
     def __init__(self, model: GreyBoxModel, dt: float, n_sub: int = 1):
@@ -144,16 +146,18 @@ class Simulator:
         theta = np.asarray(theta, dtype=float).reshape(-1)
         p = np.asarray(p, dtype=float).reshape(-1)
         nz = len(free)
-        u_eff, du = shifted_input(u, self.dt, theta[m.shift_index]
-                                  if m.shift_index is not None else 0.0)
-        W = np.zeros((3 + m.nx, n))
-        W[0] = u_eff
-        if ("theta", m.shift_index) in free:
-            W[1] = du
+        W = np.zeros((4 + m.nx, n))
+        if m.shift_index is None:
+            W[0] = u
+        else:
+            # a dead time d = (k + f) dt: the command of k + 1 samples ago over the first
+            # f dt of each interval, that of k samples ago over the rest (the step splits
+            # there; f enters it symbolically, so d's sensitivity is exact)
+            W[0], W[1], W[2] = delayed_pair(u, self.dt, float(theta[m.shift_index]))
         if resets is not None:
             r = np.asarray(resets, dtype=bool).reshape(-1)
-            W[2] = r
-            W[3:] = np.asarray(xhat, dtype=float).T
+            W[3] = r
+            W[4:] = np.asarray(xhat, dtype=float).T
         xa0 = np.zeros(m.nx * (1 + nz))
         xa0[:m.nx] = np.asarray(x0, dtype=float).reshape(-1)
         for j, (kind, i) in enumerate(free):
@@ -185,62 +189,55 @@ def _step_function(model: GreyBoxModel, dt: float, n_sub: int,
     nth = model.f.size1_in(3)
     nz = len(free)
     xa = ca.SX.sym("xa", nx * (1 + nz))
-    w = ca.SX.sym("w", 3 + nx)
+    w = ca.SX.sym("w", 4 + nx)
     p = ca.SX.sym("p", n_p)
     th = ca.SX.sym("th", nth)
     X = xa[:nx]
     S = ca.reshape(xa[nx:], nx, nz) if nz else ca.SX(nx, 0)
-    uk, duk, rk, Xh = w[0], w[1], w[2], w[3:]
+    uk, ubk, kk, rk, Xh = w[0], w[1], w[2], w[3], w[4:]
     Xin = X + rk * (Xh - X)
     E = np.zeros((n_p + nth, nz))
     # ("xr", i): the state i at every restart (its sensitivity restarts at the unit
     # vector, so a predictor can estimate each window's initial state)
     Er = np.zeros((nx, nz))
-    shift_col = None
     for j, (kind, i) in enumerate(free):
         if kind == "p":
             E[i, j] = 1.0
         elif kind == "theta":
-            if i == model.shift_index:
-                shift_col = j
-            else:
-                E[n_p + i, j] = 1.0
+            E[n_p + i, j] = 1.0
         elif kind == "xr":
             Er[i, j] = 1.0
         elif kind != "x0":
             raise OptionError(f"unknown free quantity {kind!r}")
     Sin = (1 - rk) * S + (rk * ca.DM(Er) if nz and Er.any() else 0)
-    q = ca.vertcat(p, th)
     # the sample map and its Jacobians on purely symbolic arguments, then applied to Xin
     Xs = ca.SX.sym("Xs", nx)
     us = ca.SX.sym("us")
+    ubs = ca.SX.sym("ubs")
+    ks = ca.SX.sym("ks")
     ys = model.h(Xs, p, th)
-    h = dt / n_sub
-    Xn = Xs
-    for _ in range(n_sub):
-        k1 = model.f(Xn, us, p, th)
-        k2 = model.f(Xn + h / 2 * k1, us, p, th)
-        k3 = model.f(Xn + h / 2 * k2, us, p, th)
-        k4 = model.f(Xn + h * k3, us, p, th)
-        Xn = Xn + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    if model.shift_index is None:
+        Xn = _rk4(model.f, Xs, us, p, th, dt, n_sub)
+    else:
+        # the switching instant within the interval, r = d - k dt in [0, dt): exact, as
+        # the rig switches (an input averaged over the interval smooths a fast command
+        # and was mistaken for an actuator lag)
+        r = th[model.shift_index] - ks * dt
+        Xn = _rk4(model.f, _rk4(model.f, Xs, ubs, p, th, r, n_sub), us, p, th, dt - r, n_sub)
     q = ca.vertcat(p, th)
     inner_out = [ys, Xn]
     if nz:
         inner_out += [ca.jacobian(ys, Xs), ca.jacobian(ys, q), ca.jacobian(Xn, Xs),
-                      ca.jacobian(Xn, q), ca.jacobian(Xn, us)]
-    inner = ca.Function("sample_map", [Xs, us, p, th], inner_out)
-    res = inner(Xin, uk, p, th)
+                      ca.jacobian(Xn, q)]
+    inner = ca.Function("sample_map", [Xs, us, ubs, ks, p, th], inner_out)
+    res = inner(Xin, uk, ubk, kk, p, th)
     y, Xnext = res[0], res[1]
     outs = [Xin, y]
     if nz:
-        Hx, Hq, Fx, Fq, Fu = res[2:]
+        Hx, Hq, Fx, Fq = res[2:]
         Em = ca.DM(E)
         dy = ca.mtimes(Hx, Sin) + ca.mtimes(Hq, Em)
         Sn = ca.mtimes(Fx, Sin) + ca.mtimes(Fq, Em)
-        if shift_col is not None:
-            col = np.zeros((1, nz))
-            col[0, shift_col] = 1.0
-            Sn = Sn + ca.mtimes(Fu * duk, ca.DM(col))
         outs.append(ca.vec(dy))
         xa_next = ca.vertcat(Xnext, ca.vec(Sn))
     else:
@@ -279,6 +276,45 @@ def map_columns(f: ca.Function, n: int, *args: np.ndarray) -> list[np.ndarray]:
 @lru_cache(maxsize=32)
 def _map_function(f: ca.Function, n: int) -> ca.Function:
     return f.map(n)
+
+
+def _rk4(f, X, u, p, th, h, n_sub):
+    """``n_sub`` classical Runge-Kutta steps over ``h`` with the input held at ``u``."""
+    hs = h / n_sub
+    for _ in range(n_sub):
+        k1 = f(X, u, p, th)
+        k2 = f(X + hs / 2 * k1, u, p, th)
+        k3 = f(X + hs / 2 * k2, u, p, th)
+        k4 = f(X + hs * k3, u, p, th)
+        X = X + hs / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    return X
+
+
+def delayed_pair(u: np.ndarray, dt: float, d: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The two held commands that a dead time ``d`` [s] puts in each sample interval.
+
+    With ``d = (k + f) dt``, ``0 <= f < 1``, the input over interval ``j`` is
+    ``u[j - k - 1]`` for its first ``f dt`` and ``u[j - k]`` for the rest. Before the
+    record starts the first sample is held.
+
+    Returns
+    -------
+    u_late, u_early : numpy.ndarray, shape (N,)
+        ``u[j - k]`` and ``u[j - k - 1]`` [m/s].
+    k : numpy.ndarray, shape (N,)
+        The whole samples of the delay (the same ``k`` in every entry).
+
+    Raises
+    ------
+    ParameterError
+        ``d`` is negative or not finite.
+    """
+    if not (np.isfinite(d) and d >= 0):
+        raise ParameterError(f"dead time d = {d!r} s; expected a finite value >= 0")
+    u = np.asarray(u, dtype=float)
+    k = int(np.floor(d / dt))
+    pad = np.concatenate([np.full(k + 1, u[0]), u])
+    return pad[1:1 + u.size], pad[:u.size], np.full(u.size, float(k))
 
 
 def shifted_input(u: np.ndarray, dt: float, d: float) -> tuple[np.ndarray, np.ndarray]:
@@ -512,5 +548,5 @@ def hidden_case(hidden: Sequence[str], magnitude: int | None = 0, duration: floa
 
 
 __all__ = ["CHUNK", "HIDDEN_MAGNITUDES", "SimResult", "Simulator", "derivatives", "free_key",
-           "hidden_case", "map_columns", "multisine", "prbs", "shifted_input",
+           "delayed_pair", "hidden_case", "map_columns", "multisine", "prbs", "shifted_input",
            "state_estimate", "synthetic_run"]
