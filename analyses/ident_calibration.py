@@ -454,10 +454,20 @@ def main(argv=None) -> int:
                     help="stop starting runs after this many minutes (the table then "
                          "states the runs actually made)")
     ap.add_argument("--out", default="reports/ident-calibration")
+    ap.add_argument("--force", action="store_true",
+                    help="replace the study at --out (else an existing one is refused "
+                         "before anything runs)")
     ap.add_argument("--from-json", metavar="FILE", default=None,
                     help="make the table again from the runs of an earlier study's JSON "
                          "(its settings; nothing is run)")
     args = ap.parse_args(argv)
+    for f in (Path(args.out).with_suffix(".json"), Path(args.out).with_suffix(".md")):
+        # a study is an hour of computing: never replaced by accident, and refused before
+        # the runs start rather than after
+        if f.exists() and not args.force and not (
+                args.from_json and f.resolve() == Path(args.from_json).resolve()):
+            ap.error(f"--out {args.out}: {f} exists (an earlier study); expected another "
+                     f"--out, or --force to replace it")
     if args.from_json:
         if Path(args.out).with_suffix(".json").resolve() == Path(args.from_json).resolve():
             ap.error(f"--out {args.out} would overwrite the study {args.from_json}; "

@@ -238,6 +238,12 @@ def test_calibration_quick_writes_rates_with_intervals(tmp_path, capsys):
     assert 0.0 <= fdr["ci_low"] <= fdr["value"] <= fdr["ci_high"] <= 1.0
     assert "false discovery" in out.with_suffix(".md").read_text()
     assert "95 % CI" in capsys.readouterr().out
+    # an existing study is refused before anything runs, unless --force
+    before = out.with_suffix(".json").read_text()
+    with pytest.raises(SystemExit):
+        cal.main(["--quick", "--workers", "1", "--kinds", "upright_none", "--out", str(out)])
+    assert "exists (an earlier study)" in capsys.readouterr().err
+    assert out.with_suffix(".json").read_text() == before
 
 
 @pytest.mark.slow
