@@ -30,6 +30,7 @@ from workbench.errors import InputTypeError, OptionError, ParameterError, Solver
 from workbench.ident.measurements import Measurement, from_arrays
 from workbench.ident.model import GreyBoxModel, pendulum_model
 from workbench.model.params import Parameters
+from workbench.model.plant import rk4
 from workbench.model.symbolic import effect_vector
 
 
@@ -217,13 +218,13 @@ def _step_function(model: GreyBoxModel, dt: float, n_sub: int,
     ks = ca.SX.sym("ks")
     ys = model.h(Xs, p, th)
     if model.shift_index is None:
-        Xn = _rk4(model.f, Xs, us, p, th, dt, n_sub)
+        Xn = rk4(model.f, Xs, us, p, th, dt, n_sub)
     else:
         # the switching instant within the interval, r = d - k dt in [0, dt): exact, as
         # the rig switches (an input averaged over the interval smooths a fast command
         # and was mistaken for an actuator lag)
         r = th[model.shift_index] - ks * dt
-        Xn = _rk4(model.f, _rk4(model.f, Xs, ubs, p, th, r, n_sub), us, p, th, dt - r, n_sub)
+        Xn = rk4(model.f, rk4(model.f, Xs, ubs, p, th, r, n_sub), us, p, th, dt - r, n_sub)
     q = ca.vertcat(p, th)
     inner_out = [ys, Xn]
     if nz:
@@ -276,18 +277,6 @@ def map_columns(f: ca.Function, n: int, *args: np.ndarray) -> list[np.ndarray]:
 @lru_cache(maxsize=32)
 def _map_function(f: ca.Function, n: int) -> ca.Function:
     return f.map(n)
-
-
-def _rk4(f, X, u, p, th, h, n_sub):
-    """``n_sub`` classical Runge-Kutta steps over ``h`` with the input held at ``u``."""
-    hs = h / n_sub
-    for _ in range(n_sub):
-        k1 = f(X, u, p, th)
-        k2 = f(X + hs / 2 * k1, u, p, th)
-        k3 = f(X + hs / 2 * k2, u, p, th)
-        k4 = f(X + hs * k3, u, p, th)
-        X = X + hs / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-    return X
 
 
 def delayed_pair(u: np.ndarray, dt: float, d: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -148,4 +148,21 @@ def _plant(names: tuple[str, ...]) -> Plant:
                  theta_layout=layout, shift_index=shift[0] if shift else None)
 
 
-__all__ = ["Plant", "plant"]
+def rk4(f: ca.Function, X, u, p, theta, h, n_sub: int):
+    """``n_sub`` classical Runge-Kutta steps of ``X' = f(X, u, p, theta)`` over ``h`` [s]
+    with ``u`` held (symbolic or numeric CasADi arguments; ``h`` may be symbolic).
+
+    The one integration rule of the rig (:mod:`workbench.sim.rig`) and of identification
+    (:mod:`workbench.ident.simulate`), so the two differ only where a model does.
+    """
+    hs = h / n_sub
+    for _ in range(n_sub):
+        k1 = f(X, u, p, theta)
+        k2 = f(X + hs / 2 * k1, u, p, theta)
+        k3 = f(X + hs / 2 * k2, u, p, theta)
+        k4 = f(X + hs * k3, u, p, theta)
+        X = X + hs / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    return X
+
+
+__all__ = ["Plant", "plant", "rk4"]

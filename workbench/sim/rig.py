@@ -25,7 +25,7 @@ import casadi as ca
 import numpy as np
 
 from workbench.model import symbolic
-from workbench.model.plant import plant
+from workbench.model.plant import plant, rk4
 from workbench.errors import DomainError
 from workbench.validate import check_count  # noqa: F401  (re-exported: sim.rig.check_count)
 
@@ -81,18 +81,6 @@ def plant_step(effect_names: tuple[str, ...], n_sub: int,
                        check_count(delay_capacity, "delay_capacity"))
 
 
-def _rk4(f, X, u, p, theta, h, n_sub):
-    dt = h / n_sub
-    Xk = X
-    for _ in range(n_sub):
-        k1 = f(Xk, u, p, theta)
-        k2 = f(Xk + dt / 2 * k1, u, p, theta)
-        k3 = f(Xk + dt / 2 * k2, u, p, theta)
-        k4 = f(Xk + dt * k3, u, p, theta)
-        Xk = Xk + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-    return Xk
-
-
 @lru_cache(maxsize=None)
 def _plant_step(effect_names: tuple[str, ...], n_sub: int, delay_capacity: int) -> ca.Function:
     pl = plant(effect_names)
@@ -104,7 +92,7 @@ def _plant_step(effect_names: tuple[str, ...], n_sub: int, delay_capacity: int) 
     theta = ca.SX.sym("theta", pl.n_theta)
     Xp = X[:pl.nx]
     if pl.shift_index is None:
-        X_next = _rk4(pl.f, Xp, u, p, theta, h, n_sub)
+        X_next = rk4(pl.f, Xp, u, p, theta, h, n_sub)
     else:
         buf = X[pl.nx:]
         d = theta[pl.shift_index]
@@ -115,8 +103,8 @@ def _plant_step(effect_names: tuple[str, ...], n_sub: int, delay_capacity: int) 
         def held(j):                          # U[j] for a symbolic integer j
             return sum(ca.if_else(j == i, U[i], 0) for i in range(delay_capacity + 1))
 
-        X1 = _rk4(pl.f, Xp, held(m + 1), p, theta, r, n_sub)
-        X2 = _rk4(pl.f, X1, held(m), p, theta, h - r, n_sub)
+        X1 = rk4(pl.f, Xp, held(m + 1), p, theta, r, n_sub)
+        X2 = rk4(pl.f, X1, held(m), p, theta, h - r, n_sub)
         X_next = ca.vertcat(X2, u, buf[:-1])
     return ca.Function("plant_step", [X, u, h, p, theta], [X_next],
                        ["X", "u", "h", "p", "theta"], ["X_next"])
@@ -201,7 +189,7 @@ def step_error(params: Parameters, states: np.ndarray, inputs: np.ndarray, n_sub
     ode = pl.f(X, *args)
     integ = ca.integrator("cvodes_sample", "cvodes", {"x": X, "p": par, "ode": ode},
                           0.0, Ts, {"abstol": 1e-13, "reltol": 1e-12})
-    step = ca.Function("rk4_step", [X, par], [_rk4(pl.f, X, *args, Ts, n_sub)])
+    step = ca.Function("rk4_step", [X, par], [rk4(pl.f, X, *args, Ts, n_sub)])
     p = params.vector()
     theta = np.asarray(symbolic.effect_vector(params), dtype=float)
     states = np.asarray(states, dtype=float)
