@@ -11,8 +11,9 @@ import pytest
 from workbench.cli import main
 from workbench.errors import OptionError
 from workbench.ident.measurements import from_arrays
-from workbench.ident.size import (BASE_BYTES, BYTES_PER_SAMPLE, MIN_SAMPLES, fit_to_budget,
-                                  memory_budget, sample_budget)
+from workbench.ident.size import (BASE_BYTES, BYTES_PER_SAMPLE, HOLD_ERROR_FRACTION,
+                                  MIN_SAMPLES, fit_to_budget, hold_error, memory_budget,
+                                  sample_budget)
 
 
 def _run(duration=10.0, dt=1e-3):
@@ -21,6 +22,8 @@ def _run(duration=10.0, dt=1e-3):
     u = 0.2 * np.sin(2 * np.pi * 0.7 * t) + 0.05 * np.sin(2 * np.pi * 3.1 * t)
     x = np.cumsum(u) * dt
     alpha = np.pi - 0.2 * np.cos(2 * np.pi * 1.3 * t) + 0.01 * np.sin(2 * np.pi * 7 * t)
+    # on the sensors' grids (1e-5 m, 4096 counts): the noise levels the guard compares with
+    x, alpha = np.round(x / 1e-5) * 1e-5, np.round(alpha / (2 * np.pi / 4096)) * (2 * np.pi / 4096)
     return from_arrays(t, u, x, alpha, source="long run")
 
 
@@ -87,6 +90,9 @@ def test_sample_budget_follows_the_memory_budget(monkeypatch):
     ({"memory_gb": -1.0}, r"memory_gb = -1.0; expected a positive number of GB"),
     ({"memory_gb": "2"}, r"memory_gb = '2'; expected a positive number"),
     ({"min_rate_hz": 0.0}, r"min_rate_hz = 0.0; expected a positive rate"),
+    ({"carriage": (0.05,)}, r"carriage = \(0.05,\); expected \(T1 \[s\], a \[m\]\)"),
+    ({"carriage": (0.05, -0.5)}, r"carriage = \(0.05, -0.5\); expected .* two positive"),
+    ({"carriage": (float("nan"), 0.5)}, r"carriage = \(nan, 0.5\); expected"),
 ])
 def test_bad_options_are_refused(kw, match):
     with pytest.raises(OptionError, match=match):
@@ -131,5 +137,92 @@ def test_a_10khz_null_run_decimated_names_nothing():
     meas, model, _, _ = truth_run("hanging", 424242, rates=(10000.0,), min_s=30, max_s=30,
                                   max_samples=300000)
     d = diagnose(meas, model, auto=True, max_steps=1, max_samples=4000)
-    assert d.settings["size"]["factor"] == 50
+    # the budget asks for 50 (200 Hz); the held-input check stops at the largest factor
+    # whose block means stay within a quarter of the noise
+    size = d.settings["size"]
+    assert 10 < size["factor"] <= 50 and size["hold_error"] <= HOLD_ERROR_FRACTION
+    assert size["hold_limited"] == (size["factor"] < 50)
     assert d.verdict["missing"] == [] and not d.verdict["unexplained"]
+
+
+def _prbs_run(rate=5000.0, duration=20.0, hold=0.15, seed=3):
+    """A PRBS command switching every ``hold`` s and the carriage of (3) it moves, with
+    a position encoder of 1e-5 m."""
+    from workbench.ident.simulate import prbs
+
+    dt = 1 / rate
+    t, u = prbs(duration, dt, amplitude=0.3, hold=hold, seed=seed)
+    e = np.exp(-dt / 0.05)
+    v = np.zeros_like(u)
+    for k in range(1, u.size):
+        v[k] = e * v[k - 1] + (1 - e) * u[k - 1]
+    x = np.round(np.cumsum(v) * dt / 1e-5) * 1e-5
+    alpha = np.round((np.pi - 0.1 * np.cos(2 * np.pi * t)) / 2e-3) * 2e-3
+    return from_arrays(t, u, x, alpha, source="prbs run")
+
+
+def test_hold_error_is_the_carriage_loops_response_to_the_held_means():
+    # against the identification model's own simulation of the carriage: the samples'
+    # input at 5 kHz versus the block means held over the decimated step
+    from workbench.ident.model import pendulum_model
+    from workbench.ident.simulate import Simulator
+    from workbench.model.params import Parameters
+
+    meas = _prbs_run(duration=3.0)
+    prm = Parameters.default()
+    mdl, q = pendulum_model(()), 20
+    x0 = [np.pi, 0.0, 0.0, 0.0]
+    fine = Simulator(mdl, meas.dt).run(x0, meas.u, prm.vector(), np.zeros(0)).states[::q, 2]
+    ub = meas.u[:meas.u.size // q * q].reshape(-1, q).mean(axis=1)
+    coarse = Simulator(mdl, q * meas.dt, n_sub=q).run(x0, ub, prm.vector(), np.zeros(0)).states[:, 2]
+    err = hold_error(meas.u, meas.dt, q, prm.plant["T1"])
+    np.testing.assert_allclose(err[:coarse.size], fine[:coarse.size] - coarse, atol=1e-9)
+    assert np.abs(err).max() > 1e-5          # a switch mid-interval: above the encoder step
+    # every divisor of the switching grid (750 samples) holds the command exactly
+    assert np.abs(hold_error(meas.u, meas.dt, 15, prm.plant["T1"])).max() < 1e-12
+
+
+def test_decimation_stops_where_the_held_means_would_misfit():
+    # 5 kHz into 5000 samples asks for a factor 20; a PRBS switching every 750 samples
+    # is held exactly by 15, so the run is decimated by 15 and cut, with the reason
+    meas = _prbs_run()
+    plain, d0 = fit_to_budget(meas, max_samples=5000)
+    assert d0.factor == 20 and not d0.hold_limited and np.isnan(d0.hold_error)
+    new, d = fit_to_budget(meas, max_samples=5000, carriage=(0.05, 0.5))
+    assert (d.action, d.factor, new.n, d.hold_limited) == ("decimated and cut", 15, 5000, True)
+    assert d.hold_error <= HOLD_ERROR_FRACTION
+    for s in ("decimated only by 15, not by 20", "T1 = 0.05 s",
+              "decimating further would add that model error"):
+        assert s in d.message
+    # a smooth command changes within a block too: by 4 the held means misfit x by a
+    # third of its quantisation noise, by 3 (and every smaller factor) within the limit
+    _, d = fit_to_budget(_run(), max_samples=2500, carriage=(0.05, 0.5))
+    assert (d.factor, d.hold_limited) == (3, True) and d.hold_error <= HOLD_ERROR_FRACTION
+    # without a carriage model (fit_to_budget alone) the budget's factor as before
+    assert fit_to_budget(_run(), max_samples=2500)[1].factor == 4
+
+
+def test_the_calibrations_5khz_prbs_run_is_held_exactly_by_15_not_20():
+    # the range run of the calibration (seed 70008: hanging, PRBS, 5 kHz, 19.6 s) whose
+    # decimation by 20 named T1, a dead time and an acceleration limit on the true model
+    from workbench.ident.size import _hold_ratio
+    from workbench.ident.truth import truth_run
+
+    meas, model, _, s = truth_run("hanging", 70008, rates=[1000.0, 2000.0, 5000.0, 10000.0],
+                                  min_s=10, max_s=300, max_samples=600_000)
+    assert (s["input"], s["rate_hz"], meas.n) == ("prbs", 5000.0, 98132)
+    T1, a = model.plant["T1"], model.plant["a"]
+    assert _hold_ratio(meas, 20, T1, a) > 0.7 and _hold_ratio(meas, 15, T1, a) < 1e-9
+    _, d = fit_to_budget(meas, max_samples=5000, carriage=(T1, a))
+    assert (d.factor, d.samples_after, d.hold_limited) == (15, 5000, True)
+
+
+def test_diagnose_refuses_what_is_not_a_measurement_or_a_model():
+    from workbench.errors import InputTypeError
+    from workbench.ident.diagnose import diagnose
+    from workbench.model.params import Parameters
+
+    with pytest.raises(InputTypeError, match="params = str; expected a Parameters"):
+        diagnose(_run(duration=2.0), "model.toml")
+    with pytest.raises(InputTypeError, match="meas = ndarray; expected a Measurement"):
+        diagnose(np.zeros((10, 3)), Parameters.default())

@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from workbench.errors import OptionError, SolverError
+from workbench.errors import InputTypeError, OptionError, SolverError
 from workbench.files import format_table
 from workbench.ident.confirm import HELDOUT_ALPHA, confirm, heldout_error, split
 from workbench.ident.measurements import Measurement
@@ -773,7 +773,14 @@ def diagnose(meas: Measurement, params: Parameters, add: Sequence[str] = (),
     DiagnoseResult
     """
     t_start = time.perf_counter()
-    meas, size = fit_to_budget(meas, max_samples=max_samples, memory_gb=memory_gb)
+    if not isinstance(meas, Measurement):
+        raise InputTypeError(f"meas = {type(meas).__name__}; expected a Measurement "
+                             f"(workbench.ident.load_measurement or from_arrays)")
+    if not isinstance(params, Parameters):
+        raise InputTypeError(f"params = {type(params).__name__}; expected a Parameters "
+                             f"(workbench.model.params.Parameters.default() or .load)")
+    meas, size = fit_to_budget(meas, max_samples=max_samples, memory_gb=memory_gb,
+                               carriage=_carriage(params))
     refit = list(refit)
     if not is_integer(max_steps) \
             or max_steps < 1:
@@ -785,6 +792,11 @@ def diagnose(meas: Measurement, params: Parameters, add: Sequence[str] = (),
     res = loop.result(add, auto, max_steps, stop, tested, t_start)
     res.settings["size"] = size.to_dict()
     return res
+
+
+def _carriage(params: Parameters) -> tuple[float, float]:
+    """(T1, a) of the model [s, m], for the size guard's held-input check."""
+    return float(params.plant["T1"]), float(params.plant["a"])
 
 
 #: candidates whose scores are within this fraction (at least ``NEAR_TIE_ABS``) of the

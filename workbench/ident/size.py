@@ -14,7 +14,11 @@ within it:
    and whiteness tests assume), the input, which the model holds between samples, by its
    mean over each new sample interval; as long as the new sample rate stays at least :data:`MIN_RATE_HZ` (well
    above the pendulum's dynamics, a few Hz);
-2. else decimated as far as that rate allows and then **cut** to its first samples.
+   and, given the model's carriage loop (``carriage=(T1, a)``, as diagnose does), as
+   long as holding the block means instead of the samples adds a model error of at most
+   :data:`HOLD_ERROR_FRACTION` of the noise (:func:`hold_error`: a command that switches
+   within a new interval moves the carriage differently from its mean);
+2. else decimated as far as those limits allow and then **cut** to its first samples.
 
 Either way the record's notes and the returned :class:`SizeDecision` say exactly what was
 done (samples and rate before and after, the time span kept); nothing happens silently.
@@ -36,7 +40,8 @@ from workbench.errors import OptionError
 from workbench.validate import is_integer, is_real
 
 __all__ = ["BASE_BYTES", "BYTES_PER_SAMPLE", "DEFAULT_BUDGET", "LOAD_BYTES_PER_SAMPLE",
-           "MIN_RATE_HZ", "MIN_SAMPLES", "SizeDecision", "fit_to_budget", "memory_budget",
+           "HOLD_ERROR_FRACTION", "MIN_RATE_HZ", "MIN_SAMPLES", "SizeDecision", "fit_to_budget",
+           "hold_error", "memory_budget",
            "sample_budget"]
 
 #: Default memory budget [bytes]: the 2 GB of issue 9 (half the available RAM when that is
@@ -63,6 +68,14 @@ LOAD_BYTES_PER_SAMPLE = 1_000
 MIN_RATE_HZ = 200.0
 #: Fewest samples a size guard may leave.
 MIN_SAMPLES = 1000
+#: Largest model error a decimation may add by holding the input's block mean instead of
+#: its samples, as a fraction of the output's noise level (RMS over the kept samples,
+#: :func:`hold_error`): a 5 kHz hanging run under a PRBS decimated by 20 (the command
+#: switching mid-interval) left the true model 0.79 times the noise off in x, and diagnose
+#: named T1, a dead time and an acceleration limit (calibration seed 70008). At a quarter
+#: the residual RMS stays within 3 % of the noise even if no fit absorbs any of it, a
+#: third of the loop's 10 % noise floor.
+HOLD_ERROR_FRACTION = 0.25
 
 
 def memory_budget(memory_gb: float | None = None) -> int:
@@ -134,6 +147,13 @@ class SizeDecision:
         The sample budget that applied.
     message : str
         One sentence saying what was done ("" when nothing was).
+    hold_error : float
+        The model error the decimation's held input adds (:func:`hold_error`), as a
+        fraction of the output's noise level (0 when not decimated; nan when no carriage
+        model was given).
+    hold_limited : bool
+        The decimation stopped short of the budget's factor because a coarser one would
+        add more than :data:`HOLD_ERROR_FRACTION` of the noise.
     """
 
     action: str
@@ -146,6 +166,8 @@ class SizeDecision:
     t_end: float
     max_samples: int
     message: str = ""
+    hold_error: float = float("nan")
+    hold_limited: bool = False
 
     def to_dict(self) -> dict:
         """Plain types, for the JSON report."""
@@ -178,11 +200,62 @@ def _hold_mean(v: np.ndarray, q: int) -> np.ndarray:
     return np.add.reduceat(v, starts) / np.diff(np.append(starts, v.size))
 
 
+def hold_error(u: np.ndarray, dt: float, q: int, T1: float) -> np.ndarray:
+    """Carriage-position error [m] that holding each block mean of ``q`` input samples
+    leaves, at the samples a decimation by ``q`` keeps.
+
+    The carriage follows the velocity command through the first-order loop (3),
+    ``x_ddot = (u - x_dot) / T1``. Holding a block's mean instead of its samples keeps the
+    block's commanded displacement but not where in the block the command changed; the
+    linear loop turns that difference into an x error, computed exactly here (zero-order
+    hold at the original step ``dt``, driven by the samples minus their block means).
+
+    Parameters
+    ----------
+    u : numpy.ndarray, shape (N,)
+        Held input samples [m/s].
+    dt : float
+        Their sample time [s].
+    q : int
+        Decimation factor.
+    T1 : float
+        Time constant of the velocity loop [s].
+
+    Returns
+    -------
+    numpy.ndarray, shape (ceil(N / q),)
+    """
+    from scipy.signal import lfilter
+
+    du = u - np.repeat(_hold_mean(u, q), q)[:u.size]
+    e = math.exp(-dt / T1)
+    # v[k+1] = e v[k] + (1 - e) du[k];  x[k+1] = x[k] + T1 (1 - e) v[k] + (dt - T1 (1 - e)) du[k]
+    v = lfilter([0.0, 1.0 - e], [1.0, -e], du)
+    x = np.concatenate([[0.0], np.cumsum(T1 * (1 - e) * v + (dt - T1 * (1 - e)) * du)])
+    return x[:u.size:q]
+
+
+def _hold_ratio(meas: Any, q: int, T1: float, a: float) -> float:
+    """:func:`hold_error`'s RMS against the noise level of x and, through the rod
+    (an angle error of about the carriage's over ``a``), of alpha: the larger ratio."""
+    # imported here: the measurements module imports this one (its loader's budget)
+    from workbench.ident.residuals import noise_level
+
+    err = float(np.sqrt(np.mean(hold_error(meas.u, meas.dt, q, T1) ** 2)))
+    if err == 0.0:
+        return 0.0
+    ratios = [err / a / max(noise_level(meas.alpha), 1e-15)]
+    if meas.measured.get("x", True):
+        ratios.append(err / max(noise_level(meas.x), 1e-15))
+    return float(max(ratios))
+
+
 # meas is a workbench.ident.measurements.Measurement; that module imports this one (the
 # budget of its loader), so the type stays unnamed here
 def fit_to_budget(meas: Any, max_samples: int | None = None,
                   memory_gb: float | None = None,
-                  min_rate_hz: float = MIN_RATE_HZ) -> tuple[Any, SizeDecision]:
+                  min_rate_hz: float = MIN_RATE_HZ,
+                  carriage: tuple[float, float] | None = None) -> tuple[Any, SizeDecision]:
     """The run within the sample budget: as given, decimated, or decimated and cut.
 
     Parameters
@@ -195,6 +268,11 @@ def fit_to_budget(meas: Any, max_samples: int | None = None,
         ``max_samples``).
     min_rate_hz : float
         Lowest sample rate a decimation may leave [Hz].
+    carriage : (float, float), optional
+        ``(T1, a)`` of the model [s, m]: the decimation factor is then also the largest
+        one whose held input adds at most :data:`HOLD_ERROR_FRACTION` of the noise level
+        (:func:`hold_error`; the run is cut where that leaves too many samples). Without
+        it only the rate limit applies.
 
     Returns
     -------
@@ -208,16 +286,38 @@ def fit_to_budget(meas: Any, max_samples: int | None = None,
     ------
     OptionError
         Both ``max_samples`` and ``memory_gb`` given, ``max_samples`` not an integer
-        >= :data:`MIN_SAMPLES`, ``memory_gb`` or ``min_rate_hz`` not positive.
+        >= :data:`MIN_SAMPLES`, ``memory_gb`` or ``min_rate_hz`` not positive,
+        ``carriage`` not two positive numbers.
     """
     budget = _check_options(max_samples, memory_gb, min_rate_hz)
+    if carriage is not None:
+        ok = (isinstance(carriage, (tuple, list)) and len(carriage) == 2
+              and all(is_real(v) and math.isfinite(v) and v > 0 for v in carriage))
+        if not ok:
+            raise OptionError(f"carriage = {carriage!r}; expected (T1 [s], a [m]), two "
+                              f"positive numbers")
     n, fs = meas.n, 1.0 / meas.dt
     t0 = float(meas.time[0])
     if n <= budget:
-        return meas, SizeDecision("none", n, n, fs, fs, 1, t0, float(meas.time[-1]), budget)
+        return meas, SizeDecision("none", n, n, fs, fs, 1, t0, float(meas.time[-1]), budget,
+                                  hold_error=0.0)
     q_need = math.ceil(n / budget)
     q_max = int(math.floor(fs / min_rate_hz * (1 + 1e-9)))
     q = max(1, min(q_need, q_max))
+    q_rate, ratio = q, 0.0
+    if carriage is not None and q > 1:
+        # the largest factor whose held block means stay within the model's accuracy;
+        # not monotone in q (a command switching on a grid of p samples is held exactly
+        # by every divisor of p), so each factor is tried from the largest down
+        while q > 1:
+            ratio = _hold_ratio(meas, q, float(carriage[0]), float(carriage[1]))
+            if ratio <= HOLD_ERROR_FRACTION:
+                break
+            q -= 1
+        if q == 1:
+            ratio = 0.0
+    elif q > 1:
+        ratio = float("nan")
     # ceil(n / q) samples after decimation (time[::q])
     t, u, y = meas.time, meas.inputs, meas.outputs
     if q > 1:
@@ -237,14 +337,24 @@ def fit_to_budget(meas: Any, max_samples: int | None = None,
                      f"Nyquist frequency; input: its mean over each new sample "
                      f"interval, as it is held) from {n} samples at {fs:.6g} Hz to {t.size} "
                      f"samples at {fs / q:.6g} Hz over t = {t0:.6g}..{float(t[-1]):.6g} s "
-                     f"(the run: {t0:.6g}..{float(meas.time[-1]):.6g} s)")
+                     f"(the run: {t0:.6g}..{float(meas.time[-1]):.6g} s)"
+                     + (f"; the held means add a model error of {ratio:.2g} times the "
+                        f"noise level" if ratio == ratio else ""))
+    limited = q < q_rate
+    if limited:
+        parts.append(f"{'decimated only by ' + str(q) if q > 1 else 'not decimated'}, not "
+                     f"by {q_rate}: holding the input's block means over a coarser grid "
+                     f"would add a model error above {HOLD_ERROR_FRACTION:g} times the "
+                     f"noise level (the carriage loop (3) with the model's T1 = "
+                     f"{float(carriage[0]):.4g} s)")
     cut = t.size > budget
     if cut:
         keep = budget
         parts.append(f"cut to the first {keep} of {t.size} samples (t = {t0:.6g}.."
                      f"{float(t[keep - 1]):.6g} s of {t0:.6g}..{float(t[-1]):.6g} s)"
-                     + (f": decimating {'further ' if q > 1 else ''}would leave less than "
-                        f"{min_rate_hz:g} Hz" if q_need > q else ""))
+                     + (f": decimating {'further ' if q > 1 else ''}would "
+                        + ("add that model error" if limited else
+                           f"leave less than {min_rate_hz:g} Hz") if q_need > q else ""))
         t, u, y = t[:keep].copy(), u[:keep].copy(), y[:keep].copy()
     action = " and ".join((["decimated"] if q > 1 else []) + (["cut"] if cut else []))
     msg = (f"size guard: the run has {n} samples, more than the budget of {budget} "
@@ -255,7 +365,7 @@ def fit_to_budget(meas: Any, max_samples: int | None = None,
     new = dataclasses.replace(meas, time=t, inputs=u, outputs=y, notes=list(meas.notes) + [msg],
                               measured=dict(meas.measured), units=dict(meas.units))
     return new, SizeDecision(action, n, int(t.size), fs, fs / q, q, t0, float(t[-1]), budget,
-                             msg)
+                             msg, hold_error=ratio, hold_limited=limited)
 
 
 def _budget_words(memory_gb) -> str:
