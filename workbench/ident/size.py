@@ -235,19 +235,23 @@ def hold_error(u: np.ndarray, dt: float, q: int, T1: float) -> np.ndarray:
     return x[:u.size:q]
 
 
-def _hold_ratio(meas: Any, q: int, T1: float, a: float) -> float:
+def _hold_ratio(meas: Any, q: int, T1: float, a: float, noise: float | None = None) -> float:
     """:func:`hold_error`'s RMS against the noise level of x and, through the rod
-    (an angle error of about the carriage's over ``a``), of alpha: the larger ratio."""
+    (an angle error of about the carriage's over ``a``), of alpha: the larger ratio.
+    ``noise``: :func:`_hold_noise` of the run, if already known."""
+    err = float(np.sqrt(np.mean(hold_error(meas.u, meas.dt, q, T1) ** 2)))
+    return err / (_hold_noise(meas, a) if noise is None else noise)
+
+
+def _hold_noise(meas: Any, a: float) -> float:
+    """The smaller of x's noise level and ``a`` times alpha's [m] (x only when measured)."""
     # imported here: the measurements module imports this one (its loader's budget)
     from workbench.ident.residuals import noise_level
 
-    err = float(np.sqrt(np.mean(hold_error(meas.u, meas.dt, q, T1) ** 2)))
-    if err == 0.0:
-        return 0.0
-    ratios = [err / a / max(noise_level(meas.alpha), 1e-15)]
+    levels = [a * noise_level(meas.alpha)]
     if meas.measured.get("x", True):
-        ratios.append(err / max(noise_level(meas.x), 1e-15))
-    return float(max(ratios))
+        levels.append(noise_level(meas.x))
+    return max(min(levels), 1e-15)
 
 
 # meas is a workbench.ident.measurements.Measurement; that module imports this one (the
@@ -309,8 +313,9 @@ def fit_to_budget(meas: Any, max_samples: int | None = None,
         # the largest factor whose held block means stay within the model's accuracy;
         # not monotone in q (a command switching on a grid of p samples is held exactly
         # by every divisor of p), so each factor is tried from the largest down
+        noise = _hold_noise(meas, float(carriage[1]))
         while q > 1:
-            ratio = _hold_ratio(meas, q, float(carriage[0]), float(carriage[1]))
+            ratio = _hold_ratio(meas, q, float(carriage[0]), float(carriage[1]), noise)
             if ratio <= HOLD_ERROR_FRACTION:
                 break
             q -= 1
