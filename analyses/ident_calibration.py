@@ -454,6 +454,9 @@ def main(argv=None) -> int:
                     help="stop starting runs after this many minutes (the table then "
                          "states the runs actually made)")
     ap.add_argument("--out", default="reports/ident-calibration")
+    ap.add_argument("--only", type=int, nargs="+", metavar="SEED", default=None,
+                    help="run only the planned runs with these seeds (the same runs as in "
+                         "the whole study: to re-check runs of an earlier study on new code)")
     ap.add_argument("--force", action="store_true",
                     help="replace the study at --out (else an existing one is refused "
                          "before anything runs)")
@@ -494,6 +497,12 @@ def main(argv=None) -> int:
                  f"{args.excited_runs}, --range-runs {args.range_runs} give runs sharing "
                  f"the seeds {dup[:5]}; expected --det-runs + --excited-runs <= 100, "
                  f"--runs < 1000, --range-runs < 30000")
+    if args.only:
+        unknown = sorted(set(args.only) - set(seeds))
+        if unknown:
+            ap.error(f"--only {' '.join(map(str, unknown))}: not among the seeds these "
+                     f"options plan; expected seeds of the study's runs (its JSON has them)")
+        jobs = [j for j in jobs if j["seed"] in set(args.only)]
     t0 = time.perf_counter()
     records = []
     budget = args.budget_min * 60 if args.budget_min else float("inf")
@@ -572,7 +581,9 @@ def heading(study: dict) -> str:
             f"effect and magnitude and wrong nominal value diagnosed only where the oracle "
             f"finds the fault excited (the excited column counts the runs it judged)"
             if extra else "")
-    planned = (f"planned {a['runs']} null runs per kind and {a['det_runs']} per hidden effect "
+    only = (f"only the runs with seeds {', '.join(map(str, a['only']))} of a study that "
+            if a.get("only") else "")
+    planned = (f"{only}planned {a['runs']} null runs per kind and {a['det_runs']} per hidden effect "
                f"and magnitude{more}{wide}" + (f", cut short by --budget-min {a['budget_min']:g} after "
                                    f"{len(runs)} of {study['planned_runs']} runs: the k / n "
                                    f"column gives the runs made" if study["cut_short"] else ""))

@@ -246,6 +246,20 @@ def test_calibration_quick_writes_rates_with_intervals(tmp_path, capsys):
     assert out.with_suffix(".json").read_text() == before
 
 
+def test_calibration_only_reruns_the_named_runs_of_a_study(tmp_path, capsys):
+    cal = _calibration()
+    with pytest.raises(SystemExit):
+        cal.main(["--quick", "--workers", "1", "--kinds", "freeswing", "--only", "12345",
+                  "--out", str(tmp_path / "x")])
+    assert "--only 12345: not among the seeds" in capsys.readouterr().err
+    out = tmp_path / "one"
+    assert cal.main(["--quick", "--workers", "1", "--kinds", "freeswing", "--only", "0",
+                     "--out", str(out)]) == 0
+    j = __import__("json").loads(out.with_suffix(".json").read_text())
+    assert [r["seed"] for r in j["runs"]] == [0] and j["planned_runs"] == 1
+    assert "only the runs with seeds 0 of a study" in out.with_suffix(".md").read_text()
+
+
 @pytest.mark.slow
 def test_calibration_quick_every_kind(tmp_path):
     cal = _calibration()
