@@ -30,10 +30,11 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy import signal, stats
+from scipy import signal
 
 from workbench.ident.compare import CompareResult, compare
 from workbench.ident.measurements import Measurement
+from workbench.ident.noise import noise_level  # noqa: F401  (re-exported: residuals.noise_level)
 from workbench.ident.problem import FitProblem, FitResult, autocorr_time
 from workbench.ident.simulate import derivatives, map_columns, shifted_input
 from workbench.model.params import Parameters
@@ -106,29 +107,6 @@ class ResidualAnalysis:
             "summary": self.summary,
             "notes": self.notes,
         }
-
-
-def noise_level(y: np.ndarray) -> float:
-    """Measurement noise std of a sampled signal [its unit] (see module docstring).
-
-    On quantised data the third differences are whole multiples of the step ``q``, so
-    their median absolute deviation jumps between 0 and ``q``; there the mean absolute
-    deviation (continuous, ``sqrt(pi/2)`` times it for a Gaussian) estimates the noise
-    and the quantisation error together, and ``q/sqrt(12)`` is the floor.
-    """
-    d3 = np.diff(y, 3)
-    levels = np.unique(np.round(y, 12))
-    steps = np.diff(levels)
-    q = float(np.min(steps)) if steps.size else 0.0
-    # quantised: every sample on the grid of the smallest step (also a carriage that
-    # travels over more levels than there are samples)
-    quantised = q > 0 and bool(np.all(np.abs((y - levels[0]) / q
-                                             - np.round((y - levels[0]) / q)) < 1e-3))
-    if quantised:
-        dev = np.abs(d3 - np.median(d3))
-        s = float(np.sqrt(np.pi / 2) * np.mean(dev)) / np.sqrt(20.0)
-        return float(max(s, q / np.sqrt(12.0)))
-    return float(stats.median_abs_deviation(d3, scale="normal")) / np.sqrt(20.0)
 
 
 def correlation(e: np.ndarray, u: np.ndarray, lags: int) -> np.ndarray:

@@ -35,8 +35,10 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+from scipy.signal import lfilter
 
 from workbench.errors import OptionError
+from workbench.ident.noise import noise_level
 from workbench.validate import is_integer, is_real
 
 __all__ = ["BASE_BYTES", "BYTES_PER_SAMPLE", "DEFAULT_BUDGET", "LOAD_BYTES_PER_SAMPLE",
@@ -225,8 +227,6 @@ def hold_error(u: np.ndarray, dt: float, q: int, T1: float) -> np.ndarray:
     -------
     numpy.ndarray, shape (ceil(N / q),)
     """
-    from scipy.signal import lfilter
-
     du = u - np.repeat(_hold_mean(u, q), q)[:u.size]
     e = math.exp(-dt / T1)
     # v[k+1] = e v[k] + (1 - e) du[k];  x[k+1] = x[k] + T1 (1 - e) v[k] + (dt - T1 (1 - e)) du[k]
@@ -245,9 +245,6 @@ def _hold_ratio(meas: Any, q: int, T1: float, a: float, noise: float | None = No
 
 def _hold_noise(meas: Any, a: float) -> float:
     """The smaller of x's noise level and ``a`` times alpha's [m] (x only when measured)."""
-    # imported here: the measurements module imports this one (its loader's budget)
-    from workbench.ident.residuals import noise_level
-
     levels = [a * noise_level(meas.alpha)]
     if meas.measured.get("x", True):
         levels.append(noise_level(meas.x))
