@@ -148,12 +148,35 @@ def _plant(names: tuple[str, ...]) -> Plant:
                  theta_layout=layout, shift_index=shift[0] if shift else None)
 
 
-def rk4(f: ca.Function, X, u, p, theta, h, n_sub: int):
+def rk4(f: ca.Function, X: ca.SX, u: ca.SX, p: ca.SX, theta: ca.SX, h: float | ca.SX,
+        n_sub: int) -> ca.SX:
     """``n_sub`` classical Runge-Kutta steps of ``X' = f(X, u, p, theta)`` over ``h`` [s]
-    with ``u`` held (symbolic or numeric CasADi arguments; ``h`` may be symbolic).
+    with ``u`` held.
 
     The one integration rule of the rig (:mod:`workbench.sim.rig`) and of identification
     (:mod:`workbench.ident.simulate`), so the two differ only where a model does.
+
+    Parameters
+    ----------
+    f : casadi.Function
+        The plant's right-hand side ``f(X, u, p, theta)``.
+    X : casadi.SX, shape (nx,)
+        State at the start of the step.
+    u : casadi.SX
+        Held input [m/s].
+    p : casadi.SX, shape (n_p,)
+        Nominal parameters.
+    theta : casadi.SX, shape (n_theta,)
+        Effect parameters.
+    h : float or casadi.SX
+        Step length [s] (symbolic for a switching instant).
+    n_sub : int
+        Sub-steps.
+
+    Returns
+    -------
+    casadi.SX, shape (nx,)
+        State at the end of the step.
     """
     hs = h / n_sub
     for _ in range(n_sub):
