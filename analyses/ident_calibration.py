@@ -62,6 +62,7 @@ from scipy import stats
 
 from workbench.ident.outside import OUTSIDE
 from workbench.ident.truth import KINDS
+from workbench.provenance import git_commit
 
 # effects hidden in the detection runs, per kind: those the kind of run excites.
 # position_offset is in none: a constant offset of x is indistinguishable from the
@@ -503,6 +504,9 @@ def main(argv=None) -> int:
             ap.error(f"--only {' '.join(map(str, unknown))}: not among the seeds these "
                      f"options plan; expected seeds of the study's runs (its JSON has them)")
         jobs = [j for j in jobs if j["seed"] in set(args.only)]
+    # the code that makes the runs: every record carries it, so a study assembled from
+    # several (--merge) says which code made which runs
+    commit = git_commit(dirty=True)
     t0 = time.perf_counter()
     records = []
     budget = args.budget_min * 60 if args.budget_min else float("inf")
@@ -528,9 +532,12 @@ def main(argv=None) -> int:
                     for g in futs:
                         g.cancel()
     cut_short = len(records) < len(jobs)
+    for r in records:
+        r["commit"] = commit
     records.sort(key=lambda r: r["seed"])
     wall = time.perf_counter() - t0
-    return _write(Path(args.out), {"settings": {**vars(args), "opts": _opts(args)}, "wall_s": wall,
+    return _write(Path(args.out), {"settings": {**vars(args), "opts": _opts(args), "commit": commit},
+                                   "wall_s": wall,
                                    "cut_short": cut_short, "planned_runs": len(jobs),
                                    "runs": records})
 
@@ -581,8 +588,10 @@ def heading(study: dict) -> str:
             f"effect and magnitude and wrong nominal value diagnosed only where the oracle "
             f"finds the fault excited (the excited column counts the runs it judged)"
             if extra else "")
-    only = (f"only the runs with seeds {', '.join(map(str, a['only']))} of a study that "
-            if a.get("only") else "")
+    only = ("" if not a.get("only") else
+            f"only the runs with seeds {', '.join(map(str, a['only']))} of a study that "
+            if len(a["only"]) <= 10 else
+            f"only {len(a['only'])} chosen runs (their seeds: the JSON) of a study that ")
     planned = (f"{only}planned {a['runs']} null runs per kind and {a['det_runs']} per hidden effect "
                f"and magnitude{more}{wide}" + (f", cut short by --budget-min {a['budget_min']:g} after "
                                    f"{len(runs)} of {study['planned_runs']} runs: the k / n "
@@ -590,7 +599,8 @@ def heading(study: dict) -> str:
     return (f"diagnose --auto calibration (seed {a['seed']}; {planned}; sample rates "
             f"{', '.join(f'{r:g}' for r in a['rates'])} Hz, {a['min_s']:g}..{a['max_s']:g} s, "
             f"at most {a['max_samples']} samples; {study['wall_s'] / 60:.1f} min on "
-            f"{a['workers']} worker(s))")
+            f"{a['workers']} worker(s)" + (f"; commit {a['commit']}" if a.get("commit") else "")
+            + ")")
 
 
 def _write(out: Path, study: dict) -> int:

@@ -18,7 +18,7 @@ PKG = ROOT / "workbench"
 
 # below every package: leaf modules any layer may import
 BASE = {"workbench", "workbench.errors", "workbench.files", "workbench.plotting",
-        "workbench.status", "workbench.validate"}
+        "workbench.status", "workbench.validate", "workbench.provenance"}
 # above every package: the command layer (console script, argument helpers, each cli.py)
 COMMAND = {"workbench.cli", "workbench.clitools"}
 # third-party packages imported inside functions because they are heavy (import time

@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import datetime as _dt
 import re
-import subprocess
 import tempfile
 import time
 from dataclasses import dataclass, field
@@ -30,6 +29,7 @@ from workbench.files import atomic_write_bytes, save_figure, save_figures
 from workbench.ident import diagnose, load_measurement, plot_diagnosis
 from workbench.ident.measurements import parse_columns
 from workbench.model.params import Parameters
+from workbench.provenance import git_commit
 from workbench.sim import DEFAULT_DIMS, plot_all, plot_sweep, reproduce, sweep
 from workbench.verify.audit import audit
 from workbench.verify.plots import plot_conditioning, plot_pole_deviation
@@ -558,15 +558,6 @@ DEFAULT_STAGES: list[tuple[str, Callable[[Context], Section]]] = [
 ]
 
 
-def _git_commit() -> str:
-    try:
-        out = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True,
-                             text=True, timeout=5, cwd=Path(__file__).resolve().parent)
-        return out.stdout.strip() or "unknown"
-    except (OSError, subprocess.SubprocessError):
-        return "unknown"
-
-
 def _title_page(ctx: Context, sections: list[Section], numbers: dict[str, Any]) -> str:
     prm = ctx.params
     failed = [s for s in sections if s.status == StageStatus.FAILED]
@@ -596,7 +587,7 @@ def _title_page(ctx: Context, sections: list[Section], numbers: dict[str, Any]) 
                                                    for s in failed) + ".")
     rows = [["rig", prm.path or "built-in default parameter set"],
             ["parameter set sha256", prm.digest()[:32]],
-            ["workbench version", __version__], ["git commit", _git_commit()],
+            ["workbench version", __version__], ["git commit", git_commit()],
             ["date", numbers["date"]], ["seed", str(ctx.seed)]]
     return ("#align(center)[#text(size: 18pt, weight: \"bold\")[Design review: inverted pendulum "
             "on a velocity-controlled carriage]\n\n#text(size: 11pt)[Extended linearisation, "
