@@ -48,6 +48,12 @@ Run: ``python analyses/ident_calibration.py [--runs 60] [--det-runs 5] [--excite
 [--workers 2] [--seed 0] [--quick]``; writes ``reports/ident-calibration.json`` and
 ``reports/ident-calibration.md`` (the table printed at the end). ``--from-json FILE
 --out OTHER`` makes the table again from an earlier study's runs without running any.
+``--merge FIRST.json[=COMMIT] LATER.json ... --out OTHER`` assembles one study from
+studies of the same plan (for example one cut by ``--budget-min`` and one that ran the
+missing runs with ``--only``), nothing run: a later study's run replaces an earlier one of
+the same seed; every run keeps the commit that made it, and the JSON's ``rechecked``
+lists each replaced run's verdict before and after (the heading counts those that kept
+it).
 """
 
 from __future__ import annotations
@@ -55,6 +61,7 @@ from __future__ import annotations
 import argparse
 import json
 import time
+from collections import Counter
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 
@@ -234,6 +241,8 @@ def _row(kind: str, truth: str, rate: str, rs: list[dict], hit, other=None) -> d
         row["unexplained_too"] = sum(bool(hit(r)) and bool(r.get("unexplained"))
                                      for r in seen)
     drawn = ok + [r for r in rs if r["status"] == "not excited"]
+    # the code that made the row's runs (more than one in a study assembled by --merge)
+    row["commits"] = dict(Counter(r.get("commit", "unknown") for r in rs))
     row.update(samples=_range([r["samples"] for r in drawn]),
                rates_hz=sorted({r["sensors"]["rate_hz"] for r in drawn}))
     return row
@@ -349,6 +358,94 @@ def _opts(args: argparse.Namespace) -> dict:
             "max_samples": args.max_samples, "max_steps": args.max_steps}
 
 
+#: The settings that make a study's plan (its runs and their seeds); studies merged by
+#: :func:`merge` must agree on all of them.
+PLAN_KEYS = ("runs", "det_runs", "excited_runs", "kinds", "rates", "min_s", "max_s",
+             "max_samples", "max_steps", "range_runs", "seed", "quick")
+
+
+def _verdict(r: dict) -> dict:
+    return {"commit": r.get("commit", "unknown"), "status": r["status"],
+            "missing": sorted(r.get("missing") or []),
+            "unexplained": bool(r.get("unexplained"))}
+
+
+def merge(parts: list[tuple[dict, str, str | None]]) -> dict:
+    """One study from studies of the same plan.
+
+    Parameters
+    ----------
+    parts : list of (study, name, commit)
+        Each study's JSON as a dict, a name for messages (its file) and the commit that
+        made its runs when the study does not record one (None: its own, or "unknown").
+        Later parts' runs replace earlier ones of the same seed.
+
+    Returns
+    -------
+    dict
+        The study: the first part's settings with ``merged_from`` (file, commit, runs
+        given and kept per part), ``wall_s`` summed, ``planned_runs`` and ``cut_short``
+        from the plan, every run with its ``commit``, and ``rechecked``: for every
+        replaced run its kind, row label and verdict before and after (``same``: the
+        status, the names missing and the unexplained flag agree).
+
+    Raises
+    ------
+    ValueError
+        Fewer than two parts; parts whose plan settings (:data:`PLAN_KEYS`) differ; a
+        commit given for a study that records another; a run whose seed the plan does
+        not hold.
+    """
+    if len(parts) < 2:
+        raise ValueError(f"--merge got {len(parts)} study; expected two or more")
+    ref, ref_name, _ = parts[0]
+    kinds = ref["settings"]["kinds"]
+
+    def norm(a, k):
+        return extra_rounds(a.get(k, 0), kinds) if k == "excited_runs" else a.get(k)
+
+    runs: dict[int, dict] = {}
+    rechecked, sources = [], []
+    for study, name, given in parts:
+        a = study["settings"]
+        for k in PLAN_KEYS:
+            if norm(a, k) != norm(ref["settings"], k):
+                raise ValueError(f"{name}: {k} = {norm(a, k)!r}, but {ref_name} has "
+                                 f"{norm(ref['settings'], k)!r}; expected studies of one plan")
+        own = a.get("commit")
+        if given and own and given != own:
+            raise ValueError(f"{name}=={given}: the study records commit {own}; expected "
+                             f"no =COMMIT or ={own}")
+        commit = own or given or "unknown"
+        for r in study["runs"]:
+            r = {**r, "commit": r.get("commit", commit)}
+            if r["seed"] in runs:
+                old = runs[r["seed"]]
+                before, after = _verdict(old), _verdict(r)
+                rechecked.append({"seed": r["seed"], "kind": r["kind"], "row": _what(r),
+                                  "before": before, "after": after,
+                                  "same": all(before[k] == after[k] for k in before
+                                              if k != "commit")})
+            runs[r["seed"]] = r
+        sources.append({"file": name, "commit": commit, "runs": len(study["runs"])})
+    for src in sources:
+        src["kept"] = sum(r["commit"] == src["commit"] for r in runs.values())
+    settings = {k: v for k, v in ref["settings"].items()
+                if k not in ("only", "budget_min", "commit", "out", "force", "from_json")}
+    settings["excited_runs"] = extra_rounds(settings.get("excited_runs", 0), kinds)
+    planned = {j["seed"] for j in plan(argparse.Namespace(
+        **{**settings, "only": None, "budget_min": None}))}
+    stray = sorted(set(runs) - planned)
+    if stray:
+        raise ValueError(f"runs with seeds {stray[:5]} are not in the plan of {ref_name}'s "
+                         f"settings; expected runs of one plan")
+    settings["merged_from"] = sources
+    return {"settings": settings, "wall_s": sum(p[0]["wall_s"] for p in parts),
+            "cut_short": len(runs) < len(planned), "planned_runs": len(planned),
+            "runs": sorted(runs.values(), key=lambda r: r["seed"]),
+            "rechecked": rechecked}
+
+
 def plan(args: argparse.Namespace) -> list[dict]:
     """The study's jobs in the order they are started.
 
@@ -461,6 +558,11 @@ def main(argv=None) -> int:
     ap.add_argument("--force", action="store_true",
                     help="replace the study at --out (else an existing one is refused "
                          "before anything runs)")
+    ap.add_argument("--merge", nargs="+", metavar="FILE[=COMMIT]", default=None,
+                    help="assemble one study at --out from earlier studies of the same "
+                         "plan (nothing is run): a later file's run replaces an earlier "
+                         "one of the same seed, every run keeps its commit (=COMMIT names "
+                         "it for a study that did not record one)")
     ap.add_argument("--from-json", metavar="FILE", default=None,
                     help="make the table again from the runs of an earlier study's JSON "
                          "(its settings; nothing is run)")
@@ -472,6 +574,25 @@ def main(argv=None) -> int:
                 args.from_json and f.resolve() == Path(args.from_json).resolve()):
             ap.error(f"--out {args.out}: {f} exists (an earlier study); expected another "
                      f"--out, or --force to replace it")
+    if args.merge:
+        if args.from_json or args.only:
+            ap.error("--merge runs nothing; expected it without --from-json and --only")
+        parts = []
+        for item in args.merge:
+            name, _, given = item.partition("=")
+            path = Path(name)
+            if path.resolve() == Path(args.out).with_suffix(".json").resolve():
+                ap.error(f"--out {args.out} would overwrite the study {name}; expected "
+                         f"another --out")
+            try:
+                parts.append((json.loads(path.read_text()), name, given or None))
+            except (OSError, json.JSONDecodeError) as exc:
+                ap.error(f"--merge {name}: {exc}; expected a study's JSON")
+        try:
+            study = merge(parts)
+        except ValueError as exc:
+            ap.error(str(exc))
+        return _write(Path(args.out), study)
     if args.from_json:
         if Path(args.out).with_suffix(".json").resolve() == Path(args.from_json).resolve():
             ap.error(f"--out {args.out} would overwrite the study {args.from_json}; "
@@ -592,14 +713,27 @@ def heading(study: dict) -> str:
             f"only the runs with seeds {', '.join(map(str, a['only']))} of a study that "
             if len(a["only"]) <= 10 else
             f"only {len(a['only'])} chosen runs (their seeds: the JSON) of a study that ")
+    merged = a.get("merged_from")
+    if merged:
+        rc = study.get("rechecked", [])
+        same = sum(x["same"] for x in rc)
+        src = "; ".join(f"{m['kept']} runs from {Path(m['file']).name} (commit {m['commit']})"
+                        for m in merged)
+        only = (f"assembled by --merge: {src}; {len(rc)} runs of an earlier part made again "
+                f"by a later one, {same} with the same verdict (the JSON's rechecked); of a "
+                f"study that ")
+    cut = ("" if not study["cut_short"] else
+           f", {len(runs)} of {study['planned_runs']} planned runs made: the k / n column "
+           f"gives them" if merged else
+           f", cut short by --budget-min {a['budget_min']:g} after {len(runs)} of "
+           f"{study['planned_runs']} runs: the k / n column gives the runs made")
     planned = (f"{only}planned {a['runs']} null runs per kind and {a['det_runs']} per hidden effect "
-               f"and magnitude{more}{wide}" + (f", cut short by --budget-min {a['budget_min']:g} after "
-                                   f"{len(runs)} of {study['planned_runs']} runs: the k / n "
-                                   f"column gives the runs made" if study["cut_short"] else ""))
+               f"and magnitude{more}{wide}{cut}")
     return (f"diagnose --auto calibration (seed {a['seed']}; {planned}; sample rates "
             f"{', '.join(f'{r:g}' for r in a['rates'])} Hz, {a['min_s']:g}..{a['max_s']:g} s, "
             f"at most {a['max_samples']} samples; {study['wall_s'] / 60:.1f} min on "
-            f"{a['workers']} worker(s)" + (f"; commit {a['commit']}" if a.get("commit") else "")
+            f"{a['workers']} worker(s)" + (", the parts' sum" if merged else "")
+            + (f"; commit {a['commit']}" if a.get("commit") else "")
             + ")")
 
 
@@ -617,11 +751,16 @@ def _write(out: Path, study: dict) -> int:
     return 0
 
 
-def _progress(r, i, n):
-    what = (f"outside {r['outside']}" if r.get("outside") else
+def _what(r: dict) -> str:
+    """A run's row in words, for the progress lines and the recheck list."""
+    return (f"outside {r['outside']}" if r.get("outside") else
             f"wrong {r['wrong'][0]} x{r['wrong'][1]:g}" if r.get("wrong") else
             "null (range)" if r.get("range") else
             "null" if r["hidden"] is None else f"{r['hidden']}[{r['magnitude']}]")
+
+
+def _progress(r, i, n):
+    what = _what(r)
     print(f"[{i}/{n}] {r['kind']:16s} {what:26s} seed {r['seed']}: "
           f"{r['status']} missing={r['missing']}"
           + (f" oracle x noise {r['oracle']['ratio']:.2g}" if r["status"] == "not excited"

@@ -4,6 +4,7 @@ the predictor, the held-out confirmation and the physically honest fits."""
 from __future__ import annotations
 
 import importlib.util
+import re
 from pathlib import Path
 from types import SimpleNamespace
 
@@ -536,6 +537,61 @@ def test_calibration_plan_puts_extra_rounds_last_interleaved_with_fresh_seeds():
                           range_runs=30)
         seeds = [j["seed"] for j in cal.plan(a)]
         assert len(seeds) == len(set(seeds))
+
+
+def test_calibration_merge_assembles_one_plan_and_says_which_code_made_which_runs(tmp_path,
+                                                                                 capsys):
+    import json
+
+    cal, args = _plan_args()
+    jobs = cal.plan(args)
+    settings = {**vars(args), "workers": 2, "budget_min": None}
+
+    def rec(j, missing=()):
+        return {**j, "opts": None, "status": "ok", "missing": list(missing),
+                "unexplained": False, "samples": 2000, "sensors": {"rate_hz": 500.0}}
+
+    # the first study cut after half its runs, without a recorded commit; the second ran
+    # the rest and one run again, whose verdict changed
+    half = len(jobs) // 2
+    k = next(i for i, j in enumerate(jobs) if j["hidden"] is None
+             and not (j.get("wrong") or j.get("outside") or j.get("range")))
+    assert k < half
+    a = {"settings": {**settings, "budget_min": 5.0}, "wall_s": 60.0, "cut_short": True,
+         "planned_runs": len(jobs), "runs": [rec(j) for j in jobs[:half]]}
+    b = {"settings": {**settings, "commit": "bbbbbbb", "only": [j["seed"] for j in jobs]},
+         "wall_s": 30.0, "cut_short": False, "planned_runs": len(jobs) - half + 1,
+         "runs": [{**rec(j), "commit": "bbbbbbb"} for j in jobs[half:]]
+         + [{**rec(jobs[k], ["angle_scale"]), "commit": "bbbbbbb"}]}
+    fa, fb = tmp_path / "a.json", tmp_path / "b.json"
+    fa.write_text(json.dumps(a))
+    fb.write_text(json.dumps(b))
+    out = tmp_path / "ab"
+    assert cal.main(["--merge", f"{fa}=aaaaaaa", str(fb), "--out", str(out)]) == 0
+    j = json.loads(out.with_suffix(".json").read_text())
+    assert sorted(r["seed"] for r in j["runs"]) == sorted(x["seed"] for x in jobs)
+    assert not j["cut_short"] and j["planned_runs"] == len(jobs) and j["wall_s"] == 90.0
+    assert [(m["commit"], m["kept"]) for m in j["settings"]["merged_from"]] == [
+        ("aaaaaaa", half - 1), ("bbbbbbb", len(jobs) - half + 1)]
+    (rc,) = j["rechecked"]
+    assert rc["seed"] == jobs[k]["seed"] and not rc["same"] and rc["row"] == "null"
+    assert rc["before"]["commit"] == "aaaaaaa" and rc["after"]["missing"] == ["angle_scale"]
+    head = out.with_suffix(".md").read_text()
+    assert "assembled by --merge" in head and "0 with the same verdict" in head
+    null = next(r for r in j["rows"] if r["truth"] == "model = truth"
+                and r["kind"] == jobs[k]["kind"])
+    # its null row: two runs of the first study, the third and the changed one of the second
+    assert null["count"] == 1 and null["commits"] == {"aaaaaaa": 1, "bbbbbbb": 2}
+    # studies of another plan, a commit the study contradicts, one study: refused
+    fc = tmp_path / "c.json"
+    fc.write_text(json.dumps({**b, "settings": {**b["settings"], "max_steps": 3}}))
+    for argv, msg in (([str(fa), str(fc)], "max_steps = 3, but .* has 2"),
+                      ([str(fa), f"{fb}=ccccccc"], "records commit bbbbbbb"),
+                      ([str(fa)], "expected two or more")):
+        with pytest.raises(SystemExit):
+            cal.main(["--merge", *argv, "--out", str(tmp_path / "x")])
+        assert re.search(msg, capsys.readouterr().err)
+    assert not (tmp_path / "x.json").exists()
 
 
 def test_calibration_extra_rounds_per_kind():
