@@ -171,7 +171,7 @@ def test_fitted_dead_time_switches_the_input_where_the_rig_does(params):
     got = Simulator(pendulum_model(names), 1e-3, n_sub=4).run(rig[0], u, p, th).states
     np.testing.assert_allclose(got, rig, atol=1e-10)
     base = params.copy()
-    ud, _ = shifted_input(u, 1e-3, 0.00237)
+    ud = shifted_input(u, 1e-3, 0.00237)
     avg = Simulator(pendulum_model(tuple(base.effects)), 1e-3, n_sub=4).run(
         rig[0], ud, base.vector(), np.array(effect_vector(base))).states
     assert np.abs(avg - rig).max() > 1e3 * np.abs(got - rig).max()
@@ -189,9 +189,8 @@ def test_negative_dead_time_is_refused(params):
 
 def test_shifted_input_interpolates_the_held_samples():
     u = np.array([0.0, 1.0, 2.0, 3.0])
-    ud, dud = shifted_input(u, 0.1, 0.15)
-    np.testing.assert_allclose(ud, [0.0, 0.0, 0.5, 1.5])
-    np.testing.assert_allclose(dud, [0.0, 0.0, -10.0, -10.0])
+    np.testing.assert_allclose(shifted_input(u, 0.1, 0.15), [0.0, 0.0, 0.5, 1.5])
+    np.testing.assert_allclose(shifted_input(u, 0.1, 0.0), u)
 
 
 # -- compare ------------------------------------------------------------------------------

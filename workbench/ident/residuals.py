@@ -253,7 +253,7 @@ def residual_analysis(meas: Measurement, params: Parameters | None = None,
     d = 0.0
     if prob.model.shift_index is not None:
         d = float(fit.theta[prob.model.shift_index])
-    u_eff, _ = shifted_input(meas.u, meas.dt, d)
+    u_eff = shifted_input(meas.u, meas.dt, d)
     Xs = Xe.copy()
     Xs[:, :4] = Xe[:, :4]
     acc_model = map_columns(prob.model.f, n, Xs.T, u_eff[None, :], fit.p, fit.theta)[0][1]

@@ -306,29 +306,36 @@ def delayed_pair(u: np.ndarray, dt: float, d: float) -> tuple[np.ndarray, np.nda
     return pad[1:1 + u.size], pad[:u.size], np.full(u.size, float(k))
 
 
-def shifted_input(u: np.ndarray, dt: float, d: float) -> tuple[np.ndarray, np.ndarray]:
-    """Input delayed by ``d`` [s] and its derivative with respect to ``d``.
+def shifted_input(u: np.ndarray, dt: float, d: float) -> np.ndarray:
+    """Input delayed by ``d`` [s], averaged over each sample interval.
 
     The input is held over each sample interval; the delayed signal averaged over an
     interval is ``(1 - f) u[k - n] + f u[k - n - 1]`` with ``d = (n + f) dt``. Before
-    the record starts the first sample is held.
+    the record starts the first sample is held. The equation-error residuals use it (one
+    input value per sample); the simulator switches the held input at the delayed instant
+    instead (:func:`delayed_pair`).
+
+    Parameters
+    ----------
+    u : numpy.ndarray, shape (N,)
+        Held input samples.
+    dt : float
+        Sample interval [s].
+    d : float
+        Dead time [s]; ``d <= 0`` returns the input unchanged.
 
     Returns
     -------
-    u_d, du_d_dd : numpy.ndarray, shape (N,)
+    numpy.ndarray, shape (N,)
     """
     u = np.asarray(u, dtype=float)
     if d <= 0:
-        # one-sided derivative at d = 0: the delay starts blending in the previous sample
-        prev = np.concatenate([u[:1], u[:-1]])
-        return u.copy(), (prev - u) / dt
+        return u.copy()
     s = d / dt
     n = int(np.floor(s))
     f = s - n
     pad = np.concatenate([np.full(n + 1, u[0]), u])
-    a = pad[1:1 + u.size]          # u[k - n]
-    b = pad[:u.size]               # u[k - n - 1]
-    return (1 - f) * a + f * b, (b - a) / dt
+    return (1 - f) * pad[1:1 + u.size] + f * pad[:u.size]     # u[k - n], u[k - n - 1]
 
 
 def derivatives(y: np.ndarray, dt: float, window_s: float = 0.02) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
