@@ -177,6 +177,48 @@ def test_fitted_dead_time_switches_the_input_where_the_rig_does(params):
     assert np.abs(avg - rig).max() > 1e3 * np.abs(got - rig).max()
 
 
+def _acceleration_limit_run():
+    # calibration seed 9000: a hanging multisine at 200 Hz, the drive's acceleration
+    # limit of 0.8 m/s^2 active, x measured to 1e-5 m
+    from workbench.ident.truth import truth_pair
+
+    meas, clean, model, truth, s = truth_pair("hanging", 9000, "acceleration_limit", 0,
+                                              rates=(200.0, 500.0), min_s=10.0, max_s=30.0,
+                                              max_samples=5000)
+    return meas, model, truth, s
+
+
+def test_kinked_effect_is_integrated_finely():
+    meas, _, truth, s = _acceleration_limit_run()
+    m = pendulum_model(tuple(truth.effects))
+    assert pendulum_model(()).substeps(meas.dt) == 1 and m.substeps(meas.dt) == 10
+    assert m.substeps(1e-3) == 2 and m.substeps(0.5e-3) == 1
+    x0 = np.zeros(m.nx)
+    x0[0] = np.pi - 0.1
+    p, th = truth.vector(), np.array(effect_vector(truth))
+
+    def x(n_sub):
+        return Simulator(m, meas.dt, n_sub=n_sub).run(x0, meas.u, p, th).outputs[:, 1]
+
+    exact, noise = x(128), np.hypot(s["noise_x"], s["quant_x"] / np.sqrt(12))
+    rms = {n: float(np.sqrt(np.mean((x(n) - exact) ** 2))) / noise for n in (1, None)}
+    # one step per sample: the clip's kinks leave x above its noise; the model's own
+    # sub-steps (0.5 ms) well below it, where no fit can mistake it for an effect
+    assert rms[1] > 1.0 and rms[None] < 0.03
+    assert Simulator(m, meas.dt).n_sub == 10 and Simulator(pendulum_model(()), 5e-3).n_sub == 1
+
+
+@pytest.mark.slow
+def test_acceleration_limit_alone_is_named():
+    # with one RK4 step per sample the loop also added velocity_saturation (v_sat just
+    # below the command's peak) and proposed plant.T1 off by -0.0 %
+    from workbench.ident.diagnose import diagnose
+
+    meas, model, _, _ = _acceleration_limit_run()
+    d = diagnose(meas, model, auto=True, max_steps=2)
+    assert d.verdict["missing"] == ["acceleration_limit"]
+
+
 def test_negative_dead_time_is_refused(params):
     pr = params.copy()
     pr.set_effect("input_delay", {"d": 0.01})

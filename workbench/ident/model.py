@@ -16,12 +16,14 @@ from __future__ import annotations
 
 from collections.abc import Iterable
 
+import math
 from dataclasses import dataclass, field
 from functools import lru_cache
 
 import casadi as ca
 
 from workbench.errors import ParameterError
+from workbench.model.effects import get_effect
 from workbench.model.params import PARAM_NAMES, Parameters
 from workbench.model.plant import plant
 
@@ -44,6 +46,9 @@ class GreyBoxModel:
         applies to the sampled input; None if the model has none.
     effects : tuple of str
         Effect names in the model.
+    max_step : float or None
+        Largest Runge-Kutta sub-step [s] its effects need (the smallest ``max_step`` of
+        :class:`workbench.model.effects.Effect`); None: one step per sample will do.
     """
 
     f: ca.Function
@@ -56,6 +61,14 @@ class GreyBoxModel:
     shift_index: int | None = None
     effects: tuple[str, ...] = ()
     notes: tuple[str, ...] = field(default_factory=tuple)
+    max_step: float | None = None
+
+    def substeps(self, dt: float) -> int:
+        """Runge-Kutta sub-steps per sample interval ``dt`` [s]: 1, or enough that none
+        is longer than :attr:`max_step`."""
+        if self.max_step is None:
+            return 1
+        return max(1, math.ceil(dt / self.max_step * (1 - 1e-9)))
 
     @property
     def nx(self) -> int:
@@ -96,10 +109,11 @@ def pendulum_model(effect_names: Iterable[str]) -> GreyBoxModel:
 def _pendulum_model(names: tuple[str, ...]) -> GreyBoxModel:
     # the one plant declaration (workbench.model.plant) serves the rig and identification
     pl = plant(names)
+    steps = [get_effect(n).max_step for n in names if get_effect(n).max_step is not None]
     return GreyBoxModel(f=pl.f, h=pl.h, state_names=pl.state_names, input_names=("u",),
                         output_names=("alpha", "x"), param_names=PARAM_NAMES,
                         theta_layout=pl.theta_layout, shift_index=pl.shift_index,
-                        effects=names)
+                        effects=names, max_step=min(steps) if steps else None)
 
 
 def point_mass_equivalent(m_p: float, l_c: float, inertia_cm: float) -> dict[str, float]:

@@ -181,7 +181,7 @@ _RESTART_CACHE: dict[tuple, np.ndarray] = {}
 
 
 def restart_states(meas: Measurement, params: Parameters, k: int, weights: dict[str, float],
-                   profiled: Sequence[int], n_sub: int = 1,
+                   profiled: Sequence[int], n_sub: int | None = None,
                    iterations: int = RESTART_ITERATIONS) -> np.ndarray:
     """Each k-sample prediction window's initial state, fitted to the window under the
     given model (Gauss-Newton per window from the differentiated measurements).
@@ -208,8 +208,8 @@ def restart_states(meas: Measurement, params: Parameters, k: int, weights: dict[
         Scale of each compared output [rad, m].
     profiled : sequence of int
         The states estimated per window (0..3: alpha, alpha_dot, x, x_dot).
-    n_sub : int
-        Runge-Kutta sub-steps per sample.
+    n_sub : int or None
+        Runge-Kutta sub-steps per sample (None: the model's, ``substeps(dt)``).
     iterations : int
         Gauss-Newton passes (0: the differentiated measurements).
 
@@ -218,6 +218,8 @@ def restart_states(meas: Measurement, params: Parameters, k: int, weights: dict[
     numpy.ndarray, shape (ceil(N / k), len(profiled))
     """
     prof = tuple(int(i) for i in profiled)
+    model = pendulum_model(tuple(params.effects))
+    n_sub = model.substeps(meas.dt) if n_sub is None else n_sub
     names = sorted(weights)
     # a digest of the data, not Python's 64-bit hash: a collision would hand one run's
     # restart states to another
@@ -230,7 +232,6 @@ def restart_states(meas: Measurement, params: Parameters, k: int, weights: dict[
     hit = _RESTART_CACHE.get(key)
     if hit is not None:
         return hit.copy()
-    model = pendulum_model(tuple(params.effects))
     sim = Simulator(model, meas.dt, n_sub=n_sub)
     exc = meas.excited()
     ch = [i for i, nm in enumerate(model.output_names) if exc.get(nm) and nm in weights]
@@ -418,8 +419,9 @@ class FitProblem:
     horizon : Horizon or spec for :func:`choose_horizon`
     weights : dict of str to float, optional
         Scale [output unit] dividing each channel's residual (default: its std).
-    n_sub : int
-        Runge-Kutta sub-steps per sample.
+    n_sub : int or None
+        Runge-Kutta sub-steps per sample (None: the model's, ``substeps(dt)``: one, or
+        finer where an effect clips a state).
     mask : array_like of bool, shape (N,), optional
         Samples whose residuals the fit and the information criteria use (default
         all); the outputs and fit percents are always computed for the whole run.
@@ -443,7 +445,7 @@ class FitProblem:
     """
 
     def __init__(self, meas: Measurement, params: Parameters, effects=None, horizon=None,
-                 weights: dict[str, float] | None = None, n_sub: int = 1,
+                 weights: dict[str, float] | None = None, n_sub: int | None = None,
                  theta_values: dict[str, dict[str, float]] | None = None, mask=None,
                  restart_iterations: int = RESTART_ITERATIONS,
                  restart_params: Parameters | None = None, alternations: int = ALTERNATIONS):

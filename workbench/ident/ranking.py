@@ -188,8 +188,13 @@ def fit_candidate(meas: Measurement, params: Parameters, base: FitResult, effect
     """
     eff = get_effect(effect)
     effects = tuple(params.effects) + (effect,)
+    # ranked on the current model's integration grid: the quick fit only orders the
+    # candidates; the step that adds one (refit, held-out test) integrates as finely as
+    # the candidate needs (an acceleration limit: 0.5 ms sub-steps, ten per sample at
+    # 200 Hz on every candidate of a null run otherwise)
+    n_sub = pendulum_model(tuple(params.effects)).substeps(meas.dt)
     prob = FitProblem(meas, params, effects=effects, horizon=horizon, weights=weights,
-                      mask=mask)
+                      mask=mask, n_sub=n_sub)
     # start from the base fit's nominal values, effect values and initial state
     theta = prob.theta0.copy()
     for j, (en, pn) in enumerate(prob.model.theta_layout):

@@ -71,8 +71,9 @@ class Simulator:
     model : GreyBoxModel
     dt : float
         Sample interval [s].
-    n_sub : int
-        Runge-Kutta sub-steps per sample.
+    n_sub : int or None
+        Runge-Kutta sub-steps per sample; None: ``model.substeps(dt)`` (one, or finer
+        where an effect needs it, :attr:`GreyBoxModel.max_step`).
 
     Notes
     -----
@@ -84,9 +85,11 @@ class Simulator:
     step with respect to the switching instant.
     """
 
-    def __init__(self, model: GreyBoxModel, dt: float, n_sub: int = 1):
+    def __init__(self, model: GreyBoxModel, dt: float, n_sub: int | None = None):
         if not dt > 0:
             raise OptionError(f"dt = {dt!r} s must be positive")
+        if n_sub is None:
+            n_sub = model.substeps(float(dt))
         if int(n_sub) < 1:
             raise OptionError(f"n_sub = {n_sub!r} must be a positive integer")
         self.model = model
@@ -423,12 +426,14 @@ def prbs(duration: float, dt: float, amplitude: float = 0.3, hold: float = 0.15,
 def synthetic_run(params: Parameters, t: np.ndarray, u: np.ndarray, x0: ArrayLike,
                   seed: int = 0,
                   noise_alpha: float = 5e-5, noise_x: float = 1e-5,
-                  quant_alpha: float = 1.57e-4, quant_x: float = 1e-5, n_sub: int = 4,
+                  quant_alpha: float = 1.57e-4, quant_x: float = 1e-5,
+                  n_sub: int | None = None,
                   source: str = "synthetic") -> Measurement:
     """Simulate the "truth" plant of ``params`` (all its effects) and measure it.
 
-    The truth uses ``n_sub`` Runge-Kutta sub-steps per sample (finer than the fits),
-    then adds white noise and quantises like an encoder.
+    The truth uses ``n_sub`` Runge-Kutta sub-steps per sample (None: four times the
+    fits', ``4 * model.substeps(dt)``), then adds white noise and quantises like an
+    encoder.
 
     Returns
     -------
@@ -436,7 +441,7 @@ def synthetic_run(params: Parameters, t: np.ndarray, u: np.ndarray, x0: ArrayLik
     """
     model = pendulum_model(list(params.effects))
     dt = float(t[1] - t[0])
-    sim = Simulator(model, dt, n_sub=n_sub)
+    sim = Simulator(model, dt, n_sub=4 * model.substeps(dt) if n_sub is None else n_sub)
     x0 = np.concatenate([np.asarray(x0, float), np.zeros(model.nx - 4)])
     res = sim.run(x0, u, params.vector(), np.array(effect_vector(params)))
     rng = np.random.default_rng(seed)

@@ -85,7 +85,11 @@ class Effect:
     the quick ranking fit; the others stay at their start values), ``fit_lower`` /
     ``fit_upper`` (bounds tighter than the admissible ones, for a well-posed fit),
     ``needs`` (what the data must excite: ``"alpha"``, ``"input"``), ``identifiable``
-    (False with ``why_not`` when no data can reveal the effect).
+    (False with ``why_not`` when no data can reveal the effect), ``max_step`` (the
+    largest Runge-Kutta sub-step [s] the effect needs: one that clips a state within a
+    sample interval puts a kink there, where the classical scheme's error falls only as
+    the square of the step; simulations of a model with it take
+    ``ceil(dt / max_step)`` sub-steps per sample).
     """
 
     name: ClassVar[str] = ""
@@ -99,6 +103,7 @@ class Effect:
     fit_upper: ClassVar[dict[str, float]] = {}
     n_states: ClassVar[int] = 0
     needs: ClassVar[str] = "alpha"
+    max_step: ClassVar[float | None] = None
     identifiable: ClassVar[bool] = True
     why_not: ClassVar[str] = ""
 
@@ -321,6 +326,10 @@ class AccelerationLimit(Effect):
     needs = "input"
     params = (EffectParamSpec("a_max", 5.0, "m/s^2", 1e-2, 1000.0, "acceleration limit"),)
     null = {"a_max": 1000.0}
+    # the clip acts on the state x_dot within each sample interval: at 200 Hz, one RK4
+    # step per sample left x 1.8 times its noise from the exact solution, 0.5 ms steps
+    # 0.013 times (tests/test_ident.py::test_kinked_effect_is_integrated_finely)
+    max_step = 0.5e-3
 
     def starts(self, evidence):
         q = [evidence.get(k) for k in ("xdd_abs_q95", "xdd_abs_q80")]
