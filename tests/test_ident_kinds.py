@@ -77,6 +77,24 @@ def test_hidden_dry_friction_in_free_swing_found_and_held_out_error_falls():
     assert "held-out err" in d.history_table()
 
 
+def test_earlier_finding_the_later_ones_make_unneeded_is_taken_out():
+    # calibration seed 102103: a subtle dry friction in a free swing; its first refit did
+    # not converge, the viscous coefficient was found off instead, then the dry friction
+    # was found and b came back to within 1.2 % of the given value: both were named
+    meas, model, truth, s = truth_run("freeswing", 102103, hidden="joint_coulomb",
+                                      magnitude=1, rates=(200.0, 500.0), min_s=10.0,
+                                      max_s=30.0, max_samples=5000)
+    d = diagnose(meas, model, auto=True, max_steps=2)
+    assert d.verdict["missing"] == ["joint_coulomb"], d.verdict["reason"]
+    (pr,) = d.verdict["pruned"]
+    assert pr["finding"] == "joint_viscous.b" and pr["removed"]
+    assert not (pr["in_sample_significant"] and pr["heldout"]["confirmed"])
+    assert "joint_viscous.b was found on the way" in d.verdict["reason"]
+    # the final model holds the given b again
+    assert d.params_final.effects["joint_viscous"]["b"] == model.effects["joint_viscous"]["b"]
+    assert "joint_coulomb" in d.params_final.effects
+
+
 def test_effect_whose_interval_includes_the_null_is_not_significant():
     meas, model, truth = hidden_case([], None, duration=4.0, seed=21)
     rr = refit(meas, model, add=["joint_quadratic_drag"])

@@ -315,6 +315,7 @@ class _Loop:
         self.found_significant: list[str] = []
         self.rejected: list[dict] = []
         self.freed: list[str] = []     # nominal values found off and refitted from then on
+        self.pruned: list[dict] = []   # the backward check of the findings (prune)
         self.evidence = residual_analysis(self.meas, problem=self.prob0, fit=self.base).evidence
 
     def heldout(self, fit: FitResult) -> float:
@@ -544,11 +545,87 @@ class _Loop:
                 self.iterations[-1]["candidates"] = self.cand_heldout(self.rankings[-1])
             else:
                 stop = f"stopped after max_steps = {max_steps} added effects"
+            self.prune()
         elif self.rankings[-1].significant:
             # without --auto the best candidate is tested (not added), so the verdict holds
             best = self.rankings[-1].best
             tested = self.step(best.effect, self.start_of(best), forced=False, commit=False)
         return stop, tested
+
+    def prune(self) -> None:
+        """Backward check: every finding but the last must still be needed beside the
+        later ones.
+
+        A finding accepted early can stand in for part of one found later: a subtle dry
+        friction in a free swing whose first refit did not converge was read as a larger
+        viscous coefficient, then the dry friction was found and the viscous coefficient
+        came back to within 1.2 % of its given value, both named (calibration seed
+        102103). Each earlier finding is taken out of the final model (an effect removed,
+        a nominal value put back to the given one), the rest refitted on the training
+        blocks, and the finding stays only if the model with it passes the test of a
+        step against the model without it: the information criterion and the held-out
+        confirmation. The last finding passed exactly that test when it was added. The
+        record of each check is in ``verdict["pruned"]``.
+        """
+        for f in list(self.found_significant[:-1]):
+            par = is_parameter(f, self.params)
+            others = [e for e in self.added if e in self.cur_params.effects and e != f]
+            eff_free = [f"{e}.{ps.name}" for e in others for ps in get_effect(e).params]
+            if par:
+                fn = free_name(f)
+                v0 = _current_value(self.params, f)
+                prm = self.cur_params.copy()
+                if f.startswith("plant."):
+                    prm = prm.replace(**{fn: v0})
+                else:
+                    e, pn = f.split(".", 1)
+                    prm.effects[e][pn] = v0
+                free = [x for x in self.refit + self.freed if x != fn] + eff_free
+                k = 1
+            else:
+                prm = self.cur_params.without_effect(f)
+                free = self.refit + self.freed + eff_free
+                k = len(get_effect(f).params)
+            prob = FitProblem(self.meas, prm, horizon=self.hz, weights=self.weights,
+                              mask=self.train)
+            names = list(dict.fromkeys(prob.x0_names() + free))
+            st = {nm: float(v) for nm, v in zip(self.cur_fit.names, self.cur_fit.values)
+                  if nm in names}
+            x0 = prob.x0_guess.copy()
+            x0[:4] = self.cur_fit.x0[:4]
+            try:
+                without = prob.fit(names, start=st, x0=x0, max_nfev=self.refit_nfev)
+            except SolverError:
+                continue        # no model without it: the finding stands
+            sc = score_against(without, self.cur_fit, k)
+            in_sample = bool(sc["score"] < SCORE_THRESHOLD
+                             and sc["improvement"] >= MIN_IMPROVEMENT)
+            ho = confirm(without, self.cur_fit, self.ch, self.w, self.sp)
+            needed = in_sample and bool(ho["confirmed"])
+            rec = {"finding": f, "removed": not needed, "score": sc["score"],
+                   "improvement": sc["improvement"], "in_sample_significant": in_sample,
+                   "heldout": ho, "heldout_without": ho["before"],
+                   "heldout_with": ho["after"]}
+            if not needed:
+                why = []
+                if not in_sample:
+                    why.append(f"score {sc['score']:.1f} (needs < {SCORE_THRESHOLD:g}), "
+                               f"residual variance -{100 * max(sc['improvement'], 0):.2f} %")
+                if not ho["confirmed"]:
+                    why.append(f"held-out error {ho['before']:.4g} without it, "
+                               f"{ho['after']:.4g} with it, one-sided p = "
+                               f"{ho['p_value']:.2g}")
+                rec["why"] = (f"{f} was found on the way, but beside "
+                              f"{', '.join(x for x in self.found_significant if x != f)} "
+                              f"the model does not need it ({'; '.join(why)}): taken out, "
+                              f"not named")
+                self.cur_params, self.cur_fit = prob.params_with(without), without
+                self.found_significant.remove(f)
+                if f in self.added:
+                    self.added.remove(f)
+                if par and fn in self.freed:
+                    self.freed.remove(fn)
+            self.pruned.append(rec)
 
     def result(self, add, auto: bool, max_steps: int, stop: str, tested: dict | None,
                t_start: float) -> DiagnoseResult:
@@ -600,6 +677,7 @@ class _Loop:
                          + (" in the weights of the accepted model" if any(
                              "reweighted" in it for it in self.iterations) else "") + ")")
         parts += withdrawn
+        parts += [r["why"] for r in self.pruned if r["removed"]]
         forced_only = [e for e in add if e not in self.found_significant]
         if forced_only:
             parts.append(f"added {', '.join(forced_only)} on request, but it was not confirmed")
@@ -678,6 +756,7 @@ class _Loop:
                    "findings": [{"name": e, "cannot_be_told_apart_from": together.get(e, [])}
                                 for e in self.found_significant],
                    "unexplained": left["unexplained"], "unexplained_detail": left,
+                   "pruned": self.pruned,
                    "rejected": [{"candidate": r["candidate"], "why_not": r["why_not"]}
                                 for r in self.rejected] + ([{"candidate": tested["candidate"],
                                                         "why_not": tested["why_not"]}]
