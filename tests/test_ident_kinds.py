@@ -90,6 +90,7 @@ def test_earlier_finding_the_later_ones_make_unneeded_is_taken_out():
     assert pr["finding"] == "joint_viscous.b" and pr["removed"]
     assert not (pr["in_sample_significant"] and pr["heldout"]["confirmed"])
     assert "joint_viscous.b was found on the way" in d.verdict["reason"]
+    assert "after the loop: joint_viscous.b was found" in d.history_table()
     # the final model holds the given b again
     assert d.params_final.effects["joint_viscous"]["b"] == model.effects["joint_viscous"]["b"]
     assert "joint_coulomb" in d.params_final.effects

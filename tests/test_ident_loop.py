@@ -50,9 +50,12 @@ def test_two_hidden_effects_found_in_two_steps():
     added = [it["added"] for it in d.iterations[1:]]
     # the given viscous coefficient is a candidate too and one finding with dry friction
     # (held-out errors within ONE_FINDING_MARGIN): refitted first, it soaks up the dry
-    # friction until that is added, and the final fit puts it back at the given value
+    # friction until that is added; the backward check then finds the model does not
+    # need it beside the other two and puts it back at the given value
     assert added == ["joint_viscous.b", "input_delay", "joint_coulomb"], added
-    assert "joint_viscous.b was found off on the way" in d.verdict["reason"]
+    assert "joint_viscous.b was found on the way, but beside" in d.verdict["reason"]
+    assert [(r["finding"], r["removed"]) for r in d.verdict["pruned"]] == [
+        ("joint_viscous.b", True), ("input_delay", False)]
     np.testing.assert_allclose(d.params_final.effects["joint_viscous"]["b"],
                                truth.effects["joint_viscous"]["b"], rtol=0.05)
     fits = [it["fit_percent"]["alpha"] for it in d.iterations]

@@ -140,6 +140,8 @@ class DiagnoseResult:
                   f"old weights, {it['reweighted']['heldout_error']:.4g} in the new); the "
                   f"\"final weights\" column gives every step's error in the last ones"
                   for it in self.iterations if it.get("reweighted")]
+        notes += [f"after the loop: {r['why']}" for r in self.verdict.get("pruned", [])
+                  if r["removed"]]
         return format_table(rows, cols) + "".join("\n" + n for n in notes)
 
 
@@ -568,7 +570,10 @@ class _Loop:
         record of each check is in ``verdict["pruned"]``.
         """
         for f in list(self.found_significant[:-1]):
-            par = is_parameter(f, self.params)
+            par = is_parameter(f, self.cur_params)
+            if (par and not f.startswith("plant.")
+                    and f.split(".", 1)[0] not in self.params.effects):
+                continue        # a value of an effect the loop added: no given value
             others = [e for e in self.added if e in self.cur_params.effects and e != f]
             eff_free = [f"{e}.{ps.name}" for e in others for ps in get_effect(e).params]
             if par:
@@ -586,6 +591,8 @@ class _Loop:
                 prm = self.cur_params.without_effect(f)
                 free = self.refit + self.freed + eff_free
                 k = len(get_effect(f).params)
+            # a freed value of the removed effect goes with it
+            free = [x for x in free if "." not in x or x.split(".", 1)[0] in prm.effects]
             prob = FitProblem(self.meas, prm, horizon=self.hz, weights=self.weights,
                               mask=self.train)
             names = list(dict.fromkeys(prob.x0_names() + free))
