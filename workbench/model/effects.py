@@ -328,7 +328,7 @@ class AccelerationLimit(Effect):
     null = {"a_max": 1000.0}
     # the clip acts on the state x_dot within each sample interval: at 200 Hz, one RK4
     # step per sample left x 1.8 times its noise from the exact solution, 0.5 ms steps
-    # 0.013 times (tests/test_ident.py::test_kinked_effect_is_integrated_finely)
+    # 0.013 times (python analyses/integration_error.py)
     max_step = 0.5e-3
 
     def starts(self, evidence):
