@@ -405,8 +405,9 @@ def merge(parts: list[tuple[dict, str, str | None]]) -> dict:
         return extra_rounds(a.get(k, 0), kinds) if k == "excited_runs" else a.get(k)
 
     runs: dict[int, dict] = {}
+    owner: dict[int, int] = {}  # seed -> the part whose run is kept (commits can repeat)
     rechecked, sources = [], []
-    for study, name, given in parts:
+    for i, (study, name, given) in enumerate(parts):
         a = study["settings"]
         for k in PLAN_KEYS:
             if norm(a, k) != norm(ref["settings"], k):
@@ -427,9 +428,10 @@ def merge(parts: list[tuple[dict, str, str | None]]) -> dict:
                                   "same": all(before[k] == after[k] for k in before
                                               if k != "commit")})
             runs[r["seed"]] = r
+            owner[r["seed"]] = i
         sources.append({"file": name, "commit": commit, "runs": len(study["runs"])})
-    for src in sources:
-        src["kept"] = sum(r["commit"] == src["commit"] for r in runs.values())
+    for i, src in enumerate(sources):
+        src["kept"] = sum(o == i for o in owner.values())
     settings = {k: v for k, v in ref["settings"].items()
                 if k not in ("only", "budget_min", "commit", "out", "force", "from_json")}
     settings["excited_runs"] = extra_rounds(settings.get("excited_runs", 0), kinds)

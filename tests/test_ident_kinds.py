@@ -601,6 +601,14 @@ def test_calibration_merge_assembles_one_plan_and_says_which_code_made_which_run
                 and r["kind"] == jobs[k]["kind"])
     # its null row: two runs of the first study, the third and the changed one of the second
     assert null["count"] == 1 and null["commits"] == {"aaaaaaa": 1, "bbbbbbb": 2}
+    # a third part made by the same code as the second: runs kept are counted per part
+    fb2 = tmp_path / "b2.json"
+    fb2.write_text(json.dumps({**b, "runs": [{**rec(jobs[-1]), "commit": "bbbbbbb"}]}))
+    assert cal.main(["--merge", f"{fa}=aaaaaaa", str(fb), str(fb2), "--out",
+                     str(tmp_path / "abb")]) == 0
+    j = json.loads((tmp_path / "abb.json").read_text())
+    assert [(m["commit"], m["kept"]) for m in j["settings"]["merged_from"]] == [
+        ("aaaaaaa", half - 1), ("bbbbbbb", len(jobs) - half), ("bbbbbbb", 1)]
     # studies of another plan, a commit the study contradicts, one study: refused
     fc = tmp_path / "c.json"
     fc.write_text(json.dumps({**b, "settings": {**b["settings"], "max_steps": 3}}))
