@@ -20,7 +20,7 @@ import argparse
 import numpy as np
 
 from workbench.files import format_table
-from workbench.ident.simulate import Simulator
+from workbench.ident.simulate import integration_error
 from workbench.ident.model import pendulum_model
 from workbench.ident.truth import truth_pair
 from workbench.model.symbolic import effect_vector
@@ -43,15 +43,13 @@ def main(argv=None) -> int:
     x0[0] = np.pi - 0.1
     p, th = truth.vector(), np.array(effect_vector(truth))
 
-    def x(n_sub: int) -> np.ndarray:
-        return Simulator(m, meas.dt, n_sub=n_sub).run(x0, meas.u, p, th).outputs[:, 1]
-
-    exact = x(args.reference)
+    err = integration_error(m, meas.dt, x0, meas.u, p, th, args.substeps,
+                            reference=args.reference)[:, 1]
     noise = float(np.hypot(s["noise_x"], s["quant_x"] / np.sqrt(12)))
     own = m.substeps(meas.dt)
     rows = []
-    for n in args.substeps:
-        r = float(np.sqrt(np.mean((x(n) - exact) ** 2))) / noise
+    for n, e in zip(args.substeps, err):
+        r = float(e) / noise
         rows.append({"sub-steps": str(n), "step [ms]": f"{1e3 * meas.dt / n:.3g}",
                      "x RMS / noise": f"{r:.3g}", "N r^2": f"{meas.n * r * r:.3g}",
                      "": "the fits'" if n == own else "the truth's" if n == 4 * own else ""})

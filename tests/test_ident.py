@@ -10,7 +10,7 @@ from workbench.errors import DataError, OptionError, ParameterError
 from workbench.ident import (compare, fit_percent, from_arrays, load_measurement, nrmse,
                              pendulum_model, point_mass_equivalent)
 from workbench.ident.simulate import (
-    HIDDEN_MAGNITUDES, Simulator, multisine, shifted_input, synthetic_run,
+    HIDDEN_MAGNITUDES, Simulator, integration_error, multisine, shifted_input, synthetic_run,
 )
 from workbench.model.params import Parameters
 from workbench.model.symbolic import effect_vector
@@ -197,14 +197,12 @@ def test_kinked_effect_is_integrated_finely():
     x0[0] = np.pi - 0.1
     p, th = truth.vector(), np.array(effect_vector(truth))
 
-    def x(n_sub):
-        return Simulator(m, meas.dt, n_sub=n_sub).run(x0, meas.u, p, th).outputs[:, 1]
-
-    exact, noise = x(128), np.hypot(s["noise_x"], s["quant_x"] / np.sqrt(12))
-    rms = {n: float(np.sqrt(np.mean((x(n) - exact) ** 2))) / noise for n in (1, None)}
+    noise = np.hypot(s["noise_x"], s["quant_x"] / np.sqrt(12))
+    rms = dict(zip((1, 10), integration_error(m, meas.dt, x0, meas.u, p, th, (1, 10))[:, 1]
+                   / noise))
     # one step per sample: the clip's kinks leave x above its noise; the model's own
     # sub-steps (0.5 ms) well below it, where no fit can mistake it for an effect
-    assert rms[1] > 1.0 and rms[None] < 0.03
+    assert rms[1] > 1.0 and rms[10] < 0.03
     assert Simulator(m, meas.dt).n_sub == 10 and Simulator(pendulum_model(()), 5e-3).n_sub == 1
 
 

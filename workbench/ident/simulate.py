@@ -185,6 +185,40 @@ class Simulator:
         return SimResult(time=t, states=states, outputs=y, sensitivities=sens)
 
 
+def integration_error(model: GreyBoxModel, dt: float, x0: ArrayLike, u: ArrayLike,
+                      p: ArrayLike, theta: ArrayLike, n_subs: Sequence[int],
+                      reference: int = 128) -> np.ndarray:
+    """RMS distance of each output from its near-exact solution, per sub-step count.
+
+    Parameters
+    ----------
+    model : GreyBoxModel
+    dt : float
+        Sample time, s.
+    x0 : array_like, shape (nx,)
+        Initial state.
+    u : array_like, shape (N,)
+        Held input per sample (the carriage velocity command), m/s.
+    p, theta : array_like
+        Plant and effect parameter vectors.
+    n_subs : sequence of int
+        Runge-Kutta sub-steps per sample to compare.
+    reference : int
+        Sub-steps of the solution taken as exact.
+
+    Returns
+    -------
+    numpy.ndarray, shape (len(n_subs), n_outputs)
+        RMS of each output's difference from the reference, in the outputs' units
+        (alpha in rad, x in m).
+    """
+    def out(n):
+        return Simulator(model, dt, n_sub=n).run(x0, u, p, theta).outputs
+
+    exact = out(int(reference))
+    return np.array([np.sqrt(np.mean((out(n) - exact) ** 2, axis=0)) for n in n_subs])
+
+
 @lru_cache(maxsize=256)
 def _step_function(model: GreyBoxModel, dt: float, n_sub: int,
                    free: tuple[tuple[str, int], ...]) -> ca.Function:
