@@ -27,21 +27,12 @@ RUN = dict(rates=(200.0, 500.0), min_s=10.0, max_s=30.0, max_samples=5000)
 
 def survives(kind: str, seed: int, effect: str, values: dict[str, float]) -> bool:
     """Whether the balancing run of ``seed`` with ``effect`` at ``values`` keeps the
-    pendulum up (the clear magnitude's slot of :data:`truth_mod.KIND_MAGNITUDES` set
-    to ``values`` for the call, then restored)."""
-    own = truth_mod.KIND_MAGNITUDES.setdefault(kind, {})
-    before = own.get(effect)
-    own[effect] = (dict(values), before[1] if before else dict(values))
+    pendulum up."""
     try:
-        truth_mod.truth_run(kind, seed, effect, 0, **RUN)
+        truth_mod.truth_run(kind, seed, effect, 0, hidden_values=values, **RUN)
         return True
     except SolverError:
         return False
-    finally:
-        if before is None:
-            own.pop(effect)
-        else:
-            own[effect] = before
 
 
 def main(argv=None) -> int:

@@ -61,18 +61,9 @@ def diagnosed(effect: str, values: dict[str, float], seed: int) -> dict:
     from workbench.ident.ranking import fit_base
     from workbench.ident.residuals import noise_level
 
-    own = truth_mod.KIND_MAGNITUDES.setdefault("freeswing", {})
-    saved = own.get(effect)
-    own[effect] = (dict(values), dict(values))
-    try:
-        meas, model, _, s = truth_mod.truth_run("freeswing", seed, effect, 0,
-                                                rates=(200.0, 500.0), min_s=10.0,
-                                                max_s=30.0, max_samples=5000)
-    finally:
-        if saved is None:
-            del own[effect]
-        else:
-            own[effect] = saved
+    meas, model, _, s = truth_mod.truth_run("freeswing", seed, effect, 0,
+                                            rates=(200.0, 500.0), min_s=10.0, max_s=30.0,
+                                            max_samples=5000, hidden_values=values)
     base, _, prob = fit_base(meas, model)
     i = prob.channels[prob.channel_names.index("alpha")]
     ratio = float(np.sqrt(np.mean(base.residuals[:, i] ** 2)) / noise_level(meas.alpha))

@@ -214,6 +214,21 @@ def test_truth_run_checks_its_inputs():
         truth_run("hanging", 0, wrong=("rail", 1.1))
     with pytest.raises(ParameterError, match="outside effect = 'backlash'"):
         truth_run("hanging", 0, outside="backlash")
+    with pytest.raises(ParameterError, match="hidden_values = {'T2': 0.002} without hidden"):
+        truth_run("hanging", 0, hidden_values={"T2": 0.002})
+    with pytest.raises(ParameterError, match="unknown key effects.actuator_second_order.r"):
+        truth_run("hanging", 0, hidden="actuator_second_order", hidden_values={"r": 1.0})
+
+
+def test_truth_run_takes_the_hidden_effects_values_for_the_call_only():
+    kw = dict(rates=(200.0,), min_s=4.0, max_s=4.0, max_samples=800)
+    _, model, truth, _ = truth_run("hanging", 0, "actuator_second_order",
+                                   hidden_values={"T2": 0.0123}, **kw)
+    assert truth.effects["actuator_second_order"] == {"T2": 0.0123}
+    assert "actuator_second_order" not in model.effects
+    _, _, truth, _ = truth_run("hanging", 0, "actuator_second_order", **kw)
+    assert truth.effects["actuator_second_order"] == magnitude_values(
+        "hanging", "actuator_second_order", 0)
 
 
 def test_closed_loop_magnitudes_keep_the_balancing_loop_alive():

@@ -26,7 +26,7 @@ loop twice as slow) and where it stops a free swing within seconds (quadratic dr
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 
 import numpy as np
 
@@ -136,7 +136,8 @@ def truth_run(kind: str, seed: int, hidden: str | None = None, magnitude: int = 
               rates: Sequence[float] = (200.0, 500.0, 1000.0), min_s: float = 10.0,
               max_s: float = 30.0, max_samples: int = 12000, outside: str | None = None,
               wrong: tuple[str, float] | None = None, clean: bool = False,
-              quantise: bool = True) -> tuple[Measurement, Parameters, Parameters, dict]:
+              quantise: bool = True, hidden_values: dict[str, float] | None = None
+              ) -> tuple[Measurement, Parameters, Parameters, dict]:
     """One seeded run of ``kind`` (see the module docstring).
 
     Parameters
@@ -170,6 +171,10 @@ def truth_run(kind: str, seed: int, hidden: str | None = None, magnitude: int = 
         False: the sensors' quantisation is replaced by white noise of the same RMS
         (``q / sqrt(12)``, added to the drawn white noise), the same draws otherwise: to
         tell what the encoder grid does from what the noise level does.
+    hidden_values : dict of str to float, optional
+        ``hidden``'s values in the truth instead of ``magnitude``'s (to try a magnitude
+        the tables do not hold, for example how large an effect a balancing run survives);
+        checked and completed with the effect's defaults as by ``Parameters.set_effect``.
 
     Returns
     -------
@@ -185,20 +190,22 @@ def truth_run(kind: str, seed: int, hidden: str | None = None, magnitude: int = 
     OptionError
         Unknown kind or magnitude.
     ParameterError
-        An unknown hidden effect.
+        An unknown hidden effect, or ``hidden_values`` without ``hidden``.
     SolverError
         The closed-loop run diverged.
     """
     want = ("clean",) if clean else ("noisy",)
     out, model, truth, s = _checked_run(kind, seed, hidden, magnitude, rates, min_s, max_s,
-                                        max_samples, outside, wrong, want, quantise)
+                                        max_samples, outside, wrong, want, quantise,
+                                        hidden_values)
     return out[want[0]], model, truth, s
 
 
 def truth_pair(kind: str, seed: int, hidden: str | None = None, magnitude: int = 0,
                rates: Sequence[float] = (200.0, 500.0, 1000.0), min_s: float = 10.0,
                max_s: float = 30.0, max_samples: int = 12000, outside: str | None = None,
-               wrong: tuple[str, float] | None = None, quantise: bool = True
+               wrong: tuple[str, float] | None = None, quantise: bool = True,
+               hidden_values: dict[str, float] | None = None
                ) -> tuple[Measurement, Measurement, Parameters, Parameters, dict]:
     """The run of :func:`truth_run` and the same run without noise and quantisation,
     from one simulation of the rig (the oracle :func:`effect_trace` needs both).
@@ -213,12 +220,12 @@ def truth_pair(kind: str, seed: int, hidden: str | None = None, magnitude: int =
     """
     out, model, truth, s = _checked_run(kind, seed, hidden, magnitude, rates, min_s, max_s,
                                         max_samples, outside, wrong, ("noisy", "clean"),
-                                        quantise)
+                                        quantise, hidden_values)
     return out["noisy"], out["clean"], model, truth, s
 
 
 def _checked_run(kind, seed, hidden, magnitude, rates, min_s, max_s, max_samples, outside,
-                 wrong, want, quantise=True):
+                 wrong, want, quantise=True, hidden_values=None):
     if not isinstance(quantise, (bool, np.bool_)):
         raise OptionError(f"quantise = {quantise!r}; expected True or False")
     if kind not in KINDS:
@@ -227,6 +234,13 @@ def _checked_run(kind, seed, hidden, magnitude, rates, min_s, max_s, max_samples
         raise OptionError(f"magnitude = {magnitude!r}; expected 0 (clear) or 1 (subtle)")
     if hidden is not None:
         get_effect(hidden)
+    if hidden_values is not None:
+        if hidden is None:
+            raise ParameterError(f"hidden_values = {hidden_values!r} without hidden; "
+                                 f"expected the effect they belong to")
+        if not isinstance(hidden_values, Mapping):
+            raise ParameterError(f"hidden_values = {hidden_values!r}; expected a mapping of "
+                                 f"{hidden}'s parameters to values")
     if wrong is not None:
         key, factor = wrong
         keys = sorted(Parameters.default().plant)
@@ -237,13 +251,14 @@ def _checked_run(kind, seed, hidden, magnitude, rates, min_s, max_s, max_samples
         eff, values, _ = outside_effect(outside)
         with registered(eff):
             return _truth_run(kind, seed, hidden, magnitude, rates, min_s, max_s,
-                              max_samples, (outside, values), wrong, want, quantise)
+                              max_samples, (outside, values), wrong, want, quantise,
+                              hidden_values)
     return _truth_run(kind, seed, hidden, magnitude, rates, min_s, max_s, max_samples, None,
-                      wrong, want, quantise)
+                      wrong, want, quantise, hidden_values)
 
 
 def _truth_run(kind, seed, hidden, magnitude, rates, min_s, max_s, max_samples, outside,
-               wrong, want, quantise=True):
+               wrong, want, quantise=True, hidden_values=None):
     rng = np.random.default_rng(seed)
     s = sensors(rng, rates, min_s, max_s, max_samples)
     if not quantise:
@@ -262,7 +277,8 @@ def _truth_run(kind, seed, hidden, magnitude, rates, min_s, max_s, max_samples, 
     truth = base.copy()
     model = base.copy()
     if hidden is not None:
-        truth.set_effect(hidden, magnitude_values(kind, hidden, magnitude))
+        truth.set_effect(hidden, dict(hidden_values) if hidden_values is not None
+                         else magnitude_values(kind, hidden, magnitude))
         model = model.without_effect(hidden)
     if outside is not None:
         truth.set_effect(*outside)
