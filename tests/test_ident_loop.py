@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from workbench.cli import main
+from workbench.errors import OptionError
 from workbench.ident.diagnose import diagnose
 from workbench.ident.measurements import load_measurement
 from workbench.ident.ranking import rank_effects
@@ -239,3 +240,40 @@ def test_cli_diagnose_never_overwrites_the_model_or_the_params_input(tmp_path, c
     assert model_path(out) == out / "model-2.toml"
     assert model_path(tmp_path / "empty", avoid=tmp_path / "empty" / "model.toml") == \
         tmp_path / "empty" / "model-1.toml"
+
+
+def test_ranking_in_threads_is_the_ranking_in_one():
+    meas, model, _ = hidden_case(["joint_coulomb"], 0, duration=4.0, dt=2e-3, seed=1)
+    cands = ["joint_coulomb", "joint_quadratic_drag", "input_delay", "velocity_saturation"]
+    one = rank_effects(meas, model, candidates=cands, n_jobs=1)
+    two = rank_effects(meas, model, candidates=cands, n_jobs=2)
+    assert [c.effect for c in two.candidates] == [c.effect for c in one.candidates]
+    assert [c.effect for c in two.skipped] == [c.effect for c in one.skipped]
+    np.testing.assert_allclose([c.score for c in two.candidates],
+                               [c.score for c in one.candidates], rtol=1e-12)
+    assert two.best.effect == "joint_coulomb" and two.reason == one.reason
+    with pytest.raises(OptionError, match="n_jobs = 0; expected None"):
+        rank_effects(meas, model, candidates=cands, n_jobs=0)
+
+
+def test_threads_follow_the_cores_and_the_memory_budget():
+    from workbench.ident.fitpool import cores, fit_threads, in_threads
+    from workbench.ident.size import BASE_BYTES, BYTES_PER_SAMPLE
+
+    assert fit_threads(3, 10 ** 6) == 3
+    # a 10-minute log at 1 kHz: two fits at once would not fit in 2 GiB
+    assert fit_threads(None, 600_000, budget=2 * 2 ** 30) == 1
+    assert fit_threads(None, 30_000, budget=2 * 2 ** 30) == min(
+        cores(), (2 * 2 ** 30 - BASE_BYTES) // (30_000 * BYTES_PER_SAMPLE))
+    assert fit_threads(None, 30_000, budget=BASE_BYTES + 2 * 30_000 * BYTES_PER_SAMPLE) == min(
+        cores(), 2)
+    for bad in (0, -1, 1.5, True, "2"):
+        with pytest.raises(OptionError, match="n_jobs = .*; expected None"):
+            fit_threads(bad, 100)
+    assert in_threads([(lambda v: v * v, k) for k in range(7)], 3) == [k * k for k in range(7)]
+
+    def fail(v):
+        raise ValueError(f"job {v} failed")
+
+    with pytest.raises(ValueError, match="job 1 failed"):
+        in_threads([(abs, -1), (fail, 1), (abs, 2)], 2)

@@ -18,6 +18,7 @@ from collections.abc import Iterable
 
 import math
 from dataclasses import dataclass, field
+import threading
 from functools import lru_cache
 
 import casadi as ca
@@ -105,8 +106,17 @@ def pendulum_model(effect_names: Iterable[str]) -> GreyBoxModel:
     return _pendulum_model(tuple(effect_names))
 
 
-@lru_cache(maxsize=None)
 def _pendulum_model(names: tuple[str, ...]) -> GreyBoxModel:
+    # one build per effect set, also when the ranking's threads ask at once
+    with _BUILD_LOCK:
+        return _built_model(names)
+
+
+_BUILD_LOCK = threading.Lock()
+
+
+@lru_cache(maxsize=None)
+def _built_model(names: tuple[str, ...]) -> GreyBoxModel:
     # the one plant declaration (workbench.model.plant) serves the rig and identification
     pl = plant(names)
     steps = [get_effect(n).max_step for n in names if get_effect(n).max_step is not None]

@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import dataclasses
 import hashlib
+import threading
 from collections.abc import Callable, Sequence
 
 from dataclasses import dataclass
@@ -178,6 +179,8 @@ def theta_vector(model: GreyBoxModel, params: Parameters,
 
 
 _RESTART_CACHE: dict[tuple, np.ndarray] = {}
+#: the ranking fits candidates in threads (workbench.ident.fitpool)
+_RESTART_LOCK = threading.Lock()
 
 
 def restart_states(meas: Measurement, params: Parameters, k: int, weights: dict[str, float],
@@ -229,7 +232,8 @@ def restart_states(meas: Measurement, params: Parameters, k: int, weights: dict[
     key = (meas.n, meas.dt, digest, int(k), params.vector().tobytes(),
            repr(sorted((e, sorted(v.items())) for e, v in params.effects.items())),
            tuple((nm, float(weights[nm])) for nm in names), prof, int(n_sub), int(iterations))
-    hit = _RESTART_CACHE.get(key)
+    with _RESTART_LOCK:
+        hit = _RESTART_CACHE.get(key)
     if hit is not None:
         return hit.copy()
     sim = Simulator(model, meas.dt, n_sub=n_sub)
@@ -265,9 +269,10 @@ def restart_states(meas: Measurement, params: Parameters, k: int, weights: dict[
         if not np.all(np.isfinite(step)) or np.max(np.abs(step)) < 1e-12:
             break
     out = xhat[np.ix_(starts, prof)]
-    if len(_RESTART_CACHE) >= 16:
-        _RESTART_CACHE.pop(next(iter(_RESTART_CACHE)))
-    _RESTART_CACHE[key] = out.copy()
+    with _RESTART_LOCK:
+        if len(_RESTART_CACHE) >= 16:
+            _RESTART_CACHE.pop(next(iter(_RESTART_CACHE)))
+        _RESTART_CACHE[key] = out.copy()
     return out
 
 

@@ -32,12 +32,12 @@ from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field, replace
 
 import numpy as np
-from tqdm import tqdm
 
 from workbench.errors import ParameterError, SolverError
 from workbench.files import format_table
 from workbench.ident.measurements import Measurement
 from workbench.ident.model import pendulum_model
+from workbench.ident.fitpool import fit_threads, in_threads
 from workbench.ident.problem import FitProblem, FitResult, Horizon
 from workbench.ident.residuals import noise_level, residual_analysis
 from workbench.model.effects import effect_names, get_effect
@@ -311,7 +311,7 @@ def rank_effects(meas: Measurement, params: Parameters,
                  horizon: Horizon | str | int | None = None, base: FitResult | None = None,
                  weights: dict[str, float] | None = None, evidence: dict | None = None,
                  progress: bool = False, max_nfev: int = 25, mask: np.ndarray | None = None,
-                 parameters: bool = True) -> Ranking:
+                 parameters: bool = True, n_jobs: int | None = None) -> Ranking:
     """Rank the candidate effects by how much of the misfit each explains.
 
     Parameters
@@ -341,11 +341,22 @@ def rank_effects(meas: Measurement, params: Parameters,
         Also rank refits of the nominal values (:func:`parameter_candidates`) on the
         same score: "plant.a is off by ..." against "an effect is missing" (default;
         ``False`` ranks the effects only).
+    n_jobs : int or None
+        Candidates fitted at once, each in a thread (CasADi evaluates without holding
+        the GIL). None: as many as :func:`~workbench.ident.fitpool.fit_threads` allows
+        (the cores, and the fits of this run the memory budget holds); 1: one after the
+        other. The ranking is the same either way.
 
     Returns
     -------
     Ranking
+
+    Raises
+    ------
+    OptionError
+        ``n_jobs`` not None or a positive integer.
     """
+    n_threads = fit_threads(n_jobs, meas.n)    # checked before any fit
     refit = list(refit)
     if base is None or weights is None:
         base, weights, prob0 = fit_base(meas, params, refit=refit, horizon=horizon,
@@ -361,20 +372,19 @@ def rank_effects(meas: Measurement, params: Parameters,
             get_effect(c)
             if c in params.effects:
                 raise ParameterError(f"candidate {c!r} is already in the model")
-    ranked, skipped = [], []
-    for c in (parameter_candidates(meas, params, refit) if parameters else []):
+
+    def rank_parameter(c: str) -> Candidate:
         try:
             fr, prob = fit_parameter(meas, params, base, c, weights, prob0.horizon, refit,
                                      max_nfev=max_nfev, mask=mask)
         except SolverError as exc:
-            skipped.append(Candidate(effect=c, status=RankingStatus.FAILED, reason=str(exc)))
-            continue
+            return Candidate(effect=c, status=RankingStatus.FAILED, reason=str(exc))
         sc = score_against(base, fr, 1)
         dfit = {nm: fr.fit_percent[nm] - base.fit_percent[nm] for nm in fr.fit_percent}
         fn = free_name(c)
         v, v0 = fr.value(fn), prob.current(fn)
         d = fr.parameters()[fn]
-        ranked.append(Candidate(
+        return Candidate(
             effect=c, score=sc["score"], delta_bic=sc["delta_bic"],
             delta_fit_percent=float(np.mean(list(dfit.values()))), delta_fit_by_output=dfit,
             fit_percent=dict(fr.fit_percent), improvement=sc["improvement"],
@@ -382,23 +392,17 @@ def rank_effects(meas: Measurement, params: Parameters,
             explanation=(f"{c} is off by {100 * (v / v0 - 1):+.1f} % ({v:.4g} fitted against "
                          f"{v0:.4g} given)") if v0 else f"{c} = {v:.4g} (given 0)",
             significant=bool(sc["score"] < SCORE_THRESHOLD
-                             and sc["improvement"] >= MIN_IMPROVEMENT), fit=_slim(fr)))
-    it = candidates
-    if progress:
-        it = tqdm(candidates, desc="candidates", unit="effect", leave=False)
-    for c in it:
-        if progress:
-            it.set_postfix_str(c)
+                             and sc["improvement"] >= MIN_IMPROVEMENT), fit=_slim(fr))
+
+    def rank_effect(c: str) -> Candidate:
         ok, status, why = applicable(c, meas, params.effects)
         if not ok:
-            skipped.append(Candidate(effect=c, status=status, reason=why))
-            continue
+            return Candidate(effect=c, status=status, reason=why)
         try:
             fr, prob = fit_candidate(meas, params, base, c, weights, prob0.horizon, refit,
                                      evidence, quick=True, max_nfev=max_nfev, mask=mask)
         except SolverError as exc:
-            skipped.append(Candidate(effect=c, status=RankingStatus.FAILED, reason=str(exc)))
-            continue
+            return Candidate(effect=c, status=RankingStatus.FAILED, reason=str(exc))
         k = len(_effect_params(prob, c, True))
         sc = score_against(base, fr, k)
         dfit = {nm: fr.fit_percent[nm] - base.fit_percent[nm] for nm in fr.fit_percent}
@@ -422,7 +426,15 @@ def rank_effects(meas: Measurement, params: Parameters,
                         fr.names[i].startswith("x0.") and fr.names[j].startswith("x0.")):
                     cand.parameter_correlations.append(
                         f"{fr.names[i]} and {fr.names[j]} correlate at {cij:+.3f}")
-        ranked.append(cand)
+        return cand
+
+    jobs = ([(rank_parameter, c) for c in (parameter_candidates(meas, params, refit)
+                                           if parameters else [])]
+            + [(rank_effect, c) for c in candidates])
+    ranked, skipped = [], []
+    # in the candidates' order whatever the threads' order: the same ranking, ties included
+    for cand in in_threads(jobs, n_threads, progress=progress):
+        (ranked if cand.status == RankingStatus.RANKED else skipped).append(cand)
     ranked.sort(key=lambda c: c.score)
     _collinearity(base, ranked, weights)
     # of candidates the data cannot tell apart, a refit of a given value comes first: it
