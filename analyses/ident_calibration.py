@@ -107,10 +107,11 @@ RANGE_S, RANGE_MAX_SAMPLES = (10.0, 300.0), 600_000
 FDR_BOUND, DETECTION_TARGET = 0.05, 0.95
 
 
-def one(job: dict) -> dict:
+def one(job: dict, n_jobs: int | None = None) -> dict:
     """Run ``diagnose(auto=True)`` on one seeded run and record the verdict (a job of an
     extra round, ``excited_only``: only where the oracle finds the fault excited, else
-    the record's status is "not excited", with the oracle and no verdict)."""
+    the record's status is "not excited", with the oracle and no verdict). ``n_jobs``:
+    the ranking's threads (1 in a pool of worker processes, which fill the cores)."""
     from workbench.errors import SolverError
     from workbench.ident.diagnose import diagnose
     from workbench.ident.problem import FitProblem, Horizon
@@ -156,7 +157,7 @@ def one(job: dict) -> dict:
                     return rec
             # the default candidate set (library effects and nominal values) on every row
             d = diagnose(meas, model, auto=True, max_steps=o["max_steps"],
-                         max_samples=o.get("diagnose_samples"))
+                         max_samples=o.get("diagnose_samples"), n_jobs=n_jobs)
             if job.get("range"):
                 rec["size"] = {k: d.settings["size"][k] for k in
                                ("action", "factor", "samples_before", "samples_after",
@@ -643,7 +644,7 @@ def main(argv=None) -> int:
             _progress(records[-1], len(records), len(jobs))
     else:
         with ProcessPoolExecutor(args.workers) as ex:
-            futs = [ex.submit(one, j) for j in jobs]
+            futs = [ex.submit(one, j, 1) for j in jobs]
             cut = False
             for f in as_completed(futs):
                 if f.cancelled():

@@ -61,6 +61,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--memory-gb", metavar="GB", type=float, default=None,
                    help="memory budget the size guard derives its sample budget from "
                         "(default WORKBENCH_MEMORY_GB, else min(2, half the free RAM))")
+    p.add_argument("--jobs", metavar="N", type=int, default=None,
+                   help="candidates fitted at once, in threads (default: as the cores and "
+                        "the memory budget allow; 1: one after the other)")
     p.add_argument("--json", metavar="FILE", default=None, help="write the JSON report")
     p.add_argument("--out", metavar="DIR", default=None,
                    help="write figures and the improved parameter file here (model.toml, or "
@@ -113,7 +116,7 @@ def run(args: argparse.Namespace) -> int:
                    horizon=_horizon(args.horizon), max_steps=args.max_steps,
                    candidates=args.candidates, progress=not args.no_progress,
                    parameters=not args.no_parameters, max_samples=args.max_samples,
-                   memory_gb=args.memory_gb)
+                   memory_gb=args.memory_gb, n_jobs=args.jobs)
     # the run as diagnosed (after the size guard, whose message is among the notes)
     meas = res.measurement
     s = meas.summary()

@@ -19,6 +19,7 @@ from workbench.errors import InputTypeError, OptionError, SolverError
 from workbench.files import format_table
 from workbench.ident.confirm import HELDOUT_ALPHA, confirm, heldout_error, split
 from workbench.ident.measurements import Measurement
+from workbench.ident.fitpool import fit_threads
 from workbench.ident.problem import FitProblem, FitResult, Horizon
 from workbench.ident.ranking import (MAX_REWEIGHT, MIN_IMPROVEMENT, SCORE_THRESHOLD,
                                      Candidate, Ranking, fit_base, free_name, is_parameter,
@@ -26,7 +27,7 @@ from workbench.ident.ranking import (MAX_REWEIGHT, MIN_IMPROVEMENT, SCORE_THRESH
                                      weights_settled)
 from workbench.ident.refit import refit as refit_fn
 from workbench.ident.residuals import ResidualAnalysis, noise_level, residual_analysis
-from workbench.ident.size import fit_to_budget
+from workbench.ident.size import fit_to_budget, memory_budget
 from workbench.model.effects import get_effect
 from workbench.model.params import Parameters
 from workbench.validate import is_integer
@@ -276,8 +277,10 @@ class _Loop:
     as it grows, and the record of every step (the state :func:`diagnose` works on)."""
 
     def __init__(self, meas: Measurement, params: Parameters, refit: list[str], horizon,
-                 candidates, progress: bool, refit_nfev: int, parameters: bool) -> None:
+                 candidates, progress: bool, refit_nfev: int, parameters: bool,
+                 n_jobs: int = 1) -> None:
         self.meas, self.params, self.refit = meas, params, refit
+        self.n_jobs = n_jobs
         self.candidates, self.progress = candidates, progress
         self.refit_nfev, self.parameters = refit_nfev, parameters
         # the model as given: only the initial state estimated, on the whole run
@@ -496,7 +499,8 @@ class _Loop:
         return rank_effects(self.meas, prm, candidates=cand, refit=self.refit + self.freed,
                             horizon=self.hz,
                             base=self.cur_fit, weights=self.weights, evidence=self.evidence,
-                            progress=self.progress, mask=self.train, parameters=self.parameters)
+                            progress=self.progress, mask=self.train, parameters=self.parameters,
+                            n_jobs=self.n_jobs)
 
     def run(self, add, auto: bool, max_steps: int) -> tuple[str, dict | None]:
         """Rank, add the requested effects, then (``auto``) test and add candidates;
@@ -803,7 +807,7 @@ def diagnose(meas: Measurement, params: Parameters, add: Sequence[str] = (),
              candidates: Sequence[str] | None = None,
              progress: bool = False, refit_nfev: int = 80,
              parameters: bool = True, max_samples: int | None = None,
-             memory_gb: float | None = None) -> DiagnoseResult:
+             memory_gb: float | None = None, n_jobs: int | None = None) -> DiagnoseResult:
     """Run the model-versus-measurement loop.
 
     Every fit of the loop uses the training blocks of the run only; a candidate effect
@@ -853,6 +857,11 @@ def diagnose(meas: Measurement, params: Parameters, add: Sequence[str] = (),
         Size guard (:func:`workbench.ident.size.fit_to_budget`): a run longer than the
         sample budget (default: derived from the memory budget) is decimated or cut
         first; the measurement's notes and ``settings["size"]`` say what was done.
+    n_jobs : int or None
+        Candidates of each ranking fitted at once, in threads
+        (:func:`workbench.ident.fitpool.fit_threads`; None: as the cores and the memory
+        budget allow); ``settings["threads"]`` records it. The verdict does not depend
+        on it.
 
     Returns
     -------
@@ -873,10 +882,13 @@ def diagnose(meas: Measurement, params: Parameters, add: Sequence[str] = (),
         raise OptionError(f"max_steps = {max_steps!r}; expected an integer >= 1")
     for e in add:
         get_effect(e)
-    loop = _Loop(meas, params, refit, horizon, candidates, progress, refit_nfev, parameters)
+    n_threads = fit_threads(n_jobs, meas.n, memory_budget(memory_gb))
+    loop = _Loop(meas, params, refit, horizon, candidates, progress, refit_nfev, parameters,
+                 n_threads)
     stop, tested = loop.run(add, auto, max_steps)
     res = loop.result(add, auto, max_steps, stop, tested, t_start)
     res.settings["size"] = size.to_dict()
+    res.settings["threads"] = n_threads
     return res
 
 
