@@ -20,7 +20,11 @@ rod inertia hidden, sensors drawn by the seed): its fits use the k-step predicto
 restart states and one alternation per candidate, the heavier case. The baseline stays
 the open-loop simulation (a reference unit of work, the same in every run).
 
-Run: ``python benchmarks/bench_ident.py [--duration 30] [--dt 0.001] [--kind hanging]``;
+The ranking fits its candidates in threads (:mod:`workbench.ident.fitpool`: two on 2
+cores at this length); ``--jobs 1`` times them one after the other.
+
+Run: ``python benchmarks/bench_ident.py [--duration 30] [--dt 0.001] [--kind hanging]
+[--jobs N]``;
 ``python benchmarks/bench_ident.py --memory [--long 600] [--skip-auto]``.
 """
 
@@ -39,6 +43,7 @@ from scipy.integrate import solve_ivp
 
 from workbench.ident.compare import compare
 from workbench.ident.diagnose import diagnose
+from workbench.ident.fitpool import cores, fit_threads
 from workbench.ident.measurements import load_measurement
 from workbench.ident.model import pendulum_model
 from workbench.ident.ranking import rank_effects
@@ -152,6 +157,9 @@ def main(argv=None) -> int:
     ap.add_argument("--kind", choices=KINDS, default="hanging",
                     help="the run the speed table times (default: the open-loop hidden "
                          "case; --memory uses that one only)")
+    ap.add_argument("--jobs", type=int, default=None,
+                    help="threads of the ranking (default: as the cores and the memory "
+                         "budget allow, workbench.ident.fitpool.fit_threads)")
     ap.add_argument("--stage", choices=STAGES + (LOAD_STAGE,), default=None,
                     help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
@@ -202,13 +210,15 @@ def main(argv=None) -> int:
     c = compare(meas, model)
     tc = time.perf_counter() - t0
     rows.append(("compare (x0 estimated)", tc, 2.0))
+    n_threads = fit_threads(args.jobs, meas.n)
+    print(f"ranking threads: {n_threads} ({cores()} cores)")
     t0 = time.perf_counter()
-    r = rank_effects(meas, model)
+    r = rank_effects(meas, model, n_jobs=n_threads)
     tr = time.perf_counter() - t0
     rows.append((f"ranking {len(r.candidates)} candidates", tr, 60.0))
     if not args.skip_auto:
         t0 = time.perf_counter()
-        d = diagnose(meas, model, auto=True)
+        d = diagnose(meas, model, auto=True, n_jobs=n_threads)
         ta = time.perf_counter() - t0
         rows.append((f"diagnose --auto ({len(d.iterations) - 1} steps: "
                      f"{', '.join(it['added'] for it in d.iterations[1:])})", ta, 180.0))
