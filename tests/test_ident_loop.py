@@ -263,8 +263,8 @@ def test_threads_follow_the_cores_and_the_memory_budget():
     assert fit_threads(3, 10 ** 6) == 3
     # a 10-minute log at 1 kHz: two fits at once would not fit in 2 GiB
     assert fit_threads(None, 600_000, budget=2 * 2 ** 30) == 1
-    assert fit_threads(None, 30_000, budget=2 * 2 ** 30) == min(
-        cores(), (2 * 2 ** 30 - BASE_BYTES) // (30_000 * BYTES_PER_SAMPLE))
+    # a 30 s log at 1 kHz: every core of this machine (2 GiB hold 22 such fits)
+    assert fit_threads(None, 30_000, budget=2 * 2 ** 30) == min(cores(), 22)
     assert fit_threads(None, 30_000, budget=BASE_BYTES + 2 * 30_000 * BYTES_PER_SAMPLE) == min(
         cores(), 2)
     for bad in (0, -1, 1.5, True, "2"):

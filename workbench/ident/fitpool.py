@@ -40,6 +40,9 @@ def fit_threads(n_jobs: int | None, samples: int, budget: int | None = None) -> 
         A positive integer: that many. None: as many as there are cores
         (:func:`cores`) and as the memory budget holds fits of this run
         (``BASE_BYTES + k * samples * BYTES_PER_SAMPLE <= budget``), at least one.
+        ``BYTES_PER_SAMPLE`` is the whole ``diagnose --auto`` loop's measured cost per
+        sample (it keeps every ranking); one ranking fit costs about half of it
+        (:mod:`workbench.ident.size`), so the bound errs on the safe side.
     samples : int
         Samples of the run the fits use.
     budget : int, optional
