@@ -170,6 +170,53 @@ def test_confirm_decides_by_the_exact_sign_flip_test():
     assert r1["p_value"] == r2["p_value"] and "random patterns, seed 0" in r1["test"]
 
 
+def test_beyond_resolution_keeps_only_the_part_outside_the_cell():
+    from workbench.ident.confirm import beyond_resolution
+
+    r = np.array([[0.3, 2e-6], [-0.7, -8e-6], [0.5, 0.0]])
+    np.testing.assert_allclose(beyond_resolution(r, np.array([1.0, 0.0])),
+                               [[0.0, 2e-6], [-0.2, -8e-6], [0.0, 0.0]], atol=1e-15)
+
+
+def test_confirm_refuses_a_fit_of_the_quantisation():
+    # held-out residuals inside the cell (|r| < q/2 = 0.5) before; after, a smaller
+    # squared error overall, bought by leaving the cell on every block
+    from workbench.ident.confirm import Split
+
+    L, nb = 20, 30
+    block = np.arange(nb * L) // L
+    sp = Split(train=block % 2 == 0, test=block % 2 == 1, block=block, block_len=L)
+    pattern = np.tile([0.45, -0.45, 0.45, -0.45, 0.0], L // 5)
+    before = np.tile(pattern, nb)[:, None]
+    after = np.tile(np.where(np.arange(L) % 5 == 4, 0.6, 0.2 * np.sign(pattern)), nb)[:, None]
+    b, a = SimpleNamespace(residuals=before), SimpleNamespace(residuals=after)
+    plain = confirm(b, a, [0], np.ones(1), sp)
+    assert plain["confirmed"] and "beyond_resolution" not in plain
+    res = confirm(b, a, [0], np.ones(1), sp, steps=np.array([1.0]))
+    br = res["beyond_resolution"]
+    assert br["rose"] and br["p_rise"] < 0.005 and br["before"] == 0.0
+    np.testing.assert_allclose(br["after"], 0.1 ** 2 / 5)
+    assert not res["confirmed"] and res["p_value"] == plain["p_value"]
+    # a real improvement shrinks the error beyond the cell as well: still confirmed
+    ok = confirm(SimpleNamespace(residuals=3 * before), b, [0], np.ones(1), sp,
+                 steps=np.array([1.0]))
+    assert ok["confirmed"] and not ok["beyond_resolution"]["rose"]
+    with pytest.raises(OptionError, match=r"steps = .*expected 1 quantisation steps"):
+        confirm(b, a, [0], np.ones(1), sp, steps=np.array([1.0, 2.0]))
+    with pytest.raises(OptionError, match="steps = "):
+        confirm(b, a, [0], np.ones(1), sp, steps=np.array([-1.0]))
+
+
+def test_quantisation_step_finds_the_grid():
+    from workbench.ident.noise import quantisation_step
+
+    rng = np.random.default_rng(0)
+    y = np.round(rng.normal(0, 0.02, 500) / 0.003) * 0.003 + 0.0015
+    np.testing.assert_allclose(quantisation_step(y), 0.003, rtol=1e-9)
+    assert quantisation_step(rng.normal(0, 0.02, 500)) == 0.0
+    assert quantisation_step(np.ones(10)) == 0.0
+
+
 @pytest.fixture(scope="module")
 def short_lag_run():
     # a calibration run: upright_none, a subtle extra lag, 10 s at 500 Hz (15 held-out

@@ -107,10 +107,58 @@ def heldout_error(fit: FitResult, channels: Sequence[int], weights: np.ndarray,
     return float(np.mean(r ** 2))
 
 
+def _sign_flip(db: np.ndarray, alternative: str) -> float:
+    """One-sided p-value of the mean of the per-block changes ``db`` by sign flips
+    (exact up to :data:`PERM_EXACT_BLOCKS` blocks; scipy's random p-value counts the
+    observed pattern, so it never falls below ``1 / (PERM_RESAMPLES + 1)``)."""
+    if np.all(db == 0):
+        return 1.0
+    return float(stats.permutation_test(
+        (db,), np.mean, permutation_type="samples", alternative=alternative,
+        n_resamples=PERM_RESAMPLES, vectorized=True,
+        random_state=np.random.default_rng(PERM_SEED)).pvalue)
+
+
+def beyond_resolution(residuals: np.ndarray, steps: np.ndarray) -> np.ndarray:
+    """The part of each residual beyond half a quantisation step:
+    ``sign(r) max(|r| - q/2, 0)`` per channel (``q = 0``: the residual itself).
+
+    A quantised channel tells only the cell of width ``q`` the output lies in; a model
+    that predicts a point inside the measured cell is not contradicted by it.
+
+    Parameters
+    ----------
+    residuals : numpy.ndarray, shape (N, n_channels)
+    steps : numpy.ndarray, shape (n_channels,)
+        Quantisation step of each channel [its unit], 0 where not quantised.
+    """
+    h = 0.5 * np.asarray(steps, float)[None, :]
+    return np.sign(residuals) * np.maximum(np.abs(residuals) - h, 0.0)
+
+
 def confirm(before: FitResult, after: FitResult, channels: Sequence[int], weights: np.ndarray,
             sp: Split,
-            alpha: float = HELDOUT_ALPHA) -> dict:
+            alpha: float = HELDOUT_ALPHA, steps: np.ndarray | None = None) -> dict:
     """Held-out test of ``after`` against ``before``.
+
+    Parameters
+    ----------
+    before, after : FitResult
+    channels : sequence of int
+        Output columns compared.
+    weights : numpy.ndarray, shape (len(channels),)
+        Scale of each compared output [its unit].
+    sp : Split
+    alpha : float
+        Level of the one-sided tests.
+    steps : numpy.ndarray, shape (len(channels),), optional
+        Quantisation step of each compared output (0: not quantised). Given, ``after``
+        is also refused when its error beyond the encoders' resolution
+        (:func:`beyond_resolution`) on the held-out blocks rises significantly (the same
+        sign-flip test, the other side, level ``alpha``): on a closed-loop log the
+        controller feeds the quantisation error back into the input, so a wrong model
+        can predict part of that error from the input; it buys a smaller residual
+        inside the measured cells by predicting angles the encoder rules out more often.
 
     Returns
     -------
@@ -118,8 +166,10 @@ def confirm(before: FitResult, after: FitResult, channels: Sequence[int], weight
         ``before``, ``after`` (mean weighted squared error on the held-out blocks),
         ``relative_change``, ``t``, ``p_t``, ``p_wilcoxon``, ``blocks_improved``,
         ``p_value`` (the sign-flip test's, which decides) and ``test`` (how it was
-        computed), ``n_blocks``, ``alpha`` and ``confirmed`` (``p_value < alpha`` and
-        the error fell).
+        computed), ``n_blocks``, ``alpha`` and ``confirmed`` (``p_value < alpha``, the
+        error fell and, with ``steps``, the error beyond the resolution did not rise
+        significantly); with ``steps`` also ``beyond_resolution``: its ``before``,
+        ``after``, ``p_rise`` and ``rose``.
     """
     if not 0 < alpha < 1:
         raise OptionError(f"alpha = {alpha!r}; expected 0 < alpha < 1")
@@ -128,33 +178,46 @@ def confirm(before: FitResult, after: FitResult, channels: Sequence[int], weight
     ra = (after.residuals[:, channels] / w[None, :]) ** 2
     d = (ra - rb).sum(axis=1)
     ids = sp.block[sp.test]
-    db = np.bincount(ids, weights=d[sp.test])[np.unique(ids)]
+    present = np.unique(ids)
+    db = np.bincount(ids, weights=d[sp.test])[present]
     e_b = heldout_error(before, channels, w, sp.test)
     e_a = heldout_error(after, channels, w, sp.test)
     n_less = int(np.sum(db < 0))
     exact = db.size <= PERM_EXACT_BLOCKS
     if np.all(db == 0):
-        t, p_t, p_s, pv = 0.0, 1.0, 1.0, 1.0
+        t, p_t, p_s = 0.0, 1.0, 1.0
     else:
         res = stats.ttest_1samp(db, 0.0, alternative="less")
         t, p_t = float(res.statistic), float(res.pvalue)
         p_s = float(stats.wilcoxon(db, alternative="less").pvalue)
-        # the decision: sign flips of the per-block changes (exact up to
-        # PERM_EXACT_BLOCKS blocks; scipy's random p-value counts the observed pattern,
-        # so it never falls below 1 / (PERM_RESAMPLES + 1))
-        pv = float(stats.permutation_test(
-            (db,), np.mean, permutation_type="samples", alternative="less",
-            n_resamples=PERM_RESAMPLES, vectorized=True,
-            random_state=np.random.default_rng(PERM_SEED)).pvalue)
-    return {"before": e_b, "after": e_a,
-            "relative_change": float(e_a / e_b - 1.0) if e_b > 0 else float("nan"),
-            "t": t, "p_t": p_t, "blocks_improved": n_less, "p_wilcoxon": p_s,
-            "p_value": pv, "test": ("sign-flip permutation of the mean block change, "
-                                    + (f"exact over 2^{db.size} patterns" if exact else
-                                       f"{PERM_RESAMPLES} random patterns, seed {PERM_SEED}")),
-            "n_blocks": int(db.size), "alpha": alpha,
-            "confirmed": bool(pv < alpha and e_a < e_b)}
+    # the decision: sign flips of the per-block changes
+    pv = _sign_flip(db, "less")
+    out = {"before": e_b, "after": e_a,
+           "relative_change": float(e_a / e_b - 1.0) if e_b > 0 else float("nan"),
+           "t": t, "p_t": p_t, "blocks_improved": n_less, "p_wilcoxon": p_s,
+           "p_value": pv, "test": ("sign-flip permutation of the mean block change, "
+                                   + (f"exact over 2^{db.size} patterns" if exact else
+                                      f"{PERM_RESAMPLES} random patterns, seed {PERM_SEED}")),
+           "n_blocks": int(db.size), "alpha": alpha}
+    confirmed = bool(pv < alpha and e_a < e_b)
+    if steps is not None:
+        q = np.asarray(steps, float).reshape(-1)
+        if q.shape != (len(channels),) or not np.all(np.isfinite(q)) or np.any(q < 0):
+            raise OptionError(f"steps = {steps!r}; expected {len(channels)} quantisation "
+                              f"steps >= 0, one per compared output")
+        zb = (beyond_resolution(before.residuals[:, channels], q) / w[None, :]) ** 2
+        za = (beyond_resolution(after.residuals[:, channels], q) / w[None, :]) ** 2
+        dz = np.bincount(ids, weights=(za - zb).sum(axis=1)[sp.test])[present]
+        zb_m = float(np.mean(zb[sp.test]))
+        za_m = float(np.mean(za[sp.test]))
+        p_rise = _sign_flip(dz, "greater")
+        rose = bool(p_rise < alpha and za_m > zb_m)
+        out["beyond_resolution"] = {"steps": [float(v) for v in q], "before": zb_m,
+                                    "after": za_m, "p_rise": p_rise, "rose": rose}
+        confirmed = confirmed and not rose
+    out["confirmed"] = confirmed
+    return out
 
 
 __all__ = ["BLOCK_S", "HELDOUT_ALPHA", "MIN_BLOCKS", "PERM_EXACT_BLOCKS", "PERM_RESAMPLES",
-           "PERM_SEED", "Split", "confirm", "heldout_error", "split"]
+           "PERM_SEED", "Split", "beyond_resolution", "confirm", "heldout_error", "split"]

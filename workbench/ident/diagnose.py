@@ -26,6 +26,7 @@ from workbench.ident.ranking import (MAX_REWEIGHT, MIN_IMPROVEMENT, SCORE_THRESH
                                      ml_weights, rank_effects, score_against,
                                      weights_settled)
 from workbench.ident.refit import refit as refit_fn
+from workbench.ident.noise import quantisation_step
 from workbench.ident.residuals import ResidualAnalysis, noise_level, residual_analysis
 from workbench.ident.size import fit_to_budget, memory_budget
 from workbench.model.effects import get_effect
@@ -239,6 +240,16 @@ def _share(explained: float) -> tuple[str, str]:
     return f"{100 * explained:.{dec}f} %", f"{100 * rest:.{dec}f} %"
 
 
+def _resolution_why(br: dict, alpha: float) -> str:
+    """Why a candidate that fits the quantisation is refused (see
+    :func:`~workbench.ident.confirm.confirm`)."""
+    return (f"its held-out error beyond the encoders' resolution rises ({br['before']:.4g} "
+            f"-> {br['after']:.4g}, one-sided p = {br['p_rise']:.2g} < {alpha:g}): it "
+            f"lowers the error inside the measured quantisation cells by predicting outputs "
+            f"the encoders rule out, which is how a wrong model fits the quantisation error "
+            f"that the controller feeds back into the input")
+
+
 def _current_value(params: Parameters, candidate: str) -> float:
     if candidate.startswith("plant."):
         return float(params.plant[candidate.split(".", 1)[1]])
@@ -296,6 +307,11 @@ class _Loop:
         self.ch, self.w = self.prob0.channels, self.prob0._w
         self.noise = {nm: max(noise_level(meas.outputs[:, i]), 1e-15)
                       for i, nm in zip(self.ch, self.prob0.channel_names)}
+        # where the input feeds the measurements back (the k-step predictor: the model's
+        # simulation diverges, as under a balancing controller), a finding must not buy
+        # its fit by predicting outputs the encoders rule out (confirm.beyond_resolution)
+        self.steps = (np.array([quantisation_step(meas.outputs[:, i]) for i in self.ch])
+                      if self.hz.kind == "prediction" else None)
         self.initial = self.prob0.evaluate(self.initial_raw.names, self.initial_raw.values)
         self.ra0 = residual_analysis(self.meas, problem=self.prob0, fit=self.initial)
         self.given_train = (self.base if not refit
@@ -365,7 +381,7 @@ class _Loop:
             null_out, ci_bad = _ci_excludes(rr.after, fn, v0, f"the given value {v0:.4g}")
         else:
             null_out, ci_bad = ci_excludes_null(rr.after, effect)
-        ho = confirm(self.cur_fit, rr.after, self.ch, self.w, self.sp)
+        ho = confirm(self.cur_fit, rr.after, self.ch, self.w, self.sp, steps=self.steps)
         # a residual at its noise level leaves nothing a candidate could explain: an
         # "improvement" below the noise floor fits the quantisation, not the plant
         ratio = {nm: float(np.sqrt(np.mean(self.cur_fit.residuals[self.train, i] ** 2))
@@ -389,10 +405,13 @@ class _Loop:
                        if rr.attempt is not None else "") +
                        ("; the start was kept" if rr.kept == "start" else ""))
         why += ci_bad
-        if not ho["confirmed"]:
+        br = ho.get("beyond_resolution")
+        if not (ho["p_value"] < ho["alpha"] and ho["after"] < ho["before"]):
             why.append(f"the held-out error does not fall significantly ({ho['before']:.4g} "
                        f"-> {ho['after']:.4g}, one-sided p = {ho['p_value']:.2g} over "
                        f"{ho['n_blocks']} held-out blocks, needs < {ho['alpha']:g})")
+        if br is not None and br["rose"]:
+            why.append(_resolution_why(br, ho["alpha"]))
         fell = {nm: (self.cur_fit.fit_percent[nm], rr.after.fit_percent[nm])
                 for nm in rr.after.fit_percent
                 if rr.after.fit_percent[nm] < self.cur_fit.fit_percent[nm] - 1e-9}
@@ -611,7 +630,7 @@ class _Loop:
             sc = score_against(without, self.cur_fit, k)
             in_sample = bool(sc["score"] < SCORE_THRESHOLD
                              and sc["improvement"] >= MIN_IMPROVEMENT)
-            ho = confirm(without, self.cur_fit, self.ch, self.w, self.sp)
+            ho = confirm(without, self.cur_fit, self.ch, self.w, self.sp, steps=self.steps)
             needed = in_sample and bool(ho["confirmed"])
             rec = {"finding": f, "removed": not needed, "score": sc["score"],
                    "improvement": sc["improvement"], "in_sample_significant": in_sample,
@@ -626,6 +645,8 @@ class _Loop:
                     why.append(f"held-out error {ho['before']:.4g} without it, "
                                f"{ho['after']:.4g} with it, one-sided p = "
                                f"{ho['p_value']:.2g}")
+                    if ho.get("beyond_resolution", {}).get("rose"):
+                        why.append(_resolution_why(ho["beyond_resolution"], ho["alpha"]))
                 rec["why"] = (f"{f} was found on the way, but beside "
                               f"{', '.join(x for x in self.found_significant if x != f)} "
                               f"the model does not need it ({'; '.join(why)}): taken out, "
@@ -777,9 +798,12 @@ class _Loop:
                                 f"{SCORE_THRESHOLD:g} and residual variance reduced by >= "
                                 f"{100 * MIN_IMPROVEMENT:g} %; refit converged; 95 % intervals "
                                 f"exclude the null values; held-out error lower, one-sided "
-                                f"p < {HELDOUT_ALPHA:g} over the held-out blocks; the current "
-                                f"residual RMS above {NOISE_RATIO:g} x the noise level in one "
-                                f"output"}
+                                f"p < {HELDOUT_ALPHA:g} over the held-out blocks"
+                                + ("" if self.steps is None else
+                                   f", and its part beyond the encoders' resolution not "
+                                   f"higher at p < {HELDOUT_ALPHA:g}")
+                                + f"; the current residual RMS above {NOISE_RATIO:g} x the "
+                                  f"noise level in one output"}
         settings = {"add": list(add), "auto": bool(auto), "refit": self.refit,
                     "max_steps": max_steps,
                     "parameters": bool(self.parameters),

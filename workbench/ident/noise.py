@@ -8,6 +8,21 @@ import numpy as np
 from scipy import stats
 
 
+def quantisation_step(y: np.ndarray) -> float:
+    """The step ``q`` of the grid every sample of ``y`` lies on [its unit], 0.0 when the
+    channel is not quantised (or constant)."""
+    y = np.asarray(y, float)
+    levels = np.unique(np.round(y, 12))
+    steps = np.diff(levels)
+    q = float(np.min(steps)) if steps.size else 0.0
+    # quantised: every sample on the grid of the smallest step (also a carriage that
+    # travels over more levels than there are samples)
+    if q > 0 and bool(np.all(np.abs((y - levels[0]) / q
+                                    - np.round((y - levels[0]) / q)) < 1e-3)):
+        return q
+    return 0.0
+
+
 def noise_level(y: np.ndarray) -> float:
     """Measurement noise std of a sampled signal [its unit] (see module docstring).
 
@@ -17,18 +32,12 @@ def noise_level(y: np.ndarray) -> float:
     and the quantisation error together, and ``q/sqrt(12)`` is the floor.
     """
     d3 = np.diff(y, 3)
-    levels = np.unique(np.round(y, 12))
-    steps = np.diff(levels)
-    q = float(np.min(steps)) if steps.size else 0.0
-    # quantised: every sample on the grid of the smallest step (also a carriage that
-    # travels over more levels than there are samples)
-    quantised = q > 0 and bool(np.all(np.abs((y - levels[0]) / q
-                                             - np.round((y - levels[0]) / q)) < 1e-3))
-    if quantised:
+    q = quantisation_step(y)
+    if q > 0:
         dev = np.abs(d3 - np.median(d3))
         s = float(np.sqrt(np.pi / 2) * np.mean(dev)) / np.sqrt(20.0)
         return float(max(s, q / np.sqrt(12.0)))
     return float(stats.median_abs_deviation(d3, scale="normal")) / np.sqrt(20.0)
 
 
-__all__ = ["noise_level"]
+__all__ = ["noise_level", "quantisation_step"]

@@ -219,6 +219,19 @@ def integration_error(model: GreyBoxModel, dt: float, x0: ArrayLike, u: ArrayLik
     return np.array([np.sqrt(np.mean((out(n) - exact) ** 2, axis=0)) for n in n_subs])
 
 
+def sample_map(model: GreyBoxModel, X, u, ub, k, p, th, dt: float, n_sub: int):
+    """The state one sample interval on (symbolic): ``n_sub`` Runge-Kutta steps with the
+    held input ``u``, or with a dead time (``th[model.shift_index]`` = (k + f) dt) the
+    input ``ub`` of one sample earlier up to the switching instant f dt, ``u`` after it."""
+    if model.shift_index is None:
+        return rk4(model.f, X, u, p, th, dt, n_sub)
+    # the switching instant within the interval, r = d - k dt in [0, dt): exact, as
+    # the rig switches (an input averaged over the interval smooths a fast command
+    # and was mistaken for an actuator lag)
+    r = th[model.shift_index] - k * dt
+    return rk4(model.f, rk4(model.f, X, ub, p, th, r, n_sub), u, p, th, dt - r, n_sub)
+
+
 @lru_cache(maxsize=256)
 def _step_function(model: GreyBoxModel, dt: float, n_sub: int,
                    free: tuple[tuple[str, int], ...]) -> ca.Function:
@@ -254,14 +267,7 @@ def _step_function(model: GreyBoxModel, dt: float, n_sub: int,
     ubs = ca.SX.sym("ubs")
     ks = ca.SX.sym("ks")
     ys = model.h(Xs, p, th)
-    if model.shift_index is None:
-        Xn = rk4(model.f, Xs, us, p, th, dt, n_sub)
-    else:
-        # the switching instant within the interval, r = d - k dt in [0, dt): exact, as
-        # the rig switches (an input averaged over the interval smooths a fast command
-        # and was mistaken for an actuator lag)
-        r = th[model.shift_index] - ks * dt
-        Xn = rk4(model.f, rk4(model.f, Xs, ubs, p, th, r, n_sub), us, p, th, dt - r, n_sub)
+    Xn = sample_map(model, Xs, us, ubs, ks, p, th, dt, n_sub)
     q = ca.vertcat(p, th)
     inner_out = [ys, Xn]
     if nz:
@@ -583,5 +589,5 @@ def hidden_case(hidden: Sequence[str], magnitude: int | None = 0, duration: floa
 
 
 __all__ = ["CHUNK", "HIDDEN_MAGNITUDES", "SimResult", "Simulator", "derivatives", "free_key",
-           "delayed_pair", "hidden_case", "map_columns", "multisine", "prbs", "shifted_input",
+           "delayed_pair", "hidden_case", "map_columns", "multisine", "prbs", "sample_map", "shifted_input",
            "state_estimate", "synthetic_run"]
