@@ -252,6 +252,34 @@ def test_held_out_near_miss_says_a_longer_run_would_decide(short_lag_run, monkey
     assert "a longer run (more than 15 held-out blocks) would decide" in d.verdict["reason"]
 
 
+def test_final_fit_withdraws_a_value_it_puts_back(short_lag_run, monkeypatch):
+    # the final fit of the whole run decides last: a nominal value found off on the way
+    # whose final 95 % interval holds the given value again is not named (here the final
+    # interval of T1 is widened to hold it; the loop's own steps are unchanged)
+    import dataclasses
+    import sys
+
+    dmod = sys.modules["workbench.ident.diagnose"]
+    real = dmod._final_fit
+    given = short_lag_run[1].plant["T1"]
+
+    def widened(*args, **kw):
+        fr, prm, prob = real(*args, **kw)
+        j = fr.names.index("T1")
+        ci = fr.ci95.copy()
+        ci[j] = [min(ci[j, 0], 0.9 * given), max(ci[j, 1], 1.1 * given)]
+        return dataclasses.replace(fr, ci95=ci), prm, prob
+
+    monkeypatch.setattr(dmod, "_final_fit", widened)
+    meas, model, _, _ = short_lag_run
+    d = diagnose(meas, model, auto=True, max_steps=2)
+    assert any(it.get("added") == "plant.T1" and it["accepted"] for it in d.iterations)
+    assert "plant.T1" not in d.verdict["missing"]
+    assert ("plant.T1 was found off on the way, but the final fit of the whole run puts it "
+            "back: T1 = ") in d.verdict["reason"]
+    assert f"includes the given value {given:.4g}; not named" in d.verdict["reason"]
+
+
 def test_truth_run_checks_its_inputs():
     with pytest.raises(OptionError, match="kind = 'sideways'"):
         truth_run("sideways", 0)
@@ -360,6 +388,25 @@ def test_issue_case_upright_1khz_4096_counts_nothing_missing():
     meas = from_arrays(res.time, res.inputs, res.measurements[:, 1], res.measurements[:, 0])
     d = diagnose(meas, prm, auto=True)
     assert d.verdict["missing"] == [], d.verdict["reason"]
+
+
+@pytest.mark.slow      # about 80-120 s: a whole diagnose loop on 30,000 samples
+def test_coarse_encoder_balancing_log_fits_no_quantisation():
+    # the default-budget calibration's one false discovery (1240 counts, 30 s at 1 kHz):
+    # rod_inertia, angle_scale and plant.a lowered the held-out error (p 0.0042, 0.0035,
+    # 0.0021) by predicting angles outside the measured quantisation cells
+    meas, model, truth, s = truth_run("upright_none", 200025, rates=[1000.0], min_s=30,
+                                      max_s=30, max_samples=30000)
+    assert s["counts"] == 1240 and meas.n == 30000
+    d = diagnose(meas, model, auto=True, max_steps=2)
+    assert d.verdict["missing"] == [], d.verdict["reason"]
+    tested = [it for it in d.iterations if "candidate" in it]
+    assert tested and {it["candidate"] for it in tested} & {"rod_inertia", "plant.a"}
+    for it in tested:
+        br = it["heldout"]["beyond_resolution"]
+        assert not it["accepted"] and br["rose"] and br["p_rise"] < 0.005
+        assert any("beyond the encoders' resolution rises" in w for w in it["why_not"])
+    assert "beyond the encoders' resolution" in d.verdict["criterion"]
 
 
 @pytest.mark.slow

@@ -25,6 +25,18 @@ subtle extra lag and a 40 % wrong T1 were refused at p = 0.011 and 0.0067 (t 0.0
 262005 with ``wrong=("T1", 1.4)``). The signed-rank test had replaced a sign test, which
 counted the hold phase's noise-sized changes as much as the large gains while the
 carriage moves; the sign-flip test weighs every block by its change, as the mean does.
+
+On a closed-loop log the test above is not enough. The quantisation error of a balancing
+angle is a function of the angle, correlated over many samples, and the controller feeds
+it back into the logged input, so a wrong model can predict part of it from the input,
+on held-out blocks as well: on a 30 s balancing log at 1 kHz from a 1240-count encoder
+whose model is the truth, a rod inertia lowered the held-out error by 8.7 % (p = 0.0042).
+It did so by predicting angles outside the measured quantisation cells more often: the
+part of the residual beyond half a step (:func:`beyond_resolution`) rose by 6 %, at p =
+1.5e-05. With ``steps``, :func:`confirm` refuses such a candidate (the diagnose loop gives
+them on k-step-prediction runs: ``diagnose(meas, model, auto=True, max_steps=2)`` of
+``truth_run("upright_none", 200025, rates=[1000.0], min_s=30, max_s=30,
+max_samples=30000)``).
 """
 
 from __future__ import annotations

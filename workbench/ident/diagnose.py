@@ -838,11 +838,15 @@ def diagnose(meas: Measurement, params: Parameters, add: Sequence[str] = (),
     is accepted when (i) its refit improves the information criterion on the training
     blocks (score below ``SCORE_THRESHOLD`` and residual variance down by at least
     ``MIN_IMPROVEMENT``), (ii) the refit converged, (iii) the 95 % interval of each of
-    its parameters excludes the value at which the effect vanishes, and (iv) it lowers
+    its parameters excludes the value at which the effect vanishes, (iv) it lowers
     the error on the held-out blocks significantly
-    (:func:`workbench.ident.confirm.confirm`). With a k-step-prediction horizon the
-    initial state of every prediction window is estimated from that window (see
-    :meth:`~workbench.ident.problem.FitProblem._weighted`). After the loop the model
+    (:func:`workbench.ident.confirm.confirm`), and (v) the current residual is above its
+    noise level. With a k-step-prediction horizon the initial state of every prediction
+    window is estimated from that window (see
+    :meth:`~workbench.ident.problem.FitProblem._weighted`), and a candidate whose error
+    beyond the encoders' resolution rises significantly on the held-out blocks is refused
+    (:func:`workbench.ident.confirm.beyond_resolution`): it fits the quantisation error
+    that the controller feeds back into the input. After the loop the model
     with the accepted effects is refitted on the whole run.
 
     Parameters
