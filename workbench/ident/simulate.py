@@ -219,10 +219,36 @@ def integration_error(model: GreyBoxModel, dt: float, x0: ArrayLike, u: ArrayLik
     return np.array([np.sqrt(np.mean((out(n) - exact) ** 2, axis=0)) for n in n_subs])
 
 
-def sample_map(model: GreyBoxModel, X, u, ub, k, p, th, dt: float, n_sub: int):
+SymArg = ca.SX | ca.MX | float
+
+
+def sample_map(model: GreyBoxModel, X: SymArg, u: SymArg, ub: SymArg, k: SymArg,
+               p: SymArg, th: SymArg, dt: float, n_sub: int) -> ca.SX | ca.MX:
     """The state one sample interval on (symbolic): ``n_sub`` Runge-Kutta steps with the
-    held input ``u``, or with a dead time (``th[model.shift_index]`` = (k + f) dt) the
-    input ``ub`` of one sample earlier up to the switching instant f dt, ``u`` after it."""
+    held input ``u`` [m/s], or with a dead time (``th[model.shift_index]`` = (k + f) dt)
+    the input ``ub`` of one sample earlier up to the switching instant f dt, ``u`` after
+    it.
+
+    Parameters
+    ----------
+    model : GreyBoxModel
+    X : casadi.SX, shape (nx,)
+        State at the start of the interval.
+    u, ub : casadi.SX or float
+        Held input and the one before it [m/s].
+    k : casadi.SX or float
+        Whole samples of the dead time (``floor(d / dt)``; unused without one).
+    p, th : casadi.SX
+        Nominal and effect parameters.
+    dt : float
+        Sample interval [s].
+    n_sub : int
+        Runge-Kutta sub-steps per part of the interval.
+
+    Returns
+    -------
+    casadi.SX, shape (nx,)
+    """
     if model.shift_index is None:
         return rk4(model.f, X, u, p, th, dt, n_sub)
     # the switching instant within the interval, r = d - k dt in [0, dt): exact, as
