@@ -203,8 +203,9 @@ def test_confirm_refuses_a_fit_of_the_quantisation():
     assert ok["confirmed"] and not ok["beyond_resolution"]["rose"]
     with pytest.raises(OptionError, match=r"steps = .*expected 1 quantisation steps"):
         confirm(b, a, [0], np.ones(1), sp, steps=np.array([1.0, 2.0]))
-    with pytest.raises(OptionError, match="steps = "):
-        confirm(b, a, [0], np.ones(1), sp, steps=np.array([-1.0]))
+    for bad in (np.array([-1.0]), ["fine"], [np.nan]):
+        with pytest.raises(OptionError, match="steps = "):
+            confirm(b, a, [0], np.ones(1), sp, steps=bad)
 
 
 def test_quantisation_step_finds_the_grid():

@@ -213,7 +213,10 @@ def confirm(before: FitResult, after: FitResult, channels: Sequence[int], weight
            "n_blocks": int(db.size), "alpha": alpha}
     confirmed = bool(pv < alpha and e_a < e_b)
     if steps is not None:
-        q = np.asarray(steps, float).reshape(-1)
+        try:
+            q = np.asarray(steps, float).reshape(-1)
+        except (TypeError, ValueError):
+            q = np.full(len(channels) + 1, np.nan)   # refused just below
         if q.shape != (len(channels),) or not np.all(np.isfinite(q)) or np.any(q < 0):
             raise OptionError(f"steps = {steps!r}; expected {len(channels)} quantisation "
                               f"steps >= 0, one per compared output")
