@@ -178,10 +178,10 @@ def confirm(before: FitResult, after: FitResult, channels: Sequence[int], weight
         ``before``, ``after`` (mean weighted squared error on the held-out blocks),
         ``relative_change``, ``t``, ``p_t``, ``p_wilcoxon``, ``blocks_improved``,
         ``p_value`` (the sign-flip test's, which decides) and ``test`` (how it was
-        computed), ``n_blocks``, ``alpha`` and ``confirmed`` (``p_value < alpha``, the
-        error fell and, with ``steps``, the error beyond the resolution did not rise
-        significantly); with ``steps`` also ``beyond_resolution``: its ``before``,
-        ``after``, ``p_rise`` and ``rose``.
+        computed), ``n_blocks``, ``alpha``, ``fell`` (``p_value < alpha`` and the error
+        fell) and ``confirmed`` (``fell`` and, with ``steps``, the error beyond the
+        resolution did not rise significantly); with ``steps`` also
+        ``beyond_resolution``: its ``before``, ``after``, ``p_rise`` and ``rose``.
     """
     if not 0 < alpha < 1:
         raise OptionError(f"alpha = {alpha!r}; expected 0 < alpha < 1")
@@ -210,8 +210,9 @@ def confirm(before: FitResult, after: FitResult, channels: Sequence[int], weight
            "p_value": pv, "test": ("sign-flip permutation of the mean block change, "
                                    + (f"exact over 2^{db.size} patterns" if exact else
                                       f"{PERM_RESAMPLES} random patterns, seed {PERM_SEED}")),
-           "n_blocks": int(db.size), "alpha": alpha}
-    confirmed = bool(pv < alpha and e_a < e_b)
+           "n_blocks": int(db.size), "alpha": alpha,
+           "fell": bool(pv < alpha and e_a < e_b)}
+    confirmed = out["fell"]
     if steps is not None:
         try:
             q = np.asarray(steps, float).reshape(-1)

@@ -20,13 +20,13 @@ from workbench.files import format_table
 from workbench.ident.confirm import HELDOUT_ALPHA, confirm, heldout_error, split
 from workbench.ident.measurements import Measurement
 from workbench.ident.fitpool import fit_threads
+from workbench.ident.noise import quantisation_step
 from workbench.ident.problem import FitProblem, FitResult, Horizon
 from workbench.ident.ranking import (MAX_REWEIGHT, MIN_IMPROVEMENT, SCORE_THRESHOLD,
                                      Candidate, Ranking, fit_base, free_name, is_parameter,
                                      ml_weights, rank_effects, score_against,
                                      weights_settled)
 from workbench.ident.refit import refit as refit_fn
-from workbench.ident.noise import quantisation_step
 from workbench.ident.residuals import ResidualAnalysis, noise_level, residual_analysis
 from workbench.ident.size import fit_to_budget, memory_budget
 from workbench.model.effects import get_effect
@@ -406,7 +406,7 @@ class _Loop:
                        ("; the start was kept" if rr.kept == "start" else ""))
         why += ci_bad
         br = ho.get("beyond_resolution")
-        if not (ho["p_value"] < ho["alpha"] and ho["after"] < ho["before"]):
+        if not ho["fell"]:
             why.append(f"the held-out error does not fall significantly ({ho['before']:.4g} "
                        f"-> {ho['after']:.4g}, one-sided p = {ho['p_value']:.2g} over "
                        f"{ho['n_blocks']} held-out blocks, needs < {ho['alpha']:g})")
