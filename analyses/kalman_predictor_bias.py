@@ -15,11 +15,11 @@ the ``ca.Function`` of the declared plant), the output predicted, then corrected
 constant steady-state Kalman gain of the model linearised upright
 (``scipy.linalg.solve_discrete_are``); measurement noise the channels' noise levels
 (:func:`~workbench.ident.noise.noise_level`), process noise on the two velocities of
-``PN`` times each channel's noise per sample interval. The criterion
+``PROCESS_NOISE`` times each channel's noise per sample interval. The criterion
 ``J(f) = mean(innovation_alpha^2) / scale_alpha^2`` is evaluated with ``a`` scaled by
 ``f`` (the gain kept at the true model's). An unbiased criterion is lowest at ``f = 1``.
 
-Run: ``python analyses/kalman_predictor_bias.py [--seeds 200025 200002 ...]
+Run: ``python analyses/kalman_predictor_bias.py [--seeds 200025 200031 ...]
 [--out reports/kalman-predictor-bias]``; writes ``OUT.md``.
 """
 
@@ -50,6 +50,7 @@ SEEDS = (200025, 200031, 200051, 200030)
 
 @lru_cache(maxsize=8)
 def _functions(model: GreyBoxModel, dt: float):
+    """The filter's step and the model's linearisation, built once per model and dt."""
     nx, ny = model.nx, model.ny
     n_p, nth = model.f.size1_in(2), model.f.size1_in(3)
     x, p, th = ca.SX.sym("x", nx), ca.SX.sym("p", n_p), ca.SX.sym("th", nth)
@@ -57,11 +58,12 @@ def _functions(model: GreyBoxModel, dt: float):
     yhat = model.h(x, p, th)
     xc = x + ca.mtimes(ca.reshape(L, nx, ny), w[1:] - yhat)
     # no dead time in these models: the held input w[0] over the whole interval
-    xn = sample_map(model, xc, w[0], w[0], 0, p, th, dt, 1)
+    n_sub = model.substeps(dt)
+    xn = sample_map(model, xc, w[0], w[0], 0, p, th, dt, n_sub)
     step = ca.Function("filter_step", [x, w, p, th, L], [xn, yhat])
     u = ca.SX.sym("u")
     lin = ca.Function("lin", [x, u, p, th],
-                      [ca.jacobian(sample_map(model, x, u, u, 0, p, th, dt, 1), x),
+                      [ca.jacobian(sample_map(model, x, u, u, 0, p, th, dt, n_sub), x),
                        ca.jacobian(model.h(x, p, th), x)])
     return step, lin
 
@@ -78,15 +80,20 @@ def gain(model, dt, p, th, noise, pn):
     return P @ C.T @ np.linalg.inv(S), np.sqrt(np.diag(S))
 
 
+@lru_cache(maxsize=8)
+def _mapped(model: GreyBoxModel, dt: float, n: int) -> ca.Function:
+    """The filter step over n samples (built once per length, not per evaluation)."""
+    return _functions(model, dt)[0].mapaccum("filterN", n)
+
+
 def innovations(meas, model, p, th, L):
-    step, _ = _functions(model, meas.dt)
     W = np.vstack([meas.u, meas.outputs.T])
     x = state_estimate(meas, model)[0]
     Lv = L.reshape(-1, order="F")
     out = np.empty((meas.n, model.ny))
     for i0 in range(0, meas.n, CHUNK):
         i1 = min(meas.n, i0 + CHUNK)
-        acc, y = step.mapaccum("f", i1 - i0)(x, W[:, i0:i1], p, th, Lv)
+        acc, y = _mapped(model, meas.dt, i1 - i0)(x, W[:, i0:i1], p, th, Lv)
         x = acc[:, -1]
         out[i0:i1] = y.full().T
     return meas.outputs - out
