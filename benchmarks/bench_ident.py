@@ -220,8 +220,11 @@ def main(argv=None) -> int:
         t0 = time.perf_counter()
         d = diagnose(meas, model, auto=True, n_jobs=n_threads)
         ta = time.perf_counter() - t0
-        rows.append((f"diagnose --auto ({len(d.iterations) - 1} steps: "
-                     f"{', '.join(it['added'] for it in d.iterations[1:])})", ta, 180.0))
+        # a step that was tried and refused has no added effect: name its candidate
+        steps = [it["added"] or (f"refit of {', '.join(it['refit'])}" if "refit" in it
+                                 else f"{it['candidate']} refused")
+                 for it in d.iterations[1:]]
+        rows.append((f"diagnose --auto ({len(steps)} steps: {', '.join(steps)})", ta, 180.0))
     print(f"\n{'task':60s} {'time [s]':>9s} {'target':>7s} {'/baseline':>10s}")
     for name, tt, target in rows:
         print(f"{name:60s} {tt:9.2f} {target:7.0f} {tt / base:10.2f}  "
