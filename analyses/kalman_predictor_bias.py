@@ -19,6 +19,16 @@ constant steady-state Kalman gain of the model linearised upright
 ``J(f) = mean(innovation_alpha^2) / scale_alpha^2`` is evaluated with ``a`` scaled by
 ``f`` (the gain kept at the true model's). An unbiased criterion is lowest at ``f = 1``.
 
+For comparison the same scan of the k-step predictions of ``diagnose``
+(:func:`~workbench.ident.compare.compare`, each window's state fitted under the scanned
+model) scores them by least squares, by the part beyond half an encoder step (the
+resolution gate's measure, :func:`~workbench.ident.confirm.beyond_resolution`), and by the
+likelihood of the measured encoder cell (interval-censored Gaussian: the prediction plus
+noise of standard deviation ``s`` falls in the cell the encoder reports) for ``s`` the
+white noise, q / 10 and q / 4, and by least squares on the white-noise twin. The
+measurement error's table gives the gain of the measured angle on the true one: the
+least-squares slope, 1 where the error is uncorrelated with the angle.
+
 Run: ``python analyses/kalman_predictor_bias.py [--seeds 200025 200031 ...]
 [--out reports/kalman-predictor-bias]``; writes ``OUT.md``.
 """
@@ -32,8 +42,11 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 from scipy import linalg
+from scipy.stats import norm
 
 from workbench.files import atomic_write_text
+from workbench.ident.compare import compare
+from workbench.ident.confirm import beyond_resolution
 from workbench.ident.model import GreyBoxModel, pendulum_model
 from workbench.ident.noise import noise_level
 from workbench.ident.problem import theta_vector
@@ -129,28 +142,77 @@ def main(argv=None) -> int:
                              f"{'encoder grid' if quant else 'white, same RMS'} | {pn:g} | "
                              + ", ".join(f"{v:+.4f}" for v in J)
                              + f" | {FACTORS[int(np.argmin(J))]:g} |")
-            print(lines[-1], flush=True)
-    # the measurement error of the angle itself: the noisy log minus the clean one
-    grid = ["| seed | counts | step q [rad] | error RMS / (q / sqrt 12) | white noise / q "
-            "| angle std / q | autocorrelation at lag 1, 10, 100 |",
-            "| --- | --- | --- | --- | --- | --- | --- |"]
+                print(lines[-1], flush=True)
+    # the measurement error of the angle itself: the noisy log minus the clean one; its
+    # gain is the least-squares slope of the measured angle on the true one (1: the
+    # error is uncorrelated with the angle, as white noise is)
+    grid = ["| seed | counts | noise | step q [rad] | error RMS / (q / sqrt 12) "
+            "| white noise / q | angle std / q | autocorrelation at lag 1, 10, 100 "
+            "| corr(error, angle) | gain of the measured angle |",
+            "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
     for seed in args.seeds:
-        noisy, clean, _, _, s = truth_pair("upright_none", seed, rates=[1000.0], min_s=30,
-                                           max_s=30, max_samples=30000)
-        e = noisy.alpha - clean.alpha
-        z = e - e.mean()
-        rho = [float(z[:-lag] @ z[lag:] / (z @ z)) for lag in (1, 10, 100)]
-        q = s["quant_alpha"]
-        grid.append(f"| {seed} | {s['counts']} | {q:.3g} | "
-                    f"{np.sqrt(np.mean(e ** 2)) / (q / np.sqrt(12)):.3f} | "
-                    f"{s['noise_alpha'] / q:.3f} | {np.std(clean.alpha) / q:.2f} | "
-                    + ", ".join(f"{r:.2f}" for r in rho) + " |")
-        print(grid[-1], flush=True)
+        for quant in (True, False):
+            noisy, clean, _, _, s = truth_pair("upright_none", seed, rates=[1000.0],
+                                               min_s=30, max_s=30, max_samples=30000,
+                                               quantise=quant)
+            e = noisy.alpha - clean.alpha
+            z = e - e.mean()
+            y = clean.alpha - clean.alpha.mean()
+            rho = [float(z[:-lag] @ z[lag:] / (z @ z)) for lag in (1, 10, 100)]
+            # the white-noise twin has no grid: both rows in units of the encoder's step
+            q = s["quant_alpha"] if quant else q
+            grid.append(f"| {seed} | {s['counts']} | "
+                        f"{'encoder grid' if quant else 'white, same RMS'} | {q:.3g} | "
+                        f"{np.sqrt(np.mean(e ** 2)) / (q / np.sqrt(12)):.3f} | "
+                        f"{s['noise_alpha'] / q:.3f} | {np.std(clean.alpha) / q:.2f} | "
+                        + ", ".join(f"{r:.2f}" for r in rho)
+                        + f" | {float(z @ y / np.sqrt((z @ z) * (y @ y))):+.3f} | "
+                        f"{1 + float(z @ y / (y @ y)):.3f} |")
+            print(grid[-1], flush=True)
+    # the k-step criterion's predictions scored three ways (q: the encoder's step)
+    kstep = ["| seed | counts | score | " + ", ".join(f"{f:g}" for f in FACTORS)
+             + " (difference to f = 1) | lowest at f |", "| --- | --- | --- | --- | --- |"]
+    for seed in args.seeds:
+        meas, model, _, s = truth_run("upright_none", seed, rates=[1000.0], min_s=30,
+                                      max_s=30, max_samples=30000)
+        q, ym = s["quant_alpha"], meas.outputs[:, 0]
+        scores: dict[str, list[float]] = {}
+        for f in FACTORS:
+            yh = compare(meas, model.replace(a=model.plant["a"] * f)).predicted[:, 0]
+            keep = np.isfinite(yh)
+            r = ym[keep] - yh[keep]
+            scores.setdefault("squared error / (q^2 / 12)", []).append(
+                float(np.mean(r ** 2) / (q ** 2 / 12)))
+            scores.setdefault("beyond half a step, squared / (q^2 / 12)", []).append(
+                float(np.mean(beyond_resolution(r[:, None], [q]) ** 2) / (q ** 2 / 12)))
+            for lab, sd in (("white noise", s["noise_alpha"]), ("q / 10", q / 10),
+                            ("q / 4", q / 4)):
+                cell = (norm.cdf((ym[keep] + q / 2 - yh[keep]) / sd)
+                        - norm.cdf((ym[keep] - q / 2 - yh[keep]) / sd))
+                scores.setdefault(f"cell likelihood, s = {lab}: -mean log P", []).append(
+                    float(-np.mean(np.log(np.maximum(cell, 1e-300)))))
+        # the white-noise twin (no cells to score): the criterion's bias without the grid
+        white, _, _, _ = truth_run("upright_none", seed, rates=[1000.0], min_s=30,
+                                   max_s=30, max_samples=30000, quantise=False)
+        for f in FACTORS:
+            yh = compare(white, model.replace(a=model.plant["a"] * f)).predicted[:, 0]
+            keep = np.isfinite(yh)
+            scores.setdefault("white noise of the same RMS instead: squared error / "
+                              "(q^2 / 12)", []).append(
+                float(np.mean((white.outputs[keep, 0] - yh[keep]) ** 2) / (q ** 2 / 12)))
+        for lab, v in scores.items():
+            v = np.asarray(v) - v[FACTORS.index(1.0)]
+            kstep.append(f"| {seed} | {s['counts']} | {lab} | "
+                         + ", ".join(f"{x:+.4g}" for x in v)
+                         + f" | {FACTORS[int(np.argmin(v))]:g} |")
+            print(kstep[-1], flush=True)
     text = ("# The one-step Kalman criterion on balancing null runs\n\n"
             "`python analyses/kalman_predictor_bias.py --seeds "
             + " ".join(map(str, args.seeds)) + "`\n\n" + "\n".join(lines) + "\n\n"
             "The angle's measurement error (encoder grid and white noise) on these runs:\n\n"
-            + "\n".join(grid) + "\n")
+            + "\n".join(grid) + "\n\n"
+            "The k-step predictions of `diagnose` (window states fitted under each scanned "
+            "model), scored three ways:\n\n" + "\n".join(kstep) + "\n")
     out = Path(args.out + ".md")
     out.parent.mkdir(parents=True, exist_ok=True)
     atomic_write_text(out, text)
