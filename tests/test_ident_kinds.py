@@ -410,6 +410,27 @@ def test_coarse_encoder_balancing_log_fits_no_quantisation():
     assert "beyond the encoders' resolution" in d.verdict["criterion"]
 
 
+@pytest.mark.slow      # about 50 s: a diagnose set-up and ranking on 5000 samples
+def test_refit_that_fits_the_quantisation_is_said_and_kept():
+    # the true rod is 15 % longer than the model's; the refit of a on this
+    # 3632-count balancing log comes out 10 % short of the model's, with an interval that
+    # excludes the truth (analyses/refit_check.py)
+    meas, model, truth, s = truth_run("upright_none", 200002, rates=[200.0, 500.0],
+                                      min_s=10.0, max_s=30.0, max_samples=5000,
+                                      wrong=("a", 1.15))
+    assert s["counts"] == 3632
+    d = diagnose(meas, model, refit=["a"])
+    it = d.iterations[1]
+    lo, hi = it["parameters"]["a"]["ci95"]
+    assert not lo <= truth.plant["a"] <= hi
+    assert it["beyond_resolution"]["rose"] and it["beyond_resolution"]["p_rise"] < 0.005
+    w = d.verdict["refit_warning"]
+    assert w == it["warning"] and "fits the encoders' quantisation" in w
+    assert d.verdict["reason"].startswith(w)
+    # kept as asked, not silently put back
+    assert d.params_final.plant["a"] == pytest.approx(it["parameters"]["a"]["value"])
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("kind", ["hanging", "upright_observer"])
 def test_other_kinds_truth_nothing_missing(kind):

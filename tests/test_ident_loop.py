@@ -277,3 +277,15 @@ def test_threads_follow_the_cores_and_the_memory_budget():
 
     with pytest.raises(ValueError, match="job 1 failed"):
         in_threads([(abs, -1), (fail, 1), (abs, 2)], 2)
+
+
+def test_refit_on_a_simulated_run_has_no_resolution_check():
+    # the check of a requested refit against the encoders' cells belongs to k-step
+    # prediction (closed loop); a hanging run's simulation has nothing to warn of
+    meas, model, _ = hidden_case(["joint_coulomb"], 0, duration=4.0, seed=6)
+    d = diagnose(meas, model, refit=["T1"], candidates=["joint_coulomb"], max_steps=1)
+    assert d.horizon["kind"] == "simulation"
+    it = d.iterations[1]
+    assert it["refit"] == ["T1"] and it["beyond_resolution"] is None
+    assert it["warning"] is None and d.verdict["refit_warning"] is None
+    assert not d.verdict["reason"].startswith("the refit of")

@@ -250,6 +250,20 @@ def _resolution_why(br: dict, alpha: float) -> str:
             f"that the controller feeds back into the input")
 
 
+def _refit_warning(fit: FitResult, names: Sequence[str], br: dict, alpha: float) -> str:
+    """Why the values of a requested refit do not hold (see :func:`_resolution_why`)."""
+    vals = ", ".join(f"{nm} = {fit.values[j]:.4g} (95 % interval [{fit.ci95[j][0]:.4g}, "
+                     f"{fit.ci95[j][1]:.4g}])" for j, nm in enumerate(fit.names)
+                     if nm in names)
+    return (f"the refit of {', '.join(names)} fits the encoders' quantisation: {vals}; "
+            f"against the values as given its held-out error beyond the encoders' "
+            f"resolution rises ({br['before']:.4g} -> {br['after']:.4g}, one-sided p = "
+            f"{br['p_rise']:.2g} < {alpha:g}): it lowers the error inside the measured "
+            f"cells by predicting outputs the encoders rule out. On a closed-loop log from a "
+            f"coarse encoder such a refit's values and intervals do not hold (README, "
+            f"\"Refits on balancing logs\"); what follows starts from it, as asked")
+
+
 def _current_value(params: Parameters, candidate: str) -> float:
     if candidate.startswith("plant."):
         return float(params.plant[candidate.split(".", 1)[1]])
@@ -321,12 +335,25 @@ class _Loop:
                             "heldout_error": self.heldout(self.given_train),
                             "parameters": {}, "score": None, "significant": None,
                             "accepted": None}]
+        # a refit the user asked for on a closed-loop log: does it buy its fit inside the
+        # encoders' cells (as the candidates must not)? It is kept as asked, and said.
+        self.refit_warning = None
+        resolution = None
+        if self.refit and self.steps is not None:
+            ho = confirm(self.given_train, self.base, self.ch, self.w, self.sp,
+                         steps=self.steps)
+            resolution = ho["beyond_resolution"]
+            if resolution["rose"]:
+                self.refit_warning = _refit_warning(self.base, self.refit, resolution,
+                                                    HELDOUT_ALPHA)
         if self.refit:
             self.iterations.append({"step": 1, "added": None, "refit": list(self.refit),
                                     "fit_percent": dict(self.base.fit_percent),
                                     "heldout_error": self.heldout(self.base),
                                     "parameters": _param_dict(self.base, None, self.refit),
-                                    "score": None, "significant": None, "accepted": None})
+                                    "score": None, "significant": None, "accepted": None,
+                                    "beyond_resolution": resolution,
+                                    "warning": self.refit_warning})
         self.cur_params, self.cur_fit = self.params, self.base
         # every step's fit, to give its held-out error in the final weights
         self.step_fits: list[tuple[dict, FitResult]] = [(self.iterations[0],
@@ -694,7 +721,7 @@ class _Loop:
             proposed = [last.best.effect]
         missing = list(dict.fromkeys(self.found_significant + proposed))
         significant = bool(self.found_significant or proposed)
-        parts = []
+        parts = [self.refit_warning] if self.refit_warning else []
         together = {it["candidate"]: it.get("collinear_with", []) for it in self.iterations
                     if it.get("accepted")}
         named = [e + (f" (one finding with {', '.join(together[e])}: the data cannot tell them "
@@ -788,6 +815,7 @@ class _Loop:
                    "findings": [{"name": e, "cannot_be_told_apart_from": together.get(e, [])}
                                 for e in self.found_significant],
                    "unexplained": left["unexplained"], "unexplained_detail": left,
+                   "refit_warning": self.refit_warning,
                    "pruned": self.pruned,
                    "rejected": [{"candidate": r["candidate"], "why_not": r["why_not"]}
                                 for r in self.rejected] + ([{"candidate": tested["candidate"],
