@@ -56,9 +56,14 @@ class DiagnoseResult:
         also ``candidate``, ``accepted``, ``heldout`` (before, after, p-value),
         ``ci_excludes_null``, ``kept`` (``"refit"`` or ``"start"``), ``converged``,
         ``why_not`` and ``notes`` (see :class:`~workbench.ident.refit.RefitResult`);
-        ``candidates``: per ranked candidate its held-out error before and after.
+        ``candidates``: per ranked candidate its held-out error before and after. With
+        ``refit``, step 1 is the refit (``refit``: the names), with
+        ``beyond_resolution`` (on a k-step-prediction run: the refit's held-out error
+        beyond the encoders' resolution against the values as given, see
+        :func:`~workbench.ident.confirm.confirm`; else None) and ``warning``.
     verdict : dict
-        ``missing``, ``significant``, ``reason``.
+        ``missing``, ``significant``, ``reason``; ``refit_warning``: why a requested
+        refit's values do not hold (its error beyond the resolution rose), or None.
     final : FitResult
     """
 
