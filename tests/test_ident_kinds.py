@@ -427,8 +427,9 @@ def test_refit_that_fits_the_quantisation_is_said_and_kept():
     w = d.verdict["refit_warning"]
     assert w == it["warning"] and "fits the encoders' quantisation" in w
     assert d.verdict["reason"].startswith(w)
-    # kept as asked, not silently put back
-    assert d.params_final.plant["a"] == pytest.approx(it["parameters"]["a"]["value"])
+    # kept as asked, not silently put back (the final fit uses the whole run, so its
+    # value is the refit's on more data: within the training refit's interval)
+    assert lo <= d.params_final.plant["a"] <= hi < model.plant["a"]
 
 
 @pytest.mark.slow
