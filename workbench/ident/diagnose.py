@@ -256,7 +256,8 @@ def _resolution_why(br: dict, alpha: float) -> str:
 
 
 def _refit_warning(fit: FitResult, names: Sequence[str], br: dict, alpha: float) -> str:
-    """Why the values of a requested refit do not hold (see :func:`_resolution_why`)."""
+    """Why the values of a requested refit do not hold: the resolution test of
+    :func:`~workbench.ident.confirm.confirm` rose (``br``) against the values as given."""
     vals = ", ".join(f"{nm} = {fit.values[j]:.4g} (95 % interval [{fit.ci95[j][0]:.4g}, "
                      f"{fit.ci95[j][1]:.4g}])" for j, nm in enumerate(fit.names)
                      if nm in names)
