@@ -36,13 +36,12 @@ from __future__ import annotations
 
 import argparse
 import time
-from pathlib import Path
 
 import numpy as np
 from scipy.optimize import least_squares
 from scipy.stats import norm
 
-from workbench.files import atomic_write_text, write_json
+from workbench.files import write_study
 from workbench.ident.problem import FitProblem
 from workbench.ident.truth import KINDS, sensor_noise, truth_run
 from workbench.model.params import PARAM_NAMES
@@ -223,10 +222,7 @@ def main(argv=None) -> int:
                      f"{sum(r['converged'] for r in sel)} of {len(sel)} |")
     text = ("# A fit on the encoder's cells\n\n`python analyses/censored_fit.py --runs "
             f"{args.runs} --seed {args.seed}`\n\n" + "\n".join(lines) + "\n")
-    out = Path(args.out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    atomic_write_text(out.with_suffix(".md"), text)
-    write_json(out.with_suffix(".json"), {"settings": vars(args), "rows": rows})
+    write_study(args.out, text, {"settings": vars(args), "rows": rows})
     print(text)
     return 0
 

@@ -18,12 +18,11 @@ from __future__ import annotations
 
 import argparse
 import time
-from pathlib import Path
 
 import numpy as np
 from scipy import stats
 
-from workbench.files import atomic_write_text, write_json
+from workbench.files import write_study
 from workbench.ident.diagnose import _Loop
 from workbench.ident.truth import KINDS, truth_run
 
@@ -101,10 +100,7 @@ def main(argv=None) -> int:
                          f"{ko} of {len(ok)} ({_ci(ko, len(ok))}) | {err:+.1f} |")
     text = ("# The refit's resolution check\n\n`python analyses/refit_check.py --runs "
             f"{args.runs} --seed {args.seed}`\n\n" + "\n".join(lines) + "\n")
-    out = Path(args.out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    atomic_write_text(out.with_suffix(".md"), text)
-    write_json(out.with_suffix(".json"), {"settings": vars(args), "rows": rows})
+    write_study(args.out, text, {"settings": vars(args), "rows": rows})
     print(text)
     return 0
 

@@ -27,11 +27,10 @@ from __future__ import annotations
 
 import argparse
 import time
-from pathlib import Path
 
 import numpy as np
 
-from workbench.files import atomic_write_text, write_json
+from workbench.files import write_study
 from workbench.ident.problem import ALTERNATIONS, RESTART_ITERATIONS, FitProblem
 from workbench.ident.truth import KINDS, sensor_noise, truth_run
 
@@ -136,9 +135,7 @@ def main(argv=None) -> int:
                                  f"{cos:7.4f}")
     txt = "\n".join(lines)
     print(txt)
-    out = Path(args.out)
-    write_json(out.with_suffix(".json"), {"settings": vars(args), "rows": rows})
-    atomic_write_text(out.with_suffix(".md"), txt + "\n")
+    write_study(args.out, txt, {"settings": vars(args), "rows": rows})
     return 0
 
 

@@ -116,3 +116,16 @@ def test_sweep_cli_writes_the_finished_runs_and_exits_1(tmp_path, monkeypatch, c
     assert data["failed_tasks"][0]["stage"] == "sweep swing-ups"
     assert all(np.isfinite(r["max_observer"]) for r in data["rows"])
     assert "FAILED sweep swing-ups task 0" in capsys.readouterr().out
+
+
+def test_write_study_writes_both_files_whole(tmp_path):
+    from workbench.files import write_study
+
+    md, js = write_study(tmp_path / "sub" / "study-1.5", "| a |", {"rows": [1.5]})
+    # the stem's dot is not taken for a suffix
+    assert md.name == "study-1.5.md" and js.name == "study-1.5.json"
+    assert md.read_text() == "| a |\n" and json.loads(js.read_text()) == {"rows": [1.5]}
+    assert sorted(p.name for p in md.parent.iterdir()) == ["study-1.5.json", "study-1.5.md"]
+    # a NaN is written as null (to_jsonable), never as the invalid JSON token NaN
+    _, js = write_study(tmp_path / "nan", "x", {"v": float("nan")})
+    assert json.loads(js.read_text()) == {"v": None}

@@ -132,6 +132,31 @@ def write_json(path: str | Path, data: Any) -> Path:
     return p
 
 
+def write_study(out: str | Path, text: str, data: Any) -> tuple[Path, Path]:
+    """Write an analysis's table as ``OUT.md`` and its rows as ``OUT.json``, atomically.
+
+    Parameters
+    ----------
+    out : str or Path
+        The files' common stem (``reports/refit-check``); its folder is made.
+    text : str
+        The Markdown text (a newline is added if it lacks one).
+    data : object
+        Anything :func:`to_jsonable` converts.
+
+    Returns
+    -------
+    (pathlib.Path, pathlib.Path)
+        The Markdown and the JSON file.
+    """
+    stem = Path(out)
+    stem.parent.mkdir(parents=True, exist_ok=True)
+    md, js = Path(f"{stem}.md"), Path(f"{stem}.json")
+    write_json(js, data)
+    atomic_write_text(md, text if text.endswith("\n") else text + "\n")
+    return md, js
+
+
 def format_table(rows: list[dict[str, Any]], columns: list[str],
                  widths: dict[str, int] | None = None) -> str:
     """Plain-text table with a header line; long cells are wrapped at ``widths``.
@@ -227,4 +252,4 @@ def save_figures(figures: dict, out_dir: str | os.PathLike, suffix: str = ".png"
 
 
 __all__ = ["atomic_write_bytes", "atomic_write_text", "field_values", "format_table",
-           "save_figure", "save_figures", "to_jsonable", "write_json"]
+           "save_figure", "save_figures", "to_jsonable", "write_json", "write_study"]
