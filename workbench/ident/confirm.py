@@ -41,8 +41,8 @@ max_samples=30000)``).
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Sequence
-
 from dataclasses import dataclass
 
 import numpy as np
@@ -199,7 +199,13 @@ def confirm(before: FitResult, after: FitResult, channels: Sequence[int], weight
     if np.all(db == 0):
         t, p_t, p_s = 0.0, 1.0, 1.0
     else:
-        res = stats.ttest_1samp(db, 0.0, alternative="less")
+        # the t and Wilcoxon tests are reported beside the sign-flip test that decides;
+        # blocks that all change alike make scipy warn of precision loss in the t
+        # statistic, which then says only that the change is uniform
+        with warnings.catch_warnings():
+            warnings.filterwarnings("ignore", message="Precision loss occurred",
+                                    category=RuntimeWarning)
+            res = stats.ttest_1samp(db, 0.0, alternative="less")
         t, p_t = float(res.statistic), float(res.pvalue)
         p_s = float(stats.wilcoxon(db, alternative="less").pvalue)
     # the decision: sign flips of the per-block changes
