@@ -170,6 +170,31 @@ def test_confirm_decides_by_the_exact_sign_flip_test():
     assert r1["p_value"] == r2["p_value"] and "random patterns, seed 0" in r1["test"]
 
 
+def test_sign_flip_test_of_many_blocks_is_batched_to_the_same_p(monkeypatch):
+    from scipy import stats
+
+    from workbench.ident import confirm as cf
+
+    # a long log's 2000 held-out blocks: all 65536 patterns at once held 8 GB; 200
+    # blocks already take 4 batches (the unbatched reference below stays small)
+    rng = np.random.default_rng(4)
+    db = rng.normal(-0.05, 1.0, 200)
+    seen = []
+    real = stats.permutation_test
+
+    def spy(*args, **kw):
+        seen.append(kw["batch"])
+        return real(*args, **kw)
+
+    monkeypatch.setattr(cf.stats, "permutation_test", spy)
+    p = cf._sign_flip(db, "less")
+    assert seen[0] * db.size <= cf.PERM_BATCH_ELEMENTS and seen[0] < cf.PERM_RESAMPLES
+    whole = real((db,), np.mean, permutation_type="samples", alternative="less",
+                 n_resamples=cf.PERM_RESAMPLES, vectorized=True,
+                 random_state=np.random.default_rng(cf.PERM_SEED), batch=None).pvalue
+    assert p == whole
+
+
 def test_beyond_resolution_keeps_only_the_part_outside_the_cell():
     from workbench.ident.confirm import beyond_resolution
 

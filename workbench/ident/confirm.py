@@ -59,6 +59,10 @@ PERM_EXACT_BLOCKS = 16
 #: random sign patterns beyond that, from a generator seeded with PERM_SEED
 PERM_RESAMPLES = 2 ** PERM_EXACT_BLOCKS
 PERM_SEED = 0
+#: sign patterns times blocks evaluated at once (float64: 2 MB per array): without a
+#: batch scipy holds all PERM_RESAMPLES patterns of every block at once, 8 GB for the
+#: 2000 held-out blocks of a long log; the batches give the same p-value
+PERM_BATCH_ELEMENTS = 2 ** 18
 
 
 @dataclass
@@ -128,6 +132,7 @@ def _sign_flip(db: np.ndarray, alternative: str) -> float:
     return float(stats.permutation_test(
         (db,), np.mean, permutation_type="samples", alternative=alternative,
         n_resamples=PERM_RESAMPLES, vectorized=True,
+        batch=max(1, PERM_BATCH_ELEMENTS // db.size),
         random_state=np.random.default_rng(PERM_SEED)).pvalue)
 
 
