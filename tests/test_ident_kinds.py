@@ -175,8 +175,9 @@ def test_sign_flip_test_of_many_blocks_is_batched_to_the_same_p(monkeypatch):
 
     from workbench.ident import confirm as cf
 
-    # a long log's 2000 held-out blocks: all 65536 patterns at once held 8 GB; 200
-    # blocks already take 4 batches (the unbatched reference below stays small)
+    # a 10-minute log has 1500 held-out blocks: all 65536 patterns at once are arrays
+    # of 786 MB; 200 blocks already take several batches (the unbatched reference
+    # below stays small)
     rng = np.random.default_rng(4)
     db = rng.normal(-0.05, 1.0, 200)
     seen = []

@@ -60,8 +60,9 @@ PERM_EXACT_BLOCKS = 16
 PERM_RESAMPLES = 2 ** PERM_EXACT_BLOCKS
 PERM_SEED = 0
 #: sign patterns times blocks evaluated at once (float64: 2 MB per array): without a
-#: batch scipy holds all PERM_RESAMPLES patterns of every block at once, 8 GB for the
-#: 2000 held-out blocks of a long log; the batches give the same p-value
+#: batch scipy holds all PERM_RESAMPLES patterns of every block at once: arrays of
+#: 65536 x 1500 float64 (786 MB each) for the 1500 held-out blocks of a 10-minute log
+#: at 1 kHz; the batches give the same p-value
 PERM_BATCH_ELEMENTS = 2 ** 18
 
 
