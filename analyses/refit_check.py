@@ -37,7 +37,8 @@ def one(seed: int, wrong) -> dict:
                                         wrong=wrong)
     # the diagnose loop's own set-up (split, weights, refit and its check), without the
     # ranking that diagnose runs next: the check is made there
-    loop = _Loop(meas, model, ["a"], None, None, False, 80, True, 1)
+    loop = _Loop(meas, model, refit=["a"], horizon=None, candidates=None, progress=False,
+                 refit_nfev=80, parameters=True, n_jobs=1)
     fit = loop.base
     j = fit.names.index("a")
     lo, hi = fit.ci95[j]
@@ -94,10 +95,11 @@ def main(argv=None) -> int:
             wr = [r for r in rs if r["interval_wrong"]]
             ok = [r for r in rs if not r["interval_wrong"]]
             kw, ko = sum(r["warned"] for r in wr), sum(r["warned"] for r in ok)
-            err = np.mean([100 * (r["a_refit"] / r["a_true"] - 1) for r in rs]) if rs else np.nan
+            err = (f"{np.mean([100 * (r['a_refit'] / r['a_true'] - 1) for r in rs]):+.1f}"
+                   if rs else "-")
             lines.append(f"| {lab} | {enc} | {len(rs)} | {len(wr)} of {len(rs)} | "
                          f"{kw} of {len(wr)} ({_ci(kw, len(wr))}) | "
-                         f"{ko} of {len(ok)} ({_ci(ko, len(ok))}) | {err:+.1f} |")
+                         f"{ko} of {len(ok)} ({_ci(ko, len(ok))}) | {err} |")
     text = ("# The refit's resolution check\n\n`python analyses/refit_check.py --runs "
             f"{args.runs} --seed {args.seed}`\n\n" + "\n".join(lines) + "\n")
     write_study(args.out, text, {"settings": vars(args), "rows": rows})
