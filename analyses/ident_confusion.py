@@ -18,6 +18,9 @@ from __future__ import annotations
 
 import argparse
 import time
+from pathlib import Path
+
+from scipy import stats
 
 from workbench.files import format_table, write_json
 from workbench.ident.ranking import rank_effects
@@ -33,7 +36,13 @@ def main(argv=None) -> int:
     ap.add_argument("--seed", type=int, default=100, help="first seed")
     ap.add_argument("--effects", nargs="+", default=None, help="subset of effects")
     ap.add_argument("--out", default="reports/ident_confusion.json")
+    ap.add_argument("--force", action="store_true",
+                    help="replace an existing --out (else it is refused before any run)")
     args = ap.parse_args(argv)
+    if Path(args.out).exists() and not args.force:
+        # a study's results are never replaced by accident, and refused before the runs
+        ap.error(f"--out {args.out} exists (an earlier study); expected another --out, or "
+                 f"--force to replace it")
     effects = args.effects or list(HIDDEN_MAGNITUDES)
     rows, records = [], []
     t0 = time.perf_counter()
@@ -45,25 +54,41 @@ def main(argv=None) -> int:
             r = rank_effects(meas, model)
             top = r.best.effect if r.significant else "nothing"
             second = r.candidates[1].effect if len(r.candidates) > 1 else ""
+            collinear = list(r.best.collinear_with) if r.best and r.significant else []
+            # a finding the data cannot tell from the hidden effect (actuator_lag and
+            # plant.T1) names it: one finding, as the loop reports it
             rec = {"hidden": e, "magnitude": ["clear", "subtle"][mag],
                    "values": truth.effects[e], "seed": seed, "ranked_first": top,
                    "score": r.best.score if r.best else None,
-                   "collinear_with": r.best.collinear_with if r.best else [],
-                   "second": second, "correct": top == e}
+                   "collinear_with": collinear, "second": second,
+                   "found": top == e or e in collinear, "correct": top == e or e in collinear}
             records.append(rec)
             print(f"{e:22s} {rec['magnitude']:6s} -> {top:22s} score {rec['score']:.1f}"
                   f"{' collinear: ' + ','.join(rec['collinear_with']) if rec['collinear_with'] else ''}",
                   flush=True)
-    labels = effects + ["nothing"]
-    short = [str(k + 1) for k in range(len(effects))] + ["none"]
+    short = [str(k + 1) for k in range(len(effects))] + ["param", "none"]
+
+    def column(r) -> str:
+        # the hidden effect's own column when the finding names it (also as one finding
+        # with a collinear candidate); a nominal-value refit otherwise goes to "param"
+        if r["found"]:
+            return str(effects.index(r["hidden"]) + 1)
+        if r["ranked_first"] == "nothing":
+            return "none"
+        if r["ranked_first"] in effects:
+            return str(effects.index(r["ranked_first"]) + 1)
+        return "param"
+
     for k, e in enumerate(effects):
         row = {"hidden": f"{k + 1} {e}"}
-        for lab, sh in zip(labels, short):
-            n = sum(1 for r in records if r["hidden"] == e and r["ranked_first"] == lab)
+        for sh in short:
+            n = sum(1 for r in records if r["hidden"] == e and column(r) == sh)
             row[sh] = str(n) if n else "."
         rows.append(row)
     print("\nConfusion matrix (rows: hidden effect, 2 magnitudes each; columns: the effect "
-          "ranked first, by row number; none = nothing significant):")
+          "ranked first, by row number, counting a finding that names the hidden effect "
+          "as one with a candidate the data cannot tell from it; param = a nominal "
+          "value's refit; none = nothing significant):")
     print(format_table(rows, ["hidden"] + short))
     for r in records:
         # an effect no data can reveal is correctly answered by "nothing"
@@ -83,12 +108,17 @@ def main(argv=None) -> int:
                    "score": r.best.score if r.best else None})
         print(f"noise-only seed {seed}: {'FALSE DISCOVERY ' + r.best.effect if r.significant else 'nothing significant'}"
               f" (best {r.best.effect} score {r.best.score:.1f})", flush=True)
-    rate = sum(f["significant"] for f in fd) / max(1, len(fd))
-    print(f"\nfalse-discovery rate on noise-only runs: {rate:.3f} ({sum(f['significant'] for f in fd)}"
-          f" of {len(fd)})")
+    k_fd = sum(f["significant"] for f in fd)
+    rate = k_fd / max(1, len(fd))
+    # Clopper-Pearson, as the calibration study gives its rates
+    lo = 0.0 if k_fd == 0 else stats.beta.ppf(0.025, k_fd, len(fd) - k_fd + 1)
+    hi = 1.0 if k_fd == len(fd) else stats.beta.ppf(0.975, k_fd + 1, len(fd) - k_fd)
+    print(f"\nfalse-discovery rate on noise-only runs: {rate:.3f} ({k_fd} of {len(fd)}; 95 % "
+          f"CI {100 * lo:.1f}-{100 * hi:.1f} %)")
     print(f"total time {time.perf_counter() - t0:.0f} s")
     write_json(args.out, {"settings": vars(args), "records": records, "noise_only": fd,
-                          "false_discovery_rate": rate, "correct": correct,
+                          "false_discovery_rate": rate,
+                          "false_discovery_ci95": [float(lo), float(hi)], "correct": correct,
                           "total": len(records)})
     print(f"wrote {args.out}")
     return 0
