@@ -360,6 +360,29 @@ def _calibration():
     return mod
 
 
+def test_confusion_counts_a_collinear_twin_as_the_hidden_effect(tmp_path, capsys):
+    # actuator_lag is ranked as plant.T1, one finding with it: the matrix puts it in its
+    # own column, not "nothing found"
+    spec = importlib.util.spec_from_file_location("ident_confusion",
+                                                  ROOT / "analyses" / "ident_confusion.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    out = tmp_path / "confusion.json"
+    assert mod.main(["--effects", "actuator_lag", "--noise-runs", "0", "--out",
+                     str(out)]) == 0
+    import json
+
+    j = json.loads(out.read_text())
+    assert [r["ranked_first"] for r in j["records"]] == ["plant.T1", "plant.T1"]
+    assert all(r["found"] and "actuator_lag" in r["collinear_with"] for r in j["records"])
+    assert j["correct"] == 2
+    assert re.search(r"1 actuator_lag\s+2\s+\.\s+\.", capsys.readouterr().out)
+    # a study already written is never replaced by accident
+    with pytest.raises(SystemExit):
+        mod.main(["--effects", "actuator_lag", "--noise-runs", "0", "--out", str(out)])
+    assert "exists (an earlier study)" in capsys.readouterr().err
+
+
 def test_calibration_quick_writes_rates_with_intervals(tmp_path, capsys):
     cal = _calibration()
     out = tmp_path / "cal"
