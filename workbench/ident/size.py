@@ -51,14 +51,15 @@ __all__ = ["BASE_BYTES", "BYTES_PER_SAMPLE", "DEFAULT_BUDGET", "LOAD_BYTES_PER_S
 DEFAULT_BUDGET = 2 * 2 ** 30
 #: Peak resident memory of the loop that does not grow with the run [bytes]: interpreter,
 #: NumPy, SciPy, CasADi and its compiled functions. ``python benchmarks/bench_ident.py
-#: --memory``: ``diagnose --auto`` on the 30 s run at 1 kHz peaks at 214 MiB, of which
-#: about 60 MiB grow with the run; 256 MiB leaves a margin.
+#: --stage auto --duration 30``: ``diagnose --auto`` on the 30 s run at 1 kHz peaks at 271
+#: MiB, of which about 66 MiB grow with the run (at the per-sample cost below); 256 MiB
+#: leaves a margin.
 BASE_BYTES = 256 * 2 ** 20
 #: Marginal peak resident memory of ``diagnose --auto`` per sample [bytes]. ``python
-#: benchmarks/bench_ident.py --memory``: the ranking peaks at 186 MiB on the 30 s run and
-#: 972 MiB on the 600 s run at 1 kHz (1.4 kB per sample); ``diagnose --auto`` at 214 MiB
-#: and 1446 MiB (2.3 kB per sample; it keeps every ranking). 2.8 kB leaves a margin and
-#: lets a 2 GiB budget hold 671,000 samples (the 10-minute log at 1 kHz).
+#: benchmarks/bench_ident.py --stage auto --duration 600`` (and ``--duration 30``):
+#: 1529 MiB on the 600 s run at 1 kHz against 271 MiB on the 30 s run, 2314 bytes per
+#: further sample; ``python benchmarks/mem_diagnose.py`` (5 and 20 s runs) gives 2851.
+#: 2.8 kB lets a 2 GiB budget hold 671,000 samples (the 10-minute log at 1 kHz).
 BYTES_PER_SAMPLE = 2_800
 #: Memory to read a CSV file per row [bytes] (Python's parsed rows before they become
 #: arrays), which the loader checks before reading. ``bench_ident.py --memory`` (stage
