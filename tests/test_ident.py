@@ -10,7 +10,8 @@ from workbench.errors import DataError, OptionError, ParameterError
 from workbench.ident import (compare, fit_percent, from_arrays, load_measurement, nrmse,
                              pendulum_model, point_mass_equivalent)
 from workbench.ident.simulate import (
-    HIDDEN_MAGNITUDES, Simulator, integration_error, multisine, shifted_input, synthetic_run,
+    HIDDEN_MAGNITUDES, Simulator, hidden_case, integration_error, multisine, shifted_input,
+    synthetic_run,
 )
 from workbench.model.params import Parameters
 from workbench.model.symbolic import effect_vector
@@ -352,3 +353,31 @@ def test_fit_result_reports_bic_with_effective_sample_size(hanging_run):
     np.testing.assert_allclose(fr.bic_eff, fr.V / fr.tau + fr.n_params * np.log(fr.n_eff))
     np.testing.assert_allclose(fr.bic, fr.V + fr.n_params * np.log(fr.n_samples))
     assert fr.bic_eff != fr.bic
+
+
+def test_simulation_through_buffers_is_the_call_exactly(monkeypatch):
+    # the mapped step reads and writes NumPy memory (Function.buffer); the call of the
+    # same function, which converts every output, must give the same bits, with and
+    # without sensitivities, restarts and a dead time, over several chunks
+    import workbench.ident.simulate as simulate
+
+    meas, model, _ = hidden_case(["joint_coulomb", "input_delay"], 0, duration=10.0,
+                                 dt=1e-3, seed=0)
+    sim = simulate.Simulator(pendulum_model(list(model.effects)), meas.dt)
+    assert meas.n > 2 * simulate.CHUNK
+    p, th = model.vector(), np.array(effect_vector(model))
+    xhat = np.column_stack([meas.alpha, 0 * meas.u, meas.x, meas.u])
+    cases = [dict(free=(("x0", 0), ("p", 2), ("theta", 0))),
+             dict(free=(("xr", 1),), resets=np.arange(meas.n) % 300 == 0, xhat=xhat), {}]
+    for kw in cases:
+        # the fast path is the one taken (else the comparison would be of one path)
+        assert simulate._dense(sim._mapped(tuple(kw.get("free", ())), simulate.CHUNK))
+        fast = sim.run([np.pi - 0.2, 0, 0, 0], meas.u, p, th, **kw)
+        with monkeypatch.context() as m:
+            m.setattr(simulate, "_dense", lambda F: False)
+            slow = sim.run([np.pi - 0.2, 0, 0, 0], meas.u, p, th, **kw)
+        for name in ("states", "outputs", "sensitivities"):
+            a, b = getattr(fast, name), getattr(slow, name)
+            assert (a is None) == (b is None)
+            if a is not None:
+                np.testing.assert_array_equal(a, b)
