@@ -58,7 +58,7 @@ BASE_BYTES = 256 * 2 ** 20
 #: Marginal peak resident memory of ``diagnose --auto`` per sample [bytes]. ``python
 #: benchmarks/bench_ident.py --stage auto --duration 600`` (and ``--duration 30``):
 #: 1529 MiB on the 600 s run at 1 kHz against 271 MiB on the 30 s run, 2314 bytes per
-#: further sample; ``python benchmarks/mem_diagnose.py`` (5 and 20 s runs) gives 2851.
+#: further sample; ``python benchmarks/mem_diagnose.py`` (5 and 20 s runs) gives 2807.
 #: 2.8 kB lets a 2 GiB budget hold 671,000 samples (the 10-minute log at 1 kHz).
 BYTES_PER_SAMPLE = 2_800
 #: Memory to read a CSV file per row [bytes] (Python's parsed rows before they become
