@@ -60,6 +60,8 @@ from __future__ import annotations
 
 import argparse
 import json
+import shlex
+import sys
 import time
 from collections import Counter
 from concurrent.futures import ProcessPoolExecutor, as_completed
@@ -430,11 +432,13 @@ def merge(parts: list[tuple[dict, str, str | None]]) -> dict:
                                               if k != "commit")})
             runs[r["seed"]] = r
             owner[r["seed"]] = i
-        sources.append({"file": name, "commit": commit, "runs": len(study["runs"])})
+        sources.append({"file": name, "commit": commit, "runs": len(study["runs"]),
+                        "command": a.get("command")})
     for i, src in enumerate(sources):
         src["kept"] = sum(o == i for o in owner.values())
     settings = {k: v for k, v in ref["settings"].items()
-                if k not in ("only", "budget_min", "commit", "out", "force", "from_json")}
+                if k not in ("only", "budget_min", "commit", "out", "force", "from_json",
+                             "command")}
     settings["excited_runs"] = extra_rounds(settings.get("excited_runs", 0), kinds)
     planned = {j["seed"] for j in plan(argparse.Namespace(
         **{**settings, "only": None, "budget_min": None}))}
@@ -570,6 +574,9 @@ def main(argv=None) -> int:
                     help="make the table again from the runs of an earlier study's JSON "
                          "(its settings; nothing is run)")
     args = ap.parse_args(argv)
+    # the command as typed, recorded in the study (docs/gen_trust.py prints it)
+    command = shlex.join(["python", "analyses/ident_calibration.py",
+                          *(sys.argv[1:] if argv is None else argv)])
     for f in (Path(args.out).with_suffix(".json"), Path(args.out).with_suffix(".md")):
         # a study is an hour of computing: never replaced by accident, and refused before
         # the runs start rather than after
@@ -595,6 +602,8 @@ def main(argv=None) -> int:
             study = merge(parts)
         except ValueError as exc:
             ap.error(str(exc))
+        study = {"study": "ident_calibration", **study}
+        study["settings"]["command"] = command
         return _write(Path(args.out), study)
     if args.from_json:
         if Path(args.out).with_suffix(".json").resolve() == Path(args.from_json).resolve():
@@ -660,7 +669,9 @@ def main(argv=None) -> int:
         r["commit"] = commit
     records.sort(key=lambda r: r["seed"])
     wall = time.perf_counter() - t0
-    return _write(Path(args.out), {"settings": {**vars(args), "opts": _opts(args), "commit": commit},
+    return _write(Path(args.out), {"study": "ident_calibration",
+                                   "settings": {**vars(args), "opts": _opts(args),
+                                                "commit": commit, "command": command},
                                    "wall_s": wall,
                                    "cut_short": cut_short, "planned_runs": len(jobs),
                                    "runs": records})

@@ -17,6 +17,8 @@ Run: ``python analyses/ident_confusion.py [--duration 10] [--dt 0.002] [--noise-
 from __future__ import annotations
 
 import argparse
+import shlex
+import sys
 import time
 from pathlib import Path
 
@@ -26,6 +28,7 @@ from workbench.files import format_table, write_json
 from workbench.ident.ranking import rank_effects
 from workbench.ident.simulate import HIDDEN_MAGNITUDES, hidden_case
 from workbench.model.effects import get_effect
+from workbench.provenance import git_commit
 
 
 def main(argv=None) -> int:
@@ -43,6 +46,10 @@ def main(argv=None) -> int:
         # a study's results are never replaced by accident, and refused before the runs
         ap.error(f"--out {args.out} exists (an earlier study); expected another --out, or "
                  f"--force to replace it")
+    # what made the study: the command as typed and the code's commit, recorded in the JSON
+    command = shlex.join(["python", "analyses/ident_confusion.py",
+                          *(sys.argv[1:] if argv is None else argv)])
+    commit = git_commit(dirty=True)
     effects = args.effects or list(HIDDEN_MAGNITUDES)
     rows, records = [], []
     t0 = time.perf_counter()
@@ -116,7 +123,10 @@ def main(argv=None) -> int:
     print(f"\nfalse-discovery rate on noise-only runs: {rate:.3f} ({k_fd} of {len(fd)}; 95 % "
           f"CI {100 * lo:.1f}-{100 * hi:.1f} %)")
     print(f"total time {time.perf_counter() - t0:.0f} s")
-    write_json(args.out, {"settings": vars(args), "records": records, "noise_only": fd,
+    write_json(args.out, {"study": "ident_confusion",
+                          "settings": {**vars(args), "command": command, "commit": commit},
+                          "wall_s": time.perf_counter() - t0,
+                          "records": records, "noise_only": fd,
                           "false_discovery_rate": rate,
                           "false_discovery_ci95": [float(lo), float(hi)], "correct": correct,
                           "total": len(records)})
