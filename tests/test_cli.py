@@ -61,3 +61,41 @@ def test_verify_and_audit_commands(tmp_path):
     ids = {e["id"]: e for e in a["equations"]}
     assert ids["16.kR4"]["status"] == "fails"
     assert set(ids["44"]) >= {"id", "status", "evidence", "max_abs_error"}
+
+
+def test_the_command_table_is_what_the_modules_register():
+    import argparse
+    import importlib
+
+    from workbench.cli import COMMANDS, COMMAND_MODULES, build_parser
+
+    for mod in COMMAND_MODULES:
+        sub = argparse.ArgumentParser().add_subparsers()
+        importlib.import_module(mod).register(sub)
+        got = {a.dest: a.help for a in sub._choices_actions}
+        assert got == {k: h for k, (m, h) in COMMANDS.items() if m == mod}, mod
+    # the full parser and the one of a single command list the same commands and help
+    for argv in (None, ["params"], ["--help"]):
+        sub = next(a for a in build_parser(argv)._actions
+                   if isinstance(a, argparse._SubParsersAction))
+        assert [(a.dest, a.help) for a in sub._choices_actions] == \
+            [(k, h) for k, (_, h) in COMMANDS.items()], argv
+
+
+def test_help_and_version_import_no_heavy_package():
+    import subprocess
+    import sys
+
+    heavy = ("casadi", "scipy", "matplotlib", "control", "cvxpy", "sympy")
+    code = ("import sys\nfrom workbench.cli import main\n"
+            "for a in (['--help'], ['--version']):\n"
+            "    try:\n        main(a)\n    except SystemExit:\n        pass\n"
+            f"print(sorted(m for m in {heavy!r} if m in sys.modules))\n"
+            "main(['params'])\n"   # its own module only
+            "print(sorted(m for m in ('workbench.ident', 'workbench.sim', 'workbench.certify')"
+            " if m in sys.modules))\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True)
+    assert "usage: workbench" in out.stdout and "diagnose" in out.stdout
+    lines = out.stdout.strip().splitlines()
+    assert lines[-1] == "[]" and "[]" in lines[:-1], lines[-1]

@@ -18,27 +18,76 @@ from workbench import __version__
 from workbench.errors import WorkbenchError
 import traceback
 
-COMMAND_MODULES = (
-    "workbench.model.cli",      # params
-    "workbench.design.cli",     # gains
-    "workbench.verify.cli",     # verify, audit
-    "workbench.certify.cli",    # certify, check-certificate
-    "workbench.sim.cli",        # reproduce, sweep
-    "workbench.robust.cli",     # robustness, montecarlo
-    "workbench.ident.cli",      # diagnose
-    "workbench.report.cli",     # report
-)
+#: Every sub-command: the module whose ``register`` adds it, and its one-line help.
+#: ``workbench --help`` lists the commands from this table and imports none of the modules
+#: (CasADi, SciPy and matplotlib take seconds to import); a command's own module is
+#: imported only when that command runs. tests/test_cli.py checks the table against what
+#: the modules register.
+COMMANDS: dict[str, tuple[str, str]] = {
+    "params": ("workbench.model.cli", "print the parameter set in force (units, sources)"),
+    "gains": ("workbench.design.cli", "print k_R, k_V, k_S and H_O at one angle"),
+    "verify": ("workbench.verify.cli", "pointwise python-control checks over |alpha| < pi/2"),
+    "audit": ("workbench.verify.cli",
+              "check the paper's printed equations against the derivation"),
+    "certify": ("workbench.certify.cli", "common quadratic Lyapunov certificates for the "
+                                         "controller (18) and observer (30)"),
+    "check-certificate": ("workbench.certify.cli",
+                          "re-check a certificate file without an SDP solver"),
+    "reproduce": ("workbench.sim.cli", "swing-up, GP learning, GP- vs observer-based "
+                                       "compensation (Sect. 5-6)"),
+    "sweep": ("workbench.sim.cli", "where does the GP help? friction, noise, s_O, speed, "
+                                   "GP size, epsilon"),
+    "robustness": ("workbench.robust.cli",
+                   "the design against a truth plant: swing-up, tracking, margins"),
+    "montecarlo": ("workbench.robust.cli", "closed-loop runs with truth plants drawn from "
+                                           "the [uncertainty] table"),
+    "diagnose": ("workbench.ident.cli", "compare the model with a measured run, rank the "
+                                        "missing physical effects, add them and refit"),
+    "report": ("workbench.report.cli",
+               "write the design-review PDF (default reports/design-review.pdf)"),
+    "notebooks": ("workbench.report.cli",
+                  "execute the notebooks and render them to HTML under reports/"),
+}
+
+#: The modules with commands, in the order of :data:`COMMANDS`.
+COMMAND_MODULES = tuple(dict.fromkeys(mod for mod, _ in COMMANDS.values()))
 
 
-def build_parser() -> argparse.ArgumentParser:
+def _command_in(argv: list[str]) -> str | None:
+    """The sub-command named in ``argv`` (its first word that is not an option)."""
+    return next((a for a in argv if not a.startswith("-")), None)
+
+
+def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
+    """The parser of ``workbench``.
+
+    Parameters
+    ----------
+    argv : list of str, optional
+        The command line to parse: only the module of the command it names is imported
+        and registers its full parser; every other command is listed with its help line
+        alone. None: every module registers its commands (the full parser).
+
+    Returns
+    -------
+    argparse.ArgumentParser
+    """
     parser = argparse.ArgumentParser(
         prog="workbench",
         description="Pendulum control-design workbench: derive, verify, certify, "
                     "simulate and validate (Aschemann & Tarin).")
     parser.add_argument("--version", action="version", version=f"workbench {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
-    for mod in COMMAND_MODULES:
-        importlib.import_module(mod).register(sub)
+    wanted = COMMAND_MODULES if argv is None else \
+        [COMMANDS[c][0] for c in [_command_in(argv)] if c in COMMANDS]
+    done: set[str] = set()
+    for name, (mod, help_) in COMMANDS.items():
+        if mod in wanted:
+            if mod not in done:
+                importlib.import_module(mod).register(sub)
+                done.add(mod)
+        else:
+            sub.add_parser(name, help=help_, add_help=False)
     return parser
 
 
@@ -80,7 +129,7 @@ def main(argv: list[str] | None = None) -> int:
     argv = _join_negative_values(list(sys.argv[1:] if argv is None else argv))
     # a batch tool: figures are saved, never shown (the plot functions choose no backend)
     os.environ.setdefault("MPLBACKEND", "Agg")
-    parser = build_parser()
+    parser = build_parser(argv)
     args = parser.parse_args(argv)
     if not getattr(args, "func", None):
         parser.print_help()
