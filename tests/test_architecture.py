@@ -1,33 +1,39 @@
 """The import contract: no cycle, no upward import, no function-level import of cheap code.
 
-The allowed dependencies are read from the README's architecture section (the table
-"package | may import"), so the README and the imports cannot drift apart.
+The contract is data: ``docs/architecture.toml`` (which package may import which, the leaf
+and command modules, the heavy dependencies), read here and shown by the docs
+(``docs/architecture.md``), so the documentation and the imports cannot drift apart.
 """
 
 from __future__ import annotations
 
 import ast
 import importlib
-import re
+import tomllib
 from pathlib import Path
 
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 PKG = ROOT / "workbench"
+CONTRACT = ROOT / "docs" / "architecture.toml"
 
+
+def contract() -> dict:
+    """``docs/architecture.toml``: the import contract as data."""
+    with CONTRACT.open("rb") as f:
+        return tomllib.load(f)
+
+
+_C = contract()
 # below every package: leaf modules any layer may import
-BASE = {"workbench", "workbench.errors", "workbench.files", "workbench.plotting",
-        "workbench.status", "workbench.validate", "workbench.provenance"}
+BASE = {"workbench"} | {f"workbench.{m}" for m in _C["leaf"]}
 # above every package: the command layer (console script, argument helpers, each cli.py)
-COMMAND = {"workbench.cli", "workbench.clitools"}
-# third-party packages imported inside functions because they are heavy (import time
-# 0.3-1 s: sympy, cvxpy, matplotlib, scikit-learn, typst) or optional (the test extras)
-HEAVY = {"sympy", "cvxpy", "typst", "matplotlib", "sklearn", "dask", "jupytext", "nbclient",
-         "nbconvert"}
-# workbench modules that exist to carry a heavy dependency: the SDPs (cvxpy), imported
-# lazily so that the solver-free checker works without cvxpy
-CARRIERS = {"workbench.certify.lmi"}
+COMMAND = {f"workbench.{m}" for m in _C["command"]}
+# third-party packages imported inside functions because they are heavy or optional
+HEAVY = set(_C["heavy"])
+# workbench modules that exist to carry a heavy dependency, imported lazily
+CARRIERS = {f"workbench.{m}" for m in _C["carriers"]}
 
 
 def modules() -> dict[str, Path]:
@@ -119,16 +125,9 @@ def cycles(g: dict[str, set[str]]) -> list[list[str]]:
     return out
 
 
-def readme_layers() -> dict[str, set[str]]:
-    """The README's table ``| `pkg` | `dep`, `dep` |`` under "may import"."""
-    text = (ROOT / "README.md").read_text()
-    m = re.search(r"\| package \| may import[^\n]*\n\|[- |]+\n((?:\|[^\n]*\n)+)", text)
-    assert m, "README.md has no 'package | may import' table in its architecture section"
-    layers = {}
-    for row in m.group(1).strip().splitlines():
-        name, deps = [c.strip() for c in row.strip("|").split("|")[:2]]
-        layers[name.strip("`/").removeprefix("workbench/")] = set(re.findall(r"`(\w+)`", deps))
-    return layers
+def contract_layers() -> dict[str, set[str]]:
+    """``[packages]`` of ``docs/architecture.toml``: each package and what it may import."""
+    return {name: set(deps) for name, deps in _C["packages"].items()}
 
 
 def upward(g: dict[str, set[str]], layers: dict[str, set[str]]) -> list[str]:
@@ -165,8 +164,17 @@ def test_no_cycle_between_packages():
     assert cycles({k: v - {k} for k, v in pkgs.items()}) == []
 
 
+def test_contract_names_what_exists_and_flows_one_way():
+    layers = contract_layers()
+    for m in BASE | COMMAND | CARRIERS:
+        assert m in MODULES, f"docs/architecture.toml names {m}, which is no module"
+    unknown = {d for deps in layers.values() for d in deps} - set(layers)
+    assert unknown == set(), f"docs/architecture.toml: {sorted(unknown)} are no packages"
+    assert cycles(layers) == [], "docs/architecture.toml allows an import cycle"
+
+
 def test_no_upward_import():
-    layers = readme_layers()
+    layers = contract_layers()
     assert set(layers) == {package(m) for m in MODULES if m not in BASE and not is_command(m)}
     assert upward(graph(), layers) == []
 
