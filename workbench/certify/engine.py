@@ -115,7 +115,7 @@ class Attempt:
     check : LyapunovCheck or None
         The independent check of P.
     edges : numpy.ndarray, shape (cells + 1,)
-        Cell edges of [0, alpha_max] [rad].
+        Cell edges of [0, alpha_max], in rad.
     scaling : numpy.ndarray, shape (n,)
         Powers of two of the diagonal scaling D.
     solver_status : str

@@ -439,7 +439,7 @@ class Discretisation:
     method : str
         ``"polytope"`` or ``"grid-chord"``.
     edges : numpy.ndarray, shape (C + 1,)
-        Cell edges (grid points for grid-chord) on [0, alpha_max] [rad].
+        Cell edges (grid points for grid-chord) on [0, alpha_max], in rad.
     V : numpy.ndarray, shape (m, n, n)
         Matrices at which the LMI is imposed (box corners or grid points).
     R : numpy.ndarray, shape (m, K)

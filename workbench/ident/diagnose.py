@@ -266,8 +266,8 @@ def _refit_warning(fit: FitResult, names: Sequence[str], br: dict, alpha: float)
             f"resolution rises ({br['before']:.4g} -> {br['after']:.4g}, one-sided p = "
             f"{br['p_rise']:.2g} < {alpha:g}): it lowers the error inside the measured "
             f"cells by predicting outputs the encoders rule out. On a closed-loop log from a "
-            f"coarse encoder such a refit's values and intervals do not hold (README, "
-            f"\"Refits on balancing logs\"); what follows starts from it, as asked")
+            f"coarse encoder such a refit's values and intervals do not hold (docs/"
+            f"diagnose.md, \"Refits on balancing logs\"); what follows starts from it, as asked")
 
 
 def _current_value(params: Parameters, candidate: str) -> float:

@@ -203,7 +203,7 @@ class SmootherResult:
     time : numpy.ndarray, shape (N,)
         Sample instants of the swing-up phase [s].
     states : numpy.ndarray, shape (N, 5)
-        Smoothed [alpha, alpha_dot, x, x_dot, tau_R] [rad, rad/s, m, m/s, rad/s^2].
+        Smoothed (alpha, alpha_dot, x, x_dot, tau_R), in (rad, rad/s, m, m/s, rad/s^2).
     std : numpy.ndarray, shape (N, 5)
         Posterior standard deviations of ``states``.
     filtered : numpy.ndarray, shape (N, 5)

@@ -1,0 +1,135 @@
+"""mkdocs hooks: the generated parts of the documentation.
+
+- ``<!-- studies: KIND -->`` in a page: the tables of the committed studies of that kind
+  (``docs/gen_trust.py``, from ``reports/studies/*.json``).
+- ``<!-- generated: architecture -->``: the import contract, from ``docs/architecture.toml``
+  (the file ``tests/test_architecture.py`` enforces).
+- ``<!-- generated: effects -->``: the effect library, from the registry in
+  ``workbench/model/effects.py``.
+- ``reference/<package>.md``: one API-reference page per package, listing its modules for
+  mkdocstrings (numpydoc docstrings), made from the files of the package, so a new module
+  is documented without editing a page.
+
+Used by ``mkdocs build`` (``hooks:`` in ``mkdocs.yml``); the functions are plain Python, so
+the tests call them without mkdocs.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import re
+import tomllib
+from pathlib import Path
+
+DOCS = Path(__file__).resolve().parent
+ROOT = DOCS.parent
+PKG = ROOT / "workbench"
+MARKER = re.compile(r"<!--\s*(studies|generated):\s*([\w-]+)\s*-->")
+
+
+def _gen_trust():
+    spec = importlib.util.spec_from_file_location("gen_trust", DOCS / "gen_trust.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def contract() -> dict:
+    with (DOCS / "architecture.toml").open("rb") as f:
+        return tomllib.load(f)
+
+
+def architecture_md() -> str:
+    """The import contract as Markdown tables."""
+    c = contract()
+
+    def names(xs):
+        return ", ".join(f"`{x}`" for x in xs) or "nothing"
+
+    leaf = names(c["leaf"])
+    out = [f"| package | may import (besides the leaf modules {leaf}) |", "| --- | --- |"]
+    out += [f"| `{p}` | {names(deps)} |" for p, deps in c["packages"].items()]
+    out += ["", "| rule | modules |", "| --- | --- |",
+            f"| leaf modules, below every package (import no package) | {leaf} |",
+            f"| command layer, above every package (no package imports it) | "
+            f"{names(c['command'])} and each package's `cli` |",
+            f"| heavy dependencies a function may import lazily | {names(c['heavy'])} |",
+            f"| modules imported lazily because they carry a heavy dependency | "
+            f"{names(c['carriers'])} |"]
+    return "\n".join(out) + "\n"
+
+
+def effects_md() -> str:
+    """The effect library as a Markdown table (imports the workbench)."""
+    from workbench.model.effects import effect_names, get_effect
+
+    out = ["| effect | entry point | what it models | parameters (default, unit) |",
+           "| --- | --- | --- | --- |"]
+    for n in effect_names():
+        e = get_effect(n)
+        ps = "; ".join(f"`{p.name}` = {p.default:g} {p.unit}: {p.meaning}" for p in e.params)
+        note = "" if e.identifiable else " (not identifiable from a log)"
+        out.append(f"| `{n}` | {e.entry.replace('_', ' ')} | {e.meaning}{note} | {ps} |")
+    return "\n".join(out).replace("\\", "\\\\") + "\n"
+
+
+def fill(markdown: str) -> str:
+    """A page's Markdown with every marker replaced by what it stands for.
+
+    Raises
+    ------
+    ValueError
+        An unknown marker (the build fails rather than print a page with a hole).
+    """
+    gen = {"architecture": architecture_md, "effects": effects_md}
+
+    def one(m):
+        what, name = m.group(1), m.group(2)
+        if what == "studies":
+            return _gen_trust().render(name)
+        if name not in gen:
+            raise ValueError(f"<!-- generated: {name} -->: expected one of {sorted(gen)}")
+        return gen[name]()
+
+    return MARKER.sub(one, markdown)
+
+
+def reference_pages() -> dict[str, str]:
+    """``reference/<package>.md`` -> its Markdown: every module of the package, in order."""
+    c = contract()
+    pages = {}
+    leaf = [f"workbench.{m}" for m in c["leaf"]]
+    pages["reference/base.md"] = _ref_page(
+        "Leaf modules", "Below every package: errors, files, plotting, status vocabularies, "
+        "input checks and provenance.", leaf)
+    for pkg in c["packages"]:
+        path = PKG / pkg
+        if path.is_dir():
+            mods = [f"workbench.{pkg}"] + [
+                f"workbench.{pkg}.{p.stem}" for p in sorted(path.glob("*.py"))
+                if p.stem not in ("__init__", "cli")]
+        else:
+            mods = [f"workbench.{pkg}"]
+        pages[f"reference/{pkg}.md"] = _ref_page(f"`workbench.{pkg}`", "", mods)
+    return pages
+
+
+def _ref_page(title: str, intro: str, modules: list[str]) -> str:
+    out = [f"# {title}", ""] + ([intro, ""] if intro else [])
+    for m in modules:
+        out += [f"::: {m}", ""]
+    return "\n".join(out)
+
+
+# ---- mkdocs events -------------------------------------------------------------------
+
+def on_files(files, config):
+    from mkdocs.structure.files import File
+
+    for uri, text in reference_pages().items():
+        files.append(File.generated(config, uri, content=text))
+    return files
+
+
+def on_page_markdown(markdown, page, config, files):
+    return fill(markdown)

@@ -1,0 +1,326 @@
+"""The documentation in docs/ stays true: the pages of mkdocs.yml exist and every page is in
+it, links resolve, the generated parts render (the studies' tables, the import contract,
+the effect library), the code constants the pages quote are the values in force, the
+equation table cites files and names that exist, and, with the docs extra installed, the
+site builds in strict mode."""
+
+from __future__ import annotations
+
+import importlib
+import importlib.util
+import json
+import re
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from workbench.verify.printed import PRINTED_TEXT
+
+ROOT = Path(__file__).resolve().parents[1]
+DOCS = ROOT / "docs"
+STUDIES = ROOT / "reports" / "studies"
+DATA = Path(__file__).resolve().parent / "data"
+
+
+def _load(name: str, path: Path):
+    spec = importlib.util.spec_from_file_location(name, path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+hooks = _load("docs_hooks", DOCS / "hooks.py")
+gen_trust = _load("gen_trust", DOCS / "gen_trust.py")
+commit_study = _load("commit_study", ROOT / "analyses" / "commit_study.py")
+
+
+def nav_pages() -> list[str]:
+    """Every page the nav of mkdocs.yml names (``- Title: page.md``)."""
+    return re.findall(r"^\s*-\s[^:\n]+:\s+(\S+\.md)\s*$", (ROOT / "mkdocs.yml").read_text(),
+                      re.M)
+
+
+def pages() -> dict[str, str]:
+    """docs/*.md by path relative to docs/."""
+    return {str(p.relative_to(DOCS)): p.read_text() for p in sorted(DOCS.rglob("*.md"))}
+
+
+def slug(heading: str) -> str:
+    """The anchor mkdocs's toc gives a heading (its default slugify)."""
+    text = re.sub(r"<[^>]+>|`", "", heading).strip().lower()
+    text = re.sub(r"[^\w\s-]", "", text)
+    return re.sub(r"[-\s]+", "-", text)
+
+
+def anchors(text: str) -> set[str]:
+    return {slug(h) for h in re.findall(r"^#+ (.+)$", text, re.M)}
+
+
+# ---- the site's structure ------------------------------------------------------------
+
+def test_every_nav_page_exists_and_every_page_is_in_the_nav():
+    nav = nav_pages()
+    generated = set(hooks.reference_pages())
+    assert len(nav) == len(set(nav)), "a page is in the nav twice"
+    for p in nav:
+        assert (DOCS / p).is_file() or p in generated, f"mkdocs.yml names {p}, which is no page"
+    missing = sorted(set(pages()) - set(nav))
+    assert missing == [], (f"docs pages not in the nav of mkdocs.yml: {missing}; add a line "
+                           f"'- Title: page.md' under the right section")
+    assert generated <= set(nav), f"reference pages not in the nav: {generated - set(nav)}"
+
+
+def test_every_package_has_a_reference_page_with_every_module():
+    ref = hooks.reference_pages()
+    for pkg in hooks.contract()["packages"]:
+        text = ref[f"reference/{pkg}.md"]
+        base = ROOT / "workbench" / pkg
+        files = sorted(base.glob("*.py")) if base.is_dir() else [base.with_suffix(".py")]
+        for f in files:
+            if f.stem in ("__init__", "cli"):
+                continue
+            mod = ".".join(f.relative_to(ROOT).with_suffix("").parts)
+            assert f"::: {mod}\n" in text, f"{mod} is missing from reference/{pkg}.md"
+
+
+def test_links_between_pages_resolve():
+    all_pages = pages()
+    checked = 0
+    for name, text in all_pages.items():
+        here = (DOCS / name).parent
+        for link in re.findall(r"\]\(([^)\s]+)\)", text):
+            if re.match(r"[a-z]+://", link):
+                continue
+            path, _, anchor = link.partition("#")
+            target = (here / path).resolve() if path else (DOCS / name).resolve()
+            rel = str(target.relative_to(DOCS)) if target.is_relative_to(DOCS) else None
+            assert rel is not None, f"{name} links {link}, outside docs/"
+            assert rel in all_pages or rel in hooks.reference_pages(), \
+                f"{name} links {link}, which is no page"
+            if anchor and rel in all_pages:
+                assert anchor in anchors(all_pages[rel]), \
+                    f"{name} links {link}: {rel} has no heading with that anchor"
+            checked += 1
+    assert checked > 10
+
+
+def test_readme_links_into_docs_have_their_anchors():
+    for link in re.findall(r"\]\((docs/[^)\s]+)\)", (ROOT / "README.md").read_text()):
+        path, _, anchor = link.partition("#")
+        if anchor:
+            assert anchor in anchors((ROOT / path).read_text()), f"README.md links {link}"
+
+
+# ---- the generated parts -------------------------------------------------------------
+
+def test_every_marker_renders():
+    for name, text in pages().items():
+        out = hooks.fill(text)
+        assert "<!-- studies:" not in out and "<!-- generated:" not in out, name
+
+
+def test_unknown_marker_fails_the_build():
+    with pytest.raises(ValueError, match="expected one of"):
+        hooks.fill("<!-- generated: nonsense -->")
+    with pytest.raises(ValueError, match="expected one of"):
+        hooks.fill("<!-- studies: nonsense -->")
+
+
+def test_architecture_page_shows_the_contract_the_test_enforces():
+    text = hooks.fill((DOCS / "architecture.md").read_text())
+    for pkg, deps in hooks.contract()["packages"].items():
+        row = re.search(rf"^\| `{pkg}` \| (.*) \|$", text, re.M)
+        assert row, f"no row for {pkg}"
+        assert set(re.findall(r"`(\w+)`", row.group(1))) == set(deps)
+
+
+def test_effects_table_lists_the_library():
+    from workbench.model.effects import effect_names
+
+    text = hooks.fill((DOCS / "parameters.md").read_text())
+    for name in effect_names():
+        assert re.search(rf"^\| `{name}` \|", text, re.M), f"{name} is not in the table"
+
+
+QUOTED = re.compile(r"`([a-z_]+)\.([A-Za-z_][\w.]*)` = (-?\d[\d.]*(?:e-?\d+)?)")
+
+
+def _module(short: str):
+    hits = [p for p in (ROOT / "workbench").rglob(f"{short}.py")]
+    assert len(hits) == 1, f"`{short}.` names {len(hits)} modules; expected one"
+    return importlib.import_module(".".join(hits[0].relative_to(ROOT).with_suffix("").parts))
+
+
+def test_quoted_constants_are_the_values_in_force():
+    n = 0
+    for name, text in pages().items():
+        for mod, attr, value in QUOTED.findall(text):
+            obj = _module(mod)
+            for part in attr.split("."):
+                obj = getattr(obj, part)
+            assert float(obj) == pytest.approx(float(value), rel=1e-12), \
+                f"{name}: `{mod}.{attr}` = {value}, but the code has {obj}"
+            n += 1
+    assert n >= 15
+
+
+# ---- the studies ---------------------------------------------------------------------
+
+def test_committed_studies_record_command_seed_and_commit():
+    studies = gen_trust.load(STUDIES)
+    assert studies, "reports/studies/ holds no study"
+    for name, s in studies:
+        assert s["command"].startswith("python analyses/"), name
+        assert s["seed"] is not None, name
+        assert s["commits"] and all(re.fullmatch(r"[0-9a-f]{7,40}", c) for c in s["commits"]), \
+            f"{name}: commits {s['commits']}; expected the commit ids of clean checkouts"
+
+
+def _git(*args) -> subprocess.CompletedProcess | None:
+    if shutil.which("git") is None:
+        return None
+    return subprocess.run(["git", *args], cwd=ROOT, capture_output=True, text=True)
+
+
+def test_committed_studies_commits_are_in_the_history():
+    r = _git("rev-parse", "--is-shallow-repository")
+    if r is None or r.returncode != 0 or r.stdout.strip() != "false":
+        pytest.skip("not a full git checkout: the studies' commits cannot be looked up")
+    for name, s in gen_trust.load(STUDIES):
+        for c in s["commits"]:
+            assert _git("merge-base", "--is-ancestor", c, "HEAD").returncode == 0, \
+                f"{name}: commit {c} is not in this checkout's history"
+
+
+def test_trust_page_tables_come_from_the_studies():
+    text = hooks.fill((DOCS / "trust.md").read_text())
+    for name, s in gen_trust.load(STUDIES):
+        assert f"reports/studies/{name}.json" in text
+        assert s["command"] in text
+    conf = json.loads((STUDIES / "ident_confusion.json").read_text())
+    assert f"Right answer: {conf['correct']} of {conf['total']}" in text
+
+
+def test_calibration_output_compacts_and_renders(tmp_path):
+    # the JSON analyses/ident_calibration.py writes (a --quick run), as the lead's study
+    # will come: compacted by commit_study.py, then rendered like a committed study
+    full = json.loads((DATA / "ident-calibration-quick.json").read_text())
+    home = tmp_path / "studies"
+    assert commit_study.main([str(DATA / "ident-calibration-quick.json"), "--home", str(home),
+                              "--name", "cal"]) == 0
+    small = json.loads((home / "cal.json").read_text())
+    assert small["command"] == full["settings"]["command"]
+    assert small["rows"] == full["rows"] and len(small["runs"]) == len(full["runs"])
+    assert small["commits"] == {full["settings"]["commit"]: len(full["runs"])}
+    md = gen_trust.render("ident_calibration", home)
+    for r in full["rows"]:
+        assert f"| {r['truth']} | {r['rate']} |" in md
+        assert f"{r['count']} of {r['runs']}" in md
+    assert full["settings"]["command"] in md
+    # compacting a compact study gives it back; a second time is refused without --force
+    assert commit_study.compact(small, "x")["runs"] == small["runs"]
+    with pytest.raises(SystemExit):
+        commit_study.main([str(DATA / "ident-calibration-quick.json"), "--home", str(home),
+                           "--name", "cal"])
+
+
+def test_merged_calibration_lists_its_parts(tmp_path):
+    full = json.loads((DATA / "ident-calibration-quick.json").read_text())
+    part = {**full, "settings": {**full["settings"], "commit": "1234abc", "command": "a"}}
+    cal = _load("ident_calibration", ROOT / "analyses" / "ident_calibration.py")
+    merged = cal.merge([(full, "one.json", None), (part, "two.json", None)])
+    merged = {"study": "ident_calibration", **merged,
+              "rows": cal.summarise(merged["runs"])}
+    merged["settings"]["command"] = "python analyses/ident_calibration.py --merge one two"
+    home = tmp_path / "studies"
+    home.mkdir()
+    (home / "m.json").write_text(commit_study.dumps(commit_study.compact(merged, "m")))
+    md = gen_trust.render("ident_calibration", home)
+    assert "part `one.json`" in md and "part `two.json`" in md and "`1234abc`" in md
+    assert f"made again by a later part: {len(full['runs'])} runs" in md
+
+
+def test_a_study_without_its_command_needs_one(tmp_path):
+    s = json.loads((DATA / "ident-calibration-quick.json").read_text())
+    s["settings"].pop("command")
+    with pytest.raises(ValueError, match="--command"):
+        commit_study.compact(s, "x")
+    assert commit_study.compact(s, "x", command="python analyses/x.py")["command"] == \
+        "python analyses/x.py"
+
+
+def test_no_study_yet_says_how_to_make_one(tmp_path):
+    assert "is committed yet" in gen_trust.render("ident_calibration", tmp_path)
+
+
+# ---- the equation table (moved from the README) --------------------------------------
+
+def equation_rows() -> list[list[str]]:
+    text = (DOCS / "architecture.md").read_text()
+    m = re.search(r"\| eq\. \| derived or declared \|[^\n]*\n\|[- |]+\n((?:\|[^\n]*\n)+)", text)
+    assert m, "docs/architecture.md has no equation table (| eq. | derived or declared | ...)"
+    return [[c.strip() for c in row.strip().strip("|").split("|")]
+            for row in m.group(1).strip().splitlines()]
+
+
+def span(cell: str) -> range:
+    a, _, b = cell.strip("()").partition(")-(")
+    return range(int(a), int(b or a) + 1)
+
+
+def test_every_transcribed_equation_has_a_row():
+    rows = equation_rows()
+    for key in PRINTED_TEXT:
+        n = int(key.split(".")[0])
+        row = next((r for r in rows if n in span(r[0])), None)
+        assert row is not None, f"equation ({n}) has no row"
+        assert f"({n})" in row[2], f"({n}) is transcribed in verify/printed.py: say so in its row"
+
+
+def test_cited_files_and_names_exist():
+    cited = 0
+    for row in equation_rows():
+        for cell in row[1:]:
+            current = None
+            for tok in re.findall(r"`([^`]+)`", cell):
+                if tok.endswith(".py"):
+                    current = ROOT / tok if tok.startswith("tests/") else ROOT / "workbench" / tok
+                    assert current.is_file(), f"{tok} does not exist"
+                    continue
+                assert current is not None, f"{tok!r} cited without a file"
+                assert re.search(rf"\b{re.escape(tok)}\b", current.read_text()), \
+                    f"{tok!r} does not occur in {current.relative_to(ROOT)}"
+                cited += 1
+    assert cited > 30
+
+
+def test_test_names_cited_in_the_pages_exist():
+    n = 0
+    for name, text in pages().items():
+        for path, test in re.findall(r"`(tests/test_\w+\.py)::(\w+)`", text):
+            assert re.search(rf"def {test}\(", (ROOT / path).read_text()), \
+                f"{name} cites {path}::{test}, which does not exist"
+            n += 1
+    assert n >= 5
+
+
+# ---- the build -----------------------------------------------------------------------
+
+def _have_docs_extra() -> bool:
+    return all(importlib.util.find_spec(m) for m in ("mkdocs", "mkdocstrings_handlers",
+                                                     "material"))
+
+
+@pytest.mark.skipif(not _have_docs_extra(),
+                    reason="the docs extra is not installed (python -m pip install -e '.[docs]')")
+def test_site_builds_in_strict_mode(tmp_path):
+    r = subprocess.run([sys.executable, "-m", "mkdocs", "build", "--strict", "--site-dir",
+                        str(tmp_path / "site")], cwd=ROOT, capture_output=True, text=True,
+                       env={**__import__("os").environ, "NO_MKDOCS_2_WARNING": "1"})
+    assert r.returncode == 0, r.stderr[-3000:]
+    trust = (tmp_path / "site" / "trust" / "index.html").read_text()
+    assert "ident_confusion" in trust and "<table>" in trust
+    assert (tmp_path / "site" / "reference" / "ident" / "index.html").is_file()
