@@ -66,6 +66,12 @@ def _code(s: str) -> str:
 
 def _commits(study: dict) -> str:
     c = study.get("commits")
+    runs = study.get("runs") or []
+    if not c and runs and isinstance(runs[0], dict):    # a script's JSON, not compacted
+        c = {}
+        for r in runs:
+            k = r.get("commit") or "not recorded"
+            c[k] = c.get(k, 0) + 1
     if not c:
         c = {study.get("settings", {}).get("commit", "not recorded"): None}
     return ", ".join(f"{_code(k)}" + (f" ({n} runs)" if n is not None and len(c) > 1 else "")

@@ -173,6 +173,9 @@ def test_committed_studies_record_command_seed_and_commit():
     studies = gen_trust.load(STUDIES)
     assert studies, "reports/studies/ holds no study"
     for name, s in studies:
+        assert "command" in s and "commits" in s and all(
+            isinstance(r, list) for r in s.get("runs", [])), \
+            f"{name}: not a compact study; put it here with python analyses/commit_study.py"
         assert s["command"].startswith("python analyses/"), name
         assert s["seed"] is not None, name
         assert s["commits"] and all(re.fullmatch(r"[0-9a-f]{7,40}", c) for c in s["commits"]), \
