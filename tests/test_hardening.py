@@ -469,3 +469,127 @@ def test_robust_commands_follow_the_output_rule(argv, names, tmp_path, capsys):
     assert main(args + ["--force"]) == 0
     assert sorted(p.name for p in out.iterdir()) == names
     assert {p: p.stat().st_mtime_ns for p in out.iterdir()} != stamp
+
+
+# ----------------------------------------------------------------- issue 30: one signal path
+def _command_that(monkeypatch, body):
+    """``workbench gains`` replaced by ``body(args)`` (the real argument checks stay)."""
+    import workbench.design.cli as gcli
+
+    monkeypatch.setattr(gcli, "run", body)
+    from workbench.cli import build_parser
+
+    real = build_parser
+
+    def parser(argv=None):
+        p = real(argv)
+        sub = next(a for a in p._actions if a.dest == "command")
+        sub.choices["gains"].set_defaults(func=body)
+        return p
+    monkeypatch.setattr("workbench.cli.build_parser", parser)
+
+
+@pytest.mark.parametrize("signum, code, word", [(2, 130, "interrupted"),
+                                                (15, 143, "terminated (SIGTERM)")])
+def test_a_signal_removes_what_the_command_wrote(monkeypatch, tmp_path, capsys, signum, code,
+                                                 word):
+    import os
+    import signal
+
+    from workbench.clitools import staged
+    from workbench.files import write_json
+
+    keep = tmp_path / "keep.json"
+    keep.write_text("earlier")
+
+    def body(args):
+        write_json(tmp_path / "a.json", {"x": 1})
+        write_json(keep, {"x": 2})                       # --force: replaced, then restored
+        with staged(tmp_path / "out", args) as st:
+            write_json(st.path / "b.json", {})
+        os.kill(os.getpid(), signum)                      # a signal in the middle of the work
+        return 0
+    _command_that(monkeypatch, body)
+    assert main(["gains", "--alpha", "0", "--force"]) == code
+    err = capsys.readouterr().err
+    assert word in err and "removed the 2 file(s)" in err and "restored the 1" in err and "Traceback" not in err
+    assert err.strip().count("\n") == 0
+    assert sorted(p.name for p in tmp_path.rglob("*")) == ["keep.json"]
+    assert keep.read_text() == "earlier"
+    assert signal.getsignal(signal.SIGTERM) in (signal.SIG_DFL, None) or \
+        signal.getsignal(signal.SIGTERM).__name__ != "_on_signal"    # handlers restored
+
+
+def test_no_partial_output_is_said_only_when_true(monkeypatch, tmp_path, capsys):
+    def body(args):
+        raise KeyboardInterrupt
+    _command_that(monkeypatch, body)
+    assert main(["gains", "--alpha", "0"]) == 130
+    assert "no partial output was written" in capsys.readouterr().err
+
+
+def test_an_error_after_writing_removes_the_written_file_and_says_so(monkeypatch, tmp_path,
+                                                                     capsys):
+    from workbench.errors import OptionError
+    from workbench.files import write_json
+
+    def body(args):
+        write_json(tmp_path / "a.json", {"x": 1})
+        raise OptionError("late failure")
+    _command_that(monkeypatch, body)
+    assert main(["gains", "--alpha", "0"]) == 2
+    err = capsys.readouterr().err
+    assert "late failure" in err and "removed the 1 file(s)" in err and "a.json" in err
+    assert not (tmp_path / "a.json").exists()
+
+
+def test_a_file_created_meanwhile_by_another_run_is_not_replaced(monkeypatch, tmp_path, capsys):
+    from workbench.files import write_json
+
+    target = tmp_path / "same.json"
+
+    def body(args):
+        target.write_text("the other run")               # the other run finished first
+        write_json(target, {"x": 1})
+        return 0
+    _command_that(monkeypatch, body)
+    assert main(["gains", "--alpha", "0"]) == 2
+    assert "another run" in capsys.readouterr().err
+    assert target.read_text() == "the other run"
+    assert [p.name for p in tmp_path.iterdir()] == ["same.json"]     # no temporary file left
+
+
+def test_only_regular_files_are_replaced(tmp_path, capsys):
+    import os
+
+    fifo = tmp_path / "pipe.json"
+    os.mkfifo(fifo)
+    assert main(["gains", "--alpha", "0.3", "--json", str(fifo), "--force"]) == 2
+    err = capsys.readouterr().err
+    assert "FIFO" in err and "not a regular file" in err
+    assert main(["gains", "--alpha", "0.3", "--json", "/dev/null", "--force"]) == 2
+    assert "character device" in capsys.readouterr().err
+    link = tmp_path / "link.json"
+    link.symlink_to(tmp_path / "elsewhere.json")
+    assert main(["gains", "--alpha", "0.3", "--json", str(link), "--force"]) == 2
+    assert "symbolic link" in capsys.readouterr().err
+    assert os.path.islink(link) and not (tmp_path / "elsewhere.json").exists()
+    from workbench.errors import OutputExistsError
+    from workbench.files import write_json
+
+    with pytest.raises(OutputExistsError, match="FIFO"):
+        write_json(fifo, {})                               # the library refuses too
+
+
+def test_traceback_switch_is_parsed(monkeypatch, capsys):
+    import workbench.design as design
+
+    def boom(*a, **k):
+        raise ZeroDivisionError("x")
+    monkeypatch.setattr(design, "gains", boom)
+    monkeypatch.setenv("WORKBENCH_TRACEBACK", "0")
+    assert main(["gains", "--alpha", "0.1"]) == 1
+    assert "Traceback" not in capsys.readouterr().err
+    monkeypatch.setenv("WORKBENCH_TRACEBACK", "1")
+    assert main(["gains", "--alpha", "0.1"]) == 1
+    assert "Traceback" in capsys.readouterr().err

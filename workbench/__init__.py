@@ -6,7 +6,36 @@ velocity-controlled carriage (H. Aschemann, C. Tarin, "Gaussian Process Based
 Disturbance Compensation for an Inverted Pendulum").
 """
 
-from importlib.metadata import PackageNotFoundError, version as _version
+import os as _os
+import signal as _signal
+import sys as _sys
+
+
+def _started_as_program() -> bool:
+    """Whether this process is the command line (the ``workbench`` console script or
+    ``python -m workbench.cli``), not Python importing the package."""
+    if _os.path.basename(_sys.argv[0] if _sys.argv else "") in ("workbench", "workbench.exe"):
+        return True
+    orig = list(getattr(_sys, "orig_argv", []))
+    return any(a == "-m" and b == "workbench.cli" for a, b in zip(orig, orig[1:]))
+
+
+def _early_signal(signum, frame):    # pragma: no cover - exercised in a subprocess
+    """SIGINT/SIGTERM while the command line starts (before ``workbench.cli.main`` runs):
+    nothing has been written yet, so leave at once with one line (exit 130 or 143)."""
+    name = "interrupted" if signum == _signal.SIGINT else "terminated"
+    _os.write(2, f"workbench: {name} while starting; nothing was written\n".encode())
+    _os._exit(128 + signum)
+
+
+# first of all: a signal while the command line imports must not print a traceback. Only
+# in the command line; Python importing the package (tests, notebooks) keeps its handlers
+if _started_as_program():
+    for _s in (_signal.SIGINT, _signal.SIGTERM):
+        _signal.signal(_s, _early_signal)
+
+
+from importlib.metadata import PackageNotFoundError, version as _version  # noqa: E402
 
 try:
     __version__ = _version("pendulum-workbench")

@@ -8,15 +8,21 @@ Each sub-package that offers commands has a ``cli`` module with a
 from __future__ import annotations
 
 import argparse
+import contextlib
 import importlib
 import os
 import re
+import signal
 import sys
+import threading
+import traceback
 from pathlib import Path
 
-from workbench import __version__
-from workbench.errors import WorkbenchError
-import traceback
+# workbench/__init__.py has put in the start-up signal handler (_early_signal) first
+from workbench import __version__, _early_signal
+from workbench.errors import OptionError, WorkbenchError
+from workbench.files import Interrupted, outputs, raise_for_signal, signal_deferred
+
 
 #: Every sub-command: the module whose ``register`` adds it, and its one-line help.
 #: ``workbench --help`` lists the commands from this table and imports none of the modules
@@ -91,8 +97,11 @@ def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
     return parser
 
 
-#: Exit codes (README, "Exit codes").
-EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_INTERRUPTED = 0, 1, 2, 130
+#: Exit codes (README, "Exit codes"): 130 after SIGINT (Ctrl-C), 143 after SIGTERM.
+EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_INTERRUPTED, EXIT_TERMINATED = 0, 1, 2, 130, 143
+#: ``WORKBENCH_TRACEBACK``: ``1`` prints the traceback of an internal error, ``0`` (or unset)
+#: does not.
+TRACEBACK_VALUES = ("0", "1")
 _NEGATIVE = re.compile(r"^-(\d|\.\d|inf|nan|infinity)", re.IGNORECASE)
 
 
@@ -118,50 +127,124 @@ def _os_message(exc: OSError) -> str:
     return f"{what}: " + " -> ".join(repr(str(n)) for n in names) if names else what
 
 
+_FIRED = {"count": 0}
+
+
+def _on_signal(signum, frame):
+    """SIGINT/SIGTERM inside :func:`main`: raised once as KeyboardInterrupt / Interrupted
+    where the program is, unless the outputs' bookkeeping holds it back for a moment.
+    Further signals while the command unwinds (removing what it wrote) are ignored, so
+    the clean-up is not cut short; the third one leaves at once."""
+    if signal_deferred(signum):
+        return
+    _FIRED["count"] += 1
+    if _FIRED["count"] == 1:
+        raise_for_signal(signum)
+    if _FIRED["count"] >= 3:      # pragma: no cover - a user insisting
+        os.write(2, b"workbench: interrupted again; leaving without cleaning up\n")
+        os._exit(128 + signum)
+
+
+@contextlib.contextmanager
+def _signal_handlers():
+    """Our handlers for SIGINT and SIGTERM while :func:`main` runs (the previous ones
+    restored afterwards; only in the main thread, where Python delivers signals)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    _FIRED["count"] = 0
+    old = {s: signal.signal(s, _on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield
+    finally:
+        _FIRED["count"] = 0
+        for s, h in old.items():
+            # the console script: the command has finished and the process only exits
+            signal.signal(s, signal.SIG_IGN if h is _early_signal else
+                          h if h is not None else signal.SIG_DFL)
+
+
+def _traceback_wanted() -> bool:
+    v = os.environ.get("WORKBENCH_TRACEBACK")
+    if v is None:
+        return False
+    if v.strip() not in TRACEBACK_VALUES:
+        raise OptionError(f"WORKBENCH_TRACEBACK = {v!r}; expected 0 or 1 (or unset)")
+    return v.strip() == "1"
+
+
 def main(argv: list[str] | None = None) -> int:
     """Run one command; the one error path of the CLI.
 
     Exit codes: 0 success; 1 the command ran and its result is negative (a check
     failed, nothing certified, a certificate rejected) or an internal error (a bug,
     printed with a "please report" line); 2 bad input or an OS error about a path
-    (one line naming the value); 130 interrupted (Ctrl-C).
+    (one line naming the value); 130 interrupted (SIGINT, Ctrl-C), 143 terminated
+    (SIGTERM). A command that does not finish leaves no output behind: the files it
+    wrote are removed and those it replaced restored (:func:`workbench.files.outputs`).
     """
-    argv = _join_negative_values(list(sys.argv[1:] if argv is None else argv))
-    # a batch tool: figures are saved, never shown (the plot functions choose no backend)
-    os.environ.setdefault("MPLBACKEND", "Agg")
-    parser = build_parser(argv)
-    args = parser.parse_args(argv)
-    if not getattr(args, "func", None):
-        parser.print_help()
-        return EXIT_USAGE
-    name = f"workbench {args.command}"
+    with _signal_handlers():
+        return _main(argv)
+
+
+def _main(argv: list[str] | None) -> int:
+    name = "workbench"
+    undone = None
     try:
-        return int(args.func(args) or 0)
+        argv = _join_negative_values(list(sys.argv[1:] if argv is None else argv))
+        # a batch tool: figures are saved, never shown (the plot functions choose no backend)
+        os.environ.setdefault("MPLBACKEND", "Agg")
+        parser = build_parser(argv)
+        args = parser.parse_args(argv)
+        if not getattr(args, "func", None):
+            parser.print_help()
+            return EXIT_USAGE
+        name = f"workbench {args.command}"
+        with outputs(force=bool(getattr(args, "force", False))) as undone:
+            return int(args.func(args) or 0)
+    except SystemExit:          # argparse: --help, --version, usage errors
+        raise
     except WorkbenchError as exc:
-        print(f"{name}: error: {exc}", file=sys.stderr)
+        print(f"{name}: error: {exc}{_undone_text(undone)}", file=sys.stderr)
         return EXIT_USAGE
     except BrokenPipeError:  # output piped into e.g. `head`: not an error of ours
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return EXIT_OK
     except OSError as exc:   # a path that cannot be read or written
-        print(f"{name}: error: {_os_message(exc)}", file=sys.stderr)
+        print(f"{name}: error: {_os_message(exc)}{_undone_text(undone)}", file=sys.stderr)
         return EXIT_USAGE
-    except KeyboardInterrupt:
-        print(f"\n{name}: interrupted; no partial output was written", file=sys.stderr)
-        return EXIT_INTERRUPTED
+    except (KeyboardInterrupt, Interrupted) as exc:
+        term = isinstance(exc, Interrupted) and exc.signum == signal.SIGTERM
+        what = "terminated (SIGTERM)" if term else "interrupted"
+        done = undone.text() if undone is not None else ""
+        if undone is not None and undone.left:
+            tail = f"; {done}"
+        elif done:
+            tail = f"; {done}: no partial output is left"
+        else:
+            tail = "; no partial output was written"
+        print(f"\n{name}: {what}{tail}", file=sys.stderr)
+        return EXIT_TERMINATED if term else EXIT_INTERRUPTED
     except MemoryError:
         print(f"{name}: error: out of memory; reduce the input (e.g. --time-range, "
-              f"--resample with a larger step)", file=sys.stderr)
+              f"--resample with a larger step){_undone_text(undone)}", file=sys.stderr)
         return EXIT_USAGE
     except Exception as exc:  # noqa: BLE001 - anything else is a bug of ours
         where = traceback.extract_tb(exc.__traceback__)[-1]
         print(f"{name}: internal error: {type(exc).__name__}: {str(exc)[:300]} "
               f"(at {Path(where.filename).name}:{where.lineno}). This is a bug; please report "
-              f"it with the command line (set WORKBENCH_TRACEBACK=1 for the traceback).",
-              file=sys.stderr)
-        if os.environ.get("WORKBENCH_TRACEBACK"):
-            traceback.print_exc()
+              f"it with the command line (set WORKBENCH_TRACEBACK=1 for the traceback)."
+              f"{_undone_text(undone)}", file=sys.stderr)
+        with contextlib.suppress(OptionError):
+            if _traceback_wanted():
+                traceback.print_exc()
         return EXIT_FAILED
+
+
+def _undone_text(undone) -> str:
+    """What the output journal undid, for the error line ("" when nothing was written)."""
+    done = undone.text() if undone is not None else ""
+    return f" ({done})" if done else ""
 
 
 if __name__ == "__main__":  # pragma: no cover

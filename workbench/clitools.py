@@ -15,6 +15,10 @@ The output-file rule of every command (README, "Output files"):
 * files into a folder are written to a hidden staging folder next to them and moved
   into place only when the whole command succeeded (an interrupted or failed run
   leaves the folder as it was);
+* only regular files are replaced (never a FIFO, a device, a link or a folder), and a
+  file is created exclusively: two runs cannot both write it (the second is refused
+  unless ``--force``); a command that does not finish (an error, Ctrl-C, SIGTERM) removes
+  the files it wrote and restores those it replaced (:func:`workbench.files.outputs`);
 * names the command picks itself (certificates, ``model-<k>.toml``) are always new.
 """
 
@@ -28,7 +32,10 @@ import tempfile
 from pathlib import Path
 from typing import Iterable, Iterator
 
-from workbench.files import format_table, to_jsonable, write_json
+from workbench.files import (
+    check_replaceable, deferred_signals, format_table, make_dirs, place_file, to_jsonable,
+    track_tree, write_json,
+)
 from workbench.model.params import Parameters
 from workbench.errors import OptionError, OutputExistsError
 
@@ -93,6 +100,7 @@ def check_output_file(path: str | os.PathLike, args: argparse.Namespace,
                 raise OptionError(f"{what} {str(p)!r}: {str(parent)!r} is a file, not a folder")
             _probe_writable(parent, p, what)
             break
+    check_replaceable(p, what)
     if p.is_file() and p.suffix.lower() in MEASUREMENT_SUFFIXES:
         raise OutputExistsError(f"{what} {str(p)!r} is a measurement file; refusing to write over it "
                           f"(even with --force)")
@@ -156,8 +164,10 @@ def staged(out: str | os.PathLike, args: argparse.Namespace,
     error names them); on any error, or Ctrl-C, the staging folder is removed.
     """
     out = check_output_dir(out, what)
-    out.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=".workbench-staging-", dir=out))
+    make_dirs(out)
+    with deferred_signals():      # known to the command's journal before a signal can land
+        tmp = Path(tempfile.mkdtemp(prefix=".workbench-staging-", dir=out))
+        track_tree(tmp)
     try:
         st = Staging(out, tmp)
         yield st
@@ -178,9 +188,11 @@ def staged(out: str | os.PathLike, args: argparse.Namespace,
             raise OptionError(f"{len(exist)} output file(s) exist in {str(out)!r} (e.g. "
                               f"{exist[0]!r}); nothing written (use --force to replace them, "
                               f"or choose another --out folder)")
+        for t in targets:
+            check_replaceable(t)
         for f, t in zip(files, targets):
-            t.parent.mkdir(parents=True, exist_ok=True)
-            os.replace(f, t)
+            make_dirs(t.parent)
+            place_file(f, t)
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
 

@@ -175,7 +175,7 @@ class Certificate:
         if not res.ok:
             raise OptionError("the independent check rejects the certificate, not written: "
                               + "; ".join(res.reasons))
-        atomic_write_text(p, json.dumps(data, indent=2, allow_nan=False) + "\n")
+        atomic_write_text(p, json.dumps(data, indent=2, allow_nan=False) + "\n", exclusive=True)
         return p
 
     def summary(self) -> str:

@@ -475,7 +475,7 @@ class Parameters:
         p = Path(path)
         if p.exists() and not overwrite:
             raise OutputExistsError(f"{str(p)!r} exists; refusing to overwrite it")
-        atomic_write_text(p, self.to_toml())
+        atomic_write_text(p, self.to_toml(), exclusive=not overwrite)
         return p
 
     def table(self) -> list[dict[str, str]]:
