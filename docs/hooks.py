@@ -118,7 +118,22 @@ def _ref_page(title: str, intro: str, modules: list[str]) -> str:
     out = [f"# {title}", ""] + ([intro, ""] if intro else [])
     for m in modules:
         out += [f"::: {m}", ""]
+        if (PKG / m.removeprefix("workbench.").replace(".", "/") / "__init__.py").is_file():
+            # a package: its docstring only, its names are documented in their modules
+            out[-1:] = ["    options:", "      members: false", ""]
     return "\n".join(out)
+
+
+#: Sphinx roles of the numpydoc docstrings (``:func:`name` ``), which mkdocstrings leaves
+#: as text, and the reST literal-block marker ``::`` at the end of a paragraph
+ROLE = re.compile(r":(?:py:)?(?:func|meth|attr|data|mod|class|obj|exc|const|ref|doc|term):"
+                  r"(?=<code>)")
+LITERAL = re.compile(r"::</p>")
+
+
+def clean_html(html: str) -> str:
+    """A rendered page without the docstrings' Sphinx role prefixes and ``::`` markers."""
+    return LITERAL.sub(":</p>", ROLE.sub("", html))
 
 
 # ---- mkdocs events -------------------------------------------------------------------
@@ -133,3 +148,7 @@ def on_files(files, config):
 
 def on_page_markdown(markdown, page, config, files):
     return fill(markdown)
+
+
+def on_page_content(html, page, config, files):
+    return clean_html(html)

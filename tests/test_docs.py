@@ -327,3 +327,8 @@ def test_site_builds_in_strict_mode(tmp_path):
     trust = (tmp_path / "site" / "trust" / "index.html").read_text()
     assert "ident_confusion" in trust and "<table>" in trust
     assert (tmp_path / "site" / "reference" / "ident" / "index.html").is_file()
+
+
+def test_sphinx_roles_and_literal_markers_are_cleaned_from_the_reference():
+    html = "<p>see :func:<code>diagnose</code> and :py:attr:<code>x</code>, as::</p>"
+    assert hooks.clean_html(html) == "<p>see <code>diagnose</code> and <code>x</code>, as:</p>"
