@@ -332,3 +332,35 @@ def test_site_builds_in_strict_mode(tmp_path):
 def test_sphinx_roles_and_literal_markers_are_cleaned_from_the_reference():
     html = "<p>see :func:<code>diagnose</code> and :py:attr:<code>x</code>, as::</p>"
     assert hooks.clean_html(html) == "<p>see <code>diagnose</code> and <code>x</code>, as:</p>"
+
+
+def _subparsers():
+    from workbench import cli
+
+    parser = cli.build_parser()
+    action = next(a for a in parser._actions if a.__class__.__name__ == "_SubParsersAction")
+    return action.choices
+
+
+def test_commands_page_lists_every_command_with_options_that_exist():
+    from workbench import cli
+
+    text = (DOCS / "commands.md").read_text()
+    rows = re.findall(r"^\| `workbench ([\w-]+)([^`]*)` \|", text, re.M)
+    assert {c for c, _ in rows} == set(cli.COMMANDS), "docs/commands.md: one row per command"
+    subs = _subparsers()
+    for cmd, synopsis in rows:
+        known = set(subs[cmd]._option_string_actions)
+        for opt in re.findall(r"--[\w-]+", synopsis):
+            assert opt in known, f"docs/commands.md: workbench {cmd} has no option {opt}"
+
+
+def test_python_examples_import_what_exists():
+    # the import lines of every Python example in the README and the pages
+    texts = [(ROOT / "README.md").read_text(), *pages().values()]
+    lines = [ln.split("#")[0].strip() for t in texts
+             for block in re.findall(r"```python\n(.*?)```", t, re.S)
+             for ln in block.splitlines() if ln.startswith(("from workbench", "import workbench"))]
+    assert len(lines) >= 10
+    for ln in lines:
+        exec(ln, {})    # noqa: S102 - an import line of our own docs
