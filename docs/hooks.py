@@ -136,7 +136,37 @@ def clean_html(html: str) -> str:
     return LITERAL.sub(":</p>", ROLE.sub("", html))
 
 
+def nav_pages(nav) -> list[str]:
+    """Every page a nav (mkdocs.yml's ``nav``: lists of strings and one-key dicts) names."""
+    if isinstance(nav, str):
+        return [nav]
+    if isinstance(nav, dict):
+        return [p for v in nav.values() for p in nav_pages(v)]
+    return [p for item in nav or [] for p in nav_pages(item)]
+
+
+def unlisted(nav) -> dict[str, str]:
+    """Pages in docs/ the nav does not name, by file name, with their titles (their first
+    ``# `` heading): the build lists them under "More", so a page another engineer adds
+    is on the site before anyone edits mkdocs.yml."""
+    listed = set(nav_pages(nav))
+    out = {}
+    for p in sorted(DOCS.rglob("*.md")):
+        rel = str(p.relative_to(DOCS))
+        if rel not in listed:
+            m = re.search(r"^# (.+)$", p.read_text(), re.M)
+            out[rel] = m.group(1).replace("`", "").strip() if m else p.stem
+    return out
+
+
 # ---- mkdocs events -------------------------------------------------------------------
+
+def on_config(config):
+    extra = unlisted(config["nav"])
+    if extra and config["nav"] is not None:
+        config["nav"].append({"More": [{t: p} for p, t in extra.items()]})
+    return config
+
 
 def on_files(files, config):
     from mkdocs.structure.files import File

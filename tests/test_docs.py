@@ -61,16 +61,27 @@ def anchors(text: str) -> set[str]:
 
 # ---- the site's structure ------------------------------------------------------------
 
-def test_every_nav_page_exists_and_every_page_is_in_the_nav():
+def test_every_nav_page_exists_and_every_page_is_on_the_site():
     nav = nav_pages()
     generated = set(hooks.reference_pages())
     assert len(nav) == len(set(nav)), "a page is in the nav twice"
     for p in nav:
         assert (DOCS / p).is_file() or p in generated, f"mkdocs.yml names {p}, which is no page"
-    missing = sorted(set(pages()) - set(nav))
-    assert missing == [], (f"docs pages not in the nav of mkdocs.yml: {missing}; add a line "
-                           f"'- Title: page.md' under the right section")
     assert generated <= set(nav), f"reference pages not in the nav: {generated - set(nav)}"
+    # a page the nav does not name is listed under "More" by the build (docs/hooks.py)
+    import yaml
+
+    cfg = yaml.load((ROOT / "mkdocs.yml").read_text(), Loader=yaml.BaseLoader)
+    assert hooks.nav_pages(cfg["nav"]) == nav
+    assert set(hooks.unlisted(cfg["nav"])) == set(pages()) - set(nav)
+
+
+def test_a_page_not_in_the_nav_is_listed_under_more():
+    nav = [{"Home": "index.md"}]
+    extra = hooks.unlisted(nav)
+    assert "trust.md" in extra and extra["trust.md"] == "How far to trust workbench diagnose"
+    cfg = hooks.on_config({"nav": nav})
+    assert cfg["nav"][-1]["More"][0] == {extra[next(iter(extra))]: next(iter(extra))}
 
 
 def test_every_package_has_a_reference_page_with_every_module():
