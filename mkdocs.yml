@@ -42,6 +42,7 @@ nav:
   - User guide:
       - Commands: commands.md
       - Parameter files: parameters.md
+      - Limits and ranges: limits.md
       - Python API: python-api.md
   - Model versus measurement:
       - How diagnose decides: diagnose.md

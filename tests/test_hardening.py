@@ -154,7 +154,7 @@ def test_memory_estimate_refuses_before_allocating(run_csv, monkeypatch):
 
 def test_cli_resample_1e_9_is_a_clean_error(run_csv, capsys):
     assert main(["diagnose", str(run_csv), "--resample", "1e-9", "--no-progress"]) == 2
-    assert "resample = 1e-09 s is below" in capsys.readouterr().err
+    assert "--resample = 1e-09: expected a number in [1e-05, 10] s" in capsys.readouterr().err
 
 
 # ----------------------------------------------------------------- 3. files overwritten
@@ -302,9 +302,9 @@ def test_gains_reject_non_angles(bad):
 
 def test_verify_options(capsys):
     assert main(["verify", "--tol", "-1"]) == 2
-    assert "--tol -1.0" in capsys.readouterr().err
+    assert "--tol = -1.0: expected a number in (0, 1)" in capsys.readouterr().err
     assert main(["verify", "--points", "100000000"]) == 2
-    assert "--points 100000000" in capsys.readouterr().err
+    assert "--points = 100000000: expected an integer in [3, 20001]" in capsys.readouterr().err
 
 
 def test_sanity_of_measurements():
@@ -390,11 +390,12 @@ UNC_TOML = "[uncertainty]\na = {normal = 0.01}\n"
 
 
 @pytest.mark.parametrize("argv, match", [
-    (["montecarlo", "--params", "{unc}", "--runs", "0"], "--runs = 0: expected an integer >= 1"),
+    (["montecarlo", "--params", "{unc}", "--runs", "0"],
+     r"--runs = 0: expected an integer in \[1, 100000\]"),
     (["montecarlo", "--params", "{unc}", "--runs", "-3"], "--runs = -3"),
     (["montecarlo", "--params", "{unc}", "--runs", "3", "--run", "3"],
      r"--run 3: expected a run index 0 <= I < --runs \(3\)"),
-    (["montecarlo", "--params", "{unc}", "--run", "-1"], "--run -1"),
+    (["montecarlo", "--params", "{unc}", "--run", "-1"], "--run = -1"),
     (["montecarlo", "--params", "{unc}", "--mode", "gp"], "--mode 'gp'"),
     (["montecarlo", "--params", "{unc}", "--workers", "0"], "--workers = 0"),
     (["montecarlo", "--params", "{unc}", "--scheduler", "localhost"], "scheduler = 'localhost'"),
@@ -593,3 +594,73 @@ def test_traceback_switch_is_parsed(monkeypatch, capsys):
     monkeypatch.setenv("WORKBENCH_TRACEBACK", "1")
     assert main(["gains", "--alpha", "0.1"]) == 1
     assert "Traceback" in capsys.readouterr().err
+
+
+# ----------------------------------------------------------------- issue 30: documented ranges
+@pytest.mark.parametrize("argv, match", [
+    (["gains", "--alpha", "0.1", "--params", ""], r"--params = '': expected a value"),
+    (["sweep", "--dims", ""], r"--dims = '': expected a value"),
+    (["diagnose", "", "--no-progress"], r"DATA = '': expected a value"),
+    (["diagnose", "x.csv", "--add", ""], r"--add = \[''\]: expected a value|--add = '': expected"),
+    (["audit", "--seed", "-1"], r"--seed = -1: expected an integer in \[0, 2\*\*63 - 1\]"),
+    (["report", "--seed", "-1"], r"--seed = -1: expected an integer in \[0, 2\*\*63 - 1\]"),
+    (["verify", "--points", "1000000"], r"--points = 1000000: expected an integer in \[3, 20001\]"),
+    (["certify", "--cells", "10000000"], r"--cells = 10000000: expected an integer in \[1, 4096\]"),
+    (["certify", "--alpha-max", "2"], r"--alpha-max = 2.0: expected a number in \(0, pi/2\) rad"),
+    (["certify", "--kappa", "1"], r"--kappa = 1.0: expected a number in \(1, 1e\+12\]"),
+    (["reproduce", "--n-train", "1000000000"],
+     r"--n-train = 1000000000: expected an integer in \[3, 5000\]"),
+    (["diagnose", "x.csv", "--memory-gb", "1e300"],
+     r"--memory-gb = 1e\+300: expected a number in \[0.001, 4096\] GiB"),
+    (["diagnose", "x.csv", "--horizon", "1000000000"], r"integer k in \[1, 10000000\]"),
+    (["diagnose", "x.csv", "--jobs", "0"], r"--jobs = 0: expected an integer in \[1, 256\]"),
+])
+def test_options_outside_their_documented_range_are_refused_first(argv, match, capsys, tmp_path,
+                                                                  monkeypatch):
+    monkeypatch.chdir(tmp_path)            # x.csv does not exist: the range is checked first
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and re.search(match, err), err
+    assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize("name, value, match", [
+    ("WORKBENCH_MEMORY_GB", "1e300", r"WORKBENCH_MEMORY_GB = '1e300'; expected a number of GiB"),
+    ("WORKBENCH_MEMORY_GB", "", r"WORKBENCH_MEMORY_GB = ''; expected a number of GiB"),
+    ("WORKBENCH_TRACEBACK", "yes", r"WORKBENCH_TRACEBACK = 'yes'; expected 0 or 1"),
+    ("WORKBENCH_JIT", "", r"WORKBENCH_JIT = ''; expected 0 or 1"),
+    ("WORKBENCH_CACHE", "", r"WORKBENCH_CACHE = ''; expected a folder"),
+])
+def test_environment_values_are_checked_before_any_work(name, value, match, monkeypatch, capsys):
+    monkeypatch.setenv(name, value)
+    assert main(["params"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and re.search(match, err), err
+
+
+def test_horizon_longer_than_the_run_is_refused(run_csv, capsys):
+    assert main(["diagnose", str(run_csv), "--horizon", "100000", "--no-progress"]) == 2
+    assert "--horizon 100000: longer than the run (2000 samples)" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("table, match", [
+    ("a = {normal = 1e300}", r"normal spread 1e\+300 is wider than the admissible range of a"),
+    ("a = {uniform = [0.4, 1e300]}", r"leaves the admissible range of a"),
+])
+def test_uncertainty_spread_beyond_the_plausible_range_is_refused(tmp_path, table, match):
+    p = tmp_path / "u.toml"
+    p.write_text(f"[uncertainty]\n{table}\n")
+    with pytest.raises(ParameterError, match=match):
+        Parameters.load(p)
+
+
+def test_every_range_is_documented():
+    from pathlib import Path
+
+    from workbench.options import ENVIRONMENT, OPTION_RANGES
+
+    page = (Path(__file__).resolve().parents[1] / "docs" / "limits.md").read_text()
+    for (cmd, opt), rng in OPTION_RANGES.items():
+        assert f"| `{cmd}` | `{opt}` | {rng.text()} |" in page, (cmd, opt, rng.text())
+    for name in ENVIRONMENT:
+        assert f"`{name}`" in page

@@ -87,8 +87,9 @@ def test_sample_budget_follows_the_memory_budget(monkeypatch):
     ({"max_samples": 2500.0}, r"max_samples = 2500.0; expected an integer"),
     ({"max_samples": True}, r"max_samples = True; expected an integer"),
     ({"max_samples": 2000, "memory_gb": 1.0}, r"give at most one of them"),
-    ({"memory_gb": -1.0}, r"memory_gb = -1.0; expected a positive number of GB"),
-    ({"memory_gb": "2"}, r"memory_gb = '2'; expected a positive number"),
+    ({"memory_gb": -1.0}, r"memory_gb = -1.0; expected a number of GiB in \[0.001, 4096\]"),
+    ({"memory_gb": 1e300}, r"memory_gb = 1e\+300; expected a number of GiB in \[0.001, 4096\]"),
+    ({"memory_gb": "2"}, r"memory_gb = '2'; expected a number of GiB"),
     ({"min_rate_hz": 0.0}, r"min_rate_hz = 0.0; expected a positive rate"),
     ({"carriage": (0.05,)}, r"carriage = \(0.05,\); expected \(T1 \[s\], a \[m\]\)"),
     ({"carriage": (0.05, -0.5)}, r"carriage = \(0.05, -0.5\); expected .* two positive"),
@@ -104,8 +105,12 @@ def test_bad_memory_variable_is_refused(monkeypatch):
     with pytest.raises(OptionError, match=r"WORKBENCH_MEMORY_GB = 'lots'; expected a number"):
         sample_budget()
     monkeypatch.setenv("WORKBENCH_MEMORY_GB", "0")
-    with pytest.raises(OptionError, match=r"WORKBENCH_MEMORY_GB = '0'; expected a positive"):
+    with pytest.raises(OptionError, match=r"WORKBENCH_MEMORY_GB = '0'; expected a number of GiB in"):
         sample_budget()
+    for v in ("", "1e300", "inf"):
+        monkeypatch.setenv("WORKBENCH_MEMORY_GB", v)
+        with pytest.raises(OptionError, match=r"expected a number of GiB in \[0.001, 4096\]"):
+            sample_budget()
 
 
 def test_cli_prints_and_json_records_the_guard(tmp_path, capsys):
@@ -124,7 +129,7 @@ def test_cli_prints_and_json_records_the_guard(tmp_path, capsys):
     assert rep["settings"]["size"]["samples_after"] == rep["measurement"]["samples"] == 2000
     assert any(n.startswith("size guard:") for n in rep["measurement"]["notes"])
     assert main(["diagnose", str(f), "--max-samples", "5", "--no-progress"]) == 2
-    assert "max_samples = 5; expected an integer >= 1000" in capsys.readouterr().err
+    assert "--max-samples = 5: expected an integer in [1000, " in capsys.readouterr().err
 
 
 def test_a_10khz_null_run_decimated_names_nothing():

@@ -22,6 +22,7 @@ from pathlib import Path
 from workbench import __version__, _early_signal
 from workbench.errors import OptionError, WorkbenchError
 from workbench.files import Interrupted, outputs, raise_for_signal, signal_deferred
+from workbench.options import check_options
 
 
 #: Every sub-command: the module whose ``register`` adds it, and its one-line help.
@@ -200,6 +201,7 @@ def _main(argv: list[str] | None) -> int:
             parser.print_help()
             return EXIT_USAGE
         name = f"workbench {args.command}"
+        check_options(parser, args)          # every value in its documented range, first
         with outputs(force=bool(getattr(args, "force", False))) as undone:
             return int(args.func(args) or 0)
     except SystemExit:          # argparse: --help, --version, usage errors

@@ -9,14 +9,98 @@ number (``True`` is an ``int`` in Python, but ``runs=True`` is a mistake).
 from __future__ import annotations
 
 import math
+import os
 from typing import Any, TypeVar
 
 import numpy as np
 
 from workbench.errors import DomainError, InputTypeError, OptionError
 
-__all__ = ["check_count", "check_finite", "check_params", "check_seed", "check_type",
-           "is_integer", "is_real", "is_sequence"]
+__all__ = ["DEFAULT_BUDGET", "MAX_MEMORY_GB", "MIN_MEMORY_GB", "check_cost", "check_count",
+           "check_finite", "check_params", "check_seed", "check_type", "is_integer", "is_real",
+           "is_sequence", "memory_budget"]
+
+#: Default memory budget [bytes]: 2 GiB (half the available RAM when that is less, the
+#: machine being shared).
+DEFAULT_BUDGET = 2 * 2 ** 30
+#: The range of a memory budget given with ``--memory-gb`` or ``WORKBENCH_MEMORY_GB`` [GiB].
+MIN_MEMORY_GB, MAX_MEMORY_GB = 0.001, 4096.0
+
+
+def memory_budget(memory_gb: Any = None) -> int:
+    """Bytes a command may use: every cost estimate is checked against it.
+
+    Parameters
+    ----------
+    memory_gb : float, optional
+        Budget [GiB] in [:data:`MIN_MEMORY_GB`, :data:`MAX_MEMORY_GB`]; default
+        ``WORKBENCH_MEMORY_GB``, else min(:data:`DEFAULT_BUDGET`, half the available RAM).
+
+    Returns
+    -------
+    int
+
+    Raises
+    ------
+    OptionError
+        ``memory_gb`` (or ``WORKBENCH_MEMORY_GB``, also when set to an empty string) is not
+        a number in that range.
+    """
+    rng = f"[{MIN_MEMORY_GB:g}, {MAX_MEMORY_GB:g}]"
+    if memory_gb is None:
+        env = os.environ.get("WORKBENCH_MEMORY_GB")
+        if env is not None:
+            try:
+                memory_gb = float(env)
+            except ValueError:
+                raise OptionError(f"WORKBENCH_MEMORY_GB = {env!r}; expected a number of GiB in "
+                                  f"{rng} (or leave it unset)") from None
+            if not (math.isfinite(memory_gb) and MIN_MEMORY_GB <= memory_gb <= MAX_MEMORY_GB):
+                raise OptionError(f"WORKBENCH_MEMORY_GB = {env!r}; expected a number of GiB in "
+                                  f"{rng}")
+    if memory_gb is not None:
+        if not (is_real(memory_gb) and math.isfinite(memory_gb)
+                and MIN_MEMORY_GB <= memory_gb <= MAX_MEMORY_GB):
+            raise OptionError(f"memory_gb = {memory_gb!r}; expected a number of GiB in {rng}")
+        return int(float(memory_gb) * 2 ** 30)
+    try:
+        with open("/proc/meminfo") as fh:
+            for line in fh:
+                if line.startswith("MemAvailable:"):
+                    return min(int(line.split()[1]) * 1024 // 2, DEFAULT_BUDGET)
+    except OSError:
+        pass
+    return DEFAULT_BUDGET
+
+
+def check_cost(need: float, what: str, lower: str, memory_gb: Any = None,
+               error: type[Exception] = OptionError) -> None:
+    """Refuse work whose estimated peak memory exceeds the budget, before doing it.
+
+    Parameters
+    ----------
+    need : float
+        The estimate [bytes].
+    what : str
+        What costs it, e.g. ``"--points 1000000 (8.2 kB per point)"``.
+    lower : str
+        How to lower it, e.g. ``"use fewer --points"``.
+    memory_gb : float, optional
+        The budget (default :func:`memory_budget`).
+    error : type
+        The exception to raise (:class:`~workbench.errors.OptionError` for an option,
+        :class:`~workbench.errors.DataError` for a file).
+
+    Raises
+    ------
+    OptionError or ``error``
+        ``need`` exceeds the budget; the message gives both and ``lower``.
+    """
+    budget = memory_budget(memory_gb)
+    if need > budget:
+        raise error(f"{what} needs about {need / 2 ** 30:.3g} GiB of memory, more than the "
+                    f"{budget / 2 ** 30:.3g} GiB budget; {lower} (or raise the budget with "
+                    f"WORKBENCH_MEMORY_GB)")
 
 T = TypeVar("T")
 

@@ -15,6 +15,9 @@ from workbench.files import save_figures
 from workbench.errors import OptionError
 
 
+#: Largest --horizon k [samples]; k is also at most the run's length (a window longer than
+#: the run is the simulation horizon).
+MAX_HORIZON = 10 ** 7
 #: Figures written into --out (workbench.ident.plots.plot_diagnosis).
 FIGURES = ("compare", "residuals_initial", "residuals_final", "ranking", "history")
 
@@ -77,10 +80,14 @@ def _horizon(spec: str):
     if spec in ("auto", "simulation", "prediction"):
         return spec
     try:
-        return int(spec)
+        k = int(spec)
     except ValueError:
         raise OptionError(f"--horizon {spec!r}; expected auto, simulation, prediction or an "
                           f"integer k") from None
+    if not 1 <= k <= MAX_HORIZON:
+        raise OptionError(f"--horizon {spec!r}; expected auto, simulation, prediction or an "
+                          f"integer k in [1, {MAX_HORIZON}] (and at most the run's samples)")
+    return k
 
 
 def model_path(out: Path, avoid: Path | None = None) -> Path:
@@ -105,6 +112,7 @@ def run(args: argparse.Namespace) -> int:
     if args.out:
         check_output_dir(args.out)
         check_outputs_free(args.out, [f"{n}.png" for n in FIGURES], args)
+    _horizon(args.horizon)               # a bad value is refused before the data are read
     if len(set(args.add)) != len(args.add):
         dup = sorted({e for e in args.add if args.add.count(e) > 1})
         raise OptionError(f"--add names {dup} more than once; give each effect once")
@@ -112,8 +120,12 @@ def run(args: argparse.Namespace) -> int:
     meas = load_measurement(args.data, columns=args.columns, time_range=args.time_range,
                             resample=args.resample)
     refit = [s.strip() for s in args.refit.split(",") if s.strip()]
+    horizon = _horizon(args.horizon)
+    if isinstance(horizon, int) and horizon > meas.n:
+        raise OptionError(f"--horizon {horizon}: longer than the run ({meas.n} samples); "
+                          f"expected k in [1, {meas.n}], or 'simulation'")
     res = diagnose(meas, params, add=args.add, auto=args.auto, refit=refit,
-                   horizon=_horizon(args.horizon), max_steps=args.max_steps,
+                   horizon=horizon, max_steps=args.max_steps,
                    candidates=args.candidates, progress=not args.no_progress,
                    parameters=not args.no_parameters, max_samples=args.max_samples,
                    memory_gb=args.memory_gb, n_jobs=args.jobs)

@@ -30,7 +30,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import os
 from dataclasses import dataclass
 from typing import Any
 
@@ -39,16 +38,15 @@ from scipy.signal import lfilter
 
 from workbench.errors import OptionError
 from workbench.ident.noise import noise_level
-from workbench.validate import is_integer, is_real
+from workbench.validate import DEFAULT_BUDGET, is_integer, is_real, memory_budget
 
 __all__ = ["BASE_BYTES", "BYTES_PER_SAMPLE", "DEFAULT_BUDGET", "LOAD_BYTES_PER_SAMPLE",
            "HOLD_ERROR_FRACTION", "MIN_RATE_HZ", "MIN_SAMPLES", "SizeDecision", "fit_to_budget",
            "hold_error", "memory_budget",
            "sample_budget"]
 
-#: Default memory budget [bytes]: the 2 GB of issue 9 (half the available RAM when that is
-#: less, the machine being shared).
-DEFAULT_BUDGET = 2 * 2 ** 30
+# DEFAULT_BUDGET, the 2 GB of issue 9, and memory_budget() live in workbench.validate: every
+# command checks its cost estimates against the same budget
 #: Peak resident memory of the loop that does not grow with the run [bytes]: interpreter,
 #: NumPy, SciPy, CasADi and its compiled functions. ``python benchmarks/bench_ident.py
 #: --stage auto --duration 30``: ``diagnose --auto`` on the 30 s run at 1 kHz peaks at 271
@@ -79,45 +77,6 @@ MIN_SAMPLES = 1000
 #: the residual RMS stays within 3 % of the noise even if no fit absorbs any of it, a
 #: third of the loop's 10 % noise floor.
 HOLD_ERROR_FRACTION = 0.25
-
-
-def memory_budget(memory_gb: float | None = None) -> int:
-    """Bytes the diagnose loop may use.
-
-    Parameters
-    ----------
-    memory_gb : float, optional
-        Budget [GiB]; default ``WORKBENCH_MEMORY_GB``, else min(:data:`DEFAULT_BUDGET`,
-        half the available RAM).
-
-    Raises
-    ------
-    OptionError
-        ``memory_gb`` (or ``WORKBENCH_MEMORY_GB``) is not a positive number.
-    """
-    if memory_gb is None:
-        env = os.environ.get("WORKBENCH_MEMORY_GB")
-        if env:
-            try:
-                memory_gb = float(env)
-            except ValueError:
-                raise OptionError(f"WORKBENCH_MEMORY_GB = {env!r}; expected a number of "
-                                  f"GB") from None
-            if not (math.isfinite(memory_gb) and memory_gb > 0):
-                raise OptionError(f"WORKBENCH_MEMORY_GB = {env!r}; expected a positive "
-                                  f"number of GB")
-    if memory_gb is not None:
-        if not (is_real(memory_gb) and math.isfinite(memory_gb) and memory_gb > 0):
-            raise OptionError(f"memory_gb = {memory_gb!r}; expected a positive number of GB")
-        return int(float(memory_gb) * 2 ** 30)
-    try:
-        with open("/proc/meminfo") as fh:
-            for line in fh:
-                if line.startswith("MemAvailable:"):
-                    return min(int(line.split()[1]) * 1024 // 2, DEFAULT_BUDGET)
-    except OSError:
-        pass
-    return DEFAULT_BUDGET
 
 
 def sample_budget(memory_gb: float | None = None) -> int:

@@ -25,6 +25,7 @@ import numpy as np
 
 from workbench.errors import ParameterError
 from workbench.model.effects import get_effect
+from workbench.model.ranges import PLAUSIBLE
 
 #: Plant parameters that may be uncertain (they enter the truth plant).
 PLANT_KEYS: tuple[str, ...] = ("g", "a", "m", "T1")
@@ -46,8 +47,9 @@ def admissible_range(key: str) -> tuple[float, float]:
     Parameters
     ----------
     key : str
-        A plant key of :data:`PLANT_KEYS` (range (0, inf), open at 0) or
-        ``"<effect>.<param>"`` (the bounds of :class:`~workbench.model.params.EffectParamSpec`).
+        A plant key of :data:`PLANT_KEYS` (its plausible range,
+        :data:`~workbench.model.ranges.PLAUSIBLE`) or ``"<effect>.<param>"`` (the bounds of
+        :class:`~workbench.model.params.EffectParamSpec`).
 
     Returns
     -------
@@ -57,7 +59,8 @@ def admissible_range(key: str) -> tuple[float, float]:
         en, pn = key.split(".", 1)
         ps = {p.name: p for p in get_effect(en).params}[pn]
         return float(ps.lower), float(ps.upper)
-    return 0.0, math.inf
+    lo, hi = PLAUSIBLE[f"plant.{key}"]
+    return float(lo), float(hi)
 
 
 def _one(params, key: str, spec: Any) -> dict[str, Any]:
@@ -74,6 +77,12 @@ def _one(params, key: str, spec: Any) -> dict[str, Any]:
         if sd < 0:
             raise ParameterError(f"uncertainty.{key}: normal spread {sd!r} is negative; "
                                  "expected a standard deviation >= 0")
+        if math.isfinite(hi - lo) and sd > hi - lo:
+            # wider than the range, the truncated normal is no normal and almost every draw
+            # falls outside (a std of 1e300 leaves none)
+            raise ParameterError(f"uncertainty.{key}: normal spread {sd!r} is wider than the "
+                                 f"admissible range of {key} [{lo:g}, {hi:g}]; expected a "
+                                 f"standard deviation in [0, {hi - lo:g}]")
         return {"dist": "normal", "std": sd}
     if not isinstance(val, (list, tuple)) or len(val) != 2:
         raise ParameterError(f"uncertainty.{key}: uniform = {val!r}; expected [low, high]")
@@ -81,9 +90,9 @@ def _one(params, key: str, spec: Any) -> dict[str, Any]:
     if not a <= b:
         raise ParameterError(f"uncertainty.{key}: uniform = [{a!r}, {b!r}] has a negative "
                              "spread; expected low <= high")
-    if a < lo or b > hi or (lo == 0.0 and a <= 0 and "." not in key):
+    if a < lo or b > hi:
         raise ParameterError(f"uncertainty.{key}: uniform = [{a!r}, {b!r}] leaves the "
-                             f"admissible range of {key} ({lo:g}, {hi:g})")
+                             f"admissible range of {key} [{lo:g}, {hi:g}]")
     return {"dist": "uniform", "low": a, "high": b}
 
 
@@ -130,10 +139,10 @@ def _draw(rng: np.random.Generator, nominal: float, spec: dict, lo: float, hi: f
         return float(rng.uniform(spec["low"], spec["high"]))
     for _ in range(1000):
         v = float(nominal + spec["std"] * rng.standard_normal())
-        if lo < v < hi or (lo <= v <= hi and "." in key):
+        if lo <= v <= hi:
             return v
     raise ParameterError(f"uncertainty.{key}: 1000 normal draws about {nominal!r} with std "
-                         f"{spec['std']!r} all left the admissible range ({lo:g}, {hi:g})")
+                         f"{spec['std']!r} all left the admissible range [{lo:g}, {hi:g}]")
 
 
 def sample(params: Any, uncertainty: dict[str, dict[str, Any]],
