@@ -3,8 +3,7 @@
 from __future__ import annotations
 
 import argparse
-
-
+import sys
 from pathlib import Path
 
 from workbench.clitools import (
@@ -103,8 +102,22 @@ def model_path(out: Path, avoid: Path | None = None) -> Path:
         k += 1
 
 
+def _incomplete(exc, args: argparse.Namespace) -> int:
+    """A stage after the ranking failed: the rankings made are printed and, with
+    ``--json``, written (``"status": "incomplete"``); exit 1, as an internal error."""
+    part = exc.partial
+    for i, conc in enumerate(part["ranking_conclusions"]):
+        print(f"ranking {i}: {conc}")
+    where = ""
+    if args.json:
+        where = f"; the rankings are written to {write_json(args.json, part)}"
+    print(f"diagnose: internal error after the ranking: {part['error']}{where}. "
+          f"This is a bug; please report it", file=sys.stderr)
+    return 1
+
+
 def run(args: argparse.Namespace) -> int:
-    from workbench.ident.diagnose import diagnose
+    from workbench.ident.diagnose import DiagnoseIncomplete, diagnose
     from workbench.ident.measurements import load_measurement
 
     if args.json:
@@ -124,11 +137,14 @@ def run(args: argparse.Namespace) -> int:
     if isinstance(horizon, int) and horizon > meas.n:
         raise OptionError(f"--horizon {horizon}: longer than the run ({meas.n} samples); "
                           f"expected k in [1, {meas.n}], or 'simulation'")
-    res = diagnose(meas, params, add=args.add, auto=args.auto, refit=refit,
-                   horizon=horizon, max_steps=args.max_steps,
-                   candidates=args.candidates, progress=not args.no_progress,
-                   parameters=not args.no_parameters, max_samples=args.max_samples,
-                   memory_gb=args.memory_gb, n_jobs=args.jobs)
+    try:
+        res = diagnose(meas, params, add=args.add, auto=args.auto, refit=refit,
+                       horizon=horizon, max_steps=args.max_steps,
+                       candidates=args.candidates, progress=not args.no_progress,
+                       parameters=not args.no_parameters, max_samples=args.max_samples,
+                       memory_gb=args.memory_gb, n_jobs=args.jobs)
+    except DiagnoseIncomplete as exc:
+        return _incomplete(exc, args)
     # the run as diagnosed (after the size guard, whose message is among the notes)
     meas = res.measurement
     s = meas.summary()
@@ -160,8 +176,9 @@ def run(args: argparse.Namespace) -> int:
     print("\nHistory:")
     print(res.history_table())
     v = res.verdict
-    print(f"\nVerdict: {'SIGNIFICANT: ' + ', '.join(v['missing']) if v['significant'] else 'nothing significant is missing'}")
-    print(f"  {v['reason']}")
+    print(f"\nVerdict: {v['headline']}")
+    if v["details"]:
+        print(f"  {v['details']}")
     print("Final fit: " + ", ".join(f"{k} {x:.2f} %" for k, x in res.final.fit_percent.items()))
     if args.json:
         print(f"wrote {write_json(args.json, res.to_json())}")

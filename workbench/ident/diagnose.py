@@ -117,6 +117,12 @@ class DiagnoseResult:
             "timing_s": self.timing_s,
         }
 
+    @staticmethod
+    def _heldout_final(it: dict) -> float:
+        """A step's held-out error in the final channel weights (the one set every
+        column of the history uses; the decision itself used the weights of its time)."""
+        return float(it.get("heldout_error_final_weights", it["heldout_error"]))
+
     def history_table(self) -> str:
         """Step, effect tested, accepted or not, the held-out error (the metric that
         decides) and the fit per output: the error falling step by step."""
@@ -130,22 +136,17 @@ class DiagnoseResult:
                 label = ("refit " + ",".join(it["refit"]) if it.get("refit")
                          else "(model as given)")
             rows.append({"step": it["step"], "effect": label,
-                         "held-out err": f"{it['heldout_error']:.4g}",
-                         "final weights": f"{it['heldout_error_final_weights']:.4g}"
-                         if "heldout_error_final_weights" in it else "",
+                         "held-out err": f"{self._heldout_final(it):.4g}",
                          **{f"fit {k} %": f"{v:.2f}" for k, v in it["fit_percent"].items()},
                          "score": "" if it["score"] is None else f"{it['score']:.1f}",
                          "p held-out": f"{it['heldout']['p_value']:.2g}" if "heldout" in it
                          else ""})
-        rw = any("heldout_error_final_weights" in it for it in self.iterations)
-        cols = ["step", "effect", "held-out err"] + (["final weights"] if rw else []) + \
+        cols = ["step", "effect", "held-out err"] + \
             [f"fit {k} %" for k in self.iterations[0]["fit_percent"]] + ["score", "p held-out"]
         notes = [f"step {it['step']}: {n}" for it in self.iterations for n in it.get("notes", [])
                  if it.get("accepted")]
-        notes += [f"step {it['step']}: channel weights re-estimated for the accepted model "
-                  f"(held-out error {it['reweighted']['heldout_error_before']:.4g} in the "
-                  f"old weights, {it['reweighted']['heldout_error']:.4g} in the new); the "
-                  f"\"final weights\" column gives every step's error in the last ones"
+        notes += [f"step {it['step']}: channel weights re-estimated for the accepted model; "
+                  f"every held-out error above is in the final weights"
                   for it in self.iterations if it.get("reweighted")]
         notes += [f"after the loop: {r['why']}" for r in self.verdict.get("pruned", [])
                   if r["removed"]]
@@ -175,6 +176,30 @@ UNEXPLAINED_RATIO = 1.5
 #: ... and outside its noise band over at least this fraction of the run (a transient
 #: of the initial-state estimate alone is not a missing effect)
 UNEXPLAINED_BAND_FRACTION = 0.05
+#: library effects confirmed on held-out data are named only when together they explain
+#: at least this share of the worst channel's misfit beyond the noise, or the rest is
+#: noise; below it they only come closest (an effect outside the library, issue 26)
+NAME_SHARE = 0.5
+
+
+def _ratio(rms: float, noise: float) -> float:
+    """``rms / noise`` as a float that never overflows (the noise level is never 0:
+    :func:`workbench.ident.noise.noise_level`; a corrupt 0 reads as infinite)."""
+    rms, noise = float(rms), float(noise)
+    if noise > 0 and np.isfinite(noise):
+        with np.errstate(over="ignore"):
+            return float(np.float64(rms) / np.float64(noise))
+    return float("inf") if rms > 0 else 1.0
+
+
+class DiagnoseIncomplete(SolverError):
+    """A stage after the ranking failed; ``partial`` holds every ranking and step made
+    (the JSON a caller writes so that the work is never lost) and ``cause`` the error."""
+
+    def __init__(self, message: str, partial: dict, cause: BaseException) -> None:
+        super().__init__(message)
+        self.partial = partial
+        self.cause = cause
 
 
 def unexplained_misfit(initial: ResidualAnalysis, final: ResidualAnalysis) -> dict:
@@ -195,7 +220,7 @@ def unexplained_misfit(initial: ResidualAnalysis, final: ResidualAnalysis) -> di
         outside the noise band and the variables the binned residual depends on).
     """
     summ = final.summary
-    ratio = {nm: sm["rms"] / max(sm["noise_std"], 1e-300) for nm, sm in summ.items()}
+    ratio = {nm: _ratio(sm["rms"], sm["noise_std"]) for nm, sm in summ.items()}
     worst = max(ratio, key=ratio.get)
     bad = {nm: ratio[nm] > UNEXPLAINED_RATIO
            and summ[nm]["time_outside_noise_band_fraction"] >= UNEXPLAINED_BAND_FRACTION
@@ -209,9 +234,11 @@ def unexplained_misfit(initial: ResidualAnalysis, final: ResidualAnalysis) -> di
         why.append(f"correlated with the input (peak {sm['xcorr_peak']:.2f} at lag "
                    f"{sm['xcorr_peak_lag_s'] * 1e3:.0f} ms)")
     r0 = initial.summary.get(worst, sm)
-    ex0 = max((r0["rms"] / max(r0["noise_std"], 1e-300)) ** 2 - 1.0, 0.0)
-    exf = max(ratio[worst] ** 2 - 1.0, 0.0)
-    explained = float(np.clip(1.0 - exf / ex0, 0.0, 1.0)) if ex0 > 0 else 0.0
+    with np.errstate(over="ignore", invalid="ignore"):
+        ex0 = max(np.float64(_ratio(r0["rms"], r0["noise_std"])) ** 2 - 1.0, 0.0)
+        exf = max(np.float64(ratio[worst]) ** 2 - 1.0, 0.0)
+        explained = (float(np.clip(1.0 - exf / ex0, 0.0, 1.0))
+                     if ex0 > 0 and np.isfinite(ex0) else 0.0)
     wins = final.windows.get(worst, [])[:3]
     where = [f"{100 * sm['time_outside_noise_band_fraction']:.0f} % of the run outside "
              f"the noise band"
@@ -371,6 +398,7 @@ class _Loop:
         self.freed: list[str] = []     # nominal values found off and refitted from then on
         self.pruned: list[dict] = []   # the backward check of the findings (prune)
         self.evidence = residual_analysis(self.meas, problem=self.prob0, fit=self.base).evidence
+        self.tested_fit: tuple[FitResult, Parameters] | None = None
 
     def heldout(self, fit: FitResult) -> float:
         """Weighted squared error of ``fit`` on the held-out blocks."""
@@ -474,6 +502,9 @@ class _Loop:
         if commit:
             self.iterations.append(rec)
             self.step_fits.append((rec, rr.after))
+        else:
+            # the tested candidate (not added): what remains after it is described with it
+            self.tested_fit = (rr.after, rr.params)
         if (accepted or forced) and commit:
             self.cur_params, self.cur_fit = rr.params, rr.after
             self.added.append(effect)
@@ -695,11 +726,12 @@ class _Loop:
     def result(self, add, auto: bool, max_steps: int, stop: str, tested: dict | None,
                t_start: float) -> DiagnoseResult:
         """The accepted model refitted on the whole run, and the verdict in words."""
-        if any("reweighted" in it for it in self.iterations):
-            # the steps' held-out errors were measured in the weights of their time: all
-            # of them again in the final weights, so the history compares like with like
-            for rec, fit in self.step_fits:
-                rec["heldout_error_final_weights"] = self.heldout(fit)
+        # every step's held-out error again in the final weights (the decisions used the
+        # weights of their time): the history compares like with like, in one set
+        for rec, fit in self.step_fits:
+            rec["heldout_error_final_weights"] = self.heldout(fit)
+        if tested is not None and self.tested_fit is not None:
+            tested["heldout_error_final_weights"] = self.heldout(self.tested_fit[0])
         last = self.rankings[-1]
         # the accepted model refitted on the whole run
         final_fit, final_params, final_prob = _final_fit(
@@ -725,22 +757,67 @@ class _Loop:
             proposed = [tested["candidate"]]
         elif auto and stop.startswith("stopped after") and last.significant and last.best:
             proposed = [last.best.effect]
+        # what remains is described after everything the verdict names: the final model,
+        # or, without --auto, the model with the proposed candidate as it was tested
+        ra_left, after = ra_f, "the final model"
+        if tested is not None and tested["accepted"] and self.tested_fit is not None:
+            t_fit, t_params = self.tested_fit
+            t_prob = FitProblem(self.meas, t_params, horizon=self.hz, weights=self.weights,
+                                mask=self.train)
+            ra_left = residual_analysis(self.meas, problem=t_prob, fit=t_fit)
+            after = f"the model with {tested['candidate']}"
+        left = unexplained_misfit(self.ra0, ra_left)
+        # where the library effects found explain less than NAME_SHARE of the misfit and
+        # the rest is not noise, none of them is named: they come closest, no more (a
+        # carriage force that ripples with position is no saturation of the drive)
+        named_all = list(dict.fromkeys(self.found_significant + proposed))
+        closest = []
+        if named_all and left["unexplained"] and left["explained"] < NAME_SHARE:
+            ex, _ = _share(left["explained"])
+            closest = [{"name": e, "explained_together": left["explained"]}
+                       for e in named_all]
+            withdrawn.append(
+                f"{', '.join(named_all)} {'was' if len(named_all) == 1 else 'were'} "
+                f"confirmed on held-out data but {'explains' if len(named_all) == 1 else 'explain'}"
+                f" only {ex} of the {left['channel']} misfit beyond the noise (less than "
+                f"{100 * NAME_SHARE:g} %): not named, closest of the library")
+            self.found_significant = []
+            proposed = []
+            # the model written is the one given: nothing the verdict does not name
+            final_fit, final_params, final_prob = _final_fit(
+                self.meas, self.params, self.params, self.given_train, [], self.refit,
+                self.hz, self.weights, self.initial_raw)
+            ra_f = residual_analysis(self.meas, problem=final_prob, fit=final_fit)
         missing = list(dict.fromkeys(self.found_significant + proposed))
-        significant = bool(self.found_significant or proposed)
-        parts = [self.refit_warning] if self.refit_warning else []
+        significant = bool(missing)
         together = {it["candidate"]: it.get("collinear_with", []) for it in self.iterations
                     if it.get("accepted")}
         named = [e + (f" (one finding with {', '.join(together[e])}: the data cannot tell them "
                       f"apart)" if together.get(e) else "") for e in self.found_significant]
+        unexplained = bool(left["unexplained"])
+        # the headline: one of three, and what the JSON says
+        if significant:
+            outcome = "found"
+            head = (f"found {', '.join(self.found_significant)}" if self.found_significant
+                    else f"proposed {', '.join(proposed)}")
+            if self.found_significant and proposed and proposed[0] not in self.found_significant:
+                head += f"; proposed {', '.join(proposed)}"
+            if unexplained:
+                head += "; something else remains that the library does not name"
+        elif unexplained:
+            outcome = "unexplained"
+            head = "something is missing that the library does not name"
+        else:
+            outcome = "nothing_missing"
+            head = "nothing significant is missing"
+        parts = [self.refit_warning] if self.refit_warning else []
         if self.found_significant:
             parts.append(f"found and added {', '.join(named)} (fit "
                          + ", ".join(f"{k} {self.initial.fit_percent[k]:.2f} -> "
                                      f"{final_fit.fit_percent[k]:.2f} %"
                                      for k in final_fit.fit_percent)
                          + f"; held-out error {self.heldout(self.given_train):.4g} -> "
-                           f"{self.heldout(self.cur_fit):.4g}"
-                         + (" in the weights of the accepted model" if any(
-                             "reweighted" in it for it in self.iterations) else "") + ")")
+                           f"{self.heldout(self.cur_fit):.4g} in the final weights)")
         parts += withdrawn
         parts += [r["why"] for r in self.pruned if r["removed"]]
         forced_only = [e for e in add if e not in self.found_significant]
@@ -751,45 +828,52 @@ class _Loop:
             parts.append(f"proposed: {c.effect} (score {c.score:.1f}, confirmed on held-out "
                          f"data" + (")" if tested else " not yet tested)") + f": {c.explanation}"
                          + (f"; collinear with {', '.join(c.collinear_with)}"
-                            if c.collinear_with else ""))
+                            if c.collinear_with else "")
+                         + (f"; run with --add {c.effect} or --auto to add it" if tested
+                            else ""))
+        # why nothing (more) was named, in words that never contradict the headline
+        none_more = ("no further library effect is significant" if self.found_significant
+                     else "no library effect is significant")
         if tested is not None and not tested["accepted"]:
-            tail = (f"nothing significant is missing: the best candidate, "
-                    f"{tested['candidate']}, was not confirmed: " + "; ".join(tested["why_not"]))
+            tail = (f"{none_more}: the best candidate, {tested['candidate']}, was not "
+                    f"confirmed: " + "; ".join(tested["why_not"]))
         elif auto and stop.startswith("the best"):
-            tail = "nothing significant is missing: " + stop
+            tail = f"{none_more}: " + stop
         elif auto and stop.startswith("stopped"):
             tail = stop
         elif not last.significant:
-            tail = last.reason
+            tail = last.reason.replace("nothing significant is missing", none_more, 1)
         else:
             tail = ""
-        if self.found_significant and tail.startswith("nothing"):
-            tail = "after that " + tail
+        if closest:
+            tail = ""
         parts.append(tail)
-        # how much of the misfit is left after what was added (never name a library effect
+        # how much of the misfit is left after what was named (never name a library effect
         # that only partly explains the misfit without saying so), and whether what is left
         # is noise (never call a residual that is not noise "nothing missing")
         remaining = {nm: {"rms": sm["rms"], "noise_std": sm["noise_std"],
-                          "ratio_to_noise": sm["rms"] / max(sm["noise_std"], 1e-300)}
-                     for nm, sm in ra_f.summary.items()}
-        left = unexplained_misfit(self.ra0, ra_f)
-        if self.found_significant or forced_only or left["unexplained"]:
+                          "ratio_to_noise": _ratio(sm["rms"], sm["noise_std"])}
+                     for nm, sm in ra_left.summary.items()}
+        if closest:
+            remaining = {nm: {"rms": sm["rms"], "noise_std": sm["noise_std"],
+                              "ratio_to_noise": _ratio(sm["rms"], sm["noise_std"])}
+                         for nm, sm in ra_f.summary.items()}
+        if significant or forced_only or unexplained:
             worst = left["channel"]
-            r = remaining[worst]["ratio_to_noise"]
-            rem = f"what remains: the {worst} residual RMS is {r:.3g} times its noise level"
-            if left["unexplained"]:
-                parts = [q.replace("nothing significant is missing",
-                                   "no library effect is significant" if not self.found_significant
-                                   else "no further library effect is significant")
-                         for q in parts]
+            r = _ratio(ra_left.summary[worst]["rms"], ra_left.summary[worst]["noise_std"])
+            rem = (f"what remains after {after}: the {worst} residual RMS is {r:.3g} times "
+                   f"its noise level")
+            if unexplained:
                 ex, rest = _share(left["explained"])
-                r0 = self.ra0.summary[worst]["rms"] / remaining[worst]["noise_std"]
-                what = (f"the added effects explain {ex} of the {worst} misfit beyond the "
-                        f"noise, {rest} remains"
+                r0 = _ratio(self.ra0.summary[worst]["rms"],
+                            ra_left.summary[worst]["noise_std"])
+                what = (f"the effects {('proposed' if proposed and not self.found_significant else 'named')}"
+                        f" explain {ex} of the {worst} misfit beyond the noise, {rest} remains"
                         + (f" (of a misfit {r0:.3g} times the noise at the start: the rest "
                            f"is still {r:.3g} times it)" if left["explained"] > 0.9 else "")
-                        if self.found_significant or forced_only else
-                        "no library effect explains it")
+                        if significant or forced_only else
+                        (f"the closest library effects explain {ex} of it together"
+                         if closest else "no library effect explains it"))
                 # a candidate that explains most of the misfit on the training blocks and
                 # failed only the held-out test: the run is too short to decide, which the
                 # words must not hide behind "the library does not name it"
@@ -797,7 +881,7 @@ class _Loop:
                                                     tested["accepted"] else [])
                         if r.get("why_not") and r.get("improvement", 0) >= NEAR_MISS_SHARE
                         and all(w.startswith("the held-out error") for w in r["why_not"])]
-                if near and not (self.found_significant or forced_only):
+                if near and not (significant or forced_only or closest):
                     c = near[0]  # the first tried: the best ranked of them
                     rem += (f" and it is not noise ({left['why']}): no library effect is "
                             f"confirmed on held-out data, though {c['candidate']} removes "
@@ -815,12 +899,16 @@ class _Loop:
                             f"Effect subclass for the input path or the sensors) and run "
                             f"diagnose --add with it")
             parts.append(rem)
-        reason = "; ".join(p for p in parts if p)
-        verdict = {"missing": missing, "significant": significant, "reason": reason,
-                   "added": self.added, "proposed": proposed, "remaining": remaining,
+        details = "; ".join(p for p in parts if p)
+        reason = "; ".join([head] + ([details] if details else []))
+        verdict = {"outcome": outcome, "headline": head, "details": details,
+                   "missing": missing, "significant": significant, "reason": reason,
+                   "added": [e for e in self.added if not closest], "proposed": proposed,
+                   "remaining": remaining, "remaining_after": after,
                    "findings": [{"name": e, "cannot_be_told_apart_from": together.get(e, [])}
                                 for e in self.found_significant],
-                   "unexplained": left["unexplained"], "unexplained_detail": left,
+                   "closest": closest,
+                   "unexplained": unexplained, "unexplained_detail": left,
                    "refit_warning": self.refit_warning,
                    "pruned": self.pruned,
                    "rejected": [{"candidate": r["candidate"], "why_not": r["why_not"]}
@@ -837,7 +925,9 @@ class _Loop:
                                    f", and its part beyond the encoders' resolution not "
                                    f"higher at p < {HELDOUT_ALPHA:g}")
                                 + f"; the current residual RMS above {NOISE_RATIO:g} x the "
-                                  f"noise level in one output"}
+                                  f"noise level in one output; named only where the effects "
+                                  f"explain at least {100 * NAME_SHARE:g} % of a misfit that "
+                                  f"is not noise"}
         settings = {"add": list(add), "auto": bool(auto), "refit": self.refit,
                     "max_steps": max_steps,
                     "parameters": bool(self.parameters),
@@ -856,7 +946,21 @@ class _Loop:
                               settings=settings, timing_s=time.perf_counter() - t_start,
                               problems={"initial": self.prob0, "final": final_prob})
 
-
+    def partial(self, exc: BaseException, t_start: float) -> dict:
+        """What the loop had when a later stage failed: every ranking and step made
+        (plain types), so that minutes of ranking are never thrown away."""
+        return {"status": "incomplete",
+                "error": f"{type(exc).__name__}: {str(exc)[:500]}",
+                "measurement": self.meas.summary(),
+                "horizon": self.hz.to_dict(self.meas.dt),
+                "model": {"effects": list(self.params.effects),
+                          "digest": self.params.digest()},
+                "initial": {"fit_percent": dict(self.initial.fit_percent)},
+                "rankings": [r.to_list() for r in self.rankings],
+                "ranking_conclusions": [r.reason for r in self.rankings],
+                "iterations": self.iterations,
+                "added": list(self.added),
+                "timing_s": time.perf_counter() - t_start}
 
 
 def diagnose(meas: Measurement, params: Parameters, add: Sequence[str] = (),
@@ -947,8 +1051,18 @@ def diagnose(meas: Measurement, params: Parameters, add: Sequence[str] = (),
     n_threads = fit_threads(n_jobs, meas.n, memory_budget(memory_gb))
     loop = _Loop(meas, params, refit, horizon, candidates, progress, refit_nfev, parameters,
                  n_threads)
-    stop, tested = loop.run(add, auto, max_steps)
-    res = loop.result(add, auto, max_steps, stop, tested, t_start)
+    try:
+        stop, tested = loop.run(add, auto, max_steps)
+        res = loop.result(add, auto, max_steps, stop, tested, t_start)
+    except (KeyboardInterrupt, MemoryError, DiagnoseIncomplete):
+        raise
+    except Exception as exc:
+        if not loop.rankings:
+            raise
+        # minutes of ranking are never thrown away by a later stage's failure
+        raise DiagnoseIncomplete(
+            f"diagnose failed after {len(loop.rankings)} ranking(s): "
+            f"{type(exc).__name__}: {str(exc)[:300]}", loop.partial(exc, t_start), exc) from exc
     res.settings["size"] = size.to_dict()
     res.settings["threads"] = n_threads
     return res
@@ -1071,7 +1185,7 @@ def _final_fit(meas, params, cur_params, cur_fit, added, refit, hz, weights, ini
     return fr, prob.params_with(fr), prob
 
 
-__all__ = ["DiagnoseResult", "MAX_TRIES", "NEAR_MISS_SHARE", "NEAR_TIE_ABS", "NEAR_TIE_REL",
+__all__ = ["DiagnoseIncomplete", "DiagnoseResult", "MAX_TRIES", "NAME_SHARE", "NEAR_MISS_SHARE", "NEAR_TIE_ABS", "NEAR_TIE_REL",
            "NOISE_RATIO",
            "ONE_FINDING_MARGIN", "UNEXPLAINED_BAND_FRACTION", "UNEXPLAINED_RATIO",
            "ci_excludes_null", "diagnose", "near_tie_order", "unexplained_misfit"]

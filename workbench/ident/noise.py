@@ -1,43 +1,188 @@
-"""The noise level of a sampled channel, from its third differences (the definition in
-:mod:`workbench.ident.residuals`). A module of its own, importing nothing of the package,
-so the size guard, which the measurement loader imports, can use it too."""
+"""The noise level and resolution of a sampled channel, as the data come.
+
+A channel may be a raw floating-point signal, an encoder's angle (counts times a scale,
+perhaps offset), or either of them as another tool printed it: a CSV with four to eight
+decimals rounds every value to its printed resolution, so the grid of a 12-bit encoder
+written with ``%.6f`` prints its steps as 0.001533 and 0.001534 rad. :func:`resolution`
+finds what the data can tell: the printed resolution (the decimals every value has), the
+encoder grid (its step from a least-squares fit of the levels against their indices,
+checked to the printed resolution) and from both the floor of the noise level.
+
+The noise level is estimated from third differences (the definition in
+:mod:`workbench.ident.residuals`). A module of its own, importing nothing of the
+package, so the size guard, which the measurement loader imports, can use it too.
+"""
 
 from __future__ import annotations
+
+from dataclasses import dataclass
 
 import numpy as np
 from scipy import stats
 
+#: decimals tried for the printed resolution (beyond this a value is a full double)
+MAX_DECIMALS = 12
+#: share of the samples that must lie on the grid (a few interpolated or corrupted
+#: samples, as from a resampled dropped sample, do not hide an encoder)
+GRID_SHARE = 0.99
+#: a step is a single grid step when it is within this factor of the smallest step
+#: (rounding to the printed resolution moves a step by at most one resolution)
+SINGLE_STEP = 1.5
+#: the quantile of the steps between distinct levels taken as the first guess of the grid
+#: step (a channel that skips levels moving fast still has this share of single steps)
+STEP_QUANTILE = 0.05
+
+
+@dataclass(frozen=True)
+class Resolution:
+    """What a channel's values tell about its sensor.
+
+    Attributes
+    ----------
+    step : float
+        Step of the grid the samples lie on [the channel's unit]; 0.0 when the channel
+        is not quantised (or constant).
+    printed : float
+        The printed resolution: 10^-d for the fewest decimals d that every value has
+        (0.0 for full-precision numbers).
+    decimals : int or None
+        That d, or None.
+    on_grid : float
+        Share of the samples within the tolerance of the grid (1.0 without a grid).
+    floor : float
+        The smallest noise level the data allow [unit]: ``step / sqrt(12)`` on a grid,
+        ``printed / sqrt(12)`` otherwise, and never 0 for a channel that varies.
+    """
+
+    step: float
+    printed: float
+    decimals: int | None
+    on_grid: float
+    floor: float
+
+    def to_dict(self) -> dict:
+        return {"step": self.step, "printed": self.printed, "decimals": self.decimals,
+                "on_grid": self.on_grid, "floor": self.floor}
+
+
+def printed_decimals(y: np.ndarray) -> int | None:
+    """The fewest decimals ``d`` (0..``MAX_DECIMALS``) that every finite value of ``y``
+    has, as a CSV printed with ``%.{d}f`` leaves them; None for full-precision values."""
+    y = np.asarray(y, float)
+    y = y[np.isfinite(y)]
+    if y.size == 0:
+        return None
+    # the double nearest a printed decimal is within a few ulps of it
+    tol = 8 * np.finfo(float).eps * max(1.0, float(np.max(np.abs(y))))
+    for d in range(MAX_DECIMALS + 1):
+        if np.all(np.abs(y - np.round(y, d)) <= tol):
+            return d
+    return None
+
+
+def _grid_fit(levels: np.ndarray, q: float, tol: float) -> tuple[float, float]:
+    """Least-squares fit ``level = c + k q`` of the distinct levels on their grid
+    indices ``k`` (rounded with the step ``q``), twice more on the levels the fit leaves
+    near the grid (a few off-grid levels must not shift it): the refined step and the
+    offset."""
+    k = np.round((levels - levels[0]) / q)
+    keep = np.ones(levels.size, bool)
+    c = float(levels[0])
+    for _ in range(3):
+        if np.ptp(k[keep]) == 0:
+            return q, c
+        q, c = (float(v) for v in np.polyfit(k[keep], levels[keep], 1))
+        r = np.abs(levels - (c + k * q))
+        keep = r <= 3.0 * float(np.median(r)) + tol
+    return q, c
+
+
+def resolution(y: np.ndarray) -> Resolution:
+    """The printed resolution and the encoder grid of a channel (see module docstring).
+
+    The grid's step is found from the smallest step between distinct levels, refined by
+    the mean of the single steps (rounding to the printed resolution telescopes out of
+    it) and then by a least-squares fit of every level on its index, so that a grid of
+    thousands of levels printed with six decimals keeps its indices. Every sample must
+    then lie within the printed resolution (plus rounding of the doubles) of the fitted
+    grid; at least :data:`GRID_SHARE` of them.
+
+    Parameters
+    ----------
+    y : numpy.ndarray, shape (N,)
+        The channel [its unit].
+
+    Returns
+    -------
+    Resolution
+    """
+    y = np.asarray(y, float)
+    y = y[np.isfinite(y)]
+    dec = printed_decimals(y)
+    printed = 10.0 ** -dec if dec is not None else 0.0
+    levels = np.unique(np.round(y, MAX_DECIMALS)) if y.size else y
+    scale = max(1.0, float(np.max(np.abs(y)))) if y.size else 1.0
+    eps = 64 * np.finfo(float).eps * scale
+    steps = np.diff(levels)
+    step = 0.0
+    share = 1.0
+    if steps.size:
+        # the smallest populated step: a few off-grid levels (interpolated samples) make
+        # smaller steps, too few to move this quantile
+        q0 = float(np.quantile(steps, STEP_QUANTILE))
+        single = steps[(steps >= q0 / SINGLE_STEP) & (steps <= SINGLE_STEP * q0)]
+        # rounding to the printed resolution: 0.001533 and 0.001534 for one step
+        q = float(np.mean(single)) if single.size else q0
+        tol = 0.5 * printed + eps + 1e-6 * q
+        if q > 2 * tol:
+            for _ in range(2):
+                q, c = _grid_fit(levels, q, tol)
+            on = np.abs(y - (c + q * np.round((y - c) / q))) <= 2 * tol
+            share = float(np.mean(on))
+            if share >= GRID_SHARE:
+                step = q
+        elif printed > 0:
+            # the steps are the printed resolution itself: the print is the grid
+            step = printed
+    if step > 0:
+        floor = step / np.sqrt(12.0)
+    elif printed > 0:
+        floor = printed / np.sqrt(12.0)
+    else:
+        # full-precision values: the doubles' own resolution at the channel's scale
+        floor = eps / np.sqrt(12.0)
+    return Resolution(step=float(step), printed=float(printed), decimals=dec,
+                      on_grid=share if step > 0 else 1.0, floor=float(floor))
+
 
 def quantisation_step(y: np.ndarray) -> float:
-    """The step ``q`` of the grid every sample of ``y`` lies on [its unit], 0.0 when the
-    channel is not quantised (or constant)."""
-    y = np.asarray(y, float)
-    levels = np.unique(np.round(y, 12))
-    steps = np.diff(levels)
-    q = float(np.min(steps)) if steps.size else 0.0
-    # quantised: every sample on the grid of the smallest step (also a carriage that
-    # travels over more levels than there are samples)
-    if q > 0 and bool(np.all(np.abs((y - levels[0]) / q
-                                    - np.round((y - levels[0]) / q)) < 1e-3)):
-        return q
-    return 0.0
+    """The step ``q`` of the grid the samples of ``y`` lie on [its unit], 0.0 when the
+    channel is not quantised (or constant); rounded, scaled and offset grids included
+    (:func:`resolution`)."""
+    return resolution(y).step
 
 
 def noise_level(y: np.ndarray) -> float:
-    """Measurement noise std of a sampled signal [its unit] (see module docstring).
+    """Measurement noise std of a sampled signal [its unit] (see module docstring),
+    never below the floor of :func:`resolution` (never 0 for a channel that varies).
 
     On quantised data the third differences are whole multiples of the step ``q``, so
     their median absolute deviation jumps between 0 and ``q``; there the mean absolute
     deviation (continuous, ``sqrt(pi/2)`` times it for a Gaussian) estimates the noise
     and the quantisation error together, and ``q/sqrt(12)`` is the floor.
     """
+    y = np.asarray(y, float)
+    res = resolution(y)
     d3 = np.diff(y, 3)
-    q = quantisation_step(y)
-    if q > 0:
+    if d3.size == 0:
+        return float(res.floor)
+    if res.step > 0:
         dev = np.abs(d3 - np.median(d3))
         s = float(np.sqrt(np.pi / 2) * np.mean(dev)) / np.sqrt(20.0)
-        return float(max(s, q / np.sqrt(12.0)))
-    return float(stats.median_abs_deviation(d3, scale="normal")) / np.sqrt(20.0)
+    else:
+        s = float(stats.median_abs_deviation(d3, scale="normal")) / np.sqrt(20.0)
+    return float(max(s, res.floor))
 
 
-__all__ = ["noise_level", "quantisation_step"]
+__all__ = ["GRID_SHARE", "MAX_DECIMALS", "Resolution", "noise_level", "printed_decimals",
+           "quantisation_step", "resolution"]

@@ -198,9 +198,10 @@ def plot_history(result: DiagnoseResult,
     ax.grid(alpha=0.3)
     if all("heldout_error" in it for it in its):
         ax2 = ax.twinx()
-        ax2.semilogy(steps, [it["heldout_error"] for it in its], "k--s", mfc="none",
+        # the numbers of the history table: every step in the final channel weights
+        ax2.semilogy(steps, [result._heldout_final(it) for it in its], "k--s", mfc="none",
                      label="held-out error")
-        ax2.set_ylabel("held-out error (weighted MSE)")
+        ax2.set_ylabel("held-out error (weighted MSE, final weights)")
         ax2.legend(loc="lower right")
     ax.legend(loc="lower left")
     return fig

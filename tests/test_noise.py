@@ -1,0 +1,93 @@
+"""The noise level and resolution of channels as other tools write them (issue 26):
+rounded CSVs, integer counts times a scale, offset grids, channels at rest."""
+
+import numpy as np
+import pytest
+
+from workbench.ident.noise import noise_level, printed_decimals, quantisation_step, resolution
+
+
+def _swing(n=20000, dt=1e-3, amp=0.4, w=6.0):
+    t = np.arange(n) * dt
+    return np.pi + amp * np.exp(-0.05 * t) * np.sin(w * t) + 0.05 * np.sin(1.3 * w * t)
+
+
+def _printed(y, decimals):
+    return np.array([float(f"%.{decimals}f" % v) for v in y])
+
+
+@pytest.mark.parametrize("decimals", [4, 5, 6, 7, 8])
+@pytest.mark.parametrize("counts", [4096, 8192, 10000])
+def test_a_rounded_encoder_channel_keeps_its_grid(decimals, counts):
+    q = 2 * np.pi / counts
+    if q < 4 * 10.0 ** -decimals:
+        pytest.skip("the print is as coarse as the encoder: tested apart")
+    y = _printed(q * np.round(_swing() / q) + 0.123, decimals)
+    r = resolution(y)
+    assert r.decimals == decimals
+    np.testing.assert_allclose(r.step, q, rtol=10.0 ** -decimals / q)
+    assert r.on_grid >= 0.99
+    np.testing.assert_allclose(noise_level(y), q / np.sqrt(12), rtol=0.1)
+
+
+def test_the_issue_case_a_12_bit_encoder_printed_with_six_decimals():
+    q = 2 * np.pi / 4096
+    y = _printed(q * np.round(_swing() / q), 6)
+    steps = np.unique(np.round(np.diff(np.unique(y)), 6))
+    assert {0.001533, 0.001534} <= set(steps.tolist())     # the print's two step sizes
+    np.testing.assert_allclose(quantisation_step(y), q, rtol=1e-4)
+
+
+def test_integer_counts_times_a_scale_and_an_offset():
+    q = 2 * np.pi / 5000
+    k = np.round(_swing() / q).astype(np.int64)
+    for y in (k * q, k * q - 1.7, (k - 12345) * q):
+        np.testing.assert_allclose(quantisation_step(y), q, rtol=1e-9)
+
+
+def test_a_resting_rounded_channel_has_a_noise_level_above_zero():
+    # an angle that rests on one level for most of the run: most third differences are
+    # exactly 0; the level must not read 0 (it crashed diagnose, issue 26)
+    q = 2 * np.pi / 4096
+    y = np.full(5000, 0.01)
+    y[2000:2200] += 2.6 * q * np.sin(np.linspace(0, np.pi, 200))
+    y = _printed(q * np.round(y / q), 6)
+    nl = noise_level(y)
+    assert nl > 0
+    np.testing.assert_allclose(nl, q / np.sqrt(12), rtol=1e-3)
+
+
+def test_a_constant_channel_has_its_printed_resolution_as_floor():
+    assert noise_level(np.full(100, 0.5)) > 0
+    y = np.full(100, 0.5)
+    y[50] = 0.5003                       # printed with four decimals
+    assert resolution(y).decimals == 4
+    assert noise_level(y) >= 1e-4 / np.sqrt(12)
+
+
+def test_analog_noise_is_not_taken_for_a_grid():
+    rng = np.random.default_rng(3)
+    y = _swing() + rng.normal(0, 1e-4, 20000)
+    assert quantisation_step(y) == 0.0
+    np.testing.assert_allclose(noise_level(y), 1e-4, rtol=0.1)
+
+
+def test_the_print_is_the_grid_when_it_is_coarser_than_the_encoder():
+    q = 2 * np.pi / 16384
+    y = _printed(q * np.round(_swing() / q), 3)
+    r = resolution(y)
+    np.testing.assert_allclose(r.step, 1e-3)
+    assert noise_level(y) >= 1e-3 / np.sqrt(12)
+
+
+def test_a_few_interpolated_samples_do_not_hide_the_grid():
+    q = 2 * np.pi / 4096
+    y = q * np.round(_swing() / q)
+    y[100:5000:500] += 0.37 * q          # ten samples off the grid (interpolated gaps)
+    np.testing.assert_allclose(quantisation_step(y), q, rtol=1e-9)
+
+
+def test_printed_decimals():
+    assert printed_decimals(np.array([0.1, 0.25, 3.0])) == 2
+    assert printed_decimals(np.array([1.0, 2.0])) == 0
+    assert printed_decimals(np.array([np.pi])) is None
