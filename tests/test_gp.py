@@ -350,3 +350,136 @@ def test_loop_blends_toward_the_observer_by_the_gp_variance(fitted):
         gp.blend_std = None
     with pytest.raises(DomainError, match="blend_std = -1"):
         FrictionGP(blend_std=-1).fit(np.linspace(0, 1, 10), np.zeros(10))
+
+
+# ------------------------------------------- grey-box friction law and a GP on its residual
+def test_midpoint_schedule_removes_the_smoothers_speed_bias(prm):
+    from workbench.sim import simulate_swingup
+    from workbench.sim.smoother import schedule_midpoints, smooth_swingup
+
+    np.testing.assert_allclose(schedule_midpoints([0.0, 1.0, 3.0]), [0.5, 2.0, 3.0])
+    sw = simulate_swingup(prm, seed=0, duration=4.0)
+    sm = smooth_swingup(sw, prm)
+    n = len(sm.time)
+    fast = np.abs(sw.states[:n, 1]) > 3.0
+    err = sm.states[fast, 4] - sw.record["tau_true"][:n][fast]
+    # frozen at alpha_m[k] the error was (g/a) cos(alpha) alpha_dot Ts/2: 0.046 rad/s^2 RMS
+    # on this run's fast samples
+    assert np.sqrt(np.mean(err ** 2)) < 0.01
+
+
+@pytest.fixture(scope="module")
+def short_swing(prm):
+    from workbench.sim import simulate_swingup
+
+    return simulate_swingup(prm, seed=2, duration=2.0)
+
+
+def test_grey_box_likelihood_is_the_augmented_smoothers(prm, short_swing):
+    from workbench.sim.greybox import augmented_smooth, grid_likelihood
+    from workbench.sim.smoother import smooth_record
+
+    rec = short_swing.record
+    al, xm, u = rec["alpha_m"], rec["x_m"], rec["u"]
+    ad = smooth_record(al, xm, u, prm)[0][:, 1]
+    grid = grid_likelihood(prm, al, xm, u, ad, eps_grid=(0.02, 0.05), q_grid=(1e-4, 1e-2))
+    assert len(grid) == 4 and grid[0]["log_likelihood"] >= grid[-1]["log_likelihood"]
+    for g in (grid[0], grid[-1]):
+        ms, Ps, ll = augmented_smooth(prm, al, xm, u, ad, g["epsilon"], g["q_r"])
+        # the two-stage filter's likelihood and theta posterior are the augmented model's
+        np.testing.assert_allclose(ll, g["log_likelihood"], rtol=1e-10)
+        np.testing.assert_allclose(ms[0, 5:], [g["viscous"], g["coulomb"]], rtol=1e-6,
+                                   atol=1e-9)
+        np.testing.assert_allclose(Ps[0, 5:, 5:], g["cov"], rtol=1e-5, atol=1e-14)
+
+
+def test_grey_box_fit_recovers_the_law_with_a_quantised_encoder(prm):
+    from workbench.sim import simulate_swingup
+    from workbench.sim.experiment import realistic_sensors
+    from workbench.sim.greybox import fit_friction_swingup
+    from workbench.sim.smoother import smooth_swingup
+
+    real = realistic_sensors(prm)
+    sw = simulate_swingup(real, seed=0)
+    fit = fit_friction_swingup(sw, real)
+    ma2 = prm.plant["m"] * prm.plant["a"] ** 2
+    np.testing.assert_allclose(fit.viscous, -prm.effects["joint_viscous"]["b"] / ma2, rtol=0.03)
+    np.testing.assert_allclose(fit.coulomb, -prm.effects["joint_coulomb"]["m_R0"] / ma2,
+                               rtol=0.03)
+    # the step's width is what the encoder cannot resolve: the likelihood is flat below
+    # ~0.05 rad/s and falls beyond
+    assert fit.epsilon <= 0.07
+    # at low speed the law's reconstruction beats the random-walk smoother's by far
+    sm = smooth_swingup(sw, real)
+    n = len(sm.time)
+    slow = np.abs(sw.states[:n, 1]) < 0.3
+    plain = np.sqrt(np.mean((sm.states[slow, 4] - sw.record["tau_true"][:n][slow]) ** 2))
+    assert fit.info["tau_rmse_slow"] < 0.4 * plain
+    assert fit.info["tau_coverage_2sigma"] > 0.9
+    post = fit.posterior()
+    assert abs(sum(w for w, *_ in post) - 1) < 1e-12 and fit.epsilon in [p[3] for p in post]
+
+
+def test_gp_with_a_mean_law_learns_the_residual_and_exports_exactly(prm):
+    from workbench.gp.export import loop_compensation
+
+    rng = np.random.default_rng(1)
+    x = rng.uniform(-6, 6, 800)
+    law = (-0.03, -0.15, 0.04)
+    resid = 0.02 * np.sin(x)
+    y = law[0] * x + law[1] * np.tanh(x / law[2]) + resid + 0.002 * rng.standard_normal(x.size)
+    cov = np.array([[1e-8, 0.0], [0.0, 4e-8]])
+    post = [(0.7, *law, cov), (0.3, -0.03, -0.15, 0.01, cov)]
+    gp = FrictionGP(n_train=200, subsample="stratified", mean_law=law, law_posterior=post)
+    gp.fit(x, y, y_var=np.full(x.size, 0.002 ** 2))
+    z = np.linspace(-5, 5, 41)
+    mu, sd = gp.predict(z, return_std=True, warn=False)
+    truth = law[0] * z + law[1] * np.tanh(z / law[2]) + 0.02 * np.sin(z)
+    assert np.abs(mu - truth).max() < 0.01
+    # the law's posterior widens the std where the alternatives differ (|z| ~ eps)
+    plain = FrictionGP(n_train=200, subsample="stratified", mean_law=law).fit(
+        x, y, y_var=np.full(x.size, 0.002 ** 2))
+    _m, sd0 = plain.predict(np.array([0.02, 3.0]), return_std=True, warn=False)
+    _m, sd1 = gp.predict(np.array([0.02, 3.0]), return_std=True, warn=False)
+    assert sd1[0] > 3 * sd0[0] and sd1[1] < 1.5 * sd0[1]
+    fm, fv = gp.casadi_functions()
+    np.testing.assert_allclose(np.asarray(fm.map(len(z))(z[None, :])).ravel(), mu, atol=1e-9)
+    np.testing.assert_allclose(np.sqrt(np.asarray(fv.map(len(z))(z[None, :])).ravel()), sd,
+                               rtol=1e-6, atol=1e-9)
+    form, vec = gp.loop_data()
+    loop = np.asarray(loop_function(form).map(len(z))(z[None, :], np.tile(vec[:, None], (1, 41))))
+    np.testing.assert_allclose(loop.ravel(), mu, atol=1e-8)
+    # blending: the weight's sharp features at |z| ~ eps are resolved by the warped series
+    gp.blend_std = 0.05
+    _form, bvec = gp.loop_data()
+    f = loop_compensation(form)
+    zz = np.array([-0.03, -0.01, 0.0, 0.004, 0.02, 1.0])
+    m = gp.predict(zz, warn=False)
+    w = gp.blend_weight(zz)
+    got = np.array([float(f(zi, mi + 1.0, bvec)) for zi, mi in zip(zz, m)])
+    np.testing.assert_allclose(got, m + w, atol=5e-3)
+    assert w.max() > 0.1 and w[-1] < 0.01
+
+
+def test_mean_law_and_target_variances_are_checked(prm):
+    x, y = np.linspace(-1, 1, 20), np.zeros(20)
+    with pytest.raises(OptionError, match="mean_law is for the 'se' and 'se\\+linear'"):
+        FrictionGP(kernel="se+basis", mean_law=(0.0, 0.1, 0.05)).fit(x, y)
+    from workbench.errors import DomainError
+
+    with pytest.raises(DomainError, match="mean_law = \\(0.0, 0.1, -1.0\\)"):
+        FrictionGP(mean_law=(0.0, 0.1, -1.0)).fit(x, y)
+    with pytest.raises(OptionError, match="law_posterior needs mean_law"):
+        FrictionGP(law_posterior=[(1.0, 0.0, 0.1, 0.05, np.eye(2))]).fit(x, y)
+    with pytest.raises(DomainError, match="weights >= 0 summing to 1"):
+        FrictionGP(mean_law=(0.0, 0.1, 0.05),
+                   law_posterior=[(0.5, 0.0, 0.1, 0.05, np.eye(2))]).fit(x, y)
+    with pytest.raises(DataError, match="y_var must have shape \\(20,\\)"):
+        FrictionGP().fit(x, y, y_var=np.ones(3))
+    with pytest.raises(DataError, match="got -1.0 at index 4"):
+        FrictionGP().fit(x, y, y_var=np.where(np.arange(20) == 4, -1.0, 0.0))
+    with pytest.raises(OptionError, match="y_var .* not available for the se\\+basis"):
+        FrictionGP(kernel="se+basis").fit(x, y, y_var=np.zeros(20))
+    gp = FrictionGP(mean_law=(0.0, 0.1, 0.05)).fit(x, y)
+    with pytest.raises(OptionError, match="only the Chebyshev loop form"):
+        gp.loop_data(("kernel", 20))

@@ -333,12 +333,18 @@ def test_cli_reproduce_writes_json_and_figures(tmp_path, capsys):
 
     assert set(d["ablation"]) == set(ABLATION_ROWS)
     for row, v in d["ablation"].items():
-        assert set(v) == {"max_tracking_error", "rms_tracking_error", "gp_rmse_vs_true"}
+        assert set(v) == {"max_tracking_error", "rms_tracking_error", "gp_rmse_vs_true",
+                          "gp_rmse_slow_vs_true", "gp_coverage_2sigma"}
         assert 0 < v["rms_tracking_error"] < v["max_tracking_error"] < 0.05
-        assert (v["gp_rmse_vs_true"] is None) == (row in ("oracle", "observer", "none"))
+        for m in ("gp_rmse_vs_true", "gp_rmse_slow_vs_true", "gp_coverage_2sigma"):
+            assert (v[m] is None) == (row in ("oracle", "observer", "none"))
     assert d["best_pipeline"] in PIPELINES
     assert d["reduction_percent_best"] > d["reduction_percent"]
     assert d["ablation_detail"]["seeds"] == [3]
+    # the grey-box law of the greybox pipelines, against the truth's
+    law = d["ablation_detail"]["law_fit"]
+    assert [s["seed"] for s in law["per_seed"]] == [3]
+    np.testing.assert_allclose(law["coulomb"], law["true_law"]["coulomb"], rtol=0.05)
 
 
 def test_cli_bad_input(tmp_path, capsys):
@@ -695,3 +701,27 @@ def test_rig_parameter_effect_equals_the_changed_truth_parameter(prm):
     c = track(prm, compensation="observer", seed=2)
     np.testing.assert_allclose(a.states, b.states, atol=1e-9)
     assert np.abs(a.states - c.states).max() > 1e-4
+
+
+def test_sweep_encoder_counts_dimension(prm):
+    from workbench.sim.sweep import _check_values, _variant, encoder_step
+
+    p, speed, n = _variant(prm, "encoder_counts", 4096)
+    assert p.sim["quant_alpha"] == pytest.approx(2 * math.pi / 4096) == encoder_step(4096)
+    assert (speed, n) == (1.0, None) and prm.sim["quant_alpha"] == 0.0
+    with pytest.raises(OptionError, match="'encoder_counts': value 100.5 must be an integer"):
+        _check_values("encoder_counts", [100.5])
+
+
+@pytest.mark.slow
+def test_greybox_meets_the_claim_with_realistic_sensors(prm):
+    # the issue-31 claim on three seeds (the 10-seed table: docs/gp.md)
+    from workbench.sim.experiment import ablation, realistic_sensors
+
+    ab = ablation(realistic_sensors(prm), seeds=[0, 1, 2])
+    t = ab.targets
+    assert ab.best_pipeline.startswith("greybox")
+    assert t.met_below_observer and t.met_near_oracle
+    g, sb = ab.table["greybox"], ab.table["smoothed+basis"]
+    assert g["max_tracking_error"] < sb["max_tracking_error"]
+    assert g["gp_rmse_slow_vs_true"] < sb["gp_rmse_slow_vs_true"]

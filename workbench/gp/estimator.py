@@ -12,6 +12,15 @@ for the viscous part of (2)), and ``kernel="se+basis"`` the explicit basis
 with the SE GP on the residual (:mod:`workbench.gp.basis`, Rasmussen and Williams
 Sect. 2.7), both reported beside the paper's kernel.
 
+``mean_law=(theta_v, theta_c, eps)`` makes a fixed friction law the GP's prior mean
+(fitted beforehand, e.g. to the whole logged swing-up by
+:func:`workbench.sim.greybox.fit_friction_law`): the kernel then learns only the
+residual y - law(X), and ``law_posterior`` (the law's posterior: weighted alternatives
+with their coefficient covariances) adds the law's own uncertainty to the predictive
+variance. ``fit(X, y, y_var=...)`` takes the known variance of each target
+(heteroscedastic noise, e.g. a smoother's posterior variance) on top of the fitted
+white noise.
+
 The predictor is exported to CasADi (:meth:`FrictionGP.casadi_functions`) for the
 simulation loop. Far from the training inputs the SE kernel's variance returns to the
 prior sigma_f^2 and the mean to 0; :meth:`FrictionGP.predict` warns with
@@ -33,7 +42,9 @@ from workbench.gp.export import DEFAULT_LOOP_FORM, chebyshev_vector, exact_funct
 from workbench.model import symbolic
 import casadi as ca
 from scipy.linalg import cho_solve, solve_triangular
-from workbench.gp.export import CHEB_COEFFS, CHEB_HEADER, blend_coefficients, chebyshev_from
+from workbench.gp.export import (
+    CHEB_COEFFS, CHEB_HEADER, NO_WARP, blend_coefficients, chebyshev_from,
+)
 from workbench.gp.basis import BasisGPModel
 from workbench.validate import check_count, is_integer, is_real
 
@@ -100,6 +111,15 @@ class FrictionGP:
         loop's GP-based compensation blends toward the observer's estimate by the GP's
         latent variance: tau = mu + w (tau_hat - mu), w = var / (var + blend_std^2)
         (:func:`workbench.gp.export.loop_tau_cheb`). None: the GP mean alone (the paper).
+    mean_law : (float, float, float) or None
+        A fixed prior mean theta_v z + theta_c tanh(z / eps) (theta_v [1/s], theta_c
+        [rad/s^2], eps > 0 [rad/s]); the kernel models the residual. Not with
+        ``"se+basis"`` (which fits its own basis).
+    law_posterior : sequence of (w, theta_v, theta_c, eps, cov) or None
+        The law's posterior as weighted alternatives (weights w >= 0 summing to 1, cov
+        the 2 x 2 covariance of (theta_v, theta_c)); the predictive variance gains
+        sum_i w_i [(law_i(z) - mean_law(z))^2 + h_i(z)^T cov_i h_i(z)], h = [z, tanh(z/eps)].
+        Needs ``mean_law``.
 
     Attributes
     ----------
@@ -125,7 +145,8 @@ class FrictionGP:
 
     def __init__(self, kernel: str = "se", n_train: int = 300, subsample: str = "time",
                  n_restarts: int = 2, random_state: int = 0, extrapolation_margin: float = 1.0,
-                 blend_std: float | None = None):
+                 blend_std: float | None = None, mean_law: tuple | None = None,
+                 law_posterior: Any = None):
         self.kernel = kernel
         self.n_train = n_train
         self.subsample = subsample
@@ -133,17 +154,31 @@ class FrictionGP:
         self.random_state = random_state
         self.extrapolation_margin = extrapolation_margin
         self.blend_std = blend_std
+        self.mean_law = mean_law
+        self.law_posterior = law_posterior
 
     # ------------------------------------------------------------------ fit
-    def fit(self, X, y) -> "FrictionGP":
+    def fit(self, X, y, y_var=None) -> "FrictionGP":
         """Fit on inputs ``X`` (alpha_dot_hat, shape (N,) or (N, 1)) and targets ``y``.
+
+        Parameters
+        ----------
+        X : array_like, shape (N,) or (N, 1)
+            [rad/s].
+        y : array_like, shape (N,)
+            [rad/s^2].
+        y_var : array_like, shape (N,), optional
+            Known variance of each target [rad^2/s^4] (e.g. a smoother's posterior
+            variance), added to the kernel matrix's diagonal beside the fitted white
+            noise. Not with ``"se+basis"``.
 
         Raises
         ------
         OptionError
-            Unknown kernel or subsampling.
+            Unknown kernel or subsampling; ``y_var`` or ``mean_law`` with ``"se+basis"``.
         DataError
-            Fewer than 3 points, shape mismatch or non-finite values.
+            Fewer than 3 points, shape mismatch or non-finite values (also of ``y_var``,
+            or a negative variance).
         """
         from sklearn.gaussian_process import GaussianProcessRegressor
 
@@ -165,6 +200,7 @@ class FrictionGP:
             raise DataError(f"need at least 3 training points, got {X.shape[0]}")
         if not (np.all(np.isfinite(X)) and np.all(np.isfinite(y))):
             raise DataError("training data contain NaN or inf")
+        var = self._check_y_var(y_var, y.shape[0])
         idx = self._subsample(X[:, 0])
         Xt, yt = X[idx], y[idx]
         if self.kernel == "se+basis":
@@ -172,7 +208,7 @@ class FrictionGP:
                                random_state=int(self.random_state))
         else:
             gpr = GaussianProcessRegressor(kernel=make_kernel(self.kernel), normalize_y=False,
-                                           alpha=1e-10,
+                                           alpha=1e-10 if var is None else 1e-10 + var[idx],
                                            n_restarts_optimizer=int(self.n_restarts),
                                            random_state=int(self.random_state))
         with warnings.catch_warnings(record=True) as caught, threadpool_limits(1):
@@ -181,7 +217,7 @@ class FrictionGP:
             # one BLAS thread: for n ~ 300 threading only adds contention (100x slower
             # Cholesky factorisations on a loaded 2-core machine)
             warnings.simplefilter("always")
-            gpr.fit(Xt, yt)
+            gpr.fit(Xt, yt - self._law(Xt[:, 0]))
         self.fit_warnings_ = sorted({str(w.message) for w in caught})
         self.model_ = gpr
         self.X_train_ = Xt
@@ -193,7 +229,46 @@ class FrictionGP:
         self.at_bounds_detail_ = self._bound_hits()
         self.at_bounds_ = list(self.at_bounds_detail_)
         self._sorted = np.sort(Xt[:, 0])
+        self.y_var_ = None if var is None else var[idx]
         return self
+
+    def _check_y_var(self, y_var, n: int) -> np.ndarray | None:
+        if y_var is None:
+            return None
+        if self.kernel == "se+basis":
+            raise OptionError("y_var (known target variances) is not available for the "
+                              "se+basis kernel; use 'se' or 'se+linear'")
+        v = np.asarray(y_var, dtype=float).reshape(-1)
+        if v.shape[0] != n:
+            raise DataError(f"y_var must have shape ({n},) like y, got {np.shape(y_var)}")
+        bad = ~np.isfinite(v) | (v < 0)
+        if bad.any():
+            raise DataError(f"y_var must hold finite variances >= 0 [rad^2/s^4]; got "
+                            f"{float(v[bad][0])!r} at index {int(np.flatnonzero(bad)[0])}")
+        return v
+
+    def _law(self, z: np.ndarray) -> np.ndarray:
+        """The fixed prior mean at ``z`` (0 without ``mean_law``)."""
+        z = np.asarray(z, dtype=float)
+        if self.mean_law is None:
+            return np.zeros_like(z)
+        tv, tc, eps = self.mean_law
+        return tv * z + tc * np.tanh(z / eps)
+
+    def law_variance(self, X) -> np.ndarray:
+        """The law's share of the predictive variance at ``X`` [rad^2/s^4] (0 without
+        ``law_posterior``)."""
+        z = np.asarray(X, dtype=float).reshape(-1)
+        if self.law_posterior is None:
+            return np.zeros_like(z)
+        mean = self._law(z)
+        out = np.zeros_like(z)
+        for w, tv, tc, eps, cov in self.law_posterior:
+            h = np.vstack([z, np.tanh(z / eps)])
+            c = np.asarray(cov, dtype=float)
+            spread = tv * z + tc * np.tanh(z / eps) - mean
+            out += w * (spread ** 2 + np.einsum("in,ij,jn->n", h, c, h))
+        return out
 
     def _check_settings(self) -> None:
         for name in ("n_restarts", "random_state"):
@@ -213,6 +288,34 @@ class FrictionGP:
         if b is not None and (not is_real(b) or not (np.isfinite(b) and b > 0)):
             raise DomainError(f"blend_std = {b!r} must be None or a positive finite number "
                               "[rad/s^2]")
+        self._check_law()
+
+    def _check_law(self) -> None:
+        law, post = self.mean_law, self.law_posterior
+        if law is not None:
+            if self.kernel == "se+basis":
+                raise OptionError("mean_law is for the 'se' and 'se+linear' kernels; "
+                                  "'se+basis' fits its own viscous + Coulomb basis")
+            if not (isinstance(law, (tuple, list)) and len(law) == 3
+                    and all(is_real(v) and np.isfinite(v) for v in law) and law[2] > 0):
+                raise DomainError(f"mean_law = {law!r} must be (theta_v [1/s], theta_c "
+                                  "[rad/s^2], eps [rad/s]) with finite numbers and eps > 0")
+        if post is None:
+            return
+        if law is None:
+            raise OptionError("law_posterior needs mean_law (the law it is the posterior of)")
+        try:
+            parts = [(float(w), float(tv), float(tc), float(e), np.asarray(c, dtype=float))
+                     for w, tv, tc, e, c in post]
+        except (TypeError, ValueError) as exc:
+            raise DomainError(f"law_posterior must be a sequence of (w, theta_v, theta_c, "
+                              f"eps, 2x2 cov); got {post!r:.200}") from exc
+        ws = np.array([p[0] for p in parts])
+        if not parts or (ws < 0).any() or not np.isclose(ws.sum(), 1.0, atol=1e-6) \
+                or any(p[3] <= 0 or p[4].shape != (2, 2) or not np.all(np.isfinite(p[4]))
+                       for p in parts):
+            raise DomainError("law_posterior needs weights >= 0 summing to 1, eps > 0 and a "
+                              f"finite 2 x 2 covariance per alternative; got {post!r:.200}")
 
     def _bound_hits(self) -> dict[str, dict[str, Any]]:
         """Fitted hyperparameters at (within BOUND_TOL of) a bound of the search box."""
@@ -323,7 +426,14 @@ class FrictionGP:
                     f"{len(far)} queries; see the predictive std)",
                     ExtrapolationWarning, stacklevel=2)
         with threadpool_limits(1):
-            return self.model_.predict(x, return_std=return_std)
+            out = self.model_.predict(x, return_std=return_std)
+        if self.mean_law is None:
+            return out
+        law = self._law(x[:, 0])
+        if not return_std:
+            return out + law
+        mu, sd = out
+        return mu + law, np.sqrt(sd ** 2 + self.law_variance(x[:, 0]))
 
     # --------------------------------------------------------------- export
     def casadi_functions(self):
@@ -331,7 +441,19 @@ class FrictionGP:
         self._check_fitted()
         if self.kernel == "se+basis":
             return _basis_exact_functions(self.model_)
-        return exact_functions(self.model_)
+        fm, fv = exact_functions(self.model_)
+        if self.mean_law is None:
+            return fm, fv
+        z = ca.SX.sym("z", 1)
+        tv, tc, eps = self.mean_law
+        law = tv * z + tc * ca.tanh(z / eps)
+        lv = 0
+        for w, a, c, e, cov in self.law_posterior or ():
+            h = ca.vertcat(z, ca.tanh(z / e))
+            lv = lv + w * ((a * z + c * ca.tanh(z / e) - law) ** 2
+                           + ca.mtimes([h.T, ca.DM(np.asarray(cov, dtype=float)), h]))
+        return (ca.Function("gp_mean_exact", [z], [fm(z) + law], ["z"], ["mu"]),
+                ca.Function("gp_var_exact", [z], [fv(z) + lv], ["z"], ["var"]))
 
     def loop_vector(self, n: int | None = None) -> np.ndarray:
         """Parametric data of :func:`workbench.gp.export.loop_mean` (3 + 2 n,)."""
@@ -356,11 +478,22 @@ class FrictionGP:
                 raise OptionError("the Chebyshev loop form cannot represent this se+basis "
                                   f"GP to {BASIS_LOOP_TOLERANCES[-1]:g} rad/s^2")
             return DEFAULT_LOOP_FORM, self._blended(self._cheb)
+        if self.mean_law is not None and form not in (None, DEFAULT_LOOP_FORM):
+            raise OptionError(f"a GP with a mean_law has only the Chebyshev loop form "
+                              f"{DEFAULT_LOOP_FORM} (its tanh term), not {form!r}")
         if form is None or form == DEFAULT_LOOP_FORM:
             if not hasattr(self, "_cheb"):
                 self._cheb = chebyshev_vector(self.model_)
+                if self._cheb is not None and self.mean_law is not None:
+                    # the law is the series' head: c1 += theta_v, c_c = theta_c, 1/eps
+                    tv, tc, eps = self.mean_law
+                    self._cheb[3] += tv
+                    self._cheb[4], self._cheb[5] = tc, 1.0 / eps
             if self._cheb is not None:
                 return DEFAULT_LOOP_FORM, self._blended(self._cheb)
+            if self.mean_law is not None:
+                raise OptionError("the Chebyshev loop form cannot represent this GP's "
+                                  "residual to 1e-9, and only it carries the mean_law")
             if self.blend_std is not None:
                 raise OptionError("blending needs the Chebyshev loop form, which cannot "
                                   "represent this GP to 1e-9")
@@ -388,6 +521,14 @@ class FrictionGP:
         var = np.maximum(sd ** 2 - self.hyperparameters_["noise_std"] ** 2, 0.0)
         return var / (var + float(self.blend_std) ** 2)
 
+    def weight_warp_scale(self) -> float:
+        """c_w [rad/s] of the blending weight's series (:func:`~workbench.gp.export.weight_warp`):
+        the narrowest eps of the law's posterior (the weight's features at alpha_dot = 0
+        are that wide), else :data:`~workbench.gp.export.NO_WARP` (a plain series)."""
+        if self.law_posterior:
+            return float(min(e for _w, _a, _c, e, _cov in self.law_posterior))
+        return NO_WARP
+
     def _blended(self, vec: np.ndarray) -> np.ndarray:
         if self.blend_std is None:
             return vec
@@ -398,13 +539,14 @@ class FrictionGP:
             lo, hi = self.input_range_
             d = min(3 * self.hyperparameters_["length_scale"], 0.5 * (hi - lo))
             a, b = lo - d, hi + d
-            coef = blend_coefficients(self.blend_weight, a, b)
+            c_w = self.weight_warp_scale()
+            coef = blend_coefficients(self.blend_weight, a, b, c_w=c_w)
             if coef is None:
                 raise OptionError(f"the blending weight of this GP (blend_std = "
                                   f"{self.blend_std!r}) has no 128-term Chebyshev series to 5e-3")
             v[CHEB_HEADER + CHEB_COEFFS:] = coef
             v[6] = float(self.blend_weight(np.array([a, b])).max())
-            v[7], v[8] = a, b
+            v[7], v[8], v[9] = a, b, c_w
             self._blend_vec, self._blend_key = v, self.blend_std
         return self._blend_vec
 

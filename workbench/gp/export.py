@@ -77,9 +77,25 @@ def loop_mean(n: int) -> ca.Function:
 CHEB_COEFFS = 384
 #: Chebyshev coefficients of the blending weight (see :func:`loop_tau_cheb`).
 WEIGHT_COEFFS = 128
-#: Layout of the Chebyshev loop vector: [a, b, c0, c1, c_c, 1/eps, w_out, a_w, b_w,
-#: K mean coefficients, WEIGHT_COEFFS weight coefficients on [a_w, b_w]].
-CHEB_HEADER = 9
+#: Layout of the Chebyshev loop vector: [a, b, c0, c1, c_c, 1/eps, w_out, a_w, b_w, c_w,
+#: K mean coefficients, WEIGHT_COEFFS weight coefficients on [a_w, b_w]]; the weight's
+#: series is in the warped variable asinh(z / c_w) (:func:`weight_warp`).
+CHEB_HEADER = 10
+#: The warp scale c_w [rad/s] of a weight without sharp features: asinh(z / c_w) is z / c_w
+#: to 1e-12 relative over any rate a pendulum reaches (a plain Chebyshev series in z).
+NO_WARP = 1e6
+
+
+def weight_warp(z: np.ndarray | ca.SX | float, c_w: float | ca.SX) -> np.ndarray | ca.SX:
+    """asinh(z / c_w): the variable of the blending weight's series (numpy or CasADi).
+
+    Chebyshev nodes crowd at an interval's ends, not at alpha_dot = 0 where the law's
+    weight has its features (the width eps of the Coulomb step); in asinh(z / c_w) the
+    nodes are about c_w apart near 0 and spread logarithmically beyond.
+    """
+    if isinstance(z, (ca.SX, ca.MX, ca.DM)):
+        return ca.asinh(z / c_w)
+    return np.arcsinh(np.asarray(z, dtype=float) / c_w)
 
 
 def _clenshaw(c, t, K):
@@ -118,13 +134,15 @@ def loop_tau_cheb(K: int = CHEB_COEFFS) -> ca.Function:
     """``gp_tau_cheb(z, tau_obs, gp) -> tau``: the GP mean blended toward the observer.
 
     tau = mu + w (tau_obs - mu) with the weight w(z) in [0, 1] a Chebyshev series of
-    :data:`WEIGHT_COEFFS` coefficients on [a_w, b_w] (clipped to [0, 1]) and ``w_out``
-    outside. All weight entries zero (the default of every GP): tau = mu exactly.
+    :data:`WEIGHT_COEFFS` coefficients in asinh(z / c_w) over [a_w, b_w] (clipped to
+    [0, 1]) and ``w_out`` outside. All weight entries zero (the default of every GP):
+    tau = mu exactly.
     """
     z, gp, _t, _inside, mu = _cheb_parts(K)
     tau_obs = ca.SX.sym("tau_obs")
-    aw, bw = gp[7], gp[8]
-    tw_raw = (2 * z - aw - bw) / (bw - aw)
+    aw, bw, cw_scale = gp[7], gp[8], gp[9]
+    sz, sa, sb = (weight_warp(v, cw_scale) for v in (z, aw, bw))
+    tw_raw = (2 * sz - sa - sb) / (sb - sa)
     tw = ca.fmin(ca.fmax(tw_raw, -1), 1)
     cw = gp[CHEB_HEADER + K:]
     w_in = ca.fmin(ca.fmax(_clenshaw(cw, tw, WEIGHT_COEFFS), 0), 1)
@@ -157,18 +175,26 @@ def loop_compensation(form: tuple[str, int]) -> ca.Function:
 
 
 def blend_coefficients(weight: Callable[[np.ndarray], np.ndarray], a: float, b: float,
-                       tol: float = 5e-3) -> np.ndarray | None:
+                       tol: float = 5e-3, c_w: float = NO_WARP) -> np.ndarray | None:
     """Chebyshev coefficients (:data:`WEIGHT_COEFFS`) of a weight w(z) on [a, b], or None.
 
-    ``weight`` maps z (N,) to w (N,) in [0, 1]; None when the series misses it by more
-    than ``tol`` on a 4,001-point grid (5e-3: a weight error that moves tau by at most
-    0.5 % of |tau_hat - mu|; the explicit-basis GP's weight has a tanh-sharp feature at
-    alpha_dot = 0 that 128 terms resolve only to ~2e-3).
+    ``weight`` maps z (N,) to w (N,) in [0, 1]; the series is in asinh(z / c_w)
+    (:func:`weight_warp`; the default :data:`NO_WARP` is a plain series in z). None when
+    it misses the weight by more than ``tol`` on 4,001 points evenly spaced in z and
+    4,001 in the warped variable (5e-3: a weight error that moves tau by at most 0.5 %
+    of |tau_hat - mu|; the explicit-basis GP's weight has a tanh-sharp feature at
+    alpha_dot = 0 that 128 plain terms resolve only to ~2e-3).
     """
-    grid = np.linspace(a, b, 4001)
+    sa, sb = weight_warp(a, c_w), weight_warp(b, c_w)
+
+    def z_of(t):
+        return c_w * np.sinh(sa + (t + 1) * (sb - sa) / 2)
+
+    grid = np.concatenate([np.linspace(a, b, 4001), z_of(np.linspace(-1, 1, 4001))])
     ref = weight(grid)
-    coef = C.chebinterpolate(lambda t: weight(a + (t + 1) * (b - a) / 2), WEIGHT_COEFFS - 1)
-    err = np.abs(np.clip(C.chebval((2 * grid - a - b) / (b - a), coef), 0, 1) - ref).max()
+    coef = C.chebinterpolate(lambda t: weight(z_of(t)), WEIGHT_COEFFS - 1)
+    tw = (2 * weight_warp(grid, c_w) - sa - sb) / (sb - sa)
+    err = np.abs(np.clip(C.chebval(tw, coef), 0, 1) - ref).max()
     return coef if err < tol else None
 
 
@@ -246,7 +272,7 @@ def chebyshev_from(se_part: Callable[[np.ndarray], np.ndarray], Z: np.ndarray, e
     a, b = float(Z.min() - margin * ell), float(Z.max() + margin * ell)
     out = np.zeros(CHEB_HEADER + K + WEIGHT_COEFFS)
     out[0:6] = (a, b) + tuple(float(h) for h in head)
-    out[7], out[8] = -1.0, 1.0            # weight interval (weights zero: no blending)
+    out[7], out[8], out[9] = -1.0, 1.0, NO_WARP    # weight interval (weights zero: no blending)
     if empty:
         return out
     grid = np.linspace(a, b, 20001)
@@ -286,7 +312,7 @@ def zero_loop_vector(form: tuple[str, int]) -> np.ndarray:
     f = loop_compensation(form)
     v = np.zeros(f.size1_in(2))
     if kind == "cheb":
-        v[0], v[1], v[5], v[7], v[8] = -1.0, 1.0, 1.0, -1.0, 1.0
+        v[0], v[1], v[5], v[7], v[8], v[9] = -1.0, 1.0, 1.0, -1.0, 1.0, NO_WARP
     else:
         v[2] = 1.0
     return v
@@ -451,8 +477,8 @@ def loop_vector(model: GaussianProcessRegressor, n: int | None = None) -> np.nda
     return vec
 
 
-__all__ = ["CHEB_COEFFS", "DEFAULT_LOOP_FORM", "WEIGHT_COEFFS", "blend_coefficients",
+__all__ = ["CHEB_COEFFS", "DEFAULT_LOOP_FORM", "NO_WARP", "WEIGHT_COEFFS", "blend_coefficients",
            "chebyshev_from", "chebyshev_vector", "loop_compensation", "loop_tau_cheb",
            "loop_tau_kernel", "loop_function",
            "zero_loop_vector", "exact_functions", "kernel_expr", "loop_layout",
-           "loop_mean", "loop_mean_cheb", "loop_vector"]
+           "loop_mean", "loop_mean_cheb", "loop_vector", "weight_warp"]

@@ -45,7 +45,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
     s = sub.add_parser(
         "sweep",
-        help="where does the GP help? friction, noise, s_O, speed, GP size, epsilon",
+        help="where does the GP help? friction, noise, s_O, speed, GP size, epsilon, encoder",
         description="One-at-a-time sweep around the parameter set: for each point and seed a "
                     "swing-up, a GP fit and three tracking runs. Writes a figure, a table "
                     "and JSON.")
@@ -54,7 +54,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     s.add_argument("--seeds", type=int, default=3, help="seeds per point (default 3)")
     s.add_argument("--dims", default=None,
                    help="comma-separated dimensions (default all: friction_scale,noise_std,"
-                        "s_O,speed,n_train,epsilon)")
+                        "s_O,speed,n_train,epsilon,encoder_counts)")
     s.add_argument("--n-train", type=int, default=300, help="nominal GP size (default 300)")
     s.add_argument("--out", metavar="DIR", default="reports/sweep",
                    help="output directory (default reports/sweep)")
@@ -63,7 +63,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     s.add_argument("--no-progress", action="store_true", help="no progress bar")
     s.add_argument("--pipelines", default="paper",
                    help="comma-separated GP training pipelines, a dimension of their own "
-                        "(default paper; from paper,delay_aligned,smoothed,smoothed+basis)")
+                        "(default paper; from paper,delay_aligned,smoothed,smoothed+basis,"
+                        "smoothed+basis+blend,greybox,greybox+blend)")
+    s.add_argument("--realistic-sensors", action="store_true",
+                   help="sweep around the realistic sensors (quantised encoder, 1e-5 "
+                        "noise) instead of the parameter set's")
     s.add_argument("--workers", type=int, default=None,
                    help="local Dask cluster of N worker processes (default: in this process)")
     s.add_argument("--scheduler", default=None, metavar="ADDRESS",
@@ -197,6 +201,10 @@ def run_sweep(args: argparse.Namespace) -> int:
     check_outputs_free(out, ["sweep.png", "sweep.txt"] + ([] if args.json else ["sweep.json"]),
                        args)
     prm = load(args)
+    if args.realistic_sensors:
+        from workbench.sim.experiment import realistic_sensors
+
+        prm = realistic_sensors(prm)
     dims = None
     if args.dims:
         names = [d.strip() for d in args.dims.split(",") if d.strip()]

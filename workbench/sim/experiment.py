@@ -35,11 +35,12 @@ from workbench.sim.loop import (
 from workbench.sim.planner import Trajectory, paper_trajectory
 from workbench.sim.results import (
     COMPARED_MODES, AblationResult, AblationTargets, AlternativeGPSummary, FailedSummary,
-    GPSummary, ModeOutcome, ReproduceSummary, SmootherSummary, StageOutcome, SwingupSummary,
+    GPSummary, LawFitSummary, ModeOutcome, ReproduceSummary, SmootherSummary, StageOutcome, SwingupSummary,
     TrajectorySummary,
 )
 from workbench.sim.rig import step_error
 from workbench.sim.setup import RunSetup, swingup_setup, tracking_setup
+from workbench.sim.greybox import FrictionLawFit, fit_friction_law, fit_friction_swingup
 from workbench.sim.smoother import DEFAULT_Q, smooth_record, smooth_swingup
 from workbench.status import RunStatus
 from workbench.validate import (  # noqa: F401  (check_seed re-exported: sim.experiment)
@@ -607,8 +608,13 @@ def _ablation_notes(ab: AblationResult) -> set[str]:
 #: smoothed+basis+blend: the same GP, its compensation blended toward the observer's
 #: estimate by the GP variance (weight var / (var + s^2), s the RMS difference of the
 #: observer's estimate and the smoothed tau_R over the swing-up: no truth used).
+#: greybox: the friction law (2) fitted to the whole logged swing-up
+#: (:mod:`workbench.sim.greybox`) as the GP's prior mean, kernel (40) on the residual
+#: it leaves, with the smoother's posterior variance of each target as its noise and the
+#: law's posterior (over eps and its coefficients) in the predictive variance.
+#: greybox+blend: that GP blended toward the observer's estimate as above.
 PIPELINES: tuple[str, ...] = ("paper", "delay_aligned", "smoothed", "smoothed+basis",
-                              "smoothed+basis+blend")
+                              "smoothed+basis+blend", "greybox", "greybox+blend")
 #: Rows of the ablation: the pipelines, then the references: kernel (40) fitted to the
 #: true friction at the swing-up's true alpha_dot (upper bound of learning), the oracle
 #: (true tau_R in (37)), observer-based and no compensation.
@@ -624,7 +630,8 @@ def realistic_sensors(params: Parameters | None = None) -> Parameters:
 
 
 def pipeline_data(pipeline: str, record: Mapping[str, np.ndarray], params: Parameters,
-                  smoothed: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, dict[str, Any]]:
+                  smoothed: np.ndarray | None = None, law_fit: FrictionLawFit | None = None
+                  ) -> tuple[np.ndarray, np.ndarray, dict[str, Any]]:
     """Training inputs, targets and kernel of one pipeline from a logged swing-up phase.
 
     Parameters
@@ -638,11 +645,16 @@ def pipeline_data(pipeline: str, record: Mapping[str, np.ndarray], params: Param
     params : Parameters
     smoothed : array (N, 5), optional
         Smoothed states to reuse.
+    law_fit : FrictionLawFit, optional
+        The grey-box fit of the record to reuse (greybox pipelines).
 
     Returns
     -------
     X, y : arrays (M,); options : dict
-        Keyword settings of :class:`~workbench.gp.FrictionGP` (``kernel``, ``blend_std``).
+        Keyword settings of :class:`~workbench.gp.FrictionGP` (``kernel``, ``blend_std``,
+        ``mean_law``, ``law_posterior``) and, for the greybox pipelines, ``y_var``, the
+        targets' variances for :meth:`~workbench.gp.FrictionGP.fit`
+        (:func:`fit_pipeline_gp` passes it on).
 
     Raises
     ------
@@ -665,15 +677,35 @@ def pipeline_data(pipeline: str, record: Mapping[str, np.ndarray], params: Param
             diff = np.asarray(record["tau_hat"]) - smoothed[:, 4]
             opts["blend_std"] = max(float(np.sqrt(np.mean(diff ** 2))), 1e-9)
         return smoothed[:, 1], smoothed[:, 4], opts
+    if pipeline in ("greybox", "greybox+blend"):
+        if law_fit is None:
+            law_fit = fit_friction_law(record["alpha_m"], record["x_m"], record["u"], params)
+        opts = {"kernel": "se", "mean_law": law_fit.law,
+                "law_posterior": law_fit.posterior(), "y_var": law_fit.residual_std ** 2}
+        if pipeline.endswith("+blend"):
+            diff = np.asarray(record["tau_hat"]) - law_fit.tau
+            opts["blend_std"] = max(float(np.sqrt(np.mean(diff ** 2))), 1e-9)
+        return law_fit.alpha_dot, law_fit.tau, opts
     if pipeline == "true_curve":
         return np.asarray(record["alpha_dot"]), np.asarray(record["tau_true"]), {"kernel": "se"}
     raise OptionError(f"unknown training pipeline {pipeline!r}; expected one of "
                       f"{list(PIPELINES) + ['true_curve']}")
 
 
+def fit_pipeline_gp(X: np.ndarray, y: np.ndarray, opts: Mapping[str, Any], n_train: int = 300,
+                    seed: int = 0, n_restarts: int = 2) -> FrictionGP:
+    """The :class:`~workbench.gp.FrictionGP` of one pipeline's data
+    (:func:`pipeline_data`): its options as settings, ``y_var`` given to ``fit``."""
+    o = dict(opts)
+    y_var = o.pop("y_var", None)
+    return FrictionGP(n_train=n_train, n_restarts=n_restarts, random_state=seed,
+                      **o).fit(X, y, y_var=y_var)
+
+
 def train_pipeline(swingup_result: SimResult, params: Parameters, pipeline: str, n_train: int = 300,
                    seed: int = 0, n_restarts: int = 2,
-                   smoothed: SmootherResult | None = None) -> FrictionGP:
+                   smoothed: SmootherResult | None = None,
+                   law_fit: FrictionLawFit | None = None) -> FrictionGP:
     """Fit the GP of one training pipeline (:data:`PIPELINES` or ``"true_curve"``).
 
     Parameters
@@ -690,6 +722,8 @@ def train_pipeline(swingup_result: SimResult, params: Parameters, pipeline: str,
         GP size, optimiser seed and restarts.
     smoothed : SmootherResult, optional
         Reuse this smoother run (otherwise computed for the smoothed pipelines).
+    law_fit : FrictionLawFit, optional
+        Reuse this grey-box fit (otherwise computed for the greybox pipelines).
 
     Raises
     ------
@@ -703,9 +737,8 @@ def train_pipeline(swingup_result: SimResult, params: Parameters, pipeline: str,
         raise DataError(f"the run has {int(sel.sum())} swing-up samples, too few to learn from")
     rec = {k: v[sel] for k, v in swingup_result.record.items()}
     X, y, opts = pipeline_data(pipeline, rec, params,
-                               None if smoothed is None else smoothed.states)
-    return FrictionGP(n_train=n_train, n_restarts=n_restarts, random_state=seed,
-                      **opts).fit(X, y)
+                               None if smoothed is None else smoothed.states, law_fit)
+    return fit_pipeline_gp(X, y, opts, n_train=n_train, seed=seed, n_restarts=n_restarts)
 
 
 _ABLATION_ARGS: tuple | None = None
@@ -714,7 +747,8 @@ _ABLATION_ARGS: tuple | None = None
 def _ablation_seed(s: int) -> dict[str, Any]:
     """One seed of :func:`ablation` (arguments in ``_ABLATION_ARGS``; runs in a worker)."""
     prm, traj, n_train, n_restarts = _ABLATION_ARGS
-    out: dict[str, Any] = {"rows": {}, "failed": [], "bounds": {}, "smoother": None}
+    out: dict[str, Any] = {"rows": {}, "failed": [], "bounds": {}, "smoother": None,
+                           "law_fit": None}
     sw = simulate_swingup(prm, seed=s)
     if sw.status != RunStatus.OK:
         out["failed"].append({"seed": s, "row": "all",
@@ -722,6 +756,8 @@ def _ablation_seed(s: int) -> dict[str, Any]:
         return out
     sm = smooth_swingup(sw, prm)
     out["smoother"] = sm.info
+    lf = fit_friction_swingup(sw, prm)
+    out["law_fit"] = lf.summary()
     sel = sw.phase < 0.5
     rec = {k: v[sel] for k, v in sw.record.items()}
     fitted: dict[str, Any] = {}
@@ -734,10 +770,10 @@ def _ablation_seed(s: int) -> dict[str, Any]:
                 gp = copy.deepcopy(fitted[row[:-len("+blend")]])
                 for cached in ("_cheb", "_blend_vec", "_blend_key"):
                     gp.__dict__.pop(cached, None)
-                gp.blend_std = pipeline_data(row, rec, prm, sm.states)[2]["blend_std"]
+                gp.blend_std = pipeline_data(row, rec, prm, sm.states, lf)[2]["blend_std"]
             elif row in PIPELINES or row == "true_curve":
                 gp = train_pipeline(sw, prm, row, n_train=n_train, seed=s,
-                                    n_restarts=n_restarts, smoothed=sm)
+                                    n_restarts=n_restarts, smoothed=sm, law_fit=lf)
                 fitted[row] = gp
                 if gp.at_bounds_:
                     out["bounds"][row] = list(gp.at_bounds_)
@@ -755,8 +791,27 @@ def _ablation_seed(s: int) -> dict[str, Any]:
             out["rows"][row] = {
                 "seed": s, "max_tracking_error": run.info["max_tracking_error"],
                 "rms_tracking_error": run.info["rms_tracking_error"],
-                "gp_rmse_vs_true": gp.error_vs_true(prm)["rmse"] if gp is not None else None}
+                **_gp_accuracy(gp, prm)}
     return out
+
+
+#: |alpha_dot| [rad/s] below which :func:`_gp_accuracy` reports the slow-speed error (the
+#: dry-friction step; the balancing pendulum's rates during tracking).
+SLOW_RAD_S = 0.3
+
+
+def _gp_accuracy(gp: FrictionGP | None, prm: Parameters) -> dict[str, float | None]:
+    """The ablation's GP metrics against the true friction (None without a GP):
+    ``gp_rmse_vs_true`` over the training inputs, ``gp_rmse_slow_vs_true`` over
+    |alpha_dot| < :data:`SLOW_RAD_S`, and ``gp_coverage_2sigma`` (share of the grid over
+    the training inputs where the error is within twice the predicted std)."""
+    if gp is None:
+        return {"gp_rmse_vs_true": None, "gp_rmse_slow_vs_true": None,
+                "gp_coverage_2sigma": None}
+    full = gp.error_vs_true(prm)
+    slow = gp.error_vs_true(prm, lo=-SLOW_RAD_S, hi=SLOW_RAD_S)
+    return {"gp_rmse_vs_true": full["rmse"], "gp_rmse_slow_vs_true": slow["rmse"],
+            "gp_coverage_2sigma": full["coverage_2sigma"]}
 
 
 def ablation(params: Parameters | None = None, seeds: Sequence[int] = (0,), n_train: int = 300,
@@ -797,10 +852,13 @@ def ablation(params: Parameters | None = None, seeds: Sequence[int] = (0,), n_tr
     results = _run_ablation_seeds(prm, traj, int(n_train), int(n_restarts), seeds, jobs)
     per_seed: dict[str, list] = {r: [] for r in ABLATION_ROWS}
     failed, bounds, sm_info = [], {r: {} for r in PIPELINES + ("true_curve",)}, []
+    law_info = []
     for s, res in zip(seeds, results):
         failed += res["failed"]
         if res["smoother"] is not None:
             sm_info.append(res["smoother"])
+        if res.get("law_fit") is not None:
+            law_info.append({"seed": s, **res["law_fit"]})
         for row, v in res["rows"].items():
             per_seed[row].append(v)
         for row, hits in res["bounds"].items():
@@ -814,7 +872,7 @@ def ablation(params: Parameters | None = None, seeds: Sequence[int] = (0,), n_tr
         n_train=int(n_train),
         sensors={k: prm.sim[k] for k in ("quant_alpha", "quant_x", "noise_std_alpha",
                                          "noise_std_x")},
-        runtime_s=_time.perf_counter() - t0)
+        runtime_s=_time.perf_counter() - t0, law_fit=LawFitSummary.of(law_info, prm))
 
 
 def _run_ablation_seeds(prm: Parameters, traj: Trajectory, n_train: int, n_restarts: int,
@@ -836,12 +894,13 @@ def _run_ablation_seeds(prm: Parameters, traj: Trajectory, n_train: int, n_resta
 
 def _ablation_medians(per_seed: dict[str, list]):
     """Per row and metric the median over the seeds and its spread (None without values)."""
-    metrics = ("max_tracking_error", "rms_tracking_error", "gp_rmse_vs_true")
+    metrics = ("max_tracking_error", "rms_tracking_error", "gp_rmse_vs_true",
+               "gp_rmse_slow_vs_true", "gp_coverage_2sigma")
     table, spread = {}, {}
     for row, vals in per_seed.items():
         table[row], spread[row] = {}, {}
         for m in metrics:
-            v = np.array([d[m] for d in vals if d[m] is not None], dtype=float)
+            v = np.array([d[m] for d in vals if d.get(m) is not None], dtype=float)
             table[row][m] = float(np.median(v)) if v.size else None
             spread[row][m] = {"q25_q75": [float(np.quantile(v, 0.25)), float(np.quantile(v, 0.75))],
                               "min_max": [float(v.min()), float(v.max())], "n": int(v.size)} \
@@ -892,7 +951,7 @@ def ablation_table(ab: AblationResult) -> list[dict[str, str]]:
         Per row of the ablation its cells by column name.
     """
     def cell(row, m, scale, fmt):
-        v, sp = ab.table[row][m], ab.spread[row][m]
+        v, sp = ab.table[row].get(m), ab.spread[row].get(m)
         if v is None:
             return "-"
         lo, hi = sp["q25_q75"]
@@ -905,6 +964,9 @@ def ablation_table(ab: AblationResult) -> list[dict[str, str]]:
                     "max |e| [mm]": cell(row, "max_tracking_error", 1e3, ".2f"),
                     "rms [mm]": cell(row, "rms_tracking_error", 1e3, ".2f"),
                     "GP rmse [rad/s^2]": cell(row, "gp_rmse_vs_true", 1.0, ".4f"),
+                    f"|z| < {SLOW_RAD_S:g} [rad/s^2]": cell(row, "gp_rmse_slow_vs_true", 1.0,
+                                                            ".4f"),
+                    "2 sd cover": cell(row, "gp_coverage_2sigma", 1.0, ".2f"),
                     "seeds": str(sp["n"] if sp else 0)})
     return out
 

@@ -10,6 +10,8 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any
 
+import numpy as np
+
 from workbench.sim.loop import SimResult
 from workbench.sim.planner import Trajectory
 from workbench.files import field_values
@@ -329,6 +331,81 @@ class SmootherSummary:
 
 
 @dataclass
+class LawFitSummary:
+    """The friction law fitted to each seed's logged swing-up
+    (:func:`~workbench.sim.greybox.fit_friction_swingup`), the greybox pipelines' prior
+    mean: medians over the seeds, the per-seed numbers and the truth's law.
+
+    Attributes
+    ----------
+    viscous, coulomb, epsilon : float
+        theta_v [1/s], theta_c [rad/s^2], eps [rad/s] (medians).
+    q_r : float
+        The residual's random-walk intensity [rad^2/s^5] (median).
+    tau_rmse, tau_rmse_slow, tau_rmse_fast : float or None
+        The reconstructed tau_R (law + residual) against the truth over the swing-up,
+        all samples, |alpha_dot| < 0.3 rad/s and above [rad/s^2] (medians).
+    tau_coverage_2sigma : float or None
+        Share of the samples whose tau_R error is within twice its posterior std (median).
+    true_law : dict or None
+        theta_v, theta_c, eps of the simulated truth (None when its friction is not
+        viscous + Coulomb).
+    per_seed : list of dict
+        Every seed's :meth:`~workbench.sim.greybox.FrictionLawFit.summary` with ``seed``.
+    """
+
+    viscous: float
+    coulomb: float
+    epsilon: float
+    q_r: float
+    tau_rmse: float | None
+    tau_rmse_slow: float | None
+    tau_rmse_fast: float | None
+    tau_coverage_2sigma: float | None
+    true_law: dict[str, float] | None
+    per_seed: list[dict[str, Any]]
+
+    @classmethod
+    def of(cls, per_seed: list[dict[str, Any]], params) -> LawFitSummary | None:
+        """Medians of the per-seed summaries (None without any).
+
+        Parameters
+        ----------
+        per_seed : list of dict
+            :meth:`FrictionLawFit.summary` of each seed, with ``seed``.
+        params : Parameters
+            The simulated rig (its truth's law is reported beside the fit).
+
+        Returns
+        -------
+        LawFitSummary or None
+        """
+        if not per_seed:
+            return None
+
+        def med(k):
+            v = [d[k] for d in per_seed if d.get(k) is not None]
+            return float(np.median(v)) if v else None
+
+        eff = params.effects
+        true = None
+        if "joint_viscous" in eff and "joint_coulomb" in eff:
+            ma2 = params.plant["m"] * params.plant["a"] ** 2
+            true = {"viscous": -eff["joint_viscous"]["b"] / ma2,
+                    "coulomb": -eff["joint_coulomb"]["m_R0"] / ma2,
+                    "epsilon": eff["joint_coulomb"]["epsilon"]}
+        return cls(viscous=med("viscous"), coulomb=med("coulomb"), epsilon=med("epsilon"),
+                   q_r=med("q_r"), tau_rmse=med("tau_rmse"), tau_rmse_slow=med("tau_rmse_slow"),
+                   tau_rmse_fast=med("tau_rmse_fast"),
+                   tau_coverage_2sigma=med("tau_coverage_2sigma"), true_law=true,
+                   per_seed=per_seed)
+
+    def to_dict(self) -> dict[str, Any]:
+        """The JSON form."""
+        return field_values(self)
+
+
+@dataclass
 class AblationResult:
     """What each ingredient of the GP pipeline does (:func:`~workbench.sim.experiment.ablation`).
 
@@ -356,6 +433,8 @@ class AblationResult:
     sensors : dict
         Quantisation and noise levels of the runs.
     runtime_s : float
+    law_fit : LawFitSummary or None
+        The grey-box friction law of the greybox pipelines, per seed and medians.
     """
 
     table: dict[str, dict[str, float | None]]
@@ -372,6 +451,7 @@ class AblationResult:
     n_train: int
     sensors: dict[str, float]
     runtime_s: float
+    law_fit: LawFitSummary | None = None
 
     def detail(self) -> dict[str, Any]:
         """The JSON of everything but the table, the best pipeline and its reduction
@@ -381,7 +461,8 @@ class AblationResult:
                 "smoother": None if self.smoother is None else self.smoother.to_dict(),
                 "at_bounds": self.at_bounds, "failed": self.failed, "seeds": self.seeds,
                 "n_restarts": self.n_restarts, "n_train": self.n_train,
-                "sensors": self.sensors, "runtime_s": self.runtime_s}
+                "sensors": self.sensors, "runtime_s": self.runtime_s,
+                "law_fit": None if self.law_fit is None else self.law_fit.to_dict()}
 
     def to_dict(self) -> dict[str, Any]:
         """The JSON form: ``ablation`` (the table), ``ablation_spread``,
@@ -609,6 +690,6 @@ class FailedSummary:
 
 
 __all__ = ["AblationResult", "AblationTargets", "AlternativeGPSummary", "COMPARED_MODES",
-           "FailedSummary", "GPSummary", "ModeOutcome", "PAPER_CLAIM_PERCENT",
+           "FailedSummary", "GPSummary", "LawFitSummary", "ModeOutcome", "PAPER_CLAIM_PERCENT",
            "ReproduceSummary", "SmootherSummary", "StageOutcome", "SwingupSummary",
            "TrajectorySummary"]

@@ -12,7 +12,8 @@ Model (the observer's, :func:`workbench.design.derive.functions` ``A_O``, ``b_O`
     x' = A_O(alpha_m) x + b_O(alpha_m) u + G w,   w white, E[w w^T] = diag(q_rate_alpha, q_rate_x, q_tau)
     y_k = [alpha_m, x_m]_k = C x_k + v_k,         E[v v^T] = R
 
-with the schedule frozen at the measured angle over each sample, u held (ZOH) and
+with the schedule frozen over each sample at the midpoint of the measured angles at its
+two ends, (alpha_m[k] + alpha_m[k+1]) / 2 (:func:`schedule_midpoints`), u held (ZOH) and
 the disturbance a random walk (tau_R' = w_tau, intensity ``q_tau``); ``q_rate_*`` are
 small white accelerations for the model error of alpha_dot and x_dot. Discretisation
 is exact: A_d = expm(A Ts), B_d and the process covariance Q_d by Van Loan's method
@@ -68,11 +69,28 @@ def _expm_batch(M: np.ndarray) -> np.ndarray:
     return out
 
 
+def schedule_midpoints(alpha_m: np.ndarray) -> np.ndarray:
+    """The angle the smoother freezes the schedule at over each sample [rad], shape (N,).
+
+    (alpha_m[k] + alpha_m[k+1]) / 2 over sample k, the last sample's own angle for the
+    last (its transition is unused). Frozen at alpha_m[k], as the causal observer must,
+    the model's sin(alpha) lags by half a sample's travel: an error of about
+    (g/a) cos(alpha) alpha_dot Ts / 2 in alpha_ddot, proportional to the speed, which the
+    smoother reads as friction (a viscous bias of g Ts / (2 a), 0.0098 1/s for the
+    default rig, against the true 0.032). The midpoint makes that error second order.
+    """
+    a = np.asarray(alpha_m, float).reshape(-1)
+    out = a.copy()
+    out[:-1] = 0.5 * (a[:-1] + a[1:])
+    return out
+
+
 def discretise(params: Parameters, alpha_m: np.ndarray, Ts: float,
                q: dict[str, float]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Per-sample A_d (N,5,5), B_d (N,5) and Q_d (N,5,5) of the observer's model.
 
-    The schedule is frozen at ``alpha_m[k]`` over sample k (as the observer does).
+    The schedule is frozen at ``alpha_m[k]`` over sample k (the smoother passes
+    :func:`schedule_midpoints`).
     """
     f = functions()
     N = len(alpha_m)
@@ -105,8 +123,8 @@ def measurement_covariance(params: Parameters) -> np.ndarray:
 
 
 def rts_smooth(Ad: np.ndarray, Bd: np.ndarray, Qd: np.ndarray, u: np.ndarray, Y: np.ndarray,
-               R: np.ndarray, m0: np.ndarray,
-               P0: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
+               R: np.ndarray, m0: np.ndarray, P0: np.ndarray,
+               C: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
     """Kalman filter forward, RTS backward, for x_{k+1} = Ad_k x_k + Bd_k u_k + w_k.
 
     Parameters
@@ -119,6 +137,8 @@ def rts_smooth(Ad: np.ndarray, Bd: np.ndarray, Qd: np.ndarray, u: np.ndarray, Y:
     R : array (2, 2)
     m0, P0 : arrays (n,), (n, n)
         Prior of x_0.
+    C : array (2, n), optional
+        Measurement matrix (default the observer's C_O, n = 5).
 
     Returns
     -------
@@ -127,7 +147,7 @@ def rts_smooth(Ad: np.ndarray, Bd: np.ndarray, Qd: np.ndarray, u: np.ndarray, Y:
     loglik : log-likelihood of the measurements (innovation form)
     """
     N, n = Y.shape[0], Ad.shape[1]
-    C = _C
+    C = _C if C is None else np.asarray(C, float)
     mf = np.empty((N, n))
     Pf = np.empty((N, n, n))
     mp = np.empty((N, n))
@@ -273,7 +293,7 @@ def smooth_record(alpha_m: np.ndarray, x_m: np.ndarray, u: np.ndarray, params: P
     if not (np.all(np.isfinite(al)) and np.all(np.isfinite(xm)) and np.all(np.isfinite(u))):
         raise DataError("the logged measurements or inputs contain NaN or inf")
     Ts = float(params.design["sample_time"])
-    Ad, Bd, Qd = discretise(params, al, Ts, qq)
+    Ad, Bd, Qd = discretise(params, schedule_midpoints(al), Ts, qq)
     R = measurement_covariance(params)
     m0 = np.array([al[0], 0.0, xm[0], 0.0, 0.0])
     # broad prior: the run may start anywhere, with an unknown rate and friction
@@ -359,4 +379,4 @@ def likelihood_grid(swingup_result: SimResult, params: Parameters,
 
 
 __all__ = ["DEFAULT_Q", "Q_GRID", "likelihood_grid", "R_FLOOR", "SmootherResult", "batch_solution", "discretise", "lag",
-           "measurement_covariance", "rts_smooth", "smooth_record", "smooth_swingup"]
+           "measurement_covariance", "rts_smooth", "schedule_midpoints", "smooth_record", "smooth_swingup"]

@@ -9,6 +9,9 @@ nominal values), for several noise seeds:
 ``speed``           trajectory time-scale factor [-]
 ``n_train``         GP training points [-]
 ``epsilon``         steepness of the dry friction tanh(alpha_dot/epsilon) [rad/s]
+``encoder_counts``  counts per revolution of the angle encoder: quantisation step
+                    2 pi / counts [rad] (40,000 is the realistic 10,000-line encoder
+                    of :data:`~workbench.sim.experiment.REALISTIC_SENSORS`)
 
 For every point and seed: a swing-up run (the learning phase), a GP fitted to its
 observer estimates, and three tracking runs (none, observer, GP) with the same noise.
@@ -40,7 +43,8 @@ from workbench.sim.loop import BatchRunner, ClosedLoop
 from workbench.sim.planner import paper_trajectory
 from workbench.sim.setup import swingup_setup, tracking_setup
 from workbench.parallel import check_workers, map_tasks
-from workbench.sim.experiment import PIPELINES, pipeline_data
+from workbench.sim.experiment import PIPELINES, fit_pipeline_gp, pipeline_data
+from workbench.sim.greybox import fit_friction_law
 from workbench.sim.smoother import smooth_record
 from workbench.status import RunStatus
 from workbench.validate import (
@@ -54,11 +58,13 @@ DEFAULT_DIMS: dict[str, tuple[float, ...]] = {
     "speed": (0.5, 0.75, 1.0, 1.5, 2.0),
     "n_train": (25, 50, 100, 200, 400),
     "epsilon": (0.01, 0.05, 0.2, 0.5, 1.0),
+    "encoder_counts": (1024, 2048, 4096, 8192, 16384, 40000, 65536),
 }
 UNITS = {"friction_scale": "friction scale [-]", "noise_std": "noise std [rad, m]",
          "s_O": "s_O [rad/s]", "speed": "trajectory speed [-]", "n_train": "GP points [-]",
-         "epsilon": "epsilon [rad/s]"}
-LOG_SCALE = {"friction_scale": True, "noise_std": True, "n_train": True, "epsilon": True}
+         "epsilon": "epsilon [rad/s]", "encoder_counts": "encoder counts per revolution [-]"}
+LOG_SCALE = {"friction_scale": True, "noise_std": True, "n_train": True, "epsilon": True,
+             "encoder_counts": True}
 #: The modes tracked without a GP at every point (the GP runs follow, one per pipeline).
 _MODES: tuple[str, ...] = ("none", "observer")
 _KEEP = ("y", "y_ref", "alpha_dot_hat", "tau_hat", "phase", "switch", "x", "alpha_m", "x_m",
@@ -144,6 +150,11 @@ class SweepResult:
                 "failed_tasks": self.failed_tasks}
 
 
+def encoder_step(counts: float) -> float:
+    """Quantisation step [rad] of an encoder with ``counts`` counts per revolution."""
+    return 2.0 * np.pi / float(counts)
+
+
 def _scale_friction(prm: Parameters, k: float) -> Parameters:
     out = prm.copy()
     amp = {"joint_viscous": "b", "joint_coulomb": "m_R0"}
@@ -168,6 +179,8 @@ def _variant(prm: Parameters, dim: str, value: float) -> tuple[Parameters, float
         speed = float(value)
     elif dim == "n_train":
         n_train = int(value)
+    elif dim == "encoder_counts":
+        prm = prm.replace(quant_alpha=encoder_step(value))
     elif dim == "epsilon":
         prm = prm.copy()
         if "joint_coulomb" not in prm.effects:
@@ -192,6 +205,9 @@ def _check_values(dim: str, vals: Any) -> tuple[float, ...]:
         if dim == "n_train" and (float(v) != int(v) or v < 3):
             # int() would silently truncate 25.5 to 25
             raise OptionError(f"sweep dimension 'n_train': value {v!r} must be an integer >= 3")
+        if dim == "encoder_counts" and (float(v) != int(v) or v < 4):
+            raise OptionError(f"sweep dimension 'encoder_counts': value {v!r} must be an "
+                              "integer >= 4 (counts per revolution)")
         out.append(float(v))
     if not out:
         raise OptionError(f"sweep dimension {dim!r} has no values")
@@ -390,9 +406,12 @@ def _fit_point(prm: Parameters, s: int, n_here: int, pipelines, out, duration: f
     smoothed = None
     if any(pl.startswith("smoothed") for pl in pipelines):
         smoothed = smooth_record(rec["alpha_m"], rec["x_m"], rec["u"], prm)[0]
+    law = None
+    if any(pl.startswith("greybox") for pl in pipelines):
+        law = fit_friction_law(rec["alpha_m"], rec["x_m"], rec["u"], prm)
     for pl in pipelines:
-        X, y, opts = pipeline_data(pl, rec, prm, smoothed)
-        gp = FrictionGP(n_train=n_here, n_restarts=0, random_state=s, **opts).fit(X, y)
+        X, y, opts = pipeline_data(pl, rec, prm, smoothed, law)
+        gp = fit_pipeline_gp(X, y, opts, n_train=n_here, seed=s, n_restarts=0)
         info["gp_rmse:" + pl] = gp.error_vs_true(prm)["rmse"]
         try:
             gp.loop_data()
@@ -575,4 +594,4 @@ def tracking_batch(params: Parameters, n_runs: int, gp: FrictionGP | None = None
             "friction_factors": np.array(factors), "modes": run_modes, "gp_form": form}
 
 
-__all__ = ["DEFAULT_DIMS", "SweepResult", "sweep", "tracking_batch"]
+__all__ = ["DEFAULT_DIMS", "SweepResult", "encoder_step", "sweep", "tracking_batch"]
