@@ -379,8 +379,14 @@ def ablation_body(ab: AblationResult | None) -> str:
             "smoothed+basis: plus the explicit viscous + smoothed-Coulomb basis fitted jointly "
             "with the GP (Rasmussen and Williams 2.7); smoothed+basis+blend: the same GP, its "
             "compensation blended toward the observer's estimate by the GP variance (kept as "
-            "an option only: compare its row); true_curve: kernel (40) on the true "
-            "friction (upper bound); oracle: the true tau_R."]
+            "an option only: compare its row); greybox: the friction law (2) fitted to the "
+            "whole logged swing-up as the GP's prior mean, kernel (40) on the residual with "
+            "the smoother's variance of each target and the law's posterior in the "
+            "predictive variance; greybox+blend: that GP blended toward the observer; "
+            "true_curve: kernel (40) on the true friction (upper bound); oracle: the true "
+            "tau_R. |z| < 0.3: the GP's RMSE at low speed (the dry-friction step); 2 sd "
+            "cover: share of the training range where the GP's error is within twice its "
+            "predicted std."]
     tg, smo = ab.targets, ab.smoother
     verdict = []
     if tg:
