@@ -189,11 +189,11 @@ def tables(res: dict) -> dict[str, str]:
 def write_docs(res: dict) -> Path:
     text = DOC.read_text()
     for name, block in tables(res).items():
-        pat = re.compile(rf"(<!-- encoder_sweep:{name} -->\n).*?(\n<!-- /encoder_sweep:{name} -->)",
+        pat = re.compile(rf"(<!-- encoder_sweep:{name} -->\n).*?(<!-- /encoder_sweep:{name} -->)",
                          re.S)
         if not pat.search(text):
             raise SystemExit(f"{DOC} has no <!-- encoder_sweep:{name} --> block")
-        text = pat.sub(lambda m: m.group(1) + block + m.group(2), text)
+        text = pat.sub(lambda m: m.group(1) + block + "\n" + m.group(2), text)
     atomic_write_text(DOC, text)
     return DOC
 

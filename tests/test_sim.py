@@ -725,3 +725,49 @@ def test_greybox_meets_the_claim_with_realistic_sensors(prm):
     g, sb = ab.table["greybox"], ab.table["smoothed+basis"]
     assert g["max_tracking_error"] < sb["max_tracking_error"]
     assert g["gp_rmse_slow_vs_true"] < sb["gp_rmse_slow_vs_true"]
+
+
+def test_encoder_study_verdicts_and_generated_docs(tmp_path):
+    import importlib.util
+    from pathlib import Path
+
+    from workbench.sim.experiment import ABLATION_ROWS
+
+    root = Path(__file__).resolve().parents[1]
+    spec = importlib.util.spec_from_file_location("encoder_sweep",
+                                                  root / "analyses" / "encoder_sweep.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+
+    def point(name, dim, value, greybox, smoothed):
+        t = {r: {"max_tracking_error": 0.005} for r in ABLATION_ROWS}
+        t["observer"]["max_tracking_error"], t["oracle"]["max_tracking_error"] = 0.007, 0.003
+        t["greybox"]["max_tracking_error"] = greybox
+        t["smoothed"]["max_tracking_error"] = smoothed
+        noise = 1e-5 if dim != "noise_std" else value
+        return {"name": name, "dimension": dim, "value": value, "table": t,
+                "verdicts": mod.verdicts(t),
+                "sensors": {} if dim == "ideal" else {"noise_std_alpha": noise},
+                "law_fit": {}}
+
+    pts = [point("ideal", "ideal", None, 0.0031, 0.0030),
+           point("counts=1024", "encoder_counts", 1024, 0.0050, 0.009),
+           point("counts=4096", "encoder_counts", 4096, 0.0033, 0.0036),   # 52.9 %, 10 %
+           point("counts=40000", "encoder_counts", 40000, 0.0031, 0.0041),  # smoothed +37 %
+           point("noise=0", "noise_std", 0.0, 0.0031, 0.0041)]
+    v = pts[2]["verdicts"]["greybox"]
+    assert v["below_observer_percent"] == pytest.approx(100 * 3.7 / 7) and v["meets_claim"]
+    assert not pts[3]["verdicts"]["smoothed"]["meets_claim"]        # 36.7 % above the oracle
+    res = {"seeds": [0, 1], "commit": "abc1234", "points": pts}
+    res["from_resolution"] = mod.from_resolution(res)
+    assert res["from_resolution"]["greybox"] == 4096
+    assert res["from_resolution"]["smoothed"] is None
+    # docs/gp.md has every generated block; they are filled from the study's JSON
+    doc = tmp_path / "gp.md"
+    doc.write_text((root / "docs" / "gp.md").read_text())
+    mod.DOC = doc
+    mod.write_docs(res)
+    text = doc.read_text()
+    assert "`greybox`: from 4096 counts per revolution (0.00153 rad)" in text
+    assert "| 4096 (0.00153 rad) | 7.00 | 3.00 |" in text
+    assert "3.30 (+53 %) **meets**" in text and "seeds 0..1" in text
