@@ -22,6 +22,7 @@ from __future__ import annotations
 import argparse
 import json
 import re
+import shlex
 import sys
 import time
 from pathlib import Path
@@ -50,14 +51,17 @@ def points() -> list[dict]:
     out = [{"name": "ideal", "dimension": "ideal", "value": None, "sensors": {}}]
     noise = REALISTIC_SENSORS["noise_std_alpha"]
     for c in COUNTS:
+        # the realistic encoder is exactly --realistic-sensors (its step as the option
+        # defines it), so that point is `workbench reproduce --realistic-sensors`'s ablation
+        q = REALISTIC_SENSORS["quant_alpha"] if c == REALISTIC_COUNTS else encoder_step(c)
         out.append({"name": f"counts={c}", "dimension": "encoder_counts", "value": c,
-                    "sensors": {"quant_alpha": encoder_step(c), "noise_std_alpha": noise,
+                    "sensors": {"quant_alpha": q, "noise_std_alpha": noise,
                                 "noise_std_x": noise}})
     for s in NOISE:
         if s == noise:          # the realistic point, already run as counts=40000
             continue
         out.append({"name": f"noise={s:g}", "dimension": "noise_std", "value": s,
-                    "sensors": {"quant_alpha": encoder_step(REALISTIC_COUNTS),
+                    "sensors": {"quant_alpha": REALISTIC_SENSORS["quant_alpha"],
                                 "noise_std_alpha": s, "noise_std_x": s}})
     return out
 
@@ -80,10 +84,30 @@ def verdicts(table: dict) -> dict:
     return out
 
 
-def run(n_seeds: int) -> dict:
+def run(n_seeds: int, command: str) -> dict:
+    """The study: :func:`points` each through the ablation over seeds 0 .. n_seeds - 1.
+
+    Parameters
+    ----------
+    n_seeds : int
+    command : str
+        The command as typed (recorded).
+
+    Returns
+    -------
+    dict
+        ``study`` ("encoder_sweep"), ``command``, ``seed`` (the first), ``seeds``,
+        ``settings``, ``claim``, ``commit``, ``points`` (per point its sensors, the
+        ablation's table, spread and per-seed maximum errors, the verdicts, the law fit),
+        ``from_resolution``, ``wall_s``.
+    """
     base = Parameters.default()
-    res = {"seeds": list(range(n_seeds)), "claim": {"below_observer_percent": BELOW_OBSERVER,
-                                                    "near_oracle_percent": NEAR_ORACLE},
+    res = {"study": "encoder_sweep", "command": command, "seed": 0,
+           "seeds": list(range(n_seeds)),
+           "settings": {"n_train": 300, "n_restarts": 0, "trajectory": "paper_trajectory",
+                        "realistic_sensors": dict(REALISTIC_SENSORS)},
+           "claim": {"below_observer_percent": BELOW_OBSERVER,
+                     "near_oracle_percent": NEAR_ORACLE},
            "commit": git_commit(dirty=True), "points": []}
     t0 = time.perf_counter()
     for pt in points():
@@ -91,7 +115,10 @@ def run(n_seeds: int) -> dict:
         t1 = time.perf_counter()
         ab = ablation(prm, seeds=range(n_seeds))
         d = ab.to_dict()
+        per_seed = {row: [[v["seed"], v["max_tracking_error"]] for v in vals]
+                    for row, vals in d["ablation_per_seed"].items()}
         res["points"].append({**pt, "table": d["ablation"], "spread": d["ablation_spread"],
+                              "per_seed_max_error": per_seed,
                               "verdicts": verdicts(d["ablation"]),
                               "best_pipeline": d["best_pipeline"], "failed": d["failed"],
                               "law_fit": {k: v for k, v in (d["law_fit"] or {}).items()
@@ -103,7 +130,7 @@ def run(n_seeds: int) -> dict:
             + (" *" if v[pl]["meets_claim"] else "")
             for pl in SHOWN if v[pl]["max_tracking_error"] is not None)
             + f" ({time.perf_counter() - t1:.0f} s)", flush=True)
-    res["runtime_s"] = time.perf_counter() - t0
+    res["wall_s"] = time.perf_counter() - t0
     res["from_resolution"] = from_resolution(res)
     return res
 
@@ -212,9 +239,11 @@ def main(argv=None) -> int:
         ap.error(f"--seeds {args.seeds}: expected a positive number of seeds")
     if OUT.exists() and not args.force:
         ap.error(f"{OUT} exists (a measurement); --force replaces it")
-    res = run(args.seeds)
+    command = shlex.join(["python", "analyses/encoder_sweep.py", *(argv if argv is not None
+                                                                    else sys.argv[1:])])
+    res = run(args.seeds, command)
     OUT.parent.mkdir(parents=True, exist_ok=True)
-    print(f"wrote {write_json(OUT, res)} in {res['runtime_s']:.0f} s")
+    print(f"wrote {write_json(OUT, res)} in {res['wall_s']:.0f} s")
     for pl, c in res["from_resolution"].items():
         print(f"{pl}: meets the claim from {c} counts" if c else f"{pl}: meets it nowhere")
     return 0
