@@ -1,9 +1,9 @@
 """Put a study's results into the committed home of study results, ``reports/studies/``.
 
-A study script (``ident_calibration.py``, ``ident_confusion.py``) writes its whole JSON
-under ``reports/``, which git ignores. This script keeps what the documentation's tables
-need, compactly (the settings, the summary rows, and per run its seed, row, verdict and
-commit, one line each) and writes ``reports/studies/NAME.json``, which git keeps.
+A study script (``ident_calibration.py``, ``ident_confusion.py``, ``foreign_corpus.py``)
+writes its whole JSON under ``reports/``, which git ignores. This script keeps what the
+documentation's tables need, compactly (the settings, the summary rows, and per run or
+corpus case its seed, row, verdict and commit, one line each) and writes ``reports/studies/NAME.json``, which git keeps.
 ``docs/gen_trust.py`` makes the tables of ``docs/trust.md`` from these files.
 
 Every committed study records the command that made it, its seed and the commit of the
@@ -27,6 +27,26 @@ HOME = ROOT / "reports" / "studies"
 
 #: the fields kept of each run of a calibration study, in this order
 RUN_COLUMNS = ("seed", "kind", "row", "status", "missing", "unexplained", "commit")
+#: the fields kept of each case of the foreign-log corpus (``analyses/foreign_corpus.py``)
+CASE_COLUMNS = ("id", "seed", "group", "kind", "fault", "held_out", "writer", "decimals",
+                "layout", "time_mode", "rate_hz", "duration_s", "release_s", "resampled",
+                "status", "exit", "internal_error", "outcome", "missing", "unexplained",
+                "agree", "false_discovery", "detected", "excited", "noise_ratio_alpha",
+                "noise_ratio_x", "cpu_s", "commit")
+
+
+def _case_row(r: dict) -> list:
+    """A corpus case's compact row (:data:`CASE_COLUMNS`)."""
+    v = r.get("verdict") or {}
+    nr = r.get("noise_ratio") or {}
+    flat = {**r, "outcome": v.get("outcome"), "missing": sorted(r.get("missing") or []),
+            "unexplained": bool(r.get("unexplained")),
+            "excited": (r.get("oracle") or {}).get("excited"),
+            "noise_ratio_alpha": nr.get("alpha"), "noise_ratio_x": nr.get("x")}
+    for k in ("duration_s", "release_s", "cpu_s", "noise_ratio_alpha", "noise_ratio_x"):
+        if isinstance(flat.get(k), float):
+            flat[k] = round(flat[k], 4)
+    return [flat.get(c) for c in CASE_COLUMNS]
 
 
 def kind_of(study: dict) -> str:
@@ -38,8 +58,9 @@ def kind_of(study: dict) -> str:
     if "records" in study and "noise_only" in study:
         return "ident_confusion"
     raise ValueError("not a study this script knows: expected the JSON of "
-                     "analyses/ident_calibration.py (keys settings, runs, rows) or of "
-                     "analyses/ident_confusion.py (keys settings, records, noise_only)")
+                     "analyses/ident_calibration.py (keys settings, runs, rows), of "
+                     "analyses/ident_confusion.py (keys settings, records, noise_only) or "
+                     "of analyses/foreign_corpus.py (study foreign_corpus)")
 
 
 def _row_label(r: dict) -> str:
@@ -133,9 +154,32 @@ def compact(study: dict, source: str, command: str | None = None,
                    correct=study["correct"], total=study["total"],
                    false_discovery_rate=study["false_discovery_rate"],
                    false_discovery_ci95=study["false_discovery_ci95"])
+    elif kind == "foreign_corpus":
+        cases = study.get("cases")
+        if cases is None:                              # already compact
+            cols = study.get("run_columns", list(CASE_COLUMNS))
+            rows = study["runs"]
+            commits = [dict(zip(cols, r)).get("commit") for r in rows]
+        else:
+            rows = [_case_row({**r, "commit": r.get("commit") or settings.get("commit")})
+                    for r in cases]
+            commits = [r[CASE_COLUMNS.index("commit")] for r in rows]
+        if any(not c or c == "unknown" for c in commits):
+            raise ValueError("cases without their commit; expected a study of "
+                             "analyses/foreign_corpus.py, which records it")
+        # the failing cases' messages (internal errors, refusals), for the docs
+        errors = study.get("errors")
+        if errors is None:
+            errors = {r["id"]: (r.get("error") or "")[-300:] for r in cases
+                      if r.get("internal_error") or r.get("status") in ("refused", "no log")}
+        out.update(commits=dict(Counter(commits)), settings=settings,
+                   wall_s=study.get("wall_s"), cpu_s=study.get("cpu_s"),
+                   planned_runs=study.get("planned_cases", study.get("planned_runs")),
+                   summary=study["summary"], errors=errors,
+                   run_columns=list(CASE_COLUMNS), runs=rows)
     else:
         raise ValueError(f"study kind {kind!r} has no compact form; expected "
-                         f"ident_calibration or ident_confusion")
+                         f"ident_calibration, ident_confusion or foreign_corpus")
     return out
 
 

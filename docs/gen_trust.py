@@ -30,9 +30,21 @@ KIND_NAMES = {"hanging": "Hanging pendulum, open loop (carriage under a rich inp
 MAKE = {"ident_calibration": "nice -n 10 python analyses/ident_calibration.py --workers 2 "
                              "--out reports/ident-calibration",
         "ident_confusion": "nice -n 10 python analyses/ident_confusion.py "
-                           "--out reports/ident_confusion.json"}
+                           "--out reports/ident_confusion.json",
+        "foreign_corpus": "nice -n 10 python analyses/foreign_corpus.py "
+                          "--out reports/foreign-corpus"}
 TITLES = {"ident_calibration": "calibration of `diagnose --auto`",
-          "ident_confusion": "confusion matrix of the ranking"}
+          "ident_confusion": "confusion matrix of the ranking",
+          "foreign_corpus": "`diagnose` on logs as other tools write them"}
+#: the corpus's parts in words
+PARTS = {"tuning": "Tuning part (the cases the code may be tuned on)",
+         "held_out": "Held-out part (never used for tuning)"}
+#: the failure lists of a corpus study in words
+FAILURES = {"internal_error": "internal error", "no_log": "no log (the rig lost the pendulum)",
+            "refused": "refused as input", "noise_outside_10pct": "noise level off by > 10 %",
+            "false_discovery": "false discovery", "unexplained_on_null":
+            "unexplained misfit claimed on a null case", "not_detected": "fault not found",
+            "print_json_disagree": "printed verdict and JSON disagree"}
 
 
 def load(home: Path = HOME) -> list[tuple[str, dict]]:
@@ -172,6 +184,49 @@ def confusion(name: str, study: dict) -> str:
     return "\n".join(out)
 
 
+def _corpus_cells(r: dict) -> list[str]:
+    b = r.get("fd_bound")
+    lo_hi = r.get("noise_ratio") or []
+    return [str(r["cases"]), str(r["internal_errors"]), str(r["refused"]),
+            f"{r['fd']} of {r['null']}", "-" if b is None else f"<= {_pct(b)}",
+            str(r["unexplained_null"]), f"{r['detected']} of {r['faulty']}",
+            f"{r['detected_excited']} of {r['excited']}", str(r["wrong_named"]),
+            f"{r['noise_within']} of {r['channels']}",
+            "..".join(f"{x:.3g}" for x in lo_hi) or "-", str(r["disagree"])]
+
+
+_CORPUS_HEAD = ("| errors | refused | false discoveries | one-sided bound | unexplained on "
+                "null | detected | detected, excited | wrong named | noise within 10 % | "
+                "noise ratio | print vs JSON disagree |")
+
+
+def corpus(name: str, study: dict) -> str:
+    """One corpus study: provenance, per part a table per kind and one per variant, and
+    the failing cases by id."""
+    out = [f"### Study `{name}`", "", provenance(name, study)]
+    if study.get("cpu_s") is not None:
+        out.append(f"- diagnose CPU time: {study['cpu_s'] / 60:.1f} min")
+    out.append("")
+    summ = study["summary"]
+    for part, rows in summ["parts"].items():
+        out += [f"**{PARTS.get(part, part)}**", "",
+                "| kind | cases " + _CORPUS_HEAD,
+                "| --- " * 14 + "|"]
+        out += ["| " + " | ".join([r["kind"], *_corpus_cells(r)]) + " |" for r in rows]
+        out += ["", "By variant (every kind together):", "",
+                "| variant | value | cases " + _CORPUS_HEAD, "| --- " * 15 + "|"]
+        out += ["| " + " | ".join([r["variant"], str(r["value"]), *_corpus_cells(r)]) + " |"
+                for r in summ["variants"][part]]
+        out.append("")
+    out += ["The failing cases (ids of the study's JSON):", ""]
+    errors = study.get("errors") or {}
+    for k, ids in summ["failures"].items():
+        out.append(f"- {FAILURES.get(k, k)}: {', '.join(f'`{i}`' for i in ids) or 'none'}")
+        if k in ("internal_error", "refused"):
+            out += [f"    - `{i}`: {_code(errors[i])}" for i in ids if errors.get(i)]
+    return "\n".join(out) + "\n"
+
+
 def index(studies: list[tuple[str, dict]]) -> str:
     """Every committed study, one line each."""
     if not studies:
@@ -204,7 +259,8 @@ def render(kind: str, home: Path = HOME) -> str:
         return (f"!!! note \"No {TITLES[kind]} is committed yet\"\n"
                 f"    Make one with `{MAKE[kind]}`, then put it here with "
                 f"`python analyses/commit_study.py` and its JSON.\n")
-    fn = calibration if kind == "ident_calibration" else confusion
+    fn = {"ident_calibration": calibration, "ident_confusion": confusion,
+          "foreign_corpus": corpus}[kind]
     return "\n".join(fn(n, s) for n, s in mine)
 
 

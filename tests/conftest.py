@@ -63,3 +63,27 @@ def shared_dir() -> Path:
         pytest.skip(f"../shared not present at {SHARED}")
     return SHARED
 
+
+#: the start of a diagnose headline per verdict outcome
+HEADS = {"found": ("found ", "proposed "),
+         "unexplained": ("something is missing that the library does not name",),
+         "nothing_missing": ("nothing significant is missing",)}
+
+
+def verdict_consistent(v: dict) -> None:
+    """The rules the printed headline and the JSON keep together."""
+    assert v["outcome"] in HEADS
+    assert v["headline"].startswith(HEADS[v["outcome"]]), v["headline"]
+    assert v["reason"].startswith(v["headline"])
+    assert v["significant"] == bool(v["missing"]) == (v["outcome"] == "found")
+    if v["outcome"] == "nothing_missing":
+        assert not v["unexplained"]
+    if v["unexplained"]:
+        assert "nothing significant is missing" not in v["reason"], v["reason"]
+        assert "library does not name" in v["headline"]
+    else:
+        assert "library does not name" not in v["headline"]
+    for f in v["findings"]:
+        assert f["name"] in v["missing"]
+    for c in v["closest"]:
+        assert c["name"] not in v["missing"]

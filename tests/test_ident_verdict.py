@@ -13,33 +13,10 @@ import pytest
 from workbench.cli import main
 from workbench.ident.diagnose import DiagnoseIncomplete, diagnose
 from workbench.ident.simulate import hidden_case
+from tests.conftest import verdict_consistent
 
 # the module (the package exports its function under the same name)
 diagnose_mod = importlib.import_module("workbench.ident.diagnose")
-
-HEADS = {"found": ("found ", "proposed "),
-         "unexplained": ("something is missing that the library does not name",),
-         "nothing_missing": ("nothing significant is missing",)}
-
-
-def verdict_consistent(v: dict) -> None:
-    """The rules the printed headline and the JSON keep together."""
-    assert v["outcome"] in HEADS
-    assert v["headline"].startswith(HEADS[v["outcome"]]), v["headline"]
-    assert v["reason"].startswith(v["headline"])
-    assert v["significant"] == bool(v["missing"]) == (v["outcome"] == "found")
-    if v["outcome"] == "nothing_missing":
-        assert not v["unexplained"]
-    if v["unexplained"]:
-        assert "nothing significant is missing" not in v["reason"], v["reason"]
-        assert "library does not name" in v["headline"]
-    else:
-        assert "library does not name" not in v["headline"]
-    for f in v["findings"]:
-        assert f["name"] in v["missing"]
-    for c in v["closest"]:
-        assert c["name"] not in v["missing"]
-
 
 @pytest.fixture(scope="module")
 def coulomb_case():
