@@ -1,10 +1,13 @@
 """Put a study's results into the committed home of study results, ``reports/studies/``.
 
-A study script (``ident_calibration.py``, ``ident_confusion.py``, ``foreign_corpus.py``)
-writes its whole JSON under ``reports/``, which git ignores. This script keeps what the
-documentation's tables need, compactly (the settings, the summary rows, and per run or
-corpus case its seed, row, verdict and commit, one line each) and writes ``reports/studies/NAME.json``, which git keeps.
-``docs/gen_trust.py`` makes the tables of ``docs/trust.md`` from these files.
+A study script (``ident_calibration.py``, ``ident_confusion.py``, ``foreign_corpus.py``,
+``encoder_sweep.py``) writes its whole JSON under ``reports/``, which git ignores. This
+script keeps what the documentation's tables need, compactly (the settings, the summary
+rows, and per run or corpus case its seed, row, verdict and commit, one line each; for
+the encoder study per sensor setting its medians, quartiles, per-seed errors and
+verdicts, one line each) and writes ``reports/studies/NAME.json``, which git keeps.
+``docs/gen_trust.py`` makes the tables of ``docs/trust.md`` and ``docs/gp.md`` from
+these files.
 
 Every committed study records the command that made it, its seed and the commit of the
 code (per run, and per part of a study assembled by ``--merge``). A study older than that
@@ -59,8 +62,40 @@ def kind_of(study: dict) -> str:
         return "ident_confusion"
     raise ValueError("not a study this script knows: expected the JSON of "
                      "analyses/ident_calibration.py (keys settings, runs, rows), of "
-                     "analyses/ident_confusion.py (keys settings, records, noise_only) or "
-                     "of analyses/foreign_corpus.py (study foreign_corpus)")
+                     "analyses/ident_confusion.py (keys settings, records, noise_only), "
+                     "of analyses/foreign_corpus.py (study foreign_corpus) or of "
+                     "analyses/encoder_sweep.py (study encoder_sweep)")
+
+
+#: per row of an encoder-study point: the median max tracking error [m], its 25 % and
+#: 75 % quantiles, the seeds it is over, the median RMS error [m] and the GP's median
+#: error against the true friction at |alpha_dot| < 0.3 rad/s [rad/s^2]
+SWEEP_ROW = ("max", "q25", "q75", "n", "rms", "gp_rmse_slow")
+
+
+def _sweep_point(p: dict) -> dict:
+    """One point of an encoder study, compact (already compact: as it is)."""
+    if "rows" in p:
+        return p
+    rows = {}
+    for row, t in p["table"].items():
+        sp = (p.get("spread") or {}).get(row) or {}
+        q = (sp.get("max_tracking_error") or {}).get("q25_q75") or [None, None]
+        n = (sp.get("max_tracking_error") or {}).get("n", 0)
+        rows[row] = [t.get("max_tracking_error"), q[0], q[1], n,
+                     t.get("rms_tracking_error"), t.get("gp_rmse_slow_vs_true")]
+    lf = p.get("law_fit") or {}
+    return {"name": p["name"], "dimension": p["dimension"], "value": p["value"],
+            "sensors": p["sensors"], "best_pipeline": p["best_pipeline"],
+            "rows": rows,
+            "per_seed_max_error": {row: [e for _, e in sorted(v)]
+                                   for row, v in p.get("per_seed_max_error", {}).items()},
+            "verdicts": {pl: [v["below_observer_percent"], v["above_oracle_percent"],
+                              v["meets_claim"]] for pl, v in p["verdicts"].items()},
+            "law_fit": {k: lf.get(k) for k in ("viscous", "coulomb", "epsilon", "q_r",
+                                               "tau_rmse_slow", "tau_coverage_2sigma",
+                                               "true_law")} if lf else None,
+            "failed": len(p.get("failed") or []), "runtime_s": p.get("runtime_s")}
 
 
 def _row_label(r: dict) -> str:
@@ -94,7 +129,8 @@ def compact(study: dict, source: str, command: str | None = None,
     -------
     dict
         ``study`` (its kind), ``source``, ``command``, ``seed``, ``commits`` (runs per
-        commit), ``settings`` and the kind's results.
+        commit), ``settings`` and the kind's results (an encoder study:
+        ``points``, one per sensor setting, each row as :data:`SWEEP_ROW`).
 
     Raises
     ------
@@ -112,7 +148,9 @@ def compact(study: dict, source: str, command: str | None = None,
     if not command:
         raise ValueError("the study does not record the command that made it; expected "
                          "--command '...'")
-    out = {"study": kind, "source": source, "command": command, "seed": settings.get("seed")}
+    seed = settings.get("seed")
+    out = {"study": kind, "source": source, "command": command,
+           "seed": study.get("seed") if seed is None else seed}
     if kind == "ident_calibration":
         runs = study["runs"]
         if runs and isinstance(runs[0], list):       # already compact
@@ -177,9 +215,24 @@ def compact(study: dict, source: str, command: str | None = None,
                    planned_runs=study.get("planned_cases", study.get("planned_runs")),
                    summary=study["summary"], errors=errors,
                    run_columns=list(CASE_COLUMNS), runs=rows)
+    elif kind == "encoder_sweep":
+        c = study.get("commit") or commit
+        if not c or c == "unknown" or "dirty" in c:
+            raise ValueError(f"the study records commit {c!r}: made from code no commit "
+                             f"holds; expected a study run on a clean checkout")
+        pts = [_sweep_point(p) for p in study["points"]]
+        seeds = study.get("seeds") or study["settings"]["seeds"]
+        out.update(commits=study.get("commits") or {c: len(pts) * len(seeds)},
+                   settings={**settings, "seeds": seeds,
+                             "claim": study.get("claim") or settings.get("claim"),
+                             "realistic_counts": settings.get("realistic_counts", 40000)},
+                   wall_s=study.get("wall_s"),
+                   from_resolution=study["from_resolution"], point_columns=list(SWEEP_ROW),
+                   points=pts)
     else:
         raise ValueError(f"study kind {kind!r} has no compact form; expected "
-                         f"ident_calibration, ident_confusion or foreign_corpus")
+                         f"ident_calibration, ident_confusion, foreign_corpus or "
+                         f"encoder_sweep")
     return out
 
 
@@ -191,7 +244,7 @@ def dumps(study: dict) -> str:
     study = to_jsonable(study)
     parts = []
     for k, v in study.items():
-        if k in ("rows", "runs", "records", "noise_only") and isinstance(v, list):
+        if k in ("rows", "runs", "records", "noise_only", "points") and isinstance(v, list):
             body = ",\n".join("  " + json.dumps(x, separators=(", ", ": "), allow_nan=False)
                               for x in v)
             parts.append(f" {json.dumps(k)}: [\n{body}\n ]")

@@ -11,23 +11,22 @@ whether it meets the paper's claim as issue 31 states it (at least 40 % below th
 observer and within 25 % of the oracle, medians); per encoder dimension the coarsest
 resolution from which a pipeline meets it at that and every finer one.
 
-Run: ``python analyses/encoder_sweep.py [--seeds N] [--force]`` (10 seeds: about 25 min
-on two cores) writes ``reports/analyses/encoder_sweep/encoder_sweep.json``;
-``python analyses/encoder_sweep.py --docs`` rewrites the generated tables of
-``docs/gp.md`` from that file (between its ``<!-- encoder_sweep:... -->`` markers).
+Run: ``python analyses/encoder_sweep.py [--seeds N] [--force]`` writes
+``reports/analyses/encoder_sweep/encoder_sweep.json``; ``python analyses/commit_study.py
+reports/analyses/encoder_sweep/encoder_sweep.json --name encoder_sweep`` puts it into
+``reports/studies/``, from which the docs build generates the tables of ``docs/gp.md``
+and the headline of ``docs/findings.md`` (``docs/gen_trust.py``).
 """
 
 from __future__ import annotations
 
 import argparse
-import json
-import re
 import shlex
 import sys
 import time
 from pathlib import Path
 
-from workbench.files import atomic_write_text, write_json
+from workbench.files import write_json
 from workbench.model.params import Parameters
 from workbench.provenance import git_commit
 from workbench.sim.experiment import PIPELINES, REALISTIC_SENSORS, ablation
@@ -35,14 +34,13 @@ from workbench.sim.sweep import encoder_step
 
 ROOT = Path(__file__).resolve().parents[1]
 OUT = ROOT / "reports" / "analyses" / "encoder_sweep" / "encoder_sweep.json"
-DOC = ROOT / "docs" / "gp.md"
 COUNTS = (1024, 2048, 4096, 8192, 16384, 40000, 65536)
 NOISE = (0.0, 1e-6, 1e-5, 3e-5, 1e-4)
 REALISTIC_COUNTS = 40000
 #: The claim of issue 31 (medians): at least this far below the observer, within this
 #: much of the oracle [%].
 BELOW_OBSERVER, NEAR_ORACLE = 40.0, 25.0
-#: Pipelines shown in the generated tables (the rest are in the JSON).
+#: Pipelines printed as the study goes (the JSON holds every one).
 SHOWN = ("paper", "smoothed", "smoothed+basis", "greybox", "greybox+blend")
 
 
@@ -105,7 +103,8 @@ def run(n_seeds: int, command: str) -> dict:
     res = {"study": "encoder_sweep", "command": command, "seed": 0,
            "seeds": list(range(n_seeds)),
            "settings": {"n_train": 300, "n_restarts": 0, "trajectory": "paper_trajectory",
-                        "realistic_sensors": dict(REALISTIC_SENSORS)},
+                        "realistic_sensors": dict(REALISTIC_SENSORS),
+                        "realistic_counts": REALISTIC_COUNTS},
            "claim": {"below_observer_percent": BELOW_OBSERVER,
                      "near_oracle_percent": NEAR_ORACLE},
            "commit": git_commit(dirty=True), "points": []}
@@ -151,90 +150,11 @@ def from_resolution(res: dict) -> dict:
     return out
 
 
-def _mm(v) -> str:
-    return "-" if v is None else f"{1e3 * v:.2f}"
-
-
-def _cell(v: dict) -> str:
-    if v["max_tracking_error"] is None:
-        return "-"
-    return (f"{_mm(v['max_tracking_error'])} ({v['below_observer_percent']:+.0f} %)"
-            + (" **meets**" if v["meets_claim"] else ""))
-
-
-def tables(res: dict) -> dict[str, str]:
-    """The generated Markdown blocks of docs/gp.md by marker name."""
-    n = len(res["seeds"])
-
-    def rows(pts, label):
-        head = [label, "observer [mm]", "oracle [mm]"] + [f"{pl} [mm] (vs obs)" for pl in SHOWN]
-        lines = ["| " + " | ".join(head) + " |", "|" + " --- |" * len(head)]
-        for p in pts:
-            t = p["table"]
-            lines.append("| " + " | ".join(
-                [p["label"], _mm(t["observer"]["max_tracking_error"]),
-                 _mm(t["oracle"]["max_tracking_error"])]
-                + [_cell(p["verdicts"][pl]) for pl in SHOWN]) + " |")
-        return "\n".join(lines)
-
-    pts = {p["name"]: p for p in res["points"]}
-    ideal = dict(pts["ideal"], label="ideal (no quantisation, 1e-6 noise)")
-    enc = [dict(p, label=f"{p['value']} ({encoder_step(p['value']):.3g} rad)")
-           for p in res["points"] if p["dimension"] == "encoder_counts"]
-    noi = [dict(p, label=f"{p['value']:g}") for p in res["points"]
-           if p["dimension"] == "noise_std"]
-    noi.append(dict(pts[f"counts={REALISTIC_COUNTS}"],
-                    label=f"{REALISTIC_SENSORS['noise_std_alpha']:g} (realistic)"))
-    noi.sort(key=lambda p: p["sensors"]["noise_std_alpha"])
-    fr = res["from_resolution"]
-    resol = "\n".join(
-        f"- `{pl}`: " + (f"from {fr[pl]} counts per revolution ({encoder_step(fr[pl]):.3g} rad)"
-                         if fr[pl] else "at none of the encoders of the study")
-        for pl in PIPELINES)
-    head = (f"Medians over seeds 0..{n - 1} (`python analyses/encoder_sweep.py --seeds {n}`, "
-            f"commit {str(res.get('commit'))[:7]}); in brackets the reduction against the "
-            f"observer; **meets**: at least {BELOW_OBSERVER:g} % below the observer and "
-            f"within {NEAR_ORACLE:g} % of the oracle.")
-    law = []
-    for p in [ideal] + enc:
-        lf = p["law_fit"]
-        if lf:
-            law.append(f"| {p['label']} | {lf['viscous']:.4f} | {lf['coulomb']:.4f} | "
-                       f"{lf['epsilon']:g} | {lf['tau_rmse_slow']:.4f} | "
-                       f"{lf['tau_coverage_2sigma']:.2f} |")
-    tl = pts["ideal"]["law_fit"].get("true_law") or {}
-    law_tab = ("| encoder | theta_v [1/s] | theta_c [rad/s^2] | eps [rad/s] | tau_R rmse, "
-               "\\|alpha_dot\\| < 0.3 [rad/s^2] | 2 sd cover |\n|" + " --- |" * 6 + "\n"
-               + "\n".join(law)
-               + (f"\n| truth | {tl['viscous']:.4f} | {tl['coulomb']:.4f} | "
-                  f"{tl['epsilon']:g} | | |" if tl else ""))
-    return {"encoders": head + "\n\n" + rows([ideal] + enc, "encoder counts (step)"),
-            "noise": head + "\n\n" + rows([ideal] + noi, "noise std [rad, m]"),
-            "resolution": resol, "law": law_tab}
-
-
-def write_docs(res: dict) -> Path:
-    text = DOC.read_text()
-    for name, block in tables(res).items():
-        pat = re.compile(rf"(<!-- encoder_sweep:{name} -->\n).*?(<!-- /encoder_sweep:{name} -->)",
-                         re.S)
-        if not pat.search(text):
-            raise SystemExit(f"{DOC} has no <!-- encoder_sweep:{name} --> block")
-        text = pat.sub(lambda m: m.group(1) + block + "\n" + m.group(2), text)
-    atomic_write_text(DOC, text)
-    return DOC
-
-
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seeds", type=int, default=10, help="seeds 0..N-1 per point (default 10)")
     ap.add_argument("--force", action="store_true", help="replace an existing study JSON")
-    ap.add_argument("--docs", action="store_true",
-                    help="only rewrite docs/gp.md's tables from the study JSON")
     args = ap.parse_args(argv)
-    if args.docs:
-        print(f"wrote {write_docs(json.loads(OUT.read_text()))}")
-        return 0
     if args.seeds < 1:
         ap.error(f"--seeds {args.seeds}: expected a positive number of seeds")
     if OUT.exists() and not args.force:
@@ -246,6 +166,8 @@ def main(argv=None) -> int:
     print(f"wrote {write_json(OUT, res)} in {res['wall_s']:.0f} s")
     for pl, c in res["from_resolution"].items():
         print(f"{pl}: meets the claim from {c} counts" if c else f"{pl}: meets it nowhere")
+    print(f"put it into reports/studies/ (the docs' tables): python analyses/commit_study.py "
+          f"{OUT.relative_to(ROOT)} --name encoder_sweep")
     return 0
 
 

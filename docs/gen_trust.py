@@ -1,4 +1,5 @@
-"""The tables of docs/trust.md, generated from the committed studies in reports/studies/.
+"""The tables of docs/trust.md and docs/gp.md, generated from the committed studies in
+reports/studies/.
 
 Nothing on that page is typed by hand: every rate, interval and count comes from a study
 JSON that records the command that made it, its seed and the commit of the code
@@ -7,6 +8,9 @@ through ``docs/hooks.py`` for each marker ``<!-- studies: KIND -->`` of a page; 
 script it prints the same Markdown, so the tables can be read without mkdocs::
 
     python docs/gen_trust.py [--home reports/studies] [--kind ident_calibration]
+
+A kind may name one part of its study: ``<!-- studies: encoder_sweep-noise -->`` is the
+noise table of the encoder study (:data:`MARKER_PARTS`).
 
 Only the standard library is used: the page builds without importing the workbench.
 """
@@ -32,10 +36,12 @@ MAKE = {"ident_calibration": "nice -n 10 python analyses/ident_calibration.py --
         "ident_confusion": "nice -n 10 python analyses/ident_confusion.py "
                            "--out reports/ident_confusion.json",
         "foreign_corpus": "nice -n 10 python analyses/foreign_corpus.py "
-                          "--out reports/foreign-corpus"}
+                          "--out reports/foreign-corpus",
+        "encoder_sweep": "nice -n 10 python analyses/encoder_sweep.py --seeds 10"}
 TITLES = {"ident_calibration": "calibration of `diagnose --auto`",
           "ident_confusion": "confusion matrix of the ranking",
-          "foreign_corpus": "`diagnose` on logs as other tools write them"}
+          "foreign_corpus": "`diagnose` on logs as other tools write them",
+          "encoder_sweep": "encoder study of the GP pipelines (docs/gp.md)"}
 #: the corpus's parts in words
 PARTS = {"tuning": "Tuning part (the cases the code may be tuned on)",
          "held_out": "Held-out part (never used for tuning)"}
@@ -45,6 +51,8 @@ FAILURES = {"internal_error": "internal error", "no_log": "no log (the rig lost 
             "false_discovery": "false discovery", "unexplained_on_null":
             "unexplained misfit claimed on a null case", "not_detected": "fault not found",
             "print_json_disagree": "printed verdict and JSON disagree"}
+#: the parts of a study a marker ``<!-- studies: KIND-PART -->`` can name
+MARKER_PARTS = {"encoder_sweep": ("headline", "encoders", "noise", "resolution", "law")}
 
 
 def load(home: Path = HOME) -> list[tuple[str, dict]]:
@@ -239,28 +247,147 @@ def index(studies: list[tuple[str, dict]]) -> str:
     return "\n".join(out) + "\n"
 
 
+# ---- the encoder study (docs/gp.md) --------------------------------------------------
+
+#: the pipelines the encoder tables show (the study holds every one)
+SHOWN = ("paper", "smoothed", "smoothed+basis", "greybox", "greybox+blend")
+
+
+def _mm(v) -> str:
+    return "-" if v is None else f"{1e3 * v:.2f}"
+
+
+def _verdict_cell(p: dict, pl: str) -> str:
+    v = p["verdicts"].get(pl)
+    e = p["rows"].get(pl)
+    if not v or not e or v[0] is None:
+        return "-"
+    return f"{_mm(e[0])} ({-v[0]:+.0f} % / {v[1]:+.0f} %)" + (" **meets**" if v[2] else "")
+
+
+def _q(p: dict) -> str:
+    """The quantisation step of a point [rad], as text."""
+    q = p["sensors"].get("quant_alpha")
+    return f"{q:.3g} rad" if q else "none"
+
+
+def _points(study: dict, dimension: str) -> list[dict]:
+    return [p for p in study["points"] if p["dimension"] == dimension]
+
+
+def _named(study: dict, name: str) -> dict | None:
+    return next((p for p in study["points"] if p["name"] == name), None)
+
+
+def _sweep_head(name: str, study: dict) -> str:
+    c = study["settings"]["claim"]
+    return (f"Medians over seeds {study['seed']}..{study['seed'] + len(study['settings']['seeds']) - 1} "
+            f"of `reports/studies/{name}.json` ({_code(study['command'])}, code "
+            f"{_commits(study)}): max tracking error [mm], in brackets its change against "
+            f"the observer / against the oracle; **meets**: at least "
+            f"{c['below_observer_percent']:g} % below the observer and within "
+            f"{c['near_oracle_percent']:g} % of the oracle.")
+
+
+def _sweep_rows(pts: list[tuple[str, dict]], label: str) -> str:
+    head = [label, "observer", "oracle", "best"] + [f"`{pl}`" for pl in SHOWN]
+    out = ["| " + " | ".join(head) + " |", "|" + " --- |" * len(head)]
+    for lab, p in pts:
+        r = p["rows"]
+        out.append("| " + " | ".join(
+            [lab, _mm(r["observer"][0]), _mm(r["oracle"][0]), f"`{p['best_pipeline']}`"]
+            + [_verdict_cell(p, pl) for pl in SHOWN]) + " |")
+    return "\n".join(out)
+
+
+def _headline_line(what: str, p: dict) -> str:
+    best = p["best_pipeline"]
+    v = p["verdicts"][best]
+    return (f"- {what}: best pipeline `{best}`, {_mm(p['rows'][best][0])} mm, "
+            f"{abs(v[0]):.0f} % {'below' if v[0] >= 0 else 'above'} the observer-based "
+            f"compensation ({_mm(p['rows']['observer'][0])} mm) and {abs(v[1]):.0f} % "
+            f"{'above' if v[1] >= 0 else 'below'} the oracle ({_mm(p['rows']['oracle'][0])} "
+            f"mm): the claim is {'met' if v[2] else 'not met'}")
+
+
+def encoder_sweep(name: str, study: dict, part: str | None = None) -> str:
+    """The encoder study: ``headline`` (the ideal and the realistic sensors),
+    ``encoders`` and ``noise`` (the tables), ``resolution`` (from which encoder each
+    pipeline meets the claim), ``law`` (the fitted friction law); all of them for None."""
+    st = study["settings"]
+    real = _named(study, f"counts={st['realistic_counts']}")
+    ideal = _named(study, "ideal")
+    blocks = {}
+    n = len(st["seeds"])
+    blocks["headline"] = "\n".join(
+        [f"Medians over {n} seeds (`reports/studies/{name}.json`, "
+         f"{_code(study['command'])}, code {_commits(study)}):", "",
+         _headline_line("ideal sensors", ideal),
+         _headline_line(f"realistic sensors (`--realistic-sensors`: {_q(real)} encoder, "
+                        f"{real['sensors']['noise_std_alpha']:g} noise)", real)])
+    enc = sorted(_points(study, "encoder_counts"), key=lambda p: p["value"])
+    blocks["encoders"] = _sweep_head(name, study) + "\n\n" + _sweep_rows(
+        [("ideal (no quantisation)", ideal)]
+        + [(f"{p['value']} ({_q(p)})" + (" realistic" if p is real else ""), p)
+           for p in enc], "encoder counts per revolution (step)")
+    noi = _points(study, "noise_std") + [real]
+    noi.sort(key=lambda p: p["sensors"]["noise_std_alpha"])
+    blocks["noise"] = _sweep_head(name, study) + "\n\n" + _sweep_rows(
+        [(f"{p['sensors']['noise_std_alpha']:g}" + (" realistic" if p is real else ""), p)
+         for p in noi], f"noise std [rad, m] ({_q(real)} encoder)")
+    fr = study["from_resolution"]
+    blocks["resolution"] = "\n".join(
+        f"- `{pl}`: " + (f"from {c} counts per revolution" if c else
+                         "at none of the encoders of the study")
+        for pl, c in fr.items())
+    law = ["| encoder | theta_v [1/s] | theta_c [rad/s^2] | eps [rad/s] | "
+           "tau_R rmse, \\|alpha_dot\\| < 0.3 rad/s [rad/s^2] | 2 sd cover |",
+           "|" + " --- |" * 6]
+    for lab, p in [("ideal", ideal)] + [(f"{p['value']}", p) for p in enc]:
+        lf = p.get("law_fit")
+        if lf:
+            law.append(f"| {lab} | {lf['viscous']:.4f} | {lf['coulomb']:.4f} | "
+                       f"{lf['epsilon']:g} | {lf['tau_rmse_slow']:.4f} | "
+                       f"{lf['tau_coverage_2sigma']:.2f} |")
+    tl = (ideal.get("law_fit") or {}).get("true_law")
+    if tl:
+        law.append(f"| truth | {tl['viscous']:.4f} | {tl['coulomb']:.4f} | "
+                   f"{tl['epsilon']:g} | | |")
+    blocks["law"] = "\n".join(law)
+    if part is not None:
+        return blocks[part] + "\n"
+    return "\n\n".join([f"### Study `{name}`", provenance(name, study)]
+                        + [blocks[k] for k in MARKER_PARTS["encoder_sweep"]]) + "\n"
+
+
 def render(kind: str, home: Path = HOME) -> str:
     """The Markdown for a marker ``<!-- studies: KIND -->``: every committed study of that
-    kind, or ``index`` (a list of all of them).
+    kind, or ``index`` (a list of all of them); ``KIND-PART`` one part of it
+    (:data:`MARKER_PARTS`).
 
     Raises
     ------
     ValueError
-        An unknown kind, or a study file that cannot be read.
+        An unknown kind or part, or a study file that cannot be read.
     """
     studies = load(home)
     if kind == "index":
         return index(studies)
-    if kind not in MAKE:
+    base, _, part = kind.partition("-")
+    if base not in MAKE or (part and part not in MARKER_PARTS.get(base, ())):
         raise ValueError(f"<!-- studies: {kind} -->: expected one of "
-                         f"{sorted(MAKE) + ['index']}")
-    mine = [(n, s) for n, s in studies if s["study"] == kind]
+                         f"{sorted(MAKE) + ['index']}"
+                         + "".join(f" or {k}-PART with PART one of {list(v)}"
+                                   for k, v in MARKER_PARTS.items()))
+    mine = [(n, s) for n, s in studies if s["study"] == base]
     if not mine:
-        return (f"!!! note \"No {TITLES[kind]} is committed yet\"\n"
-                f"    Make one with `{MAKE[kind]}`, then put it here with "
+        return (f"!!! note \"No {TITLES[base]} is committed yet\"\n"
+                f"    Make one with `{MAKE[base]}`, then put it here with "
                 f"`python analyses/commit_study.py` and its JSON.\n")
+    if base == "encoder_sweep":
+        return "\n".join(encoder_sweep(n, s, part or None) for n, s in mine)
     fn = {"ident_calibration": calibration, "ident_confusion": confusion,
-          "foreign_corpus": corpus}[kind]
+          "foreign_corpus": corpus}[base]
     return "\n".join(fn(n, s) for n, s in mine)
 
 

@@ -266,6 +266,109 @@ def test_a_study_without_its_command_needs_one(tmp_path):
         "python analyses/x.py"
 
 
+def _fake_encoder_study(monkeypatch, errors):
+    """The JSON analyses/encoder_sweep.py writes, with every ablation replaced by the
+    median max errors ``errors(point_name) -> {row: metres}`` (two seeds)."""
+    from workbench.sim.experiment import ABLATION_ROWS
+
+    es = _load("encoder_sweep", ROOT / "analyses" / "encoder_sweep.py")
+    names = iter(p["name"] for p in es.points())
+
+    class Fake:
+        def __init__(self, name):
+            self.e = errors(name)
+
+        def to_dict(self):
+            t = {r: {"max_tracking_error": self.e.get(r, 0.005), "rms_tracking_error": 1e-3,
+                     "gp_rmse_slow_vs_true": 0.1} for r in ABLATION_ROWS}
+            return {"ablation": t, "ablation_spread": {r: {"max_tracking_error": {
+                        "q25_q75": [0.0, 1.0], "n": 2}} for r in ABLATION_ROWS},
+                    "ablation_per_seed": {r: [{"seed": 1, "max_tracking_error": 2.0},
+                                              {"seed": 0, "max_tracking_error": 1.0}]
+                                          for r in ABLATION_ROWS},
+                    "best_pipeline": min((r for r in es.PIPELINES),
+                                         key=lambda r: t[r]["max_tracking_error"]),
+                    "failed": [], "law_fit": {"viscous": -0.03, "coulomb": -0.5,
+                                              "epsilon": 0.05, "q_r": 1.0,
+                                              "tau_rmse_slow": 0.01,
+                                              "tau_coverage_2sigma": 0.9, "per_seed": []}}
+
+    monkeypatch.setattr(es, "ablation", lambda prm, seeds: Fake(next(names)))
+    study = es.run(2, "python analyses/encoder_sweep.py --seeds 2")
+    return es, study
+
+
+def test_encoder_study_compacts_and_renders(tmp_path, monkeypatch):
+    # the claim holds for greybox from 8192 counts on (3 mm against an observer of 6 mm and
+    # an oracle of 2.9 mm), never for paper (6.5 mm); 4096 counts: greybox 4 mm misses it
+    def errors(name):
+        fine = name in ("ideal", "counts=8192", "counts=16384", "counts=40000",
+                        "counts=65536") or name.startswith("noise")
+        return {"observer": 0.006, "oracle": 0.0029, "paper": 0.0065,
+                "greybox": 0.003 if fine else 0.004}
+
+    es, study = _fake_encoder_study(monkeypatch, errors)
+    assert study["from_resolution"]["greybox"] == 8192
+    assert study["from_resolution"]["paper"] is None
+    # the realistic encoder's point is --realistic-sensors exactly
+    real = next(p for p in study["points"] if p["name"] == "counts=40000")
+    from workbench.sim.experiment import REALISTIC_SENSORS
+
+    assert real["sensors"] == REALISTIC_SENSORS
+    src = tmp_path / "encoder_sweep.json"
+    study["commit"] = "1234abc"
+    src.write_text(json.dumps(study))
+    home = tmp_path / "studies"
+    assert commit_study.main([str(src), "--home", str(home)]) == 0
+    small = json.loads((home / "encoder_sweep.json").read_text())
+    assert small["seed"] == 0 and small["commits"] == {"1234abc": 2 * len(study["points"])}
+    pt = next(p for p in small["points"] if p["name"] == "counts=4096")
+    assert pt["rows"]["greybox"][:4] == [0.004, 0.0, 1.0, 2]
+    assert pt["per_seed_max_error"]["greybox"] == [1.0, 2.0]       # in seed order
+    assert pt["verdicts"]["greybox"][2] is False
+    np_below = 100 * (0.006 - 0.003) / 0.006
+    assert small["points"][0]["verdicts"]["greybox"][:2] == pytest.approx(
+        [np_below, 100 * (0.003 - 0.0029) / 0.0029])
+    head = gen_trust.render("encoder_sweep-headline", home)
+    assert "ideal sensors: best pipeline `greybox`, 3.00 mm, 50 % below" in head
+    assert "the claim is met" in head and "not met" not in head
+    enc = gen_trust.render("encoder_sweep-encoders", home)
+    assert "| 4096 (0.00153 rad) | 6.00 | 2.90 | `greybox` | 6.50 (+8 % / +124 %) |" in enc
+    assert "3.00 (-50 % / +3 %) **meets**" in enc and "4.00 (-33 % / +38 %) |" in enc
+    res = gen_trust.render("encoder_sweep-resolution", home)
+    assert "- `greybox`: from 8192 counts per revolution" in res
+    assert "- `paper`: at none of the encoders of the study" in res
+    assert "| 1024 | -0.0300 | -0.5000 | 0.05 |" in gen_trust.render("encoder_sweep-law", home)
+    assert "0.0001" in gen_trust.render("encoder_sweep-noise", home)
+    assert "`reports/studies/encoder_sweep.json`" in gen_trust.render("index", home)
+    with pytest.raises(ValueError, match="PART one of"):
+        gen_trust.render("encoder_sweep-nonsense", home)
+    # a study made from code no commit holds is refused
+    study["commit"] = "1234abc+dirty"
+    src.write_text(json.dumps(study))
+    with pytest.raises(SystemExit):
+        commit_study.main([str(src), "--home", str(home), "--name", "other"])
+
+
+def test_gp_page_tables_come_from_the_committed_encoder_study():
+    studies = dict(gen_trust.load(STUDIES))
+    text = hooks.fill((DOCS / "gp.md").read_text())
+    if "encoder_sweep" not in studies:
+        assert "No encoder study of the GP pipelines" in text
+        return
+    s = studies["encoder_sweep"]
+    assert s["command"] in text and "<!-- studies:" not in text
+    from workbench.sim.experiment import REALISTIC_SENSORS
+
+    real = next(p for p in s["points"] if p["value"] == s["settings"]["realistic_counts"])
+    assert real["sensors"] == REALISTIC_SENSORS      # the point is --realistic-sensors
+    assert next(p for p in s["points"] if p["name"] == "ideal")["sensors"] == {}
+    for p in s["points"]:
+        best = p["best_pipeline"]
+        assert f"`{best}`" in text
+        assert f"{1e3 * p['rows'][best][0]:.2f} (" in text
+
+
 def test_no_study_yet_says_how_to_make_one(tmp_path):
     assert "is committed yet" in gen_trust.render("ident_calibration", tmp_path)
 
