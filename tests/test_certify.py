@@ -228,6 +228,48 @@ def test_observer_certificate_and_its_pdf(observer_cert, tmp_path):
     assert plot_lyapunov(c).axes[0].get_yscale() == "symlog"
 
 
+def test_exponentially_only_with_a_decay_rate_that_matters(controller_cert, observer_cert):
+    """The words follow the proven rate: "exponentially stable" from 1 % of |s_R| (|s_O|)."""
+    from workbench.certify.text import rate_threshold
+
+    c, o = controller_cert, observer_cert
+    thr_c = rate_threshold("controller", abs(c.params.design["s_R"]))
+    assert c.decay_rate < thr_c                      # gamma = 0: a small margin only
+    assert "exponentially" not in c.statement
+    assert "no decay rate that matters for the design is proven" in c.statement
+    assert f"{thr_c:.4g} 1/s" in c.statement          # the threshold is stated
+    assert o.decay_rate >= rate_threshold("observer", abs(o.params.design["s_O"]))
+    assert "exponentially stable with decay rate" in o.statement
+    # the checker re-derives the words and agrees, also in its own summary
+    for cert in (c, o):
+        res = check_certificate(cert.to_dict())
+        assert res.ok, res.reasons
+        assert ("exponentially" in res.summary()) is ("exponentially" in cert.statement)
+    # a file that claims more than its rate is rejected
+    bad = copy.deepcopy(c.to_dict())
+    bad["statement"] = bad["statement"].replace(
+        "stable with a bounded overshoot", "exponentially stable with a bounded overshoot")
+    res = check_certificate(_redigest(bad))
+    assert not res.ok and any("statement is not the statement re-derived" in r
+                              for r in res.reasons)
+
+
+def test_an_inaccurate_solver_status_is_stated(observer_cert):
+    from workbench.certify.text import certified_statement
+
+    d = copy.deepcopy(observer_cert.to_dict())
+    assert d["solver"]["status"] == "optimal" and "reduced accuracy" not in d["statement"]
+    d["solver"]["status"] = "optimal_inaccurate"
+    res = check_certificate(_redigest(copy.deepcopy(d)))     # the words hide the status
+    assert not res.ok and any("statement is not" in r for r in res.reasons)
+    d["statement"] = certified_statement(
+        "observer", "A_Ocl", d["alpha_max"], d["gamma"], d["margin"], d["P"], d["limit"],
+        rate_of_design=abs(d["params"]["design"]["s_O"]), solver_status="optimal_inaccurate")
+    assert "status optimal_inaccurate" in d["statement"]
+    assert "P passed the solver-free check" in d["statement"]
+    assert check_certificate(_redigest(d)).ok
+
+
 def test_range_beyond_the_maximum_is_refused(tmp_path):
     cert = certify("controller", alpha_max=0.8, gamma=0.0)
     assert cert.status == "infeasible" and not cert.ok

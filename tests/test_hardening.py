@@ -106,7 +106,9 @@ def test_stored_dual_certificate_is_checked(cert_dict):
     from workbench.certify.text import certified_statement
 
     d["statement"] = certified_statement("observer", "A_Ocl", d["alpha_max"], d["gamma"],
-                                         d["margin"], d["P"], d["limit"])
+                                         d["margin"], d["P"], d["limit"],
+                                         rate_of_design=abs(d["params"]["design"]["s_O"]),
+                                         solver_status=d["solver"]["status"])
     res = check_certificate(_redigest(d))
     assert res.ok, res.reasons
     assert any("gamma_nonexistence" in v for v in res.verified)
@@ -116,7 +118,9 @@ def test_stored_dual_certificate_is_checked(cert_dict):
     bad = copy.deepcopy(d)
     bad["limit"]["gamma_nonexistence"] = 39.0            # below the proof's gamma
     bad["statement"] = certified_statement("observer", "A_Ocl", d["alpha_max"], d["gamma"],
-                                           d["margin"], d["P"], bad["limit"])
+                                           d["margin"], d["P"], bad["limit"],
+                                           rate_of_design=abs(d["params"]["design"]["s_O"]),
+                                           solver_status=d["solver"]["status"])
     assert not check_certificate(_redigest(bad)).ok
 
 

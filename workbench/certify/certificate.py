@@ -10,9 +10,11 @@ constant P > 0 with
 by an LMI (cvxpy, Clarabel; :mod:`workbench.certify.lmi`), turns the solver's P into a
 proof over the continuum of alpha by the method explained in
 :mod:`workbench.certify.family`, and accepts it only when the solver-free check of
-:mod:`workbench.certify.check` passes. V = x^T P x then proves exponential stability
-with decay rate gamma + margin for arbitrary (also fast) variation of alpha inside the
-range, since dV/dt = x^T (A^T P + P A) x holds at every instant whatever alpha(t) does.
+:mod:`workbench.certify.check` passes. V = x^T P x then proves the decay rate
+gamma + margin for arbitrary (also fast) variation of alpha inside the range, since
+dV/dt = x^T (A^T P + P A) x holds at every instant whatever alpha(t) does; the statement
+calls it exponential stability only when that rate is at least 1 % of the design pole's
+(|s_R|, |s_O|: :func:`workbench.certify.text.stability_words`).
 
 The largest range (bisection on alpha_max) and the largest decay rate for a range
 (bisection on gamma) re-solve one cvxpy problem per shape; an infeasible range is
@@ -47,7 +49,8 @@ from workbench.certify.family import (
 )
 from workbench.certify.results import Certificate, PaperClaim, RangeMap
 from workbench.certify.text import (
-    METHOD_TEXT, SYMMETRY_TEXT, certified_statement, failure_statement, paper_claim_statement,
+    METHOD_TEXT, SYMMETRY_TEXT, certified_statement, design_rate, failure_statement,
+    paper_claim_statement,
 )
 from workbench.design import ALPHA_LIMIT
 from workbench.errors import DomainError, InputTypeError, OptionError
@@ -130,11 +133,12 @@ def _eigen_curve(family: AffineFamily, P: np.ndarray, gamma: float, alpha_max: f
     return alpha, max_eig, rate
 
 
-def _statement(system: str, matrix: str, at: Attempt, limit: dict) -> str:
+def _statement(system: str, matrix: str, at: Attempt, limit: dict, params: Parameters) -> str:
     if at.certified:
         # the checker re-derives this text from the file's values (check_certificate)
         return certified_statement(system, matrix, at.alpha_max, at.gamma, at.check.margin,
-                                   at.P, limit)
+                                   at.P, limit, rate_of_design=design_rate(system, params.design),
+                                   solver_status=at.solver_status)
     detail = ("; ".join(at.check.reasons)
               if at.status == CertificateStatus.INACCURATE and at.check is not None
               else at.message)
@@ -167,7 +171,7 @@ def _build(engine: Engine, system: str, at: Attempt, limit: dict, params) -> Cer
                         "tolerance_rel": TOL_REL,
                         "symmetry": SYMMETRY_TEXT},
         margin=float(chk.margin) if chk is not None else math.nan,
-        status=at.status, statement=_statement(system, SYSTEMS[system][0], at, limit),
+        status=at.status, statement=_statement(system, SYSTEMS[system][0], at, limit, params),
         checks=list(chk.checks) if chk is not None else [],
         solver={"name": "CLARABEL", "interface": f"cvxpy {cp.__version__}",
                 "status": at.solver_status, "t_normalised": at.t, "kappa": engine.kappa,

@@ -37,7 +37,9 @@ from workbench.certify.family import (
     SYSTEMS, TOL_REL, AffineFamily, box_corners, chord_error_bounds, scale_matrices, system_family,
     theta_box,
 )
-from workbench.certify.text import METHOD_TEXT, SYMMETRY_TEXT, certified_statement
+from workbench.certify.text import (
+    METHOD_TEXT, SYMMETRY_TEXT, certified_statement, design_rate, stability_words,
+)
 from workbench.errors import WorkbenchError
 from workbench.model.params import Parameters
 from workbench.status import CertificateStatus, LimitedBy
@@ -393,9 +395,10 @@ class CheckResult:
         """One paragraph for the terminal."""
         if self.ok:
             c = self.certificate or {}
-            return (f"VALID: V = x^T P x proves exponential stability of the {c.get('system')} "
-                    f"for every variation of alpha in |alpha| <= {c.get('alpha_max'):.6g} rad, "
-                    f"decay rate >= {c.get('decay_rate'):.6g} 1/s "
+            words = stability_words(c.get("system"), c.get("decay_rate"),
+                                    design_rate(c.get("system"), self.plant))
+            return (f"VALID: V = x^T P x proves that the {c.get('system')} is {words}, "
+                    f"for every variation of alpha in |alpha| <= {c.get('alpha_max'):.6g} rad "
                     f"(gamma = {c.get('gamma'):.6g}, margin {c.get('margin'):.3g}; verified "
                     f"margin {self.lyapunov.margin:.3g}); method {c.get('method', {}).get('name')}, "
                     f"checked without an SDP solver.")
@@ -645,12 +648,21 @@ def _check_certificate(source, params=None) -> CheckResult:
                             f"by the {method['name']} method on {len(method['grid']) - 1} cells, "
                             f"A(alpha) rebuilt from the parameters (gamma = {gamma!r} 1/s, "
                             f"verified margin {lyap.margin:.6g} 1/s)")
-        _check_fields(cert, fam, Pa, float(a_max), float(gamma), method, lyap, reasons, verified)
+        _check_fields(cert, fam, Pa, float(a_max), float(gamma), method, lyap, reasons, verified,
+                      rate_of_design=design_rate(system, prm.design))
     return CheckResult(not reasons, reasons, cert, lyap, verified,
                        list(NOT_VOUCHED), pdig, plant)
 
 
-def _check_fields(cert, fam, Pa, a_max, gamma, method, lyap, reasons, verified) -> None:
+def _solver_status(cert: Mapping[str, Any]) -> str:
+    """The solver status the file records (its statement must state it when inaccurate)."""
+    solver = cert.get("solver")
+    return solver["status"] if isinstance(solver, Mapping) and isinstance(
+        solver.get("status"), str) else "optimal"
+
+
+def _check_fields(cert, fam, Pa, a_max, gamma, method, lyap, reasons, verified, *,
+                  rate_of_design: float) -> None:
     """Compare every descriptive field with the values the Lyapunov check proved."""
     n0 = len(reasons)
     name = method["name"]
@@ -756,7 +768,9 @@ def _check_fields(cert, fam, Pa, a_max, gamma, method, lyap, reasons, verified) 
         reasons.append("limit.gamma_nonexistence_proof without limit.gamma_nonexistence")
     if len(reasons) == n2 and lyap.ok and _is_number(margin) and "statement" in cert:
         want = certified_statement(cert["system"], SYSTEMS[cert["system"]][0], a_max, gamma,
-                                   float(margin), Pa, limit)
+                                   float(margin), Pa, limit,
+                                   rate_of_design=rate_of_design,
+                                   solver_status=_solver_status(cert))
         if cert["statement"] != want:
             reasons.append("statement is not the statement re-derived from the verified values: "
                            f"expected {want!r}")

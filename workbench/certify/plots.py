@@ -149,7 +149,15 @@ def plot_lyapunov(cert: Certificate, ax: Axes | None = None) -> Figure:
                label="certified range")
     ax.set_xlabel("alpha [rad]")
     ax.set_ylabel("max eig(A^T P + P A + 2 gamma P)")
-    ax.set_yscale("symlog", linthresh=max(1e-6, float(np.abs(cert.max_eig).min()) or 1e-6))
+    # linear within a tenth of the typical value inside the range: the decades above it
+    # show the growth outside the range without a tick for every decade near zero
+    inside = np.abs(cert.max_eig[np.abs(cert.alpha) <= cert.alpha_max])
+    lin = 0.1 * float(np.median(inside)) if inside.size else 0.0
+    ax.set_yscale("symlog", linthresh=lin if np.isfinite(lin) and lin > 0 else 1e-6)
+    from matplotlib.ticker import SymmetricalLogLocator
+
+    ax.yaxis.set_major_locator(SymmetricalLogLocator(linthresh=ax.yaxis.get_transform()
+                                                     .linthresh, base=100))
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize=7)
     ax.set_title(f"{cert.system}: Lyapunov inequality along alpha", fontsize=9)

@@ -44,8 +44,73 @@ def _range(alpha_max: float) -> str:
     return f"|alpha| <= {alpha_max:.4f} rad ({math.degrees(alpha_max):.2f} deg)"
 
 
+#: A proven decay rate "matters for the design" from this fraction of the rate of the
+#: design's pole: |s_R| for the controller, |s_O| for the observer. Below it a
+#: certificate proves stability with a bounded overshoot and says that it does not prove
+#: a useful decay rate (the rate at the edge of the largest range tends to zero).
+SIGNIFICANT_RATE_FRACTION = 0.01
+#: The design pole whose rate sets the threshold, per system.
+DESIGN_POLE = {"controller": "s_R", "observer": "s_O"}
+
+
+def design_rate(system: str, design: Mapping[str, Any]) -> float:
+    """|s_R| (controller) or |s_O| (observer) [1/s] from a parameter set's ``design`` table.
+
+    Parameters
+    ----------
+    system : {"controller", "observer"}
+    design : mapping
+        ``Parameters.design``.
+
+    Returns
+    -------
+    float
+    """
+    return abs(float(design[DESIGN_POLE[system]]))
+
+
+def rate_threshold(system: str, rate_of_design: float) -> float:
+    """The decay rate [1/s] from which a certificate calls the system exponentially stable."""
+    return SIGNIFICANT_RATE_FRACTION * float(rate_of_design)
+
+
+def stability_words(system: str, rate: float, rate_of_design: float) -> str:
+    """What a proven decay rate shows, in words (the statement's and the checker's).
+
+    Parameters
+    ----------
+    system : {"controller", "observer"}
+    rate : float
+        Proven decay rate gamma + margin [1/s].
+    rate_of_design : float
+        |s_R| or |s_O| [1/s] (:func:`design_rate`).
+
+    Returns
+    -------
+    str
+        ``"exponentially stable with decay rate ..."`` when the rate is at least
+        :data:`SIGNIFICANT_RATE_FRACTION` of the design's, otherwise ``"stable with a
+        bounded overshoot; the proven decay rate ... is below ..."``.
+
+    Examples
+    --------
+    >>> stability_words("controller", 6.5e-05, 6.0)
+    'stable with a bounded overshoot; the proven decay rate 6.5e-05 1/s is below 1 % of |s_R| = 6 1/s (0.06 1/s), so no decay rate that matters for the design is proven'
+    """
+    thr = rate_threshold(system, rate_of_design)
+    pole = DESIGN_POLE[system]
+    pct = f"{100 * SIGNIFICANT_RATE_FRACTION:g} %"
+    if rate >= thr:
+        return (f"exponentially stable with decay rate {rate:.4g} 1/s (at least {pct} of "
+                f"|{pole}| = {rate_of_design:.4g} 1/s)")
+    return (f"stable with a bounded overshoot; the proven decay rate {rate:.4g} 1/s is below "
+            f"{pct} of |{pole}| = {rate_of_design:.4g} 1/s ({thr:.4g} 1/s), so no decay rate "
+            "that matters for the design is proven")
+
+
 def certified_statement(system: str, matrix: str, alpha_max: float, gamma: float, margin: float,
-                        P: ArrayLike, limit: Mapping[str, Any]) -> str:
+                        P: ArrayLike, limit: Mapping[str, Any], *, rate_of_design: float,
+                        solver_status: str = "optimal") -> str:
     """The claim of a certified range in words, built only from the certificate's values.
 
     Used by :func:`workbench.certify.certify` to write the statement and by
@@ -67,6 +132,12 @@ def certified_statement(system: str, matrix: str, alpha_max: float, gamma: float
         The Lyapunov matrix (its condition number bounds the overshoot).
     limit : mapping
         What bounds the result (see :attr:`workbench.certify.Certificate.limit`).
+    rate_of_design : float
+        |s_R| (controller) or |s_O| (observer) [1/s]: "exponentially stable" is said only
+        from :data:`SIGNIFICANT_RATE_FRACTION` of it (:func:`stability_words`).
+    solver_status : str
+        The SDP solver's status; anything but ``"optimal"`` is stated, with why the
+        result does not rest on it.
 
     Returns
     -------
@@ -76,12 +147,16 @@ def certified_statement(system: str, matrix: str, alpha_max: float, gamma: float
     rng = _range(a)
     lam = np.linalg.eigvalsh(np.asarray(P, dtype=float))
     rate = gamma + margin
+    over = math.sqrt(lam[-1] / lam[0])
     s = (f"V = x^T P x is a common quadratic Lyapunov function of the {system} "
          f"{matrix}(alpha) for {rng}: A^T P + P A <= -2 (gamma + margin) P = "
-         f"-2 x {rate:.4g} P for every alpha in the range, so the {system} "
-         f"is exponentially stable for arbitrary (also fast) variation of alpha inside it, "
-         f"||x(t)|| <= {math.sqrt(lam[-1] / lam[0]):.4g} exp(-{rate:.4g} t) "
-         f"||x(0)||.")
+         f"-2 x {rate:.4g} P for every alpha in the range, so for arbitrary (also fast) "
+         f"variation of alpha inside it ||x(t)|| <= {over:.4g} exp(-{rate:.4g} t) "
+         f"||x(0)||: the {system} is {stability_words(system, rate, rate_of_design)}.")
+    if solver_status != "optimal":
+        s += (f" The SDP solver returned this P with status {solver_status} (it stopped at "
+              "reduced accuracy); the result does not rest on the solver: P passed the "
+              "solver-free check of the inequality over the whole range.")
     if limit.get("alpha_nonexistence"):
         s += (f" No common quadratic Lyapunov function exists for |alpha| <= "
               f"{limit['alpha_nonexistence']:.4f} rad (dual certificate).")
@@ -190,5 +265,6 @@ def paper_claim_statement(system: str, alpha_max: float, identity_holds: bool, m
     return f"Paper claim {name} for |alpha| <= {alpha_max:.4f} rad {verdict}. {other}"
 
 
-__all__ = ["METHOD_TEXT", "SYMMETRY_TEXT", "certified_statement", "failure_statement",
-           "paper_claim_statement"]
+__all__ = ["DESIGN_POLE", "METHOD_TEXT", "SIGNIFICANT_RATE_FRACTION", "SYMMETRY_TEXT",
+           "certified_statement", "design_rate", "failure_statement", "paper_claim_statement",
+           "rate_threshold", "stability_words"]
