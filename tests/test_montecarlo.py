@@ -143,3 +143,85 @@ def test_the_monte_carlo_gp_form_changes_the_step_not_the_runs():
     full = tracking_batch(prm, 2, modes=("none", "observer"))
     assert small["gp_form"] == NO_GP_FORM and full["gp_form"] != NO_GP_FORM
     np.testing.assert_array_equal(small["max_errors"], full["max_errors"])
+
+
+def test_runs_outside_the_tolerance_are_counted_and_listed_as_failed(prm):
+    from workbench.robust.montecarlo import TOLERANCE_FACTOR, montecarlo
+
+    res = montecarlo(prm, runs=8, seed=3, swingup=False)
+    sm = res.summary
+    nom = sm.tolerance["nominal_max_tracking_error"]
+    assert nom > 0 and sm.tolerance["max_tracking_error"] == pytest.approx(TOLERANCE_FACTOR * nom)
+    # a tolerance at the median error: about half the runs are outliers, each one listed
+    errs = sorted(r["max_tracking_error"] for r in res.runs)
+    tight = montecarlo(prm, runs=8, seed=3, swingup=False, tolerance=errs[4])
+    out = [r for r in tight.runs if r["max_tracking_error"] > errs[4]]
+    assert out and all(r["outcome"] == "failed" and "> tolerance" in r["failed_because"]
+                       for r in out)
+    assert [f["run"] for f in tight.summary.failed_runs] == sorted(r["run"] for r in out)
+    assert tight.summary.passed.successes == 8 - len(out)
+    assert all(r["outcome"] == "ok" for r in tight.runs if r not in out)
+    with pytest.raises(OptionError, match="tolerance = -1"):
+        montecarlo(prm, runs=2, tolerance=-1)
+    with pytest.raises(OptionError, match="tolerance_factor = 0"):
+        montecarlo(prm, runs=2, tolerance_factor=0)
+
+
+def test_judge_fails_an_outlier_a_divergence_and_a_missing_hand_over():
+    from workbench.robust.montecarlo import judge
+
+    ok = {"tracking_status": "ok", "tracking_message": "completed", "max_tracking_error": 0.007}
+    assert judge(dict(ok), 0.02)["outcome"] == "ok"
+    big = judge(dict(ok, max_tracking_error=0.156), 0.0205)
+    assert big["outcome"] == "failed"
+    assert big["failed_because"] == "max |e| = 156.000 mm > tolerance 20.500 mm"
+    div = judge(dict(ok, tracking_status="diverged", tracking_message="the pendulum fell",
+                     max_tracking_error=None), 0.02)
+    assert div["outcome"] == "failed" and "pendulum fell" in div["failed_because"]
+    sw = judge(dict(ok, swingup_success=False, swingup_message="no hand-over"), 0.02)
+    assert sw["failed_because"] == "swing-up: no hand-over"
+
+
+def test_rerun_of_one_run_writes_its_trajectory_and_figures(tmp_path, capsys):
+    from workbench.cli import main
+
+    f = tmp_path / "unc.toml"
+    f.write_text(UNC)
+    out = tmp_path / "m"
+    assert main(["montecarlo", "--params", str(f), "--runs", "4", "--run", "2",
+                 "--out", str(out)]) == 0
+    printed = capsys.readouterr().out
+    assert "outcome: " in printed and "tolerance" in printed
+    d = out / "run-2"
+    for name in ("trajectory.tsv", "run.json", "swingup.png", "tracking.png", "errors.png"):
+        assert (d / name).stat().st_size > 0, name
+    rows = (d / "trajectory.tsv").read_text().splitlines()
+    assert rows[0].startswith("run\tt_s\talpha_rad")
+    assert {r.split("\t")[0] for r in rows[1:]} == {"swingup", "tracking"}
+    js = json.loads((d / "run.json").read_text())
+    assert js["run"] == 2 and js["outcome"] in ("ok", "failed")
+    # the files are not replaced without --force
+    assert main(["montecarlo", "--params", str(f), "--runs", "4", "--run", "2",
+                 "--out", str(out)]) == 2
+
+
+def test_dashboard_needs_a_cluster_and_bokeh(monkeypatch):
+    import sys
+
+    from workbench.parallel import check_dashboard, map_tasks
+
+    with pytest.raises(OptionError, match="dashboard = True needs workers"):
+        map_tasks(abs, [1], dashboard=True)
+    monkeypatch.setitem(sys.modules, "bokeh", None)        # as if not installed
+    with pytest.raises(OptionError, match=r"needs bokeh.*\[dask\]"):
+        check_dashboard()
+
+
+@pytest.mark.slow
+def test_local_cluster_prints_its_dashboard(prm, capsys):
+    pytest.importorskip("bokeh")
+    from workbench.robust.montecarlo import montecarlo
+
+    res = montecarlo(prm, runs=2, seed=1, chunk=1, swingup=False, workers=1, dashboard=True)
+    err = capsys.readouterr().err
+    assert "Dask dashboard: http://" in err and res.summary.dashboard in err

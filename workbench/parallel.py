@@ -19,6 +19,7 @@ stderr during the call; the report says what happened instead.
 
 from __future__ import annotations
 
+import sys
 import time as _time
 from dataclasses import dataclass, field
 from typing import Any, Callable, Sequence
@@ -55,6 +56,9 @@ class TaskReport:
     retries_allowed : int
         Retries Dask was allowed per task after an exception; a task whose worker died
         is re-run up to ``distributed.scheduler.allowed-failures`` times.
+    dashboard : str or None
+        Address of the Dask dashboard of the cluster the tasks ran on (None: in-process,
+        or no dashboard).
     """
 
     results: list[Any]
@@ -64,6 +68,7 @@ class TaskReport:
     runtime_s: float = 0.0
     retries: int = 0
     retries_allowed: int = 0
+    dashboard: str | None = None
 
     @property
     def ok(self) -> bool:
@@ -90,7 +95,29 @@ def check_workers(workers: int | None) -> int | None:
     return workers
 
 
-def _client(workers, scheduler, timeout):
+def check_dashboard() -> None:
+    """Raise :class:`~workbench.errors.OptionError` unless bokeh (the Dask dashboard's
+    web server) is installed."""
+    try:
+        import bokeh  # noqa: F401 - only its presence is checked
+    except ImportError:
+        raise OptionError("the Dask dashboard needs bokeh, which is not installed; install "
+                          "the workbench with its [dask] extra: pip install -e '.[dask]'"
+                          ) from None
+
+
+def _dashboard_link(client, scheduler) -> str | None:
+    """The dashboard address of a client's scheduler, or None when it serves none."""
+    try:
+        if scheduler is not None and "dashboard" not in client.scheduler_info().get(
+                "services", {}):
+            return None
+        return client.dashboard_link
+    except Exception:   # noqa: BLE001 - no dashboard is no error
+        return None
+
+
+def _client(workers, scheduler, timeout, dashboard: bool = False):
     try:
         from dask.distributed import Client, LocalCluster
     except ImportError as exc:   # pragma: no cover - dask is a dependency
@@ -118,8 +145,10 @@ def _client(workers, scheduler, timeout):
                                  ) from None
         return client, None
     try:
+        # ":0": a free port for the dashboard (8787 may be taken by another cluster)
         cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                               dashboard_address=None, silence_logs=logging.CRITICAL)
+                               dashboard_address=":0" if dashboard else None,
+                               silence_logs=logging.CRITICAL)
         return Client(cluster), cluster
     except Exception as exc:      # noqa: BLE001 - any start-up failure, said plainly
         raise SchedulerError(f"cannot start a local Dask cluster with {workers} worker(s): "
@@ -129,7 +158,7 @@ def _client(workers, scheduler, timeout):
 def map_tasks(fn: Callable[[Any], Any], tasks: Sequence[Any], workers: int | None = None,
               scheduler: str | None = None, progress: bool = False, desc: str = "tasks",
               weights: Sequence[int] | None = None, retries: int = 2,
-              timeout: float = 10.0) -> TaskReport:
+              timeout: float = 10.0, dashboard: bool = False) -> TaskReport:
     """``[fn(t) for t in tasks]``, in this process or on Dask.
 
     Parameters
@@ -154,6 +183,10 @@ def map_tasks(fn: Callable[[Any], Any], tasks: Sequence[Any], workers: int | Non
         Dask retries per task (a task whose worker died runs again elsewhere).
     timeout : float
         Time to wait for the scheduler [s].
+    dashboard : bool
+        With ``workers``: serve the local cluster's Dask dashboard (needs bokeh, the
+        ``[dask]`` extra). Its address, and that of an existing scheduler's dashboard,
+        is printed to stderr as the tasks start and kept in the report.
 
     Raises
     ------
@@ -167,6 +200,11 @@ def map_tasks(fn: Callable[[Any], Any], tasks: Sequence[Any], workers: int | Non
     if workers is not None and scheduler is not None:
         raise OptionError(f"workers = {workers!r} and scheduler = {scheduler!r}: give one "
                           "(workers start a local cluster; the scheduler has its own)")
+    if dashboard and workers is None and scheduler is None:
+        raise OptionError("dashboard = True needs workers (a local Dask cluster) or a "
+                          "scheduler: in-process runs have no dashboard")
+    if dashboard and workers is not None:
+        check_dashboard()
     tasks = list(tasks)
     w = list(weights) if weights is not None else [1] * len(tasks)
     bar = None
@@ -188,8 +226,11 @@ def map_tasks(fn: Callable[[Any], Any], tasks: Sequence[Any], workers: int | Non
         from dask.distributed import as_completed
 
         with _quiet_dask():
-            client, cluster = _client(workers, scheduler, timeout)
+            client, cluster = _client(workers, scheduler, timeout, dashboard)
             try:
+                link = _dashboard_link(client, scheduler) if (dashboard or scheduler) else None
+                if link:
+                    print(f"Dask dashboard: {link}", file=sys.stderr, flush=True)
                 n_w = len(client.scheduler_info().get("workers", {})) or (workers or 0)
                 futs = client.map(fn, tasks, pure=False, retries=retries)
                 index = {f.key: i for i, f in enumerate(futs)}
@@ -204,7 +245,7 @@ def map_tasks(fn: Callable[[Any], Any], tasks: Sequence[Any], workers: int | Non
                 n_re = _retries_done(client, list(index), retries)
                 where = scheduler if scheduler is not None else f"local cluster, {workers} workers"
                 return TaskReport(results, errors, where, n_w, _time.perf_counter() - t0,
-                                  n_re, retries)
+                                  n_re, retries, link)
             finally:
                 client.close()
                 if cluster is not None:
@@ -252,4 +293,4 @@ def _retries_done(client, keys, allowed: int) -> int:
         return -1
 
 
-__all__ = ["SchedulerError", "TaskReport", "check_workers", "map_tasks"]
+__all__ = ["SchedulerError", "TaskReport", "check_dashboard", "check_workers", "map_tasks"]

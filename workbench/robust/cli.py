@@ -8,6 +8,8 @@ import io
 import math
 from pathlib import Path
 
+import numpy as np
+
 from workbench.clitools import (
     add_force_arg, add_params_arg, check_output_dir, check_output_file, check_outputs_free,
     format_table, load, staged, write_json,
@@ -81,7 +83,17 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="an existing Dask scheduler, e.g. tcp://host:8786")
     m.add_argument("--worst", type=int, default=5, help="worst runs listed (default 5)")
     m.add_argument("--run", type=int, default=None, metavar="I",
-                   help="re-run run I of the study alone and print it (same seed and params)")
+                   help="re-run run I of the study alone: print it and write its trajectory "
+                        "(OUT/run-I/trajectory.tsv) and figures (same seed and params)")
+    m.add_argument("--tolerance", type=float, default=None, metavar="MM",
+                   help="a run whose max tracking error exceeds MM millimetres is failed "
+                        "(default: --tolerance-factor times the nominal run's)")
+    m.add_argument("--tolerance-factor", type=float, default=None, metavar="F",
+                   help="a run whose max tracking error exceeds F times the nominal "
+                        "run's (the nominal plant, run 0's noise) is failed (default 3)")
+    m.add_argument("--dashboard", action="store_true",
+                   help="with --workers: serve the Dask dashboard and print its address "
+                        "(needs the [dask] extra: bokeh)")
     m.add_argument("--json", metavar="FILE", default=None,
                    help="JSON summary (default OUT/montecarlo.json)")
     m.add_argument("--out", metavar="DIR", default="reports/montecarlo",
@@ -208,6 +220,10 @@ def run_robustness(args: argparse.Namespace) -> int:
     return 0
 
 
+#: Failed runs printed by name (all are in the JSON and runs.tsv).
+MAX_FAILED_LISTED = 20
+
+
 def _pct(rate: Rate) -> str:
     if rate.rate is None:
         return "no runs"
@@ -245,7 +261,25 @@ def montecarlo_lines(sm: MonteCarloSummary) -> list[str]:
     if e.n:
         lines.append(f"max tracking error [mm]: median {1e3 * e.median:.3f}, 5-95 % "
                      f"{1e3 * e.q05:.3f}-{1e3 * e.q95:.3f}, max {1e3 * e.max:.3f}")
-    rows = [{"run": w["run"], "tracking": w["tracking_status"],
+    tol = sm.tolerance or {}
+    if tol.get("max_tracking_error") is not None:
+        nom = tol.get("nominal_max_tracking_error")
+        lines.append(f"tolerance: max |e| <= {1e3 * tol['max_tracking_error']:.3f} mm ("
+                     + (f"{tol['factor']:g} x the nominal run's {1e3 * nom:.3f} mm"
+                        if tol.get("factor") is not None else "given")
+                     + "); a run beyond it, or whose tracking or swing-up fails, is failed")
+    elif tol:
+        lines.append(f"tolerance: {tol.get('source')}")
+    if sm.passed is not None:
+        lines.append("runs ok: " + _pct(sm.passed))
+    if sm.failed_runs:
+        lines.append(f"FAILED runs ({len(sm.failed_runs)}; re-run one with --run I):")
+        shown = sm.failed_runs[:MAX_FAILED_LISTED]
+        lines += [f"  run {f['run']}: {f['failed_because']}" for f in shown]
+        if len(sm.failed_runs) > len(shown):
+            lines.append(f"  ... and {len(sm.failed_runs) - len(shown)} more (all in the JSON "
+                         "and runs.tsv)")
+    rows = [{"run": w["run"], "outcome": w.get("outcome", w["tracking_status"]),
              "max |e| [mm]": "-" if w["max_tracking_error"] is None
              else f"{1e3 * w['max_tracking_error']:.3f}",
              "swing-up": "" if "swingup_success" not in w else
@@ -254,7 +288,7 @@ def montecarlo_lines(sm: MonteCarloSummary) -> list[str]:
             for w in sm.worst]
     if rows:
         lines.append("worst runs (re-run one with --run I):")
-        lines.append(format_table(rows, ["run", "tracking", "max |e| [mm]", "swing-up",
+        lines.append(format_table(rows, ["run", "outcome", "max |e| [mm]", "swing-up",
                                          "parameters"], {"swing-up": 40}))
     for i, f in sm.failed_tasks.items():
         lines.append(f"FAILED task {i} (runs {f['runs'][0]}-{f['runs'][1]}): {f['error']}")
@@ -264,14 +298,91 @@ def montecarlo_lines(sm: MonteCarloSummary) -> list[str]:
 def _write_runs_table(path: Path, runs: list[dict]) -> None:
     # tab-separated, not .csv: the output rule never replaces a .csv (a measurement file)
     keys = sorted({k for r in runs for k in r["params"]})
-    cols = ["run", "tracking_status", "max_tracking_error", "rms_tracking_error",
-            "swingup_success", "handover_time_s"]
+    cols = ["run", "outcome", "failed_because", "tracking_status", "max_tracking_error",
+            "rms_tracking_error", "swingup_success", "handover_time_s"]
     buf = io.StringIO()
     w = csv.writer(buf, delimiter="\t", lineterminator="\n")
     w.writerow(cols + keys + ["noise_seed_swingup", "noise_seed_tracking"])
     for r in runs:
         w.writerow([r.get(c) for c in cols] + [r["params"][k] for k in keys] + r["noise_seeds"])
     atomic_write_text(path, buf.getvalue())
+
+
+def _trajectory_table(sw, tr) -> str:
+    """Both runs of a re-run as one tab-separated table (``run`` column: swing-up,
+    tracking); SI units, angles in rad."""
+    buf = io.StringIO()
+    w = csv.writer(buf, delimiter="\t", lineterminator="\n")
+    w.writerow(["run", "t_s", "alpha_rad", "alpha_dot_rad_s", "x_m", "x_dot_m_s", "u_m_s",
+                "y_m", "y_d_m", "phase"])
+    for name, r in (("swingup", sw), ("tracking", tr)):
+        ref = r.reference if r.reference is not None else np.full(r.time.size, np.nan)
+        for k in range(r.time.size):
+            w.writerow([name, f"{r.time[k]:.6g}", *(f"{v:.9g}" for v in r.states[k]),
+                        f"{r.inputs[k]:.9g}", f"{r.outputs[k]:.9g}", f"{ref[k]:.9g}",
+                        int(r.phase[k])])
+    return buf.getvalue()
+
+
+def _write_rerun(prm, seed: int, args: argparse.Namespace) -> int:
+    """``--run I``: re-run run I, print it, write its trajectory, figures and JSON into
+    OUT/run-I/, and say whether it passes the study's tolerance."""
+    from workbench.robust.montecarlo import TOLERANCE_FACTOR, judge, rerun
+    from workbench.sim.experiment import track
+    from workbench.sim.plots import plot_errors, plot_swingup, plot_tracking
+
+    i = args.run
+    out = check_output_dir(Path(args.out) / f"run-{i}")
+    check_outputs_free(out, ["trajectory.tsv", "run.json", "swingup.png", "tracking.png",
+                             "errors.png"], args)
+    truth, sw, tr = rerun(prm, seed, i, args.mode, swingup=True)
+    if args.tolerance is not None:
+        tol, how = 1e-3 * args.tolerance, "given"
+    else:
+        # the study's nominal reference: the nominal plant with run 0's noise
+        from workbench.robust.montecarlo import run_seeds
+
+        nom = track(prm, compensation=args.mode, seed=run_seeds(seed, 0)[2])
+        f = TOLERANCE_FACTOR if args.tolerance_factor is None else args.tolerance_factor
+        tol = None if nom.info.get("max_tracking_error") is None or not nom.ok else \
+            f * nom.info["max_tracking_error"]
+        how = f"{f:g} x the nominal run's" if tol is not None else "none (nominal run failed)"
+    row = judge({"tracking_status": tr.status, "tracking_message": tr.message,
+                 "max_tracking_error": tr.info.get("max_tracking_error"),
+                 "swingup_success": bool(sw.ok and sw.info.get("t_switch") is not None),
+                 "swingup_message": sw.message}, tol)
+    e = tr.info.get("max_tracking_error")
+    lines = [f"run {i} of seed {seed}: truth " + ", ".join(
+                 f"{k} = {v:.6g}" for k, v in truth.plant.items() if k in ("g", "a", "m", "T1"))
+             + "; effects " + str(truth.effects),
+             f"swing-up: {sw.status} ({sw.message}), hand-over at {sw.info['t_switch']} s",
+             f"tracking: {tr.status} ({tr.message}), max |e| = "
+             + ("-" if e is None else f"{1e3 * e:.3f} mm"),
+             f"outcome: {row['outcome']}" + (f" ({row['failed_because']})"
+                                             if row["failed_because"] else "")
+             + ("" if tol is None else f"; tolerance {1e3 * tol:.3f} mm ({how})")]
+    summary = {"run": i, "seed": seed, "mode": args.mode, "outcome": row["outcome"],
+               "failed_because": row["failed_because"],
+               "tolerance_max_tracking_error": tol, "tolerance_source": how,
+               "truth_plant": dict(truth.plant), "truth_effects": truth.effects,
+               "swingup": {"status": sw.status, "message": sw.message,
+                           "handover_time_s": sw.info.get("t_switch"),
+                           "max_abs_x": float(np.abs(sw.states[:, 2]).max())},
+               "tracking": {"status": tr.status, "message": tr.message,
+                            "max_tracking_error": e,
+                            "rms_tracking_error": tr.info.get("rms_tracking_error")},
+               "noise_seeds": [sw.seed, tr.seed]}
+    with staged(out, args) as st:
+        atomic_write_text(st.path / "trajectory.tsv", _trajectory_table(sw, tr))
+        write_json(st.path / "run.json", summary)
+        figs = [save_figure(plot_swingup(sw), st.path / "swingup.png", dpi=120),
+                save_figure(plot_tracking({args.mode: tr}, mode=args.mode),
+                            st.path / "tracking.png", dpi=120),
+                save_figure(plot_errors({args.mode: tr}), st.path / "errors.png", dpi=120)]
+        written = [st.final(p) for p in [st.path / "trajectory.tsv", st.path / "run.json"] + figs]
+    print("\n".join(lines))
+    print("wrote " + ", ".join(str(p) for p in written))
+    return 0
 
 
 def run_montecarlo(args: argparse.Namespace) -> int:
@@ -288,7 +399,7 @@ def run_montecarlo(args: argparse.Namespace) -> int:
         The exit code: 0, or 1 when a task failed (its runs are missing; the others are
         written).
     """
-    from workbench.robust.montecarlo import montecarlo, rerun
+    from workbench.robust.montecarlo import TOLERANCE_FACTOR, montecarlo
     from workbench.robust.plots import plot_montecarlo
 
     runs = _count(args.runs, "--runs", 1)
@@ -297,6 +408,9 @@ def run_montecarlo(args: argparse.Namespace) -> int:
     if args.workers is not None:
         _count(args.workers, "--workers", 1)
     seed = args.seed      # checked by montecarlo() and rerun() before any run
+    for opt, v in (("--tolerance", args.tolerance), ("--tolerance-factor", args.tolerance_factor)):
+        if v is not None and not (math.isfinite(v) and v > 0):
+            raise OptionError(f"{opt} {v!r}: expected a positive number")
     if args.mode not in ("none", "observer"):
         raise OptionError(f"--mode {args.mode!r}: expected 'none' or 'observer' (the GP needs "
                           "training data of its own)")
@@ -311,14 +425,7 @@ def run_montecarlo(args: argparse.Namespace) -> int:
         if not prm.uncertainty:
             raise OptionError("--run: the parameter set has no [uncertainty] table, so there "
                               "is no study to re-run a run of")
-        truth, sw, tr = rerun(prm, seed, args.run, args.mode, swingup=not args.no_swingup)
-        print(f"run {args.run} of seed {seed}: truth " + ", ".join(
-            f"{k} = {v:.6g}" for k, v in truth.plant.items() if k in ("g", "a", "m", "T1"))
-            + "; effects " + str(truth.effects))
-        print(f"swing-up: {sw.status} ({sw.message}), hand-over at {sw.info['t_switch']} s")
-        print(f"tracking: {tr.status} ({tr.message}), max |e| = "
-              f"{1e3 * tr.info['max_tracking_error']:.3f} mm")
-        return 0
+        return _write_rerun(prm, seed, args)
     out = check_output_dir(args.out)
     if args.json:
         check_output_file(args.json, args, "--json")
@@ -328,7 +435,11 @@ def run_montecarlo(args: argparse.Namespace) -> int:
     res = montecarlo(prm, runs=runs, seed=seed, mode=args.mode,
                      swingup=not args.no_swingup, chunk=args.chunk, workers=args.workers,
                      scheduler=args.scheduler, n_worst=args.worst,
-                     progress=not args.no_progress)
+                     progress=not args.no_progress,
+                     tolerance=None if args.tolerance is None else 1e-3 * args.tolerance,
+                     tolerance_factor=(TOLERANCE_FACTOR if args.tolerance_factor is None
+                                       else args.tolerance_factor),
+                     dashboard=args.dashboard)
     sm = res.summary
     lines = montecarlo_lines(sm)
     jpath = Path(args.json) if args.json else out / "montecarlo.json"

@@ -35,7 +35,7 @@ from workbench.sim.loop import BatchRunner
 from workbench.sim.planner import paper_trajectory
 from workbench.sim.setup import swingup_setup, tracking_setup
 from workbench.status import RunStatus
-from workbench.validate import check_count, check_type
+from workbench.validate import check_count, check_type, is_real
 from workbench.model.uncertainty import admissible_range
 
 if TYPE_CHECKING:      # annotations only
@@ -90,7 +90,8 @@ def run_chunk(task: dict) -> list[dict[str, Any]]:
     """Runs ``task["indices"]`` of a Monte Carlo study (a pure function of ``task``).
 
     ``task`` keys: ``params`` (the nominal set with its uncertainty), ``seed``,
-    ``indices``, ``mode``, ``swingup``, ``batch``, ``threads``.
+    ``indices``, ``mode``, ``swingup``, ``batch``, ``threads``; ``nominal`` (optional,
+    True: the nominal plant instead of a drawn one, with the same noise seeds).
 
     Parameters
     ----------
@@ -112,7 +113,8 @@ def run_chunk(task: dict) -> list[dict[str, Any]]:
     rows, tr_specs, sw_specs = [], [], []
     for i in task["indices"]:
         rng, s_sw, s_tr = run_seeds(task["seed"], i)
-        truth, drawn = sample(nom, nom.uncertainty, rng)
+        # the nominal reference run: the nominal plant with run i's noise
+        truth, drawn = (nom, {}) if task.get("nominal") else sample(nom, nom.uncertainty, rng)
         tr, sw = _specs(nom, truth, s_sw, s_tr, task["mode"], traj, task["swingup"])
         tr_specs.append(tr)
         if sw is not None:
@@ -152,6 +154,58 @@ class MonteCarloResult:
     runs: list[dict[str, Any]] = field(default_factory=list)
 
 
+#: Default tolerance of a run: its max tracking error at most this many times the nominal
+#: run's (the nominal plant with run 0's noise). The spread of the default uncertainty
+#: table keeps the runs within about 1.5 times it; a run beyond 3 times is an outlier.
+TOLERANCE_FACTOR = 3.0
+
+
+def _tolerance(nominal_error: float | None, tolerance: float | None, factor: float
+               ) -> dict[str, Any]:
+    """The tolerance on the max tracking error [m] and where it comes from."""
+    if tolerance is not None:
+        return {"max_tracking_error": float(tolerance), "source": "given (--tolerance)",
+                "factor": None, "nominal_max_tracking_error": nominal_error}
+    if nominal_error is None:
+        return {"max_tracking_error": None, "factor": float(factor),
+                "nominal_max_tracking_error": None,
+                "source": "none: the nominal run did not complete"}
+    return {"max_tracking_error": float(factor) * nominal_error, "factor": float(factor),
+            "nominal_max_tracking_error": nominal_error,
+            "source": f"{factor:g} x the nominal run's max tracking error"}
+
+
+def judge(row: dict[str, Any], tol: float | None) -> dict[str, Any]:
+    """Mark a run ``"ok"`` or ``"failed"``, with why (in place; returns the row).
+
+    A run fails when its tracking run did not complete, when its max tracking error
+    exceeds the tolerance ``tol`` [m], or when its swing-up did not hand over.
+
+    Parameters
+    ----------
+    row : dict
+        A row of :func:`run_chunk`.
+    tol : float or None
+        Tolerance on the max tracking error [m] (None: not checked).
+
+    Returns
+    -------
+    dict
+        The row with ``outcome`` (``"ok"`` or ``"failed"``) and ``failed_because``.
+    """
+    why = []
+    if row["tracking_status"] != RunStatus.OK:
+        why.append(f"tracking {row['tracking_status']}: {row['tracking_message']}")
+    elif tol is not None and row["max_tracking_error"] > tol:
+        why.append(f"max |e| = {1e3 * row['max_tracking_error']:.3f} mm > tolerance "
+                   f"{1e3 * tol:.3f} mm")
+    if "swingup_success" in row and not row["swingup_success"]:
+        why.append(f"swing-up: {row['swingup_message']}")
+    row["outcome"] = "ok" if not why else "failed"
+    row["failed_because"] = "; ".join(why)
+    return row
+
+
 def _drawn_spread(params: Parameters, rows) -> dict[str, Any]:
     """Per uncertain key the spread actually drawn: a normal is truncated to the
     admissible range by redrawing, so its std parameter is not the std of the draws."""
@@ -175,7 +229,9 @@ _check_count = check_count
 def montecarlo(params: Parameters, runs: int = 200, seed: int = 0, mode: str = "observer",
                swingup: bool = True, chunk: int = 64, batch: int = 16, threads: int = 1,
                workers: int | None = None, scheduler: str | None = None, n_worst: int = 5,
-               progress: bool = False) -> MonteCarloResult:
+               progress: bool = False, tolerance: float | None = None,
+               tolerance_factor: float = TOLERANCE_FACTOR, dashboard: bool = False
+               ) -> MonteCarloResult:
     """Closed-loop runs with truth plants drawn from ``params.uncertainty``.
 
     Parameters
@@ -202,6 +258,15 @@ def montecarlo(params: Parameters, runs: int = 200, seed: int = 0, mode: str = "
         Worst runs listed (largest max tracking error, diverged first).
     progress : bool
         Show a progress bar (advancing per run).
+    tolerance : float, optional
+        A run whose max tracking error exceeds this [m] is failed (default:
+        ``tolerance_factor`` times the nominal run's, the nominal plant tracked with run
+        0's noise).
+    tolerance_factor : float
+        See ``tolerance`` (default :data:`TOLERANCE_FACTOR`).
+    dashboard : bool
+        With ``workers``: start the local cluster with its Dask dashboard and print its
+        address (needs bokeh, the ``[dask]`` extra).
 
     Returns
     -------
@@ -214,7 +279,12 @@ def montecarlo(params: Parameters, runs: int = 200, seed: int = 0, mode: str = "
         seeds, outcome), ``failed_tasks`` (kept apart: the finished runs are
         summarised), ``task_retries`` (re-runs Dask made,
         :class:`~workbench.parallel.TaskReport`), ``runtime_s``, ``runs_per_s``,
-        ``where``; ``runs`` one row per run.
+        ``where``, ``tolerance`` (the bound on the max tracking error, the nominal run's
+        error and where the bound comes from), ``passed`` (rate of the runs that are
+        ``"ok"``: tracking completed within the tolerance and, with swing-ups, handed
+        over), ``failed_runs`` (every failed run: index, why, error, drawn parameters,
+        noise seeds); ``runs`` one row per run, with ``outcome`` and ``failed_because``
+        (:func:`judge`).
 
     Raises
     ------
@@ -231,6 +301,14 @@ def montecarlo(params: Parameters, runs: int = 200, seed: int = 0, mode: str = "
     batch = _check_count(batch, "batch")
     threads = _check_count(threads, "threads")
     n_worst = _check_count(n_worst, "n_worst", 0)
+    if tolerance is not None and not (is_real(tolerance) and math.isfinite(tolerance)
+                                      and tolerance > 0):
+        raise OptionError(f"tolerance = {tolerance!r}: expected a positive number [m] (the "
+                          "bound on a run's max tracking error)")
+    if not (is_real(tolerance_factor) and math.isfinite(tolerance_factor)
+            and tolerance_factor > 0):
+        raise OptionError(f"tolerance_factor = {tolerance_factor!r}: expected a positive "
+                          "number (times the nominal run's max tracking error)")
     if mode not in ("none", "observer"):
         raise OptionError(f"mode {mode!r}: expected 'none' or 'observer' (the GP needs "
                           "training data of its own)")
@@ -238,9 +316,13 @@ def montecarlo(params: Parameters, runs: int = 200, seed: int = 0, mode: str = "
               "mode": mode, "swingup": bool(swingup), "batch": batch, "threads": threads}
              for i in range(0, runs, chunk)]
     t0 = _time.perf_counter()
+    nominal = run_chunk({**tasks[0], "indices": [0], "nominal": True, "swingup": False})[0]
+    tol = _tolerance(nominal["max_tracking_error"], tolerance, tolerance_factor)
     rep = map_tasks(run_chunk, tasks, workers=workers, scheduler=scheduler, progress=progress,
-                    desc="runs", weights=[len(t["indices"]) for t in tasks])
-    rows = [r for res in rep.results if res is not None for r in res]
+                    desc="runs", weights=[len(t["indices"]) for t in tasks],
+                    dashboard=dashboard)
+    rows = [judge(r, tol["max_tracking_error"]) for res in rep.results if res is not None
+            for r in res]
     runtime = _time.perf_counter() - t0
     failed = {str(i): {"runs": [tasks[i]["indices"][0], tasks[i]["indices"][-1]], "error": m}
               for i, m in rep.errors.items()}
@@ -261,7 +343,12 @@ def montecarlo(params: Parameters, runs: int = 200, seed: int = 0, mode: str = "
         rms_tracking_error=Distribution.of(r["rms_tracking_error"] for r in rows),
         worst=worst, failed_tasks=failed, where=rep.where, task_retries=rep.retries,
         n_workers=rep.n_workers, chunk=chunk, runtime_s=runtime,
-        runs_per_s=len(rows) / runtime if runtime > 0 else None)
+        runs_per_s=len(rows) / runtime if runtime > 0 else None, tolerance=tol,
+        passed=Rate.of(sum(r["outcome"] == "ok" for r in rows), len(rows)),
+        failed_runs=[{k: r.get(k) for k in ("run", "failed_because", "max_tracking_error",
+                                            "tracking_status", "params", "noise_seeds")}
+                     for r in sorted(rows, key=lambda r: r["run"]) if r["outcome"] != "ok"],
+        dashboard=rep.dashboard)
     if swingup:
         summary.swingup_success = Rate.of(sum(r["swingup_success"] for r in rows), len(rows))
         summary.handover_time_s = Distribution.of(r["handover_time_s"] for r in rows)

@@ -82,7 +82,14 @@ def plot_montecarlo(result: MonteCarloResult, ax: Axes | Sequence[Axes] | None =
     axes[0].hist(e, bins=40)
     axes[0].set_xlabel("max |y - y_d| [mm]")
     axes[0].set_ylabel("runs")
-    axes[0].set_title(f"{len(e)} of {len(result.runs)} tracking runs completed", fontsize=9)
+    tol = (result.summary.tolerance or {}).get("max_tracking_error")
+    n_failed = len(result.summary.failed_runs)
+    if tol is not None:
+        axes[0].axvline(1e3 * tol, color="tab:red", ls="--", lw=1.0,
+                        label=f"tolerance {1e3 * tol:.2f} mm")
+        axes[0].legend(fontsize=7)
+    axes[0].set_title(f"{len(e)} of {len(result.runs)} tracking runs completed"
+                      + (f"; {n_failed} failed" if tol is not None else ""), fontsize=9)
     if sw and len(axes) > 1:
         t = [r["handover_time_s"] for r in result.runs if r.get("handover_time_s") is not None]
         axes[1].hist(t, bins=40)

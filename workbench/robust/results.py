@@ -158,6 +158,17 @@ class MonteCarloSummary:
         With swing-ups only.
     handover_time_s : Distribution or None
         With swing-ups only [s].
+    tolerance : dict or None
+        ``max_tracking_error`` [m] a run may reach, ``nominal_max_tracking_error`` [m],
+        ``factor`` and ``source`` (how the bound was set).
+    passed : Rate or None
+        Runs that are ``"ok"``: tracking completed within the tolerance and, with
+        swing-ups, handed over.
+    failed_runs : list of dict
+        Every failed run: ``run``, ``failed_because``, ``max_tracking_error``,
+        ``tracking_status``, ``params``, ``noise_seeds``.
+    dashboard : str or None
+        Address of the Dask dashboard the study ran with (None: none).
     """
 
     runs: int
@@ -181,13 +192,17 @@ class MonteCarloSummary:
     runs_per_s: float | None
     swingup_success: Rate | None = None
     handover_time_s: Distribution | None = None
+    tolerance: dict[str, Any] | None = None
+    passed: Rate | None = None
+    failed_runs: list[dict[str, Any]] = field(default_factory=list)
+    dashboard: str | None = None
 
     def to_dict(self) -> dict[str, Any]:
         """The JSON of ``workbench montecarlo``."""
         d = field_values(self)
         for k in ("tracking_success", "max_tracking_error", "rms_tracking_error"):
             d[k] = d[k].to_dict()
-        for k in ("swingup_success", "handover_time_s"):
+        for k in ("swingup_success", "handover_time_s", "passed"):
             if d[k] is None:
                 del d[k]
             else:
