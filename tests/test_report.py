@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import json
+import re
+import unicodedata
 
 import pytest
 from pypdf import PdfReader
@@ -16,6 +18,36 @@ def _text(path):
     r = PdfReader(str(path))
     # Typst typesets straight quotes as typographic ones
     return r, "\n".join(p.extract_text() for p in r.pages).replace("\u2019", "'")
+
+
+def _plain(text):
+    """PDF text with the math letters, signs and relations read back as ASCII."""
+    t = unicodedata.normalize("NFKC", text)
+    for a, b in (("\u2212", "-"), ("\u2264", "<="), ("\u2265", ">="), ("\u03b1", "alpha"),
+                 ("\u03b3", "gamma"), ("\u00d7", "x")):
+        t = t.replace(a, b)
+    return " ".join(t.split())
+
+
+#: ASCII exponents and e-notation a typeset document must not show.
+ASCII_MATH = re.compile(r"10\^|\w\^-?\d|\^T\b|\d(?:\.\d+)?e[-+]\d")
+#: An en or em dash right before an option name: "--params" typeset as a dash.
+MANGLED_OPTION = re.compile(r"[\u2013\u2014][a-z]")
+
+
+def typeset_problems(pdf, figure_stems):
+    """What a reviewer would call not typeset in a built PDF (empty: none)."""
+    _, text = _text(pdf)
+    problems = [f"ASCII math {m.group(0)!r} in {text[max(0, m.start() - 40):m.end() + 40]!r}"
+                for m in ASCII_MATH.finditer(text)]
+    problems += [f"mangled option {text[max(0, m.start() - 30):m.end() + 20]!r}"
+                 for m in MANGLED_OPTION.finditer(text)]
+    stems = {s.replace("_", " ").lower() for s in figure_stems} | {s.lower() for s in figure_stems}
+    for m in re.finditer(r"Figure \d+: ([^\n]*)", text):
+        cap = m.group(1).strip().rstrip(".")
+        if cap.lower() in stems or len(cap.split()) < 5:
+            problems.append(f"caption is a file name or a label: {m.group(0)!r}")
+    return problems
 
 
 @pytest.fixture(scope="module")
@@ -44,13 +76,36 @@ def test_title_page_numbers_match_json(report):
     n = meta["title_numbers"]
     assert f"finds {n['audit_fails']} printed items that fail" in title
     assert f"{n['audit_holds']} that hold" in title
-    flat = " ".join(title.replace("\u2212", "-").split())    # Typst sets '-' as a minus sign
+    flat = _plain(title)
     assert str(n["seed"]) in flat
     for system in ("controller", "observer"):
-        assert f"|alpha| <= {rb.fmt(n[f'certified_alpha_max_{system}'])} rad" in flat
-    assert f"by {-n['reduction_percent']:+.1f} %" in flat
+        assert f"{system}: certified on |alpha| <= {n[f'certified_alpha_max_{system}']:.4f} rad" in flat
+    # one sign convention: positive when the GP is better, as in the JSON
+    assert "positive when the GP is better" in flat
+    assert f"GP against observer: {n['reduction_percent']:+.1f} %" in flat
     assert f"(pipeline {n['best_pipeline']}," in flat
-    assert f"{-n['reduction_percent_best']:+.1f} %" in flat
+    assert f"{n['reduction_percent_best']:+.1f} %" in flat
+    # every stage has its line on the title page
+    for s in meta["sections"]:
+        if s["title"] != "Reproduction":
+            assert s["verdict"] and s["title"] in flat, s["title"]
+
+
+def test_pdf_is_typeset(report):
+    """No ASCII exponents, no option names set with dashes, no file-name captions."""
+    pdf, meta = report
+    stems = [f.rsplit("/", 1)[-1].rsplit(".", 1)[0] for f in meta["figures"]]
+    assert typeset_problems(pdf, stems) == []
+
+
+def test_one_sign_and_every_nan_says_why(report):
+    pdf, meta = report
+    flat = _plain(_text(pdf)[1])
+    n = meta["title_numbers"]
+    red = n["reduction_percent"]
+    # the same number never appears with the other sign
+    assert f"{-red:+.1f} %" not in flat.replace(f"{red:+.1f} %", "")
+    assert not re.search(r"(?<!\S)nan(?!\S)", flat, re.I), "a nan without its reason"
 
 
 def test_failing_stage_is_reported_on_title_page(tmp_path):
@@ -98,6 +153,12 @@ def test_data_pages(tmp_path):
     assert "Model versus measurements" in text and "joint_coulomb" in text
     n = res.title_numbers
     assert n["data1_fit_final"]["alpha"] > n["data1_fit_initial"]["alpha"]
+    # the title page gives the measurement finding
+    title = _plain(PdfReader(str(res.pdf)).pages[0].extract_text())
+    assert "Model versus measurements" in title
+    assert f"{n['data1_file']}: missing effect(s) found and added:" in title
+    stems = [f.rsplit("/", 1)[-1].rsplit(".", 1)[0] for s in res.sections for f in s.figures]
+    assert typeset_problems(res.pdf, stems) == []
 
 
 def test_robustness_section_when_the_truth_differs_from_the_nominal(tmp_path):
@@ -113,3 +174,46 @@ def test_robustness_section_when_the_truth_differs_from_the_nominal(tmp_path):
     # no truth beyond the nominal plant: no section
     res2 = rb.build_report(Parameters.default(), out=tmp_path / "n.pdf", stages=stages)
     assert [s.title for s in res2.sections if "Robustness" in s.title] == []
+
+
+# ---------------------------------------------------------------- typesetting of prose
+def _compile_text(tmp_path, markup):
+    import typst
+
+    src = tmp_path / "t.typ"
+    src.write_text("#set page(width: 30cm, height: auto)\n" + markup)
+    pdf = tmp_path / "t.pdf"
+    pdf.write_bytes(typst.compile(str(src)))
+    return _text(pdf)[1]
+
+
+def test_prose_typesets_numbers_formulas_and_commands(tmp_path):
+    from workbench.report.typst_math import typst_prose
+
+    text = ("Run workbench robustness --params NOMINAL --truth TRUTH, then --seed=3. "
+            "V = x^T P x with A^T P + P A <= -2 (gamma + margin) P = -2 x 6.528e-05 P and "
+            "||x(t)|| <= 80.36 exp(-6.528e-05 t) ||x(0)|| on |alpha| <= 0.7570 rad; "
+            "tau_R in rad/s^2, error 3.342e-14, 1e-06 m, plant.rail_length and joint_coulomb.")
+    out = _compile_text(tmp_path, typst_prose(text))
+    flat = " ".join(out.split())
+    assert "--params NOMINAL --truth TRUTH" in flat and "--seed=3" in flat
+    assert not ASCII_MATH.search(out) and not MANGLED_OPTION.search(out)
+    assert "rad/s²" in flat and "plant.rail_length" in flat and "joint_coulomb" in flat
+    assert "10−14" in flat.replace(" ", "") and "≤" in flat      # typeset, not ASCII
+
+
+def test_prose_survives_any_text(tmp_path):
+    """Whatever a message holds (markup characters, dashes, quotes), it compiles and reads
+    back with its options intact."""
+    from workbench.report.typst_math import typst_prose
+
+    nasty = ["a #b $c$ *d* _e_ @f <g> [h] `i` ~j \\k = l / m - n . o ' p \" q + r",
+             "--- -- - ... 'quoted' \"double\" 1e+04 1E-3 x^2 (a)^(b) |x|| ||",
+             "A_Ocl(alpha) k_R^T c^T(alpha) lambda_max(A + A^T) = 377.9 > 0 at alpha = 0.75",
+             "si(alpha) = sin(alpha)/alpha, (eps ||A||)^(1/4), 10^-14, 3.3 x 10^-5",
+             "use `workbench certify --system both` or --out=dir/; e_k, W_k, E_up, v_max"]
+    out = _compile_text(tmp_path, "\n\n".join(typst_prose(t) for t in nasty))
+    flat = " ".join(out.split())
+    assert "--system both" in flat and "--out=dir/" in flat
+    assert not MANGLED_OPTION.search(out)
+    assert not re.search(r"10\^|\d\^|\^T", out)

@@ -22,10 +22,11 @@ import numpy as np
 
 from workbench import __version__
 from workbench.certify import certify, check_certificate, paper_claim_check, plot_lyapunov
+from workbench.certify.text import design_rate, stability_words
 from workbench.design import formula
 from workbench.design.derive import H_O_ENTRIES, model_formulas
 from workbench.errors import OptionError, WorkbenchError
-from workbench.files import atomic_write_bytes, save_figure, save_figures
+from workbench.files import atomic_write_bytes, save_figure
 from workbench.ident import diagnose, load_measurement, plot_diagnosis
 from workbench.ident.measurements import parse_columns
 from workbench.model.params import Parameters
@@ -34,7 +35,7 @@ from workbench.sim import DEFAULT_DIMS, plot_all, plot_sweep, reproduce, sweep
 from workbench.verify.audit import audit
 from workbench.verify.plots import plot_conditioning, plot_pole_deviation
 from workbench.verify.pointwise import verify
-from workbench.report.typst_math import typst_math, typst_text as tt
+from workbench.report.typst_math import typst_math, typst_prose as tt
 from workbench.model.effects import get_effect
 from workbench.robust import plot_delay_margins, robustness
 from workbench.sim.experiment import ablation_table
@@ -61,6 +62,10 @@ class Section:
         (robustness without a truth plant) has no section.
     figures : list of str
         File names of the figures it includes.
+    seconds : float
+        Time the stage took [s].
+    verdict : str
+        The stage's finding in one or two plain sentences (the title page lists them).
     """
 
     title: str
@@ -69,6 +74,7 @@ class Section:
     status: StageStatus = StageStatus.OK
     figures: list[str] = field(default_factory=list)
     seconds: float = 0.0
+    verdict: str = ""
 
 
 @dataclass
@@ -94,7 +100,8 @@ class ReportResult:
     def to_dict(self) -> dict[str, Any]:
         return {"pdf": str(self.pdf), "pages": self.pages,
                 "sections": [{"title": s.title, "status": s.status, "figures": s.figures,
-                              "seconds": round(s.seconds, 3)} for s in self.sections],
+                              "seconds": round(s.seconds, 3), "verdict": s.verdict}
+                             for s in self.sections],
                 "figures": [f for s in self.sections for f in s.figures],
                 "title_numbers": self.title_numbers, "runtime_s": self.runtime_s}
 
@@ -113,22 +120,49 @@ class Context:
         self.progress = progress or (lambda msg: None)
         self.results: dict[str, Any] = {}
 
-    def figure(self, fig, name: str) -> str:
-        """Save a matplotlib figure as SVG into the build folder; return its file name."""
-        return save_figure(fig, self.build / f"{name}.svg").name
+    def figure(self, fig, name: str, width: float = 1.0) -> str:
+        """Save a matplotlib figure as SVG into the build folder; return its file name.
+
+        The figure is resized to ``width`` times the text column before saving (its
+        aspect ratio kept), so that its lettering prints at the size it was drawn with
+        when :func:`fig` includes it at that width.
+        """
+        w, h = fig.get_size_inches()
+        # drawn a little larger than printed: lettering at ~87 % of its drawn size, the
+        # size of a caption's text
+        target = FIGURE_DRAW_SCALE * width * COLUMN_IN
+        fig.set_size_inches(target, h * target / w)
+        if fig.get_layout_engine() is None:
+            # the layout was made for the old size: lay the axes out again for this one
+            fig.set_layout_engine("constrained")
+        path = self.build / f"{name}.svg"
+        path.parent.mkdir(parents=True, exist_ok=True)
+        return save_figure(fig, path).name
 
 
 # --------------------------------------------------------------------- helpers
+#: Width of the text column [in]: A4 (210 mm) less the 1.8 cm side margins of the page.
+COLUMN_IN = (210.0 - 2 * 18.0) / 25.4
+#: Figures are drawn this much wider than they print (their lettering shrinks to ~87 %).
+FIGURE_DRAW_SCALE = 1.15
+
+
 def fmt(v: float, digits: int = 4) -> str:
-    """Number for the report text (plain, no Typst escapes needed)."""
+    """Number for the report text: plain, with ``e`` notation beyond 1e5 and below 1e-3.
+
+    The text passes through :func:`~workbench.report.typst_math.typst_prose`, which
+    typesets the ``e`` notation as a power of ten.
+    """
     if v is None:
         return "n/a"
     v = float(v)
     if v == 0:
         return "0"
+    if not np.isfinite(v):
+        return "n/a"
     if abs(v) >= 1e5 or abs(v) < 1e-3:
         m, e = f"{v:.{digits - 1}e}".split("e")
-        return f"{m} × 10^{int(e)}"
+        return f"{m}e{int(e)}"
     return f"{v:.{digits}g}"
 
 
@@ -147,9 +181,22 @@ def table(header: list[str], rows: list[list[str]], widths: list[str] | None = N
             f"inset: 3pt, stroke: 0.4pt + gray,\n  {head},\n  {body})]\n")
 
 
-def fig(name: str, width: str = "90%", caption: str = "") -> str:
-    cap = f", caption: [{tt(caption)}]" if caption else ""
-    return f'#figure(image("{name}", width: {width}){cap})\n'
+def fig(name: str, width: float = 1.0, caption: str = "") -> str:
+    """A floating figure (top or bottom of a page, so no page is left half empty).
+
+    Parameters
+    ----------
+    name : str
+        File name in the build folder (from :meth:`Context.figure`, saved for ``width``).
+    width : float
+        Fraction of the text column.
+    caption : str
+        Plain text: what the figure shows, then what to read from it.
+    """
+    if not caption:
+        raise ValueError(f"figure {name!r} needs a caption that says what it shows")
+    return (f'#figure(image("{name}", width: {100 * width:.0f}%), placement: auto, '
+            f"caption: [{tt(caption)}])\n")
 
 
 def eq(lhs: str, rhs_expr: sp.Basic) -> str:
@@ -164,7 +211,10 @@ def stage_parameters(ctx: Context) -> Section:
             "The paper gives no numbers; defaults are chosen for a plausible laboratory rig.\n\n"
             + table(["parameter", "value", "unit", "source", "meaning"], rows,
                     ["auto", "auto", "auto", "auto", "1fr"], "7pt"))
-    return Section("Parameters", body, {"n_parameters": len(rows)})
+    n_file = sum(not r[3].startswith("default") for r in rows)
+    return Section("Parameters", body, {"n_parameters": len(rows)},
+                   verdict=f"{len(rows)} values in force, {n_file} from the parameter file and "
+                           f"{len(rows) - n_file} defaults, each with its unit and source.")
 
 
 def stage_model(ctx: Context) -> Section:
@@ -174,7 +224,7 @@ def stage_model(ctx: Context) -> Section:
     for l, r in zip(lhs, mf["rhs"]):
         out.append(eq(l, r))
     out.append("\nDerived by the program (coefficient comparison on the quasi-linear form (6); "
-               "printed from the derivation, with si(alpha) = sin(alpha)/alpha):\n")
+               "printed from the derivation, with $op(\"si\")(alpha) = sin(alpha) \\/ alpha$):\n")
     for i in range(4):
         out.append(eq(f'k_("R{i + 1}")', formula("k_R", (i, 0))))
     for i in range(4):
@@ -184,9 +234,9 @@ def stage_model(ctx: Context) -> Section:
     for name, idx in H_O_ENTRIES.items():
         out.append(eq(f'h_({name[1:]})', formula("H_O", idx)))
     out.append(eq('det Q_S', formula("det_Q_S", (0, 0))))
-    out.append("\nEnergy (42), its derivative along (5) with the carriage acceleration v "
+    out.append("\nEnergy (42), its derivative along (5) with the carriage acceleration $v$ "
                "(derived, the corrected (43)) and the swing-up law (the corrected (44)), "
-               "saturated at |v| <= v_max, with u = T_1 v + dot(x) (45):\n")
+               "saturated at $|v| <= v_max$, with $u = T_1 v + dot(x)$ (45):\n")
     out.append(eq("E", mf["E"]))
     out.append(eq("dot(E)", mf["E_dot"]))
     out.append(eq("v", mf["v"]))
@@ -196,7 +246,10 @@ def stage_model(ctx: Context) -> Section:
                "principle it tends to zero from every state except the hanging rest "
                "(there $partial dot(E) \\/ partial v = 0$ while $tilde(E) = -2 m g a$), "
                "so the simulated swing-up starts with a kick.\n")
-    return Section("Model and derived formulas", "".join(out))
+    return Section("Model and derived formulas", "".join(out),
+                   verdict="The model (5) printed from its CasADi declaration; the gains k_R, "
+                           "k_V, k_S, the observer gain H_O and the swing-up law derived by the "
+                           "program and printed from the derivation.")
 
 
 def stage_audit(ctx: Context) -> Section:
@@ -205,16 +258,20 @@ def stage_audit(ctx: Context) -> Section:
     c = res.counts()
     rows = [[e.id, e.status + (f" (si: {e.status_si_reading})" if e.status_si_reading else ""),
              e.checked, e.evidence, e.corrected] for e in res.ordered()]
-    body = (f"Each printed formula was evaluated at {res.n_samples} random angles and parameter "
-            f"sets (seed {res.seed}) and checked against the derivation, its purpose and its "
-            f"units. *{c[Verdict.FAILS]}* items fail and *{c[Verdict.HOLDS]}* hold as printed; "
-            f"{c['holds_si_reading']} of the failures hold when sin(alpha) is read as si(alpha). "
-            "Failures first.\n\n"
+    body = (tt(f"Each printed formula was evaluated at {res.n_samples} random angles and "
+               f"parameter sets (seed {res.seed}) and checked against the derivation, its "
+               "purpose and its units. ") + f"*{c[Verdict.FAILS]}* items fail and "
+            f"*{c[Verdict.HOLDS]}* hold as printed; "
+            + tt(f"{c['holds_si_reading']} of the failures hold when sin(alpha) is read as "
+                 "si(alpha). Failures first.") + "\n\n"
             + table(["eq.", "status", "checked", "evidence", "corrected form"], rows,
                     ["auto", "auto", "1fr", "2fr", "1.3fr"], "6.5pt"))
     return Section("Audit of the paper's equations", body,
                    {"audit_fails": c[Verdict.FAILS], "audit_holds": c[Verdict.HOLDS],
-                    "audit_holds_si_reading": c["holds_si_reading"]})
+                    "audit_holds_si_reading": c["holds_si_reading"]},
+                   verdict=f"The audit finds {c[Verdict.FAILS]} printed items that fail and "
+                           f"{c[Verdict.HOLDS]} that hold as printed ({c['holds_si_reading']} "
+                           "of the failures hold when sin is read as si).")
 
 
 def stage_verify(ctx: Context) -> Section:
@@ -224,27 +281,44 @@ def stage_verify(ctx: Context) -> Section:
              "" if c.degraded_from is None else f"|alpha| >= {c.degraded_from:.6f}", c.what]
             for c in res.checks]
     al = res.alpha
-    n1 = ctx.figure(plot_pole_deviation(res), "verify_poles")
-    n2 = ctx.figure(plot_conditioning(res), "verify_ctrb")
+    n1 = ctx.figure(plot_pole_deviation(res), "verify_poles", 0.8)
+    n2 = ctx.figure(plot_conditioning(res), "verify_ctrb", 0.7)
     ctrb = next(c for c in res.checks if c.name == "controllability")
     edge = float(np.pi / 2 - np.max(np.abs(al)))
-    body = (f"python-control checks at {al.size} angles over |alpha| < pi/2"
-            + (" (alpha = 0 included" if np.any(al == 0) else " (alpha = 0 not included")
-            + f"; the closest points lie {fmt(edge, 2)} rad from the ends).\n\n"
+    pole_err = {c.name: c.worst for c in res.checks}
+    body = (tt(f"python-control checks at {al.size} angles over |alpha| < pi/2"
+               + (" (alpha = 0 included" if np.any(al == 0) else " (alpha = 0 not included")
+               + f"; the closest points lie {fmt(edge, 2)} rad from the ends).") + "\n\n"
             + table(["check", "status", "worst", "at alpha", "exceeds tolerance", "what"], rows,
                     ["auto", "auto", "auto", "auto", "auto", "1fr"], "7pt")
-            + f"\nThe controllability matrix has rank {ctrb.extra['min_rank']} everywhere; its "
-              f"condition number grows from {fmt(ctrb.extra['cond_at_zero'])} at alpha = 0 to "
-              f"{fmt(ctrb.extra['max_cond'])} at the ends, where cos(alpha) -> 0. "
-              f"{tt(ctrb.extra['paper_12'])}.\n\n"
-            + fig(n1, caption="Pole placement: relative deviation of the characteristic "
-                  "coefficients and of the eigenvalues (a multiple eigenvalue is moved by "
-                  "about (eps ||A||)^(1/4) by any eigensolver)")
-            + fig(n2, caption="Controllability and observability conditioning"))
+            + "\n" + tt(f"The controllability matrix has rank {ctrb.extra['min_rank']} "
+                         f"everywhere; its condition number grows from "
+                         f"{fmt(ctrb.extra['cond_at_zero'])} at alpha = 0 to "
+                         f"{fmt(ctrb.extra['max_cond'])} at the ends, where cos(alpha) -> 0. "
+                         f"{ctrb.extra['paper_12']}.") + "\n\n"
+            + fig(n1, caption="Pole placement over |alpha| < pi/2: relative deviation of the "
+                  "closed-loop characteristic coefficients from the placed polynomials (s - s_R)^4 "
+                  "and (s - s_O)^5, and of the eigenvalues from the placed poles. Read: the "
+                  f"coefficients are exact to round-off (worst {fmt(pole_err.get('controller_poles'), 3)} "
+                  f"for the controller, {fmt(pole_err.get('observer_poles'), 3)} for the observer); "
+                  "the eigenvalues of a repeated pole move by about (eps ||A||)^(1/4) with any "
+                  "eigensolver (dashed floor), so their deviation is no design error.")
+            + fig(n2, caption="Conditioning over the angle: condition number of the "
+                  "controllability matrix Q_S, |det Q_S| and the condition number of the "
+                  "observability matrix. Read: both matrices keep full rank, but Q_S becomes "
+                  "ill-conditioned towards |alpha| = pi/2, where cos(alpha) -> 0 makes the gains "
+                  "k_R1 and k_R2 singular."))
     worst = max(c.worst for c in res.checks if c.name in ("controller_poles", "observer_poles"))
+    n_fail = sum(c.status == Verdict.FAILS for c in res.checks)
+    degraded = [c.name for c in res.checks if c.status not in (Verdict.FAILS, Verdict.HOLDS)]
     return Section("Pointwise verification", body,
-                   {"verify_failing_checks": sum(c.status == Verdict.FAILS for c in res.checks),
-                    "pole_coefficient_error_max": worst}, figures=[n1, n2])
+                   {"verify_failing_checks": n_fail, "pole_coefficient_error_max": worst},
+                   figures=[n1, n2],
+                   verdict=f"{n_fail} failing checks at {al.size} angles"
+                           + (f" ({', '.join(degraded)}: degrades towards |alpha| = pi/2)"
+                              if degraded else "")
+                           + "; largest relative error of the placed characteristic "
+                             f"polynomials {fmt(worst, 3)}.")
 
 
 def _number_typst(v: float) -> str:
@@ -256,6 +330,12 @@ def _number_typst(v: float) -> str:
 def _matrix_typst(P: np.ndarray) -> str:
     rows = "; ".join(", ".join(_number_typst(v) for v in row) for row in P)
     return f"$ P = mat({rows}) $\n"
+
+
+def _rate_words(cert) -> str:
+    """What a certificate proves about the decay, in the words of its statement."""
+    return stability_words(cert.system, cert.decay_rate,
+                           design_rate(cert.system, cert.params.design))
 
 
 def stage_certificates(ctx: Context) -> Section:
@@ -274,7 +354,7 @@ def stage_certificates(ctx: Context) -> Section:
         numbers[f"decay_rate_{system}"] = cert.decay_rate
         numbers[f"recheck_{system}"] = bool(chk.ok)
         rows = [["range", f"|alpha| <= {cert.alpha_max:.4f} rad ({np.degrees(cert.alpha_max):.2f} deg)"],
-                ["decay rate gamma + margin", f"{cert.decay_rate:.4g} 1/s"],
+                ["decay rate gamma + margin", f"{cert.decay_rate:.4g} 1/s: {_rate_words(cert)}"],
                 ["method", f"{cert.method}: {cert.method_details.get('description', '')}"],
                 ["cond P", f"{cert.cond_P:.4g}"],
                 ["solver", f"{cert.solver.get('name')} ({cert.solver.get('status')}), "
@@ -284,10 +364,14 @@ def stage_certificates(ctx: Context) -> Section:
                  "yes: " + ("passed" if chk.ok else "REJECTED: " + "; ".join(chk.reasons))]]
         out.append(table(["item", "value"], rows, ["auto", "1fr"], "8pt"))
         out.append(_matrix_typst(np.asarray(cert.P)))
-        name = ctx.figure(plot_lyapunov(cert), f"cert_{system}")
+        name = ctx.figure(plot_lyapunov(cert), f"cert_{system}", 0.75)
         figs.append(name)
-        out.append(fig(name, caption=f"{system}: largest eigenvalue of the Lyapunov inequality "
-                                     "against alpha (negative inside the certified range)"))
+        out.append(fig(name, 0.75, caption=(
+            f"The {system}'s Lyapunov inequality along the angle: largest eigenvalue of "
+            f"A^T P + P A + 2 gamma P for the certificate's P (shaded: the certified range "
+            f"|alpha| <= {cert.alpha_max:.4f} rad). Read: negative means V = x^T P x "
+            "decreases at that angle; the curve must stay below zero over the whole shaded "
+            "range, and where it crosses zero the certificate ends.")))
     # the claim is checked on the certified range; without one, on |alpha| <= 0.5 rad (said so)
     claim_range = numbers.get("certified_alpha_max_controller")
     note = "" if claim_range else " (no controller certificate: checked on |alpha| <= 0.5 rad)"
@@ -295,20 +379,44 @@ def stage_certificates(ctx: Context) -> Section:
     # the certificate at hand answers "does some other P work" (no second SDP search)
     claim = paper_claim_check(ctx.params, claim_range or 0.5, "controller",
                               lmi=ctrl if claim_range and ctrl.gamma == 0 else None)
-    out.append(f"\n*The paper's claim (18), P = I{tt(note)}:* "
+    out.append(f"\n*The paper's claim (18), {tt('P = I' + note)}:* "
                f"{tt(getattr(claim, 'statement', str(claim)))}\n")
-    sec = Section("Stability certificates", "".join(out), numbers, figures=figs)
+    words = []
+    for system in ("controller", "observer"):
+        c = ctx.results.get(f"certificate_{system}")
+        if c is not None and c.ok:
+            words.append(f"{system}: certified on |alpha| <= {c.alpha_max:.4f} rad, "
+                         f"{_rate_words(c)}")
+        elif c is not None:
+            words.append(f"{system}: no certificate ({c.status})")
+    holds = getattr(claim, "identity_holds", None)
+    if holds is not None:
+        words.append("the paper's claim (18) with P = I " + ("holds" if holds else "fails"))
+    sec = Section("Stability certificates", "".join(out), numbers, figures=figs,
+                  verdict="; ".join(words) + ".")
     if failed:
         sec.status = StageStatus.FAILED
         sec.numbers["error"] = "no certificate for " + ", ".join(failed)
     return sec
 
 
+def reduction_text(red: float | None) -> str:
+    """The GP-vs-observer reduction of the max tracking error with its sign convention."""
+    if red is None or not np.isfinite(red):
+        return "n/a"
+    return f"{red:+.1f} %"
+
+
+#: The sign convention of every reduction in the report (JSON, tables, title page).
+REDUCTION_SIGN = ("reduction of the maximum tracking error, GP against observer: "
+                  "positive when the GP-based compensation has the smaller error")
+
+
 def stage_simulation(ctx: Context) -> Section:
     res = reproduce(ctx.params, seed=ctx.seed, ablation_seeds=REPORT_ABLATION_SEEDS)
     ctx.results["reproduce"] = res
     sm = res.summary
-    figs = save_figures(plot_all(res), ctx.build, suffix=".svg")
+    plots = plot_all(res)
     mx, rms = sm.max_tracking_error, sm.rms_tracking_error
     rows = [[m, f"{1e3 * mx[m]:.3f}", f"{1e3 * rms[m]:.3f}"] for m in COMPARED_MODES]
     alt = sm.gp_alternative
@@ -319,38 +427,79 @@ def stage_simulation(ctx: Context) -> Section:
                      is not None else "n/a"])
     su, gp = sm.swingup, sm.gp
     red = sm.reduction_percent
-    body = [f"The paper's experiment on the simulated rig (seed {ctx.seed}): energy-based swing-up "
-            f"from hanging rest, GP learned from that one run, then the same trajectory tracked "
-            f"with no compensation, with the observer's estimate and with the GP's prediction. "
-            f"The swing-up hands over at {su.time_s:.3f} s with max |x| = "
-            f"{su.max_abs_x:.3f} m on a rail of half-length {su.rail_half_length:.3f} m. "
-            f"The GP ({gp.n_train} training points) has an RMS error of "
-            f"{fmt(gp.rmse_vs_true)} rad/s^2 against the true friction curve.\n\n",
+    body = [tt(f"The paper's experiment on the simulated rig (seed {ctx.seed}): energy-based "
+               "swing-up from hanging rest, GP learned from that one run, then the same "
+               "trajectory tracked with no compensation, with the observer's estimate and with "
+               f"the GP's prediction. The swing-up hands over at {su.time_s:.3f} s with "
+               f"max |x| = {su.max_abs_x:.3f} m on a rail of half-length "
+               f"{su.rail_half_length:.3f} m. The GP ({gp.n_train} training points) has an RMS "
+               f"error of {fmt(gp.rmse_vs_true)} rad/s^2 against the true friction curve.")
+            + "\n\n",
             table(["compensation", "max |y - y_d| [mm]", "RMS [mm]"], rows,
                   ["1fr", "auto", "auto"], "8pt"),
-            (f"\nGP against observer: the maximum tracking error changes by {-red:+.1f} % "
-             f"(the paper reports about -40 %, i.e. a reduction). "
-             + ("The GP does not reproduce the paper's improvement for this parameter set."
-                if red < 0 else "") if red is not None else
-             "\n*No comparison:* a tracking run did not finish (see the warnings below), so "
-             "the GP-vs-observer reduction is not computed.") + "\n\n"]
+            "\n" + tt(f"Reduction of the maximum tracking error, GP against observer "
+                       f"(positive: the GP is better): {reduction_text(red)}; the paper reports "
+                       f"about +{sm.paper_claim_percent:.0f} %. "
+                       + ("The GP does not reproduce the paper's improvement for this "
+                          "parameter set." if red is not None and red < 0 else ""))
+            + "\n\n" if red is not None else
+            "\n*No comparison:* " + tt("a tracking run did not finish (see the warnings "
+                                        "below), so the GP-vs-observer reduction is not "
+                                        "computed.") + "\n\n"]
     for w in sm.warnings[:5]:
         body.append(f"- {tt(w)}\n")
     body.append(ablation_body(sm.ablation))
-    caps = {"fig3_swingup": "Swing-up: x(t) and alpha(t) (paper Fig. 3)",
-            "fig4_gp": "Friction term tau_R(alpha_dot): true, training data and GP (Fig. 4)",
-            "fig5_disturbance": "Disturbance over time during the swing-up (Fig. 5)",
-            "fig5b_disturbance_tracking": "Disturbance during tracking with GP compensation",
-            "fig6_tracking": "Desired and simulated y(t) (Fig. 6)",
-            "fig7_errors": "Tracking errors, observer vs GP compensation (Fig. 7)"}
+    obs_m, gp_m = 1e3 * mx["observer"], 1e3 * mx["gp"]
+    caps = {
+        "fig3_swingup": (0.85, "Swing-up from hanging rest (paper Fig. 3): carriage position x, "
+                         "pendulum angle alpha (grey lines: upright 2 pi k, dotted: hanging) "
+                         "and the velocity command u. Read: the energy law pumps the swing "
+                         f"until the hand-over to the tracking controller at t = {su.time_s:.3f} s "
+                         f"(vertical dotted line); max |x| = {su.max_abs_x:.3f} m stays inside "
+                         f"the rail ends (dashed, +-{su.rail_half_length:.3f} m)."),
+        "fig4_gp": (0.85, "The friction term tau_R over the angular velocity (paper Fig. 4): "
+                    "the true curve, the observer's estimates the GP learns from (orange: the "
+                    "training points) and the GP mean with its 2-sigma band; below, a zoom on "
+                    "the tracking range |alpha_dot| < 1 rad/s. Read: how closely the GP mean "
+                    "follows the true curve where the tracking run needs it, in particular "
+                    "the jump of the dry friction at alpha_dot = 0."),
+        "fig5_disturbance": (0.85, "The disturbance during the swing-up (paper Fig. 5): true "
+                             "tau_R, the observer's estimate and the GP's prediction at the "
+                             "observer's velocity estimate. Read: the observer's estimate lags "
+                             "the truth; the GP reproduces its shape without the lag only "
+                             "where it was trained."),
+        "fig5b_disturbance_tracking": (0.85, "The disturbance during the tracking run with GP "
+                                       "compensation. Read: the gap between the true tau_R and "
+                                       "the GP's prediction is what the GP-based compensation "
+                                       "leaves to the controller."),
+        "fig6_tracking": (0.85, "Desired and simulated output y(t) with GP compensation (paper "
+                          "Fig. 6), and the pendulum angle and carriage position. Read: the "
+                          "output follows the sideways trajectory; the angle stays small "
+                          "(inside the certified range)."),
+        "fig7_errors": (0.85, "Tracking errors y - y_d without compensation, with the "
+                        "observer's and with the GP's compensation (paper Fig. 7; the legend "
+                        "gives each run's max and RMS). Read: the largest excursion of each "
+                        f"curve is the max tracking error of the table: observer {obs_m:.2f} mm, "
+                        f"GP {gp_m:.2f} mm."),
+    }
     names = []
-    for key, path in figs.items():
-        names.append(Path(path).name)
-        body.append(fig(Path(path).name, "85%", caps.get(key, key)))
+    for key, figure in plots.items():
+        width, cap = caps.get(key, (0.85, key))
+        name = ctx.figure(figure, key, width)
+        names.append(name)
+        body.append(fig(name, width, cap))
     numbers = {"max_error_observer_mm": 1e3 * mx["observer"], "max_error_gp_mm": 1e3 * mx["gp"],
                "swingup_time_s": su.time_s}
+    verdict = (f"Reduction of the max tracking error, GP against observer: "
+               f"{reduction_text(red)} (observer {obs_m:.2f} mm, GP {gp_m:.2f} mm; the paper "
+               f"reports about +{sm.paper_claim_percent:.0f} %).")
+    ab = sm.ablation
+    if ab is not None and ab.reduction_percent_best is not None:
+        verdict += (f" Learned from the smoothed swing-up instead (pipeline {ab.best_pipeline}, "
+                    f"the best that learns from the logged run): "
+                    f"{reduction_text(ab.reduction_percent_best)}.")
     sec = Section("Simulation: GP-based vs observer-based compensation", "".join(body),
-                  numbers, figures=names)
+                  numbers, figures=names, verdict=verdict)
     if red is None:
         sec.status = StageStatus.FAILED
         sec.numbers["error"] = "; ".join(sm.warnings[:2]) or "a tracking run failed"
@@ -391,9 +540,10 @@ def ablation_body(ab: AblationResult | None) -> str:
     verdict = []
     if tg:
         verdict.append(
-            f"Best learned pipeline {ab.best_pipeline}: "
-            f"{tg.best_below_observer_percent:.1f} % below observer-based compensation "
-            f"(target 40 %: {'met' if tg.met_below_observer else 'NOT met'}), "
+            f"Best learned pipeline {ab.best_pipeline}: reduction of the max tracking error "
+            f"against observer-based compensation {tg.best_below_observer_percent:+.1f} % "
+            f"(positive: the GP is better; target +40 %: "
+            f"{'met' if tg.met_below_observer else 'NOT met'}), "
             f"{tg.best_above_oracle_percent:.1f} % above the oracle (target 25 %: "
             f"{'met' if tg.met_near_oracle else 'NOT met'}).")
     if smo:
@@ -415,24 +565,54 @@ def stage_sweep(ctx: Context) -> Section:
         skipped.append("epsilon (the model has no joint_coulomb effect)")
     ctx.results["sweep_dims"] = list(dims)
     sw = sweep(ctx.params, seed=ctx.seed, n_seeds=1, dims=dims, progress=False)
-    sp_ = save_figure(plot_sweep(sw), ctx.build / "sweep.svg")
     srows = sw.summary_rows()
     cols = list(srows[0]) if srows else []
-    body = (f"{sw.n_runs} closed-loop runs, one seed per point, {sw.runtime_s:.1f} s: where the "
-            "GP helps (positive GP vs obs) and where it does not. One parameter at a time is "
-            "varied around the reviewed set."
-            + (f" Not swept: {tt('; '.join(skipped))}." if skipped else "") + "\n\n"
+    reds = [float(r["GP vs obs [%]"]) for r in srows if r["GP vs obs [%]"] != "n/a"]
+    helps = sum(v > 0 for v in reds)
+    best = max(srows, key=lambda r: float(r["GP vs obs [%]"]) if r["GP vs obs [%]"] != "n/a"
+               else -np.inf, default=None)
+    n_err = ctx.figure(plot_sweep(sw, quantity="error"), "sweep_error")
+    n_red = ctx.figure(plot_sweep(sw, quantity="reduction"), "sweep_reduction")
+    failed = [r for r in srows if r["why not"]]
+    body = (tt(f"{sw.n_runs} closed-loop runs, one seed per point, {sw.runtime_s:.1f} s: where "
+               "the GP helps and where it does not. One parameter at a time is varied around "
+               "the reviewed set. GP vs obs is the reduction of the max tracking error by the "
+               "GP-based against the observer-based compensation (positive: the GP is better), "
+               f"the same convention as the title page. The GP is better at {helps} of "
+               f"{len(reds)} points")
+            + (tt(f"; best at {best['dimension']} = {best['value']} "
+                  f"({best['GP vs obs [%]']} %).") if best is not None and reds else tt("."))
+            + (" " + tt(f"Not swept: {'; '.join(skipped)}.") if skipped else "")
+            + (" " + tt("A point marked n/a has no completed run; 'why not' says what "
+                        "happened.") if failed else "") + "\n\n"
             + table(cols, [[r[c] for c in cols] for r in srows], None, "7pt")
-            + fig(sp_.name, "100%", "Sweep: median max tracking error per mode and "
-                                    "GP-vs-observer reduction per dimension"))
-    best = max((float(r["GP vs obs [%]"]) for r in srows), default=float("nan"))
+            + fig(n_err, 1.0, "Median max tracking error of each compensation against each "
+                  "swept parameter (grey: none, blue: observer, red: GP), one parameter at a "
+                  "time. Read: where the red curve lies below the blue one the GP-based "
+                  "compensation helps; a missing point is a run that did not complete (see "
+                  "the table).")
+            + fig(n_red, 1.0, "Reduction of the max tracking error by the GP against the "
+                  "observer, in per cent (positive: the GP is better; dashed: the paper's "
+                  "+40 %). Read: the points above the zero line are where the GP helps, those "
+                  "above the dashed line where it does as well as the paper reports."))
     return Section("Sweep: where the GP helps", body,
-                   {"sweep_runs": sw.n_runs, "sweep_best_reduction_percent": best},
-                   figures=[sp_.name])
+                   {"sweep_runs": sw.n_runs,
+                    "sweep_best_reduction_percent": max(reds, default=None),
+                    "sweep_points_gp_better": helps, "sweep_points": len(reds),
+                    "sweep_best_point": None if best is None or not reds else
+                    {"dimension": best["dimension"], "value": best["value"]}},
+                   figures=[n_err, n_red],
+                   verdict=f"The GP is better than the observer at {helps} of {len(reds)} "
+                           "sweep points"
+                           + (f"; best at {best['dimension']} = {best['value']} "
+                              f"({best['GP vs obs [%]']} %)" if best is not None and reds else "")
+                           + (f"; {len(failed)} point(s) without a completed run ("
+                              + "; ".join(f"{r['dimension']} = {r['value']}: {r['why not']}"
+                                          for r in failed[:3]) + ")" if failed else "") + ".")
 
 
 def stage_data(ctx: Context) -> Section:
-    body, numbers, names = [], {}, []
+    body, numbers, names, verdicts = [], {}, [], []
     for k, path in enumerate(ctx.data):
         ctx.progress(f"data {path}")
         meas = load_measurement(path, columns=ctx.columns)
@@ -440,40 +620,78 @@ def stage_data(ctx: Context) -> Section:
         js = res.to_json()
         sub = ctx.build / f"data{k}"
         sub.mkdir()
-        figs = save_figures(plot_diagnosis(res), sub, suffix=".svg", dpi=110)
+        plots = plot_diagnosis(res)
         fi, ff = js["initial"]["fit_percent"], js["final"]["fit_percent"]
         out_names = ", ".join(f"{n}: {fi[n]:.2f} % -> {ff.get(n, float('nan')):.2f} %"
                               for n in fi if fi[n] is not None)
-        body.append(f"== Run {k + 1}: {tt(str(path))}\n")
-        body.append(f"Horizon: {tt(js.get('horizon', {}).get('description', ''))}. "
-                    f"Fit before -> after: {tt(out_names)}. "
-                    + (tt(js["initial"].get("note", "")) + "\n\n"))
+        body.append(f"== Run {k + 1}: {tt(Path(path).name)}\n")
+        body.append(tt(f"File {path}. Horizon: {js.get('horizon', {}).get('description', '')}. "
+                       f"Fit before -> after: {out_names}. {js['initial'].get('note', '')}")
+                    + "\n\n")
         rk = [[r["effect"], f"{r['score']:.1f}" if r.get("score") is not None else "",
                f"{r['delta_fit_percent']:+.2f}" if r.get("delta_fit_percent") is not None else "",
                r.get("explanation", "")] for r in js["ranking"][:8]]
-        body.append("Ranking of the candidate effects (model as given; BIC change, negative is "
-                    "better):\n\n" + table(["effect", "score", "delta fit %", "evidence"], rk,
-                                            ["auto", "auto", "auto", "1fr"], "7pt"))
+        body.append(tt("Ranking of the candidate effects (model as given; BIC change, negative "
+                       "is better):") + "\n\n"
+                    + table(["effect", "score", "delta fit %", "evidence"], rk,
+                            ["auto", "auto", "auto", "1fr"], "7pt"))
         it = [[str(r.get("step", i)), ", ".join(r["added"]) if isinstance(r["added"], list)
                else str(r["added"] or (f"{r['candidate']} (rejected)" if r.get("candidate")
-                                       else "(model as given)")), ", ".join(f"{n} {v:.2f} %" for n, v in r["fit_percent"].items()
-                                              if v is not None)]
+                                       else "(model as given)")),
+               ", ".join(f"{n} {v:.2f} %" for n, v in r["fit_percent"].items() if v is not None)]
               for i, r in enumerate(js["iterations"])]
-        body.append("\nThe error falling step by step:\n\n"
+        body.append("\n" + tt("The error falling step by step:") + "\n\n"
                     + table(["step", "added", "fit"], it, ["auto", "auto", "1fr"], "8pt"))
         v = js["verdict"]
         body.append(f"\n*Verdict:* {tt(v['reason'])}\n\n")
-        for key, p in figs.items():
-            rel = f"data{k}/{Path(p).name}"
+        missing = ", ".join(v.get("missing") or []) or "none"
+        caps = {
+            "compare": (0.85, f"Measured and simulated outputs of {Path(path).name} with the "
+                        "model as given and with the final model, and the residuals below "
+                        "each output. Read: the final model's fit ("
+                        + ", ".join(f"{n} {ff[n]:.1f} %" for n in ff if ff[n] is not None)
+                        + ") against the model as given ("
+                        + ", ".join(f"{n} {fi[n]:.1f} %" for n in fi if fi[n] is not None)
+                        + "); a residual that keeps a shape is an effect the model lacks."),
+            "residuals_initial": (0.85, "Residual tests of the model as given: autocorrelation "
+                                  "and cross-correlation with the input (grey: the 99 % band "
+                                  "of white noise) and the residuals binned over alpha_dot. "
+                                  "Read: correlation outside the band means the model misses "
+                                  "a dynamic effect; a step at alpha_dot = 0 points to dry "
+                                  "friction."),
+            "residuals_final": (0.85, "The same residual tests for the final model. Read: "
+                                "what is left outside the grey band is what the final model "
+                                "still misses."),
+            "ranking": (0.7, "Candidate physical effects ranked by the change of the "
+                        "information criterion when each is added to the model as given "
+                        "(red: significant, below -10). Read: the longest red bar is the "
+                        f"effect the data ask for first; missing effects found: {missing}."),
+            "history": (0.7, "The fit at each step of the loop that adds the effects one at a "
+                        "time and refits. Read: how much each added effect lowers the error; "
+                        "the loop stops when no candidate improves the held-out error."),
+        }
+        for key, figure in plots.items():
+            width, cap = caps.get(key, (0.85, f"Diagnosis figure {key.replace('_', ' ')}."))
+            rel = ctx.figure(figure, f"data{k}/{key}", width)
+            rel = f"data{k}/{rel}"
             names.append(rel)
-            body.append(fig(rel, "85%", f"{key.replace('_', ' ')}"))
+            body.append(fig(rel, width, cap))
         body.append("Final parameter file:\n```toml\n" + res.params_final.to_toml(comments=False)
                     + "\n```\n")
         numbers[f"data{k + 1}_fit_initial"] = fi
         numbers[f"data{k + 1}_fit_final"] = ff
         numbers[f"data{k + 1}_missing"] = v.get("missing")
+        numbers[f"data{k + 1}_file"] = Path(path).name
+        numbers[f"data{k + 1}_verdict"] = v.get("reason", "")
         ctx.results["truth"] = res.params_final      # the found model: the robustness truth
-    return Section("Model versus measurements", "".join(body), numbers, figures=names)
+        fits = ", ".join(f"{n} {fi[n]:.1f} % -> {ff[n]:.1f} %" for n in fi
+                         if fi[n] is not None and ff.get(n) is not None)
+        verdicts.append(f"{Path(path).name}: missing effect(s) found and added: {missing}; "
+                        f"fit {fits}"
+                        + ("; something the effect library does not name remains"
+                           if v.get("unexplained") else "") + ".")
+    return Section("Model versus measurements", "".join(body), numbers, figures=names,
+                   verdict=" ".join(verdicts))
 
 
 def _truth_pair(ctx: Context):
@@ -499,7 +717,7 @@ def stage_robustness(ctx: Context) -> Section:
     """The design on the truth plant against the nominal one, and the margins."""
     nom, tru = _truth_pair(ctx)
     sm = robustness(nom, tru, seed=ctx.seed).summary
-    fname = ctx.figure(plot_delay_margins(sm), "delay_margins")
+    fname = ctx.figure(plot_delay_margins(sm), "delay_margins", 0.8)
     rows = [[k, RunStatus.OK if v.success else v.status,
              "-" if v.handover_time_s is None else fmt(v.handover_time_s),
              fmt(v.max_abs_x)] for k, v in sm.swingup.items()]
@@ -512,22 +730,37 @@ def stage_robustness(ctx: Context) -> Section:
              for k, by in sm.margins.items() for m, v in by.items()]
     eff = ", ".join(f"{n} ({', '.join(f'{k} = {fmt(x)}' for k, x in vals.items())})"
                     for n, vals in sm.truth_effects.items())
-    body = (f"The controller and observer are designed from the nominal model; the simulated "
-            f"rig is the truth plant with the effects {tt(eff)}. Reproduce with "
-            f"{tt('workbench robustness --params NOMINAL --truth TRUTH')}.\n\n"
+    body = (tt(f"The controller and observer are designed from the nominal model; the "
+               f"simulated rig is the truth plant with the effects {eff}. Reproduce with")
+            + " `workbench robustness --params NOMINAL --truth TRUTH`.\n\n"
             + table(["plant / run", "status", "hand-over [s]", "max |x| [m] / max |e| [mm]"],
                     rows, None, "8pt")
-            + "\nMargins, one quantity at a time on the nominal plant (bisection in "
-              "simulation: no divergence and the max tracking error at most doubled):\n\n"
+            + "\n" + tt("Margins, one quantity at a time on the nominal plant (bisection in "
+                         "simulation: no divergence and the max tracking error at most "
+                         "doubled):") + "\n\n"
             + table(["quantity", "compensation", "tolerated", "truth"], mrows, None, "8pt")
             + "".join(f"\n{tt(a)}\n" for a in sm.agreement)
-            + fig(fname, "80%", "Delay margin: linearised loops over the angle and the "
-                                "simulated margins"))
+            + fig(fname, 0.8, "Delay margin over the frozen angle: the dead time the "
+                  "linearised loop tolerates (state feedback, and observer-based per "
+                  "compensation; log scale) and, dashed, the margin found by bisection in the "
+                  "nonlinear 12-s tracking simulation. Read: the simulated margin should lie "
+                  "near the smallest linearised one; a dead time of the truth plant beyond it "
+                  "destabilises the loop."))
     dm = sm.delay_margin_s.simulated
+    tr = sm.swingup["truth"]
+    track = "; ".join(f"tracking {m} {v.status}" + (f" (max |e| {1e3 * v.max_tracking_error:.2f} mm)"
+                                                    if v.max_tracking_error is not None else "")
+                      for m, v in sm.tracking.get("truth", {}).items())
     return Section("Robustness to the truth model", body,
                    {"delay_margin_simulated_s": dm,
-                    "truth_swingup_success": sm.swingup["truth"].success},
-                   figures=[fname])
+                    "truth_swingup_success": tr.success},
+                   figures=[fname],
+                   verdict=f"On the truth plant ({eff}) the swing-up "
+                           + ("succeeds" if tr.success else f"FAILS ({tr.status})")
+                           + (f"; {track}" if track else "")
+                           + "; simulated delay margins " + ", ".join(
+                               f"{m} {1e3 * v:.2f} ms" for m, v in dm.items() if v is not None)
+                           + ".")
 
 
 def stage_reproduction(ctx: Context, argv_hint: str) -> Section:
@@ -564,33 +797,27 @@ DEFAULT_STAGES: list[tuple[str, Callable[[Context], Section]]] = [
 ]
 
 
+def _verdicts(sections: list[Section], numbers: dict[str, Any]) -> list[list[str]]:
+    """The title page's table: one row per stage (title, status, verdict in words)."""
+    rows = []
+    for s in sections:
+        if s.title == "Reproduction":
+            continue
+        if s.status == StageStatus.FAILED:
+            rows.append([s.title, "FAILED", s.numbers.get("error", "") or s.verdict])
+        else:
+            rows.append([s.title, "ok", s.verdict])
+    return rows
+
+
 def _title_page(ctx: Context, sections: list[Section], numbers: dict[str, Any]) -> str:
     prm = ctx.params
     failed = [s for s in sections if s.status == StageStatus.FAILED]
-    verdict = []
-    if "audit_fails" in numbers:
-        verdict.append(f"The audit finds {numbers['audit_fails']} printed items that fail and "
-                       f"{numbers['audit_holds']} that hold as printed "
-                       f"({numbers['audit_holds_si_reading']} of the failures hold when sin is read as si).")
-    if "verify_failing_checks" in numbers:
-        verdict.append(f"Pointwise verification: {numbers['verify_failing_checks']} failing checks; "
-                       f"largest relative error of the placed characteristic polynomials "
-                       f"{fmt(numbers['pole_coefficient_error_max'], 3)}.")
-    for key, label in (("certified_alpha_max_controller", "controller"),
-                       ("certified_alpha_max_observer", "observer")):
-        if key in numbers:
-            verdict.append(f"Certified range of the {label}: |alpha| <= {fmt(numbers[key])} rad.")
-    if "reduction_percent" in numbers:
-        verdict.append(f"GP-based compensation changes the maximum tracking error by "
-                       f"{-numbers['reduction_percent']:+.1f} % against observer-based "
-                       "compensation (the paper reports about -40 %).")
-    if numbers.get("reduction_percent_best") is not None:
-        verdict.append(f"Learned from the smoothed swing-up instead (pipeline "
-                       f"{numbers['best_pipeline']}, the best that learns from the logged run): "
-                       f"{-numbers['reduction_percent_best']:+.1f} %.")
+    verdict = _verdicts(sections, numbers)
+    head = ""
     if failed:
-        verdict.append("FAILED STAGES: " + "; ".join(f"{s.title} ({s.numbers.get('error', '')})"
-                                                   for s in failed) + ".")
+        head = ("*" + tt("FAILED STAGES: " + "; ".join(
+            f"{s.title} ({s.numbers.get('error', '')})" for s in failed) + ".") + "*\n\n")
     rows = [["rig", prm.path or "built-in default parameter set"],
             ["parameter set sha256", prm.digest()[:32]],
             ["workbench version", __version__], ["git commit", git_commit()],
@@ -600,7 +827,11 @@ def _title_page(ctx: Context, sections: list[Section], numbers: dict[str, Any]) 
             "state and disturbance observer, GP-based disturbance compensation (Aschemann & "
             "Tarín)]]\n#v(1em)\n"
             + table(["item", "value"], rows, ["auto", "1fr"], "9pt")
-            + "#v(1em)\n*Verdict.* " + tt(" ".join(verdict)) + "\n#pagebreak()\n")
+            + "#v(1em)\n*Verdict of every stage.* " + tt(
+                "Reductions of the maximum tracking error are GP against observer, positive "
+                "when the GP is better, throughout this report.") + "\n\n" + head
+            + table(["stage", "status", "verdict"], verdict, ["auto", "auto", "1fr"], "8pt")
+            + "\n#pagebreak()\n")
 
 
 def build_report(params: Parameters | None = None, out: str | Path = "reports/design-review.pdf",
@@ -679,7 +910,8 @@ def build_report(params: Parameters | None = None, out: str | Path = "reports/de
                _title_page(ctx, sections, numbers),
                "#outline(depth: 1)\n#pagebreak()\n"]
         for s in sections:
-            src.append(f"= {tt(s.title)}\n{s.body}\n")
+            # the floating figures of a section are placed before the next one begins
+            src.append(f"#place.flush()\n= {tt(s.title)}\n{s.body}\n")
         source = "".join(src)
         (build / "report.typ").write_text(source)
         ctx.progress("typesetting")

@@ -14,6 +14,7 @@ from collections.abc import Mapping, Sequence
 
 import numpy as np
 
+from workbench.errors import OptionError
 from workbench.gp import training_data, true_friction
 from workbench.model.symbolic import OBSERVER_STATES
 from workbench.plotting import axes_for
@@ -29,6 +30,12 @@ if TYPE_CHECKING:      # annotations only
 
 _COLORS = {"none": "0.55", "observer": "tab:blue", "gp": "tab:red", "gp_alt": "tab:purple",
            "oracle": "tab:green", "true": "k"}
+
+
+def _pi_label(v: float) -> str:
+    """Tick label of a multiple of pi (0, pi, -pi, 2 pi, ...)."""
+    k = int(round(v / np.pi))
+    return "0" if k == 0 else {1: "\u03c0", -1: "\u2212\u03c0"}.get(k, f"{k}\u03c0".replace("-", "\u2212"))
 
 
 def plot_swingup(swingup: SimResult, ax: np.ndarray | Sequence[Axes] | None = None) -> Figure:
@@ -54,10 +61,20 @@ def plot_swingup(swingup: SimResult, ax: np.ndarray | Sequence[Axes] | None = No
             ax[0].axhline(s * half, color="k", ls="--", lw=0.8)
         ax[0].text(t[0], half * 0.92, " rail end", va="top", fontsize=8)
     ax[0].set_ylabel("x [m]")
-    ax[1].plot(t, swingup.states[:, 0], color="tab:red", lw=1.2, label="alpha(t)")
-    for k in range(-2, 1):
-        ax[1].axhline(2 * np.pi * k, color="0.7", lw=0.6)
-    ax[1].axhline(-np.pi, color="0.7", lw=0.6, ls=":")
+    alpha = swingup.states[:, 0]
+    ax[1].plot(t, alpha, color="tab:red", lw=1.2, label="alpha(t)")
+    # reference lines (upright 2 pi k, hanging pi + 2 pi k) only where the data are: the
+    # axis follows the angle instead of the lines
+    lo, hi = float(np.min(alpha)), float(np.max(alpha))
+    pad = 0.08 * max(hi - lo, 1.0)
+    for k in range(int(np.floor((lo - pad) / np.pi)), int(np.ceil((hi + pad) / np.pi)) + 1):
+        if lo - pad <= k * np.pi <= hi + pad:
+            ax[1].axhline(k * np.pi, color="0.7", lw=0.6, ls="-" if k % 2 == 0 else ":")
+    ax[1].set_ylim(lo - pad, hi + pad)
+    ticks = [k * np.pi for k in range(int(np.ceil((lo - pad) / np.pi)),
+                                      int(np.floor((hi + pad) / np.pi)) + 1)]
+    if 2 <= len(ticks) <= 6:
+        ax[1].set_yticks(ticks, [_pi_label(v) for v in ticks])
     ax[1].set_ylabel("alpha [rad]")
     ax[2].plot(t, swingup.inputs, color="tab:green", lw=1.0, label="u (applied)")
     ax[2].set_ylabel("u [m/s]")
@@ -270,15 +287,23 @@ def _median(values) -> float:
     return float(np.median(v)) if v.size else float("nan")
 
 
-def plot_sweep(sweep_result: SweepResult, ax: np.ndarray | Sequence[Axes] | None = None) -> Figure:
+def plot_sweep(sweep_result: SweepResult, ax: np.ndarray | Sequence[Axes] | None = None,
+               quantity: str = "both", ncols: int | None = None) -> Figure:
     """Sweep figure: max tracking error per mode and GP-vs-observer reduction per dimension.
 
     Parameters
     ----------
     sweep_result : SweepResult
         From :func:`workbench.sim.sweep`.
-    ax : array of 2 x (number of dimensions) matplotlib Axes, optional
-        Where to draw; default a new figure.
+    ax : array of matplotlib Axes, optional
+        Where to draw: 2 x (number of dimensions) for ``"both"``, one per dimension
+        otherwise; default a new figure.
+    quantity : {"both", "error", "reduction"}
+        ``"error"``: the median max tracking error of each mode; ``"reduction"``: the
+        reduction of the max tracking error by the GP against the observer [%] (positive:
+        the GP is better); ``"both"``: the two rows one above the other.
+    ncols : int, optional
+        Panels per row for ``"error"`` and ``"reduction"`` (default 3).
 
     Returns
     -------
@@ -286,37 +311,69 @@ def plot_sweep(sweep_result: SweepResult, ax: np.ndarray | Sequence[Axes] | None
     """
     import matplotlib.ticker
 
+    if quantity not in ("both", "error", "reduction"):
+        raise OptionError(f"quantity = {quantity!r}; expected 'both', 'error' or 'reduction'")
     dims = list(dict.fromkeys(r["dimension"] for r in sweep_result.rows))
-    fig, axes = axes_for(ax, 2, len(dims), figsize=(3.2 * len(dims), 5.8), squeeze=False)
+    n = len(dims)
+    if quantity == "both":
+        fig, axes = axes_for(ax, 2, n, figsize=(3.2 * n, 5.8), squeeze=False,
+                             layout="constrained")
+        err_ax, red_ax = list(axes[0]), list(axes[1])
+    else:
+        nc = min(ncols or 3, n)
+        nr = -(-n // nc)
+        fig, axes = axes_for(ax, nr, nc, figsize=(2.5 * nc, 2.3 * nr), squeeze=False,
+                             layout="constrained")
+        flat = list(np.asarray(axes).ravel())
+        for a_ in flat[n:]:
+            a_.set_visible(False)
+        err_ax = flat[:n] if quantity == "error" else [None] * n
+        red_ax = flat[:n] if quantity == "reduction" else [None] * n
+    pls = tuple(getattr(sweep_result, "pipelines", ("paper",)))
     for j, dim in enumerate(dims):
         rows = [r for r in sweep_result.rows if r["dimension"] == dim]
         vals = sorted({r["value"] for r in rows})
-        for mode in ("none", "observer", "gp"):
-            med = [_median([r[f"max_{mode}"] for r in rows if r["value"] == v]) for v in vals]
-            axes[0, j].plot(vals, 1e3 * np.array(med), "o-", color=_COLORS[mode], label=mode, ms=4)
-        pls = tuple(getattr(sweep_result, "pipelines", ("paper",)))
-        for i, pl in enumerate(pls):
-            key = "reduction_percent" if len(pls) == 1 else f"reduction_percent:{pl}"
-            red = [_median([r[key] for r in rows if r["value"] == v]) for v in vals]
-            axes[1, j].plot(vals, red, "s-", color="k" if i == 0 else f"C{i}", ms=4, label=pl)
-        axes[1, j].axhline(0, color="0.5", lw=0.8)
-        axes[1, j].axhline(40, color="tab:red", lw=0.8, ls="--")
-        for a_ in axes[:, j]:
+        if err_ax[j] is not None:
+            for mode in ("none", "observer", "gp"):
+                med = [_median([r[f"max_{mode}"] for r in rows if r["value"] == v]) for v in vals]
+                err_ax[j].plot(vals, 1e3 * np.array(med), "o-", color=_COLORS[mode],
+                               label=mode, ms=4)
+            err_ax[j].set_ylim(bottom=0)
+        if red_ax[j] is not None:
+            for i, pl in enumerate(pls):
+                key = "reduction_percent" if len(pls) == 1 else f"reduction_percent:{pl}"
+                red = [_median([r[key] for r in rows if r["value"] == v]) for v in vals]
+                red_ax[j].plot(vals, red, "s-", color="k" if i == 0 else f"C{i}", ms=4,
+                               label=pl)
+            red_ax[j].axhline(0, color="0.5", lw=0.8)
+            red_ax[j].axhline(40, color="tab:red", lw=0.8, ls="--")
+        for a_ in (err_ax[j], red_ax[j]):
+            if a_ is None:
+                continue
             if sweep_result.log_scale.get(dim):
                 a_.set_xscale("log")
                 a_.xaxis.set_minor_locator(matplotlib.ticker.NullLocator())
             a_.xaxis.set_major_locator(matplotlib.ticker.FixedLocator(vals))
             a_.set_xticklabels([f"{v:g}" for v in vals], fontsize=7, rotation=30)
+            a_.tick_params(axis="y", labelsize=7)
             a_.grid(alpha=0.3)
-        axes[0, j].set_ylim(bottom=0)
-        axes[0, j].set_title(dim, fontsize=9)
-        axes[1, j].set_xlabel(sweep_result.units.get(dim, ""), fontsize=8)
-    axes[0, 0].set_ylabel("max |y - y_d| [mm]")
-    axes[1, 0].set_ylabel("GP vs observer: reduction [%]\n(dashed: paper's 40 %)")
-    axes[0, 0].legend(fontsize=7)
-    if len(getattr(sweep_result, "pipelines", ())) > 1:
-        axes[1, 0].legend(fontsize=6, title="training pipeline", title_fontsize=6)
-    fig.suptitle("Sweep: where the GP-based compensation helps (median over seeds)", fontsize=10)
+            a_.set_xlabel(sweep_result.units.get(dim, dim), fontsize=8)
+        if quantity == "both":
+            err_ax[j].set_title(dim, fontsize=9)
+    first_err = next((a_ for a_ in err_ax if a_ is not None), None)
+    first_red = next((a_ for a_ in red_ax if a_ is not None), None)
+    if first_err is not None:
+        for a_ in err_ax if quantity == "error" else err_ax[:1]:
+            a_.set_ylabel("max |y - y_d| [mm]", fontsize=8)
+        first_err.legend(fontsize=7)
+    if first_red is not None:
+        for a_ in red_ax if quantity == "reduction" else red_ax[:1]:
+            a_.set_ylabel("reduction [%]", fontsize=8)
+        if len(pls) > 1:
+            first_red.legend(fontsize=6, title="training pipeline", title_fontsize=6)
+    if quantity == "both":
+        fig.suptitle("Sweep: where the GP-based compensation helps (median over seeds; "
+                     "reduction > 0: the GP is better, dashed: the paper's 40 %)", fontsize=10)
     return fig
 
 

@@ -110,7 +110,12 @@ class SweepResult:
     failed_tasks: list[dict[str, Any]] = field(default_factory=list)
 
     def summary_rows(self) -> list[dict[str, Any]]:
-        """Median over seeds per (dimension, value), formatted for a table."""
+        """Median over seeds per (dimension, value), formatted for a table.
+
+        ``GP vs obs [%]`` is the reduction of the max tracking error by the GP against
+        the observer (positive: the GP is better); a value without a run that completed
+        is ``n/a`` and ``why not`` says what happened (:func:`short_reason`).
+        """
         out = []
         for dim in self.dims:
             for v in self.dims[dim]:
@@ -122,17 +127,28 @@ class SweepResult:
                     vals = [r[k] for r in rs if r[k] is not None and np.isfinite(r[k])]
                     return float(np.median(vals)) if vals else float("nan")
 
+                def mm(k):
+                    m = med(k)
+                    return f"{1e3 * m:.3f}" if np.isfinite(m) else "n/a"
+
+                def pct(k):
+                    m = med(k)
+                    return f"{m:+.1f}" if np.isfinite(m) else "n/a"
+
+                g = med("gp_rmse")
                 row = {
                     "dimension": dim, "value": f"{v:g}",
-                    "max none [mm]": f"{1e3 * med('max_none'):.3f}",
-                    "max obs [mm]": f"{1e3 * med('max_observer'):.3f}",
-                    "max GP [mm]": f"{1e3 * med('max_gp'):.3f}",
-                    "GP vs obs [%]": f"{med('reduction_percent'):+.1f}",
-                    "GP rmse [rad/s^2]": f"{med('gp_rmse'):.4f}",
+                    "max none [mm]": mm("max_none"),
+                    "max obs [mm]": mm("max_observer"),
+                    "max GP [mm]": mm("max_gp"),
+                    "GP vs obs [%]": pct("reduction_percent"),
+                    "GP rmse [rad/s^2]": f"{g:.4f}" if np.isfinite(g) else "n/a",
                 }
                 for pl in self.pipelines[1:]:
-                    row[f"{pl} vs obs [%]"] = f"{med('reduction_percent:' + pl):+.1f}"
+                    row[f"{pl} vs obs [%]"] = pct("reduction_percent:" + pl)
                 row["ok"] = f"{sum(r['status'] == RunStatus.OK for r in rs)}/{len(rs)}"
+                row["why not"] = "; ".join(dict.fromkeys(
+                    short_reason(r["status"]) for r in rs if r["status"] != RunStatus.OK))
                 out.append(row)
         return out
 
@@ -507,6 +523,46 @@ def _row(pt, s: int, n_here: int, speed: float, info: dict[str, Any], runs: dict
     return row
 
 
+#: Short words for the reasons of a run that did not complete (first match wins).
+_REASONS = (("pendulum fell", "pendulum fell"), ("left the rail", "carriage hit the rail end"),
+            ("non-finite", "numerical blow-up (NaN/inf)"), ("no hand-over", "no hand-over"),
+            ("no_handover", "no hand-over"), ("task failed", "task failed"),
+            ("swing-up samples", "too few swing-up samples for a GP"))
+
+
+def short_reason(status: str) -> str:
+    """What a sweep row's ``status`` says in a few words, e.g. ``"swing-up: pendulum fell"``.
+
+    Parameters
+    ----------
+    status : str
+        A row's ``status`` (``"ok"`` or the ``"; "``-joined reasons of its runs).
+
+    Returns
+    -------
+    str
+        ``""`` for ``"ok"``; otherwise per run the run and a short reason (the GP runs
+        that were not trained because the swing-up failed are left out: the swing-up
+        says it), e.g. ``"swing-up: carriage hit the rail end"``.
+
+    Examples
+    --------
+    >>> short_reason("observer: diverged at t = 3.1 s: the pendulum fell in tracking: ...")
+    'observer: pendulum fell'
+    """
+    if status == RunStatus.OK:
+        return ""
+    parts = []
+    for item in str(status).split("; "):
+        run, _, why = item.partition(": ")
+        run = run.split(" ")[0] if run.startswith("swing-up") else run
+        if run.startswith("gp") and "not run (swing-up" in why and "task failed" not in why:
+            continue            # no GP without a swing-up: the swing-up's reason says it
+        words = next((w for key, w in _REASONS if key in item), why[:40] or item[:40])
+        parts.append(f"{run}: {words}")
+    return "; ".join(dict.fromkeys(parts))
+
+
 @lru_cache(maxsize=None)
 def _batch_runner(effects: tuple[str, ...], form: tuple, batch: int, threads: int) -> BatchRunner:
     return BatchRunner(ClosedLoop(effects, gp_form=form), batch=batch, n_threads=threads)
@@ -594,4 +650,5 @@ def tracking_batch(params: Parameters, n_runs: int, gp: FrictionGP | None = None
             "friction_factors": np.array(factors), "modes": run_modes, "gp_form": form}
 
 
-__all__ = ["DEFAULT_DIMS", "SweepResult", "encoder_step", "sweep", "tracking_batch"]
+__all__ = ["DEFAULT_DIMS", "SweepResult", "encoder_step", "short_reason", "sweep",
+           "tracking_batch"]
