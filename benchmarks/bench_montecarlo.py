@@ -16,6 +16,14 @@ the gain of Dask and the chunked batches alone), and whether the issue's target 
 ``--runs 10000``).
 
 Run: ``python benchmarks/bench_montecarlo.py [--runs N]`` (default 1000).
+
+``--payoff`` instead measures from which run count a local Dask cluster pays off: the
+study as ``workbench montecarlo`` runs it (swing-up and tracking per run), in-process and
+on a local cluster of ``--workers`` processes (2 by default; the cluster's start and
+close included, as a user pays them), for each of ``--counts`` (default 16,64,256), and
+prints the ratio in-process / cluster and the smallest count at which the cluster is
+faster, with the load average (on a machine shared with other work the cluster gets less
+than its cores and pays off later). ``docs/montecarlo.md`` quotes its output.
 """
 
 from __future__ import annotations
@@ -42,7 +50,14 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--runs", type=int, default=1000)
     ap.add_argument("--chunk", type=int, default=64)
+    ap.add_argument("--payoff", action="store_true",
+                    help="measure from which run count a local cluster pays off")
+    ap.add_argument("--counts", default="16,64,256", help="run counts of --payoff")
+    ap.add_argument("--workers", type=int, default=2, help="cluster size of --payoff")
     args = ap.parse_args()
+    if args.payoff:
+        payoff([int(c) for c in args.counts.split(",")], args.workers)
+        return
     n = args.runs
     nominal = Parameters.default()
     prm = Parameters.from_mapping(tomllib.loads(UNC))
@@ -89,6 +104,35 @@ def main() -> None:
     print(f"10,000 runs at {r2:.1f} runs/s on 2 workers: {t10k:.0f} s "
           f"({'meets' if t10k < 180 else 'misses'} the 180-s target"
           f"{'' if n >= 10000 else ', extrapolated'})")
+
+
+def payoff(counts: list[int], workers: int) -> None:
+    """In-process against a local cluster of ``workers``, per run count (swing-up and
+    tracking per run, the default of ``workbench montecarlo``)."""
+    prm = Parameters.from_mapping(tomllib.loads(UNC))
+    montecarlo(prm, runs=2, chunk=2)                      # compile / load once
+    print(f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores; "
+          f"cluster: {workers} worker processes, started and closed per study")
+    print(f"{'runs':>6s} {'in-process [s]':>15s} {'cluster [s]':>12s} {'in-process / cluster':>22s}")
+    first = None
+    for n in counts:
+        # chunks of n / (2 workers) at most 64: every worker gets work from the start
+        chunk = max(1, min(64, -(-n // (2 * workers))))
+        t0 = time.perf_counter()
+        a = montecarlo(prm, runs=n, seed=0, chunk=chunk)
+        t_in = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        b = montecarlo(prm, runs=n, seed=0, chunk=chunk, workers=workers)
+        t_cl = time.perf_counter() - t0
+        assert a.runs == b.runs, "the cluster must give the in-process results"
+        ratio = t_in / t_cl
+        if ratio > 1 and first is None:
+            first = n
+        print(f"{n:6d} {t_in:15.1f} {t_cl:12.1f} {ratio:22.2f}")
+    print(f"load average after: {os.getloadavg()[0]:.1f}")
+    print("the cluster pays off from " + (f"{first} runs on (the smallest count measured "
+                                          "at which it is faster)" if first else
+                                          f"none of the counts measured (up to {counts[-1]})"))
 
 
 if __name__ == "__main__":

@@ -35,9 +35,17 @@ ASCII_MATH = re.compile(r"10\^|\w\^-?\d|\^T\b|\d(?:\.\d+)?e[-+]\d")
 MANGLED_OPTION = re.compile(r"[\u2013\u2014][a-z]")
 
 
-def typeset_problems(pdf, figure_stems):
-    """What a reviewer would call not typeset in a built PDF (empty: none)."""
+def typeset_problems(pdf, figure_stems, source=""):
+    """What a reviewer would call not typeset in a built PDF (empty: none).
+
+    The lines of the raw blocks of the Typst ``source`` (commands, a parameter file to
+    copy) are left out: they are meant to be literal.
+    """
     _, text = _text(pdf)
+    for block in re.findall(r"```\w*\n(.*?)```", source, re.S):
+        for line in block.splitlines():
+            if line.strip():
+                text = text.replace(line.strip(), "")
     problems = [f"ASCII math {m.group(0)!r} in {text[max(0, m.start() - 40):m.end() + 40]!r}"
                 for m in ASCII_MATH.finditer(text)]
     problems += [f"mangled option {text[max(0, m.start() - 30):m.end() + 20]!r}"
@@ -158,7 +166,7 @@ def test_data_pages(tmp_path):
     assert "Model versus measurements" in title
     assert f"{n['data1_file']}: missing effect(s) found and added:" in title
     stems = [f.rsplit("/", 1)[-1].rsplit(".", 1)[0] for s in res.sections for f in s.figures]
-    assert typeset_problems(res.pdf, stems) == []
+    assert typeset_problems(res.pdf, stems, res.typst_source) == []
 
 
 def test_robustness_section_when_the_truth_differs_from_the_nominal(tmp_path):

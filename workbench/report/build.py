@@ -66,6 +66,9 @@ class Section:
         Time the stage took [s].
     verdict : str
         The stage's finding in one or two plain sentences (the title page lists them).
+    cpu_seconds : float
+        Processor time the stage took, this process and its children (forked workers)
+        [s]: on a loaded machine the measure of its cost that does not depend on the load.
     """
 
     title: str
@@ -75,6 +78,7 @@ class Section:
     figures: list[str] = field(default_factory=list)
     seconds: float = 0.0
     verdict: str = ""
+    cpu_seconds: float = 0.0
 
 
 @dataclass
@@ -100,7 +104,8 @@ class ReportResult:
     def to_dict(self) -> dict[str, Any]:
         return {"pdf": str(self.pdf), "pages": self.pages,
                 "sections": [{"title": s.title, "status": s.status, "figures": s.figures,
-                              "seconds": round(s.seconds, 3), "verdict": s.verdict}
+                              "seconds": round(s.seconds, 3),
+                              "cpu_seconds": round(s.cpu_seconds, 3), "verdict": s.verdict}
                              for s in self.sections],
                 "figures": [f for s in self.sections for f in s.figures],
                 "title_numbers": self.title_numbers, "runtime_s": self.runtime_s}
@@ -110,7 +115,10 @@ class Context:
     """Shared state of one report run: parameters, seed, build folder, progress."""
 
     def __init__(self, params: Parameters, build: Path, seed: int, data: list[str],
-                 progress: Callable[[str], None] | None, columns: str | None = None):
+                 progress: Callable[[str], None] | None, columns: str | None = None,
+                 bars: bool = False):
+        #: show the stages' own progress bars (tqdm, on stderr)
+        self.bars = bool(bars)
         self.columns_text = columns
         self.columns = parse_columns(columns) if columns else None
         self.params = params
@@ -413,7 +421,8 @@ REDUCTION_SIGN = ("reduction of the maximum tracking error, GP against observer:
 
 
 def stage_simulation(ctx: Context) -> Section:
-    res = reproduce(ctx.params, seed=ctx.seed, ablation_seeds=REPORT_ABLATION_SEEDS)
+    res = reproduce(ctx.params, seed=ctx.seed, ablation_seeds=REPORT_ABLATION_SEEDS,
+                    progress=lambda msg: ctx.progress(f"simulation: {msg}"))
     ctx.results["reproduce"] = res
     sm = res.summary
     plots = plot_all(res)
@@ -564,7 +573,9 @@ def stage_sweep(ctx: Context) -> Section:
         dims.pop("epsilon")
         skipped.append("epsilon (the model has no joint_coulomb effect)")
     ctx.results["sweep_dims"] = list(dims)
-    sw = sweep(ctx.params, seed=ctx.seed, n_seeds=1, dims=dims, progress=False)
+    ctx.progress(f"sweep: {sum(len(v) for v in dims.values())} points over {len(dims)} "
+                 "parameters")
+    sw = sweep(ctx.params, seed=ctx.seed, n_seeds=1, dims=dims, progress=ctx.bars)
     srows = sw.summary_rows()
     cols = list(srows[0]) if srows else []
     reds = [float(r["GP vs obs [%]"]) for r in srows if r["GP vs obs [%]"] != "n/a"]
@@ -616,7 +627,7 @@ def stage_data(ctx: Context) -> Section:
     for k, path in enumerate(ctx.data):
         ctx.progress(f"data {path}")
         meas = load_measurement(path, columns=ctx.columns)
-        res = diagnose(meas, ctx.params, auto=True)
+        res = diagnose(meas, ctx.params, auto=True, progress=ctx.bars)
         js = res.to_json()
         sub = ctx.build / f"data{k}"
         sub.mkdir()
@@ -716,7 +727,7 @@ def _truth_pair(ctx: Context):
 def stage_robustness(ctx: Context) -> Section:
     """The design on the truth plant against the nominal one, and the margins."""
     nom, tru = _truth_pair(ctx)
-    sm = robustness(nom, tru, seed=ctx.seed).summary
+    sm = robustness(nom, tru, seed=ctx.seed, progress=ctx.bars).summary
     fname = ctx.figure(plot_delay_margins(sm), "delay_margins", 0.8)
     rows = [[k, RunStatus.OK if v.success else v.status,
              "-" if v.handover_time_s is None else fmt(v.handover_time_s),
@@ -838,7 +849,8 @@ def build_report(params: Parameters | None = None, out: str | Path = "reports/de
                  data: list[str] | None = None, seed: int = 1,
                  stages: list[tuple[str, Callable[[Context], Section]]] | None = None,
                  progress: Callable[[str], None] | None = None,
-                 argv_hint: str = "workbench report", columns: str | None = None) -> ReportResult:
+                 argv_hint: str = "workbench report", columns: str | None = None,
+                 bars: bool = False) -> ReportResult:
     """Run the stages and write the PDF atomically.
 
     Parameters
@@ -854,7 +866,11 @@ def build_report(params: Parameters | None = None, out: str | Path = "reports/de
     stages : list of (name, callable), optional
         Stage functions; default :data:`DEFAULT_STAGES`.
     progress : callable, optional
-        Called with a short message as each stage starts.
+        Called with a short message as each stage starts, and within the long stages as
+        each step starts (``"simulation: ablation seed 3 of 10"``).
+    bars : bool
+        Also show the progress bars of the sweep, the diagnosis and the robustness
+        margins (tqdm, on stderr).
     argv_hint : str
         The command line that reproduces the report (printed in its last section).
     columns : str, optional
@@ -878,7 +894,7 @@ def build_report(params: Parameters | None = None, out: str | Path = "reports/de
     t0 = time.perf_counter()
     with tempfile.TemporaryDirectory(prefix="wb-report-") as tmp:
         build = Path(tmp)
-        ctx = Context(prm, build, seed, list(data or []), progress, columns)
+        ctx = Context(prm, build, seed, list(data or []), progress, columns, bars)
         chosen = list(stages if stages is not None else DEFAULT_STAGES)
         if ctx.data and stages is None:
             chosen.append(("data", stage_data))
@@ -889,13 +905,14 @@ def build_report(params: Parameters | None = None, out: str | Path = "reports/de
             if fn is stage_robustness and _truth_pair(ctx) is None:
                 continue
             ctx.progress(name)
-            ts = time.perf_counter()
+            ts, cs = time.perf_counter(), cpu_time()
             try:
                 sec = fn(ctx)
             except WorkbenchError as exc:
                 sec = Section(name.capitalize(), f"*This stage failed:* {tt(str(exc))}\n",
                               {"error": str(exc)}, status=StageStatus.FAILED)
             sec.seconds = time.perf_counter() - ts
+            sec.cpu_seconds = cpu_time() - cs
             sections.append(sec)
         sections.append(stage_reproduction(ctx, argv_hint))
         numbers: dict[str, Any] = {}
@@ -929,6 +946,14 @@ def _compile(path: Path, root: Path) -> bytes:
         return typst.compile(str(path), root=str(root))
     except Exception as exc:  # typst raises its own error types
         raise WorkbenchError(f"Typst could not typeset the report: {exc}") from None
+
+
+def cpu_time() -> float:
+    """Processor time of this process and its waited-for children (user + system) [s]."""
+    import resource
+
+    a, b = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
+    return a.ru_utime + a.ru_stime + b.ru_utime + b.ru_stime
 
 
 def count_pages(pdf: bytes) -> int:

@@ -22,6 +22,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--json", metavar="FILE", default=None,
                    help="write sections, page count, figures and title-page numbers as JSON")
     p.add_argument("--seed", type=int, default=1, help="seed of every random step")
+    p.add_argument("--no-progress", action="store_true",
+                   help="no progress bars inside the stages (the stage lines stay)")
     add_force_arg(p)
     p.set_defaults(func=run)
 
@@ -49,7 +51,7 @@ def run(args: argparse.Namespace) -> int:
         (f" --data {' '.join(args.data)}" if args.data else "") + \
         (f" --columns {args.columns}" if args.columns else "") + f" --seed {args.seed}"
     res = build_report(prm, out=args.out, data=args.data, seed=args.seed, progress=progress,
-                       argv_hint=cmd, columns=args.columns)
+                       argv_hint=cmd, columns=args.columns, bars=not args.no_progress)
     failed = [s.title for s in res.sections if s.status == StageStatus.FAILED]
     print(f"wrote {res.pdf} ({res.pages} pages, {res.runtime_s:.1f} s)")
     if failed:

@@ -16,7 +16,7 @@ import time as _time
 import warnings
 from dataclasses import dataclass, field
 from functools import lru_cache
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, Callable
 from collections.abc import Iterable, Mapping, Sequence
 
 import numpy as np
@@ -419,7 +419,8 @@ def reproduce(params: Parameters | None = None, seed: int = 0, n_train: int = 30
               kernel: str = "se", alt_kernel: str | None = "se+linear",
               alt_delay: float | str = "observer", trajectory: Trajectory | None = None,
               check_integration: bool = True, ablation_seeds: int = 1,
-              ablation_restarts: int = 0) -> ReproduceResult:
+              ablation_restarts: int = 0,
+              progress: Callable[[str], None] | None = None) -> ReproduceResult:
     """Run the paper's experiment: swing-up, GP learning, three tracking runs.
 
     The stages: the swing-up (:func:`simulate_swingup`), the GP fitted to it, the
@@ -453,6 +454,9 @@ def reproduce(params: Parameters | None = None, seed: int = 0, n_train: int = 30
         0 skips it).
     ablation_restarts : int
         Optimiser restarts of the ablation's GP fits.
+    progress : callable, optional
+        Called with a short message as each step starts (swing-up, GP training,
+        tracking, ...) and after each seed of the ablation.
 
     Raises
     ------
@@ -483,6 +487,8 @@ def reproduce(params: Parameters | None = None, seed: int = 0, n_train: int = 30
     prm = _params(params)
     seed = check_seed(seed)
     check_count(ablation_seeds, "ablation_seeds", lo=0)
+    say = progress or (lambda msg: None)
+    say("swing-up")
     sw = simulate_swingup(prm, seed=seed)
     traj = paper_trajectory(prm) if trajectory is None else trajectory
     if sw.status == RunStatus.DIVERGED:
@@ -492,10 +498,13 @@ def reproduce(params: Parameters | None = None, seed: int = 0, n_train: int = 30
                "the design does not tolerate and by how much"
                if any(e not in ("joint_viscous", "joint_coulomb") for e in prm.effects)
                else "")))
+    say("GP training")
     gp = train_gp(sw, n_train=n_train, kernel=kernel, seed=seed)
+    say("tracking: " + ", ".join(COMPARED_MODES))
     runs, notes = _compare_modes(prm, traj, gp, seed)
     gp_alt = run_alt = delay = None
     if alt_kernel:
+        say(f"alternative kernel {alt_kernel}")
         gp_alt, run_alt, delay, alt_notes = _alternative(prm, sw, traj, n_train, alt_kernel,
                                                          alt_delay, seed)
         notes |= alt_notes
@@ -516,10 +525,11 @@ def reproduce(params: Parameters | None = None, seed: int = 0, n_train: int = 30
     if ablation_seeds:
         summary.ablation = ablation(prm, seeds=range(seed, seed + int(ablation_seeds)),
                                     n_train=n_train, n_restarts=ablation_restarts,
-                                    trajectory=traj)
+                                    trajectory=traj, progress=progress)
         notes |= _ablation_notes(summary.ablation)
     summary.warnings = sorted(notes)
     if check_integration:
+        say("integration check")
         summary.integration = integration_check(prm, runs["gp"], traj, gp, seed + 1)
     runtime = _time.perf_counter() - t_start
     summary.runtime_s = runtime
@@ -816,7 +826,7 @@ def _gp_accuracy(gp: FrictionGP | None, prm: Parameters) -> dict[str, float | No
 
 def ablation(params: Parameters | None = None, seeds: Sequence[int] = (0,), n_train: int = 300,
              n_restarts: int = 0, trajectory: Trajectory | None = None,
-             n_jobs: int = 2) -> AblationResult:
+             n_jobs: int = 2, progress: Callable[[str], None] | None = None) -> AblationResult:
     """What each ingredient of the GP pipeline does: every row of :data:`ABLATION_ROWS`.
 
     Per seed s: a swing-up (noise seed s), the smoother over it, one GP per pipeline
@@ -824,6 +834,7 @@ def ablation(params: Parameters | None = None, seeds: Sequence[int] = (0,), n_tr
     of the same trajectory with the same noise (seed s + 1) for each GP, the oracle, the
     observer and no compensation. The seeds run in ``n_jobs`` forked worker processes
     (serially for one seed, or where fork is unavailable); the results do not depend on it.
+    ``progress`` (optional) is called with ``"ablation seed k of n"`` after each seed.
 
     Returns
     -------
@@ -849,7 +860,8 @@ def ablation(params: Parameters | None = None, seeds: Sequence[int] = (0,), n_tr
     traj = paper_trajectory(prm) if trajectory is None else trajectory
     check_count(n_jobs, "n_jobs")
     jobs = min(int(n_jobs), len(seeds))
-    results = _run_ablation_seeds(prm, traj, int(n_train), int(n_restarts), seeds, jobs)
+    results = _run_ablation_seeds(prm, traj, int(n_train), int(n_restarts), seeds, jobs,
+                                  progress)
     per_seed: dict[str, list] = {r: [] for r in ABLATION_ROWS}
     failed, bounds, sm_info = [], {r: {} for r in PIPELINES + ("true_curve",)}, []
     law_info = []
@@ -876,7 +888,8 @@ def ablation(params: Parameters | None = None, seeds: Sequence[int] = (0,), n_tr
 
 
 def _run_ablation_seeds(prm: Parameters, traj: Trajectory, n_train: int, n_restarts: int,
-                        seeds: list[int], jobs: int) -> list[dict[str, Any]]:
+                        seeds: list[int], jobs: int,
+                        progress: Callable[[str], None] | None = None) -> list[dict[str, Any]]:
     """:func:`_ablation_seed` for every seed, in ``jobs`` forked workers when there are
     more than one (and fork is available), else serially; results in seed order."""
     global _ABLATION_ARGS
@@ -886,8 +899,18 @@ def _run_ablation_seeds(prm: Parameters, traj: Trajectory, n_train: int, n_resta
             # the seeds are independent: one forked worker per core (the compiled loop and
             # the imports are inherited, nothing is re-initialised)
             with mp.get_context("fork").Pool(jobs) as pool:
-                return pool.map(_ablation_seed, seeds, chunksize=1)
-        return [_ablation_seed(s) for s in seeds]
+                out = []
+                for res in pool.imap(_ablation_seed, seeds, chunksize=1):   # in seed order
+                    out.append(res)
+                    if progress:
+                        progress(f"ablation seed {len(out)} of {len(seeds)}")
+                return out
+        out = []
+        for s in seeds:
+            out.append(_ablation_seed(s))
+            if progress:
+                progress(f"ablation seed {len(out)} of {len(seeds)}")
+        return out
     finally:
         _ABLATION_ARGS = None
 
