@@ -213,7 +213,8 @@ class AlternativeGPSummary:
         Of its tracking run.
     message : str
     reduction_percent : float or None
-        Against the observer, max error (None when a run did not complete).
+        Against the observer, max error [%], positive when this GP is better (None when
+        a run did not complete).
     """
 
     kernel: str
@@ -421,7 +422,7 @@ class AblationResult:
     best_pipeline : str or None
         The pipeline with the smallest median max error.
     reduction_percent_best : float or None
-        Best pipeline against the observer, medians [%].
+        Best pipeline against the observer, medians [%], positive when the GP is better.
     targets : AblationTargets or None
     smoother : SmootherSummary or None
     at_bounds : dict
@@ -485,7 +486,9 @@ class ReproduceSummary:
     modes : dict of str to ModeOutcome
         The tracking runs ``"none"``, ``"observer"``, ``"gp"`` (same trajectory and noise).
     reduction_percent, reduction_percent_rms : float or None
-        GP against observer, max and RMS error [%] (None when a run did not complete).
+        GP against observer, max and RMS error [%]: ``100 (e_observer - e_gp) /
+        e_observer``, positive when the GP is better, the sign used everywhere (None
+        when a run did not complete).
     reduction_percent_vs_none : dict or None
         Observer and GP against no compensation, max error [%].
     swingup : SwingupSummary
