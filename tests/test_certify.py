@@ -472,9 +472,10 @@ def test_cli_infeasible_range_writes_nothing(tmp_path, capsys):
 
 def test_cli_bad_input(tmp_path, capsys):
     assert main(["certify", "--alpha-max", "2.0", "--out", str(tmp_path)]) == 2
-    assert "alpha_max = 2.0 rad is outside the design domain" in capsys.readouterr().err
+    # refused by the documented range before any work (workbench/options.py)
+    assert "--alpha-max = 2.0: expected a number in (0, pi/2) rad" in capsys.readouterr().err
     assert main(["certify", "--alpha-max", "0", "--out", str(tmp_path)]) == 2
-    assert "alpha_max = 0.0 rad must be > 0" in capsys.readouterr().err
+    assert "--alpha-max = 0.0: expected a number in (0, pi/2) rad" in capsys.readouterr().err
     with pytest.raises(SystemExit) as exc:
         main(["certify", "--system", "plant"])
     assert exc.value.code == 2

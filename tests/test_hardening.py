@@ -437,7 +437,7 @@ def test_montecarlo_unreachable_scheduler_is_exit_2_and_writes_nothing(monkeypat
     import workbench.parallel as par
 
     client = par._client
-    monkeypatch.setattr(par, "_client", lambda w, s, timeout: client(w, s, 1.0))
+    monkeypatch.setattr(par, "_client", lambda w, s, timeout, dashboard=False: client(w, s, 1.0))
     unc = tmp_path / "unc.toml"
     unc.write_text(UNC_TOML)
     out = tmp_path / "m"

@@ -124,6 +124,11 @@ OPTION_RANGES: dict[tuple[str, str], Range] = {
     ("montecarlo", "--worst"): Range(0, 1000, integer=True, why="rows of the worst-run table"),
     ("montecarlo", "--run"): Range(0, 100_000, integer=True, hi_open=True,
                                    why="a run index below --runs"),
+    ("montecarlo", "--tolerance"): Range(0, 1e4, lo_open=True, unit="mm",
+                                         why="a bound on a run's max tracking error"),
+    ("montecarlo", "--tolerance-factor"): Range(0, 1e4, lo_open=True,
+                                                why="times the nominal run's max tracking "
+                                                    "error"),
     ("diagnose", "--resample"): Range(1e-5, 10.0, unit="s",
                                       why="a sample interval of the pendulum's time scale"),
     ("diagnose", "--max-steps"): Range(1, 20, integer=True, why="effects --auto adds"),

@@ -19,6 +19,7 @@ stderr during the call; the report says what happened instead.
 
 from __future__ import annotations
 
+import importlib.util
 import sys
 import time as _time
 from dataclasses import dataclass, field
@@ -98,12 +99,9 @@ def check_workers(workers: int | None) -> int | None:
 def check_dashboard() -> None:
     """Raise :class:`~workbench.errors.OptionError` unless bokeh (the Dask dashboard's
     web server) is installed."""
-    try:
-        import bokeh  # noqa: F401 - only its presence is checked
-    except ImportError:
+    if importlib.util.find_spec("bokeh") is None:     # its presence only: not imported
         raise OptionError("the Dask dashboard needs bokeh, which is not installed; install "
-                          "the workbench with its [dask] extra: pip install -e '.[dask]'"
-                          ) from None
+                          "the workbench with its [dask] extra: pip install -e '.[dask]'")
 
 
 def _dashboard_link(client, scheduler) -> str | None:

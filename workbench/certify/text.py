@@ -18,6 +18,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from workbench.certify.family import DEFAULT_KAPPA
+from workbench.errors import OptionError
 from workbench.status import CertificateStatus, LimitedBy
 
 #: How each method covers the continuum of alpha (the ``method.description`` of a file).
@@ -70,7 +71,27 @@ def design_rate(system: str, design: Mapping[str, Any]) -> float:
 
 
 def rate_threshold(system: str, rate_of_design: float) -> float:
-    """The decay rate [1/s] from which a certificate calls the system exponentially stable."""
+    """The decay rate [1/s] from which a certificate calls the system exponentially stable.
+
+    Parameters
+    ----------
+    system : {"controller", "observer"}
+        The certified system (names the design pole, :data:`DESIGN_POLE`).
+    rate_of_design : float
+        |s_R| or |s_O| [1/s] (:func:`design_rate`).
+
+    Returns
+    -------
+    float
+        :data:`SIGNIFICANT_RATE_FRACTION` times ``rate_of_design`` [1/s].
+
+    Examples
+    --------
+    >>> rate_threshold("controller", 6.0)
+    0.06
+    """
+    if system not in DESIGN_POLE:
+        raise OptionError(f"system = {system!r}: expected one of {sorted(DESIGN_POLE)}")
     return SIGNIFICANT_RATE_FRACTION * float(rate_of_design)
 
 

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import datetime as _dt
 import re
+import resource
 import tempfile
 import time
 from dataclasses import dataclass, field
@@ -950,8 +951,6 @@ def _compile(path: Path, root: Path) -> bytes:
 
 def cpu_time() -> float:
     """Processor time of this process and its waited-for children (user + system) [s]."""
-    import resource
-
     a, b = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
     return a.ru_utime + a.ru_stime + b.ru_utime + b.ru_stime
 

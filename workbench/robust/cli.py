@@ -327,26 +327,23 @@ def _trajectory_table(sw, tr) -> str:
 def _write_rerun(prm, seed: int, args: argparse.Namespace) -> int:
     """``--run I``: re-run run I, print it, write its trajectory, figures and JSON into
     OUT/run-I/, and say whether it passes the study's tolerance."""
-    from workbench.robust.montecarlo import TOLERANCE_FACTOR, judge, rerun
-    from workbench.sim.experiment import track
-    from workbench.sim.plots import plot_errors, plot_swingup, plot_tracking
+    from workbench.robust.montecarlo import TOLERANCE_FACTOR, judge, nominal_tolerance, rerun
+    from workbench.robust.plots import plot_errors, plot_swingup, plot_tracking
 
     i = args.run
     out = check_output_dir(Path(args.out) / f"run-{i}")
     check_outputs_free(out, ["trajectory.tsv", "run.json", "swingup.png", "tracking.png",
                              "errors.png"], args)
     truth, sw, tr = rerun(prm, seed, i, args.mode, swingup=True)
-    if args.tolerance is not None:
-        tol, how = 1e-3 * args.tolerance, "given"
-    else:
-        # the study's nominal reference: the nominal plant with run 0's noise
-        from workbench.robust.montecarlo import run_seeds
-
-        nom = track(prm, compensation=args.mode, seed=run_seeds(seed, 0)[2])
-        f = TOLERANCE_FACTOR if args.tolerance_factor is None else args.tolerance_factor
-        tol = None if nom.info.get("max_tracking_error") is None or not nom.ok else \
-            f * nom.info["max_tracking_error"]
-        how = f"{f:g} x the nominal run's" if tol is not None else "none (nominal run failed)"
+    # the study's tolerance: given, or a factor times its nominal run's error
+    t = nominal_tolerance(prm, seed, args.mode,
+                          None if args.tolerance is None else 1e-3 * args.tolerance,
+                          TOLERANCE_FACTOR if args.tolerance_factor is None
+                          else args.tolerance_factor)
+    tol = t["max_tracking_error"]
+    how = ("given" if args.tolerance is not None else
+           f"{t['factor']:g} x the nominal run's" if tol is not None
+           else "none (nominal run failed)")
     row = judge({"tracking_status": tr.status, "tracking_message": tr.message,
                  "max_tracking_error": tr.info.get("max_tracking_error"),
                  "swingup_success": bool(sw.ok and sw.info.get("t_switch") is not None),

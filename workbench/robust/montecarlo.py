@@ -175,6 +175,41 @@ def _tolerance(nominal_error: float | None, tolerance: float | None, factor: flo
             "source": f"{factor:g} x the nominal run's max tracking error"}
 
 
+def nominal_tolerance(params: Parameters, seed: int = 0, mode: str = "observer",
+                      tolerance: float | None = None,
+                      factor: float = TOLERANCE_FACTOR) -> dict[str, Any]:
+    """The tolerance on a study's max tracking error and where it comes from.
+
+    Without ``tolerance`` it is ``factor`` times the max tracking error of the study's
+    nominal run: the nominal plant tracking the paper's trajectory with run 0's noise
+    (:func:`run_chunk` with ``nominal``), the same for the study and for ``--run I``.
+
+    Parameters
+    ----------
+    params : Parameters
+        The study's nominal set.
+    seed : int
+        The study's seed.
+    mode : {"none", "observer"}
+        Compensation, as in the study.
+    tolerance : float, optional
+        A given bound [m] (then no nominal run is made).
+    factor : float
+        Times the nominal run's max tracking error.
+
+    Returns
+    -------
+    dict
+        ``max_tracking_error`` [m] (None when the nominal run did not complete),
+        ``nominal_max_tracking_error`` [m], ``factor`` and ``source``.
+    """
+    if tolerance is not None:
+        return _tolerance(None, tolerance, factor)
+    nominal = run_chunk({"params": params, "seed": seed, "indices": [0], "mode": mode,
+                         "swingup": False, "batch": 1, "threads": 1, "nominal": True})[0]
+    return _tolerance(nominal["max_tracking_error"], None, factor)
+
+
 def judge(row: dict[str, Any], tol: float | None) -> dict[str, Any]:
     """Mark a run ``"ok"`` or ``"failed"``, with why (in place; returns the row).
 
@@ -316,8 +351,7 @@ def montecarlo(params: Parameters, runs: int = 200, seed: int = 0, mode: str = "
               "mode": mode, "swingup": bool(swingup), "batch": batch, "threads": threads}
              for i in range(0, runs, chunk)]
     t0 = _time.perf_counter()
-    nominal = run_chunk({**tasks[0], "indices": [0], "nominal": True, "swingup": False})[0]
-    tol = _tolerance(nominal["max_tracking_error"], tolerance, tolerance_factor)
+    tol = nominal_tolerance(params, seed, mode, tolerance, tolerance_factor)
     rep = map_tasks(run_chunk, tasks, workers=workers, scheduler=scheduler, progress=progress,
                     desc="runs", weights=[len(t["indices"]) for t in tasks],
                     dashboard=dashboard)
@@ -393,4 +427,5 @@ def rerun(params: Parameters, seed: int, run: int, mode: str = "observer",
     return truth, sw, tr
 
 
-__all__ = ["MonteCarloResult", "montecarlo", "rerun", "run_chunk", "run_seeds"]
+__all__ = ["TOLERANCE_FACTOR", "MonteCarloResult", "judge", "montecarlo", "nominal_tolerance",
+           "rerun", "run_chunk", "run_seeds"]

@@ -9,6 +9,8 @@ import numpy as np
 
 from workbench.plotting import axes_for
 from workbench.robust.results import RobustnessSummary
+# the figures of a Monte Carlo run re-run alone (``montecarlo --run I``)
+from workbench.sim.plots import plot_errors, plot_swingup, plot_tracking
 
 if TYPE_CHECKING:      # annotations only
     from matplotlib.axes import Axes
@@ -101,4 +103,5 @@ def plot_montecarlo(result: MonteCarloResult, ax: Axes | Sequence[Axes] | None =
     return fig
 
 
-__all__ = ["plot_delay_margins", "plot_montecarlo"]
+__all__ = ["plot_delay_margins", "plot_errors", "plot_montecarlo", "plot_swingup",
+           "plot_tracking"]
