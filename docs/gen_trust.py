@@ -37,11 +37,17 @@ MAKE = {"ident_calibration": "nice -n 10 python analyses/ident_calibration.py --
                            "--out reports/ident_confusion.json",
         "foreign_corpus": "nice -n 10 python analyses/foreign_corpus.py "
                           "--out reports/foreign-corpus",
-        "encoder_sweep": "nice -n 10 python analyses/encoder_sweep.py --seeds 10"}
+        "encoder_sweep": "nice -n 10 python analyses/encoder_sweep.py --seeds 10",
+        "real_reference": "nice -n 10 python analyses/real_reference.py",
+        "real_verdicts": "nice -n 10 python analyses/real_verdicts.py"}
 TITLES = {"ident_calibration": "calibration of `diagnose --auto`",
           "ident_confusion": "confusion matrix of the ranking",
           "foreign_corpus": "`diagnose` on logs as other tools write them",
-          "encoder_sweep": "encoder study of the GP pipelines (docs/gp.md)"}
+          "encoder_sweep": "encoder study of the GP pipelines (docs/gp.md)",
+          "real_reference": "independent reference analysis of the real logs",
+          "real_verdicts": "the verdict on the real logs against the reference"}
+#: the studies whose script writes its compact JSON into the home itself
+SELF_HOMED = ("real_reference", "real_verdicts")
 #: the corpus's parts in words
 PARTS = {"tuning": "Tuning part (the cases the code may be tuned on)",
          "held_out": "Held-out part (never used for tuning)"}
@@ -235,6 +241,124 @@ def corpus(name: str, study: dict) -> str:
     return "\n".join(out) + "\n"
 
 
+def _num(v, fmt: str = ".4g") -> str:
+    return "-" if v is None else format(v, fmt)
+
+
+def _yes(v) -> str:
+    return "-" if v is None else ("yes" if v else "no")
+
+
+#: the fitted numbers of the reference's models, in the table's order
+REF_PARAMS = (("w2", "w2 [1/s^2]"), ("beta", "beta [1/s]"), ("mu", "mu [rad/s^2]"),
+              ("eps", "eps [rad/s]"), ("gamma", "gamma [1/rad]"))
+
+
+def _ref_models(res: dict) -> list[str]:
+    out = ["| model | k | RMS [rad] | dBIC | held-out 1st->2nd | held-out 2nd->1st | "
+           + " | ".join(h for _, h in REF_PARAMS) + " |",
+           "| --- " * (6 + len(REF_PARAMS)) + "|"]
+    for m in res["models"]:
+        h = m.get("heldout") or {}
+        name = f"**{m['model']}**" if m["model"] == res["chosen"] else m["model"]
+        cells = [name, str(m["k"]), _num(m["rms"], ".3g"), _num(m["dbic"], ".1f"),
+                 _num(h.get("first->second"), ".3g"), _num(h.get("second->first"), ".3g")]
+        for key, _ in REF_PARAMS:
+            v = m["params"].get(key)
+            if v is None:
+                cells.append("-")
+            elif key == "eps":
+                cells.append(_num(v[0], ".3g"))
+            else:
+                cells.append(f"{v[0]:.4g} ({v[3]:.4g}..{v[4]:.4g})")
+        out.append("| " + " | ".join(cells) + " |")
+    return out
+
+
+def _ref_verdict(v: dict) -> str:
+    ev = v["evidence"]
+    parts = []
+    for k, val in v["effects"].items():
+        e = ev.get(k, {})
+        extra = " (contested)" if e.get("contested") else ""
+        parts.append(f"{k.replace('_', ' ')}: **{_yes(val)}**{extra}")
+    return "; ".join(parts)
+
+
+def _eps_range(prof: dict, key: str) -> str:
+    (lo, hi), (ulo, uhi) = prof[key], prof[key + "_unbounded"]
+    return f"{'below ' if ulo else ''}{lo:.3g}..{hi:.3g}{' and above' if uhi else ''}"
+
+
+def real_reference(name: str, study: dict) -> str:
+    """The reference analysis: per log its start, the models, the energy test, the
+    verdict."""
+    out = [f"### Study `{name}`", "", provenance(name, study), ""]
+    for r in study["logs"]:
+        st, fs = r["start"], r["from_start"]
+        au = r["authors"]
+        out += [f"#### `{r['name']}`", "",
+                f"{r['samples']} samples every {r['dt']:.3g} s, t = {r['t_range'][0]:g}.."
+                f"{r['t_range'][1]:g} s (the fits use every {r['decimate']}. sample); "
+                f"authors' model w2 = {au['w2']:.4g} 1/s^2 (a = {au['a']:.5g} m), beta = "
+                f"{au['beta']:.4g} 1/s. Motion onset {st['motion_onset']:.3f} s, free start "
+                f"**{st['free_start']:.3f} s** (backward prediction within "
+                f"{st['tolerance']:.2g} rad), end of the motion {r['end']['t_end_motion']:g} s"
+                + (f" (then at rest at {r['end']['rest_angle']:.6g} rad for "
+                   f"{r['end']['rest_s']:.1f} s)" if r["end"].get("rest_angle") else "")
+                + (f"; truth {r['truth']}" if r.get("truth") else "") + ".", "",
+                f"Fitted from the free start ({fs['t_fit'][0]:g}..{fs['t_fit'][1]:g} s, "
+                f"halves split at {fs['split_at']:.3g} s); chosen by BIC in bold; "
+                f"intervals: 95 %, widened for the residuals' lag-1 autocorrelation:", ""]
+        out += _ref_models(fs)
+        prof = fs.get("eps_profile")
+        if prof:
+            out += ["", f"Profile likelihood of eps ({prof['model']}): optimum "
+                    f"{prof['eps']:.3g} rad/s; 95 % interval {_eps_range(prof, 'ci95')} "
+                    f"rad/s, {_eps_range(prof, 'ci95_ar1')} rad/s with the effective "
+                    f"number of samples "
+                    f"(\"below\"/\"above\": the interval reaches the end of the grid "
+                    f"{prof['grid'][0]:.3g}..{prof['grid'][-1]:.3g})."]
+        en = fs["energy"]
+        if "p_levels" in en:
+            c, p, ph = en["coef_levels"], en["p_levels"], en["p_half_cycle"]
+            out += ["", f"Energy decay over {en['half_cycles']} half cycles (amplitude "
+                    f"{en['amplitude_first_last'][0]:.3g} -> {en['amplitude_first_last'][1]:.3g}"
+                    f" rad): beta {c['beta']:.3g}, mu {c['mu']:.3g}, gamma {c['gamma']:.3g}; "
+                    f"F-test p (turning-point energies / per half cycle): viscous "
+                    f"{p['viscous']:.2g} / {ph['viscous']:.2g}, Coulomb {p['coulomb']:.2g} / "
+                    f"{ph['coulomb']:.2g}, quadratic {p['quadratic']:.2g} / "
+                    f"{ph['quadratic']:.2g}"]
+        out += ["", f"Reference verdict: {_ref_verdict(r['verdict'])}."]
+        if r.get("from_t0"):
+            r0 = r["from_t0"]
+            ch = next(m for m in r0["models"] if m["model"] == r0["chosen"])
+            out += ["", f"Fitted from the first sample instead: chosen {r0['chosen']}, RMS "
+                    f"{ch['rms']:.3g} rad; verdict {_ref_verdict(r['verdict_from_t0'])}."]
+        out.append("")
+    return "\n".join(out)
+
+
+def real_verdicts(name: str, study: dict) -> str:
+    """The workbench's verdict on each real log beside the reference's."""
+    out = [f"### Study `{name}`", "", provenance(name, study), "",
+           f"Agree: {study['agree']} of {study['total']} runs (on "
+           f"{', '.join(study['settings']['decided'])}).", "",
+           "| log | data | reference finds | workbench outcome | workbench names | agree |",
+           "| --- | --- | --- | --- | --- | --- |"]
+    for r in study["rows"]:
+        ref = [k for k, v in r["reference"].items() if v] or ["nothing"]
+        con = r.get("reference_contested") or []
+        refs = ", ".join(k + (" (contested)" if k in con else "") for k in ref)
+        named = ", ".join(f"`{n}`" for n in r.get("named", [])) or "nothing"
+        data = ("whole log" if r["run"] == "t0" else "from the free start") + \
+            f" ({r['time_range']} s)"
+        out.append(f"| `{r['log']}` | {data} | {refs} | {r['outcome']}: "
+                   f"{r['headline'].replace('|', '/')} | {named} | "
+                   f"{'yes' if r['agree'] else 'no: ' + '; '.join(r['differences'])} |")
+    return "\n".join(out) + "\n"
+
+
 def index(studies: list[tuple[str, dict]]) -> str:
     """Every committed study, one line each."""
     if not studies:
@@ -381,13 +505,16 @@ def render(kind: str, home: Path = HOME) -> str:
                                    for k, v in MARKER_PARTS.items()))
     mine = [(n, s) for n, s in studies if s["study"] == base]
     if not mine:
+        home_it = (f"it writes `reports/studies/{base}.json` itself" if base in SELF_HOMED
+                   else "then put it here with `python analyses/commit_study.py` and its "
+                        "JSON")
         return (f"!!! note \"No {TITLES[base]} is committed yet\"\n"
-                f"    Make one with `{MAKE[base]}`, then put it here with "
-                f"`python analyses/commit_study.py` and its JSON.\n")
+                f"    Make one with `{MAKE[base]}`; {home_it}.\n")
     if base == "encoder_sweep":
         return "\n".join(encoder_sweep(n, s, part or None) for n, s in mine)
     fn = {"ident_calibration": calibration, "ident_confusion": confusion,
-          "foreign_corpus": corpus}[base]
+          "foreign_corpus": corpus, "real_reference": real_reference,
+          "real_verdicts": real_verdicts}[base]
     return "\n".join(fn(n, s) for n, s in mine)
 
 
