@@ -40,6 +40,7 @@ plugins:
 nav:
   - Home: index.md
   - User guide:
+      - Quick start: quickstart.md
       - Commands: commands.md
       - Parameter files: parameters.md
       - Limits and ranges: limits.md

@@ -14,8 +14,8 @@ FREE_SWING = NB_DIR.parents[1] / "shared" / "data" / "multiarm-single-freeswing"
 
 # figures each notebook draws (read off its cells): gains, pole deviation, conditioning,
 # two Lyapunov plots, swing-up, GP, errors; ranking, history, two residual figures;
-# compare, history
-FIGURES = {"design_review.py": 8, "hidden_effect.py": 4, "free_swing.py": 2}
+# compare, history; compare and residuals, history, before against after
+FIGURES = {"design_review.py": 8, "hidden_effect.py": 4, "free_swing.py": 2, "loop.py": 4}
 
 
 @pytest.mark.parametrize("name", sorted(FIGURES))

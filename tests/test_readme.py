@@ -36,8 +36,9 @@ def sh_blocks(text: str) -> list[str]:
 
 
 def workbench_lines(text: str) -> list[str]:
-    """Every command line of ``text``'s sh blocks that runs ``workbench``."""
-    return [ln.strip() for b in sh_blocks(text) for ln in b.splitlines()
+    """Every command line of ``text``'s sh blocks that runs ``workbench`` (a line ending
+    in a backslash continues on the next)."""
+    return [ln.strip() for b in sh_blocks(text) for ln in b.replace("\\\n", " ").splitlines()
             if ln.strip().startswith("workbench ")]
 
 
@@ -100,16 +101,21 @@ def test_readme_command_lines_parse(line):
         pytest.fail(f"{line!r} does not parse (exit {exc.code})")
 
 
-def test_quick_start_covers_the_loop_and_the_file_format():
-    qs = section("Quick start: the model against a measured run")
-    assert "`t,u,x,alpha`" in qs
-    lines = workbench_lines(qs)
-    assert len(lines) >= 4 and all(ln.startswith("workbench diagnose ") for ln in lines)
-    assert any("--auto" in ln and "--out" in ln for ln in lines)
-    assert any("--add " in ln for ln in lines)
-    # compare again with the model the diagnosis wrote
-    out = re.search(r"--out (\S+)", next(ln for ln in lines if "--auto" in ln)).group(1)
-    assert any(f"--params {out}/model.toml" in ln for ln in lines)
+def test_quick_start_covers_the_loop():
+    # the block itself is run by tests/test_quickstart.py
+    lines = workbench_lines(section("Quick start: hide an effect, find it again"))
+    assert [ln.split()[1] for ln in lines] == ["simulate", "compare", "diagnose", "compare"]
+    out = re.search(r"--auto --out (\S+)", lines[2]).group(1)
+    assert f"--params {out}/model.toml" in lines[3]
+
+
+def test_own_run_gives_the_file_format_and_the_loop_on_the_shipped_swing():
+    own = section("Your own measured run")
+    assert "`t,u,x,alpha`" in own
+    lines = workbench_lines(own)
+    assert [ln.split()[1] for ln in lines] == ["compare", "diagnose", "compare"]
+    out = re.search(r"--auto --out (\S+)", lines[1]).group(1)
+    assert f"--params {out}/model.toml" in lines[2]
 
 
 def test_readme_links_resolve():
@@ -125,30 +131,22 @@ def test_readme_links_resolve():
 def test_readme_file_paths_exist():
     # paths in code spans that name a file of the repository
     for tok in re.findall(r"`([\w./-]+\.(?:py|md|toml|csv|txt))`", README):
-        if "/" in tok and not tok.startswith(("reports/", "diag", "site/")):
+        if "/" in tok and not tok.startswith(("reports/", "diag", "site/", "before/", "after/")):
             assert (ROOT / tok).exists(), f"README.md cites {tok}, which does not exist"
 
 
-@pytest.mark.slow     # about 2 min: four diagnose runs on the shipped 7 s free swing
-def test_quick_start_runs_as_written(tmp_path):
+@pytest.mark.slow     # about 1 min: compare, diagnose --auto, compare on the shipped 7 s swing
+def test_own_run_block_runs_as_written(tmp_path):
     import os
     import subprocess
     import sys
 
     (tmp_path / "workbench").symlink_to(ROOT / "workbench")   # the paths the README copies
     env = {**os.environ, "PATH": f"{Path(sys.executable).parent}{os.pathsep}{os.environ['PATH']}"}
-    outs = []
-    for block in sh_blocks(section("Quick start: the model against a measured run")):
-        r = subprocess.run(["bash", "-e", "-c", block], cwd=tmp_path, env=env,
-                           capture_output=True, text=True, timeout=900)
-        assert r.returncode == 0, f"{block}\n{r.stdout[-2000:]}\n{r.stderr[-2000:]}"
-        outs.append(r.stdout)
-    fits = [float(m.group(1)) for o in outs
-            if (m := re.search(r"^Final fit: alpha ([\d.]+) %", o, re.M))]
-    assert len(fits) == 4
-    verdict = re.search(r"^Verdict: (.*)$", outs[2], re.M).group(1)
-    assert "joint_coulomb" in verdict
-    assert (tmp_path / "diag" / "model.toml").is_file()
-    # the error falls: the written model fits far better than the authors' as given
-    assert fits[3] > fits[0] + 40, fits
-    assert "nothing significant is missing" in outs[4]
+    block, = sh_blocks(section("Your own measured run"))
+    r = subprocess.run(["bash", "-e", "-c", block], cwd=tmp_path, env=env,
+                       capture_output=True, text=True, timeout=900)
+    assert r.returncode == 0, f"{block}\n{r.stdout[-2000:]}\n{r.stderr[-2000:]}"
+    verdict = re.search(r"^Verdict: (.*)$", r.stdout, re.M).group(1)
+    assert "joint_coulomb" in verdict     # the README says it names dry friction
+    assert (tmp_path / "after" / "series.csv").stat().st_size > 0

@@ -48,6 +48,11 @@ COMMANDS: dict[str, tuple[str, str]] = {
                    "the design against a truth plant: swing-up, tracking, margins"),
     "montecarlo": ("workbench.robust.cli", "closed-loop runs with truth plants drawn from "
                                            "the [uncertainty] table"),
+    "simulate": ("workbench.ident.cli", "simulate a run of the rig in a parameter file "
+                                        "(every effect in it) and write it as a measurement "
+                                        "file"),
+    "compare": ("workbench.ident.cli", "compare the model with a measured run: fit per "
+                                       "output, residual tests, where it fails (no ranking)"),
     "diagnose": ("workbench.ident.cli", "compare the model with a measured run, rank the "
                                         "missing physical effects, add them and refit"),
     "report": ("workbench.report.cli",

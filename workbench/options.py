@@ -76,6 +76,10 @@ def _fmt(v: float) -> str:
         return "pi/2"
     if v == -math.pi / 2:
         return "-pi/2"
+    if v == math.pi:
+        return "pi"
+    if v == -math.pi:
+        return "-pi"
     return f"{v:d}" if isinstance(v, int) else f"{v:g}"
 
 
@@ -137,6 +141,22 @@ OPTION_RANGES: dict[tuple[str, str], Range] = {
     ("diagnose", "--memory-gb"): Range(MIN_MEMORY_GB, MAX_MEMORY_GB, unit="GiB",
                                        why="the memory budget"),
     ("diagnose", "--jobs"): Range(1, 256, integer=True, why="candidates fitted at once"),
+    ("simulate", "--seed"): SEED,
+    ("simulate", "--rate"): Range(0, 1e5, lo_open=True, unit="Hz",
+                                  why="a sample interval down to 10 us (above 1 / T1 too)"),
+    ("simulate", "--duration"): Range(0, 3600, lo_open=True, unit="s",
+                                      why="up to an hour (at least 10 samples)"),
+    ("simulate", "--counts"): Range(4, 10 ** 9, integer=True,
+                                    why="angle encoder counts per revolution"),
+    ("simulate", "--quant-x"): Range(0, 0.1, unit="m", why="position step; 0 is off"),
+    ("simulate", "--noise-alpha"): Range(0, 1, unit="rad", why="white noise std; 0 is off"),
+    ("simulate", "--noise-x"): Range(0, 1, unit="m", why="white noise std; 0 is off"),
+    ("simulate", "--amplitude"): Range(0, 10, lo_open=True, unit="m/s or m",
+                                       why="hanging: peak command; balancing: move size"),
+    ("simulate", "--alpha0"): Range(-math.pi, math.pi, unit="rad",
+                                    why="start angle from hanging"),
+    ("compare", "--resample"): Range(1e-5, 10.0, unit="s",
+                                     why="a sample interval of the pendulum's time scale"),
     ("report", "--seed"): SEED,
 }
 #: Documented values of the environment variables the workbench reads.

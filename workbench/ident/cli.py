@@ -1,8 +1,15 @@
-"""``workbench diagnose``: model versus a measured run, what is missing, refit."""
+"""The model-versus-measurement commands.
+
+``workbench simulate``: a run of the rig in a parameter file (the calibration's truth
+runs), written as a measurement file. ``workbench compare``: a model against a measured
+run, the residual tests and where it fails, without ranking. ``workbench diagnose``:
+what is missing, add it, refit.
+"""
 
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 from pathlib import Path
 
@@ -10,7 +17,7 @@ from workbench.clitools import (
     add_force_arg, add_params_arg, check_output_dir, check_output_file, check_outputs_free, load,
     staged, write_json,
 )
-from workbench.files import save_figures
+from workbench.files import save_figure, save_figures
 from workbench.errors import OptionError
 
 
@@ -21,7 +28,29 @@ MAX_HORIZON = 10 ** 7
 FIGURES = ("compare", "residuals_initial", "residuals_final", "ranking", "history")
 
 
+#: Files written into compare's --out (workbench.ident.plots.plot_check, the series CSV).
+COMPARE_FIGURES = ("compare", "residuals")
+COMPARE_SERIES = "series.csv"
+#: --kind of simulate: the truth runs of workbench.ident.truth (balancing: --compensation)
+SIM_KINDS = ("hanging", "freeswing", "balancing")
+DATA_HELP = ("measured run: CSV with header t,u,x,alpha (s, m/s, m, rad) or MATLAB .mat "
+             "with --columns")
+
+
+def _add_data_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("data", metavar="DATA", help=DATA_HELP)
+    add_params_arg(p)
+    p.add_argument("--columns", metavar="MAP", default=None,
+                   help="column map, e.g. t=Theta1.time,alpha=Theta1.signals.values "
+                        "(':deg' converts degrees; a missing u or x means a free swing)")
+    p.add_argument("--time-range", metavar="A:B", default=None, help="use A <= t <= B [s]")
+    p.add_argument("--resample", metavar="DT", type=float, default=None,
+                   help="interpolate a non-uniform time axis onto a grid of step DT [s]")
+
+
 def register(sub: argparse._SubParsersAction) -> None:
+    _register_simulate(sub)
+    _register_compare(sub)
     p = sub.add_parser(
         "diagnose",
         help="compare the model with a measured run, rank the missing physical effects, "
@@ -30,15 +59,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                     "show where it fails (residual tests), rank the candidate physical "
                     "effects by how much of the misfit each explains (BIC), add effects and "
                     "refit (--add, --auto).")
-    p.add_argument("data", metavar="DATA", help="measured run: CSV with header t,u,x,alpha "
-                   "(s, m/s, m, rad) or MATLAB .mat with --columns")
-    add_params_arg(p)
-    p.add_argument("--columns", metavar="MAP", default=None,
-                   help="column map, e.g. t=Theta1.time,alpha=Theta1.signals.values "
-                        "(':deg' converts degrees; a missing u or x means a free swing)")
-    p.add_argument("--time-range", metavar="A:B", default=None, help="use A <= t <= B [s]")
-    p.add_argument("--resample", metavar="DT", type=float, default=None,
-                   help="interpolate a non-uniform time axis onto a grid of step DT [s]")
+    _add_data_args(p)
     p.add_argument("--add", metavar="EFFECT", nargs="+", default=[],
                    help="effects to add to the model and refit")
     p.add_argument("--auto", action="store_true",
@@ -73,6 +94,187 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     add_force_arg(p)
     p.set_defaults(func=run)
+
+
+def _register_simulate(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "simulate",
+        help="simulate a run of the rig in a parameter file (every effect in it) and "
+             "write it as a measurement file",
+        description="Simulate one run of the rig described by --params: every effect of "
+                    "the file and its values, the sensors of its [sim] table unless given "
+                    "here (white noise, then quantisation), the sample rate, duration, "
+                    "excitation and seed below. The same simulation as the calibration's "
+                    "truth runs (workbench.ident.truth): put an effect in the file, leave "
+                    "it out of the model you compare, and watch diagnose find it. Writes "
+                    "t,u,x,alpha (s, m/s, m, rad) to --out (.csv, or .mat with those "
+                    "variables); an existing file is never replaced.")
+    add_params_arg(p)
+    p.add_argument("--kind", choices=SIM_KINDS, required=True,
+                   help="hanging: open loop under a rich velocity command; freeswing: a "
+                        "free swing, carriage at rest; balancing: upright under the "
+                        "workbench's controller and observer, with sideways moves")
+    p.add_argument("--out", metavar="FILE", required=True,
+                   help="the run to write: FILE.csv or FILE.mat (never replaced)")
+    p.add_argument("--seed", type=int, default=0,
+                   help="seeds the input, the start and the noise (default 0; printed)")
+    p.add_argument("--rate", metavar="HZ", type=float, default=None,
+                   help="sample rate [Hz] (default 1 / design.sample_time of the file)")
+    p.add_argument("--duration", metavar="S", type=float, default=30.0,
+                   help="length of the run [s] (default 30)")
+    p.add_argument("--counts", metavar="N", type=int, default=None,
+                   help="angle encoder counts per revolution: alpha quantised to 2 pi / N "
+                        "(default: [sim] quant_alpha of the file)")
+    p.add_argument("--quant-x", metavar="M", type=float, default=None,
+                   help="position quantisation step [m] (default: [sim] quant_x; 0: off)")
+    p.add_argument("--noise-alpha", metavar="RAD", type=float, default=None,
+                   help="white noise std on alpha [rad] (default: [sim] noise_std_alpha)")
+    p.add_argument("--noise-x", metavar="M", type=float, default=None,
+                   help="white noise std on x [m] (default: [sim] noise_std_x)")
+    p.add_argument("--input", choices=("multisine", "prbs"), default="multisine",
+                   help="hanging: the velocity command (default multisine, 0.2..4 Hz)")
+    p.add_argument("--amplitude", metavar="A", type=float, default=None,
+                   help="hanging: peak velocity command [m/s] (default 0.3); balancing: "
+                        "amplitude of the sideways moves [m] (default drawn from the seed, "
+                        "0.1..0.3 m)")
+    p.add_argument("--alpha0", metavar="RAD", type=float, default=None,
+                   help="hanging, freeswing: start angle from hanging [rad] (default drawn "
+                        "from the seed: 0..0.3 hanging, 1.6..2.4 free swing)")
+    p.add_argument("--compensation", choices=("none", "observer"), default="none",
+                   help="balancing: the controller's disturbance compensation (default none)")
+    p.add_argument("--json", metavar="FILE", default=None,
+                   help="write the run's record (seed, sensors, excitation, the rig)")
+    add_force_arg(p)
+    p.set_defaults(func=run_simulate)
+
+
+def _register_compare(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "compare",
+        help="compare the model with a measured run: fit per output, residual tests, where "
+             "it fails (no ranking)",
+        description="Simulate the model with the measured input (initial state estimated, "
+                    "as MATLAB compare) and print the fit per output (fit percent = "
+                    "100 (1 - ||y - yhat|| / ||y - mean(y)||), NRMSE), the residual tests "
+                    "(whiteness and input cross-correlation with 99 % bands, as MATLAB "
+                    "resid) and where the model fails (time windows outside the noise "
+                    "band, the variables the binned residual depends on, the equation "
+                    "error). Nothing is ranked, added or refitted: diagnose does that. "
+                    "--out writes compare.png, residuals.png and series.csv (measured, "
+                    "model and residual series).")
+    _add_data_args(p)
+    p.add_argument("--horizon", default="auto",
+                   help="'auto' (default), 'simulation' or an integer k (k-step prediction)")
+    p.add_argument("--json", metavar="FILE", default=None, help="write the JSON report")
+    p.add_argument("--out", metavar="DIR", default=None,
+                   help="write compare.png, residuals.png and series.csv here (an existing "
+                        "series.csv is never replaced: choose a new folder)")
+    add_force_arg(p)
+    p.set_defaults(func=run_compare)
+
+
+def run_simulate(args: argparse.Namespace) -> int:
+    from workbench.ident.export import measurement_columns, write_series
+    from workbench.ident.truth import rig_run
+
+    out = check_output_file(args.out, args, "--out")
+    if out.suffix.lower() not in (".csv", ".mat"):
+        raise OptionError(f"--out {args.out!r}; expected a file name ending in .csv or .mat")
+    if args.json:
+        check_output_file(args.json, args, "--json")
+    # the ranges of the numbers are checked before any work (workbench.options)
+    params = load(args)
+    sim = {}
+    if args.counts is not None:
+        sim["quant_alpha"] = 2 * math.pi / args.counts
+    for key, v in (("quant_x", args.quant_x), ("noise_std_alpha", args.noise_alpha),
+                   ("noise_std_x", args.noise_x)):
+        if v is not None:
+            sim[key] = v
+    truth = params.replace(**sim) if sim else params
+    rate = args.rate if args.rate is not None else 1.0 / truth.design["sample_time"]
+    kind = args.kind if args.kind != "balancing" else f"upright_{args.compensation}"
+    meas, info = rig_run(truth, kind, seed=args.seed, rate_hz=rate, duration_s=args.duration,
+                         excitation=args.input if kind == "hanging" else None,
+                         amplitude=args.amplitude, alpha0=args.alpha0)
+    src = params.path or "the built-in set"
+    effects = "; ".join(f"{e} ({', '.join(f'{k} = {v:g}' for k, v in vals.items())})"
+                        for e, vals in info["effects"].items()) or "none"
+    print(f"Simulated a {args.kind} run of the rig in {src}, seed {info['seed']}")
+    print(f"  effects: {effects}")
+    print(f"  {meas.n} samples at {info['rate_hz']:g} Hz (dt {meas.dt:.6g} s), "
+          f"t = {meas.time[0]:.6g}..{meas.time[-1]:.6g} s")
+    if kind == "hanging":
+        print(f"  excitation: {info['input']} velocity command, peak "
+              f"{info['amplitude_m_per_s']:g} m/s; start {info['alpha0_from_hanging']:.4g} "
+              f"rad from hanging")
+    elif kind == "freeswing":
+        print(f"  free swing from {info['alpha0_from_hanging']:.4g} rad from hanging, "
+              f"carriage at rest (u = 0, x = 0 in the file)")
+    else:
+        print(f"  balancing, compensation {info['compensation']}: sideways moves of "
+              f"{info['amplitude_m']:.4g} m at speed {info['speed']:.3g} (the paper's task)")
+    enc = (f"{info['counts']} counts/rev (step {info['quant_alpha']:.4g} rad)"
+           if info["counts"] else "not quantised")
+    print(f"  sensors: alpha encoder {enc}, white noise {info['noise_alpha']:.4g} rad; "
+          f"x step {info['quant_x']:.4g} m, white noise {info['noise_x']:.4g} m")
+    write_series(out, measurement_columns(meas))
+    print(f"wrote {out} (t,u,x,alpha: s, m/s, m, rad)")
+    if args.json:
+        rec = {**info, "file": str(out), "params": params.path,
+               "rig": truth.replace(sample_time=1.0 / info["rate_hz"]).to_mapping()}
+        print(f"wrote {write_json(args.json, rec)}")
+    return 0
+
+
+def run_compare(args: argparse.Namespace) -> int:
+    from workbench.ident.check import check_model
+    from workbench.ident.export import write_series
+    from workbench.ident.measurements import load_measurement
+
+    if args.json:
+        check_output_file(args.json, args, "--json")
+    if args.out:
+        check_output_dir(args.out)
+        check_outputs_free(args.out, [f"{n}.png" for n in COMPARE_FIGURES] + [COMPARE_SERIES],
+                           args)
+    params = load(args)
+    meas = load_measurement(args.data, columns=args.columns, time_range=args.time_range,
+                            resample=args.resample)
+    chk = check_model(meas, params, horizon=_horizon(args.horizon))
+    c = chk.comparison
+    s = meas.summary()
+    print(f"Measurement {s['source']}: {s['samples']} samples, dt {s['dt']:.6g} s, "
+          f"t = {s['t_start']:.6g}..{s['t_end']:.6g} s")
+    for n in s["notes"] + c.notes:
+        print(f"  note: {n}")
+    print(f"Model: effects {list(params.effects) or 'none'} ({params.path or 'built-in set'})")
+    print(f"Horizon: {c.horizon.describe(meas.dt)}"
+          + (f"; {c.horizon.reason}" if c.horizon.reason else ""))
+    print(f"Initial state: {chk.initial_state()}")
+    print("\nFit (MATLAB compare: fit = 100 (1 - ||y - yhat|| / ||y - mean(y)||) %; "
+          "NRMSE = ||y - yhat|| / ||y - mean(y)||, 0 is perfect):")
+    print(chk.fit_table())
+    print("\nResidual tests:")
+    print(chk.residual_table())
+    print("\nWhere the model fails:")
+    for line in chk.failures():
+        print(f"  {line}")
+    if args.json:
+        print(f"wrote {write_json(args.json, chk.to_json())}")
+    if args.out:
+        from workbench.ident.plots import plot_check
+
+        out = Path(args.out)
+        with staged(out, args) as st:
+            # the figures lay themselves out (constrained): no second drawing to trim them
+            paths = [save_figure(fig, st.path / f"{name}.png", dpi=110, bbox_inches=None)
+                     for name, fig in plot_check(chk).items()]
+            paths.append(write_series(st.path / COMPARE_SERIES, chk.series()))
+            written = [st.final(p) for p in paths]
+        for p in written:
+            print(f"wrote {p}")
+    return 0
 
 
 def _horizon(spec: str):
@@ -119,6 +321,7 @@ def _incomplete(exc, args: argparse.Namespace) -> int:
 def run(args: argparse.Namespace) -> int:
     from workbench.ident.diagnose import DiagnoseIncomplete, diagnose
     from workbench.ident.measurements import load_measurement
+    from workbench.ident.modelfile import model_table, sensors_line
 
     if args.json:
         check_output_file(args.json, args, "--json")
@@ -180,6 +383,9 @@ def run(args: argparse.Namespace) -> int:
     if v["details"]:
         print(f"  {v['details']}")
     print("Final fit: " + ", ".join(f"{k} {x:.2f} %" for k, x in res.final.fit_percent.items()))
+    print(f"\nFinal model: effects {list(res.params_final.effects) or 'none'}")
+    print(model_table(res.params_final, res.final))
+    print(sensors_line(res.params_final) + " (measured on this run)")
     if args.json:
         print(f"wrote {write_json(args.json, res.to_json())}")
     if args.out:

@@ -46,7 +46,6 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import stats
 
 from workbench.errors import OptionError
 from workbench.ident.problem import FitResult, Horizon
@@ -128,6 +127,8 @@ def _sign_flip(db: np.ndarray, alternative: str) -> float:
     """One-sided p-value of the mean of the per-block changes ``db`` by sign flips
     (exact up to :data:`PERM_EXACT_BLOCKS` blocks; scipy's random p-value counts the
     observed pattern, so it never falls below ``1 / (PERM_RESAMPLES + 1)``)."""
+    from scipy import stats     # scipy.stats: a second of imports, not for compare
+
     if np.all(db == 0):
         return 1.0
     return float(stats.permutation_test(
@@ -205,6 +206,8 @@ def confirm(before: FitResult, after: FitResult, channels: Sequence[int], weight
     if np.all(db == 0):
         t, p_t, p_s = 0.0, 1.0, 1.0
     else:
+        from scipy import stats     # scipy.stats: a second of imports, not for compare
+
         # the t and Wilcoxon tests are reported beside the sign-flip test that decides;
         # blocks that all change alike make scipy warn of precision loss in the t
         # statistic, which then says only that the change is uniform

@@ -19,6 +19,7 @@ from workbench.errors import InputTypeError, OptionError, SolverError
 from workbench.files import format_table
 from workbench.ident.confirm import HELDOUT_ALPHA, confirm, heldout_error, split
 from workbench.ident.measurements import Measurement
+from workbench.ident.modelfile import with_measured_sensors
 from workbench.ident.fitpool import fit_threads
 from workbench.ident.noise import quantisation_step
 from workbench.ident.problem import FitProblem, FitResult, Horizon
@@ -42,7 +43,9 @@ class DiagnoseResult:
     ----------
     measurement : Measurement
     params_initial, params_final : Parameters
-        The model handed in and the improved one (save with ``params_final.save``).
+        The model handed in and the improved one (save with ``params_final.save``); its
+        ``[sim]`` holds the sensors of the run
+        (:func:`~workbench.ident.modelfile.with_measured_sensors`).
     initial : FitResult
         The model as given (only the initial state estimated).
     initial_residuals, final_residuals : ResidualAnalysis
@@ -110,6 +113,8 @@ class DiagnoseResult:
                       "parameters": {k: v for k, v in self.final.parameters().items()
                                      if not k.startswith("x0.")},
                       "effect_values": self.params_final.effects,
+                      "sim": dict(self.params_final.sim),
+                      "digest": self.params_final.digest(),
                       "plant": {k: self.params_final.plant[k] for k in ("g", "a", "m", "T1")},
                       "remaining": self.rankings[-1].to_list()[:5],
                       "residuals": self.final_residuals.to_dict()},
@@ -1040,6 +1045,7 @@ def diagnose(meas: Measurement, params: Parameters, add: Sequence[str] = (),
     if not isinstance(params, Parameters):
         raise InputTypeError(f"params = {type(params).__name__}; expected a Parameters "
                              f"(workbench.model.params.Parameters.default() or .load)")
+    recorded = meas     # the sensors of the final model: the run as recorded
     meas, size = fit_to_budget(meas, max_samples=max_samples, memory_gb=memory_gb,
                                carriage=_carriage(params))
     refit = list(refit)
@@ -1065,6 +1071,7 @@ def diagnose(meas: Measurement, params: Parameters, add: Sequence[str] = (),
             f"{type(exc).__name__}: {str(exc)[:300]}", loop.partial(exc, t_start), exc) from exc
     res.settings["size"] = size.to_dict()
     res.settings["threads"] = n_threads
+    res.params_final = with_measured_sensors(res.params_final, recorded)
     return res
 
 

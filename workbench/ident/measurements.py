@@ -33,7 +33,6 @@ from pathlib import Path
 
 import numpy as np
 from numpy.typing import ArrayLike
-import scipy.io as sio
 
 from workbench.errors import DataError, InputTypeError, OptionError
 from workbench.ident.size import LOAD_BYTES_PER_SAMPLE, memory_budget
@@ -264,6 +263,8 @@ def _parse_csv(path: Path) -> dict[str, np.ndarray]:
 
 def _read_mat(path: Path):
     try:
+        import scipy.io as sio      # only for .mat files: half a second of imports
+
         return sio.loadmat(str(path), squeeze_me=True, struct_as_record=False)
     except (ValueError, NotImplementedError, OSError) as exc:
         raise DataError(f"{path}: cannot read as a MATLAB v5 file: {exc}") from None

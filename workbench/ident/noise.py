@@ -18,7 +18,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import stats
 
 #: decimals tried for the printed resolution (beyond this a value is a full double)
 MAX_DECIMALS = 12
@@ -31,6 +30,9 @@ SINGLE_STEP = 1.5
 #: the quantile of the steps between distinct levels taken as the first guess of the grid
 #: step (a channel that skips levels moving fast still has this share of single steps)
 STEP_QUANTILE = 0.05
+
+#: the median absolute deviation of a standard normal variable, scipy.special.ndtri(0.75)
+NORMAL_MAD = 0.6744897501960817
 
 
 @dataclass(frozen=True)
@@ -180,9 +182,12 @@ def noise_level(y: np.ndarray) -> float:
         dev = np.abs(d3 - np.median(d3))
         s = float(np.sqrt(np.pi / 2) * np.mean(dev)) / np.sqrt(20.0)
     else:
-        s = float(stats.median_abs_deviation(d3, scale="normal")) / np.sqrt(20.0)
+        # scipy.stats.median_abs_deviation(d3, scale="normal"), bit for bit, without
+        # importing scipy.stats (a second of a command's start)
+        mad = np.median(np.abs(d3 - np.median(d3))) / NORMAL_MAD
+        s = float(mad) / np.sqrt(20.0)
     return float(max(s, res.floor))
 
 
-__all__ = ["GRID_SHARE", "MAX_DECIMALS", "Resolution", "noise_level", "printed_decimals",
+__all__ = ["GRID_SHARE", "MAX_DECIMALS", "NORMAL_MAD", "Resolution", "noise_level", "printed_decimals",
            "quantisation_step", "resolution"]

@@ -13,22 +13,73 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from workbench.ident.check import TRANSIENT_T1
 from workbench.plotting import axes_for
 
 if TYPE_CHECKING:      # annotations only
     from matplotlib.axes import Axes
     from matplotlib.figure import Figure
+    from workbench.ident.check import ModelCheck
     from workbench.ident.diagnose import DiagnoseResult
     from workbench.ident.ranking import Ranking
     from workbench.ident.residuals import ResidualAnalysis
 
 UNIT = {"alpha": "rad", "x": "m"}
+#: points per line above which a time series is drawn as its envelope (the minimum and
+#: maximum of each of MAX_POINTS / 2 equal slices, in time order): at the figures' width
+#: of about 1100 pixels the drawing is the same, and a 30 s log at 1 kHz draws in a tenth
+#: of the time
+MAX_POINTS = 4000
+
+
+def envelope(time: np.ndarray, y: np.ndarray, max_points: int = MAX_POINTS
+             ) -> tuple[np.ndarray, np.ndarray]:
+    """The samples of a long series that its drawing shows: in each of ``max_points / 2``
+    equal slices of the samples the smallest and the largest value, in time order, and
+    the first and last sample.
+
+    Parameters
+    ----------
+    time : numpy.ndarray, shape (N,)
+        Sample times [s].
+    y : numpy.ndarray, shape (N,)
+        Values.
+    max_points : int
+        Most points kept; a series no longer than that is returned as it is.
+
+    Returns
+    -------
+    time, y : numpy.ndarray, shape (M,)
+        M <= max_points + 2 samples of the series (all of them when N <= max_points);
+        the extremes of every slice are kept, so the range of the series is too.
+    """
+    time, y = np.asarray(time, dtype=float), np.asarray(y, dtype=float)
+    n = y.size
+    if n <= max_points:
+        return time, y
+    bins = max(max_points // 2, 1)
+    per = -(-n // bins)
+    pad = np.concatenate([y, np.full(bins * per - n, y[-1])]).reshape(bins, per)
+    base = np.arange(bins) * per
+    bad = np.isnan(pad)                     # a gap is neither extreme
+    lo = np.argmin(np.where(bad, np.inf, pad), axis=1)
+    hi = np.argmax(np.where(bad, -np.inf, pad), axis=1)
+    idx = np.unique(np.clip(np.concatenate([base + lo, base + hi, [0, n - 1]]), 0, n - 1))
+    return time[idx], y[idx]
+
+
+def _line(ax: Axes, time: np.ndarray, y: np.ndarray, *args, **kw) -> None:
+    ax.plot(*envelope(time, y), *args, **kw)
 
 
 def plot_compare(time: np.ndarray, measured: np.ndarray, fits: dict,
                  output_names: Sequence[str] = ("alpha", "x"), title: str = "",
-                 ax: Axes | Sequence[Axes] | np.ndarray | None = None) -> Figure:
+                 ax: Axes | Sequence[Axes] | np.ndarray | None = None,
+                 transient_s: float = 0.0) -> Figure:
     """Measured outputs against one or more model outputs, with the residuals.
+
+    Each model keeps one colour in the output and the residual panels; the legends sit
+    above the panels, off the data.
 
     Parameters
     ----------
@@ -41,9 +92,15 @@ def plot_compare(time: np.ndarray, measured: np.ndarray, fits: dict,
     output_names : sequence of str
         Names of the ny outputs (``"alpha"`` [rad], ``"x"`` [m]).
     title : str
-        Title of the top axes.
+        Title of the figure.
     ax : array of 2 * (number of fitted outputs) matplotlib Axes, optional
         Where to draw (output, residual per fitted output); default a new figure.
+    transient_s : float
+        Length of the estimated initial state's transient from the first sample [s]
+        (e.g. five time constants of the velocity loop); shaded in the residual panels,
+        whose vertical range then covers the residual after it, so that a wrong initial
+        state (a spike at t = 0) does not flatten the rest. The extreme value left off
+        the axis is written above the panel. 0: no transient.
 
     Returns
     -------
@@ -51,23 +108,59 @@ def plot_compare(time: np.ndarray, measured: np.ndarray, fits: dict,
     """
     chans = [i for i, nm in enumerate(output_names)
              if any(nm in fp for _, fp in fits.values())]
-    fig, axes = axes_for(ax, 2 * len(chans), 1, figsize=(10, 3.2 * len(chans)), sharex=True,
+    height = 3.4 * len(chans)
+    fig, axes = axes_for(ax, 2 * len(chans), 1, figsize=(10, height), sharex=True,
                          squeeze=False)
+    if ax is None:
+        # a fixed layout (a layout engine measures every artist on each drawing): room
+        # above each output panel for its legend, and above all for the title
+        fig.subplots_adjust(left=0.1, right=0.98, bottom=0.5 / height,
+                            top=1.0 - (0.55 if title else 0.3) / height, hspace=0.32)
+    time = np.asarray(time, dtype=float)
+    after = time >= time[0] + transient_s if transient_s > 0 else np.ones(time.size, bool)
     for k, i in enumerate(chans):
         nm = output_names[i]
         ax, axr = axes[2 * k, 0], axes[2 * k + 1, 0]
-        ax.plot(time, measured[:, i], "k", lw=1.0, label="measured")
-        for label, (y, fp) in fits.items():
-            ax.plot(time, y[:, i], lw=0.9, label=f"{label}: fit {fp.get(nm, np.nan):.1f} %")
-            axr.plot(time, measured[:, i] - y[:, i], lw=0.7, label=label)
+        _line(ax, time, measured[:, i], "k", lw=1.0, label="measured")
+        res = []
+        for j, (label, (y, fp)) in enumerate(fits.items()):
+            color = f"C{j}"
+            _line(ax, time, y[:, i], lw=0.9, color=color,
+                  label=f"{label}: fit {fp.get(nm, np.nan):.1f} %")
+            r = measured[:, i] - y[:, i]
+            _line(axr, time, r, lw=0.7, color=color)
+            res.append(r)
         ax.set_ylabel(f"{nm} [{UNIT[nm]}]")
-        ax.legend(loc="upper right", fontsize=8)
-        axr.set_ylabel(f"residual {nm}")
+        ax.legend(loc="lower left", bbox_to_anchor=(0.0, 1.0), ncol=len(fits) + 1,
+                  fontsize=8, frameon=False, borderaxespad=0.2)
+        axr.set_ylabel(f"residual {nm} [{UNIT[nm]}]")
         axr.axhline(0, color="0.5", lw=0.5)
+        if transient_s > 0 and after.any() and not after.all():
+            _clip_transient(axr, time, np.array(res), after)
     axes[-1, 0].set_xlabel("t [s]")
     if title:
-        axes[0, 0].set_title(title, fontsize=10)
+        fig.suptitle(title, fontsize=10)
     return fig
+
+
+def _clip_transient(axr: Axes, time: np.ndarray, res: np.ndarray, after: np.ndarray) -> None:
+    """Shade the initial-state transient; when its residual reaches beyond the rest's
+    range, fit the axis to the rest and write the extreme value left off."""
+    t_end = float(time[np.argmax(after)])
+    axr.axvspan(float(time[0]), t_end, color="0.9", lw=0, zorder=0)
+    lo, hi = float(res[:, after].min()), float(res[:, after].max())
+    pad = 0.1 * max(hi - lo, 1e-15)
+    lo, hi = lo - pad, hi + pad
+    before = res[:, ~after]
+    j = np.unravel_index(np.argmax(np.abs(before)), before.shape)
+    peak = float(before[j])
+    if lo <= before.min() and before.max() <= hi:
+        return
+    axr.set_ylim(lo, hi)
+    # above the panel, as the legends: off the data
+    axr.text(0.0, 1.02, f"initial-state transient (shaded, {t_end - float(time[0]):.2g} s): "
+             f"residual {peak:+.3g} at t = {float(time[j[1]]):.3g} s, off the axis",
+             transform=axr.transAxes, ha="left", va="bottom", fontsize=7)
 
 
 def plot_residuals(ra: ResidualAnalysis, title: str = "",
@@ -89,6 +182,9 @@ def plot_residuals(ra: ResidualAnalysis, title: str = "",
     matplotlib.figure.Figure
     """
     fig, axes = axes_for(ax, 2, 2, figsize=(11, 7))
+    if ax is None:      # a fixed layout, as plot_compare
+        fig.subplots_adjust(left=0.07, right=0.98, bottom=0.08, top=0.9 if title else 0.94,
+                            hspace=0.3, wspace=0.22)
     ax = axes[0, 0]
     for nm, c in ra.autocorr.items():
         ax.plot(ra.lags, c, "o-", ms=3, label=nm)
@@ -133,7 +229,6 @@ def plot_residuals(ra: ResidualAnalysis, title: str = "",
                  f"alpha_dot = 0", fontsize=10)
     if title:
         fig.suptitle(title, fontsize=10)
-    fig.tight_layout()
     return fig
 
 
@@ -225,11 +320,14 @@ def plot_diagnosis(result: DiagnoseResult) -> dict[str, Figure]:
         ``history``.
     """
     m = result.measurement
+    transient = 0.0 if result.horizon.get("kind") == "prediction" else \
+        TRANSIENT_T1 * float(result.params_initial.plant["T1"])
     return {
         "compare": plot_compare(m.time, m.outputs,
                                 {"as given": (result.initial.outputs, result.initial.fit_percent),
                                  "final": (result.final.outputs, result.final.fit_percent)},
-                                title=f"{m.source}: {result.horizon['description']}"),
+                                title=f"{m.source}: {result.horizon['description']}",
+                                transient_s=transient),
         "residuals_initial": plot_residuals(result.initial_residuals, "model as given"),
         "residuals_final": plot_residuals(result.final_residuals, "final model"),
         "ranking": plot_ranking(result.ranking),
@@ -237,4 +335,30 @@ def plot_diagnosis(result: DiagnoseResult) -> dict[str, Figure]:
     }
 
 
-__all__ = ["plot_compare", "plot_diagnosis", "plot_history", "plot_ranking", "plot_residuals"]
+def plot_check(check: ModelCheck) -> dict[str, Figure]:
+    """The figures of ``workbench compare``, by file stem.
+
+    Parameters
+    ----------
+    check : ModelCheck
+        From :func:`workbench.ident.check.check_model`.
+
+    Returns
+    -------
+    dict of str to matplotlib.figure.Figure
+        ``compare`` (measured against the model, residuals; the initial-state transient
+        shaded) and ``residuals`` (whiteness, input cross-correlation, the binned
+        residual and the equation error, :func:`plot_residuals`).
+    """
+    m, c = check.measurement, check.comparison
+    return {
+        "compare": plot_compare(m.time, m.outputs, {"model": (c.predicted, c.fit_percent)},
+                                output_names=c.output_names,
+                                title=f"{m.source}: {c.horizon.describe(m.dt)}",
+                                transient_s=check.transient_s),
+        "residuals": plot_residuals(check.residuals, "model as given"),
+    }
+
+
+__all__ = ["MAX_POINTS", "envelope", "plot_check", "plot_compare", "plot_diagnosis",
+           "plot_history", "plot_ranking", "plot_residuals"]

@@ -33,10 +33,10 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike
-from scipy import signal
 from scipy.optimize import least_squares
 
 from workbench.errors import OptionError, ParameterError, SolverError
+from workbench.ident.filters import correlate_full
 from workbench.ident.measurements import Measurement
 from workbench.ident.model import GreyBoxModel, pendulum_model
 from workbench.ident.simulate import Simulator, state_estimate
@@ -300,8 +300,7 @@ def autocorr_time(r: np.ndarray, lags: int = TAU_LAGS) -> float:
     c0 = float(r @ r)
     if c0 == 0 or n <= lags + 1:
         return 1.0
-    full = signal.correlate(r, r, mode="full", method="fft")
-    lag = signal.correlation_lags(n, n, mode="full")
+    full, lag = correlate_full(r, r)
     rho = full[(lag >= 1) & (lag <= lags)] / c0
     return float(max(1.0, 1.0 + 2.0 * rho.sum()))
 

@@ -30,9 +30,9 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy import signal
 
 from workbench.ident.compare import CompareResult, compare
+from workbench.ident.filters import correlate_full
 from workbench.ident.measurements import Measurement
 from workbench.ident.noise import noise_level  # noqa: F401  (re-exported: residuals.noise_level)
 from workbench.ident.problem import FitProblem, FitResult, autocorr_time
@@ -116,8 +116,7 @@ def correlation(e: np.ndarray, u: np.ndarray, lags: int) -> np.ndarray:
     den = np.sqrt(float(e @ e) * float(u @ u))
     if den == 0:
         return np.zeros(2 * lags + 1)
-    full = signal.correlate(e, u, mode="full", method="fft")
-    lag = signal.correlation_lags(e.size, u.size, mode="full")
+    full, lag = correlate_full(e, u)
     out = np.zeros(2 * lags + 1)       # lags beyond the run's length stay 0
     keep = np.abs(lag) <= lags
     out[lag[keep] + lags] = full[keep] / den

@@ -24,9 +24,9 @@ from functools import lru_cache
 import casadi as ca
 import numpy as np
 from numpy.typing import ArrayLike
-from scipy.signal import savgol_filter
 
 from workbench.errors import InputTypeError, OptionError, ParameterError, SolverError
+from workbench.ident.filters import savgol
 from workbench.ident.measurements import Measurement, from_arrays
 from workbench.ident.model import GreyBoxModel, pendulum_model
 from workbench.model.params import Parameters
@@ -460,9 +460,8 @@ def derivatives(y: np.ndarray, dt: float, window_s: float = 0.02) -> tuple[np.nd
     w = min(w, n - (1 - n % 2))
     if w < 5:
         return y.copy(), np.gradient(y, dt), np.gradient(np.gradient(y, dt), dt)
-    return (savgol_filter(y, w, 3, deriv=0, mode="interp"),
-            savgol_filter(y, w, 3, deriv=1, delta=dt, mode="interp"),
-            savgol_filter(y, w, 3, deriv=2, delta=dt, mode="interp"))
+    return (savgol(y, w, 3, deriv=0), savgol(y, w, 3, deriv=1, delta=dt),
+            savgol(y, w, 3, deriv=2, delta=dt))
 
 
 def state_estimate(meas: Measurement, model: GreyBoxModel,

@@ -34,7 +34,6 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from scipy.signal import lfilter
 
 from workbench.errors import OptionError
 from workbench.ident.noise import noise_level
@@ -187,6 +186,8 @@ def hold_error(u: np.ndarray, dt: float, q: int, T1: float) -> np.ndarray:
     -------
     numpy.ndarray, shape (ceil(N / q),)
     """
+    from scipy.signal import lfilter    # scipy.signal: a second of imports, here only
+
     du = u - np.repeat(_hold_mean(u, q), q)[:u.size]
     e = math.exp(-dt / T1)
     # v[k+1] = e v[k] + (1 - e) du[k];  x[k+1] = x[k] + T1 (1 - e) v[k] + (dt - T1 (1 - e)) du[k]

@@ -284,17 +284,31 @@ def _truth_run(kind, seed, hidden, magnitude, rates, min_s, max_s, max_samples, 
         truth.set_effect(*outside)
     if wrong is not None:
         truth = truth.replace(**{wrong[0]: truth.plant[wrong[0]] * float(wrong[1])})
+    out = _run_kind(kind, truth, s, rng, want, f"{kind} seed {seed}")
+    return out, model, truth, s
+
+
+def _run_kind(kind, truth, s, rng, want, label, excitation=None, amplitude=None,
+              alpha0=None):
+    """Simulate one run of ``kind`` on the rig ``truth`` with the sensors ``s``; the
+    choices left as None are drawn from ``rng`` (in the order the calibration draws
+    them). Updates ``s`` with what was drawn; returns the runs of ``want``."""
+    dt = 1.0 / s["rate_hz"]
     if kind in ("hanging", "freeswing"):
         if kind == "hanging":
-            u_kind = str(rng.choice(["multisine", "prbs"]))
+            u_kind = str(rng.choice(["multisine", "prbs"])) if excitation is None \
+                else excitation
+            amp = {} if amplitude is None else {"amplitude": float(amplitude)}
             t, u = (multisine if u_kind == "multisine" else prbs)(
-                s["duration_s"], dt, seed=int(rng.integers(2 ** 31)))
-            x0 = [np.pi - rng.uniform(0.0, 0.3), 0.0, 0.0, 0.0]
+                s["duration_s"], dt, seed=int(rng.integers(2 ** 31)), **amp)
+            a0 = float(rng.uniform(0.0, 0.3)) if alpha0 is None else float(alpha0)
+            x0 = [np.pi - a0, 0.0, 0.0, 0.0]
             s["input"] = u_kind
+            s["alpha0_from_hanging"] = a0
         else:
             t = np.arange(int(round(s["duration_s"] / dt))) * dt
             u = np.zeros_like(t)
-            a0 = float(rng.uniform(1.6, 2.4))
+            a0 = float(rng.uniform(1.6, 2.4)) if alpha0 is None else float(alpha0)
             x0 = [np.pi - a0, 0.0, 0.0, 0.0]
             s["alpha0_from_hanging"] = a0
         noise_seed = int(rng.integers(2 ** 31))
@@ -305,8 +319,7 @@ def _truth_run(kind, seed, hidden, magnitude, rates, min_s, max_s, max_samples, 
                      dict(noise_alpha=s["noise_alpha"], noise_x=s["noise_x"],
                           quant_alpha=s["quant_alpha"], quant_x=s["quant_x"]))
             meas = synthetic_run(truth, t, u, x0, seed=noise_seed, **noise,
-                                 source=f"{kind} seed {seed}"
-                                 + (" (clean)" if w == "clean" else ""))
+                                 source=label + (" (clean)" if w == "clean" else ""))
             if kind == "freeswing":
                 # no carriage position in the data (as in the real free swings)
                 meas = from_arrays(meas.time, meas.u, np.zeros(meas.n), meas.alpha,
@@ -314,11 +327,12 @@ def _truth_run(kind, seed, hidden, magnitude, rates, min_s, max_s, max_samples, 
                                    measured={"t": True, "x": False, "u": False,
                                              "alpha": True})
             out[w] = meas
-        return out, model, truth, s
+        return out
     # the paper's task (1 s hold, then 11 s of moves at speed 1) fitted to the duration;
     # no faster than 2 and smaller moves when fast, so the carriage stays on the rail
     speed = min(2.0, 11.0 / max(s["duration_s"] - 1.0, 1.0))
-    amp = float(rng.uniform(0.1, 0.3)) * min(1.0, (1.5 / speed) ** 2)
+    amp = float(rng.uniform(0.1, 0.3)) * min(1.0, (1.5 / speed) ** 2) if amplitude is None \
+        else float(amplitude)
     traj = paper_trajectory(truth, speed=speed, amplitude=amp)
     mode = "none" if kind == "upright_none" else "observer"
     res = track(truth, traj, compensation=mode, seed=int(rng.integers(2 ** 31)))
@@ -334,14 +348,118 @@ def _truth_run(kind, seed, hidden, magnitude, rates, min_s, max_s, max_samples, 
         y = np.asarray(pm.h.map(res.time.size)(X.T, truth.vector(),
                                                 np.array(effect_vector(truth))))
         out["clean"] = from_arrays(res.time, res.inputs, y[1], y[0],
-                                   source=f"{kind} seed {seed} (clean)")
+                                   source=f"{label} (clean)")
     if "noisy" in want:
         out["noisy"] = from_arrays(res.time, res.inputs, res.measurements[:, 1],
-                                   res.measurements[:, 0], source=f"{kind} seed {seed}")
+                                   res.measurements[:, 0], source=label)
     s["duration_s"] = float(res.time[-1])
-    return out, model, truth, s
+    return out
 
 
+
+
+#: the kinds :func:`rig_run` makes, and the excitations of a hanging run
+RIG_KINDS = KINDS
+EXCITATIONS = ("multisine", "prbs")
+
+
+def rig_run(truth: Parameters, kind: str, seed: int = 0, rate_hz: float = 1000.0,
+            duration_s: float = 30.0, excitation: str | None = "multisine",
+            amplitude: float | None = None, alpha0: float | None = None
+            ) -> tuple[Measurement, dict]:
+    """One run of the rig ``truth`` with its sensors: ``workbench simulate``.
+
+    The same simulation as the calibration's :func:`truth_run` (its kinds, inputs and
+    sensor model), with the rig given instead of drawn: every effect of ``truth`` is in
+    the simulated plant, and the sensors are its ``[sim]`` values (white noise
+    ``noise_std_alpha`` [rad] and ``noise_std_x`` [m], then quantisation to
+    ``quant_alpha`` [rad] and ``quant_x`` [m]; 0 leaves a channel unquantised).
+
+    Parameters
+    ----------
+    truth : Parameters
+        The rig: nominal values, ``[effects.*]`` and ``[sim]``.
+    kind : str
+        ``"hanging"`` (open loop under a rich velocity command), ``"freeswing"`` (a free
+        swing, carriage at rest), ``"upright_none"`` or ``"upright_observer"``
+        (balancing and sideways moves under the workbench's controller and observer,
+        without and with observer-based compensation).
+    seed : int
+        Seeds the input, the start and the noise (what is not given below).
+    rate_hz : float
+        Sample rate [Hz]; the controller of a balancing run samples at it too.
+    duration_s : float
+        Length of the run [s] (a balancing run's task is fitted to it).
+    excitation : str or None
+        Hanging: the velocity command, ``"multisine"`` or ``"prbs"``; None draws one
+        from the seed.
+    amplitude : float, optional
+        Hanging: peak of the velocity command [m/s] (default 0.3); balancing: the
+        amplitude of the sideways moves [m] (default drawn from the seed, 0.1..0.3 m,
+        smaller for fast tasks).
+    alpha0 : float, optional
+        Hanging and free swing: start angle from hanging [rad] (default drawn from the
+        seed: 0..0.3 rad hanging, 1.6..2.4 rad free swing).
+
+    Returns
+    -------
+    meas : Measurement
+    info : dict
+        ``kind``, ``seed``, ``rate_hz``, ``duration_s`` (of the run made), the sensors
+        (``noise_alpha``, ``noise_x``, ``quant_alpha``, ``quant_x``, ``counts`` per
+        revolution or None), what was drawn (``input``, ``alpha0_from_hanging``,
+        ``amplitude_m``, ...) and ``effects`` (the rig's effects and values).
+
+    Raises
+    ------
+    OptionError
+        Unknown kind or excitation; a rate, duration or amplitude that is not a positive
+        number; a rate too slow for the velocity loop (``rate_hz * T1 <= 1``); fewer than
+        10 samples.
+    SolverError
+        The balancing run lost the pendulum.
+    """
+    if not isinstance(truth, Parameters):
+        raise OptionError(f"truth = {type(truth).__name__}; expected a Parameters")
+    if kind not in KINDS:
+        raise OptionError(f"kind = {kind!r}; expected one of {KINDS}")
+    if excitation is not None and excitation not in EXCITATIONS:
+        raise OptionError(f"excitation = {excitation!r}; expected one of {EXCITATIONS}")
+    for name, v in (("rate_hz", rate_hz), ("duration_s", duration_s)):
+        if not is_real(v) or not np.isfinite(v) or v <= 0:
+            raise OptionError(f"{name} = {v!r}; expected a positive number")
+    if amplitude is not None and (not is_real(amplitude) or not np.isfinite(amplitude)
+                                  or amplitude <= 0):
+        raise OptionError(f"amplitude = {amplitude!r}; expected a positive number")
+    if alpha0 is not None and (not is_real(alpha0) or not np.isfinite(alpha0)):
+        raise OptionError(f"alpha0 = {alpha0!r}; expected a number [rad]")
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise OptionError(f"seed = {seed!r}; expected an integer >= 0")
+    T1 = truth.plant["T1"]
+    if rate_hz * T1 <= 1.0:
+        raise OptionError(f"rate_hz = {rate_hz!r} Hz: the sample interval {1 / rate_hz:.3g} s "
+                          f"is not below the velocity loop's time constant T1 = {T1:g} s; "
+                          f"expected a rate above {1 / T1:g} Hz")
+    n = int(round(duration_s * rate_hz))
+    if n < 10:
+        raise OptionError(f"duration_s = {duration_s!r} s at {rate_hz:g} Hz gives {n} "
+                          f"sample(s); at least 10 are needed")
+    rig = truth.replace(sample_time=1.0 / float(rate_hz))
+    sim = rig.sim
+    qa = sim["quant_alpha"]
+    s = {"counts": int(round(2 * np.pi / qa)) if qa > 0 else None, "quant_alpha": qa,
+         "quant_x": sim["quant_x"], "noise_alpha": sim["noise_std_alpha"],
+         "noise_x": sim["noise_std_x"], "rate_hz": float(rate_hz),
+         "duration_s": float(duration_s)}
+    rng = np.random.default_rng(int(seed))
+    label = f"simulated {kind} run, seed {int(seed)}"
+    meas = _run_kind(kind, rig, s, rng, ("noisy",), label, excitation=excitation,
+                     amplitude=amplitude, alpha0=alpha0)["noisy"]
+    if kind == "hanging":
+        s["amplitude_m_per_s"] = 0.3 if amplitude is None else float(amplitude)
+    info = {"kind": kind, "seed": int(seed), **s, "samples": meas.n,
+            "effects": {k: dict(v) for k, v in rig.effects.items()}}
+    return meas, info
 
 
 def sensor_noise(s: dict) -> dict[str, float]:
@@ -403,6 +521,6 @@ def effect_trace(clean: Measurement, model: Parameters, s: dict,
             "horizon": res.horizon.kind}
 
 
-__all__ = ["CLOSED_LOOP_MAGNITUDES", "EXCITED_RATIO", "KIND_MAGNITUDES", "KINDS",
-           "effect_trace", "magnitude_values", "sensor_noise", "sensors", "truth_pair",
-           "truth_run"]
+__all__ = ["CLOSED_LOOP_MAGNITUDES", "EXCITATIONS", "EXCITED_RATIO", "KIND_MAGNITUDES", "KINDS",
+           "RIG_KINDS", "effect_trace", "magnitude_values", "rig_run", "sensor_noise",
+           "sensors", "truth_pair", "truth_run"]

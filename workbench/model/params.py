@@ -8,9 +8,12 @@ One format serves every command::
     [effects.<name>]        # the physical effects in the model, e.g. the friction (2):
                             # [effects.joint_viscous] b, [effects.joint_coulomb] m_R0, epsilon
 
-Keys a file leaves out take the defaults, except that a file which lists any
-``[effects.*]`` table defines the model's effects completely: no default effect is
-added behind the user's back. Every default value, its unit and the reason it was
+Keys a file leaves out take the defaults, except that a file which has an
+``[effects]`` table (or any ``[effects.*]`` table) defines the model's effects
+completely: no default effect is added behind the user's back. An empty ``[effects]``
+table means a model without effects; a file without any ``[effects]`` table takes the
+default friction (``joint_viscous``, ``joint_coulomb``). :meth:`Parameters.to_toml`
+always writes the ``[effects]`` table, so every written set reloads as itself. Every default value, its unit and the reason it was
 chosen live in :data:`FIELDS` below (the paper gives no numbers).
 """
 
@@ -429,8 +432,10 @@ class Parameters:
         lines = []
         if comments:
             lines += ["# Pendulum workbench parameter set (units in the comments).",
-                      "# Keys left out of a file take the built-in defaults; a file that",
-                      "# lists [effects.*] tables defines the model's effects completely.", ""]
+                      "# Keys left out of a file take the built-in defaults; a file with an",
+                      "# [effects] table (or [effects.*] tables) defines the model's effects",
+                      "# completely: an empty [effects] table means no effects, and a file",
+                      "# without one takes the default friction.", ""]
         for sec in SECTIONS:
             lines.append(f"[{sec}]")
             for f in FIELDS:
@@ -440,6 +445,11 @@ class Parameters:
                 c = f"  # [{f.unit}] {f.meaning}" if comments else ""
                 lines.append(f"{f.key} = {_fmt(val)}{c}")
             lines.append("")
+        # always stated: a file without an [effects] table takes the default friction,
+        # so a set without effects must say so (an empty [effects] table)
+        lines.append("[effects]" + ("  # the model's effects are the [effects.<name>] tables "
+                                    "below; none: no effects" if comments else ""))
+        lines.append("")
         for name, table in self.effects.items():
             eff = get_effect(name)
             lines.append(f"[effects.{name}]" + (f"  # {eff.meaning}" if comments else ""))
