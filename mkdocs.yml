@@ -44,6 +44,7 @@ nav:
       - Commands: commands.md
       - Parameter files: parameters.md
       - Limits and ranges: limits.md
+      - Hardening: hardening.md
       - Python API: python-api.md
   - Model versus measurement:
       - How diagnose decides: diagnose.md

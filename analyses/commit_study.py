@@ -229,10 +229,18 @@ def compact(study: dict, source: str, command: str | None = None,
                    wall_s=study.get("wall_s"),
                    from_resolution=study["from_resolution"], point_columns=list(SWEEP_ROW),
                    points=pts)
+    elif kind == "hostile_inputs":
+        rec_commit = settings.get("commit")
+        if (not rec_commit or rec_commit == "unknown") and not commit:
+            raise ValueError("the run does not record a clean checkout's commit; run it "
+                             "from a clean work tree, or give --commit SHA")
+        rec_commit = commit if not rec_commit or rec_commit == "unknown" else rec_commit
+        out.update(commits={rec_commit: len(study["cases"])}, settings=settings,
+                   wall_s=study.get("wall_s"), counts=study["counts"], cases=study["cases"])
     else:
         raise ValueError(f"study kind {kind!r} has no compact form; expected "
-                         f"ident_calibration, ident_confusion, foreign_corpus or "
-                         f"encoder_sweep")
+                         f"ident_calibration, ident_confusion, foreign_corpus, "
+                         f"encoder_sweep or hostile_inputs")
     return out
 
 
@@ -244,7 +252,8 @@ def dumps(study: dict) -> str:
     study = to_jsonable(study)
     parts = []
     for k, v in study.items():
-        if k in ("rows", "runs", "records", "noise_only", "points") and isinstance(v, list):
+        if k in ("rows", "runs", "records", "noise_only", "points", "cases") \
+                and isinstance(v, list):
             body = ",\n".join("  " + json.dumps(x, separators=(", ", ": "), allow_nan=False)
                               for x in v)
             parts.append(f" {json.dumps(k)}: [\n{body}\n ]")

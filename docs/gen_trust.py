@@ -39,13 +39,16 @@ MAKE = {"ident_calibration": "nice -n 10 python analyses/ident_calibration.py --
                           "--out reports/foreign-corpus",
         "encoder_sweep": "nice -n 10 python analyses/encoder_sweep.py --seeds 10",
         "real_reference": "nice -n 10 python analyses/real_reference.py",
-        "real_verdicts": "nice -n 10 python analyses/real_verdicts.py"}
+        "real_verdicts": "nice -n 10 python analyses/real_verdicts.py",
+        "hostile_inputs": "nice -n 10 python analyses/hostile_inputs.py "
+                          "--study reports/hostile_inputs.json"}
 TITLES = {"ident_calibration": "calibration of `diagnose --auto`",
           "ident_confusion": "confusion matrix of the ranking",
           "foreign_corpus": "`diagnose` on logs as other tools write them",
           "encoder_sweep": "encoder study of the GP pipelines (docs/gp.md)",
           "real_reference": "independent reference analysis of the real logs",
-          "real_verdicts": "the verdict on the real logs against the reference"}
+          "real_verdicts": "the verdict on the real logs against the reference",
+          "hostile_inputs": "run of the hostile inputs"}
 #: the studies whose script writes its compact JSON into the home itself
 SELF_HOMED = ("real_reference", "real_verdicts")
 #: the corpus's parts in words
@@ -359,6 +362,32 @@ def real_verdicts(name: str, study: dict) -> str:
     return "\n".join(out) + "\n"
 
 
+def hostile(name: str, study: dict) -> str:
+    """One run of ``analyses/hostile_inputs.py``: its counts, the memory and time it
+    measured, and every case (issue, outcome, exit code, peak memory, time, message)."""
+    st = study.get("settings", {})
+    cases = study["cases"]
+    out = [f"### Study `{name}`", "", provenance(name, study), ""]
+    out += ["| outcome | cases |", "| --- | --- |"]
+    out += [f"| {k} | {v} |" for k, v in study["counts"].items()]
+    out += [f"| all | {len(cases)} |", ""]
+    peak = max(cases, key=lambda c: c["peak_rss_mib"])
+    slow = max(cases, key=lambda c: c["seconds"])
+    out += [f"Memory budget in force: {st.get('budget_mib')} MiB (a case that sets "
+            f"`WORKBENCH_MEMORY_GB` lower may still use the {st.get('base_mib')} MiB base of "
+            f"the interpreter and its libraries). Largest peak resident memory: "
+            f"{peak['peak_rss_mib']:.0f} MiB ({peak['case']}). Longest case: "
+            f"{slow['seconds']:.0f} s ({slow['case']}); time limit {st.get('timeout_s'):.0f} s.",
+            "", "| issue | case | outcome | exit | peak MiB | s | last line |",
+            "| --- | --- | --- | --- | --- | --- | --- |"]
+    for c in cases:
+        msg = c["message"].replace("|", "\\|").replace("`", "'")[:160]
+        out.append(f"| {c['issue']} | {c['case'].replace('|', '/')} | {c['result']} | "
+                   f"{c['exit']} | {c['peak_rss_mib']:.0f} | {c['seconds']:.1f} | {msg} |")
+    out.append("")
+    return "\n".join(out)
+
+
 def index(studies: list[tuple[str, dict]]) -> str:
     """Every committed study, one line each."""
     if not studies:
@@ -514,7 +543,7 @@ def render(kind: str, home: Path = HOME) -> str:
         return "\n".join(encoder_sweep(n, s, part or None) for n, s in mine)
     fn = {"ident_calibration": calibration, "ident_confusion": confusion,
           "foreign_corpus": corpus, "real_reference": real_reference,
-          "real_verdicts": real_verdicts}[base]
+          "real_verdicts": real_verdicts, "hostile_inputs": hostile}[base]
     return "\n".join(fn(n, s) for n, s in mine)
 
 

@@ -149,7 +149,7 @@ def test_resample_far_below_the_sample_interval_is_refused(run_csv):
 
 def test_memory_estimate_refuses_before_allocating(run_csv, monkeypatch):
     monkeypatch.setenv("WORKBENCH_MEMORY_GB", "0.001")   # 1 MiB: 1048 rows to read
-    with pytest.raises(DataError, match=r"needs about .* GB .*--time-range"):
+    with pytest.raises(DataError, match=r"rows.*of 4 field.*needs about .* GiB .*keep fewer rows"):
         load_measurement(run_csv)
     t = np.arange(500) * 4e-3
     with pytest.raises(DataError, match=r"resampled at 0.0001 s has 19960 samples.*--resample"):
@@ -668,3 +668,199 @@ def test_every_range_is_documented():
         assert f"| `{cmd}` | `{opt}` | {rng.text()} |" in page, (cmd, opt, rng.text())
     for name in ENVIRONMENT:
         assert f"`{name}`" in page
+
+
+# ----------------------------------------------------------------- issue 30: every input's cost
+@pytest.mark.parametrize("text, match", [
+    ("[plant]\n" + ".".join(["k"] * 50_000) + " = 1\n", "dotted key of more than 32 parts"),
+    ("x = " + "[" * 20_000 + "]" * 20_000 + "\n", "nested more than 32 deep"),
+    ("[" + ".".join(["a"] * 40) + "]\n", "dotted key of more than 32 parts"),
+    ("t = {" + "a." * 40 + "b = 1}\n", "dotted key of more than 32 parts"),
+    ("# " + "x" * (2 ** 20) + "\n", "more than the 1048576 bytes"),
+])
+def test_toml_shape_is_checked_before_parsing(tmp_path, text, match):
+    p = tmp_path / "hostile.toml"
+    p.write_text(text)
+    with pytest.raises(ParameterError, match=match):
+        Parameters.load(p)
+
+
+def test_toml_shape_check_accepts_what_parameter_files_hold(tmp_path):
+    from workbench.validate import check_toml_text
+    for text in ('[plant]\na = 0.5  # x.y.z\n', '[effects.joint_coulomb]\nF_c = 1.5\n',
+                 'x = [1.5, [2.5, {a.b = 3.5}]]\n', 's = "a.b.c.d.e"\n', "m = '''\n[[[.\n'''\n",
+                 '[[a.b]]\nc.d = 1.0\n', 'x = [\n 1.5,\n 2.5,\n]\ny.z = 1\n'):
+        check_toml_text(text, "f")
+    p = Parameters.default().replace(a=0.4).save(tmp_path / "rig.toml")
+    assert Parameters.load(p).plant["a"] == 0.4
+
+
+@pytest.mark.parametrize("content, rows, columns, longest", [
+    (b"t,u\n1,2\n3,4\n", 2, 2, 3), (b"t,u\n1,2\n3,4", 2, 2, 3), (b"t,u\r\n1,2\r\n3,4\r\n", 2, 2, 3),
+    (b"t,u\r1,2\r3,4\r", 2, 2, 3), (b"t,u", 0, 2, 3), (b"", 0, 1, 0),
+    (b"t,u,x\n" + b"1,2,3\n" * 10, 10, 3, 5), (b"a" * 70 + b"\n0\n", 1, 1, 70),
+])
+def test_text_scan_counts_every_line_ending(tmp_path, content, rows, columns, longest):
+    from workbench.ident.measurements import scan_text
+    p = tmp_path / "s.csv"
+    p.write_bytes(content)
+    for chunk in (1, 2, 3, 2 ** 20):     # line ends split across reads
+        s = scan_text(p, chunk=chunk)
+        assert (s.rows, s.columns, s.longest) == (rows, columns, longest), chunk
+
+
+@pytest.mark.parametrize("make", [
+    lambda: b"t,u,x,alpha" + b" " * 70_000 + b"\n" + b"0,0,0,0\n" * 40_000,   # long first line
+    lambda: b"t,u,x,alpha\r" + b"0,0,0,0\r" * 40_000,                         # CR only
+])
+def test_csv_rows_counted_before_reading(tmp_path, monkeypatch, make):
+    p = tmp_path / "big.csv"
+    p.write_bytes(make())
+    monkeypatch.setenv("WORKBENCH_MEMORY_GB", "0.005")     # 5 MiB: about 21,000 rows
+    with pytest.raises(DataError, match=r"rows \(counted until the estimate passed the "
+                                        r"budget\) of 4 field"):
+        load_measurement(p)
+
+
+def test_wide_header_is_checked_in_linear_time(tmp_path):
+    import time
+    names = [f"c{i}" for i in range(200_000)]
+    p = tmp_path / "wide.csv"
+    p.write_text(",".join(["t", "u", "x", "alpha", *names, "c7"]) + "\n")
+    t0 = time.perf_counter()
+    with pytest.raises(DataError, match=r"duplicated column\(s\) \['c7'\] in the header of "
+                                        r"200005 columns"):
+        load_measurement(p)
+    assert time.perf_counter() - t0 < 5.0      # quadratic took minutes
+
+
+def test_huge_time_steps_are_refused(tmp_path):
+    t = np.arange(100) * 1e300
+    with pytest.raises(DataError, match="sample interval 1e\\+300 s is above 10 s"):
+        from_arrays(t, np.zeros(100), np.zeros(100), 3.0 + 0.01 * np.sin(np.arange(100)))
+
+
+def test_mat_sizes_come_from_the_headers_before_loading(tmp_path, monkeypatch):
+    import scipy.io as sio
+    from workbench.ident.measurements import scan_mat
+    t = np.arange(0, 3.0, 1e-3)
+    alpha = np.pi + 0.02 * np.sin(5 * t)
+    p = tmp_path / "zeros.mat"
+    sio.savemat(p, {"t": t, "alpha": alpha, "z": np.zeros(2_000_000),
+                    "S": {"time": t, "z": np.zeros(2_000_000)}}, do_compression=True)
+    assert p.stat().st_size < 100_000                     # 32 MB of zeros, compressed
+    found = {v.name: v for v in scan_mat(p, count=["S"])}
+    assert found["z"].shape == (1, 2_000_000) and found["z"].cls == "double"
+    assert found["S"].cls == "struct" and found["S"].content > 16_000_000
+    assert found["z"].content is None                     # not decompressed
+    monkeypatch.setenv("WORKBENCH_MEMORY_GB", "0.03")     # 31 MiB
+    with pytest.raises(DataError, match=r"longest has 2000000 samples\) needs about"):
+        load_measurement(p, columns="t=t,alpha=z")
+    with pytest.raises(DataError, match=r"mapped variables needs about"):
+        load_measurement(p, columns="t=S.time,alpha=S.z")
+    with pytest.raises(DataError, match=r"variables in the file: \['S', 'alpha', 't', 'z'\]"):
+        load_measurement(p)
+    m = load_measurement(p, columns="t=t,alpha=alpha")    # z is not loaded
+    assert m.n == t.size
+
+
+# ----------------------------------------------------------------- issue 30: certificate words
+def _restate(d):
+    """Re-derive the statement from the (edited) values, as a forger would, and re-digest."""
+    from workbench.certify.text import certified_statement, design_rate
+    d["statement"] = certified_statement(
+        d["system"], d["matrix"], d["alpha_max"], d["gamma"], d["margin"], np.array(d["P"]),
+        d["limit"], rate_of_design=design_rate(d["system"], d["params"]["design"]),
+        solver_status=d["solver"]["status"])
+    return _redigest(d)
+
+
+@pytest.mark.parametrize("text_edit, match", [
+    (lambda t: t.replace('"alpha_max": ', '"alpha_max": 1.2, "alpha_max": ', 1), "appears twice"),
+    (lambda t: t.replace('"statement": ', '"statement": "|alpha| <= 1.5 rad", "statement": ', 1),
+     "appears twice"),
+    (lambda t: t.replace('"gamma": 1.0', '"gamma": ' + "1" + "0" * 400, 1), "has 401 digits"),
+    (lambda t: t.replace('"gamma": 1.0', '"gamma": 1e400', 1), "out of the floating-point"),
+    (lambda t: t.replace('"gamma": 1.0', '"gamma": NaN', 1), "NaN and infinities"),
+])
+def test_certificate_text_is_parsed_strictly(cert_dict, tmp_path, text_edit, match):
+    text = json.dumps(cert_dict)
+    bad = text_edit(text)
+    assert bad != text
+    p = tmp_path / "c.json"
+    p.write_text(bad)
+    res = check_certificate(p)
+    assert not res.ok and match in res.reasons[0], res.reasons
+
+
+@pytest.mark.parametrize("edit", [
+    lambda d: d.__setitem__("alpha_max", 10 ** 400),
+    lambda d: d.__setitem__("gamma", 10 ** 400),
+    lambda d: d["P"][0].__setitem__(0, 10 ** 400),
+    lambda d: d["method"]["grid"].__setitem__(-1, 10 ** 400),
+])
+def test_huge_integers_in_a_mapping_are_rejected_not_raised(cert_dict, edit):
+    d = copy.deepcopy(cert_dict)
+    edit(d)
+    res = check_certificate(d)           # no OverflowError
+    assert not res.ok
+
+
+def test_limit_words_are_bound_to_the_verified_values(cert_dict):
+    from workbench.certify.check import DOMAIN_SLACK
+    base = copy.deepcopy(cert_dict)
+    assert check_certificate(_restate(copy.deepcopy(base))).ok
+    d = copy.deepcopy(base)
+    d["limit"]["limited_by"] = "domain"
+    res = check_certificate(_restate(d))
+    assert not res.ok and any("short of the domain's end" in r for r in res.reasons)
+    d = copy.deepcopy(base)
+    d["limit"]["kappa"] = d["solver"]["kappa"] = 1e9
+    d["limit"]["limited_by"] = "kappa"
+    res = check_certificate(_restate(d))
+    assert not res.ok and any("far below kappa" in r for r in res.reasons), res.reasons
+    d = copy.deepcopy(base)
+    d["limit"]["kappa"] = 1e9                  # the search's record says otherwise
+    res = check_certificate(_restate(d))
+    assert not res.ok and any("solver.kappa" in r for r in res.reasons)
+    d = copy.deepcopy(base)
+    d["limit"]["kappa"] = d["solver"]["kappa"] = 10.0
+    res = check_certificate(_restate(d))
+    assert not res.ok and any("is below cond(D P D)" in r for r in res.reasons)
+    d = copy.deepcopy(base)
+    d["limit"]["limited_by"] = "conditioning"
+    assert not check_certificate(_restate(d)).ok
+    assert DOMAIN_SLACK < 0.05
+
+
+def test_a_domain_claim_contradicted_by_the_dual_proof_is_rejected():
+    from workbench.certify.check import verify_nonexistence  # noqa: F401  (the proof's checker)
+    cert = certify("observer", maximize=True, kappa=10.0, prove_limit=False)
+    d = cert.to_dict()
+    assert d["limit"]["limited_by"] == "domain" and check_certificate(copy.deepcopy(d)).ok
+    d["limit"]["alpha_nonexistence"] = 1.2
+    res = check_certificate(_restate(d))
+    assert not res.ok and any("contradicts limit.alpha_nonexistence" in r for r in res.reasons)
+
+
+def test_a_grid_beyond_the_checker_limit_is_refused_before_checking(cert_dict):
+    from workbench.certify.check import MAX_CHECK_CELLS
+    d = copy.deepcopy(cert_dict)
+    d["method"]["grid"] = np.linspace(0, d["alpha_max"], MAX_CHECK_CELLS + 2).tolist()
+    res = check_certificate(_redigest(d))
+    assert not res.ok and "more than the 65536 the checker takes" in res.reasons[0]
+
+
+def test_a_rig_with_an_uncertainty_table_certifies_and_checks(tmp_path):
+    p = tmp_path / "unc.toml"
+    p.write_text("[uncertainty]\na = {normal = 0.01}\n")
+    rig = Parameters.load(p)
+    assert rig.uncertainty and rig.digest() != rig.digest(uncertainty=False)
+    cert = certify("observer", rig, alpha_max=1.0, gamma=1.0, prove_limit=False)
+    d = cert.to_dict()
+    assert d["params_digest"] == Parameters.default().digest()
+    res = check_certificate(d, params=rig)
+    assert res.ok, res.reasons
+    assert any("[uncertainty] table" in v for v in res.verified)
+    assert check_certificate(d, params=Parameters.default()).ok
+    assert not check_certificate(d, params=Parameters.default().replace(a=0.4)).ok

@@ -10,15 +10,17 @@ from __future__ import annotations
 
 import math
 import os
+import re
 from typing import Any, TypeVar
 
 import numpy as np
 
 from workbench.errors import DomainError, InputTypeError, OptionError
 
-__all__ = ["DEFAULT_BUDGET", "MAX_MEMORY_GB", "MIN_MEMORY_GB", "check_cost", "check_count",
-           "check_finite", "check_params", "check_seed", "check_type", "is_integer", "is_real",
-           "is_sequence", "memory_budget"]
+__all__ = ["DEFAULT_BUDGET", "MAX_MEMORY_GB", "MAX_TOML_BYTES", "MAX_TOML_DEPTH",
+           "MAX_TOML_KEY_PARTS", "MIN_MEMORY_GB", "check_cost", "check_count", "check_finite",
+           "check_params", "check_seed", "check_toml_text", "check_type", "is_integer",
+           "is_real", "is_sequence", "memory_budget"]
 
 #: Default memory budget [bytes]: 2 GiB (half the available RAM when that is less, the
 #: machine being shared).
@@ -101,6 +103,83 @@ def check_cost(need: float, what: str, lower: str, memory_gb: Any = None,
         raise error(f"{what} needs about {need / 2 ** 30:.3g} GiB of memory, more than the "
                     f"{budget / 2 ** 30:.3g} GiB budget; {lower} (or raise the budget with "
                     f"WORKBENCH_MEMORY_GB)")
+
+
+#: Largest TOML file read [bytes]: a parameter file holds a few kB.
+MAX_TOML_BYTES = 1 * 2 ** 20
+#: Deepest nesting of arrays and inline tables in a TOML file (the parser recurses once per
+#: level; a parameter file nests two).
+MAX_TOML_DEPTH = 32
+#: Most parts of one dotted key (``a.b.c`` has 3): the parser keeps every prefix of a key,
+#: so its memory grows with the square of the parts (a 50,000-part key took 9.7 GB).
+MAX_TOML_KEY_PARTS = 32
+
+# the tokens of a TOML text that matter for its shape: strings and comments (skipped),
+# brackets, braces, "=", "," and "." (anything else is a word or a number)
+_TOML_TOKEN = re.compile(r'"""(?:[^\\]|\\.)*?"""' r"|'''.*?'''" r'|"(?:[^"\\\n]|\\.)*"'
+                         r"|'[^'\n]*'|#[^\n]*|[\[\]{}=,.\n]", re.DOTALL)
+
+
+def check_toml_text(text: str, source: str, error: type[Exception] = OptionError) -> None:
+    """Refuse a TOML text whose parsing would cost more than its size suggests, before
+    :mod:`tomllib` sees it: longer than :data:`MAX_TOML_BYTES`, nested deeper than
+    :data:`MAX_TOML_DEPTH`, or with a dotted key of more than :data:`MAX_TOML_KEY_PARTS`
+    parts. One pass over the text, linear in its length.
+
+    Parameters
+    ----------
+    text : str
+        The file's text.
+    source : str
+        The file, for the message.
+    error : type
+        The exception to raise (the model's :class:`~workbench.errors.ParameterError`).
+
+    Raises
+    ------
+    ``error``
+        Naming the size, depth or key and the limit.
+    """
+    size = len(text.encode("utf-8", "surrogatepass"))
+    if size > MAX_TOML_BYTES:
+        raise error(f"{source} has {size} bytes, more than the {MAX_TOML_BYTES} bytes a TOML "
+                    f"parameter file may have (a parameter set holds a few kB)")
+    stack: list[str] = []          # "h" table header, "[" array, "{" inline table
+    key, parts, line = True, 1, 1  # in a key (not a value); parts of the current key
+    for m in _TOML_TOKEN.finditer(text):
+        tok = m.group()
+        if tok == "\n":
+            line += 1
+            if not stack or stack[-1] == "h":
+                stack.clear()
+                key, parts = True, 1
+        elif tok in "[{":
+            if tok == "{":
+                stack.append("{")
+                key, parts = True, 1
+            elif key and (not stack or stack[-1] == "h"):
+                stack.append("h")      # [table] or [[array of tables]]
+                parts = 1
+            else:
+                stack.append("[")
+            if len(stack) > MAX_TOML_DEPTH:
+                raise error(f"{source}, line {line}: arrays or tables nested more than "
+                            f"{MAX_TOML_DEPTH} deep; a parameter file nests at most two")
+        elif tok in "]}":
+            top = stack.pop() if stack else ""
+            key = top == "h"
+        elif tok == "=":
+            key, parts = False, 1
+        elif tok == ",":
+            if stack and stack[-1] == "{":
+                key, parts = True, 1
+        elif tok == "." and key:
+            parts += 1
+            if parts > MAX_TOML_KEY_PARTS:
+                raise error(f"{source}, line {line}: a dotted key of more than "
+                            f"{MAX_TOML_KEY_PARTS} parts; a parameter file's keys have at "
+                            f"most three (effects.NAME.key)")
+
 
 T = TypeVar("T")
 

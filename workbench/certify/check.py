@@ -330,8 +330,11 @@ SOLVER_OK = ("optimal", "optimal_inaccurate")
 NOT_VOUCHED = (
     "solver (name, interface, status, t_normalised, kappa, solves, problem: the search that "
     "found P; the check does not use a solver)",
-    "limit.limited_by, limit.bisection_bracket, limit.tolerance, limit.kappa (what stopped "
-    "the search; the statement's sentence on it reports the search, not a proof)",
+    "limit.bisection_bracket, limit.tolerance (records of the search), and that "
+    "limited_by 'lmi' or 'kappa' means a larger result fails (only a dual certificate "
+    "proves that); limited_by and kappa are bound to the verified P and range (kappa >= "
+    "cond(D P D), 'kappa' only when that bound is active, 'domain' only within "
+    "DOMAIN_SLACK of pi/2 and without a dual limit below it)",
     "the detail texts of 'checks' (the checker's own details are printed instead)",
     "timestamp, workbench_version",
 )
@@ -420,8 +423,88 @@ class CheckResult:
         return "\n".join(lines)
 
 
+#: Largest certificate file read [bytes]: certify writes a few hundred kB at most (8192
+#: cells and a dual proof on as many angles).
+MAX_CERTIFICATE_BYTES = 16 * 2 ** 20
+#: Most cells of a certificate's grid (certify writes at most 2 x 4096): the check costs
+#: about 1 kB and a few eigenvalue problems per cell.
+MAX_CHECK_CELLS = 65_536
+#: Most digits of an integer in a certificate file: its integers are counts (cells, solves);
+#: a longer one overflows when converted to a float.
+MAX_INT_DIGITS = 15
+#: How close to the design domain's end pi/2 a range must reach for ``limited_by =
+#: "domain"`` [rad] (ten times the default bisection tolerance).
+DOMAIN_SLACK = 1e-2
+#: For ``limited_by = "kappa"``, cond(D P D) must reach kappa / this factor: the bound is
+#: active at the certified P (the search stopped at it). A P found at the edge of the LMI
+#: has cond(D P D) within 0.1 % of kappa.
+KAPPA_ACTIVE = 2.0
+
+
+class _Refused(ValueError):
+    """A JSON text whose words the checker refuses while parsing it."""
+
+
+def _pairs(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
+    seen: dict[str, Any] = {}
+    for k, v in pairs:
+        if k in seen:
+            raise _Refused(f"the key {k!r} appears twice in one object (a reader keeps only "
+                           f"one of them, so the file's text would say what is not checked)")
+        seen[k] = v
+    return seen
+
+
+def _parse_int(text: str) -> int:
+    if len(text.lstrip("-")) > MAX_INT_DIGITS:
+        raise _Refused(f"the integer {text[:20]}{'...' if len(text) > 20 else ''} has "
+                       f"{len(text.lstrip('-'))} digits, more than the {MAX_INT_DIGITS} a "
+                       f"certificate's counts have")
+    return int(text)
+
+
+def _parse_float(text: str) -> float:
+    v = float(text)
+    if not math.isfinite(v):
+        raise _Refused(f"the number {text[:30]} is out of the floating-point range")
+    return v
+
+
+def _parse_constant(text: str):
+    raise _Refused(f"{text} is not a number JSON allows (NaN and infinities are refused)")
+
+
+def parse_certificate_text(text: str) -> Any:
+    """Parse a certificate's JSON strictly: a key twice in one object, ``NaN`` or
+    ``Infinity``, a number outside the floating-point range or an integer of more than
+    :data:`MAX_INT_DIGITS` digits is refused (Python's reader would keep the last of two
+    keys, and the file would show a value that was never checked).
+
+    Parameters
+    ----------
+    text : str
+
+    Returns
+    -------
+    object
+        The parsed JSON.
+
+    Raises
+    ------
+    ValueError
+        Invalid or refused JSON (:class:`json.JSONDecodeError` or the refusal).
+    """
+    return json.loads(text, object_pairs_hook=_pairs, parse_int=_parse_int,
+                      parse_float=_parse_float, parse_constant=_parse_constant)
+
+
 def _is_number(v: Any) -> bool:
-    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+    if not isinstance(v, (int, float)) or isinstance(v, bool):
+        return False
+    try:
+        return math.isfinite(v)
+    except OverflowError:          # an integer beyond the floating-point range
+        return False
 
 
 def _load(source) -> tuple[dict | None, list[str]]:
@@ -434,7 +517,13 @@ def _load(source) -> tuple[dict | None, list[str]]:
         if not p.is_file():
             return None, [f"certificate file {str(p)!r} does not exist"]
         try:
-            data = json.loads(p.read_text(encoding="utf-8"))
+            size = p.stat().st_size
+            if size > MAX_CERTIFICATE_BYTES:
+                return None, [f"{str(p)!r} has {size} bytes, more than the "
+                              f"{MAX_CERTIFICATE_BYTES} a certificate file may have"]
+            data = parse_certificate_text(p.read_text(encoding="utf-8"))
+        except _Refused as exc:
+            return None, [f"{str(p)!r} is refused: {exc}"]
         except (json.JSONDecodeError, UnicodeDecodeError, RecursionError) as exc:
             return None, [f"{str(p)!r} is not valid JSON: {exc}"]
         except OSError as exc:
@@ -459,6 +548,10 @@ def _check_dual(fam: AffineFamily, proof: Any, name: str, a_top: float, gamma_mi
         g = proof["gamma"]
     except (TypeError, ValueError):
         reasons.append(f"limit.{name}_proof holds non-numeric data")
+        return False
+    if al.size > MAX_CHECK_CELLS + 1:
+        reasons.append(f"limit.{name}_proof has {al.size} angles, more than the "
+                       f"{MAX_CHECK_CELLS + 1} the checker takes")
         return False
     m_, _ = np.frexp(sc) if sc.shape == (fam.n,) else (None, None)
     if not (al.ndim == 1 and al.size >= 1 and np.all(np.isfinite(al)) and _is_number(g)
@@ -574,7 +667,12 @@ def _check_certificate(source, params=None) -> CheckResult:
         for key in ("grid", "scaling"):
             v = method.get(key)
             if not (isinstance(v, list) and v and all(_is_number(x) for x in v)):
-                fatal.append(f"method.{key} must be a non-empty list of numbers, got {v!r}")
+                fatal.append(f"method.{key} must be a non-empty list of numbers, got "
+                             f"{str(v)[:80]}")
+            elif key == "grid" and len(v) > MAX_CHECK_CELLS + 1:
+                fatal.append(f"method.grid has {len(v) - 1} cells, more than the "
+                             f"{MAX_CHECK_CELLS} the checker takes (certify writes at most "
+                             f"8192)")
     if cert.get("status") != CertificateStatus.CERTIFIED:
         reasons.append(f"status is {cert.get('status')!r}, not {CertificateStatus.CERTIFIED.value!r}")
     solver = cert.get("solver")
@@ -605,7 +703,7 @@ def _check_certificate(source, params=None) -> CheckResult:
         fatal.append(f"params must be an object in the TOML layout, got {type(cert['params']).__name__}")
     pdig = plant = None
     if prm is not None:
-        pdig = prm.digest()
+        pdig = prm.digest(uncertainty=False)
         plant = {**{k: float(v) for k, v in prm.plant.items()},
                  "s_R": float(prm.design["s_R"]), "s_O": float(prm.design["s_O"])}
         if cert["params"] != prm.to_mapping():
@@ -617,7 +715,7 @@ def _check_certificate(source, params=None) -> CheckResult:
         else:
             verified.append(f"params_digest: the SHA-256 of the parameter set in the file")
         if params is not None:
-            want = params.digest()
+            want = params.digest(uncertainty=False)
             if want != pdig:
                 diff = [f"{sec}.{k}: certificate {getattr(prm, sec).get(k)!r}, given "
                         f"{getattr(params, sec).get(k)!r}"
@@ -630,7 +728,10 @@ def _check_certificate(source, params=None) -> CheckResult:
                                f"for the given {params.path or 'set'} (sha256 {want[:16]}): "
                                + ("; ".join(diff[:6]) or "values differ"))
             else:
-                verified.append(f"the parameter set is the given {params.path or 'set'}")
+                verified.append(f"the parameter set is the given {params.path or 'set'}"
+                                + (" (its [uncertainty] table, which describes truth plants "
+                                   "and leaves A(alpha) unchanged, is outside the certificate)"
+                                   if params.uncertainty else ""))
     reasons[:0] = fatal
     lyap = None
     if not fatal and prm is not None:
@@ -652,6 +753,56 @@ def _check_certificate(source, params=None) -> CheckResult:
                       rate_of_design=design_rate(system, prm.design))
     return CheckResult(not reasons, reasons, cert, lyap, verified,
                        list(NOT_VOUCHED), pdig, plant)
+
+
+def _check_limit_words(cert, limit, Pa, a_max, method, lyap, reasons, verified) -> None:
+    """Bind ``limit.limited_by`` and ``limit.kappa``, which the statement puts in words, to
+    what the checker verifies: cond(D P D) <= kappa (the search's bound, within 1 %);
+    ``"kappa"`` only when the bound is active at P (cond(D P D) >= kappa /
+    :data:`KAPPA_ACTIVE`); ``"domain"`` only when the range reaches pi/2 within
+    :data:`DOMAIN_SLACK` and no dual proof bounds it below; ``"conditioning"`` never (it
+    means nothing was certified)."""
+    by = limit.get("limited_by")
+    kap = limit.get("kappa")
+    n0 = len(reasons)
+    solver = cert.get("solver")
+    if isinstance(solver, Mapping) and "kappa" in solver and kap is not None \
+            and solver["kappa"] != kap:
+        reasons.append(f"limit.kappa = {kap!r} is not the search's solver.kappa = "
+                       f"{solver['kappa']!r}")
+    if by == LimitedBy.KAPPA and kap is None:
+        reasons.append("limit.limited_by = 'kappa' without limit.kappa")
+    if kap is not None and lyap.ok:
+        d = np.asarray(method["scaling"], dtype=float)
+        lam = np.linalg.eigvalsh(Pa * d[:, None] * d[None, :])
+        cond = float(lam[-1] / lam[0]) if lam[0] > 0 else math.inf
+        if cond > kap * 1.01:
+            reasons.append(f"limit.kappa = {kap!r} is below cond(D P D) = {cond:.6g} of the "
+                           f"certified P: the search's bound cond(D P D) <= kappa did not hold")
+        elif by == LimitedBy.KAPPA and cond < kap / KAPPA_ACTIVE:
+            reasons.append(f"limit.limited_by = 'kappa' but cond(D P D) = {cond:.6g} is far "
+                           f"below kappa = {kap!r}: that bound is not what limits the result")
+        else:
+            verified.append(f"limit.kappa = {kap:.6g} >= cond(D P D) = {cond:.6g}"
+                            + (" (the bound is active: limited_by 'kappa')"
+                               if by == LimitedBy.KAPPA else ""))
+    if by == LimitedBy.DOMAIN:
+        if a_max < math.pi / 2 - DOMAIN_SLACK:
+            reasons.append(f"limit.limited_by = 'domain' but alpha_max = {a_max!r} rad is "
+                           f"{math.pi / 2 - a_max:.4g} rad short of the domain's end pi/2 "
+                           f"(at most {DOMAIN_SLACK:g} rad is the bisection's resolution)")
+        if limit.get("alpha_nonexistence") is not None:
+            reasons.append("limit.limited_by = 'domain' contradicts limit.alpha_nonexistence: "
+                           "the dual proof bounds the range below pi/2")
+        if "frozen_alpha_bound" in limit:
+            reasons.append("limit.limited_by = 'domain' on a decay-rate search (the range "
+                           "was given, not searched)")
+        if len(reasons) == n0:
+            verified.append(f"limit.limited_by = 'domain': alpha_max = {a_max:.6g} rad is "
+                            f"within {DOMAIN_SLACK:g} rad of pi/2")
+    elif by == LimitedBy.CONDITIONING:
+        reasons.append("limit.limited_by = 'conditioning' means nothing was certified; this "
+                       "certificate claims a range")
 
 
 def _solver_status(cert: Mapping[str, Any]) -> str:
@@ -725,6 +876,8 @@ def _check_fields(cert, fam, Pa, a_max, gamma, method, lyap, reasons, verified, 
         reasons.append(f"limit.limited_by {limit.get('limited_by')!r} is not one of {list(LIMITED_BY)}")
     if "kappa" in limit and not (_is_number(limit["kappa"]) and limit["kappa"] > 1):
         reasons.append(f"limit.kappa must be a number > 1, got {limit['kappa']!r}")
+    else:
+        _check_limit_words(cert, limit, Pa, a_max, method, lyap, reasons, verified)
     for key in ("tolerance",):
         if key in limit and not (_is_number(limit[key]) and limit[key] > 0):
             reasons.append(f"limit.{key} must be a positive number, got {limit[key]!r}")
@@ -779,6 +932,7 @@ def _check_fields(cert, fam, Pa, a_max, gamma, method, lyap, reasons, verified, 
                             "(range, decay rate, overshoot bound sqrt(cond P), dual limits)")
 
 
-__all__ = ["CERTIFICATE_FORMAT", "CheckResult", "LyapunovCheck", "NonexistenceCheck",
-           "REQUIRED_KEYS", "canonical_digest", "check_certificate", "verify_lyapunov",
-           "verify_nonexistence"]
+__all__ = ["CERTIFICATE_FORMAT", "CheckResult", "DOMAIN_SLACK", "KAPPA_ACTIVE",
+           "LyapunovCheck", "MAX_CERTIFICATE_BYTES", "MAX_CHECK_CELLS", "MAX_INT_DIGITS",
+           "NonexistenceCheck", "REQUIRED_KEYS", "canonical_digest", "check_certificate",
+           "parse_certificate_text", "verify_lyapunov", "verify_nonexistence"]

@@ -87,9 +87,9 @@ def run_certify(args: argparse.Namespace) -> int:
     kw = {"cells": args.cells, "kappa": DEFAULT_KAPPA if args.kappa is None else args.kappa}
     out = Path(args.out)
     origin = prm.path or "built-in defaults"
-    print(f"Stability certificates, parameter set {origin} (sha256 {prm.digest()[:16]}), "
+    print(f"Stability certificates, parameter set {origin} (sha256 {prm.digest(uncertainty=False)[:16]}), "
           f"s_R = {prm.design['s_R']:g}, s_O = {prm.design['s_O']:g} 1/s")
-    summary: dict = {"params": prm.to_mapping(), "params_digest": prm.digest(), "systems": {}}
+    summary: dict = {"params": prm.to_mapping(), "params_digest": prm.digest(uncertainty=False), "systems": {}}
     code = 0
     stamp = datetime.now(timezone.utc).strftime("%Y%m%dT%H%M%SZ")
     for system in systems:
@@ -112,7 +112,7 @@ def run_certify(args: argparse.Namespace) -> int:
                  f"{abs(claim.worst_alpha):.4f} rad"))
         entry["paper_claim"] = claim.to_dict()
         if cert.ok:
-            stem = f"{system}_{stamp}_{prm.digest()[:8]}"
+            stem = f"{system}_{stamp}_{prm.digest(uncertainty=False)[:8]}"
             f = cert.write(_unique(out, stem, ".json"))
             entry["certificate"] = str(f)
             print(f"  wrote {f}")

@@ -64,7 +64,7 @@ def plot_certificate(cert: Certificate) -> Figure:
     lines += textwrap.wrap(
         f"Parameters: s_R = {prm.design['s_R']:g}, s_O = {prm.design['s_O']:g} 1/s, "
         f"a = {prm.plant['a']:g} m, T1 = {prm.plant['T1']:g} s, g = {prm.plant['g']:g} m/s^2 "
-        f"(sha256 {prm.digest()[:12]})", 100)
+        f"(sha256 {prm.digest(uncertainty=False)[:12]})", 100)
     lines += textwrap.wrap(
         f"Solver: {cert.solver.get('name')} via {cert.solver.get('interface')}, status "
         f"{cert.solver.get('status')}, kappa = {cert.solver.get('kappa'):.3g}; "

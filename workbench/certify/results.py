@@ -149,7 +149,7 @@ class Certificate:
             "checks": to_jsonable(self.checks),
             "limit": to_jsonable(self.limit),
             "params": self.params.to_mapping(),
-            "params_digest": self.params.digest(),
+            "params_digest": self.params.digest(uncertainty=False),
             "timestamp": self.timestamp,
             "workbench_version": self.workbench_version,
         }

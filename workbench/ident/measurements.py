@@ -23,11 +23,14 @@ Column map
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections import Counter
+from collections.abc import Iterator, Mapping, Sequence
 
 import csv
 import math
 import os
+import struct
+import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -44,6 +47,9 @@ UNIFORM_TOL = 1e-3
 #: Smallest sample interval accepted [s]: below 10 us the record is either mislabelled
 #: (time not in seconds) or far finer than the pendulum's dynamics.
 MIN_DT = 1e-5
+#: Largest sample interval accepted [s] (the top of ``--resample``): beyond it the time
+#: column is not in seconds, and the derivative filters' arithmetic overflows.
+MAX_DT = 10.0
 #: A measured |u| above this [m/s] is no carriage velocity (wrong unit or column).
 U_PLAUSIBLE = 100.0
 
@@ -203,15 +209,98 @@ def _constant(src: str) -> float | None:
         return None
 
 
-def _estimate_rows(path: Path) -> int:
-    """Rows of a text file estimated from its size and its first lines (no full read)."""
-    size = path.stat().st_size
+#: Memory of one parsed CSV field [bytes] (a short Python string and its list slot, before
+#: the columns become arrays): :data:`LOAD_BYTES_PER_SAMPLE` over four columns.
+LOAD_BYTES_PER_FIELD = LOAD_BYTES_PER_SAMPLE // 4
+#: Memory per byte of the longest line while it is parsed [bytes]: a line of one-byte
+#: fields becomes a list of one-character strings (8 bytes of list and 50 of string each,
+#: per two bytes of text).
+LOAD_BYTES_PER_LINE_BYTE = 32
+#: Longest line of a CSV file [bytes]; a row of the workbench's files holds a few dozen
+#: fields (the csv module refuses a single field above 128 kB).
+MAX_LINE_BYTES = 16 * 2 ** 20
+
+
+@dataclass(frozen=True)
+class TextScan:
+    """What one pass over a text file's bytes found, before it is parsed.
+
+    Attributes
+    ----------
+    rows : int
+        Lines below the first (the header); CR, LF and CR LF each end a line, as for the
+        csv module.
+    columns : int
+        Fields of the header (its commas plus one).
+    longest : int
+        Longest line [bytes].
+    need : float
+        Estimated memory to parse the file [bytes]: ``rows * max(columns, 4) *``
+        :data:`LOAD_BYTES_PER_FIELD` ``+ longest *`` :data:`LOAD_BYTES_PER_LINE_BYTE`.
+    complete : bool
+        False when the scan stopped early, the estimate having passed ``stop_at`` (the
+        counts are then those of the part read).
+    """
+
+    rows: int
+    columns: int
+    longest: int
+    need: float
+    complete: bool = True
+
+
+def _text_need(rows: int, columns: int, longest: int) -> float:
+    return (rows * max(columns, 4) * LOAD_BYTES_PER_FIELD
+            + longest * LOAD_BYTES_PER_LINE_BYTE)
+
+
+def scan_text(path: str | os.PathLike, stop_at: float = math.inf,
+              chunk: int = 2 ** 20) -> TextScan:
+    """Count the lines, the header's fields and the longest line of a text file in one
+    pass of bounded memory (``chunk`` bytes at a time), without parsing it.
+
+    Parameters
+    ----------
+    path : path-like
+    stop_at : float
+        Stop as soon as the estimate exceeds this [bytes] (the memory budget): a file far
+        beyond it is refused without being read to its end.
+    chunk : int
+        Bytes read at a time.
+
+    Returns
+    -------
+    TextScan
+    """
+    ends = longest = run = 0       # line ends so far; longest line; the line in progress
+    prev = b""                     # the last byte of the previous chunk
+    head = bytearray()             # the header line (up to MAX_LINE_BYTES)
+    header_done = False
     with open(path, "rb") as fh:
-        head = fh.read(65536)
-    lines = head.count(b"\n")
-    if lines < 2:
-        return 1
-    return int(size / (len(head) / lines))
+        while buf := fh.read(chunk):
+            ends += (buf.count(b"\n") + buf.count(b"\r") - buf.count(b"\r\n")
+                     - (prev == b"\r" and buf[:1] == b"\n"))
+            a = np.frombuffer(buf, dtype=np.uint8)
+            at = np.flatnonzero((a == 10) | (a == 13))
+            if at.size:
+                gaps = np.diff(at, prepend=-1) - 1
+                longest = max(longest, run + int(gaps[0]), int(gaps.max()))
+                run = len(buf) - 1 - int(at[-1])
+            else:
+                run += len(buf)
+            longest = max(longest, run)
+            if not header_done:
+                head += buf[: int(at[0])] if at.size else buf
+                header_done = bool(at.size) or len(head) > MAX_LINE_BYTES
+            prev = buf[-1:]
+            columns = bytes(head[:MAX_LINE_BYTES]).count(b",") + 1
+            rows = max(ends - 1, 0) + (run > 0 and ends > 0)
+            need = _text_need(rows, columns, longest)
+            if need > stop_at or longest > MAX_LINE_BYTES:
+                return TextScan(rows, columns, longest, need, complete=False)
+    columns = bytes(head[:MAX_LINE_BYTES]).count(b",") + 1
+    rows = max(ends - 1, 0) + (run > 0 and ends > 0)
+    return TextScan(rows, columns, longest, _text_need(rows, columns, longest))
 
 
 def _read_csv(path: Path) -> dict[str, np.ndarray]:
@@ -220,7 +309,20 @@ def _read_csv(path: Path) -> dict[str, np.ndarray]:
     if b"\x00" in start:
         raise DataError(f"{path}: the file holds binary data (NUL bytes); expected a CSV text "
                         f"file with a header such as 't,u,x,alpha', or a MATLAB .mat file")
-    check_memory(_estimate_rows(path), str(path), what="the file (estimated from its size)")
+    budget = memory_budget()
+    scan = scan_text(path, stop_at=budget)
+    if scan.longest > MAX_LINE_BYTES:
+        raise DataError(f"{path}: a line of {scan.longest} bytes or more; expected a CSV file "
+                        f"whose lines have at most {MAX_LINE_BYTES} bytes (a few dozen fields)")
+    if scan.need > budget:
+        what = (f"{scan.rows} rows" if scan.complete else f"at least {scan.rows} rows "
+                f"(counted until the estimate passed the budget)")
+        raise DataError(f"{path}: {what} of {scan.columns} field(s), longest line "
+                        f"{scan.longest} bytes; reading it needs about {scan.need / 2 ** 30:.3g} "
+                        f"GiB ({LOAD_BYTES_PER_FIELD} bytes per field), more than the "
+                        f"{budget / 2 ** 30:.3g} GiB budget; keep fewer rows or columns in the "
+                        f"file (the whole file is read before --time-range applies), or raise "
+                        f"the budget with WORKBENCH_MEMORY_GB")
     try:
         return _parse_csv(path)
     except UnicodeDecodeError as exc:
@@ -239,9 +341,10 @@ def _parse_csv(path: Path) -> dict[str, np.ndarray]:
         except StopIteration:
             raise DataError(f"{path}: the file is empty; expected a header line "
                             f"such as 't,u,x,alpha'") from None
-        dup = sorted({h for h in header if header.count(h) > 1})
+        dup = sorted(h for h, k in Counter(header).items() if k > 1)   # linear in columns
         if dup:
-            raise DataError(f"{path}: duplicated column(s) {dup} in the header {header}")
+            raise DataError(f"{path}: duplicated column(s) {dup[:10]} in the header of "
+                            f"{len(header)} columns {header[:10]}{' ...' if len(header) > 10 else ''}")
         rows = []
         for i, row in enumerate(reader, start=2):
             if not row or all(not c.strip() for c in row):
@@ -261,19 +364,216 @@ def _parse_csv(path: Path) -> dict[str, np.ndarray]:
     return cols
 
 
-def _read_mat(path: Path):
-    try:
-        import scipy.io as sio      # only for .mat files: half a second of imports
+# MATLAB v5 classes (the array flags' low byte) whose elements have a fixed size [bytes]
+_MAT_ITEM = {6: 8, 7: 4, 8: 1, 9: 1, 10: 2, 11: 2, 12: 4, 13: 4, 14: 8, 15: 8}
+_MAT_CLASS = {1: "cell", 2: "struct", 3: "object", 4: "char", 5: "sparse", 6: "double",
+              7: "single", 8: "int8", 9: "uint8", 10: "int16", 11: "uint16", 12: "int32",
+              13: "uint32", 14: "int64", 15: "uint64"}
 
-        return sio.loadmat(str(path), squeeze_me=True, struct_as_record=False)
-    except (ValueError, NotImplementedError, OSError) as exc:
+
+@dataclass(frozen=True)
+class MatVariable:
+    """One variable of a MATLAB v5 file, read from its header (:func:`scan_mat`).
+
+    Attributes
+    ----------
+    name : str
+    cls : str
+        MATLAB class (``"double"``, ``"struct"``, ...).
+    shape : tuple of int
+    complex : bool
+    stored : int
+        Bytes the variable takes in the file (compressed or not).
+    content : int or None
+        Bytes of its content once decompressed (None: not counted, see :func:`scan_mat`).
+    """
+
+    name: str
+    cls: str
+    shape: tuple[int, ...]
+    complex: bool
+    stored: int
+    content: int | None
+
+    @property
+    def elements(self) -> int:
+        """Number of elements (the product of the shape)."""
+        return math.prod(self.shape)
+
+    def need(self) -> float:
+        """Estimated peak memory to load it and convert it to float [bytes]: the
+        decompressed bytes and the array, then its float copy; for a struct, cell or text,
+        three times its content."""
+        if self.cls in _FIXED:
+            raw = self.elements * _MAT_ITEM[_MAT_CLASSES[self.cls]] * (2 if self.complex else 1)
+            return 2.0 * raw + 8.0 * self.elements * (2 if self.complex else 1)
+        return 3.0 * (self.content if self.content is not None else self.stored)
+
+
+_MAT_CLASSES = {v: k for k, v in _MAT_CLASS.items()}
+# the classes whose size the header gives (shape times element size)
+_FIXED = {_MAT_CLASS[k] for k in _MAT_ITEM}
+
+
+def _inflate(fh, nbytes: int, z) -> Iterator[bytes]:
+    """The decompressed pieces (at most 64 kB each) of the next ``nbytes`` of ``fh``."""
+    left = nbytes
+    while left > 0 and not z.eof:
+        data = fh.read(min(left, 65536))
+        if not data:
+            return
+        left -= len(data)
+        while data and not z.eof:
+            try:
+                piece = z.decompress(data, 65536)
+            except zlib.error:
+                return
+            data = z.unconsumed_tail
+            if piece:
+                yield piece
+
+
+def _mat_header(head: bytes, order: str) -> tuple[str, str, tuple[int, ...], bool] | None:
+    """Class, shape and name from the first bytes of a miMATRIX element (tag included)."""
+    def tag(pos):
+        mdtype, nbytes = struct.unpack_from(order + "II", head, pos)
+        if mdtype >> 16:                       # small data element: 4 bytes in the tag
+            return mdtype & 0xFFFF, mdtype >> 16, pos + 4, pos + 8
+        return mdtype, nbytes, pos + 8, pos + 8 + nbytes + (-nbytes % 8)
+
+    try:
+        mdtype, _, pos, _ = tag(0)
+        if mdtype != 14:
+            return None
+        _, _, p, nxt = tag(pos)                # array flags
+        flags = struct.unpack_from(order + "I", head, p)[0]
+        _, nb, p, nxt = tag(nxt)               # dimensions
+        shape = struct.unpack_from(order + f"{nb // 4}i", head, p)
+        _, nb, p, nxt = tag(nxt)               # name
+        name = head[p:p + nb].decode("latin-1")
+    except (struct.error, UnicodeDecodeError):
+        return None
+    return name, _MAT_CLASS.get(flags & 0xFF, "unknown"), tuple(shape), bool(flags & 0x800)
+
+
+def scan_mat(path: str | os.PathLike, count: Sequence[str] = (), stop_at: float = math.inf
+             ) -> list[MatVariable]:
+    """The variables of a MATLAB v5 file from their headers, without loading them.
+
+    A compressed variable is decompressed only as far as its header (a few hundred
+    bytes); the variables named in ``count`` whose size the header does not give (a
+    struct, a cell, text) are decompressed to the end in bounded memory, counting bytes,
+    and the counting stops once it passes ``stop_at``.
+
+    Parameters
+    ----------
+    path : path-like
+    count : sequence of str
+        Variables whose decompressed content to count.
+    stop_at : float
+        Bytes above which counting stops (the memory budget).
+
+    Returns
+    -------
+    list of MatVariable
+
+    Raises
+    ------
+    DataError
+        Not a MATLAB v5 file, or a damaged one.
+    """
+    out: list[MatVariable] = []
+    with open(path, "rb") as fh:
+        header = fh.read(128)
+        if len(header) < 128 or header[126:128] not in (b"IM", b"MI"):
+            raise DataError(f"{path}: not a MATLAB v5 .mat file (no v5 header)")
+        order = "<" if header[126:128] == b"IM" else ">"
+        while True:
+            tag = fh.read(8)
+            if len(tag) < 8:
+                break
+            mdtype, nbytes = struct.unpack(order + "II", tag)
+            start = fh.tell()
+            if mdtype == 15:                   # miCOMPRESSED: a zlib stream of nbytes
+                z = zlib.decompressobj()
+                chunks = _inflate(fh, nbytes, z)
+                head = b""
+                content = 0
+                for piece in chunks:           # the header: the first few hundred bytes
+                    head += piece[:4096 - len(head)]
+                    content += len(piece)
+                    if len(head) >= 256:
+                        break
+                info = _mat_header(head, order)
+                counted = info is not None and info[0] in count and info[1] not in _FIXED
+                if counted:                    # the rest, counted and dropped
+                    for piece in chunks:
+                        content += len(piece)
+                        if content > stop_at:
+                            break
+                fh.seek(start + nbytes)
+            else:
+                head = tag + fh.read(min(nbytes, 4096))
+                info = _mat_header(head, order)
+                content, counted = nbytes, True
+                fh.seek(start + nbytes + (-nbytes % 8))
+            if info is None:
+                raise DataError(f"{path}: damaged or unsupported MATLAB data element at byte "
+                                f"{start - 8}; expected a MATLAB v5 matrix")
+            name, cls, shape, cplx = info
+            out.append(MatVariable(name, cls, shape, cplx, nbytes,
+                                   content if counted else None))
+    return out
+
+
+def _read_mat(path: Path, names: Sequence[str] | None):
+    """The variables ``names`` of a .mat file (None: only the list of names), after
+    their sizes are checked against the memory budget from the file's headers."""
+    import scipy.io as sio          # only for .mat files: half a second of imports
+
+    try:
+        major, _minor = sio.matlab.matfile_version(str(path))
+    except (ValueError, OSError) as exc:
         raise DataError(f"{path}: cannot read as a MATLAB v5 file: {exc}") from None
+    budget = memory_budget()
+    if major == 0:                     # v4: uncompressed; loadmat reads every variable
+        need = 3.0 * path.stat().st_size
+        if names is None:
+            return {k: None for k in (n for n, _s, _c in sio.whosmat(str(path)))}
+    elif major == 1:
+        found = scan_mat(path, count=names or (), stop_at=budget)
+        if names is None:
+            return {v.name: None for v in found}
+        known = {v.name: v for v in found}
+        used = [known[n] for n in dict.fromkeys(names) if n in known]
+        longest = max((v.elements for v in used if v.cls in _FIXED), default=0)
+        # the variables as loaded, and the run they become (as for a CSV file's rows)
+        need = sum(v.need() for v in used) + longest * LOAD_BYTES_PER_SAMPLE
+    else:
+        raise DataError(f"{path}: a MATLAB v7.3 (HDF5) file; save it with -v7 (or -v6) to "
+                        f"read it here")
+    if need > budget:
+        size = f" (the longest has {longest} samples)" if major == 1 and longest else ""
+        raise DataError(f"{path}: loading the mapped variables{size} needs about "
+                        f"{need / 2 ** 30:.3g} GiB (their decompressed content, its float copy "
+                        f"and {LOAD_BYTES_PER_SAMPLE} bytes per sample of the run), more than "
+                        f"the {budget / 2 ** 30:.3g} GiB budget; save only the "
+                        f"signals of the run, or fewer samples, or raise the budget with "
+                        f"WORKBENCH_MEMORY_GB")
+    try:
+        data = sio.loadmat(str(path), squeeze_me=True, struct_as_record=False,
+                           variable_names=list(dict.fromkeys(names)))
+    except (ValueError, NotImplementedError, OSError, zlib.error) as exc:
+        raise DataError(f"{path}: cannot read as a MATLAB v5 file: {exc}") from None
+    data["__variables__"] = list(known) if major == 1 else [n for n, _s, _c in
+                                                           sio.whosmat(str(path))]
+    return data
 
 
 def _mat_get(data, dotted: str, path: Path) -> np.ndarray:
     parts = dotted.split(".")
     if parts[0] not in data:
-        known = sorted(k for k in data if not k.startswith("__"))
+        known = sorted(k for k in data.get("__variables__", data) if not k.startswith("__"))
         raise DataError(f"{path}: no variable {parts[0]!r} (for {dotted!r}); variables: {known}")
     obj = data[parts[0]]
     for k, part in enumerate(parts[1:], start=1):
@@ -335,7 +635,10 @@ def load_measurement(path: str | os.PathLike, columns: str | dict | None = None,
     cmap = parse_columns(columns)
     is_mat = p.suffix.lower() == ".mat"
     if is_mat:
-        data = _read_mat(p)
+        tops = None if cmap is None else [
+            src.removesuffix(":deg").split(".")[0] for src in cmap.values()
+            if _constant(src.removesuffix(":deg")) is None]
+        data = _read_mat(p, tops)
         if cmap is None:
             known = sorted(k for k in data if not k.startswith("__"))
             raise DataError(f"{p}: a .mat file needs a column map such as "
@@ -468,7 +771,13 @@ def from_arrays(t: ArrayLike, u: ArrayLike, x: ArrayLike, alpha: ArrayLike,
         i = int(np.flatnonzero(dt <= 0)[0])
         raise DataError(f"{source}: time is not strictly increasing at sample {i + 1} "
                         f"(t = {float(t[i])!r} then {float(t[i + 1])!r})")
+    if not np.all(np.isfinite(dt)):
+        raise DataError(f"{source}: the time steps overflow (t runs from {float(t[0])!r} to "
+                        f"{float(t[-1])!r}); expected times in seconds")
     med = float(np.median(dt))
+    if med > MAX_DT:
+        raise DataError(f"{source}: sample interval {med:.3g} s is above {MAX_DT:g} s; is t in "
+                        f"seconds? (the pendulum swings about once a second)")
     spread = float((dt.max() - dt.min()) / med)
     if spread > UNIFORM_TOL:
         if resample is None:
@@ -549,6 +858,7 @@ def _sanity(source, t, u, x, alpha, measured) -> None:
                 f"upright (hanging = pi): add pi to the column")
 
 
-__all__ = ["MIN_DT", "Measurement", "SIGNALS", "UNIFORM_TOL", "UNITS", "U_PLAUSIBLE",
+__all__ = ["LOAD_BYTES_PER_FIELD", "LOAD_BYTES_PER_LINE_BYTE", "MAX_DT", "MAX_LINE_BYTES",
+           "MIN_DT", "MatVariable", "Measurement", "SIGNALS", "TextScan", "UNIFORM_TOL", "UNITS", "U_PLAUSIBLE",
            "check_memory", "from_arrays", "load_measurement", "parse_columns",
-           "parse_time_range"]
+           "parse_time_range", "scan_mat", "scan_text"]

@@ -36,6 +36,7 @@ from workbench.model.effects import (  # noqa: F401  (EffectParamSpec: old home)
 )
 from workbench.model.ranges import PLAUSIBLE
 from workbench.model.uncertainty import check_uncertainty, to_toml_lines
+from workbench.validate import MAX_TOML_BYTES, check_toml_text
 
 # Order of the numeric parameter vector ``p`` that every CasADi function takes.
 PARAM_NAMES: tuple[str, ...] = ("g", "a", "m", "T1", "s_R", "s_O", "k_E")
@@ -289,8 +290,15 @@ class Parameters:
             raise ParameterError(f"parameter file {str(p)!r} is a folder; expected a TOML file")
         if not p.is_file():
             raise ParameterError(f"parameter file {str(p)!r} does not exist")
+        size = p.stat().st_size
+        if size > MAX_TOML_BYTES:     # refused before it is read
+            raise ParameterError(f"parameter file {str(p)!r} has {size} bytes, more than the "
+                                 f"{MAX_TOML_BYTES} bytes a TOML parameter file may have")
         try:
-            data = tomllib.loads(p.read_bytes().decode("utf-8-sig"))
+            text = p.read_bytes().decode("utf-8-sig")
+            # size, nesting and dotted keys first: tomllib's cost grows faster than the text
+            check_toml_text(text, f"parameter file {str(p)!r}", ParameterError)
+            data = tomllib.loads(text)
         except UnicodeDecodeError as exc:
             raise ParameterError(f"parameter file {str(p)!r} is not UTF-8 text (byte "
                                  f"{exc.object[exc.start]:#04x} at offset {exc.start}); expected "
@@ -423,9 +431,22 @@ class Parameters:
         out["effects"] = {k: dict(v) for k, v in self.effects.items()}
         return out
 
-    def digest(self) -> str:
-        """SHA-256 of the canonical TOML text (identifies the set in reports)."""
-        return hashlib.sha256(self.to_toml(comments=False).encode()).hexdigest()
+    def digest(self, uncertainty: bool = True) -> str:
+        """SHA-256 of the canonical TOML text (identifies the set in reports).
+
+        Parameters
+        ----------
+        uncertainty : bool
+            Include the ``[uncertainty]`` table (default). A stability certificate is
+            about the nominal plant, which the table does not change: it uses
+            ``digest(uncertainty=False)``, so a rig with the table certifies and checks
+            like the same rig without it.
+        """
+        nominal = self
+        if not uncertainty and self.uncertainty:
+            nominal = self.copy()
+            nominal.uncertainty = {}
+        return hashlib.sha256(nominal.to_toml(comments=False).encode()).hexdigest()
 
     def to_toml(self, comments: bool = True) -> str:
         """The set as TOML text, with units and meanings as comments."""
