@@ -1,21 +1,29 @@
-"""Re-run issue 12's list of bad and hostile inputs against the command line and count.
+"""Re-run the lists of bad and hostile inputs of issues 12 and 30 against the command line.
 
-Every case runs ``workbench.cli.main`` (in this process; Ctrl-C and one whole-program run
-in a subprocess) in a fresh temporary folder and is classified:
+Every case runs ``python -m workbench.cli ...`` in a subprocess, in a fresh temporary
+folder, with its peak resident memory measured (``os.wait4``) and a time limit, and is
+classified:
 
 * ``clean``        the expected outcome: one error line and exit 2 for bad input, exit 1
-                   with REJECTED for a tampered certificate, exit 0 where the input is fine;
-* ``traceback``    an exception escaped, or the "internal error ... please report" path ran;
+                   with REJECTED for a tampered certificate, exit 0 where the input is fine,
+                   exit 130 / 143 with one line and nothing left behind after a signal;
+* ``traceback``    a traceback was printed, or the "internal error ... please report" path ran;
 * ``overwritten``  a file the case must not touch (its inputs, earlier results) changed;
 * ``accepted``     a tampered certificate checked VALID;
+* ``over budget``  the peak resident memory passed the memory budget in force (at least
+                   ``BASE_BYTES``, the interpreter and its libraries);
+* ``killed``       still running at the time limit;
+* ``left files``   a signal's run left a file or a staging folder behind;
 * ``unexpected``   any other exit code (e.g. 0 for input that should be refused).
 
 Usage::
 
-    python analyses/hostile_inputs.py [--quick] [--json FILE]
+    nice -n 10 python analyses/hostile_inputs.py [--quick] [--json FILE] [--study FILE]
 
-``--quick`` skips the 1.15 M-row CSV and the subprocess cases. The script prints one line
-per case and the counts; the exit code is 1 when any case is not clean.
+``--quick`` skips the large files and the signal cases. The script prints one line per
+case and the counts; the exit code is 1 when any case is not clean. ``--study FILE`` also
+writes the summary in the form ``analyses/commit_study.py`` puts into
+``reports/studies/`` (``docs/hardening.md`` shows it).
 """
 
 from __future__ import annotations
@@ -37,13 +45,20 @@ from pathlib import Path
 import numpy as np
 
 
+#: The seed of the random parts of the files (the noise of the runs that are fine).
+SEED = 30
+#: Time limit of one case [s]: the longest fine case (the 1.15 M-row CSV) takes minutes.
+TIMEOUT = 1200.0
+
+
 @dataclass
 class Case:
     name: str
     argv: list[str]
     expect: str = "usage"                 # "usage" (2), "reject" (1 + REJECTED), "ok" (0)
     protect: list[str] = field(default_factory=list)   # files that must not change
-    env: dict[str, str] = field(default_factory=dict)
+    env: dict[str, str] = field(default_factory=dict)   # "" unsets the variable
+    issue: int = 12                       # the issue that listed the case
 
 
 def _csv(path: Path, t, u=None, x=None, alpha=None, header="t,u,x,alpha", prefix=b"") -> Path:
@@ -69,7 +84,6 @@ def make_files(d: Path, quick: bool) -> dict[str, Path]:
     f["other"] = Parameters.default().replace(a=0.4).save(d / "other.toml")
     (d / "huge_a.toml").write_text("[plant]\na = 1e300\n")
     f["huge_a"] = d / "huge_a.toml"
-    f["bom"] = _csv(d / "bom.csv", t, u, x, up, prefix=b"\xef\xbb\xbf")
     f["binary_csv"] = d / "binary.csv"
     f["binary_csv"].write_bytes(bytes(range(256)) * 8)
     f["latin1_csv"] = d / "latin1.csv"
@@ -101,6 +115,52 @@ def make_files(d: Path, quick: bool) -> dict[str, Path]:
     for n in ("compare.png", "comparison.txt", "pole_deviation.png"):
         (earlier / n).write_text("earlier result\n")
     f["earlier"] = earlier
+    # issue 30: inputs whose cost is far above their size
+    rng = np.random.default_rng(SEED)
+    tb = np.arange(0, 6.0, 1e-3)                            # 6000 samples: held-out blocks
+    ub = 0.2 * np.sin(2 * tb)
+    f["bom"] = _csv(d / "bom.csv", tb, ub, np.cumsum(ub) * 1e-3,
+                    0.02 * np.sin(5 * tb) + 1e-4 * rng.standard_normal(tb.size),
+                    prefix=b"\xef\xbb\xbf")
+    (d / "dotted.toml").write_text("[plant]\n" + ".".join(["k"] * 50_000) + " = 1\n")
+    f["dotted"] = d / "dotted.toml"
+    (d / "deep.toml").write_text("x = " + "[" * 20_000 + "]" * 20_000 + "\n")
+    f["deep"] = d / "deep.toml"
+    (d / "unc_huge.toml").write_text("[uncertainty]\na = {normal = 1e300}\n")
+    f["unc_huge"] = d / "unc_huge.toml"
+    f["bigdt"] = _csv(d / "bigdt.csv", t * 1e300, u, x, up)
+    nan = up.copy()
+    nan[up.size // 2] = np.nan
+    f["nan"] = _csv(d / "nan.csv", t, u, x, nan)
+    cols = [f"c{i}" for i in range(200_000)]
+    (d / "wide.csv").write_text(",".join(["t", "u", "x", "alpha", *cols]) + "\n"
+                                + ("0," * 200_003 + "0\n") * 3)
+    f["wide"] = d / "wide.csv"
+    fifo = d / "fifo"
+    os.mkfifo(fifo)
+    f["fifo"] = fifo
+    try:                                  # a character device like /dev/null (root only)
+        os.mknod(d / "null", 0o666 | 0o020000, os.makedev(1, 3))
+        f["chardev"] = d / "null"
+    except (PermissionError, AttributeError, OSError):
+        pass
+    if not quick:
+        sio.savemat(d / "zeros.mat", {"t": t, "alpha": up, "z": np.zeros(50_000_000)},
+                    do_compression=True)                    # 400 MB of zeros in 0.4 MB
+        f["zeros_mat"] = d / "zeros.mat"
+        with open(d / "longfirst.csv", "w") as fh:          # 70 kB header, 6 M short rows
+            fh.write("t,u,x,alpha" + " " * 70_000 + "\n")
+            for _ in range(60):
+                fh.write("0,0,0,0\n" * 100_000)
+        f["longfirst"] = d / "longfirst.csv"
+        with open(d / "cr.csv", "w", newline="") as fh:   # CR-only line ends, 7 M rows
+            fh.write("t,u,x,alpha\r")
+            for _ in range(70):
+                fh.write("0,0,0,0\r" * 100_000)
+        f["cr"] = d / "cr.csv"
+        tl = np.arange(0, 30, 1e-3)
+        ul = 0.2 * np.sin(2 * tl)
+        f["long"] = _csv(d / "long.csv", tl, ul, np.cumsum(ul) * 1e-3, 0.02 * np.sin(5 * tl))
     if not quick:   # the issue's 56 MB, 1.15 M-row CSV
         n = 1_150_000
         tb = np.arange(n) * 1e-3
@@ -123,7 +183,7 @@ def make_certificates(d: Path, files) -> dict[str, Path]:
         c = copy.deepcopy(good)
         edit(c)
         c["digest"] = canonical_digest(c)
-        out[name] = d / f"tampered_{name}.json"
+        out[name] = d / f"tampered_{len(out)}.json"
         out[name].write_text(json.dumps(c))
 
     tamper("statement", lambda c: c.__setitem__(
@@ -142,7 +202,73 @@ def make_certificates(d: Path, files) -> dict[str, Path]:
     tamper("alpha_max", lambda c: c.__setitem__("alpha_max", 0.85))
     tamper("params", lambda c: c["params"]["design"].__setitem__("s_R", -3.0))
     tamper("extra_claim", lambda c: c.__setitem__("valid_for", "every rig"))
+
+    # issue 30: words forged with the statement re-derived from them, as a forger would
+    from workbench.certify.text import certified_statement, design_rate
+
+    def restated(name, edit):
+        def both(c):
+            edit(c)
+            c["statement"] = certified_statement(
+                c["system"], c["matrix"], c["alpha_max"], c["gamma"], c["margin"],
+                np.array(c["P"]), c["limit"],
+                rate_of_design=design_rate(c["system"], c["params"]["design"]),
+                solver_status=c["solver"]["status"])
+        tamper(name, both)
+
+    def domain(c):
+        for k in ("alpha_nonexistence", "alpha_nonexistence_proof"):
+            c["limit"].pop(k, None)
+        c["limit"]["limited_by"] = "domain"
+    restated("limited_by domain, dual proof removed", domain)
+    restated("limited_by kappa, kappa 1e9", lambda c: (
+        c["limit"].update(kappa=1e9, limited_by="kappa"), c["solver"].update(kappa=1e9)))
+    restated("kappa 1e9 in limit only", lambda c: c["limit"].update(kappa=1e9))
+    restated("kappa below cond(D P D)", lambda c: (
+        c["limit"].update(kappa=10.0), c["solver"].update(kappa=10.0)))
+
+    def text(name, edit):
+        c = copy.deepcopy(good)
+        c["digest"] = canonical_digest(c)
+        t = json.dumps(c)
+        bad = edit(t)
+        assert bad != t, name
+        out[name] = d / f"tampered_{len(out)}.json"
+        out[name].write_text(bad)
+
+    a = json.dumps(good["alpha_max"])
+    text("duplicate alpha_max key", lambda t: t.replace('"alpha_max": ', '"alpha_max": 1.2, '
+                                                        '"alpha_max": ', 1))
+    text("duplicate statement key", lambda t: t.replace(
+        '"statement": ', '"statement": "V is a Lyapunov function for |alpha| <= 1.5 rad", '
+        '"statement": ', 1))
+    big = "1" + "0" * 400
+    text("alpha_max 10**400", lambda t: t.replace(f'"alpha_max": {a}', f'"alpha_max": {big}', 1))
+    text("gamma 10**400", lambda t: t.replace('"gamma": 0.0', f'"gamma": {big}', 1))
+    text("P 10**400", lambda t: t.replace('"P": [[', f'"P": [[{big}, ', 1))
+    text("grid 10**400", lambda t: t.replace('"grid": [', f'"grid": [{big}, ', 1))
+    c = copy.deepcopy(good)            # a 3 M-cell grid (the check would take GBs)
+    c["method"]["grid"] = np.linspace(0, c["alpha_max"], 3_000_001).tolist()
+    c["method"]["cells"] = 3_000_000
+    c["digest"] = canonical_digest(c)
+    out["3 M-cell grid"] = d / "tampered_grid_3M.json"
+    out["3 M-cell grid"].write_text(json.dumps(c))
+    c["method"]["grid"] = np.linspace(0, c["alpha_max"], 100_001).tolist()   # small file
+    c["method"]["cells"] = 100_000
+    c["digest"] = canonical_digest(c)
+    out["100,000-cell grid"] = d / "tampered_grid_100k.json"
+    out["100,000-cell grid"].write_text(json.dumps(c))
     return out
+
+
+def make_uncertain_certificate(d: Path, files) -> Path:
+    """A certificate of the rig with an [uncertainty] table (issue 30: could not be made)."""
+    from workbench.certify import certify
+    from workbench.model.params import Parameters
+
+    cert = certify("observer", Parameters.load(files["unc"]), alpha_max=1.0, gamma=1.0,
+                   prove_limit=False)
+    return cert.write(d / "unc_cert.json")
 
 
 def cases(f, certs, quick: bool) -> list[Case]:
@@ -266,6 +392,70 @@ def cases(f, certs, quick: bool) -> list[Case]:
              protect=[s["bom"]]),
         Case("gains --alpha -0.3 (fine)", ["gains", "--alpha", "-0.3"], "ok"),
     ]
+    # issue 30 ----------------------------------------------------------------------
+    I = 30
+    c += [
+        # 1. the memory budget for every input
+        Case("TOML 50,000-part dotted key", ["gains", "--alpha", "0.3", "--params", s["dotted"]],
+             issue=I),
+        Case("TOML nested 20,000 deep", ["gains", "--alpha", "0.3", "--params", s["deep"]],
+             issue=I),
+        Case("diagnose --horizon 1e9", ["diagnose", s["small"], "--horizon", "1000000000",
+                                        "--no-progress"], issue=I),
+        Case("certify --cells 10000000", ["certify", "--cells", "10000000", "--no-pdf"],
+             issue=I),
+        Case("reproduce --n-train 1e9", ["reproduce", "--n-train", "1000000000"], issue=I),
+        Case("verify --points 1000000", ["verify", "--points", "1000000"], issue=I),
+        Case("CSV header of 200,000 columns", ["diagnose", s["wide"], "--no-progress"],
+             protect=[s["wide"]], issue=I),
+        *[Case(f"check-certificate: {k}", ["check-certificate", str(p)], "reject", issue=I)
+          for k, p in certs.items() if "cell grid" in k],
+        # 2. certificates whose words cannot be forged
+        *[Case(f"check-certificate: {k}", ["check-certificate", str(p)], "reject", issue=I)
+          for k, p in certs.items() if any(w in k for w in ("domain", "kappa", "duplicate",
+                                                           "10**400"))],
+        Case("certify a rig with [uncertainty] (fine)",
+             ["certify", "--system", "observer", "--params", s["unc"], "--alpha-max", "1.0",
+              "--gamma", "1.0", "--no-pdf", "--out", str(f["folder"] / "unc")], "ok",
+             protect=[s["unc"]], issue=I),
+        Case("check-certificate --params the [uncertainty] rig (fine)",
+             ["check-certificate", s["unc_cert"], "--params", s["unc"]], "ok", issue=I),
+        # 4. other edges
+        Case("diagnose time steps of 1e300 s", ["diagnose", s["bigdt"], "--no-progress"],
+             issue=I),
+        Case("diagnose --memory-gb 1e300", ["diagnose", s["small"], "--memory-gb", "1e300"],
+             issue=I),
+        Case("WORKBENCH_MEMORY_GB=1e300", ["diagnose", s["small"], "--no-progress"],
+             env={"WORKBENCH_MEMORY_GB": "1e300"}, issue=I),
+        Case("audit --seed -1", ["audit", "--seed", "-1"], issue=I),
+        Case("report --seed -1", ["report", "--seed", "-1"], issue=I),
+        Case("gains --json FIFO --force", ["gains", "--alpha", "0.3", "--json", s["fifo"],
+                                           "--force"], protect=[s["fifo"]], issue=I),
+        *([Case("gains --json character device --force",
+                ["gains", "--alpha", "0.3", "--json", s["chardev"], "--force"],
+                protect=[s["chardev"]], issue=I)] if "chardev" in s else []),
+        Case("--params ''", ["gains", "--alpha", "0.3", "--params", ""], issue=I),
+        Case("sweep --dims ''", ["sweep", "--dims", ""], issue=I),
+        Case("[uncertainty] a = {normal = 1e300}", ["montecarlo", "--params", s["unc_huge"],
+                                                    "--runs", "2"], issue=I),
+        Case("report --data with a NaN in the middle", ["report", "--data", s["nan"], "--out",
+                                                        str(f["folder"] / "r.pdf")], issue=I),
+        Case("WORKBENCH_TRACEBACK=0 (fine)", ["gains", "--alpha", "0.3"], "ok",
+             env={"WORKBENCH_TRACEBACK": "0"}, issue=I),
+    ]
+    if not quick:
+        c += [
+            Case(".mat 400 MB of compressed zeros as alpha",
+                 ["diagnose", s["zeros_mat"], "--columns", "t=t,alpha=z", "--no-progress"],
+                 protect=[s["zeros_mat"]], issue=I),
+            Case(".mat 400 MB of compressed zeros, unmapped (alpha from hanging)",
+                 ["diagnose", s["zeros_mat"], "--columns", "t=t,alpha=alpha", "--no-progress"],
+                 protect=[s["zeros_mat"]], issue=I),
+            Case("CSV 70 kB first line + 6 M short rows", ["diagnose", s["longfirst"],
+                                                           "--no-progress"], issue=I),
+            Case("CSV CR-only line endings, 7 M rows", ["diagnose", s["cr"], "--no-progress"],
+                 issue=I),
+        ]
     if not quick:
         c.append(Case("diagnose 1.15 M-row CSV (56 MB)", ["diagnose", s["large"],
                                                          "--no-progress"],
@@ -273,111 +463,352 @@ def cases(f, certs, quick: bool) -> list[Case]:
     return c
 
 
-def run_case(case: Case, cwd: Path) -> tuple[str, int | None, str]:
-    from workbench.cli import main
+def _limit(env: dict[str, str]) -> int:
+    """The memory a case may use [bytes]: the budget in force for it, at least the base
+    memory of the interpreter and its libraries (``BASE_BYTES``)."""
+    from workbench.ident.size import BASE_BYTES
+    from workbench.validate import memory_budget
 
-    before = {p: Path(p).read_bytes() for p in case.protect if Path(p).is_file()}
-    old_env = {k: os.environ.get(k) for k in case.env}
-    for k, v in case.env.items():
-        if v:
-            os.environ[k] = v
-        else:
-            os.environ.pop(k, None)
-    out, err = io.StringIO(), io.StringIO()
-    escaped = None
-    prev = os.getcwd()
-    os.chdir(cwd)
+    old = os.environ.get("WORKBENCH_MEMORY_GB")
+    v = env.get("WORKBENCH_MEMORY_GB", old)
     try:
-        with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
-            try:
-                rc = main(case.argv)
-            except SystemExit as exc:         # argparse usage errors
-                rc = exc.code
-            except BaseException as exc:      # noqa: BLE001 - that is what is counted
-                rc, escaped = None, exc
+        if v:
+            os.environ["WORKBENCH_MEMORY_GB"] = v
+        else:
+            os.environ.pop("WORKBENCH_MEMORY_GB", None)
+        try:
+            budget = memory_budget()
+        except ValueError:                # a value the command refuses: the default applies
+            os.environ.pop("WORKBENCH_MEMORY_GB", None)
+            budget = memory_budget()
     finally:
-        os.chdir(prev)
-        for k, v in old_env.items():
-            if v is None:
-                os.environ.pop(k, None)
-            else:
-                os.environ[k] = v
-    e = err.getvalue()
-    last = (e.strip().splitlines() or out.getvalue().strip().splitlines() or [""])[-1]
-    if escaped is not None or "internal error" in e or "Traceback" in e:
-        return "traceback", rc, repr(escaped) if escaped else last
-    if any(Path(p).read_bytes() != b for p, b in before.items()):
-        return "overwritten", rc, last
+        if old is None:
+            os.environ.pop("WORKBENCH_MEMORY_GB", None)
+        else:
+            os.environ["WORKBENCH_MEMORY_GB"] = old
+    return max(budget, BASE_BYTES)
+
+
+def _rss(pid: int) -> int:
+    """Resident memory of a running process [bytes] (0 when it cannot be read)."""
+    try:
+        with open(f"/proc/{pid}/status") as fh:
+            for line in fh:
+                if line.startswith("VmRSS:"):
+                    return int(line.split()[1]) * 1024
+    except OSError:
+        pass
+    return 0
+
+
+@dataclass
+class Run:
+    """One subprocess run of the command line."""
+
+    rc: int | None
+    out: str
+    err: str
+    seconds: float
+    peak_rss: int                         # [bytes], from os.wait4
+    killed: str = ""                      # "time" or "memory" when the run was stopped
+
+
+# A small launcher between this script and the command: the peak memory the kernel reports
+# for a child (``ru_maxrss``) starts at its parent's when it forks, and this script holds
+# NumPy, SciPy and CasADi. The launcher (the bare interpreter, about 10 MiB) forks and execs
+# the command with the signal dispositions a user's shell gives it (a background job
+# ignores SIGINT, and the child would inherit that), writes its pid, waits for it, and
+# writes its exit code and peak memory.
+LAUNCHER = r"""
+import os, signal, sys
+status = sys.argv[1]
+pid = os.fork()
+if pid == 0:
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+    os.execv(sys.executable, [sys.executable, "-m", "workbench.cli", *sys.argv[2:]])
+with open(status, "w") as fh:
+    fh.write(f"{pid}\n")
+for s in (signal.SIGINT, signal.SIGTERM):
+    signal.signal(s, lambda n, f: os.kill(pid, n))
+while True:
+    try:
+        _, st, ru = os.wait4(pid, 0)
+        break
+    except InterruptedError:
+        continue
+with open(status, "a") as fh:
+    fh.write(f"{os.waitstatus_to_exitcode(st)} {ru.ru_maxrss}\n")
+"""
+
+
+def start(argv: list[str], cwd: Path, env: dict[str, str]) -> tuple[subprocess.Popen, Path]:
+    """Start ``python -m workbench.cli ARGV`` through :data:`LAUNCHER`; its logs and status
+    go to a temporary folder."""
+    e = dict(os.environ)
+    for k, v in env.items():
+        if v:
+            e[k] = v
+        else:
+            e.pop(k, None)
+    logs = Path(tempfile.mkdtemp(prefix="hostile-log-"))
+    p = subprocess.Popen([sys.executable, "-c", LAUNCHER, str(logs / "status"), *argv],
+                         cwd=cwd, env=e, stdout=open(logs / "out", "w"),
+                         stderr=open(logs / "err", "w"), stdin=subprocess.DEVNULL)
+    RUNNING[p.pid] = logs
+    return p, logs
+
+
+#: The launchers running now (pid -> log folder): stopped with this script.
+RUNNING: dict[int, Path] = {}
+
+
+def _stop_all(signum, frame):
+    """This script interrupted: stop the commands it started, then leave."""
+    for logs in list(RUNNING.values()):
+        pid = command_pid(logs, timeout=0.0)
+        if pid:
+            with contextlib.suppress(ProcessLookupError):
+                os.kill(pid, signal.SIGKILL)
+    raise SystemExit(128 + signum)
+
+
+def command_pid(logs: Path, timeout: float = 30.0) -> int | None:
+    """The pid of the command the launcher started (None if it did not say in time)."""
+    t0 = time.perf_counter()
+    while True:
+        with contextlib.suppress(OSError, ValueError, IndexError):
+            return int((logs / "status").read_text().split()[0])
+        if time.perf_counter() - t0 >= timeout:
+            return None
+        time.sleep(0.01)
+
+
+def finish(p: subprocess.Popen, logs: Path, t0: float, limit: int,
+           timeout: float = TIMEOUT) -> Run:
+    """Wait for ``p`` (polling the command's memory; stopped above ``limit`` + 1 GiB, to
+    spare the shared machine, or after ``timeout`` s) and collect the command's exit code
+    and peak memory."""
+    killed = ""
+    pid = command_pid(logs)
+    while p.poll() is None:
+        if not killed and time.perf_counter() - t0 > timeout:
+            killed = "time"
+        elif not killed and pid and _rss(pid) > limit + 2 ** 30:
+            killed = "memory"
+        if killed and pid:
+            with contextlib.suppress(ProcessLookupError):
+                os.kill(pid, signal.SIGKILL)
+        time.sleep(0.1)
+    RUNNING.pop(p.pid, None)
+    words = (logs / "status").read_text().split() if (logs / "status").exists() else []
+    rc, peak = (int(words[1]), int(words[2]) * 1024) if len(words) >= 3 else (p.returncode, 0)
+    out, err = (logs / "out").read_text(errors="replace"), (logs / "err").read_text(
+        errors="replace")
+    for x in logs.iterdir():
+        x.unlink()
+    logs.rmdir()
+    return Run(rc, out, err, time.perf_counter() - t0, peak, killed)
+
+
+def run_case(case: Case, cwd: Path) -> tuple[str, Run]:
+    before = {p: Path(p).read_bytes() for p in case.protect if Path(p).is_file()}
+    kinds = {p: os.lstat(p).st_mode for p in case.protect if os.path.lexists(p)}
+    limit = _limit(case.env)
+    t0 = time.perf_counter()
+    p, logs = start(case.argv, cwd, case.env)
+    r = finish(p, logs, t0, limit)
+    e, rc = r.err, r.rc
+    if r.killed == "time":
+        return "killed", r
+    if r.killed == "memory" or r.peak_rss > limit:
+        return "over budget", r
+    if "internal error" in e or "Traceback" in e:
+        return "traceback", r
+    if any(Path(p).read_bytes() != b for p, b in before.items()) or any(
+            not os.path.lexists(p) or os.lstat(p).st_mode != m for p, m in kinds.items()):
+        return "overwritten", r
     if case.expect == "reject":
         if rc == 0:
-            return "accepted", rc, last
-        ok = rc == 1 and "REJECTED" in out.getvalue() or rc == 2
-        return ("clean" if ok else "unexpected"), rc, last
+            return "accepted", r
+        ok = rc == 1 and "REJECTED" in r.out or rc == 2
+        return ("clean" if ok else "unexpected"), r
     want = {"usage": 2, "ok": 0}[case.expect]
     if rc == want and (want == 0 or e.strip().count("\n") == 0 or "usage:" in e):
-        return "clean", rc, last
-    return "unexpected", rc, last
+        return "clean", r
+    return "unexpected", r
 
 
-def ctrl_c_case(argv: list[str], out: Path, cwd: Path, delay: float) -> tuple[str, int | None, str]:
-    """SIGINT to a running command after ``delay`` s: exit 130, one line, nothing in ``out``."""
-    # a shell that starts this script in the background ignores SIGINT, and the child would
-    # inherit that: give the command the disposition it has when a user runs it
-    p = subprocess.Popen([sys.executable, "-m", "workbench.cli", *argv],
-                         cwd=cwd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                         preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+def _last(r: Run) -> str:
+    """The line that says why: a rejected certificate's first reason, else the last line."""
+    if "REJECTED" in r.out:
+        reasons = [x.strip()[2:] for x in r.out.splitlines() if x.strip().startswith("- ")]
+        if reasons:
+            return reasons[0]
+    return (r.err.strip().splitlines() or r.out.strip().splitlines() or [""])[-1]
+
+
+def signal_case(argv: list[str], folder: Path, delay: float, signum: int) -> tuple[str, Run]:
+    """``signum`` to a command ``delay`` s after it starts, in the empty ``folder`` it
+    writes into: exit 128 + signum, one line, no traceback, and nothing left in the folder
+    (no file, no staging folder), whatever it had written."""
+    folder.mkdir()
+    limit = _limit({})
+    t0 = time.perf_counter()
+    p, logs = start(argv, folder, {})
+    pid = command_pid(logs)               # the delay counts from the command's fork
     time.sleep(delay)
-    p.send_signal(signal.SIGINT)
+    with contextlib.suppress(ProcessLookupError, TypeError):
+        os.kill(pid, signum)
+    r = finish(p, logs, t0, limit, timeout=delay + 120)
+    left = sorted(str(x.relative_to(folder)) for x in folder.rglob("*"))
+    lines = [x for x in r.err.strip().splitlines() if x.strip()]
+    if r.killed == "time":
+        return "killed", r
+    if "Traceback" in r.err or "internal error" in r.err:
+        return "traceback", r
+    if left:
+        r.err += f"\nleft {left[:5]}"
+        return "left files", r
+    if r.rc == 128 + signum and len(lines) == 1:
+        return "clean", r
+    return "unexpected", r
+
+
+def concurrent_case(cwd: Path) -> tuple[str, Run]:
+    """Two ``verify --json same.json`` at once, without --force: one writes, the other
+    refuses (exit 2); the file is the whole JSON of one of them."""
+    limit = _limit({})
+    argv = ["verify", "--points", "101", "--json", "same.json"]
+    t0 = time.perf_counter()
+    runs = [start(argv, cwd, {}) for _ in range(2)]
+    done = [finish(p, logs, t0, limit) for p, logs in runs]
+    r = max(done, key=lambda x: x.peak_rss)
+    r = Run(None, "", "; ".join(_last(x) for x in done), r.seconds, r.peak_rss,
+            next((x.killed for x in done if x.killed), ""))
+    codes = sorted(x.rc for x in done)
+    r.rc = codes[-1]
     try:
-        so, se = p.communicate(timeout=60)
-    except subprocess.TimeoutExpired:
-        p.kill()
-        return "unexpected", None, "did not stop within 60 s of Ctrl-C"
-    left = [x.name for x in out.rglob("*")] if out.exists() else []
-    if "Traceback" in se:
-        return "traceback", p.returncode, se.strip().splitlines()[-1]
-    if p.returncode == 130 and not left:
-        return "clean", 130, se.strip().splitlines()[-1] if se.strip() else ""
-    return "unexpected", p.returncode, f"left {left}; {se.strip()[-200:]}"
+        json.loads((cwd / "same.json").read_text())
+        whole = True
+    except (OSError, ValueError):
+        whole = False
+    if r.killed:
+        return "killed", r
+    if codes == [0, 2] and whole:
+        return "clean", r
+    return "unexpected", r
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true",
-                    help="skip the 1.15 M-row CSV and the subprocess (Ctrl-C) case")
+                    help="skip the large files and the signal cases")
     ap.add_argument("--json", metavar="FILE", default=None, help="write the results as JSON")
+    ap.add_argument("--study", metavar="FILE", default=None,
+                    help="write the summary for reports/studies/ (analyses/commit_study.py)")
     a = ap.parse_args(argv)
     results = []
+    t_start = time.perf_counter()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, _stop_all)
+
+    def record(name, kind, r, issue):
+        results.append({"case": name, "issue": issue, "result": kind, "exit": r.rc,
+                        "seconds": round(r.seconds, 2),
+                        "peak_rss_mib": round(r.peak_rss / 2 ** 20, 1),
+                        "message": _last(r)[:300]})
+        print(f"{kind:11s} exit {r.rc!s:4s} {r.peak_rss / 2 ** 20:7.0f} MiB {r.seconds:6.1f} s "
+              f"{name}: {_last(r)[:150]}", flush=True)
+
     with tempfile.TemporaryDirectory(prefix="hostile-") as tmp:
         d = Path(tmp)
         f = make_files(d, a.quick)
         certs = make_certificates(d, f)
+        f["unc_cert"] = make_uncertain_certificate(d, f)
         for case in cases(f, certs, a.quick):
-            t0 = time.perf_counter()
-            kind, rc, msg = run_case(case, d)
-            results.append({"case": case.name, "result": kind, "exit": rc, "message": msg,
-                            "seconds": round(time.perf_counter() - t0, 2)})
-            print(f"{kind:11s} exit {rc!s:4s} {case.name}: {msg[:150]}", flush=True)
+            kind, r = run_case(case, d)
+            record(case.name, kind, r, case.issue)
+        conc = d / "concurrent"
+        conc.mkdir()
+        kind, r = concurrent_case(conc)
+        record("two verify --json same.json at once", kind, r, 30)
         if not a.quick:
-            t = np.arange(0, 30, 1e-3)
-            u = 0.2 * np.sin(2 * t)
-            long = _csv(d / "long.csv", t, u, np.cumsum(u) * 1e-3, 0.02 * np.sin(5 * t))
-            for name, argv, out, delay in (
-                    # the 10-seed ablation keeps it running well past the signal (about 20 s)
-                    ("reproduce", ["reproduce", "--ablation-seeds", "10", "--out",
-                                   str(d / "int1")], d / "int1", 6.0),
-                    ("diagnose --auto", ["diagnose", str(long), "--auto", "--no-progress",
-                                         "--out", str(d / "int2")], d / "int2", 8.0)):
-                kind, rc, msg = ctrl_c_case(argv, out, d, delay)
-                results.append({"case": f"Ctrl-C during {name}", "result": kind, "exit": rc,
-                                "message": msg})
-                print(f"{kind:11s} exit {rc!s:4s} Ctrl-C during {name}: {msg[:150]}")
-    counts = {k: sum(r["result"] == k for r in results)
-              for k in ("clean", "traceback", "overwritten", "accepted", "unexpected")}
+            long = str(f["long"])
+            for name, argv, delay, signum, issue in (
+                    # the 10-seed ablation keeps it running well past the signal
+                    ("Ctrl-C during reproduce", ["reproduce", "--ablation-seeds", "10", "--out",
+                                                 "o"], 6.0, signal.SIGINT, 12),
+                    ("Ctrl-C during diagnose --auto", ["diagnose", long, "--auto",
+                                                       "--no-progress", "--out", "o"], 8.0,
+                     signal.SIGINT, 12),
+                    ("Ctrl-C while importing (1.5 s)", ["diagnose", long, "--json",
+                                                        "out.json"], 1.5, signal.SIGINT, 30),
+                    ("SIGTERM while importing (1 s)", ["diagnose", long, "--json",
+                                                       "out.json"], 1.0, signal.SIGTERM, 30),
+                    ("Ctrl-C 12 s into diagnose --auto --json --out",
+                     ["diagnose", long, "--auto", "--no-progress", "--json", "out.json",
+                      "--out", "o"], 12.0, signal.SIGINT, 30),
+                    ("SIGTERM 10 s into diagnose --auto --json --out",
+                     ["diagnose", long, "--auto", "--no-progress", "--json", "out.json",
+                      "--out", "o"], 10.0, signal.SIGTERM, 30),
+                    ("Ctrl-C 3 s into diagnose --json", ["diagnose", long, "--no-progress",
+                                                         "--json", "out.json"], 3.0,
+                     signal.SIGINT, 30),
+                    ("Ctrl-C during certify --system both (after the controller's files)",
+                     ["certify", "--system", "both", "--json", "c.json", "--out", "o"], 32.0,
+                     signal.SIGINT, 30),
+                    ("SIGTERM during reproduce --out", ["reproduce", "--ablation-seeds", "10",
+                                                        "--out", "o"], 6.0, signal.SIGTERM,
+                     30)):
+                folder = d / f"signal{len(results)}"
+                kind, r = signal_case(argv, folder, delay, signum)
+                record(name, kind, r, issue)
+    kinds = ("clean", "traceback", "overwritten", "accepted", "over budget", "killed",
+             "left files", "unexpected")
+    counts = {k: sum(r["result"] == k for r in results) for k in kinds}
     print(f"\n{len(results)} cases: " + ", ".join(f"{k} {v}" for k, v in counts.items()))
+    peak = max(results, key=lambda r: r["peak_rss_mib"])
+    print(f"largest peak resident memory: {peak['peak_rss_mib']:.0f} MiB ({peak['case']}); "
+          f"budget {_limit({}) / 2 ** 20:.0f} MiB")
+    summary = {"counts": counts, "cases": results}
     if a.json:
-        Path(a.json).write_text(json.dumps({"counts": counts, "cases": results}, indent=2) + "\n")
+        Path(a.json).write_text(json.dumps(summary, indent=2) + "\n")
+    if a.study:
+        Path(a.study).write_text(json.dumps(study_record(summary, a, time.perf_counter()
+                                                         - t_start), indent=1) + "\n")
     return 0 if counts["clean"] == len(results) else 1
+
+
+def _commit() -> str:
+    """The short commit of the code, or "unknown" when the work tree is not clean."""
+    root = Path(__file__).resolve().parents[1]
+    try:
+        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"],
+                               cwd=root, capture_output=True, text=True, check=True).stdout
+        sha = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=root,
+                             capture_output=True, text=True, check=True).stdout.strip()
+    except (OSError, subprocess.CalledProcessError):
+        return "unknown"
+    return sha if not dirty.strip() else "unknown"
+
+
+def study_record(summary: dict, args, wall_s: float) -> dict:
+    """The summary in the layout of ``reports/studies/`` (kind ``hostile_inputs``)."""
+    import platform
+
+    from workbench.ident.size import BASE_BYTES
+    from workbench.validate import memory_budget
+
+    command = "python analyses/hostile_inputs.py" + (" --quick" if args.quick else "")
+    commit = _commit()
+    return {"study": "hostile_inputs", "command": command, "seed": SEED,
+            "settings": {"command": command, "seed": SEED, "commit": commit,
+                         "quick": bool(args.quick), "timeout_s": TIMEOUT,
+                         "budget_mib": round(memory_budget() / 2 ** 20),
+                         "base_mib": round(BASE_BYTES / 2 ** 20),
+                         "python": platform.python_version()},
+            "wall_s": round(wall_s, 1), "counts": summary["counts"],
+            "cases": summary["cases"]}
 
 
 if __name__ == "__main__":

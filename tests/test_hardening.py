@@ -864,3 +864,16 @@ def test_a_rig_with_an_uncertainty_table_certifies_and_checks(tmp_path):
     assert any("[uncertainty] table" in v for v in res.verified)
     assert check_certificate(d, params=Parameters.default()).ok
     assert not check_certificate(d, params=Parameters.default().replace(a=0.4)).ok
+
+
+def test_report_refuses_bad_data_before_its_stages(tmp_path, capsys):
+    t = np.arange(0, 3.0, 1e-3)
+    alpha = 0.02 * np.sin(5 * t)
+    alpha[1500] = np.nan
+    p = tmp_path / "nan.csv"
+    np.savetxt(p, np.column_stack([t, 0.2 * np.sin(2 * t), 0 * t, alpha]), delimiter=",",
+               header="t,u,x,alpha", comments="", fmt="%.9g")
+    assert main(["report", "--data", str(p), "--out", str(tmp_path / "r.pdf")]) == 2
+    err = capsys.readouterr().err
+    assert "alpha has 1 NaN/inf value(s), the first at sample 1500" in err
+    assert not (tmp_path / "r.pdf").exists()

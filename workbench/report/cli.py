@@ -6,6 +6,7 @@ import argparse
 import sys
 import time
 
+from workbench.ident.measurements import load_measurement
 from workbench.clitools import add_force_arg, add_params_arg, check_output_file, load, staged, write_json
 from workbench.status import StageStatus
 from pathlib import Path
@@ -42,6 +43,10 @@ def run(args: argparse.Namespace) -> int:
     if args.json:
         check_output_file(args.json, args, "--json")
     prm = load(args)
+    # every --data file is read and checked before the stages run: a bad file is an input
+    # error (exit 2), not a failed stage found minutes later
+    for path in args.data:
+        load_measurement(path, columns=args.columns)
     t0 = time.perf_counter()
 
     def progress(stage: str) -> None:
