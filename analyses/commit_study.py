@@ -171,7 +171,8 @@ def compact(study: dict, source: str, command: str | None = None,
         errors = study.get("errors")
         if errors is None:
             errors = {r["id"]: (r.get("error") or "")[-300:] for r in cases
-                      if r.get("internal_error") or r.get("status") in ("refused", "no log")}
+                      if r.get("internal_error")
+                      or r.get("status") in ("refused", "no log", "runner error")}
         out.update(commits=dict(Counter(commits)), settings=settings,
                    wall_s=study.get("wall_s"), cpu_s=study.get("cpu_s"),
                    planned_runs=study.get("planned_cases", study.get("planned_runs")),

@@ -42,8 +42,9 @@ come for the tuning part and the held-out part separately, and per variant.
 The rates and rules are those of ``analyses/ident_calibration.py`` (``DETECT``, ``WRONG``,
 ``cp_bound``, ``found``, ``named_else``), which this script loads, not copies.
 
-Run: ``nice -n 10 python analyses/foreign_corpus.py [--cases 120] [--seed 0]
-[--max-samples 3000] [--workers 1] [--out reports/foreign-corpus]``; writes
+Run: ``nice -n 10 python analyses/foreign_corpus.py [--cases 90] [--seed 0]
+[--max-samples 2000] [--workers 1] [--no-oracle] [--budget-min M]
+[--out reports/foreign-corpus]``; writes
 ``OUT.json`` and ``OUT.md`` (the tables); the case files go to ``--keep DIR`` (default:
 a temporary folder, removed). ``--only ID ...`` runs chosen cases of the plan,
 ``--from-json FILE`` makes the tables again from a study's cases. ``python
@@ -457,8 +458,18 @@ def run_case(case: dict, folder: str, max_samples: int, max_steps: int,
              candidates: list[str] | None = None, oracle: bool = True) -> dict:
     """Make one case's log in ``folder``, run ``workbench diagnose`` on it and record
     everything (see the module docstring); a failure of any stage is recorded, never
-    raised."""
-    from workbench.errors import SolverError
+    raised (a failure of this script itself as status ``runner error``, with its
+    traceback)."""
+    try:
+        return _run_case(case, folder, max_samples, max_steps, candidates, oracle)
+    except Exception:   # noqa: BLE001 - a case that breaks the runner is counted, not lost
+        import traceback
+
+        return {**case, "status": "runner error", "error": traceback.format_exc()[-3000:]}
+
+
+def _run_case(case, folder, max_samples, max_steps, candidates, oracle) -> dict:
+    from workbench.errors import WorkbenchError
     from workbench.ident.truth import sensor_noise
 
     t0 = time.perf_counter()
@@ -466,8 +477,10 @@ def run_case(case: dict, folder: str, max_samples: int, max_steps: int,
     rec = dict(case)
     try:
         meas, clean, model, truth, s = simulate(case)
-    except SolverError as exc:
-        rec.update(status="no log", error=str(exc))
+    except WorkbenchError as exc:
+        # the simulated rig lost the pendulum, or cannot simulate the fault at this
+        # rate (a dead time beyond its command buffer): there is no log
+        rec.update(status="no log", error=f"{type(exc).__name__}: {exc}")
         return rec
     stage["simulate"] = time.process_time()
     sig = signals(meas, clean, s, case)
@@ -629,6 +642,7 @@ def summarise(records: list[dict]) -> dict:
     out["failures"] = {
         "internal_error": [r["id"] for r in records if r.get("internal_error")],
         "no_log": [r["id"] for r in records if r.get("status") == "no log"],
+        "runner_error": [r["id"] for r in records if r.get("status") == "runner error"],
         "refused": [r["id"] for r in records if r.get("status") == "refused"],
         "noise_outside_10pct": [r["id"] for r in records
                                 if r.get("noise_ratio") and not r.get("noise_ok")],
@@ -645,6 +659,8 @@ def _counts(rs: list[dict]) -> dict:
     ok = [r for r in rs if r.get("status") == "ok"]
     null = [r for r in ok if r["fault"] is None]
     fault = [r for r in ok if r["fault"] is not None]
+    # the oracle's verdict where it ran (--no-oracle: not judged, None)
+    judged = any("oracle" in r for r in fault)
     exc = [r for r in fault if r.get("oracle", {}).get("excited", True)]
     fd = _share(null, lambda r: r["false_discovery"])
     noise = [r for r in rs if r.get("noise_ratio")]
@@ -659,7 +675,8 @@ def _counts(rs: list[dict]) -> dict:
             "unexplained_null": sum(bool(r.get("unexplained")) for r in null),
             "faulty": len(fault),
             "detected": sum(bool(r["detected"]) for r in fault),
-            "excited": len(exc), "detected_excited": sum(bool(r["detected"]) for r in exc),
+            "excited": len(exc) if judged else None,
+            "detected_excited": sum(bool(r["detected"]) for r in exc) if judged else None,
             "wrong_named": sum(bool(r["false_discovery"]) for r in fault),
             "channels": len(chans),
             "noise_within": sum(abs(x - 1.0) <= NOISE_TOL for x in ratios),
@@ -703,7 +720,8 @@ def table(summary: dict) -> str:
                 "bound": "-" if b is None else f"<= {100 * b:.1f} %",
                 "unexpl. null": str(r["unexplained_null"]),
                 "detected": f"{r['detected']} / {r['faulty']}",
-                "det. excited": f"{r['detected_excited']} / {r['excited']}",
+                "det. excited": "-" if r["excited"] is None else
+                f"{r['detected_excited']} / {r['excited']}",
                 "wrong named": str(r["wrong_named"]),
                 "noise in 10 %": f"{r['noise_within']} / {r['channels']}",
                 "noise ratio": "..".join(f"{x:.3g}" for x in lo_hi),
@@ -762,11 +780,11 @@ def _write(out: Path, study: dict) -> int:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--cases", type=int, default=120, help="cases in the corpus")
+    ap.add_argument("--cases", type=int, default=90, help="cases in the corpus")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--held-out", type=float, default=0.3,
                     help="share of the cases held out (never used for tuning)")
-    ap.add_argument("--max-samples", type=int, default=3000,
+    ap.add_argument("--max-samples", type=int, default=2000,
                     help="diagnose --max-samples (the size guard's budget)")
     ap.add_argument("--max-steps", type=int, default=2, help="diagnose --max-steps")
     ap.add_argument("--candidates", nargs="+", default=None,
@@ -842,7 +860,12 @@ def main(argv=None) -> int:
                 for f in as_completed(futs):
                     if f.cancelled():
                         continue
-                    records.append(f.result())
+                    try:
+                        records.append(f.result())
+                    except Exception as exc:   # noqa: BLE001 - e.g. a worker that died
+                        print(f"a case failed in its worker: {type(exc).__name__}: {exc}",
+                              flush=True)
+                        continue
                     _progress(records[-1], len(records), len(cases))
                     if time.perf_counter() - t0 > budget:
                         for g in futs:

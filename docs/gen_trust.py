@@ -40,7 +40,8 @@ TITLES = {"ident_calibration": "calibration of `diagnose --auto`",
 PARTS = {"tuning": "Tuning part (the cases the code may be tuned on)",
          "held_out": "Held-out part (never used for tuning)"}
 #: the failure lists of a corpus study in words
-FAILURES = {"internal_error": "internal error", "no_log": "no log (the rig lost the pendulum)",
+FAILURES = {"internal_error": "internal error", "no_log": "no log (the simulated rig lost the pendulum or cannot simulate the fault)",
+            "runner_error": "the corpus script failed",
             "refused": "refused as input", "noise_outside_10pct": "noise level off by > 10 %",
             "false_discovery": "false discovery", "unexplained_on_null":
             "unexplained misfit claimed on a null case", "not_detected": "fault not found",
@@ -190,7 +191,8 @@ def _corpus_cells(r: dict) -> list[str]:
     return [str(r["cases"]), str(r["internal_errors"]), str(r["refused"]),
             f"{r['fd']} of {r['null']}", "-" if b is None else f"<= {_pct(b)}",
             str(r["unexplained_null"]), f"{r['detected']} of {r['faulty']}",
-            f"{r['detected_excited']} of {r['excited']}", str(r["wrong_named"]),
+            "-" if r.get("excited") is None else f"{r['detected_excited']} of {r['excited']}",
+            str(r["wrong_named"]),
             f"{r['noise_within']} of {r['channels']}",
             "..".join(f"{x:.3g}" for x in lo_hi) or "-", str(r["disagree"])]
 
@@ -222,7 +224,7 @@ def corpus(name: str, study: dict) -> str:
     errors = study.get("errors") or {}
     for k, ids in summ["failures"].items():
         out.append(f"- {FAILURES.get(k, k)}: {', '.join(f'`{i}`' for i in ids) or 'none'}")
-        if k in ("internal_error", "refused"):
+        if k in ("internal_error", "refused", "no_log"):
             out += [f"    - `{i}`: {_code(errors[i])}" for i in ids if errors.get(i)]
     return "\n".join(out) + "\n"
 

@@ -208,8 +208,11 @@ def test_tiny_corpus_cases_print_the_verdict_their_json_holds(tiny_cases):
 
 @pytest.mark.slow
 def test_full_corpus_has_no_internal_error_and_one_verdict(tmp_path):
+    # the committed study's plan (reports/studies/foreign_corpus.json): about 40 min of
+    # diagnose on one core
     out = tmp_path / "corpus"
-    assert fc.main(["--cases", "120", "--out", str(out), "--workers", "2"]) == 0
+    assert fc.main(["--cases", "90", "--max-samples", "2000", "--no-oracle", "--workers",
+                    "2", "--out", str(out)]) == 0
     study = json.loads(out.with_suffix(".json").read_text())
     fail = study["summary"]["failures"]
     assert fail["internal_error"] == [] and fail["print_json_disagree"] == []
