@@ -271,12 +271,18 @@ def make_uncertain_certificate(d: Path, files) -> Path:
     return cert.write(d / "unc_cert.json")
 
 
+#: The tampered certificates of issue 12 (issue 30's are listed with its cases).
+ISSUE12_TAMPERED = ("statement", "alpha_max_deg", "decay_rate", "alpha_nonexistence", "checks",
+                    "solver_status", "cells", "margin", "params_digest",
+                    "params_digest_deleted", "P", "alpha_max", "params", "extra_claim")
+
+
 def cases(f, certs, quick: bool) -> list[Case]:
     s = {k: str(v) for k, v in f.items()}
     c = [
         # 1. certificate words
         *[Case(f"check-certificate: tampered {k}", ["check-certificate", str(p)], "reject")
-          for k, p in certs.items() if k != "good"],
+          for k, p in certs.items() if k in ISSUE12_TAMPERED],
         Case("check-certificate: valid", ["check-certificate", str(certs["good"])], "ok"),
         Case("check-certificate --params same rig",
              ["check-certificate", str(certs["good"]), "--params", s["rig"]], "ok"),

@@ -877,3 +877,18 @@ def test_report_refuses_bad_data_before_its_stages(tmp_path, capsys):
     err = capsys.readouterr().err
     assert "alpha has 1 NaN/inf value(s), the first at sample 1500" in err
     assert not (tmp_path / "r.pdf").exists()
+
+
+@pytest.mark.parametrize("damage", [
+    lambda b: b[:128] + bytes(range(256)) * 2,                         # garbage elements
+    lambda b: b[: len(b) // 2],                                        # cut short
+    lambda b: b[:128] + bytes([15, 0, 0, 0, 255, 255, 255, 255]) + b[136:],   # a tag's size lies
+])
+def test_a_damaged_mat_file_is_a_data_error(tmp_path, damage):
+    import scipy.io as sio
+    p = tmp_path / "ok.mat"
+    sio.savemat(p, {"t": np.arange(100.0)}, do_compression=True)
+    bad = tmp_path / "bad.mat"
+    bad.write_bytes(damage(p.read_bytes()))
+    with pytest.raises(DataError, match="bad.mat"):
+        load_measurement(bad, columns="t=t,alpha=t")
