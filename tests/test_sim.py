@@ -727,7 +727,7 @@ def test_greybox_meets_the_claim_with_realistic_sensors(prm):
     assert g["gp_rmse_slow_vs_true"] < sb["gp_rmse_slow_vs_true"]
 
 
-def test_encoder_study_verdicts_and_generated_docs(tmp_path):
+def test_encoder_study_verdicts_and_resolution():
     import importlib.util
     from pathlib import Path
 
@@ -762,12 +762,32 @@ def test_encoder_study_verdicts_and_generated_docs(tmp_path):
     res["from_resolution"] = mod.from_resolution(res)
     assert res["from_resolution"]["greybox"] == 4096
     assert res["from_resolution"]["smoothed"] is None
-    # docs/gp.md has every generated block; they are filled from the study's JSON
-    doc = tmp_path / "gp.md"
-    doc.write_text((root / "docs" / "gp.md").read_text())
-    mod.DOC = doc
-    mod.write_docs(res)
-    text = doc.read_text()
-    assert "`greybox`: from 4096 counts per revolution (0.00153 rad)" in text
-    assert "| 4096 (0.00153 rad) | 7.00 | 3.00 |" in text
-    assert "3.30 (+53 %) **meets**" in text and "seeds 0..1" in text
+    # the tables of docs/gp.md are generated from the committed study: tests/test_docs.py
+
+
+def test_cli_sweep_realistic_sensors_sweeps_around_them(tmp_path, monkeypatch):
+    # `sweep --realistic-sensors` hands the sweep the quantised encoder and its noise
+    import importlib
+
+    from workbench.cli import main
+    from workbench.sim.experiment import REALISTIC_SENSORS
+
+    sw = importlib.import_module("workbench.sim.sweep")
+    seen = {}
+
+    class Stop(Exception):
+        pass
+
+    def fake_sweep(prm, **kw):
+        seen["sim"], seen["dims"] = dict(prm.sim), kw["dims"]
+        raise Stop
+
+    monkeypatch.setattr(sw, "sweep", fake_sweep)
+    # the stand-in stops the command after the sweep was called (an internal error's exit)
+    assert main(["sweep", "--realistic-sensors", "--dims", "encoder_counts", "--out",
+                 str(tmp_path / "s"), "--no-progress"]) != 0
+    assert {k: seen["sim"][k] for k in REALISTIC_SENSORS} == REALISTIC_SENSORS
+    assert list(seen["dims"]) == ["encoder_counts"]
+    assert main(["sweep", "--dims", "speed", "--out", str(tmp_path / "t"),
+                 "--no-progress"]) != 0
+    assert seen["sim"]["quant_alpha"] == 0.0 and list(seen["dims"]) == ["speed"]
