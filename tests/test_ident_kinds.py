@@ -77,22 +77,26 @@ def test_hidden_dry_friction_in_free_swing_found_and_held_out_error_falls():
     assert "held-out err" in d.history_table()
 
 
-def test_earlier_finding_the_later_ones_make_unneeded_is_taken_out():
-    # calibration seed 102103: a subtle dry friction in a free swing; its first refit did
-    # not converge, the viscous coefficient was found off instead, then the dry friction
-    # was found and b came back to within 1.2 % of the given value: both were named
+def test_dry_friction_found_with_the_given_viscous_value_refitted():
+    # calibration seed 102103: a subtle dry friction in a free swing. With b held at its
+    # given value the first Coulomb refit did not converge, b was found off instead and
+    # taken out again once the dry friction was found (the backward check, prune). With
+    # the given friction refitted beside a new law (ranking.friction_partners) the dry
+    # friction is found in the first step and b stays within its interval of the truth
     meas, model, truth, s = truth_run("freeswing", 102103, hidden="joint_coulomb",
                                       magnitude=1, rates=(200.0, 500.0), min_s=10.0,
                                       max_s=30.0, max_samples=5000)
     d = diagnose(meas, model, auto=True, max_steps=2)
     assert d.verdict["missing"] == ["joint_coulomb"], d.verdict["reason"]
-    (pr,) = d.verdict["pruned"]
-    assert pr["finding"] == "joint_viscous.b" and pr["removed"]
-    assert not (pr["in_sample_significant"] and pr["heldout"]["confirmed"])
-    assert "joint_viscous.b was found on the way" in d.verdict["reason"]
-    assert "after the loop: joint_viscous.b was found" in d.history_table()
-    # the final model holds the given b again
-    assert d.params_final.effects["joint_viscous"]["b"] == model.effects["joint_viscous"]["b"]
+    first = next(it for it in d.iterations if it.get("accepted"))
+    assert first["candidate"] == "joint_coulomb"
+    assert first["refitted_with"] == ["joint_viscous.b"]
+    assert "joint_viscous.b" in d.verdict["refitted"]
+    assert "refitted with the new friction law: joint_viscous.b" in d.verdict["details"]
+    fp = d.final_parameters()
+    np.testing.assert_allclose(fp["joint_viscous.b"]["value"],
+                               truth.effects["joint_viscous"]["b"], rtol=0.05)
+    assert fp["joint_coulomb.epsilon"]["interval"] == "profile likelihood"
     assert "joint_coulomb" in d.params_final.effects
 
 
@@ -499,8 +503,11 @@ def test_real_free_swing_shared_record_verdict(shared_dir):
         "SingleDataFreeSwing_1_Dt_0_0001.mat"
     if not path.is_file():
         pytest.skip(f"{path} not present")
+    # 60..67 s: the swing and its stop. On 60..64 s alone a refit of the given b (8 times
+    # the authors' value) and Coulomb beside a refitted b cannot be told apart (scores
+    # -121 and -119): the stop decides
     meas = load_measurement(path, columns="t=Theta1.time,alpha=Theta1.signals.values",
-                            time_range="60:64", resample=1e-3)
+                            time_range="60:67", resample=1e-3)
     prm = Parameters.load(files("workbench") / "data" / "multiarm_freeswing_authors.toml")
     d = diagnose(meas, prm, auto=True, max_steps=2,
                  candidates=["joint_coulomb", "joint_quadratic_drag", "angle_offset"])
@@ -510,17 +517,16 @@ def test_real_free_swing_shared_record_verdict(shared_dir):
     assert "joint_coulomb" in d.verdict["missing"], d.verdict["reason"]
     first = d.iterations[1]
     assert first["candidate"] == "joint_coulomb" and first["accepted"]
-    # the given viscous coefficient is questioned (the nominal values are candidates by
-    # default): a larger one ranks first, and dry friction is one finding with it on the
-    # training blocks; dry friction leaves the lower held-out error (by more than
-    # ONE_FINDING_MARGIN), so it is tried first and named, the viscous one is not
-    assert d.ranking.best.effect == "joint_viscous.b"
+    # the given viscous coefficient is questioned twice: as a candidate of its own (the
+    # nominal values are candidates by default) and refitted beside the dry friction
+    # (ranking.friction_partners). Dry friction with b refitted ranks first and is named;
+    # b moves with it, and the verdict says so
+    assert d.ranking.best.effect == "joint_coulomb"
+    assert d.ranking.best.parameters["joint_viscous.b"]["refitted_with"] == "joint_coulomb"
     assert "joint_viscous.b" not in d.verdict["missing"]
     assert d.verdict["findings"][0]["name"] == "joint_coulomb"
-    assert "joint_viscous.b" in d.verdict["findings"][0]["cannot_be_told_apart_from"]
-    tie = first["near_tie"]["candidates"]
-    err = {c["effect"]: c["heldout_after"] for c in tie}
-    assert err["joint_coulomb"] < (1 - ONE_FINDING_MARGIN) * err["joint_viscous.b"]
+    assert first["refitted_with"] == ["joint_viscous.b"]
+    assert "joint_viscous.b" in d.verdict["refitted"]
     assert first["heldout"]["after"] < first["heldout"]["before"]
     assert first["converged"] and first["ci_excludes_null"]
 
@@ -939,7 +945,16 @@ def test_free_swing_quadratic_drag_found_at_its_own_magnitudes(magnitude):
                                       **CAL)
     assert truth.effects["joint_quadratic_drag"]["c"] < 1e-3
     d = diagnose(meas, model, auto=True, max_steps=2)
-    assert d.verdict["missing"] == ["joint_quadratic_drag"], d.verdict["reason"]
+    # found, or named as one finding with a refit of the given viscous value that the
+    # data cannot tell apart from it (the calibration counts both as found: at c = 3e-6
+    # the drag leaves 1.7..3.9 times the noise, as much as a 2 % larger b)
+    named = {f["name"]: f["cannot_be_told_apart_from"] for f in d.verdict["findings"]}
+    assert d.verdict["missing"] in (["joint_quadratic_drag"], ["joint_viscous.b"]), \
+        d.verdict["reason"]
+    assert ("joint_quadratic_drag" in named
+            or "joint_quadratic_drag" in named["joint_viscous.b"]), d.verdict["reason"]
+    if magnitude == 0:
+        assert d.verdict["missing"] == ["joint_quadratic_drag"], d.verdict["reason"]
     assert not d.verdict["unexplained"]
 
 

@@ -87,6 +87,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--jobs", metavar="N", type=int, default=None,
                    help="candidates fitted at once, in threads (default: as the cores and "
                         "the memory budget allow; 1: one after the other)")
+    p.add_argument("--trim", choices=("auto", "off"), default="auto",
+                   help="auto (default): cut a leading or trailing stretch that no model "
+                        "fits (a hand release, a kick, a clamp) and say where; off: use the "
+                        "whole run")
     p.add_argument("--json", metavar="FILE", default=None, help="write the JSON report")
     p.add_argument("--out", metavar="DIR", default=None,
                    help="write figures and the improved parameter file here (model.toml, or "
@@ -345,7 +349,7 @@ def run(args: argparse.Namespace) -> int:
                        horizon=horizon, max_steps=args.max_steps,
                        candidates=args.candidates, progress=not args.no_progress,
                        parameters=not args.no_parameters, max_samples=args.max_samples,
-                       memory_gb=args.memory_gb, n_jobs=args.jobs)
+                       memory_gb=args.memory_gb, n_jobs=args.jobs, trim=args.trim)
     except DiagnoseIncomplete as exc:
         return _incomplete(exc, args)
     # the run as diagnosed (after the size guard, whose message is among the notes)

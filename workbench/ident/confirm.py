@@ -53,6 +53,12 @@ from workbench.ident.problem import FitResult, Horizon
 HELDOUT_ALPHA = 0.005
 BLOCK_S = 0.2
 MIN_BLOCKS = 6
+#: held-out blocks a run is given where blocks down to BLOCK_S / 2 allow it: twelve
+#: blocks of 0.2 s (a 5 s swing) reach p < 0.005 only if 11 or 12 improve, and a real
+#: swing's blocks are unequal (10 of 12 improved, p = 0.016); 24 blocks of 0.1 s. The
+#: runs of 10 s and more keep their 0.2 s blocks. ``python analyses/heldout_short.py``
+#: measures both designs on seeded 5 s free swings (null and hidden dry friction)
+TARGET_BLOCKS = 24
 #: the sign-flip test enumerates every sign pattern up to this many held-out blocks
 PERM_EXACT_BLOCKS = 16
 #: random sign patterns beyond that, from a generator seeded with PERM_SEED
@@ -89,8 +95,14 @@ class Split:
                 "train_samples": int(self.train.sum()), "test_samples": int(self.test.sum())}
 
 
-def split(n: int, dt: float, horizon: Horizon, block_s: float = BLOCK_S) -> Split:
+def split(n: int, dt: float, horizon: Horizon, block_s: float = BLOCK_S,
+          target: int = TARGET_BLOCKS) -> Split:
     """Alternating training and held-out blocks of a run of ``n`` samples.
+
+    Blocks are ``block_s`` long; a run with fewer than ``target`` held-out blocks of that
+    length gets blocks of half the length (a 5 s swing: 24 blocks of 0.1 s instead of 12
+    of 0.2 s), and a run too short for :data:`MIN_BLOCKS` held-out blocks shorter ones
+    still, down to 10 samples.
 
     Raises
     ------
@@ -101,6 +113,14 @@ def split(n: int, dt: float, horizon: Horizon, block_s: float = BLOCK_S) -> Spli
     if horizon.kind == "prediction":
         k = int(horizon.k)
         L = k * max(1, int(round(L / k)))
+    # TARGET_BLOCKS held-out blocks where blocks of half the length allow it (a
+    # prediction window stays whole)
+    half = max(10, L // 2)
+    if n // L < 2 * target and n // half >= 2 * MIN_BLOCKS:
+        L2 = half if horizon.kind != "prediction" else int(horizon.k) * max(
+            1, half // int(horizon.k))
+        if L2 >= 10 and L2 < L:
+            L = L2
     # at least MIN_BLOCKS held-out blocks
     while n // L < 2 * MIN_BLOCKS and L > 10:
         L = max(10, L // 2)
@@ -250,5 +270,5 @@ def confirm(before: FitResult, after: FitResult, channels: Sequence[int], weight
     return out
 
 
-__all__ = ["BLOCK_S", "HELDOUT_ALPHA", "MIN_BLOCKS", "PERM_EXACT_BLOCKS", "PERM_RESAMPLES",
+__all__ = ["BLOCK_S", "HELDOUT_ALPHA", "MIN_BLOCKS", "TARGET_BLOCKS", "PERM_EXACT_BLOCKS", "PERM_RESAMPLES",
            "PERM_SEED", "Split", "beyond_resolution", "confirm", "heldout_error", "split"]

@@ -24,10 +24,12 @@ from workbench.ident.fitpool import fit_threads
 from workbench.ident.noise import quantisation_step
 from workbench.ident.problem import FitProblem, FitResult, Horizon
 from workbench.ident.ranking import (MAX_REWEIGHT, MIN_IMPROVEMENT, SCORE_THRESHOLD,
-                                     Candidate, Ranking, fit_base, free_name, is_parameter,
-                                     ml_weights, rank_effects, score_against,
+                                     Candidate, Ranking, fit_base, free_name,
+                                     friction_partners, is_parameter, ml_weights, rank_effects, score_against,
                                      weights_settled)
+from workbench.ident.profile import needs_profile, profile_interval
 from workbench.ident.refit import refit as refit_fn
+from workbench.ident.stretch import free_run
 from workbench.ident.residuals import ResidualAnalysis, noise_level, residual_analysis
 from workbench.ident.size import fit_to_budget, memory_budget
 from workbench.model.effects import get_effect
@@ -85,6 +87,33 @@ class DiagnoseResult:
     settings: dict = field(default_factory=dict)
     timing_s: float = 0.0
     problems: dict = field(default_factory=dict, repr=False)
+    final_intervals: dict = field(default_factory=dict)
+
+    def final_parameters(self) -> dict[str, dict]:
+        """The final model's estimated values (the initial state left out).
+
+        Returns
+        -------
+        dict of str to dict
+            Per quantity: ``value``, ``stderr``, ``ci95`` (the 95 % interval: the profile
+            likelihood's for the parameters :func:`~workbench.ident.profile.needs_profile`
+            names, else Wald; None when the final fit did not converge), ``interval``
+            (``"wald"``, ``"profile likelihood"`` or ``"none: the fit did not
+            converge"``), ``bounded`` (both ends limited by the data) and ``converged``.
+        """
+        out = {}
+        for k, v in self.final.parameters().items():
+            if k.startswith("x0."):
+                continue
+            d = {**v, "interval": "wald", "bounded": [True, True],
+                 "converged": bool(self.final.success)}
+            if k in self.final_intervals:
+                pi = self.final_intervals[k]
+                d.update(ci95=list(pi["ci95"]), interval=pi["method"], bounded=pi["bounded"])
+            if not self.final.success:
+                d.update(ci95=None, interval="none: the fit did not converge")
+            out[k] = d
+        return out
 
     def to_json(self) -> dict:
         """The JSON report (plain types; non-finite numbers become null on writing)."""
@@ -110,8 +139,8 @@ class DiagnoseResult:
             "final": {"fit_percent": dict(self.final.fit_percent),
                       "nrmse": dict(self.final.nrmse),
                       "effects": list(self.params_final.effects),
-                      "parameters": {k: v for k, v in self.final.parameters().items()
-                                     if not k.startswith("x0.")},
+                      "parameters": self.final_parameters(),
+                      "converged": bool(self.final.success),
                       "effect_values": self.params_final.effects,
                       "sim": dict(self.params_final.sim),
                       "digest": self.params_final.digest(),
@@ -421,6 +450,7 @@ class _Loop:
         earlier = [f"{e}.{ps.name}" for e in self.added if e in self.cur_params.effects
                    for ps in get_effect(e).params]
         par = is_parameter(effect, self.cur_params)
+        partners: list[str] = []
         if par:
             fn = free_name(effect)
             v0 = _current_value(self.cur_params, effect)
@@ -433,14 +463,23 @@ class _Loop:
                           before=self.cur_fit, mask=self.train, max_nfev=self.refit_nfev)
             k = 1
         else:
+            # a friction law is fitted with the given law's amplitudes free, so that it
+            # can replace it (ranking.friction_partners); they count in k
+            partners = [nm for nm in friction_partners(effect, self.cur_params,
+                                                       self.refit + self.freed)
+                        if nm not in earlier]
             rr = refit_fn(self.meas, self.cur_params, add=[effect],
-                          free=self.refit + self.freed + earlier,
+                          free=self.refit + self.freed + earlier + partners,
                           horizon=self.hz, weights=self.weights, start=start, before=self.cur_fit,
                           mask=self.train, max_nfev=self.refit_nfev)
-            k = len(get_effect(effect).params)
-        sc = score_against(self.cur_fit, rr.after, k)
-        in_sample = bool(sc["score"] < SCORE_THRESHOLD and sc["improvement"] >= MIN_IMPROVEMENT)
+            k = len(get_effect(effect).params) + len(partners)
         converged = bool(rr.success and rr.kept == "refit")
+        # a refit that did not converge (after its continued passes) is never scored or
+        # confirmed: where it stopped says nothing about the effect
+        sc = (score_against(self.cur_fit, rr.after, k) if converged
+              else {"score": None, "delta_bic": None, "improvement": None})
+        in_sample = bool(converged and sc["score"] < SCORE_THRESHOLD
+                         and sc["improvement"] >= MIN_IMPROVEMENT)
         if not converged:
             null_out, ci_bad = False, []
         elif par:
@@ -448,6 +487,8 @@ class _Loop:
         else:
             null_out, ci_bad = ci_excludes_null(rr.after, effect)
         ho = confirm(self.cur_fit, rr.after, self.ch, self.w, self.sp, steps=self.steps)
+        if not converged:
+            ho = {**ho, "confirmed": False, "not_tested": "the refit did not converge"}
         # a residual at its noise level leaves nothing a candidate could explain: an
         # "improvement" below the noise floor fits the quantisation, not the plant
         ratio = {nm: float(np.sqrt(np.mean(self.cur_fit.residuals[self.train, i] ** 2))
@@ -460,7 +501,7 @@ class _Loop:
             why.append("the residual of the current model is at its noise level ("
                        + ", ".join(f"{nm} RMS {v:.3g} x the noise" for nm, v in ratio.items())
                        + f", needs > {NOISE_RATIO:g} in one output): nothing left to explain")
-        if not in_sample:
+        if converged and not in_sample:
             why.append(f"the information criterion on the training blocks does not improve "
                        f"enough (score {sc['score']:.1f}, needs < {SCORE_THRESHOLD:g}; "
                        f"residual variance -{100 * max(sc['improvement'], 0):.2f} %, needs "
@@ -472,7 +513,7 @@ class _Loop:
                        ("; the start was kept" if rr.kept == "start" else ""))
         why += ci_bad
         br = ho.get("beyond_resolution")
-        if not ho["fell"]:
+        if converged and not ho["fell"]:
             why.append(f"the held-out error does not fall significantly ({ho['before']:.4g} "
                        f"-> {ho['after']:.4g}, one-sided p = {ho['p_value']:.2g} over "
                        f"{ho['n_blocks']} held-out blocks, needs < {ho['alpha']:g})")
@@ -495,7 +536,8 @@ class _Loop:
                "fit_percent": dict(rr.after.fit_percent),
                "heldout_error": ho["after"], "heldout": ho,
                "parameters": (_param_dict(rr.after, None, [fn]) if par
-                              else _param_dict(rr.after, effect, self.refit)),
+                              else _param_dict(rr.after, effect, self.refit + partners)),
+               "refitted_with": [] if par else partners,
                "kind": "parameter" if par else "effect",
                "score": sc["score"], "significant": accepted,
                "improvement": sc["improvement"], "in_sample_significant": in_sample,
@@ -515,6 +557,9 @@ class _Loop:
             self.added.append(effect)
             if par:
                 self.freed.append(fn)
+            else:
+                # the given law's values moved with the new one: refitted from then on
+                self.freed.extend(partners)
             if accepted:
                 self.found_significant.append(effect)
             rw = self.reweight()
@@ -744,6 +789,10 @@ class _Loop:
             [e for e in self.added if e in self.cur_params.effects], self.refit + self.freed,
             self.hz, self.weights, self.initial_raw)
         ra_f = residual_analysis(self.meas, problem=final_prob, fit=final_fit)
+        # the parameters a linearisation describes badly get profile intervals (only on
+        # a converged fit: elsewhere no interval is given at all)
+        intervals = {nm: profile_interval(final_prob, final_fit, nm).to_dict()
+                     for nm in final_fit.names if final_fit.success and needs_profile(nm)}
         # a nominal value found off early can soak up part of what a later finding
         # explains (a wrong T1 first read as a wrong a); when the final fit of the whole
         # run puts it back within its 95 % interval of the given value it is not named
@@ -823,6 +872,17 @@ class _Loop:
                                      for k in final_fit.fit_percent)
                          + f"; held-out error {self.heldout(self.given_train):.4g} -> "
                            f"{self.heldout(self.cur_fit):.4g} in the final weights)")
+        # the given friction values refitted beside a new law (ranking.friction_partners)
+        refitted = {}
+        for it in self.iterations:
+            for nm in it.get("refitted_with", []) if it.get("added") else []:
+                if nm in final_fit.names and not closest:
+                    e, pn = nm.split(".", 1)
+                    refitted[nm] = {"given": float(self.params.effects[e][pn]),
+                                    "final": final_fit.value(nm)}
+        if refitted:
+            parts.append("refitted with the new friction law: " + ", ".join(
+                f"{nm} {d['given']:.4g} -> {d['final']:.4g}" for nm, d in refitted.items()))
         parts += withdrawn
         parts += [r["why"] for r in self.pruned if r["removed"]]
         forced_only = [e for e in add if e not in self.found_significant]
@@ -884,7 +944,7 @@ class _Loop:
                 # words must not hide behind "the library does not name it"
                 near = [r for r in self.rejected + ([tested] if tested and not
                                                     tested["accepted"] else [])
-                        if r.get("why_not") and r.get("improvement", 0) >= NEAR_MISS_SHARE
+                        if r.get("why_not") and (r.get("improvement") or 0) >= NEAR_MISS_SHARE
                         and all(w.startswith("the held-out error") for w in r["why_not"])]
                 if near and not (significant or forced_only or closest):
                     c = near[0]  # the first tried: the best ranked of them
@@ -912,7 +972,7 @@ class _Loop:
                    "remaining": remaining, "remaining_after": after,
                    "findings": [{"name": e, "cannot_be_told_apart_from": together.get(e, [])}
                                 for e in self.found_significant],
-                   "closest": closest,
+                   "closest": closest, "refitted": refitted,
                    "unexplained": unexplained, "unexplained_detail": left,
                    "refit_warning": self.refit_warning,
                    "pruned": self.pruned,
@@ -948,6 +1008,7 @@ class _Loop:
                               initial_residuals=self.ra0, ranking=self.rankings[0],
                               rankings=self.rankings, iterations=self.iterations,
                               verdict=verdict, final=final_fit, final_residuals=ra_f,
+                              final_intervals=intervals,
                               settings=settings, timing_s=time.perf_counter() - t_start,
                               problems={"initial": self.prob0, "final": final_prob})
 
@@ -974,7 +1035,8 @@ def diagnose(meas: Measurement, params: Parameters, add: Sequence[str] = (),
              candidates: Sequence[str] | None = None,
              progress: bool = False, refit_nfev: int = 80,
              parameters: bool = True, max_samples: int | None = None,
-             memory_gb: float | None = None, n_jobs: int | None = None) -> DiagnoseResult:
+             memory_gb: float | None = None, n_jobs: int | None = None,
+             trim: str = "auto") -> DiagnoseResult:
     """Run the model-versus-measurement loop.
 
     Every fit of the loop uses the training blocks of the run only; a candidate effect
@@ -1033,12 +1095,19 @@ def diagnose(meas: Measurement, params: Parameters, add: Sequence[str] = (),
         (:func:`workbench.ident.fitpool.fit_threads`; None: as the cores and the memory
         budget allow); ``settings["threads"]`` records it. The verdict does not depend
         on it.
+    trim : {"auto", "off"}
+        ``"auto"``: a leading or trailing stretch that no model fits (a hand release, a
+        kick, a clamp; :func:`~workbench.ident.stretch.free_run`) is cut before the loop,
+        and the verdict says where (``verdict["trimmed"]``, ``settings["trim"]``);
+        ``"off"``: the whole run.
 
     Returns
     -------
     DiagnoseResult
     """
     t_start = time.perf_counter()
+    if trim not in ("auto", "off"):
+        raise OptionError(f"trim = {trim!r}; expected 'auto' or 'off'")
     if not isinstance(meas, Measurement):
         raise InputTypeError(f"meas = {type(meas).__name__}; expected a Measurement "
                              f"(workbench.ident.load_measurement or from_arrays)")
@@ -1048,6 +1117,11 @@ def diagnose(meas: Measurement, params: Parameters, add: Sequence[str] = (),
     recorded = meas     # the sensors of the final model: the run as recorded
     meas, size = fit_to_budget(meas, max_samples=max_samples, memory_gb=memory_gb,
                                carriage=_carriage(params))
+    span = (float(meas.time[0]), float(meas.time[-1]))
+    free = free_run(meas, params) if trim == "auto" else None
+    if free is not None and free.cut:
+        meas = meas.window(free.start, free.end)
+        meas.notes.append(free.describe(*span))
     refit = list(refit)
     if not is_integer(max_steps) \
             or max_steps < 1:
@@ -1072,6 +1146,16 @@ def diagnose(meas: Measurement, params: Parameters, add: Sequence[str] = (),
     res.settings["size"] = size.to_dict()
     res.settings["threads"] = n_threads
     res.params_final = with_measured_sensors(res.params_final, recorded)
+    res.settings["trim"] = {"mode": trim, **(free.to_dict() if free is not None else {})}
+    if free is not None and free.cut:
+        # where the loop ran is part of the verdict: its findings hold for that span
+        said = free.describe(*span)
+        v = res.verdict
+        v["trimmed"] = free.to_dict()
+        v["details"] = "; ".join(p for p in (said, v["details"]) if p)
+        v["reason"] = "; ".join([v["headline"], v["details"]])
+    else:
+        res.verdict["trimmed"] = None
     return res
 
 

@@ -74,6 +74,9 @@ class Candidate:
     collinear_with : list of str
     reason : str
         Why a candidate was skipped or failed.
+    converged : bool
+        Whether the quick fit converged within its evaluations; where it did not, its
+        intervals are not shown (the loop's refit, continued, decides).
     fit : FitResult or None
         The candidate's quick refit, kept without ``outputs`` and ``states`` (None):
         on long runs a ranking holds many fits, and the residuals say everything the
@@ -95,6 +98,7 @@ class Candidate:
     parameter_correlations: list[str] = field(default_factory=list)
     reason: str = ""
     fit: FitResult | None = field(default=None, repr=False)
+    converged: bool = True
 
     def to_dict(self) -> dict:
         return {"effect": self.effect, "status": self.status, "score": self.score,
@@ -103,7 +107,8 @@ class Candidate:
                 "fit_percent": self.fit_percent, "improvement": self.improvement,
                 "parameters": self.parameters, "explanation": self.explanation,
                 "significant": self.significant, "collinear_with": self.collinear_with,
-                "parameter_correlations": self.parameter_correlations, "reason": self.reason}
+                "parameter_correlations": self.parameter_correlations, "reason": self.reason,
+                "converged": self.converged}
 
 
 @dataclass
@@ -140,8 +145,12 @@ class Ranking:
         """A table a person can read (one line per candidate, best first)."""
         rows = []
         for i, c in enumerate(self.candidates, 1):
-            pars = ", ".join(f"{k.split('.', 1)[-1]}={v['value']:.4g}+-{1.96 * v['stderr']:.2g}"
+            pars = ", ".join(f"{k if v.get('refitted_with') else k.split('.', 1)[-1]}="
+                             f"{v['value']:.4g}"
+                             + (f"+-{1.96 * v['stderr']:.2g}" if c.converged else "")
                              for k, v in c.parameters.items())
+            if not c.converged and pars:
+                pars += " (quick fit not converged)"
             ev = c.explanation if c.significant or i <= 3 else ""
             if c.collinear_with:
                 ev += f" [cannot be told apart from {', '.join(c.collinear_with)}]"
@@ -167,6 +176,21 @@ def _effect_params(prob: FitProblem, effect: str, quick: bool) -> list[str]:
     return [f"{effect}.{n}" for n in names]
 
 
+def _unit(name: str) -> str:
+    """The unit of an ``"<effect>.<param>"`` quantity."""
+    e, pn = name.split(".", 1)
+    return {ps.name: ps.unit for ps in get_effect(e).params}.get(pn, "")
+
+
+def _partner_note(partners: Sequence[str], fit: FitResult, prob: FitProblem) -> str:
+    """The given friction values a candidate's fit moved (see :func:`friction_partners`)."""
+    moved = []
+    for nm in partners:
+        v0, v = prob.current(nm), fit.value(nm)
+        moved.append(f"{nm} {v0:.4g} -> {v:.4g}")
+    return ("; fitted with the given friction refitted: " + ", ".join(moved)) if moved else ""
+
+
 def _param_report(fit: FitResult, effect: str) -> dict[str, dict]:
     eff = get_effect(effect)
     units = {ps.name: ps.unit for ps in eff.params}
@@ -175,6 +199,41 @@ def _param_report(fit: FitResult, effect: str) -> dict[str, dict]:
         if nm.startswith(effect + "."):
             out[nm] = {**d, "unit": units.get(nm.split(".", 1)[1], "")}
     return out
+
+
+def friction_partners(effect: str, params: Parameters, fixed: Sequence[str] = ()
+                      ) -> list[str]:
+    """The given values a candidate is fitted together with, so that laws compete.
+
+    A joint-torque candidate (a second friction law) fitted beside the model's joint-torque
+    effects at their given values can only add torque: on a 60 s free swing whose given
+    viscous ``b`` is too large, Coulomb's quick fit went to ``m_R0 = 9e-8`` and quadratic
+    drag to ``c = 2.7e-7``, because the right model has *less* viscous friction. Freeing
+    the given law's amplitudes (the parameters with a null value: ``joint_viscous.b``,
+    ``joint_coulomb.m_R0``) lets the new law replace the old, not only add to it. They
+    count in the candidate's number of parameters, so "Coulomb with ``b`` refitted" is
+    scored against "``b`` refitted alone" (a parameter candidate) on equal terms.
+
+    Parameters
+    ----------
+    effect : str
+        The candidate.
+    params : Parameters
+        The current model.
+    fixed : sequence of str
+        Quantities already estimated in every fit (``--refit`` and values found off):
+        not counted twice.
+
+    Returns
+    -------
+    list of str
+        ``"<effect>.<param>"`` names (empty for a candidate that is not a joint torque).
+    """
+    if get_effect(effect).entry != "joint_torque":
+        return []
+    return [f"{e}.{pn}" for e in params.effects if e != effect
+            and get_effect(e).entry == "joint_torque"
+            for pn in get_effect(e).null if f"{e}.{pn}" not in fixed]
 
 
 def fit_candidate(meas: Measurement, params: Parameters, base: FitResult, effect: str,
@@ -202,7 +261,8 @@ def fit_candidate(meas: Measurement, params: Parameters, base: FitResult, effect
             theta[j] = base.theta[list(_layout_of(base, params)).index((en, pn))]
     x0 = prob.x0_guess.copy()
     x0[:4] = base.x0[:4]
-    names = prob.x0_names() + list(refit) + _effect_params(prob, effect, quick)
+    names = (prob.x0_names() + list(refit) + friction_partners(effect, params, refit)
+             + _effect_params(prob, effect, quick))
     best = None
     for st in eff.starts(evidence or {}):
         # parameters outside the quick fit keep their start through ``th``
@@ -392,7 +452,8 @@ def rank_effects(meas: Measurement, params: Parameters,
             explanation=(f"{c} is off by {100 * (v / v0 - 1):+.1f} % ({v:.4g} fitted against "
                          f"{v0:.4g} given)") if v0 else f"{c} = {v:.4g} (given 0)",
             significant=bool(sc["score"] < SCORE_THRESHOLD
-                             and sc["improvement"] >= MIN_IMPROVEMENT), fit=_slim(fr))
+                             and sc["improvement"] >= MIN_IMPROVEMENT), fit=_slim(fr),
+            converged=bool(fr.success))
 
     def rank_effect(c: str) -> Candidate:
         ok, status, why = applicable(c, meas, params.effects)
@@ -403,10 +464,14 @@ def rank_effects(meas: Measurement, params: Parameters,
                                      evidence, quick=True, max_nfev=max_nfev, mask=mask)
         except SolverError as exc:
             return Candidate(effect=c, status=RankingStatus.FAILED, reason=str(exc))
-        k = len(_effect_params(prob, c, True))
+        partners = friction_partners(c, params, refit)
+        k = len(_effect_params(prob, c, True)) + len(partners)
         sc = score_against(base, fr, k)
         dfit = {nm: fr.fit_percent[nm] - base.fit_percent[nm] for nm in fr.fit_percent}
         pars = _param_report(fr, c)
+        fitted = fr.parameters()
+        pars.update({nm: {**fitted[nm], "unit": _unit(nm), "refitted_with": c}
+                     for nm in partners})
         values = {nm.split(".", 1)[1]: float(fr.theta[prob.model.theta_index(c, nm.split(".", 1)[1])])
                   for nm in [f"{c}.{ps.name}" for ps in get_effect(c).params]}
         cand = Candidate(effect=c, score=sc["score"], delta_bic=sc["delta_bic"],
@@ -414,10 +479,11 @@ def rank_effects(meas: Measurement, params: Parameters,
                          delta_fit_by_output=dfit, fit_percent=dict(fr.fit_percent),
                          improvement=sc["improvement"], parameters=pars,
                          explanation=get_effect(c).explain(values, evidence)
-                         + _consistency_note(c, values, evidence),
+                         + _consistency_note(c, values, evidence)
+                         + _partner_note(partners, fr, prob),
                          significant=bool(sc["score"] < SCORE_THRESHOLD
                                           and sc["improvement"] >= MIN_IMPROVEMENT),
-                         fit=_slim(fr))
+                         fit=_slim(fr), converged=bool(fr.success))
         # strongly correlated estimates inside the candidate's fit
         for i in range(len(fr.names)):
             for j in range(i + 1, len(fr.names)):

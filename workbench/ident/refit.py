@@ -12,11 +12,12 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
+import dataclasses
 from dataclasses import dataclass, field
 
 import numpy as np
 
-from workbench.errors import ParameterError
+from workbench.errors import ParameterError, SolverError
 from workbench.files import format_table
 from workbench.ident.compare import compare
 from workbench.ident.measurements import Measurement
@@ -27,6 +28,8 @@ from workbench.model.params import Parameters
 #: Relative rise of the weighted cost that a refit may show and still be kept: rounding
 #: (a refit that lands on the start's optimum may cost a few 1e-16 more).
 COST_RTOL = 1e-12
+#: Further passes of a refit that stopped at its evaluation cap, each with the same cap.
+CONTINUE_PASSES = 2
 
 
 @dataclass
@@ -158,9 +161,25 @@ def refit(meas: Measurement, params: Parameters, add: Sequence[str] = (),
                    if nm in names})
     attempt = prob.fit(names, start=st, p=before.p, theta=theta, x0=x0, max_nfev=max_nfev)
     notes = []
+    # a fit stopped by the evaluation cap is continued from where it stopped: a Stribeck
+    # refit at its 80-evaluation cap printed an interval of width 6e-5 on v_St, an
+    # artefact of where it stopped
+    passes = 1
+    while not attempt.success and passes <= CONTINUE_PASSES and _capped(attempt):
+        try:
+            nxt = prob.fit(names, start=dict(zip(attempt.names, attempt.values)),
+                           p=attempt.p, theta=attempt.theta, x0=attempt.x0, max_nfev=max_nfev)
+        except SolverError:
+            break
+        nxt = dataclasses.replace(nxt, nfev=attempt.nfev + nxt.nfev)
+        attempt, passes = nxt, passes + 1
+    if passes > 1:
+        notes.append(f"the refit was continued {passes - 1} time(s) after reaching its "
+                     f"evaluation cap ({attempt.nfev} evaluations in all)")
     if not attempt.success:
         notes.append(f"the refit did not converge ({attempt.message}; {attempt.nfev} "
-                     f"evaluations, at most {max_nfev} per pass)")
+                     f"evaluations, at most {max_nfev} per pass, {passes} pass(es)): it is "
+                     f"not scored, and its intervals are not reported")
     # keep the better of the refit and the start (a fit must not make things worse)
     c_before, c_attempt = _cost(prob, before), _cost(prob, attempt)
     # a tie within rounding is no rise (a null effect refitted to 0 may cost 1e-16 more,
@@ -186,6 +205,11 @@ def refit(meas: Measurement, params: Parameters, add: Sequence[str] = (),
     return RefitResult(before=before, after=kept_fit, added=add, freed=free,
                        params=kept_params, notes=notes, attempt=attempt, kept="start",
                        success=attempt.success, cost_before=c_before, cost_attempt=c_attempt)
+
+
+def _capped(fit: FitResult) -> bool:
+    """Whether a fit stopped because it used up its evaluations (scipy's status 0)."""
+    return "maximum number of function evaluations" in fit.message.lower()
 
 
 def _cost(prob: FitProblem, fit: FitResult) -> float:

@@ -21,6 +21,8 @@ from dataclasses import dataclass
 from typing import Any, ClassVar
 from collections.abc import Callable, Iterator, Sequence
 
+import math
+
 import casadi as ca
 
 from workbench.errors import ParameterError
@@ -178,6 +180,17 @@ class JointCoulomb(Effect):
 
     def joint_torque(self, alpha, alpha_dot, theta):
         return theta["m_R0"] * ca.tanh(alpha_dot / theta["epsilon"])
+
+    def starts(self, evidence):
+        """From zero and from the residual acceleration jump across alpha_dot = 0
+        (``m_R0 = J |jump| / 2``): from zero alone, a quick fit with the given viscous
+        value freed beside it stayed at m_R0 = 3e-17 on a real 5 s swing whose dry
+        friction an independent fit puts at 1.2e-3 N m."""
+        out = [dict(self.start)]
+        J, jump = evidence.get("J"), evidence.get("acc_jump")
+        if J is not None and jump is not None and math.isfinite(J * jump) and J * jump != 0:
+            out.append({**self.start, "m_R0": float(min(abs(J * jump) / 2, 1.0))})
+        return out
 
     def explain(self, values, evidence):
         J = evidence.get("J", float("nan"))
