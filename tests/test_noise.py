@@ -91,3 +91,17 @@ def test_printed_decimals():
     assert printed_decimals(np.array([0.1, 0.25, 3.0])) == 2
     assert printed_decimals(np.array([1.0, 2.0])) == 0
     assert printed_decimals(np.array([np.pi])) is None
+
+
+def test_resampled_encoder_keeps_its_grid_as_the_floor():
+    """Interpolated onto a uniform grid (``--resample``), an encoder channel is off any
+    grid where it moves; its samples at rest are not, and their grid is the floor (the
+    noise level read 1e-11..1e-14 before)."""
+    rng = np.random.default_rng(4)
+    t = np.arange(0, 20, 1e-3)
+    q = 2 * np.pi / 4096
+    a = np.where(t < 10, 0.5 * np.sin(2 * np.pi * 0.7 * t), 0.0)
+    tj = np.sort(t + rng.uniform(-3e-4, 3e-4, t.size))
+    y = np.interp(t, tj, q * np.round(np.interp(tj, t, a) / q))
+    assert resolution(y).step == 0.0
+    np.testing.assert_allclose(noise_level(y), q / np.sqrt(12) * np.sqrt(2 / 3), rtol=1e-6)

@@ -99,6 +99,11 @@ def _grid_fit(levels: np.ndarray, q: float, tol: float) -> tuple[float, float]:
     return q, c
 
 
+#: share of samples equal to their predecessor from which a channel that is off any grid
+#: overall takes the grid of those samples as its noise floor (a resampled encoder)
+REST_SHARE = 0.05
+
+
 def resolution(y: np.ndarray) -> Resolution:
     """The printed resolution and the encoder grid of a channel (see module docstring).
 
@@ -146,8 +151,20 @@ def resolution(y: np.ndarray) -> Resolution:
         elif printed > 0:
             # the steps are the printed resolution itself: the print is the grid
             step = printed
+    rest_step = 0.0
+    if step == 0 and y.size >= 40:
+        # a resampled encoder (``--resample``): the samples at rest keep their grid, the
+        # interpolated ones between do not. Their grid is the floor, not the doubles'
+        # resolution: the noise level of such a channel read 1e-11..1e-14 otherwise
+        rest = y[1:][np.diff(y) == 0]
+        if rest.size >= max(20, REST_SHARE * y.size) and np.unique(rest).size >= 2:
+            rest_step = resolution(rest).step
     if step > 0:
         floor = step / np.sqrt(12.0)
+    elif rest_step > 0:
+        # linear interpolation between two samples with independent cell errors keeps
+        # (1 - w)^2 + w^2 of their variance, 2/3 on average over the weight w
+        floor = rest_step / np.sqrt(12.0) * np.sqrt(2.0 / 3.0)
     elif printed > 0:
         floor = printed / np.sqrt(12.0)
     else:
@@ -189,5 +206,5 @@ def noise_level(y: np.ndarray) -> float:
     return float(max(s, res.floor))
 
 
-__all__ = ["GRID_SHARE", "MAX_DECIMALS", "NORMAL_MAD", "Resolution", "noise_level", "printed_decimals",
+__all__ = ["GRID_SHARE", "MAX_DECIMALS", "REST_SHARE", "NORMAL_MAD", "Resolution", "noise_level", "printed_decimals",
            "quantisation_step", "resolution"]
