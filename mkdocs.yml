@@ -46,6 +46,8 @@ nav:
       - Limits and ranges: limits.md
       - Hardening: hardening.md
       - Python API: python-api.md
+      - The design-review report: report.md
+      - Monte Carlo: montecarlo.md
   - Model versus measurement:
       - How diagnose decides: diagnose.md
       - How far to trust diagnose: trust.md

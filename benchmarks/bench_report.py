@@ -11,12 +11,17 @@ sweep and the ablation use both cores, the rest one). So the target is checked o
 As a same-process baseline it also times the stages' computations called directly through
 the Python API (no figures, no typesetting), so the report's own overhead is visible.
 
-Run: python benchmarks/bench_report.py [--no-baseline]
+The report is built as a user builds it, by ``workbench report --out PDF --json JSON``
+in this process (its stage lines and the progress inside the stages go to stderr); the
+per-stage times are those its JSON records. ``--keep DIR`` keeps the PDF and the JSON.
+
+Run: python benchmarks/bench_report.py [--no-baseline] [--keep DIR]
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import tempfile
 import time
@@ -28,22 +33,31 @@ TARGET_S = 120.0
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--no-baseline", action="store_true", help="skip the API baseline")
+    ap.add_argument("--keep", metavar="DIR", default=None,
+                    help="write design-review.pdf and design-review.json into DIR (kept)")
     args = ap.parse_args()
-    from workbench.report.build import build_report, cpu_time
+    from workbench.cli import main as workbench
+    from workbench.report.build import cpu_time
 
     load0 = os.getloadavg()[0]
     with tempfile.TemporaryDirectory() as tmp:
+        d = Path(args.keep) if args.keep else Path(tmp)
+        d.mkdir(parents=True, exist_ok=True)
+        pdf, js = d / "design-review.pdf", d / "design-review.json"
         t0, c0 = time.perf_counter(), cpu_time()
-        res = build_report(out=Path(tmp) / "design-review.pdf")
+        rc = workbench(["report", "--out", str(pdf), "--json", str(js)])
         total, cpu = time.perf_counter() - t0, cpu_time() - c0
+        meta = json.loads(js.read_text())
     load1 = os.getloadavg()[0]
+    print(f"workbench report exit code {rc}")
     print(f"load average {load0:.1f} before, {load1:.1f} after, on {os.cpu_count()} cores")
     print(f"{'stage':34s} {'wall [s]':>9s} {'CPU [s]':>9s}")
-    for s in res.sections:
-        print(f"{s.title[:34]:34s} {s.seconds:9.2f} {s.cpu_seconds:9.2f}  {s.status}")
-    print(f"{'total (incl. typesetting)':34s} {total:9.2f} {cpu:9.2f}  ({res.pages} pages)")
+    for s in meta["sections"]:
+        print(f"{s['title'][:34]:34s} {s['seconds']:9.2f} {s['cpu_seconds']:9.2f}  "
+              f"{s['status']}")
+    print(f"{'total (incl. typesetting)':34s} {total:9.2f} {cpu:9.2f}  ({meta['pages']} pages)")
     print(f"ratio CPU / target {TARGET_S:.0f} s (load-independent): {cpu / TARGET_S:6.2f}  "
-          "(<= 1 meets the target on 2 free cores)")
+          "(<= 1: the work fits the target on 2 free cores)")
     print(f"ratio wall / target {TARGET_S:.0f} s (this run)          : {total / TARGET_S:6.2f}")
     if args.no_baseline:
         return

@@ -2,8 +2,9 @@
 
 For the controller's closed loop A_R(alpha) = A - b k_R^T and the observer's error
 dynamics A_Ocl(alpha), over which range |alpha| <= alpha_max one constant P > 0 proves
-exponential stability for arbitrary (also fast) variation of alpha, with which decay
-rate, and where no common P exists. Certificates are JSON files that
+stability for arbitrary (also fast) variation of alpha, with which decay rate (called
+exponential stability only from 1 % of the design pole's rate,
+:func:`workbench.certify.text.stability_words`), and where no common P exists. Certificates are JSON files that
 :func:`check_certificate` (``workbench check-certificate``) re-checks without an SDP
 solver.
 

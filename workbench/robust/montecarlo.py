@@ -155,8 +155,9 @@ class MonteCarloResult:
 
 
 #: Default tolerance of a run: its max tracking error at most this many times the nominal
-#: run's (the nominal plant with run 0's noise). The spread of the default uncertainty
-#: table keeps the runs within about 1.5 times it; a run beyond 3 times is an outlier.
+#: run's (the nominal plant with run 0's noise). A choice, not a measurement: a run that
+#: tracks three times worse than the design point is an outlier a reviewer should see
+#: (``--tolerance MM`` or ``--tolerance-factor F`` set another bound).
 TOLERANCE_FACTOR = 3.0
 
 
