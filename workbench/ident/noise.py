@@ -8,14 +8,20 @@ finds what the data can tell: the printed resolution (the decimals every value h
 encoder grid (its step from a least-squares fit of the levels against their indices,
 checked to the printed resolution) and from both the floor of the noise level.
 
-The noise level is estimated from third differences (the definition in
-:mod:`workbench.ident.residuals`). A module of its own, importing nothing of the
+The noise level is estimated from differences of order 3 to 6 (third differences are
+the definition in :mod:`workbench.ident.residuals`), the smallest of the four estimates:
+white noise gives each order the same level (its k-th difference has the variance
+C(2k, k) sigma^2), while the motion leaks into the k-th difference as (omega dt)^k, so
+at 100-200 Hz a carriage under a rich input read 1.2-6.5 times its noise from third
+differences and 1.0-2.6 times from the least of them (``python
+analyses/noise_orders.py``). A module of its own, importing nothing of the
 package, so the size guard, which the measurement loader imports, can use it too.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from math import comb
 
 import numpy as np
 
@@ -33,6 +39,8 @@ STEP_QUANTILE = 0.05
 
 #: the median absolute deviation of a standard normal variable, scipy.special.ndtri(0.75)
 NORMAL_MAD = 0.6744897501960817
+#: orders of the differences the noise level is estimated from (the least estimate)
+ORDERS = (3, 4, 5, 6)
 
 
 @dataclass(frozen=True)
@@ -185,26 +193,30 @@ def noise_level(y: np.ndarray) -> float:
     """Measurement noise std of a sampled signal [its unit] (see module docstring),
     never below the floor of :func:`resolution` (never 0 for a channel that varies).
 
-    On quantised data the third differences are whole multiples of the step ``q``, so
+    The least of the estimates from the differences of orders :data:`ORDERS`. On
+    quantised data the differences are whole multiples of the step ``q``, so
     their median absolute deviation jumps between 0 and ``q``; there the mean absolute
     deviation (continuous, ``sqrt(pi/2)`` times it for a Gaussian) estimates the noise
     and the quantisation error together, and ``q/sqrt(12)`` is the floor.
     """
     y = np.asarray(y, float)
     res = resolution(y)
-    d3 = np.diff(y, 3)
-    if d3.size == 0:
+    est = []
+    for k in ORDERS:
+        dk = np.diff(y, k)
+        if dk.size == 0:
+            break
+        c = np.sqrt(float(comb(2 * k, k)))
+        if res.step > 0:
+            est.append(float(np.sqrt(np.pi / 2) * np.mean(np.abs(dk - np.median(dk)))) / c)
+        else:
+            # scipy.stats.median_abs_deviation(dk, scale="normal"), bit for bit, without
+            # importing scipy.stats (a second of a command's start)
+            est.append(float(np.median(np.abs(dk - np.median(dk))) / NORMAL_MAD) / c)
+    if not est:
         return float(res.floor)
-    if res.step > 0:
-        dev = np.abs(d3 - np.median(d3))
-        s = float(np.sqrt(np.pi / 2) * np.mean(dev)) / np.sqrt(20.0)
-    else:
-        # scipy.stats.median_abs_deviation(d3, scale="normal"), bit for bit, without
-        # importing scipy.stats (a second of a command's start)
-        mad = np.median(np.abs(d3 - np.median(d3))) / NORMAL_MAD
-        s = float(mad) / np.sqrt(20.0)
-    return float(max(s, res.floor))
+    return float(max(min(est), res.floor))
 
 
-__all__ = ["GRID_SHARE", "MAX_DECIMALS", "REST_SHARE", "NORMAL_MAD", "Resolution", "noise_level", "printed_decimals",
+__all__ = ["GRID_SHARE", "MAX_DECIMALS", "ORDERS", "REST_SHARE", "NORMAL_MAD", "Resolution", "noise_level", "printed_decimals",
            "quantisation_step", "resolution"]
