@@ -20,7 +20,11 @@ Cases (the model handed over is the truth except for what is named):
 
 Rates with exact (Clopper-Pearson) 95 % intervals (:func:`scipy.stats.binomtest`) and the
 one-sided 95 % upper bound of the false-confirmation rate. The seed of every run is
-``SEED0 + i`` and reported; the study is written to ``reports/heldout-short.json``.
+``SEED0 + i`` and reported. The study goes compactly (one list per run, the columns named
+in ``columns``) into the committed home of the studies,
+``reports/studies/heldout_short.json``, which ``docs/gen_trust.py`` renders; it is
+refused from a checkout with uncommitted changes (the commit it records must be the
+code that ran).
 
 Run: ``python analyses/heldout_short.py [--runs 20] [--duration 5] [--out FILE]``.
 """
@@ -77,6 +81,17 @@ def one(seed: int, case: str, duration: float) -> dict:
     return out
 
 
+#: the fields of each run in the committed study, in this order
+COLUMNS = ("seed", "case", "p_fixed", "blocks_fixed", "confirmed_fixed", "p_short",
+           "blocks_short", "confirmed_short")
+
+
+def _row(r: dict) -> list:
+    a, b = r["fixed 0.2 s"], r["short-run design"]
+    return [r["seed"], r["case"], a["p"], a["blocks"], a["confirmed"], b["p"], b["blocks"],
+            b["confirmed"]]
+
+
 def rate(k: int, n: int) -> dict:
     if n == 0:
         return {"k": 0, "n": 0}
@@ -89,8 +104,15 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--runs", type=int, default=20, help="runs per case")
     ap.add_argument("--duration", type=float, default=5.0, help="run length [s]")
-    ap.add_argument("--out", default="reports/heldout-short.json")
+    ap.add_argument("--out", default="reports/studies/heldout_short.json")
     args = ap.parse_args(argv)
+    dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"],
+                           capture_output=True, text=True, check=False).stdout.strip()
+    if dirty:
+        print(f"heldout_short: the checkout has uncommitted changes ({dirty.splitlines()[0]} "
+              f"...); commit them first, so the study names the code that ran",
+              file=sys.stderr)
+        return 2
     t0 = time.time()
     runs = []
     for case in CASES:
@@ -108,12 +130,16 @@ def main(argv=None) -> int:
                                 text=True, check=False).stdout.strip()
     except OSError:
         commit = ""
-    study = {"study": "heldout-short", "command": " ".join(["python"] + sys.argv),
-             "seed0": SEED0, "commit": commit, "duration_s": args.duration,
-             "alpha": HELDOUT_ALPHA, "summary": summary, "runs": runs,
-             "wall_s": time.time() - t0}
+    study = {"study": "heldout_short", "command": " ".join(["python"] + sys.argv),
+             "seed": SEED0, "commits": [commit], "duration_s": args.duration,
+             "alpha": HELDOUT_ALPHA, "target_blocks": TARGET_BLOCKS, "summary": summary,
+             "columns": COLUMNS, "runs": [_row(r) for r in runs],
+             "wall_s": round(time.time() - t0, 1)}
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-    atomic_write_text(args.out, json.dumps(study, indent=1))
+    atomic_write_text(args.out, "{\n" + ",\n".join(
+        f" {json.dumps(k)}: " + ("[\n" + ",\n".join("  " + json.dumps(r) for r in v) + "\n ]"
+                                 if k == "runs" else json.dumps(v))
+        for k, v in study.items()) + "\n}\n")
     print("case    design             confirmed  rate   95 % interval")
     for case, rows in summary.items():
         for d, v in rows.items():

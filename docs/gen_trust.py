@@ -41,16 +41,18 @@ MAKE = {"ident_calibration": "nice -n 10 python analyses/ident_calibration.py --
         "real_reference": "nice -n 10 python analyses/real_reference.py",
         "real_verdicts": "nice -n 10 python analyses/real_verdicts.py",
         "hostile_inputs": "nice -n 10 python analyses/hostile_inputs.py "
-                          "--study reports/hostile_inputs.json"}
+                          "--study reports/hostile_inputs.json",
+        "heldout_short": "nice -n 10 python analyses/heldout_short.py"}
 TITLES = {"ident_calibration": "calibration of `diagnose --auto`",
           "ident_confusion": "confusion matrix of the ranking",
           "foreign_corpus": "`diagnose` on logs as other tools write them",
           "encoder_sweep": "encoder study of the GP pipelines (docs/gp.md)",
           "real_reference": "independent reference analysis of the real logs",
           "real_verdicts": "the verdict on the real logs against the reference",
-          "hostile_inputs": "run of the hostile inputs"}
+          "hostile_inputs": "run of the hostile inputs",
+          "heldout_short": "held-out designs on 5 s free swings"}
 #: the studies whose script writes its compact JSON into the home itself
-SELF_HOMED = ("real_reference", "real_verdicts")
+SELF_HOMED = ("real_reference", "real_verdicts", "heldout_short")
 #: the corpus's parts in words
 PARTS = {"tuning": "Tuning part (the cases the code may be tuned on)",
          "held_out": "Held-out part (never used for tuning)"}
@@ -515,6 +517,21 @@ def encoder_sweep(name: str, study: dict, part: str | None = None) -> str:
                         + [blocks[k] for k in MARKER_PARTS["encoder_sweep"]]) + "\n"
 
 
+def heldout_short(name: str, study: dict) -> str:
+    """The held-out designs on short free swings (``analyses/heldout_short.py``)."""
+    words = {"null": "false confirmations (a drag the truth does not have)",
+             "power": "detections (a hidden subtle dry friction)"}
+    lines = [provenance(name, study), "",
+             f"{study['duration_s']:g} s free swings at 1 kHz, held-out test at p < "
+             f"{study['alpha']:g}.", "",
+             "| case | design | confirmed | rate | 95 % interval |", "|---|---|---|---|---|"]
+    for case, rows in study["summary"].items():
+        for design, v in rows.items():
+            lines.append(f"| {words.get(case, case)} | {design} | {v['k']} of {v['n']} | "
+                         f"{_pct(v['rate'])} | {_pct(v['ci95'][0])}..{_pct(v['ci95'][1])} |")
+    return "\n".join(lines) + "\n"
+
+
 def render(kind: str, home: Path = HOME) -> str:
     """The Markdown for a marker ``<!-- studies: KIND -->``: every committed study of that
     kind, or ``index`` (a list of all of them); ``KIND-PART`` one part of it
@@ -545,7 +562,8 @@ def render(kind: str, home: Path = HOME) -> str:
         return "\n".join(encoder_sweep(n, s, part or None) for n, s in mine)
     fn = {"ident_calibration": calibration, "ident_confusion": confusion,
           "foreign_corpus": corpus, "real_reference": real_reference,
-          "real_verdicts": real_verdicts, "hostile_inputs": hostile}[base]
+          "real_verdicts": real_verdicts, "hostile_inputs": hostile,
+          "heldout_short": heldout_short}[base]
     return "\n".join(fn(n, s) for n, s in mine)
 
 
