@@ -1,6 +1,6 @@
 """Speed of the model-versus-measurement loop on a 30 s run at 1 kHz.
 
-Targets (issue 5): compare < 2 s, ranking all candidates < 60 s, ``--auto`` < 3 min on
+Targets (issue 5, issue 27): compare < 2 s, ranking all candidates < 60 s, ``--auto`` < 60 s on
 2 cores. Baseline in the same process: one scipy ``solve_ivp`` (RK45, rtol 1e-6)
 simulation of the same model and input, calling the CasADi right-hand side point by
 point (what a straightforward implementation would do); ratios are times over it.
@@ -224,7 +224,8 @@ def main(argv=None) -> int:
         steps = [it["added"] or (f"refit of {', '.join(it['refit'])}" if "refit" in it
                                  else f"{it['candidate']} refused")
                  for it in d.iterations[1:]]
-        rows.append((f"diagnose --auto ({len(steps)} steps: {', '.join(steps)})", ta, 180.0))
+        # issue 27: under 60 s (issue 5 asked for 3 min)
+        rows.append((f"diagnose --auto ({len(steps)} steps: {', '.join(steps)})", ta, 60.0))
     print(f"\n{'task':60s} {'time [s]':>9s} {'target':>7s} {'/baseline':>10s}")
     for name, tt, target in rows:
         print(f"{name:60s} {tt:9.2f} {target:7.0f} {tt / base:10.2f}  "
