@@ -62,7 +62,7 @@ print("Verdict:", result.verdict["headline"])
 if result.verdict["details"]:
     print(" ", result.verdict["details"])
 print()
-print(model_table(result.params_final, result.final))
+print(model_table(result.params_final, result.final, result.final_parameters()))
 print(sensors_line(result.params_final))
 
 # %% [markdown]

@@ -388,7 +388,7 @@ def run(args: argparse.Namespace) -> int:
         print(f"  {v['details']}")
     print("Final fit: " + ", ".join(f"{k} {x:.2f} %" for k, x in res.final.fit_percent.items()))
     print(f"\nFinal model: effects {list(res.params_final.effects) or 'none'}")
-    print(model_table(res.params_final, res.final))
+    print(model_table(res.params_final, res.final, res.final_parameters()))
     print(sensors_line(res.params_final) + " (measured on this run)")
     if args.json:
         print(f"wrote {write_json(args.json, res.to_json())}")

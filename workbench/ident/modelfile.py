@@ -9,6 +9,9 @@ simulate`` with the written file makes runs with the measured sensors).
 
 from __future__ import annotations
 
+from collections.abc import Mapping
+from typing import Any
+
 import numpy as np
 
 from workbench.files import format_table
@@ -94,7 +97,8 @@ def _num(v: float) -> str:
     return f"{v:.6g}"
 
 
-def model_table(params: Parameters, fit: FitResult) -> str:
+def model_table(params: Parameters, fit: FitResult,
+                intervals: Mapping[str, Mapping[str, Any]] | None = None) -> str:
     """The model as a table: every identifiable value (``plant.g``, ``plant.a``,
     ``plant.m``, ``plant.T1`` and each effect's parameters) with its 95 % interval where
     ``fit`` estimated it ("as given" otherwise), then the initial state.
@@ -105,6 +109,12 @@ def model_table(params: Parameters, fit: FitResult) -> str:
         The model (e.g. :attr:`~workbench.ident.diagnose.DiagnoseResult.params_final`).
     fit : FitResult
         The fit that produced it (its free quantities, values and ``ci95``).
+    intervals : mapping, optional
+        Per estimated quantity its interval as
+        :meth:`~workbench.ident.diagnose.DiagnoseResult.final_parameters` gives it
+        (``value``, ``ci95`` or None, ``interval``: the method, ``bounded``: whether the
+        data limit each end); replaces the fit's Wald intervals, and the table gains the
+        column ``interval``. An end the data do not limit reads ``unbounded``.
 
     Returns
     -------
@@ -113,30 +123,43 @@ def model_table(params: Parameters, fit: FitResult) -> str:
         states with their 95 % intervals; on a k-step-prediction fit each window's state
         is estimated from its own data and no single initial state exists).
     """
-    est = {nm: (float(v), (float(a), float(b)))
+    est = {nm: (float(v), (float(a), float(b)), "wald")
            for nm, v, (a, b) in zip(fit.names, fit.values, fit.ci95)}
+    ends = {}
+    for nm, d in (intervals or {}).items():
+        ci = d.get("ci95")
+        est[nm] = (float(d["value"]), None if ci is None else (float(ci[0]), float(ci[1])),
+                   str(d.get("interval", "wald")))
+        ends[nm] = list(d.get("bounded", [True, True]))
     rows = []
 
     def row(label, key, value):
+        method = ""
         if key in est:
-            v, (a, b) = est[key]
-            ci = f"[{_num(a)}, {_num(b)}]"
+            v, ab, method = est[key]
+            if ab is None:
+                ci = "none"
+            else:
+                lo_ok, hi_ok = ends.get(key, [True, True])
+                ci = (f"[{_num(ab[0]) if lo_ok else 'unbounded'}, "
+                      f"{_num(ab[1]) if hi_ok else 'unbounded'}]")
         else:
             v, ci = value, "as given"
         rows.append({"parameter": label, "value": _num(v), "95 % interval": ci,
-                     "unit": _unit(key)})
+                     "unit": _unit(key), "interval": method})
 
     for k in ("g", "a", "m", "T1"):
         row(f"plant.{k}", k, params.plant[k])
     for eff, table in params.effects.items():
         for pn, v in table.items():
             row(f"{eff}.{pn}", f"{eff}.{pn}", v)
-    text = format_table(rows, ["parameter", "value", "95 % interval", "unit"])
+    cols = ["parameter", "value", "95 % interval", "unit"] + (["interval"] if intervals else [])
+    text = format_table(rows, cols)
     x0 = [nm for nm in fit.names if nm.startswith("x0.")]
     if x0:
         parts = []
         for nm in x0:
-            v, (a, b) = est[nm]
+            v, (a, b), _ = est[nm]
             s = nm[3:]
             parts.append(f"{s} = {_num(v)} [{_num(a)}, {_num(b)}] {STATE_UNITS.get(s, '')}"
                          .rstrip())
