@@ -43,7 +43,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "reproduce": ("workbench.sim.cli", "swing-up, GP learning, GP- vs observer-based "
                                        "compensation (Sect. 5-6)"),
     "sweep": ("workbench.sim.cli", "where does the GP help? friction, noise, s_O, speed, "
-                                   "GP size, epsilon"),
+                                   "GP size, epsilon, encoder"),
     "robustness": ("workbench.robust.cli",
                    "the design against a truth plant: swing-up, tracking, margins"),
     "montecarlo": ("workbench.robust.cli", "closed-loop runs with truth plants drawn from "
