@@ -131,7 +131,7 @@ def main(argv=None) -> int:
     except OSError:
         commit = ""
     study = {"study": "heldout_short", "command": " ".join(["python"] + sys.argv),
-             "seed": SEED0, "commits": [commit], "duration_s": args.duration,
+             "seed": SEED0, "commits": {commit: len(runs)}, "duration_s": args.duration,
              "alpha": HELDOUT_ALPHA, "target_blocks": TARGET_BLOCKS, "summary": summary,
              "columns": COLUMNS, "runs": [_row(r) for r in runs],
              "wall_s": round(time.time() - t0, 1)}
