@@ -236,6 +236,7 @@ def compact(study: dict, source: str, command: str | None = None,
             raise ValueError("the run does not record a clean checkout's commit; run it "
                              "from a clean work tree, or give --commit SHA")
         rec_commit = commit if not rec_commit or rec_commit == "unknown" else rec_commit
+        settings["commit"] = rec_commit
         out.update(commits={rec_commit: len(study["cases"])}, settings=settings,
                    wall_s=study.get("wall_s"), counts=study["counts"], cases=study["cases"])
     else:

@@ -59,6 +59,7 @@ class Case:
     protect: list[str] = field(default_factory=list)   # files that must not change
     env: dict[str, str] = field(default_factory=dict)   # "" unsets the variable
     issue: int = 12                       # the issue that listed the case
+    timeout: float = TIMEOUT              # [s]
 
 
 def _csv(path: Path, t, u=None, x=None, alpha=None, header="t,u,x,alpha", prefix=b"") -> Path:
@@ -465,7 +466,8 @@ def cases(f, certs, quick: bool) -> list[Case]:
     if not quick:
         c.append(Case("diagnose 1.15 M-row CSV (56 MB)", ["diagnose", s["large"],
                                                          "--no-progress"],
-                      protect=[s["large"]], env={"WORKBENCH_MEMORY_GB": ""}))
+                      protect=[s["large"]], env={"WORKBENCH_MEMORY_GB": ""},
+                      timeout=3 * TIMEOUT))
     return c
 
 
@@ -622,7 +624,7 @@ def run_case(case: Case, cwd: Path) -> tuple[str, Run]:
     limit = _limit(case.env)
     t0 = time.perf_counter()
     p, logs = start(case.argv, cwd, case.env)
-    r = finish(p, logs, t0, limit)
+    r = finish(p, logs, t0, limit, timeout=case.timeout)
     e, rc = r.err, r.rc
     if r.killed == "time":
         return "killed", r
@@ -653,16 +655,22 @@ def _last(r: Run) -> str:
     return (r.err.strip().splitlines() or r.out.strip().splitlines() or [""])[-1]
 
 
-def signal_case(argv: list[str], folder: Path, delay: float, signum: int) -> tuple[str, Run]:
-    """``signum`` to a command ``delay`` s after it starts, in the empty ``folder`` it
-    writes into: exit 128 + signum, one line, no traceback, and nothing left in the folder
-    (no file, no staging folder), whatever it had written."""
+def signal_case(argv: list[str], folder: Path, delay: float, signum: int,
+                after: str | None = None) -> tuple[str, Run]:
+    """``signum`` to a command ``delay`` s after it starts (or, with ``after``, as soon as a
+    file matching that pattern appears in ``folder``, at most ``delay`` s), in the empty
+    ``folder`` it writes into: exit 128 + signum, one line, no traceback, and nothing left
+    in the folder (no file, no staging folder), whatever it had written."""
     folder.mkdir()
     limit = _limit({})
     t0 = time.perf_counter()
     p, logs = start(argv, folder, {})
     pid = command_pid(logs)               # the delay counts from the command's fork
-    time.sleep(delay)
+    t1 = time.perf_counter()
+    while time.perf_counter() - t1 < delay and p.poll() is None:
+        if after and any(folder.glob(after)):
+            break
+        time.sleep(0.05 if after else min(0.05, delay))
     with contextlib.suppress(ProcessLookupError, TypeError):
         os.kill(pid, signum)
     r = finish(p, logs, t0, limit, timeout=delay + 120)
@@ -672,6 +680,9 @@ def signal_case(argv: list[str], folder: Path, delay: float, signum: int) -> tup
         return "killed", r
     if "Traceback" in r.err or "internal error" in r.err:
         return "traceback", r
+    if r.rc == 0:
+        r.err += "\nthe command finished before the signal"
+        return "unexpected", r
     if left:
         r.err += f"\nleft {left[:5]}"
         return "left files", r
@@ -740,7 +751,7 @@ def main(argv=None) -> int:
         record("two verify --json same.json at once", kind, r, 30)
         if not a.quick:
             long = str(f["long"])
-            for name, argv, delay, signum, issue in (
+            for name, argv, delay, signum, issue, *after in (
                     # the 10-seed ablation keeps it running well past the signal
                     ("Ctrl-C during reproduce", ["reproduce", "--ablation-seeds", "10", "--out",
                                                  "o"], 6.0, signal.SIGINT, 12),
@@ -761,13 +772,13 @@ def main(argv=None) -> int:
                                                          "--json", "out.json"], 3.0,
                      signal.SIGINT, 30),
                     ("Ctrl-C during certify --system both (after the controller's files)",
-                     ["certify", "--system", "both", "--json", "c.json", "--out", "o"], 32.0,
-                     signal.SIGINT, 30),
+                     ["certify", "--system", "both", "--json", "c.json", "--out", "o"], 300.0,
+                     signal.SIGINT, 30, "o/controller_*.pdf"),
                     ("SIGTERM during reproduce --out", ["reproduce", "--ablation-seeds", "10",
                                                         "--out", "o"], 6.0, signal.SIGTERM,
                      30)):
                 folder = d / f"signal{len(results)}"
-                kind, r = signal_case(argv, folder, delay, signum)
+                kind, r = signal_case(argv, folder, delay, signum, *after)
                 record(name, kind, r, issue)
     kinds = ("clean", "traceback", "overwritten", "accepted", "over budget", "killed",
              "left files", "unexpected")
