@@ -50,6 +50,7 @@ Run::
 
     nice -n 10 python analyses/real_reference.py [--logs rip_free_01 ...] [--data DIR]
         [--out reports/studies/real_reference.json] [--force]
+    python analyses/real_reference.py --merge PART.json ... [--out ...]
     python analyses/real_reference.py --file LOG --columns t=t,alpha=alpha --params TOML
 
 The study JSON (command, seed, commit, per-log results and the verdicts) is written
@@ -747,9 +748,9 @@ def free_start(t, y, authors: dict, onset: float, end: dict, k: float = 4.0,
                lead: float = 0.5) -> dict:
     """Where the free swing starts: the ODE with every friction law and w2 free, fitted
     from ``onset + lead`` s (surely free after a hand release) to the end of the log, is
-    integrated backwards to the first sample; the free swing starts at the earliest time
-    after which the measured angle stays within ``k`` times that fit's RMS residual (and
-    at least 3 encoder steps) of the backward prediction.
+    integrated backwards to the first sample; the free swing starts at the first sample
+    from which on the measured angle stays within ``k`` times that fit's RMS residual (and
+    at least 3 encoder steps) of the backward prediction for 50 ms.
 
     Returns
     -------
@@ -775,16 +776,19 @@ def free_start(t, y, authors: dict, onset: float, end: dict, k: float = 4.0,
     if i_c > 0:
         back = t[:i_c + 1][::-1]
         yb, _ = simulate(full, pf, back, authors["w2"], sens=False)
-        dev = np.abs(yb - y[:i_c + 1][::-1])
-        out = np.nonzero(dev > tol)[0]
-        # samples back from t_check while the prediction holds; the first one it does not
-        i0 = i_c + 1 - int(out[0]) if out.size else 0
+        dev = np.abs(yb - y[:i_c + 1][::-1])[::-1]
+        # the first sample from which on the prediction holds for `hold` s: a model error
+        # on the first large swings may leave the band for a moment, a hand holds it
+        # outside until the release
+        hold = min(_window(float(np.median(np.diff(t))), 0.05), i_c)
+        ok = np.convolve((dev <= tol).astype(float), np.ones(hold), mode="valid") >= hold
+        i0 = int(np.argmax(ok)) if ok.any() else i_c
     return {"free_start": float(t[i0]), "t_check": float(t[i_c]), "tolerance": tol,
             "rms_check_fit": ff.rms,
             "method": (f"the ODE with Coulomb and quadratic drag, w2 free, fitted from "
                        f"{lead:g} s after the motion onset and integrated backwards: the "
-                       f"first sample within {k:g} x its RMS residual (>= 3 encoder steps) "
-                       f"of it, from which on it stays within")}
+                       f"first sample from which on the angle stays within {k:g} x its RMS "
+                       f"residual (>= 3 encoder steps) of it for 50 ms")}
 
 
 def _say(msg: str) -> None:
@@ -1026,6 +1030,44 @@ def summary_line(r: dict) -> str:
             + ", ".join(f"{k}={'yes' if val else 'no'}" for k, val in v.items()))
 
 
+def merge(paths: list[Path]) -> dict:
+    """One study from parts (each a study of some of the logs, made by a run with
+    ``--logs``): the logs in the order of the parts, each part's command and commit kept.
+
+    Raises
+    ------
+    ValueError
+        A part that is not a real_reference study, parts of different commits or made on
+        a checkout with uncommitted changes, or a log in two parts.
+    """
+    parts = []
+    for p in paths:
+        s = json.loads(p.read_text())
+        if s.get("study") != "real_reference":
+            raise ValueError(f"{p} is a {s.get('study')!r} study; expected real_reference")
+        parts.append((p, s))
+    commits = {c for _, s in parts for c in s["commits"]}
+    if len(commits) != 1 or any(s["settings"].get("dirty") for _, s in parts):
+        raise ValueError(f"parts of commits {sorted(commits)} (or with uncommitted changes); "
+                         f"expected parts of one clean commit")
+    logs, seen = [], set()
+    for p, s in parts:
+        for r in s["logs"]:
+            if r["name"] in seen:
+                raise ValueError(f"log {r['name']!r} is in two parts ({p})")
+            seen.add(r["name"])
+            logs.append(r)
+    (sha,) = commits
+    first = parts[0][1]
+    settings = dict(first["settings"], merged_from=[
+        {"file": str(p), "command": s["command"], "commit": s["settings"].get("commit"),
+         "logs": [r["name"] for r in s["logs"]], "runs": len(s["logs"]),
+         "kept": len(s["logs"])} for p, s in parts])
+    return {"study": "real_reference", "command": None, "seed": first["seed"],
+            "commits": {sha: len(logs)}, "settings": settings,
+            "wall_s": sum(s.get("wall_s") or 0 for _, s in parts), "logs": logs}
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--logs", nargs="*", default=None, metavar="NAME",
@@ -1041,6 +1083,9 @@ def main(argv=None) -> int:
     ap.add_argument("--no-control", action="store_true",
                     help="leave out the synthetic control swing")
     ap.add_argument("--no-heldout", action="store_true", help=argparse.SUPPRESS)
+    ap.add_argument("--merge", nargs="+", default=None, metavar="PART",
+                    help="assemble the study from parts made by runs with --logs (same "
+                         "commit; the control once), run nothing")
     ap.add_argument("--out", default=str(OUT), help="the study JSON to write")
     ap.add_argument("--force", action="store_true", help="replace --out if it exists")
     args = ap.parse_args(argv)
@@ -1049,6 +1094,17 @@ def main(argv=None) -> int:
         ap.error(f"{out} exists; expected --force to replace it, or another --out")
     if args.decimate < 1:
         ap.error(f"--decimate {args.decimate}; expected an integer >= 1")
+    if args.merge:
+        try:
+            study = merge([Path(p) for p in args.merge])
+        except (OSError, ValueError) as exc:
+            ap.error(f"--merge: {exc}")
+        study["command"] = "python analyses/real_reference.py " + " ".join(
+            sys.argv[1:] if argv is None else argv)
+        write_atomic(out, dumps(study))
+        print(f"wrote {out}: {[r['name'] for r in study['logs']]} from {len(args.merge)} "
+              f"parts, commits {study['commits']}")
+        return 0
     jobs = []
     try:
         if args.file:

@@ -287,9 +287,29 @@ def _ref_verdict(v: dict) -> str:
     parts = []
     for k, val in v["effects"].items():
         e = ev.get(k, {})
-        extra = " (contested)" if e.get("contested") else ""
+        extra = ""
+        if e.get("contested"):
+            votes = [f"{w} {_yes(e[key])}" for key, w in
+                     (("bic", "BIC"), ("heldout", "held-out"), ("energy", "energy"),
+                      ("ci_excludes_authors", "interval")) if key in e]
+            extra = f" (contested: {', '.join(votes)})"
         parts.append(f"{k.replace('_', ' ')}: **{_yes(val)}**{extra}")
-    return "; ".join(parts)
+    out = "; ".join(parts)
+    m = ev.get("model")
+    if m:
+        ps = ", ".join(f"{k} {x:.4g}" for k, x in m["params"].items()
+                       if k not in ("th0", "om0"))
+        out += f". The model of the effects found: {m['name']} (RMS {m['rms']:.3g} rad; {ps})"
+    return out
+
+
+def _control_truth(r: dict) -> dict:
+    """The effects present in a synthetic control, from its truth and the model given."""
+    tr, au = r["truth"], r["authors"]
+    return {"dry_friction": tr["mu"] > 0, "quadratic_drag": tr["gamma"] > 0,
+            "a_correction": abs(tr["w2"] - au["w2"]) > 1e-9 * tr["w2"],
+            "viscous_off": abs(tr["beta"] - au["beta"]) > 1e-9 * tr["beta"],
+            "angle_offset": abs(tr["c"] - 3.141592653589793) > 1e-12}
 
 
 def _eps_range(prof: dict, key: str) -> str:
@@ -306,7 +326,11 @@ def real_reference(name: str, study: dict) -> str:
         au = r["authors"]
         out += [f"#### `{r['name']}`", "",
                 f"{r['samples']} samples every {r['dt']:.3g} s, t = {r['t_range'][0]:g}.."
-                f"{r['t_range'][1]:g} s (the fits use every {r['decimate']}. sample); "
+                f"{r['t_range'][1]:g} s ("
+                + ("the fits use every sample" if r["decimate"] == 1 else
+                   f"the fits use every {r['decimate']}th sample")
+                + (f", up to {r['rest_keep']:g} s of the rest" if r["end"].get("rest_angle")
+                   else "") + "); "
                 f"authors' model w2 = {au['w2']:.4g} 1/s^2 (a = {au['a']:.5g} m), beta = "
                 f"{au['beta']:.4g} 1/s. Motion onset {st['motion_onset']:.3f} s, free start "
                 f"**{st['free_start']:.3f} s** (backward prediction within "
@@ -337,6 +361,15 @@ def real_reference(name: str, study: dict) -> str:
                     f"{ph['coulomb']:.2g}, quadratic {p['quadratic']:.2g} / "
                     f"{ph['quadratic']:.2g}"]
         out += ["", f"Reference verdict: {_ref_verdict(r['verdict'])}."]
+        if r.get("truth"):
+            truth = _control_truth(r)
+            right = [k for k, v in truth.items() if r["verdict"]["effects"].get(k) == v]
+            wrong = [k for k in truth if k not in right]
+            out += ["", f"The control's truth: "
+                    + ", ".join(f"{k.replace('_', ' ')} {_yes(v)}" for k, v in truth.items())
+                    + f"; the reference is right on {len(right)} of {len(truth)}"
+                    + (f", wrong on {', '.join(w.replace('_', ' ') for w in wrong)}"
+                       if wrong else "") + "."]
         if r.get("from_t0"):
             r0 = r["from_t0"]
             ch = next(m for m in r0["models"] if m["model"] == r0["chosen"])

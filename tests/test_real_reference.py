@@ -59,6 +59,14 @@ def test_motion_onset_and_end(swing):
     np.testing.assert_allclose(end["rest_s"], 2.0, atol=0.05)
 
 
+def test_free_start_is_the_release(swing):
+    au = {"w2": 118.0, "beta": 0.4}
+    end = ref.find_end(swing.t, swing.alpha)
+    fs = ref.free_start(swing.t, swing.alpha, au, 0.15, end)
+    np.testing.assert_allclose(fs["free_start"], 0.15, atol=0.02)
+    assert fs["t_check"] == pytest.approx(0.65) and fs["rms_check_fit"] < 1e-3
+
+
 def test_energy_regression_finds_the_coulomb_friction(swing):
     sl = swing.t >= 0.15
     en = ref.energy_regression(swing.t[sl], swing.alpha[sl], np.pi + 0.002, 120.0)
@@ -141,6 +149,25 @@ def test_bad_files_and_parameters_are_refused(tmp_path):
         ref.read_authors(bad)
     au = ref.read_authors(AUTHORS)
     np.testing.assert_allclose(au["w2"], 9.81 / au["a"])
+
+
+def test_parts_merge_only_from_one_clean_commit(tmp_path):
+    def part(name, commit, dirty=False, log="a"):
+        p = tmp_path / f"{name}.json"
+        p.write_text(ref.dumps({"study": "real_reference", "command": "python x", "seed": 1,
+                                "commits": {commit: 1}, "wall_s": 2.0,
+                                "settings": {"commit": commit, "dirty": dirty},
+                                "logs": [{"name": log}]}))
+        return p
+    m = ref.merge([part("a", "abc1234"), part("b", "abc1234", log="b")])
+    assert [r["name"] for r in m["logs"]] == ["a", "b"] and m["commits"] == {"abc1234": 2}
+    assert [x["logs"] for x in m["settings"]["merged_from"]] == [["a"], ["b"]]
+    with pytest.raises(ValueError, match="one clean commit"):
+        ref.merge([part("a", "abc1234"), part("c", "def5678", log="c")])
+    with pytest.raises(ValueError, match="one clean commit"):
+        ref.merge([part("d", "abc1234", dirty=True)])
+    with pytest.raises(ValueError, match="in two parts"):
+        ref.merge([part("a", "abc1234"), part("e", "abc1234")])
 
 
 def test_the_verdict_reader_reads_both_layouts():
