@@ -24,7 +24,8 @@ Run::
 
 Each diagnose takes minutes; ``--reuse`` tabulates the diagnose JSON already written in
 ``reports/real_verdicts/`` (git-ignored; each beside a ``.run.json`` with its command,
-return code, time and the commit of the code) and runs only those missing. Every row
+return code, time and the commit of the code) and runs only those missing or made by
+other code. Every row
 records the commit of the workbench that made its verdict.
 """
 
@@ -220,7 +221,7 @@ def main(argv=None) -> int:
                     help="folder of the diagnose JSON reports (git-ignored)")
     ap.add_argument("--reuse", action="store_true",
                     help="tabulate the diagnose reports already in --work (made for the same "
-                         "time range), run only those missing")
+                         "time range by this commit on a clean checkout), run the others")
     ap.add_argument("--timeout", type=float, default=5400.0,
                     help="seconds one diagnose may take")
     ap.add_argument("--out", default=str(OUT), help="the table's study JSON")
@@ -249,6 +250,7 @@ def main(argv=None) -> int:
         ap.error(f"--data {str(data)!r} is not a folder; expected ../shared/data")
     work = Path(args.work)
     work.mkdir(parents=True, exist_ok=True)
+    head = _git("rev-parse", "--short", "HEAD") or "unknown"
     rows = []
     t_all = time.perf_counter()
     for name in names:
@@ -268,8 +270,9 @@ def main(argv=None) -> int:
                     info = json.loads(_sidecar(j).read_text())
                 except (OSError, json.JSONDecodeError):
                     info = None
-                if info is not None and info.get("time_range") != rng:
-                    info = None         # made for another start: run it again
+                if info is not None and (info.get("time_range") != rng
+                                         or info.get("commit") != head or info.get("dirty")):
+                    info = None         # another start or other code: run it again
             if info is None:
                 print(f"{name} ({run}{', ' + rng if rng else ''}): diagnose ...", flush=True)
                 info = run_diagnose(data / f, cols, prm, j, rng, args.timeout)
