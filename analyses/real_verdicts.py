@@ -14,7 +14,9 @@ table: log, start, reference effects, workbench effects, agree?
 
 "Agree" compares the three effects the reference decides (dry friction, quadratic drag,
 a correction): the workbench names each one the reference finds and none it rejects
-(an effect the reference calls contested counts either way).
+(an effect the reference calls contested counts either way). "Agree with the
+alternatives" also lets an effect count either way that the workbench names as one
+finding with what it found ("cannot be told apart from").
 
 Run::
 
@@ -25,7 +27,7 @@ Run::
 Each diagnose takes minutes; ``--reuse`` tabulates the diagnose JSON already written in
 ``reports/real_verdicts/`` (git-ignored; each beside a ``.run.json`` with its command,
 return code, time and the commit of the code) and runs only those missing or made by
-other code. Every row
+other workbench code. Every row
 records the commit of the workbench that made its verdict.
 """
 
@@ -67,6 +69,11 @@ MAP = {"joint_coulomb": "dry_friction", "joint_stribeck": "dry_friction",
 DECIDED = ("dry_friction", "quadratic_drag", "a_correction")
 
 
+def _map(name: str) -> str:
+    """A workbench name as the reference's effect (``other:NAME`` if it has none)."""
+    return MAP.get(name, MAP.get(name.split(".")[0], f"other:{name}"))
+
+
 def _names(v) -> list[str]:
     """Effect names from a list of strings or of dicts with ``name``/``effect``/
     ``candidate``."""
@@ -89,7 +96,9 @@ def read_verdict(d: dict) -> dict:
     dict
         ``outcome`` ("found", "unexplained" or "nothing_missing"), ``headline``,
         ``named`` (the workbench's names, as it wrote them), ``effects`` (mapped onto
-        the reference's names; an unmapped name as ``other:NAME``), ``proposed``,
+        the reference's names; an unmapped name as ``other:NAME``), ``alternatives``
+        (the reference's names of what a finding cannot be told apart from, and
+        ``alternatives_named`` as written), ``proposed``,
         ``unexplained``, ``start`` (what the report says about a start that is not
         free, if anything), ``t_range`` [s] of the data the loop ran on.
 
@@ -110,15 +119,22 @@ def read_verdict(d: dict) -> dict:
     if not outcome:
         outcome = "found" if named else ("unexplained" if unexpl else "nothing_missing")
     headline = v.get("headline") or str(v.get("reason", "")).split(";")[0]
-    effects = sorted({MAP.get(n, MAP.get(n.split(".")[0], f"other:{n}")) for n in named})
+    effects = sorted({_map(n) for n in named})
+    # what a finding "cannot be told apart from" on these data
+    alts = []
+    for f in v.get("findings") or []:
+        if isinstance(f, dict):
+            alts += [a for a in f.get("cannot_be_told_apart_from") or [] if a not in alts]
+    alternatives = sorted({_map(n) for n in alts} - set(effects))
     start = {}
     for src in (d, v, d.get("measurement") or {}):
         for k, val in src.items():
-            if any(w in k for w in ("free_start", "not_free", "release", "start_")) and \
-                    k not in ("t_start",):
+            if any(w in k for w in ("free_start", "not_free", "release", "start_", "trim")) \
+                    and k not in ("t_start",):
                 start[k] = val
     meas = d.get("measurement") or {}
     return {"outcome": outcome, "headline": headline, "named": named, "effects": effects,
+            "alternatives": alternatives, "alternatives_named": alts,
             "proposed": _names(v.get("proposed")), "unexplained": unexpl, "start": start,
             "t_range": [meas.get("t_start"), meas.get("t_end")]}
 
@@ -152,6 +168,18 @@ def _git(*args) -> str:
                               check=True).stdout.strip()
     except (OSError, subprocess.CalledProcessError):
         return ""
+
+
+def _same_code(commit: str | None) -> bool:
+    """Whether the workbench package (and its build file) at ``commit`` is the one checked
+    out now."""
+    if not commit:
+        return False
+    try:
+        return subprocess.run(["git", "diff", "--quiet", commit, "HEAD", "--", "workbench",
+                               "pyproject.toml"], cwd=ROOT, capture_output=True).returncode == 0
+    except OSError:
+        return False
 
 
 def write_atomic(path: Path, text: str) -> None:
@@ -221,7 +249,8 @@ def main(argv=None) -> int:
                     help="folder of the diagnose JSON reports (git-ignored)")
     ap.add_argument("--reuse", action="store_true",
                     help="tabulate the diagnose reports already in --work (made for the same "
-                         "time range by this commit on a clean checkout), run the others")
+                         "time range on a clean checkout of the same workbench code), run the "
+                         "others")
     ap.add_argument("--timeout", type=float, default=5400.0,
                     help="seconds one diagnose may take")
     ap.add_argument("--out", default=str(OUT), help="the table's study JSON")
@@ -250,7 +279,6 @@ def main(argv=None) -> int:
         ap.error(f"--data {str(data)!r} is not a folder; expected ../shared/data")
     work = Path(args.work)
     work.mkdir(parents=True, exist_ok=True)
-    head = _git("rev-parse", "--short", "HEAD") or "unknown"
     rows = []
     t_all = time.perf_counter()
     for name in names:
@@ -270,8 +298,8 @@ def main(argv=None) -> int:
                     info = json.loads(_sidecar(j).read_text())
                 except (OSError, json.JSONDecodeError):
                     info = None
-                if info is not None and (info.get("time_range") != rng
-                                         or info.get("commit") != head or info.get("dirty")):
+                if info is not None and (info.get("time_range") != rng or info.get("dirty")
+                                         or not _same_code(info.get("commit"))):
                     info = None         # another start or other code: run it again
             if info is None:
                 print(f"{name} ({run}{', ' + rng if rng else ''}): diagnose ...", flush=True)
@@ -292,8 +320,11 @@ def main(argv=None) -> int:
                 continue
             ok, diffs = agree(row["reference"], set(row["reference_contested"]),
                               wb["effects"])
+            ok_alt, _ = agree(row["reference"], set(row["reference_contested"]) |
+                              set(wb["alternatives"]), wb["effects"])
             row.update(outcome=wb["outcome"], headline=wb["headline"], named=wb["named"],
-                       effects=wb["effects"], proposed=wb["proposed"],
+                       effects=wb["effects"], alternatives=wb["alternatives_named"],
+                       agree_with_alternatives=ok_alt, proposed=wb["proposed"],
                        unexplained=wb["unexplained"], start_report=wb["start"],
                        ran_on=wb["t_range"], agree=ok, differences=diffs)
             rows.append(row)
@@ -310,7 +341,9 @@ def main(argv=None) -> int:
                           "reference_commits": ref.get("commits"), "decided": list(DECIDED),
                           "map": MAP, "reused": args.reuse},
              "wall_s": time.perf_counter() - t_all, "rows": rows,
-             "agree": sum(bool(r["agree"]) for r in rows), "total": len(rows)}
+             "agree": sum(bool(r["agree"]) for r in rows),
+             "agree_with_alternatives": sum(bool(r.get("agree_with_alternatives"))
+                                            for r in rows), "total": len(rows)}
     write_atomic(out, dumps(study))
     dirty = any(r.get("dirty") for r in rows)
     print(f"wrote {out}: {study['agree']} of {study['total']} agree (workbench at "

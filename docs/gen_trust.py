@@ -383,18 +383,24 @@ def real_verdicts(name: str, study: dict) -> str:
     """The workbench's verdict on each real log beside the reference's."""
     out = [f"### Study `{name}`", "", provenance(name, study), "",
            f"Agree: {study['agree']} of {study['total']} runs (on "
-           f"{', '.join(study['settings']['decided'])}).", "",
-           "| log | data | reference finds | workbench outcome | workbench names | agree |",
-           "| --- | --- | --- | --- | --- | --- |"]
+           f"{', '.join(study['settings']['decided'])}); counting what a finding cannot be "
+           f"told apart from either way: {study.get('agree_with_alternatives', '-')} of "
+           f"{study['total']}.", "",
+           "| log | data | reference finds | workbench outcome | workbench names | "
+           "cannot be told apart from | ran on [s] | agree |",
+           "| --- | --- | --- | --- | --- | --- | --- | --- |"]
     for r in study["rows"]:
         ref = [k for k, v in r["reference"].items() if v] or ["nothing"]
         con = r.get("reference_contested") or []
         refs = ", ".join(k + (" (contested)" if k in con else "") for k in ref)
         named = ", ".join(f"`{n}`" for n in r.get("named", [])) or "nothing"
+        alts = ", ".join(f"`{n}`" for n in r.get("alternatives") or []) or "-"
         data = ("whole log" if r["run"] == "t0" else "from the free start") + \
             f" ({r['time_range']} s)"
+        ran = r.get("ran_on") or [None, None]
+        ran = "-" if ran[0] is None else f"{ran[0]:g}..{ran[1]:g}"
         out.append(f"| `{r['log']}` | {data} | {refs} | {r['outcome']}: "
-                   f"{r['headline'].replace('|', '/')} | {named} | "
+                   f"{r['headline'].replace('|', '/')} | {named} | {alts} | {ran} | "
                    f"{'yes' if r['agree'] else 'no: ' + '; '.join(r['differences'])} |")
     return "\n".join(out) + "\n"
 

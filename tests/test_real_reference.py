@@ -184,6 +184,14 @@ def test_the_verdict_reader_reads_both_layouts():
     assert v["outcome"] == "unexplained" and v["effects"] == []
     assert verdicts.read_verdict({"verdict": {"findings": [{"name": "angle_scale"}]}})[
         "effects"] == ["other:angle_scale"]
+    # a finding the data cannot tell from others; a start the workbench trimmed
+    v = verdicts.read_verdict({"verdict": {
+        "outcome": "found", "headline": "found joint_viscous.b", "missing": ["joint_viscous.b"],
+        "findings": [{"name": "joint_viscous.b",
+                      "cannot_be_told_apart_from": ["joint_coulomb", "joint_stribeck"]}],
+        "trimmed": {"t0": 0.2}}})
+    assert v["effects"] == ["viscous_off"] and v["alternatives"] == ["dry_friction"]
+    assert v["start"] == {"trimmed": {"t0": 0.2}}
     with pytest.raises(ValueError, match="no 'verdict' object"):
         verdicts.read_verdict({"ranking": []})
     refv = {"dry_friction": True, "quadratic_drag": False, "a_correction": True}
