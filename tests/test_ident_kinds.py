@@ -191,7 +191,8 @@ def test_sign_flip_test_of_many_blocks_is_batched_to_the_same_p(monkeypatch):
         seen.append(kw["batch"])
         return real(*args, **kw)
 
-    monkeypatch.setattr(cf.stats, "permutation_test", spy)
+    # confirm imports scipy.stats when it tests (not at import): patch the module itself
+    monkeypatch.setattr(stats, "permutation_test", spy)
     p = cf._sign_flip(db, "less")
     assert seen[0] * db.size <= cf.PERM_BATCH_ELEMENTS and seen[0] < cf.PERM_RESAMPLES
     whole = real((db,), np.mean, permutation_type="samples", alternative="less",

@@ -49,7 +49,8 @@ def test_montecarlo_writes_the_finished_runs_and_exits_1_naming_the_failed_task(
     real = mc.run_chunk
 
     def chunk_0_fails(task):
-        if 0 in task["indices"]:
+        # the study's task 0 (the nominal run that sets the tolerance runs index 0 too)
+        if 0 in task["indices"] and not task.get("nominal"):
             raise DomainError("simulated task failure")
         return real(task)
 
