@@ -400,7 +400,8 @@ def stage_certificates(ctx: Context) -> Section:
             words.append(f"{system}: no certificate ({c.status})")
     holds = getattr(claim, "identity_holds", None)
     if holds is not None:
-        words.append("the paper's claim (18) with P = I " + ("holds" if holds else "fails"))
+        words.append("the paper's claim (18) with P = I "
+                     + (Verdict.HOLDS if holds else Verdict.FAILS))
     sec = Section("Stability certificates", "".join(out), numbers, figures=figs,
                   verdict="; ".join(words) + ".")
     if failed:

@@ -379,10 +379,10 @@ def montecarlo(params: Parameters, runs: int = 200, seed: int = 0, mode: str = "
         worst=worst, failed_tasks=failed, where=rep.where, task_retries=rep.retries,
         n_workers=rep.n_workers, chunk=chunk, runtime_s=runtime,
         runs_per_s=len(rows) / runtime if runtime > 0 else None, tolerance=tol,
-        passed=Rate.of(sum(r["outcome"] == "ok" for r in rows), len(rows)),
+        passed=Rate.of(sum(r["outcome"] == RunStatus.OK for r in rows), len(rows)),
         failed_runs=[{k: r.get(k) for k in ("run", "failed_because", "max_tracking_error",
                                             "tracking_status", "params", "noise_seeds")}
-                     for r in sorted(rows, key=lambda r: r["run"]) if r["outcome"] != "ok"],
+                     for r in sorted(rows, key=lambda r: r["run"]) if r["outcome"] != RunStatus.OK],
         dashboard=rep.dashboard)
     if swingup:
         summary.swingup_success = Rate.of(sum(r["swingup_success"] for r in rows), len(rows))

@@ -526,7 +526,7 @@ def _row(pt, s: int, n_here: int, speed: float, info: dict[str, Any], runs: dict
 #: Short words for the reasons of a run that did not complete (first match wins).
 _REASONS = (("pendulum fell", "pendulum fell"), ("left the rail", "carriage hit the rail end"),
             ("non-finite", "numerical blow-up (NaN/inf)"), ("no hand-over", "no hand-over"),
-            ("no_handover", "no hand-over"), ("task failed", "task failed"),
+            (RunStatus.NO_HANDOVER, "no hand-over"), ("task failed", "task failed"),
             ("swing-up samples", "too few swing-up samples for a GP"))
 
 
