@@ -115,20 +115,9 @@ def equation_error(meas: Measurement, params: Parameters) -> np.ndarray:
 
 def _errors(meas: Measurement, params: Parameters
             ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The equation error with the two accelerations it is the difference of [rad/s^2].
-
-    Parameters
-    ----------
-    meas : Measurement
-    params : Parameters
-        The model (its effects' values as given).
-
-    Returns
-    -------
-    error, measured, modelled : numpy.ndarray, shape (N,)
-        The equation error, the measured (smoothed) angular acceleration and the
-        model's.
-    """
+    """:func:`equation_error` with the two accelerations it is the difference of:
+    ``(error, measured, modelled)``, each shape (N,) [rad/s^2] (the measured one from
+    the Savitzky-Golay fit)."""
     dt = meas.dt
     w = _filter_length(meas)
     deriv = {nm: [signal.savgol_filter(meas.outputs[:, i], w, 3, deriv=d, delta=dt)
