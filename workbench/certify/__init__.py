@@ -17,8 +17,11 @@ each returns a figure).
 
 Modules: :mod:`~workbench.certify.family` (affine families and the proofs between grid
 points), :mod:`~workbench.certify.text` (the words of certificates and statements),
-:mod:`~workbench.certify.check` (solver-free checks), :mod:`~workbench.certify.lmi` (the
-SDPs), :mod:`~workbench.certify.engine` (solve, check and bisect),
+:mod:`~workbench.certify.lmi_kinds` (the LMI interface: a kind of LMI with its program,
+proof, statement, file fields and checker, and the immutable mapping the checker
+dispatches on), :mod:`~workbench.certify.proofs` (the solver-free mathematics),
+:mod:`~workbench.certify.check` (the certificate checker), :mod:`~workbench.certify.lmi`
+(the SDPs), :mod:`~workbench.certify.engine` (solve, check and bisect),
 :mod:`~workbench.certify.results` (the result dataclasses),
 :mod:`~workbench.certify.certificate` (the entry points), :mod:`~workbench.certify.plots`,
 :mod:`~workbench.certify.cli`. Statuses are the :class:`~workbench.status.CertificateStatus`

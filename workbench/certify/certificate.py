@@ -41,16 +41,16 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from workbench import __version__
-from workbench.certify.check import verify_lyapunov
 from workbench.certify.engine import ALPHA_TOL, GAMMA_TOL, Attempt, Engine
 from workbench.certify.family import (
     DEFAULT_KAPPA, SYSTEMS, TOL_REL, AffineFamily, default_cells, resolve_method, scale_matrices,
     system_family,
 )
+from workbench.certify.lmi_kinds import COMMON_LYAPUNOV, LMIKind
+from workbench.certify.proofs import verify_lyapunov
 from workbench.certify.results import Certificate, PaperClaim, RangeMap
 from workbench.certify.text import (
-    METHOD_TEXT, SYMMETRY_TEXT, certified_statement, design_rate, failure_statement,
-    paper_claim_statement,
+    METHOD_TEXT, SYMMETRY_TEXT, design_rate, failure_statement, paper_claim_statement,
 )
 from workbench.design import ALPHA_LIMIT
 from workbench.errors import DomainError, InputTypeError, OptionError
@@ -133,12 +133,13 @@ def _eigen_curve(family: AffineFamily, P: np.ndarray, gamma: float, alpha_max: f
     return alpha, max_eig, rate
 
 
-def _statement(system: str, matrix: str, at: Attempt, limit: dict, params: Parameters) -> str:
+def _statement(kind: LMIKind, system: str, matrix: str, at: Attempt, limit: dict,
+               params: Parameters) -> str:
     if at.certified:
         # the checker re-derives this text from the file's values (check_certificate)
-        return certified_statement(system, matrix, at.alpha_max, at.gamma, at.check.margin,
-                                   at.P, limit, rate_of_design=design_rate(system, params.design),
-                                   solver_status=at.solver_status)
+        return kind.statement(system, matrix, at.alpha_max, at.gamma, at.check.margin, at.P,
+                              limit, rate_of_design=design_rate(system, params.design),
+                              solver_status=at.solver_status)
     detail = ("; ".join(at.check.reasons)
               if at.status == CertificateStatus.INACCURATE and at.check is not None
               else at.message)
@@ -171,7 +172,8 @@ def _build(engine: Engine, system: str, at: Attempt, limit: dict, params) -> Cer
                         "tolerance_rel": TOL_REL,
                         "symmetry": SYMMETRY_TEXT},
         margin=float(chk.margin) if chk is not None else math.nan,
-        status=at.status, statement=_statement(system, SYSTEMS[system][0], at, limit, params),
+        status=at.status,
+        statement=_statement(engine.kind, system, SYSTEMS[system][0], at, limit, params),
         checks=list(chk.checks) if chk is not None else [],
         solver={"name": "CLARABEL", "interface": f"cvxpy {cp.__version__}",
                 "status": at.solver_status, "t_normalised": at.t, "kappa": engine.kappa,
@@ -180,13 +182,14 @@ def _build(engine: Engine, system: str, at: Attempt, limit: dict, params) -> Cer
         params=params, cond_P=cond, alpha=alpha, max_eig=max_eig, local_rate=rate, limit=limit,
         history=list(engine.history),
         timestamp=datetime.now(timezone.utc).isoformat(timespec="seconds"),
-        workbench_version=__version__)
+        workbench_version=__version__, kind=engine.kind)
 
 
 def certify(system: str, params: Parameters | None = None, alpha_max: float | None = None,
             maximize: bool = False, gamma: float | None = None, *, method: str = "auto",
             cells: int | None = None, kappa: float = DEFAULT_KAPPA, prove_limit: bool = True,
-            alpha_tol: float = ALPHA_TOL, gamma_tol: float = GAMMA_TOL) -> Certificate:
+            alpha_tol: float = ALPHA_TOL, gamma_tol: float = GAMMA_TOL,
+            kind: LMIKind = COMMON_LYAPUNOV) -> Certificate:
     """Find and check a common quadratic Lyapunov function for a range of alpha.
 
     Parameters
@@ -217,6 +220,9 @@ def certify(system: str, params: Parameters | None = None, alpha_max: float | No
         Tolerance of the bisection on alpha_max [rad] (with ``maximize``).
     gamma_tol : float
         Tolerance of the bisection on gamma [1/s] (with ``alpha_max`` and no ``gamma``).
+    kind : LMIKind
+        The kind of LMI to solve and prove (default the common quadratic Lyapunov
+        function, :data:`~workbench.certify.lmi_kinds.COMMON_LYAPUNOV`).
 
     Returns
     -------
@@ -242,7 +248,8 @@ def certify(system: str, params: Parameters | None = None, alpha_max: float | No
         raise OptionError("give alpha_max [rad] or maximize=True")
     a = None if alpha_max is None else check_alpha_max(alpha_max)
     g = None if gamma is None else _check_gamma(gamma)
-    engine = Engine(system_family(system, prm), method=method, cells=cells, kappa=kappa)
+    engine = Engine(system_family(system, prm), method=method, cells=cells, kappa=kappa,
+                    kind=kind)
     if maximize:
         best, last, limit = engine.maximal_range(g or 0.0, tol=alpha_tol, prove_limit=prove_limit)
         at = best if best is not None else last

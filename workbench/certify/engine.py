@@ -1,11 +1,13 @@
 """The certificate search: solve the LMI, check the solver's P independently, bisect.
 
-An :class:`Engine` serves one affine family A(alpha). :meth:`Engine.attempt` solves the
-SDP of :mod:`workbench.certify.lmi` for a range and a decay rate (the problem of each
-shape is built once and re-solved with new data), turns the solver's P into a proof by
-:func:`workbench.certify.check.verify_lyapunov` and classifies the outcome as a
-:class:`~workbench.status.CertificateStatus`. :meth:`Engine.nonexistence` does the same
-for the dual LMI (a proof that no common P exists). The largest range
+An :class:`Engine` serves one affine family A(alpha) and one kind of LMI
+(:class:`~workbench.certify.lmi_kinds.LMIKind`, default the common Lyapunov function).
+:meth:`Engine.attempt` solves the kind's SDP for a range and a decay rate (the problem of
+each shape is built once and re-solved with new data), turns the solver's P into a proof
+by the kind's solver-free :meth:`~workbench.certify.lmi_kinds.LMIKind.prove` and
+classifies the outcome as a :class:`~workbench.status.CertificateStatus`.
+:meth:`Engine.nonexistence` does the same for the kind's dual LMI (a proof that no common
+P exists). The largest range
 (:meth:`Engine.maximal_range`), the largest decay rate (:meth:`Engine.decay_rate`) and
 where non-existence begins are all found by the one :func:`bisect`.
 """
@@ -19,13 +21,12 @@ from typing import Any, Callable, Generic, TypeVar
 
 import numpy as np
 
-from workbench.certify.check import (
-    LyapunovCheck, frozen_alpha_bound, verify_lyapunov, verify_nonexistence,
-)
 from workbench.certify.family import (
     DEFAULT_KAPPA, AffineFamily, default_cells, discretise, power_of_two_scaling, resolve_method,
     scale_matrices,
 )
+from workbench.certify.lmi_kinds import COMMON_LYAPUNOV, LMIKind
+from workbench.certify.proofs import LyapunovCheck, frozen_alpha_bound
 from workbench.design import ALPHA_LIMIT
 from workbench.errors import OptionError
 from workbench.status import CertificateStatus, LimitedBy
@@ -170,11 +171,17 @@ class Engine:
         The grid-chord method doubles the cells up to this number when an attempt fails
         only because of the chord remainder (the LMI at the grid points alone is
         feasible). Default: 2 x ``cells``.
+    kind : LMIKind
+        The kind of LMI searched and proven (default
+        :data:`~workbench.certify.lmi_kinds.COMMON_LYAPUNOV`).
     """
 
     def __init__(self, family: AffineFamily, method: str = "auto", cells: int | None = None,
                  kappa: float = DEFAULT_KAPPA, naive: bool = False,
-                 max_cells: int | None = None):
+                 max_cells: int | None = None, kind: LMIKind = COMMON_LYAPUNOV):
+        if not isinstance(kind, LMIKind):
+            raise OptionError(f"kind must be an LMIKind, got {kind!r}")
+        self.kind = kind
         self.family = family
         self.method = resolve_method(family, method)
         if cells is None:
@@ -196,13 +203,11 @@ class Engine:
 
     # -- one attempt ----------------------------------------------------------
     def _solve(self, V, W, R, g, kappa: float | None = None):
-        from workbench.certify.lmi import lyapunov_problem, solve_lmi_naive
-
         self.solves += 1
         kappa = self.kappa if kappa is None else kappa
         if self.naive:
-            return solve_lmi_naive(V, W, R, g, kappa)
-        return lyapunov_problem(self.family.n, V.shape[0], W.shape[0]).solve(V, W, R, g, kappa)
+            return self.kind.naive(V, W, R, g, kappa)
+        return self.kind.problem(self.family.n, V.shape[0], W.shape[0]).solve(V, W, R, g, kappa)
 
     def _feasible_with_larger_kappa(self, alpha_max: float, gamma: float, cells: int) -> bool:
         """Does the solver find t > 0 when cond(D P D) may be 100 times larger? (a diagnosis)"""
@@ -262,7 +267,7 @@ class Engine:
             lam0 = float(np.linalg.eigvalsh((P + P.T) / 2.0)[0])
             P = P / lam0 if lam0 > 0 else P
             P = (P + P.T) / 2.0
-            chk = verify_lyapunov(fam, P, alpha_max, gamma, self.method, disc.edges, d)
+            chk = self.kind.prove(fam, P, alpha_max, gamma, self.method, disc.edges, d)
             if chk.ok:
                 status = CertificateStatus.CERTIFIED
             elif sol.t is not None and sol.t > 0 and sol.status.startswith("optimal"):
@@ -294,10 +299,12 @@ class Engine:
         Returns
         -------
         bool
-            The verified proof is kept in :attr:`proofs`.
+            The verified proof is kept in :attr:`proofs` (always False for a kind without
+            a dual LMI).
         """
-        from workbench.certify.lmi import NonexistenceLMI, nonexistence_problem
-
+        dual = self.kind.dual
+        if dual is None:
+            return False
         fam = self.family
         m = max(self.cells + 1, 33)
         alphas = np.linspace(0.0, alpha_max, m)
@@ -305,12 +312,14 @@ class Engine:
         d = power_of_two_scaling(A)
         As = scale_matrices(A, d)
         c = 1.0 / np.max(np.linalg.norm(As, 2, axis=(1, 2)))
-        prob = NonexistenceLMI(fam.n, m) if self.naive else nonexistence_problem(fam.n, m)
-        Z, s, _st = prob.solve(As * c, 2 * gamma * c)
+        if self.naive:
+            Z, s, _st = dual.naive(As * c, 2 * gamma * c)
+        else:
+            Z, s, _st = dual.problem(fam.n, m).solve(As * c, 2 * gamma * c)
         self.solves += 1
         if Z is None or s is None or not s > 0:
             return False
-        ok = verify_nonexistence(fam, alphas, Z, gamma, d).ok
+        ok = dual.prove(fam, alphas, Z, gamma, d).ok
         if ok:
             self.proofs[(float(alpha_max), float(gamma))] = {
                 "alpha": [float(v) for v in alphas], "Z": np.asarray(Z, dtype=float).tolist(),

@@ -15,7 +15,10 @@ inner product with P gives 0 < s tr P <= sum_j <V_j^T P + P V_j + g P, Z_j> <= 0
 
 Both problems are built once per shape with :class:`cvxpy.Parameter` data (DPP: every
 product is parameter times variable) and re-solved; :func:`solve_lmi_naive` rebuilds
-the same problem from constants (the benchmark's baseline).
+the same problem from constants (the benchmark's baseline). They are the programs of the
+kinds :class:`~workbench.certify.lmi_kinds.CommonLyapunov` and
+:class:`~workbench.certify.lmi_kinds.Nonexistence`, which import this module (the only
+one that imports cvxpy) only when they solve.
 """
 
 from __future__ import annotations

@@ -18,11 +18,11 @@ from typing import Any
 
 import numpy as np
 
-from workbench.certify.check import (
-    CERTIFICATE_FORMAT, LyapunovCheck, canonical_digest, check_certificate,
-)
+from workbench.certify.check import canonical_digest, check_certificate
+from workbench.certify.lmi_kinds import COMMON_LYAPUNOV, KINDS, LMIKind
+from workbench.certify.proofs import LyapunovCheck
 from workbench.errors import OptionError, OutputExistsError
-from workbench.files import atomic_write_text, to_jsonable
+from workbench.files import atomic_write_text
 from workbench.status import CertificateStatus, LimitedBy
 
 
@@ -83,6 +83,9 @@ class Certificate:
     timestamp : str
         UTC time of the computation (ISO 8601).
     workbench_version : str
+    kind : LMIKind
+        The kind of LMI that was solved and proven; it writes the file's fields
+        (default :data:`~workbench.certify.lmi_kinds.COMMON_LYAPUNOV`).
     """
 
     system: str
@@ -107,6 +110,7 @@ class Certificate:
     history: list[dict[str, Any]] = field(default_factory=list)
     timestamp: str = ""
     workbench_version: str = ""
+    kind: LMIKind = COMMON_LYAPUNOV
 
     @property
     def ok(self) -> bool:
@@ -129,30 +133,7 @@ class Certificate:
         if not self.ok:
             raise OptionError(f"no certificate to write: status {str(self.status)!r}: "
                               f"{self.statement}")
-        d = {
-            "format": CERTIFICATE_FORMAT,
-            "system": self.system,
-            "matrix": self.matrix,
-            "states": list(self.states),
-            "alpha_max": float(self.alpha_max),
-            "alpha_max_deg": math.degrees(self.alpha_max),
-            "P": [[float(v) for v in row] for row in self.P],
-            "gamma": float(self.gamma),
-            "margin": float(self.margin),
-            "margin_units": "1/s",
-            "decay_rate": float(self.gamma + self.margin),
-            "cond_P": float(self.cond_P),
-            "statement": self.statement,
-            "method": to_jsonable(self.method_details) | {"name": self.method},
-            "solver": to_jsonable(self.solver),
-            "status": self.status,
-            "checks": to_jsonable(self.checks),
-            "limit": to_jsonable(self.limit),
-            "params": self.params.to_mapping(),
-            "params_digest": self.params.digest(uncertainty=False),
-            "timestamp": self.timestamp,
-            "workbench_version": self.workbench_version,
-        }
+        d = self.kind.fields(self)
         d["digest"] = canonical_digest(d)
         return d
 
@@ -171,7 +152,7 @@ class Certificate:
         if p.exists():
             raise OutputExistsError(f"{str(p)!r} exists; refusing to overwrite a certificate")
         data = self.to_dict()
-        res = check_certificate(json.loads(json.dumps(data)))
+        res = check_certificate(json.loads(json.dumps(data)), kinds=KINDS.including(self.kind))
         if not res.ok:
             raise OptionError("the independent check rejects the certificate, not written: "
                               + "; ".join(res.reasons))
