@@ -240,8 +240,11 @@ def test_every_written_model_file_is_the_model(tmp_path, capsys):
             assert list(loaded.effects) == ["joint_coulomb"]
             m_R0 = rep["parameters"]["joint_coulomb.m_R0"]
             lo, hi = m_R0["ci95"]
-            assert f"joint_coulomb.m_R0     {m_R0['value']:.6g}" in text
-            assert f"[{lo:.6g}, {hi:.6g}]" in text
+            # printed to the place of the interval width's second digit
+            row = next(ln for ln in text.splitlines() if ln.startswith("joint_coulomb.m_R0 "))
+            shown = [float(w.strip("[],")) for w in row.split()[1:4]]
+            np.testing.assert_allclose(shown, [m_R0["value"], lo, hi], rtol=0,
+                                       atol=(hi - lo) / 20)
 
 
 # -- the speed of compare: what it imports, and the same numbers without scipy.signal ---
@@ -284,3 +287,21 @@ def test_filters_are_scipy_signal_bit_for_bit():
         savgol(np.zeros(10), 4, 2)
     with pytest.raises(OptionError, match="one-dimensional real"):
         correlate_full(np.zeros((2, 2)), np.zeros(3))
+
+
+@pytest.mark.parametrize("v, lo, hi, expect", [
+    # two significant digits of the width 3.2e-5 set the place: 1e-6
+    (0.0100099, 0.00999379, 0.010026, ("0.010010", "0.009994", "0.010026")),
+    # at most six significant digits, however narrow the interval
+    (2.856451, 2.856432, 2.856469, ("2.85645", "2.85643", "2.85647")),
+    # at least two of the value, however wide
+    (0.5, -30.7, 31.7, ("0.50", "-30.70", "31.70")),
+    # below six decimals: scientific, the same digits
+    (2.5e-7, 1.04e-7, 4.01e-7, ("2.5e-07", "1.0e-07", "4.0e-07")),
+    # no usable interval: six significant digits each
+    (0.0123, 0.012, math.inf, ("0.0123", "0.012", "inf")),
+])
+def test_final_model_values_round_to_their_interval(v, lo, hi, expect):
+    from workbench.ident.modelfile import _nums
+
+    assert _nums(v, lo, hi) == expect

@@ -97,6 +97,25 @@ def _num(v: float) -> str:
     return f"{v:.6g}"
 
 
+def _nums(v: float, lo: float, hi: float) -> tuple[str, str, str]:
+    """A value and its interval ends rounded to one decimal place: that of the second
+    significant digit of the interval's width (at most six significant digits of the
+    largest, at least two of the value). Digits beyond what the data determine say nothing. Fixed-point down to six
+    decimals, scientific below. Without a usable interval (an end not finite, zero
+    width), each as :func:`_num`."""
+    width = hi - lo
+    if not (np.isfinite(width) and width > 0 and np.isfinite(v)):
+        return _num(v), _num(lo), _num(hi)
+    mag = int(np.floor(np.log10(max(abs(v), abs(lo), abs(hi)))))
+    place = max(int(np.floor(np.log10(width))) - 1, mag - 5)
+    if v != 0:          # the value itself keeps two significant digits
+        place = min(place, int(np.floor(np.log10(abs(v)))) - 1)
+    if place >= -6:
+        dec = max(0, -place)
+        return tuple(f"{round(x, dec) + 0.0:.{dec}f}" for x in (v, lo, hi))
+    return tuple(f"{x:.{mag - place}e}" for x in (v, lo, hi))
+
+
 def model_table(params: Parameters, fit: FitResult,
                 intervals: Mapping[str, Mapping[str, Any]] | None = None) -> str:
     """The model as a table: every identifiable value (``plant.g``, ``plant.a``,
@@ -138,14 +157,14 @@ def model_table(params: Parameters, fit: FitResult,
         if key in est:
             v, ab, method = est[key]
             if ab is None:
-                ci = "none"
+                ci, vs = "none", _num(v)
             else:
                 lo_ok, hi_ok = ends.get(key, [True, True])
-                ci = (f"[{_num(ab[0]) if lo_ok else 'unbounded'}, "
-                      f"{_num(ab[1]) if hi_ok else 'unbounded'}]")
+                vs, a, b = _nums(v, *ab) if lo_ok and hi_ok else (_num(v), *map(_num, ab))
+                ci = f"[{a if lo_ok else 'unbounded'}, {b if hi_ok else 'unbounded'}]"
         else:
-            v, ci = value, "as given"
-        rows.append({"parameter": label, "value": _num(v), "95 % interval": ci,
+            vs, ci = _num(value), "as given"
+        rows.append({"parameter": label, "value": vs, "95 % interval": ci,
                      "unit": _unit(key), "interval": method})
 
     for k in ("g", "a", "m", "T1"):
@@ -161,7 +180,8 @@ def model_table(params: Parameters, fit: FitResult,
         for nm in x0:
             v, (a, b), _ = est[nm]
             s = nm[3:]
-            parts.append(f"{s} = {_num(v)} [{_num(a)}, {_num(b)}] {STATE_UNITS.get(s, '')}"
+            vs, a_s, b_s = _nums(v, a, b)
+            parts.append(f"{s} = {vs} [{a_s}, {b_s}] {STATE_UNITS.get(s, '')}"
                          .rstrip())
         text += "\ninitial state (95 % intervals): " + ", ".join(parts)
     else:
