@@ -119,7 +119,7 @@ DIAGNOSE_ARGS = ("--auto", "--no-progress", "--jobs", "1")
 EXIT_USAGE = 2
 RESAMPLE_HINT = "--resample DT"
 #: the console script ``workbench`` (the package has no ``__main__``)
-CONSOLE = "import sys; from workbench.cli import main; sys.exit(main())"
+CONSOLE = "import sys; from workbench.commands import main; sys.exit(main())"
 #: foreign column names (a CSV whose header is not the workbench's)
 FOREIGN = {"t": "time_s", "u": "v_cmd", "x": "cart_pos", "alpha": "theta"}
 

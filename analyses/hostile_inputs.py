@@ -1,6 +1,6 @@
 """Re-run the lists of bad and hostile inputs of issues 12 and 30 against the command line.
 
-Every case runs ``python -m workbench.cli ...`` in a subprocess, in a fresh temporary
+Every case runs ``python -m workbench ...`` in a subprocess, in a fresh temporary
 folder, with its peak resident memory measured (``os.wait4``) and a time limit, and is
 classified:
 
@@ -533,7 +533,7 @@ status = sys.argv[1]
 pid = os.fork()
 if pid == 0:
     signal.signal(signal.SIGINT, signal.SIG_DFL)
-    os.execv(sys.executable, [sys.executable, "-m", "workbench.cli", *sys.argv[2:]])
+    os.execv(sys.executable, [sys.executable, "-m", "workbench", *sys.argv[2:]])
 with open(status, "w") as fh:
     fh.write(f"{pid}\n")
 for s in (signal.SIGINT, signal.SIGTERM):
@@ -550,7 +550,7 @@ with open(status, "a") as fh:
 
 
 def start(argv: list[str], cwd: Path, env: dict[str, str]) -> tuple[subprocess.Popen, Path]:
-    """Start ``python -m workbench.cli ARGV`` through :data:`LAUNCHER`; its logs and status
+    """Start ``python -m workbench ARGV`` through :data:`LAUNCHER`; its logs and status
     go to a temporary folder."""
     e = dict(os.environ)
     for k, v in env.items():

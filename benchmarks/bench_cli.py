@@ -1,7 +1,7 @@
 """Start-up time of the command line: ``workbench --help`` and ``workbench --version``.
 
 Target (issue 27): each under 1 s. Every command is run as a user runs it, a fresh
-process through the installed ``workbench`` script (``python -m workbench.cli`` when the
+process through the installed ``workbench`` script (``python -m workbench`` when the
 script is not on the path), ``--repeat`` times; the median wall time is printed with its
 ratio to the baseline measured in the same process the same way: a bare Python start
 (``python -c pass``). ``--also`` adds the start of one sub-command's own help (which
@@ -28,7 +28,7 @@ def _workbench() -> list[str]:
     if script.is_file():
         return [str(script)]
     found = shutil.which("workbench")
-    return [found] if found else [sys.executable, "-m", "workbench.cli"]
+    return [found] if found else [sys.executable, "-m", "workbench"]
 
 
 def _median_wall(cmd: list[str], repeat: int) -> float:

@@ -34,7 +34,7 @@ TARGET_S = 2.0
 
 def _workbench() -> list[str]:
     script = Path(sys.executable).with_name("workbench")
-    return [str(script)] if script.is_file() else [sys.executable, "-m", "workbench.cli"]
+    return [str(script)] if script.is_file() else [sys.executable, "-m", "workbench"]
 
 
 def main(argv=None) -> int:

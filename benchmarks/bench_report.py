@@ -36,7 +36,7 @@ def main() -> None:
     ap.add_argument("--keep", metavar="DIR", default=None,
                     help="write design-review.pdf and design-review.json into DIR (kept)")
     args = ap.parse_args()
-    from workbench.cli import main as workbench
+    from workbench.commands import main as workbench
     from workbench.report.build import cpu_time
 
     load0 = os.getloadavg()[0]

@@ -175,7 +175,7 @@ def main(argv=None) -> int:
                 env["WORKBENCH_CACHE"] = cache
             outdir = tempfile.mkdtemp(prefix="wb_repro_")
             t0 = time.perf_counter()
-            subprocess.run([sys.executable, "-m", "workbench.cli", "reproduce", "--out", outdir],
+            subprocess.run([sys.executable, "-m", "workbench", "reproduce", "--out", outdir],
                            check=True, env=env, capture_output=True)
             t = time.perf_counter() - t0
             print(f"workbench reproduce (fresh process, {label}, figures included, one-seed "
@@ -184,7 +184,7 @@ def main(argv=None) -> int:
 
         outdir = tempfile.mkdtemp(prefix="wb_repro_")
         t0 = time.perf_counter()
-        subprocess.run([sys.executable, "-m", "workbench.cli", "reproduce", "--out", outdir,
+        subprocess.run([sys.executable, "-m", "workbench", "reproduce", "--out", outdir,
                         "--ablation-seeds", "10"], check=True, capture_output=True)
         t = time.perf_counter() - t0
         n_abl = 10 * len(ABLATION_ROWS)

@@ -51,7 +51,7 @@ def main(argv=None) -> int:
             f = Path(tmp) / f"run{T:g}.csv"
             np.savetxt(f, np.column_stack([t, u, x, 0.02 * np.sin(5 * t)]), delimiter=",",
                        header="t,u,x,alpha", comments="")
-            kb, sec = peak_rss_kb([sys.executable, "-m", "workbench.cli", "diagnose", str(f),
+            kb, sec = peak_rss_kb([sys.executable, "-m", "workbench", "diagnose", str(f),
                                    "--auto", "--no-progress"])
             rows.append((t.size, kb, sec))
             print(f"{t.size:7d} samples: peak RSS {kb / 1024:.1f} MB, {sec:.1f} s", flush=True)

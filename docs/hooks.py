@@ -52,7 +52,8 @@ def architecture_md() -> str:
     out += ["", "| rule | modules |", "| --- | --- |",
             f"| leaf modules, below every package (import no package) | {leaf} |",
             f"| command layer, above every package (no package imports it) | "
-            f"{names(c['command'])} and each package's `cli` |",
+            f"{names(c['command'])} (`commands.<package>` may import that package inside "
+            f"a function) |",
             f"| heavy dependencies a function may import lazily | {names(c['heavy'])} |",
             f"| modules imported lazily because they carry a heavy dependency | "
             f"{names(c['carriers'])} |"]
@@ -107,7 +108,7 @@ def reference_pages() -> dict[str, str]:
         if path.is_dir():
             mods = [f"workbench.{pkg}"] + [
                 f"workbench.{pkg}.{p.stem}" for p in sorted(path.glob("*.py"))
-                if p.stem not in ("__init__", "cli")]
+                if p.stem != "__init__"]
         else:
             mods = [f"workbench.{pkg}"]
         pages[f"reference/{pkg}.md"] = _ref_page(f"`workbench.{pkg}`", "", mods)

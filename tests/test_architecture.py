@@ -28,7 +28,7 @@ def contract() -> dict:
 _C = contract()
 # below every package: leaf modules any layer may import
 BASE = {"workbench"} | {f"workbench.{m}" for m in _C["leaf"]}
-# above every package: the command layer (console script, argument helpers, each cli.py)
+# above every package: the command layer (the package workbench.commands, __main__)
 COMMAND = {f"workbench.{m}" for m in _C["command"]}
 # third-party packages imported inside functions because they are heavy or optional
 HEAVY = set(_C["heavy"])
@@ -50,7 +50,7 @@ MODULES = modules()
 
 
 def is_command(mod: str) -> bool:
-    return mod in COMMAND or mod.endswith(".cli")
+    return mod in COMMAND or any(mod.startswith(f"{c}.") for c in COMMAND)
 
 
 def package(mod: str) -> str:
@@ -185,13 +185,22 @@ def test_function_level_imports_only_for_heavy_dependencies():
         for t, line, local in imports(p):
             if not local or t.split(".")[0] in HEAVY or t in CARRIERS:
                 continue
-            # a command module imports its own package's code when the command runs:
-            # `workbench --help` stays fast
-            if (m.endswith(".cli") and t.startswith("workbench.") and t not in BASE
-                    and package(t) == package(m.removesuffix(".cli") + ".x")):
+            # a command module commands.<package> imports that package's code when the
+            # command runs: `workbench --help` stays fast
+            if (is_command(m) and t.startswith("workbench.") and t not in BASE
+                    and not is_command(t) and package(t) == m.rpartition(".")[2]):
                 continue
             bad.append(f"{p.relative_to(ROOT)}:{line} imports {t} inside a function")
     assert bad == []
+
+
+def test_commands_live_in_the_command_layer_named_after_their_package():
+    # no package keeps a cli module of its own; commands.<name> is a package's commands
+    # or one of the layer's helpers
+    layers = contract_layers()
+    assert [m for m in MODULES if m.endswith(".cli") or m == "workbench.cli"] == []
+    own = {m.rpartition(".")[2] for m in MODULES if m.startswith("workbench.commands.")}
+    assert own - set(layers) == {"tools", "options"}
 
 
 @pytest.mark.parametrize("edges, expected", [
@@ -207,11 +216,11 @@ def test_upward_imports_are_found():
     layers = {"model": set(), "design": {"model"}, "sim": {"model", "design"}}
     g = {"workbench.model.params": {"workbench.design.derive", "workbench.errors"},
          "workbench.design.derive": {"workbench.model.params"},
-         "workbench.sim.sweep": {"workbench.clitools", "workbench.model.params"},
-         "workbench.sim.cli": {"workbench.clitools", "workbench.sim.sweep"}}
+         "workbench.sim.sweep": {"workbench.commands.tools", "workbench.model.params"},
+         "workbench.commands.sim": {"workbench.commands.tools", "workbench.sim.sweep"}}
     assert upward(g, layers) == [
         "workbench.model.params imports workbench.design.derive: model may import []",
-        "workbench.sim.sweep imports the command layer (workbench.clitools)"]
+        "workbench.sim.sweep imports the command layer (workbench.commands.tools)"]
 
 
 # modules without __all__ yet (files other sessions edit); a test fails when one gets it

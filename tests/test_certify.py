@@ -22,7 +22,7 @@ from workbench.certify.family import (
     theta_values,
 )
 from workbench.files import save_figure
-from workbench.cli import main
+from workbench.commands import main
 from workbench.errors import DomainError, InputTypeError, OptionError
 from workbench.status import CertificateStatus, LimitedBy
 
@@ -472,7 +472,7 @@ def test_cli_infeasible_range_writes_nothing(tmp_path, capsys):
 
 def test_cli_bad_input(tmp_path, capsys):
     assert main(["certify", "--alpha-max", "2.0", "--out", str(tmp_path)]) == 2
-    # refused by the documented range before any work (workbench/options.py)
+    # refused by the documented range before any work (workbench/commands/options.py)
     assert "--alpha-max = 2.0: expected a number in (0, pi/2) rad" in capsys.readouterr().err
     assert main(["certify", "--alpha-max", "0", "--out", str(tmp_path)]) == 2
     assert "--alpha-max = 0.0: expected a number in (0, pi/2) rad" in capsys.readouterr().err

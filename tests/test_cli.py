@@ -6,7 +6,7 @@ import json
 
 import pytest
 
-from workbench.cli import main
+from workbench.commands import main
 from workbench.design import H_O_COLUMNS
 from workbench.model.params import Parameters
 from workbench.model.symbolic import MEASURED_STATES, OBSERVER_STATES, STATE_NAMES
@@ -67,7 +67,7 @@ def test_the_command_table_is_what_the_modules_register():
     import argparse
     import importlib
 
-    from workbench.cli import COMMANDS, COMMAND_MODULES, build_parser
+    from workbench.commands import COMMANDS, COMMAND_MODULES, build_parser
 
     for mod in COMMAND_MODULES:
         sub = argparse.ArgumentParser().add_subparsers()
@@ -87,7 +87,7 @@ def test_help_and_version_import_no_heavy_package():
     import sys
 
     heavy = ("casadi", "scipy", "matplotlib", "control", "cvxpy", "sympy")
-    code = ("import sys\nfrom workbench.cli import main\n"
+    code = ("import sys\nfrom workbench.commands import main\n"
             "for a in (['--help'], ['--version']):\n"
             "    try:\n        main(a)\n    except SystemExit:\n        pass\n"
             f"print(sorted(m for m in {heavy!r} if m in sys.modules))\n"

@@ -91,7 +91,7 @@ def test_every_package_has_a_reference_page_with_every_module():
         base = ROOT / "workbench" / pkg
         files = sorted(base.glob("*.py")) if base.is_dir() else [base.with_suffix(".py")]
         for f in files:
-            if f.stem in ("__init__", "cli"):
+            if f.stem == "__init__":
                 continue
             mod = ".".join(f.relative_to(ROOT).with_suffix("").parts)
             assert f"::: {mod}\n" in text, f"{mod} is missing from reference/{pkg}.md"
@@ -449,7 +449,7 @@ def test_sphinx_roles_and_literal_markers_are_cleaned_from_the_reference():
 
 
 def _subparsers():
-    from workbench import cli
+    from workbench import commands as cli
 
     parser = cli.build_parser()
     action = next(a for a in parser._actions if a.__class__.__name__ == "_SubParsersAction")
@@ -457,7 +457,7 @@ def _subparsers():
 
 
 def test_commands_page_lists_every_command_with_options_that_exist():
-    from workbench import cli
+    from workbench import commands as cli
 
     text = (DOCS / "commands.md").read_text()
     rows = re.findall(r"^\| `workbench ([\w-]+)([^`]*)` \|", text, re.M)

@@ -30,14 +30,14 @@ import workbench
 STRICT = ("workbench.files", "workbench.plotting", "workbench.report.notebooks",
           "workbench.sim.plots", "workbench.ident.plots", "workbench.certify.plots",
           "workbench.verify.plots", "workbench.parallel", "workbench.model.plant",
-          "workbench.robust.augmented", "workbench.robust.cli", "workbench.robust.linear",
+          "workbench.robust.augmented", "workbench.commands.robust", "workbench.robust.linear",
           "workbench.robust.montecarlo", "workbench.robust.plots", "workbench.robust.robustness",
           "workbench.status", "workbench.certify.certificate", "workbench.certify.engine",
           "workbench.certify.results", "workbench.certify.text", "workbench.certify.check")
 
 # packages and modules whose public functions annotate every parameter and the return
 # (workbench.ident is not in it yet: a calibration study runs on that code)
-ANNOTATED = ("workbench", "workbench.certify", "workbench.cli", "workbench.clitools", "workbench.ident",
+ANNOTATED = ("workbench", "workbench.certify", "workbench.commands", "workbench.commands.tools", "workbench.ident",
              "workbench.design", "workbench.errors", "workbench.files", "workbench.gp",
              "workbench.model", "workbench.parallel", "workbench.plotting", "workbench.report",
              "workbench.robust", "workbench.sim", "workbench.status", "workbench.validate",

@@ -7,7 +7,7 @@ import re
 import numpy as np
 import pytest
 
-from workbench.clitools import check_output_file
+from workbench.commands.tools import check_output_file
 from workbench.errors import (
     DomainError, InputTypeError, OptionError, OutputExistsError, ParameterError,
     SimulationError, WorkbenchError)

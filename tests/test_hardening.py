@@ -14,7 +14,7 @@ import pytest
 
 from workbench.certify import certify, check_certificate
 from workbench.certify.check import NOT_VOUCHED, canonical_digest
-from workbench.cli import _join_negative_values, main
+from workbench.commands import _join_negative_values, main
 from workbench.errors import DataError, DomainError, InputTypeError, OptionError, ParameterError
 from workbench.ident.measurements import from_arrays, load_measurement
 from workbench.model.params import Parameters
@@ -479,10 +479,10 @@ def test_robust_commands_follow_the_output_rule(argv, names, tmp_path, capsys):
 # ----------------------------------------------------------------- issue 30: one signal path
 def _command_that(monkeypatch, body):
     """``workbench gains`` replaced by ``body(args)`` (the real argument checks stay)."""
-    import workbench.design.cli as gcli
+    import workbench.commands.design as gcli
 
     monkeypatch.setattr(gcli, "run", body)
-    from workbench.cli import build_parser
+    from workbench.commands import build_parser
 
     real = build_parser
 
@@ -491,7 +491,7 @@ def _command_that(monkeypatch, body):
         sub = next(a for a in p._actions if a.dest == "command")
         sub.choices["gains"].set_defaults(func=body)
         return p
-    monkeypatch.setattr("workbench.cli.build_parser", parser)
+    monkeypatch.setattr("workbench.commands.build_parser", parser)
 
 
 @pytest.mark.parametrize("signum, code, word", [(2, 130, "interrupted"),
@@ -501,7 +501,7 @@ def test_a_signal_removes_what_the_command_wrote(monkeypatch, tmp_path, capsys, 
     import os
     import signal
 
-    from workbench.clitools import staged
+    from workbench.commands.tools import staged
     from workbench.files import write_json
 
     keep = tmp_path / "keep.json"
@@ -661,7 +661,7 @@ def test_uncertainty_spread_beyond_the_plausible_range_is_refused(tmp_path, tabl
 def test_every_range_is_documented():
     from pathlib import Path
 
-    from workbench.options import ENVIRONMENT, OPTION_RANGES
+    from workbench.commands.options import ENVIRONMENT, OPTION_RANGES
 
     page = (Path(__file__).resolve().parents[1] / "docs" / "limits.md").read_text()
     for (cmd, opt), rng in OPTION_RANGES.items():

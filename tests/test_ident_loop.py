@@ -7,7 +7,7 @@ import json
 import numpy as np
 import pytest
 
-from workbench.cli import main
+from workbench.commands import main
 from workbench.errors import OptionError
 from workbench.ident.diagnose import diagnose
 from workbench.ident.measurements import load_measurement
@@ -221,7 +221,7 @@ def test_refit_keeps_the_start_when_the_refit_is_worse():
 
 
 def test_cli_diagnose_never_overwrites_the_model_or_the_params_input(tmp_path, capsys):
-    from workbench.ident.cli import model_path
+    from workbench.commands.ident import model_path
 
     meas, model, truth = hidden_case(["joint_coulomb"], 0, duration=2.0, seed=6)
     csv = tmp_path / "run.csv"

@@ -8,7 +8,7 @@ import json
 import numpy as np
 import pytest
 
-from workbench.cli import main
+from workbench.commands import main
 from workbench.errors import OptionError
 from workbench.ident.measurements import from_arrays
 from workbench.ident.size import (BASE_BYTES, BYTES_PER_SAMPLE, HOLD_ERROR_FRACTION,

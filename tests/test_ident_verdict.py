@@ -10,7 +10,7 @@ import json
 import numpy as np
 import pytest
 
-from workbench.cli import main
+from workbench.commands import main
 from workbench.ident.diagnose import DiagnoseIncomplete, diagnose
 from workbench.ident.simulate import hidden_case
 from tests.conftest import verdict_consistent

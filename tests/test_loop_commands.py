@@ -9,7 +9,7 @@ import math
 import numpy as np
 import pytest
 
-from workbench.cli import main
+from workbench.commands import main
 from workbench.errors import OptionError
 from workbench.ident.check import check_model
 from workbench.ident.export import write_series
@@ -252,7 +252,7 @@ def test_compare_imports_neither_scipy_signal_nor_scipy_stats():
     import subprocess
     import sys
 
-    code = ("import sys, workbench.cli, workbench.ident.cli, workbench.ident.check, "
+    code = ("import sys, workbench.commands, workbench.commands.ident, workbench.ident.check, "
             "workbench.ident.export, workbench.ident.plots; "
             "print(sorted(m for m in ('scipy.signal', 'scipy.stats', 'scipy.io') "
             "if m in sys.modules))")

@@ -116,7 +116,7 @@ def test_local_dask_cluster_gives_the_single_process_results(prm):
 
 
 def test_montecarlo_cli_writes_json_csv_and_figure(tmp_path, capsys):
-    from workbench.cli import main
+    from workbench.commands import main
 
     f = tmp_path / "unc.toml"
     f.write_text(UNC)
@@ -183,7 +183,7 @@ def test_judge_fails_an_outlier_a_divergence_and_a_missing_hand_over():
 
 
 def test_rerun_of_one_run_writes_its_trajectory_and_figures(tmp_path, capsys):
-    from workbench.cli import main
+    from workbench.commands import main
 
     f = tmp_path / "unc.toml"
     f.write_text(UNC)

@@ -44,7 +44,7 @@ def test_montecarlo_writes_the_finished_runs_and_exits_1_naming_the_failed_task(
     import importlib
 
     mc = importlib.import_module("workbench.robust.montecarlo")
-    from workbench.cli import main
+    from workbench.commands import main
 
     real = mc.run_chunk
 
@@ -99,7 +99,7 @@ def test_certify_map_writes_the_finished_map_and_exits_1(tmp_path, monkeypatch, 
 def test_sweep_cli_writes_the_finished_runs_and_exits_1(tmp_path, monkeypatch, capsys):
     import importlib
 
-    from workbench.cli import main
+    from workbench.commands import main
 
     sw = importlib.import_module("workbench.sim.sweep")
     real = sw.run_specs

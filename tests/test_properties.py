@@ -329,7 +329,7 @@ def _snapshot(files, argv=()):
 
 
 def _run_random_cli(cli_files, data, capsys):
-    from workbench.cli import main
+    from workbench.commands import main
 
     cmd = data.draw(st.sampled_from(sorted(TOKENS)))
     groups = data.draw(st.lists(st.sampled_from(TOKENS[cmd]), max_size=4))

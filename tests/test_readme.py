@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pytest
 
-from workbench import cli
+from workbench import commands as cli
 
 ROOT = Path(__file__).resolve().parents[1]
 README = (ROOT / "README.md").read_text()
@@ -86,7 +86,7 @@ def test_exit_codes_table_has_every_code_the_cli_returns():
 
 
 def test_sections_the_code_cites_exist():
-    # workbench/cli.py and clitools.py cite these README sections by name
+    # workbench/commands/__init__.py and commands/tools.py cite these README sections by name
     for title in ("Exit codes", "Output files"):
         section(title)
 

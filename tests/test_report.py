@@ -9,7 +9,7 @@ import unicodedata
 import pytest
 from pypdf import PdfReader
 
-from workbench.cli import main
+from workbench.commands import main
 from workbench.errors import SolverError
 from workbench.report import build as rb
 

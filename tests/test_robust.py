@@ -87,7 +87,7 @@ def test_simulated_dead_time_margin_agrees_with_the_linearisation(prm):
 
 
 def test_robustness_cli_writes_json_and_refuses_unknown_options(tmp_path, capsys):
-    from workbench.cli import main
+    from workbench.commands import main
 
     truth = tmp_path / "truth.toml"
     truth.write_text("[effects.joint_viscous]\nb = 2e-3\n[effects.actuator_second_order]\n"
@@ -145,7 +145,7 @@ def diagnosed(tmp_path):
 
 
 def test_diagnose_file_runs_through_reproduce(diagnosed, tmp_path, capsys):
-    from workbench.cli import main
+    from workbench.commands import main
 
     out = tmp_path / "rep"
     assert main(["reproduce", "--params", str(diagnosed), "--out", str(out), "--n-train", "50",
@@ -158,7 +158,7 @@ def test_diagnose_file_runs_through_reproduce(diagnosed, tmp_path, capsys):
 
 
 def test_diagnose_file_runs_through_robustness(diagnosed, tmp_path, capsys):
-    from workbench.cli import main
+    from workbench.commands import main
 
     out = tmp_path / "rob"
     assert main(["robustness", "--truth", str(diagnosed), "--modes", "none", "--margins",
@@ -176,7 +176,7 @@ def test_diagnose_file_runs_through_robustness(diagnosed, tmp_path, capsys):
 
 
 def test_diagnose_file_runs_through_montecarlo(diagnosed, tmp_path, capsys):
-    from workbench.cli import main
+    from workbench.commands import main
 
     # diagnose writes no [uncertainty] table: montecarlo says so and how to add one ...
     assert main(["montecarlo", "--params", str(diagnosed), "--runs", "2",
@@ -196,7 +196,7 @@ def test_diagnose_file_runs_through_montecarlo(diagnosed, tmp_path, capsys):
 
 @pytest.mark.slow      # the whole design review (minutes)
 def test_diagnose_file_runs_through_report(diagnosed, tmp_path, capsys):
-    from workbench.cli import main
+    from workbench.commands import main
 
     pdf, js = tmp_path / "review.pdf", tmp_path / "review.json"
     rc = main(["report", "--params", str(diagnosed), "--out", str(pdf), "--json", str(js)])
@@ -242,7 +242,7 @@ def test_agreement_is_computed_from_the_numbers_and_names_the_angle():
 
 
 def test_options_that_would_be_ignored_are_refused(prm, tmp_path, capsys):
-    from workbench.cli import main
+    from workbench.commands import main
     from workbench.robust import robustness
 
     with pytest.raises(OptionError, match="certify_lag needs a truth with the "

@@ -312,7 +312,7 @@ def test_gp_extrapolation_warns_in_tracking(prm, swing):
 def test_cli_reproduce_writes_json_and_figures(tmp_path, capsys):
     import json
 
-    from workbench.cli import main
+    from workbench.commands import main
 
     out = tmp_path / "rep"
     assert main(["reproduce", "--out", str(out), "--seed", "3", "--no-integration-check"]) == 0
@@ -348,7 +348,7 @@ def test_cli_reproduce_writes_json_and_figures(tmp_path, capsys):
 
 
 def test_cli_bad_input(tmp_path, capsys):
-    from workbench.cli import main
+    from workbench.commands import main
 
     assert main(["sweep", "--dims", "gravity", "--out", str(tmp_path)]) == 2
     assert "unknown sweep dimension" in capsys.readouterr().err
@@ -462,7 +462,7 @@ def test_headline_comparison_is_withheld_when_a_tracking_run_failed(monkeypatch)
 def test_cli_prints_the_alternative_gp_status(monkeypatch, tmp_path, capsys):
     import json
 
-    from workbench.cli import main
+    from workbench.commands import main
 
     _diverging_track(monkeypatch, lambda comp, gp: comp == "gp" and gp.kernel == "se+linear")
     out = tmp_path / "rep"
@@ -655,7 +655,7 @@ def test_rig_refuses_a_dead_time_longer_than_its_buffer(prm):
 
 
 def test_reproduce_cli_accepts_dead_time_and_second_order_loop(tmp_path, prm):
-    from workbench.cli import main
+    from workbench.commands import main
 
     f = tmp_path / "rig.toml"
     f.write_text("[effects.joint_viscous]\nb = 2e-3\n[effects.input_delay]\nd = 0.002\n"
@@ -681,7 +681,7 @@ def test_sweep_on_a_local_dask_cluster_equals_the_single_process_run(prm):
 
 
 def test_reproduce_with_20ms_dead_time_says_what_failed_and_where_to_look(tmp_path, capsys):
-    from workbench.cli import main
+    from workbench.commands import main
 
     f = tmp_path / "rig.toml"
     f.write_text("[effects.joint_viscous]\nb = 2e-3\n[effects.input_delay]\nd = 0.02\n")
@@ -769,7 +769,7 @@ def test_cli_sweep_realistic_sensors_sweeps_around_them(tmp_path, monkeypatch):
     # `sweep --realistic-sensors` hands the sweep the quantised encoder and its noise
     import importlib
 
-    from workbench.cli import main
+    from workbench.commands import main
     from workbench.sim.experiment import REALISTIC_SENSORS
 
     sw = importlib.import_module("workbench.sim.sweep")

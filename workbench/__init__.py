@@ -13,15 +13,15 @@ import sys as _sys
 
 def _started_as_program() -> bool:
     """Whether this process is the command line (the ``workbench`` console script or
-    ``python -m workbench.cli``), not Python importing the package."""
+    ``python -m workbench``), not Python importing the package."""
     if _os.path.basename(_sys.argv[0] if _sys.argv else "") in ("workbench", "workbench.exe"):
         return True
     orig = list(getattr(_sys, "orig_argv", []))
-    return any(a == "-m" and b == "workbench.cli" for a, b in zip(orig, orig[1:]))
+    return any(a == "-m" and b == "workbench" for a, b in zip(orig, orig[1:]))
 
 
 def _early_signal(signum, frame):    # pragma: no cover - exercised in a subprocess
-    """SIGINT/SIGTERM while the command line starts (before ``workbench.cli.main`` runs):
+    """SIGINT/SIGTERM while the command line starts (before ``workbench.commands.main`` runs):
     nothing has been written yet, so leave at once with one line (exit 130 or 143)."""
     name = "interrupted" if signum == _signal.SIGINT else "terminated"
     _os.write(2, f"workbench: {name} while starting; nothing was written\n".encode())

@@ -24,7 +24,7 @@ dispatches on), :mod:`~workbench.certify.proofs` (the solver-free mathematics),
 (the SDPs), :mod:`~workbench.certify.engine` (solve, check and bisect),
 :mod:`~workbench.certify.results` (the result dataclasses),
 :mod:`~workbench.certify.certificate` (the entry points), :mod:`~workbench.certify.plots`,
-:mod:`~workbench.certify.cli`. Statuses are the :class:`~workbench.status.CertificateStatus`
+:mod:`~workbench.commands.certify`. Statuses are the :class:`~workbench.status.CertificateStatus`
 and :class:`~workbench.status.LimitedBy` enums.
 """
 

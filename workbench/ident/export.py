@@ -33,7 +33,7 @@ def write_series(path: str | os.PathLike, columns: Mapping[str, np.ndarray]) -> 
     ----------
     path : path-like
         Ends in ``.csv`` or ``.mat``. The caller applies the output-file rule
-        (:func:`workbench.clitools.check_output_file`).
+        (:func:`workbench.commands.tools.check_output_file`).
     columns : mapping of str to array_like, shape (N,) each
         Column names (letters, digits, ``_``; a letter first, as MATLAB needs) to values.
 

@@ -1,8 +1,12 @@
-"""Command-line interface: ``workbench <command> ...``.
+"""The command layer: ``workbench <command> ...`` (and ``python -m workbench ...``).
 
-Each sub-package that offers commands has a ``cli`` module with a
+Above every package, imported by none: each package that offers commands has a module
+here named after it (``workbench.commands.model`` for ``workbench.model``, ...) with a
 ``register(subparsers)`` function that adds its sub-commands; each sub-command sets
-``func`` (called with the parsed arguments, returns an exit code).
+``func`` (called with the parsed arguments, returns an exit code). A command module
+imports its own package's code inside the command's function, so ``workbench --help``
+imports none of it. :mod:`workbench.commands.tools` holds the argument and output-file
+helpers, :mod:`workbench.commands.options` the documented range of every option.
 """
 
 from __future__ import annotations
@@ -22,7 +26,7 @@ from pathlib import Path
 from workbench import __version__, _early_signal
 from workbench.errors import OptionError, WorkbenchError
 from workbench.files import Interrupted, outputs, raise_for_signal, signal_deferred
-from workbench.options import check_options
+from workbench.commands.options import check_options
 
 
 #: Every sub-command: the module whose ``register`` adds it, and its one-line help.
@@ -31,33 +35,33 @@ from workbench.options import check_options
 #: imported only when that command runs. tests/test_cli.py checks the table against what
 #: the modules register.
 COMMANDS: dict[str, tuple[str, str]] = {
-    "params": ("workbench.model.cli", "print the parameter set in force (units, sources)"),
-    "gains": ("workbench.design.cli", "print k_R, k_V, k_S and H_O at one angle"),
-    "verify": ("workbench.verify.cli", "pointwise python-control checks over |alpha| < pi/2"),
-    "audit": ("workbench.verify.cli",
+    "params": ("workbench.commands.model", "print the parameter set in force (units, sources)"),
+    "gains": ("workbench.commands.design", "print k_R, k_V, k_S and H_O at one angle"),
+    "verify": ("workbench.commands.verify", "pointwise python-control checks over |alpha| < pi/2"),
+    "audit": ("workbench.commands.verify",
               "check the paper's printed equations against the derivation"),
-    "certify": ("workbench.certify.cli", "common quadratic Lyapunov certificates for the "
+    "certify": ("workbench.commands.certify", "common quadratic Lyapunov certificates for the "
                                          "controller (18) and observer (30)"),
-    "check-certificate": ("workbench.certify.cli",
+    "check-certificate": ("workbench.commands.certify",
                           "re-check a certificate file without an SDP solver"),
-    "reproduce": ("workbench.sim.cli", "swing-up, GP learning, GP- vs observer-based "
+    "reproduce": ("workbench.commands.sim", "swing-up, GP learning, GP- vs observer-based "
                                        "compensation (Sect. 5-6)"),
-    "sweep": ("workbench.sim.cli", "where does the GP help? friction, noise, s_O, speed, "
+    "sweep": ("workbench.commands.sim", "where does the GP help? friction, noise, s_O, speed, "
                                    "GP size, epsilon, encoder"),
-    "robustness": ("workbench.robust.cli",
+    "robustness": ("workbench.commands.robust",
                    "the design against a truth plant: swing-up, tracking, margins"),
-    "montecarlo": ("workbench.robust.cli", "closed-loop runs with truth plants drawn from "
+    "montecarlo": ("workbench.commands.robust", "closed-loop runs with truth plants drawn from "
                                            "the [uncertainty] table"),
-    "simulate": ("workbench.ident.cli", "simulate a run of the rig in a parameter file "
+    "simulate": ("workbench.commands.ident", "simulate a run of the rig in a parameter file "
                                         "(every effect in it) and write it as a measurement "
                                         "file"),
-    "compare": ("workbench.ident.cli", "compare the model with a measured run: fit per "
+    "compare": ("workbench.commands.ident", "compare the model with a measured run: fit per "
                                        "output, residual tests, where it fails (no ranking)"),
-    "diagnose": ("workbench.ident.cli", "compare the model with a measured run, rank the "
+    "diagnose": ("workbench.commands.ident", "compare the model with a measured run, rank the "
                                         "missing physical effects, add them and refit"),
-    "report": ("workbench.report.cli",
+    "report": ("workbench.commands.report",
                "write the design-review PDF (default reports/design-review.pdf)"),
-    "notebooks": ("workbench.report.cli",
+    "notebooks": ("workbench.commands.report",
                   "execute the notebooks and render them to HTML under reports/"),
 }
 
@@ -252,7 +256,3 @@ def _undone_text(undone) -> str:
     """What the output journal undid, for the error line ("" when nothing was written)."""
     done = undone.text() if undone is not None else ""
     return f" ({done})" if done else ""
-
-
-if __name__ == "__main__":  # pragma: no cover
-    sys.exit(main())

@@ -13,7 +13,7 @@ import math
 import sys
 from pathlib import Path
 
-from workbench.clitools import (
+from workbench.commands.tools import (
     add_force_arg, add_params_arg, check_output_dir, check_output_file, check_outputs_free, load,
     staged, write_json,
 )
@@ -186,7 +186,7 @@ def run_simulate(args: argparse.Namespace) -> int:
         raise OptionError(f"--out {args.out!r}; expected a file name ending in .csv or .mat")
     if args.json:
         check_output_file(args.json, args, "--json")
-    # the ranges of the numbers are checked before any work (workbench.options)
+    # the ranges of the numbers are checked before any work (workbench.commands.options)
     params = load(args)
     sim = {}
     if args.counts is not None:

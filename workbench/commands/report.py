@@ -7,7 +7,7 @@ import sys
 import time
 
 from workbench.ident.measurements import load_measurement
-from workbench.clitools import add_force_arg, add_params_arg, check_output_file, load, staged, write_json
+from workbench.commands.tools import add_force_arg, add_params_arg, check_output_file, load, staged, write_json
 from workbench.status import StageStatus
 from pathlib import Path
 

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
-from workbench.clitools import (
+from workbench.commands.tools import (
     add_force_arg, add_params_arg, check_output_dir, check_output_file, check_outputs_free,
     format_table, load, staged, write_json,
 )

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import argparse
-from workbench.clitools import add_force_arg, add_params_arg, check_output_file, format_table, load
+from workbench.commands.tools import add_force_arg, add_params_arg, check_output_file, format_table, load
 
 
 def register(sub: argparse._SubParsersAction) -> None:

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import numpy as np
 
-from workbench.clitools import add_force_arg, add_params_arg, check_output_file, load, write_json
+from workbench.commands.tools import add_force_arg, add_params_arg, check_output_file, load, write_json
 
 
 def register(sub: argparse._SubParsersAction) -> None:

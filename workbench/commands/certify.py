@@ -6,7 +6,7 @@ import argparse
 from datetime import datetime, timezone
 from pathlib import Path
 
-from workbench.clitools import (
+from workbench.commands.tools import (
     add_force_arg, add_params_arg, check_output_dir, check_output_file, load, write_json,
 )
 from workbench.files import save_figure
