@@ -41,20 +41,26 @@ CHUNK = 4096
 
 
 @dataclass
-class SimResult:
-    """A simulated run.
+class ModelResponse:
+    """The response of a grey-box model to a sampled input (python-control's names).
 
     Attributes
     ----------
     time : numpy.ndarray, shape (N,)
+        Sample instants [s].
     states : numpy.ndarray, shape (N, nx)
+        Model states at the samples.
+    inputs : numpy.ndarray, shape (N,)
+        Velocity command u held over each sample [m/s].
     outputs : numpy.ndarray, shape (N, ny)
+        Model outputs (``alpha`` [rad], ``x`` [m]).
     sensitivities : numpy.ndarray, shape (N, ny, nz), or None
         d outputs / d free quantities.
     """
 
     time: np.ndarray
     states: np.ndarray
+    inputs: np.ndarray
     outputs: np.ndarray
     sensitivities: np.ndarray | None = None
 
@@ -158,7 +164,7 @@ class Simulator:
 
     # -- evaluation -----------------------------------------------------------------------
     def run(self, x0, u, p, theta, free=(), resets=None, xhat=None,
-            time=None) -> SimResult:
+            time=None) -> ModelResponse:
         """Simulate from ``x0`` with the sampled input ``u``.
 
         Parameters
@@ -177,7 +183,7 @@ class Simulator:
 
         Returns
         -------
-        SimResult
+        ModelResponse
         """
         m = self.model
         free = tuple(free)
@@ -219,7 +225,7 @@ class Simulator:
             if nz:
                 sens[i0:i1] = out[m.nx + m.ny:].T.reshape(i1 - i0, nz, m.ny).transpose(0, 2, 1)
         t = np.arange(n) * self.dt if time is None else np.asarray(time)
-        return SimResult(time=t, states=states, outputs=y, sensitivities=sens)
+        return ModelResponse(time=t, states=states, inputs=u, outputs=y, sensitivities=sens)
 
 
 def integration_error(model: GreyBoxModel, dt: float, x0: ArrayLike, u: ArrayLike,
@@ -650,6 +656,6 @@ def hidden_case(hidden: Sequence[str], magnitude: int | None = 0, duration: floa
     return meas, model, truth
 
 
-__all__ = ["CHUNK", "HIDDEN_MAGNITUDES", "SimResult", "Simulator", "derivatives", "free_key",
+__all__ = ["CHUNK", "HIDDEN_MAGNITUDES", "ModelResponse", "Simulator", "derivatives", "free_key",
            "delayed_pair", "hidden_case", "map_columns", "multisine", "prbs", "sample_map", "shifted_input",
            "state_estimate", "synthetic_run"]
