@@ -214,3 +214,21 @@ def test_the_kinds_are_an_immutable_mapping(kind):
         LMIKinds([COMMON_LYAPUNOV], default="nope")
     with pytest.raises(OptionError, match="kind must be an LMIKind"):
         Engine(system_family("observer", Parameters.default()), kind="common-lyapunov")
+
+
+def test_only_certify_lmi_imports_cvxpy():
+    """The kinds reach cvxpy through workbench.certify.lmi, so the checker runs without it."""
+    import ast
+    from pathlib import Path
+
+    import workbench
+
+    root = Path(workbench.__file__).parent
+    importers = set()
+    for path in root.rglob("*.py"):
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+            names = ([a.name for a in node.names] if isinstance(node, ast.Import) else
+                     [node.module or ""] if isinstance(node, ast.ImportFrom) else [])
+            if any(n.split(".")[0] == "cvxpy" for n in names):
+                importers.add(path.relative_to(root).as_posix())
+    assert importers == {"certify/lmi.py"}

@@ -149,8 +149,6 @@ def _statement(kind: LMIKind, system: str, matrix: str, at: Attempt, limit: dict
 
 
 def _build(engine: Engine, system: str, at: Attempt, limit: dict, params) -> Certificate:
-    import cvxpy as cp
-
     fam = engine.family
     chk = at.check
     P = at.P
@@ -175,7 +173,7 @@ def _build(engine: Engine, system: str, at: Attempt, limit: dict, params) -> Cer
         status=at.status,
         statement=_statement(engine.kind, system, SYSTEMS[system][0], at, limit, params),
         checks=list(chk.checks) if chk is not None else [],
-        solver={"name": "CLARABEL", "interface": f"cvxpy {cp.__version__}",
+        solver={**engine.kind.solver(),
                 "status": at.solver_status, "t_normalised": at.t, "kappa": engine.kappa,
                 "solves": engine.solves, "problem": "built once per shape, re-solved"
                 if not engine.naive else "rebuilt per solve"},

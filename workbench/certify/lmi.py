@@ -203,6 +203,18 @@ def normalised_data(disc: Discretisation, d: np.ndarray,
     return _normalise(disc, d, gamma)
 
 
+def solver_record() -> dict[str, str]:
+    """The solver and the interface that solve these programs (a certificate's
+    ``solver.name`` and ``solver.interface``).
+
+    Returns
+    -------
+    dict
+        ``{"name": "CLARABEL", "interface": "cvxpy <version>"}``.
+    """
+    return {"name": "CLARABEL", "interface": f"cvxpy {cp.__version__}"}
+
+
 def check_solution_finite(sol: LMISolution) -> None:
     """Raise :class:`SolverError` when a solver point contains NaN or inf."""
     if sol.P is not None and not np.all(np.isfinite(sol.P)):
@@ -210,4 +222,5 @@ def check_solution_finite(sol: LMISolution) -> None:
 
 
 __all__ = ["LMISolution", "LyapunovLMI", "NonexistenceLMI", "check_solution_finite",
-           "lyapunov_problem", "nonexistence_problem", "normalised_data", "solve_lmi_naive"]
+           "lyapunov_problem", "nonexistence_problem", "normalised_data", "solve_lmi_naive",
+           "solver_record"]

@@ -107,8 +107,8 @@ class LMI(abc.ABC):
 
     Subclasses set :attr:`name` and :attr:`certifies` and implement :meth:`problem`,
     :meth:`naive` and :meth:`prove`. The programs import cvxpy (the workbench's through
-    :mod:`workbench.certify.lmi`, inside :meth:`problem` and :meth:`naive`); :meth:`prove`
-    never does.
+    :mod:`workbench.certify.lmi`, inside :meth:`problem`, :meth:`naive` and
+    :meth:`solver`); :meth:`prove` never does.
     """
 
     #: The name (a certificate's ``"kind"`` for an :class:`LMIKind`).
@@ -145,6 +145,19 @@ class LMI(abc.ABC):
         object
             What ``problem(...).solve`` returns.
         """
+
+    def solver(self) -> dict[str, str]:
+        """The solver and interface that solve the program (default the workbench's:
+        :func:`workbench.certify.lmi.solver_record`, Clarabel through cvxpy).
+
+        Returns
+        -------
+        dict
+            ``name`` and ``interface`` (a certificate's ``solver`` record starts with them).
+        """
+        from workbench.certify.lmi import solver_record
+
+        return solver_record()
 
     @abc.abstractmethod
     def prove(self, family: AffineFamily, *args: Any, **kwargs: Any) -> Any:
