@@ -138,22 +138,30 @@ def kind():
 
 
 @pytest.fixture(scope="module")
+def common():
+    c = certify("observer", alpha_max=1.0, gamma=1.0, prove_limit=False)
+    assert c.ok, c.statement
+    return c
+
+
+@pytest.fixture(scope="module")
 def cert(kind):
     c = certify("observer", alpha_max=1.0, gamma=1.0, prove_limit=False, kind=kind)
     assert c.ok, c.statement
     return c
 
 
-def test_a_new_kind_certifies_through_the_engine(kind, cert):
+def test_a_new_kind_certifies_through_the_engine(kind, cert, common):
     assert cert.kind is kind and cert.statement.startswith("Smallest overshoot: V = x^T P x")
     assert list(kind.built) == [(5, 2, 0)]      # observer: 5 states, polytope, 2 corners
     program = kind.built[(5, 2, 0)]
-    at = Engine(system_family("observer", Parameters.default()), kind=kind).attempt(0.8, 1.0)
+    engine = Engine(system_family("observer", Parameters.default()), kind=kind)
+    at = engine.attempt(0.8, 1.0)
     assert at.certified and kind.built[(5, 2, 0)] is program          # built once, re-solved
+    assert engine.nonexistence(1.5, 0.0) is False and engine.solves == 1   # it has no dual
     # it is a different program: its P is better conditioned (in the scaled coordinates it
     # minimises over) than the common-Lyapunov one's
-    common = certify("observer", alpha_max=1.0, gamma=1.0, prove_limit=False)
-    assert common.ok and _cond_scaled(cert) < 0.5 * _cond_scaled(common)
+    assert _cond_scaled(cert) < 0.5 * _cond_scaled(common)
 
 
 def test_the_checker_dispatches_on_the_kind(kind, cert, tmp_path):
@@ -191,9 +199,13 @@ def test_a_tampered_certificate_of_the_new_kind_is_rejected(kind, cert, edit, ma
     assert res.summary().startswith("REJECTED")
 
 
-def test_the_common_lyapunov_certificate_names_no_kind():
+def test_the_common_lyapunov_certificate_names_no_kind(common):
     assert KINDS.default == COMMON_LYAPUNOV.name and KINDS[KINDS.default] is COMMON_LYAPUNOV
     assert "kind" not in COMMON_LYAPUNOV.keys          # the files of format /1
+    d = common.to_dict()
+    assert common.kind is COMMON_LYAPUNOV and set(d) == set(KNOWN_KEYS)
+    res = check_certificate(d)
+    assert res.ok and res.kind is COMMON_LYAPUNOV
 
 
 def test_the_kinds_are_an_immutable_mapping(kind):
