@@ -2,8 +2,8 @@
 how far above the noise the model without it misfits.
 
 For each value of the effect's parameters (by default the quadratic drag of
-:data:`~workbench.ident.simulate.HIDDEN_MAGNITUDES`, the free-swing ones of
-:data:`~workbench.ident.truth.KIND_MAGNITUDES` and a value below them): the swing
+the effect class's ``magnitudes``, its free-swing ``kind_magnitudes`` and a value below
+them): the swing
 amplitude from hanging (max of ``|alpha - pi|`` over 2 s windows starting at the times
 printed) of a noise-free 30 s free swing from 2.4 rad at 500 Hz, with and without the
 effect; then, on seeded ``truth_run("freeswing", seed, ...)`` runs (200/500 Hz, 10-30 s,
@@ -73,8 +73,7 @@ def diagnosed(effect: str, values: dict[str, float], seed: int) -> dict:
 
 
 def main(argv=None) -> int:
-    from workbench.ident.simulate import HIDDEN_MAGNITUDES
-    from workbench.ident.truth import KIND_MAGNITUDES
+    from workbench.model.effects import DEFAULT_LIBRARY
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--effect", default="joint_quadratic_drag")
@@ -84,9 +83,10 @@ def main(argv=None) -> int:
     ap.add_argument("--seeds", type=int, nargs="+", default=[104100, 104101, 104102, 104103])
     args = ap.parse_args(argv)
     if args.values is None:
-        mags = [("hanging clear", HIDDEN_MAGNITUDES[args.effect][0]),
-                ("hanging subtle", HIDDEN_MAGNITUDES[args.effect][1])]
-        own = KIND_MAGNITUDES.get("freeswing", {}).get(args.effect)
+        eff = DEFAULT_LIBRARY.get(args.effect)
+        mags = [("hanging clear", eff.test_values(0)),
+                ("hanging subtle", eff.test_values(1))]
+        own = eff.kind_magnitudes.get("freeswing")
         if own is not None:
             mags += [("freeswing clear", own[0]), ("freeswing subtle", own[1]),
                      ("below", {k: v / 3 for k, v in own[1].items()})]

@@ -11,11 +11,11 @@ samples).
 False discovery: on a run whose model is the truth (the default rig: viscous and dry
 joint friction), ``diagnose(auto=True)`` names anything as missing or claims a misfit
 the library does not explain ("unexplained"). Detection: one
-effect of the library hidden from the model (clear and subtle magnitudes of
-``HIDDEN_MAGNITUDES``, or ``KIND_MAGNITUDES`` of :mod:`workbench.ident.truth` where a
-kind needs its own: the balancing loop would not survive the open-loop ones, a free
-swing's quadratic drag is far stronger than a hanging run's; every effect the kind of run
-can excite, see ``DETECT``), and the verdict's ``missing`` holds it (detected)
+effect of the library hidden from the model (clear and subtle magnitudes of the effect's
+class, :func:`workbench.ident.truth.magnitude_values`: its ``magnitudes``, or its
+``kind_magnitudes`` where a kind needs its own: the balancing loop would not survive the
+open-loop ones, a free swing's quadratic drag is far stronger than a hanging run's; every
+effect the kind of run can excite, its ``excited_in``, see ``DETECT``), and the verdict's ``missing`` holds it (detected)
 or something else (a wrong finding). Outside the library: one effect of
 :data:`workbench.ident.outside.OUTSIDE` in the truth (on the kinds that excite it), and
 the verdict says that something is missing the library does not name ("unexplained
@@ -70,27 +70,16 @@ from pathlib import Path
 from scipy import stats
 
 from workbench.ident.outside import OUTSIDE
-from workbench.ident.truth import KINDS
+from workbench.ident.truth import KINDS, detect_effects
 from workbench.provenance import git_commit
 
-# effects hidden in the detection runs, per kind: those the kind of run excites.
-# position_offset is in none: a constant offset of x is indistinguishable from the
-# estimated initial carriage position in every kind. A free swing moves no carriage, so
-# no actuator or carriage effect; balancing moves the carriage but never reaches the
-# velocity or acceleration limits of the default task.
-DETECT = {
-    "hanging": ("joint_viscous", "joint_coulomb", "joint_stribeck", "joint_quadratic_drag",
-                "input_delay", "actuator_lag", "actuator_second_order",
-                "velocity_saturation", "acceleration_limit", "rod_inertia", "angle_offset",
-                "angle_scale"),
-    "freeswing": ("joint_viscous", "joint_coulomb", "joint_stribeck", "joint_quadratic_drag",
-                  "rod_inertia", "angle_offset", "angle_scale"),
-    "upright_none": ("joint_viscous", "joint_coulomb", "joint_stribeck", "input_delay",
-                     "actuator_lag", "actuator_second_order", "rod_inertia", "angle_offset"),
-    "upright_observer": ("joint_viscous", "joint_coulomb", "joint_stribeck", "input_delay",
-                         "actuator_lag", "actuator_second_order", "rod_inertia",
-                         "angle_offset"),
-}
+# effects hidden in the detection runs, per kind: those the kind of run excites (each
+# effect class's ``excited_in``, :func:`workbench.ident.truth.detect_effects`, in the
+# library's order, which the seeds follow). position_offset is in none: a constant offset
+# of x is indistinguishable from the estimated initial carriage position in every kind. A
+# free swing moves no carriage, so no actuator or carriage effect; balancing moves the
+# carriage but never reaches the velocity or acceleration limits of the default task.
+DETECT = {kind: detect_effects(kind) for kind in KINDS}
 #: a wrong nominal value (the truth's is this factor times the model's), per kind where
 #: the run identifies it: the verdict must name ``plant.<key>``
 WRONG = {

@@ -1,7 +1,7 @@
 """Confusion matrix of the effect ranking: every effect of the library hidden in turn.
 
 For each effect and each of two magnitudes (clear, subtle; see
-``workbench.ident.simulate.HIDDEN_MAGNITUDES``) a hanging-pendulum run under a
+the effect classes' ``magnitudes``) a hanging-pendulum run under a
 multisine velocity command is simulated from the truth plant (default rig plus the
 hidden effect; the friction effects of the default set are hidden by removing them
 from the model), with encoder quantisation 1.57e-4 rad, noise 5e-5 rad / 1e-5 m.
@@ -26,8 +26,8 @@ from scipy import stats
 
 from workbench.files import format_table, write_json
 from workbench.ident.ranking import rank_effects
-from workbench.ident.simulate import HIDDEN_MAGNITUDES, hidden_case
-from workbench.model.effects import get_effect
+from workbench.ident.simulate import hidden_case, magnitude_effects
+from workbench.model.effects import DEFAULT_LIBRARY
 from workbench.provenance import git_commit
 
 
@@ -50,7 +50,7 @@ def main(argv=None) -> int:
     command = shlex.join(["python", "analyses/ident_confusion.py",
                           *(sys.argv[1:] if argv is None else argv)])
     commit = git_commit(dirty=True)
-    effects = args.effects or list(HIDDEN_MAGNITUDES)
+    effects = args.effects or magnitude_effects()
     rows, records = [], []
     t0 = time.perf_counter()
     for i, e in enumerate(effects):
@@ -99,7 +99,7 @@ def main(argv=None) -> int:
     print(format_table(rows, ["hidden"] + short))
     for r in records:
         # an effect no data can reveal is correctly answered by "nothing"
-        if not get_effect(r["hidden"]).identifiable:
+        if not DEFAULT_LIBRARY.get(r["hidden"]).identifiable:
             r["correct"] = r["ranked_first"] == "nothing"
     correct = sum(r["correct"] for r in records)
     print(f"\ncorrect: {correct} of {len(records)} (for position_offset, not identifiable by "

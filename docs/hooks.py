@@ -62,12 +62,12 @@ def architecture_md() -> str:
 
 def effects_md() -> str:
     """The effect library as a Markdown table (imports the workbench)."""
-    from workbench.model.effects import effect_names, get_effect
+    from workbench.model.effects import DEFAULT_LIBRARY
 
     out = ["| effect | entry point | what it models | parameters (default, unit) |",
            "| --- | --- | --- | --- |"]
-    for n in effect_names():
-        e = get_effect(n)
+    for n in DEFAULT_LIBRARY.names():
+        e = DEFAULT_LIBRARY.get(n)
         ps = "; ".join(f"`{p.name}` = {p.default:g} {p.unit}: {p.meaning}" for p in e.params)
         note = "" if e.identifiable else " (not identifiable from a log)"
         out.append(f"| `{n}` | {e.entry.replace('_', ' ')} | {e.meaning}{note} | {ps} |")

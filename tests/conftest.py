@@ -10,7 +10,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from workbench.model import effects
 from workbench.model.params import Parameters
 
 # the compile and derivation caches of this run live in a temporary folder, never in the
@@ -23,15 +22,6 @@ os.environ.setdefault("MPLBACKEND", "Agg")
 def pytest_unconfigure(config):
     shutil.rmtree(_CACHE, ignore_errors=True)
 
-
-@pytest.fixture(autouse=True)
-def _restore_effect_registry():
-    """Effects a test registers are gone after it: later tests rank the same candidates
-    whatever the order."""
-    saved = dict(effects._REGISTRY)
-    yield
-    effects._REGISTRY.clear()
-    effects._REGISTRY.update(saved)
 
 SHARED = Path(__file__).resolve().parents[1].parent / "shared"
 

@@ -149,10 +149,10 @@ def test_architecture_page_shows_the_contract_the_test_enforces():
 
 
 def test_effects_table_lists_the_library():
-    from workbench.model.effects import effect_names
+    from workbench.model.effects import DEFAULT_LIBRARY
 
     text = hooks.fill((DOCS / "parameters.md").read_text())
-    for name in effect_names():
+    for name in DEFAULT_LIBRARY.names():
         assert re.search(rf"^\| `{name}` \|", text, re.M), f"{name} is not in the table"
 
 

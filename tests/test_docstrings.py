@@ -191,5 +191,5 @@ def test_the_annotation_check_is_not_vacuous():
     checked = [q for q, m, _ in all_public_functions() if annotated(m)]
     assert len(checked) > 250
     assert "workbench.design.derive.functions" in checked      # an lru_cache function
-    assert "workbench.model.effects.registered" in checked     # a contextmanager
+    assert "workbench.files.deferred_signals" in checked       # a contextmanager
     assert annotated("workbench.ident.compare") and not annotated("workbench.identity")

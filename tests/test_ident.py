@@ -10,9 +10,10 @@ from workbench.errors import DataError, OptionError, ParameterError
 from workbench.ident import (compare, fit_percent, from_arrays, load_measurement, nrmse,
                              pendulum_model, point_mass_equivalent)
 from workbench.ident.simulate import (
-    HIDDEN_MAGNITUDES, Simulator, hidden_case, integration_error, multisine, shifted_input,
+    Simulator, hidden_case, integration_error, multisine, shifted_input,
     synthetic_run,
 )
+from workbench.model.effects import JointCoulomb
 from workbench.model.params import Parameters
 from workbench.model.symbolic import effect_vector
 
@@ -118,12 +119,12 @@ def test_effects_at_null_values_leave_the_model_unchanged(params):
     base = pendulum_model(list(params.effects))
     x0 = [np.pi - 0.2, 0.1, 0.0, 0.0]
     ref = Simulator(base, 1e-3).run(x0, u, params.vector(), effect_vector(params)).outputs
-    from workbench.model.effects import get_effect
+    from workbench.model.effects import DEFAULT_LIBRARY
     for name in ("joint_stribeck", "joint_quadratic_drag", "input_delay", "actuator_lag",
                  "velocity_saturation", "acceleration_limit", "rod_inertia", "angle_offset",
                  "angle_scale", "position_offset"):
         pr = params.copy()
-        pr.set_effect(name, get_effect(name).null)
+        pr.set_effect(name, DEFAULT_LIBRARY.get(name).null)
         mdl = pendulum_model(list(pr.effects))
         out = Simulator(mdl, 1e-3).run(x0 + [0.0] * (mdl.nx - 4), u, pr.vector(),
                                        effect_vector(pr)).outputs
@@ -339,7 +340,7 @@ def test_hidden_case_checks_its_inputs():
         hidden_case(["joint_coulomb"], 0, duration=0.2, u_kind="step")
     meas, model, truth = hidden_case(["joint_coulomb"], 1, duration=0.2)
     assert "joint_coulomb" not in model.effects
-    assert truth.effects["joint_coulomb"]["m_R0"] == HIDDEN_MAGNITUDES["joint_coulomb"][1]["m_R0"]
+    assert truth.effects["joint_coulomb"]["m_R0"] == JointCoulomb.magnitudes[1]["m_R0"] == 0.003
 
 
 def test_fit_result_reports_bic_with_effective_sample_size(hanging_run):

@@ -19,8 +19,9 @@ from workbench.ident.ranking import (Candidate, _collinearity, fit_base, fit_can
                                      score_against)
 from workbench.ident.refit import refit
 from workbench.ident.simulate import hidden_case
-from workbench.ident.truth import (CLOSED_LOOP_MAGNITUDES, EXCITED_RATIO, KIND_MAGNITUDES,
-                                  effect_trace, magnitude_values, sensor_noise, truth_run)
+from workbench.ident.truth import (EXCITED_RATIO, effect_trace, magnitude_values, sensor_noise,
+                                  truth_run)
+from workbench.model.effects import DEFAULT_LIBRARY, JointQuadraticDrag
 
 ROOT = Path(__file__).resolve().parents[1]
 SHORT = {"rates": (500.0,), "min_s": 5.0, "max_s": 5.0, "max_samples": 2500}
@@ -341,8 +342,8 @@ def test_truth_run_takes_the_hidden_effects_values_for_the_call_only():
 def test_closed_loop_magnitudes_keep_the_balancing_loop_alive():
     # the open-loop clear actuator lag (a loop twice as slow) loses the pendulum
     assert magnitude_values("hanging", "actuator_lag", 0) == {"r": 2.0}
-    assert magnitude_values("upright_none", "actuator_lag", 0) == CLOSED_LOOP_MAGNITUDES[
-        "upright_none"]["actuator_lag"][0]
+    assert magnitude_values("upright_none", "actuator_lag", 0) == DEFAULT_LIBRARY.get(
+        "actuator_lag").kind_magnitudes["upright_none"][0] == {"r": 1.3}
     meas, model, truth, s = truth_run("upright_none", 4, hidden="actuator_lag", **SHORT)
     assert s["status"] == "ok" and truth.effects["actuator_lag"]["r"] == 1.3
 
@@ -535,10 +536,9 @@ def test_real_free_swing_shared_record_verdict(shared_dir):
 @pytest.mark.parametrize("kind, outside", [("freeswing", "joint_cogging"),
                                            ("upright_none", "carriage_ripple")])
 def test_effect_outside_the_library_is_said_with_what_remains(kind, outside):
-    from workbench.model.effects import effect_names
-
     meas, model, truth, s = truth_run(kind, 1, outside=outside, **SHORT)
-    assert outside in truth.effects and outside not in effect_names()
+    assert outside in truth.effects and outside in truth.library
+    assert outside not in DEFAULT_LIBRARY and model.library is DEFAULT_LIBRARY
     d = diagnose(meas, model, auto=True, max_steps=2)
     v = d.verdict
     assert v["unexplained"], v["reason"]
@@ -552,18 +552,18 @@ def test_effect_outside_the_library_is_said_with_what_remains(kind, outside):
     assert v["unexplained_detail"]["ratio"] > 1.5
 
 
-def test_registered_context_removes_the_effect_again():
+def test_a_library_with_an_outside_effect_is_a_new_one():
     from workbench.errors import ParameterError as PE
-    from workbench.ident.outside import OUTSIDE
-    from workbench.model.effects import effect_names, registered
+    from workbench.ident.outside import OUTSIDE_LIBRARY
 
-    eff = OUTSIDE["joint_cogging"][0]
-    with registered(eff):
-        assert "joint_cogging" in effect_names()
-        with pytest.raises(PE, match="'joint_cogging' is already registered"):
-            with registered(eff):
-                pass
-    assert "joint_cogging" not in effect_names()
+    eff = OUTSIDE_LIBRARY.get("joint_cogging")
+    lib = DEFAULT_LIBRARY.with_effects(eff)
+    assert "joint_cogging" in lib and "joint_cogging" not in DEFAULT_LIBRARY
+    assert lib == DEFAULT_LIBRARY.with_effects(eff) and lib != DEFAULT_LIBRARY
+    with pytest.raises(PE, match="'joint_cogging' is already in the library"):
+        lib.with_effects(eff)
+    with pytest.raises(AttributeError, match="immutable"):
+        lib._effects = {}
 
 
 @pytest.mark.parametrize("key, factor, twin", [("a", 1.15, None), ("T1", 1.4, "actuator_lag")])
@@ -925,10 +925,11 @@ CAL = {"rates": (200.0, 500.0), "min_s": 10.0, "max_s": 30.0, "max_samples": 500
 def test_magnitude_values_per_kind_and_checks():
     # a free swing has its own quadratic drag; the hanging run keeps the library's
     assert magnitude_values("hanging", "joint_quadratic_drag", 0) == {"c": 0.04}
-    assert magnitude_values("freeswing", "joint_quadratic_drag", 0) == KIND_MAGNITUDES[
-        "freeswing"]["joint_quadratic_drag"][0]
+    assert magnitude_values("freeswing", "joint_quadratic_drag", 0) == JointQuadraticDrag.\
+        kind_magnitudes["freeswing"][0] == {"c": 1e-4}
     assert magnitude_values("freeswing", "joint_viscous", 1) == {"b": 2e-3}
-    assert CLOSED_LOOP_MAGNITUDES["upright_none"] is KIND_MAGNITUDES["upright_none"]
+    assert magnitude_values("upright_observer", "input_delay", 0) == {"d": 0.003}
+    assert magnitude_values("upright_none", "input_delay", 0) == {"d": 0.02}
     with pytest.raises(OptionError, match="kind = 'sideways'"):
         magnitude_values("sideways", "joint_viscous", 0)
     with pytest.raises(OptionError, match="magnitude = 2; expected 0"):

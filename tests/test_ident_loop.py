@@ -14,7 +14,7 @@ from workbench.ident.measurements import load_measurement
 from workbench.ident.ranking import rank_effects
 from workbench.ident.refit import GreyBoxEstimator, refit
 from workbench.ident.simulate import hidden_case
-from workbench.model.effects import EffectParamSpec, effect_names, joint_torque_effect
+from workbench.model.effects import DEFAULT_LIBRARY, EffectParamSpec, joint_torque_effect
 from workbench.model.params import Parameters
 from importlib.resources import files
 
@@ -80,7 +80,7 @@ def test_noise_only_data_nothing_significant(seed):
 
 def test_user_effect_from_one_function_is_ranked():
     name = "joint_cubic_test"
-    assert name not in effect_names()     # the conftest fixture restores the registry
+    assert name not in DEFAULT_LIBRARY
 
     @joint_torque_effect(name, "cubic damping, tau = c3 alpha_dot^3",
                          [EffectParamSpec("c3", 0.0, "N m s^3", 0.0, 1.0, "coefficient")],
@@ -88,11 +88,12 @@ def test_user_effect_from_one_function_is_ranked():
     def cubic(alpha, alpha_dot, theta):
         return theta["c3"] * alpha_dot ** 3
 
-    prm = Parameters.default()
+    lib = DEFAULT_LIBRARY.with_effects(cubic)
+    prm = Parameters.default(lib)
     prm.set_effect(name, {"c3": 0.0})
-    assert name in prm.to_toml()
+    assert name in prm.to_toml() and name not in DEFAULT_LIBRARY
     meas, model, truth = hidden_case(["joint_coulomb"], 0, duration=4.0, seed=4)
-    r = rank_effects(meas, model, candidates=[name, "joint_coulomb"])
+    r = rank_effects(meas, model, candidates=[name, "joint_coulomb"], library=lib)
     assert [c.effect for c in r.candidates][0] == "joint_coulomb"
 
 

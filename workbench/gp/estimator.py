@@ -629,7 +629,7 @@ def true_friction(params: Parameters, alpha_dot: ArrayLike) -> np.ndarray:
     """
     if not hasattr(params, "effects"):
         raise InputTypeError(f"params must be a Parameters set, got {type(params).__name__}")
-    jt = symbolic.joint_torque(tuple(params.effects))
+    jt = symbolic.joint_torque(tuple(params.effects), params.library)
     theta = np.asarray(symbolic.effect_vector(params), dtype=float)
     ad = np.asarray(alpha_dot, dtype=float).reshape(-1)
     f = jt.map(len(ad))

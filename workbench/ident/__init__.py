@@ -31,12 +31,12 @@ from workbench.ident.ranking import Candidate, Ranking, rank_effects
 from workbench.ident.refit import GreyBoxEstimator, RefitResult, refit
 from workbench.ident.plots import (plot_compare, plot_diagnosis, plot_history, plot_ranking,
                                    plot_residuals)
-from workbench.ident.simulate import HIDDEN_MAGNITUDES, Simulator, hidden_case, synthetic_run
+from workbench.ident.simulate import Simulator, hidden_case, magnitude_effects, synthetic_run
 
 __all__ += ["ResidualAnalysis", "residual_analysis", "Candidate", "Ranking", "rank_effects",
             "GreyBoxEstimator", "RefitResult", "refit", "DiagnoseResult", "diagnose",
             "plot_compare", "plot_diagnosis", "plot_history", "plot_ranking", "plot_residuals",
-            "HIDDEN_MAGNITUDES", "Simulator", "hidden_case", "synthetic_run"]
+            "Simulator", "hidden_case", "magnitude_effects", "synthetic_run"]
 
 
 # diagnose (and with it the profile likelihood's scipy.stats and the stretch finder's

@@ -32,7 +32,7 @@ from workbench.ident.refit import refit as refit_fn
 from workbench.ident.stretch import free_run
 from workbench.ident.residuals import ResidualAnalysis, noise_level, residual_analysis
 from workbench.ident.size import fit_to_budget, memory_budget
-from workbench.model.effects import get_effect
+from workbench.model.effects import DEFAULT_LIBRARY, EffectLibrary
 from workbench.model.params import Parameters
 from workbench.validate import is_integer
 
@@ -347,10 +347,12 @@ def _ci_excludes(fit: FitResult, name: str, v0: float, what: str) -> tuple[bool,
     return True, []
 
 
-def ci_excludes_null(fit: FitResult, effect: str) -> tuple[bool, list[str]]:
-    """Whether every parameter of ``effect`` that has a null value has a 95 % interval
-    excluding it (and a finite standard error); the offending ones in words."""
-    eff = get_effect(effect)
+def ci_excludes_null(fit: FitResult, effect: str, library: EffectLibrary = DEFAULT_LIBRARY
+                     ) -> tuple[bool, list[str]]:
+    """Whether every parameter of ``effect`` (of ``library``) that has a null value has a
+    95 % interval excluding it (and a finite standard error); the offending ones in
+    words."""
+    eff = library.get(effect)
     bad = []
     for pn, v0 in eff.null.items():
         nm = f"{effect}.{pn}"
@@ -448,7 +450,7 @@ class _Loop:
         # the effects added earlier are refitted together with the new one: their
         # estimates were biased by what was still missing
         earlier = [f"{e}.{ps.name}" for e in self.added if e in self.cur_params.effects
-                   for ps in get_effect(e).params]
+                   for ps in self.params.library.get(e).params]
         par = is_parameter(effect, self.cur_params)
         partners: list[str] = []
         if par:
@@ -472,7 +474,7 @@ class _Loop:
                           free=self.refit + self.freed + earlier + partners,
                           horizon=self.hz, weights=self.weights, start=start, before=self.cur_fit,
                           mask=self.train, max_nfev=self.refit_nfev)
-            k = len(get_effect(effect).params) + len(partners)
+            k = len(self.params.library.get(effect).params) + len(partners)
         converged = bool(rr.success and rr.kept == "refit")
         # a refit that did not converge (after its continued passes) is never scored or
         # confirmed: where it stopped says nothing about the effect
@@ -485,7 +487,7 @@ class _Loop:
         elif par:
             null_out, ci_bad = _ci_excludes(rr.after, fn, v0, f"the given value {v0:.4g}")
         else:
-            null_out, ci_bad = ci_excludes_null(rr.after, effect)
+            null_out, ci_bad = ci_excludes_null(rr.after, effect, self.params.library)
         ho = confirm(self.cur_fit, rr.after, self.ch, self.w, self.sp, steps=self.steps)
         if not converged:
             ho = {**ho, "confirmed": False, "not_tested": "the refit did not converge"}
@@ -712,7 +714,8 @@ class _Loop:
                     and f.split(".", 1)[0] not in self.params.effects):
                 continue        # a value of an effect the loop added: no given value
             others = [e for e in self.added if e in self.cur_params.effects and e != f]
-            eff_free = [f"{e}.{ps.name}" for e in others for ps in get_effect(e).params]
+            eff_free = [f"{e}.{ps.name}" for e in others
+                        for ps in self.params.library.get(e).params]
             if par:
                 fn = free_name(f)
                 v0 = _current_value(self.params, f)
@@ -727,7 +730,7 @@ class _Loop:
             else:
                 prm = self.cur_params.without_effect(f)
                 free = self.refit + self.freed + eff_free
-                k = len(get_effect(f).params)
+                k = len(self.params.library.get(f).params)
             # a freed value of the removed effect goes with it
             free = [x for x in free if "." not in x or x.split(".", 1)[0] in prm.effects]
             prob = FitProblem(self.meas, prm, horizon=self.hz, weights=self.weights,
@@ -792,7 +795,8 @@ class _Loop:
         # the parameters a linearisation describes badly get profile intervals (only on
         # a converged fit: elsewhere no interval is given at all)
         intervals = {nm: profile_interval(final_prob, final_fit, nm).to_dict()
-                     for nm in final_fit.names if final_fit.success and needs_profile(nm)}
+                     for nm in final_fit.names if final_fit.success
+                     and needs_profile(nm, self.params.library)}
         # a nominal value found off early can soak up part of what a later finding
         # explains (a wrong T1 first read as a wrong a); when the final fit of the whole
         # run puts it back within its 95 % interval of the given value it is not named
@@ -1073,7 +1077,7 @@ def diagnose(meas: Measurement, params: Parameters, add: Sequence[str] = (),
     max_steps : int
         At most this many effects added by ``auto``.
     candidates : sequence of str, optional
-        Effects the ranking considers (default: all registered, not in the model).
+        Effects the ranking considers (default: all of the model's library, not in the model).
     progress : bool
         Progress bar over the candidates.
     refit_nfev : int
@@ -1127,7 +1131,7 @@ def diagnose(meas: Measurement, params: Parameters, add: Sequence[str] = (),
             or max_steps < 1:
         raise OptionError(f"max_steps = {max_steps!r}; expected an integer >= 1")
     for e in add:
-        get_effect(e)
+        params.library.get(e)
     n_threads = fit_threads(n_jobs, meas.n, memory_budget(memory_gb))
     loop = _Loop(meas, params, refit, horizon, candidates, progress, refit_nfev, parameters,
                  n_threads)
@@ -1246,7 +1250,7 @@ def _final_fit(meas, params, cur_params, cur_fit, added, refit, hz, weights, ini
     nominal ones and the initial state); the training-block fit where that is better."""
     prob = FitProblem(meas, cur_params, horizon=hz, weights=weights)
     names = prob.x0_names() + list(refit) + [f"{e}.{ps.name}" for e in added
-                                             for ps in get_effect(e).params]
+                                             for ps in params.library.get(e).params]
     if not added and not refit:
         fr = prob.evaluate(initial_raw.names, initial_raw.values)
         return fr, cur_params, prob

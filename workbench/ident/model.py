@@ -24,7 +24,7 @@ from functools import lru_cache
 import casadi as ca
 
 from workbench.errors import ParameterError
-from workbench.model.effects import get_effect
+from workbench.model.effects import DEFAULT_LIBRARY, EffectLibrary
 from workbench.model.params import PARAM_NAMES, Parameters
 from workbench.model.plant import plant
 
@@ -50,6 +50,8 @@ class GreyBoxModel:
     max_step : float or None
         Largest Runge-Kutta sub-step [s] its effects need (the smallest ``max_step`` of
         :class:`workbench.model.effects.Effect`); None: one step per sample will do.
+    library : EffectLibrary
+        The library its effects come from.
     """
 
     f: ca.Function
@@ -63,6 +65,7 @@ class GreyBoxModel:
     effects: tuple[str, ...] = ()
     notes: tuple[str, ...] = field(default_factory=tuple)
     max_step: float | None = None
+    library: EffectLibrary = field(default=DEFAULT_LIBRARY, compare=False, repr=False)
 
     def substeps(self, dt: float) -> int:
         """Runge-Kutta sub-steps per sample interval ``dt`` [s]: 1, or enough that none
@@ -88,14 +91,17 @@ class GreyBoxModel:
                                  f"(effects {list(self.effects)})") from None
 
 
-def pendulum_model(effect_names: Iterable[str]) -> GreyBoxModel:
+def pendulum_model(effect_names: Iterable[str],
+                   library: EffectLibrary = DEFAULT_LIBRARY) -> GreyBoxModel:
     """The pendulum (5) with the given effects, as a :class:`GreyBoxModel`.
 
     Parameters
     ----------
     effect_names : iterable of str
-        Registered effects; each enters at its entry point (joint torque, nominal
+        Effects of ``library``; each enters at its entry point (joint torque, nominal
         parameters, input path with its own states, input signal, measurement).
+    library : EffectLibrary
+        Where the effects are looked up (e.g. ``params.library``).
 
     Returns
     -------
@@ -103,27 +109,28 @@ def pendulum_model(effect_names: Iterable[str]) -> GreyBoxModel:
         States ``[alpha, alpha_dot, x, x_dot]`` plus the effects' own states,
         input ``u``, outputs ``[alpha, x]`` as measured.
     """
-    return _pendulum_model(tuple(effect_names))
+    return _pendulum_model(tuple(effect_names), library)
 
 
-def _pendulum_model(names: tuple[str, ...]) -> GreyBoxModel:
+def _pendulum_model(names: tuple[str, ...], library: EffectLibrary) -> GreyBoxModel:
     # one build per effect set, also when the ranking's threads ask at once
     with _BUILD_LOCK:
-        return _built_model(names)
+        return _built_model(names, library)
 
 
 _BUILD_LOCK = threading.Lock()
 
 
 @lru_cache(maxsize=None)
-def _built_model(names: tuple[str, ...]) -> GreyBoxModel:
+def _built_model(names: tuple[str, ...], library: EffectLibrary) -> GreyBoxModel:
     # the one plant declaration (workbench.model.plant) serves the rig and identification
-    pl = plant(names)
-    steps = [get_effect(n).max_step for n in names if get_effect(n).max_step is not None]
+    pl = plant(names, library)
+    steps = [library.get(n).max_step for n in names if library.get(n).max_step is not None]
     return GreyBoxModel(f=pl.f, h=pl.h, state_names=pl.state_names, input_names=("u",),
                         output_names=("alpha", "x"), param_names=PARAM_NAMES,
                         theta_layout=pl.theta_layout, shift_index=pl.shift_index,
-                        effects=names, max_step=min(steps) if steps else None)
+                        effects=names, max_step=min(steps) if steps else None,
+                        library=library)
 
 
 def point_mass_equivalent(m_p: float, l_c: float, inertia_cm: float) -> dict[str, float]:

@@ -18,7 +18,7 @@ from workbench.files import format_table
 from workbench.ident.measurements import Measurement
 from workbench.ident.noise import noise_level, quantisation_step
 from workbench.ident.problem import FitResult
-from workbench.model.effects import get_effect
+from workbench.model.effects import DEFAULT_LIBRARY, EffectLibrary
 from workbench.model.params import FIELDS, Parameters
 
 #: units of the first four states (the initial state of a fit)
@@ -83,11 +83,11 @@ def with_measured_sensors(params: Parameters, meas: Measurement) -> Parameters:
     return out
 
 
-def _unit(name: str) -> str:
+def _unit(name: str, library: EffectLibrary = DEFAULT_LIBRARY) -> str:
     if "." in name:
         eff, pn = name.split(".", 1)
         try:
-            return next(ps.unit for ps in get_effect(eff).params if ps.name == pn)
+            return next(ps.unit for ps in library.get(eff).params if ps.name == pn)
         except Exception:   # noqa: BLE001 - an effect the library no longer knows
             return ""
     return next((f.unit for f in FIELDS if f.section == "plant" and f.key == name), "")

@@ -1,9 +1,10 @@
 """Effects the library does not have, for the truth simulator only.
 
-They are never registered with the library (so the diagnose loop never has them as
-candidates); :func:`workbench.ident.truth.truth_run` registers one for the duration of
-a simulation with :func:`workbench.model.effects.registered`. They test the verdict
-"something is missing that the library does not name".
+They are a second library, :data:`OUTSIDE_LIBRARY`, never part of the default one (so
+the diagnose loop never has them as candidates): :func:`workbench.ident.truth.truth_run`
+gives the truth's parameter set the model's library with the one outside effect added
+(``library.with_effects``), and the model's set keeps the library it had. They test the
+verdict "something is missing that the library does not name".
 
 ``carriage_ripple``
     a carriage force that ripples with the carriage position (cogging of a linear
@@ -23,7 +24,7 @@ import casadi as ca
 import numpy as np
 
 from workbench.errors import ParameterError
-from workbench.model.effects import Effect, EffectParamSpec
+from workbench.model.effects import Effect, EffectLibrary, EffectParamSpec
 
 
 class CarriageRipple(Effect):
@@ -68,13 +69,18 @@ class JointCogging(Effect):
         return theta["A"] * ca.sin(6 * alpha)
 
 
+#: the effects outside the default library
+OUTSIDE_LIBRARY = EffectLibrary([CarriageRipple(), BeltResonance(), JointCogging()])
+
 #: the outside effects, with their truth values and the kinds of run that excite them
 OUTSIDE: dict[str, tuple[Effect, dict[str, float], tuple[str, ...]]] = {
-    "carriage_ripple": (CarriageRipple(), {"A": 0.5, "lam": 0.05},
+    "carriage_ripple": (OUTSIDE_LIBRARY.get("carriage_ripple"), {"A": 0.5, "lam": 0.05},
                         ("hanging", "upright_none", "upright_observer")),
     # the balancing loop loses the pendulum behind this belt: open loop only
-    "belt_resonance": (BeltResonance(), {"f_r": 8.0, "zeta": 0.1}, ("hanging",)),
-    "joint_cogging": (JointCogging(), {"A": 0.003}, ("hanging", "freeswing")),
+    "belt_resonance": (OUTSIDE_LIBRARY.get("belt_resonance"), {"f_r": 8.0, "zeta": 0.1},
+                       ("hanging",)),
+    "joint_cogging": (OUTSIDE_LIBRARY.get("joint_cogging"), {"A": 0.003},
+                      ("hanging", "freeswing")),
 }
 
 
@@ -91,4 +97,4 @@ def outside_effect(name: str) -> tuple[Effect, dict[str, float], tuple[str, ...]
     return OUTSIDE[name]
 
 
-__all__ = ["OUTSIDE", "BeltResonance", "CarriageRipple", "JointCogging", "outside_effect"]
+__all__ = ["OUTSIDE", "OUTSIDE_LIBRARY", "BeltResonance", "CarriageRipple", "JointCogging", "outside_effect"]

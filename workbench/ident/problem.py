@@ -40,7 +40,6 @@ from workbench.ident.filters import correlate_full
 from workbench.ident.measurements import Measurement
 from workbench.ident.model import GreyBoxModel, pendulum_model
 from workbench.ident.simulate import Simulator, state_estimate
-from workbench.model.effects import get_effect
 from workbench.model.params import PARAM_NAMES, Parameters
 
 NOMINAL_FREE = ("g", "a", "m", "T1")
@@ -167,7 +166,7 @@ def theta_vector(model: GreyBoxModel, params: Parameters,
     theta_values = theta_values or {}
     out = np.zeros(len(model.theta_layout))
     for j, (en, pn) in enumerate(model.theta_layout):
-        eff = get_effect(en)
+        eff = model.library.get(en)
         spec = {ps.name: ps for ps in eff.params}[pn]
         if en in theta_values and pn in theta_values[en]:
             out[j] = theta_values[en][pn]
@@ -221,7 +220,7 @@ def restart_states(meas: Measurement, params: Parameters, k: int, weights: dict[
     numpy.ndarray, shape (ceil(N / k), len(profiled))
     """
     prof = tuple(int(i) for i in profiled)
-    model = pendulum_model(tuple(params.effects))
+    model = pendulum_model(tuple(params.effects), params.library)
     n_sub = model.substeps(meas.dt) if n_sub is None else n_sub
     names = sorted(weights)
     # a digest of the data, not Python's 64-bit hash: a collision would hand one run's
@@ -462,7 +461,7 @@ class FitProblem:
         self.meas = meas
         self.params = params
         self.effects = tuple(params.effects) if effects is None else tuple(effects)
-        self.model = pendulum_model(self.effects)
+        self.model = pendulum_model(self.effects, params.library)
         self.sim = Simulator(self.model, meas.dt, n_sub=n_sub)
         exc = meas.excited()
         self.channels = [i for i, nm in enumerate(self.model.output_names) if exc.get(nm)]
@@ -567,7 +566,7 @@ class FitProblem:
         if kind == "p":
             return NOMINAL_BOUNDS[name]
         e, pn = self.model.theta_layout[i]
-        eff = get_effect(e)
+        eff = self.model.library.get(e)
         spec = {ps.name: ps for ps in eff.params}[pn]
         return (eff.fit_lower.get(pn, spec.lower), eff.fit_upper.get(pn, spec.upper))
 
@@ -576,7 +575,7 @@ class FitProblem:
         if kind != "theta":
             return 1e-9
         e, pn = self.model.theta_layout[i]
-        spec = {ps.name: ps for ps in get_effect(e).params}[pn]
+        spec = {ps.name: ps for ps in self.model.library.get(e).params}[pn]
         lo, hi = self.bounds(name)
         return max(1e-3 * abs(spec.default), 1e-9 * (hi - lo), 1e-12)
 

@@ -26,7 +26,7 @@ from scipy import stats
 
 from workbench.errors import ParameterError, SolverError
 from workbench.ident.problem import FitProblem, FitResult
-from workbench.model.effects import get_effect
+from workbench.model.effects import DEFAULT_LIBRARY, EffectLibrary
 
 #: chi-square(1) 95 % quantile: the likelihood-ratio threshold of a 95 % interval.
 THRESHOLD = float(stats.chi2.ppf(0.95, 1))
@@ -69,15 +69,16 @@ class ProfileInterval:
         return f"[{lo}, {hi}] (profile likelihood)"
 
 
-def needs_profile(name: str) -> bool:
+def needs_profile(name: str, library: EffectLibrary = DEFAULT_LIBRARY) -> bool:
     """Whether a fitted ``"<effect>.<param>"`` gets a profile interval: a parameter
     without a null value (a shape: ``epsilon``, ``v_St``) or any parameter of an effect
-    on the command path or the input signal (delays, saturation and rate limits)."""
+    on the command path or the input signal (delays, saturation and rate limits); the
+    effect is looked up in ``library``."""
     if "." not in name or name.startswith("x0."):
         return False
     e, pn = name.split(".", 1)
     try:
-        eff = get_effect(e)
+        eff = library.get(e)
     except ParameterError:  # not an effect: a nominal value (a, T1), linear enough
         return False
     return pn not in eff.null or eff.entry in ("input_signal", "command")

@@ -1,6 +1,6 @@
 """Which physical effect is missing: rank the candidates of the effect library.
 
-Every registered effect not yet in the model is added in turn and its parameters are
+Every effect of the library not yet in the model is added in turn and its parameters are
 refitted quickly (with the initial state and any nominal parameters the user frees),
 from one or a few starting guesses; by default each nominal value the data can identify
 (:func:`parameter_candidates`: ``plant.a``, ``plant.T1``, the model's friction values) is
@@ -40,7 +40,7 @@ from workbench.ident.model import pendulum_model
 from workbench.ident.fitpool import fit_threads, in_threads
 from workbench.ident.problem import FitProblem, FitResult, Horizon
 from workbench.ident.residuals import noise_level, residual_analysis
-from workbench.model.effects import effect_names, get_effect
+from workbench.model.effects import DEFAULT_LIBRARY, Effect, EffectLibrary
 from workbench.model.params import Parameters
 from workbench.status import RankingStatus
 
@@ -169,17 +169,17 @@ class Ranking:
 
 
 def _effect_params(prob: FitProblem, effect: str, quick: bool) -> list[str]:
-    eff = get_effect(effect)
+    eff = prob.model.library.get(effect)
     names = [ps.name for ps in eff.params]
     if quick and eff.quick is not None:
         names = [n for n in names if n in eff.quick]
     return [f"{effect}.{n}" for n in names]
 
 
-def _unit(name: str) -> str:
-    """The unit of an ``"<effect>.<param>"`` quantity."""
+def _unit(name: str, library: EffectLibrary) -> str:
+    """The unit of an ``"<effect>.<param>"`` quantity (the effect of ``library``)."""
     e, pn = name.split(".", 1)
-    return {ps.name: ps.unit for ps in get_effect(e).params}.get(pn, "")
+    return {ps.name: ps.unit for ps in library.get(e).params}.get(pn, "")
 
 
 def _partner_note(partners: Sequence[str], fit: FitResult, prob: FitProblem) -> str:
@@ -191,8 +191,8 @@ def _partner_note(partners: Sequence[str], fit: FitResult, prob: FitProblem) -> 
     return ("; fitted with the given friction refitted: " + ", ".join(moved)) if moved else ""
 
 
-def _param_report(fit: FitResult, effect: str) -> dict[str, dict]:
-    eff = get_effect(effect)
+def _param_report(fit: FitResult, effect: str, library: EffectLibrary) -> dict[str, dict]:
+    eff = library.get(effect)
     units = {ps.name: ps.unit for ps in eff.params}
     out = {}
     for nm, d in fit.parameters().items():
@@ -229,11 +229,12 @@ def friction_partners(effect: str, params: Parameters, fixed: Sequence[str] = ()
     list of str
         ``"<effect>.<param>"`` names (empty for a candidate that is not a joint torque).
     """
-    if get_effect(effect).entry != "joint_torque":
+    lib = params.library
+    if lib.get(effect).entry != "joint_torque":
         return []
     return [f"{e}.{pn}" for e in params.effects if e != effect
-            and get_effect(e).entry == "joint_torque"
-            for pn in get_effect(e).null if f"{e}.{pn}" not in fixed]
+            and lib.get(e).entry == "joint_torque"
+            for pn in lib.get(e).null if f"{e}.{pn}" not in fixed]
 
 
 def fit_candidate(meas: Measurement, params: Parameters, base: FitResult, effect: str,
@@ -245,13 +246,13 @@ def fit_candidate(meas: Measurement, params: Parameters, base: FitResult, effect
 
     Returns the best fit over the effect's starting guesses and its problem.
     """
-    eff = get_effect(effect)
+    eff = params.library.get(effect)
     effects = tuple(params.effects) + (effect,)
     # ranked on the current model's integration grid: the quick fit only orders the
     # candidates; the step that adds one (refit, held-out test) integrates as finely as
     # the candidate needs (an acceleration limit: 0.5 ms sub-steps, ten per sample at
     # 200 Hz on every candidate of a null run otherwise)
-    n_sub = pendulum_model(tuple(params.effects)).substeps(meas.dt)
+    n_sub = pendulum_model(tuple(params.effects), params.library).substeps(meas.dt)
     prob = FitProblem(meas, params, effects=effects, horizon=horizon, weights=weights,
                       mask=mask, n_sub=n_sub)
     # start from the base fit's nominal values, effect values and initial state
@@ -294,7 +295,7 @@ def _own(prob: FitProblem, fit: FitResult, max_nfev: int) -> FitResult:
 
 
 def _layout_of(fit: FitResult, params: Parameters):
-    return pendulum_model(fit.effects).theta_layout
+    return pendulum_model(fit.effects, params.library).theta_layout
 
 
 def score_against(base: FitResult, fr: FitResult, k: int) -> dict[str, float]:
@@ -308,18 +309,19 @@ def score_against(base: FitResult, fr: FitResult, k: int) -> dict[str, float]:
             "improvement": float(1.0 - np.exp(dV / (n * nch)))}
 
 
-def applicable(effect: str, meas: Measurement, model_effects: Iterable[str]
+def applicable(effect: str, meas: Measurement, model_effects: Iterable[str],
+               library: EffectLibrary = DEFAULT_LIBRARY
                ) -> tuple[bool, RankingStatus | str, str]:
     """Whether a candidate can be tested on these data: (ok, status, reason); the status
-    is ``""`` when it can."""
-    eff = get_effect(effect)
+    is ``""`` when it can (the candidate looked up in ``library``)."""
+    eff = library.get(effect)
     exc = meas.excited()
     if not eff.identifiable:
         return False, RankingStatus.NOT_IDENTIFIABLE, eff.why_not
     if eff.needs == "input" and not (exc["u"] and exc["x"]):
         return False, RankingStatus.NOT_EXCITED, ("the carriage does not move in these "
                                                   "data, so the input path cannot be tested")
-    if eff.entry == "measurement" and effect == "position_offset" and not exc["x"]:
+    if eff.needs == "x" and not exc["x"]:
         return False, RankingStatus.NOT_EXCITED, "x is not measured or constant"
     return True, "", ""
 
@@ -337,7 +339,7 @@ def parameter_candidates(meas: Measurement, params: Parameters,
             continue
         out.append(f"plant.{k}")
     for e in params.effects:
-        for pn in get_effect(e).null:
+        for pn in params.library.get(e).null:
             if f"{e}.{pn}" not in refit:
                 out.append(f"{e}.{pn}")
     return out
@@ -371,7 +373,8 @@ def rank_effects(meas: Measurement, params: Parameters,
                  horizon: Horizon | str | int | None = None, base: FitResult | None = None,
                  weights: dict[str, float] | None = None, evidence: dict | None = None,
                  progress: bool = False, max_nfev: int = 25, mask: np.ndarray | None = None,
-                 parameters: bool = True, n_jobs: int | None = None) -> Ranking:
+                 parameters: bool = True, n_jobs: int | None = None,
+                 library: EffectLibrary | None = None) -> Ranking:
     """Rank the candidate effects by how much of the misfit each explains.
 
     Parameters
@@ -380,7 +383,7 @@ def rank_effects(meas: Measurement, params: Parameters,
     params : Parameters
         The current model (its effects are not candidates).
     candidates : sequence of str, optional
-        Effects to try (default: every registered effect not in the model).
+        Effects to try (default: every effect of the library not in the model).
     refit : sequence of str
         Nominal parameters (``a``, ``T1``, ...) freed in every fit.
     horizon : see :func:`~workbench.ident.problem.choose_horizon`
@@ -406,6 +409,10 @@ def rank_effects(meas: Measurement, params: Parameters,
         the GIL). None: as many as :func:`~workbench.ident.fitpool.fit_threads` allows
         (the cores, and the fits of this run the memory budget holds); 1: one after the
         other. The ranking is the same either way.
+    library : EffectLibrary, optional
+        The effects to choose from (default ``params.library``, which is
+        :data:`~workbench.model.effects.DEFAULT_LIBRARY` unless the set was given
+        another); it must hold the model's effects.
 
     Returns
     -------
@@ -417,6 +424,9 @@ def rank_effects(meas: Measurement, params: Parameters,
         ``n_jobs`` not None or a positive integer.
     """
     n_threads = fit_threads(n_jobs, meas.n)    # checked before any fit
+    if library is not None:
+        params = params.with_library(library)
+    lib = params.library
     refit = list(refit)
     if base is None or weights is None:
         base, weights, prob0 = fit_base(meas, params, refit=refit, horizon=horizon,
@@ -426,10 +436,10 @@ def rank_effects(meas: Measurement, params: Parameters,
     if evidence is None:
         evidence = residual_analysis(meas, problem=prob0, fit=base).evidence
     if candidates is None:
-        candidates = [e for e in effect_names() if e not in params.effects]
+        candidates = [e for e in lib.names() if e not in params.effects]
     else:
         for c in candidates:
-            get_effect(c)
+            lib.get(c)
             if c in params.effects:
                 raise ParameterError(f"candidate {c!r} is already in the model")
 
@@ -456,7 +466,7 @@ def rank_effects(meas: Measurement, params: Parameters,
             converged=bool(fr.success))
 
     def rank_effect(c: str) -> Candidate:
-        ok, status, why = applicable(c, meas, params.effects)
+        ok, status, why = applicable(c, meas, params.effects, lib)
         if not ok:
             return Candidate(effect=c, status=status, reason=why)
         try:
@@ -468,18 +478,18 @@ def rank_effects(meas: Measurement, params: Parameters,
         k = len(_effect_params(prob, c, True)) + len(partners)
         sc = score_against(base, fr, k)
         dfit = {nm: fr.fit_percent[nm] - base.fit_percent[nm] for nm in fr.fit_percent}
-        pars = _param_report(fr, c)
+        pars = _param_report(fr, c, lib)
         fitted = fr.parameters()
-        pars.update({nm: {**fitted[nm], "unit": _unit(nm), "refitted_with": c}
+        pars.update({nm: {**fitted[nm], "unit": _unit(nm, lib), "refitted_with": c}
                      for nm in partners})
         values = {nm.split(".", 1)[1]: float(fr.theta[prob.model.theta_index(c, nm.split(".", 1)[1])])
-                  for nm in [f"{c}.{ps.name}" for ps in get_effect(c).params]}
+                  for nm in [f"{c}.{ps.name}" for ps in lib.get(c).params]}
         cand = Candidate(effect=c, score=sc["score"], delta_bic=sc["delta_bic"],
                          delta_fit_percent=float(np.mean(list(dfit.values()))),
                          delta_fit_by_output=dfit, fit_percent=dict(fr.fit_percent),
                          improvement=sc["improvement"], parameters=pars,
-                         explanation=get_effect(c).explain(values, evidence)
-                         + _consistency_note(c, values, evidence)
+                         explanation=lib.get(c).explain(values, evidence)
+                         + _consistency_note(lib.get(c), values, evidence)
                          + _partner_note(partners, fr, prob),
                          significant=bool(sc["score"] < SCORE_THRESHOLD
                                           and sc["improvement"] >= MIN_IMPROVEMENT),
@@ -532,20 +542,18 @@ def rank_effects(meas: Measurement, params: Parameters,
                    reason=reason, horizon=prob0.horizon.describe(meas.dt))
 
 
-def _consistency_note(effect: str, values: dict, evidence: dict) -> str:
+def _consistency_note(effect: Effect, values: dict, evidence: dict) -> str:
     """A comment where an explanation quotes two numbers that disagree: the residual
     acceleration jump of the model's equation error and the jump the fitted friction
-    makes (``-2 m_R0 / J`` for dry friction, ``-2 (m_R0 + dF) / J``-like for Stribeck)."""
+    makes (``-2 P / J`` with ``P`` the effect's ``jump_param``: ``m_R0`` for dry
+    friction, ``dF`` for Stribeck)."""
     J = evidence.get("J")
     jump = evidence.get("acc_jump")
     if not J or jump is None or not np.isfinite(jump):
         return ""
-    if effect == "joint_coulomb":
-        fitted = -2.0 * values.get("m_R0", 0.0) / J
-    elif effect == "joint_stribeck":
-        fitted = -2.0 * values.get("dF", 0.0) / J
-    else:
+    if effect.jump_param is None:
         return ""
+    fitted = -2.0 * values.get(effect.jump_param, 0.0) / J
     if fitted == 0 or (np.sign(fitted) == np.sign(jump) and 0.5 <= jump / fitted <= 2.0):
         return ""
     return (f" [the residual jump ({jump:.3g} rad/s^2) and the fitted one ({fitted:.3g} "

@@ -22,7 +22,6 @@ from workbench.files import format_table
 from workbench.ident.compare import compare
 from workbench.ident.measurements import Measurement
 from workbench.ident.problem import FitProblem, FitResult, Horizon
-from workbench.model.effects import get_effect
 from workbench.model.params import Parameters
 
 #: Relative rise of the weighted cost that a refit may show and still be kept: rounding
@@ -125,7 +124,7 @@ def refit(meas: Measurement, params: Parameters, add: Sequence[str] = (),
     """
     add = list(add)
     for e in add:
-        get_effect(e)
+        params.library.get(e)
         if e in params.effects:
             raise ParameterError(f"effect {e!r} is already in the model; free its "
                                  f"parameters with --refit {e}.<param> instead")
@@ -137,7 +136,8 @@ def refit(meas: Measurement, params: Parameters, add: Sequence[str] = (),
     effects = tuple(params.effects) + tuple(add)
     prob = FitProblem(meas, params, effects=effects, horizon=prob0.horizon,
                       weights=prob0.weights, mask=mask)
-    names = prob.x0_names() + free + [f"{e}.{ps.name}" for e in add for ps in get_effect(e).params]
+    lib = params.library
+    names = prob.x0_names() + free + [f"{e}.{ps.name}" for e in add for ps in lib.get(e).params]
     names = list(dict.fromkeys(names))
     # starting values: the current fit for shared quantities, the start dict, defaults
     st = {nm: v for nm, v in zip(before.names, before.values) if nm in names}
@@ -193,8 +193,8 @@ def refit(meas: Measurement, params: Parameters, add: Sequence[str] = (),
                  f"kept the start")
     kept_fit, kept_params = before, params
     # the start expressed in the enlarged model: added effects at their null values
-    null = {f"{e}.{pn}": v for e in add for pn, v in get_effect(e).null.items()}
-    if add and all(any(f"{e}.{pn}" in null for pn in [ps.name for ps in get_effect(e).params])
+    null = {f"{e}.{pn}": v for e in add for pn, v in lib.get(e).null.items()}
+    if add and all(any(f"{e}.{pn}" in null for pn in [ps.name for ps in lib.get(e).params])
                    for e in add):
         st0 = {nm: v for nm, v in zip(before.names, before.values) if nm in names}
         st0.update(null)

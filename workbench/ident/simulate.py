@@ -29,6 +29,7 @@ from workbench.errors import InputTypeError, OptionError, ParameterError, Solver
 from workbench.ident.filters import savgol
 from workbench.ident.measurements import Measurement, from_arrays
 from workbench.ident.model import GreyBoxModel, pendulum_model
+from workbench.model.effects import DEFAULT_LIBRARY, EffectLibrary
 from workbench.model.params import Parameters
 from workbench.model.plant import rk4
 from workbench.model.symbolic import effect_vector
@@ -482,9 +483,14 @@ def state_estimate(meas: Measurement, model: GreyBoxModel,
     x, xd, xdd = derivatives(meas.x, meas.dt, window_s)
     X = np.zeros((meas.n, model.nx))
     X[:, 0], X[:, 1], X[:, 2], X[:, 3] = a, ad, x, xd
+    # an effect's own states start from the data derivative it names
+    # (Effect.state_estimates: "xdd", the carriage acceleration)
+    guess = {"xdd": xdd}
     for j, nm in enumerate(model.state_names[4:], start=4):
-        if nm.startswith("actuator_second_order"):
-            X[:, j] = xdd  # its state is the carriage acceleration
+        en, _, k = nm.rpartition(".z")
+        own = model.library.get(en).state_estimates
+        if int(k) < len(own):
+            X[:, j] = guess[own[int(k)]]
     return X
 
 
@@ -547,7 +553,7 @@ def synthetic_run(params: Parameters, t: np.ndarray, u: np.ndarray, x0: ArrayLik
     -------
     Measurement
     """
-    model = pendulum_model(list(params.effects))
+    model = pendulum_model(list(params.effects), params.library)
     dt = float(t[1] - t[0])
     sim = Simulator(model, dt, n_sub=4 * model.substeps(dt) if n_sub is None else n_sub)
     x0 = np.concatenate([np.asarray(x0, float), np.zeros(model.nx - 4)])
@@ -565,24 +571,10 @@ def synthetic_run(params: Parameters, t: np.ndarray, u: np.ndarray, x0: ArrayLik
     return from_arrays(t, u, xx, al, source=source, notes=notes)
 
 
-# Two magnitudes (clear, subtle first) of every effect of the library for the
-# hidden-effect tests and the confusion analysis, for the default rig under the
-# multisine of :func:`hidden_case` (|u| <= 0.3 m/s).
-HIDDEN_MAGNITUDES: dict[str, tuple[dict[str, float], dict[str, float]]] = {
-    "joint_viscous": ({"b": 6e-3}, {"b": 2e-3}),
-    "joint_coulomb": ({"m_R0": 0.01, "epsilon": 0.05}, {"m_R0": 0.003, "epsilon": 0.05}),
-    "joint_stribeck": ({"dF": 0.015, "v_St": 0.1}, {"dF": 0.005, "v_St": 0.1}),
-    "joint_quadratic_drag": ({"c": 0.04}, {"c": 0.01}),
-    "input_delay": ({"d": 0.02}, {"d": 0.005}),
-    "actuator_lag": ({"r": 2.0}, {"r": 1.3}),
-    "actuator_second_order": ({"T2": 0.02}, {"T2": 0.006}),
-    "velocity_saturation": ({"v_sat": 0.18}, {"v_sat": 0.25}),
-    "acceleration_limit": ({"a_max": 0.8}, {"a_max": 1.2}),
-    "rod_inertia": ({"r": 1.1}, {"r": 1.03}),
-    "angle_offset": ({"d_alpha": 0.01}, {"d_alpha": 0.002}),
-    "position_offset": ({"d_x": 0.05}, {"d_x": 0.01}),
-    "angle_scale": ({"k_alpha": 1.02}, {"k_alpha": 1.005}),
-}
+def magnitude_effects(library: EffectLibrary = DEFAULT_LIBRARY) -> list[str]:
+    """The effects of ``library`` that have test magnitudes (``Effect.magnitudes``), in
+    the library's order: those the hidden-effect tests and the calibration can hide."""
+    return [e.name for e in library.effects() if e.magnitudes is not None]
 
 
 def hidden_case(hidden: Sequence[str], magnitude: int | None = 0, duration: float = 10.0,
@@ -593,12 +585,13 @@ def hidden_case(hidden: Sequence[str], magnitude: int | None = 0, duration: floa
     Parameters
     ----------
     hidden : sequence of str
-        Effects in the truth but not in the returned model (keys of
-        :data:`HIDDEN_MAGNITUDES`). The default set's friction
+        Effects in the truth but not in the returned model (effects of the set's library
+        with test magnitudes, :attr:`~workbench.model.effects.Effect.magnitudes`: made
+        for the default rig under the multisine here, |u| <= 0.3 m/s). The default set's friction
         effects (``joint_viscous``, ``joint_coulomb``) are hidden by removing them from
         the model; any other effect is added to the truth.
     magnitude : int
-        0 (clear) or 1 (subtle), see :data:`HIDDEN_MAGNITUDES`; ``None`` for the
+        0 (clear) or 1 (subtle) of the effects' ``magnitudes``; ``None`` for the
         defaults of the default set.
     duration, dt : float
         Length and sample interval of the run [s].
@@ -632,17 +625,18 @@ def hidden_case(hidden: Sequence[str], magnitude: int | None = 0, duration: floa
     if magnitude is not None and (isinstance(magnitude, bool) or magnitude not in (0, 1)):
         raise OptionError(f"magnitude = {magnitude!r}; expected 0 (clear), 1 (subtle) or "
                           f"None (the default set's values)")
+    base = Parameters.default() if params is None else params
+    lib = base.library
     for e in hidden:
-        if e not in HIDDEN_MAGNITUDES:
+        if e not in lib or lib.get(e).magnitudes is None:
             raise ParameterError(f"hidden effect {e!r} has no hidden-case magnitudes; "
-                                 f"expected one of {sorted(HIDDEN_MAGNITUDES)}")
+                                 f"expected one of {magnitude_effects(lib)}")
     if len(set(hidden)) != len(hidden):
         raise ParameterError(f"hidden = {hidden}; each effect may be hidden only once")
-    base = Parameters.default() if params is None else params
     truth = base.copy()
     model = base.copy()
     for e in hidden:
-        vals = HIDDEN_MAGNITUDES[e][magnitude] if magnitude is not None else None
+        vals = lib.get(e).test_values(magnitude) if magnitude is not None else None
         truth.set_effect(e, vals)
         model = model.without_effect(e)
     if u_kind == "multisine":
@@ -656,6 +650,7 @@ def hidden_case(hidden: Sequence[str], magnitude: int | None = 0, duration: floa
     return meas, model, truth
 
 
-__all__ = ["CHUNK", "HIDDEN_MAGNITUDES", "ModelResponse", "Simulator", "derivatives", "free_key",
-           "delayed_pair", "hidden_case", "map_columns", "multisine", "prbs", "sample_map", "shifted_input",
+__all__ = ["CHUNK", "ModelResponse", "Simulator", "derivatives", "free_key",
+           "delayed_pair", "hidden_case", "magnitude_effects", "map_columns", "multisine", "prbs",
+           "sample_map", "shifted_input",
            "state_estimate", "synthetic_run"]

@@ -122,7 +122,7 @@ def _errors(meas: Measurement, params: Parameters
     w = _filter_length(meas)
     deriv = {nm: [signal.savgol_filter(meas.outputs[:, i], w, 3, deriv=d, delta=dt)
                   for d in (0, 1, 2)] for i, nm in enumerate(meas.output_names)}
-    model = pendulum_model(tuple(params.effects))
+    model = pendulum_model(tuple(params.effects), params.library)
     src = {"alpha": deriv["alpha"][0], "alpha_dot": deriv["alpha"][1],
            "x": deriv["x"][0], "x_dot": deriv["x"][1]}
     # an effect's own states (a second-order loop) start at rest: only alpha'' is read

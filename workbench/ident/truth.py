@@ -18,10 +18,15 @@ library effect hidden from the model if asked:
     simulated rig is the one declared plant (:mod:`workbench.model.plant`), so it
     carries every library effect.
 
-The hidden effect's magnitudes are :data:`~workbench.ident.simulate.HIDDEN_MAGNITUDES`
-except where :data:`KIND_MAGNITUDES` gives the kind its own (:func:`magnitude_values`):
-where the open-loop "clear" magnitude makes the controller lose the pendulum (a velocity
-loop twice as slow) and where it stops a free swing within seconds (quadratic drag).
+The hidden effect's magnitudes come from its class
+(:meth:`~workbench.model.effects.Effect.test_values`, :func:`magnitude_values`): its
+``magnitudes`` (made for the hanging run under a rich input) except where its
+``kind_magnitudes`` give the kind its own: where the open-loop "clear" magnitude makes the
+controller lose the pendulum (a velocity loop twice as slow) and where it stops a free
+swing within seconds (quadratic drag). The effects come from a ``library`` (default
+:data:`~workbench.model.effects.DEFAULT_LIBRARY`); an effect outside it
+(:mod:`workbench.ident.outside`) is simulated with a second library that has it, never
+by changing the first.
 """
 
 from __future__ import annotations
@@ -32,7 +37,7 @@ import numpy as np
 
 from workbench.errors import OptionError, ParameterError, SolverError
 from workbench.ident.outside import outside_effect
-from workbench.model.effects import get_effect, registered
+from workbench.model.effects import DEFAULT_LIBRARY, EffectLibrary
 from workbench.model.params import Parameters
 from workbench.model.symbolic import effect_vector
 from workbench.validate import is_real
@@ -40,50 +45,13 @@ from workbench.ident.measurements import Measurement, from_arrays
 from workbench.ident.compare import compare
 from workbench.ident.problem import FitProblem, Horizon
 from workbench.ident.model import pendulum_model
-from workbench.ident.simulate import HIDDEN_MAGNITUDES, multisine, prbs, synthetic_run
+from workbench.ident.simulate import magnitude_effects, multisine, prbs, synthetic_run
 from workbench.sim import paper_trajectory, track
 
 KINDS = ("hanging", "freeswing", "upright_none", "upright_observer")
 
-#: (clear, subtle) magnitudes per kind of run where they differ from
-#: :data:`~workbench.ident.simulate.HIDDEN_MAGNITUDES` (made for the hanging run under a
-#: rich input). Closed-loop kinds: the balancing loop must survive them; observer-based
-#: compensation tolerates far less actuator dynamics than the uncompensated loop (runs
-#: it still loses are the "no log" column of the calibration). Free swing: the swing
-#: rate reaches 8.2 rad/s, so the hanging run's quadratic drag (c = 0.04 N m s^2)
-#: brakes a 2.4 rad swing to 0.65 rad within 3 s and 0.04 rad within 9 s (at 8.2 rad/s
-#: its torque c alpha_dot^2 = 2.7 N m exceeds the gravity torque m g a = 1.23 N m);
-#: c = 1e-4 N m s^2, the order of the air drag of a 0.5 m arm with an end mass, leaves
-#: 0.64 rad after 28 s against 0.76 rad without drag and a residual 44..103 times the
-#: noise level; c = 3e-6 leaves 1.7..3.9 times the noise, c = 1e-6 1.1..1.7 times (the
-#: noise floor of ``diagnose`` is 1.1): ``python analyses/freeswing_magnitudes.py``
-#: prints these numbers. Stribeck friction has no free-swing magnitudes: a free swing
-#: passes the low speeds where it acts only at its turning points, so even dF = 0.1 N m
-#: (ten times the dry friction of the default rig) leaves a residual 1.0..2.6 times the
-#: noise and the amplitude after 28 s 0.003 rad smaller (``python
-#: analyses/freeswing_magnitudes.py --effect joint_stribeck --values '{"dF": 0.1,
-#: "v_St": 0.1}' --seeds 103000 103001 103002 103100``).
-KIND_MAGNITUDES: dict[str, dict[str, tuple[dict[str, float], dict[str, float]]]] = {
-    "freeswing": {
-        "joint_quadratic_drag": ({"c": 1e-4}, {"c": 3e-6}),
-    },
-    "upright_none": {
-        "actuator_lag": ({"r": 1.3}, {"r": 1.15}),
-        "actuator_second_order": ({"T2": 0.01}, {"T2": 0.004}),
-    },
-    "upright_observer": {
-        "input_delay": ({"d": 0.003}, {"d": 0.0015}),
-        "actuator_lag": ({"r": 1.15}, {"r": 1.07}),
-        "actuator_second_order": ({"T2": 0.004}, {"T2": 0.002}),
-    },
-}
-
-#: the closed-loop part of :data:`KIND_MAGNITUDES` (the name these had first)
-CLOSED_LOOP_MAGNITUDES: dict[str, dict[str, tuple[dict[str, float], dict[str, float]]]] = {
-    k: KIND_MAGNITUDES[k] for k in ("upright_none", "upright_observer")}
-
-
-def magnitude_values(kind: str, hidden: str, magnitude: int) -> dict[str, float]:
+def magnitude_values(kind: str, hidden: str, magnitude: int,
+                     library: EffectLibrary = DEFAULT_LIBRARY) -> dict[str, float]:
     """The hidden effect's parameter values in a run of ``kind``.
 
     Parameters
@@ -91,15 +59,18 @@ def magnitude_values(kind: str, hidden: str, magnitude: int) -> dict[str, float]
     kind : str
         One of :data:`KINDS`.
     hidden : str
-        A key of :data:`~workbench.ident.simulate.HIDDEN_MAGNITUDES`.
+        An effect of ``library`` with test magnitudes
+        (:func:`~workbench.ident.simulate.magnitude_effects`).
     magnitude : int
         0 (clear) or 1 (subtle).
+    library : EffectLibrary
+        Where ``hidden`` is looked up.
 
     Returns
     -------
     dict of str to float
-        :data:`KIND_MAGNITUDES` where it has the kind and effect, else
-        :data:`~workbench.ident.simulate.HIDDEN_MAGNITUDES`.
+        The effect's :meth:`~workbench.model.effects.Effect.test_values`: its
+        ``kind_magnitudes`` where it has the kind, else its ``magnitudes``.
 
     Raises
     ------
@@ -112,13 +83,27 @@ def magnitude_values(kind: str, hidden: str, magnitude: int) -> dict[str, float]
         raise OptionError(f"kind = {kind!r}; expected one of {KINDS}")
     if isinstance(magnitude, bool) or magnitude not in (0, 1):
         raise OptionError(f"magnitude = {magnitude!r}; expected 0 (clear) or 1 (subtle)")
-    own = KIND_MAGNITUDES.get(kind, {})
-    if hidden in own:
-        return dict(own[hidden][magnitude])
-    if hidden not in HIDDEN_MAGNITUDES:
+    eff = library.get(hidden) if hidden in library else None
+    if eff is None or (eff.magnitudes is None and kind not in eff.kind_magnitudes):
         raise ParameterError(f"hidden = {hidden!r} has no magnitudes; expected one of "
-                             f"{sorted(HIDDEN_MAGNITUDES)}")
-    return dict(HIDDEN_MAGNITUDES[hidden][magnitude])
+                             f"{sorted(magnitude_effects(library))}")
+    return eff.test_values(magnitude, kind)
+
+
+def detect_effects(kind: str, library: EffectLibrary = DEFAULT_LIBRARY) -> tuple[str, ...]:
+    """The effects of ``library`` that a run of ``kind`` excites
+    (:attr:`~workbench.model.effects.Effect.excited_in`) and that have test magnitudes,
+    in the library's order: those the calibration hides in its detection runs.
+
+    Raises
+    ------
+    OptionError
+        Unknown kind.
+    """
+    if kind not in KINDS:
+        raise OptionError(f"kind = {kind!r}; expected one of {KINDS}")
+    return tuple(e.name for e in library.effects()
+                 if kind in e.excited_in and e.magnitudes is not None)
 
 
 def sensors(rng: np.random.Generator, rates: Sequence[float], min_s: float, max_s: float,
@@ -136,7 +121,8 @@ def truth_run(kind: str, seed: int, hidden: str | None = None, magnitude: int = 
               rates: Sequence[float] = (200.0, 500.0, 1000.0), min_s: float = 10.0,
               max_s: float = 30.0, max_samples: int = 12000, outside: str | None = None,
               wrong: tuple[str, float] | None = None, clean: bool = False,
-              quantise: bool = True, hidden_values: dict[str, float] | None = None
+              quantise: bool = True, hidden_values: dict[str, float] | None = None,
+              library: EffectLibrary = DEFAULT_LIBRARY
               ) -> tuple[Measurement, Parameters, Parameters, dict]:
     """One seeded run of ``kind`` (see the module docstring).
 
@@ -147,7 +133,7 @@ def truth_run(kind: str, seed: int, hidden: str | None = None, magnitude: int = 
     seed : int
         Seeds the sensors, the input and the noise.
     hidden : str, optional
-        A library effect in the truth but not in the model.
+        An effect of ``library`` in the truth but not in the model.
     magnitude : int
         0 (clear) or 1 (subtle) magnitude of ``hidden`` (:func:`magnitude_values`).
     rates : sequence of float
@@ -158,8 +144,8 @@ def truth_run(kind: str, seed: int, hidden: str | None = None, magnitude: int = 
         At most this many samples (the duration is cut to it).
     outside : str, optional
         An effect the library does not have (:data:`workbench.ident.outside.OUTSIDE`),
-        in the truth only; registered for the simulation and removed again, so the
-        returned ``truth`` names an effect the library no longer knows.
+        in the truth only: the truth's set has ``library`` with that effect added
+        (``truth.library``); the model's has ``library``, which does not know it.
     wrong : (str, float), optional
         ``(key, factor)``: the truth's nominal value ``key`` (``"a"``, ``"T1"``, ...) is
         ``factor`` times the model's (the model's value is off; nothing else is).
@@ -175,6 +161,9 @@ def truth_run(kind: str, seed: int, hidden: str | None = None, magnitude: int = 
         ``hidden``'s values in the truth instead of ``magnitude``'s (to try a magnitude
         the tables do not hold, for example how large an effect a balancing run survives);
         checked and completed with the effect's defaults as by ``Parameters.set_effect``.
+    library : EffectLibrary
+        The effects of the model and the truth (default
+        :data:`~workbench.model.effects.DEFAULT_LIBRARY`).
 
     Returns
     -------
@@ -197,7 +186,7 @@ def truth_run(kind: str, seed: int, hidden: str | None = None, magnitude: int = 
     want = ("clean",) if clean else ("noisy",)
     out, model, truth, s = _checked_run(kind, seed, hidden, magnitude, rates, min_s, max_s,
                                         max_samples, outside, wrong, want, quantise,
-                                        hidden_values)
+                                        hidden_values, library)
     return out[want[0]], model, truth, s
 
 
@@ -205,7 +194,8 @@ def truth_pair(kind: str, seed: int, hidden: str | None = None, magnitude: int =
                rates: Sequence[float] = (200.0, 500.0, 1000.0), min_s: float = 10.0,
                max_s: float = 30.0, max_samples: int = 12000, outside: str | None = None,
                wrong: tuple[str, float] | None = None, quantise: bool = True,
-               hidden_values: dict[str, float] | None = None
+               hidden_values: dict[str, float] | None = None,
+               library: EffectLibrary = DEFAULT_LIBRARY
                ) -> tuple[Measurement, Measurement, Parameters, Parameters, dict]:
     """The run of :func:`truth_run` and the same run without noise and quantisation,
     from one simulation of the rig (the oracle :func:`effect_trace` needs both).
@@ -220,20 +210,22 @@ def truth_pair(kind: str, seed: int, hidden: str | None = None, magnitude: int =
     """
     out, model, truth, s = _checked_run(kind, seed, hidden, magnitude, rates, min_s, max_s,
                                         max_samples, outside, wrong, ("noisy", "clean"),
-                                        quantise, hidden_values)
+                                        quantise, hidden_values, library)
     return out["noisy"], out["clean"], model, truth, s
 
 
 def _checked_run(kind, seed, hidden, magnitude, rates, min_s, max_s, max_samples, outside,
-                 wrong, want, quantise=True, hidden_values=None):
+                 wrong, want, quantise=True, hidden_values=None, library=DEFAULT_LIBRARY):
     if not isinstance(quantise, (bool, np.bool_)):
         raise OptionError(f"quantise = {quantise!r}; expected True or False")
     if kind not in KINDS:
         raise OptionError(f"kind = {kind!r}; expected one of {KINDS}")
     if magnitude not in (0, 1):
         raise OptionError(f"magnitude = {magnitude!r}; expected 0 (clear) or 1 (subtle)")
+    if not isinstance(library, EffectLibrary):
+        raise OptionError(f"library = {library!r}; expected an EffectLibrary")
     if hidden is not None:
-        get_effect(hidden)
+        library.get(hidden)
     if hidden_values is not None:
         if hidden is None:
             raise ParameterError(f"hidden_values = {hidden_values!r} without hidden; "
@@ -249,16 +241,16 @@ def _checked_run(kind, seed, hidden, magnitude, rates, min_s, max_s, max_samples
                                  f"a factor > 0)")
     if outside is not None:
         eff, values, _ = outside_effect(outside)
-        with registered(eff):
-            return _truth_run(kind, seed, hidden, magnitude, rates, min_s, max_s,
-                              max_samples, (outside, values), wrong, want, quantise,
-                              hidden_values)
+        # the truth's library has the outside effect; the model's does not
+        return _truth_run(kind, seed, hidden, magnitude, rates, min_s, max_s,
+                          max_samples, (outside, values), wrong, want, quantise,
+                          hidden_values, library, library.with_effects(eff))
     return _truth_run(kind, seed, hidden, magnitude, rates, min_s, max_s, max_samples, None,
-                      wrong, want, quantise, hidden_values)
+                      wrong, want, quantise, hidden_values, library, library)
 
 
 def _truth_run(kind, seed, hidden, magnitude, rates, min_s, max_s, max_samples, outside,
-               wrong, want, quantise=True, hidden_values=None):
+               wrong, want, quantise, hidden_values, library, truth_library):
     rng = np.random.default_rng(seed)
     s = sensors(rng, rates, min_s, max_s, max_samples)
     if not quantise:
@@ -268,17 +260,17 @@ def _truth_run(kind, seed, hidden, magnitude, rates, min_s, max_s, max_samples, 
             s[f"quant_{ch}"] = 0.0
         s["quantised"] = False
     dt = 1.0 / s["rate_hz"]
-    base = Parameters.default()
+    base = Parameters.default(library)
     mp = base.to_mapping()
     mp["sim"].update(noise_std_alpha=s["noise_alpha"], noise_std_x=s["noise_x"],
                      quant_alpha=s["quant_alpha"], quant_x=s["quant_x"])
     mp["design"]["sample_time"] = dt
-    base = Parameters.from_mapping(mp, origin="calibration")
-    truth = base.copy()
+    base = Parameters.from_mapping(mp, origin="calibration", library=library)
+    truth = base.with_library(truth_library)
     model = base.copy()
     if hidden is not None:
         truth.set_effect(hidden, dict(hidden_values) if hidden_values is not None
-                         else magnitude_values(kind, hidden, magnitude))
+                         else magnitude_values(kind, hidden, magnitude, library))
         model = model.without_effect(hidden)
     if outside is not None:
         truth.set_effect(*outside)
@@ -343,7 +335,7 @@ def _run_kind(kind, truth, s, rng, want, label, excitation=None, amplitude=None,
     if "clean" in want:
         # the truth's sensors (offset, scale) on the true states, before noise and
         # quantisation; sensor effects read only the first four states
-        pm = pendulum_model(list(truth.effects))
+        pm = pendulum_model(list(truth.effects), truth.library)
         X = np.hstack([res.states, np.zeros((res.time.size, pm.nx - 4))])
         y = np.asarray(pm.h.map(res.time.size)(X.T, truth.vector(),
                                                 np.array(effect_vector(truth))))
@@ -521,6 +513,6 @@ def effect_trace(clean: Measurement, model: Parameters, s: dict,
             "horizon": res.horizon.kind}
 
 
-__all__ = ["CLOSED_LOOP_MAGNITUDES", "EXCITATIONS", "EXCITED_RATIO", "KIND_MAGNITUDES", "KINDS",
+__all__ = ["EXCITATIONS", "EXCITED_RATIO", "KINDS", "detect_effects",
            "RIG_KINDS", "effect_trace", "magnitude_values", "rig_run", "sensor_noise",
            "sensors", "truth_pair", "truth_run"]

@@ -3,11 +3,16 @@
 An effect has a name, a one-line physical meaning, parameters with units, bounds and
 defaults, and its CasADi term(s). The foundation provides the joint friction of the
 paper's (2), split into its viscous and its dry (Coulomb, smoothed by tanh) part; the
-model-versus-measurement loop adds further effects to the same registry.
+model-versus-measurement loop adds further effects to the same library,
+:data:`DEFAULT_LIBRARY`.
 
-A user adds an effect by subclassing :class:`Effect` and calling
-:func:`register_effect`, or, for a joint torque, by decorating one small function with
-:func:`joint_torque_effect`. Effects enter the model at one of the points in
+An effect class is the one home of what the workbench knows about the effect: its model
+terms, its fit settings, its test magnitudes, its robustness margin and its defaults
+(see :class:`Effect`). A user adds an effect by subclassing :class:`Effect` (or, for a
+joint torque, by decorating one small function with :func:`joint_torque_effect`) and
+passing ``DEFAULT_LIBRARY.with_effects(MyEffect())`` as the ``library`` of a parameter
+set, a model, a truth run or a ranking: an :class:`EffectLibrary` is immutable, there is
+no global registry. Effects enter the model at one of the points in
 :data:`ENTRIES` (joint torque, nominal parameters, input path, input signal,
 measurement).
 :func:`workbench.model.plant.plant` assembles all of them into the one plant that the
@@ -16,10 +21,9 @@ simulated rig and the identification share.
 
 from __future__ import annotations
 
-from contextlib import contextmanager
 from dataclasses import dataclass
 from typing import Any, ClassVar
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Iterable, Sequence
 
 import math
 
@@ -52,6 +56,33 @@ class EffectParamSpec:
     lower: float
     upper: float
     meaning: str
+
+
+@dataclass(frozen=True)
+class EffectMargin:
+    """How the robustness margins vary an effect (:func:`workbench.robust.robustness`).
+
+    Attributes
+    ----------
+    param : str
+        The effect parameter the margin search varies.
+    good, bad : float
+        The search runs from ``good`` (tolerated: the effect absent or harmless) towards
+        ``bad``, in the parameter's unit.
+    unit : str
+        Unit of ``param``.
+    meaning : str
+        One line.
+    always : bool
+        Computed for every truth (True), or only for a truth that has the effect.
+    """
+
+    param: str
+    good: float
+    bad: float
+    unit: str
+    meaning: str
+    always: bool = False
 
 
 # Entry points where an effect enters the model (see Effect):
@@ -92,6 +123,21 @@ class Effect:
     sample interval puts a kink there, where the classical scheme's error falls only as
     the square of the step; simulations of a model with it take
     ``ceil(dt / max_step)`` sub-steps per sample).
+
+    What the studies and the checks know about an effect (all optional):
+    ``magnitudes`` (``(clear, subtle)`` parameter values of the effect hidden from the
+    model in the hanging run under a rich input: the hidden-effect tests and the
+    calibration), ``kind_magnitudes`` (``kind -> (clear, subtle)`` where a kind of run
+    needs its own, see :meth:`test_values`), ``excited_in`` (the kinds of run whose data
+    excite it: the calibration hides it in those), ``margin`` (an :class:`EffectMargin`: how
+    the robustness margins vary it), ``jump_param`` (the parameter ``P`` whose value
+    makes the residual acceleration jump ``-2 P / J`` across ``alpha_dot = 0``: the
+    ranking compares it with the jump read off the data), ``friction_scale`` (the
+    parameter the sweep's ``friction_scale`` multiplies), ``sweep_params`` (sweep
+    dimension -> parameter of this effect that it sets), ``state_estimates`` (per own
+    state, the data derivative that starts it: ``"xdd"``, the carriage acceleration),
+    ``default_values`` (its values in the built-in parameter set; None: not in it) and
+    ``default_rationale`` (parameter -> why that default).
     """
 
     name: ClassVar[str] = ""
@@ -108,6 +154,40 @@ class Effect:
     max_step: ClassVar[float | None] = None
     identifiable: ClassVar[bool] = True
     why_not: ClassVar[str] = ""
+    magnitudes: ClassVar[tuple[dict[str, float], dict[str, float]] | None] = None
+    excited_in: ClassVar[tuple[str, ...]] = ()
+    kind_magnitudes: ClassVar[dict[str, tuple[dict[str, float], dict[str, float]]]] = {}
+    margin: ClassVar[EffectMargin | None] = None
+    jump_param: ClassVar[str | None] = None
+    friction_scale: ClassVar[str | None] = None
+    sweep_params: ClassVar[dict[str, str]] = {}
+    state_estimates: ClassVar[tuple[str, ...]] = ()
+    default_values: ClassVar[dict[str, float] | None] = None
+    default_rationale: ClassVar[dict[str, str]] = {}
+
+    def test_values(self, magnitude: int, kind: str | None = None) -> dict[str, float]:
+        """The effect's parameter values when it is hidden in a test run.
+
+        Parameters
+        ----------
+        magnitude : int
+            0 (clear) or 1 (subtle).
+        kind : str, optional
+            The kind of run (``"hanging"``, ``"freeswing"``, ...): ``kind_magnitudes``
+            where it has the kind, else ``magnitudes`` (None: ``magnitudes``).
+
+        Raises
+        ------
+        ParameterError
+            The effect has no test magnitudes.
+        """
+        own = self.kind_magnitudes.get(kind) if kind is not None else None
+        if own is not None:
+            return dict(own[magnitude])
+        if self.magnitudes is None:
+            raise ParameterError(f"effect {self.name!r} has no test magnitudes (its class "
+                                 f"sets no 'magnitudes')")
+        return dict(self.magnitudes[magnitude])
 
     def joint_torque(self, alpha: ca.SX, alpha_dot: ca.SX, theta: dict[str, ca.SX]) -> ca.SX:
         """Joint torque of the effect [N m] (positive opposes positive alpha_dot)."""
@@ -152,6 +232,12 @@ class JointViscous(Effect):
     params = (EffectParamSpec("b", 2e-3, "N m s/rad", 0.0, 10.0, "viscous friction coefficient"),)
     null = {"b": 0.0}
     start = {"b": 0.0}
+    excited_in = ("hanging", "freeswing", "upright_none", "upright_observer")
+    magnitudes = ({"b": 6e-3}, {"b": 2e-3})
+    friction_scale = "b"
+    default_values = {"b": 2e-3}
+    default_rationale = {"b": "ball-bearing joint: the free swing decays over many "
+                              "periods (damping time m a^2 / b)"}
 
     def joint_torque(self, alpha, alpha_dot, theta):
         return theta["b"] * alpha_dot
@@ -177,6 +263,16 @@ class JointCoulomb(Effect):
     quick = ("m_R0",)
     # below a few mrad/s the smoothed sign makes the ODE too stiff for a fixed-step fit
     fit_lower = {"epsilon": 5e-3}
+    excited_in = ("hanging", "freeswing", "upright_none", "upright_observer")
+    magnitudes = ({"m_R0": 0.01, "epsilon": 0.05}, {"m_R0": 0.003, "epsilon": 0.05})
+    margin = EffectMargin("m_R0", 0.0, 0.5, "N m", "dry friction torque in the joint")
+    jump_param = "m_R0"
+    friction_scale = "m_R0"
+    sweep_params = {"epsilon": "epsilon"}
+    default_values = {"m_R0": 1e-2, "epsilon": 0.05}
+    default_rationale = {"m_R0": "dry friction of about 1 % of the gravity torque m g a",
+                         "epsilon": "smooth sign with 0.05 rad/s steepness (epsilon << 1 "
+                                    "as in (2))"}
 
     def joint_torque(self, alpha, alpha_dot, theta):
         return theta["m_R0"] * ca.tanh(alpha_dot / theta["epsilon"])
@@ -213,6 +309,14 @@ class JointStribeck(Effect):
     start = {"dF": 0.0, "v_St": 0.1}
     quick = ("dF",)
     fit_lower = {"v_St": 1e-2}
+    # no free-swing magnitudes: a free swing passes the low speeds where it acts only at
+    # its turning points, so even dF = 0.1 N m (ten times the dry friction of the default
+    # rig) leaves a residual 1.0..2.6 times the noise and the amplitude after 28 s 0.003
+    # rad smaller (python analyses/freeswing_magnitudes.py --effect joint_stribeck
+    # --values '{"dF": 0.1, "v_St": 0.1}' --seeds 103000 103001 103002 103100)
+    excited_in = ("hanging", "freeswing", "upright_none", "upright_observer")
+    magnitudes = ({"dF": 0.015, "v_St": 0.1}, {"dF": 0.005, "v_St": 0.1})
+    jump_param = "dF"
 
     def joint_torque(self, alpha, alpha_dot, theta):
         s = alpha_dot / theta["v_St"]
@@ -233,6 +337,16 @@ class JointQuadraticDrag(Effect):
                               "quadratic drag coefficient"),)
     null = {"c": 0.0}
     start = {"c": 0.0}
+    excited_in = ("hanging", "freeswing")
+    magnitudes = ({"c": 0.04}, {"c": 0.01})
+    # free swing: the swing rate reaches 8.2 rad/s, so the hanging run's c = 0.04 N m s^2
+    # brakes a 2.4 rad swing to 0.65 rad within 3 s and 0.04 rad within 9 s (at 8.2 rad/s
+    # its torque c alpha_dot^2 = 2.7 N m exceeds the gravity torque m g a = 1.23 N m);
+    # c = 1e-4 N m s^2, the order of the air drag of a 0.5 m arm with an end mass, leaves
+    # 0.64 rad after 28 s against 0.76 rad without drag and a residual 44..103 times the
+    # noise level; c = 3e-6 leaves 1.7..3.9 times the noise, c = 1e-6 1.1..1.7 times (the
+    # noise floor of diagnose is 1.1): python analyses/freeswing_magnitudes.py
+    kind_magnitudes = {"freeswing": ({"c": 1e-4}, {"c": 3e-6})}
 
     def joint_torque(self, alpha, alpha_dot, theta):
         return theta["c"] * alpha_dot * ca.fabs(alpha_dot)
@@ -251,6 +365,12 @@ class InputDelay(Effect):
     null = {"d": 0.0}
     start = {"d": 0.01}
     fit_upper = {"d": 0.2}
+    excited_in = ("hanging", "upright_none", "upright_observer")
+    magnitudes = ({"d": 0.02}, {"d": 0.005})
+    # observer-based compensation tolerates far less actuator dynamics than the
+    # uncompensated loop
+    kind_magnitudes = {"upright_observer": ({"d": 0.003}, {"d": 0.0015})}
+    margin = EffectMargin("d", 0.0, 0.12, "s", "dead time of the command", always=True)
 
     def shift(self, theta):
         return float(theta["d"])
@@ -275,6 +395,11 @@ class ActuatorLag(Effect):
                               "ratio of the true velocity-loop time constant to T1"),)
     null = {"r": 1.0}
     start = {"r": 1.0}
+    excited_in = ("hanging", "upright_none", "upright_observer")
+    magnitudes = ({"r": 2.0}, {"r": 1.3})
+    # the balancing loop must survive them (a velocity loop twice as slow loses it)
+    kind_magnitudes = {"upright_none": ({"r": 1.3}, {"r": 1.15}),
+                       "upright_observer": ({"r": 1.15}, {"r": 1.07})}
 
     def modify_params(self, p, theta):
         return {**p, "T1": p["T1"] * theta["r"]}
@@ -296,6 +421,13 @@ class ActuatorSecondOrder(Effect):
                               "second time constant of the velocity loop"),)
     start = {"T2": 0.01}
     fit_lower = {"T2": 2e-3}
+    excited_in = ("hanging", "upright_none", "upright_observer")
+    magnitudes = ({"T2": 0.02}, {"T2": 0.006})
+    kind_magnitudes = {"upright_none": ({"T2": 0.01}, {"T2": 0.004}),
+                       "upright_observer": ({"T2": 0.004}, {"T2": 0.002})}
+    margin = EffectMargin("T2", 1e-3, 0.2, "s", "second time constant of the velocity loop",
+                          always=True)
+    state_estimates = ("xdd",)
 
     def starts(self, evidence):
         return [{"T2": 0.005}, {"T2": 0.03}]
@@ -318,6 +450,9 @@ class VelocitySaturation(Effect):
     needs = "input"
     params = (EffectParamSpec("v_sat", 1.0, "m/s", 1e-3, 100.0, "velocity limit"),)
     null = {"v_sat": 100.0}
+    excited_in = ("hanging",)
+    magnitudes = ({"v_sat": 0.18}, {"v_sat": 0.25})
+    margin = EffectMargin("v_sat", 5.0, 0.01, "m/s", "velocity limit of the drive")
 
     def starts(self, evidence):
         q = [evidence.get(k) for k in ("u_abs_q95", "u_abs_q80")]
@@ -343,6 +478,8 @@ class AccelerationLimit(Effect):
     # step per sample left x 1.8 times its noise from the exact solution, 0.5 ms steps
     # 0.013 times (python analyses/integration_error.py)
     max_step = 0.5e-3
+    excited_in = ("hanging",)
+    magnitudes = ({"a_max": 0.8}, {"a_max": 1.2})
 
     def starts(self, evidence):
         q = [evidence.get(k) for k in ("xdd_abs_q95", "xdd_abs_q80")]
@@ -367,6 +504,8 @@ class RodInertia(Effect):
     params = (EffectParamSpec("r", 1.1, "1", 0.2, 5.0, "ratio a_eff / a"),)
     null = {"r": 1.0}
     start = {"r": 1.0}
+    excited_in = ("hanging", "freeswing", "upright_none", "upright_observer")
+    magnitudes = ({"r": 1.1}, {"r": 1.03})
 
     def modify_params(self, p, theta):
         # a physical pendulum moves like a point mass at a_eff; m a^2 (= J) stays
@@ -385,6 +524,8 @@ class AngleOffset(Effect):
     params = (EffectParamSpec("d_alpha", 0.01, "rad", -0.5, 0.5, "angle offset"),)
     null = {"d_alpha": 0.0}
     start = {"d_alpha": 0.0}
+    excited_in = ("hanging", "freeswing", "upright_none", "upright_observer")
+    magnitudes = ({"d_alpha": 0.01}, {"d_alpha": 0.002})
 
     def measure(self, alpha, x, theta):
         return alpha + theta["d_alpha"], x
@@ -402,6 +543,8 @@ class PositionOffset(Effect):
     params = (EffectParamSpec("d_x", 0.01, "m", -1.0, 1.0, "position offset"),)
     null = {"d_x": 0.0}
     start = {"d_x": 0.0}
+    needs = "x"
+    magnitudes = ({"d_x": 0.05}, {"d_x": 0.01})
     identifiable = False
     why_not = ("x enters (5) only through its derivatives: a constant offset of the "
                "measured position equals a shift of the estimated x(0)")
@@ -417,6 +560,8 @@ class AngleScale(Effect):
     params = (EffectParamSpec("k_alpha", 1.01, "1", 0.5, 2.0, "angle scale factor"),)
     null = {"k_alpha": 1.0}
     start = {"k_alpha": 1.0}
+    excited_in = ("hanging", "freeswing")
+    magnitudes = ({"k_alpha": 1.02}, {"k_alpha": 1.005})
 
     def measure(self, alpha, x, theta):
         return theta["k_alpha"] * alpha, x
@@ -444,8 +589,12 @@ class JointTorqueFunction(Effect):
 
 def joint_torque_effect(name: str, meaning: str, params: Sequence[EffectParamSpec],
                         null: dict[str, float] | None = None,
-                        start: dict[str, float] | None = None) -> Callable[[Callable[..., Any]], Callable[..., Any]]:
-    """Decorator: register a joint-torque effect written as one small function.
+                        start: dict[str, float] | None = None
+                        ) -> Callable[[Callable[..., Any]], "JointTorqueFunction"]:
+    """Decorator: a joint-torque effect written as one small function.
+
+    The decorated name is bound to the effect (a :class:`JointTorqueFunction`); add it
+    to a library with :meth:`EffectLibrary.with_effects`.
 
     Parameters
     ----------
@@ -464,95 +613,127 @@ def joint_torque_effect(name: str, meaning: str, params: Sequence[EffectParamSpe
     ...                      null={"c3": 0.0})
     ... def cubic(alpha, alpha_dot, theta):
     ...     return theta["c3"] * alpha_dot ** 3
+    >>> DEFAULT_LIBRARY.with_effects(cubic).get("joint_cubic").meaning
+    'cubic damping, tau = c3 alpha_dot^3'
     """
-    def wrap(fn):
-        register_effect(JointTorqueFunction(name, meaning, params, fn, null, start))
-        return fn
+    def wrap(fn: Callable[..., Any]) -> JointTorqueFunction:
+        return JointTorqueFunction(name, meaning, params, fn, null, start)
     return wrap
 
 
-_REGISTRY: dict[str, Effect] = {}
+class EffectLibrary:
+    """An immutable set of effects, looked up by name.
 
+    The model (:func:`workbench.model.plant.plant`), the parameter sets, the truth runs
+    and the ranking receive a library explicitly (a ``library=`` argument, default
+    :data:`DEFAULT_LIBRARY`); a library is never changed in place:
+    :meth:`with_effects` returns a new one. Two libraries are equal when they hold the
+    same effects in the same order: instances of the same class without state of their
+    own count as the same effect, any other instance only as itself (so cached models
+    are shared between equal libraries, also after a copy or a trip through pickle).
 
-def register_effect(effect: Effect) -> Effect:
-    """Add an effect instance to the library (its ``name`` must be new)."""
-    if not effect.name:
-        raise ParameterError(f"effect {effect!r} has no name")
-    if effect.name in _REGISTRY and type(_REGISTRY[effect.name]) is not type(effect):
-        raise ParameterError(f"an effect named {effect.name!r} is already registered")
-    if effect.entry not in ENTRIES:
-        raise ParameterError(f"effect {effect.name!r} has entry {effect.entry!r}; expected "
-                             f"one of {ENTRIES}")
-    _REGISTRY[effect.name] = effect
-    return effect
-
-
-def unregister_effect(name: str) -> Effect:
-    """Remove an effect from the library and return it.
+    Parameters
+    ----------
+    effects : iterable of Effect
+        Effect instances with distinct names.
 
     Raises
     ------
     ParameterError
-        No such effect.
+        An effect without a name, with an unknown entry point, or a name twice.
+
+    Examples
+    --------
+    >>> lib = EffectLibrary([JointViscous()])
+    >>> lib.names()
+    ['joint_viscous']
+    >>> "joint_viscous" in lib, "joint_coulomb" in lib
+    (True, False)
     """
-    eff = get_effect(name)
-    del _REGISTRY[name]
-    return eff
 
+    __slots__ = ("_effects", "_key")
 
-@contextmanager
-def registered(*effects: Effect) -> Iterator[None]:
-    """Context in which ``effects`` are registered; on exit they are removed again (a
-    truth simulator can carry an effect the library does not have, and the library's
-    candidates stay what they were).
-
-    Raises
-    ------
-    ParameterError
-        One of them is already registered.
-    """
-    for e in effects:
-        if e.name in _REGISTRY:
-            raise ParameterError(f"effect {e.name!r} is already registered")
-    done = []
-    try:
+    def __init__(self, effects: Iterable[Effect] = ()):
+        effs: dict[str, Effect] = {}
         for e in effects:
-            register_effect(e)
-            done.append(e.name)
-        yield effects
-    finally:
-        for n in done:
-            _REGISTRY.pop(n, None)
+            if not isinstance(e, Effect):
+                raise ParameterError(f"effect {e!r} has type {type(e).__name__}; expected an "
+                                     f"Effect instance")
+            if not e.name:
+                raise ParameterError(f"effect {e!r} has no name")
+            if e.entry not in ENTRIES:
+                raise ParameterError(f"effect {e.name!r} has entry {e.entry!r}; expected "
+                                     f"one of {ENTRIES}")
+            if e.name in effs:
+                raise ParameterError(f"an effect named {e.name!r} is already in the library")
+            effs[e.name] = e
+        object.__setattr__(self, "_effects", effs)
+        object.__setattr__(self, "_key", tuple(
+            (n, type(e) if not vars(e) else id(e)) for n, e in effs.items()))
+
+    def __setattr__(self, name, value):
+        raise AttributeError("an EffectLibrary is immutable; use with_effects")
+
+    def __reduce__(self):
+        return (EffectLibrary, (tuple(self._effects.values()),))
+
+    def get(self, name: str) -> Effect:
+        """The effect called ``name``.
+
+        Raises
+        ------
+        ParameterError
+            No such effect; the message lists the known ones.
+        """
+        try:
+            return self._effects[name]
+        except (KeyError, TypeError):
+            raise ParameterError(
+                f"unknown effect {name!r}; known effects: {self.names()}") from None
+
+    def names(self) -> list[str]:
+        """Names of the library's effects, sorted."""
+        return sorted(self._effects)
+
+    def effects(self) -> tuple[Effect, ...]:
+        """The effects in the order they were given."""
+        return tuple(self._effects.values())
+
+    def with_effects(self, *effects: Effect) -> "EffectLibrary":
+        """A new library: this one's effects and ``effects`` (whose names must be new).
+
+        Raises
+        ------
+        ParameterError
+            A name the library already has.
+        """
+        return EffectLibrary([*self._effects.values(), *effects])
+
+    def __contains__(self, name: object) -> bool:
+        return name in self._effects
+
+    def __len__(self) -> int:
+        return len(self._effects)
+
+    def __eq__(self, other: object) -> bool:
+        return isinstance(other, EffectLibrary) and other._key == self._key
+
+    def __hash__(self) -> int:
+        return hash(self._key)
+
+    def __repr__(self) -> str:
+        return f"EffectLibrary({self.names()})"
 
 
-def get_effect(name: str) -> Effect:
-    """The registered effect called ``name``.
-
-    Raises
-    ------
-    ParameterError
-        No such effect; the message lists the known ones.
-    """
-    try:
-        return _REGISTRY[name]
-    except KeyError:
-        raise ParameterError(
-            f"unknown effect {name!r}; known effects: {sorted(_REGISTRY)}") from None
-
-
-def effect_names() -> list[str]:
-    """Names of all registered effects."""
-    return sorted(_REGISTRY)
-
-
-for _e in (JointViscous(), JointCoulomb(), JointStribeck(), JointQuadraticDrag(),
-           InputDelay(), ActuatorLag(), ActuatorSecondOrder(), VelocitySaturation(),
-           AccelerationLimit(), RodInertia(), AngleOffset(), PositionOffset(), AngleScale()):
-    register_effect(_e)
+#: The workbench's library of effects.
+DEFAULT_LIBRARY = EffectLibrary([
+    JointViscous(), JointCoulomb(), JointStribeck(), JointQuadraticDrag(), InputDelay(),
+    ActuatorLag(), ActuatorSecondOrder(), VelocitySaturation(), AccelerationLimit(),
+    RodInertia(), AngleOffset(), PositionOffset(), AngleScale()])
 
 
 __all__ = ["AccelerationLimit", "ActuatorLag", "ActuatorSecondOrder", "AngleOffset", "AngleScale",
-           "ENTRIES", "Effect", "EffectParamSpec", "InputDelay", "JointCoulomb",
-           "JointQuadraticDrag", "JointStribeck", "JointTorqueFunction", "JointViscous",
-           "PositionOffset", "RodInertia", "VelocitySaturation", "effect_names", "get_effect",
-           "joint_torque_effect", "register_effect", "registered", "unregister_effect"]
+           "DEFAULT_LIBRARY", "ENTRIES", "Effect", "EffectLibrary", "EffectMargin",
+           "EffectParamSpec", "InputDelay", "JointCoulomb", "JointQuadraticDrag",
+           "JointStribeck", "JointTorqueFunction", "JointViscous", "PositionOffset",
+           "RodInertia", "VelocitySaturation", "joint_torque_effect"]

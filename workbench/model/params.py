@@ -32,7 +32,7 @@ import numpy as np
 from workbench.errors import InputTypeError, OutputExistsError, ParameterError
 from workbench.files import atomic_write_bytes, atomic_write_text  # noqa: F401  (old home)
 from workbench.model.effects import (  # noqa: F401  (EffectParamSpec: old home)
-    EffectParamSpec, get_effect,
+    DEFAULT_LIBRARY, EffectLibrary, EffectParamSpec,
 )
 from workbench.model.ranges import PLAUSIBLE
 from workbench.model.uncertainty import check_uncertainty, to_toml_lines
@@ -160,21 +160,12 @@ FIELDS: tuple[FieldSpec, ...] = (
 SECTIONS: tuple[str, ...] = ("plant", "design", "sim")
 
 
-def _default_effects() -> dict[str, dict[str, float]]:
-    # The friction (2) of the simulation: b * alpha_dot + m_R0 * tanh(alpha_dot / eps).
-    return {
-        "joint_viscous": {"b": 2e-3},
-        "joint_coulomb": {"m_R0": 1e-2, "epsilon": 0.05},
-    }
-
-
-EFFECT_DEFAULT_RATIONALE = {
-    ("joint_viscous", "b"): "ball-bearing joint: the free swing decays over many "
-                            "periods (damping time m a^2 / b)",
-    ("joint_coulomb", "m_R0"): "dry friction of about 1 % of the gravity torque m g a",
-    ("joint_coulomb", "epsilon"): "smooth sign with 0.05 rad/s steepness (epsilon << 1 "
-                                  "as in (2))",
-}
+def _default_effects(library: EffectLibrary) -> dict[str, dict[str, float]]:
+    # the effects that have default values (Effect.default_values), in the library's
+    # order: in the default library, the friction (2) of the simulation,
+    # b * alpha_dot + m_R0 * tanh(alpha_dot / eps)
+    return {e.name: dict(e.default_values) for e in library.effects()
+            if e.default_values is not None}
 
 
 @dataclass
@@ -195,6 +186,9 @@ class Parameters:
     uncertainty : dict
         The validated ``[uncertainty]`` table of the truth plant
         (:mod:`workbench.model.uncertainty`), empty when the file has none.
+    library : EffectLibrary
+        Where the effects are looked up (default
+        :data:`~workbench.model.effects.DEFAULT_LIBRARY`); copies keep it.
     """
 
     plant: dict[str, float]
@@ -204,27 +198,36 @@ class Parameters:
     source: dict[str, str] = field(default_factory=dict)
     path: str | None = None
     uncertainty: dict[str, dict[str, Any]] = field(default_factory=dict)
+    library: EffectLibrary = field(default=DEFAULT_LIBRARY, compare=False, repr=False)
 
     # -- construction ---------------------------------------------------------
     @classmethod
-    def default(cls) -> "Parameters":
-        """The built-in default set, every value marked ``"default"``."""
+    def default(cls, library: EffectLibrary = DEFAULT_LIBRARY) -> "Parameters":
+        """The built-in default set, every value marked ``"default"``.
+
+        Parameters
+        ----------
+        library : EffectLibrary
+            The set's effect library; its effects with ``default_values`` are the set's
+            effects.
+        """
         secs: dict[str, dict[str, float]] = {s: {} for s in SECTIONS}
         source = {}
         for f in FIELDS:
             secs[f.section][f.key] = float(f.default)
             source[f"{f.section}.{f.key}"] = "default"
-        eff = _default_effects()
+        eff = _default_effects(library)
         for name, vals in eff.items():
             for k in vals:
                 source[f"effects.{name}.{k}"] = "default"
         out = cls(plant=secs["plant"], design=secs["design"], sim=secs["sim"],
-                  effects=eff, source=source)
+                  effects=eff, source=source, library=library)
         out.validate()
         return out
 
     @classmethod
-    def from_mapping(cls, data: Mapping[str, Any], origin: str = "mapping") -> "Parameters":
+    def from_mapping(cls, data: Mapping[str, Any], origin: str = "mapping",
+                     library: EffectLibrary = DEFAULT_LIBRARY) -> "Parameters":
         """Build and validate a set from a nested mapping (as read from TOML).
 
         Parameters
@@ -235,6 +238,8 @@ class Parameters:
             docstring).
         origin : str
             Text recorded as the source of every given value.
+        library : EffectLibrary
+            Where the ``[effects]`` tables' effects are looked up.
 
         Raises
         ------
@@ -243,7 +248,7 @@ class Parameters:
         """
         if not isinstance(data, Mapping):
             raise InputTypeError(f"parameter data must be a mapping, got {type(data).__name__}")
-        out = cls.default()
+        out = cls.default(library)
         known = set(SECTIONS) | {"effects", "uncertainty"}
         for sec in data:
             if sec not in known:
@@ -321,7 +326,7 @@ class Parameters:
         ParameterError
             Unknown effect, unknown parameter, bad type or value out of bounds.
         """
-        eff = get_effect(name)
+        eff = self.library.get(name)
         values = {} if values is None else values
         if not isinstance(values, Mapping):
             raise ParameterError(f"[effects.{name}] must be a table, got {values!r}")
@@ -384,7 +389,7 @@ class Parameters:
                 f"than plant.T1 = {self.plant['T1']!r} s for the digital loop to track (3)")
 
     def _check_effect(self, name: str) -> None:
-        eff = get_effect(name)
+        eff = self.library.get(name)
         for ps in eff.params:
             val = self.effects[name].get(ps.name)
             key = f"effects.{name}.{ps.name}"
@@ -405,7 +410,24 @@ class Parameters:
         return Parameters(plant=dict(self.plant), design=dict(self.design), sim=dict(self.sim),
                           effects={k: dict(v) for k, v in self.effects.items()},
                           source=dict(self.source), path=self.path,
-                          uncertainty={k: dict(v) for k, v in self.uncertainty.items()})
+                          uncertainty={k: dict(v) for k, v in self.uncertainty.items()},
+                          library=self.library)
+
+    def with_library(self, library: EffectLibrary) -> "Parameters":
+        """A copy whose effects are looked up in ``library`` (which must have them).
+
+        Raises
+        ------
+        ParameterError
+            An effect of the set that ``library`` does not have.
+        """
+        if not isinstance(library, EffectLibrary):
+            raise InputTypeError(f"library = {library!r}; expected an EffectLibrary")
+        out = self.copy()
+        out.library = library
+        for name in out.effects:
+            out._check_effect(name)
+        return out
 
     def replace(self, **changes: float) -> "Parameters":
         """A validated copy with scalar values changed, e.g. ``replace(s_R=-4.0)``.
@@ -472,7 +494,7 @@ class Parameters:
                                     "below; none: no effects" if comments else ""))
         lines.append("")
         for name, table in self.effects.items():
-            eff = get_effect(name)
+            eff = self.library.get(name)
             lines.append(f"[effects.{name}]" + (f"  # {eff.meaning}" if comments else ""))
             for ps in eff.params:
                 c = f"  # [{ps.unit}] {ps.meaning}" if comments else ""
@@ -506,12 +528,12 @@ class Parameters:
                          "meaning": f.meaning,
                          "rationale": f.rationale if self.source.get(key) == "default" else ""})
         for name, table in self.effects.items():
-            eff = get_effect(name)
+            eff = self.library.get(name)
             for ps in eff.params:
                 key = f"effects.{name}.{ps.name}"
                 rows.append({"name": key, "value": _fmt(table[ps.name]), "unit": ps.unit,
                              "source": self.source.get(key, "default"), "meaning": ps.meaning,
-                             "rationale": EFFECT_DEFAULT_RATIONALE.get((name, ps.name), "")
+                             "rationale": eff.default_rationale.get(ps.name, "")
                              if self.source.get(key) == "default" else ""})
         return rows
 

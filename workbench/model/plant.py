@@ -1,7 +1,7 @@
 """The plant, declared once: the pendulum (5) with every entry point of the effect library.
 
 :func:`plant` assembles the pendulum on the velocity-controlled carriage (5) with any
-set of registered effects (:mod:`workbench.model.effects`), each at its entry point:
+set of effects of an effect library (:mod:`workbench.model.effects`), each at its entry point:
 
 ``"joint_torque"``
     the torque tau enters (1) as tau_R = -tau/(m a^2);
@@ -33,7 +33,7 @@ from collections.abc import Iterable
 import casadi as ca
 
 from workbench.errors import ParameterError
-from workbench.model.effects import get_effect
+from workbench.model.effects import DEFAULT_LIBRARY, EffectLibrary
 from workbench.model.params import PARAM_NAMES
 from workbench.model.symbolic import (
     STATE_NAMES, disturbance_acceleration, joint_torque, rhs, symbols,
@@ -84,25 +84,27 @@ class Plant:
         return len(self.theta_layout)
 
 
-def plant(effect_names: Iterable[str]) -> Plant:
-    """The pendulum (5) with the given effects (cached per tuple of names).
+def plant(effect_names: Iterable[str], library: EffectLibrary = DEFAULT_LIBRARY) -> Plant:
+    """The pendulum (5) with the given effects (cached per tuple of names and library).
 
     Parameters
     ----------
     effect_names : iterable of str
-        Registered effects (library or user-defined), e.g. ``tuple(params.effects)``.
+        Effects of ``library``, e.g. ``tuple(params.effects)``.
+    library : EffectLibrary
+        Where the effects are looked up (e.g. ``params.library``).
 
     Raises
     ------
     ParameterError
         An unknown effect, or more than one input dead time.
     """
-    return _plant(tuple(effect_names))
+    return _plant(tuple(effect_names), library)
 
 
 @lru_cache(maxsize=None)
-def _plant(names: tuple[str, ...]) -> Plant:
-    effs = [get_effect(n) for n in names]
+def _plant(names: tuple[str, ...], library: EffectLibrary) -> Plant:
+    effs = [library.get(n) for n in names]
     s = symbols()
     layout = tuple((n, ps.name) for n, e in zip(names, effs) for ps in e.params)
     theta = ca.SX.sym("theta", len(layout))
@@ -119,7 +121,7 @@ def _plant(names: tuple[str, ...]) -> Plant:
             pd = e.modify_params(pd, th(n))
     p_eff = ca.vertcat(*[pd[n] for n in PARAM_NAMES])
     # joint torques through the shared symbolic function (it skips other entries)
-    tau = joint_torque(names)(s.alpha, s.alpha_dot, theta)
+    tau = joint_torque(names, library)(s.alpha, s.alpha_dot, theta)
     tau_R = disturbance_acceleration()(tau, p_eff)
     u_eff = s.u
     zdots = []
@@ -139,7 +141,7 @@ def _plant(names: tuple[str, ...]) -> Plant:
     f = ca.Function("f", [Xa, s.u, s.p, theta], [xdot], ["X", "u", "p", "theta"], ["Xdot"])
     h = ca.Function("h", [Xa, s.p, theta], [ca.vertcat(al, xx)], ["X", "p", "theta"], ["y"])
     tr = ca.Function("tau_R", [Xa, s.p, theta], [tau_R], ["X", "p", "theta"], ["tau_R"])
-    shift = [i for i, (en, pn) in enumerate(layout) if get_effect(en).entry == "input_signal"]
+    shift = [i for i, (en, pn) in enumerate(layout) if library.get(en).entry == "input_signal"]
     if len(shift) > 1:
         raise ParameterError(f"at most one input time shift per model; got "
                              f"{[layout[i] for i in shift]}")

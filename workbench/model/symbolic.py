@@ -37,7 +37,7 @@ import casadi as ca
 import numpy as np
 
 from workbench.errors import ParameterError
-from workbench.model.effects import get_effect
+from workbench.model.effects import DEFAULT_LIBRARY, EffectLibrary
 from workbench.model.params import PARAM_NAMES
 
 if TYPE_CHECKING:      # annotations only
@@ -200,19 +200,21 @@ def disturbance_acceleration() -> ca.Function:
                        ["tau", "p"], ["tau_R"])
 
 
-def effect_vector_layout(effects: dict[str, dict[str, float]]) -> list[tuple[str, str]]:
-    """Order of the effect-parameter vector ``theta``: (effect, parameter) pairs."""
-    return [(name, ps.name) for name in effects for ps in get_effect(name).params]
+def effect_vector_layout(effects: dict[str, dict[str, float]],
+                         library: EffectLibrary = DEFAULT_LIBRARY) -> list[tuple[str, str]]:
+    """Order of the effect-parameter vector ``theta``: (effect, parameter) pairs (the
+    effects looked up in ``library``)."""
+    return [(name, ps.name) for name in effects for ps in library.get(name).params]
 
 
 @lru_cache(maxsize=None)
-def _joint_torque_cached(names: tuple[str, ...]) -> ca.Function:
+def _joint_torque_cached(names: tuple[str, ...], library: EffectLibrary) -> ca.Function:
     s = symbols()
-    layout = [(n, ps.name) for n in names for ps in get_effect(n).params]
+    layout = [(n, ps.name) for n in names for ps in library.get(n).params]
     theta = ca.SX.sym("theta", len(layout))
     tau = ca.SX(0)
     for name in names:
-        eff = get_effect(name)
+        eff = library.get(name)
         if eff.entry != "joint_torque":
             continue
         th = {pn: theta[i] for i, (en, pn) in enumerate(layout) if en == name}
@@ -221,20 +223,23 @@ def _joint_torque_cached(names: tuple[str, ...]) -> ca.Function:
                        ["alpha", "alpha_dot", "theta"], ["tau"])
 
 
-def joint_torque(effect_names: Iterable[str]) -> ca.Function:
-    """``joint_torque(alpha, alpha_dot, theta) -> tau`` [N m] of the given effects.
+def joint_torque(effect_names: Iterable[str],
+                 library: EffectLibrary = DEFAULT_LIBRARY) -> ca.Function:
+    """``joint_torque(alpha, alpha_dot, theta) -> tau`` [N m] of the given effects (of
+    ``library``).
 
     ``theta`` holds the parameters of *all* the given effects (layout of
     :func:`effect_vector_layout`); effects that do not act at the joint contribute no
     torque here (their other entry points are applied by the grey-box models of
     :mod:`workbench.ident`).
     """
-    return _joint_torque_cached(tuple(effect_names))
+    return _joint_torque_cached(tuple(effect_names), library)
 
 
 @lru_cache(maxsize=None)
-def _plant_rhs_cached(names: tuple[str, ...]) -> ca.Function:
-    other = [(n, get_effect(n).entry) for n in names if get_effect(n).entry != "joint_torque"]
+def _plant_rhs_cached(names: tuple[str, ...], library: EffectLibrary) -> ca.Function:
+    other = [(n, library.get(n).entry) for n in names
+             if library.get(n).entry != "joint_torque"]
     if other:
         # never drop an effect silently: the four-state rig has no place for these
         raise ParameterError(
@@ -242,7 +247,7 @@ def _plant_rhs_cached(names: tuple[str, ...]) -> ca.Function:
             + ", ".join(f"{n!r} enters at {e!r}" for n, e in other)
             + ": use workbench.model.plant.plant (every entry point) for these effects")
     s = symbols()
-    tau_fn = _joint_torque_cached(names)
+    tau_fn = _joint_torque_cached(names, library)
     theta = ca.SX.sym("theta", tau_fn.size1_in(2))
     tau = tau_fn(s.alpha, s.alpha_dot, theta)
     xdot = rhs()(s.X, s.u, disturbance_acceleration()(tau, s.p), s.p)
@@ -250,14 +255,16 @@ def _plant_rhs_cached(names: tuple[str, ...]) -> ca.Function:
                        ["X", "u", "p", "theta"], ["Xdot"])
 
 
-def plant_rhs(effect_names: Iterable[str]) -> ca.Function:
-    """``plant_rhs(X, u, p, theta) -> Xdot``: (5) with tau_R from the effects' torques."""
-    return _plant_rhs_cached(tuple(effect_names))
+def plant_rhs(effect_names: Iterable[str],
+              library: EffectLibrary = DEFAULT_LIBRARY) -> ca.Function:
+    """``plant_rhs(X, u, p, theta) -> Xdot``: (5) with tau_R from the effects' torques
+    (the effects of ``library``)."""
+    return _plant_rhs_cached(tuple(effect_names), library)
 
 
 def effect_vector(params: Parameters) -> "list[float]":
     """The numeric ``theta`` of a :class:`~workbench.model.params.Parameters` set."""
-    return [params.effects[n][k] for n, k in effect_vector_layout(params.effects)]
+    return [params.effects[n][k] for n, k in effect_vector_layout(params.effects, params.library)]
 
 
 __all__ = ["MEASURED_STATES", "OBSERVER_STATES", "SI_SWITCH", "STATE_NAMES", "STATE_UNITS",

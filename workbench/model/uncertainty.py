@@ -24,7 +24,7 @@ from typing import Any
 import numpy as np
 
 from workbench.errors import ParameterError
-from workbench.model.effects import get_effect
+from workbench.model.effects import DEFAULT_LIBRARY, EffectLibrary
 from workbench.model.ranges import PLAUSIBLE
 
 #: Plant parameters that may be uncertain (they enter the truth plant).
@@ -41,7 +41,7 @@ def _number(name: str, v: Any) -> float:
     return v
 
 
-def admissible_range(key: str) -> tuple[float, float]:
+def admissible_range(key: str, library: EffectLibrary = DEFAULT_LIBRARY) -> tuple[float, float]:
     """Admissible (lo, hi) of an uncertain key: a plant key or an ``effect.param``.
 
     Parameters
@@ -50,6 +50,8 @@ def admissible_range(key: str) -> tuple[float, float]:
         A plant key of :data:`PLANT_KEYS` (its plausible range,
         :data:`~workbench.model.ranges.PLAUSIBLE`) or ``"<effect>.<param>"`` (the bounds of
         :class:`~workbench.model.params.EffectParamSpec`).
+    library : EffectLibrary
+        Where the effect is looked up.
 
     Returns
     -------
@@ -57,7 +59,7 @@ def admissible_range(key: str) -> tuple[float, float]:
     """
     if "." in key:
         en, pn = key.split(".", 1)
-        ps = {p.name: p for p in get_effect(en).params}[pn]
+        ps = {p.name: p for p in library.get(en).params}[pn]
         return float(ps.lower), float(ps.upper)
     lo, hi = PLAUSIBLE[f"plant.{key}"]
     return float(lo), float(hi)
@@ -71,7 +73,7 @@ def _one(params, key: str, spec: Any) -> dict[str, Any]:
     if dist not in DISTRIBUTIONS:
         raise ParameterError(f"uncertainty.{key}: unknown distribution {dist!r}; expected one "
                              f"of {list(DISTRIBUTIONS)}")
-    lo, hi = admissible_range(key)
+    lo, hi = admissible_range(key, params.library)
     if dist == "normal":
         sd = _number(f"{key}.normal", val)
         if sd < 0:
@@ -157,7 +159,7 @@ def sample(params: Any, uncertainty: dict[str, dict[str, Any]],
     out = params.copy()
     drawn = {}
     for key in sorted(uncertainty):
-        lo, hi = admissible_range(key)
+        lo, hi = admissible_range(key, params.library)
         if "." in key:
             en, pn = key.split(".", 1)
             v = _draw(rng, params.effects[en][pn], uncertainty[key], lo, hi, key)

@@ -37,9 +37,9 @@ from workbench.verify.audit import audit
 from workbench.verify.plots import plot_conditioning, plot_pole_deviation
 from workbench.verify.pointwise import verify
 from workbench.report.typst_math import typst_math, typst_prose as tt
-from workbench.model.effects import get_effect
 from workbench.robust import plot_delay_margins, robustness
 from workbench.sim.experiment import ablation_table
+from workbench.sim.sweep import missing_dimensions
 from workbench.sim.results import COMPARED_MODES, AblationResult
 from workbench.status import RunStatus, StageStatus, Verdict
 
@@ -571,9 +571,9 @@ def ablation_body(ab: AblationResult | None) -> str:
 def stage_sweep(ctx: Context) -> Section:
     dims = dict(DEFAULT_DIMS)
     skipped = []
-    if "joint_coulomb" not in ctx.params.effects:
-        dims.pop("epsilon")
-        skipped.append("epsilon (the model has no joint_coulomb effect)")
+    for d, eff in missing_dimensions(ctx.params, list(dims)).items():
+        dims.pop(d)
+        skipped.append(f"{d} (the model has no {eff} effect)")
     ctx.results["sweep_dims"] = list(dims)
     ctx.progress(f"sweep: {sum(len(v) for v in dims.values())} points over {len(dims)} "
                  "parameters")
@@ -717,7 +717,8 @@ def _truth_pair(ctx: Context):
     if "truth" in ctx.results:
         t = ctx.results["truth"]
         return (ctx.params, t) if t.digest() != ctx.params.digest() else None
-    extra = [n for n in ctx.params.effects if get_effect(n).entry != "joint_torque"]
+    extra = [n for n in ctx.params.effects
+             if ctx.params.library.get(n).entry != "joint_torque"]
     if not extra:
         return None
     nom = ctx.params

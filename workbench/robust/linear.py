@@ -92,7 +92,7 @@ def frozen_matrices(alpha: float, params: Parameters, effects: Sequence[str] = (
     params : Parameters
         Nominal values.
     effects : sequence of str
-        Effects of the plant (e.g. ``("actuator_second_order",)``).
+        Effects of the plant (e.g. ``("actuator_second_order",)``), of ``params.library``.
     theta : sequence of float
         Their parameters in the plant's ``theta_layout`` order.
 
@@ -101,7 +101,7 @@ def frozen_matrices(alpha: float, params: Parameters, effects: Sequence[str] = (
     (ndarray (nx, nx), ndarray (nx,), ndarray (2, nx))
     """
     a = _check_angle(alpha)
-    P = plant(tuple(effects))
+    P = plant(tuple(effects), params.library)
     X0 = np.zeros(P.nx)
     X0[0] = a
     fx, J, b, C = (np.asarray(v.full()) for v in

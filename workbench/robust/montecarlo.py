@@ -248,7 +248,7 @@ def _drawn_spread(params: Parameters, rows) -> dict[str, Any]:
     out = {}
     for key, spec in sorted(params.uncertainty.items()):
         v = np.asarray([r["params"][key] for r in rows], float)
-        lo, hi = admissible_range(key)
+        lo, hi = admissible_range(key, params.library)
         d = {"std_drawn": float(v.std()) if v.size else None, "n": int(v.size)}
         if spec["dist"] == "normal":
             d.update(truncated_to=[lo, hi], note=(

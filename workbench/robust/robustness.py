@@ -5,8 +5,8 @@ controller and observer are designed from, with its own effects) and on a truth 
 (a parameter file, e.g. the one ``workbench diagnose`` writes): swing-up success,
 hand-over time, rail use, tracking errors. It then finds, for dead time, extra lag,
 dry friction, a velocity limit and parameter errors (and every other effect of the truth
-that :data:`MARGIN_SPECS` knows), the value the loop tolerates, one effect at a time on
-the nominal plant, by bisection in closed-loop simulation: the largest (or, for a
+with a margin, :attr:`~workbench.model.effects.Effect.margin`), the value the loop
+tolerates, one effect at a time on the nominal plant, by bisection in closed-loop simulation: the largest (or, for a
 limit, the smallest) value for which the 12-s tracking run neither diverges nor has a
 maximum tracking error above ``error_factor`` (2) times the nominal run's. For the dead
 time and the second-order lag it also gives the margins of the linearised loop
@@ -23,6 +23,9 @@ from collections.abc import Sequence
 from tqdm import tqdm
 
 from workbench.errors import OptionError
+from types import MappingProxyType
+
+from workbench.model.effects import DEFAULT_LIBRARY, EffectLibrary
 from workbench.model.params import Parameters
 from workbench.robust.augmented import lag_certificate
 from workbench.robust.linear import DEFAULT_ANGLES, lag_margin, linear_delay_margins
@@ -56,25 +59,62 @@ class MarginSpec:
     meaning: str
 
 
-#: The quantities the margins are found for (``key`` -> spec).
-MARGIN_SPECS: dict[str, MarginSpec] = {
-    "input_delay": MarginSpec("input_delay", "d", "effect", 0.0, 0.12, "s",
-                              "dead time of the command"),
-    "actuator_second_order": MarginSpec("actuator_second_order", "T2", "effect", 1e-3, 0.2, "s",
-                                        "second time constant of the velocity loop"),
-    "joint_coulomb": MarginSpec("joint_coulomb", "m_R0", "effect", 0.0, 0.5, "N m",
-                                "dry friction torque in the joint"),
-    "velocity_saturation": MarginSpec("velocity_saturation", "v_sat", "effect", 5.0, 0.01, "m/s",
-                                      "velocity limit of the drive"),
+#: The margins of plant parameters (the effects' margins are their classes',
+#: :attr:`~workbench.model.effects.Effect.margin`), ``key`` -> spec; all always computed.
+RATIO_SPECS: MappingProxyType = MappingProxyType({
     "a_ratio_up": MarginSpec("a", "a", "ratio", 1.0, 3.0, "x nominal",
                              "true length / nominal length (longer)"),
     "a_ratio_down": MarginSpec("a", "a", "ratio", 1.0, 0.3, "x nominal",
                                "true length / nominal length (shorter)"),
     "T1_ratio": MarginSpec("T1", "T1", "ratio", 1.0, 10.0, "x nominal",
                            "true / nominal velocity-loop time constant"),
-}
-#: Margins always computed (the others when the truth has the effect).
-ALWAYS = ("input_delay", "actuator_second_order", "a_ratio_up", "a_ratio_down", "T1_ratio")
+})
+
+
+def margin_specs(library: EffectLibrary = DEFAULT_LIBRARY) -> dict[str, MarginSpec]:
+    """The quantities the margins are found for, ``key`` -> spec: every effect of
+    ``library`` that has a :attr:`~workbench.model.effects.Effect.margin` (key: its
+    name), then :data:`RATIO_SPECS`.
+
+    Parameters
+    ----------
+    library : EffectLibrary
+        Whose effects' margins.
+
+    Returns
+    -------
+    dict of str to MarginSpec
+    """
+    out = {e.name: MarginSpec(e.name, e.margin.param, "effect", e.margin.good, e.margin.bad,
+                              e.margin.unit, e.margin.meaning)
+           for e in library.effects() if e.margin is not None}
+    out.update(RATIO_SPECS)
+    return out
+
+
+def always_margins(library: EffectLibrary = DEFAULT_LIBRARY) -> tuple[str, ...]:
+    """The margins computed for every truth: the effects whose margin is marked
+    ``always`` and the plant parameters' (the others when the truth has the effect).
+
+    Parameters
+    ----------
+    library : EffectLibrary
+        Whose effects' margins.
+
+    Returns
+    -------
+    tuple of str
+        Keys of :func:`margin_specs`.
+    """
+    return tuple(e.name for e in library.effects() if e.margin is not None
+                 and e.margin.always) + tuple(RATIO_SPECS)
+
+
+#: The margins of the default library (:func:`margin_specs`).
+MARGIN_SPECS: MappingProxyType = MappingProxyType(margin_specs())
+#: Margins always computed with the default library (the others when the truth has the
+#: effect).
+ALWAYS = always_margins()
 
 
 @dataclass
@@ -218,8 +258,8 @@ def robustness(nominal: Parameters | None = None, truth: Parameters | None = Non
     modes : sequence of {"none", "observer"}
         Compensation modes analysed (the GP needs training data of its own).
     margins : sequence of str, optional
-        Keys of :data:`MARGIN_SPECS` (default :data:`ALWAYS` plus the truth's effects that
-        are in :data:`MARGIN_SPECS`).
+        Keys of :func:`margin_specs` of the nominal set's library (default
+        :func:`always_margins` plus the truth's effects that have a margin).
     angles : sequence of float, optional
         Frozen angles of the linearised margins (default
         :data:`workbench.robust.linear.DEFAULT_ANGLES`).
@@ -252,14 +292,16 @@ def robustness(nominal: Parameters | None = None, truth: Parameters | None = Non
     if bad or not modes:
         raise OptionError(f"modes {list(modes)}: expected a non-empty subset of "
                           "['none', 'observer']")
+    specs = margin_specs(nom.library)
+    always = always_margins(nom.library)
     if margins is None:
-        keys = list(ALWAYS) + [k for k in MARGIN_SPECS if k not in ALWAYS
-                               and MARGIN_SPECS[k].name in tru.effects]
+        keys = list(always) + [k for k in specs if k not in always
+                               and specs[k].name in tru.effects]
     else:
         keys = list(margins)
-        unknown = [k for k in keys if k not in MARGIN_SPECS]
+        unknown = [k for k in keys if k not in specs]
         if unknown:
-            raise OptionError(f"unknown margin(s) {unknown}; expected from {list(MARGIN_SPECS)}")
+            raise OptionError(f"unknown margin(s) {unknown}; expected from {list(specs)}")
     if certify_lag and "actuator_second_order" not in tru.effects:
         raise OptionError("certify_lag needs a truth with the actuator_second_order effect "
                           f"(the truth's effects: {list(tru.effects) or 'none'}); add "
@@ -276,7 +318,7 @@ def robustness(nominal: Parameters | None = None, truth: Parameters | None = Non
     if progress:
         it = tqdm(it, desc="margins", unit="search")
     for k, m in it:
-        spec = MARGIN_SPECS[k]
+        spec = specs[k]
         ref = tracking["nominal"][m]
         if ref.status != RunStatus.OK:
             marg.setdefault(k, {})[m] = Margin(
@@ -379,5 +421,6 @@ def _agreement(delay: MarginsCompared, lag: MarginsCompared, modes, Ts: float,
     return out
 
 
-__all__ = ["ALWAYS", "MARGIN_SPECS", "MarginSpec", "RobustnessResult", "find_margin",
+__all__ = ["ALWAYS", "MARGIN_SPECS", "RATIO_SPECS", "MarginSpec", "always_margins",
+           "margin_specs", "RobustnessResult", "find_margin",
            "robustness"]

@@ -27,6 +27,7 @@ from workbench.errors import DataError, DomainError, InputTypeError, OptionError
 from workbench.gp import ExtrapolationWarning, FrictionGP, observer_delay, train_gp
 from workbench.gp.export import DEFAULT_LOOP_FORM, zero_loop_vector
 from workbench.model import symbolic
+from workbench.model.effects import DEFAULT_LIBRARY, EffectLibrary
 from workbench.model.params import Parameters
 from workbench.sim.controller import MODES
 from workbench.sim.loop import (
@@ -65,19 +66,20 @@ def _mode(compensation: Any) -> str:
 
 
 def loop_for(effect_names: Iterable[str], gp_form: tuple[str, int] = DEFAULT_LOOP_FORM,
-             n_sub: int = 2) -> ClosedLoop:
+             n_sub: int = 2, library: EffectLibrary = DEFAULT_LIBRARY) -> ClosedLoop:
     """The (cached) compiled closed loop for a truth model and GP loop form.
 
     Every compensation mode of a truth model uses this one object (the mode is an input
-    of its step function); with the default Chebyshev form so does every GP.
+    of its step function); with the default Chebyshev form so does every GP. The truth's
+    effects are looked up in ``library`` (``truth.library``).
     """
     return _loop_for(tuple(effect_names), (str(gp_form[0]), int(gp_form[1])),
-                     check_count(n_sub, "n_sub"))
+                     check_count(n_sub, "n_sub"), library)
 
 
 @lru_cache(maxsize=None)
-def _loop_for(effect_names, gp_form, n_sub) -> ClosedLoop:
-    return ClosedLoop(effect_names, gp_form=gp_form, n_sub=n_sub)
+def _loop_for(effect_names, gp_form, n_sub, library) -> ClosedLoop:
+    return ClosedLoop(effect_names, gp_form=gp_form, n_sub=n_sub, library=library)
 
 
 def _gp_data(gp, compensation: str) -> tuple[tuple[str, int], np.ndarray]:
@@ -184,7 +186,7 @@ def simulate_swingup(params: Parameters | None = None, seed: int = 0, duration: 
     n = swingup_samples(duration, Ts)
     gp_form, gpvec = _gp_data(gp, mode)
     tru = prm if truth is None else _params(truth)
-    loop = loop_for(tuple(tru.effects), gp_form, n_sub)
+    loop = loop_for(tuple(tru.effects), gp_form, n_sub, tru.library)
     setup = swingup_setup(prm, n, seed, mode, gpvec, truth=tru, settings=settings)
     t0 = _time.perf_counter()
     S, R, k, msg, q = _run(prm, loop, setup)
@@ -297,9 +299,9 @@ def track(params: Parameters | None = None, trajectory: Trajectory | None = None
     gp_form, gpvec = _gp_data(gp, mode)
     tru = prm if truth is None else _params(truth)
     if loop is None:
-        loop = loop_for(tuple(tru.effects), gp_form, n_sub)
+        loop = loop_for(tuple(tru.effects), gp_form, n_sub, tru.library)
     elif not isinstance(loop, ClosedLoop) or loop.gp_form != tuple(gp_form) \
-            or loop.effect_names != tuple(tru.effects):
+            or loop.effect_names != tuple(tru.effects) or loop.library != tru.library:
         raise OptionError(f"loop {loop!r} does not match the GP form {gp_form} and the "
                           f"effects {tuple(tru.effects)}")
     n_sub = loop.n_sub
@@ -496,7 +498,8 @@ def reproduce(params: Parameters | None = None, seed: int = 0, n_train: int = 30
             f"the swing-up run failed: {sw.message}"
             + ("; `workbench robustness --truth FILE` shows which effect of the truth plant "
                "the design does not tolerate and by how much"
-               if any(e not in ("joint_viscous", "joint_coulomb") for e in prm.effects)
+               # an effect beyond the built-in set's (Effect.default_values)
+               if any(prm.library.get(e).default_values is None for e in prm.effects)
                else "")))
     say("GP training")
     gp = train_gp(sw, n_train=n_train, kernel=kernel, seed=seed)
@@ -1011,7 +1014,8 @@ def integration_check(params: Parameters, run: SimResult, trajectory: Trajectory
     """
     n_sub = int(run.info["n_sub"])
     form = tuple(run.info["gp_form"])
-    vm = ClosedLoop(tuple(params.effects), gp_form=form, n_sub=n_sub * factor, compile_=False)
+    vm = ClosedLoop(tuple(params.effects), gp_form=form, n_sub=n_sub * factor, compile_=False,
+                    library=params.library)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")      # any extrapolation warning was given already
         fine = track(params, trajectory, compensation=run.mode, gp=gp, seed=seed, loop=vm)

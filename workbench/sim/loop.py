@@ -41,6 +41,7 @@ from workbench.errors import DomainError, InputTypeError, OptionError
 from workbench.gp.export import DEFAULT_LOOP_FORM, loop_compensation
 from workbench.model import symbolic
 from workbench.model.compile import compiled
+from workbench.model.effects import DEFAULT_LIBRARY, EffectLibrary
 from workbench.model.params import PARAM_NAMES
 from workbench.model.plant import plant
 from workbench.sim.controller import MODES, derivative_filter, select, tracking_law, wrap_angle
@@ -124,16 +125,17 @@ ALPHA_CLIP = 1.5
 LOOP_DEFAULTS = {"return_time": 3.0, "blend_time": 0.1}
 
 
-def loop_state_names(effect_names: Iterable[str],
-                     delay_capacity: int = DELAY_CAPACITY) -> tuple[str, ...]:
+def loop_state_names(effect_names: Iterable[str], delay_capacity: int = DELAY_CAPACITY,
+                     library: EffectLibrary = DEFAULT_LIBRARY) -> tuple[str, ...]:
     """Names of the loop state: :data:`STATE_LAYOUT`, then the truth plant's extra states
     (``truth.<name>``, :func:`workbench.sim.rig.rig_state_names` beyond the first 4)."""
-    extra = rig_state_names(effect_names, delay_capacity)[4:]
+    extra = rig_state_names(effect_names, delay_capacity, library)[4:]
     return STATE_LAYOUT + tuple(f"truth.{n}" for n in extra)
 
 
 def step_function(effect_names: tuple[str, ...], gp_form: tuple[str, int] = DEFAULT_LOOP_FORM,
-                  n_sub: int = 2, delay_capacity: int = DELAY_CAPACITY) -> ca.Function:
+                  n_sub: int = 2, delay_capacity: int = DELAY_CAPACITY,
+                  library: EffectLibrary = DEFAULT_LIBRARY) -> ca.Function:
     """``loop_step(s, w, p, theta, q, gp) -> (s_next, r)``: one sample of the closed loop.
 
     Parameters
@@ -147,6 +149,8 @@ def step_function(effect_names: tuple[str, ...], gp_form: tuple[str, int] = DEFA
         RK4 sub-steps of the plant per sample.
     delay_capacity : int
         Past commands the rig keeps for a dead time (:func:`workbench.sim.rig.plant_step`).
+    library : EffectLibrary
+        Where the truth's effects are looked up.
 
     Notes
     -----
@@ -166,14 +170,14 @@ def step_function(effect_names: tuple[str, ...], gp_form: tuple[str, int] = DEFA
         ``n_sub`` is not an integer >= 1.
     """
     return _step_function(tuple(effect_names), tuple(gp_form), check_count(n_sub, "n_sub"),
-                          check_count(delay_capacity, "delay_capacity"))
+                          check_count(delay_capacity, "delay_capacity"), library)
 
 
 @lru_cache(maxsize=None)
-def _step_function(effect_names, gp_form, n_sub, delay_capacity) -> ca.Function:
+def _step_function(effect_names, gp_form, n_sub, delay_capacity, library) -> ca.Function:
     f = functions()
-    pl = plant(effect_names)
-    n_s = len(loop_state_names(effect_names, delay_capacity))
+    pl = plant(effect_names, library)
+    n_s = len(loop_state_names(effect_names, delay_capacity, library))
     s = ca.SX.sym("s", n_s)
     w = ca.SX.sym("w", len(INPUT_LAYOUT))
     p = ca.SX.sym("p", len(PARAM_LAYOUT))
@@ -229,7 +233,7 @@ def _step_function(effect_names, gp_form, n_sub, delay_capacity) -> ca.Function:
     u_un = ca.if_else(phase_n > 0.5, u_sw + beta * (u_tr - u_sw), u_sw)
     u = ca.fmin(ca.fmax(u_un, -Q["u_max"]), Q["u_max"])
     # 5. plant (truth) and observer over the sample, u held
-    X_n = plant_step(effect_names, n_sub, delay_capacity)(X_rig, u, Q["Ts"], p_true, th_true)
+    X_n = plant_step(effect_names, n_sub, delay_capacity, library)(X_rig, u, Q["Ts"], p_true, th_true)
     xh_n = observer_step()(xh, u, alpha_m, x_m, Q["Ts"], p)
     n_truth = len(STATE_LAYOUT[S_TRUTH])     # the rig's state starts with the same four
     nxt = {"z_filter": z_next, "phase": phase_n, "t": t + Q["Ts"], "t_switch": t_sw,
@@ -253,11 +257,13 @@ CHUNK_METHODS: tuple[str, ...] = ("unroll", "mapaccum")
 
 def chunk_function(effect_names: tuple[str, ...], gp_form: tuple[str, int], n_sub: int, chunk: int,
                    compile_: bool = True, method: str = "unroll",
-                   delay_capacity: int = DELAY_CAPACITY) -> ca.Function:
+                   delay_capacity: int = DELAY_CAPACITY,
+                   library: EffectLibrary = DEFAULT_LIBRARY) -> ca.Function:
     """``loop_chunk(s0, W, p, theta, q, gp) -> (S, R)``: ``chunk`` samples, compiled.
 
     W is (6, chunk), S (n_s, chunk) the states after each sample (n_s of
-    :func:`loop_state_names`), R (n_rec, chunk).
+    :func:`loop_state_names`), R (n_rec, chunk); the truth's effects are looked up in
+    ``library``.
 
     Raises
     ------
@@ -266,13 +272,13 @@ def chunk_function(effect_names: tuple[str, ...], gp_form: tuple[str, int], n_su
     """
     return _chunk_function(tuple(effect_names), tuple(gp_form), check_count(n_sub, "n_sub"),
                            check_count(chunk, "chunk"), bool(compile_), method,
-                           check_count(delay_capacity, "delay_capacity"))
+                           check_count(delay_capacity, "delay_capacity"), library)
 
 
 @lru_cache(maxsize=None)
 def _chunk_function(effect_names, gp_form, n_sub, chunk, compile_, method,
-                    delay_capacity) -> ca.Function:
-    step = step_function(effect_names, gp_form, n_sub, delay_capacity)
+                    delay_capacity, library) -> ca.Function:
+    step = step_function(effect_names, gp_form, n_sub, delay_capacity, library)
     s0 = ca.MX.sym("s0", step.size1_in(0))
     W = ca.MX.sym("W", step.size1_in(1), chunk)
     ins = [ca.MX.sym(step.name_in(i), step.size1_in(i)) for i in range(2, 6)]
@@ -413,6 +419,8 @@ class ClosedLoop:
         How the chunk is built (:data:`CHUNK_METHODS`).
     delay_capacity : int
         Past commands the rig keeps for a dead time.
+    library : EffectLibrary
+        Where the truth's effects are looked up.
 
     Attributes
     ----------
@@ -423,18 +431,20 @@ class ClosedLoop:
 
     def __init__(self, effect_names, gp_form: tuple[str, int] = DEFAULT_LOOP_FORM, n_sub: int = 2,
                  chunk: int = 250, compile_: bool = True, method: str = "unroll",
-                 delay_capacity: int = DELAY_CAPACITY):
+                 delay_capacity: int = DELAY_CAPACITY,
+                 library: EffectLibrary = DEFAULT_LIBRARY):
         self.effect_names = tuple(effect_names)
+        self.library = library
         self.gp_form = (str(gp_form[0]), int(gp_form[1]))
         self.n_sub = check_count(n_sub, "n_sub")
         self.chunk = check_count(chunk, "chunk")
         self.delay_capacity = check_count(delay_capacity, "delay_capacity")
-        self.state_names = loop_state_names(self.effect_names, self.delay_capacity)
+        self.state_names = loop_state_names(self.effect_names, self.delay_capacity, library)
         self.step = step_function(self.effect_names, self.gp_form, self.n_sub,
-                                  self.delay_capacity)
+                                  self.delay_capacity, library)
         self.method = method
         self.fn = chunk_function(self.effect_names, self.gp_form, self.n_sub, self.chunk, compile_,
-                                 method, self.delay_capacity)
+                                 method, self.delay_capacity, library)
 
     def initial_state(self, s0) -> np.ndarray:
         """``s0`` extended to the full loop state (the truth's extra states at 0).

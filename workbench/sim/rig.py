@@ -25,6 +25,7 @@ import casadi as ca
 import numpy as np
 
 from workbench.model import symbolic
+from workbench.model.effects import DEFAULT_LIBRARY, EffectLibrary
 from workbench.model.plant import plant, rk4
 from workbench.errors import DomainError
 from workbench.validate import check_count  # noqa: F401  (re-exported: sim.rig.check_count)
@@ -38,21 +39,22 @@ if TYPE_CHECKING:      # annotations only
 DELAY_CAPACITY = 128
 
 
-def rig_state_names(effect_names: Iterable[str],
-                    delay_capacity: int = DELAY_CAPACITY) -> tuple[str, ...]:
+def rig_state_names(effect_names: Iterable[str], delay_capacity: int = DELAY_CAPACITY,
+                    library: EffectLibrary = DEFAULT_LIBRARY) -> tuple[str, ...]:
     """Names of the rig's truth state: the plant's states, then the delay buffer.
 
     ``u_past.<j>`` is the command held ``j + 1`` samples ago (only when the plant has a
-    dead time).
+    dead time); the effects are looked up in ``library``.
     """
-    pl = plant(effect_names)
+    pl = plant(effect_names, library)
     buf = tuple(f"u_past.{j}" for j in range(delay_capacity)) if pl.shift_index is not None \
         else ()
     return pl.state_names + buf
 
 
 def plant_step(effect_names: tuple[str, ...], n_sub: int,
-               delay_capacity: int = DELAY_CAPACITY) -> ca.Function:
+               delay_capacity: int = DELAY_CAPACITY,
+               library: EffectLibrary = DEFAULT_LIBRARY) -> ca.Function:
     """``plant_step(X, u, h, p, theta) -> X_next``: ZOH step of the truth plant over ``h``.
 
     The plant is :func:`workbench.model.plant.plant` of the effects, every entry point
@@ -71,6 +73,8 @@ def plant_step(effect_names: tuple[str, ...], n_sub: int,
         RK4 sub-steps per sample (per part with a dead time), an integer >= 1.
     delay_capacity : int
         Held commands kept for a dead time (ignored without one).
+    library : EffectLibrary
+        Where the effects are looked up.
 
     Raises
     ------
@@ -78,13 +82,14 @@ def plant_step(effect_names: tuple[str, ...], n_sub: int,
         ``n_sub`` or ``delay_capacity`` is not an integer >= 1.
     """
     return _plant_step(tuple(effect_names), check_count(n_sub, "n_sub"),
-                       check_count(delay_capacity, "delay_capacity"))
+                       check_count(delay_capacity, "delay_capacity"), library)
 
 
 @lru_cache(maxsize=None)
-def _plant_step(effect_names: tuple[str, ...], n_sub: int, delay_capacity: int) -> ca.Function:
-    pl = plant(effect_names)
-    nx = len(rig_state_names(effect_names, delay_capacity))
+def _plant_step(effect_names: tuple[str, ...], n_sub: int, delay_capacity: int,
+                library: EffectLibrary) -> ca.Function:
+    pl = plant(effect_names, library)
+    nx = len(rig_state_names(effect_names, delay_capacity, library))
     X = ca.SX.sym("X", nx)
     u = ca.SX.sym("u")
     h = ca.SX.sym("h")
@@ -118,7 +123,7 @@ def check_delay(params: Parameters, delay_capacity: int = DELAY_CAPACITY) -> flo
     DomainError
         d >= delay_capacity * sample_time: the rig keeps too few past commands.
     """
-    pl = plant(tuple(params.effects))
+    pl = plant(tuple(params.effects), params.library)
     if pl.shift_index is None:
         return 0.0
     en, pn = pl.theta_layout[pl.shift_index]
@@ -181,7 +186,7 @@ def step_error(params: Parameters, states: np.ndarray, inputs: np.ndarray, n_sub
     names = tuple(params.effects)
     Ts = params.design["sample_time"]
     n_sub = check_count(n_sub, "n_sub")
-    pl = plant(names)
+    pl = plant(names, params.library)
     X = ca.SX.sym("X", pl.nx)
     npar = pl.f.size1_in(2)
     par = ca.SX.sym("par", 1 + npar + pl.n_theta)

@@ -29,7 +29,7 @@ import time as _time
 from dataclasses import dataclass, field
 from functools import lru_cache
 from typing import Any
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 
 import numpy as np
 
@@ -37,6 +37,7 @@ from workbench.errors import DomainError, OptionError
 from workbench.files import format_table
 from workbench.gp import FrictionGP
 from workbench.gp.export import DEFAULT_LOOP_FORM, zero_loop_vector
+from workbench.model.effects import DEFAULT_LIBRARY, EffectLibrary
 from workbench.model.params import Parameters
 from workbench.sim.experiment import swingup_samples
 from workbench.sim.loop import BatchRunner, ClosedLoop
@@ -172,13 +173,34 @@ def encoder_step(counts: float) -> float:
 
 
 def _scale_friction(prm: Parameters, k: float) -> Parameters:
+    # every effect of the set that names a friction amplitude (Effect.friction_scale)
     out = prm.copy()
-    amp = {"joint_viscous": "b", "joint_coulomb": "m_R0"}
-    for name, key in amp.items():
-        if name in out.effects:
-            vals = dict(out.effects[name])
-            vals[key] = vals[key] * k
-            out.set_effect(name, vals)
+    for eff in prm.library.effects():
+        if eff.friction_scale is not None and eff.name in out.effects:
+            vals = dict(out.effects[eff.name])
+            vals[eff.friction_scale] = vals[eff.friction_scale] * k
+            out.set_effect(eff.name, vals)
+    return out
+
+
+def effect_dimension(dim: str, library: EffectLibrary = DEFAULT_LIBRARY
+                     ) -> tuple[str, str] | None:
+    """``(effect, parameter)`` that the sweep dimension ``dim`` sets, from the effects'
+    :attr:`~workbench.model.effects.Effect.sweep_params` (None: not an effect's)."""
+    for eff in library.effects():
+        if dim in eff.sweep_params:
+            return eff.name, eff.sweep_params[dim]
+    return None
+
+
+def missing_dimensions(params: Parameters, dims: Iterable[str]) -> dict[str, str]:
+    """The dimensions of ``dims`` that set a parameter of an effect ``params`` does not
+    have: dimension -> that effect."""
+    out = {}
+    for d in dims:
+        ep = effect_dimension(d, params.library)
+        if ep is not None and ep[0] not in params.effects:
+            out[d] = ep[0]
     return out
 
 
@@ -197,13 +219,14 @@ def _variant(prm: Parameters, dim: str, value: float) -> tuple[Parameters, float
         n_train = int(value)
     elif dim == "encoder_counts":
         prm = prm.replace(quant_alpha=encoder_step(value))
-    elif dim == "epsilon":
+    elif effect_dimension(dim, prm.library) is not None:
+        name, key = effect_dimension(dim, prm.library)
         prm = prm.copy()
-        if "joint_coulomb" not in prm.effects:
-            raise DomainError("the epsilon sweep needs the joint_coulomb effect in the model")
-        vals = dict(prm.effects["joint_coulomb"])
-        vals["epsilon"] = float(value)
-        prm.set_effect("joint_coulomb", vals)
+        if name not in prm.effects:
+            raise DomainError(f"the {dim} sweep needs the {name} effect in the model")
+        vals = dict(prm.effects[name])
+        vals[key] = float(value)
+        prm.set_effect(name, vals)
     else:
         raise OptionError(f"unknown sweep dimension {dim!r}; expected one of {list(DEFAULT_DIMS)}")
     return prm, speed, n_train
@@ -633,7 +656,7 @@ def tracking_batch(params: Parameters, n_runs: int, gp: FrictionGP | None = None
     form, gvec = gp.loop_data() if gp is not None else (blank, zero_loop_vector(blank))
     if gp is None:
         modes = tuple(m for m in modes if m != "gp")
-    loop = ClosedLoop(tuple(params.effects), gp_form=form)
+    loop = ClosedLoop(tuple(params.effects), gp_form=form, library=params.library)
     runner = BatchRunner(loop, batch=batch, n_threads=n_threads)
     traj = paper_trajectory(params)
     specs, factors, run_modes = [], [], []
@@ -650,5 +673,6 @@ def tracking_batch(params: Parameters, n_runs: int, gp: FrictionGP | None = None
             "friction_factors": np.array(factors), "modes": run_modes, "gp_form": form}
 
 
-__all__ = ["DEFAULT_DIMS", "SweepResult", "encoder_step", "short_reason", "sweep",
+__all__ = ["DEFAULT_DIMS", "SweepResult", "effect_dimension", "encoder_step",
+           "missing_dimensions", "short_reason", "sweep",
            "tracking_batch"]
