@@ -18,9 +18,11 @@ classified:
 
 Usage::
 
-    nice -n 10 python analyses/hostile_inputs.py [--quick] [--json FILE] [--study FILE]
+    nice -n 10 python analyses/hostile_inputs.py [--quick | --skip-large-run] [--json FILE]
+        [--study FILE]
 
-``--quick`` skips the large files and the signal cases. The script prints one line per
+``--quick`` skips the large files and the signal cases; ``--skip-large-run`` only the
+1.15 M-row CSV, whose diagnose takes about half an hour of processor time. The script prints one line per
 case and the counts; the exit code is 1 when any case is not clean. ``--study FILE`` also
 writes the summary in the form ``analyses/commit_study.py`` puts into
 ``reports/studies/`` (``docs/hardening.md`` shows it).
@@ -70,7 +72,7 @@ def _csv(path: Path, t, u=None, x=None, alpha=None, header="t,u,x,alpha", prefix
     return path
 
 
-def make_files(d: Path, quick: bool) -> dict[str, Path]:
+def make_files(d: Path, quick: bool, large_run: bool = True) -> dict[str, Path]:
     import scipy.io as sio
 
     from workbench.model.params import Parameters
@@ -162,7 +164,7 @@ def make_files(d: Path, quick: bool) -> dict[str, Path]:
         tl = np.arange(0, 30, 1e-3)
         ul = 0.2 * np.sin(2 * tl)
         f["long"] = _csv(d / "long.csv", tl, ul, np.cumsum(ul) * 1e-3, 0.02 * np.sin(5 * tl))
-    if not quick:   # the issue's 56 MB, 1.15 M-row CSV
+    if not quick and large_run:   # the issue's 56 MB, 1.15 M-row CSV
         n = 1_150_000
         tb = np.arange(n) * 1e-3
         f["large"] = _csv(d / "large.csv", tb, 0.1 * np.sin(tb), 0.01 * np.cos(tb),
@@ -278,7 +280,7 @@ ISSUE12_TAMPERED = ("statement", "alpha_max_deg", "decay_rate", "alpha_nonexiste
                     "params_digest_deleted", "P", "alpha_max", "params", "extra_claim")
 
 
-def cases(f, certs, quick: bool) -> list[Case]:
+def cases(f, certs, quick: bool, large_run: bool = True) -> list[Case]:
     s = {k: str(v) for k, v in f.items()}
     c = [
         # 1. certificate words
@@ -463,7 +465,7 @@ def cases(f, certs, quick: bool) -> list[Case]:
             Case("CSV CR-only line endings, 7 M rows", ["diagnose", s["cr"], "--no-progress"],
                  issue=I),
         ]
-    if not quick:
+    if not quick and large_run:
         c.append(Case("diagnose 1.15 M-row CSV (56 MB)", ["diagnose", s["large"],
                                                          "--no-progress"],
                       protect=[s["large"]], env={"WORKBENCH_MEMORY_GB": ""},
@@ -720,6 +722,9 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true",
                     help="skip the large files and the signal cases")
+    ap.add_argument("--skip-large-run", action="store_true",
+                    help="skip only the 1.15 M-row CSV (its diagnose takes about half an "
+                         "hour of processor time); the signal cases run")
     ap.add_argument("--json", metavar="FILE", default=None, help="write the results as JSON")
     ap.add_argument("--study", metavar="FILE", default=None,
                     help="write the summary for reports/studies/ (analyses/commit_study.py)")
@@ -739,10 +744,10 @@ def main(argv=None) -> int:
 
     with tempfile.TemporaryDirectory(prefix="hostile-") as tmp:
         d = Path(tmp)
-        f = make_files(d, a.quick)
+        f = make_files(d, a.quick, not a.skip_large_run)
         certs = make_certificates(d, f)
         f["unc_cert"] = make_uncertain_certificate(d, f)
-        for case in cases(f, certs, a.quick):
+        for case in cases(f, certs, a.quick, not a.skip_large_run):
             kind, r = run_case(case, d)
             record(case.name, kind, r, case.issue)
         conc = d / "concurrent"
@@ -816,11 +821,13 @@ def study_record(summary: dict, args, wall_s: float) -> dict:
     from workbench.ident.size import BASE_BYTES
     from workbench.validate import memory_budget
 
-    command = "python analyses/hostile_inputs.py" + (" --quick" if args.quick else "")
+    command = "python analyses/hostile_inputs.py" + (" --quick" if args.quick else "") + (
+        " --skip-large-run" if args.skip_large_run else "")
     commit = _commit()
     return {"study": "hostile_inputs", "command": command, "seed": SEED,
             "settings": {"command": command, "seed": SEED, "commit": commit,
-                         "quick": bool(args.quick), "timeout_s": TIMEOUT,
+                         "quick": bool(args.quick),
+                         "skip_large_run": bool(args.skip_large_run), "timeout_s": TIMEOUT,
                          "budget_mib": round(memory_budget() / 2 ** 20),
                          "base_mib": round(BASE_BYTES / 2 ** 20),
                          "python": platform.python_version()},
