@@ -67,4 +67,5 @@ nav:
       - sim: reference/sim.md
       - ident: reference/ident.md
       - robust: reference/robust.md
+      - studies: reference/studies.md
       - report: reference/report.md

@@ -20,7 +20,7 @@ import json
 
 from workbench.errors import SolverError
 from workbench.files import format_table
-from workbench.ident import truth as truth_mod
+from workbench.studies import truth as truth_mod
 
 RUN = dict(rates=(200.0, 500.0), min_s=10.0, max_s=30.0, max_samples=5000)
 

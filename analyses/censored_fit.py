@@ -43,7 +43,7 @@ from scipy.stats import norm
 
 from workbench.files import write_study
 from workbench.ident.problem import FitProblem
-from workbench.ident.truth import KINDS, sensor_noise, truth_run
+from workbench.studies.truth import KINDS, sensor_noise, truth_run
 from workbench.model.params import PARAM_NAMES
 
 #: encoders coarser than this are where the package's refit of ``a`` is biased

@@ -4,7 +4,7 @@ For the ideal sensors of the default parameter set, then for encoders of 1024 ..
 counts per revolution (quantisation step 2 pi / counts; 40,000 is the realistic
 10,000-line encoder of ``--realistic-sensors``) with its 1e-5 white noise, and for white
 noise of 0 .. 1e-4 on both measurements with the realistic encoder, runs
-:func:`workbench.sim.experiment.ablation` over seeds 0 .. N-1 (the swing-up, every
+:func:`workbench.studies.experiment.ablation` over seeds 0 .. N-1 (the swing-up, every
 training pipeline, the oracle, the observer). Per point and pipeline: the median max
 tracking error, its reduction against the observer, its excess over the oracle and
 whether it meets the paper's claim as issue 31 states it (at least 40 % below the
@@ -29,8 +29,8 @@ from pathlib import Path
 from workbench.files import write_json
 from workbench.model.params import Parameters
 from workbench.provenance import git_commit
-from workbench.sim.experiment import PIPELINES, REALISTIC_SENSORS, ablation
-from workbench.sim.sweep import encoder_step
+from workbench.studies.experiment import PIPELINES, REALISTIC_SENSORS, ablation
+from workbench.studies.sweep import encoder_step
 
 ROOT = Path(__file__).resolve().parents[1]
 OUT = ROOT / "reports" / "analyses" / "encoder_sweep" / "encoder_sweep.json"

@@ -1,6 +1,6 @@
 """A corpus of logs as other tools write them, and ``workbench diagnose`` run on each.
 
-Every case is one of the workbench's seeded truth runs (:func:`workbench.ident.truth.truth_pair`:
+Every case is one of the workbench's seeded truth runs (:func:`workbench.studies.truth.truth_pair`:
 a hanging pendulum under a rich input, a free swing, or balancing under the workbench's
 controller and observer, without or with observer-based compensation), with no hidden
 fault (null) or one (a library effect at its clear magnitude, or the rod length ``a``
@@ -34,7 +34,7 @@ per channel (from the diagnose JSON's residual analysis, and on the log as read,
 internal error and traceback, the JSON verdict (``outcome``, ``headline``, the effects
 found), whether the printed ``Verdict:`` line agrees with it (:func:`verdict_problems`),
 false discovery and detection (with the oracle of
-:func:`workbench.ident.truth.effect_trace` on the noise-free run: is the fault visible
+:func:`workbench.studies.truth.effect_trace` on the noise-free run: is the fault visible
 at the sensors' resolution at all). The summaries (false discoveries per kind with the
 one-sided 95 % Clopper-Pearson bound, detection, the noise accuracy, internal errors)
 come for the tuning part and the held-out part separately, and per variant.
@@ -203,9 +203,9 @@ def simulate(case: dict):
     meas, clean : Measurement
     model, truth : Parameters
     sensors : dict
-        As :func:`workbench.ident.truth.truth_pair` returns them.
+        As :func:`workbench.studies.truth.truth_pair` returns them.
     """
-    from workbench.ident.truth import truth_pair
+    from workbench.studies.truth import truth_pair
 
     fault = case["fault"]
     wrong = ("a", WRONG_A) if fault == "plant.a" else None
@@ -446,7 +446,7 @@ def _noise_read(path: Path, columns: str | None, resample: float | None,
 def _oracle(clean, model, s: dict, size: dict | None) -> dict:
     """The oracle on the noise-free run's part that diagnose used (its first
     ``samples_after`` samples of the same span, without the release transient)."""
-    from workbench.ident.truth import effect_trace
+    from workbench.studies.truth import effect_trace
 
     if size and size.get("action", "none") != "none":
         t1 = float(size["t_end"]) - float(size["t_start"])
@@ -470,7 +470,7 @@ def run_case(case: dict, folder: str, max_samples: int, max_steps: int,
 
 def _run_case(case, folder, max_samples, max_steps, candidates, oracle) -> dict:
     from workbench.errors import WorkbenchError
-    from workbench.ident.truth import sensor_noise
+    from workbench.studies.truth import sensor_noise
 
     t0 = time.perf_counter()
     stage = {"start": time.process_time()}

@@ -56,7 +56,7 @@ def peak_rate(a0: float = 2.4, dt: float = 2e-3) -> float:
 
 def diagnosed(effect: str, values: dict[str, float], seed: int) -> dict:
     """Residual-to-noise ratio of the model without ``effect`` and the verdict."""
-    import workbench.ident.truth as truth_mod
+    import workbench.studies.truth as truth_mod
     from workbench.ident.diagnose import diagnose
     from workbench.ident.ranking import fit_base
     from workbench.ident.residuals import noise_level

@@ -1,6 +1,6 @@
 """The held-out test on short free swings: 0.2 s blocks against the short-run design.
 
-On seeded 5 s free swings at 1 kHz (``workbench.ident.truth.truth_run("freeswing", ...)``,
+On seeded 5 s free swings at 1 kHz (``workbench.studies.truth.truth_run("freeswing", ...)``,
 sensors drawn per run) the held-out confirmation of one candidate is computed under two
 block designs: the fixed 0.2 s blocks (12 held-out blocks on 5 s) and the design
 :func:`workbench.ident.confirm.split` now chooses (blocks halved to 0.1 s when fewer than
@@ -47,7 +47,7 @@ from workbench.ident.confirm import (BLOCK_S, HELDOUT_ALPHA, TARGET_BLOCKS, _sig
 from workbench.ident.problem import Horizon
 from workbench.ident.ranking import fit_base, friction_partners
 from workbench.ident.refit import refit
-from workbench.ident.truth import truth_run
+from workbench.studies.truth import truth_run
 
 SEED0 = 500_000
 CASES = {"null": (None, "joint_quadratic_drag"), "power": ("joint_coulomb", "joint_coulomb")}

@@ -1,6 +1,6 @@
 """Calibration of ``workbench diagnose --auto``: false-discovery and detection rates.
 
-Seeded truth runs of the four kinds of :mod:`workbench.ident.truth` (open-loop
+Seeded truth runs of the four kinds of :mod:`workbench.studies.truth` (open-loop
 hanging under a rich input; free swing from a large angle without carriage motion;
 upright closed loop under the workbench's controller and observer, without and with
 observer-based compensation), each with its sensors drawn at random per run
@@ -12,12 +12,12 @@ False discovery: on a run whose model is the truth (the default rig: viscous and
 joint friction), ``diagnose(auto=True)`` names anything as missing or claims a misfit
 the library does not explain ("unexplained"). Detection: one
 effect of the library hidden from the model (clear and subtle magnitudes of the effect's
-class, :func:`workbench.ident.truth.magnitude_values`: its ``magnitudes``, or its
+class, :func:`workbench.studies.truth.magnitude_values`: its ``magnitudes``, or its
 ``kind_magnitudes`` where a kind needs its own: the balancing loop would not survive the
 open-loop ones, a free swing's quadratic drag is far stronger than a hanging run's; every
 effect the kind of run can excite, its ``excited_in``, see ``DETECT``), and the verdict's ``missing`` holds it (detected)
 or something else (a wrong finding). Outside the library: one effect of
-:data:`workbench.ident.outside.OUTSIDE` in the truth (on the kinds that excite it), and
+:data:`workbench.studies.outside.OUTSIDE` in the truth (on the kinds that excite it), and
 the verdict says that something is missing the library does not name ("unexplained
 said"; "other named" counts the runs where library effects were named beside it, always
 with how much of the misfit remains). Wrong nominal value: the truth's ``a`` or ``T1``
@@ -29,7 +29,7 @@ least 95 %, the lower bound shown).
 
 Detection is counted over the runs that excite the fault: the issue's target holds "on
 each kind of run where the effect is excited". Whether a run does is measured per run by
-an oracle (:func:`workbench.ident.truth.effect_trace`): the model handed to the loop is
+an oracle (:func:`workbench.studies.truth.effect_trace`): the model handed to the loop is
 fitted to the same run without noise and quantisation, and the fault is excited when what
 the model cannot follow is at least ``EXCITED_RATIO`` times the sensors' RMS error in one
 output. Runs below are counted apart ("excited" column), with the oracle's ratios, and
@@ -69,12 +69,12 @@ from pathlib import Path
 
 from scipy import stats
 
-from workbench.ident.outside import OUTSIDE
-from workbench.ident.truth import KINDS, detect_effects
+from workbench.studies.outside import OUTSIDE
+from workbench.studies.truth import KINDS, detect_effects
 from workbench.provenance import git_commit
 
 # effects hidden in the detection runs, per kind: those the kind of run excites (each
-# effect class's ``excited_in``, :func:`workbench.ident.truth.detect_effects`, in the
+# effect class's ``excited_in``, :func:`workbench.studies.truth.detect_effects`, in the
 # library's order, which the seeds follow). position_offset is in none: a constant offset
 # of x is indistinguishable from the estimated initial carriage position in every kind. A
 # free swing moves no carriage, so no actuator or carriage effect; balancing moves the
@@ -106,7 +106,7 @@ def one(job: dict, n_jobs: int | None = None) -> dict:
     from workbench.errors import SolverError
     from workbench.ident.diagnose import diagnose
     from workbench.ident.problem import FitProblem, Horizon
-    from workbench.ident.truth import effect_trace, truth_pair, truth_run
+    from workbench.studies.truth import effect_trace, truth_pair, truth_run
 
     t0 = time.perf_counter()
     rec = {k: v for k, v in job.items() if k != "opts"}
@@ -195,7 +195,7 @@ def _row(kind: str, truth: str, rate: str, rs: list[dict], hit, other=None) -> d
     """One table row over the runs ``rs``: ``hit(run)`` counts, ``other(run)`` flags a
     run where something else was named. False discovery: over the runs that made a
     verdict; detection and "unexplained said": over those whose fault the oracle saw
-    (:func:`workbench.ident.truth.effect_trace`), the others counted apart.
+    (:func:`workbench.studies.truth.effect_trace`), the others counted apart.
 
     The "excited" count (``excited`` of ``judged``) is over every run the oracle judged:
     the diagnosed runs and those of the extra rounds (``--excited-runs``) it found not

@@ -22,7 +22,7 @@ import numpy as np
 from workbench.files import format_table
 from workbench.ident.simulate import integration_error
 from workbench.ident.model import pendulum_model
-from workbench.ident.truth import truth_pair
+from workbench.studies.truth import truth_pair
 from workbench.model.symbolic import effect_vector
 
 

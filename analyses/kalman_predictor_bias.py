@@ -8,7 +8,7 @@ prediction-error method with a causal predictor: a Kalman filter on the candidat
 each output predicted from the samples before it. This script measures that criterion on
 null runs of the calibration (``upright_none``, the model is the truth; 30 s at 1 kHz,
 the default sample budget), with the encoders' quantisation and with white noise of the
-same RMS instead (``quantise=False`` of :func:`~workbench.ident.truth.truth_run`).
+same RMS instead (``quantise=False`` of :func:`~workbench.studies.truth.truth_run`).
 
 The filter: the model's own sample map (:func:`workbench.ident.simulate.sample_map`,
 the ``ca.Function`` of the declared plant), the output predicted, then corrected by the
@@ -51,7 +51,7 @@ from workbench.ident.model import GreyBoxModel, pendulum_model
 from workbench.ident.noise import noise_level
 from workbench.ident.problem import theta_vector
 from workbench.ident.simulate import CHUNK, sample_map, state_estimate
-from workbench.ident.truth import truth_pair, truth_run
+from workbench.studies.truth import truth_pair, truth_run
 from workbench.model.params import PARAM_NAMES
 
 FACTORS = (0.9, 0.95, 1.0, 1.05, 1.1)

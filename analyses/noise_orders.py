@@ -1,6 +1,6 @@
 """How well the noise level of a channel is read from its differences, by order.
 
-Seeded truth runs (``workbench.ident.truth.truth_pair``: hanging, free swing and
+Seeded truth runs (``workbench.studies.truth.truth_pair``: hanging, free swing and
 balancing, 20 s at 100, 200, 1000 and 5000 Hz, two seeds each, sensors drawn per run)
 give each channel's true error (measured minus the noise-free run). For each, the
 estimate from differences of order 3, 4, 5 and 6 alone and the least of them (what
@@ -12,7 +12,7 @@ Run: ``python analyses/noise_orders.py`` (seeds 700000 + seed + rate).
 import numpy as np
 from math import comb
 from scipy import stats
-from workbench.ident.truth import truth_pair
+from workbench.studies.truth import truth_pair
 from workbench.ident.noise import noise_level, resolution
 
 def est(y, k, res):

@@ -24,7 +24,7 @@ from scipy import stats
 
 from workbench.files import write_study
 from workbench.ident.diagnose import _Loop
-from workbench.ident.truth import KINDS, truth_run
+from workbench.studies.truth import KINDS, truth_run
 
 KIND = "upright_none"
 COARSE = 4096

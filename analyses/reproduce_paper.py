@@ -24,8 +24,9 @@ import numpy as np
 
 from workbench.files import atomic_write_text, format_table, save_figures, write_json
 from workbench.model.params import Parameters
-from workbench.sim import paper_trajectory, reproduce, simulate_swingup, track, train_gp
-from workbench.sim.plots import plot_all
+from workbench.sim import paper_trajectory, simulate_swingup, track, train_gp
+from workbench.studies import reproduce
+from workbench.studies.plots import plot_all
 
 OUT = Path(__file__).resolve().parents[1] / "reports" / "analyses" / "reproduce_paper"
 

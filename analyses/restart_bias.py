@@ -5,7 +5,7 @@ with or without one alternation (the states fitted again under the refit's own r
 :meth:`workbench.ident.problem.FitProblem.alternate`).
 
 On seeded null runs of the calibration (``upright_none`` and ``upright_observer`` of
-:mod:`workbench.ident.truth`, sensors drawn as in ``analyses/ident_calibration.py``), each
+:mod:`workbench.studies.truth`, sensors drawn as in ``analyses/ident_calibration.py``), each
 of ``a`` and ``joint_coulomb.m_R0`` is refitted alone on the automatic k-step-prediction
 horizon, the outputs weighted by the sensors' RMS error. A refit without bias has
 ``z = (value - truth) / stderr`` near N(0, 1): mean near 0, |z| > 1.96 in about 5 % of
@@ -32,7 +32,7 @@ import numpy as np
 
 from workbench.files import write_study
 from workbench.ident.problem import ALTERNATIONS, RESTART_ITERATIONS, FitProblem
-from workbench.ident.truth import KINDS, sensor_noise, truth_run
+from workbench.studies.truth import KINDS, sensor_noise, truth_run
 
 KINDS_UP = ("upright_none", "upright_observer")
 NAMES = ("a", "joint_coulomb.m_R0")

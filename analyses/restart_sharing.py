@@ -22,7 +22,7 @@ from pathlib import Path
 
 from workbench.files import atomic_write_text
 from workbench.ident.problem import FitProblem
-from workbench.ident.truth import sensor_noise, truth_run
+from workbench.studies.truth import sensor_noise, truth_run
 
 
 def one(kind: str, seed: int) -> list[str]:

@@ -1,7 +1,7 @@
 """The smoother's process-noise intensities, and where its reconstruction is poor.
 
 Prints, for the default sensors and for the realistic ones (quantised encoder, 1e-5
-white noise; :func:`workbench.sim.experiment.realistic_sensors`), the innovation
+white noise; :func:`workbench.studies.experiment.realistic_sensors`), the innovation
 log-likelihood of the swing-up of one seed over :data:`workbench.sim.smoother.Q_GRID`
 (the choice of :data:`~workbench.sim.smoother.DEFAULT_Q` uses the likelihood only; the
 error against the simulated true tau_R is shown for information), and the smoothed
@@ -22,7 +22,8 @@ import numpy as np
 
 from workbench.files import write_json
 from workbench.model.params import Parameters
-from workbench.sim.experiment import realistic_sensors, simulate_swingup
+from workbench.sim.runs import simulate_swingup
+from workbench.studies.experiment import realistic_sensors
 from workbench.sim.smoother import likelihood_grid, smooth_swingup
 
 OUT = Path(__file__).resolve().parents[1] / "reports"

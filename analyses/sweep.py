@@ -16,8 +16,8 @@ from pathlib import Path
 
 from workbench.files import atomic_write_text, save_figure, write_json
 from workbench.model.params import Parameters
-from workbench.sim.plots import plot_sweep
-from workbench.sim.sweep import sweep
+from workbench.studies.plots import plot_sweep
+from workbench.studies.sweep import sweep
 
 OUT = Path(__file__).resolve().parents[1] / "reports" / "sweep"
 

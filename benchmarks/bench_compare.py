@@ -51,7 +51,7 @@ def main(argv=None) -> int:
     from workbench.ident.measurements import load_measurement
     from workbench.ident.model import pendulum_model
     from workbench.ident.plots import plot_check
-    from workbench.ident.truth import rig_run
+    from workbench.studies.truth import rig_run
     from workbench.model.params import Parameters
     from workbench.model.symbolic import effect_vector
 

@@ -15,7 +15,7 @@ shared cores the long run's ranking and ``--auto`` take tens of minutes each
 (``--skip-auto`` leaves the latter out).
 
 ``--kind upright_observer`` (or ``upright_none``) times the same stages on a balancing
-log of the same length and rate instead (:func:`workbench.ident.truth.truth_run`, a clear
+log of the same length and rate instead (:func:`workbench.studies.truth.truth_run`, a clear
 rod inertia hidden, sensors drawn by the seed): its fits use the k-step predictor with
 restart states and one alternation per candidate, the heavier case. The baseline stays
 the open-loop simulation (a reference unit of work, the same in every run).
@@ -176,7 +176,7 @@ def main(argv=None) -> int:
     # the baseline always simulates the open-loop run (the same unit of work per kind)
     base_meas, base_model = meas, model
     if args.kind != "hanging":
-        from workbench.ident.truth import truth_run
+        from workbench.studies.truth import truth_run
 
         meas, model, _, sens = truth_run(args.kind, args.seed, "rod_inertia", 0,
                                          rates=[1 / args.dt], min_s=args.duration,

@@ -2,7 +2,7 @@
 
 Measures, in this process, 12-s closed-loop tracking runs (observer-based compensation):
 
-1. baseline: :func:`workbench.sim.sweep.tracking_batch` (the runs mapped over 2 threads in
+1. baseline: :func:`workbench.studies.sweep.tracking_batch` (the runs mapped over 2 threads in
    this process, friction varied), once with the default 384-coefficient GP loop form and
    once with the Monte Carlo's form (``NO_GP_FORM``, ("cheb", 2)): the ratio of the two
    is what the smaller form alone gains per step;
@@ -35,7 +35,7 @@ import tomllib
 
 from workbench.model.params import Parameters
 from workbench.robust.montecarlo import NO_GP_FORM, montecarlo
-from workbench.sim.sweep import tracking_batch
+from workbench.studies.sweep import tracking_batch
 
 UNC = """
 [uncertainty]

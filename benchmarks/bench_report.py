@@ -65,7 +65,7 @@ def main() -> None:
     # baseline: the same computations without figures and typesetting
     from workbench.certify import certify
     from workbench.report.build import REPORT_ABLATION_SEEDS
-    from workbench.sim import DEFAULT_DIMS, reproduce, sweep
+    from workbench.studies import DEFAULT_DIMS, reproduce, sweep
     from workbench.verify.audit import audit
     from workbench.verify.pointwise import verify
 

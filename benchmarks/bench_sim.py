@@ -37,7 +37,7 @@ import numpy as np
 from workbench.design.derive import functions
 from workbench.model.params import Parameters
 from workbench.sim import paper_trajectory, simulate_swingup, track, train_gp
-from workbench.sim.sweep import tracking_batch
+from workbench.studies.sweep import tracking_batch
 
 
 def baseline_track(prm: Parameters, traj, seed: int, n_sub: int = 2):
@@ -180,7 +180,7 @@ def main(argv=None) -> int:
             t = time.perf_counter() - t0
             print(f"workbench reproduce (fresh process, {label}, figures included, one-seed "
                   f"ablation): {t:.1f} s (target < 20 s)")
-        from workbench.sim.experiment import ABLATION_ROWS
+        from workbench.studies.experiment import ABLATION_ROWS
 
         outdir = tempfile.mkdtemp(prefix="wb_repro_")
         t0 = time.perf_counter()

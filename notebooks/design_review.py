@@ -95,7 +95,7 @@ for system in ("controller", "observer"):
 # ## Simulation: swing-up, GP learning, GP- vs observer-based compensation
 
 # %%
-from workbench.sim import reproduce
+from workbench.studies import reproduce
 
 res = reproduce(params, seed=0)
 s = res.summary

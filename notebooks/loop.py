@@ -27,7 +27,7 @@ from workbench.ident.check import check_model
 from workbench.ident.diagnose import diagnose
 from workbench.ident.modelfile import model_table, sensors_line
 from workbench.ident.plots import plot_check, plot_compare, plot_history
-from workbench.ident.truth import rig_run
+from workbench.studies.truth import rig_run
 from workbench.model.params import Parameters
 
 rig = Parameters.default().replace(quant_alpha=2 * math.pi / 10000, noise_std_alpha=5e-5,

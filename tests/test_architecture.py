@@ -185,10 +185,11 @@ def test_function_level_imports_only_for_heavy_dependencies():
         for t, line, local in imports(p):
             if not local or t.split(".")[0] in HEAVY or t in CARRIERS:
                 continue
-            # a command module commands.<package> imports that package's code when the
-            # command runs: `workbench --help` stays fast
+            # a command module commands.<package> imports that package's code (or the
+            # studies it runs) when the command runs: `workbench --help` stays fast
             if (is_command(m) and t.startswith("workbench.") and t not in BASE
-                    and not is_command(t) and package(t) == m.rpartition(".")[2]):
+                    and not is_command(t)
+                    and package(t) in (m.rpartition(".")[2], "studies")):
                 continue
             bad.append(f"{p.relative_to(ROOT)}:{line} imports {t} inside a function")
     assert bad == []

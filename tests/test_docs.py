@@ -269,7 +269,7 @@ def test_a_study_without_its_command_needs_one(tmp_path):
 def _fake_encoder_study(monkeypatch, errors):
     """The JSON analyses/encoder_sweep.py writes, with every ablation replaced by the
     median max errors ``errors(point_name) -> {row: metres}`` (two seeds)."""
-    from workbench.sim.experiment import ABLATION_ROWS
+    from workbench.studies.experiment import ABLATION_ROWS
 
     es = _load("encoder_sweep", ROOT / "analyses" / "encoder_sweep.py")
     names = iter(p["name"] for p in es.points())
@@ -312,7 +312,7 @@ def test_encoder_study_compacts_and_renders(tmp_path, monkeypatch):
     assert study["from_resolution"]["paper"] is None
     # the realistic encoder's point is --realistic-sensors exactly
     real = next(p for p in study["points"] if p["name"] == "counts=40000")
-    from workbench.sim.experiment import REALISTIC_SENSORS
+    from workbench.studies.experiment import REALISTIC_SENSORS
 
     assert real["sensors"] == REALISTIC_SENSORS
     src = tmp_path / "encoder_sweep.json"
@@ -358,7 +358,7 @@ def test_gp_page_tables_come_from_the_committed_encoder_study():
         return
     s = studies["encoder_sweep"]
     assert s["command"] in text and "<!-- studies:" not in text
-    from workbench.sim.experiment import REALISTIC_SENSORS
+    from workbench.studies.experiment import REALISTIC_SENSORS
 
     real = next(p for p in s["points"] if p["value"] == s["settings"]["realistic_counts"])
     assert real["sensors"] == REALISTIC_SENSORS      # the point is --realistic-sensors

@@ -28,8 +28,8 @@ import workbench
 
 # modules where every public function with parameters has a Parameters section
 STRICT = ("workbench.files", "workbench.plotting", "workbench.report.notebooks",
-          "workbench.sim.plots", "workbench.ident.plots", "workbench.certify.plots",
-          "workbench.verify.plots", "workbench.parallel", "workbench.model.plant",
+          "workbench.sim.plots", "workbench.studies.plots", "workbench.ident.plots",
+          "workbench.certify.plots", "workbench.verify.plots", "workbench.parallel", "workbench.model.plant",
           "workbench.robust.augmented", "workbench.commands.robust", "workbench.robust.linear",
           "workbench.robust.montecarlo", "workbench.robust.plots", "workbench.robust.robustness",
           "workbench.status", "workbench.certify.certificate", "workbench.certify.engine",
@@ -40,8 +40,8 @@ STRICT = ("workbench.files", "workbench.plotting", "workbench.report.notebooks",
 ANNOTATED = ("workbench", "workbench.certify", "workbench.commands", "workbench.commands.tools", "workbench.ident",
              "workbench.design", "workbench.errors", "workbench.files", "workbench.gp",
              "workbench.model", "workbench.parallel", "workbench.plotting", "workbench.report",
-             "workbench.robust", "workbench.sim", "workbench.status", "workbench.validate",
-             "workbench.verify")
+             "workbench.robust", "workbench.sim", "workbench.status", "workbench.studies",
+             "workbench.validate", "workbench.verify")
 
 # Parameters sections that do not match their signature yet (files other sessions edit)
 MISMATCH_TOLERATED: set[str] = set()

@@ -26,7 +26,7 @@ def test_output_exists_is_an_option_error_and_a_workbench_error():
 
 
 def test_simulation_error_is_a_domain_error():
-    from workbench.sim.experiment import DesignFailed
+    from workbench.studies.experiment import DesignFailed
 
     assert issubclass(SimulationError, DomainError)
     assert issubclass(SimulationError, WorkbenchError)
@@ -55,7 +55,7 @@ def test_output_file_rule_raises_output_exists(tmp_path):
 
 
 def test_diverging_swingup_raises_simulation_error():
-    from workbench.sim.experiment import reproduce
+    from workbench.studies.experiment import reproduce
 
     # a 20 ms dead time the design does not tolerate: the swing-up leaves the rail
     prm = Parameters.default()

@@ -395,7 +395,7 @@ def test_grey_box_likelihood_is_the_augmented_smoothers(prm, short_swing):
 
 def test_grey_box_fit_recovers_the_law_with_a_quantised_encoder(prm):
     from workbench.sim import simulate_swingup
-    from workbench.sim.experiment import realistic_sensors
+    from workbench.studies.experiment import realistic_sensors
     from workbench.sim.greybox import fit_friction_swingup
     from workbench.sim.smoother import smooth_swingup
 

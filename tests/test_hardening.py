@@ -342,7 +342,7 @@ def test_duplicate_add_and_nan_messages(run_csv, capsys):
 
 
 def test_reproduce_where_every_tracking_run_diverged_exits_1(monkeypatch, tmp_path, capsys):
-    from workbench.sim import experiment
+    from workbench.studies import experiment
 
     orig = experiment.track
 
@@ -358,7 +358,7 @@ def test_reproduce_where_every_tracking_run_diverged_exits_1(monkeypatch, tmp_pa
 
 
 def test_reproduce_on_a_truth_plant_the_design_fails_on_is_a_result_exit_1(tmp_path, capsys):
-    from workbench.sim.experiment import DesignFailed
+    from workbench.studies.experiment import DesignFailed
 
     prm = tmp_path / "d20.toml"
     prm.write_text("[effects.input_delay]\nd = 0.02\n")     # 20 ms dead time: swing-up diverges

@@ -182,7 +182,7 @@ def test_fitted_dead_time_switches_the_input_where_the_rig_does(params):
 def _acceleration_limit_run():
     # calibration seed 9000: a hanging multisine at 200 Hz, the drive's acceleration
     # limit of 0.8 m/s^2 active, x measured to 1e-5 m
-    from workbench.ident.truth import truth_pair
+    from workbench.studies.truth import truth_pair
 
     meas, clean, model, truth, s = truth_pair("hanging", 9000, "acceleration_limit", 0,
                                               rates=(200.0, 500.0), min_s=10.0, max_s=30.0,

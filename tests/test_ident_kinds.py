@@ -19,7 +19,7 @@ from workbench.ident.ranking import (Candidate, _collinearity, fit_base, fit_can
                                      score_against)
 from workbench.ident.refit import refit
 from workbench.ident.simulate import hidden_case
-from workbench.ident.truth import (EXCITED_RATIO, effect_trace, magnitude_values, sensor_noise,
+from workbench.studies.truth import (EXCITED_RATIO, effect_trace, magnitude_values, sensor_noise,
                                   truth_run)
 from workbench.model.effects import DEFAULT_LIBRARY, JointQuadraticDrag
 
@@ -554,7 +554,7 @@ def test_effect_outside_the_library_is_said_with_what_remains(kind, outside):
 
 def test_a_library_with_an_outside_effect_is_a_new_one():
     from workbench.errors import ParameterError as PE
-    from workbench.ident.outside import OUTSIDE_LIBRARY
+    from workbench.studies.outside import OUTSIDE_LIBRARY
 
     eff = OUTSIDE_LIBRARY.get("joint_cogging")
     lib = DEFAULT_LIBRARY.with_effects(eff)
@@ -1056,7 +1056,7 @@ def test_after_an_actuator_finding_the_weights_are_reestimated():
 
 
 def test_truth_pair_is_the_run_and_its_noise_free_twin_from_one_simulation():
-    from workbench.ident.truth import truth_pair
+    from workbench.studies.truth import truth_pair
 
     for kind in ("hanging", "upright_none"):
         meas, clean, model, truth, s = truth_pair(kind, 5, hidden="angle_offset", **SHORT)
@@ -1073,7 +1073,7 @@ def test_truth_pair_is_the_run_and_its_noise_free_twin_from_one_simulation():
 @pytest.fixture(scope="module")
 def null_balancing_run():
     # a calibration null run (8880 counts, 500 Hz): the model is the truth
-    from workbench.ident.truth import truth_run
+    from workbench.studies.truth import truth_run
 
     return truth_run("upright_none", 200000, None, 0, rates=[200.0, 500.0], min_s=10.0,
                      max_s=30.0, max_samples=5000)
@@ -1081,7 +1081,7 @@ def null_balancing_run():
 
 def test_fitted_restart_states_remove_the_dry_friction_bias(null_balancing_run):
     from workbench.ident.problem import FitProblem
-    from workbench.ident.truth import sensor_noise
+    from workbench.studies.truth import sensor_noise
 
     meas, model, truth, s = null_balancing_run
     w = {nm: v for nm, v in sensor_noise(s).items()}
@@ -1101,7 +1101,7 @@ def test_fitted_restart_states_follow_the_clean_run_better(null_balancing_run):
     from workbench.ident.problem import restart_states
     from workbench.ident.simulate import state_estimate
     from workbench.ident.model import pendulum_model
-    from workbench.ident.truth import sensor_noise, truth_pair
+    from workbench.studies.truth import sensor_noise, truth_pair
 
     meas, clean, model, truth, s = truth_pair("upright_none", 200000, None, 0,
                                               rates=[200.0, 500.0], min_s=10.0, max_s=30.0,
@@ -1132,7 +1132,7 @@ def test_criterion_gradient_matches_finite_differences_once_restarts_are_fitted(
         null_balancing_run):
     from workbench.errors import OptionError
     from workbench.ident.problem import FitProblem
-    from workbench.ident.truth import sensor_noise
+    from workbench.studies.truth import sensor_noise
 
     meas, model, _, s = null_balancing_run
     w = sensor_noise(s)
@@ -1151,7 +1151,7 @@ def test_criterion_gradient_matches_finite_differences_once_restarts_are_fitted(
 
 def test_truth_run_without_quantisation_keeps_the_error_rms():
     from workbench.errors import OptionError
-    from workbench.ident.truth import sensor_noise
+    from workbench.studies.truth import sensor_noise
 
     meas, _, _, s = truth_run("hanging", 3, **SHORT)
     white, _, _, w = truth_run("hanging", 3, **SHORT, quantise=False)
@@ -1173,7 +1173,7 @@ def test_restart_states_under_the_right_model_let_the_right_candidate_win():
     # (shared by the ranking's candidates, no alternation) the refit of a fits better
     # than the rod inertia's; under the truth, and after one alternation (the default),
     # the rod inertia reaches the truth's criterion (analyses/restart_sharing.py, 307001)
-    from workbench.ident.truth import sensor_noise
+    from workbench.studies.truth import sensor_noise
 
     meas, model, truth, s = truth_run("upright_observer", 307001, "rod_inertia", 0,
                                       rates=[200.0, 500.0], min_s=10.0, max_s=30.0,
@@ -1203,7 +1203,7 @@ def test_restart_states_under_the_right_model_let_the_right_candidate_win():
 
 
 def test_alternation_leaves_the_problem_and_an_initial_state_fit_alone(null_balancing_run):
-    from workbench.ident.truth import sensor_noise
+    from workbench.studies.truth import sensor_noise
 
     meas, model, _, s = null_balancing_run
     prob = FitProblem(meas, model, weights=sensor_noise(s))
@@ -1232,7 +1232,7 @@ def test_ranking_fits_each_candidate_in_its_own_weights():
 
 
 def test_alternation_weights_are_checked_and_not_kept(null_balancing_run):
-    from workbench.ident.truth import sensor_noise
+    from workbench.studies.truth import sensor_noise
 
     meas, model, _, s = null_balancing_run
     w = sensor_noise(s)

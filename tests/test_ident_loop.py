@@ -177,7 +177,7 @@ def test_cli_diagnose_no_parameters_ranks_the_effects_only(tmp_path, capsys):
 
 
 def test_closed_loop_tracking_run_uses_prediction_and_finds_dry_friction():
-    experiment = pytest.importorskip("workbench.sim.experiment")
+    experiment = pytest.importorskip("workbench.sim.runs")
     from workbench.ident.measurements import from_arrays
 
     prm = Parameters.default().replace(quant_alpha=1.57e-4, noise_std_alpha=5e-5,

@@ -14,7 +14,7 @@ from workbench.ident.problem import FitProblem
 from workbench.ident.profile import needs_profile, profile_interval
 from workbench.ident.ranking import friction_partners
 from workbench.ident.stretch import equation_error, free_run
-from workbench.ident.truth import truth_run
+from workbench.studies.truth import truth_run
 from workbench.model.params import Parameters
 
 # the module (the package exports its function under the same name)

@@ -137,7 +137,7 @@ def test_a_10khz_null_run_decimated_names_nothing():
     # outputs sampled (an anti-alias filter sampled and held lagged the input by half a
     # new sample interval, and an actuator effect was named)
     from workbench.ident.diagnose import diagnose
-    from workbench.ident.truth import truth_run
+    from workbench.studies.truth import truth_run
 
     meas, model, _, _ = truth_run("hanging", 424242, rates=(10000.0,), min_s=30, max_s=30,
                                   max_samples=300000)
@@ -211,7 +211,7 @@ def test_the_calibrations_5khz_prbs_run_is_held_exactly_by_15_not_20():
     # the range run of the calibration (seed 70008: hanging, PRBS, 5 kHz, 19.6 s) whose
     # decimation by 20 named T1, a dead time and an acceleration limit on the true model
     from workbench.ident.size import _hold_ratio
-    from workbench.ident.truth import truth_run
+    from workbench.studies.truth import truth_run
 
     meas, model, _, s = truth_run("hanging", 70008, rates=[1000.0, 2000.0, 5000.0, 10000.0],
                                   min_s=10, max_s=300, max_samples=600_000)

@@ -14,7 +14,7 @@ from workbench.errors import OptionError
 from workbench.ident.check import check_model
 from workbench.ident.export import write_series
 from workbench.ident.measurements import load_measurement
-from workbench.ident.truth import rig_run
+from workbench.studies.truth import rig_run
 from workbench.model.params import Parameters
 
 SENSORS = ["--counts", "10000", "--noise-alpha", "5e-5", "--noise-x", "1e-5",

@@ -136,7 +136,7 @@ def test_montecarlo_cli_writes_json_csv_and_figure(tmp_path, capsys):
 
 def test_the_monte_carlo_gp_form_changes_the_step_not_the_runs():
     from workbench.robust.montecarlo import NO_GP_FORM
-    from workbench.sim.sweep import tracking_batch
+    from workbench.studies.sweep import tracking_batch
 
     prm = Parameters.default()
     small = tracking_batch(prm, 2, modes=("none", "observer"), gp_form=NO_GP_FORM)

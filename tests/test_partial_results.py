@@ -16,7 +16,7 @@ UNC = "[uncertainty]\na = {normal = 0.01}\n"
 def test_sweep_keeps_the_runs_of_the_tasks_that_finished(monkeypatch):
     import importlib
 
-    sw = importlib.import_module("workbench.sim.sweep")  # the package exports sweep()
+    sw = importlib.import_module("workbench.studies.sweep")  # the package exports sweep()
     real, calls = sw.run_specs, []
 
     def first_fails(task):
@@ -101,7 +101,7 @@ def test_sweep_cli_writes_the_finished_runs_and_exits_1(tmp_path, monkeypatch, c
 
     from workbench.commands import main
 
-    sw = importlib.import_module("workbench.sim.sweep")
+    sw = importlib.import_module("workbench.studies.sweep")
     real = sw.run_specs
 
     def swingups_fail(task):

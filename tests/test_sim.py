@@ -329,7 +329,7 @@ def test_cli_reproduce_writes_json_and_figures(tmp_path, capsys):
         assert (out / f"{name}.png").stat().st_size > 10_000
     assert "GP vs observer" in capsys.readouterr().out
     # the ablation (one seed by default): every row, in metres and rad/s^2
-    from workbench.sim.experiment import ABLATION_ROWS, PIPELINES
+    from workbench.studies.experiment import ABLATION_ROWS, PIPELINES
 
     assert set(d["ablation"]) == set(ABLATION_ROWS)
     for row, v in d["ablation"].items():
@@ -357,7 +357,7 @@ def test_cli_bad_input(tmp_path, capsys):
 
 
 def test_small_sweep(prm):
-    from workbench.sim.sweep import sweep
+    from workbench.studies.sweep import sweep
 
     res = sweep(prm, n_seeds=1, dims={"speed": (1.0, 2.0), "noise_std": (1e-6,)},
                 progress=False)
@@ -429,7 +429,7 @@ def test_very_short_swingup_is_refused_by_duration(prm):
 
 def _diverging_track(monkeypatch, which):
     """Make the tracking runs selected by ``which(compensation, gp)`` report a divergence."""
-    from workbench.sim import experiment
+    from workbench.studies import experiment
 
     orig = experiment.track
 
@@ -444,7 +444,7 @@ def _diverging_track(monkeypatch, which):
 
 
 def test_headline_comparison_is_withheld_when_a_tracking_run_failed(monkeypatch):
-    from workbench.sim import reproduce
+    from workbench.studies import reproduce
 
     _diverging_track(monkeypatch, lambda comp, gp: comp == "observer")
     sm = reproduce(seed=0, n_train=100, alt_kernel=None, check_integration=False).summary
@@ -477,7 +477,7 @@ def test_cli_prints_the_alternative_gp_status(monkeypatch, tmp_path, capsys):
 
 
 def test_sweep_values_are_checked(prm):
-    from workbench.sim.sweep import sweep
+    from workbench.studies.sweep import sweep
 
     with pytest.raises(OptionError, match="value 'fast' is not a finite number"):
         sweep(prm, n_seeds=1, dims={"speed": (1.0, "fast")}, progress=False)
@@ -490,7 +490,7 @@ def test_sweep_values_are_checked(prm):
 
 
 def test_sweep_skips_the_gp_after_a_failed_swingup(prm):
-    from workbench.sim.sweep import sweep
+    from workbench.studies.sweep import sweep
 
     # 1 s is far too short to swing up: no hand-over, so no GP may be learned from it
     res = sweep(prm, n_seeds=1, dims={"speed": (1.0,)}, swingup_duration=1.0, progress=False)
@@ -504,7 +504,7 @@ def test_sweep_skips_the_gp_after_a_failed_swingup(prm):
 
 
 def test_tracking_batch_reports_seed_and_friction_factors(prm):
-    from workbench.sim.sweep import tracking_batch
+    from workbench.studies.sweep import tracking_batch
 
     a = tracking_batch(prm, 2, seed=4, modes=("none",), vary=0.2, batch=2)
     b = tracking_batch(prm, 2, seed=4, modes=("none",), vary=0.2, batch=2)
@@ -516,7 +516,7 @@ def test_tracking_batch_reports_seed_and_friction_factors(prm):
 
 
 def test_best_pipeline_beats_the_papers_on_a_seeded_run(prm):
-    from workbench.sim.experiment import ablation
+    from workbench.studies.experiment import ablation
 
     ab = ablation(prm, seeds=[1])
     t = ab.table
@@ -533,8 +533,8 @@ def test_best_pipeline_beats_the_papers_on_a_seeded_run(prm):
 
 
 def test_ablation_and_pipeline_bad_input(prm, swing):
-    from workbench.sim import reproduce
-    from workbench.sim.experiment import ablation, train_pipeline
+    from workbench.studies import reproduce
+    from workbench.studies.experiment import ablation, train_pipeline
 
     with pytest.raises(OptionError, match="unknown training pipeline 'magic'"):
         train_pipeline(swing, prm, "magic")
@@ -547,7 +547,7 @@ def test_ablation_and_pipeline_bad_input(prm, swing):
 
 
 def test_ablation_workers_give_the_serial_result(prm):
-    from workbench.sim.experiment import ablation
+    from workbench.studies.experiment import ablation
 
     a = ablation(prm, seeds=[0, 1], n_train=30, n_jobs=2)
     b = ablation(prm, seeds=[0, 1], n_train=30, n_jobs=1)
@@ -557,8 +557,8 @@ def test_ablation_workers_give_the_serial_result(prm):
 
 
 def test_sweep_with_the_training_pipeline_as_a_dimension(prm, tmp_path):
-    from workbench.sim.plots import plot_sweep
-    from workbench.sim.sweep import sweep
+    from workbench.studies.plots import plot_sweep
+    from workbench.studies.sweep import sweep
 
     res = sweep(prm, n_seeds=1, dims={"speed": (1.0,)}, progress=False,
                 pipelines=("paper", "smoothed+basis"))
@@ -671,7 +671,7 @@ def test_reproduce_cli_accepts_dead_time_and_second_order_loop(tmp_path, prm):
 
 @pytest.mark.slow      # ~15 s (cluster start); test_montecarlo covers map_tasks on Dask by default
 def test_sweep_on_a_local_dask_cluster_equals_the_single_process_run(prm):
-    from workbench.sim import sweep
+    from workbench.studies import sweep
 
     kw = dict(n_seeds=1, dims={"speed": (1.0,)}, n_train=30, swingup_duration=6.0,
               progress=False)
@@ -704,7 +704,7 @@ def test_rig_parameter_effect_equals_the_changed_truth_parameter(prm):
 
 
 def test_sweep_encoder_counts_dimension(prm):
-    from workbench.sim.sweep import _check_values, _variant, encoder_step
+    from workbench.studies.sweep import _check_values, _variant, encoder_step
 
     p, speed, n = _variant(prm, "encoder_counts", 4096)
     assert p.sim["quant_alpha"] == pytest.approx(2 * math.pi / 4096) == encoder_step(4096)
@@ -716,7 +716,7 @@ def test_sweep_encoder_counts_dimension(prm):
 @pytest.mark.slow
 def test_greybox_meets_the_claim_with_realistic_sensors(prm):
     # the issue-31 claim on three seeds (the 10-seed table: docs/gp.md)
-    from workbench.sim.experiment import ablation, realistic_sensors
+    from workbench.studies.experiment import ablation, realistic_sensors
 
     ab = ablation(realistic_sensors(prm), seeds=[0, 1, 2])
     t = ab.targets
@@ -731,7 +731,7 @@ def test_encoder_study_verdicts_and_resolution():
     import importlib.util
     from pathlib import Path
 
-    from workbench.sim.experiment import ABLATION_ROWS
+    from workbench.studies.experiment import ABLATION_ROWS
 
     root = Path(__file__).resolve().parents[1]
     spec = importlib.util.spec_from_file_location("encoder_sweep",
@@ -770,9 +770,9 @@ def test_cli_sweep_realistic_sensors_sweeps_around_them(tmp_path, monkeypatch):
     import importlib
 
     from workbench.commands import main
-    from workbench.sim.experiment import REALISTIC_SENSORS
+    from workbench.studies.experiment import REALISTIC_SENSORS
 
-    sw = importlib.import_module("workbench.sim.sweep")
+    sw = importlib.import_module("workbench.studies.sweep")
     seen = {}
 
     class Stop(Exception):

@@ -80,7 +80,7 @@ class RunStatus(StrEnum):
     #: A stage of the experiment that did not run (it needs a stage that failed).
     SKIPPED = "skipped"
     #: The experiment as a whole: a stage failed on the truth plant
-    #: (:class:`~workbench.sim.experiment.DesignFailed`).
+    #: (:class:`~workbench.studies.experiment.DesignFailed`).
     FAILED = "failed"
 
 

@@ -31,7 +31,7 @@ FIGURES = ("compare", "residuals_initial", "residuals_final", "ranking", "histor
 #: Files written into compare's --out (workbench.ident.plots.plot_check, the series CSV).
 COMPARE_FIGURES = ("compare", "residuals")
 COMPARE_SERIES = "series.csv"
-#: --kind of simulate: the truth runs of workbench.ident.truth (balancing: --compensation)
+#: --kind of simulate: the truth runs of workbench.studies.truth (balancing: --compensation)
 SIM_KINDS = ("hanging", "freeswing", "balancing")
 DATA_HELP = ("measured run: CSV with header t,u,x,alpha (s, m/s, m, rad) or MATLAB .mat "
              "with --columns")
@@ -109,7 +109,7 @@ def _register_simulate(sub: argparse._SubParsersAction) -> None:
                     "the file and its values, the sensors of its [sim] table unless given "
                     "here (white noise, then quantisation), the sample rate, duration, "
                     "excitation and seed below. The same simulation as the calibration's "
-                    "truth runs (workbench.ident.truth): put an effect in the file, leave "
+                    "truth runs (workbench.studies.truth): put an effect in the file, leave "
                     "it out of the model you compare, and watch diagnose find it. Writes "
                     "t,u,x,alpha (s, m/s, m, rad) to --out (.csv, or .mat with those "
                     "variables); an existing file is never replaced.")
@@ -179,7 +179,7 @@ def _register_compare(sub: argparse._SubParsersAction) -> None:
 
 def run_simulate(args: argparse.Namespace) -> int:
     from workbench.ident.export import measurement_columns, write_series
-    from workbench.ident.truth import rig_run
+    from workbench.studies.truth import rig_run
 
     out = check_output_file(args.out, args, "--out")
     if out.suffix.lower() not in (".csv", ".mat"):

@@ -83,11 +83,11 @@ def _percent(value) -> str:
 
 
 def run_reproduce(args: argparse.Namespace) -> int:
-    from workbench.sim.experiment import reproduce
-    from workbench.sim.plots import plot_all
+    from workbench.studies.experiment import reproduce
+    from workbench.studies.plots import plot_all
 
-    from workbench.sim.experiment import DesignFailed, ablation_table, realistic_sensors
-    from workbench.sim.results import COMPARED_MODES
+    from workbench.studies.experiment import DesignFailed, ablation_table, realistic_sensors
+    from workbench.studies.results import COMPARED_MODES
 
     out = check_output_dir(args.out)
     if args.json:
@@ -172,7 +172,7 @@ def run_reproduce(args: argparse.Namespace) -> int:
 
 def _write_failed(sm, out: Path, args) -> int:
     """Write the JSON and the summary of an experiment the truth plant made fail
-    (``sm`` a :class:`~workbench.sim.results.FailedSummary`); exit 1."""
+    (``sm`` a :class:`~workbench.studies.results.FailedSummary`); exit 1."""
     rows = [{"stage": k, "status": v.status, "reason": v.reason,
              "max |y - y_d| [mm]": "" if v.max_tracking_error is None
              else f"{1e3 * v.max_tracking_error:.3f}"} for k, v in sm.stages.items()]
@@ -192,8 +192,8 @@ def _write_failed(sm, out: Path, args) -> int:
 
 
 def run_sweep(args: argparse.Namespace) -> int:
-    from workbench.sim.plots import plot_sweep
-    from workbench.sim.sweep import DEFAULT_DIMS, sweep
+    from workbench.studies.plots import plot_sweep
+    from workbench.studies.sweep import DEFAULT_DIMS, sweep
 
     out = check_output_dir(args.out)
     if args.json:
@@ -202,7 +202,7 @@ def run_sweep(args: argparse.Namespace) -> int:
                        args)
     prm = load(args)
     if args.realistic_sensors:
-        from workbench.sim.experiment import realistic_sensors
+        from workbench.studies.experiment import realistic_sensors
 
         prm = realistic_sensors(prm)
     dims = None

@@ -32,15 +32,15 @@ from workbench.ident import diagnose, load_measurement, plot_diagnosis
 from workbench.ident.measurements import parse_columns
 from workbench.model.params import Parameters
 from workbench.provenance import git_commit
-from workbench.sim import DEFAULT_DIMS, plot_all, plot_sweep, reproduce, sweep
+from workbench.studies import DEFAULT_DIMS, plot_all, plot_sweep, reproduce, sweep
 from workbench.verify.audit import audit
 from workbench.verify.plots import plot_conditioning, plot_pole_deviation
 from workbench.verify.pointwise import verify
 from workbench.report.typst_math import typst_math, typst_prose as tt
 from workbench.robust import plot_delay_margins, robustness
-from workbench.sim.experiment import ablation_table
-from workbench.sim.sweep import missing_dimensions
-from workbench.sim.results import COMPARED_MODES, AblationResult
+from workbench.studies.experiment import ablation_table
+from workbench.studies.sweep import missing_dimensions
+from workbench.studies.results import COMPARED_MODES, AblationResult
 from workbench.status import RunStatus, StageStatus, Verdict
 
 if TYPE_CHECKING:      # annotations only

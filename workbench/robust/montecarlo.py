@@ -30,7 +30,7 @@ from workbench.model.params import Parameters
 from workbench.model.uncertainty import sample
 from workbench.parallel import map_tasks
 from workbench.robust.results import Distribution, MonteCarloSummary, Rate
-from workbench.sim.experiment import loop_for, simulate_swingup, swingup_samples, track
+from workbench.sim.runs import loop_for, simulate_swingup, swingup_samples, track
 from workbench.sim.loop import BatchRunner
 from workbench.sim.planner import paper_trajectory
 from workbench.sim.setup import swingup_setup, tracking_setup
@@ -67,7 +67,7 @@ def run_seeds(seed: int, i: int) -> tuple[np.random.Generator, int, int]:
 #: and the smallest Chebyshev form keeps the step shorter than the 384-coefficient
 #: default (``python benchmarks/bench_montecarlo.py`` prints the ratio; the selector adds
 #: an exact 0 for the unused source, so the runs equal
-#: :func:`~workbench.sim.experiment.track` with the default loop; tested).
+#: :func:`~workbench.sim.runs.track` with the default loop; tested).
 NO_GP_FORM: tuple[str, int] = ("cheb", 2)
 
 
@@ -392,8 +392,8 @@ def montecarlo(params: Parameters, runs: int = 200, seed: int = 0, mode: str = "
 
 def rerun(params: Parameters, seed: int, run: int, mode: str = "observer",
           swingup: bool = True) -> tuple[Parameters, SimResult, SimResult]:
-    """Re-run run ``run`` of a study alone with :func:`~workbench.sim.experiment.track`
-    and :func:`~workbench.sim.experiment.simulate_swingup` (for its figures).
+    """Re-run run ``run`` of a study alone with :func:`~workbench.sim.runs.track`
+    and :func:`~workbench.sim.runs.simulate_swingup` (for its figures).
 
     Parameters
     ----------

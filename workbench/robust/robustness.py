@@ -32,7 +32,7 @@ from workbench.robust.linear import DEFAULT_ANGLES, lag_margin, linear_delay_mar
 from workbench.robust.results import (
     LinearMargins, Margin, MarginsCompared, RobustnessSummary, SwingupMetrics, TrackingMetrics,
 )
-from workbench.sim.experiment import simulate_swingup, track
+from workbench.sim.runs import simulate_swingup, track
 from workbench.validate import check_seed, check_type
 from workbench.sim.planner import paper_trajectory
 from workbench.status import RunStatus

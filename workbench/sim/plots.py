@@ -1,10 +1,11 @@
-"""Figures of the experiment, corresponding to the paper's Figs. 3-7, and of the sweep.
+"""Figures of closed-loop runs, corresponding to the paper's Figs. 3-7.
 
 Computing and plotting are separate: every function takes results and ``ax=None``
 (python-control's convention, see :mod:`workbench.plotting`), draws and returns the
 figure; it never chooses a backend or writes a file. Save with
 :func:`workbench.files.save_figure` (or :func:`workbench.files.save_figures` for the
-dict of :func:`plot_all`).
+dict of :func:`workbench.studies.plots.plot_all`). The figures of the studies' results
+(the whole experiment, the sweep) are in :mod:`workbench.studies.plots`.
 """
 
 from __future__ import annotations
@@ -14,7 +15,6 @@ from collections.abc import Mapping, Sequence
 
 import numpy as np
 
-from workbench.errors import OptionError
 from workbench.gp import training_data, true_friction
 from workbench.model.symbolic import OBSERVER_STATES
 from workbench.plotting import axes_for
@@ -24,11 +24,10 @@ if TYPE_CHECKING:      # annotations only
     from matplotlib.figure import Figure
     from workbench.gp import FrictionGP
     from workbench.model.params import Parameters
-    from workbench.sim.experiment import ReproduceResult
     from workbench.sim.loop import SimResult
-    from workbench.sim.sweep import SweepResult
 
-_COLORS = {"none": "0.55", "observer": "tab:blue", "gp": "tab:red", "gp_alt": "tab:purple",
+#: line colour per compensation mode (and the truth)
+MODE_COLORS = {"none": "0.55", "observer": "tab:blue", "gp": "tab:red", "gp_alt": "tab:purple",
            "oracle": "tab:green", "true": "k"}
 
 
@@ -124,12 +123,12 @@ def plot_gp(gp: FrictionGP, swingup: SimResult, params: Parameters,
         a_.plot(gp.X_train_[:, 0], gp.y_train_, ".", ms=3, color="tab:orange",
                 label=f"training points (n = {gp.n_train_})")
         a_.plot(grid, true_friction(params, grid), color="k", lw=1.5, label="true tau_R")
-        a_.plot(grid, mu, color=_COLORS["gp"], lw=1.5, label=f"GP mean ({gp.kernel})")
-        a_.fill_between(grid, mu - 2 * sd, mu + 2 * sd, color=_COLORS["gp"], alpha=0.15,
+        a_.plot(grid, mu, color=MODE_COLORS["gp"], lw=1.5, label=f"GP mean ({gp.kernel})")
+        a_.fill_between(grid, mu - 2 * sd, mu + 2 * sd, color=MODE_COLORS["gp"], alpha=0.15,
                         label="GP mean +- 2 std")
         if gp_alt is not None:
             mu2 = gp_alt.predict(grid, warn=False)
-            a_.plot(grid, mu2, color=_COLORS["gp_alt"], lw=1.2, ls="--",
+            a_.plot(grid, mu2, color=MODE_COLORS["gp_alt"], lw=1.2, ls="--",
                     label=f"GP mean ({gp_alt.kernel}, delay-aligned data)")
         a_.axvspan(lo, hi, color="tab:green", alpha=0.05)
         a_.set_ylabel("tau_R [rad/s^2]")
@@ -167,9 +166,9 @@ def plot_disturbance_time(run: SimResult, gp: FrictionGP, title: str = "",
     mu = gp.predict(run.estimates[:, OBSERVER_STATES.index("alpha_dot")], warn=False)
     fig, ax = axes_for(ax, 1, 1, figsize=(7.5, 3.6))
     ax.plot(t, run.record["tau_true"], color="k", lw=1.4, label="tau_R (true)")
-    ax.plot(t, run.estimates[:, OBSERVER_STATES.index("tau_R")], color=_COLORS["observer"], lw=0.9,
+    ax.plot(t, run.estimates[:, OBSERVER_STATES.index("tau_R")], color=MODE_COLORS["observer"], lw=0.9,
             label="tau_R,O (observer)")
-    ax.plot(t, mu, color=_COLORS["gp"], lw=1.1, ls="--", label="tau_R,GP (GP at alpha_dot_hat)")
+    ax.plot(t, mu, color=MODE_COLORS["gp"], lw=1.1, ls="--", label="tau_R,GP (GP at alpha_dot_hat)")
     ax.set_xlabel("t [s]")
     ax.set_ylabel("tau_R [rad/s^2]")
     ax.grid(alpha=0.3)
@@ -198,7 +197,7 @@ def plot_tracking(runs: Mapping[str, SimResult], mode: str = "gp",
     r = runs[mode]
     fig, ax = axes_for(ax, 2, 1, figsize=(7.5, 5), sharex=True)
     ax[0].plot(r.time, r.reference, color="k", lw=1.5, label="y_d (desired)")
-    ax[0].plot(r.time, r.outputs, color=_COLORS.get(mode, "tab:red"), lw=1.0, ls="--",
+    ax[0].plot(r.time, r.outputs, color=MODE_COLORS.get(mode, "tab:red"), lw=1.0, ls="--",
                label=f"y (compensation: {mode})")
     ax[0].set_ylabel("y [m]")
     ax[0].legend(fontsize=8)
@@ -236,7 +235,7 @@ def plot_errors(runs: Mapping[str, SimResult], extra: Mapping[str, SimResult] | 
     names = {"gp_alt": "gp (se+linear, delay-aligned)"}
     for name, r in items:
         e = r.tracking_error
-        ax.plot(r.time, 1e3 * e, lw=1.0, color=_COLORS.get(name, None),
+        ax.plot(r.time, 1e3 * e, lw=1.0, color=MODE_COLORS.get(name, None),
                 ls=":" if name == "none" else "-",
                 label=f"{names.get(name, name)}: max {1e3 * np.abs(e).max():.2f} mm, "
                       f"rms {1e3 * np.sqrt(np.mean(e ** 2)):.2f} mm")
@@ -248,134 +247,5 @@ def plot_errors(runs: Mapping[str, SimResult], extra: Mapping[str, SimResult] | 
     return fig
 
 
-def plot_all(result: ReproduceResult) -> dict[str, Figure]:
-    """All figures of a :class:`~workbench.sim.experiment.ReproduceResult`, by file stem.
-
-    Save them with :func:`workbench.files.save_figures` (``suffix`` ``".png"``, or
-    ``".svg"``/``".pdf"`` for vector figures).
-
-    Parameters
-    ----------
-    result : ReproduceResult
-        From :func:`workbench.sim.reproduce`.
-
-    Returns
-    -------
-    dict of str to matplotlib.figure.Figure
-        Keys ``fig3_swingup``, ``fig4_gp``, ``fig5_disturbance``,
-        ``fig5b_disturbance_tracking``, ``fig6_tracking``, ``fig7_errors``.
-    """
-    return {
-        "fig3_swingup": plot_swingup(result.swingup),
-        "fig4_gp": plot_gp(result.gp, result.swingup, result.params, result.gp_alt),
-        "fig5_disturbance": plot_disturbance_time(
-            result.swingup, result.gp, "Disturbance during the swing-up run (Fig. 5)"),
-        "fig5b_disturbance_tracking": plot_disturbance_time(
-            result.tracking["gp"], result.gp,
-            "Disturbance during the tracking run with GP compensation"),
-        "fig6_tracking": plot_tracking(result.tracking),
-        "fig7_errors": plot_errors(
-            result.tracking,
-            {"gp_alt": result.tracking_alt} if result.tracking_alt is not None else None),
-    }
-
-
-def _median(values) -> float:
-    """Median of the finite values; NaN (a gap in the curve) when a point has none."""
-    v = np.asarray([x for x in values if x is not None], dtype=float)
-    v = v[np.isfinite(v)]
-    return float(np.median(v)) if v.size else float("nan")
-
-
-def plot_sweep(sweep_result: SweepResult, ax: np.ndarray | Sequence[Axes] | None = None,
-               quantity: str = "both", ncols: int | None = None) -> Figure:
-    """Sweep figure: max tracking error per mode and GP-vs-observer reduction per dimension.
-
-    Parameters
-    ----------
-    sweep_result : SweepResult
-        From :func:`workbench.sim.sweep`.
-    ax : array of matplotlib Axes, optional
-        Where to draw: 2 x (number of dimensions) for ``"both"``, one per dimension
-        otherwise; default a new figure.
-    quantity : {"both", "error", "reduction"}
-        ``"error"``: the median max tracking error of each mode; ``"reduction"``: the
-        reduction of the max tracking error by the GP against the observer [%] (positive:
-        the GP is better); ``"both"``: the two rows one above the other.
-    ncols : int, optional
-        Panels per row for ``"error"`` and ``"reduction"`` (default 3).
-
-    Returns
-    -------
-    matplotlib.figure.Figure
-    """
-    import matplotlib.ticker
-
-    if quantity not in ("both", "error", "reduction"):
-        raise OptionError(f"quantity = {quantity!r}; expected 'both', 'error' or 'reduction'")
-    dims = list(dict.fromkeys(r["dimension"] for r in sweep_result.rows))
-    n = len(dims)
-    if quantity == "both":
-        fig, axes = axes_for(ax, 2, n, figsize=(3.2 * n, 5.8), squeeze=False,
-                             layout="constrained")
-        err_ax, red_ax = list(axes[0]), list(axes[1])
-    else:
-        nc = min(ncols or 3, n)
-        nr = -(-n // nc)
-        fig, axes = axes_for(ax, nr, nc, figsize=(2.5 * nc, 2.3 * nr), squeeze=False,
-                             layout="constrained")
-        flat = list(np.asarray(axes).ravel())
-        for a_ in flat[n:]:
-            a_.set_visible(False)
-        err_ax = flat[:n] if quantity == "error" else [None] * n
-        red_ax = flat[:n] if quantity == "reduction" else [None] * n
-    pls = tuple(getattr(sweep_result, "pipelines", ("paper",)))
-    for j, dim in enumerate(dims):
-        rows = [r for r in sweep_result.rows if r["dimension"] == dim]
-        vals = sorted({r["value"] for r in rows})
-        if err_ax[j] is not None:
-            for mode in ("none", "observer", "gp"):
-                med = [_median([r[f"max_{mode}"] for r in rows if r["value"] == v]) for v in vals]
-                err_ax[j].plot(vals, 1e3 * np.array(med), "o-", color=_COLORS[mode],
-                               label=mode, ms=4)
-            err_ax[j].set_ylim(bottom=0)
-        if red_ax[j] is not None:
-            for i, pl in enumerate(pls):
-                key = "reduction_percent" if len(pls) == 1 else f"reduction_percent:{pl}"
-                red = [_median([r[key] for r in rows if r["value"] == v]) for v in vals]
-                red_ax[j].plot(vals, red, "s-", color="k" if i == 0 else f"C{i}", ms=4,
-                               label=pl)
-            red_ax[j].axhline(0, color="0.5", lw=0.8)
-            red_ax[j].axhline(40, color="tab:red", lw=0.8, ls="--")
-        for a_ in (err_ax[j], red_ax[j]):
-            if a_ is None:
-                continue
-            if sweep_result.log_scale.get(dim):
-                a_.set_xscale("log")
-                a_.xaxis.set_minor_locator(matplotlib.ticker.NullLocator())
-            a_.xaxis.set_major_locator(matplotlib.ticker.FixedLocator(vals))
-            a_.set_xticklabels([f"{v:g}" for v in vals], fontsize=7, rotation=30)
-            a_.tick_params(axis="y", labelsize=7)
-            a_.grid(alpha=0.3)
-            a_.set_xlabel(sweep_result.units.get(dim, dim), fontsize=8)
-        if quantity == "both":
-            err_ax[j].set_title(dim, fontsize=9)
-    first_err = next((a_ for a_ in err_ax if a_ is not None), None)
-    first_red = next((a_ for a_ in red_ax if a_ is not None), None)
-    if first_err is not None:
-        for a_ in err_ax if quantity == "error" else err_ax[:1]:
-            a_.set_ylabel("max |y - y_d| [mm]", fontsize=8)
-        first_err.legend(fontsize=7)
-    if first_red is not None:
-        for a_ in red_ax if quantity == "reduction" else red_ax[:1]:
-            a_.set_ylabel("reduction [%]", fontsize=8)
-        if len(pls) > 1:
-            first_red.legend(fontsize=6, title="training pipeline", title_fontsize=6)
-    if quantity == "both":
-        fig.suptitle("Sweep: where the GP-based compensation helps (median over seeds; "
-                     "reduction > 0: the GP is better, dashed: the paper's 40 %)", fontsize=10)
-    return fig
-
-
-__all__ = ["plot_all", "plot_disturbance_time", "plot_errors", "plot_gp", "plot_swingup",
-           "plot_sweep", "plot_tracking"]
+__all__ = ["MODE_COLORS", "plot_disturbance_time", "plot_errors", "plot_gp", "plot_swingup",
+           "plot_tracking"]

@@ -6,7 +6,7 @@ default the paper's friction (2)), every entry point of the effect library inclu
 model (1)-(5) as the truth has it. Between two samples the
 commanded velocity u is held (zero-order hold) and the plant is integrated by ``n_sub``
 classical Runge-Kutta (RK4) sub-steps; :func:`step_error` and
-:func:`workbench.sim.experiment.convergence` show how accurate that is against an
+:func:`workbench.sim.runs.integration_check` show how accurate that is against an
 adaptive CVODES integrator and against a finer step.
 
 Measurements are the carriage position x and the angle alpha as the sensors report them

@@ -2,8 +2,8 @@
 
 The one home of how a tracking run (upright, in phase 1, the hand-over long past) and a
 swing-up run (hanging at rest, in phase 0) start, used by
-:func:`~workbench.sim.experiment.track`, :func:`~workbench.sim.experiment.simulate_swingup`,
-the sweep (:mod:`workbench.sim.sweep`) and the Monte Carlo study
+:func:`~workbench.sim.runs.track`, :func:`~workbench.sim.runs.simulate_swingup`,
+the sweep (:mod:`workbench.studies.sweep`) and the Monte Carlo study
 (:mod:`workbench.robust.montecarlo`). Every vector is filled by the named layouts of
 :mod:`workbench.sim.loop`.
 """

@@ -25,7 +25,7 @@ The hidden effect's magnitudes come from its class
 controller lose the pendulum (a velocity loop twice as slow) and where it stops a free
 swing within seconds (quadratic drag). The effects come from a ``library`` (default
 :data:`~workbench.model.effects.DEFAULT_LIBRARY`); an effect outside it
-(:mod:`workbench.ident.outside`) is simulated with a second library that has it, never
+(:mod:`workbench.studies.outside`) is simulated with a second library that has it, never
 by changing the first.
 """
 
@@ -36,7 +36,7 @@ from collections.abc import Mapping, Sequence
 import numpy as np
 
 from workbench.errors import OptionError, ParameterError, SolverError
-from workbench.ident.outside import outside_effect
+from workbench.studies.outside import outside_effect
 from workbench.model.effects import DEFAULT_LIBRARY, EffectLibrary
 from workbench.model.params import Parameters
 from workbench.model.symbolic import effect_vector
@@ -143,7 +143,7 @@ def truth_run(kind: str, seed: int, hidden: str | None = None, magnitude: int = 
     max_samples : int
         At most this many samples (the duration is cut to it).
     outside : str, optional
-        An effect the library does not have (:data:`workbench.ident.outside.OUTSIDE`),
+        An effect the library does not have (:data:`workbench.studies.outside.OUTSIDE`),
         in the truth only: the truth's set has ``library`` with that effect added
         (``truth.library``); the model's has ``library``, which does not know it.
     wrong : (str, float), optional

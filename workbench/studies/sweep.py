@@ -11,12 +11,12 @@ nominal values), for several noise seeds:
 ``epsilon``         steepness of the dry friction tanh(alpha_dot/epsilon) [rad/s]
 ``encoder_counts``  counts per revolution of the angle encoder: quantisation step
                     2 pi / counts [rad] (40,000 is the realistic 10,000-line encoder
-                    of :data:`~workbench.sim.experiment.REALISTIC_SENSORS`)
+                    of :data:`~workbench.studies.experiment.REALISTIC_SENSORS`)
 
 For every point and seed: a swing-up run (the learning phase), a GP fitted to its
 observer estimates, and three tracking runs (none, observer, GP) with the same noise.
 ``pipelines`` adds the training pipeline as a dimension of its own
-(:data:`~workbench.sim.experiment.PIPELINES`: paper, delay_aligned, smoothed,
+(:data:`~workbench.studies.experiment.PIPELINES`: paper, delay_aligned, smoothed,
 smoothed+basis): one GP and one GP tracking run per pipeline at every point, so each
 dimension shows where each ingredient matters.
 Runs of one kind are mapped over threads with :class:`~workbench.sim.loop.BatchRunner`;
@@ -39,12 +39,12 @@ from workbench.gp import FrictionGP
 from workbench.gp.export import DEFAULT_LOOP_FORM, zero_loop_vector
 from workbench.model.effects import DEFAULT_LIBRARY, EffectLibrary
 from workbench.model.params import Parameters
-from workbench.sim.experiment import swingup_samples
+from workbench.sim.runs import swingup_samples
 from workbench.sim.loop import BatchRunner, ClosedLoop
 from workbench.sim.planner import paper_trajectory
 from workbench.sim.setup import swingup_setup, tracking_setup
 from workbench.parallel import check_workers, map_tasks
-from workbench.sim.experiment import PIPELINES, fit_pipeline_gp, pipeline_data
+from workbench.studies.experiment import PIPELINES, fit_pipeline_gp, pipeline_data
 from workbench.sim.greybox import fit_friction_law
 from workbench.sim.smoother import smooth_record
 from workbench.status import RunStatus
@@ -283,7 +283,7 @@ def sweep(params: Parameters | None = None, seed: int = 0, n_seeds: int = 3,
     progress : bool
         Show a tqdm progress bar.
     pipelines : sequence of str
-        Training pipelines (:data:`~workbench.sim.experiment.PIPELINES`); the first gives
+        Training pipelines (:data:`~workbench.studies.experiment.PIPELINES`); the first gives
         the unsuffixed GP columns.
     workers, scheduler
         Run the swing-up and tracking batches as tasks on a local Dask cluster of

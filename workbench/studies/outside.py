@@ -1,7 +1,7 @@
 """Effects the library does not have, for the truth simulator only.
 
 They are a second library, :data:`OUTSIDE_LIBRARY`, never part of the default one (so
-the diagnose loop never has them as candidates): :func:`workbench.ident.truth.truth_run`
+the diagnose loop never has them as candidates): :func:`workbench.studies.truth.truth_run`
 gives the truth's parameter set the model's library with the one outside effect added
 (``library.with_effects``), and the model's set keeps the library it had. They test the
 verdict "something is missing that the library does not name".

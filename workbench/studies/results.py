@@ -1,5 +1,5 @@
-"""Typed results of the paper's experiment (:func:`~workbench.sim.experiment.reproduce`)
-and of the training-pipeline ablation (:func:`~workbench.sim.experiment.ablation`).
+"""Typed results of the paper's experiment (:func:`~workbench.studies.experiment.reproduce`)
+and of the training-pipeline ablation (:func:`~workbench.studies.experiment.ablation`).
 
 Each class names its fields once; ``to_dict()`` gives the JSON that ``workbench
 reproduce`` writes (the key names and their order are those of the JSON files).
@@ -51,7 +51,7 @@ class ModeOutcome:
         Parameters
         ----------
         run : SimResult
-            A run of :func:`~workbench.sim.experiment.track`.
+            A run of :func:`~workbench.sim.runs.track`.
 
         Returns
         -------
@@ -99,7 +99,7 @@ class SwingupSummary:
 
     @classmethod
     def of(cls, sw: SimResult) -> SwingupSummary:
-        """The summary of a :func:`~workbench.sim.experiment.simulate_swingup` run.
+        """The summary of a :func:`~workbench.sim.runs.simulate_swingup` run.
 
         Parameters
         ----------
@@ -408,7 +408,7 @@ class LawFitSummary:
 
 @dataclass
 class AblationResult:
-    """What each ingredient of the GP pipeline does (:func:`~workbench.sim.experiment.ablation`).
+    """What each ingredient of the GP pipeline does (:func:`~workbench.studies.experiment.ablation`).
 
     Attributes
     ----------
@@ -500,7 +500,7 @@ class ReproduceSummary:
     ablation : AblationResult or None
     warnings : list of str
     integration : dict or None
-        :func:`~workbench.sim.experiment.integration_check`.
+        :func:`~workbench.sim.runs.integration_check`.
     runtime_s : float
     paper_claim_percent : float
         :data:`PAPER_CLAIM_PERCENT`.
