@@ -554,9 +554,11 @@ def test_effect_outside_the_library_is_said_with_what_remains(kind, outside):
 
 def test_a_library_with_an_outside_effect_is_a_new_one():
     from workbench.errors import ParameterError as PE
-    from workbench.studies.outside import OUTSIDE_LIBRARY
+    from workbench.studies.outside import OUTSIDE, OUTSIDE_LIBRARY
 
     eff = OUTSIDE_LIBRARY.get("joint_cogging")
+    # its truth value and kinds are the class's
+    assert OUTSIDE["joint_cogging"] == (eff, {"A": 0.003}, ("hanging", "freeswing"))
     lib = DEFAULT_LIBRARY.with_effects(eff)
     assert "joint_cogging" in lib and "joint_cogging" not in DEFAULT_LIBRARY
     assert lib == DEFAULT_LIBRARY.with_effects(eff) and lib != DEFAULT_LIBRARY

@@ -4,7 +4,9 @@ They are a second library, :data:`OUTSIDE_LIBRARY`, never part of the default on
 the diagnose loop never has them as candidates): :func:`workbench.studies.truth.truth_run`
 gives the truth's parameter set the model's library with the one outside effect added
 (``library.with_effects``), and the model's set keeps the library it had. They test the
-verdict "something is missing that the library does not name".
+verdict "something is missing that the library does not name". Each class carries its
+truth value (``magnitudes``) and the kinds of run that excite it (``excited_in``), as the
+library's effects do.
 
 ``carriage_ripple``
     a carriage force that ripples with the carriage position (cogging of a linear
@@ -35,6 +37,8 @@ class CarriageRipple(Effect):
     params = (EffectParamSpec("A", 0.5, "m/s^2", 0.0, 100.0, "ripple acceleration"),
               EffectParamSpec("lam", 0.05, "m", 1e-3, 10.0, "ripple period along the rail"))
     null = {"A": 0.0}
+    excited_in = ("hanging", "upright_none", "upright_observer")
+    magnitudes = ({"A": 0.5, "lam": 0.05}, {"A": 0.5, "lam": 0.05})
 
     def command(self, u, X, z, p, theta):
         return u + p["T1"] * theta["A"] * ca.sin(2 * np.pi * X[2] / theta["lam"]), ca.SX(0, 1)
@@ -48,6 +52,9 @@ class BeltResonance(Effect):
     n_states = 2  # motor velocity v_m, belt stretch x_m - x
     params = (EffectParamSpec("f_r", 8.0, "Hz", 0.5, 200.0, "belt resonance frequency"),
               EffectParamSpec("zeta", 0.1, "1", 1e-3, 2.0, "belt damping ratio"))
+    # the balancing loop loses the pendulum behind this belt: open loop only
+    excited_in = ("hanging",)
+    magnitudes = ({"f_r": 8.0, "zeta": 0.1}, {"f_r": 8.0, "zeta": 0.1})
 
     def command(self, u, X, z, p, theta):
         w = 2 * np.pi * theta["f_r"]
@@ -64,6 +71,8 @@ class JointCogging(Effect):
     entry = "joint_torque"
     params = (EffectParamSpec("A", 0.003, "N m", 0.0, 1.0, "cogging torque amplitude"),)
     null = {"A": 0.0}
+    excited_in = ("hanging", "freeswing")
+    magnitudes = ({"A": 0.003}, {"A": 0.003})
 
     def joint_torque(self, alpha, alpha_dot, theta):
         return theta["A"] * ca.sin(6 * alpha)
@@ -72,16 +81,10 @@ class JointCogging(Effect):
 #: the effects outside the default library
 OUTSIDE_LIBRARY = EffectLibrary([CarriageRipple(), BeltResonance(), JointCogging()])
 
-#: the outside effects, with their truth values and the kinds of run that excite them
+#: the outside effects, with their truth values (each class's clear magnitude, the one
+#: value the calibration uses) and the kinds of run that excite them (``excited_in``)
 OUTSIDE: dict[str, tuple[Effect, dict[str, float], tuple[str, ...]]] = {
-    "carriage_ripple": (OUTSIDE_LIBRARY.get("carriage_ripple"), {"A": 0.5, "lam": 0.05},
-                        ("hanging", "upright_none", "upright_observer")),
-    # the balancing loop loses the pendulum behind this belt: open loop only
-    "belt_resonance": (OUTSIDE_LIBRARY.get("belt_resonance"), {"f_r": 8.0, "zeta": 0.1},
-                       ("hanging",)),
-    "joint_cogging": (OUTSIDE_LIBRARY.get("joint_cogging"), {"A": 0.003},
-                      ("hanging", "freeswing")),
-}
+    e.name: (e, e.test_values(0), e.excited_in) for e in OUTSIDE_LIBRARY.effects()}
 
 
 def outside_effect(name: str) -> tuple[Effect, dict[str, float], tuple[str, ...]]:
@@ -97,4 +100,5 @@ def outside_effect(name: str) -> tuple[Effect, dict[str, float], tuple[str, ...]
     return OUTSIDE[name]
 
 
-__all__ = ["OUTSIDE", "OUTSIDE_LIBRARY", "BeltResonance", "CarriageRipple", "JointCogging", "outside_effect"]
+__all__ = ["OUTSIDE", "OUTSIDE_LIBRARY", "BeltResonance", "CarriageRipple", "JointCogging",
+           "outside_effect"]
