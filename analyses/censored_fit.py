@@ -11,7 +11,7 @@ every window's initial state as explicit unknowns, under one criterion for both:
 
 ``ls``
     weighted least squares, the package's criterion (its check: the value of
-    :meth:`~workbench.ident.problem.FitProblem.fit`, which profiles the states out by
+    :meth:`~workbench.ident.fitting.problem.FitProblem.fit`, which profiles the states out by
     projection instead, should agree closely).
 ``cells, s = ...``
     the angle scored by the likelihood of the cell the encoder reports (the predicted
@@ -42,7 +42,7 @@ from scipy.optimize import least_squares
 from scipy.stats import norm
 
 from workbench.files import write_study
-from workbench.ident.problem import FitProblem
+from workbench.ident.fitting.problem import FitProblem
 from workbench.studies.truth import KINDS, sensor_noise, truth_run
 from workbench.model.params import PARAM_NAMES
 

@@ -11,7 +11,7 @@ fault (null) or one (a library effect at its clear magnitude, or the rod length 
   map; ``counts``: the angle as integer encoder counts times the scale plus the angle of
   count 0 (an encoder zeroed anywhere), printed in full or with 6..8 decimals; ``mat``:
   a MATLAB v5 file (:func:`scipy.io.savemat`) in one of the layouts
-  :mod:`workbench.ident.measurements` reads through a column map (plain variables, one
+  :mod:`workbench.ident.data.measurements` reads through a column map (plain variables, one
   struct, Simulink ``Signal.time`` / ``Signal.signals.values`` structs), as row or
   column vectors;
 - **time** ``regular``; ``dropped``: 0.2..5 % of the samples missing in gaps of 1..10;
@@ -30,7 +30,7 @@ reported apart. Per case the record holds the truth (the fault and its values, t
 RMS per channel of the values as written against the noise-free run, the sensors'
 nominal noise, the encoder step and the printed resolution), the workbench's noise level
 per channel (from the diagnose JSON's residual analysis, and on the log as read, with
-:func:`workbench.ident.noise.resolution`) and its ratio to the truth, the exit code, any
+:func:`workbench.ident.data.noise.resolution`) and its ratio to the truth, the exit code, any
 internal error and traceback, the JSON verdict (``outcome``, ``headline``, the effects
 found), whether the printed ``Verdict:`` line agrees with it (:func:`verdict_problems`),
 false discovery and detection (with the oracle of
@@ -425,8 +425,8 @@ def _noise_read(path: Path, columns: str | None, resample: float | None,
     read against the noise-free run. On a resampled log the grid's sample ``k`` is
     compared with the noise-free sample ``k`` (a constant shift of the whole time axis
     by the first stamp's jitter is no noise); otherwise the samples are those written."""
-    from workbench.ident.measurements import load_measurement
-    from workbench.ident.noise import noise_level, resolution
+    from workbench.ident.data.measurements import load_measurement
+    from workbench.ident.data.noise import noise_level, resolution
 
     m = load_measurement(path, columns=columns, resample=resample)
     out = {}

@@ -30,7 +30,7 @@ WINDOWS_S = (0.0, 1.0, 3.0, 7.0, 28.0)
 def amplitudes(effect: str | None, values: dict[str, float], a0: float = 2.4,
                duration: float = 30.0, dt: float = 2e-3) -> list[float]:
     """Swing amplitude [rad] from hanging in 2 s windows starting at :data:`WINDOWS_S`."""
-    from workbench.ident.simulate import synthetic_run
+    from workbench.ident.fitting.simulate import synthetic_run
     from workbench.model.params import Parameters
 
     truth = Parameters.default()
@@ -45,7 +45,7 @@ def amplitudes(effect: str | None, values: dict[str, float], a0: float = 2.4,
 
 def peak_rate(a0: float = 2.4, dt: float = 2e-3) -> float:
     """Largest swing rate [rad/s] of the default rig's free swing from ``a0`` [rad]."""
-    from workbench.ident.simulate import synthetic_run
+    from workbench.ident.fitting.simulate import synthetic_run
     from workbench.model.params import Parameters
 
     t = np.arange(int(round(4.0 / dt))) * dt
@@ -57,9 +57,9 @@ def peak_rate(a0: float = 2.4, dt: float = 2e-3) -> float:
 def diagnosed(effect: str, values: dict[str, float], seed: int) -> dict:
     """Residual-to-noise ratio of the model without ``effect`` and the verdict."""
     import workbench.studies.truth as truth_mod
-    from workbench.ident.diagnose import diagnose
-    from workbench.ident.ranking import fit_base
-    from workbench.ident.residuals import noise_level
+    from workbench.ident.search.diagnose import diagnose
+    from workbench.ident.search.ranking import fit_base
+    from workbench.ident.evidence.residuals import noise_level
 
     meas, model, _, s = truth_mod.truth_run("freeswing", seed, effect, 0,
                                             rates=(200.0, 500.0), min_s=10.0, max_s=30.0,

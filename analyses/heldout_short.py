@@ -3,7 +3,7 @@
 On seeded 5 s free swings at 1 kHz (``workbench.studies.truth.truth_run("freeswing", ...)``,
 sensors drawn per run) the held-out confirmation of one candidate is computed under two
 block designs: the fixed 0.2 s blocks (12 held-out blocks on 5 s) and the design
-:func:`workbench.ident.confirm.split` now chooses (blocks halved to 0.1 s when fewer than
+:func:`workbench.ident.evidence.confirm.split` now chooses (blocks halved to 0.1 s when fewer than
 ``TARGET_BLOCKS`` held-out blocks of 0.2 s fit: 24 on 5 s). Each design fits the model
 and the candidate on its own training blocks (the candidate with the given friction
 value refitted beside it, as the diagnose loop does) and tests them on its held-out
@@ -42,11 +42,11 @@ import numpy as np
 from scipy import stats
 
 from workbench.files import atomic_write_text
-from workbench.ident.confirm import (BLOCK_S, HELDOUT_ALPHA, TARGET_BLOCKS, _sign_flip,
+from workbench.ident.evidence.confirm import (BLOCK_S, HELDOUT_ALPHA, TARGET_BLOCKS, _sign_flip,
                                      split)
-from workbench.ident.problem import Horizon
-from workbench.ident.ranking import fit_base, friction_partners
-from workbench.ident.refit import refit
+from workbench.ident.fitting.problem import Horizon
+from workbench.ident.search.ranking import fit_base, friction_partners
+from workbench.ident.search.refit import refit
 from workbench.studies.truth import truth_run
 
 SEED0 = 500_000

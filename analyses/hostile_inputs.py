@@ -476,7 +476,7 @@ def cases(f, certs, quick: bool, large_run: bool = True) -> list[Case]:
 def _limit(env: dict[str, str]) -> int:
     """The memory a case may use [bytes]: the budget in force for it, at least the base
     memory of the interpreter and its libraries (``BASE_BYTES``)."""
-    from workbench.ident.size import BASE_BYTES
+    from workbench.ident.data.size import BASE_BYTES
     from workbench.validate import memory_budget
 
     old = os.environ.get("WORKBENCH_MEMORY_GB")
@@ -818,7 +818,7 @@ def study_record(summary: dict, args, wall_s: float) -> dict:
     """The summary in the layout of ``reports/studies/`` (kind ``hostile_inputs``)."""
     import platform
 
-    from workbench.ident.size import BASE_BYTES
+    from workbench.ident.data.size import BASE_BYTES
     from workbench.validate import memory_budget
 
     command = "python analyses/hostile_inputs.py" + (" --quick" if args.quick else "") + (

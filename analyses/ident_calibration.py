@@ -104,8 +104,8 @@ def one(job: dict, n_jobs: int | None = None) -> dict:
     the record's status is "not excited", with the oracle and no verdict). ``n_jobs``:
     the ranking's threads (1 in a pool of worker processes, which fill the cores)."""
     from workbench.errors import SolverError
-    from workbench.ident.diagnose import diagnose
-    from workbench.ident.problem import FitProblem, Horizon
+    from workbench.ident.search.diagnose import diagnose
+    from workbench.ident.fitting.problem import FitProblem, Horizon
     from workbench.studies.truth import effect_trace, truth_pair, truth_run
 
     t0 = time.perf_counter()

@@ -25,8 +25,8 @@ from pathlib import Path
 from scipy import stats
 
 from workbench.files import format_table, write_json
-from workbench.ident.ranking import rank_effects
-from workbench.ident.simulate import hidden_case, magnitude_effects
+from workbench.ident.search.ranking import rank_effects
+from workbench.ident.fitting.simulate import hidden_case, magnitude_effects
 from workbench.model.effects import DEFAULT_LIBRARY
 from workbench.provenance import git_commit
 

@@ -18,8 +18,8 @@ from importlib.resources import files
 from pathlib import Path
 
 from workbench.files import save_figures, write_json
-from workbench.ident.diagnose import diagnose
-from workbench.ident.measurements import load_measurement
+from workbench.ident.search.diagnose import diagnose
+from workbench.ident.data.measurements import load_measurement
 from workbench.ident.plots import plot_diagnosis
 from workbench.model.params import Parameters
 

@@ -20,8 +20,8 @@ import argparse
 import numpy as np
 
 from workbench.files import format_table
-from workbench.ident.simulate import integration_error
-from workbench.ident.model import pendulum_model
+from workbench.ident.fitting.simulate import integration_error
+from workbench.ident.fitting.model import pendulum_model
 from workbench.studies.truth import truth_pair
 from workbench.model.symbolic import effect_vector
 

@@ -10,19 +10,19 @@ null runs of the calibration (``upright_none``, the model is the truth; 30 s at 
 the default sample budget), with the encoders' quantisation and with white noise of the
 same RMS instead (``quantise=False`` of :func:`~workbench.studies.truth.truth_run`).
 
-The filter: the model's own sample map (:func:`workbench.ident.simulate.sample_map`,
+The filter: the model's own sample map (:func:`workbench.ident.fitting.simulate.sample_map`,
 the ``ca.Function`` of the declared plant), the output predicted, then corrected by the
 constant steady-state Kalman gain of the model linearised upright
 (``scipy.linalg.solve_discrete_are``); measurement noise the channels' noise levels
-(:func:`~workbench.ident.noise.noise_level`), process noise on the two velocities of
+(:func:`~workbench.ident.data.noise.noise_level`), process noise on the two velocities of
 ``PROCESS_NOISE`` times each channel's noise per sample interval. The criterion
 ``J(f) = mean(innovation_alpha^2) / scale_alpha^2`` is evaluated with ``a`` scaled by
 ``f`` (the gain kept at the true model's). An unbiased criterion is lowest at ``f = 1``.
 
 For comparison the same scan of the k-step predictions of ``diagnose``
-(:func:`~workbench.ident.compare.compare`, each window's state fitted under the scanned
+(:func:`~workbench.ident.evidence.compare.compare`, each window's state fitted under the scanned
 model) scores them by least squares, by the part beyond half an encoder step (the
-resolution gate's measure, :func:`~workbench.ident.confirm.beyond_resolution`), and by the
+resolution gate's measure, :func:`~workbench.ident.evidence.confirm.beyond_resolution`), and by the
 likelihood of the measured encoder cell (interval-censored Gaussian: the prediction plus
 noise of standard deviation ``s`` falls in the cell the encoder reports) for ``s`` the
 white noise, q / 10 and q / 4, and by least squares on the white-noise twin. The
@@ -45,12 +45,12 @@ from scipy import linalg
 from scipy.stats import norm
 
 from workbench.files import atomic_write_text
-from workbench.ident.compare import compare
-from workbench.ident.confirm import beyond_resolution
-from workbench.ident.model import GreyBoxModel, pendulum_model
-from workbench.ident.noise import noise_level
-from workbench.ident.problem import theta_vector
-from workbench.ident.simulate import CHUNK, sample_map, state_estimate
+from workbench.ident.evidence.compare import compare
+from workbench.ident.evidence.confirm import beyond_resolution
+from workbench.ident.fitting.model import GreyBoxModel, pendulum_model
+from workbench.ident.data.noise import noise_level
+from workbench.ident.fitting.problem import theta_vector
+from workbench.ident.fitting.simulate import CHUNK, sample_map, state_estimate
 from workbench.studies.truth import truth_pair, truth_run
 from workbench.model.params import PARAM_NAMES
 

@@ -4,7 +4,7 @@ Seeded truth runs (``workbench.studies.truth.truth_pair``: hanging, free swing a
 balancing, 20 s at 100, 200, 1000 and 5000 Hz, two seeds each, sensors drawn per run)
 give each channel's true error (measured minus the noise-free run). For each, the
 estimate from differences of order 3, 4, 5 and 6 alone and the least of them (what
-:func:`workbench.ident.noise.noise_level` returns) are printed as ratios to the truth,
+:func:`workbench.ident.data.noise.noise_level` returns) are printed as ratios to the truth,
 with the share within 10 %.
 
 Run: ``python analyses/noise_orders.py`` (seeds 700000 + seed + rate).
@@ -13,7 +13,7 @@ import numpy as np
 from math import comb
 from scipy import stats
 from workbench.studies.truth import truth_pair
-from workbench.ident.noise import noise_level, resolution
+from workbench.ident.data.noise import noise_level, resolution
 
 def est(y, k, res):
     d = np.diff(y, k); c = np.sqrt(comb(2*k, k))

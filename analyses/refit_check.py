@@ -3,7 +3,7 @@ quantisation, and how often is the refit's interval wrong?
 
 On balancing logs (k-step prediction) a refit the user asks for is checked like a
 candidate: its held-out error beyond the encoders' resolution against the values as
-given (:func:`~workbench.ident.confirm.confirm` with ``steps``, one-sided p < 0.005). The
+given (:func:`~workbench.ident.evidence.confirm.confirm` with ``steps``, one-sided p < 0.005). The
 check only warns; the refit is kept as asked. This script measures it on the
 calibration's null runs of ``upright_none`` (the model is the truth) and on the same
 seeds with the true rod 15 % longer than the model's (``wrong=("a", 1.15)``): the
@@ -23,7 +23,7 @@ import numpy as np
 from scipy import stats
 
 from workbench.files import write_study
-from workbench.ident.diagnose import _Loop
+from workbench.ident.search.diagnose import _Loop
 from workbench.studies.truth import KINDS, truth_run
 
 KIND = "upright_none"

@@ -1,8 +1,8 @@
 """Bias of refitted parameters on balancing runs whose model is the truth, with the
 prediction windows restarted from the differentiated measurements or from the given
-model's least-squares window states (:func:`workbench.ident.problem.restart_states`), and
+model's least-squares window states (:func:`workbench.ident.fitting.problem.restart_states`), and
 with or without one alternation (the states fitted again under the refit's own result,
-:meth:`workbench.ident.problem.FitProblem.alternate`).
+:meth:`workbench.ident.fitting.problem.FitProblem.alternate`).
 
 On seeded null runs of the calibration (``upright_none`` and ``upright_observer`` of
 :mod:`workbench.studies.truth`, sensors drawn as in ``analyses/ident_calibration.py``), each
@@ -12,7 +12,7 @@ horizon, the outputs weighted by the sensors' RMS error. A refit without bias ha
 runs. ``drop`` is the fall of the criterion V (the score the ranking starts from).
 "grad/fd off" counts the runs where the criterion's gradient from the sensitivities (what
 the fit steps along) is off its central difference by more than 1 % at the nominal
-values (:meth:`~workbench.ident.problem.FitProblem.gradient_check`); "min cos" is the
+values (:meth:`~workbench.ident.fitting.problem.FitProblem.gradient_check`); "min cos" is the
 smallest cosine between the two Jacobian columns.
 
 ``--white`` replaces the encoders' quantisation by white noise of the same RMS (what
@@ -31,7 +31,7 @@ import time
 import numpy as np
 
 from workbench.files import write_study
-from workbench.ident.problem import ALTERNATIONS, RESTART_ITERATIONS, FitProblem
+from workbench.ident.fitting.problem import ALTERNATIONS, RESTART_ITERATIONS, FitProblem
 from workbench.studies.truth import KINDS, sensor_noise, truth_run
 
 KINDS_UP = ("upright_none", "upright_observer")

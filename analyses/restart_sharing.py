@@ -2,8 +2,8 @@
 
 Without alternation (``FitProblem(alternations=0)``) the prediction windows of every
 candidate's fit restart from the states fitted under the model as given
-(:func:`workbench.ident.problem.restart_states`), the nominal model of the run; by
-default each fit alternates once (:meth:`workbench.ident.problem.FitProblem.alternate`).
+(:func:`workbench.ident.fitting.problem.restart_states`), the nominal model of the run; by
+default each fit alternates once (:meth:`workbench.ident.fitting.problem.FitProblem.alternate`).
 On a balancing run whose truth has a rod inertia (``rod_inertia`` clear, seeds of the
 calibration's detection rows), the refit of the rod inertia and the refit of the nominal
 ``a`` are compared on the criterion V (weights: the sensors' RMS error), with the restart
@@ -21,7 +21,7 @@ import time
 from pathlib import Path
 
 from workbench.files import atomic_write_text
-from workbench.ident.problem import FitProblem
+from workbench.ident.fitting.problem import FitProblem
 from workbench.studies.truth import sensor_noise, truth_run
 
 

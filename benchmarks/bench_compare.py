@@ -46,10 +46,10 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
 
     from workbench.files import save_figure
-    from workbench.ident.check import check_model
-    from workbench.ident.export import measurement_columns, write_series
-    from workbench.ident.measurements import load_measurement
-    from workbench.ident.model import pendulum_model
+    from workbench.ident.evidence.check import check_model
+    from workbench.ident.data.export import measurement_columns, write_series
+    from workbench.ident.data.measurements import load_measurement
+    from workbench.ident.fitting.model import pendulum_model
     from workbench.ident.plots import plot_check
     from workbench.studies.truth import rig_run
     from workbench.model.params import Parameters

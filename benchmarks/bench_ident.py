@@ -10,7 +10,7 @@ Memory (issue 9: a 10-minute log at 1 kHz in at most 2 GB): ``--memory`` runs ea
 --auto``) in a fresh process, on the 30 s
 baseline run and on the long run (``--long 600``), and prints each stage's peak resident
 memory (``ru_maxrss`` of that process), the ratio long / baseline and the 2 GB target.
-The long run passes the size guard (:mod:`workbench.ident.size`) like any other. On 2
+The long run passes the size guard (:mod:`workbench.ident.data.size`) like any other. On 2
 shared cores the long run's ranking and ``--auto`` take tens of minutes each
 (``--skip-auto`` leaves the latter out).
 
@@ -20,7 +20,7 @@ rod inertia hidden, sensors drawn by the seed): its fits use the k-step predicto
 restart states and one alternation per candidate, the heavier case. The baseline stays
 the open-loop simulation (a reference unit of work, the same in every run).
 
-The ranking fits its candidates in threads (:mod:`workbench.ident.fitpool`: two on 2
+The ranking fits its candidates in threads (:mod:`workbench.ident.fitting.fitpool`: two on 2
 cores at this length); ``--jobs 1`` times them one after the other.
 
 Run: ``python benchmarks/bench_ident.py [--duration 30] [--dt 0.001] [--kind hanging]
@@ -41,13 +41,13 @@ import time
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from workbench.ident.compare import compare
-from workbench.ident.diagnose import diagnose
-from workbench.ident.fitpool import cores, fit_threads
-from workbench.ident.measurements import load_measurement
-from workbench.ident.model import pendulum_model
-from workbench.ident.ranking import rank_effects
-from workbench.ident.simulate import hidden_case
+from workbench.ident.evidence.compare import compare
+from workbench.ident.search.diagnose import diagnose
+from workbench.ident.fitting.fitpool import cores, fit_threads
+from workbench.ident.data.measurements import load_measurement
+from workbench.ident.fitting.model import pendulum_model
+from workbench.ident.search.ranking import rank_effects
+from workbench.ident.fitting.simulate import hidden_case
 from workbench.model.symbolic import effect_vector
 
 
@@ -159,7 +159,7 @@ def main(argv=None) -> int:
                          "case; --memory uses that one only)")
     ap.add_argument("--jobs", type=int, default=None,
                     help="threads of the ranking (default: as the cores and the memory "
-                         "budget allow, workbench.ident.fitpool.fit_threads)")
+                         "budget allow, workbench.ident.fitting.fitpool.fit_threads)")
     ap.add_argument("--stage", choices=STAGES + (LOAD_STAGE,), default=None,
                     help=argparse.SUPPRESS)
     args = ap.parse_args(argv)

@@ -3,7 +3,7 @@
 Writes two driven runs (u, x, alpha at 1 kHz) of different lengths, runs
 ``workbench diagnose RUN --auto`` on each in a fresh process and prints the peak resident
 memory and the marginal bytes per sample, next to the figure the size guard's memory estimate
-uses (:data:`workbench.ident.size.BYTES_PER_SAMPLE`).
+uses (:data:`workbench.ident.data.size.BYTES_PER_SAMPLE`).
 
 Usage::
 
@@ -36,7 +36,7 @@ def peak_rss_kb(argv: list[str]) -> tuple[int, float]:
 
 
 def main(argv=None) -> int:
-    from workbench.ident.size import BYTES_PER_SAMPLE
+    from workbench.ident.data.size import BYTES_PER_SAMPLE
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seconds", type=float, nargs=2, default=[5.0, 20.0],

@@ -49,6 +49,13 @@ def architecture_md() -> str:
     leaf = names(c["leaf"])
     out = [f"| package | may import (besides the leaf modules {leaf}) |", "| --- | --- |"]
     out += [f"| `{p}` | {names(deps)} |" for p, deps in c["packages"].items()]
+    for pkg, subs in c.get("subpackages", {}).items():
+        out += ["", f"| sub-package of `{pkg}` | may import (besides what `{pkg}` may) |",
+                "| --- | --- |"]
+        out += [f"| `{pkg}.{s}` | {names(f'{pkg}.{d}' for d in deps)} |"
+                for s, deps in subs.items()]
+        out += [f"| the modules directly in `{pkg}/` | every sub-package of `{pkg}` (none "
+                f"imports them) |"]
     out += ["", "| rule | modules |", "| --- | --- |",
             f"| leaf modules, below every package (import no package) | {leaf} |",
             f"| command layer, above every package (no package imports it) | "
@@ -106,9 +113,15 @@ def reference_pages() -> dict[str, str]:
     for pkg in c["packages"]:
         path = PKG / pkg
         if path.is_dir():
-            mods = [f"workbench.{pkg}"] + [
-                f"workbench.{pkg}.{p.stem}" for p in sorted(path.glob("*.py"))
-                if p.stem != "__init__"]
+            mods = [f"workbench.{pkg}"]
+            # its sub-packages in the order data flows (docs/architecture.toml), each
+            # with its modules, then the modules directly in the package
+            for sub in c.get("subpackages", {}).get(pkg, {}):
+                mods += [f"workbench.{pkg}.{sub}"] + [
+                    f"workbench.{pkg}.{sub}.{p.stem}" for p in sorted((path / sub).glob("*.py"))
+                    if p.stem != "__init__"]
+            mods += [f"workbench.{pkg}.{p.stem}" for p in sorted(path.glob("*.py"))
+                     if p.stem != "__init__"]
         else:
             mods = [f"workbench.{pkg}"]
         pages[f"reference/{pkg}.md"] = _ref_page(f"`workbench.{pkg}`", "", mods)

@@ -23,9 +23,9 @@ import math
 import tempfile
 from pathlib import Path
 
-from workbench.ident.check import check_model
-from workbench.ident.diagnose import diagnose
-from workbench.ident.modelfile import model_table, sensors_line
+from workbench.ident.evidence.check import check_model
+from workbench.ident.search.diagnose import diagnose
+from workbench.ident.fitting.modelfile import model_table, sensors_line
 from workbench.ident.plots import plot_check, plot_compare, plot_history
 from workbench.studies.truth import rig_run
 from workbench.model.params import Parameters

@@ -60,6 +60,14 @@ def package(mod: str) -> str:
     return mod.split(".")[1]
 
 
+def subpackage(mod: str) -> str | None:
+    """``workbench.ident.data.size`` -> ``data``: the sub-package of a package the contract
+    splits (``[subpackages.<package>]``); None for a module directly in the package
+    (``workbench.ident.plots``, ``workbench.ident``) and for other packages."""
+    pkg = package(mod)
+    return _sub(mod, pkg) if pkg in contract_sublayers() else None
+
+
 def imports(path: Path, known=MODULES):
     """(target, line, function-level?) for every import of ``path``; workbench targets
     resolved to the module named (``from a import b``: ``a.b`` when that is a module)."""
@@ -130,7 +138,16 @@ def contract_layers() -> dict[str, set[str]]:
     return {name: set(deps) for name, deps in _C["packages"].items()}
 
 
-def upward(g: dict[str, set[str]], layers: dict[str, set[str]]) -> list[str]:
+def contract_sublayers() -> dict[str, dict[str, set[str]]]:
+    """``[subpackages.<package>]`` of ``docs/architecture.toml``: each sub-package of a
+    package and the sub-packages it may import."""
+    return {pkg: {sub: set(deps) for sub, deps in subs.items()}
+            for pkg, subs in _C.get("subpackages", {}).items()}
+
+
+def upward(g: dict[str, set[str]], layers: dict[str, set[str]],
+           sublayers: dict[str, dict[str, set[str]]] | None = None) -> list[str]:
+    sublayers = contract_sublayers() if sublayers is None else sublayers
     bad = []
     for m, deps in sorted(g.items()):
         for d in sorted(deps):
@@ -147,7 +164,22 @@ def upward(g: dict[str, set[str]], layers: dict[str, set[str]]) -> list[str]:
             pm, pd = package(m), package(d)
             if pm != pd and pd not in layers.get(pm, set()):
                 bad.append(f"{m} imports {d}: {pm} may import {sorted(layers.get(pm, ()))}")
+            if pm == pd and pm in sublayers:
+                sm, sd = _sub(m, pm), _sub(d, pm)
+                if sm is None or sm == sd:
+                    continue
+                if sd is None:
+                    bad.append(f"{m} imports {d}, which sits above the sub-packages of {pm}")
+                elif sd not in sublayers[pm].get(sm, set()):
+                    bad.append(f"{m} imports {d}: {pm}.{sm} may import "
+                               f"{sorted(sublayers[pm].get(sm, ()))}")
     return bad
+
+
+def _sub(mod: str, pkg: str) -> str | None:
+    """The sub-package of ``mod`` within ``pkg`` (None: directly in the package)."""
+    parts = mod.split(".")
+    return parts[2] if len(parts) > 3 and parts[1] == pkg else None
 
 
 def test_no_import_cycle():
@@ -162,6 +194,28 @@ def test_no_cycle_between_packages():
         pkgs.setdefault(package(m), set()).update(
             package(d) for d in deps if d not in BASE and not is_command(d))
     assert cycles({k: v - {k} for k, v in pkgs.items()}) == []
+
+
+def test_no_cycle_between_subpackages():
+    subs: dict[str, set[str]] = {}
+    for m, deps in graph().items():
+        if subpackage(m) is not None:
+            subs.setdefault(f"{package(m)}.{subpackage(m)}", set()).update(
+                f"{package(d)}.{subpackage(d)}" for d in deps
+                if d not in BASE and not is_command(d) and package(d) == package(m)
+                and subpackage(d) is not None)
+    assert cycles({k: v - {k} for k, v in subs.items()}) == []
+
+
+def test_contract_names_the_subpackages_that_exist_and_they_flow_one_way():
+    for pkg, subs in contract_sublayers().items():
+        assert pkg in contract_layers(), f"[subpackages.{pkg}]: {pkg} is no package"
+        found = {subpackage(m) for m in MODULES if package(m) == pkg} - {None}
+        assert found == set(subs), f"[subpackages.{pkg}] names {sorted(subs)}; " \
+            f"workbench/{pkg}/ has {sorted(found)}"
+        unknown = {d for deps in subs.values() for d in deps} - set(subs)
+        assert unknown == set(), f"[subpackages.{pkg}]: {sorted(unknown)} are no sub-packages"
+        assert cycles(subs) == [], f"[subpackages.{pkg}] allows an import cycle"
 
 
 def test_contract_names_what_exists_and_flows_one_way():
@@ -222,6 +276,20 @@ def test_upward_imports_are_found():
     assert upward(g, layers) == [
         "workbench.model.params imports workbench.design.derive: model may import []",
         "workbench.sim.sweep imports the command layer (workbench.commands.tools)"]
+
+
+def test_upward_imports_between_subpackages_are_found():
+    layers = {"ident": set()}
+    sub = {"ident": {"data": set(), "fitting": {"data"}}}
+    g = {"workbench.ident.data.size": {"workbench.ident.fitting.problem"},
+         "workbench.ident.fitting.problem": {"workbench.ident.data.size",
+                                             "workbench.ident.plots"},
+         "workbench.ident.plots": {"workbench.ident.fitting.problem"}}
+    assert upward(g, layers, sub) == [
+        "workbench.ident.data.size imports workbench.ident.fitting.problem: "
+        "ident.data may import []",
+        "workbench.ident.fitting.problem imports workbench.ident.plots, which sits above "
+        "the sub-packages of ident"]
 
 
 # modules without __all__ yet (files other sessions edit); a test fails when one gets it

@@ -14,7 +14,7 @@ import pytest
 from hypothesis import given, settings, strategies as st
 from scipy import stats
 
-from workbench.ident.measurements import load_measurement
+from workbench.ident.data.measurements import load_measurement
 from tests.conftest import verdict_consistent
 
 ROOT = Path(__file__).resolve().parents[1]

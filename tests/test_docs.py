@@ -89,7 +89,7 @@ def test_every_package_has_a_reference_page_with_every_module():
     for pkg in hooks.contract()["packages"]:
         text = ref[f"reference/{pkg}.md"]
         base = ROOT / "workbench" / pkg
-        files = sorted(base.glob("*.py")) if base.is_dir() else [base.with_suffix(".py")]
+        files = sorted(base.rglob("*.py")) if base.is_dir() else [base.with_suffix(".py")]
         for f in files:
             if f.stem == "__init__":
                 continue
@@ -146,6 +146,11 @@ def test_architecture_page_shows_the_contract_the_test_enforces():
         row = re.search(rf"^\| `{pkg}` \| (.*) \|$", text, re.M)
         assert row, f"no row for {pkg}"
         assert set(re.findall(r"`(\w+)`", row.group(1))) == set(deps)
+    for pkg, subs in hooks.contract().get("subpackages", {}).items():
+        for sub, deps in subs.items():
+            row = re.search(rf"^\| `{pkg}\.{sub}` \| (.*) \|$", text, re.M)
+            assert row, f"no row for {pkg}.{sub}"
+            assert set(re.findall(r"`([\w.]+)`", row.group(1))) == {f"{pkg}.{d}" for d in deps}
 
 
 def test_effects_table_lists_the_library():

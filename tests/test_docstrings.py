@@ -192,4 +192,4 @@ def test_the_annotation_check_is_not_vacuous():
     assert len(checked) > 250
     assert "workbench.design.derive.functions" in checked      # an lru_cache function
     assert "workbench.files.deferred_signals" in checked       # a contextmanager
-    assert annotated("workbench.ident.compare") and not annotated("workbench.identity")
+    assert annotated("workbench.ident.evidence.compare") and not annotated("workbench.identity")

@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 
 from workbench.errors import ParameterError
-from workbench.ident.ranking import rank_effects
-from workbench.ident.simulate import hidden_case, magnitude_effects
+from workbench.ident.search.ranking import rank_effects
+from workbench.ident.fitting.simulate import hidden_case, magnitude_effects
 from workbench.studies.truth import detect_effects, magnitude_values, truth_run
 from workbench.model.effects import (
     DEFAULT_LIBRARY, Effect, EffectLibrary, EffectMargin, EffectParamSpec,

@@ -16,7 +16,7 @@ from workbench.certify import certify, check_certificate
 from workbench.certify.check import NOT_VOUCHED, canonical_digest
 from workbench.commands import _join_negative_values, main
 from workbench.errors import DataError, DomainError, InputTypeError, OptionError, ParameterError
-from workbench.ident.measurements import from_arrays, load_measurement
+from workbench.ident.data.measurements import from_arrays, load_measurement
 from workbench.model.params import Parameters
 
 
@@ -701,7 +701,7 @@ def test_toml_shape_check_accepts_what_parameter_files_hold(tmp_path):
     (b"t,u,x\n" + b"1,2,3\n" * 10, 10, 3, 5), (b"a" * 70 + b"\n0\n", 1, 1, 70),
 ])
 def test_text_scan_counts_every_line_ending(tmp_path, content, rows, columns, longest):
-    from workbench.ident.measurements import scan_text
+    from workbench.ident.data.measurements import scan_text
     p = tmp_path / "s.csv"
     p.write_bytes(content)
     for chunk in (1, 2, 3, 2 ** 20):     # line ends split across reads
@@ -742,7 +742,7 @@ def test_huge_time_steps_are_refused(tmp_path):
 
 def test_mat_sizes_come_from_the_headers_before_loading(tmp_path, monkeypatch):
     import scipy.io as sio
-    from workbench.ident.measurements import scan_mat
+    from workbench.ident.data.measurements import scan_mat
     t = np.arange(0, 3.0, 1e-3)
     alpha = np.pi + 0.02 * np.sin(5 * t)
     p = tmp_path / "zeros.mat"

@@ -9,7 +9,7 @@ import scipy.io as sio
 from workbench.errors import DataError, OptionError, ParameterError
 from workbench.ident import (compare, fit_percent, from_arrays, load_measurement, nrmse,
                              pendulum_model, point_mass_equivalent)
-from workbench.ident.simulate import (
+from workbench.ident.fitting.simulate import (
     Simulator, hidden_case, integration_error, multisine, shifted_input,
     synthetic_run,
 )
@@ -212,7 +212,7 @@ def test_kinked_effect_is_integrated_finely():
 def test_acceleration_limit_alone_is_named():
     # with one RK4 step per sample the loop also added velocity_saturation (v_sat just
     # below the command's peak) and proposed plant.T1 off by -0.0 %
-    from workbench.ident.diagnose import diagnose
+    from workbench.ident.search.diagnose import diagnose
 
     meas, model, _, _ = _acceleration_limit_run()
     d = diagnose(meas, model, auto=True, max_steps=2)
@@ -269,7 +269,7 @@ def test_from_arrays_checks_lengths():
 
 
 def test_compare_with_problem_rejects_conflicting_arguments(hanging_run):
-    from workbench.ident.problem import FitProblem
+    from workbench.ident.fitting.problem import FitProblem
 
     prm, meas = hanging_run
     prob = FitProblem(meas, prm, horizon="simulation")
@@ -290,7 +290,7 @@ def test_compare_with_problem_rejects_conflicting_arguments(hanging_run):
 
 
 def test_fit_problem_checks_start_and_weights_keys(hanging_run):
-    from workbench.ident.problem import FitProblem
+    from workbench.ident.fitting.problem import FitProblem
 
     prm, meas = hanging_run
     prob = FitProblem(meas, prm, horizon="simulation")
@@ -307,7 +307,7 @@ def test_fit_problem_checks_start_and_weights_keys(hanging_run):
 
 
 def test_prbs_is_drift_free_and_keeps_the_carriage_on_the_rail(params):
-    from workbench.ident.simulate import prbs
+    from workbench.ident.fitting.simulate import prbs
 
     dt, amp, hold = 1e-2, 0.3, 0.15
     t, u = prbs(100.0, dt, amplitude=amp, hold=hold, seed=3)
@@ -324,7 +324,7 @@ def test_prbs_is_drift_free_and_keeps_the_carriage_on_the_rail(params):
 
 def test_hidden_case_checks_its_inputs():
     from workbench.errors import InputTypeError, ParameterError
-    from workbench.ident.simulate import hidden_case
+    from workbench.ident.fitting.simulate import hidden_case
 
     with pytest.raises(ParameterError, match=r"'joint_magic'.*expected one of \[.*"
                                              r"'joint_coulomb'"):
@@ -344,7 +344,7 @@ def test_hidden_case_checks_its_inputs():
 
 
 def test_fit_result_reports_bic_with_effective_sample_size(hanging_run):
-    from workbench.ident.problem import FitProblem
+    from workbench.ident.fitting.problem import FitProblem
 
     prm, meas = hanging_run
     prob = FitProblem(meas, prm.without_effect("joint_coulomb"), horizon="simulation")
@@ -360,7 +360,7 @@ def test_simulation_through_buffers_is_the_call_exactly(monkeypatch):
     # the mapped step reads and writes NumPy memory (Function.buffer); the call of the
     # same function, which converts every output, must give the same bits, with and
     # without sensitivities, restarts and a dead time, over several chunks
-    import workbench.ident.simulate as simulate
+    import workbench.ident.fitting.simulate as simulate
 
     meas, model, _ = hidden_case(["joint_coulomb", "input_delay"], 0, duration=10.0,
                                  dt=1e-3, seed=0)

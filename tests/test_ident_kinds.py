@@ -12,13 +12,13 @@ import numpy as np
 import pytest
 
 from workbench.errors import OptionError, ParameterError
-from workbench.ident.confirm import confirm, split
-from workbench.ident.diagnose import ONE_FINDING_MARGIN, ci_excludes_null, diagnose
-from workbench.ident.problem import FitProblem, Horizon
-from workbench.ident.ranking import (Candidate, _collinearity, fit_base, fit_candidate,
+from workbench.ident.evidence.confirm import confirm, split
+from workbench.ident.search.diagnose import ONE_FINDING_MARGIN, ci_excludes_null, diagnose
+from workbench.ident.fitting.problem import FitProblem, Horizon
+from workbench.ident.search.ranking import (Candidate, _collinearity, fit_base, fit_candidate,
                                      score_against)
-from workbench.ident.refit import refit
-from workbench.ident.simulate import hidden_case
+from workbench.ident.search.refit import refit
+from workbench.ident.fitting.simulate import hidden_case
 from workbench.studies.truth import (EXCITED_RATIO, effect_trace, magnitude_values, sensor_noise,
                                   truth_run)
 from workbench.model.effects import DEFAULT_LIBRARY, JointQuadraticDrag
@@ -132,7 +132,7 @@ def test_confirm_checks_alpha_and_same_fit_is_not_confirmed():
 
 def _blocks(changes, L=10):
     """Fits and a split whose held-out blocks change the squared error by ``changes``."""
-    from workbench.ident.confirm import Split
+    from workbench.ident.evidence.confirm import Split
 
     nb = 2 * len(changes)
     block = np.arange(nb * L) // L
@@ -148,7 +148,7 @@ def _blocks(changes, L=10):
 def test_confirm_decides_by_the_exact_sign_flip_test():
     from itertools import product
 
-    from workbench.ident.confirm import PERM_EXACT_BLOCKS
+    from workbench.ident.evidence.confirm import PERM_EXACT_BLOCKS
 
     # ten blocks gain, two of them far more than the rest, five lose a little: the
     # t-test loses power to the unequal gains, the signed-rank test weighs the small
@@ -178,7 +178,7 @@ def test_confirm_decides_by_the_exact_sign_flip_test():
 def test_sign_flip_test_of_many_blocks_is_batched_to_the_same_p(monkeypatch):
     from scipy import stats
 
-    from workbench.ident import confirm as cf
+    from workbench.ident.evidence import confirm as cf
 
     # a 10-minute log has 1500 held-out blocks: all 65536 patterns at once are arrays
     # of 786 MB; 200 blocks already take several batches (the unbatched reference
@@ -203,7 +203,7 @@ def test_sign_flip_test_of_many_blocks_is_batched_to_the_same_p(monkeypatch):
 
 
 def test_beyond_resolution_keeps_only_the_part_outside_the_cell():
-    from workbench.ident.confirm import beyond_resolution
+    from workbench.ident.evidence.confirm import beyond_resolution
 
     r = np.array([[0.3, 2e-6], [-0.7, -8e-6], [0.5, 0.0]])
     np.testing.assert_allclose(beyond_resolution(r, np.array([1.0, 0.0])),
@@ -213,7 +213,7 @@ def test_beyond_resolution_keeps_only_the_part_outside_the_cell():
 def test_confirm_refuses_a_fit_of_the_quantisation():
     # held-out residuals inside the cell (|r| < q/2 = 0.5) before; after, a smaller
     # squared error overall, bought by leaving the cell on every block
-    from workbench.ident.confirm import Split
+    from workbench.ident.evidence.confirm import Split
 
     L, nb = 20, 30
     block = np.arange(nb * L) // L
@@ -241,7 +241,7 @@ def test_confirm_refuses_a_fit_of_the_quantisation():
 
 
 def test_quantisation_step_finds_the_grid():
-    from workbench.ident.noise import quantisation_step
+    from workbench.ident.data.noise import quantisation_step
 
     rng = np.random.default_rng(0)
     y = np.round(rng.normal(0, 0.02, 500) / 0.003) * 0.003 + 0.0015
@@ -276,7 +276,7 @@ def test_held_out_near_miss_says_a_longer_run_would_decide(short_lag_run, monkey
     import functools
     import sys
 
-    dmod = sys.modules["workbench.ident.diagnose"]
+    dmod = sys.modules["workbench.ident.search.diagnose"]
     monkeypatch.setattr(dmod, "confirm", functools.partial(confirm, alpha=1e-6))
     meas, model, _, _ = short_lag_run
     d = diagnose(meas, model, auto=True, max_steps=2)
@@ -292,7 +292,7 @@ def test_final_fit_withdraws_a_value_it_puts_back(short_lag_run, monkeypatch):
     import dataclasses
     import sys
 
-    dmod = sys.modules["workbench.ident.diagnose"]
+    dmod = sys.modules["workbench.ident.search.diagnose"]
     real = dmod._final_fit
     given = short_lag_run[1].plant["T1"]
 
@@ -434,7 +434,7 @@ def test_calibration_quick_every_kind(tmp_path):
 
 @pytest.mark.slow
 def test_issue_case_upright_1khz_4096_counts_nothing_missing():
-    from workbench.ident.measurements import from_arrays
+    from workbench.ident.data.measurements import from_arrays
     from workbench.model.params import Parameters
     from workbench.sim import paper_trajectory, track
 
@@ -498,7 +498,7 @@ def test_other_kinds_truth_nothing_missing(kind):
 def test_real_free_swing_shared_record_verdict(shared_dir):
     from importlib.resources import files
 
-    from workbench.ident.measurements import load_measurement
+    from workbench.ident.data.measurements import load_measurement
     from workbench.model.params import Parameters
 
     path = shared_dir / "data" / "multiarm-single-freeswing" / \
@@ -570,7 +570,7 @@ def test_a_library_with_an_outside_effect_is_a_new_one():
 
 @pytest.mark.parametrize("key, factor, twin", [("a", 1.15, None), ("T1", 1.4, "actuator_lag")])
 def test_wrong_nominal_value_is_named_as_such(key, factor, twin):
-    from workbench.ident.simulate import multisine, synthetic_run
+    from workbench.ident.fitting.simulate import multisine, synthetic_run
     from workbench.model.params import Parameters
 
     prm = Parameters.default()
@@ -873,7 +873,7 @@ def test_calibration_refuses_extra_rounds_whose_seeds_collide(tmp_path, monkeypa
 def test_near_tied_candidates_are_tried_in_the_order_of_their_heldout_error():
     from types import SimpleNamespace as NS
 
-    from workbench.ident.diagnose import near_tie_order
+    from workbench.ident.search.diagnose import near_tie_order
 
     fits = {n: NS(err=e) for n, e in (("input_delay", 0.53), ("actuator_second_order", 0.39),
                                       ("rod_inertia", 0.1))}
@@ -912,7 +912,7 @@ def test_calibration_keeps_the_range_runs_apart():
 
 
 def test_explained_share_never_reads_all_or_nothing_unless_it_is():
-    from workbench.ident.diagnose import _share
+    from workbench.ident.search.diagnose import _share
 
     assert _share(0.995) == ("99.5 %", "0.5 %")
     assert _share(0.9999) == ("99.99 %", "0.01 %")
@@ -1082,7 +1082,7 @@ def null_balancing_run():
 
 
 def test_fitted_restart_states_remove_the_dry_friction_bias(null_balancing_run):
-    from workbench.ident.problem import FitProblem
+    from workbench.ident.fitting.problem import FitProblem
     from workbench.studies.truth import sensor_noise
 
     meas, model, truth, s = null_balancing_run
@@ -1100,9 +1100,9 @@ def test_fitted_restart_states_remove_the_dry_friction_bias(null_balancing_run):
 
 
 def test_fitted_restart_states_follow_the_clean_run_better(null_balancing_run):
-    from workbench.ident.problem import restart_states
-    from workbench.ident.simulate import state_estimate
-    from workbench.ident.model import pendulum_model
+    from workbench.ident.fitting.problem import restart_states
+    from workbench.ident.fitting.simulate import state_estimate
+    from workbench.ident.fitting.model import pendulum_model
     from workbench.studies.truth import sensor_noise, truth_pair
 
     meas, clean, model, truth, s = truth_pair("upright_none", 200000, None, 0,
@@ -1122,7 +1122,7 @@ def test_fitted_restart_states_follow_the_clean_run_better(null_balancing_run):
 
 def test_restart_iterations_must_be_a_count(null_balancing_run):
     from workbench.errors import OptionError
-    from workbench.ident.problem import FitProblem
+    from workbench.ident.fitting.problem import FitProblem
 
     meas, model, _, _ = null_balancing_run
     for bad in (-1, 1.5, True):
@@ -1133,7 +1133,7 @@ def test_restart_iterations_must_be_a_count(null_balancing_run):
 def test_criterion_gradient_matches_finite_differences_once_restarts_are_fitted(
         null_balancing_run):
     from workbench.errors import OptionError
-    from workbench.ident.problem import FitProblem
+    from workbench.ident.fitting.problem import FitProblem
     from workbench.studies.truth import sensor_noise
 
     meas, model, _, s = null_balancing_run
@@ -1224,7 +1224,7 @@ def test_ranking_fits_each_candidate_in_its_own_weights():
     # and was named with T1; each candidate refitted in its own ML weights finds the loop
     # (calibration seed 206007; the JSON of the study before FitProblem.alternate's
     # weights named input_delay and plant.T1)
-    from workbench.ident.diagnose import diagnose
+    from workbench.ident.search.diagnose import diagnose
 
     meas, model, _, _ = truth_run("upright_none", 206007, "actuator_second_order", 0,
                                   rates=[200.0, 500.0], min_s=10.0, max_s=30.0,

@@ -9,11 +9,11 @@ import pytest
 
 from workbench.commands import main
 from workbench.errors import OptionError
-from workbench.ident.diagnose import diagnose
-from workbench.ident.measurements import load_measurement
-from workbench.ident.ranking import rank_effects
-from workbench.ident.refit import GreyBoxEstimator, refit
-from workbench.ident.simulate import hidden_case
+from workbench.ident.search.diagnose import diagnose
+from workbench.ident.data.measurements import load_measurement
+from workbench.ident.search.ranking import rank_effects
+from workbench.ident.search.refit import GreyBoxEstimator, refit
+from workbench.ident.fitting.simulate import hidden_case
 from workbench.model.effects import DEFAULT_LIBRARY, EffectParamSpec, joint_torque_effect
 from workbench.model.params import Parameters
 from importlib.resources import files
@@ -178,7 +178,7 @@ def test_cli_diagnose_no_parameters_ranks_the_effects_only(tmp_path, capsys):
 
 def test_closed_loop_tracking_run_uses_prediction_and_finds_dry_friction():
     experiment = pytest.importorskip("workbench.sim.runs")
-    from workbench.ident.measurements import from_arrays
+    from workbench.ident.data.measurements import from_arrays
 
     prm = Parameters.default().replace(quant_alpha=1.57e-4, noise_std_alpha=5e-5,
                                        quant_x=1e-5, noise_std_x=1e-5)
@@ -203,7 +203,7 @@ def test_collinear_parameters_reported():
 
 def test_refit_keeps_the_start_when_the_refit_is_worse():
     meas, model, truth = hidden_case(["joint_coulomb"], 0, duration=4.0, seed=4)
-    from workbench.ident.problem import FitProblem
+    from workbench.ident.fitting.problem import FitProblem
 
     prob = FitProblem(meas, model)
     before = prob.fit(prob.x0_names(), max_nfev=40)
@@ -258,8 +258,8 @@ def test_ranking_in_threads_is_the_ranking_in_one():
 
 
 def test_threads_follow_the_cores_and_the_memory_budget():
-    from workbench.ident.fitpool import cores, fit_threads, in_threads
-    from workbench.ident.size import BASE_BYTES, BYTES_PER_SAMPLE
+    from workbench.ident.fitting.fitpool import cores, fit_threads, in_threads
+    from workbench.ident.data.size import BASE_BYTES, BYTES_PER_SAMPLE
 
     assert fit_threads(3, 10 ** 6) == 3
     # a 10-minute log at 1 kHz: two fits at once would not fit in 2 GiB

@@ -9,16 +9,16 @@ import pytest
 
 from workbench.errors import OptionError
 import importlib
-from workbench.ident.measurements import from_arrays
-from workbench.ident.problem import FitProblem
-from workbench.ident.profile import needs_profile, profile_interval
-from workbench.ident.ranking import friction_partners
-from workbench.ident.stretch import equation_error, free_run
+from workbench.ident.data.measurements import from_arrays
+from workbench.ident.fitting.problem import FitProblem
+from workbench.ident.fitting.profile import needs_profile, profile_interval
+from workbench.ident.search.ranking import friction_partners
+from workbench.ident.search.stretch import equation_error, free_run
 from workbench.studies.truth import truth_run
 from workbench.model.params import Parameters
 
 # the module (the package exports its function under the same name)
-refit_mod = importlib.import_module("workbench.ident.refit")
+refit_mod = importlib.import_module("workbench.ident.search.refit")
 
 
 @pytest.fixture(scope="module")
@@ -66,7 +66,7 @@ def test_equation_error_is_small_where_the_model_is_right(freeswing):
 
 
 def test_trim_option_is_checked(freeswing):
-    from workbench.ident.diagnose import diagnose
+    from workbench.ident.search.diagnose import diagnose
     meas, model = freeswing
     with pytest.raises(OptionError, match="trim = 'sometimes'; expected 'auto' or 'off'"):
         diagnose(meas, model, trim="sometimes")

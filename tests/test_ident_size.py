@@ -10,8 +10,8 @@ import pytest
 
 from workbench.commands import main
 from workbench.errors import OptionError
-from workbench.ident.measurements import from_arrays
-from workbench.ident.size import (BASE_BYTES, BYTES_PER_SAMPLE, HOLD_ERROR_FRACTION,
+from workbench.ident.data.measurements import from_arrays
+from workbench.ident.data.size import (BASE_BYTES, BYTES_PER_SAMPLE, HOLD_ERROR_FRACTION,
                                   MIN_SAMPLES, fit_to_budget, hold_error, memory_budget,
                                   sample_budget)
 
@@ -136,7 +136,7 @@ def test_a_10khz_null_run_decimated_names_nothing():
     # the size guard's decimation must not invent a fault: a held input averaged, the
     # outputs sampled (an anti-alias filter sampled and held lagged the input by half a
     # new sample interval, and an actuator effect was named)
-    from workbench.ident.diagnose import diagnose
+    from workbench.ident.search.diagnose import diagnose
     from workbench.studies.truth import truth_run
 
     meas, model, _, _ = truth_run("hanging", 424242, rates=(10000.0,), min_s=30, max_s=30,
@@ -153,7 +153,7 @@ def test_a_10khz_null_run_decimated_names_nothing():
 def _prbs_run(rate=5000.0, duration=20.0, hold=0.15, seed=3):
     """A PRBS command switching every ``hold`` s and the carriage of (3) it moves, with
     a position encoder of 1e-5 m."""
-    from workbench.ident.simulate import prbs
+    from workbench.ident.fitting.simulate import prbs
 
     dt = 1 / rate
     t, u = prbs(duration, dt, amplitude=0.3, hold=hold, seed=seed)
@@ -169,8 +169,8 @@ def _prbs_run(rate=5000.0, duration=20.0, hold=0.15, seed=3):
 def test_hold_error_is_the_carriage_loops_response_to_the_held_means():
     # against the identification model's own simulation of the carriage: the samples'
     # input at 5 kHz versus the block means held over the decimated step
-    from workbench.ident.model import pendulum_model
-    from workbench.ident.simulate import Simulator
+    from workbench.ident.fitting.model import pendulum_model
+    from workbench.ident.fitting.simulate import Simulator
     from workbench.model.params import Parameters
 
     meas = _prbs_run(duration=3.0)
@@ -210,7 +210,7 @@ def test_decimation_stops_where_the_held_means_would_misfit():
 def test_the_calibrations_5khz_prbs_run_is_held_exactly_by_15_not_20():
     # the range run of the calibration (seed 70008: hanging, PRBS, 5 kHz, 19.6 s) whose
     # decimation by 20 named T1, a dead time and an acceleration limit on the true model
-    from workbench.ident.size import _hold_ratio
+    from workbench.ident.data.size import _hold_ratio
     from workbench.studies.truth import truth_run
 
     meas, model, _, s = truth_run("hanging", 70008, rates=[1000.0, 2000.0, 5000.0, 10000.0],
@@ -224,7 +224,7 @@ def test_the_calibrations_5khz_prbs_run_is_held_exactly_by_15_not_20():
 
 def test_diagnose_refuses_what_is_not_a_measurement_or_a_model():
     from workbench.errors import InputTypeError
-    from workbench.ident.diagnose import diagnose
+    from workbench.ident.search.diagnose import diagnose
     from workbench.model.params import Parameters
 
     with pytest.raises(InputTypeError, match="params = str; expected a Parameters"):

@@ -11,12 +11,12 @@ import numpy as np
 import pytest
 
 from workbench.commands import main
-from workbench.ident.diagnose import DiagnoseIncomplete, diagnose
-from workbench.ident.simulate import hidden_case
+from workbench.ident.search.diagnose import DiagnoseIncomplete, diagnose
+from workbench.ident.fitting.simulate import hidden_case
 from tests.conftest import verdict_consistent
 
 # the module (the package exports its function under the same name)
-diagnose_mod = importlib.import_module("workbench.ident.diagnose")
+diagnose_mod = importlib.import_module("workbench.ident.search.diagnose")
 
 @pytest.fixture(scope="module")
 def coulomb_case():

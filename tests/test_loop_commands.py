@@ -11,9 +11,9 @@ import pytest
 
 from workbench.commands import main
 from workbench.errors import OptionError
-from workbench.ident.check import check_model
-from workbench.ident.export import write_series
-from workbench.ident.measurements import load_measurement
+from workbench.ident.evidence.check import check_model
+from workbench.ident.data.export import write_series
+from workbench.ident.data.measurements import load_measurement
 from workbench.studies.truth import rig_run
 from workbench.model.params import Parameters
 
@@ -252,8 +252,8 @@ def test_compare_imports_neither_scipy_signal_nor_scipy_stats():
     import subprocess
     import sys
 
-    code = ("import sys, workbench.commands, workbench.commands.ident, workbench.ident.check, "
-            "workbench.ident.export, workbench.ident.plots; "
+    code = ("import sys, workbench.commands, workbench.commands.ident, workbench.ident.evidence.check, "
+            "workbench.ident.data.export, workbench.ident.plots; "
             "print(sorted(m for m in ('scipy.signal', 'scipy.stats', 'scipy.io') "
             "if m in sys.modules))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
@@ -264,8 +264,8 @@ def test_compare_imports_neither_scipy_signal_nor_scipy_stats():
 def test_filters_are_scipy_signal_bit_for_bit():
     from scipy import signal, stats
 
-    from workbench.ident.filters import correlate_full, savgol
-    from workbench.ident.noise import NORMAL_MAD
+    from workbench.ident.data.filters import correlate_full, savgol
+    from workbench.ident.data.noise import NORMAL_MAD
 
     rng = np.random.default_rng(7)
     for _ in range(40):
@@ -302,6 +302,6 @@ def test_filters_are_scipy_signal_bit_for_bit():
     (0.0123, 0.012, math.inf, ("0.0123", "0.012", "inf")),
 ])
 def test_final_model_values_round_to_their_interval(v, lo, hi, expect):
-    from workbench.ident.modelfile import _nums
+    from workbench.ident.fitting.modelfile import _nums
 
     assert _nums(v, lo, hi) == expect

@@ -4,7 +4,7 @@ rounded CSVs, integer counts times a scale, offset grids, channels at rest."""
 import numpy as np
 import pytest
 
-from workbench.ident.noise import noise_level, printed_decimals, quantisation_step, resolution
+from workbench.ident.data.noise import noise_level, printed_decimals, quantisation_step, resolution
 
 
 def _swing(n=20000, dt=1e-3, amp=0.4, w=6.0):

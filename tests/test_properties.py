@@ -51,7 +51,7 @@ def _csv_text():
 
 
 def _load_csv_ok_or_clean(tmp_path, data: bytes):
-    from workbench.ident.measurements import load_measurement
+    from workbench.ident.data.measurements import load_measurement
 
     p = tmp_path / "f.csv"
     p.write_bytes(data)
@@ -94,7 +94,7 @@ def _mat_values():
 def test_mat_loader(tmp_path, variables, cmap):
     import scipy.io as sio
 
-    from workbench.ident.measurements import load_measurement
+    from workbench.ident.data.measurements import load_measurement
 
     p = tmp_path / "f.mat"
     sio.savemat(p, variables)

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import pytest
 
-from workbench.ident.measurements import load_measurement
+from workbench.ident.data.measurements import load_measurement
 from workbench.model.params import Parameters
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -596,7 +596,7 @@ def _open_loop(names, u, h, p, theta, n_sub=4):
 
 
 def test_rig_and_identification_share_one_plant_declaration():
-    from workbench.ident.model import pendulum_model
+    from workbench.ident.fitting.model import pendulum_model
     from workbench.model.plant import plant
 
     names = ("joint_viscous", "actuator_second_order", "input_delay", "angle_offset")

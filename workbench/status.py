@@ -85,7 +85,7 @@ class RunStatus(StrEnum):
 
 
 class RankingStatus(StrEnum):
-    """Outcome of a candidate effect in the ranking of :mod:`workbench.ident.ranking`."""
+    """Outcome of a candidate effect in the ranking of :mod:`workbench.ident.search.ranking`."""
 
     #: Refitted and scored.
     RANKED = "ranked"

@@ -178,7 +178,7 @@ def _register_compare(sub: argparse._SubParsersAction) -> None:
 
 
 def run_simulate(args: argparse.Namespace) -> int:
-    from workbench.ident.export import measurement_columns, write_series
+    from workbench.ident.data.export import measurement_columns, write_series
     from workbench.studies.truth import rig_run
 
     out = check_output_file(args.out, args, "--out")
@@ -232,9 +232,9 @@ def run_simulate(args: argparse.Namespace) -> int:
 
 
 def run_compare(args: argparse.Namespace) -> int:
-    from workbench.ident.check import check_model
-    from workbench.ident.export import write_series
-    from workbench.ident.measurements import load_measurement
+    from workbench.ident.evidence.check import check_model
+    from workbench.ident.data.export import write_series
+    from workbench.ident.data.measurements import load_measurement
 
     if args.json:
         check_output_file(args.json, args, "--json")
@@ -323,9 +323,9 @@ def _incomplete(exc, args: argparse.Namespace) -> int:
 
 
 def run(args: argparse.Namespace) -> int:
-    from workbench.ident.diagnose import DiagnoseIncomplete, diagnose
-    from workbench.ident.measurements import load_measurement
-    from workbench.ident.modelfile import model_table, sensors_line
+    from workbench.ident.search.diagnose import DiagnoseIncomplete, diagnose
+    from workbench.ident.data.measurements import load_measurement
+    from workbench.ident.fitting.modelfile import model_table, sensors_line
 
     if args.json:
         check_output_file(args.json, args, "--json")

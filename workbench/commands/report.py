@@ -6,7 +6,7 @@ import argparse
 import sys
 import time
 
-from workbench.ident.measurements import load_measurement
+from workbench.ident.data.measurements import load_measurement
 from workbench.commands.tools import add_force_arg, add_params_arg, check_output_file, load, staged, write_json
 from workbench.status import StageStatus
 from pathlib import Path

@@ -13,16 +13,16 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from workbench.ident.check import TRANSIENT_T1
+from workbench.ident.evidence.check import TRANSIENT_T1
 from workbench.plotting import axes_for
 
 if TYPE_CHECKING:      # annotations only
     from matplotlib.axes import Axes
     from matplotlib.figure import Figure
-    from workbench.ident.check import ModelCheck
-    from workbench.ident.diagnose import DiagnoseResult
-    from workbench.ident.ranking import Ranking
-    from workbench.ident.residuals import ResidualAnalysis
+    from workbench.ident.evidence.check import ModelCheck
+    from workbench.ident.search.diagnose import DiagnoseResult
+    from workbench.ident.search.ranking import Ranking
+    from workbench.ident.evidence.residuals import ResidualAnalysis
 
 UNIT = {"alpha": "rad", "x": "m"}
 #: points per line above which a time series is drawn as its envelope (the minimum and
@@ -303,7 +303,7 @@ def plot_history(result: DiagnoseResult,
 
 
 def plot_diagnosis(result: DiagnoseResult) -> dict[str, Figure]:
-    """All figures of a :class:`~workbench.ident.diagnose.DiagnoseResult`, by file stem.
+    """All figures of a :class:`~workbench.ident.search.diagnose.DiagnoseResult`, by file stem.
 
     Save them with :func:`workbench.files.save_figures` (``suffix`` ``".png"``, or
     ``".svg"``/``".pdf"`` for vector figures).
@@ -341,7 +341,7 @@ def plot_check(check: ModelCheck) -> dict[str, Figure]:
     Parameters
     ----------
     check : ModelCheck
-        From :func:`workbench.ident.check.check_model`.
+        From :func:`workbench.ident.evidence.check.check_model`.
 
     Returns
     -------

@@ -14,13 +14,13 @@ set of effects of an effect library (:mod:`workbench.model.effects`), each at it
     a dead time d of the command; the ODE does not contain it, the simulators apply it
     (:attr:`Plant.shift_index` is its place in ``theta``): the simulated rig
     (:func:`workbench.sim.rig.plant_step`) integrates the ZOH input delayed exactly,
-    the identification simulator (:mod:`workbench.ident.simulate`) the interval
+    the identification simulator (:mod:`workbench.ident.fitting.simulate`) the interval
     average of the delayed input;
 ``"measurement"``
     the sensors, ``y = [alpha_measured, x_measured]``.
 
 The same :class:`Plant` serves the simulated rig (the truth of the closed loop) and the
-grey-box identification (:func:`workbench.ident.model.pendulum_model` wraps it); the
+grey-box identification (:func:`workbench.ident.fitting.model.pendulum_model` wraps it); the
 controller and observer keep the nominal design model (5) without effects.
 """
 
@@ -156,7 +156,7 @@ def rk4(f: ca.Function, X: ca.SX, u: ca.SX, p: ca.SX, theta: ca.SX, h: float | c
     with ``u`` held.
 
     The one integration rule of the rig (:mod:`workbench.sim.rig`) and of identification
-    (:mod:`workbench.ident.simulate`), so the two differ only where a model does.
+    (:mod:`workbench.ident.fitting.simulate`), so the two differ only where a model does.
 
     Parameters
     ----------

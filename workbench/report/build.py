@@ -29,7 +29,7 @@ from workbench.design.derive import H_O_ENTRIES, model_formulas
 from workbench.errors import OptionError, WorkbenchError
 from workbench.files import atomic_write_bytes, save_figure
 from workbench.ident import diagnose, load_measurement, plot_diagnosis
-from workbench.ident.measurements import parse_columns
+from workbench.ident.data.measurements import parse_columns
 from workbench.model.params import Parameters
 from workbench.provenance import git_commit
 from workbench.studies import DEFAULT_DIMS, plot_all, plot_sweep, reproduce, sweep

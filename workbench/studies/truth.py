@@ -41,11 +41,11 @@ from workbench.model.effects import DEFAULT_LIBRARY, EffectLibrary
 from workbench.model.params import Parameters
 from workbench.model.symbolic import effect_vector
 from workbench.validate import is_real
-from workbench.ident.measurements import Measurement, from_arrays
-from workbench.ident.compare import compare
-from workbench.ident.problem import FitProblem, Horizon
-from workbench.ident.model import pendulum_model
-from workbench.ident.simulate import magnitude_effects, multisine, prbs, synthetic_run
+from workbench.ident.data.measurements import Measurement, from_arrays
+from workbench.ident.evidence.compare import compare
+from workbench.ident.fitting.problem import FitProblem, Horizon
+from workbench.ident.fitting.model import pendulum_model
+from workbench.ident.fitting.simulate import magnitude_effects, multisine, prbs, synthetic_run
 from workbench.sim import paper_trajectory, track
 
 KINDS = ("hanging", "freeswing", "upright_none", "upright_observer")
@@ -60,7 +60,7 @@ def magnitude_values(kind: str, hidden: str, magnitude: int,
         One of :data:`KINDS`.
     hidden : str
         An effect of ``library`` with test magnitudes
-        (:func:`~workbench.ident.simulate.magnitude_effects`).
+        (:func:`~workbench.ident.fitting.simulate.magnitude_effects`).
     magnitude : int
         0 (clear) or 1 (subtle).
     library : EffectLibrary

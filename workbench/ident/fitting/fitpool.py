@@ -17,7 +17,7 @@ from typing import Any
 from tqdm import tqdm
 
 from workbench.errors import OptionError
-from workbench.ident.size import BASE_BYTES, BYTES_PER_SAMPLE, memory_budget
+from workbench.ident.data.size import BASE_BYTES, BYTES_PER_SAMPLE, memory_budget
 from workbench.validate import is_integer
 
 __all__ = ["cores", "fit_threads", "in_threads"]
@@ -42,11 +42,11 @@ def fit_threads(n_jobs: int | None, samples: int, budget: int | None = None) -> 
         (``BASE_BYTES + k * samples * BYTES_PER_SAMPLE <= budget``), at least one.
         ``BYTES_PER_SAMPLE`` is the whole ``diagnose --auto`` loop's measured cost per
         sample (it keeps every ranking); one ranking fit costs about half of it
-        (:mod:`workbench.ident.size`), so the bound errs on the safe side.
+        (:mod:`workbench.ident.data.size`), so the bound errs on the safe side.
     samples : int
         Samples of the run the fits use.
     budget : int, optional
-        Memory budget [bytes] (default :func:`~workbench.ident.size.memory_budget`).
+        Memory budget [bytes] (default :func:`~workbench.ident.data.size.memory_budget`).
 
     Returns
     -------

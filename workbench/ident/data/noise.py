@@ -9,7 +9,7 @@ encoder grid (its step from a least-squares fit of the levels against their indi
 checked to the printed resolution) and from both the floor of the noise level.
 
 The noise level is estimated from differences of order 3 to 6 (third differences are
-the definition in :mod:`workbench.ident.residuals`), the smallest of the four estimates:
+the definition in :mod:`workbench.ident.evidence.residuals`), the smallest of the four estimates:
 white noise gives each order the same level (its k-th difference has the variance
 C(2k, k) sigma^2), while the motion leaks into the k-th difference as (omega dt)^k, so
 at 100-200 Hz a carriage under a rich input read 1.2-6.5 times its noise from third

@@ -2,8 +2,8 @@
 prints and writes.
 
 :func:`check_model` fits only the initial state (as MATLAB ``compare``), scores the fit
-per output channel (fit percent and NRMSE, :mod:`workbench.ident.compare`), runs the
-residual tests (:mod:`workbench.ident.residuals`) and says where the model fails: the
+per output channel (fit percent and NRMSE, :mod:`workbench.ident.evidence.compare`), runs the
+residual tests (:mod:`workbench.ident.evidence.residuals`) and says where the model fails: the
 time windows where the residual leaves its noise band, the variables the binned
 residual depends on, the equation error's jump at alpha_dot = 0 and slope. Nothing is
 added or refitted; ``workbench diagnose`` does that.
@@ -18,10 +18,10 @@ import numpy as np
 
 from workbench.errors import InputTypeError
 from workbench.files import format_table
-from workbench.ident.compare import CompareResult, compare
-from workbench.ident.measurements import Measurement
-from workbench.ident.problem import FitProblem, Horizon
-from workbench.ident.residuals import ResidualAnalysis, residual_analysis
+from workbench.ident.evidence.compare import CompareResult, compare
+from workbench.ident.data.measurements import Measurement
+from workbench.ident.fitting.problem import FitProblem, Horizon
+from workbench.ident.evidence.residuals import ResidualAnalysis, residual_analysis
 from workbench.model.params import Parameters
 
 UNIT = {"alpha": "rad", "x": "m"}
@@ -203,7 +203,7 @@ def check_model(meas: Measurement, params: Parameters,
         The model (nominal values and ``[effects.*]``), taken as it is: only the initial
         state is estimated.
     horizon : None, "auto", "simulation", "prediction" or int k
-        As :func:`~workbench.ident.compare.compare` (default: simulation unless the
+        As :func:`~workbench.ident.evidence.compare.compare` (default: simulation unless the
         model's simulation of the run diverges).
 
     Returns

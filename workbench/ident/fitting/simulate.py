@@ -1,4 +1,4 @@
-"""Fast fixed-step simulation of a :class:`~workbench.ident.model.GreyBoxModel` with
+"""Fast fixed-step simulation of a :class:`~workbench.ident.fitting.model.GreyBoxModel` with
 forward sensitivities, and the synthetic "truth" runs of the hidden-effect tests.
 
 The simulator integrates ``f`` with the classical Runge-Kutta scheme (``n_sub``
@@ -26,9 +26,9 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from workbench.errors import InputTypeError, OptionError, ParameterError, SolverError
-from workbench.ident.filters import savgol
-from workbench.ident.measurements import Measurement, from_arrays
-from workbench.ident.model import GreyBoxModel, pendulum_model
+from workbench.ident.data.filters import savgol
+from workbench.ident.data.measurements import Measurement, from_arrays
+from workbench.ident.fitting.model import GreyBoxModel, pendulum_model
 from workbench.model.effects import DEFAULT_LIBRARY, EffectLibrary
 from workbench.model.params import Parameters
 from workbench.model.plant import rk4

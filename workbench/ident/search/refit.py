@@ -19,9 +19,9 @@ import numpy as np
 
 from workbench.errors import ParameterError, SolverError
 from workbench.files import format_table
-from workbench.ident.compare import compare
-from workbench.ident.measurements import Measurement
-from workbench.ident.problem import FitProblem, FitResult, Horizon
+from workbench.ident.evidence.compare import compare
+from workbench.ident.data.measurements import Measurement
+from workbench.ident.fitting.problem import FitProblem, FitResult, Horizon
 from workbench.model.params import Parameters
 
 #: Relative rise of the weighted cost that a refit may show and still be kept: rounding
@@ -105,7 +105,7 @@ def refit(meas: Measurement, params: Parameters, add: Sequence[str] = (),
     free : sequence of str
         Further quantities to estimate: nominal ``a``, ``T1``, ``g``, ``m`` or
         ``<effect>.<param>`` of an effect in the model.
-    horizon : see :func:`~workbench.ident.problem.choose_horizon`
+    horizon : see :func:`~workbench.ident.fitting.problem.choose_horizon`
     weights : dict, optional
         Channel weights (default: each output's std).
     start : dict, optional

@@ -11,7 +11,7 @@ pendulum's acceleration::
 
 with the derivatives from a Savitzky-Golay fit of the measured angle and position and
 ``f_alpha`` the model's own right-hand side (the CasADi function ``f`` of
-:func:`~workbench.ident.model.pendulum_model`). A model that is only a little wrong (a
+:func:`~workbench.ident.fitting.model.pendulum_model`). A model that is only a little wrong (a
 friction law missing, a length off by a few percent) raises ``e`` all along the swing in
 proportion to the motion; a hand on the rod raises it by the whole gravity torque,
 ``w^2 sin(alpha)``, where the rod does not move at all. A leading (or trailing)
@@ -27,9 +27,9 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import signal
 
-from workbench.ident.measurements import Measurement
-from workbench.ident.model import pendulum_model
-from workbench.ident.problem import theta_vector
+from workbench.ident.data.measurements import Measurement
+from workbench.ident.fitting.model import pendulum_model
+from workbench.ident.fitting.problem import theta_vector
 from workbench.model.params import Parameters
 
 #: a window is "not free" where its equation-error RMS exceeds this many times the

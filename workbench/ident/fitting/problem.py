@@ -1,6 +1,6 @@
 """The fitting problem shared by compare, ranking and refit.
 
-A :class:`FitProblem` ties a :class:`~workbench.ident.measurements.Measurement`, a
+A :class:`FitProblem` ties a :class:`~workbench.ident.data.measurements.Measurement`, a
 parameter set and a set of effects to a simulator, a horizon (simulation or k-step
 prediction) and per-channel weights. :meth:`FitProblem.fit` estimates any named
 quantities (initial state ``x0.<state>``, nominal parameters ``a``, ``T1``, ...,
@@ -36,10 +36,10 @@ from numpy.typing import ArrayLike
 from scipy.optimize import least_squares
 
 from workbench.errors import OptionError, ParameterError, SolverError
-from workbench.ident.filters import correlate_full
-from workbench.ident.measurements import Measurement
-from workbench.ident.model import GreyBoxModel, pendulum_model
-from workbench.ident.simulate import Simulator, state_estimate
+from workbench.ident.data.filters import correlate_full
+from workbench.ident.data.measurements import Measurement
+from workbench.ident.fitting.model import GreyBoxModel, pendulum_model
+from workbench.ident.fitting.simulate import Simulator, state_estimate
 from workbench.model.params import PARAM_NAMES, Parameters
 
 NOMINAL_FREE = ("g", "a", "m", "T1")
@@ -178,7 +178,7 @@ def theta_vector(model: GreyBoxModel, params: Parameters,
 
 
 _RESTART_CACHE: dict[tuple, np.ndarray] = {}
-#: the ranking fits candidates in threads (workbench.ident.fitpool)
+#: the ranking fits candidates in threads (workbench.ident.fitting.fitpool)
 _RESTART_LOCK = threading.Lock()
 
 
@@ -323,7 +323,7 @@ class FitResult:
         Full nominal vector, effect vector and initial state after the fit.
     outputs, residuals : numpy.ndarray, shape (N, ny)
         Model outputs and measured minus model (``outputs`` is None in the fits a
-        ranking keeps for its candidates, see :class:`~workbench.ident.ranking.Candidate`).
+        ranking keeps for its candidates, see :class:`~workbench.ident.search.ranking.Candidate`).
     states : numpy.ndarray, shape (N, nx), or None
         Model states (None in a ranking candidate's fit).
     sigma2 : dict of str to float

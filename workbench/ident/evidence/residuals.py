@@ -31,12 +31,13 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from workbench.ident.compare import CompareResult, compare
-from workbench.ident.filters import correlate_full
-from workbench.ident.measurements import Measurement
-from workbench.ident.noise import noise_level  # noqa: F401  (re-exported: residuals.noise_level)
-from workbench.ident.problem import FitProblem, FitResult, autocorr_time
-from workbench.ident.simulate import derivatives, map_columns, shifted_input
+from workbench.ident.evidence.compare import CompareResult, compare
+from workbench.ident.data.filters import correlate_full
+from workbench.ident.data.measurements import Measurement
+# re-exported: residuals.noise_level
+from workbench.ident.data.noise import noise_level  # noqa: F401
+from workbench.ident.fitting.problem import FitProblem, FitResult, autocorr_time
+from workbench.ident.fitting.simulate import derivatives, map_columns, shifted_input
 from workbench.model.params import Parameters
 
 Z99 = 2.58

@@ -38,7 +38,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from workbench.errors import DataError, InputTypeError, OptionError
-from workbench.ident.size import LOAD_BYTES_PER_SAMPLE, memory_budget
+from workbench.ident.data.size import LOAD_BYTES_PER_SAMPLE, memory_budget
 
 SIGNALS: tuple[str, ...] = ("t", "u", "x", "alpha")
 UNITS = {"t": "s", "u": "m/s", "x": "m", "alpha": "rad"}
@@ -57,8 +57,8 @@ U_PLAUSIBLE = 100.0
 def check_memory(n: int, source: str, span: float | None = None, what: str = "the run") -> None:
     """Refuse a run whose estimated memory to read and hold
     (``n * LOAD_BYTES_PER_SAMPLE``) exceeds the budget
-    (:func:`workbench.ident.size.memory_budget`). A run that can be read but is too long
-    for the diagnose loop is decimated or cut there (:mod:`workbench.ident.size`).
+    (:func:`workbench.ident.data.size.memory_budget`). A run that can be read but is too long
+    for the diagnose loop is decimated or cut there (:mod:`workbench.ident.data.size`).
 
     Raises
     ------

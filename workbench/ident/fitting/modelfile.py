@@ -15,9 +15,9 @@ from typing import Any
 import numpy as np
 
 from workbench.files import format_table
-from workbench.ident.measurements import Measurement
-from workbench.ident.noise import noise_level, quantisation_step
-from workbench.ident.problem import FitResult
+from workbench.ident.data.measurements import Measurement
+from workbench.ident.data.noise import noise_level, quantisation_step
+from workbench.ident.fitting.problem import FitResult
 from workbench.model.effects import DEFAULT_LIBRARY, EffectLibrary
 from workbench.model.params import FIELDS, Parameters
 
@@ -30,9 +30,9 @@ def measured_sensors(meas: Measurement) -> dict[str, float]:
 
     Per measured channel (alpha always; x when the run has a measured carriage
     position): the encoder step ``quant_<ch>`` (the grid every sample lies on,
-    :func:`~workbench.ident.noise.quantisation_step`, 0 when not quantised) and the
+    :func:`~workbench.ident.data.noise.quantisation_step`, 0 when not quantised) and the
     white noise ``noise_std_<ch>``: the channel's noise level
-    (:func:`~workbench.ident.noise.noise_level`, which on quantised data holds the
+    (:func:`~workbench.ident.data.noise.noise_level`, which on quantised data holds the
     quantisation error ``q / sqrt(12)`` too) with the quantisation part removed,
     ``sqrt(max(level^2 - q^2 / 12, 0))``.
 
@@ -125,12 +125,12 @@ def model_table(params: Parameters, fit: FitResult,
     Parameters
     ----------
     params : Parameters
-        The model (e.g. :attr:`~workbench.ident.diagnose.DiagnoseResult.params_final`).
+        The model (e.g. :attr:`~workbench.ident.search.diagnose.DiagnoseResult.params_final`).
     fit : FitResult
         The fit that produced it (its free quantities, values and ``ci95``).
     intervals : mapping, optional
         Per estimated quantity its interval as
-        :meth:`~workbench.ident.diagnose.DiagnoseResult.final_parameters` gives it
+        :meth:`~workbench.ident.search.diagnose.DiagnoseResult.final_parameters` gives it
         (``value``, ``ci95`` or None, ``interval``: the method, ``bounded``: whether the
         data limit each end); replaces the fit's Wald intervals, and the table gains the
         column ``interval``. An end the data do not limit reads ``unbounded``.

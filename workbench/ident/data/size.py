@@ -36,7 +36,7 @@ from typing import Any
 import numpy as np
 
 from workbench.errors import OptionError
-from workbench.ident.noise import noise_level
+from workbench.ident.data.noise import noise_level
 from workbench.validate import DEFAULT_BUDGET, is_integer, is_real, memory_budget
 
 __all__ = ["BASE_BYTES", "BYTES_PER_SAMPLE", "DEFAULT_BUDGET", "LOAD_BYTES_PER_SAMPLE",
@@ -212,7 +212,7 @@ def _hold_noise(meas: Any, a: float) -> float:
     return max(min(levels), 1e-15)
 
 
-# meas is a workbench.ident.measurements.Measurement; that module imports this one (the
+# meas is a workbench.ident.data.measurements.Measurement; that module imports this one (the
 # budget of its loader), so the type stays unnamed here
 def fit_to_budget(meas: Any, max_samples: int | None = None,
                   memory_gb: float | None = None,

@@ -17,21 +17,21 @@ import numpy as np
 
 from workbench.errors import InputTypeError, OptionError, SolverError
 from workbench.files import format_table
-from workbench.ident.confirm import HELDOUT_ALPHA, confirm, heldout_error, split
-from workbench.ident.measurements import Measurement
-from workbench.ident.modelfile import with_measured_sensors
-from workbench.ident.fitpool import fit_threads
-from workbench.ident.noise import quantisation_step
-from workbench.ident.problem import FitProblem, FitResult, Horizon
-from workbench.ident.ranking import (MAX_REWEIGHT, MIN_IMPROVEMENT, SCORE_THRESHOLD,
+from workbench.ident.evidence.confirm import HELDOUT_ALPHA, confirm, heldout_error, split
+from workbench.ident.data.measurements import Measurement
+from workbench.ident.fitting.modelfile import with_measured_sensors
+from workbench.ident.fitting.fitpool import fit_threads
+from workbench.ident.data.noise import quantisation_step
+from workbench.ident.fitting.problem import FitProblem, FitResult, Horizon
+from workbench.ident.search.ranking import (MAX_REWEIGHT, MIN_IMPROVEMENT, SCORE_THRESHOLD,
                                      Candidate, Ranking, fit_base, free_name,
                                      friction_partners, is_parameter, ml_weights, rank_effects, score_against,
                                      weights_settled)
-from workbench.ident.profile import needs_profile, profile_interval
-from workbench.ident.refit import refit as refit_fn
-from workbench.ident.stretch import free_run
-from workbench.ident.residuals import ResidualAnalysis, noise_level, residual_analysis
-from workbench.ident.size import fit_to_budget, memory_budget
+from workbench.ident.fitting.profile import needs_profile, profile_interval
+from workbench.ident.search.refit import refit as refit_fn
+from workbench.ident.search.stretch import free_run
+from workbench.ident.evidence.residuals import ResidualAnalysis, noise_level, residual_analysis
+from workbench.ident.data.size import fit_to_budget, memory_budget
 from workbench.model.effects import DEFAULT_LIBRARY, EffectLibrary
 from workbench.model.params import Parameters
 from workbench.validate import is_integer
@@ -47,7 +47,7 @@ class DiagnoseResult:
     params_initial, params_final : Parameters
         The model handed in and the improved one (save with ``params_final.save``); its
         ``[sim]`` holds the sensors of the run
-        (:func:`~workbench.ident.modelfile.with_measured_sensors`).
+        (:func:`~workbench.ident.fitting.modelfile.with_measured_sensors`).
     initial : FitResult
         The model as given (only the initial state estimated).
     initial_residuals, final_residuals : ResidualAnalysis
@@ -60,12 +60,12 @@ class DiagnoseResult:
         error on the held-out blocks), ``parameters``, ``score``; for a tested effect
         also ``candidate``, ``accepted``, ``heldout`` (before, after, p-value),
         ``ci_excludes_null``, ``kept`` (``"refit"`` or ``"start"``), ``converged``,
-        ``why_not`` and ``notes`` (see :class:`~workbench.ident.refit.RefitResult`);
+        ``why_not`` and ``notes`` (see :class:`~workbench.ident.search.refit.RefitResult`);
         ``candidates``: per ranked candidate its held-out error before and after. With
         ``refit``, step 1 is the refit (``refit``: the names), with
         ``beyond_resolution`` (on a k-step-prediction run: the refit's held-out error
         beyond the encoders' resolution against the values as given, see
-        :func:`~workbench.ident.confirm.confirm`; else None) and ``warning``.
+        :func:`~workbench.ident.evidence.confirm.confirm`; else None) and ``warning``.
     verdict : dict
         ``missing``, ``significant``, ``reason``; ``refit_warning``: why a requested
         refit's values do not hold (its error beyond the resolution rose), or None.
@@ -96,7 +96,7 @@ class DiagnoseResult:
         -------
         dict of str to dict
             Per quantity: ``value``, ``stderr``, ``ci95`` (the 95 % interval: the profile
-            likelihood's for the parameters :func:`~workbench.ident.profile.needs_profile`
+            likelihood's for the parameters :func:`~workbench.ident.fitting.profile.needs_profile`
             names, else Wald; None when the final fit did not converge), ``interval``
             (``"wald"``, ``"profile likelihood"`` or ``"none: the fit did not
             converge"``), ``bounded`` (both ends limited by the data) and ``converged``.
@@ -218,7 +218,7 @@ NAME_SHARE = 0.5
 
 def _ratio(rms: float, noise: float) -> float:
     """``rms / noise`` as a float that never overflows (the noise level is never 0:
-    :func:`workbench.ident.noise.noise_level`; a corrupt 0 reads as infinite)."""
+    :func:`workbench.ident.data.noise.noise_level`; a corrupt 0 reads as infinite)."""
     rms, noise = float(rms), float(noise)
     if noise > 0 and np.isfinite(noise):
         with np.errstate(over="ignore"):
@@ -308,7 +308,7 @@ def _share(explained: float) -> tuple[str, str]:
 
 def _resolution_why(br: dict, alpha: float) -> str:
     """Why a candidate that fits the quantisation is refused (see
-    :func:`~workbench.ident.confirm.confirm`)."""
+    :func:`~workbench.ident.evidence.confirm.confirm`)."""
     return (f"its held-out error beyond the encoders' resolution rises ({br['before']:.4g} "
             f"-> {br['after']:.4g}, one-sided p = {br['p_rise']:.2g} < {alpha:g}): it "
             f"lowers the error inside the measured quantisation cells by predicting outputs "
@@ -318,7 +318,7 @@ def _resolution_why(br: dict, alpha: float) -> str:
 
 def _refit_warning(fit: FitResult, names: Sequence[str], br: dict, alpha: float) -> str:
     """Why the values of a requested refit do not hold: the resolution test of
-    :func:`~workbench.ident.confirm.confirm` rose (``br``) against the values as given."""
+    :func:`~workbench.ident.evidence.confirm.confirm` rose (``br``) against the values as given."""
     vals = ", ".join(f"{nm} = {fit.values[j]:.4g} (95 % interval [{fit.ci95[j][0]:.4g}, "
                      f"{fit.ci95[j][1]:.4g}])" for j, nm in enumerate(fit.names)
                      if nm in names)
@@ -1049,12 +1049,12 @@ def diagnose(meas: Measurement, params: Parameters, add: Sequence[str] = (),
     ``MIN_IMPROVEMENT``), (ii) the refit converged, (iii) the 95 % interval of each of
     its parameters excludes the value at which the effect vanishes, (iv) it lowers
     the error on the held-out blocks significantly
-    (:func:`workbench.ident.confirm.confirm`), and (v) the current residual is above its
+    (:func:`workbench.ident.evidence.confirm.confirm`), and (v) the current residual is above its
     noise level. With a k-step-prediction horizon the initial state of every prediction
     window is estimated from that window (see
-    :meth:`~workbench.ident.problem.FitProblem._weighted`), and a candidate whose error
+    :meth:`~workbench.ident.fitting.problem.FitProblem._weighted`), and a candidate whose error
     beyond the encoders' resolution rises significantly on the held-out blocks is refused
-    (:func:`workbench.ident.confirm.beyond_resolution`): it fits the quantisation error
+    (:func:`workbench.ident.evidence.confirm.beyond_resolution`): it fits the quantisation error
     that the controller feeds back into the input. After the loop the model
     with the accepted effects is refitted on the whole run.
 
@@ -1073,7 +1073,7 @@ def diagnose(meas: Measurement, params: Parameters, add: Sequence[str] = (),
         ``max_steps`` effects were added.
     refit : sequence of str
         Nominal parameters (``a``, ``T1``, ...) estimated in every fit.
-    horizon : see :func:`~workbench.ident.problem.choose_horizon`
+    horizon : see :func:`~workbench.ident.fitting.problem.choose_horizon`
     max_steps : int
         At most this many effects added by ``auto``.
     candidates : sequence of str, optional
@@ -1085,23 +1085,23 @@ def diagnose(meas: Measurement, params: Parameters, add: Sequence[str] = (),
     parameters : bool
         Also consider refitting each nominal value the data can identify
         (``plant.a``, ``plant.T1``, the model's effect values such as
-        ``joint_viscous.b``; :func:`~workbench.ident.ranking.parameter_candidates`) on
+        ``joint_viscous.b``; :func:`~workbench.ident.search.ranking.parameter_candidates`) on
         the same score and tests as the effects; an accepted one is named
         ``"plant.<key>"`` (or ``"<effect>.<param>"``) in the verdict and stays free in
         the later steps. On by default (``False``: effects only, the nominal values
         taken as given).
     max_samples, memory_gb : optional
-        Size guard (:func:`workbench.ident.size.fit_to_budget`): a run longer than the
+        Size guard (:func:`workbench.ident.data.size.fit_to_budget`): a run longer than the
         sample budget (default: derived from the memory budget) is decimated or cut
         first; the measurement's notes and ``settings["size"]`` say what was done.
     n_jobs : int or None
         Candidates of each ranking fitted at once, in threads
-        (:func:`workbench.ident.fitpool.fit_threads`; None: as the cores and the memory
+        (:func:`workbench.ident.fitting.fitpool.fit_threads`; None: as the cores and the memory
         budget allow); ``settings["threads"]`` records it. The verdict does not depend
         on it.
     trim : {"auto", "off"}
         ``"auto"``: a leading or trailing stretch that no model fits (a hand release, a
-        kick, a clamp; :func:`~workbench.ident.stretch.free_run`) is cut before the loop,
+        kick, a clamp; :func:`~workbench.ident.search.stretch.free_run`) is cut before the loop,
         and the verdict says where (``verdict["trimmed"]``, ``settings["trim"]``);
         ``"off"``: the whole run.
 

@@ -17,8 +17,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from workbench.errors import OptionError
-from workbench.ident.measurements import Measurement
-from workbench.ident.problem import (FitProblem, FitResult, Horizon, choose_horizon,
+from workbench.ident.data.measurements import Measurement
+from workbench.ident.fitting.problem import (FitProblem, FitResult, Horizon, choose_horizon,
                                      fit_percent, nrmse)
 from workbench.model.params import Parameters
 
@@ -88,7 +88,7 @@ def compare(meas: Measurement, params: Parameters | None = None,
     horizon : None, "auto", "simulation", "prediction" or int k
         None/"auto": simulation unless the model's simulation of the run diverges,
         then k-step prediction (window of
-        :func:`~workbench.ident.problem.prediction_window_s`) with each window's initial
+        :func:`~workbench.ident.fitting.problem.prediction_window_s`) with each window's initial
         state estimated.
     estimate_x0 : bool
         Fit the initial state (simulation mode) by least squares; otherwise take it

@@ -19,7 +19,7 @@ import numpy as np
 
 from workbench.errors import OptionError
 from workbench.files import atomic_write_bytes, atomic_write_text
-from workbench.ident.measurements import Measurement
+from workbench.ident.data.measurements import Measurement
 
 #: suffixes :func:`write_series` writes
 SERIES_SUFFIXES = (".csv", ".mat")

@@ -1,7 +1,8 @@
 """Profile-likelihood intervals of the parameters a linearisation describes badly.
 
 The 95 % interval of a fitted quantity is by default the Wald interval ``value +-
-1.96 stderr`` of the block-sandwich covariance (:class:`~workbench.ident.problem.FitResult`).
+1.96 stderr`` of the block-sandwich covariance
+(:class:`~workbench.ident.fitting.problem.FitResult`).
 For a parameter that enters the model far from linearly (the steepness ``epsilon`` of a
 smoothed sign, a Stribeck velocity, a dead time, a saturation level) that interval can
 be absurd both ways: ``epsilon = 0.00858 +- 3e-8`` (the criterion is flat in it above
@@ -25,7 +26,7 @@ import numpy as np
 from scipy import stats
 
 from workbench.errors import ParameterError, SolverError
-from workbench.ident.problem import FitProblem, FitResult
+from workbench.ident.fitting.problem import FitProblem, FitResult
 from workbench.model.effects import DEFAULT_LIBRARY, EffectLibrary
 
 #: chi-square(1) 95 % quantile: the likelihood-ratio threshold of a 95 % interval.

@@ -6,7 +6,7 @@ from one or a few starting guesses; by default each nominal value the data can i
 (:func:`parameter_candidates`: ``plant.a``, ``plant.T1``, the model's friction values) is
 a candidate too, refitted alone on the same score. The score is the change of the Bayesian
 information criterion computed with the effective sample size of the candidate's
-residual (see :mod:`workbench.ident.problem`)::
+residual (see :mod:`workbench.ident.fitting.problem`)::
 
     score = dV / tau + k ln(N / tau),   dV = sum_c N ln(sigma_c^2 / sigma_c0^2)
 
@@ -35,11 +35,11 @@ import numpy as np
 
 from workbench.errors import ParameterError, SolverError
 from workbench.files import format_table
-from workbench.ident.measurements import Measurement
-from workbench.ident.model import pendulum_model
-from workbench.ident.fitpool import fit_threads, in_threads
-from workbench.ident.problem import FitProblem, FitResult, Horizon
-from workbench.ident.residuals import noise_level, residual_analysis
+from workbench.ident.data.measurements import Measurement
+from workbench.ident.fitting.model import pendulum_model
+from workbench.ident.fitting.fitpool import fit_threads, in_threads
+from workbench.ident.fitting.problem import FitProblem, FitResult, Horizon
+from workbench.ident.evidence.residuals import noise_level, residual_analysis
 from workbench.model.effects import DEFAULT_LIBRARY, Effect, EffectLibrary
 from workbench.model.params import Parameters
 from workbench.status import RankingStatus
@@ -386,7 +386,7 @@ def rank_effects(meas: Measurement, params: Parameters,
         Effects to try (default: every effect of the library not in the model).
     refit : sequence of str
         Nominal parameters (``a``, ``T1``, ...) freed in every fit.
-    horizon : see :func:`~workbench.ident.problem.choose_horizon`
+    horizon : see :func:`~workbench.ident.fitting.problem.choose_horizon`
     base : FitResult, optional
         Fit of the current model (computed when not given).
     weights : dict, optional
@@ -398,7 +398,7 @@ def rank_effects(meas: Measurement, params: Parameters,
     max_nfev : int
         Evaluations allowed to each candidate's quick fit.
     mask : array_like of bool, shape (N,), optional
-        Samples the fits use (default all; :func:`~workbench.ident.diagnose.diagnose`
+        Samples the fits use (default all; :func:`~workbench.ident.search.diagnose.diagnose`
         passes its training part and keeps the rest for the held-out confirmation).
     parameters : bool
         Also rank refits of the nominal values (:func:`parameter_candidates`) on the
@@ -406,7 +406,7 @@ def rank_effects(meas: Measurement, params: Parameters,
         ``False`` ranks the effects only).
     n_jobs : int or None
         Candidates fitted at once, each in a thread (CasADi evaluates without holding
-        the GIL). None: as many as :func:`~workbench.ident.fitpool.fit_threads` allows
+        the GIL). None: as many as :func:`~workbench.ident.fitting.fitpool.fit_threads` allows
         (the cores, and the fits of this run the memory budget holds); 1: one after the
         other. The ranking is the same either way.
     library : EffectLibrary, optional
@@ -622,7 +622,7 @@ def ml_weights(fit: FitResult, prob: FitProblem,
                mask: np.ndarray | None = None) -> dict[str, float]:
     """Channel weights of maximum likelihood for ``fit``: each fitted channel's residual
     RMS over ``mask`` (default: the whole run), at least its noise level
-    (:func:`~workbench.ident.residuals.noise_level`) [rad, m]."""
+    (:func:`~workbench.ident.evidence.residuals.noise_level`) [rad, m]."""
     m = slice(None) if mask is None else mask
     return {nm: max(float(np.sqrt(np.mean(fit.residuals[m, i] ** 2))),
                     noise_level(prob.meas.outputs[:, i]), 1e-12)

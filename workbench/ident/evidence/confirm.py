@@ -48,7 +48,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from workbench.errors import OptionError
-from workbench.ident.problem import FitResult, Horizon
+from workbench.ident.fitting.problem import FitResult, Horizon
 
 HELDOUT_ALPHA = 0.005
 BLOCK_S = 0.2
