@@ -17,6 +17,9 @@ import numpy as np
 
 from workbench.errors import InputTypeError, OptionError, SolverError
 from workbench.files import format_table
+from workbench.ident.search.acceptance import (ACCEPTANCE, NOISE_RATIO, Trial,
+                                               ci_excludes, ci_excludes_null, judge,
+                                               resolution_why)
 from workbench.ident.evidence.confirm import HELDOUT_ALPHA, confirm, heldout_error, split
 from workbench.ident.data.measurements import Measurement
 from workbench.ident.fitting.modelfile import with_measured_sensors
@@ -32,7 +35,6 @@ from workbench.ident.search.refit import refit as refit_fn
 from workbench.ident.search.stretch import free_run
 from workbench.ident.evidence.residuals import ResidualAnalysis, noise_level, residual_analysis
 from workbench.ident.data.size import fit_to_budget, memory_budget
-from workbench.model.effects import DEFAULT_LIBRARY, EffectLibrary
 from workbench.model.params import Parameters
 from workbench.validate import is_integer
 
@@ -197,7 +199,6 @@ def _param_dict(fit: FitResult, prefix_effect: str | None, freed) -> dict:
     return out
 
 
-NOISE_RATIO = 1.1
 #: a candidate rejected only by the held-out test that removes at least this share of the
 #: residual variance on the training blocks is named in an "unexplained" verdict: the run
 #: was too short to decide (wording only; no decision depends on it)
@@ -306,16 +307,6 @@ def _share(explained: float) -> tuple[str, str]:
     return f"{100 * explained:.{dec}f} %", f"{100 * rest:.{dec}f} %"
 
 
-def _resolution_why(br: dict, alpha: float) -> str:
-    """Why a candidate that fits the quantisation is refused (see
-    :func:`~workbench.ident.evidence.confirm.confirm`)."""
-    return (f"its held-out error beyond the encoders' resolution rises ({br['before']:.4g} "
-            f"-> {br['after']:.4g}, one-sided p = {br['p_rise']:.2g} < {alpha:g}): it "
-            f"lowers the error inside the measured quantisation cells by predicting outputs "
-            f"the encoders rule out, which is how a wrong model fits the quantisation error "
-            f"that the controller feeds back into the input")
-
-
 def _refit_warning(fit: FitResult, names: Sequence[str], br: dict, alpha: float) -> str:
     """Why the values of a requested refit do not hold: the resolution test of
     :func:`~workbench.ident.evidence.confirm.confirm` rose (``br``) against the values as given."""
@@ -336,34 +327,6 @@ def _current_value(params: Parameters, candidate: str) -> float:
         return float(params.plant[candidate.split(".", 1)[1]])
     e, pn = candidate.split(".", 1)
     return float(params.effects[e][pn])
-
-
-def _ci_excludes(fit: FitResult, name: str, v0: float, what: str) -> tuple[bool, list[str]]:
-    j = fit.names.index(name)
-    lo, hi = fit.ci95[j]
-    if not (np.isfinite(lo) and np.isfinite(hi)) or lo <= v0 <= hi:
-        return False, [f"{name} = {fit.values[j]:.4g}, 95 % interval [{lo:.4g}, {hi:.4g}] "
-                       f"includes {what}"]
-    return True, []
-
-
-def ci_excludes_null(fit: FitResult, effect: str, library: EffectLibrary = DEFAULT_LIBRARY
-                     ) -> tuple[bool, list[str]]:
-    """Whether every parameter of ``effect`` (of ``library``) that has a null value has a
-    95 % interval excluding it (and a finite standard error); the offending ones in
-    words."""
-    eff = library.get(effect)
-    bad = []
-    for pn, v0 in eff.null.items():
-        nm = f"{effect}.{pn}"
-        if nm not in fit.names:
-            continue
-        j = fit.names.index(nm)
-        lo, hi = fit.ci95[j]
-        if not (np.isfinite(lo) and np.isfinite(hi)) or lo <= v0 <= hi:
-            bad.append(f"{nm} = {fit.values[j]:.4g}, 95 % interval [{lo:.4g}, {hi:.4g}] "
-                       f"includes the null value {v0:g}")
-    return not bad, bad
 
 
 class _Loop:
@@ -480,14 +443,6 @@ class _Loop:
         # confirmed: where it stopped says nothing about the effect
         sc = (score_against(self.cur_fit, rr.after, k) if converged
               else {"score": None, "delta_bic": None, "improvement": None})
-        in_sample = bool(converged and sc["score"] < SCORE_THRESHOLD
-                         and sc["improvement"] >= MIN_IMPROVEMENT)
-        if not converged:
-            null_out, ci_bad = False, []
-        elif par:
-            null_out, ci_bad = _ci_excludes(rr.after, fn, v0, f"the given value {v0:.4g}")
-        else:
-            null_out, ci_bad = ci_excludes_null(rr.after, effect, self.params.library)
         ho = confirm(self.cur_fit, rr.after, self.ch, self.w, self.sp, steps=self.steps)
         if not converged:
             ho = {**ho, "confirmed": False, "not_tested": "the refit did not converge"}
@@ -496,31 +451,17 @@ class _Loop:
         ratio = {nm: float(np.sqrt(np.mean(self.cur_fit.residuals[self.train, i] ** 2))
                            / self.noise[nm])
                  for i, nm in zip(self.ch, self.prob0.channel_names)}
-        above = any(v > NOISE_RATIO for v in ratio.values())
-        accepted = bool(in_sample and converged and null_out and ho["confirmed"] and above)
-        why = []
-        if not above:
-            why.append("the residual of the current model is at its noise level ("
-                       + ", ".join(f"{nm} RMS {v:.3g} x the noise" for nm, v in ratio.items())
-                       + f", needs > {NOISE_RATIO:g} in one output): nothing left to explain")
-        if converged and not in_sample:
-            why.append(f"the information criterion on the training blocks does not improve "
-                       f"enough (score {sc['score']:.1f}, needs < {SCORE_THRESHOLD:g}; "
-                       f"residual variance -{100 * max(sc['improvement'], 0):.2f} %, needs "
-                       f">= {100 * MIN_IMPROVEMENT:g} %)")
-        if not converged:
-            why.append("the refit did not converge" + (f" ({rr.attempt.message}; "
-                       f"{rr.attempt.nfev} evaluations, at most {self.refit_nfev} per pass)"
-                       if rr.attempt is not None else "") +
-                       ("; the start was kept" if rr.kept == "start" else ""))
-        why += ci_bad
-        br = ho.get("beyond_resolution")
-        if converged and not ho["fell"]:
-            why.append(f"the held-out error does not fall significantly ({ho['before']:.4g} "
-                       f"-> {ho['after']:.4g}, one-sided p = {ho['p_value']:.2g} over "
-                       f"{ho['n_blocks']} held-out blocks, needs < {ho['alpha']:g})")
-        if br is not None and br["rose"]:
-            why.append(_resolution_why(br, ho["alpha"]))
+        # the acceptance tests (search/acceptance.py): accepted when every one passes
+        verdicts = judge(Trial(candidate=effect, refit=rr, converged=converged, score=sc,
+                               heldout=ho, residual_to_noise=ratio,
+                               max_nfev=self.refit_nfev, null_value=v0 if par else None,
+                               free_name=fn if par else None, library=self.params.library),
+                         ACCEPTANCE)
+        in_sample = verdicts["in_sample_significant"].passed
+        null_out = verdicts["ci_excludes_null"].passed
+        above = verdicts["above_noise_floor"].passed
+        accepted = all(v.passed for v in verdicts.values())
+        why = [r for v in verdicts.values() for r in v.reasons]
         fell = {nm: (self.cur_fit.fit_percent[nm], rr.after.fit_percent[nm])
                 for nm in rr.after.fit_percent
                 if rr.after.fit_percent[nm] < self.cur_fit.fit_percent[nm] - 1e-9}
@@ -763,7 +704,7 @@ class _Loop:
                                f"{ho['after']:.4g} with it, one-sided p = "
                                f"{ho['p_value']:.2g}")
                     if ho.get("beyond_resolution", {}).get("rose"):
-                        why.append(_resolution_why(ho["beyond_resolution"], ho["alpha"]))
+                        why.append(resolution_why(ho["beyond_resolution"], ho["alpha"]))
                 rec["why"] = (f"{f} was found on the way, but beside "
                               f"{', '.join(x for x in self.found_significant if x != f)} "
                               f"the model does not need it ({'; '.join(why)}): taken out, "
@@ -805,7 +746,7 @@ class _Loop:
             fn = free_name(e)
             if is_parameter(e, self.params) and fn in final_fit.names:
                 v0 = _current_value(self.params, e)
-                out, why = _ci_excludes(final_fit, fn, v0, f"the given value {v0:.4g}")
+                out, why = ci_excludes(final_fit, fn, v0, f"the given value {v0:.4g}")
                 if not out:
                     self.found_significant.remove(e)
                     withdrawn.append(f"{e} was found off on the way, but the final fit of "
