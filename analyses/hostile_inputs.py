@@ -466,8 +466,10 @@ def cases(f, certs, quick: bool, large_run: bool = True) -> list[Case]:
                  issue=I),
         ]
     if not quick and large_run:
-        c.append(Case("diagnose 1.15 M-row CSV (56 MB)", ["diagnose", s["large"],
-                                                         "--no-progress"],
+        # fine: a 19-minute log at 1 kHz fits the 2 GiB budget (issue 9), so diagnose
+        # runs it to the end (exit 0) within the budget
+        c.append(Case("diagnose 1.15 M-row CSV (56 MB, fine)", ["diagnose", s["large"],
+                                                               "--no-progress"], "ok",
                       protect=[s["large"]], env={"WORKBENCH_MEMORY_GB": ""},
                       timeout=3 * TIMEOUT))
     return c
