@@ -428,6 +428,9 @@ def hostile(name: str, study: dict) -> str:
         out.append(f"| {c['issue']} | {c['case'].replace('|', '/')} | {c['result']} | "
                    f"{c['exit']} | {c['peak_rss_mib']:.0f} | {c['seconds']:.1f} | {msg} |")
     out.append("")
+    out += [f"Reclassified after the run: {c['case']}: {c['reclassified']}." for c in cases
+            if c.get("reclassified")]
+    out.append("")
     return "\n".join(out)
 
 
