@@ -64,7 +64,7 @@ def main(argv=None) -> int:
     out = Path(args.out)
     paths = save_figures(plot_diagnosis(d), out, dpi=110)
     d.params_final.save(out / "model.toml", overwrite=True)
-    write_json(out.parent / "ident_freeswing.json", d.to_json())
+    write_json(out.parent / "ident_freeswing.json", d.to_dict())
     print(f"wrote {out.parent / 'ident_freeswing.json'} and {len(paths)} figures in {out}")
     return 0
 

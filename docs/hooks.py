@@ -63,7 +63,9 @@ def architecture_md() -> str:
             f"a function) |",
             f"| heavy dependencies a function may import lazily | {names(c['heavy'])} |",
             f"| modules imported lazily because they carry a heavy dependency | "
-            f"{names(c['carriers'])} |"]
+            f"{names(c['carriers'])} |",
+            f"| figure modules a result's `plot()` imports when called (own package) | "
+            f"{names(c['plots'])} |"]
     return "\n".join(out) + "\n"
 
 

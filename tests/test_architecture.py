@@ -34,6 +34,8 @@ COMMAND = {f"workbench.{m}" for m in _C["command"]}
 HEAVY = set(_C["heavy"])
 # workbench modules that exist to carry a heavy dependency, imported lazily
 CARRIERS = {f"workbench.{m}" for m in _C["carriers"]}
+# the figure modules a result's plot() imports when called (from its own package)
+PLOTS = {f"workbench.{m}" for m in _C["plots"]}
 
 
 def modules() -> dict[str, Path]:
@@ -90,10 +92,18 @@ def imports(path: Path, known=MODULES):
             yield t, n.lineno, id(n) not in top
 
 
+def plot_call(m: str, t: str, local: bool) -> bool:
+    """Whether ``m`` imports ``t`` as a result's ``plot()`` does: inside a function, a
+    figure module of its own package (no edge of the import graph: it runs when called)."""
+    return local and t in PLOTS and package(t) == package(m)
+
+
 def graph(known=MODULES) -> dict[str, set[str]]:
     g = {m: set() for m in known}
     for m, p in known.items():
-        for t, _, _ in imports(p, known):
+        for t, _, local in imports(p, known):
+            if plot_call(m, t, local):
+                continue
             if t.split(".")[0] == "workbench" and t != m:
                 while t not in known:
                     t = t.rpartition(".")[0]
@@ -220,7 +230,7 @@ def test_contract_names_the_subpackages_that_exist_and_they_flow_one_way():
 
 def test_contract_names_what_exists_and_flows_one_way():
     layers = contract_layers()
-    for m in BASE | COMMAND | CARRIERS:
+    for m in BASE | COMMAND | CARRIERS | PLOTS:
         assert m in MODULES, f"docs/architecture.toml names {m}, which is no module"
     unknown = {d for deps in layers.values() for d in deps} - set(layers)
     assert unknown == set(), f"docs/architecture.toml: {sorted(unknown)} are no packages"
@@ -237,7 +247,7 @@ def test_function_level_imports_only_for_heavy_dependencies():
     bad = []
     for m, p in MODULES.items():
         for t, line, local in imports(p):
-            if not local or t.split(".")[0] in HEAVY or t in CARRIERS:
+            if not local or t.split(".")[0] in HEAVY or t in CARRIERS or plot_call(m, t, local):
                 continue
             # a command module commands.<package> imports that package's code (or the
             # studies it runs) when the command runs: `workbench --help` stays fast

@@ -73,7 +73,7 @@ def test_hidden_dry_friction_in_free_swing_found_and_held_out_error_falls():
     # every candidate of every ranking has its held-out error before and after
     cands = d.iterations[0]["candidates"]
     assert {"effect", "heldout_before", "heldout_after"} <= set(cands[0])
-    j = d.to_json()
+    j = d.to_dict()
     assert j["settings"]["split"]["test_samples"] > 0
     assert "held-out err" in d.history_table()
 

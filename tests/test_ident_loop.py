@@ -63,7 +63,7 @@ def test_two_hidden_effects_found_in_two_steps():
     assert all(a < b for a, b in zip(fits, fits[1:])) and fits[-1] > 99
     assert d.verdict["significant"] and set(d.verdict["missing"]) == {"joint_coulomb",
                                                                      "input_delay"}
-    j = d.to_json()
+    j = d.to_dict()
     for key in ("initial", "ranking", "iterations", "verdict", "final"):
         assert key in j
     assert set(j["ranking"][0]) >= {"effect", "score", "delta_fit_percent", "parameters",
@@ -109,7 +109,7 @@ def _real_checks(d):
     assert d.iterations[1]["added"] == "joint_coulomb"
     assert d.final.fit_percent["alpha"] > d.initial.fit_percent["alpha"] + 40
     assert "x" not in d.initial.fit_percent
-    assert "x is not excited" in d.to_json()["initial"]["note"]
+    assert "x is not excited" in d.to_dict()["initial"]["note"]
 
 
 def test_real_free_swing_excerpt_dry_friction_found():

@@ -40,6 +40,7 @@ from workbench.certify.proofs import (
 from workbench.errors import WorkbenchError
 from workbench.model.params import Parameters
 from workbench.status import CertificateStatus
+from workbench.protocol import ResultProtocol
 
 #: Solver statuses under which a certified P may have been returned.
 SOLVER_OK = ("optimal", "optimal_inaccurate")
@@ -67,7 +68,7 @@ def canonical_digest(cert: Mapping[str, Any]) -> str:
 
 
 @dataclass
-class CheckResult:
+class CheckResult(ResultProtocol):
     """Result of :func:`check_certificate`.
 
     Attributes
@@ -122,6 +123,40 @@ class CheckResult:
             lines.append("Not vouched for by VALID (record of the search, type-checked only):")
             lines += [f"  - {v}" for v in self.not_vouched]
         return "\n".join(lines)
+
+    def to_dict(self) -> dict[str, Any]:
+        """The verdict, the reasons, what was verified and the mathematical check."""
+        return {"ok": bool(self.ok), "reasons": list(self.reasons),
+                "kind": None if self.kind is None else self.kind.name,
+                "verified": list(self.verified), "not_vouched": list(self.not_vouched),
+                "params_digest": self.params_digest, "plant": self.plant,
+                "lyapunov": None if self.lyapunov is None else self.lyapunov.to_dict()}
+
+    def text(self) -> str:
+        """What ``workbench check-certificate`` prints after the file name: the
+        :meth:`report` and every check the checker ran."""
+        out = self.report()
+        if self.lyapunov is not None:
+            out += "\nChecks run by the checker:\n" + "\n".join(
+                f"  {line}" for line in self.lyapunov.text().splitlines())
+        return out
+
+    def plot(self, ax: Any = None) -> Any:
+        """The bound per cell of the mathematical check (:meth:`LyapunovCheck.plot`);
+        without one, the table of :meth:`to_dict`.
+
+        Parameters
+        ----------
+        ax : matplotlib.axes.Axes, optional
+            Where to draw; default a new figure.
+
+        Returns
+        -------
+        matplotlib.figure.Figure
+        """
+        if self.lyapunov is None:
+            return super().plot(ax)
+        return self.lyapunov.plot(ax)
 
 
 

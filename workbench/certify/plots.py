@@ -22,7 +22,8 @@ from workbench.status import LimitedBy
 if TYPE_CHECKING:      # annotations only
     from matplotlib.axes import Axes
     from matplotlib.figure import Figure
-    from workbench.certify.results import Certificate, RangeMap
+    from workbench.certify.proofs import LyapunovCheck
+    from workbench.certify.results import Certificate, PaperClaim, RangeMap
 
 
 def plot_certificate(cert: Certificate) -> Figure:
@@ -164,6 +165,65 @@ def plot_lyapunov(cert: Certificate, ax: Axes | None = None) -> Figure:
     return fig
 
 
+def plot_cell_bounds(check: LyapunovCheck, ax: Axes | None = None) -> Figure:
+    """The checker's bound of the Lyapunov inequality per cell (below 0: proven there).
+
+    Parameters
+    ----------
+    check : LyapunovCheck
+        From :func:`workbench.certify.proofs.verify_lyapunov` (or
+        :attr:`CheckResult.lyapunov <workbench.certify.check.CheckResult>`).
+    ax : matplotlib Axes, optional
+        Where to draw; default a new figure.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    b = np.asarray(check.cell_bounds, dtype=float).reshape(-1)
+    fig, ax = axes_for(ax, figsize=(7, 2.8))
+    ax.bar(np.arange(b.size), b, width=0.9,
+           color=["tab:green" if v < 0 else "tab:red" for v in b])
+    ax.axhline(0, color="k", lw=0.6)
+    ax.set_xlabel("cell of [0, alpha_max]")
+    ax.set_ylabel("bound (scaled)")
+    ax.grid(True, alpha=0.3)
+    verdict = "proven" if check.ok else "not proven"
+    ax.set_title(f"Lyapunov inequality per cell: {verdict}, margin {check.margin:.3g} 1/s",
+                 fontsize=9)
+    return fig
+
+
+def plot_paper_claim(claim: PaperClaim, ax: Axes | None = None) -> Figure:
+    """lambda_max(A(alpha) + A(alpha)^T) against alpha: the paper's P = I claim holds
+    where the curve stays below 0.
+
+    Parameters
+    ----------
+    claim : PaperClaim
+        From :func:`workbench.certify.paper_claim_check`.
+    ax : matplotlib Axes, optional
+        Where to draw; default a new figure.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    fig, ax = axes_for(ax, figsize=(7, 2.8))
+    ax.plot(claim.alpha, claim.eig_curve, color="tab:blue", lw=1.2)
+    ax.axhline(0, color="k", lw=0.6)
+    ax.axvline(claim.worst_alpha, color="tab:red", lw=0.8, ls=":",
+               label=f"largest {claim.max_eig:.4g} at |alpha| = {abs(claim.worst_alpha):.4f} rad")
+    ax.set_xlabel("alpha [rad]")
+    ax.set_ylabel("max eig(A + A^T) [1/s]")
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=7)
+    holds = "holds" if claim.identity_holds else "fails"
+    ax.set_title(f"{claim.system}: the paper's claim with P = I {holds} on "
+                 f"|alpha| <= {claim.alpha_max:.4f} rad", fontsize=9)
+    return fig
+
+
 def _value_ticks(ax, x) -> None:
     from matplotlib.ticker import NullFormatter
 
@@ -228,4 +288,5 @@ def plot_range_map(maps: Sequence[RangeMap],
     return fig
 
 
-__all__ = ["plot_certificate", "plot_lyapunov", "plot_range_map"]
+__all__ = ["plot_cell_bounds", "plot_certificate", "plot_lyapunov", "plot_paper_claim",
+           "plot_range_map"]

@@ -35,6 +35,7 @@ from numpy.typing import ArrayLike
 from workbench.certify.family import (
     TOL_REL, AffineFamily, box_corners, chord_error_bounds, scale_matrices, theta_box,
 )
+from workbench.protocol import ResultProtocol
 
 #: The methods :func:`verify_lyapunov` proves by.
 CHECKABLE_METHODS = ("polytope", "grid-chord")
@@ -84,7 +85,7 @@ def rel_close(a: Any, b: float, rtol: float) -> bool:
 
 
 @dataclass
-class LyapunovCheck:
+class LyapunovCheck(ResultProtocol):
     """Result of :func:`verify_lyapunov`.
 
     Attributes
@@ -117,6 +118,33 @@ class LyapunovCheck:
     worst_alpha: float
     cell_bounds: np.ndarray
     cond_P: float
+
+    def to_dict(self) -> dict[str, Any]:
+        """The fields by name (``cell_bounds`` as a list)."""
+        return {"ok": bool(self.ok), "reasons": list(self.reasons), "checks": list(self.checks),
+                "margin": self.margin, "bound": self.bound, "worst_alpha": self.worst_alpha,
+                "cell_bounds": np.asarray(self.cell_bounds).tolist(), "cond_P": self.cond_P}
+
+    def text(self) -> str:
+        """One line per check run: ``[ok]`` or ``[FAIL]``, its name and detail."""
+        return "\n".join(f"[{'ok' if c['passed'] else 'FAIL'}] {c['name']}: {c['detail']}"
+                         for c in self.checks)
+
+    def plot(self, ax: Any = None) -> Any:
+        """The bound per cell (:func:`workbench.certify.plots.plot_cell_bounds`).
+
+        Parameters
+        ----------
+        ax : matplotlib.axes.Axes, optional
+            Where to draw; default a new figure.
+
+        Returns
+        -------
+        matplotlib.figure.Figure
+        """
+        from workbench.certify.plots import plot_cell_bounds
+
+        return plot_cell_bounds(self, ax=ax)
 
 
 def _check(checks: list, reasons: list, name: str, passed: bool, detail: str) -> bool:
@@ -255,7 +283,7 @@ def verify_lyapunov(family: AffineFamily, P: ArrayLike, alpha_max: float, gamma:
 
 
 @dataclass
-class NonexistenceCheck:
+class NonexistenceCheck(ResultProtocol):
     """Result of :func:`verify_nonexistence`.
 
     Attributes
@@ -271,6 +299,10 @@ class NonexistenceCheck:
     ok: bool
     lam_min: float
     reasons: list[str] = field(default_factory=list)
+
+    def to_dict(self) -> dict[str, Any]:
+        """The fields by name."""
+        return {"ok": bool(self.ok), "lam_min": self.lam_min, "reasons": list(self.reasons)}
 
 
 def verify_nonexistence(family: AffineFamily, alpha: ArrayLike, Z: ArrayLike, gamma: float,

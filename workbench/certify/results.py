@@ -22,12 +22,13 @@ from workbench.certify.check import canonical_digest, check_certificate
 from workbench.certify.lmi_kinds import COMMON_LYAPUNOV, KINDS, LMIKind
 from workbench.certify.proofs import LyapunovCheck
 from workbench.errors import OptionError, OutputExistsError
-from workbench.files import atomic_write_text
+from workbench.files import atomic_write_text, format_table
 from workbench.status import CertificateStatus, LimitedBy
+from workbench.protocol import ResultProtocol
 
 
 @dataclass
-class Certificate:
+class Certificate(ResultProtocol):
     """A stability certificate, or the statement why none was found.
 
     Attributes
@@ -169,9 +170,33 @@ class Certificate:
                          f"cond(P) = {self.cond_P:.3g}, solver {self.solver.get('status')}")
         return "\n".join(lines)
 
+    def text(self) -> str:
+        """The :meth:`summary` (what ``workbench certify`` prints per system)."""
+        return self.summary()
+
+    def plot(self, ax: Any = None) -> Any:
+        """The Lyapunov inequality over the range
+        (:func:`workbench.certify.plots.plot_lyapunov`); without a certificate, the table
+        of :meth:`to_dict`.
+
+        Parameters
+        ----------
+        ax : matplotlib.axes.Axes, optional
+            Where to draw; default a new figure.
+
+        Returns
+        -------
+        matplotlib.figure.Figure
+        """
+        if not self.ok:
+            return super().plot(ax)
+        from workbench.certify.plots import plot_lyapunov
+
+        return plot_lyapunov(self, ax=ax)
+
 
 @dataclass
-class PaperClaim:
+class PaperClaim(ResultProtocol):
     """The paper's stability claims checked: P = I for (18), a P_O for (31).
 
     Attributes
@@ -214,9 +239,29 @@ class PaperClaim:
                 "lmi_P": None if self.lmi.P is None or not self.lmi.ok else self.lmi.P.tolist(),
                 "statement": self.statement}
 
+    def text(self) -> str:
+        """The statement."""
+        return self.statement
+
+    def plot(self, ax: Any = None) -> Any:
+        """lambda_max(A + A^T) against alpha (:func:`workbench.certify.plots.plot_paper_claim`).
+
+        Parameters
+        ----------
+        ax : matplotlib.axes.Axes, optional
+            Where to draw; default a new figure.
+
+        Returns
+        -------
+        matplotlib.figure.Figure
+        """
+        from workbench.certify.plots import plot_paper_claim
+
+        return plot_paper_claim(self, ax=ax)
+
 
 @dataclass
-class RangeMap:
+class RangeMap(ResultProtocol):
     """Certified range and decay rate against one design parameter.
 
     Attributes
@@ -255,6 +300,36 @@ class RangeMap:
         return {k: getattr(self, k) for k in ("system", "parameter", "values", "alpha_max",
                                               "alpha_nonexistence", "limited_by", "gamma",
                                               "gamma_alpha", "gamma_fraction")}
+
+    def text(self) -> str:
+        """One row per value of the parameter: the certified range, the range from
+        which no common P exists, what ends the range and the decay rate."""
+        rows = [{self.parameter: f"{v:g}", "alpha_max [rad]": f"{a:.4g}",
+                 "no P from [rad]": f"{n:.4g}", "limited by": str(lb),
+                 "gamma [1/s]": f"{g:.4g}"}
+                for v, a, n, lb, g in zip(self.values, self.alpha_max, self.alpha_nonexistence,
+                                          self.limited_by, self.gamma)]
+        return (f"{self.system}: certified range against {self.parameter} (gamma on "
+                f"{self.gamma_fraction:g} x alpha_max)\n"
+                + format_table(rows, [self.parameter, "alpha_max [rad]", "no P from [rad]",
+                                      "limited by", "gamma [1/s]"]))
+
+    def plot(self, ax: Any = None) -> Any:
+        """The range and the decay rate against the parameter
+        (:func:`workbench.certify.plots.plot_range_map`).
+
+        Parameters
+        ----------
+        ax : 2 matplotlib Axes, optional
+            Where to draw (range, decay rate); default a new figure.
+
+        Returns
+        -------
+        matplotlib.figure.Figure
+        """
+        from workbench.certify.plots import plot_range_map
+
+        return plot_range_map([self], ax=None if ax is None else np.asarray(ax).reshape(2, 1))
 
 
 __all__ = ["Certificate", "PaperClaim", "RangeMap"]

@@ -98,7 +98,7 @@ def run_certify(args: argparse.Namespace) -> int:
         else:
             cert = certify(system, prm, alpha_max=args.alpha_max, gamma=args.gamma, **kw)
         print()
-        print(cert.summary())
+        print(cert.text())
         entry = {"status": cert.status, "statement": cert.statement,
                  "alpha_max": cert.alpha_max, "gamma": cert.gamma, "margin": cert.margin,
                  "limit": cert.limit, "method": cert.method, "certificate": None, "pdf": None}
@@ -135,11 +135,7 @@ def run_check(args: argparse.Namespace) -> int:
 
     rig = load(args) if args.params else None
     res = check_certificate(args.file, params=rig)
-    print(f"{args.file}: {res.report()}")
-    if res.lyapunov is not None:
-        print("Checks run by the checker:")
-        for c in res.lyapunov.checks:
-            print(f"  [{'ok' if c['passed'] else 'FAIL'}] {c['name']}: {c['detail']}")
+    print(f"{args.file}: {res.text()}")
     return 0 if res.ok else 1
 
 

@@ -246,26 +246,9 @@ def run_compare(args: argparse.Namespace) -> int:
     meas = load_measurement(args.data, columns=args.columns, time_range=args.time_range,
                             resample=args.resample)
     chk = check_model(meas, params, horizon=_horizon(args.horizon))
-    c = chk.comparison
-    s = meas.summary()
-    print(f"Measurement {s['source']}: {s['samples']} samples, dt {s['dt']:.6g} s, "
-          f"t = {s['t_start']:.6g}..{s['t_end']:.6g} s")
-    for n in s["notes"] + c.notes:
-        print(f"  note: {n}")
-    print(f"Model: effects {list(params.effects) or 'none'} ({params.path or 'built-in set'})")
-    print(f"Horizon: {c.horizon.describe(meas.dt)}"
-          + (f"; {c.horizon.reason}" if c.horizon.reason else ""))
-    print(f"Initial state: {chk.initial_state()}")
-    print("\nFit (MATLAB compare: fit = 100 (1 - ||y - yhat|| / ||y - mean(y)||) %; "
-          "NRMSE = ||y - yhat|| / ||y - mean(y)||, 0 is perfect):")
-    print(chk.fit_table())
-    print("\nResidual tests:")
-    print(chk.residual_table())
-    print("\nWhere the model fails:")
-    for line in chk.failures():
-        print(f"  {line}")
+    print(chk.text())
     if args.json:
-        print(f"wrote {write_json(args.json, chk.to_json())}")
+        print(f"wrote {write_json(args.json, chk.to_dict())}")
     if args.out:
         from workbench.ident.plots import plot_check
 
@@ -325,7 +308,6 @@ def _incomplete(exc, args: argparse.Namespace) -> int:
 def run(args: argparse.Namespace) -> int:
     from workbench.ident.search.diagnose import DiagnoseIncomplete, diagnose
     from workbench.ident.data.measurements import load_measurement
-    from workbench.ident.fitting.modelfile import model_table, sensors_line
 
     if args.json:
         check_output_file(args.json, args, "--json")
@@ -362,36 +344,9 @@ def run(args: argparse.Namespace) -> int:
     print(f"Model: effects {list(params.effects)} ({params.path or 'built-in set'})")
     print(f"Horizon: {res.horizon['description']} ({res.horizon['chosen']}"
           f"{': ' + res.horizon['reason'] if res.horizon['reason'] else ''})")
-    init = res.initial.fit_percent
-    print("Initial fit: " + ", ".join(f"{k} {v:.2f} %" for k, v in init.items())
-          + ("" if meas.excited()["x"] else "   (x is not excited: the carriage does not move)"))
-    ra = res.initial_residuals
-    print("Where it fails (model as given):")
-    for nm, sm in ra.summary.items():
-        line = (f"  {nm}: residual RMS {sm['rms']:.3g} (noise {sm['noise_std']:.3g}); "
-                f"autocorrelation outside the 99 % band at {100 * sm['autocorr_outside_fraction']:.0f} "
-                f"% of lags; outside the noise band {100 * sm['time_outside_noise_band_fraction']:.0f} "
-                f"% of the time")
-        if "xcorr_peak" in sm:
-            line += (f"; input cross-correlation peak {sm['xcorr_peak']:+.3f} at lag "
-                     f"{sm['xcorr_peak_lag']} samples")
-        print(line)
-    print(f"  residual acceleration jump at alpha_dot = 0: {ra.equation_error['jump']:.3g} "
-          f"rad/s^2, slope {ra.equation_error['slope']:.3g} 1/s")
-    print("\nRanking of the candidate effects (model as given):")
-    print(res.ranking.table())
-    print("\nHistory:")
-    print(res.history_table())
-    v = res.verdict
-    print(f"\nVerdict: {v['headline']}")
-    if v["details"]:
-        print(f"  {v['details']}")
-    print("Final fit: " + ", ".join(f"{k} {x:.2f} %" for k, x in res.final.fit_percent.items()))
-    print(f"\nFinal model: effects {list(res.params_final.effects) or 'none'}")
-    print(model_table(res.params_final, res.final, res.final_parameters()))
-    print(sensors_line(res.params_final) + " (measured on this run)")
+    print(res.text())
     if args.json:
-        print(f"wrote {write_json(args.json, res.to_json())}")
+        print(f"wrote {write_json(args.json, res.to_dict())}")
     if args.out:
         from workbench.ident.plots import plot_diagnosis
 

@@ -192,7 +192,6 @@ def _write_failed(sm, out: Path, args) -> int:
 
 
 def run_sweep(args: argparse.Namespace) -> int:
-    from workbench.studies.plots import plot_sweep
     from workbench.studies.sweep import DEFAULT_DIMS, sweep
 
     out = check_output_dir(args.out)
@@ -216,17 +215,13 @@ def run_sweep(args: argparse.Namespace) -> int:
     res = sweep(prm, seed=args.seed, n_seeds=args.seeds, dims=dims, n_train=args.n_train,
                 progress=not args.no_progress, pipelines=pipelines, workers=args.workers,
                 scheduler=args.scheduler)
-    table = res.table()
-    head = (f"Sweep (medians over seeds {res.seeds}); {res.n_runs} closed-loop runs in "
-            f"{res.runtime_s:.1f} s. 'GP vs obs' > 0: the GP-based compensation has the "
-            "smaller max tracking error.")
+    text = res.text()
     with staged(out, args) as st:
-        fig = st.final(save_figure(plot_sweep(res), st.path / "sweep.png"))
-        atomic_write_text(st.path / "sweep.txt", head + "\n" + table + "\n")
+        fig = st.final(save_figure(res.plot(), st.path / "sweep.png"))
+        atomic_write_text(st.path / "sweep.txt", text + "\n")
         jpath = Path(args.json) if args.json else out / "sweep.json"
         write_json(jpath if args.json else st.path / "sweep.json", res.to_dict())
-    print(head)
-    print(table)
+    print(text)
     print(f"wrote {jpath}, {out / 'sweep.txt'} and {fig}")
     for f in res.failed_tasks:     # finished runs are kept above; the answer is incomplete
         print(f"FAILED {f['stage']} task {f['task']} ({f['runs']} runs): {f['error']}")

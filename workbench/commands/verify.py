@@ -6,7 +6,7 @@ import argparse
 from pathlib import Path
 
 from workbench.commands.tools import (
-    add_force_arg, add_params_arg, check_output_dir, check_output_file, format_table, load, staged, write_json,
+    add_force_arg, add_params_arg, check_output_dir, check_output_file, load, staged, write_json,
 )
 from workbench.errors import OptionError
 from workbench.files import save_figure
@@ -53,22 +53,7 @@ def run_verify(args: argparse.Namespace) -> int:
         check_output_dir(args.plots, "--plots")
     prm = load(args)
     res = verify(prm, default_grid(args.points), tol=args.tol)
-    rows = []
-    for c in res.checks:
-        where = f"{c.worst_alpha:+.6f}"
-        deg = "" if c.degraded_from is None else f"|alpha| >= {c.degraded_from:.6f}"
-        rows.append({"check": c.name, "status": c.status, "worst": f"{c.worst:.3g}",
-                     "at alpha": where, "tol": f"{c.tolerance:g}", "exceeds tol at": deg,
-                     "what": c.what})
-    print(f"Pointwise verification on {res.alpha.size} angles in |alpha| < pi/2 "
-          f"(s_R = {prm.design['s_R']}, s_O = {prm.design['s_O']})")
-    print(format_table(rows, ["check", "status", "worst", "at alpha", "tol", "exceeds tol at", "what"],
-                       {"what": 60}))
-    for c in res.checks:
-        if c.why:
-            print(f"\n{c.name}: {c.why}.")
-        for k, v in c.extra.items():
-            print(f"  {c.name}.{k} = {v:.6g}" if isinstance(v, float) else f"  {c.name}.{k} = {v}")
+    print(res.text())
     if args.json:
         print(f"wrote {write_json(args.json, res.to_dict())}")
     if args.plots:
@@ -92,18 +77,7 @@ def run_audit(args: argparse.Namespace) -> int:
         check_output_file(args.json, args, "--json")
     prm = load(args)
     res = audit(prm, n_samples=args.samples, seed=args.seed)
-    rows = [{"eq.": e.id, "status": e.status,
-             "si reading": e.status_si_reading or "",
-             "dim.": {True: "ok", False: "BAD", None: ""}[e.dimensionally_consistent],
-             "checked": e.checked, "evidence": e.evidence, "corrected form": e.corrected}
-            for e in res.ordered()]
-    c = res.counts()
-    print(f"Audit of the printed equations: {c[Verdict.FAILS]} fail, {c[Verdict.HOLDS]} hold as printed; "
-          f"{c['holds_si_reading']} of the failures hold when sin(alpha) is read as si(alpha). "
-          f"{res.n_samples} random samples, seed {res.seed}.")
-    print(format_table(rows, ["eq.", "status", "si reading", "dim.", "checked", "evidence",
-                              "corrected form"],
-                       {"checked": 30, "evidence": 60, "corrected form": 34}))
+    print(res.text())
     if args.json:
         print(f"wrote {write_json(args.json, res.to_dict())}")
     return 0

@@ -11,7 +11,7 @@ Python API (the CLI ``workbench diagnose`` calls the same functions)::
     ranking = rank_effects(meas, params)              # which effect is missing
     print(ranking.table())
     result = diagnose(meas, params, auto=True)        # the whole loop
-    result.to_json()
+    result.to_dict()
 
 The package is four concept sub-packages, each importing only those before it
 (``docs/architecture.toml``, ``[subpackages.ident]``):

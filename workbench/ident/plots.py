@@ -23,6 +23,7 @@ if TYPE_CHECKING:      # annotations only
     from workbench.ident.search.diagnose import DiagnoseResult
     from workbench.ident.search.ranking import Ranking
     from workbench.ident.evidence.residuals import ResidualAnalysis
+    from workbench.ident.fitting.simulate import ModelResponse
 
 UNIT = {"alpha": "rad", "x": "m"}
 #: points per line above which a time series is drawn as its envelope (the minimum and
@@ -360,5 +361,40 @@ def plot_check(check: ModelCheck) -> dict[str, Figure]:
     }
 
 
+def plot_response(response: ModelResponse, ax: Sequence[Axes] | np.ndarray | None = None,
+                  output_names: Sequence[str] = ("alpha", "x")) -> Figure:
+    """A simulated model response: each output and the input against time.
+
+    Parameters
+    ----------
+    response : ModelResponse
+        From :meth:`workbench.ident.fitting.simulate.Simulator.run`.
+    ax : array of (outputs + 1) matplotlib Axes, optional
+        Where to draw; default a new figure.
+    output_names : sequence of str
+        Names of the outputs (``"alpha"`` [rad], ``"x"`` [m]).
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    y = np.asarray(response.outputs).reshape(len(response.time), -1)
+    fig, axes = axes_for(ax, y.shape[1] + 1, 1, figsize=(7.5, 2.0 * (y.shape[1] + 1)),
+                         sharex=True)
+    axes = np.asarray(axes).reshape(-1)
+    units = {"alpha": "rad", "x": "m"}
+    for i in range(y.shape[1]):
+        nm = output_names[i] if i < len(output_names) else f"y{i}"
+        axes[i].plot(response.time, y[:, i], lw=1.0)
+        axes[i].set_ylabel(f"{nm} [{units.get(nm, '-')}]")
+        axes[i].grid(alpha=0.3)
+    axes[-1].step(response.time, response.inputs, where="post", lw=1.0, color="tab:green")
+    axes[-1].set_ylabel("u [m/s]")
+    axes[-1].set_xlabel("t [s]")
+    axes[-1].grid(alpha=0.3)
+    axes[0].set_title("Model response", fontsize=10)
+    return fig
+
+
 __all__ = ["MAX_POINTS", "envelope", "plot_check", "plot_compare", "plot_diagnosis",
-           "plot_history", "plot_ranking", "plot_residuals"]
+           "plot_history", "plot_ranking", "plot_residuals", "plot_response"]

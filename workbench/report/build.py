@@ -42,6 +42,7 @@ from workbench.studies.experiment import ablation_table
 from workbench.studies.sweep import missing_dimensions
 from workbench.studies.results import COMPARED_MODES, AblationResult
 from workbench.status import RunStatus, StageStatus, Verdict
+from workbench.protocol import ResultProtocol
 
 if TYPE_CHECKING:      # annotations only
     import sympy as sp
@@ -83,7 +84,7 @@ class Section:
 
 
 @dataclass
-class ReportResult:
+class ReportResult(ResultProtocol):
     """What :func:`build_report` wrote.
 
     Attributes
@@ -630,7 +631,7 @@ def stage_data(ctx: Context) -> Section:
         ctx.progress(f"data {path}")
         meas = load_measurement(path, columns=ctx.columns)
         res = diagnose(meas, ctx.params, auto=True, progress=ctx.bars)
-        js = res.to_json()
+        js = res.to_dict()
         sub = ctx.build / f"data{k}"
         sub.mkdir()
         plots = plot_diagnosis(res)

@@ -37,6 +37,7 @@ from workbench.sim.setup import swingup_setup, tracking_setup
 from workbench.status import RunStatus
 from workbench.validate import check_count, check_type, is_real
 from workbench.model.uncertainty import admissible_range
+from workbench.protocol import ResultProtocol
 
 if TYPE_CHECKING:      # annotations only
     from workbench.sim.loop import SimResult
@@ -140,7 +141,7 @@ def run_chunk(task: dict) -> list[dict[str, Any]]:
 
 
 @dataclass
-class MonteCarloResult:
+class MonteCarloResult(ResultProtocol):
     """A Monte Carlo study; ``summary.to_dict()`` is the JSON of ``workbench montecarlo``.
 
     Attributes
@@ -152,6 +153,30 @@ class MonteCarloResult:
 
     summary: MonteCarloSummary
     runs: list[dict[str, Any]] = field(default_factory=list)
+
+    def to_dict(self) -> dict[str, Any]:
+        """The summary's JSON (``workbench montecarlo --json``)."""
+        return self.summary.to_dict()
+
+    def text(self) -> str:
+        """The summary in plain text."""
+        return self.summary.text()
+
+    def plot(self, ax: Any = None) -> Any:
+        """Histograms of the runs (:func:`workbench.robust.plots.plot_montecarlo`).
+
+        Parameters
+        ----------
+        ax : matplotlib Axes (one, or two with swing-ups), optional
+            Where to draw; default a new figure.
+
+        Returns
+        -------
+        matplotlib.figure.Figure
+        """
+        from workbench.robust.plots import plot_montecarlo
+
+        return plot_montecarlo(self, ax=ax)
 
 
 #: Default tolerance of a run: its max tracking error at most this many times the nominal

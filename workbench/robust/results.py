@@ -16,6 +16,7 @@ from scipy.stats import binomtest
 
 from workbench.files import field_values
 from workbench.status import RunStatus
+from workbench.protocol import ResultProtocol
 
 
 # ----------------------------------------------------------------- Monte Carlo
@@ -120,7 +121,7 @@ class Distribution:
 
 
 @dataclass
-class MonteCarloSummary:
+class MonteCarloSummary(ResultProtocol):
     """The summary of a Monte Carlo study (``montecarlo.json``).
 
     Attributes
@@ -409,7 +410,7 @@ class MarginsCompared:
 
 
 @dataclass
-class RobustnessSummary:
+class RobustnessSummary(ResultProtocol):
     """The summary of the robustness analysis (``robustness.json``).
 
     Attributes
@@ -473,6 +474,23 @@ class RobustnessSummary:
         d["agreement"] = list(self.agreement)
         d["runtime_s"] = self.runtime_s
         return d
+
+    def plot(self, ax: Any = None) -> Any:
+        """The delay margins over the angle and the simulated margins
+        (:func:`workbench.robust.plots.plot_delay_margins`).
+
+        Parameters
+        ----------
+        ax : matplotlib.axes.Axes, optional
+            Where to draw; default a new figure.
+
+        Returns
+        -------
+        matplotlib.figure.Figure
+        """
+        from workbench.robust.plots import plot_delay_margins
+
+        return plot_delay_margins(self, ax=ax)
 
 
 __all__ = ["Distribution", "LinearMargins", "Margin", "MarginsCompared", "MonteCarloSummary",

@@ -36,6 +36,7 @@ from workbench.sim.runs import simulate_swingup, track
 from workbench.validate import check_seed, check_type
 from workbench.sim.planner import paper_trajectory
 from workbench.status import RunStatus
+from workbench.protocol import ResultProtocol
 
 if TYPE_CHECKING:      # annotations only
     from workbench.sim.planner import Trajectory
@@ -118,7 +119,7 @@ ALWAYS = always_margins()
 
 
 @dataclass
-class RobustnessResult:
+class RobustnessResult(ResultProtocol):
     """What :func:`robustness` found; ``summary.to_dict()`` is the JSON of ``workbench
     robustness``.
 
@@ -131,6 +132,28 @@ class RobustnessResult:
 
     summary: RobustnessSummary
     runs: dict[str, Any] = field(default_factory=dict)
+
+    def to_dict(self) -> dict[str, Any]:
+        """The summary's JSON (``workbench robustness --json``)."""
+        return self.summary.to_dict()
+
+    def text(self) -> str:
+        """The summary in plain text."""
+        return self.summary.text()
+
+    def plot(self, ax: Any = None) -> Any:
+        """The summary's figure (:meth:`RobustnessSummary.plot`).
+
+        Parameters
+        ----------
+        ax : matplotlib.axes.Axes, optional
+            Where to draw; default a new figure.
+
+        Returns
+        -------
+        matplotlib.figure.Figure
+        """
+        return self.summary.plot(ax)
 
 
 def _variant(base: Parameters, spec: MarginSpec, value: float) -> Parameters:

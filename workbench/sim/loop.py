@@ -50,6 +50,7 @@ from workbench.sim.planner import smoothstep
 from workbench.sim.rig import DELAY_CAPACITY, plant_step, quantise, rig_state_names
 from workbench.status import RunStatus
 from workbench.validate import check_count, is_real
+from workbench.protocol import ResultProtocol, dict_text
 
 if TYPE_CHECKING:      # annotations only
     from workbench.model.params import Parameters
@@ -301,7 +302,7 @@ def _chunk_function(effect_names, gp_form, n_sub, chunk, compile_, method,
 
 # ---------------------------------------------------------------- results
 @dataclass
-class SimResult:
+class SimResult(ResultProtocol):
     """A closed-loop run.
 
     Attributes
@@ -366,6 +367,43 @@ class SimResult:
     def tracking_error(self) -> np.ndarray:
         """y - y_ref [m], shape (N,)."""
         return self.outputs - self.reference
+
+    def to_dict(self) -> dict[str, Any]:
+        """The series and the outcome by name (arrays as they are;
+        :func:`workbench.files.to_jsonable` makes them JSON)."""
+        return {"time": self.time, "states": self.states, "inputs": self.inputs,
+                "outputs": self.outputs, "reference": self.reference,
+                "estimates": self.estimates, "measurements": self.measurements,
+                "record": dict(self.record), "phase": self.phase, "mode": self.mode,
+                "status": self.status, "message": self.message, "t_fail": self.t_fail,
+                "seed": self.seed, "params_digest": self.params_digest, "info": dict(self.info)}
+
+    def text(self) -> str:
+        """The outcome in one line and the run's settings and numbers (``info``)."""
+        t_end = self.time[-1] if len(self.time) else 0.0
+        head = (f"{self.mode} run: {self.status}, {len(self.time)} samples to t = "
+                f"{t_end:.3f} s; {self.message}")
+        return head + ("\n" + dict_text(self.info, 2) if self.info else "")
+
+    def plot(self, ax: Any = None) -> Any:
+        """A swing-up: x, alpha and u against time (:func:`workbench.sim.plots.plot_swingup`,
+        Fig. 3); a tracking run: y against y_d and the carriage
+        (:func:`~workbench.sim.plots.plot_tracking`, Fig. 6).
+
+        Parameters
+        ----------
+        ax : array of matplotlib Axes (3 for a swing-up, 2 for a tracking run), optional
+            Where to draw; default a new figure.
+
+        Returns
+        -------
+        matplotlib.figure.Figure
+        """
+        from workbench.sim.plots import plot_swingup, plot_tracking
+
+        if "t_switch" in self.info:
+            return plot_swingup(self, ax=ax)
+        return plot_tracking({self.mode: self}, mode=self.mode, ax=ax)
 
     def __repr__(self) -> str:  # keep notebooks readable
         return (f"SimResult(mode={self.mode!r}, status={str(self.status)!r}, "

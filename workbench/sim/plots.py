@@ -25,6 +25,7 @@ if TYPE_CHECKING:      # annotations only
     from workbench.gp import FrictionGP
     from workbench.model.params import Parameters
     from workbench.sim.loop import SimResult
+    from workbench.sim.smoother import SmootherResult
 
 #: line colour per compensation mode (and the truth)
 MODE_COLORS = {"none": "0.55", "observer": "tab:blue", "gp": "tab:red", "gp_alt": "tab:purple",
@@ -247,5 +248,34 @@ def plot_errors(runs: Mapping[str, SimResult], extra: Mapping[str, SimResult] | 
     return fig
 
 
-__all__ = ["MODE_COLORS", "plot_disturbance_time", "plot_errors", "plot_gp", "plot_swingup",
-           "plot_tracking"]
+def plot_smoother(result: SmootherResult, ax: Axes | None = None) -> Figure:
+    """The smoothed disturbance tau_R with its 95 % band, and the Kalman filter's.
+
+    Parameters
+    ----------
+    result : SmootherResult
+        From :func:`workbench.sim.smoother.smooth_swingup`.
+    ax : matplotlib Axes, optional
+        Where to draw; default a new figure.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    fig, ax = axes_for(ax, 1, 1, figsize=(7.5, 3.2))
+    t, tau, s = result.time, result.states[:, 4], result.std[:, 4]
+    ax.fill_between(t, tau - 1.96 * s, tau + 1.96 * s, color="tab:blue", alpha=0.2,
+                    label="95 % band")
+    ax.plot(t, tau, color="tab:blue", lw=1.0, label="smoothed")
+    ax.plot(t, result.filtered[:, 4], color="tab:orange", lw=0.8, ls="--",
+            label="filtered (causal)")
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel("tau_R [rad/s^2]")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    ax.set_title("Disturbance reconstructed by the fixed-interval smoother", fontsize=10)
+    return fig
+
+
+__all__ = ["MODE_COLORS", "plot_disturbance_time", "plot_errors", "plot_gp", "plot_smoother",
+           "plot_swingup", "plot_tracking"]

@@ -38,6 +38,7 @@ from workbench.errors import DataError, DomainError
 from workbench.model.symbolic import observer_measurement_matrix
 from workbench.sim.loop import SimResult
 from workbench.validate import check_type, is_real
+from workbench.protocol import ResultProtocol
 
 if TYPE_CHECKING:      # annotations only
     from workbench.model.params import Parameters
@@ -215,7 +216,7 @@ def batch_solution(Ad: np.ndarray, Bd: np.ndarray, Qd: np.ndarray, u: np.ndarray
 
 
 @dataclass
-class SmootherResult:
+class SmootherResult(ResultProtocol):
     """Smoothed reconstruction of a logged swing-up.
 
     Attributes
@@ -246,6 +247,29 @@ class SmootherResult:
     log_likelihood: float
     q: dict[str, float]
     info: dict[str, Any] = field(default_factory=dict)
+
+    def to_dict(self) -> dict[str, Any]:
+        """The series and the numbers by name (arrays as they are)."""
+        return {"time": self.time, "states": self.states, "std": self.std,
+                "filtered": self.filtered, "log_likelihood": self.log_likelihood,
+                "q": dict(self.q), "info": dict(self.info)}
+
+    def plot(self, ax: Any = None) -> Any:
+        """The smoothed tau_R with its 95 % band and the filter's
+        (:func:`workbench.sim.plots.plot_smoother`).
+
+        Parameters
+        ----------
+        ax : matplotlib.axes.Axes, optional
+            Where to draw; default a new figure.
+
+        Returns
+        -------
+        matplotlib.figure.Figure
+        """
+        from workbench.sim.plots import plot_smoother
+
+        return plot_smoother(self, ax=ax)
 
 
 def lag(estimate: np.ndarray, truth: np.ndarray, Ts: float, max_lag_s: float = 0.5) -> float:

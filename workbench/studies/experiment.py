@@ -36,6 +36,7 @@ from workbench.studies.results import (
     SwingupSummary, TrajectorySummary,
 )
 from workbench.validate import check_count, check_params, check_seed, is_sequence
+from workbench.protocol import ResultProtocol
 
 if TYPE_CHECKING:      # annotations only
     from workbench.sim.smoother import SmootherResult
@@ -85,7 +86,7 @@ def _failed_swingup(prm: Parameters, sw: SimResult, seed: int, traj: Trajectory,
 
 
 @dataclass
-class ReproduceResult:
+class ReproduceResult(ResultProtocol):
     """Everything :func:`reproduce` computed.
 
     Attributes
@@ -118,6 +119,33 @@ class ReproduceResult:
     seed: int = 0
     runtime_s: float = 0.0
     extra: dict[str, Any] = field(default_factory=dict)
+
+    def to_dict(self) -> dict[str, Any]:
+        """The summary's JSON (``reproduce.json`` without the figures and the runtime)."""
+        return self.summary.to_dict()
+
+    def text(self) -> str:
+        """The summary in plain text."""
+        return self.summary.text()
+
+    def plot(self, ax: Any = None) -> Any:
+        """The tracking errors of the compensation modes
+        (:func:`workbench.sim.plots.plot_errors`, Fig. 7; every figure:
+        :func:`~workbench.studies.plots.plot_all`).
+
+        Parameters
+        ----------
+        ax : matplotlib.axes.Axes, optional
+            Where to draw; default a new figure.
+
+        Returns
+        -------
+        matplotlib.figure.Figure
+        """
+        from workbench.studies.plots import plot_errors
+
+        return plot_errors(self.tracking, {"gp_alt": self.tracking_alt}
+                           if self.tracking_alt is not None else None, ax=ax)
 
 
 def reproduce(params: Parameters | None = None, seed: int = 0, n_train: int = 300,

@@ -16,6 +16,7 @@ from workbench.sim.loop import SimResult
 from workbench.sim.planner import Trajectory
 from workbench.files import field_values
 from workbench.status import RunStatus
+from workbench.protocol import ResultProtocol
 
 #: The paper's reported reduction of the maximum tracking error, GP against observer [%].
 PAPER_CLAIM_PERCENT = 40.0
@@ -67,7 +68,7 @@ class ModeOutcome:
 
 
 @dataclass
-class SwingupSummary:
+class SwingupSummary(ResultProtocol):
     """The learning run (swing-up and hand-over).
 
     Attributes
@@ -123,7 +124,7 @@ class SwingupSummary:
 
 
 @dataclass
-class GPSummary:
+class GPSummary(ResultProtocol):
     """The paper's GP (kernel (40)) and its error against the true friction.
 
     Attributes
@@ -194,7 +195,7 @@ class GPSummary:
 
 
 @dataclass
-class AlternativeGPSummary:
+class AlternativeGPSummary(ResultProtocol):
     """The optional better kernel reported beside the paper's, and its tracking run.
 
     Attributes
@@ -236,7 +237,7 @@ class AlternativeGPSummary:
 
 
 @dataclass
-class TrajectorySummary:
+class TrajectorySummary(ResultProtocol):
     """The tracked trajectory.
 
     Attributes
@@ -301,7 +302,7 @@ class AblationTargets:
 
 
 @dataclass
-class SmootherSummary:
+class SmootherSummary(ResultProtocol):
     """Error of the smoothed tau_R and of the observer's estimate against the truth
     (medians over the ablation's seeds).
 
@@ -332,7 +333,7 @@ class SmootherSummary:
 
 
 @dataclass
-class LawFitSummary:
+class LawFitSummary(ResultProtocol):
     """The friction law fitted to each seed's logged swing-up
     (:func:`~workbench.sim.greybox.fit_friction_swingup`), the greybox pipelines' prior
     mean: medians over the seeds, the per-seed numbers and the truth's law.
@@ -407,7 +408,7 @@ class LawFitSummary:
 
 
 @dataclass
-class AblationResult:
+class AblationResult(ResultProtocol):
     """What each ingredient of the GP pipeline does (:func:`~workbench.studies.experiment.ablation`).
 
     Attributes
@@ -478,7 +479,7 @@ class AblationResult:
 
 
 @dataclass
-class ReproduceSummary:
+class ReproduceSummary(ResultProtocol):
     """The summary of the paper's experiment (``reproduce.json``).
 
     Attributes
@@ -657,7 +658,7 @@ class StageOutcome:
 
 
 @dataclass
-class FailedSummary:
+class FailedSummary(ResultProtocol):
     """What is left of the experiment when a stage failed on the truth plant
     (``reproduce.json`` of a failed run).
 

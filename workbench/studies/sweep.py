@@ -51,6 +51,7 @@ from workbench.status import RunStatus
 from workbench.validate import (
     check_count, check_seed, check_type, is_integer, is_real, is_sequence,
 )
+from workbench.protocol import ResultProtocol
 
 DEFAULT_DIMS: dict[str, tuple[float, ...]] = {
     "friction_scale": (0.25, 0.5, 1.0, 2.0, 4.0),
@@ -73,7 +74,7 @@ _KEEP = ("y", "y_ref", "alpha_dot_hat", "tau_hat", "phase", "switch", "x", "alph
 
 
 @dataclass
-class SweepResult:
+class SweepResult(ResultProtocol):
     """Rows of the sweep and how they were made.
 
     Attributes
@@ -158,6 +159,30 @@ class SweepResult:
         rows = self.summary_rows()
         cols = list(rows[0]) if rows else []
         return format_table(rows, cols)
+
+    def text(self) -> str:
+        """What ``workbench sweep`` prints and writes to ``sweep.txt``: a head line and
+        the :meth:`table`."""
+        return (f"Sweep (medians over seeds {self.seeds}); {self.n_runs} closed-loop runs in "
+                f"{self.runtime_s:.1f} s. 'GP vs obs' > 0: the GP-based compensation has the "
+                "smaller max tracking error.\n" + self.table())
+
+    def plot(self, ax: Any = None) -> Any:
+        """Max tracking error per mode and the GP's reduction per dimension
+        (:func:`workbench.studies.plots.plot_sweep`).
+
+        Parameters
+        ----------
+        ax : array of matplotlib Axes, optional
+            Where to draw (see :func:`~workbench.studies.plots.plot_sweep`); default a new figure.
+
+        Returns
+        -------
+        matplotlib.figure.Figure
+        """
+        from workbench.studies.plots import plot_sweep
+
+        return plot_sweep(self, ax=ax)
 
     def to_dict(self) -> dict[str, Any]:
         return {"rows": self.rows, "summary": self.summary_rows(),

@@ -32,6 +32,8 @@ from workbench.model.symbolic import (
 )
 from workbench.status import Verdict
 from workbench.verify import printed as P
+from workbench.protocol import ResultProtocol
+from workbench.files import format_table
 
 REL_TOL = 1e-9
 # Unit exponents (length, time, mass) of each audited quantity.
@@ -89,7 +91,7 @@ class AuditEntry:
 
 
 @dataclass
-class AuditResult:
+class AuditResult(ResultProtocol):
     """All audit entries, failures first in :meth:`ordered`.
 
     Attributes
@@ -118,6 +120,23 @@ class AuditResult:
     def to_dict(self) -> dict[str, Any]:
         return {"equations": [asdict(e) for e in self.ordered()], "counts": self.counts(),
                 "seed": self.seed, "n_samples": self.n_samples, "params": self.base_params}
+
+    def text(self) -> str:
+        """What ``workbench audit`` prints: the counts, then one row per equation,
+        failures first."""
+        rows = [{"eq.": e.id, "status": e.status,
+                 "si reading": e.status_si_reading or "",
+                 "dim.": {True: "ok", False: "BAD", None: ""}[e.dimensionally_consistent],
+                 "checked": e.checked, "evidence": e.evidence, "corrected form": e.corrected}
+                for e in self.ordered()]
+        c = self.counts()
+        return (f"Audit of the printed equations: {c[Verdict.FAILS]} fail, {c[Verdict.HOLDS]} "
+                f"hold as printed; {c['holds_si_reading']} of the failures hold when "
+                f"sin(alpha) is read as si(alpha). {self.n_samples} random samples, seed "
+                f"{self.seed}.\n"
+                + format_table(rows, ["eq.", "status", "si reading", "dim.", "checked",
+                                      "evidence", "corrected form"],
+                               {"checked": 30, "evidence": 60, "corrected form": 34}))
 
 
 def _id_key(i: str):

@@ -36,6 +36,8 @@ from workbench.errors import OptionError
 from workbench.model.params import Parameters
 from workbench.model.symbolic import observer_measurement_matrix, quasi_linear
 from workbench.status import Verdict
+from workbench.protocol import ResultProtocol
+from workbench.files import field_values, format_table
 
 EPS = np.finfo(float).eps
 
@@ -90,7 +92,7 @@ def _taylor_ratio(num_asc: np.ndarray, den_asc: np.ndarray, n: int) -> np.ndarra
 
 
 @dataclass
-class CheckSummary:
+class CheckSummary(ResultProtocol):
     """One verification check over the grid.
 
     Attributes
@@ -120,9 +122,13 @@ class CheckSummary:
     why: str
     extra: dict[str, Any] = field(default_factory=dict)
 
+    def to_dict(self) -> dict[str, Any]:
+        """The fields by name."""
+        return dict(field_values(self))
+
 
 @dataclass
-class VerifyResult:
+class VerifyResult(ResultProtocol):
     """Arrays over the grid plus one :class:`CheckSummary` per check.
 
     Attributes
@@ -166,6 +172,46 @@ class VerifyResult:
             "obsv_cond", "feedforward_error", "compensation_error")}
         return {"checks": [c.__dict__ for c in self.checks], "grid_points": int(self.alpha.size),
                 "arrays": arrays, "params": self.params.to_mapping()}
+
+    def text(self) -> str:
+        """What ``workbench verify`` prints: one row per check, then each check's
+        explanation and extra numbers."""
+        rows = []
+        for c in self.checks:
+            deg = "" if c.degraded_from is None else f"|alpha| >= {c.degraded_from:.6f}"
+            rows.append({"check": c.name, "status": c.status, "worst": f"{c.worst:.3g}",
+                         "at alpha": f"{c.worst_alpha:+.6f}", "tol": f"{c.tolerance:g}",
+                         "exceeds tol at": deg, "what": c.what})
+        d = self.params.design
+        lines = [f"Pointwise verification on {self.alpha.size} angles in |alpha| < pi/2 "
+                 f"(s_R = {d['s_R']}, s_O = {d['s_O']})",
+                 format_table(rows, ["check", "status", "worst", "at alpha", "tol",
+                                     "exceeds tol at", "what"], {"what": 60})]
+        for c in self.checks:
+            if c.why:
+                lines.append(f"\n{c.name}: {c.why}.")
+            for k, v in c.extra.items():
+                lines.append(f"  {c.name}.{k} = {v:.6g}" if isinstance(v, float)
+                             else f"  {c.name}.{k} = {v}")
+        return "\n".join(lines)
+
+    def plot(self, ax: Any = None) -> Any:
+        """The closed-loop pole deviation over the angle
+        (:func:`workbench.verify.plots.plot_pole_deviation`; every figure:
+        :func:`~workbench.verify.plots.plot_verification`).
+
+        Parameters
+        ----------
+        ax : matplotlib.axes.Axes, optional
+            Where to draw; default a new figure.
+
+        Returns
+        -------
+        matplotlib.figure.Figure
+        """
+        from workbench.verify.plots import plot_pole_deviation
+
+        return plot_pole_deviation(self, ax=ax)
 
 
 def _summary(name, what, alpha, measure, tol, why, extra=None) -> CheckSummary:

@@ -23,6 +23,7 @@ from workbench.ident.data.measurements import Measurement
 from workbench.ident.fitting.problem import FitProblem, Horizon
 from workbench.ident.evidence.residuals import ResidualAnalysis, residual_analysis
 from workbench.model.params import Parameters
+from workbench.protocol import ResultProtocol
 
 UNIT = {"alpha": "rad", "x": "m"}
 #: a binned residual "depends on" a variable when at least this fraction of its bins has
@@ -36,7 +37,7 @@ TRANSIENT_T1 = 5.0
 
 
 @dataclass
-class ModelCheck:
+class ModelCheck(ResultProtocol):
     """A model compared with a measured run, its residual tests and where it fails.
 
     Attributes
@@ -180,8 +181,51 @@ class ModelCheck:
             out[f"{nm}_residual"] = c.residuals[:, i]
         return out
 
-    def to_json(self) -> dict:
-        """The numbers printed, as plain types."""
+    def text(self) -> str:
+        """What ``workbench compare`` prints: the run, the model and the horizon, the
+        initial state, the fit per output, the residual tests and where the model fails."""
+        m, c = self.measurement, self.comparison
+        s = m.summary()
+        lines = [f"Measurement {s['source']}: {s['samples']} samples, dt {s['dt']:.6g} s, "
+                 f"t = {s['t_start']:.6g}..{s['t_end']:.6g} s"]
+        lines += [f"  note: {n}" for n in s["notes"] + c.notes]
+        lines += [f"Model: effects {list(self.params.effects) or 'none'} "
+                  f"({self.params.path or 'built-in set'})",
+                  f"Horizon: {c.horizon.describe(m.dt)}"
+                  + (f"; {c.horizon.reason}" if c.horizon.reason else ""),
+                  f"Initial state: {self.initial_state()}",
+                  "\nFit (MATLAB compare: fit = 100 (1 - ||y - yhat|| / ||y - mean(y)||) %; "
+                  "NRMSE = ||y - yhat|| / ||y - mean(y)||, 0 is perfect):",
+                  self.fit_table(),
+                  "\nResidual tests:",
+                  self.residual_table(),
+                  "\nWhere the model fails:"]
+        lines += [f"  {line}" for line in self.failures()]
+        return "\n".join(lines)
+
+    def plot(self, ax=None):
+        """Measured against the model and the residuals, the initial-state transient
+        shaded (the ``compare`` figure of :func:`workbench.ident.plots.plot_check`).
+
+        Parameters
+        ----------
+        ax : array of 2 x (compared outputs) matplotlib Axes, optional
+            Where to draw; default a new figure.
+
+        Returns
+        -------
+        matplotlib.figure.Figure
+        """
+        from workbench.ident.plots import plot_compare
+
+        m, c = self.measurement, self.comparison
+        return plot_compare(m.time, m.outputs, {"model": (c.predicted, c.fit_percent)},
+                            output_names=c.output_names,
+                            title=f"{m.source}: {c.horizon.describe(m.dt)}", ax=ax,
+                            transient_s=self.transient_s)
+
+    def to_dict(self) -> dict:
+        """The numbers printed, as plain types (the JSON of ``workbench compare``)."""
         c = self.comparison
         return {"measurement": self.measurement.summary(),
                 "model": {"effects": list(self.params.effects), "path": self.params.path,

@@ -13,6 +13,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -21,12 +22,13 @@ from workbench.ident.data.measurements import Measurement
 from workbench.ident.fitting.problem import (FitProblem, FitResult, Horizon, choose_horizon,
                                      fit_percent, nrmse)
 from workbench.model.params import Parameters
+from workbench.protocol import ResultProtocol
 
 __all__ = ["CompareResult", "compare", "fit_percent", "nrmse"]
 
 
 @dataclass
-class CompareResult:
+class CompareResult(ResultProtocol):
     """Measured against model outputs.
 
     Attributes
@@ -72,6 +74,39 @@ class CompareResult:
                 "nrmse_convention": "||y - yhat|| / ||y - mean(y)|| (0 is perfect)",
                 "horizon": self.horizon.to_dict(dt), "x0": self.x0[:4].tolist(),
                 "excited": self.excited, "notes": list(self.notes)}
+
+    def to_dict(self, dt: float | None = None) -> dict:
+        """The fit per output, the horizon, the initial state and the notes
+        (:meth:`summary`).
+
+        Parameters
+        ----------
+        dt : float, optional
+            Sample interval [s], to give a prediction horizon in seconds too.
+
+        Returns
+        -------
+        dict
+        """
+        return self.summary(dt)
+
+    def plot(self, ax: Any = None) -> Any:
+        """Measured against model outputs and the residuals
+        (:func:`workbench.ident.plots.plot_compare`).
+
+        Parameters
+        ----------
+        ax : array of 2 x (compared outputs) matplotlib Axes, optional
+            Where to draw; default a new figure.
+
+        Returns
+        -------
+        matplotlib.figure.Figure
+        """
+        from workbench.ident.plots import plot_compare
+
+        return plot_compare(self.time, self.outputs, {"model": (self.predicted, self.fit_percent)},
+                            output_names=self.output_names, ax=ax)
 
 
 def compare(meas: Measurement, params: Parameters | None = None,

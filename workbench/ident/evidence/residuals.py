@@ -28,6 +28,7 @@ Definitions (as MATLAB ``resid`` and the team's validation notes):
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -39,12 +40,13 @@ from workbench.ident.data.noise import noise_level  # noqa: F401
 from workbench.ident.fitting.problem import FitProblem, FitResult, autocorr_time
 from workbench.ident.fitting.simulate import derivatives, map_columns, shifted_input
 from workbench.model.params import Parameters
+from workbench.protocol import ResultProtocol
 
 Z99 = 2.58
 
 
 @dataclass
-class ResidualAnalysis:
+class ResidualAnalysis(ResultProtocol):
     """Numbers behind the residual figures (all JSON-ready via :meth:`to_dict`).
 
     Attributes
@@ -108,6 +110,23 @@ class ResidualAnalysis:
             "summary": self.summary,
             "notes": self.notes,
         }
+
+    def plot(self, ax: Any = None) -> Any:
+        """Whiteness, input cross-correlation, the binned residual and the equation error
+        (:func:`workbench.ident.plots.plot_residuals`).
+
+        Parameters
+        ----------
+        ax : 2 x 2 array of matplotlib Axes, optional
+            Where to draw; default a new figure.
+
+        Returns
+        -------
+        matplotlib.figure.Figure
+        """
+        from workbench.ident.plots import plot_residuals
+
+        return plot_residuals(self, ax=ax)
 
 
 def correlation(e: np.ndarray, u: np.ndarray, lags: int) -> np.ndarray:

@@ -30,6 +30,7 @@ import threading
 from collections.abc import Callable, Sequence
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -41,6 +42,7 @@ from workbench.ident.data.measurements import Measurement
 from workbench.ident.fitting.model import GreyBoxModel, pendulum_model
 from workbench.ident.fitting.simulate import Simulator, state_estimate
 from workbench.model.params import PARAM_NAMES, Parameters
+from workbench.protocol import ResultProtocol
 
 NOMINAL_FREE = ("g", "a", "m", "T1")
 NOMINAL_BOUNDS = {"g": (9.0, 10.5), "a": (1e-3, 10.0), "m": (1e-4, 100.0), "T1": (1e-3, 2.0)}
@@ -305,7 +307,7 @@ def autocorr_time(r: np.ndarray, lags: int = TAU_LAGS) -> float:
 
 
 @dataclass
-class FitResult:
+class FitResult(ResultProtocol):
     """Outcome of a least-squares fit.
 
     Attributes
@@ -369,6 +371,17 @@ class FitResult:
 
     def value(self, name: str) -> float:
         return float(self.values[self.names.index(name)])
+
+    def to_dict(self) -> dict[str, Any]:
+        """The estimates with their intervals, the fit per output and the criteria
+        (the series of outputs and residuals left out)."""
+        return {"effects": list(self.effects), "parameters": self.parameters(),
+                "fit_percent": dict(self.fit_percent), "nrmse": dict(self.nrmse),
+                "sigma2": dict(self.sigma2), "V": self.V, "bic": self.bic,
+                "bic_eff": self.bic_eff, "tau": self.tau, "n_eff": self.n_eff,
+                "n_params": self.n_params, "n_samples": self.n_samples,
+                "success": bool(self.success), "message": self.message, "nfev": self.nfev,
+                "alternations": self.alternations}
 
     def parameters(self) -> dict[str, dict[str, float]]:
         """Estimated quantities with standard errors and 95 % intervals."""

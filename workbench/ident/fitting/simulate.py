@@ -19,6 +19,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 from dataclasses import dataclass
+from typing import Any
 from functools import lru_cache
 
 import casadi as ca
@@ -33,6 +34,7 @@ from workbench.model.effects import DEFAULT_LIBRARY, EffectLibrary
 from workbench.model.params import Parameters
 from workbench.model.plant import rk4
 from workbench.model.symbolic import effect_vector
+from workbench.protocol import ResultProtocol
 
 
 #: Samples per call of the mapped step function: a ``mapaccum`` of 4096 steps takes
@@ -42,7 +44,7 @@ CHUNK = 4096
 
 
 @dataclass
-class ModelResponse:
+class ModelResponse(ResultProtocol):
     """The response of a grey-box model to a sampled input (python-control's names).
 
     Attributes
@@ -64,6 +66,28 @@ class ModelResponse:
     inputs: np.ndarray
     outputs: np.ndarray
     sensitivities: np.ndarray | None = None
+
+    def to_dict(self) -> dict[str, Any]:
+        """The series by name (arrays as they are; the sensitivities left out)."""
+        return {"time": self.time, "states": self.states, "inputs": self.inputs,
+                "outputs": self.outputs}
+
+    def plot(self, ax: Any = None) -> Any:
+        """The outputs and the input against time
+        (:func:`workbench.ident.plots.plot_response`).
+
+        Parameters
+        ----------
+        ax : array of (outputs + 1) matplotlib Axes, optional
+            Where to draw; default a new figure.
+
+        Returns
+        -------
+        matplotlib.figure.Figure
+        """
+        from workbench.ident.plots import plot_response
+
+        return plot_response(self, ax=ax)
 
 
 def free_key(model: GreyBoxModel, free: tuple[tuple[str, int], ...]) -> tuple:

@@ -2,7 +2,7 @@
 them and refit, until nothing significant is left.
 
 :func:`diagnose` is what ``workbench diagnose`` runs; its :class:`DiagnoseResult`
-holds every number of the JSON report (:meth:`DiagnoseResult.to_json`) and the
+holds every number of the JSON report (:meth:`DiagnoseResult.to_dict`) and the
 objects the plot functions of :mod:`workbench.ident.plots` draw.
 """
 
@@ -22,7 +22,7 @@ from workbench.ident.search.acceptance import (ACCEPTANCE, NOISE_RATIO, Trial,
                                                resolution_why)
 from workbench.ident.evidence.confirm import HELDOUT_ALPHA, confirm, heldout_error, split
 from workbench.ident.data.measurements import Measurement
-from workbench.ident.fitting.modelfile import with_measured_sensors
+from workbench.ident.fitting.modelfile import model_table, sensors_line, with_measured_sensors
 from workbench.ident.fitting.fitpool import fit_threads
 from workbench.ident.data.noise import quantisation_step
 from workbench.ident.fitting.problem import FitProblem, FitResult, Horizon
@@ -37,10 +37,11 @@ from workbench.ident.evidence.residuals import ResidualAnalysis, noise_level, re
 from workbench.ident.data.size import fit_to_budget, memory_budget
 from workbench.model.params import Parameters
 from workbench.validate import is_integer
+from workbench.protocol import ResultProtocol
 
 
 @dataclass
-class DiagnoseResult:
+class DiagnoseResult(ResultProtocol):
     """Everything the loop found.
 
     Attributes
@@ -117,7 +118,63 @@ class DiagnoseResult:
             out[k] = d
         return out
 
-    def to_json(self) -> dict:
+    def text(self) -> str:
+        """What ``workbench diagnose`` prints after the run, the model and the horizon:
+        the initial fit and where it fails, the ranking, the history, the verdict and the
+        final model."""
+        meas = self.measurement
+        init = self.initial.fit_percent
+        lines = ["Initial fit: " + ", ".join(f"{k} {v:.2f} %" for k, v in init.items())
+                 + ("" if meas.excited()["x"] else
+                    "   (x is not excited: the carriage does not move)")]
+        ra = self.initial_residuals
+        lines.append("Where it fails (model as given):")
+        for nm, sm in ra.summary.items():
+            line = (f"  {nm}: residual RMS {sm['rms']:.3g} (noise {sm['noise_std']:.3g}); "
+                    f"autocorrelation outside the 99 % band at "
+                    f"{100 * sm['autocorr_outside_fraction']:.0f} % of lags; outside the noise "
+                    f"band {100 * sm['time_outside_noise_band_fraction']:.0f} % of the time")
+            if "xcorr_peak" in sm:
+                line += (f"; input cross-correlation peak {sm['xcorr_peak']:+.3f} at lag "
+                         f"{sm['xcorr_peak_lag']} samples")
+            lines.append(line)
+        lines += [f"  residual acceleration jump at alpha_dot = 0: "
+                  f"{ra.equation_error['jump']:.3g} rad/s^2, slope "
+                  f"{ra.equation_error['slope']:.3g} 1/s",
+                  "\nRanking of the candidate effects (model as given):",
+                  self.ranking.table(),
+                  "\nHistory:",
+                  self.history_table()]
+        v = self.verdict
+        lines.append(f"\nVerdict: {v['headline']}")
+        if v["details"]:
+            lines.append(f"  {v['details']}")
+        lines += ["Final fit: " + ", ".join(f"{k} {x:.2f} %"
+                                            for k, x in self.final.fit_percent.items()),
+                  f"\nFinal model: effects {list(self.params_final.effects) or 'none'}",
+                  model_table(self.params_final, self.final, self.final_parameters()),
+                  sensors_line(self.params_final) + " (measured on this run)"]
+        return "\n".join(lines)
+
+    def plot(self, ax=None):
+        """Fit per output and the held-out error along the loop's steps
+        (:func:`workbench.ident.plots.plot_history`; every figure of the result:
+        :func:`~workbench.ident.plots.plot_diagnosis`).
+
+        Parameters
+        ----------
+        ax : matplotlib.axes.Axes, optional
+            Where to draw; default a new figure.
+
+        Returns
+        -------
+        matplotlib.figure.Figure
+        """
+        from workbench.ident.plots import plot_history
+
+        return plot_history(self, ax=ax)
+
+    def to_dict(self) -> dict:
         """The JSON report (plain types; non-finite numbers become null on writing)."""
         exc = self.measurement.excited()
         not_exc = [nm for nm in ("alpha", "x") if not exc[nm]]

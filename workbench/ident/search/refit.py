@@ -14,6 +14,7 @@ from collections.abc import Sequence
 
 import dataclasses
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -23,6 +24,7 @@ from workbench.ident.evidence.compare import compare
 from workbench.ident.data.measurements import Measurement
 from workbench.ident.fitting.problem import FitProblem, FitResult, Horizon
 from workbench.model.params import Parameters
+from workbench.protocol import ResultProtocol
 
 #: Relative rise of the weighted cost that a refit may show and still be kept: rounding
 #: (a refit that lands on the start's optimum may cost a few 1e-16 more).
@@ -32,7 +34,7 @@ CONTINUE_PASSES = 2
 
 
 @dataclass
-class RefitResult:
+class RefitResult(ResultProtocol):
     """Before and after a refit.
 
     Attributes
@@ -86,6 +88,17 @@ class RefitResult:
         if prow:
             out += "\n" + format_table(prow, ["parameter", "value", "95 % interval"])
         return out
+
+    def to_dict(self) -> dict[str, Any]:
+        """What was added and freed, which fit was kept, and the fits before and after."""
+        return {"added": list(self.added), "freed": list(self.freed), "kept": self.kept,
+                "success": bool(self.success), "cost_before": self.cost_before,
+                "cost_attempt": self.cost_attempt, "notes": list(self.notes),
+                "before": self.before.to_dict(), "after": self.after.to_dict()}
+
+    def text(self) -> str:
+        """The :meth:`table`: fit and NRMSE before and after, the estimates."""
+        return self.table()
 
 
 def refit(meas: Measurement, params: Parameters, add: Sequence[str] = (),
