@@ -11,6 +11,7 @@ here and each method is run on them.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import importlib
 import inspect
 import json
@@ -146,7 +147,17 @@ def _check_summary():
                         extra={"floor": 1e-13})
 
 
+@functools.lru_cache(maxsize=1)
+def _claim():
+    """The paper's claim on |alpha| <= 0.5 rad and the LMI's certificate beside it (3 s)."""
+    from workbench.certify import paper_claim_check
+    from workbench.model.params import Parameters
+
+    return paper_claim_check(Parameters.default(), 0.5, "controller")
+
+
 INSTANCES = {
+    "PaperClaim": _claim, "Certificate": lambda: _claim().lmi,
     "LyapunovCheck": _lyapunov, "NonexistenceCheck": _nonexistence,
     "CheckResult": _check_result, "CheckResult (file unread)": _check_result_unread,
     "RangeMap": _range_map, "ModelResponse": _response,

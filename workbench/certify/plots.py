@@ -17,7 +17,7 @@ import numpy as np
 
 from workbench.errors import OptionError
 from workbench.plotting import axes_for
-from workbench.status import LimitedBy
+from workbench.status import LimitedBy, Verdict
 
 if TYPE_CHECKING:      # annotations only
     from matplotlib.axes import Axes
@@ -218,7 +218,7 @@ def plot_paper_claim(claim: PaperClaim, ax: Axes | None = None) -> Figure:
     ax.set_ylabel("max eig(A + A^T) [1/s]")
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize=7)
-    holds = "holds" if claim.identity_holds else "fails"
+    holds = Verdict.HOLDS if claim.identity_holds else Verdict.FAILS
     ax.set_title(f"{claim.system}: the paper's claim with P = I {holds} on "
                  f"|alpha| <= {claim.alpha_max:.4f} rad", fontsize=9)
     return fig
