@@ -20,6 +20,13 @@ With a k-step-prediction horizon each window of k samples restarts from a state
 estimate whose error is profiled out: per window the residual is projected onto the
 complement of its sensitivity to the window's initial state (variable projection), so
 the criterion is a prediction error of the model, not of the state estimator.
+
+:class:`FitProblem` is split by concern: the names, bounds and values of the free
+quantities are its base :class:`~workbench.ident.fitting.quantities.FreeQuantities`, the
+weighted residuals, scores and covariance its base
+:class:`~workbench.ident.fitting.criterion.Criterion`; this module sets the problem up
+(simulator, horizon, weights, restart states), simulates it and solves the least-squares
+fit.
 """
 
 from __future__ import annotations
@@ -33,20 +40,18 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from numpy.typing import ArrayLike
 from scipy.optimize import least_squares
 
-from workbench.errors import OptionError, ParameterError, SolverError
-from workbench.ident.data.filters import correlate_full
+from workbench.errors import OptionError, SolverError
 from workbench.ident.data.measurements import Measurement
+from workbench.ident.fitting.criterion import (TAU_LAGS, Criterion, autocorr_time,
+                                               fit_percent, nrmse)
 from workbench.ident.fitting.model import GreyBoxModel, pendulum_model
+from workbench.ident.fitting.quantities import NOMINAL_BOUNDS, NOMINAL_FREE, FreeQuantities
 from workbench.ident.fitting.simulate import Simulator, state_estimate
-from workbench.model.params import PARAM_NAMES, Parameters
+from workbench.model.params import Parameters
 from workbench.protocol import ResultProtocol
 
-NOMINAL_FREE = ("g", "a", "m", "T1")
-NOMINAL_BOUNDS = {"g": (9.0, 10.5), "a": (1e-3, 10.0), "m": (1e-4, 100.0), "T1": (1e-3, 2.0)}
-TAU_LAGS = 25
 #: Gauss-Newton passes that fit the prediction windows' restart states under the given
 #: model (:func:`restart_states`)
 RESTART_ITERATIONS = 3
@@ -277,35 +282,6 @@ def restart_states(meas: Measurement, params: Parameters, k: int, weights: dict[
     return out
 
 
-def fit_percent(y: ArrayLike, yhat: ArrayLike) -> float:
-    """MATLAB ``compare`` fit: ``100 (1 - ||y - yhat|| / ||y - mean(y)||)`` [%]."""
-    y = np.asarray(y, float)
-    den = np.linalg.norm(y - y.mean())
-    if den == 0:
-        return float("nan")
-    return float(100.0 * (1.0 - np.linalg.norm(y - np.asarray(yhat, float)) / den))
-
-
-def nrmse(y: ArrayLike, yhat: ArrayLike) -> float:
-    """NRMSE as current MATLAB ``goodnessOfFit``: ``||y - yhat|| / ||y - mean(y)||``
-    (0 is perfect; the fit percent is 100 (1 - NRMSE))."""
-    y = np.asarray(y, float)
-    den = np.linalg.norm(y - y.mean())
-    return float(np.linalg.norm(y - np.asarray(yhat, float)) / den) if den > 0 else float("nan")
-
-
-def autocorr_time(r: np.ndarray, lags: int = TAU_LAGS) -> float:
-    """Integrated autocorrelation time ``1 + 2 sum_{k=1}^{lags} rho_k`` (>= 1)."""
-    r = np.asarray(r, float) - np.mean(r)
-    n = r.size
-    c0 = float(r @ r)
-    if c0 == 0 or n <= lags + 1:
-        return 1.0
-    full, lag = correlate_full(r, r)
-    rho = full[(lag >= 1) & (lag <= lags)] / c0
-    return float(max(1.0, 1.0 + 2.0 * rho.sum()))
-
-
 @dataclass
 class FitResult(ResultProtocol):
     """Outcome of a least-squares fit.
@@ -421,7 +397,7 @@ def _check_weights(weights, channels, outputs) -> None:
                               f"[output unit]")
 
 
-class FitProblem:
+class FitProblem(FreeQuantities, Criterion):
     """Measured run + model + horizon: residuals, Jacobians, fits.
 
     Parameters
@@ -541,64 +517,6 @@ class FitProblem:
         return False, (f"simulated angle within 0.5 rad of the measured range, its "
                        f"sensitivity to the initial angle at most {max(s1, s2):.3g}")
 
-    # -- naming ------------------------------------------------------------------------
-    def all_free_names(self) -> list[str]:
-        x0 = [f"x0.{s}" for s in self.model.state_names[:4]]
-        th = [f"{e}.{p}" for e, p in self.model.theta_layout]
-        return x0 + list(NOMINAL_FREE) + th
-
-    def x0_names(self) -> list[str]:
-        if self.horizon.kind == "prediction":
-            return []
-        if self.carriage_fixed:
-            return [f"x0.{s}" for s in self.model.state_names[:2]]
-        return [f"x0.{s}" for s in self.model.state_names[:4]]
-
-    def _decode(self, name: str) -> tuple[str, int]:
-        if name.startswith("x0."):
-            s = name[3:]
-            if s not in self.model.state_names:
-                raise ParameterError(f"unknown state {s!r} in {name!r}")
-            return ("x0", self.model.state_names.index(s))
-        if name in PARAM_NAMES:
-            if name not in NOMINAL_FREE:
-                raise ParameterError(f"{name!r} is a design parameter; only {NOMINAL_FREE} "
-                                     f"can be refitted")
-            return ("p", PARAM_NAMES.index(name))
-        if "." in name:
-            e, pn = name.split(".", 1)
-            return ("theta", self.model.theta_index(e, pn))
-        raise ParameterError(f"cannot refit {name!r}: expected one of {NOMINAL_FREE}, an "
-                             f"effect parameter '<effect>.<param>' of {list(self.effects)}, "
-                             f"or 'x0.<state>'")
-
-    def bounds(self, name: str) -> tuple[float, float]:
-        kind, i = self._decode(name)
-        if kind == "x0":
-            return (-np.inf, np.inf)
-        if kind == "p":
-            return NOMINAL_BOUNDS[name]
-        e, pn = self.model.theta_layout[i]
-        eff = self.model.library.get(e)
-        spec = {ps.name: ps for ps in eff.params}[pn]
-        return (eff.fit_lower.get(pn, spec.lower), eff.fit_upper.get(pn, spec.upper))
-
-    def _nudge(self, name: str) -> float:
-        kind, i = self._decode(name)
-        if kind != "theta":
-            return 1e-9
-        e, pn = self.model.theta_layout[i]
-        spec = {ps.name: ps for ps in self.model.library.get(e).params}[pn]
-        lo, hi = self.bounds(name)
-        return max(1e-3 * abs(spec.default), 1e-9 * (hi - lo), 1e-12)
-
-    def current(self, name: str, p=None, theta=None, x0=None) -> float:
-        kind, i = self._decode(name)
-        p = self.p0 if p is None else p
-        theta = self.theta0 if theta is None else theta
-        x0 = self.x0_guess if x0 is None else x0
-        return float({"x0": x0, "p": p, "theta": theta}[kind][i])
-
     def better_state(self, states: Sequence[np.ndarray], p: np.ndarray | None = None,
                      theta: np.ndarray | None = None) -> np.ndarray:
         """Of several initial states, the one whose simulation fits the data best.
@@ -637,14 +555,6 @@ class FitProblem:
         return best.copy()
 
     # -- evaluation --------------------------------------------------------------------
-    def _assemble(self, names, z, p=None, theta=None, x0=None):
-        p = (self.p0 if p is None else p).copy()
-        theta = (self.theta0 if theta is None else theta).copy()
-        x0 = (self.x0_guess if x0 is None else x0).copy()
-        for nm, v in zip(names, z):
-            kind, i = self._decode(nm)
-            {"x0": x0, "p": p, "theta": theta}[kind][i] = v
-        return p, theta, x0
 
     def simulate(self, p=None, theta=None, x0=None, free=()):
         p = self.p0 if p is None else p
@@ -653,22 +563,6 @@ class FitProblem:
         return self.sim.run(x0, self.meas.u, p, theta, free=free, resets=self.resets,
                             xhat=self.xhat if self.resets is not None else None,
                             time=self.meas.time)
-
-    def raw_residuals(self, outputs: np.ndarray) -> np.ndarray:
-        """Measured minus model, shape (N, ny) (all outputs)."""
-        return self.meas.outputs - outputs
-
-    def score(self, residuals: np.ndarray, n_params: int) -> dict[str, float]:
-        """V, BIC, tau, N_eff and BIC with N_eff for residuals of the fitted channels."""
-        r = residuals[self.mask][:, self.channels]
-        n = r.shape[0]
-        s2 = np.maximum(np.mean(r ** 2, axis=0), 1e-300)
-        V = float(n * np.sum(np.log(s2)))
-        tau = max(autocorr_time(r[:, j]) for j in range(r.shape[1]))
-        n_eff = n / tau
-        return {"V": V, "bic": V + n_params * np.log(n),
-                "bic_eff": V / tau + n_params * np.log(n_eff), "tau": tau, "n_eff": n_eff,
-                "sigma2": {nm: float(v) for nm, v in zip(self.channel_names, s2)}}
 
     def evaluate(self, names=(), values=(), p=None, theta=None, x0=None) -> FitResult:
         """A :class:`FitResult` for given values (no optimisation)."""
@@ -919,36 +813,6 @@ class FitProblem:
                 "cosine": float(np.sum(Ja * fd) / max(np.linalg.norm(Ja) * np.linalg.norm(fd),
                                                       1e-300))}
 
-    def _block_meat(self, J, rw, nz, s2w, block_s: float = 0.2):
-        """Middle of the block-sandwich covariance ``B^-1 (sum_b g_b g_b^T) B^-1``:
-        ``g_b`` sums the score ``J^T r`` over blocks of ``block_s`` (whole prediction
-        windows), so residual correlation within a block is accounted for; never
-        below the white-noise value ``s2 J^T J`` scaled to the blocks in use."""
-        n = self.meas.n
-        nch = len(self.channels)
-        L = max(10, int(round(block_s / self.meas.dt)))
-        if self.resets is not None:
-            L = self.horizon.k * max(1, int(round(L / self.horizon.k)))
-        G = (J * rw[:, None]).reshape(n, nch, nz).sum(axis=1)
-        blk = np.arange(n) // L
-        used = np.unique(blk[self.mask])
-        gb = np.stack([np.bincount(blk, weights=G[:, j], minlength=blk.max() + 1)[used]
-                       for j in range(nz)], axis=1)
-        nb = gb.shape[0]
-        meat = gb.T @ gb * (nb / max(nb - nz, 1))
-        white = s2w * (J.T @ J)
-        # the larger of the two along every direction (a diagonal floor keeps it simple)
-        d = np.sqrt(np.maximum(np.diag(white), 0) / np.maximum(np.diag(meat), 1e-300))
-        scale = np.maximum(d, 1.0)
-        return meat * np.outer(scale, scale)
-
-    # -- the predictor ---------------------------------------------------------------
-    def profiled(self) -> tuple[int, ...]:
-        """States estimated afresh in every prediction window (none in simulation)."""
-        if self.horizon.kind != "prediction":
-            return ()
-        return (0, 1) if self.carriage_fixed else (0, 1, 2, 3)
-
     def _refine_restarts(self, iterations: int) -> None:
         """Restart each prediction window from the least-squares initial state of the
         window under the given model (or ``restart_params``; :func:`restart_states`), not
@@ -959,54 +823,6 @@ class FitProblem:
         st = restart_states(self.meas, self._restart_params, self.horizon.k, self.weights,
                             prof, self.sim.n_sub, iterations)
         self.xhat[np.ix_(np.flatnonzero(self.resets), prof)] = st
-
-    def n_windows(self) -> int:
-        return 0 if self.resets is None else int(np.ceil(self.meas.n / self.horizon.k))
-
-    def _weighted(self, res, n_prof: int):
-        """Weighted residuals (N, nch) and their Jacobian (N, nch, nz) of the free
-        quantities; in prediction mode with each window's initial state profiled out
-        (variable projection): per window the residual and the Jacobian are projected
-        onto the complement of the window's sensitivity to its initial state, so the
-        error of the state estimate at the restart does not enter the criterion."""
-        ch = self.channels
-        w = self._w
-        R = (self.meas.outputs[:, ch] - res.outputs[:, ch]) / w[None, :]
-        n, nch = R.shape
-        S = res.sensitivities
-        nz = 0 if S is None else S.shape[2] - n_prof
-        J = np.zeros((n, nch, nz)) if S is None else -(S[:, ch, n_prof:] / w[None, :, None])
-        if not n_prof:
-            return R, J
-        k = self.horizon.k
-        nw = self.n_windows()
-        pad = nw * k - n
-        Sx = S[:, ch, :n_prof] / w[None, :, None]
-
-        def win(a, tail):
-            a = np.concatenate([a, np.zeros((pad,) + a.shape[1:])]) if pad else a
-            return a.reshape((nw, k * nch) + tail)
-
-        Rw, Xw, Jw = win(R, ()), win(Sx, (n_prof,)), win(J, (nz,))
-        U, sv, _ = np.linalg.svd(Xw, full_matrices=False)
-        keep = sv > 1e-9 * np.maximum(sv[:, :1], 1e-300)
-        U = U * keep[:, None, :]
-        Rp = Rw - np.einsum("wij,wj->wi", U, np.einsum("wij,wi->wj", U, Rw))
-        Jp = Jw - np.einsum("wij,wjz->wiz", U, np.einsum("wij,wiz->wjz", U, Jw))
-        Rp = Rp.reshape(nw * k, nch)[:n]
-        Jp = Jp.reshape(nw * k, nch, nz)[:n]
-        return Rp, Jp
-
-    def params_with(self, fit: FitResult) -> Parameters:
-        """The parameter set with the fitted nominal and effect values."""
-        mapping = self.params.to_mapping()
-        for nm in NOMINAL_FREE:
-            mapping["plant"][nm] = float(fit.p[PARAM_NAMES.index(nm)])
-        eff = {}
-        for j, (en, pn) in enumerate(self.model.theta_layout):
-            eff.setdefault(en, {})[pn] = float(fit.theta[j])
-        mapping["effects"] = eff
-        return Parameters.from_mapping(mapping, origin="diagnose refit")
 
 
 __all__ = ["ALTERNATIONS", "FitProblem", "FitResult", "HORIZON_BOUNDS_S", "HORIZON_TIME_CONSTANTS",
