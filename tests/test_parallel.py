@@ -88,3 +88,31 @@ def test_a_dying_worker_is_reported_quietly_with_the_retries_that_happened(tmp_p
     # result was lost with the dead worker
     assert rep["retries"] >= len(starts) - 1
     assert "ERROR" not in out.stderr and "WARNING" not in out.stderr, out.stderr
+
+
+def _dispositions(seed):
+    import signal
+
+    return seed, signal.getsignal(signal.SIGTERM), signal.getsignal(signal.SIGINT)
+
+
+def test_forked_ablation_workers_leave_signals_to_the_parent(monkeypatch):
+    # the command's handler raises in whatever runs; a worker that inherited it printed a
+    # traceback when its pool was ended by SIGTERM after the parent was signalled
+    import signal
+
+    from workbench.studies import experiment
+
+    def handler(signum, frame):      # stands in for the command's handler
+        raise RuntimeError("the parent's handler")
+
+    monkeypatch.setattr(experiment, "_ablation_seed", _dispositions)
+    old = {s: signal.signal(s, handler) for s in (signal.SIGTERM, signal.SIGINT)}
+    try:
+        out = experiment._run_ablation_seeds(None, None, 0, 0, [1, 2, 3], jobs=2)
+    finally:
+        for s, h in old.items():
+            signal.signal(s, h)
+    assert [o[0] for o in out] == [1, 2, 3]
+    assert {o[1] for o in out} == {signal.SIG_DFL}
+    assert {o[2] for o in out} == {signal.SIG_IGN}

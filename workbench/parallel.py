@@ -20,6 +20,7 @@ stderr during the call; the report says what happened instead.
 from __future__ import annotations
 
 import importlib.util
+import signal
 import sys
 import time as _time
 from dataclasses import dataclass, field
@@ -74,6 +75,20 @@ class TaskReport:
     @property
     def ok(self) -> bool:
         return not self.errors
+
+
+def forked_worker_signals() -> None:
+    """Initializer of a forked worker process: the default dispositions of SIGTERM and
+    SIGINT instead of the command's handlers it inherited.
+
+    The parent handles a signal (one line, exit 130/143, its outputs removed) and ends
+    its pool, which stops the workers with SIGTERM. A worker that kept the command's
+    handler would raise inside its task and print a traceback while it dies; with the
+    default it ends silently. SIGINT (Ctrl-C reaches the whole process group) is ignored
+    in the workers: the parent's handler decides for all of them.
+    """
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
 def check_workers(workers: int | None) -> int | None:
@@ -291,4 +306,5 @@ def _retries_done(client, keys, allowed: int) -> int:
         return -1
 
 
-__all__ = ["SchedulerError", "TaskReport", "check_dashboard", "check_workers", "map_tasks"]
+__all__ = ["SchedulerError", "TaskReport", "check_dashboard", "check_workers",
+           "forked_worker_signals", "map_tasks"]

@@ -24,6 +24,7 @@ import numpy as np
 from workbench.errors import DataError, InputTypeError, OptionError, SimulationError
 from workbench.gp import FrictionGP, observer_delay, train_gp
 from workbench.model.params import Parameters
+from workbench.parallel import forked_worker_signals
 from workbench.sim.planner import Trajectory, paper_trajectory
 from workbench.sim.loop import SimResult
 from workbench.sim.greybox import FrictionLawFit, fit_friction_law, fit_friction_swingup
@@ -632,7 +633,7 @@ def _run_ablation_seeds(prm: Parameters, traj: Trajectory, n_train: int, n_resta
         if jobs > 1 and "fork" in mp.get_all_start_methods():
             # the seeds are independent: one forked worker per core (the compiled loop and
             # the imports are inherited, nothing is re-initialised)
-            with mp.get_context("fork").Pool(jobs) as pool:
+            with mp.get_context("fork").Pool(jobs, initializer=forked_worker_signals) as pool:
                 out = []
                 for res in pool.imap(_ablation_seed, seeds, chunksize=1):   # in seed order
                     out.append(res)
