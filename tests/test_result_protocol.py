@@ -3,7 +3,9 @@
 The rule that finds the result types (no list of them is kept anywhere): every dataclass
 named in the ``__all__`` of a workbench module outside the command layer whose name ends
 with one of :data:`workbench.protocol.RESULT_SUFFIXES` (``Result``, ``Summary``,
-``Certificate``, ``Claim``, ``Map``, ``Check``, ``Analysis``, ``Response``). A new result
+``Certificate``, ``Claim``, ``Map``, ``Check``, ``Analysis``, ``Response``), or that has a
+``to_dict()`` (a part of a result with its own JSON form: a margin, a rate, a candidate,
+the horizon, a gain set). A new result
 type is found by the same rule and must answer the three methods; the cheap ones are built
 here and each method is run on them.
 """
@@ -37,7 +39,8 @@ def result_types() -> dict[str, type]:
         for name in getattr(mod, "__all__", ()):
             obj = getattr(mod, name, None)
             if (isinstance(obj, type) and dataclasses.is_dataclass(obj)
-                    and name.endswith(RESULT_SUFFIXES)):
+                    and (name.endswith(RESULT_SUFFIXES)
+                         or callable(getattr(obj, "to_dict", None)))):
                 out[f"{obj.__module__}.{obj.__qualname__}"] = obj
     return out
 
@@ -51,7 +54,7 @@ def test_the_rule_finds_the_results_of_every_package():
     assert {"Certificate", "CheckResult", "VerifyResult", "AuditResult", "SimResult",
             "ModelResponse", "DiagnoseResult", "ModelCheck", "RobustnessResult",
             "MonteCarloResult", "SweepResult", "ReportResult"} <= names
-    assert len(TYPES) >= 30
+    assert len(TYPES) >= 50
 
 
 @pytest.mark.parametrize("qual", sorted(TYPES))

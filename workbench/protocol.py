@@ -1,8 +1,9 @@
 """The result protocol: every result type has ``to_dict()``, ``text()`` and ``plot(ax=None)``.
 
 A result type is a dataclass named in the ``__all__`` of a workbench module whose name
-ends with one of :data:`RESULT_SUFFIXES` (``tests/test_result_protocol.py`` finds them by
-that rule and checks the three methods). :class:`ResultProtocol` gives the two that can
+ends with one of :data:`RESULT_SUFFIXES`, or that has a ``to_dict()`` (a part of a result
+with its own JSON form); ``tests/test_result_protocol.py`` finds them by that rule and
+checks the three methods. :class:`ResultProtocol` gives the two that can
 be said in general:
 
 * ``text()``: the plain-text account a command prints; by default the entries of

@@ -25,6 +25,7 @@ from workbench.errors import DomainError, InputTypeError, OptionError
 from workbench.model.grid import GridEvaluator
 from workbench.model.params import Parameters
 from workbench.validate import check_params
+from workbench.protocol import ResultProtocol
 
 #: Half-width of the design domain |alpha| < ALPHA_LIMIT [rad]: cos(alpha) = 0 at the ends.
 ALPHA_LIMIT = math.pi / 2
@@ -131,7 +132,7 @@ def _evaluator(name: str) -> GridEvaluator:
 
 
 @dataclass(frozen=True)
-class GainSet:
+class GainSet(ResultProtocol):
     """Gains of the design on a grid of angles.
 
     Attributes

@@ -21,7 +21,7 @@ from workbench.protocol import ResultProtocol
 
 # ----------------------------------------------------------------- Monte Carlo
 @dataclass
-class Rate:
+class Rate(ResultProtocol):
     """A success rate with its exact (Clopper-Pearson) confidence interval.
 
     Attributes
@@ -75,7 +75,7 @@ class Rate:
 
 
 @dataclass
-class Distribution:
+class Distribution(ResultProtocol):
     """Spread of a quantity over the runs that have it.
 
     Attributes
@@ -213,7 +213,7 @@ class MonteCarloSummary(ResultProtocol):
 
 # ----------------------------------------------------------------- robustness
 @dataclass
-class SwingupMetrics:
+class SwingupMetrics(ResultProtocol):
     """A swing-up on one plant.
 
     Attributes
@@ -241,7 +241,7 @@ class SwingupMetrics:
 
 
 @dataclass
-class TrackingMetrics:
+class TrackingMetrics(ResultProtocol):
     """A 12-s tracking run on one plant.
 
     Attributes
@@ -266,7 +266,7 @@ class TrackingMetrics:
 
 
 @dataclass
-class Margin:
+class Margin(ResultProtocol):
     """The value of one quantity the loop tolerates (:func:`~workbench.robust.find_margin`).
 
     Attributes
@@ -321,7 +321,7 @@ class Margin:
 
 
 @dataclass
-class LinearMargins:
+class LinearMargins(ResultProtocol):
     """A margin of the linearised loop at each frozen angle.
 
     Attributes
@@ -385,7 +385,7 @@ class LinearMargins:
 
 
 @dataclass
-class MarginsCompared:
+class MarginsCompared(ResultProtocol):
     """A margin found in simulation against the linearised loops' (dead time or T2).
 
     Attributes

@@ -25,7 +25,7 @@ COMPARED_MODES: tuple[str, ...] = ("none", "observer", "gp")
 
 
 @dataclass
-class ModeOutcome:
+class ModeOutcome(ResultProtocol):
     """Outcome of one tracking run of the comparison.
 
     Attributes
@@ -274,7 +274,7 @@ class TrajectorySummary(ResultProtocol):
 
 
 @dataclass
-class AblationTargets:
+class AblationTargets(ResultProtocol):
     """The issue's two targets for the best learned pipeline, measured.
 
     Attributes
@@ -578,7 +578,7 @@ _STAGE_FIELDS: dict[str, tuple[str, ...]] = {
 
 
 @dataclass
-class StageOutcome:
+class StageOutcome(ResultProtocol):
     """Outcome of one stage of an experiment that failed on the truth plant.
 
     Attributes

@@ -24,6 +24,7 @@ from dataclasses import dataclass
 from math import comb
 
 import numpy as np
+from workbench.protocol import ResultProtocol
 
 #: decimals tried for the printed resolution (beyond this a value is a full double)
 MAX_DECIMALS = 12
@@ -44,7 +45,7 @@ ORDERS = (3, 4, 5, 6)
 
 
 @dataclass(frozen=True)
-class Resolution:
+class Resolution(ResultProtocol):
     """What a channel's values tell about its sensor.
 
     Attributes

@@ -38,6 +38,7 @@ import numpy as np
 from workbench.errors import OptionError
 from workbench.ident.data.noise import noise_level
 from workbench.validate import DEFAULT_BUDGET, is_integer, is_real, memory_budget
+from workbench.protocol import ResultProtocol
 
 __all__ = ["BASE_BYTES", "BYTES_PER_SAMPLE", "DEFAULT_BUDGET", "LOAD_BYTES_PER_SAMPLE",
            "HOLD_ERROR_FRACTION", "MIN_RATE_HZ", "MIN_SAMPLES", "SizeDecision", "fit_to_budget",
@@ -91,7 +92,7 @@ def sample_budget(memory_gb: float | None = None) -> int:
 
 
 @dataclass
-class SizeDecision:
+class SizeDecision(ResultProtocol):
     """What the size guard did to a run.
 
     Attributes

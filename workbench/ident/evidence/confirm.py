@@ -49,6 +49,7 @@ import numpy as np
 
 from workbench.errors import OptionError
 from workbench.ident.fitting.problem import FitResult, Horizon
+from workbench.protocol import ResultProtocol
 
 HELDOUT_ALPHA = 0.005
 BLOCK_S = 0.2
@@ -72,7 +73,7 @@ PERM_BATCH_ELEMENTS = 2 ** 18
 
 
 @dataclass
-class Split:
+class Split(ResultProtocol):
     """Training and held-out samples.
 
     Attributes

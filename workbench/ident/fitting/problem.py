@@ -62,7 +62,7 @@ ALTERNATIONS = 1
 
 
 @dataclass
-class Horizon:
+class Horizon(ResultProtocol):
     """How model outputs are computed: ``"simulation"`` (infinite horizon, initial state
     estimated) or ``"prediction"`` (k-step ahead: restarted every ``k`` samples from
     the state estimated from the measurements, so prediction horizons 1..k)."""

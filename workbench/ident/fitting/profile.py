@@ -28,13 +28,14 @@ from scipy import stats
 from workbench.errors import ParameterError, SolverError
 from workbench.ident.fitting.problem import FitProblem, FitResult
 from workbench.model.effects import DEFAULT_LIBRARY, EffectLibrary
+from workbench.protocol import ResultProtocol
 
 #: chi-square(1) 95 % quantile: the likelihood-ratio threshold of a 95 % interval.
 THRESHOLD = float(stats.chi2.ppf(0.95, 1))
 
 
 @dataclass
-class ProfileInterval:
+class ProfileInterval(ResultProtocol):
     """A 95 % profile-likelihood interval.
 
     Attributes

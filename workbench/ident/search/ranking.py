@@ -43,6 +43,7 @@ from workbench.ident.evidence.residuals import noise_level, residual_analysis
 from workbench.model.effects import DEFAULT_LIBRARY, Effect, EffectLibrary
 from workbench.model.params import Parameters
 from workbench.status import RankingStatus
+from workbench.protocol import ResultProtocol
 
 SCORE_THRESHOLD = -10.0
 MIN_IMPROVEMENT = 0.01
@@ -50,7 +51,7 @@ COLLINEAR_CORR = 0.95
 
 
 @dataclass
-class Candidate:
+class Candidate(ResultProtocol):
     """One candidate effect after its quick refit.
 
     Attributes

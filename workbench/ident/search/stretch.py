@@ -31,6 +31,7 @@ from workbench.ident.data.measurements import Measurement
 from workbench.ident.fitting.model import pendulum_model
 from workbench.ident.fitting.problem import theta_vector
 from workbench.model.params import Parameters
+from workbench.protocol import ResultProtocol
 
 #: a window is "not free" where its equation-error RMS exceeds this many times the
 #: median window RMS of the run ...
@@ -48,7 +49,7 @@ WINDOW_S = 0.05
 
 
 @dataclass
-class FreeRun:
+class FreeRun(ResultProtocol):
     """The part of a run that a model can explain.
 
     Attributes
