@@ -12,13 +12,11 @@ import numpy as np
 
 from workbench.commands.tools import (
     add_force_arg, add_params_arg, check_output_dir, check_output_file, check_outputs_free,
-    format_table, load, staged, write_json,
+    load, staged, write_json,
 )
 from workbench.errors import OptionError
 from workbench.files import atomic_write_text, save_figure
 from workbench.model.params import Parameters
-from workbench.robust.results import MonteCarloSummary, Rate, RobustnessSummary
-from workbench.status import RunStatus
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -124,55 +122,6 @@ def _count(value: int, what: str, lo: int) -> int:
     return value
 
 
-def robustness_lines(sm: RobustnessSummary) -> list[str]:
-    """The plain-text summary of a robustness result.
-
-    Parameters
-    ----------
-    sm : RobustnessSummary
-        ``RobustnessResult.summary``.
-
-    Returns
-    -------
-    list of str
-    """
-    lines = ["Robustness of the design to the truth plant (seed %d)" % sm.seed]
-    rows = [{"plant": k, "swing-up": RunStatus.OK if v.success else v.status,
-             "hand-over [s]": "-" if v.handover_time_s is None else f"{v.handover_time_s:.3f}",
-             "max |x| [m]": f"{v.max_abs_x:.3f}"} for k, v in sm.swingup.items()]
-    lines.append(format_table(rows, ["plant", "swing-up", "hand-over [s]", "max |x| [m]"]))
-    rows = []
-    for plant_, by_mode in sm.tracking.items():
-        for m, v in by_mode.items():
-            rows.append({"plant": plant_, "compensation": m, "status": v.status,
-                         "max |e| [mm]": f"{1e3 * v.max_tracking_error:.3f}",
-                         "rms [mm]": f"{1e3 * v.rms_tracking_error:.3f}"})
-    lines.append(format_table(rows, ["plant", "compensation", "status", "max |e| [mm]",
-                                     "rms [mm]"]))
-    rows = []
-    for k, by_mode in sm.margins.items():
-        for m, v in by_mode.items():
-            tol = v.tolerated
-            rows.append({"margin": k, "compensation": m,
-                         "tolerated": "-" if tol is None else
-                         f"{'>= ' if v.bounded else ''}{tol:.4g} {v.unit or ''}",
-                         "truth": "" if v.truth_value is None else
-                         f"{v.truth_value:.4g} ({'inside' if v.truth_inside else 'OUTSIDE'})",
-                         "fails by": v.failure or ""})
-    lines.append(format_table(rows, ["margin", "compensation", "tolerated", "truth", "fails by"],
-                              {"fails by": 60}))
-    dm = sm.delay_margin_s
-    lines.append("delay margin [ms]: simulated " + ", ".join(
-        f"{m} {1e3 * v:.3g}" for m, v in dm.simulated.items() if v is not None)
-        + "; linearised state feedback min " + f"{1e3 * dm.linearised_state_feedback.min:.3g}"
-        + "; linearised observer based min " + ", ".join(
-            f"{m} {1e3 * t.min:.3g}" for m, t in dm.linearised_observer_based.items()))
-    lines.extend(sm.agreement)
-    if sm.lag_certificate is not None:
-        lines.append("certificate: " + sm.lag_certificate["statement"])
-    return lines
-
-
 def run_robustness(args: argparse.Namespace) -> int:
     """``workbench robustness``.
 
@@ -208,7 +157,7 @@ def run_robustness(args: argparse.Namespace) -> int:
     res = robustness(nom, truth, seed=args.seed, modes=modes, margins=margins, angles=angles,
                      progress=not args.no_progress, certify_lag=args.certify_lag)
     sm = res.summary
-    lines = robustness_lines(sm)
+    lines = sm.text().splitlines()
     jpath = Path(args.json) if args.json else out / "robustness.json"
     with staged(out, args) as st:
         fig = st.final(save_figure(plot_delay_margins(sm), st.path / "delay_margins.png",
@@ -218,81 +167,6 @@ def run_robustness(args: argparse.Namespace) -> int:
     print("\n".join(lines))
     print(f"runtime {sm.runtime_s:.1f} s; wrote {jpath}, {out / 'robustness.txt'} and {fig}")
     return 0
-
-
-#: Failed runs printed by name (all are in the JSON and runs.tsv).
-MAX_FAILED_LISTED = 20
-
-
-def _pct(rate: Rate) -> str:
-    if rate.rate is None:
-        return "no runs"
-    return (f"{100 * rate.rate:.1f} % ({rate.successes} of {rate.n}; 95 % CI "
-            f"{100 * rate.ci[0]:.1f}-{100 * rate.ci[1]:.1f} %)")
-
-
-def montecarlo_lines(sm: MonteCarloSummary) -> list[str]:
-    """The plain-text summary of a Monte Carlo study.
-
-    Parameters
-    ----------
-    sm : MonteCarloSummary
-        ``MonteCarloResult.summary``.
-
-    Returns
-    -------
-    list of str
-    """
-    lines = [f"Monte Carlo: {sm.runs_completed} of {sm.runs} runs (seed {sm.seed}, "
-             f"compensation {sm.mode!r}, {sm.where}) in {sm.runtime_s:.1f} s "
-             f"({sm.runs_per_s:.1f} runs/s)",
-             "uncertainty: " + ", ".join(
-                 f"{k} {v['dist']} " + (f"std {v['std']:g} (truncated)" if v["dist"] == "normal"
-                                        else f"[{v['low']:g}, {v['high']:g}]")
-                 for k, v in sm.uncertainty.items())]
-    if sm.swingup_success is not None:
-        lines.append("swing-up success: " + _pct(sm.swingup_success))
-        h = sm.handover_time_s
-        if h.n:
-            lines.append(f"hand-over time [s]: median {h.median:.3f}, 5-95 % "
-                         f"{h.q05:.3f}-{h.q95:.3f}, max {h.max:.3f}")
-    lines.append("tracking completed: " + _pct(sm.tracking_success))
-    e = sm.max_tracking_error
-    if e.n:
-        lines.append(f"max tracking error [mm]: median {1e3 * e.median:.3f}, 5-95 % "
-                     f"{1e3 * e.q05:.3f}-{1e3 * e.q95:.3f}, max {1e3 * e.max:.3f}")
-    tol = sm.tolerance or {}
-    if tol.get("max_tracking_error") is not None:
-        nom = tol.get("nominal_max_tracking_error")
-        lines.append(f"tolerance: max |e| <= {1e3 * tol['max_tracking_error']:.3f} mm ("
-                     + (f"{tol['factor']:g} x the nominal run's {1e3 * nom:.3f} mm"
-                        if tol.get("factor") is not None else "given")
-                     + "); a run beyond it, or whose tracking or swing-up fails, is failed")
-    elif tol:
-        lines.append(f"tolerance: {tol.get('source')}")
-    if sm.passed is not None:
-        lines.append("runs ok: " + _pct(sm.passed))
-    if sm.failed_runs:
-        lines.append(f"FAILED runs ({len(sm.failed_runs)}; re-run one with --run I):")
-        shown = sm.failed_runs[:MAX_FAILED_LISTED]
-        lines += [f"  run {f['run']}: {f['failed_because']}" for f in shown]
-        if len(sm.failed_runs) > len(shown):
-            lines.append(f"  ... and {len(sm.failed_runs) - len(shown)} more (all in the JSON "
-                         "and runs.tsv)")
-    rows = [{"run": w["run"], "outcome": w.get("outcome", w["tracking_status"]),
-             "max |e| [mm]": "-" if w["max_tracking_error"] is None
-             else f"{1e3 * w['max_tracking_error']:.3f}",
-             "swing-up": "" if "swingup_success" not in w else
-             (RunStatus.OK if w["swingup_success"] else w["swingup_message"]),
-             "parameters": ", ".join(f"{k} = {v:.5g}" for k, v in w["params"].items())}
-            for w in sm.worst]
-    if rows:
-        lines.append("worst runs (re-run one with --run I):")
-        lines.append(format_table(rows, ["run", "outcome", "max |e| [mm]", "swing-up",
-                                         "parameters"], {"swing-up": 40}))
-    for i, f in sm.failed_tasks.items():
-        lines.append(f"FAILED task {i} (runs {f['runs'][0]}-{f['runs'][1]}): {f['error']}")
-    return lines
 
 
 def _write_runs_table(path: Path, runs: list[dict]) -> None:
@@ -438,7 +312,7 @@ def run_montecarlo(args: argparse.Namespace) -> int:
                                        else args.tolerance_factor),
                      dashboard=args.dashboard)
     sm = res.summary
-    lines = montecarlo_lines(sm)
+    lines = sm.text().splitlines()
     jpath = Path(args.json) if args.json else out / "montecarlo.json"
     # runs that finished are kept and written even when some tasks failed (exit 1 then)
     with staged(out, args) as st:

@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 from scipy.stats import binomtest
 
-from workbench.files import field_values
+from workbench.files import field_values, format_table
 from workbench.status import RunStatus
 from workbench.protocol import ResultProtocol
 
@@ -120,6 +120,18 @@ class Distribution(ResultProtocol):
         return {"n": 0} if self.n == 0 else field_values(self)
 
 
+#: Failed runs printed by name (all are in the JSON and runs.tsv).
+MAX_FAILED_LISTED = 20
+
+
+def _pct(rate: Rate) -> str:
+    if rate.rate is None:
+        return "no runs"
+    return (f"{100 * rate.rate:.1f} % ({rate.successes} of {rate.n}; 95 % CI "
+            f"{100 * rate.ci[0]:.1f}-{100 * rate.ci[1]:.1f} %)")
+
+
+
 @dataclass
 class MonteCarloSummary(ResultProtocol):
     """The summary of a Monte Carlo study (``montecarlo.json``).
@@ -197,6 +209,60 @@ class MonteCarloSummary(ResultProtocol):
     passed: Rate | None = None
     failed_runs: list[dict[str, Any]] = field(default_factory=list)
     dashboard: str | None = None
+
+    def text(self) -> str:
+        """The plain-text summary (what ``workbench montecarlo`` prints)."""
+        lines = [f"Monte Carlo: {self.runs_completed} of {self.runs} runs (seed {self.seed}, "
+                 f"compensation {self.mode!r}, {self.where}) in {self.runtime_s:.1f} s "
+                 f"({self.runs_per_s:.1f} runs/s)",
+                 "uncertainty: " + ", ".join(
+                     f"{k} {v['dist']} "
+                     + (f"std {v['std']:g} (truncated)" if v["dist"] == "normal"
+                                            else f"[{v['low']:g}, {v['high']:g}]")
+                     for k, v in self.uncertainty.items())]
+        if self.swingup_success is not None:
+            lines.append("swing-up success: " + _pct(self.swingup_success))
+            h = self.handover_time_s
+            if h.n:
+                lines.append(f"hand-over time [s]: median {h.median:.3f}, 5-95 % "
+                             f"{h.q05:.3f}-{h.q95:.3f}, max {h.max:.3f}")
+        lines.append("tracking completed: " + _pct(self.tracking_success))
+        e = self.max_tracking_error
+        if e.n:
+            lines.append(f"max tracking error [mm]: median {1e3 * e.median:.3f}, 5-95 % "
+                         f"{1e3 * e.q05:.3f}-{1e3 * e.q95:.3f}, max {1e3 * e.max:.3f}")
+        tol = self.tolerance or {}
+        if tol.get("max_tracking_error") is not None:
+            nom = tol.get("nominal_max_tracking_error")
+            lines.append(f"tolerance: max |e| <= {1e3 * tol['max_tracking_error']:.3f} mm ("
+                         + (f"{tol['factor']:g} x the nominal run's {1e3 * nom:.3f} mm"
+                            if tol.get("factor") is not None else "given")
+                         + "); a run beyond it, or whose tracking or swing-up fails, is failed")
+        elif tol:
+            lines.append(f"tolerance: {tol.get('source')}")
+        if self.passed is not None:
+            lines.append("runs ok: " + _pct(self.passed))
+        if self.failed_runs:
+            lines.append(f"FAILED runs ({len(self.failed_runs)}; re-run one with --run I):")
+            shown = self.failed_runs[:MAX_FAILED_LISTED]
+            lines += [f"  run {f['run']}: {f['failed_because']}" for f in shown]
+            if len(self.failed_runs) > len(shown):
+                lines.append(f"  ... and {len(self.failed_runs) - len(shown)} more (all in the "
+                             "JSON and runs.tsv)")
+        rows = [{"run": w["run"], "outcome": w.get("outcome", w["tracking_status"]),
+                 "max |e| [mm]": "-" if w["max_tracking_error"] is None
+                 else f"{1e3 * w['max_tracking_error']:.3f}",
+                 "swing-up": "" if "swingup_success" not in w else
+                 (RunStatus.OK if w["swingup_success"] else w["swingup_message"]),
+                 "parameters": ", ".join(f"{k} = {v:.5g}" for k, v in w["params"].items())}
+                for w in self.worst]
+        if rows:
+            lines.append("worst runs (re-run one with --run I):")
+            lines.append(format_table(rows, ["run", "outcome", "max |e| [mm]", "swing-up",
+                                             "parameters"], {"swing-up": 40}))
+        for i, f in self.failed_tasks.items():
+            lines.append(f"FAILED task {i} (runs {f['runs'][0]}-{f['runs'][1]}): {f['error']}")
+        return "\n".join(lines)
 
     def to_dict(self) -> dict[str, Any]:
         """The JSON of ``workbench montecarlo``."""
@@ -453,6 +519,45 @@ class RobustnessSummary(ResultProtocol):
     lag_certificate: dict[str, Any] | None = None
     agreement: list[str] = field(default_factory=list)
     runtime_s: float = 0.0
+
+    def text(self) -> str:
+        """The plain-text summary (what ``workbench robustness`` prints)."""
+        lines = ["Robustness of the design to the truth plant (seed %d)" % self.seed]
+        rows = [{"plant": k, "swing-up": RunStatus.OK if v.success else v.status,
+                 "hand-over [s]": "-" if v.handover_time_s is None else f"{v.handover_time_s:.3f}",
+                 "max |x| [m]": f"{v.max_abs_x:.3f}"} for k, v in self.swingup.items()]
+        lines.append(format_table(rows, ["plant", "swing-up", "hand-over [s]", "max |x| [m]"]))
+        rows = []
+        for plant_, by_mode in self.tracking.items():
+            for m, v in by_mode.items():
+                rows.append({"plant": plant_, "compensation": m, "status": v.status,
+                             "max |e| [mm]": f"{1e3 * v.max_tracking_error:.3f}",
+                             "rms [mm]": f"{1e3 * v.rms_tracking_error:.3f}"})
+        lines.append(format_table(rows, ["plant", "compensation", "status", "max |e| [mm]",
+                                         "rms [mm]"]))
+        rows = []
+        for k, by_mode in self.margins.items():
+            for m, v in by_mode.items():
+                tol = v.tolerated
+                rows.append({"margin": k, "compensation": m,
+                             "tolerated": "-" if tol is None else
+                             f"{'>= ' if v.bounded else ''}{tol:.4g} {v.unit or ''}",
+                             "truth": "" if v.truth_value is None else
+                             f"{v.truth_value:.4g} ({'inside' if v.truth_inside else 'OUTSIDE'})",
+                             "fails by": v.failure or ""})
+        lines.append(format_table(rows, ["margin", "compensation", "tolerated", "truth",
+                                         "fails by"],
+                                  {"fails by": 60}))
+        dm = self.delay_margin_s
+        lines.append("delay margin [ms]: simulated " + ", ".join(
+            f"{m} {1e3 * v:.3g}" for m, v in dm.simulated.items() if v is not None)
+            + "; linearised state feedback min " + f"{1e3 * dm.linearised_state_feedback.min:.3g}"
+            + "; linearised observer based min " + ", ".join(
+                f"{m} {1e3 * t.min:.3g}" for m, t in dm.linearised_observer_based.items()))
+        lines.extend(self.agreement)
+        if self.lag_certificate is not None:
+            lines.append("certificate: " + self.lag_certificate["statement"])
+        return "\n".join(lines)
 
     def to_dict(self) -> dict[str, Any]:
         """The JSON of ``workbench robustness``."""
