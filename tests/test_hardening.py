@@ -13,7 +13,8 @@ import numpy as np
 import pytest
 
 from workbench.certify import certify, check_certificate
-from workbench.certify.check import NOT_VOUCHED, canonical_digest
+from workbench.certify.check import canonical_digest
+from workbench.certify.lmi_kinds import NOT_VOUCHED
 from workbench.commands import _join_negative_values, main
 from workbench.errors import DataError, DomainError, InputTypeError, OptionError, ParameterError
 from workbench.ident.data.measurements import from_arrays, load_measurement
@@ -807,7 +808,7 @@ def test_huge_integers_in_a_mapping_are_rejected_not_raised(cert_dict, edit):
 
 
 def test_limit_words_are_bound_to_the_verified_values(cert_dict):
-    from workbench.certify.check import DOMAIN_SLACK
+    from workbench.certify.lmi_kinds import DOMAIN_SLACK
     base = copy.deepcopy(cert_dict)
     assert check_certificate(_restate(copy.deepcopy(base))).ok
     d = copy.deepcopy(base)
@@ -834,7 +835,7 @@ def test_limit_words_are_bound_to_the_verified_values(cert_dict):
 
 
 def test_a_domain_claim_contradicted_by_the_dual_proof_is_rejected():
-    from workbench.certify.check import verify_nonexistence  # noqa: F401  (the proof's checker)
+    from workbench.certify.proofs import verify_nonexistence  # noqa: F401  (the proof's checker)
     cert = certify("observer", maximize=True, kappa=10.0, prove_limit=False)
     d = cert.to_dict()
     assert d["limit"]["limited_by"] == "domain" and check_certificate(copy.deepcopy(d)).ok
@@ -844,7 +845,7 @@ def test_a_domain_claim_contradicted_by_the_dual_proof_is_rejected():
 
 
 def test_a_grid_beyond_the_checker_limit_is_refused_before_checking(cert_dict):
-    from workbench.certify.check import MAX_CHECK_CELLS
+    from workbench.certify.lmi_kinds import MAX_CHECK_CELLS
     d = copy.deepcopy(cert_dict)
     d["method"]["grid"] = np.linspace(0, d["alpha_max"], MAX_CHECK_CELLS + 2).tolist()
     res = check_certificate(_redigest(d))

@@ -29,7 +29,8 @@ and :class:`~workbench.status.LimitedBy` enums.
 """
 
 from workbench.certify.certificate import certify, check_alpha_max, paper_claim_check, range_map
-from workbench.certify.check import CheckResult, check_certificate, verify_lyapunov
+from workbench.certify.check import CheckResult, check_certificate
+from workbench.certify.proofs import verify_lyapunov
 from workbench.certify.family import SYSTEMS, make_family, system_family
 from workbench.certify.plots import plot_certificate, plot_lyapunov, plot_range_map
 from workbench.certify.results import Certificate, PaperClaim, RangeMap

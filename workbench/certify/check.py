@@ -29,14 +29,9 @@ import numpy as np
 
 from workbench.certify.family import SYSTEMS, system_family
 from workbench.certify.lmi_kinds import (
-    CERTIFICATE_FORMAT, COMMON_LYAPUNOV, DOMAIN_SLACK, KAPPA_ACTIVE, KINDS, KNOWN_KEYS,
-    LIMIT_KEYS, LIMITED_BY, MAX_CHECK_CELLS, METHOD_KEYS, NOT_VOUCHED, REQUIRED_KEYS, LMIKind,
-    LMIKinds,
+    CERTIFICATE_FORMAT, COMMON_LYAPUNOV, KINDS, LMIKind, LMIKinds,
 )
-from workbench.certify.proofs import (
-    CHECKABLE_METHODS, LyapunovCheck, NonexistenceCheck, frozen_alpha_bound, verify_lyapunov,
-    verify_nonexistence,
-)
+from workbench.certify.proofs import LyapunovCheck
 from workbench.errors import WorkbenchError
 from workbench.model.params import Parameters
 from workbench.status import CertificateStatus
@@ -403,9 +398,5 @@ def _check_params(cert, params, fatal: list[str], reasons: list[str], verified: 
     return prm, pdig, plant
 
 
-__all__ = ["CERTIFICATE_FORMAT", "CHECKABLE_METHODS", "CheckResult", "DOMAIN_SLACK",
-           "KAPPA_ACTIVE", "KNOWN_KEYS", "LIMITED_BY", "LIMIT_KEYS", "LyapunovCheck",
-           "MAX_CERTIFICATE_BYTES", "MAX_CHECK_CELLS", "MAX_INT_DIGITS", "METHOD_KEYS",
-           "NOT_VOUCHED", "NonexistenceCheck", "REQUIRED_KEYS", "SOLVER_OK", "canonical_digest",
-           "check_certificate", "frozen_alpha_bound", "parse_certificate_text",
-           "verify_lyapunov", "verify_nonexistence"]
+__all__ = ["CheckResult", "MAX_CERTIFICATE_BYTES", "MAX_INT_DIGITS", "SOLVER_OK",
+           "canonical_digest", "check_certificate", "parse_certificate_text"]
