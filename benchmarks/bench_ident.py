@@ -20,6 +20,13 @@ rod inertia hidden, sensors drawn by the seed): its fits use the k-step predicto
 restart states and one alternation per candidate, the heavier case. The baseline stays
 the open-loop simulation (a reference unit of work, the same in every run).
 
+``diagnose --auto`` on the hanging run is timed in a new process each time, as a user
+runs it: with an empty compile cache (the first run on a machine: each step function is
+compiled to machine code once the VM has simulated
+:data:`~workbench.ident.fitting.simulate.JIT_AFTER_SAMPLES` with it), again with the cache
+that run left, and with ``WORKBENCH_JIT=0`` (CasADi's VM only; the same numbers, bit for
+bit, so the ratio of the two is the compiler's gain).
+
 The ranking fits its candidates in threads (:mod:`workbench.ident.fitting.fitpool`: two on 2
 cores at this length); ``--jobs 1`` times them one after the other.
 
@@ -87,10 +94,11 @@ def _stage(stage: str, duration: float, dt: float, seed: int) -> dict:
     return info
 
 
-def _run_stage(stage: str, duration: float, dt: float, seed: int) -> dict:
+def _run_stage(stage: str, duration: float, dt: float, seed: int,
+               env: dict | None = None) -> dict:
     out = subprocess.run([sys.executable, __file__, "--stage", stage, "--duration",
                           repr(duration), "--dt", repr(dt), "--seed", str(seed)],
-                         capture_output=True, text=True, env=dict(os.environ))
+                         capture_output=True, text=True, env={**os.environ, **(env or {})})
     if out.returncode != 0:
         return {"error": (out.stderr.strip().splitlines() or ["exit %d" % out.returncode])[-1]}
     return json.loads(out.stdout.strip().splitlines()[-1])
@@ -216,7 +224,25 @@ def main(argv=None) -> int:
     r = rank_effects(meas, model, n_jobs=n_threads)
     tr = time.perf_counter() - t0
     rows.append((f"ranking {len(r.candidates)} candidates", tr, 60.0))
-    if not args.skip_auto:
+    if not args.skip_auto and args.kind == "hanging":
+        # each in a fresh process, as a user runs the command: with an empty compile
+        # cache (the first run on a machine), with the cache that run left, and on
+        # CasADi's VM alone (WORKBENCH_JIT=0; the same numbers, bit for bit)
+        import tempfile
+
+        with tempfile.TemporaryDirectory(prefix="bench-ident-cache-") as cache:
+            for label, env in (("empty compile cache", {"WORKBENCH_CACHE": cache}),
+                               ("compile cache of that run", {"WORKBENCH_CACHE": cache}),
+                               ("no compiling, WORKBENCH_JIT=0",
+                                {"WORKBENCH_CACHE": cache, "WORKBENCH_JIT": "0"})):
+                info = _run_stage("auto", args.duration, args.dt, args.seed, env)
+                if "error" in info:
+                    print(f"diagnose --auto ({label}) failed: {info['error']}")
+                    continue
+                rows.append((f"diagnose --auto, new process, {label}", info["time_s"], 60.0))
+                added = ", ".join(info["added"]) or "none"
+        print(f"diagnose --auto added: {added}")
+    elif not args.skip_auto:
         t0 = time.perf_counter()
         d = diagnose(meas, model, auto=True, n_jobs=n_threads)
         ta = time.perf_counter() - t0
@@ -226,9 +252,9 @@ def main(argv=None) -> int:
                  for it in d.iterations[1:]]
         # issue 27: under 60 s (issue 5 asked for 3 min)
         rows.append((f"diagnose --auto ({len(steps)} steps: {', '.join(steps)})", ta, 60.0))
-    print(f"\n{'task':60s} {'time [s]':>9s} {'target':>7s} {'/baseline':>10s}")
+    print(f"\n{'task':64s} {'time [s]':>9s} {'target':>7s} {'/baseline':>10s}")
     for name, tt, target in rows:
-        print(f"{name:60s} {tt:9.2f} {target:7.0f} {tt / base:10.2f}  "
+        print(f"{name:64s} {tt:9.2f} {target:7.0f} {tt / base:10.2f}  "
               f"{'ok' if tt < target else 'SLOW'}")
     print(f"\ncompare fit: {c.fit_percent}; ranked first: {r.best.effect}")
     return 0

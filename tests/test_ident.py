@@ -382,3 +382,39 @@ def test_simulation_through_buffers_is_the_call_exactly(monkeypatch):
             assert (a is None) == (b is None)
             if a is not None:
                 np.testing.assert_array_equal(a, b)
+
+
+def test_compiled_step_gives_the_vm_results_bit_for_bit(monkeypatch):
+    # a step function is compiled once the VM has simulated JIT_AFTER_SAMPLES with it;
+    # the compiled twin must give the same bits (so where the switch falls changes no
+    # decision), and WORKBENCH_JIT=0 keeps the VM
+    import shutil
+
+    import workbench.ident.fitting.simulate as simulate
+
+    if shutil.which("gcc") is None:
+        pytest.skip("no gcc on the PATH: the simulator stays on CasADi's VM")
+    meas, model, _ = hidden_case(["joint_coulomb", "input_delay"], 0, duration=2.0,
+                                 dt=1e-3, seed=3)
+    model.set_effect("joint_coulomb")
+    gm = pendulum_model(list(model.effects), model.library)
+    p, th = model.vector(), np.array(effect_vector(model))
+    free = (("x0", 0), ("x0", 1), ("p", 0), ("theta", 0), ("theta", 1))
+    monkeypatch.setattr(simulate, "JIT_AFTER_SAMPLES", 3 * meas.n)
+    # a dt no other test uses, so this step function starts its count at 0 here
+    sim = simulate.Simulator(gm, meas.dt * (1 + 1e-12))
+    step = simulate._step_function(gm, sim.dt, sim.n_sub, free)
+    runs = []
+    for _ in range(5):
+        runs.append(sim.run([0.3, 0, 0, 0], meas.u, p, th, free=free))
+    assert step.fast is not None and step.fast is not step.vm
+    assert step.fast.is_a("External", True)
+    for r in runs[1:]:
+        for name in ("states", "outputs", "sensitivities"):
+            np.testing.assert_array_equal(getattr(r, name), getattr(runs[0], name))
+    monkeypatch.setenv("WORKBENCH_JIT", "0")
+    sim2 = simulate.Simulator(gm, meas.dt * (1 + 2e-12))
+    for _ in range(4):
+        sim2.run([0.3, 0, 0, 0], meas.u, p, th, free=free)
+    step2 = simulate._step_function(gm, sim2.dt, sim2.n_sub, free)
+    assert step2.fast is step2.vm

@@ -81,3 +81,21 @@ def test_the_test_run_compiles_into_a_temporary_cache():
     root = cache_root().resolve()
     assert root.is_relative_to(Path(tempfile.gettempdir()).resolve())
     assert root.name.startswith("workbench-test-cache-")
+
+
+def test_compile_cache_prunes_the_least_recently_used(tmp_path):
+    import os
+
+    from workbench.model.compile import prune_cache
+
+    for i in range(6):
+        f = tmp_path / f"f{i}.so"
+        f.write_bytes(b"x")
+        os.utime(f, (1000 + i, 1000 + i))
+    (tmp_path / "notes.txt").write_text("kept")
+    assert prune_cache(tmp_path, max_files=6, keep=3) == 0
+    os.utime(tmp_path / "f0.so", (2000, 2000))     # used recently: kept
+    (tmp_path / "f6.so").write_bytes(b"x")
+    assert prune_cache(tmp_path, max_files=6, keep=3) == 4
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["f0.so", "f5.so", "f6.so",
+                                                           "notes.txt"]

@@ -23,6 +23,7 @@ import os
 import shutil
 import subprocess
 import tempfile
+import threading
 import warnings
 from pathlib import Path
 
@@ -30,6 +31,12 @@ import casadi as ca
 
 _FLAGS = ("-O2", "-fPIC", "-shared", "-fno-math-errno")
 _MEMO: dict[str, ca.Function] = {}
+#: Libraries the cache keeps: when a new one makes more, the least recently used are
+#: removed down to :data:`CACHE_KEEP` (each is 10-30 kB; the identification compiles one
+#: step function per model, free set and sample interval, so a study over many logs
+#: would otherwise fill the folder without bound).
+CACHE_MAX_FILES = 4000
+CACHE_KEEP = 3000
 
 
 def cache_root() -> Path:
@@ -85,11 +92,13 @@ def compiled(f: ca.Function) -> ca.Function:
                           RuntimeWarning, stacklevel=2)
             return f
         if not so.exists():
-            out_tmp = so.with_name(f".{so.name}.{os.getpid()}.tmp")
+            # per process and thread: the ranking's threads may compile at once
+            out_tmp = so.with_name(f".{so.name}.{os.getpid()}.{threading.get_ident()}.tmp")
             try:
                 subprocess.run(["gcc", *_FLAGS, "-o", str(out_tmp), str(src), "-lm"],
                                check=True, capture_output=True, text=True)
                 os.replace(out_tmp, so)   # atomic: concurrent processes never see half a file
+                prune_cache(so.parent)
             except (subprocess.CalledProcessError, OSError) as exc:
                 msg = getattr(exc, "stderr", "") or str(exc)
                 warnings.warn(f"compiling {f.name()} failed, using CasADi's virtual machine "
@@ -97,9 +106,46 @@ def compiled(f: ca.Function) -> ca.Function:
                 if out_tmp.exists():
                     out_tmp.unlink()
                 return f
-    ext = ca.external(f.name(), str(so))
+        else:
+            try:
+                os.utime(so)   # recently used: the pruning keeps it
+            except OSError:
+                pass           # removed meanwhile by another process's pruning
+    try:
+        ext = ca.external(f.name(), str(so))
+    except RuntimeError as exc:   # pruned by another process between the check and the load
+        warnings.warn(f"loading {so.name} failed, using CasADi's virtual machine (slower): "
+                      f"{str(exc)[:300]}", RuntimeWarning, stacklevel=2)
+        return f
     _MEMO[key] = ext
     return ext
 
 
-__all__ = ["cache_dir", "cache_root", "compiled", "compiler_available"]
+def prune_cache(folder: Path, max_files: int | None = None, keep: int | None = None) -> int:
+    """Remove the least recently used libraries of ``folder`` when it holds more than
+    ``max_files`` (default :data:`CACHE_MAX_FILES`), down to ``keep``
+    (:data:`CACHE_KEEP`); returns how many were removed. A library that a process has
+    loaded stays mapped in it after the file is gone."""
+    max_files = CACHE_MAX_FILES if max_files is None else max_files
+    keep = CACHE_KEEP if keep is None else keep
+    libs = []
+    for p in Path(folder).glob("*.so"):
+        try:
+            libs.append((p.stat().st_mtime, p))
+        except OSError:
+            continue
+    if len(libs) <= max_files:
+        return 0
+    libs.sort()
+    removed = 0
+    for _, p in libs[:len(libs) - keep]:
+        try:
+            p.unlink()
+            removed += 1
+        except OSError:
+            pass
+    return removed
+
+
+__all__ = ["CACHE_KEEP", "CACHE_MAX_FILES", "cache_dir", "cache_root", "compiled",
+           "compiler_available", "prune_cache"]

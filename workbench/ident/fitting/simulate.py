@@ -21,6 +21,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 from functools import lru_cache
+import threading
 
 import casadi as ca
 import numpy as np
@@ -30,6 +31,7 @@ from workbench.errors import InputTypeError, OptionError, ParameterError, Solver
 from workbench.ident.data.filters import savgol
 from workbench.ident.data.measurements import Measurement, from_arrays
 from workbench.ident.fitting.model import GreyBoxModel, pendulum_model
+from workbench.model.compile import compiled
 from workbench.model.effects import DEFAULT_LIBRARY, EffectLibrary
 from workbench.model.params import Parameters
 from workbench.model.plant import rk4
@@ -137,15 +139,16 @@ class Simulator:
 
     # -- construction of the CasADi functions -------------------------------------------
     def _step(self, free: tuple[tuple[str, int], ...]) -> ca.Function:
-        return _step_function(self.model, self.dt, self.n_sub, free)
+        return _step_function(self.model, self.dt, self.n_sub, free).vm
 
-    def _mapped(self, free, n):
-        key = (free, n)
+    def _mapped(self, free, n, step: ca.Function | None = None):
+        step = self._step(free) if step is None else step
+        key = (free, n, id(step))
         if key not in self._maps:
             if len(self._maps) > 64:
                 self._maps.clear()
-            self._maps[key] = self._step(free).mapaccum("simN", n)
-        return self._maps[key]
+            self._maps[key] = (step, step.mapaccum("simN", n))
+        return self._maps[key][1]
 
     def _chunks(self, free, xa0, W, p, theta):
         """Run the step function over the columns of ``W`` in chunks of :data:`CHUNK`
@@ -158,6 +161,9 @@ class Simulator:
         43.0 and 53.2 s with calls on the same day). Functions with a sparse input or
         output (none of the step functions here) take the call."""
         n = W.shape[1]
+        # one function for the whole run: the VM's, or its compiled twin once the work
+        # done with it pays for the compile (the same numbers, bit for bit)
+        step = _step_function(self.model, self.dt, self.n_sub, free).function(n)
         xa = np.ascontiguousarray(xa0, dtype=float)
         p = np.ascontiguousarray(p, dtype=float)
         theta = np.ascontiguousarray(theta, dtype=float)
@@ -165,7 +171,7 @@ class Simulator:
         tiled: dict = {}
         for i0 in range(0, n, CHUNK):
             i1 = min(n, i0 + CHUNK)
-            F = self._mapped(free, i1 - i0)
+            F = self._mapped(free, i1 - i0, step)
             if not _dense(F):
                 acc, out = F(xa, Wf[:, i0:i1], p, theta)
                 xa = np.asarray(acc[:, -1].full()).ravel()
@@ -326,9 +332,48 @@ def sample_map(model: GreyBoxModel, X: SymArg, u: SymArg, ub: SymArg, k: SymArg,
     return rk4(model.f, rk4(model.f, X, ub, p, th, r, n_sub), u, p, th, dt - r, n_sub)
 
 
+#: Samples simulated with a step function on CasADi's virtual machine before it is
+#: compiled to machine code (:func:`workbench.model.compile.compiled`, cached on disk):
+#: one whole run of a 30 s log at 1 kHz, about what the compile costs, so a fit's many
+#: evaluations of a long run use the compiled step while a short test's one-off
+#: simulation never waits for gcc (``python benchmarks/bench_ident.py`` times
+#: ``diagnose --auto`` with and without compiling). With gcc's ``-O2`` and no ``-march``
+#: the compiled step gives the VM's results bit for bit (tests/test_ident.py), so where
+#: the switch falls changes no number.
+JIT_AFTER_SAMPLES = 30_000
+
+
+class _Step:
+    """A step function on CasADi's VM, and its compiled twin once the work pays for it."""
+
+    def __init__(self, vm: ca.Function):
+        self.vm = vm
+        self.fast: ca.Function | None = None
+        self.samples = 0
+        self._lock = threading.Lock()
+
+    def function(self, n: int) -> ca.Function:
+        """The function to simulate ``n`` more samples with."""
+        if self.fast is not None:
+            return self.fast
+        with self._lock:
+            if self.fast is None:
+                self.samples += int(n)
+                if self.samples >= JIT_AFTER_SAMPLES:
+                    # compiled() returns the VM function itself when there is no compiler
+                    # or WORKBENCH_JIT=0
+                    self.fast = compiled(self.vm)
+        return self.fast if self.fast is not None else self.vm
+
+
 @lru_cache(maxsize=256)
 def _step_function(model: GreyBoxModel, dt: float, n_sub: int,
-                   free: tuple[tuple[str, int], ...]) -> ca.Function:
+                   free: tuple[tuple[str, int], ...]) -> _Step:
+    return _Step(_step_vm(model, dt, n_sub, free))
+
+
+def _step_vm(model: GreyBoxModel, dt: float, n_sub: int,
+             free: tuple[tuple[str, int], ...]) -> ca.Function:
     nx = model.nx
     n_p = model.f.size1_in(2)
     nth = model.f.size1_in(3)
