@@ -116,3 +116,25 @@ def test_forked_ablation_workers_leave_signals_to_the_parent(monkeypatch):
     assert [o[0] for o in out] == [1, 2, 3]
     assert {o[1] for o in out} == {signal.SIG_DFL}
     assert {o[2] for o in out} == {signal.SIG_IGN}
+
+
+def test_one_blas_thread_limits_blas_inside_the_call_only():
+    import numpy as np  # noqa: F401  (loads the BLAS whose threads are limited)
+    from threadpoolctl import threadpool_info
+
+    from workbench.parallel import one_blas_thread
+
+    def blas_threads():
+        return {i["num_threads"] for i in threadpool_info() if i["user_api"] == "blas"}
+
+    before = blas_threads()
+
+    @one_blas_thread
+    def inside(x):
+        """A docstring kept."""
+        return blas_threads(), x
+
+    seen, x = inside(3)
+    assert seen == {1} and x == 3
+    assert inside.__doc__ == "A docstring kept."
+    assert blas_threads() == before

@@ -27,8 +27,10 @@ from dataclasses import dataclass, field
 from typing import Any, Callable, Sequence
 
 from workbench.errors import OptionError, WorkbenchError
+from threadpoolctl import threadpool_limits
 from tqdm import tqdm
 import contextlib
+import functools
 import logging
 
 
@@ -306,5 +308,33 @@ def _retries_done(client, keys, allowed: int) -> int:
         return -1
 
 
+def one_blas_thread(fn: Callable) -> Callable:
+    """Run ``fn`` with BLAS and LAPACK on one thread (the limit is restored after).
+
+    The fits call LAPACK on small matrices (an SVD of a Jacobian with a few columns per
+    iteration), from several threads at once in the ranking, or from forked workers in
+    the studies. OpenBLAS's own threads then add nothing but contention: they spin
+    while the fit threads want the cores (``python benchmarks/bench_ident.py`` times
+    ``diagnose --auto``, which carries this limit). The limit is per call, so code around
+    it keeps its BLAS threads.
+
+    Parameters
+    ----------
+    fn : callable
+        The function to wrap (its name, docstring and signature are kept).
+
+    Returns
+    -------
+    callable
+        ``fn`` under the limit.
+    """
+    @functools.wraps(fn)
+    def wrapper(*args, **kwargs):
+        with threadpool_limits(limits=1, user_api="blas"):
+            return fn(*args, **kwargs)
+
+    return wrapper
+
+
 __all__ = ["SchedulerError", "TaskReport", "check_dashboard", "check_workers",
-           "forked_worker_signals", "map_tasks"]
+           "forked_worker_signals", "map_tasks", "one_blas_thread"]

@@ -24,6 +24,7 @@ from workbench.ident.fitting.problem import FitProblem, Horizon
 from workbench.ident.evidence.residuals import ResidualAnalysis, residual_analysis
 from workbench.model.params import Parameters
 from workbench.protocol import ResultProtocol
+from workbench.parallel import one_blas_thread
 
 UNIT = {"alpha": "rad", "x": "m"}
 #: a binned residual "depends on" a variable when at least this fraction of its bins has
@@ -236,6 +237,7 @@ class ModelCheck(ResultProtocol):
                 "timing_s": self.timing_s}
 
 
+@one_blas_thread
 def check_model(meas: Measurement, params: Parameters,
                 horizon: Horizon | str | int | None = None) -> ModelCheck:
     """Compare ``params`` with ``meas``, run the residual tests and locate the misfit.

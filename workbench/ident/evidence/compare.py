@@ -23,6 +23,7 @@ from workbench.ident.fitting.problem import (FitProblem, FitResult, Horizon, cho
                                      fit_percent, nrmse)
 from workbench.model.params import Parameters
 from workbench.protocol import ResultProtocol
+from workbench.parallel import one_blas_thread
 
 __all__ = ["CompareResult", "compare", "fit_percent", "nrmse"]
 
@@ -109,6 +110,7 @@ class CompareResult(ResultProtocol):
                             output_names=self.output_names, ax=ax)
 
 
+@one_blas_thread
 def compare(meas: Measurement, params: Parameters | None = None,
             horizon: Horizon | str | int | None = None,
             estimate_x0: bool = True, effects: Sequence[str] | None = None,

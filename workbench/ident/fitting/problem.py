@@ -51,6 +51,7 @@ from workbench.ident.fitting.quantities import NOMINAL_BOUNDS, NOMINAL_FREE, Fre
 from workbench.ident.fitting.simulate import Simulator, state_estimate
 from workbench.model.params import Parameters
 from workbench.protocol import ResultProtocol
+from workbench.parallel import one_blas_thread
 
 #: Gauss-Newton passes that fit the prediction windows' restart states under the given
 #: model (:func:`restart_states`)
@@ -569,6 +570,7 @@ class FitProblem(FreeQuantities, Criterion):
         return self.fit(names, start=dict(zip(names, values)), p=p, theta=theta, x0=x0,
                         max_nfev=0)
 
+    @one_blas_thread
     def fit(self, names, start: dict[str, float] | None = None, p=None, theta=None, x0=None,
             max_nfev: int = 50, ftol: float = 1e-8,
             alternations: int | None = None) -> FitResult:

@@ -38,6 +38,7 @@ from workbench.ident.data.size import fit_to_budget, memory_budget
 from workbench.model.params import Parameters
 from workbench.validate import is_integer
 from workbench.protocol import ResultProtocol
+from workbench.parallel import one_blas_thread
 
 
 @dataclass
@@ -1031,6 +1032,7 @@ class _Loop:
                 "timing_s": time.perf_counter() - t_start}
 
 
+@one_blas_thread
 def diagnose(meas: Measurement, params: Parameters, add: Sequence[str] = (),
              auto: bool = False, refit: Sequence[str] = (),
              horizon: Horizon | str | int | None = None, max_steps: int = 4,

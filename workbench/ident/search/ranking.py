@@ -44,6 +44,7 @@ from workbench.model.effects import DEFAULT_LIBRARY, Effect, EffectLibrary
 from workbench.model.params import Parameters
 from workbench.status import RankingStatus
 from workbench.protocol import ResultProtocol
+from workbench.parallel import one_blas_thread
 
 SCORE_THRESHOLD = -10.0
 MIN_IMPROVEMENT = 0.01
@@ -369,6 +370,7 @@ def fit_parameter(meas: Measurement, params: Parameters, base: FitResult, name: 
     return _own(prob, fr, max_nfev), prob
 
 
+@one_blas_thread
 def rank_effects(meas: Measurement, params: Parameters,
                  candidates: Sequence[str] | None = None, refit: Sequence[str] = (),
                  horizon: Horizon | str | int | None = None, base: FitResult | None = None,

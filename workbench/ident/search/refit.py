@@ -25,6 +25,7 @@ from workbench.ident.data.measurements import Measurement
 from workbench.ident.fitting.problem import FitProblem, FitResult, Horizon
 from workbench.model.params import Parameters
 from workbench.protocol import ResultProtocol
+from workbench.parallel import one_blas_thread
 
 #: Relative rise of the weighted cost that a refit may show and still be kept: rounding
 #: (a refit that lands on the start's optimum may cost a few 1e-16 more).
@@ -101,6 +102,7 @@ class RefitResult(ResultProtocol):
         return self.table()
 
 
+@one_blas_thread
 def refit(meas: Measurement, params: Parameters, add: Sequence[str] = (),
           free: Sequence[str] = (), horizon: Horizon | str | int | None = None,
           weights: dict[str, float] | None = None, start: dict[str, float] | None = None,
