@@ -8,7 +8,9 @@ built-in rig (viscous and dry friction), compared with a model without the dry f
 Baseline in the same process, as ``benchmarks/bench_ident.py``: one scipy ``solve_ivp``
 (RK45, rtol 1e-6) simulation of the same model and input, calling the CasADi right-hand
 side point by point; ratios are times over it. The command runs ``--repeat`` times
-(median; its CPU time too, which a loaded machine inflates less than the wall time);
+(median; its CPU time too, which a loaded machine inflates less than the wall time),
+as users run it (its figures drawn in a forked child, :mod:`workbench.commands.forked`),
+then as often with ``WORKBENCH_FORK=0`` (everything in one process);
 the stages are then timed once in this process (after the imports).
 
 Run: ``python benchmarks/bench_compare.py [--duration 30] [--rate 1000] [--repeat 3]``.
@@ -83,17 +85,23 @@ def main(argv=None) -> int:
     base = time.perf_counter() - t0
     print(f"baseline scipy solve_ivp simulation: {base:.2f} s")
 
-    runs, cpus = [], []
-    for k in range(args.repeat):
-        out = tmp / f"out{k}"
-        r0 = resource.getrusage(resource.RUSAGE_CHILDREN)
-        t0 = time.perf_counter()
-        subprocess.run(_workbench() + ["compare", str(csv), "--params", str(mfile), "--out",
-                                       str(out)], check=True, stdout=subprocess.DEVNULL)
-        runs.append(time.perf_counter() - t0)
-        r1 = resource.getrusage(resource.RUSAGE_CHILDREN)
-        cpus.append(r1.ru_utime - r0.ru_utime + r1.ru_stime - r0.ru_stime)
-    cmd, cpu = statistics.median(runs), statistics.median(cpus)
+    def command(fork: str) -> tuple[float, float]:
+        runs, cpus = [], []
+        for k in range(args.repeat):
+            out = tmp / f"out{fork}-{k}"
+            r0 = resource.getrusage(resource.RUSAGE_CHILDREN)
+            t0 = time.perf_counter()
+            subprocess.run(_workbench() + ["compare", str(csv), "--params", str(mfile),
+                                           "--out", str(out)], check=True,
+                           stdout=subprocess.DEVNULL, env={**os.environ, "WORKBENCH_FORK": fork})
+            runs.append(time.perf_counter() - t0)
+            r1 = resource.getrusage(resource.RUSAGE_CHILDREN)
+            cpus.append(r1.ru_utime - r0.ru_utime + r1.ru_stime - r0.ru_stime)
+        return statistics.median(runs), statistics.median(cpus)
+
+    # the runs alternate nothing: first all with the figure child, then all without
+    cmd, cpu = command("1")
+    cmd0, cpu0 = command("0")
 
     stages = []
     t0 = time.perf_counter()
@@ -115,6 +123,9 @@ def main(argv=None) -> int:
     print(f"{'workbench compare --out (fresh process, median)':48s} {cmd:9.2f} "
           f"{TARGET_S:7g} {cmd / base:10.2f}  {'ok' if cmd < TARGET_S else 'SLOW'}")
     print(f"{'  its CPU time (user + system, median)':48s} {cpu:9.2f}")
+    print(f"{'  figures in the same process (WORKBENCH_FORK=0)':48s} {cmd0:9.2f} "
+          f"{TARGET_S:7g} {cmd0 / base:10.2f}  {'ok' if cmd0 < TARGET_S else 'SLOW'}")
+    print(f"{'  its CPU time':48s} {cpu0:9.2f}")
     for name, tt in stages:
         print(f"{'  ' + name:48s} {tt:9.2f} {'':7s} {tt / base:10.2f}")
     print(f"\nfit: {', '.join(f'{k} {v:.2f} %' for k, v in chk.comparison.fit_percent.items())}")

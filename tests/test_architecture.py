@@ -265,7 +265,7 @@ def test_commands_live_in_the_command_layer_named_after_their_package():
     layers = contract_layers()
     assert [m for m in MODULES if m.endswith(".cli") or m == "workbench.cli"] == []
     own = {m.rpartition(".")[2] for m in MODULES if m.startswith("workbench.commands.")}
-    assert own - set(layers) == {"tools", "options"}
+    assert own - set(layers) == {"tools", "options", "forked"}
 
 
 @pytest.mark.parametrize("edges, expected", [

@@ -305,3 +305,16 @@ def test_final_model_values_round_to_their_interval(v, lo, hi, expect):
     from workbench.ident.fitting.modelfile import _nums
 
     assert _nums(v, lo, hi) == expect
+
+
+def test_compare_writes_the_same_files_with_and_without_its_figure_child(tmp_path,
+                                                                          monkeypatch):
+    run = _simulate(tmp_path)
+    model = _no_friction_model(tmp_path)
+    for fork in ("1", "0"):
+        monkeypatch.setenv("WORKBENCH_FORK", fork)
+        assert main(["compare", str(run), "--params", str(model), "--out",
+                     str(tmp_path / f"c{fork}")]) == 0
+    for f in ("compare.png", "residuals.png", "series.csv"):
+        assert (tmp_path / "c1" / f).read_bytes() == (tmp_path / "c0" / f).read_bytes()
+    assert not [p for p in tmp_path.rglob(".*") if p.name.startswith(".workbench-staging")]

@@ -9,16 +9,23 @@ what is missing, add it, refit.
 from __future__ import annotations
 
 import argparse
+import contextlib
+import io
 import math
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
 
+from workbench.commands.forked import ForkedCall
 from workbench.commands.tools import (
     add_force_arg, add_params_arg, check_output_dir, check_output_file, check_outputs_free, load,
     staged, write_json,
 )
 from workbench.files import save_figure, save_figures
 from workbench.errors import OptionError
+
+if TYPE_CHECKING:      # annotations only
+    from workbench.ident.evidence.check import ModelCheck
 
 
 #: Largest --horizon k [samples]; k is also at most the run's length (a window longer than
@@ -242,26 +249,49 @@ def run_compare(args: argparse.Namespace) -> int:
         check_output_dir(args.out)
         check_outputs_free(args.out, [f"{n}.png" for n in COMPARE_FIGURES] + [COMPARE_SERIES],
                            args)
-    params = load(args)
-    meas = load_measurement(args.data, columns=args.columns, time_range=args.time_range,
-                            resample=args.resample)
-    chk = check_model(meas, params, horizon=_horizon(args.horizon))
-    print(chk.text())
-    if args.json:
-        print(f"wrote {write_json(args.json, chk.to_dict())}")
-    if args.out:
-        from workbench.ident.plots import plot_check
-
-        out = Path(args.out)
-        with staged(out, args) as st:
-            # the figures lay themselves out (constrained): no second drawing to trim them
-            paths = [save_figure(fig, st.path / f"{name}.png", dpi=110, bbox_inches=None)
-                     for name, fig in plot_check(chk).items()]
-            paths.append(write_series(st.path / COMPARE_SERIES, chk.series()))
-            written = [st.final(p) for p in paths]
-        for p in written:
-            print(f"wrote {p}")
+    # the figures are drawn in a child that imports matplotlib while this process reads
+    # and fits, and draws while this one writes the series (workbench.commands.forked)
+    with (ForkedCall("workbench.ident.plots", prepare=warm_up_figures) if args.out
+          else contextlib.nullcontext()) as fc:
+        params = load(args)
+        meas = load_measurement(args.data, columns=args.columns, time_range=args.time_range,
+                                resample=args.resample)
+        chk = check_model(meas, params, horizon=_horizon(args.horizon))
+        print(chk.text())
+        if args.json:
+            print(f"wrote {write_json(args.json, chk.to_dict())}")
+        if args.out:
+            out = Path(args.out)
+            with staged(out, args) as st:
+                fc.submit(compare_figures, chk, st.path)
+                series = write_series(st.path / COMPARE_SERIES, chk.series())
+                written = [st.final(p) for p in fc.result() + [series]]
+            for p in written:
+                print(f"wrote {p}")
     return 0
+
+
+def warm_up_figures() -> None:
+    """Draw a throw-away figure to memory: matplotlib's first drawing loads the fonts and
+    fills its caches, which the child of ``compare --out`` does while the fit runs."""
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(2, 1.5), layout="constrained")
+    ax = fig.subplots()
+    ax.plot([0.0, 1.0], [0.0, 1.0], label="a")
+    ax.set_title("t", fontsize=10)
+    ax.set_xlabel("t [s]")
+    ax.legend(fontsize=8)
+    fig.savefig(io.BytesIO(), format="png", dpi=50)
+
+
+def compare_figures(chk: "ModelCheck", folder: Path) -> list[Path]:
+    """Draw compare's figures of ``chk`` and save them in ``folder``; the paths written.
+    The figures lay themselves out (constrained): no second drawing to trim them."""
+    from workbench.ident.plots import plot_check
+
+    return [save_figure(fig, Path(folder) / f"{name}.png", dpi=110, bbox_inches=None)
+            for name, fig in plot_check(chk).items()]
 
 
 def _horizon(spec: str):
