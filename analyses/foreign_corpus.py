@@ -419,14 +419,21 @@ def verdict_problems(stdout: str, verdict: dict) -> list[str]:
 # ------------------------------------------------------------------------ one case
 
 def _noise_read(path: Path, columns: str | None, resample: float | None,
-                sig: dict) -> dict:
+                sig: dict, written: dict) -> dict:
     """The noise level and resolution per measured output of the log as the workbench
-    reads it (in this process; cheap), and ``truth``: the error RMS of the samples as
-    read against the noise-free run. On a resampled log the grid's sample ``k`` is
-    compared with the noise-free sample ``k`` (a constant shift of the whole time axis
-    by the first stamp's jitter is no noise); otherwise the samples are those written."""
+    reads it (in this process; cheap), and ``truth``: the RMS of the sensor's error
+    (white noise, the encoder's grid, the print's rounding) in the samples as read.
+
+    Without resampling that is the samples as written against the noise-free run. A
+    resampled log's grid sample is an interpolation of written samples, so its sensor
+    error is the written samples' error carried through the same interpolation
+    (``np.interp`` of the error onto the grid). What the interpolation loses of the
+    signal itself (its curvature between samples, a dropped stretch bridged by a line)
+    is smooth, no sensor's noise; it is kept apart as ``with_interpolation``: the grid
+    sample against the noise-free sample ``k`` (a constant shift of the whole time axis
+    by the first stamp's jitter is no noise), the truth of the earlier corpora."""
     from workbench.ident.data.measurements import load_measurement
-    from workbench.ident.data.noise import noise_level, resolution
+    from workbench.ident.data.noise import resolution
 
     m = load_measurement(path, columns=columns, resample=resample)
     out = {}
@@ -434,12 +441,15 @@ def _noise_read(path: Path, columns: str | None, resample: float | None,
         if m.measured[ch] and m.excited()[ch]:
             y = m.outputs[:, i]
             if resample is None:
-                ref = sig["clean"][ch]
+                err = y - sig["clean"][ch]
+                extra = {}
             else:
                 k = np.round((m.time - m.time[0]) / sig["dt"]).astype(int)
-                ref = sig["clean_full"][ch][k]
-            out[ch] = {"noise": noise_level(y), **resolution(y).to_dict(),
-                       "truth": float(np.sqrt(np.mean((y - ref) ** 2)))}
+                err = np.interp(m.time, written["t"], written[ch] - sig["clean"][ch])
+                extra = {"with_interpolation": float(np.sqrt(np.mean(
+                    (y - sig["clean_full"][ch][k]) ** 2)))}
+            out[ch] = {"noise": m.noise_std(ch), **resolution(y).to_dict(),
+                       "truth": float(np.sqrt(np.mean(err ** 2))), **extra}
     return out
 
 
@@ -535,7 +545,7 @@ def _run_case(case, folder, max_samples, max_steps, candidates, oracle) -> dict:
     stage["diagnose"] = time.process_time()
     rec["error"] = err.strip()[-1000:] if p.returncode != 0 else None
     try:
-        rec["read"] = _noise_read(log["path"], log["columns"], resample, sig)
+        rec["read"] = _noise_read(log["path"], log["columns"], resample, sig, log["written"])
     except Exception as exc:   # noqa: BLE001 - recorded, as diagnose's own refusal is
         rec["read"] = {"error": f"{type(exc).__name__}: {exc}"}
     stage["read"] = time.process_time()

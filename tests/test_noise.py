@@ -105,3 +105,65 @@ def test_resampled_encoder_keeps_its_grid_as_the_floor():
     y = np.interp(t, tj, q * np.round(np.interp(tj, t, a) / q))
     assert resolution(y).step == 0.0
     np.testing.assert_allclose(noise_level(y), q / np.sqrt(12) * np.sqrt(2 / 3), rtol=1e-6)
+
+
+@pytest.mark.parametrize("rate", [100.0, 200.0, 1000.0, 5000.0])
+@pytest.mark.parametrize("timing", ["jitter", "dropped"])
+def test_noise_at_irregular_instants_and_through_the_interpolation(rate, timing):
+    """Samples at jittered instants, or with samples dropped: differences would mix the
+    slope times the timing error into the noise; the polynomial through the neighbours
+    at their true instants does not. Interpolated onto a uniform grid, the noise's std
+    scales by interpolation_gain."""
+    from workbench.ident.data.noise import interpolation_gain, noise_level_irregular
+
+    rng = np.random.default_rng(int(rate) + (7 if timing == "dropped" else 0))
+    dt = 1.0 / rate
+    t = np.arange(int(30 * rate)) * dt
+    if timing == "jitter":
+        t = np.sort(t + rng.uniform(-0.3, 0.3, t.size) * dt)
+    else:
+        t = t[rng.uniform(size=t.size) > 0.1]
+    sig = 5e-5
+    e = rng.normal(0.0, sig, t.size)
+    y = 0.5 * np.exp(-0.05 * t) * np.sin(2 * np.pi * 0.8 * t) + e
+    np.testing.assert_allclose(noise_level_irregular(t, y), sig, rtol=0.1)
+    tn = np.arange(t[0], t[-1], dt)
+    g = interpolation_gain(t, tn)
+    assert 0.7 < g < 1.0
+    np.testing.assert_allclose(noise_level_irregular(t, y) * g,
+                               np.sqrt(np.mean(np.interp(tn, t, e) ** 2)), rtol=0.1)
+
+
+def test_interpolation_gain_is_one_on_the_same_grid_and_half_way_sqrt_half():
+    from workbench.ident.data.noise import interpolation_gain
+
+    t = np.arange(100) * 1e-3
+    assert interpolation_gain(t, t) == 1.0
+    np.testing.assert_allclose(interpolation_gain(t, t[:-1] + 0.5e-3), np.sqrt(0.5))
+
+
+def test_a_resampled_log_keeps_the_noise_of_its_written_samples(tmp_path):
+    """load_measurement(resample=...) estimates the noise on the samples as written and
+    scales it through the interpolation; a window keeps it, the size guard's decimation
+    drops it (the decimated samples' own level is estimated from them)."""
+    from workbench.ident.data.measurements import load_measurement
+    from workbench.ident.data.size import fit_to_budget
+
+    rng = np.random.default_rng(11)
+    dt = 1e-3
+    t = np.sort(np.arange(20000) * dt + rng.uniform(-0.3, 0.3, 20000) * dt)
+    e = {"alpha": rng.normal(0, 5e-5, t.size), "x": rng.normal(0, 1e-5, t.size)}
+    alpha = np.pi + 0.4 * np.sin(6 * t) + e["alpha"]
+    x = 0.05 * np.sin(2 * t) + e["x"]
+    u = 0.1 * np.cos(2 * t)
+    f = tmp_path / "jitter.csv"
+    np.savetxt(f, np.column_stack([t, u, x, alpha]), delimiter=",", header="t,u,x,alpha",
+               comments="", fmt="%.12g")
+    m = load_measurement(f, resample=dt)
+    assert set(m.noise) == {"alpha", "x"}
+    for ch in ("alpha", "x"):
+        truth = np.sqrt(np.mean(np.interp(m.time, t, e[ch]) ** 2))
+        np.testing.assert_allclose(m.noise_std(ch), truth, rtol=0.1)
+    assert m.window(1.0, 5.0).noise == m.noise
+    dec, decision = fit_to_budget(m, max_samples=5000)
+    assert decision.action != "none" and dec.noise == {}

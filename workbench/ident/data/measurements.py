@@ -38,6 +38,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from workbench.errors import DataError, InputTypeError, OptionError
+from workbench.ident.data.noise import interpolation_gain, noise_level, noise_level_irregular
 from workbench.ident.data.size import LOAD_BYTES_PER_SAMPLE, memory_budget
 
 SIGNALS: tuple[str, ...] = ("t", "u", "x", "alpha")
@@ -99,6 +100,12 @@ class Measurement:
         Everything done to the data in memory, and facts such as "x not measured".
     measured : dict of str to bool
         Whether each signal came from the data (False: assumed zero).
+    noise : dict of str to float
+        Noise std per output known from before the samples were changed in memory
+        [rad, m]: a resampled run's, estimated on the samples at their written instants
+        and scaled by what the interpolation does to white noise
+        (:func:`~workbench.ident.data.noise.interpolation_gain`). Empty: estimated from
+        the samples (:meth:`noise_std`).
     """
 
     time: np.ndarray
@@ -110,6 +117,14 @@ class Measurement:
     source: str = "arrays"
     notes: list[str] = field(default_factory=list)
     measured: dict[str, bool] = field(default_factory=lambda: {s: True for s in SIGNALS})
+    noise: dict[str, float] = field(default_factory=dict)
+
+    def noise_std(self, name: str) -> float:
+        """The noise std of output ``name`` [its unit]: :attr:`noise` where known, else
+        :func:`~workbench.ident.data.noise.noise_level` of its samples."""
+        if name in self.noise:
+            return float(self.noise[name])
+        return noise_level(self.outputs[:, self.output_names.index(name)])
 
     @property
     def n(self) -> int:
@@ -157,7 +172,7 @@ class Measurement:
                            self.outputs[sel].copy(), self.input_names, self.output_names,
                            dict(self.units), self.source,
                            self.notes + [f"time range {t0}:{t1} s selected"],
-                           dict(self.measured))
+                           dict(self.measured), dict(self.noise))
 
     def summary(self) -> dict:
         """Short description for reports and JSON."""
@@ -790,6 +805,7 @@ def from_arrays(t: ArrayLike, u: ArrayLike, x: ArrayLike, alpha: ArrayLike,
         raise DataError(f"{source}: sample interval {med:.3g} s is below {MIN_DT:g} s; is t in "
                         f"seconds? (the pendulum needs no more than 100 kHz; --resample DT "
                         f"interpolates onto a coarser grid)")
+    noise: dict[str, float] = {}
     if resample is not None:
         span = float(t[-1] - t[0])
         if (isinstance(resample, bool) or not isinstance(resample, (int, float))
@@ -805,6 +821,11 @@ def from_arrays(t: ArrayLike, u: ArrayLike, x: ArrayLike, alpha: ArrayLike,
         check_memory(n_new, source, span, what=f"the run resampled at {resample:g} s")
         tn = np.arange(t[0], t[-1] + 0.5 * resample, resample)
         tn = tn[tn <= t[-1]]
+        # the noise of the samples as written, carried through the interpolation: on the
+        # new grid the interpolated noise is correlated, and differences read it low
+        gain = interpolation_gain(t, tn)
+        noise = {name: noise_level_irregular(t, arrs[name]) * gain
+                 for name in ("alpha", "x") if (measured or {}).get(name, True)}
         for name in ("u", "x", "alpha"):
             arrs[name] = np.interp(tn, t, arrs[name])
         notes.append(f"resampled (linear interpolation) from median dt {med:.6g} s "
@@ -826,7 +847,8 @@ def from_arrays(t: ArrayLike, u: ArrayLike, x: ArrayLike, alpha: ArrayLike,
     _sanity(source, t, arrs["u"], arrs["x"], al, measured)
     meas = Measurement(time=t, inputs=arrs["u"].reshape(-1, 1),
                        outputs=np.column_stack([al, arrs["x"]]), source=source, notes=notes,
-                       measured=dict(measured or {s: True for s in SIGNALS}))
+                       measured=dict(measured or {s: True for s in SIGNALS}),
+                       noise=noise)
     return meas
 
 

@@ -219,5 +219,94 @@ def noise_level(y: np.ndarray) -> float:
     return float(max(min(est), res.floor))
 
 
-__all__ = ["GRID_SHARE", "MAX_DECIMALS", "ORDERS", "REST_SHARE", "NORMAL_MAD", "Resolution", "noise_level", "printed_decimals",
+#: neighbours on each side of a sample in the interpolating polynomials of
+#: :func:`noise_level_irregular` (a cubic and a quintic; the least estimate)
+HALF_WIDTHS = (2, 3)
+
+
+def _lagrange_residuals(t: np.ndarray, y: np.ndarray, h: int) -> np.ndarray:
+    """Each interior sample minus the polynomial through its ``h`` neighbours on each
+    side (at the true instants), divided by its noise gain ``sqrt(1 + sum l_i^2)``: for
+    white noise of std sigma every entry has std sigma, whatever the spacing."""
+    n = t.size
+    j = np.arange(h, n - h)
+    offs = [o for o in range(-h, h + 1) if o != 0]
+    tj = t[j]
+    r = y[j].copy()
+    gain = np.ones(j.size)
+    for a in offs:
+        la = np.ones(j.size)
+        for b in offs:
+            if b != a:
+                la *= (tj - t[j + b]) / (t[j + a] - t[j + b])
+        r -= la * y[j + a]
+        gain += la ** 2
+    return r / np.sqrt(gain)
+
+
+def noise_level_irregular(t: np.ndarray, y: np.ndarray) -> float:
+    """Measurement noise std of samples ``y`` taken at the irregular instants ``t``
+    (jittered or dropped samples) [the unit of ``y``], never below the floor of
+    :func:`resolution`.
+
+    Differences of samples at irregular instants mix the timing error with the noise
+    (the slope times the jitter). Here each sample is compared with the polynomial
+    through its neighbours at their true instants (a cubic and a quintic,
+    :data:`HALF_WIDTHS`), which follows the motion to fourth or sixth order whatever the
+    spacing; the least of the two robust estimates, as :func:`noise_level` does with its
+    orders. This is the noise of the samples as written, before any interpolation.
+
+    Parameters
+    ----------
+    t : numpy.ndarray, shape (N,)
+        Sample instants [s], strictly increasing.
+    y : numpy.ndarray, shape (N,)
+        Samples.
+
+    Returns
+    -------
+    float
+    """
+    t = np.asarray(t, float)
+    y = np.asarray(y, float)
+    res = resolution(y)
+    est = []
+    for h in HALF_WIDTHS:
+        if t.size < 2 * h + 1 + 8:
+            break
+        z = _lagrange_residuals(t, y, h)
+        if res.step > 0:
+            est.append(float(np.sqrt(np.pi / 2) * np.mean(np.abs(z - np.median(z)))))
+        else:
+            est.append(float(np.median(np.abs(z - np.median(z))) / NORMAL_MAD))
+    if not est:
+        return float(res.floor)
+    return float(max(min(est), res.floor))
+
+
+def interpolation_gain(t: np.ndarray, t_new: np.ndarray) -> float:
+    """The factor by which linear interpolation from ``t`` onto ``t_new`` scales the
+    std of white noise: ``sqrt(mean((1 - f)^2 + f^2))`` over the new instants, where
+    ``f`` is each one's fraction of the way between its two neighbours (1 where every
+    new instant is an old one; sqrt(2/3) for fractions spread evenly).
+
+    Parameters
+    ----------
+    t : numpy.ndarray, shape (N,)
+        Old instants [s], strictly increasing.
+    t_new : numpy.ndarray, shape (M,)
+        New instants within ``t[0]..t[-1]`` [s].
+
+    Returns
+    -------
+    float
+    """
+    t = np.asarray(t, float)
+    t_new = np.asarray(t_new, float)
+    i = np.clip(np.searchsorted(t, t_new, side="right") - 1, 0, t.size - 2)
+    f = np.clip((t_new - t[i]) / (t[i + 1] - t[i]), 0.0, 1.0)
+    return float(np.sqrt(np.mean((1.0 - f) ** 2 + f ** 2)))
+
+
+__all__ = ["GRID_SHARE", "HALF_WIDTHS", "interpolation_gain", "noise_level_irregular", "MAX_DECIMALS", "ORDERS", "REST_SHARE", "NORMAL_MAD", "Resolution", "noise_level", "printed_decimals",
            "quantisation_step", "resolution"]

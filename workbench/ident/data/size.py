@@ -36,7 +36,6 @@ from typing import Any
 import numpy as np
 
 from workbench.errors import OptionError
-from workbench.ident.data.noise import noise_level
 from workbench.validate import DEFAULT_BUDGET, is_integer, is_real, memory_budget
 from workbench.protocol import ResultProtocol
 
@@ -207,9 +206,9 @@ def _hold_ratio(meas: Any, q: int, T1: float, a: float, noise: float | None = No
 
 def _hold_noise(meas: Any, a: float) -> float:
     """The smaller of x's noise level and ``a`` times alpha's [m] (x only when measured)."""
-    levels = [a * noise_level(meas.alpha)]
+    levels = [a * meas.noise_std("alpha")]
     if meas.measured.get("x", True):
-        levels.append(noise_level(meas.x))
+        levels.append(meas.noise_std("x"))
     return max(min(levels), 1e-15)
 
 
@@ -326,8 +325,12 @@ def fit_to_budget(meas: Any, max_samples: int | None = None,
            + "; then ".join(parts)
            + "; use --time-range A:B to choose the part, or raise the budget "
              "(--max-samples, --memory-gb, WORKBENCH_MEMORY_GB)")
+    # a noise level known from before a resampling describes these samples only as long
+    # as none is averaged away: decimating drops it (the decimated samples' own level
+    # is estimated from them)
     new = dataclasses.replace(meas, time=t, inputs=u, outputs=y, notes=list(meas.notes) + [msg],
-                              measured=dict(meas.measured), units=dict(meas.units))
+                              measured=dict(meas.measured), units=dict(meas.units),
+                              noise=dict(meas.noise) if q == 1 else {})
     return new, SizeDecision(action, n, int(t.size), fs, fs / q, q, t0, float(t[-1]), budget,
                              msg, hold_error=ratio, hold_limited=limited)
 

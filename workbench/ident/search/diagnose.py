@@ -33,7 +33,7 @@ from workbench.ident.search.ranking import (MAX_REWEIGHT, MIN_IMPROVEMENT, SCORE
 from workbench.ident.fitting.profile import needs_profile, profile_interval
 from workbench.ident.search.refit import refit as refit_fn
 from workbench.ident.search.stretch import free_run
-from workbench.ident.evidence.residuals import ResidualAnalysis, noise_level, residual_analysis
+from workbench.ident.evidence.residuals import ResidualAnalysis, residual_analysis
 from workbench.ident.data.size import fit_to_budget, memory_budget
 from workbench.model.params import Parameters
 from workbench.validate import is_integer
@@ -409,8 +409,7 @@ class _Loop:
         self.base, self.weights, self.prob0 = fit_base(meas, params, refit=refit,
                                                        horizon=self.hz, mask=self.train)
         self.ch, self.w = self.prob0.channels, self.prob0._w
-        self.noise = {nm: max(noise_level(meas.outputs[:, i]), 1e-15)
-                      for i, nm in zip(self.ch, self.prob0.channel_names)}
+        self.noise = {nm: max(meas.noise_std(nm), 1e-15) for nm in self.prob0.channel_names}
         # where the input feeds the measurements back (the k-step predictor: the model's
         # simulation diverges, as under a balancing controller), a finding must not buy
         # its fit by predicting outputs the encoders rule out (confirm.beyond_resolution)

@@ -39,7 +39,7 @@ from workbench.ident.data.measurements import Measurement
 from workbench.ident.fitting.model import pendulum_model
 from workbench.ident.fitting.fitpool import fit_threads, in_threads
 from workbench.ident.fitting.problem import FitProblem, FitResult, Horizon
-from workbench.ident.evidence.residuals import noise_level, residual_analysis
+from workbench.ident.evidence.residuals import residual_analysis
 from workbench.model.effects import DEFAULT_LIBRARY, Effect, EffectLibrary
 from workbench.model.params import Parameters
 from workbench.status import RankingStatus
@@ -628,7 +628,7 @@ def ml_weights(fit: FitResult, prob: FitProblem,
     (:func:`~workbench.ident.evidence.residuals.noise_level`) [rad, m]."""
     m = slice(None) if mask is None else mask
     return {nm: max(float(np.sqrt(np.mean(fit.residuals[m, i] ** 2))),
-                    noise_level(prob.meas.outputs[:, i]), 1e-12)
+                    prob.meas.noise_std(nm), 1e-12)
             for i, nm in zip(prob.channels, prob.channel_names)}
 
 
