@@ -318,3 +318,20 @@ def test_compare_writes_the_same_files_with_and_without_its_figure_child(tmp_pat
     for f in ("compare.png", "residuals.png", "series.csv"):
         assert (tmp_path / "c1" / f).read_bytes() == (tmp_path / "c0" / f).read_bytes()
     assert not [p for p in tmp_path.rglob(".*") if p.name.startswith(".workbench-staging")]
+
+
+def test_compare_leaves_nothing_when_it_fails_while_its_figure_child_draws(tmp_path,
+                                                                          monkeypatch, capsys):
+    import workbench.ident.data.export as export
+
+    run = _simulate(tmp_path)
+    model = _no_friction_model(tmp_path)
+
+    def broken(path, series):
+        raise OSError(28, "No space left on device", str(path))
+
+    monkeypatch.setattr(export, "write_series", broken)
+    out = tmp_path / "c"
+    assert main(["compare", str(run), "--params", str(model), "--out", str(out)]) == 2
+    assert "No space left on device" in capsys.readouterr().err
+    assert not out.exists() or list(out.iterdir()) == []

@@ -263,9 +263,15 @@ def run_compare(args: argparse.Namespace) -> int:
         if args.out:
             out = Path(args.out)
             with staged(out, args) as st:
-                fc.submit(compare_figures, chk, st.path)
-                series = write_series(st.path / COMPARE_SERIES, chk.series())
-                written = [st.final(p) for p in fc.result() + [series]]
+                try:
+                    fc.submit(compare_figures, chk, st.path)
+                    series = write_series(st.path / COMPARE_SERIES, chk.series())
+                    written = [st.final(p) for p in fc.result() + [series]]
+                except BaseException:
+                    # the child ends before the staging folder is removed: it must not
+                    # write into (and so make again) a folder already cleaned up
+                    fc.close()
+                    raise
             for p in written:
                 print(f"wrote {p}")
     return 0
