@@ -418,8 +418,19 @@ def verdict_problems(stdout: str, verdict: dict) -> list[str]:
 
 # ------------------------------------------------------------------------ one case
 
+def _kept(time: np.ndarray, size: dict | None) -> np.ndarray:
+    """Indices of the samples diagnose kept after its size guard (every ``factor``-th
+    sample, then the span up to ``t_end``; all without a guard's action)."""
+    if not size or size.get("action", "none") == "none":
+        return np.arange(time.size)
+    idx = np.arange(0, time.size, int(size.get("factor") or 1))
+    eps = 1e-9 * max(1.0, abs(float(time[-1])))
+    t0, t1 = float(size.get("t_start", time[0])), float(size.get("t_end", time[-1]))
+    return idx[(time[idx] >= t0 - eps) & (time[idx] <= t1 + eps)]
+
+
 def _noise_read(path: Path, columns: str | None, resample: float | None,
-                sig: dict, written: dict) -> dict:
+                sig: dict, written: dict, size: dict | None = None) -> dict:
     """The noise level and resolution per measured output of the log as the workbench
     reads it (in this process; cheap), and ``truth``: the RMS of the sensor's error
     (white noise, the encoder's grid, the print's rounding) in the samples as read.
@@ -431,7 +442,11 @@ def _noise_read(path: Path, columns: str | None, resample: float | None,
     signal itself (its curvature between samples, a dropped stretch bridged by a line)
     is smooth, no sensor's noise; it is kept apart as ``with_interpolation``: the grid
     sample against the noise-free sample ``k`` (a constant shift of the whole time axis
-    by the first stamp's jitter is no noise), the truth of the earlier corpora."""
+    by the first stamp's jitter is no noise), the truth of the earlier corpora.
+
+    The truth is taken over the samples diagnose kept after its size guard (``size``,
+    the JSON's ``settings.size``): an encoder's error at rest is a constant up to half a
+    step, so a log cut to its first, swinging part has another error than the whole."""
     from workbench.ident.data.measurements import load_measurement
     from workbench.ident.data.noise import resolution
 
@@ -448,8 +463,13 @@ def _noise_read(path: Path, columns: str | None, resample: float | None,
                 err = np.interp(m.time, written["t"], written[ch] - sig["clean"][ch])
                 extra = {"with_interpolation": float(np.sqrt(np.mean(
                     (y - sig["clean_full"][ch][k]) ** 2)))}
+            kept = _kept(m.time, size)
+            if "with_interpolation" in extra:
+                extra["with_interpolation"] = float(np.sqrt(np.mean(
+                    (y - sig["clean_full"][ch][k])[kept] ** 2)))
             out[ch] = {"noise": m.noise_std(ch), **resolution(y).to_dict(),
-                       "truth": float(np.sqrt(np.mean(err ** 2))), **extra}
+                       "truth": float(np.sqrt(np.mean(err[kept] ** 2))),
+                       "truth_whole_log": float(np.sqrt(np.mean(err ** 2))), **extra}
     return out
 
 
@@ -544,14 +564,15 @@ def _run_case(case, folder, max_samples, max_steps, candidates, oracle) -> dict:
     rec["traceback"] = err[err.index("Traceback"):][-3000:] if "Traceback" in err else None
     stage["diagnose"] = time.process_time()
     rec["error"] = err.strip()[-1000:] if p.returncode != 0 else None
-    try:
-        rec["read"] = _noise_read(log["path"], log["columns"], resample, sig, log["written"])
-    except Exception as exc:   # noqa: BLE001 - recorded, as diagnose's own refusal is
-        rec["read"] = {"error": f"{type(exc).__name__}: {exc}"}
-    stage["read"] = time.process_time()
     j = None
     if p.returncode == 0 and jfile.exists():
         j = json.loads(jfile.read_text())
+    try:
+        rec["read"] = _noise_read(log["path"], log["columns"], resample, sig, log["written"],
+                                  j["settings"]["size"] if j is not None else None)
+    except Exception as exc:   # noqa: BLE001 - recorded, as diagnose's own refusal is
+        rec["read"] = {"error": f"{type(exc).__name__}: {exc}"}
+    stage["read"] = time.process_time()
     rec["status"] = "ok" if j is not None else ("refused" if p.returncode == EXIT_USAGE
                                                 else "error")
     if j is not None:

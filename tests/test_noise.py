@@ -144,8 +144,8 @@ def test_interpolation_gain_is_one_on_the_same_grid_and_half_way_sqrt_half():
 
 def test_a_resampled_log_keeps_the_noise_of_its_written_samples(tmp_path):
     """load_measurement(resample=...) estimates the noise on the samples as written and
-    scales it through the interpolation; a window keeps it, the size guard's decimation
-    drops it (the decimated samples' own level is estimated from them)."""
+    scales it through the interpolation; a window and the size guard's decimation (every
+    q-th sample, each with its noise) keep it."""
     from workbench.ident.data.measurements import load_measurement
     from workbench.ident.data.size import fit_to_budget
 
@@ -166,4 +166,7 @@ def test_a_resampled_log_keeps_the_noise_of_its_written_samples(tmp_path):
         np.testing.assert_allclose(m.noise_std(ch), truth, rtol=0.1)
     assert m.window(1.0, 5.0).noise == m.noise
     dec, decision = fit_to_budget(m, max_samples=5000)
-    assert decision.action != "none" and dec.noise == {}
+    assert decision.action != "none" and dec.noise == m.noise
+    for ch in ("alpha", "x"):   # the kept samples' error: the same level
+        kept = np.interp(dec.time, t, e[ch])
+        np.testing.assert_allclose(dec.noise_std(ch), np.sqrt(np.mean(kept ** 2)), rtol=0.1)

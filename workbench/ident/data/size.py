@@ -325,12 +325,11 @@ def fit_to_budget(meas: Any, max_samples: int | None = None,
            + "; then ".join(parts)
            + "; use --time-range A:B to choose the part, or raise the budget "
              "(--max-samples, --memory-gb, WORKBENCH_MEMORY_GB)")
-    # a noise level known from before a resampling describes these samples only as long
-    # as none is averaged away: decimating drops it (the decimated samples' own level
-    # is estimated from them)
+    # the outputs keep every q-th sample, each with the noise it had: a noise level known
+    # from before a resampling (Measurement.noise) still holds
     new = dataclasses.replace(meas, time=t, inputs=u, outputs=y, notes=list(meas.notes) + [msg],
                               measured=dict(meas.measured), units=dict(meas.units),
-                              noise=dict(meas.noise) if q == 1 else {})
+                              noise=dict(meas.noise))
     return new, SizeDecision(action, n, int(t.size), fs, fs / q, q, t0, float(t[-1]), budget,
                              msg, hold_error=ratio, hold_limited=limited)
 
