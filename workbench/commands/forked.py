@@ -111,9 +111,9 @@ class ForkedCall:
                 if not data:                # the parent went on without us
                     os._exit(0)
                 fn, args = pickle.loads(data)
-                out = ("ok", fn(*args))
+                out = ("returned", fn(*args))
             except BaseException as exc:   # noqa: BLE001 - reported to the parent
-                out = ("error", f"{type(exc).__name__}: {exc}")
+                out = ("raised", f"{type(exc).__name__}: {exc}")
             _write_all(w_res, pickle.dumps(out, protocol=pickle.HIGHEST_PROTOCOL))
         except BaseException:              # noqa: BLE001 - nothing to tell; the exit code says it
             code = 1
@@ -161,7 +161,7 @@ class ForkedCall:
             raise ForkedCallError(f"the child process drawing the figures ended without a "
                                   f"result (wait status {status})")
         kind, value = pickle.loads(data)
-        if kind != "ok":
+        if kind != "returned":
             raise ForkedCallError(f"in the child process: {value}")
         return value
 
