@@ -107,6 +107,21 @@ def test_the_heldout_error_must_fall_and_not_rise_beyond_the_resolution():
     assert NoRiseBeyondResolution()(trial()).passed
 
 
+def test_a_free_swing_friction_law_passes_on_its_energy_balance():
+    ho = {"fell": False, "before": 1.007, "after": 0.75, "p_value": 0.14, "n_blocks": 23,
+          "alpha": 0.005}
+    energy = {"applies": True, "half_cycles": 13, "p_value": 2.4e-4, "confirmed": True}
+    assert HeldOutFalls()(trial(heldout={**ho, "energy": energy,
+                                         "energy_confirms": True})).passed
+    v = HeldOutFalls()(trial(heldout={**ho, "energy": {**energy, "p_value": 0.03,
+                                                       "confirmed": False},
+                                      "energy_confirms": False}))
+    assert not v.passed
+    assert v.reasons == ("the held-out error does not fall significantly (1.007 -> 0.75, "
+                         "one-sided p = 0.14 over 23 held-out blocks, needs < 0.005; the "
+                         "energy balance of 13 half cycles: one-sided p = 0.03)",)
+
+
 @pytest.mark.parametrize("kw, failed", [
     ({"residual_to_noise": {"alpha": 1.0}}, {"above_noise_floor"}),
     ({"converged": False}, {"in_sample_significant", "converged", "ci_excludes_null"}),

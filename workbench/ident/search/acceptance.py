@@ -200,20 +200,29 @@ class IntervalExcludesNull:
 @dataclass(frozen=True)
 class HeldOutFalls:
     """The error on the held-out blocks falls significantly (the one-sided sign-flip
-    test of :func:`~workbench.ident.evidence.confirm.confirm`, at its ``alpha``)."""
+    test of :func:`~workbench.ident.evidence.confirm.confirm`, at its ``alpha``); on a free
+    swing a joint-friction law also passes where its held-out error fell and the energy
+    balance of the turning points needs it (``energy_confirms``,
+    :func:`~workbench.ident.evidence.energy.energy_test`, at the same ``alpha``)."""
 
     name: str = "heldout_falls"
 
     def __call__(self, trial: Trial) -> Verdict:
         ho = trial.heldout
-        if ho["fell"]:
+        if ho["fell"] or ho.get("energy_confirms"):
             return Verdict(self.name, True)
         if not trial.converged:
             return Verdict(self.name, False)
+        en = ho.get("energy")
+        energy = ""
+        if en is not None:
+            energy = (f"; the energy balance of {en.get('half_cycles', 0)} half cycles: "
+                      + (f"one-sided p = {en['p_value']:.2g}" if en["applies"]
+                         else en.get("why", "not applicable")))
         return Verdict(self.name, False, (
             f"the held-out error does not fall significantly ({ho['before']:.4g} "
             f"-> {ho['after']:.4g}, one-sided p = {ho['p_value']:.2g} over "
-            f"{ho['n_blocks']} held-out blocks, needs < {ho['alpha']:g})",))
+            f"{ho['n_blocks']} held-out blocks, needs < {ho['alpha']:g}{energy})",))
 
 
 @dataclass(frozen=True)

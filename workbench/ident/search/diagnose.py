@@ -21,6 +21,7 @@ from workbench.ident.search.acceptance import (ACCEPTANCE, NOISE_RATIO, Trial,
                                                ci_excludes, ci_excludes_null, judge,
                                                resolution_why)
 from workbench.ident.evidence.confirm import HELDOUT_ALPHA, confirm, heldout_error, split
+from workbench.ident.evidence.energy import energy_test
 from workbench.ident.data.measurements import Measurement
 from workbench.ident.fitting.modelfile import model_table, sensors_line, with_measured_sensors
 from workbench.ident.fitting.fitpool import fit_threads
@@ -235,10 +236,24 @@ class DiagnoseResult(ResultProtocol):
                          "score": "" if it["score"] is None else f"{it['score']:.1f}",
                          "p held-out": f"{it['heldout']['p_value']:.2g}" if "heldout" in it
                          else ""})
+        energy = any((it.get("heldout") or {}).get("energy", {}).get("applies")
+                     for it in self.iterations)
+        for r, it in zip(rows, self.iterations):
+            en = (it.get("heldout") or {}).get("energy")
+            if energy:
+                r["p energy"] = f"{en['p_value']:.2g}" if en and en.get("applies") else ""
         cols = ["step", "effect", "held-out err"] + \
-            [f"fit {k} %" for k in self.iterations[0]["fit_percent"]] + ["score", "p held-out"]
+            [f"fit {k} %" for k in self.iterations[0]["fit_percent"]] + ["score", "p held-out"] \
+            + (["p energy"] if energy else [])
         notes = [f"step {it['step']}: {n}" for it in self.iterations for n in it.get("notes", [])
                  if it.get("accepted")]
+        notes += [f"step {it['step']}: confirmed by the energy balance of "
+                  f"{it['heldout']['energy']['half_cycles']} half cycles (one-sided p = "
+                  f"{it['heldout']['energy']['p_value']:.2g}); the held-out blocks alone "
+                  f"gave p = {it['heldout']['p_value']:.2g}"
+                  for it in self.iterations if it.get("accepted")
+                  and (it.get("heldout") or {}).get("energy_confirms")
+                  and not it["heldout"]["fell"]]
         notes += [f"step {it['step']}: channel weights re-estimated for the accepted model; "
                   f"every held-out error above is in the final weights"
                   for it in self.iterations if it.get("reweighted")]
@@ -410,6 +425,11 @@ class _Loop:
                                                        horizon=self.hz, mask=self.train)
         self.ch, self.w = self.prob0.channels, self.prob0._w
         self.noise = {nm: max(meas.noise_std(nm), 1e-15) for nm in self.prob0.channel_names}
+        # a free swing (the carriage at rest, the angle simulated over the whole run): its
+        # friction laws are also tested on the energy of its turning points
+        ex = meas.excited()
+        self.free_swing = bool(self.hz.kind != "prediction" and ex["alpha"] and not ex["x"]
+                               and not ex["u"] and "alpha" in self.noise)
         # where the input feeds the measurements back (the k-step predictor: the model's
         # simulation diverges, as under a balancing controller), a finding must not buy
         # its fit by predicting outputs the encoders rule out (confirm.beyond_resolution)
@@ -456,6 +476,27 @@ class _Loop:
         self.evidence = residual_analysis(self.meas, problem=self.prob0, fit=self.base).evidence
         self.tested_fit: tuple[FitResult, Parameters] | None = None
 
+    def confirm(self, before: FitResult, after: FitResult, effect: str | None) -> dict:
+        """The held-out confirmation of ``after`` against ``before``
+        (:func:`~workbench.ident.evidence.confirm.confirm`); on a free swing, a joint-friction
+        ``effect`` is also confirmed by the energy balance of the turning points
+        (:func:`~workbench.ident.evidence.energy.energy_test`) where the held-out error
+        fell and did not rise beyond the encoders' resolution."""
+        ho = confirm(before, after, self.ch, self.w, self.sp, steps=self.steps)
+        if (effect is None or not self.free_swing
+                or self.params.library.get(effect).entry != "joint_torque"
+                or effect not in after.effects):
+            return ho
+        en = energy_test(self.meas, after, effect, self.params.library,
+                         self.noise["alpha"], quantisation_step(self.meas.alpha),
+                         alpha=ho["alpha"])
+        rose = bool(ho.get("beyond_resolution", {}).get("rose"))
+        by_energy = bool(en["confirmed"] and ho["after"] < ho["before"] and not rose)
+        ho = {**ho, "energy": en, "energy_confirms": by_energy}
+        if by_energy and not ho["confirmed"]:
+            ho["confirmed"] = True
+        return ho
+
     def heldout(self, fit: FitResult) -> float:
         """Weighted squared error of ``fit`` on the held-out blocks."""
         return heldout_error(fit, self.ch, self.w, self.sp.test)
@@ -500,7 +541,7 @@ class _Loop:
         # confirmed: where it stopped says nothing about the effect
         sc = (score_against(self.cur_fit, rr.after, k) if converged
               else {"score": None, "delta_bic": None, "improvement": None})
-        ho = confirm(self.cur_fit, rr.after, self.ch, self.w, self.sp, steps=self.steps)
+        ho = self.confirm(self.cur_fit, rr.after, None if par else effect)
         if not converged:
             ho = {**ho, "confirmed": False, "not_tested": "the refit did not converge"}
         # a residual at its noise level leaves nothing a candidate could explain: an
@@ -745,7 +786,7 @@ class _Loop:
             sc = score_against(without, self.cur_fit, k)
             in_sample = bool(sc["score"] < SCORE_THRESHOLD
                              and sc["improvement"] >= MIN_IMPROVEMENT)
-            ho = confirm(without, self.cur_fit, self.ch, self.w, self.sp, steps=self.steps)
+            ho = self.confirm(without, self.cur_fit, None if par else f)
             needed = in_sample and bool(ho["confirmed"])
             rec = {"finding": f, "removed": not needed, "score": sc["score"],
                    "improvement": sc["improvement"], "in_sample_significant": in_sample,
