@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -331,7 +332,27 @@ def test_compare_leaves_nothing_when_it_fails_while_its_figure_child_draws(tmp_p
         raise OSError(28, "No space left on device", str(path))
 
     monkeypatch.setattr(export, "write_series", broken)
+    # the child is ended while the staging folder still exists (else a child still
+    # drawing could write into, and so make again, a folder already cleaned up)
+    import workbench.commands.forked as forked
+
+    seen: dict = {"staging": None, "at_close": []}
+    submit, close = forked.ForkedCall.submit, forked.ForkedCall.close
+
+    def submit_spy(self, fn, *args):
+        seen["staging"] = Path(args[-1])
+        return submit(self, fn, *args)
+
+    def close_spy(self):
+        if seen["staging"] is not None:
+            seen["at_close"].append(seen["staging"].exists())
+        return close(self)
+
+    monkeypatch.setattr(forked.ForkedCall, "submit", submit_spy)
+    monkeypatch.setattr(forked.ForkedCall, "close", close_spy)
     out = tmp_path / "c"
     assert main(["compare", str(run), "--params", str(model), "--out", str(out)]) == 2
     assert "No space left on device" in capsys.readouterr().err
     assert not out.exists() or list(out.iterdir()) == []
+    assert seen["at_close"] and seen["at_close"][0] is True
+    assert not seen["staging"].exists()
