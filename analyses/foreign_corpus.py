@@ -27,8 +27,8 @@ fault (null) or one (a library effect at its clear magnitude, or the rod length 
 
 A seeded share (``--held-out``, 30 %) of the cases is held out: never used for tuning,
 reported apart. Per case the record holds the truth (the fault and its values, the error
-RMS per channel of the values as written against the noise-free run, the sensors'
-nominal noise, the encoder step and the printed resolution), the workbench's noise level
+RMS per channel of the values as written against the noise-free run at the instants
+their stamps give (:func:`_noise_read`), the sensors' nominal noise, the encoder step and the printed resolution), the workbench's noise level
 per channel (from the diagnose JSON's residual analysis, and on the log as read, with
 :func:`workbench.ident.data.noise.resolution`) and its ratio to the truth, the exit code, any
 internal error and traceback, the JSON verdict (``outcome``, ``headline``, the effects
@@ -343,14 +343,25 @@ def write_log(sig: dict, case: dict, folder: Path) -> dict:
     return {"path": path, "columns": cols, "written": written}
 
 
+def clean_at(sig: dict, ch: str, t: np.ndarray) -> np.ndarray:
+    """The noise-free run of channel ``ch`` at the instants ``t`` [s]: a cubic spline
+    (:class:`scipy.interpolate.CubicSpline`) through ``clean_full`` at ``k * dt``; at
+    ``t = k * dt`` it is that sample."""
+    from scipy.interpolate import CubicSpline
+
+    v = sig["clean_full"][ch]
+    return CubicSpline(np.arange(v.size) * sig["dt"], v)(np.asarray(t, float))
+
+
 def truth_noise(sig: dict, written: dict) -> dict:
     """The error RMS per measured output of the values as written against the
-    noise-free run at the true instants [rad, m]: white noise, the encoder's grid and
-    the print's rounding together."""
+    noise-free run at the instants their stamps give [rad, m]: white noise, the
+    encoder's grid, the print's rounding and, on a jittered log, the slope times the
+    stamp's error together (see :func:`_noise_read`)."""
     out = {}
     for ch in ("alpha", "x"):
         if ch in written and sig["measured"][ch]:
-            e = written[ch] - sig["clean"][ch]
+            e = written[ch] - clean_at(sig, ch, written["t"])
             out[ch] = float(np.sqrt(np.mean(e ** 2)))
     return out
 
@@ -432,21 +443,34 @@ def _kept(time: np.ndarray, size: dict | None) -> np.ndarray:
 def _noise_read(path: Path, columns: str | None, resample: float | None,
                 sig: dict, written: dict, size: dict | None = None) -> dict:
     """The noise level and resolution per measured output of the log as the workbench
-    reads it (in this process; cheap), and ``truth``: the RMS of the sensor's error
-    (white noise, the encoder's grid, the print's rounding) in the samples as read.
+    reads it (in this process; cheap), and ``truth``: the RMS of the error of the
+    samples as read (white noise, the encoder's grid, the print's rounding and the time
+    stamp's error).
 
-    Without resampling that is the samples as written against the noise-free run. A
-    resampled log's grid sample is an interpolation of written samples, so its sensor
-    error is the written samples' error carried through the same interpolation
-    (``np.interp`` of the error onto the grid). What the interpolation loses of the
-    signal itself (its curvature between samples, a dropped stretch bridged by a line)
-    is smooth, no sensor's noise; it is kept apart as ``with_interpolation``: the grid
-    sample against the noise-free sample ``k`` (a constant shift of the whole time axis
-    by the first stamp's jitter is no noise), the truth of the earlier corpora.
+    A sample's error is its written value minus the noise-free run at the instant its
+    stamp gives (:func:`clean_at`: a cubic spline of ``clean_full`` on ``k * dt``). A
+    jittered log's values were sampled at the true instants ``k * dt`` and stamped
+    ``k * dt + jitter``: read at its stamp, as every reader and every model does, each
+    value is off by the slope times the jitter. That error is in the data, every model's
+    residual holds it and no estimator can tell it from a sensor's noise. The earlier
+    corpora's truth, the written value against the noise-free run at its true instant,
+    left it out (against it the workbench's noise level of a hanging run's x at 100 Hz,
+    c00-000, was 8.6 times the truth); it is kept as ``truth_true_instants``. On a log
+    without jitter the two are the same.
+
+    Without resampling the truth is the samples as written against the noise-free run
+    at their stamps. A resampled log's grid sample is an interpolation of written
+    samples, so its error is the written samples' error carried through the same
+    interpolation (``np.interp`` of the error onto the grid). What the interpolation
+    loses of the signal itself (its curvature between samples, a dropped stretch bridged
+    by a line) is smooth, no sensor's noise; it is kept apart as ``with_interpolation``:
+    the grid sample against the noise-free sample ``k`` (a constant shift of the whole
+    time axis by the first stamp's jitter is no noise), the truth of the earlier corpora.
 
     The truth is taken over the samples diagnose kept after its size guard (``size``,
     the JSON's ``settings.size``): an encoder's error at rest is a constant up to half a
-    step, so a log cut to its first, swinging part has another error than the whole."""
+    step, so a log cut to its first, swinging part has another error than the whole
+    (``truth_whole_log``: over every sample read)."""
     from workbench.ident.data.measurements import load_measurement
     from workbench.ident.data.noise import resolution
 
@@ -455,21 +479,24 @@ def _noise_read(path: Path, columns: str | None, resample: float | None,
     for i, ch in enumerate(m.output_names):
         if m.measured[ch] and m.excited()[ch]:
             y = m.outputs[:, i]
-            if resample is None:
-                err = y - sig["clean"][ch]
-                extra = {}
-            else:
-                k = np.round((m.time - m.time[0]) / sig["dt"]).astype(int)
-                err = np.interp(m.time, written["t"], written[ch] - sig["clean"][ch])
-                extra = {"with_interpolation": float(np.sqrt(np.mean(
-                    (y - sig["clean_full"][ch][k]) ** 2)))}
+            # the written values' error at their stamps, and at their true instants
+            e_stamp = written[ch] - clean_at(sig, ch, written["t"])
+            e_true = written[ch] - sig["clean"][ch]
             kept = _kept(m.time, size)
-            if "with_interpolation" in extra:
+            extra = {}
+            if resample is None:
+                err, err_true = e_stamp, e_true
+            else:
+                err = np.interp(m.time, written["t"], e_stamp)
+                err_true = np.interp(m.time, written["t"], e_true)
+                k = np.round((m.time - m.time[0]) / sig["dt"]).astype(int)
                 extra["with_interpolation"] = float(np.sqrt(np.mean(
                     (y - sig["clean_full"][ch][k])[kept] ** 2)))
             out[ch] = {"noise": m.noise_std(ch), **resolution(y).to_dict(),
                        "truth": float(np.sqrt(np.mean(err[kept] ** 2))),
-                       "truth_whole_log": float(np.sqrt(np.mean(err ** 2))), **extra}
+                       "truth_whole_log": float(np.sqrt(np.mean(err ** 2))),
+                       "truth_true_instants": float(np.sqrt(np.mean(err_true[kept] ** 2))),
+                       **extra}
     return out
 
 

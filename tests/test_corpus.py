@@ -116,6 +116,39 @@ def test_irregular_logs_are_refused_with_the_resample_hint_and_read_with_it(tmp_
     assert m.n == 500
 
 
+def test_the_noise_truth_of_a_jittered_log_holds_the_slope_times_the_stamps_error(tmp_path):
+    """Values sampled at k dt and stamped k dt + jitter are off, read at their stamps, by
+    the slope times the jitter: the truth holds that error (every model's residual does);
+    at the true instants (``truth_true_instants``) the error is the sensor's alone."""
+    rate, n, jit = 200.0, 4000, 0.15
+    dt = 1.0 / rate
+    rng = np.random.default_rng(8)
+    tk = np.arange(n) * dt
+    f = {"u": lambda t: 0.1 * np.cos(2 * np.pi * 0.3 * t),
+         "x": lambda t: 0.05 * np.sin(2 * np.pi * 1.1 * t),
+         "alpha": lambda t: np.pi - 0.2 * np.cos(2 * np.pi * 0.8 * t)}
+    clean = {ch: f[ch](tk) for ch in f}
+    e = {"x": rng.normal(0, 2e-6, n), "alpha": rng.normal(0, 1e-4, n)}
+    noisy = {"u": clean["u"], "x": clean["x"] + e["x"], "alpha": clean["alpha"] + e["alpha"]}
+    t = tk + rng.uniform(-1, 1, n) * jit * dt
+    sig = {"t": t, "t_true": tk, "noisy": noisy, "clean": clean, "clean_full": clean,
+           "dt": dt, "step": {"alpha": 0.0, "x": 0.0}, "zero": None,
+           "measured": {"t": True, "u": True, "x": True, "alpha": True}}
+    np.testing.assert_allclose(fc.clean_at(sig, "x", tk), clean["x"], atol=1e-15)
+    log = fc.write_log(sig, _case("mat", layout="vars", oned="column", time_mode="jitter",
+                                  rate_hz=rate, id="j"), tmp_path)
+    read = fc._noise_read(log["path"], log["columns"], dt, sig, log["written"])
+    m = load_measurement(log["path"], columns=log["columns"], resample=dt)
+    for ch in ("x", "alpha"):
+        at_stamp = noisy[ch] - f[ch](t)        # the error read at the stamp
+        np.testing.assert_allclose(read[ch]["truth"], np.sqrt(np.mean(
+            np.interp(m.time, t, at_stamp) ** 2)), rtol=1e-3)
+        np.testing.assert_allclose(read[ch]["truth_true_instants"], np.sqrt(np.mean(
+            np.interp(m.time, t, e[ch]) ** 2)), rtol=1e-9)
+    # x: the slope times the jitter is many times the sensor's noise
+    assert read["x"]["truth"] > 5 * read["x"]["truth_true_instants"]
+
+
 def test_plan_is_seeded_and_covers_every_variant():
     a, b = fc.plan(120, 0), fc.plan(120, 0)
     assert a == b and fc.plan(120, 1) != a
