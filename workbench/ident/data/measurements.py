@@ -38,7 +38,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from workbench.errors import DataError, InputTypeError, OptionError
-from workbench.ident.data.noise import interpolation_gain, noise_level, noise_level_irregular
+from workbench.ident.data.noise import noise_level, noise_level_resampled
 from workbench.ident.data.size import LOAD_BYTES_PER_SAMPLE, memory_budget
 
 SIGNALS: tuple[str, ...] = ("t", "u", "x", "alpha")
@@ -53,6 +53,15 @@ MIN_DT = 1e-5
 MAX_DT = 10.0
 #: A measured |u| above this [m/s] is no carriage velocity (wrong unit or column).
 U_PLAUSIBLE = 100.0
+#: Outputs whose noise level is read with the input's part of their differences taken
+#: out (:func:`~workbench.ident.data.noise.noise_level` with ``u``): the carriage, which
+#: follows the commanded velocity directly (``python analyses/noise_orders.py``: x at
+#: 100-200 Hz read 1.00-3.29 times its noise without the command, 0.99-1.02 with it).
+#: Not the angle: the command moves it only through the carriage's acceleration, its
+#: differences read 0.96-1.08 without the command at 100-200 Hz, and in a balancing loop
+#: the command is mostly the angle's noise fed back (fitting on it read 0.73 of the
+#: angle's noise at 100 Hz).
+INPUT_DRIVEN = ("x",)
 
 
 def check_memory(n: int, source: str, span: float | None = None, what: str = "the run") -> None:
@@ -104,8 +113,13 @@ class Measurement:
         Noise std per output known from before the samples were changed in memory
         [rad, m]: a resampled run's, estimated on the samples at their written instants
         and scaled by what the interpolation does to white noise
-        (:func:`~workbench.ident.data.noise.interpolation_gain`). Empty: estimated from
-        the samples (:meth:`noise_std`).
+        (:func:`~workbench.ident.data.noise.interpolation_gain`), over the whole run as
+        read. Empty: estimated from the samples (:meth:`noise_std`).
+    written : dict of str to numpy.ndarray
+        A resampled run's samples as the file held them, before the interpolation: ``t``
+        [s] and each measured output, shape (N_written,) each (empty otherwise). A window
+        or the size guard's record keeps them, and :meth:`noise_std` estimates the noise
+        of the part it holds from them.
     """
 
     time: np.ndarray
@@ -118,13 +132,31 @@ class Measurement:
     notes: list[str] = field(default_factory=list)
     measured: dict[str, bool] = field(default_factory=lambda: {s: True for s in SIGNALS})
     noise: dict[str, float] = field(default_factory=dict)
+    written: dict[str, np.ndarray] = field(default_factory=dict, repr=False)
+    _noise_cache: dict = field(default_factory=dict, init=False, repr=False, compare=False)
 
     def noise_std(self, name: str) -> float:
-        """The noise std of output ``name`` [its unit]: :attr:`noise` where known, else
-        :func:`~workbench.ident.data.noise.noise_level` of its samples."""
-        if name in self.noise:
-            return float(self.noise[name])
-        return noise_level(self.outputs[:, self.output_names.index(name)])
+        """The noise std of output ``name`` [its unit].
+
+        A resampled run's (:attr:`written`): the noise of the written samples this
+        record's samples were interpolated from, through the interpolation
+        (:func:`~workbench.ident.data.noise.noise_level_resampled`; on the whole run as
+        read that is :attr:`noise`, on a window or the part the size guard kept, the
+        part's own). Else :attr:`noise` where known, else
+        :func:`~workbench.ident.data.noise.noise_level` of its samples; for the outputs
+        in :data:`INPUT_DRIVEN` with the inputs (the part of the differences they
+        explain taken out)."""
+        key = (name, self.n, float(self.time[0]), float(self.time[-1]))
+        if key not in self._noise_cache:
+            if name in self.written and "t" in self.written:
+                v = noise_level_resampled(self.written["t"], self.written[name], self.time)
+            elif name in self.noise:
+                v = float(self.noise[name])
+            else:
+                v = noise_level(self.outputs[:, self.output_names.index(name)],
+                                self.inputs if name in INPUT_DRIVEN else None)
+            self._noise_cache[key] = v
+        return float(self._noise_cache[key])
 
     @property
     def n(self) -> int:
@@ -172,7 +204,7 @@ class Measurement:
                            self.outputs[sel].copy(), self.input_names, self.output_names,
                            dict(self.units), self.source,
                            self.notes + [f"time range {t0}:{t1} s selected"],
-                           dict(self.measured), dict(self.noise))
+                           dict(self.measured), dict(self.noise), dict(self.written))
 
     def summary(self) -> dict:
         """Short description for reports and JSON."""
@@ -806,6 +838,7 @@ def from_arrays(t: ArrayLike, u: ArrayLike, x: ArrayLike, alpha: ArrayLike,
                         f"seconds? (the pendulum needs no more than 100 kHz; --resample DT "
                         f"interpolates onto a coarser grid)")
     noise: dict[str, float] = {}
+    written: dict[str, np.ndarray] = {}
     if resample is not None:
         span = float(t[-1] - t[0])
         if (isinstance(resample, bool) or not isinstance(resample, (int, float))
@@ -823,9 +856,10 @@ def from_arrays(t: ArrayLike, u: ArrayLike, x: ArrayLike, alpha: ArrayLike,
         tn = tn[tn <= t[-1]]
         # the noise of the samples as written, carried through the interpolation: on the
         # new grid the interpolated noise is correlated, and differences read it low
-        gain = interpolation_gain(t, tn)
-        noise = {name: noise_level_irregular(t, arrs[name]) * gain
-                 for name in ("alpha", "x") if (measured or {}).get(name, True)}
+        written = {"t": t.copy(), **{name: arrs[name].copy() for name in ("alpha", "x")
+                                     if (measured or {}).get(name, True)}}
+        noise = {name: noise_level_resampled(t, written[name], tn)
+                 for name in written if name != "t"}
         for name in ("u", "x", "alpha"):
             arrs[name] = np.interp(tn, t, arrs[name])
         notes.append(f"resampled (linear interpolation) from median dt {med:.6g} s "
@@ -836,6 +870,8 @@ def from_arrays(t: ArrayLike, u: ArrayLike, x: ArrayLike, alpha: ArrayLike,
     # wrapped angles (e.g. in [-pi, pi) while hanging) jump by ~2 pi: unwrap in memory
     if np.any(jumps > 1.5 * np.pi) and np.all(np.abs(al) <= np.pi + 1e-9):
         al = np.unwrap(al)
+        if "alpha" in written:
+            written["alpha"] = np.unwrap(written["alpha"])
         notes.append("alpha unwrapped in memory (the data wrap at +-pi)")
     amax = float(np.max(np.abs(al)))
     if amax > 4 * np.pi or (jumps.size and np.median(jumps) > 0.5):
@@ -848,7 +884,7 @@ def from_arrays(t: ArrayLike, u: ArrayLike, x: ArrayLike, alpha: ArrayLike,
     meas = Measurement(time=t, inputs=arrs["u"].reshape(-1, 1),
                        outputs=np.column_stack([al, arrs["x"]]), source=source, notes=notes,
                        measured=dict(measured or {s: True for s in SIGNALS}),
-                       noise=noise)
+                       noise=noise, written=written)
     return meas
 
 
@@ -880,7 +916,7 @@ def _sanity(source, t, u, x, alpha, measured) -> None:
                 f"upright (hanging = pi): add pi to the column")
 
 
-__all__ = ["LOAD_BYTES_PER_FIELD", "LOAD_BYTES_PER_LINE_BYTE", "MAX_DT", "MAX_LINE_BYTES",
+__all__ = ["INPUT_DRIVEN", "LOAD_BYTES_PER_FIELD", "LOAD_BYTES_PER_LINE_BYTE", "MAX_DT", "MAX_LINE_BYTES",
            "MIN_DT", "MatVariable", "Measurement", "SIGNALS", "TextScan", "UNIFORM_TOL", "UNITS", "U_PLAUSIBLE",
            "check_memory", "from_arrays", "load_measurement", "parse_columns",
            "parse_time_range", "scan_mat", "scan_text"]

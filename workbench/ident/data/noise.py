@@ -13,8 +13,11 @@ the definition in :mod:`workbench.ident.evidence.residuals`), the smallest of th
 white noise gives each order the same level (its k-th difference has the variance
 C(2k, k) sigma^2), while the motion leaks into the k-th difference as (omega dt)^k, so
 at 100-200 Hz a carriage under a rich input read 1.2-6.5 times its noise from third
-differences and 1.0-2.6 times from the least of them (``python
-analyses/noise_orders.py``). A module of its own, importing nothing of the
+differences and 1.05-3.3 times from the least of them. Given the inputs, the part of
+each difference their differences explain is taken out first (:func:`_input_part`: the
+motion a switching or noisy command drives); the carriage then reads 0.99-1.02 times its
+noise (``python analyses/noise_orders.py``, which prints the ratios per channel). On an encoder's grid the scale is the clipped RMS of the
+differences (:func:`_grid_scale`). A module of its own, importing nothing of the
 package, so the size guard, which the measurement loader imports, can use it too.
 """
 
@@ -190,7 +193,67 @@ def quantisation_step(y: np.ndarray) -> float:
     return resolution(y).step
 
 
-def noise_level(y: np.ndarray) -> float:
+#: lags of the input's differences, in samples, that :func:`noise_level` takes out of
+#: the outputs' (see :func:`_input_part`)
+INPUT_LAGS = (-2, -1, 0, 1)
+
+
+def _input_part(dk: np.ndarray, u: np.ndarray | None, k: int) -> np.ndarray:
+    """The ``k``-th differences ``dk`` of an output (shape (N - k,)) less their
+    least-squares fit on the ``(k - 2)``-th differences of the inputs ``u`` (shape
+    (N, m)) at the lags :data:`INPUT_LAGS`; ``dk`` itself without inputs that vary.
+
+    The carriage follows the commanded velocity through its loop, held between samples:
+    ``x[j+1] - (1 + p) x[j] + p x[j-1] = b0 u[j] + b1 u[j-1]``. The k-th difference of x
+    is then the (k-2)-th difference of the command at two lags plus ``1 - p`` times the
+    (k-1)-th difference of x, which is one order smoother. A command that switches (a
+    PRBS) or follows a noisy feedback moves x at every sample, and at 100-200 Hz that
+    motion read as noise (1.1-1.5 times the truth in the corpus's x, on cases c00-044,
+    c00-066 and c00-072). The inputs are known without the outputs' noise, so the fit
+    removes the motion they drive and leaves the noise's differences (less ``m * 4``
+    degrees of freedom of thousands). The lags reach one sample into the future and two
+    back (a dead time or a lag in the actuator)."""
+    if u is None:
+        return dk
+    u = np.asarray(u, float).reshape(dk.size + k, -1)
+    du = np.diff(u, k - 2, axis=0)                       # du[j] holds u[j .. j+k-2]
+    rows = np.arange(-min(INPUT_LAGS), min(dk.size, du.shape[0] - max(INPUT_LAGS)))
+    cols = [du[rows + lag, c] for c in range(du.shape[1]) if np.ptp(du[:, c]) > 0
+            for lag in INPUT_LAGS]
+    if not cols or rows.size < 10 * len(cols):
+        return dk
+    a = np.column_stack(cols)
+    beta = np.linalg.lstsq(a, dk[rows], rcond=None)[0]
+    return dk[rows] - a @ beta
+
+
+#: entries beyond this many times the mean-absolute-deviation scale are left out of the
+#: RMS of :func:`_grid_scale` (a Gaussian loses 6e-7 of its variance there)
+CLIP = 5.0
+
+
+def _grid_scale(d: np.ndarray) -> float:
+    """The std of a quantised channel's differences (or polynomial residuals) ``d``: their
+    RMS about the median, leaving out entries beyond :data:`CLIP` times the Gaussian
+    scale of the mean absolute deviation (a few the motion leaks into).
+
+    Not the mean absolute deviation itself: for white errors of any distribution the
+    variance of the differences is the error's variance times their gain, while the
+    mean absolute deviation is the std only for a Gaussian. An encoder's error is far
+    from one: two or three levels where a noise below the step dithers it, a slope times
+    a uniform stamp error on a jittered log. The corpus's encoder channels read 0.78 of
+    the truth on a 2 kHz balancing run's angle with a noise of 0.23 steps (c00-089) and
+    0.85 on a 100 Hz hanging run's x jittered by 0.18 intervals (c00-000); their RMS
+    reads 0.98 and 1.05."""
+    r = d - np.median(d)
+    s0 = float(np.sqrt(np.pi / 2) * np.mean(np.abs(r)))
+    if s0 == 0:
+        return 0.0
+    r = r[np.abs(r) <= CLIP * s0]
+    return float(np.sqrt(np.mean(r ** 2)))
+
+
+def noise_level(y: np.ndarray, u: np.ndarray | None = None) -> float:
     """Measurement noise std of a sampled signal [its unit] (see module docstring),
     never below the floor of :func:`resolution` (never 0 for a channel that varies).
 
@@ -199,6 +262,19 @@ def noise_level(y: np.ndarray) -> float:
     their median absolute deviation jumps between 0 and ``q``; there the mean absolute
     deviation (continuous, ``sqrt(pi/2)`` times it for a Gaussian) estimates the noise
     and the quantisation error together, and ``q/sqrt(12)`` is the floor.
+
+    Parameters
+    ----------
+    y : numpy.ndarray, shape (N,)
+        The channel's samples on a uniform grid.
+    u : numpy.ndarray, shape (N,) or (N, m), optional
+        The inputs on the same grid: the part of each difference their differences
+        explain is taken out first (:func:`_input_part`: the motion a switching or
+        noisy command drives, which differences at low rates read as noise).
+
+    Returns
+    -------
+    float
     """
     y = np.asarray(y, float)
     res = resolution(y)
@@ -207,9 +283,10 @@ def noise_level(y: np.ndarray) -> float:
         dk = np.diff(y, k)
         if dk.size == 0:
             break
+        dk = _input_part(dk, u, k)
         c = np.sqrt(float(comb(2 * k, k)))
         if res.step > 0:
-            est.append(float(np.sqrt(np.pi / 2) * np.mean(np.abs(dk - np.median(dk)))) / c)
+            est.append(_grid_scale(dk) / c)
         else:
             # scipy.stats.median_abs_deviation(dk, scale="normal"), bit for bit, without
             # importing scipy.stats (a second of a command's start)
@@ -276,7 +353,7 @@ def noise_level_irregular(t: np.ndarray, y: np.ndarray) -> float:
             break
         z = _lagrange_residuals(t, y, h)
         if res.step > 0:
-            est.append(float(np.sqrt(np.pi / 2) * np.mean(np.abs(z - np.median(z)))))
+            est.append(_grid_scale(z))
         else:
             est.append(float(np.median(np.abs(z - np.median(z))) / NORMAL_MAD))
     if not est:
@@ -308,5 +385,48 @@ def interpolation_gain(t: np.ndarray, t_new: np.ndarray) -> float:
     return float(np.sqrt(np.mean((1.0 - f) ** 2 + f ** 2)))
 
 
-__all__ = ["GRID_SHARE", "HALF_WIDTHS", "interpolation_gain", "noise_level_irregular", "MAX_DECIMALS", "ORDERS", "REST_SHARE", "NORMAL_MAD", "Resolution", "noise_level", "printed_decimals",
+def noise_level_resampled(t: np.ndarray, y: np.ndarray, t_new: np.ndarray) -> float:
+    """Noise std of the samples ``t_new`` linearly interpolated from the samples ``y``
+    taken at the irregular instants ``t`` [the unit of ``y``]: the noise of the samples
+    they were interpolated from (:func:`noise_level_irregular`) times the interpolation's
+    gain (:func:`interpolation_gain`).
+
+    Only the samples the new ones were interpolated from count: a window of the run, or
+    the first part the size guard kept, has its own error (an encoder's error at rest is
+    a constant up to half a step: two free swings that end at rest read 1.26 and 1.46
+    times the error of their first, swinging part, cases c00-070 and c00-058 of the
+    corpus). Where
+    the new instants are ``f >= 2`` old intervals apart (the size guard kept every f-th
+    grid sample), so are the samples the estimate compares: at a high rate an encoder's
+    or a print's rounding error is correlated from sample to sample, and the decimated
+    record's samples are not.
+
+    Parameters
+    ----------
+    t : numpy.ndarray, shape (N,)
+        Instants of the samples as written [s], strictly increasing.
+    y : numpy.ndarray, shape (N,)
+        The samples as written.
+    t_new : numpy.ndarray, shape (M,)
+        Uniform instants within ``t[0]..t[-1]`` [s] (M >= 2).
+
+    Returns
+    -------
+    float
+    """
+    t = np.asarray(t, float)
+    y = np.asarray(y, float)
+    t_new = np.asarray(t_new, float)
+    i0 = max(int(np.searchsorted(t, t_new[0], side="right")) - 1, 0)
+    i1 = min(int(np.searchsorted(t, t_new[-1], side="left")) + 1, t.size)
+    t, y = t[i0:i1], y[i0:i1]
+    f = int(round(float(np.median(np.diff(t_new))) / float(np.median(np.diff(t)))))
+    gain = interpolation_gain(t, t_new)
+    if f >= 2 and t.size // f >= 2 * max(HALF_WIDTHS) + 1 + 8:
+        t, y = t[::f], y[::f]
+    return noise_level_irregular(t, y) * gain
+
+
+__all__ = ["GRID_SHARE", "HALF_WIDTHS", "CLIP", "INPUT_LAGS", "interpolation_gain",
+           "noise_level_irregular", "noise_level_resampled", "MAX_DECIMALS", "ORDERS", "REST_SHARE", "NORMAL_MAD", "Resolution", "noise_level", "printed_decimals",
            "quantisation_step", "resolution"]

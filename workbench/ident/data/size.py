@@ -325,8 +325,9 @@ def fit_to_budget(meas: Any, max_samples: int | None = None,
            + "; then ".join(parts)
            + "; use --time-range A:B to choose the part, or raise the budget "
              "(--max-samples, --memory-gb, WORKBENCH_MEMORY_GB)")
-    # the outputs keep every q-th sample, each with the noise it had: a noise level known
-    # from before a resampling (Measurement.noise) still holds
+    # the outputs keep every q-th sample, each with the noise it had; a resampled run's
+    # written samples go along (Measurement.written), and its noise_std is that of the
+    # written samples the kept part was interpolated from
     new = dataclasses.replace(meas, time=t, inputs=u, outputs=y, notes=list(meas.notes) + [msg],
                               measured=dict(meas.measured), units=dict(meas.units),
                               noise=dict(meas.noise))
