@@ -260,8 +260,16 @@ def noise_level(y: np.ndarray, u: np.ndarray | None = None) -> float:
     The least of the estimates from the differences of orders :data:`ORDERS`. On
     quantised data the differences are whole multiples of the step ``q``, so
     their median absolute deviation jumps between 0 and ``q``; there the mean absolute
-    deviation (continuous, ``sqrt(pi/2)`` times it for a Gaussian) estimates the noise
-    and the quantisation error together, and ``q/sqrt(12)`` is the floor.
+    deviation (continuous, ``sqrt(pi/2)`` times it for a Gaussian) sets the scale of the
+    clipped RMS (:func:`_grid_scale`) that estimates the noise and the quantisation
+    error together, and ``q/sqrt(12)`` is the floor.
+
+    Limits: every estimate here (differences, polynomial residuals) takes the error to be
+    white. Where a grid's rounding of the motion itself dominates it (a white noise of a
+    few hundredths of the step), the error is a function of the motion and correlated
+    from sample to sample: the corpus's encoder angle at 5 kHz with a noise of 0.027
+    steps (c00-077) and its carriage printed with four decimals at 200 Hz (c00-060) read
+    1.15 and 1.10 times the truth, and the residuals of their errors alone read the same.
 
     Parameters
     ----------
