@@ -327,3 +327,22 @@ def test_a_jittered_encoder_channel_reads_the_rms_of_its_slope_times_jitter(tmp_
     grid = np.arange(t[0], t[-1], dt)
     err = np.sqrt(np.mean(np.interp(grid, t, y - f(t)) ** 2))
     np.testing.assert_allclose(noise_level_resampled(t, y, grid), err, rtol=0.07)
+
+
+@pytest.mark.parametrize("rate", [200.0, 500.0])
+def test_the_motion_a_switching_command_drives_is_not_read_as_noise_at_irregular_instants(rate):
+    """The same carriage with 3 % of its samples dropped: the polynomial residuals of the
+    written samples read the PRBS's motion as noise, unless the command's residuals are
+    fitted out of them (the corpus's x, decimated to 200 Hz from logs with dropped
+    samples, read 1.19 and 1.24 times the truth). At 100 Hz this carriage still reads
+    1.11 times its noise with the command."""
+    from workbench.ident.data.noise import noise_level_irregular
+
+    u, y, e = _carriage(rate)
+    keep = np.random.default_rng(5).random(u.size) > 0.03
+    t = np.arange(u.size)[keep] / rate
+    u, y, e = u[keep], y[keep], e[keep]
+    sig = float(np.sqrt(np.mean(e ** 2)))
+    if rate <= 200.0:                                     # without the command
+        assert noise_level_irregular(t, y) > 1.1 * sig
+    np.testing.assert_allclose(noise_level_irregular(t, y, u), sig, rtol=0.05)

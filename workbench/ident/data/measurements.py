@@ -117,7 +117,8 @@ class Measurement:
         read. Empty: estimated from the samples (:meth:`noise_std`).
     written : dict of str to numpy.ndarray
         A resampled run's samples as the file held them, before the interpolation: ``t``
-        [s] and each measured output, shape (N_written,) each (empty otherwise). A window
+        [s], the input ``u`` and each measured output, shape (N_written,) each (empty
+        otherwise). A window
         or the size guard's record keeps them, and :meth:`noise_std` estimates the noise
         of the part it holds from them.
     """
@@ -149,7 +150,9 @@ class Measurement:
         key = (name, self.n, float(self.time[0]), float(self.time[-1]))
         if key not in self._noise_cache:
             if name in self.written and "t" in self.written:
-                v = noise_level_resampled(self.written["t"], self.written[name], self.time)
+                v = noise_level_resampled(self.written["t"], self.written[name], self.time,
+                                          self.written.get("u") if name in INPUT_DRIVEN
+                                          else None)
             elif name in self.noise:
                 v = float(self.noise[name])
             else:
@@ -858,8 +861,13 @@ def from_arrays(t: ArrayLike, u: ArrayLike, x: ArrayLike, alpha: ArrayLike,
         # new grid the interpolated noise is correlated, and differences read it low
         written = {"t": t.copy(), **{name: arrs[name].copy() for name in ("alpha", "x")
                                      if (measured or {}).get(name, True)}}
-        noise = {name: noise_level_resampled(t, written[name], tn)
-                 for name in written if name != "t"}
+        outs = [name for name in written if name != "t"]
+        # the command as written: the part of the carriage's motion it drives is taken
+        # out of the carriage's noise (noise.noise_level_resampled)
+        written["u"] = np.asarray(arrs["u"], float).copy()
+        noise = {name: noise_level_resampled(t, written[name], tn,
+                                             written["u"] if name in INPUT_DRIVEN else None)
+                 for name in outs}
         for name in ("u", "x", "alpha"):
             arrs[name] = np.interp(tn, t, arrs[name])
         notes.append(f"resampled (linear interpolation) from median dt {med:.6g} s "

@@ -329,7 +329,42 @@ def _lagrange_residuals(t: np.ndarray, y: np.ndarray, h: int) -> np.ndarray:
     return r / np.sqrt(gain)
 
 
-def noise_level_irregular(t: np.ndarray, y: np.ndarray) -> float:
+def _input_part_irregular(t: np.ndarray, z: np.ndarray, u: np.ndarray | None,
+                          h: int) -> np.ndarray:
+    """The residuals ``z`` of :func:`_lagrange_residuals` (half width ``h``) of an output
+    less their least-squares fit on the inputs' residuals of half width ``h - 1`` at the
+    lags :data:`INPUT_LAGS`: the irregular instants' counterpart of :func:`_input_part`
+    (the polynomial through ``h`` neighbours a side takes out the motion to order
+    ``2 h - 1``; the carriage's position is the command's second integral, so the
+    command's residuals two orders lower hold what of its switching reaches them).
+
+    Without it a hanging run's carriage, decimated by the size guard to 200 Hz from a
+    log with dropped samples, read 1.19 and 1.24 times the truth (corpus cases c00-057
+    and c00-009)."""
+    if u is None or h < 2:
+        return z
+    u = np.asarray(u, float).reshape(t.size, -1)
+    lo, hi = -min(INPUT_LAGS), max(INPUT_LAGS)
+    # z[j] belongs to sample j + h; the inputs' residuals of half width h - 1 to j + h - 1
+    cols = []
+    for c in range(u.shape[1]):
+        if np.ptp(u[:, c]) == 0:
+            continue
+        zu = _lagrange_residuals(t, u[:, c], h - 1)[1:-1]      # aligned with z
+        for lag in INPUT_LAGS:
+            cols.append(zu[lo + lag:zu.size - hi + lag])
+    if not cols:
+        return z
+    zz = z[lo:z.size - hi]
+    if zz.size < 10 * len(cols):
+        return z
+    a = np.column_stack(cols)
+    beta = np.linalg.lstsq(a, zz, rcond=None)[0]
+    return zz - a @ beta
+
+
+def noise_level_irregular(t: np.ndarray, y: np.ndarray, u: np.ndarray | None = None
+                          ) -> float:
     """Measurement noise std of samples ``y`` taken at the irregular instants ``t``
     (jittered or dropped samples) [the unit of ``y``], never below the floor of
     :func:`resolution`.
@@ -347,6 +382,9 @@ def noise_level_irregular(t: np.ndarray, y: np.ndarray) -> float:
         Sample instants [s], strictly increasing.
     y : numpy.ndarray, shape (N,)
         Samples.
+    u : numpy.ndarray, shape (N,) or (N, m), optional
+        The inputs at the same instants: the part of each residual theirs explain is
+        taken out first (:func:`_input_part_irregular`).
 
     Returns
     -------
@@ -359,7 +397,7 @@ def noise_level_irregular(t: np.ndarray, y: np.ndarray) -> float:
     for h in HALF_WIDTHS:
         if t.size < 2 * h + 1 + 8:
             break
-        z = _lagrange_residuals(t, y, h)
+        z = _input_part_irregular(t, _lagrange_residuals(t, y, h), u, h)
         if res.step > 0:
             est.append(_grid_scale(z))
         else:
@@ -393,7 +431,8 @@ def interpolation_gain(t: np.ndarray, t_new: np.ndarray) -> float:
     return float(np.sqrt(np.mean((1.0 - f) ** 2 + f ** 2)))
 
 
-def noise_level_resampled(t: np.ndarray, y: np.ndarray, t_new: np.ndarray) -> float:
+def noise_level_resampled(t: np.ndarray, y: np.ndarray, t_new: np.ndarray,
+                          u: np.ndarray | None = None) -> float:
     """Noise std of the samples ``t_new`` linearly interpolated from the samples ``y``
     taken at the irregular instants ``t`` [the unit of ``y``]: the noise of the samples
     they were interpolated from (:func:`noise_level_irregular`) times the interpolation's
@@ -417,6 +456,8 @@ def noise_level_resampled(t: np.ndarray, y: np.ndarray, t_new: np.ndarray) -> fl
         The samples as written.
     t_new : numpy.ndarray, shape (M,)
         Uniform instants within ``t[0]..t[-1]`` [s] (M >= 2).
+    u : numpy.ndarray, shape (N,) or (N, m), optional
+        The inputs as written, at ``t`` (see :func:`noise_level_irregular`).
 
     Returns
     -------
@@ -428,11 +469,15 @@ def noise_level_resampled(t: np.ndarray, y: np.ndarray, t_new: np.ndarray) -> fl
     i0 = max(int(np.searchsorted(t, t_new[0], side="right")) - 1, 0)
     i1 = min(int(np.searchsorted(t, t_new[-1], side="left")) + 1, t.size)
     t, y = t[i0:i1], y[i0:i1]
+    if u is not None:
+        u = np.asarray(u, float)
+        u = u.reshape(u.shape[0], -1)[i0:i1]
     f = int(round(float(np.median(np.diff(t_new))) / float(np.median(np.diff(t)))))
     gain = interpolation_gain(t, t_new)
     if f >= 2 and t.size // f >= 2 * max(HALF_WIDTHS) + 1 + 8:
         t, y = t[::f], y[::f]
-    return noise_level_irregular(t, y) * gain
+        u = None if u is None else u[::f]
+    return noise_level_irregular(t, y, u) * gain
 
 
 __all__ = ["GRID_SHARE", "HALF_WIDTHS", "CLIP", "INPUT_LAGS", "interpolation_gain",
