@@ -46,7 +46,7 @@ from workbench.errors import OptionError
 from workbench.ident.data.measurements import Measurement
 from workbench.ident.fitting.criterion import autocorr_time
 from workbench.ident.fitting.problem import FitResult
-from workbench.ident.fitting.simulate import derivatives
+from workbench.ident.fitting.simulate import derivatives, savgol_window
 from workbench.model.effects import EffectLibrary
 from workbench.model.plant import plant
 from workbench.protocol import ResultProtocol
@@ -190,8 +190,8 @@ def energy_test(meas: Measurement, fit: FitResult, candidate: str, library: Effe
     # level (at least an encoder step's q/sqrt(12)); four times it is the hysteresis
     from scipy.signal import savgol_coeffs
 
-    win = max(7, int(round(VELOCITY_WINDOW_S / meas.dt)) | 1)
-    gain = float(np.linalg.norm(savgol_coeffs(min(win, t.size - (1 - t.size % 2)), 3,
+    gain = float(np.linalg.norm(savgol_coeffs(savgol_window(t.size, meas.dt,
+                                                            VELOCITY_WINDOW_S), 3,
                                               deriv=1, delta=meas.dt)))
     tp = turning_points(t, al, om, hysteresis=4 * gain * max(noise, step / np.sqrt(12)))
     out = {"laws": laws, "alpha": alpha, "applies": False, "confirmed": False,
@@ -207,7 +207,7 @@ def energy_test(meas: Measurement, fit: FitResult, candidate: str, library: Effe
     # the consecutive half cycles from the first to the last that swing enough
     first, last = int(ok[0]), int(ok[-1])
     ks = np.arange(first, last + 2)
-    tk, ak, ik = tp.time[ks], tp.angle[ks], tp.index[ks]
+    tk, ak = tp.time[ks], tp.angle[ks]
     nx = pl.f.size1_in(0)
     # the model's acceleration at rest along the angle: V' = -f([alpha, 0, 0, 0], 0)[1]
     def acc_rest(a: np.ndarray) -> np.ndarray:

@@ -520,6 +520,13 @@ def shifted_input(u: np.ndarray, dt: float, d: float) -> np.ndarray:
     return (1 - f) * pad[1:1 + u.size] + f * pad[:u.size]     # u[k - n], u[k - n - 1]
 
 
+def savgol_window(n: int, dt: float, window_s: float = 0.02) -> int:
+    """Samples of the Savitzky-Golay window of :func:`derivatives`: about ``window_s``
+    [s] at sample interval ``dt`` [s], odd, at least 7, within a run of ``n`` samples."""
+    w = max(7, int(round(window_s / dt)) | 1)
+    return min(w, n - (1 - n % 2))
+
+
 def derivatives(y: np.ndarray, dt: float, window_s: float = 0.02) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Smoothed signal and its first two derivatives (Savitzky-Golay, cubic).
 
@@ -532,8 +539,7 @@ def derivatives(y: np.ndarray, dt: float, window_s: float = 0.02) -> tuple[np.nd
         Window length [s] (at least 7 samples).
     """
     n = y.size
-    w = max(7, int(round(window_s / dt)) | 1)
-    w = min(w, n - (1 - n % 2))
+    w = savgol_window(n, dt, window_s)
     if w < 5:
         return y.copy(), np.gradient(y, dt), np.gradient(np.gradient(y, dt), dt)
     return (savgol(y, w, 3, deriv=0), savgol(y, w, 3, deriv=1, delta=dt),
@@ -719,7 +725,7 @@ def hidden_case(hidden: Sequence[str], magnitude: int | None = 0, duration: floa
     return meas, model, truth
 
 
-__all__ = ["CHUNK", "ModelResponse", "Simulator", "derivatives", "free_key",
+__all__ = ["CHUNK", "ModelResponse", "Simulator", "derivatives", "savgol_window", "free_key",
            "delayed_pair", "hidden_case", "magnitude_effects", "map_columns", "multisine", "prbs",
            "sample_map", "shifted_input",
            "state_estimate", "synthetic_run"]
